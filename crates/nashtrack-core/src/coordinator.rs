@@ -1,0 +1,306 @@
+//! The coordinator (referee) state machine.
+//!
+//! It issues the sampling ticks `t_k = k h`, collects every player's
+//! report `x^i_k`, and computes the errors against the reference Nash
+//! equilibrium. It does no IO and reads no clock: the driver decides when
+//! to call [`Coordinator::next_tick`] (at once in lockstep, on a timer in
+//! real time).
+//!
+//! ```text
+//!   start() ─► Tick 0 ─► reports ─► Row 0 ─► next_tick() ─► Tick 1 ─► ...
+//! ```
+//!
+//! Reports are stored per player and reduced in id order once all are in,
+//! so the errors have the same bits whatever order the reports arrived in.
+
+use std::sync::Arc;
+
+use crate::game::Game;
+use crate::ids::{PlayerId, Shape};
+use crate::player::Rejected;
+use crate::solver::{NashSolver, SolveStatus, SolverError};
+
+/// A sampling instant, broadcast to every player.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Tick {
+    pub k: u64,
+    pub t: f64,
+}
+
+/// One line of the trace.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Row {
+    pub k: u64,
+    pub t: f64,
+    /// `|x_k - 1_N (x) x*(t_k)|` over all `N * N * d` entries.
+    pub tracking_error: f64,
+    /// `|x_k - 1_N (x) mean_i x^i_k|`.
+    pub consensus_error: f64,
+}
+
+/// Why a run cannot go on.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CoordinatorError {
+    #[error(transparent)]
+    Solver(#[from] SolverError),
+    #[error("{player}'s estimate diverged at tick {k}, correction step {s}; the step sizes are probably too large (see `nashtrack theory`)")]
+    Diverged { player: PlayerId, k: u64, s: u32 },
+}
+
+/// The referee of one run.
+#[derive(Debug)]
+pub struct Coordinator {
+    shape: Shape,
+    ticks: u64,
+    h: f64,
+    solver: NashSolver,
+    /// The tick whose reports are being collected.
+    current: Option<Tick>,
+    /// `N` reports of `N * d` entries, in id order.
+    reports: Vec<f64>,
+    received: Vec<bool>,
+    missing: usize,
+    /// `x*(t_k)` for the current tick.
+    reference: Vec<f64>,
+    mean: Vec<f64>,
+    last_solve: SolveStatus,
+}
+
+impl Coordinator {
+    /// A referee for `ticks` ticks of period `h` (validated by the caller).
+    pub fn new(game: Arc<dyn Game>, ticks: u64, h: f64) -> Result<Self, CoordinatorError> {
+        let shape = game.shape();
+        let n = shape.len();
+        Ok(Coordinator {
+            shape,
+            ticks,
+            h,
+            solver: NashSolver::new(game)?,
+            current: None,
+            reports: vec![0.0; shape.players * n],
+            received: vec![false; shape.players],
+            missing: 0,
+            reference: vec![0.0; n],
+            mean: vec![0.0; n],
+            last_solve: SolveStatus {
+                iterations: 0,
+                residual: 0.0,
+            },
+        })
+    }
+
+    /// Number of ticks after tick 0.
+    pub fn ticks(&self) -> u64 {
+        self.ticks
+    }
+
+    /// Tick 0: every player reports its initial estimate.
+    pub fn start(&mut self) -> Result<Tick, CoordinatorError> {
+        self.begin(0)
+    }
+
+    fn begin(&mut self, k: u64) -> Result<Tick, CoordinatorError> {
+        // t_k = k h, computed from k rather than accumulated.
+        let tick = Tick {
+            k,
+            t: k as f64 * self.h,
+        };
+        self.last_solve = self.solver.solve(tick.t, &mut self.reference)?;
+        self.current = Some(tick);
+        self.received.fill(false);
+        self.missing = self.shape.players;
+        Ok(tick)
+    }
+
+    /// The tick after the one just completed, or `None` when the run is over.
+    pub fn next_tick(&mut self) -> Result<Option<Tick>, CoordinatorError> {
+        match self.current {
+            Some(t) if self.missing == 0 && t.k < self.ticks => self.begin(t.k + 1).map(Some),
+            _ => Ok(None),
+        }
+    }
+
+    /// The tick being collected.
+    pub fn current(&self) -> Option<Tick> {
+        self.current
+    }
+
+    /// Players whose report for the current tick is still missing.
+    pub fn waiting_for(&self) -> impl Iterator<Item = PlayerId> + '_ {
+        self.received
+            .iter()
+            .enumerate()
+            .filter(|(_, r)| !**r)
+            .map(|(i, _)| PlayerId(i as u32))
+    }
+
+    /// A player's report `x^i_k`. Returns the trace row once every report
+    /// of the tick is in.
+    pub fn handle_report(
+        &mut self,
+        from: PlayerId,
+        k: u64,
+        x: &[f64],
+    ) -> Result<Option<Row>, Rejected> {
+        let n = self.shape.len();
+        if from.index() >= self.shape.players {
+            return Err(Rejected::UnknownSender(from));
+        }
+        if x.len() != n {
+            return Err(Rejected::WrongDimension {
+                expected: n,
+                got: x.len(),
+            });
+        }
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(Rejected::NonFinite);
+        }
+        let Some(tick) = self.current else {
+            return Err(Rejected::Future { k, s: 0 });
+        };
+        if k < tick.k {
+            return Err(Rejected::Stale { k, s: 0 });
+        }
+        if k > tick.k {
+            return Err(Rejected::Future { k, s: 0 });
+        }
+        let i = from.index();
+        if self.received[i] {
+            return Err(Rejected::Duplicate { k, s: 0 });
+        }
+        self.reports[i * n..(i + 1) * n].copy_from_slice(x);
+        self.received[i] = true;
+        self.missing -= 1;
+        Ok((self.missing == 0).then(|| self.row(tick)))
+    }
+
+    /// A player says its estimate diverged: the run cannot go on.
+    pub fn handle_diverged(&self, from: PlayerId, k: u64, s: u32) -> CoordinatorError {
+        CoordinatorError::Diverged { player: from, k, s }
+    }
+
+    fn row(&mut self, tick: Tick) -> Row {
+        let n = self.shape.len();
+        let players = self.shape.players;
+        let mut tracking = 0.0;
+        self.mean.fill(0.0);
+        for x in self.reports.chunks_exact(n) {
+            for ((m, v), r) in self.mean.iter_mut().zip(x).zip(&self.reference) {
+                *m += v;
+                let e = v - r;
+                tracking += e * e;
+            }
+        }
+        let inv = 1.0 / players as f64;
+        self.mean.iter_mut().for_each(|m| *m *= inv);
+        let mut consensus = 0.0;
+        for x in self.reports.chunks_exact(n) {
+            for (v, m) in x.iter().zip(&self.mean) {
+                let e = v - m;
+                consensus += e * e;
+            }
+        }
+        Row {
+            k: tick.k,
+            t: tick.t,
+            tracking_error: tracking.sqrt(),
+            consensus_error: consensus.sqrt(),
+        }
+    }
+
+    /// `x*(t_k)` of the current tick.
+    pub fn reference(&self) -> &[f64] {
+        &self.reference
+    }
+
+    /// All reports of the current tick, `N` blocks of `N * d`, in id order.
+    pub fn reports(&self) -> &[f64] {
+        &self.reports
+    }
+
+    /// How the last reference solve went.
+    pub fn last_solve(&self) -> SolveStatus {
+        self.last_solve
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::games::{build, ScenarioKind};
+
+    #[test]
+    fn errors_are_computed_in_id_order_whatever_the_arrival_order() {
+        let game = build(ScenarioKind::Cournot, 3, 1, 0);
+        let reports = [
+            vec![1.0, 2.0, 3.0],
+            vec![1.5, 2.5, 2.0],
+            vec![0.1, 0.2, 0.3],
+        ];
+        let mut rows = Vec::new();
+        for order in [[0usize, 1, 2], [2, 0, 1], [1, 2, 0]] {
+            let mut c = Coordinator::new(game.clone(), 1, 0.1).unwrap();
+            c.start().unwrap();
+            let mut row = None;
+            for i in order {
+                row = c.handle_report(PlayerId(i as u32), 0, &reports[i]).unwrap();
+            }
+            rows.push(row.unwrap());
+        }
+        assert!(rows
+            .iter()
+            .all(|r| r.tracking_error.to_bits() == rows[0].tracking_error.to_bits()));
+        // Consensus error by hand: mean = [0.8666.., 1.5666.., 1.7666..].
+        let mean: Vec<f64> = (0..3)
+            .map(|j| reports.iter().map(|r| r[j]).sum::<f64>() / 3.0)
+            .collect();
+        let expect: f64 = reports
+            .iter()
+            .flat_map(|r| r.iter().zip(&mean).map(|(a, b)| (a - b) * (a - b)))
+            .sum::<f64>()
+            .sqrt();
+        assert!((rows[0].consensus_error - expect).abs() < 1e-14);
+    }
+
+    #[test]
+    fn bad_reports_are_rejected_and_do_not_count() {
+        let game = build(ScenarioKind::Cournot, 2, 1, 0);
+        let mut c = Coordinator::new(game, 5, 0.1).unwrap();
+        c.start().unwrap();
+        assert_eq!(
+            c.handle_report(PlayerId(0), 1, &[0.0, 0.0]),
+            Err(Rejected::Future { k: 1, s: 0 })
+        );
+        assert_eq!(
+            c.handle_report(PlayerId(9), 0, &[0.0, 0.0]),
+            Err(Rejected::UnknownSender(PlayerId(9)))
+        );
+        assert_eq!(
+            c.handle_report(PlayerId(0), 0, &[0.0]),
+            Err(Rejected::WrongDimension {
+                expected: 2,
+                got: 1
+            })
+        );
+        assert_eq!(
+            c.handle_report(PlayerId(0), 0, &[f64::INFINITY, 0.0]),
+            Err(Rejected::NonFinite)
+        );
+        assert_eq!(c.handle_report(PlayerId(0), 0, &[1.0, 1.0]), Ok(None));
+        assert_eq!(
+            c.handle_report(PlayerId(0), 0, &[1.0, 1.0]),
+            Err(Rejected::Duplicate { k: 0, s: 0 })
+        );
+        assert_eq!(c.next_tick(), Ok(None), "no tick before every report is in");
+        assert_eq!(c.waiting_for().collect::<Vec<_>>(), vec![PlayerId(1)]);
+        assert!(c
+            .handle_report(PlayerId(1), 0, &[1.0, 1.0])
+            .unwrap()
+            .is_some());
+        assert_eq!(c.next_tick().unwrap().map(|t| t.k), Some(1));
+        assert_eq!(
+            c.handle_report(PlayerId(1), 0, &[1.0, 1.0]),
+            Err(Rejected::Stale { k: 0, s: 0 })
+        );
+    }
+}

@@ -1,0 +1,130 @@
+//! What a time-varying game must provide.
+//!
+//! A game is split the way the algorithm is: each player gets a
+//! [`PlayerCost`] that knows only its own `J_i^t`, while the referee (the
+//! coordinator) may hold the whole [`Game`] to compute the reference Nash
+//! equilibrium and the errors.
+
+use std::fmt::Debug;
+
+use nalgebra::DMatrix;
+
+use crate::ids::{PlayerId, Shape};
+
+/// Player `i`'s private cost `J_i^t`, as far as the algorithm needs it.
+pub trait PlayerCost: Send + Debug {
+    /// Writes `grad_i J_i^t(x)` (the `d` partial derivatives with respect
+    /// to player `i`'s own block) evaluated at the full estimate `x`
+    /// (`N * d` entries) into `out` (`d` entries).
+    fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]);
+}
+
+/// Constants of Assumption 2 for a game.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MonotonicityConstants {
+    /// `mu`: strong-monotonicity modulus of the pseudo-gradient `F^t`.
+    pub mu: f64,
+    /// `theta_i`: Lipschitz constant of `grad_i J_i` in `x_i`, per player.
+    pub theta_own: Vec<f64>,
+    /// `theta_{-i}`: Lipschitz constant of `grad_i J_i` in `x_{-i}`, per player.
+    pub theta_others: Vec<f64>,
+}
+
+impl MonotonicityConstants {
+    /// `theta = max_i sqrt(theta_i^2 + theta_{-i}^2)` (Lemma 1).
+    pub fn theta(&self) -> f64 {
+        self.theta_own
+            .iter()
+            .zip(&self.theta_others)
+            .map(|(a, b)| (a * a + b * b).sqrt())
+            .fold(0.0, f64::max)
+    }
+
+    /// Computes the constants of an affine game `F^t(x) = Q x + c(t)`
+    /// exactly: `mu = lambda_min((Q + Q^T)/2)`, `theta_i = ||Q_ii||_2`,
+    /// `theta_{-i} = ||Q_{i,-i}||_2`.
+    pub fn of_affine(q: &DMatrix<f64>, shape: Shape) -> Self {
+        let sym = (q + q.transpose()) * 0.5;
+        let mu = sym
+            .symmetric_eigenvalues()
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        let n = shape.len();
+        let d = shape.dim;
+        let mut theta_own = Vec::with_capacity(shape.players);
+        let mut theta_others = Vec::with_capacity(shape.players);
+        for i in 0..shape.players {
+            let rows = q.rows(i * d, d);
+            let own = rows.columns(i * d, d).into_owned();
+            let mut others = DMatrix::zeros(d, n - d);
+            let mut c = 0;
+            for j in 0..n {
+                if j / d != i {
+                    others.set_column(c, &rows.column(j));
+                    c += 1;
+                }
+            }
+            theta_own.push(spectral_norm(&own));
+            theta_others.push(spectral_norm(&others));
+        }
+        MonotonicityConstants {
+            mu,
+            theta_own,
+            theta_others,
+        }
+    }
+}
+
+/// Largest singular value.
+pub fn spectral_norm(m: &DMatrix<f64>) -> f64 {
+    if m.is_empty() {
+        return 0.0;
+    }
+    let gram = if m.nrows() <= m.ncols() {
+        m * m.transpose()
+    } else {
+        m.transpose() * m
+    };
+    gram.symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(0.0, f64::max)
+        .max(0.0)
+        .sqrt()
+}
+
+/// A whole time-varying game, as the referee sees it.
+pub trait Game: Send + Sync + Debug {
+    /// `N` players with `d`-dimensional strategies.
+    fn shape(&self) -> Shape;
+
+    /// Player `i`'s own cost, holding only what player `i` may know.
+    fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost>;
+
+    /// The pseudo-gradient `F^t(x) = [grad_i J_i^t(x)]_i` at a strategy
+    /// profile `x` (`N * d` entries) into `out` (`N * d` entries).
+    fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]);
+
+    /// `Some(Q)` when `F^t(x) = Q x + F^t(0)` with `Q` constant in time, so
+    /// the Nash equilibrium is found by one linear solve per instant.
+    fn affine_jacobian(&self) -> Option<DMatrix<f64>>;
+
+    /// `F^t(0)`, the constant term of an affine game. Games with an
+    /// `affine_jacobian` override this when `F^t(0)` is cheaper than a full
+    /// pseudo-gradient evaluation.
+    fn affine_offset(&self, t: f64, out: &mut [f64]) {
+        let zeros = vec![0.0; out.len()];
+        self.pseudo_gradient(t, &zeros, out);
+    }
+
+    /// Constants of Assumption 2 (exact, or a proven bound, per game).
+    fn constants(&self) -> MonotonicityConstants;
+
+    /// Player `i`'s initial estimate vector `x^i_0` (`N * d` entries), a
+    /// pure function of the seed.
+    fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64>;
+
+    /// A one-line human description with the parameters in force.
+    fn describe(&self) -> String;
+}

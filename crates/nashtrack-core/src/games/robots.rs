@@ -1,0 +1,208 @@
+//! Section 5 of the paper: robots guarding a moving target from intruders.
+//!
+//! Robot `i` (zero-based here; the paper's `i` is our `i + 1`) minimises
+//!
+//! ```text
+//! f_i = g1/2 |x_i - p_i^t|^2 + g2/2 |x_i - b_t|^2 + g3/(2N) |sigma(x) - b_t|^2
+//! p_i^t = p_i^c + 5 [cos(t/20); sin(t/10)],  p_i^c = [8 + 6i; 8 + 6i]
+//! b_t   = sum_i p_i^t / (2N),                 sigma(x) = sum_i x_i / N
+//! ```
+//!
+//! With `N = 5` the factors `1/(2N)` are the paper's printed `1/10`; for
+//! other `N` we keep the same form (our generalisation; the paper only
+//! treats `N = 5`). The pseudo-gradient is affine in `x` with a constant
+//! Jacobian, so the reference equilibrium is exact.
+
+use nalgebra::DMatrix;
+
+use crate::game::{Game, MonotonicityConstants, PlayerCost};
+use crate::ids::{PlayerId, Shape};
+use crate::seed::SeedStream;
+
+/// Weights of the robots' cost, the paper's `gamma_1, gamma_2, gamma_3`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RobotWeights {
+    pub g1: f64,
+    pub g2: f64,
+    pub g3: f64,
+}
+
+impl RobotWeights {
+    /// The paper's values: `g1 = g2 = 0.1`, `g3 = 0.875`.
+    pub const PAPER: RobotWeights = RobotWeights {
+        g1: 0.1,
+        g2: 0.1,
+        g3: 0.875,
+    };
+}
+
+/// Strategy dimension: robots move in the plane.
+pub const DIM: usize = 2;
+
+/// The robots game for `n` robots.
+#[derive(Clone, Debug)]
+pub struct Robots {
+    n: usize,
+    w: RobotWeights,
+}
+
+/// Centre of intruder `i`'s orbit, `p_i^c`.
+pub fn intruder_centre(i: usize) -> [f64; 2] {
+    let c = 8.0 + 6.0 * i as f64;
+    [c, c]
+}
+
+/// The common offset `5 [cos(t/20); sin(t/10)]` of every intruder.
+fn offset(t: f64) -> [f64; 2] {
+    [5.0 * (t / 20.0).cos(), 5.0 * (t / 10.0).sin()]
+}
+
+impl Robots {
+    /// The constant Jacobian `Q` of the pseudo-gradient.
+    pub fn jacobian(&self) -> DMatrix<f64> {
+        let n = self.n;
+        let m = n * DIM;
+        let coupling = self.w.g3 / (n * n * n) as f64;
+        DMatrix::from_fn(m, m, |a, b| {
+            let same_dim = a % DIM == b % DIM;
+            let own = if a == b { self.w.g1 + self.w.g2 } else { 0.0 };
+            own + if same_dim { coupling } else { 0.0 }
+        })
+    }
+
+    pub fn new(n: usize, w: RobotWeights) -> Self {
+        Robots { n, w }
+    }
+
+    /// Intruder `i`'s position `p_i^t`.
+    pub fn intruder(&self, i: usize, t: f64) -> [f64; 2] {
+        let c = intruder_centre(i);
+        let o = offset(t);
+        [c[0] + o[0], c[1] + o[1]]
+    }
+
+    /// The target `b_t`.
+    pub fn target(&self, t: f64) -> [f64; 2] {
+        target_at(self.target_centre(), t)
+    }
+
+    fn target_centre(&self) -> [f64; 2] {
+        let mut s = [0.0; 2];
+        for i in 0..self.n {
+            let c = intruder_centre(i);
+            s[0] += c[0];
+            s[1] += c[1];
+        }
+        let k = 2.0 * self.n as f64;
+        [s[0] / k, s[1] / k]
+    }
+}
+
+/// `b_t = (sum_i p_i^c + N o(t)) / (2N)`, written once so the referee and
+/// every robot compute the same bits.
+fn target_at(centre: [f64; 2], t: f64) -> [f64; 2] {
+    let o = offset(t);
+    [centre[0] + o[0] * 0.5, centre[1] + o[1] * 0.5]
+}
+
+/// What robot `i` knows: its own intruder's orbit, the public target law
+/// and the weights. Nothing about the other robots' costs.
+#[derive(Clone, Debug)]
+struct RobotCost {
+    i: usize,
+    n: usize,
+    w: RobotWeights,
+    centre: [f64; 2],
+    target_centre: [f64; 2],
+}
+
+impl PlayerCost for RobotCost {
+    fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        let o = offset(t);
+        let b = target_at(self.target_centre, t);
+        let inv_n = 1.0 / self.n as f64;
+        let coupling = self.w.g3 * inv_n * inv_n;
+        for r in 0..DIM {
+            let mut sigma = 0.0;
+            for j in 0..self.n {
+                sigma += x[j * DIM + r];
+            }
+            sigma *= inv_n;
+            let xi = x[self.i * DIM + r];
+            let p = self.centre[r] + o[r];
+            out[r] = self.w.g1 * (xi - p) + self.w.g2 * (xi - b[r]) + coupling * (sigma - b[r]);
+        }
+    }
+}
+
+impl Game for Robots {
+    fn shape(&self) -> Shape {
+        Shape {
+            players: self.n,
+            dim: DIM,
+        }
+    }
+
+    fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost> {
+        Box::new(RobotCost {
+            i: i.index(),
+            n: self.n,
+            w: self.w,
+            centre: intruder_centre(i.index()),
+            target_centre: self.target_centre(),
+        })
+    }
+
+    fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        for i in 0..self.n {
+            // Same code path as the players' own gradients.
+            let cost = RobotCost {
+                i,
+                n: self.n,
+                w: self.w,
+                centre: intruder_centre(i),
+                target_centre: self.target_centre(),
+            };
+            cost.partial_gradient(t, x, &mut out[i * DIM..(i + 1) * DIM]);
+        }
+    }
+
+    fn affine_jacobian(&self) -> Option<DMatrix<f64>> {
+        Some(self.jacobian())
+    }
+
+    fn affine_offset(&self, t: f64, out: &mut [f64]) {
+        let b = self.target(t);
+        let inv_n = 1.0 / self.n as f64;
+        let coupling = self.w.g3 * inv_n * inv_n;
+        for i in 0..self.n {
+            let p = self.intruder(i, t);
+            for r in 0..DIM {
+                out[i * DIM + r] = -self.w.g1 * p[r] - self.w.g2 * b[r] - coupling * b[r];
+            }
+        }
+    }
+
+    fn constants(&self) -> MonotonicityConstants {
+        MonotonicityConstants::of_affine(&self.jacobian(), self.shape())
+    }
+
+    /// Every entry of robot `i`'s `x^i_0` uniform in `[5 + 5i, 10 + 5i]`
+    /// (the paper's `[5 + 5(i-1), 10 + 5(i-1)]` with one-based `i`).
+    fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64> {
+        let mut s = SeedStream::new(seed, 1, i.0 as u64);
+        let lo = 5.0 + 5.0 * i.index() as f64;
+        (0..self.n * DIM).map(|_| s.uniform(lo, lo + 5.0)).collect()
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "robots: N = {}, d = 2, g1 = {}, g2 = {}, g3 = {}, p_i^t = [8+6i; 8+6i] + 5[cos(t/20); sin(t/10)], b_t = sum p_i^t / {}",
+            self.n,
+            self.w.g1,
+            self.w.g2,
+            self.w.g3,
+            2 * self.n
+        )
+    }
+}

@@ -1,0 +1,278 @@
+//! Undirected weighted communication graphs and their Laplacian spectrum.
+
+use nalgebra::DMatrix;
+
+use crate::ids::PlayerId;
+
+/// Which graph to build; `Custom` carries a weighted edge list.
+#[derive(Clone, Debug, PartialEq)]
+pub enum GraphKind {
+    /// Cycle `0-1-..-(N-1)-0` with unit weights (the paper's example).
+    Ring,
+    /// Path `0-1-..-(N-1)`.
+    Path,
+    /// Star with player 0 at the centre.
+    Star,
+    /// Every pair connected.
+    Complete,
+    /// Explicit undirected edges `(i, j, a_ij)` with `a_ij > 0`.
+    Custom(Vec<(usize, usize, f64)>),
+}
+
+impl GraphKind {
+    /// Parses `ring`, `path`, `star`, `complete`, or a custom edge list
+    /// `0-1,1-2:0.5,...` (weight 1 where omitted).
+    pub fn parse(s: &str) -> Result<Self, GraphError> {
+        match s {
+            "ring" => Ok(GraphKind::Ring),
+            "path" => Ok(GraphKind::Path),
+            "star" => Ok(GraphKind::Star),
+            "complete" => Ok(GraphKind::Complete),
+            other => {
+                let body = other
+                    .strip_prefix("edges:")
+                    .ok_or_else(|| GraphError::Unknown(other.to_string()))?;
+                let mut edges = Vec::new();
+                for item in body.split(',').filter(|e| !e.trim().is_empty()) {
+                    let bad = || GraphError::BadEdge(item.to_string());
+                    let (pair, w) = match item.split_once(':') {
+                        Some((p, w)) => (p, w.trim().parse::<f64>().map_err(|_| bad())?),
+                        None => (item, 1.0),
+                    };
+                    let (a, b) = pair.split_once('-').ok_or_else(bad)?;
+                    let a = a.trim().parse::<usize>().map_err(|_| bad())?;
+                    let b = b.trim().parse::<usize>().map_err(|_| bad())?;
+                    edges.push((a, b, w));
+                }
+                Ok(GraphKind::Custom(edges))
+            }
+        }
+    }
+
+    /// The name used on the command line.
+    pub fn name(&self) -> String {
+        match self {
+            GraphKind::Ring => "ring".into(),
+            GraphKind::Path => "path".into(),
+            GraphKind::Star => "star".into(),
+            GraphKind::Complete => "complete".into(),
+            GraphKind::Custom(e) => {
+                let items: Vec<String> = e.iter().map(|(a, b, w)| format!("{a}-{b}:{w}")).collect();
+                format!("edges:{}", items.join(","))
+            }
+        }
+    }
+}
+
+/// Errors building a graph.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GraphError {
+    #[error("unknown graph `{0}`: expected ring, path, star, complete or edges:I-J[:W],...")]
+    Unknown(String),
+    #[error("malformed edge `{0}`: expected I-J or I-J:W")]
+    BadEdge(String),
+    #[error("edge {0}-{1} names a player outside 0..{2}")]
+    OutOfRange(usize, usize, usize),
+    #[error("edge {0}-{1} is a self-loop")]
+    SelfLoop(usize, usize),
+    #[error("edge {0}-{1} has weight {2}: weights must be finite and > 0")]
+    BadWeight(usize, usize, f64),
+    #[error("edge {0}-{1} is listed twice")]
+    Duplicate(usize, usize),
+    #[error("the graph is disconnected: player {0} cannot reach player 0")]
+    Disconnected(usize),
+    #[error("a graph needs at least 2 players, got {0}")]
+    TooSmall(usize),
+}
+
+/// A connected, undirected, weighted graph on players `0..N`.
+#[derive(Clone, Debug)]
+pub struct Graph {
+    /// `neighbours[i]` lists `(j, a_ij)` sorted by `j`, so every sum over
+    /// neighbours runs in id order and gives the same bits everywhere.
+    neighbours: Vec<Vec<(PlayerId, f64)>>,
+}
+
+impl Graph {
+    /// Builds and checks the graph; refuses a disconnected one.
+    pub fn new(kind: &GraphKind, n: usize) -> Result<Self, GraphError> {
+        if n < 2 {
+            return Err(GraphError::TooSmall(n));
+        }
+        let edges: Vec<(usize, usize, f64)> = match kind {
+            GraphKind::Ring if n == 2 => vec![(0, 1, 1.0)],
+            GraphKind::Ring => (0..n).map(|i| (i, (i + 1) % n, 1.0)).collect(),
+            GraphKind::Path => (0..n - 1).map(|i| (i, i + 1, 1.0)).collect(),
+            GraphKind::Star => (1..n).map(|i| (0, i, 1.0)).collect(),
+            GraphKind::Complete => (0..n)
+                .flat_map(|i| (i + 1..n).map(move |j| (i, j, 1.0)))
+                .collect(),
+            GraphKind::Custom(e) => e.clone(),
+        };
+        let mut neighbours = vec![Vec::new(); n];
+        for &(a, b, w) in &edges {
+            if a >= n || b >= n {
+                return Err(GraphError::OutOfRange(a, b, n));
+            }
+            if a == b {
+                return Err(GraphError::SelfLoop(a, b));
+            }
+            if !(w.is_finite() && w > 0.0) {
+                return Err(GraphError::BadWeight(a, b, w));
+            }
+            if neighbours[a]
+                .iter()
+                .any(|&(j, _): &(PlayerId, f64)| j.index() == b)
+            {
+                return Err(GraphError::Duplicate(a, b));
+            }
+            neighbours[a].push((PlayerId(b as u32), w));
+            neighbours[b].push((PlayerId(a as u32), w));
+        }
+        for list in &mut neighbours {
+            list.sort_by_key(|&(j, _)| j);
+        }
+        let graph = Graph { neighbours };
+        if let Some(unreached) = graph.first_unreachable() {
+            return Err(GraphError::Disconnected(unreached));
+        }
+        Ok(graph)
+    }
+
+    /// Number of players.
+    pub fn len(&self) -> usize {
+        self.neighbours.len()
+    }
+
+    /// Never true for a built graph.
+    pub fn is_empty(&self) -> bool {
+        self.neighbours.is_empty()
+    }
+
+    /// Player `i`'s neighbours `(j, a_ij)`, sorted by id.
+    pub fn neighbours(&self, i: PlayerId) -> &[(PlayerId, f64)] {
+        &self.neighbours[i.index()]
+    }
+
+    /// Whether `j` is a neighbour of `i`.
+    pub fn is_edge(&self, i: PlayerId, j: PlayerId) -> bool {
+        self.neighbours(i).iter().any(|&(n, _)| n == j)
+    }
+
+    fn first_unreachable(&self) -> Option<usize> {
+        let mut seen = vec![false; self.len()];
+        let mut stack = vec![0usize];
+        seen[0] = true;
+        while let Some(i) = stack.pop() {
+            for &(j, _) in &self.neighbours[i] {
+                if !seen[j.index()] {
+                    seen[j.index()] = true;
+                    stack.push(j.index());
+                }
+            }
+        }
+        seen.iter().position(|s| !s)
+    }
+
+    /// The Laplacian `L = D - A`.
+    pub fn laplacian(&self) -> DMatrix<f64> {
+        let n = self.len();
+        let mut l = DMatrix::zeros(n, n);
+        for (i, list) in self.neighbours.iter().enumerate() {
+            for &(j, w) in list {
+                l[(i, j.index())] -= w;
+                l[(i, i)] += w;
+            }
+        }
+        l
+    }
+
+    /// `(lambda_2, lambda_N)`: the algebraic connectivity and the largest
+    /// Laplacian eigenvalue, as used by Lemma 3.
+    pub fn spectrum(&self) -> (f64, f64) {
+        let eig = self.laplacian().symmetric_eigenvalues();
+        let mut v: Vec<f64> = eig.iter().copied().collect();
+        v.sort_by(f64::total_cmp);
+        (v[1], v[v.len() - 1])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ring_spectrum_matches_closed_form() {
+        // Ring C_n: eigenvalues 2 - 2 cos(2 pi k / n).
+        for n in [3usize, 5, 8, 13] {
+            let g = Graph::new(&GraphKind::Ring, n).unwrap();
+            let (l2, ln) = g.spectrum();
+            let pi = std::f64::consts::PI;
+            let exp2 = 2.0 - 2.0 * (2.0 * pi / n as f64).cos();
+            let expn = (0..n)
+                .map(|k| 2.0 - 2.0 * (2.0 * pi * k as f64 / n as f64).cos())
+                .fold(0.0, f64::max);
+            assert!((l2 - exp2).abs() < 1e-10, "n={n} {l2} {exp2}");
+            assert!((ln - expn).abs() < 1e-10, "n={n} {ln} {expn}");
+        }
+    }
+
+    #[test]
+    fn complete_graph_spectrum_is_n() {
+        let g = Graph::new(&GraphKind::Complete, 6).unwrap();
+        let (l2, ln) = g.spectrum();
+        assert!((l2 - 6.0).abs() < 1e-10 && (ln - 6.0).abs() < 1e-10);
+    }
+
+    #[test]
+    fn neighbours_are_sorted_and_symmetric() {
+        let g = Graph::new(&GraphKind::Ring, 5).unwrap();
+        assert_eq!(
+            g.neighbours(PlayerId(0)),
+            &[(PlayerId(1), 1.0), (PlayerId(4), 1.0)]
+        );
+        for i in 0..5u32 {
+            for &(j, _) in g.neighbours(PlayerId(i)) {
+                assert!(g.is_edge(j, PlayerId(i)));
+            }
+        }
+    }
+
+    #[test]
+    fn disconnected_and_malformed_graphs_are_refused() {
+        let k = GraphKind::parse("edges:0-1,2-3").unwrap();
+        assert_eq!(Graph::new(&k, 4).unwrap_err(), GraphError::Disconnected(2));
+        assert!(matches!(
+            GraphKind::parse("edges:0-x"),
+            Err(GraphError::BadEdge(_))
+        ));
+        assert!(matches!(
+            GraphKind::parse("torus"),
+            Err(GraphError::Unknown(_))
+        ));
+        let k = GraphKind::parse("edges:0-1:-2,1-2").unwrap();
+        assert!(matches!(
+            Graph::new(&k, 3),
+            Err(GraphError::BadWeight(0, 1, _))
+        ));
+        let k = GraphKind::parse("edges:0-1,1-0").unwrap();
+        assert!(matches!(
+            Graph::new(&k, 2),
+            Err(GraphError::Duplicate(1, 0))
+        ));
+        assert!(matches!(
+            Graph::new(&GraphKind::Ring, 1),
+            Err(GraphError::TooSmall(1))
+        ));
+    }
+
+    #[test]
+    fn custom_weights_enter_the_laplacian() {
+        let k = GraphKind::parse("edges:0-1:0.5,1-2:2").unwrap();
+        let g = Graph::new(&k, 3).unwrap();
+        let l = g.laplacian();
+        assert_eq!(l[(1, 1)], 2.5);
+        assert_eq!(l[(0, 1)], -0.5);
+        assert_eq!(GraphKind::parse(&k.name()).unwrap(), k);
+    }
+}

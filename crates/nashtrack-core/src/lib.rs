@@ -1,0 +1,41 @@
+//! The pure, deterministic core of nashtrack: Algorithm 1 (DPCA) of
+//! "Distributed Prediction-Correction Algorithms for Time-Varying Nash
+//! Equilibrium Tracking" as state machines that do no IO.
+//!
+//! # Layout
+//!
+//! - [`game`]: what a time-varying game provides; [`games`] holds the
+//!   scenarios (`robots` of the paper's Section 5, `cournot`, `quadratic`).
+//! - [`graph`]: communication graphs and their Laplacian spectrum.
+//! - [`predictor`]: the prediction step (eq. `yuce`) behind one interface.
+//! - [`player`]: the player state machine (prediction + `tau` correction
+//!   steps, eq. `correctstep`).
+//! - [`coordinator`]: the referee that issues ticks and computes errors;
+//!   [`solver`] computes its reference equilibrium `x*(t)`.
+//! - [`settings`]: run settings, validated once, and the objects built
+//!   from them; [`theory`]: the constants of Lemma 3 and Theorem 1.
+//!
+//! # Rules
+//!
+//! Nothing here reads a clock, opens a socket, spawns a thread or draws
+//! entropy: time comes in as `t_k`, randomness as a seed ([`seed`]). Every
+//! reduction over players runs in id order, so the same inputs give the
+//! same bits in the simulator and in the networked runtime.
+
+pub mod coordinator;
+pub mod game;
+pub mod games;
+pub mod graph;
+pub mod ids;
+pub mod player;
+pub mod predictor;
+pub mod seed;
+pub mod settings;
+pub mod solver;
+pub mod theory;
+
+pub use coordinator::{Coordinator, CoordinatorError, Row, Tick};
+pub use game::{Game, PlayerCost};
+pub use ids::{PlayerId, Shape};
+pub use player::{Correction, Player, Rejected, Transmit};
+pub use settings::{ConfigError, RunSpec, Settings};

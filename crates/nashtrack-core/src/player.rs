@@ -1,0 +1,592 @@
+//! The player state machine of Algorithm 1.
+//!
+//! A [`Player`] holds only its own cost, its estimate vector `x^i` and the
+//! last `memory` corrected iterates its predictor reads. It does no IO. A
+//! driver feeds it ticks ([`Player::handle_tick`]) and neighbours' iterates
+//! ([`Player::handle_iterate`]) and, after every call, drains
+//! [`Player::poll_transmit`] until it returns `None`, sending each message
+//! before asking for the next (the message borrows the player's buffers).
+//!
+//! One tick `k >= 1` runs, with `g` the linear step index:
+//!
+//! ```text
+//!   Tick(k, t_k) ─► predict x_{k|k-1} (eq. yuce) ─► hat x^0
+//!   for s in 0..tau:
+//!       send Iterate(k, s, hat x^s) to neighbours
+//!       wait for every neighbour's Iterate(k, s)
+//!       hat x^{s+1} = correction step (eq. correctstep)
+//!   x_k = hat x^tau, pushed to the history ─► send Report(k, x_k)
+//! ```
+//!
+//! Tick 0 only reports the initial estimate `x_0`. A neighbour can be at
+//! most one step ahead (it needs this player's iterate to go further), so
+//! two buffers per neighbour suffice: the step being collected and the next.
+
+use crate::game::PlayerCost;
+use crate::ids::{PlayerId, Shape};
+use crate::predictor::{History, Predictor};
+
+/// Step sizes and rounds of the correction step, validated by
+/// [`crate::settings::Settings::validate`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Correction {
+    /// Consensus step `alpha > 0`.
+    pub alpha: f64,
+    /// Gradient step `eps > 0`.
+    pub eps: f64,
+    /// Correction rounds per tick, `tau >= 1`.
+    pub tau: u32,
+}
+
+/// A message the player wants sent. It borrows the player's buffers, so it
+/// must be sent (copied out) before the player is called again.
+#[derive(Debug, PartialEq)]
+pub enum Transmit<'a> {
+    /// `hat x^{i,s}_k`, for the neighbours.
+    Iterate { k: u64, s: u32, x: &'a [f64] },
+    /// The corrected `x^i_k`, for the coordinator.
+    Report { k: u64, x: &'a [f64] },
+    /// The estimate stopped being finite during tick `k`, step `s`; the
+    /// player stops. The coordinator ends the run with a clear error.
+    Diverged { k: u64, s: u32 },
+}
+
+/// Why an input was dropped. Each one is an expected event: counted by
+/// the driver, never a panic, never a change of state.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Rejected {
+    #[error("sender {0} is not a neighbour")]
+    NotNeighbour(PlayerId),
+    #[error("sender {0} is not a player of this run")]
+    UnknownSender(PlayerId),
+    #[error("expected {expected} entries, got {got}")]
+    WrongDimension { expected: usize, got: usize },
+    #[error("the vector has non-finite entries")]
+    NonFinite,
+    #[error("stale message for tick {k}, step {s}")]
+    Stale { k: u64, s: u32 },
+    #[error("message from the future: tick {k}, step {s}")]
+    Future { k: u64, s: u32 },
+    #[error("step {s} is out of range for tau = {tau}")]
+    BadStep { s: u32, tau: u32 },
+    #[error("duplicate message for tick {k}, step {s}")]
+    Duplicate { k: u64, s: u32 },
+    #[error("the player has stopped")]
+    Stopped,
+}
+
+/// Where the player is in Algorithm 1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Phase {
+    /// Between ticks; waiting for tick `next`. `report` is a report of tick
+    /// `next - 1` not yet handed to the driver.
+    Idle { next: u64, report: bool },
+    /// Correcting tick `k` at step `s` (`x` holds `hat x^s`); `sent` says
+    /// whether `Iterate(k, s)` has been handed to the driver.
+    Correcting { k: u64, s: u32, t: f64, sent: bool },
+    /// The estimate diverged; `told` says whether the driver has been told.
+    Diverged { k: u64, s: u32, told: bool },
+}
+
+/// Per-neighbour receive buffers.
+#[derive(Clone, Debug)]
+struct Inbox {
+    id: PlayerId,
+    weight: f64,
+    /// Two buffers, indexed by the parity of the linear step index.
+    slots: [Vec<f64>; 2],
+    filled: [bool; 2],
+}
+
+/// One player of Algorithm 1.
+#[derive(Debug)]
+pub struct Player {
+    id: PlayerId,
+    shape: Shape,
+    cost: Box<dyn PlayerCost>,
+    correction: Correction,
+    predictor: Box<dyn Predictor>,
+    history: History,
+    inbox: Vec<Inbox>,
+    /// `hat x^{i,s}`: the estimate being corrected.
+    x: Vec<f64>,
+    /// Scratch for the next correction iterate.
+    next: Vec<f64>,
+    /// Scratch for `grad_i J_i`.
+    grad: Vec<f64>,
+    phase: Phase,
+}
+
+impl Player {
+    /// Builds player `id` with its initial estimate `x0` (`N * d` entries)
+    /// and its neighbours `(j, a_ij)`, sorted by id as
+    /// [`crate::graph::Graph::neighbours`] returns them.
+    pub fn new(
+        id: PlayerId,
+        shape: Shape,
+        cost: Box<dyn PlayerCost>,
+        neighbours: &[(PlayerId, f64)],
+        correction: Correction,
+        predictor: Box<dyn Predictor>,
+        x0: &[f64],
+    ) -> Self {
+        let n = shape.len();
+        debug_assert_eq!(x0.len(), n);
+        let mut history = History::new(n, predictor.memory());
+        history.push(x0);
+        let inbox = neighbours
+            .iter()
+            .map(|&(j, w)| Inbox {
+                id: j,
+                weight: w,
+                slots: [vec![0.0; n], vec![0.0; n]],
+                filled: [false; 2],
+            })
+            .collect();
+        Player {
+            id,
+            shape,
+            cost,
+            correction,
+            predictor,
+            history,
+            inbox,
+            x: x0.to_vec(),
+            next: vec![0.0; n],
+            grad: vec![0.0; shape.dim],
+            phase: Phase::Idle {
+                next: 0,
+                report: false,
+            },
+        }
+    }
+
+    pub fn id(&self) -> PlayerId {
+        self.id
+    }
+
+    /// The neighbours' ids, in the order the consensus sum runs.
+    pub fn neighbours(&self) -> impl Iterator<Item = PlayerId> + '_ {
+        self.inbox.iter().map(|b| b.id)
+    }
+
+    /// The latest corrected iterate `x^i_k`.
+    pub fn estimate(&self) -> &[f64] {
+        self.history.get(0).unwrap_or(&self.x)
+    }
+
+    /// The tick the player expects next.
+    pub fn next_tick(&self) -> Option<u64> {
+        match self.phase {
+            Phase::Idle { next, .. } => Some(next),
+            _ => None,
+        }
+    }
+
+    /// Linear index of correction step `(k, s)`, `k >= 1`.
+    fn step_index(&self, k: u64, s: u32) -> u64 {
+        (k - 1) * self.correction.tau as u64 + s as u64
+    }
+
+    /// The step whose neighbour iterates the player is collecting now (or,
+    /// between ticks, will collect first).
+    fn wanted_step(&self) -> Option<u64> {
+        match self.phase {
+            Phase::Idle { next: 0, .. } => None,
+            Phase::Idle { next, .. } => Some(self.step_index(next, 0)),
+            Phase::Correcting { k, s, .. } => Some(self.step_index(k, s)),
+            Phase::Diverged { .. } => None,
+        }
+    }
+
+    /// Sampling instant `t_k` has come: predict and start correcting.
+    /// Tick 0 reports the initial estimate. A tick other than the expected
+    /// one is dropped.
+    pub fn handle_tick(&mut self, k: u64, t: f64) -> Result<(), Rejected> {
+        match self.phase {
+            Phase::Diverged { .. } => Err(Rejected::Stopped),
+            Phase::Idle { next, .. } if k == next => {
+                if k == 0 {
+                    self.phase = Phase::Idle {
+                        next: 1,
+                        report: true,
+                    };
+                } else {
+                    // eq. yuce: x_{k|k-1} from the corrected history.
+                    self.predictor.predict(&self.history, &mut self.x);
+                    self.phase = Phase::Correcting {
+                        k,
+                        s: 0,
+                        t,
+                        sent: false,
+                    };
+                }
+                Ok(())
+            }
+            Phase::Idle { next, .. } if k > next => Err(Rejected::Future { k, s: 0 }),
+            Phase::Correcting { k: now, .. } if k > now => Err(Rejected::Future { k, s: 0 }),
+            _ => Err(Rejected::Stale { k, s: 0 }),
+        }
+    }
+
+    /// A neighbour's iterate `hat x^{j,s}_k` has arrived.
+    pub fn handle_iterate(
+        &mut self,
+        from: PlayerId,
+        k: u64,
+        s: u32,
+        x: &[f64],
+    ) -> Result<(), Rejected> {
+        if from.index() >= self.shape.players {
+            return Err(Rejected::UnknownSender(from));
+        }
+        let Some(slot) = self.inbox.iter().position(|b| b.id == from) else {
+            return Err(Rejected::NotNeighbour(from));
+        };
+        if x.len() != self.shape.len() {
+            return Err(Rejected::WrongDimension {
+                expected: self.shape.len(),
+                got: x.len(),
+            });
+        }
+        if s >= self.correction.tau {
+            return Err(Rejected::BadStep {
+                s,
+                tau: self.correction.tau,
+            });
+        }
+        if k == 0 {
+            return Err(Rejected::Stale { k, s });
+        }
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(Rejected::NonFinite);
+        }
+        let Some(want) = self.wanted_step() else {
+            return Err(match self.phase {
+                Phase::Diverged { .. } => Rejected::Stopped,
+                _ => Rejected::Future { k, s },
+            });
+        };
+        let g = self.step_index(k, s);
+        if g < want {
+            return Err(Rejected::Stale { k, s });
+        }
+        if g > want + 1 {
+            return Err(Rejected::Future { k, s });
+        }
+        let parity = (g % 2) as usize;
+        let inbox = &mut self.inbox[slot];
+        if inbox.filled[parity] {
+            return Err(Rejected::Duplicate { k, s });
+        }
+        inbox.slots[parity].copy_from_slice(x);
+        inbox.filled[parity] = true;
+        Ok(())
+    }
+
+    /// The next message to send, advancing the correction whenever every
+    /// neighbour's iterate for the current step is in.
+    pub fn poll_transmit(&mut self) -> Option<Transmit<'_>> {
+        match self.phase {
+            Phase::Idle { report: true, next } => {
+                self.phase = Phase::Idle {
+                    next,
+                    report: false,
+                };
+                let x = self.history.get(0).unwrap_or(&self.x);
+                Some(Transmit::Report { k: next - 1, x })
+            }
+            Phase::Idle { .. } => None,
+            Phase::Diverged { told: true, .. } => None,
+            Phase::Diverged { k, s, told: false } => {
+                self.phase = Phase::Diverged { k, s, told: true };
+                Some(Transmit::Diverged { k, s })
+            }
+            Phase::Correcting {
+                k,
+                s,
+                t,
+                sent: false,
+            } => {
+                self.phase = Phase::Correcting {
+                    k,
+                    s,
+                    t,
+                    sent: true,
+                };
+                Some(Transmit::Iterate { k, s, x: &self.x })
+            }
+            Phase::Correcting {
+                k,
+                s,
+                t,
+                sent: true,
+            } => {
+                let parity = (self.step_index(k, s) % 2) as usize;
+                if !self.inbox.iter().all(|b| b.filled[parity]) {
+                    return None;
+                }
+                let finite = self.correct(t, parity);
+                for b in &mut self.inbox {
+                    b.filled[parity] = false;
+                }
+                if !finite {
+                    self.phase = Phase::Diverged { k, s, told: true };
+                    return Some(Transmit::Diverged { k, s });
+                }
+                if s + 1 == self.correction.tau {
+                    self.history.push(&self.x);
+                    self.phase = Phase::Idle {
+                        next: k + 1,
+                        report: false,
+                    };
+                    Some(Transmit::Report { k, x: &self.x })
+                } else {
+                    self.phase = Phase::Correcting {
+                        k,
+                        s: s + 1,
+                        t,
+                        sent: true,
+                    };
+                    Some(Transmit::Iterate {
+                        k,
+                        s: s + 1,
+                        x: &self.x,
+                    })
+                }
+            }
+        }
+    }
+
+    /// One correction step (eq. `correctstep`):
+    ///
+    /// `hat x^{i,s+1} = hat x^{i,s} + alpha sum_j a_ij (hat x^{j,s} - hat x^{i,s})
+    ///                 - r_i grad_i J_i^{t_k}(hat x^{i,s})`
+    ///
+    /// where `r_i` applies `eps` to player `i`'s own block only. Sums run
+    /// over neighbours in id order. Returns whether the result is finite.
+    fn correct(&mut self, t: f64, parity: usize) -> bool {
+        let alpha = self.correction.alpha;
+        let eps = self.correction.eps;
+        self.cost.partial_gradient(t, &self.x, &mut self.grad);
+        self.next.fill(0.0);
+        for b in &self.inbox {
+            let w = b.weight;
+            for ((acc, y), xi) in self.next.iter_mut().zip(&b.slots[parity]).zip(&self.x) {
+                *acc += w * (y - xi);
+            }
+        }
+        let mut finite = true;
+        for (acc, xi) in self.next.iter_mut().zip(&self.x) {
+            *acc = xi + alpha * *acc;
+            finite &= acc.is_finite();
+        }
+        let block = self.shape.block(self.id);
+        for (v, g) in self.next[block].iter_mut().zip(&self.grad) {
+            *v -= eps * g;
+            finite &= v.is_finite();
+        }
+        std::mem::swap(&mut self.x, &mut self.next);
+        finite
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::predictor::{Hold, QStep};
+
+    /// `grad_i J_i = x_i - c` for a scalar strategy: a cost whose
+    /// hand-computed correction is easy to check.
+    #[derive(Debug)]
+    struct Pull(usize, f64);
+    impl PlayerCost for Pull {
+        fn partial_gradient(&self, _t: f64, x: &[f64], out: &mut [f64]) {
+            out[0] = x[self.0] - self.1;
+        }
+    }
+
+    fn two_players(tau: u32) -> (Player, Player) {
+        let shape = Shape { players: 2, dim: 1 };
+        let c = Correction {
+            alpha: 0.25,
+            eps: 0.5,
+            tau,
+        };
+        let p0 = Player::new(
+            PlayerId(0),
+            shape,
+            Box::new(Pull(0, 10.0)),
+            &[(PlayerId(1), 2.0)],
+            c,
+            Box::new(Hold),
+            &[1.0, 2.0],
+        );
+        let p1 = Player::new(
+            PlayerId(1),
+            shape,
+            Box::new(Pull(1, -4.0)),
+            &[(PlayerId(0), 2.0)],
+            c,
+            Box::new(Hold),
+            &[3.0, 5.0],
+        );
+        (p0, p1)
+    }
+
+    fn drain(p: &mut Player) -> Vec<(char, u64, u32, Vec<f64>)> {
+        let mut out = Vec::new();
+        while let Some(t) = p.poll_transmit() {
+            out.push(match t {
+                Transmit::Iterate { k, s, x } => ('I', k, s, x.to_vec()),
+                Transmit::Report { k, x } => ('R', k, 0, x.to_vec()),
+                Transmit::Diverged { k, s } => ('D', k, s, vec![]),
+            });
+        }
+        out
+    }
+
+    #[test]
+    fn tick_zero_reports_the_initial_estimate() {
+        let (mut p0, _) = two_players(1);
+        p0.handle_tick(0, 0.0).unwrap();
+        assert_eq!(drain(&mut p0), vec![('R', 0, 0, vec![1.0, 2.0])]);
+    }
+
+    #[test]
+    fn one_correction_step_matches_hand_computation() {
+        let (mut p0, mut p1) = two_players(1);
+        p0.handle_tick(0, 0.0).unwrap();
+        p1.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        drain(&mut p1);
+        p0.handle_tick(1, 0.1).unwrap();
+        p1.handle_tick(1, 0.1).unwrap();
+        let m0 = drain(&mut p0);
+        let m1 = drain(&mut p1);
+        assert_eq!(m0, vec![('I', 1, 0, vec![1.0, 2.0])]);
+        p0.handle_iterate(PlayerId(1), 1, 0, &m1[0].3).unwrap();
+        p1.handle_iterate(PlayerId(0), 1, 0, &m0[0].3).unwrap();
+        // Player 0: x = [1, 2], neighbour [3, 5], a = 2, alpha = 0.25:
+        // consensus x + 0.25 * 2 * ([3, 5] - [1, 2]) = [2, 3.5];
+        // gradient on block 0: grad = 1 - 10 = -9, eps = 0.5 -> 2 + 4.5 = 6.5.
+        assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![6.5, 3.5])]);
+        // Player 1: x = [3, 5] + 0.5 * ([1, 2] - [3, 5]) = [2, 3.5];
+        // grad on block 1: 5 - (-4) = 9 -> 3.5 - 4.5 = -1.
+        assert_eq!(drain(&mut p1), vec![('R', 1, 0, vec![2.0, -1.0])]);
+        assert_eq!(p0.estimate(), &[6.5, 3.5]);
+    }
+
+    #[test]
+    fn tau_steps_exchange_every_intermediate_iterate() {
+        let (mut p0, mut p1) = two_players(3);
+        for p in [&mut p0, &mut p1] {
+            p.handle_tick(0, 0.0).unwrap();
+            drain(p);
+            p.handle_tick(1, 0.1).unwrap();
+        }
+        let mut steps = 0;
+        let (mut a, mut b) = (drain(&mut p0), drain(&mut p1));
+        while a.last().is_some_and(|m| m.0 == 'I') {
+            let (ma, mb) = (a.pop().unwrap(), b.pop().unwrap());
+            assert_eq!((ma.1, ma.2), (1, steps));
+            p0.handle_iterate(PlayerId(1), mb.1, mb.2, &mb.3).unwrap();
+            p1.handle_iterate(PlayerId(0), ma.1, ma.2, &ma.3).unwrap();
+            a = drain(&mut p0);
+            b = drain(&mut p1);
+            steps += 1;
+        }
+        assert_eq!(steps, 3);
+        assert_eq!(a[0].0, 'R');
+    }
+
+    #[test]
+    fn hostile_inputs_are_rejected_without_changing_state() {
+        let (mut p0, _) = two_players(1);
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        p0.handle_tick(1, 0.1).unwrap();
+        drain(&mut p0);
+        assert_eq!(
+            p0.handle_iterate(PlayerId(0), 1, 0, &[0.0, 0.0]),
+            Err(Rejected::NotNeighbour(PlayerId(0)))
+        );
+        assert_eq!(
+            p0.handle_iterate(PlayerId(7), 1, 0, &[0.0, 0.0]),
+            Err(Rejected::UnknownSender(PlayerId(7)))
+        );
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 1, 0, &[0.0]),
+            Err(Rejected::WrongDimension {
+                expected: 2,
+                got: 1
+            })
+        );
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 1, 0, &[f64::NAN, 0.0]),
+            Err(Rejected::NonFinite)
+        );
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 3, 0, &[0.0, 0.0]),
+            Err(Rejected::Future { k: 3, s: 0 })
+        );
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 1, 4, &[0.0, 0.0]),
+            Err(Rejected::BadStep { s: 4, tau: 1 })
+        );
+        assert_eq!(p0.handle_tick(0, 0.0), Err(Rejected::Stale { k: 0, s: 0 }));
+        assert_eq!(p0.handle_tick(5, 0.5), Err(Rejected::Future { k: 5, s: 0 }));
+        assert_eq!(p0.handle_tick(1, 0.1), Err(Rejected::Stale { k: 1, s: 0 }));
+        // The real iterate still goes through, exactly once.
+        p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]),
+            Err(Rejected::Duplicate { k: 1, s: 0 })
+        );
+        assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![6.5, 3.5])]);
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]),
+            Err(Rejected::Stale { k: 1, s: 0 })
+        );
+    }
+
+    #[test]
+    fn a_neighbour_one_step_ahead_is_buffered() {
+        // Neighbour's iterate for tick 1 arrives before this player's tick.
+        let (mut p0, _) = two_players(1);
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
+        p0.handle_tick(1, 0.1).unwrap();
+        assert_eq!(
+            drain(&mut p0),
+            vec![('I', 1, 0, vec![1.0, 2.0]), ('R', 1, 0, vec![6.5, 3.5])]
+        );
+    }
+
+    #[test]
+    fn divergence_is_reported_once_and_stops_the_player() {
+        let shape = Shape { players: 2, dim: 1 };
+        let c = Correction {
+            alpha: 0.25,
+            eps: 1e308,
+            tau: 1,
+        };
+        let mut p = Player::new(
+            PlayerId(0),
+            shape,
+            Box::new(Pull(0, -1e308)),
+            &[(PlayerId(1), 1.0)],
+            c,
+            Box::new(QStep::new(2)),
+            &[1e308, 0.0],
+        );
+        p.handle_tick(0, 0.0).unwrap();
+        drain(&mut p);
+        p.handle_tick(1, 0.1).unwrap();
+        drain(&mut p);
+        p.handle_iterate(PlayerId(1), 1, 0, &[0.0, 0.0]).unwrap();
+        assert_eq!(drain(&mut p), vec![('D', 1, 0, vec![])]);
+        assert_eq!(p.handle_tick(2, 0.2), Err(Rejected::Stopped));
+    }
+}

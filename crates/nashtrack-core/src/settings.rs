@@ -1,0 +1,270 @@
+//! Run settings, validated once, and the objects built from them.
+
+use std::sync::Arc;
+
+use crate::coordinator::{Coordinator, CoordinatorError};
+use crate::game::Game;
+use crate::games::{self, ScenarioKind};
+use crate::graph::{Graph, GraphError, GraphKind};
+use crate::ids::PlayerId;
+use crate::player::{Correction, Player};
+use crate::predictor::PredictorKind;
+
+/// Everything that defines a run. Every driver (simulator, player process,
+/// coordinator process) builds its state machines from the same value.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Settings {
+    pub scenario: ScenarioKind,
+    pub graph: GraphKind,
+    pub players: usize,
+    /// Strategy dimension `d` (fixed by `robots` and `cournot`).
+    pub dim: usize,
+    pub predictor: PredictorKind,
+    pub q: usize,
+    pub alpha: f64,
+    pub eps: f64,
+    pub h: f64,
+    pub tau: u32,
+    pub ticks: u64,
+    pub seed: u64,
+}
+
+impl Settings {
+    /// The paper's printed settings for Section 5: robots, N = 5, ring,
+    /// q = 400, alpha = 0.05, eps = 0.01, h = 0.1, tau = 1. The paper does
+    /// not print a horizon; 3000 ticks are 300 s, long enough for the
+    /// slowest intruder period (2 pi 20 s).
+    pub fn paper() -> Self {
+        Settings {
+            scenario: ScenarioKind::Robots,
+            graph: GraphKind::Ring,
+            players: 5,
+            dim: 2,
+            predictor: PredictorKind::Dpca,
+            q: 400,
+            alpha: 0.05,
+            eps: 0.01,
+            h: 0.1,
+            tau: 1,
+            ticks: 3000,
+            seed: 0,
+        }
+    }
+
+    /// Checks every field, naming the first bad one and its allowed range,
+    /// and builds the game and the graph.
+    pub fn validate(&self) -> Result<RunSpec, ConfigError> {
+        let positive = |field: &'static str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(ConfigError::Range {
+                    field,
+                    allowed: "a finite number > 0",
+                    got: v.to_string(),
+                })
+            }
+        };
+        positive("alpha", self.alpha)?;
+        positive("eps", self.eps)?;
+        positive("h", self.h)?;
+        let int = |field: &'static str, v: u64, lo: u64, hi: u64, allowed: &'static str| {
+            if (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(ConfigError::Range {
+                    field,
+                    allowed,
+                    got: v.to_string(),
+                })
+            }
+        };
+        int(
+            "players",
+            self.players as u64,
+            2,
+            MAX_PLAYERS as u64,
+            "an integer in 2..=10000",
+        )?;
+        int(
+            "q",
+            self.q as u64,
+            1,
+            1_000_000,
+            "an integer in 1..=1000000",
+        )?;
+        int(
+            "tau",
+            self.tau as u64,
+            1,
+            1_000_000,
+            "an integer in 1..=1000000",
+        )?;
+        int(
+            "ticks",
+            self.ticks,
+            0,
+            1_000_000_000,
+            "an integer in 0..=1000000000",
+        )?;
+        int("dim", self.dim as u64, 1, 64, "an integer in 1..=64")?;
+        if let Some(fixed) = self.scenario.fixed_dim() {
+            if self.dim != fixed {
+                return Err(ConfigError::Range {
+                    field: "dim",
+                    allowed: if fixed == 2 {
+                        "2 for the robots scenario"
+                    } else {
+                        "1 for the cournot scenario"
+                    },
+                    got: self.dim.to_string(),
+                });
+            }
+        }
+        if (self.ticks as f64) * self.h > 1e12 {
+            return Err(ConfigError::Range {
+                field: "h",
+                allowed: "ticks * h <= 1e12",
+                got: self.h.to_string(),
+            });
+        }
+        let memory = match self.predictor {
+            PredictorKind::None => 1,
+            PredictorKind::Dpca => self.q + 1,
+        };
+        // Every player holds N*d entries per history slot, per inbox slot
+        // (two per neighbour) and a few scratch vectors.
+        let n = (self.players * self.dim) as f64;
+        let bytes = self.players as f64 * n * (memory as f64 + 8.0) * 8.0;
+        if bytes > MAX_STATE_BYTES {
+            return Err(ConfigError::TooLarge {
+                bytes,
+                limit: MAX_STATE_BYTES,
+            });
+        }
+        let graph = Graph::new(&self.graph, self.players)?;
+        let game = games::build(self.scenario, self.players, self.dim, self.seed);
+        Ok(RunSpec {
+            settings: self.clone(),
+            game,
+            graph,
+        })
+    }
+
+    pub fn correction(&self) -> Correction {
+        Correction {
+            alpha: self.alpha,
+            eps: self.eps,
+            tau: self.tau,
+        }
+    }
+}
+
+/// Upper bound on `N`.
+pub const MAX_PLAYERS: usize = 10_000;
+/// Upper bound on the whole run's estimate state, in bytes.
+pub const MAX_STATE_BYTES: f64 = 16.0 * (1u64 << 30) as f64;
+
+/// A setting outside its allowed range.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("invalid `{field}`: must be {allowed}, got {got}")]
+    Range {
+        field: &'static str,
+        allowed: &'static str,
+        got: String,
+    },
+    #[error("invalid `graph`: {0}")]
+    Graph(#[from] GraphError),
+    #[error("the run would hold {bytes:.3e} bytes of estimates (N^2 d (history + 8) * 8), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
+    TooLarge { bytes: f64, limit: f64 },
+}
+
+/// Validated settings with the game and graph they define.
+#[derive(Clone, Debug)]
+pub struct RunSpec {
+    pub settings: Settings,
+    pub game: Arc<dyn Game>,
+    pub graph: Graph,
+}
+
+impl RunSpec {
+    /// Player `i`, holding only its own cost and initial estimate.
+    pub fn player(&self, i: PlayerId) -> Player {
+        let s = &self.settings;
+        Player::new(
+            i,
+            self.game.shape(),
+            self.game.cost(i),
+            self.graph.neighbours(i),
+            s.correction(),
+            s.predictor.build(s.q),
+            &self.game.initial_estimate(i, s.seed),
+        )
+    }
+
+    /// The referee.
+    pub fn coordinator(&self) -> Result<Coordinator, CoordinatorError> {
+        Coordinator::new(self.game.clone(), self.settings.ticks, self.settings.h)
+    }
+
+    /// All players' ids.
+    pub fn ids(&self) -> impl Iterator<Item = PlayerId> {
+        (0..self.settings.players as u32).map(PlayerId)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn err(f: impl FnOnce(&mut Settings)) -> String {
+        let mut s = Settings::paper();
+        f(&mut s);
+        s.validate().unwrap_err().to_string()
+    }
+
+    #[test]
+    fn the_paper_settings_are_valid() {
+        Settings::paper().validate().unwrap();
+    }
+
+    #[test]
+    fn bad_settings_name_the_field_and_the_range() {
+        assert_eq!(
+            err(|s| s.alpha = 0.0),
+            "invalid `alpha`: must be a finite number > 0, got 0"
+        );
+        assert_eq!(
+            err(|s| s.eps = -1.0),
+            "invalid `eps`: must be a finite number > 0, got -1"
+        );
+        assert_eq!(
+            err(|s| s.h = f64::NAN),
+            "invalid `h`: must be a finite number > 0, got NaN"
+        );
+        assert_eq!(
+            err(|s| s.q = 0),
+            "invalid `q`: must be an integer in 1..=1000000, got 0"
+        );
+        assert_eq!(
+            err(|s| s.tau = 0),
+            "invalid `tau`: must be an integer in 1..=1000000, got 0"
+        );
+        assert_eq!(
+            err(|s| s.players = 1),
+            "invalid `players`: must be an integer in 2..=10000, got 1"
+        );
+        assert_eq!(
+            err(|s| s.dim = 3),
+            "invalid `dim`: must be 2 for the robots scenario, got 3"
+        );
+        assert!(err(|s| s.graph = GraphKind::Custom(vec![(0, 1, 1.0)])).contains("disconnected"));
+        assert!(err(|s| {
+            s.scenario = ScenarioKind::Quadratic;
+            s.players = 10_000;
+            s.dim = 64;
+        })
+        .contains("limit"));
+    }
+}

@@ -1,0 +1,210 @@
+//! The referee's reference Nash equilibrium `x*(t)`, from `F^t(x) = 0`.
+//!
+//! Affine games (`F^t(x) = Q x + F^t(0)`, `Q` constant) are solved exactly:
+//! `Q` is LU-factored once and each instant costs one triangular solve.
+//! Other games use Newton's method on `F^t(x) = 0` with a finite-difference
+//! Jacobian and a backtracking line search on `|F|`, warm-started from the
+//! previous instant's solution; it reports its iterations and residual and
+//! fails with a clear error when it does not converge.
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector, LU};
+
+use crate::game::Game;
+
+/// Why the reference equilibrium could not be computed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolverError {
+    #[error("the game's Jacobian is singular, so its Nash equilibrium is not unique")]
+    Singular,
+    #[error("the reference Nash equilibrium solver did not converge at t = {t}: |F(x)| = {residual:e} after {iterations} iterations (tolerance {tolerance:e})")]
+    NotConverged {
+        t: f64,
+        residual: f64,
+        iterations: usize,
+        tolerance: f64,
+    },
+}
+
+/// How one solve went.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SolveStatus {
+    pub iterations: usize,
+    /// `|F^t(x*)|` at the returned point.
+    pub residual: f64,
+}
+
+#[derive(Debug)]
+enum Method {
+    Exact {
+        lu: LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
+        rhs: DVector<f64>,
+    },
+    Newton {
+        warm: Vec<f64>,
+        f: Vec<f64>,
+        trial: Vec<f64>,
+        f_trial: Vec<f64>,
+        jac: DMatrix<f64>,
+    },
+}
+
+/// Computes `x*(t)` for one game, reusing its buffers across instants.
+#[derive(Debug)]
+pub struct NashSolver {
+    game: Arc<dyn Game>,
+    method: Method,
+    /// Absolute tolerance on `|F^t(x)|` for the iterative method.
+    pub tolerance: f64,
+    /// Iteration cap for the iterative method.
+    pub max_iterations: usize,
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|a| a * a).sum::<f64>().sqrt()
+}
+
+impl NashSolver {
+    pub fn new(game: Arc<dyn Game>) -> Result<Self, SolverError> {
+        let n = game.shape().len();
+        let method = match game.affine_jacobian() {
+            Some(q) => {
+                let lu = q.lu();
+                if !lu.is_invertible() {
+                    return Err(SolverError::Singular);
+                }
+                Method::Exact {
+                    lu,
+                    rhs: DVector::zeros(n),
+                }
+            }
+            None => Method::Newton {
+                warm: vec![0.0; n],
+                f: vec![0.0; n],
+                trial: vec![0.0; n],
+                f_trial: vec![0.0; n],
+                jac: DMatrix::zeros(n, n),
+            },
+        };
+        Ok(NashSolver {
+            game,
+            method,
+            tolerance: 1e-10,
+            max_iterations: 100,
+        })
+    }
+
+    /// Writes `x*(t)` into `out`.
+    pub fn solve(&mut self, t: f64, out: &mut [f64]) -> Result<SolveStatus, SolverError> {
+        match &mut self.method {
+            Method::Exact { lu, rhs } => {
+                self.game.affine_offset(t, rhs.as_mut_slice());
+                rhs.neg_mut();
+                if !lu.solve_mut(rhs) {
+                    return Err(SolverError::Singular);
+                }
+                out.copy_from_slice(rhs.as_slice());
+                Ok(SolveStatus {
+                    iterations: 1,
+                    residual: 0.0,
+                })
+            }
+            Method::Newton {
+                warm,
+                f,
+                trial,
+                f_trial,
+                jac,
+            } => {
+                let game = &self.game;
+                let n = warm.len();
+                game.pseudo_gradient(t, warm, f);
+                let mut residual = norm(f);
+                let mut iterations = 0;
+                while residual > self.tolerance {
+                    if iterations == self.max_iterations || !residual.is_finite() {
+                        return Err(SolverError::NotConverged {
+                            t,
+                            residual,
+                            iterations,
+                            tolerance: self.tolerance,
+                        });
+                    }
+                    iterations += 1;
+                    // Finite-difference Jacobian, one column per coordinate.
+                    for c in 0..n {
+                        let step = 1e-7 * (1.0 + warm[c].abs());
+                        trial.copy_from_slice(warm);
+                        trial[c] += step;
+                        game.pseudo_gradient(t, trial, f_trial);
+                        for r in 0..n {
+                            jac[(r, c)] = (f_trial[r] - f[r]) / step;
+                        }
+                    }
+                    let Some(dx) = jac.clone().lu().solve(&DVector::from_column_slice(f)) else {
+                        return Err(SolverError::Singular);
+                    };
+                    // Backtracking on |F|: strong monotonicity makes the full
+                    // Newton step a descent direction for |F|^2.
+                    let mut lambda = 1.0;
+                    loop {
+                        for ((tr, w), d) in trial.iter_mut().zip(warm.iter()).zip(dx.iter()) {
+                            *tr = w - lambda * d;
+                        }
+                        game.pseudo_gradient(t, trial, f_trial);
+                        let r = norm(f_trial);
+                        if r < residual || lambda < 1e-6 {
+                            warm.copy_from_slice(trial);
+                            f.copy_from_slice(f_trial);
+                            residual = r;
+                            break;
+                        }
+                        lambda *= 0.5;
+                    }
+                }
+                out.copy_from_slice(warm);
+                Ok(SolveStatus {
+                    iterations,
+                    residual,
+                })
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::games::{build, ScenarioKind};
+
+    #[test]
+    fn every_scenario_solution_zeroes_the_pseudo_gradient() {
+        for kind in ScenarioKind::ALL {
+            let game = build(kind, 6, 2, 3);
+            let n = game.shape().len();
+            let mut solver = NashSolver::new(game.clone()).unwrap();
+            let mut x = vec![0.0; n];
+            let mut f = vec![0.0; n];
+            for step in 0..20 {
+                let t = step as f64 * 1.7;
+                solver.solve(t, &mut x).unwrap();
+                game.pseudo_gradient(t, &x, &mut f);
+                assert!(norm(&f) < 1e-9, "{kind:?} t={t}: |F| = {}", norm(&f));
+            }
+        }
+    }
+
+    #[test]
+    fn a_hopeless_iteration_cap_is_reported_not_hidden() {
+        let game = build(ScenarioKind::Cournot, 5, 1, 0);
+        let mut solver = NashSolver::new(game).unwrap();
+        solver.max_iterations = 0;
+        let mut x = vec![0.0; 5];
+        let err = solver.solve(0.0, &mut x).unwrap_err();
+        assert!(
+            matches!(err, SolverError::NotConverged { iterations: 0, .. }),
+            "{err}"
+        );
+    }
+}
