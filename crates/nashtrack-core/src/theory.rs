@@ -1,1 +1,375 @@
+//! The constants of Lemma 3 and Theorem 1 for a run, and whether the
+//! run's settings satisfy their assumptions.
+//!
+//! Everything is computed from the game (`mu`, `theta`), the graph
+//! (`lambda_2`, `lambda_N`) and the settings. `c1` and `c2` (bounds on
+//! `|x*'|` and `|x*''|`, Assumption 1) are not known in closed form for
+//! every game, so they are *estimated* by central differences of the
+//! reference equilibrium sampled over the run's horizon; the report says so.
+//!
+//! The paper writes its scalar-strategy formulas with `N` both for the
+//! number of players and for the strategy vector's length; we use the
+//! number of players `N` throughout.
 
+use crate::ids::PlayerId;
+use crate::settings::RunSpec;
+use crate::solver::{NashSolver, SolverError};
+
+/// Lemma 3 and Theorem 1, evaluated.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Theory {
+    pub players: usize,
+    pub mu: f64,
+    pub theta: f64,
+    pub lambda_2: f64,
+    pub lambda_n: f64,
+    /// Upper end of Lemma 3's range for `alpha`: `lambda_2 / (2 lambda_N^2)`.
+    pub alpha_max: f64,
+    pub alpha: f64,
+    /// The three terms whose minimum bounds `eps` in Lemma 3.
+    pub eps_terms: [f64; 3],
+    pub eps: f64,
+    /// The matrix `A_{alpha, eps}` of Lemma 3.
+    pub a_matrix: [[f64; 2]; 2],
+    /// `nu = 2 lambda_min(A)`.
+    pub nu: f64,
+    /// `rho = sqrt(1 - nu)` when `nu` is in `(0, 1)`.
+    pub rho: Option<f64>,
+    pub tau: u32,
+    pub q: usize,
+    /// Theorem 1 needs `q > ceil(2 rho^tau / (1 - rho^tau))`; this is that ceiling.
+    pub q_threshold: Option<u64>,
+    /// Estimated `c1 = max |x*'(t)|` and `c2 = max |x*''(t)|` over the horizon.
+    pub c1: f64,
+    pub c2: f64,
+    pub h: f64,
+    /// `|x_0 - 1 (x) x*(t_0)|`.
+    pub initial_error: f64,
+    /// Theorem 1's constants when its assumptions hold.
+    pub bound: Option<Bound>,
+}
+
+/// `|x_k - x*(t_k)| <= C1 gamma^k + C2 h^2`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bound {
+    pub gamma: f64,
+    pub c1_const: f64,
+    pub c2_const: f64,
+}
+
+impl Bound {
+    /// The bound at tick `k` for sampling period `h`.
+    pub fn at(&self, k: u64, h: f64) -> f64 {
+        self.c1_const * self.gamma.powf(k as f64) + self.c2_const * h * h
+    }
+}
+
+impl Theory {
+    pub fn alpha_ok(&self) -> bool {
+        self.alpha > 0.0 && self.alpha < self.alpha_max
+    }
+
+    pub fn eps_max(&self) -> f64 {
+        self.eps_terms.iter().copied().fold(f64::INFINITY, f64::min)
+    }
+
+    pub fn eps_ok(&self) -> bool {
+        self.eps > 0.0 && self.eps < self.eps_max()
+    }
+
+    pub fn nu_ok(&self) -> bool {
+        self.nu > 0.0 && self.nu < 1.0
+    }
+
+    pub fn rho_tau(&self) -> Option<f64> {
+        self.rho.map(|r| r.powi(self.tau as i32))
+    }
+
+    pub fn q_ok(&self) -> bool {
+        self.q_threshold.is_some_and(|th| self.q as u64 > th)
+    }
+
+    /// Plain-language reasons the theory does not cover this run (empty
+    /// when Lemma 3 and Theorem 1 both apply).
+    pub fn violations(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if self.mu <= 0.0 {
+            v.push(format!(
+                "the game is not strongly monotone (mu = {:.4e})",
+                self.mu
+            ));
+        }
+        if !self.alpha_ok() {
+            v.push(format!(
+                "alpha = {} is outside Lemma 3's range (0, {:.6})",
+                self.alpha, self.alpha_max
+            ));
+        }
+        if !self.eps_ok() {
+            v.push(format!(
+                "eps = {} is outside Lemma 3's range (0, {:.6})",
+                self.eps,
+                self.eps_max()
+            ));
+        }
+        if !self.nu_ok() {
+            v.push(format!(
+                "nu = 2 lambda_min(A) = {:.4e} is not in (0, 1), so Lemma 3 gives no contraction",
+                self.nu
+            ));
+        }
+        match self.q_threshold {
+            Some(th) if self.q as u64 <= th => v.push(format!(
+                "Theorem 1 needs q > ceil(2 rho^tau / (1 - rho^tau)) = {th}, but q = {}",
+                self.q
+            )),
+            _ => {}
+        }
+        v
+    }
+
+    /// Multi-line report for `nashtrack theory`.
+    pub fn render(&self) -> String {
+        let yes = |b: bool| if b { "inside" } else { "OUTSIDE" };
+        let mut s = String::new();
+        let mut line = |l: String| {
+            s.push_str(&l);
+            s.push('\n');
+        };
+        line(format!("players N                 {}", self.players));
+        line(format!("mu (strong monotonicity)  {:.6e}", self.mu));
+        line(format!("theta (Lipschitz, Lem. 1) {:.6e}", self.theta));
+        line(format!(
+            "lambda_2, lambda_N        {:.6e}, {:.6e}",
+            self.lambda_2, self.lambda_n
+        ));
+        line(format!(
+            "alpha = {}  range (0, {:.6e})  {}",
+            self.alpha,
+            self.alpha_max,
+            yes(self.alpha_ok())
+        ));
+        line(format!(
+            "eps = {}  range (0, {:.6e}) = (0, min{{{:.4e}, {:.4e}, {:.4e}}})  {}",
+            self.eps,
+            self.eps_max(),
+            self.eps_terms[0],
+            self.eps_terms[1],
+            self.eps_terms[2],
+            yes(self.eps_ok())
+        ));
+        let a = self.a_matrix;
+        line(format!(
+            "A = [[{:.4e}, {:.4e}], [{:.4e}, {:.4e}]]",
+            a[0][0], a[0][1], a[1][0], a[1][1]
+        ));
+        line(format!("nu = 2 lambda_min(A)      {:.6e}", self.nu));
+        match (self.rho, self.rho_tau()) {
+            (Some(r), Some(rt)) => line(format!(
+                "rho, rho^tau (tau = {})   {:.9}, {:.9}",
+                self.tau, r, rt
+            )),
+            _ => line("rho                       undefined (nu not in (0, 1))".into()),
+        }
+        match self.q_threshold {
+            Some(th) => line(format!(
+                "Theorem 1: q > {th} needed; q = {}  {}",
+                self.q,
+                if self.q_ok() { "holds" } else { "FAILS" }
+            )),
+            None => line("Theorem 1: q threshold undefined".into()),
+        }
+        line(format!("c1 ~ max|x*'| (estimated) {:.6e}", self.c1));
+        line(format!("c2 ~ max|x*''| (estimated){:.6e}", self.c2));
+        line(format!(
+            "|x_0 - x*(t_0)|           {:.6e}",
+            self.initial_error
+        ));
+        match self.bound {
+            Some(b) => {
+                line(format!(
+                    "gamma, C1, C2             {:.9}, {:.6e}, {:.6e}",
+                    b.gamma, b.c1_const, b.c2_const
+                ));
+                line(format!(
+                    "asymptotic bound C2 h^2   {:.6e}",
+                    b.c2_const * self.h * self.h
+                ));
+            }
+            None => line(
+                "asymptotic bound C2 h^2   not available: the assumptions below do not hold".into(),
+            ),
+        }
+        let v = self.violations();
+        if v.is_empty() {
+            line("assumptions: all hold; Theorem 1 applies".into());
+        } else {
+            line("assumptions that do NOT hold:".into());
+            for r in v {
+                line(format!("  - {r}"));
+            }
+        }
+        s
+    }
+}
+
+/// Smallest `gamma` in `(rho^tau, 1)` with `g(gamma) <= 1`, where
+/// `g(gamma) = rho^tau (q+1)/(q gamma) + rho^tau / (q gamma^(q+1))` (eq. C12).
+fn solve_gamma(rt: f64, q: usize) -> Option<f64> {
+    let qf = q as f64;
+    let g = |gamma: f64| rt * (qf + 1.0) / (qf * gamma) + rt / (qf * gamma.powf(qf + 1.0));
+    if g(1.0) >= 1.0 {
+        return None;
+    }
+    let (mut lo, mut hi) = (rt, 1.0);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if g(mid) <= 1.0 {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Some(hi)
+}
+
+fn sym2_min_eig(a: [[f64; 2]; 2]) -> f64 {
+    let (p, q, r) = (a[0][0], a[0][1], a[1][1]);
+    let mean = 0.5 * (p + r);
+    let rad = (0.25 * (p - r) * (p - r) + q * q).sqrt();
+    mean - rad
+}
+
+/// Evaluates Lemma 3 and Theorem 1 for a validated run.
+pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
+    let s = &spec.settings;
+    let consts = spec.game.constants();
+    let mu = consts.mu;
+    let theta = consts.theta();
+    let (l2, ln) = spec.graph.spectrum();
+    let nf = s.players as f64;
+    let alpha = s.alpha;
+    let eps = s.eps;
+    let eps_terms = [
+        alpha * l2 * mu * nf / (4.0 * theta * theta + 2.0 * theta * mu * nf + mu * mu),
+        mu / (2.0 * nf * theta * theta),
+        nf / (4.0 * alpha * l2 * mu),
+    ];
+    let a11 = eps * mu / nf - eps * eps * theta * theta;
+    let a12 = -eps * theta / nf.sqrt();
+    let a22 = alpha * l2 - alpha * alpha * ln * ln - eps * eps * theta * theta - eps * theta;
+    let a_matrix = [[a11, a12], [a12, a22]];
+    let nu = 2.0 * sym2_min_eig(a_matrix);
+    let rho = (nu > 0.0 && nu < 1.0).then(|| (1.0 - nu).sqrt());
+    let q_threshold = rho.map(|r| {
+        let rt = r.powi(s.tau as i32);
+        (2.0 * rt / (1.0 - rt)).ceil() as u64
+    });
+
+    // Reference trajectory derivatives over the horizon.
+    let n = spec.game.shape().len();
+    let mut solver = NashSolver::new(spec.game.clone())?;
+    let horizon = (s.ticks as f64 * s.h).max(s.h);
+    let samples = 2000usize;
+    let delta = 1e-2_f64.min(s.h);
+    let (mut xm, mut x0, mut xp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let (mut c1, mut c2) = (0.0f64, 0.0f64);
+    for m in 0..=samples {
+        let t = delta + horizon * m as f64 / samples as f64;
+        solver.solve(t - delta, &mut xm)?;
+        solver.solve(t, &mut x0)?;
+        solver.solve(t + delta, &mut xp)?;
+        let mut d1 = 0.0;
+        let mut d2 = 0.0;
+        for j in 0..n {
+            let a = (xp[j] - xm[j]) / (2.0 * delta);
+            let b = (xp[j] - 2.0 * x0[j] + xm[j]) / (delta * delta);
+            d1 += a * a;
+            d2 += b * b;
+        }
+        c1 = c1.max(d1.sqrt());
+        c2 = c2.max(d2.sqrt());
+    }
+    solver.solve(0.0, &mut x0)?;
+    let mut e0 = 0.0;
+    for i in spec.ids() {
+        let xi = spec.game.initial_estimate(PlayerId(i.0), s.seed);
+        e0 += xi
+            .iter()
+            .zip(&x0)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>();
+    }
+    let initial_error = e0.sqrt();
+
+    let mut theory = Theory {
+        players: s.players,
+        mu,
+        theta,
+        lambda_2: l2,
+        lambda_n: ln,
+        alpha_max: l2 / (2.0 * ln * ln),
+        alpha,
+        eps_terms,
+        eps,
+        a_matrix,
+        nu,
+        rho,
+        tau: s.tau,
+        q: s.q,
+        q_threshold,
+        c1,
+        c2,
+        h: s.h,
+        initial_error,
+        bound: None,
+    };
+    if theory.violations().is_empty() {
+        if let Some(rt) = theory.rho_tau() {
+            let qf = s.q as f64;
+            let denom = 2.0 * qf - 2.0 * rt * (qf + 2.0);
+            if let (Some(gamma), true) = (solve_gamma(rt, s.q), denom > 0.0) {
+                let c2_const = c2 * nf.sqrt() * qf * (qf + 1.0) * rt / denom;
+                let c1_const = initial_error + nf.sqrt() * rt * s.h * c1 / (1.0 - rt);
+                theory.bound = Some(Bound {
+                    gamma,
+                    c1_const,
+                    c2_const,
+                });
+            }
+        }
+    }
+    Ok(theory)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::settings::Settings;
+
+    #[test]
+    fn paper_settings_constants_match_a_hand_computation() {
+        let t = analyse(&Settings::paper().validate().unwrap()).unwrap();
+        // Robots, N = 5: Q = 0.2 I + 0.007 (1 1^T (x) I_2), so mu = 0.2,
+        // theta_i = 0.207, theta_{-i} = 0.007 * 2 = 0.014.
+        assert!((t.mu - 0.2).abs() < 1e-12, "{}", t.mu);
+        assert!((t.theta - (0.207f64.powi(2) + 0.014f64.powi(2)).sqrt()).abs() < 1e-12);
+        // Ring C_5: 2 - 2 cos(2 pi / 5) and 2 - 2 cos(4 pi / 5).
+        let pi = std::f64::consts::PI;
+        assert!((t.lambda_2 - (2.0 - 2.0 * (2.0 * pi / 5.0).cos())).abs() < 1e-12);
+        assert!((t.lambda_n - (2.0 - 2.0 * (4.0 * pi / 5.0).cos())).abs() < 1e-12);
+        assert!(t.alpha_ok() && t.eps_ok() && t.nu_ok());
+        // The printed q = 400 is far below Theorem 1's threshold.
+        assert!(!t.q_ok());
+        assert!(t.bound.is_none());
+        assert!(t.render().contains("Theorem 1 needs q >"));
+    }
+
+    #[test]
+    fn gamma_solves_c12() {
+        let g = solve_gamma(0.5, 10).unwrap();
+        let val = 0.5 * 11.0 / (10.0 * g) + 0.5 / (10.0 * g.powi(11));
+        assert!((val - 1.0).abs() < 1e-9 && g > 0.5 && g < 1.0);
+        assert_eq!(solve_gamma(0.9, 2), None);
+    }
+}

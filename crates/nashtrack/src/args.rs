@@ -1,0 +1,149 @@
+//! Command-line definitions and the TOML run file.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use clap::{Args, Parser, Subcommand};
+use nashtrack_core::games::ScenarioKind;
+use nashtrack_core::graph::GraphKind;
+use nashtrack_core::predictor::PredictorKind;
+use nashtrack_core::{RunSpec, Settings};
+use serde::Deserialize;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "nashtrack",
+    version,
+    about = "Distributed prediction-correction tracking of time-varying Nash equilibria (DPCA)"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the players and the coordinator in one process (deterministic).
+    Sim {
+        #[command(flatten)]
+        run: RunArgs,
+        /// Trace CSV to write (`/dev/null` to discard).
+        #[arg(long, default_value = "trace.csv")]
+        out: PathBuf,
+    },
+    /// Print the constants of Lemma 3 and Theorem 1 for these settings.
+    Theory {
+        #[command(flatten)]
+        run: RunArgs,
+    },
+}
+
+/// The settings of a run. Each flag overrides the run file, which
+/// overrides the paper's printed settings.
+#[derive(Debug, Args, Clone, Default)]
+pub struct RunArgs {
+    /// TOML run file with any of the settings below.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Scenario: robots, cournot or quadratic.
+    #[arg(long)]
+    pub scenario: Option<String>,
+    /// Graph: ring, path, star, complete or edges:I-J[:W],...
+    #[arg(long)]
+    pub graph: Option<String>,
+    /// Number of players N.
+    #[arg(long)]
+    pub players: Option<usize>,
+    /// Strategy dimension d (quadratic only; robots use 2, cournot 1).
+    #[arg(long)]
+    pub dim: Option<usize>,
+    /// Predictor: dpca or none.
+    #[arg(long)]
+    pub predictor: Option<String>,
+    /// Interpolation depth q of the DPCA predictor.
+    #[arg(long)]
+    pub q: Option<usize>,
+    /// Consensus step alpha.
+    #[arg(long, allow_negative_numbers = true)]
+    pub alpha: Option<f64>,
+    /// Gradient step eps.
+    #[arg(long, allow_negative_numbers = true)]
+    pub eps: Option<f64>,
+    /// Sampling period h in seconds.
+    #[arg(long, allow_negative_numbers = true)]
+    pub h: Option<f64>,
+    /// Correction steps per tick.
+    #[arg(long)]
+    pub tau: Option<u32>,
+    /// Number of ticks after tick 0.
+    #[arg(long)]
+    pub ticks: Option<u64>,
+    /// Seed of the initial estimates and of random games.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+/// The run file: the same fields as the flags, all optional.
+#[derive(Debug, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RunFile {
+    pub scenario: Option<String>,
+    pub graph: Option<String>,
+    pub players: Option<usize>,
+    pub dim: Option<usize>,
+    pub predictor: Option<String>,
+    pub q: Option<usize>,
+    pub alpha: Option<f64>,
+    pub eps: Option<f64>,
+    pub h: Option<f64>,
+    pub tau: Option<u32>,
+    pub ticks: Option<u64>,
+    pub seed: Option<u64>,
+}
+
+fn read_run_file(path: &Path) -> anyhow::Result<RunFile> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read run file {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("invalid run file {}", path.display()))
+}
+
+impl RunArgs {
+    /// Merges flags over the run file over the paper's settings.
+    pub fn settings(&self) -> anyhow::Result<Settings> {
+        let file = match &self.config {
+            Some(p) => read_run_file(p)?,
+            None => RunFile::default(),
+        };
+        let mut s = Settings::paper();
+        if let Some(v) = self.scenario.as_ref().or(file.scenario.as_ref()) {
+            s.scenario = match ScenarioKind::parse(v) {
+                Some(k) => k,
+                None => {
+                    bail!("invalid `scenario`: must be one of robots, cournot, quadratic, got {v}")
+                }
+            };
+            if let Some(d) = s.scenario.fixed_dim() {
+                s.dim = d;
+            }
+        }
+        if let Some(v) = self.graph.as_ref().or(file.graph.as_ref()) {
+            s.graph = GraphKind::parse(v).map_err(|e| anyhow::anyhow!("invalid `graph`: {e}"))?;
+        }
+        if let Some(v) = self.predictor.as_ref().or(file.predictor.as_ref()) {
+            s.predictor = match PredictorKind::parse(v) {
+                Some(p) => p,
+                None => bail!("invalid `predictor`: must be dpca or none, got {v}"),
+            };
+        }
+        macro_rules! take {
+            ($($f:ident),*) => { $( if let Some(v) = self.$f.or(file.$f) { s.$f = v; } )* };
+        }
+        take!(players, dim, q, alpha, eps, h, tau, ticks, seed);
+        Ok(s)
+    }
+
+    /// Settings, validated, with the game and graph built.
+    pub fn spec(&self) -> anyhow::Result<RunSpec> {
+        Ok(self.settings()?.validate()?)
+    }
+}
