@@ -128,3 +128,58 @@ pub trait Game: Send + Sync + Debug {
     /// A one-line human description with the parameters in force.
     fn describe(&self) -> String;
 }
+
+/// The static special case: a game whose costs are frozen at instant `t0`.
+#[derive(Debug)]
+pub struct Frozen {
+    inner: std::sync::Arc<dyn Game>,
+    t0: f64,
+}
+
+impl Frozen {
+    pub fn new(inner: std::sync::Arc<dyn Game>, t0: f64) -> Self {
+        Frozen { inner, t0 }
+    }
+}
+
+#[derive(Debug)]
+struct FrozenCost {
+    inner: Box<dyn PlayerCost>,
+    t0: f64,
+}
+
+impl PlayerCost for FrozenCost {
+    fn partial_gradient(&self, _t: f64, x: &[f64], out: &mut [f64]) {
+        self.inner.partial_gradient(self.t0, x, out)
+    }
+}
+
+impl Game for Frozen {
+    fn shape(&self) -> Shape {
+        self.inner.shape()
+    }
+    fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost> {
+        Box::new(FrozenCost {
+            inner: self.inner.cost(i),
+            t0: self.t0,
+        })
+    }
+    fn pseudo_gradient(&self, _t: f64, x: &[f64], out: &mut [f64]) {
+        self.inner.pseudo_gradient(self.t0, x, out)
+    }
+    fn affine_jacobian(&self) -> Option<DMatrix<f64>> {
+        self.inner.affine_jacobian()
+    }
+    fn affine_offset(&self, _t: f64, out: &mut [f64]) {
+        self.inner.affine_offset(self.t0, out)
+    }
+    fn constants(&self) -> MonotonicityConstants {
+        self.inner.constants()
+    }
+    fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64> {
+        self.inner.initial_estimate(i, seed)
+    }
+    fn describe(&self) -> String {
+        format!("{} (frozen at t = {})", self.inner.describe(), self.t0)
+    }
+}

@@ -179,3 +179,120 @@ pub fn run_rows(spec: &RunSpec) -> Result<Vec<Row>, SimError> {
     sim.run(&mut |r: &Row, _: &Coordinator| rows.push(*r))?;
     Ok(rows)
 }
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use nashtrack_core::game::Frozen;
+    use nashtrack_core::games::ScenarioKind;
+    use nashtrack_core::graph::GraphKind;
+    use nashtrack_core::predictor::PredictorKind;
+    use nashtrack_core::theory;
+    use nashtrack_core::Settings;
+
+    use super::*;
+
+    fn tail_mean(rows: &[Row]) -> f64 {
+        let tail = &rows[rows.len() / 2..];
+        tail.iter().map(|r| r.tracking_error).sum::<f64>() / tail.len() as f64
+    }
+
+    #[test]
+    fn same_settings_same_bits() {
+        for scenario in ScenarioKind::ALL {
+            let mut s = Settings::paper();
+            s.scenario = scenario;
+            s.players = 6;
+            s.dim = scenario.fixed_dim().unwrap_or(2);
+            s.ticks = 200;
+            s.q = 7;
+            s.seed = 42;
+            let spec = s.validate().unwrap();
+            let a = run_rows(&spec).unwrap();
+            let b = run_rows(&s.validate().unwrap()).unwrap();
+            assert_eq!(a.len(), 201);
+            for (x, y) in a.iter().zip(&b) {
+                assert_eq!(x.tracking_error.to_bits(), y.tracking_error.to_bits());
+                assert_eq!(x.consensus_error.to_bits(), y.consensus_error.to_bits());
+            }
+        }
+    }
+
+    /// Costs frozen in time, no predictor: Lemma 3 says every tick shrinks
+    /// the error by at least rho^tau. Check the measured rate is below 1 and
+    /// below the bound, on the paper's robots and on another graph.
+    #[test]
+    fn static_case_converges_linearly_within_lemma_3() {
+        for (graph, tau) in [(GraphKind::Ring, 1u32), (GraphKind::Complete, 3)] {
+            let mut s = Settings::paper();
+            s.predictor = PredictorKind::None;
+            s.graph = graph.clone();
+            s.tau = tau;
+            s.eps = 0.05;
+            s.ticks = 4000;
+            let mut spec = s.validate().unwrap();
+            let rho_tau = theory::analyse(&spec).unwrap().rho_tau().unwrap();
+            spec.game = Arc::new(Frozen::new(spec.game.clone(), 3.0));
+            let rows = run_rows(&spec).unwrap();
+            let mut worst: f64 = 0.0;
+            for w in rows.windows(2) {
+                worst = worst.max(w[1].tracking_error / w[0].tracking_error);
+            }
+            let e = |k: usize| rows[k].tracking_error;
+            let measured = (e(4000) / e(2000)).powf(1.0 / 2000.0);
+            assert!(measured < 1.0, "{graph:?}: rate {measured}");
+            assert!(
+                worst <= rho_tau + 1e-12,
+                "{graph:?}: worst one-tick ratio {worst} > rho^tau {rho_tau}"
+            );
+            assert!(e(4000) < 1e-2 * e(0), "{graph:?}: {} -> {}", e(0), e(4000));
+        }
+    }
+
+    /// The error-versus-h law: with a predictor the steady tracking error
+    /// shrinks like h^2, without one like h. Regime: robots, alpha = 0.05,
+    /// eps = 0.05, tau = 100, q = 1 (prediction from the last two
+    /// iterates), horizon 200 s, h from 0.2 down to 0.025.
+    #[test]
+    fn error_scales_like_h_squared_with_prediction_and_h_without() {
+        let hs = [0.2, 0.1, 0.05, 0.025];
+        let slope = |predictor: PredictorKind| {
+            let errs: Vec<f64> = hs
+                .iter()
+                .map(|&h| {
+                    let mut s = Settings::paper();
+                    s.eps = 0.05;
+                    s.tau = 100;
+                    s.q = 1;
+                    s.h = h;
+                    s.ticks = (200.0 / h) as u64;
+                    s.predictor = predictor;
+                    tail_mean(&run_rows(&s.validate().unwrap()).unwrap())
+                })
+                .collect();
+            // Least-squares slope of log(err) against log(h).
+            let xs: Vec<f64> = hs.iter().map(|h: &f64| h.ln()).collect();
+            let ys: Vec<f64> = errs.iter().map(|e| e.ln()).collect();
+            let (mx, my) = (xs.iter().sum::<f64>() / 4.0, ys.iter().sum::<f64>() / 4.0);
+            let num: f64 = xs.iter().zip(&ys).map(|(x, y)| (x - mx) * (y - my)).sum();
+            let den: f64 = xs.iter().map(|x| (x - mx) * (x - mx)).sum();
+            (num / den, errs)
+        };
+        let (with, e1) = slope(PredictorKind::Dpca);
+        let (without, e0) = slope(PredictorKind::None);
+        eprintln!("slopes: dpca {with:.3} {e1:?}, none {without:.3} {e0:?}");
+        assert!(
+            (with - 2.0).abs() < 0.25,
+            "dpca slope {with}, errors {e1:?}"
+        );
+        assert!(
+            (without - 1.0).abs() < 0.25,
+            "no-predictor slope {without}, errors {e0:?}"
+        );
+        assert!(
+            e1.iter().zip(&e0).all(|(a, b)| a < b),
+            "dpca {e1:?} vs none {e0:?}"
+        );
+    }
+}
