@@ -1,1 +1,34 @@
+//! The Zenoh transport of nashtrack: the only crate that knows Zenoh, key
+//! expressions and bincode.
+//!
+//! # Layout
+//!
+//! - [`wire`]: the versioned, bounded bincode envelope.
+//! - [`keys`]: the key expressions of a run (docs/protocol.md).
+//! - [`config`]: zenoh session configuration from the command line.
+//! - [`player`]: a player process's loop around `nashtrack_core::Player`.
+//! - [`coordinator`]: the coordinator process's loop around
+//!   `nashtrack_core::Coordinator`.
+//!
+//! Each loop takes an open session and a shutdown future from its caller
+//! and turns every input (a sample, a timer, a shutdown) into one event
+//! handled by one `match`; the algorithm itself lives in the core.
 
+pub mod config;
+pub mod coordinator;
+pub mod counters;
+pub mod keys;
+pub mod player;
+pub mod wire;
+
+pub use config::ZenohOptions;
+
+/// `anyhow` for zenoh's boxed errors.
+pub fn zerr<T>(r: zenoh::Result<T>) -> anyhow::Result<T> {
+    r.map_err(|e| anyhow::anyhow!("zenoh: {e}"))
+}
+
+/// Opens a zenoh session (requires a multi-threaded tokio runtime).
+pub async fn open(opts: &ZenohOptions) -> anyhow::Result<zenoh::Session> {
+    zerr(zenoh::open(opts.build()?).await)
+}

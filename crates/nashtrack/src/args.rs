@@ -36,6 +36,121 @@ pub enum Command {
         #[command(flatten)]
         run: RunArgs,
     },
+    /// One player process: its own cost and estimate, over Zenoh.
+    Player {
+        /// This player's id, 0..N-1.
+        #[arg(long)]
+        id: u32,
+        #[command(flatten)]
+        run: RunArgs,
+        #[command(flatten)]
+        net: NetArgs,
+    },
+    /// The coordinator process: ticks, reports, errors, trace.
+    Coordinator {
+        #[command(flatten)]
+        run: RunArgs,
+        #[command(flatten)]
+        net: NetArgs,
+        /// Trace CSV to write (`/dev/null` to discard).
+        #[arg(long, default_value = "trace.csv")]
+        out: PathBuf,
+        /// Issue a tick every h of wall-clock time instead of lockstep.
+        #[arg(long)]
+        realtime: bool,
+        /// Longest wait for the reports of one tick, in seconds.
+        #[arg(long, default_value_t = 30.0)]
+        tick_timeout: f64,
+    },
+    /// Spawn N players and a coordinator on localhost and run to the end.
+    Launch {
+        #[command(flatten)]
+        run: RunArgs,
+        /// Trace CSV to write (`/dev/null` to discard).
+        #[arg(long, default_value = "trace.csv")]
+        out: PathBuf,
+        /// Issue a tick every h of wall-clock time instead of lockstep.
+        #[arg(long)]
+        realtime: bool,
+        /// First TCP port on 127.0.0.1 (coordinator; players take the next
+        /// N). Free ports are picked when not given.
+        #[arg(long)]
+        base_port: Option<u16>,
+        /// Longest wait for the reports of one tick, in seconds.
+        #[arg(long, default_value_t = 30.0)]
+        tick_timeout: f64,
+    },
+    /// A Zenoh router, for players that cannot reach each other directly.
+    Router {
+        /// Endpoints to listen on (default tcp/0.0.0.0:7447).
+        #[arg(long)]
+        listen: Vec<String>,
+        /// A zenoh json5 config file.
+        #[arg(long)]
+        zenoh_config: Option<PathBuf>,
+    },
+}
+
+/// Zenoh connection flags, as in zenoh's examples.
+#[derive(Debug, Args, Clone, Default)]
+pub struct NetArgs {
+    /// Zenoh mode: peer (default), client or router.
+    #[arg(long)]
+    pub mode: Option<String>,
+    /// Endpoints to connect to, e.g. tcp/127.0.0.1:7447 (repeatable).
+    #[arg(short = 'e', long)]
+    pub connect: Vec<String>,
+    /// Endpoints to listen on, e.g. tcp/127.0.0.1:7448 (repeatable).
+    #[arg(short = 'l', long)]
+    pub listen: Vec<String>,
+    /// A zenoh json5 config file; the flags above override it.
+    #[arg(long)]
+    pub zenoh_config: Option<PathBuf>,
+    /// Run id shared by every process of one run (a 64-bit integer).
+    #[arg(long, default_value_t = 0)]
+    pub run_id: u64,
+    /// Seconds to wait for the other processes at start-up.
+    #[arg(long, default_value_t = 60.0)]
+    pub startup_timeout: f64,
+}
+
+impl NetArgs {
+    pub fn zenoh(&self) -> nashtrack_net::ZenohOptions {
+        nashtrack_net::ZenohOptions {
+            mode: self.mode.clone(),
+            connect: self.connect.clone(),
+            listen: self.listen.clone(),
+            config_file: self.zenoh_config.clone(),
+            connect_timeout_ms: Some((self.startup_timeout * 1000.0) as u64),
+        }
+    }
+}
+
+/// Positive, finite seconds.
+pub fn seconds(field: &str, v: f64) -> anyhow::Result<std::time::Duration> {
+    if v.is_finite() && v > 0.0 && v < 1e9 {
+        Ok(std::time::Duration::from_secs_f64(v))
+    } else {
+        bail!("invalid `{field}`: must be a number of seconds in (0, 1e9), got {v}")
+    }
+}
+
+/// The flags that reproduce `s` exactly (floats in round-trip form).
+pub fn settings_flags(s: &Settings) -> Vec<String> {
+    vec![
+        format!("--scenario={}", s.scenario.name()),
+        format!("--graph={}", s.graph.name()),
+        format!("--players={}", s.players),
+        format!("--dim={}", s.dim),
+        format!("--predictor={}", s.predictor.name()),
+        format!("--q={}", s.q),
+        format!("--alpha={}", s.alpha),
+        format!("--eps={}", s.eps),
+        format!("--h={}", s.h),
+        format!("--tau={}", s.tau),
+        format!("--ticks={}", s.ticks),
+        format!("--seed={}", s.seed),
+    ]
 }
 
 /// The settings of a run. Each flag overrides the run file, which

@@ -1,0 +1,54 @@
+//! Zenoh session configuration in the zenoh examples' style.
+
+use anyhow::Context;
+
+/// `--mode`, `--connect`, `--listen`, `--zenoh-config`, resolved.
+#[derive(Clone, Debug, Default)]
+pub struct ZenohOptions {
+    /// `peer`, `router` or `client`; peer when not given.
+    pub mode: Option<String>,
+    pub connect: Vec<String>,
+    pub listen: Vec<String>,
+    /// A zenoh json5 config file; the options above override it.
+    pub config_file: Option<std::path::PathBuf>,
+    /// How long `zenoh::open` keeps trying the `connect` endpoints (ms).
+    pub connect_timeout_ms: Option<u64>,
+}
+
+fn json_list(v: &[String]) -> String {
+    let items: Vec<String> = v.iter().map(|e| format!("{e:?}")).collect();
+    format!("[{}]", items.join(","))
+}
+
+impl ZenohOptions {
+    /// Builds the zenoh config: multicast scouting off (loopback and
+    /// compose networks have no multicast to rely on), explicit endpoints.
+    pub fn build(&self) -> anyhow::Result<zenoh::Config> {
+        let mut c = match &self.config_file {
+            Some(p) => zenoh::Config::from_file(p).map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("invalid zenoh config {}", p.display()))?,
+            None => zenoh::Config::default(),
+        };
+        let set = |c: &mut zenoh::Config, key: &str, value: String| {
+            c.insert_json5(key, &value).map_err(|e| anyhow::anyhow!("invalid zenoh setting {key} = {value}: {e}"))
+        };
+        let mode = self.mode.clone().unwrap_or_else(|| "peer".into());
+        if !["peer", "router", "client"].contains(&mode.as_str()) {
+            anyhow::bail!("invalid `mode`: must be peer, router or client, got {mode}");
+        }
+        set(&mut c, "mode", format!("{mode:?}"))?;
+        if self.config_file.is_none() {
+            set(&mut c, "scouting/multicast/enabled", "false".into())?;
+        }
+        if !self.connect.is_empty() {
+            set(&mut c, "connect/endpoints", json_list(&self.connect))?;
+        }
+        if !self.listen.is_empty() {
+            set(&mut c, "listen/endpoints", json_list(&self.listen))?;
+        }
+        if let Some(ms) = self.connect_timeout_ms {
+            set(&mut c, "connect/timeout_ms", ms.to_string())?;
+            set(&mut c, "connect/exit_on_failure", "false".into())?;
+        }
+        Ok(c)
+    }
+}

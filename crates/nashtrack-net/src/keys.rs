@@ -1,0 +1,95 @@
+//! Key expressions of one run (see docs/protocol.md).
+
+/// All keys of run `run`, under `nashtrack/<run as 16 hex digits>/`.
+#[derive(Clone, Debug)]
+pub struct Keys {
+    prefix: String,
+}
+
+impl Keys {
+    pub fn new(run: u64) -> Self {
+        Keys { prefix: format!("nashtrack/{run:016x}") }
+    }
+    /// Ticks, published by the coordinator.
+    pub fn tick(&self) -> String {
+        format!("{}/tick", self.prefix)
+    }
+    /// Stop/abort, published by the coordinator.
+    pub fn control(&self) -> String {
+        format!("{}/control", self.prefix)
+    }
+    /// Player `i`'s correction iterates.
+    pub fn iterate(&self, i: u32) -> String {
+        format!("{}/iterate/{i}", self.prefix)
+    }
+    /// Player `i`'s reports to the coordinator.
+    pub fn report(&self, i: u32) -> String {
+        format!("{}/report/{i}", self.prefix)
+    }
+    pub fn all_reports(&self) -> String {
+        format!("{}/report/*", self.prefix)
+    }
+    /// Liveliness: player `i`'s session is up and subscribed.
+    pub fn alive_player(&self, i: u32) -> String {
+        format!("{}/alive/player/{i}", self.prefix)
+    }
+    pub fn all_alive_players(&self) -> String {
+        format!("{}/alive/player/*", self.prefix)
+    }
+    /// Liveliness: player `i` has seen its neighbours and the coordinator.
+    pub fn ready_player(&self, i: u32) -> String {
+        format!("{}/ready/player/{i}", self.prefix)
+    }
+    pub fn all_ready_players(&self) -> String {
+        format!("{}/ready/player/*", self.prefix)
+    }
+    /// Liveliness: the coordinator's session is up and subscribed.
+    pub fn alive_coordinator(&self) -> String {
+        format!("{}/alive/coordinator", self.prefix)
+    }
+
+    /// What a received key is, if it belongs to this run.
+    pub fn classify(&self, key: &str) -> Option<Key> {
+        let rest = key.strip_prefix(&self.prefix)?.strip_prefix('/')?;
+        let id = |s: &str| s.parse::<u32>().ok();
+        Some(match rest.split('/').collect::<Vec<_>>().as_slice() {
+            ["tick"] => Key::Tick,
+            ["control"] => Key::Control,
+            ["iterate", i] => Key::Iterate(id(i)?),
+            ["report", i] => Key::Report(id(i)?),
+            ["alive", "player", i] => Key::AlivePlayer(id(i)?),
+            ["ready", "player", i] => Key::ReadyPlayer(id(i)?),
+            ["alive", "coordinator"] => Key::AliveCoordinator,
+            _ => return None,
+        })
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Key {
+    Tick,
+    Control,
+    Iterate(u32),
+    Report(u32),
+    AlivePlayer(u32),
+    ReadyPlayer(u32),
+    AliveCoordinator,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_classify_back() {
+        let k = Keys::new(0xabc);
+        assert_eq!(k.tick(), "nashtrack/0000000000000abc/tick");
+        assert_eq!(k.classify(&k.iterate(3)), Some(Key::Iterate(3)));
+        assert_eq!(k.classify(&k.report(4)), Some(Key::Report(4)));
+        assert_eq!(k.classify(&k.ready_player(1)), Some(Key::ReadyPlayer(1)));
+        assert_eq!(k.classify(&k.alive_coordinator()), Some(Key::AliveCoordinator));
+        assert_eq!(k.classify("nashtrack/0000000000000abd/tick"), None);
+        assert_eq!(k.classify(&format!("{}x", k.tick())), None);
+        assert_eq!(k.classify("nashtrack/0000000000000abc/iterate/x"), None);
+    }
+}

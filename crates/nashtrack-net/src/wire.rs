@@ -1,0 +1,145 @@
+//! The wire format: a versioned envelope, bincode-encoded.
+//!
+//! Every message carries the run id, tick `k`, step `s`, the sender and a
+//! payload. Decoding is bounded before allocation: the byte length is
+//! checked against the run's vector length first, and bincode's limit caps
+//! any length prefix, so arbitrary bytes cannot make a process allocate
+//! more than one message's worth.
+
+use serde::{Deserialize, Serialize};
+
+/// Bumped on any incompatible change to [`Envelope`] or [`Payload`].
+pub const VERSION: u16 = 1;
+
+/// `sender` of messages from the coordinator.
+pub const COORDINATOR: u32 = u32::MAX;
+
+/// Hard cap on one message, whatever the run: `N d <= 10000 * 64` floats.
+pub const MAX_MESSAGE_BYTES: usize = 8 << 20;
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Envelope {
+    pub version: u16,
+    pub run: u64,
+    pub sender: u32,
+    pub k: u64,
+    pub s: u32,
+    pub payload: Payload,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Payload {
+    /// Sampling instant `t_k` (coordinator to players).
+    Tick { t: f64 },
+    /// `hat x^{i,s}_k` (player to neighbours).
+    Iterate { x: Vec<f64> },
+    /// `x^i_k` (player to coordinator), with the number of messages the
+    /// player has dropped so far.
+    Report { x: Vec<f64>, dropped: u64 },
+    /// The player's estimate diverged at `(k, s)`.
+    Diverged,
+    /// The run is over (`ok`) or aborted, with the reason.
+    Stop { ok: bool, reason: String },
+}
+
+/// Why bytes were not accepted as a message.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum WireError {
+    #[error("message of {0} bytes is over the limit of {1}")]
+    TooLarge(usize, usize),
+    #[error("undecodable message: {0}")]
+    Decode(String),
+    #[error("trailing bytes after the message")]
+    Trailing,
+    #[error("wire version {0}, expected {VERSION}")]
+    Version(u16),
+    #[error("message for run {got:016x}, this is run {want:016x}")]
+    Run { got: u64, want: u64 },
+}
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard().with_little_endian().with_fixed_int_encoding().with_limit::<MAX_MESSAGE_BYTES>()
+}
+
+pub fn encode(e: &Envelope) -> Vec<u8> {
+    // Encoding a plain struct into a Vec cannot fail.
+    bincode::serde::encode_to_vec(e, config()).unwrap_or_default()
+}
+
+/// Decodes one message of a run whose vectors have `len` entries.
+pub fn decode(bytes: &[u8], run: u64, len: usize) -> Result<Envelope, WireError> {
+    // Envelope header, enum tags, a length prefix and a short reason.
+    let bound = (len * 8 + 512).min(MAX_MESSAGE_BYTES);
+    if bytes.len() > bound {
+        return Err(WireError::TooLarge(bytes.len(), bound));
+    }
+    let (e, used): (Envelope, usize) = bincode::serde::decode_from_slice(bytes, config()).map_err(|e| WireError::Decode(e.to_string()))?;
+    if used != bytes.len() {
+        return Err(WireError::Trailing);
+    }
+    if e.version != VERSION {
+        return Err(WireError::Version(e.version));
+    }
+    if e.run != run {
+        return Err(WireError::Run { got: e.run, want: run });
+    }
+    Ok(e)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env(payload: Payload) -> Envelope {
+        Envelope { version: VERSION, run: 7, sender: 2, k: 11, s: 1, payload }
+    }
+
+    #[test]
+    fn round_trips_bit_for_bit() {
+        let x = vec![1.0 / 3.0, -0.0, 1e-310, f64::MAX];
+        for p in [
+            Payload::Tick { t: 0.1 },
+            Payload::Iterate { x: x.clone() },
+            Payload::Report { x: x.clone(), dropped: 3 },
+            Payload::Diverged,
+            Payload::Stop { ok: false, reason: "player 3 died".into() },
+        ] {
+            let e = env(p);
+            assert_eq!(decode(&encode(&e), 7, 4).unwrap(), e);
+        }
+    }
+
+    #[test]
+    fn foreign_and_broken_messages_are_refused() {
+        let mut e = env(Payload::Tick { t: 1.0 });
+        assert_eq!(decode(&encode(&e), 8, 4), Err(WireError::Run { got: 7, want: 8 }));
+        e.version = 9;
+        assert_eq!(decode(&encode(&e), 7, 4), Err(WireError::Version(9)));
+        assert!(matches!(decode(b"garbage!", 7, 4), Err(WireError::Decode(_))));
+        assert!(matches!(decode(&vec![0xff; 10_000], 7, 4), Err(WireError::TooLarge(..))));
+        let mut bytes = encode(&env(Payload::Diverged));
+        bytes.push(0);
+        assert_eq!(decode(&bytes, 7, 4), Err(WireError::Trailing));
+    }
+
+    #[test]
+    fn arbitrary_bytes_never_panic() {
+        // A deterministic sweep of random byte strings and of every
+        // truncation and single-byte corruption of valid messages.
+        let valid = encode(&env(Payload::Report { x: vec![1.0, 2.0, 3.0, 4.0], dropped: 0 }));
+        for cut in 0..valid.len() {
+            let _ = decode(&valid[..cut], 7, 4);
+            for b in [0u8, 1, 0x7f, 0x80, 0xff] {
+                let mut v = valid.clone();
+                v[cut] = b;
+                let _ = decode(&v, 7, 4);
+            }
+        }
+        let mut s = nashtrack_core::seed::SeedStream::new(1, 9, 9);
+        for _ in 0..200_000 {
+            let len = (s.next_u64() % 96) as usize;
+            let bytes: Vec<u8> = (0..len).map(|_| s.next_u64() as u8).collect();
+            let _ = decode(&bytes, 7, 4);
+        }
+    }
+}

@@ -1,0 +1,233 @@
+//! Glue for the networked subcommands: player, coordinator, launch, router.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::net::TcpListener;
+use std::path::Path;
+use std::process::Stdio;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use nashtrack_core::{Coordinator, PlayerId, Row};
+use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
+use nashtrack_net::player::{run_player, PlayerOptions};
+use nashtrack_sim::trace::TraceWriter;
+use tokio::process::{Child, Command};
+
+use crate::args::{seconds, settings_flags, NetArgs, RunArgs};
+use crate::{progress, Summary};
+
+/// zenoh::open panics on a current-thread runtime, so every networked
+/// command runs on a small multi-threaded one.
+pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().context("cannot start the async runtime")
+}
+
+/// Resolves on Ctrl-C or SIGTERM.
+async fn shutdown_signal() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(s) => s,
+            Err(_) => {
+                let _ = ctrl_c.await;
+                return;
+            }
+        };
+        tokio::select! {
+            _ = ctrl_c => {},
+            _ = term.recv() => {},
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = ctrl_c.await;
+    }
+}
+
+pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
+    let spec = run.spec()?;
+    if id as usize >= spec.settings.players {
+        bail!("invalid `id`: must be in 0..{}, got {id}", spec.settings.players);
+    }
+    let opts = PlayerOptions {
+        run: net.run_id,
+        startup_timeout: seconds("startup-timeout", net.startup_timeout)?,
+        idle_timeout: Duration::from_secs(120),
+    };
+    runtime()?.block_on(async {
+        let session = nashtrack_net::open(&net.zenoh()).await?;
+        let result = run_player(&session, &spec, PlayerId(id), &opts, shutdown_signal()).await;
+        let _ = session.close().await;
+        let outcome = result?;
+        tracing::info!("player {id} done after tick {:?}; dropped {}", outcome.last_tick, outcome.drops);
+        Ok(())
+    })
+}
+
+pub struct CoordinatorArgs<'a> {
+    pub run: &'a RunArgs,
+    pub net: &'a NetArgs,
+    pub out: &'a Path,
+    pub realtime: bool,
+    pub tick_timeout: f64,
+}
+
+pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
+    let spec = a.run.spec()?;
+    let opts = CoordinatorOptions {
+        run: a.net.run_id,
+        realtime: a.realtime,
+        startup_timeout: seconds("startup-timeout", a.net.startup_timeout)?,
+        tick_timeout: seconds("tick-timeout", a.tick_timeout)?,
+    };
+    let file = File::create(a.out).with_context(|| format!("cannot create trace {}", a.out.display()))?;
+    let mut trace = TraceWriter::new(BufWriter::new(file))?;
+    let bar = progress::ticks(spec.settings.ticks, "launch");
+    let mut summary = Summary::new(spec.settings.ticks);
+    let mut io_error = None;
+    let outcome = runtime()?.block_on(async {
+        let session = nashtrack_net::open(&a.net.zenoh()).await?;
+        let mut observer = |r: &Row, _: &Coordinator| {
+            summary.add(r);
+            if r.k % 64 == 0 {
+                bar.set_position(r.k);
+            }
+            if io_error.is_none() {
+                if let Err(e) = trace.write(r) {
+                    io_error = Some(e);
+                }
+            }
+        };
+        let result = run_coordinator(&session, &spec, &opts, &mut observer, shutdown_signal()).await;
+        let _ = session.close().await;
+        result
+    })?;
+    bar.finish_and_clear();
+    trace.finish().and_then(|mut w| w.flush()).with_context(|| format!("cannot write trace {}", a.out.display()))?;
+    if let Some(e) = io_error {
+        return Err(e).with_context(|| format!("cannot write trace {}", a.out.display()));
+    }
+    println!("{}", spec.game.describe());
+    summary.print();
+    let secs = outcome.elapsed.as_secs_f64();
+    println!("wall time            {secs:.3} s after a start-up of {:.3} s", outcome.startup.as_secs_f64());
+    if secs > 0.0 {
+        println!("ticks per second     {:.1}", outcome.rows.saturating_sub(1) as f64 / secs);
+    }
+    if a.realtime {
+        println!("missed deadlines     {} of {}", outcome.missed_deadlines, outcome.rows);
+    }
+    println!("dropped (coordinator) {}", outcome.drops);
+    let total: u64 = outcome.player_drops.iter().sum();
+    println!("dropped (players)    {total} {:?}", outcome.player_drops);
+    println!("trace                {}", a.out.display());
+    match outcome.failure {
+        Some(f) => bail!("run failed after {} rows: {f}", outcome.rows),
+        None => Ok(()),
+    }
+}
+
+pub fn router(listen: &[String], config: Option<&Path>) -> anyhow::Result<()> {
+    let opts = nashtrack_net::ZenohOptions {
+        mode: Some("router".into()),
+        listen: if listen.is_empty() { vec!["tcp/0.0.0.0:7447".into()] } else { listen.to_vec() },
+        config_file: config.map(Path::to_path_buf),
+        ..Default::default()
+    };
+    runtime()?.block_on(async {
+        let session = nashtrack_net::open(&opts).await?;
+        println!("router {} listening on {:?}", session.zid(), opts.listen);
+        shutdown_signal().await;
+        let _ = session.close().await;
+        Ok(())
+    })
+}
+
+/// Picks `n` distinct free TCP ports on 127.0.0.1.
+fn free_ports(n: usize) -> anyhow::Result<Vec<u16>> {
+    let listeners: Vec<TcpListener> = (0..n).map(|_| TcpListener::bind("127.0.0.1:0")).collect::<Result<_, _>>().context("cannot find free ports")?;
+    listeners.iter().map(|l| Ok(l.local_addr()?.port())).collect()
+}
+
+pub struct LaunchArgs<'a> {
+    pub run: &'a RunArgs,
+    pub out: &'a Path,
+    pub realtime: bool,
+    pub base_port: Option<u16>,
+    pub tick_timeout: f64,
+}
+
+/// Spawns the coordinator and every player on localhost and waits for the
+/// run to end. Children are killed on failure, on Ctrl-C and on drop.
+pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
+    let spec = a.run.spec()?;
+    seconds("tick-timeout", a.tick_timeout)?;
+    let n = spec.settings.players;
+    let ports: Vec<u16> = match a.base_port {
+        Some(p) if (p as usize) + n < 65536 && p > 0 => (0..=n as u16).map(|i| p + i).collect(),
+        Some(p) => bail!("invalid `base-port`: {p} + {n} players does not fit in 1..=65535"),
+        None => free_ports(n + 1)?,
+    };
+    let endpoint = |i: usize| format!("tcp/127.0.0.1:{}", ports[i]);
+    let exe = std::env::current_exe().context("cannot find the nashtrack executable")?;
+    let run_id = std::process::id() as u64 ^ (std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0) << 16);
+    let flags = settings_flags(&spec.settings);
+    let common = |c: &mut Command| {
+        c.args(&flags).arg(format!("--run-id={run_id}")).kill_on_drop(true).stdin(Stdio::null());
+    };
+    println!("launching {n} players and a coordinator on 127.0.0.1 ports {}..={} (run {run_id:016x})", ports[0], ports[n]);
+    runtime()?.block_on(async {
+        let mut coord = Command::new(&exe);
+        coord.arg("coordinator").arg(format!("--listen={}", endpoint(0))).arg("--out").arg(a.out).arg(format!("--tick-timeout={}", a.tick_timeout));
+        if a.realtime {
+            coord.arg("--realtime");
+        }
+        common(&mut coord);
+        let mut coord: Child = coord.spawn().context("cannot start the coordinator")?;
+        let mut players = Vec::with_capacity(n);
+        for i in 0..n {
+            let mut c = Command::new(&exe);
+            c.arg("player").arg(format!("--id={i}")).arg(format!("--listen={}", endpoint(i + 1))).arg(format!("--connect={}", endpoint(0)));
+            for &(j, _) in spec.graph.neighbours(PlayerId(i as u32)) {
+                if j.index() < i {
+                    c.arg(format!("--connect={}", endpoint(j.index() + 1)));
+                }
+            }
+            common(&mut c);
+            players.push(c.spawn().with_context(|| format!("cannot start player {i}"))?);
+        }
+        let status = tokio::select! {
+            s = coord.wait() => s.context("lost the coordinator")?,
+            _ = shutdown_signal() => {
+                for p in &mut players { let _ = p.start_kill(); }
+                let _ = coord.start_kill();
+                for p in &mut players { let _ = p.wait().await; }
+                let _ = coord.wait().await;
+                bail!("interrupted; all processes stopped");
+            }
+        };
+        // The players leave on the coordinator's stop message; give them a
+        // moment, then make sure none is left behind.
+        let mut failed_players = Vec::new();
+        for (i, p) in players.iter_mut().enumerate() {
+            match tokio::time::timeout(Duration::from_secs(15), p.wait()).await {
+                Ok(Ok(s)) if s.success() => {}
+                Ok(_) => failed_players.push(i),
+                Err(_) => {
+                    let _ = p.start_kill();
+                    let _ = p.wait().await;
+                    failed_players.push(i);
+                }
+            }
+        }
+        if !status.success() {
+            bail!("the coordinator failed ({status}); see its message above");
+        }
+        if !failed_players.is_empty() && status.success() {
+            tracing::warn!("players {failed_players:?} did not exit cleanly after a complete run");
+        }
+        Ok(())
+    })
+}
