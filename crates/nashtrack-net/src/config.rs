@@ -25,11 +25,14 @@ impl ZenohOptions {
     /// compose networks have no multicast to rely on), explicit endpoints.
     pub fn build(&self) -> anyhow::Result<zenoh::Config> {
         let mut c = match &self.config_file {
-            Some(p) => zenoh::Config::from_file(p).map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("invalid zenoh config {}", p.display()))?,
+            Some(p) => zenoh::Config::from_file(p)
+                .map_err(|e| anyhow::anyhow!("{e}"))
+                .with_context(|| format!("invalid zenoh config {}", p.display()))?,
             None => zenoh::Config::default(),
         };
         let set = |c: &mut zenoh::Config, key: &str, value: String| {
-            c.insert_json5(key, &value).map_err(|e| anyhow::anyhow!("invalid zenoh setting {key} = {value}: {e}"))
+            c.insert_json5(key, &value)
+                .map_err(|e| anyhow::anyhow!("invalid zenoh setting {key} = {value}: {e}"))
         };
         let mode = self.mode.clone().unwrap_or_else(|| "peer".into());
         if !["peer", "router", "client"].contains(&mode.as_str()) {

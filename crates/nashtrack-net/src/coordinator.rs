@@ -65,16 +65,46 @@ pub async fn run_coordinator(
     let len = spec.game.shape().len();
     let mut referee = spec.coordinator()?;
     let (tx, rx) = flume::bounded::<Sample>(8192);
-    let _reports = zerr(session.declare_subscriber(keys.all_reports()).with((tx.clone(), rx.clone())).await)?;
+    let _reports = zerr(
+        session
+            .declare_subscriber(keys.all_reports())
+            .with((tx.clone(), rx.clone()))
+            .await,
+    )?;
     let live = session.liveliness();
-    let _alive_sub = zerr(live.declare_subscriber(keys.all_alive_players()).history(true).with((tx.clone(), rx.clone())).await)?;
-    let _ready_sub = zerr(live.declare_subscriber(keys.all_ready_players()).history(true).with((tx.clone(), rx.clone())).await)?;
-    let tick_pub = zerr(session.declare_publisher(keys.tick()).congestion_control(CongestionControl::Block).express(true).await)?;
-    let control_pub = zerr(session.declare_publisher(keys.control()).congestion_control(CongestionControl::Block).express(true).await)?;
+    let _alive_sub = zerr(
+        live.declare_subscriber(keys.all_alive_players())
+            .history(true)
+            .with((tx.clone(), rx.clone()))
+            .await,
+    )?;
+    let _ready_sub = zerr(
+        live.declare_subscriber(keys.all_ready_players())
+            .history(true)
+            .with((tx.clone(), rx.clone()))
+            .await,
+    )?;
+    let tick_pub = zerr(
+        session
+            .declare_publisher(keys.tick())
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .await,
+    )?;
+    let control_pub = zerr(
+        session
+            .declare_publisher(keys.control())
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .await,
+    )?;
     let _token = zerr(live.declare_token(keys.alive_coordinator()).await)?;
 
     let began = Instant::now();
-    let mut out = CoordinatorOutcome { player_drops: vec![0; players], ..Default::default() };
+    let mut out = CoordinatorOutcome {
+        player_drops: vec![0; players],
+        ..Default::default()
+    };
     let mut ready: BTreeSet<u32> = BTreeSet::new();
     let mut alive: BTreeSet<u32> = BTreeSet::new();
     let mut started: Option<Instant> = None;
@@ -83,7 +113,14 @@ pub async fn run_coordinator(
     let h = Duration::from_secs_f64(spec.settings.h);
     tokio::pin!(shutdown);
 
-    let publish_tick = |t: Tick| Envelope { version: VERSION, run: opts.run, sender: COORDINATOR, k: t.k, s: 0, payload: Payload::Tick { t: t.t } };
+    let publish_tick = |t: Tick| Envelope {
+        version: VERSION,
+        run: opts.run,
+        sender: COORDINATOR,
+        k: t.k,
+        s: 0,
+        payload: Payload::Tick { t: t.t },
+    };
 
     let failure: Option<String> = loop {
         let far = Instant::now() + Duration::from_secs(3600);
@@ -99,12 +136,19 @@ pub async fn run_coordinator(
             Event::Timeout => {
                 break Some(match (started, referee.current()) {
                     (None, _) => {
-                        let missing: Vec<u32> = (0..players as u32).filter(|i| !ready.contains(i)).collect();
-                        format!("start-up timed out after {:?}: players not ready: {missing:?}", opts.startup_timeout)
+                        let missing: Vec<u32> =
+                            (0..players as u32).filter(|i| !ready.contains(i)).collect();
+                        format!(
+                            "start-up timed out after {:?}: players not ready: {missing:?}",
+                            opts.startup_timeout
+                        )
                     }
                     (Some(_), Some(t)) => {
                         let waiting: Vec<u32> = referee.waiting_for().map(|p| p.0).collect();
-                        format!("tick {} timed out after {:?}: no report from players {waiting:?}", t.k, opts.tick_timeout)
+                        format!(
+                            "tick {} timed out after {:?}: no report from players {waiting:?}",
+                            t.k, opts.tick_timeout
+                        )
                     }
                     (Some(_), None) => "timed out".into(),
                 });
@@ -119,7 +163,9 @@ pub async fn run_coordinator(
                     (Some(Key::AlivePlayer(i)), SampleKind::Put) if (i as usize) < players => {
                         alive.insert(i);
                     }
-                    (Some(Key::AlivePlayer(i) | Key::ReadyPlayer(i)), SampleKind::Delete) if (i as usize) < players => {
+                    (Some(Key::AlivePlayer(i) | Key::ReadyPlayer(i)), SampleKind::Delete)
+                        if (i as usize) < players =>
+                    {
                         alive.remove(&i);
                         if started.is_some() {
                             let k = referee.current().map(|t| t.k).unwrap_or(0);
@@ -137,10 +183,19 @@ pub async fn run_coordinator(
                                 out.drops.add(wire_reason(&e));
                             }
                             Ok(env) if env.sender != i => out.drops.add("spoofed sender"),
-                            Ok(Envelope { k, s, payload: Payload::Diverged, .. }) => {
+                            Ok(Envelope {
+                                k,
+                                s,
+                                payload: Payload::Diverged,
+                                ..
+                            }) => {
                                 break Some(referee.handle_diverged(PlayerId(i), k, s).to_string());
                             }
-                            Ok(Envelope { k, payload: Payload::Report { x, dropped }, .. }) => match referee.handle_report(PlayerId(i), k, &x) {
+                            Ok(Envelope {
+                                k,
+                                payload: Payload::Report { x, dropped },
+                                ..
+                            }) => match referee.handle_report(PlayerId(i), k, &x) {
                                 Err(r) => out.drops.add(reason(&r)),
                                 Ok(row) => {
                                     out.player_drops[i as usize] = dropped;
@@ -149,7 +204,10 @@ pub async fn run_coordinator(
                                         out.rows += 1;
                                         observer(&row, &referee);
                                         if let Some(t0) = started {
-                                            if opts.realtime && Instant::now() > t0 + h.mul_f64((row.k + 1) as f64) {
+                                            if opts.realtime
+                                                && Instant::now()
+                                                    > t0 + h.mul_f64((row.k + 1) as f64)
+                                            {
                                                 out.missed_deadlines += 1;
                                             }
                                         }
@@ -157,9 +215,14 @@ pub async fn run_coordinator(
                                             Err(e) => break Some(e.to_string()),
                                             Ok(None) => break None,
                                             Ok(Some(t)) => {
-                                                let at = started.map(|t0| t0 + h.mul_f64(t.k as f64));
+                                                let at =
+                                                    started.map(|t0| t0 + h.mul_f64(t.k as f64));
                                                 match at {
-                                                    Some(at) if opts.realtime && at > Instant::now() => due = Some((t, at)),
+                                                    Some(at)
+                                                        if opts.realtime && at > Instant::now() =>
+                                                    {
+                                                        due = Some((t, at))
+                                                    }
                                                     _ => send = Some(t),
                                                 }
                                             }
@@ -196,7 +259,14 @@ pub async fn run_coordinator(
     if let Some(r) = &failure {
         warn!("run failed: {r}");
     }
-    let stop = Envelope { version: VERSION, run: opts.run, sender: COORDINATOR, k: referee.current().map(|t| t.k).unwrap_or(0), s: 0, payload: Payload::Stop { ok, reason } };
+    let stop = Envelope {
+        version: VERSION,
+        run: opts.run,
+        sender: COORDINATOR,
+        k: referee.current().map(|t| t.k).unwrap_or(0),
+        s: 0,
+        payload: Payload::Stop { ok, reason },
+    };
     zerr(control_pub.put(wire::encode(&stop)).await)?;
     out.elapsed = started.map(|t| t.elapsed()).unwrap_or_default();
     out.failure = failure;

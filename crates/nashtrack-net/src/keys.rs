@@ -8,7 +8,9 @@ pub struct Keys {
 
 impl Keys {
     pub fn new(run: u64) -> Self {
-        Keys { prefix: format!("nashtrack/{run:016x}") }
+        Keys {
+            prefix: format!("nashtrack/{run:016x}"),
+        }
     }
     /// Ticks, published by the coordinator.
     pub fn tick(&self) -> String {
@@ -87,7 +89,10 @@ mod tests {
         assert_eq!(k.classify(&k.iterate(3)), Some(Key::Iterate(3)));
         assert_eq!(k.classify(&k.report(4)), Some(Key::Report(4)));
         assert_eq!(k.classify(&k.ready_player(1)), Some(Key::ReadyPlayer(1)));
-        assert_eq!(k.classify(&k.alive_coordinator()), Some(Key::AliveCoordinator));
+        assert_eq!(
+            k.classify(&k.alive_coordinator()),
+            Some(Key::AliveCoordinator)
+        );
         assert_eq!(k.classify("nashtrack/0000000000000abd/tick"), None);
         assert_eq!(k.classify(&format!("{}x", k.tick())), None);
         assert_eq!(k.classify("nashtrack/0000000000000abc/iterate/x"), None);

@@ -60,18 +60,48 @@ pub async fn run_player(
     // token has also seen these subscriptions (same link, in order).
     let (tx, rx) = flume::bounded::<Sample>(4096);
     let mut subs = Vec::new();
-    for key in [keys.tick(), keys.control()].into_iter().chain(neighbours.iter().map(|&j| keys.iterate(j))) {
-        subs.push(zerr(session.declare_subscriber(key).with((tx.clone(), rx.clone())).await)?);
+    for key in [keys.tick(), keys.control()]
+        .into_iter()
+        .chain(neighbours.iter().map(|&j| keys.iterate(j)))
+    {
+        subs.push(zerr(
+            session
+                .declare_subscriber(key)
+                .with((tx.clone(), rx.clone()))
+                .await,
+        )?);
     }
     let live = session.liveliness();
     let mut live_subs = Vec::new();
-    for key in std::iter::once(keys.alive_coordinator()).chain(neighbours.iter().map(|&j| keys.alive_player(j))) {
-        live_subs.push(zerr(live.declare_subscriber(key).history(true).with((tx.clone(), rx.clone())).await)?);
+    for key in std::iter::once(keys.alive_coordinator())
+        .chain(neighbours.iter().map(|&j| keys.alive_player(j)))
+    {
+        live_subs.push(zerr(
+            live.declare_subscriber(key)
+                .history(true)
+                .with((tx.clone(), rx.clone()))
+                .await,
+        )?);
     }
-    let iterate_pub = zerr(session.declare_publisher(keys.iterate(id.0)).congestion_control(CongestionControl::Block).express(true).await)?;
-    let report_pub = zerr(session.declare_publisher(keys.report(id.0)).congestion_control(CongestionControl::Block).express(true).await)?;
+    let iterate_pub = zerr(
+        session
+            .declare_publisher(keys.iterate(id.0))
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .await,
+    )?;
+    let report_pub = zerr(
+        session
+            .declare_publisher(keys.report(id.0))
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .await,
+    )?;
     let _alive = zerr(live.declare_token(keys.alive_player(id.0)).await)?;
-    info!(player = id.0, "subscribed; waiting for neighbours {:?} and the coordinator", neighbours);
+    info!(
+        player = id.0,
+        "subscribed; waiting for neighbours {:?} and the coordinator", neighbours
+    );
 
     let mut drops = Drops::default();
     let mut seen: BTreeSet<u32> = BTreeSet::new();
@@ -99,7 +129,11 @@ pub async fn run_player(
                     if coordinator_seen { "seen" } else { "not seen" }
                 );
             }
-            Event::Timeout => bail!("{id}: no message for {:?} while waiting at tick {:?}", opts.idle_timeout, player.next_tick()),
+            Event::Timeout => bail!(
+                "{id}: no message for {:?} while waiting at tick {:?}",
+                opts.idle_timeout,
+                player.next_tick()
+            ),
         };
         let key = keys.classify(sample.key_expr().as_str());
         match (key, sample.kind()) {
@@ -108,7 +142,10 @@ pub async fn run_player(
                 if finished {
                     break;
                 }
-                bail!("{id}: the coordinator disappeared at tick {:?}", player.next_tick());
+                bail!(
+                    "{id}: the coordinator disappeared at tick {:?}",
+                    player.next_tick()
+                );
             }
             (Some(Key::AlivePlayer(j)), SampleKind::Put) => {
                 seen.insert(j);
@@ -128,7 +165,15 @@ pub async fn run_player(
                     }
                 };
                 match (k, env) {
-                    (Key::Tick, Envelope { sender: COORDINATOR, k, payload: Payload::Tick { t }, .. }) => {
+                    (
+                        Key::Tick,
+                        Envelope {
+                            sender: COORDINATOR,
+                            k,
+                            payload: Payload::Tick { t },
+                            ..
+                        },
+                    ) => {
                         // t_k = k h exactly, as the coordinator computes it.
                         if t.to_bits() != (k as f64 * h).to_bits() {
                             drops.add("bad tick time");
@@ -138,13 +183,29 @@ pub async fn run_player(
                             deadline = Instant::now() + opts.idle_timeout;
                         }
                     }
-                    (Key::Control, Envelope { sender: COORDINATOR, payload: Payload::Stop { ok, reason }, .. }) => {
+                    (
+                        Key::Control,
+                        Envelope {
+                            sender: COORDINATOR,
+                            payload: Payload::Stop { ok, reason },
+                            ..
+                        },
+                    ) => {
                         if ok {
                             break;
                         }
                         bail!("{id}: the coordinator aborted the run: {reason}");
                     }
-                    (Key::Iterate(j), Envelope { sender, k, s, payload: Payload::Iterate { x }, .. }) => {
+                    (
+                        Key::Iterate(j),
+                        Envelope {
+                            sender,
+                            k,
+                            s,
+                            payload: Payload::Iterate { x },
+                            ..
+                        },
+                    ) => {
                         if sender != j {
                             drops.add("spoofed sender");
                         } else if let Err(r) = player.handle_iterate(PlayerId(j), k, s, &x) {
@@ -167,12 +228,45 @@ pub async fn run_player(
 
         while let Some(t) = player.poll_transmit() {
             let (publisher, env) = match t {
-                Transmit::Iterate { k, s, x } => (&iterate_pub, Envelope { version: VERSION, run: opts.run, sender: id.0, k, s, payload: Payload::Iterate { x: x.to_vec() } }),
+                Transmit::Iterate { k, s, x } => (
+                    &iterate_pub,
+                    Envelope {
+                        version: VERSION,
+                        run: opts.run,
+                        sender: id.0,
+                        k,
+                        s,
+                        payload: Payload::Iterate { x: x.to_vec() },
+                    },
+                ),
                 Transmit::Report { k, x } => {
-                    let payload = Payload::Report { x: x.to_vec(), dropped: drops.total() };
-                    (&report_pub, Envelope { version: VERSION, run: opts.run, sender: id.0, k, s: 0, payload })
+                    let payload = Payload::Report {
+                        x: x.to_vec(),
+                        dropped: drops.total(),
+                    };
+                    (
+                        &report_pub,
+                        Envelope {
+                            version: VERSION,
+                            run: opts.run,
+                            sender: id.0,
+                            k,
+                            s: 0,
+                            payload,
+                        },
+                    )
                 }
-                Transmit::Diverged { k, s } => (&report_pub, Envelope { version: VERSION, run: opts.run, sender: id.0, k, s, payload: Payload::Diverged }),
+                Transmit::Diverged { k, s } => (
+                    &report_pub,
+                    Envelope {
+                        version: VERSION,
+                        run: opts.run,
+                        sender: id.0,
+                        k,
+                        s,
+                        payload: Payload::Diverged,
+                    },
+                ),
             };
             zerr(publisher.put(wire::encode(&env)).await)?;
         }

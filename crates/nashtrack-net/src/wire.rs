@@ -58,7 +58,10 @@ pub enum WireError {
 }
 
 fn config() -> impl bincode::config::Config {
-    bincode::config::standard().with_little_endian().with_fixed_int_encoding().with_limit::<MAX_MESSAGE_BYTES>()
+    bincode::config::standard()
+        .with_little_endian()
+        .with_fixed_int_encoding()
+        .with_limit::<MAX_MESSAGE_BYTES>()
 }
 
 pub fn encode(e: &Envelope) -> Vec<u8> {
@@ -73,7 +76,8 @@ pub fn decode(bytes: &[u8], run: u64, len: usize) -> Result<Envelope, WireError>
     if bytes.len() > bound {
         return Err(WireError::TooLarge(bytes.len(), bound));
     }
-    let (e, used): (Envelope, usize) = bincode::serde::decode_from_slice(bytes, config()).map_err(|e| WireError::Decode(e.to_string()))?;
+    let (e, used): (Envelope, usize) = bincode::serde::decode_from_slice(bytes, config())
+        .map_err(|e| WireError::Decode(e.to_string()))?;
     if used != bytes.len() {
         return Err(WireError::Trailing);
     }
@@ -81,7 +85,10 @@ pub fn decode(bytes: &[u8], run: u64, len: usize) -> Result<Envelope, WireError>
         return Err(WireError::Version(e.version));
     }
     if e.run != run {
-        return Err(WireError::Run { got: e.run, want: run });
+        return Err(WireError::Run {
+            got: e.run,
+            want: run,
+        });
     }
     Ok(e)
 }
@@ -91,7 +98,14 @@ mod tests {
     use super::*;
 
     fn env(payload: Payload) -> Envelope {
-        Envelope { version: VERSION, run: 7, sender: 2, k: 11, s: 1, payload }
+        Envelope {
+            version: VERSION,
+            run: 7,
+            sender: 2,
+            k: 11,
+            s: 1,
+            payload,
+        }
     }
 
     #[test]
@@ -100,9 +114,15 @@ mod tests {
         for p in [
             Payload::Tick { t: 0.1 },
             Payload::Iterate { x: x.clone() },
-            Payload::Report { x: x.clone(), dropped: 3 },
+            Payload::Report {
+                x: x.clone(),
+                dropped: 3,
+            },
             Payload::Diverged,
-            Payload::Stop { ok: false, reason: "player 3 died".into() },
+            Payload::Stop {
+                ok: false,
+                reason: "player 3 died".into(),
+            },
         ] {
             let e = env(p);
             assert_eq!(decode(&encode(&e), 7, 4).unwrap(), e);
@@ -112,11 +132,20 @@ mod tests {
     #[test]
     fn foreign_and_broken_messages_are_refused() {
         let mut e = env(Payload::Tick { t: 1.0 });
-        assert_eq!(decode(&encode(&e), 8, 4), Err(WireError::Run { got: 7, want: 8 }));
+        assert_eq!(
+            decode(&encode(&e), 8, 4),
+            Err(WireError::Run { got: 7, want: 8 })
+        );
         e.version = 9;
         assert_eq!(decode(&encode(&e), 7, 4), Err(WireError::Version(9)));
-        assert!(matches!(decode(b"garbage!", 7, 4), Err(WireError::Decode(_))));
-        assert!(matches!(decode(&vec![0xff; 10_000], 7, 4), Err(WireError::TooLarge(..))));
+        assert!(matches!(
+            decode(b"garbage!", 7, 4),
+            Err(WireError::Decode(_))
+        ));
+        assert!(matches!(
+            decode(&vec![0xff; 10_000], 7, 4),
+            Err(WireError::TooLarge(..))
+        ));
         let mut bytes = encode(&env(Payload::Diverged));
         bytes.push(0);
         assert_eq!(decode(&bytes, 7, 4), Err(WireError::Trailing));
@@ -126,7 +155,10 @@ mod tests {
     fn arbitrary_bytes_never_panic() {
         // A deterministic sweep of random byte strings and of every
         // truncation and single-byte corruption of valid messages.
-        let valid = encode(&env(Payload::Report { x: vec![1.0, 2.0, 3.0, 4.0], dropped: 0 }));
+        let valid = encode(&env(Payload::Report {
+            x: vec![1.0, 2.0, 3.0, 4.0],
+            dropped: 0,
+        }));
         for cut in 0..valid.len() {
             let _ = decode(&valid[..cut], 7, 4);
             for b in [0u8, 1, 0x7f, 0x80, 0xff] {

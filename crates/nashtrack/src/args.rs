@@ -79,6 +79,9 @@ pub enum Command {
         /// Longest wait for the reports of one tick, in seconds.
         #[arg(long, default_value_t = 30.0)]
         tick_timeout: f64,
+        /// Run id (random when not given).
+        #[arg(long)]
+        run_id: Option<u64>,
     },
     /// A Zenoh router, for players that cannot reach each other directly.
     Router {

@@ -20,7 +20,10 @@ use args::{Cli, Command};
 fn main() -> ExitCode {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
-        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn,zenoh=error".into()))
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| "warn,zenoh=error".into()),
+        )
         .with_writer(std::io::stderr)
         .init();
     match run(cli) {
@@ -43,9 +46,38 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Player { id, run, net } => net::player(id, &run, &net),
-        Command::Coordinator { run, net, out, realtime, tick_timeout } => net::coordinator(net::CoordinatorArgs { run: &run, net: &net, out: &out, realtime, tick_timeout }),
-        Command::Launch { run, out, realtime, base_port, tick_timeout } => net::launch(net::LaunchArgs { run: &run, out: &out, realtime, base_port, tick_timeout }),
-        Command::Router { listen, zenoh_config } => net::router(&listen, zenoh_config.as_deref()),
+        Command::Coordinator {
+            run,
+            net,
+            out,
+            realtime,
+            tick_timeout,
+        } => net::coordinator(net::CoordinatorArgs {
+            run: &run,
+            net: &net,
+            out: &out,
+            realtime,
+            tick_timeout,
+        }),
+        Command::Launch {
+            run,
+            out,
+            realtime,
+            base_port,
+            tick_timeout,
+            run_id,
+        } => net::launch(net::LaunchArgs {
+            run: &run,
+            out: &out,
+            realtime,
+            base_port,
+            tick_timeout,
+            run_id,
+        }),
+        Command::Router {
+            listen,
+            zenoh_config,
+        } => net::router(&listen, zenoh_config.as_deref()),
     }
 }
 

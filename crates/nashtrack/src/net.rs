@@ -20,7 +20,11 @@ use crate::{progress, Summary};
 /// zenoh::open panics on a current-thread runtime, so every networked
 /// command runs on a small multi-threaded one.
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
-    tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().context("cannot start the async runtime")
+    tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .context("cannot start the async runtime")
 }
 
 /// Resolves on Ctrl-C or SIGTERM.
@@ -28,13 +32,14 @@ async fn shutdown_signal() {
     let ctrl_c = tokio::signal::ctrl_c();
     #[cfg(unix)]
     {
-        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-            Ok(s) => s,
-            Err(_) => {
-                let _ = ctrl_c.await;
-                return;
-            }
-        };
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(_) => {
+                    let _ = ctrl_c.await;
+                    return;
+                }
+            };
         tokio::select! {
             _ = ctrl_c => {},
             _ = term.recv() => {},
@@ -49,7 +54,10 @@ async fn shutdown_signal() {
 pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
     let spec = run.spec()?;
     if id as usize >= spec.settings.players {
-        bail!("invalid `id`: must be in 0..{}, got {id}", spec.settings.players);
+        bail!(
+            "invalid `id`: must be in 0..{}, got {id}",
+            spec.settings.players
+        );
     }
     let opts = PlayerOptions {
         run: net.run_id,
@@ -61,7 +69,11 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
         let result = run_player(&session, &spec, PlayerId(id), &opts, shutdown_signal()).await;
         let _ = session.close().await;
         let outcome = result?;
-        tracing::info!("player {id} done after tick {:?}; dropped {}", outcome.last_tick, outcome.drops);
+        tracing::info!(
+            "player {id} done after tick {:?}; dropped {}",
+            outcome.last_tick,
+            outcome.drops
+        );
         Ok(())
     })
 }
@@ -82,7 +94,8 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         startup_timeout: seconds("startup-timeout", a.net.startup_timeout)?,
         tick_timeout: seconds("tick-timeout", a.tick_timeout)?,
     };
-    let file = File::create(a.out).with_context(|| format!("cannot create trace {}", a.out.display()))?;
+    let file =
+        File::create(a.out).with_context(|| format!("cannot create trace {}", a.out.display()))?;
     let mut trace = TraceWriter::new(BufWriter::new(file))?;
     let bar = progress::ticks(spec.settings.ticks, "launch");
     let mut summary = Summary::new(spec.settings.ticks);
@@ -100,24 +113,37 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
                 }
             }
         };
-        let result = run_coordinator(&session, &spec, &opts, &mut observer, shutdown_signal()).await;
+        let result =
+            run_coordinator(&session, &spec, &opts, &mut observer, shutdown_signal()).await;
         let _ = session.close().await;
         result
     })?;
     bar.finish_and_clear();
-    trace.finish().and_then(|mut w| w.flush()).with_context(|| format!("cannot write trace {}", a.out.display()))?;
+    trace
+        .finish()
+        .and_then(|mut w| w.flush())
+        .with_context(|| format!("cannot write trace {}", a.out.display()))?;
     if let Some(e) = io_error {
         return Err(e).with_context(|| format!("cannot write trace {}", a.out.display()));
     }
     println!("{}", spec.game.describe());
     summary.print();
     let secs = outcome.elapsed.as_secs_f64();
-    println!("wall time            {secs:.3} s after a start-up of {:.3} s", outcome.startup.as_secs_f64());
+    println!(
+        "wall time            {secs:.3} s after a start-up of {:.3} s",
+        outcome.startup.as_secs_f64()
+    );
     if secs > 0.0 {
-        println!("ticks per second     {:.1}", outcome.rows.saturating_sub(1) as f64 / secs);
+        println!(
+            "ticks per second     {:.1}",
+            outcome.rows.saturating_sub(1) as f64 / secs
+        );
     }
     if a.realtime {
-        println!("missed deadlines     {} of {}", outcome.missed_deadlines, outcome.rows);
+        println!(
+            "missed deadlines     {} of {}",
+            outcome.missed_deadlines, outcome.rows
+        );
     }
     println!("dropped (coordinator) {}", outcome.drops);
     let total: u64 = outcome.player_drops.iter().sum();
@@ -132,7 +158,11 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
 pub fn router(listen: &[String], config: Option<&Path>) -> anyhow::Result<()> {
     let opts = nashtrack_net::ZenohOptions {
         mode: Some("router".into()),
-        listen: if listen.is_empty() { vec!["tcp/0.0.0.0:7447".into()] } else { listen.to_vec() },
+        listen: if listen.is_empty() {
+            vec!["tcp/0.0.0.0:7447".into()]
+        } else {
+            listen.to_vec()
+        },
         config_file: config.map(Path::to_path_buf),
         ..Default::default()
     };
@@ -147,8 +177,14 @@ pub fn router(listen: &[String], config: Option<&Path>) -> anyhow::Result<()> {
 
 /// Picks `n` distinct free TCP ports on 127.0.0.1.
 fn free_ports(n: usize) -> anyhow::Result<Vec<u16>> {
-    let listeners: Vec<TcpListener> = (0..n).map(|_| TcpListener::bind("127.0.0.1:0")).collect::<Result<_, _>>().context("cannot find free ports")?;
-    listeners.iter().map(|l| Ok(l.local_addr()?.port())).collect()
+    let listeners: Vec<TcpListener> = (0..n)
+        .map(|_| TcpListener::bind("127.0.0.1:0"))
+        .collect::<Result<_, _>>()
+        .context("cannot find free ports")?;
+    listeners
+        .iter()
+        .map(|l| Ok(l.local_addr()?.port()))
+        .collect()
 }
 
 pub struct LaunchArgs<'a> {
@@ -157,6 +193,7 @@ pub struct LaunchArgs<'a> {
     pub realtime: bool,
     pub base_port: Option<u16>,
     pub tick_timeout: f64,
+    pub run_id: Option<u64>,
 }
 
 /// Spawns the coordinator and every player on localhost and waits for the
@@ -172,15 +209,33 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     };
     let endpoint = |i: usize| format!("tcp/127.0.0.1:{}", ports[i]);
     let exe = std::env::current_exe().context("cannot find the nashtrack executable")?;
-    let run_id = std::process::id() as u64 ^ (std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0) << 16);
+    let run_id = a.run_id.unwrap_or_else(|| {
+        std::process::id() as u64
+            ^ (std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_nanos() as u64)
+                .unwrap_or(0)
+                << 16)
+    });
     let flags = settings_flags(&spec.settings);
     let common = |c: &mut Command| {
-        c.args(&flags).arg(format!("--run-id={run_id}")).kill_on_drop(true).stdin(Stdio::null());
+        c.args(&flags)
+            .arg(format!("--run-id={run_id}"))
+            .kill_on_drop(true)
+            .stdin(Stdio::null());
     };
-    println!("launching {n} players and a coordinator on 127.0.0.1 ports {}..={} (run {run_id:016x})", ports[0], ports[n]);
+    println!(
+        "launching {n} players and a coordinator on 127.0.0.1 ports {}..={} (run {run_id:016x})",
+        ports[0], ports[n]
+    );
     runtime()?.block_on(async {
         let mut coord = Command::new(&exe);
-        coord.arg("coordinator").arg(format!("--listen={}", endpoint(0))).arg("--out").arg(a.out).arg(format!("--tick-timeout={}", a.tick_timeout));
+        coord
+            .arg("coordinator")
+            .arg(format!("--listen={}", endpoint(0)))
+            .arg("--out")
+            .arg(a.out)
+            .arg(format!("--tick-timeout={}", a.tick_timeout));
         if a.realtime {
             coord.arg("--realtime");
         }
@@ -189,14 +244,20 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         let mut players = Vec::with_capacity(n);
         for i in 0..n {
             let mut c = Command::new(&exe);
-            c.arg("player").arg(format!("--id={i}")).arg(format!("--listen={}", endpoint(i + 1))).arg(format!("--connect={}", endpoint(0)));
+            c.arg("player")
+                .arg(format!("--id={i}"))
+                .arg(format!("--listen={}", endpoint(i + 1)))
+                .arg(format!("--connect={}", endpoint(0)));
             for &(j, _) in spec.graph.neighbours(PlayerId(i as u32)) {
                 if j.index() < i {
                     c.arg(format!("--connect={}", endpoint(j.index() + 1)));
                 }
             }
             common(&mut c);
-            players.push(c.spawn().with_context(|| format!("cannot start player {i}"))?);
+            players.push(
+                c.spawn()
+                    .with_context(|| format!("cannot start player {i}"))?,
+            );
         }
         let status = tokio::select! {
             s = coord.wait() => s.context("lost the coordinator")?,

@@ -86,7 +86,7 @@ mod tests {
             let c = game.cost(PlayerId(i as u32));
             let mut g = vec![0.0; shape.dim];
             c.partial_gradient(t, x, &mut g);
-            for r in 0..shape.dim {
+            for (r, &gr) in g.iter().enumerate() {
                 let idx = i * shape.dim + r;
                 let hstep = 1e-5 * (1.0 + x[idx].abs());
                 let mut xp = x.to_vec();
@@ -96,12 +96,11 @@ mod tests {
                 let fd = (cost(i, t, &xp) - cost(i, t, &xm)) / (2.0 * hstep);
                 let scale = 1.0 + fd.abs();
                 assert!(
-                    (g[r] - fd).abs() < 1e-6 * scale,
-                    "player {i} r {r}: grad {} fd {fd}",
-                    g[r]
+                    (gr - fd).abs() < 1e-6 * scale,
+                    "player {i} r {r}: grad {gr} fd {fd}"
                 );
                 assert_eq!(
-                    g[r].to_bits(),
+                    gr.to_bits(),
                     full[idx].to_bits(),
                     "referee and player disagree"
                 );

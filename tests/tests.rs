@@ -1,0 +1,543 @@
+//! End-to-end tests: the real `nashtrack` binary, spawned as processes
+//! talking over Zenoh on 127.0.0.1. No external service is needed.
+//!
+//! Every wait is bounded; ports are picked by the test; synchronisation is
+//! on observable events (a process exiting, a trace growing, a tick seen
+//! on the bus), never on a fixed sleep.
+
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
+
+fn tmp(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("nashtrack-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+fn free_base_port(n: usize) -> u16 {
+    // Ask the OS for a free port and check the next n are free too.
+    for _ in 0..50 {
+        let base = TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port();
+        if (base as usize) + n >= 65000 {
+            continue;
+        }
+        let all: Result<Vec<_>, _> = (0..=n as u16)
+            .map(|i| TcpListener::bind(("127.0.0.1", base + i)))
+            .collect();
+        if all.is_ok() {
+            return base;
+        }
+    }
+    panic!("no free port range");
+}
+
+/// Runs a command to completion within `limit`, killing it otherwise.
+fn run_with_timeout(cmd: &mut Command, limit: Duration) -> Output {
+    let mut child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn nashtrack");
+    let deadline = Instant::now() + limit;
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "timed out after {limit:?}\nstdout:\n{}\nstderr:\n{}",
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn ok(out: &Output) -> String {
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "failed: {}\nstdout:\n{stdout}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    stdout
+}
+
+struct Rows {
+    k: Vec<u64>,
+    tracking: Vec<f64>,
+    consensus: Vec<f64>,
+}
+
+fn read_trace(p: &Path) -> Rows {
+    let text = std::fs::read_to_string(p).unwrap();
+    let mut lines = text.lines();
+    assert!(lines
+        .next()
+        .unwrap()
+        .starts_with("k,t,tracking_error,consensus_error"));
+    let mut r = Rows {
+        k: vec![],
+        tracking: vec![],
+        consensus: vec![],
+    };
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        r.k.push(f[0].parse().unwrap());
+        r.tracking.push(f[2].parse().unwrap());
+        r.consensus.push(f[3].parse().unwrap());
+    }
+    r
+}
+
+fn sim(args: &[&str], out: &Path) {
+    ok(&run_with_timeout(
+        Command::new(BIN)
+            .arg("sim")
+            .args(args)
+            .arg("--out")
+            .arg(out),
+        Duration::from_secs(120),
+    ));
+}
+
+fn launch(args: &[&str], out: &Path, extra: &[String]) -> String {
+    let base = free_base_port(32);
+    ok(&run_with_timeout(
+        Command::new(BIN)
+            .arg("launch")
+            .args(args)
+            .arg("--out")
+            .arg(out)
+            .arg(format!("--base-port={base}"))
+            .args(extra),
+        Duration::from_secs(300),
+    ))
+}
+
+/// Networked lockstep equals the simulator to the last bit, reaches
+/// consensus and tracks within a bound after the transient.
+fn networked_equals_sim_and_tracks(name: &str, args: &[&str], ticks: usize) {
+    let net = tmp(&format!("{name}-net.csv"));
+    let local = tmp(&format!("{name}-sim.csv"));
+    let summary = launch(args, &net, &[]);
+    sim(args, &local);
+    let a = std::fs::read(&net).unwrap();
+    let b = std::fs::read(&local).unwrap();
+    assert!(
+        a == b,
+        "{name}: networked trace differs from the simulator's"
+    );
+    let r = read_trace(&net);
+    assert_eq!(r.k.len(), ticks + 1);
+    assert_eq!(r.k, (0..=ticks as u64).collect::<Vec<_>>());
+    // After the transient (last fifth of the run): consensus within 1% of
+    // the initial disagreement and tracking within 5% of the initial error.
+    let tail = ticks * 4 / 5;
+    let max_track = r.tracking[tail..].iter().copied().fold(0.0, f64::max);
+    let max_cons = r.consensus[tail..].iter().copied().fold(0.0, f64::max);
+    assert!(
+        max_cons < 0.01 * r.consensus[0],
+        "{name}: consensus {max_cons} vs initial {}",
+        r.consensus[0]
+    );
+    assert!(
+        max_track < 0.05 * r.tracking[0],
+        "{name}: tracking {max_track} vs initial {}",
+        r.tracking[0]
+    );
+    assert!(summary.contains("dropped (coordinator) 0"), "{summary}");
+}
+
+#[test]
+fn robots_ring_over_zenoh_matches_sim_bit_for_bit() {
+    networked_equals_sim_and_tracks(
+        "robots",
+        &["--eps=0.05", "--tau=10", "--q=20", "--ticks=600"],
+        600,
+    );
+}
+
+#[test]
+fn cournot_complete_graph_of_eight_over_zenoh_matches_sim() {
+    networked_equals_sim_and_tracks(
+        "cournot",
+        &[
+            "--scenario=cournot",
+            "--players=8",
+            "--graph=complete",
+            "--alpha=0.05",
+            "--eps=0.05",
+            "--tau=2",
+            "--q=5",
+            "--ticks=1000",
+        ],
+        1000,
+    );
+}
+
+#[test]
+fn bad_settings_are_refused_before_anything_runs() {
+    for (args, needle) in [
+        (
+            vec!["--alpha=-1"],
+            "invalid `alpha`: must be a finite number > 0, got -1",
+        ),
+        (vec!["--eps=0"], "invalid `eps`"),
+        (vec!["--q=0"], "invalid `q`"),
+        (vec!["--tau=0"], "invalid `tau`"),
+        (vec!["--h=NaN"], "invalid `h`"),
+        (vec!["--players=1"], "invalid `players`"),
+        (vec!["--scenario=chess"], "invalid `scenario`"),
+        (vec!["--graph=torus"], "invalid `graph`"),
+        (vec!["--graph=edges:0-1,2-3", "--players=4"], "disconnected"),
+    ] {
+        for sub in ["sim", "launch"] {
+            let out = run_with_timeout(
+                Command::new(BIN)
+                    .arg(sub)
+                    .args(&args)
+                    .arg("--out=/dev/null")
+                    .arg("--ticks=5"),
+                Duration::from_secs(30),
+            );
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success(), "{sub} {args:?} succeeded");
+            assert!(err.contains(needle), "{sub} {args:?}: {err}");
+            assert!(!err.contains("panicked"), "{sub} {args:?} panicked: {err}");
+        }
+    }
+}
+
+#[test]
+fn run_file_gives_settings_and_flags_override_it() {
+    let cfg = tmp("run.toml");
+    std::fs::write(
+        &cfg,
+        "scenario = \"cournot\"\nplayers = 6\nticks = 50\neps = 0.05\n",
+    )
+    .unwrap();
+    let a = tmp("cfg-a.csv");
+    let b = tmp("cfg-b.csv");
+    sim(&["--config", cfg.to_str().unwrap(), "--ticks=20"], &a);
+    sim(
+        &[
+            "--scenario=cournot",
+            "--players=6",
+            "--eps=0.05",
+            "--ticks=20",
+        ],
+        &b,
+    );
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert_eq!(read_trace(&a).k.len(), 21);
+    std::fs::write(&cfg, "scenario = \"cournot\"\nplayrs = 6\n").unwrap();
+    let out = run_with_timeout(
+        Command::new(BIN).args(["sim", "--out=/dev/null", "--config", cfg.to_str().unwrap()]),
+        Duration::from_secs(30),
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("playrs"));
+}
+
+fn processes_with(needle: &str) -> Vec<u32> {
+    let mut pids = Vec::new();
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        if let Ok(cmd) = std::fs::read(e.path().join("cmdline")) {
+            let cmd = String::from_utf8_lossy(&cmd).replace('\0', " ");
+            if cmd.contains(needle) && cmd.contains(BIN) {
+                pids.push(pid);
+            }
+        }
+    }
+    pids
+}
+
+fn wait_for(limit: Duration, what: &str, mut cond: impl FnMut() -> bool) {
+    let deadline = Instant::now() + limit;
+    while !cond() {
+        assert!(Instant::now() < deadline, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_killed_player_fails_the_run_cleanly() {
+    let out = tmp("killed.csv");
+    let run_id = 0x00de_ad00_0000_0000u64 + std::process::id() as u64;
+    let base = free_base_port(8);
+    let mut child: Child = Command::new(BIN)
+        .args([
+            "launch",
+            "--ticks=100000000",
+            "--tick-timeout=20",
+            &format!("--run-id={run_id}"),
+            &format!("--base-port={base}"),
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let needle = format!("--run-id={run_id}");
+    // The run has started once rows reach the trace file.
+    wait_for(Duration::from_secs(60), "the trace to grow", || {
+        std::fs::metadata(&out)
+            .map(|m| m.len() > 4096)
+            .unwrap_or(false)
+    });
+    let victim = processes_with("--id=2 ")
+        .into_iter()
+        .find(|p| processes_with(&needle).contains(p))
+        .expect("player 2 is running");
+    let killed_at = Instant::now();
+    Command::new("kill")
+        .args(["-9", &victim.to_string()])
+        .status()
+        .unwrap();
+    wait_for(Duration::from_secs(30), "launch to exit", || {
+        child.try_wait().unwrap().is_some()
+    });
+    let noticed = killed_at.elapsed();
+    let output = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success(),
+        "launch succeeded after a player died"
+    );
+    assert!(stderr.contains("player 2 died"), "{stderr}");
+    assert!(noticed < Duration::from_secs(25), "took {noticed:?}");
+    // The trace so far is complete rows only, written and flushed.
+    let r = read_trace(&out);
+    assert!(r.k.len() > 10);
+    assert!(r.k.windows(2).all(|w| w[1] == w[0] + 1));
+    wait_for(
+        Duration::from_secs(20),
+        "no process of the run left",
+        || processes_with(&needle).is_empty(),
+    );
+}
+
+/// Injects malformed and hostile messages from a separate Zenoh session
+/// during a run: the trace is unchanged and every drop is counted.
+#[test]
+fn hostile_messages_are_dropped_and_counted() {
+    use nashtrack_net::keys::Keys;
+    use nashtrack_net::wire::{encode, Envelope, Payload, COORDINATOR, VERSION};
+
+    let args = ["--ticks=2500", "--eps=0.05", "--q=20"];
+    let net = tmp("hostile-net.csv");
+    let local = tmp("hostile-sim.csv");
+    sim(&args, &local);
+    let run_id = 0x0bad_0000_0000_0000u64 + std::process::id() as u64;
+    let base = free_base_port(8);
+    let mut child = Command::new(BIN)
+        .arg("launch")
+        .args(args)
+        .args([format!("--run-id={run_id}"), format!("--base-port={base}")])
+        .arg("--out")
+        .arg(&net)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    let injected = rt.block_on(async {
+        let endpoints: Vec<String> = (0..=5)
+            .map(|i| format!("tcp/127.0.0.1:{}", base + i))
+            .collect();
+        let opts = nashtrack_net::ZenohOptions {
+            connect: endpoints,
+            connect_timeout_ms: Some(30_000),
+            ..Default::default()
+        };
+        let session = nashtrack_net::open(&opts).await.unwrap();
+        let keys = Keys::new(run_id);
+        let ticks = session.declare_subscriber(keys.tick()).await.unwrap();
+        // Wait until the run is well under way.
+        let mut k_now = 0;
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
+        while k_now < 20 {
+            let s = tokio::time::timeout_at(deadline, ticks.recv_async())
+                .await
+                .expect("no ticks seen")
+                .unwrap();
+            if let Ok(e) = nashtrack_net::wire::decode(&s.payload().to_bytes(), run_id, 10) {
+                k_now = e.k;
+            }
+        }
+        let iterate = session.declare_publisher(keys.iterate(1)).await.unwrap();
+        let report = session.declare_publisher(keys.report(2)).await.unwrap();
+        let stranger = session.declare_publisher(keys.report(7)).await.unwrap();
+        let tick = session.declare_publisher(keys.tick()).await.unwrap();
+        for p in [&iterate, &report, &tick] {
+            let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+            while !p.matching_status().await.unwrap().matching() {
+                assert!(
+                    tokio::time::Instant::now() < deadline,
+                    "hostile publisher never matched"
+                );
+                tokio::time::sleep(Duration::from_millis(10)).await;
+            }
+        }
+        let env = |sender: u32, k: u64, s: u32, payload: Payload| {
+            encode(&Envelope {
+                version: VERSION,
+                run: run_id,
+                sender,
+                k,
+                s,
+                payload,
+            })
+        };
+        let x = vec![1.0; 10];
+        let mut bad_iterates: Vec<Vec<u8>> = vec![
+            b"not bincode at all".to_vec(),
+            vec![0xff; 4096],
+            encode(&Envelope {
+                version: 99,
+                run: run_id,
+                sender: 1,
+                k: k_now,
+                s: 0,
+                payload: Payload::Iterate { x: x.clone() },
+            }),
+            encode(&Envelope {
+                version: VERSION,
+                run: run_id ^ 1,
+                sender: 1,
+                k: k_now,
+                s: 0,
+                payload: Payload::Iterate { x: x.clone() },
+            }),
+            env(1, k_now + 1, 0, Payload::Iterate { x: vec![1.0; 3] }),
+            env(
+                1,
+                k_now + 1,
+                0,
+                Payload::Iterate {
+                    x: vec![f64::NAN; 10],
+                },
+            ),
+            env(3, k_now + 1, 0, Payload::Iterate { x: x.clone() }),
+            env(1, 1, 0, Payload::Iterate { x: x.clone() }),
+            env(1, k_now + 1000, 0, Payload::Iterate { x: x.clone() }),
+            env(1, k_now + 1, 5, Payload::Iterate { x: x.clone() }),
+        ];
+        let mut n = 0;
+        for b in bad_iterates.drain(..) {
+            iterate.put(b).await.unwrap();
+            n += 1;
+        }
+        report
+            .put(env(
+                2,
+                0,
+                0,
+                Payload::Report {
+                    x: x.clone(),
+                    dropped: 0,
+                },
+            ))
+            .await
+            .unwrap();
+        report
+            .put(env(
+                2,
+                k_now + 500,
+                0,
+                Payload::Report {
+                    x: vec![0.0; 4],
+                    dropped: 0,
+                },
+            ))
+            .await
+            .unwrap();
+        report
+            .put(env(
+                3,
+                k_now,
+                0,
+                Payload::Report {
+                    x: x.clone(),
+                    dropped: 0,
+                },
+            ))
+            .await
+            .unwrap();
+        report.put(b"\x01\x02".to_vec()).await.unwrap();
+        stranger
+            .put(env(
+                7,
+                k_now,
+                0,
+                Payload::Report {
+                    x: x.clone(),
+                    dropped: 0,
+                },
+            ))
+            .await
+            .unwrap();
+        tick.put(env(COORDINATOR, k_now + 3, 0, Payload::Tick { t: 12345.0 }))
+            .await
+            .unwrap();
+        tick.put(env(0, k_now + 3, 0, Payload::Tick { t: 0.0 }))
+            .await
+            .unwrap();
+        let _ = session.close().await;
+        n
+    });
+    assert_eq!(injected, 10);
+    wait_for(Duration::from_secs(240), "the run to finish", || {
+        child.try_wait().unwrap().is_some()
+    });
+    let out = child.wait_with_output().unwrap();
+    let summary = ok(&out);
+    assert_eq!(
+        std::fs::read(&net).unwrap(),
+        std::fs::read(&local).unwrap(),
+        "hostile messages changed the trace"
+    );
+    let count = |label: &str| -> u64 {
+        let line = summary
+            .lines()
+            .find(|l| l.starts_with(label))
+            .unwrap_or_else(|| panic!("no {label} in {summary}"));
+        line[label.len()..]
+            .split_whitespace()
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    // Players 0 and 2 subscribe to iterate/1: each of the 10 bad iterates
+    // reaches at least one of them; the two bad ticks reach all five.
+    let by_players = count("dropped (players)");
+    let by_coordinator = count("dropped (coordinator)");
+    assert!(
+        by_players >= 10 + 2,
+        "players dropped only {by_players}:\n{summary}"
+    );
+    assert_eq!(by_coordinator, 5, "coordinator drops:\n{summary}");
+}
