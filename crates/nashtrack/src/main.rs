@@ -85,6 +85,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 #[derive(Debug, Default)]
 pub struct Summary {
     pub rows: u64,
+    pub first: Option<Row>,
     pub last: Option<Row>,
     /// Maximum tracking error over the last half of the run.
     pub tail_max: f64,
@@ -103,6 +104,7 @@ impl Summary {
 
     pub fn add(&mut self, r: &Row) {
         self.rows += 1;
+        self.first = self.first.or(Some(*r));
         self.last = Some(*r);
         if r.k >= self.half {
             self.tail_max = self.tail_max.max(r.tracking_error);
@@ -114,6 +116,9 @@ impl Summary {
     pub fn print(&self) {
         if let Some(l) = self.last {
             println!("ticks run            {}", self.rows.saturating_sub(1));
+            if let Some(f) = self.first {
+                println!("initial tracking err {:.6e}, consensus err {:.6e}", f.tracking_error, f.consensus_error);
+            }
             println!(
                 "final tracking error {:.6e} (t = {})",
                 l.tracking_error, l.t
