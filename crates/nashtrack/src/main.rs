@@ -117,7 +117,10 @@ impl Summary {
         if let Some(l) = self.last {
             println!("ticks run            {}", self.rows.saturating_sub(1));
             if let Some(f) = self.first {
-                println!("initial tracking err {:.6e}, consensus err {:.6e}", f.tracking_error, f.consensus_error);
+                println!(
+                    "initial tracking err {:.6e}, consensus err {:.6e}",
+                    f.tracking_error, f.consensus_error
+                );
             }
             println!(
                 "final tracking error {:.6e} (t = {})",
