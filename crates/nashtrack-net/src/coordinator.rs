@@ -1,15 +1,24 @@
 //! The coordinator as a process: drives `nashtrack_core::Coordinator`
 //! over Zenoh, broadcasting ticks and collecting reports.
+//!
+//! As for the players, reports are handled inside Zenoh's callback and the
+//! next tick is published from there in lockstep mode. In real-time mode a
+//! dedicated ticker thread sleeps until each tick's instant (tokio's timer
+//! has a 1 ms granularity, too coarse for h = 1 ms) and publishes it. Rows
+//! go to the supervisor task, which owns the observer (trace, progress).
 
 use std::collections::BTreeSet;
 use std::future::Future;
-use std::time::Duration;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use nashtrack_core::{Coordinator, PlayerId, Row, RunSpec, Tick};
-use tokio::time::Instant;
+use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
+use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
+use zenoh::Wait;
 
 use crate::counters::{reason, wire_reason, Drops};
 use crate::keys::{Key, Keys};
@@ -27,7 +36,7 @@ pub struct CoordinatorOptions {
 }
 
 /// What happened in a networked run, complete or not.
-#[derive(Debug, Default)]
+#[derive(Clone, Debug, Default)]
 pub struct CoordinatorOutcome {
     /// Rows written (tick 0 included).
     pub rows: u64,
@@ -43,11 +52,137 @@ pub struct CoordinatorOutcome {
     pub failure: Option<String>,
 }
 
-enum Event {
-    Sample(Sample),
-    Due,
-    Timeout,
-    Shutdown,
+/// What the data path tells the supervisor.
+enum Control {
+    Row(Row),
+    /// Every player is ready: publish tick 0.
+    AllReady,
+    Done,
+    Failed(String),
+}
+
+struct Driver {
+    keys: Keys,
+    run: u64,
+    len: usize,
+    players: usize,
+    referee: Coordinator,
+    ready: BTreeSet<u32>,
+    started: Option<Instant>,
+    stopped: bool,
+    realtime: bool,
+    h: Duration,
+    out: CoordinatorOutcome,
+    last_activity: Instant,
+    tick_pub: Publisher<'static>,
+    /// Real time: ticks and their instants, for the ticker thread.
+    ticker: Option<std::sync::mpsc::Sender<(Tick, Instant)>>,
+    control: mpsc::UnboundedSender<Control>,
+}
+
+fn tick_envelope(run: u64, t: Tick) -> Envelope {
+    Envelope { version: VERSION, run, sender: COORDINATOR, k: t.k, s: 0, payload: Payload::Tick { t: t.t } }
+}
+
+impl Driver {
+    fn on_sample(&mut self, sample: &Sample) {
+        if self.stopped {
+            return;
+        }
+        let players = self.players;
+        match (self.keys.classify(sample.key_expr().as_str()), sample.kind()) {
+            (Some(Key::ReadyPlayer(i)), SampleKind::Put) if (i as usize) < players => {
+                self.ready.insert(i);
+                if self.started.is_none() && self.ready.len() == players {
+                    let _ = self.control.send(Control::AllReady);
+                }
+            }
+            (Some(Key::AlivePlayer(_)), SampleKind::Put) => {}
+            (Some(Key::AlivePlayer(i) | Key::ReadyPlayer(i)), SampleKind::Delete) if (i as usize) < players => {
+                if self.started.is_some() {
+                    let k = self.referee.current().map(|t| t.k).unwrap_or(0);
+                    self.fail(format!("player {i} died (its liveliness token disappeared) during tick {k}"));
+                } else {
+                    self.ready.remove(&i);
+                }
+            }
+            (Some(Key::Report(i)), SampleKind::Put) => self.on_report(i, sample),
+            _ => self.out.drops.add("unexpected key"),
+        }
+    }
+
+    fn on_report(&mut self, i: u32, sample: &Sample) {
+        let bytes = sample.payload().to_bytes();
+        let env = match wire::decode(&bytes, self.run, self.len) {
+            Ok(e) => e,
+            Err(e) => {
+                debug!("dropped report: {e}");
+                return self.out.drops.add(wire_reason(&e));
+            }
+        };
+        if env.sender != i {
+            return self.out.drops.add("spoofed sender");
+        }
+        let (k, x, dropped) = match env.payload {
+            Payload::Diverged => {
+                let e = self.referee.handle_diverged(PlayerId(i), env.k, env.s);
+                return self.fail(e.to_string());
+            }
+            Payload::Report { x, dropped } => (env.k, x, dropped),
+            _ => return self.out.drops.add("unexpected payload"),
+        };
+        let row = match self.referee.handle_report(PlayerId(i), k, &x) {
+            Err(r) => return self.out.drops.add(reason(&r)),
+            Ok(row) => row,
+        };
+        self.out.player_drops[i as usize] = dropped;
+        self.last_activity = Instant::now();
+        let Some(row) = row else { return };
+        self.out.rows += 1;
+        if let Some(t0) = self.started {
+            if self.realtime && Instant::now() > t0 + self.h.mul_f64((row.k + 1) as f64) {
+                self.out.missed_deadlines += 1;
+            }
+        }
+        let _ = self.control.send(Control::Row(row));
+        match self.referee.next_tick() {
+            Err(e) => self.fail(e.to_string()),
+            Ok(None) => {
+                self.stopped = true;
+                let _ = self.control.send(Control::Done);
+            }
+            Ok(Some(t)) => self.send_tick(t),
+        }
+    }
+
+    /// Publishes tick `t` now (lockstep) or hands it to the ticker.
+    fn send_tick(&mut self, t: Tick) {
+        if let (Some(ticker), Some(t0)) = (&self.ticker, self.started) {
+            let _ = ticker.send((t, t0 + self.h.mul_f64(t.k as f64)));
+            return;
+        }
+        if let Err(e) = zerr(self.tick_pub.put(wire::encode(&tick_envelope(self.run, t))).wait()) {
+            self.fail(format!("cannot publish tick {}: {e}", t.k));
+        }
+    }
+
+    fn fail(&mut self, why: String) {
+        self.stopped = true;
+        let _ = self.control.send(Control::Failed(why));
+    }
+}
+
+/// The real-time ticker: publishes each tick at its instant.
+fn ticker(publisher: Publisher<'static>, run: u64, ticks: std::sync::mpsc::Receiver<(Tick, Instant)>) {
+    while let Ok((tick, at)) = ticks.recv() {
+        let now = Instant::now();
+        if at > now {
+            std::thread::sleep(at - now);
+        }
+        if publisher.put(wire::encode(&tick_envelope(run, tick))).wait().is_err() {
+            return;
+        }
+    }
 }
 
 /// Runs the referee of `spec` on `session`: waits until every player is
@@ -57,218 +192,121 @@ pub async fn run_coordinator(
     session: &zenoh::Session,
     spec: &RunSpec,
     opts: &CoordinatorOptions,
-    observer: &mut dyn FnMut(&Row, &Coordinator),
+    observer: &mut dyn FnMut(&Row),
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<CoordinatorOutcome> {
     let keys = Keys::new(opts.run);
     let players = spec.settings.players;
-    let len = spec.game.shape().len();
-    let mut referee = spec.coordinator()?;
-    let (tx, rx) = flume::bounded::<Sample>(8192);
-    let _reports = zerr(
-        session
-            .declare_subscriber(keys.all_reports())
-            .with((tx.clone(), rx.clone()))
-            .await,
-    )?;
+    let declare = |key: String| session.declare_publisher(key).congestion_control(CongestionControl::Block).express(true);
+    let tick_pub = zerr(declare(keys.tick()).await)?;
+    let control_pub = zerr(declare(keys.control()).await)?;
+    let (ticker_tx, ticker_thread) = if opts.realtime {
+        let publisher = zerr(declare(keys.tick()).await)?;
+        let (tx, rx) = std::sync::mpsc::channel();
+        let run = opts.run;
+        (Some(tx), Some(std::thread::spawn(move || ticker(publisher, run, rx))))
+    } else {
+        (None, None)
+    };
+    let (control_tx, mut control) = mpsc::unbounded_channel();
+    let driver = Arc::new(Mutex::new(Driver {
+        keys: keys.clone(),
+        run: opts.run,
+        len: spec.game.shape().len(),
+        players,
+        referee: spec.coordinator()?,
+        ready: BTreeSet::new(),
+        started: None,
+        stopped: false,
+        realtime: opts.realtime,
+        h: Duration::from_secs_f64(spec.settings.h),
+        out: CoordinatorOutcome { player_drops: vec![0; players], ..Default::default() },
+        last_activity: Instant::now(),
+        tick_pub,
+        ticker: ticker_tx,
+        control: control_tx,
+    }));
+    let callback = || {
+        let d = driver.clone();
+        move |s: Sample| {
+            if let Ok(mut d) = d.lock() {
+                d.on_sample(&s);
+            }
+        }
+    };
+    let reports = zerr(session.declare_subscriber(keys.all_reports()).callback(callback()).await)?;
     let live = session.liveliness();
-    let _alive_sub = zerr(
-        live.declare_subscriber(keys.all_alive_players())
-            .history(true)
-            .with((tx.clone(), rx.clone()))
-            .await,
-    )?;
-    let _ready_sub = zerr(
-        live.declare_subscriber(keys.all_ready_players())
-            .history(true)
-            .with((tx.clone(), rx.clone()))
-            .await,
-    )?;
-    let tick_pub = zerr(
-        session
-            .declare_publisher(keys.tick())
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .await,
-    )?;
-    let control_pub = zerr(
-        session
-            .declare_publisher(keys.control())
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .await,
-    )?;
+    let alive_sub = zerr(live.declare_subscriber(keys.all_alive_players()).history(true).callback(callback()).await)?;
+    let ready_sub = zerr(live.declare_subscriber(keys.all_ready_players()).history(true).callback(callback()).await)?;
     let _token = zerr(live.declare_token(keys.alive_coordinator()).await)?;
 
     let began = Instant::now();
-    let mut out = CoordinatorOutcome {
-        player_drops: vec![0; players],
-        ..Default::default()
-    };
-    let mut ready: BTreeSet<u32> = BTreeSet::new();
-    let mut alive: BTreeSet<u32> = BTreeSet::new();
-    let mut started: Option<Instant> = None;
-    let mut due: Option<(Tick, Instant)> = None;
-    let mut deadline = began + opts.startup_timeout;
-    let h = Duration::from_secs_f64(spec.settings.h);
+    let mut check = tokio::time::interval(Duration::from_millis(50));
     tokio::pin!(shutdown);
-
-    let publish_tick = |t: Tick| Envelope {
-        version: VERSION,
-        run: opts.run,
-        sender: COORDINATOR,
-        k: t.k,
-        s: 0,
-        payload: Payload::Tick { t: t.t },
-    };
-
     let failure: Option<String> = loop {
-        let far = Instant::now() + Duration::from_secs(3600);
-        let event = tokio::select! {
-            s = rx.recv_async() => match s { Ok(s) => Event::Sample(s), Err(_) => Event::Shutdown },
-            _ = tokio::time::sleep_until(due.map(|d| d.1).unwrap_or(far)), if due.is_some() => Event::Due,
-            _ = tokio::time::sleep_until(deadline) => Event::Timeout,
-            _ = &mut shutdown => Event::Shutdown,
-        };
-        let mut send: Option<Tick> = None;
-        match event {
-            Event::Shutdown => break Some("interrupted".into()),
-            Event::Timeout => {
-                break Some(match (started, referee.current()) {
-                    (None, _) => {
-                        let missing: Vec<u32> =
-                            (0..players as u32).filter(|i| !ready.contains(i)).collect();
-                        format!(
-                            "start-up timed out after {:?}: players not ready: {missing:?}",
-                            opts.startup_timeout
-                        )
-                    }
-                    (Some(_), Some(t)) => {
-                        let waiting: Vec<u32> = referee.waiting_for().map(|p| p.0).collect();
-                        format!(
-                            "tick {} timed out after {:?}: no report from players {waiting:?}",
-                            t.k, opts.tick_timeout
-                        )
-                    }
-                    (Some(_), None) => "timed out".into(),
-                });
-            }
-            Event::Due => send = due.take().map(|d| d.0),
-            Event::Sample(sample) => {
-                let key = keys.classify(sample.key_expr().as_str());
-                match (key, sample.kind()) {
-                    (Some(Key::ReadyPlayer(i)), SampleKind::Put) if (i as usize) < players => {
-                        ready.insert(i);
-                    }
-                    (Some(Key::AlivePlayer(i)), SampleKind::Put) if (i as usize) < players => {
-                        alive.insert(i);
-                    }
-                    (Some(Key::AlivePlayer(i) | Key::ReadyPlayer(i)), SampleKind::Delete)
-                        if (i as usize) < players =>
-                    {
-                        alive.remove(&i);
-                        if started.is_some() {
-                            let k = referee.current().map(|t| t.k).unwrap_or(0);
-                            break Some(format!("player {i} died (its liveliness token disappeared) during tick {k}"));
+        tokio::select! {
+            c = control.recv() => match c {
+                Some(Control::Row(row)) => observer(&row),
+                Some(Control::AllReady) => {
+                    let mut d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+                    d.out.startup = began.elapsed();
+                    info!("all {players} players ready after {:?}", d.out.startup);
+                    match d.referee.start() {
+                        Ok(t) => {
+                            d.started = Some(Instant::now());
+                            d.last_activity = Instant::now();
+                            d.send_tick(t);
                         }
-                        if started.is_none() {
-                            ready.remove(&i);
-                        }
+                        Err(e) => break Some(e.to_string()),
                     }
-                    (Some(Key::Report(i)), SampleKind::Put) => {
-                        let bytes = sample.payload().to_bytes();
-                        match wire::decode(&bytes, opts.run, len) {
-                            Err(e) => {
-                                debug!("dropped report: {e}");
-                                out.drops.add(wire_reason(&e));
-                            }
-                            Ok(env) if env.sender != i => out.drops.add("spoofed sender"),
-                            Ok(Envelope {
-                                k,
-                                s,
-                                payload: Payload::Diverged,
-                                ..
-                            }) => {
-                                break Some(referee.handle_diverged(PlayerId(i), k, s).to_string());
-                            }
-                            Ok(Envelope {
-                                k,
-                                payload: Payload::Report { x, dropped },
-                                ..
-                            }) => match referee.handle_report(PlayerId(i), k, &x) {
-                                Err(r) => out.drops.add(reason(&r)),
-                                Ok(row) => {
-                                    out.player_drops[i as usize] = dropped;
-                                    deadline = Instant::now() + opts.tick_timeout;
-                                    if let Some(row) = row {
-                                        out.rows += 1;
-                                        observer(&row, &referee);
-                                        if let Some(t0) = started {
-                                            if opts.realtime
-                                                && Instant::now()
-                                                    > t0 + h.mul_f64((row.k + 1) as f64)
-                                            {
-                                                out.missed_deadlines += 1;
-                                            }
-                                        }
-                                        match referee.next_tick() {
-                                            Err(e) => break Some(e.to_string()),
-                                            Ok(None) => break None,
-                                            Ok(Some(t)) => {
-                                                let at =
-                                                    started.map(|t0| t0 + h.mul_f64(t.k as f64));
-                                                match at {
-                                                    Some(at)
-                                                        if opts.realtime && at > Instant::now() =>
-                                                    {
-                                                        due = Some((t, at))
-                                                    }
-                                                    _ => send = Some(t),
-                                                }
-                                            }
-                                        }
-                                    }
-                                }
-                            },
-                            Ok(_) => out.drops.add("unexpected payload"),
-                        }
-                    }
-                    _ => out.drops.add("unexpected key"),
+                }
+                Some(Control::Done) => break None,
+                Some(Control::Failed(why)) => break Some(why),
+                None => break Some("internal: control channel closed".into()),
+            },
+            _ = check.tick() => {
+                let d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+                if d.started.is_none() && began.elapsed() > opts.startup_timeout {
+                    let missing: Vec<u32> = (0..players as u32).filter(|i| !d.ready.contains(i)).collect();
+                    break Some(format!("start-up timed out after {:?}: players not ready: {missing:?}", opts.startup_timeout));
+                }
+                if d.started.is_some() && !d.stopped && d.last_activity.elapsed() > opts.tick_timeout {
+                    let k = d.referee.current().map(|t| t.k).unwrap_or(0);
+                    let waiting: Vec<u32> = d.referee.waiting_for().map(|p| p.0).collect();
+                    break Some(format!("tick {k} timed out after {:?}: no report from players {waiting:?}", opts.tick_timeout));
                 }
             }
-        }
-        if started.is_none() && ready.len() == players {
-            out.startup = began.elapsed();
-            info!("all {players} players ready after {:?}", out.startup);
-            let t = match referee.start() {
-                Ok(t) => t,
-                Err(e) => break Some(e.to_string()),
-            };
-            started = Some(Instant::now());
-            send = Some(t);
-        }
-        if let Some(t) = send {
-            zerr(tick_pub.put(wire::encode(&publish_tick(t))).await)?;
-            deadline = Instant::now() + opts.tick_timeout;
+            _ = &mut shutdown => break Some("interrupted".into()),
         }
     };
-    let (ok, reason) = match &failure {
-        None => (true, "run complete".to_string()),
-        Some(r) => (false, r.clone()),
-    };
-    if let Some(r) = &failure {
-        warn!("run failed: {r}");
+    // Stop the callbacks, then drain the rows they queued.
+    drop(reports);
+    drop(alive_sub);
+    drop(ready_sub);
+    while let Ok(c) = control.try_recv() {
+        if let Control::Row(row) = c {
+            observer(&row);
+        }
     }
-    let stop = Envelope {
-        version: VERSION,
-        run: opts.run,
-        sender: COORDINATOR,
-        k: referee.current().map(|t| t.k).unwrap_or(0),
-        s: 0,
-        payload: Payload::Stop { ok, reason },
+    let mut d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+    d.stopped = true;
+    d.ticker = None;
+    let (ok, why) = match &failure {
+        None => (true, "run complete".to_string()),
+        Some(r) => {
+            warn!("run failed: {r}");
+            (false, r.clone())
+        }
     };
+    let k = d.referee.current().map(|t| t.k).unwrap_or(0);
+    let stop = Envelope { version: VERSION, run: opts.run, sender: COORDINATOR, k, s: 0, payload: Payload::Stop { ok, reason: why } };
     zerr(control_pub.put(wire::encode(&stop)).await)?;
-    out.elapsed = started.map(|t| t.elapsed()).unwrap_or_default();
+    let mut out = d.out.clone();
+    out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
     out.failure = failure;
+    drop(d);
+    if let Some(t) = ticker_thread {
+        let _ = t.join();
+    }
     Ok(out)
 }

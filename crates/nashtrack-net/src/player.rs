@@ -1,15 +1,25 @@
 //! One player as a process: drives `nashtrack_core::Player` over Zenoh.
+//!
+//! The data path runs inside Zenoh's subscriber callbacks: a sample is
+//! decoded, handed to the state machine and whatever it returns is
+//! published before the callback returns, with no hop through another
+//! thread. Everything slow or rare (declaring the ready token, timeouts,
+//! shutdown, the end of the run) goes to a small supervisor task as a
+//! [`Control`] event, handled by one `match`.
 
 use std::collections::BTreeSet;
 use std::future::Future;
-use std::time::Duration;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use nashtrack_core::{PlayerId, RunSpec, Transmit};
-use tokio::time::Instant;
+use nashtrack_core::{Player, PlayerId, RunSpec, Transmit};
+use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
+use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
+use zenoh::Wait;
 
 use crate::counters::{reason, wire_reason, Drops};
 use crate::keys::{Key, Keys};
@@ -33,11 +43,133 @@ pub struct PlayerOutcome {
     pub drops: Drops,
 }
 
-/// One closed set of events for the player's loop.
-enum Event {
-    Sample(Sample),
-    Timeout,
-    Shutdown,
+/// What the data path tells the supervisor.
+#[derive(Debug)]
+enum Control {
+    /// Neighbours and coordinator seen: declare the ready token.
+    Ready,
+    /// The last tick is reported.
+    Finished,
+    /// The coordinator ended the run (ok) or is gone after the last tick.
+    Stop,
+    Failed(String),
+}
+
+/// The player's state, shared by the subscriber callbacks.
+struct Driver {
+    id: PlayerId,
+    keys: Keys,
+    run: u64,
+    len: usize,
+    h: f64,
+    ticks: u64,
+    player: Player,
+    neighbours: BTreeSet<u32>,
+    seen: BTreeSet<u32>,
+    coordinator_seen: bool,
+    ready: bool,
+    finished: bool,
+    stopped: bool,
+    drops: Drops,
+    last_activity: Instant,
+    iterate_pub: Publisher<'static>,
+    report_pub: Publisher<'static>,
+    control: mpsc::UnboundedSender<Control>,
+}
+
+impl Driver {
+    fn on_sample(&mut self, sample: &Sample) {
+        if self.stopped {
+            return;
+        }
+        let id = self.id;
+        match (self.keys.classify(sample.key_expr().as_str()), sample.kind()) {
+            (Some(Key::AliveCoordinator), SampleKind::Put) => self.coordinator_seen = true,
+            (Some(Key::AliveCoordinator), SampleKind::Delete) => {
+                let c = if self.finished { Control::Stop } else { Control::Failed(format!("{id}: the coordinator disappeared at tick {:?}", self.player.next_tick())) };
+                self.stop(c);
+            }
+            (Some(Key::AlivePlayer(j)), SampleKind::Put) => {
+                self.seen.insert(j);
+            }
+            (Some(Key::AlivePlayer(j)), SampleKind::Delete) => {
+                self.seen.remove(&j);
+                warn!("{id}: neighbour {j} disappeared");
+            }
+            (Some(k @ (Key::Tick | Key::Control | Key::Iterate(_))), SampleKind::Put) => self.on_message(k, sample),
+            _ => self.drops.add("unexpected key"),
+        }
+        if !self.ready && self.coordinator_seen && self.neighbours.is_subset(&self.seen) {
+            self.ready = true;
+            let _ = self.control.send(Control::Ready);
+        }
+        if let Err(e) = self.flush() {
+            self.stop(Control::Failed(format!("{id}: cannot publish: {e}")));
+        }
+        if !self.finished && self.player.next_tick() == Some(self.ticks + 1) {
+            self.finished = true;
+            let _ = self.control.send(Control::Finished);
+        }
+    }
+
+    fn on_message(&mut self, key: Key, sample: &Sample) {
+        let bytes = sample.payload().to_bytes();
+        let env = match wire::decode(&bytes, self.run, self.len) {
+            Ok(e) => e,
+            Err(e) => {
+                debug!("{}: dropped: {e}", self.id);
+                return self.drops.add(wire_reason(&e));
+            }
+        };
+        let accepted = match (key, env) {
+            (Key::Tick, Envelope { sender: COORDINATOR, k, payload: Payload::Tick { t }, .. }) => {
+                // t_k = k h exactly, as the coordinator computes it.
+                if t.to_bits() != (k as f64 * self.h).to_bits() {
+                    Err("bad tick time")
+                } else {
+                    self.player.handle_tick(k, t).map_err(|r| reason(&r))
+                }
+            }
+            (Key::Control, Envelope { sender: COORDINATOR, payload: Payload::Stop { ok, reason }, .. }) => {
+                let c = if ok { Control::Stop } else { Control::Failed(format!("{}: the coordinator aborted the run: {reason}", self.id)) };
+                self.stop(c);
+                Ok(())
+            }
+            (Key::Iterate(j), Envelope { sender, k, s, payload: Payload::Iterate { x }, .. }) => {
+                if sender != j {
+                    Err("spoofed sender")
+                } else {
+                    self.player.handle_iterate(PlayerId(j), k, s, &x).map_err(|r| reason(&r))
+                }
+            }
+            _ => Err("unexpected payload"),
+        };
+        match accepted {
+            Ok(()) => self.last_activity = Instant::now(),
+            Err(r) => self.drops.add(r),
+        }
+    }
+
+    /// Publishes everything the state machine wants sent.
+    fn flush(&mut self) -> anyhow::Result<()> {
+        while let Some(t) = self.player.poll_transmit() {
+            let (publisher, env) = match t {
+                Transmit::Iterate { k, s, x } => (&self.iterate_pub, Envelope { version: VERSION, run: self.run, sender: self.id.0, k, s, payload: Payload::Iterate { x: x.to_vec() } }),
+                Transmit::Report { k, x } => {
+                    let payload = Payload::Report { x: x.to_vec(), dropped: self.drops.total() };
+                    (&self.report_pub, Envelope { version: VERSION, run: self.run, sender: self.id.0, k, s: 0, payload })
+                }
+                Transmit::Diverged { k, s } => (&self.report_pub, Envelope { version: VERSION, run: self.run, sender: self.id.0, k, s, payload: Payload::Diverged }),
+            };
+            zerr(publisher.put(wire::encode(&env)).wait())?;
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self, c: Control) {
+        self.stopped = true;
+        let _ = self.control.send(c);
+    }
 }
 
 /// Runs player `id` of `spec` on `session` until the coordinator stops the
@@ -50,237 +182,102 @@ pub async fn run_player(
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<PlayerOutcome> {
     let keys = Keys::new(opts.run);
-    let len = spec.game.shape().len();
-    let h = spec.settings.h;
-    let ticks = spec.settings.ticks;
-    let mut player = spec.player(id);
+    let player = spec.player(id);
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
+    let iterate_pub = zerr(session.declare_publisher(keys.iterate(id.0)).congestion_control(CongestionControl::Block).express(true).await)?;
+    let report_pub = zerr(session.declare_publisher(keys.report(id.0)).congestion_control(CongestionControl::Block).express(true).await)?;
+    let (control_tx, mut control) = mpsc::unbounded_channel();
+    let driver = Arc::new(Mutex::new(Driver {
+        id,
+        keys: keys.clone(),
+        run: opts.run,
+        len: spec.game.shape().len(),
+        h: spec.settings.h,
+        ticks: spec.settings.ticks,
+        player,
+        neighbours: neighbours.clone(),
+        seen: BTreeSet::new(),
+        coordinator_seen: false,
+        ready: false,
+        finished: false,
+        stopped: false,
+        drops: Drops::default(),
+        last_activity: Instant::now(),
+        iterate_pub,
+        report_pub,
+        control: control_tx,
+    }));
+    let callback = |d: &Arc<Mutex<Driver>>| {
+        let d = d.clone();
+        move |s: Sample| {
+            if let Ok(mut d) = d.lock() {
+                d.on_sample(&s);
+            }
+        }
+    };
 
     // Subscribe first, then announce: a peer that sees our liveliness
     // token has also seen these subscriptions (same link, in order).
-    let (tx, rx) = flume::bounded::<Sample>(4096);
     let mut subs = Vec::new();
-    for key in [keys.tick(), keys.control()]
-        .into_iter()
-        .chain(neighbours.iter().map(|&j| keys.iterate(j)))
-    {
-        subs.push(zerr(
-            session
-                .declare_subscriber(key)
-                .with((tx.clone(), rx.clone()))
-                .await,
-        )?);
+    for key in [keys.tick(), keys.control()].into_iter().chain(neighbours.iter().map(|&j| keys.iterate(j))) {
+        subs.push(zerr(session.declare_subscriber(key).callback(callback(&driver)).await)?);
     }
     let live = session.liveliness();
     let mut live_subs = Vec::new();
-    for key in std::iter::once(keys.alive_coordinator())
-        .chain(neighbours.iter().map(|&j| keys.alive_player(j)))
-    {
-        live_subs.push(zerr(
-            live.declare_subscriber(key)
-                .history(true)
-                .with((tx.clone(), rx.clone()))
-                .await,
-        )?);
+    for key in std::iter::once(keys.alive_coordinator()).chain(neighbours.iter().map(|&j| keys.alive_player(j))) {
+        live_subs.push(zerr(live.declare_subscriber(key).history(true).callback(callback(&driver)).await)?);
     }
-    let iterate_pub = zerr(
-        session
-            .declare_publisher(keys.iterate(id.0))
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .await,
-    )?;
-    let report_pub = zerr(
-        session
-            .declare_publisher(keys.report(id.0))
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .await,
-    )?;
     let _alive = zerr(live.declare_token(keys.alive_player(id.0)).await)?;
-    info!(
-        player = id.0,
-        "subscribed; waiting for neighbours {:?} and the coordinator", neighbours
-    );
+    info!("{id}: subscribed; waiting for neighbours {neighbours:?} and the coordinator");
 
-    let mut drops = Drops::default();
-    let mut seen: BTreeSet<u32> = BTreeSet::new();
-    let mut coordinator_seen = false;
+    let started = Instant::now();
     let mut ready_token = None;
-    let mut finished = false;
-    let mut deadline = Instant::now() + opts.startup_timeout;
+    let mut finished_at: Option<Instant> = None;
+    let mut check = tokio::time::interval(Duration::from_millis(50));
     tokio::pin!(shutdown);
-
-    loop {
-        let event = tokio::select! {
-            s = rx.recv_async() => match s { Ok(s) => Event::Sample(s), Err(_) => Event::Shutdown },
-            _ = tokio::time::sleep_until(deadline) => Event::Timeout,
-            _ = &mut shutdown => Event::Shutdown,
-        };
-        let sample = match event {
-            Event::Sample(s) => s,
-            Event::Shutdown => bail!("{id}: interrupted"),
-            Event::Timeout if finished => break,
-            Event::Timeout if ready_token.is_none() => {
-                let missing: Vec<u32> = neighbours.difference(&seen).copied().collect();
-                bail!(
-                    "{id}: start-up timed out after {:?}: coordinator {}, neighbours not seen: {missing:?}",
-                    opts.startup_timeout,
-                    if coordinator_seen { "seen" } else { "not seen" }
-                );
-            }
-            Event::Timeout => bail!(
-                "{id}: no message for {:?} while waiting at tick {:?}",
-                opts.idle_timeout,
-                player.next_tick()
-            ),
-        };
-        let key = keys.classify(sample.key_expr().as_str());
-        match (key, sample.kind()) {
-            (Some(Key::AliveCoordinator), SampleKind::Put) => coordinator_seen = true,
-            (Some(Key::AliveCoordinator), SampleKind::Delete) => {
-                if finished {
-                    break;
+    let result: anyhow::Result<()> = loop {
+        tokio::select! {
+            c = control.recv() => match c {
+                Some(Control::Ready) => {
+                    ready_token = Some(zerr(live.declare_token(keys.ready_player(id.0)).await)?);
+                    info!("{id}: ready");
                 }
-                bail!(
-                    "{id}: the coordinator disappeared at tick {:?}",
-                    player.next_tick()
-                );
-            }
-            (Some(Key::AlivePlayer(j)), SampleKind::Put) => {
-                seen.insert(j);
-            }
-            (Some(Key::AlivePlayer(j)), SampleKind::Delete) => {
-                seen.remove(&j);
-                warn!("{id}: neighbour {j} disappeared");
-            }
-            (Some(k @ (Key::Tick | Key::Control | Key::Iterate(_))), SampleKind::Put) => {
-                let bytes = sample.payload().to_bytes();
-                let env = match wire::decode(&bytes, opts.run, len) {
-                    Ok(e) => e,
-                    Err(e) => {
-                        debug!("{id}: dropped: {e}");
-                        drops.add(wire_reason(&e));
-                        continue;
-                    }
-                };
-                match (k, env) {
-                    (
-                        Key::Tick,
-                        Envelope {
-                            sender: COORDINATOR,
-                            k,
-                            payload: Payload::Tick { t },
-                            ..
-                        },
-                    ) => {
-                        // t_k = k h exactly, as the coordinator computes it.
-                        if t.to_bits() != (k as f64 * h).to_bits() {
-                            drops.add("bad tick time");
-                        } else if let Err(r) = player.handle_tick(k, t) {
-                            drops.add(reason(&r));
-                        } else {
-                            deadline = Instant::now() + opts.idle_timeout;
-                        }
-                    }
-                    (
-                        Key::Control,
-                        Envelope {
-                            sender: COORDINATOR,
-                            payload: Payload::Stop { ok, reason },
-                            ..
-                        },
-                    ) => {
-                        if ok {
-                            break;
-                        }
-                        bail!("{id}: the coordinator aborted the run: {reason}");
-                    }
-                    (
-                        Key::Iterate(j),
-                        Envelope {
-                            sender,
-                            k,
-                            s,
-                            payload: Payload::Iterate { x },
-                            ..
-                        },
-                    ) => {
-                        if sender != j {
-                            drops.add("spoofed sender");
-                        } else if let Err(r) = player.handle_iterate(PlayerId(j), k, s, &x) {
-                            drops.add(reason(&r));
-                        } else {
-                            deadline = Instant::now() + opts.idle_timeout;
-                        }
-                    }
-                    _ => drops.add("unexpected payload"),
+                Some(Control::Finished) => finished_at = Some(Instant::now()),
+                Some(Control::Stop) | None => break Ok(()),
+                Some(Control::Failed(why)) => break Err(anyhow::anyhow!(why)),
+            },
+            _ = check.tick() => {
+                let d = driver.lock().map_err(|_| anyhow::anyhow!("{id}: state poisoned"))?;
+                if ready_token.is_none() && started.elapsed() > opts.startup_timeout {
+                    let missing: Vec<u32> = d.neighbours.difference(&d.seen).copied().collect();
+                    break Err(anyhow::anyhow!(
+                        "{id}: start-up timed out after {:?}: coordinator {}, neighbours not seen: {missing:?}",
+                        opts.startup_timeout,
+                        if d.coordinator_seen { "seen" } else { "not seen" }
+                    ));
+                }
+                if finished_at.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
+                    // Done, and nobody said stop: leave anyway.
+                    break Ok(());
+                }
+                if ready_token.is_some() && finished_at.is_none() && d.last_activity.elapsed() > opts.idle_timeout {
+                    break Err(anyhow::anyhow!("{id}: no message for {:?} while waiting at tick {:?}", opts.idle_timeout, d.player.next_tick()));
                 }
             }
-            _ => drops.add("unexpected key"),
+            _ = &mut shutdown => break Err(anyhow::anyhow!("{id}: interrupted")),
         }
-
-        if ready_token.is_none() && coordinator_seen && neighbours.is_subset(&seen) {
-            ready_token = Some(zerr(live.declare_token(keys.ready_player(id.0)).await)?);
-            deadline = Instant::now() + opts.idle_timeout;
-            info!("{id}: ready");
-        }
-
-        while let Some(t) = player.poll_transmit() {
-            let (publisher, env) = match t {
-                Transmit::Iterate { k, s, x } => (
-                    &iterate_pub,
-                    Envelope {
-                        version: VERSION,
-                        run: opts.run,
-                        sender: id.0,
-                        k,
-                        s,
-                        payload: Payload::Iterate { x: x.to_vec() },
-                    },
-                ),
-                Transmit::Report { k, x } => {
-                    let payload = Payload::Report {
-                        x: x.to_vec(),
-                        dropped: drops.total(),
-                    };
-                    (
-                        &report_pub,
-                        Envelope {
-                            version: VERSION,
-                            run: opts.run,
-                            sender: id.0,
-                            k,
-                            s: 0,
-                            payload,
-                        },
-                    )
-                }
-                Transmit::Diverged { k, s } => (
-                    &report_pub,
-                    Envelope {
-                        version: VERSION,
-                        run: opts.run,
-                        sender: id.0,
-                        k,
-                        s,
-                        payload: Payload::Diverged,
-                    },
-                ),
-            };
-            zerr(publisher.put(wire::encode(&env)).await)?;
-        }
-        if !finished && player.next_tick() == Some(ticks + 1) {
-            // Done; linger until the coordinator says stop (or leaves).
-            finished = true;
-            deadline = Instant::now() + opts.idle_timeout.min(Duration::from_secs(10));
-        }
-    }
+    };
+    // Stop the callbacks before reading the final state.
     drop(subs);
     drop(live_subs);
-    if drops.total() > 0 {
-        warn!("{id}: dropped {drops}");
+    let d = driver.lock().map_err(|_| anyhow::anyhow!("{id}: state poisoned"))?;
+    if d.drops.total() > 0 {
+        warn!("{id}: dropped {}", d.drops);
     }
-    let last_tick = player.next_tick().and_then(|k| k.checked_sub(1));
-    Ok(PlayerOutcome { last_tick, drops })
+    result?;
+    let last_tick = d.player.next_tick().and_then(|k| k.checked_sub(1));
+    if d.player.next_tick().is_none() {
+        bail!("{id}: stopped in the middle of a tick");
+    }
+    Ok(PlayerOutcome { last_tick, drops: d.drops.clone() })
 }

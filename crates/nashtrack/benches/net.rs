@@ -11,6 +11,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use zenoh::qos::CongestionControl;
+use zenoh::Wait;
 
 const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 const ROUND_TRIPS: usize = 5000;
@@ -44,76 +45,65 @@ fn runtime() -> tokio::runtime::Runtime {
         .unwrap()
 }
 
-/// The pong side: echo every sample on `bench/pong` until an empty one.
+/// The pong side: echo every sample on `bench/pong` from inside the
+/// subscriber callback (as the players handle iterates), until an empty one.
 fn pong(port: u16) {
     runtime().block_on(async {
-        let s = nashtrack_net::open(&session(Some(port), None))
+        let s = nashtrack_net::open(&session(Some(port), None)).await.unwrap();
+        let publ = s.declare_publisher("bench/pong").congestion_control(CongestionControl::Block).express(true).await.unwrap();
+        let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+        let _sub = s
+            .declare_subscriber("bench/ping")
+            .callback(move |sample| {
+                if sample.payload().is_empty() {
+                    let _ = done_tx.send(());
+                } else {
+                    let _ = publ.put(sample.payload().clone()).wait();
+                }
+            })
             .await
             .unwrap();
-        let publ = s
-            .declare_publisher("bench/pong")
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .await
-            .unwrap();
-        let sub = s.declare_subscriber("bench/ping").await.unwrap();
-        let _token = s
-            .liveliness()
-            .declare_token("bench/pong-ready")
-            .await
-            .unwrap();
-        while let Ok(sample) = sub.recv_async().await {
-            if sample.payload().is_empty() {
-                break;
-            }
-            publ.put(sample.payload().clone()).await.unwrap();
-        }
+        let _token = s.liveliness().declare_token("bench/pong-ready").await.unwrap();
+        let _ = tokio::task::spawn_blocking(move || done_rx.recv()).await;
         let _ = s.close().await;
     });
 }
 
-/// Median round trip over ROUND_TRIPS ping-pongs of `bytes` bytes.
+/// Median round trip over ROUND_TRIPS ping-pongs of `bytes` bytes, the
+/// next ping sent from inside the pong's callback.
 fn ping_pong(bytes: usize) -> Duration {
     let port = free_port();
-    let mut child = Command::new(std::env::current_exe().unwrap())
-        .env("NASHTRACK_BENCH_PONG", port.to_string())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = Command::new(std::env::current_exe().unwrap()).env("NASHTRACK_BENCH_PONG", port.to_string()).stdout(Stdio::null()).spawn().unwrap();
     let rtt = runtime().block_on(async {
-        let s = nashtrack_net::open(&session(None, Some(port)))
-            .await
-            .unwrap();
-        let sub = s.declare_subscriber("bench/pong").await.unwrap();
-        let ready = s
-            .liveliness()
-            .declare_subscriber("bench/pong-ready")
-            .history(true)
-            .await
-            .unwrap();
-        let _ = tokio::time::timeout(Duration::from_secs(30), ready.recv_async())
-            .await
-            .expect("pong never came up");
-        let publ = s
-            .declare_publisher("bench/ping")
-            .congestion_control(CongestionControl::Block)
-            .express(true)
-            .await
-            .unwrap();
+        let s = nashtrack_net::open(&session(None, Some(port))).await.unwrap();
+        let ready = s.liveliness().declare_subscriber("bench/pong-ready").history(true).await.unwrap();
+        let _ = tokio::time::timeout(Duration::from_secs(30), ready.recv_async()).await.expect("pong never came up");
+        let publ = std::sync::Arc::new(s.declare_publisher("bench/ping").congestion_control(CongestionControl::Block).express(true).await.unwrap());
         while !publ.matching_status().await.unwrap().matching() {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
         let payload = vec![7u8; bytes];
-        let mut times = Vec::with_capacity(ROUND_TRIPS + 200);
-        for _ in 0..ROUND_TRIPS + 200 {
-            let start = Instant::now();
-            publ.put(payload.clone()).await.unwrap();
-            tokio::time::timeout(Duration::from_secs(5), sub.recv_async())
-                .await
-                .expect("lost a pong")
-                .unwrap();
-            times.push(start.elapsed());
-        }
+        let total = ROUND_TRIPS + 200;
+        let (done_tx, done_rx) = std::sync::mpsc::channel::<Vec<Duration>>();
+        let state = std::sync::Mutex::new((Instant::now(), Vec::with_capacity(total)));
+        let (p, pl) = (publ.clone(), payload.clone());
+        let _sub = s
+            .declare_subscriber("bench/pong")
+            .callback(move |_| {
+                let mut st = state.lock().unwrap();
+                let dt = st.0.elapsed();
+                st.1.push(dt);
+                if st.1.len() == total {
+                    let _ = done_tx.send(std::mem::take(&mut st.1));
+                    return;
+                }
+                st.0 = Instant::now();
+                let _ = p.put(pl.clone()).wait();
+            })
+            .await
+            .unwrap();
+        publ.put(payload.clone()).await.unwrap();
+        let times = tokio::task::spawn_blocking(move || done_rx.recv_timeout(Duration::from_secs(60)).expect("ping-pong stalled")).await.unwrap();
         publ.put(Vec::<u8>::new()).await.unwrap();
         let _ = s.close().await;
         let mut t = times[200..].to_vec();

@@ -8,7 +8,7 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use anyhow::{bail, Context};
-use nashtrack_core::{Coordinator, PlayerId, Row};
+use nashtrack_core::{PlayerId, Row};
 use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
 use nashtrack_net::player::{run_player, PlayerOptions};
 use nashtrack_sim::trace::TraceWriter;
@@ -102,7 +102,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     let mut io_error = None;
     let outcome = runtime()?.block_on(async {
         let session = nashtrack_net::open(&a.net.zenoh()).await?;
-        let mut observer = |r: &Row, _: &Coordinator| {
+        let mut observer = |r: &Row| {
             summary.add(r);
             if r.k % 64 == 0 {
                 bar.set_position(r.k);
