@@ -541,3 +541,62 @@ fn hostile_messages_are_dropped_and_counted() {
     );
     assert_eq!(by_coordinator, 5, "coordinator drops:\n{summary}");
 }
+
+/// Router mode: a `nashtrack router` and every process in client mode
+/// through it (hosts that cannot reach each other directly).
+#[test]
+fn router_mode_runs_through_a_nashtrack_router() {
+    let port = free_base_port(1);
+    let router_ep = format!("tcp/127.0.0.1:{port}");
+    let mut router = Command::new(BIN)
+        .args(["router", "--listen", &router_ep])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let run = [
+        "--ticks=300",
+        "--run-id=4242",
+        "--mode=client",
+        "--startup-timeout=60",
+    ];
+    let net = tmp("router-net.csv");
+    let local = tmp("router-sim.csv");
+    let mut players: Vec<Child> = (0..5)
+        .map(|i| {
+            Command::new(BIN)
+                .arg("player")
+                .arg(format!("--id={i}"))
+                .args(run)
+                .arg(format!("--connect={router_ep}"))
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let out = run_with_timeout(
+        Command::new(BIN)
+            .arg("coordinator")
+            .args(run)
+            .arg(format!("--connect={router_ep}"))
+            .arg("--out")
+            .arg(&net),
+        Duration::from_secs(120),
+    );
+    let summary = ok(&out);
+    for p in &mut players {
+        wait_for(Duration::from_secs(30), "players to leave", || {
+            p.try_wait().unwrap().is_some()
+        });
+        assert!(p.wait().unwrap().success());
+    }
+    let _ = router.kill();
+    let _ = router.wait();
+    sim(&["--ticks=300"], &local);
+    assert_eq!(
+        std::fs::read(&net).unwrap(),
+        std::fs::read(&local).unwrap(),
+        "router-mode trace differs from sim:\n{summary}"
+    );
+}

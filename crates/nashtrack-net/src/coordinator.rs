@@ -20,7 +20,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Wait;
 
-use crate::counters::{reason, wire_reason, Drops};
+use crate::counters::{reason, wire_reason, Drops, Latencies};
 use crate::keys::{Key, Keys};
 use crate::wire::{self, Envelope, Payload, COORDINATOR, VERSION};
 use crate::zerr;
@@ -46,6 +46,8 @@ pub struct CoordinatorOutcome {
     pub player_drops: Vec<u64>,
     /// Real-time mode: ticks whose reports were not all in by their deadline.
     pub missed_deadlines: u64,
+    /// From publishing each tick to its last report.
+    pub latency: Latencies,
     pub startup: Duration,
     pub elapsed: Duration,
     /// Why the run ended early, if it did.
@@ -54,7 +56,6 @@ pub struct CoordinatorOutcome {
 
 /// What the data path tells the supervisor.
 enum Control {
-    Row(Row),
     /// Every player is ready: publish tick 0.
     AllReady,
     Done,
@@ -74,6 +75,10 @@ struct Driver {
     h: Duration,
     out: CoordinatorOutcome,
     last_activity: Instant,
+    /// Rows not yet given to the observer.
+    rows: Vec<Row>,
+    /// When the current tick went out (or is due, in real time).
+    tick_sent: Instant,
     tick_pub: Publisher<'static>,
     /// Real time: ticks and their instants, for the ticker thread.
     ticker: Option<std::sync::mpsc::Sender<(Tick, Instant)>>,
@@ -81,7 +86,14 @@ struct Driver {
 }
 
 fn tick_envelope(run: u64, t: Tick) -> Envelope {
-    Envelope { version: VERSION, run, sender: COORDINATOR, k: t.k, s: 0, payload: Payload::Tick { t: t.t } }
+    Envelope {
+        version: VERSION,
+        run,
+        sender: COORDINATOR,
+        k: t.k,
+        s: 0,
+        payload: Payload::Tick { t: t.t },
+    }
 }
 
 impl Driver {
@@ -90,7 +102,10 @@ impl Driver {
             return;
         }
         let players = self.players;
-        match (self.keys.classify(sample.key_expr().as_str()), sample.kind()) {
+        match (
+            self.keys.classify(sample.key_expr().as_str()),
+            sample.kind(),
+        ) {
             (Some(Key::ReadyPlayer(i)), SampleKind::Put) if (i as usize) < players => {
                 self.ready.insert(i);
                 if self.started.is_none() && self.ready.len() == players {
@@ -98,10 +113,14 @@ impl Driver {
                 }
             }
             (Some(Key::AlivePlayer(_)), SampleKind::Put) => {}
-            (Some(Key::AlivePlayer(i) | Key::ReadyPlayer(i)), SampleKind::Delete) if (i as usize) < players => {
+            (Some(Key::AlivePlayer(i) | Key::ReadyPlayer(i)), SampleKind::Delete)
+                if (i as usize) < players =>
+            {
                 if self.started.is_some() {
                     let k = self.referee.current().map(|t| t.k).unwrap_or(0);
-                    self.fail(format!("player {i} died (its liveliness token disappeared) during tick {k}"));
+                    self.fail(format!(
+                        "player {i} died (its liveliness token disappeared) during tick {k}"
+                    ));
                 } else {
                     self.ready.remove(&i);
                 }
@@ -139,12 +158,15 @@ impl Driver {
         self.last_activity = Instant::now();
         let Some(row) = row else { return };
         self.out.rows += 1;
+        self.out.latency.add(self.tick_sent.elapsed());
         if let Some(t0) = self.started {
             if self.realtime && Instant::now() > t0 + self.h.mul_f64((row.k + 1) as f64) {
                 self.out.missed_deadlines += 1;
             }
         }
-        let _ = self.control.send(Control::Row(row));
+        // Rows wait for the supervisor's next poll: waking it once per tick
+        // would cost a thread hand-off on the critical path.
+        self.rows.push(row);
         match self.referee.next_tick() {
             Err(e) => self.fail(e.to_string()),
             Ok(None) => {
@@ -158,10 +180,17 @@ impl Driver {
     /// Publishes tick `t` now (lockstep) or hands it to the ticker.
     fn send_tick(&mut self, t: Tick) {
         if let (Some(ticker), Some(t0)) = (&self.ticker, self.started) {
-            let _ = ticker.send((t, t0 + self.h.mul_f64(t.k as f64)));
+            let at = t0 + self.h.mul_f64(t.k as f64);
+            self.tick_sent = at.max(Instant::now());
+            let _ = ticker.send((t, at));
             return;
         }
-        if let Err(e) = zerr(self.tick_pub.put(wire::encode(&tick_envelope(self.run, t))).wait()) {
+        self.tick_sent = Instant::now();
+        if let Err(e) = zerr(
+            self.tick_pub
+                .put(wire::encode(&tick_envelope(self.run, t)))
+                .wait(),
+        ) {
             self.fail(format!("cannot publish tick {}: {e}", t.k));
         }
     }
@@ -173,13 +202,21 @@ impl Driver {
 }
 
 /// The real-time ticker: publishes each tick at its instant.
-fn ticker(publisher: Publisher<'static>, run: u64, ticks: std::sync::mpsc::Receiver<(Tick, Instant)>) {
+fn ticker(
+    publisher: Publisher<'static>,
+    run: u64,
+    ticks: std::sync::mpsc::Receiver<(Tick, Instant)>,
+) {
     while let Ok((tick, at)) = ticks.recv() {
         let now = Instant::now();
         if at > now {
             std::thread::sleep(at - now);
         }
-        if publisher.put(wire::encode(&tick_envelope(run, tick))).wait().is_err() {
+        if publisher
+            .put(wire::encode(&tick_envelope(run, tick)))
+            .wait()
+            .is_err()
+        {
             return;
         }
     }
@@ -197,14 +234,22 @@ pub async fn run_coordinator(
 ) -> anyhow::Result<CoordinatorOutcome> {
     let keys = Keys::new(opts.run);
     let players = spec.settings.players;
-    let declare = |key: String| session.declare_publisher(key).congestion_control(CongestionControl::Block).express(true);
+    let declare = |key: String| {
+        session
+            .declare_publisher(key)
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+    };
     let tick_pub = zerr(declare(keys.tick()).await)?;
     let control_pub = zerr(declare(keys.control()).await)?;
     let (ticker_tx, ticker_thread) = if opts.realtime {
         let publisher = zerr(declare(keys.tick()).await)?;
         let (tx, rx) = std::sync::mpsc::channel();
         let run = opts.run;
-        (Some(tx), Some(std::thread::spawn(move || ticker(publisher, run, rx))))
+        (
+            Some(tx),
+            Some(std::thread::spawn(move || ticker(publisher, run, rx))),
+        )
     } else {
         (None, None)
     };
@@ -220,8 +265,13 @@ pub async fn run_coordinator(
         stopped: false,
         realtime: opts.realtime,
         h: Duration::from_secs_f64(spec.settings.h),
-        out: CoordinatorOutcome { player_drops: vec![0; players], ..Default::default() },
+        out: CoordinatorOutcome {
+            player_drops: vec![0; players],
+            ..Default::default()
+        },
         last_activity: Instant::now(),
+        rows: Vec::with_capacity(1024),
+        tick_sent: Instant::now(),
         tick_pub,
         ticker: ticker_tx,
         control: control_tx,
@@ -234,19 +284,33 @@ pub async fn run_coordinator(
             }
         }
     };
-    let reports = zerr(session.declare_subscriber(keys.all_reports()).callback(callback()).await)?;
+    let reports = zerr(
+        session
+            .declare_subscriber(keys.all_reports())
+            .callback(callback())
+            .await,
+    )?;
     let live = session.liveliness();
-    let alive_sub = zerr(live.declare_subscriber(keys.all_alive_players()).history(true).callback(callback()).await)?;
-    let ready_sub = zerr(live.declare_subscriber(keys.all_ready_players()).history(true).callback(callback()).await)?;
+    let alive_sub = zerr(
+        live.declare_subscriber(keys.all_alive_players())
+            .history(true)
+            .callback(callback())
+            .await,
+    )?;
+    let ready_sub = zerr(
+        live.declare_subscriber(keys.all_ready_players())
+            .history(true)
+            .callback(callback())
+            .await,
+    )?;
     let _token = zerr(live.declare_token(keys.alive_coordinator()).await)?;
 
     let began = Instant::now();
-    let mut check = tokio::time::interval(Duration::from_millis(50));
+    let mut check = tokio::time::interval(Duration::from_millis(20));
     tokio::pin!(shutdown);
     let failure: Option<String> = loop {
         tokio::select! {
             c = control.recv() => match c {
-                Some(Control::Row(row)) => observer(&row),
                 Some(Control::AllReady) => {
                     let mut d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
                     d.out.startup = began.elapsed();
@@ -265,6 +329,13 @@ pub async fn run_coordinator(
                 None => break Some("internal: control channel closed".into()),
             },
             _ = check.tick() => {
+                let rows = {
+                    let mut d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+                    std::mem::replace(&mut d.rows, Vec::with_capacity(1024))
+                };
+                for row in &rows {
+                    observer(row);
+                }
                 let d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
                 if d.started.is_none() && began.elapsed() > opts.startup_timeout {
                     let missing: Vec<u32> = (0..players as u32).filter(|i| !d.ready.contains(i)).collect();
@@ -283,12 +354,12 @@ pub async fn run_coordinator(
     drop(reports);
     drop(alive_sub);
     drop(ready_sub);
-    while let Ok(c) = control.try_recv() {
-        if let Control::Row(row) = c {
-            observer(&row);
-        }
+    let mut d = driver
+        .lock()
+        .map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+    for row in d.rows.drain(..) {
+        observer(&row);
     }
-    let mut d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
     d.stopped = true;
     d.ticker = None;
     let (ok, why) = match &failure {
@@ -299,7 +370,14 @@ pub async fn run_coordinator(
         }
     };
     let k = d.referee.current().map(|t| t.k).unwrap_or(0);
-    let stop = Envelope { version: VERSION, run: opts.run, sender: COORDINATOR, k, s: 0, payload: Payload::Stop { ok, reason: why } };
+    let stop = Envelope {
+        version: VERSION,
+        run: opts.run,
+        sender: COORDINATOR,
+        k,
+        s: 0,
+        payload: Payload::Stop { ok, reason: why },
+    };
     zerr(control_pub.put(wire::encode(&stop)).await)?;
     let mut out = d.out.clone();
     out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();

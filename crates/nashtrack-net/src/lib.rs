@@ -32,3 +32,13 @@ pub fn zerr<T>(r: zenoh::Result<T>) -> anyhow::Result<T> {
 pub async fn open(opts: &ZenohOptions) -> anyhow::Result<zenoh::Session> {
     zerr(zenoh::open(opts.build()?).await)
 }
+
+/// The `ZENOH_RUNTIME` setting nashtrack's processes use unless the user
+/// sets their own: the receive, accept and network runtimes handed over to
+/// one application worker, so a sample goes from the socket through our
+/// callback to the next publication on one thread. Transmission keeps its
+/// own runtime: a callback blocks in `put().wait()` until the message is
+/// queued, and with TX on the same single thread that wait never ends
+/// (seen in client mode through a router).
+pub const ZENOH_RUNTIME: &str =
+    "(rx: (handover: app), acc: (handover: app), net: (handover: app), app: (worker_threads: 1))";

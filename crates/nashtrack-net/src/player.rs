@@ -83,10 +83,20 @@ impl Driver {
             return;
         }
         let id = self.id;
-        match (self.keys.classify(sample.key_expr().as_str()), sample.kind()) {
+        match (
+            self.keys.classify(sample.key_expr().as_str()),
+            sample.kind(),
+        ) {
             (Some(Key::AliveCoordinator), SampleKind::Put) => self.coordinator_seen = true,
             (Some(Key::AliveCoordinator), SampleKind::Delete) => {
-                let c = if self.finished { Control::Stop } else { Control::Failed(format!("{id}: the coordinator disappeared at tick {:?}", self.player.next_tick())) };
+                let c = if self.finished {
+                    Control::Stop
+                } else {
+                    Control::Failed(format!(
+                        "{id}: the coordinator disappeared at tick {:?}",
+                        self.player.next_tick()
+                    ))
+                };
                 self.stop(c);
             }
             (Some(Key::AlivePlayer(j)), SampleKind::Put) => {
@@ -94,9 +104,13 @@ impl Driver {
             }
             (Some(Key::AlivePlayer(j)), SampleKind::Delete) => {
                 self.seen.remove(&j);
-                warn!("{id}: neighbour {j} disappeared");
+                if !self.finished {
+                    warn!("{id}: neighbour {j} disappeared");
+                }
             }
-            (Some(k @ (Key::Tick | Key::Control | Key::Iterate(_))), SampleKind::Put) => self.on_message(k, sample),
+            (Some(k @ (Key::Tick | Key::Control | Key::Iterate(_))), SampleKind::Put) => {
+                self.on_message(k, sample)
+            }
             _ => self.drops.add("unexpected key"),
         }
         if !self.ready && self.coordinator_seen && self.neighbours.is_subset(&self.seen) {
@@ -122,7 +136,15 @@ impl Driver {
             }
         };
         let accepted = match (key, env) {
-            (Key::Tick, Envelope { sender: COORDINATOR, k, payload: Payload::Tick { t }, .. }) => {
+            (
+                Key::Tick,
+                Envelope {
+                    sender: COORDINATOR,
+                    k,
+                    payload: Payload::Tick { t },
+                    ..
+                },
+            ) => {
                 // t_k = k h exactly, as the coordinator computes it.
                 if t.to_bits() != (k as f64 * self.h).to_bits() {
                     Err("bad tick time")
@@ -130,16 +152,41 @@ impl Driver {
                     self.player.handle_tick(k, t).map_err(|r| reason(&r))
                 }
             }
-            (Key::Control, Envelope { sender: COORDINATOR, payload: Payload::Stop { ok, reason }, .. }) => {
-                let c = if ok { Control::Stop } else { Control::Failed(format!("{}: the coordinator aborted the run: {reason}", self.id)) };
+            (
+                Key::Control,
+                Envelope {
+                    sender: COORDINATOR,
+                    payload: Payload::Stop { ok, reason },
+                    ..
+                },
+            ) => {
+                let c = if ok {
+                    Control::Stop
+                } else {
+                    Control::Failed(format!(
+                        "{}: the coordinator aborted the run: {reason}",
+                        self.id
+                    ))
+                };
                 self.stop(c);
                 Ok(())
             }
-            (Key::Iterate(j), Envelope { sender, k, s, payload: Payload::Iterate { x }, .. }) => {
+            (
+                Key::Iterate(j),
+                Envelope {
+                    sender,
+                    k,
+                    s,
+                    payload: Payload::Iterate { x },
+                    ..
+                },
+            ) => {
                 if sender != j {
                     Err("spoofed sender")
                 } else {
-                    self.player.handle_iterate(PlayerId(j), k, s, &x).map_err(|r| reason(&r))
+                    self.player
+                        .handle_iterate(PlayerId(j), k, s, &x)
+                        .map_err(|r| reason(&r))
                 }
             }
             _ => Err("unexpected payload"),
@@ -154,12 +201,45 @@ impl Driver {
     fn flush(&mut self) -> anyhow::Result<()> {
         while let Some(t) = self.player.poll_transmit() {
             let (publisher, env) = match t {
-                Transmit::Iterate { k, s, x } => (&self.iterate_pub, Envelope { version: VERSION, run: self.run, sender: self.id.0, k, s, payload: Payload::Iterate { x: x.to_vec() } }),
+                Transmit::Iterate { k, s, x } => (
+                    &self.iterate_pub,
+                    Envelope {
+                        version: VERSION,
+                        run: self.run,
+                        sender: self.id.0,
+                        k,
+                        s,
+                        payload: Payload::Iterate { x: x.to_vec() },
+                    },
+                ),
                 Transmit::Report { k, x } => {
-                    let payload = Payload::Report { x: x.to_vec(), dropped: self.drops.total() };
-                    (&self.report_pub, Envelope { version: VERSION, run: self.run, sender: self.id.0, k, s: 0, payload })
+                    let payload = Payload::Report {
+                        x: x.to_vec(),
+                        dropped: self.drops.total(),
+                    };
+                    (
+                        &self.report_pub,
+                        Envelope {
+                            version: VERSION,
+                            run: self.run,
+                            sender: self.id.0,
+                            k,
+                            s: 0,
+                            payload,
+                        },
+                    )
                 }
-                Transmit::Diverged { k, s } => (&self.report_pub, Envelope { version: VERSION, run: self.run, sender: self.id.0, k, s, payload: Payload::Diverged }),
+                Transmit::Diverged { k, s } => (
+                    &self.report_pub,
+                    Envelope {
+                        version: VERSION,
+                        run: self.run,
+                        sender: self.id.0,
+                        k,
+                        s,
+                        payload: Payload::Diverged,
+                    },
+                ),
             };
             zerr(publisher.put(wire::encode(&env)).wait())?;
         }
@@ -184,8 +264,20 @@ pub async fn run_player(
     let keys = Keys::new(opts.run);
     let player = spec.player(id);
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
-    let iterate_pub = zerr(session.declare_publisher(keys.iterate(id.0)).congestion_control(CongestionControl::Block).express(true).await)?;
-    let report_pub = zerr(session.declare_publisher(keys.report(id.0)).congestion_control(CongestionControl::Block).express(true).await)?;
+    let iterate_pub = zerr(
+        session
+            .declare_publisher(keys.iterate(id.0))
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .await,
+    )?;
+    let report_pub = zerr(
+        session
+            .declare_publisher(keys.report(id.0))
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .await,
+    )?;
     let (control_tx, mut control) = mpsc::unbounded_channel();
     let driver = Arc::new(Mutex::new(Driver {
         id,
@@ -219,13 +311,28 @@ pub async fn run_player(
     // Subscribe first, then announce: a peer that sees our liveliness
     // token has also seen these subscriptions (same link, in order).
     let mut subs = Vec::new();
-    for key in [keys.tick(), keys.control()].into_iter().chain(neighbours.iter().map(|&j| keys.iterate(j))) {
-        subs.push(zerr(session.declare_subscriber(key).callback(callback(&driver)).await)?);
+    for key in [keys.tick(), keys.control()]
+        .into_iter()
+        .chain(neighbours.iter().map(|&j| keys.iterate(j)))
+    {
+        subs.push(zerr(
+            session
+                .declare_subscriber(key)
+                .callback(callback(&driver))
+                .await,
+        )?);
     }
     let live = session.liveliness();
     let mut live_subs = Vec::new();
-    for key in std::iter::once(keys.alive_coordinator()).chain(neighbours.iter().map(|&j| keys.alive_player(j))) {
-        live_subs.push(zerr(live.declare_subscriber(key).history(true).callback(callback(&driver)).await)?);
+    for key in std::iter::once(keys.alive_coordinator())
+        .chain(neighbours.iter().map(|&j| keys.alive_player(j)))
+    {
+        live_subs.push(zerr(
+            live.declare_subscriber(key)
+                .history(true)
+                .callback(callback(&driver))
+                .await,
+        )?);
     }
     let _alive = zerr(live.declare_token(keys.alive_player(id.0)).await)?;
     info!("{id}: subscribed; waiting for neighbours {neighbours:?} and the coordinator");
@@ -270,7 +377,9 @@ pub async fn run_player(
     // Stop the callbacks before reading the final state.
     drop(subs);
     drop(live_subs);
-    let d = driver.lock().map_err(|_| anyhow::anyhow!("{id}: state poisoned"))?;
+    let d = driver
+        .lock()
+        .map_err(|_| anyhow::anyhow!("{id}: state poisoned"))?;
     if d.drops.total() > 0 {
         warn!("{id}: dropped {}", d.drops);
     }
@@ -279,5 +388,8 @@ pub async fn run_player(
     if d.player.next_tick().is_none() {
         bail!("{id}: stopped in the middle of a tick");
     }
-    Ok(PlayerOutcome { last_tick, drops: d.drops.clone() })
+    Ok(PlayerOutcome {
+        last_tick,
+        drops: d.drops.clone(),
+    })
 }

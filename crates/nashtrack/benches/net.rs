@@ -37,9 +37,13 @@ fn session(listen: Option<u16>, connect: Option<u16>) -> nashtrack_net::ZenohOpt
     }
 }
 
+/// The same thread configuration as `nashtrack`'s processes.
 fn runtime() -> tokio::runtime::Runtime {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        std::env::set_var("ZENOH_RUNTIME", nashtrack_net::ZENOH_RUNTIME);
+    }
     tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+        .worker_threads(1)
         .enable_all()
         .build()
         .unwrap()
@@ -49,8 +53,15 @@ fn runtime() -> tokio::runtime::Runtime {
 /// subscriber callback (as the players handle iterates), until an empty one.
 fn pong(port: u16) {
     runtime().block_on(async {
-        let s = nashtrack_net::open(&session(Some(port), None)).await.unwrap();
-        let publ = s.declare_publisher("bench/pong").congestion_control(CongestionControl::Block).express(true).await.unwrap();
+        let s = nashtrack_net::open(&session(Some(port), None))
+            .await
+            .unwrap();
+        let publ = s
+            .declare_publisher("bench/pong")
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .await
+            .unwrap();
         let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
         let _sub = s
             .declare_subscriber("bench/ping")
@@ -63,7 +74,11 @@ fn pong(port: u16) {
             })
             .await
             .unwrap();
-        let _token = s.liveliness().declare_token("bench/pong-ready").await.unwrap();
+        let _token = s
+            .liveliness()
+            .declare_token("bench/pong-ready")
+            .await
+            .unwrap();
         let _ = tokio::task::spawn_blocking(move || done_rx.recv()).await;
         let _ = s.close().await;
     });
@@ -73,12 +88,31 @@ fn pong(port: u16) {
 /// next ping sent from inside the pong's callback.
 fn ping_pong(bytes: usize) -> Duration {
     let port = free_port();
-    let mut child = Command::new(std::env::current_exe().unwrap()).env("NASHTRACK_BENCH_PONG", port.to_string()).stdout(Stdio::null()).spawn().unwrap();
+    let mut child = Command::new(std::env::current_exe().unwrap())
+        .env("NASHTRACK_BENCH_PONG", port.to_string())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
     let rtt = runtime().block_on(async {
-        let s = nashtrack_net::open(&session(None, Some(port))).await.unwrap();
-        let ready = s.liveliness().declare_subscriber("bench/pong-ready").history(true).await.unwrap();
-        let _ = tokio::time::timeout(Duration::from_secs(30), ready.recv_async()).await.expect("pong never came up");
-        let publ = std::sync::Arc::new(s.declare_publisher("bench/ping").congestion_control(CongestionControl::Block).express(true).await.unwrap());
+        let s = nashtrack_net::open(&session(None, Some(port)))
+            .await
+            .unwrap();
+        let ready = s
+            .liveliness()
+            .declare_subscriber("bench/pong-ready")
+            .history(true)
+            .await
+            .unwrap();
+        let _ = tokio::time::timeout(Duration::from_secs(30), ready.recv_async())
+            .await
+            .expect("pong never came up");
+        let publ = std::sync::Arc::new(
+            s.declare_publisher("bench/ping")
+                .congestion_control(CongestionControl::Block)
+                .express(true)
+                .await
+                .unwrap(),
+        );
         while !publ.matching_status().await.unwrap().matching() {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
@@ -103,7 +137,13 @@ fn ping_pong(bytes: usize) -> Duration {
             .await
             .unwrap();
         publ.put(payload.clone()).await.unwrap();
-        let times = tokio::task::spawn_blocking(move || done_rx.recv_timeout(Duration::from_secs(60)).expect("ping-pong stalled")).await.unwrap();
+        let times = tokio::task::spawn_blocking(move || {
+            done_rx
+                .recv_timeout(Duration::from_secs(60))
+                .expect("ping-pong stalled")
+        })
+        .await
+        .unwrap();
         publ.put(Vec::<u8>::new()).await.unwrap();
         let _ = s.close().await;
         let mut t = times[200..].to_vec();

@@ -17,11 +17,23 @@ use tokio::process::{Child, Command};
 use crate::args::{seconds, settings_flags, NetArgs, RunArgs};
 use crate::{progress, Summary};
 
+/// Zenoh's internal runtimes, unless the user sets `ZENOH_RUNTIME`: every
+/// one handed over to a single application worker. On a small machine
+/// running N + 1 processes, one thread per process that carries a sample
+/// from the socket to the callback to the next publication is much faster
+/// than five runtimes waking each other (see docs/benchmarks.md).
+pub const ZENOH_RUNTIME: &str = nashtrack_net::ZENOH_RUNTIME;
+
 /// zenoh::open panics on a current-thread runtime, so every networked
 /// command runs on a small multi-threaded one.
 pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        // Zenoh reads this lazily, when its first runtime starts, which is
+        // after this point; the process has no other thread yet.
+        std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME);
+    }
     tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+        .worker_threads(1)
         .enable_all()
         .build()
         .context("cannot start the async runtime")
@@ -137,6 +149,17 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         println!(
             "ticks per second     {:.1}",
             outcome.rows.saturating_sub(1) as f64 / secs
+        );
+    }
+    let lat = &outcome.latency;
+    if lat.count() > 0 {
+        let us = |d: Duration| d.as_secs_f64() * 1e6;
+        println!(
+            "tick latency (us)    p50 {:.0}, p99 {:.0}, p99.9 {:.0}, max {:.0}",
+            us(lat.quantile(0.5)),
+            us(lat.quantile(0.99)),
+            us(lat.quantile(0.999)),
+            us(lat.max())
         );
     }
     if a.realtime {
