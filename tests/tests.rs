@@ -600,3 +600,104 @@ fn router_mode_runs_through_a_nashtrack_router() {
         "router-mode trace differs from sim:\n{summary}"
     );
 }
+
+/// Decodes a PNG and checks it shows something: several colours and a
+/// real share of non-white pixels.
+fn assert_png_is_a_picture(p: &Path) {
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()));
+    let mut reader = decoder
+        .read_info()
+        .unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert!(
+        info.width >= 600 && info.height >= 400,
+        "{}: {}x{}",
+        p.display(),
+        info.width,
+        info.height
+    );
+    let px = info.color_type.samples();
+    let pixels: Vec<&[u8]> = buf[..info.buffer_size()].chunks(px).collect();
+    let non_white = pixels
+        .iter()
+        .filter(|c| c.iter().take(3).any(|&v| v < 240))
+        .count();
+    let colours: std::collections::BTreeSet<Vec<u8>> =
+        pixels.iter().step_by(7).map(|c| c.to_vec()).collect();
+    assert!(
+        non_white * 100 > pixels.len(),
+        "{}: almost blank",
+        p.display()
+    );
+    assert!(
+        colours.len() >= 5,
+        "{}: only {} colours",
+        p.display(),
+        colours.len()
+    );
+}
+
+#[test]
+fn reproduce_writes_every_figure_and_report() {
+    let dir = tmp("reproduce");
+    let out = ok(&run_with_timeout(
+        Command::new(BIN)
+            .args(["reproduce", "--quick", "--out-dir"])
+            .arg(&dir),
+        Duration::from_secs(300),
+    ));
+    assert!(out.contains("wrote 16 files"), "{out}");
+    for stem in [
+        "fig1a",
+        "fig1b",
+        "fig2",
+        "fig3a",
+        "fig3b",
+        "h_sweep",
+        "tau_sweep",
+    ] {
+        assert!(dir.join(format!("{stem}.svg")).exists());
+        assert_png_is_a_picture(&dir.join(format!("{stem}.png")));
+    }
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains("| claim | stated | measured | command | verdict |"));
+    assert_eq!(
+        md.matches(".png)").count(),
+        7,
+        "report.md shows every figure"
+    );
+    assert!(std::fs::metadata(dir.join("report.html")).unwrap().len() > 10_000);
+}
+
+#[test]
+fn plot_draws_several_traces_on_one_figure() {
+    let a = tmp("plot-dpca.csv");
+    let b = tmp("plot-none.csv");
+    sim(&["--ticks=300"], &a);
+    sim(&["--ticks=300", "--predictor=none"], &b);
+    let stem = tmp("plot-both");
+    ok(&run_with_timeout(
+        Command::new(BIN)
+            .arg("plot")
+            .arg(&a)
+            .arg(&b)
+            .arg("--out")
+            .arg(&stem),
+        Duration::from_secs(60),
+    ));
+    assert_png_is_a_picture(&stem.with_extension("png"));
+    let svg = std::fs::read_to_string(stem.with_extension("svg")).unwrap();
+    assert!(
+        svg.contains("plot-dpca") && svg.contains("plot-none"),
+        "legend names the traces"
+    );
+    let bad = tmp("bad.csv");
+    std::fs::write(&bad, "hello\n").unwrap();
+    let out = run_with_timeout(
+        Command::new(BIN).arg("plot").arg(&bad),
+        Duration::from_secs(30),
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid trace"));
+}

@@ -354,22 +354,28 @@ pub async fn run_coordinator(
     drop(reports);
     drop(alive_sub);
     drop(ready_sub);
-    let mut d = driver
-        .lock()
-        .map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
-    for row in d.rows.drain(..) {
-        observer(&row);
-    }
-    d.stopped = true;
-    d.ticker = None;
-    let (ok, why) = match &failure {
-        None => (true, "run complete".to_string()),
-        Some(r) => {
-            warn!("run failed: {r}");
-            (false, r.clone())
+    let (k, out, ok, why) = {
+        let mut d = driver
+            .lock()
+            .map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+        for row in d.rows.drain(..) {
+            observer(&row);
         }
+        d.stopped = true;
+        d.ticker = None;
+        let (ok, why) = match &failure {
+            None => (true, "run complete".to_string()),
+            Some(r) => {
+                warn!("run failed: {r}");
+                (false, r.clone())
+            }
+        };
+        let k = d.referee.current().map(|t| t.k).unwrap_or(0);
+        let mut out = d.out.clone();
+        out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
+        out.failure = failure;
+        (k, out, ok, why)
     };
-    let k = d.referee.current().map(|t| t.k).unwrap_or(0);
     let stop = Envelope {
         version: VERSION,
         run: opts.run,
@@ -379,10 +385,6 @@ pub async fn run_coordinator(
         payload: Payload::Stop { ok, reason: why },
     };
     zerr(control_pub.put(wire::encode(&stop)).await)?;
-    let mut out = d.out.clone();
-    out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
-    out.failure = failure;
-    drop(d);
     if let Some(t) = ticker_thread {
         let _ = t.join();
     }

@@ -27,7 +27,7 @@ fn ticks_per_second(c: &Case, budget: Duration, reps: usize) -> f64 {
     s.players = c.players;
     s.dim = c.dim;
     s.q = c.q;
-    s.ticks = u64::MAX / 4 >> 40;
+    s.ticks = 1 << 22;
     let spec = s.validate().expect("valid bench settings");
     let mut sim = Simulation::new(&spec).expect("sim");
     for _ in 0..(c.q + 10) {

@@ -83,6 +83,24 @@ pub enum Command {
         #[arg(long)]
         run_id: Option<u64>,
     },
+    /// Regenerate the paper's Section 5: figures, sweeps, claims table.
+    Reproduce {
+        /// Folder for the figures (SVG and PNG), report.md and report.html.
+        #[arg(long, default_value = "reproduction")]
+        out_dir: PathBuf,
+        /// Shorter runs with the same structure (seconds instead of a minute).
+        #[arg(long)]
+        quick: bool,
+    },
+    /// Plot the error curves of one or more traces on one figure.
+    Plot {
+        /// Trace CSV files written by sim, launch or the compose demo.
+        #[arg(required = true)]
+        traces: Vec<PathBuf>,
+        /// Output file stem: writes STEM.svg and STEM.png.
+        #[arg(long, default_value = "errors")]
+        out: PathBuf,
+    },
     /// A Zenoh router, for players that cannot reach each other directly.
     Router {
         /// Endpoints to listen on (default tcp/0.0.0.0:7447).

@@ -78,6 +78,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             listen,
             zenoh_config,
         } => net::router(&listen, zenoh_config.as_deref()),
+        Command::Reproduce { out_dir, quick } => reproduce(&out_dir, quick),
+        Command::Plot { traces, out } => plot(&traces, &out),
     }
 }
 
@@ -167,5 +169,60 @@ fn sim(run: &args::RunArgs, out: &std::path::Path) -> anyhow::Result<()> {
     println!("{}", spec.game.describe());
     summary.print();
     println!("trace                {}", out.display());
+    Ok(())
+}
+
+fn reproduce(dir: &std::path::Path, quick: bool) -> anyhow::Result<()> {
+    use nashtrack_report::reproduce::{self, Options};
+    let opts = if quick {
+        Options::quick()
+    } else {
+        Options::full()
+    };
+    let bar = indicatif::ProgressBar::with_draw_target(
+        Some(1),
+        indicatif::ProgressDrawTarget::stderr_with_hz(10),
+    );
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let progress = |stage: &str, done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+        bar.set_message(stage.to_string());
+    };
+    let report = reproduce::reproduce(dir, &opts, &progress)?;
+    bar.finish_and_clear();
+    for c in &report.claims {
+        println!(
+            "[{}] {} -- measured: {}",
+            c.verdict.text(),
+            c.claim,
+            c.measured
+        );
+    }
+    println!("wrote {} files into {}", report.files.len(), dir.display());
+    Ok(())
+}
+
+fn plot(traces: &[std::path::PathBuf], out: &std::path::Path) -> anyhow::Result<()> {
+    let mut loaded = Vec::new();
+    for p in traces {
+        let f = File::open(p).with_context(|| format!("cannot open trace {}", p.display()))?;
+        let rows = nashtrack_sim::trace::read(std::io::BufReader::new(f))
+            .with_context(|| format!("invalid trace {}", p.display()))?;
+        if rows.is_empty() {
+            anyhow::bail!("trace {} has no rows", p.display());
+        }
+        let name = p
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or_default();
+        loaded.push((name, rows));
+    }
+    for f in nashtrack_report::reproduce::plot_traces(&loaded, out)? {
+        println!("wrote {}", f.display());
+    }
     Ok(())
 }
