@@ -716,7 +716,7 @@ pub fn reproduce(
         measured: format!("worst one-tick ratio {worst:.6}"),
         value: worst,
         settings: None,
-        command: "cargo test -p nashtrack-sim static_case".into(),
+        command: format!("nashtrack reproduce (static case: costs frozen at t = 3 s, {} --predictor none --ticks 2000)", flags(&o.own).split(" --tau").next().unwrap_or("")),
         verdict: if worst <= rho_tau {
             Verdict::Holds
         } else {
@@ -778,14 +778,16 @@ fn claims_table(claims: &[Claim]) -> String {
     let mut s = String::from(
         "| claim | stated | measured | command | verdict |\n| --- | --- | --- | --- | --- |\n",
     );
+    // A `|` inside a cell would end it.
+    let cell = |t: &str| t.replace('|', "\\|");
     for c in claims {
         let _ = writeln!(
             s,
             "| {} | {} | {} | `{}` | **{}** |",
-            c.claim,
-            c.stated,
-            c.measured,
-            c.command,
+            cell(&c.claim),
+            cell(&c.stated),
+            cell(&c.measured),
+            cell(&c.command),
             c.verdict.text()
         );
     }
