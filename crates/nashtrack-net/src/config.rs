@@ -34,12 +34,21 @@ impl ZenohOptions {
             c.insert_json5(key, &value)
                 .map_err(|e| anyhow::anyhow!("invalid zenoh setting {key} = {value}: {e}"))
         };
-        let mode = self.mode.clone().unwrap_or_else(|| "peer".into());
-        if !["peer", "router", "client"].contains(&mode.as_str()) {
-            anyhow::bail!("invalid `mode`: must be peer, router or client, got {mode}");
+        // Flags override the file; without a file, nashtrack's defaults:
+        // peer mode, multicast scouting off, retry `connect` endpoints.
+        let from_file = self.config_file.is_some();
+        let mode = match (&self.mode, from_file) {
+            (Some(m), _) => Some(m.clone()),
+            (None, false) => Some("peer".to_string()),
+            (None, true) => None,
+        };
+        if let Some(mode) = mode {
+            if !["peer", "router", "client"].contains(&mode.as_str()) {
+                anyhow::bail!("invalid `mode`: must be peer, router or client, got {mode}");
+            }
+            set(&mut c, "mode", format!("{mode:?}"))?;
         }
-        set(&mut c, "mode", format!("{mode:?}"))?;
-        if self.config_file.is_none() {
+        if !from_file {
             set(&mut c, "scouting/multicast/enabled", "false".into())?;
         }
         if !self.connect.is_empty() {
@@ -48,9 +57,11 @@ impl ZenohOptions {
         if !self.listen.is_empty() {
             set(&mut c, "listen/endpoints", json_list(&self.listen))?;
         }
-        if let Some(ms) = self.connect_timeout_ms {
+        if let (Some(ms), false) = (self.connect_timeout_ms, from_file) {
+            // Keep retrying the endpoints for this long (a player may start
+            // before the router), then fail instead of running unconnected.
             set(&mut c, "connect/timeout_ms", ms.to_string())?;
-            set(&mut c, "connect/exit_on_failure", "false".into())?;
+            set(&mut c, "connect/exit_on_failure", "true".into())?;
         }
         Ok(c)
     }

@@ -103,7 +103,7 @@ pub enum Command {
     },
     /// A Zenoh router, for players that cannot reach each other directly.
     Router {
-        /// Endpoints to listen on (default tcp/0.0.0.0:7447).
+        /// Endpoints to listen on (default tcp/0.0.0.0:7447, or the config file's).
         #[arg(long)]
         listen: Vec<String>,
         /// A zenoh json5 config file.

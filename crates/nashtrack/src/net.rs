@@ -181,7 +181,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
 pub fn router(listen: &[String], config: Option<&Path>) -> anyhow::Result<()> {
     let opts = nashtrack_net::ZenohOptions {
         mode: Some("router".into()),
-        listen: if listen.is_empty() {
+        listen: if listen.is_empty() && config.is_none() {
             vec!["tcp/0.0.0.0:7447".into()]
         } else {
             listen.to_vec()

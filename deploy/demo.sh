@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# The multi-node demo: builds the image from nothing, runs a Zenoh router,
+# the coordinator and N players (default 5), each in its own container on
+# the compose network, to completion. Leaves deploy/out/trace.csv and the
+# error figure deploy/out/errors.{svg,png}; exits with the coordinator's
+# exit code.
+#   N=8 deploy/demo.sh
+set -uo pipefail
+cd "$(dirname "$0")"
+n="${N:-5}"
+project="${COMPOSE_PROJECT:-nashtrack-demo}"
+./build-image.sh || exit 1
+if [ "$n" != 5 ] || [ -n "${NASHTRACK_SETTINGS:-}" ]; then
+  ./gen-compose.sh "$n" > out-compose.yaml
+  file=out-compose.yaml
+else
+  file=compose.yaml
+fi
+mkdir -p out
+rm -f out/trace.csv
+start=$(date +%s.%N)
+docker-compose -p "$project" -f "$file" up --abort-on-container-exit --exit-code-from coordinator --no-color 2>&1 | grep --line-buffered -E '^coordinator|error' || true
+code=$(docker inspect -f '{{.State.ExitCode}}' "${project}_coordinator_1" 2>/dev/null || echo 1)
+end=$(date +%s.%N)
+docker-compose -p "$project" -f "$file" down -v --remove-orphans >/dev/null 2>&1
+printf 'compose run took %.1f s; coordinator exit code %s\n' "$(echo "$end - $start" | bc)" "$code"
+bin=""
+for b in ../target/release/nashtrack ../target/debug/nashtrack; do [ -x "$b" ] && bin="$b" && break; done
+if [ -n "$bin" ] && [ -s out/trace.csv ]; then
+  "$bin" plot out/trace.csv --out out/errors
+fi
+exit "$code"

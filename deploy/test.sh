@@ -1,0 +1,45 @@
+#!/usr/bin/env bash
+# Compose-level test: runs the demo and checks, from the trace, consensus
+# and a bounded tracking error; then kills a player container mid-run and
+# checks the coordinator reports it clearly and exits non-zero.
+set -uo pipefail
+cd "$(dirname "$0")"
+fail() { echo "deploy/test.sh: FAIL: $*"; exit 1; }
+
+# 1. The demo to completion.
+./demo.sh > out-demo.log 2>&1 || { cat out-demo.log; fail "demo exited non-zero"; }
+grep -q 'dropped (coordinator) 0' out-demo.log || fail "coordinator dropped messages"
+awk -F, -v ticks=1000 '
+  NR == 2 { t0 = $3; c0 = $4 }
+  NR > 1 { n++; k = $1; if (k >= ticks * 0.8) { if ($3 > mt) mt = $3; if ($4 > mc) mc = $4 } }
+  END {
+    if (n != ticks + 1) { print "rows: " n; exit 1 }
+    printf "trace: %d rows; after the transient max tracking %.4g (initial %.4g), max consensus %.4g (initial %.4g)\n", n, mt, t0, mc, c0
+    if (mt >= 0.05 * t0) { print "tracking error not bounded"; exit 1 }
+    if (mc >= 0.01 * c0) { print "no consensus"; exit 1 }
+  }' out/trace.csv || fail "trace check"
+echo "ok: demo run tracks and reaches consensus"
+
+# 2. A player container killed mid-run.
+project=nashtrack-fault
+NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=100000000" ./gen-compose.sh 5 > out-compose.yaml
+rm -f out/trace.csv
+docker-compose -p "$project" -f out-compose.yaml up -d >/dev/null 2>&1 || fail "compose up"
+cleanup() { docker-compose -p "$project" -f out-compose.yaml down -v --remove-orphans >/dev/null 2>&1; }
+trap cleanup EXIT
+for _ in $(seq 1 600); do
+  [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
+  sleep 0.1
+done
+[ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] || fail "the run never started"
+killed=$(date +%s.%N)
+docker kill "${project}_player2_1" >/dev/null || fail "cannot kill player 2"
+code=$(timeout 60 docker wait "${project}_coordinator_1") || fail "coordinator did not exit within 60 s"
+took=$(echo "$(date +%s.%N) - $killed" | bc)
+logs=$(docker logs "${project}_coordinator_1" 2>&1)
+[ "$code" != 0 ] || fail "coordinator exited 0 after a player died"
+echo "$logs" | grep -q "player 2 died" || { echo "$logs"; fail "coordinator did not name player 2"; }
+rows=$(($(wc -l < out/trace.csv) - 1))
+[ "$rows" -gt 10 ] || fail "trace so far has only $rows rows"
+printf 'ok: killed player 2; the coordinator exited %s after %.2f s naming it (%d rows written)\n' "$code" "$took" "$rows"
+echo "deploy/test.sh: 2 passed, 0 failed"
