@@ -648,15 +648,7 @@ fn reproduce_writes_every_figure_and_report() {
         Duration::from_secs(300),
     ));
     assert!(out.contains("wrote 16 files"), "{out}");
-    for stem in [
-        "fig1a",
-        "fig1b",
-        "fig2",
-        "fig3a",
-        "fig3b",
-        "h_sweep",
-        "tau_sweep",
-    ] {
+    for (stem, _) in nashtrack_report::reproduce::FIGURES {
         assert!(dir.join(format!("{stem}.svg")).exists());
         assert_png_is_a_picture(&dir.join(format!("{stem}.png")));
     }

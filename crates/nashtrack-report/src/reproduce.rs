@@ -764,7 +764,8 @@ fn flags_or_paper(s: &Settings) -> String {
     }
 }
 
-const FIGURES: [(&str, &str); 7] = [
+/// Every figure `reproduce` writes (as `STEM.svg` and `STEM.png`), with its caption.
+pub const FIGURES: [(&str, &str); 7] = [
     ("fig1a", "Fig. 1a: first coordinate of every estimate x^i_k (dashed) against x*(t) (solid), printed settings."),
     ("fig1b", "Fig. 1b: second coordinate."),
     ("fig2", "Fig. 2: robots (their own estimates x^i_i), intruders and the target at t = 0, 3, 7, 10 s, printed settings."),
@@ -940,15 +941,7 @@ mod tests {
             }
         }
         assert_eq!(checked, 3);
-        for stem in [
-            "fig1a",
-            "fig1b",
-            "fig2",
-            "fig3a",
-            "fig3b",
-            "h_sweep",
-            "tau_sweep",
-        ] {
+        for (stem, _) in FIGURES {
             for ext in ["svg", "png"] {
                 let p = dir.join(format!("{stem}.{ext}"));
                 assert!(

@@ -3,19 +3,19 @@
 
 mod args;
 mod net;
+mod output;
 mod progress;
 
 use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
 use nashtrack_core::{Coordinator, Row};
-use nashtrack_sim::trace::TraceWriter;
 use nashtrack_sim::Simulation;
 
 use args::{Cli, Command};
+use output::TraceSink;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
@@ -83,88 +83,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-/// Summary statistics of a trace, printed at the end of every run.
-#[derive(Debug, Default)]
-pub struct Summary {
-    pub rows: u64,
-    pub first: Option<Row>,
-    pub last: Option<Row>,
-    /// Maximum tracking error over the last half of the run.
-    pub tail_max: f64,
-    pub tail_mean: f64,
-    tail_n: u64,
-    half: u64,
-}
-
-impl Summary {
-    pub fn new(ticks: u64) -> Self {
-        Summary {
-            half: ticks / 2,
-            ..Default::default()
-        }
-    }
-
-    pub fn add(&mut self, r: &Row) {
-        self.rows += 1;
-        self.first = self.first.or(Some(*r));
-        self.last = Some(*r);
-        if r.k >= self.half {
-            self.tail_max = self.tail_max.max(r.tracking_error);
-            self.tail_n += 1;
-            self.tail_mean += (r.tracking_error - self.tail_mean) / self.tail_n as f64;
-        }
-    }
-
-    pub fn print(&self) {
-        if let Some(l) = self.last {
-            println!("ticks run            {}", self.rows.saturating_sub(1));
-            if let Some(f) = self.first {
-                println!(
-                    "initial tracking err {:.6e}, consensus err {:.6e}",
-                    f.tracking_error, f.consensus_error
-                );
-            }
-            println!(
-                "final tracking error {:.6e} (t = {})",
-                l.tracking_error, l.t
-            );
-            println!("final consensus err. {:.6e}", l.consensus_error);
-            println!(
-                "tracking error over k >= {}: mean {:.6e}, max {:.6e}",
-                self.half, self.tail_mean, self.tail_max
-            );
-        }
-    }
-}
-
 fn sim(run: &args::RunArgs, out: &std::path::Path) -> anyhow::Result<()> {
     let spec = run.spec()?;
-    let file =
-        File::create(out).with_context(|| format!("cannot create trace {}", out.display()))?;
-    let mut trace = TraceWriter::new(BufWriter::new(file))?;
+    let mut sink = TraceSink::create(out, spec.settings.ticks, "sim")?;
     let mut sim = Simulation::new(&spec)?;
-    let bar = progress::ticks(spec.settings.ticks, "sim");
-    let mut summary = Summary::new(spec.settings.ticks);
-    let mut io_error = None;
-    let result = sim.run(&mut |r: &Row, _: &Coordinator| {
-        summary.add(r);
-        if r.k % 256 == 0 {
-            bar.set_position(r.k);
-        }
-        if io_error.is_none() {
-            if let Err(e) = trace.write(r) {
-                io_error = Some(e);
-            }
-        }
-    });
-    bar.finish_and_clear();
-    let mut w = trace
-        .finish()
-        .with_context(|| format!("cannot write trace {}", out.display()))?;
-    w.flush()?;
-    if let Some(e) = io_error {
-        return Err(e).with_context(|| format!("cannot write trace {}", out.display()));
-    }
+    let result = sim.run(&mut |r: &Row, _: &Coordinator| sink.row(r));
+    let summary = sink.finish()?;
     result?;
     println!("{}", spec.game.describe());
     summary.print();

@@ -1,7 +1,5 @@
 //! Glue for the networked subcommands: player, coordinator, launch, router.
 
-use std::fs::File;
-use std::io::{BufWriter, Write};
 use std::net::TcpListener;
 use std::path::Path;
 use std::process::Stdio;
@@ -11,11 +9,10 @@ use anyhow::{bail, Context};
 use nashtrack_core::{PlayerId, Row};
 use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
 use nashtrack_net::player::{run_player, PlayerOptions};
-use nashtrack_sim::trace::TraceWriter;
 use tokio::process::{Child, Command};
 
 use crate::args::{seconds, settings_flags, NetArgs, RunArgs};
-use crate::{progress, Summary};
+use crate::output::TraceSink;
 
 /// Zenoh's internal runtimes, unless the user sets `ZENOH_RUNTIME`: every
 /// one handed over to a single application worker. On a small machine
@@ -106,38 +103,16 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         startup_timeout: seconds("startup-timeout", a.net.startup_timeout)?,
         tick_timeout: seconds("tick-timeout", a.tick_timeout)?,
     };
-    let file =
-        File::create(a.out).with_context(|| format!("cannot create trace {}", a.out.display()))?;
-    let mut trace = TraceWriter::new(BufWriter::new(file))?;
-    let bar = progress::ticks(spec.settings.ticks, "launch");
-    let mut summary = Summary::new(spec.settings.ticks);
-    let mut io_error = None;
+    let mut sink = TraceSink::create(a.out, spec.settings.ticks, "launch")?;
     let outcome = runtime()?.block_on(async {
         let session = nashtrack_net::open(&a.net.zenoh()).await?;
-        let mut observer = |r: &Row| {
-            summary.add(r);
-            if r.k % 64 == 0 {
-                bar.set_position(r.k);
-            }
-            if io_error.is_none() {
-                if let Err(e) = trace.write(r) {
-                    io_error = Some(e);
-                }
-            }
-        };
+        let mut observer = |r: &Row| sink.row(r);
         let result =
             run_coordinator(&session, &spec, &opts, &mut observer, shutdown_signal()).await;
         let _ = session.close().await;
         result
     })?;
-    bar.finish_and_clear();
-    trace
-        .finish()
-        .and_then(|mut w| w.flush())
-        .with_context(|| format!("cannot write trace {}", a.out.display()))?;
-    if let Some(e) = io_error {
-        return Err(e).with_context(|| format!("cannot write trace {}", a.out.display()));
-    }
+    let summary = sink.finish()?;
     println!("{}", spec.game.describe());
     summary.print();
     let secs = outcome.elapsed.as_secs_f64();

@@ -1,0 +1,117 @@
+//! Where every run's rows go: the trace file, the progress bar and the
+//! summary printed at the end.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use indicatif::ProgressBar;
+use nashtrack_core::Row;
+use nashtrack_sim::trace::TraceWriter;
+
+use crate::progress;
+
+/// Takes each row of a run; `finish` reports the first write error.
+pub struct TraceSink {
+    path: PathBuf,
+    trace: TraceWriter<BufWriter<File>>,
+    bar: ProgressBar,
+    summary: Summary,
+    io_error: Option<std::io::Error>,
+}
+
+impl TraceSink {
+    pub fn create(path: &Path, ticks: u64, what: &str) -> anyhow::Result<Self> {
+        let file = File::create(path)
+            .with_context(|| format!("cannot create trace {}", path.display()))?;
+        Ok(TraceSink {
+            path: path.to_path_buf(),
+            trace: TraceWriter::new(BufWriter::new(file))?,
+            bar: progress::ticks(ticks, what),
+            summary: Summary::new(ticks),
+            io_error: None,
+        })
+    }
+
+    pub fn row(&mut self, r: &Row) {
+        self.summary.add(r);
+        if r.k % 64 == 0 {
+            self.bar.set_position(r.k);
+        }
+        if self.io_error.is_none() {
+            if let Err(e) = self.trace.write(r) {
+                self.io_error = Some(e);
+            }
+        }
+    }
+
+    /// Flushes the trace and returns the summary.
+    pub fn finish(self) -> anyhow::Result<Summary> {
+        self.bar.finish_and_clear();
+        let path = self.path;
+        let context = || format!("cannot write trace {}", path.display());
+        if let Some(e) = self.io_error {
+            return Err(e).with_context(context);
+        }
+        self.trace
+            .finish()
+            .and_then(|mut w| w.flush())
+            .with_context(context)?;
+        Ok(self.summary)
+    }
+}
+
+/// Summary statistics of a trace, printed at the end of every run.
+#[derive(Debug, Default)]
+pub struct Summary {
+    pub rows: u64,
+    pub first: Option<Row>,
+    pub last: Option<Row>,
+    /// Maximum tracking error over the last half of the run.
+    pub tail_max: f64,
+    pub tail_mean: f64,
+    tail_n: u64,
+    half: u64,
+}
+
+impl Summary {
+    pub fn new(ticks: u64) -> Self {
+        Summary {
+            half: ticks / 2,
+            ..Default::default()
+        }
+    }
+
+    pub fn add(&mut self, r: &Row) {
+        self.rows += 1;
+        self.first = self.first.or(Some(*r));
+        self.last = Some(*r);
+        if r.k >= self.half {
+            self.tail_max = self.tail_max.max(r.tracking_error);
+            self.tail_n += 1;
+            self.tail_mean += (r.tracking_error - self.tail_mean) / self.tail_n as f64;
+        }
+    }
+
+    pub fn print(&self) {
+        if let Some(l) = self.last {
+            println!("ticks run            {}", self.rows.saturating_sub(1));
+            if let Some(f) = self.first {
+                println!(
+                    "initial tracking err {:.6e}, consensus err {:.6e}",
+                    f.tracking_error, f.consensus_error
+                );
+            }
+            println!(
+                "final tracking error {:.6e} (t = {})",
+                l.tracking_error, l.t
+            );
+            println!("final consensus err. {:.6e}", l.consensus_error);
+            println!(
+                "tracking error over k >= {}: mean {:.6e}, max {:.6e}",
+                self.half, self.tail_mean, self.tail_max
+            );
+        }
+    }
+}
