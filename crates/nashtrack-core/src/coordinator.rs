@@ -174,6 +174,27 @@ impl Coordinator {
         Ok((self.missing == 0).then(|| self.row(tick)))
     }
 
+    /// The current tick's deadline has passed with reports missing: the
+    /// tick is completed with each missing player's last report (its slot
+    /// still holds it), and those players are returned. `None` when nothing
+    /// is missing, or during tick 0 (there is no last report yet).
+    pub fn force_row(&mut self) -> Option<(Row, Vec<PlayerId>)> {
+        let tick = self.current?;
+        if tick.k == 0 || self.missing == 0 {
+            return None;
+        }
+        let missing: Vec<PlayerId> = self.waiting_for().collect();
+        self.received.fill(true);
+        self.missing = 0;
+        Some((self.row(tick), missing))
+    }
+
+    /// Player `i`'s latest report (its initial estimate before tick 0 ends).
+    pub fn last_report(&self, i: PlayerId) -> Option<&[f64]> {
+        let n = self.shape.len();
+        (i.index() < self.shape.players).then(|| &self.reports[i.index() * n..(i.index() + 1) * n])
+    }
+
     /// A player says its estimate diverged: the run cannot go on.
     pub fn handle_diverged(&self, from: PlayerId, k: u64, s: u32) -> CoordinatorError {
         CoordinatorError::Diverged { player: from, k, s }
@@ -260,6 +281,36 @@ mod tests {
             .sum::<f64>()
             .sqrt();
         assert!((rows[0].consensus_error - expect).abs() < 1e-14);
+    }
+
+    #[test]
+    fn a_forced_row_reuses_the_last_reports_of_missing_players() {
+        let game = build(ScenarioKind::Cournot, 2, 1, 0);
+        let mut c = Coordinator::new(game, 5, 0.1).unwrap();
+        c.start().unwrap();
+        assert_eq!(c.force_row(), None, "no forcing during tick 0");
+        c.handle_report(PlayerId(0), 0, &[1.0, 2.0]).unwrap();
+        c.handle_report(PlayerId(1), 0, &[3.0, 4.0]).unwrap();
+        c.next_tick().unwrap();
+        assert_eq!(
+            c.force_row().map(|r| r.1),
+            Some(vec![PlayerId(0), PlayerId(1)])
+        );
+        c.next_tick().unwrap();
+        c.handle_report(PlayerId(0), 2, &[1.5, 2.5]).unwrap();
+        let (row, missing) = c.force_row().unwrap();
+        assert_eq!(missing, vec![PlayerId(1)]);
+        // Player 1 counts with its tick-0 report [3, 4].
+        let mean = [2.25, 3.25];
+        let expect = [[1.5, 2.5], [3.0, 4.0]]
+            .iter()
+            .flat_map(|x| x.iter().zip(&mean).map(|(a, b)| (a - b) * (a - b)))
+            .sum::<f64>()
+            .sqrt();
+        assert!((row.consensus_error - expect).abs() < 1e-12);
+        assert_eq!(c.last_report(PlayerId(1)), Some(&[3.0, 4.0][..]));
+        assert_eq!(c.force_row(), None, "nothing left to force");
+        assert_eq!(c.next_tick().unwrap().map(|t| t.k), Some(3));
     }
 
     #[test]

@@ -96,6 +96,9 @@ struct Inbox {
     /// Two buffers, indexed by the parity of the linear step index.
     slots: [Vec<f64>; 2],
     filled: [bool; 2],
+    /// The slot written last; its content stays valid after the step that
+    /// consumed it, so a step past its deadline can fall back on it.
+    latest: Option<usize>,
 }
 
 /// One player of Algorithm 1.
@@ -115,6 +118,10 @@ pub struct Player {
     /// Scratch for `grad_i J_i`.
     grad: Vec<f64>,
     phase: Phase,
+    /// The driver declared the current step's deadline passed.
+    deadline_passed: bool,
+    /// Correction steps run with at least one neighbour's iterate missing.
+    degraded_steps: u64,
 }
 
 impl Player {
@@ -141,6 +148,7 @@ impl Player {
                 weight: w,
                 slots: [vec![0.0; n], vec![0.0; n]],
                 filled: [false; 2],
+                latest: None,
             })
             .collect();
         Player {
@@ -158,6 +166,8 @@ impl Player {
                 next: 0,
                 report: false,
             },
+            deadline_passed: false,
+            degraded_steps: 0,
         }
     }
 
@@ -281,7 +291,90 @@ impl Player {
         }
         inbox.slots[parity].copy_from_slice(x);
         inbox.filled[parity] = true;
+        inbox.latest = Some(parity);
         Ok(())
+    }
+
+    /// The driver's deadline for correction step `(k, s)` has passed: the
+    /// player goes on without the iterates still missing, using for each
+    /// missing neighbour the latest iterate it received from it (or, if it
+    /// never heard from it, no consensus term for it). Returns how many
+    /// neighbours were missing; the step counts as degraded.
+    pub fn handle_deadline(&mut self, k: u64, s: u32) -> Result<usize, Rejected> {
+        match self.phase {
+            Phase::Correcting {
+                k: now_k, s: now_s, ..
+            } if (now_k, now_s) == (k, s) => {
+                let parity = (self.step_index(k, s) % 2) as usize;
+                let missing = self.inbox.iter().filter(|b| !b.filled[parity]).count();
+                if missing > 0 {
+                    self.deadline_passed = true;
+                }
+                Ok(missing)
+            }
+            Phase::Correcting {
+                k: now_k, s: now_s, ..
+            } if (k, s) > (now_k, now_s) => Err(Rejected::Future { k, s }),
+            Phase::Diverged { .. } => Err(Rejected::Stopped),
+            _ => Err(Rejected::Stale { k, s }),
+        }
+    }
+
+    /// The step the player is waiting on, if it is waiting for neighbours.
+    pub fn waiting_on(&self) -> Option<(u64, u32)> {
+        match self.phase {
+            Phase::Correcting {
+                k, s, sent: true, ..
+            } => Some((k, s)),
+            _ => None,
+        }
+    }
+
+    /// Correction steps so far that ran past their deadline.
+    pub fn degraded_steps(&self) -> u64 {
+        self.degraded_steps
+    }
+
+    /// Re-enters a run that is under way (after a restart or a partition):
+    /// the estimate becomes `x` (typically this player's last report, kept
+    /// by the coordinator), the prediction history restarts from it, and
+    /// the next tick expected is `next`; a tick being corrected is
+    /// abandoned. Refused when `x` is malformed or `next` is not ahead.
+    pub fn rejoin(&mut self, next: u64, x: &[f64]) -> Result<(), Rejected> {
+        if x.len() != self.shape.len() {
+            return Err(Rejected::WrongDimension {
+                expected: self.shape.len(),
+                got: x.len(),
+            });
+        }
+        if !x.iter().all(|v| v.is_finite()) {
+            return Err(Rejected::NonFinite);
+        }
+        if next == 0 {
+            return Err(Rejected::Stale { k: 0, s: 0 });
+        }
+        let ahead = match self.phase {
+            Phase::Idle { next: now, .. } => next >= now,
+            Phase::Correcting { k, .. } => next > k,
+            Phase::Diverged { .. } => return Err(Rejected::Stopped),
+        };
+        match ahead {
+            true => {
+                self.history.clear();
+                self.history.push(x);
+                self.x.copy_from_slice(x);
+                for b in &mut self.inbox {
+                    b.filled = [false; 2];
+                }
+                self.deadline_passed = false;
+                self.phase = Phase::Idle {
+                    next,
+                    report: false,
+                };
+                Ok(())
+            }
+            false => Err(Rejected::Stale { k: next, s: 0 }),
+        }
     }
 
     /// The next message to send, advancing the correction whenever every
@@ -323,9 +416,14 @@ impl Player {
                 sent: true,
             } => {
                 let parity = (self.step_index(k, s) % 2) as usize;
-                if !self.inbox.iter().all(|b| b.filled[parity]) {
+                let complete = self.inbox.iter().all(|b| b.filled[parity]);
+                if !complete && !self.deadline_passed {
                     return None;
                 }
+                if !complete {
+                    self.degraded_steps += 1;
+                }
+                self.deadline_passed = false;
                 let finite = self.correct(t, parity);
                 for b in &mut self.inbox {
                     b.filled[parity] = false;
@@ -371,8 +469,16 @@ impl Player {
         self.cost.partial_gradient(t, &self.x, &mut self.grad);
         self.next.fill(0.0);
         for b in &self.inbox {
+            // This step's iterate, or past a deadline the latest one received;
+            // a neighbour never heard from contributes nothing.
+            let slot = if b.filled[parity] {
+                Some(parity)
+            } else {
+                b.latest
+            };
+            let Some(slot) = slot else { continue };
             let w = b.weight;
-            for ((acc, y), xi) in self.next.iter_mut().zip(&b.slots[parity]).zip(&self.x) {
+            for ((acc, y), xi) in self.next.iter_mut().zip(&b.slots[slot]).zip(&self.x) {
                 *acc += w * (y - xi);
             }
         }
@@ -562,6 +668,76 @@ mod tests {
             drain(&mut p0),
             vec![('I', 1, 0, vec![1.0, 2.0]), ('R', 1, 0, vec![6.5, 3.5])]
         );
+    }
+
+    #[test]
+    fn past_a_deadline_the_latest_iterate_stands_in_for_a_missing_one() {
+        let (mut p0, mut p1) = two_players(1);
+        for p in [&mut p0, &mut p1] {
+            p.handle_tick(0, 0.0).unwrap();
+            drain(p);
+        }
+        // Tick 1 runs normally; player 0 receives [3, 5] from player 1.
+        p0.handle_tick(1, 0.1).unwrap();
+        drain(&mut p0);
+        p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
+        assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![6.5, 3.5])]);
+        // Tick 2: player 1's iterate is lost. Nothing moves until the deadline.
+        p0.handle_tick(2, 0.2).unwrap();
+        assert_eq!(drain(&mut p0).len(), 1);
+        assert_eq!(p0.waiting_on(), Some((2, 0)));
+        assert_eq!(p0.handle_deadline(2, 0), Ok(1));
+        // Consensus with the stale [3, 5]: [6.5, 3.5] + 0.5 ([3, 5] - [6.5, 3.5])
+        // = [4.75, 4.25]; gradient on block 0: 6.5 - 10 = -3.5, eps 0.5 -> +1.75.
+        assert_eq!(drain(&mut p0), vec![('R', 2, 0, vec![6.5, 4.25])]);
+        assert_eq!(p0.degraded_steps(), 1);
+        // The late iterate is stale now and changes nothing.
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 2, 0, &[0.0, 0.0]),
+            Err(Rejected::Stale { k: 2, s: 0 })
+        );
+        assert_eq!(
+            p0.handle_deadline(2, 0),
+            Err(Rejected::Stale { k: 2, s: 0 })
+        );
+    }
+
+    #[test]
+    fn a_neighbour_never_heard_from_contributes_nothing_past_the_deadline() {
+        let (mut p0, _) = two_players(1);
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        p0.handle_tick(1, 0.1).unwrap();
+        drain(&mut p0);
+        assert_eq!(p0.handle_deadline(1, 0), Ok(1));
+        // Only the gradient step: x_0 = 1 - 0.5 (1 - 10) = 5.5.
+        assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![5.5, 2.0])]);
+    }
+
+    #[test]
+    fn rejoin_restarts_from_the_given_estimate_at_the_given_tick() {
+        let (mut p0, _) = two_players(1);
+        assert_eq!(
+            p0.rejoin(7, &[1.0]),
+            Err(Rejected::WrongDimension {
+                expected: 2,
+                got: 1
+            })
+        );
+        assert_eq!(p0.rejoin(7, &[f64::NAN, 1.0]), Err(Rejected::NonFinite));
+        p0.rejoin(7, &[4.0, 4.0]).unwrap();
+        assert_eq!(p0.next_tick(), Some(7));
+        assert_eq!(p0.estimate(), &[4.0, 4.0]);
+        assert_eq!(p0.handle_tick(6, 0.6), Err(Rejected::Stale { k: 6, s: 0 }));
+        p0.handle_tick(7, 0.7).unwrap();
+        assert_eq!(drain(&mut p0), vec![('I', 7, 0, vec![4.0, 4.0])]);
+        // Mid-tick, a rejoin further ahead abandons the tick; one behind is refused.
+        assert_eq!(
+            p0.rejoin(7, &[0.0, 0.0]),
+            Err(Rejected::Stale { k: 7, s: 0 })
+        );
+        p0.rejoin(9, &[2.0, 2.0]).unwrap();
+        assert_eq!(p0.next_tick(), Some(9));
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! Deterministic in-process simulator: the players and the coordinator of
-//! `nashtrack-core` driven through an in-memory, lossless network.
+//! `nashtrack-core` driven through an in-memory network, lossless by
+//! default, or with seeded per-link drops and delays ([`LinkFaults`]).
 //!
 //! # Layout
 //!
@@ -47,6 +48,51 @@ impl<F: FnMut(&Row, &Coordinator)> Observer for F {
     }
 }
 
+/// Faults on the graph's links (player to player). Ticks and reports
+/// stay reliable: the coordinator is the referee, not part of the
+/// algorithm. The policy is the networked runtime's: a player waits for
+/// its neighbours' iterates until the step's deadline, then goes on with
+/// the latest iterate it has from each missing neighbour
+/// ([`Player::handle_deadline`]). In the simulator a deadline passes when
+/// no message can move any more; a delayed message arrives `delay` such
+/// deadlines late, and is dropped as stale if its step is over by then.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkFaults {
+    /// Probability that an iterate is lost, per message and link.
+    pub drop: f64,
+    /// Probability that an iterate is delayed.
+    pub late: f64,
+    /// How many deadlines a delayed iterate arrives late (at least 1).
+    pub delay: u32,
+    /// Seed of the fault draws (independent of the run's seed).
+    pub seed: u64,
+}
+
+/// What the faults did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LinkStats {
+    pub sent: u64,
+    pub dropped: u64,
+    pub delayed: u64,
+    /// Delayed iterates that arrived after their step and were dropped.
+    pub arrived_stale: u64,
+    /// Deadlines that fired (each lets every waiting player go on).
+    pub deadlines: u64,
+    /// Iterates that arrived in time but were refused (too far ahead of
+    /// the receiver, which fell behind past a deadline).
+    pub rejected: u64,
+}
+
+#[derive(Debug)]
+struct InFlight {
+    due: u64,
+    from: PlayerId,
+    to: PlayerId,
+    k: u64,
+    s: u32,
+    x: Vec<f64>,
+}
+
 /// All the state machines of one run.
 #[derive(Debug)]
 pub struct Simulation {
@@ -55,6 +101,10 @@ pub struct Simulation {
     coordinator: Coordinator,
     scratch: Vec<f64>,
     started: bool,
+    faults: Option<(LinkFaults, nashtrack_core::seed::SeedStream)>,
+    inflight: Vec<InFlight>,
+    round: u64,
+    stats: LinkStats,
 }
 
 enum Outgoing {
@@ -75,7 +125,105 @@ impl Simulation {
             coordinator: spec.coordinator()?,
             scratch: vec![0.0; spec.game.shape().len()],
             started: false,
+            faults: None,
+            inflight: Vec::new(),
+            round: 0,
+            stats: LinkStats::default(),
         })
+    }
+
+    /// The same run over faulty links.
+    pub fn with_faults(spec: &RunSpec, faults: LinkFaults) -> Result<Self, SimError> {
+        let mut sim = Simulation::new(spec)?;
+        let stream = nashtrack_core::seed::SeedStream::new(faults.seed, 5, 0);
+        sim.faults = Some((
+            LinkFaults {
+                delay: faults.delay.max(1),
+                ..faults
+            },
+            stream,
+        ));
+        Ok(sim)
+    }
+
+    /// What the link faults did so far.
+    pub fn link_stats(&self) -> LinkStats {
+        self.stats
+    }
+
+    /// Delivers an iterate from `from` to `to` now, later or never.
+    fn send(&mut self, from: PlayerId, to: PlayerId, k: u64, s: u32) -> Result<(), SimError> {
+        self.stats.sent += 1;
+        if let Some((f, rng)) = &mut self.faults {
+            // Two draws per message whatever happens, so the fault pattern
+            // of one link does not shift with another link's outcomes.
+            let (a, b) = (rng.next_f64(), rng.next_f64());
+            if a < f.drop {
+                self.stats.dropped += 1;
+                return Ok(());
+            }
+            if b < f.late {
+                self.stats.delayed += 1;
+                let due = self.round + f.delay as u64;
+                self.inflight.push(InFlight {
+                    due,
+                    from,
+                    to,
+                    k,
+                    s,
+                    x: self.scratch.clone(),
+                });
+                return Ok(());
+            }
+        }
+        match self.players[to.index()].handle_iterate(from, k, s, &self.scratch) {
+            Ok(()) => Ok(()),
+            // Past deadlines a neighbour can run more than one step ahead;
+            // its iterate is then dropped, as the network runtime does.
+            Err(_) if self.faults.is_some() => {
+                self.stats.rejected += 1;
+                Ok(())
+            }
+            Err(why) => Err(SimError::Rejected {
+                what: format!("{to}"),
+                from,
+                why,
+            }),
+        }
+    }
+
+    /// No message can move: the deadline passes for every waiting player,
+    /// then delayed iterates due by now arrive. Returns whether anything
+    /// happened.
+    fn deadline(&mut self) -> bool {
+        let mut fired = false;
+        for p in &mut self.players {
+            if let Some((k, s)) = p.waiting_on() {
+                fired |= p.handle_deadline(k, s).is_ok();
+            }
+        }
+        if fired {
+            self.stats.deadlines += 1;
+        }
+        self.round += 1;
+        let round = self.round;
+        let due: Vec<InFlight> = {
+            let (due, later): (Vec<InFlight>, Vec<InFlight>) = std::mem::take(&mut self.inflight)
+                .into_iter()
+                .partition(|m| m.due <= round);
+            self.inflight = later;
+            due
+        };
+        let delivered = !due.is_empty();
+        for m in due {
+            if self.players[m.to.index()]
+                .handle_iterate(m.from, m.k, m.s, &m.x)
+                .is_err()
+            {
+                self.stats.arrived_stale += 1;
+            }
+        }
+        fired || delivered || !self.inflight.is_empty()
     }
 
     /// Runs every tick, calling `observer` after each row.
@@ -115,21 +263,16 @@ impl Simulation {
                     match out {
                         Outgoing::Iterate { k, s } => {
                             let from = PlayerId(i as u32);
-                            for &j in &self.neighbours[i] {
-                                self.players[j.index()]
-                                    .handle_iterate(from, k, s, &self.scratch)
-                                    .map_err(|why| SimError::Rejected {
-                                        what: format!("{j}"),
-                                        from,
-                                        why,
-                                    })?;
+                            for n in 0..self.neighbours[i].len() {
+                                let j = self.neighbours[i][n];
+                                self.send(from, j, k, s)?;
                             }
                         }
                         Outgoing::Row(r) => row = row.or(r),
                     }
                 }
             }
-            if !progressed {
+            if !progressed && (row.is_some() || self.faults.is_none() || !self.deadline()) {
                 break;
             }
         }
@@ -294,5 +437,96 @@ mod tests {
             e1.iter().zip(&e0).all(|(a, b)| a < b),
             "dpca {e1:?} vs none {e0:?}"
         );
+    }
+
+    fn lossy_rows(spec: &RunSpec, faults: LinkFaults) -> (Vec<Row>, LinkStats, u64) {
+        let mut sim = Simulation::with_faults(spec, faults).unwrap();
+        let mut rows = Vec::new();
+        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(*r))
+            .unwrap();
+        let degraded = sim.players().iter().map(|p| p.degraded_steps()).sum();
+        (rows, sim.link_stats(), degraded)
+    }
+
+    fn own_settings() -> Settings {
+        let mut s = Settings::paper();
+        s.eps = 0.05;
+        s.tau = 10;
+        s.q = 20;
+        s.ticks = 1000;
+        s
+    }
+
+    #[test]
+    fn fault_free_links_give_the_lossless_bits() {
+        let spec = own_settings().validate().unwrap();
+        let clean = run_rows(&spec).unwrap();
+        let (rows, stats, degraded) = lossy_rows(
+            &spec,
+            LinkFaults {
+                drop: 0.0,
+                late: 0.0,
+                delay: 1,
+                seed: 9,
+            },
+        );
+        assert_eq!(degraded, 0);
+        assert_eq!(stats.dropped + stats.delayed + stats.deadlines, 0);
+        assert!(rows
+            .iter()
+            .zip(&clean)
+            .all(|(a, b)| a.tracking_error.to_bits() == b.tracking_error.to_bits()));
+    }
+
+    /// Drops and delays degrade tracking gracefully: the run completes,
+    /// consensus and tracking stay bounded, the damage grows with the loss
+    /// rate, and the same fault seed gives the same bits.
+    #[test]
+    fn lossy_links_degrade_gracefully_and_deterministically() {
+        let spec = own_settings().validate().unwrap();
+        let clean = tail_mean(&run_rows(&spec).unwrap());
+        let mut last = clean;
+        for drop in [0.05, 0.2, 0.5] {
+            let f = LinkFaults {
+                drop,
+                late: 0.1,
+                delay: 2,
+                seed: 3,
+            };
+            let (rows, stats, degraded) = lossy_rows(&spec, f);
+            let (again, _, _) = lossy_rows(&spec, f);
+            assert_eq!(rows.len(), 1001);
+            assert!(
+                rows.iter()
+                    .zip(&again)
+                    .all(|(a, b)| a.tracking_error.to_bits() == b.tracking_error.to_bits()),
+                "same seed, same bits"
+            );
+            let lost = stats.dropped as f64 / stats.sent as f64;
+            assert!((lost - drop).abs() < 0.02, "drop rate {lost} vs {drop}");
+            assert!(
+                stats.delayed > 0 && stats.arrived_stale > 0 && degraded > 0,
+                "{stats:?}"
+            );
+            let tail = tail_mean(&rows);
+            let cons = rows[800..]
+                .iter()
+                .map(|r| r.consensus_error)
+                .fold(0.0, f64::max);
+            eprintln!("drop {drop}: tail error {tail:.4} (lossless {clean:.4}), consensus {cons:.4}, {stats:?}, degraded steps {degraded}");
+            assert!(
+                tail.is_finite() && tail < 20.0 * clean,
+                "drop {drop}: {tail} vs lossless {clean}"
+            );
+            assert!(
+                cons < 0.05 * rows[0].consensus_error,
+                "drop {drop}: consensus {cons}"
+            );
+            assert!(
+                tail >= last * 0.9,
+                "damage should not shrink as losses grow: {tail} after {last}"
+            );
+            last = tail;
+        }
     }
 }
