@@ -693,3 +693,102 @@ fn plot_draws_several_traces_on_one_figure() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("invalid trace"));
 }
+
+/// Crash and rejoin: with `--on-player-loss continue`, a player killed
+/// mid-run is worked around (degraded ticks), and a restarted process with
+/// the same id rejoins from its last report; the error then returns to
+/// the fault-free run's.
+#[test]
+fn a_restarted_player_rejoins_and_the_error_recovers() {
+    let settings = ["--eps=0.05", "--tau=10", "--q=20", "--ticks=3000"];
+    let out = tmp("rejoin-net.csv");
+    let clean = tmp("rejoin-sim.csv");
+    sim(&settings, &clean);
+    let run_id = 0x00e1_0000_0000_0000u64 + std::process::id() as u64;
+    let base = free_base_port(8);
+    let mut launch = Command::new(BIN)
+        .arg("launch")
+        .args(settings)
+        .args([
+            "--on-player-loss=continue",
+            &format!("--run-id={run_id}"),
+            &format!("--base-port={base}"),
+        ])
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let needle = format!("--run-id={run_id}");
+    wait_for(Duration::from_secs(60), "the run to start", || {
+        std::fs::metadata(&out)
+            .map(|m| m.len() > 4096)
+            .unwrap_or(false)
+    });
+    let victim = processes_with("--id=2 ")
+        .into_iter()
+        .find(|p| processes_with(&needle).contains(p))
+        .expect("player 2 runs");
+    Command::new("kill")
+        .args(["-9", &victim.to_string()])
+        .status()
+        .unwrap();
+    wait_for(Duration::from_secs(10), "player 2 to be gone", || {
+        !processes_with("--id=2 ").contains(&victim)
+    });
+    // The same player again: same id, same endpoints as launch gave it.
+    let mut again = Command::new(BIN)
+        .args([
+            "player",
+            "--id=2",
+            &format!("--listen=tcp/127.0.0.1:{}", base + 3),
+            &format!("--connect=tcp/127.0.0.1:{base}"),
+            &format!("--connect=tcp/127.0.0.1:{}", base + 2),
+        ])
+        .args(settings)
+        .args([&needle, "--on-player-loss=continue"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for(Duration::from_secs(240), "the run to finish", || {
+        launch.try_wait().unwrap().is_some()
+    });
+    let summary = ok(&launch.wait_with_output().unwrap());
+    wait_for(
+        Duration::from_secs(30),
+        "the restarted player to leave",
+        || again.try_wait().unwrap().is_some(),
+    );
+    assert!(
+        again.wait().unwrap().success(),
+        "the restarted player failed"
+    );
+    let line = summary
+        .lines()
+        .find(|l| l.starts_with("player 2 lost at tick"))
+        .unwrap_or_else(|| panic!("no rejoin in:\n{summary}"));
+    let rejoined: u64 = line
+        .rsplit(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap_or_else(|_| panic!("player 2 did not rejoin: {line}"));
+    assert!(summary.contains("degraded ticks"), "{summary}");
+    let net = read_trace(&out);
+    let reference = read_trace(&clean);
+    assert_eq!(net.k.len(), 3001);
+    // Recovery: the first tick after the rejoin from which the error stays
+    // within 1.5x (plus 0.05) of the fault-free run's until the end.
+    let within = |k: usize| net.tracking[k] <= 1.5 * reference.tracking[k] + 0.05;
+    let recovered = (rejoined as usize..=3000)
+        .find(|&k| (k..=3000).all(within))
+        .expect("the error never recovered");
+    eprintln!("player 2 rejoined at tick {rejoined}; error back within bound at tick {recovered} ({} ticks later)", recovered - rejoined as usize);
+    assert!(
+        recovered - (rejoined as usize) < 1500,
+        "recovery took {} ticks",
+        recovered - rejoined as usize
+    );
+}

@@ -99,6 +99,9 @@ struct Inbox {
     /// The slot written last; its content stays valid after the step that
     /// consumed it, so a step past its deadline can fall back on it.
     latest: Option<usize>,
+    /// The driver says this neighbour is gone: steps do not wait for it
+    /// (they use its latest iterate) until it sends again.
+    absent: bool,
 }
 
 /// One player of Algorithm 1.
@@ -149,6 +152,7 @@ impl Player {
                 slots: [vec![0.0; n], vec![0.0; n]],
                 filled: [false; 2],
                 latest: None,
+                absent: false,
             })
             .collect();
         Player {
@@ -292,6 +296,18 @@ impl Player {
         inbox.slots[parity].copy_from_slice(x);
         inbox.filled[parity] = true;
         inbox.latest = Some(parity);
+        inbox.absent = false;
+        Ok(())
+    }
+
+    /// Marks neighbour `j` as gone (its process died or was cut off) or
+    /// back. Steps do not wait for a gone neighbour: they use the latest
+    /// iterate received from it. Any iterate from it marks it back.
+    pub fn set_absent(&mut self, j: PlayerId, absent: bool) -> Result<(), Rejected> {
+        let Some(b) = self.inbox.iter_mut().find(|b| b.id == j) else {
+            return Err(Rejected::NotNeighbour(j));
+        };
+        b.absent = absent;
         Ok(())
     }
 
@@ -417,7 +433,8 @@ impl Player {
             } => {
                 let parity = (self.step_index(k, s) % 2) as usize;
                 let complete = self.inbox.iter().all(|b| b.filled[parity]);
-                if !complete && !self.deadline_passed {
+                let present_in = self.inbox.iter().all(|b| b.filled[parity] || b.absent);
+                if !present_in && !self.deadline_passed {
                     return None;
                 }
                 if !complete {
@@ -712,6 +729,39 @@ mod tests {
         assert_eq!(p0.handle_deadline(1, 0), Ok(1));
         // Only the gradient step: x_0 = 1 - 0.5 (1 - 10) = 5.5.
         assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![5.5, 2.0])]);
+    }
+
+    #[test]
+    fn an_absent_neighbour_is_not_waited_for_until_it_sends_again() {
+        let (mut p0, _) = two_players(1);
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        p0.handle_tick(1, 0.1).unwrap();
+        drain(&mut p0);
+        p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
+        drain(&mut p0);
+        p0.set_absent(PlayerId(1), true).unwrap();
+        assert_eq!(
+            p0.set_absent(PlayerId(0), true),
+            Err(Rejected::NotNeighbour(PlayerId(0)))
+        );
+        // Tick 2 completes at once, with the latest [3, 5].
+        p0.handle_tick(2, 0.2).unwrap();
+        assert_eq!(
+            drain(&mut p0),
+            vec![('I', 2, 0, vec![6.5, 3.5]), ('R', 2, 0, vec![6.5, 4.25])]
+        );
+        assert_eq!(p0.degraded_steps(), 1);
+        // It sends again: it is waited for again.
+        p0.handle_iterate(PlayerId(1), 3, 0, &[1.0, 1.0]).unwrap();
+        p0.handle_tick(3, 0.3).unwrap();
+        assert_eq!(drain(&mut p0).len(), 2);
+        p0.handle_tick(4, 0.4).unwrap();
+        assert_eq!(
+            drain(&mut p0).len(),
+            1,
+            "waits for the neighbour's tick-4 iterate"
+        );
     }
 
     #[test]

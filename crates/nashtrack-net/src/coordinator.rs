@@ -33,6 +33,30 @@ pub struct CoordinatorOptions {
     pub startup_timeout: Duration,
     /// Longest wait for the reports of one tick.
     pub tick_timeout: Duration,
+    /// What a lost player does to the run.
+    pub on_loss: LossPolicy,
+}
+
+/// What the coordinator does when a player disappears mid-run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LossPolicy {
+    /// End the run with an error naming the player (the default).
+    Abort,
+    /// Go on: a tick whose reports are not all in after `report_deadline`
+    /// is completed with the missing players' last reports (a degraded
+    /// tick); a player that comes back is sent its last report and the
+    /// next tick number, and rejoins.
+    Continue { report_deadline: Duration },
+}
+
+/// One interruption of one player, for the summary.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Absence {
+    pub player: u32,
+    /// The tick during which it disappeared.
+    pub lost_at: u64,
+    /// The tick it rejoined at, if it did.
+    pub rejoined_at: Option<u64>,
 }
 
 /// What happened in a networked run, complete or not.
@@ -52,6 +76,10 @@ pub struct CoordinatorOutcome {
     pub elapsed: Duration,
     /// Why the run ended early, if it did.
     pub failure: Option<String>,
+    /// Ticks completed with some reports missing (`LossPolicy::Continue`).
+    pub degraded_ticks: Vec<u64>,
+    /// Players lost and (perhaps) rejoined.
+    pub absences: Vec<Absence>,
 }
 
 /// What the data path tells the supervisor.
@@ -83,6 +111,10 @@ struct Driver {
     /// Real time: ticks and their instants, for the ticker thread.
     ticker: Option<std::sync::mpsc::Sender<(Tick, Instant)>>,
     control: mpsc::UnboundedSender<Control>,
+    on_loss: LossPolicy,
+    /// Players currently lost (`LossPolicy::Continue`).
+    gone: BTreeSet<u32>,
+    session: zenoh::Session,
 }
 
 fn tick_envelope(run: u64, t: Tick) -> Envelope {
@@ -106,6 +138,11 @@ impl Driver {
             self.keys.classify(sample.key_expr().as_str()),
             sample.kind(),
         ) {
+            (Some(Key::ReadyPlayer(i)), SampleKind::Put)
+                if (i as usize) < players && self.started.is_some() =>
+            {
+                self.on_return(i);
+            }
             (Some(Key::ReadyPlayer(i)), SampleKind::Put) if (i as usize) < players => {
                 self.ready.insert(i);
                 if self.started.is_none() && self.ready.len() == players {
@@ -118,9 +155,28 @@ impl Driver {
             {
                 if self.started.is_some() {
                     let k = self.referee.current().map(|t| t.k).unwrap_or(0);
-                    self.fail(format!(
-                        "player {i} died (its liveliness token disappeared) during tick {k}"
-                    ));
+                    match self.on_loss {
+                        LossPolicy::Abort => self.fail(format!(
+                            "player {i} died (its liveliness token disappeared) during tick {k}"
+                        )),
+                        LossPolicy::Continue { .. } => {
+                            if self.gone.insert(i) {
+                                warn!("player {i} lost during tick {k}; going on without it");
+                                self.out.absences.push(Absence {
+                                    player: i,
+                                    lost_at: k,
+                                    rejoined_at: None,
+                                });
+                            }
+                            if self.gone.len() == players {
+                                self.fail(format!(
+                                    "every player is lost (the last, player {i}, during tick {k})"
+                                ));
+                            } else {
+                                self.force_if_only_gone_missing();
+                            }
+                        }
+                    }
                 } else {
                     self.ready.remove(&i);
                 }
@@ -156,7 +212,84 @@ impl Driver {
         };
         self.out.player_drops[i as usize] = dropped;
         self.last_activity = Instant::now();
-        let Some(row) = row else { return };
+        match row {
+            Some(row) => self.complete(row),
+            None => self.force_if_only_gone_missing(),
+        }
+    }
+
+    /// Does not wait for lost players: once every present player has
+    /// reported, the tick is completed with the lost ones' last reports.
+    fn force_if_only_gone_missing(&mut self) {
+        if matches!(self.on_loss, LossPolicy::Continue { .. })
+            && self.referee.waiting_for().all(|p| self.gone.contains(&p.0))
+        {
+            self.force();
+        }
+    }
+
+    /// A player is back (restarted, or its partition healed): send it its
+    /// last report and the next tick, so it rejoins there.
+    fn on_return(&mut self, i: u32) {
+        let LossPolicy::Continue { .. } = self.on_loss else {
+            return;
+        };
+        let (Some(tick), Some(x)) = (
+            self.referee.current(),
+            self.referee.last_report(PlayerId(i)),
+        ) else {
+            return;
+        };
+        let next = tick.k + 1;
+        let env = Envelope {
+            version: VERSION,
+            run: self.run,
+            sender: COORDINATOR,
+            k: next,
+            s: 0,
+            payload: Payload::Rejoin { x: x.to_vec() },
+        };
+        let put = self
+            .session
+            .put(self.keys.rejoin(i), wire::encode(&env))
+            .congestion_control(CongestionControl::Block)
+            .express(true)
+            .wait();
+        if let Err(e) = zerr(put) {
+            return self.fail(format!("cannot send player {i} its rejoin: {e}"));
+        }
+        self.gone.remove(&i);
+        info!("player {i} is back; it rejoins at tick {next}");
+        match self
+            .out
+            .absences
+            .iter_mut()
+            .rev()
+            .find(|a| a.player == i && a.rejoined_at.is_none())
+        {
+            Some(a) => a.rejoined_at = Some(next),
+            None => self.out.absences.push(Absence {
+                player: i,
+                lost_at: tick.k,
+                rejoined_at: Some(next),
+            }),
+        }
+    }
+
+    /// The report deadline passed (`LossPolicy::Continue`): complete the
+    /// tick with the missing players' last reports.
+    fn force(&mut self) {
+        if let Some((row, missing)) = self.referee.force_row() {
+            let ids: Vec<u32> = missing.iter().map(|p| p.0).collect();
+            debug!("tick {} degraded: no report from {ids:?}", row.k);
+            self.out.degraded_ticks.push(row.k);
+            self.last_activity = Instant::now();
+            self.complete(row);
+        }
+    }
+
+    /// Every report of a tick is in (or forced): record it, send the next.
+    fn complete(&mut self, row: Row) {
         self.out.rows += 1;
         self.out.latency.add(self.tick_sent.elapsed());
         if let Some(t0) = self.started {
@@ -270,6 +403,9 @@ pub async fn run_coordinator(
             ..Default::default()
         },
         last_activity: Instant::now(),
+        on_loss: opts.on_loss,
+        gone: BTreeSet::new(),
+        session: session.clone(),
         rows: Vec::with_capacity(1024),
         tick_sent: Instant::now(),
         tick_pub,
@@ -336,10 +472,15 @@ pub async fn run_coordinator(
                 for row in &rows {
                     observer(row);
                 }
-                let d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+                let mut d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
                 if d.started.is_none() && began.elapsed() > opts.startup_timeout {
                     let missing: Vec<u32> = (0..players as u32).filter(|i| !d.ready.contains(i)).collect();
                     break Some(format!("start-up timed out after {:?}: players not ready: {missing:?}", opts.startup_timeout));
+                }
+                if let (LossPolicy::Continue { report_deadline }, Some(_), false) = (opts.on_loss, d.started, d.stopped) {
+                    if d.tick_sent.elapsed() > report_deadline {
+                        d.force();
+                    }
                 }
                 if d.started.is_some() && !d.stopped && d.last_activity.elapsed() > opts.tick_timeout {
                     let k = d.referee.current().map(|t| t.k).unwrap_or(0);

@@ -45,6 +45,10 @@ impl Keys {
     pub fn all_ready_players(&self) -> String {
         format!("{}/ready/player/*", self.prefix)
     }
+    /// Rejoin instructions for player `i`, published by the coordinator.
+    pub fn rejoin(&self, i: u32) -> String {
+        format!("{}/rejoin/{i}", self.prefix)
+    }
     /// Liveliness: the coordinator's session is up and subscribed.
     pub fn alive_coordinator(&self) -> String {
         format!("{}/alive/coordinator", self.prefix)
@@ -62,6 +66,7 @@ impl Keys {
             ["alive", "player", i] => Key::AlivePlayer(id(i)?),
             ["ready", "player", i] => Key::ReadyPlayer(id(i)?),
             ["alive", "coordinator"] => Key::AliveCoordinator,
+            ["rejoin", i] => Key::Rejoin(id(i)?),
             _ => return None,
         })
     }
@@ -76,6 +81,7 @@ pub enum Key {
     AlivePlayer(u32),
     ReadyPlayer(u32),
     AliveCoordinator,
+    Rejoin(u32),
 }
 
 #[cfg(test)]

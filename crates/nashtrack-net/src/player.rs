@@ -13,7 +13,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use nashtrack_core::{Player, PlayerId, RunSpec, Transmit};
+use nashtrack_core::{Player, PlayerId, Rejected, RunSpec, Transmit};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
@@ -34,6 +34,10 @@ pub struct PlayerOptions {
     pub startup_timeout: Duration,
     /// How long to wait for any message while a run is going on.
     pub idle_timeout: Duration,
+    /// How long a correction step waits for missing neighbours before it
+    /// goes on with their latest iterates (`None`: wait for ever, which
+    /// keeps lockstep runs exact).
+    pub step_deadline: Option<Duration>,
 }
 
 /// How a player process ended.
@@ -62,6 +66,8 @@ struct Driver {
     run: u64,
     len: usize,
     h: f64,
+    /// Step deadlines are on: tolerate lost neighbours and catch up.
+    tolerant: bool,
     ticks: u64,
     player: Player,
     neighbours: BTreeSet<u32>,
@@ -72,6 +78,8 @@ struct Driver {
     stopped: bool,
     drops: Drops,
     last_activity: Instant,
+    /// The step being waited on and since when.
+    waiting: Option<((u64, u32), Instant)>,
     iterate_pub: Publisher<'static>,
     report_pub: Publisher<'static>,
     control: mpsc::UnboundedSender<Control>,
@@ -107,10 +115,15 @@ impl Driver {
                 if !self.finished {
                     warn!("{id}: neighbour {j} disappeared");
                 }
+                if self.tolerant {
+                    // Do not wait for it; its latest iterate stands in.
+                    let _ = self.player.set_absent(PlayerId(j), true);
+                }
             }
-            (Some(k @ (Key::Tick | Key::Control | Key::Iterate(_))), SampleKind::Put) => {
-                self.on_message(k, sample)
-            }
+            (
+                Some(k @ (Key::Tick | Key::Control | Key::Iterate(_) | Key::Rejoin(_))),
+                SampleKind::Put,
+            ) => self.on_message(k, sample),
             _ => self.drops.add("unexpected key"),
         }
         if !self.ready && self.coordinator_seen && self.neighbours.is_subset(&self.seen) {
@@ -119,6 +132,10 @@ impl Driver {
         }
         if let Err(e) = self.flush() {
             self.stop(Control::Failed(format!("{id}: cannot publish: {e}")));
+        }
+        let waiting = self.player.waiting_on();
+        if waiting != self.waiting.map(|w| w.0) {
+            self.waiting = waiting.map(|w| (w, Instant::now()));
         }
         if !self.finished && self.player.next_tick() == Some(self.ticks + 1) {
             self.finished = true;
@@ -149,7 +166,20 @@ impl Driver {
                 if t.to_bits() != (k as f64 * self.h).to_bits() {
                     Err("bad tick time")
                 } else {
-                    self.player.handle_tick(k, t).map_err(|r| reason(&r))
+                    match self.player.handle_tick(k, t) {
+                        // The run moved on without us (ticks were completed
+                        // without our report): catch up from our latest
+                        // estimate, abandoning the tick we were on.
+                        Err(Rejected::Future { .. }) if self.tolerant => {
+                            let x = self.player.estimate().to_vec();
+                            warn!("{}: the run is at tick {k}; catching up", self.id);
+                            self.player
+                                .rejoin(k, &x)
+                                .and_then(|()| self.player.handle_tick(k, t))
+                                .map_err(|r| reason(&r))
+                        }
+                        r => r.map_err(|r| reason(&r)),
+                    }
                 }
             }
             (
@@ -188,6 +218,22 @@ impl Driver {
                         .handle_iterate(PlayerId(j), k, s, &x)
                         .map_err(|r| reason(&r))
                 }
+            }
+            (
+                Key::Rejoin(i),
+                Envelope {
+                    sender: COORDINATOR,
+                    k,
+                    payload: Payload::Rejoin { x },
+                    ..
+                },
+            ) if i == self.id.0 => {
+                let r = self.player.rejoin(k, &x).map_err(|r| reason(&r));
+                if r.is_ok() {
+                    info!("{}: rejoined the run at tick {k}", self.id);
+                    self.finished = false;
+                }
+                r
             }
             _ => Err("unexpected payload"),
         };
@@ -246,6 +292,19 @@ impl Driver {
         Ok(())
     }
 
+    /// After a deadline: publish what the step produced, track the next wait.
+    fn on_deadline(&mut self) {
+        self.waiting = None;
+        if let Err(e) = self.flush() {
+            self.stop(Control::Failed(format!("{}: cannot publish: {e}", self.id)));
+        }
+        self.waiting = self.player.waiting_on().map(|w| (w, Instant::now()));
+        if !self.finished && self.player.next_tick() == Some(self.ticks + 1) {
+            self.finished = true;
+            let _ = self.control.send(Control::Finished);
+        }
+    }
+
     fn stop(&mut self, c: Control) {
         self.stopped = true;
         let _ = self.control.send(c);
@@ -285,6 +344,7 @@ pub async fn run_player(
         run: opts.run,
         len: spec.game.shape().len(),
         h: spec.settings.h,
+        tolerant: opts.step_deadline.is_some(),
         ticks: spec.settings.ticks,
         player,
         neighbours: neighbours.clone(),
@@ -295,6 +355,7 @@ pub async fn run_player(
         stopped: false,
         drops: Drops::default(),
         last_activity: Instant::now(),
+        waiting: None,
         iterate_pub,
         report_pub,
         control: control_tx,
@@ -311,7 +372,7 @@ pub async fn run_player(
     // Subscribe first, then announce: a peer that sees our liveliness
     // token has also seen these subscriptions (same link, in order).
     let mut subs = Vec::new();
-    for key in [keys.tick(), keys.control()]
+    for key in [keys.tick(), keys.control(), keys.rejoin(id.0)]
         .into_iter()
         .chain(neighbours.iter().map(|&j| keys.iterate(j)))
     {
@@ -366,6 +427,16 @@ pub async fn run_player(
                 if finished_at.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
                     // Done, and nobody said stop: leave anyway.
                     break Ok(());
+                }
+                let mut d = d;
+                if let (Some(deadline), Some(((k, s), since))) = (opts.step_deadline, d.waiting) {
+                    if since.elapsed() > deadline {
+                        // The step's deadline: go on with the latest iterates.
+                        if let Ok(missing) = d.player.handle_deadline(k, s) {
+                            warn!("{id}: tick {k} step {s}: {missing} neighbour iterate(s) missing after {deadline:?}; using the latest received");
+                        }
+                        d.on_deadline();
+                    }
                 }
                 if ready_token.is_some() && finished_at.is_none() && d.last_activity.elapsed() > opts.idle_timeout {
                     break Err(anyhow::anyhow!("{id}: no message for {:?} while waiting at tick {:?}", opts.idle_timeout, d.player.next_tick()));

@@ -40,6 +40,9 @@ pub enum Payload {
     Diverged,
     /// The run is over (`ok`) or aborted, with the reason.
     Stop { ok: bool, reason: String },
+    /// Coordinator to a player coming back into a running game: restart
+    /// from estimate `x` (its last report) at tick `k` of the envelope.
+    Rejoin { x: Vec<f64> },
 }
 
 /// Why bytes were not accepted as a message.

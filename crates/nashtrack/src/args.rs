@@ -45,6 +45,8 @@ pub enum Command {
         run: RunArgs,
         #[command(flatten)]
         net: NetArgs,
+        #[command(flatten)]
+        faults: FaultArgs,
     },
     /// The coordinator process: ticks, reports, errors, trace.
     Coordinator {
@@ -52,6 +54,8 @@ pub enum Command {
         run: RunArgs,
         #[command(flatten)]
         net: NetArgs,
+        #[command(flatten)]
+        faults: FaultArgs,
         /// Trace CSV to write (`/dev/null` to discard).
         #[arg(long, default_value = "trace.csv")]
         out: PathBuf,
@@ -66,6 +70,8 @@ pub enum Command {
     Launch {
         #[command(flatten)]
         run: RunArgs,
+        #[command(flatten)]
+        faults: FaultArgs,
         /// Trace CSV to write (`/dev/null` to discard).
         #[arg(long, default_value = "trace.csv")]
         out: PathBuf,
@@ -144,6 +150,65 @@ impl NetArgs {
             config_file: self.zenoh_config.clone(),
             connect_timeout_ms: Some((self.startup_timeout * 1000.0) as u64),
         }
+    }
+}
+
+/// How a networked run treats lost players (docs/reliability.md).
+#[derive(Debug, Args, Clone, Default)]
+pub struct FaultArgs {
+    /// What a lost player does to the run: abort (end with an error naming
+    /// it) or continue (degraded ticks; a restarted player rejoins).
+    #[arg(long, default_value = "abort")]
+    pub on_player_loss: String,
+    /// Seconds a correction step waits for missing neighbours before it
+    /// goes on with their latest iterates (default: for ever with abort,
+    /// 0.5 with continue).
+    #[arg(long)]
+    pub step_deadline: Option<f64>,
+    /// Seconds the coordinator waits for a tick's reports before it
+    /// completes the tick with the missing players' last reports
+    /// (continue only; default 1).
+    #[arg(long)]
+    pub report_deadline: Option<f64>,
+}
+
+impl FaultArgs {
+    fn continues(&self) -> anyhow::Result<bool> {
+        match self.on_player_loss.as_str() {
+            "abort" => Ok(false),
+            "continue" => Ok(true),
+            other => bail!("invalid `on-player-loss`: must be abort or continue, got {other}"),
+        }
+    }
+
+    pub fn policy(&self) -> anyhow::Result<nashtrack_net::coordinator::LossPolicy> {
+        use nashtrack_net::coordinator::LossPolicy;
+        Ok(match self.continues()? {
+            false => LossPolicy::Abort,
+            true => LossPolicy::Continue {
+                report_deadline: seconds("report-deadline", self.report_deadline.unwrap_or(1.0))?,
+            },
+        })
+    }
+
+    pub fn step_deadline(&self) -> anyhow::Result<Option<std::time::Duration>> {
+        match (self.step_deadline, self.continues()?) {
+            (Some(v), _) => seconds("step-deadline", v).map(Some),
+            (None, true) => Ok(Some(std::time::Duration::from_millis(500))),
+            (None, false) => Ok(None),
+        }
+    }
+
+    /// The same options as flags, for child processes.
+    pub fn flags(&self) -> Vec<String> {
+        let mut f = vec![format!("--on-player-loss={}", self.on_player_loss)];
+        if let Some(v) = self.step_deadline {
+            f.push(format!("--step-deadline={v}"));
+        }
+        if let Some(v) = self.report_deadline {
+            f.push(format!("--report-deadline={v}"));
+        }
+        f
     }
 }
 

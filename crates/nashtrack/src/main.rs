@@ -45,22 +45,30 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", t.render());
             Ok(())
         }
-        Command::Player { id, run, net } => net::player(id, &run, &net),
+        Command::Player {
+            id,
+            run,
+            net,
+            faults,
+        } => net::player(id, &run, &net, &faults),
         Command::Coordinator {
             run,
             net,
+            faults,
             out,
             realtime,
             tick_timeout,
         } => net::coordinator(net::CoordinatorArgs {
             run: &run,
             net: &net,
+            faults: &faults,
             out: &out,
             realtime,
             tick_timeout,
         }),
         Command::Launch {
             run,
+            faults,
             out,
             realtime,
             base_port,
@@ -68,6 +76,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             run_id,
         } => net::launch(net::LaunchArgs {
             run: &run,
+            faults: &faults,
             out: &out,
             realtime,
             base_port,

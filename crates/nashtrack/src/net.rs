@@ -11,7 +11,7 @@ use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
 use nashtrack_net::player::{run_player, PlayerOptions};
 use tokio::process::{Child, Command};
 
-use crate::args::{seconds, settings_flags, NetArgs, RunArgs};
+use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs};
 use crate::output::TraceSink;
 
 /// Zenoh's internal runtimes, unless the user sets `ZENOH_RUNTIME`: every
@@ -60,7 +60,7 @@ async fn shutdown_signal() {
     }
 }
 
-pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
+pub fn player(id: u32, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyhow::Result<()> {
     let spec = run.spec()?;
     if id as usize >= spec.settings.players {
         bail!(
@@ -72,6 +72,7 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
         run: net.run_id,
         startup_timeout: seconds("startup-timeout", net.startup_timeout)?,
         idle_timeout: Duration::from_secs(120),
+        step_deadline: faults.step_deadline()?,
     };
     runtime()?.block_on(async {
         let session = nashtrack_net::open(&net.zenoh()).await?;
@@ -90,6 +91,7 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
 pub struct CoordinatorArgs<'a> {
     pub run: &'a RunArgs,
     pub net: &'a NetArgs,
+    pub faults: &'a FaultArgs,
     pub out: &'a Path,
     pub realtime: bool,
     pub tick_timeout: f64,
@@ -102,6 +104,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         realtime: a.realtime,
         startup_timeout: seconds("startup-timeout", a.net.startup_timeout)?,
         tick_timeout: seconds("tick-timeout", a.tick_timeout)?,
+        on_loss: a.faults.policy()?,
     };
     let mut sink = TraceSink::create(a.out, spec.settings.ticks, "launch")?;
     let outcome = runtime()?.block_on(async {
@@ -146,6 +149,25 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     println!("dropped (coordinator) {}", outcome.drops);
     let total: u64 = outcome.player_drops.iter().sum();
     println!("dropped (players)    {total} {:?}", outcome.player_drops);
+    if !outcome.degraded_ticks.is_empty() || !outcome.absences.is_empty() {
+        println!(
+            "degraded ticks       {} {}",
+            outcome.degraded_ticks.len(),
+            tick_ranges(&outcome.degraded_ticks)
+        );
+        for ab in &outcome.absences {
+            match ab.rejoined_at {
+                Some(k) => println!(
+                    "player {} lost at tick {}, rejoined at tick {k}",
+                    ab.player, ab.lost_at
+                ),
+                None => println!(
+                    "player {} lost at tick {}, did not come back",
+                    ab.player, ab.lost_at
+                ),
+            }
+        }
+    }
     println!("trace                {}", a.out.display());
     match outcome.failure {
         Some(f) => bail!("run failed after {} rows: {f}", outcome.rows),
@@ -187,6 +209,7 @@ fn free_ports(n: usize) -> anyhow::Result<Vec<u16>> {
 
 pub struct LaunchArgs<'a> {
     pub run: &'a RunArgs,
+    pub faults: &'a FaultArgs,
     pub out: &'a Path,
     pub realtime: bool,
     pub base_port: Option<u16>,
@@ -215,7 +238,9 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
                 .unwrap_or(0)
                 << 16)
     });
-    let flags = settings_flags(&spec.settings);
+    a.faults.policy()?;
+    let mut flags = settings_flags(&spec.settings);
+    flags.extend(a.faults.flags());
     let common = |c: &mut Command| {
         c.args(&flags)
             .arg(format!("--run-id={run_id}"))
@@ -289,4 +314,23 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         }
         Ok(())
     })
+}
+
+/// `[3..7, 12]`: sorted ticks as ranges.
+fn tick_ranges(ticks: &[u64]) -> String {
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < ticks.len() {
+        let mut j = i;
+        while j + 1 < ticks.len() && ticks[j + 1] == ticks[j] + 1 {
+            j += 1;
+        }
+        parts.push(if i == j {
+            ticks[i].to_string()
+        } else {
+            format!("{}..={}", ticks[i], ticks[j])
+        });
+        i = j + 1;
+    }
+    format!("[{}]", parts.join(", "))
 }
