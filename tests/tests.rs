@@ -792,3 +792,133 @@ fn a_restarted_player_rejoins_and_the_error_recovers() {
         recovered - rejoined as usize
     );
 }
+
+/// `launch --secure`: a session without credentials (or with a wrong
+/// password) is refused, and a member with player 1's credentials that
+/// publishes on player 3's iterate key and on the tick key is stopped by
+/// the access control: the trace equals the simulator's.
+#[test]
+fn secure_runs_refuse_strangers_and_enforce_the_acl() {
+    use nashtrack_net::keys::Keys;
+    use nashtrack_net::wire::{encode, Envelope, Payload, COORDINATOR, VERSION};
+
+    let args = ["--ticks=6000", "--eps=0.05", "--q=20"];
+    let net = tmp("secure-net.csv");
+    let local = tmp("secure-sim.csv");
+    let secrets = tmp("secrets");
+    sim(&args, &local);
+    let run_id = 0x05ec_0000_0000_0000u64 + std::process::id() as u64;
+    let base = free_base_port(8);
+    let mut child = Command::new(BIN)
+        .arg("launch")
+        .args(args)
+        .args([
+            format!("--run-id={run_id}"),
+            format!("--base-port={base}"),
+            "--secure".into(),
+        ])
+        .arg("--secrets-dir")
+        .arg(&secrets)
+        .arg("--out")
+        .arg(&net)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let router = format!("tcp/127.0.0.1:{base}");
+    wait_for(Duration::from_secs(60), "the secure run to start", || {
+        std::fs::metadata(&net)
+            .map(|m| m.len() > 4096)
+            .unwrap_or(false)
+    });
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let client = |credentials: Option<PathBuf>| nashtrack_net::ZenohOptions {
+            mode: Some("client".into()),
+            connect: vec![router.clone()],
+            connect_timeout_ms: Some(3000),
+            credentials,
+            ..Default::default()
+        };
+        // A member (player 1's credentials) tries to speak for others.
+        let session = nashtrack_net::open(&client(Some(secrets.join("player-1.cred"))))
+            .await
+            .expect("player 1's credentials are accepted");
+        let keys = Keys::new(run_id);
+        let forged_iterate = session.declare_publisher(keys.iterate(3)).await.unwrap();
+        let forged_tick = session.declare_publisher(keys.tick()).await.unwrap();
+        let forged_report = session.declare_publisher(keys.report(0)).await.unwrap();
+        for k in 1..3000u64 {
+            let env = |sender: u32, s: u32, payload: Payload| {
+                encode(&Envelope {
+                    version: VERSION,
+                    run: run_id,
+                    sender,
+                    k,
+                    s,
+                    payload,
+                })
+            };
+            forged_iterate
+                .put(env(3, 0, Payload::Iterate { x: vec![1e3; 10] }))
+                .await
+                .unwrap();
+            if k % 50 == 0 {
+                forged_tick
+                    .put(env(COORDINATOR, 0, Payload::Tick { t: k as f64 * 0.1 }))
+                    .await
+                    .unwrap();
+                forged_report
+                    .put(env(
+                        0,
+                        0,
+                        Payload::Report {
+                            x: vec![1e3; 10],
+                            dropped: 0,
+                        },
+                    ))
+                    .await
+                    .unwrap();
+            }
+        }
+        let _ = session.close().await;
+        // No credentials, then a wrong password: the router refuses both.
+        assert!(
+            nashtrack_net::open(&client(None)).await.is_err(),
+            "a session without credentials connected"
+        );
+        let wrong = secrets.join("wrong.cred");
+        std::fs::write(&wrong, "player-1:not-the-password\n").unwrap();
+        assert!(
+            nashtrack_net::open(&client(Some(wrong))).await.is_err(),
+            "a wrong password connected"
+        );
+        // Control: the router is still there for a member.
+        let member = nashtrack_net::open(&client(Some(secrets.join("player-2.cred"))))
+            .await
+            .expect("the router is gone");
+        let _ = member.close().await;
+    });
+    wait_for(Duration::from_secs(240), "the secure run to finish", || {
+        child.try_wait().unwrap().is_some()
+    });
+    let summary = ok(&child.wait_with_output().unwrap());
+    assert_eq!(
+        std::fs::read(&net).unwrap(),
+        std::fs::read(&local).unwrap(),
+        "forged messages got through:\n{summary}"
+    );
+    assert!(
+        summary.contains("dropped (coordinator) 0"),
+        "forged reports reached the coordinator:\n{summary}"
+    );
+    assert!(
+        summary.contains("dropped (players)    0 "),
+        "forged iterates reached the players:\n{summary}"
+    );
+}

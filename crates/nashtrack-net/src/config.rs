@@ -13,6 +13,12 @@ pub struct ZenohOptions {
     pub config_file: Option<std::path::PathBuf>,
     /// How long `zenoh::open` keeps trying the `connect` endpoints (ms).
     pub connect_timeout_ms: Option<u64>,
+    /// This process's `user:password` file (user/password authentication).
+    pub credentials: Option<std::path::PathBuf>,
+    /// The `user:password` dictionary links are checked against.
+    pub dictionary: Option<std::path::PathBuf>,
+    /// An `access_control` block (json5), see [`crate::security::acl_json5`].
+    pub acl: Option<String>,
 }
 
 fn json_list(v: &[String]) -> String {
@@ -62,6 +68,28 @@ impl ZenohOptions {
             // before the router), then fail instead of running unconnected.
             set(&mut c, "connect/timeout_ms", ms.to_string())?;
             set(&mut c, "connect/exit_on_failure", "true".into())?;
+        }
+        if let Some(path) = &self.credentials {
+            let (user, password) = crate::security::read_credentials(path)?;
+            set(&mut c, "transport/auth/usrpwd/user", format!("{user:?}"))?;
+            set(
+                &mut c,
+                "transport/auth/usrpwd/password",
+                format!("{password:?}"),
+            )?;
+        }
+        if let Some(path) = &self.dictionary {
+            if !path.exists() {
+                anyhow::bail!("invalid `dictionary`: {} does not exist", path.display());
+            }
+            set(
+                &mut c,
+                "transport/auth/usrpwd/dictionary_file",
+                format!("{:?}", path.display().to_string()),
+            )?;
+        }
+        if let Some(acl) = &self.acl {
+            set(&mut c, "access_control", acl.clone())?;
         }
         Ok(c)
     }

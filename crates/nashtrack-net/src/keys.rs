@@ -12,6 +12,10 @@ impl Keys {
             prefix: format!("nashtrack/{run:016x}"),
         }
     }
+    /// `nashtrack/<run>`.
+    pub fn prefix(&self) -> &str {
+        &self.prefix
+    }
     /// Ticks, published by the coordinator.
     pub fn tick(&self) -> String {
         format!("{}/tick", self.prefix)

@@ -9,6 +9,7 @@
 //! - [`player`]: a player process's loop around `nashtrack_core::Player`.
 //! - [`coordinator`]: the coordinator process's loop around
 //!   `nashtrack_core::Coordinator`.
+//! - [`security`]: per-run credentials and the access-control rules.
 //!
 //! Each loop takes an open session and a shutdown future from its caller
 //! and turns every input (a sample, a timer, a shutdown) into one event
@@ -19,6 +20,7 @@ pub mod coordinator;
 pub mod counters;
 pub mod keys;
 pub mod player;
+pub mod security;
 pub mod wire;
 
 pub use config::ZenohOptions;

@@ -88,6 +88,14 @@ pub enum Command {
         /// Run id (random when not given).
         #[arg(long)]
         run_id: Option<u64>,
+        /// Authenticate every process with per-run credentials and enforce
+        /// the run's access control (docs/reliability.md).
+        #[arg(long)]
+        secure: bool,
+        /// With --secure: write the credentials here (kept) instead of a
+        /// temporary folder (removed after the run).
+        #[arg(long, requires = "secure")]
+        secrets_dir: Option<PathBuf>,
     },
     /// Regenerate the paper's Section 5: figures, sweeps, claims table.
     Reproduce {
@@ -115,6 +123,18 @@ pub enum Command {
         /// A zenoh json5 config file.
         #[arg(long)]
         zenoh_config: Option<PathBuf>,
+        /// Refuse links from anyone not in this `user:password` dictionary.
+        #[arg(long)]
+        dictionary: Option<PathBuf>,
+        /// Enforce the access control of run RUN_ID with PLAYERS players
+        /// (only player i publishes its iterates and reports, only the
+        /// coordinator ticks).
+        #[arg(long, requires = "dictionary")]
+        acl: bool,
+        #[arg(long, default_value_t = 0)]
+        run_id: u64,
+        #[arg(long, default_value_t = 5)]
+        players: usize,
     },
 }
 
@@ -139,11 +159,28 @@ pub struct NetArgs {
     /// Seconds to wait for the other processes at start-up.
     #[arg(long, default_value_t = 60.0)]
     pub startup_timeout: f64,
+    /// This process's credentials file (one line `user:password`).
+    #[arg(long)]
+    pub credentials: Option<PathBuf>,
+    /// The run's `user:password` dictionary: links from anyone not in it
+    /// are refused.
+    #[arg(long)]
+    pub dictionary: Option<PathBuf>,
+    /// Enforce the run's access control: only player i may publish its
+    /// iterates and reports, only the coordinator ticks (needs the
+    /// credentials of every process; see docs/reliability.md).
+    #[arg(long)]
+    pub acl: bool,
 }
 
 impl NetArgs {
-    pub fn zenoh(&self) -> nashtrack_net::ZenohOptions {
+    pub fn zenoh(&self, players: usize) -> nashtrack_net::ZenohOptions {
+        // A client does not enforce: its router does.
+        let enforce = self.acl && self.mode.as_deref() != Some("client");
         nashtrack_net::ZenohOptions {
+            credentials: self.credentials.clone(),
+            dictionary: self.dictionary.clone(),
+            acl: enforce.then(|| nashtrack_net::security::acl_json5(self.run_id, players)),
             mode: self.mode.clone(),
             connect: self.connect.clone(),
             listen: self.listen.clone(),

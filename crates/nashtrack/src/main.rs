@@ -74,6 +74,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             base_port,
             tick_timeout,
             run_id,
+            secure,
+            secrets_dir,
         } => net::launch(net::LaunchArgs {
             run: &run,
             faults: &faults,
@@ -82,11 +84,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             base_port,
             tick_timeout,
             run_id,
+            secure,
+            secrets_dir: secrets_dir.as_deref(),
         }),
         Command::Router {
             listen,
             zenoh_config,
-        } => net::router(&listen, zenoh_config.as_deref()),
+            dictionary,
+            acl,
+            run_id,
+            players,
+        } => net::router(net::RouterArgs {
+            listen: &listen,
+            config: zenoh_config.as_deref(),
+            dictionary: dictionary.as_deref(),
+            acl: acl.then_some((run_id, players)),
+        }),
         Command::Reproduce { out_dir, quick } => reproduce(&out_dir, quick),
         Command::Plot { traces, out } => plot(&traces, &out),
     }

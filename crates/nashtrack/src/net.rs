@@ -11,6 +11,8 @@ use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
 use nashtrack_net::player::{run_player, PlayerOptions};
 use tokio::process::{Child, Command};
 
+use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
+
 use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs};
 use crate::output::TraceSink;
 
@@ -75,7 +77,7 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyh
         step_deadline: faults.step_deadline()?,
     };
     runtime()?.block_on(async {
-        let session = nashtrack_net::open(&net.zenoh()).await?;
+        let session = nashtrack_net::open(&net.zenoh(spec.settings.players)).await?;
         let result = run_player(&session, &spec, PlayerId(id), &opts, shutdown_signal()).await;
         let _ = session.close().await;
         let outcome = result?;
@@ -108,7 +110,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     };
     let mut sink = TraceSink::create(a.out, spec.settings.ticks, "launch")?;
     let outcome = runtime()?.block_on(async {
-        let session = nashtrack_net::open(&a.net.zenoh()).await?;
+        let session = nashtrack_net::open(&a.net.zenoh(spec.settings.players)).await?;
         let mut observer = |r: &Row| sink.row(r);
         let result =
             run_coordinator(&session, &spec, &opts, &mut observer, shutdown_signal()).await;
@@ -175,15 +177,27 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     }
 }
 
-pub fn router(listen: &[String], config: Option<&Path>) -> anyhow::Result<()> {
+pub struct RouterArgs<'a> {
+    pub listen: &'a [String],
+    pub config: Option<&'a Path>,
+    pub dictionary: Option<&'a Path>,
+    /// `(run id, players)` whose access control the router enforces.
+    pub acl: Option<(u64, usize)>,
+}
+
+pub fn router(a: RouterArgs<'_>) -> anyhow::Result<()> {
     let opts = nashtrack_net::ZenohOptions {
         mode: Some("router".into()),
-        listen: if listen.is_empty() && config.is_none() {
+        listen: if a.listen.is_empty() && a.config.is_none() {
             vec!["tcp/0.0.0.0:7447".into()]
         } else {
-            listen.to_vec()
+            a.listen.to_vec()
         },
-        config_file: config.map(Path::to_path_buf),
+        config_file: a.config.map(Path::to_path_buf),
+        dictionary: a.dictionary.map(Path::to_path_buf),
+        acl: a
+            .acl
+            .map(|(run, players)| nashtrack_net::security::acl_json5(run, players)),
         ..Default::default()
     };
     runtime()?.block_on(async {
@@ -215,6 +229,8 @@ pub struct LaunchArgs<'a> {
     pub base_port: Option<u16>,
     pub tick_timeout: f64,
     pub run_id: Option<u64>,
+    pub secure: bool,
+    pub secrets_dir: Option<&'a Path>,
 }
 
 /// Spawns the coordinator and every player on localhost and waits for the
@@ -241,6 +257,26 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     a.faults.policy()?;
     let mut flags = settings_flags(&spec.settings);
     flags.extend(a.faults.flags());
+    let (secrets, temporary) = match (a.secure, a.secrets_dir) {
+        (false, _) => (None, false),
+        (true, Some(dir)) => (Some(Secrets::generate(dir, n)?), false),
+        (true, None) => {
+            let dir = std::env::temp_dir().join(format!("nashtrack-secrets-{run_id:016x}"));
+            (Some(Secrets::generate(&dir, n)?), true)
+        }
+    };
+    let _cleanup = RemoveOnDrop(
+        temporary
+            .then(|| secrets.as_ref().map(|s| s.dir.clone()))
+            .flatten(),
+    );
+    let secure_flags = |c: &mut Command, user: &str| {
+        if let Some(s) = &secrets {
+            c.arg("--mode=client")
+                .arg("--credentials")
+                .arg(s.credentials(user));
+        }
+    };
     let common = |c: &mut Command| {
         c.args(&flags)
             .arg(format!("--run-id={run_id}"))
@@ -252,10 +288,41 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         ports[0], ports[n]
     );
     runtime()?.block_on(async {
+        // Secure runs go through a router: it accepts every link, so it
+        // knows who is at the other end of each and can enforce the ACL
+        // (user/password authentication is one-way, checked by the
+        // accepting side). Otherwise players and coordinator are peers.
+        let mut router = match &secrets {
+            Some(s) => {
+                let mut r = Command::new(&exe);
+                r.arg("router")
+                    .arg(format!("--listen={}", endpoint(0)))
+                    .arg("--dictionary")
+                    .arg(s.dictionary())
+                    .args([
+                        "--acl",
+                        &format!("--run-id={run_id}"),
+                        &format!("--players={n}"),
+                    ])
+                    .kill_on_drop(true)
+                    .stdin(Stdio::null())
+                    .stdout(Stdio::null());
+                Some(r.spawn().context("cannot start the router")?)
+            }
+            None => None,
+        };
+        let own = |c: &mut Command, i: usize| {
+            if secrets.is_none() {
+                c.arg(format!("--listen={}", endpoint(i)));
+            }
+        };
         let mut coord = Command::new(&exe);
+        coord.arg("coordinator");
+        own(&mut coord, 0);
+        if secrets.is_some() {
+            coord.arg(format!("--connect={}", endpoint(0)));
+        }
         coord
-            .arg("coordinator")
-            .arg(format!("--listen={}", endpoint(0)))
             .arg("--out")
             .arg(a.out)
             .arg(format!("--tick-timeout={}", a.tick_timeout));
@@ -263,20 +330,22 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             coord.arg("--realtime");
         }
         common(&mut coord);
+        secure_flags(&mut coord, COORDINATOR_USER);
         let mut coord: Child = coord.spawn().context("cannot start the coordinator")?;
         let mut players = Vec::with_capacity(n);
         for i in 0..n {
             let mut c = Command::new(&exe);
             c.arg("player")
                 .arg(format!("--id={i}"))
-                .arg(format!("--listen={}", endpoint(i + 1)))
                 .arg(format!("--connect={}", endpoint(0)));
+            own(&mut c, i + 1);
             for &(j, _) in spec.graph.neighbours(PlayerId(i as u32)) {
-                if j.index() < i {
+                if j.index() < i && secrets.is_none() {
                     c.arg(format!("--connect={}", endpoint(j.index() + 1)));
                 }
             }
             common(&mut c);
+            secure_flags(&mut c, &player_user(i as u32));
             players.push(
                 c.spawn()
                     .with_context(|| format!("cannot start player {i}"))?,
@@ -306,6 +375,10 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
                 }
             }
         }
+        if let Some(r) = &mut router {
+            let _ = r.start_kill();
+            let _ = r.wait().await;
+        }
         if !status.success() {
             bail!("the coordinator failed ({status}); see its message above");
         }
@@ -333,4 +406,15 @@ fn tick_ranges(ticks: &[u64]) -> String {
         i = j + 1;
     }
     format!("[{}]", parts.join(", "))
+}
+
+/// Removes a folder when dropped (the temporary secrets of a run).
+struct RemoveOnDrop(Option<std::path::PathBuf>);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        if let Some(dir) = &self.0 {
+            let _ = std::fs::remove_dir_all(dir);
+        }
+    }
 }

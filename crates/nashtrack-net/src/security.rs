@@ -1,0 +1,195 @@
+//! Authentication and access control for a run.
+//!
+//! Every process authenticates with Zenoh's user/password scheme: users
+//! `coordinator` and `player-<i>`, passwords generated per run. A node
+//! that holds the run's dictionary refuses any link whose other end cannot
+//! authenticate. On top of that, Zenoh's access control (ACL) lets only
+//! `player-<i>` put on player i's iterate and report keys and only the
+//! `coordinator` put on the tick, control and rejoin keys; declarations
+//! (subscribers, liveliness) are allowed to every authenticated member.
+//! The ACL is enforced by each receiving node on its ingress, so in peer
+//! mode every process enforces it; in client mode the router does.
+
+use std::io::{Read, Write};
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+
+use crate::keys::Keys;
+
+/// The user name of player `i`.
+pub fn player_user(i: u32) -> String {
+    format!("player-{i}")
+}
+
+/// The coordinator's user name.
+pub const COORDINATOR_USER: &str = "coordinator";
+
+/// Where a run's secrets live: `dictionary` (every `user:password`) and
+/// one `<user>.cred` file per process (its own `user:password`).
+#[derive(Clone, Debug)]
+pub struct Secrets {
+    pub dir: PathBuf,
+}
+
+impl Secrets {
+    pub fn dictionary(&self) -> PathBuf {
+        self.dir.join("dictionary")
+    }
+
+    pub fn credentials(&self, user: &str) -> PathBuf {
+        self.dir.join(format!("{user}.cred"))
+    }
+
+    /// Creates fresh credentials for the coordinator and `players` players
+    /// in `dir` (created if needed; files readable by the owner only).
+    pub fn generate(dir: &Path, players: usize) -> anyhow::Result<Secrets> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let secrets = Secrets {
+            dir: dir.to_path_buf(),
+        };
+        let mut dictionary = String::new();
+        let users = std::iter::once(COORDINATOR_USER.to_string())
+            .chain((0..players as u32).map(player_user));
+        for user in users {
+            let line = format!("{user}:{}\n", random_password()?);
+            write_private(&secrets.credentials(&user), &line)?;
+            dictionary.push_str(&line);
+        }
+        write_private(&secrets.dictionary(), &dictionary)?;
+        Ok(secrets)
+    }
+}
+
+fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
+    let mut opts = std::fs::OpenOptions::new();
+    opts.write(true).create(true).truncate(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::OpenOptionsExt;
+        opts.mode(0o600);
+    }
+    let mut f = opts
+        .open(path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    f.write_all(text.as_bytes())
+        .with_context(|| format!("cannot write {}", path.display()))
+}
+
+/// 128 random bits from the operating system, as hex.
+fn random_password() -> anyhow::Result<String> {
+    let mut bytes = [0u8; 16];
+    std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(&mut bytes))
+        .context("cannot read /dev/urandom for a password")?;
+    Ok(bytes.iter().map(|b| format!("{b:02x}")).collect())
+}
+
+/// Reads a `user:password` credentials file.
+pub fn read_credentials(path: &Path) -> anyhow::Result<(String, String)> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read credentials {}", path.display()))?;
+    let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
+    match line.trim().split_once(':') {
+        Some((u, p)) if !u.is_empty() && !p.is_empty() => Ok((u.to_string(), p.to_string())),
+        _ => anyhow::bail!(
+            "invalid credentials {}: expected one line `user:password`",
+            path.display()
+        ),
+    }
+}
+
+/// The access-control configuration (zenoh json5) for a run.
+pub fn acl_json5(run: u64, players: usize) -> String {
+    let keys = Keys::new(run);
+    let q = |s: String| format!("{s:?}");
+    let all_users: Vec<String> = std::iter::once(COORDINATOR_USER.to_string())
+        .chain((0..players as u32).map(player_user))
+        .map(q)
+        .collect();
+    let mut rules = vec![
+        format!(
+            r#"{{ id: "declare", messages: ["declare_subscriber", "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"], flows: ["ingress", "egress"], permission: "allow", key_exprs: [{}] }}"#,
+            q(format!("{}/**", keys.prefix()))
+        ),
+        format!(
+            r#"{{ id: "send", messages: ["put", "delete"], flows: ["egress"], permission: "allow", key_exprs: [{}] }}"#,
+            q(format!("{}/**", keys.prefix()))
+        ),
+        format!(
+            r#"{{ id: "from-coordinator", messages: ["put"], flows: ["ingress"], permission: "allow", key_exprs: [{}, {}, {}] }}"#,
+            q(keys.tick()),
+            q(keys.control()),
+            q(format!("{}/rejoin/*", keys.prefix()))
+        ),
+    ];
+    let mut subjects = vec![
+        format!(
+            r#"{{ id: "members", usernames: [{}] }}"#,
+            all_users.join(", ")
+        ),
+        format!(
+            r#"{{ id: "coordinator", usernames: [{}] }}"#,
+            q(COORDINATOR_USER.into())
+        ),
+    ];
+    let mut policies = vec![
+        r#"{ rules: ["declare", "send"], subjects: ["members"] }"#.to_string(),
+        r#"{ rules: ["from-coordinator"], subjects: ["coordinator"] }"#.to_string(),
+    ];
+    for i in 0..players as u32 {
+        rules.push(format!(
+            r#"{{ id: "from-player-{i}", messages: ["put"], flows: ["ingress"], permission: "allow", key_exprs: [{}, {}] }}"#,
+            q(keys.iterate(i)),
+            q(keys.report(i))
+        ));
+        subjects.push(format!(
+            r#"{{ id: "player-{i}", usernames: [{}] }}"#,
+            q(player_user(i))
+        ));
+        policies.push(format!(
+            r#"{{ rules: ["from-player-{i}"], subjects: ["player-{i}"] }}"#
+        ));
+    }
+    format!(
+        "{{ enabled: true, default_permission: \"deny\", rules: [{}], subjects: [{}], policies: [{}] }}",
+        rules.join(", "),
+        subjects.join(", "),
+        policies.join(", ")
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn secrets_are_private_and_readable_back() {
+        let dir = std::env::temp_dir().join(format!("nashtrack-secrets-{}", std::process::id()));
+        let s = Secrets::generate(&dir, 3).unwrap();
+        let (u, p) = read_credentials(&s.credentials("player-2")).unwrap();
+        assert_eq!(u, "player-2");
+        assert_eq!(p.len(), 32);
+        let dict = std::fs::read_to_string(s.dictionary()).unwrap();
+        assert_eq!(dict.lines().count(), 4);
+        assert!(dict.contains(&format!("player-2:{p}")));
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let mode = std::fs::metadata(s.dictionary())
+                .unwrap()
+                .permissions()
+                .mode();
+            assert_eq!(mode & 0o077, 0, "dictionary readable by others: {mode:o}");
+        }
+        std::fs::write(dir.join("bad"), "nopassword\n").unwrap();
+        assert!(read_credentials(&dir.join("bad")).is_err());
+    }
+
+    #[test]
+    fn the_acl_parses_as_zenoh_config() {
+        let mut c = zenoh::Config::default();
+        c.insert_json5("access_control", &acl_json5(0xab, 4))
+            .unwrap();
+    }
+}
