@@ -6,9 +6,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bin="${NASHTRACK_BIN:-}"
 if [ -z "$bin" ]; then
-  for b in target/release/nashtrack target/debug/nashtrack; do
-    if [ -x "$b" ]; then bin="$b"; break; fi
-  done
+  # The newest of the release and debug builds.
+  bin=$(ls -t target/release/nashtrack target/debug/nashtrack 2>/dev/null | head -n 1)
 fi
 if [ -z "$bin" ]; then
   echo "building nashtrack (cargo build -p nashtrack)"

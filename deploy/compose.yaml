@@ -5,29 +5,29 @@ version: "2.4"
 services:
   router:
     image: nashtrack:local
-    command: ["router", "--zenoh-config", "/zenoh/router.json5"]
-    volumes: ["./zenoh:/zenoh:ro"]
+    command: ["router", "--zenoh-config", "/zenoh/router.json5", "--dictionary", "/secrets/dictionary", "--acl", "--run-id", "1", "--players", "5"]
+    volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   coordinator:
     image: nashtrack:local
-    command: ["coordinator", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--out", "/out/trace.csv", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000"]
-    volumes: ["./zenoh:/zenoh:ro", "./out:/out"]
+    command: ["coordinator", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--out", "/out/trace.csv", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/coordinator.cred"]
+    volumes: ["./zenoh:/zenoh:ro", "./out:/out", "./out/secrets:/secrets:ro"]
   player0:
     image: nashtrack:local
-    command: ["player", "--id", "0", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000"]
-    volumes: ["./zenoh:/zenoh:ro"]
+    command: ["player", "--id", "0", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-0.cred"]
+    volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   player1:
     image: nashtrack:local
-    command: ["player", "--id", "1", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000"]
-    volumes: ["./zenoh:/zenoh:ro"]
+    command: ["player", "--id", "1", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-1.cred"]
+    volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   player2:
     image: nashtrack:local
-    command: ["player", "--id", "2", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000"]
-    volumes: ["./zenoh:/zenoh:ro"]
+    command: ["player", "--id", "2", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-2.cred"]
+    volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   player3:
     image: nashtrack:local
-    command: ["player", "--id", "3", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000"]
-    volumes: ["./zenoh:/zenoh:ro"]
+    command: ["player", "--id", "3", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-3.cred"]
+    volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   player4:
     image: nashtrack:local
-    command: ["player", "--id", "4", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000"]
-    volumes: ["./zenoh:/zenoh:ro"]
+    command: ["player", "--id", "4", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-4.cred"]
+    volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]

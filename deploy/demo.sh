@@ -9,8 +9,7 @@ set -uo pipefail
 cd "$(dirname "$0")"
 n="${N:-5}"
 project="${COMPOSE_PROJECT:-nashtrack-demo}"
-./build-image.sh || exit 1
-if [ "$n" != 5 ] || [ -n "${NASHTRACK_SETTINGS:-}" ]; then
+if [ "$n" != 5 ] || [ -n "${NASHTRACK_SETTINGS:-}${NASHTRACK_FAULTS:-}${NASHTRACK_INSECURE:-}" ]; then
   ./gen-compose.sh "$n" > out-compose.yaml
   file=out-compose.yaml
 else
@@ -18,15 +17,24 @@ else
 fi
 mkdir -p out
 rm -f out/trace.csv
+bin="${NASHTRACK_BIN:-$(ls -t ../target/release/nashtrack ../target/debug/nashtrack 2>/dev/null | head -n 1)}"
+if [ -z "$bin" ]; then
+  (cd .. && cargo build -p nashtrack) || exit 1
+  bin=../target/debug/nashtrack
+fi
+export NASHTRACK_BIN="$(cd "$(dirname "$bin")" && pwd)/$(basename "$bin")"
+./build-image.sh || exit 1
+if [ "${NASHTRACK_INSECURE:-0}" != 1 ]; then
+  # Fresh credentials for this run, mounted read-only into the containers.
+  "$bin" secrets --dir out/secrets --players "$n" >/dev/null || exit 1
+fi
 start=$(date +%s.%N)
 docker-compose -p "$project" -f "$file" up --abort-on-container-exit --exit-code-from coordinator --no-color 2>&1 | grep --line-buffered -E '^coordinator|error' || true
 code=$(docker inspect -f '{{.State.ExitCode}}' "${project}_coordinator_1" 2>/dev/null || echo 1)
 end=$(date +%s.%N)
 docker-compose -p "$project" -f "$file" down -v --remove-orphans >/dev/null 2>&1
 printf 'compose run took %.1f s; coordinator exit code %s\n' "$(echo "$end - $start" | bc)" "$code"
-bin=""
-for b in ../target/release/nashtrack ../target/debug/nashtrack; do [ -x "$b" ] && bin="$b" && break; done
-if [ -n "$bin" ] && [ -s out/trace.csv ]; then
+if [ -s out/trace.csv ]; then
   "$bin" plot out/trace.csv --out out/errors
 fi
 exit "$code"

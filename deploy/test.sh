@@ -42,4 +42,6 @@ echo "$logs" | grep -q "player 2 died" || { echo "$logs"; fail "coordinator did 
 rows=$(($(wc -l < out/trace.csv) - 1))
 [ "$rows" -gt 10 ] || fail "trace so far has only $rows rows"
 printf 'ok: killed player 2; the coordinator exited %s after %.2f s naming it (%d rows written)\n' "$code" "$took" "$rows"
+cleanup
+
 echo "deploy/test.sh: 2 passed, 0 failed"

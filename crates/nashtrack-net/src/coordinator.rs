@@ -252,7 +252,7 @@ impl Driver {
         let put = self
             .session
             .put(self.keys.rejoin(i), wire::encode(&env))
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(CongestionControl::Drop)
             .express(true)
             .wait();
         if let Err(e) = zerr(put) {
@@ -367,10 +367,15 @@ pub async fn run_coordinator(
 ) -> anyhow::Result<CoordinatorOutcome> {
     let keys = Keys::new(opts.run);
     let players = spec.settings.players;
+    // Lockstep must lose nothing: Block. A fault-tolerant run must not let
+    // one unreachable player stall everyone behind a blocked queue (a
+    // router forwards with the publisher's congestion control), and it
+    // survives a lost message by policy: Drop.
+    let congestion = congestion_control(opts.on_loss != LossPolicy::Abort);
     let declare = |key: String| {
         session
             .declare_publisher(key)
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(congestion)
             .express(true)
     };
     let tick_pub = zerr(declare(keys.tick()).await)?;
@@ -530,4 +535,13 @@ pub async fn run_coordinator(
         let _ = t.join();
     }
     Ok(out)
+}
+
+/// `Block` for exact lockstep runs, `Drop` for fault-tolerant ones.
+pub fn congestion_control(tolerant: bool) -> CongestionControl {
+    if tolerant {
+        CongestionControl::Drop
+    } else {
+        CongestionControl::Block
+    }
 }

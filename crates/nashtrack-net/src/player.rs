@@ -17,7 +17,6 @@ use nashtrack_core::{Player, PlayerId, Rejected, RunSpec, Transmit};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
-use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Wait;
 
@@ -96,6 +95,17 @@ impl Driver {
             sample.kind(),
         ) {
             (Some(Key::AliveCoordinator), SampleKind::Put) => self.coordinator_seen = true,
+            (Some(Key::AliveCoordinator), SampleKind::Delete)
+                if self.tolerant && !self.finished =>
+            {
+                // Perhaps a partition: keep the state and wait (up to the
+                // idle timeout) for the coordinator to send a rejoin.
+                warn!(
+                    "{id}: lost sight of the coordinator at tick {:?}; waiting for it",
+                    self.player.next_tick()
+                );
+                self.coordinator_seen = false;
+            }
             (Some(Key::AliveCoordinator), SampleKind::Delete) => {
                 let c = if self.finished {
                     Control::Stop
@@ -323,17 +333,18 @@ pub async fn run_player(
     let keys = Keys::new(opts.run);
     let player = spec.player(id);
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
+    let congestion = crate::coordinator::congestion_control(opts.step_deadline.is_some());
     let iterate_pub = zerr(
         session
             .declare_publisher(keys.iterate(id.0))
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(congestion)
             .express(true)
             .await,
     )?;
     let report_pub = zerr(
         session
             .declare_publisher(keys.report(id.0))
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(congestion)
             .express(true)
             .await,
     )?;

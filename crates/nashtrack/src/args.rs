@@ -115,6 +115,16 @@ pub enum Command {
         #[arg(long, default_value = "errors")]
         out: PathBuf,
     },
+    /// Write fresh credentials for a secure run: a `dictionary` and one
+    /// `<user>.cred` per process (users `coordinator`, `player-<i>`).
+    Secrets {
+        /// Folder to write into (created; files readable by the owner only).
+        #[arg(long)]
+        dir: PathBuf,
+        /// Number of players.
+        #[arg(long)]
+        players: usize,
+    },
     /// A Zenoh router, for players that cannot reach each other directly.
     Router {
         /// Endpoints to listen on (default tcp/0.0.0.0:7447, or the config file's).

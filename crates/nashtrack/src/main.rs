@@ -100,6 +100,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             dictionary: dictionary.as_deref(),
             acl: acl.then_some((run_id, players)),
         }),
+        Command::Secrets { dir, players } => {
+            if !(1..=nashtrack_core::settings::MAX_PLAYERS).contains(&players) {
+                anyhow::bail!(
+                    "invalid `players`: must be an integer in 1..={}, got {players}",
+                    nashtrack_core::settings::MAX_PLAYERS
+                );
+            }
+            let s = nashtrack_net::security::Secrets::generate(&dir, players)?;
+            println!(
+                "wrote {} and {} credential files into {}",
+                s.dictionary().display(),
+                players + 1,
+                dir.display()
+            );
+            Ok(())
+        }
         Command::Reproduce { out_dir, quick } => reproduce(&out_dir, quick),
         Command::Plot { traces, out } => plot(&traces, &out),
     }
