@@ -177,4 +177,27 @@ mod tests {
             let _ = decode(&bytes, 7, 4);
         }
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(20_000))]
+
+        /// Arbitrary bytes: an error or a message, never a panic, and a
+        /// decoded message re-encodes to the same bytes.
+        #[test]
+        fn decoding_arbitrary_bytes_never_panics(bytes in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..600), len in 0usize..64) {
+            if let Ok(e) = decode(&bytes, 7, len) {
+                proptest::prop_assert_eq!(encode(&e), bytes);
+            }
+        }
+
+        /// Valid messages with bytes flipped, cut or appended.
+        #[test]
+        fn damaged_messages_never_panic(x in proptest::collection::vec(proptest::prelude::any::<f64>(), 0..16), at in 0usize..400, byte in proptest::prelude::any::<u8>(), cut in 0usize..400) {
+            let mut b = encode(&env(Payload::Iterate { x }));
+            let n = b.len();
+            b[at % n] = byte;
+            b.truncate(cut.max(1).min(n));
+            let _ = decode(&b, 7, 16);
+        }
+    }
 }

@@ -30,6 +30,8 @@ pub enum Command {
         /// Trace CSV to write (`/dev/null` to discard).
         #[arg(long, default_value = "trace.csv")]
         out: PathBuf,
+        #[command(flatten)]
+        links: LinkArgs,
     },
     /// Print the constants of Lemma 3 and Theorem 1 for these settings.
     Theory {
@@ -197,6 +199,48 @@ impl NetArgs {
             config_file: self.zenoh_config.clone(),
             connect_timeout_ms: Some((self.startup_timeout * 1000.0) as u64),
         }
+    }
+}
+
+/// Simulated link faults (docs/reliability.md); none by default.
+#[derive(Debug, Args, Clone, Default)]
+pub struct LinkArgs {
+    /// Probability that an iterate is lost on a link.
+    #[arg(long, default_value_t = 0.0)]
+    pub drop: f64,
+    /// Probability that an iterate is delayed.
+    #[arg(long, default_value_t = 0.0)]
+    pub late: f64,
+    /// How many step deadlines a delayed iterate arrives late.
+    #[arg(long, default_value_t = 1)]
+    pub delay: u32,
+    /// Seed of the fault draws.
+    #[arg(long, default_value_t = 0)]
+    pub fault_seed: u64,
+}
+
+impl LinkArgs {
+    /// `None` for a lossless run.
+    pub fn faults(&self) -> anyhow::Result<Option<nashtrack_sim::LinkFaults>> {
+        for (field, v) in [("drop", self.drop), ("late", self.late)] {
+            if !(0.0..=1.0).contains(&v) {
+                bail!("invalid `{field}`: must be a probability in [0, 1], got {v}");
+            }
+        }
+        if !(1..=1000).contains(&self.delay) {
+            bail!(
+                "invalid `delay`: must be an integer in 1..=1000, got {}",
+                self.delay
+            );
+        }
+        Ok(
+            (self.drop > 0.0 || self.late > 0.0).then_some(nashtrack_sim::LinkFaults {
+                drop: self.drop,
+                late: self.late,
+                delay: self.delay,
+                seed: self.fault_seed,
+            }),
+        )
     }
 }
 

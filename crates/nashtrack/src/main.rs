@@ -37,7 +37,7 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Sim { run, out } => sim(&run, &out),
+        Command::Sim { run, out, links } => sim(&run, &out, &links),
         Command::Theory { run } => {
             let spec = run.spec()?;
             println!("{}", spec.game.describe());
@@ -121,15 +121,27 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-fn sim(run: &args::RunArgs, out: &std::path::Path) -> anyhow::Result<()> {
+fn sim(run: &args::RunArgs, out: &std::path::Path, links: &args::LinkArgs) -> anyhow::Result<()> {
     let spec = run.spec()?;
+    let faults = links.faults()?;
     let mut sink = TraceSink::create(out, spec.settings.ticks, "sim")?;
-    let mut sim = Simulation::new(&spec)?;
+    let mut sim = match faults {
+        Some(f) => Simulation::with_faults(&spec, f)?,
+        None => Simulation::new(&spec)?,
+    };
     let result = sim.run(&mut |r: &Row, _: &Coordinator| sink.row(r));
     let summary = sink.finish()?;
     result?;
     println!("{}", spec.game.describe());
     summary.print();
+    if faults.is_some() {
+        let s = sim.link_stats();
+        let degraded: u64 = sim.players().iter().map(|p| p.degraded_steps()).sum();
+        println!(
+            "links: {} iterates sent, {} dropped, {} delayed ({} arrived stale), {} refused as too far ahead; {} deadlines; {} degraded correction steps",
+            s.sent, s.dropped, s.delayed, s.arrived_stale, s.rejected, s.deadlines, degraded
+        );
+    }
     println!("trace                {}", out.display());
     Ok(())
 }
