@@ -276,6 +276,35 @@ fn wait_for(limit: Duration, what: &str, mut cond: impl FnMut() -> bool) {
     }
 }
 
+/// Waits until a run has written its first rows (the trace is buffered,
+/// so a few KB mean the run is well under way).
+fn wait_for_rows(out: &Path) {
+    wait_for(Duration::from_secs(60), "the run to write rows", || {
+        std::fs::metadata(out)
+            .map(|m| m.len() > 4096)
+            .unwrap_or(false)
+    });
+}
+
+/// `kill -9`s player `id` of run `run_id`; returns its pid once it is gone.
+fn kill_player(run_id: u64, id: u32) -> u32 {
+    let needle = format!("--run-id={run_id}");
+    let victim = processes_with(&format!("--id={id} "))
+        .into_iter()
+        .find(|p| processes_with(&needle).contains(p))
+        .unwrap_or_else(|| panic!("player {id} is not running"));
+    Command::new("kill")
+        .args(["-9", &victim.to_string()])
+        .status()
+        .unwrap();
+    wait_for(
+        Duration::from_secs(10),
+        "the killed player to be gone",
+        || !processes_with(&format!("--id={id} ")).contains(&victim),
+    );
+    victim
+}
+
 #[test]
 fn a_killed_player_fails_the_run_cleanly() {
     let out = tmp("killed.csv");
@@ -296,21 +325,9 @@ fn a_killed_player_fails_the_run_cleanly() {
         .spawn()
         .unwrap();
     let needle = format!("--run-id={run_id}");
-    // The run has started once rows reach the trace file.
-    wait_for(Duration::from_secs(60), "the trace to grow", || {
-        std::fs::metadata(&out)
-            .map(|m| m.len() > 4096)
-            .unwrap_or(false)
-    });
-    let victim = processes_with("--id=2 ")
-        .into_iter()
-        .find(|p| processes_with(&needle).contains(p))
-        .expect("player 2 is running");
+    wait_for_rows(&out);
     let killed_at = Instant::now();
-    Command::new("kill")
-        .args(["-9", &victim.to_string()])
-        .status()
-        .unwrap();
+    kill_player(run_id, 2);
     wait_for(Duration::from_secs(30), "launch to exit", || {
         child.try_wait().unwrap().is_some()
     });
@@ -721,22 +738,8 @@ fn a_restarted_player_rejoins_and_the_error_recovers() {
         .spawn()
         .unwrap();
     let needle = format!("--run-id={run_id}");
-    wait_for(Duration::from_secs(60), "the run to start", || {
-        std::fs::metadata(&out)
-            .map(|m| m.len() > 4096)
-            .unwrap_or(false)
-    });
-    let victim = processes_with("--id=2 ")
-        .into_iter()
-        .find(|p| processes_with(&needle).contains(p))
-        .expect("player 2 runs");
-    Command::new("kill")
-        .args(["-9", &victim.to_string()])
-        .status()
-        .unwrap();
-    wait_for(Duration::from_secs(10), "player 2 to be gone", || {
-        !processes_with("--id=2 ").contains(&victim)
-    });
+    wait_for_rows(&out);
+    kill_player(run_id, 2);
     // The same player again: same id, same endpoints as launch gave it.
     let mut again = Command::new(BIN)
         .args([
@@ -826,11 +829,7 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         .spawn()
         .unwrap();
     let router = format!("tcp/127.0.0.1:{base}");
-    wait_for(Duration::from_secs(60), "the secure run to start", || {
-        std::fs::metadata(&net)
-            .map(|m| m.len() > 4096)
-            .unwrap_or(false)
-    });
+    wait_for_rows(&net);
 
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)

@@ -88,14 +88,20 @@ enum Phase {
     Diverged { k: u64, s: u32, told: bool },
 }
 
+/// How many correction steps ahead of this player a neighbour's iterate
+/// is buffered. Lossless lockstep needs two (a neighbour is at most one step
+/// ahead); past a deadline a neighbour can run further ahead, and an
+/// iterate refused then costs the receiver a deadline of its own later.
+pub const WINDOW: usize = 4;
+
 /// Per-neighbour receive buffers.
 #[derive(Clone, Debug)]
 struct Inbox {
     id: PlayerId,
     weight: f64,
-    /// Two buffers, indexed by the parity of the linear step index.
-    slots: [Vec<f64>; 2],
-    filled: [bool; 2],
+    /// `WINDOW` buffers, indexed by the linear step index modulo `WINDOW`.
+    slots: [Vec<f64>; WINDOW],
+    filled: [bool; WINDOW],
     /// The slot written last; its content stays valid after the step that
     /// consumed it, so a step past its deadline can fall back on it.
     latest: Option<usize>,
@@ -149,8 +155,8 @@ impl Player {
             .map(|&(j, w)| Inbox {
                 id: j,
                 weight: w,
-                slots: [vec![0.0; n], vec![0.0; n]],
-                filled: [false; 2],
+                slots: std::array::from_fn(|_| vec![0.0; n]),
+                filled: [false; WINDOW],
                 latest: None,
                 absent: false,
             })
@@ -285,10 +291,10 @@ impl Player {
         if g < want {
             return Err(Rejected::Stale { k, s });
         }
-        if g > want + 1 {
+        if g >= want + WINDOW as u64 {
             return Err(Rejected::Future { k, s });
         }
-        let parity = (g % 2) as usize;
+        let parity = (g % WINDOW as u64) as usize;
         let inbox = &mut self.inbox[slot];
         if inbox.filled[parity] {
             return Err(Rejected::Duplicate { k, s });
@@ -321,7 +327,7 @@ impl Player {
             Phase::Correcting {
                 k: now_k, s: now_s, ..
             } if (now_k, now_s) == (k, s) => {
-                let parity = (self.step_index(k, s) % 2) as usize;
+                let parity = (self.step_index(k, s) % WINDOW as u64) as usize;
                 let missing = self.inbox.iter().filter(|b| !b.filled[parity]).count();
                 if missing > 0 {
                     self.deadline_passed = true;
@@ -380,7 +386,7 @@ impl Player {
                 self.history.push(x);
                 self.x.copy_from_slice(x);
                 for b in &mut self.inbox {
-                    b.filled = [false; 2];
+                    b.filled = [false; WINDOW];
                 }
                 self.deadline_passed = false;
                 self.phase = Phase::Idle {
@@ -431,7 +437,7 @@ impl Player {
                 t,
                 sent: true,
             } => {
-                let parity = (self.step_index(k, s) % 2) as usize;
+                let parity = (self.step_index(k, s) % WINDOW as u64) as usize;
                 let complete = self.inbox.iter().all(|b| b.filled[parity]);
                 let present_in = self.inbox.iter().all(|b| b.filled[parity] || b.absent);
                 if !present_in && !self.deadline_passed {
@@ -650,8 +656,8 @@ mod tests {
             Err(Rejected::NonFinite)
         );
         assert_eq!(
-            p0.handle_iterate(PlayerId(1), 3, 0, &[0.0, 0.0]),
-            Err(Rejected::Future { k: 3, s: 0 })
+            p0.handle_iterate(PlayerId(1), 5, 0, &[0.0, 0.0]),
+            Err(Rejected::Future { k: 5, s: 0 })
         );
         assert_eq!(
             p0.handle_iterate(PlayerId(1), 1, 4, &[0.0, 0.0]),
