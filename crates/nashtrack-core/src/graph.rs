@@ -83,7 +83,12 @@ pub enum GraphError {
     Disconnected(usize),
     #[error("a graph needs at least 2 players, got {0}")]
     TooSmall(usize),
+    #[error("a complete graph on {0} players is too dense: at most {MAX_COMPLETE} players")]
+    TooDense(usize),
 }
+
+/// Largest complete graph built (its edge list grows as N^2).
+pub const MAX_COMPLETE: usize = 2000;
 
 /// A connected, undirected, weighted graph on players `0..N`.
 #[derive(Clone, Debug)]
@@ -98,6 +103,9 @@ impl Graph {
     pub fn new(kind: &GraphKind, n: usize) -> Result<Self, GraphError> {
         if n < 2 {
             return Err(GraphError::TooSmall(n));
+        }
+        if matches!(kind, GraphKind::Complete) && n > MAX_COMPLETE {
+            return Err(GraphError::TooDense(n));
         }
         let edges: Vec<(usize, usize, f64)> = match kind {
             GraphKind::Ring if n == 2 => vec![(0, 1, 1.0)],

@@ -7,7 +7,7 @@ use crate::game::Game;
 use crate::games::{self, ScenarioKind};
 use crate::graph::{Graph, GraphError, GraphKind};
 use crate::ids::PlayerId;
-use crate::player::{Correction, Player};
+use crate::player::{Correction, Player, WINDOW};
 use crate::predictor::PredictorKind;
 
 /// Everything that defines a run. Every driver (simulator, player process,
@@ -132,17 +132,22 @@ impl Settings {
             PredictorKind::None => 1,
             PredictorKind::Dpca => self.q + 1,
         };
+        let graph = Graph::new(&self.graph, self.players)?;
         // Every player holds N*d entries per history slot, per inbox slot
-        // (two per neighbour) and a few scratch vectors.
+        // (`WINDOW` per neighbour), for its estimate, the next iterate and
+        // the coordinator's copy of its report.
         let n = (self.players * self.dim) as f64;
-        let bytes = self.players as f64 * n * (memory as f64 + 8.0) * 8.0;
+        let inbox_slots: usize = (0..self.players as u32)
+            .map(|i| graph.neighbours(PlayerId(i)).len() * WINDOW)
+            .sum();
+        let per_player = (memory + 3) as f64 * self.players as f64 + inbox_slots as f64;
+        let bytes = per_player * n * 8.0;
         if bytes > MAX_STATE_BYTES {
             return Err(ConfigError::TooLarge {
                 bytes,
                 limit: MAX_STATE_BYTES,
             });
         }
-        let graph = Graph::new(&self.graph, self.players)?;
         let game = games::build(self.scenario, self.players, self.dim, self.seed);
         Ok(RunSpec {
             settings: self.clone(),
@@ -176,7 +181,7 @@ pub enum ConfigError {
     },
     #[error("invalid `graph`: {0}")]
     Graph(#[from] GraphError),
-    #[error("the run would hold {bytes:.3e} bytes of estimates (N^2 d (history + 8) * 8), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
+    #[error("the run would hold {bytes:.3e} bytes of estimates (history, inboxes and reports of every player), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
     TooLarge { bytes: f64, limit: f64 },
 }
 
