@@ -44,4 +44,28 @@ rows=$(($(wc -l < out/trace.csv) - 1))
 printf 'ok: killed player 2; the coordinator exited %s after %.2f s naming it (%d rows written)\n' "$code" "$took" "$rows"
 cleanup
 
-echo "deploy/test.sh: 2 passed, 0 failed"
+
+# 3. Crash and rejoin: with --on-player-loss=continue, player 2's container
+# is killed mid-run and started again; it rejoins and the error comes back.
+project=nashtrack-rejoin
+NASHTRACK_FAULTS="--on-player-loss=continue" NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=3000" ./gen-compose.sh 5 > out-compose.yaml
+rm -f out/trace.csv
+docker-compose -p "$project" -f out-compose.yaml up -d >/dev/null 2>&1 || fail "compose up"
+for _ in $(seq 1 600); do
+  [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
+  sleep 0.1
+done
+docker kill "${project}_player2_1" >/dev/null || fail "cannot kill player 2"
+for _ in $(seq 1 100); do
+  docker logs "${project}_coordinator_1" 2>&1 | grep -q "player 2 lost" && break
+  sleep 0.1
+done
+docker start "${project}_player2_1" >/dev/null || fail "cannot restart player 2"
+code=$(timeout 300 docker wait "${project}_coordinator_1") || fail "the run with a restart did not finish"
+logs=$(docker logs "${project}_coordinator_1" 2>&1)
+[ "$code" = 0 ] || { echo "$logs" | tail -20; fail "the run with a restart exited $code"; }
+line=$(echo "$logs" | grep -E "player 2 lost at tick [0-9]+, rejoined at tick [0-9]+") || { echo "$logs" | tail -20; fail "player 2 did not rejoin"; }
+awk -F, 'NR == 2 { t0 = $3 } NR > 1 && $1 >= 2400 { if ($3 > m) m = $3 }
+  END { printf "after the rejoin: max tracking error over k >= 2400 %.4g (initial %.4g)\n", m, t0; exit !(m < 0.05 * t0) }' out/trace.csv || fail "the error did not come back under its bound"
+echo "ok: $line"
+echo "deploy/test.sh: 3 passed, 0 failed"
