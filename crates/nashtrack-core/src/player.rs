@@ -18,9 +18,10 @@
 //!   x_k = hat x^tau, pushed to the history ─► send Report(k, x_k)
 //! ```
 //!
-//! Tick 0 only reports the initial estimate `x_0`. A neighbour can be at
-//! most one step ahead (it needs this player's iterate to go further), so
-//! two buffers per neighbour suffice: the step being collected and the next.
+//! Tick 0 only reports the initial estimate `x_0`. In a lossless run a
+//! neighbour is at most one step ahead (it needs this player's iterate to
+//! go further); past deadlines it can run further ahead, so each neighbour
+//! has [`WINDOW`] step buffers and iterates beyond them are dropped.
 
 use crate::game::PlayerCost;
 use crate::ids::{PlayerId, Shape};
