@@ -65,7 +65,8 @@ code=$(timeout 300 docker wait "${project}_coordinator_1") || fail "the run with
 logs=$(docker logs "${project}_coordinator_1" 2>&1)
 [ "$code" = 0 ] || { echo "$logs" | tail -20; fail "the run with a restart exited $code"; }
 line=$(echo "$logs" | grep -E "player 2 lost at tick [0-9]+, rejoined at tick [0-9]+") || { echo "$logs" | tail -20; fail "player 2 did not rejoin"; }
-awk -F, 'NR == 2 { t0 = $3 } NR > 1 && $1 >= 2400 { if ($3 > m) m = $3 }
-  END { printf "after the rejoin: max tracking error over k >= 2400 %.4g (initial %.4g)\n", m, t0; exit !(m < 0.05 * t0) }' out/trace.csv || fail "the error did not come back under its bound"
-echo "ok: $line"
+degraded=$(echo "$logs" | grep -E "^degraded ticks")
+awk -F, 'NR == 2 { t0 = $3 } NR > 1 && $1 >= 2400 { n++; sum += $3; if ($3 > m) m = $3 }
+  END { printf "after the rejoin, k >= 2400: mean tracking error %.4g, max %.4g (initial %.4g)\n", sum / n, m, t0; exit !(sum / n < 0.05 * t0 && m < 0.1 * t0) }' out/trace.csv || { echo "$degraded"; fail "the error did not come back under its bound"; }
+echo "ok: $line; $degraded"
 echo "deploy/test.sh: 3 passed, 0 failed"

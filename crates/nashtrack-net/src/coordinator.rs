@@ -252,7 +252,7 @@ impl Driver {
         let put = self
             .session
             .put(self.keys.rejoin(i), wire::encode(&env))
-            .congestion_control(CongestionControl::Drop)
+            .congestion_control(CongestionControl::Block)
             .express(true)
             .wait();
         if let Err(e) = zerr(put) {
@@ -367,11 +367,12 @@ pub async fn run_coordinator(
 ) -> anyhow::Result<CoordinatorOutcome> {
     let keys = Keys::new(opts.run);
     let players = spec.settings.players;
-    // Lockstep must lose nothing: Block. A fault-tolerant run must not let
-    // one unreachable player stall everyone behind a blocked queue (a
-    // router forwards with the publisher's congestion control), and it
-    // survives a lost message by policy: Drop.
-    let congestion = congestion_control(opts.on_loss != LossPolicy::Abort);
+    // Block, never Drop: Drop silently loses messages whenever a queue
+    // stays full for a millisecond, which on a loaded 2-core machine turned
+    // healthy fault-tolerant runs into chains of step deadlines. A crashed
+    // process closes its TCP link, so Block does not stall on it; a silent
+    // partition can stall senders until the lease expires (docs/reliability.md).
+    let congestion = CongestionControl::Block;
     let declare = |key: String| {
         session
             .declare_publisher(key)
@@ -535,13 +536,4 @@ pub async fn run_coordinator(
         let _ = t.join();
     }
     Ok(out)
-}
-
-/// `Block` for exact lockstep runs, `Drop` for fault-tolerant ones.
-pub fn congestion_control(tolerant: bool) -> CongestionControl {
-    if tolerant {
-        CongestionControl::Drop
-    } else {
-        CongestionControl::Block
-    }
 }

@@ -333,7 +333,7 @@ pub async fn run_player(
     let keys = Keys::new(opts.run);
     let player = spec.player(id);
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
-    let congestion = crate::coordinator::congestion_control(opts.step_deadline.is_some());
+    let congestion = zenoh::qos::CongestionControl::Block;
     let iterate_pub = zerr(
         session
             .declare_publisher(keys.iterate(id.0))

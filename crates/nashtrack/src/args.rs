@@ -253,12 +253,12 @@ pub struct FaultArgs {
     pub on_player_loss: String,
     /// Seconds a correction step waits for missing neighbours before it
     /// goes on with their latest iterates (default: for ever with abort,
-    /// 0.5 with continue).
+    /// 2 with continue).
     #[arg(long)]
     pub step_deadline: Option<f64>,
     /// Seconds the coordinator waits for a tick's reports before it
     /// completes the tick with the missing players' last reports
-    /// (continue only; default 1).
+    /// (continue only; default 4).
     #[arg(long)]
     pub report_deadline: Option<f64>,
 }
@@ -277,7 +277,7 @@ impl FaultArgs {
         Ok(match self.continues()? {
             false => LossPolicy::Abort,
             true => LossPolicy::Continue {
-                report_deadline: seconds("report-deadline", self.report_deadline.unwrap_or(1.0))?,
+                report_deadline: seconds("report-deadline", self.report_deadline.unwrap_or(4.0))?,
             },
         })
     }
@@ -285,7 +285,7 @@ impl FaultArgs {
     pub fn step_deadline(&self) -> anyhow::Result<Option<std::time::Duration>> {
         match (self.step_deadline, self.continues()?) {
             (Some(v), _) => seconds("step-deadline", v).map(Some),
-            (None, true) => Ok(Some(std::time::Duration::from_millis(500))),
+            (None, true) => Ok(Some(std::time::Duration::from_secs(2))),
             (None, false) => Ok(None),
         }
     }
