@@ -426,7 +426,7 @@ pub async fn run_player(
                 Some(Control::Failed(why)) => break Err(anyhow::anyhow!(why)),
             },
             _ = check.tick() => {
-                let d = driver.lock().map_err(|_| anyhow::anyhow!("{id}: state poisoned"))?;
+                let mut d = driver.lock().map_err(|_| anyhow::anyhow!("{id}: state poisoned"))?;
                 if ready_token.is_none() && started.elapsed() > opts.startup_timeout {
                     let missing: Vec<u32> = d.neighbours.difference(&d.seen).copied().collect();
                     break Err(anyhow::anyhow!(
@@ -439,7 +439,6 @@ pub async fn run_player(
                     // Done, and nobody said stop: leave anyway.
                     break Ok(());
                 }
-                let mut d = d;
                 if let (Some(deadline), Some(((k, s), since))) = (opts.step_deadline, d.waiting) {
                     if since.elapsed() > deadline {
                         // The step's deadline: go on with the latest iterates.
