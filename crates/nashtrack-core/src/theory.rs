@@ -11,7 +11,6 @@
 //! number of players and for the strategy vector's length; we use the
 //! number of players `N` throughout.
 
-use crate::ids::PlayerId;
 use crate::settings::RunSpec;
 use crate::solver::{NashSolver, SolverError};
 
@@ -293,7 +292,7 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
     solver.solve(0.0, &mut x0)?;
     let mut e0 = 0.0;
     for i in spec.ids() {
-        let xi = spec.game.initial_estimate(PlayerId(i.0), s.seed);
+        let xi = spec.game.initial_estimate(i, s.seed);
         e0 += xi
             .iter()
             .zip(&x0)

@@ -78,12 +78,19 @@ impl QuadraticCost {
     }
 }
 
+impl QuadraticCost {
+    /// `c_i(t)_r = m + a sin(w t + phi)`.
+    fn offset(&self, r: usize, t: f64) -> f64 {
+        let [m, a, w, phi] = self.drift[r];
+        m + a * (w * t + phi).sin()
+    }
+}
+
 impl PlayerCost for QuadraticCost {
     fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
         for (r, o) in out.iter_mut().enumerate() {
             let row = &self.rows[r * self.n..(r + 1) * self.n];
-            let [m, a, w, phi] = self.drift[r];
-            let mut acc = m + a * (w * t + phi).sin();
+            let mut acc = self.offset(r, t);
             for (q, xv) in row.iter().zip(x) {
                 acc += q * xv;
             }
@@ -136,8 +143,7 @@ impl Game for Quadratic {
         let d = self.shape.dim;
         for (i, c) in self.costs.iter().enumerate() {
             for r in 0..d {
-                let [m, a, w, phi] = c.drift[r];
-                out[i * d + r] = m + a * (w * t + phi).sin();
+                out[i * d + r] = c.offset(r, t);
             }
         }
     }

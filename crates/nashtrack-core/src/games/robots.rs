@@ -74,6 +74,17 @@ impl Robots {
         Robots { n, w }
     }
 
+    /// What robot `i` knows, and nothing more.
+    fn robot_cost(&self, i: usize) -> RobotCost {
+        RobotCost {
+            i,
+            n: self.n,
+            w: self.w,
+            centre: intruder_centre(i),
+            target_centre: self.target_centre(),
+        }
+    }
+
     /// Intruder `i`'s position `p_i^t`.
     pub fn intruder(&self, i: usize, t: f64) -> [f64; 2] {
         let c = intruder_centre(i);
@@ -144,25 +155,13 @@ impl Game for Robots {
     }
 
     fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost> {
-        Box::new(RobotCost {
-            i: i.index(),
-            n: self.n,
-            w: self.w,
-            centre: intruder_centre(i.index()),
-            target_centre: self.target_centre(),
-        })
+        Box::new(self.robot_cost(i.index()))
     }
 
     fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
         for i in 0..self.n {
             // Same code path as the players' own gradients.
-            let cost = RobotCost {
-                i,
-                n: self.n,
-                w: self.w,
-                centre: intruder_centre(i),
-                target_centre: self.target_centre(),
-            };
+            let cost = self.robot_cost(i);
             cost.partial_gradient(t, x, &mut out[i * DIM..(i + 1) * DIM]);
         }
     }
