@@ -31,6 +31,8 @@ pub enum ReportError {
     Draw(#[from] figures::DrawError),
     #[error("cannot write {0}: {1}")]
     Io(PathBuf, std::io::Error),
+    #[error("internal error: a sweep worker stopped without a result")]
+    Worker,
 }
 
 /// What to run.
@@ -140,6 +142,9 @@ pub struct Report {
     pub files: Vec<PathBuf>,
 }
 
+/// A measured error within this factor of a stated one counts as matching.
+pub const CLOSE_ENOUGH: f64 = 1.5;
+
 /// Mean tracking error over the second half of a run.
 pub fn tail_mean(rows: &[Row]) -> f64 {
     let tail = &rows[rows.len() / 2..];
@@ -201,9 +206,11 @@ fn run_all(
             });
         }
     });
-    let v = results.into_inner().unwrap_or_default();
+    // A worker that panicked poisons the lock or leaves its slot empty:
+    // say so rather than hand back an empty trace.
+    let v = results.into_inner().map_err(|_| ReportError::Worker)?;
     v.into_iter()
-        .map(|r| r.unwrap_or_else(|| Ok(Vec::new())))
+        .map(|r| r.unwrap_or(Err(ReportError::Worker)))
         .collect()
 }
 
@@ -625,7 +632,7 @@ pub fn reproduce(
     claims.push(Claim {
         metric: Some(Metric::TailMean),
         claim: "Fig. 3a: the tracking error converges to 7 h^2".into(),
-        stated: format!("{target:.3} (h = {h})"),
+        stated: format!("{target:.3} (h = {h}; counted as holding within {CLOSE_ENOUGH}x)"),
         measured: format!(
             "tail mean {printed_dpca:.4} (printed); {own_dpca:.4} ({})",
             flags(&o.own)
@@ -633,9 +640,9 @@ pub fn reproduce(
         value: printed_dpca,
         settings: Some(main_runs[0].clone()),
         command: sim_command(&main_runs[0]),
-        verdict: if printed_dpca <= 1.5 * target {
+        verdict: if printed_dpca <= CLOSE_ENOUGH * target {
             Verdict::Holds
-        } else if own_dpca <= 1.5 * target {
+        } else if own_dpca <= CLOSE_ENOUGH * target {
             Verdict::HoldsUnderStatedSettings
         } else {
             Verdict::DoesNotHoldAsPrinted
