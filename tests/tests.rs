@@ -276,6 +276,21 @@ fn wait_for(limit: Duration, what: &str, mut cond: impl FnMut() -> bool) {
     }
 }
 
+/// Starts `nashtrack launch` with `args`, a known run id and ports, and the
+/// trace at `out`; stdout and stderr are captured.
+fn spawn_launch(args: &[&str], run_id: u64, base: u16, out: &Path) -> Child {
+    Command::new(BIN)
+        .arg("launch")
+        .args(args)
+        .args([format!("--run-id={run_id}"), format!("--base-port={base}")])
+        .arg("--out")
+        .arg(out)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn nashtrack launch")
+}
+
 /// Waits until a run has written its first rows (the trace is buffered,
 /// so a few KB mean the run is well under way).
 fn wait_for_rows(out: &Path) {
@@ -310,20 +325,12 @@ fn a_killed_player_fails_the_run_cleanly() {
     let out = tmp("killed.csv");
     let run_id = 0x00de_ad00_0000_0000u64 + std::process::id() as u64;
     let base = free_base_port(8);
-    let mut child: Child = Command::new(BIN)
-        .args([
-            "launch",
-            "--ticks=100000000",
-            "--tick-timeout=20",
-            &format!("--run-id={run_id}"),
-            &format!("--base-port={base}"),
-        ])
-        .arg("--out")
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child: Child = spawn_launch(
+        &["--ticks=100000000", "--tick-timeout=20"],
+        run_id,
+        base,
+        &out,
+    );
     let needle = format!("--run-id={run_id}");
     wait_for_rows(&out);
     let killed_at = Instant::now();
@@ -364,16 +371,7 @@ fn hostile_messages_are_dropped_and_counted() {
     sim(&args, &local);
     let run_id = 0x0bad_0000_0000_0000u64 + std::process::id() as u64;
     let base = free_base_port(8);
-    let mut child = Command::new(BIN)
-        .arg("launch")
-        .args(args)
-        .args([format!("--run-id={run_id}"), format!("--base-port={base}")])
-        .arg("--out")
-        .arg(&net)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_launch(&args, run_id, base, &net);
 
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -723,20 +721,12 @@ fn a_restarted_player_rejoins_and_the_error_recovers() {
     sim(&settings, &clean);
     let run_id = 0x00e1_0000_0000_0000u64 + std::process::id() as u64;
     let base = free_base_port(8);
-    let mut launch = Command::new(BIN)
-        .arg("launch")
-        .args(settings)
-        .args([
-            "--on-player-loss=continue",
-            &format!("--run-id={run_id}"),
-            &format!("--base-port={base}"),
-        ])
-        .arg("--out")
-        .arg(&out)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let with_continue: Vec<&str> = settings
+        .iter()
+        .copied()
+        .chain(["--on-player-loss=continue"])
+        .collect();
+    let mut launch = spawn_launch(&with_continue, run_id, base, &out);
     let needle = format!("--run-id={run_id}");
     wait_for_rows(&out);
     kill_player(run_id, 2);
@@ -812,22 +802,13 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
     sim(&args, &local);
     let run_id = 0x05ec_0000_0000_0000u64 + std::process::id() as u64;
     let base = free_base_port(8);
-    let mut child = Command::new(BIN)
-        .arg("launch")
-        .args(args)
-        .args([
-            format!("--run-id={run_id}"),
-            format!("--base-port={base}"),
-            "--secure".into(),
-        ])
-        .arg("--secrets-dir")
-        .arg(&secrets)
-        .arg("--out")
-        .arg(&net)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let secrets_flag = format!("--secrets-dir={}", secrets.display());
+    let secure_args: Vec<&str> = args
+        .iter()
+        .copied()
+        .chain(["--secure", secrets_flag.as_str()])
+        .collect();
+    let mut child = spawn_launch(&secure_args, run_id, base, &net);
     let router = format!("tcp/127.0.0.1:{base}");
     wait_for_rows(&net);
 

@@ -140,8 +140,14 @@ impl Driver {
             self.ready = true;
             let _ = self.control.send(Control::Ready);
         }
+        self.advance();
+    }
+
+    /// Publishes what the state machine produced, restarts the step timer
+    /// when the awaited step changed, and notices the end of the run.
+    fn advance(&mut self) {
         if let Err(e) = self.flush() {
-            self.stop(Control::Failed(format!("{id}: cannot publish: {e}")));
+            self.stop(Control::Failed(format!("{}: cannot publish: {e}", self.id)));
         }
         let waiting = self.player.waiting_on();
         if waiting != self.waiting.map(|w| w.0) {
@@ -302,17 +308,11 @@ impl Driver {
         Ok(())
     }
 
-    /// After a deadline: publish what the step produced, track the next wait.
+    /// After a deadline: the next wait gets a fresh timer even if it is
+    /// for the same step (nothing moved).
     fn on_deadline(&mut self) {
         self.waiting = None;
-        if let Err(e) = self.flush() {
-            self.stop(Control::Failed(format!("{}: cannot publish: {e}", self.id)));
-        }
-        self.waiting = self.player.waiting_on().map(|w| (w, Instant::now()));
-        if !self.finished && self.player.next_tick() == Some(self.ticks + 1) {
-            self.finished = true;
-            let _ = self.control.send(Control::Finished);
-        }
+        self.advance();
     }
 
     fn stop(&mut self, c: Control) {
