@@ -337,6 +337,14 @@ pub struct RunArgs {
     /// TOML run file with any of the settings below.
     #[arg(long)]
     pub config: Option<PathBuf>,
+    #[command(flatten)]
+    pub fields: RunFields,
+}
+
+/// The settings themselves: the flags, and the keys of the run file.
+#[derive(Debug, Args, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunFields {
     /// Scenario: robots, cournot or quadratic.
     #[arg(long)]
     pub scenario: Option<String>,
@@ -375,25 +383,7 @@ pub struct RunArgs {
     pub seed: Option<u64>,
 }
 
-/// The run file: the same fields as the flags, all optional.
-#[derive(Debug, Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-pub struct RunFile {
-    pub scenario: Option<String>,
-    pub graph: Option<String>,
-    pub players: Option<usize>,
-    pub dim: Option<usize>,
-    pub predictor: Option<String>,
-    pub q: Option<usize>,
-    pub alpha: Option<f64>,
-    pub eps: Option<f64>,
-    pub h: Option<f64>,
-    pub tau: Option<u32>,
-    pub ticks: Option<u64>,
-    pub seed: Option<u64>,
-}
-
-fn read_run_file(path: &Path) -> anyhow::Result<RunFile> {
+fn read_run_file(path: &Path) -> anyhow::Result<RunFields> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read run file {}", path.display()))?;
     toml::from_str(&text).with_context(|| format!("invalid run file {}", path.display()))
@@ -404,10 +394,11 @@ impl RunArgs {
     pub fn settings(&self) -> anyhow::Result<Settings> {
         let file = match &self.config {
             Some(p) => read_run_file(p)?,
-            None => RunFile::default(),
+            None => RunFields::default(),
         };
+        let flags = &self.fields;
         let mut s = Settings::paper();
-        if let Some(v) = self.scenario.as_ref().or(file.scenario.as_ref()) {
+        if let Some(v) = flags.scenario.as_ref().or(file.scenario.as_ref()) {
             s.scenario = match ScenarioKind::parse(v) {
                 Some(k) => k,
                 None => {
@@ -418,17 +409,17 @@ impl RunArgs {
                 s.dim = d;
             }
         }
-        if let Some(v) = self.graph.as_ref().or(file.graph.as_ref()) {
+        if let Some(v) = flags.graph.as_ref().or(file.graph.as_ref()) {
             s.graph = GraphKind::parse(v).map_err(|e| anyhow::anyhow!("invalid `graph`: {e}"))?;
         }
-        if let Some(v) = self.predictor.as_ref().or(file.predictor.as_ref()) {
+        if let Some(v) = flags.predictor.as_ref().or(file.predictor.as_ref()) {
             s.predictor = match PredictorKind::parse(v) {
                 Some(p) => p,
                 None => bail!("invalid `predictor`: must be dpca or none, got {v}"),
             };
         }
         macro_rules! take {
-            ($($f:ident),*) => { $( if let Some(v) = self.$f.or(file.$f) { s.$f = v; } )* };
+            ($($f:ident),*) => { $( if let Some(v) = flags.$f.or(file.$f) { s.$f = v; } )* };
         }
         take!(players, dim, q, alpha, eps, h, tau, ticks, seed);
         Ok(s)
