@@ -10,13 +10,25 @@
 //! One tick `k >= 1` runs, with `g` the linear step index:
 //!
 //! ```text
-//!   Tick(k, t_k) ─► predict x_{k|k-1} (eq. yuce) ─► hat x^0
+//!   after Report(k-1): predict x_{k|k-1} (eq. yuce) ─► hat x^0
+//!                      send Iterate(k, 0, hat x^0) to neighbours
+//!   Tick(k, t_k) arrives
 //!   for s in 0..tau:
-//!       send Iterate(k, s, hat x^s) to neighbours
 //!       wait for every neighbour's Iterate(k, s)
-//!       hat x^{s+1} = correction step (eq. correctstep)
+//!       hat x^{s+1} = correction step (eq. correctstep) at t_k
+//!       send Iterate(k, s+1, hat x^{s+1}) (if s + 1 < tau)
 //!   x_k = hat x^tau, pushed to the history ─► send Report(k, x_k)
 //! ```
+//!
+//! The prediction (eq. yuce) reads only the player's own history, not
+//! `t_k`, so the player makes it, and sends its step-0 iterate, as soon as
+//! tick `k-1` is reported rather than when tick `k` arrives ("priming"):
+//! the iterates of step 0 then cross the network while the coordinator
+//! gathers reports, and a tick with `tau = 1` costs one message hop each
+//! way instead of three. The values computed are the same either way. A
+//! player that did not report the previous tick (it rejoined or caught up)
+//! predicts when the tick arrives instead. No iterate is primed past the
+//! last tick ([`Player::ending_at`]).
 //!
 //! Tick 0 only reports the initial estimate `x_0`. In a lossless run a
 //! neighbour is at most one step ahead (it needs this player's iterate to
@@ -80,8 +92,13 @@ pub enum Rejected {
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Phase {
     /// Between ticks; waiting for tick `next`. `report` is a report of tick
-    /// `next - 1` not yet handed to the driver.
-    Idle { next: u64, report: bool },
+    /// `next - 1` not yet handed to the driver; `primed` says whether
+    /// `hat x^0` of tick `next` is predicted and its iterate handed over.
+    Idle {
+        next: u64,
+        report: bool,
+        primed: bool,
+    },
     /// Correcting tick `k` at step `s` (`x` holds `hat x^s`); `sent` says
     /// whether `Iterate(k, s)` has been handed to the driver.
     Correcting { k: u64, s: u32, t: f64, sent: bool },
@@ -132,6 +149,8 @@ pub struct Player {
     deadline_passed: bool,
     /// Correction steps run with at least one neighbour's iterate missing.
     degraded_steps: u64,
+    /// The last tick of the run: no iterate is primed beyond it.
+    last_tick: u64,
 }
 
 impl Player {
@@ -176,10 +195,20 @@ impl Player {
             phase: Phase::Idle {
                 next: 0,
                 report: false,
+                primed: false,
             },
             deadline_passed: false,
             degraded_steps: 0,
+            last_tick: u64::MAX,
         }
+    }
+
+    /// Declares `last` the run's last tick, so that the player does not
+    /// prime an iterate for a tick that never comes. Without it every
+    /// report is followed by the next tick's step-0 iterate.
+    pub fn ending_at(mut self, last: u64) -> Self {
+        self.last_tick = last;
+        self
     }
 
     pub fn id(&self) -> PlayerId {
@@ -213,7 +242,9 @@ impl Player {
     /// between ticks, will collect first).
     fn wanted_step(&self) -> Option<u64> {
         match self.phase {
-            Phase::Idle { next: 0, .. } => None,
+            // Before tick 0, a neighbour that has seen it may already have
+            // primed tick 1.
+            Phase::Idle { next: 0, .. } => Some(0),
             Phase::Idle { next, .. } => Some(self.step_index(next, 0)),
             Phase::Correcting { k, s, .. } => Some(self.step_index(k, s)),
             Phase::Diverged { .. } => None,
@@ -226,20 +257,23 @@ impl Player {
     pub fn handle_tick(&mut self, k: u64, t: f64) -> Result<(), Rejected> {
         match self.phase {
             Phase::Diverged { .. } => Err(Rejected::Stopped),
-            Phase::Idle { next, .. } if k == next => {
+            Phase::Idle { next, primed, .. } if k == next => {
                 if k == 0 {
                     self.phase = Phase::Idle {
                         next: 1,
                         report: true,
+                        primed: false,
                     };
                 } else {
-                    // eq. yuce: x_{k|k-1} from the corrected history.
-                    self.predictor.predict(&self.history, &mut self.x);
+                    if !primed {
+                        // eq. yuce: x_{k|k-1} from the corrected history.
+                        self.predictor.predict(&self.history, &mut self.x);
+                    }
                     self.phase = Phase::Correcting {
                         k,
                         s: 0,
                         t,
-                        sent: false,
+                        sent: primed,
                     };
                 }
                 Ok(())
@@ -393,6 +427,7 @@ impl Player {
                 self.phase = Phase::Idle {
                     next,
                     report: false,
+                    primed: false,
                 };
                 Ok(())
             }
@@ -404,13 +439,36 @@ impl Player {
     /// neighbour's iterate for the current step is in.
     pub fn poll_transmit(&mut self) -> Option<Transmit<'_>> {
         match self.phase {
-            Phase::Idle { report: true, next } => {
+            Phase::Idle {
+                report: true,
+                next,
+                primed,
+            } => {
                 self.phase = Phase::Idle {
                     next,
                     report: false,
+                    primed,
                 };
                 let x = self.history.get(0).unwrap_or(&self.x);
                 Some(Transmit::Report { k: next - 1, x })
+            }
+            Phase::Idle {
+                next,
+                report: false,
+                primed: false,
+            } if next >= 1 && next <= self.last_tick => {
+                // eq. yuce ahead of the tick: it does not depend on t_k.
+                self.predictor.predict(&self.history, &mut self.x);
+                self.phase = Phase::Idle {
+                    next,
+                    report: false,
+                    primed: true,
+                };
+                Some(Transmit::Iterate {
+                    k: next,
+                    s: 0,
+                    x: &self.x,
+                })
             }
             Phase::Idle { .. } => None,
             Phase::Diverged { told: true, .. } => None,
@@ -461,6 +519,7 @@ impl Player {
                     self.phase = Phase::Idle {
                         next: k + 1,
                         report: false,
+                        primed: false,
                     };
                     Some(Transmit::Report { k, x: &self.x })
                 } else {
@@ -564,21 +623,33 @@ mod tests {
         (p0, p1)
     }
 
+    fn record(t: Transmit<'_>) -> (char, u64, u32, Vec<f64>) {
+        match t {
+            Transmit::Iterate { k, s, x } => ('I', k, s, x.to_vec()),
+            Transmit::Report { k, x } => ('R', k, 0, x.to_vec()),
+            Transmit::Diverged { k, s } => ('D', k, s, vec![]),
+        }
+    }
+
     fn drain(p: &mut Player) -> Vec<(char, u64, u32, Vec<f64>)> {
         let mut out = Vec::new();
         while let Some(t) = p.poll_transmit() {
-            out.push(match t {
-                Transmit::Iterate { k, s, x } => ('I', k, s, x.to_vec()),
-                Transmit::Report { k, x } => ('R', k, 0, x.to_vec()),
-                Transmit::Diverged { k, s } => ('D', k, s, vec![]),
-            });
+            out.push(record(t));
         }
         out
     }
 
     #[test]
-    fn tick_zero_reports_the_initial_estimate() {
+    fn tick_zero_reports_the_initial_estimate_and_primes_tick_one() {
         let (mut p0, _) = two_players(1);
+        p0.handle_tick(0, 0.0).unwrap();
+        assert_eq!(
+            drain(&mut p0),
+            vec![('R', 0, 0, vec![1.0, 2.0]), ('I', 1, 0, vec![1.0, 2.0])]
+        );
+        // A run of tick 0 only primes nothing.
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.ending_at(0);
         p0.handle_tick(0, 0.0).unwrap();
         assert_eq!(drain(&mut p0), vec![('R', 0, 0, vec![1.0, 2.0])]);
     }
@@ -588,35 +659,126 @@ mod tests {
         let (mut p0, mut p1) = two_players(1);
         p0.handle_tick(0, 0.0).unwrap();
         p1.handle_tick(0, 0.0).unwrap();
-        drain(&mut p0);
-        drain(&mut p1);
-        p0.handle_tick(1, 0.1).unwrap();
-        p1.handle_tick(1, 0.1).unwrap();
         let m0 = drain(&mut p0);
         let m1 = drain(&mut p1);
-        assert_eq!(m0, vec![('I', 1, 0, vec![1.0, 2.0])]);
-        p0.handle_iterate(PlayerId(1), 1, 0, &m1[0].3).unwrap();
-        p1.handle_iterate(PlayerId(0), 1, 0, &m0[0].3).unwrap();
+        // Tick 1's step-0 iterate goes out right after the report of tick 0.
+        assert_eq!(
+            m1,
+            vec![('R', 0, 0, vec![3.0, 5.0]), ('I', 1, 0, vec![3.0, 5.0])]
+        );
+        p0.handle_iterate(PlayerId(1), 1, 0, &m1[1].3).unwrap();
+        p1.handle_iterate(PlayerId(0), 1, 0, &m0[1].3).unwrap();
+        // Nothing moves before the tick: the gradient is taken at t_1.
+        assert_eq!(drain(&mut p0), vec![]);
+        p0.handle_tick(1, 0.1).unwrap();
+        p1.handle_tick(1, 0.1).unwrap();
         // Player 0: x = [1, 2], neighbour [3, 5], a = 2, alpha = 0.25:
         // consensus x + 0.25 * 2 * ([3, 5] - [1, 2]) = [2, 3.5];
         // gradient on block 0: grad = 1 - 10 = -9, eps = 0.5 -> 2 + 4.5 = 6.5.
-        assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![6.5, 3.5])]);
+        // Then tick 2 is primed with the held estimate.
+        assert_eq!(
+            drain(&mut p0),
+            vec![('R', 1, 0, vec![6.5, 3.5]), ('I', 2, 0, vec![6.5, 3.5])]
+        );
         // Player 1: x = [3, 5] + 0.5 * ([1, 2] - [3, 5]) = [2, 3.5];
         // grad on block 1: 5 - (-4) = 9 -> 3.5 - 4.5 = -1.
-        assert_eq!(drain(&mut p1), vec![('R', 1, 0, vec![2.0, -1.0])]);
+        assert_eq!(drain(&mut p1)[0], ('R', 1, 0, vec![2.0, -1.0]));
         assert_eq!(p0.estimate(), &[6.5, 3.5]);
     }
 
     #[test]
+    fn a_primed_prediction_equals_one_made_at_the_tick() {
+        // Two copies of one player with a two-step predictor: one primes
+        // (the driver polls between ticks), one does not (it rejoins right
+        // before every tick, as a catching-up player does).
+        let make = || {
+            let shape = Shape { players: 2, dim: 1 };
+            let c = Correction {
+                alpha: 0.25,
+                eps: 0.5,
+                tau: 1,
+            };
+            Player::new(
+                PlayerId(0),
+                shape,
+                Box::new(Pull(0, 10.0)),
+                &[(PlayerId(1), 2.0)],
+                c,
+                Box::new(QStep::new(2)),
+                &[1.0, 2.0],
+            )
+        };
+        let mut primed = make();
+        primed.handle_tick(0, 0.0).unwrap();
+        drain(&mut primed);
+        let mut sent = Vec::new();
+        for k in 1..=5 {
+            primed
+                .handle_iterate(PlayerId(1), k, 0, &[3.0, 5.0])
+                .unwrap();
+            primed.handle_tick(k, 0.1 * k as f64).unwrap();
+            sent.extend(drain(&mut primed));
+        }
+        let reports: Vec<_> = sent.iter().filter(|m| m.0 == 'R').collect();
+        let iterates: Vec<_> = sent.iter().filter(|m| m.0 == 'I').collect();
+        assert_eq!((reports.len(), iterates.len()), (5, 5));
+        // The iterate primed after report m is x_{m+1|m} = (q+1)/q x_m -
+        // 1/q x_{m-q} with q = 2 once m >= q, the held x_m before.
+        let x = |m: usize| match m {
+            0 => vec![1.0, 2.0],
+            m => reports[m - 1].3.clone(),
+        };
+        for m in 1..=5usize {
+            let want: Vec<f64> = match m {
+                1 => x(1),
+                m => x(m)
+                    .iter()
+                    .zip(x(m - 2))
+                    .map(|(a, b)| 1.5 * a - 0.5 * b)
+                    .collect(),
+            };
+            assert_eq!(iterates[m - 1].3, want, "tick {}", m + 1);
+        }
+        // A driver that never polls between a report and the next tick gets
+        // the prediction made at the tick: the same messages, later.
+        let mut late = make();
+        late.handle_tick(0, 0.0).unwrap();
+        let until_report = |p: &mut Player| {
+            let mut out = Vec::new();
+            while let Some(t) = p.poll_transmit() {
+                let report = matches!(t, Transmit::Report { .. });
+                out.push(record(t));
+                if report {
+                    break;
+                }
+            }
+            out
+        };
+        until_report(&mut late);
+        for k in 1..=5u64 {
+            late.handle_iterate(PlayerId(1), k, 0, &[3.0, 5.0]).unwrap();
+            late.handle_tick(k, 0.1 * k as f64).unwrap();
+            let got = until_report(&mut late);
+            assert_eq!(got[1], *reports[k as usize - 1]);
+            if k >= 2 {
+                assert_eq!(got[0], *iterates[k as usize - 2]);
+            }
+        }
+    }
+
+    #[test]
     fn tau_steps_exchange_every_intermediate_iterate() {
-        let (mut p0, mut p1) = two_players(3);
+        let (p0, p1) = two_players(3);
+        let (mut p0, mut p1) = (p0.ending_at(1), p1.ending_at(1));
         for p in [&mut p0, &mut p1] {
             p.handle_tick(0, 0.0).unwrap();
-            drain(p);
+        }
+        let (mut a, mut b) = (drain(&mut p0), drain(&mut p1));
+        assert_eq!((a.remove(0).0, b.remove(0).0), ('R', 'R'));
+        for p in [&mut p0, &mut p1] {
             p.handle_tick(1, 0.1).unwrap();
         }
         let mut steps = 0;
-        let (mut a, mut b) = (drain(&mut p0), drain(&mut p1));
         while a.last().is_some_and(|m| m.0 == 'I') {
             let (ma, mb) = (a.pop().unwrap(), b.pop().unwrap());
             assert_eq!((ma.1, ma.2), (1, steps));
@@ -627,16 +789,19 @@ mod tests {
             steps += 1;
         }
         assert_eq!(steps, 3);
+        // Tick 1 is the last: its report is not followed by a primed iterate.
+        assert_eq!(a.len(), 1);
         assert_eq!(a[0].0, 'R');
     }
 
     #[test]
     fn hostile_inputs_are_rejected_without_changing_state() {
-        let (mut p0, _) = two_players(1);
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.ending_at(1);
         p0.handle_tick(0, 0.0).unwrap();
         drain(&mut p0);
         p0.handle_tick(1, 0.1).unwrap();
-        drain(&mut p0);
+        assert_eq!(drain(&mut p0), vec![]);
         assert_eq!(
             p0.handle_iterate(PlayerId(0), 1, 0, &[0.0, 0.0]),
             Err(Rejected::NotNeighbour(PlayerId(0)))
@@ -681,22 +846,22 @@ mod tests {
     }
 
     #[test]
-    fn a_neighbour_one_step_ahead_is_buffered() {
-        // Neighbour's iterate for tick 1 arrives before this player's tick.
-        let (mut p0, _) = two_players(1);
-        p0.handle_tick(0, 0.0).unwrap();
-        drain(&mut p0);
+    fn a_neighbours_iterate_ahead_of_the_tick_is_buffered() {
+        // Player 1 has seen tick 0 and primed tick 1 before player 0 even
+        // saw tick 0.
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.ending_at(1);
         p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
+        p0.handle_tick(0, 0.0).unwrap();
+        assert_eq!(drain(&mut p0).len(), 2);
         p0.handle_tick(1, 0.1).unwrap();
-        assert_eq!(
-            drain(&mut p0),
-            vec![('I', 1, 0, vec![1.0, 2.0]), ('R', 1, 0, vec![6.5, 3.5])]
-        );
+        assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![6.5, 3.5])]);
     }
 
     #[test]
     fn past_a_deadline_the_latest_iterate_stands_in_for_a_missing_one() {
-        let (mut p0, mut p1) = two_players(1);
+        let (p0, mut p1) = two_players(1);
+        let mut p0 = p0.ending_at(2);
         for p in [&mut p0, &mut p1] {
             p.handle_tick(0, 0.0).unwrap();
             drain(p);
@@ -705,10 +870,13 @@ mod tests {
         p0.handle_tick(1, 0.1).unwrap();
         drain(&mut p0);
         p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
-        assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![6.5, 3.5])]);
+        assert_eq!(
+            drain(&mut p0),
+            vec![('R', 1, 0, vec![6.5, 3.5]), ('I', 2, 0, vec![6.5, 3.5])]
+        );
         // Tick 2: player 1's iterate is lost. Nothing moves until the deadline.
         p0.handle_tick(2, 0.2).unwrap();
-        assert_eq!(drain(&mut p0).len(), 1);
+        assert_eq!(drain(&mut p0), vec![]);
         assert_eq!(p0.waiting_on(), Some((2, 0)));
         assert_eq!(p0.handle_deadline(2, 0), Ok(1));
         // Consensus with the stale [3, 5]: [6.5, 3.5] + 0.5 ([3, 5] - [6.5, 3.5])
@@ -728,7 +896,8 @@ mod tests {
 
     #[test]
     fn a_neighbour_never_heard_from_contributes_nothing_past_the_deadline() {
-        let (mut p0, _) = two_players(1);
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.ending_at(1);
         p0.handle_tick(0, 0.0).unwrap();
         drain(&mut p0);
         p0.handle_tick(1, 0.1).unwrap();
@@ -756,7 +925,7 @@ mod tests {
         p0.handle_tick(2, 0.2).unwrap();
         assert_eq!(
             drain(&mut p0),
-            vec![('I', 2, 0, vec![6.5, 3.5]), ('R', 2, 0, vec![6.5, 4.25])]
+            vec![('R', 2, 0, vec![6.5, 4.25]), ('I', 3, 0, vec![6.5, 4.25])]
         );
         assert_eq!(p0.degraded_steps(), 1);
         // It sends again: it is waited for again.
@@ -765,10 +934,11 @@ mod tests {
         assert_eq!(drain(&mut p0).len(), 2);
         p0.handle_tick(4, 0.4).unwrap();
         assert_eq!(
-            drain(&mut p0).len(),
-            1,
+            drain(&mut p0),
+            vec![],
             "waits for the neighbour's tick-4 iterate"
         );
+        assert_eq!(p0.waiting_on(), Some((4, 0)));
     }
 
     #[test]
@@ -795,6 +965,8 @@ mod tests {
         );
         p0.rejoin(9, &[2.0, 2.0]).unwrap();
         assert_eq!(p0.next_tick(), Some(9));
+        // Polled before the tick, a rejoined player primes from the new estimate.
+        assert_eq!(drain(&mut p0), vec![('I', 9, 0, vec![2.0, 2.0])]);
     }
 
     #[test]

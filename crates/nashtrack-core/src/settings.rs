@@ -206,6 +206,7 @@ impl RunSpec {
             s.predictor.build(s.q),
             &self.game.initial_estimate(i, s.seed),
         )
+        .ending_at(s.ticks)
     }
 
     /// The referee.
