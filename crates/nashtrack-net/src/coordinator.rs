@@ -68,8 +68,9 @@ pub struct CoordinatorOutcome {
     pub drops: Drops,
     /// Messages each player reported dropping (from its latest report).
     pub player_drops: Vec<u64>,
-    /// Real-time mode: ticks whose reports were not all in by their deadline.
-    pub missed_deadlines: u64,
+    /// Real-time mode: ticks whose reports were not all in by their
+    /// deadline, in order.
+    pub missed_deadlines: Vec<u64>,
     /// From publishing each tick to its last report.
     pub latency: Latencies,
     pub startup: Duration,
@@ -294,7 +295,7 @@ impl Driver {
         self.out.latency.add(self.tick_sent.elapsed());
         if let Some(t0) = self.started {
             if self.realtime && Instant::now() > t0 + self.h.mul_f64((row.k + 1) as f64) {
-                self.out.missed_deadlines += 1;
+                self.out.missed_deadlines.push(row.k);
             }
         }
         // Rows wait for the supervisor's next poll: waking it once per tick
@@ -335,16 +336,29 @@ impl Driver {
 }
 
 /// The real-time ticker: publishes each tick at its instant.
+/// How long before a tick's instant the ticker stops sleeping and spins:
+/// a sleeping thread wakes up to ~100 us late on a loaded VM, a spinning
+/// one within a microsecond. Costs at most this much CPU per tick.
+const SPIN: Duration = Duration::from_micros(150);
+
+/// Sleeps, then spins, until `at`.
+fn wait_until(at: Instant) {
+    let now = Instant::now();
+    if at > now + SPIN {
+        std::thread::sleep(at - now - SPIN);
+    }
+    while Instant::now() < at {
+        std::hint::spin_loop();
+    }
+}
+
 fn ticker(
     publisher: Publisher<'static>,
     run: u64,
     ticks: std::sync::mpsc::Receiver<(Tick, Instant)>,
 ) {
     while let Ok((tick, at)) = ticks.recv() {
-        let now = Instant::now();
-        if at > now {
-            std::thread::sleep(at - now);
-        }
+        wait_until(at);
         if publisher
             .put(wire::encode(&tick_envelope(run, tick)))
             .wait()

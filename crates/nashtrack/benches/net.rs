@@ -1,5 +1,6 @@
 //! Networked throughput against the network's own floor, measured in the
-//! same run: a raw Zenoh ping-pong between two processes with the same
+//! same run: raw Zenoh round trips (a ping-pong between two processes, and
+//! a star: one process asking N and waiting for all N answers) with the same
 //! configuration (peer mode, TCP on 127.0.0.1, Block, express) and the
 //! same payload size as one iterate, then `nashtrack launch` in lockstep
 //! for N = 5 and N = 20, then `--realtime` with h = 1 ms.
@@ -49,9 +50,10 @@ fn runtime() -> tokio::runtime::Runtime {
         .unwrap()
 }
 
-/// The pong side: echo every sample on `bench/pong` from inside the
-/// subscriber callback (as the players handle iterates), until an empty one.
-fn pong(port: u16) {
+/// The pong side: answer every sample on `bench/ping` with `reply` bytes
+/// on `bench/pong` from inside the subscriber callback (as the players
+/// answer a tick with their report), until an empty one.
+fn pong(port: u16, reply: usize) {
     runtime().block_on(async {
         let s = nashtrack_net::open(&session(Some(port), None))
             .await
@@ -63,20 +65,21 @@ fn pong(port: u16) {
             .await
             .unwrap();
         let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+        let answer = vec![9u8; reply];
         let _sub = s
             .declare_subscriber("bench/ping")
             .callback(move |sample| {
                 if sample.payload().is_empty() {
                     let _ = done_tx.send(());
                 } else {
-                    let _ = publ.put(sample.payload().clone()).wait();
+                    let _ = publ.put(answer.clone()).wait();
                 }
             })
             .await
             .unwrap();
         let _token = s
             .liveliness()
-            .declare_token("bench/pong-ready")
+            .declare_token(format!("bench/pong-ready/{port}"))
             .await
             .unwrap();
         let _ = tokio::task::spawn_blocking(move || done_rx.recv()).await;
@@ -84,28 +87,38 @@ fn pong(port: u16) {
     });
 }
 
-/// Median round trip over ROUND_TRIPS ping-pongs of `bytes` bytes, the
-/// next ping sent from inside the pong's callback.
-fn ping_pong(bytes: usize) -> Duration {
-    let port = free_port();
-    let mut child = Command::new(std::env::current_exe().unwrap())
-        .env("NASHTRACK_BENCH_PONG", port.to_string())
-        .stdout(Stdio::null())
-        .spawn()
-        .unwrap();
+/// Median time over ROUND_TRIPS rounds of: publish `ask` bytes to `n`
+/// pong processes, wait for all `n` answers of `reply` bytes; the next
+/// round starts from inside the callback that takes the last answer. With
+/// `n = 1` it is the plain ping-pong round trip; with `n = N` it is what
+/// the network alone costs a primed lockstep tick (tick out, N reports in).
+fn star(n: usize, ask: usize, reply: usize) -> Duration {
+    let ports: Vec<u16> = (0..n).map(|_| free_port()).collect();
+    let mut children: Vec<_> = ports
+        .iter()
+        .map(|p| {
+            Command::new(std::env::current_exe().unwrap())
+                .env("NASHTRACK_BENCH_PONG", format!("{p}:{reply}"))
+                .stdout(Stdio::null())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
     let rtt = runtime().block_on(async {
-        let s = nashtrack_net::open(&session(None, Some(port)))
-            .await
-            .unwrap();
+        let mut opts = session(None, None);
+        opts.connect = ports.iter().map(|p| format!("tcp/127.0.0.1:{p}")).collect();
+        let s = nashtrack_net::open(&opts).await.unwrap();
         let ready = s
             .liveliness()
-            .declare_subscriber("bench/pong-ready")
+            .declare_subscriber("bench/pong-ready/*")
             .history(true)
             .await
             .unwrap();
-        let _ = tokio::time::timeout(Duration::from_secs(30), ready.recv_async())
-            .await
-            .expect("pong never came up");
+        for _ in 0..n {
+            let _ = tokio::time::timeout(Duration::from_secs(30), ready.recv_async())
+                .await
+                .expect("a pong never came up");
+        }
         let publ = std::sync::Arc::new(
             s.declare_publisher("bench/ping")
                 .congestion_control(CongestionControl::Block)
@@ -116,22 +129,28 @@ fn ping_pong(bytes: usize) -> Duration {
         while !publ.matching_status().await.unwrap().matching() {
             tokio::time::sleep(Duration::from_millis(5)).await;
         }
-        let payload = vec![7u8; bytes];
+        let payload = vec![7u8; ask];
         let total = ROUND_TRIPS + 200;
         let (done_tx, done_rx) = std::sync::mpsc::channel::<Vec<Duration>>();
-        let state = std::sync::Mutex::new((Instant::now(), Vec::with_capacity(total)));
+        // (round started, answers of this round, durations)
+        let state = std::sync::Mutex::new((Instant::now(), 0usize, Vec::with_capacity(total)));
         let (p, pl) = (publ.clone(), payload.clone());
         let _sub = s
             .declare_subscriber("bench/pong")
             .callback(move |_| {
                 let mut st = state.lock().unwrap();
+                st.1 += 1;
+                if st.1 < n {
+                    return;
+                }
                 let dt = st.0.elapsed();
-                st.1.push(dt);
-                if st.1.len() == total {
-                    let _ = done_tx.send(std::mem::take(&mut st.1));
+                st.2.push(dt);
+                if st.2.len() == total {
+                    let _ = done_tx.send(std::mem::take(&mut st.2));
                     return;
                 }
                 st.0 = Instant::now();
+                st.1 = 0;
                 let _ = p.put(pl.clone()).wait();
             })
             .await
@@ -150,7 +169,9 @@ fn ping_pong(bytes: usize) -> Duration {
         t.sort();
         t[t.len() / 2]
     });
-    let _ = child.wait();
+    for c in &mut children {
+        let _ = c.wait();
+    }
     rtt
 }
 
@@ -232,34 +253,69 @@ fn launch(args: &[&str], run_id: u64) -> Launch {
     }
 }
 
-fn main() {
-    if let Ok(port) = std::env::var("NASHTRACK_BENCH_PONG") {
-        pong(port.parse().unwrap());
-        return;
-    }
-    // An iterate envelope of the robots game: 10 floats and the header.
-    let iterate_bytes = nashtrack_net::wire::encode(&nashtrack_net::wire::Envelope {
+fn envelope_len(payload: nashtrack_net::wire::Payload) -> usize {
+    nashtrack_net::wire::encode(&nashtrack_net::wire::Envelope {
         version: nashtrack_net::wire::VERSION,
         run: 0,
         sender: 0,
         k: 0,
         s: 0,
-        payload: nashtrack_net::wire::Payload::Iterate { x: vec![0.0; 10] },
+        payload,
     })
-    .len();
-    let rtt = ping_pong(iterate_bytes);
-    let rtt_us = rtt.as_secs_f64() * 1e6;
-    println!("raw zenoh ping-pong, {iterate_bytes}-byte payload: median round trip {rtt_us:.1} us ({ROUND_TRIPS} round trips, same run)\n");
+    .len()
+}
+
+fn report_len(entries: usize) -> usize {
+    envelope_len(nashtrack_net::wire::Payload::Report {
+        x: vec![0.0; entries],
+        dropped: 0,
+    })
+}
+
+/// Whether this process may use SCHED_FIFO (root or CAP_SYS_NICE).
+fn may_use_fifo() -> bool {
+    Command::new(BIN)
+        .args(["launch", "--rt-priority=10", "--ticks=1", "--out=/dev/null"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+fn main() {
+    if let Ok(arg) = std::env::var("NASHTRACK_BENCH_PONG") {
+        let (port, reply) = arg.split_once(':').unwrap();
+        pong(port.parse().unwrap(), reply.parse().unwrap());
+        return;
+    }
+    // The robots game's iterate: 10 floats and the header.
+    let iterate = envelope_len(nashtrack_net::wire::Payload::Iterate { x: vec![0.0; 10] });
+    let tick = envelope_len(nashtrack_net::wire::Payload::Tick { t: 0.0 });
+    let us = |d: Duration| d.as_secs_f64() * 1e6;
+    let rtt_us = us(star(1, iterate, iterate));
+    let star5 = us(star(5, tick, report_len(10)));
+    let star20 = us(star(20, tick, report_len(20)));
+    println!("raw zenoh, same run ({ROUND_TRIPS} rounds each, median):");
+    println!("- ping-pong, {iterate}-byte payload: round trip {rtt_us:.1} us");
     println!(
-        "| run | ticks/s | us per tick | tick / round trip | player RSS (MB) | player threads |"
+        "- star N=5 ({tick}-byte ask to 5 processes, 5 {}-byte answers): {star5:.1} us",
+        report_len(10)
     );
-    println!("| --- | --- | --- | --- | --- | --- |");
-    let row = |name: &str, l: &Launch| {
-        let us = 1e6 / l.ticks_per_s;
+    println!(
+        "- star N=20 ({tick}-byte ask to 20 processes, 20 {}-byte answers): {star20:.1} us\n",
+        report_len(20)
+    );
+    println!(
+        "| run | ticks/s | us per tick | floor: star (us) | tick / star | tick / round trip | player RSS (MB) | player threads |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    let row = |name: &str, l: &Launch, floor: f64| {
+        let tick_us = 1e6 / l.ticks_per_s;
         println!(
-            "| {name} | {:.0} | {us:.1} | {:.2} | {:.1} | {} |",
+            "| {name} | {:.0} | {tick_us:.1} | {floor:.1} | {:.2} | {:.2} | {:.1} | {} |",
             l.ticks_per_s,
-            us / rtt_us,
+            tick_us / floor,
+            tick_us / rtt_us,
             l.rss_kb as f64 / 1024.0,
             l.threads
         );
@@ -268,6 +324,7 @@ fn main() {
     row(
         "lockstep N=5 tau=1 (robots)",
         &launch(&["--ticks=20000"], base + 1),
+        star5,
     );
     row(
         "lockstep N=20 tau=1 (quadratic, d=1)",
@@ -282,12 +339,35 @@ fn main() {
             ],
             base + 2,
         ),
+        star20,
     );
-    let rt = launch(&["--realtime", "--h=0.001", "--ticks=10000"], base + 3);
-    row("realtime h=1ms N=5 (robots)", &rt);
-    let missed = rt.missed.unwrap_or(f64::NAN);
-    println!(
-        "\nrealtime h = 1 ms: {missed} of 10001 deadlines missed ({:.3} %)",
-        100.0 * missed / 10001.0
-    );
+    let realtime = ["--realtime", "--h=0.001", "--ticks=10000"];
+    let rt = launch(&realtime, base + 3);
+    row("realtime h=1ms N=5 (robots)", &rt, star5);
+    let fifo = may_use_fifo().then(|| {
+        let args: Vec<&str> = realtime
+            .iter()
+            .copied()
+            .chain(["--rt-priority=10"])
+            .collect();
+        let l = launch(&args, base + 4);
+        row("realtime h=1ms N=5, --rt-priority 10", &l, star5);
+        l
+    });
+    println!();
+    for (what, l) in [
+        ("default scheduling", Some(&rt)),
+        ("--rt-priority 10", fifo.as_ref()),
+    ] {
+        match l {
+            Some(l) => {
+                let missed = l.missed.unwrap_or(f64::NAN);
+                println!(
+                    "realtime h = 1 ms, {what}: {missed} of 10001 deadlines missed ({:.3} %)",
+                    100.0 * missed / 10001.0
+                );
+            }
+            None => println!("realtime h = 1 ms, {what}: not run (SCHED_FIFO not permitted here)"),
+        }
+    }
 }

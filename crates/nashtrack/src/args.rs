@@ -49,6 +49,8 @@ pub enum Command {
         net: NetArgs,
         #[command(flatten)]
         faults: FaultArgs,
+        #[command(flatten)]
+        sched: SchedArgs,
     },
     /// The coordinator process: ticks, reports, errors, trace.
     Coordinator {
@@ -58,6 +60,8 @@ pub enum Command {
         net: NetArgs,
         #[command(flatten)]
         faults: FaultArgs,
+        #[command(flatten)]
+        sched: SchedArgs,
         /// Trace CSV to write (`/dev/null` to discard).
         #[arg(long, default_value = "trace.csv")]
         out: PathBuf,
@@ -74,6 +78,8 @@ pub enum Command {
         run: RunArgs,
         #[command(flatten)]
         faults: FaultArgs,
+        #[command(flatten)]
+        sched: SchedArgs,
         /// Trace CSV to write (`/dev/null` to discard).
         #[arg(long, default_value = "trace.csv")]
         out: PathBuf,
@@ -199,6 +205,33 @@ impl NetArgs {
             config_file: self.zenoh_config.clone(),
             connect_timeout_ms: Some((self.startup_timeout * 1000.0) as u64),
         }
+    }
+}
+
+/// Scheduling of the networked processes.
+#[derive(Debug, Args, Clone, Default)]
+pub struct SchedArgs {
+    /// Run under SCHED_FIFO at this priority (1..=49): woken threads get a
+    /// core at once, which `--realtime` with a small h needs (root or
+    /// CAP_SYS_NICE). `launch` passes it to every player and the coordinator.
+    #[arg(long)]
+    pub rt_priority: Option<u8>,
+}
+
+impl SchedArgs {
+    /// Applies the policy to this process; call before any thread starts.
+    pub fn apply(&self) -> anyhow::Result<()> {
+        match self.rt_priority {
+            Some(p) => crate::sched::set_fifo(p),
+            None => Ok(()),
+        }
+    }
+
+    pub fn flags(&self) -> Vec<String> {
+        self.rt_priority
+            .map(|p| format!("--rt-priority={p}"))
+            .into_iter()
+            .collect()
     }
 }
 

@@ -5,6 +5,7 @@ mod args;
 mod net;
 mod output;
 mod progress;
+mod sched;
 
 use std::fs::File;
 use std::process::ExitCode;
@@ -50,7 +51,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             run,
             net,
             faults,
-        } => net::player(id, &run, &net, &faults),
+            sched,
+        } => {
+            sched.apply()?;
+            net::player(id, &run, &net, &faults)
+        }
         Command::Coordinator {
             run,
             net,
@@ -58,14 +63,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             realtime,
             tick_timeout,
-        } => net::coordinator(net::CoordinatorArgs {
-            run: &run,
-            net: &net,
-            faults: &faults,
-            out: &out,
-            realtime,
-            tick_timeout,
-        }),
+            sched,
+        } => {
+            sched.apply()?;
+            net::coordinator(net::CoordinatorArgs {
+                run: &run,
+                net: &net,
+                faults: &faults,
+                out: &out,
+                realtime,
+                tick_timeout,
+            })
+        }
         Command::Launch {
             run,
             faults,
@@ -76,17 +85,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             run_id,
             secure,
             secrets_dir,
-        } => net::launch(net::LaunchArgs {
-            run: &run,
-            faults: &faults,
-            out: &out,
-            realtime,
-            base_port,
-            tick_timeout,
-            run_id,
-            secure,
-            secrets_dir: secrets_dir.as_deref(),
-        }),
+            sched,
+        } => {
+            // Fails early, with the reason, if the children could not do it.
+            sched.apply()?;
+            net::launch(net::LaunchArgs {
+                run: &run,
+                faults: &faults,
+                sched: &sched,
+                out: &out,
+                realtime,
+                base_port,
+                tick_timeout,
+                run_id,
+                secure,
+                secrets_dir: secrets_dir.as_deref(),
+            })
+        }
         Command::Router {
             listen,
             zenoh_config,

@@ -13,7 +13,7 @@ use tokio::process::{Child, Command};
 
 use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
 
-use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs};
+use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs, SchedArgs};
 use crate::output::TraceSink;
 
 /// Zenoh's internal runtimes, unless the user sets `ZENOH_RUNTIME`: every
@@ -143,9 +143,16 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         );
     }
     if a.realtime {
+        let missed = &outcome.missed_deadlines;
         println!(
-            "missed deadlines     {} of {}",
-            outcome.missed_deadlines, outcome.rows
+            "missed deadlines     {} of {}{}",
+            missed.len(),
+            outcome.rows,
+            match missed.len() {
+                0 => String::new(),
+                1..=40 => format!(" {}", tick_ranges(missed)),
+                _ => format!(" (first: {})", tick_ranges(&missed[..40])),
+            }
         );
     }
     println!("dropped (coordinator) {}", outcome.drops);
@@ -224,6 +231,7 @@ fn free_ports(n: usize) -> anyhow::Result<Vec<u16>> {
 pub struct LaunchArgs<'a> {
     pub run: &'a RunArgs,
     pub faults: &'a FaultArgs,
+    pub sched: &'a SchedArgs,
     pub out: &'a Path,
     pub realtime: bool,
     pub base_port: Option<u16>,
@@ -257,6 +265,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     a.faults.policy()?;
     let mut flags = settings_flags(&spec.settings);
     flags.extend(a.faults.flags());
+    flags.extend(a.sched.flags());
     let (secrets, temporary) = match (a.secure, a.secrets_dir) {
         (false, _) => (None, false),
         (true, Some(dir)) => (Some(Secrets::generate(dir, n)?), false),
@@ -284,8 +293,11 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             .stdin(Stdio::null());
     };
     println!(
-        "launching {n} players and a coordinator on 127.0.0.1 ports {}..={} (run {run_id:016x})",
-        ports[0], ports[n]
+        "launching {n} players and a coordinator on 127.0.0.1 ports {} (run {run_id:016x})",
+        match a.base_port {
+            Some(p) => format!("{p}..={}", ports[n]),
+            None => format!("{:?}", ports),
+        }
     );
     runtime()?.block_on(async {
         // Secure runs go through a router: it accepts every link, so it
