@@ -10,6 +10,11 @@ set -euo pipefail
 n="${1:-5}"
 settings="${NASHTRACK_SETTINGS:---eps=0.05 --tau=10 --q=20 --ticks=1000}"
 faults="${NASHTRACK_FAULTS:-}"
+# Fault-tolerant runs restart a player that exits (killed, or cut off and
+# leaving on purpose): it rejoins the run (docs/reliability.md).
+restart=""
+case "$faults" in *continue*) restart="
+    restart: on-failure" ;; esac
 quote() { for a in "$@"; do printf ', "%s"' "$a"; done; }
 args() { quote $settings $faults; }
 secure() { [ "${NASHTRACK_INSECURE:-0}" = 1 ] || quote --credentials "/secrets/$1.cred"; }
@@ -40,6 +45,6 @@ cat <<YAML
   player$i:
     image: nashtrack:local
     command: ["player", "--id", "$i", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "$n"$(args)$(secure "player-$i")]
-    volumes: ["./zenoh:/zenoh:ro"$mount]
+    volumes: ["./zenoh:/zenoh:ro"$mount]$restart
 YAML
 done

@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Compose-level test: runs the demo and checks, from the trace, consensus
-# and a bounded tracking error; then kills a player container mid-run and
-# checks the coordinator reports it clearly and exits non-zero.
+# and a bounded tracking error; kills a player container mid-run and checks
+# the coordinator reports it clearly and exits non-zero; kills and restarts
+# one under --on-player-loss=continue and checks it rejoins; cuts one off
+# the network and puts it back and checks the run recovers.
 set -uo pipefail
 cd "$(dirname "$0")"
 fail() { echo "deploy/test.sh: FAIL: $*"; exit 1; }
@@ -69,4 +71,40 @@ degraded=$(echo "$logs" | grep -E "^degraded ticks")
 awk -F, 'NR == 2 { t0 = $3 } NR > 1 && $1 >= 2400 { n++; sum += $3; if ($3 > m) m = $3 }
   END { printf "after the rejoin, k >= 2400: mean tracking error %.4g, max %.4g (initial %.4g)\n", sum / n, m, t0; exit !(sum / n < 0.05 * t0 && m < 0.1 * t0) }' out/trace.csv || { echo "$degraded"; fail "the error did not come back under its bound"; }
 echo "ok: $line; $degraded"
-echo "deploy/test.sh: 3 passed, 0 failed"
+cleanup
+
+# 4. A partition: with --on-player-loss=continue, player 2's container is
+# cut off the compose network for 8 s (docker network disconnect), then
+# put back. The router and player 2 declare each other gone after the 3 s
+# lease (zenoh/*.json5); player 2 leaves, compose restarts it (restart:
+# on-failure), it reconnects once the network is back and rejoins.
+project=nashtrack-partition
+NASHTRACK_FAULTS="--on-player-loss=continue" NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=4000" ./gen-compose.sh 5 > out-compose.yaml
+rm -f out/trace.csv
+docker-compose -p "$project" -f out-compose.yaml up -d >/dev/null 2>&1 || fail "compose up"
+for _ in $(seq 1 600); do
+  [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
+  sleep 0.1
+done
+net="${project}_default"
+cut=$(date +%s.%N)
+docker network disconnect "$net" "${project}_player2_1" || fail "cannot cut player 2 off"
+for _ in $(seq 1 200); do
+  docker logs "${project}_coordinator_1" 2>&1 | grep -q "player 2 lost" && break
+  sleep 0.1
+done
+noticed=$(echo "$(date +%s.%N) - $cut" | bc)
+docker logs "${project}_coordinator_1" 2>&1 | grep -q "player 2 lost" || fail "the coordinator did not notice the partition within 20 s"
+sleep "$(echo "8 - $noticed" | bc | awk '{ print ($1 > 0) ? $1 : 0 }')"
+docker network connect "$net" "${project}_player2_1" || fail "cannot reconnect player 2"
+healed=$(echo "$(date +%s.%N) - $cut" | bc)
+code=$(timeout 300 docker wait "${project}_coordinator_1") || fail "the run with a partition did not finish"
+logs=$(docker logs "${project}_coordinator_1" 2>&1)
+[ "$code" = 0 ] || { echo "$logs" | tail -20; fail "the run with a partition exited $code"; }
+line=$(echo "$logs" | grep -E "player 2 lost at tick [0-9]+, rejoined at tick [0-9]+") || { echo "$logs" | tail -20; fail "player 2 did not rejoin after the partition"; }
+others=$(echo "$logs" | grep -E "player [0134] lost at tick" | tr '\n' ';')
+degraded=$(echo "$logs" | grep -E "^degraded ticks")
+awk -F, 'NR == 2 { t0 = $3 } NR > 1 && $1 >= 3400 { n++; sum += $3; if ($3 > m) m = $3 }
+  END { printf "after the partition, k >= 3400: mean tracking error %.4g, max %.4g (initial %.4g)\n", sum / n, m, t0; exit !(sum / n < 0.05 * t0 && m < 0.1 * t0) }' out/trace.csv || { echo "$degraded"; fail "the error did not come back under its bound after the partition"; }
+printf 'ok: partition noticed after %.1f s, healed after %.1f s; %s; %s%s\n' "$noticed" "$healed" "$line" "$degraded" "${others:+; also: $others}"
+echo "deploy/test.sh: 4 passed, 0 failed"

@@ -98,13 +98,19 @@ impl Driver {
             (Some(Key::AliveCoordinator), SampleKind::Delete)
                 if self.tolerant && !self.finished =>
             {
-                // Perhaps a partition: keep the state and wait (up to the
-                // idle timeout) for the coordinator to send a rejoin.
-                warn!(
-                    "{id}: lost sight of the coordinator at tick {:?}; waiting for it",
-                    self.player.next_tick()
-                );
-                self.coordinator_seen = false;
+                // Our link to the run is gone (a partition, or the router
+                // restarted): Zenoh declared the lease expired. Waiting
+                // in-process for it to come back left players wedged in
+                // compose tests (reconnected links that carried nothing),
+                // so we leave instead: a supervisor (compose `restart:
+                // on-failure`, systemd) starts the player again and it
+                // rejoins through the start-up handshake, with its last
+                // report kept by the coordinator (docs/reliability.md).
+                let k = self.player.next_tick();
+                self.stop(Control::Failed(format!(
+                    "{id}: cut off from the coordinator at tick {k:?}; exiting so that a \
+                     supervisor restarts this player, which then rejoins with its last report"
+                )));
             }
             (Some(Key::AliveCoordinator), SampleKind::Delete) => {
                 let c = if self.finished {

@@ -108,10 +108,16 @@ impl Summary {
                 l.tracking_error, l.t
             );
             println!("final consensus err. {:.6e}", l.consensus_error);
-            println!(
-                "tracking error over k >= {}: mean {:.6e}, max {:.6e}",
-                self.half, self.tail_mean, self.tail_max
-            );
+            match self.tail_n {
+                0 => println!(
+                    "tracking error over k >= {}: n/a (the run ended at k = {})",
+                    self.half, l.k
+                ),
+                _ => println!(
+                    "tracking error over k >= {}: mean {:.6e}, max {:.6e}",
+                    self.half, self.tail_mean, self.tail_max
+                ),
+            }
         }
     }
 }
