@@ -326,6 +326,14 @@ fn main() {
         &launch(&["--ticks=20000"], base + 1),
         star5,
     );
+    let fifo_allowed = may_use_fifo();
+    if fifo_allowed {
+        row(
+            "lockstep N=5 tau=1 (robots), --rt-priority 10",
+            &launch(&["--ticks=20000", "--rt-priority=10"], base + 5),
+            star5,
+        );
+    }
     row(
         "lockstep N=20 tau=1 (quadratic, d=1)",
         &launch(
@@ -344,30 +352,44 @@ fn main() {
     let realtime = ["--realtime", "--h=0.001", "--ticks=10000"];
     let rt = launch(&realtime, base + 3);
     row("realtime h=1ms N=5 (robots)", &rt, star5);
-    let fifo = may_use_fifo().then(|| {
-        let args: Vec<&str> = realtime
-            .iter()
-            .copied()
-            .chain(["--rt-priority=10"])
-            .collect();
-        let l = launch(&args, base + 4);
-        row("realtime h=1ms N=5, --rt-priority 10", &l, star5);
-        l
-    });
-    println!();
-    for (what, l) in [
-        ("default scheduling", Some(&rt)),
-        ("--rt-priority 10", fifo.as_ref()),
-    ] {
-        match l {
-            Some(l) => {
-                let missed = l.missed.unwrap_or(f64::NAN);
-                println!(
-                    "realtime h = 1 ms, {what}: {missed} of 10001 deadlines missed ({:.3} %)",
-                    100.0 * missed / 10001.0
-                );
-            }
-            None => println!("realtime h = 1 ms, {what}: not run (SCHED_FIFO not permitted here)"),
+    // Real-time misses are rare events: three runs of each, so that one
+    // lucky or unlucky run does not stand for the rate.
+    let mut default_runs = vec![rt];
+    for r in 0..2 {
+        default_runs.push(launch(&realtime, base + 6 + r));
+    }
+    let fifo_runs: Vec<Launch> = match fifo_allowed {
+        false => Vec::new(),
+        true => {
+            let args: Vec<&str> = realtime
+                .iter()
+                .copied()
+                .chain(["--rt-priority=10"])
+                .collect();
+            let runs: Vec<Launch> = (0..3).map(|r| launch(&args, base + 10 + r)).collect();
+            row("realtime h=1ms N=5, --rt-priority 10", &runs[0], star5);
+            runs
         }
+    };
+    println!();
+    for (what, runs) in [
+        ("default scheduling", &default_runs),
+        ("--rt-priority 10", &fifo_runs),
+    ] {
+        if runs.is_empty() {
+            println!("realtime h = 1 ms, {what}: not run (SCHED_FIFO not permitted here)");
+            continue;
+        }
+        let rates: Vec<String> = runs
+            .iter()
+            .map(|l| {
+                let missed = l.missed.unwrap_or(f64::NAN);
+                format!("{missed} ({:.3} %)", 100.0 * missed / 10001.0)
+            })
+            .collect();
+        println!(
+            "realtime h = 1 ms, {what}: deadlines missed of 10001, three runs: {}",
+            rates.join(", ")
+        );
     }
 }
