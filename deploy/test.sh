@@ -47,29 +47,46 @@ printf 'ok: killed player 2; the coordinator exited %s after %.2f s naming it (%
 cleanup
 
 
+# Steps 3 and 4 share: a fault-tolerant run of $1 ticks under project
+# $project, started and under way (4 KB of trace written)...
+start_tolerant() {
+  NASHTRACK_FAULTS="--on-player-loss=continue" NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=$1" ./gen-compose.sh 5 > out-compose.yaml
+  rm -f out/trace.csv
+  docker-compose -p "$project" -f out-compose.yaml up -d >/dev/null 2>&1 || fail "compose up"
+  for _ in $(seq 1 600); do
+    [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
+    sleep 0.1
+  done
+}
+# ...waiting up to $1 s for the coordinator to log "player 2 lost"...
+await_loss() {
+  for _ in $(seq 1 "$(($1 * 10))"); do
+    docker logs "${project}_coordinator_1" 2>&1 | grep -q "player 2 lost" && return 0
+    sleep 0.1
+  done
+  return 1
+}
+# ...and, after fault $1, the end of the run: exit 0, player 2 rejoined,
+# the tracking error from tick $2 on under 5 % (mean) and 10 % (max) of
+# the initial error. Sets $line (the rejoin) and $degraded.
+await_recovery() {
+  code=$(timeout 300 docker wait "${project}_coordinator_1") || fail "the run with a $1 did not finish"
+  logs=$(docker logs "${project}_coordinator_1" 2>&1)
+  [ "$code" = 0 ] || { echo "$logs" | tail -20; fail "the run with a $1 exited $code"; }
+  line=$(echo "$logs" | grep -E "player 2 lost at tick [0-9]+, rejoined at tick [0-9]+") || { echo "$logs" | tail -20; fail "player 2 did not rejoin after the $1"; }
+  degraded=$(echo "$logs" | grep -E "^degraded ticks")
+  awk -F, -v from="$2" -v what="$1" 'NR == 2 { t0 = $3 } NR > 1 && $1 >= from { n++; sum += $3; if ($3 > m) m = $3 }
+    END { printf "after the %s, k >= %d: mean tracking error %.4g, max %.4g (initial %.4g)\n", what, from, sum / n, m, t0; exit !(sum / n < 0.05 * t0 && m < 0.1 * t0) }' out/trace.csv || { echo "$degraded"; fail "the error did not come back under its bound after the $1"; }
+}
+
 # 3. Crash and rejoin: with --on-player-loss=continue, player 2's container
 # is killed mid-run and started again; it rejoins and the error comes back.
 project=nashtrack-rejoin
-NASHTRACK_FAULTS="--on-player-loss=continue" NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=3000" ./gen-compose.sh 5 > out-compose.yaml
-rm -f out/trace.csv
-docker-compose -p "$project" -f out-compose.yaml up -d >/dev/null 2>&1 || fail "compose up"
-for _ in $(seq 1 600); do
-  [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
-  sleep 0.1
-done
+start_tolerant 3000
 docker kill "${project}_player2_1" >/dev/null || fail "cannot kill player 2"
-for _ in $(seq 1 100); do
-  docker logs "${project}_coordinator_1" 2>&1 | grep -q "player 2 lost" && break
-  sleep 0.1
-done
+await_loss 10 || true
 docker start "${project}_player2_1" >/dev/null || fail "cannot restart player 2"
-code=$(timeout 300 docker wait "${project}_coordinator_1") || fail "the run with a restart did not finish"
-logs=$(docker logs "${project}_coordinator_1" 2>&1)
-[ "$code" = 0 ] || { echo "$logs" | tail -20; fail "the run with a restart exited $code"; }
-line=$(echo "$logs" | grep -E "player 2 lost at tick [0-9]+, rejoined at tick [0-9]+") || { echo "$logs" | tail -20; fail "player 2 did not rejoin"; }
-degraded=$(echo "$logs" | grep -E "^degraded ticks")
-awk -F, 'NR == 2 { t0 = $3 } NR > 1 && $1 >= 2400 { n++; sum += $3; if ($3 > m) m = $3 }
-  END { printf "after the rejoin, k >= 2400: mean tracking error %.4g, max %.4g (initial %.4g)\n", sum / n, m, t0; exit !(sum / n < 0.05 * t0 && m < 0.1 * t0) }' out/trace.csv || { echo "$degraded"; fail "the error did not come back under its bound"; }
+await_recovery restart 2400
 echo "ok: $line; $degraded"
 cleanup
 
@@ -79,32 +96,20 @@ cleanup
 # lease (zenoh/*.json5); player 2 leaves, compose restarts it (restart:
 # on-failure), it reconnects once the network is back and rejoins.
 project=nashtrack-partition
-NASHTRACK_FAULTS="--on-player-loss=continue" NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=4000" ./gen-compose.sh 5 > out-compose.yaml
-rm -f out/trace.csv
-docker-compose -p "$project" -f out-compose.yaml up -d >/dev/null 2>&1 || fail "compose up"
-for _ in $(seq 1 600); do
-  [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
-  sleep 0.1
-done
+start_tolerant 4000
 net="${project}_default"
 cut=$(date +%s.%N)
 docker network disconnect "$net" "${project}_player2_1" || fail "cannot cut player 2 off"
-for _ in $(seq 1 200); do
-  docker logs "${project}_coordinator_1" 2>&1 | grep -q "player 2 lost" && break
-  sleep 0.1
-done
+await_loss 20 || fail "the coordinator did not notice the partition within 20 s"
 noticed=$(echo "$(date +%s.%N) - $cut" | bc)
-docker logs "${project}_coordinator_1" 2>&1 | grep -q "player 2 lost" || fail "the coordinator did not notice the partition within 20 s"
 sleep "$(echo "8 - $noticed" | bc | awk '{ print ($1 > 0) ? $1 : 0 }')"
 docker network connect "$net" "${project}_player2_1" || fail "cannot reconnect player 2"
 healed=$(echo "$(date +%s.%N) - $cut" | bc)
-code=$(timeout 300 docker wait "${project}_coordinator_1") || fail "the run with a partition did not finish"
-logs=$(docker logs "${project}_coordinator_1" 2>&1)
-[ "$code" = 0 ] || { echo "$logs" | tail -20; fail "the run with a partition exited $code"; }
-line=$(echo "$logs" | grep -E "player 2 lost at tick [0-9]+, rejoined at tick [0-9]+") || { echo "$logs" | tail -20; fail "player 2 did not rejoin after the partition"; }
+await_recovery partition 3400
+# Nobody else may pay for it: with Zenoh's 10 s TCP linger (see
+# .cargo/config.toml) the router stalled and healthy players lost their
+# sessions too.
 others=$(echo "$logs" | grep -E "player [0134] lost at tick" | tr '\n' ';')
-degraded=$(echo "$logs" | grep -E "^degraded ticks")
-awk -F, 'NR == 2 { t0 = $3 } NR > 1 && $1 >= 3400 { n++; sum += $3; if ($3 > m) m = $3 }
-  END { printf "after the partition, k >= 3400: mean tracking error %.4g, max %.4g (initial %.4g)\n", sum / n, m, t0; exit !(sum / n < 0.05 * t0 && m < 0.1 * t0) }' out/trace.csv || { echo "$degraded"; fail "the error did not come back under its bound after the partition"; }
-printf 'ok: partition noticed after %.1f s, healed after %.1f s; %s; %s%s\n' "$noticed" "$healed" "$line" "$degraded" "${others:+; also: $others}"
+[ -z "$others" ] || fail "players that were not cut off lost their sessions too: $others"
+printf 'ok: partition noticed after %.1f s, healed after %.1f s; %s; %s\n' "$noticed" "$healed" "$line" "$degraded"
 echo "deploy/test.sh: 4 passed, 0 failed"

@@ -335,7 +335,6 @@ impl Driver {
     }
 }
 
-/// The real-time ticker: publishes each tick at its instant.
 /// How long before a tick's instant the ticker stops sleeping and spins:
 /// a sleeping thread wakes up to ~100 us late on a loaded VM, a spinning
 /// one within a microsecond. Costs at most this much CPU per tick.
@@ -352,6 +351,7 @@ fn wait_until(at: Instant) {
     }
 }
 
+/// The real-time ticker: publishes each tick at its instant.
 fn ticker(
     publisher: Publisher<'static>,
     run: u64,
