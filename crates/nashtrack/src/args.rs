@@ -62,15 +62,8 @@ pub enum Command {
         faults: FaultArgs,
         #[command(flatten)]
         sched: SchedArgs,
-        /// Trace CSV to write (`/dev/null` to discard).
-        #[arg(long, default_value = "trace.csv")]
-        out: PathBuf,
-        /// Issue a tick every h of wall-clock time instead of lockstep.
-        #[arg(long)]
-        realtime: bool,
-        /// Longest wait for the reports of one tick, in seconds.
-        #[arg(long, default_value_t = 30.0)]
-        tick_timeout: f64,
+        #[command(flatten)]
+        ticks: TickArgs,
     },
     /// Spawn N players and a coordinator on localhost and run to the end.
     Launch {
@@ -80,19 +73,12 @@ pub enum Command {
         faults: FaultArgs,
         #[command(flatten)]
         sched: SchedArgs,
-        /// Trace CSV to write (`/dev/null` to discard).
-        #[arg(long, default_value = "trace.csv")]
-        out: PathBuf,
-        /// Issue a tick every h of wall-clock time instead of lockstep.
-        #[arg(long)]
-        realtime: bool,
+        #[command(flatten)]
+        ticks: TickArgs,
         /// First TCP port on 127.0.0.1 (coordinator; players take the next
         /// N). Free ports are picked when not given.
         #[arg(long)]
         base_port: Option<u16>,
-        /// Longest wait for the reports of one tick, in seconds.
-        #[arg(long, default_value_t = 30.0)]
-        tick_timeout: f64,
         /// Run id (random when not given).
         #[arg(long)]
         run_id: Option<u64>,
@@ -206,6 +192,21 @@ impl NetArgs {
             connect_timeout_ms: Some((self.startup_timeout * 1000.0) as u64),
         }
     }
+}
+
+/// How the coordinator ticks and where its rows go (`coordinator` and
+/// `launch`).
+#[derive(Debug, Args, Clone)]
+pub struct TickArgs {
+    /// Trace CSV to write (`/dev/null` to discard).
+    #[arg(long, default_value = "trace.csv")]
+    pub out: PathBuf,
+    /// Issue a tick every h of wall-clock time instead of lockstep.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Longest wait for the reports of one tick, in seconds.
+    #[arg(long, default_value_t = 30.0)]
+    pub tick_timeout: f64,
 }
 
 /// Scheduling of the networked processes.

@@ -60,32 +60,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             run,
             net,
             faults,
-            out,
-            realtime,
-            tick_timeout,
             sched,
+            ticks,
         } => {
             sched.apply()?;
             net::coordinator(net::CoordinatorArgs {
                 run: &run,
                 net: &net,
                 faults: &faults,
-                out: &out,
-                realtime,
-                tick_timeout,
+                ticks: &ticks,
             })
         }
         Command::Launch {
             run,
             faults,
-            out,
-            realtime,
+            sched,
+            ticks,
             base_port,
-            tick_timeout,
             run_id,
             secure,
             secrets_dir,
-            sched,
         } => {
             // Fails early, with the reason, if the children could not do it.
             sched.apply()?;
@@ -93,10 +87,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 run: &run,
                 faults: &faults,
                 sched: &sched,
-                out: &out,
-                realtime,
+                ticks: &ticks,
                 base_port,
-                tick_timeout,
                 run_id,
                 secure,
                 secrets_dir: secrets_dir.as_deref(),

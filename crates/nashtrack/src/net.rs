@@ -13,7 +13,7 @@ use tokio::process::{Child, Command};
 
 use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
 
-use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs, SchedArgs};
+use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs, SchedArgs, TickArgs};
 use crate::output::TraceSink;
 
 /// Zenoh's internal runtimes, unless the user sets `ZENOH_RUNTIME`: every
@@ -94,21 +94,19 @@ pub struct CoordinatorArgs<'a> {
     pub run: &'a RunArgs,
     pub net: &'a NetArgs,
     pub faults: &'a FaultArgs,
-    pub out: &'a Path,
-    pub realtime: bool,
-    pub tick_timeout: f64,
+    pub ticks: &'a TickArgs,
 }
 
 pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     let spec = a.run.spec()?;
     let opts = CoordinatorOptions {
         run: a.net.run_id,
-        realtime: a.realtime,
+        realtime: a.ticks.realtime,
         startup_timeout: seconds("startup-timeout", a.net.startup_timeout)?,
-        tick_timeout: seconds("tick-timeout", a.tick_timeout)?,
+        tick_timeout: seconds("tick-timeout", a.ticks.tick_timeout)?,
         on_loss: a.faults.policy()?,
     };
-    let mut sink = TraceSink::create(a.out, spec.settings.ticks, "launch")?;
+    let mut sink = TraceSink::create(&a.ticks.out, spec.settings.ticks, "launch")?;
     let outcome = runtime()?.block_on(async {
         let session = nashtrack_net::open(&a.net.zenoh(spec.settings.players)).await?;
         let mut observer = |r: &Row| sink.row(r);
@@ -142,7 +140,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
             us(lat.max())
         );
     }
-    if a.realtime {
+    if a.ticks.realtime {
         let missed = &outcome.missed_deadlines;
         println!(
             "missed deadlines     {} of {}{}",
@@ -177,7 +175,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
             }
         }
     }
-    println!("trace                {}", a.out.display());
+    println!("trace                {}", a.ticks.out.display());
     match outcome.failure {
         Some(f) => bail!("run failed after {} rows: {f}", outcome.rows),
         None => Ok(()),
@@ -232,10 +230,8 @@ pub struct LaunchArgs<'a> {
     pub run: &'a RunArgs,
     pub faults: &'a FaultArgs,
     pub sched: &'a SchedArgs,
-    pub out: &'a Path,
-    pub realtime: bool,
+    pub ticks: &'a TickArgs,
     pub base_port: Option<u16>,
-    pub tick_timeout: f64,
     pub run_id: Option<u64>,
     pub secure: bool,
     pub secrets_dir: Option<&'a Path>,
@@ -245,7 +241,7 @@ pub struct LaunchArgs<'a> {
 /// run to end. Children are killed on failure, on Ctrl-C and on drop.
 pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     let spec = a.run.spec()?;
-    seconds("tick-timeout", a.tick_timeout)?;
+    seconds("tick-timeout", a.ticks.tick_timeout)?;
     let n = spec.settings.players;
     let ports: Vec<u16> = match a.base_port {
         Some(p) if (p as usize) + n < 65536 && p > 0 => (0..=n as u16).map(|i| p + i).collect(),
@@ -336,9 +332,9 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         }
         coord
             .arg("--out")
-            .arg(a.out)
-            .arg(format!("--tick-timeout={}", a.tick_timeout));
-        if a.realtime {
+            .arg(&a.ticks.out)
+            .arg(format!("--tick-timeout={}", a.ticks.tick_timeout));
+        if a.ticks.realtime {
             coord.arg("--realtime");
         }
         common(&mut coord);
