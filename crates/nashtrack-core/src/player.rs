@@ -689,8 +689,9 @@ mod tests {
     #[test]
     fn a_primed_prediction_equals_one_made_at_the_tick() {
         // Two copies of one player with a two-step predictor: one primes
-        // (the driver polls between ticks), one does not (it rejoins right
-        // before every tick, as a catching-up player does).
+        // (its driver polls between ticks), one does not (its driver stops
+        // polling at each report, so it predicts when the tick arrives, as
+        // a player that rejoined or caught up does).
         let make = || {
             let shape = Shape { players: 2, dim: 1 };
             let c = Correction {
