@@ -381,18 +381,7 @@ pub async fn run_coordinator(
 ) -> anyhow::Result<CoordinatorOutcome> {
     let keys = Keys::new(opts.run);
     let players = spec.settings.players;
-    // Block, never Drop: Drop silently loses messages whenever a queue
-    // stays full for a millisecond, which on a loaded 2-core machine turned
-    // healthy fault-tolerant runs into chains of step deadlines. A crashed
-    // process closes its TCP link, so Block does not stall on it; a silent
-    // partition can stall senders until the lease expires (docs/reliability.md).
-    let congestion = CongestionControl::Block;
-    let declare = |key: String| {
-        session
-            .declare_publisher(key)
-            .congestion_control(congestion)
-            .express(true)
-    };
+    let declare = |key: String| crate::publisher(session, key);
     let tick_pub = zerr(declare(keys.tick()).await)?;
     let control_pub = zerr(declare(keys.control()).await)?;
     let (ticker_tx, ticker_thread) = if opts.realtime {

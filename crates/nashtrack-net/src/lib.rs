@@ -11,9 +11,11 @@
 //!   `nashtrack_core::Coordinator`.
 //! - [`security`]: per-run credentials and the access-control rules.
 //!
-//! Each loop takes an open session and a shutdown future from its caller
-//! and turns every input (a sample, a timer, a shutdown) into one event
-//! handled by one `match`; the algorithm itself lives in the core.
+//! Each loop takes an open session and a shutdown future from its caller.
+//! Samples are handled in Zenoh's subscriber callbacks (decode, hand to the
+//! core, publish what it returns); timers, rare events and the shutdown go
+//! to a supervisor task as one `Control` event handled by one `match`. The
+//! algorithm itself lives in the core.
 
 pub mod config;
 pub mod coordinator;
@@ -33,6 +35,23 @@ pub fn zerr<T>(r: zenoh::Result<T>) -> anyhow::Result<T> {
 /// Opens a zenoh session (requires a multi-threaded tokio runtime).
 pub async fn open(opts: &ZenohOptions) -> anyhow::Result<zenoh::Session> {
     zerr(zenoh::open(opts.build()?).await)
+}
+
+/// Declares a publisher the way every nashtrack message is sent:
+/// `CongestionControl::Block` and `express` (no batching delay). Block,
+/// never Drop: Drop silently loses messages whenever a queue stays full for
+/// a millisecond, which on a loaded 2-core machine turned healthy
+/// fault-tolerant runs into chains of step deadlines. A crashed process
+/// closes its TCP link, so Block does not stall on it; a silent partition
+/// can stall senders until the lease expires (docs/reliability.md).
+pub fn publisher(
+    session: &zenoh::Session,
+    key: String,
+) -> zenoh::pubsub::PublisherBuilder<'_, 'static> {
+    session
+        .declare_publisher(key)
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
 }
 
 /// The `ZENOH_RUNTIME` setting nashtrack's processes use unless the user

@@ -339,21 +339,8 @@ pub async fn run_player(
     let keys = Keys::new(opts.run);
     let player = spec.player(id);
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
-    let congestion = zenoh::qos::CongestionControl::Block;
-    let iterate_pub = zerr(
-        session
-            .declare_publisher(keys.iterate(id.0))
-            .congestion_control(congestion)
-            .express(true)
-            .await,
-    )?;
-    let report_pub = zerr(
-        session
-            .declare_publisher(keys.report(id.0))
-            .congestion_control(congestion)
-            .express(true)
-            .await,
-    )?;
+    let iterate_pub = zerr(crate::publisher(session, keys.iterate(id.0)).await)?;
+    let report_pub = zerr(crate::publisher(session, keys.report(id.0)).await)?;
     let (control_tx, mut control) = mpsc::unbounded_channel();
     let driver = Arc::new(Mutex::new(Driver {
         id,

@@ -11,7 +11,6 @@ use std::net::TcpListener;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
 const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
@@ -58,10 +57,8 @@ fn pong(port: u16, reply: usize) {
         let s = nashtrack_net::open(&session(Some(port), None))
             .await
             .unwrap();
-        let publ = s
-            .declare_publisher("bench/pong")
-            .congestion_control(CongestionControl::Block)
-            .express(true)
+        // The same publisher settings as nashtrack's own messages.
+        let publ = nashtrack_net::publisher(&s, "bench/pong".into())
             .await
             .unwrap();
         let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
@@ -120,9 +117,7 @@ fn star(n: usize, ask: usize, reply: usize) -> Duration {
                 .expect("a pong never came up");
         }
         let publ = std::sync::Arc::new(
-            s.declare_publisher("bench/ping")
-                .congestion_control(CongestionControl::Block)
-                .express(true)
+            nashtrack_net::publisher(&s, "bench/ping".into())
                 .await
                 .unwrap(),
         );

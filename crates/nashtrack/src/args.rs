@@ -44,24 +44,12 @@ pub enum Command {
         #[arg(long)]
         id: u32,
         #[command(flatten)]
-        run: RunArgs,
-        #[command(flatten)]
-        net: NetArgs,
-        #[command(flatten)]
-        faults: FaultArgs,
-        #[command(flatten)]
-        sched: SchedArgs,
+        process: ProcessArgs,
     },
     /// The coordinator process: ticks, reports, errors, trace.
     Coordinator {
         #[command(flatten)]
-        run: RunArgs,
-        #[command(flatten)]
-        net: NetArgs,
-        #[command(flatten)]
-        faults: FaultArgs,
-        #[command(flatten)]
-        sched: SchedArgs,
+        process: ProcessArgs,
         #[command(flatten)]
         ticks: TickArgs,
     },
@@ -192,6 +180,20 @@ impl NetArgs {
             connect_timeout_ms: Some((self.startup_timeout * 1000.0) as u64),
         }
     }
+}
+
+/// What every networked process of a run takes: the run, the bus, the
+/// fault policy, the scheduling (`player` and `coordinator`).
+#[derive(Debug, Args, Clone)]
+pub struct ProcessArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+    #[command(flatten)]
+    pub net: NetArgs,
+    #[command(flatten)]
+    pub faults: FaultArgs,
+    #[command(flatten)]
+    pub sched: SchedArgs,
 }
 
 /// How the coordinator ticks and where its rows go (`coordinator` and

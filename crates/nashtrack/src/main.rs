@@ -46,28 +46,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             print!("{}", t.render());
             Ok(())
         }
-        Command::Player {
-            id,
-            run,
-            net,
-            faults,
-            sched,
-        } => {
-            sched.apply()?;
-            net::player(id, &run, &net, &faults)
+        Command::Player { id, process: p } => {
+            p.sched.apply()?;
+            net::player(id, &p.run, &p.net, &p.faults)
         }
-        Command::Coordinator {
-            run,
-            net,
-            faults,
-            sched,
-            ticks,
-        } => {
-            sched.apply()?;
+        Command::Coordinator { process: p, ticks } => {
+            p.sched.apply()?;
             net::coordinator(net::CoordinatorArgs {
-                run: &run,
-                net: &net,
-                faults: &faults,
+                run: &p.run,
+                net: &p.net,
+                faults: &p.faults,
                 ticks: &ticks,
             })
         }
