@@ -222,6 +222,33 @@ fn bad_settings_are_refused_before_anything_runs() {
 }
 
 #[test]
+fn jitter_probe_reports_its_periods_and_refuses_bad_input() {
+    let out = run_with_timeout(
+        Command::new(BIN).args(["jitter", "--h=0.002", "--seconds=0.2"]),
+        Duration::from_secs(30),
+    );
+    let text = ok(&out);
+    assert!(
+        text.contains("periods of 2.00 ms touched by a stall: "),
+        "{text}"
+    );
+    assert!(text.contains(" of 100 ("), "{text}");
+    for (args, needle) in [
+        (vec!["--h=0"], "invalid `h`"),
+        (vec!["--seconds=-1"], "invalid `seconds`"),
+        (vec!["--rt-priority=0"], "invalid `rt-priority`"),
+    ] {
+        let out = run_with_timeout(
+            Command::new(BIN).arg("jitter").args(&args),
+            Duration::from_secs(30),
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+#[test]
 fn run_file_gives_settings_and_flags_override_it() {
     let cfg = tmp("run.toml");
     std::fs::write(

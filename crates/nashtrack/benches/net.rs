@@ -277,6 +277,22 @@ fn may_use_fifo() -> bool {
         .is_ok_and(|s| s.success())
 }
 
+/// `nashtrack jitter` for 10 s of 1 ms periods: what the machine itself
+/// takes from a running thread, the floor of a real-time run's misses.
+fn jitter(extra: &[&str]) -> String {
+    let out = Command::new(BIN)
+        .args(["jitter", "--h=0.001", "--seconds=10"])
+        .args(extra)
+        .stderr(Stdio::null())
+        .output()
+        .expect("nashtrack jitter runs");
+    assert!(out.status.success(), "nashtrack jitter failed");
+    String::from_utf8(out.stdout)
+        .expect("utf-8")
+        .trim()
+        .replace('\n', "; ")
+}
+
 fn main() {
     if let Ok(arg) = std::env::var("NASHTRACK_BENCH_PONG") {
         let (port, reply) = arg.split_once(':').unwrap();
@@ -344,6 +360,9 @@ fn main() {
         ),
         star20,
     );
+    // The machine's own stalls, measured just before the real-time runs.
+    let floor_default = jitter(&[]);
+    let floor_fifo = fifo_allowed.then(|| jitter(&["--rt-priority=10"]));
     let realtime = ["--realtime", "--h=0.001", "--ticks=10000"];
     let rt = launch(&realtime, base + 3);
     row("realtime h=1ms N=5 (robots)", &rt, star5);
@@ -367,9 +386,9 @@ fn main() {
         }
     };
     println!();
-    for (what, runs) in [
-        ("default scheduling", &default_runs),
-        ("--rt-priority 10", &fifo_runs),
+    for (what, runs, floor) in [
+        ("default scheduling", &default_runs, Some(floor_default)),
+        ("--rt-priority 10", &fifo_runs, floor_fifo),
     ] {
         if runs.is_empty() {
             println!("realtime h = 1 ms, {what}: not run (SCHED_FIFO not permitted here)");
@@ -386,5 +405,8 @@ fn main() {
             "realtime h = 1 ms, {what}: deadlines missed of 10001, three runs: {}",
             rates.join(", ")
         );
+        if let Some(floor) = floor {
+            println!("  floor, `nashtrack jitter` with nothing else running: {floor}");
+        }
     }
 }

@@ -79,6 +79,18 @@ pub enum Command {
         #[arg(long, requires = "secure")]
         secrets_dir: Option<PathBuf>,
     },
+    /// Measure how much time this machine takes from a running thread, in
+    /// periods of h: the floor of a `--realtime` run's missed deadlines.
+    Jitter {
+        /// The period h in seconds, as for `--realtime`.
+        #[arg(long, default_value_t = 0.001)]
+        h: f64,
+        /// How long to probe, in seconds.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        #[command(flatten)]
+        sched: SchedArgs,
+    },
     /// Regenerate the paper's Section 5: figures, sweeps, claims table.
     Reproduce {
         /// Folder for the figures (SVG and PNG), report.md and report.html.

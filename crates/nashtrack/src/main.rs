@@ -2,6 +2,7 @@
 //! the simulator and the networked runtime.
 
 mod args;
+mod jitter;
 mod net;
 mod output;
 mod progress;
@@ -111,6 +112,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        Command::Jitter { h, seconds, sched } => {
+            sched.apply()?;
+            jitter(h, seconds)
+        }
         Command::Reproduce { out_dir, quick } => reproduce(&out_dir, quick),
         Command::Plot { traces, out } => plot(&traces, &out),
     }
@@ -138,6 +143,23 @@ fn sim(run: &args::RunArgs, out: &std::path::Path, links: &args::LinkArgs) -> an
         );
     }
     println!("trace                {}", out.display());
+    Ok(())
+}
+
+fn jitter(h: f64, seconds: f64) -> anyhow::Result<()> {
+    if !(1e-4..=1.0).contains(&h) {
+        anyhow::bail!("invalid `h`: must be in 0.0001..=1 seconds, got {h}");
+    }
+    if !(seconds > 0.0 && seconds <= 3600.0) {
+        anyhow::bail!("invalid `seconds`: must be in (0, 3600], got {seconds}");
+    }
+    let periods = (seconds / h).round().max(1.0) as u64;
+    let h = std::time::Duration::from_secs_f64(h);
+    eprintln!(
+        "probing {periods} periods of {:.3} ms on every core ...",
+        h.as_secs_f64() * 1e3
+    );
+    print!("{}", jitter::run(h, periods).render());
     Ok(())
 }
 
