@@ -21,6 +21,19 @@ pub struct ZenohOptions {
     pub acl: Option<String>,
 }
 
+/// The transmit queue of every link holds this many batches: Zenoh's
+/// maximum. nashtrack's processes publish from inside the receive callback
+/// on the one thread that also transmits ([`crate::ZENOH_RUNTIME`]), and
+/// every `express` message takes a batch of its own until that thread
+/// writes it out. A callback that queued more messages on one link than
+/// the queue holds would wait for itself (Zenoh's default of 2 did, in
+/// client mode). A callback queues at most a few (a report, an iterate, a
+/// tick per link), so 16 leaves a wide margin. Batches are allocated lazily:
+/// an idle queue costs nothing.
+pub const TX_QUEUE_BATCHES: usize = 16;
+
+const TX_QUEUE_KEY: &str = "transport/link/tx/queue/size/data";
+
 fn json_list(v: &[String]) -> String {
     let items: Vec<String> = v.iter().map(|e| format!("{e:?}")).collect();
     format!("[{}]", items.join(","))
@@ -91,6 +104,43 @@ impl ZenohOptions {
         if let Some(acl) = &self.acl {
             set(&mut c, "access_control", acl.clone())?;
         }
+        // Not a default but a condition of nashtrack's threading, so a
+        // config file's smaller value is raised too.
+        let queue: usize = c
+            .get_json(TX_QUEUE_KEY)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(0);
+        if queue < TX_QUEUE_BATCHES {
+            set(&mut c, TX_QUEUE_KEY, TX_QUEUE_BATCHES.to_string())?;
+        }
         Ok(c)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn queue(o: &ZenohOptions) -> String {
+        o.build().unwrap().get_json(TX_QUEUE_KEY).unwrap()
+    }
+
+    #[test]
+    fn the_transmit_queue_holds_sixteen_batches_even_when_a_file_says_fewer() {
+        assert_eq!(queue(&ZenohOptions::default()), "16");
+        let dir = std::env::temp_dir().join(format!("nashtrack-cfg-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("small-queue.json5");
+        std::fs::write(
+            &file,
+            "{ transport: { link: { tx: { queue: { size: { data: 2 } } } } } }",
+        )
+        .unwrap();
+        let o = ZenohOptions {
+            config_file: Some(file),
+            ..Default::default()
+        };
+        assert_eq!(queue(&o), "16");
     }
 }

@@ -55,11 +55,21 @@ pub fn publisher(
 }
 
 /// The `ZENOH_RUNTIME` setting nashtrack's processes use unless the user
-/// sets their own: the receive, accept and network runtimes handed over to
-/// one application worker, so a sample goes from the socket through our
-/// callback to the next publication on one thread. Transmission keeps its
-/// own runtime: a callback blocks in `put().wait()` until the message is
-/// queued, and with TX on the same single thread that wait never ends
-/// (seen in client mode through a router).
-pub const ZENOH_RUNTIME: &str =
+/// sets their own: Zenoh's receive, accept, network and transmit runtimes
+/// handed over to one application worker, so a sample goes from the socket
+/// through our callback to the next publication and out to the socket on
+/// one thread, with no hand-off between threads (+20-30 % lockstep ticks/s
+/// here against a transmit thread of its own; docs/benchmarks.md). A
+/// callback's `put().wait()` only queues the message; it would wait for
+/// the transmitting thread, i.e. for itself, only if the link's queue were
+/// full, which [`config::TX_QUEUE_BATCHES`] rules out for what a callback
+/// sends.
+pub const ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app), app: (worker_threads: 1))";
+
+/// The `ZENOH_RUNTIME` of `nashtrack router`: like [`ZENOH_RUNTIME`] but
+/// transmission keeps a runtime of its own. A router forwards every client's
+/// messages from inside its receive tasks, and N reports converge on the
+/// coordinator's one link; at N = 16 or more they could fill that link's
+/// queue before a shared thread got round to transmitting.
+pub const ZENOH_RUNTIME_ROUTER: &str =
     "(rx: (handover: app), acc: (handover: app), net: (handover: app), app: (worker_threads: 1))";

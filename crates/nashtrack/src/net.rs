@@ -16,20 +16,17 @@ use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
 use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs, SchedArgs, TickArgs};
 use crate::output::TraceSink;
 
-/// Zenoh's internal runtimes, unless the user sets `ZENOH_RUNTIME`: every
-/// one handed over to a single application worker. On a small machine
-/// running N + 1 processes, one thread per process that carries a sample
-/// from the socket to the callback to the next publication is much faster
-/// than five runtimes waking each other (see docs/benchmarks.md).
-pub const ZENOH_RUNTIME: &str = nashtrack_net::ZENOH_RUNTIME;
-
 /// zenoh::open panics on a current-thread runtime, so every networked
-/// command runs on a small multi-threaded one.
-pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
-    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+/// command runs on a small multi-threaded one. `zenoh_runtime` is Zenoh's
+/// own thread layout for a process that opens a session
+/// ([`nashtrack_net::ZENOH_RUNTIME`] or its router variant), used unless
+/// the user sets `ZENOH_RUNTIME`; `launch` opens none and passes `None`, so
+/// that its children each pick their own.
+pub fn runtime(zenoh_runtime: Option<&str>) -> anyhow::Result<tokio::runtime::Runtime> {
+    if let (None, Some(layout)) = (std::env::var_os("ZENOH_RUNTIME"), zenoh_runtime) {
         // Zenoh reads this lazily, when its first runtime starts, which is
         // after this point; the process has no other thread yet.
-        std::env::set_var("ZENOH_RUNTIME", ZENOH_RUNTIME);
+        std::env::set_var("ZENOH_RUNTIME", layout);
     }
     tokio::runtime::Builder::new_multi_thread()
         .worker_threads(1)
@@ -76,7 +73,7 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyh
         idle_timeout: Duration::from_secs(120),
         step_deadline: faults.step_deadline()?,
     };
-    runtime()?.block_on(async {
+    runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
         let session = nashtrack_net::open(&net.zenoh(spec.settings.players)).await?;
         let result = run_player(&session, &spec, PlayerId(id), &opts, shutdown_signal()).await;
         let _ = session.close().await;
@@ -107,7 +104,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         on_loss: a.faults.policy()?,
     };
     let mut sink = TraceSink::create(&a.ticks.out, spec.settings.ticks, "launch")?;
-    let outcome = runtime()?.block_on(async {
+    let outcome = runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
         let session = nashtrack_net::open(&a.net.zenoh(spec.settings.players)).await?;
         let mut observer = |r: &Row| sink.row(r);
         let result =
@@ -205,7 +202,7 @@ pub fn router(a: RouterArgs<'_>) -> anyhow::Result<()> {
             .map(|(run, players)| nashtrack_net::security::acl_json5(run, players)),
         ..Default::default()
     };
-    runtime()?.block_on(async {
+    runtime(Some(nashtrack_net::ZENOH_RUNTIME_ROUTER))?.block_on(async {
         let session = nashtrack_net::open(&opts).await?;
         println!("router {} listening on {:?}", session.zid(), opts.listen);
         shutdown_signal().await;
@@ -295,7 +292,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             None => format!("{:?}", ports),
         }
     );
-    runtime()?.block_on(async {
+    runtime(None)?.block_on(async {
         // Secure runs go through a router: it accepts every link, so it
         // knows who is at the other end of each and can enforce the ACL
         // (user/password authentication is one-way, checked by the
