@@ -80,7 +80,8 @@ pub enum Command {
         secrets_dir: Option<PathBuf>,
     },
     /// Measure how much time this machine takes from a running thread, in
-    /// periods of h: the floor of a `--realtime` run's missed deadlines.
+    /// periods of h: an estimate of the floor of a `--realtime` run's
+    /// missed deadlines.
     Jitter {
         /// The period h in seconds, as for `--realtime`.
         #[arg(long, default_value_t = 0.001)]

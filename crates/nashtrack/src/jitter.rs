@@ -12,8 +12,9 @@
 //! two reads of at least h/2, and every wake-up late by h/2 or more, is a
 //! *stall*. A period that a stall touches is a period in which a schedule
 //! needing that core would likely have missed its deadline: the probe's
-//! rate of touched periods is the floor next to a real-time run's rate of
-//! missed deadlines (docs/benchmarks.md).
+//! rate of touched periods estimates the floor of a real-time run's rate
+//! of missed deadlines. It is no strict bound (a stall on a core a tick
+//! does not need costs that tick nothing); docs/benchmarks.md compares.
 
 use std::time::{Duration, Instant};
 
@@ -56,6 +57,8 @@ fn probe_thread(
 ) -> Vec<Stall> {
     let mut stalls = Vec::new();
     let mut stall = |from: Instant, to: Instant| {
+        // Only what falls inside the probed window counts.
+        let from = from.max(t0);
         if to.saturating_duration_since(from) >= min {
             stalls.push(Stall {
                 at: from - t0,
