@@ -210,6 +210,8 @@ fn sample_players(run_id: u64) -> (u64, u64, usize) {
 
 struct Launch {
     ticks_per_s: f64,
+    /// Median time from a tick going out to its last report coming in.
+    p50_latency_us: f64,
     missed: Option<f64>,
     rss_kb: u64,
     threads: u64,
@@ -240,8 +242,17 @@ fn launch(args: &[&str], run_id: u64) -> Launch {
         .lines()
         .any(|l| l.starts_with("missed deadlines"))
         .then(|| field(&text, "missed deadlines"));
+    // `tick latency (us)    p50 366, p99 800, ...`
+    let p50_latency_us = text
+        .lines()
+        .find_map(|l| l.strip_prefix("tick latency (us)"))
+        .and_then(|l| l.trim_start().strip_prefix("p50 "))
+        .and_then(|l| l.split(',').next())
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no tick latency in:\n{text}"));
     Launch {
         ticks_per_s: field(&text, "ticks per second"),
+        p50_latency_us,
         missed,
         rss_kb: rss,
         threads,
@@ -317,16 +328,25 @@ fn main() {
         report_len(20)
     );
     println!(
-        "| run | ticks/s | us per tick | floor: star (us) | tick / star | tick / round trip | player RSS (MB) | player threads |"
+        "| run | ticks/s | us per tick | p50 tick latency (us) | floor: star (us) | tick / star | tick / round trip | latency / star | player RSS (MB) | player threads |"
     );
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    // A real-time tick lasts h by construction: its cost against the floor
+    // is its latency (tick out to last report in), not 1 / ticks per second.
     let row = |name: &str, l: &Launch, floor: f64| {
         let tick_us = 1e6 / l.ticks_per_s;
+        let (per_star, per_rtt) = match l.missed {
+            Some(_) => ("—".to_string(), "—".to_string()),
+            None => (
+                format!("{:.2}", tick_us / floor),
+                format!("{:.2}", tick_us / rtt_us),
+            ),
+        };
         println!(
-            "| {name} | {:.0} | {tick_us:.1} | {floor:.1} | {:.2} | {:.2} | {:.1} | {} |",
+            "| {name} | {:.0} | {tick_us:.1} | {:.0} | {floor:.1} | {per_star} | {per_rtt} | {:.2} | {:.1} | {} |",
             l.ticks_per_s,
-            tick_us / floor,
-            tick_us / rtt_us,
+            l.p50_latency_us,
+            l.p50_latency_us / floor,
             l.rss_kb as f64 / 1024.0,
             l.threads
         );
