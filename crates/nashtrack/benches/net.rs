@@ -289,7 +289,8 @@ fn may_use_fifo() -> bool {
 }
 
 /// `nashtrack jitter` for 10 s of 1 ms periods: what the machine itself
-/// takes from a running thread, the floor of a real-time run's misses.
+/// takes from a running thread, an estimate of the floor of a real-time
+/// run's misses.
 fn jitter(extra: &[&str]) -> String {
     let out = Command::new(BIN)
         .args(["jitter", "--h=0.001", "--seconds=10"])

@@ -123,16 +123,16 @@ impl Report {
     /// overlaps.
     pub fn touched_periods(&self) -> u64 {
         let h = self.h.as_nanos();
-        let mut touched: Vec<u64> = self
+        let final_period = self.periods.saturating_sub(1);
+        let touched: std::collections::BTreeSet<u64> = self
             .all()
             .flat_map(|s| {
                 let first = (s.at.as_nanos() / h) as u64;
+                // The period holding the stall's last instant, within the run.
                 let last = ((s.at + s.len).as_nanos().saturating_sub(1) / h) as u64;
-                first..=last.min(self.periods.saturating_sub(1)).max(first)
+                first..=last.clamp(first, final_period.max(first))
             })
             .collect();
-        touched.sort_unstable();
-        touched.dedup();
         touched.len() as u64
     }
 
