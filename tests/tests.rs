@@ -499,7 +499,7 @@ fn hostile_messages_are_dropped_and_counted() {
                 0,
                 Payload::Report {
                     x: x.clone(),
-                    dropped: 0,
+                    dropped: vec![],
                 },
             ))
             .await
@@ -511,7 +511,7 @@ fn hostile_messages_are_dropped_and_counted() {
                 0,
                 Payload::Report {
                     x: vec![0.0; 4],
-                    dropped: 0,
+                    dropped: vec![],
                 },
             ))
             .await
@@ -523,7 +523,7 @@ fn hostile_messages_are_dropped_and_counted() {
                 0,
                 Payload::Report {
                     x: x.clone(),
-                    dropped: 0,
+                    dropped: vec![],
                 },
             ))
             .await
@@ -536,7 +536,7 @@ fn hostile_messages_are_dropped_and_counted() {
                 0,
                 Payload::Report {
                     x: x.clone(),
-                    dropped: 0,
+                    dropped: vec![],
                 },
             ))
             .await
@@ -886,7 +886,7 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
                         0,
                         Payload::Report {
                             x: vec![1e3; 10],
-                            dropped: 0,
+                            dropped: vec![],
                         },
                     ))
                     .await

@@ -53,6 +53,8 @@ pub struct Coordinator {
     shape: Shape,
     ticks: u64,
     h: f64,
+    /// Correction steps per tick: a player can diverge only at `s < tau`.
+    tau: u32,
     solver: NashSolver,
     /// The tick whose reports are being collected.
     current: Option<Tick>,
@@ -67,14 +69,21 @@ pub struct Coordinator {
 }
 
 impl Coordinator {
-    /// A referee for `ticks` ticks of period `h` (validated by the caller).
-    pub fn new(game: Arc<dyn Game>, ticks: u64, h: f64) -> Result<Self, CoordinatorError> {
+    /// A referee for `ticks` ticks of period `h` with `tau` correction
+    /// steps each (validated by the caller).
+    pub fn new(
+        game: Arc<dyn Game>,
+        ticks: u64,
+        h: f64,
+        tau: u32,
+    ) -> Result<Self, CoordinatorError> {
         let shape = game.shape();
         let n = shape.len();
         Ok(Coordinator {
             shape,
             ticks,
             h,
+            tau,
             solver: NashSolver::new(game)?,
             current: None,
             reports: vec![0.0; shape.players * n],
@@ -155,15 +164,7 @@ impl Coordinator {
         if !x.iter().all(|v| v.is_finite()) {
             return Err(Rejected::NonFinite);
         }
-        let Some(tick) = self.current else {
-            return Err(Rejected::Future { k, s: 0 });
-        };
-        if k < tick.k {
-            return Err(Rejected::Stale { k, s: 0 });
-        }
-        if k > tick.k {
-            return Err(Rejected::Future { k, s: 0 });
-        }
+        let tick = self.check_tick(k, 0)?;
         let i = from.index();
         if self.received[i] {
             return Err(Rejected::Duplicate { k, s: 0 });
@@ -195,9 +196,48 @@ impl Coordinator {
         (i.index() < self.shape.players).then(|| &self.reports[i.index() * n..(i.index() + 1) * n])
     }
 
-    /// A player says its estimate diverged: the run cannot go on.
-    pub fn handle_diverged(&self, from: PlayerId, k: u64, s: u32) -> CoordinatorError {
-        CoordinatorError::Diverged { player: from, k, s }
+    /// Refuses a message for any tick but the current one.
+    fn check_tick(&self, k: u64, s: u32) -> Result<Tick, Rejected> {
+        if k > self.ticks {
+            return Err(Rejected::BeyondRun {
+                k,
+                last: self.ticks,
+            });
+        }
+        let Some(tick) = self.current else {
+            return Err(Rejected::Future { k, s });
+        };
+        if k < tick.k {
+            return Err(Rejected::Stale { k, s });
+        }
+        if k > tick.k {
+            return Err(Rejected::Future { k, s });
+        }
+        Ok(tick)
+    }
+
+    /// A player says its estimate diverged at tick `k`, step `s`: the run
+    /// cannot go on. A player diverges only while correcting the current
+    /// tick, at a step below `tau`, and only before it reported it, so
+    /// anything else is refused (it cannot be a genuine message, and it
+    /// must not end the run).
+    pub fn handle_diverged(
+        &self,
+        from: PlayerId,
+        k: u64,
+        s: u32,
+    ) -> Result<CoordinatorError, Rejected> {
+        if from.index() >= self.shape.players {
+            return Err(Rejected::UnknownSender(from));
+        }
+        if s >= self.tau {
+            return Err(Rejected::BadStep { s, tau: self.tau });
+        }
+        self.check_tick(k, s)?;
+        if self.received[from.index()] {
+            return Err(Rejected::Duplicate { k, s });
+        }
+        Ok(CoordinatorError::Diverged { player: from, k, s })
     }
 
     fn row(&mut self, tick: Tick) -> Row {
@@ -260,7 +300,7 @@ mod tests {
         ];
         let mut rows = Vec::new();
         for order in [[0usize, 1, 2], [2, 0, 1], [1, 2, 0]] {
-            let mut c = Coordinator::new(game.clone(), 1, 0.1).unwrap();
+            let mut c = Coordinator::new(game.clone(), 1, 0.1, 1).unwrap();
             c.start().unwrap();
             let mut row = None;
             for i in order {
@@ -286,7 +326,7 @@ mod tests {
     #[test]
     fn a_forced_row_reuses_the_last_reports_of_missing_players() {
         let game = build(ScenarioKind::Cournot, 2, 1, 0);
-        let mut c = Coordinator::new(game, 5, 0.1).unwrap();
+        let mut c = Coordinator::new(game, 5, 0.1, 1).unwrap();
         c.start().unwrap();
         assert_eq!(c.force_row(), None, "no forcing during tick 0");
         c.handle_report(PlayerId(0), 0, &[1.0, 2.0]).unwrap();
@@ -316,7 +356,7 @@ mod tests {
     #[test]
     fn bad_reports_are_rejected_and_do_not_count() {
         let game = build(ScenarioKind::Cournot, 2, 1, 0);
-        let mut c = Coordinator::new(game, 5, 0.1).unwrap();
+        let mut c = Coordinator::new(game, 5, 0.1, 1).unwrap();
         c.start().unwrap();
         assert_eq!(
             c.handle_report(PlayerId(0), 1, &[0.0, 0.0]),

@@ -66,6 +66,12 @@ pub enum Transmit<'a> {
 
 /// Why an input was dropped. Each one is an expected event: counted by
 /// the driver, never a panic, never a change of state.
+///
+/// Every value in an input may come from a hostile sender (an
+/// unauthenticated run's bus is open to anyone who knows its id), so
+/// nothing is computed from `k`, `s`, a sender or a length before it has
+/// been checked against the run's bounds, and the arithmetic that follows
+/// is checked: a value at the edge of its type is refused, never wrapped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Rejected {
     #[error("sender {0} is not a neighbour")]
@@ -86,6 +92,32 @@ pub enum Rejected {
     Duplicate { k: u64, s: u32 },
     #[error("the player has stopped")]
     Stopped,
+    #[error("tick {k} is past the run's last tick {last}")]
+    BeyondRun { k: u64, last: u64 },
+    #[error("tick {k} carries t = {t}, not k h")]
+    BadTime { k: u64, t: f64 },
+    #[error("a rejoin in a run that is not fault tolerant")]
+    NotTolerant,
+}
+
+impl Rejected {
+    /// A short, stable name for counting drops by reason.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            Rejected::NotNeighbour(_) => "not a neighbour",
+            Rejected::UnknownSender(_) => "unknown sender",
+            Rejected::WrongDimension { .. } => "wrong dimension",
+            Rejected::NonFinite => "non-finite",
+            Rejected::Stale { .. } => "stale",
+            Rejected::Future { .. } => "future",
+            Rejected::BadStep { .. } => "bad step",
+            Rejected::Duplicate { .. } => "duplicate",
+            Rejected::Stopped => "player stopped",
+            Rejected::BeyondRun { .. } => "beyond the run",
+            Rejected::BadTime { .. } => "bad tick time",
+            Rejected::NotTolerant => "not fault tolerant",
+        }
+    }
 }
 
 /// Where the player is in Algorithm 1.
@@ -102,9 +134,14 @@ enum Phase {
     /// Correcting tick `k` at step `s` (`x` holds `hat x^s`); `sent` says
     /// whether `Iterate(k, s)` has been handed to the driver.
     Correcting { k: u64, s: u32, t: f64, sent: bool },
-    /// The estimate diverged; `told` says whether the driver has been told.
-    Diverged { k: u64, s: u32, told: bool },
+    /// The estimate diverged at tick `k`, step `s`; the driver was told.
+    Diverged { k: u64, s: u32 },
 }
+
+/// The largest tick number a run may have: every accepted `k` is at most
+/// this, so `k + 1` and `(k - 1) tau + s` cannot overflow (`tau` is at most
+/// 10^6, [`crate::settings::Settings::validate`]).
+pub const MAX_TICK: u64 = 1 << 40;
 
 /// How many correction steps ahead of this player a neighbour's iterate
 /// is buffered. Lossless lockstep needs two (a neighbour is at most one step
@@ -149,8 +186,17 @@ pub struct Player {
     deadline_passed: bool,
     /// Correction steps run with at least one neighbour's iterate missing.
     degraded_steps: u64,
-    /// The last tick of the run: no iterate is primed beyond it.
+    /// The last tick of the run: no iterate is primed beyond it, and no
+    /// input beyond it is accepted.
     last_tick: u64,
+    /// The sampling period `h`, if known: a tick must carry `t = k h` to
+    /// the bit, as the coordinator computes it.
+    h: Option<f64>,
+    /// Fault-tolerant run: a tick ahead of the expected one makes the
+    /// player catch up, and rejoins are accepted.
+    tolerant: bool,
+    /// Times the player caught up with a run that moved on without it.
+    catch_ups: u64,
 }
 
 impl Player {
@@ -199,16 +245,44 @@ impl Player {
             },
             deadline_passed: false,
             degraded_steps: 0,
-            last_tick: u64::MAX,
+            last_tick: MAX_TICK,
+            h: None,
+            tolerant: false,
+            catch_ups: 0,
         }
     }
 
     /// Declares `last` the run's last tick, so that the player does not
     /// prime an iterate for a tick that never comes. Without it every
     /// report is followed by the next tick's step-0 iterate.
+    /// Ticks past `last` are refused as [`Rejected::BeyondRun`].
     pub fn ending_at(mut self, last: u64) -> Self {
-        self.last_tick = last;
+        self.last_tick = last.min(MAX_TICK);
         self
+    }
+
+    /// Declares the sampling period: a tick `k` is accepted only with
+    /// `t = k h`, computed as the coordinator computes it. Without it any
+    /// finite `t` is taken.
+    pub fn sampled_every(mut self, h: f64) -> Self {
+        self.h = Some(h);
+        self
+    }
+
+    /// Makes the player fault tolerant (`--on-player-loss continue`): a
+    /// tick ahead of the one expected means the run went on without this
+    /// player's report, and the player catches up from its latest estimate
+    /// instead of refusing the tick; [`Player::rejoin`] is accepted. A
+    /// player that is not fault tolerant refuses both, so a forged tick or
+    /// rejoin cannot move it.
+    pub fn fault_tolerant(mut self, tolerant: bool) -> Self {
+        self.tolerant = tolerant;
+        self
+    }
+
+    /// Times this player caught up with a run that went on without it.
+    pub fn catch_ups(&self) -> u64 {
+        self.catch_ups
     }
 
     pub fn id(&self) -> PlayerId {
@@ -233,9 +307,42 @@ impl Player {
         }
     }
 
-    /// Linear index of correction step `(k, s)`, `k >= 1`.
-    fn step_index(&self, k: u64, s: u32) -> u64 {
-        (k - 1) * self.correction.tau as u64 + s as u64
+    /// The tick being corrected, or the one expected next between ticks;
+    /// `None` once stopped.
+    pub fn current_tick(&self) -> Option<u64> {
+        match self.phase {
+            Phase::Idle { next, .. } => Some(next),
+            Phase::Correcting { k, .. } => Some(k),
+            Phase::Diverged { .. } => None,
+        }
+    }
+
+    /// Linear index of correction step `(k, s)`, `k >= 1`; `None` when it
+    /// does not fit in a `u64` (only a hostile `k` can make it overflow:
+    /// an accepted `k` is at most [`MAX_TICK`]).
+    fn step_index(&self, k: u64, s: u32) -> Option<u64> {
+        k.checked_sub(1)?
+            .checked_mul(self.correction.tau as u64)?
+            .checked_add(s as u64)
+    }
+
+    /// The linear index of a step the player has already accepted.
+    fn own_step_index(&self, k: u64, s: u32) -> u64 {
+        // Accepted ticks are at most MAX_TICK and tau is validated, so the
+        // product fits; saturating keeps even a broken invariant from
+        // wrapping onto a real step.
+        self.step_index(k, s).unwrap_or(u64::MAX)
+    }
+
+    /// Refuses a tick past the end of the run.
+    fn within_run(&self, k: u64) -> Result<(), Rejected> {
+        if k > self.last_tick {
+            return Err(Rejected::BeyondRun {
+                k,
+                last: self.last_tick,
+            });
+        }
+        Ok(())
     }
 
     /// The step whose neighbour iterates the player is collecting now (or,
@@ -245,16 +352,41 @@ impl Player {
             // Before tick 0, a neighbour that has seen it may already have
             // primed tick 1.
             Phase::Idle { next: 0, .. } => Some(0),
-            Phase::Idle { next, .. } => Some(self.step_index(next, 0)),
-            Phase::Correcting { k, s, .. } => Some(self.step_index(k, s)),
+            Phase::Idle { next, .. } => Some(self.own_step_index(next, 0)),
+            Phase::Correcting { k, s, .. } => Some(self.own_step_index(k, s)),
             Phase::Diverged { .. } => None,
         }
     }
 
     /// Sampling instant `t_k` has come: predict and start correcting.
     /// Tick 0 reports the initial estimate. A tick other than the expected
-    /// one is dropped.
+    /// one is dropped, except that a fault-tolerant player catches up with
+    /// a tick ahead of it ([`Player::fault_tolerant`]).
     pub fn handle_tick(&mut self, k: u64, t: f64) -> Result<(), Rejected> {
+        if let Phase::Diverged { .. } = self.phase {
+            return Err(Rejected::Stopped);
+        }
+        self.within_run(k)?;
+        let expected_t = match self.h {
+            Some(h) => (k as f64 * h).to_bits() == t.to_bits(),
+            None => t.is_finite(),
+        };
+        if !expected_t {
+            return Err(Rejected::BadTime { k, t });
+        }
+        let ahead = match self.phase {
+            Phase::Idle { next, .. } => k > next,
+            Phase::Correcting { k: now, .. } => k > now,
+            Phase::Diverged { .. } => false,
+        };
+        if ahead && self.tolerant && k >= 1 {
+            // The run moved on without our report (ticks were completed
+            // without it): catch up from our latest estimate, abandoning
+            // the tick we were on.
+            let x = self.estimate().to_vec();
+            self.restart_at(k, &x);
+            self.catch_ups += 1;
+        }
         match self.phase {
             Phase::Diverged { .. } => Err(Rejected::Stopped),
             Phase::Idle { next, primed, .. } if k == next => {
@@ -313,6 +445,7 @@ impl Player {
         if k == 0 {
             return Err(Rejected::Stale { k, s });
         }
+        self.within_run(k)?;
         if !x.iter().all(|v| v.is_finite()) {
             return Err(Rejected::NonFinite);
         }
@@ -322,11 +455,13 @@ impl Player {
                 _ => Rejected::Future { k, s },
             });
         };
-        let g = self.step_index(k, s);
+        let Some(g) = self.step_index(k, s) else {
+            return Err(Rejected::Future { k, s });
+        };
         if g < want {
             return Err(Rejected::Stale { k, s });
         }
-        if g >= want + WINDOW as u64 {
+        if g - want >= WINDOW as u64 {
             return Err(Rejected::Future { k, s });
         }
         let parity = (g % WINDOW as u64) as usize;
@@ -362,7 +497,7 @@ impl Player {
             Phase::Correcting {
                 k: now_k, s: now_s, ..
             } if (now_k, now_s) == (k, s) => {
-                let parity = (self.step_index(k, s) % WINDOW as u64) as usize;
+                let parity = (self.own_step_index(k, s) % WINDOW as u64) as usize;
                 let missing = self.inbox.iter().filter(|b| !b.filled[parity]).count();
                 if missing > 0 {
                     self.deadline_passed = true;
@@ -396,8 +531,18 @@ impl Player {
     /// the estimate becomes `x` (typically this player's last report, kept
     /// by the coordinator), the prediction history restarts from it, and
     /// the next tick expected is `next`; a tick being corrected is
-    /// abandoned. Refused when `x` is malformed or `next` is not ahead.
+    /// abandoned. Refused when the player is not fault tolerant, when `x`
+    /// is malformed, or when `next` is not ahead or past the run.
     pub fn rejoin(&mut self, next: u64, x: &[f64]) -> Result<(), Rejected> {
+        if !self.tolerant {
+            return Err(Rejected::NotTolerant);
+        }
+        if next > self.last_tick.saturating_add(1) {
+            return Err(Rejected::BeyondRun {
+                k: next,
+                last: self.last_tick,
+            });
+        }
         if x.len() != self.shape.len() {
             return Err(Rejected::WrongDimension {
                 expected: self.shape.len(),
@@ -417,22 +562,47 @@ impl Player {
         };
         match ahead {
             true => {
-                self.history.clear();
-                self.history.push(x);
-                self.x.copy_from_slice(x);
-                for b in &mut self.inbox {
-                    b.filled = [false; WINDOW];
-                }
-                self.deadline_passed = false;
-                self.phase = Phase::Idle {
-                    next,
-                    report: false,
-                    primed: false,
-                };
+                self.restart_at(next, x);
                 Ok(())
             }
             false => Err(Rejected::Stale { k: next, s: 0 }),
         }
+    }
+
+    /// Restarts the estimate from `x`, expecting tick `next` (checked by
+    /// the caller).
+    fn restart_at(&mut self, next: u64, x: &[f64]) {
+        self.history.clear();
+        self.history.push(x);
+        self.x.copy_from_slice(x);
+        for b in &mut self.inbox {
+            b.filled = [false; WINDOW];
+        }
+        self.deadline_passed = false;
+        self.phase = Phase::Idle {
+            next,
+            report: false,
+            primed: false,
+        };
+    }
+
+    /// The coordinator says the run is over (or aborted) at its tick `k`.
+    /// A genuine stop comes from a coordinator at most one tick away from
+    /// this player (it cannot tick on without this player's report, or,
+    /// in a fault-tolerant run, without this player catching up at once),
+    /// so a stop for any other tick is refused and cannot end the player.
+    pub fn handle_stop(&mut self, k: u64) -> Result<(), Rejected> {
+        self.within_run(k)?;
+        let Some(now) = self.current_tick() else {
+            return Ok(());
+        };
+        if k.saturating_add(1) < now {
+            return Err(Rejected::Stale { k, s: 0 });
+        }
+        if k > now.saturating_add(1) {
+            return Err(Rejected::Future { k, s: 0 });
+        }
+        Ok(())
     }
 
     /// The next message to send, advancing the correction whenever every
@@ -470,12 +640,7 @@ impl Player {
                     x: &self.x,
                 })
             }
-            Phase::Idle { .. } => None,
-            Phase::Diverged { told: true, .. } => None,
-            Phase::Diverged { k, s, told: false } => {
-                self.phase = Phase::Diverged { k, s, told: true };
-                Some(Transmit::Diverged { k, s })
-            }
+            Phase::Idle { .. } | Phase::Diverged { .. } => None,
             Phase::Correcting {
                 k,
                 s,
@@ -496,7 +661,7 @@ impl Player {
                 t,
                 sent: true,
             } => {
-                let parity = (self.step_index(k, s) % WINDOW as u64) as usize;
+                let parity = (self.own_step_index(k, s) % WINDOW as u64) as usize;
                 let complete = self.inbox.iter().all(|b| b.filled[parity]);
                 let present_in = self.inbox.iter().all(|b| b.filled[parity] || b.absent);
                 if !present_in && !self.deadline_passed {
@@ -511,7 +676,7 @@ impl Player {
                     b.filled[parity] = false;
                 }
                 if !finite {
-                    self.phase = Phase::Diverged { k, s, told: true };
+                    self.phase = Phase::Diverged { k, s };
                     return Some(Transmit::Diverged { k, s });
                 }
                 if s + 1 == self.correction.tau {
@@ -628,6 +793,14 @@ mod tests {
             Transmit::Iterate { k, s, x } => ('I', k, s, x.to_vec()),
             Transmit::Report { k, x } => ('R', k, 0, x.to_vec()),
             Transmit::Diverged { k, s } => ('D', k, s, vec![]),
+        }
+    }
+
+    impl Player {
+        /// Puts the player at tick `next` as a rejoin would, tolerant or not.
+        fn rejoin_for_test(&mut self, next: u64) {
+            let x = self.estimate().to_vec();
+            self.restart_at(next, &x);
         }
     }
 
@@ -824,14 +997,22 @@ mod tests {
         );
         assert_eq!(
             p0.handle_iterate(PlayerId(1), 5, 0, &[0.0, 0.0]),
-            Err(Rejected::Future { k: 5, s: 0 })
+            Err(Rejected::BeyondRun { k: 5, last: 1 })
         );
         assert_eq!(
             p0.handle_iterate(PlayerId(1), 1, 4, &[0.0, 0.0]),
             Err(Rejected::BadStep { s: 4, tau: 1 })
         );
         assert_eq!(p0.handle_tick(0, 0.0), Err(Rejected::Stale { k: 0, s: 0 }));
-        assert_eq!(p0.handle_tick(5, 0.5), Err(Rejected::Future { k: 5, s: 0 }));
+        assert_eq!(
+            p0.handle_tick(5, 0.5),
+            Err(Rejected::BeyondRun { k: 5, last: 1 })
+        );
+        assert_eq!(
+            p0.rejoin(1, &[0.0, 0.0]),
+            Err(Rejected::NotTolerant),
+            "a forged rejoin cannot move a player of a lockstep run"
+        );
         assert_eq!(p0.handle_tick(1, 0.1), Err(Rejected::Stale { k: 1, s: 0 }));
         // The real iterate still goes through, exactly once.
         p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
@@ -844,6 +1025,102 @@ mod tests {
             p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]),
             Err(Rejected::Stale { k: 1, s: 0 })
         );
+    }
+
+    #[test]
+    fn ticks_and_steps_at_the_edges_of_their_types_are_refused() {
+        // tau = 2: (k - 1) tau + s overflowed for k near 2^63 and 2^64
+        // before the step index was checked (issue #12).
+        let (p0, _) = two_players(2);
+        let mut p0 = p0.ending_at(100).sampled_every(0.1);
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        for k in [u64::MAX, u64::MAX - 1, 1 << 63, (1 << 63) + 1, 101] {
+            assert_eq!(
+                p0.handle_iterate(PlayerId(1), k, 1, &[0.0, 0.0]),
+                Err(Rejected::BeyondRun { k, last: 100 })
+            );
+            assert_eq!(
+                p0.handle_tick(k, k as f64 * 0.1),
+                Err(Rejected::BeyondRun { k, last: 100 })
+            );
+            assert_eq!(p0.handle_stop(k), Err(Rejected::BeyondRun { k, last: 100 }));
+        }
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 1, u32::MAX, &[0.0, 0.0]),
+            Err(Rejected::BadStep {
+                s: u32::MAX,
+                tau: 2
+            })
+        );
+        // A player without a horizon refuses what would overflow.
+        let (p1, _) = two_players(1_000_000);
+        let mut p1 = p1;
+        for k in [MAX_TICK + 1, u64::MAX] {
+            assert_eq!(
+                p1.handle_iterate(PlayerId(1), k, 999_999, &[0.0, 0.0]),
+                Err(Rejected::BeyondRun { k, last: MAX_TICK })
+            );
+        }
+        assert_eq!(
+            p1.handle_iterate(PlayerId(1), MAX_TICK, 999_999, &[0.0, 0.0]),
+            Err(Rejected::Future {
+                k: MAX_TICK,
+                s: 999_999
+            })
+        );
+        // The tick time must be k h to the bit.
+        assert_eq!(p0.handle_tick(1, 0.1), Ok(()));
+        let (p2, _) = two_players(1);
+        let mut p2 = p2.sampled_every(0.1);
+        p2.handle_tick(0, 0.0).unwrap();
+        assert_eq!(
+            p2.handle_tick(1, 0.100_000_000_000_000_02),
+            Err(Rejected::BadTime {
+                k: 1,
+                t: 0.100_000_000_000_000_02
+            })
+        );
+        assert_eq!(
+            p2.handle_tick(1, f64::NAN).unwrap_err().reason(),
+            "bad tick time"
+        );
+    }
+
+    #[test]
+    fn a_stop_is_taken_only_from_a_coordinator_within_a_tick() {
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.ending_at(100);
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        // The player expects tick 1 now.
+        assert_eq!(p0.handle_stop(3), Err(Rejected::Future { k: 3, s: 0 }));
+        assert_eq!(p0.handle_stop(2), Ok(()));
+        assert_eq!(p0.handle_stop(0), Ok(()));
+        p0.rejoin_for_test(10);
+        assert_eq!(p0.handle_stop(8), Err(Rejected::Stale { k: 8, s: 0 }));
+        assert_eq!(p0.handle_stop(9), Ok(()));
+    }
+
+    #[test]
+    fn a_tolerant_player_catches_up_with_a_tick_ahead_and_a_lockstep_one_refuses_it() {
+        let (p0, _) = two_players(1);
+        let mut strict = p0.ending_at(100);
+        strict.handle_tick(0, 0.0).unwrap();
+        drain(&mut strict);
+        assert_eq!(
+            strict.handle_tick(5, 0.5),
+            Err(Rejected::Future { k: 5, s: 0 })
+        );
+        let (p0, _) = two_players(1);
+        let mut tolerant = p0.ending_at(100).fault_tolerant(true);
+        tolerant.handle_tick(0, 0.0).unwrap();
+        drain(&mut tolerant);
+        tolerant.handle_tick(5, 0.5).unwrap();
+        assert_eq!(tolerant.catch_ups(), 1);
+        // It corrects tick 5 from its latest estimate (tick 1 was primed
+        // with it, and abandoned).
+        assert_eq!(drain(&mut tolerant), vec![('I', 5, 0, vec![1.0, 2.0])]);
     }
 
     #[test]
@@ -944,7 +1221,8 @@ mod tests {
 
     #[test]
     fn rejoin_restarts_from_the_given_estimate_at_the_given_tick() {
-        let (mut p0, _) = two_players(1);
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.fault_tolerant(true);
         assert_eq!(
             p0.rejoin(7, &[1.0]),
             Err(Rejected::WrongDimension {

@@ -207,11 +207,13 @@ impl RunSpec {
             &self.game.initial_estimate(i, s.seed),
         )
         .ending_at(s.ticks)
+        .sampled_every(s.h)
     }
 
     /// The referee.
     pub fn coordinator(&self) -> Result<Coordinator, CoordinatorError> {
-        Coordinator::new(self.game.clone(), self.settings.ticks, self.settings.h)
+        let s = &self.settings;
+        Coordinator::new(self.game.clone(), s.ticks, s.h, s.tau)
     }
 
     /// All players' ids.

@@ -20,7 +20,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Wait;
 
-use crate::counters::{reason, wire_reason, Drops, Latencies};
+use crate::counters::{wire_reason, Drops, Latencies};
 use crate::keys::{Key, Keys};
 use crate::wire::{self, Envelope, Payload, COORDINATOR, VERSION};
 use crate::zerr;
@@ -66,8 +66,9 @@ pub struct CoordinatorOutcome {
     pub rows: u64,
     /// Messages the coordinator dropped, by reason.
     pub drops: Drops,
-    /// Messages each player reported dropping (from its latest report).
-    pub player_drops: Vec<u64>,
+    /// Messages each player reported dropping, by reason (from its latest
+    /// report).
+    pub player_drops: Vec<Drops>,
     /// Real-time mode: ticks whose reports were not all in by their
     /// deadline, in order.
     pub missed_deadlines: Vec<u64>,
@@ -201,17 +202,25 @@ impl Driver {
         }
         let (k, x, dropped) = match env.payload {
             Payload::Diverged => {
-                let e = self.referee.handle_diverged(PlayerId(i), env.k, env.s);
-                return self.fail(e.to_string());
+                return match self.referee.handle_diverged(PlayerId(i), env.k, env.s) {
+                    Ok(e) => self.fail(e.to_string()),
+                    Err(r) => self.out.drops.add(r.reason()),
+                };
             }
             Payload::Report { x, dropped } => (env.k, x, dropped),
             _ => return self.out.drops.add("unexpected payload"),
         };
+        let Some(dropped) = Drops::from_wire(&dropped) else {
+            return self.out.drops.add("bad drop counts");
+        };
         let row = match self.referee.handle_report(PlayerId(i), k, &x) {
-            Err(r) => return self.out.drops.add(reason(&r)),
+            Err(r) => return self.out.drops.add(r.reason()),
             Ok(row) => row,
         };
-        self.out.player_drops[i as usize] = dropped;
+        // Reports of unknown senders were refused above, so `i` is a player.
+        if let Some(d) = self.out.player_drops.get_mut(i as usize) {
+            *d = dropped;
+        }
         self.last_activity = Instant::now();
         match row {
             Some(row) => self.complete(row),
@@ -408,7 +417,7 @@ pub async fn run_coordinator(
         realtime: opts.realtime,
         h: Duration::from_secs_f64(spec.settings.h),
         out: CoordinatorOutcome {
-            player_drops: vec![0; players],
+            player_drops: vec![Drops::default(); players],
             ..Default::default()
         },
         last_activity: Instant::now(),

@@ -3,6 +3,32 @@
 use std::collections::BTreeMap;
 use std::fmt;
 
+/// Every reason a message can be dropped for, by its code on the wire
+/// (a report carries its sender's counts as `(code, count)` pairs). New
+/// reasons go at the end; codes never change meaning.
+pub const REASONS: &[&str] = &[
+    "undecodable",
+    "too large",
+    "wrong version",
+    "wrong run",
+    "spoofed sender",
+    "unexpected payload",
+    "unexpected key",
+    "not a neighbour",
+    "unknown sender",
+    "wrong dimension",
+    "non-finite",
+    "stale",
+    "future",
+    "bad step",
+    "duplicate",
+    "player stopped",
+    "beyond the run",
+    "bad tick time",
+    "not fault tolerant",
+    "bad drop counts",
+];
+
 /// Dropped messages by reason, in a stable order for printing.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Drops {
@@ -10,16 +36,59 @@ pub struct Drops {
 }
 
 impl Drops {
+    /// Counts one drop. `reason` is one of [`REASONS`] (a name from
+    /// elsewhere is counted too, but travels in no report).
     pub fn add(&mut self, reason: &'static str) {
-        *self.by_reason.entry(reason).or_default() += 1;
+        let n = self.by_reason.entry(reason).or_default();
+        *n = n.saturating_add(1);
     }
 
     pub fn total(&self) -> u64 {
-        self.by_reason.values().sum()
+        self.by_reason
+            .values()
+            .fold(0u64, |a, b| a.saturating_add(*b))
     }
 
     pub fn get(&self, reason: &str) -> u64 {
         self.by_reason.get(reason).copied().unwrap_or(0)
+    }
+
+    /// Every reason with its count, in name order.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, u64)> + '_ {
+        self.by_reason.iter().map(|(k, v)| (*k, *v))
+    }
+
+    /// Adds another process's counts to these.
+    pub fn merge(&mut self, other: &Drops) {
+        for (k, v) in other.iter() {
+            let n = self.by_reason.entry(k).or_default();
+            *n = n.saturating_add(v);
+        }
+    }
+
+    /// The `(code, count)` pairs a report carries.
+    pub fn to_wire(&self) -> Vec<(u16, u64)> {
+        REASONS
+            .iter()
+            .enumerate()
+            .filter_map(|(code, name)| {
+                let n = self.get(name);
+                (n > 0).then_some((code as u16, n))
+            })
+            .collect()
+    }
+
+    /// Reads a report's counts back. Refused (`None`) when a code is
+    /// unknown or repeated: the report is then malformed.
+    pub fn from_wire(pairs: &[(u16, u64)]) -> Option<Drops> {
+        let mut d = Drops::default();
+        for &(code, n) in pairs {
+            let name = *REASONS.get(code as usize)?;
+            if d.by_reason.insert(name, n).is_some() {
+                return None;
+            }
+        }
+        Some(d)
     }
 }
 
@@ -36,22 +105,6 @@ impl fmt::Display for Drops {
             write!(f, "{k}: {v}")?;
         }
         write!(f, ")")
-    }
-}
-
-/// The counter name of a state machine's rejection.
-pub fn reason(r: &nashtrack_core::Rejected) -> &'static str {
-    use nashtrack_core::Rejected::*;
-    match r {
-        NotNeighbour(_) => "not a neighbour",
-        UnknownSender(_) => "unknown sender",
-        WrongDimension { .. } => "wrong dimension",
-        NonFinite => "non-finite",
-        Stale { .. } => "stale",
-        Future { .. } => "future",
-        BadStep { .. } => "bad step",
-        Duplicate { .. } => "duplicate",
-        Stopped => "player stopped",
     }
 }
 
@@ -147,5 +200,34 @@ mod tests {
         d.add("stale");
         d.add("future");
         assert_eq!(d.to_string(), "3 (future: 1, stale: 2)");
+        let back = Drops::from_wire(&d.to_wire()).unwrap();
+        assert_eq!(back, d);
+        assert_eq!(Drops::from_wire(&[(999, 1)]), None);
+        assert_eq!(Drops::from_wire(&[(1, 1), (1, 2)]), None);
+    }
+
+    #[test]
+    fn every_rejection_of_the_core_has_a_wire_code() {
+        use nashtrack_core::{PlayerId, Rejected::*};
+        let all = [
+            NotNeighbour(PlayerId(0)),
+            UnknownSender(PlayerId(0)),
+            WrongDimension {
+                expected: 1,
+                got: 2,
+            },
+            NonFinite,
+            Stale { k: 0, s: 0 },
+            Future { k: 0, s: 0 },
+            BadStep { s: 0, tau: 1 },
+            Duplicate { k: 0, s: 0 },
+            Stopped,
+            BeyondRun { k: 0, last: 0 },
+            BadTime { k: 0, t: 0.0 },
+            NotTolerant,
+        ];
+        for r in all {
+            assert!(REASONS.contains(&r.reason()), "{r:?}");
+        }
     }
 }

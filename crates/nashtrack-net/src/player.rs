@@ -13,14 +13,14 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
-use nashtrack_core::{Player, PlayerId, Rejected, RunSpec, Transmit};
+use nashtrack_core::{Player, PlayerId, RunSpec, Transmit};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::Wait;
 
-use crate::counters::{reason, wire_reason, Drops};
+use crate::counters::{wire_reason, Drops};
 use crate::keys::{Key, Keys};
 use crate::wire::{self, Envelope, Payload, COORDINATOR, VERSION};
 use crate::zerr;
@@ -64,7 +64,6 @@ struct Driver {
     keys: Keys,
     run: u64,
     len: usize,
-    h: f64,
     /// Step deadlines are on: tolerate lost neighbours and catch up.
     tolerant: bool,
     ticks: u64,
@@ -184,45 +183,38 @@ impl Driver {
                     ..
                 },
             ) => {
-                // t_k = k h exactly, as the coordinator computes it.
-                if t.to_bits() != (k as f64 * self.h).to_bits() {
-                    Err("bad tick time")
-                } else {
-                    match self.player.handle_tick(k, t) {
-                        // The run moved on without us (ticks were completed
-                        // without our report): catch up from our latest
-                        // estimate, abandoning the tick we were on.
-                        Err(Rejected::Future { .. }) if self.tolerant => {
-                            let x = self.player.estimate().to_vec();
-                            warn!("{}: the run is at tick {k}; catching up", self.id);
-                            self.player
-                                .rejoin(k, &x)
-                                .and_then(|()| self.player.handle_tick(k, t))
-                                .map_err(|r| reason(&r))
-                        }
-                        r => r.map_err(|r| reason(&r)),
-                    }
+                // The core checks t_k = k h and, in a fault-tolerant run,
+                // catches up with a tick ahead of it.
+                let before = self.player.catch_ups();
+                let r = self.player.handle_tick(k, t).map_err(|r| r.reason());
+                if self.player.catch_ups() > before {
+                    warn!("{}: the run is at tick {k}; caught up", self.id);
                 }
+                r
             }
             (
                 Key::Control,
                 Envelope {
                     sender: COORDINATOR,
+                    k,
                     payload: Payload::Stop { ok, reason },
                     ..
                 },
-            ) => {
-                let c = if ok {
-                    Control::Stop
-                } else {
-                    Control::Failed(format!(
-                        "{}: the coordinator aborted the run: {reason}",
-                        self.id
-                    ))
-                };
-                self.stop(c);
-                Ok(())
-            }
+            ) => match self.player.handle_stop(k) {
+                Err(r) => Err(r.reason()),
+                Ok(()) => {
+                    let c = if ok {
+                        Control::Stop
+                    } else {
+                        Control::Failed(format!(
+                            "{}: the coordinator aborted the run: {reason}",
+                            self.id
+                        ))
+                    };
+                    self.stop(c);
+                    Ok(())
+                }
+            },
             (
                 Key::Iterate(j),
                 Envelope {
@@ -238,7 +230,7 @@ impl Driver {
                 } else {
                     self.player
                         .handle_iterate(PlayerId(j), k, s, &x)
-                        .map_err(|r| reason(&r))
+                        .map_err(|r| r.reason())
                 }
             }
             (
@@ -250,7 +242,7 @@ impl Driver {
                     ..
                 },
             ) if i == self.id.0 => {
-                let r = self.player.rejoin(k, &x).map_err(|r| reason(&r));
+                let r = self.player.rejoin(k, &x).map_err(|r| r.reason());
                 if r.is_ok() {
                     info!("{}: rejoined the run at tick {k}", self.id);
                     self.finished = false;
@@ -283,7 +275,7 @@ impl Driver {
                 Transmit::Report { k, x } => {
                     let payload = Payload::Report {
                         x: x.to_vec(),
-                        dropped: self.drops.total(),
+                        dropped: self.drops.to_wire(),
                     };
                     (
                         &self.report_pub,
@@ -337,7 +329,7 @@ pub async fn run_player(
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<PlayerOutcome> {
     let keys = Keys::new(opts.run);
-    let player = spec.player(id);
+    let player = spec.player(id).fault_tolerant(opts.step_deadline.is_some());
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
     let iterate_pub = zerr(crate::publisher(session, keys.iterate(id.0)).await)?;
     let report_pub = zerr(crate::publisher(session, keys.report(id.0)).await)?;
@@ -347,7 +339,6 @@ pub async fn run_player(
         keys: keys.clone(),
         run: opts.run,
         len: spec.game.shape().len(),
-        h: spec.settings.h,
         tolerant: opts.step_deadline.is_some(),
         ticks: spec.settings.ticks,
         player,

@@ -9,7 +9,7 @@
 use serde::{Deserialize, Serialize};
 
 /// Bumped on any incompatible change to [`Envelope`] or [`Payload`].
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 
 /// `sender` of messages from the coordinator.
 pub const COORDINATOR: u32 = u32::MAX;
@@ -33,9 +33,13 @@ pub enum Payload {
     Tick { t: f64 },
     /// `hat x^{i,s}_k` (player to neighbours).
     Iterate { x: Vec<f64> },
-    /// `x^i_k` (player to coordinator), with the number of messages the
-    /// player has dropped so far.
-    Report { x: Vec<f64>, dropped: u64 },
+    /// `x^i_k` (player to coordinator), with the messages the player has
+    /// dropped so far as `(reason code, count)` pairs
+    /// ([`crate::counters::REASONS`]), non-zero counts only.
+    Report {
+        x: Vec<f64>,
+        dropped: Vec<(u16, u64)>,
+    },
     /// The player's estimate diverged at `(k, s)`.
     Diverged,
     /// The run is over (`ok`) or aborted, with the reason.
@@ -74,8 +78,12 @@ pub fn encode(e: &Envelope) -> Vec<u8> {
 
 /// Decodes one message of a run whose vectors have `len` entries.
 pub fn decode(bytes: &[u8], run: u64, len: usize) -> Result<Envelope, WireError> {
-    // Envelope header, enum tags, a length prefix and a short reason.
-    let bound = (len * 8 + 512).min(MAX_MESSAGE_BYTES);
+    // Envelope header, enum tags, length prefixes, a short reason or the
+    // drop counts (at most 10 bytes per reason).
+    let bound = len
+        .saturating_mul(8)
+        .saturating_add(512 + 10 * crate::counters::REASONS.len())
+        .min(MAX_MESSAGE_BYTES);
     if bytes.len() > bound {
         return Err(WireError::TooLarge(bytes.len(), bound));
     }
@@ -119,7 +127,7 @@ mod tests {
             Payload::Iterate { x: x.clone() },
             Payload::Report {
                 x: x.clone(),
-                dropped: 3,
+                dropped: vec![(3, 7)],
             },
             Payload::Diverged,
             Payload::Stop {
@@ -160,7 +168,7 @@ mod tests {
         // truncation and single-byte corruption of valid messages.
         let valid = encode(&env(Payload::Report {
             x: vec![1.0, 2.0, 3.0, 4.0],
-            dropped: 0,
+            dropped: vec![(0, 1)],
         }));
         for cut in 0..valid.len() {
             let _ = decode(&valid[..cut], 7, 4);

@@ -12,8 +12,10 @@
 //! A tick allocates nothing: messages are copied from the sender's buffer
 //! into one scratch vector and from there into the receivers' inboxes.
 
+pub mod adversary;
 pub mod trace;
 
+use adversary::{AdversaryLink, AdversaryStats, Delivered, Hostile, RunFacts};
 use nashtrack_core::{
     Coordinator, CoordinatorError, Player, PlayerId, Rejected, Row, RunSpec, Transmit,
 };
@@ -33,6 +35,9 @@ pub enum SimError {
     },
     #[error("internal error: the run stalled at tick {0} with reports missing")]
     Stalled(u64),
+    /// A state machine took an input that no honest process sends.
+    #[error("a state machine accepted a hostile input: {0}")]
+    AdversaryAccepted(String),
 }
 
 /// What a driver calls back with after each trace row.
@@ -105,6 +110,28 @@ pub struct Simulation {
     inflight: Vec<InFlight>,
     round: u64,
     stats: LinkStats,
+    facts: RunFacts,
+    adversary: Option<AdversaryLink>,
+    script: Option<Script>,
+}
+
+/// Given inputs, replayed into a run ([`Simulation::with_inputs`]).
+#[derive(Debug)]
+struct Script {
+    inputs: std::collections::VecDeque<Hostile>,
+    per_message: usize,
+    log: Vec<Outcome>,
+}
+
+/// What one given input did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outcome {
+    pub input: Hostile,
+    /// `Ok` if the target took it.
+    pub result: Result<(), Rejected>,
+    /// The target's state is exactly what it was before (compared through
+    /// its full `Debug` rendering, which prints every float exactly).
+    pub unchanged: bool,
 }
 
 enum Outgoing {
@@ -129,7 +156,109 @@ impl Simulation {
             inflight: Vec::new(),
             round: 0,
             stats: LinkStats::default(),
+            facts: RunFacts {
+                players: spec.settings.players,
+                len: spec.game.shape().len(),
+                tau: spec.settings.tau,
+                ticks: spec.settings.ticks,
+                h: spec.settings.h,
+            },
+            adversary: None,
+            script: None,
         })
+    }
+
+    /// Replays `inputs` into the run, `per_message` of them after every
+    /// real message, whatever they are, and records what each did
+    /// ([`Simulation::outcomes`]): for testing the state machines against
+    /// arbitrary inputs, or replaying an attack seen in the field. Inputs
+    /// aimed at a player that does not exist go to player `to mod N`.
+    pub fn with_inputs(mut self, inputs: Vec<Hostile>, per_message: usize) -> Self {
+        self.script = Some(Script {
+            inputs: inputs.into(),
+            per_message,
+            log: Vec::new(),
+        });
+        self
+    }
+
+    /// What each input given to [`Simulation::with_inputs`] did so far.
+    pub fn outcomes(&self) -> &[Outcome] {
+        self.script.as_ref().map_or(&[], |s| &s.log)
+    }
+
+    /// The `Debug` rendering of the state machine `input` is aimed at.
+    fn target_state(&self, input: &Hostile) -> String {
+        match input {
+            Hostile::Tick { to, .. }
+            | Hostile::Iterate { to, .. }
+            | Hostile::Rejoin { to, .. }
+            | Hostile::Stop { to, .. } => format!("{:?}", self.players[to.index()]),
+            Hostile::Report { .. } | Hostile::Diverged { .. } => {
+                format!("{:?}", self.coordinator)
+            }
+        }
+    }
+
+    fn replay_script(&mut self) {
+        let n = self.players.len() as u32;
+        for _ in 0..self.script.as_ref().map_or(0, |s| s.per_message) {
+            let Some(mut input) = self.script.as_mut().and_then(|s| s.inputs.pop_front()) else {
+                return;
+            };
+            if let Hostile::Tick { to, .. }
+            | Hostile::Iterate { to, .. }
+            | Hostile::Rejoin { to, .. }
+            | Hostile::Stop { to, .. } = &mut input
+            {
+                *to = PlayerId(to.0 % n);
+            }
+            let before = self.target_state(&input);
+            let result = input.apply(&mut self.players, &mut self.coordinator);
+            let unchanged = self.target_state(&input) == before;
+            if let Some(s) = &mut self.script {
+                s.log.push(Outcome {
+                    input,
+                    result,
+                    unchanged,
+                });
+            }
+        }
+    }
+
+    /// Mixes hostile inputs into the run: after every real message, `rate`
+    /// of them on average, drawn from `seed` ([`adversary`]). Every one
+    /// must be refused, so the rows are those of the run without them.
+    pub fn with_adversary(mut self, rate: f64, seed: u64) -> Self {
+        self.adversary = Some(AdversaryLink::new(rate, seed));
+        self
+    }
+
+    /// What the adversary did, if there is one.
+    pub fn adversary_stats(&self) -> Option<&AdversaryStats> {
+        self.adversary.as_ref().map(|a| a.stats())
+    }
+
+    /// After a real message: the adversary's inputs, each of which must be
+    /// refused. `last` is the iterate just delivered, for replays.
+    fn attack(&mut self, last: Option<Delivered>) -> Result<(), SimError> {
+        self.replay_script();
+        let Some(adv) = &mut self.adversary else {
+            return Ok(());
+        };
+        for _ in 0..adv.count() {
+            let input = adv.draw(
+                &self.facts,
+                &self.players,
+                &self.coordinator,
+                last.map(|d| (d, self.scratch.as_slice())),
+            );
+            match input.apply(&mut self.players, &mut self.coordinator) {
+                Err(r) => adv.record(&r),
+                Ok(()) => return Err(SimError::AdversaryAccepted(format!("{input:?}"))),
+            }
+        }
+        Ok(())
     }
 
     /// The same run over faulty links.
@@ -177,7 +306,7 @@ impl Simulation {
             }
         }
         match self.players[to.index()].handle_iterate(from, k, s, &self.scratch) {
-            Ok(()) => Ok(()),
+            Ok(()) => self.attack(Some(Delivered { to, from, k, s })),
             // Past deadlines a neighbour can run more than one step ahead;
             // its iterate is then dropped, as the network runtime does.
             Err(_) if self.faults.is_some() => {
@@ -246,13 +375,15 @@ impl Simulation {
             self.started = true;
             self.coordinator.start()?
         };
-        for p in &mut self.players {
+        for i in 0..self.players.len() {
+            let p = &mut self.players[i];
             p.handle_tick(tick.k, tick.t)
                 .map_err(|why| SimError::Rejected {
                     what: format!("{}", p.id()),
                     from: p.id(),
                     why,
                 })?;
+            self.attack(None)?;
         }
         let mut row = None;
         loop {
@@ -297,10 +428,20 @@ impl Simulation {
                         why,
                     }
                 })?;
+                // Once a tick's row is out the coordinator moves on only
+                // when the driver asks, so attacks go before that.
+                self.attack(None)?;
                 Some(Outgoing::Row(r))
             }
             Some(Transmit::Diverged { k, s }) => {
-                return Err(self.coordinator.handle_diverged(from, k, s).into())
+                return Err(match self.coordinator.handle_diverged(from, k, s) {
+                    Ok(e) => e.into(),
+                    Err(why) => SimError::Rejected {
+                        what: "the coordinator".into(),
+                        from,
+                        why,
+                    },
+                });
             }
         })
     }

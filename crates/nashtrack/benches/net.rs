@@ -274,7 +274,7 @@ fn envelope_len(payload: nashtrack_net::wire::Payload) -> usize {
 fn report_len(entries: usize) -> usize {
     envelope_len(nashtrack_net::wire::Payload::Report {
         x: vec![0.0; entries],
-        dropped: 0,
+        dropped: vec![],
     })
 }
 

@@ -263,9 +263,15 @@ pub struct LinkArgs {
     /// How many step deadlines a delayed iterate arrives late.
     #[arg(long, default_value_t = 1)]
     pub delay: u32,
-    /// Seed of the fault draws.
+    /// Seed of the fault draws (and of the adversary's).
     #[arg(long, default_value_t = 0)]
     pub fault_seed: u64,
+    /// Hostile inputs mixed into the run per real message, on average:
+    /// forged senders, wrong lengths, non-finite values, ticks and steps
+    /// at the edges of their types, replays. Every one must be refused, so
+    /// the trace is that of the run without them (docs/reliability.md).
+    #[arg(long, default_value_t = 0.0)]
+    pub adversary: f64,
 }
 
 impl LinkArgs {
@@ -275,6 +281,12 @@ impl LinkArgs {
             if !(0.0..=1.0).contains(&v) {
                 bail!("invalid `{field}`: must be a probability in [0, 1], got {v}");
             }
+        }
+        if !(self.adversary.is_finite() && (0.0..=1000.0).contains(&self.adversary)) {
+            bail!(
+                "invalid `adversary`: must be a rate in [0, 1000] hostile inputs per message, got {}",
+                self.adversary
+            );
         }
         if !(1..=1000).contains(&self.delay) {
             bail!(

@@ -129,6 +129,9 @@ fn sim(run: &args::RunArgs, out: &std::path::Path, links: &args::LinkArgs) -> an
         Some(f) => Simulation::with_faults(&spec, f)?,
         None => Simulation::new(&spec)?,
     };
+    if links.adversary > 0.0 {
+        sim = sim.with_adversary(links.adversary, links.fault_seed);
+    }
     let result = sim.run(&mut |r: &Row, _: &Coordinator| sink.row(r));
     let summary = sink.finish()?;
     result?;
@@ -140,6 +143,15 @@ fn sim(run: &args::RunArgs, out: &std::path::Path, links: &args::LinkArgs) -> an
         println!(
             "links: {} iterates sent, {} dropped, {} delayed ({} arrived stale), {} refused as too far ahead; {} deadlines; {} degraded correction steps",
             s.sent, s.dropped, s.delayed, s.arrived_stale, s.rejected, s.deadlines, degraded
+        );
+    }
+    if let Some(a) = sim.adversary_stats() {
+        let reasons: Vec<String> = a.refused.iter().map(|(r, n)| format!("{r}: {n}")).collect();
+        println!(
+            "adversary: {} hostile inputs, {} refused ({})",
+            a.sent,
+            a.refused_total(),
+            reasons.join(", ")
         );
     }
     println!("trace                {}", out.display());

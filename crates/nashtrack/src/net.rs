@@ -151,8 +151,10 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         );
     }
     println!("dropped (coordinator) {}", outcome.drops);
-    let total: u64 = outcome.player_drops.iter().sum();
-    println!("dropped (players)    {total} {:?}", outcome.player_drops);
+    let mut all = nashtrack_net::counters::Drops::default();
+    outcome.player_drops.iter().for_each(|d| all.merge(d));
+    let totals: Vec<u64> = outcome.player_drops.iter().map(|d| d.total()).collect();
+    println!("dropped (players)    {all} per player {totals:?}");
     if !outcome.degraded_ticks.is_empty() || !outcome.absences.is_empty() {
         println!(
             "degraded ticks       {} {}",
