@@ -385,173 +385,509 @@ fn a_killed_player_fails_the_run_cleanly() {
     );
 }
 
-/// Injects malformed and hostile messages from a separate Zenoh session
-/// during a run: the trace is unchanged and every drop is counted.
-#[test]
-fn hostile_messages_are_dropped_and_counted() {
-    use nashtrack_net::keys::Keys;
-    use nashtrack_net::wire::{encode, Envelope, Payload, COORDINATOR, VERSION};
+/// The envelope as docs/protocol.md documents it, encoded by hand: an
+/// outside attacker's encoder, sharing no code with nashtrack-net's.
+mod forge {
+    pub const COORDINATOR: u32 = u32::MAX;
 
-    let args = ["--ticks=2500", "--eps=0.05", "--q=20"];
-    let net = tmp("hostile-net.csv");
-    let local = tmp("hostile-sim.csv");
+    pub enum Payload<'a> {
+        Tick(f64),
+        Iterate(&'a [f64]),
+        Report(&'a [f64], &'a [(u16, u64)]),
+        Diverged,
+        Stop(bool, &'a str),
+        Rejoin(&'a [f64]),
+    }
+
+    fn floats(out: &mut Vec<u8>, x: &[f64]) {
+        out.extend((x.len() as u64).to_le_bytes());
+        for v in x {
+            out.extend(v.to_le_bytes());
+        }
+    }
+
+    pub fn envelope(version: u16, run: u64, sender: u32, k: u64, s: u32, p: Payload) -> Vec<u8> {
+        let mut out = Vec::with_capacity(128);
+        out.extend(version.to_le_bytes());
+        out.extend(run.to_le_bytes());
+        out.extend(sender.to_le_bytes());
+        out.extend(k.to_le_bytes());
+        out.extend(s.to_le_bytes());
+        match p {
+            Payload::Tick(t) => {
+                out.extend(0u32.to_le_bytes());
+                out.extend(t.to_le_bytes());
+            }
+            Payload::Iterate(x) => {
+                out.extend(1u32.to_le_bytes());
+                floats(&mut out, x);
+            }
+            Payload::Report(x, dropped) => {
+                out.extend(2u32.to_le_bytes());
+                floats(&mut out, x);
+                out.extend((dropped.len() as u64).to_le_bytes());
+                for (code, n) in dropped {
+                    out.extend(code.to_le_bytes());
+                    out.extend(n.to_le_bytes());
+                }
+            }
+            Payload::Diverged => out.extend(3u32.to_le_bytes()),
+            Payload::Stop(ok, reason) => {
+                out.extend(4u32.to_le_bytes());
+                out.push(ok as u8);
+                out.extend((reason.len() as u64).to_le_bytes());
+                out.extend(reason.as_bytes());
+            }
+            Payload::Rejoin(x) => {
+                out.extend(5u32.to_le_bytes());
+                floats(&mut out, x);
+            }
+        }
+        out
+    }
+}
+
+/// An outside Zenoh session that knows only the run's id floods every key
+/// of a running `tau = 2` run (debug build) with at least 10,000 messages
+/// of every kind docs/protocol.md lists as dropped, plus ticks and steps
+/// at the edges of their types and replays of real messages. The trace
+/// equals the simulator's to the bit, and every message is counted, by
+/// reason, by every process it reached.
+#[test]
+fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
+    use forge::{envelope, Payload, COORDINATOR};
+    use std::collections::BTreeMap;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::Arc;
+
+    const PER_KIND: u64 = 10_000;
+    const VERSION: u16 = 2;
+    const TICKS: u64 = 5000;
+    let args = [
+        "--tau=2",
+        "--eps=0.05",
+        "--q=20",
+        "--h=0.004",
+        "--ticks=5000",
+    ];
+    let net = tmp("flood-net.csv");
+    let local = tmp("flood-sim.csv");
+    let summary_path = tmp("flood-summary.json");
     sim(&args, &local);
     let run_id = 0x0bad_0000_0000_0000u64 + std::process::id() as u64;
     let base = free_base_port(8);
-    let mut child = spawn_launch(&args, run_id, base, &net);
+    let summary_flag = format!("--summary-json={}", summary_path.display());
+    // Real time: the run lasts at least TICKS h = 20 s, so the whole flood
+    // lands while it runs, and stays exact (a tick waits for every report).
+    let launch_args: Vec<&str> = args
+        .iter()
+        .copied()
+        .chain(["--realtime", summary_flag.as_str()])
+        .collect();
+    let mut child = spawn_launch(&launch_args, run_id, base, &net);
 
     let rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
         .enable_all()
         .build()
         .unwrap();
-    let injected = rt.block_on(async {
+    // What was sent, by the reason its receivers must give.
+    let (to_players, to_coordinator, replays) = rt.block_on(async {
         let endpoints: Vec<String> = (0..=5)
-            .map(|i| format!("tcp/127.0.0.1:{}", base + i))
+            .map(|i| format!("\"tcp/127.0.0.1:{}\"", base + i))
             .collect();
-        let opts = nashtrack_net::ZenohOptions {
-            connect: endpoints,
-            connect_timeout_ms: Some(30_000),
-            ..Default::default()
-        };
-        let session = nashtrack_net::open(&opts).await.unwrap();
-        let keys = Keys::new(run_id);
-        let ticks = session.declare_subscriber(keys.tick()).await.unwrap();
-        // Wait until the run is well under way.
-        let mut k_now = 0;
-        let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
-        while k_now < 20 {
+        let mut config = zenoh::Config::default();
+        config.insert_json5("mode", "\"peer\"").unwrap();
+        config
+            .insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
+        config
+            .insert_json5("connect/endpoints", &format!("[{}]", endpoints.join(",")))
+            .unwrap();
+        config.insert_json5("connect/timeout_ms", "30000").unwrap();
+        config
+            .insert_json5("connect/exit_on_failure", "true")
+            .unwrap();
+        let session = zenoh::open(config).await.unwrap();
+        let prefix = format!("nashtrack/{run_id:016x}");
+        let key = |rest: &str| format!("{prefix}/{rest}");
+        // Wait until the run is past tick 0 (so k = 0 is stale everywhere).
+        let ticks = session.declare_subscriber(key("tick")).await.unwrap();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
+        loop {
             let s = tokio::time::timeout_at(deadline, ticks.recv_async())
                 .await
                 .expect("no ticks seen")
                 .unwrap();
-            if let Ok(e) = nashtrack_net::wire::decode(&s.payload().to_bytes(), run_id, 10) {
-                k_now = e.k;
+            let b = s.payload().to_bytes();
+            if b.len() >= 26 && u64::from_le_bytes(b[14..22].try_into().unwrap()) >= 3 {
+                break;
             }
         }
-        let iterate = session.declare_publisher(keys.iterate(1)).await.unwrap();
-        let report = session.declare_publisher(keys.report(2)).await.unwrap();
-        let stranger = session.declare_publisher(keys.report(7)).await.unwrap();
-        let tick = session.declare_publisher(keys.tick()).await.unwrap();
-        for p in [&iterate, &report, &tick] {
-            let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
-            while !p.matching_status().await.unwrap().matching() {
-                assert!(
-                    tokio::time::Instant::now() < deadline,
-                    "hostile publisher never matched"
-                );
-                tokio::time::sleep(Duration::from_millis(10)).await;
-            }
+        drop(ticks);
+        // Replays: every real iterate and report, published again as is.
+        let replayed = Arc::new(AtomicU64::new(0));
+        let mut replay_subs = Vec::new();
+        for (what, keyexpr) in [("iterate", key("iterate/*")), ("report", key("report/*"))] {
+            let (tx, rx) = flume_like_channel();
+            let sub = session
+                .declare_subscriber(keyexpr)
+                .callback(move |s: zenoh::sample::Sample| {
+                    let _ = tx.send((s.key_expr().to_string(), s.payload().to_bytes().to_vec()));
+                })
+                .await
+                .unwrap();
+            replay_subs.push((what, sub, rx));
         }
-        let env = |sender: u32, k: u64, s: u32, payload: Payload| {
-            encode(&Envelope {
-                version: VERSION,
-                run: run_id,
-                sender,
-                k,
-                s,
-                payload,
-            })
+        let publisher = |k: String| {
+            let session = session.clone();
+            async move {
+                let p = session
+                    .declare_publisher(k)
+                    .congestion_control(zenoh::qos::CongestionControl::Block)
+                    .await
+                    .unwrap();
+                let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+                while !p.matching_status().await.unwrap().matching() {
+                    assert!(
+                        tokio::time::Instant::now() < deadline,
+                        "no subscriber matched"
+                    );
+                    tokio::time::sleep(Duration::from_millis(10)).await;
+                }
+                p
+            }
         };
-        let x = vec![1.0; 10];
-        let mut bad_iterates: Vec<Vec<u8>> = vec![
-            b"not bincode at all".to_vec(),
-            vec![0xff; 4096],
-            encode(&Envelope {
-                version: 99,
-                run: run_id,
-                sender: 1,
-                k: k_now,
-                s: 0,
-                payload: Payload::Iterate { x: x.clone() },
-            }),
-            encode(&Envelope {
-                version: VERSION,
-                run: run_id ^ 1,
-                sender: 1,
-                k: k_now,
-                s: 0,
-                payload: Payload::Iterate { x: x.clone() },
-            }),
-            env(1, k_now + 1, 0, Payload::Iterate { x: vec![1.0; 3] }),
-            env(
-                1,
-                k_now + 1,
-                0,
-                Payload::Iterate {
-                    x: vec![f64::NAN; 10],
-                },
-            ),
-            env(3, k_now + 1, 0, Payload::Iterate { x: x.clone() }),
-            env(1, 1, 0, Payload::Iterate { x: x.clone() }),
-            env(1, k_now + 1000, 0, Payload::Iterate { x: x.clone() }),
-            env(1, k_now + 1, 5, Payload::Iterate { x: x.clone() }),
+        let tick = publisher(key("tick")).await;
+        let control = publisher(key("control")).await;
+        let rejoin = publisher(key("rejoin/3")).await;
+        let iterate = publisher(key("iterate/1")).await;
+        let report = publisher(key("report/2")).await;
+        let stranger = publisher(key("report/99")).await;
+
+        let x = [1.0f64; 10];
+        let nan = [
+            0.0,
+            f64::NAN,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            f64::INFINITY,
         ];
-        let mut n = 0;
-        for b in bad_iterates.drain(..) {
-            iterate.put(b).await.unwrap();
-            n += 1;
+        let short = [1.0f64; 3];
+        let h = 0.004f64;
+        let extreme = [1u64 << 63, (1 << 63) + 1, u64::MAX, u64::MAX - 1];
+        let env =
+            |sender: u32, k: u64, s: u32, p: Payload| envelope(VERSION, run_id, sender, k, s, p);
+        // (publisher, reason, bytes of message i): every kind, PER_KIND times.
+        type Make<'a> = Box<dyn Fn(u64) -> Vec<u8> + 'a>;
+        let kinds: Vec<(&zenoh::pubsub::Publisher, &str, bool, Make)> = vec![
+            // To every player, on the tick key.
+            (
+                &tick,
+                "undecodable",
+                true,
+                Box::new(|i| vec![1, 2, (i % 250) as u8]),
+            ),
+            (&tick, "too large", true, Box::new(|_| vec![0xab; 4000])),
+            (
+                &tick,
+                "wrong version",
+                true,
+                Box::new(|i| envelope(1, run_id, COORDINATOR, i, 0, Payload::Tick(i as f64 * h))),
+            ),
+            (
+                &tick,
+                "wrong run",
+                true,
+                Box::new(|i| {
+                    envelope(
+                        VERSION,
+                        run_id ^ 1,
+                        COORDINATOR,
+                        i,
+                        0,
+                        Payload::Tick(i as f64 * h),
+                    )
+                }),
+            ),
+            (
+                &tick,
+                "unexpected payload",
+                true,
+                Box::new(|i| env(0, i, 0, Payload::Tick(i as f64 * h))),
+            ),
+            (
+                &tick,
+                "bad tick time",
+                true,
+                Box::new(|i| {
+                    env(
+                        COORDINATOR,
+                        i % TICKS,
+                        0,
+                        Payload::Tick((i % TICKS) as f64 * h + 1.0),
+                    )
+                }),
+            ),
+            (
+                &tick,
+                "stale",
+                true,
+                Box::new(|_| env(COORDINATOR, 0, 0, Payload::Tick(0.0))),
+            ),
+            (
+                &tick,
+                "future",
+                true,
+                Box::new(|_| env(COORDINATOR, TICKS, 0, Payload::Tick(TICKS as f64 * h))),
+            ),
+            (
+                &tick,
+                "beyond the run",
+                true,
+                Box::new(|i| {
+                    let k = extreme[(i % 4) as usize];
+                    env(COORDINATOR, k, 0, Payload::Tick(k as f64 * h))
+                }),
+            ),
+            (
+                &control,
+                "future",
+                true,
+                Box::new(|_| env(COORDINATOR, TICKS, 0, Payload::Stop(false, "forged"))),
+            ),
+            (
+                &control,
+                "beyond the run",
+                true,
+                Box::new(|i| {
+                    env(
+                        COORDINATOR,
+                        extreme[(i % 4) as usize],
+                        0,
+                        Payload::Stop(true, "forged"),
+                    )
+                }),
+            ),
+            // To player 3 only.
+            (
+                &rejoin,
+                "not fault tolerant",
+                false,
+                Box::new(|i| env(COORDINATOR, 1 + i % TICKS, 0, Payload::Rejoin(&x))),
+            ),
+            // To player 1's two neighbours.
+            (
+                &iterate,
+                "spoofed sender",
+                false,
+                Box::new(|i| env(2, 1 + i % TICKS, 0, Payload::Iterate(&x))),
+            ),
+            (
+                &iterate,
+                "wrong dimension",
+                false,
+                Box::new(|i| env(1, 1 + i % TICKS, 0, Payload::Iterate(&short))),
+            ),
+            (
+                &iterate,
+                "non-finite",
+                false,
+                Box::new(|i| env(1, 1 + i % TICKS, 1, Payload::Iterate(&nan))),
+            ),
+            (
+                &iterate,
+                "stale",
+                false,
+                Box::new(|i| env(1, 0, (i % 2) as u32, Payload::Iterate(&x))),
+            ),
+            (
+                &iterate,
+                "future",
+                false,
+                Box::new(|i| env(1, TICKS, (i % 2) as u32, Payload::Iterate(&x))),
+            ),
+            (
+                &iterate,
+                "beyond the run",
+                false,
+                Box::new(|i| env(1, extreme[(i % 4) as usize], 1, Payload::Iterate(&x))),
+            ),
+            (
+                &iterate,
+                "bad step",
+                false,
+                Box::new(|i| {
+                    env(
+                        1,
+                        1 + i % TICKS,
+                        [2, 3, u32::MAX][(i % 3) as usize],
+                        Payload::Iterate(&x),
+                    )
+                }),
+            ),
+            (
+                &iterate,
+                "unexpected payload",
+                false,
+                Box::new(|i| env(1, i, 0, Payload::Report(&x, &[]))),
+            ),
+            // To the coordinator.
+            (
+                &stranger,
+                "unknown sender",
+                false,
+                Box::new(|i| env(99, i % TICKS, 0, Payload::Report(&x, &[]))),
+            ),
+            (
+                &report,
+                "spoofed sender",
+                false,
+                Box::new(|i| env(3, i % TICKS, 0, Payload::Report(&x, &[]))),
+            ),
+            (
+                &report,
+                "wrong dimension",
+                false,
+                Box::new(|i| env(2, i % TICKS, 0, Payload::Report(&short, &[]))),
+            ),
+            (
+                &report,
+                "non-finite",
+                false,
+                Box::new(|i| env(2, i % TICKS, 0, Payload::Report(&nan, &[]))),
+            ),
+            (
+                &report,
+                "stale",
+                false,
+                Box::new(|_| env(2, 0, 0, Payload::Report(&x, &[]))),
+            ),
+            (
+                &report,
+                "future",
+                false,
+                Box::new(|_| env(2, TICKS, 0, Payload::Report(&x, &[]))),
+            ),
+            (
+                &report,
+                "beyond the run",
+                false,
+                Box::new(|i| env(2, extreme[(i % 4) as usize], 0, Payload::Report(&x, &[]))),
+            ),
+            (
+                &report,
+                "bad drop counts",
+                false,
+                Box::new(|i| env(2, i % TICKS, 0, Payload::Report(&x, &[(999, i)]))),
+            ),
+            (
+                &report,
+                "bad step",
+                false,
+                Box::new(|i| {
+                    env(
+                        2,
+                        i % TICKS,
+                        [2, u32::MAX][(i % 2) as usize],
+                        Payload::Diverged,
+                    )
+                }),
+            ),
+            (
+                &report,
+                "future",
+                false,
+                Box::new(|_| env(2, TICKS, 0, Payload::Diverged)),
+            ),
+            (
+                &report,
+                "unexpected payload",
+                false,
+                Box::new(|i| env(2, i, 0, Payload::Tick(0.0))),
+            ),
+        ];
+        let mut seen = std::collections::HashSet::new();
+        let mut to_players: BTreeMap<&str, u64> = BTreeMap::new();
+        let mut to_coordinator: BTreeMap<&str, u64> = BTreeMap::new();
+        macro_rules! replay {
+            () => {
+                // Replay what has been heard so far: genuine messages only
+                // (the subscriber also hears this session's own puts), each
+                // once.
+                for (what, _, rx) in &replay_subs {
+                    while let Ok((k, bytes)) = rx.try_recv() {
+                        if replayed.load(Ordering::Relaxed) >= PER_KIND
+                            || !genuine(run_id, &k, &bytes)
+                            || !seen.insert(bytes.clone())
+                        {
+                            continue;
+                        }
+                        session
+                            .put(k, bytes)
+                            .congestion_control(zenoh::qos::CongestionControl::Block)
+                            .await
+                            .unwrap();
+                        let (map, n) = match *what {
+                            "iterate" => (&mut to_players, 2),
+                            _ => (&mut to_coordinator, 1),
+                        };
+                        *map.entry("replay").or_default() += n;
+                        replayed.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            };
         }
-        report
-            .put(env(
-                2,
-                0,
-                0,
-                Payload::Report {
-                    x: x.clone(),
-                    dropped: vec![],
-                },
-            ))
-            .await
-            .unwrap();
-        report
-            .put(env(
-                2,
-                k_now + 500,
-                0,
-                Payload::Report {
-                    x: vec![0.0; 4],
-                    dropped: vec![],
-                },
-            ))
-            .await
-            .unwrap();
-        report
-            .put(env(
-                3,
-                k_now,
-                0,
-                Payload::Report {
-                    x: x.clone(),
-                    dropped: vec![],
-                },
-            ))
-            .await
-            .unwrap();
-        report.put(b"\x01\x02".to_vec()).await.unwrap();
-        stranger
-            .put(env(
-                7,
-                k_now,
-                0,
-                Payload::Report {
-                    x: x.clone(),
-                    dropped: vec![],
-                },
-            ))
-            .await
-            .unwrap();
-        tick.put(env(COORDINATOR, k_now + 3, 0, Payload::Tick { t: 12345.0 }))
-            .await
-            .unwrap();
-        tick.put(env(0, k_now + 3, 0, Payload::Tick { t: 0.0 }))
-            .await
-            .unwrap();
+        let started = Instant::now();
+        for i in 0..PER_KIND {
+            for (p, reason, everyone, make) in &kinds {
+                p.put(make(i)).await.unwrap();
+                // A tick-key or control message reaches all five players,
+                // an iterate of player 1 its two neighbours, a rejoin of
+                // player 3 player 3, a report the coordinator.
+                let key = p.key_expr().as_str();
+                let (map, n) = if key.contains("/report/") {
+                    (&mut to_coordinator, 1)
+                } else if *everyone {
+                    (&mut to_players, 5)
+                } else if key.contains("/iterate/") {
+                    (&mut to_players, 2)
+                } else {
+                    (&mut to_players, 1)
+                };
+                *map.entry(reason).or_default() += n;
+            }
+            replay!();
+        }
+        // The run slows under the flood: go on replaying until there are
+        // PER_KIND replays (the run has thousands of ticks left).
+        let flood_time = started.elapsed();
+        while replayed.load(Ordering::Relaxed) < PER_KIND
+            && started.elapsed() < Duration::from_secs(120)
+        {
+            replay!();
+            tokio::time::sleep(Duration::from_millis(2)).await;
+        }
+        eprintln!(
+            "flood: {} kinds x {PER_KIND} messages in {flood_time:?}, {} replays in {:?}",
+            kinds.len(),
+            replayed.load(Ordering::Relaxed),
+            started.elapsed()
+        );
+        drop(replay_subs);
         let _ = session.close().await;
-        n
+        (to_players, to_coordinator, replayed.load(Ordering::Relaxed))
     });
-    assert_eq!(injected, 10);
-    wait_for(Duration::from_secs(240), "the run to finish", || {
+    assert!(
+        replays >= PER_KIND,
+        "only {replays} real messages to replay"
+    );
+    wait_for(Duration::from_secs(300), "the run to finish", || {
         child.try_wait().unwrap().is_some()
     });
     let out = child.wait_with_output().unwrap();
@@ -559,29 +895,81 @@ fn hostile_messages_are_dropped_and_counted() {
     assert_eq!(
         std::fs::read(&net).unwrap(),
         std::fs::read(&local).unwrap(),
-        "hostile messages changed the trace"
+        "hostile messages changed the trace:\n{summary}"
     );
-    let count = |label: &str| -> u64 {
-        let line = summary
-            .lines()
-            .find(|l| l.starts_with(label))
-            .unwrap_or_else(|| panic!("no {label} in {summary}"));
-        line[label.len()..]
-            .split_whitespace()
-            .next()
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&summary_path).unwrap()).unwrap();
+    let counted = |v: &serde_json::Value| -> BTreeMap<String, u64> {
+        v.as_object()
             .unwrap()
-            .parse()
-            .unwrap()
+            .iter()
+            .map(|(k, n)| (k.clone(), n.as_u64().unwrap()))
+            .collect()
     };
-    // Players 0 and 2 subscribe to iterate/1: each of the 10 bad iterates
-    // reaches at least one of them; the two bad ticks reach all five.
-    let by_players = count("dropped (players)");
-    let by_coordinator = count("dropped (coordinator)");
-    assert!(
-        by_players >= 10 + 2,
-        "players dropped only {by_players}:\n{summary}"
-    );
-    assert_eq!(by_coordinator, 5, "coordinator drops:\n{summary}");
+    let coordinator = counted(&report["dropped_coordinator"]);
+    let mut players: BTreeMap<String, u64> = BTreeMap::new();
+    for p in report["dropped_players"].as_array().unwrap() {
+        for (k, n) in counted(p) {
+            *players.entry(k).or_default() += n;
+        }
+    }
+    // A replay is stale or a duplicate, depending on when it lands (or,
+    // landing first, makes the real one the duplicate): one drop each.
+    let check = |got: &BTreeMap<String, u64>, sent: &BTreeMap<&str, u64>, who: &str| {
+        let mut want: BTreeMap<String, u64> = sent
+            .iter()
+            .filter(|(k, _)| **k != "replay")
+            .map(|(k, n)| (k.to_string(), *n))
+            .collect();
+        let replays = sent.get("replay").copied().unwrap_or(0);
+        let mut got = got.clone();
+        let stale_or_dup =
+            got.remove("duplicate").unwrap_or(0) + got.get("stale").copied().unwrap_or(0);
+        got.remove("stale");
+        let want_stale = want.remove("stale").unwrap_or(0);
+        assert_eq!(got, want, "{who}: drops by reason\n{summary}");
+        assert_eq!(
+            stale_or_dup,
+            want_stale + replays,
+            "{who}: stale and duplicate\n{summary}"
+        );
+    };
+    check(&coordinator, &to_coordinator, "coordinator");
+    check(&players, &to_players, "players");
+    // Every kind went out PER_KIND times (replays: PER_KIND in all, over
+    // iterates and reports).
+    for (reason, n) in to_players.iter().chain(&to_coordinator) {
+        assert!(*reason == "replay" || *n >= PER_KIND, "{reason}: only {n}");
+    }
+    eprintln!("drops: coordinator {coordinator:?}\nplayers {players:?}");
+}
+
+/// An unbounded channel for the replay callbacks.
+fn flume_like_channel<T>() -> (std::sync::mpsc::Sender<T>, std::sync::mpsc::Receiver<T>) {
+    std::sync::mpsc::channel()
+}
+
+/// Whether `bytes` on `key` is a message a real player of run `run` sent
+/// (by the documented layout): an iterate or a report of 10 finite
+/// entries from the key's own player. The flood's own messages all fail it.
+fn genuine(run: u64, key: &str, bytes: &[u8]) -> bool {
+    let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
+    let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap());
+    if bytes.len() < 38 + 80 || u16::from_le_bytes([bytes[0], bytes[1]]) != 2 || u64_at(2) != run {
+        return false;
+    }
+    let Some(id) = key.rsplit('/').next().and_then(|i| i.parse::<u32>().ok()) else {
+        return false;
+    };
+    let tag = if key.contains("/iterate/") { 1 } else { 2 };
+    let x: Vec<f64> = (0..10)
+        .map(|i| f64::from_bits(u64_at(38 + 8 * i)))
+        .collect();
+    u32_at(10) == id
+        && u32_at(26) == tag
+        && u64_at(30) == 10
+        && x.iter().all(|v| v.is_finite())
+        && x.iter().any(|v| *v != 1.0)
 }
 
 /// Router mode: a `nashtrack router` and every process in client mode

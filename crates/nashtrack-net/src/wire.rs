@@ -119,6 +119,45 @@ mod tests {
         }
     }
 
+    /// The byte layout docs/protocol.md documents, built by hand: an
+    /// outside implementation can rely on it.
+    #[test]
+    fn the_documented_layout_is_the_encoding() {
+        let mut want = Vec::new();
+        want.extend(VERSION.to_le_bytes());
+        want.extend(7u64.to_le_bytes()); // run
+        want.extend(2u32.to_le_bytes()); // sender
+        want.extend(11u64.to_le_bytes()); // k
+        want.extend(1u32.to_le_bytes()); // s
+        want.extend(2u32.to_le_bytes()); // Payload::Report
+        want.extend(2u64.to_le_bytes()); // x: length, then the floats
+        want.extend(0.5f64.to_le_bytes());
+        want.extend((-1.0f64).to_le_bytes());
+        want.extend(1u64.to_le_bytes()); // dropped: length, then (u16, u64)
+        want.extend(3u16.to_le_bytes());
+        want.extend(9u64.to_le_bytes());
+        let got = encode(&env(Payload::Report {
+            x: vec![0.5, -1.0],
+            dropped: vec![(3, 9)],
+        }));
+        assert_eq!(got, want);
+        let stop = encode(&env(Payload::Stop {
+            ok: true,
+            reason: "ab".into(),
+        }));
+        let tail: Vec<u8> = [
+            4u32.to_le_bytes().as_slice(),
+            &[1],
+            &2u64.to_le_bytes(),
+            b"ab",
+        ]
+        .concat();
+        assert_eq!(&stop[26..], tail.as_slice());
+        let tick = encode(&env(Payload::Tick { t: 0.25 }));
+        let tail: Vec<u8> = [0u32.to_le_bytes().as_slice(), &0.25f64.to_le_bytes()].concat();
+        assert_eq!(&tick[26..], tail.as_slice());
+    }
+
     #[test]
     fn round_trips_bit_for_bit() {
         let x = vec![1.0 / 3.0, -0.0, 1e-310, f64::MAX];

@@ -32,6 +32,9 @@ pub enum Command {
         out: PathBuf,
         #[command(flatten)]
         links: LinkArgs,
+        /// Also write the run's outcome as JSON here.
+        #[arg(long)]
+        summary_json: Option<PathBuf>,
     },
     /// Print the constants of Lemma 3 and Theorem 1 for these settings.
     Theory {
@@ -222,6 +225,11 @@ pub struct TickArgs {
     /// Longest wait for the reports of one tick, in seconds.
     #[arg(long, default_value_t = 30.0)]
     pub tick_timeout: f64,
+    /// Also write the run's outcome as JSON here: ticks, errors, drops by
+    /// reason (coordinator and each player), lost players, missed
+    /// deadlines, the failure if any (docs/protocol.md).
+    #[arg(long)]
+    pub summary_json: Option<PathBuf>,
 }
 
 /// Scheduling of the networked processes.

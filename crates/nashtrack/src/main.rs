@@ -39,7 +39,12 @@ fn main() -> ExitCode {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Sim { run, out, links } => sim(&run, &out, &links),
+        Command::Sim {
+            run,
+            out,
+            links,
+            summary_json,
+        } => sim(&run, &out, &links, summary_json.as_deref()),
         Command::Theory { run } => {
             let spec = run.spec()?;
             println!("{}", spec.game.describe());
@@ -121,7 +126,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-fn sim(run: &args::RunArgs, out: &std::path::Path, links: &args::LinkArgs) -> anyhow::Result<()> {
+fn sim(
+    run: &args::RunArgs,
+    out: &std::path::Path,
+    links: &args::LinkArgs,
+    summary_json: Option<&std::path::Path>,
+) -> anyhow::Result<()> {
     let spec = run.spec()?;
     let faults = links.faults()?;
     let mut sink = TraceSink::create(out, spec.settings.ticks, "sim")?;
@@ -155,7 +165,11 @@ fn sim(run: &args::RunArgs, out: &std::path::Path, links: &args::LinkArgs) -> an
         );
     }
     println!("trace                {}", out.display());
-    Ok(())
+    let mut report = output::RunReport::new("sim", &summary);
+    if let Some(a) = sim.adversary_stats() {
+        report.adversary_refused = a.refused.iter().map(|(k, v)| (k.to_string(), *v)).collect();
+    }
+    report.write(summary_json)
 }
 
 fn jitter(h: f64, seconds: f64) -> anyhow::Result<()> {

@@ -14,7 +14,7 @@ use tokio::process::{Child, Command};
 use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
 
 use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs, SchedArgs, TickArgs};
-use crate::output::TraceSink;
+use crate::output::{AbsenceReport, RunReport, TraceSink};
 
 /// zenoh::open panics on a current-thread runtime, so every networked
 /// command runs on a small multi-threaded one. `zenoh_runtime` is Zenoh's
@@ -175,6 +175,28 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         }
     }
     println!("trace                {}", a.ticks.out.display());
+    let by_reason =
+        |d: &nashtrack_net::counters::Drops| d.iter().map(|(k, v)| (k.to_string(), v)).collect();
+    RunReport {
+        wall_seconds: secs,
+        startup_seconds: outcome.startup.as_secs_f64(),
+        dropped_coordinator: by_reason(&outcome.drops),
+        dropped_players: outcome.player_drops.iter().map(by_reason).collect(),
+        degraded_ticks: outcome.degraded_ticks.clone(),
+        absences: outcome
+            .absences
+            .iter()
+            .map(|a| AbsenceReport {
+                player: a.player,
+                lost_at: a.lost_at,
+                rejoined_at: a.rejoined_at,
+            })
+            .collect(),
+        missed_deadlines: outcome.missed_deadlines.clone(),
+        failure: outcome.failure.clone(),
+        ..RunReport::new("launch", &summary)
+    }
+    .write(a.ticks.summary_json.as_deref())?;
     match outcome.failure {
         Some(f) => bail!("run failed after {} rows: {f}", outcome.rows),
         None => Ok(()),
@@ -333,6 +355,9 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             .arg("--out")
             .arg(&a.ticks.out)
             .arg(format!("--tick-timeout={}", a.ticks.tick_timeout));
+        if let Some(p) = &a.ticks.summary_json {
+            coord.arg("--summary-json").arg(p);
+        }
         if a.ticks.realtime {
             coord.arg("--realtime");
         }

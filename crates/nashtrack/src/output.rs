@@ -121,3 +121,61 @@ impl Summary {
         }
     }
 }
+
+/// The machine-readable outcome of a run (`--summary-json`).
+#[derive(Debug, Default, serde::Serialize)]
+pub struct RunReport {
+    /// `sim` or `launch`.
+    pub driver: &'static str,
+    /// Rows written, tick 0 included.
+    pub rows: u64,
+    pub initial_tracking_error: Option<f64>,
+    pub final_tracking_error: Option<f64>,
+    pub final_consensus_error: Option<f64>,
+    /// Mean and maximum tracking error over `k >= ticks / 2`.
+    pub tail_mean_tracking_error: Option<f64>,
+    pub tail_max_tracking_error: Option<f64>,
+    pub wall_seconds: f64,
+    pub startup_seconds: f64,
+    /// Messages the coordinator dropped, by reason.
+    pub dropped_coordinator: std::collections::BTreeMap<String, u64>,
+    /// Messages each player dropped, by reason, in id order.
+    pub dropped_players: Vec<std::collections::BTreeMap<String, u64>>,
+    pub degraded_ticks: Vec<u64>,
+    pub absences: Vec<AbsenceReport>,
+    pub missed_deadlines: Vec<u64>,
+    /// Hostile inputs refused by reason (`sim --adversary`).
+    pub adversary_refused: std::collections::BTreeMap<String, u64>,
+    /// Why the run ended early, if it did.
+    pub failure: Option<String>,
+}
+
+#[derive(Debug, serde::Serialize)]
+pub struct AbsenceReport {
+    pub player: u32,
+    pub lost_at: u64,
+    pub rejoined_at: Option<u64>,
+}
+
+impl RunReport {
+    pub fn new(driver: &'static str, s: &Summary) -> Self {
+        RunReport {
+            driver,
+            rows: s.rows,
+            initial_tracking_error: s.first.map(|r| r.tracking_error),
+            final_tracking_error: s.last.map(|r| r.tracking_error),
+            final_consensus_error: s.last.map(|r| r.consensus_error),
+            tail_mean_tracking_error: (s.tail_n > 0).then_some(s.tail_mean),
+            tail_max_tracking_error: (s.tail_n > 0).then_some(s.tail_max),
+            ..Default::default()
+        }
+    }
+
+    /// Writes the report to `path`, if one was asked for.
+    pub fn write(&self, path: Option<&Path>) -> anyhow::Result<()> {
+        let Some(path) = path else { return Ok(()) };
+        let text = serde_json::to_string_pretty(self).context("cannot encode the summary")?;
+        std::fs::write(path, text + "\n")
+            .with_context(|| format!("cannot write summary {}", path.display()))
+    }
+}
