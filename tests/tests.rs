@@ -12,10 +12,21 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 
+/// A path for a test's file, under cargo's scratch folder for integration
+/// tests (inside `target/`, not the machine's /tmp), one folder per run.
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("nashtrack-tests-{}", std::process::id()));
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("run-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     dir.join(name)
+}
+
+/// A folder removed when dropped, even when the test fails: for secrets.
+struct RemoveOnDrop(PathBuf);
+
+impl Drop for RemoveOnDrop {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 fn free_base_port(n: usize) -> u16 {
@@ -1214,6 +1225,7 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
     let net = tmp("secure-net.csv");
     let local = tmp("secure-sim.csv");
     let secrets = tmp("secrets");
+    let _cleanup = RemoveOnDrop(secrets.clone());
     sim(&args, &local);
     let run_id = 0x05ec_0000_0000_0000u64 + std::process::id() as u64;
     let base = free_base_port(8);

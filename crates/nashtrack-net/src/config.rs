@@ -141,6 +141,8 @@ mod tests {
             config_file: Some(file),
             ..Default::default()
         };
-        assert_eq!(queue(&o), "16");
+        let raised = queue(&o);
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(raised, "16");
     }
 }

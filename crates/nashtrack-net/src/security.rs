@@ -42,9 +42,10 @@ impl Secrets {
     }
 
     /// Creates fresh credentials for the coordinator and `players` players
-    /// in `dir` (created if needed; files readable by the owner only).
+    /// in `dir` (created if needed, and made private to the owner: mode
+    /// 0700, every file 0600 from the moment it exists).
     pub fn generate(dir: &Path, players: usize) -> anyhow::Result<Secrets> {
-        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        private_dir(dir)?;
         let secrets = Secrets {
             dir: dir.to_path_buf(),
         };
@@ -61,19 +62,49 @@ impl Secrets {
     }
 }
 
+/// Creates `dir` (and its parents) if needed and makes it 0700.
+fn private_dir(dir: &Path) -> anyhow::Result<()> {
+    let mut b = std::fs::DirBuilder::new();
+    b.recursive(true);
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::DirBuilderExt;
+        b.mode(0o700);
+    }
+    b.create(dir)
+        .with_context(|| format!("cannot create {}", dir.display()))?;
+    #[cfg(unix)]
+    {
+        // An existing folder keeps its mode through `create`.
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
+            .with_context(|| format!("cannot make {} private", dir.display()))?;
+    }
+    Ok(())
+}
+
+/// Writes `text` to `path`, readable by the owner only from the moment
+/// the file exists: it goes to a fresh 0600 file beside `path`, which is
+/// then renamed over it (an existing file's mode is never reused).
 fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
+    let context = || format!("cannot write {}", path.display());
+    let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
+    let _ = std::fs::remove_file(&tmp);
     let mut opts = std::fs::OpenOptions::new();
-    opts.write(true).create(true).truncate(true);
+    opts.write(true).create_new(true);
     #[cfg(unix)]
     {
         use std::os::unix::fs::OpenOptionsExt;
         opts.mode(0o600);
     }
-    let mut f = opts
-        .open(path)
-        .with_context(|| format!("cannot write {}", path.display()))?;
-    f.write_all(text.as_bytes())
-        .with_context(|| format!("cannot write {}", path.display()))
+    let written = opts
+        .open(&tmp)
+        .and_then(|mut f| f.write_all(text.as_bytes()).and_then(|()| f.sync_all()))
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written.with_context(context)
 }
 
 /// 128 random bits from the operating system, as hex.
@@ -163,9 +194,34 @@ pub fn acl_json5(run: u64, players: usize) -> String {
 mod tests {
     use super::*;
 
+    /// A folder removed when dropped, even when the test fails.
+    struct Scratch(PathBuf);
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    fn mode(p: &Path) -> u32 {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::metadata(p).unwrap().permissions().mode() & 0o777
+    }
+
     #[test]
     fn secrets_are_private_and_readable_back() {
-        let dir = std::env::temp_dir().join(format!("nashtrack-secrets-{}", std::process::id()));
+        let scratch = Scratch(
+            std::env::temp_dir().join(format!("nashtrack-test-secrets-{}", std::process::id())),
+        );
+        let dir = scratch.0.join("run");
+        // An existing, world-readable folder and file are made private.
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("dictionary"), "old\n").unwrap();
+        {
+            use std::os::unix::fs::PermissionsExt;
+            let open = std::fs::Permissions::from_mode(0o755);
+            std::fs::set_permissions(&dir, open.clone()).unwrap();
+            std::fs::set_permissions(dir.join("dictionary"), open).unwrap();
+        }
         let s = Secrets::generate(&dir, 3).unwrap();
         let (u, p) = read_credentials(&s.credentials("player-2")).unwrap();
         assert_eq!(u, "player-2");
@@ -173,16 +229,13 @@ mod tests {
         let dict = std::fs::read_to_string(s.dictionary()).unwrap();
         assert_eq!(dict.lines().count(), 4);
         assert!(dict.contains(&format!("player-2:{p}")));
-        #[cfg(unix)]
-        {
-            use std::os::unix::fs::PermissionsExt;
-            let mode = std::fs::metadata(s.dictionary())
-                .unwrap()
-                .permissions()
-                .mode();
-            assert_eq!(mode & 0o077, 0, "dictionary readable by others: {mode:o}");
+        assert_eq!(mode(&dir), 0o700);
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let p = e.unwrap().path();
+            assert_eq!(mode(&p), 0o600, "{}", p.display());
         }
-        std::fs::write(dir.join("bad"), "nopassword\n").unwrap();
+        write_private(&dir.join("bad"), "nopassword\n").unwrap();
+        assert_eq!(mode(&dir.join("bad")), 0o600);
         assert!(read_credentials(&dir.join("bad")).is_err());
     }
 

@@ -969,6 +969,7 @@ mod tests {
                 c.claim
             );
         }
+        let _ = std::fs::remove_dir_all(&dir);
         assert_eq!(
             html.matches("<svg").count(),
             7,
