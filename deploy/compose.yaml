@@ -5,29 +5,29 @@ version: "2.4"
 services:
   router:
     image: nashtrack:local
-    command: ["router", "--zenoh-config", "/zenoh/router.json5", "--dictionary", "/secrets/dictionary", "--acl", "--run-id", "1", "--players", "5"]
+    command: ["router", "--zenoh-config", "/zenoh/router.json5", "--listen", "quic/0.0.0.0:7447", "--dictionary", "/secrets/dictionary", "--acl", "--run-id", "1", "--players", "5", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/router.pem", "--tls-key", "/secrets/router.key"]
     volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   coordinator:
     image: nashtrack:local
-    command: ["coordinator", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--out", "/out/trace.csv", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/coordinator.cred"]
+    command: ["coordinator", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--out", "/out/trace.csv", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/coordinator.cred", "--connect", "quic/router:7447", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/coordinator.pem", "--tls-key", "/secrets/coordinator.key"]
     volumes: ["./zenoh:/zenoh:ro", "./out:/out", "./out/secrets:/secrets:ro"]
   player0:
     image: nashtrack:local
-    command: ["player", "--id", "0", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-0.cred"]
+    command: ["player", "--id", "0", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-0.cred", "--connect", "quic/router:7447", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/player-0.pem", "--tls-key", "/secrets/player-0.key"]
     volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   player1:
     image: nashtrack:local
-    command: ["player", "--id", "1", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-1.cred"]
+    command: ["player", "--id", "1", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-1.cred", "--connect", "quic/router:7447", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/player-1.pem", "--tls-key", "/secrets/player-1.key"]
     volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   player2:
     image: nashtrack:local
-    command: ["player", "--id", "2", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-2.cred"]
+    command: ["player", "--id", "2", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-2.cred", "--connect", "quic/router:7447", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/player-2.pem", "--tls-key", "/secrets/player-2.key"]
     volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   player3:
     image: nashtrack:local
-    command: ["player", "--id", "3", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-3.cred"]
+    command: ["player", "--id", "3", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-3.cred", "--connect", "quic/router:7447", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/player-3.pem", "--tls-key", "/secrets/player-3.key"]
     volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   player4:
     image: nashtrack:local
-    command: ["player", "--id", "4", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-4.cred"]
+    command: ["player", "--id", "4", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-4.cred", "--connect", "quic/router:7447", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/player-4.pem", "--tls-key", "/secrets/player-4.key"]
     volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]

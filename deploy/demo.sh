@@ -26,7 +26,7 @@ export NASHTRACK_BIN="$(cd "$(dirname "$bin")" && pwd)/$(basename "$bin")"
 ./build-image.sh || exit 1
 if [ "${NASHTRACK_INSECURE:-0}" != 1 ]; then
   # Fresh credentials for this run, mounted read-only into the containers.
-  "$bin" secrets --dir out/secrets --players "$n" >/dev/null || exit 1
+  "$bin" secrets --dir out/secrets --players "$n" --host router >/dev/null || exit 1
 fi
 start=$(date +%s.%N)
 docker-compose -p "$project" -f "$file" up --abort-on-container-exit --exit-code-from coordinator --no-color 2>&1 | grep --line-buffered -E '^coordinator|error' || true

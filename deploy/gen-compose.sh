@@ -3,9 +3,10 @@
 #   deploy/gen-compose.sh 8 > deploy/compose.yaml
 # $NASHTRACK_SETTINGS: run settings (default below); $NASHTRACK_FAULTS:
 # extra flags for the coordinator and players (e.g. --on-player-loss=continue).
-# Secure by default: the router refuses links without the run's
-# credentials (out/secrets, made by demo.sh) and enforces the run's ACL;
-# NASHTRACK_INSECURE=1 turns that off.
+# Secure by default: every link is QUIC with mutual TLS (the run's own CA),
+# the router refuses links without the run's credentials (out/secrets,
+# made by demo.sh) and enforces the run's ACL; NASHTRACK_INSECURE=1 turns
+# all of that off (plain TCP).
 set -euo pipefail
 n="${1:-5}"
 settings="${NASHTRACK_SETTINGS:---eps=0.05 --tau=10 --q=20 --ticks=1000}"
@@ -17,12 +18,16 @@ case "$faults" in *continue*) restart="
     restart: on-failure" ;; esac
 quote() { for a in "$@"; do printf ', "%s"' "$a"; done; }
 args() { quote $settings $faults; }
-secure() { [ "${NASHTRACK_INSECURE:-0}" = 1 ] || quote --credentials "/secrets/$1.cred"; }
+tls() { quote --tls-ca /secrets/ca.pem --tls-cert "/secrets/$1.pem" --tls-key "/secrets/$1.key"; }
+secure() {
+  [ "${NASHTRACK_INSECURE:-0}" = 1 ] ||
+    { quote --credentials "/secrets/$1.cred" --connect quic/router:7447; tls "$1"; }
+}
 if [ "${NASHTRACK_INSECURE:-0}" = 1 ]; then
   router_secure=""
   mount=""
 else
-  router_secure=$(quote --dictionary /secrets/dictionary --acl --run-id 1 --players "$n")
+  router_secure="$(quote --listen quic/0.0.0.0:7447 --dictionary /secrets/dictionary --acl --run-id 1 --players "$n")$(tls router)"
   mount=', "./out/secrets:/secrets:ro"'
 fi
 cat <<YAML

@@ -1236,7 +1236,7 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         .chain(["--secure", secrets_flag.as_str()])
         .collect();
     let mut child = spawn_launch(&secure_args, run_id, base, &net);
-    let router = format!("tcp/127.0.0.1:{base}");
+    let router = format!("quic/127.0.0.1:{base}");
     wait_for_rows(&net);
 
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -1245,11 +1245,18 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         .build()
         .unwrap();
     rt.block_on(async {
+        // Every client shows player 1's certificate (the links are QUIC
+        // with mutual TLS); what differs is the password.
         let client = |credentials: Option<PathBuf>| nashtrack_net::ZenohOptions {
             mode: Some("client".into()),
             connect: vec![router.clone()],
             connect_timeout_ms: Some(3000),
             credentials,
+            tls: Some(nashtrack_net::TlsFiles {
+                ca: secrets.join("ca.pem"),
+                cert: secrets.join("player-1.pem"),
+                key: secrets.join("player-1.key"),
+            }),
             ..Default::default()
         };
         // A member (player 1's credentials) tries to speak for others.
@@ -1328,4 +1335,317 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         summary.contains("dropped (players)    0 "),
         "forged iterates reached the players:\n{summary}"
     );
+}
+
+/// A relay between one process and the router that keeps every byte it
+/// passes, both ways: what an eavesdropper on that link would see.
+struct Tap {
+    port: u16,
+    seen: std::sync::Arc<std::sync::Mutex<Vec<u8>>>,
+}
+
+impl Tap {
+    fn bytes(&self) -> Vec<u8> {
+        self.seen.lock().unwrap().clone()
+    }
+
+    /// UDP (QUIC): one upstream socket per client address.
+    fn udp(target: u16) -> Tap {
+        use std::net::UdpSocket;
+        use std::sync::{Arc, Mutex};
+        let front = Arc::new(UdpSocket::bind("127.0.0.1:0").unwrap());
+        let port = front.local_addr().unwrap().port();
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let (f, s) = (front.clone(), seen.clone());
+        std::thread::spawn(move || {
+            let mut ups = std::collections::HashMap::new();
+            let mut buf = vec![0u8; 65536];
+            while let Ok((n, from)) = f.recv_from(&mut buf) {
+                s.lock().unwrap().extend_from_slice(&buf[..n]);
+                let up = ups.entry(from).or_insert_with(|| {
+                    let up = Arc::new(UdpSocket::bind("127.0.0.1:0").unwrap());
+                    up.connect(("127.0.0.1", target)).unwrap();
+                    let (up2, f2, s2) = (up.clone(), f.clone(), s.clone());
+                    std::thread::spawn(move || {
+                        let mut buf = vec![0u8; 65536];
+                        while let Ok(n) = up2.recv(&mut buf) {
+                            s2.lock().unwrap().extend_from_slice(&buf[..n]);
+                            let _ = f2.send_to(&buf[..n], from);
+                        }
+                    });
+                    up
+                });
+                let _ = up.send(&buf[..n]);
+            }
+        });
+        Tap { port, seen }
+    }
+
+    /// TCP: one upstream connection per accepted one.
+    fn tcp(target: u16) -> Tap {
+        use std::io::{Read, Write};
+        use std::net::TcpStream;
+        use std::sync::{Arc, Mutex};
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        let port = listener.local_addr().unwrap().port();
+        let seen = Arc::new(Mutex::new(Vec::new()));
+        let s = seen.clone();
+        std::thread::spawn(move || {
+            for client in listener.incoming().flatten() {
+                let Ok(up) = TcpStream::connect(("127.0.0.1", target)) else {
+                    continue;
+                };
+                let copy = |mut from: TcpStream, mut to: TcpStream, s: Arc<Mutex<Vec<u8>>>| {
+                    std::thread::spawn(move || {
+                        let mut buf = vec![0u8; 65536];
+                        while let Ok(n) = from.read(&mut buf) {
+                            if n == 0 || to.write_all(&buf[..n]).is_err() {
+                                break;
+                            }
+                            s.lock().unwrap().extend_from_slice(&buf[..n]);
+                        }
+                        let _ = to.shutdown(std::net::Shutdown::Both);
+                    });
+                };
+                copy(
+                    client.try_clone().unwrap(),
+                    up.try_clone().unwrap(),
+                    s.clone(),
+                );
+                copy(up, client, s.clone());
+            }
+        });
+        Tap { port, seen }
+    }
+}
+
+/// Runs a secure run by hand (router, coordinator, five players, as on
+/// separate machines: docs/deploy.md) with player 0 reaching the router
+/// through `tap`; returns the trace.
+fn run_through_tap(
+    scheme: &str,
+    secrets: &Path,
+    router: u16,
+    tap: u16,
+    run_id: u64,
+    args: &[&str],
+) -> PathBuf {
+    let out = tmp(&format!("tap-{scheme}.csv"));
+    let tls = |c: &mut Command, user: &str| {
+        if scheme == "quic" {
+            c.arg("--tls-ca")
+                .arg(secrets.join("ca.pem"))
+                .arg("--tls-cert")
+                .arg(secrets.join(format!("{user}.pem")))
+                .arg("--tls-key")
+                .arg(secrets.join(format!("{user}.key")));
+        }
+    };
+    let mut r = Command::new(BIN);
+    r.args([
+        "router",
+        &format!("--listen={scheme}/127.0.0.1:{router}"),
+        "--acl",
+    ])
+    .arg("--dictionary")
+    .arg(secrets.join("dictionary"))
+    .args([format!("--run-id={run_id}"), "--players=5".into()])
+    .stdout(Stdio::null())
+    .stderr(Stdio::null());
+    tls(&mut r, "router");
+    let mut router_proc = r.spawn().unwrap();
+    let client = |role: &str, user: &str, port: u16| {
+        let mut c = Command::new(BIN);
+        c.arg(role)
+            .args(args)
+            .args([
+                "--mode=client",
+                &format!("--connect={scheme}/127.0.0.1:{port}"),
+            ])
+            .arg(format!("--run-id={run_id}"))
+            .arg("--credentials")
+            .arg(secrets.join(format!("{user}.cred")))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped());
+        tls(&mut c, user);
+        c
+    };
+    let mut coordinator = client("coordinator", "coordinator", router);
+    coordinator.arg("--out").arg(&out);
+    let coordinator = coordinator.spawn().unwrap();
+    let mut players: Vec<Child> = (0..5u32)
+        .map(|i| {
+            let port = if i == 0 { tap } else { router };
+            let mut c = client("player", &format!("player-{i}"), port);
+            c.arg(format!("--id={i}"))
+                .stdout(Stdio::null())
+                .stderr(Stdio::null());
+            c.spawn().unwrap()
+        })
+        .collect();
+    let start = Instant::now();
+    let mut coordinator = coordinator;
+    while coordinator.try_wait().unwrap().is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(180),
+            "the {scheme} run did not end"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    ok(&coordinator.wait_with_output().unwrap());
+    for p in &mut players {
+        let _ = p.kill();
+        let _ = p.wait();
+    }
+    let _ = router_proc.kill();
+    let _ = router_proc.wait();
+    out
+}
+
+fn contains(haystack: &[u8], needle: &[u8]) -> bool {
+    haystack.windows(needle.len()).any(|w| w == needle)
+}
+
+/// `--secure` over QUIC encrypts: an eavesdropper between player 0 and
+/// the router sees player 0's estimate in the clear on a TCP run and
+/// nowhere on a QUIC run; the QUIC run still equals the simulator; and a
+/// client with the run's password but a certificate from another CA, or
+/// with no certificate, is refused.
+#[test]
+fn secure_runs_over_quic_are_encrypted_and_refuse_other_cas() {
+    let args = ["--ticks=300", "--eps=0.05", "--q=20"];
+    let secrets = tmp("tap-secrets");
+    let other = tmp("tap-other-secrets");
+    let _cleanup = (RemoveOnDrop(secrets.clone()), RemoveOnDrop(other.clone()));
+    for d in [&secrets, &other] {
+        ok(&run_with_timeout(
+            Command::new(BIN)
+                .args(["secrets", "--players=5"])
+                .arg("--dir")
+                .arg(d),
+            Duration::from_secs(30),
+        ));
+    }
+    let local = tmp("tap-sim.csv");
+    sim(&args, &local);
+    // Player 0's initial estimate: its tick-0 report and tick-1 iterate.
+    let spec = nashtrack_core::Settings {
+        ticks: 300,
+        eps: 0.05,
+        q: 20,
+        ..nashtrack_core::Settings::paper()
+    }
+    .validate()
+    .unwrap();
+    let x0 = spec.game.initial_estimate(nashtrack_core::PlayerId(0), 0);
+    let needle: Vec<u8> = x0.iter().flat_map(|v| v.to_le_bytes()).collect();
+
+    let mut seen = Vec::new();
+    for (scheme, tap) in [("tcp", Tap::tcp as fn(u16) -> Tap), ("quic", Tap::udp)] {
+        let router = free_base_port(1);
+        let tap = tap(router);
+        let run_id = 0x7a90_0000_0000_0000u64 + std::process::id() as u64 + router as u64;
+        let trace = run_through_tap(scheme, &secrets, router, tap.port, run_id, &args);
+        assert_eq!(
+            std::fs::read(&trace).unwrap(),
+            std::fs::read(&local).unwrap(),
+            "the {scheme} run differs from the simulator"
+        );
+        let bytes = tap.bytes();
+        assert!(
+            bytes.len() > 10_000,
+            "{scheme}: the tap saw only {} bytes",
+            bytes.len()
+        );
+        seen.push((scheme, contains(&bytes, &needle), bytes.len()));
+    }
+    assert_eq!(
+        seen.iter()
+            .map(|(s, found, _)| (*s, *found))
+            .collect::<Vec<_>>(),
+        [("tcp", true), ("quic", false)],
+        "player 0's estimate in the clear (scheme, found, bytes): {seen:?}"
+    );
+
+    // Strangers with the right password: another CA's certificate, or none.
+    let router = free_base_port(1);
+    let mut r = Command::new(BIN);
+    r.args(["router", &format!("--listen=quic/127.0.0.1:{router}")])
+        .arg("--dictionary")
+        .arg(secrets.join("dictionary"))
+        .arg("--tls-ca")
+        .arg(secrets.join("ca.pem"))
+        .arg("--tls-cert")
+        .arg(secrets.join("router.pem"))
+        .arg("--tls-key")
+        .arg(secrets.join("router.key"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null());
+    let mut router_proc = r.spawn().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let open = |certs: Option<&Path>| {
+        let opts = nashtrack_net::ZenohOptions {
+            mode: Some("client".into()),
+            connect: vec![format!("quic/127.0.0.1:{router}")],
+            connect_timeout_ms: Some(3000),
+            credentials: Some(secrets.join("player-1.cred")),
+            tls: Some(nashtrack_net::TlsFiles {
+                ca: secrets.join("ca.pem"),
+                cert: certs.map_or(secrets.join("missing.pem"), |d| d.join("player-1.pem")),
+                key: certs.map_or(secrets.join("missing.key"), |d| d.join("player-1.key")),
+            }),
+            ..Default::default()
+        };
+        rt.block_on(async {
+            match nashtrack_net::open(&opts).await {
+                Ok(s) => {
+                    let _ = s.close().await;
+                    true
+                }
+                Err(_) => false,
+            }
+        })
+    };
+    // The router is up: its own run's certificate gets in.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !open(Some(&secrets)) {
+        assert!(
+            Instant::now() < deadline,
+            "a member's certificate was refused"
+        );
+    }
+    assert!(!open(Some(&other)), "a certificate of another CA connected");
+    // A client with the right password that shows no certificate (its TLS
+    // settings name none).
+    let cred = std::fs::read_to_string(secrets.join("player-1.cred")).unwrap();
+    let (user, password) = cred.trim().split_once(':').unwrap();
+    let mut no_cert = zenoh::Config::default();
+    for (k, v) in [
+        ("transport/auth/usrpwd/user", format!("{user:?}")),
+        ("transport/auth/usrpwd/password", format!("{password:?}")),
+        ("mode", "\"client\"".to_string()),
+        ("scouting/multicast/enabled", "false".into()),
+        (
+            "connect/endpoints",
+            format!("[\"quic/127.0.0.1:{router}\"]"),
+        ),
+        ("connect/timeout_ms", "3000".into()),
+        ("connect/exit_on_failure", "true".into()),
+        (
+            "transport/link/tls/root_ca_certificate",
+            format!("{:?}", secrets.join("ca.pem").display().to_string()),
+        ),
+    ] {
+        no_cert.insert_json5(k, &v).unwrap();
+    }
+    assert!(
+        rt.block_on(async { zenoh::open(no_cert).await.is_err() }),
+        "a client without a certificate connected"
+    );
+    let _ = router_proc.kill();
+    let _ = router_proc.wait();
 }

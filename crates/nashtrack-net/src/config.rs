@@ -19,6 +19,22 @@ pub struct ZenohOptions {
     pub dictionary: Option<std::path::PathBuf>,
     /// An `access_control` block (json5), see [`crate::security::acl_json5`].
     pub acl: Option<String>,
+    /// Mutual TLS for `quic/` links: the run's CA and this process's
+    /// certificate and key ([`crate::security::Secrets`]).
+    pub tls: Option<TlsFiles>,
+}
+
+/// The files of mutual TLS: links are encrypted, and both ends must show
+/// a certificate signed by the run's CA. The certificate serves both for
+/// listening and for connecting.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TlsFiles {
+    /// The run's CA certificate (PEM): the only one trusted.
+    pub ca: std::path::PathBuf,
+    /// This process's certificate (PEM), signed by the CA.
+    pub cert: std::path::PathBuf,
+    /// Its private key (PEM).
+    pub key: std::path::PathBuf,
 }
 
 /// The transmit queue of every link holds this many batches: Zenoh's
@@ -103,6 +119,30 @@ impl ZenohOptions {
         }
         if let Some(acl) = &self.acl {
             set(&mut c, "access_control", acl.clone())?;
+        }
+        if let Some(tls) = &self.tls {
+            let file = |what: &str, p: &std::path::Path| {
+                if p.is_file() {
+                    Ok(format!("{:?}", p.display().to_string()))
+                } else {
+                    Err(anyhow::anyhow!(
+                        "invalid `tls-{what}`: {} is not a file",
+                        p.display()
+                    ))
+                }
+            };
+            let (ca, cert, key) = (
+                file("ca", &tls.ca)?,
+                file("cert", &tls.cert)?,
+                file("key", &tls.key)?,
+            );
+            let tls_key = |k: &str| format!("transport/link/tls/{k}");
+            set(&mut c, &tls_key("root_ca_certificate"), ca)?;
+            set(&mut c, &tls_key("listen_certificate"), cert.clone())?;
+            set(&mut c, &tls_key("listen_private_key"), key.clone())?;
+            set(&mut c, &tls_key("connect_certificate"), cert)?;
+            set(&mut c, &tls_key("connect_private_key"), key)?;
+            set(&mut c, &tls_key("enable_mtls"), "true".into())?;
         }
         // Not a default but a condition of nashtrack's threading, so a
         // config file's smaller value is raised too.

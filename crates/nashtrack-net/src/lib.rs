@@ -25,7 +25,7 @@ pub mod player;
 pub mod security;
 pub mod wire;
 
-pub use config::ZenohOptions;
+pub use config::{TlsFiles, ZenohOptions};
 
 /// `anyhow` for zenoh's boxed errors.
 pub fn zerr<T>(r: zenoh::Result<T>) -> anyhow::Result<T> {

@@ -9,6 +9,13 @@
 //! (subscribers, liveliness) are allowed to every authenticated member.
 //! The ACL is enforced by each receiving node on its ingress, so in peer
 //! mode every process enforces it; in client mode the router does.
+//!
+//! Links are encrypted with QUIC (TLS 1.3) and mutual TLS: each run gets
+//! its own certificate authority, which signs one certificate per process
+//! (and the router's, valid for the host names it is reached by); every
+//! link end trusts that CA only and demands the other end's certificate.
+//! The CA's private key is never written: no certificate can be added to
+//! a run after its secrets are made.
 
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -41,14 +48,37 @@ impl Secrets {
         self.dir.join(format!("{user}.cred"))
     }
 
+    /// The run's CA certificate.
+    pub fn ca(&self) -> PathBuf {
+        self.dir.join("ca.pem")
+    }
+
+    /// The mutual-TLS files of `user` ([`ROUTER_USER`] for the router).
+    pub fn tls(&self, user: &str) -> crate::TlsFiles {
+        crate::TlsFiles {
+            ca: self.ca(),
+            cert: self.dir.join(format!("{user}.pem")),
+            key: self.dir.join(format!("{user}.key")),
+        }
+    }
+
     /// Creates fresh credentials for the coordinator and `players` players
     /// in `dir` (created if needed, and made private to the owner: mode
-    /// 0700, every file 0600 from the moment it exists).
-    pub fn generate(dir: &Path, players: usize) -> anyhow::Result<Secrets> {
+    /// 0700, every file 0600 from the moment it exists): passwords, and a
+    /// new CA with a certificate for every process and one for the router,
+    /// valid for `localhost`, `127.0.0.1` and `router_hosts` (the names or
+    /// addresses the processes connect to it by).
+    pub fn generate(
+        dir: &Path,
+        players: usize,
+        router_hosts: &[String],
+    ) -> anyhow::Result<Secrets> {
         private_dir(dir)?;
         let secrets = Secrets {
             dir: dir.to_path_buf(),
         };
+        let ca = RunCa::new()?;
+        write_private(&secrets.ca(), &ca.cert.pem())?;
         let mut dictionary = String::new();
         let users = std::iter::once(COORDINATOR_USER.to_string())
             .chain((0..players as u32).map(player_user));
@@ -56,9 +86,59 @@ impl Secrets {
             let line = format!("{user}:{}\n", random_password()?);
             write_private(&secrets.credentials(&user), &line)?;
             dictionary.push_str(&line);
+            ca.issue(&secrets.tls(&user), &user, &[])?;
         }
         write_private(&secrets.dictionary(), &dictionary)?;
+        let mut hosts = vec!["localhost".to_string(), "127.0.0.1".to_string()];
+        hosts.extend(router_hosts.iter().cloned());
+        ca.issue(&secrets.tls(ROUTER_USER), ROUTER_USER, &hosts)?;
         Ok(secrets)
+    }
+}
+
+/// The router's certificate name.
+pub const ROUTER_USER: &str = "router";
+
+/// A run's certificate authority, alive only while the secrets are made.
+struct RunCa {
+    cert: rcgen::Certificate,
+    key: rcgen::KeyPair,
+}
+
+impl RunCa {
+    fn new() -> anyhow::Result<RunCa> {
+        use rcgen::{BasicConstraints, CertificateParams, DnType, IsCa, KeyUsagePurpose};
+        let key = rcgen::KeyPair::generate().context("cannot make the run's CA key")?;
+        let mut p = CertificateParams::new(Vec::<String>::new())?;
+        p.is_ca = IsCa::Ca(BasicConstraints::Constrained(0));
+        p.distinguished_name
+            .push(DnType::CommonName, "nashtrack run CA");
+        p.key_usages = vec![
+            KeyUsagePurpose::KeyCertSign,
+            KeyUsagePurpose::CrlSign,
+            KeyUsagePurpose::DigitalSignature,
+        ];
+        let cert = p.self_signed(&key).context("cannot make the run's CA")?;
+        Ok(RunCa { cert, key })
+    }
+
+    /// Writes a certificate for `name`, valid for `hosts` (DNS names or IP
+    /// addresses), good for both ends of a link.
+    fn issue(&self, files: &crate::TlsFiles, name: &str, hosts: &[String]) -> anyhow::Result<()> {
+        use rcgen::{CertificateParams, DnType, ExtendedKeyUsagePurpose};
+        let key = rcgen::KeyPair::generate().context("cannot make a key")?;
+        let mut p = CertificateParams::new(hosts.to_vec())
+            .with_context(|| format!("invalid host names {hosts:?}"))?;
+        p.distinguished_name.push(DnType::CommonName, name);
+        p.extended_key_usages = vec![
+            ExtendedKeyUsagePurpose::ServerAuth,
+            ExtendedKeyUsagePurpose::ClientAuth,
+        ];
+        let cert = p
+            .signed_by(&key, &self.cert, &self.key)
+            .with_context(|| format!("cannot sign the certificate of {name}"))?;
+        write_private(&files.cert, &cert.pem())?;
+        write_private(&files.key, &key.serialize_pem())
     }
 }
 
@@ -222,7 +302,7 @@ mod tests {
             std::fs::set_permissions(&dir, open.clone()).unwrap();
             std::fs::set_permissions(dir.join("dictionary"), open).unwrap();
         }
-        let s = Secrets::generate(&dir, 3).unwrap();
+        let s = Secrets::generate(&dir, 3, &["router".into()]).unwrap();
         let (u, p) = read_credentials(&s.credentials("player-2")).unwrap();
         assert_eq!(u, "player-2");
         assert_eq!(p.len(), 32);
@@ -230,6 +310,18 @@ mod tests {
         assert_eq!(dict.lines().count(), 4);
         assert!(dict.contains(&format!("player-2:{p}")));
         assert_eq!(mode(&dir), 0o700);
+        for user in ["coordinator", "player-0", "player-2", "router"] {
+            let t = s.tls(user);
+            assert!(std::fs::read_to_string(&t.cert)
+                .unwrap()
+                .contains("BEGIN CERTIFICATE"));
+            assert!(std::fs::read_to_string(&t.key)
+                .unwrap()
+                .contains("PRIVATE KEY"));
+        }
+        assert!(std::fs::read_to_string(s.ca())
+            .unwrap()
+            .contains("BEGIN CERTIFICATE"));
         for e in std::fs::read_dir(&dir).unwrap() {
             let p = e.unwrap().path();
             assert_eq!(mode(&p), 0o600, "{}", p.display());

@@ -81,6 +81,10 @@ pub enum Command {
         /// temporary folder (removed after the run).
         #[arg(long, requires = "secure")]
         secrets_dir: Option<PathBuf>,
+        /// With --secure: the links to the router, `quic` (encrypted, mutual
+        /// TLS; the default) or `tcp` (authenticated, not encrypted).
+        #[arg(long, value_enum, default_value_t = Transport::Quic, requires = "secure")]
+        transport: Transport,
     },
     /// Measure how much time this machine takes from a running thread, in
     /// periods of h: an estimate of the floor of a `--realtime` run's
@@ -122,6 +126,10 @@ pub enum Command {
         /// Number of players.
         #[arg(long)]
         players: usize,
+        /// A host name or address the router is reached by, for its
+        /// certificate (repeatable; `localhost` and `127.0.0.1` always).
+        #[arg(long = "host")]
+        hosts: Vec<String>,
     },
     /// A Zenoh router, for players that cannot reach each other directly.
     Router {
@@ -143,7 +151,45 @@ pub enum Command {
         run_id: u64,
         #[arg(long, default_value_t = 5)]
         players: usize,
+        #[command(flatten)]
+        tls: TlsArgs,
     },
+}
+
+/// How the processes of a secure run reach their router.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Transport {
+    /// QUIC: TLS 1.3, both ends show a certificate of the run's CA.
+    Quic,
+    /// TCP: user/password and ACL only; the bytes travel in the clear.
+    Tcp,
+}
+
+/// Mutual TLS for `quic/` endpoints: all three files, or none.
+#[derive(Debug, Args, Clone, Default)]
+pub struct TlsArgs {
+    /// The run's CA certificate (PEM): the only one trusted on `quic/` links.
+    #[arg(long, requires_all = ["tls_cert", "tls_key"])]
+    pub tls_ca: Option<PathBuf>,
+    /// This process's certificate (PEM), signed by the run's CA.
+    #[arg(long, requires_all = ["tls_ca", "tls_key"])]
+    pub tls_cert: Option<PathBuf>,
+    /// This process's private key (PEM).
+    #[arg(long, requires_all = ["tls_ca", "tls_cert"])]
+    pub tls_key: Option<PathBuf>,
+}
+
+impl TlsArgs {
+    pub fn files(&self) -> Option<nashtrack_net::TlsFiles> {
+        match (&self.tls_ca, &self.tls_cert, &self.tls_key) {
+            (Some(ca), Some(cert), Some(key)) => Some(nashtrack_net::TlsFiles {
+                ca: ca.clone(),
+                cert: cert.clone(),
+                key: key.clone(),
+            }),
+            _ => None,
+        }
+    }
 }
 
 /// Zenoh connection flags, as in zenoh's examples.
@@ -179,6 +225,8 @@ pub struct NetArgs {
     /// credentials of every process; see docs/reliability.md).
     #[arg(long)]
     pub acl: bool,
+    #[command(flatten)]
+    pub tls: TlsArgs,
 }
 
 impl NetArgs {
@@ -194,6 +242,7 @@ impl NetArgs {
             listen: self.listen.clone(),
             config_file: self.zenoh_config.clone(),
             connect_timeout_ms: Some((self.startup_timeout * 1000.0) as u64),
+            tls: self.tls.files(),
         }
     }
 }

@@ -74,6 +74,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             run_id,
             secure,
             secrets_dir,
+            transport,
         } => {
             // Fails early, with the reason, if the children could not do it.
             sched.apply()?;
@@ -86,6 +87,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 run_id,
                 secure,
                 secrets_dir: secrets_dir.as_deref(),
+                transport,
             })
         }
         Command::Router {
@@ -95,24 +97,31 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             acl,
             run_id,
             players,
+            tls,
         } => net::router(net::RouterArgs {
             listen: &listen,
             config: zenoh_config.as_deref(),
             dictionary: dictionary.as_deref(),
             acl: acl.then_some((run_id, players)),
+            tls: tls.files(),
         }),
-        Command::Secrets { dir, players } => {
+        Command::Secrets {
+            dir,
+            players,
+            hosts,
+        } => {
             if !(1..=nashtrack_core::settings::MAX_PLAYERS).contains(&players) {
                 anyhow::bail!(
                     "invalid `players`: must be an integer in 1..={}, got {players}",
                     nashtrack_core::settings::MAX_PLAYERS
                 );
             }
-            let s = nashtrack_net::security::Secrets::generate(&dir, players)?;
+            let s = nashtrack_net::security::Secrets::generate(&dir, players, &hosts)?;
             println!(
-                "wrote {} and {} credential files into {}",
+                "wrote {}, {} credential files, the run's CA {} and a certificate for each process and the router into {}",
                 s.dictionary().display(),
                 players + 1,
+                s.ca().display(),
                 dir.display()
             );
             Ok(())

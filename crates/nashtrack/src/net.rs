@@ -209,6 +209,7 @@ pub struct RouterArgs<'a> {
     pub dictionary: Option<&'a Path>,
     /// `(run id, players)` whose access control the router enforces.
     pub acl: Option<(u64, usize)>,
+    pub tls: Option<nashtrack_net::TlsFiles>,
 }
 
 pub fn router(a: RouterArgs<'_>) -> anyhow::Result<()> {
@@ -224,6 +225,7 @@ pub fn router(a: RouterArgs<'_>) -> anyhow::Result<()> {
         acl: a
             .acl
             .map(|(run, players)| nashtrack_net::security::acl_json5(run, players)),
+        tls: a.tls,
         ..Default::default()
     };
     runtime(Some(nashtrack_net::ZENOH_RUNTIME_ROUTER))?.block_on(async {
@@ -256,6 +258,7 @@ pub struct LaunchArgs<'a> {
     pub run_id: Option<u64>,
     pub secure: bool,
     pub secrets_dir: Option<&'a Path>,
+    pub transport: crate::args::Transport,
 }
 
 /// Spawns the coordinator and every player on localhost and waits for the
@@ -269,7 +272,13 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         Some(p) => bail!("invalid `base-port`: {p} + {n} players does not fit in 1..=65535"),
         None => free_ports(n + 1)?,
     };
-    let endpoint = |i: usize| format!("tcp/127.0.0.1:{}", ports[i]);
+    // A secure run's links to its router are QUIC with mutual TLS unless
+    // asked otherwise; everything else is TCP.
+    let scheme = match (a.secure, a.transport) {
+        (true, crate::args::Transport::Quic) => "quic",
+        _ => "tcp",
+    };
+    let endpoint = |i: usize| format!("{scheme}/127.0.0.1:{}", ports[i]);
     let exe = std::env::current_exe().context("cannot find the nashtrack executable")?;
     let run_id = a.run_id.unwrap_or_else(|| {
         std::process::id() as u64
@@ -285,10 +294,10 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     flags.extend(a.sched.flags());
     let (secrets, temporary) = match (a.secure, a.secrets_dir) {
         (false, _) => (None, false),
-        (true, Some(dir)) => (Some(Secrets::generate(dir, n)?), false),
+        (true, Some(dir)) => (Some(Secrets::generate(dir, n, &[])?), false),
         (true, None) => {
             let dir = std::env::temp_dir().join(format!("nashtrack-secrets-{run_id:016x}"));
-            (Some(Secrets::generate(&dir, n)?), true)
+            (Some(Secrets::generate(&dir, n, &[])?), true)
         }
     };
     let _cleanup = RemoveOnDrop(
@@ -296,11 +305,23 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             .then(|| secrets.as_ref().map(|s| s.dir.clone()))
             .flatten(),
     );
+    let tls_flags = |c: &mut Command, user: &str| {
+        if let (Some(s), "quic") = (&secrets, scheme) {
+            let t = s.tls(user);
+            c.arg("--tls-ca")
+                .arg(&t.ca)
+                .arg("--tls-cert")
+                .arg(&t.cert)
+                .arg("--tls-key")
+                .arg(&t.key);
+        }
+    };
     let secure_flags = |c: &mut Command, user: &str| {
         if let Some(s) = &secrets {
             c.arg("--mode=client")
                 .arg("--credentials")
                 .arg(s.credentials(user));
+            tls_flags(c, user);
         }
     };
     let common = |c: &mut Command| {
@@ -336,6 +357,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
                     .kill_on_drop(true)
                     .stdin(Stdio::null())
                     .stdout(Stdio::null());
+                tls_flags(&mut r, nashtrack_net::security::ROUTER_USER);
                 Some(r.spawn().context("cannot start the router")?)
             }
             None => None,
