@@ -179,10 +179,18 @@ pub enum ConfigError {
         allowed: &'static str,
         got: String,
     },
+    /// Not a `#[source]`: the message already says it, and `anyhow`'s
+    /// `{:#}` would print it twice.
     #[error("invalid `graph`: {0}")]
-    Graph(#[from] GraphError),
+    Graph(GraphError),
     #[error("the run would hold {bytes:.3e} bytes of estimates (history, inboxes and reports of every player), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
     TooLarge { bytes: f64, limit: f64 },
+}
+
+impl From<GraphError> for ConfigError {
+    fn from(e: GraphError) -> Self {
+        ConfigError::Graph(e)
+    }
 }
 
 /// Validated settings with the game and graph they define.

@@ -165,8 +165,8 @@ impl Theory {
         line(format!("nu = 2 lambda_min(A)      {:.6e}", self.nu));
         match (self.rho, self.rho_tau()) {
             (Some(r), Some(rt)) => line(format!(
-                "rho, rho^tau (tau = {})   {:.9}, {:.9}",
-                self.tau, r, rt
+                "{:<26}{r:.9}, {rt:.9}",
+                format!("rho, rho^tau (tau = {})", self.tau)
             )),
             _ => line("rho                       undefined (nu not in (0, 1))".into()),
         }
@@ -178,8 +178,8 @@ impl Theory {
             )),
             None => line("Theorem 1: q threshold undefined".into()),
         }
-        line(format!("c1 ~ max|x*'| (estimated) {:.6e}", self.c1));
-        line(format!("c2 ~ max|x*''| (estimated){:.6e}", self.c2));
+        line(format!("c1 ~ max|x*'| (est.)      {:.6e}", self.c1));
+        line(format!("c2 ~ max|x*''| (est.)     {:.6e}", self.c2));
         line(format!(
             "|x_0 - x*(t_0)|           {:.6e}",
             self.initial_error
