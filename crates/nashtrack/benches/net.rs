@@ -381,6 +381,29 @@ fn main() {
         ),
         star20,
     );
+    // `--secure` through a router: authenticated TCP, then QUIC with
+    // mutual TLS (encrypted), alternated so that both see the same machine.
+    let mut secure = [Vec::new(), Vec::new()];
+    for r in 0..2 {
+        for (i, transport) in ["--transport=tcp", "--transport=quic"].iter().enumerate() {
+            let l = launch(&["--ticks=5000", "--secure", transport], base + 30 + 2 * r + i as u64);
+            secure[i].push(l);
+        }
+    }
+    row("secure N=5 tau=1, router, tcp (authenticated, clear)", &secure[0][0], star5);
+    row("secure N=5 tau=1, router, quic (mutual TLS, encrypted)", &secure[1][0], star5);
+    let rates = |v: &[Launch]| v.iter().map(|l| format!("{:.0}", l.ticks_per_s)).collect::<Vec<_>>().join(", ");
+    let ratios: Vec<String> = secure[1]
+        .iter()
+        .zip(&secure[0])
+        .map(|(q, t)| format!("{:.2}", q.ticks_per_s / t.ticks_per_s))
+        .collect();
+    let secure_line = format!(
+        "secure ticks/s, two alternated runs each: tcp {}; quic {}; quic / tcp {}",
+        rates(&secure[0]),
+        rates(&secure[1]),
+        ratios.join(", ")
+    );
     // The machine's own stalls, measured just before the real-time runs.
     let floor_default = jitter(&[]);
     let floor_fifo = fifo_allowed.then(|| jitter(&["--rt-priority=10"]));
@@ -407,6 +430,7 @@ fn main() {
         }
     };
     println!();
+    println!("{secure_line}");
     for (what, runs, floor) in [
         ("default scheduling", &default_runs, Some(floor_default)),
         ("--rt-priority 10", &fifo_runs, floor_fifo),
