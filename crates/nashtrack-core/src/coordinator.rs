@@ -7,13 +7,22 @@
 //! real time).
 //!
 //! ```text
-//!   start() ─► Tick 0 ─► reports ─► Row 0 ─► next_tick() ─► Tick 1 ─► ...
+//!   start(now) ─► Tick 0 ─► reports ─► Row 0 ─► next_tick(now) ─► Tick 1 ─► ...
 //! ```
 //!
 //! Reports are stored per player and reduced in id order once all are in,
 //! so the errors have the same bits whatever order the reports arrived in.
+//!
+//! Faults are decided here too. The driver reports what it sees (a player
+//! lost, a player back, the clock) and the coordinator applies its
+//! [`LossPolicy`]: end the run naming the player, or go on, completing a
+//! tick with the last reports of lost players (at once when only they are
+//! missing, or when the report deadline passes) and handing a returning
+//! player the tick and estimate it rejoins with.
 
+use std::collections::BTreeSet;
 use std::sync::Arc;
+use std::time::Duration;
 
 use crate::game::Game;
 use crate::ids::{PlayerId, Shape};
@@ -45,6 +54,43 @@ pub enum CoordinatorError {
     Solver(#[from] SolverError),
     #[error("{player}'s estimate diverged at tick {k}, correction step {s}; the step sizes are probably too large (see `nashtrack theory`)")]
     Diverged { player: PlayerId, k: u64, s: u32 },
+    #[error(
+        "{player} died (its liveliness token disappeared); tick {k} is the first it did not report"
+    )]
+    PlayerLost { player: PlayerId, k: u64 },
+    #[error("every player is lost (the last, {last}, during tick {k})")]
+    AllLost { last: PlayerId, k: u64 },
+}
+
+/// What the coordinator does when a player is lost mid-run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LossPolicy {
+    /// End the run with an error naming the player (the default).
+    Abort,
+    /// Go on: a tick whose reports are not all in `report_deadline` after
+    /// it was issued, or whose missing reports are all from lost players,
+    /// is completed with the missing players' last reports (a degraded
+    /// tick); a player that comes back rejoins with its last report.
+    Continue { report_deadline: Duration },
+}
+
+/// One interruption of one player.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Absence {
+    pub player: PlayerId,
+    /// The first tick it did not report.
+    pub lost_at: u64,
+    /// The tick it rejoined at, if it did.
+    pub rejoined_at: Option<u64>,
+}
+
+/// What a returning player is to be sent: restart from `x` (its last
+/// report) at tick `k`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Rejoin<'a> {
+    pub player: PlayerId,
+    pub k: u64,
+    pub x: &'a [f64],
 }
 
 /// The referee of one run.
@@ -66,6 +112,16 @@ pub struct Coordinator {
     reference: Vec<f64>,
     mean: Vec<f64>,
     last_solve: SolveStatus,
+    policy: LossPolicy,
+    /// When the current tick was issued, by the driver's clock.
+    issued_at: Duration,
+    /// Players lost and not back (a returning player counts as lost until
+    /// the tick it rejoins at begins: it will not report the current one).
+    lost: BTreeSet<PlayerId>,
+    /// Returning players and the tick they rejoin at.
+    rejoining: Vec<(PlayerId, u64)>,
+    absences: Vec<Absence>,
+    degraded: Vec<u64>,
 }
 
 impl Coordinator {
@@ -95,7 +151,20 @@ impl Coordinator {
                 iterations: 0,
                 residual: 0.0,
             },
+            policy: LossPolicy::Abort,
+            issued_at: Duration::ZERO,
+            lost: BTreeSet::new(),
+            rejoining: Vec::new(),
+            absences: Vec::new(),
+            degraded: Vec::new(),
         })
+    }
+
+    /// Sets what a lost player does to the run ([`LossPolicy::Abort`]
+    /// unless told otherwise).
+    pub fn with_loss_policy(mut self, policy: LossPolicy) -> Self {
+        self.policy = policy;
+        self
     }
 
     /// Number of ticks after tick 0.
@@ -103,12 +172,13 @@ impl Coordinator {
         self.ticks
     }
 
-    /// Tick 0: every player reports its initial estimate.
-    pub fn start(&mut self) -> Result<Tick, CoordinatorError> {
-        self.begin(0)
+    /// Tick 0: every player reports its initial estimate. `now` is the
+    /// driver's clock when the tick goes out (any epoch, moving forward).
+    pub fn start(&mut self, now: Duration) -> Result<Tick, CoordinatorError> {
+        self.begin(0, now)
     }
 
-    fn begin(&mut self, k: u64) -> Result<Tick, CoordinatorError> {
+    fn begin(&mut self, k: u64, now: Duration) -> Result<Tick, CoordinatorError> {
         // t_k = k h, computed from k rather than accumulated.
         let tick = Tick {
             k,
@@ -118,13 +188,24 @@ impl Coordinator {
         self.current = Some(tick);
         self.received.fill(false);
         self.missing = self.shape.players;
+        self.issued_at = now;
+        let lost = &mut self.lost;
+        self.rejoining.retain(|&(p, at)| {
+            let back = at <= k;
+            if back {
+                lost.remove(&p);
+            }
+            !back
+        });
         Ok(tick)
     }
 
-    /// The tick after the one just completed, or `None` when the run is over.
-    pub fn next_tick(&mut self) -> Result<Option<Tick>, CoordinatorError> {
+    /// The tick after the one just completed, or `None` when the run is
+    /// over. `now` is when the driver issues it (in real time, the tick's
+    /// instant): the report deadline counts from there.
+    pub fn next_tick(&mut self, now: Duration) -> Result<Option<Tick>, CoordinatorError> {
         match self.current {
-            Some(t) if self.missing == 0 && t.k < self.ticks => self.begin(t.k + 1).map(Some),
+            Some(t) if self.missing == 0 && t.k < self.ticks => self.begin(t.k + 1, now).map(Some),
             _ => Ok(None),
         }
     }
@@ -172,22 +253,139 @@ impl Coordinator {
         self.reports[i * n..(i + 1) * n].copy_from_slice(x);
         self.received[i] = true;
         self.missing -= 1;
-        Ok((self.missing == 0).then(|| self.row(tick)))
+        if self.missing == 0 {
+            return Ok(Some(self.row(tick)));
+        }
+        Ok(self.force_if_only_lost_missing())
     }
 
-    /// The current tick's deadline has passed with reports missing: the
-    /// tick is completed with each missing player's last report (its slot
-    /// still holds it), and those players are returned. `None` when nothing
-    /// is missing, or during tick 0 (there is no last report yet).
-    pub fn force_row(&mut self) -> Option<(Row, Vec<PlayerId>)> {
+    /// The tick is completed with each missing player's last report (its
+    /// slot still holds it). `None` when nothing is missing, or during tick
+    /// 0 (there is no last report yet).
+    fn force(&mut self) -> Option<Row> {
         let tick = self.current?;
         if tick.k == 0 || self.missing == 0 {
             return None;
         }
-        let missing: Vec<PlayerId> = self.waiting_for().collect();
         self.received.fill(true);
         self.missing = 0;
-        Some((self.row(tick), missing))
+        self.degraded.push(tick.k);
+        Some(self.row(tick))
+    }
+
+    /// Under [`LossPolicy::Continue`], a tick does not wait for lost
+    /// players: once only they are missing, it is completed.
+    fn force_if_only_lost_missing(&mut self) -> Option<Row> {
+        let only_lost = self.waiting_for().all(|p| self.lost.contains(&p));
+        match self.policy {
+            LossPolicy::Continue { .. } if only_lost => self.force(),
+            _ => None,
+        }
+    }
+
+    /// Player `i` is lost (its liveliness token disappeared). Before tick 0
+    /// nothing happens (the driver's start-up handshake waits for it).
+    /// Under [`LossPolicy::Abort`] the run ends naming it; under
+    /// [`LossPolicy::Continue`] the run goes on without it (and returns the
+    /// current tick's row if only lost players were missing from it),
+    /// unless every player is lost.
+    pub fn handle_player_lost(&mut self, i: PlayerId) -> Result<Option<Row>, CoordinatorError> {
+        let Some(tick) = self.current else {
+            return Ok(None);
+        };
+        if i.index() >= self.shape.players {
+            return Ok(None);
+        }
+        // The first tick it does not report: this one, or the next if its
+        // report of this one is in.
+        let k = tick.k + self.received[i.index()] as u64;
+        if let LossPolicy::Abort = self.policy {
+            return Err(CoordinatorError::PlayerLost { player: i, k });
+        }
+        if self.lost.insert(i) {
+            self.absences.push(Absence {
+                player: i,
+                lost_at: k,
+                rejoined_at: None,
+            });
+        }
+        if self.lost.len() == self.shape.players {
+            return Err(CoordinatorError::AllLost { last: i, k: tick.k });
+        }
+        Ok(self.force_if_only_lost_missing())
+    }
+
+    /// Player `i` is back (it restarted, or its partition healed, and
+    /// finished the start-up handshake) while the run is under way: under
+    /// [`LossPolicy::Continue`] it is to be sent its last report and the
+    /// next tick, where it rejoins. `None` before tick 0 and under
+    /// [`LossPolicy::Abort`].
+    pub fn handle_player_back(&mut self, i: PlayerId) -> Option<Rejoin<'_>> {
+        let tick = self.current?;
+        if i.index() >= self.shape.players || self.policy == LossPolicy::Abort {
+            return None;
+        }
+        let next = tick.k + 1;
+        // It reports from tick `next` on; until then the run does not wait
+        // for it (also when it came back before its loss was noticed).
+        self.lost.insert(i);
+        self.rejoining.retain(|&(p, _)| p != i);
+        self.rejoining.push((i, next));
+        match self
+            .absences
+            .iter_mut()
+            .rev()
+            .find(|a| a.player == i && a.rejoined_at.is_none())
+        {
+            Some(a) => a.rejoined_at = Some(next),
+            // Back before its loss was noticed.
+            None => self.absences.push(Absence {
+                player: i,
+                lost_at: tick.k,
+                rejoined_at: Some(next),
+            }),
+        }
+        let n = self.shape.len();
+        Some(Rejoin {
+            player: i,
+            k: next,
+            x: &self.reports[i.index() * n..(i.index() + 1) * n],
+        })
+    }
+
+    /// The driver's clock reads `now`: under [`LossPolicy::Continue`], a
+    /// tick whose report deadline has passed, or whose missing reports are
+    /// all from lost players, is completed with the missing players' last
+    /// reports, and its row returned.
+    pub fn handle_timeout(&mut self, now: Duration) -> Option<Row> {
+        match self.poll_timeout() {
+            Some(at) if now >= at => self.force(),
+            Some(_) => self.force_if_only_lost_missing(),
+            None => None,
+        }
+    }
+
+    /// When the driver should next call [`Coordinator::handle_timeout`].
+    pub fn poll_timeout(&self) -> Option<Duration> {
+        let LossPolicy::Continue { report_deadline } = self.policy else {
+            return None;
+        };
+        match self.current {
+            Some(t) if t.k > 0 && self.missing > 0 => {
+                Some(self.issued_at.saturating_add(report_deadline))
+            }
+            _ => None,
+        }
+    }
+
+    /// Players lost, and whether and when they came back, in order.
+    pub fn absences(&self) -> &[Absence] {
+        &self.absences
+    }
+
+    /// Ticks completed with some reports missing, in order.
+    pub fn degraded_ticks(&self) -> &[u64] {
+        &self.degraded
     }
 
     /// Player `i`'s latest report (its initial estimate before tick 0 ends).
@@ -301,7 +499,7 @@ mod tests {
         let mut rows = Vec::new();
         for order in [[0usize, 1, 2], [2, 0, 1], [1, 2, 0]] {
             let mut c = Coordinator::new(game.clone(), 1, 0.1, 1).unwrap();
-            c.start().unwrap();
+            c.start(Duration::ZERO).unwrap();
             let mut row = None;
             for i in order {
                 row = c.handle_report(PlayerId(i as u32), 0, &reports[i]).unwrap();
@@ -323,23 +521,32 @@ mod tests {
         assert!((rows[0].consensus_error - expect).abs() < 1e-14);
     }
 
+    const SECOND: Duration = Duration::from_secs(1);
+
+    fn continuing(players: usize) -> Coordinator {
+        let game = build(ScenarioKind::Cournot, players, 1, 0);
+        Coordinator::new(game, 5, 0.1, 1)
+            .unwrap()
+            .with_loss_policy(LossPolicy::Continue {
+                report_deadline: 4 * SECOND,
+            })
+    }
+
     #[test]
-    fn a_forced_row_reuses_the_last_reports_of_missing_players() {
-        let game = build(ScenarioKind::Cournot, 2, 1, 0);
-        let mut c = Coordinator::new(game, 5, 0.1, 1).unwrap();
-        c.start().unwrap();
-        assert_eq!(c.force_row(), None, "no forcing during tick 0");
+    fn past_the_report_deadline_a_tick_reuses_the_last_reports_of_missing_players() {
+        let mut c = continuing(2);
+        c.start(Duration::ZERO).unwrap();
+        assert_eq!(c.poll_timeout(), None, "no deadline during tick 0");
+        assert_eq!(c.handle_timeout(100 * SECOND), None);
         c.handle_report(PlayerId(0), 0, &[1.0, 2.0]).unwrap();
         c.handle_report(PlayerId(1), 0, &[3.0, 4.0]).unwrap();
-        c.next_tick().unwrap();
-        assert_eq!(
-            c.force_row().map(|r| r.1),
-            Some(vec![PlayerId(0), PlayerId(1)])
-        );
-        c.next_tick().unwrap();
+        c.next_tick(10 * SECOND).unwrap();
+        assert_eq!(c.poll_timeout(), Some(14 * SECOND));
+        assert_eq!(c.handle_timeout(13 * SECOND), None, "before the deadline");
+        assert_eq!(c.handle_timeout(14 * SECOND).map(|r| r.k), Some(1));
+        c.next_tick(20 * SECOND).unwrap();
         c.handle_report(PlayerId(0), 2, &[1.5, 2.5]).unwrap();
-        let (row, missing) = c.force_row().unwrap();
-        assert_eq!(missing, vec![PlayerId(1)]);
+        let row = c.handle_timeout(24 * SECOND).unwrap();
         // Player 1 counts with its tick-0 report [3, 4].
         let mean = [2.25, 3.25];
         let expect = [[1.5, 2.5], [3.0, 4.0]]
@@ -349,15 +556,96 @@ mod tests {
             .sqrt();
         assert!((row.consensus_error - expect).abs() < 1e-12);
         assert_eq!(c.last_report(PlayerId(1)), Some(&[3.0, 4.0][..]));
-        assert_eq!(c.force_row(), None, "nothing left to force");
-        assert_eq!(c.next_tick().unwrap().map(|t| t.k), Some(3));
+        assert_eq!(c.handle_timeout(99 * SECOND), None, "nothing left to force");
+        assert_eq!(c.degraded_ticks(), &[1, 2]);
+        assert_eq!(c.next_tick(30 * SECOND).unwrap().map(|t| t.k), Some(3));
+    }
+
+    #[test]
+    fn a_lost_player_is_not_waited_for_and_rejoins_with_its_last_report() {
+        let mut c = continuing(3);
+        assert_eq!(c.handle_player_lost(PlayerId(2)), Ok(None), "before tick 0");
+        c.start(Duration::ZERO).unwrap();
+        for i in 0..3 {
+            c.handle_report(PlayerId(i), 0, &[i as f64; 3]).unwrap();
+        }
+        c.next_tick(Duration::ZERO).unwrap();
+        c.handle_report(PlayerId(0), 1, &[0.5; 3]).unwrap();
+        assert_eq!(
+            c.handle_player_lost(PlayerId(2)),
+            Ok(None),
+            "1 still missing"
+        );
+        // The last report the tick waits for completes it without player 2.
+        assert_eq!(
+            c.handle_report(PlayerId(1), 1, &[1.5; 3])
+                .unwrap()
+                .map(|r| r.k),
+            Some(1)
+        );
+        c.next_tick(Duration::ZERO).unwrap();
+        c.handle_report(PlayerId(0), 2, &[0.5; 3]).unwrap();
+        c.handle_report(PlayerId(1), 2, &[0.5; 3]).unwrap();
+        assert_eq!(c.degraded_ticks(), &[1, 2]);
+        c.next_tick(Duration::ZERO).unwrap();
+        let back = c.handle_player_back(PlayerId(2)).unwrap();
+        assert_eq!(
+            (back.player, back.k, back.x),
+            (PlayerId(2), 4, &[2.0; 3][..])
+        );
+        assert_eq!(
+            c.absences(),
+            &[Absence {
+                player: PlayerId(2),
+                lost_at: 1,
+                rejoined_at: Some(4)
+            }]
+        );
+        // It rejoins at tick 4: tick 3 does not wait for it, tick 4 does.
+        c.handle_report(PlayerId(0), 3, &[0.5; 3]).unwrap();
+        assert!(c
+            .handle_report(PlayerId(1), 3, &[0.5; 3])
+            .unwrap()
+            .is_some());
+        c.next_tick(Duration::ZERO).unwrap();
+        c.handle_report(PlayerId(0), 4, &[0.5; 3]).unwrap();
+        assert_eq!(c.handle_report(PlayerId(1), 4, &[0.5; 3]), Ok(None));
+        assert_eq!(c.handle_timeout(Duration::ZERO), None);
+        assert_eq!(c.degraded_ticks(), &[1, 2, 3]);
+    }
+
+    #[test]
+    fn under_abort_a_lost_player_ends_the_run_and_losing_all_ends_any_run() {
+        let game = build(ScenarioKind::Cournot, 2, 1, 0);
+        let mut c = Coordinator::new(game, 5, 0.1, 1).unwrap();
+        c.start(Duration::ZERO).unwrap();
+        assert_eq!(
+            c.handle_player_lost(PlayerId(1)),
+            Err(CoordinatorError::PlayerLost {
+                player: PlayerId(1),
+                k: 0
+            }),
+            "tick 0 is not reported yet"
+        );
+        assert!(c.handle_player_back(PlayerId(1)).is_none());
+        assert_eq!(c.poll_timeout(), None);
+        let mut c = continuing(2);
+        c.start(Duration::ZERO).unwrap();
+        assert_eq!(c.handle_player_lost(PlayerId(0)), Ok(None));
+        assert_eq!(
+            c.handle_player_lost(PlayerId(1)),
+            Err(CoordinatorError::AllLost {
+                last: PlayerId(1),
+                k: 0
+            })
+        );
     }
 
     #[test]
     fn bad_reports_are_rejected_and_do_not_count() {
         let game = build(ScenarioKind::Cournot, 2, 1, 0);
         let mut c = Coordinator::new(game, 5, 0.1, 1).unwrap();
-        c.start().unwrap();
+        c.start(Duration::ZERO).unwrap();
         assert_eq!(
             c.handle_report(PlayerId(0), 1, &[0.0, 0.0]),
             Err(Rejected::Future { k: 1, s: 0 })
@@ -382,13 +670,17 @@ mod tests {
             c.handle_report(PlayerId(0), 0, &[1.0, 1.0]),
             Err(Rejected::Duplicate { k: 0, s: 0 })
         );
-        assert_eq!(c.next_tick(), Ok(None), "no tick before every report is in");
+        assert_eq!(
+            c.next_tick(Duration::ZERO),
+            Ok(None),
+            "no tick before every report is in"
+        );
         assert_eq!(c.waiting_for().collect::<Vec<_>>(), vec![PlayerId(1)]);
         assert!(c
             .handle_report(PlayerId(1), 0, &[1.0, 1.0])
             .unwrap()
             .is_some());
-        assert_eq!(c.next_tick().unwrap().map(|t| t.k), Some(1));
+        assert_eq!(c.next_tick(Duration::ZERO).unwrap().map(|t| t.k), Some(1));
         assert_eq!(
             c.handle_report(PlayerId(1), 0, &[1.0, 1.0]),
             Err(Rejected::Stale { k: 0, s: 0 })

@@ -34,8 +34,8 @@ pub mod settings;
 pub mod solver;
 pub mod theory;
 
-pub use coordinator::{Coordinator, CoordinatorError, Row, Tick};
+pub use coordinator::{Absence, Coordinator, CoordinatorError, LossPolicy, Rejoin, Row, Tick};
 pub use game::{Game, PlayerCost};
 pub use ids::{PlayerId, Shape};
-pub use player::{Correction, Player, Rejected, Transmit};
+pub use player::{Correction, Leave, Player, PlayerEvent, Rejected, Transmit};
 pub use settings::{ConfigError, RunSpec, Settings};

@@ -35,6 +35,9 @@
 //! go further); past deadlines it can run further ahead, so each neighbour
 //! has [`WINDOW`] step buffers and iterates beyond them are dropped.
 
+use std::collections::VecDeque;
+use std::time::Duration;
+
 use crate::game::PlayerCost;
 use crate::ids::{PlayerId, Shape};
 use crate::predictor::{History, Predictor};
@@ -192,11 +195,56 @@ pub struct Player {
     /// The sampling period `h`, if known: a tick must carry `t = k h` to
     /// the bit, as the coordinator computes it.
     h: Option<f64>,
-    /// Fault-tolerant run: a tick ahead of the expected one makes the
-    /// player catch up, and rejoins are accepted.
-    tolerant: bool,
+    /// Fault-tolerant run: how long a correction step waits for missing
+    /// neighbours. `Some` also makes a tick ahead of the expected one a
+    /// catch-up, and rejoins accepted.
+    step_deadline: Option<Duration>,
+    /// The step being waited on and when the driver's clock first showed
+    /// the wait ([`Player::handle_timeout`]).
+    wait: Option<((u64, u32), Duration)>,
     /// Times the player caught up with a run that moved on without it.
     catch_ups: u64,
+    /// What happened, for the driver ([`Player::poll_event`]).
+    events: VecDeque<PlayerEvent>,
+    /// The player has left the run (told the driver to).
+    left: bool,
+}
+
+/// What happened to a player, for its driver to act on or to log.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlayerEvent {
+    /// Correction step `(k, s)` went on past its deadline without the
+    /// iterates of `missing` neighbours (their latest ones stand in).
+    DeadlinePassed { k: u64, s: u32, missing: usize },
+    /// The run went on without this player's report: it caught up at tick
+    /// `k` from its latest estimate.
+    CaughtUp { k: u64 },
+    /// The player rejoined the run at tick `k` with the estimate it was given.
+    Rejoined { k: u64 },
+    /// Neighbour `j` is gone; a fault-tolerant player goes on with its
+    /// latest iterate, a lockstep one keeps waiting (the coordinator ends
+    /// the run).
+    NeighbourLost { j: PlayerId },
+    /// The run's last tick is reported.
+    Finished,
+    /// The player must leave the run, for this reason. Nothing more comes.
+    Leave(Leave),
+}
+
+/// Why a player leaves its run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Leave {
+    /// The coordinator ended the run, complete (or gone after the last tick).
+    Done,
+    /// The coordinator aborted the run.
+    Aborted { reason: String },
+    /// The coordinator disappeared mid-run (lockstep): the run is lost.
+    CoordinatorGone { tick: Option<u64> },
+    /// Cut off from the run (fault tolerant): the player leaves so that its
+    /// supervisor starts it again, and it rejoins with its last report
+    /// (docs/reliability.md). Waiting in-process for the links to come back
+    /// left players wedged in compose tests.
+    CutOff { tick: Option<u64> },
 }
 
 impl Player {
@@ -247,8 +295,11 @@ impl Player {
             degraded_steps: 0,
             last_tick: MAX_TICK,
             h: None,
-            tolerant: false,
+            step_deadline: None,
+            wait: None,
             catch_ups: 0,
+            events: VecDeque::new(),
+            left: false,
         }
     }
 
@@ -269,15 +320,35 @@ impl Player {
         self
     }
 
-    /// Makes the player fault tolerant (`--on-player-loss continue`): a
-    /// tick ahead of the one expected means the run went on without this
-    /// player's report, and the player catches up from its latest estimate
-    /// instead of refusing the tick; [`Player::rejoin`] is accepted. A
-    /// player that is not fault tolerant refuses both, so a forged tick or
-    /// rejoin cannot move it.
-    pub fn fault_tolerant(mut self, tolerant: bool) -> Self {
-        self.tolerant = tolerant;
+    /// Makes the player fault tolerant (`--on-player-loss continue`) when
+    /// `step_deadline` is given: a correction step waits that long (by the
+    /// driver's clock, [`Player::handle_timeout`]) for missing neighbours,
+    /// then goes on with their latest iterates; a lost neighbour is not
+    /// waited for; a tick ahead of the one expected means the run went on
+    /// without this player's report, and the player catches up from its
+    /// latest estimate instead of refusing the tick; [`Player::rejoin`] is
+    /// accepted; a lost coordinator means this player was cut off. A player
+    /// that is not fault tolerant waits for ever and refuses catch-ups and
+    /// rejoins, so a forged tick or rejoin cannot move it.
+    pub fn fault_tolerant(mut self, step_deadline: Option<Duration>) -> Self {
+        self.step_deadline = step_deadline;
         self
+    }
+
+    fn tolerant(&self) -> bool {
+        self.step_deadline.is_some()
+    }
+
+    /// The next thing that happened, if any; drain after every call.
+    pub fn poll_event(&mut self) -> Option<PlayerEvent> {
+        self.events.pop_front()
+    }
+
+    fn leave(&mut self, why: Leave) {
+        if !self.left {
+            self.left = true;
+            self.events.push_back(PlayerEvent::Leave(why));
+        }
     }
 
     /// Times this player caught up with a run that went on without it.
@@ -379,13 +450,14 @@ impl Player {
             Phase::Correcting { k: now, .. } => k > now,
             Phase::Diverged { .. } => false,
         };
-        if ahead && self.tolerant && k >= 1 {
+        if ahead && self.tolerant() && k >= 1 {
             // The run moved on without our report (ticks were completed
             // without it): catch up from our latest estimate, abandoning
             // the tick we were on.
             let x = self.estimate().to_vec();
             self.restart_at(k, &x);
             self.catch_ups += 1;
+            self.events.push_back(PlayerEvent::CaughtUp { k });
         }
         match self.phase {
             Phase::Diverged { .. } => Err(Rejected::Stopped),
@@ -476,23 +548,94 @@ impl Player {
         Ok(())
     }
 
-    /// Marks neighbour `j` as gone (its process died or was cut off) or
-    /// back. Steps do not wait for a gone neighbour: they use the latest
-    /// iterate received from it. Any iterate from it marks it back.
-    pub fn set_absent(&mut self, j: PlayerId, absent: bool) -> Result<(), Rejected> {
+    /// Neighbour `j` is gone (its liveliness token disappeared: its
+    /// process died or was cut off). A fault-tolerant player's steps stop
+    /// waiting for it and use the latest iterate received from it; any
+    /// iterate from it marks it back. A lockstep player keeps waiting.
+    pub fn handle_peer_lost(&mut self, j: PlayerId) -> Result<(), Rejected> {
+        let tolerant = self.tolerant();
         let Some(b) = self.inbox.iter_mut().find(|b| b.id == j) else {
             return Err(Rejected::NotNeighbour(j));
         };
-        b.absent = absent;
+        if tolerant {
+            b.absent = true;
+        }
+        self.events.push_back(PlayerEvent::NeighbourLost { j });
         Ok(())
     }
 
-    /// The driver's deadline for correction step `(k, s)` has passed: the
-    /// player goes on without the iterates still missing, using for each
-    /// missing neighbour the latest iterate it received from it (or, if it
-    /// never heard from it, no consensus term for it). Returns how many
+    /// The coordinator is gone (its liveliness token disappeared). After
+    /// the last tick that is the end of the run; otherwise a fault-tolerant
+    /// player was cut off and leaves to be restarted, and a lockstep one
+    /// has lost its run ([`Leave`]).
+    pub fn handle_coordinator_lost(&mut self) {
+        let tick = self.current_tick();
+        let why = if self.finished() {
+            Leave::Done
+        } else if self.tolerant() {
+            Leave::CutOff { tick }
+        } else {
+            Leave::CoordinatorGone { tick }
+        };
+        self.leave(why);
+    }
+
+    /// Every tick of the run is reported.
+    pub fn finished(&self) -> bool {
+        self.next_tick() == Some(self.last_tick.saturating_add(1))
+    }
+
+    /// The driver's clock reads `now` (any epoch, as long as it only moves
+    /// forward). A fault-tolerant player that has waited for the same
+    /// correction step for its step deadline goes on without the missing
+    /// iterates ([`PlayerEvent::DeadlinePassed`]); drain
+    /// [`Player::poll_transmit`] afterwards. A wait is timed from the first
+    /// call that sees it, so a deadline passes between one deadline and
+    /// one deadline plus the driver's timer period after the wait began.
+    pub fn handle_timeout(&mut self, now: Duration) {
+        let Some(deadline) = self.step_deadline else {
+            return;
+        };
+        let Some(step) = self.waiting_on() else {
+            self.wait = None;
+            return;
+        };
+        match self.wait {
+            Some((w, since)) if w == step => {
+                if now.saturating_sub(since) >= deadline {
+                    // The next wait, even for the same step, is timed anew.
+                    self.wait = None;
+                    if let Ok(missing) = self.pass_deadline(step.0, step.1) {
+                        self.events.push_back(PlayerEvent::DeadlinePassed {
+                            k: step.0,
+                            s: step.1,
+                            missing,
+                        });
+                    }
+                }
+            }
+            _ => self.wait = Some((step, now)),
+        }
+    }
+
+    /// When the driver should next call [`Player::handle_timeout`]: `None`
+    /// when nothing is timed; `Duration::ZERO` ("as soon as you can") when
+    /// a wait has begun that no clock reading has seen yet.
+    pub fn poll_timeout(&self) -> Option<Duration> {
+        let deadline = self.step_deadline?;
+        let step = self.waiting_on()?;
+        match self.wait {
+            Some((w, since)) if w == step => Some(since.saturating_add(deadline)),
+            _ => Some(Duration::ZERO),
+        }
+    }
+
+    /// The deadline of correction step `(k, s)` has passed: the player goes
+    /// on without the iterates still missing, using for each missing
+    /// neighbour the latest iterate it received from it (or, if it never
+    /// heard from it, no consensus term for it). Returns how many
     /// neighbours were missing; the step counts as degraded.
-    pub fn handle_deadline(&mut self, k: u64, s: u32) -> Result<usize, Rejected> {
+    fn pass_deadline(&mut self, k: u64, s: u32) -> Result<usize, Rejected> {
         match self.phase {
             Phase::Correcting {
                 k: now_k, s: now_s, ..
@@ -534,7 +677,7 @@ impl Player {
     /// abandoned. Refused when the player is not fault tolerant, when `x`
     /// is malformed, or when `next` is not ahead or past the run.
     pub fn rejoin(&mut self, next: u64, x: &[f64]) -> Result<(), Rejected> {
-        if !self.tolerant {
+        if !self.tolerant() {
             return Err(Rejected::NotTolerant);
         }
         if next > self.last_tick.saturating_add(1) {
@@ -563,6 +706,11 @@ impl Player {
         match ahead {
             true => {
                 self.restart_at(next, x);
+                self.left = false;
+                self.events.push_back(PlayerEvent::Rejoined { k: next });
+                if self.finished() {
+                    self.events.push_back(PlayerEvent::Finished);
+                }
                 Ok(())
             }
             false => Err(Rejected::Stale { k: next, s: 0 }),
@@ -591,17 +739,24 @@ impl Player {
     /// this player (it cannot tick on without this player's report, or,
     /// in a fault-tolerant run, without this player catching up at once),
     /// so a stop for any other tick is refused and cannot end the player.
-    pub fn handle_stop(&mut self, k: u64) -> Result<(), Rejected> {
+    /// An accepted stop makes the player leave ([`Leave::Done`] when `ok`,
+    /// else [`Leave::Aborted`] with the coordinator's `reason`).
+    pub fn handle_stop(&mut self, k: u64, ok: bool, reason: &str) -> Result<(), Rejected> {
         self.within_run(k)?;
-        let Some(now) = self.current_tick() else {
-            return Ok(());
-        };
-        if k.saturating_add(1) < now {
-            return Err(Rejected::Stale { k, s: 0 });
+        if let Some(now) = self.current_tick() {
+            if k.saturating_add(1) < now {
+                return Err(Rejected::Stale { k, s: 0 });
+            }
+            if k > now.saturating_add(1) {
+                return Err(Rejected::Future { k, s: 0 });
+            }
         }
-        if k > now.saturating_add(1) {
-            return Err(Rejected::Future { k, s: 0 });
-        }
+        self.leave(match ok {
+            true => Leave::Done,
+            false => Leave::Aborted {
+                reason: reason.to_string(),
+            },
+        });
         Ok(())
     }
 
@@ -619,6 +774,9 @@ impl Player {
                     report: false,
                     primed,
                 };
+                if next - 1 == self.last_tick {
+                    self.events.push_back(PlayerEvent::Finished);
+                }
                 let x = self.history.get(0).unwrap_or(&self.x);
                 Some(Transmit::Report { k: next - 1, x })
             }
@@ -686,6 +844,9 @@ impl Player {
                         report: false,
                         primed: false,
                     };
+                    if k == self.last_tick {
+                        self.events.push_back(PlayerEvent::Finished);
+                    }
                     Some(Transmit::Report { k, x: &self.x })
                 } else {
                     self.phase = Phase::Correcting {
@@ -786,6 +947,65 @@ mod tests {
             &[3.0, 5.0],
         );
         (p0, p1)
+    }
+
+    const SECOND: Duration = Duration::from_secs(1);
+
+    #[test]
+    fn a_lockstep_player_waits_for_a_lost_neighbour_and_never_times_out() {
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.ending_at(5);
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        p0.handle_tick(1, 0.1).unwrap();
+        drain(&mut p0);
+        p0.handle_peer_lost(PlayerId(1)).unwrap();
+        p0.handle_timeout(Duration::ZERO);
+        p0.handle_timeout(1000 * SECOND);
+        assert_eq!(p0.poll_timeout(), None);
+        assert_eq!(drain(&mut p0), vec![]);
+        assert_eq!(p0.waiting_on(), Some((1, 0)));
+        // Losing the coordinator mid-run loses the run.
+        p0.handle_coordinator_lost();
+        assert_eq!(
+            p0.poll_event(),
+            Some(PlayerEvent::NeighbourLost { j: PlayerId(1) })
+        );
+        assert_eq!(
+            p0.poll_event(),
+            Some(PlayerEvent::Leave(Leave::CoordinatorGone { tick: Some(1) }))
+        );
+        assert_eq!(p0.poll_event(), None);
+    }
+
+    #[test]
+    fn a_tolerant_player_cut_off_leaves_to_be_restarted_and_one_done_just_leaves() {
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.ending_at(5).fault_tolerant(Some(SECOND));
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        p0.handle_coordinator_lost();
+        assert_eq!(
+            p0.poll_event(),
+            Some(PlayerEvent::Leave(Leave::CutOff { tick: Some(1) }))
+        );
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.ending_at(0).fault_tolerant(Some(SECOND));
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        assert_eq!(p0.poll_event(), Some(PlayerEvent::Finished));
+        p0.handle_coordinator_lost();
+        assert_eq!(p0.poll_event(), Some(PlayerEvent::Leave(Leave::Done)));
+        // An abort names its reason.
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.ending_at(5);
+        p0.handle_stop(0, false, "player 3 died").unwrap();
+        assert_eq!(
+            p0.poll_event(),
+            Some(PlayerEvent::Leave(Leave::Aborted {
+                reason: "player 3 died".into()
+            }))
+        );
     }
 
     fn record(t: Transmit<'_>) -> (char, u64, u32, Vec<f64>) {
@@ -1044,7 +1264,10 @@ mod tests {
                 p0.handle_tick(k, k as f64 * 0.1),
                 Err(Rejected::BeyondRun { k, last: 100 })
             );
-            assert_eq!(p0.handle_stop(k), Err(Rejected::BeyondRun { k, last: 100 }));
+            assert_eq!(
+                p0.handle_stop(k, false, "forged"),
+                Err(Rejected::BeyondRun { k, last: 100 })
+            );
         }
         assert_eq!(
             p0.handle_iterate(PlayerId(1), 1, u32::MAX, &[0.0, 0.0]),
@@ -1094,12 +1317,18 @@ mod tests {
         p0.handle_tick(0, 0.0).unwrap();
         drain(&mut p0);
         // The player expects tick 1 now.
-        assert_eq!(p0.handle_stop(3), Err(Rejected::Future { k: 3, s: 0 }));
-        assert_eq!(p0.handle_stop(2), Ok(()));
-        assert_eq!(p0.handle_stop(0), Ok(()));
+        assert_eq!(
+            p0.handle_stop(3, true, ""),
+            Err(Rejected::Future { k: 3, s: 0 })
+        );
+        assert_eq!(p0.handle_stop(2, true, ""), Ok(()));
+        assert_eq!(p0.handle_stop(0, true, ""), Ok(()));
         p0.rejoin_for_test(10);
-        assert_eq!(p0.handle_stop(8), Err(Rejected::Stale { k: 8, s: 0 }));
-        assert_eq!(p0.handle_stop(9), Ok(()));
+        assert_eq!(
+            p0.handle_stop(8, true, ""),
+            Err(Rejected::Stale { k: 8, s: 0 })
+        );
+        assert_eq!(p0.handle_stop(9, true, ""), Ok(()));
     }
 
     #[test]
@@ -1113,7 +1342,7 @@ mod tests {
             Err(Rejected::Future { k: 5, s: 0 })
         );
         let (p0, _) = two_players(1);
-        let mut tolerant = p0.ending_at(100).fault_tolerant(true);
+        let mut tolerant = p0.ending_at(100).fault_tolerant(Some(SECOND));
         tolerant.handle_tick(0, 0.0).unwrap();
         drain(&mut tolerant);
         tolerant.handle_tick(5, 0.5).unwrap();
@@ -1139,7 +1368,7 @@ mod tests {
     #[test]
     fn past_a_deadline_the_latest_iterate_stands_in_for_a_missing_one() {
         let (p0, mut p1) = two_players(1);
-        let mut p0 = p0.ending_at(2);
+        let mut p0 = p0.ending_at(2).fault_tolerant(Some(SECOND));
         for p in [&mut p0, &mut p1] {
             p.handle_tick(0, 0.0).unwrap();
             drain(p);
@@ -1156,7 +1385,21 @@ mod tests {
         p0.handle_tick(2, 0.2).unwrap();
         assert_eq!(drain(&mut p0), vec![]);
         assert_eq!(p0.waiting_on(), Some((2, 0)));
-        assert_eq!(p0.handle_deadline(2, 0), Ok(1));
+        // The clock first sees the wait at 10 s; the deadline is 1 s.
+        assert_eq!(p0.poll_timeout(), Some(Duration::ZERO));
+        p0.handle_timeout(10 * SECOND);
+        assert_eq!(p0.poll_timeout(), Some(11 * SECOND));
+        p0.handle_timeout(10 * SECOND + SECOND / 2);
+        assert_eq!(drain(&mut p0), vec![], "half a deadline changes nothing");
+        p0.handle_timeout(11 * SECOND);
+        assert_eq!(
+            p0.poll_event(),
+            Some(PlayerEvent::DeadlinePassed {
+                k: 2,
+                s: 0,
+                missing: 1
+            })
+        );
         // Consensus with the stale [3, 5]: [6.5, 3.5] + 0.5 ([3, 5] - [6.5, 3.5])
         // = [4.75, 4.25]; gradient on block 0: 6.5 - 10 = -3.5, eps 0.5 -> +1.75.
         assert_eq!(drain(&mut p0), vec![('R', 2, 0, vec![6.5, 4.25])]);
@@ -1166,38 +1409,43 @@ mod tests {
             p0.handle_iterate(PlayerId(1), 2, 0, &[0.0, 0.0]),
             Err(Rejected::Stale { k: 2, s: 0 })
         );
-        assert_eq!(
-            p0.handle_deadline(2, 0),
-            Err(Rejected::Stale { k: 2, s: 0 })
-        );
+        // Nothing is timed once the run is over.
+        assert_eq!(p0.poll_timeout(), None);
+        assert_eq!(p0.poll_event(), Some(PlayerEvent::Finished));
     }
 
     #[test]
     fn a_neighbour_never_heard_from_contributes_nothing_past_the_deadline() {
         let (p0, _) = two_players(1);
-        let mut p0 = p0.ending_at(1);
+        let mut p0 = p0.ending_at(1).fault_tolerant(Some(SECOND));
         p0.handle_tick(0, 0.0).unwrap();
         drain(&mut p0);
         p0.handle_tick(1, 0.1).unwrap();
         drain(&mut p0);
-        assert_eq!(p0.handle_deadline(1, 0), Ok(1));
+        p0.handle_timeout(Duration::ZERO);
+        p0.handle_timeout(SECOND);
         // Only the gradient step: x_0 = 1 - 0.5 (1 - 10) = 5.5.
         assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![5.5, 2.0])]);
     }
 
     #[test]
     fn an_absent_neighbour_is_not_waited_for_until_it_sends_again() {
-        let (mut p0, _) = two_players(1);
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.fault_tolerant(Some(SECOND));
         p0.handle_tick(0, 0.0).unwrap();
         drain(&mut p0);
         p0.handle_tick(1, 0.1).unwrap();
         drain(&mut p0);
         p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
         drain(&mut p0);
-        p0.set_absent(PlayerId(1), true).unwrap();
+        p0.handle_peer_lost(PlayerId(1)).unwrap();
         assert_eq!(
-            p0.set_absent(PlayerId(0), true),
+            p0.handle_peer_lost(PlayerId(0)),
             Err(Rejected::NotNeighbour(PlayerId(0)))
+        );
+        assert_eq!(
+            p0.poll_event(),
+            Some(PlayerEvent::NeighbourLost { j: PlayerId(1) })
         );
         // Tick 2 completes at once, with the latest [3, 5].
         p0.handle_tick(2, 0.2).unwrap();
@@ -1222,7 +1470,7 @@ mod tests {
     #[test]
     fn rejoin_restarts_from_the_given_estimate_at_the_given_tick() {
         let (p0, _) = two_players(1);
-        let mut p0 = p0.fault_tolerant(true);
+        let mut p0 = p0.fault_tolerant(Some(SECOND));
         assert_eq!(
             p0.rejoin(7, &[1.0]),
             Err(Rejected::WrongDimension {

@@ -12,6 +12,7 @@ use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+pub use nashtrack_core::{Absence, LossPolicy};
 use nashtrack_core::{Coordinator, PlayerId, Row, RunSpec, Tick};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
@@ -23,7 +24,7 @@ use zenoh::Wait;
 use crate::counters::{wire_reason, Drops, Latencies};
 use crate::keys::{Key, Keys};
 use crate::wire::{self, Envelope, Payload, COORDINATOR, VERSION};
-use crate::zerr;
+use crate::{zerr, NetError};
 
 #[derive(Clone, Debug)]
 pub struct CoordinatorOptions {
@@ -37,30 +38,8 @@ pub struct CoordinatorOptions {
     pub on_loss: LossPolicy,
 }
 
-/// What the coordinator does when a player disappears mid-run.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum LossPolicy {
-    /// End the run with an error naming the player (the default).
-    Abort,
-    /// Go on: a tick whose reports are not all in after `report_deadline`
-    /// is completed with the missing players' last reports (a degraded
-    /// tick); a player that comes back is sent its last report and the
-    /// next tick number, and rejoins.
-    Continue { report_deadline: Duration },
-}
-
-/// One interruption of one player, for the summary.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Absence {
-    pub player: u32,
-    /// The tick during which it disappeared.
-    pub lost_at: u64,
-    /// The tick it rejoined at, if it did.
-    pub rejoined_at: Option<u64>,
-}
-
 /// What happened in a networked run, complete or not.
-#[derive(Clone, Debug, Default)]
+#[derive(Debug, Default)]
 pub struct CoordinatorOutcome {
     /// Rows written (tick 0 included).
     pub rows: u64,
@@ -77,7 +56,7 @@ pub struct CoordinatorOutcome {
     pub startup: Duration,
     pub elapsed: Duration,
     /// Why the run ended early, if it did.
-    pub failure: Option<String>,
+    pub failure: Option<NetError>,
     /// Ticks completed with some reports missing (`LossPolicy::Continue`).
     pub degraded_ticks: Vec<u64>,
     /// Players lost and (perhaps) rejoined.
@@ -89,7 +68,7 @@ enum Control {
     /// Every player is ready: publish tick 0.
     AllReady,
     Done,
-    Failed(String),
+    Failed(NetError),
 }
 
 struct Driver {
@@ -113,9 +92,8 @@ struct Driver {
     /// Real time: ticks and their instants, for the ticker thread.
     ticker: Option<std::sync::mpsc::Sender<(Tick, Instant)>>,
     control: mpsc::UnboundedSender<Control>,
-    on_loss: LossPolicy,
-    /// Players currently lost (`LossPolicy::Continue`).
-    gone: BTreeSet<u32>,
+    /// The epoch of the clock the core is given.
+    epoch: Instant,
     session: zenoh::Session,
 }
 
@@ -155,32 +133,16 @@ impl Driver {
             (Some(Key::AlivePlayer(i) | Key::ReadyPlayer(i)), SampleKind::Delete)
                 if (i as usize) < players =>
             {
-                if self.started.is_some() {
-                    let k = self.referee.current().map(|t| t.k).unwrap_or(0);
-                    match self.on_loss {
-                        LossPolicy::Abort => self.fail(format!(
-                            "player {i} died (its liveliness token disappeared) during tick {k}"
-                        )),
-                        LossPolicy::Continue { .. } => {
-                            if self.gone.insert(i) {
-                                warn!("player {i} lost during tick {k}; going on without it");
-                                self.out.absences.push(Absence {
-                                    player: i,
-                                    lost_at: k,
-                                    rejoined_at: None,
-                                });
-                            }
-                            if self.gone.len() == players {
-                                self.fail(format!(
-                                    "every player is lost (the last, player {i}, during tick {k})"
-                                ));
-                            } else {
-                                self.force_if_only_gone_missing();
-                            }
-                        }
-                    }
-                } else {
+                if self.started.is_none() {
                     self.ready.remove(&i);
+                    return;
+                }
+                warn!("player {i} disappeared");
+                // The core decides: abort, or go on without it.
+                match self.referee.handle_player_lost(PlayerId(i)) {
+                    Err(e) => self.fail(e.into()),
+                    Ok(Some(row)) => self.complete(row),
+                    Ok(None) => {}
                 }
             }
             (Some(Key::Report(i)), SampleKind::Put) => self.on_report(i, sample),
@@ -203,7 +165,7 @@ impl Driver {
         let (k, x, dropped) = match env.payload {
             Payload::Diverged => {
                 return match self.referee.handle_diverged(PlayerId(i), env.k, env.s) {
-                    Ok(e) => self.fail(e.to_string()),
+                    Ok(e) => self.fail(e.into()),
                     Err(r) => self.out.drops.add(r.reason()),
                 };
             }
@@ -222,77 +184,49 @@ impl Driver {
             *d = dropped;
         }
         self.last_activity = Instant::now();
-        match row {
-            Some(row) => self.complete(row),
-            None => self.force_if_only_gone_missing(),
+        if let Some(row) = row {
+            self.complete(row);
         }
     }
 
-    /// Does not wait for lost players: once every present player has
-    /// reported, the tick is completed with the lost ones' last reports.
-    fn force_if_only_gone_missing(&mut self) {
-        if matches!(self.on_loss, LossPolicy::Continue { .. })
-            && self.referee.waiting_for().all(|p| self.gone.contains(&p.0))
-        {
-            self.force();
-        }
-    }
-
-    /// A player is back (restarted, or its partition healed): send it its
-    /// last report and the next tick, so it rejoins there.
+    /// A player is back (restarted, or its partition healed): the core
+    /// says where it rejoins and with which estimate, if it does.
     fn on_return(&mut self, i: u32) {
-        let LossPolicy::Continue { .. } = self.on_loss else {
+        let Some(r) = self.referee.handle_player_back(PlayerId(i)) else {
             return;
         };
-        let (Some(tick), Some(x)) = (
-            self.referee.current(),
-            self.referee.last_report(PlayerId(i)),
-        ) else {
-            return;
-        };
-        let next = tick.k + 1;
         let env = Envelope {
             version: VERSION,
             run: self.run,
             sender: COORDINATOR,
-            k: next,
+            k: r.k,
             s: 0,
-            payload: Payload::Rejoin { x: x.to_vec() },
+            payload: Payload::Rejoin { x: r.x.to_vec() },
         };
+        let k = r.k;
         let put = self
             .session
             .put(self.keys.rejoin(i), wire::encode(&env))
             .congestion_control(CongestionControl::Block)
             .express(true)
             .wait();
-        if let Err(e) = zerr(put) {
-            return self.fail(format!("cannot send player {i} its rejoin: {e}"));
-        }
-        self.gone.remove(&i);
-        info!("player {i} is back; it rejoins at tick {next}");
-        match self
-            .out
-            .absences
-            .iter_mut()
-            .rev()
-            .find(|a| a.player == i && a.rejoined_at.is_none())
-        {
-            Some(a) => a.rejoined_at = Some(next),
-            None => self.out.absences.push(Absence {
-                player: i,
-                lost_at: tick.k,
-                rejoined_at: Some(next),
+        match zerr(put) {
+            Err(e) => self.fail(NetError::Publish {
+                who: format!("the rejoin of player {i}"),
+                why: e.to_string(),
             }),
+            Ok(()) => info!("player {i} is back; it rejoins at tick {k}"),
         }
     }
 
-    /// The report deadline passed (`LossPolicy::Continue`): complete the
-    /// tick with the missing players' last reports.
-    fn force(&mut self) {
-        if let Some((row, missing)) = self.referee.force_row() {
-            let ids: Vec<u32> = missing.iter().map(|p| p.0).collect();
-            debug!("tick {} degraded: no report from {ids:?}", row.k);
-            self.out.degraded_ticks.push(row.k);
+    /// The supervisor's clock tick: the core decides whether a tick's
+    /// report deadline has passed.
+    fn on_timer(&mut self) {
+        if self.stopped || self.started.is_none() {
+            return;
+        }
+        if let Some(row) = self.referee.handle_timeout(self.epoch.elapsed()) {
+            debug!("tick {} degraded: completed without every report", row.k);
             self.last_activity = Instant::now();
             self.complete(row);
         }
@@ -310,8 +244,14 @@ impl Driver {
         // Rows wait for the supervisor's next poll: waking it once per tick
         // would cost a thread hand-off on the critical path.
         self.rows.push(row);
-        match self.referee.next_tick() {
-            Err(e) => self.fail(e.to_string()),
+        // The report deadline counts from when the tick goes out: now in
+        // lockstep, its instant in real time.
+        let due = match (&self.ticker, self.started) {
+            (Some(_), Some(t0)) => (t0 + self.h.mul_f64((row.k + 1) as f64)).max(Instant::now()),
+            _ => Instant::now(),
+        };
+        match self.referee.next_tick(due - self.epoch) {
+            Err(e) => self.fail(e.into()),
             Ok(None) => {
                 self.stopped = true;
                 let _ = self.control.send(Control::Done);
@@ -334,11 +274,14 @@ impl Driver {
                 .put(wire::encode(&tick_envelope(self.run, t)))
                 .wait(),
         ) {
-            self.fail(format!("cannot publish tick {}: {e}", t.k));
+            self.fail(NetError::Publish {
+                who: format!("tick {}", t.k),
+                why: e.to_string(),
+            });
         }
     }
 
-    fn fail(&mut self, why: String) {
+    fn fail(&mut self, why: NetError) {
         self.stopped = true;
         let _ = self.control.send(Control::Failed(why));
     }
@@ -410,7 +353,7 @@ pub async fn run_coordinator(
         run: opts.run,
         len: spec.game.shape().len(),
         players,
-        referee: spec.coordinator()?,
+        referee: spec.coordinator()?.with_loss_policy(opts.on_loss),
         ready: BTreeSet::new(),
         started: None,
         stopped: false,
@@ -421,8 +364,7 @@ pub async fn run_coordinator(
             ..Default::default()
         },
         last_activity: Instant::now(),
-        on_loss: opts.on_loss,
-        gone: BTreeSet::new(),
+        epoch: Instant::now(),
         session: session.clone(),
         rows: Vec::with_capacity(1024),
         tick_sent: Instant::now(),
@@ -462,51 +404,53 @@ pub async fn run_coordinator(
     let began = Instant::now();
     let mut check = tokio::time::interval(Duration::from_millis(20));
     tokio::pin!(shutdown);
-    let failure: Option<String> = loop {
+    let poisoned = || NetError::Poisoned("the coordinator".into());
+    let failure: Option<NetError> = loop {
         tokio::select! {
             c = control.recv() => match c {
                 Some(Control::AllReady) => {
-                    let mut d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+                    let mut d = driver.lock().map_err(|_| poisoned())?;
                     d.out.startup = began.elapsed();
                     info!("all {players} players ready after {:?}", d.out.startup);
-                    match d.referee.start() {
+                    let now = d.epoch.elapsed();
+                    match d.referee.start(now) {
                         Ok(t) => {
                             d.started = Some(Instant::now());
                             d.last_activity = Instant::now();
                             d.send_tick(t);
                         }
-                        Err(e) => break Some(e.to_string()),
+                        Err(e) => break Some(e.into()),
                     }
                 }
                 Some(Control::Done) => break None,
                 Some(Control::Failed(why)) => break Some(why),
-                None => break Some("internal: control channel closed".into()),
+                None => break Some(NetError::Interrupted("the coordinator's control channel".into())),
             },
             _ = check.tick() => {
                 let rows = {
-                    let mut d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+                    let mut d = driver.lock().map_err(|_| poisoned())?;
                     std::mem::replace(&mut d.rows, Vec::with_capacity(1024))
                 };
                 for row in &rows {
                     observer(row);
                 }
-                let mut d = driver.lock().map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+                let mut d = driver.lock().map_err(|_| poisoned())?;
                 if d.started.is_none() && began.elapsed() > opts.startup_timeout {
                     let missing: Vec<u32> = (0..players as u32).filter(|i| !d.ready.contains(i)).collect();
-                    break Some(format!("start-up timed out after {:?}: players not ready: {missing:?}", opts.startup_timeout));
+                    break Some(NetError::StartupTimeout {
+                        who: "the coordinator".into(),
+                        after: opts.startup_timeout,
+                        missing: format!("players not ready: {missing:?}"),
+                    });
                 }
-                if let (LossPolicy::Continue { report_deadline }, Some(_), false) = (opts.on_loss, d.started, d.stopped) {
-                    if d.tick_sent.elapsed() > report_deadline {
-                        d.force();
-                    }
-                }
+                d.on_timer();
                 if d.started.is_some() && !d.stopped && d.last_activity.elapsed() > opts.tick_timeout {
                     let k = d.referee.current().map(|t| t.k).unwrap_or(0);
                     let waiting: Vec<u32> = d.referee.waiting_for().map(|p| p.0).collect();
-                    break Some(format!("tick {k} timed out after {:?}: no report from players {waiting:?}", opts.tick_timeout));
+                    break Some(NetError::TickTimeout { k, after: opts.tick_timeout, waiting });
                 }
             }
-            _ = &mut shutdown => break Some("interrupted".into()),
+            _ = &mut shutdown => break Some(NetError::Interrupted("the coordinator".into())),
         }
     };
     // Stop the callbacks, then drain the rows they queued.
@@ -514,9 +458,7 @@ pub async fn run_coordinator(
     drop(alive_sub);
     drop(ready_sub);
     let (k, out, ok, why) = {
-        let mut d = driver
-            .lock()
-            .map_err(|_| anyhow::anyhow!("coordinator state poisoned"))?;
+        let mut d = driver.lock().map_err(|_| poisoned())?;
         for row in d.rows.drain(..) {
             observer(&row);
         }
@@ -526,12 +468,14 @@ pub async fn run_coordinator(
             None => (true, "run complete".to_string()),
             Some(r) => {
                 warn!("run failed: {r}");
-                (false, r.clone())
+                (false, r.to_string())
             }
         };
         let k = d.referee.current().map(|t| t.k).unwrap_or(0);
-        let mut out = d.out.clone();
+        let mut out = std::mem::take(&mut d.out);
         out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
+        out.degraded_ticks = d.referee.degraded_ticks().to_vec();
+        out.absences = d.referee.absences().to_vec();
         out.failure = failure;
         (k, out, ok, why)
     };

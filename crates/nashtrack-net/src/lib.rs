@@ -20,12 +20,14 @@
 pub mod config;
 pub mod coordinator;
 pub mod counters;
+pub mod error;
 pub mod keys;
 pub mod player;
 pub mod security;
 pub mod wire;
 
 pub use config::{TlsFiles, ZenohOptions};
+pub use error::NetError;
 
 /// `anyhow` for zenoh's boxed errors.
 pub fn zerr<T>(r: zenoh::Result<T>) -> anyhow::Result<T> {

@@ -12,8 +12,7 @@ use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use anyhow::bail;
-use nashtrack_core::{Player, PlayerId, RunSpec, Transmit};
+use nashtrack_core::{Leave, Player, PlayerEvent, PlayerId, RunSpec, Transmit};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
@@ -23,7 +22,7 @@ use zenoh::Wait;
 use crate::counters::{wire_reason, Drops};
 use crate::keys::{Key, Keys};
 use crate::wire::{self, Envelope, Payload, COORDINATOR, VERSION};
-use crate::zerr;
+use crate::{zerr, NetError};
 
 /// Timeouts and identity of a player process.
 #[derive(Clone, Debug)]
@@ -46,16 +45,18 @@ pub struct PlayerOutcome {
     pub drops: Drops,
 }
 
-/// What the data path tells the supervisor.
+/// What the data path tells the supervisor. The decisions behind them
+/// are the core's ([`nashtrack_core::PlayerEvent`]).
 #[derive(Debug)]
 enum Control {
     /// Neighbours and coordinator seen: declare the ready token.
     Ready,
     /// The last tick is reported.
     Finished,
-    /// The coordinator ended the run (ok) or is gone after the last tick.
-    Stop,
-    Failed(String),
+    /// The core says leave, for this reason.
+    Leave(Leave),
+    /// A publication failed.
+    Failed(NetError),
 }
 
 /// The player's state, shared by the subscriber callbacks.
@@ -64,20 +65,16 @@ struct Driver {
     keys: Keys,
     run: u64,
     len: usize,
-    /// Step deadlines are on: tolerate lost neighbours and catch up.
-    tolerant: bool,
-    ticks: u64,
     player: Player,
     neighbours: BTreeSet<u32>,
     seen: BTreeSet<u32>,
     coordinator_seen: bool,
     ready: bool,
-    finished: bool,
     stopped: bool,
     drops: Drops,
     last_activity: Instant,
-    /// The step being waited on and since when.
-    waiting: Option<((u64, u32), Instant)>,
+    /// The epoch of the clock the core is given.
+    epoch: Instant,
     iterate_pub: Publisher<'static>,
     report_pub: Publisher<'static>,
     control: mpsc::UnboundedSender<Control>,
@@ -88,52 +85,20 @@ impl Driver {
         if self.stopped {
             return;
         }
-        let id = self.id;
         match (
             self.keys.classify(sample.key_expr().as_str()),
             sample.kind(),
         ) {
             (Some(Key::AliveCoordinator), SampleKind::Put) => self.coordinator_seen = true,
-            (Some(Key::AliveCoordinator), SampleKind::Delete)
-                if self.tolerant && !self.finished =>
-            {
-                // Our link to the run is gone (a partition, or the router
-                // restarted): Zenoh declared the lease expired. Waiting
-                // in-process for it to come back left players wedged in
-                // compose tests (reconnected links that carried nothing),
-                // so we leave instead: a supervisor (compose `restart:
-                // on-failure`, systemd) starts the player again and it
-                // rejoins through the start-up handshake, with its last
-                // report kept by the coordinator (docs/reliability.md).
-                let k = self.player.next_tick();
-                self.stop(Control::Failed(format!(
-                    "{id}: cut off from the coordinator at tick {k:?}; exiting so that a \
-                     supervisor restarts this player, which then rejoins with its last report"
-                )));
-            }
             (Some(Key::AliveCoordinator), SampleKind::Delete) => {
-                let c = if self.finished {
-                    Control::Stop
-                } else {
-                    Control::Failed(format!(
-                        "{id}: the coordinator disappeared at tick {:?}",
-                        self.player.next_tick()
-                    ))
-                };
-                self.stop(c);
+                self.player.handle_coordinator_lost()
             }
             (Some(Key::AlivePlayer(j)), SampleKind::Put) => {
                 self.seen.insert(j);
             }
             (Some(Key::AlivePlayer(j)), SampleKind::Delete) => {
                 self.seen.remove(&j);
-                if !self.finished {
-                    warn!("{id}: neighbour {j} disappeared");
-                }
-                if self.tolerant {
-                    // Do not wait for it; its latest iterate stands in.
-                    let _ = self.player.set_absent(PlayerId(j), true);
-                }
+                let _ = self.player.handle_peer_lost(PlayerId(j));
             }
             (
                 Some(k @ (Key::Tick | Key::Control | Key::Iterate(_) | Key::Rejoin(_))),
@@ -148,20 +113,40 @@ impl Driver {
         self.advance();
     }
 
-    /// Publishes what the state machine produced, restarts the step timer
-    /// when the awaited step changed, and notices the end of the run.
+    /// Publishes what the state machine produced and passes on what
+    /// happened to it.
     fn advance(&mut self) {
         if let Err(e) = self.flush() {
-            self.stop(Control::Failed(format!("{}: cannot publish: {e}", self.id)));
+            self.stop(Control::Failed(NetError::Publish {
+                who: format!("{}", self.id),
+                why: e.to_string(),
+            }));
         }
-        let waiting = self.player.waiting_on();
-        if waiting != self.waiting.map(|w| w.0) {
-            self.waiting = waiting.map(|w| (w, Instant::now()));
+        let id = self.id;
+        while let Some(e) = self.player.poll_event() {
+            match e {
+                PlayerEvent::DeadlinePassed { k, s, missing } => warn!(
+                    "{id}: tick {k} step {s}: {missing} neighbour iterate(s) missing at the deadline; using the latest received"
+                ),
+                PlayerEvent::CaughtUp { k } => warn!("{id}: the run is at tick {k}; caught up"),
+                PlayerEvent::Rejoined { k } => info!("{id}: rejoined the run at tick {k}"),
+                PlayerEvent::NeighbourLost { j } => warn!("{id}: neighbour {j} disappeared"),
+                PlayerEvent::Finished => {
+                    let _ = self.control.send(Control::Finished);
+                }
+                PlayerEvent::Leave(why) => self.stop(Control::Leave(why)),
+            }
         }
-        if !self.finished && self.player.next_tick() == Some(self.ticks + 1) {
-            self.finished = true;
-            let _ = self.control.send(Control::Finished);
+    }
+
+    /// The supervisor's clock tick: the core decides whether a step's
+    /// deadline has passed.
+    fn on_timer(&mut self) {
+        if self.stopped {
+            return;
         }
+        self.player.handle_timeout(self.epoch.elapsed());
+        self.advance();
     }
 
     fn on_message(&mut self, key: Key, sample: &Sample) {
@@ -185,12 +170,7 @@ impl Driver {
             ) => {
                 // The core checks t_k = k h and, in a fault-tolerant run,
                 // catches up with a tick ahead of it.
-                let before = self.player.catch_ups();
-                let r = self.player.handle_tick(k, t).map_err(|r| r.reason());
-                if self.player.catch_ups() > before {
-                    warn!("{}: the run is at tick {k}; caught up", self.id);
-                }
-                r
+                self.player.handle_tick(k, t).map_err(|r| r.reason())
             }
             (
                 Key::Control,
@@ -200,21 +180,10 @@ impl Driver {
                     payload: Payload::Stop { ok, reason },
                     ..
                 },
-            ) => match self.player.handle_stop(k) {
-                Err(r) => Err(r.reason()),
-                Ok(()) => {
-                    let c = if ok {
-                        Control::Stop
-                    } else {
-                        Control::Failed(format!(
-                            "{}: the coordinator aborted the run: {reason}",
-                            self.id
-                        ))
-                    };
-                    self.stop(c);
-                    Ok(())
-                }
-            },
+            ) => self
+                .player
+                .handle_stop(k, ok, &reason)
+                .map_err(|r| r.reason()),
             (
                 Key::Iterate(j),
                 Envelope {
@@ -241,14 +210,7 @@ impl Driver {
                     payload: Payload::Rejoin { x },
                     ..
                 },
-            ) if i == self.id.0 => {
-                let r = self.player.rejoin(k, &x).map_err(|r| r.reason());
-                if r.is_ok() {
-                    info!("{}: rejoined the run at tick {k}", self.id);
-                    self.finished = false;
-                }
-                r
-            }
+            ) if i == self.id.0 => self.player.rejoin(k, &x).map_err(|r| r.reason()),
             _ => Err("unexpected payload"),
         };
         match accepted {
@@ -306,13 +268,6 @@ impl Driver {
         Ok(())
     }
 
-    /// After a deadline: the next wait gets a fresh timer even if it is
-    /// for the same step (nothing moved).
-    fn on_deadline(&mut self) {
-        self.waiting = None;
-        self.advance();
-    }
-
     fn stop(&mut self, c: Control) {
         self.stopped = true;
         let _ = self.control.send(c);
@@ -329,7 +284,7 @@ pub async fn run_player(
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<PlayerOutcome> {
     let keys = Keys::new(opts.run);
-    let player = spec.player(id).fault_tolerant(opts.step_deadline.is_some());
+    let player = spec.player(id).fault_tolerant(opts.step_deadline);
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
     let iterate_pub = zerr(crate::publisher(session, keys.iterate(id.0)).await)?;
     let report_pub = zerr(crate::publisher(session, keys.report(id.0)).await)?;
@@ -339,18 +294,15 @@ pub async fn run_player(
         keys: keys.clone(),
         run: opts.run,
         len: spec.game.shape().len(),
-        tolerant: opts.step_deadline.is_some(),
-        ticks: spec.settings.ticks,
         player,
         neighbours: neighbours.clone(),
         seen: BTreeSet::new(),
         coordinator_seen: false,
         ready: false,
-        finished: false,
         stopped: false,
         drops: Drops::default(),
         last_activity: Instant::now(),
-        waiting: None,
+        epoch: Instant::now(),
         iterate_pub,
         report_pub,
         control: control_tx,
@@ -398,7 +350,8 @@ pub async fn run_player(
     let mut finished_at: Option<Instant> = None;
     let mut check = tokio::time::interval(Duration::from_millis(50));
     tokio::pin!(shutdown);
-    let result: anyhow::Result<()> = loop {
+    let poisoned = || NetError::Poisoned(id.to_string());
+    let result: Result<(), NetError> = loop {
         tokio::select! {
             c = control.recv() => match c {
                 Some(Control::Ready) => {
@@ -406,52 +359,54 @@ pub async fn run_player(
                     info!("{id}: ready");
                 }
                 Some(Control::Finished) => finished_at = Some(Instant::now()),
-                Some(Control::Stop) | None => break Ok(()),
-                Some(Control::Failed(why)) => break Err(anyhow::anyhow!(why)),
+                Some(Control::Leave(Leave::Done)) | None => break Ok(()),
+                Some(Control::Leave(Leave::Aborted { reason })) => {
+                    break Err(NetError::Aborted { player: id, reason })
+                }
+                Some(Control::Leave(Leave::CoordinatorGone { tick })) => {
+                    break Err(NetError::CoordinatorGone { player: id, tick })
+                }
+                Some(Control::Leave(Leave::CutOff { tick })) => {
+                    break Err(NetError::CutOff { player: id, tick })
+                }
+                Some(Control::Failed(e)) => break Err(e),
             },
             _ = check.tick() => {
-                let mut d = driver.lock().map_err(|_| anyhow::anyhow!("{id}: state poisoned"))?;
+                let mut d = driver.lock().map_err(|_| poisoned())?;
                 if ready_token.is_none() && started.elapsed() > opts.startup_timeout {
                     let missing: Vec<u32> = d.neighbours.difference(&d.seen).copied().collect();
-                    break Err(anyhow::anyhow!(
-                        "{id}: start-up timed out after {:?}: coordinator {}, neighbours not seen: {missing:?}",
-                        opts.startup_timeout,
-                        if d.coordinator_seen { "seen" } else { "not seen" }
-                    ));
+                    break Err(NetError::StartupTimeout {
+                        who: id.to_string(),
+                        after: opts.startup_timeout,
+                        missing: format!(
+                            "coordinator {}, neighbours not seen: {missing:?}",
+                            if d.coordinator_seen { "seen" } else { "not seen" }
+                        ),
+                    });
                 }
                 if finished_at.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
                     // Done, and nobody said stop: leave anyway.
                     break Ok(());
                 }
-                if let (Some(deadline), Some(((k, s), since))) = (opts.step_deadline, d.waiting) {
-                    if since.elapsed() > deadline {
-                        // The step's deadline: go on with the latest iterates.
-                        if let Ok(missing) = d.player.handle_deadline(k, s) {
-                            warn!("{id}: tick {k} step {s}: {missing} neighbour iterate(s) missing after {deadline:?}; using the latest received");
-                        }
-                        d.on_deadline();
-                    }
-                }
+                d.on_timer();
                 if ready_token.is_some() && finished_at.is_none() && d.last_activity.elapsed() > opts.idle_timeout {
-                    break Err(anyhow::anyhow!("{id}: no message for {:?} while waiting at tick {:?}", opts.idle_timeout, d.player.next_tick()));
+                    break Err(NetError::Idle { player: id, after: opts.idle_timeout, tick: d.player.next_tick() });
                 }
             }
-            _ = &mut shutdown => break Err(anyhow::anyhow!("{id}: interrupted")),
+            _ = &mut shutdown => break Err(NetError::Interrupted(id.to_string())),
         }
     };
     // Stop the callbacks before reading the final state.
     drop(subs);
     drop(live_subs);
-    let d = driver
-        .lock()
-        .map_err(|_| anyhow::anyhow!("{id}: state poisoned"))?;
+    let d = driver.lock().map_err(|_| poisoned())?;
     if d.drops.total() > 0 {
         warn!("{id}: dropped {}", d.drops);
     }
     result?;
     let last_tick = d.player.next_tick().and_then(|k| k.checked_sub(1));
     if d.player.next_tick().is_none() {
-        bail!("{id}: stopped in the middle of a tick");
+        return Err(NetError::MidTick { player: id }.into());
     }
     Ok(PlayerOutcome {
         last_tick,

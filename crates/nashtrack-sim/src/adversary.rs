@@ -73,6 +73,17 @@ pub enum Hostile {
 }
 
 impl Hostile {
+    /// The player it is aimed at (`None`: the coordinator).
+    pub fn target(&self) -> Option<PlayerId> {
+        match self {
+            Hostile::Tick { to, .. }
+            | Hostile::Iterate { to, .. }
+            | Hostile::Rejoin { to, .. }
+            | Hostile::Stop { to, .. } => Some(*to),
+            Hostile::Report { .. } | Hostile::Diverged { .. } => None,
+        }
+    }
+
     /// Hands the input to its target. `Ok` means it was accepted; for a
     /// report that completes a tick, that tick's row is lost.
     ///
@@ -91,7 +102,7 @@ impl Hostile {
                 players[to.index()].handle_iterate(*from, *k, *s, x)
             }
             Hostile::Rejoin { to, k, x } => players[to.index()].rejoin(*k, x),
-            Hostile::Stop { to, k } => players[to.index()].handle_stop(*k),
+            Hostile::Stop { to, k } => players[to.index()].handle_stop(*k, false, "forged"),
             Hostile::Report { from, k, x } => coordinator.handle_report(*from, *k, x).map(|_| ()),
             Hostile::Diverged { from, k, s } => {
                 coordinator.handle_diverged(*from, *k, *s).map(|_| ())
@@ -123,6 +134,9 @@ pub(crate) struct RunFacts {
     pub tau: u32,
     pub ticks: u64,
     pub h: f64,
+    /// The players are fault tolerant: they take a tick ahead (catching
+    /// up) and a well-formed rejoin ahead, so those are not drawn.
+    pub tolerant: bool,
 }
 
 /// The message the simulator delivered just before the attack, which the
@@ -317,7 +331,7 @@ impl AdversaryLink {
                 None => Hostile::Rejoin {
                     to,
                     k: now + 1,
-                    x: self.honest_vector(facts),
+                    x: self.bad_vector(facts),
                 },
             },
             // Ticks: not the one expected, or with a wrong t.
@@ -325,6 +339,9 @@ impl AdversaryLink {
                 let expected = p.next_tick();
                 let mut k = match self.below(3) {
                     0 => self.extreme_k(facts),
+                    // A tolerant player catches up with a tick ahead.
+                    _ if facts.tolerant && now == 0 => self.extreme_k(facts),
+                    _ if facts.tolerant => self.below(now),
                     _ => self.below(facts.ticks + 2),
                 };
                 if Some(k) == expected {
@@ -347,10 +364,24 @@ impl AdversaryLink {
                 Hostile::Tick { to, k, t }
             }
             // A rejoin in a lockstep run, or a stop from afar.
-            8 => Hostile::Rejoin {
-                to,
-                k: self.below(facts.ticks + 2),
-                x: self.honest_vector(facts),
+            // A rejoin in a lockstep run; in a tolerant one, a malformed
+            // one, or one that is not ahead.
+            8 => match (facts.tolerant, self.below(2)) {
+                (false, _) => Hostile::Rejoin {
+                    to,
+                    k: self.below(facts.ticks + 2),
+                    x: self.honest_vector(facts),
+                },
+                (true, 0) => Hostile::Rejoin {
+                    to,
+                    k: now + 1,
+                    x: self.bad_vector(facts),
+                },
+                (true, _) => Hostile::Rejoin {
+                    to,
+                    k: self.below(now),
+                    x: self.honest_vector(facts),
+                },
             },
             9 => {
                 let k = match (now >= 2, self.below(2)) {

@@ -13,12 +13,32 @@
 //! into one scratch vector and from there into the receivers' inboxes.
 
 pub mod adversary;
+pub mod faults;
 pub mod trace;
 
+use std::time::Duration;
+
 use adversary::{AdversaryLink, AdversaryStats, Delivered, Hostile, RunFacts};
+use faults::{Action, FaultSchedule};
 use nashtrack_core::{
-    Coordinator, CoordinatorError, Player, PlayerId, Rejected, Row, RunSpec, Transmit,
+    Coordinator, CoordinatorError, Leave, LossPolicy, Player, PlayerEvent, PlayerId, Rejected, Row,
+    RunSpec, Transmit,
 };
+
+/// A correction step's deadline in a fault-tolerant simulated run, by the
+/// simulator's virtual clock: it passes when no message can move any more.
+pub const STEP_DEADLINE: Duration = Duration::from_secs(1);
+
+/// The coordinator's report deadline in a simulated run that goes on past
+/// lost players: longer than a step's, as in the networked defaults.
+pub const REPORT_DEADLINE: Duration = Duration::from_secs(2);
+
+/// How far the virtual clock moves per pass of message delivery in a
+/// fault-tolerant run, so that a wait that began later is timed later and
+/// the player that has waited longest reaches its deadline first, as on a
+/// network (firing every waiting player at once would stagger a ring by
+/// one step per hop).
+pub const PASS: Duration = Duration::from_micros(1);
 
 /// Why a simulation stopped early.
 #[derive(Debug, thiserror::Error)]
@@ -58,7 +78,7 @@ impl<F: FnMut(&Row, &Coordinator)> Observer for F {
 /// algorithm. The policy is the networked runtime's: a player waits for
 /// its neighbours' iterates until the step's deadline, then goes on with
 /// the latest iterate it has from each missing neighbour
-/// ([`Player::handle_deadline`]). In the simulator a deadline passes when
+/// ([`Player::handle_timeout`]). In the simulator a deadline passes when
 /// no message can move any more; a delayed message arrives `delay` such
 /// deadlines late, and is dropped as stale if its step is over by then.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -86,6 +106,10 @@ pub struct LinkStats {
     /// Iterates that arrived in time but were refused (too far ahead of
     /// the receiver, which fell behind past a deadline).
     pub rejected: u64,
+    /// Reports refused by the coordinator because their tick was already
+    /// completed without them (past its report deadline), as a networked
+    /// coordinator drops them.
+    pub late_reports: u64,
 }
 
 #[derive(Debug)]
@@ -101,7 +125,14 @@ struct InFlight {
 /// All the state machines of one run.
 #[derive(Debug)]
 pub struct Simulation {
+    spec: RunSpec,
     players: Vec<Player>,
+    /// Whether each player's process is running (not crashed, not cut off).
+    up: Vec<bool>,
+    /// The virtual clock: moves only when nothing else can.
+    clock: Duration,
+    /// Player faults, by tick.
+    schedule: FaultSchedule,
     neighbours: Vec<Vec<PlayerId>>,
     coordinator: Coordinator,
     scratch: Vec<f64>,
@@ -147,6 +178,10 @@ impl Simulation {
             .map(|i| spec.graph.neighbours(i).iter().map(|&(j, _)| j).collect())
             .collect();
         Ok(Simulation {
+            spec: spec.clone(),
+            up: vec![true; players.len()],
+            clock: Duration::ZERO,
+            schedule: FaultSchedule::default(),
             players,
             neighbours,
             coordinator: spec.coordinator()?,
@@ -162,6 +197,7 @@ impl Simulation {
                 tau: spec.settings.tau,
                 ticks: spec.settings.ticks,
                 h: spec.settings.h,
+                tolerant: false,
             },
             adversary: None,
             script: None,
@@ -253,6 +289,10 @@ impl Simulation {
                 &self.coordinator,
                 last.map(|d| (d, self.scratch.as_slice())),
             );
+            if input.target().is_some_and(|p| !self.up[p.index()]) {
+                // Aimed at a process that is not running: nobody hears it.
+                continue;
+            }
             match input.apply(&mut self.players, &mut self.coordinator) {
                 Err(r) => adv.record(&r),
                 Ok(()) => return Err(SimError::AdversaryAccepted(format!("{input:?}"))),
@@ -264,6 +304,7 @@ impl Simulation {
     /// The same run over faulty links.
     pub fn with_faults(spec: &RunSpec, faults: LinkFaults) -> Result<Self, SimError> {
         let mut sim = Simulation::new(spec)?;
+        sim.make_tolerant();
         let stream = nashtrack_core::seed::SeedStream::new(faults.seed, 5, 0);
         sim.faults = Some((
             LinkFaults {
@@ -275,6 +316,119 @@ impl Simulation {
         Ok(sim)
     }
 
+    /// Players that wait for a step at most [`STEP_DEADLINE`].
+    fn make_tolerant(&mut self) {
+        self.facts.tolerant = true;
+        let players = std::mem::take(&mut self.players);
+        self.players = players
+            .into_iter()
+            .map(|p| p.fault_tolerant(Some(STEP_DEADLINE)))
+            .collect();
+    }
+
+    /// Replays player faults (crashes, restarts, cuts) under `policy`: the
+    /// coordinator ends the run on a loss ([`LossPolicy::Abort`]) or goes
+    /// on, players waiting at most [`STEP_DEADLINE`] for a step and the
+    /// coordinator [`REPORT_DEADLINE`] for a tick ([`faults`]). The
+    /// `report_deadline` of a `Continue` policy is replaced by the
+    /// simulator's.
+    pub fn with_player_faults(
+        mut self,
+        schedule: FaultSchedule,
+        policy: LossPolicy,
+    ) -> Result<Self, SimError> {
+        let policy = match policy {
+            LossPolicy::Abort => LossPolicy::Abort,
+            LossPolicy::Continue { .. } => {
+                self.make_tolerant();
+                LossPolicy::Continue {
+                    report_deadline: REPORT_DEADLINE,
+                }
+            }
+        };
+        self.coordinator = self.spec.coordinator()?.with_loss_policy(policy);
+        self.schedule = schedule;
+        Ok(self)
+    }
+
+    fn tolerant(&self) -> bool {
+        self.faults.is_some() || !self.schedule.is_empty()
+    }
+
+    /// Applies the faults scheduled before tick `k` is issued.
+    fn apply_faults(&mut self, k: u64) -> Result<(), SimError> {
+        let actions: Vec<Action> = self.schedule.at(k).collect();
+        for a in actions {
+            match a {
+                Action::Crash(i) => self.lose(i)?,
+                Action::Cut(i) => {
+                    self.lose(i)?;
+                    // Cut off, it loses the coordinator too; what it does
+                    // then is its own decision (a tolerant one leaves).
+                    self.players[i.index()].handle_coordinator_lost();
+                    self.drain_events(i.index());
+                }
+                Action::Restart(i) => {
+                    let fresh = self.spec.player(i);
+                    self.players[i.index()] = match self.tolerant() {
+                        true => fresh.fault_tolerant(Some(STEP_DEADLINE)),
+                        false => fresh,
+                    };
+                    self.up[i.index()] = true;
+                    let back = self
+                        .coordinator
+                        .handle_player_back(i)
+                        .map(|r| (r.k, r.x.to_vec()));
+                    if let Some((next, x)) = back {
+                        self.players[i.index()].rejoin(next, &x).map_err(|why| {
+                            SimError::Rejected {
+                                what: format!("{i}"),
+                                from: i,
+                                why,
+                            }
+                        })?;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Player `i`'s process is gone: its neighbours and the coordinator see
+    /// its liveliness token disappear.
+    fn lose(&mut self, i: PlayerId) -> Result<(), SimError> {
+        self.up[i.index()] = false;
+        for n in 0..self.neighbours[i.index()].len() {
+            let j = self.neighbours[i.index()][n];
+            if self.up[j.index()] {
+                let _ = self.players[j.index()].handle_peer_lost(i);
+            }
+        }
+        // Between ticks nothing is missing, so no row can complete here.
+        self.coordinator.handle_player_lost(i)?;
+        Ok(())
+    }
+
+    /// Takes player `i`'s events: whether a deadline passed. A player that
+    /// leaves (cut off) stops running until its restart.
+    fn drain_events(&mut self, i: usize) -> bool {
+        let mut deadline = false;
+        while let Some(e) = self.players[i].poll_event() {
+            match e {
+                PlayerEvent::DeadlinePassed { .. } => deadline = true,
+                PlayerEvent::Leave(Leave::Done) => {}
+                PlayerEvent::Leave(_) => self.up[i] = false,
+                _ => {}
+            }
+        }
+        deadline
+    }
+
+    /// The virtual clock's reading.
+    pub fn clock(&self) -> Duration {
+        self.clock
+    }
+
     /// What the link faults did so far.
     pub fn link_stats(&self) -> LinkStats {
         self.stats
@@ -283,6 +437,10 @@ impl Simulation {
     /// Delivers an iterate from `from` to `to` now, later or never.
     fn send(&mut self, from: PlayerId, to: PlayerId, k: u64, s: u32) -> Result<(), SimError> {
         self.stats.sent += 1;
+        if !self.up[to.index()] {
+            // Nobody is listening: the message is lost.
+            return Ok(());
+        }
         if let Some((f, rng)) = &mut self.faults {
             // Two draws per message whatever happens, so the fault pattern
             // of one link does not shift with another link's outcomes.
@@ -309,7 +467,7 @@ impl Simulation {
             Ok(()) => self.attack(Some(Delivered { to, from, k, s })),
             // Past deadlines a neighbour can run more than one step ahead;
             // its iterate is then dropped, as the network runtime does.
-            Err(_) if self.faults.is_some() => {
+            Err(_) if self.tolerant() => {
                 self.stats.rejected += 1;
                 Ok(())
             }
@@ -321,16 +479,40 @@ impl Simulation {
         }
     }
 
-    /// No message can move: the deadline passes for every waiting player,
-    /// then delayed iterates due by now arrive. Returns whether anything
-    /// happened.
-    fn deadline(&mut self) -> bool {
-        let mut fired = false;
-        for p in &mut self.players {
-            if let Some((k, s)) = p.waiting_on() {
-                fired |= p.handle_deadline(k, s).is_ok();
+    /// One pass of delivery is over: the clock moves by [`PASS`] and every
+    /// running player sees it (a wait that just began is timed from now).
+    fn tick_clock(&mut self) {
+        self.clock += PASS;
+        for i in 0..self.players.len() {
+            if self.up[i] {
+                self.players[i].handle_timeout(self.clock);
             }
         }
+    }
+
+    /// No message can move: the virtual clock jumps to the earliest pending
+    /// deadline (a player's step, or the coordinator's report deadline),
+    /// which passes for whoever it is due for, and the coordinator's timeout
+    /// may complete the tick; then delayed iterates due by now arrive.
+    /// Returns whether anything happened, and a row if one completed.
+    fn deadline(&mut self) -> (bool, Option<Row>) {
+        self.tick_clock();
+        let due = (0..self.players.len())
+            .filter(|&i| self.up[i])
+            .filter_map(|i| self.players[i].poll_timeout())
+            .chain(self.coordinator.poll_timeout())
+            .min();
+        if let Some(at) = due {
+            self.clock = self.clock.max(at);
+        }
+        let mut fired = false;
+        for i in 0..self.players.len() {
+            if self.up[i] {
+                self.players[i].handle_timeout(self.clock);
+                fired |= self.drain_events(i);
+            }
+        }
+        let row = self.coordinator.handle_timeout(self.clock);
         if fired {
             self.stats.deadlines += 1;
         }
@@ -345,14 +527,18 @@ impl Simulation {
         };
         let delivered = !due.is_empty();
         for m in due {
-            if self.players[m.to.index()]
-                .handle_iterate(m.from, m.k, m.s, &m.x)
-                .is_err()
-            {
+            let taken = self.up[m.to.index()]
+                && self.players[m.to.index()]
+                    .handle_iterate(m.from, m.k, m.s, &m.x)
+                    .is_ok();
+            if !taken {
                 self.stats.arrived_stale += 1;
             }
         }
-        fired || delivered || !self.inflight.is_empty()
+        (
+            fired || delivered || row.is_some() || !self.inflight.is_empty(),
+            row,
+        )
     }
 
     /// Runs every tick, calling `observer` after each row.
@@ -367,15 +553,21 @@ impl Simulation {
     /// when every tick has run.
     pub fn step(&mut self) -> Result<Option<Row>, SimError> {
         let tick = if self.started {
-            match self.coordinator.next_tick()? {
+            if let Some(t) = self.coordinator.current() {
+                self.apply_faults(t.k + 1)?;
+            }
+            match self.coordinator.next_tick(self.clock)? {
                 Some(t) => t,
                 None => return Ok(None),
             }
         } else {
             self.started = true;
-            self.coordinator.start()?
+            self.coordinator.start(self.clock)?
         };
         for i in 0..self.players.len() {
+            if !self.up[i] {
+                continue;
+            }
             let p = &mut self.players[i];
             p.handle_tick(tick.k, tick.t)
                 .map_err(|why| SimError::Rejected {
@@ -389,6 +581,9 @@ impl Simulation {
         loop {
             let mut progressed = false;
             for i in 0..self.players.len() {
+                if !self.up[i] {
+                    continue;
+                }
                 while let Some(out) = self.poll(i)? {
                     progressed = true;
                     match out {
@@ -402,8 +597,20 @@ impl Simulation {
                         Outgoing::Row(r) => row = row.or(r),
                     }
                 }
+                self.drain_events(i);
             }
-            if !progressed && (row.is_some() || self.faults.is_none() || !self.deadline()) {
+            if progressed {
+                if self.tolerant() {
+                    self.tick_clock();
+                }
+                continue;
+            }
+            if row.is_some() || !self.tolerant() {
+                break;
+            }
+            let (moved, forced) = self.deadline();
+            row = row.or(forced);
+            if !moved {
                 break;
             }
         }
@@ -421,13 +628,20 @@ impl Simulation {
                 Some(Outgoing::Iterate { k, s })
             }
             Some(Transmit::Report { k, x }) => {
-                let r = self.coordinator.handle_report(from, k, x).map_err(|why| {
-                    SimError::Rejected {
-                        what: "the coordinator".into(),
-                        from,
-                        why,
+                let r = match self.coordinator.handle_report(from, k, x) {
+                    Ok(r) => r,
+                    Err(_) if self.faults.is_some() || !self.schedule.is_empty() => {
+                        self.stats.late_reports += 1;
+                        None
                     }
-                })?;
+                    Err(why) => {
+                        return Err(SimError::Rejected {
+                            what: "the coordinator".into(),
+                            from,
+                            why,
+                        })
+                    }
+                };
                 // Once a tick's row is out the coordinator moves on only
                 // when the driver asks, so attacks go before that.
                 self.attack(None)?;
@@ -452,6 +666,11 @@ impl Simulation {
 
     pub fn players(&self) -> &[Player] {
         &self.players
+    }
+
+    /// Whether player `i`'s process is running now.
+    pub fn is_up(&self, i: PlayerId) -> bool {
+        self.up.get(i.index()).copied().unwrap_or(false)
     }
 }
 
@@ -669,5 +888,135 @@ mod tests {
             );
             last = tail;
         }
+    }
+
+    /// The fault path of the networked runtime, replayed: settings of the
+    /// networked rejoin test (docs/reliability.md).
+    fn rejoin_spec() -> RunSpec {
+        let mut s = nashtrack_core::Settings::paper();
+        s.eps = 0.05;
+        s.tau = 10;
+        s.q = 20;
+        s.ticks = 3000;
+        s.validate().unwrap()
+    }
+
+    fn faulty_rows(
+        spec: &RunSpec,
+        faults: &[faults::Fault],
+        policy: LossPolicy,
+    ) -> (Vec<Row>, Simulation) {
+        let schedule = faults::FaultSchedule::new(faults, 5, spec.settings.ticks).unwrap();
+        let mut sim = Simulation::new(spec)
+            .unwrap()
+            .with_player_faults(schedule, policy)
+            .unwrap();
+        let mut rows = Vec::new();
+        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(*r))
+            .unwrap();
+        (rows, sim)
+    }
+
+    const CONTINUE: LossPolicy = LossPolicy::Continue {
+        report_deadline: REPORT_DEADLINE,
+    };
+
+    /// The first tick from which the error stays within 1.5x (plus 0.05) of
+    /// the fault-free run's until the end (the networked test's bound).
+    fn recovered_at(rows: &[Row], clean: &[Row], from: u64) -> Option<u64> {
+        let within = |k: usize| rows[k].tracking_error <= 1.5 * clean[k].tracking_error + 0.05;
+        (from as usize..rows.len())
+            .find(|&k| (k..rows.len()).all(within))
+            .map(|k| k as u64)
+    }
+
+    #[test]
+    fn a_crashed_player_restarts_rejoins_and_the_error_recovers_the_same_way_twice() {
+        let spec = rejoin_spec();
+        let clean = run_rows(&spec).unwrap();
+        let faults = [
+            faults::Fault::Crash {
+                player: PlayerId(2),
+                at: 300,
+            },
+            faults::Fault::Restart {
+                player: PlayerId(2),
+                at: 400,
+            },
+        ];
+        let (rows, sim) = faulty_rows(&spec, &faults, CONTINUE);
+        assert_eq!(rows.len(), 3001);
+        let referee = sim.coordinator();
+        assert_eq!(
+            referee.absences(),
+            &[nashtrack_core::Absence {
+                player: PlayerId(2),
+                lost_at: 300,
+                rejoined_at: Some(400)
+            }]
+        );
+        // Every tick it missed is degraded; past its rejoin, at most a few
+        // more while it catches up with its neighbours' steps.
+        let degraded = referee.degraded_ticks();
+        assert_eq!(degraded[..100], (300..400).collect::<Vec<u64>>()[..]);
+        assert!(degraded.iter().all(|&k| k < 410), "{degraded:?}");
+        assert!(sim.is_up(PlayerId(2)));
+        let back = recovered_at(&rows, &clean, 400).expect("the error never recovered");
+        assert!(back - 400 < 1500, "recovery took {} ticks", back - 400);
+        // While it is gone the error does grow: the fault is real.
+        assert!(rows[399].tracking_error > clean[399].tracking_error);
+        // Deterministic: the same faults, the same bits.
+        let (again, _) = faulty_rows(&spec, &faults, CONTINUE);
+        assert!(rows
+            .iter()
+            .zip(&again)
+            .all(
+                |(a, b)| a.tracking_error.to_bits() == b.tracking_error.to_bits()
+                    && a.consensus_error.to_bits() == b.consensus_error.to_bits()
+            ));
+    }
+
+    #[test]
+    fn a_cut_off_player_leaves_is_restarted_after_the_cut_and_recovers() {
+        let spec = rejoin_spec();
+        let clean = run_rows(&spec).unwrap();
+        let cut = [faults::Fault::Cut {
+            player: PlayerId(1),
+            from: 500,
+            to: 700,
+        }];
+        let (rows, sim) = faulty_rows(&spec, &cut, CONTINUE);
+        assert_eq!(
+            sim.coordinator().absences(),
+            &[nashtrack_core::Absence {
+                player: PlayerId(1),
+                lost_at: 500,
+                rejoined_at: Some(701)
+            }]
+        );
+        let back = recovered_at(&rows, &clean, 701).expect("the error never recovered");
+        assert!(back - 701 < 1500, "recovery took {} ticks", back - 701);
+    }
+
+    #[test]
+    fn under_abort_a_crash_ends_the_run_naming_the_player() {
+        let spec = rejoin_spec();
+        let crash = [faults::Fault::Crash {
+            player: PlayerId(3),
+            at: 10,
+        }];
+        let schedule = faults::FaultSchedule::new(&crash, 5, 3000).unwrap();
+        let mut sim = Simulation::new(&spec)
+            .unwrap()
+            .with_player_faults(schedule, LossPolicy::Abort)
+            .unwrap();
+        let err = sim
+            .run(&mut |_: &Row, _: &Coordinator| {})
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("player 3 died") && err.contains("tick 10"),
+            "{err}"
+        );
     }
 }

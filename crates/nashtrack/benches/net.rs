@@ -386,13 +386,29 @@ fn main() {
     let mut secure = [Vec::new(), Vec::new()];
     for r in 0..2 {
         for (i, transport) in ["--transport=tcp", "--transport=quic"].iter().enumerate() {
-            let l = launch(&["--ticks=5000", "--secure", transport], base + 30 + 2 * r + i as u64);
+            let l = launch(
+                &["--ticks=5000", "--secure", transport],
+                base + 30 + 2 * r + i as u64,
+            );
             secure[i].push(l);
         }
     }
-    row("secure N=5 tau=1, router, tcp (authenticated, clear)", &secure[0][0], star5);
-    row("secure N=5 tau=1, router, quic (mutual TLS, encrypted)", &secure[1][0], star5);
-    let rates = |v: &[Launch]| v.iter().map(|l| format!("{:.0}", l.ticks_per_s)).collect::<Vec<_>>().join(", ");
+    row(
+        "secure N=5 tau=1, router, tcp (authenticated, clear)",
+        &secure[0][0],
+        star5,
+    );
+    row(
+        "secure N=5 tau=1, router, quic (mutual TLS, encrypted)",
+        &secure[1][0],
+        star5,
+    );
+    let rates = |v: &[Launch]| {
+        v.iter()
+            .map(|l| format!("{:.0}", l.ticks_per_s))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     let ratios: Vec<String> = secure[1]
         .iter()
         .zip(&secure[0])

@@ -32,6 +32,8 @@ pub enum Command {
         out: PathBuf,
         #[command(flatten)]
         links: LinkArgs,
+        #[command(flatten)]
+        faults: SimFaultArgs,
         /// Also write the run's outcome as JSON here.
         #[arg(long)]
         summary_json: Option<PathBuf>,
@@ -362,13 +364,90 @@ impl LinkArgs {
     }
 }
 
+/// What a lost player does to a run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
+pub enum OnLoss {
+    /// End the run with an error naming the player.
+    #[default]
+    Abort,
+    /// Go on: degraded ticks; a restarted player rejoins.
+    Continue,
+}
+
+impl OnLoss {
+    fn name(self) -> &'static str {
+        match self {
+            OnLoss::Abort => "abort",
+            OnLoss::Continue => "continue",
+        }
+    }
+}
+
+/// Player faults replayed in the simulator (docs/reliability.md): the
+/// same decisions as a networked run's, on a virtual clock.
+#[derive(Debug, Args, Clone, Default)]
+pub struct SimFaultArgs {
+    /// What a lost player does to the run.
+    #[arg(long, value_enum, default_value_t)]
+    pub on_player_loss: OnLoss,
+    /// Player I's process dies before tick K: `I@K` (repeatable).
+    #[arg(long, value_name = "I@K")]
+    pub crash: Vec<String>,
+    /// A fresh process for player I starts before tick K and rejoins:
+    /// `I@K` (repeatable).
+    #[arg(long, value_name = "I@K")]
+    pub restart: Vec<String>,
+    /// Player I's links are silent over ticks K1..=K2; it leaves, and its
+    /// supervisor restarts it after: `I@K1..K2` (repeatable).
+    #[arg(long, value_name = "I@K1..K2")]
+    pub cut: Vec<String>,
+}
+
+impl SimFaultArgs {
+    /// The validated schedule and the policy, or `None` when there are
+    /// neither faults nor `--on-player-loss continue`.
+    pub fn faults(
+        &self,
+        players: usize,
+        ticks: u64,
+    ) -> anyhow::Result<
+        Option<(
+            nashtrack_sim::faults::FaultSchedule,
+            nashtrack_core::LossPolicy,
+        )>,
+    > {
+        use nashtrack_sim::faults::{Fault, FaultSchedule};
+        let mut faults = Vec::new();
+        for c in &self.crash {
+            let (player, at) = Fault::parse_at("crash", c)?;
+            faults.push(Fault::Crash { player, at });
+        }
+        for r in &self.restart {
+            let (player, at) = Fault::parse_at("restart", r)?;
+            faults.push(Fault::Restart { player, at });
+        }
+        for c in &self.cut {
+            faults.push(Fault::parse_cut(c)?);
+        }
+        if faults.is_empty() && self.on_player_loss == OnLoss::Abort {
+            return Ok(None);
+        }
+        let policy = match self.on_player_loss {
+            OnLoss::Abort => nashtrack_core::LossPolicy::Abort,
+            OnLoss::Continue => nashtrack_core::LossPolicy::Continue {
+                report_deadline: nashtrack_sim::REPORT_DEADLINE,
+            },
+        };
+        Ok(Some((FaultSchedule::new(&faults, players, ticks)?, policy)))
+    }
+}
+
 /// How a networked run treats lost players (docs/reliability.md).
 #[derive(Debug, Args, Clone, Default)]
 pub struct FaultArgs {
-    /// What a lost player does to the run: abort (end with an error naming
-    /// it) or continue (degraded ticks; a restarted player rejoins).
-    #[arg(long, default_value = "abort")]
-    pub on_player_loss: String,
+    /// What a lost player does to the run.
+    #[arg(long, value_enum, default_value_t)]
+    pub on_player_loss: OnLoss,
     /// Seconds a correction step waits for missing neighbours before it
     /// goes on with their latest iterates (default: for ever with abort,
     /// 2 with continue).
@@ -383,15 +462,11 @@ pub struct FaultArgs {
 
 impl FaultArgs {
     fn continues(&self) -> anyhow::Result<bool> {
-        match self.on_player_loss.as_str() {
-            "abort" => Ok(false),
-            "continue" => Ok(true),
-            other => bail!("invalid `on-player-loss`: must be abort or continue, got {other}"),
-        }
+        Ok(self.on_player_loss == OnLoss::Continue)
     }
 
-    pub fn policy(&self) -> anyhow::Result<nashtrack_net::coordinator::LossPolicy> {
-        use nashtrack_net::coordinator::LossPolicy;
+    pub fn policy(&self) -> anyhow::Result<nashtrack_core::LossPolicy> {
+        use nashtrack_core::LossPolicy;
         Ok(match self.continues()? {
             false => LossPolicy::Abort,
             true => LossPolicy::Continue {
@@ -410,7 +485,7 @@ impl FaultArgs {
 
     /// The same options as flags, for child processes.
     pub fn flags(&self) -> Vec<String> {
-        let mut f = vec![format!("--on-player-loss={}", self.on_player_loss)];
+        let mut f = vec![format!("--on-player-loss={}", self.on_player_loss.name())];
         if let Some(v) = self.step_deadline {
             f.push(format!("--step-deadline={v}"));
         }

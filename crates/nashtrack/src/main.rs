@@ -43,8 +43,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             run,
             out,
             links,
+            faults,
             summary_json,
-        } => sim(&run, &out, &links, summary_json.as_deref()),
+        } => sim(&run, &out, &links, &faults, summary_json.as_deref()),
         Command::Theory { run } => {
             let spec = run.spec()?;
             println!("{}", spec.game.describe());
@@ -139,15 +140,20 @@ fn sim(
     run: &args::RunArgs,
     out: &std::path::Path,
     links: &args::LinkArgs,
+    player_faults: &args::SimFaultArgs,
     summary_json: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
     let spec = run.spec()?;
     let faults = links.faults()?;
+    let schedule = player_faults.faults(spec.settings.players, spec.settings.ticks)?;
     let mut sink = TraceSink::create(out, spec.settings.ticks, "sim")?;
     let mut sim = match faults {
         Some(f) => Simulation::with_faults(&spec, f)?,
         None => Simulation::new(&spec)?,
     };
+    if let Some((schedule, policy)) = schedule {
+        sim = sim.with_player_faults(schedule, policy)?;
+    }
     if links.adversary > 0.0 {
         sim = sim.with_adversary(links.adversary, links.fault_seed);
     }
@@ -164,6 +170,8 @@ fn sim(
             s.sent, s.dropped, s.delayed, s.arrived_stale, s.rejected, s.deadlines, degraded
         );
     }
+    let referee = sim.coordinator();
+    output::print_faults(referee.degraded_ticks(), referee.absences());
     if let Some(a) = sim.adversary_stats() {
         let reasons: Vec<String> = a.refused.iter().map(|(r, n)| format!("{r}: {n}")).collect();
         println!(
@@ -175,6 +183,12 @@ fn sim(
     }
     println!("trace                {}", out.display());
     let mut report = output::RunReport::new("sim", &summary);
+    report.degraded_ticks = referee.degraded_ticks().to_vec();
+    report.absences = referee
+        .absences()
+        .iter()
+        .map(output::AbsenceReport::from)
+        .collect();
     if let Some(a) = sim.adversary_stats() {
         report.adversary_refused = a.refused.iter().map(|(k, v)| (k.to_string(), *v)).collect();
     }

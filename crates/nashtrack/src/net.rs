@@ -14,7 +14,7 @@ use tokio::process::{Child, Command};
 use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
 
 use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs, SchedArgs, TickArgs};
-use crate::output::{AbsenceReport, RunReport, TraceSink};
+use crate::output::{print_faults, tick_ranges, AbsenceReport, RunReport, TraceSink};
 
 /// zenoh::open panics on a current-thread runtime, so every networked
 /// command runs on a small multi-threaded one. `zenoh_runtime` is Zenoh's
@@ -155,25 +155,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     outcome.player_drops.iter().for_each(|d| all.merge(d));
     let totals: Vec<u64> = outcome.player_drops.iter().map(|d| d.total()).collect();
     println!("dropped (players)    {all} per player {totals:?}");
-    if !outcome.degraded_ticks.is_empty() || !outcome.absences.is_empty() {
-        println!(
-            "degraded ticks       {} {}",
-            outcome.degraded_ticks.len(),
-            tick_ranges(&outcome.degraded_ticks)
-        );
-        for ab in &outcome.absences {
-            match ab.rejoined_at {
-                Some(k) => println!(
-                    "player {} lost at tick {}, rejoined at tick {k}",
-                    ab.player, ab.lost_at
-                ),
-                None => println!(
-                    "player {} lost at tick {}, did not come back",
-                    ab.player, ab.lost_at
-                ),
-            }
-        }
-    }
+    print_faults(&outcome.degraded_ticks, &outcome.absences);
     println!("trace                {}", a.ticks.out.display());
     let by_reason =
         |d: &nashtrack_net::counters::Drops| d.iter().map(|(k, v)| (k.to_string(), v)).collect();
@@ -183,17 +165,9 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         dropped_coordinator: by_reason(&outcome.drops),
         dropped_players: outcome.player_drops.iter().map(by_reason).collect(),
         degraded_ticks: outcome.degraded_ticks.clone(),
-        absences: outcome
-            .absences
-            .iter()
-            .map(|a| AbsenceReport {
-                player: a.player,
-                lost_at: a.lost_at,
-                rejoined_at: a.rejoined_at,
-            })
-            .collect(),
+        absences: outcome.absences.iter().map(AbsenceReport::from).collect(),
         missed_deadlines: outcome.missed_deadlines.clone(),
-        failure: outcome.failure.clone(),
+        failure: outcome.failure.as_ref().map(|e| e.to_string()),
         ..RunReport::new("launch", &summary)
     }
     .write(a.ticks.summary_json.as_deref())?;
@@ -441,25 +415,6 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         }
         Ok(())
     })
-}
-
-/// `[3..7, 12]`: sorted ticks as ranges.
-fn tick_ranges(ticks: &[u64]) -> String {
-    let mut parts = Vec::new();
-    let mut i = 0;
-    while i < ticks.len() {
-        let mut j = i;
-        while j + 1 < ticks.len() && ticks[j + 1] == ticks[j] + 1 {
-            j += 1;
-        }
-        parts.push(if i == j {
-            ticks[i].to_string()
-        } else {
-            format!("{}..={}", ticks[i], ticks[j])
-        });
-        i = j + 1;
-    }
-    format!("[{}]", parts.join(", "))
 }
 
 /// Removes a folder when dropped (the temporary secrets of a run).

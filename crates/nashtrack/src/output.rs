@@ -157,6 +157,60 @@ pub struct AbsenceReport {
     pub rejoined_at: Option<u64>,
 }
 
+impl From<&nashtrack_core::Absence> for AbsenceReport {
+    fn from(a: &nashtrack_core::Absence) -> Self {
+        AbsenceReport {
+            player: a.player.0,
+            lost_at: a.lost_at,
+            rejoined_at: a.rejoined_at,
+        }
+    }
+}
+
+/// The degraded ticks and who was lost when, as every driver prints them
+/// (nothing when the run had no fault).
+pub fn print_faults(degraded: &[u64], absences: &[nashtrack_core::Absence]) {
+    if degraded.is_empty() && absences.is_empty() {
+        return;
+    }
+    println!(
+        "degraded ticks       {} {}",
+        degraded.len(),
+        tick_ranges(degraded)
+    );
+    for ab in absences {
+        match ab.rejoined_at {
+            Some(k) => println!(
+                "{} lost at tick {}, rejoined at tick {k}",
+                ab.player, ab.lost_at
+            ),
+            None => println!(
+                "{} lost at tick {}, did not come back",
+                ab.player, ab.lost_at
+            ),
+        }
+    }
+}
+
+/// `[3..=7, 12]`: sorted ticks as ranges.
+pub fn tick_ranges(ticks: &[u64]) -> String {
+    let mut parts = Vec::new();
+    let mut i = 0;
+    while i < ticks.len() {
+        let mut j = i;
+        while j + 1 < ticks.len() && ticks[j + 1] == ticks[j] + 1 {
+            j += 1;
+        }
+        parts.push(if i == j {
+            ticks[i].to_string()
+        } else {
+            format!("{}..={}", ticks[i], ticks[j])
+        });
+        i = j + 1;
+    }
+    format!("[{}]", parts.join(", "))
+}
+
 impl RunReport {
     pub fn new(driver: &'static str, s: &Summary) -> Self {
         RunReport {

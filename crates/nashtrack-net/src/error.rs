@@ -1,0 +1,45 @@
+//! Why a networked process stopped, as values rather than strings, so that
+//! callers and tests can tell the cases apart.
+
+use std::time::Duration;
+
+use nashtrack_core::{CoordinatorError, PlayerId};
+
+/// Why a player or coordinator loop ended early.
+#[derive(Debug, thiserror::Error)]
+pub enum NetError {
+    #[error("{who}: cannot publish: {why}")]
+    Publish { who: String, why: String },
+    #[error("{player}: cut off from the coordinator at tick {tick:?}; exiting so that a supervisor restarts this player, which then rejoins with its last report")]
+    CutOff { player: PlayerId, tick: Option<u64> },
+    #[error("{player}: the coordinator disappeared at tick {tick:?}")]
+    CoordinatorGone { player: PlayerId, tick: Option<u64> },
+    #[error("{player}: the coordinator aborted the run: {reason}")]
+    Aborted { player: PlayerId, reason: String },
+    #[error("{who}: start-up timed out after {after:?}: {missing}")]
+    StartupTimeout {
+        who: String,
+        after: Duration,
+        missing: String,
+    },
+    #[error("{player}: no message for {after:?} while waiting at tick {tick:?}")]
+    Idle {
+        player: PlayerId,
+        after: Duration,
+        tick: Option<u64>,
+    },
+    #[error("tick {k} timed out after {after:?}: no report from players {waiting:?}")]
+    TickTimeout {
+        k: u64,
+        after: Duration,
+        waiting: Vec<u32>,
+    },
+    #[error("{player}: stopped in the middle of a tick")]
+    MidTick { player: PlayerId },
+    #[error("{0}: interrupted")]
+    Interrupted(String),
+    #[error("{0}: state poisoned (a callback panicked)")]
+    Poisoned(String),
+    #[error(transparent)]
+    Run(#[from] CoordinatorError),
+}
