@@ -13,7 +13,8 @@
 //! - [`coordinator`]: the referee that issues ticks and computes errors;
 //!   [`solver`] computes its reference equilibrium `x*(t)`.
 //! - [`settings`]: run settings, validated once, and the objects built
-//!   from them; [`theory`]: the constants of Lemma 3 and Theorem 1.
+//!   from them; [`runfile`]: their one text form (run file and flags);
+//!   [`theory`]: the constants of Lemma 3 and Theorem 1.
 //!
 //! # Rules
 //!
@@ -29,6 +30,7 @@ pub mod graph;
 pub mod ids;
 pub mod player;
 pub mod predictor;
+pub mod runfile;
 pub mod seed;
 pub mod settings;
 pub mod solver;
@@ -38,4 +40,5 @@ pub use coordinator::{Absence, Coordinator, CoordinatorError, LossPolicy, Rejoin
 pub use game::{Game, PlayerCost};
 pub use ids::{PlayerId, Shape};
 pub use player::{Correction, Leave, Player, PlayerEvent, Rejected, Transmit};
+pub use runfile::RunFile;
 pub use settings::{ConfigError, RunSpec, Settings};

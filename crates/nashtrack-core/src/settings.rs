@@ -108,6 +108,14 @@ impl Settings {
             "an integer in 0..=1000000000",
         )?;
         int("dim", self.dim as u64, 1, 64, "an integer in 1..=64")?;
+        // The run file is TOML, whose integers are 64-bit signed.
+        int(
+            "seed",
+            self.seed,
+            0,
+            i64::MAX as u64,
+            "an integer in 0..=9223372036854775807",
+        )?;
         if let Some(fixed) = self.scenario.fixed_dim() {
             if self.dim != fixed {
                 return Err(ConfigError::Range {

@@ -347,7 +347,7 @@ pub async fn run_coordinator(
     } else {
         (None, None)
     };
-    let (control_tx, mut control) = mpsc::unbounded_channel();
+    let (control_tx, control) = mpsc::unbounded_channel();
     let driver = Arc::new(Mutex::new(Driver {
         keys: keys.clone(),
         run: opts.run,
@@ -402,6 +402,62 @@ pub async fn run_coordinator(
     let _token = zerr(live.declare_token(keys.alive_coordinator()).await)?;
 
     let began = Instant::now();
+    let failure = supervise(&driver, control, observer, opts, players, began, shutdown).await?;
+    let poisoned = || NetError::Poisoned("the coordinator".into());
+    // Stop the callbacks, then drain the rows they queued.
+    drop(reports);
+    drop(alive_sub);
+    drop(ready_sub);
+    let (k, out, ok, why) = {
+        let mut d = driver.lock().map_err(|_| poisoned())?;
+        for row in d.rows.drain(..) {
+            observer(&row);
+        }
+        d.stopped = true;
+        d.ticker = None;
+        let (ok, why) = match &failure {
+            None => (true, "run complete".to_string()),
+            Some(r) => {
+                warn!("run failed: {r}");
+                (false, r.to_string())
+            }
+        };
+        let k = d.referee.current().map(|t| t.k).unwrap_or(0);
+        let mut out = std::mem::take(&mut d.out);
+        out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
+        out.degraded_ticks = d.referee.degraded_ticks().to_vec();
+        out.absences = d.referee.absences().to_vec();
+        out.failure = failure;
+        (k, out, ok, why)
+    };
+    let stop = Envelope {
+        version: VERSION,
+        run: opts.run,
+        sender: COORDINATOR,
+        k,
+        s: 0,
+        payload: Payload::Stop { ok, reason: why },
+    };
+    zerr(control_pub.put(wire::encode(&stop)).await)?;
+    if let Some(t) = ticker_thread {
+        let _ = t.join();
+    }
+    Ok(out)
+}
+
+/// The coordinator's supervisor: starts tick 0 once every player is
+/// ready, hands rows to the observer, gives the core the clock, and ends
+/// on the run's end, a failure, a timeout or `shutdown`. Returns why the
+/// run stopped early, if it did.
+async fn supervise(
+    driver: &Arc<Mutex<Driver>>,
+    mut control: mpsc::UnboundedReceiver<Control>,
+    observer: &mut dyn FnMut(&Row),
+    opts: &CoordinatorOptions,
+    players: usize,
+    began: Instant,
+    shutdown: impl Future<Output = ()>,
+) -> Result<Option<NetError>, NetError> {
     let mut check = tokio::time::interval(Duration::from_millis(20));
     tokio::pin!(shutdown);
     let poisoned = || NetError::Poisoned("the coordinator".into());
@@ -453,43 +509,5 @@ pub async fn run_coordinator(
             _ = &mut shutdown => break Some(NetError::Interrupted("the coordinator".into())),
         }
     };
-    // Stop the callbacks, then drain the rows they queued.
-    drop(reports);
-    drop(alive_sub);
-    drop(ready_sub);
-    let (k, out, ok, why) = {
-        let mut d = driver.lock().map_err(|_| poisoned())?;
-        for row in d.rows.drain(..) {
-            observer(&row);
-        }
-        d.stopped = true;
-        d.ticker = None;
-        let (ok, why) = match &failure {
-            None => (true, "run complete".to_string()),
-            Some(r) => {
-                warn!("run failed: {r}");
-                (false, r.to_string())
-            }
-        };
-        let k = d.referee.current().map(|t| t.k).unwrap_or(0);
-        let mut out = std::mem::take(&mut d.out);
-        out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
-        out.degraded_ticks = d.referee.degraded_ticks().to_vec();
-        out.absences = d.referee.absences().to_vec();
-        out.failure = failure;
-        (k, out, ok, why)
-    };
-    let stop = Envelope {
-        version: VERSION,
-        run: opts.run,
-        sender: COORDINATOR,
-        k,
-        s: 0,
-        payload: Payload::Stop { ok, reason: why },
-    };
-    zerr(control_pub.put(wire::encode(&stop)).await)?;
-    if let Some(t) = ticker_thread {
-        let _ = t.join();
-    }
-    Ok(out)
+    Ok(failure)
 }

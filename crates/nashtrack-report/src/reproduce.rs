@@ -13,6 +13,7 @@ use nashtrack_core::game::Frozen;
 use nashtrack_core::games::robots::Robots;
 use nashtrack_core::predictor::PredictorKind;
 use nashtrack_core::theory::{self, Theory};
+use nashtrack_core::RunFile;
 use nashtrack_core::{Coordinator, Row, RunSpec, Settings};
 use nashtrack_sim::{run_rows, Simulation};
 
@@ -154,19 +155,9 @@ pub fn tail_mean(rows: &[Row]) -> f64 {
 /// The CLI flags that reproduce `s` (floats in round-trip form), minus
 /// those equal to the paper's defaults.
 pub fn flags(s: &Settings) -> String {
-    let p = Settings::paper();
-    let mut f = Vec::new();
-    if s.scenario != p.scenario {
-        f.push(format!("--scenario {}", s.scenario.name()));
-    }
-    if s.predictor != p.predictor {
-        f.push(format!("--predictor {}", s.predictor.name()));
-    }
-    macro_rules! num {
-        ($($n:ident),*) => { $( if s.$n != p.$n { f.push(format!("--{} {}", stringify!($n), s.$n)); } )* };
-    }
-    num!(players, q, alpha, eps, h, tau, ticks, seed);
-    f.join(" ")
+    // The one text form of settings: every field that differs from the
+    // paper's printed settings, graph and dimension included.
+    RunFile::changes(s, &Settings::paper()).flags().join(" ")
 }
 
 fn sim_command(s: &Settings) -> String {
@@ -765,7 +756,11 @@ pub fn reproduce(
 fn flags_or_paper(s: &Settings) -> String {
     let f = flags(s);
     if f.is_empty() {
-        "q = 400, alpha = 0.05, eps = 0.01, h = 0.1, tau = 1".into()
+        let p = Settings::paper();
+        format!(
+            "q = {}, alpha = {}, eps = {}, h = {}, tau = {}",
+            p.q, p.alpha, p.eps, p.h, p.tau
+        )
     } else {
         f
     }

@@ -149,6 +149,18 @@ pub(crate) struct Delivered {
     pub s: u32,
 }
 
+/// The player an input is aimed at, as an attacker can see it.
+struct Target {
+    to: PlayerId,
+    /// The tick it is correcting, or expects next.
+    now: u64,
+    /// The tick it expects next, between ticks.
+    expected: Option<u64>,
+    neighbours: Vec<PlayerId>,
+    /// One of them, drawn.
+    neighbour: PlayerId,
+}
+
 /// A seeded source of hostile inputs, `rate` per real message on average.
 #[derive(Debug)]
 pub struct AdversaryLink {
@@ -248,11 +260,38 @@ impl AdversaryLink {
     ) -> Hostile {
         let to = PlayerId(self.below(facts.players as u64) as u32);
         let p = &players[to.index()];
-        let now = p.current_tick().unwrap_or(0);
         let neighbours: Vec<PlayerId> = p.neighbours().collect();
-        let neighbour = neighbours[self.below(neighbours.len() as u64) as usize];
+        let at = Target {
+            to,
+            now: p.current_tick().unwrap_or(0),
+            expected: p.next_tick(),
+            neighbour: neighbours[self.below(neighbours.len() as u64) as usize],
+            neighbours,
+        };
         match self.below(12) {
-            // Iterates, each wrong in one way.
+            v @ 0..=5 => self.draw_iterate(v, facts, &at, last),
+            v @ 6..=7 => self.draw_tick(v, facts, &at),
+            v @ 8..=9 => self.draw_rejoin_or_stop(v, facts, &at),
+            v => self.draw_for_coordinator(v, facts, &at, coordinator),
+        }
+    }
+
+    /// Iterates, each wrong in one way.
+    fn draw_iterate(
+        &mut self,
+        variant: u64,
+        facts: &RunFacts,
+        at: &Target,
+        last: Option<(Delivered, &[f64])>,
+    ) -> Hostile {
+        let Target {
+            to,
+            now,
+            neighbour,
+            ref neighbours,
+            ..
+        } = *at;
+        match variant {
             0 => {
                 let strangers: Vec<PlayerId> = (0..facts.players as u32)
                     .map(PlayerId)
@@ -319,7 +358,7 @@ impl AdversaryLink {
                     x,
                 }
             }
-            5 => match last {
+            _ => match last {
                 // A replay of the iterate just delivered: a duplicate.
                 Some((d, x)) => Hostile::Iterate {
                     to: d.to,
@@ -334,9 +373,16 @@ impl AdversaryLink {
                     x: self.bad_vector(facts),
                 },
             },
-            // Ticks: not the one expected, or with a wrong t.
+        }
+    }
+
+    /// Ticks: not the one expected, or with a wrong t.
+    fn draw_tick(&mut self, variant: u64, facts: &RunFacts, at: &Target) -> Hostile {
+        let Target {
+            to, now, expected, ..
+        } = *at;
+        match variant {
             6 => {
-                let expected = p.next_tick();
                 let mut k = match self.below(3) {
                     0 => self.extreme_k(facts),
                     // A tolerant player catches up with a tick ahead.
@@ -353,8 +399,8 @@ impl AdversaryLink {
                     t: k as f64 * facts.h,
                 }
             }
-            7 => {
-                let k = p.next_tick().unwrap_or(now);
+            _ => {
+                let k = expected.unwrap_or(now);
                 let good = k as f64 * facts.h;
                 let t = match self.below(3) {
                     0 => f64::NAN,
@@ -362,8 +408,16 @@ impl AdversaryLink {
                     _ => good + facts.h,
                 };
                 Hostile::Tick { to, k, t }
-            }
-            // A rejoin in a lockstep run, or a stop from afar.
+            } // A rejoin in a lockstep run, or a stop from afar.
+        }
+    }
+
+    /// A rejoin in a lockstep run (in a tolerant one, a malformed one or
+    /// one that is not ahead), or a stop from a coordinator two or more
+    /// ticks away.
+    fn draw_rejoin_or_stop(&mut self, variant: u64, facts: &RunFacts, at: &Target) -> Hostile {
+        let Target { to, now, .. } = *at;
+        match variant {
             // A rejoin in a lockstep run; in a tolerant one, a malformed
             // one, or one that is not ahead.
             8 => match (facts.tolerant, self.below(2)) {
@@ -383,7 +437,7 @@ impl AdversaryLink {
                     x: self.honest_vector(facts),
                 },
             },
-            9 => {
+            _ => {
                 let k = match (now >= 2, self.below(2)) {
                     (true, 0) => self.below(now - 1),
                     _ if now + 2 <= facts.ticks && self.below(2) == 0 => {
@@ -393,7 +447,19 @@ impl AdversaryLink {
                 };
                 Hostile::Stop { to, k }
             }
-            // Reports and divergences the coordinator must refuse.
+        }
+    }
+
+    /// Reports and divergences the coordinator must refuse.
+    fn draw_for_coordinator(
+        &mut self,
+        variant: u64,
+        facts: &RunFacts,
+        at: &Target,
+        coordinator: &Coordinator,
+    ) -> Hostile {
+        let to = at.to;
+        match variant {
             10 => {
                 let current = coordinator.current().map(|t| t.k).unwrap_or(0);
                 let reported: Vec<PlayerId> = (0..facts.players as u32)

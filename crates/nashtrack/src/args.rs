@@ -4,11 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use clap::{Args, Parser, Subcommand};
-use nashtrack_core::games::ScenarioKind;
-use nashtrack_core::graph::GraphKind;
-use nashtrack_core::predictor::PredictorKind;
-use nashtrack_core::{RunSpec, Settings};
-use serde::Deserialize;
+use nashtrack_core::{RunFile, RunSpec, Settings};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -505,24 +501,6 @@ pub fn seconds(field: &str, v: f64) -> anyhow::Result<std::time::Duration> {
     }
 }
 
-/// The flags that reproduce `s` exactly (floats in round-trip form).
-pub fn settings_flags(s: &Settings) -> Vec<String> {
-    vec![
-        format!("--scenario={}", s.scenario.name()),
-        format!("--graph={}", s.graph.name()),
-        format!("--players={}", s.players),
-        format!("--dim={}", s.dim),
-        format!("--predictor={}", s.predictor.name()),
-        format!("--q={}", s.q),
-        format!("--alpha={}", s.alpha),
-        format!("--eps={}", s.eps),
-        format!("--h={}", s.h),
-        format!("--tau={}", s.tau),
-        format!("--ticks={}", s.ticks),
-        format!("--seed={}", s.seed),
-    ]
-}
-
 /// The settings of a run. Each flag overrides the run file, which
 /// overrides the paper's printed settings.
 #[derive(Debug, Args, Clone, Default)]
@@ -531,55 +509,13 @@ pub struct RunArgs {
     #[arg(long)]
     pub config: Option<PathBuf>,
     #[command(flatten)]
-    pub fields: RunFields,
+    pub fields: RunFile,
 }
 
-/// The settings themselves: the flags, and the keys of the run file.
-#[derive(Debug, Args, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunFields {
-    /// Scenario: robots, cournot or quadratic.
-    #[arg(long)]
-    pub scenario: Option<String>,
-    /// Graph: ring, path, star, complete or edges:I-J[:W],...
-    #[arg(long)]
-    pub graph: Option<String>,
-    /// Number of players N.
-    #[arg(long)]
-    pub players: Option<usize>,
-    /// Strategy dimension d (quadratic only; robots use 2, cournot 1).
-    #[arg(long)]
-    pub dim: Option<usize>,
-    /// Predictor: dpca or none.
-    #[arg(long)]
-    pub predictor: Option<String>,
-    /// Interpolation depth q of the DPCA predictor.
-    #[arg(long)]
-    pub q: Option<usize>,
-    /// Consensus step alpha.
-    #[arg(long, allow_negative_numbers = true)]
-    pub alpha: Option<f64>,
-    /// Gradient step eps.
-    #[arg(long, allow_negative_numbers = true)]
-    pub eps: Option<f64>,
-    /// Sampling period h in seconds.
-    #[arg(long, allow_negative_numbers = true)]
-    pub h: Option<f64>,
-    /// Correction steps per tick.
-    #[arg(long)]
-    pub tau: Option<u32>,
-    /// Number of ticks after tick 0.
-    #[arg(long)]
-    pub ticks: Option<u64>,
-    /// Seed of the initial estimates and of random games.
-    #[arg(long)]
-    pub seed: Option<u64>,
-}
-
-fn read_run_file(path: &Path) -> anyhow::Result<RunFields> {
+fn read_run_file(path: &Path) -> anyhow::Result<RunFile> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read run file {}", path.display()))?;
-    toml::from_str(&text).with_context(|| format!("invalid run file {}", path.display()))
+    RunFile::from_toml(&text).with_context(|| format!("invalid run file {}", path.display()))
 }
 
 impl RunArgs {
@@ -587,35 +523,9 @@ impl RunArgs {
     pub fn settings(&self) -> anyhow::Result<Settings> {
         let file = match &self.config {
             Some(p) => read_run_file(p)?,
-            None => RunFields::default(),
+            None => RunFile::default(),
         };
-        let flags = &self.fields;
-        let mut s = Settings::paper();
-        if let Some(v) = flags.scenario.as_ref().or(file.scenario.as_ref()) {
-            s.scenario = match ScenarioKind::parse(v) {
-                Some(k) => k,
-                None => {
-                    bail!("invalid `scenario`: must be one of robots, cournot, quadratic, got {v}")
-                }
-            };
-            if let Some(d) = s.scenario.fixed_dim() {
-                s.dim = d;
-            }
-        }
-        if let Some(v) = flags.graph.as_ref().or(file.graph.as_ref()) {
-            s.graph = GraphKind::parse(v).map_err(|e| anyhow::anyhow!("invalid `graph`: {e}"))?;
-        }
-        if let Some(v) = flags.predictor.as_ref().or(file.predictor.as_ref()) {
-            s.predictor = match PredictorKind::parse(v) {
-                Some(p) => p,
-                None => bail!("invalid `predictor`: must be dpca or none, got {v}"),
-            };
-        }
-        macro_rules! take {
-            ($($f:ident),*) => { $( if let Some(v) = flags.$f.or(file.$f) { s.$f = v; } )* };
-        }
-        take!(players, dim, q, alpha, eps, h, tau, ticks, seed);
-        Ok(s)
+        Ok(self.fields.over(&file).settings()?)
     }
 
     /// Settings, validated, with the game and graph built.

@@ -6,14 +6,14 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use anyhow::{bail, Context};
-use nashtrack_core::{PlayerId, Row};
+use nashtrack_core::{PlayerId, Row, RunFile, RunSpec};
 use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
 use nashtrack_net::player::{run_player, PlayerOptions};
 use tokio::process::{Child, Command};
 
 use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
 
-use crate::args::{seconds, settings_flags, FaultArgs, NetArgs, RunArgs, SchedArgs, TickArgs};
+use crate::args::{seconds, FaultArgs, NetArgs, RunArgs, SchedArgs, TickArgs};
 use crate::output::{print_faults, tick_ranges, AbsenceReport, RunReport, TraceSink};
 
 /// zenoh::open panics on a current-thread runtime, so every networked
@@ -240,20 +240,13 @@ pub struct LaunchArgs<'a> {
 pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     let spec = a.run.spec()?;
     seconds("tick-timeout", a.ticks.tick_timeout)?;
+    a.faults.policy()?;
     let n = spec.settings.players;
     let ports: Vec<u16> = match a.base_port {
         Some(p) if (p as usize) + n < 65536 && p > 0 => (0..=n as u16).map(|i| p + i).collect(),
         Some(p) => bail!("invalid `base-port`: {p} + {n} players does not fit in 1..=65535"),
         None => free_ports(n + 1)?,
     };
-    // A secure run's links to its router are QUIC with mutual TLS unless
-    // asked otherwise; everything else is TCP.
-    let scheme = match (a.secure, a.transport) {
-        (true, crate::args::Transport::Quic) => "quic",
-        _ => "tcp",
-    };
-    let endpoint = |i: usize| format!("{scheme}/127.0.0.1:{}", ports[i]);
-    let exe = std::env::current_exe().context("cannot find the nashtrack executable")?;
     let run_id = a.run_id.unwrap_or_else(|| {
         std::process::id() as u64
             ^ (std::time::SystemTime::now()
@@ -262,10 +255,6 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
                 .unwrap_or(0)
                 << 16)
     });
-    a.faults.policy()?;
-    let mut flags = settings_flags(&spec.settings);
-    flags.extend(a.faults.flags());
-    flags.extend(a.sched.flags());
     let (secrets, temporary) = match (a.secure, a.secrets_dir) {
         (false, _) => (None, false),
         (true, Some(dir)) => (Some(Secrets::generate(dir, n, &[])?), false),
@@ -274,13 +263,84 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             (Some(Secrets::generate(&dir, n, &[])?), true)
         }
     };
-    let _cleanup = RemoveOnDrop(
+    let _secrets_cleanup = RemoveOnDrop(
         temporary
             .then(|| secrets.as_ref().map(|s| s.dir.clone()))
             .flatten(),
     );
-    let tls_flags = |c: &mut Command, user: &str| {
-        if let (Some(s), "quic") = (&secrets, scheme) {
+    // The children get the settings as one run file, the only text form
+    // of settings (nashtrack_core::RunFile), not as a list of flags.
+    let run_dir = std::env::temp_dir().join(format!("nashtrack-run-{run_id:016x}"));
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("cannot create {}", run_dir.display()))?;
+    let _run_cleanup = RemoveOnDrop(Some(run_dir.clone()));
+    let run_file = run_dir.join("run.toml");
+    let text = RunFile::of(&spec.settings)
+        .to_toml()
+        .context("cannot write the run's settings as TOML")?;
+    std::fs::write(&run_file, text)
+        .with_context(|| format!("cannot write {}", run_file.display()))?;
+    let plan = Plan {
+        exe: std::env::current_exe().context("cannot find the nashtrack executable")?,
+        // A secure run's links to its router are QUIC with mutual TLS
+        // unless asked otherwise; everything else is TCP.
+        scheme: match (a.secure, a.transport) {
+            (true, crate::args::Transport::Quic) => "quic",
+            _ => "tcp",
+        },
+        ports,
+        run_id,
+        run_file,
+        flags: a
+            .faults
+            .flags()
+            .into_iter()
+            .chain(a.sched.flags())
+            .collect(),
+        secrets,
+    };
+    println!(
+        "launching {n} players and a coordinator on 127.0.0.1 ports {} (run {run_id:016x})",
+        match a.base_port {
+            Some(p) => format!("{p}..={}", plan.ports[n]),
+            None => format!("{:?}", plan.ports),
+        }
+    );
+    runtime(None)?.block_on(async {
+        let mut children = plan.spawn(&spec, a.ticks)?;
+        children.wait().await
+    })
+}
+
+/// How `launch` starts its children.
+struct Plan {
+    exe: std::path::PathBuf,
+    scheme: &'static str,
+    /// The coordinator's (or, secure, the router's) port, then player i's
+    /// at `i + 1`.
+    ports: Vec<u16>,
+    run_id: u64,
+    run_file: std::path::PathBuf,
+    /// Fault and scheduling flags for every child.
+    flags: Vec<String>,
+    secrets: Option<Secrets>,
+}
+
+/// The processes of a local run.
+struct Children {
+    router: Option<Child>,
+    coordinator: Child,
+    players: Vec<Child>,
+}
+
+impl Plan {
+    fn endpoint(&self, i: usize) -> String {
+        format!("{}/127.0.0.1:{}", self.scheme, self.ports[i])
+    }
+
+    /// `--tls-*` for `user` on a QUIC secure run.
+    fn tls(&self, c: &mut Command, user: &str) {
+        if let (Some(s), "quic") = (&self.secrets, self.scheme) {
             let t = s.tls(user);
             c.arg("--tls-ca")
                 .arg(&t.ca)
@@ -289,110 +349,115 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
                 .arg("--tls-key")
                 .arg(&t.key);
         }
-    };
-    let secure_flags = |c: &mut Command, user: &str| {
-        if let Some(s) = &secrets {
-            c.arg("--mode=client")
-                .arg("--credentials")
-                .arg(s.credentials(user));
-            tls_flags(c, user);
-        }
-    };
-    let common = |c: &mut Command| {
-        c.args(&flags)
-            .arg(format!("--run-id={run_id}"))
+    }
+
+    /// A child running `role` as `user`: the run file, the run id, and, on
+    /// a secure run, client mode through the router with its credentials.
+    /// Without a router, it listens on its own port `own`.
+    fn child(&self, role: &str, user: &str, own: usize) -> Command {
+        let mut c = Command::new(&self.exe);
+        c.arg(role)
+            .arg("--config")
+            .arg(&self.run_file)
+            .args(&self.flags)
+            .arg(format!("--run-id={}", self.run_id))
             .kill_on_drop(true)
             .stdin(Stdio::null());
-    };
-    println!(
-        "launching {n} players and a coordinator on 127.0.0.1 ports {} (run {run_id:016x})",
-        match a.base_port {
-            Some(p) => format!("{p}..={}", ports[n]),
-            None => format!("{:?}", ports),
-        }
-    );
-    runtime(None)?.block_on(async {
-        // Secure runs go through a router: it accepts every link, so it
-        // knows who is at the other end of each and can enforce the ACL
-        // (user/password authentication is one-way, checked by the
-        // accepting side). Otherwise players and coordinator are peers.
-        let mut router = match &secrets {
+        match &self.secrets {
             Some(s) => {
-                let mut r = Command::new(&exe);
+                c.arg("--mode=client")
+                    .arg(format!("--connect={}", self.endpoint(0)))
+                    .arg("--credentials")
+                    .arg(s.credentials(user));
+                self.tls(&mut c, user);
+            }
+            None => {
+                c.arg(format!("--listen={}", self.endpoint(own)));
+            }
+        }
+        c
+    }
+
+    /// Secure runs go through a router: it accepts every link, so it knows
+    /// who is at the other end of each and can enforce the ACL (user and
+    /// password authentication is one-way, checked by the accepting side).
+    /// Otherwise players and coordinator are peers.
+    fn spawn(&self, spec: &RunSpec, ticks: &TickArgs) -> anyhow::Result<Children> {
+        let n = spec.settings.players;
+        let router = match &self.secrets {
+            Some(s) => {
+                let mut r = Command::new(&self.exe);
                 r.arg("router")
-                    .arg(format!("--listen={}", endpoint(0)))
+                    .arg(format!("--listen={}", self.endpoint(0)))
                     .arg("--dictionary")
                     .arg(s.dictionary())
                     .args([
                         "--acl",
-                        &format!("--run-id={run_id}"),
+                        &format!("--run-id={}", self.run_id),
                         &format!("--players={n}"),
                     ])
                     .kill_on_drop(true)
                     .stdin(Stdio::null())
                     .stdout(Stdio::null());
-                tls_flags(&mut r, nashtrack_net::security::ROUTER_USER);
+                self.tls(&mut r, nashtrack_net::security::ROUTER_USER);
                 Some(r.spawn().context("cannot start the router")?)
             }
             None => None,
         };
-        let own = |c: &mut Command, i: usize| {
-            if secrets.is_none() {
-                c.arg(format!("--listen={}", endpoint(i)));
-            }
-        };
-        let mut coord = Command::new(&exe);
-        coord.arg("coordinator");
-        own(&mut coord, 0);
-        if secrets.is_some() {
-            coord.arg(format!("--connect={}", endpoint(0)));
-        }
+        let mut coord = self.child("coordinator", COORDINATOR_USER, 0);
         coord
             .arg("--out")
-            .arg(&a.ticks.out)
-            .arg(format!("--tick-timeout={}", a.ticks.tick_timeout));
-        if let Some(p) = &a.ticks.summary_json {
+            .arg(&ticks.out)
+            .arg(format!("--tick-timeout={}", ticks.tick_timeout));
+        if let Some(p) = &ticks.summary_json {
             coord.arg("--summary-json").arg(p);
         }
-        if a.ticks.realtime {
+        if ticks.realtime {
             coord.arg("--realtime");
         }
-        common(&mut coord);
-        secure_flags(&mut coord, COORDINATOR_USER);
-        let mut coord: Child = coord.spawn().context("cannot start the coordinator")?;
+        let coordinator = coord.spawn().context("cannot start the coordinator")?;
         let mut players = Vec::with_capacity(n);
         for i in 0..n {
-            let mut c = Command::new(&exe);
-            c.arg("player")
-                .arg(format!("--id={i}"))
-                .arg(format!("--connect={}", endpoint(0)));
-            own(&mut c, i + 1);
-            for &(j, _) in spec.graph.neighbours(PlayerId(i as u32)) {
-                if j.index() < i && secrets.is_none() {
-                    c.arg(format!("--connect={}", endpoint(j.index() + 1)));
+            let mut c = self.child("player", &player_user(i as u32), i + 1);
+            c.arg(format!("--id={i}"));
+            if self.secrets.is_none() {
+                // Peers: the coordinator, and the lower-numbered neighbours.
+                c.arg(format!("--connect={}", self.endpoint(0)));
+                for &(j, _) in spec.graph.neighbours(PlayerId(i as u32)) {
+                    if j.index() < i {
+                        c.arg(format!("--connect={}", self.endpoint(j.index() + 1)));
+                    }
                 }
             }
-            common(&mut c);
-            secure_flags(&mut c, &player_user(i as u32));
             players.push(
                 c.spawn()
                     .with_context(|| format!("cannot start player {i}"))?,
             );
         }
+        Ok(Children {
+            router,
+            coordinator,
+            players,
+        })
+    }
+}
+
+impl Children {
+    /// Waits for the coordinator; then the players leave on its stop
+    /// message (given a moment), and none is left behind.
+    async fn wait(&mut self) -> anyhow::Result<()> {
         let status = tokio::select! {
-            s = coord.wait() => s.context("lost the coordinator")?,
+            s = self.coordinator.wait() => s.context("lost the coordinator")?,
             _ = shutdown_signal() => {
-                for p in &mut players { let _ = p.start_kill(); }
-                let _ = coord.start_kill();
-                for p in &mut players { let _ = p.wait().await; }
-                let _ = coord.wait().await;
+                for p in &mut self.players { let _ = p.start_kill(); }
+                let _ = self.coordinator.start_kill();
+                for p in &mut self.players { let _ = p.wait().await; }
+                let _ = self.coordinator.wait().await;
                 bail!("interrupted; all processes stopped");
             }
         };
-        // The players leave on the coordinator's stop message; give them a
-        // moment, then make sure none is left behind.
         let mut failed_players = Vec::new();
-        for (i, p) in players.iter_mut().enumerate() {
+        for (i, p) in self.players.iter_mut().enumerate() {
             match tokio::time::timeout(Duration::from_secs(15), p.wait()).await {
                 Ok(Ok(s)) if s.success() => {}
                 Ok(_) => failed_players.push(i),
@@ -403,18 +468,18 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
                 }
             }
         }
-        if let Some(r) = &mut router {
+        if let Some(r) = &mut self.router {
             let _ = r.start_kill();
             let _ = r.wait().await;
         }
         if !status.success() {
             bail!("the coordinator failed ({status}); see its message above");
         }
-        if !failed_players.is_empty() && status.success() {
+        if !failed_players.is_empty() {
             tracing::warn!("players {failed_players:?} did not exit cleanly after a complete run");
         }
         Ok(())
-    })
+    }
 }
 
 /// Removes a folder when dropped (the temporary secrets of a run).

@@ -1,0 +1,289 @@
+//! The text form of [`Settings`]: one type for the TOML run file a user
+//! writes, for the command-line flags layered over it (with the `cli`
+//! feature it is also the `clap` definition of those flags), and for what
+//! `launch` hands its children and `reproduce` prints as a claim's command.
+//! Settings become text only through it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::games::ScenarioKind;
+use crate::graph::GraphKind;
+use crate::predictor::PredictorKind;
+use crate::settings::{ConfigError, Settings};
+
+/// Run settings, every one optional: what is not given comes from below
+/// (the run file under the flags, the paper's printed settings under both).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "cli", derive(clap::Args))]
+#[serde(deny_unknown_fields)]
+pub struct RunFile {
+    /// Scenario: robots, cournot or quadratic.
+    #[cfg_attr(feature = "cli", arg(long))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub scenario: Option<String>,
+    /// Graph: ring, path, star, complete or edges:I-J[:W],...
+    #[cfg_attr(feature = "cli", arg(long))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub graph: Option<String>,
+    /// Number of players N.
+    #[cfg_attr(feature = "cli", arg(long))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub players: Option<usize>,
+    /// Strategy dimension d (quadratic only; robots use 2, cournot 1).
+    #[cfg_attr(feature = "cli", arg(long))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dim: Option<usize>,
+    /// Predictor: dpca or none.
+    #[cfg_attr(feature = "cli", arg(long))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub predictor: Option<String>,
+    /// Interpolation depth q of the DPCA predictor.
+    #[cfg_attr(feature = "cli", arg(long))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub q: Option<usize>,
+    /// Consensus step alpha.
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub alpha: Option<f64>,
+    /// Gradient step eps.
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub eps: Option<f64>,
+    /// Sampling period h in seconds.
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub h: Option<f64>,
+    /// Correction steps per tick.
+    #[cfg_attr(feature = "cli", arg(long))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tau: Option<u32>,
+    /// Number of ticks after tick 0.
+    #[cfg_attr(feature = "cli", arg(long))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub ticks: Option<u64>,
+    /// Seed of the initial estimates and of random games.
+    #[cfg_attr(feature = "cli", arg(long))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+}
+
+/// Applies `$m!(field)` to every plain (not parsed) field.
+macro_rules! plain_fields {
+    ($m:ident) => {
+        $m!(players);
+        $m!(dim);
+        $m!(q);
+        $m!(alpha);
+        $m!(eps);
+        $m!(h);
+        $m!(tau);
+        $m!(ticks);
+        $m!(seed);
+    };
+}
+
+impl RunFile {
+    /// Every field of `s`: the complete text of a run's settings.
+    pub fn of(s: &Settings) -> RunFile {
+        RunFile {
+            scenario: Some(s.scenario.name().into()),
+            graph: Some(s.graph.name()),
+            players: Some(s.players),
+            dim: Some(s.dim),
+            predictor: Some(s.predictor.name().into()),
+            q: Some(s.q),
+            alpha: Some(s.alpha),
+            eps: Some(s.eps),
+            h: Some(s.h),
+            tau: Some(s.tau),
+            ticks: Some(s.ticks),
+            seed: Some(s.seed),
+        }
+    }
+
+    /// The fields of `s` that differ from `base`: the shortest text that
+    /// gives `s` on top of `base`.
+    pub fn changes(s: &Settings, base: &Settings) -> RunFile {
+        let (a, b) = (RunFile::of(s), RunFile::of(base));
+        let keep = |x: &Option<String>, y: &Option<String>| (x != y).then(|| x.clone()).flatten();
+        let mut d = RunFile {
+            scenario: keep(&a.scenario, &b.scenario),
+            graph: keep(&a.graph, &b.graph),
+            predictor: keep(&a.predictor, &b.predictor),
+            ..RunFile::default()
+        };
+        macro_rules! diff {
+            ($f:ident) => {
+                if a.$f != b.$f {
+                    d.$f = a.$f;
+                }
+            };
+        }
+        plain_fields!(diff);
+        d
+    }
+
+    /// These fields, and `under`'s where these have none.
+    pub fn over(&self, under: &RunFile) -> RunFile {
+        let or = |a: &Option<String>, b: &Option<String>| a.clone().or_else(|| b.clone());
+        let mut r = RunFile {
+            scenario: or(&self.scenario, &under.scenario),
+            graph: or(&self.graph, &under.graph),
+            predictor: or(&self.predictor, &under.predictor),
+            ..RunFile::default()
+        };
+        macro_rules! or_under {
+            ($f:ident) => {
+                r.$f = self.$f.or(under.$f);
+            };
+        }
+        plain_fields!(or_under);
+        r
+    }
+
+    /// The settings these fields give on top of the paper's printed ones
+    /// (not yet validated: see [`Settings::validate`]). A scenario with a
+    /// fixed dimension sets it unless `dim` is given too.
+    pub fn settings(&self) -> Result<Settings, ConfigError> {
+        let mut s = Settings::paper();
+        if let Some(v) = &self.scenario {
+            s.scenario = ScenarioKind::parse(v).ok_or_else(|| ConfigError::Range {
+                field: "scenario",
+                allowed: "one of robots, cournot, quadratic",
+                got: v.clone(),
+            })?;
+            if let Some(d) = s.scenario.fixed_dim() {
+                s.dim = d;
+            }
+        }
+        if let Some(v) = &self.graph {
+            s.graph = GraphKind::parse(v)?;
+        }
+        if let Some(v) = &self.predictor {
+            s.predictor = PredictorKind::parse(v).ok_or_else(|| ConfigError::Range {
+                field: "predictor",
+                allowed: "dpca or none",
+                got: v.clone(),
+            })?;
+        }
+        macro_rules! take {
+            ($f:ident) => {
+                if let Some(v) = self.$f {
+                    s.$f = v;
+                }
+            };
+        }
+        plain_fields!(take);
+        Ok(s)
+    }
+
+    /// As a TOML run file. Fails only for integers TOML cannot hold
+    /// (above 2^63 - 1), which validated settings never have.
+    pub fn to_toml(&self) -> Result<String, toml::ser::Error> {
+        toml::to_string(self)
+    }
+
+    /// Reads a TOML run file; unknown keys are refused.
+    pub fn from_toml(text: &str) -> Result<RunFile, toml::de::Error> {
+        toml::from_str(text)
+    }
+
+    /// As command-line flags (`--eps=0.05`), in field order, the given
+    /// fields only. Floats print in their shortest exact form.
+    pub fn flags(&self) -> Vec<String> {
+        let mut f = Vec::new();
+        let mut push = |name: &str, v: Option<String>| {
+            if let Some(v) = v {
+                f.push(format!("--{name}={v}"));
+            }
+        };
+        push("scenario", self.scenario.clone());
+        push("graph", self.graph.clone());
+        macro_rules! flag {
+            ($f:ident) => {
+                push(stringify!($f), self.$f.map(|v| v.to_string()));
+            };
+        }
+        flag!(players);
+        flag!(dim);
+        push("predictor", self.predictor.clone());
+        flag!(q);
+        flag!(alpha);
+        flag!(eps);
+        flag!(h);
+        flag!(tau);
+        flag!(ticks);
+        flag!(seed);
+        f
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn odd() -> Settings {
+        let mut s = Settings::paper();
+        s.scenario = ScenarioKind::Quadratic;
+        s.graph = GraphKind::parse("edges:0-1,1-2:0.5,2-0").unwrap();
+        s.players = 3;
+        s.dim = 3;
+        s.eps = 0.1 + 0.2;
+        s.h = 1.0 / 3.0;
+        s.tau = 7;
+        s.seed = i64::MAX as u64;
+        s
+    }
+
+    #[test]
+    fn settings_survive_the_text_exactly_as_file_and_as_flags() {
+        let s = odd();
+        let file = RunFile::of(&s);
+        let back = RunFile::from_toml(&file.to_toml().unwrap()).unwrap();
+        assert_eq!(back, file);
+        assert_eq!(back.settings().unwrap(), s);
+        assert_eq!(back.settings().unwrap().eps.to_bits(), s.eps.to_bits());
+        let flags = file.flags();
+        // Graphs print canonically, every weight given.
+        assert!(
+            flags.contains(&"--graph=edges:0-1:1,1-2:0.5,2-0:1".to_string()),
+            "{flags:?}"
+        );
+        assert!(flags.contains(&"--dim=3".to_string()), "{flags:?}");
+    }
+
+    #[test]
+    fn changes_name_every_differing_field_graph_and_dim_included() {
+        let s = odd();
+        let d = RunFile::changes(&s, &Settings::paper());
+        assert_eq!(d.graph.as_deref(), Some("edges:0-1:1,1-2:0.5,2-0:1"));
+        assert_eq!(d.dim, Some(3));
+        assert_eq!(d.q, None, "q is the paper's");
+        assert_eq!(d.settings().unwrap(), s);
+        assert_eq!(RunFile::changes(&s, &s), RunFile::default());
+    }
+
+    #[test]
+    fn flags_win_over_the_file_and_bad_values_are_named() {
+        let file = RunFile {
+            eps: Some(0.5),
+            tau: Some(3),
+            ..RunFile::default()
+        };
+        let flags = RunFile {
+            eps: Some(0.25),
+            ..RunFile::default()
+        };
+        let s = flags.over(&file).settings().unwrap();
+        assert_eq!((s.eps, s.tau), (0.25, 3));
+        let bad = RunFile {
+            scenario: Some("chess".into()),
+            ..RunFile::default()
+        };
+        assert_eq!(
+            bad.settings().unwrap_err().to_string(),
+            "invalid `scenario`: must be one of robots, cournot, quadratic, got chess"
+        );
+        assert!(RunFile::from_toml("epsilon = 1").is_err());
+    }
+}
