@@ -108,14 +108,94 @@ pub struct Claim {
     pub claim: String,
     pub stated: String,
     pub measured: String,
-    /// The measured number behind `measured`, for tests.
+    /// The measured number behind `measured`.
     pub value: f64,
-    /// The settings the value comes from, and how it is computed from
-    /// their trace (when it is a plain function of one run).
-    pub settings: Option<Settings>,
-    pub metric: Option<Metric>,
+    /// Where `value` comes from: settings and how to compute it from
+    /// them, so that anyone can compute it again ([`Evidence::value`]).
+    pub evidence: Evidence,
     pub command: String,
     pub verdict: Verdict,
+}
+
+/// How a claim's value is computed, from settings that travel with it.
+#[derive(Clone, Debug)]
+pub enum Evidence {
+    /// A function of one simulator run.
+    Run { settings: Settings, metric: Metric },
+    /// `metric` of the baseline run over `metric` of the subject run.
+    Ratio {
+        subject: Settings,
+        baseline: Settings,
+        metric: Metric,
+    },
+    /// Theorem 1's asymptotic bound `C2 h^2` for the settings (NaN where
+    /// its assumptions fail).
+    Bound { settings: Settings },
+    /// The log-log slope of the tail-mean error against `h` over runs
+    /// that differ only in `h` (and their horizon).
+    Slope { runs: Vec<Settings> },
+    /// The worst one-tick ratio of the tracking error in a run whose
+    /// costs are frozen at `t = frozen_at` (the static case of Lemma 3).
+    Static { settings: Settings, frozen_at: f64 },
+}
+
+impl Evidence {
+    /// The settings the claim is about (the first, for a slope).
+    pub fn settings(&self) -> &Settings {
+        match self {
+            Evidence::Run { settings, .. }
+            | Evidence::Bound { settings }
+            | Evidence::Static { settings, .. } => settings,
+            Evidence::Ratio { subject, .. } => subject,
+            Evidence::Slope { runs } => &runs[0],
+        }
+    }
+
+    /// Computes the value afresh from the settings alone.
+    pub fn value(&self) -> Result<f64, ReportError> {
+        let rows =
+            |s: &Settings| -> Result<Vec<Row>, ReportError> { Ok(run_rows(&s.validate()?)?) };
+        Ok(match self {
+            Evidence::Run { settings, metric } => metric.of(&rows(settings)?),
+            Evidence::Ratio {
+                subject,
+                baseline,
+                metric,
+            } => metric.of(&rows(baseline)?) / metric.of(&rows(subject)?),
+            Evidence::Bound { settings } => {
+                let t = theory::analyse(&settings.validate()?)?;
+                t.bound
+                    .map(|b| b.c2_const * settings.h * settings.h)
+                    .unwrap_or(f64::NAN)
+            }
+            Evidence::Slope { runs } => {
+                let hs: Vec<f64> = runs.iter().map(|s| s.h).collect();
+                let errs = runs
+                    .iter()
+                    .map(|s| rows(s).map(|r| tail_mean(&r)))
+                    .collect::<Result<Vec<f64>, _>>()?;
+                log_slope(&hs, &errs)
+            }
+            Evidence::Static {
+                settings,
+                frozen_at,
+            } => worst_ratio(&static_rows(settings, *frozen_at)?),
+        })
+    }
+}
+
+/// A run with every cost frozen at `t = frozen_at`.
+fn static_rows(s: &Settings, frozen_at: f64) -> Result<Vec<Row>, ReportError> {
+    let mut spec = s.validate()?;
+    spec.game = Arc::new(Frozen::new(spec.game.clone(), frozen_at));
+    Ok(run_rows(&spec)?)
+}
+
+/// The largest ratio of one tick's tracking error to the previous one's.
+fn worst_ratio(rows: &[Row]) -> f64 {
+    rows.windows(2)
+        .map(|w| w[1].tracking_error / w[0].tracking_error)
+        .fold(0.0, f64::max)
 }
 
 /// How a claim's value is computed from one simulator run.
@@ -271,33 +351,92 @@ pub fn reproduce(
     progress: &(dyn Fn(&str, usize, usize) + Sync),
 ) -> Result<Report, ReportError> {
     std::fs::create_dir_all(dir).map_err(|e| ReportError::Io(dir.to_path_buf(), e))?;
+    let c = Context::new(dir, o, progress)?;
     let mut files = Vec::new();
-    let mut claims = Vec::new();
-
-    // --- The two main settings, each with DPCA and the baseline.
-    let with = |s: &Settings, p: PredictorKind| {
-        let mut s = s.clone();
-        s.predictor = p;
-        s
-    };
-    let main_runs = vec![
-        with(&o.printed, PredictorKind::Dpca),
-        with(&o.printed, PredictorKind::None),
-        with(&o.own, PredictorKind::Dpca),
-        with(&o.own, PredictorKind::None),
-    ];
-    let main = run_all(&main_runs, o.threads, &|d, n| progress("main runs", d, n))?;
-    let printed_spec = o.printed.validate()?;
-    let own_spec = o.own.validate()?;
-    let printed_theory = theory::analyse(&printed_spec)?;
-    let own_theory = theory::analyse(&own_spec)?;
-
-    // --- Fig. 1: every element of the estimates against x*(t).
     progress("figures", 0, 6);
+    files.extend(fig1(&c)?);
+    progress("figures", 2, 6);
+    files.extend(fig2(&c)?);
+    progress("figures", 3, 6);
+    files.extend(fig3a(&c)?);
+    files.extend(fig3b(&c)?);
+    let h = h_sweep(&c)?;
+    files.extend(h_sweep_figure(&c, &h)?);
+    let tau = tau_sweep(&c)?;
+    files.extend(tau_sweep_figure(&c, &tau)?);
+    progress("figures", 6, 6);
+    let claims = vec![
+        consensus_claim(&c),
+        seven_h_squared_claim(&c),
+        predictor_claim(&c),
+        theorem_1_claim(&c),
+        h_law_claim(&h),
+        lemma_3_claim(&c)?,
+        tau_claim(&c, &tau),
+    ];
+    let report = Report { claims, files };
+    write_reports(dir, &report, o, &c.printed_theory, &c.own_theory)?;
+    let mut report = report;
+    report.files.push(dir.join("report.md"));
+    report.files.push(dir.join("report.html"));
+    Ok(report)
+}
+
+/// What every figure and claim is made from: the two main settings, each
+/// with DPCA and the baseline, their runs and their theory.
+struct Context<'a> {
+    dir: &'a Path,
+    o: &'a Options,
+    progress: &'a (dyn Fn(&str, usize, usize) + Sync),
+    /// Printed DPCA, printed baseline, own DPCA, own baseline.
+    main_runs: Vec<Settings>,
+    main: Vec<Vec<Row>>,
+    printed_spec: RunSpec,
+    printed_theory: Theory,
+    own_theory: Theory,
+}
+
+fn with_predictor(s: &Settings, p: PredictorKind) -> Settings {
+    let mut s = s.clone();
+    s.predictor = p;
+    s
+}
+
+impl<'a> Context<'a> {
+    fn new(
+        dir: &'a Path,
+        o: &'a Options,
+        progress: &'a (dyn Fn(&str, usize, usize) + Sync),
+    ) -> Result<Self, ReportError> {
+        let main_runs = vec![
+            with_predictor(&o.printed, PredictorKind::Dpca),
+            with_predictor(&o.printed, PredictorKind::None),
+            with_predictor(&o.own, PredictorKind::Dpca),
+            with_predictor(&o.own, PredictorKind::None),
+        ];
+        let main = run_all(&main_runs, o.threads, &|d, n| progress("main runs", d, n))?;
+        let printed_spec = o.printed.validate()?;
+        Ok(Context {
+            printed_theory: theory::analyse(&printed_spec)?,
+            own_theory: theory::analyse(&o.own.validate()?)?,
+            dir,
+            o,
+            progress,
+            main_runs,
+            main,
+            printed_spec,
+        })
+    }
+}
+
+/// Fig. 1a and 1b: every element of the estimates against x*(t).
+fn fig1(c: &Context) -> Result<Vec<PathBuf>, ReportError> {
+    let o = c.o;
     let stride = (o.printed.ticks / 600).max(1);
-    let rec = record(&printed_spec, stride)?;
-    let n = printed_spec.game.shape().len();
+    let rec = record(&c.printed_spec, stride)?;
+    let n = c.printed_spec.game.shape().len();
     let players = o.printed.players;
+    let mut files = Vec::new();
     for dim in 0..2 {
         let mut series = Vec::new();
         for j in 0..players {
@@ -345,15 +484,20 @@ pub fn reproduce(
         };
         files.extend(render(
             &fig,
-            &dir.join(format!("fig1{}", if dim == 0 { 'a' } else { 'b' })),
+            &c.dir
+                .join(format!("fig1{}", if dim == 0 { 'a' } else { 'b' })),
         )?);
     }
+    Ok(files)
+}
 
-    // --- Fig. 2: positions at t = 0, 3, 7, 10 s.
-    progress("figures", 2, 6);
+/// Fig. 2: positions at t = 0, 3, 7, 10 s.
+fn fig2(c: &Context) -> Result<Vec<PathBuf>, ReportError> {
+    let o = c.o;
+    let players = o.printed.players;
+    let n = c.printed_spec.game.shape().len();
     let robots = Robots::new(players, nashtrack_core::games::robots::RobotWeights::PAPER);
-    let mut frames = Vec::new();
-    let mut sim = Simulation::new(&printed_spec)?;
+    let mut sim = Simulation::new(&c.printed_spec)?;
     let wanted: Vec<u64> = [0.0, 3.0, 7.0, 10.0]
         .iter()
         .map(|t: &f64| (t / o.printed.h).round() as u64)
@@ -368,6 +512,7 @@ pub fn reproduce(
             break;
         }
     }
+    let mut frames = Vec::new();
     for (k, reports) in spec_frames {
         let t = k as f64 * o.printed.h;
         let own_pos = (0..players)
@@ -385,133 +530,155 @@ pub fn reproduce(
             target: (b[0], b[1]),
         });
     }
-    files.extend(render(&Positions { frames }, &dir.join("fig2"))?);
+    Ok(render(&Positions { frames }, &c.dir.join("fig2"))?.to_vec())
+}
 
-    // --- Fig. 3a: tracking error with the Theorem 1 bound where it holds.
-    progress("figures", 3, 6);
-    let bound_series = |t: &Theory, s: &Settings| {
-        t.bound.map(|b| {
-            let step = (s.ticks / 1500).max(1);
-            let mut ser = Series::line(
-                "Theorem 1: C1 gamma^k + C2 h^2",
-                (0..=s.ticks)
-                    .step_by(step as usize)
-                    .map(|k| (k as f64 * s.h, b.at(k, s.h)))
-                    .collect(),
-                RGBColor(0, 0, 0),
-            );
-            ser.dashed = true;
-            ser
-        })
-    };
-    use plotters::style::RGBColor;
-    let mut p1 = vec![error_series("DPCA", &main[0], 0)];
-    p1.extend(bound_series(&printed_theory, &o.printed));
-    let mut p2 = vec![error_series("DPCA", &main[2], 0)];
-    p2.extend(bound_series(&own_theory, &o.own));
-    let fig3a = Lines {
+/// The Theorem 1 bound as a dashed series, where its assumptions hold.
+fn bound_series(t: &Theory, s: &Settings) -> Option<Series> {
+    t.bound.map(|b| {
+        let step = (s.ticks / 1500).max(1);
+        let mut ser = Series::line(
+            "Theorem 1: C1 gamma^k + C2 h^2",
+            (0..=s.ticks)
+                .step_by(step as usize)
+                .map(|k| (k as f64 * s.h, b.at(k, s.h)))
+                .collect(),
+            plotters::style::RGBColor(0, 0, 0),
+        );
+        ser.dashed = true;
+        ser
+    })
+}
+
+/// A log-scale panel of tracking errors over time.
+fn error_panel(title: String, series: Vec<Series>, note: Option<String>) -> Panel {
+    Panel {
+        title,
+        x_label: "t (s)".into(),
+        y_label: "tracking error |x_k - x*(t_k)|".into(),
+        log_x: false,
+        log_y: true,
+        series,
+        note,
+        legend_low: false,
+    }
+}
+
+/// Fig. 3a: tracking error with the Theorem 1 bound where it holds.
+fn fig3a(c: &Context) -> Result<Vec<PathBuf>, ReportError> {
+    let o = c.o;
+    let mut p1 = vec![error_series("DPCA", &c.main[0], 0)];
+    p1.extend(bound_series(&c.printed_theory, &o.printed));
+    let mut p2 = vec![error_series("DPCA", &c.main[2], 0)];
+    p2.extend(bound_series(&c.own_theory, &o.own));
+    let fig = Lines {
         panels: vec![
-            Panel {
-                title: format!("Fig. 3a, printed settings ({})", flags_or_paper(&o.printed)),
-                x_label: "t (s)".into(),
-                y_label: "tracking error |x_k - x*(t_k)|".into(),
-                log_x: false,
-                log_y: true,
-                series: p1,
-                note: theory_note(&printed_theory),
-                legend_low: false,
-            },
-            Panel {
-                title: format!("Fig. 3a, own settings ({})", flags(&o.own)),
-                x_label: "t (s)".into(),
-                y_label: "tracking error |x_k - x*(t_k)|".into(),
-                log_x: false,
-                log_y: true,
-                series: p2,
-                note: theory_note(&own_theory),
-                legend_low: false,
-            },
+            error_panel(
+                format!("Fig. 3a, printed settings ({})", flags_or_paper(&o.printed)),
+                p1,
+                theory_note(&c.printed_theory),
+            ),
+            error_panel(
+                format!("Fig. 3a, own settings ({})", flags(&o.own)),
+                p2,
+                theory_note(&c.own_theory),
+            ),
         ],
         grid: (1, 2),
         size: (1400, 560),
     };
-    files.extend(render(&fig3a, &dir.join("fig3a"))?);
+    Ok(render(&fig, &c.dir.join("fig3a"))?.to_vec())
+}
 
-    // --- Fig. 3b: DPCA against the no-predictor baseline.
-    let fig3b = Lines {
+/// Fig. 3b: DPCA against the no-predictor baseline.
+fn fig3b(c: &Context) -> Result<Vec<PathBuf>, ReportError> {
+    let pair = |d: &[Row], b: &[Row]| {
+        vec![
+            error_series("DPCA", d, 0),
+            error_series("no predictor", b, 1),
+        ]
+    };
+    let fig = Lines {
         panels: vec![
-            Panel {
-                title: "Fig. 3b, printed settings".into(),
-                x_label: "t (s)".into(),
-                y_label: "tracking error".into(),
-                log_x: false,
-                log_y: true,
-                series: vec![
-                    error_series("DPCA", &main[0], 0),
-                    error_series("no predictor", &main[1], 1),
-                ],
-                note: None,
-                legend_low: false,
-            },
-            Panel {
-                title: format!("Fig. 3b, own settings ({})", flags(&o.own)),
-                x_label: "t (s)".into(),
-                y_label: "tracking error".into(),
-                log_x: false,
-                log_y: true,
-                series: vec![
-                    error_series("DPCA", &main[2], 0),
-                    error_series("no predictor", &main[3], 1),
-                ],
-                note: None,
-                legend_low: false,
-            },
+            error_panel(
+                "Fig. 3b, printed settings".into(),
+                pair(&c.main[0], &c.main[1]),
+                None,
+            ),
+            error_panel(
+                format!("Fig. 3b, own settings ({})", flags(&c.o.own)),
+                pair(&c.main[2], &c.main[3]),
+                None,
+            ),
         ],
         grid: (1, 2),
         size: (1400, 560),
     };
-    files.extend(render(&fig3b, &dir.join("fig3b"))?);
+    Ok(render(&fig, &c.dir.join("fig3b"))?.to_vec())
+}
 
-    // --- h-sweep and tau-sweep.
-    let mut sweep_base = o.own.clone();
-    sweep_base.q = 1;
-    let mut h_runs = Vec::new();
+/// The h-sweep: DPCA (q = 1) and the baseline at every h of the options.
+struct HSweep {
+    hs: Vec<f64>,
+    dpca_runs: Vec<Settings>,
+    dpca: Vec<f64>,
+    none: Vec<f64>,
+}
+
+fn h_sweep(c: &Context) -> Result<HSweep, ReportError> {
+    let o = c.o;
+    let mut base = o.own.clone();
+    base.q = 1;
+    let mut runs = Vec::new();
     for p in [PredictorKind::Dpca, PredictorKind::None] {
         for &h in &o.hs {
-            let mut s = with(&sweep_base, p);
+            let mut s = with_predictor(&base, p);
             s.h = h;
             s.ticks = (o.sweep_horizon / h).round() as u64;
-            h_runs.push(s);
+            runs.push(s);
         }
     }
-    let h_rows = run_all(&h_runs, o.threads, &|d, n| progress("h-sweep", d, n))?;
-    let h_err: Vec<f64> = h_rows.iter().map(|r| tail_mean(r)).collect();
-    let (h_dpca, h_none) = h_err.split_at(o.hs.len());
-    let slope_dpca = log_slope(&o.hs, h_dpca);
-    let slope_none = log_slope(&o.hs, h_none);
+    let rows = run_all(&runs, o.threads, &|d, n| (c.progress)("h-sweep", d, n))?;
+    let err: Vec<f64> = rows.iter().map(|r| tail_mean(r)).collect();
+    let (dpca, none) = err.split_at(o.hs.len());
+    Ok(HSweep {
+        hs: o.hs.clone(),
+        dpca_runs: runs[..o.hs.len()].to_vec(),
+        dpca: dpca.to_vec(),
+        none: none.to_vec(),
+    })
+}
+
+/// A marked line and its legend-less twin: how the sweeps are drawn.
+fn marked(name: String, pts: Vec<(f64, f64)>, c: usize) -> [Series; 2] {
+    let mut m = Series::line(name, pts.clone(), colour(c));
+    m.markers = true;
+    let mut l = Series::line("", pts, colour(c));
+    l.legend = false;
+    [m, l]
+}
+
+fn h_sweep_figure(c: &Context, h: &HSweep) -> Result<Vec<PathBuf>, ReportError> {
+    let o = c.o;
     let pts = |e: &[f64]| {
-        o.hs.iter()
+        h.hs.iter()
             .copied()
             .zip(e.iter().copied())
             .collect::<Vec<_>>()
     };
-    let mut d1 = Series::line(
+    let slope_dpca = log_slope(&h.hs, &h.dpca);
+    let slope_none = log_slope(&h.hs, &h.none);
+    let [d1, l1] = marked(
         format!("DPCA (q = 1), slope {slope_dpca:.3}"),
-        pts(h_dpca),
-        colour(0),
+        pts(&h.dpca),
+        0,
     );
-    d1.markers = true;
-    let mut d0 = Series::line(
+    let [d0, l0] = marked(
         format!("no predictor, slope {slope_none:.3}"),
-        pts(h_none),
-        colour(1),
+        pts(&h.none),
+        1,
     );
-    d0.markers = true;
-    let mut l1 = Series::line("", pts(h_dpca), colour(0));
-    l1.legend = false;
-    let mut l0 = Series::line("", pts(h_none), colour(1));
-    l0.legend = false;
-    let hfig = Lines {
+    let fig = Lines {
         panels: vec![Panel {
             title: format!(
                 "Tail-mean tracking error against h (eps = {}, tau = {}, q = 1, {} s horizon)",
@@ -528,9 +695,18 @@ pub fn reproduce(
         grid: (1, 1),
         size: (900, 600),
     };
-    files.extend(render(&hfig, &dir.join("h_sweep"))?);
+    Ok(render(&fig, &c.dir.join("h_sweep"))?.to_vec())
+}
 
-    let tau_runs: Vec<Settings> = o
+/// The tau-sweep of the own settings.
+struct TauSweep {
+    runs: Vec<Settings>,
+    err: Vec<f64>,
+}
+
+fn tau_sweep(c: &Context) -> Result<TauSweep, ReportError> {
+    let o = c.o;
+    let runs: Vec<Settings> = o
         .taus
         .iter()
         .map(|&tau| {
@@ -539,22 +715,21 @@ pub fn reproduce(
             s
         })
         .collect();
-    let tau_rows = run_all(&tau_runs, o.threads, &|d, n| progress("tau-sweep", d, n))?;
-    let tau_err: Vec<f64> = tau_rows.iter().map(|r| tail_mean(r)).collect();
-    let mut ts = Series::line(
-        "DPCA",
-        o.taus
-            .iter()
-            .map(|&t| t as f64)
-            .zip(tau_err.iter().copied())
-            .collect(),
-        colour(0),
-    );
-    ts.markers = true;
-    let mut tl = ts.clone();
-    tl.markers = false;
-    tl.legend = false;
-    let taufig = Lines {
+    let rows = run_all(&runs, o.threads, &|d, n| (c.progress)("tau-sweep", d, n))?;
+    let err = rows.iter().map(|r| tail_mean(r)).collect();
+    Ok(TauSweep { runs, err })
+}
+
+fn tau_sweep_figure(c: &Context, tau: &TauSweep) -> Result<Vec<PathBuf>, ReportError> {
+    let o = c.o;
+    let pts = tau
+        .runs
+        .iter()
+        .map(|s| s.tau as f64)
+        .zip(tau.err.iter().copied())
+        .collect();
+    let [ts, tl] = marked("DPCA".into(), pts, 0);
+    let fig = Lines {
         panels: vec![Panel {
             title: format!(
                 "Tail-mean tracking error against tau (eps = {}, q = {})",
@@ -571,186 +746,224 @@ pub fn reproduce(
         grid: (1, 1),
         size: (900, 600),
     };
-    files.extend(render(&taufig, &dir.join("tau_sweep"))?);
-    progress("figures", 6, 6);
+    Ok(render(&fig, &c.dir.join("tau_sweep"))?.to_vec())
+}
 
-    // --- Static case (Lemma 3): worst one-tick ratio against rho^tau.
-    let mut st = o.printed.clone();
-    st.predictor = PredictorKind::None;
-    st.eps = o.own.eps;
-    st.ticks = 2000;
-    let mut st_spec = st.validate()?;
-    let st_theory = theory::analyse(&st_spec)?;
-    st_spec.game = Arc::new(Frozen::new(st_spec.game.clone(), 3.0));
-    let st_rows = run_rows(&st_spec)?;
-    let worst = st_rows
-        .windows(2)
-        .map(|w| w[1].tracking_error / w[0].tracking_error)
-        .fold(0.0, f64::max);
-    let rho_tau = st_theory.rho_tau().unwrap_or(f64::NAN);
-
-    // --- Claims.
-    let printed_dpca = tail_mean(&main[0]);
-    let printed_none = tail_mean(&main[1]);
-    let own_dpca = tail_mean(&main[2]);
-    let own_none = tail_mean(&main[3]);
-    let h = o.printed.h;
-    let last_consensus = main[0]
-        .last()
-        .map(|r| r.consensus_error)
-        .unwrap_or(f64::NAN);
-    let first_consensus = main[0]
-        .first()
-        .map(|r| r.consensus_error)
-        .unwrap_or(f64::NAN);
-    claims.push(Claim {
-        metric: Some(Metric::FinalConsensus),
+/// Fig. 1: every element of x^i_k reaches consensus.
+fn consensus_claim(c: &Context) -> Claim {
+    let rows = &c.main[0];
+    let first = rows.first().map(|r| r.consensus_error).unwrap_or(f64::NAN);
+    let last = rows.last().map(|r| r.consensus_error).unwrap_or(f64::NAN);
+    Claim {
         claim: "Fig. 1: every element of x^i_k reaches consensus".into(),
         stated: "consensus reached".into(),
-        measured: format!(
-            "consensus error {first_consensus:.3} at k = 0, {last_consensus:.3} at the end"
-        ),
-        value: last_consensus,
-        settings: Some(main_runs[0].clone()),
-        command: sim_command(&main_runs[0]),
-        verdict: if last_consensus < 0.01 * first_consensus {
+        measured: format!("consensus error {first:.3} at k = 0, {last:.3} at the end"),
+        value: last,
+        command: sim_command(&c.main_runs[0]),
+        evidence: Evidence::Run {
+            settings: c.main_runs[0].clone(),
+            metric: Metric::FinalConsensus,
+        },
+        verdict: if last < 0.01 * first {
             Verdict::Holds
         } else {
             Verdict::DoesNotHoldAsPrinted
         },
-    });
+    }
+}
+
+/// Fig. 3a: the tracking error converges to 7 h^2.
+fn seven_h_squared_claim(c: &Context) -> Claim {
+    let (printed, own) = (tail_mean(&c.main[0]), tail_mean(&c.main[2]));
+    let h = c.o.printed.h;
     let target = 7.0 * h * h;
-    claims.push(Claim {
-        metric: Some(Metric::TailMean),
+    Claim {
         claim: "Fig. 3a: the tracking error converges to 7 h^2".into(),
         stated: format!("{target:.3} (h = {h}; counted as holding within {CLOSE_ENOUGH}x)"),
         measured: format!(
-            "tail mean {printed_dpca:.4} (printed); {own_dpca:.4} ({})",
-            flags(&o.own)
+            "tail mean {printed:.4} (printed); {own:.4} ({})",
+            flags(&c.o.own)
         ),
-        value: printed_dpca,
-        settings: Some(main_runs[0].clone()),
-        command: sim_command(&main_runs[0]),
-        verdict: if printed_dpca <= CLOSE_ENOUGH * target {
+        value: printed,
+        command: sim_command(&c.main_runs[0]),
+        evidence: Evidence::Run {
+            settings: c.main_runs[0].clone(),
+            metric: Metric::TailMean,
+        },
+        verdict: if printed <= CLOSE_ENOUGH * target {
             Verdict::Holds
-        } else if own_dpca <= CLOSE_ENOUGH * target {
+        } else if own <= CLOSE_ENOUGH * target {
             Verdict::HoldsUnderStatedSettings
         } else {
             Verdict::DoesNotHoldAsPrinted
         },
-    });
-    claims.push(Claim {
-        metric: None,
+    }
+}
+
+/// Fig. 3b: the prediction step improves tracking over the baseline.
+fn predictor_claim(c: &Context) -> Claim {
+    let [pd, pn, od, on] = [0, 1, 2, 3].map(|i| tail_mean(&c.main[i]));
+    Claim {
         claim: "Fig. 3b: the prediction step improves tracking over the no-predictor algorithm"
             .into(),
         stated: "DPCA error below the baseline's".into(),
         measured: format!(
             "baseline / DPCA tail mean: {:.2} (printed), {:.2} ({})",
-            printed_none / printed_dpca,
-            own_none / own_dpca,
-            flags(&o.own)
+            pn / pd,
+            on / od,
+            flags(&c.o.own)
         ),
-        value: printed_none / printed_dpca,
-        settings: Some(main_runs[0].clone()),
+        value: pn / pd,
         command: format!(
             "{} vs {}",
-            sim_command(&main_runs[0]),
-            sim_command(&main_runs[1])
+            sim_command(&c.main_runs[0]),
+            sim_command(&c.main_runs[1])
         ),
-        verdict: if printed_none > printed_dpca {
+        evidence: Evidence::Ratio {
+            subject: c.main_runs[0].clone(),
+            baseline: c.main_runs[1].clone(),
+            metric: Metric::TailMean,
+        },
+        verdict: if pn > pd {
             Verdict::Holds
-        } else if own_none > own_dpca {
+        } else if on > od {
             Verdict::HoldsUnderStatedSettings
         } else {
             Verdict::DoesNotHoldAsPrinted
         },
-    });
-    let own_bound_ok = own_theory.bound.map(|b| {
-        main[2]
+    }
+}
+
+/// Theorem 1's bound, and whether the own run stays within it.
+fn theorem_1_claim(c: &Context) -> Claim {
+    let (o, printed, own) = (c.o, &c.printed_theory, &c.own_theory);
+    let own_ok = own.bound.map(|b| {
+        c.main[2]
             .iter()
             .all(|r| r.tracking_error <= b.at(r.k, o.own.h))
     });
-    claims.push(Claim {
-        metric: None,
+    let c2h2 = own.bound.map(|b| b.c2_const * o.own.h * o.own.h);
+    let printed_text = match printed.q_ok() {
+        true => "assumptions hold".to_string(),
+        false => format!(
+            "q = {} <= {} (theorem does not apply)",
+            o.printed.q,
+            printed.q_threshold.unwrap_or(0)
+        ),
+    };
+    let own_text = match (c2h2, own_ok) {
+        (Some(v), Some(ok)) => {
+            format!("C2 h^2 = {v:.3}, error within the bound at every tick: {ok}")
+        }
+        _ => "assumptions fail".to_string(),
+    };
+    Claim {
         claim: "Theorem 1: |x_k - x*(t_k)| <= C1 gamma^k + C2 h^2 for q > ceil(2 rho^tau / (1 - rho^tau))".into(),
         stated: "bound holds for every k".into(),
-        measured: format!(
-            "printed: {}; own: {}",
-            if printed_theory.q_ok() { "assumptions hold".to_string() } else { format!("q = {} <= {} (theorem does not apply)", o.printed.q, printed_theory.q_threshold.unwrap_or(0)) },
-            match (own_theory.bound, own_bound_ok) {
-                (Some(b), Some(ok)) => format!("C2 h^2 = {:.3}, error within the bound at every tick: {ok}", b.c2_const * o.own.h * o.own.h),
-                _ => "assumptions fail".to_string(),
-            }
-        ),
-        value: own_theory.bound.map(|b| b.c2_const * o.own.h * o.own.h).unwrap_or(f64::NAN),
-        settings: Some(main_runs[2].clone()),
+        measured: format!("printed: {printed_text}; own: {own_text}"),
+        value: c2h2.unwrap_or(f64::NAN),
         command: format!("nashtrack theory {}", flags(&o.own)),
-        verdict: match (printed_theory.q_ok(), own_bound_ok) {
+        evidence: Evidence::Bound {
+            settings: c.main_runs[2].clone(),
+        },
+        verdict: match (printed.q_ok(), own_ok) {
             (true, _) => Verdict::Holds,
             (false, Some(true)) => Verdict::HoldsUnderStatedSettings,
             _ => Verdict::DoesNotHoldAsPrinted,
         },
-    });
-    claims.push(Claim {
-        metric: None,
+    }
+}
+
+/// Section 3: prediction error O(h^2), no predictor O(h).
+fn h_law_claim(h: &HSweep) -> Claim {
+    let slope_dpca = log_slope(&h.hs, &h.dpca);
+    let slope_none = log_slope(&h.hs, &h.none);
+    Claim {
         claim: "Section 3: prediction error O(h^2), no predictor O(h)".into(),
         stated: "log-log slopes 2 and 1".into(),
         measured: format!(
             "slopes {slope_dpca:.3} (DPCA, q = 1) and {slope_none:.3} (no predictor)"
         ),
         value: slope_dpca,
-        settings: Some(h_runs[0].clone()),
-        command: "nashtrack reproduce (h-sweep)".into(),
+        command: format!(
+            "nashtrack reproduce (h-sweep: {} at h = {:?})",
+            flags(&h.dpca_runs[0]),
+            h.hs
+        ),
+        evidence: Evidence::Slope {
+            runs: h.dpca_runs.clone(),
+        },
         verdict: if (slope_dpca - 2.0).abs() < 0.25 && (slope_none - 1.0).abs() < 0.25 {
             Verdict::HoldsUnderStatedSettings
         } else {
             Verdict::DoesNotHoldAsPrinted
         },
-    });
-    claims.push(Claim {
-        metric: None,
+    }
+}
+
+/// Lemma 3: with the costs frozen, the error contracts by rho^tau a tick.
+fn lemma_3_claim(c: &Context) -> Result<Claim, ReportError> {
+    const FROZEN_AT: f64 = 3.0;
+    let mut st = with_predictor(&c.o.printed, PredictorKind::None);
+    st.eps = c.o.own.eps;
+    st.ticks = 2000;
+    let rho_tau = theory::analyse(&st.validate()?)?
+        .rho_tau()
+        .unwrap_or(f64::NAN);
+    let worst = worst_ratio(&static_rows(&st, FROZEN_AT)?);
+    Ok(Claim {
         claim: "Lemma 3: static case converges linearly with rate rho^tau".into(),
         stated: format!("one-tick ratio <= rho^tau = {rho_tau:.6}"),
         measured: format!("worst one-tick ratio {worst:.6}"),
         value: worst,
-        settings: None,
-        command: format!("nashtrack reproduce (static case: costs frozen at t = 3 s, {} --predictor none --ticks 2000)", flags(&o.own).split(" --tau").next().unwrap_or("")),
+        command: format!(
+            "nashtrack reproduce (static case: costs frozen at t = {FROZEN_AT} s, {})",
+            flags(&st)
+        ),
+        evidence: Evidence::Static {
+            settings: st,
+            frozen_at: FROZEN_AT,
+        },
         verdict: if worst <= rho_tau {
             Verdict::Holds
         } else {
             Verdict::DoesNotHoldAsPrinted
         },
-    });
-    let monotone = tau_err.windows(2).all(|w| w[1] < w[0]);
-    claims.push(Claim {
-        metric: Some(Metric::TailMean),
+    })
+}
+
+/// Remark after Corollary 1: more correction steps improve accuracy.
+fn tau_claim(c: &Context, tau: &TauSweep) -> Claim {
+    let monotone = tau.err.windows(2).all(|w| w[1] < w[0]);
+    let last = tau.runs.last().cloned().unwrap_or_else(|| c.o.own.clone());
+    Claim {
         claim: "Remark after Corollary 1: more correction steps tau improve accuracy".into(),
         stated: "error decreases with tau".into(),
         measured: format!(
             "tail mean {} for tau = {:?}",
-            tau_err
+            tau.err
                 .iter()
                 .map(|e| format!("{e:.3e}"))
                 .collect::<Vec<_>>()
                 .join(", "),
-            o.taus
+            c.o.taus
         ),
-        value: tau_err.last().copied().unwrap_or(f64::NAN),
-        settings: tau_runs.last().cloned(),
-        command: "nashtrack reproduce (tau-sweep)".into(),
+        value: tau.err.last().copied().unwrap_or(f64::NAN),
+        command: format!(
+            "nashtrack reproduce (tau-sweep: {} at tau = {:?})",
+            flags(&last),
+            c.o.taus
+        ),
+        evidence: Evidence::Run {
+            settings: last,
+            metric: Metric::TailMean,
+        },
         verdict: if monotone {
             Verdict::HoldsUnderStatedSettings
         } else {
             Verdict::DoesNotHoldAsPrinted
         },
-    });
-
-    let report = Report { claims, files };
-    write_reports(dir, &report, o, &printed_theory, &own_theory)?;
-    let mut report = report;
-    report.files.push(dir.join("report.md"));
-    report.files.push(dir.join("report.html"));
-    Ok(report)
+    }
 }
 
 fn flags_or_paper(s: &Settings) -> String {
@@ -934,15 +1147,12 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("nashtrack-report-{}", std::process::id()));
         let report = reproduce(&dir, &Options::quick(), &|_, _, _| {}).unwrap();
         assert_eq!(report.claims.len(), 7);
-        let mut checked = 0;
+        // Every claim's number comes out again from its own settings alone.
         for c in &report.claims {
-            if let (Some(s), Some(m)) = (&c.settings, c.metric) {
-                let rows = run_rows(&s.validate().unwrap()).unwrap();
-                assert_eq!(m.of(&rows).to_bits(), c.value.to_bits(), "{}", c.claim);
-                checked += 1;
-            }
+            let again = c.evidence.value().unwrap();
+            assert_eq!(again.to_bits(), c.value.to_bits(), "{}", c.claim);
+            assert!(c.evidence.settings().validate().is_ok(), "{}", c.claim);
         }
-        assert_eq!(checked, 3);
         for (stem, _) in FIGURES {
             for ext in ["svg", "png"] {
                 let p = dir.join(format!("{stem}.{ext}"));
