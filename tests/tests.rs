@@ -466,14 +466,6 @@ mod forge {
 /// reason, by every process it reached.
 #[test]
 fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
-    use forge::{envelope, Payload, COORDINATOR};
-    use std::collections::BTreeMap;
-    use std::sync::atomic::{AtomicU64, Ordering};
-    use std::sync::Arc;
-
-    const PER_KIND: u64 = 10_000;
-    const VERSION: u16 = 2;
-    const TICKS: u64 = 5000;
     let args = [
         "--tau=2",
         "--eps=0.05",
@@ -496,244 +488,210 @@ fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
         .chain(["--realtime", summary_flag.as_str()])
         .collect();
     let mut child = spawn_launch(&launch_args, run_id, base, &net);
+    let sent = flood::run(run_id, base);
+    assert!(
+        sent.replays >= flood::PER_KIND,
+        "only {} real messages to replay",
+        sent.replays
+    );
+    wait_for(Duration::from_secs(300), "the run to finish", || {
+        child.try_wait().unwrap().is_some()
+    });
+    let summary = ok(&child.wait_with_output().unwrap());
+    assert_eq!(
+        std::fs::read(&net).unwrap(),
+        std::fs::read(&local).unwrap(),
+        "hostile messages changed the trace:\n{summary}"
+    );
+    flood::check_counts(&summary_path, &sent, &summary);
+}
 
-    let rt = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
-        .enable_all()
-        .build()
-        .unwrap();
-    // What was sent, by the reason its receivers must give.
-    let (to_players, to_coordinator, replays) = rt.block_on(async {
-        let endpoints: Vec<String> = (0..=5)
-            .map(|i| format!("\"tcp/127.0.0.1:{}\"", base + i))
-            .collect();
-        let mut config = zenoh::Config::default();
-        config.insert_json5("mode", "\"peer\"").unwrap();
-        config
-            .insert_json5("scouting/multicast/enabled", "false")
-            .unwrap();
-        config
-            .insert_json5("connect/endpoints", &format!("[{}]", endpoints.join(",")))
-            .unwrap();
-        config.insert_json5("connect/timeout_ms", "30000").unwrap();
-        config
-            .insert_json5("connect/exit_on_failure", "true")
-            .unwrap();
-        let session = zenoh::open(config).await.unwrap();
-        let prefix = format!("nashtrack/{run_id:016x}");
-        let key = |rest: &str| format!("{prefix}/{rest}");
-        // Wait until the run is past tick 0 (so k = 0 is stale everywhere).
-        let ticks = session.declare_subscriber(key("tick")).await.unwrap();
-        let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
-        loop {
-            let s = tokio::time::timeout_at(deadline, ticks.recv_async())
-                .await
-                .expect("no ticks seen")
-                .unwrap();
-            let b = s.payload().to_bytes();
-            if b.len() >= 26 && u64::from_le_bytes(b[14..22].try_into().unwrap()) >= 3 {
-                break;
-            }
-        }
-        drop(ticks);
-        // Replays: every real iterate and report, published again as is.
-        let replayed = Arc::new(AtomicU64::new(0));
-        let mut replay_subs = Vec::new();
-        for (what, keyexpr) in [("iterate", key("iterate/*")), ("report", key("report/*"))] {
-            let (tx, rx) = flume_like_channel();
-            let sub = session
-                .declare_subscriber(keyexpr)
-                .callback(move |s: zenoh::sample::Sample| {
-                    let _ = tx.send((s.key_expr().to_string(), s.payload().to_bytes().to_vec()));
-                })
-                .await
-                .unwrap();
-            replay_subs.push((what, sub, rx));
-        }
-        let publisher = |k: String| {
-            let session = session.clone();
-            async move {
-                let p = session
-                    .declare_publisher(k)
-                    .congestion_control(zenoh::qos::CongestionControl::Block)
-                    .await
-                    .unwrap();
-                let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
-                while !p.matching_status().await.unwrap().matching() {
-                    assert!(
-                        tokio::time::Instant::now() < deadline,
-                        "no subscriber matched"
-                    );
-                    tokio::time::sleep(Duration::from_millis(10)).await;
-                }
-                p
-            }
-        };
-        let tick = publisher(key("tick")).await;
-        let control = publisher(key("control")).await;
-        let rejoin = publisher(key("rejoin/3")).await;
-        let iterate = publisher(key("iterate/1")).await;
-        let report = publisher(key("report/2")).await;
-        let stranger = publisher(key("report/99")).await;
+/// The attacker of the flood test.
+mod flood {
+    use std::collections::{BTreeMap, HashSet};
+    use std::path::Path;
+    use std::sync::mpsc;
+    use std::time::{Duration, Instant};
 
+    use super::forge::{envelope, Payload, COORDINATOR};
+
+    pub const PER_KIND: u64 = 10_000;
+    const VERSION: u16 = 2;
+    const TICKS: u64 = 5000;
+    const H: f64 = 0.004;
+    const EXTREME: [u64; 4] = [1 << 63, (1 << 63) + 1, u64::MAX, u64::MAX - 1];
+
+    /// What was sent, as the drop reasons its receivers must count, once
+    /// per process reached.
+    #[derive(Default)]
+    pub struct Sent {
+        pub to_players: BTreeMap<&'static str, u64>,
+        pub to_coordinator: BTreeMap<&'static str, u64>,
+        pub replays: u64,
+    }
+
+    /// The key a kind goes to, and how many processes hear it there.
+    #[derive(Clone, Copy)]
+    enum To {
+        /// `tick` or `control`: all five players.
+        Everyone(&'static str),
+        /// `rejoin/3`: player 3.
+        Rejoin,
+        /// `iterate/1`: its two neighbours.
+        Iterate,
+        /// `report/<i>`: the coordinator.
+        Report(u32),
+    }
+
+    type Make = Box<dyn Fn(u64) -> Vec<u8>>;
+
+    /// Every kind of hostile message, with the reason it must be dropped for.
+    fn kinds(run: u64) -> Vec<(To, &'static str, Make)> {
+        let mut k = to_players(run);
+        k.extend(to_neighbours(run));
+        k.extend(to_the_coordinator(run));
+        k
+    }
+
+    fn env(run: u64) -> impl Fn(u32, u64, u32, Payload) -> Vec<u8> + Copy + 'static {
+        move |sender, k, s, p| envelope(VERSION, run, sender, k, s, p)
+    }
+
+    fn tick(k: u64) -> Payload<'static> {
+        Payload::Tick(k as f64 * H)
+    }
+
+    /// On the tick, control and rejoin keys.
+    fn to_players(run: u64) -> Vec<(To, &'static str, Make)> {
+        let env = env(run);
+        let all = To::Everyone("tick");
+        let control = To::Everyone("control");
         let x = [1.0f64; 10];
-        let nan = [
-            0.0,
-            f64::NAN,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            0.0,
-            f64::INFINITY,
-        ];
-        let short = [1.0f64; 3];
-        let h = 0.004f64;
-        let extreme = [1u64 << 63, (1 << 63) + 1, u64::MAX, u64::MAX - 1];
-        let env =
-            |sender: u32, k: u64, s: u32, p: Payload| envelope(VERSION, run_id, sender, k, s, p);
-        // (publisher, reason, bytes of message i): every kind, PER_KIND times.
-        type Make<'a> = Box<dyn Fn(u64) -> Vec<u8> + 'a>;
-        let kinds: Vec<(&zenoh::pubsub::Publisher, &str, bool, Make)> = vec![
-            // To every player, on the tick key.
+        vec![
             (
-                &tick,
+                all,
                 "undecodable",
-                true,
                 Box::new(|i| vec![1, 2, (i % 250) as u8]),
             ),
-            (&tick, "too large", true, Box::new(|_| vec![0xab; 4000])),
+            (all, "too large", Box::new(|_| vec![0xab; 4000])),
             (
-                &tick,
+                all,
                 "wrong version",
-                true,
-                Box::new(|i| envelope(1, run_id, COORDINATOR, i, 0, Payload::Tick(i as f64 * h))),
+                Box::new(move |i| envelope(1, run, COORDINATOR, i, 0, tick(i))),
             ),
             (
-                &tick,
+                all,
                 "wrong run",
-                true,
-                Box::new(|i| {
-                    envelope(
-                        VERSION,
-                        run_id ^ 1,
-                        COORDINATOR,
-                        i,
-                        0,
-                        Payload::Tick(i as f64 * h),
-                    )
-                }),
+                Box::new(move |i| envelope(VERSION, run ^ 1, COORDINATOR, i, 0, tick(i))),
             ),
             (
-                &tick,
+                all,
                 "unexpected payload",
-                true,
-                Box::new(|i| env(0, i, 0, Payload::Tick(i as f64 * h))),
+                Box::new(move |i| env(0, i, 0, tick(i))),
             ),
             (
-                &tick,
+                all,
                 "bad tick time",
-                true,
-                Box::new(|i| {
+                Box::new(move |i| {
                     env(
                         COORDINATOR,
                         i % TICKS,
                         0,
-                        Payload::Tick((i % TICKS) as f64 * h + 1.0),
+                        Payload::Tick((i % TICKS) as f64 * H + 1.0),
                     )
                 }),
             ),
             (
-                &tick,
+                all,
                 "stale",
-                true,
-                Box::new(|_| env(COORDINATOR, 0, 0, Payload::Tick(0.0))),
+                Box::new(move |_| env(COORDINATOR, 0, 0, Payload::Tick(0.0))),
             ),
             (
-                &tick,
+                all,
                 "future",
-                true,
-                Box::new(|_| env(COORDINATOR, TICKS, 0, Payload::Tick(TICKS as f64 * h))),
+                Box::new(move |_| env(COORDINATOR, TICKS, 0, tick(TICKS))),
             ),
             (
-                &tick,
+                all,
                 "beyond the run",
-                true,
-                Box::new(|i| {
-                    let k = extreme[(i % 4) as usize];
-                    env(COORDINATOR, k, 0, Payload::Tick(k as f64 * h))
+                Box::new(move |i| {
+                    env(
+                        COORDINATOR,
+                        EXTREME[(i % 4) as usize],
+                        0,
+                        tick(EXTREME[(i % 4) as usize]),
+                    )
                 }),
             ),
             (
-                &control,
+                control,
                 "future",
-                true,
-                Box::new(|_| env(COORDINATOR, TICKS, 0, Payload::Stop(false, "forged"))),
+                Box::new(move |_| env(COORDINATOR, TICKS, 0, Payload::Stop(false, "forged"))),
             ),
             (
-                &control,
+                control,
                 "beyond the run",
-                true,
-                Box::new(|i| {
+                Box::new(move |i| {
                     env(
                         COORDINATOR,
-                        extreme[(i % 4) as usize],
+                        EXTREME[(i % 4) as usize],
                         0,
                         Payload::Stop(true, "forged"),
                     )
                 }),
             ),
-            // To player 3 only.
             (
-                &rejoin,
+                To::Rejoin,
                 "not fault tolerant",
-                false,
-                Box::new(|i| env(COORDINATOR, 1 + i % TICKS, 0, Payload::Rejoin(&x))),
+                Box::new(move |i| env(COORDINATOR, 1 + i % TICKS, 0, Payload::Rejoin(&x))),
             ),
-            // To player 1's two neighbours.
+        ]
+    }
+
+    /// On player 1's iterate key.
+    fn to_neighbours(run: u64) -> Vec<(To, &'static str, Make)> {
+        let env = env(run);
+        let x = [1.0f64; 10];
+        let short = [1.0f64; 3];
+        let mut nan = [0.0f64; 10];
+        nan[1] = f64::NAN;
+        nan[9] = f64::INFINITY;
+        let it = To::Iterate;
+        vec![
             (
-                &iterate,
+                it,
                 "spoofed sender",
-                false,
-                Box::new(|i| env(2, 1 + i % TICKS, 0, Payload::Iterate(&x))),
+                Box::new(move |i| env(2, 1 + i % TICKS, 0, Payload::Iterate(&x))),
             ),
             (
-                &iterate,
+                it,
                 "wrong dimension",
-                false,
-                Box::new(|i| env(1, 1 + i % TICKS, 0, Payload::Iterate(&short))),
+                Box::new(move |i| env(1, 1 + i % TICKS, 0, Payload::Iterate(&short))),
             ),
             (
-                &iterate,
+                it,
                 "non-finite",
-                false,
-                Box::new(|i| env(1, 1 + i % TICKS, 1, Payload::Iterate(&nan))),
+                Box::new(move |i| env(1, 1 + i % TICKS, 1, Payload::Iterate(&nan))),
             ),
             (
-                &iterate,
+                it,
                 "stale",
-                false,
-                Box::new(|i| env(1, 0, (i % 2) as u32, Payload::Iterate(&x))),
+                Box::new(move |i| env(1, 0, (i % 2) as u32, Payload::Iterate(&x))),
             ),
             (
-                &iterate,
+                it,
                 "future",
-                false,
-                Box::new(|i| env(1, TICKS, (i % 2) as u32, Payload::Iterate(&x))),
+                Box::new(move |i| env(1, TICKS, (i % 2) as u32, Payload::Iterate(&x))),
             ),
             (
-                &iterate,
+                it,
                 "beyond the run",
-                false,
-                Box::new(|i| env(1, extreme[(i % 4) as usize], 1, Payload::Iterate(&x))),
+                Box::new(move |i| env(1, EXTREME[(i % 4) as usize], 1, Payload::Iterate(&x))),
             ),
             (
-                &iterate,
+                it,
                 "bad step",
-                false,
-                Box::new(|i| {
+                Box::new(move |i| {
                     env(
                         1,
                         1 + i % TICKS,
@@ -743,65 +701,66 @@ fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
                 }),
             ),
             (
-                &iterate,
+                it,
                 "unexpected payload",
-                false,
-                Box::new(|i| env(1, i, 0, Payload::Report(&x, &[]))),
+                Box::new(move |i| env(1, i, 0, Payload::Report(&x, &[]))),
             ),
-            // To the coordinator.
+        ]
+    }
+
+    /// On the report keys.
+    fn to_the_coordinator(run: u64) -> Vec<(To, &'static str, Make)> {
+        let env = env(run);
+        let x = [1.0f64; 10];
+        let short = [1.0f64; 3];
+        let mut nan = [0.0f64; 10];
+        nan[1] = f64::NAN;
+        let r = To::Report(2);
+        vec![
             (
-                &stranger,
+                To::Report(99),
                 "unknown sender",
-                false,
-                Box::new(|i| env(99, i % TICKS, 0, Payload::Report(&x, &[]))),
+                Box::new(move |i| env(99, i % TICKS, 0, Payload::Report(&x, &[]))),
             ),
             (
-                &report,
+                r,
                 "spoofed sender",
-                false,
-                Box::new(|i| env(3, i % TICKS, 0, Payload::Report(&x, &[]))),
+                Box::new(move |i| env(3, i % TICKS, 0, Payload::Report(&x, &[]))),
             ),
             (
-                &report,
+                r,
                 "wrong dimension",
-                false,
-                Box::new(|i| env(2, i % TICKS, 0, Payload::Report(&short, &[]))),
+                Box::new(move |i| env(2, i % TICKS, 0, Payload::Report(&short, &[]))),
             ),
             (
-                &report,
+                r,
                 "non-finite",
-                false,
-                Box::new(|i| env(2, i % TICKS, 0, Payload::Report(&nan, &[]))),
+                Box::new(move |i| env(2, i % TICKS, 0, Payload::Report(&nan, &[]))),
             ),
             (
-                &report,
+                r,
                 "stale",
-                false,
-                Box::new(|_| env(2, 0, 0, Payload::Report(&x, &[]))),
+                Box::new(move |_| env(2, 0, 0, Payload::Report(&x, &[]))),
             ),
             (
-                &report,
+                r,
                 "future",
-                false,
-                Box::new(|_| env(2, TICKS, 0, Payload::Report(&x, &[]))),
+                Box::new(move |_| env(2, TICKS, 0, Payload::Report(&x, &[]))),
             ),
             (
-                &report,
+                r,
                 "beyond the run",
-                false,
-                Box::new(|i| env(2, extreme[(i % 4) as usize], 0, Payload::Report(&x, &[]))),
+                Box::new(move |i| env(2, EXTREME[(i % 4) as usize], 0, Payload::Report(&x, &[]))),
             ),
             (
-                &report,
+                r,
                 "bad drop counts",
-                false,
-                Box::new(|i| env(2, i % TICKS, 0, Payload::Report(&x, &[(999, i)]))),
+                Box::new(move |i| env(2, i % TICKS, 0, Payload::Report(&x, &[(999, i)]))),
             ),
             (
-                &report,
+                r,
                 "bad step",
-                false,
-                Box::new(|i| {
+                Box::new(move |i| {
                     env(
                         2,
                         i % TICKS,
@@ -811,176 +770,266 @@ fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
                 }),
             ),
             (
-                &report,
+                r,
                 "future",
-                false,
-                Box::new(|_| env(2, TICKS, 0, Payload::Diverged)),
+                Box::new(move |_| env(2, TICKS, 0, Payload::Diverged)),
             ),
             (
-                &report,
+                r,
                 "unexpected payload",
-                false,
-                Box::new(|i| env(2, i, 0, Payload::Tick(0.0))),
+                Box::new(move |i| env(2, i, 0, Payload::Tick(0.0))),
             ),
-        ];
-        let mut seen = std::collections::HashSet::new();
-        let mut to_players: BTreeMap<&str, u64> = BTreeMap::new();
-        let mut to_coordinator: BTreeMap<&str, u64> = BTreeMap::new();
-        macro_rules! replay {
-            () => {
-                // Replay what has been heard so far: genuine messages only
-                // (the subscriber also hears this session's own puts), each
-                // once.
-                for (what, _, rx) in &replay_subs {
-                    while let Ok((k, bytes)) = rx.try_recv() {
-                        if replayed.load(Ordering::Relaxed) >= PER_KIND
-                            || !genuine(run_id, &k, &bytes)
-                            || !seen.insert(bytes.clone())
-                        {
-                            continue;
-                        }
-                        session
-                            .put(k, bytes)
-                            .congestion_control(zenoh::qos::CongestionControl::Block)
-                            .await
-                            .unwrap();
-                        let (map, n) = match *what {
-                            "iterate" => (&mut to_players, 2),
-                            _ => (&mut to_coordinator, 1),
-                        };
-                        *map.entry("replay").or_default() += n;
-                        replayed.fetch_add(1, Ordering::Relaxed);
-                    }
-                }
-            };
-        }
-        let started = Instant::now();
-        for i in 0..PER_KIND {
-            for (p, reason, everyone, make) in &kinds {
-                p.put(make(i)).await.unwrap();
-                // A tick-key or control message reaches all five players,
-                // an iterate of player 1 its two neighbours, a rejoin of
-                // player 3 player 3, a report the coordinator.
-                let key = p.key_expr().as_str();
-                let (map, n) = if key.contains("/report/") {
-                    (&mut to_coordinator, 1)
-                } else if *everyone {
-                    (&mut to_players, 5)
-                } else if key.contains("/iterate/") {
-                    (&mut to_players, 2)
-                } else {
-                    (&mut to_players, 1)
-                };
-                *map.entry(reason).or_default() += n;
-            }
-            replay!();
-        }
-        // The run slows under the flood: go on replaying until there are
-        // PER_KIND replays (the run has thousands of ticks left).
-        let flood_time = started.elapsed();
-        while replayed.load(Ordering::Relaxed) < PER_KIND
-            && started.elapsed() < Duration::from_secs(120)
-        {
-            replay!();
-            tokio::time::sleep(Duration::from_millis(2)).await;
-        }
-        eprintln!(
-            "flood: {} kinds x {PER_KIND} messages in {flood_time:?}, {} replays in {:?}",
-            kinds.len(),
-            replayed.load(Ordering::Relaxed),
-            started.elapsed()
-        );
-        drop(replay_subs);
-        let _ = session.close().await;
-        (to_players, to_coordinator, replayed.load(Ordering::Relaxed))
-    });
-    assert!(
-        replays >= PER_KIND,
-        "only {replays} real messages to replay"
-    );
-    wait_for(Duration::from_secs(300), "the run to finish", || {
-        child.try_wait().unwrap().is_some()
-    });
-    let out = child.wait_with_output().unwrap();
-    let summary = ok(&out);
-    assert_eq!(
-        std::fs::read(&net).unwrap(),
-        std::fs::read(&local).unwrap(),
-        "hostile messages changed the trace:\n{summary}"
-    );
-    let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&summary_path).unwrap()).unwrap();
-    let counted = |v: &serde_json::Value| -> BTreeMap<String, u64> {
-        v.as_object()
-            .unwrap()
-            .iter()
-            .map(|(k, n)| (k.clone(), n.as_u64().unwrap()))
-            .collect()
-    };
-    let coordinator = counted(&report["dropped_coordinator"]);
-    let mut players: BTreeMap<String, u64> = BTreeMap::new();
-    for p in report["dropped_players"].as_array().unwrap() {
-        for (k, n) in counted(p) {
-            *players.entry(k).or_default() += n;
-        }
+        ]
     }
-    // A replay is stale or a duplicate, depending on when it lands (or,
-    // landing first, makes the real one the duplicate): one drop each.
-    let check = |got: &BTreeMap<String, u64>, sent: &BTreeMap<&str, u64>, who: &str| {
-        let mut want: BTreeMap<String, u64> = sent
-            .iter()
-            .filter(|(k, _)| **k != "replay")
-            .map(|(k, n)| (k.to_string(), *n))
+
+    async fn session(base: u16) -> zenoh::Session {
+        let endpoints: Vec<String> = (0..=5)
+            .map(|i| format!("\"tcp/127.0.0.1:{}\"", base + i))
             .collect();
-        let replays = sent.get("replay").copied().unwrap_or(0);
-        let mut got = got.clone();
-        let stale_or_dup =
-            got.remove("duplicate").unwrap_or(0) + got.get("stale").copied().unwrap_or(0);
-        got.remove("stale");
-        let want_stale = want.remove("stale").unwrap_or(0);
-        assert_eq!(got, want, "{who}: drops by reason\n{summary}");
-        assert_eq!(
-            stale_or_dup,
-            want_stale + replays,
-            "{who}: stale and duplicate\n{summary}"
-        );
-    };
-    check(&coordinator, &to_coordinator, "coordinator");
-    check(&players, &to_players, "players");
-    // Every kind went out PER_KIND times (replays: PER_KIND in all, over
-    // iterates and reports).
-    for (reason, n) in to_players.iter().chain(&to_coordinator) {
-        assert!(*reason == "replay" || *n >= PER_KIND, "{reason}: only {n}");
+        let mut config = zenoh::Config::default();
+        for (k, v) in [
+            ("mode", "\"peer\"".to_string()),
+            ("scouting/multicast/enabled", "false".into()),
+            ("connect/endpoints", format!("[{}]", endpoints.join(","))),
+            ("connect/timeout_ms", "30000".into()),
+            ("connect/exit_on_failure", "true".into()),
+        ] {
+            config.insert_json5(k, &v).unwrap();
+        }
+        zenoh::open(config).await.unwrap()
     }
-    eprintln!("drops: coordinator {coordinator:?}\nplayers {players:?}");
-}
 
-/// An unbounded channel for the replay callbacks.
-fn flume_like_channel<T>() -> (std::sync::mpsc::Sender<T>, std::sync::mpsc::Receiver<T>) {
-    std::sync::mpsc::channel()
-}
-
-/// Whether `bytes` on `key` is a message a real player of run `run` sent
-/// (by the documented layout): an iterate or a report of 10 finite
-/// entries from the key's own player. The flood's own messages all fail it.
-fn genuine(run: u64, key: &str, bytes: &[u8]) -> bool {
-    let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
-    let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap());
-    if bytes.len() < 38 + 80 || u16::from_le_bytes([bytes[0], bytes[1]]) != 2 || u64_at(2) != run {
-        return false;
+    /// Waits until the run is past tick 2 (so k = 0 is stale everywhere).
+    async fn wait_for_the_run(session: &zenoh::Session, prefix: &str) {
+        let ticks = session
+            .declare_subscriber(format!("{prefix}/tick"))
+            .await
+            .unwrap();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(90);
+        loop {
+            let s = tokio::time::timeout_at(deadline, ticks.recv_async())
+                .await
+                .expect("no ticks seen")
+                .unwrap();
+            let b = s.payload().to_bytes();
+            if b.len() >= 26 && u64::from_le_bytes(b[14..22].try_into().unwrap()) >= 3 {
+                return;
+            }
+        }
     }
-    let Some(id) = key.rsplit('/').next().and_then(|i| i.parse::<u32>().ok()) else {
-        return false;
-    };
-    let tag = if key.contains("/iterate/") { 1 } else { 2 };
-    let x: Vec<f64> = (0..10)
-        .map(|i| f64::from_bits(u64_at(38 + 8 * i)))
-        .collect();
-    u32_at(10) == id
-        && u32_at(26) == tag
-        && u64_at(30) == 10
-        && x.iter().all(|v| v.is_finite())
-        && x.iter().any(|v| *v != 1.0)
+
+    async fn publisher(session: &zenoh::Session, key: String) -> zenoh::pubsub::Publisher<'static> {
+        let p = session
+            .declare_publisher(key)
+            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .await
+            .unwrap();
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+        while !p.matching_status().await.unwrap().matching() {
+            assert!(
+                tokio::time::Instant::now() < deadline,
+                "no subscriber matched"
+            );
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        p
+    }
+
+    /// Real iterates and reports as heard, to be published again as they are.
+    struct Replayer {
+        run: u64,
+        rx: mpsc::Receiver<(String, Vec<u8>)>,
+        seen: HashSet<Vec<u8>>,
+        _subs: Vec<zenoh::pubsub::Subscriber<()>>,
+    }
+
+    impl Replayer {
+        async fn new(session: &zenoh::Session, prefix: &str, run: u64) -> Replayer {
+            let (tx, rx) = mpsc::channel();
+            let mut subs = Vec::new();
+            for what in ["iterate/*", "report/*"] {
+                let tx = tx.clone();
+                subs.push(
+                    session
+                        .declare_subscriber(format!("{prefix}/{what}"))
+                        .callback(move |s: zenoh::sample::Sample| {
+                            let _ = tx
+                                .send((s.key_expr().to_string(), s.payload().to_bytes().to_vec()));
+                        })
+                        .await
+                        .unwrap(),
+                );
+            }
+            Replayer {
+                run,
+                rx,
+                seen: HashSet::new(),
+                _subs: subs,
+            }
+        }
+
+        /// Replays what was heard so far: genuine messages only (the
+        /// subscribers also hear this session's own puts), each once.
+        async fn replay(&mut self, session: &zenoh::Session, sent: &mut Sent) {
+            while let Ok((k, bytes)) = self.rx.try_recv() {
+                if sent.replays >= PER_KIND
+                    || !genuine(self.run, &k, &bytes)
+                    || !self.seen.insert(bytes.clone())
+                {
+                    continue;
+                }
+                let to_iterate = k.contains("/iterate/");
+                session
+                    .put(k, bytes)
+                    .congestion_control(zenoh::qos::CongestionControl::Block)
+                    .await
+                    .unwrap();
+                // An iterate reaches its player's two neighbours.
+                match to_iterate {
+                    true => *sent.to_players.entry("replay").or_default() += 2,
+                    false => *sent.to_coordinator.entry("replay").or_default() += 1,
+                }
+                sent.replays += 1;
+            }
+        }
+    }
+
+    /// Floods the run with every kind, PER_KIND times, then replays real
+    /// messages until there have been PER_KIND replays.
+    pub fn run(run_id: u64, base: u16) -> Sent {
+        let rt = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async {
+            let session = session(base).await;
+            let prefix = format!("nashtrack/{run_id:016x}");
+            wait_for_the_run(&session, &prefix).await;
+            let mut replayer = Replayer::new(&session, &prefix, run_id).await;
+            let kinds = kinds(run_id);
+            let keys: std::collections::BTreeSet<String> =
+                kinds.iter().map(|(to, _, _)| key_of(*to)).collect();
+            let mut pubs = BTreeMap::new();
+            for key in keys {
+                let p = publisher(&session, format!("{prefix}/{key}")).await;
+                pubs.insert(key, p);
+            }
+            let mut sent = Sent::default();
+            let started = Instant::now();
+            for i in 0..PER_KIND {
+                for (to, reason, make) in &kinds {
+                    pubs[&key_of(*to)].put(make(i)).await.unwrap();
+                    let (map, n) = match to {
+                        To::Everyone(_) => (&mut sent.to_players, 5),
+                        To::Rejoin => (&mut sent.to_players, 1),
+                        To::Iterate => (&mut sent.to_players, 2),
+                        To::Report(_) => (&mut sent.to_coordinator, 1),
+                    };
+                    *map.entry(reason).or_default() += n;
+                }
+                replayer.replay(&session, &mut sent).await;
+            }
+            let flood_time = started.elapsed();
+            // The run slows under the flood: go on replaying until there
+            // are PER_KIND replays (the run has thousands of ticks left).
+            while sent.replays < PER_KIND && started.elapsed() < Duration::from_secs(120) {
+                replayer.replay(&session, &mut sent).await;
+                tokio::time::sleep(Duration::from_millis(2)).await;
+            }
+            eprintln!(
+                "flood: {} kinds x {PER_KIND} messages in {flood_time:?}, {} replays in {:?}",
+                kinds.len(),
+                sent.replays,
+                started.elapsed()
+            );
+            drop(replayer);
+            let _ = session.close().await;
+            sent
+        })
+    }
+
+    fn key_of(to: To) -> String {
+        match to {
+            To::Everyone(k) => k.to_string(),
+            To::Rejoin => "rejoin/3".into(),
+            To::Iterate => "iterate/1".into(),
+            To::Report(i) => format!("report/{i}"),
+        }
+    }
+
+    /// The drop counts by reason in the run's summary equal what was sent.
+    /// A replay lands as stale or as a duplicate depending on timing (or,
+    /// landing first, makes the genuine one the duplicate): one drop each,
+    /// so those two are checked together.
+    pub fn check_counts(summary_path: &Path, sent: &Sent, summary: &str) {
+        let report: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(summary_path).unwrap()).unwrap();
+        let counted = |v: &serde_json::Value| -> BTreeMap<String, u64> {
+            v.as_object()
+                .unwrap()
+                .iter()
+                .map(|(k, n)| (k.clone(), n.as_u64().unwrap()))
+                .collect()
+        };
+        let coordinator = counted(&report["dropped_coordinator"]);
+        let mut players: BTreeMap<String, u64> = BTreeMap::new();
+        for p in report["dropped_players"].as_array().unwrap() {
+            for (k, n) in counted(p) {
+                *players.entry(k).or_default() += n;
+            }
+        }
+        for (got, want, who) in [
+            (&coordinator, &sent.to_coordinator, "coordinator"),
+            (&players, &sent.to_players, "players"),
+        ] {
+            let mut want: BTreeMap<String, u64> =
+                want.iter().map(|(k, n)| (k.to_string(), *n)).collect();
+            let replays = want.remove("replay").unwrap_or(0);
+            let want_stale = want.remove("stale").unwrap_or(0);
+            let mut got = got.clone();
+            let stale_or_dup =
+                got.remove("duplicate").unwrap_or(0) + got.remove("stale").unwrap_or(0);
+            assert_eq!(got, want, "{who}: drops by reason\n{summary}");
+            assert_eq!(
+                stale_or_dup,
+                want_stale + replays,
+                "{who}: stale and duplicate\n{summary}"
+            );
+        }
+        // Every kind went out PER_KIND times (replays: PER_KIND in all).
+        for (reason, n) in sent.to_players.iter().chain(&sent.to_coordinator) {
+            assert!(*reason == "replay" || *n >= PER_KIND, "{reason}: only {n}");
+        }
+        eprintln!("drops: coordinator {coordinator:?}\nplayers {players:?}");
+    }
+
+    /// Whether `bytes` on `key` is a message a real player of run `run`
+    /// sent (by the documented layout): an iterate or a report of 10
+    /// finite entries from the key's own player. The flood's own messages
+    /// all fail it.
+    fn genuine(run: u64, key: &str, bytes: &[u8]) -> bool {
+        let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
+        let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap());
+        if bytes.len() < 38 + 80
+            || u16::from_le_bytes([bytes[0], bytes[1]]) != 2
+            || u64_at(2) != run
+        {
+            return false;
+        }
+        let Some(id) = key.rsplit('/').next().and_then(|i| i.parse::<u32>().ok()) else {
+            return false;
+        };
+        let tag = if key.contains("/iterate/") { 1 } else { 2 };
+        let x: Vec<f64> = (0..10)
+            .map(|i| f64::from_bits(u64_at(38 + 8 * i)))
+            .collect();
+        u32_at(10) == id
+            && u32_at(26) == tag
+            && u64_at(30) == 10
+            && x.iter().all(|v| v.is_finite())
+            && x.iter().any(|v| *v != 1.0)
+    }
 }
 
 /// Router mode: a `nashtrack router` and every process in client mode
@@ -1648,4 +1697,247 @@ fn secure_runs_over_quic_are_encrypted_and_refuse_other_cas() {
     );
     let _ = router_proc.kill();
     let _ = router_proc.wait();
+}
+
+/// Checks on the source itself, in the manner of rust-analyzer's tidy
+/// tests: rules of ARCHITECTURE.md that a compiler does not enforce.
+mod tidy {
+    use std::path::{Path, PathBuf};
+
+    fn workspace() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    }
+
+    fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() && p.file_name().is_some_and(|n| n != "target") {
+                rust_files(&p, out);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                out.push(p);
+            }
+        }
+    }
+
+    /// The source with comments, strings and char literals blanked out
+    /// (newlines kept), so that braces and words in them do not count.
+    fn at(c: &[char], i: usize) -> char {
+        c.get(i).copied().unwrap_or('\0')
+    }
+
+    fn code_only(src: &str) -> String {
+        let c: Vec<char> = src.chars().collect();
+        let mut out = String::with_capacity(src.len());
+        let mut i = 0;
+        let blank = |out: &mut String, ch: char| out.push(if ch == '\n' { '\n' } else { ' ' });
+        while i < c.len() {
+            if c[i] == '/' && at(&c, i + 1) == '/' {
+                while i < c.len() && c[i] != '\n' {
+                    blank(&mut out, c[i]);
+                    i += 1;
+                }
+            } else if c[i] == '/' && at(&c, i + 1) == '*' {
+                let mut depth = 0;
+                loop {
+                    if i >= c.len() {
+                        break;
+                    }
+                    if c[i] == '/' && at(&c, i + 1) == '*' {
+                        depth += 1;
+                    } else if c[i] == '*' && at(&c, i + 1) == '/' {
+                        depth -= 1;
+                        blank(&mut out, c[i]);
+                        blank(&mut out, c[i + 1]);
+                        i += 2;
+                        if depth == 0 {
+                            break;
+                        }
+                        continue;
+                    }
+                    blank(&mut out, c[i]);
+                    i += 1;
+                }
+            } else if c[i] == 'r'
+                && (at(&c, i + 1) == '"'
+                    || (at(&c, i + 1) == '#' && (at(&c, i + 2) == '"' || at(&c, i + 2) == '#')))
+                && (i == 0 || !c[i - 1].is_alphanumeric())
+            {
+                let mut hashes = 0;
+                let mut j = i + 1;
+                while c[j] == '#' {
+                    hashes += 1;
+                    j += 1;
+                }
+                let close: String = std::iter::once('"')
+                    .chain(std::iter::repeat_n('#', hashes))
+                    .collect();
+                let body: String = c[j + 1..].iter().collect();
+                let end = j
+                    + 1
+                    + body
+                        .find(&close)
+                        .map(|e| body[..e].chars().count())
+                        .unwrap_or(0)
+                    + close.len();
+                while i < end.min(c.len()) {
+                    blank(&mut out, c[i]);
+                    i += 1;
+                }
+            } else if c[i] == '"' {
+                blank(&mut out, c[i]);
+                i += 1;
+                while i < c.len() && c[i] != '"' {
+                    if c[i] == '\\' {
+                        blank(&mut out, c[i]);
+                        i += 1;
+                    }
+                    blank(&mut out, c[i]);
+                    i += 1;
+                }
+                if i < c.len() {
+                    blank(&mut out, c[i]);
+                    i += 1;
+                }
+            } else if c[i] == '\''
+                && (at(&c, i + 2) == '\''
+                    || (at(&c, i + 1) == '\\' && (at(&c, i + 3) == '\'' || at(&c, i + 1) == '\\')))
+            {
+                // A char literal ('x', '\n', '\'', '\u{..}' is rare here).
+                let len = if at(&c, i + 1) == '\\' { 4 } else { 3 };
+                for _ in 0..len.min(c.len() - i) {
+                    blank(&mut out, c[i]);
+                    i += 1;
+                }
+            } else {
+                out.push(c[i]);
+                i += 1;
+            }
+        }
+        out
+    }
+
+    /// `(name, first line, lines)` of every function with a body.
+    fn functions(code: &str) -> Vec<(String, usize, usize)> {
+        let bytes: Vec<char> = code.chars().collect();
+        let mut found = Vec::new();
+        let mut open: Vec<(String, usize, i32)> = Vec::new();
+        let (mut depth, mut line) = (0i32, 1usize);
+        let mut pending: Option<(String, usize)> = None;
+        let mut i = 0;
+        while i < bytes.len() {
+            let ch = bytes[i];
+            let word_start = i == 0 || !(bytes[i - 1].is_alphanumeric() || bytes[i - 1] == '_');
+            if word_start && bytes[i..].starts_with(&['f', 'n', ' ']) {
+                let name: String = bytes[i + 3..]
+                    .iter()
+                    .skip_while(|c| c.is_whitespace())
+                    .take_while(|c| c.is_alphanumeric() || **c == '_')
+                    .collect();
+                if !name.is_empty() {
+                    pending = Some((name, line));
+                }
+            }
+            match ch {
+                '\n' => line += 1,
+                ';' if pending.is_some() => pending = None,
+                '{' => {
+                    if let Some((name, start)) = pending.take() {
+                        open.push((name, start, depth));
+                    }
+                    depth += 1;
+                }
+                '}' => {
+                    depth -= 1;
+                    if open.last().is_some_and(|o| o.2 == depth) {
+                        let (name, start, _) = open.pop().unwrap();
+                        found.push((name, start, line - start + 1));
+                    }
+                }
+                _ => {}
+            }
+            i += 1;
+        }
+        found
+    }
+
+    #[test]
+    fn the_scanner_measures_functions_and_ignores_braces_in_strings_and_comments() {
+        let src = "fn a() {\n    let s = \"{{{\"; // }\n    let r = r#\"}\"#;\n    let c = '{';\n}\ntrait T { fn b(&self); }\nfn c() { /* { */ }\n";
+        let f = functions(&code_only(src));
+        assert_eq!(f, vec![("a".to_string(), 1, 5), ("c".to_string(), 7, 1)]);
+    }
+
+    /// ARCHITECTURE.md: no function in the workspace is over 150 lines.
+    #[test]
+    fn no_function_is_over_150_lines() {
+        let mut files = Vec::new();
+        for d in ["crates", "tests"] {
+            rust_files(&workspace().join(d), &mut files);
+        }
+        assert!(files.len() > 30, "found only {} files", files.len());
+        let mut long = Vec::new();
+        for f in &files {
+            let code = code_only(&std::fs::read_to_string(f).unwrap());
+            for (name, start, lines) in functions(&code) {
+                if lines > 150 {
+                    long.push(format!("{}:{start} {name}: {lines} lines", f.display()));
+                }
+            }
+        }
+        assert!(
+            long.is_empty(),
+            "functions over 150 lines:\n{}",
+            long.join("\n")
+        );
+    }
+
+    /// ARCHITECTURE.md: `nashtrack-net` contains no algorithm. Its drivers
+    /// hand the core what they see (samples, liveliness, the clock) and
+    /// publish what it says; the fault policy (step and report deadlines,
+    /// the loss policy, who is lost, forced ticks, catch-ups) is the
+    /// core's, reached only through these calls.
+    #[test]
+    fn the_net_crate_makes_no_fault_policy_decision_of_its_own() {
+        let dir = workspace().join("crates/nashtrack-net/src");
+        let code: String = ["player.rs", "coordinator.rs"]
+            .iter()
+            .map(|f| code_only(&std::fs::read_to_string(dir.join(f)).unwrap()))
+            .collect();
+        // What a driver that decided for itself would need.
+        for decision in [
+            "LossPolicy::",
+            "waiting_on(",
+            "poll_timeout(",
+            "set_absent",
+            "force_row",
+            "handle_deadline",
+            "pass_deadline",
+            "report_deadline",
+            "step_deadline.is_some",
+            ".elapsed() > deadline",
+            "gone",
+            "catch_up",
+            "next_tick() == Some",
+        ] {
+            assert!(
+                !code.contains(decision),
+                "nashtrack-net decides for itself: `{decision}`"
+            );
+        }
+        // And the core's entry points it must use instead.
+        for call in [
+            "handle_timeout(",
+            "handle_peer_lost(",
+            "handle_coordinator_lost(",
+            "handle_player_lost(",
+            "handle_player_back(",
+            "poll_event(",
+            "handle_stop(",
+        ] {
+            assert!(
+                code.contains(call),
+                "nashtrack-net no longer calls `{call}`"
+            );
+        }
+    }
 }

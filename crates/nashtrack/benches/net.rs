@@ -311,78 +311,110 @@ fn main() {
         pong(port.parse().unwrap(), reply.parse().unwrap());
         return;
     }
-    // The robots game's iterate: 10 floats and the header.
-    let iterate = envelope_len(nashtrack_net::wire::Payload::Iterate { x: vec![0.0; 10] });
-    let tick = envelope_len(nashtrack_net::wire::Payload::Tick { t: 0.0 });
-    let us = |d: Duration| d.as_secs_f64() * 1e6;
-    let rtt_us = us(star(1, iterate, iterate));
-    let star5 = us(star(5, tick, report_len(10)));
-    let star20 = us(star(20, tick, report_len(20)));
-    println!("raw zenoh, same run ({ROUND_TRIPS} rounds each, median):");
-    println!("- ping-pong, {iterate}-byte payload: round trip {rtt_us:.1} us");
-    println!(
-        "- star N=5 ({tick}-byte ask to 5 processes, 5 {}-byte answers): {star5:.1} us",
-        report_len(10)
-    );
-    println!(
-        "- star N=20 ({tick}-byte ask to 20 processes, 20 {}-byte answers): {star20:.1} us\n",
-        report_len(20)
-    );
+    let f = floors();
     println!(
         "| run | ticks/s | us per tick | p50 tick latency (us) | floor: star (us) | tick / star | tick / round trip | latency / star | player RSS (MB) | player threads |"
     );
     println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
-    // A real-time tick lasts h by construction: its cost against the floor
-    // is its latency (tick out to last report in), not 1 / ticks per second.
-    let row = |name: &str, l: &Launch, floor: f64| {
-        let tick_us = 1e6 / l.ticks_per_s;
-        let (per_star, per_rtt) = match l.missed {
-            Some(_) => ("—".to_string(), "—".to_string()),
-            None => (
-                format!("{:.2}", tick_us / floor),
-                format!("{:.2}", tick_us / rtt_us),
-            ),
-        };
-        println!(
-            "| {name} | {:.0} | {tick_us:.1} | {:.0} | {floor:.1} | {per_star} | {per_rtt} | {:.2} | {:.1} | {} |",
-            l.ticks_per_s,
-            l.p50_latency_us,
-            l.p50_latency_us / floor,
-            l.rss_kb as f64 / 1024.0,
-            l.threads
-        );
-    };
     let base = 0x0be7_0000_0000_0000u64 ^ ((std::process::id() as u64) << 8);
+    let fifo_allowed = may_use_fifo();
+    lockstep_rows(&f, base, fifo_allowed);
+    let secure_line = secure_rows(&f, base);
+    realtime_rows(&f, base, fifo_allowed, &secure_line);
+}
+
+/// The network's own floor, measured first.
+struct Floors {
+    rtt_us: f64,
+    star5: f64,
+    star20: f64,
+}
+
+fn floors() -> Floors {
+    // The robots game's iterate: 10 floats and the header.
+    let iterate = envelope_len(nashtrack_net::wire::Payload::Iterate { x: vec![0.0; 10] });
+    let tick = envelope_len(nashtrack_net::wire::Payload::Tick { t: 0.0 });
+    let us = |d: Duration| d.as_secs_f64() * 1e6;
+    let f = Floors {
+        rtt_us: us(star(1, iterate, iterate)),
+        star5: us(star(5, tick, report_len(10))),
+        star20: us(star(20, tick, report_len(20))),
+    };
+    println!("raw zenoh, same run ({ROUND_TRIPS} rounds each, median):");
+    println!(
+        "- ping-pong, {iterate}-byte payload: round trip {:.1} us",
+        f.rtt_us
+    );
+    println!(
+        "- star N=5 ({tick}-byte ask to 5 processes, 5 {}-byte answers): {:.1} us",
+        report_len(10),
+        f.star5
+    );
+    println!(
+        "- star N=20 ({tick}-byte ask to 20 processes, 20 {}-byte answers): {:.1} us\n",
+        report_len(20),
+        f.star20
+    );
+    f
+}
+
+/// One table row. A real-time tick lasts h by construction: its cost
+/// against the floor is its latency (tick out to last report in), not
+/// 1 / ticks per second.
+fn row(name: &str, l: &Launch, floor: f64, rtt_us: f64) {
+    let tick_us = 1e6 / l.ticks_per_s;
+    let (per_star, per_rtt) = match l.missed {
+        Some(_) => ("—".to_string(), "—".to_string()),
+        None => (
+            format!("{:.2}", tick_us / floor),
+            format!("{:.2}", tick_us / rtt_us),
+        ),
+    };
+    println!(
+        "| {name} | {:.0} | {tick_us:.1} | {:.0} | {floor:.1} | {per_star} | {per_rtt} | {:.2} | {:.1} | {} |",
+        l.ticks_per_s,
+        l.p50_latency_us,
+        l.p50_latency_us / floor,
+        l.rss_kb as f64 / 1024.0,
+        l.threads
+    );
+}
+
+fn lockstep_rows(f: &Floors, base: u64, fifo_allowed: bool) {
     row(
         "lockstep N=5 tau=1 (robots)",
         &launch(&["--ticks=20000"], base + 1),
-        star5,
+        f.star5,
+        f.rtt_us,
     );
-    let fifo_allowed = may_use_fifo();
     if fifo_allowed {
         row(
             "lockstep N=5 tau=1 (robots), --rt-priority 10",
             &launch(&["--ticks=20000", "--rt-priority=10"], base + 5),
-            star5,
+            f.star5,
+            f.rtt_us,
         );
     }
+    let n20 = [
+        "--scenario=quadratic",
+        "--players=20",
+        "--dim=1",
+        "--q=5",
+        "--eps=0.1",
+        "--ticks=5000",
+    ];
     row(
         "lockstep N=20 tau=1 (quadratic, d=1)",
-        &launch(
-            &[
-                "--scenario=quadratic",
-                "--players=20",
-                "--dim=1",
-                "--q=5",
-                "--eps=0.1",
-                "--ticks=5000",
-            ],
-            base + 2,
-        ),
-        star20,
+        &launch(&n20, base + 2),
+        f.star20,
+        f.rtt_us,
     );
-    // `--secure` through a router: authenticated TCP, then QUIC with
-    // mutual TLS (encrypted), alternated so that both see the same machine.
+}
+
+/// `--secure` through a router: authenticated TCP, then QUIC with mutual
+/// TLS (encrypted), alternated so that both see the same machine. Returns
+/// the summary line of the ratios.
+fn secure_rows(f: &Floors, base: u64) -> String {
     let mut secure = [Vec::new(), Vec::new()];
     for r in 0..2 {
         for (i, transport) in ["--transport=tcp", "--transport=quic"].iter().enumerate() {
@@ -396,12 +428,14 @@ fn main() {
     row(
         "secure N=5 tau=1, router, tcp (authenticated, clear)",
         &secure[0][0],
-        star5,
+        f.star5,
+        f.rtt_us,
     );
     row(
         "secure N=5 tau=1, router, quic (mutual TLS, encrypted)",
         &secure[1][0],
-        star5,
+        f.star5,
+        f.rtt_us,
     );
     let rates = |v: &[Launch]| {
         v.iter()
@@ -414,20 +448,23 @@ fn main() {
         .zip(&secure[0])
         .map(|(q, t)| format!("{:.2}", q.ticks_per_s / t.ticks_per_s))
         .collect();
-    let secure_line = format!(
+    format!(
         "secure ticks/s, two alternated runs each: tcp {}; quic {}; quic / tcp {}",
         rates(&secure[0]),
         rates(&secure[1]),
         ratios.join(", ")
-    );
-    // The machine's own stalls, measured just before the real-time runs.
+    )
+}
+
+/// Real time at h = 1 ms, three runs per scheduling policy (misses are
+/// rare events: one lucky or unlucky run must not stand for the rate),
+/// each policy after its own floor measured by `nashtrack jitter`.
+fn realtime_rows(f: &Floors, base: u64, fifo_allowed: bool, secure_line: &str) {
     let floor_default = jitter(&[]);
     let floor_fifo = fifo_allowed.then(|| jitter(&["--rt-priority=10"]));
     let realtime = ["--realtime", "--h=0.001", "--ticks=10000"];
     let rt = launch(&realtime, base + 3);
-    row("realtime h=1ms N=5 (robots)", &rt, star5);
-    // Real-time misses are rare events: three runs of each, so that one
-    // lucky or unlucky run does not stand for the rate.
+    row("realtime h=1ms N=5 (robots)", &rt, f.star5, f.rtt_us);
     let mut default_runs = vec![rt];
     for r in 0..2 {
         default_runs.push(launch(&realtime, base + 6 + r));
@@ -441,7 +478,12 @@ fn main() {
                 .chain(["--rt-priority=10"])
                 .collect();
             let runs: Vec<Launch> = (0..3).map(|r| launch(&args, base + 10 + r)).collect();
-            row("realtime h=1ms N=5, --rt-priority 10", &runs[0], star5);
+            row(
+                "realtime h=1ms N=5, --rt-priority 10",
+                &runs[0],
+                f.star5,
+                f.rtt_us,
+            );
             runs
         }
     };
