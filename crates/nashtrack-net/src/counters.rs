@@ -119,24 +119,24 @@ pub fn wire_reason(e: &crate::wire::WireError) -> &'static str {
     }
 }
 
-/// Tick latencies (tick published to last report in) in a fixed-size
-/// log-scale histogram: 5 % wide buckets from 1 us to about 20 minutes,
-/// so a run of any length uses the same memory.
+/// Tick latencies (tick published to last report in), in microseconds,
+/// in an HDR histogram (3 significant digits, from 1 us to 20 minutes), so
+/// a run of any length uses the same memory.
 #[derive(Clone, Debug)]
 pub struct Latencies {
-    buckets: Vec<u64>,
-    count: u64,
+    us: hdrhistogram::Histogram<u64>,
     max: std::time::Duration,
 }
 
-const GROWTH: f64 = 1.05;
-const BUCKETS: usize = 600;
+/// The longest latency kept exactly; longer ones count as this long.
+const LONGEST_US: u64 = 20 * 60 * 1_000_000;
 
 impl Default for Latencies {
     fn default() -> Self {
         Latencies {
-            buckets: vec![0; BUCKETS],
-            count: 0,
+            // Valid bounds and precision: this cannot fail.
+            us: hdrhistogram::Histogram::new_with_bounds(1, LONGEST_US, 3)
+                .expect("valid histogram bounds"),
             max: std::time::Duration::ZERO,
         }
     }
@@ -144,37 +144,25 @@ impl Default for Latencies {
 
 impl Latencies {
     pub fn add(&mut self, d: std::time::Duration) {
-        let us = d.as_secs_f64() * 1e6;
-        let b = if us <= 1.0 {
-            0
-        } else {
-            ((us.ln() / GROWTH.ln()) as usize + 1).min(BUCKETS - 1)
-        };
-        self.buckets[b] += 1;
-        self.count += 1;
+        let us = (d.as_micros() as u64).clamp(1, LONGEST_US);
+        self.us.saturating_record(us);
         self.max = self.max.max(d);
     }
 
     pub fn count(&self) -> u64 {
-        self.count
+        self.us.len()
     }
 
     pub fn max(&self) -> std::time::Duration {
         self.max
     }
 
-    /// Upper edge of the bucket holding quantile `q` (within 5 %).
+    /// Quantile `q` (within 0.1 %), at most the largest latency seen.
     pub fn quantile(&self, q: f64) -> std::time::Duration {
-        let target = ((self.count as f64) * q).ceil().max(1.0) as u64;
-        let mut seen = 0;
-        for (b, n) in self.buckets.iter().enumerate() {
-            seen += n;
-            if seen >= target {
-                let us = GROWTH.powi(b as i32);
-                return std::time::Duration::from_secs_f64(us * 1e-6).min(self.max);
-            }
+        if self.us.is_empty() {
+            return std::time::Duration::ZERO;
         }
-        self.max
+        std::time::Duration::from_micros(self.us.value_at_quantile(q)).min(self.max)
     }
 }
 
@@ -185,15 +173,16 @@ mod tests {
     use super::*;
 
     #[test]
-    fn quantiles_are_within_five_percent() {
+    fn quantiles_are_within_a_tenth_of_a_percent() {
         let mut l = Latencies::default();
         for us in 1..=1000u64 {
             l.add(Duration::from_micros(us));
         }
         let p50 = l.quantile(0.5).as_secs_f64() * 1e6;
         let p99 = l.quantile(0.99).as_secs_f64() * 1e6;
-        assert!((500.0..=525.0).contains(&p50), "{p50}");
-        assert!((990.0..=1000.0).contains(&p99), "{p99}");
+        assert!((499.0..=501.0).contains(&p50), "{p50}");
+        assert!((989.0..=991.0).contains(&p99), "{p99}");
+        assert_eq!(l.count(), 1000);
         assert_eq!(l.max(), Duration::from_micros(1000));
         let mut d = Drops::default();
         d.add("stale");

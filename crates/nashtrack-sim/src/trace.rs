@@ -50,44 +50,59 @@ pub enum TraceError {
 
 /// Reads a trace written by any driver (extra columns are ignored).
 pub fn read(input: impl BufRead) -> Result<Vec<Row>, TraceError> {
-    let mut lines = input.lines();
-    let header = lines.next().transpose()?.unwrap_or_default();
-    if !header.starts_with(HEADER) {
+    let mut r = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .from_reader(input);
+    let header = r.headers().map_err(|e| csv_error(e, 1))?;
+    let want: Vec<&str> = HEADER.split(',').collect();
+    if header.len() < want.len() || header.iter().zip(&want).any(|(a, b)| a != *b) {
         return Err(TraceError::Header);
     }
     let mut rows = Vec::new();
-    for (n, line) in lines.enumerate() {
-        let line = line?;
-        if line.trim().is_empty() {
+    for (n, record) in r.records().enumerate() {
+        let line = n + 2;
+        let record = record.map_err(|e| csv_error(e, line))?;
+        if record.iter().all(|f| f.is_empty()) {
             continue;
         }
-        let bad = |why: &str| TraceError::Line {
-            line: n + 2,
-            why: why.to_string(),
+        let field = |i: usize| {
+            record
+                .get(i)
+                .filter(|f| !f.is_empty())
+                .ok_or_else(|| TraceError::Line {
+                    line,
+                    why: format!("missing {}", want[i]),
+                })
         };
-        let mut f = line.split(',');
-        let mut next = |name: &str| f.next().ok_or_else(|| bad(&format!("missing {name}")));
-        let k = next("k")?
-            .trim()
-            .parse::<u64>()
-            .map_err(|_| bad("k is not an integer"))?;
-        let mut num = |name: &str| -> Result<f64, TraceError> {
-            next(name)?
-                .trim()
-                .parse::<f64>()
-                .map_err(|_| bad(&format!("{name} is not a number")))
+        let num = |i: usize| -> Result<f64, TraceError> {
+            field(i)?.parse::<f64>().map_err(|_| TraceError::Line {
+                line,
+                why: format!("{} is not a number", want[i]),
+            })
         };
-        let t = num("t")?;
-        let tracking_error = num("tracking_error")?;
-        let consensus_error = num("consensus_error")?;
         rows.push(Row {
-            k,
-            t,
-            tracking_error,
-            consensus_error,
+            k: field(0)?.parse::<u64>().map_err(|_| TraceError::Line {
+                line,
+                why: "k is not an integer".into(),
+            })?,
+            t: num(1)?,
+            tracking_error: num(2)?,
+            consensus_error: num(3)?,
         });
     }
     Ok(rows)
+}
+
+fn csv_error(e: csv::Error, line: usize) -> TraceError {
+    match e.into_kind() {
+        csv::ErrorKind::Io(e) => TraceError::Io(e),
+        other => TraceError::Line {
+            line,
+            why: format!("{other:?}"),
+        },
+    }
 }
 
 #[cfg(test)]
