@@ -113,6 +113,22 @@ fn read_trace(p: &Path) -> Rows {
     r
 }
 
+/// A run's `--summary-json` outcome.
+fn outcome(p: &Path) -> serde_json::Value {
+    let text =
+        std::fs::read_to_string(p).unwrap_or_else(|e| panic!("no summary {}: {e}", p.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// The number of drops in a by-reason map of an outcome.
+fn drops(v: &serde_json::Value) -> u64 {
+    v.as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum()
+}
+
 fn sim(args: &[&str], out: &Path) {
     ok(&run_with_timeout(
         Command::new(BIN)
@@ -143,7 +159,8 @@ fn launch(args: &[&str], out: &Path, extra: &[String]) -> String {
 fn networked_equals_sim_and_tracks(name: &str, args: &[&str], ticks: usize) {
     let net = tmp(&format!("{name}-net.csv"));
     let local = tmp(&format!("{name}-sim.csv"));
-    let summary = launch(args, &net, &[]);
+    let json = tmp(&format!("{name}-summary.json"));
+    let summary = launch(args, &net, &[format!("--summary-json={}", json.display())]);
     sim(args, &local);
     let a = std::fs::read(&net).unwrap();
     let b = std::fs::read(&local).unwrap();
@@ -169,7 +186,10 @@ fn networked_equals_sim_and_tracks(name: &str, args: &[&str], ticks: usize) {
         "{name}: tracking {max_track} vs initial {}",
         r.tracking[0]
     );
-    assert!(summary.contains("dropped (coordinator) 0"), "{summary}");
+    let o = outcome(&json);
+    assert_eq!(drops(&o["dropped_coordinator"]), 0, "{summary}");
+    assert_eq!(o["rows"].as_u64(), Some(ticks as u64 + 1), "{summary}");
+    assert!(o["failure"].is_null(), "{summary}");
 }
 
 #[test]
@@ -1196,10 +1216,12 @@ fn a_restarted_player_rejoins_and_the_error_recovers() {
     sim(&settings, &clean);
     let run_id = 0x00e1_0000_0000_0000u64 + std::process::id() as u64;
     let base = free_base_port(8);
+    let json = tmp("rejoin-summary.json");
+    let json_flag = format!("--summary-json={}", json.display());
     let with_continue: Vec<&str> = settings
         .iter()
         .copied()
-        .chain(["--on-player-loss=continue"])
+        .chain(["--on-player-loss=continue", json_flag.as_str()])
         .collect();
     let mut launch = spawn_launch(&with_continue, run_id, base, &out);
     let needle = format!("--run-id={run_id}");
@@ -1233,17 +1255,20 @@ fn a_restarted_player_rejoins_and_the_error_recovers() {
         again.wait().unwrap().success(),
         "the restarted player failed"
     );
-    let line = summary
-        .lines()
-        .find(|l| l.starts_with("player 2 lost at tick"))
-        .unwrap_or_else(|| panic!("no rejoin in:\n{summary}"));
-    let rejoined: u64 = line
-        .rsplit(' ')
-        .next()
+    let o = outcome(&json);
+    let absence = o["absences"]
+        .as_array()
         .unwrap()
-        .parse()
-        .unwrap_or_else(|_| panic!("player 2 did not rejoin: {line}"));
-    assert!(summary.contains("degraded ticks"), "{summary}");
+        .iter()
+        .find(|a| a["player"] == 2)
+        .unwrap_or_else(|| panic!("player 2 was never lost:\n{summary}"));
+    let rejoined = absence["rejoined_at"]
+        .as_u64()
+        .unwrap_or_else(|| panic!("player 2 did not rejoin:\n{summary}"));
+    assert!(
+        !o["degraded_ticks"].as_array().unwrap().is_empty(),
+        "{summary}"
+    );
     let net = read_trace(&out);
     let reference = read_trace(&clean);
     assert_eq!(net.k.len(), 3001);
@@ -1283,6 +1308,12 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         .iter()
         .copied()
         .chain(["--secure", secrets_flag.as_str()])
+        .collect();
+    let json = tmp("secure-summary.json");
+    let json_flag = format!("--summary-json={}", json.display());
+    let secure_args: Vec<&str> = secure_args
+        .into_iter()
+        .chain([json_flag.as_str()])
         .collect();
     let mut child = spawn_launch(&secure_args, run_id, base, &net);
     let router = format!("quic/127.0.0.1:{base}");
@@ -1376,14 +1407,15 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         std::fs::read(&local).unwrap(),
         "forged messages got through:\n{summary}"
     );
-    assert!(
-        summary.contains("dropped (coordinator) 0"),
+    let o = outcome(&json);
+    assert_eq!(
+        drops(&o["dropped_coordinator"]),
+        0,
         "forged reports reached the coordinator:\n{summary}"
     );
-    assert!(
-        summary.contains("dropped (players)    0 "),
-        "forged iterates reached the players:\n{summary}"
-    );
+    for p in o["dropped_players"].as_array().unwrap() {
+        assert_eq!(drops(p), 0, "forged iterates reached a player:\n{summary}");
+    }
 }
 
 /// A relay between one process and the router that keeps every byte it
