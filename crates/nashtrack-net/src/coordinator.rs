@@ -137,12 +137,16 @@ impl Driver {
                     self.ready.remove(&i);
                     return;
                 }
-                warn!("player {i} disappeared");
                 // The core decides: abort, or go on without it.
+                let k = self.referee.current().map(|t| t.k).unwrap_or(0);
                 match self.referee.handle_player_lost(PlayerId(i)) {
                     Err(e) => self.fail(e.into()),
-                    Ok(Some(row)) => self.complete(row),
-                    Ok(None) => {}
+                    Ok(row) => {
+                        warn!("player {i} lost during tick {k}; going on without it");
+                        if let Some(row) = row {
+                            self.complete(row);
+                        }
+                    }
                 }
             }
             (Some(Key::Report(i)), SampleKind::Put) => self.on_report(i, sample),

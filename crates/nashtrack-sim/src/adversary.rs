@@ -319,15 +319,7 @@ impl AdversaryLink {
             2 => {
                 // Stale: any tick before the one the receiver is at.
                 let k = self.below(now);
-                let s = self.below(facts.tau as u64) as u32;
-                let x = self.honest_vector(facts);
-                Hostile::Iterate {
-                    to,
-                    from: neighbour,
-                    k,
-                    s,
-                    x,
-                }
+                self.neighbour_iterate(facts, at, k)
             }
             3 => {
                 // Past the run, or further ahead than the receive window.
@@ -337,15 +329,7 @@ impl AdversaryLink {
                 } else {
                     self.extreme_k(facts)
                 };
-                let s = self.below(facts.tau as u64) as u32;
-                let x = self.honest_vector(facts);
-                Hostile::Iterate {
-                    to,
-                    from: neighbour,
-                    k,
-                    s,
-                    x,
-                }
+                self.neighbour_iterate(facts, at, k)
             }
             4 => {
                 let s = self.bad_step(facts);
@@ -373,6 +357,20 @@ impl AdversaryLink {
                     x: self.bad_vector(facts),
                 },
             },
+        }
+    }
+
+    /// A well-formed iterate of the drawn neighbour at tick `k`, any step:
+    /// for the variants whose `k` alone is wrong.
+    fn neighbour_iterate(&mut self, facts: &RunFacts, at: &Target, k: u64) -> Hostile {
+        let s = self.below(facts.tau as u64) as u32;
+        let x = self.honest_vector(facts);
+        Hostile::Iterate {
+            to: at.to,
+            from: at.neighbour,
+            k,
+            s,
+            x,
         }
     }
 
