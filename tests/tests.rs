@@ -1973,3 +1973,41 @@ mod tidy {
         }
     }
 }
+
+/// Peer mode at N = 100 (issue #16): one process per player, the default
+/// `launch`, starts and equals the simulator to the bit. It used to
+/// collapse near N = 100 when gossip made every peer connect to every
+/// other (N^2 / 2 links); now each connects only to the coordinator and
+/// its graph neighbours. The start-up time is printed, not asserted
+/// (docs/benchmarks.md has the figures).
+#[test]
+fn a_hundred_players_start_in_peer_mode_and_equal_sim() {
+    let args = ["--players=100", "--ticks=20", "--eps=0.05", "--q=5"];
+    let net = tmp("p100-net.csv");
+    let local = tmp("p100-sim.csv");
+    let json = tmp("p100-summary.json");
+    sim(&args, &local);
+    let base = free_base_port(110);
+    let summary = ok(&run_with_timeout(
+        Command::new(BIN)
+            .arg("launch")
+            .args(args)
+            .arg("--out")
+            .arg(&net)
+            .arg(format!("--base-port={base}"))
+            .arg(format!("--summary-json={}", json.display())),
+        Duration::from_secs(240),
+    ));
+    assert_eq!(
+        std::fs::read(&net).unwrap(),
+        std::fs::read(&local).unwrap(),
+        "N = 100 over Zenoh differs from the simulator:\n{summary}"
+    );
+    let o = outcome(&json);
+    assert_eq!(o["rows"].as_u64(), Some(21));
+    assert_eq!(drops(&o["dropped_coordinator"]), 0, "{summary}");
+    eprintln!(
+        "N = 100 peer mode: start-up {:.2} s",
+        o["startup_seconds"].as_f64().unwrap()
+    );
+}

@@ -85,6 +85,13 @@ impl ZenohOptions {
         }
         if !from_file {
             set(&mut c, "scouting/multicast/enabled", "false".into())?;
+            // Every link a run needs is given explicitly (player to
+            // coordinator, player to neighbour, client to router). Gossip
+            // would add the rest: each peer connects to every peer it hears
+            // of, so the coordinator's knowledge of all N players made a
+            // full mesh of N^2 / 2 links, and start-up collapsed near
+            // N = 100 (issue #16).
+            set(&mut c, "scouting/gossip/enabled", "false".into())?;
         }
         if !self.connect.is_empty() {
             set(&mut c, "connect/endpoints", json_list(&self.connect))?;

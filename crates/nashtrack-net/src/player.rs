@@ -130,6 +130,10 @@ impl Driver {
                 ),
                 PlayerEvent::CaughtUp { k } => warn!("{id}: the run is at tick {k}; caught up"),
                 PlayerEvent::Rejoined { k } => info!("{id}: rejoined the run at tick {k}"),
+                // Neighbours leave at the end of a run: that is no news.
+                PlayerEvent::NeighbourLost { j } if self.player.finished() => {
+                    debug!("{id}: neighbour {j} left")
+                }
                 PlayerEvent::NeighbourLost { j } => warn!("{id}: neighbour {j} disappeared"),
                 PlayerEvent::Finished => {
                     let _ = self.control.send(Control::Finished);
