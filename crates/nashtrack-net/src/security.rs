@@ -4,9 +4,10 @@
 //! `coordinator` and `player-<i>`, passwords generated per run. A node
 //! that holds the run's dictionary refuses any link whose other end cannot
 //! authenticate. On top of that, Zenoh's access control (ACL) lets only
-//! `player-<i>` put on player i's iterate and report keys and only the
-//! `coordinator` put on the tick, control and rejoin keys; declarations
-//! (subscribers, liveliness) are allowed to every authenticated member.
+//! `player-<i>` put on player i's iterate and report keys and declare its
+//! liveliness tokens, and only the `coordinator` put on the tick, control
+//! and rejoin keys and declare its token; subscriptions are allowed to
+//! every authenticated member.
 //! The ACL is enforced by each receiving node on its ingress, so in peer
 //! mode every process enforces it; in client mode the router does.
 //!
@@ -218,13 +219,16 @@ pub fn acl_json5(run: u64, players: usize) -> String {
         .chain((0..players as u32).map(player_user))
         .map(q)
         .collect();
+    // Subscriptions anywhere under the run's prefix; liveliness tokens
+    // only on one's own keys (below), so that no member can make a player
+    // look alive, ready or gone; anything may go out to a member.
     let mut rules = vec![
         format!(
-            r#"{{ id: "declare", messages: ["declare_subscriber", "liveliness_token", "declare_liveliness_subscriber", "liveliness_query"], flows: ["ingress", "egress"], permission: "allow", key_exprs: [{}] }}"#,
+            r#"{{ id: "declare", messages: ["declare_subscriber", "declare_liveliness_subscriber", "liveliness_query"], flows: ["ingress", "egress"], permission: "allow", key_exprs: [{}] }}"#,
             q(format!("{}/**", keys.prefix()))
         ),
         format!(
-            r#"{{ id: "send", messages: ["put", "delete"], flows: ["egress"], permission: "allow", key_exprs: [{}] }}"#,
+            r#"{{ id: "send", messages: ["put", "delete", "liveliness_token"], flows: ["egress"], permission: "allow", key_exprs: [{}] }}"#,
             q(format!("{}/**", keys.prefix()))
         ),
         format!(
@@ -232,6 +236,10 @@ pub fn acl_json5(run: u64, players: usize) -> String {
             q(keys.tick()),
             q(keys.control()),
             q(format!("{}/rejoin/*", keys.prefix()))
+        ),
+        format!(
+            r#"{{ id: "token-coordinator", messages: ["liveliness_token"], flows: ["ingress"], permission: "allow", key_exprs: [{}] }}"#,
+            q(keys.alive_coordinator())
         ),
     ];
     let mut subjects = vec![
@@ -246,7 +254,8 @@ pub fn acl_json5(run: u64, players: usize) -> String {
     ];
     let mut policies = vec![
         r#"{ rules: ["declare", "send"], subjects: ["members"] }"#.to_string(),
-        r#"{ rules: ["from-coordinator"], subjects: ["coordinator"] }"#.to_string(),
+        r#"{ rules: ["from-coordinator", "token-coordinator"], subjects: ["coordinator"] }"#
+            .to_string(),
     ];
     for i in 0..players as u32 {
         rules.push(format!(
@@ -254,12 +263,17 @@ pub fn acl_json5(run: u64, players: usize) -> String {
             q(keys.iterate(i)),
             q(keys.report(i))
         ));
+        rules.push(format!(
+            r#"{{ id: "token-player-{i}", messages: ["liveliness_token"], flows: ["ingress"], permission: "allow", key_exprs: [{}, {}] }}"#,
+            q(keys.alive_player(i)),
+            q(keys.ready_player(i))
+        ));
         subjects.push(format!(
             r#"{{ id: "player-{i}", usernames: [{}] }}"#,
             q(player_user(i))
         ));
         policies.push(format!(
-            r#"{{ rules: ["from-player-{i}"], subjects: ["player-{i}"] }}"#
+            r#"{{ rules: ["from-player-{i}", "token-player-{i}"], subjects: ["player-{i}"] }}"#
         ));
     }
     format!(
