@@ -1286,6 +1286,45 @@ fn a_restarted_player_rejoins_and_the_error_recovers() {
     );
 }
 
+/// A token that `forger` declares for a player 9 is refused by the router:
+/// a watcher (another member) sees the real players' tokens, not that one.
+async fn forged_tokens_are_not_seen(
+    forger: &zenoh::Session,
+    watcher: &nashtrack_net::ZenohOptions,
+    keys: &nashtrack_net::keys::Keys,
+) {
+    let forged = forger
+        .liveliness()
+        .declare_token(keys.alive_player(9))
+        .await
+        .unwrap();
+    let watcher = nashtrack_net::open(watcher)
+        .await
+        .expect("the watcher's credentials are accepted");
+    let tokens = watcher
+        .liveliness()
+        .declare_subscriber(keys.all_alive_players())
+        .history(true)
+        .await
+        .unwrap();
+    let mut seen = std::collections::BTreeSet::new();
+    let until = tokio::time::Instant::now() + Duration::from_secs(3);
+    while let Ok(Ok(s)) = tokio::time::timeout_at(until, tokens.recv_async()).await {
+        seen.insert(s.key_expr().to_string());
+    }
+    assert!(
+        seen.contains(&keys.alive_player(0)),
+        "the watcher saw no token: {seen:?}"
+    );
+    assert!(
+        !seen.contains(&keys.alive_player(9)),
+        "a member declared another player's token: {seen:?}"
+    );
+    drop(tokens);
+    drop(forged);
+    let _ = watcher.close().await;
+}
+
 /// `launch --secure`: a session without credentials (or with a wrong
 /// password) is refused, and a member with player 1's credentials that
 /// publishes on player 3's iterate key and on the tick key is stopped by
@@ -1380,39 +1419,13 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
                     .unwrap();
             }
         }
-        // Nor can it declare a liveliness token that is not its own: a
-        // watcher (another member) sees the real players' tokens, and not
-        // the one player 1 declares for a player 9.
-        let forged = session
-            .liveliness()
-            .declare_token(keys.alive_player(9))
-            .await
-            .unwrap();
-        let watcher = nashtrack_net::open(&client(Some(secrets.join("player-2.cred"))))
-            .await
-            .expect("player 2's credentials are accepted");
-        let tokens = watcher
-            .liveliness()
-            .declare_subscriber(keys.all_alive_players())
-            .history(true)
-            .await
-            .unwrap();
-        let mut seen = std::collections::BTreeSet::new();
-        let until = tokio::time::Instant::now() + Duration::from_secs(3);
-        while let Ok(Ok(s)) = tokio::time::timeout_at(until, tokens.recv_async()).await {
-            seen.insert(s.key_expr().to_string());
-        }
-        assert!(
-            seen.contains(&keys.alive_player(0)),
-            "the watcher saw no token: {seen:?}"
-        );
-        assert!(
-            !seen.contains(&keys.alive_player(9)),
-            "a member declared another player's token: {seen:?}"
-        );
-        drop(tokens);
-        drop(forged);
-        let _ = watcher.close().await;
+        // Nor can it declare a liveliness token that is not its own.
+        forged_tokens_are_not_seen(
+            &session,
+            &client(Some(secrets.join("player-2.cred"))),
+            &keys,
+        )
+        .await;
         let _ = session.close().await;
         // No credentials, then a wrong password: the router refuses both.
         assert!(
