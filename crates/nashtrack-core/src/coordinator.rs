@@ -276,10 +276,15 @@ impl Coordinator {
     /// Under [`LossPolicy::Continue`], a tick does not wait for lost
     /// players: once only they are missing, it is completed.
     fn force_if_only_lost_missing(&mut self) -> Option<Row> {
+        // Called on every report: constant time unless lost players could
+        // be all that is missing.
+        if self.policy == LossPolicy::Abort || self.missing > self.lost.len() {
+            return None;
+        }
         let only_lost = self.waiting_for().all(|p| self.lost.contains(&p));
-        match self.policy {
-            LossPolicy::Continue { .. } if only_lost => self.force(),
-            _ => None,
+        match only_lost {
+            true => self.force(),
+            false => None,
         }
     }
 
@@ -345,11 +350,10 @@ impl Coordinator {
                 rejoined_at: Some(next),
             }),
         }
-        let n = self.shape.len();
         Some(Rejoin {
             player: i,
             k: next,
-            x: &self.reports[i.index() * n..(i.index() + 1) * n],
+            x: self.last_report(i)?,
         })
     }
 

@@ -202,8 +202,6 @@ pub struct Player {
     /// The step being waited on and when the driver's clock first showed
     /// the wait ([`Player::handle_timeout`]).
     wait: Option<((u64, u32), Duration)>,
-    /// Times the player caught up with a run that moved on without it.
-    catch_ups: u64,
     /// What happened, for the driver ([`Player::poll_event`]).
     events: VecDeque<PlayerEvent>,
     /// The player has left the run (told the driver to).
@@ -297,7 +295,6 @@ impl Player {
             h: None,
             step_deadline: None,
             wait: None,
-            catch_ups: 0,
             events: VecDeque::new(),
             left: false,
         }
@@ -349,11 +346,6 @@ impl Player {
             self.left = true;
             self.events.push_back(PlayerEvent::Leave(why));
         }
-    }
-
-    /// Times this player caught up with a run that went on without it.
-    pub fn catch_ups(&self) -> u64 {
-        self.catch_ups
     }
 
     pub fn id(&self) -> PlayerId {
@@ -456,7 +448,6 @@ impl Player {
             // the tick we were on.
             let x = self.estimate().to_vec();
             self.restart_at(k, &x);
-            self.catch_ups += 1;
             self.events.push_back(PlayerEvent::CaughtUp { k });
         }
         match self.phase {
@@ -1346,7 +1337,7 @@ mod tests {
         tolerant.handle_tick(0, 0.0).unwrap();
         drain(&mut tolerant);
         tolerant.handle_tick(5, 0.5).unwrap();
-        assert_eq!(tolerant.catch_ups(), 1);
+        assert_eq!(tolerant.poll_event(), Some(PlayerEvent::CaughtUp { k: 5 }));
         // It corrects tick 5 from its latest estimate (tick 1 was primed
         // with it, and abandoned).
         assert_eq!(drain(&mut tolerant), vec![('I', 5, 0, vec![1.0, 2.0])]);

@@ -248,31 +248,39 @@ impl Driver {
         // Rows wait for the supervisor's next poll: waking it once per tick
         // would cost a thread hand-off on the critical path.
         self.rows.push(row);
-        // The report deadline counts from when the tick goes out: now in
-        // lockstep, its instant in real time.
-        let due = match (&self.ticker, self.started) {
-            (Some(_), Some(t0)) => (t0 + self.h.mul_f64((row.k + 1) as f64)).max(Instant::now()),
-            _ => Instant::now(),
-        };
-        match self.referee.next_tick(due - self.epoch) {
+        // The report deadline counts from when the tick goes out.
+        let (at, sent) = self.due(row.k + 1);
+        match self.referee.next_tick(sent - self.epoch) {
             Err(e) => self.fail(e.into()),
             Ok(None) => {
                 self.stopped = true;
                 let _ = self.control.send(Control::Done);
             }
-            Ok(Some(t)) => self.send_tick(t),
+            Ok(Some(t)) => self.send_tick(t, at, sent),
         }
     }
 
-    /// Publishes tick `t` now (lockstep) or hands it to the ticker.
-    fn send_tick(&mut self, t: Tick) {
-        if let (Some(ticker), Some(t0)) = (&self.ticker, self.started) {
-            let at = t0 + self.h.mul_f64(t.k as f64);
-            self.tick_sent = at.max(Instant::now());
+    /// When tick `k` goes out: in real time its instant (for the ticker)
+    /// and the later of that and now; in lockstep, now.
+    fn due(&self, k: u64) -> (Option<Instant>, Instant) {
+        let now = Instant::now();
+        match (&self.ticker, self.started) {
+            (Some(_), Some(t0)) => {
+                let at = t0 + self.h.mul_f64(k as f64);
+                (Some(at), at.max(now))
+            }
+            _ => (None, now),
+        }
+    }
+
+    /// Publishes tick `t` now (lockstep) or hands it to the ticker for its
+    /// instant `at` (real time); `sent` is when it counts as sent.
+    fn send_tick(&mut self, t: Tick, at: Option<Instant>, sent: Instant) {
+        self.tick_sent = sent;
+        if let (Some(ticker), Some(at)) = (&self.ticker, at) {
             let _ = ticker.send((t, at));
             return;
         }
-        self.tick_sent = Instant::now();
         if let Err(e) = zerr(
             self.tick_pub
                 .put(wire::encode(&tick_envelope(self.run, t)))
@@ -477,7 +485,8 @@ async fn supervise(
                         Ok(t) => {
                             d.started = Some(Instant::now());
                             d.last_activity = Instant::now();
-                            d.send_tick(t);
+                            let (at, sent) = d.due(0);
+                            d.send_tick(t, at, sent);
                         }
                         Err(e) => break Some(e.into()),
                     }

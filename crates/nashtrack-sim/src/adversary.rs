@@ -745,8 +745,9 @@ mod tests {
             prop_assert_eq!(bits(&rows_of(&mut sim).unwrap()), bits(&honest));
             prop_assert!(sim.outcomes().iter().all(|o| o.result.is_err() && o.unchanged));
             // Every input was replayed unless the run ran out of real
-            // messages first (at least one per tick).
-            prop_assert!(sim.outcomes().len() == count || sim.outcomes().len() >= 12);
+            // messages first: 13 ticks give at least 104 (a tick and a
+            // report per player each), `per_message` inputs after each.
+            prop_assert!(sim.outcomes().len() >= count.min(104 * per_message));
             // All of them, whatever they are.
             let mut sim = Simulation::new(&spec).unwrap().with_inputs(inputs, per_message);
             let result = rows_of(&mut sim);

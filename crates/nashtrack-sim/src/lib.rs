@@ -225,14 +225,9 @@ impl Simulation {
 
     /// The `Debug` rendering of the state machine `input` is aimed at.
     fn target_state(&self, input: &Hostile) -> String {
-        match input {
-            Hostile::Tick { to, .. }
-            | Hostile::Iterate { to, .. }
-            | Hostile::Rejoin { to, .. }
-            | Hostile::Stop { to, .. } => format!("{:?}", self.players[to.index()]),
-            Hostile::Report { .. } | Hostile::Diverged { .. } => {
-                format!("{:?}", self.coordinator)
-            }
+        match input.target() {
+            Some(to) => format!("{:?}", self.players[to.index()]),
+            None => format!("{:?}", self.coordinator),
         }
     }
 
@@ -351,8 +346,11 @@ impl Simulation {
         Ok(self)
     }
 
+    /// The players are fault tolerant: deadlines are timed, and what a
+    /// deadline leaves behind (iterates too far ahead, late reports) is
+    /// dropped as on a network instead of being an internal error.
     fn tolerant(&self) -> bool {
-        self.faults.is_some() || !self.schedule.is_empty()
+        self.facts.tolerant
     }
 
     /// Applies the faults scheduled before tick `k` is issued.
@@ -630,7 +628,7 @@ impl Simulation {
             Some(Transmit::Report { k, x }) => {
                 let r = match self.coordinator.handle_report(from, k, x) {
                     Ok(r) => r,
-                    Err(_) if self.faults.is_some() || !self.schedule.is_empty() => {
+                    Err(_) if self.tolerant() => {
                         self.stats.late_reports += 1;
                         None
                     }

@@ -457,13 +457,13 @@ pub struct FaultArgs {
 }
 
 impl FaultArgs {
-    fn continues(&self) -> anyhow::Result<bool> {
-        Ok(self.on_player_loss == OnLoss::Continue)
+    fn continues(&self) -> bool {
+        self.on_player_loss == OnLoss::Continue
     }
 
     pub fn policy(&self) -> anyhow::Result<nashtrack_core::LossPolicy> {
         use nashtrack_core::LossPolicy;
-        Ok(match self.continues()? {
+        Ok(match self.continues() {
             false => LossPolicy::Abort,
             true => LossPolicy::Continue {
                 report_deadline: seconds("report-deadline", self.report_deadline.unwrap_or(4.0))?,
@@ -472,7 +472,7 @@ impl FaultArgs {
     }
 
     pub fn step_deadline(&self) -> anyhow::Result<Option<std::time::Duration>> {
-        match (self.step_deadline, self.continues()?) {
+        match (self.step_deadline, self.continues()) {
             (Some(v), _) => seconds("step-deadline", v).map(Some),
             (None, true) => Ok(Some(std::time::Duration::from_secs(2))),
             (None, false) => Ok(None),
