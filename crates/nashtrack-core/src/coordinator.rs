@@ -99,8 +99,9 @@ pub struct Coordinator {
     shape: Shape,
     ticks: u64,
     h: f64,
-    /// Correction steps per tick: a player can diverge only at `s < tau`.
-    tau: u32,
+    /// Steps per tick (prediction rounds plus correction steps): a player
+    /// can diverge only at `s < steps`.
+    steps: u32,
     solver: NashSolver,
     /// The tick whose reports are being collected.
     current: Option<Tick>,
@@ -125,13 +126,14 @@ pub struct Coordinator {
 }
 
 impl Coordinator {
-    /// A referee for `ticks` ticks of period `h` with `tau` correction
-    /// steps each (validated by the caller).
+    /// A referee for `ticks` ticks of period `h` with `steps` exchange
+    /// steps each (prediction rounds plus correction steps, validated by
+    /// the caller).
     pub fn new(
         game: Arc<dyn Game>,
         ticks: u64,
         h: f64,
-        tau: u32,
+        steps: u32,
     ) -> Result<Self, CoordinatorError> {
         let shape = game.shape();
         let n = shape.len();
@@ -139,7 +141,7 @@ impl Coordinator {
             shape,
             ticks,
             h,
-            tau,
+            steps,
             solver: NashSolver::new(game)?,
             current: None,
             reports: vec![0.0; shape.players * n],
@@ -420,7 +422,7 @@ impl Coordinator {
 
     /// A player says its estimate diverged at tick `k`, step `s`: the run
     /// cannot go on. A player diverges only while correcting the current
-    /// tick, at a step below `tau`, and only before it reported it, so
+    /// tick, at a step below `steps`, and only before it reported it, so
     /// anything else is refused (it cannot be a genuine message, and it
     /// must not end the run).
     pub fn handle_diverged(
@@ -432,8 +434,11 @@ impl Coordinator {
         if from.index() >= self.shape.players {
             return Err(Rejected::UnknownSender(from));
         }
-        if s >= self.tau {
-            return Err(Rejected::BadStep { s, tau: self.tau });
+        if s >= self.steps {
+            return Err(Rejected::BadStep {
+                s,
+                steps: self.steps,
+            });
         }
         self.check_tick(k, s)?;
         if self.received[from.index()] {

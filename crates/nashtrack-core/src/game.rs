@@ -17,6 +17,42 @@ pub trait PlayerCost: Send + Debug {
     /// to player `i`'s own block) evaluated at the full estimate `x`
     /// (`N * d` entries) into `out` (`d` entries).
     fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]);
+
+    /// Writes `d/dt grad_i J_i^t(x)` (`d` entries): how the own gradient
+    /// moves with time at a fixed profile. Model-based predictors read it.
+    /// The default is a central difference in `t`; the compiled games
+    /// give it exactly.
+    fn gradient_rate(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        let dt = 1e-5 * (1.0 + t.abs());
+        let mut lo = vec![0.0; out.len()];
+        self.partial_gradient(t + dt, x, out);
+        self.partial_gradient(t - dt, x, &mut lo);
+        for (o, l) in out.iter_mut().zip(&lo) {
+            *o = (*o - l) / (2.0 * dt);
+        }
+    }
+
+    /// Writes player `i`'s rows of the pseudo-gradient's Jacobian,
+    /// `d grad_i J_i^t / dx` at `x`: `d` rows of `N d` entries, row-major
+    /// (`d * N * d` entries). The default is central differences; the
+    /// compiled games give it exactly.
+    fn jacobian_row(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        let n = x.len();
+        let d = out.len() / n.max(1);
+        let mut y = x.to_vec();
+        let (mut hi, mut lo) = (vec![0.0; d], vec![0.0; d]);
+        for c in 0..n {
+            let step = 1e-6 * (1.0 + x[c].abs());
+            y[c] = x[c] + step;
+            self.partial_gradient(t, &y, &mut hi);
+            y[c] = x[c] - step;
+            self.partial_gradient(t, &y, &mut lo);
+            y[c] = x[c];
+            for r in 0..d {
+                out[r * n + c] = (hi[r] - lo[r]) / (2.0 * step);
+            }
+        }
+    }
 }
 
 /// Constants of Assumption 2 for a game.
@@ -151,6 +187,12 @@ struct FrozenCost {
 impl PlayerCost for FrozenCost {
     fn partial_gradient(&self, _t: f64, x: &[f64], out: &mut [f64]) {
         self.inner.partial_gradient(self.t0, x, out)
+    }
+    fn gradient_rate(&self, _t: f64, _x: &[f64], out: &mut [f64]) {
+        out.fill(0.0);
+    }
+    fn jacobian_row(&self, _t: f64, x: &[f64], out: &mut [f64]) {
+        self.inner.jacobian_row(self.t0, x, out)
     }
 }
 

@@ -40,7 +40,7 @@ use std::time::Duration;
 
 use crate::game::PlayerCost;
 use crate::ids::{PlayerId, Shape};
-use crate::predictor::{History, Predictor};
+use crate::predictor::{History, Predictor, RoundInput};
 
 /// Step sizes and rounds of the correction step, validated by
 /// [`crate::settings::Settings::validate`].
@@ -89,8 +89,8 @@ pub enum Rejected {
     Stale { k: u64, s: u32 },
     #[error("message from the future: tick {k}, step {s}")]
     Future { k: u64, s: u32 },
-    #[error("step {s} is out of range for tau = {tau}")]
-    BadStep { s: u32, tau: u32 },
+    #[error("step {s} is out of range for {steps} steps per tick")]
+    BadStep { s: u32, steps: u32 },
     #[error("duplicate message for tick {k}, step {s}")]
     Duplicate { k: u64, s: u32 },
     #[error("the player has stopped")]
@@ -134,8 +134,17 @@ enum Phase {
         report: bool,
         primed: bool,
     },
-    /// Correcting tick `k` at step `s` (`x` holds `hat x^s`); `sent` says
-    /// whether `Iterate(k, s)` has been handed to the driver.
+    /// Running prediction round `s` of tick `k` (before its correction),
+    /// exchanging the predictor's shared vector; `sent` as in `Correcting`;
+    /// `t` is `t_k` once tick `k` has arrived.
+    Predicting {
+        k: u64,
+        s: u32,
+        sent: bool,
+        t: Option<f64>,
+    },
+    /// Correcting tick `k` at step `s` (`x` holds `hat x^{s - rounds}`);
+    /// `sent` says whether `Iterate(k, s)` has been handed to the driver.
     Correcting { k: u64, s: u32, t: f64, sent: bool },
     /// The estimate diverged at tick `k`, step `s`; the driver was told.
     Diverged { k: u64, s: u32 },
@@ -176,6 +185,11 @@ pub struct Player {
     cost: Box<dyn PlayerCost>,
     correction: Correction,
     predictor: Box<dyn Predictor>,
+    /// The predictor's rounds per tick; steps `0..rounds` of a tick are
+    /// prediction rounds, steps `rounds..rounds + tau` correction steps.
+    rounds: u32,
+    /// `t` of the latest corrected iterate (what prediction rounds read).
+    last_t: f64,
     history: History,
     inbox: Vec<Inbox>,
     /// `hat x^{i,s}`: the estimate being corrected.
@@ -273,12 +287,15 @@ impl Player {
                 absent: false,
             })
             .collect();
+        let rounds = predictor.rounds();
         Player {
             id,
             shape,
             cost,
             correction,
             predictor,
+            rounds,
+            last_t: 0.0,
             history,
             inbox,
             x: x0.to_vec(),
@@ -362,6 +379,11 @@ impl Player {
         self.history.get(0).unwrap_or(&self.x)
     }
 
+    /// Exchanges per tick: prediction rounds plus correction steps.
+    pub fn steps_per_tick(&self) -> u32 {
+        self.rounds + self.correction.tau
+    }
+
     /// The tick the player expects next.
     pub fn next_tick(&self) -> Option<u64> {
         match self.phase {
@@ -375,7 +397,7 @@ impl Player {
     pub fn current_tick(&self) -> Option<u64> {
         match self.phase {
             Phase::Idle { next, .. } => Some(next),
-            Phase::Correcting { k, .. } => Some(k),
+            Phase::Predicting { k, .. } | Phase::Correcting { k, .. } => Some(k),
             Phase::Diverged { .. } => None,
         }
     }
@@ -385,7 +407,7 @@ impl Player {
     /// an accepted `k` is at most [`MAX_TICK`]).
     fn step_index(&self, k: u64, s: u32) -> Option<u64> {
         k.checked_sub(1)?
-            .checked_mul(self.correction.tau as u64)?
+            .checked_mul(self.steps_per_tick() as u64)?
             .checked_add(s as u64)
     }
 
@@ -415,8 +437,15 @@ impl Player {
             // Before tick 0, a neighbour that has seen it may already have
             // primed tick 1.
             Phase::Idle { next: 0, .. } => Some(0),
+            // Primed: the prediction rounds are done and correction step 0
+            // (step `rounds`) is sent.
+            Phase::Idle {
+                next, primed: true, ..
+            } => Some(self.own_step_index(next, self.rounds)),
             Phase::Idle { next, .. } => Some(self.own_step_index(next, 0)),
-            Phase::Correcting { k, s, .. } => Some(self.own_step_index(k, s)),
+            Phase::Predicting { k, s, .. } | Phase::Correcting { k, s, .. } => {
+                Some(self.own_step_index(k, s))
+            }
             Phase::Diverged { .. } => None,
         }
     }
@@ -439,7 +468,7 @@ impl Player {
         }
         let ahead = match self.phase {
             Phase::Idle { next, .. } => k > next,
-            Phase::Correcting { k: now, .. } => k > now,
+            Phase::Predicting { k: now, .. } | Phase::Correcting { k: now, .. } => k > now,
             Phase::Diverged { .. } => false,
         };
         if ahead && self.tolerant() && k >= 1 {
@@ -454,26 +483,53 @@ impl Player {
             Phase::Diverged { .. } => Err(Rejected::Stopped),
             Phase::Idle { next, primed, .. } if k == next => {
                 if k == 0 {
+                    self.last_t = t;
                     self.phase = Phase::Idle {
                         next: 1,
                         report: true,
                         primed: false,
                     };
+                } else if !primed && self.rounds > 0 {
+                    // The prediction rounds were not run ahead of the tick.
+                    self.begin_prediction();
+                    self.phase = Phase::Predicting {
+                        k,
+                        s: 0,
+                        sent: false,
+                        t: Some(t),
+                    };
                 } else {
                     if !primed {
                         // eq. yuce: x_{k|k-1} from the corrected history.
+                        self.begin_prediction();
                         self.predictor.predict(&self.history, &mut self.x);
+                        self.predictor.finish();
                     }
                     self.phase = Phase::Correcting {
                         k,
-                        s: 0,
+                        s: self.rounds,
                         t,
                         sent: primed,
                     };
                 }
                 Ok(())
             }
+            Phase::Predicting {
+                k: now,
+                s,
+                sent,
+                t: None,
+            } if k == now => {
+                self.phase = Phase::Predicting {
+                    k,
+                    s,
+                    sent,
+                    t: Some(t),
+                };
+                Ok(())
+            }
             Phase::Idle { next, .. } if k > next => Err(Rejected::Future { k, s: 0 }),
+            Phase::Predicting { k: now, .. } if k > now => Err(Rejected::Future { k, s: 0 }),
             Phase::Correcting { k: now, .. } if k > now => Err(Rejected::Future { k, s: 0 }),
             _ => Err(Rejected::Stale { k, s: 0 }),
         }
@@ -499,10 +555,10 @@ impl Player {
                 got: x.len(),
             });
         }
-        if s >= self.correction.tau {
+        if s >= self.steps_per_tick() {
             return Err(Rejected::BadStep {
                 s,
-                tau: self.correction.tau,
+                steps: self.steps_per_tick(),
             });
         }
         if k == 0 {
@@ -628,7 +684,10 @@ impl Player {
     /// neighbours were missing; the step counts as degraded.
     fn pass_deadline(&mut self, k: u64, s: u32) -> Result<usize, Rejected> {
         match self.phase {
-            Phase::Correcting {
+            Phase::Predicting {
+                k: now_k, s: now_s, ..
+            }
+            | Phase::Correcting {
                 k: now_k, s: now_s, ..
             } if (now_k, now_s) == (k, s) => {
                 let parity = (self.own_step_index(k, s) % WINDOW as u64) as usize;
@@ -638,7 +697,10 @@ impl Player {
                 }
                 Ok(missing)
             }
-            Phase::Correcting {
+            Phase::Predicting {
+                k: now_k, s: now_s, ..
+            }
+            | Phase::Correcting {
                 k: now_k, s: now_s, ..
             } if (k, s) > (now_k, now_s) => Err(Rejected::Future { k, s }),
             Phase::Diverged { .. } => Err(Rejected::Stopped),
@@ -649,7 +711,10 @@ impl Player {
     /// The step the player is waiting on, if it is waiting for neighbours.
     pub fn waiting_on(&self) -> Option<(u64, u32)> {
         match self.phase {
-            Phase::Correcting {
+            Phase::Predicting {
+                k, s, sent: true, ..
+            }
+            | Phase::Correcting {
                 k, s, sent: true, ..
             } => Some((k, s)),
             _ => None,
@@ -691,7 +756,7 @@ impl Player {
         }
         let ahead = match self.phase {
             Phase::Idle { next: now, .. } => next >= now,
-            Phase::Correcting { k, .. } => next > k,
+            Phase::Predicting { k, .. } | Phase::Correcting { k, .. } => next > k,
             Phase::Diverged { .. } => return Err(Rejected::Stopped),
         };
         match ahead {
@@ -713,6 +778,10 @@ impl Player {
     fn restart_at(&mut self, next: u64, x: &[f64]) {
         self.history.clear();
         self.history.push(x);
+        self.predictor.reset();
+        if let Some(h) = self.h {
+            self.last_t = (next - 1) as f64 * h;
+        }
         self.x.copy_from_slice(x);
         for b in &mut self.inbox {
             b.filled = [false; WINDOW];
@@ -776,8 +845,24 @@ impl Player {
                 report: false,
                 primed: false,
             } if next >= 1 && next <= self.last_tick => {
+                self.begin_prediction();
+                if self.rounds > 0 {
+                    // The prediction rounds read x_{k-1} and t_{k-1} only.
+                    self.phase = Phase::Predicting {
+                        k: next,
+                        s: 0,
+                        sent: true,
+                        t: None,
+                    };
+                    return Some(Transmit::Iterate {
+                        k: next,
+                        s: 0,
+                        x: self.predictor.shared(),
+                    });
+                }
                 // eq. yuce ahead of the tick: it does not depend on t_k.
                 self.predictor.predict(&self.history, &mut self.x);
+                self.predictor.finish();
                 self.phase = Phase::Idle {
                     next,
                     report: false,
@@ -790,6 +875,30 @@ impl Player {
                 })
             }
             Phase::Idle { .. } | Phase::Diverged { .. } => None,
+            Phase::Predicting {
+                k,
+                s,
+                t,
+                sent: false,
+            } => {
+                self.phase = Phase::Predicting {
+                    k,
+                    s,
+                    t,
+                    sent: true,
+                };
+                Some(Transmit::Iterate {
+                    k,
+                    s,
+                    x: self.predictor.shared(),
+                })
+            }
+            Phase::Predicting {
+                k,
+                s,
+                t,
+                sent: true,
+            } => self.advance_prediction(k, s, t),
             Phase::Correcting {
                 k,
                 s,
@@ -809,50 +918,131 @@ impl Player {
                 s,
                 t,
                 sent: true,
-            } => {
-                let parity = (self.own_step_index(k, s) % WINDOW as u64) as usize;
-                let complete = self.inbox.iter().all(|b| b.filled[parity]);
-                let present_in = self.inbox.iter().all(|b| b.filled[parity] || b.absent);
-                if !present_in && !self.deadline_passed {
-                    return None;
-                }
-                if !complete {
-                    self.degraded_steps += 1;
-                }
-                self.deadline_passed = false;
-                let finite = self.correct(t, parity);
-                for b in &mut self.inbox {
-                    b.filled[parity] = false;
-                }
-                if !finite {
-                    self.phase = Phase::Diverged { k, s };
-                    return Some(Transmit::Diverged { k, s });
-                }
-                if s + 1 == self.correction.tau {
-                    self.history.push(&self.x);
-                    self.phase = Phase::Idle {
-                        next: k + 1,
-                        report: false,
-                        primed: false,
-                    };
-                    if k == self.last_tick {
-                        self.events.push_back(PlayerEvent::Finished);
-                    }
-                    Some(Transmit::Report { k, x: &self.x })
-                } else {
-                    self.phase = Phase::Correcting {
-                        k,
-                        s: s + 1,
-                        t,
-                        sent: true,
-                    };
-                    Some(Transmit::Iterate {
-                        k,
-                        s: s + 1,
-                        x: &self.x,
-                    })
-                }
+            } => self.advance_correction(k, s, t),
+        }
+    }
+
+    /// Tells the predictor a tick's prediction begins.
+    fn begin_prediction(&mut self) {
+        let input = RoundInput {
+            cost: self.cost.as_ref(),
+            block: self.shape.block(self.id),
+            t: self.last_t,
+            x: self.history.get(0).unwrap_or(&self.x),
+        };
+        self.predictor.begin(&input, &self.history);
+    }
+
+    /// The inbox slot of step `(k, s)` when the step may run: every
+    /// neighbour's iterate is in, or the missing ones are absent or past
+    /// their deadline (the step then counts as degraded).
+    fn gathered(&mut self, k: u64, s: u32) -> Option<usize> {
+        let parity = (self.own_step_index(k, s) % WINDOW as u64) as usize;
+        let complete = self.inbox.iter().all(|b| b.filled[parity]);
+        let present_in = self.inbox.iter().all(|b| b.filled[parity] || b.absent);
+        if !present_in && !self.deadline_passed {
+            return None;
+        }
+        if !complete {
+            self.degraded_steps += 1;
+        }
+        self.deadline_passed = false;
+        Some(parity)
+    }
+
+    /// Runs prediction round `s` of tick `k` once its iterates are in.
+    fn advance_prediction(&mut self, k: u64, s: u32, t: Option<f64>) -> Option<Transmit<'_>> {
+        let parity = self.gathered(k, s)?;
+        let x = self.history.get(0).unwrap_or(&self.x);
+        let input = RoundInput {
+            cost: self.cost.as_ref(),
+            block: self.shape.block(self.id),
+            t: self.last_t,
+            x,
+        };
+        let received = Received {
+            inbox: &self.inbox,
+            parity,
+            alpha: self.correction.alpha,
+        };
+        self.predictor.round(&input, &received);
+        for b in &mut self.inbox {
+            b.filled[parity] = false;
+        }
+        if !self.predictor.shared().iter().all(|v| v.is_finite()) {
+            self.phase = Phase::Diverged { k, s };
+            return Some(Transmit::Diverged { k, s });
+        }
+        if s + 1 < self.rounds {
+            self.phase = Phase::Predicting {
+                k,
+                s: s + 1,
+                t,
+                sent: true,
+            };
+            return Some(Transmit::Iterate {
+                k,
+                s: s + 1,
+                x: self.predictor.shared(),
+            });
+        }
+        self.predictor.predict(&self.history, &mut self.x);
+        self.predictor.finish();
+        self.phase = match t {
+            Some(t) => Phase::Correcting {
+                k,
+                s: self.rounds,
+                t,
+                sent: true,
+            },
+            None => Phase::Idle {
+                next: k,
+                report: false,
+                primed: true,
+            },
+        };
+        Some(Transmit::Iterate {
+            k,
+            s: self.rounds,
+            x: &self.x,
+        })
+    }
+
+    /// Runs correction step `s` of tick `k` once its iterates are in.
+    fn advance_correction(&mut self, k: u64, s: u32, t: f64) -> Option<Transmit<'_>> {
+        let parity = self.gathered(k, s)?;
+        let finite = self.correct(t, parity);
+        for b in &mut self.inbox {
+            b.filled[parity] = false;
+        }
+        if !finite {
+            self.phase = Phase::Diverged { k, s };
+            return Some(Transmit::Diverged { k, s });
+        }
+        if s + 1 == self.steps_per_tick() {
+            self.history.push(&self.x);
+            self.last_t = t;
+            self.phase = Phase::Idle {
+                next: k + 1,
+                report: false,
+                primed: false,
+            };
+            if k == self.last_tick {
+                self.events.push_back(PlayerEvent::Finished);
             }
+            Some(Transmit::Report { k, x: &self.x })
+        } else {
+            self.phase = Phase::Correcting {
+                k,
+                s: s + 1,
+                t,
+                sent: true,
+            };
+            Some(Transmit::Iterate {
+                k,
+                s: s + 1,
+                x: &self.x,
+            })
         }
     }
 
@@ -864,29 +1054,15 @@ impl Player {
     /// where `r_i` applies `eps` to player `i`'s own block only. Sums run
     /// over neighbours in id order. Returns whether the result is finite.
     fn correct(&mut self, t: f64, parity: usize) -> bool {
-        let alpha = self.correction.alpha;
         let eps = self.correction.eps;
         self.cost.partial_gradient(t, &self.x, &mut self.grad);
-        self.next.fill(0.0);
-        for b in &self.inbox {
-            // This step's iterate, or past a deadline the latest one received;
-            // a neighbour never heard from contributes nothing.
-            let slot = if b.filled[parity] {
-                Some(parity)
-            } else {
-                b.latest
-            };
-            let Some(slot) = slot else { continue };
-            let w = b.weight;
-            for ((acc, y), xi) in self.next.iter_mut().zip(&b.slots[slot]).zip(&self.x) {
-                *acc += w * (y - xi);
-            }
-        }
-        let mut finite = true;
-        for (acc, xi) in self.next.iter_mut().zip(&self.x) {
-            *acc = xi + alpha * *acc;
-            finite &= acc.is_finite();
-        }
+        let mut finite = consensus(
+            &self.inbox,
+            self.correction.alpha,
+            parity,
+            &self.x,
+            &mut self.next,
+        );
         let block = self.shape.block(self.id);
         for (v, g) in self.next[block].iter_mut().zip(&self.grad) {
             *v -= eps * g;
@@ -895,6 +1071,68 @@ impl Player {
         std::mem::swap(&mut self.x, &mut self.next);
         finite
     }
+}
+
+/// The neighbours' vectors of one prediction round, as a predictor sees
+/// them ([`Predictor::round`]).
+#[derive(Debug)]
+pub struct Received<'a> {
+    inbox: &'a [Inbox],
+    parity: usize,
+    alpha: f64,
+}
+
+impl Received<'_> {
+    /// Neighbour `j`'s vector of this round, or past a deadline the latest
+    /// one received from it; `None` if never heard from (or not a neighbour).
+    pub fn get(&self, j: PlayerId) -> Option<&[f64]> {
+        let b = self.inbox.iter().find(|b| b.id == j)?;
+        let slot = if b.filled[self.parity] {
+            Some(self.parity)
+        } else {
+            b.latest
+        };
+        slot.map(|s| &b.slots[s][..])
+    }
+
+    /// The neighbours' ids and consensus weights `a_ij`, in id order.
+    pub fn neighbours(&self) -> impl Iterator<Item = (PlayerId, f64)> + '_ {
+        self.inbox.iter().map(|b| (b.id, b.weight))
+    }
+
+    /// The consensus step on `own` into `out`: `own + alpha sum_j a_ij
+    /// (y_j - own)`, as the correction step mixes. Returns whether the
+    /// result is finite.
+    pub fn mix(&self, own: &[f64], out: &mut [f64]) -> bool {
+        consensus(self.inbox, self.alpha, self.parity, own, out)
+    }
+}
+
+/// The consensus step on `own` into `out`: `own + alpha sum_j a_ij (y_j -
+/// own)` over the neighbours in id order, with each neighbour's iterate of
+/// this step (slot `parity`) or, past a deadline, the latest one received;
+/// a neighbour never heard from contributes nothing. Returns whether the
+/// result is finite.
+fn consensus(inbox: &[Inbox], alpha: f64, parity: usize, own: &[f64], out: &mut [f64]) -> bool {
+    out.fill(0.0);
+    for b in inbox {
+        let slot = if b.filled[parity] {
+            Some(parity)
+        } else {
+            b.latest
+        };
+        let Some(slot) = slot else { continue };
+        let w = b.weight;
+        for ((acc, y), xi) in out.iter_mut().zip(&b.slots[slot]).zip(own) {
+            *acc += w * (y - xi);
+        }
+    }
+    let mut finite = true;
+    for (acc, xi) in out.iter_mut().zip(own) {
+        *acc = xi + alpha * *acc;
+        finite &= acc.is_finite();
+    }
+    finite
 }
 
 #[cfg(test)]
@@ -1212,7 +1450,7 @@ mod tests {
         );
         assert_eq!(
             p0.handle_iterate(PlayerId(1), 1, 4, &[0.0, 0.0]),
-            Err(Rejected::BadStep { s: 4, tau: 1 })
+            Err(Rejected::BadStep { s: 4, steps: 1 })
         );
         assert_eq!(p0.handle_tick(0, 0.0), Err(Rejected::Stale { k: 0, s: 0 }));
         assert_eq!(
@@ -1264,7 +1502,7 @@ mod tests {
             p0.handle_iterate(PlayerId(1), 1, u32::MAX, &[0.0, 0.0]),
             Err(Rejected::BadStep {
                 s: u32::MAX,
-                tau: 2
+                steps: 2
             })
         );
         // A player without a horizon refuses what would overflow.

@@ -1,6 +1,13 @@
-//! Prediction step (eq. `yuce`) behind one small interface.
+//! Prediction step (eq. `yuce`, and the rules that compete with it) behind
+//! one small interface.
 
 use std::fmt::Debug;
+use std::ops::Range;
+
+use crate::game::PlayerCost;
+use crate::graph::Graph;
+use crate::ids::{PlayerId, Shape};
+pub use crate::player::Received;
 
 /// The last few corrected iterates `x_k, x_{k-1}, ...` of one player, in a
 /// fixed-capacity ring so a run of any length keeps `O(memory)` vectors.
@@ -51,15 +58,65 @@ impl History {
     }
 }
 
-/// A rule producing `x_{k+1|k}` from the history of corrected iterates.
+/// What a prediction round may read: the player's own cost, evaluated at
+/// its latest corrected iterate `x_{k-1}` and instant `t_{k-1}`.
+#[derive(Clone, Debug)]
+pub struct RoundInput<'a> {
+    /// The player's own cost, and nothing else.
+    pub cost: &'a dyn PlayerCost,
+    /// The player's own block inside an estimate vector.
+    pub block: Range<usize>,
+    /// `t_{k-1}`, the instant of `x`.
+    pub t: f64,
+    /// `x^i_{k-1}`, the latest corrected iterate (`N * d` entries).
+    pub x: &'a [f64],
+}
+
+/// A rule producing `x_{k|k-1}` from what a player knows.
+///
+/// A rule that reads only the player's history ([`Hold`], [`QStep`],
+/// [`Damped`]) has `rounds() == 0`. A rule that needs its neighbours
+/// ([`VelocityTracker`]) exchanges a vector of its own ([`Predictor::shared`])
+/// in `rounds()` rounds per tick before the correction: each round the
+/// player sends `shared()` to its neighbours and hands what they sent to
+/// [`Predictor::round`]. Those rounds are the neighbour exchanges the
+/// predictor adds to each tick.
 pub trait Predictor: Send + Debug {
     /// How many past iterates (the newest included) the rule reads, which is
     /// the capacity the player gives its [`History`].
     fn memory(&self) -> usize;
 
-    /// Writes `x_{k+1|k}` into `out`. `history.get(0)` is `x_k` and is
-    /// always present.
+    /// Neighbour exchanges the rule adds to every tick.
+    fn rounds(&self) -> u32 {
+        0
+    }
+
+    /// The vector exchanged in prediction rounds (`N * d` entries; empty
+    /// for rules with no rounds).
+    fn shared(&self) -> &[f64] {
+        &[]
+    }
+
+    /// A tick's prediction begins (before round 0's [`Predictor::shared`]
+    /// is sent). `history.get(0)` is `input.x`.
+    fn begin(&mut self, _input: &RoundInput<'_>, _history: &History) {}
+
+    /// One prediction round: every neighbour's [`Predictor::shared`] of
+    /// this round is in `received` (past a deadline, the latest one, or
+    /// none); the rule updates its own shared vector from them and its own
+    /// cost. [`Received::mix`] is the consensus step, for rules that want it.
+    fn round(&mut self, _input: &RoundInput<'_>, _received: &Received<'_>) {}
+
+    /// Writes `x_{k|k-1}` into `out`, after [`Predictor::begin`] and the
+    /// rounds. `history.get(0)` is `x_{k-1}` and is always present.
     fn predict(&self, history: &History, out: &mut [f64]);
+
+    /// The tick's prediction is made (called after [`Predictor::predict`]).
+    fn finish(&mut self) {}
+
+    /// Forgets what the rule learnt (a player rejoining a run from a
+    /// recovered estimate starts its history again).
+    fn reset(&mut self) {}
 }
 
 /// The no-predictor baseline: `x_{k+1|k} = x_k`.
@@ -91,11 +148,22 @@ pub struct QStep {
 impl QStep {
     /// `q >= 1`; the caller validates it.
     pub fn new(q: usize) -> Self {
+        QStep::damped(q, 1.0)
+    }
+
+    /// `x_k + beta/q (x_k - x_{k-q})`: eq. `yuce` with its velocity
+    /// estimate scaled by `beta` (`beta = 1` is eq. `yuce`).
+    fn damped(q: usize, beta: f64) -> Self {
         let qf = q.max(1) as f64;
+        let (ahead, behind) = if beta == 1.0 {
+            ((qf + 1.0) / qf, 1.0 / qf)
+        } else {
+            (1.0 + beta / qf, beta / qf)
+        };
         QStep {
             q: q.max(1),
-            ahead: (qf + 1.0) / qf,
-            behind: 1.0 / qf,
+            ahead,
+            behind,
         }
     }
 }
@@ -118,35 +186,434 @@ impl Predictor for QStep {
     }
 }
 
-/// Which predictor to use.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Eq. `yuce` with a damped velocity: `x_{k+1|k} = x_k + beta/q (x_k -
+/// x_{k-q})`, `0 < beta <= 1`. The corrected iterates lag the equilibrium,
+/// so their difference over-shoots when the equilibrium turns; a `beta`
+/// below one trades some lag for less over-shoot. No exchanges.
+#[derive(Clone, Copy, Debug)]
+pub struct Damped(QStep);
+
+impl Damped {
+    /// `q >= 1`, `0 < beta <= 1`; the caller validates them.
+    pub fn new(q: usize, beta: f64) -> Self {
+        Damped(QStep::damped(q, beta))
+    }
+}
+
+impl Predictor for Damped {
+    fn memory(&self) -> usize {
+        self.0.memory()
+    }
+
+    fn predict(&self, history: &History, out: &mut [f64]) {
+        self.0.predict(history, out)
+    }
+}
+
+/// The equilibrium's velocity, tracked by the players together.
+///
+/// Along `x*(t)`, `F^t(x*(t)) = 0`, so its velocity `v = dx*/dt` solves
+/// `J v = -d/dt F` with `J` the pseudo-gradient's Jacobian. Player `i`
+/// knows its own rows of both: `J_i = d grad_i J_i / dx` and
+/// `d/dt grad_i J_i` ([`PlayerCost::jacobian_row`],
+/// [`PlayerCost::gradient_rate`]), evaluated at its own estimate
+/// `x^i_{k-1}`. Each player keeps an estimate `v^i` of the whole velocity.
+/// Its own block it computes from its own rows, given the others' blocks;
+/// every other block `j` it takes from the neighbour nearest to player `j`
+/// in the graph (player `j` itself when it is a neighbour), so the
+/// velocities travel one hop per round and no player needs another's cost:
+///
+/// ```text
+/// v^i_j <- v^m_j  (m: the neighbour nearest to j)        for j != i (the exchange)
+/// r_i    = J_i(x^i_{k-1}) v^i + d/dt grad_i J_i(x^i_{k-1})   (own rows' residual)
+/// v^i_i <- v^i_i - P_i r_i
+/// x_{k|k-1} = x^i_{k-1} + h v^i
+/// ```
+///
+/// `v` is kept from tick to tick (it moves slowly), so with one round per
+/// tick a block `D` hops away is `D - 1` ticks old. The prediction moves
+/// every block, the other players' too, with the equilibrium's velocity, so
+/// the lag a correction step leaves (`O(h)` without a model, and what
+/// DPCA's difference of lagging iterates estimates late) is gone up to the
+/// velocity's own change. This is the prediction step of Simonetto,
+/// Mokhtari, Koppel, Leus and Ribeiro (IEEE TSP 2016, `x_{k+1|k} = x_k - h
+/// (grad_xx f)^{-1} grad_tx f`), with the inverse replaced by a
+/// warm-started block iteration, since no player knows the whole Jacobian.
+///
+/// `newton` takes `P_i = J_ii^{-1}` (a block-Jacobi step: exact for the own
+/// rows in one round; it converges when each player's own block dominates
+/// its coupling, `|J_ii^{-1} J_{i,-i}| < 1`, and diverges when it does not).
+/// `taylor` takes `P_i = eps I`, the correction's own step (no solve; it
+/// converges when `eps` is small against `J`, more slowly).
+///
+/// With no rounds (`newton:0`) the other blocks come from the player's own
+/// iterates instead, `(x_{k-1} - x_{k-1-q}) / (q h)` as in eq. `yuce`, and
+/// only the own block from the model.
+#[derive(Clone, Debug)]
+pub struct VelocityTracker {
+    h: f64,
+    q: usize,
+    rounds: u32,
+    /// `None`: `P_i = J_ii^{-1}`; `Some(eps)`: `P_i = eps I`.
+    step: Option<f64>,
+    dim: usize,
+    /// For every player `j`, the neighbour whose copy of block `j` is
+    /// taken (`None` for the own block).
+    source: Vec<Option<PlayerId>>,
+    /// `v^i` (`N * d` entries).
+    v: Vec<f64>,
+    /// `v^i` as the previous tick's prediction used it, if there was one.
+    v_prev: Vec<f64>,
+    has_prev: bool,
+    /// Per player `j`: how far back, in ticks, block `j` of `v^i` reaches
+    /// after the rounds, plus one half (see [`VelocityTracker::predict`]).
+    lead: Vec<f64>,
+    /// Scratch: own Jacobian rows (`d x N d`), rate and residual (`d`), `J_ii` (`d x d`).
+    jac: Vec<f64>,
+    rate: Vec<f64>,
+    resid: Vec<f64>,
+    own: Vec<f64>,
+}
+
+/// What building a player's predictor may read: public settings and the
+/// graph, nothing of any cost.
+#[derive(Clone, Copy, Debug)]
+pub struct PredictorSetup<'a> {
+    pub shape: Shape,
+    pub id: PlayerId,
+    pub graph: &'a Graph,
+    /// DPCA's interpolation depth.
+    pub q: usize,
+    /// Sampling period.
+    pub h: f64,
+    /// Gradient step of the correction.
+    pub eps: f64,
+}
+
+impl VelocityTracker {
+    /// `P_i = eps I` (the correction's step), `rounds` exchanges per tick.
+    pub fn taylor(setup: &PredictorSetup<'_>, rounds: u32) -> Self {
+        Self::build(setup, Some(setup.eps), rounds)
+    }
+
+    /// `P_i = J_ii^{-1}`, `rounds` exchanges per tick.
+    pub fn newton(setup: &PredictorSetup<'_>, rounds: u32) -> Self {
+        Self::build(setup, None, rounds)
+    }
+
+    fn build(setup: &PredictorSetup<'_>, step: Option<f64>, rounds: u32) -> Self {
+        let (n, d) = (setup.shape.len(), setup.shape.dim);
+        VelocityTracker {
+            h: setup.h,
+            q: setup.q.max(1),
+            rounds,
+            step,
+            dim: d,
+            source: relay_sources(setup.graph, setup.id),
+            lead: relay_ages(setup.graph, setup.id, rounds)
+                .into_iter()
+                .map(|a| a as f64 + 0.5)
+                .collect(),
+            v: vec![0.0; n],
+            v_prev: vec![0.0; n],
+            has_prev: false,
+            jac: vec![0.0; d * n],
+            rate: vec![0.0; d],
+            resid: vec![0.0; d],
+            own: vec![0.0; d * d],
+        }
+    }
+
+    /// The velocity estimate `v^i`.
+    pub fn velocity(&self) -> &[f64] {
+        &self.v
+    }
+
+    /// Moves the own block of `v` towards the solution of the own rows of
+    /// `J v = -d/dt F`, the other blocks held.
+    fn own_step(&mut self, input: &RoundInput<'_>) {
+        let (n, d) = (self.v.len(), self.dim);
+        input.cost.jacobian_row(input.t, input.x, &mut self.jac);
+        input.cost.gradient_rate(input.t, input.x, &mut self.rate);
+        for r in 0..d {
+            let row = &self.jac[r * n..(r + 1) * n];
+            let jv: f64 = row.iter().zip(&self.v).map(|(a, b)| a * b).sum();
+            self.resid[r] = jv + self.rate[r];
+        }
+        match self.step {
+            Some(eps) => {
+                for (v, r) in self.v[input.block.clone()].iter_mut().zip(&self.resid) {
+                    *v -= eps * r;
+                }
+            }
+            None => {
+                for r in 0..d {
+                    for c in 0..d {
+                        self.own[r * d + c] = self.jac[r * n + input.block.start + c];
+                    }
+                }
+                // A singular own block gives non-finite values, which stop
+                // the player as diverged.
+                solve_in_place(&mut self.own, &mut self.resid, d);
+                for (v, r) in self.v[input.block.clone()].iter_mut().zip(&self.resid) {
+                    *v -= r;
+                }
+            }
+        }
+    }
+}
+
+/// Hop distances from `from` to every player.
+fn hops(graph: &Graph, from: PlayerId) -> Vec<u32> {
+    let mut dist = vec![u32::MAX; graph.len()];
+    let mut queue = std::collections::VecDeque::from([from]);
+    dist[from.index()] = 0;
+    while let Some(a) = queue.pop_front() {
+        for &(b, _) in graph.neighbours(a) {
+            if dist[b.index()] == u32::MAX {
+                dist[b.index()] = dist[a.index()] + 1;
+                queue.push_back(b);
+            }
+        }
+    }
+    dist
+}
+
+/// How many ticks old each block of `v^i` is after a tick's `rounds`
+/// relay rounds: a block `D` hops away left its owner `D - 1` rounds
+/// before the last one, so it is fresh when `D <= rounds` and
+/// `ceil(D / rounds) - 1` ticks old otherwise. With no rounds the other
+/// blocks do not come from the owners: their age is not counted (0).
+fn relay_ages(graph: &Graph, me: PlayerId, rounds: u32) -> Vec<u32> {
+    if rounds == 0 {
+        return vec![0; graph.len()];
+    }
+    hops(graph, me)
+        .into_iter()
+        .map(|d| d.div_ceil(rounds).saturating_sub(1))
+        .collect()
+}
+
+/// For every player `j`, the neighbour of `me` nearest to `j` in hops
+/// (lowest id on ties; `j` itself when it is a neighbour), `None` for `me`.
+fn relay_sources(graph: &Graph, me: PlayerId) -> Vec<Option<PlayerId>> {
+    let n = graph.len();
+    let near: Vec<(PlayerId, Vec<u32>)> = graph
+        .neighbours(me)
+        .iter()
+        .map(|&(m, _)| (m, hops(graph, m)))
+        .collect();
+    (0..n)
+        .map(|j| {
+            if j == me.index() {
+                return None;
+            }
+            near.iter()
+                .min_by_key(|(m, d)| (d[j], m.0))
+                .map(|(m, _)| *m)
+        })
+        .collect()
+}
+
+impl Predictor for VelocityTracker {
+    fn memory(&self) -> usize {
+        self.q + 1
+    }
+
+    fn rounds(&self) -> u32 {
+        self.rounds
+    }
+
+    fn shared(&self) -> &[f64] {
+        &self.v
+    }
+
+    /// With no rounds, seeds the other blocks from the iterates; then takes
+    /// one own-block step.
+    fn begin(&mut self, input: &RoundInput<'_>, history: &History) {
+        self.v_prev.copy_from_slice(&self.v);
+        if self.rounds == 0 {
+            if let (Some(now), Some(old)) = (history.get(0), history.get(self.q)) {
+                let qh = self.q as f64 * self.h;
+                for ((v, a), b) in self.v.iter_mut().zip(now).zip(old) {
+                    *v = (a - b) / qh;
+                }
+            }
+        }
+        self.own_step(input);
+    }
+
+    fn round(&mut self, input: &RoundInput<'_>, received: &Received<'_>) {
+        let d = self.dim;
+        for (j, src) in self.source.iter().enumerate() {
+            let Some(m) = src else { continue };
+            if let Some(y) = received.get(*m) {
+                self.v[j * d..(j + 1) * d].copy_from_slice(&y[j * d..(j + 1) * d]);
+            }
+        }
+        self.own_step(input);
+    }
+
+    /// `x_{k|k-1} = x_{k-1} + h w` where `w_j` extrapolates block `j`'s
+    /// velocity to the middle of the tick (the second-order
+    /// Adams–Bashforth step, exact for a constant acceleration): `w_j = v_j
+    /// + (age_j + 1/2) (v_j - v_j^prev)`, `age_j` the ticks block `j` is
+    /// behind. Blocks seeded from the iterates (no rounds) use `w_j = v_j`:
+    /// differencing them again feeds the correction's errors back.
+    fn predict(&self, history: &History, out: &mut [f64]) {
+        let Some(now) = history.get(0) else { return };
+        let d = self.dim;
+        for (j, lead) in self.lead.iter().enumerate() {
+            let modelled = self.rounds > 0 || self.source[j].is_none();
+            let c = if self.has_prev && modelled {
+                *lead
+            } else {
+                0.0
+            };
+            for r in j * d..(j + 1) * d {
+                let w = self.v[r] + c * (self.v[r] - self.v_prev[r]);
+                out[r] = now[r] + self.h * w;
+            }
+        }
+    }
+
+    fn finish(&mut self) {
+        self.has_prev = true;
+    }
+
+    fn reset(&mut self) {
+        self.v.fill(0.0);
+        self.has_prev = false;
+    }
+}
+
+/// Solves `a y = b` (`a` is `d x d`, row-major) by Gaussian elimination
+/// with partial pivoting, leaving `y` in `b`. `a` is destroyed. A zero
+/// pivot divides by zero, so a singular block gives non-finite values.
+fn solve_in_place(a: &mut [f64], b: &mut [f64], d: usize) {
+    for c in 0..d {
+        let p = (c..d)
+            .max_by(|&i, &j| a[i * d + c].abs().total_cmp(&a[j * d + c].abs()))
+            .unwrap_or(c);
+        if p != c {
+            for k in 0..d {
+                a.swap(c * d + k, p * d + k);
+            }
+            b.swap(c, p);
+        }
+        for r in c + 1..d {
+            let f = a[r * d + c] / a[c * d + c];
+            for k in c..d {
+                a[r * d + k] -= f * a[c * d + k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    for c in (0..d).rev() {
+        let mut acc = b[c];
+        for k in c + 1..d {
+            acc -= a[c * d + k] * b[k];
+        }
+        b[c] = acc / a[c * d + c];
+    }
+}
+
+/// Which predictor to use, with its parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum PredictorKind {
     /// `none`: the no-predictor baseline.
     None,
     /// `dpca`: eq. `yuce` with the run's `q`.
     Dpca,
+    /// `damped:BETA`: eq. `yuce` with its velocity scaled by `BETA`.
+    Damped { beta: f64 },
+    /// `taylor:R`: [`VelocityTracker`] with the correction's step, `R` rounds.
+    Taylor { rounds: u32 },
+    /// `newton:R`: [`VelocityTracker`] with a block-Jacobi step, `R` rounds.
+    Newton { rounds: u32 },
 }
 
+/// Every predictor, as `nashtrack predictors` lists it: name (with its
+/// default parameter), then a one-line description.
+pub const CATALOGUE: &[(&str, &str)] = &[
+    ("dpca", "the paper's eq. (yuce): x_k + (x_k - x_{k-q})/q once k >= q; no exchanges"),
+    ("none", "no prediction: x_{k|k-1} = x_{k-1} (the paper's baseline); no exchanges"),
+    (
+        "damped:0.5",
+        "eq. (yuce) with its velocity scaled by BETA in (0, 1]: x_k + BETA (x_k - x_{k-q})/q; no exchanges",
+    ),
+    (
+        "taylor:1",
+        "model-based: tracks dx*/dt from J v = -dF/dt (own Jacobian rows and d/dt grad) with step eps, R exchanges per tick",
+    ),
+    (
+        "newton:1",
+        "model-based: as taylor with block-Jacobi steps J_ii^{-1}; needs |J_ii^-1 J_i,-i| < 1; R exchanges per tick",
+    ),
+];
+
+/// Largest number of prediction rounds per tick.
+pub const MAX_ROUNDS: u32 = 1000;
+
 impl PredictorKind {
+    /// `none`, `dpca`, `damped[:BETA]`, `taylor[:R]` or `newton[:R]`.
     pub fn parse(s: &str) -> Option<Self> {
-        match s {
-            "none" => Some(PredictorKind::None),
-            "dpca" => Some(PredictorKind::Dpca),
+        let (name, arg) = match s.split_once(':') {
+            Some((n, a)) => (n, Some(a)),
+            None => (s, None),
+        };
+        let rounds = |a: Option<&str>| -> Option<u32> {
+            let r = a.map_or(Some(1), |a| a.parse().ok())?;
+            (r <= MAX_ROUNDS).then_some(r)
+        };
+        match (name, arg) {
+            ("none", None) => Some(PredictorKind::None),
+            ("dpca", None) => Some(PredictorKind::Dpca),
+            ("damped", a) => {
+                let beta: f64 = a.map_or(Some(0.5), |a| a.parse().ok())?;
+                (beta > 0.0 && beta <= 1.0).then_some(PredictorKind::Damped { beta })
+            }
+            ("taylor", a) => Some(PredictorKind::Taylor { rounds: rounds(a)? }),
+            ("newton", a) => Some(PredictorKind::Newton { rounds: rounds(a)? }),
             _ => None,
         }
     }
 
-    pub fn name(self) -> &'static str {
+    /// The name `parse` reads back, parameters included.
+    pub fn name(self) -> String {
         match self {
-            PredictorKind::None => "none",
-            PredictorKind::Dpca => "dpca",
+            PredictorKind::None => "none".into(),
+            PredictorKind::Dpca => "dpca".into(),
+            PredictorKind::Damped { beta } => format!("damped:{beta}"),
+            PredictorKind::Taylor { rounds } => format!("taylor:{rounds}"),
+            PredictorKind::Newton { rounds } => format!("newton:{rounds}"),
         }
     }
 
-    pub fn build(self, q: usize) -> Box<dyn Predictor> {
+    /// Neighbour exchanges the predictor adds to every tick.
+    pub fn rounds(self) -> u32 {
+        match self {
+            PredictorKind::Taylor { rounds } | PredictorKind::Newton { rounds } => rounds,
+            _ => 0,
+        }
+    }
+
+    /// How many corrected iterates a player keeps for it.
+    pub fn memory(self, q: usize) -> usize {
+        match self {
+            PredictorKind::None => 1,
+            _ => q + 1,
+        }
+    }
+
+    /// Player `setup.id`'s predictor.
+    pub fn build(self, setup: &PredictorSetup<'_>) -> Box<dyn Predictor> {
         match self {
             PredictorKind::None => Box::new(Hold),
-            PredictorKind::Dpca => Box::new(QStep::new(q)),
+            PredictorKind::Dpca => Box::new(QStep::new(setup.q)),
+            PredictorKind::Damped { beta } => Box::new(Damped::new(setup.q, beta)),
+            PredictorKind::Taylor { rounds } => Box::new(VelocityTracker::taylor(setup, rounds)),
+            PredictorKind::Newton { rounds } => Box::new(VelocityTracker::newton(setup, rounds)),
         }
     }
 }

@@ -33,7 +33,7 @@ pub struct RunFile {
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dim: Option<usize>,
-    /// Predictor: dpca or none.
+    /// Predictor: dpca, none, damped[:BETA], taylor[:R] or newton[:R] (`nashtrack predictors` lists them).
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub predictor: Option<String>,
@@ -162,7 +162,7 @@ impl RunFile {
         if let Some(v) = &self.predictor {
             s.predictor = PredictorKind::parse(v).ok_or_else(|| ConfigError::Range {
                 field: "predictor",
-                allowed: "dpca or none",
+                allowed: "none, dpca, damped[:BETA] with 0 < BETA <= 1, taylor[:R] or newton[:R] with 1 <= R <= 1000 (see `nashtrack predictors`)",
                 got: v.clone(),
             })?;
         }

@@ -8,7 +8,7 @@ use crate::games::{self, ScenarioKind};
 use crate::graph::{Graph, GraphError, GraphKind};
 use crate::ids::PlayerId;
 use crate::player::{Correction, Player, WINDOW};
-use crate::predictor::PredictorKind;
+use crate::predictor::{PredictorKind, PredictorSetup};
 
 /// Everything that defines a run. Every driver (simulator, player process,
 /// coordinator process) builds its state machines from the same value.
@@ -136,10 +136,7 @@ impl Settings {
                 got: self.h.to_string(),
             });
         }
-        let memory = match self.predictor {
-            PredictorKind::None => 1,
-            PredictorKind::Dpca => self.q + 1,
-        };
+        let memory = self.predictor.memory(self.q);
         let graph = Graph::new(&self.graph, self.players)?;
         // Every player holds N*d entries per history slot, per inbox slot
         // (`WINDOW` per neighbour), for its estimate, the next iterate and
@@ -162,6 +159,12 @@ impl Settings {
             game,
             graph,
         })
+    }
+
+    /// Neighbour exchanges per tick: the predictor's rounds plus the
+    /// correction steps.
+    pub fn steps_per_tick(&self) -> u32 {
+        self.predictor.rounds() + self.tau
     }
 
     pub fn correction(&self) -> Correction {
@@ -219,7 +222,14 @@ impl RunSpec {
             self.game.cost(i),
             self.graph.neighbours(i),
             s.correction(),
-            s.predictor.build(s.q),
+            s.predictor.build(&PredictorSetup {
+                shape: self.game.shape(),
+                id: i,
+                graph: &self.graph,
+                q: s.q,
+                h: s.h,
+                eps: s.eps,
+            }),
             &self.game.initial_estimate(i, s.seed),
         )
         .ending_at(s.ticks)
@@ -229,7 +239,7 @@ impl RunSpec {
     /// The referee.
     pub fn coordinator(&self) -> Result<Coordinator, CoordinatorError> {
         let s = &self.settings;
-        Coordinator::new(self.game.clone(), s.ticks, s.h, s.tau)
+        Coordinator::new(self.game.clone(), s.ticks, s.h, s.steps_per_tick())
     }
 
     /// All players' ids.

@@ -208,7 +208,7 @@ mod tests {
             NonFinite,
             Stale { k: 0, s: 0 },
             Future { k: 0, s: 0 },
-            BadStep { s: 0, tau: 1 },
+            BadStep { s: 0, steps: 1 },
             Duplicate { k: 0, s: 0 },
             Stopped,
             BeyondRun { k: 0, last: 0 },

@@ -131,6 +131,7 @@ impl AdversaryStats {
 pub(crate) struct RunFacts {
     pub players: usize,
     pub len: usize,
+    /// Steps per tick (prediction rounds plus correction steps).
     pub tau: u32,
     pub ticks: u64,
     pub h: f64,

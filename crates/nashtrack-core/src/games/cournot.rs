@@ -85,6 +85,18 @@ impl PlayerCost for FirmCost {
             + self.p.b * total
             + self.p.b * xi;
     }
+
+    /// `-a'(t) = -a1 omega cos(omega t)`.
+    fn gradient_rate(&self, t: f64, _x: &[f64], out: &mut [f64]) {
+        out[0] = -self.p.a1 * self.p.omega * (self.p.omega * t).cos();
+    }
+
+    /// `b` everywhere, plus `s + kappa (1 - tanh^2 x_i) + b` on the own entry.
+    fn jacobian_row(&self, _t: f64, x: &[f64], out: &mut [f64]) {
+        out.fill(self.p.b);
+        let th = x[self.i].tanh();
+        out[self.i] += self.p.s + self.p.kappa * (1.0 - th * th) + self.p.b;
+    }
 }
 
 impl Game for Cournot {

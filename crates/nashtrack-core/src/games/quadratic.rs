@@ -97,6 +97,19 @@ impl PlayerCost for QuadraticCost {
             *o = acc;
         }
     }
+
+    /// `d/dt c_i(t)_r = a w cos(w t + phi)`.
+    fn gradient_rate(&self, t: f64, _x: &[f64], out: &mut [f64]) {
+        for (r, o) in out.iter_mut().enumerate() {
+            let [_, a, w, phi] = self.drift[r];
+            *o = a * w * (w * t + phi).cos();
+        }
+    }
+
+    /// The player's own rows of `Q`.
+    fn jacobian_row(&self, _t: f64, _x: &[f64], out: &mut [f64]) {
+        out.copy_from_slice(&self.rows);
+    }
 }
 
 impl Quadratic {

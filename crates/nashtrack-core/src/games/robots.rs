@@ -144,6 +144,34 @@ impl PlayerCost for RobotCost {
             out[r] = self.w.g1 * (xi - p) + self.w.g2 * (xi - b[r]) + coupling * (sigma - b[r]);
         }
     }
+
+    /// `-(g1 p_i' + (g2 + g3/N^2) b')` with `p_i' = o'(t)`, `b' = o'(t)/2`.
+    fn gradient_rate(&self, t: f64, _x: &[f64], out: &mut [f64]) {
+        let rate = [-0.25 * (t / 20.0).sin(), 0.5 * (t / 10.0).cos()];
+        let inv_n = 1.0 / self.n as f64;
+        let coupling = self.w.g3 * inv_n * inv_n;
+        for r in 0..DIM {
+            out[r] = -(self.w.g1 * rate[r] + (self.w.g2 + coupling) * 0.5 * rate[r]);
+        }
+    }
+
+    /// Constant: `(g1 + g2)` on the own entries plus `g3/N^3` on every
+    /// entry of the same coordinate.
+    fn jacobian_row(&self, _t: f64, x: &[f64], out: &mut [f64]) {
+        let n = x.len();
+        let inv_n = 1.0 / self.n as f64;
+        let coupling = self.w.g3 * inv_n * inv_n * inv_n;
+        for r in 0..DIM {
+            for c in 0..n {
+                let own = if c == self.i * DIM + r {
+                    self.w.g1 + self.w.g2
+                } else {
+                    0.0
+                };
+                out[r * n + c] = own + if c % DIM == r { coupling } else { 0.0 };
+            }
+        }
+    }
 }
 
 impl Game for Robots {
