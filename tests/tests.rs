@@ -157,20 +157,7 @@ fn launch(args: &[&str], out: &Path, extra: &[String]) -> String {
 /// Networked lockstep equals the simulator to the last bit, reaches
 /// consensus and tracks within a bound after the transient.
 fn networked_equals_sim_and_tracks(name: &str, args: &[&str], ticks: usize) {
-    let net = tmp(&format!("{name}-net.csv"));
-    let local = tmp(&format!("{name}-sim.csv"));
-    let json = tmp(&format!("{name}-summary.json"));
-    let summary = launch(args, &net, &[format!("--summary-json={}", json.display())]);
-    sim(args, &local);
-    let a = std::fs::read(&net).unwrap();
-    let b = std::fs::read(&local).unwrap();
-    assert!(
-        a == b,
-        "{name}: networked trace differs from the simulator's"
-    );
-    let r = read_trace(&net);
-    assert_eq!(r.k.len(), ticks + 1);
-    assert_eq!(r.k, (0..=ticks as u64).collect::<Vec<_>>());
+    let r = networked_equals_sim(name, args, ticks);
     // After the transient (last fifth of the run): consensus within 1% of
     // the initial disagreement and tracking within 5% of the initial error.
     let tail = ticks * 4 / 5;
@@ -186,10 +173,46 @@ fn networked_equals_sim_and_tracks(name: &str, args: &[&str], ticks: usize) {
         "{name}: tracking {max_track} vs initial {}",
         r.tracking[0]
     );
+}
+
+/// Networked lockstep equals the simulator to the last bit, every tick
+/// reported and nothing dropped; returns the trace.
+fn networked_equals_sim(name: &str, args: &[&str], ticks: usize) -> Rows {
+    let net = tmp(&format!("{name}-net.csv"));
+    let local = tmp(&format!("{name}-sim.csv"));
+    let json = tmp(&format!("{name}-summary.json"));
+    let summary = launch(args, &net, &[format!("--summary-json={}", json.display())]);
+    sim(args, &local);
+    let a = std::fs::read(&net).unwrap();
+    let b = std::fs::read(&local).unwrap();
+    assert!(
+        a == b,
+        "{name}: networked trace differs from the simulator's"
+    );
+    let r = read_trace(&net);
+    assert_eq!(r.k.len(), ticks + 1);
+    assert_eq!(r.k, (0..=ticks as u64).collect::<Vec<_>>());
     let o = outcome(&json);
     assert_eq!(drops(&o["dropped_coordinator"]), 0, "{summary}");
     assert_eq!(o["rows"].as_u64(), Some(ticks as u64 + 1), "{summary}");
     assert!(o["failure"].is_null(), "{summary}");
+    r
+}
+
+#[test]
+fn every_predictor_over_zenoh_matches_sim_bit_for_bit() {
+    // dpca is covered above; the model-based ones add prediction rounds
+    // (steps 0..R of every tick) to the wire.
+    for p in ["none", "damped:0.5", "newton:2", "taylor:1"] {
+        let flag = format!("--predictor={p}");
+        let args = ["--eps=0.5", "--tau=2", "--q=2", "--ticks=300", &flag];
+        let name = format!("predictor-{}", p.replace(':', "-"));
+        if p.starts_with("newton") || p.starts_with("taylor") {
+            networked_equals_sim_and_tracks(&name, &args, 300);
+        } else {
+            networked_equals_sim(&name, &args, 300);
+        }
+    }
 }
 
 #[test]

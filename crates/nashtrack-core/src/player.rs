@@ -169,12 +169,61 @@ struct Inbox {
     /// `WINDOW` buffers, indexed by the linear step index modulo `WINDOW`.
     slots: [Vec<f64>; WINDOW],
     filled: [bool; WINDOW],
-    /// The slot written last; its content stays valid after the step that
-    /// consumed it, so a step past its deadline can fall back on it.
-    latest: Option<usize>,
+    /// Per kind ([`CORRECTION`], [`PREDICTION`]): where the latest vector
+    /// of that kind received is. It stays valid after the step that
+    /// consumed it, so a step past its deadline can fall back on it; when
+    /// the other kind reuses its slot, it is saved first.
+    latest: [Option<Latest>; 2],
+    /// Saved latest vectors, per kind (allocated when first needed).
+    saved: [Vec<f64>; 2],
     /// The driver says this neighbour is gone: steps do not wait for it
     /// (they use its latest iterate) until it sends again.
     absent: bool,
+}
+
+/// Kinds of exchanged vectors: correction iterates and prediction rounds'
+/// shared vectors. A missing one is stood in for by the latest of its kind.
+const CORRECTION: usize = 0;
+const PREDICTION: usize = 1;
+
+/// Where a neighbour's latest vector of one kind is.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Latest {
+    Slot(usize),
+    Saved,
+}
+
+impl Inbox {
+    /// The latest vector of `kind` received, if any.
+    fn latest(&self, kind: usize) -> Option<&[f64]> {
+        match self.latest[kind]? {
+            Latest::Slot(p) => Some(&self.slots[p]),
+            Latest::Saved => Some(&self.saved[kind]),
+        }
+    }
+
+    /// This step's vector (slot `parity`), or the latest of its kind.
+    fn this_or_latest(&self, parity: usize, kind: usize) -> Option<&[f64]> {
+        match self.filled[parity] {
+            true => Some(&self.slots[parity]),
+            false => self.latest(kind),
+        }
+    }
+
+    /// Stores a vector of `kind` in slot `parity`, saving the other kind's
+    /// latest first if it lives there.
+    fn store(&mut self, parity: usize, kind: usize, x: &[f64]) {
+        let other = 1 - kind;
+        if self.latest[other] == Some(Latest::Slot(parity)) {
+            let saved = &mut self.saved[other];
+            saved.resize(x.len(), 0.0);
+            saved.copy_from_slice(&self.slots[parity]);
+            self.latest[other] = Some(Latest::Saved);
+        }
+        self.slots[parity].copy_from_slice(x);
+        self.filled[parity] = true;
+        self.latest[kind] = Some(Latest::Slot(parity));
+    }
 }
 
 /// One player of Algorithm 1.
@@ -283,7 +332,8 @@ impl Player {
                 weight: w,
                 slots: std::array::from_fn(|_| vec![0.0; n]),
                 filled: [false; WINDOW],
-                latest: None,
+                latest: [None, None],
+                saved: [Vec::new(), Vec::new()],
                 absent: false,
             })
             .collect();
@@ -577,7 +627,25 @@ impl Player {
         let Some(g) = self.step_index(k, s) else {
             return Err(Rejected::Future { k, s });
         };
+        let kind = if s < self.rounds {
+            PREDICTION
+        } else {
+            CORRECTION
+        };
         if g < want {
+            // A neighbour marked gone that sends again, late, is back: its
+            // iterate becomes its latest of that kind (it stands in past a
+            // deadline) and the steps wait for it again. It is behind, so it
+            // has nothing buffered ahead.
+            let inbox = &mut self.inbox[slot];
+            if inbox.absent {
+                let saved = &mut inbox.saved[kind];
+                saved.resize(x.len(), 0.0);
+                saved.copy_from_slice(x);
+                inbox.latest[kind] = Some(Latest::Saved);
+                inbox.absent = false;
+                return Ok(());
+            }
             return Err(Rejected::Stale { k, s });
         }
         if g - want >= WINDOW as u64 {
@@ -588,9 +656,7 @@ impl Player {
         if inbox.filled[parity] {
             return Err(Rejected::Duplicate { k, s });
         }
-        inbox.slots[parity].copy_from_slice(x);
-        inbox.filled[parity] = true;
-        inbox.latest = Some(parity);
+        inbox.store(parity, kind, x);
         inbox.absent = false;
         Ok(())
     }
@@ -1060,6 +1126,7 @@ impl Player {
             &self.inbox,
             self.correction.alpha,
             parity,
+            CORRECTION,
             &self.x,
             &mut self.next,
         );
@@ -1087,12 +1154,7 @@ impl Received<'_> {
     /// one received from it; `None` if never heard from (or not a neighbour).
     pub fn get(&self, j: PlayerId) -> Option<&[f64]> {
         let b = self.inbox.iter().find(|b| b.id == j)?;
-        let slot = if b.filled[self.parity] {
-            Some(self.parity)
-        } else {
-            b.latest
-        };
-        slot.map(|s| &b.slots[s][..])
+        b.this_or_latest(self.parity, PREDICTION)
     }
 
     /// The neighbours' ids and consensus weights `a_ij`, in id order.
@@ -1104,26 +1166,51 @@ impl Received<'_> {
     /// (y_j - own)`, as the correction step mixes. Returns whether the
     /// result is finite.
     pub fn mix(&self, own: &[f64], out: &mut [f64]) -> bool {
-        consensus(self.inbox, self.alpha, self.parity, own, out)
+        consensus(self.inbox, self.alpha, self.parity, PREDICTION, own, out)
+    }
+}
+
+#[cfg(test)]
+impl Received<'static> {
+    /// One neighbour `j` whose vector of this round is `x`, for tests.
+    pub(crate) fn fake(j: PlayerId, x: &[f64]) -> Received<'static> {
+        let inbox = Box::leak(Box::new([Inbox {
+            id: j,
+            weight: 1.0,
+            slots: std::array::from_fn(|_| x.to_vec()),
+            filled: [true; WINDOW],
+            latest: [None, Some(Latest::Slot(0))],
+            saved: [Vec::new(), Vec::new()],
+            absent: false,
+        }]));
+        Received {
+            inbox,
+            parity: 0,
+            alpha: 0.5,
+        }
     }
 }
 
 /// The consensus step on `own` into `out`: `own + alpha sum_j a_ij (y_j -
-/// own)` over the neighbours in id order, with each neighbour's iterate of
-/// this step (slot `parity`) or, past a deadline, the latest one received;
+/// own)` over the neighbours in id order, with each neighbour's vector of
+/// this step (slot `parity`) or, past a deadline, the latest of its `kind`;
 /// a neighbour never heard from contributes nothing. Returns whether the
 /// result is finite.
-fn consensus(inbox: &[Inbox], alpha: f64, parity: usize, own: &[f64], out: &mut [f64]) -> bool {
+fn consensus(
+    inbox: &[Inbox],
+    alpha: f64,
+    parity: usize,
+    kind: usize,
+    own: &[f64],
+    out: &mut [f64],
+) -> bool {
     out.fill(0.0);
     for b in inbox {
-        let slot = if b.filled[parity] {
-            Some(parity)
-        } else {
-            b.latest
+        let Some(y) = b.this_or_latest(parity, kind) else {
+            continue;
         };
-        let Some(slot) = slot else { continue };
         let w = b.weight;
-        for ((acc, y), xi) in out.iter_mut().zip(&b.slots[slot]).zip(own) {
+        for ((acc, y), xi) in out.iter_mut().zip(y).zip(own) {
             *acc += w * (y - xi);
         }
     }
@@ -1306,6 +1393,139 @@ mod tests {
         // grad on block 1: 5 - (-4) = 9 -> 3.5 - 4.5 = -1.
         assert_eq!(drain(&mut p1)[0], ('R', 1, 0, vec![2.0, -1.0]));
         assert_eq!(p0.estimate(), &[6.5, 3.5]);
+    }
+
+    /// A predictor with two rounds: it shares its estimate, then each round
+    /// takes its neighbour's shared vector plus one; it predicts
+    /// `x + shared / 100`.
+    #[derive(Debug)]
+    struct Echo {
+        v: Vec<f64>,
+    }
+
+    impl Predictor for Echo {
+        fn memory(&self) -> usize {
+            1
+        }
+        fn rounds(&self) -> u32 {
+            2
+        }
+        fn shared(&self) -> &[f64] {
+            &self.v
+        }
+        fn begin(&mut self, input: &RoundInput<'_>, _history: &History) {
+            self.v.copy_from_slice(input.x);
+        }
+        fn round(&mut self, _input: &RoundInput<'_>, received: &Received<'_>) {
+            let (j, _) = received.neighbours().next().unwrap();
+            let y = received.get(j).unwrap();
+            for (v, y) in self.v.iter_mut().zip(y) {
+                *v = y + 1.0;
+            }
+        }
+        fn predict(&self, history: &History, out: &mut [f64]) {
+            for ((o, x), v) in out.iter_mut().zip(history.get(0).unwrap()).zip(&self.v) {
+                *o = x + v / 100.0;
+            }
+        }
+    }
+
+    fn echo_pair() -> [Player; 2] {
+        let shape = Shape { players: 2, dim: 1 };
+        let c = Correction {
+            alpha: 0.25,
+            eps: 0.5,
+            tau: 1,
+        };
+        let make = |i: u32, pull: f64, x0: [f64; 2]| {
+            Player::new(
+                PlayerId(i),
+                shape,
+                Box::new(Pull(i as usize, pull)),
+                &[(PlayerId(1 - i), 2.0)],
+                c,
+                Box::new(Echo { v: vec![0.0; 2] }),
+                &x0,
+            )
+            .ending_at(3)
+        };
+        [make(0, 10.0, [1.0, 2.0]), make(1, -4.0, [3.0, 5.0])]
+    }
+
+    /// Delivers every iterate to the other player until both are quiet;
+    /// returns what each sent.
+    /// A message as [`record`] writes it: kind, tick, step, vector.
+    type Sent = (char, u64, u32, Vec<f64>);
+
+    fn exchange(p: &mut [Player; 2]) -> [Vec<Sent>; 2] {
+        let mut log: [Vec<Sent>; 2] = [Vec::new(), Vec::new()];
+        loop {
+            let mut quiet = true;
+            for i in 0..2 {
+                let sent = drain(&mut p[i]);
+                for m in &sent {
+                    if m.0 == 'I' {
+                        p[1 - i]
+                            .handle_iterate(PlayerId(i as u32), m.1, m.2, &m.3)
+                            .unwrap();
+                    }
+                }
+                quiet &= sent.is_empty();
+                log[i].extend(sent);
+            }
+            if quiet {
+                return log;
+            }
+        }
+    }
+
+    #[test]
+    fn prediction_rounds_come_before_the_correction_whenever_the_tick_arrives() {
+        let mut early = echo_pair();
+        for p in &mut early {
+            p.handle_tick(0, 0.0).unwrap();
+        }
+        // Reports of tick 0, then both rounds and correction step 0's
+        // iterate (step 2) are sent before tick 1 arrives.
+        let before = exchange(&mut early);
+        let steps: Vec<(char, u64, u32)> = before[0].iter().map(|m| (m.0, m.1, m.2)).collect();
+        assert_eq!(
+            steps,
+            vec![('R', 0, 0), ('I', 1, 0), ('I', 1, 1), ('I', 1, 2)]
+        );
+        // Round 0 shares x_0; round 1 shares the neighbour's x_0 plus one;
+        // the prediction adds the neighbour's round-1 vector plus one, / 100.
+        assert_eq!(before[0][1].3, vec![1.0, 2.0]);
+        assert_eq!(before[0][2].3, vec![4.0, 6.0]);
+        assert_eq!(before[0][3].3, vec![1.0 + 3.0 / 100.0, 2.0 + 4.0 / 100.0]);
+        assert_eq!(early[0].steps_per_tick(), 3);
+        // A step past the tick's three is refused.
+        assert_eq!(
+            early[0].handle_iterate(PlayerId(1), 1, 3, &[0.0, 0.0]),
+            Err(Rejected::BadStep { s: 3, steps: 3 })
+        );
+        // The same run with tick 1 delivered at once, before any round.
+        let mut late = echo_pair();
+        for p in &mut late {
+            p.handle_tick(0, 0.0).unwrap();
+            while let Some(t) = p.poll_transmit() {
+                if matches!(t, Transmit::Report { .. }) {
+                    break;
+                }
+            }
+            p.handle_tick(1, 0.1).unwrap();
+        }
+        let mut at_once = exchange(&mut late);
+        for p in &mut early {
+            p.handle_tick(1, 0.1).unwrap();
+        }
+        let after = exchange(&mut early);
+        // Same iterates and report of tick 1, in the same order.
+        at_once[0].retain(|m| m.1 == 1);
+        let mut want = before[0][1..].to_vec();
+        want.extend(after[0].iter().filter(|m| m.1 == 1).cloned());
+        assert_eq!(at_once[0], want);
+        assert!(at_once[0].iter().any(|m| m.0 == 'R' && m.1 == 1));
     }
 
     #[test]
@@ -1694,6 +1914,38 @@ mod tests {
             "waits for the neighbour's tick-4 iterate"
         );
         assert_eq!(p0.waiting_on(), Some((4, 0)));
+    }
+
+    #[test]
+    fn a_gone_neighbour_sending_late_is_back_and_its_late_iterate_stands_in() {
+        let (p0, _) = two_players(1);
+        let mut p0 = p0.fault_tolerant(Some(SECOND));
+        p0.handle_tick(0, 0.0).unwrap();
+        drain(&mut p0);
+        p0.handle_tick(1, 0.1).unwrap();
+        // A stale iterate from a neighbour that is there is refused.
+        p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
+        drain(&mut p0);
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 1, 0, &[9.0, 9.0]),
+            Err(Rejected::Stale { k: 1, s: 0 })
+        );
+        // Gone: tick 2 does not wait for it.
+        p0.handle_peer_lost(PlayerId(1)).unwrap();
+        p0.handle_tick(2, 0.2).unwrap();
+        let x2 = drain(&mut p0)[0].3.clone();
+        // Its late tick-2 iterate arrives: it is back, and that iterate is
+        // its latest.
+        p0.handle_iterate(PlayerId(1), 2, 0, &[7.0, 7.0]).unwrap();
+        p0.handle_tick(3, 0.3).unwrap();
+        assert_eq!(drain(&mut p0), vec![], "waits for it again");
+        p0.handle_timeout(Duration::ZERO);
+        p0.handle_timeout(SECOND);
+        let out = drain(&mut p0);
+        // Past the deadline the late [7, 7] stands in: consensus pulls
+        // towards it with weight alpha * a_01 = 0.5.
+        assert_eq!(out[0].0, 'R');
+        assert!((out[0].3[1] - (x2[1] + 0.5 * (7.0 - x2[1]))).abs() < 1e-12);
     }
 
     #[test]

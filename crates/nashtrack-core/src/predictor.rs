@@ -416,8 +416,13 @@ fn relay_sources(graph: &Graph, me: PlayerId) -> Vec<Option<PlayerId>> {
 }
 
 impl Predictor for VelocityTracker {
+    /// `q + 1` iterates without rounds (the other blocks' velocity comes
+    /// from them), the latest only with rounds.
     fn memory(&self) -> usize {
-        self.q + 1
+        match self.rounds {
+            0 => self.q + 1,
+            _ => 1,
+        }
     }
 
     fn rounds(&self) -> u32 {
@@ -456,9 +461,9 @@ impl Predictor for VelocityTracker {
 
     /// `x_{k|k-1} = x_{k-1} + h w` where `w_j` extrapolates block `j`'s
     /// velocity to the middle of the tick (the second-order
-    /// Adams–Bashforth step, exact for a constant acceleration): `w_j = v_j
-    /// + (age_j + 1/2) (v_j - v_j^prev)`, `age_j` the ticks block `j` is
-    /// behind. Blocks seeded from the iterates (no rounds) use `w_j = v_j`:
+    /// Adams–Bashforth step, exact for a constant acceleration),
+    /// `w_j = v_j + (age_j + 1/2) (v_j - v_j^prev)` with `age_j` the ticks
+    /// block `j` is behind. Blocks seeded from the iterates (no rounds) use `w_j = v_j`:
     /// differencing them again feeds the correction's errors back.
     fn predict(&self, history: &History, out: &mut [f64]) {
         let Some(now) = history.get(0) else { return };
@@ -543,12 +548,12 @@ pub const CATALOGUE: &[(&str, &str)] = &[
         "eq. (yuce) with its velocity scaled by BETA in (0, 1]: x_k + BETA (x_k - x_{k-q})/q; no exchanges",
     ),
     (
-        "taylor:1",
-        "model-based: tracks dx*/dt from J v = -dF/dt (own Jacobian rows and d/dt grad) with step eps, R exchanges per tick",
+        "newton:1",
+        "model-based: x_k + h v, v = dx*/dt from the own rows of J v = -dF/dt (block-Jacobi), others' blocks relayed; R exchanges (R = 0: others from the iterates)",
     ),
     (
-        "newton:1",
-        "model-based: as taylor with block-Jacobi steps J_ii^{-1}; needs |J_ii^-1 J_i,-i| < 1; R exchanges per tick",
+        "taylor:1",
+        "model-based as newton, the own block moved by eps times the residual instead of solved; R exchanges",
     ),
 ];
 
@@ -602,6 +607,7 @@ impl PredictorKind {
     pub fn memory(self, q: usize) -> usize {
         match self {
             PredictorKind::None => 1,
+            PredictorKind::Taylor { rounds } | PredictorKind::Newton { rounds } if rounds > 0 => 1,
             _ => q + 1,
         }
     }
@@ -668,6 +674,206 @@ mod tests {
                 assert!((out[0] - (3.0 + 0.25 * (k + 1) as f64)).abs() < 1e-12);
             }
         }
+    }
+
+    #[test]
+    fn damped_scales_the_velocity_by_beta() {
+        // q = 1, beta = 0.5: x_k + 0.5 (x_k - x_{k-1}).
+        let p = Damped::new(1, 0.5);
+        let mut h = History::new(1, p.memory());
+        let mut out = [0.0];
+        h.push(&[1.0]);
+        p.predict(&h, &mut out);
+        assert_eq!(out, [1.0]);
+        h.push(&[3.0]);
+        p.predict(&h, &mut out);
+        assert_eq!(out, [3.0 + 0.5 * 2.0]);
+    }
+
+    /// Two scalar players on one edge with `grad_i J_i = a_i x_i + b_i
+    /// x_j - c_i(t)`, `c_i(t) = w_i t`: `J v = -dF/dt` is `a_i v_i + b_i v_j
+    /// = w_i`.
+    #[derive(Debug)]
+    struct Linear {
+        i: usize,
+        a: f64,
+        b: f64,
+        w: f64,
+    }
+
+    impl PlayerCost for Linear {
+        fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
+            out[0] = self.a * x[self.i] + self.b * x[1 - self.i] - self.w * t;
+        }
+        fn gradient_rate(&self, _t: f64, _x: &[f64], out: &mut [f64]) {
+            out[0] = -self.w;
+        }
+        fn jacobian_row(&self, _t: f64, _x: &[f64], out: &mut [f64]) {
+            out[self.i] = self.a;
+            out[1 - self.i] = self.b;
+        }
+    }
+
+    fn pair() -> (Graph, [Linear; 2]) {
+        let g = Graph::new(&crate::graph::GraphKind::Path, 2).unwrap();
+        let costs = [
+            Linear {
+                i: 0,
+                a: 2.0,
+                b: 0.5,
+                w: 1.0,
+            },
+            Linear {
+                i: 1,
+                a: 4.0,
+                b: -1.0,
+                w: 2.0,
+            },
+        ];
+        (g, costs)
+    }
+
+    fn setup(g: &Graph, id: u32) -> PredictorSetup<'_> {
+        PredictorSetup {
+            shape: Shape { players: 2, dim: 1 },
+            id: PlayerId(id),
+            graph: g,
+            q: 1,
+            h: 0.1,
+            eps: 0.25,
+        }
+    }
+
+    #[test]
+    fn newton_solves_its_own_row_and_relays_the_neighbours_block() {
+        let (g, costs) = pair();
+        let mut p = VelocityTracker::newton(&setup(&g, 0), 1);
+        let x = [0.3, -0.2];
+        let input = RoundInput {
+            cost: &costs[0],
+            block: 0..1,
+            t: 0.0,
+            x: &x,
+        };
+        let mut h = History::new(2, p.memory());
+        h.push(&x);
+        // Begin: v = 0, own row 2 v_0 + 0.5 v_1 = 1 gives v_0 = 1/2.
+        p.begin(&input, &h);
+        assert_eq!(p.velocity(), &[0.5, 0.0]);
+        // Player 1 sends v^1 = [9, 0.75]: block 1 is taken, block 0 is ours,
+        // then v_0 = (1 - 0.5 * 0.75) / 2.
+        let v1 = [9.0, 0.75];
+        p.round(&input, &Received::fake(PlayerId(1), &v1));
+        assert_eq!(p.velocity(), &[(1.0 - 0.5 * 0.75) / 2.0, 0.75]);
+        // First prediction: no previous tick, so x + h v.
+        let mut out = [0.0; 2];
+        p.predict(&h, &mut out);
+        let v = p.velocity().to_vec();
+        assert_eq!(out, [0.3 + 0.1 * v[0], -0.2 + 0.1 * v[1]]);
+        p.finish();
+        // Next tick: the same velocity again, so w = v (no change to lead).
+        p.begin(&input, &h);
+        p.round(&input, &Received::fake(PlayerId(1), &v1));
+        p.predict(&h, &mut out);
+        assert_eq!(out, [0.3 + 0.1 * v[0], -0.2 + 0.1 * v[1]]);
+    }
+
+    #[test]
+    fn taylor_moves_its_own_block_by_eps_times_the_residual() {
+        let (g, costs) = pair();
+        let mut p = VelocityTracker::taylor(&setup(&g, 1), 1);
+        let x = [0.0, 0.0];
+        let input = RoundInput {
+            cost: &costs[1],
+            block: 1..2,
+            t: 0.0,
+            x: &x,
+        };
+        let mut h = History::new(2, p.memory());
+        h.push(&x);
+        p.begin(&input, &h);
+        // Residual of row 1 at v = 0: -1 * 0 + 4 * 0 - 2 = -2 (rate is -w).
+        assert_eq!(p.velocity(), &[0.0, 0.25 * 2.0]);
+    }
+
+    #[test]
+    fn the_velocity_is_the_equilibrium_s_once_the_rounds_settle() {
+        // Exact solution of [2 0.5; -1 4] v = [1; 2].
+        let (g, costs) = pair();
+        let det = 2.0 * 4.0 + 0.5;
+        let exact = [(4.0 - 0.5 * 2.0) / det, (2.0 * 2.0 + 1.0) / det];
+        let mut p: Vec<VelocityTracker> = (0..2)
+            .map(|i| VelocityTracker::newton(&setup(&g, i), 1))
+            .collect();
+        let x = [0.0, 0.0];
+        let h = {
+            let mut h = History::new(2, 1);
+            h.push(&x);
+            h
+        };
+        for _ in 0..40 {
+            let sent: Vec<Vec<f64>> = p.iter().map(|p| p.shared().to_vec()).collect();
+            for (i, pi) in p.iter_mut().enumerate() {
+                let input = RoundInput {
+                    cost: &costs[i],
+                    block: i..i + 1,
+                    t: 0.0,
+                    x: &x,
+                };
+                pi.begin(&input, &h);
+                pi.round(
+                    &input,
+                    &Received::fake(PlayerId(1 - i as u32), &sent[1 - i]),
+                );
+            }
+        }
+        for pi in &p {
+            for (v, e) in pi.velocity().iter().zip(&exact) {
+                assert!((v - e).abs() < 1e-12, "{v} vs {e}");
+            }
+        }
+    }
+
+    #[test]
+    fn relayed_blocks_come_from_the_nearest_neighbour_and_age_by_hops() {
+        let g = Graph::new(&crate::graph::GraphKind::Ring, 5).unwrap();
+        // Player 0 on a ring of five: neighbours 1 and 4; 2 via 1, 3 via 4.
+        let s = relay_sources(&g, PlayerId(0));
+        let ids: Vec<Option<u32>> = s.iter().map(|m| m.map(|m| m.0)).collect();
+        assert_eq!(ids, vec![None, Some(1), Some(1), Some(4), Some(4)]);
+        assert_eq!(relay_ages(&g, PlayerId(0), 1), vec![0, 0, 1, 1, 0]);
+        assert_eq!(relay_ages(&g, PlayerId(0), 2), vec![0, 0, 0, 0, 0]);
+    }
+
+    #[test]
+    fn the_block_solve_pivots() {
+        let mut a = [0.0, 2.0, 3.0, 1.0];
+        let mut b = [4.0, 5.0];
+        solve_in_place(&mut a, &mut b, 2);
+        // [0 2; 3 1] y = [4; 5]: y = [1, 2].
+        assert!((b[0] - 1.0).abs() < 1e-15 && (b[1] - 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn every_listed_predictor_parses_and_its_name_reads_back() {
+        for (name, _) in CATALOGUE {
+            let k = PredictorKind::parse(name).unwrap();
+            assert_eq!(PredictorKind::parse(&k.name()), Some(k));
+        }
+        for bad in [
+            "dpca:1",
+            "damped:0",
+            "damped:1.5",
+            "newton:x",
+            "newton:1001",
+            "magic",
+        ] {
+            assert_eq!(PredictorKind::parse(bad), None, "{bad}");
+        }
+        assert_eq!(
+            PredictorKind::parse("newton"),
+            Some(PredictorKind::Newton { rounds: 1 })
+        );
     }
 
     #[test]

@@ -90,7 +90,7 @@ impl RunFile {
             graph: Some(s.graph.name()),
             players: Some(s.players),
             dim: Some(s.dim),
-            predictor: Some(s.predictor.name().into()),
+            predictor: Some(s.predictor.name()),
             q: Some(s.q),
             alpha: Some(s.alpha),
             eps: Some(s.eps),

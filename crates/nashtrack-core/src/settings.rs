@@ -139,13 +139,18 @@ impl Settings {
         let memory = self.predictor.memory(self.q);
         let graph = Graph::new(&self.graph, self.players)?;
         // Every player holds N*d entries per history slot, per inbox slot
-        // (`WINDOW` per neighbour), for its estimate, the next iterate and
-        // the coordinator's copy of its report.
+        // (`WINDOW` per neighbour, two more with prediction rounds), for its
+        // estimate, the next iterate and the coordinator's copy of its
+        // report; a predictor with rounds adds its shared vector and `d`
+        // Jacobian rows.
         let n = (self.players * self.dim) as f64;
+        let rounds = self.predictor.rounds() > 0;
+        let per_neighbour = WINDOW + if rounds { 2 } else { 0 };
         let inbox_slots: usize = (0..self.players as u32)
-            .map(|i| graph.neighbours(PlayerId(i)).len() * WINDOW)
+            .map(|i| graph.neighbours(PlayerId(i)).len() * per_neighbour)
             .sum();
-        let per_player = (memory + 3) as f64 * self.players as f64 + inbox_slots as f64;
+        let own = memory + 3 + if rounds { 1 + self.dim } else { 0 };
+        let per_player = own as f64 * self.players as f64 + inbox_slots as f64;
         let bytes = per_player * n * 8.0;
         if bytes > MAX_STATE_BYTES {
             return Err(ConfigError::TooLarge {

@@ -8,8 +8,11 @@
 //!   at settings where the theory holds, sweeps h and tau, and writes the
 //!   figures, `report.md`, `report.html` and the claims table; also
 //!   [`reproduce::plot_traces`] for `nashtrack plot`.
+//! - [`trials`]: grids of settings times seeds on every core, a tidy CSV,
+//!   resumable, and a summary with 95 % intervals (`nashtrack trials`).
 //!
 //! This crate drives the simulator only; it never touches the network.
 
 pub mod figures;
 pub mod reproduce;
+pub mod trials;

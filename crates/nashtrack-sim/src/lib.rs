@@ -797,6 +797,41 @@ mod tests {
         );
     }
 
+    /// The model-based predictor's law: with the velocity of `x*` tracked
+    /// exactly (an affine game, one relay round), the lag a correction
+    /// leaves is gone and the tail error falls like h^2 (the local
+    /// differences of the ratios approach 4 as h halves), and it is lower
+    /// than DPCA's at the same exchanges per tick. Regime: robots, eps =
+    /// 0.5, 300 s, h from 0.05 down to 0.0125.
+    #[test]
+    fn the_velocity_tracker_s_error_scales_like_h_squared_and_beats_dpca() {
+        let run = |predictor: PredictorKind, tau: u32, h: f64| {
+            let mut s = Settings::paper();
+            s.eps = 0.5;
+            s.q = 1;
+            s.tau = tau;
+            s.h = h;
+            s.ticks = (300.0 / h) as u64;
+            s.predictor = predictor;
+            tail_mean(&run_rows(&s.validate().unwrap()).unwrap())
+        };
+        let newton = PredictorKind::Newton { rounds: 1 };
+        let errs: Vec<f64> = [0.05, 0.025, 0.0125]
+            .iter()
+            .map(|&h| run(newton, 1, h))
+            .collect();
+        let ratios: Vec<f64> = errs.windows(2).map(|w| w[0] / w[1]).collect();
+        eprintln!("newton:1 errors {errs:?}, ratios {ratios:?}");
+        assert!(
+            ratios.iter().all(|r| (3.5..4.5).contains(r)),
+            "ratios {ratios:?} of {errs:?}"
+        );
+        // Two exchanges per tick each: one round and one correction step
+        // against two correction steps.
+        let dpca = run(PredictorKind::Dpca, 2, 0.05);
+        assert!(errs[0] < 0.5 * dpca, "newton:1 {} vs dpca {dpca}", errs[0]);
+    }
+
     fn lossy_rows(spec: &RunSpec, faults: LinkFaults) -> (Vec<Row>, LinkStats, u64) {
         let mut sim = Simulation::with_faults(spec, faults).unwrap();
         let mut rows = Vec::new();
@@ -930,7 +965,20 @@ mod tests {
 
     #[test]
     fn a_crashed_player_restarts_rejoins_and_the_error_recovers_the_same_way_twice() {
-        let spec = rejoin_spec();
+        crashed_player_recovers(&rejoin_spec());
+    }
+
+    /// The same with prediction rounds: a rejoined player's late round
+    /// vectors mark it back, so its neighbours wait for it again.
+    #[test]
+    fn a_crashed_player_recovers_with_prediction_rounds_too() {
+        let mut s = rejoin_spec().settings;
+        s.predictor = PredictorKind::Newton { rounds: 1 };
+        crashed_player_recovers(&s.validate().unwrap());
+    }
+
+    fn crashed_player_recovers(spec: &RunSpec) {
+        let spec = spec.clone();
         let clean = run_rows(&spec).unwrap();
         let faults = [
             faults::Fault::Crash {

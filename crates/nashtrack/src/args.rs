@@ -106,6 +106,26 @@ pub enum Command {
         #[arg(long)]
         quick: bool,
     },
+    /// Run a grid of settings times seeds in the simulator, on every core:
+    /// one CSV row per (setting, seed); rows already in the output are
+    /// skipped, so an interrupted run resumes.
+    Trials {
+        /// Grid file: run-file keys, any value a list; `seeds = [..]`.
+        #[arg(long)]
+        config: PathBuf,
+        /// CSV to write (appended to when it holds rows already).
+        #[arg(long, default_value = "trials.csv")]
+        out: PathBuf,
+        /// Also write a Markdown summary (mean and 95 % interval per
+        /// setting) here, with a figure next to it.
+        #[arg(long)]
+        summary: Option<PathBuf>,
+        /// Worker threads (default: every core).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// List the predictors `--predictor` accepts: name, then what it does.
+    Predictors,
     /// Plot the error curves of one or more traces on one figure.
     Plot {
         /// Trace CSV files written by sim, launch or the compose demo.

@@ -133,6 +133,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reproduce { out_dir, quick } => reproduce(&out_dir, quick),
         Command::Plot { traces, out } => plot(&traces, &out),
+        Command::Trials {
+            config,
+            out,
+            summary,
+            threads,
+        } => trials(&config, &out, summary.as_deref(), threads),
+        Command::Predictors => {
+            for (name, what) in nashtrack_core::predictor::CATALOGUE {
+                println!("{name:<12} {what}");
+            }
+            Ok(())
+        }
     }
 }
 
@@ -162,6 +174,12 @@ fn sim(
     result?;
     println!("{}", spec.game.describe());
     summary.print();
+    println!(
+        "exchanges per tick  {} ({} prediction rounds + {} correction steps)",
+        spec.settings.steps_per_tick(),
+        spec.settings.predictor.rounds(),
+        spec.settings.tau
+    );
     if faults.is_some() {
         let s = sim.link_stats();
         let degraded: u64 = sim.players().iter().map(|p| p.degraded_steps()).sum();
@@ -243,6 +261,70 @@ fn reproduce(dir: &std::path::Path, quick: bool) -> anyhow::Result<()> {
         );
     }
     println!("wrote {} files into {}", report.files.len(), dir.display());
+    Ok(())
+}
+
+fn trials(
+    config: &std::path::Path,
+    out: &std::path::Path,
+    summary: Option<&std::path::Path>,
+    threads: Option<usize>,
+) -> anyhow::Result<()> {
+    use nashtrack_report::trials;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    let text = std::fs::read_to_string(config)
+        .with_context(|| format!("cannot read grid file {}", config.display()))?;
+    let grid = trials::Grid::parse(&text).with_context(|| format!("{}", config.display()))?;
+    let threads = threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build();
+            if let Ok(rt) = rt {
+                if rt.block_on(tokio::signal::ctrl_c()).is_ok() {
+                    eprintln!("interrupted: finishing the trials under way; run the same command again to resume");
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
+        });
+    }
+    let bar = progress::count(grid.trials.len() as u64, "trials");
+    let outcome = trials::run_grid(
+        &grid,
+        out,
+        threads,
+        &|done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        },
+        &stop,
+    )?;
+    bar.finish_and_clear();
+    let failed = outcome.rows.iter().filter(|r| r.status != "ok").count();
+    println!(
+        "{} trials: {} run now, {} already in {}, {} left (interrupted); {} of {} rows did not finish",
+        grid.trials.len(),
+        outcome.ran,
+        outcome.skipped,
+        out.display(),
+        outcome.left,
+        failed,
+        outcome.rows.len()
+    );
+    if let Some(md) = summary {
+        for f in trials::write_summary(&outcome.rows, md)? {
+            println!("wrote {}", f.display());
+        }
+    }
+    if outcome.left > 0 {
+        anyhow::bail!("interrupted with {} trials left", outcome.left);
+    }
     Ok(())
 }
 

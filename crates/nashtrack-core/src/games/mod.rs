@@ -106,6 +106,7 @@ mod tests {
                 );
             }
         }
+        check_derivatives(game, t, x);
         if let Some(q) = game.affine_jacobian() {
             let mut off = vec![0.0; shape.len()];
             game.affine_offset(t, &mut off);
@@ -115,6 +116,47 @@ mod tests {
                     (qx[a] + off[a] - full[a]).abs() < 1e-9 * (1.0 + full[a].abs()),
                     "affine form at {a}"
                 );
+            }
+        }
+    }
+
+    /// Checks every player's `d/dt grad_i J_i` and own Jacobian rows (what
+    /// model-based predictors read) against central differences of its
+    /// gradient.
+    fn check_derivatives(game: &dyn Game, t: f64, x: &[f64]) {
+        let shape = game.shape();
+        let (n, d) = (shape.len(), shape.dim);
+        for i in 0..shape.players {
+            let c = game.cost(PlayerId(i as u32));
+            let grad = |t: f64, x: &[f64]| {
+                let mut g = vec![0.0; d];
+                c.partial_gradient(t, x, &mut g);
+                g
+            };
+            let close = |a: f64, fd: f64, what: &str| {
+                assert!(
+                    (a - fd).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "player {i} {what}: exact {a}, differences {fd}"
+                )
+            };
+            let mut rate = vec![0.0; d];
+            c.gradient_rate(t, x, &mut rate);
+            let dt = 1e-5 * (1.0 + t.abs());
+            let (hi, lo) = (grad(t + dt, x), grad(t - dt, x));
+            for r in 0..d {
+                close(rate[r], (hi[r] - lo[r]) / (2.0 * dt), "rate");
+            }
+            let mut jac = vec![0.0; d * n];
+            c.jacobian_row(t, x, &mut jac);
+            for col in 0..n {
+                let step = 1e-5 * (1.0 + x[col].abs());
+                let (mut xp, mut xm) = (x.to_vec(), x.to_vec());
+                xp[col] += step;
+                xm[col] -= step;
+                let (hi, lo) = (grad(t, &xp), grad(t, &xm));
+                for r in 0..d {
+                    close(jac[r * n + col], (hi[r] - lo[r]) / (2.0 * step), "jacobian");
+                }
             }
         }
     }
