@@ -566,18 +566,86 @@ fn label(g: &Group, varying: &[usize]) -> String {
     }
 }
 
+/// For every setting of the columns other than `over`, the group with the
+/// lowest mean tail error over the values of `over` (a run that failed or
+/// whose error is not finite never wins), in first-seen order.
+pub fn best_over(groups: &[Group], over: &[usize]) -> Vec<Group> {
+    let mut best: Vec<Group> = Vec::new();
+    let key = |g: &Group| -> Vec<String> {
+        let mut k = g.settings.clone();
+        for &c in over {
+            k[c].clear();
+        }
+        k
+    };
+    let score = |g: &Group| match g.failed == 0 && g.tail_mean.mean.is_finite() {
+        true => g.tail_mean.mean,
+        false => f64::INFINITY,
+    };
+    for g in groups {
+        match best.iter_mut().find(|b| key(b) == key(g)) {
+            Some(b) if score(g) < score(b) => *b = g.clone(),
+            Some(_) => {}
+            None => best.push(g.clone()),
+        }
+    }
+    best
+}
+
+/// The table rows of `groups`, labelled by the `varying` columns.
+fn table(groups: &[Group], varying: &[usize]) -> String {
+    let mut text = String::from(
+        "| setting | exchanges/tick | seeds | failed | tail error | final consensus error |\n|---|---:|---:|---:|---|---|\n",
+    );
+    for g in groups {
+        text += &format!(
+            "| {} | {} | {} | {} | {} | {} |\n",
+            label(g, varying),
+            g.exchanges_per_tick,
+            g.seeds,
+            g.failed,
+            g.tail_mean.show(),
+            g.final_consensus.show()
+        );
+    }
+    text
+}
+
 /// Writes the summary: a Markdown table of every setting's mean and 95 %
 /// interval, and a figure (`<stem>.svg`, `<stem>.png` next to it) of the
 /// tail error against exchanges per tick, one line per setting of the
-/// other varying columns. Returns the files written.
-pub fn write_summary(rows: &[TrialRow], md: &Path) -> Result<Vec<PathBuf>, TrialsError> {
+/// other varying columns. With `best` columns (e.g. `q`), the figure and a
+/// second table keep only the best value of those columns per setting of
+/// the others. Returns the files written.
+pub fn write_summary(
+    rows: &[TrialRow],
+    md: &Path,
+    best: &[String],
+) -> Result<Vec<PathBuf>, TrialsError> {
     let groups = summarise(rows);
     let varying = varying_columns(&groups);
+    let mut over = Vec::new();
+    for b in best {
+        match SETTING_COLUMNS.iter().position(|c| c == b) {
+            Some(c) if c + 1 < SETTING_COLUMNS.len() => over.push(c),
+            _ => {
+                return Err(TrialsError::Output {
+                    path: md.display().to_string(),
+                    why: format!("cannot take the best over `{b}`: not a setting column (seed excluded)"),
+                })
+            }
+        }
+    }
+    let shown = match over.is_empty() {
+        true => groups.clone(),
+        false => best_over(&groups, &over),
+    };
+    let line_cols: Vec<usize> = varying.iter().copied().filter(|c| !over.contains(c)).collect();
     let stem = md.with_extension("");
     let mut files = Vec::new();
     let figure = stem.file_name().map(|s| s.to_string_lossy().to_string());
     if !groups.is_empty() {
-        files.extend(figures::render(&tail_figure(&groups, &varying), &stem)?);
+        files.extend(figures::render(&tail_figure(&shown, &line_cols), &stem)?);
     }
     let mut text = String::from("# Trials\n\n");
     if let Some(g) = groups.first() {
@@ -588,18 +656,13 @@ pub fn write_summary(rows: &[TrialRow], md: &Path) -> Result<Vec<PathBuf>, Trial
         text += &format!("Fixed: {}.\n\n", fixed.join(", "));
     }
     text += "Tail error: the mean tracking error over k >= ticks/2, averaged over seeds, with the half-width of a 95 % Student-t interval.\n\n";
-    text += "| setting | exchanges/tick | seeds | failed | tail error | final consensus error |\n|---|---:|---:|---:|---|---|\n";
-    for g in &groups {
-        text += &format!(
-            "| {} | {} | {} | {} | {} | {} |\n",
-            label(g, &varying),
-            g.exchanges_per_tick,
-            g.seeds,
-            g.failed,
-            g.tail_mean.show(),
-            g.final_consensus.show()
-        );
+    if !over.is_empty() {
+        let names: Vec<&str> = over.iter().map(|&c| SETTING_COLUMNS[c]).collect();
+        text += &format!("## Best over {}\n\n", names.join(", "));
+        text += &table(&shown, &varying);
+        text += "\n## Every setting\n\n";
     }
+    text += &table(&groups, &varying);
     if let Some(f) = figure {
         text += &format!("\n![tail error against exchanges per tick]({f}.svg)\n");
     }
@@ -643,13 +706,17 @@ fn tail_figure(groups: &[Group], varying: &[usize]) -> Lines {
     for (i, (name, mut pts)) in lines.into_iter().enumerate() {
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
         let c = figures::colour(i);
-        let mut s = Series::line(name, pts.iter().map(|p| (p.0, p.1)).collect(), c);
-        s.markers = true;
-        series.push(s);
+        let means: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.1)).collect();
+        let mut dots = Series::line("", means.clone(), c);
+        dots.markers = true;
+        dots.legend = false;
+        series.push(Series::line(name, means, c));
+        series.push(dots);
         for sign in [-1.0, 1.0] {
+            // An interval under 1 % of the mean would only thicken the line.
             let band: Vec<(f64, f64)> = pts
                 .iter()
-                .filter(|p| p.2.is_finite())
+                .filter(|p| p.2.is_finite() && p.2 > 0.01 * p.1)
                 .map(|p| (p.0, p.1 + sign * p.2))
                 .filter(|p| p.1 > 0.0)
                 .collect();

@@ -123,6 +123,11 @@ pub enum Command {
         /// Worker threads (default: every core).
         #[arg(long)]
         threads: Option<usize>,
+        /// In the summary's figure and a second table, keep only the best
+        /// value of this setting (e.g. `q`) per setting of the others
+        /// (repeatable).
+        #[arg(long)]
+        best_over: Vec<String>,
     },
     /// List the predictors `--predictor` accepts: name, then what it does.
     Predictors,

@@ -138,7 +138,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             out,
             summary,
             threads,
-        } => trials(&config, &out, summary.as_deref(), threads),
+            best_over,
+        } => trials(&config, &out, summary.as_deref(), threads, &best_over),
         Command::Predictors => {
             for (name, what) in nashtrack_core::predictor::CATALOGUE {
                 println!("{name:<12} {what}");
@@ -269,6 +270,7 @@ fn trials(
     out: &std::path::Path,
     summary: Option<&std::path::Path>,
     threads: Option<usize>,
+    best_over: &[String],
 ) -> anyhow::Result<()> {
     use nashtrack_report::trials;
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -318,7 +320,7 @@ fn trials(
         outcome.rows.len()
     );
     if let Some(md) = summary {
-        for f in trials::write_summary(&outcome.rows, md)? {
+        for f in trials::write_summary(&outcome.rows, md, best_over)? {
             println!("wrote {}", f.display());
         }
     }
