@@ -2080,3 +2080,117 @@ fn a_hundred_players_start_in_peer_mode_and_equal_sim() {
         o["startup_seconds"].as_f64().unwrap()
     );
 }
+
+#[test]
+fn predictors_are_listed_one_per_line_and_every_one_runs() {
+    let out = ok(&run_with_timeout(
+        Command::new(BIN).arg("predictors"),
+        Duration::from_secs(30),
+    ));
+    let names: Vec<&str> = out
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["dpca", "none", "damped:0.5", "newton:1", "taylor:1"],
+        "{out}"
+    );
+    assert!(
+        out.lines().all(|l| l.split_whitespace().count() > 3),
+        "{out}"
+    );
+    for name in names {
+        let trace = tmp(&format!("listed-{}.csv", name.replace(':', "-")));
+        let s = ok(&run_with_timeout(
+            Command::new(BIN)
+                .args([
+                    "sim",
+                    "--ticks=50",
+                    "--eps=0.5",
+                    "--predictor",
+                    name,
+                    "--out",
+                ])
+                .arg(&trace),
+            Duration::from_secs(60),
+        ));
+        let rounds = name
+            .strip_prefix("newton:")
+            .or(name.strip_prefix("taylor:"));
+        let want = 1 + rounds.map_or(0, |r| r.parse::<u32>().unwrap());
+        assert!(
+            s.contains(&format!("exchanges per tick  {want} ")),
+            "{name}: {s}"
+        );
+    }
+    let bad = run_with_timeout(
+        Command::new(BIN).args(["sim", "--predictor=newton:x", "--out=/dev/null"]),
+        Duration::from_secs(30),
+    );
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("invalid `predictor`"));
+}
+
+#[test]
+fn trials_write_a_row_per_run_resume_and_summarise() {
+    let grid = tmp("grid.toml");
+    std::fs::write(
+        &grid,
+        "scenario = \"quadratic\"\neps = 0.5\nq = 1\nticks = 200\nseeds = [0, 1, 2]\n\
+         [[grid]]\npredictor = \"dpca\"\ntau = [1, 2]\n\
+         [[grid]]\npredictor = \"newton:1\"\ntau = 1\n",
+    )
+    .unwrap();
+    let csv = tmp("trials.csv");
+    let md = tmp("trials.md");
+    let _ = std::fs::remove_file(&csv);
+    let trials = |summary: bool| {
+        let mut c = Command::new(BIN);
+        c.arg("trials")
+            .arg("--config")
+            .arg(&grid)
+            .arg("--out")
+            .arg(&csv);
+        if summary {
+            c.arg("--summary").arg(&md).args(["--best-over", "q"]);
+        }
+        ok(&run_with_timeout(&mut c, Duration::from_secs(120)))
+    };
+    let first = trials(false);
+    assert!(first.contains("9 trials: 9 run now, 0 already"), "{first}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 10, "{text}");
+    assert!(lines[0].starts_with("scenario,graph,players,dim,predictor,q,alpha,eps,h,tau,ticks,seed,exchanges_per_tick,tail_mean_tracking"));
+    // A second run skips every row and rewrites nothing.
+    let again = trials(true);
+    assert!(again.contains("9 trials: 0 run now, 9 already"), "{again}");
+    assert_eq!(std::fs::read_to_string(&csv).unwrap(), text);
+    // The rows equal sim's own summary of the same run.
+    let row = lines[1..]
+        .iter()
+        .find(|l| l.contains(",newton:1,") && l.contains(",200,1,"))
+        .unwrap();
+    let tail: f64 = row.split(',').nth(13).unwrap().parse().unwrap();
+    let s = ok(&run_with_timeout(
+        Command::new(BIN).args([
+            "sim",
+            "--scenario=quadratic",
+            "--eps=0.5",
+            "--ticks=200",
+            "--seed=1",
+            "--predictor=newton:1",
+            "--out=/dev/null",
+        ]),
+        Duration::from_secs(60),
+    ));
+    assert!(s.contains(&format!("mean {tail:.6e}")), "{tail} vs\n{s}");
+    let summary = std::fs::read_to_string(&md).unwrap();
+    assert!(summary.contains("## Best over q"), "{summary}");
+    assert!(
+        summary.contains("| predictor=newton:1 tau=1 | 2 | 3 | 0 |"),
+        "{summary}"
+    );
+    assert_png_is_a_picture(&md.with_extension("png"));
+}

@@ -631,7 +631,9 @@ pub fn write_summary(
             _ => {
                 return Err(TrialsError::Output {
                     path: md.display().to_string(),
-                    why: format!("cannot take the best over `{b}`: not a setting column (seed excluded)"),
+                    why: format!(
+                        "cannot take the best over `{b}`: not a setting column (seed excluded)"
+                    ),
                 })
             }
         }
@@ -640,7 +642,11 @@ pub fn write_summary(
         true => groups.clone(),
         false => best_over(&groups, &over),
     };
-    let line_cols: Vec<usize> = varying.iter().copied().filter(|c| !over.contains(c)).collect();
+    let line_cols: Vec<usize> = varying
+        .iter()
+        .copied()
+        .filter(|c| !over.contains(c))
+        .collect();
     let stem = md.with_extension("");
     let mut files = Vec::new();
     let figure = stem.file_name().map(|s| s.to_string_lossy().to_string());
