@@ -154,16 +154,24 @@ fn short(v: f64) -> String {
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
+/// Whether a log axis over these values would span a decade: plotters
+/// labels a log axis at powers of ten (and a few multiples), so one that
+/// spans less is left nearly unlabelled and is drawn linear instead.
+fn spans_a_decade(values: impl Iterator<Item = f64>) -> bool {
+    let (lo, hi) = range(values, true);
+    hi / lo >= 20.0
+}
+
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-    let (x0, x1) = range(
-        p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0)),
-        p.log_x,
-    );
-    let (y0, y1) = range(
-        p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1)),
-        p.log_y,
-    );
+    let xs = || p.series.iter().flat_map(|s| s.points.iter().map(|q| q.0));
+    let ys = || p.series.iter().flat_map(|s| s.points.iter().map(|q| q.1));
+    let mut p = p.clone();
+    p.log_x &= spans_a_decade(xs());
+    p.log_y &= spans_a_decade(ys());
+    let p = &p;
+    let (x0, x1) = range(xs(), p.log_x);
+    let (y0, y1) = range(ys(), p.log_y);
     let area = match &p.note {
         Some(note) => {
             let (top, rest) = area.split_vertically(22);
@@ -187,6 +195,10 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             let mut chart = $chart.map_err(e)?;
             chart
                 .configure_mesh()
+                // Enough key points that a log axis spanning less than a
+                // decade still gets labels.
+                .x_labels(if p.log_x { 16 } else { 10 })
+                .y_labels(if p.log_y { 16 } else { 10 })
                 .x_desc(p.x_label.as_str())
                 .y_desc(p.y_label.as_str())
                 .label_style(("sans-serif", 13))
@@ -273,7 +285,12 @@ impl Figure for Lines {
 #[derive(Clone, Debug)]
 pub struct Frame {
     pub t: f64,
+    /// Each robot's own strategy `x^i_i` as it reports it.
     pub robots: Vec<(f64, f64)>,
+    /// Each robot's equilibrium position `x*_i(t)`: where it should be.
+    pub equilibrium: Vec<(f64, f64)>,
+    /// Each robot's recent positions, oldest first (its trail).
+    pub trails: Vec<Vec<(f64, f64)>>,
     pub intruders: Vec<(f64, f64)>,
     pub target: (f64, f64),
 }
@@ -282,35 +299,38 @@ pub struct Frame {
 #[derive(Clone, Debug)]
 pub struct Positions {
     pub frames: Vec<Frame>,
+    /// How long the trails are, for the legend.
+    pub trail_seconds: f64,
 }
 
 impl Figure for Positions {
     fn size(&self) -> (u32, u32) {
-        (1000, 820)
+        (1100, 900)
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
         let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
-        let all = self.frames.iter().flat_map(|f| {
-            f.robots
-                .iter()
-                .chain(&f.intruders)
-                .chain(std::iter::once(&f.target))
-        });
-        let pts: Vec<(f64, f64)> = all.copied().collect();
+        let pts: Vec<(f64, f64)> = self
+            .frames
+            .iter()
+            .flat_map(|f| {
+                f.robots
+                    .iter()
+                    .chain(&f.intruders)
+                    .chain(&f.equilibrium)
+                    .chain(f.trails.iter().flatten())
+                    .chain(std::iter::once(&f.target))
+                    .copied()
+                    .collect::<Vec<_>>()
+            })
+            .collect();
         let (x0, x1) = range(pts.iter().map(|p| p.0), false);
         let (y0, y1) = range(pts.iter().map(|p| p.1), false);
         let cols = 2;
         let rows = self.frames.len().div_ceil(cols).max(1);
         for (area, f) in root.split_evenly((rows, cols)).iter().zip(&self.frames) {
-            let Frame {
-                t,
-                robots,
-                intruders,
-                target,
-            } = f;
             let mut chart = ChartBuilder::on(area)
-                .caption(format!("t = {t} s"), ("sans-serif", 18))
+                .caption(format!("t = {} s", f.t), ("sans-serif", 18))
                 .margin(8)
                 .x_label_area_size(40)
                 .y_label_area_size(50)
@@ -325,15 +345,46 @@ impl Figure for Positions {
                 .draw()
                 .map_err(e)?;
             let blue = colour(0);
+            let green = colour(2);
             let grey = RGBColor(90, 90, 90);
             let red = colour(1);
+            let light = RGBColor(120, 170, 220);
+            let trail = format!("trails (last {} s)", self.trail_seconds);
+            for (n, tr) in f.trails.iter().enumerate() {
+                let a = chart
+                    .draw_series(LineSeries::new(tr.iter().copied(), light.stroke_width(2)))
+                    .map_err(e)?;
+                if n == 0 {
+                    a.label(trail.as_str()).legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 16, y)], light.stroke_width(2))
+                    });
+                }
+            }
+            // From each robot to where it should be: the lag.
             chart
-                .draw_series(robots.iter().map(|&p| Circle::new(p, 6, blue.filled())))
+                .draw_series(
+                    f.robots
+                        .iter()
+                        .zip(&f.equilibrium)
+                        .map(|(&r, &q)| PathElement::new(vec![r, q], green.stroke_width(1))),
+                )
+                .map_err(e)?;
+            chart
+                .draw_series(f.robots.iter().map(|&p| Circle::new(p, 6, blue.filled())))
                 .map_err(e)?
-                .label("robots x_i")
+                .label("robots x^i_i")
                 .legend(move |(x, y)| Circle::new((x + 8, y), 5, blue.filled()));
             chart
-                .draw_series(intruders.iter().map(|&(x, y)| {
+                .draw_series(
+                    f.equilibrium
+                        .iter()
+                        .map(|&p| Cross::new(p, 7, green.stroke_width(3))),
+                )
+                .map_err(e)?
+                .label("equilibrium x*_i(t)")
+                .legend(move |(x, y)| Cross::new((x + 8, y), 5, green.stroke_width(3)));
+            chart
+                .draw_series(f.intruders.iter().map(|&(x, y)| {
                     Rectangle::new(
                         [(x - 0.45, y - 0.45), (x + 0.45, y + 0.45)],
                         grey.stroke_width(2),
@@ -346,7 +397,7 @@ impl Figure for Positions {
                 });
             chart
                 .draw_series(std::iter::once(TriangleMarker::new(
-                    *target,
+                    f.target,
                     9,
                     red.filled(),
                 )))
@@ -362,6 +413,229 @@ impl Figure for Positions {
                 .draw()
                 .map_err(e)?;
         }
+        Ok(())
+    }
+}
+
+/// One panel of a heat map: a value per (column, row) cell.
+#[derive(Clone, Debug)]
+pub struct HeatPanel {
+    pub title: String,
+    pub x_label: String,
+    pub y_label: String,
+    /// Column and row labels (left to right, bottom to top).
+    pub columns: Vec<String>,
+    pub rows: Vec<String>,
+    /// `values[row][column]`; `NaN` for a cell with no value (drawn grey).
+    pub values: Vec<Vec<f64>>,
+    /// Cells outlined in black (`outlined[row][column]`).
+    pub outlined: Vec<Vec<bool>>,
+    /// A cell marked with a star and a note (e.g. the printed settings).
+    pub marked: Option<(usize, usize, String)>,
+}
+
+/// Heat maps on a shared logarithmic colour scale, with the values
+/// printed in the cells.
+#[derive(Clone, Debug)]
+pub struct HeatMap {
+    pub panels: Vec<HeatPanel>,
+    /// What the colour means (for the scale).
+    pub scale_label: String,
+    /// A line under the panels: what the outline means.
+    pub caption: String,
+}
+
+/// A perceptually ordered colour for `f` in [0, 1] (viridis, piecewise).
+pub fn viridis(f: f64) -> RGBColor {
+    const STOPS: [(f64, f64, f64); 5] = [
+        (68.0, 1.0, 84.0),
+        (59.0, 82.0, 139.0),
+        (33.0, 145.0, 140.0),
+        (94.0, 201.0, 98.0),
+        (253.0, 231.0, 37.0),
+    ];
+    let f = f.clamp(0.0, 1.0) * (STOPS.len() - 1) as f64;
+    let i = (f.floor() as usize).min(STOPS.len() - 2);
+    let u = f - i as f64;
+    let (a, b) = (STOPS[i], STOPS[i + 1]);
+    let mix = |x: f64, y: f64| (x + (y - x) * u).round() as u8;
+    RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// A value in three significant digits, short.
+pub fn short_value(v: f64) -> String {
+    if !v.is_finite() {
+        return "—".into();
+    }
+    let a = v.abs();
+    if a == 0.0 {
+        return "0".into();
+    }
+    if !(1e-2..1e4).contains(&a) {
+        return format!("{v:.1e}");
+    }
+    let decimals = (2 - a.log10().floor() as i32).max(0) as usize;
+    format!("{v:.decimals$}")
+}
+
+impl Figure for HeatMap {
+    fn size(&self) -> (u32, u32) {
+        (700 * self.panels.len() as u32 + 120, 640)
+    }
+
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String> {
+        let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+        let logs: Vec<f64> = self
+            .panels
+            .iter()
+            .flat_map(|p| p.values.iter().flatten())
+            .filter(|v| v.is_finite() && **v > 0.0)
+            .map(|v| v.log10())
+            .collect();
+        let lo = logs.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = logs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let (lo, hi) = if lo.is_finite() && hi > lo {
+            (lo, hi)
+        } else {
+            (0.0, 1.0)
+        };
+        let frac = |v: f64| (v.log10() - lo) / (hi - lo);
+        let (main, bottom) = root.split_vertically(root.dim_in_pixel().1 - 40);
+        bottom
+            .draw(&Text::new(
+                self.caption.clone(),
+                (20, 10),
+                ("sans-serif", 14).into_font(),
+            ))
+            .map_err(e)?;
+        let width = main.dim_in_pixel().0;
+        let (maps, scale) = main.split_horizontally(width - 120);
+        let areas = maps.split_evenly((1, self.panels.len()));
+        for (area, p) in areas.iter().zip(&self.panels) {
+            let nx = p.columns.len();
+            let ny = p.rows.len();
+            let mut chart = ChartBuilder::on(area)
+                .caption(&p.title, ("sans-serif", 16))
+                .margin(10)
+                .x_label_area_size(44)
+                .y_label_area_size(60)
+                .build_cartesian_2d(0.0..nx as f64, 0.0..ny as f64)
+                .map_err(e)?;
+            let (cols, rows) = (p.columns.clone(), p.rows.clone());
+            chart
+                .configure_mesh()
+                .disable_mesh()
+                .x_labels(nx * 2 + 1)
+                .y_labels(ny * 2 + 1)
+                .x_label_formatter(&|v| {
+                    let i = v.floor() as usize;
+                    match (v.fract() - 0.5).abs() < 1e-6 && i < cols.len() {
+                        true => cols[i].clone(),
+                        false => String::new(),
+                    }
+                })
+                .y_label_formatter(&|v| {
+                    let i = v.floor() as usize;
+                    match (v.fract() - 0.5).abs() < 1e-6 && i < rows.len() {
+                        true => rows[i].clone(),
+                        false => String::new(),
+                    }
+                })
+                .x_desc(p.x_label.as_str())
+                .y_desc(p.y_label.as_str())
+                .label_style(("sans-serif", 13))
+                .axis_desc_style(("sans-serif", 14))
+                .draw()
+                .map_err(e)?;
+            for (r, row) in p.values.iter().enumerate() {
+                for (c, &v) in row.iter().enumerate() {
+                    let (x, y) = (c as f64, r as f64);
+                    let fill = if v.is_finite() && v > 0.0 {
+                        viridis(frac(v))
+                    } else {
+                        RGBColor(200, 200, 200)
+                    };
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            [(x, y), (x + 1.0, y + 1.0)],
+                            fill.filled(),
+                        )))
+                        .map_err(e)?;
+                    let dark = v.is_finite() && v > 0.0 && frac(v) < 0.6;
+                    let ink = if dark { WHITE } else { BLACK };
+                    chart
+                        .draw_series(std::iter::once(Text::new(
+                            short_value(v),
+                            (x + 0.12, y + 0.62),
+                            ("sans-serif", 12).into_font().color(&ink),
+                        )))
+                        .map_err(e)?;
+                    if p.outlined.get(r).and_then(|o| o.get(c)) == Some(&true) {
+                        chart
+                            .draw_series(std::iter::once(Rectangle::new(
+                                [(x + 0.03, y + 0.03), (x + 0.97, y + 0.97)],
+                                BLACK.stroke_width(3),
+                            )))
+                            .map_err(e)?;
+                    }
+                }
+            }
+            if let Some((c, r, note)) = &p.marked {
+                let (x, y) = (*c as f64 + 0.8, *r as f64 + 0.25);
+                chart
+                    .draw_series(std::iter::once(Circle::new(
+                        (x, y),
+                        7,
+                        RGBColor(230, 20, 20).filled(),
+                    )))
+                    .map_err(e)?;
+                chart
+                    .draw_series(std::iter::once(Text::new(
+                        note.clone(),
+                        (*c as f64 + 0.05, *r as f64 + 0.08),
+                        ("sans-serif", 11).into_font().color(&RGBColor(200, 0, 0)),
+                    )))
+                    .map_err(e)?;
+            }
+        }
+        // The colour scale.
+        let mut bar = ChartBuilder::on(&scale)
+            .margin_top(40)
+            .margin_bottom(50)
+            .margin_right(50)
+            .y_label_area_size(0)
+            .right_y_label_area_size(40)
+            .build_cartesian_2d(0.0..1.0, lo..hi)
+            .map_err(e)?;
+        bar.configure_mesh()
+            .disable_mesh()
+            .disable_x_axis()
+            .y_label_formatter(&|v| {
+                // Two significant digits: the scale is logarithmic.
+                let x = 10f64.powf(*v);
+                let mag = 10f64.powf(x.log10().floor() - 1.0);
+                short_value((x / mag).round() * mag)
+            })
+            .label_style(("sans-serif", 12))
+            .draw()
+            .map_err(e)?;
+        let steps = 60;
+        for i in 0..steps {
+            let a = lo + (hi - lo) * i as f64 / steps as f64;
+            let b = lo + (hi - lo) * (i + 1) as f64 / steps as f64;
+            bar.draw_series(std::iter::once(Rectangle::new(
+                [(0.0, a), (1.0, b)],
+                viridis(i as f64 / (steps - 1) as f64).filled(),
+            )))
+            .map_err(e)?;
+        }
+        scale
+            .draw(&Text::new(
+                self.scale_label.clone(),
+                (0, 12),
+                ("sans-serif", 12).into_font(),
+            ))
+            .map_err(e)?;
         Ok(())
     }
 }

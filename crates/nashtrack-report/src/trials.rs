@@ -73,6 +73,8 @@ pub const SETTING_COLUMNS: &[&str] = &[
 /// The measured columns of the CSV, after the settings.
 pub const RESULT_COLUMNS: &[&str] = &[
     "exchanges_per_tick",
+    "initial_tracking",
+    "initial_consensus",
     "tail_mean_tracking",
     "tail_max_tracking",
     "final_tracking",
@@ -187,6 +189,9 @@ pub struct TrialRow {
     /// The settings columns, as text (the key for resuming).
     pub settings: Vec<String>,
     pub exchanges_per_tick: u32,
+    /// The errors at tick 0.
+    pub initial_tracking: f64,
+    pub initial_consensus: f64,
     pub tail_mean: f64,
     pub tail_max: f64,
     pub final_tracking: f64,
@@ -220,6 +225,7 @@ pub fn run_trial(s: &Settings) -> TrialRow {
     let started = Instant::now();
     let half = s.ticks / 2;
     let (mut n, mut sum, mut max) = (0u64, 0.0, 0.0f64);
+    let mut first: Option<Row> = None;
     let mut last: Option<Row> = None;
     let status = match s.validate().map_err(|e| e.to_string()).and_then(|spec| {
         let mut sim = Simulation::new(&spec).map_err(|e| e.to_string())?;
@@ -229,6 +235,7 @@ pub fn run_trial(s: &Settings) -> TrialRow {
                 sum += r.tracking_error;
                 max = max.max(r.tracking_error);
             }
+            first = first.or(Some(*r));
             last = Some(*r);
         })
         .map_err(|e| e.to_string())
@@ -241,6 +248,8 @@ pub fn run_trial(s: &Settings) -> TrialRow {
     TrialRow {
         settings: setting_cells(s),
         exchanges_per_tick: s.steps_per_tick(),
+        initial_tracking: first.map_or(f64::NAN, |r| r.tracking_error),
+        initial_consensus: first.map_or(f64::NAN, |r| r.consensus_error),
         tail_mean: pick(if n > 0 { sum / n as f64 } else { f64::NAN }),
         tail_max: pick(if n > 0 { max } else { f64::NAN }),
         final_tracking: pick(last.map_or(f64::NAN, |r| r.tracking_error)),
@@ -255,6 +264,8 @@ impl TrialRow {
         let mut r = self.settings.clone();
         r.push(self.exchanges_per_tick.to_string());
         for v in [
+            self.initial_tracking,
+            self.initial_consensus,
             self.tail_mean,
             self.tail_max,
             self.final_tracking,
@@ -270,7 +281,11 @@ impl TrialRow {
     fn from_record(rec: &csv::StringRecord) -> Result<TrialRow, String> {
         let n = SETTING_COLUMNS.len();
         if rec.len() != n + RESULT_COLUMNS.len() {
-            return Err(format!("a row has {} fields, not {}", rec.len(), n + 7));
+            return Err(format!(
+                "a row has {} fields, not {}",
+                rec.len(),
+                n + RESULT_COLUMNS.len()
+            ));
         }
         let f = |i: usize| -> Result<f64, String> {
             rec[i]
@@ -282,12 +297,14 @@ impl TrialRow {
             exchanges_per_tick: rec[n]
                 .parse()
                 .map_err(|_| format!("`{}` is not a count", &rec[n]))?,
-            tail_mean: f(n + 1)?,
-            tail_max: f(n + 2)?,
-            final_tracking: f(n + 3)?,
-            final_consensus: f(n + 4)?,
-            wall_s: f(n + 5)?,
-            status: rec[n + 6].to_string(),
+            initial_tracking: f(n + 1)?,
+            initial_consensus: f(n + 2)?,
+            tail_mean: f(n + 3)?,
+            tail_max: f(n + 4)?,
+            final_tracking: f(n + 5)?,
+            final_consensus: f(n + 6)?,
+            wall_s: f(n + 7)?,
+            status: rec[n + 8].to_string(),
         })
     }
 }
@@ -360,6 +377,35 @@ fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
     }
     let rows = read_rows(path)?;
     Ok((file, rows))
+}
+
+/// Runs every settings on `threads` threads, rows in input order.
+/// `progress(done, total)` is called after each run.
+pub fn run_many(
+    settings: &[Settings],
+    threads: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<TrialRow> {
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<TrialRow>>> = Mutex::new(vec![None; settings.len()]);
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(s) = settings.get(i) else { break };
+                let row = run_trial(s);
+                out.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(row);
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, settings.len());
+            });
+        }
+    });
+    out.into_inner()
+        .unwrap_or_else(|e| e.into_inner())
+        .into_iter()
+        .zip(settings)
+        .map(|(r, s)| r.unwrap_or_else(|| run_trial(s)))
+        .collect()
 }
 
 /// What a grid run did.

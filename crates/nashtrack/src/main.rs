@@ -254,12 +254,10 @@ fn reproduce(dir: &std::path::Path, quick: bool) -> anyhow::Result<()> {
     let report = reproduce::reproduce(dir, &opts, &progress)?;
     bar.finish_and_clear();
     for c in &report.claims {
-        println!(
-            "[{}] {} -- measured: {}",
-            c.verdict.text(),
-            c.claim,
-            c.measured
-        );
+        println!("{}\n  {}", c.claim, c.verdict_text());
+        if let Some(o) = c.ours_text() {
+            println!("  {o}");
+        }
     }
     println!("wrote {} files into {}", report.files.len(), dir.display());
     Ok(())
