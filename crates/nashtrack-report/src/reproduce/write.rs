@@ -76,7 +76,7 @@ fn for_the_authors(r: &Report, o: &Options, printed: &Theory) -> String {
     );
     let why = match (printed.rho_tau(), printed.q_threshold) {
         (Some(rt), Some(th)) => format!(
-            "Lemma 3's contraction factor at the printed settings is rho^tau = {}: the error shrinks by {} % per tick, a time constant of {} ticks ({} s), against a {} s run. Theorem 1 needs q > ceil(2 rho^tau / (1 - rho^tau)) = {th}; the printed q = {} is below it, so the theorem promises nothing there. At q = {} the difference x_k - x_(k-q) spans {} s, far longer than the {} s over which the intruders turn, so the prediction extrapolates along a stale direction.",
+            "Lemma 3's contraction factor at the printed settings is rho^tau = {}: the error shrinks by {} % per tick, a time constant of {} ticks ({} s), against a {} s run. Theorem 1 needs q > ceil(2 rho^tau / (1 - rho^tau)) = {th}; the printed q = {} is below it, so the theorem promises nothing there. At q = {} the difference x_k - x_(k-q) spans {} s, far longer than a quarter of the intruders' faster period (2 pi 10 s / 4 = {} s), so the prediction extrapolates along a stale direction.",
             sig(rt, 7),
             sig(100.0 * (1.0 - rt), 2),
             sig(1.0 / (1.0 - rt), 3),
