@@ -1180,16 +1180,29 @@ fn reproduce_writes_every_figure_and_report() {
             .arg(&dir),
         Duration::from_secs(300),
     ));
-    assert!(out.contains("wrote 16 files"), "{out}");
-    for (stem, _) in nashtrack_report::reproduce::FIGURES {
+    let figures = nashtrack_report::reproduce::FIGURES;
+    assert!(
+        out.contains(&format!("wrote {} files", 2 * figures.len() + 2)),
+        "{out}"
+    );
+    // Plain verdicts: at the printed settings, then a line for ours.
+    assert!(
+        out.contains("does not hold at the printed settings (") && out.contains("  at --q=20"),
+        "{out}"
+    );
+    for (stem, _) in figures {
         assert!(dir.join(format!("{stem}.svg")).exists());
         assert_png_is_a_picture(&dir.join(format!("{stem}.png")));
     }
+    // The stability map's runs, resumable.
+    assert!(dir.join("map.csv").exists());
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    assert!(md.contains("| claim | stated | measured | command | verdict |"));
+    assert!(md.contains(
+        "| claim | stated | verdict at the printed settings | at our settings | note | command |"
+    ));
     assert_eq!(
         md.matches(".png)").count(),
-        7,
+        figures.len(),
         "report.md shows every figure"
     );
     assert!(std::fs::metadata(dir.join("report.html")).unwrap().len() > 10_000);

@@ -598,44 +598,54 @@ impl Figure for HeatMap {
                     .map_err(e)?;
             }
         }
-        // The colour scale.
-        let mut bar = ChartBuilder::on(&scale)
-            .margin_top(40)
-            .margin_bottom(50)
-            .margin_right(50)
-            .y_label_area_size(0)
-            .right_y_label_area_size(40)
-            .build_cartesian_2d(0.0..1.0, lo..hi)
-            .map_err(e)?;
-        bar.configure_mesh()
-            .disable_mesh()
-            .disable_x_axis()
-            .y_label_formatter(&|v| {
-                // Two significant digits: the scale is logarithmic.
-                let x = 10f64.powf(*v);
-                let mag = 10f64.powf(x.log10().floor() - 1.0);
-                short_value((x / mag).round() * mag)
-            })
-            .label_style(("sans-serif", 12))
-            .draw()
-            .map_err(e)?;
-        let steps = 60;
-        for i in 0..steps {
-            let a = lo + (hi - lo) * i as f64 / steps as f64;
-            let b = lo + (hi - lo) * (i + 1) as f64 / steps as f64;
-            bar.draw_series(std::iter::once(Rectangle::new(
-                [(0.0, a), (1.0, b)],
-                viridis(i as f64 / (steps - 1) as f64).filled(),
-            )))
-            .map_err(e)?;
-        }
-        scale
-            .draw(&Text::new(
-                self.scale_label.clone(),
-                (0, 12),
-                ("sans-serif", 12).into_font(),
-            ))
-            .map_err(e)?;
-        Ok(())
+        draw_scale(&scale, lo, hi, &self.scale_label)
     }
+}
+
+/// The colour scale of a heat map: `lo..hi` in log10.
+fn draw_scale<DB: DrawingBackend>(
+    scale: &DrawingArea<DB, Shift>,
+    lo: f64,
+    hi: f64,
+    label: &str,
+) -> Result<(), String> {
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    let mut bar = ChartBuilder::on(scale)
+        .margin_top(40)
+        .margin_bottom(50)
+        .margin_right(50)
+        .y_label_area_size(0)
+        .right_y_label_area_size(40)
+        .build_cartesian_2d(0.0..1.0, lo..hi)
+        .map_err(e)?;
+    bar.configure_mesh()
+        .disable_mesh()
+        .disable_x_axis()
+        .y_label_formatter(&|v| {
+            // Two significant digits: the scale is logarithmic.
+            let x = 10f64.powf(*v);
+            let mag = 10f64.powf(x.log10().floor() - 1.0);
+            short_value((x / mag).round() * mag)
+        })
+        .label_style(("sans-serif", 12))
+        .draw()
+        .map_err(e)?;
+    let steps = 60;
+    for i in 0..steps {
+        let a = lo + (hi - lo) * i as f64 / steps as f64;
+        let b = lo + (hi - lo) * (i + 1) as f64 / steps as f64;
+        bar.draw_series(std::iter::once(Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            viridis(i as f64 / (steps - 1) as f64).filled(),
+        )))
+        .map_err(e)?;
+    }
+    scale
+        .draw(&Text::new(
+            label.to_string(),
+            (0, 12),
+            ("sans-serif", 12).into_font(),
+        ))
+        .map_err(e)?;
+    Ok(())
 }
