@@ -21,6 +21,9 @@ use output::TraceSink;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if offline(&cli.command) {
+        quiet_on_closed_stdout();
+    }
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_default_env()
@@ -34,6 +37,33 @@ fn main() -> ExitCode {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Commands that open no socket: their output may go to a pipe that closes
+/// early (`nashtrack trials ... | head`).
+fn offline(c: &Command) -> bool {
+    matches!(
+        c,
+        Command::Sim { .. }
+            | Command::Theory { .. }
+            | Command::Trials { .. }
+            | Command::Predictors
+            | Command::Reproduce { .. }
+            | Command::Plot { .. }
+    )
+}
+
+/// Restores the default action of SIGPIPE, so that writing to a closed
+/// pipe ends the process quietly, as other command-line tools do, instead
+/// of panicking in `println!`. Only for offline commands: a networked
+/// process must get `EPIPE` from a closed socket, not be killed by it.
+#[allow(unsafe_code)]
+fn quiet_on_closed_stdout() {
+    // SAFETY: `signal` with `SIG_DFL` changes one signal's disposition and
+    // touches no memory of ours; it runs before any thread is started.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 
