@@ -154,8 +154,22 @@ pub trait Game: Send + Sync + Debug {
         self.pseudo_gradient(t, &zeros, out);
     }
 
-    /// Constants of Assumption 2 (exact, or a proven bound, per game).
+    /// Constants of Assumption 2 (exact, or a proven bound, per game; see
+    /// [`Game::constants_exact`]).
     fn constants(&self) -> MonotonicityConstants;
+
+    /// Whether [`Game::constants`] are exact or proven bounds (`true`), or
+    /// estimates from sampling (`false`, for nonlinear game files).
+    fn constants_exact(&self) -> bool {
+        true
+    }
+
+    /// The game as a process of player `i` keeps it, when it can hold
+    /// less than the whole game (a game file keeps only player `i`'s
+    /// cost); `None` when there is nothing to drop.
+    fn restricted_to(&self, _i: PlayerId) -> Option<std::sync::Arc<dyn Game>> {
+        None
+    }
 
     /// Player `i`'s initial estimate vector `x^i_0` (`N * d` entries), a
     /// pure function of the seed.

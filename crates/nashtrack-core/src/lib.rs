@@ -24,6 +24,7 @@
 //! same bits in the simulator and in the networked runtime.
 
 pub mod coordinator;
+pub mod formula;
 pub mod game;
 pub mod games;
 pub mod graph;

@@ -21,6 +21,11 @@ pub struct RunFile {
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub scenario: Option<String>,
+    /// A game file (TOML cost formulas, docs/games.md) instead of a
+    /// scenario; it fixes the players and the dimension.
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub game: Option<String>,
     /// Graph: ring, path, star, complete or edges:I-J[:W],...
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -87,6 +92,7 @@ impl RunFile {
     pub fn of(s: &Settings) -> RunFile {
         RunFile {
             scenario: Some(s.scenario.name().into()),
+            game: s.game.as_ref().map(|g| g.path.clone()),
             graph: Some(s.graph.name()),
             players: Some(s.players),
             dim: Some(s.dim),
@@ -108,6 +114,7 @@ impl RunFile {
         let keep = |x: &Option<String>, y: &Option<String>| (x != y).then(|| x.clone()).flatten();
         let mut d = RunFile {
             scenario: keep(&a.scenario, &b.scenario),
+            game: keep(&a.game, &b.game),
             graph: keep(&a.graph, &b.graph),
             predictor: keep(&a.predictor, &b.predictor),
             ..RunFile::default()
@@ -128,6 +135,7 @@ impl RunFile {
         let or = |a: &Option<String>, b: &Option<String>| a.clone().or_else(|| b.clone());
         let mut r = RunFile {
             scenario: or(&self.scenario, &under.scenario),
+            game: or(&self.game, &under.game),
             graph: or(&self.graph, &under.graph),
             predictor: or(&self.predictor, &under.predictor),
             ..RunFile::default()
@@ -145,6 +153,48 @@ impl RunFile {
     /// (not yet validated: see [`Settings::validate`]). A scenario with a
     /// fixed dimension sets it unless `dim` is given too.
     pub fn settings(&self) -> Result<Settings, ConfigError> {
+        if let Some(path) = &self.game {
+            return Err(ConfigError::GameFile(format!(
+                "{path}: game files are read by the program: use RunFile::settings_with"
+            )));
+        }
+        self.settings_without_game()
+    }
+
+    /// As [`RunFile::settings`], reading a game file with `read` (the core
+    /// does no IO). The file fixes the players and the dimension; a
+    /// `players` or `dim` given as well must agree with it.
+    pub fn settings_with(
+        &self,
+        read: &dyn Fn(&str) -> Result<String, String>,
+    ) -> Result<Settings, ConfigError> {
+        let mut s = self.settings_without_game()?;
+        if let Some(path) = &self.game {
+            let text = read(path).map_err(|e| ConfigError::GameFile(format!("{path}: {e}")))?;
+            let game = crate::games::file::FileGame::parse(path, &text)
+                .map_err(|e| ConfigError::GameFile(e.to_string()))?;
+            let shape = crate::game::Game::shape(&game);
+            for (field, given, file) in [
+                ("players", self.players, shape.players),
+                ("dim", self.dim, shape.dim),
+            ] {
+                if let Some(g) = given.filter(|g| *g != file) {
+                    return Err(ConfigError::GameFile(format!(
+                        "{path} defines {field} = {file}, but {field} = {g} was given as well"
+                    )));
+                }
+            }
+            s.players = shape.players;
+            s.dim = shape.dim;
+            s.game = Some(crate::settings::GameText {
+                path: path.clone(),
+                text,
+            });
+        }
+        Ok(s)
+    }
+
+    fn settings_without_game(&self) -> Result<Settings, ConfigError> {
         let mut s = Settings::paper();
         if let Some(v) = &self.scenario {
             s.scenario = ScenarioKind::parse(v).ok_or_else(|| ConfigError::Range {
@@ -198,6 +248,7 @@ impl RunFile {
             }
         };
         push("scenario", self.scenario.clone());
+        push("game", self.game.clone());
         push("graph", self.graph.clone());
         macro_rules! flag {
             ($f:ident) => {

@@ -15,6 +15,9 @@ use crate::predictor::{PredictorKind, PredictorSetup};
 #[derive(Clone, Debug, PartialEq)]
 pub struct Settings {
     pub scenario: ScenarioKind,
+    /// A game file, instead of the scenario (its path and its text, as
+    /// read when the settings were made).
+    pub game: Option<GameText>,
     pub graph: GraphKind,
     pub players: usize,
     /// Strategy dimension `d` (fixed by `robots` and `cournot`).
@@ -37,6 +40,7 @@ impl Settings {
     pub fn paper() -> Self {
         Settings {
             scenario: ScenarioKind::Robots,
+            game: None,
             graph: GraphKind::Ring,
             players: 5,
             dim: 2,
@@ -116,7 +120,22 @@ impl Settings {
             i64::MAX as u64,
             "an integer in 0..=9223372036854775807",
         )?;
-        if let Some(fixed) = self.scenario.fixed_dim() {
+        let file_game = match &self.game {
+            Some(g) => {
+                let game = crate::games::file::FileGame::parse(&g.path, &g.text)
+                    .map_err(|e| ConfigError::GameFile(e.to_string()))?;
+                let shape = crate::game::Game::shape(&game);
+                if (shape.players, shape.dim) != (self.players, self.dim) {
+                    return Err(ConfigError::GameFile(format!(
+                        "{} defines {} players of dimension {}, the settings say {} of {}",
+                        g.path, shape.players, shape.dim, self.players, self.dim
+                    )));
+                }
+                Some(Arc::new(game) as Arc<dyn Game>)
+            }
+            None => None,
+        };
+        if let Some(fixed) = self.scenario.fixed_dim().filter(|_| file_game.is_none()) {
             if self.dim != fixed {
                 return Err(ConfigError::Range {
                     field: "dim",
@@ -158,7 +177,10 @@ impl Settings {
                 limit: MAX_STATE_BYTES,
             });
         }
-        let game = games::build(self.scenario, self.players, self.dim, self.seed);
+        let game = match file_game {
+            Some(g) => g,
+            None => games::build(self.scenario, self.players, self.dim, self.seed),
+        };
         Ok(RunSpec {
             settings: self.clone(),
             game,
@@ -181,6 +203,13 @@ impl Settings {
     }
 }
 
+/// A game file's path and text.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GameText {
+    pub path: String,
+    pub text: String,
+}
+
 /// Upper bound on `N`.
 pub const MAX_PLAYERS: usize = 10_000;
 /// Upper bound on the whole run's estimate state, in bytes.
@@ -199,6 +228,8 @@ pub enum ConfigError {
     /// `{:#}` would print it twice.
     #[error("invalid `graph`: {0}")]
     Graph(GraphError),
+    #[error("invalid `game`: {0}")]
+    GameFile(String),
     #[error("the run would hold {bytes:.3e} bytes of estimates (history, inboxes and reports of every player), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
     TooLarge { bytes: f64, limit: f64 },
 }
@@ -239,6 +270,16 @@ impl RunSpec {
         )
         .ending_at(s.ticks)
         .sampled_every(s.h)
+    }
+
+    /// What the process of player `i` keeps: the same spec, with the game
+    /// restricted to player `i`'s cost where the game can drop the others.
+    pub fn for_player(&self, i: PlayerId) -> RunSpec {
+        let mut spec = self.clone();
+        if let Some(g) = self.game.restricted_to(i) {
+            spec.game = g;
+        }
+        spec
     }
 
     /// The referee.

@@ -175,7 +175,9 @@ impl Grid {
             let file: RunFile = toml::Value::Table(point.clone())
                 .try_into()
                 .map_err(|e: toml::de::Error| bad(e.message().to_string()))?;
-            let settings = file.settings().map_err(|e| bad(e.to_string()))?;
+            let read =
+                |p: &str| std::fs::read_to_string(p).map_err(|e| format!("cannot read it: {e}"));
+            let settings = file.settings_with(&read).map_err(|e| bad(e.to_string()))?;
             settings.validate().map_err(|e| bad(e.to_string()))?;
             trials.push(Trial { settings });
         }

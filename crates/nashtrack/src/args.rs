@@ -550,7 +550,8 @@ impl RunArgs {
             Some(p) => read_run_file(p)?,
             None => RunFile::default(),
         };
-        Ok(self.fields.over(&file).settings()?)
+        let read = |p: &str| std::fs::read_to_string(p).map_err(|e| format!("cannot read it: {e}"));
+        Ok(self.fields.over(&file).settings_with(&read)?)
     }
 
     /// Settings, validated, with the game and graph built.

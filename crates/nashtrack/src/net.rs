@@ -67,6 +67,9 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyh
             spec.settings.players
         );
     }
+    // A player process keeps only its own cost (a game file's others are
+    // dropped once the whole file has been validated).
+    let spec = spec.for_player(PlayerId(id));
     let opts = PlayerOptions {
         run: net.run_id,
         startup_timeout: seconds("startup-timeout", net.startup_timeout)?,

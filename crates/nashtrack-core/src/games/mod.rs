@@ -2,6 +2,7 @@
 //! quadratic game, behind one constructor.
 
 pub mod cournot;
+pub mod file;
 pub mod quadratic;
 pub mod robots;
 

@@ -1,0 +1,761 @@
+//! Cost formulas: parsed by `evalexpr` (its operator tree only; we
+//! evaluate it ourselves), differentiated symbolically, and compiled to a
+//! small stack program for the correction step's inner loop.
+//!
+//! A formula may use `+ - * / ^`, parentheses, numbers, named constants,
+//! the variables the caller names (`t` and the strategy variables), and the
+//! functions `sin cos tan exp log (= ln) sqrt abs tanh min max`. Every
+//! derivative is exact where it exists: `abs`, `min` and `max` take the
+//! derivative of the branch they select (the subgradient at a tie).
+
+use std::fmt;
+
+use evalexpr::{Node, Operator, Value};
+
+/// A unary function a formula may call.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Func {
+    Sin,
+    Cos,
+    Tan,
+    Exp,
+    Ln,
+    Sqrt,
+    Abs,
+    Tanh,
+    /// The derivative of `abs`: -1, 0 or 1.
+    Signum,
+}
+
+impl Func {
+    fn parse(name: &str) -> Option<Func> {
+        Some(match name {
+            "sin" => Func::Sin,
+            "cos" => Func::Cos,
+            "tan" => Func::Tan,
+            "exp" => Func::Exp,
+            "log" | "ln" => Func::Ln,
+            "sqrt" => Func::Sqrt,
+            "abs" => Func::Abs,
+            "tanh" => Func::Tanh,
+            _ => return None,
+        })
+    }
+
+    fn apply(self, x: f64) -> f64 {
+        match self {
+            Func::Sin => x.sin(),
+            Func::Cos => x.cos(),
+            Func::Tan => x.tan(),
+            Func::Exp => x.exp(),
+            Func::Ln => x.ln(),
+            Func::Sqrt => x.sqrt(),
+            Func::Abs => x.abs(),
+            Func::Tanh => x.tanh(),
+            Func::Signum => {
+                if x > 0.0 {
+                    1.0
+                } else if x < 0.0 {
+                    -1.0
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+}
+
+/// The variable number of time `t`; every other number indexes the
+/// strategy profile `x` given to [`Program::eval`].
+pub const TIME: usize = usize::MAX;
+
+/// The functions a formula may call, for error messages.
+pub const FUNCTIONS: &str = "sin cos tan exp log ln sqrt abs tanh min max";
+
+/// An expression over numbered variables.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Expr {
+    Const(f64),
+    Var(usize),
+    Neg(Box<Expr>),
+    Add(Box<Expr>, Box<Expr>),
+    Sub(Box<Expr>, Box<Expr>),
+    Mul(Box<Expr>, Box<Expr>),
+    Div(Box<Expr>, Box<Expr>),
+    Pow(Box<Expr>, Box<Expr>),
+    Call(Func, Box<Expr>),
+    Min(Box<Expr>, Box<Expr>),
+    Max(Box<Expr>, Box<Expr>),
+}
+
+/// Why a formula was refused, and where (1-based column, when known).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FormulaError {
+    pub column: Option<usize>,
+    pub message: String,
+}
+
+impl fmt::Display for FormulaError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.column {
+            Some(c) => write!(f, "column {c}: {}", self.message),
+            None => write!(f, "{}", self.message),
+        }
+    }
+}
+
+/// The 1-based column of the first whole-word occurrence of `word`.
+fn column_of(text: &str, word: &str) -> Option<usize> {
+    let is_ident = |c: char| c.is_alphanumeric() || c == '_';
+    let mut from = 0;
+    while let Some(i) = text[from..].find(word).map(|i| i + from) {
+        let before = text[..i].chars().next_back();
+        let after = text[i + word.len()..].chars().next();
+        if !before.is_some_and(is_ident) && !after.is_some_and(is_ident) {
+            return Some(text[..i].chars().count() + 1);
+        }
+        from = i + word.len();
+    }
+    None
+}
+
+/// Where a formula that `evalexpr` refuses goes wrong: an unmatched
+/// parenthesis, else the first token after which no completion of the
+/// text parses (found by asking `evalexpr` about prefixes, not by parsing
+/// here).
+fn syntax_column(text: &str) -> Option<usize> {
+    let chars: Vec<(usize, char)> = text.char_indices().collect();
+    let mut depth: Vec<usize> = Vec::new();
+    for (n, &(_, c)) in chars.iter().enumerate() {
+        match c {
+            '(' => depth.push(n),
+            ')' if depth.pop().is_none() => return Some(n + 1),
+            _ => {}
+        }
+    }
+    if let Some(&open) = depth.last() {
+        return Some(open + 1);
+    }
+    // Token starts: where the character class changes.
+    let class = |c: char| match c {
+        c if c.is_alphanumeric() || c == '_' || c == '.' => 0,
+        c if c.is_whitespace() => 1,
+        '(' | ')' | ',' => 2,
+        _ => 3,
+    };
+    let mut starts = Vec::new();
+    for n in 0..chars.len() {
+        let c = chars[n].1;
+        if class(c) == 1 {
+            continue;
+        }
+        if n == 0 || class(chars[n - 1].1) != class(c) || class(c) == 2 {
+            starts.push(n);
+        }
+    }
+    for (k, &s) in starts.iter().enumerate() {
+        let end = starts.get(k + 1).map_or(text.len(), |&e| chars[e].0);
+        let prefix = &text[..end];
+        let open = prefix.matches('(').count() - prefix.matches(')').count();
+        let closers = ")".repeat(open);
+        let ok = ["", " 1", " * 1", "1"]
+            .iter()
+            .any(|tail| well_formed(&format!("{prefix}{tail}{closers}")));
+        if !ok {
+            return Some(s + 1);
+        }
+    }
+    None
+}
+
+/// Whether `text` parses into an expression of ours, whatever its names.
+fn well_formed(text: &str) -> bool {
+    let Ok(tree) = evalexpr::build_operator_tree::<evalexpr::DefaultNumericTypes>(text) else {
+        return false;
+    };
+    let cx = Convert {
+        text,
+        var: &|_| Some(0),
+        constant: &|_| None,
+        functions_known: false,
+    };
+    cx.node(&tree).is_ok()
+}
+
+/// Parses `text`; `var` names the variables (returning their index) and
+/// `constant` the named constants.
+pub fn parse(
+    text: &str,
+    var: &dyn Fn(&str) -> Option<usize>,
+    constant: &dyn Fn(&str) -> Option<f64>,
+) -> Result<Expr, FormulaError> {
+    let tree =
+        evalexpr::build_operator_tree::<evalexpr::DefaultNumericTypes>(text).map_err(|e| {
+            FormulaError {
+                column: syntax_column(text),
+                message: format!("syntax error: {e}"),
+            }
+        })?;
+    let cx = Convert {
+        text,
+        var,
+        constant,
+        functions_known: true,
+    };
+    cx.node(&tree).map(Expr::folded).map_err(|mut e| {
+        if e.column.is_none() {
+            e.column = syntax_column(text);
+        }
+        e
+    })
+}
+
+struct Convert<'a> {
+    text: &'a str,
+    var: &'a dyn Fn(&str) -> Option<usize>,
+    constant: &'a dyn Fn(&str) -> Option<f64>,
+    /// Refuse unknown functions (off when only the shape is checked).
+    functions_known: bool,
+}
+
+impl Convert<'_> {
+    fn error(&self, word: Option<&str>, message: String) -> FormulaError {
+        FormulaError {
+            column: word.and_then(|w| column_of(self.text, w)),
+            message,
+        }
+    }
+
+    /// The arguments of a call: one expression, or a tuple of them.
+    fn args<'n>(&self, n: &'n Node) -> Vec<&'n Node> {
+        match (n.operator(), n.children()) {
+            (Operator::RootNode, [one]) => self.args(one),
+            (Operator::Tuple, cs) => cs.iter().collect(),
+            _ => vec![n],
+        }
+    }
+
+    fn node(&self, n: &Node) -> Result<Expr, FormulaError> {
+        let kids = n.children();
+        let two = |f: fn(Box<Expr>, Box<Expr>) -> Expr| -> Result<Expr, FormulaError> {
+            match kids {
+                [a, b] => Ok(f(Box::new(self.node(a)?), Box::new(self.node(b)?))),
+                _ => Err(self.error(None, "an operator is missing an operand".into())),
+            }
+        };
+        match n.operator() {
+            Operator::RootNode => match kids {
+                [one] => self.node(one),
+                [] => Err(self.error(None, "empty expression".into())),
+                _ => Err(self.error(None, "unexpected list of values".into())),
+            },
+            Operator::Add => two(Expr::Add),
+            Operator::Sub => two(Expr::Sub),
+            Operator::Mul => two(Expr::Mul),
+            Operator::Div => two(Expr::Div),
+            Operator::Exp => two(Expr::Pow),
+            Operator::Neg => match kids {
+                [a] => Ok(Expr::Neg(Box::new(self.node(a)?))),
+                _ => Err(self.error(None, "a minus sign is missing its operand".into())),
+            },
+            Operator::Const { value } => match value {
+                Value::Int(i) => Ok(Expr::Const(*i as f64)),
+                Value::Float(f) => Ok(Expr::Const(*f)),
+                other => Err(self.error(None, format!("not a number: {other}"))),
+            },
+            Operator::VariableIdentifierRead { identifier } => {
+                if let Some(i) = (self.var)(identifier) {
+                    Ok(Expr::Var(i))
+                } else if let Some(c) = (self.constant)(identifier) {
+                    Ok(Expr::Const(c))
+                } else {
+                    Err(self.error(Some(identifier), format!("unknown variable `{identifier}`")))
+                }
+            }
+            Operator::FunctionIdentifier { identifier } => {
+                let args = kids.first().map(|k| self.args(k)).unwrap_or_default();
+                let arity = |want: usize| {
+                    if args.len() == want {
+                        Ok(())
+                    } else {
+                        Err(self.error(
+                            Some(identifier),
+                            format!(
+                                "`{identifier}` takes {want} argument(s), got {}",
+                                args.len()
+                            ),
+                        ))
+                    }
+                };
+                match identifier.as_str() {
+                    "min" | "max" => {
+                        arity(2)?;
+                        let a = Box::new(self.node(args[0])?);
+                        let b = Box::new(self.node(args[1])?);
+                        Ok(match identifier.as_str() {
+                            "min" => Expr::Min(a, b),
+                            _ => Expr::Max(a, b),
+                        })
+                    }
+                    name => match Func::parse(name) {
+                        Some(f) => {
+                            arity(1)?;
+                            Ok(Expr::Call(f, Box::new(self.node(args[0])?)))
+                        }
+                        None if !self.functions_known => Ok(c(0.0)),
+                        None => Err(self.error(
+                            Some(identifier),
+                            format!("unknown function `{identifier}` (known: {FUNCTIONS})"),
+                        )),
+                    },
+                }
+            }
+            other => Err(self.error(
+                None,
+                format!("`{other}` is not allowed in a cost (use + - * / ^ and functions)"),
+            )),
+        }
+    }
+}
+
+// Smart constructors that fold constants, so derivatives stay small.
+fn c(v: f64) -> Expr {
+    Expr::Const(v)
+}
+fn b(e: Expr) -> Box<Expr> {
+    Box::new(e)
+}
+
+fn add(x: Expr, y: Expr) -> Expr {
+    match (x, y) {
+        (Expr::Const(a), Expr::Const(b2)) => c(a + b2),
+        (Expr::Const(z), e) | (e, Expr::Const(z)) if z == 0.0 => e,
+        (x, y) => Expr::Add(b(x), b(y)),
+    }
+}
+fn sub(x: Expr, y: Expr) -> Expr {
+    match (x, y) {
+        (Expr::Const(a), Expr::Const(b2)) => c(a - b2),
+        (e, Expr::Const(z)) if z == 0.0 => e,
+        (Expr::Const(z), e) if z == 0.0 => neg(e),
+        (x, y) => Expr::Sub(b(x), b(y)),
+    }
+}
+fn mul(x: Expr, y: Expr) -> Expr {
+    match (x, y) {
+        (Expr::Const(a), Expr::Const(b2)) => c(a * b2),
+        (Expr::Const(z), _) | (_, Expr::Const(z)) if z == 0.0 => c(0.0),
+        (Expr::Const(o), e) | (e, Expr::Const(o)) if o == 1.0 => e,
+        (x, y) => Expr::Mul(b(x), b(y)),
+    }
+}
+fn div(x: Expr, y: Expr) -> Expr {
+    match (x, y) {
+        (Expr::Const(a), Expr::Const(b2)) => c(a / b2),
+        (Expr::Const(z), _) if z == 0.0 => c(0.0),
+        (e, Expr::Const(o)) if o == 1.0 => e,
+        (x, y) => Expr::Div(b(x), b(y)),
+    }
+}
+fn neg(x: Expr) -> Expr {
+    match x {
+        Expr::Const(a) => c(-a),
+        Expr::Neg(e) => *e,
+        e => Expr::Neg(b(e)),
+    }
+}
+fn call(f: Func, x: Expr) -> Expr {
+    match x {
+        Expr::Const(a) => c(f.apply(a)),
+        e => Expr::Call(f, b(e)),
+    }
+}
+
+impl Expr {
+    /// Whether the expression reads variable `v`.
+    pub fn reads(&self, v: usize) -> bool {
+        match self {
+            Expr::Const(_) => false,
+            Expr::Var(i) => *i == v,
+            Expr::Neg(a) | Expr::Call(_, a) => a.reads(v),
+            Expr::Add(a, b2)
+            | Expr::Sub(a, b2)
+            | Expr::Mul(a, b2)
+            | Expr::Div(a, b2)
+            | Expr::Pow(a, b2)
+            | Expr::Min(a, b2)
+            | Expr::Max(a, b2) => a.reads(v) || b2.reads(v),
+        }
+    }
+
+    /// The constant value, if the expression is one.
+    pub fn constant(&self) -> Option<f64> {
+        match self {
+            Expr::Const(v) => Some(*v),
+            _ => None,
+        }
+    }
+
+    /// The symbolic derivative with respect to variable `v`.
+    pub fn diff(&self, v: usize) -> Expr {
+        let d = |e: &Expr| e.diff(v);
+        match self {
+            Expr::Const(_) => c(0.0),
+            Expr::Var(i) => c(if *i == v { 1.0 } else { 0.0 }),
+            Expr::Neg(a) => neg(d(a)),
+            Expr::Add(a, b2) => add(d(a), d(b2)),
+            Expr::Sub(a, b2) => sub(d(a), d(b2)),
+            Expr::Mul(a, b2) => add(mul(d(a), (**b2).clone()), mul((**a).clone(), d(b2))),
+            Expr::Div(a, b2) => div(
+                sub(mul(d(a), (**b2).clone()), mul((**a).clone(), d(b2))),
+                mul((**b2).clone(), (**b2).clone()),
+            ),
+            Expr::Pow(a, e) => match e.constant() {
+                // d(a^n) = n a^(n-1) da
+                Some(n) => mul(
+                    mul(c(n), Expr::Pow(a.clone(), b(c(n - 1.0))).simplified()),
+                    d(a),
+                ),
+                // a^e = exp(e ln a)
+                None => mul(
+                    self.clone(),
+                    add(
+                        mul(d(e), call(Func::Ln, (**a).clone())),
+                        div(mul((**e).clone(), d(a)), (**a).clone()),
+                    ),
+                ),
+            },
+            Expr::Call(f, a) => {
+                let a0 = (**a).clone();
+                let outer = match f {
+                    Func::Sin => call(Func::Cos, a0),
+                    Func::Cos => neg(call(Func::Sin, a0)),
+                    Func::Tan => {
+                        let cs = call(Func::Cos, a0);
+                        div(c(1.0), mul(cs.clone(), cs))
+                    }
+                    Func::Exp => call(Func::Exp, a0),
+                    Func::Ln => div(c(1.0), a0),
+                    Func::Sqrt => div(c(0.5), call(Func::Sqrt, a0)),
+                    Func::Abs => call(Func::Signum, a0),
+                    Func::Tanh => {
+                        let th = call(Func::Tanh, a0);
+                        sub(c(1.0), mul(th.clone(), th))
+                    }
+                    Func::Signum => c(0.0),
+                };
+                mul(outer, d(a))
+            }
+            // The derivative of the branch selected.
+            Expr::Min(a, b2) => Expr::Min(a.clone(), b2.clone()).select(d(a), d(b2), true),
+            Expr::Max(a, b2) => Expr::Max(a.clone(), b2.clone()).select(d(a), d(b2), false),
+        }
+    }
+
+    /// `da` where `a` is selected by min (or max) and `db` elsewhere,
+    /// written with `signum` so the program needs no branch:
+    /// `w = (1 + signum(b - a)) / 2` selects `a` for min when `a < b`.
+    fn select(&self, da: Expr, db: Expr, min: bool) -> Expr {
+        let (a, b2) = match self {
+            Expr::Min(a, b2) | Expr::Max(a, b2) => ((**a).clone(), (**b2).clone()),
+            _ => return c(0.0),
+        };
+        if da == db {
+            return da;
+        }
+        let gap = if min { sub(b2, a) } else { sub(a, b2) };
+        // At a tie the weight is 1/2: the mean of the two subgradients.
+        let w = mul(c(0.5), add(c(1.0), call(Func::Signum, gap)));
+        add(mul(w.clone(), da), mul(sub(c(1.0), w), db))
+    }
+
+    /// The same expression with every constant sub-expression folded
+    /// (`g1/2` with a parameter `g1` becomes one number), so that second
+    /// derivatives of a quadratic cost come out as constants.
+    pub fn folded(self) -> Expr {
+        match self {
+            Expr::Const(_) | Expr::Var(_) => self,
+            Expr::Neg(a) => neg(a.folded()),
+            Expr::Add(a, b2) => add(a.folded(), b2.folded()),
+            Expr::Sub(a, b2) => sub(a.folded(), b2.folded()),
+            Expr::Mul(a, b2) => mul(a.folded(), b2.folded()),
+            Expr::Div(a, b2) => div(a.folded(), b2.folded()),
+            Expr::Pow(a, b2) => Expr::Pow(b(a.folded()), b(b2.folded())).simplified(),
+            Expr::Call(f, a) => call(f, a.folded()),
+            Expr::Min(a, b2) => match (a.folded(), b2.folded()) {
+                (Expr::Const(x), Expr::Const(y)) => c(x.min(y)),
+                (x, y) => Expr::Min(b(x), b(y)),
+            },
+            Expr::Max(a, b2) => match (a.folded(), b2.folded()) {
+                (Expr::Const(x), Expr::Const(y)) => c(x.max(y)),
+                (x, y) => Expr::Max(b(x), b(y)),
+            },
+        }
+    }
+
+    /// Constant folding of a freshly built node.
+    fn simplified(self) -> Expr {
+        match self {
+            Expr::Pow(a, e) => match (a.constant(), e.constant()) {
+                (Some(x), Some(y)) => c(x.powf(y)),
+                (_, Some(y)) if y == 0.0 => c(1.0),
+                (_, Some(y)) if y == 1.0 => *a,
+                _ => Expr::Pow(a, e),
+            },
+            e => e,
+        }
+    }
+
+    /// The expression as a stack program.
+    pub fn compile(&self) -> Program {
+        let mut p = Program {
+            ops: Vec::new(),
+            depth: 0,
+        };
+        let mut depth = 0usize;
+        self.emit(&mut p.ops, &mut depth, &mut p.depth);
+        p
+    }
+
+    fn emit(&self, ops: &mut Vec<Op>, depth: &mut usize, max: &mut usize) {
+        let push = |ops: &mut Vec<Op>, op: Op, depth: &mut usize, max: &mut usize| {
+            match op {
+                Op::Const(_) | Op::Var(_) | Op::Time => *depth += 1,
+                Op::Neg | Op::Call(_) | Op::PowI(_) => {}
+                _ => *depth -= 1,
+            }
+            *max = (*max).max(*depth);
+            ops.push(op);
+        };
+        match self {
+            Expr::Const(v) => push(ops, Op::Const(*v), depth, max),
+            Expr::Var(TIME) => push(ops, Op::Time, depth, max),
+            Expr::Var(i) => push(ops, Op::Var(*i), depth, max),
+            Expr::Neg(a) => {
+                a.emit(ops, depth, max);
+                push(ops, Op::Neg, depth, max);
+            }
+            Expr::Call(f, a) => {
+                a.emit(ops, depth, max);
+                push(ops, Op::Call(*f), depth, max);
+            }
+            Expr::Pow(a, e)
+                if e.constant()
+                    .is_some_and(|n| n.fract() == 0.0 && n.abs() < 64.0) =>
+            {
+                a.emit(ops, depth, max);
+                let n = e.constant().unwrap_or(1.0) as i32;
+                push(ops, Op::PowI(n), depth, max);
+            }
+            Expr::Add(a, b2)
+            | Expr::Sub(a, b2)
+            | Expr::Mul(a, b2)
+            | Expr::Div(a, b2)
+            | Expr::Pow(a, b2)
+            | Expr::Min(a, b2)
+            | Expr::Max(a, b2) => {
+                a.emit(ops, depth, max);
+                b2.emit(ops, depth, max);
+                let op = match self {
+                    Expr::Add(..) => Op::Add,
+                    Expr::Sub(..) => Op::Sub,
+                    Expr::Mul(..) => Op::Mul,
+                    Expr::Div(..) => Op::Div,
+                    Expr::Pow(..) => Op::Pow,
+                    Expr::Min(..) => Op::Min,
+                    _ => Op::Max,
+                };
+                push(ops, op, depth, max);
+            }
+        }
+    }
+}
+
+/// One instruction of a [`Program`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Op {
+    Const(f64),
+    Var(usize),
+    Time,
+    Neg,
+    Add,
+    Sub,
+    Mul,
+    Div,
+    Pow,
+    PowI(i32),
+    Min,
+    Max,
+    Call(Func),
+}
+
+/// A compiled formula: postfix instructions over a value stack.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Program {
+    ops: Vec<Op>,
+    /// The deepest the stack gets.
+    depth: usize,
+}
+
+impl Program {
+    /// How deep a stack [`Program::eval`] needs.
+    pub fn depth(&self) -> usize {
+        self.depth
+    }
+
+    /// The value at time `t` and profile `vars`, using `stack` (at least
+    /// [`Program::depth`] long) as scratch.
+    pub fn eval(&self, t: f64, vars: &[f64], stack: &mut [f64]) -> f64 {
+        let mut n = 0usize;
+        for op in &self.ops {
+            match *op {
+                Op::Const(v) => {
+                    stack[n] = v;
+                    n += 1;
+                }
+                Op::Var(i) => {
+                    stack[n] = vars[i];
+                    n += 1;
+                }
+                Op::Time => {
+                    stack[n] = t;
+                    n += 1;
+                }
+                Op::Neg => stack[n - 1] = -stack[n - 1],
+                Op::Call(f) => stack[n - 1] = f.apply(stack[n - 1]),
+                Op::PowI(k) => stack[n - 1] = stack[n - 1].powi(k),
+                bin => {
+                    let (a, b2) = (stack[n - 2], stack[n - 1]);
+                    stack[n - 2] = match bin {
+                        Op::Add => a + b2,
+                        Op::Sub => a - b2,
+                        Op::Mul => a * b2,
+                        Op::Div => a / b2,
+                        Op::Pow => a.powf(b2),
+                        Op::Min => a.min(b2),
+                        _ => a.max(b2),
+                    };
+                    n -= 1;
+                }
+            }
+        }
+        if n == 0 {
+            0.0
+        } else {
+            stack[n - 1]
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn vars(name: &str) -> Option<usize> {
+        match name {
+            "t" => Some(TIME),
+            "x" => Some(1),
+            "y" => Some(2),
+            _ => None,
+        }
+    }
+
+    fn consts(name: &str) -> Option<f64> {
+        (name == "w").then_some(0.5)
+    }
+
+    fn p(text: &str) -> Result<Expr, FormulaError> {
+        parse(text, &vars, &consts)
+    }
+
+    fn at(e: &Expr, v: &[f64]) -> f64 {
+        let prog = e.compile();
+        let mut stack = vec![0.0; prog.depth().max(1)];
+        prog.eval(v[0], v, &mut stack)
+    }
+
+    #[test]
+    fn formulas_evaluate_like_rust() {
+        let v = [0.3, 1.7, -0.4];
+        let cases: [(&str, f64); 6] = [
+            (
+                "0.5*(x - 2*sin(w*t))^2",
+                0.5 * (1.7 - 2.0 * (0.5f64 * 0.3).sin()).powi(2),
+            ),
+            ("log(1 + exp(x)) - y", (1.0 + 1.7f64.exp()).ln() + 0.4),
+            (
+                "sqrt(abs(y)) + tanh(x*y)",
+                0.4f64.sqrt() + (1.7f64 * -0.4).tanh(),
+            ),
+            ("min(x, y) + max(x, y) + tan(t)", 1.7 - 0.4 + 0.3f64.tan()),
+            ("-x^2 + x^0.5", -(1.7f64.powi(2)) + 1.7f64.powf(0.5)),
+            (
+                "2^x / 3 + cos(t) - -y",
+                2f64.powf(1.7) / 3.0 + 0.3f64.cos() + -0.4,
+            ),
+        ];
+        for (text, want) in cases {
+            let got = at(&p(text).unwrap(), &v);
+            assert!((got - want).abs() < 1e-12, "{text}: {got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn bad_formulas_name_the_place() {
+        let e = p("x + z").unwrap_err();
+        assert_eq!(
+            (e.column, e.message.as_str()),
+            (Some(5), "unknown variable `z`")
+        );
+        let e = p("x + foo(y)").unwrap_err();
+        assert_eq!(e.column, Some(5));
+        assert!(e.message.contains("unknown function `foo`"), "{e}");
+        let e = p("x * (y + 1").unwrap_err();
+        assert_eq!(e.column, Some(5), "{e}");
+        let e = p("x + y)").unwrap_err();
+        assert_eq!(e.column, Some(6), "{e}");
+        let e = p("x * * y").unwrap_err();
+        assert_eq!(e.column, Some(5), "{e}");
+        let e = p("max(x)").unwrap_err();
+        assert!(e.message.contains("takes 2 argument(s), got 1"), "{e}");
+        assert!(p("x == y").unwrap_err().message.contains("not allowed"));
+    }
+
+    #[test]
+    fn derivatives_match_central_differences() {
+        let texts = [
+            "0.5*(x - 2*sin(w*t))^2 + 0.2*x*y + 0.3*log(1 + exp(x))",
+            "sqrt(1 + x^2) * tanh(y) / (2 + cos(x*t))",
+            "abs(x - y) + max(x, 2*y) - min(x^2, y)",
+            "x^y + exp(-t*x) + tan(0.3*y)",
+        ];
+        let v = [0.7, 1.3, 0.45];
+        for text in texts {
+            let e = p(text).unwrap();
+            for var in 0..3 {
+                let d = e.diff(if var == 0 { TIME } else { var });
+                let h = 1e-6;
+                let (mut hi, mut lo) = (v, v);
+                hi[var] += h;
+                lo[var] -= h;
+                let fd = (at(&e, &hi) - at(&e, &lo)) / (2.0 * h);
+                let exact = at(&d, &v);
+                assert!(
+                    (exact - fd).abs() < 1e-6 * (1.0 + fd.abs()),
+                    "{text} d/d{var}: {exact} vs {fd}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_quadratic_has_constant_second_derivatives() {
+        let e = p("0.5*x^2 + 0.3*x*y - w*x*sin(t)").unwrap();
+        let dxx = e.diff(1).diff(1);
+        let dxy = e.diff(1).diff(2);
+        assert_eq!(dxx.constant(), Some(1.0));
+        assert_eq!(dxy.constant(), Some(0.3));
+        assert!(!e.diff(1).diff(1).reads(TIME));
+        assert!(e.diff(1).reads(TIME));
+    }
+}

@@ -1,0 +1,581 @@
+//! Games defined by a TOML file of cost formulas (docs/games.md).
+//!
+//! ```toml
+//! players = 3
+//! dim = 1                  # x<i> when dim = 1; x<i>_0 .. x<i>_<dim-1> otherwise
+//! [params]                 # named constants, usable in every formula
+//! w = 0.3
+//! [init]                   # every initial estimate entry uniform in [low, high]
+//! low = -1.0
+//! high = 1.0
+//! [[cost]]                 # one per player
+//! player = 0
+//! J = "0.5*(x0 - 2*sin(w*t))^2 + 0.2*x0*x1"
+//! ```
+//!
+//! Each player's `grad_i J_i`, its own Jacobian rows and `d/dt grad_i
+//! J_i` are differentiated symbolically ([`crate::formula`]) and compiled.
+//! A game whose pseudo-gradient has a constant Jacobian (every second
+//! derivative a constant) is detected as affine, and the referee then
+//! solves for `x*(t)` exactly. The file is validated before anything runs.
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use nalgebra::DMatrix;
+use serde::Deserialize;
+
+use crate::formula::{self, Expr, Program, TIME};
+use crate::game::{Game, MonotonicityConstants, PlayerCost};
+use crate::ids::{PlayerId, Shape};
+use crate::seed::SeedStream;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Raw {
+    players: usize,
+    #[serde(default = "one")]
+    dim: usize,
+    /// A short name for summaries.
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(default)]
+    params: BTreeMap<String, f64>,
+    #[serde(default)]
+    init: Option<RawInit>,
+    /// Where strong monotonicity is checked.
+    #[serde(default)]
+    check: Option<RawCheck>,
+    #[serde(default)]
+    cost: Vec<RawCost>,
+}
+
+fn one() -> usize {
+    1
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInit {
+    low: f64,
+    high: f64,
+    /// Per-player boxes, overriding `low` and `high` for that player.
+    #[serde(default)]
+    player: Vec<RawPlayerInit>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawPlayerInit {
+    player: usize,
+    low: f64,
+    high: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCheck {
+    /// The time window `[0, horizon]` sampled (default 100).
+    #[serde(default)]
+    horizon: Option<f64>,
+    /// How many (t, x) points are sampled (default 64).
+    #[serde(default)]
+    samples: Option<usize>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCost {
+    player: usize,
+    #[serde(rename = "J")]
+    j: String,
+}
+
+/// Why a game file was refused: the file, and the player and place.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{file}: {what}")]
+pub struct GameFileError {
+    pub file: String,
+    pub what: String,
+}
+
+/// Upper bound on players in a game file (every player's Jacobian rows
+/// are derived symbolically).
+pub const MAX_FILE_PLAYERS: usize = 1000;
+
+/// Player `i`'s compiled derivatives.
+#[derive(Clone, Debug)]
+struct Compiled {
+    /// `grad_i J_i`: `d` programs.
+    grad: Vec<Program>,
+    /// `d/dt grad_i J_i`: `d` programs.
+    rate: Vec<Program>,
+    /// `d grad_i J_i / dx`: `d` rows of `N d` programs.
+    jac: Vec<Program>,
+    depth: usize,
+}
+
+/// A validated game file.
+#[derive(Clone, Debug)]
+pub struct FileGame {
+    file: String,
+    name: String,
+    shape: Shape,
+    /// Per player, its box for the initial estimate.
+    boxes: Vec<(f64, f64)>,
+    /// Per player; `None` once the game is restricted to another player.
+    costs: Vec<Option<Arc<Compiled>>>,
+    /// `Q` when the pseudo-gradient is affine with a constant Jacobian.
+    affine: Option<DMatrix<f64>>,
+    constants: MonotonicityConstants,
+    params: usize,
+}
+
+/// A player's own cost from a file: its compiled derivatives only.
+#[derive(Clone, Debug)]
+struct FileCost {
+    c: Arc<Compiled>,
+}
+
+/// Scratch for a program's stack, on the Rust stack when it is shallow.
+fn with_stack<R>(depth: usize, f: impl FnOnce(&mut [f64]) -> R) -> R {
+    let mut small = [0.0f64; 64];
+    if depth <= small.len() {
+        f(&mut small)
+    } else {
+        f(&mut vec![0.0; depth])
+    }
+}
+
+impl PlayerCost for FileCost {
+    fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        with_stack(self.c.depth, |s| {
+            for (o, p) in out.iter_mut().zip(&self.c.grad) {
+                *o = p.eval(t, x, s);
+            }
+        })
+    }
+
+    fn gradient_rate(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        with_stack(self.c.depth, |s| {
+            for (o, p) in out.iter_mut().zip(&self.c.rate) {
+                *o = p.eval(t, x, s);
+            }
+        })
+    }
+
+    fn jacobian_row(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        with_stack(self.c.depth, |s| {
+            for (o, p) in out.iter_mut().zip(&self.c.jac) {
+                *o = p.eval(t, x, s);
+            }
+        })
+    }
+}
+
+/// The variable a strategy name stands for, or why it is not one.
+fn strategy(name: &str, shape: Shape) -> Result<Option<usize>, String> {
+    let Some(rest) = name.strip_prefix('x') else {
+        return Ok(None);
+    };
+    let (i, r) = match rest.split_once('_') {
+        Some((i, r)) => (i, Some(r)),
+        None => (rest, None),
+    };
+    let Ok(i) = i.parse::<usize>() else {
+        return Ok(None);
+    };
+    if i >= shape.players {
+        return Err(format!(
+            "`{name}` is not a strategy: players are 0..{}",
+            shape.players
+        ));
+    }
+    match (r, shape.dim) {
+        (None, 1) => Ok(Some(i)),
+        (None, d) => Err(format!(
+            "dimension mismatch: `{name}` names a scalar strategy, but dim = {d} (write x{i}_0 .. x{i}_{})",
+            d - 1
+        )),
+        (Some(_), 1) => Err(format!(
+            "dimension mismatch: `{name}` names a coordinate, but dim = 1 (write x{i})"
+        )),
+        (Some(r), d) => match r.parse::<usize>() {
+            Ok(r) if r < d => Ok(Some(i * d + r)),
+            _ => Err(format!(
+                "dimension mismatch: `{name}`: coordinates are 0..{d}"
+            )),
+        },
+    }
+}
+
+impl FileGame {
+    /// Parses and validates a game file. `file` names it in errors.
+    pub fn parse(file: &str, text: &str) -> Result<FileGame, GameFileError> {
+        let bad = |what: String| GameFileError {
+            file: file.to_string(),
+            what,
+        };
+        let raw: Raw = toml::from_str(text).map_err(|e| bad(e.to_string().trim().to_string()))?;
+        if !(1..=MAX_FILE_PLAYERS).contains(&raw.players) {
+            return Err(bad(format!(
+                "`players` must be in 1..={MAX_FILE_PLAYERS}, got {}",
+                raw.players
+            )));
+        }
+        if !(1..=64).contains(&raw.dim) {
+            return Err(bad(format!("`dim` must be in 1..=64, got {}", raw.dim)));
+        }
+        let shape = Shape {
+            players: raw.players,
+            dim: raw.dim,
+        };
+        for (k, v) in &raw.params {
+            if k == "t" || strategy(k, shape).ok().flatten().is_some() || !v.is_finite() {
+                return Err(bad(format!(
+                    "[params] `{k}` = {v}: a parameter must be finite and not named t or like a strategy"
+                )));
+            }
+        }
+        let boxes = init_boxes(&raw, shape).map_err(&bad)?;
+        let mut slots: Vec<Option<&RawCost>> = vec![None; shape.players];
+        for c in &raw.cost {
+            let Some(slot) = slots.get_mut(c.player) else {
+                return Err(bad(format!(
+                    "[[cost]] for player {}: players are 0..{}",
+                    c.player, shape.players
+                )));
+            };
+            if slot.is_some() {
+                return Err(bad(format!("player {} has two [[cost]] entries", c.player)));
+            }
+            *slot = Some(c);
+        }
+        let mut exprs = Vec::with_capacity(shape.players);
+        for (i, slot) in slots.iter().enumerate() {
+            let Some(c) = slot else {
+                return Err(bad(format!("player {i} has no [[cost]] entry")));
+            };
+            let e = parse_cost(&c.j, shape, &raw.params)
+                .map_err(|w| bad(format!("player {i}: J: {w}")))?;
+            exprs.push(e);
+        }
+        let compiled = exprs
+            .iter()
+            .enumerate()
+            .map(|(i, e)| compile(e, PlayerId(i as u32), shape))
+            .collect::<Vec<_>>();
+        let mut game = FileGame {
+            file: file.to_string(),
+            name: raw.name.clone().unwrap_or_else(|| file.to_string()),
+            shape,
+            boxes,
+            costs: compiled
+                .iter()
+                .map(|(c, _)| Some(Arc::new(c.clone())))
+                .collect(),
+            affine: None,
+            constants: MonotonicityConstants {
+                mu: 0.0,
+                theta_own: vec![],
+                theta_others: vec![],
+            },
+            params: raw.params.len(),
+        };
+        if compiled.iter().all(|(_, constant)| *constant) {
+            let mut q = DMatrix::zeros(shape.len(), shape.len());
+            let zeros = vec![0.0; shape.len()];
+            for i in 0..shape.players {
+                let mut rows = vec![0.0; shape.dim * shape.len()];
+                game.cost(PlayerId(i as u32))
+                    .jacobian_row(0.0, &zeros, &mut rows);
+                for r in 0..shape.dim {
+                    for col in 0..shape.len() {
+                        q[(i * shape.dim + r, col)] = rows[r * shape.len() + col];
+                    }
+                }
+            }
+            game.affine = Some(q);
+        }
+        let check = raw.check.as_ref();
+        let horizon = check.and_then(|c| c.horizon).unwrap_or(100.0);
+        let samples = check.and_then(|c| c.samples).unwrap_or(64).clamp(1, 10_000);
+        game.check_finite().map_err(&bad)?;
+        game.constants = game.check_monotone(horizon, samples).map_err(&bad)?;
+        Ok(game)
+    }
+
+    /// The same game holding only player `i`'s cost: what a player process
+    /// keeps after loading the file.
+    pub fn only(&self, i: PlayerId) -> FileGame {
+        let mut g = self.clone();
+        for (j, c) in g.costs.iter_mut().enumerate() {
+            if j != i.index() {
+                *c = None;
+            }
+        }
+        g
+    }
+
+    /// How many players' costs this object holds.
+    pub fn costs_held(&self) -> usize {
+        self.costs.iter().filter(|c| c.is_some()).count()
+    }
+
+    /// Whether the referee's equilibrium is exact (an affine game).
+    pub fn is_affine(&self) -> bool {
+        self.affine.is_some()
+    }
+
+    fn compiled(&self, i: usize) -> &Arc<Compiled> {
+        // A player process holds only its own cost and asks for no other;
+        // the referee holds them all.
+        match &self.costs[i] {
+            Some(c) => c,
+            None => panic!("player {i}'s cost is not held by this process"),
+        }
+    }
+
+    /// Every cost and gradient finite at t = 0 at the centre of each box.
+    fn check_finite(&self) -> Result<(), String> {
+        let x: Vec<f64> = (0..self.shape.len())
+            .map(|k| {
+                let (lo, hi) = self.boxes[k / self.shape.dim];
+                0.5 * (lo + hi)
+            })
+            .collect();
+        let mut g = vec![0.0; self.shape.dim];
+        for i in 0..self.shape.players {
+            self.cost(PlayerId(i as u32))
+                .partial_gradient(0.0, &x, &mut g);
+            if let Some(r) = g.iter().position(|v| !v.is_finite()) {
+                return Err(format!(
+                    "player {i}: d J / d x{i}{} is not finite at t = 0 at the centre of the initial box",
+                    if self.shape.dim > 1 { format!("_{r}") } else { String::new() }
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Samples the symmetric part of the pseudo-gradient's Jacobian over
+    /// the initial boxes and `[0, horizon]`; it must be positive definite
+    /// everywhere sampled. Returns the constants (exact for an affine game).
+    fn check_monotone(
+        &self,
+        horizon: f64,
+        samples: usize,
+    ) -> Result<MonotonicityConstants, String> {
+        let (n, d) = (self.shape.len(), self.shape.dim);
+        if let Some(q) = &self.affine {
+            let c = MonotonicityConstants::of_affine(q, self.shape);
+            if c.mu <= 0.0 {
+                return Err(format!(
+                    "not strongly monotone: the symmetric part of the (constant) Jacobian has smallest eigenvalue {:.4e}",
+                    c.mu
+                ));
+            }
+            return Ok(c);
+        }
+        let mut rng = SeedStream::new(0, 7, 0);
+        let mut mu = f64::INFINITY;
+        let mut own = vec![0.0f64; self.shape.players];
+        let mut others = vec![0.0f64; self.shape.players];
+        let mut rows = vec![0.0; d * n];
+        for k in 0..samples {
+            let t = if samples == 1 {
+                0.0
+            } else {
+                horizon * k as f64 / (samples - 1) as f64
+            };
+            let x: Vec<f64> = (0..n)
+                .map(|e| {
+                    let (lo, hi) = self.boxes[e / d];
+                    rng.uniform(lo, hi)
+                })
+                .collect();
+            let mut jac = DMatrix::zeros(n, n);
+            for i in 0..self.shape.players {
+                self.cost(PlayerId(i as u32)).jacobian_row(t, &x, &mut rows);
+                for r in 0..d {
+                    for col in 0..n {
+                        jac[(i * d + r, col)] = rows[r * n + col];
+                    }
+                }
+            }
+            let c = MonotonicityConstants::of_affine(&jac, self.shape);
+            if !(c.mu > 0.0) {
+                let at: Vec<String> = x.iter().map(|v| format!("{v:.3}")).collect();
+                return Err(format!(
+                    "not strongly monotone: the symmetric part of the pseudo-gradient's Jacobian has smallest eigenvalue {:.4e} at t = {t:.3}, x = [{}]",
+                    c.mu,
+                    at.join(", ")
+                ));
+            }
+            mu = mu.min(c.mu);
+            for i in 0..self.shape.players {
+                own[i] = own[i].max(c.theta_own[i]);
+                others[i] = others[i].max(c.theta_others[i]);
+            }
+        }
+        Ok(MonotonicityConstants {
+            mu,
+            theta_own: own,
+            theta_others: others,
+        })
+    }
+}
+
+/// Every player's initial box.
+fn init_boxes(raw: &Raw, shape: Shape) -> Result<Vec<(f64, f64)>, String> {
+    let (lo, hi) = raw.init.as_ref().map_or((-1.0, 1.0), |i| (i.low, i.high));
+    let mut boxes = vec![(lo, hi); shape.players];
+    if let Some(init) = &raw.init {
+        for p in &init.player {
+            let Some(b) = boxes.get_mut(p.player) else {
+                return Err(format!(
+                    "[[init.player]] for player {}: players are 0..{}",
+                    p.player, shape.players
+                ));
+            };
+            *b = (p.low, p.high);
+        }
+    }
+    for (i, (lo, hi)) in boxes.iter().enumerate() {
+        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+            return Err(format!(
+                "[init] for player {i}: need finite low <= high, got [{lo}, {hi}]"
+            ));
+        }
+    }
+    Ok(boxes)
+}
+
+/// Parses one cost formula over `t`, the strategies and the params.
+fn parse_cost(text: &str, shape: Shape, params: &BTreeMap<String, f64>) -> Result<Expr, String> {
+    // A name that looks like a strategy but is not one is a dimension or
+    // range error, reported with its column.
+    let found: std::cell::RefCell<Option<String>> = std::cell::RefCell::new(None);
+    let var = |name: &str| -> Option<usize> {
+        if name == "t" {
+            return Some(TIME);
+        }
+        match strategy(name, shape) {
+            Ok(v) => v,
+            Err(why) => {
+                found.borrow_mut().get_or_insert(why);
+                None
+            }
+        }
+    };
+    let constant = |name: &str| params.get(name).copied();
+    let parsed = formula::parse(text, &var, &constant);
+    parsed.map_err(|e| match found.into_inner() {
+        Some(why) => match e.column {
+            Some(c) => format!("column {c}: {why}"),
+            None => why,
+        },
+        None => e.to_string(),
+    })
+}
+
+/// Player `i`'s derivatives, and whether its Jacobian rows are constant.
+fn compile(e: &Expr, i: PlayerId, shape: Shape) -> (Compiled, bool) {
+    let (n, d) = (shape.len(), shape.dim);
+    let block = shape.block(i);
+    let grads: Vec<Expr> = block.clone().map(|v| e.diff(v).folded()).collect();
+    let mut constant = true;
+    let mut jac = Vec::with_capacity(d * n);
+    for g in &grads {
+        for col in 0..n {
+            let dj = g.diff(col).folded();
+            constant &= dj.constant().is_some();
+            jac.push(dj.compile());
+        }
+    }
+    let rate: Vec<Program> = grads
+        .iter()
+        .map(|g| g.diff(TIME).folded().compile())
+        .collect();
+    let grad: Vec<Program> = grads.iter().map(|g| g.compile()).collect();
+    let depth = grad
+        .iter()
+        .chain(&rate)
+        .chain(&jac)
+        .map(|p| p.depth())
+        .max()
+        .unwrap_or(1);
+    (
+        Compiled {
+            grad,
+            rate,
+            jac,
+            depth,
+        },
+        constant,
+    )
+}
+
+impl Game for FileGame {
+    fn shape(&self) -> Shape {
+        self.shape
+    }
+
+    fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost> {
+        Box::new(FileCost {
+            c: self.compiled(i.index()).clone(),
+        })
+    }
+
+    fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        let d = self.shape.dim;
+        for i in 0..self.shape.players {
+            let c = self.compiled(i);
+            with_stack(c.depth, |s| {
+                for (r, p) in c.grad.iter().enumerate() {
+                    out[i * d + r] = p.eval(t, x, s);
+                }
+            });
+        }
+    }
+
+    fn affine_jacobian(&self) -> Option<DMatrix<f64>> {
+        self.affine.clone()
+    }
+
+    fn constants(&self) -> MonotonicityConstants {
+        self.constants.clone()
+    }
+
+    fn constants_exact(&self) -> bool {
+        self.affine.is_some()
+    }
+
+    /// Entry by entry uniform in the player's box, from the same seeded
+    /// stream as the compiled robots game.
+    fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64> {
+        let mut s = SeedStream::new(seed, 1, i.0 as u64);
+        let (lo, hi) = self.boxes[i.index()];
+        (0..self.shape.len()).map(|_| s.uniform(lo, hi)).collect()
+    }
+
+    fn describe(&self) -> String {
+        format!(
+            "game file {}: N = {}, d = {}, {} params, {} (from {})",
+            self.name,
+            self.shape.players,
+            self.shape.dim,
+            self.params,
+            if self.is_affine() {
+                "affine: the equilibrium is solved exactly"
+            } else {
+                "nonlinear: the equilibrium by Newton's method"
+            },
+            self.file
+        )
+    }
+
+    fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
+        Some(Arc::new(self.only(i)))
+    }
+}
