@@ -69,6 +69,10 @@ impl Func {
 /// strategy profile `x` given to [`Program::eval`].
 pub const TIME: usize = usize::MAX;
 
+/// Variable numbers from here on stand for hoisted sub-expressions of
+/// time alone ([`Expr::hoist_time`]): `SLOT + k` is slot `k`.
+pub const SLOT: usize = usize::MAX / 2;
+
 /// The functions a formula may call, for error messages.
 pub const FUNCTIONS: &str = "sin cos tan exp log ln sqrt abs tanh min max";
 
@@ -329,31 +333,37 @@ fn b(e: Expr) -> Box<Expr> {
 fn add(x: Expr, y: Expr) -> Expr {
     match (x, y) {
         (Expr::Const(a), Expr::Const(b2)) => c(a + b2),
-        (Expr::Const(z), e) | (e, Expr::Const(z)) if z == 0.0 => e,
+        (Expr::Const(0.0), e) | (e, Expr::Const(0.0)) => e,
         (x, y) => Expr::Add(b(x), b(y)),
     }
 }
 fn sub(x: Expr, y: Expr) -> Expr {
     match (x, y) {
         (Expr::Const(a), Expr::Const(b2)) => c(a - b2),
-        (e, Expr::Const(z)) if z == 0.0 => e,
-        (Expr::Const(z), e) if z == 0.0 => neg(e),
+        (e, Expr::Const(0.0)) => e,
+        (Expr::Const(0.0), e) => neg(e),
         (x, y) => Expr::Sub(b(x), b(y)),
     }
 }
 fn mul(x: Expr, y: Expr) -> Expr {
     match (x, y) {
         (Expr::Const(a), Expr::Const(b2)) => c(a * b2),
-        (Expr::Const(z), _) | (_, Expr::Const(z)) if z == 0.0 => c(0.0),
-        (Expr::Const(o), e) | (e, Expr::Const(o)) if o == 1.0 => e,
+        (Expr::Const(0.0), _) | (_, Expr::Const(0.0)) => c(0.0),
+        (Expr::Const(1.0), e) | (e, Expr::Const(1.0)) => e,
+        // a (b e) = (a b) e: one multiplication fewer per evaluation.
+        (Expr::Const(a), Expr::Mul(l, r)) | (Expr::Mul(l, r), Expr::Const(a))
+            if l.constant().is_some() =>
+        {
+            mul(c(a * l.constant().unwrap_or(1.0)), *r)
+        }
         (x, y) => Expr::Mul(b(x), b(y)),
     }
 }
 fn div(x: Expr, y: Expr) -> Expr {
     match (x, y) {
         (Expr::Const(a), Expr::Const(b2)) => c(a / b2),
-        (Expr::Const(z), _) if z == 0.0 => c(0.0),
-        (e, Expr::Const(o)) if o == 1.0 => e,
+        (Expr::Const(0.0), _) => c(0.0),
+        (e, Expr::Const(1.0)) => e,
         (x, y) => Expr::Div(b(x), b(y)),
     }
 }
@@ -385,6 +395,57 @@ impl Expr {
             | Expr::Pow(a, b2)
             | Expr::Min(a, b2)
             | Expr::Max(a, b2) => a.reads(v) || b2.reads(v),
+        }
+    }
+
+    /// Whether the expression reads only `t` (and constants), and reads it.
+    fn time_only(&self) -> bool {
+        match self {
+            Expr::Const(_) => false,
+            Expr::Var(v) => *v == TIME,
+            Expr::Neg(a) | Expr::Call(_, a) => a.time_only(),
+            Expr::Add(a, b2)
+            | Expr::Sub(a, b2)
+            | Expr::Mul(a, b2)
+            | Expr::Div(a, b2)
+            | Expr::Pow(a, b2)
+            | Expr::Min(a, b2)
+            | Expr::Max(a, b2) => {
+                // Each side reads only t or is a number, and one reads t.
+                let (x, y) = (a.time_only(), b2.time_only());
+                let left = x || a.constant().is_some();
+                let right = y || b2.constant().is_some();
+                left && right && (x || y)
+            }
+        }
+    }
+
+    /// Replaces every function call on time alone (`cos(t/20)`) by a slot
+    /// variable, adding it to `slots` unless an equal one is there: it is
+    /// then computed once per instant, however many derivatives use it.
+    pub fn hoist_time(&self, slots: &mut Vec<Expr>) -> Expr {
+        if matches!(self, Expr::Call(..)) && self.time_only() {
+            let k = match slots.iter().position(|e| e == self) {
+                Some(k) => k,
+                None => {
+                    slots.push(self.clone());
+                    slots.len() - 1
+                }
+            };
+            return Expr::Var(SLOT + k);
+        }
+        let h = |e: &Expr, slots: &mut Vec<Expr>| Box::new(e.hoist_time(slots));
+        match self {
+            Expr::Const(_) | Expr::Var(_) => self.clone(),
+            Expr::Neg(a) => Expr::Neg(h(a, slots)),
+            Expr::Call(f, a) => Expr::Call(*f, h(a, slots)),
+            Expr::Add(a, b2) => Expr::Add(h(a, slots), h(b2, slots)),
+            Expr::Sub(a, b2) => Expr::Sub(h(a, slots), h(b2, slots)),
+            Expr::Mul(a, b2) => Expr::Mul(h(a, slots), h(b2, slots)),
+            Expr::Div(a, b2) => Expr::Div(h(a, slots), h(b2, slots)),
+            Expr::Pow(a, b2) => Expr::Pow(h(a, slots), h(b2, slots)),
+            Expr::Min(a, b2) => Expr::Min(h(a, slots), h(b2, slots)),
+            Expr::Max(a, b2) => Expr::Max(h(a, slots), h(b2, slots)),
         }
     }
 
@@ -498,8 +559,8 @@ impl Expr {
         match self {
             Expr::Pow(a, e) => match (a.constant(), e.constant()) {
                 (Some(x), Some(y)) => c(x.powf(y)),
-                (_, Some(y)) if y == 0.0 => c(1.0),
-                (_, Some(y)) if y == 1.0 => *a,
+                (_, Some(0.0)) => c(1.0),
+                (_, Some(1.0)) => *a,
                 _ => Expr::Pow(a, e),
             },
             e => e,
@@ -520,7 +581,7 @@ impl Expr {
     fn emit(&self, ops: &mut Vec<Op>, depth: &mut usize, max: &mut usize) {
         let push = |ops: &mut Vec<Op>, op: Op, depth: &mut usize, max: &mut usize| {
             match op {
-                Op::Const(_) | Op::Var(_) | Op::Time => *depth += 1,
+                Op::Const(_) | Op::Var(_) | Op::Time | Op::Slot(_) => *depth += 1,
                 Op::Neg | Op::Call(_) | Op::PowI(_) => {}
                 _ => *depth -= 1,
             }
@@ -530,6 +591,7 @@ impl Expr {
         match self {
             Expr::Const(v) => push(ops, Op::Const(*v), depth, max),
             Expr::Var(TIME) => push(ops, Op::Time, depth, max),
+            Expr::Var(i) if *i >= SLOT => push(ops, Op::Slot(*i - SLOT), depth, max),
             Expr::Var(i) => push(ops, Op::Var(*i), depth, max),
             Expr::Neg(a) => {
                 a.emit(ops, depth, max);
@@ -577,6 +639,8 @@ pub enum Op {
     Const(f64),
     Var(usize),
     Time,
+    /// A hoisted sub-expression of time alone.
+    Slot(usize),
     Neg,
     Add,
     Sub,
@@ -606,6 +670,11 @@ impl Program {
     /// The value at time `t` and profile `vars`, using `stack` (at least
     /// [`Program::depth`] long) as scratch.
     pub fn eval(&self, t: f64, vars: &[f64], stack: &mut [f64]) -> f64 {
+        self.eval_with(t, vars, &[], stack)
+    }
+
+    /// As [`Program::eval`], with the values of the hoisted slots.
+    pub fn eval_with(&self, t: f64, vars: &[f64], slots: &[f64], stack: &mut [f64]) -> f64 {
         let mut n = 0usize;
         for op in &self.ops {
             match *op {
@@ -619,6 +688,10 @@ impl Program {
                 }
                 Op::Time => {
                     stack[n] = t;
+                    n += 1;
+                }
+                Op::Slot(k) => {
+                    stack[n] = slots[k];
                     n += 1;
                 }
                 Op::Neg => stack[n - 1] = -stack[n - 1],

@@ -18,6 +18,9 @@ use crate::solver::{NashSolver, SolverError};
 #[derive(Clone, Debug, PartialEq)]
 pub struct Theory {
     pub players: usize,
+    /// `mu` and `theta` are exact or proven bounds (`false`: estimated by
+    /// sampling a nonlinear game file, [`crate::Game::constants_exact`]).
+    pub constants_exact: bool,
     pub mu: f64,
     pub theta: f64,
     pub lambda_2: f64,
@@ -136,8 +139,13 @@ impl Theory {
             s.push('\n');
         };
         line(format!("players N                 {}", self.players));
-        line(format!("mu (strong monotonicity)  {:.6e}", self.mu));
-        line(format!("theta (Lipschitz, Lem. 1) {:.6e}", self.theta));
+        let est = if self.constants_exact {
+            ""
+        } else {
+            "  (estimated by sampling)"
+        };
+        line(format!("mu (strong monotonicity)  {:.6e}{est}", self.mu));
+        line(format!("theta (Lipschitz, Lem. 1) {:.6e}{est}", self.theta));
         line(format!(
             "lambda_2, lambda_N        {:.6e}, {:.6e}",
             self.lambda_2, self.lambda_n
@@ -302,6 +310,7 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
     let initial_error = e0.sqrt();
 
     let mut theory = Theory {
+        constants_exact: spec.game.constants_exact(),
         players: s.players,
         mu,
         theta,

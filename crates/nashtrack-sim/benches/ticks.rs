@@ -27,8 +27,23 @@ fn ticks_per_second(c: &Case, budget: Duration, reps: usize) -> f64 {
     s.players = c.players;
     s.dim = c.dim;
     s.q = c.q;
+    rate_of(s, c.q, budget, reps)
+}
+
+/// The paper's robots example written as a game file.
+const ROBOTS_FILE: &str = include_str!("../../../examples/games/robots.toml");
+
+/// Median ticks per second of `s` (any game) after `warm` ticks.
+fn rate_of(mut s: Settings, warm: usize, budget: Duration, reps: usize) -> f64 {
     s.ticks = 1 << 22;
     let spec = s.validate().expect("valid bench settings");
+    let c = Case {
+        name: "",
+        scenario: s.scenario,
+        players: s.players,
+        dim: s.dim,
+        q: warm,
+    };
     let mut sim = Simulation::new(&spec).expect("sim");
     for _ in 0..(c.q + 10) {
         sim.step().expect("tick");
@@ -158,4 +173,16 @@ fn main() {
             rate / bound
         );
     }
+    // A game file against the compiled game it writes out, same run.
+    let compiled = rate_of(Settings::paper(), 410, Duration::from_millis(400), 5);
+    let mut file = Settings::paper();
+    file.game = Some(nashtrack_core::settings::GameText {
+        path: "examples/games/robots.toml".into(),
+        text: ROBOTS_FILE.into(),
+    });
+    let from_file = rate_of(file, 410, Duration::from_millis(400), 5);
+    println!("\n| robots N=5 d=2 (paper) | ticks/s |\n| --- | --- |");
+    println!("| compiled (`--scenario robots`) | {compiled:.0} |");
+    println!("| game file (`--game examples/games/robots.toml`) | {from_file:.0} |");
+    println!("| compiled / file | {:.2}x |", compiled / from_file);
 }

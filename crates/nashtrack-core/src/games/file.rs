@@ -106,6 +106,11 @@ pub const MAX_FILE_PLAYERS: usize = 1000;
 /// Player `i`'s compiled derivatives.
 #[derive(Clone, Debug)]
 struct Compiled {
+    /// The sub-expressions of time alone the other programs read, once
+    /// per instant.
+    slots: Vec<Program>,
+    /// `J_i` itself (for validation).
+    value: Program,
     /// `grad_i J_i`: `d` programs.
     grad: Vec<Program>,
     /// `d/dt grad_i J_i`: `d` programs.
@@ -129,12 +134,54 @@ pub struct FileGame {
     affine: Option<DMatrix<f64>>,
     constants: MonotonicityConstants,
     params: usize,
+    /// `N d` zeros: where the affine offset `F^t(0)` is evaluated.
+    zeros: Vec<f64>,
+    /// The referee's evaluators (with their time slots), one per cost held.
+    referee: Arc<std::sync::Mutex<Vec<Option<FileCost>>>>,
 }
 
-/// A player's own cost from a file: its compiled derivatives only.
+/// A player's own cost from a file: its compiled derivatives only, and
+/// its time slots for the last instant asked.
 #[derive(Clone, Debug)]
 struct FileCost {
     c: Arc<Compiled>,
+    at: std::cell::Cell<f64>,
+    /// The slots' values at `at`, and the programs' stack.
+    scratch: std::cell::RefCell<(Vec<f64>, Vec<f64>)>,
+}
+
+impl Compiled {
+    /// The slots' values at `t` into `out`.
+    fn slots_at(&self, t: f64, out: &mut [f64], stack: &mut [f64]) {
+        for (o, p) in out.iter_mut().zip(&self.slots) {
+            *o = p.eval(t, &[], stack);
+        }
+    }
+}
+
+impl FileCost {
+    fn new(c: Arc<Compiled>) -> FileCost {
+        let (n, depth) = (c.slots.len(), c.depth.max(1));
+        FileCost {
+            c,
+            at: std::cell::Cell::new(f64::NAN),
+            scratch: std::cell::RefCell::new((vec![0.0; n], vec![0.0; depth])),
+        }
+    }
+
+    /// Runs `programs` at `(t, x)` into `out`, refreshing the slots when
+    /// `t` changed (the correction steps of a tick share one instant).
+    fn run(&self, programs: &[Program], t: f64, x: &[f64], out: &mut [f64]) {
+        let mut scratch = self.scratch.borrow_mut();
+        let (slots, stack) = &mut *scratch;
+        if self.at.get().to_bits() != t.to_bits() {
+            self.c.slots_at(t, slots, stack);
+            self.at.set(t);
+        }
+        for (o, p) in out.iter_mut().zip(programs) {
+            *o = p.eval_with(t, x, slots, stack);
+        }
+    }
 }
 
 /// Scratch for a program's stack, on the Rust stack when it is shallow.
@@ -149,27 +196,15 @@ fn with_stack<R>(depth: usize, f: impl FnOnce(&mut [f64]) -> R) -> R {
 
 impl PlayerCost for FileCost {
     fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
-        with_stack(self.c.depth, |s| {
-            for (o, p) in out.iter_mut().zip(&self.c.grad) {
-                *o = p.eval(t, x, s);
-            }
-        })
+        self.run(&self.c.grad, t, x, out)
     }
 
     fn gradient_rate(&self, t: f64, x: &[f64], out: &mut [f64]) {
-        with_stack(self.c.depth, |s| {
-            for (o, p) in out.iter_mut().zip(&self.c.rate) {
-                *o = p.eval(t, x, s);
-            }
-        })
+        self.run(&self.c.rate, t, x, out)
     }
 
     fn jacobian_row(&self, t: f64, x: &[f64], out: &mut [f64]) {
-        with_stack(self.c.depth, |s| {
-            for (o, p) in out.iter_mut().zip(&self.c.jac) {
-                *o = p.eval(t, x, s);
-            }
-        })
+        self.run(&self.c.jac, t, x, out)
     }
 }
 
@@ -281,7 +316,10 @@ impl FileGame {
                 theta_others: vec![],
             },
             params: raw.params.len(),
+            zeros: vec![0.0; shape.len()],
+            referee: Arc::default(),
         };
+        game.reset_referee();
         if compiled.iter().all(|(_, constant)| *constant) {
             let mut q = DMatrix::zeros(shape.len(), shape.len());
             let zeros = vec![0.0; shape.len()];
@@ -314,7 +352,18 @@ impl FileGame {
                 *c = None;
             }
         }
+        g.reset_referee();
         g
+    }
+
+    /// Fresh referee evaluators for the costs held.
+    fn reset_referee(&mut self) {
+        let evals = self
+            .costs
+            .iter()
+            .map(|c| c.as_ref().map(|c| FileCost::new(c.clone())))
+            .collect();
+        self.referee = Arc::new(std::sync::Mutex::new(evals));
     }
 
     /// How many players' costs this object holds.
@@ -346,6 +395,17 @@ impl FileGame {
             .collect();
         let mut g = vec![0.0; self.shape.dim];
         for i in 0..self.shape.players {
+            let c = self.compiled(i);
+            let mut slots = vec![0.0; c.slots.len()];
+            let j = with_stack(c.depth, |s| {
+                c.slots_at(0.0, &mut slots, s);
+                c.value.eval_with(0.0, &x, &slots, s)
+            });
+            if !j.is_finite() {
+                return Err(format!(
+                    "player {i}: J = {j} is not finite at t = 0 at the centre of the initial box"
+                ));
+            }
             self.cost(PlayerId(i as u32))
                 .partial_gradient(0.0, &x, &mut g);
             if let Some(r) = g.iter().position(|v| !v.is_finite()) {
@@ -404,7 +464,7 @@ impl FileGame {
                 }
             }
             let c = MonotonicityConstants::of_affine(&jac, self.shape);
-            if !(c.mu > 0.0) {
+            if c.mu.is_nan() || c.mu <= 0.0 {
                 let at: Vec<String> = x.iter().map(|v| format!("{v:.3}")).collect();
                 return Err(format!(
                     "not strongly monotone: the symmetric part of the pseudo-gradient's Jacobian has smallest eigenvalue {:.4e} at t = {t:.3}, x = [{}]",
@@ -490,23 +550,30 @@ fn compile(e: &Expr, i: PlayerId, shape: Shape) -> (Compiled, bool) {
         for col in 0..n {
             let dj = g.diff(col).folded();
             constant &= dj.constant().is_some();
-            jac.push(dj.compile());
+            jac.push(dj);
         }
     }
-    let rate: Vec<Program> = grads
-        .iter()
-        .map(|g| g.diff(TIME).folded().compile())
-        .collect();
-    let grad: Vec<Program> = grads.iter().map(|g| g.compile()).collect();
+    let rates: Vec<Expr> = grads.iter().map(|g| g.diff(TIME).folded()).collect();
+    let mut slots = Vec::new();
+    let mut hoisted = |e: &Expr| e.hoist_time(&mut slots).compile();
+    let jac: Vec<Program> = jac.iter().map(&mut hoisted).collect();
+    let rate: Vec<Program> = rates.iter().map(&mut hoisted).collect();
+    let grad: Vec<Program> = grads.iter().map(&mut hoisted).collect();
+    let value = hoisted(e);
+    let slots: Vec<Program> = slots.iter().map(|s| s.compile()).collect();
     let depth = grad
         .iter()
         .chain(&rate)
         .chain(&jac)
+        .chain(&slots)
+        .chain(std::iter::once(&value))
         .map(|p| p.depth())
         .max()
         .unwrap_or(1);
     (
         Compiled {
+            slots,
+            value,
             grad,
             rate,
             jac,
@@ -522,25 +589,26 @@ impl Game for FileGame {
     }
 
     fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost> {
-        Box::new(FileCost {
-            c: self.compiled(i.index()).clone(),
-        })
+        Box::new(FileCost::new(self.compiled(i.index()).clone()))
     }
 
     fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
         let d = self.shape.dim;
-        for i in 0..self.shape.players {
-            let c = self.compiled(i);
-            with_stack(c.depth, |s| {
-                for (r, p) in c.grad.iter().enumerate() {
-                    out[i * d + r] = p.eval(t, x, s);
-                }
-            });
+        let evals = self.referee.lock().unwrap_or_else(|e| e.into_inner());
+        for (i, e) in evals.iter().enumerate() {
+            match e {
+                Some(e) => e.partial_gradient(t, x, &mut out[i * d..(i + 1) * d]),
+                None => panic!("player {i}'s cost is not held by this process"),
+            }
         }
     }
 
     fn affine_jacobian(&self) -> Option<DMatrix<f64>> {
         self.affine.clone()
+    }
+
+    fn affine_offset(&self, t: f64, out: &mut [f64]) {
+        self.pseudo_gradient(t, &self.zeros, out)
     }
 
     fn constants(&self) -> MonotonicityConstants {
@@ -577,5 +645,128 @@ impl Game for FileGame {
 
     fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
         Some(Arc::new(self.only(i)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    use super::*;
+
+    const NONLINEAR: &str = include_str!("../../../../examples/games/nonlinear.toml");
+    const ROBOTS: &str = include_str!("../../../../examples/games/robots.toml");
+    const COURNOT: &str = include_str!("../../../../examples/games/cournot.toml");
+
+    fn refusal(text: &str) -> String {
+        FileGame::parse("g.toml", text).unwrap_err().to_string()
+    }
+
+    const HEAD: &str = "players = 2\ndim = 1\n";
+
+    fn two(j0: &str, j1: &str) -> String {
+        format!("{HEAD}[[cost]]\nplayer = 0\nJ = \"{j0}\"\n[[cost]]\nplayer = 1\nJ = \"{j1}\"\n")
+    }
+
+    #[test]
+    fn every_refusal_names_the_file_the_player_and_the_place() {
+        let ok = "0.5*x1^2";
+        let cases: [(String, &str); 10] = [
+            (two("0.5*x0^2 + z", ok), "g.toml: player 0: J: column 12: unknown variable `z`"),
+            (two("0.5*x0^2 + foo(x0)", ok), "g.toml: player 0: J: column 12: unknown function `foo`"),
+            (two("0.5*(x0^2", ok), "g.toml: player 0: J: column 5: syntax error"),
+            (two("0.5*x0^2", "0.5*x1_0^2"), "g.toml: player 1: J: column 5: dimension mismatch: `x1_0` names a coordinate, but dim = 1"),
+            (two("0.5*x0^2 + x2", ok), "g.toml: player 0: J: column 12: `x2` is not a strategy: players are 0..2"),
+            (format!("{HEAD}[[cost]]\nplayer = 0\nJ = \"x0^2\"\n[[cost]]\nplayer = 0\nJ = \"x0^2\"\n"), "g.toml: player 0 has two [[cost]] entries"),
+            (format!("{HEAD}[[cost]]\nplayer = 0\nJ = \"x0^2\"\n"), "g.toml: player 1 has no [[cost]] entry"),
+            (two("0.5*x0^2 + log(x0 - 5)", ok), "g.toml: player 0: J = NaN is not finite at t = 0"),
+            (two("-0.5*x0^2", ok), "g.toml: not strongly monotone: the symmetric part of the (constant) Jacobian has smallest eigenvalue"),
+            (two("0.5*x0^2 - 0.3*x0^4", ok), "g.toml: not strongly monotone: the symmetric part of the pseudo-gradient's Jacobian has smallest eigenvalue"),
+        ];
+        for (text, want) in cases {
+            let got = refusal(&text);
+            assert!(got.starts_with(want), "got  {got}\nwant {want}");
+        }
+        // A quartic is refused where it fails, with the point.
+        assert!(refusal(&two("0.5*x0^2 - 0.3*x0^4", "0.5*x1^2")).contains("at t = "));
+        let bad_toml = refusal("players = 2\nplayers = 3\n");
+        assert!(
+            bad_toml.starts_with("g.toml: TOML parse error"),
+            "{bad_toml}"
+        );
+        assert!(refusal("players = 2\ncosts = []\n").contains("unknown field `costs`"));
+        assert!(refusal(&format!("players = 0\n{}", "")).contains("`players` must be in"));
+    }
+
+    #[test]
+    fn a_player_process_keeps_only_its_own_cost() {
+        let g = FileGame::parse("nonlinear.toml", NONLINEAR).unwrap();
+        assert_eq!(g.costs_held(), 3);
+        let mine = g.only(PlayerId(1));
+        assert_eq!(mine.costs_held(), 1);
+        let mut a = [0.0];
+        let mut b = [0.0];
+        let x = [0.3, -0.2, 0.9];
+        g.cost(PlayerId(1)).partial_gradient(1.5, &x, &mut a);
+        mine.cost(PlayerId(1)).partial_gradient(1.5, &x, &mut b);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn quadratic_files_are_affine_and_the_others_are_not() {
+        assert!(FileGame::parse("robots.toml", ROBOTS).unwrap().is_affine());
+        assert!(FileGame::parse("cournot.toml", COURNOT)
+            .unwrap()
+            .is_affine());
+        let nl = FileGame::parse("nonlinear.toml", NONLINEAR).unwrap();
+        assert!(!nl.is_affine() && !nl.constants_exact());
+        assert!(nl.constants().mu > 0.0);
+    }
+
+    /// `J_0` of the nonlinear example, written out by hand.
+    fn j0(t: f64, x: &[f64]) -> f64 {
+        0.5 * (x[0] - 2.0 * (0.3 * t).sin()).powi(2)
+            + 0.2 * x[0] * x[1]
+            + 0.3 * (1.0 + x[0].exp()).ln()
+    }
+
+    proptest! {
+        #[test]
+        fn gradients_match_the_hand_written_gradient_and_central_differences(
+            t in 0.0..50.0f64,
+            x in proptest::collection::vec(-3.0..3.0f64, 3),
+        ) {
+            let g = FileGame::parse("nonlinear.toml", NONLINEAR).unwrap();
+            let c = g.cost(PlayerId(0));
+            let mut grad = [0.0];
+            c.partial_gradient(t, &x, &mut grad);
+            // d J_0 / d x0 by hand.
+            let s = 1.0 / (1.0 + (-x[0]).exp());
+            let hand = x[0] - 2.0 * (0.3 * t).sin() + 0.2 * x[1] + 0.3 * s;
+            prop_assert!((grad[0] - hand).abs() < 1e-12, "{} vs {}", grad[0], hand);
+            let h = 1e-6;
+            let (mut hi, mut lo) = (x.clone(), x.clone());
+            hi[0] += h;
+            lo[0] -= h;
+            let fd = (j0(t, &hi) - j0(t, &lo)) / (2.0 * h);
+            prop_assert!((grad[0] - fd).abs() < 1e-6 * (1.0 + fd.abs()));
+            // Its Jacobian row and time derivative against differences of
+            // the gradient.
+            let mut row = [0.0; 3];
+            c.jacobian_row(t, &x, &mut row);
+            for col in 0..3 {
+                let (mut hi, mut lo) = (x.clone(), x.clone());
+                hi[col] += h;
+                lo[col] -= h;
+                let (mut a, mut b) = ([0.0], [0.0]);
+                c.partial_gradient(t, &hi, &mut a);
+                c.partial_gradient(t, &lo, &mut b);
+                let fd = (a[0] - b[0]) / (2.0 * h);
+                prop_assert!((row[col] - fd).abs() < 1e-6 * (1.0 + fd.abs()));
+            }
+            let mut rate = [0.0];
+            c.gradient_rate(t, &x, &mut rate);
+            prop_assert!((rate[0] + 0.6 * (0.3 * t).cos()).abs() < 1e-12);
+        }
     }
 }
