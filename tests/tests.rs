@@ -2207,3 +2207,50 @@ fn trials_write_a_row_per_run_resume_and_summarise() {
     );
     assert_png_is_a_picture(&md.with_extension("png"));
 }
+
+#[test]
+fn the_robots_game_file_equals_the_compiled_scenario_and_runs_over_zenoh() {
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/games/robots.toml");
+    let game = format!("--game={file}");
+    let args = ["--eps=0.05", "--tau=10", "--q=20", "--ticks=600"];
+    let compiled = tmp("robots-compiled.csv");
+    let from_file = tmp("robots-file.csv");
+    sim(&args, &compiled);
+    let mut with_file = args.to_vec();
+    with_file.push(&game);
+    sim(&with_file, &from_file);
+    let (a, b) = (read_trace(&compiled), read_trace(&from_file));
+    assert_eq!(a.k, b.k);
+    let worst = a
+        .tracking
+        .iter()
+        .zip(&b.tracking)
+        .chain(a.consensus.iter().zip(&b.consensus))
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-12, "the file's trace differs by {worst}");
+    // Over Zenoh, the file game equals its own simulation bit for bit.
+    networked_equals_sim_and_tracks("robots-file", &with_file, 600);
+}
+
+#[test]
+fn a_bad_game_file_is_refused_with_its_place() {
+    let bad = tmp("bad-game.toml");
+    std::fs::write(
+        &bad,
+        "players = 2\n[[cost]]\nplayer = 0\nJ = \"0.5*x0^2 + x3\"\n[[cost]]\nplayer = 1\nJ = \"0.5*x1^2\"\n",
+    )
+    .unwrap();
+    let out = run_with_timeout(
+        Command::new(BIN)
+            .args(["sim", "--out=/dev/null", "--game"])
+            .arg(&bad),
+        Duration::from_secs(30),
+    );
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("bad-game.toml: player 0: J: column 12: `x3` is not a strategy: players are 0..2"),
+        "{err}"
+    );
+}
