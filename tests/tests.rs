@@ -1331,7 +1331,7 @@ async fn forged_tokens_are_not_seen(
 ) {
     let forged = forger
         .liveliness()
-        .declare_token(keys.alive_player(9))
+        .declare_token(keys.alive_player(9, "forged"))
         .await
         .unwrap();
     let watcher = nashtrack_net::open(watcher)
@@ -1348,12 +1348,13 @@ async fn forged_tokens_are_not_seen(
     while let Ok(Ok(s)) = tokio::time::timeout_at(until, tokens.recv_async()).await {
         seen.insert(s.key_expr().to_string());
     }
+    let of = |i: u32| format!("{}/alive/player/{i}/", keys.prefix());
     assert!(
-        seen.contains(&keys.alive_player(0)),
+        seen.iter().any(|k| k.starts_with(&of(0))),
         "the watcher saw no token: {seen:?}"
     );
     assert!(
-        !seen.contains(&keys.alive_player(9)),
+        !seen.iter().any(|k| k.starts_with(&of(9))),
         "a member declared another player's token: {seen:?}"
     );
     drop(tokens);
@@ -2210,7 +2211,10 @@ fn trials_write_a_row_per_run_resume_and_summarise() {
 
 #[test]
 fn the_robots_game_file_equals_the_compiled_scenario_and_runs_over_zenoh() {
-    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/games/robots.toml");
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/games/robots.toml"
+    );
     let game = format!("--game={file}");
     let args = ["--eps=0.05", "--tau=10", "--q=20", "--ticks=600"];
     let compiled = tmp("robots-compiled.csv");
@@ -2250,7 +2254,101 @@ fn a_bad_game_file_is_refused_with_its_place() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
-        err.contains("bad-game.toml: player 0: J: column 12: `x3` is not a strategy: players are 0..2"),
+        err.contains(
+            "bad-game.toml: player 0: J: column 12: `x3` is not a strategy: players are 0..2"
+        ),
         "{err}"
     );
+}
+
+/// Starts a coordinator and three players on a ring, player 1 with
+/// another `--eps`, in router mode (through `router`) or as peers; every
+/// process must refuse to run, at once, naming the other side and `eps`.
+fn mismatched_processes_refuse(router: bool) {
+    let base = free_base_port(5);
+    let ep = |i: u16| format!("tcp/127.0.0.1:{}", base + i);
+    let mut rtr = router.then(|| {
+        Command::new(BIN)
+            .args(["router", "--listen", &ep(0)])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    });
+    // A player that comes up after the others refused sees nobody and
+    // times out: keep that short.
+    let run = [
+        "--players=3",
+        "--ticks=50",
+        "--run-id=777",
+        "--startup-timeout=10",
+    ];
+    let net = |c: &mut Command, me: u16, peers: &[u16]| {
+        if router {
+            c.arg("--mode=client").arg(format!("--connect={}", ep(0)));
+        } else {
+            c.arg(format!("--listen={}", ep(me)));
+            for &p in peers {
+                c.arg(format!("--connect={}", ep(p)));
+            }
+        }
+    };
+    let mut players: Vec<Child> = (0..3u16)
+        .map(|i| {
+            let mut c = Command::new(BIN);
+            c.arg("player").arg(format!("--id={i}")).args(run);
+            if i == 1 {
+                c.arg("--eps=0.02");
+            }
+            // Peers: the coordinator listens on base + 1, player i on base + 2 + i.
+            let lower: Vec<u16> = (0..i).map(|j| 2 + j).collect();
+            net(&mut c, 2 + i, &[[1].as_slice(), &lower].concat());
+            c.stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut coord = Command::new(BIN);
+    coord.arg("coordinator").args(run).arg("--out=/dev/null");
+    net(&mut coord, 1, &[]);
+    let started = Instant::now();
+    let out = run_with_timeout(&mut coord, Duration::from_secs(60));
+    // Well before the start-up timeout: the mismatch is seen at once.
+    let refused_after = started.elapsed();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    let mut errors = vec![err];
+    for p in &mut players {
+        wait_for(Duration::from_secs(30), "players to refuse", || {
+            p.try_wait().unwrap().is_some()
+        });
+        let status = p.wait().unwrap();
+        let mut e = String::new();
+        std::io::Read::read_to_string(p.stderr.as_mut().unwrap(), &mut e).unwrap();
+        assert!(!status.success(), "a player ran: {e}");
+        errors.push(e);
+    }
+    if let Some(r) = rtr.as_mut() {
+        let _ = r.kill();
+        let _ = r.wait();
+    }
+    assert!(refused_after < Duration::from_secs(8), "{errors:?}");
+    assert!(
+        errors[0].contains("the coordinator refuses to run with player 1: their eps differ"),
+        "{}",
+        errors[0]
+    );
+    assert!(
+        errors[2].contains("player 1 refuses to run with")
+            && errors[2].contains("their eps differ"),
+        "{}",
+        errors[2]
+    );
+}
+
+#[test]
+fn processes_with_other_settings_refuse_to_run_in_router_and_peer_mode() {
+    mismatched_processes_refuse(true);
+    mismatched_processes_refuse(false);
 }

@@ -24,6 +24,7 @@
 //! same bits in the simulator and in the networked runtime.
 
 pub mod coordinator;
+pub mod fingerprint;
 pub mod formula;
 pub mod game;
 pub mod games;

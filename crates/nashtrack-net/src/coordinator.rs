@@ -7,6 +7,7 @@
 //! has a 1 ms granularity, too coarse for h = 1 ms) and publishes it. Rows
 //! go to the supervisor task, which owns the observer (trace, progress).
 
+use nashtrack_core::fingerprint::Fingerprint;
 use std::collections::BTreeSet;
 use std::future::Future;
 use std::sync::{Arc, Mutex};
@@ -73,6 +74,8 @@ enum Control {
 
 struct Driver {
     keys: Keys,
+    /// What every player's ready token must carry.
+    fingerprint: Fingerprint,
     run: u64,
     len: usize,
     players: usize,
@@ -118,6 +121,26 @@ impl Driver {
             self.keys.classify(sample.key_expr().as_str()),
             sample.kind(),
         ) {
+            (Some(Key::ReadyPlayer(i) | Key::AlivePlayer(i)), SampleKind::Put)
+                if self
+                    .keys
+                    .fingerprint_of(sample.key_expr().as_str())
+                    .as_ref()
+                    != Some(&self.fingerprint) =>
+            {
+                let theirs = self.keys.fingerprint_of(sample.key_expr().as_str());
+                self.fail(NetError::SettingsMismatch {
+                    who: "the coordinator".into(),
+                    other: format!("player {i}"),
+                    why: theirs
+                        .as_ref()
+                        .map_or("its fingerprint is unreadable".into(), |t| {
+                            self.fingerprint.explain(t)
+                        }),
+                    mine: self.fingerprint.key(),
+                    theirs: theirs.map_or("?".into(), |t| t.key()),
+                });
+            }
             (Some(Key::ReadyPlayer(i)), SampleKind::Put)
                 if (i as usize) < players && self.started.is_some() =>
             {
@@ -360,7 +383,9 @@ pub async fn run_coordinator(
         (None, None)
     };
     let (control_tx, control) = mpsc::unbounded_channel();
+    let fingerprint = Fingerprint::of(&spec.settings);
     let driver = Arc::new(Mutex::new(Driver {
+        fingerprint: fingerprint.clone(),
         keys: keys.clone(),
         run: opts.run,
         len: spec.game.shape().len(),
@@ -411,7 +436,10 @@ pub async fn run_coordinator(
             .callback(callback())
             .await,
     )?;
-    let _token = zerr(live.declare_token(keys.alive_coordinator()).await)?;
+    let _token = zerr(
+        live.declare_token(keys.alive_coordinator(&fingerprint.key()))
+            .await,
+    )?;
 
     let began = Instant::now();
     let failure = supervise(&driver, control, observer, opts, players, began, shutdown).await?;

@@ -8,6 +8,16 @@ use nashtrack_core::{CoordinatorError, PlayerId};
 /// Why a player or coordinator loop ended early.
 #[derive(Debug, thiserror::Error)]
 pub enum NetError {
+    /// Another process of the run announced other settings (its
+    /// fingerprint differs): the run is refused before it starts.
+    #[error("{who} refuses to run with {other}: {why} (fingerprints {mine} and {theirs}; start every process with the same run file, flags and game file)")]
+    SettingsMismatch {
+        who: String,
+        other: String,
+        why: String,
+        mine: String,
+        theirs: String,
+    },
     #[error("{who}: cannot publish: {why}")]
     Publish { who: String, why: String },
     #[error("{player}: cut off from the coordinator at tick {tick:?}; exiting so that a supervisor restarts this player, which then rejoins with its last report")]

@@ -35,27 +35,54 @@ impl Keys {
     pub fn all_reports(&self) -> String {
         format!("{}/report/*", self.prefix)
     }
-    /// Liveliness: player `i`'s session is up and subscribed.
-    pub fn alive_player(&self, i: u32) -> String {
-        format!("{}/alive/player/{i}", self.prefix)
+    /// Liveliness: player `i`'s session is up and subscribed; the last
+    /// chunk is its settings' fingerprint.
+    pub fn alive_player(&self, i: u32, fingerprint: &str) -> String {
+        format!("{}/alive/player/{i}/{fingerprint}", self.prefix)
+    }
+    /// Player `i`'s alive token, whatever its fingerprint.
+    pub fn alive_player_any(&self, i: u32) -> String {
+        format!("{}/alive/player/{i}/*", self.prefix)
     }
     pub fn all_alive_players(&self) -> String {
-        format!("{}/alive/player/*", self.prefix)
+        format!("{}/alive/player/*/*", self.prefix)
     }
-    /// Liveliness: player `i` has seen its neighbours and the coordinator.
-    pub fn ready_player(&self, i: u32) -> String {
-        format!("{}/ready/player/{i}", self.prefix)
+    /// Liveliness: player `i` has seen its neighbours and the coordinator;
+    /// the last chunk is its settings' fingerprint
+    /// ([`nashtrack_core::fingerprint::Fingerprint::key`]).
+    pub fn ready_player(&self, i: u32, fingerprint: &str) -> String {
+        format!("{}/ready/player/{i}/{fingerprint}", self.prefix)
+    }
+    /// Player `i`'s ready token, whatever its fingerprint (for the ACL).
+    pub fn ready_player_any(&self, i: u32) -> String {
+        format!("{}/ready/player/{i}/*", self.prefix)
     }
     pub fn all_ready_players(&self) -> String {
-        format!("{}/ready/player/*", self.prefix)
+        format!("{}/ready/player/*/*", self.prefix)
     }
     /// Rejoin instructions for player `i`, published by the coordinator.
     pub fn rejoin(&self, i: u32) -> String {
         format!("{}/rejoin/{i}", self.prefix)
     }
-    /// Liveliness: the coordinator's session is up and subscribed.
-    pub fn alive_coordinator(&self) -> String {
-        format!("{}/alive/coordinator", self.prefix)
+    /// Liveliness: the coordinator's session is up and subscribed; the last
+    /// chunk is its settings' fingerprint.
+    pub fn alive_coordinator(&self, fingerprint: &str) -> String {
+        format!("{}/alive/coordinator/{fingerprint}", self.prefix)
+    }
+    /// The coordinator's token, whatever its fingerprint.
+    pub fn alive_coordinator_any(&self) -> String {
+        format!("{}/alive/coordinator/*", self.prefix)
+    }
+
+    /// The settings' fingerprint a ready or coordinator token carries.
+    pub fn fingerprint_of(&self, key: &str) -> Option<nashtrack_core::fingerprint::Fingerprint> {
+        let rest = key.strip_prefix(&self.prefix)?.strip_prefix('/')?;
+        match rest.split('/').collect::<Vec<_>>().as_slice() {
+            ["ready", "player", _, fp]
+            | ["alive", "player", _, fp]
+            | ["alive", "coordinator", fp] => nashtrack_core::fingerprint::Fingerprint::parse(fp),
+            _ => None,
+        }
     }
 
     /// What a received key is, if it belongs to this run.
@@ -67,9 +94,9 @@ impl Keys {
             ["control"] => Key::Control,
             ["iterate", i] => Key::Iterate(id(i)?),
             ["report", i] => Key::Report(id(i)?),
-            ["alive", "player", i] => Key::AlivePlayer(id(i)?),
-            ["ready", "player", i] => Key::ReadyPlayer(id(i)?),
-            ["alive", "coordinator"] => Key::AliveCoordinator,
+            ["alive", "player", i, _] => Key::AlivePlayer(id(i)?),
+            ["ready", "player", i, _] => Key::ReadyPlayer(id(i)?),
+            ["alive", "coordinator", _] => Key::AliveCoordinator,
             ["rejoin", i] => Key::Rejoin(id(i)?),
             _ => return None,
         })

@@ -7,6 +7,7 @@
 //! shutdown, the end of the run) goes to a small supervisor task as a
 //! [`Control`] event, handled by one `match`.
 
+use nashtrack_core::fingerprint::Fingerprint;
 use std::collections::BTreeSet;
 use std::future::Future;
 use std::sync::{Arc, Mutex};
@@ -60,9 +61,15 @@ enum Control {
 }
 
 /// The player's state, shared by the subscriber callbacks.
+/// How long a player that refuses other settings stays visible before it
+/// exits.
+const MISMATCH_GRACE: Duration = Duration::from_secs(2);
+
 struct Driver {
     id: PlayerId,
     keys: Keys,
+    /// What the coordinator's token must carry.
+    fingerprint: Fingerprint,
     run: u64,
     len: usize,
     player: Player,
@@ -89,6 +96,33 @@ impl Driver {
             self.keys.classify(sample.key_expr().as_str()),
             sample.kind(),
         ) {
+            (Some(k @ (Key::AliveCoordinator | Key::AlivePlayer(_))), SampleKind::Put)
+                if self
+                    .keys
+                    .fingerprint_of(sample.key_expr().as_str())
+                    .as_ref()
+                    != Some(&self.fingerprint) =>
+            {
+                let theirs = self.keys.fingerprint_of(sample.key_expr().as_str());
+                self.stopped = true;
+                let _ = self
+                    .control
+                    .send(Control::Failed(NetError::SettingsMismatch {
+                        who: self.id.to_string(),
+                        other: match k {
+                            Key::AlivePlayer(j) => format!("player {j}"),
+                            _ => "the coordinator".into(),
+                        },
+                        why: theirs
+                            .as_ref()
+                            .map_or("its fingerprint is unreadable".into(), |t| {
+                                self.fingerprint.explain(t)
+                            }),
+                        mine: self.fingerprint.key(),
+                        theirs: theirs.map_or("?".into(), |t| t.key()),
+                    }));
+                return;
+            }
             (Some(Key::AliveCoordinator), SampleKind::Put) => self.coordinator_seen = true,
             (Some(Key::AliveCoordinator), SampleKind::Delete) => {
                 self.player.handle_coordinator_lost()
@@ -293,8 +327,10 @@ pub async fn run_player(
     let iterate_pub = zerr(crate::publisher(session, keys.iterate(id.0)).await)?;
     let report_pub = zerr(crate::publisher(session, keys.report(id.0)).await)?;
     let (control_tx, mut control) = mpsc::unbounded_channel();
+    let fingerprint = Fingerprint::of(&spec.settings);
     let driver = Arc::new(Mutex::new(Driver {
         id,
+        fingerprint: fingerprint.clone(),
         keys: keys.clone(),
         run: opts.run,
         len: spec.game.shape().len(),
@@ -336,8 +372,8 @@ pub async fn run_player(
     }
     let live = session.liveliness();
     let mut live_subs = Vec::new();
-    for key in std::iter::once(keys.alive_coordinator())
-        .chain(neighbours.iter().map(|&j| keys.alive_player(j)))
+    for key in std::iter::once(keys.alive_coordinator_any())
+        .chain(neighbours.iter().map(|&j| keys.alive_player_any(j)))
     {
         live_subs.push(zerr(
             live.declare_subscriber(key)
@@ -346,7 +382,10 @@ pub async fn run_player(
                 .await,
         )?);
     }
-    let _alive = zerr(live.declare_token(keys.alive_player(id.0)).await)?;
+    let _alive = zerr(
+        live.declare_token(keys.alive_player(id.0, &fingerprint.key()))
+            .await,
+    )?;
     info!("{id}: subscribed; waiting for neighbours {neighbours:?} and the coordinator");
 
     let started = Instant::now();
@@ -359,7 +398,7 @@ pub async fn run_player(
         tokio::select! {
             c = control.recv() => match c {
                 Some(Control::Ready) => {
-                    ready_token = Some(zerr(live.declare_token(keys.ready_player(id.0)).await)?);
+                    ready_token = Some(zerr(live.declare_token(keys.ready_player(id.0, &fingerprint.key())).await)?);
                     info!("{id}: ready");
                 }
                 Some(Control::Finished) => finished_at = Some(Instant::now()),
@@ -372,6 +411,12 @@ pub async fn run_player(
                 }
                 Some(Control::Leave(Leave::CutOff { tick })) => {
                     break Err(NetError::CutOff { player: id, tick })
+                }
+                Some(Control::Failed(e @ NetError::SettingsMismatch { .. })) => {
+                    // Keep this process's tokens up a moment, so that the
+                    // coordinator sees the mismatch too and says so.
+                    tokio::time::sleep(MISMATCH_GRACE).await;
+                    break Err(e);
                 }
                 Some(Control::Failed(e)) => break Err(e),
             },

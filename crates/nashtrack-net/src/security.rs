@@ -239,7 +239,7 @@ pub fn acl_json5(run: u64, players: usize) -> String {
         ),
         format!(
             r#"{{ id: "token-coordinator", messages: ["liveliness_token"], flows: ["ingress"], permission: "allow", key_exprs: [{}] }}"#,
-            q(keys.alive_coordinator())
+            q(keys.alive_coordinator_any())
         ),
     ];
     let mut subjects = vec![
@@ -265,8 +265,8 @@ pub fn acl_json5(run: u64, players: usize) -> String {
         ));
         rules.push(format!(
             r#"{{ id: "token-player-{i}", messages: ["liveliness_token"], flows: ["ingress"], permission: "allow", key_exprs: [{}, {}] }}"#,
-            q(keys.alive_player(i)),
-            q(keys.ready_player(i))
+            q(keys.alive_player_any(i)),
+            q(keys.ready_player_any(i))
         ));
         subjects.push(format!(
             r#"{{ id: "player-{i}", usernames: [{}] }}"#,

@@ -1,0 +1,170 @@
+//! What the processes of one run must agree on, in a form short enough for
+//! a key expression: a digest of every setting, and a short hash per
+//! setting so that a mismatch can be named field by field.
+
+use crate::runfile::RunFile;
+use crate::settings::Settings;
+
+/// The settings every process of a run must share, hashed.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Fingerprint {
+    /// Per field: its name and a 16-bit hash of its value.
+    fields: Vec<(&'static str, u16)>,
+    digest: u64,
+}
+
+/// FNV-1a, 64 bits: deterministic on every platform, no dependency.
+fn fnv(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// The fields, in the order of [`RunFile`]; the game file by its text, not
+/// its path (the same file may sit at different paths on two machines).
+pub const FIELDS: [&str; 13] = [
+    "scenario",
+    "game",
+    "graph",
+    "players",
+    "dim",
+    "predictor",
+    "q",
+    "alpha",
+    "eps",
+    "h",
+    "tau",
+    "ticks",
+    "seed",
+];
+
+impl Fingerprint {
+    pub fn of(s: &Settings) -> Fingerprint {
+        let f = RunFile::of(s);
+        let text = |v: Option<String>| v.unwrap_or_default();
+        let num = |v: Option<String>| v.unwrap_or_default();
+        let values: [String; 13] = [
+            text(f.scenario),
+            s.game
+                .as_ref()
+                .map(|g| format!("{:016x}", fnv(g.text.as_bytes())))
+                .unwrap_or_default(),
+            text(f.graph),
+            num(f.players.map(|v| v.to_string())),
+            num(f.dim.map(|v| v.to_string())),
+            text(f.predictor),
+            num(f.q.map(|v| v.to_string())),
+            num(f.alpha.map(|v| v.to_string())),
+            num(f.eps.map(|v| v.to_string())),
+            num(f.h.map(|v| v.to_string())),
+            num(f.tau.map(|v| v.to_string())),
+            num(f.ticks.map(|v| v.to_string())),
+            num(f.seed.map(|v| v.to_string())),
+        ];
+        let mut all = Vec::new();
+        let fields = FIELDS
+            .iter()
+            .zip(&values)
+            .map(|(name, v)| {
+                all.extend_from_slice(name.as_bytes());
+                all.push(b'=');
+                all.extend_from_slice(v.as_bytes());
+                all.push(b'\n');
+                (*name, fnv(v.as_bytes()) as u16)
+            })
+            .collect();
+        Fingerprint {
+            fields,
+            digest: fnv(&all),
+        }
+    }
+
+    /// As one key-expression chunk: the digest, then the field hashes.
+    pub fn key(&self) -> String {
+        let mut s = format!("{:016x}-", self.digest);
+        for (_, h) in &self.fields {
+            s.push_str(&format!("{h:04x}"));
+        }
+        s
+    }
+
+    /// Reads [`Fingerprint::key`] back; `None` for anything else.
+    pub fn parse(key: &str) -> Option<Fingerprint> {
+        let (digest, rest) = key.split_once('-')?;
+        if digest.len() != 16 || rest.len() != 4 * FIELDS.len() || !rest.is_ascii() {
+            return None;
+        }
+        let digest = u64::from_str_radix(digest, 16).ok()?;
+        let fields = FIELDS
+            .iter()
+            .enumerate()
+            .map(|(i, name)| {
+                Some((
+                    *name,
+                    u16::from_str_radix(&rest[4 * i..4 * i + 4], 16).ok()?,
+                ))
+            })
+            .collect::<Option<Vec<_>>>()?;
+        Some(Fingerprint { fields, digest })
+    }
+
+    /// The fields whose values differ (empty when only the digest does,
+    /// which a 16-bit collision can cause).
+    pub fn differing(&self, other: &Fingerprint) -> Vec<&'static str> {
+        self.fields
+            .iter()
+            .zip(&other.fields)
+            .filter(|(a, b)| a.1 != b.1)
+            .map(|(a, _)| a.0)
+            .collect()
+    }
+
+    /// A sentence for an error: which fields differ.
+    pub fn explain(&self, other: &Fingerprint) -> String {
+        match self.differing(other) {
+            d if d.is_empty() => "the settings differ".to_string(),
+            d => format!("their {} differ", d.join(", ")),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_fingerprint_names_what_differs_and_survives_its_key() {
+        let a = Settings::paper();
+        let mut b = a.clone();
+        b.eps = 0.1;
+        b.tau = 3;
+        let (fa, fb) = (Fingerprint::of(&a), Fingerprint::of(&b));
+        assert_ne!(fa, fb);
+        assert_eq!(fa.differing(&fb), vec!["eps", "tau"]);
+        assert_eq!(fa.explain(&fb), "their eps, tau differ");
+        assert_eq!(Fingerprint::parse(&fa.key()), Some(fa.clone()));
+        assert_eq!(Fingerprint::of(&a.clone()), fa);
+        assert_eq!(Fingerprint::parse("nonsense"), None);
+        // The game file counts by its text, not its path.
+        let game = |path: &str, text: &str| {
+            let mut s = Settings::paper();
+            s.game = Some(crate::settings::GameText {
+                path: path.into(),
+                text: text.into(),
+            });
+            Fingerprint::of(&s)
+        };
+        assert_eq!(
+            game("a/g.toml", "x").differing(&game("b/g.toml", "x")),
+            Vec::<&str>::new()
+        );
+        assert_eq!(
+            game("g.toml", "x").differing(&game("g.toml", "y")),
+            vec!["game"]
+        );
+        assert_eq!(game("a/g.toml", "x").key(), game("b/g.toml", "x").key());
+    }
+}
