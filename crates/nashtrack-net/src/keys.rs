@@ -125,11 +125,30 @@ mod tests {
         assert_eq!(k.tick(), "nashtrack/0000000000000abc/tick");
         assert_eq!(k.classify(&k.iterate(3)), Some(Key::Iterate(3)));
         assert_eq!(k.classify(&k.report(4)), Some(Key::Report(4)));
-        assert_eq!(k.classify(&k.ready_player(1)), Some(Key::ReadyPlayer(1)));
+        let fp = nashtrack_core::fingerprint::Fingerprint::of(&nashtrack_core::Settings::paper());
+        let key = fp.key();
         assert_eq!(
-            k.classify(&k.alive_coordinator()),
+            k.classify(&k.ready_player(1, &key)),
+            Some(Key::ReadyPlayer(1))
+        );
+        assert_eq!(
+            k.classify(&k.alive_player(2, &key)),
+            Some(Key::AlivePlayer(2))
+        );
+        assert_eq!(
+            k.classify(&k.alive_coordinator(&key)),
             Some(Key::AliveCoordinator)
         );
+        // The fingerprint comes back from every token.
+        for token in [
+            k.ready_player(1, &key),
+            k.alive_player(2, &key),
+            k.alive_coordinator(&key),
+        ] {
+            assert_eq!(k.fingerprint_of(&token), Some(fp.clone()));
+        }
+        assert_eq!(k.fingerprint_of(&k.alive_player(2, "forged")), None);
+        assert_eq!(k.classify(&format!("{}/alive/player/2", k.prefix())), None);
         assert_eq!(k.classify("nashtrack/0000000000000abd/tick"), None);
         assert_eq!(k.classify(&format!("{}x", k.tick())), None);
         assert_eq!(k.classify("nashtrack/0000000000000abc/iterate/x"), None);
