@@ -2176,7 +2176,7 @@ fn trials_write_a_row_per_run_resume_and_summarise() {
     let text = std::fs::read_to_string(&csv).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 10, "{text}");
-    assert!(lines[0].starts_with("scenario,graph,players,dim,predictor,q,alpha,eps,h,tau,ticks,seed,exchanges_per_tick,initial_tracking,initial_consensus,tail_mean_tracking"));
+    assert!(lines[0].starts_with("scenario,game,graph,players,dim,predictor,q,alpha,eps,h,tau,ticks,seed,exchanges_per_tick,initial_tracking,initial_consensus,tail_mean_tracking"));
     // A second run skips every row and rewrites nothing.
     let again = trials(true);
     assert!(again.contains("9 trials: 0 run now, 9 already"), "{again}");
@@ -2186,7 +2186,7 @@ fn trials_write_a_row_per_run_resume_and_summarise() {
         .iter()
         .find(|l| l.contains(",newton:1,") && l.contains(",200,1,"))
         .unwrap();
-    let tail: f64 = row.split(',').nth(15).unwrap().parse().unwrap();
+    let tail: f64 = row.split(',').nth(16).unwrap().parse().unwrap();
     let s = ok(&run_with_timeout(
         Command::new(BIN).args([
             "sim",

@@ -23,23 +23,10 @@ fn fnv(bytes: &[u8]) -> u64 {
     h
 }
 
-/// The fields, in the order of [`RunFile`]; the game file by its text, not
-/// its path (the same file may sit at different paths on two machines).
-pub const FIELDS: [&str; 13] = [
-    "scenario",
-    "game",
-    "graph",
-    "players",
-    "dim",
-    "predictor",
-    "q",
-    "alpha",
-    "eps",
-    "h",
-    "tau",
-    "ticks",
-    "seed",
-];
+/// The fields, in the order of [`RunFile`]; the game file counts by its
+/// text, not its path (the same file may sit at different paths on two
+/// machines).
+pub use crate::runfile::FIELDS;
 
 impl Fingerprint {
     pub fn of(s: &Settings) -> Fingerprint {

@@ -72,6 +72,24 @@ pub struct RunFile {
     pub seed: Option<u64>,
 }
 
+/// Every field of a run file, in order: the columns of `nashtrack
+/// trials` and the fields of a settings fingerprint.
+pub const FIELDS: [&str; 13] = [
+    "scenario",
+    "game",
+    "graph",
+    "players",
+    "dim",
+    "predictor",
+    "q",
+    "alpha",
+    "eps",
+    "h",
+    "tau",
+    "ticks",
+    "seed",
+];
+
 /// Applies `$m!(field)` to every plain (not parsed) field.
 macro_rules! plain_fields {
     ($m:ident) => {

@@ -129,17 +129,12 @@ impl Driver {
                     != Some(&self.fingerprint) =>
             {
                 let theirs = self.keys.fingerprint_of(sample.key_expr().as_str());
-                self.fail(NetError::SettingsMismatch {
-                    who: "the coordinator".into(),
-                    other: format!("player {i}"),
-                    why: theirs
-                        .as_ref()
-                        .map_or("its fingerprint is unreadable".into(), |t| {
-                            self.fingerprint.explain(t)
-                        }),
-                    mine: self.fingerprint.key(),
-                    theirs: theirs.map_or("?".into(), |t| t.key()),
-                });
+                self.fail(NetError::mismatch(
+                    "the coordinator".into(),
+                    format!("player {i}"),
+                    &self.fingerprint,
+                    theirs,
+                ));
             }
             (Some(Key::ReadyPlayer(i)), SampleKind::Put)
                 if (i as usize) < players && self.started.is_some() =>

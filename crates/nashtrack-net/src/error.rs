@@ -5,6 +5,27 @@ use std::time::Duration;
 
 use nashtrack_core::{CoordinatorError, PlayerId};
 
+impl NetError {
+    /// `who` saw `other` announce the fingerprint `theirs` (`None`: one
+    /// that does not read) instead of `mine`.
+    pub fn mismatch(
+        who: String,
+        other: String,
+        mine: &nashtrack_core::fingerprint::Fingerprint,
+        theirs: Option<nashtrack_core::fingerprint::Fingerprint>,
+    ) -> NetError {
+        NetError::SettingsMismatch {
+            who,
+            other,
+            why: theirs
+                .as_ref()
+                .map_or("its fingerprint is unreadable".into(), |t| mine.explain(t)),
+            mine: mine.key(),
+            theirs: theirs.map_or("?".into(), |t| t.key()),
+        }
+    }
+}
+
 /// Why a player or coordinator loop ended early.
 #[derive(Debug, thiserror::Error)]
 pub enum NetError {

@@ -105,22 +105,12 @@ impl Driver {
             {
                 let theirs = self.keys.fingerprint_of(sample.key_expr().as_str());
                 self.stopped = true;
-                let _ = self
-                    .control
-                    .send(Control::Failed(NetError::SettingsMismatch {
-                        who: self.id.to_string(),
-                        other: match k {
-                            Key::AlivePlayer(j) => format!("player {j}"),
-                            _ => "the coordinator".into(),
-                        },
-                        why: theirs
-                            .as_ref()
-                            .map_or("its fingerprint is unreadable".into(), |t| {
-                                self.fingerprint.explain(t)
-                            }),
-                        mine: self.fingerprint.key(),
-                        theirs: theirs.map_or("?".into(), |t| t.key()),
-                    }));
+                let other = match k {
+                    Key::AlivePlayer(j) => format!("player {j}"),
+                    _ => "the coordinator".into(),
+                };
+                let e = NetError::mismatch(self.id.to_string(), other, &self.fingerprint, theirs);
+                let _ = self.control.send(Control::Failed(e));
                 return;
             }
             (Some(Key::AliveCoordinator), SampleKind::Put) => self.coordinator_seen = true,

@@ -54,21 +54,9 @@ pub struct Grid {
     pub varying: Vec<String>,
 }
 
-/// The settings columns of the CSV, in order.
-pub const SETTING_COLUMNS: &[&str] = &[
-    "scenario",
-    "graph",
-    "players",
-    "dim",
-    "predictor",
-    "q",
-    "alpha",
-    "eps",
-    "h",
-    "tau",
-    "ticks",
-    "seed",
-];
+/// The settings columns of the CSV, in order: every run-file field (the
+/// game file by its path, empty for a scenario).
+pub const SETTING_COLUMNS: &[&str] = &nashtrack_core::runfile::FIELDS;
 
 /// The measured columns of the CSV, after the settings.
 pub const RESULT_COLUMNS: &[&str] = &[
@@ -207,6 +195,7 @@ pub struct TrialRow {
 pub fn setting_cells(s: &Settings) -> Vec<String> {
     vec![
         s.scenario.name().to_string(),
+        s.game.as_ref().map(|g| g.path.clone()).unwrap_or_default(),
         s.graph.name(),
         s.players.to_string(),
         s.dim.to_string(),
@@ -704,7 +693,7 @@ pub fn write_summary(
     let mut text = String::from("# Trials\n\n");
     if let Some(g) = groups.first() {
         let fixed: Vec<String> = (0..SETTING_COLUMNS.len() - 1)
-            .filter(|c| !varying.contains(c))
+            .filter(|c| !varying.contains(c) && !g.settings[*c].is_empty())
             .map(|c| format!("{} = {}", SETTING_COLUMNS[c], g.settings[c]))
             .collect();
         text += &format!("Fixed: {}.\n\n", fixed.join(", "));
