@@ -29,8 +29,26 @@ fn fnv(bytes: &[u8]) -> u64 {
 pub use crate::runfile::FIELDS;
 
 impl Fingerprint {
+    /// The fingerprint of a run: its settings, with a game or predictor of
+    /// your own counted by its description and name.
+    pub fn of_spec(spec: &crate::settings::RunSpec) -> Fingerprint {
+        let mut s = spec.settings.clone();
+        if let Some(desc) = &spec.custom_game {
+            s.game = Some(crate::settings::GameText {
+                path: "(custom)".into(),
+                text: desc.clone(),
+            });
+        }
+        Fingerprint::with_predictor(&s, &spec.predictor_name())
+    }
+
     pub fn of(s: &Settings) -> Fingerprint {
-        let f = RunFile::of(s);
+        Fingerprint::with_predictor(s, &s.predictor.name())
+    }
+
+    fn with_predictor(s: &Settings, predictor: &str) -> Fingerprint {
+        let mut f = RunFile::of(s);
+        f.predictor = Some(predictor.to_string());
         let text = |v: Option<String>| v.unwrap_or_default();
         let num = |v: Option<String>| v.unwrap_or_default();
         let values: [String; 13] = [

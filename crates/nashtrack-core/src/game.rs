@@ -144,7 +144,9 @@ pub trait Game: Send + Sync + Debug {
 
     /// `Some(Q)` when `F^t(x) = Q x + F^t(0)` with `Q` constant in time, so
     /// the Nash equilibrium is found by one linear solve per instant.
-    fn affine_jacobian(&self) -> Option<DMatrix<f64>>;
+    fn affine_jacobian(&self) -> Option<DMatrix<f64>> {
+        None
+    }
 
     /// `F^t(0)`, the constant term of an affine game. Games with an
     /// `affine_jacobian` override this when `F^t(0)` is cheaper than a full

@@ -41,6 +41,8 @@ pub mod theory;
 pub use coordinator::{Absence, Coordinator, CoordinatorError, LossPolicy, Rejoin, Row, Tick};
 pub use game::{Game, PlayerCost};
 pub use ids::{PlayerId, Shape};
+/// The matrix type of [`Game::affine_jacobian`], for games of your own.
+pub use nalgebra::DMatrix;
 pub use player::{Correction, Leave, Player, PlayerEvent, Rejected, Transmit};
 pub use runfile::RunFile;
 pub use settings::{ConfigError, RunSpec, Settings};

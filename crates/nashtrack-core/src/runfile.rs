@@ -26,7 +26,7 @@ pub struct RunFile {
     #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub game: Option<String>,
-    /// Graph: ring, path, star, complete or edges:I-J[:W],...
+    /// Graph: ring, path, star, complete or edges:I-J,... (an edge may end in :W, its weight).
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub graph: Option<String>,
@@ -38,7 +38,7 @@ pub struct RunFile {
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dim: Option<usize>,
-    /// Predictor: dpca, none, damped[:BETA], taylor[:R] or newton[:R] (`nashtrack predictors` lists them).
+    /// Predictor: dpca, none, damped:BETA, taylor:R or newton:R, the parameter optional (`nashtrack predictors` lists them).
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub predictor: Option<String>,

@@ -8,7 +8,7 @@ use crate::games::{self, ScenarioKind};
 use crate::graph::{Graph, GraphError, GraphKind};
 use crate::ids::PlayerId;
 use crate::player::{Correction, Player, WINDOW};
-use crate::predictor::{PredictorKind, PredictorSetup};
+use crate::predictor::{Predictor, PredictorKind, PredictorSetup};
 
 /// Everything that defines a run. Every driver (simulator, player process,
 /// coordinator process) builds its state machines from the same value.
@@ -185,7 +185,26 @@ impl Settings {
             settings: self.clone(),
             game,
             graph,
+            custom_game: None,
+            custom_predictor: None,
         })
+    }
+
+    /// Validates the settings for a game of your own (a type of yours
+    /// implementing [`Game`]): `players` and `dim` are taken from its
+    /// shape, the scenario and any game file are ignored, and everything
+    /// else is checked as by [`Settings::validate`].
+    pub fn validate_with(&self, game: Arc<dyn Game>) -> Result<RunSpec, ConfigError> {
+        let shape = game.shape();
+        let mut s = self.clone();
+        s.players = shape.players;
+        s.dim = shape.dim;
+        s.game = None;
+        s.scenario = ScenarioKind::Quadratic;
+        let mut spec = s.validate()?;
+        spec.custom_game = Some(game.describe());
+        spec.game = game;
+        Ok(spec)
     }
 
     /// Neighbour exchanges per tick: the predictor's rounds plus the
@@ -246,26 +265,59 @@ pub struct RunSpec {
     pub settings: Settings,
     pub game: Arc<dyn Game>,
     pub graph: Graph,
+    /// The description of a game of your own ([`Settings::validate_with`]),
+    /// which every process of a run must agree on.
+    pub custom_game: Option<String>,
+    /// A predictor of your own ([`RunSpec::with_predictor`]).
+    pub custom_predictor: Option<CustomPredictor>,
+}
+
+/// How a player's builds its predictor.
+pub type BuildPredictor = dyn Fn(&PredictorSetup<'_>) -> Box<dyn Predictor> + Send + Sync;
+
+/// A predictor of your own: a name (for summaries and the settings
+/// fingerprint), the exchanges it adds per tick, and how each player
+/// builds its own instance.
+#[derive(Clone)]
+pub struct CustomPredictor {
+    pub name: String,
+    /// Must equal what the built predictors' [`Predictor::rounds`] say.
+    pub rounds: u32,
+    pub build: Arc<BuildPredictor>,
+}
+
+impl std::fmt::Debug for CustomPredictor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CustomPredictor")
+            .field("name", &self.name)
+            .field("rounds", &self.rounds)
+            .finish_non_exhaustive()
+    }
 }
 
 impl RunSpec {
     /// Player `i`, holding only its own cost and initial estimate.
     pub fn player(&self, i: PlayerId) -> Player {
         let s = &self.settings;
+        let setup = PredictorSetup {
+            shape: self.game.shape(),
+            id: i,
+            graph: &self.graph,
+            q: s.q,
+            h: s.h,
+            eps: s.eps,
+        };
+        let predictor = match &self.custom_predictor {
+            Some(c) => (c.build)(&setup),
+            None => s.predictor.build(&setup),
+        };
         Player::new(
             i,
             self.game.shape(),
             self.game.cost(i),
             self.graph.neighbours(i),
             s.correction(),
-            s.predictor.build(&PredictorSetup {
-                shape: self.game.shape(),
-                id: i,
-                graph: &self.graph,
-                q: s.q,
-                h: s.h,
-                eps: s.eps,
-            }),
+            predictor,
             &self.game.initial_estimate(i, s.seed),
         )
         .ending_at(s.ticks)
@@ -282,10 +334,32 @@ impl RunSpec {
         spec
     }
 
+    /// Runs `predictor` instead of the settings' one.
+    pub fn with_predictor(mut self, predictor: CustomPredictor) -> RunSpec {
+        self.custom_predictor = Some(predictor);
+        self
+    }
+
+    /// Exchanges per tick: the predictor's rounds plus the correction steps.
+    pub fn steps_per_tick(&self) -> u32 {
+        match &self.custom_predictor {
+            Some(c) => c.rounds + self.settings.tau,
+            None => self.settings.steps_per_tick(),
+        }
+    }
+
+    /// The predictor's name, as summaries and fingerprints show it.
+    pub fn predictor_name(&self) -> String {
+        match &self.custom_predictor {
+            Some(c) => c.name.clone(),
+            None => self.settings.predictor.name(),
+        }
+    }
+
     /// The referee.
     pub fn coordinator(&self) -> Result<Coordinator, CoordinatorError> {
         let s = &self.settings;
-        Coordinator::new(self.game.clone(), s.ticks, s.h, s.steps_per_tick())
+        Coordinator::new(self.game.clone(), s.ticks, s.h, self.steps_per_tick())
     }
 
     /// All players' ids.

@@ -378,7 +378,7 @@ pub async fn run_coordinator(
         (None, None)
     };
     let (control_tx, control) = mpsc::unbounded_channel();
-    let fingerprint = Fingerprint::of(&spec.settings);
+    let fingerprint = Fingerprint::of_spec(spec);
     let driver = Arc::new(Mutex::new(Driver {
         fingerprint: fingerprint.clone(),
         keys: keys.clone(),

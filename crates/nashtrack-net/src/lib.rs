@@ -10,6 +10,8 @@
 //! - [`coordinator`]: the coordinator process's loop around
 //!   `nashtrack_core::Coordinator`.
 //! - [`security`]: per-run credentials and the access-control rules.
+//! - [`process`]: a whole player or coordinator process in one call, for
+//!   programs with a game or predictor of their own.
 //!
 //! Each loop takes an open session and a shutdown future from its caller.
 //! Samples are handled in Zenoh's subscriber callbacks (decode, hand to the
@@ -23,6 +25,7 @@ pub mod counters;
 pub mod error;
 pub mod keys;
 pub mod player;
+pub mod process;
 pub mod security;
 pub mod wire;
 

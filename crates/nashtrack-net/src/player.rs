@@ -5,7 +5,7 @@
 //! published before the callback returns, with no hop through another
 //! thread. Everything slow or rare (declaring the ready token, timeouts,
 //! shutdown, the end of the run) goes to a small supervisor task as a
-//! [`Control`] event, handled by one `match`.
+//! `Control` event, handled by one `match`.
 
 use nashtrack_core::fingerprint::Fingerprint;
 use std::collections::BTreeSet;
@@ -317,7 +317,7 @@ pub async fn run_player(
     let iterate_pub = zerr(crate::publisher(session, keys.iterate(id.0)).await)?;
     let report_pub = zerr(crate::publisher(session, keys.report(id.0)).await)?;
     let (control_tx, mut control) = mpsc::unbounded_channel();
-    let fingerprint = Fingerprint::of(&spec.settings);
+    let fingerprint = Fingerprint::of_spec(spec);
     let driver = Arc::new(Mutex::new(Driver {
         id,
         fingerprint: fingerprint.clone(),

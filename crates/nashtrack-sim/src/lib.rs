@@ -194,7 +194,7 @@ impl Simulation {
             facts: RunFacts {
                 players: spec.settings.players,
                 len: spec.game.shape().len(),
-                tau: spec.settings.steps_per_tick(),
+                tau: spec.steps_per_tick(),
                 ticks: spec.settings.ticks,
                 h: spec.settings.h,
                 tolerant: false,

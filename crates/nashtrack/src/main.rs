@@ -207,7 +207,7 @@ fn sim(
     summary.print();
     println!(
         "exchanges per tick  {} ({} prediction rounds + {} correction steps)",
-        spec.settings.steps_per_tick(),
+        spec.steps_per_tick(),
         spec.settings.predictor.rounds(),
         spec.settings.tau
     );

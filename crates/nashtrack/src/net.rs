@@ -16,48 +16,7 @@ use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
 use crate::args::{seconds, FaultArgs, NetArgs, RunArgs, SchedArgs, TickArgs};
 use crate::output::{print_faults, tick_ranges, AbsenceReport, RunReport, TraceSink};
 
-/// zenoh::open panics on a current-thread runtime, so every networked
-/// command runs on a small multi-threaded one. `zenoh_runtime` is Zenoh's
-/// own thread layout for a process that opens a session
-/// ([`nashtrack_net::ZENOH_RUNTIME`] or its router variant), used unless
-/// the user sets `ZENOH_RUNTIME`; `launch` opens none and passes `None`, so
-/// that its children each pick their own.
-pub fn runtime(zenoh_runtime: Option<&str>) -> anyhow::Result<tokio::runtime::Runtime> {
-    if let (None, Some(layout)) = (std::env::var_os("ZENOH_RUNTIME"), zenoh_runtime) {
-        // Zenoh reads this lazily, when its first runtime starts, which is
-        // after this point; the process has no other thread yet.
-        std::env::set_var("ZENOH_RUNTIME", layout);
-    }
-    tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
-        .enable_all()
-        .build()
-        .context("cannot start the async runtime")
-}
-
-/// Resolves on Ctrl-C or SIGTERM.
-async fn shutdown_signal() {
-    let ctrl_c = tokio::signal::ctrl_c();
-    #[cfg(unix)]
-    {
-        let mut term =
-            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-                Ok(s) => s,
-                Err(_) => {
-                    let _ = ctrl_c.await;
-                    return;
-                }
-            };
-        tokio::select! {
-            _ = ctrl_c => {},
-            _ = term.recv() => {},
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = ctrl_c.await;
-    }
-}
+use nashtrack_net::process::{runtime, shutdown_signal};
 
 pub fn player(id: u32, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyhow::Result<()> {
     let spec = run.spec()?;
