@@ -32,14 +32,18 @@ use crate::solver::{NashSolver, SolveStatus, SolverError};
 /// A sampling instant, broadcast to every player.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tick {
+    /// The tick number.
     pub k: u64,
+    /// Its sampling instant `t_k = k h`.
     pub t: f64,
 }
 
 /// One line of the trace.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Row {
+    /// The tick number.
     pub k: u64,
+    /// Its sampling instant `t_k = k h`.
     pub t: f64,
     /// `|x_k - 1_N (x) x*(t_k)|` over all `N * N * d` entries.
     pub tracking_error: f64,
@@ -50,16 +54,37 @@ pub struct Row {
 /// Why a run cannot go on.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum CoordinatorError {
+    /// The reference equilibrium could not be computed.
     #[error(transparent)]
     Solver(#[from] SolverError),
     #[error("{player}'s estimate diverged at tick {k}, correction step {s}; the step sizes are probably too large (see `nashtrack theory`)")]
-    Diverged { player: PlayerId, k: u64, s: u32 },
+    /// A player's estimate stopped being finite.
+    Diverged {
+        /// The player that diverged.
+        player: PlayerId,
+        /// The tick it diverged at.
+        k: u64,
+        /// The step within that tick.
+        s: u32,
+    },
     #[error(
         "{player} died (its liveliness token disappeared); tick {k} is the first it did not report"
     )]
-    PlayerLost { player: PlayerId, k: u64 },
+    /// A player was lost and the policy is to abort.
+    PlayerLost {
+        /// The player lost.
+        player: PlayerId,
+        /// The tick under way when it was lost.
+        k: u64,
+    },
     #[error("every player is lost (the last, {last}, during tick {k})")]
-    AllLost { last: PlayerId, k: u64 },
+    /// Every player was lost.
+    AllLost {
+        /// The last player lost.
+        last: PlayerId,
+        /// The tick under way then.
+        k: u64,
+    },
 }
 
 /// What the coordinator does when a player is lost mid-run.
@@ -71,12 +96,16 @@ pub enum LossPolicy {
     /// it was issued, or whose missing reports are all from lost players,
     /// is completed with the missing players' last reports (a degraded
     /// tick); a player that comes back rejoins with its last report.
-    Continue { report_deadline: Duration },
+    Continue {
+        /// How long after a tick is issued it is completed without missing reports.
+        report_deadline: Duration,
+    },
 }
 
 /// One interruption of one player.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Absence {
+    /// The player.
     pub player: PlayerId,
     /// The first tick it did not report.
     pub lost_at: u64,
@@ -88,8 +117,11 @@ pub struct Absence {
 /// report) at tick `k`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Rejoin<'a> {
+    /// The player to rejoin.
     pub player: PlayerId,
+    /// The tick it rejoins at.
     pub k: u64,
+    /// The estimate it restarts from (its last report).
     pub x: &'a [f64],
 }
 

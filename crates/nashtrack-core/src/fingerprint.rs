@@ -42,6 +42,7 @@ impl Fingerprint {
         Fingerprint::with_predictor(&s, &spec.predictor_name())
     }
 
+    /// The fingerprint of settings with a built-in game and predictor.
     pub fn of(s: &Settings) -> Fingerprint {
         Fingerprint::with_predictor(s, &s.predictor.name())
     }

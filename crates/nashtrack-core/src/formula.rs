@@ -15,13 +15,21 @@ use evalexpr::{Node, Operator, Value};
 /// A unary function a formula may call.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Func {
+    /// `sin`.
     Sin,
+    /// `cos`.
     Cos,
+    /// `tan`.
     Tan,
+    /// `exp`.
     Exp,
+    /// The natural logarithm (`log` or `ln`).
     Ln,
+    /// `sqrt`.
     Sqrt,
+    /// `abs`.
     Abs,
+    /// `tanh`.
     Tanh,
     /// The derivative of `abs`: -1, 0 or 1.
     Signum,
@@ -79,23 +87,36 @@ pub const FUNCTIONS: &str = "sin cos tan exp log ln sqrt abs tanh min max";
 /// An expression over numbered variables.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Expr {
+    /// A number.
     Const(f64),
+    /// Variable number `i` ([`TIME`] for `t`, [`SLOT`] and above for hoisted slots).
     Var(usize),
+    /// `-a`.
     Neg(Box<Expr>),
+    /// `a + b`.
     Add(Box<Expr>, Box<Expr>),
+    /// `a - b`.
     Sub(Box<Expr>, Box<Expr>),
+    /// `a * b`.
     Mul(Box<Expr>, Box<Expr>),
+    /// `a / b`.
     Div(Box<Expr>, Box<Expr>),
+    /// `a ^ b`.
     Pow(Box<Expr>, Box<Expr>),
+    /// A unary function applied to `a`.
     Call(Func, Box<Expr>),
+    /// `min(a, b)`.
     Min(Box<Expr>, Box<Expr>),
+    /// `max(a, b)`.
     Max(Box<Expr>, Box<Expr>),
 }
 
 /// Why a formula was refused, and where (1-based column, when known).
 #[derive(Clone, Debug, PartialEq)]
 pub struct FormulaError {
+    /// The 1-based column of the problem, when it is known.
     pub column: Option<usize>,
+    /// What is wrong.
     pub message: String,
 }
 
@@ -636,20 +657,33 @@ impl Expr {
 /// One instruction of a [`Program`].
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Op {
+    /// Push a number.
     Const(f64),
+    /// Push `x[i]`.
     Var(usize),
+    /// Push `t`.
     Time,
     /// A hoisted sub-expression of time alone.
     Slot(usize),
+    /// Negate the top.
     Neg,
+    /// Add the top two.
     Add,
+    /// Subtract the top from the one below.
     Sub,
+    /// Multiply the top two.
     Mul,
+    /// Divide the one below by the top.
     Div,
+    /// Raise the one below to the top.
     Pow,
+    /// Raise the top to an integer power.
     PowI(i32),
+    /// The smaller of the top two.
     Min,
+    /// The larger of the top two.
     Max,
+    /// Apply a unary function to the top.
     Call(Func),
 }
 

@@ -189,6 +189,7 @@ pub struct Frozen {
 }
 
 impl Frozen {
+    /// `inner` with its costs frozen at `t0`.
     pub fn new(inner: std::sync::Arc<dyn Game>, t0: f64) -> Self {
         Frozen { inner, t0 }
     }

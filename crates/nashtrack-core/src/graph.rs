@@ -67,22 +67,31 @@ impl GraphKind {
 /// Errors building a graph.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GraphError {
+    /// Not a graph name.
     #[error("unknown graph `{0}`: expected ring, path, star, complete or edges:I-J[:W],...")]
     Unknown(String),
+    /// An edge list entry that does not read.
     #[error("malformed edge `{0}`: expected I-J or I-J:W")]
     BadEdge(String),
+    /// An edge's end outside `0..N`: (i, j, N).
     #[error("edge {0}-{1} names a player outside 0..{2}")]
     OutOfRange(usize, usize, usize),
+    /// An edge from a player to itself.
     #[error("edge {0}-{1} is a self-loop")]
     SelfLoop(usize, usize),
+    /// An edge weight that is not a finite positive number.
     #[error("edge {0}-{1} has weight {2}: weights must be finite and > 0")]
     BadWeight(usize, usize, f64),
+    /// An edge listed twice.
     #[error("edge {0}-{1} is listed twice")]
     Duplicate(usize, usize),
+    /// The graph is not connected: this player cannot reach player 0.
     #[error("the graph is disconnected: player {0} cannot reach player 0")]
     Disconnected(usize),
+    /// Too few players for the graph.
     #[error("a graph needs at least 2 players, got {0}")]
     TooSmall(usize),
+    /// A complete graph on more players than it may have.
     #[error("a complete graph on {0} players is too dense: at most {MAX_COMPLETE} players")]
     TooDense(usize),
 }

@@ -27,7 +27,9 @@ impl fmt::Display for PlayerId {
 /// and player `i` owns the block `i*dim .. (i+1)*dim`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Shape {
+    /// `N`, the number of players.
     pub players: usize,
+    /// `d`, the dimension of each player's strategy.
     pub dim: usize,
 }
 

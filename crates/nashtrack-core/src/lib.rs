@@ -23,6 +23,8 @@
 //! reduction over players runs in id order, so the same inputs give the
 //! same bits in the simulator and in the networked runtime.
 
+#![warn(missing_docs)]
+
 pub mod coordinator;
 pub mod fingerprint;
 pub mod formula;

@@ -59,12 +59,29 @@ pub struct Correction {
 #[derive(Debug, PartialEq)]
 pub enum Transmit<'a> {
     /// `hat x^{i,s}_k`, for the neighbours.
-    Iterate { k: u64, s: u32, x: &'a [f64] },
+    Iterate {
+        /// The tick.
+        k: u64,
+        /// The step within the tick.
+        s: u32,
+        /// The vector (`N d` entries).
+        x: &'a [f64],
+    },
     /// The corrected `x^i_k`, for the coordinator.
-    Report { k: u64, x: &'a [f64] },
+    Report {
+        /// The tick.
+        k: u64,
+        /// The corrected estimate (`N d` entries).
+        x: &'a [f64],
+    },
     /// The estimate stopped being finite during tick `k`, step `s`; the
     /// player stops. The coordinator ends the run with a clear error.
-    Diverged { k: u64, s: u32 },
+    Diverged {
+        /// The tick.
+        k: u64,
+        /// The step.
+        s: u32,
+    },
 }
 
 /// Why an input was dropped. Each one is an expected event: counted by
@@ -77,28 +94,75 @@ pub enum Transmit<'a> {
 /// is checked: a value at the edge of its type is refused, never wrapped.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum Rejected {
+    /// The sender is not a neighbour of this player.
     #[error("sender {0} is not a neighbour")]
     NotNeighbour(PlayerId),
+    /// The sender is no player of this run.
     #[error("sender {0} is not a player of this run")]
     UnknownSender(PlayerId),
     #[error("expected {expected} entries, got {got}")]
-    WrongDimension { expected: usize, got: usize },
+    /// The vector has the wrong number of entries.
+    WrongDimension {
+        /// `N d`.
+        expected: usize,
+        /// What arrived.
+        got: usize,
+    },
+    /// A vector entry is NaN or infinite.
     #[error("the vector has non-finite entries")]
     NonFinite,
     #[error("stale message for tick {k}, step {s}")]
-    Stale { k: u64, s: u32 },
+    /// For a step already done.
+    Stale {
+        /// The tick.
+        k: u64,
+        /// The step.
+        s: u32,
+    },
     #[error("message from the future: tick {k}, step {s}")]
-    Future { k: u64, s: u32 },
+    /// For a step too far ahead to be buffered.
+    Future {
+        /// The tick.
+        k: u64,
+        /// The step.
+        s: u32,
+    },
     #[error("step {s} is out of range for {steps} steps per tick")]
-    BadStep { s: u32, steps: u32 },
+    /// A step number outside the tick's steps.
+    BadStep {
+        /// The step.
+        s: u32,
+        /// Steps per tick (prediction rounds plus correction steps).
+        steps: u32,
+    },
     #[error("duplicate message for tick {k}, step {s}")]
-    Duplicate { k: u64, s: u32 },
+    /// The same step from the same neighbour twice.
+    Duplicate {
+        /// The tick.
+        k: u64,
+        /// The step.
+        s: u32,
+    },
+    /// The player diverged and takes nothing more.
     #[error("the player has stopped")]
     Stopped,
     #[error("tick {k} is past the run's last tick {last}")]
-    BeyondRun { k: u64, last: u64 },
+    /// A tick past the run's last.
+    BeyondRun {
+        /// The tick.
+        k: u64,
+        /// The run's last tick.
+        last: u64,
+    },
     #[error("tick {k} carries t = {t}, not k h")]
-    BadTime { k: u64, t: f64 },
+    /// A tick whose instant is not `k h`.
+    BadTime {
+        /// The tick.
+        k: u64,
+        /// The instant it carried.
+        t: f64,
+    },
+    /// A rejoin or catch-up in a lockstep run.
     #[error("a rejoin in a run that is not fault tolerant")]
     NotTolerant,
 }
@@ -276,16 +340,32 @@ pub struct Player {
 pub enum PlayerEvent {
     /// Correction step `(k, s)` went on past its deadline without the
     /// iterates of `missing` neighbours (their latest ones stand in).
-    DeadlinePassed { k: u64, s: u32, missing: usize },
+    DeadlinePassed {
+        /// The tick.
+        k: u64,
+        /// The step.
+        s: u32,
+        /// How many neighbours' iterates were missing.
+        missing: usize,
+    },
     /// The run went on without this player's report: it caught up at tick
     /// `k` from its latest estimate.
-    CaughtUp { k: u64 },
+    CaughtUp {
+        /// The tick caught up at.
+        k: u64,
+    },
     /// The player rejoined the run at tick `k` with the estimate it was given.
-    Rejoined { k: u64 },
+    Rejoined {
+        /// The tick rejoined at.
+        k: u64,
+    },
     /// Neighbour `j` is gone; a fault-tolerant player goes on with its
     /// latest iterate, a lockstep one keeps waiting (the coordinator ends
     /// the run).
-    NeighbourLost { j: PlayerId },
+    NeighbourLost {
+        /// The neighbour.
+        j: PlayerId,
+    },
     /// The run's last tick is reported.
     Finished,
     /// The player must leave the run, for this reason. Nothing more comes.
@@ -298,14 +378,23 @@ pub enum Leave {
     /// The coordinator ended the run, complete (or gone after the last tick).
     Done,
     /// The coordinator aborted the run.
-    Aborted { reason: String },
+    Aborted {
+        /// The coordinator's reason.
+        reason: String,
+    },
     /// The coordinator disappeared mid-run (lockstep): the run is lost.
-    CoordinatorGone { tick: Option<u64> },
+    CoordinatorGone {
+        /// The tick the player was on, if any.
+        tick: Option<u64>,
+    },
     /// Cut off from the run (fault tolerant): the player leaves so that its
     /// supervisor starts it again, and it rejoins with its last report
     /// (docs/reliability.md). Waiting in-process for the links to come back
     /// left players wedged in compose tests.
-    CutOff { tick: Option<u64> },
+    CutOff {
+        /// The tick the player was on, if any.
+        tick: Option<u64>,
+    },
 }
 
 impl Player {
@@ -415,6 +504,7 @@ impl Player {
         }
     }
 
+    /// This player's id.
     pub fn id(&self) -> PlayerId {
         self.id
     }

@@ -279,8 +279,11 @@ pub struct VelocityTracker {
 /// graph, nothing of any cost.
 #[derive(Clone, Copy, Debug)]
 pub struct PredictorSetup<'a> {
+    /// The shape of the estimates.
     pub shape: Shape,
+    /// The player the predictor is for.
     pub id: PlayerId,
+    /// The communication graph (public).
     pub graph: &'a Graph,
     /// DPCA's interpolation depth.
     pub q: usize,
@@ -531,11 +534,20 @@ pub enum PredictorKind {
     /// `dpca`: eq. `yuce` with the run's `q`.
     Dpca,
     /// `damped:BETA`: eq. `yuce` with its velocity scaled by `BETA`.
-    Damped { beta: f64 },
+    Damped {
+        /// The velocity's scale, in (0, 1].
+        beta: f64,
+    },
     /// `taylor:R`: [`VelocityTracker`] with the correction's step, `R` rounds.
-    Taylor { rounds: u32 },
+    Taylor {
+        /// Exchanges per tick.
+        rounds: u32,
+    },
     /// `newton:R`: [`VelocityTracker`] with a block-Jacobi step, `R` rounds.
-    Newton { rounds: u32 },
+    Newton {
+        /// Exchanges per tick.
+        rounds: u32,
+    },
 }
 
 /// Every predictor, as `nashtrack predictors` lists it: name (with its

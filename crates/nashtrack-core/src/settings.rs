@@ -14,21 +14,32 @@ use crate::predictor::{Predictor, PredictorKind, PredictorSetup};
 /// coordinator process) builds its state machines from the same value.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Settings {
+    /// The built-in game, unless `game` is set.
     pub scenario: ScenarioKind,
     /// A game file, instead of the scenario (its path and its text, as
     /// read when the settings were made).
     pub game: Option<GameText>,
+    /// The communication graph.
     pub graph: GraphKind,
+    /// `N`, the number of players.
     pub players: usize,
     /// Strategy dimension `d` (fixed by `robots` and `cournot`).
     pub dim: usize,
+    /// The prediction rule.
     pub predictor: PredictorKind,
+    /// DPCA's interpolation depth `q`.
     pub q: usize,
+    /// The consensus step `alpha`.
     pub alpha: f64,
+    /// The gradient step `eps`.
     pub eps: f64,
+    /// The sampling period `h` (seconds).
     pub h: f64,
+    /// Correction steps per tick `tau`.
     pub tau: u32,
+    /// Ticks after tick 0.
     pub ticks: u64,
+    /// Seed of the initial estimates (and of random games).
     pub seed: u64,
 }
 
@@ -213,6 +224,7 @@ impl Settings {
         self.predictor.rounds() + self.tau
     }
 
+    /// The step sizes and rounds of the correction step.
     pub fn correction(&self) -> Correction {
         Correction {
             alpha: self.alpha,
@@ -225,7 +237,9 @@ impl Settings {
 /// A game file's path and text.
 #[derive(Clone, Debug, PartialEq)]
 pub struct GameText {
+    /// The path the file was read from.
     pub path: String,
+    /// Its text.
     pub text: String,
 }
 
@@ -237,20 +251,31 @@ pub const MAX_STATE_BYTES: f64 = 16.0 * (1u64 << 30) as f64;
 /// A setting outside its allowed range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ConfigError {
+    /// A setting outside its range.
     #[error("invalid `{field}`: must be {allowed}, got {got}")]
     Range {
+        /// The setting.
         field: &'static str,
+        /// What it may be.
         allowed: &'static str,
+        /// What it was.
         got: String,
     },
     /// Not a `#[source]`: the message already says it, and `anyhow`'s
     /// `{:#}` would print it twice.
     #[error("invalid `graph`: {0}")]
     Graph(GraphError),
+    /// A game file that cannot be read or is refused.
     #[error("invalid `game`: {0}")]
     GameFile(String),
     #[error("the run would hold {bytes:.3e} bytes of estimates (history, inboxes and reports of every player), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
-    TooLarge { bytes: f64, limit: f64 },
+    /// The run's estimates would not fit in memory.
+    TooLarge {
+        /// Bytes the run would hold.
+        bytes: f64,
+        /// The limit.
+        limit: f64,
+    },
 }
 
 impl From<GraphError> for ConfigError {
@@ -262,8 +287,11 @@ impl From<GraphError> for ConfigError {
 /// Validated settings with the game and graph they define.
 #[derive(Clone, Debug)]
 pub struct RunSpec {
+    /// The validated settings.
     pub settings: Settings,
+    /// The game (the referee's whole game; a player process holds its restriction).
     pub game: Arc<dyn Game>,
+    /// The communication graph.
     pub graph: Graph,
     /// The description of a game of your own ([`Settings::validate_with`]),
     /// which every process of a run must agree on.
@@ -280,9 +308,11 @@ pub type BuildPredictor = dyn Fn(&PredictorSetup<'_>) -> Box<dyn Predictor> + Se
 /// builds its own instance.
 #[derive(Clone)]
 pub struct CustomPredictor {
+    /// Its name.
     pub name: String,
     /// Must equal what the built predictors' [`Predictor::rounds`] say.
     pub rounds: u32,
+    /// Builds player `setup.id`'s instance.
     pub build: Arc<BuildPredictor>,
 }
 

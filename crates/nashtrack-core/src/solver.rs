@@ -16,13 +16,19 @@ use crate::game::Game;
 /// Why the reference equilibrium could not be computed.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SolverError {
+    /// The affine game's Jacobian is singular.
     #[error("the game's Jacobian is singular, so its Nash equilibrium is not unique")]
     Singular,
+    /// Newton's method did not reach the tolerance.
     #[error("the reference Nash equilibrium solver did not converge at t = {t}: |F(x)| = {residual:e} after {iterations} iterations (tolerance {tolerance:e})")]
     NotConverged {
+        /// The instant.
         t: f64,
+        /// The residual `|F^t(x)|` reached.
         residual: f64,
+        /// Iterations run.
         iterations: usize,
+        /// The tolerance asked for.
         tolerance: f64,
     },
 }
@@ -30,6 +36,7 @@ pub enum SolverError {
 /// How one solve went.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SolveStatus {
+    /// Iterations the solve took.
     pub iterations: usize,
     /// `|F^t(x*)|` at the returned point.
     pub residual: f64,
@@ -66,6 +73,7 @@ fn norm(v: &[f64]) -> f64 {
 }
 
 impl NashSolver {
+    /// A solver for `game`: exact when it is affine, Newton's method otherwise.
     pub fn new(game: Arc<dyn Game>) -> Result<Self, SolverError> {
         let n = game.shape().len();
         let method = match game.affine_jacobian() {

@@ -17,19 +17,26 @@ use crate::solver::{NashSolver, SolverError};
 /// Lemma 3 and Theorem 1, evaluated.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Theory {
+    /// `N`.
     pub players: usize,
     /// `mu` and `theta` are exact or proven bounds (`false`: estimated by
     /// sampling a nonlinear game file, [`crate::Game::constants_exact`]).
     pub constants_exact: bool,
+    /// `mu`, the strong-monotonicity modulus.
     pub mu: f64,
+    /// `theta`, the Lipschitz constant of Lemma 1.
     pub theta: f64,
+    /// `lambda_2` of the graph's Laplacian.
     pub lambda_2: f64,
+    /// `lambda_N` of the graph's Laplacian.
     pub lambda_n: f64,
     /// Upper end of Lemma 3's range for `alpha`: `lambda_2 / (2 lambda_N^2)`.
     pub alpha_max: f64,
+    /// The run's `alpha`.
     pub alpha: f64,
     /// The three terms whose minimum bounds `eps` in Lemma 3.
     pub eps_terms: [f64; 3],
+    /// The run's `eps`.
     pub eps: f64,
     /// The matrix `A_{alpha, eps}` of Lemma 3.
     pub a_matrix: [[f64; 2]; 2],
@@ -37,13 +44,17 @@ pub struct Theory {
     pub nu: f64,
     /// `rho = sqrt(1 - nu)` when `nu` is in `(0, 1)`.
     pub rho: Option<f64>,
+    /// The run's `tau`.
     pub tau: u32,
+    /// The run's `q`.
     pub q: usize,
     /// Theorem 1 needs `q > ceil(2 rho^tau / (1 - rho^tau))`; this is that ceiling.
     pub q_threshold: Option<u64>,
     /// Estimated `c1 = max |x*'(t)|` and `c2 = max |x*''(t)|` over the horizon.
     pub c1: f64,
+    /// `c2`, the largest second derivative of `x*(t)` (estimated).
     pub c2: f64,
+    /// The run's `h`.
     pub h: f64,
     /// `|x_0 - 1 (x) x*(t_0)|`.
     pub initial_error: f64,
@@ -54,8 +65,11 @@ pub struct Theory {
 /// `|x_k - x*(t_k)| <= C1 gamma^k + C2 h^2`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Bound {
+    /// The rate `gamma` of the transient.
     pub gamma: f64,
+    /// `C1`, the transient's constant.
     pub c1_const: f64,
+    /// `C2`, the asymptotic constant.
     pub c2_const: f64,
 }
 
@@ -67,26 +81,32 @@ impl Bound {
 }
 
 impl Theory {
+    /// `alpha` inside Lemma 3's range.
     pub fn alpha_ok(&self) -> bool {
         self.alpha > 0.0 && self.alpha < self.alpha_max
     }
 
+    /// Lemma 3's bound on `eps`.
     pub fn eps_max(&self) -> f64 {
         self.eps_terms.iter().copied().fold(f64::INFINITY, f64::min)
     }
 
+    /// `eps` inside Lemma 3's range.
     pub fn eps_ok(&self) -> bool {
         self.eps > 0.0 && self.eps < self.eps_max()
     }
 
+    /// `nu` in (0, 1), so Lemma 3 contracts.
     pub fn nu_ok(&self) -> bool {
         self.nu > 0.0 && self.nu < 1.0
     }
 
+    /// `rho^tau`, the contraction per tick, if `rho` is defined.
     pub fn rho_tau(&self) -> Option<f64> {
         self.rho.map(|r| r.powi(self.tau as i32))
     }
 
+    /// `q` above Theorem 1's threshold.
     pub fn q_ok(&self) -> bool {
         self.q_threshold.is_some_and(|th| self.q as u64 > th)
     }

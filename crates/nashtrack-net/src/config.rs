@@ -7,7 +7,9 @@ use anyhow::Context;
 pub struct ZenohOptions {
     /// `peer`, `router` or `client`; peer when not given.
     pub mode: Option<String>,
+    /// Endpoints to connect to.
     pub connect: Vec<String>,
+    /// Endpoints to listen on.
     pub listen: Vec<String>,
     /// A zenoh json5 config file; the options above override it.
     pub config_file: Option<std::path::PathBuf>,

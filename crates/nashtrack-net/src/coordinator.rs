@@ -27,11 +27,14 @@ use crate::keys::{Key, Keys};
 use crate::wire::{self, Envelope, Payload, COORDINATOR, VERSION};
 use crate::{zerr, NetError};
 
+/// How the coordinator process runs.
 #[derive(Clone, Debug)]
 pub struct CoordinatorOptions {
+    /// The run id (every key is under it).
     pub run: u64,
     /// Issue tick `k` no earlier than `k h` of wall-clock after tick 0.
     pub realtime: bool,
+    /// How long to wait for every player to be ready.
     pub startup_timeout: Duration,
     /// Longest wait for the reports of one tick.
     pub tick_timeout: Duration,
@@ -54,7 +57,9 @@ pub struct CoordinatorOutcome {
     pub missed_deadlines: Vec<u64>,
     /// From publishing each tick to its last report.
     pub latency: Latencies,
+    /// From the session's start to tick 0.
     pub startup: Duration,
+    /// From tick 0 to the end.
     pub elapsed: Duration,
     /// Why the run ended early, if it did.
     pub failure: Option<NetError>,

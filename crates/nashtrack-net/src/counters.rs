@@ -43,12 +43,14 @@ impl Drops {
         *n = n.saturating_add(1);
     }
 
+    /// Every drop, whatever the reason.
     pub fn total(&self) -> u64 {
         self.by_reason
             .values()
             .fold(0u64, |a, b| a.saturating_add(*b))
     }
 
+    /// The drops for `reason`.
     pub fn get(&self, reason: &str) -> u64 {
         self.by_reason.get(reason).copied().unwrap_or(0)
     }
@@ -143,16 +145,19 @@ impl Default for Latencies {
 }
 
 impl Latencies {
+    /// Records one latency.
     pub fn add(&mut self, d: std::time::Duration) {
         let us = (d.as_micros() as u64).clamp(1, LONGEST_US);
         self.us.saturating_record(us);
         self.max = self.max.max(d);
     }
 
+    /// How many were recorded.
     pub fn count(&self) -> u64 {
         self.us.len()
     }
 
+    /// The largest recorded.
     pub fn max(&self) -> std::time::Duration {
         self.max
     }

@@ -33,44 +33,92 @@ pub enum NetError {
     /// fingerprint differs): the run is refused before it starts.
     #[error("{who} refuses to run with {other}: {why} (fingerprints {mine} and {theirs}; start every process with the same run file, flags and game file)")]
     SettingsMismatch {
+        /// The process that refuses.
         who: String,
+        /// The process it saw.
         other: String,
+        /// Which fields differ.
         why: String,
+        /// The refusing process's fingerprint.
         mine: String,
+        /// The other's fingerprint.
         theirs: String,
     },
     #[error("{who}: cannot publish: {why}")]
-    Publish { who: String, why: String },
-    #[error("{player}: cut off from the coordinator at tick {tick:?}; exiting so that a supervisor restarts this player, which then rejoins with its last report")]
-    CutOff { player: PlayerId, tick: Option<u64> },
-    #[error("{player}: the coordinator disappeared at tick {tick:?}")]
-    CoordinatorGone { player: PlayerId, tick: Option<u64> },
-    #[error("{player}: the coordinator aborted the run: {reason}")]
-    Aborted { player: PlayerId, reason: String },
-    #[error("{who}: start-up timed out after {after:?}: {missing}")]
-    StartupTimeout {
+    /// A publication failed.
+    Publish {
+        /// The process.
         who: String,
-        after: Duration,
-        missing: String,
+        /// Zenoh's error.
+        why: String,
     },
-    #[error("{player}: no message for {after:?} while waiting at tick {tick:?}")]
-    Idle {
+    #[error("{player}: cut off from the coordinator at tick {tick:?}; exiting so that a supervisor restarts this player, which then rejoins with its last report")]
+    /// A fault-tolerant player was cut off.
+    CutOff {
+        /// The player.
         player: PlayerId,
-        after: Duration,
+        /// The tick it was on.
         tick: Option<u64>,
     },
+    #[error("{player}: the coordinator disappeared at tick {tick:?}")]
+    /// The coordinator disappeared from a lockstep run.
+    CoordinatorGone {
+        /// The player.
+        player: PlayerId,
+        /// The tick it was on.
+        tick: Option<u64>,
+    },
+    #[error("{player}: the coordinator aborted the run: {reason}")]
+    /// The coordinator aborted the run.
+    Aborted {
+        /// The player told.
+        player: PlayerId,
+        /// The coordinator's reason.
+        reason: String,
+    },
+    /// Start-up did not complete in time.
+    #[error("{who}: start-up timed out after {after:?}: {missing}")]
+    StartupTimeout {
+        /// The process.
+        who: String,
+        /// How long it waited.
+        after: Duration,
+        /// Who was missing.
+        missing: String,
+    },
+    /// No message arrived for too long during the run.
+    #[error("{player}: no message for {after:?} while waiting at tick {tick:?}")]
+    Idle {
+        /// The player.
+        player: PlayerId,
+        /// How long it waited.
+        after: Duration,
+        /// The tick it was on.
+        tick: Option<u64>,
+    },
+    /// The reports of a tick did not come in time.
     #[error("tick {k} timed out after {after:?}: no report from players {waiting:?}")]
     TickTimeout {
+        /// The tick.
         k: u64,
+        /// How long the coordinator waited.
         after: Duration,
+        /// Players whose reports were missing.
         waiting: Vec<u32>,
     },
     #[error("{player}: stopped in the middle of a tick")]
-    MidTick { player: PlayerId },
+    /// A player stopped in the middle of a tick.
+    MidTick {
+        /// The player.
+        player: PlayerId,
+    },
+    /// The process was interrupted (Ctrl-C or SIGTERM).
     #[error("{0}: interrupted")]
     Interrupted(String),
+    /// A callback panicked and left the state poisoned.
     #[error("{0}: state poisoned (a callback panicked)")]
     Poisoned(String),
+    /// The referee ended the run.
     #[error(transparent)]
     Run(#[from] CoordinatorError),
 }

@@ -7,6 +7,7 @@ pub struct Keys {
 }
 
 impl Keys {
+    /// The keys of run `run`.
     pub fn new(run: u64) -> Self {
         Keys {
             prefix: format!("nashtrack/{run:016x}"),
@@ -32,6 +33,7 @@ impl Keys {
     pub fn report(&self, i: u32) -> String {
         format!("{}/report/{i}", self.prefix)
     }
+    /// Every player's reports.
     pub fn all_reports(&self) -> String {
         format!("{}/report/*", self.prefix)
     }
@@ -44,6 +46,7 @@ impl Keys {
     pub fn alive_player_any(&self, i: u32) -> String {
         format!("{}/alive/player/{i}/*", self.prefix)
     }
+    /// Every player's alive token.
     pub fn all_alive_players(&self) -> String {
         format!("{}/alive/player/*/*", self.prefix)
     }
@@ -57,6 +60,7 @@ impl Keys {
     pub fn ready_player_any(&self, i: u32) -> String {
         format!("{}/ready/player/{i}/*", self.prefix)
     }
+    /// Every player's ready token.
     pub fn all_ready_players(&self) -> String {
         format!("{}/ready/player/*/*", self.prefix)
     }
@@ -103,15 +107,24 @@ impl Keys {
     }
 }
 
+/// What a key of the run is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Key {
+    /// The ticks.
     Tick,
+    /// Stop and abort.
     Control,
+    /// Player `i`'s iterates.
     Iterate(u32),
+    /// Player `i`'s reports.
     Report(u32),
+    /// Player `i`'s alive token.
     AlivePlayer(u32),
+    /// Player `i`'s ready token.
     ReadyPlayer(u32),
+    /// The coordinator's token.
     AliveCoordinator,
+    /// Rejoin instructions for player `i`.
     Rejoin(u32),
 }
 

@@ -19,6 +19,8 @@
 //! to a supervisor task as one `Control` event handled by one `match`. The
 //! algorithm itself lives in the core.
 
+#![warn(missing_docs)]
+
 pub mod config;
 pub mod coordinator;
 pub mod counters;

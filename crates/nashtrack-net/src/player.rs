@@ -28,6 +28,7 @@ use crate::{zerr, NetError};
 /// Timeouts and identity of a player process.
 #[derive(Clone, Debug)]
 pub struct PlayerOptions {
+    /// The run id (every key is under it).
     pub run: u64,
     /// How long to wait for the neighbours and the coordinator at start-up.
     pub startup_timeout: Duration,
@@ -42,7 +43,9 @@ pub struct PlayerOptions {
 /// How a player process ended.
 #[derive(Debug)]
 pub struct PlayerOutcome {
+    /// The last tick the player reported, if any.
     pub last_tick: Option<u64>,
+    /// What it dropped, by reason.
     pub drops: Drops,
 }
 

@@ -37,14 +37,17 @@ pub const COORDINATOR_USER: &str = "coordinator";
 /// one `<user>.cred` file per process (its own `user:password`).
 #[derive(Clone, Debug)]
 pub struct Secrets {
+    /// The folder the files are in.
     pub dir: PathBuf,
 }
 
 impl Secrets {
+    /// The router's `user:password` dictionary.
     pub fn dictionary(&self) -> PathBuf {
         self.dir.join("dictionary")
     }
 
+    /// `user`'s credentials file.
     pub fn credentials(&self, user: &str) -> PathBuf {
         self.dir.join(format!("{user}.cred"))
     }

@@ -17,51 +17,85 @@ pub const COORDINATOR: u32 = u32::MAX;
 /// Hard cap on one message, whatever the run: `N d <= 10000 * 64` floats.
 pub const MAX_MESSAGE_BYTES: usize = 8 << 20;
 
+/// One message: who sent it for which run, tick and step, and what.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Envelope {
+    /// The wire version ([`VERSION`]).
     pub version: u16,
+    /// The run id.
     pub run: u64,
+    /// The sender (a player id, or the coordinator's).
     pub sender: u32,
+    /// The tick.
     pub k: u64,
+    /// The step within the tick.
     pub s: u32,
+    /// What the message carries.
     pub payload: Payload,
 }
 
+/// What a message carries.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Payload {
     /// Sampling instant `t_k` (coordinator to players).
-    Tick { t: f64 },
+    Tick {
+        /// The sampling instant.
+        t: f64,
+    },
     /// `hat x^{i,s}_k` (player to neighbours).
-    Iterate { x: Vec<f64> },
+    Iterate {
+        /// The vector.
+        x: Vec<f64>,
+    },
     /// `x^i_k` (player to coordinator), with the messages the player has
     /// dropped so far as `(reason code, count)` pairs
     /// ([`crate::counters::REASONS`]), non-zero counts only.
     Report {
+        /// The corrected estimate.
         x: Vec<f64>,
+        /// Drops so far by reason code.
         dropped: Vec<(u16, u64)>,
     },
     /// The player's estimate diverged at `(k, s)`.
     Diverged,
     /// The run is over (`ok`) or aborted, with the reason.
-    Stop { ok: bool, reason: String },
+    Stop {
+        /// Whether the run completed.
+        ok: bool,
+        /// Why it stopped.
+        reason: String,
+    },
     /// Coordinator to a player coming back into a running game: restart
     /// from estimate `x` (its last report) at tick `k` of the envelope.
-    Rejoin { x: Vec<f64> },
+    Rejoin {
+        /// The estimate to restart from.
+        x: Vec<f64>,
+    },
 }
 
 /// Why bytes were not accepted as a message.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum WireError {
+    /// Larger than the run allows: (got, limit).
     #[error("message of {0} bytes is over the limit of {1}")]
     TooLarge(usize, usize),
+    /// Not a message.
     #[error("undecodable message: {0}")]
     Decode(String),
+    /// Bytes after the message.
     #[error("trailing bytes after the message")]
     Trailing,
+    /// Another wire version.
     #[error("wire version {0}, expected {VERSION}")]
     Version(u16),
     #[error("message for run {got:016x}, this is run {want:016x}")]
-    Run { got: u64, want: u64 },
+    /// For another run.
+    Run {
+        /// The message's run.
+        got: u64,
+        /// This run.
+        want: u64,
+    },
 }
 
 fn config() -> impl bincode::config::Config {
@@ -71,6 +105,7 @@ fn config() -> impl bincode::config::Config {
         .with_limit::<MAX_MESSAGE_BYTES>()
 }
 
+/// Encodes a message.
 pub fn encode(e: &Envelope) -> Vec<u8> {
     // Encoding a plain struct into a Vec cannot fail.
     bincode::serde::encode_to_vec(e, config()).unwrap_or_default()

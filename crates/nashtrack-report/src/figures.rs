@@ -22,15 +22,19 @@ pub fn init_fonts() {
 #[derive(Debug, thiserror::Error)]
 #[error("cannot draw {file}: {why}")]
 pub struct DrawError {
+    /// The file.
     pub file: String,
+    /// What went wrong.
     pub why: String,
 }
 
 /// Something that can draw itself on any backend.
 pub trait Figure {
+    /// Width and height in pixels.
     fn size(&self) -> (u32, u32) {
         (900, 560)
     }
+    /// Draws the figure on `root`.
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Result<(), String>;
 }
 
@@ -78,9 +82,13 @@ pub fn colour(i: usize) -> RGBColor {
 /// A named line.
 #[derive(Clone, Debug)]
 pub struct Series {
+    /// The legend's name.
     pub name: String,
+    /// The points.
     pub points: Vec<(f64, f64)>,
+    /// The colour.
     pub colour: RGBColor,
+    /// Drawn dashed.
     pub dashed: bool,
     /// Points drawn as markers instead of a line.
     pub markers: bool,
@@ -89,6 +97,7 @@ pub struct Series {
 }
 
 impl Series {
+    /// A solid line in the legend.
     pub fn line(name: impl Into<String>, points: Vec<(f64, f64)>, colour: RGBColor) -> Self {
         Series {
             name: name.into(),
@@ -104,11 +113,17 @@ impl Series {
 /// One panel of lines.
 #[derive(Clone, Debug)]
 pub struct Panel {
+    /// The panel's title.
     pub title: String,
+    /// The x axis's label.
     pub x_label: String,
+    /// The y axis's label.
     pub y_label: String,
+    /// A logarithmic x axis (drawn linear when it spans less than a decade).
     pub log_x: bool,
+    /// A logarithmic y axis (likewise).
     pub log_y: bool,
+    /// The lines.
     pub series: Vec<Series>,
     /// A line of text under the title (e.g. why a bound is missing).
     pub note: Option<String>,
@@ -119,8 +134,11 @@ pub struct Panel {
 /// Several panels side by side (or in a grid).
 #[derive(Clone, Debug)]
 pub struct Lines {
+    /// The panels.
     pub panels: Vec<Panel>,
+    /// Rows and columns of panels.
     pub grid: (usize, usize),
+    /// Width and height in pixels.
     pub size: (u32, u32),
 }
 
@@ -284,6 +302,7 @@ impl Figure for Lines {
 /// Robots, intruders and the target in the plane at one instant.
 #[derive(Clone, Debug)]
 pub struct Frame {
+    /// The instant.
     pub t: f64,
     /// Each robot's own strategy `x^i_i` as it reports it.
     pub robots: Vec<(f64, f64)>,
@@ -291,13 +310,16 @@ pub struct Frame {
     pub equilibrium: Vec<(f64, f64)>,
     /// Each robot's recent positions, oldest first (its trail).
     pub trails: Vec<Vec<(f64, f64)>>,
+    /// The intruders' positions.
     pub intruders: Vec<(f64, f64)>,
+    /// The target's position.
     pub target: (f64, f64),
 }
 
 /// Fig. 2: one panel per frame.
 #[derive(Clone, Debug)]
 pub struct Positions {
+    /// The panels, in time order.
     pub frames: Vec<Frame>,
     /// How long the trails are, for the legend.
     pub trail_seconds: f64,
@@ -420,11 +442,15 @@ impl Figure for Positions {
 /// One panel of a heat map: a value per (column, row) cell.
 #[derive(Clone, Debug)]
 pub struct HeatPanel {
+    /// The panel's title.
     pub title: String,
+    /// The x axis's label.
     pub x_label: String,
+    /// The y axis's label.
     pub y_label: String,
     /// Column and row labels (left to right, bottom to top).
     pub columns: Vec<String>,
+    /// The rows' labels.
     pub rows: Vec<String>,
     /// `values[row][column]`; `NaN` for a cell with no value (drawn grey).
     pub values: Vec<Vec<f64>>,
@@ -438,6 +464,7 @@ pub struct HeatPanel {
 /// printed in the cells.
 #[derive(Clone, Debug)]
 pub struct HeatMap {
+    /// The panels, left to right.
     pub panels: Vec<HeatPanel>,
     /// What the colour means (for the scale).
     pub scale_label: String,

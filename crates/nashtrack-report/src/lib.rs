@@ -13,6 +13,8 @@
 //!
 //! This crate drives the simulator only; it never touches the network.
 
+#![warn(missing_docs)]
+
 pub mod figures;
 pub mod reproduce;
 pub mod trials;

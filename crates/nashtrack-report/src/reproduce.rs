@@ -36,20 +36,28 @@ pub use write::FIGURES;
 /// Why the report could not be produced.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
+    /// Invalid settings.
     #[error(transparent)]
     Config(#[from] nashtrack_core::ConfigError),
+    /// A simulation failed.
     #[error(transparent)]
     Sim(#[from] nashtrack_sim::SimError),
+    /// The reference equilibrium failed.
     #[error(transparent)]
     Solver(#[from] nashtrack_core::solver::SolverError),
+    /// A figure could not be drawn.
     #[error(transparent)]
     Draw(#[from] figures::DrawError),
+    /// The stability map's trials failed.
     #[error(transparent)]
     Trials(#[from] trials::TrialsError),
+    /// A file could not be written.
     #[error("cannot write {0}: {1}")]
     Io(PathBuf, std::io::Error),
+    /// A claim's run did not finish.
     #[error("a run of the claim did not finish: {0}")]
     Run(String),
+    /// A worker thread stopped without a result.
     #[error("internal error: a sweep worker stopped without a result")]
     Worker,
 }
@@ -69,6 +77,7 @@ pub struct Options {
     /// h values of the h-sweeps; the printed sweep keeps the printed
     /// horizon, ours runs `sweep_horizon` seconds.
     pub hs: Vec<f64>,
+    /// The horizon of our h-sweep, in seconds.
     pub sweep_horizon: f64,
     /// tau values of the tau-sweeps.
     pub taus: Vec<u32>,
@@ -135,6 +144,7 @@ pub struct Finding {
 /// One row of the claims table.
 #[derive(Clone, Debug)]
 pub struct Claim {
+    /// The claim, as the paper makes it.
     pub claim: String,
     /// What the paper states, in a few words.
     pub stated: String,
@@ -151,11 +161,14 @@ pub struct Claim {
 /// The verdict at the printed settings.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Verdict {
+    /// The claim holds at the printed settings.
     HoldsAsPrinted,
+    /// It does not.
     DoesNotHoldAsPrinted,
 }
 
 impl Claim {
+    /// The verdict at the printed settings.
     pub fn verdict(&self) -> Verdict {
         match self.printed.holds {
             true => Verdict::HoldsAsPrinted,
@@ -196,6 +209,7 @@ impl Claim {
 /// value per seed, then their mean.
 #[derive(Clone, Debug)]
 pub struct Evidence {
+    /// What is computed per seed.
     pub kind: EvidenceKind,
     /// The seeds (`settings.seed` is replaced by each in turn).
     pub seeds: Vec<u64>,
@@ -205,24 +219,46 @@ pub struct Evidence {
 #[derive(Clone, Debug)]
 pub enum EvidenceKind {
     /// A function of one simulator run.
-    Run { settings: Settings, metric: Metric },
+    Run {
+        /// The run's settings.
+        settings: Settings,
+        /// What is taken of it.
+        metric: Metric,
+    },
     /// `metric` of the baseline run over `metric` of the subject run.
     Ratio {
+        /// The run in the denominator.
         subject: Settings,
+        /// The run in the numerator.
         baseline: Settings,
+        /// What is taken of both.
         metric: Metric,
     },
     /// The largest ratio over the run's ticks of the tracking error to
     /// Theorem 1's bound `C1 gamma^k + C2 h^2` (NaN where it does not apply).
-    BoundRatio { settings: Settings },
+    BoundRatio {
+        /// The run's settings.
+        settings: Settings,
+    },
     /// Theorem 1's threshold on `q` (NaN where `rho` is undefined).
-    QThreshold { settings: Settings },
+    QThreshold {
+        /// The run's settings.
+        settings: Settings,
+    },
     /// The log-log slope of the tail-mean error against `h` over runs
     /// that differ only in `h` (and their horizon).
-    Slope { runs: Vec<Settings> },
+    Slope {
+        /// The runs, one per `h`.
+        runs: Vec<Settings>,
+    },
     /// The worst one-tick ratio of the tracking error in a run whose
     /// costs are frozen at `t = frozen_at` (the static case of Lemma 3).
-    Static { settings: Settings, frozen_at: f64 },
+    Static {
+        /// The run's settings.
+        settings: Settings,
+        /// The instant the costs are frozen at.
+        frozen_at: f64,
+    },
 }
 
 /// How a claim's value is computed from one simulator run.
@@ -235,6 +271,7 @@ pub enum Metric {
 }
 
 impl Metric {
+    /// The metric of one run.
     pub fn of(self, r: &TrialRow) -> f64 {
         match self {
             Metric::TailMean => r.tail_mean,
@@ -245,7 +282,9 @@ impl Metric {
 
 /// Where runs come from: computed afresh, or from what `reproduce` ran.
 pub trait Source {
+    /// The trial row of `s`.
     fn trial(&self, s: &Settings) -> Result<TrialRow, ReportError>;
+    /// Every row of `s`.
     fn rows(&self, s: &Settings) -> Result<Vec<Row>, ReportError>;
 }
 
@@ -390,8 +429,11 @@ fn worst_ratio(rows: &[Row]) -> f64 {
 /// Everything `reproduce` produced.
 #[derive(Debug)]
 pub struct Report {
+    /// The claims, in the paper's order.
     pub claims: Vec<Claim>,
+    /// The stability map.
     pub map: StabilityMap,
+    /// Every file written.
     pub files: Vec<PathBuf>,
 }
 

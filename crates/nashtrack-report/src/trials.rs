@@ -24,18 +24,31 @@ use crate::figures::{self, Lines, Panel, Series};
 /// Why a grid could not be read or run.
 #[derive(Debug, thiserror::Error)]
 pub enum TrialsError {
+    /// The file is not TOML.
     #[error("invalid grid file: {0}")]
     Toml(String),
+    /// A point of the grid is not valid settings.
     #[error("invalid grid file: point {index} ({point}): {why}")]
     Point {
+        /// Its number in the grid.
         index: usize,
+        /// Its settings.
         point: String,
+        /// What is wrong with them.
         why: String,
     },
+    /// A list without values.
     #[error("the grid is empty (a list has no values)")]
     Empty,
     #[error("{path}: {why}")]
-    Output { path: String, why: String },
+    /// The output cannot be read or written.
+    Output {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        why: String,
+    },
+    /// The summary's figure could not be drawn.
     #[error(transparent)]
     Draw(#[from] figures::DrawError),
 }
@@ -43,6 +56,7 @@ pub enum TrialsError {
 /// One point of the grid, validated.
 #[derive(Clone, Debug)]
 pub struct Trial {
+    /// The point's settings, seed included.
     pub settings: Settings,
 }
 
@@ -50,7 +64,9 @@ pub struct Trial {
 /// (besides the seed).
 #[derive(Clone, Debug)]
 pub struct Grid {
+    /// Every point, in order.
     pub trials: Vec<Trial>,
+    /// The keys with more than one value.
     pub varying: Vec<String>,
 }
 
@@ -178,14 +194,21 @@ impl Grid {
 pub struct TrialRow {
     /// The settings columns, as text (the key for resuming).
     pub settings: Vec<String>,
+    /// Prediction rounds plus correction steps.
     pub exchanges_per_tick: u32,
     /// The errors at tick 0.
     pub initial_tracking: f64,
+    /// The consensus error at tick 0.
     pub initial_consensus: f64,
+    /// Mean tracking error over `k >= ticks/2`.
     pub tail_mean: f64,
+    /// Largest tracking error over `k >= ticks/2`.
     pub tail_max: f64,
+    /// Tracking error at the last tick.
     pub final_tracking: f64,
+    /// Consensus error at the last tick.
     pub final_consensus: f64,
+    /// Seconds the run took.
     pub wall_s: f64,
     /// `ok`, or why the run ended early (e.g. a divergence).
     pub status: String,
@@ -482,11 +505,15 @@ pub fn run_grid(
 pub struct Group {
     /// The setting, seed left out.
     pub settings: Vec<String>,
+    /// Runs of the setting.
     pub seeds: usize,
     /// Seeds whose run did not finish.
     pub failed: usize,
+    /// Prediction rounds plus correction steps.
     pub exchanges_per_tick: u32,
+    /// The tail-mean tracking error.
     pub tail_mean: Estimate,
+    /// The final consensus error.
     pub final_consensus: Estimate,
 }
 
@@ -494,11 +521,14 @@ pub struct Group {
 /// (`NaN` with fewer than two values, or when a value is not finite).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Estimate {
+    /// The mean.
     pub mean: f64,
+    /// Half the width of the 95 % interval.
     pub half_width: f64,
 }
 
 impl Estimate {
+    /// The mean and interval of `values`.
     pub fn of(values: &[f64]) -> Estimate {
         let n = values.len();
         if n == 0 {

@@ -39,35 +39,60 @@ use nashtrack_core::{Coordinator, Player, PlayerId, Rejected};
 /// was decoded): `to` is the receiving player, `from` the claimed sender.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Hostile {
+    /// A tick.
     Tick {
+        /// The player it is sent to.
         to: PlayerId,
+        /// The tick.
         k: u64,
+        /// The instant it carries.
         t: f64,
     },
+    /// An iterate.
     Iterate {
+        /// The player it is sent to.
         to: PlayerId,
+        /// The sender it claims.
         from: PlayerId,
+        /// The tick.
         k: u64,
+        /// The step.
         s: u32,
+        /// The vector.
         x: Vec<f64>,
     },
+    /// A rejoin instruction.
     Rejoin {
+        /// The player it is sent to.
         to: PlayerId,
+        /// The tick to rejoin at.
         k: u64,
+        /// The estimate to restart from.
         x: Vec<f64>,
     },
+    /// A stop.
     Stop {
+        /// The player it is sent to.
         to: PlayerId,
+        /// The tick it names.
         k: u64,
     },
+    /// A report to the coordinator.
     Report {
+        /// The sender it claims.
         from: PlayerId,
+        /// The tick.
         k: u64,
+        /// The estimate.
         x: Vec<f64>,
     },
+    /// A divergence notice to the coordinator.
     Diverged {
+        /// The sender it claims.
         from: PlayerId,
+        /// The tick.
         k: u64,
+        /// The step.
         s: u32,
     },
 }
@@ -121,6 +146,7 @@ pub struct AdversaryStats {
 }
 
 impl AdversaryStats {
+    /// Every refusal, whatever the reason.
     pub fn refused_total(&self) -> u64 {
         self.refused.values().sum()
     }
@@ -184,6 +210,7 @@ impl AdversaryLink {
         }
     }
 
+    /// What was sent and refused so far.
     pub fn stats(&self) -> &AdversaryStats {
         &self.stats
     }

@@ -31,17 +31,27 @@ use nashtrack_core::PlayerId;
 /// One scheduled fault.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Fault {
+    /// The player's process dies.
     Crash {
+        /// The player.
         player: PlayerId,
+        /// The tick it dies at.
         at: u64,
     },
+    /// The player's supervisor starts it again.
     Restart {
+        /// The player.
         player: PlayerId,
+        /// The tick it restarts at.
         at: u64,
     },
+    /// The player's links are silent over ticks `from..=to`.
     Cut {
+        /// The player.
         player: PlayerId,
+        /// The first silent tick.
         from: u64,
+        /// The last silent tick.
         to: u64,
     },
 }
@@ -67,20 +77,40 @@ pub struct FaultSchedule {
 /// A fault that cannot happen.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum FaultError {
+    /// A flag value that does not read.
     #[error("invalid `{flag}`: expected {form}, got {got:?}")]
     Syntax {
+        /// The flag.
         flag: &'static str,
+        /// The form it takes.
         form: &'static str,
+        /// What was given.
         got: String,
     },
     #[error("invalid fault: player {player} is not a player of this run (0..{players})")]
-    NoSuchPlayer { player: u32, players: usize },
+    /// A player outside the run.
+    NoSuchPlayer {
+        /// The player named.
+        player: u32,
+        /// Players in the run.
+        players: usize,
+    },
     #[error("invalid fault at tick {at}: must be in 1..={ticks} (tick 0 starts every player)")]
-    Tick { at: u64, ticks: u64 },
+    /// A tick outside `1..=ticks`.
+    Tick {
+        /// The tick named.
+        at: u64,
+        /// Ticks in the run.
+        ticks: u64,
+    },
+    /// A fault that does not fit the player's state then (e.g. a restart of a running player).
     #[error("invalid fault at tick {at}: player {player} is {state} then")]
     State {
+        /// The player.
         player: u32,
+        /// The tick.
         at: u64,
+        /// The state it would be in.
         state: &'static str,
     },
 }
@@ -173,6 +203,7 @@ impl FaultSchedule {
         Ok(FaultSchedule { actions })
     }
 
+    /// No fault scheduled.
     pub fn is_empty(&self) -> bool {
         self.actions.is_empty()
     }

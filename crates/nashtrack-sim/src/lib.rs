@@ -12,6 +12,8 @@
 //! A tick allocates nothing: messages are copied from the sender's buffer
 //! into one scratch vector and from there into the receivers' inboxes.
 
+#![warn(missing_docs)]
+
 pub mod adversary;
 pub mod faults;
 pub mod trace;
@@ -43,16 +45,21 @@ pub const PASS: Duration = Duration::from_micros(1);
 /// Why a simulation stopped early.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
+    /// The referee ended the run.
     #[error(transparent)]
     Coordinator(#[from] CoordinatorError),
     /// The lossless simulator never produces a message a state machine
     /// rejects; this would be a bug in the core or the driver.
     #[error("internal error: {what} rejected a message from {from}: {why}")]
     Rejected {
+        /// The state machine that refused.
         what: String,
+        /// The sender.
         from: PlayerId,
+        /// Why it refused.
         why: Rejected,
     },
+    /// The run stalled at this tick with reports missing (a bug in the core or the driver).
     #[error("internal error: the run stalled at tick {0} with reports missing")]
     Stalled(u64),
     /// A state machine took an input that no honest process sends.
@@ -96,8 +103,11 @@ pub struct LinkFaults {
 /// What the faults did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct LinkStats {
+    /// Iterates sent.
     pub sent: u64,
+    /// Iterates dropped.
     pub dropped: u64,
+    /// Iterates delayed.
     pub delayed: u64,
     /// Delayed iterates that arrived after their step and were dropped.
     pub arrived_stale: u64,
@@ -157,6 +167,7 @@ struct Script {
 /// What one given input did.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Outcome {
+    /// The input.
     pub input: Hostile,
     /// `Ok` if the target took it.
     pub result: Result<(), Rejected>,
@@ -171,6 +182,7 @@ enum Outgoing {
 }
 
 impl Simulation {
+    /// A lossless lockstep simulation of `spec`.
     pub fn new(spec: &RunSpec) -> Result<Self, SimError> {
         let players: Vec<Player> = spec.ids().map(|i| spec.player(i)).collect();
         let neighbours = spec
@@ -658,10 +670,12 @@ impl Simulation {
         })
     }
 
+    /// The referee.
     pub fn coordinator(&self) -> &Coordinator {
         &self.coordinator
     }
 
+    /// The players, in id order.
     pub fn players(&self) -> &[Player] {
         &self.players
     }

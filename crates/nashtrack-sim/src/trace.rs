@@ -18,11 +18,13 @@ pub struct TraceWriter<W: Write> {
 }
 
 impl<W: Write> TraceWriter<W> {
+    /// A writer of the trace format to `out`; writes the header.
     pub fn new(mut out: W) -> io::Result<Self> {
         writeln!(out, "{HEADER}")?;
         Ok(TraceWriter { out })
     }
 
+    /// Writes one row.
     pub fn write(&mut self, r: &Row) -> io::Result<()> {
         writeln!(
             self.out,
@@ -31,6 +33,7 @@ impl<W: Write> TraceWriter<W> {
         )
     }
 
+    /// Flushes and hands back the writer.
     pub fn finish(mut self) -> io::Result<W> {
         self.out.flush()?;
         Ok(self.out)
@@ -40,12 +43,20 @@ impl<W: Write> TraceWriter<W> {
 /// Why a trace could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum TraceError {
+    /// The trace cannot be read.
     #[error("io: {0}")]
     Io(#[from] io::Error),
+    /// The header is not the trace format's.
     #[error("line 1: expected a header starting with `{HEADER}`")]
     Header,
     #[error("line {line}: {why}")]
-    Line { line: usize, why: String },
+    /// A line does not read.
+    Line {
+        /// Its number.
+        line: usize,
+        /// What is wrong.
+        why: String,
+    },
 }
 
 /// Reads a trace written by any driver (extra columns are ignored).

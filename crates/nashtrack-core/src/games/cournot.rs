@@ -32,15 +32,22 @@ use crate::seed::SeedStream;
 /// Parameters of the Cournot game (see the module doc).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CournotParams {
+    /// Demand intercept `a0`.
     pub a0: f64,
+    /// Amplitude `a1` of the intercept's swing.
     pub a1: f64,
+    /// Angular frequency `omega` of the swing.
     pub omega: f64,
+    /// Slope `b` of the inverse demand.
     pub b: f64,
+    /// Quadratic cost coefficient `s`.
     pub s: f64,
+    /// Weight `kappa` of the `ln cosh` congestion cost.
     pub kappa: f64,
 }
 
 impl CournotParams {
+    /// The values of the module documentation.
     pub const DEFAULT: CournotParams = CournotParams {
         a0: 20.0,
         a1: 5.0,
@@ -56,6 +63,7 @@ pub fn marginal_cost(i: usize) -> f64 {
     1.0 + 0.5 * (i % 4) as f64
 }
 
+/// The Cournot game of `n` firms (see the module documentation).
 #[derive(Clone, Debug)]
 pub struct Cournot {
     n: usize,
@@ -63,6 +71,7 @@ pub struct Cournot {
 }
 
 impl Cournot {
+    /// `n` firms with parameters `p`.
     pub fn new(n: usize, p: CournotParams) -> Self {
         Cournot { n, p }
     }

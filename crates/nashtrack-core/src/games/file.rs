@@ -95,7 +95,9 @@ struct RawCost {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{file}: {what}")]
 pub struct GameFileError {
+    /// The file, as given.
     pub file: String,
+    /// What is wrong, and where.
     pub what: String,
 }
 

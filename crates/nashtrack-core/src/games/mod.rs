@@ -14,22 +14,28 @@ use crate::ids::Shape;
 /// Which scenario to build.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ScenarioKind {
+    /// Section 5's robots guarding a target.
     Robots,
+    /// A Nash–Cournot market.
     Cournot,
+    /// A seeded random strongly monotone quadratic game.
     Quadratic,
 }
 
 impl ScenarioKind {
+    /// Every scenario.
     pub const ALL: [ScenarioKind; 3] = [
         ScenarioKind::Robots,
         ScenarioKind::Cournot,
         ScenarioKind::Quadratic,
     ];
 
+    /// The scenario named `s` (`robots`, `cournot`, `quadratic`).
     pub fn parse(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|k| k.name() == s)
     }
 
+    /// The scenario's name, as `parse` reads it.
     pub fn name(self) -> &'static str {
         match self {
             ScenarioKind::Robots => "robots",

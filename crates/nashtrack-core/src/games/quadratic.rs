@@ -27,6 +27,7 @@ use crate::seed::SeedStream;
 /// Off-diagonal coupling strength `K`.
 pub const COUPLING: f64 = 0.5;
 
+/// The quadratic game (see the module documentation).
 #[derive(Clone, Debug)]
 pub struct Quadratic {
     shape: Shape,
@@ -128,6 +129,7 @@ impl Quadratic {
         q
     }
 
+    /// The game of shape `shape` drawn from `seed`.
     pub fn new(shape: Shape, seed: u64) -> Self {
         let costs = (0..shape.players)
             .map(|i| QuadraticCost::build(shape, seed, i))

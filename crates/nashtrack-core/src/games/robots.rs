@@ -22,8 +22,11 @@ use crate::seed::SeedStream;
 /// Weights of the robots' cost, the paper's `gamma_1, gamma_2, gamma_3`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RobotWeights {
+    /// Weight of the distance to the robot's own intruder.
     pub g1: f64,
+    /// Weight of the distance to the target.
     pub g2: f64,
+    /// Weight of the robots' mean's distance to the target.
     pub g3: f64,
 }
 
@@ -70,6 +73,7 @@ impl Robots {
         })
     }
 
+    /// `n` robots with weights `w`.
     pub fn new(n: usize, w: RobotWeights) -> Self {
         Robots { n, w }
     }

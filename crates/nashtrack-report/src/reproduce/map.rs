@@ -19,8 +19,11 @@ use crate::trials::{self, setting_cells, Grid};
 /// One cell: a setting of (eps, q, tau), over the grid's seeds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MapCell {
+    /// The gradient step.
     pub eps: f64,
+    /// The interpolation depth.
     pub q: usize,
+    /// Correction steps per tick.
     pub tau: u32,
     /// Mean tail-mean tracking error over the seeds (NaN if a run failed).
     pub tail: f64,
@@ -33,8 +36,11 @@ pub struct MapCell {
 /// The map, and what it says about the printed point.
 #[derive(Clone, Debug)]
 pub struct StabilityMap {
+    /// Every cell.
     pub cells: Vec<MapCell>,
+    /// The sampling period.
     pub h: f64,
+    /// Ticks of every run.
     pub ticks: u64,
     /// The paper's printed (eps, q, tau).
     pub printed: (f64, usize, u32),
@@ -133,18 +139,22 @@ impl StabilityMap {
         v
     }
 
+    /// The map's values of `eps`, in order.
     pub fn epss(&self) -> Vec<f64> {
         self.axis(|c| c.eps)
     }
 
+    /// The map's values of `q`, in order.
     pub fn qs(&self) -> Vec<usize> {
         self.axis(|c| c.q)
     }
 
+    /// The map's values of `tau`, in order.
     pub fn taus(&self) -> Vec<u32> {
         self.axis(|c| c.tau)
     }
 
+    /// The cell of `(eps, q, tau)`, if on the map.
     pub fn cell(&self, eps: f64, q: usize, tau: u32) -> Option<&MapCell> {
         self.cells
             .iter()
