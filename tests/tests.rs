@@ -29,17 +29,29 @@ impl Drop for RemoveOnDrop {
     }
 }
 
+/// A base port with the next `n` free too, for a test's listeners.
+///
+/// Ranges come from below the OS's ephemeral range (32768 and up on
+/// Linux), where the outgoing connections of the many Zenoh sessions of
+/// concurrent tests take their ports: a range picked there could be taken
+/// between the check and the bind. Tests of this binary get disjoint
+/// ranges, handed out in turn from a start that depends on the process id
+/// (so two test runs at once rarely meet), and each range is checked free.
 fn free_base_port(n: usize) -> u16 {
-    // Ask the OS for a free port and check the next n are free too.
-    for _ in 0..50 {
-        let base = TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        if (base as usize) + n >= 65000 {
-            continue;
+    use std::sync::Mutex;
+    const LOW: u32 = 20_000;
+    const HIGH: u32 = 32_000;
+    static NEXT: Mutex<u32> = Mutex::new(0);
+    let mut next = NEXT.lock().unwrap_or_else(|e| e.into_inner());
+    if *next == 0 {
+        *next = LOW + (std::process::id() % 40) * 300;
+    }
+    for _ in 0..200 {
+        if *next + n as u32 + 1 >= HIGH {
+            *next = LOW;
         }
+        let base = *next as u16;
+        *next += n as u32 + 1;
         let all: Result<Vec<_>, _> = (0..=n as u16)
             .map(|i| TcpListener::bind(("127.0.0.1", base + i)))
             .collect();

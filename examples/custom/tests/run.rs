@@ -8,19 +8,14 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_custom-game");
 
-/// A base port with the next three free too.
+/// A base port with the next three free too, below the OS's ephemeral
+/// range (where outgoing connections take their ports).
 fn free_base() -> u16 {
-    for _ in 0..50 {
-        let base = TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port();
-        if base < 60000 && (0..4).all(|i| TcpListener::bind(("127.0.0.1", base + i)).is_ok()) {
-            return base;
-        }
-    }
-    panic!("no free ports");
+    let start = 30_000 + (std::process::id() % 500) as u16 * 4;
+    (0..400u16)
+        .map(|i| 30_000 + (start - 30_000 + 4 * i) % 2_000)
+        .find(|&base| (0..4).all(|i| TcpListener::bind(("127.0.0.1", base + i)).is_ok()))
+        .expect("no free ports")
 }
 
 fn run(args: &[&str]) -> String {
