@@ -129,9 +129,8 @@ impl Driver {
             (Some(Key::ReadyPlayer(i) | Key::AlivePlayer(i)), SampleKind::Put)
                 if self
                     .keys
-                    .fingerprint_of(sample.key_expr().as_str())
-                    .as_ref()
-                    != Some(&self.fingerprint) =>
+                    .foreign_fingerprint(sample.key_expr().as_str(), &self.fingerprint)
+                    .is_some() =>
             {
                 let theirs = self.keys.fingerprint_of(sample.key_expr().as_str());
                 self.fail(NetError::mismatch(

@@ -78,6 +78,18 @@ impl Keys {
         format!("{}/alive/coordinator/*", self.prefix)
     }
 
+    /// For a token whose fingerprint is not `mine`: `Some(theirs)`
+    /// (`theirs` is `None` when it does not read); `None` when it is
+    /// `mine`. Call it for token keys only.
+    pub fn foreign_fingerprint(
+        &self,
+        key: &str,
+        mine: &nashtrack_core::fingerprint::Fingerprint,
+    ) -> Option<Option<nashtrack_core::fingerprint::Fingerprint>> {
+        let theirs = self.fingerprint_of(key);
+        (theirs.as_ref() != Some(mine)).then_some(theirs)
+    }
+
     /// The settings' fingerprint a ready or coordinator token carries.
     pub fn fingerprint_of(&self, key: &str) -> Option<nashtrack_core::fingerprint::Fingerprint> {
         let rest = key.strip_prefix(&self.prefix)?.strip_prefix('/')?;

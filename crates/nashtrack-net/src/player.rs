@@ -102,9 +102,8 @@ impl Driver {
             (Some(k @ (Key::AliveCoordinator | Key::AlivePlayer(_))), SampleKind::Put)
                 if self
                     .keys
-                    .fingerprint_of(sample.key_expr().as_str())
-                    .as_ref()
-                    != Some(&self.fingerprint) =>
+                    .foreign_fingerprint(sample.key_expr().as_str(), &self.fingerprint)
+                    .is_some() =>
             {
                 let theirs = self.keys.fingerprint_of(sample.key_expr().as_str());
                 self.stopped = true;

@@ -12,8 +12,7 @@
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use nashtrack_core::game::Frozen;
 use nashtrack_core::predictor::PredictorKind;
@@ -440,12 +439,6 @@ pub struct Report {
 /// A measured error within this factor of a stated one counts as matching.
 pub const CLOSE_ENOUGH: f64 = 1.5;
 
-/// Mean tracking error over the second half of a run.
-pub fn tail_mean(rows: &[Row]) -> f64 {
-    let tail = &rows[rows.len() / 2..];
-    tail.iter().map(|r| r.tracking_error).sum::<f64>() / tail.len() as f64
-}
-
 /// The CLI flags that reproduce `s` (floats in round-trip form), minus
 /// those equal to the paper's defaults.
 pub fn flags(s: &Settings) -> String {
@@ -476,38 +469,17 @@ fn flags_or_paper(s: &Settings) -> String {
     }
 }
 
-type RunResult = Result<Vec<Row>, ReportError>;
-
 /// Runs many settings on `threads` workers; results in input order.
 fn run_all(
     settings: &[Settings],
     threads: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<Vec<Vec<Row>>, ReportError> {
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<RunResult>>> =
-        Mutex::new((0..settings.len()).map(|_| None).collect());
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(s) = settings.get(i) else { break };
-                let r = s
-                    .validate()
-                    .map_err(ReportError::from)
-                    .and_then(|spec| run_rows(&spec).map_err(ReportError::from));
-                if let Ok(mut v) = results.lock() {
-                    v[i] = Some(r);
-                }
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, settings.len());
-            });
-        }
-    });
-    // A worker that panicked poisons the lock or leaves its slot empty:
-    // say so rather than hand back an empty trace.
-    let v = results.into_inner().map_err(|_| ReportError::Worker)?;
-    v.into_iter()
+    let run = |s: &Settings| -> Result<Vec<Row>, ReportError> { Ok(run_rows(&s.validate()?)?) };
+    // A worker that panicked leaves its slot empty: say so rather than
+    // hand back an empty trace.
+    trials::parallel(settings, threads, None, progress, &run)
+        .into_iter()
         .map(|r| r.unwrap_or(Err(ReportError::Worker)))
         .collect()
 }

@@ -393,6 +393,38 @@ fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
     Ok((file, rows))
 }
 
+/// Calls `work` on every item on `threads` threads, handing the items
+/// out in order, and `progress(done, total)` after each (and once at 0);
+/// once `stop` is raised no more are started. Results in input order;
+/// `None` for an item not run (stopped, or its worker panicked).
+pub fn parallel<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    stop: Option<&AtomicBool>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    work: &(dyn Fn(&T) -> R + Sync),
+) -> Vec<Option<R>> {
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    progress(0, items.len());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| loop {
+                if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                    break;
+                }
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(item) = items.get(i) else { break };
+                let r = work(item);
+                out.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, items.len());
+            });
+        }
+    });
+    out.into_inner().unwrap_or_else(|e| e.into_inner())
+}
+
 /// Runs every settings on `threads` threads, rows in input order.
 /// `progress(done, total)` is called after each run.
 pub fn run_many(
@@ -400,22 +432,7 @@ pub fn run_many(
     threads: usize,
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Vec<TrialRow> {
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let out: Mutex<Vec<Option<TrialRow>>> = Mutex::new(vec![None; settings.len()]);
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(s) = settings.get(i) else { break };
-                let row = run_trial(s);
-                out.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(row);
-                progress(done.fetch_add(1, Ordering::Relaxed) + 1, settings.len());
-            });
-        }
-    });
-    out.into_inner()
-        .unwrap_or_else(|e| e.into_inner())
+    parallel(settings, threads, None, progress, &run_trial)
         .into_iter()
         .zip(settings)
         .map(|(r, s)| r.unwrap_or_else(|| run_trial(s)))
@@ -454,33 +471,20 @@ pub fn run_grid(
         .filter(|t| !done.contains(&setting_cells(&t.settings)))
         .collect();
     let skipped = grid.trials.len() - todo.len();
-    let next = AtomicUsize::new(0);
-    let finished = AtomicUsize::new(0);
     let sink = Mutex::new((file, Vec::<TrialRow>::new(), None::<std::io::Error>));
-    progress(0, todo.len());
-    std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
-            scope.spawn(|| loop {
-                if stop.load(Ordering::Relaxed) {
-                    break;
-                }
-                let i = next.fetch_add(1, Ordering::Relaxed);
-                let Some(t) = todo.get(i) else { break };
-                let row = run_trial(&t.settings);
-                let line = {
-                    let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
-                    let _ = w.write_record(row.to_record());
-                    w.into_inner().unwrap_or_default()
-                };
-                let mut guard = sink.lock().unwrap_or_else(|e| e.into_inner());
-                if let Err(e) = guard.0.write_all(&line) {
-                    guard.2.get_or_insert(e);
-                }
-                guard.1.push(row);
-                drop(guard);
-                progress(finished.fetch_add(1, Ordering::Relaxed) + 1, todo.len());
-            });
+    parallel(&todo, threads, Some(stop), progress, &|t: &&Trial| {
+        let row = run_trial(&t.settings);
+        let line = {
+            let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
+            let _ = w.write_record(row.to_record());
+            w.into_inner().unwrap_or_default()
+        };
+        // Appended as it finishes, so an interrupted grid keeps it.
+        let mut guard = sink.lock().unwrap_or_else(|e| e.into_inner());
+        if let Err(e) = guard.0.write_all(&line) {
+            guard.2.get_or_insert(e);
         }
+        guard.1.push(row);
     });
     let (_, new_rows, error) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
     if let Some(e) = error {

@@ -186,16 +186,6 @@ impl FileCost {
     }
 }
 
-/// Scratch for a program's stack, on the Rust stack when it is shallow.
-fn with_stack<R>(depth: usize, f: impl FnOnce(&mut [f64]) -> R) -> R {
-    let mut small = [0.0f64; 64];
-    if depth <= small.len() {
-        f(&mut small)
-    } else {
-        f(&mut vec![0.0; depth])
-    }
-}
-
 impl PlayerCost for FileCost {
     fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
         self.run(&self.c.grad, t, x, out)
@@ -399,10 +389,9 @@ impl FileGame {
         for i in 0..self.shape.players {
             let c = self.compiled(i);
             let mut slots = vec![0.0; c.slots.len()];
-            let j = with_stack(c.depth, |s| {
-                c.slots_at(0.0, &mut slots, s);
-                c.value.eval_with(0.0, &x, &slots, s)
-            });
+            let mut stack = vec![0.0; c.depth];
+            c.slots_at(0.0, &mut slots, &mut stack);
+            let j = c.value.eval_with(0.0, &x, &slots, &mut stack);
             if !j.is_finite() {
                 return Err(format!(
                     "player {i}: J = {j} is not finite at t = 0 at the centre of the initial box"

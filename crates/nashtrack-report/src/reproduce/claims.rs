@@ -13,10 +13,6 @@ struct Judge<'a> {
     shown: &'a dyn Fn(&Estimate, usize) -> String,
 }
 
-fn plain(e: &Estimate, digits: usize) -> String {
-    show(e, digits)
-}
-
 /// Measures `ev` over its seeds (from the runs already made) and judges it.
 /// Where a finding was measured: the printed settings, or ours (the
 /// option's own settings, or `at` where a claim varies them).
@@ -81,7 +77,7 @@ pub(super) fn consensus(c: &Context, ev: (Evidence, Evidence)) -> Result<Claim, 
     let judge = Judge {
         digits: 2,
         holds: &|v| v < 0.01,
-        shown: &|e, d| format!("final / initial consensus error {}", plain(e, d)),
+        shown: &|e, d| format!("final / initial consensus error {}", show(e, d)),
     };
     let (printed, ours) = both(
         c,
@@ -110,7 +106,7 @@ pub(super) fn seven_h_squared(c: &Context, ev: (Evidence, Evidence)) -> Result<C
     let judge = Judge {
         digits: 3,
         holds: &|v| v <= CLOSE_ENOUGH * target,
-        shown: &plain,
+        shown: &show,
     };
     let (printed, ours) = both(
         c,
@@ -148,7 +144,7 @@ pub(super) fn predictor(c: &Context, ev: (Evidence, Evidence)) -> Result<Claim, 
     let judge = Judge {
         digits: 3,
         holds: &|v| v > 1.0,
-        shown: &|e, d| format!("baseline / DPCA tail error {}", plain(e, d)),
+        shown: &|e, d| format!("baseline / DPCA tail error {}", show(e, d)),
     };
     let cmd = |a: &Settings, b: &Settings| format!("{} vs {}", sim_command(a), sim_command(b));
     let (printed, ours) = both(
@@ -193,7 +189,7 @@ pub(super) fn theorem_1(c: &Context, (p, o): (Evidence, Evidence)) -> Result<Cla
         &Judge {
             digits: 3,
             holds: &|r| r <= 1.0,
-            shown: &|e, d| format!("largest error / bound over the run {}", plain(e, d)),
+            shown: &|e, d| format!("largest error / bound over the run {}", show(e, d)),
         },
         command("nashtrack theory", &c.plan.own_dpca),
     )?;
@@ -238,7 +234,7 @@ pub(super) fn h_law(c: &Context, ev: (Evidence, Evidence)) -> Result<Claim, Repo
     let judge = Judge {
         digits: 3,
         holds: &|s| (s - 2.0).abs() < 0.25,
-        shown: &|e, d| format!("slope {}", plain(e, d)),
+        shown: &|e, d| format!("slope {}", show(e, d)),
     };
     let hs = &c.o.hs;
     let (printed, ours) = both(
@@ -347,7 +343,7 @@ pub(super) fn tau(c: &Context, ev: (Evidence, Evidence)) -> Result<Claim, Report
         shown: &|e, d| {
             format!(
                 "tail error at the smallest / the largest tau {}",
-                plain(e, d)
+                show(e, d)
             )
         },
     };
