@@ -518,6 +518,40 @@ impl Coordinator {
         &self.reports
     }
 
+    /// What observers are shown of the tick of `row`, just completed:
+    /// its errors, the lost players, whether it was degraded and, for 2-D
+    /// games (a plane to draw), each player's own strategy as it reported
+    /// it with `x*(t_k)`.
+    pub fn snapshot(&self, row: &Row) -> crate::observe::Snapshot {
+        let (own, target) = if self.shape.dim == 2 {
+            let own = (0..self.shape.players)
+                .flat_map(|i| {
+                    let b = self.shape.block(PlayerId(i as u32));
+                    let n = self.shape.len();
+                    self.reports[i * n + b.start..i * n + b.end].iter().copied()
+                })
+                .collect();
+            (own, self.reference.clone())
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        crate::observe::Snapshot {
+            k: row.k,
+            t: row.t,
+            tracking_error: row.tracking_error,
+            consensus_error: row.consensus_error,
+            degraded: self.degraded.last() == Some(&row.k),
+            lost: self.lost.iter().map(|p| p.0).collect(),
+            own,
+            target,
+        }
+    }
+
+    /// Players lost now (not reporting), in id order.
+    pub fn lost(&self) -> impl Iterator<Item = PlayerId> + '_ {
+        self.lost.iter().copied()
+    }
+
     /// How the last reference solve went.
     pub fn last_solve(&self) -> SolveStatus {
         self.last_solve
@@ -560,6 +594,47 @@ mod tests {
             .sum::<f64>()
             .sqrt();
         assert!((rows[0].consensus_error - expect).abs() < 1e-14);
+    }
+
+    #[test]
+    fn a_snapshot_holds_each_players_own_block_and_the_lost_players() {
+        let game = build(ScenarioKind::Quadratic, 2, 2, 0);
+        let mut c =
+            Coordinator::new(game, 5, 0.1, 1)
+                .unwrap()
+                .with_loss_policy(LossPolicy::Continue {
+                    report_deadline: Duration::from_secs(1),
+                });
+        c.start(Duration::ZERO).unwrap();
+        c.handle_report(PlayerId(0), 0, &[1.0, 2.0, 3.0, 4.0])
+            .unwrap();
+        let row = c
+            .handle_report(PlayerId(1), 0, &[5.0, 6.0, 7.0, 8.0])
+            .unwrap()
+            .unwrap();
+        let s = c.snapshot(&row);
+        // Player 0 owns entries 0..2 of its report, player 1 entries 2..4 of its.
+        assert_eq!(s.own, vec![1.0, 2.0, 7.0, 8.0]);
+        assert_eq!(s.target, c.reference());
+        assert!(s.lost.is_empty() && !s.degraded);
+        c.next_tick(Duration::ZERO).unwrap();
+        c.handle_player_lost(PlayerId(1)).unwrap();
+        let row = c
+            .handle_report(PlayerId(0), 1, &[1.5, 2.5, 3.0, 4.0])
+            .unwrap()
+            .unwrap();
+        let s = c.snapshot(&row);
+        assert_eq!((s.lost, s.degraded), (vec![1], true));
+        assert_eq!(s.own, vec![1.5, 2.5, 7.0, 8.0]);
+        // A 1-D game has no plane.
+        let mut c = Coordinator::new(build(ScenarioKind::Cournot, 2, 1, 0), 1, 0.1, 1).unwrap();
+        c.start(Duration::ZERO).unwrap();
+        c.handle_report(PlayerId(0), 0, &[1.0, 2.0]).unwrap();
+        let row = c
+            .handle_report(PlayerId(1), 0, &[1.0, 2.0])
+            .unwrap()
+            .unwrap();
+        assert!(c.snapshot(&row).own.is_empty());
     }
 
     const SECOND: Duration = Duration::from_secs(1);

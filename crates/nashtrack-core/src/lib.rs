@@ -32,6 +32,7 @@ pub mod game;
 pub mod games;
 pub mod graph;
 pub mod ids;
+pub mod observe;
 pub mod player;
 pub mod predictor;
 pub mod runfile;

@@ -13,8 +13,9 @@ use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use nashtrack_core::observe::{RunStatus, Snapshot};
 pub use nashtrack_core::{Absence, LossPolicy};
-use nashtrack_core::{Coordinator, PlayerId, Row, RunSpec, Tick};
+use nashtrack_core::{Coordinator, PlayerId, Row, RunFile, RunSpec, Tick};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
@@ -94,6 +95,10 @@ struct Driver {
     last_activity: Instant,
     /// Rows not yet given to the observer.
     rows: Vec<Row>,
+    /// Snapshots of those rows not yet published for watchers.
+    snapshots: Vec<Snapshot>,
+    /// A watcher is subscribed: take snapshots (none are taken otherwise).
+    watched: bool,
     /// When the current tick went out (or is due, in real time).
     tick_sent: Instant,
     tick_pub: Publisher<'static>,
@@ -268,8 +273,12 @@ impl Driver {
             }
         }
         // Rows wait for the supervisor's next poll: waking it once per tick
-        // would cost a thread hand-off on the critical path.
+        // would cost a thread hand-off on the critical path. So do their
+        // snapshots, which the supervisor publishes for watchers.
         self.rows.push(row);
+        if self.watched {
+            self.snapshots.push(self.referee.snapshot(&row));
+        }
         // The report deadline counts from when the tick goes out.
         let (at, sent) = self.due(row.k + 1);
         match self.referee.next_tick(sent - self.epoch) {
@@ -318,6 +327,142 @@ impl Driver {
     fn fail(&mut self, why: NetError) {
         self.stopped = true;
         let _ = self.control.send(Control::Failed(why));
+    }
+}
+
+/// What the coordinator publishes for watchers (docs/protocol.md): the
+/// snapshots of completed ticks, in batches, and the run's status every
+/// [`STATUS_EVERY`]. Both go out with `CongestionControl::Drop` and a low
+/// priority from the supervisor, never from the data path, so a slow or
+/// absent watcher cannot hold up a tick.
+struct Watch {
+    rows: Publisher<'static>,
+    status: Publisher<'static>,
+    /// What does not change during the run.
+    base: RunStatus,
+    run: u64,
+    last_status: Mutex<Option<Instant>>,
+}
+
+/// How often the status goes out.
+const STATUS_EVERY: Duration = Duration::from_millis(500);
+
+/// Largest batch of snapshots in one message, in bytes (estimated).
+const BATCH_BYTES: usize = 1 << 20;
+
+impl Watch {
+    async fn declare(
+        session: &zenoh::Session,
+        keys: &Keys,
+        spec: &RunSpec,
+        opts: &CoordinatorOptions,
+    ) -> anyhow::Result<Watch> {
+        let declare = |key: String| {
+            session
+                .declare_publisher(key)
+                .congestion_control(CongestionControl::Drop)
+                .priority(zenoh::qos::Priority::DataLow)
+        };
+        let s = &spec.settings;
+        let shape = spec.game.shape();
+        Ok(Watch {
+            rows: zerr(declare(keys.rows()).await)?,
+            status: zerr(declare(keys.status()).await)?,
+            base: RunStatus {
+                players: shape.players as u32,
+                dim: shape.dim as u32,
+                ticks: s.ticks,
+                h: s.h,
+                steps: spec.steps_per_tick(),
+                realtime: opts.realtime,
+                game: spec.game.describe(),
+                settings: RunFile::of(s).to_toml().unwrap_or_default(),
+                ready: 0,
+                started: false,
+                rows: 0,
+                missed_deadlines: 0,
+                degraded_ticks: 0,
+                coordinator_drops: 0,
+                player_drops: Vec::new(),
+                lost: Vec::new(),
+            },
+            run: opts.run,
+            last_status: Mutex::new(None),
+        })
+    }
+
+    fn envelope(&self, payload: Payload) -> Vec<u8> {
+        wire::encode(&Envelope {
+            version: VERSION,
+            run: self.run,
+            sender: COORDINATOR,
+            k: 0,
+            s: 0,
+            payload,
+        })
+    }
+
+    /// Publishes the snapshots `d` holds, and the status when it is due
+    /// or the run is over. A failed put is a watcher's loss, not the run's:
+    /// it is only logged. Whether anyone watches is asked of Zenoh here:
+    /// without a watcher the data path takes no snapshot.
+    fn publish(&self, d: &mut Driver) {
+        let matching = |p: &Publisher<'static>| {
+            p.matching_status()
+                .wait()
+                .map(|m| m.matching())
+                .unwrap_or(false)
+        };
+        d.watched = matching(&self.rows);
+        if !d.watched {
+            d.snapshots.clear();
+        }
+        let mut batch = Vec::new();
+        let mut bytes = 0;
+        for s in d.snapshots.drain(..) {
+            bytes += 64 + 8 * (s.lost.len() + s.own.len() + s.target.len());
+            batch.push(s);
+            if bytes >= BATCH_BYTES {
+                self.put(
+                    &self.rows,
+                    Payload::Rows {
+                        rows: std::mem::take(&mut batch),
+                    },
+                );
+                bytes = 0;
+            }
+        }
+        if !batch.is_empty() {
+            self.put(&self.rows, Payload::Rows { rows: batch });
+        }
+        let Ok(mut last) = self.last_status.lock() else {
+            return;
+        };
+        if last.is_some_and(|t| t.elapsed() < STATUS_EVERY) && !d.stopped {
+            return;
+        }
+        *last = Some(Instant::now());
+        if !matching(&self.status) {
+            return;
+        }
+        let status = RunStatus {
+            ready: d.ready.len() as u32,
+            started: d.started.is_some(),
+            rows: d.out.rows,
+            missed_deadlines: d.out.missed_deadlines.len() as u64,
+            degraded_ticks: d.referee.degraded_ticks().len() as u64,
+            coordinator_drops: d.out.drops.total(),
+            player_drops: d.out.player_drops.iter().map(|p| p.total()).collect(),
+            lost: d.referee.lost().map(|p| p.0).collect(),
+            ..self.base.clone()
+        };
+        self.put(&self.status, Payload::Status(status));
+    }
+
+    fn put(&self, publisher: &Publisher<'static>, payload: Payload) {
+        if let Err(e) = publisher.put(self.envelope(payload)).wait() {
+            debug!("could not publish for watchers: {e}");
+        }
     }
 }
 
@@ -383,6 +528,7 @@ pub async fn run_coordinator(
     };
     let (control_tx, control) = mpsc::unbounded_channel();
     let fingerprint = Fingerprint::of_spec(spec);
+    let watch = Watch::declare(session, &keys, spec, opts).await?;
     let driver = Arc::new(Mutex::new(Driver {
         fingerprint: fingerprint.clone(),
         keys: keys.clone(),
@@ -403,6 +549,8 @@ pub async fn run_coordinator(
         epoch: Instant::now(),
         session: session.clone(),
         rows: Vec::with_capacity(1024),
+        snapshots: Vec::new(),
+        watched: false,
         tick_sent: Instant::now(),
         tick_pub,
         ticker: ticker_tx,
@@ -441,7 +589,10 @@ pub async fn run_coordinator(
     )?;
 
     let began = Instant::now();
-    let failure = supervise(&driver, control, observer, opts, players, began, shutdown).await?;
+    let failure = supervise(
+        &driver, control, observer, opts, players, began, &watch, shutdown,
+    )
+    .await?;
     let poisoned = || NetError::Poisoned("the coordinator".into());
     // Stop the callbacks, then drain the rows they queued.
     drop(reports);
@@ -461,6 +612,7 @@ pub async fn run_coordinator(
                 (false, r.to_string())
             }
         };
+        watch.publish(&mut d);
         let k = d.referee.current().map(|t| t.k).unwrap_or(0);
         let mut out = std::mem::take(&mut d.out);
         out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
@@ -488,6 +640,7 @@ pub async fn run_coordinator(
 /// ready, hands rows to the observer, gives the core the clock, and ends
 /// on the run's end, a failure, a timeout or `shutdown`. Returns why the
 /// run stopped early, if it did.
+#[allow(clippy::too_many_arguments)]
 async fn supervise(
     driver: &Arc<Mutex<Driver>>,
     mut control: mpsc::UnboundedReceiver<Control>,
@@ -495,6 +648,7 @@ async fn supervise(
     opts: &CoordinatorOptions,
     players: usize,
     began: Instant,
+    watch: &Watch,
     shutdown: impl Future<Output = ()>,
 ) -> Result<Option<NetError>, NetError> {
     let mut check = tokio::time::interval(Duration::from_millis(20));
@@ -531,6 +685,7 @@ async fn supervise(
                     observer(row);
                 }
                 let mut d = driver.lock().map_err(|_| poisoned())?;
+                watch.publish(&mut d);
                 if d.started.is_none() && began.elapsed() > opts.startup_timeout {
                     let missing: Vec<u32> = (0..players as u32).filter(|i| !d.ready.contains(i)).collect();
                     break Some(NetError::StartupTimeout {

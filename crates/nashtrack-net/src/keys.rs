@@ -25,6 +25,14 @@ impl Keys {
     pub fn control(&self) -> String {
         format!("{}/control", self.prefix)
     }
+    /// Completed ticks for observers, published by the coordinator.
+    pub fn rows(&self) -> String {
+        format!("{}/row", self.prefix)
+    }
+    /// The run's status for observers, published by the coordinator.
+    pub fn status(&self) -> String {
+        format!("{}/status", self.prefix)
+    }
     /// Player `i`'s correction iterates.
     pub fn iterate(&self, i: u32) -> String {
         format!("{}/iterate/{i}", self.prefix)
@@ -108,6 +116,8 @@ impl Keys {
         Some(match rest.split('/').collect::<Vec<_>>().as_slice() {
             ["tick"] => Key::Tick,
             ["control"] => Key::Control,
+            ["row"] => Key::Rows,
+            ["status"] => Key::Status,
             ["iterate", i] => Key::Iterate(id(i)?),
             ["report", i] => Key::Report(id(i)?),
             ["alive", "player", i, _] => Key::AlivePlayer(id(i)?),
@@ -126,6 +136,10 @@ pub enum Key {
     Tick,
     /// Stop and abort.
     Control,
+    /// Completed ticks, for observers.
+    Rows,
+    /// The run's status, for observers.
+    Status,
     /// Player `i`'s iterates.
     Iterate(u32),
     /// Player `i`'s reports.
@@ -150,6 +164,8 @@ mod tests {
         assert_eq!(k.tick(), "nashtrack/0000000000000abc/tick");
         assert_eq!(k.classify(&k.iterate(3)), Some(Key::Iterate(3)));
         assert_eq!(k.classify(&k.report(4)), Some(Key::Report(4)));
+        assert_eq!(k.classify(&k.rows()), Some(Key::Rows));
+        assert_eq!(k.classify(&k.status()), Some(Key::Status));
         let fp = nashtrack_core::fingerprint::Fingerprint::of(&nashtrack_core::Settings::paper());
         let key = fp.key();
         assert_eq!(

@@ -9,6 +9,7 @@
 //! - [`player`]: a player process's loop around `nashtrack_core::Player`.
 //! - [`coordinator`]: the coordinator process's loop around
 //!   `nashtrack_core::Coordinator`.
+//! - [`observer`]: a passive watcher of a run (`nashtrack watch`).
 //! - [`security`]: per-run credentials and the access-control rules.
 //! - [`process`]: a whole player or coordinator process in one call, for
 //!   programs with a game or predictor of their own.
@@ -26,6 +27,7 @@ pub mod coordinator;
 pub mod counters;
 pub mod error;
 pub mod keys;
+pub mod observer;
 pub mod player;
 pub mod process;
 pub mod security;

@@ -33,6 +33,10 @@ pub fn player_user(i: u32) -> String {
 /// The coordinator's user name.
 pub const COORDINATOR_USER: &str = "coordinator";
 
+/// The user name of a run's watcher (`nashtrack watch`): it may subscribe
+/// to the run and nothing else.
+pub const WATCHER_USER: &str = "watcher";
+
 /// Where a run's secrets live: `dictionary` (every `user:password`) and
 /// one `<user>.cred` file per process (its own `user:password`).
 #[derive(Clone, Debug)]
@@ -84,7 +88,9 @@ impl Secrets {
         let ca = RunCa::new()?;
         write_private(&secrets.ca(), &ca.cert.pem())?;
         let mut dictionary = String::new();
-        let users = std::iter::once(COORDINATOR_USER.to_string())
+        let users = [COORDINATOR_USER, WATCHER_USER]
+            .into_iter()
+            .map(String::from)
             .chain((0..players as u32).map(player_user));
         for user in users {
             let line = format!("{user}:{}\n", random_password()?);
@@ -235,10 +241,12 @@ pub fn acl_json5(run: u64, players: usize) -> String {
             q(format!("{}/**", keys.prefix()))
         ),
         format!(
-            r#"{{ id: "from-coordinator", messages: ["put"], flows: ["ingress"], permission: "allow", key_exprs: [{}, {}, {}] }}"#,
+            r#"{{ id: "from-coordinator", messages: ["put"], flows: ["ingress"], permission: "allow", key_exprs: [{}, {}, {}, {}, {}] }}"#,
             q(keys.tick()),
             q(keys.control()),
-            q(format!("{}/rejoin/*", keys.prefix()))
+            q(format!("{}/rejoin/*", keys.prefix())),
+            q(keys.rows()),
+            q(keys.status())
         ),
         format!(
             r#"{{ id: "token-coordinator", messages: ["liveliness_token"], flows: ["ingress"], permission: "allow", key_exprs: [{}] }}"#,
@@ -254,9 +262,15 @@ pub fn acl_json5(run: u64, players: usize) -> String {
             r#"{{ id: "coordinator", usernames: [{}] }}"#,
             q(COORDINATOR_USER.into())
         ),
+        // The watcher may subscribe and be sent what it subscribed to:
+        // nothing it sends is let in (no put, no token).
+        format!(
+            r#"{{ id: "observers", usernames: [{}] }}"#,
+            q(WATCHER_USER.into())
+        ),
     ];
     let mut policies = vec![
-        r#"{ rules: ["declare", "send"], subjects: ["members"] }"#.to_string(),
+        r#"{ rules: ["declare", "send"], subjects: ["members", "observers"] }"#.to_string(),
         r#"{ rules: ["from-coordinator", "token-coordinator"], subjects: ["coordinator"] }"#
             .to_string(),
     ];
@@ -324,10 +338,10 @@ mod tests {
         assert_eq!(u, "player-2");
         assert_eq!(p.len(), 32);
         let dict = std::fs::read_to_string(s.dictionary()).unwrap();
-        assert_eq!(dict.lines().count(), 4);
+        assert_eq!(dict.lines().count(), 5);
         assert!(dict.contains(&format!("player-2:{p}")));
         assert_eq!(mode(&dir), 0o700);
-        for user in ["coordinator", "player-0", "player-2", "router"] {
+        for user in ["coordinator", "watcher", "player-0", "player-2", "router"] {
             let t = s.tls(user);
             assert!(std::fs::read_to_string(&t.cert)
                 .unwrap()

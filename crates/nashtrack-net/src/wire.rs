@@ -71,6 +71,13 @@ pub enum Payload {
         /// The estimate to restart from.
         x: Vec<f64>,
     },
+    /// Completed ticks, for observers (coordinator to watchers), in order.
+    Rows {
+        /// One snapshot per tick.
+        rows: Vec<nashtrack_core::observe::Snapshot>,
+    },
+    /// How the run is going, for observers (coordinator to watchers).
+    Status(nashtrack_core::observe::RunStatus),
 }
 
 /// Why bytes were not accepted as a message.
@@ -117,8 +124,15 @@ pub fn decode(bytes: &[u8], run: u64, len: usize) -> Result<Envelope, WireError>
     // drop counts (at most 10 bytes per reason).
     let bound = len
         .saturating_mul(8)
-        .saturating_add(512 + 10 * crate::counters::REASONS.len())
-        .min(MAX_MESSAGE_BYTES);
+        .saturating_add(512 + 10 * crate::counters::REASONS.len());
+    decode_within(bytes, run, bound)
+}
+
+/// Decodes one message of at most `bound` bytes (and at most
+/// [`MAX_MESSAGE_BYTES`]): for observers, which do not know the run's
+/// vector length before its first status.
+pub fn decode_within(bytes: &[u8], run: u64, bound: usize) -> Result<Envelope, WireError> {
+    let bound = bound.min(MAX_MESSAGE_BYTES);
     if bytes.len() > bound {
         return Err(WireError::TooLarge(bytes.len(), bound));
     }

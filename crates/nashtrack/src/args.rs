@@ -83,6 +83,14 @@ pub enum Command {
         /// TLS; the default) or `tcp` (authenticated, not encrypted).
         #[arg(long, value_enum, default_value_t = Transport::Quic, requires = "secure")]
         transport: Transport,
+        /// Also start a watcher serving the run's live page at this address
+        /// (e.g. 127.0.0.1:8080; see `nashtrack watch`).
+        #[arg(long)]
+        watch: Option<String>,
+        /// With --watch: seconds the watcher stays up after the run, so the
+        /// page shows its end.
+        #[arg(long, default_value_t = 2.0, requires = "watch")]
+        watch_linger: f64,
     },
     /// Measure how much time this machine takes from a running thread, in
     /// periods of h: an estimate of the floor of a `--realtime` run's
@@ -153,6 +161,21 @@ pub enum Command {
         /// certificate (repeatable; `localhost` and `127.0.0.1` always).
         #[arg(long = "host")]
         hosts: Vec<String>,
+    },
+    /// Watch a run live in a web browser (a passive Zenoh observer: the run
+    /// does not know it is there), or replay a finished trace.
+    Watch {
+        #[command(flatten)]
+        net: NetArgs,
+        /// Serve the page here (http://ADDR/; `/state` answers JSON).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        http: String,
+        /// Replay this trace CSV instead of watching a live run.
+        #[arg(long)]
+        trace: Option<PathBuf>,
+        /// With --trace: run-time seconds shown per wall-clock second.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
     },
     /// A Zenoh router, for players that cannot reach each other directly.
     Router {

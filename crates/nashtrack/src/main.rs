@@ -7,6 +7,7 @@ mod net;
 mod output;
 mod progress;
 mod sched;
+mod watch;
 
 use std::fs::File;
 use std::process::ExitCode;
@@ -106,6 +107,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             secure,
             secrets_dir,
             transport,
+            watch,
+            watch_linger,
         } => {
             // Fails early, with the reason, if the children could not do it.
             sched.apply()?;
@@ -119,8 +122,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 secure,
                 secrets_dir: secrets_dir.as_deref(),
                 transport,
+                watch: watch.as_deref(),
+                watch_linger,
             })
         }
+        Command::Watch {
+            net,
+            http,
+            trace,
+            speed,
+        } => watch::watch(&net, &http, trace.as_deref(), speed),
         Command::Router {
             listen,
             zenoh_config,

@@ -195,6 +195,10 @@ pub struct LaunchArgs<'a> {
     pub secure: bool,
     pub secrets_dir: Option<&'a Path>,
     pub transport: crate::args::Transport,
+    /// Also start a watcher serving the page here.
+    pub watch: Option<&'a str>,
+    /// How long the watcher stays up after the run.
+    pub watch_linger: f64,
 }
 
 /// Spawns the coordinator and every player on localhost and waits for the
@@ -203,6 +207,10 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     let spec = a.run.spec()?;
     seconds("tick-timeout", a.ticks.tick_timeout)?;
     a.faults.policy()?;
+    let linger = match a.watch {
+        Some(_) => seconds("watch-linger", a.watch_linger)?,
+        None => Duration::ZERO,
+    };
     let n = spec.settings.players;
     let ports: Vec<u16> = match a.base_port {
         Some(p) if (p as usize) + n < 65536 && p > 0 => (0..=n as u16).map(|i| p + i).collect(),
@@ -260,6 +268,8 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             .chain(a.sched.flags())
             .collect(),
         secrets,
+        watch: a.watch.map(String::from),
+        linger,
     };
     println!(
         "launching {n} players and a coordinator on 127.0.0.1 ports {} (run {run_id:016x})",
@@ -286,11 +296,16 @@ struct Plan {
     /// Fault and scheduling flags for every child.
     flags: Vec<String>,
     secrets: Option<Secrets>,
+    /// Where a watcher serves the run's page, if one is wanted.
+    watch: Option<String>,
+    /// How long it stays up after the run.
+    linger: Duration,
 }
 
 /// The processes of a local run.
 struct Children {
     router: Option<Child>,
+    watcher: Option<(Child, Duration)>,
     coordinator: Child,
     players: Vec<Child>,
 }
@@ -340,6 +355,27 @@ impl Plan {
         c
     }
 
+    /// A watcher of the run serving its page at `addr`: a client of the
+    /// router with its own credentials on a secure run (the ACL lets it
+    /// subscribe and nothing else), else a peer connected to the
+    /// coordinator, whose publications are all it reads.
+    fn watcher(&self, addr: &str) -> anyhow::Result<Child> {
+        let mut c = Command::new(&self.exe);
+        c.arg("watch")
+            .arg(format!("--run-id={}", self.run_id))
+            .arg(format!("--http={addr}"))
+            .arg(format!("--connect={}", self.endpoint(0)))
+            .kill_on_drop(true)
+            .stdin(Stdio::null());
+        if let Some(s) = &self.secrets {
+            c.arg("--mode=client")
+                .arg("--credentials")
+                .arg(s.credentials(nashtrack_net::security::WATCHER_USER));
+            self.tls(&mut c, nashtrack_net::security::WATCHER_USER);
+        }
+        c.spawn().context("cannot start the watcher")
+    }
+
     /// Secure runs go through a router: it accepts every link, so it knows
     /// who is at the other end of each and can enforce the ACL (user and
     /// password authentication is one-way, checked by the accepting side).
@@ -364,6 +400,10 @@ impl Plan {
                 self.tls(&mut r, nashtrack_net::security::ROUTER_USER);
                 Some(r.spawn().context("cannot start the router")?)
             }
+            None => None,
+        };
+        let watcher = match &self.watch {
+            Some(addr) => Some((self.watcher(addr)?, self.linger)),
             None => None,
         };
         let mut coord = self.child("coordinator", COORDINATOR_USER, 0);
@@ -398,6 +438,7 @@ impl Plan {
         }
         Ok(Children {
             router,
+            watcher,
             coordinator,
             players,
         })
@@ -412,6 +453,7 @@ impl Children {
             s = self.coordinator.wait() => s.context("lost the coordinator")?,
             _ = shutdown_signal() => {
                 for p in &mut self.players { let _ = p.start_kill(); }
+                if let Some((w, _)) = &mut self.watcher { let _ = w.start_kill(); }
                 let _ = self.coordinator.start_kill();
                 for p in &mut self.players { let _ = p.wait().await; }
                 let _ = self.coordinator.wait().await;
@@ -433,6 +475,12 @@ impl Children {
         if let Some(r) = &mut self.router {
             let _ = r.start_kill();
             let _ = r.wait().await;
+        }
+        if let Some((w, linger)) = &mut self.watcher {
+            // Long enough for the page to show the run's end.
+            tokio::time::sleep(*linger).await;
+            let _ = w.start_kill();
+            let _ = w.wait().await;
         }
         if !status.success() {
             bail!("the coordinator failed ({status}); see its message above");

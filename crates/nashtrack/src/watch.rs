@@ -1,0 +1,163 @@
+//! `nashtrack watch`: a passive observer of a live run (or a trace
+//! replayed) behind the web view of `nashtrack-watch`.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use nashtrack_core::observe::{Observation, Phase, Snapshot};
+use nashtrack_net::observer::{run_observer, Observed};
+use nashtrack_net::process::{runtime, shutdown_signal};
+use nashtrack_watch::Watched;
+
+use crate::args::NetArgs;
+
+pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> anyhow::Result<()> {
+    if trace.is_some() && !(speed.is_finite() && speed > 0.0) {
+        bail!("invalid `speed`: must be a positive number of run seconds per second, got {speed}");
+    }
+    let rows = match trace {
+        Some(p) => {
+            let file = std::fs::File::open(p)
+                .with_context(|| format!("cannot open the trace {}", p.display()))?;
+            let rows = nashtrack_sim::trace::read(std::io::BufReader::new(file))
+                .with_context(|| format!("invalid trace {}", p.display()))?;
+            if rows.is_empty() {
+                bail!("invalid trace {}: it has no rows", p.display());
+            }
+            Some(rows)
+        }
+        None => None,
+    };
+    let source = match trace {
+        Some(p) => format!("trace {}", p.display()),
+        None => format!("run {:016x}", net.run_id),
+    };
+    runtime(None)?.block_on(async {
+        let listener = tokio::net::TcpListener::bind(http)
+            .await
+            .with_context(|| format!("cannot serve the page on {http}"))?;
+        let addr = listener.local_addr()?;
+        let w = Watched::new(source.clone());
+        println!("watching {source} at http://{addr}/ (Ctrl-C to stop)");
+        let server = tokio::spawn(nashtrack_watch::serve(
+            listener,
+            w.clone(),
+            shutdown_signal(),
+        ));
+        let narrate = tokio::spawn(narrate(w.clone(), source));
+        match rows {
+            Some(rows) => replay(&w, rows, speed).await,
+            None => observe(net, &w).await?,
+        }
+        server.await??;
+        narrate.abort();
+        Ok(())
+    })
+}
+
+/// Says on the terminal what the page shows of the run's course: that it
+/// cannot be reached, that it started, how it ended.
+async fn narrate(w: Arc<Watched>, source: String) {
+    let mut said_unreached = false;
+    let mut said_running = false;
+    loop {
+        tokio::time::sleep(Duration::from_millis(250)).await;
+        let Some((phase, unreached)) = w.with(|v, now| (v.phase().clone(), v.unreached(now)))
+        else {
+            return;
+        };
+        if unreached && !said_unreached {
+            said_unreached = true;
+            tracing::warn!(
+                "nothing of {source} seen after {} s: is the run id right, and does --connect reach its router or its coordinator?",
+                nashtrack_core::observe::REACH_TIMEOUT.as_secs()
+            );
+        }
+        match phase {
+            Phase::Running if !said_running => {
+                said_running = true;
+                println!("{source} is running");
+            }
+            Phase::Ended { ok, reason } => {
+                println!(
+                    "{source} {}: {reason}; the page keeps showing it (Ctrl-C to stop)",
+                    if ok { "ended" } else { "failed" }
+                );
+                return;
+            }
+            Phase::CoordinatorGone => {
+                println!("{source}: the coordinator went away without a stop message");
+                return;
+            }
+            _ => {}
+        }
+    }
+}
+
+async fn observe(net: &NetArgs, w: &Arc<Watched>) -> anyhow::Result<()> {
+    // The watcher opens no port of its own unless told to: it connects.
+    let opts = nashtrack_net::ZenohOptions {
+        listen: net.listen.clone(),
+        ..net.zenoh(0)
+    };
+    let session = nashtrack_net::open(&opts).await.with_context(|| {
+        format!(
+            "the watcher cannot reach run {:016x} through {:?}",
+            net.run_id, net.connect
+        )
+    })?;
+    let sink = {
+        let w = w.clone();
+        Arc::new(move |o: Observed| match o {
+            Observed::Observation(o) => {
+                if let Err(e) = w.handle(o) {
+                    tracing::debug!("refused an observation: {e}");
+                }
+            }
+            Observed::Malformed(why) => {
+                tracing::debug!("refused bytes on the run's keys: {why}");
+                w.malformed();
+            }
+        })
+    };
+    let result = run_observer(&session, net.run_id, sink, shutdown_signal()).await;
+    let _ = session.close().await;
+    result
+}
+
+/// Feeds a trace's rows to the view at `speed` run seconds per second.
+async fn replay(w: &Watched, rows: Vec<nashtrack_core::Row>, speed: f64) {
+    let began = Instant::now();
+    let t0 = rows[0].t;
+    let total = rows.len();
+    let mut rows = rows.into_iter().peekable();
+    let mut tick = tokio::time::interval(Duration::from_millis(20));
+    while rows.peek().is_some() {
+        tick.tick().await;
+        let upto = t0 + began.elapsed().as_secs_f64() * speed;
+        let mut batch = Vec::new();
+        while let Some(r) = rows.next_if(|r| r.t <= upto) {
+            batch.push(Snapshot {
+                k: r.k,
+                t: r.t,
+                tracking_error: r.tracking_error,
+                consensus_error: r.consensus_error,
+                degraded: false,
+                lost: Vec::new(),
+                own: Vec::new(),
+                target: Vec::new(),
+            });
+        }
+        if !batch.is_empty() {
+            if let Err(e) = w.handle(Observation::Rows(batch)) {
+                tracing::warn!("the trace has a row the view refuses: {e}");
+            }
+        }
+    }
+    let _ = w.handle(Observation::Stop {
+        ok: true,
+        reason: format!("end of the trace ({total} rows)"),
+    });
+}
