@@ -2702,3 +2702,244 @@ fn hsl(h: f64, s: f64, l: f64) -> [i32; 3] {
     };
     [r, g, b].map(|v| ((v + m) * 255.0).round() as i32)
 }
+
+/// A child process killed when the test ends, passing or not.
+struct KillOnDrop(Option<Child>);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if let Some(c) = &mut self.0 {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// `launch --secure --watch`: the watcher reads the run through the router
+/// with credentials of its own, and those credentials let nothing in: a
+/// session with them that publishes ticks, reports and forged rows changes
+/// neither the run (its trace equals sim's bit for bit) nor what the
+/// watcher shows. A page that opens the stream and never reads, and one
+/// that leaves at once, do not touch the run either.
+#[test]
+fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs_the_run_nothing() {
+    use nashtrack_core::observe::Snapshot;
+    use nashtrack_net::keys::Keys;
+    use nashtrack_net::wire::{encode, Envelope, Payload, COORDINATOR, VERSION};
+
+    let args = ["--ticks=6000", "--eps=0.05", "--q=20"];
+    let net = tmp("watch-secure-net.csv");
+    let local = tmp("watch-secure-sim.csv");
+    let secrets = tmp("watch-secrets");
+    let _cleanup = RemoveOnDrop(secrets.clone());
+    sim(&args, &local);
+    let run_id = 0x3a7d_0000_0000_0000u64 + std::process::id() as u64;
+    let base = free_base_port(8);
+    let addr = format!("127.0.0.1:{}", base + 7);
+    let secrets_flag = format!("--secrets-dir={}", secrets.display());
+    let watch_flag = format!("--watch={addr}");
+    let all: Vec<&str> = args
+        .iter()
+        .copied()
+        .chain(["--secure", &secrets_flag, &watch_flag, "--watch-linger=1"])
+        .collect();
+    let mut child = KillOnDrop(Some(spawn_launch(&all, run_id, base, &net)));
+    wait_for(
+        Duration::from_secs(120),
+        "the watcher to show ticks",
+        || watch_state(&addr).is_some_and(|s| s["k"].as_u64().is_some_and(|k| k > 10)),
+    );
+    // A page that asks for the stream and never reads it, and one that
+    // leaves at once.
+    let stalled = {
+        use std::io::Write;
+        let mut s = std::net::TcpStream::connect(&addr).unwrap();
+        write!(s, "GET /events HTTP/1.1\r\nHost: {addr}\r\n\r\n").unwrap();
+        s
+    };
+    drop(std::net::TcpStream::connect(&addr).unwrap());
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let watcher = nashtrack_net::ZenohOptions {
+            mode: Some("client".into()),
+            connect: vec![format!("quic/127.0.0.1:{base}")],
+            connect_timeout_ms: Some(5000),
+            credentials: Some(secrets.join("watcher.cred")),
+            tls: Some(nashtrack_net::TlsFiles {
+                ca: secrets.join("ca.pem"),
+                cert: secrets.join("watcher.pem"),
+                key: secrets.join("watcher.key"),
+            }),
+            ..Default::default()
+        };
+        let session = nashtrack_net::open(&watcher)
+            .await
+            .expect("the watcher's credentials are accepted");
+        let keys = Keys::new(run_id);
+        // It may subscribe: the rows come.
+        let rows = session.declare_subscriber(keys.rows()).await.unwrap();
+        tokio::time::timeout(Duration::from_secs(20), rows.recv_async())
+            .await
+            .expect("the watcher's credentials receive no rows")
+            .unwrap();
+        // (Undeclared at once: a full subscriber queue would stall this session.)
+        drop(rows);
+        // Nothing it sends gets in.
+        let tick = session.declare_publisher(keys.tick()).await.unwrap();
+        let report = session.declare_publisher(keys.report(0)).await.unwrap();
+        let forged_rows = session.declare_publisher(keys.rows()).await.unwrap();
+        for k in 1..400u64 {
+            let env = |sender: u32, payload: Payload| {
+                encode(&Envelope {
+                    version: VERSION,
+                    run: run_id,
+                    sender,
+                    k,
+                    s: 0,
+                    payload,
+                })
+            };
+            tick.put(env(COORDINATOR, Payload::Tick { t: k as f64 * 0.1 }))
+                .await
+                .unwrap();
+            let x = vec![1e3; 10];
+            report
+                .put(env(0, Payload::Report { x, dropped: vec![] }))
+                .await
+                .unwrap();
+            let row = Snapshot {
+                k: 1 << 40,
+                t: 0.0,
+                tracking_error: 0.0,
+                consensus_error: 0.0,
+                degraded: false,
+                lost: vec![],
+                own: vec![],
+                target: vec![],
+            };
+            forged_rows
+                .put(env(COORDINATOR, Payload::Rows { rows: vec![row] }))
+                .await
+                .unwrap();
+            forged_rows.put(vec![0xffu8; 64]).await.unwrap();
+        }
+        let _ = session.close().await;
+    });
+    let c = child.0.take().unwrap();
+    // Had the forged rows reached the watcher, its view would have refused
+    // them (a tick beyond the run, undecodable bytes) and counted them.
+    std::thread::sleep(Duration::from_secs(1));
+    let s = watch_state(&addr).unwrap();
+    assert_eq!(
+        s["phase"], "running",
+        "the run ended before the forgeries: make it longer"
+    );
+    assert_eq!(s["rejected"], 0, "forged rows reached the watcher: {s}");
+    let out = {
+        let mut c = c;
+        let limit = Instant::now() + Duration::from_secs(240);
+        while c.try_wait().unwrap().is_none() {
+            assert!(Instant::now() < limit, "the secure run did not finish");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        c.wait_with_output().unwrap()
+    };
+    drop(stalled);
+    let summary = ok(&out);
+    assert_eq!(
+        std::fs::read(&net).unwrap(),
+        std::fs::read(&local).unwrap(),
+        "the watcher's credentials let something in, or a page touched the run:\n{summary}"
+    );
+    assert!(summary.contains("dropped (coordinator) 0"), "{summary}");
+}
+
+/// `watch --trace` replays a finished trace and shows its end; bad input
+/// is refused with the reason, and a watcher that cannot reach its run
+/// says so.
+#[test]
+fn watch_replays_a_trace_and_refuses_bad_input() {
+    let trace = tmp("watch-replay.csv");
+    sim(&["--ticks=300", "--eps=0.05", "--q=20"], &trace);
+    let base = free_base_port(2);
+    let addr = format!("127.0.0.1:{base}");
+    let child = Command::new(BIN)
+        .args(["watch", "--speed=200", "--http", &addr, "--trace"])
+        .arg(&trace)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let _child = KillOnDrop(Some(child));
+    let mut seen_partway = false;
+    wait_for(Duration::from_secs(60), "the replay to end", || {
+        let Some(s) = watch_state(&addr) else {
+            return false;
+        };
+        let k = s["k"].as_u64();
+        seen_partway |= k.is_some_and(|k| k > 0 && k < 300);
+        std::thread::sleep(Duration::from_millis(20));
+        s["phase"] == "ended"
+    });
+    let s = watch_state(&addr).unwrap();
+    assert_eq!(s["k"], 300, "{s}");
+    assert_eq!(s["ok"], true, "{s}");
+    assert!(s["reason"].as_str().unwrap().contains("301 rows"), "{s}");
+    assert!(seen_partway, "the replay jumped to the end: {s}");
+    let rows = read_trace(&trace);
+    assert_eq!(s["tracking_error"].as_f64(), rows.tracking.last().copied());
+    // The page is served, self-contained (nothing fetched from elsewhere).
+    let (status, page) = http_get(&addr, "/").unwrap();
+    assert!(status.contains("200"), "{status}");
+    assert!(page.contains("<svg id=\"plane\""), "{page}");
+    for fetch in ["src=", "<link", "@import", "url(", "https://"] {
+        assert!(!page.contains(fetch), "the page loads something ({fetch})");
+    }
+    let (status, _) = http_get(&addr, "/nothing").unwrap();
+    assert!(status.contains("404"), "{status}");
+
+    let refuse = |args: &[&str], why: &str| {
+        let out = run_with_timeout(
+            Command::new(BIN).arg("watch").args(args),
+            Duration::from_secs(60),
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} ran");
+        assert!(err.contains(why), "{args:?}: {err}");
+    };
+    let trace_flag = format!("--trace={}", trace.display());
+    let missing = format!("--trace={}", tmp("no-such-trace.csv").display());
+    let bad_trace = tmp("bad-trace.csv");
+    std::fs::write(
+        &bad_trace,
+        "k,t,tracking_error,consensus_error\n0,zero,1,1\n",
+    )
+    .unwrap();
+    let bad_flag = format!("--trace={}", bad_trace.display());
+    refuse(&[&trace_flag, "--speed=0"], "invalid `speed`");
+    refuse(&[&trace_flag, "--speed=nan"], "invalid `speed`");
+    refuse(&[&missing, "--http=127.0.0.1:0"], "cannot open the trace");
+    refuse(&[&bad_flag, "--http=127.0.0.1:0"], "line 2");
+    refuse(
+        &[&trace_flag, "--http=999.0.0.1:80"],
+        "cannot serve the page on 999.0.0.1:80",
+    );
+    // The address in use: the replay above holds it.
+    refuse(&[&trace_flag, "--http", &addr], "cannot serve the page");
+    // Nothing listens where it is told to connect.
+    let closed = format!("--connect=tcp/127.0.0.1:{}", base + 1);
+    refuse(
+        &[
+            "--run-id=7",
+            &closed,
+            "--startup-timeout=2",
+            "--http=127.0.0.1:0",
+        ],
+        "the watcher cannot reach run 0000000000000007",
+    );
+}

@@ -99,6 +99,9 @@ struct Driver {
     snapshots: Vec<Snapshot>,
     /// A watcher is subscribed: take snapshots (none are taken otherwise).
     watched: bool,
+    /// Tick 0's snapshot, kept for a watcher that arrives later (the
+    /// initial error is where every curve starts).
+    first: Option<Snapshot>,
     /// When the current tick went out (or is due, in real time).
     tick_sent: Instant,
     tick_pub: Publisher<'static>,
@@ -279,6 +282,9 @@ impl Driver {
         if self.watched {
             self.snapshots.push(self.referee.snapshot(&row));
         }
+        if row.k == 0 {
+            self.first = Some(self.referee.snapshot(&row));
+        }
         // The report deadline counts from when the tick goes out.
         let (at, sent) = self.due(row.k + 1);
         match self.referee.next_tick(sent - self.epoch) {
@@ -413,9 +419,17 @@ impl Watch {
                 .map(|m| m.matching())
                 .unwrap_or(false)
         };
+        let was = d.watched;
         d.watched = matching(&self.rows);
         if !d.watched {
             d.snapshots.clear();
+        }
+        // A watcher has just come: it gets tick 0 first, unless tick 0 is
+        // in what follows anyway.
+        if d.watched && !was && d.snapshots.first().is_none_or(|s| s.k != 0) {
+            if let Some(first) = d.first.clone() {
+                self.put(&self.rows, Payload::Rows { rows: vec![first] });
+            }
         }
         let mut batch = Vec::new();
         let mut bytes = 0;
@@ -551,6 +565,7 @@ pub async fn run_coordinator(
         rows: Vec::with_capacity(1024),
         snapshots: Vec::new(),
         watched: false,
+        first: None,
         tick_sent: Instant::now(),
         tick_pub,
         ticker: ticker_tx,
