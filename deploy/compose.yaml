@@ -11,6 +11,11 @@ services:
     image: nashtrack:local
     command: ["coordinator", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--out", "/out/trace.csv", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/coordinator.cred", "--connect", "quic/router:7447", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/coordinator.pem", "--tls-key", "/secrets/coordinator.key"]
     volumes: ["./zenoh:/zenoh:ro", "./out:/out", "./out/secrets:/secrets:ro"]
+  watch:
+    image: nashtrack:local
+    command: ["watch", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--http", "0.0.0.0:8080", "--credentials", "/secrets/watcher.cred", "--connect", "quic/router:7447", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/watcher.pem", "--tls-key", "/secrets/watcher.key"]
+    ports: ["127.0.0.1:8080:8080"]
+    volumes: ["./zenoh:/zenoh:ro", "./out/secrets:/secrets:ro"]
   player0:
     image: nashtrack:local
     command: ["player", "--id", "0", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "5", "--eps=0.05", "--tau=10", "--q=20", "--ticks=1000", "--credentials", "/secrets/player-0.cred", "--connect", "quic/router:7447", "--tls-ca", "/secrets/ca.pem", "--tls-cert", "/secrets/player-0.pem", "--tls-key", "/secrets/player-0.key"]

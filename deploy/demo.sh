@@ -3,13 +3,14 @@
 # the coordinator and N players (default 5), each in its own container on
 # the compose network, to completion. Leaves deploy/out/trace.csv and the
 # error figure deploy/out/errors.{svg,png}; exits with the coordinator's
-# exit code.
+# exit code. While it runs, the watch service serves the run's live page at
+# http://127.0.0.1:8080/ ($NASHTRACK_WATCH_PORT to change the port).
 #   N=8 deploy/demo.sh
 set -uo pipefail
 cd "$(dirname "$0")"
 n="${N:-5}"
 project="${COMPOSE_PROJECT:-nashtrack-demo}"
-if [ "$n" != 5 ] || [ -n "${NASHTRACK_SETTINGS:-}${NASHTRACK_FAULTS:-}${NASHTRACK_INSECURE:-}" ]; then
+if [ "$n" != 5 ] || [ -n "${NASHTRACK_SETTINGS:-}${NASHTRACK_FAULTS:-}${NASHTRACK_INSECURE:-}${NASHTRACK_WATCH_PORT:-}" ]; then
   ./gen-compose.sh "$n" > out-compose.yaml
   file=out-compose.yaml
 else
@@ -29,7 +30,7 @@ if [ "${NASHTRACK_INSECURE:-0}" != 1 ]; then
   "$bin" secrets --dir out/secrets --players "$n" --host router >/dev/null || exit 1
 fi
 start=$(date +%s.%N)
-docker-compose -p "$project" -f "$file" up --abort-on-container-exit --exit-code-from coordinator --no-color 2>&1 | grep --line-buffered -E '^coordinator|error' || true
+docker-compose -p "$project" -f "$file" up --abort-on-container-exit --exit-code-from coordinator --no-color 2>&1 | grep --line-buffered -E '^coordinator|^watch|error' || true
 code=$(docker inspect -f '{{.State.ExitCode}}' "${project}_coordinator_1" 2>/dev/null || echo 1)
 end=$(date +%s.%N)
 docker-compose -p "$project" -f "$file" down -v --remove-orphans >/dev/null 2>&1

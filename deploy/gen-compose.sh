@@ -3,6 +3,8 @@
 #   deploy/gen-compose.sh 8 > deploy/compose.yaml
 # $NASHTRACK_SETTINGS: run settings (default below); $NASHTRACK_FAULTS:
 # extra flags for the coordinator and players (e.g. --on-player-loss=continue).
+# $NASHTRACK_WATCH_PORT: the host port (on 127.0.0.1) of the watch
+# service's page (default 8080; `nashtrack watch`, docs/watch.md).
 # Secure by default: every link is QUIC with mutual TLS (the run's own CA),
 # the router refuses links without the run's credentials (out/secrets,
 # made by demo.sh) and enforces the run's ACL; NASHTRACK_INSECURE=1 turns
@@ -44,6 +46,14 @@ services:
     image: nashtrack:local
     command: ["coordinator", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "$n", "--out", "/out/trace.csv"$(args)$(secure coordinator)]
     volumes: ["./zenoh:/zenoh:ro", "./out:/out"$mount]
+YAML
+watch_port="${NASHTRACK_WATCH_PORT:-8080}"
+cat <<YAML
+  watch:
+    image: nashtrack:local
+    command: ["watch", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--http", "0.0.0.0:8080"$(secure watcher)]
+    ports: ["127.0.0.1:$watch_port:8080"]
+    volumes: ["./zenoh:/zenoh:ro"$mount]
 YAML
 for ((i = 0; i < n; i++)); do
 cat <<YAML

@@ -8,8 +8,34 @@ set -uo pipefail
 cd "$(dirname "$0")"
 fail() { echo "deploy/test.sh: FAIL: $*"; exit 1; }
 
-# 1. The demo to completion.
-./demo.sh > out-demo.log 2>&1 || { cat out-demo.log; fail "demo exited non-zero"; }
+# 1. The demo to completion, its watch service polled while it runs: the
+# page is served and /state shows the run advancing, all five players alive.
+export NASHTRACK_WATCH_PORT="${NASHTRACK_WATCH_PORT:-$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')}"
+rm -f out-watch.json out-watch-first.json out-page.html
+(
+  for _ in $(seq 1 1200); do
+    s=$(curl -s --max-time 2 "http://127.0.0.1:$NASHTRACK_WATCH_PORT/state" || true)
+    case "$s" in *'"phase":"running"'*)
+      [ -f out-watch-first.json ] || echo "$s" > out-watch-first.json
+      echo "$s" > out-watch.json
+      curl -s --max-time 2 "http://127.0.0.1:$NASHTRACK_WATCH_PORT/" > out-page.html || true ;;
+    esac
+    sleep 0.1
+  done
+) &
+poller=$!
+./demo.sh > out-demo.log 2>&1 || { kill "$poller" 2>/dev/null; cat out-demo.log; fail "demo exited non-zero"; }
+kill "$poller" 2>/dev/null
+[ -s out-watch.json ] || fail "the watch service never showed the run running"
+python3 - out-watch-first.json out-watch.json <<'PY' || fail "the watch service's state"
+import json, sys
+first, last = (json.load(open(p)) for p in sys.argv[1:])
+assert last["k"] > first["k"], (first["k"], last["k"])
+assert len(last["players"]) == 5 and all(p["alive"] for p in last["players"]), last["players"]
+assert last["tracking_error"] > 0 and last["rejected"] == 0, last
+print(f"watch service: ticks {first['k']} -> {last['k']} seen in /state, 5 players alive")
+PY
+grep -q '<svg id="plane"' out-page.html || fail "the watch service did not serve the page"
 grep -q 'dropped (coordinator) 0' out-demo.log || fail "coordinator dropped messages"
 awk -F, -v ticks=1000 '
   NR == 2 { t0 = $3; c0 = $4 }

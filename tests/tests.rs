@@ -2943,3 +2943,110 @@ fn watch_replays_a_trace_and_refuses_bad_input() {
         "the watcher cannot reach run 0000000000000007",
     );
 }
+
+/// Players hosted several to a process equal the simulator bit for bit:
+/// `launch --hosts 3` in peer mode (8 Cournot firms on a complete graph,
+/// so hosts talk to every other host), and, through a router, a run that
+/// mixes single-player processes and a host (`player --id 0`, `host
+/// --ids 1..4`, `player --id 4`).
+#[test]
+fn hosted_players_equal_sim_alone_and_mixed_with_player_processes() {
+    let args = [
+        "--scenario=cournot",
+        "--players=8",
+        "--graph=complete",
+        "--ticks=300",
+        "--alpha=0.02",
+    ];
+    let net = tmp("hosted-net.csv");
+    let local = tmp("hosted-sim.csv");
+    let summary = launch(&args, &net, &["--hosts=3".to_string()]);
+    assert!(
+        summary.contains("8 players in 3 host processes"),
+        "{summary}"
+    );
+    sim(&args, &local);
+    assert_eq!(
+        std::fs::read(&net).unwrap(),
+        std::fs::read(&local).unwrap(),
+        "hosted trace differs from sim:\n{summary}"
+    );
+
+    let port = free_base_port(1);
+    let router_ep = format!("tcp/127.0.0.1:{port}");
+    let router = Command::new(BIN)
+        .args(["router", "--listen", &router_ep])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let _router = KillOnDrop(Some(router));
+    let run = [
+        "--ticks=300",
+        "--run-id=4343",
+        "--mode=client",
+        "--startup-timeout=60",
+    ];
+    let spawn = |role: &[&str]| {
+        Command::new(BIN)
+            .args(role)
+            .args(run)
+            .arg(format!("--connect={router_ep}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let mut players: Vec<KillOnDrop> = [
+        &["player", "--id=0"][..],
+        &["host", "--ids=1..4"][..],
+        &["player", "--id=4"][..],
+    ]
+    .iter()
+    .map(|r| KillOnDrop(Some(spawn(r))))
+    .collect();
+    let net = tmp("mixed-net.csv");
+    let local = tmp("mixed-sim.csv");
+    let out = run_with_timeout(
+        Command::new(BIN)
+            .arg("coordinator")
+            .args(run)
+            .arg(format!("--connect={router_ep}"))
+            .arg("--out")
+            .arg(&net),
+        Duration::from_secs(120),
+    );
+    let summary = ok(&out);
+    for p in &mut players {
+        let c = p.0.as_mut().unwrap();
+        wait_for(Duration::from_secs(30), "players to leave", || {
+            c.try_wait().unwrap().is_some()
+        });
+        assert!(c.wait().unwrap().success(), "a player process failed");
+    }
+    sim(&["--ticks=300"], &local);
+    assert_eq!(
+        std::fs::read(&net).unwrap(),
+        std::fs::read(&local).unwrap(),
+        "the mixed run differs from sim:\n{summary}"
+    );
+    // Bad hosts are refused before anything runs.
+    for (bad, why) in [
+        ("--hosts=0", "invalid `hosts`: must be in 1..=5"),
+        ("--hosts=6", "invalid `hosts`: must be in 1..=5"),
+    ] {
+        let out = run_with_timeout(
+            Command::new(BIN).args(["launch", "--ticks=10", bad]),
+            Duration::from_secs(30),
+        );
+        assert!(!out.status.success());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(why), "{bad}: {err}");
+    }
+    let out = run_with_timeout(
+        Command::new(BIN).args(["host", "--ids=3..9", "--ticks=10"]),
+        Duration::from_secs(30),
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("player 5 is not in 0..5"), "{err}");
+}

@@ -1,14 +1,22 @@
-//! One player as a process: drives `nashtrack_core::Player` over Zenoh.
+//! Players as a process: drives one or more `nashtrack_core::Player`s over
+//! one Zenoh session (`nashtrack player`: one; `nashtrack host`: several).
+//!
+//! Each hosted player (a *seat*) is its own state machine with its own
+//! keys and liveliness tokens, so to the rest of the run a host looks
+//! exactly like that many player processes. Iterates between two players
+//! of the same host never touch Zenoh: they go through the host's own
+//! queue, drained in a loop (no recursion, no encoding); only players with
+//! a neighbour elsewhere publish their iterates.
 //!
 //! The data path runs inside Zenoh's subscriber callbacks: a sample is
-//! decoded, handed to the state machine and whatever it returns is
-//! published before the callback returns, with no hop through another
-//! thread. Everything slow or rare (declaring the ready token, timeouts,
-//! shutdown, the end of the run) goes to a small supervisor task as a
-//! `Control` event, handled by one `match`.
+//! decoded, handed to the state machines it concerns and whatever they
+//! return is delivered or published before the callback returns, with no
+//! hop through another thread. Everything slow or rare (declaring a ready
+//! token, timeouts, shutdown, the end of the run) goes to a small
+//! supervisor task as a `Control` event, handled by one `match`.
 
 use nashtrack_core::fingerprint::Fingerprint;
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -70,6 +78,8 @@ const MISMATCH_GRACE: Duration = Duration::from_secs(2);
 
 struct Driver {
     id: PlayerId,
+    /// This player's place in its host.
+    seat: usize,
     keys: Keys,
     /// What the coordinator's token must carry.
     fingerprint: Fingerprint,
@@ -77,6 +87,9 @@ struct Driver {
     len: usize,
     player: Player,
     neighbours: BTreeSet<u32>,
+    /// Neighbours in the same host: their iterates come through the
+    /// host's queue, and they count as seen from the start.
+    local: BTreeSet<u32>,
     seen: BTreeSet<u32>,
     coordinator_seen: bool,
     ready: bool,
@@ -85,9 +98,12 @@ struct Driver {
     last_activity: Instant,
     /// The epoch of the clock the core is given.
     epoch: Instant,
-    iterate_pub: Publisher<'static>,
+    /// `None` when every neighbour is in the same host.
+    iterate_pub: Option<Publisher<'static>>,
     report_pub: Publisher<'static>,
-    control: mpsc::UnboundedSender<Control>,
+    /// Iterates for local neighbours, not yet delivered.
+    outbox: Vec<(u64, u32, Vec<f64>)>,
+    control: mpsc::UnboundedSender<(usize, Control)>,
 }
 
 impl Driver {
@@ -112,7 +128,7 @@ impl Driver {
                     _ => "the coordinator".into(),
                 };
                 let e = NetError::mismatch(self.id.to_string(), other, &self.fingerprint, theirs);
-                let _ = self.control.send(Control::Failed(e));
+                let _ = self.control.send((self.seat, Control::Failed(e)));
                 return;
             }
             (Some(Key::AliveCoordinator), SampleKind::Put) => self.coordinator_seen = true,
@@ -132,11 +148,15 @@ impl Driver {
             ) => self.on_message(k, sample),
             _ => self.drops.add("unexpected key"),
         }
+        self.check_ready();
+        self.advance();
+    }
+
+    fn check_ready(&mut self) {
         if !self.ready && self.coordinator_seen && self.neighbours.is_subset(&self.seen) {
             self.ready = true;
-            let _ = self.control.send(Control::Ready);
+            let _ = self.control.send((self.seat, Control::Ready));
         }
-        self.advance();
     }
 
     /// Publishes what the state machine produced and passes on what
@@ -162,7 +182,7 @@ impl Driver {
                 }
                 PlayerEvent::NeighbourLost { j } => warn!("{id}: neighbour {j} disappeared"),
                 PlayerEvent::Finished => {
-                    let _ = self.control.send(Control::Finished);
+                    let _ = self.control.send((self.seat, Control::Finished));
                 }
                 PlayerEvent::Leave(why) => self.stop(Control::Leave(why)),
             }
@@ -249,12 +269,19 @@ impl Driver {
         }
     }
 
-    /// Publishes everything the state machine wants sent.
+    /// Publishes everything the state machine wants sent, and queues the
+    /// iterates its local neighbours need.
     fn flush(&mut self) -> anyhow::Result<()> {
         while let Some(t) = self.player.poll_transmit() {
+            if let Transmit::Iterate { k, s, x } = &t {
+                if !self.local.is_empty() {
+                    self.outbox.push((*k, *s, x.to_vec()));
+                }
+            }
             let (publisher, env) = match t {
+                Transmit::Iterate { .. } if self.iterate_pub.is_none() => continue,
                 Transmit::Iterate { k, s, x } => (
-                    &self.iterate_pub,
+                    self.iterate_pub.as_ref().unwrap_or(&self.report_pub),
                     Envelope {
                         version: VERSION,
                         run: self.run,
@@ -300,7 +327,73 @@ impl Driver {
 
     fn stop(&mut self, c: Control) {
         self.stopped = true;
-        let _ = self.control.send(c);
+        let _ = self.control.send((self.seat, c));
+    }
+}
+
+/// The players of one process and who among them is whose neighbour.
+struct Host {
+    keys: Keys,
+    seats: Vec<Driver>,
+    /// Player id to seat.
+    by_id: BTreeMap<u32, usize>,
+}
+
+impl Host {
+    /// Hands a sample to every seat it concerns, then delivers what they
+    /// send each other.
+    fn on_sample(&mut self, sample: &Sample) {
+        match self.keys.classify(sample.key_expr().as_str()) {
+            Some(Key::Rejoin(i)) => {
+                if let Some(&seat) = self.by_id.get(&i) {
+                    self.seats[seat].on_sample(sample);
+                }
+            }
+            Some(Key::Iterate(j) | Key::AlivePlayer(j)) => {
+                for d in &mut self.seats {
+                    if d.neighbours.contains(&j) && !d.local.contains(&j) {
+                        d.on_sample(sample);
+                    }
+                }
+            }
+            _ => self.seats.iter_mut().for_each(|d| d.on_sample(sample)),
+        }
+        self.deliver();
+    }
+
+    /// Delivers queued iterates between the host's own players, until
+    /// none is left: in a loop, so a chain of steps never recurses.
+    fn deliver(&mut self) {
+        loop {
+            let Some(from) = self.seats.iter().position(|d| !d.outbox.is_empty()) else {
+                return;
+            };
+            let i = self.seats[from].id;
+            let sent = std::mem::take(&mut self.seats[from].outbox);
+            let to: Vec<usize> = self.seats[from]
+                .local
+                .iter()
+                .filter_map(|j| self.by_id.get(j).copied())
+                .collect();
+            for (k, s, x) in sent {
+                for &seat in &to {
+                    let d = &mut self.seats[seat];
+                    if d.stopped {
+                        continue;
+                    }
+                    match d.player.handle_iterate(i, k, s, &x) {
+                        Ok(()) => d.last_activity = Instant::now(),
+                        Err(r) => d.drops.add(r.reason()),
+                    }
+                    d.advance();
+                }
+            }
+        }
+    }
+
+    fn on_timer(&mut self) {
+        self.seats.iter_mut().for_each(Driver::on_timer);
+        self.deliver();
     }
 }
 
@@ -313,22 +406,39 @@ pub async fn run_player(
     opts: &PlayerOptions,
     shutdown: impl Future<Output = ()>,
 ) -> anyhow::Result<PlayerOutcome> {
+    let mut all = run_host(session, spec, &[id], opts, shutdown).await?;
+    all.pop()
+        .ok_or_else(|| anyhow::anyhow!("{id}: the host returned no outcome"))
+}
+
+/// Builds the seat of player `id` in a host of `ids`.
+async fn seat(
+    session: &zenoh::Session,
+    spec: &RunSpec,
+    (seat, id): (usize, PlayerId),
+    ids: &BTreeSet<u32>,
+    opts: &PlayerOptions,
+    control: &mpsc::UnboundedSender<(usize, Control)>,
+) -> anyhow::Result<Driver> {
     let keys = Keys::new(opts.run);
     let player = spec.player(id).fault_tolerant(opts.step_deadline);
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
-    let iterate_pub = zerr(crate::publisher(session, keys.iterate(id.0)).await)?;
-    let report_pub = zerr(crate::publisher(session, keys.report(id.0)).await)?;
-    let (control_tx, mut control) = mpsc::unbounded_channel();
-    let fingerprint = Fingerprint::of_spec(spec);
-    let driver = Arc::new(Mutex::new(Driver {
+    let local: BTreeSet<u32> = neighbours.intersection(ids).copied().collect();
+    let iterate_pub = match neighbours.len() > local.len() {
+        true => Some(zerr(crate::publisher(session, keys.iterate(id.0)).await)?),
+        false => None,
+    };
+    Ok(Driver {
         id,
-        fingerprint: fingerprint.clone(),
+        seat,
+        fingerprint: Fingerprint::of_spec(spec),
         keys: keys.clone(),
         run: opts.run,
         len: spec.game.shape().len(),
         player,
-        neighbours: neighbours.clone(),
-        seen: BTreeSet::new(),
+        seen: local.clone(),
+        local,
+        neighbours,
         coordinator_seen: false,
         ready: false,
         stopped: false,
@@ -336,121 +446,216 @@ pub async fn run_player(
         last_activity: Instant::now(),
         epoch: Instant::now(),
         iterate_pub,
-        report_pub,
-        control: control_tx,
+        report_pub: zerr(crate::publisher(session, keys.report(id.0)).await)?,
+        outbox: Vec::new(),
+        control: control.clone(),
+    })
+}
+
+/// Runs the players `ids` of `spec` on one `session` (a host; `run_player`
+/// is a host of one), each its own state machine with its own keys and
+/// liveliness tokens, until every one has left, one fails, or `shutdown`
+/// fires. A failure of one ends the host: its players go together, and in
+/// a fault-tolerant run come back together when it is restarted. Returns
+/// each player's outcome, in the order of `ids`.
+pub async fn run_host(
+    session: &zenoh::Session,
+    spec: &RunSpec,
+    ids: &[PlayerId],
+    opts: &PlayerOptions,
+    shutdown: impl Future<Output = ()>,
+) -> anyhow::Result<Vec<PlayerOutcome>> {
+    let keys = Keys::new(opts.run);
+    let set: BTreeSet<u32> = ids.iter().map(|i| i.0).collect();
+    if set.len() != ids.len() || ids.is_empty() {
+        anyhow::bail!("invalid `ids`: {ids:?} must be distinct, and at least one");
+    }
+    let (control_tx, mut control) = mpsc::unbounded_channel();
+    let mut seats = Vec::with_capacity(ids.len());
+    for (n, &id) in ids.iter().enumerate() {
+        seats.push(seat(session, spec, (n, id), &set, opts, &control_tx).await?);
+    }
+    let fingerprint = Fingerprint::of_spec(spec);
+    // Who the host must hear from: every neighbour of a seat that is not
+    // in the host.
+    let remote: BTreeSet<u32> = seats
+        .iter()
+        .flat_map(|d| {
+            d.neighbours
+                .difference(&d.local)
+                .copied()
+                .collect::<Vec<_>>()
+        })
+        .collect();
+    let host = Arc::new(Mutex::new(Host {
+        keys: keys.clone(),
+        by_id: ids.iter().enumerate().map(|(n, i)| (i.0, n)).collect(),
+        seats,
     }));
-    let callback = |d: &Arc<Mutex<Driver>>| {
-        let d = d.clone();
+    let callback = |h: &Arc<Mutex<Host>>| {
+        let h = h.clone();
         move |s: Sample| {
-            if let Ok(mut d) = d.lock() {
-                d.on_sample(&s);
+            if let Ok(mut h) = h.lock() {
+                h.on_sample(&s);
             }
         }
     };
 
     // Subscribe first, then announce: a peer that sees our liveliness
-    // token has also seen these subscriptions (same link, in order).
+    // tokens has also seen these subscriptions (same link, in order).
     let mut subs = Vec::new();
-    for key in [keys.tick(), keys.control(), keys.rejoin(id.0)]
+    for key in [keys.tick(), keys.control()]
         .into_iter()
-        .chain(neighbours.iter().map(|&j| keys.iterate(j)))
+        .chain(ids.iter().map(|i| keys.rejoin(i.0)))
+        .chain(remote.iter().map(|&j| keys.iterate(j)))
     {
         subs.push(zerr(
             session
                 .declare_subscriber(key)
-                .callback(callback(&driver))
+                .callback(callback(&host))
                 .await,
         )?);
     }
     let live = session.liveliness();
     let mut live_subs = Vec::new();
     for key in std::iter::once(keys.alive_coordinator_any())
-        .chain(neighbours.iter().map(|&j| keys.alive_player_any(j)))
+        .chain(remote.iter().map(|&j| keys.alive_player_any(j)))
     {
         live_subs.push(zerr(
             live.declare_subscriber(key)
                 .history(true)
-                .callback(callback(&driver))
+                .callback(callback(&host))
                 .await,
         )?);
     }
-    let _alive = zerr(
-        live.declare_token(keys.alive_player(id.0, &fingerprint.key()))
-            .await,
-    )?;
-    info!("{id}: subscribed; waiting for neighbours {neighbours:?} and the coordinator");
-
-    let started = Instant::now();
-    let mut ready_token = None;
-    let mut finished_at: Option<Instant> = None;
-    let mut check = tokio::time::interval(Duration::from_millis(50));
-    tokio::pin!(shutdown);
-    let poisoned = || NetError::Poisoned(id.to_string());
-    let result: Result<(), NetError> = loop {
-        tokio::select! {
-            c = control.recv() => match c {
-                Some(Control::Ready) => {
-                    ready_token = Some(zerr(live.declare_token(keys.ready_player(id.0, &fingerprint.key())).await)?);
-                    info!("{id}: ready");
-                }
-                Some(Control::Finished) => finished_at = Some(Instant::now()),
-                Some(Control::Leave(Leave::Done)) | None => break Ok(()),
-                Some(Control::Leave(Leave::Aborted { reason })) => {
-                    break Err(NetError::Aborted { player: id, reason })
-                }
-                Some(Control::Leave(Leave::CoordinatorGone { tick })) => {
-                    break Err(NetError::CoordinatorGone { player: id, tick })
-                }
-                Some(Control::Leave(Leave::CutOff { tick })) => {
-                    break Err(NetError::CutOff { player: id, tick })
-                }
-                Some(Control::Failed(e @ NetError::SettingsMismatch { .. })) => {
-                    // Keep this process's tokens up a moment, so that the
-                    // coordinator sees the mismatch too and says so.
-                    tokio::time::sleep(MISMATCH_GRACE).await;
-                    break Err(e);
-                }
-                Some(Control::Failed(e)) => break Err(e),
-            },
-            _ = check.tick() => {
-                let mut d = driver.lock().map_err(|_| poisoned())?;
-                if ready_token.is_none() && started.elapsed() > opts.startup_timeout {
-                    let missing: Vec<u32> = d.neighbours.difference(&d.seen).copied().collect();
-                    break Err(NetError::StartupTimeout {
-                        who: id.to_string(),
-                        after: opts.startup_timeout,
-                        missing: format!(
-                            "coordinator {}, neighbours not seen: {missing:?}",
-                            if d.coordinator_seen { "seen" } else { "not seen" }
-                        ),
-                    });
-                }
-                if finished_at.is_some_and(|t| t.elapsed() > Duration::from_secs(10)) {
-                    // Done, and nobody said stop: leave anyway.
-                    break Ok(());
-                }
-                d.on_timer();
-                if ready_token.is_some() && finished_at.is_none() && d.last_activity.elapsed() > opts.idle_timeout {
-                    break Err(NetError::Idle { player: id, after: opts.idle_timeout, tick: d.player.next_tick() });
-                }
-            }
-            _ = &mut shutdown => break Err(NetError::Interrupted(id.to_string())),
-        }
+    let mut alive = Vec::new();
+    for id in ids {
+        alive.push(zerr(
+            live.declare_token(keys.alive_player(id.0, &fingerprint.key()))
+                .await,
+        )?);
+    }
+    let who = match ids {
+        [one] => one.to_string(),
+        _ => format!(
+            "host of players {}",
+            set.iter().map(u32::to_string).collect::<Vec<_>>().join(",")
+        ),
     };
+    info!("{who}: subscribed; waiting for neighbours {remote:?} and the coordinator");
+    let result = supervise(session, &host, &mut control, &who, opts, shutdown).await;
     // Stop the callbacks before reading the final state.
     drop(subs);
     drop(live_subs);
-    let d = driver.lock().map_err(|_| poisoned())?;
-    if d.drops.total() > 0 {
-        warn!("{id}: dropped {}", d.drops);
+    drop(alive);
+    let h = host.lock().map_err(|_| NetError::Poisoned(who.clone()))?;
+    for d in h.seats.iter().filter(|d| d.drops.total() > 0) {
+        warn!("{}: dropped {}", d.id, d.drops);
     }
     result?;
-    let last_tick = d.player.next_tick().and_then(|k| k.checked_sub(1));
-    if d.player.next_tick().is_none() {
-        return Err(NetError::MidTick { player: id }.into());
+    h.seats
+        .iter()
+        .map(|d| {
+            let next = d.player.next_tick();
+            match next {
+                None => Err(NetError::MidTick { player: d.id }.into()),
+                Some(k) => Ok(PlayerOutcome {
+                    last_tick: k.checked_sub(1),
+                    drops: d.drops.clone(),
+                }),
+            }
+        })
+        .collect()
+}
+
+/// A host's supervisor: ready tokens, the clock, timeouts, the end.
+async fn supervise(
+    session: &zenoh::Session,
+    host: &Arc<Mutex<Host>>,
+    control: &mut mpsc::UnboundedReceiver<(usize, Control)>,
+    who: &str,
+    opts: &PlayerOptions,
+    shutdown: impl Future<Output = ()>,
+) -> Result<(), NetError> {
+    let keys = Keys::new(opts.run);
+    let poisoned = || NetError::Poisoned(who.to_string());
+    // Each seat's id and fingerprint key, for its ready token.
+    let tokens_for: Vec<(PlayerId, String)> = {
+        let h = host.lock().map_err(|_| poisoned())?;
+        h.seats
+            .iter()
+            .map(|d| (d.id, d.fingerprint.key()))
+            .collect()
+    };
+    let n = tokens_for.len();
+    let started = Instant::now();
+    let mut ready_tokens: Vec<Option<zenoh::liveliness::LivelinessToken>> =
+        (0..n).map(|_| None).collect();
+    let mut finished_at: Vec<Option<Instant>> = vec![None; n];
+    let mut done = vec![false; n];
+    let mut check = tokio::time::interval(Duration::from_millis(50));
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            c = control.recv() => match c {
+                Some((seat, Control::Ready)) => {
+                    let (id, fp) = &tokens_for[seat];
+                    let token = session.liveliness().declare_token(keys.ready_player(id.0, fp)).await;
+                    ready_tokens[seat] = Some(zerr(token).map_err(|e| NetError::Publish { who: id.to_string(), why: e.to_string() })?);
+                    info!("{id}: ready");
+                }
+                Some((seat, Control::Finished)) => finished_at[seat] = Some(Instant::now()),
+                Some((seat, Control::Leave(Leave::Done))) => {
+                    done[seat] = true;
+                    if done.iter().all(|&d| d) {
+                        return Ok(());
+                    }
+                }
+                None => return Ok(()),
+                Some((seat, Control::Leave(Leave::Aborted { reason }))) => {
+                    return Err(NetError::Aborted { player: tokens_for[seat].0, reason })
+                }
+                Some((seat, Control::Leave(Leave::CoordinatorGone { tick }))) => {
+                    return Err(NetError::CoordinatorGone { player: tokens_for[seat].0, tick })
+                }
+                Some((seat, Control::Leave(Leave::CutOff { tick }))) => {
+                    return Err(NetError::CutOff { player: tokens_for[seat].0, tick })
+                }
+                Some((_, Control::Failed(e @ NetError::SettingsMismatch { .. }))) => {
+                    // Keep this process's tokens up a moment, so that the
+                    // coordinator sees the mismatch too and says so.
+                    tokio::time::sleep(MISMATCH_GRACE).await;
+                    return Err(e);
+                }
+                Some((_, Control::Failed(e))) => return Err(e),
+            },
+            _ = check.tick() => {
+                let mut h = host.lock().map_err(|_| poisoned())?;
+                for (seat, d) in h.seats.iter().enumerate() {
+                    if ready_tokens[seat].is_none() && started.elapsed() > opts.startup_timeout {
+                        let missing: Vec<u32> = d.neighbours.difference(&d.seen).copied().collect();
+                        return Err(NetError::StartupTimeout {
+                            who: d.id.to_string(),
+                            after: opts.startup_timeout,
+                            missing: format!(
+                                "coordinator {}, neighbours not seen: {missing:?}",
+                                if d.coordinator_seen { "seen" } else { "not seen" }
+                            ),
+                        });
+                    }
+                }
+                if finished_at.iter().all(|f| f.is_some_and(|t| t.elapsed() > Duration::from_secs(10))) {
+                    // Done, and nobody said stop: leave anyway.
+                    return Ok(());
+                }
+                h.on_timer();
+                for (seat, d) in h.seats.iter().enumerate() {
+                    if ready_tokens[seat].is_some() && finished_at[seat].is_none() && d.last_activity.elapsed() > opts.idle_timeout {
+                        return Err(NetError::Idle { player: d.id, after: opts.idle_timeout, tick: d.player.next_tick() });
+                    }
+                }
+            }
+            _ = &mut shutdown => return Err(NetError::Interrupted(who.to_string())),
+        }
     }
-    Ok(PlayerOutcome {
-        last_tick,
-        drops: d.drops.clone(),
-    })
 }

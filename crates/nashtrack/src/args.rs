@@ -47,6 +47,17 @@ pub enum Command {
         #[command(flatten)]
         process: ProcessArgs,
     },
+    /// Several players in one process over one Zenoh session, each its own
+    /// state machine with its own keys and tokens; iterates between them
+    /// never leave the process.
+    Host {
+        /// The players: `A..B` (B excluded), `A..=B`, or a comma-separated
+        /// list of ids and ranges.
+        #[arg(long)]
+        ids: String,
+        #[command(flatten)]
+        process: ProcessArgs,
+    },
     /// The coordinator process: ticks, reports, errors, trace.
     Coordinator {
         #[command(flatten)]
@@ -83,6 +94,10 @@ pub enum Command {
         /// TLS; the default) or `tcp` (authenticated, not encrypted).
         #[arg(long, value_enum, default_value_t = Transport::Quic, requires = "secure")]
         transport: Transport,
+        /// Spread the players over this many host processes (`nashtrack
+        /// host`; default: one process per player).
+        #[arg(long)]
+        hosts: Option<usize>,
         /// Also start a watcher serving the run's live page at this address
         /// (e.g. 127.0.0.1:8080; see `nashtrack watch`).
         #[arg(long)]
@@ -580,5 +595,64 @@ impl RunArgs {
     /// Settings, validated, with the game and graph built.
     pub fn spec(&self) -> anyhow::Result<RunSpec> {
         Ok(self.settings()?.validate()?)
+    }
+}
+
+/// Parses `--ids`: `A..B` (B excluded), `A..=B`, or a comma-separated list
+/// of ids and ranges; every id below `players`, none twice.
+pub fn parse_ids(text: &str, players: usize) -> anyhow::Result<Vec<u32>> {
+    let bad = |why: String| anyhow::anyhow!("invalid `ids` {text:?}: {why}");
+    let mut ids = Vec::new();
+    for part in text.split(',').map(str::trim) {
+        let num = |s: &str| {
+            s.trim()
+                .parse::<u32>()
+                .map_err(|_| bad(format!("{s:?} is not a player id")))
+        };
+        let range = if let Some((a, b)) = part.split_once("..=") {
+            num(a)?..num(b)?.saturating_add(1)
+        } else if let Some((a, b)) = part.split_once("..") {
+            num(a)?..num(b)?
+        } else {
+            let i = num(part)?;
+            i..i + 1
+        };
+        if range.is_empty() {
+            return Err(bad(format!("{part:?} is empty")));
+        }
+        ids.extend(range);
+    }
+    if let Some(i) = ids.iter().find(|&&i| i as usize >= players) {
+        return Err(bad(format!("player {i} is not in 0..{players}")));
+    }
+    let mut sorted = ids.clone();
+    sorted.sort_unstable();
+    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
+        return Err(bad(format!("player {} is given twice", w[0])));
+    }
+    Ok(ids)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_ids;
+
+    #[test]
+    fn ids_parse_as_ranges_and_lists_and_bad_ones_are_refused() {
+        assert_eq!(parse_ids("0..3", 5).unwrap(), vec![0, 1, 2]);
+        assert_eq!(parse_ids("2..=4", 5).unwrap(), vec![2, 3, 4]);
+        assert_eq!(parse_ids("0, 3..5", 5).unwrap(), vec![0, 3, 4]);
+        assert_eq!(parse_ids("4", 5).unwrap(), vec![4]);
+        for (bad, why) in [
+            ("0..6", "player 5 is not in 0..5"),
+            ("3..3", "is empty"),
+            ("0..2,1", "player 1 is given twice"),
+            ("a..2", "\"a\" is not a player id"),
+            ("", "is not a player id"),
+            ("0..=4294967295", "is not in 0..5"),
+        ] {
+            let e = parse_ids(bad, 5).unwrap_err().to_string();
+            assert!(e.contains(why), "{bad}: {e}");
+        }
     }
 }

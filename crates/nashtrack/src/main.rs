@@ -88,6 +88,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             p.sched.apply()?;
             net::player(id, &p.run, &p.net, &p.faults)
         }
+        Command::Host { ids, process: p } => {
+            p.sched.apply()?;
+            net::host(&ids, &p.run, &p.net, &p.faults)
+        }
         Command::Coordinator { process: p, ticks } => {
             p.sched.apply()?;
             net::coordinator(net::CoordinatorArgs {
@@ -107,6 +111,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             secure,
             secrets_dir,
             transport,
+            hosts,
             watch,
             watch_linger,
         } => {
@@ -122,6 +127,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 secure,
                 secrets_dir: secrets_dir.as_deref(),
                 transport,
+                hosts,
                 watch: watch.as_deref(),
                 watch_linger,
             })
@@ -162,7 +168,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             println!(
                 "wrote {}, {} credential files, the run's CA {} and a certificate for each process and the router into {}",
                 s.dictionary().display(),
-                players + 1,
+                players + 2,
                 s.ca().display(),
                 dir.display()
             );

@@ -1,5 +1,6 @@
 //! Glue for the networked subcommands: player, coordinator, launch, router.
 
+use std::collections::BTreeSet;
 use std::net::TcpListener;
 use std::path::Path;
 use std::process::Stdio;
@@ -8,7 +9,7 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use nashtrack_core::{PlayerId, Row, RunFile, RunSpec};
 use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
-use nashtrack_net::player::{run_player, PlayerOptions};
+use nashtrack_net::player::{run_host, run_player, PlayerOptions};
 use tokio::process::{Child, Command};
 
 use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
@@ -45,6 +46,35 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyh
             outcome.last_tick,
             outcome.drops
         );
+        Ok(())
+    })
+}
+
+/// `nashtrack host --ids ...`: several players over one session.
+pub fn host(ids: &str, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyhow::Result<()> {
+    let spec = run.spec()?;
+    let ids: Vec<PlayerId> = crate::args::parse_ids(ids, spec.settings.players)?
+        .into_iter()
+        .map(PlayerId)
+        .collect();
+    let opts = PlayerOptions {
+        run: net.run_id,
+        startup_timeout: seconds("startup-timeout", net.startup_timeout)?,
+        idle_timeout: Duration::from_secs(120),
+        step_deadline: faults.step_deadline()?,
+    };
+    runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
+        let session = nashtrack_net::open(&net.zenoh(spec.settings.players)).await?;
+        let result = run_host(&session, &spec, &ids, &opts, shutdown_signal()).await;
+        let _ = session.close().await;
+        let outcomes = result?;
+        for (id, o) in ids.iter().zip(&outcomes) {
+            tracing::info!(
+                "{id} done after tick {:?}; dropped {}",
+                o.last_tick,
+                o.drops
+            );
+        }
         Ok(())
     })
 }
@@ -195,6 +225,8 @@ pub struct LaunchArgs<'a> {
     pub secure: bool,
     pub secrets_dir: Option<&'a Path>,
     pub transport: crate::args::Transport,
+    /// Host processes to spread the players over (`None`: one per player).
+    pub hosts: Option<usize>,
     /// Also start a watcher serving the page here.
     pub watch: Option<&'a str>,
     /// How long the watcher stays up after the run.
@@ -212,10 +244,21 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         None => Duration::ZERO,
     };
     let n = spec.settings.players;
+    let groups = match a.hosts {
+        None => (0..n as u32).map(|i| vec![i]).collect(),
+        Some(h) if (1..=n).contains(&h) && a.secure => {
+            bail!("`--hosts` with `--secure` is not supported yet: the ACL knows one player per user, a host speaks for {} (run hosts without --secure)", n.div_ceil(h))
+        }
+        Some(h) if (1..=n).contains(&h) => host_groups(n, h),
+        Some(h) => bail!("invalid `hosts`: must be in 1..={n} (the number of players), got {h}"),
+    };
+    let procs = groups.len();
     let ports: Vec<u16> = match a.base_port {
-        Some(p) if (p as usize) + n < 65536 && p > 0 => (0..=n as u16).map(|i| p + i).collect(),
-        Some(p) => bail!("invalid `base-port`: {p} + {n} players does not fit in 1..=65535"),
-        None => free_ports(n + 1)?,
+        Some(p) if (p as usize) + procs < 65536 && p > 0 => {
+            (0..=procs as u16).map(|i| p + i).collect()
+        }
+        Some(p) => bail!("invalid `base-port`: {p} + {procs} processes does not fit in 1..=65535"),
+        None => free_ports(procs + 1)?,
     };
     let run_id = a.run_id.unwrap_or_else(|| {
         std::process::id() as u64
@@ -270,11 +313,16 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         secrets,
         watch: a.watch.map(String::from),
         linger,
+        groups,
     };
     println!(
-        "launching {n} players and a coordinator on 127.0.0.1 ports {} (run {run_id:016x})",
+        "launching {n} players{} and a coordinator on 127.0.0.1 ports {} (run {run_id:016x})",
+        match a.hosts {
+            Some(h) => format!(" in {h} host processes"),
+            None => String::new(),
+        },
         match a.base_port {
-            Some(p) => format!("{p}..={}", plan.ports[n]),
+            Some(p) => format!("{p}..={}", plan.ports[procs]),
             None => format!("{:?}", plan.ports),
         }
     );
@@ -300,6 +348,15 @@ struct Plan {
     watch: Option<String>,
     /// How long it stays up after the run.
     linger: Duration,
+    /// The players of each player process, in order (one each, or hosts).
+    groups: Vec<Vec<u32>>,
+}
+
+/// `n` players over `h` hosts, in id order, sizes differing by one at most.
+fn host_groups(n: usize, h: usize) -> Vec<Vec<u32>> {
+    (0..h)
+        .map(|g| (g * n / h..(g + 1) * n / h).map(|i| i as u32).collect())
+        .collect()
 }
 
 /// The processes of a local run.
@@ -418,22 +475,46 @@ impl Plan {
             coord.arg("--realtime");
         }
         let coordinator = coord.spawn().context("cannot start the coordinator")?;
-        let mut players = Vec::with_capacity(n);
-        for i in 0..n {
-            let mut c = self.child("player", &player_user(i as u32), i + 1);
-            c.arg(format!("--id={i}"));
+        let mut players = Vec::with_capacity(self.groups.len());
+        // Which process each player is in.
+        let mut process_of = vec![0; n];
+        for (g, ids) in self.groups.iter().enumerate() {
+            ids.iter().for_each(|&i| process_of[i as usize] = g);
+        }
+        for (g, ids) in self.groups.iter().enumerate() {
+            let mut c = match (self.groups.len() == n, ids.as_slice()) {
+                (true, &[i]) => {
+                    let mut c = self.child("player", &player_user(i), g + 1);
+                    c.arg(format!("--id={i}"));
+                    c
+                }
+                _ => {
+                    let list: Vec<String> = ids.iter().map(u32::to_string).collect();
+                    let mut c = self.child("host", "", g + 1);
+                    c.arg(format!("--ids={}", list.join(",")));
+                    c
+                }
+            };
             if self.secrets.is_none() {
-                // Peers: the coordinator, and the lower-numbered neighbours.
+                // Peers: the coordinator, and the processes of the
+                // lower-numbered neighbours in other processes.
                 c.arg(format!("--connect={}", self.endpoint(0)));
-                for &(j, _) in spec.graph.neighbours(PlayerId(i as u32)) {
-                    if j.index() < i {
-                        c.arg(format!("--connect={}", self.endpoint(j.index() + 1)));
+                let mut to: BTreeSet<usize> = BTreeSet::new();
+                for &i in ids {
+                    for &(j, _) in spec.graph.neighbours(PlayerId(i)) {
+                        let other = process_of[j.index()];
+                        if other < g {
+                            to.insert(other);
+                        }
                     }
+                }
+                for other in to {
+                    c.arg(format!("--connect={}", self.endpoint(other + 1)));
                 }
             }
             players.push(
                 c.spawn()
-                    .with_context(|| format!("cannot start player {i}"))?,
+                    .with_context(|| format!("cannot start the process of players {ids:?}"))?,
             );
         }
         Ok(Children {
