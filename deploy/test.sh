@@ -4,9 +4,19 @@
 # the coordinator reports it clearly and exits non-zero; kills and restarts
 # one under --on-player-loss=continue and checks it rejoins; cuts one off
 # the network and puts it back and checks the run recovers.
+#
+# `deploy/test.sh sites` runs only steps 5 and 6 (three sites).
 set -uo pipefail
 cd "$(dirname "$0")"
 fail() { echo "deploy/test.sh: FAIL: $*"; exit 1; }
+only="${1:-all}"
+file=out-compose.yaml
+cleanup() { docker-compose -p "$project" -f "$file" down -v --remove-orphans >/dev/null 2>&1; }
+bin="${NASHTRACK_BIN:-$(ls -t ../target/release/nashtrack ../target/debug/nashtrack 2>/dev/null | head -n 1)}"
+[ -n "$bin" ] || { (cd .. && cargo build -p nashtrack) || exit 1; bin=../target/debug/nashtrack; }
+export NASHTRACK_BIN="$(cd "$(dirname "$bin")" && pwd)/$(basename "$bin")"
+bin="$NASHTRACK_BIN"
+if [ "$only" = all ]; then
 
 # 1. The demo to completion, its watch service polled while it runs: the
 # page is served and /state shows the run advancing, all five players alive.
@@ -53,7 +63,6 @@ project=nashtrack-fault
 NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=100000000" ./gen-compose.sh 5 > out-compose.yaml
 rm -f out/trace.csv
 docker-compose -p "$project" -f out-compose.yaml up -d >/dev/null 2>&1 || fail "compose up"
-cleanup() { docker-compose -p "$project" -f out-compose.yaml down -v --remove-orphans >/dev/null 2>&1; }
 trap cleanup EXIT
 for _ in $(seq 1 600); do
   [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
@@ -73,6 +82,8 @@ printf 'ok: killed player 2; the coordinator exited %s after %.2f s naming it (%
 cleanup
 
 
+fi
+
 # Steps 3 and 4 share: a fault-tolerant run of $1 ticks under project
 # $project, started and under way (4 KB of trace written)...
 start_tolerant() {
@@ -84,10 +95,11 @@ start_tolerant() {
     sleep 0.1
   done
 }
-# ...waiting up to $1 s for the coordinator to log "player 2 lost"...
+# ...waiting up to $1 s for the coordinator to log "player $victim lost"...
+victim=2
 await_loss() {
   for _ in $(seq 1 "$(($1 * 10))"); do
-    docker logs "${project}_coordinator_1" 2>&1 | grep -q "player 2 lost" && return 0
+    docker logs "${project}_coordinator_1" 2>&1 | grep -q "player $victim lost" && return 0
     sleep 0.1
   done
   return 1
@@ -99,12 +111,13 @@ await_recovery() {
   code=$(timeout 300 docker wait "${project}_coordinator_1") || fail "the run with a $1 did not finish"
   logs=$(docker logs "${project}_coordinator_1" 2>&1)
   [ "$code" = 0 ] || { echo "$logs" | tail -20; fail "the run with a $1 exited $code"; }
-  line=$(echo "$logs" | grep -E "player 2 lost at tick [0-9]+, rejoined at tick [0-9]+") || { echo "$logs" | tail -20; fail "player 2 did not rejoin after the $1"; }
+  line=$(echo "$logs" | grep -E "player $victim lost at tick [0-9]+, rejoined at tick [0-9]+") || { echo "$logs" | tail -20; fail "player $victim did not rejoin after the $1"; }
   degraded=$(echo "$logs" | grep -E "^degraded ticks")
   awk -F, -v from="$2" -v what="$1" 'NR == 2 { t0 = $3 } NR > 1 && $1 >= from { n++; sum += $3; if ($3 > m) m = $3 }
     END { printf "after the %s, k >= %d: mean tracking error %.4g, max %.4g (initial %.4g)\n", what, from, sum / n, m, t0; exit !(sum / n < 0.05 * t0 && m < 0.1 * t0) }' out/trace.csv || { echo "$degraded"; fail "the error did not come back under its bound after the $1"; }
 }
 
+if [ "$only" = all ]; then
 # 3. Crash and rejoin: with --on-player-loss=continue, player 2's container
 # is killed mid-run and started again; it rejoins and the error comes back.
 project=nashtrack-rejoin
@@ -138,4 +151,53 @@ await_recovery partition 3400
 others=$(echo "$logs" | grep -E "player [0134] lost at tick" | tr '\n' ';')
 [ -z "$others" ] || fail "players that were not cut off lost their sessions too: $others"
 printf 'ok: partition noticed after %.1f s, healed after %.1f s; %s; %s\n' "$noticed" "$healed" "$line" "$degraded"
-echo "deploy/test.sh: 4 passed, 0 failed"
+fi
+
+# 5. Three sites (deploy/gen-sites.sh): a router per site, linked over a
+# backbone network; players spread over the sites, two of them in one host
+# process. The run completes and its trace equals the simulator's.
+[ "$only" = all ] || ./build-image.sh >/dev/null || fail "cannot build the image"
+project=nashtrack-sites
+file=out-sites.yaml
+trap cleanup EXIT
+./gen-sites.sh > "$file"
+rm -f out/trace.csv
+start=$(date +%s.%N)
+docker-compose -p "$project" -f "$file" up --abort-on-container-exit --exit-code-from coordinator > out-sites.log 2>&1
+code=$?
+took=$(echo "$(date +%s.%N) - $start" | bc)
+[ "$code" = 0 ] || { tail -30 out-sites.log; fail "the three-site run exited $code"; }
+"$bin" sim --eps=0.05 --tau=10 --q=20 --ticks=1000 --out out/sites-sim.csv > /dev/null || fail "sim"
+cmp -s out/trace.csv out/sites-sim.csv || fail "the three-site trace differs from sim's"
+printf 'ok: three sites, routers linked, players 2 and 3 in one host: %.1f s, trace equals sim bit for bit\n' "$took"
+cleanup
+
+# 6. Site c's router cut off the backbone for about 6 s, with
+# --on-player-loss=continue: the coordinator goes on without player 4 (it
+# is the only player there), player 4 leaves when it loses the run and is
+# restarted, and rejoins once the routers are linked again.
+project=nashtrack-sites-cut
+NASHTRACK_FAULTS="--on-player-loss=continue" NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=4000" ./gen-sites.sh > "$file"
+rm -f out/trace.csv
+docker-compose -p "$project" -f "$file" up -d >/dev/null 2>&1 || fail "compose up"
+for _ in $(seq 1 600); do
+  [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
+  sleep 0.1
+done
+victim=4
+cut=$(date +%s.%N)
+docker network disconnect "${project}_backbone" "${project}_router-c_1" || fail "cannot cut site c's router off"
+await_loss 20 || fail "the coordinator did not notice site c's loss within 20 s"
+noticed=$(echo "$(date +%s.%N) - $cut" | bc)
+sleep "$(echo "6 - $noticed" | bc | awk '{ print ($1 > 0) ? $1 : 0 }')"
+docker network connect "${project}_backbone" "${project}_router-c_1" || fail "cannot link site c again"
+healed=$(echo "$(date +%s.%N) - $cut" | bc)
+await_recovery "cut of site c" 3400
+others=$(echo "$logs" | grep -E "player [0-3] lost at tick" | tr '\n' ';')
+[ -z "$others" ] || fail "players of the other sites lost their sessions too: $others"
+printf 'ok: site c cut off, noticed after %.1f s, linked again after %.1f s; %s; %s\n' "$noticed" "$healed" "$line" "$degraded"
+cleanup
+case "$only" in
+  all) echo "deploy/test.sh: 6 passed, 0 failed" ;;
+  *) echo "deploy/test.sh $only: 2 passed, 0 failed" ;;
+esac

@@ -98,6 +98,10 @@ pub enum Command {
         /// host`; default: one process per player).
         #[arg(long)]
         hosts: Option<usize>,
+        /// Run every process as a client of one `nashtrack router` instead
+        /// of as peers (what --secure does, without its authentication).
+        #[arg(long, conflicts_with = "secure")]
+        router: bool,
         /// Also start a watcher serving the run's live page at this address
         /// (e.g. 127.0.0.1:8080; see `nashtrack watch`).
         #[arg(long)]

@@ -112,6 +112,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             secrets_dir,
             transport,
             hosts,
+            router,
             watch,
             watch_linger,
         } => {
@@ -128,6 +129,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 secrets_dir: secrets_dir.as_deref(),
                 transport,
                 hosts,
+                router,
                 watch: watch.as_deref(),
                 watch_linger,
             })

@@ -227,6 +227,8 @@ pub struct LaunchArgs<'a> {
     pub transport: crate::args::Transport,
     /// Host processes to spread the players over (`None`: one per player).
     pub hosts: Option<usize>,
+    /// Every process a client of one `nashtrack router` (without --secure).
+    pub router: bool,
     /// Also start a watcher serving the page here.
     pub watch: Option<&'a str>,
     /// How long the watcher stays up after the run.
@@ -314,6 +316,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         watch: a.watch.map(String::from),
         linger,
         groups,
+        routed: a.secure || a.router,
     };
     println!(
         "launching {n} players{} and a coordinator on 127.0.0.1 ports {} (run {run_id:016x})",
@@ -350,6 +353,9 @@ struct Plan {
     linger: Duration,
     /// The players of each player process, in order (one each, or hosts).
     groups: Vec<Vec<u32>>,
+    /// Every process is a client of a router at the first port (secure
+    /// runs, and `--router`).
+    routed: bool,
 }
 
 /// `n` players over `h` hosts, in id order, sizes differing by one at most.
@@ -397,15 +403,19 @@ impl Plan {
             .arg(format!("--run-id={}", self.run_id))
             .kill_on_drop(true)
             .stdin(Stdio::null());
-        match &self.secrets {
-            Some(s) => {
+        match (&self.secrets, self.routed) {
+            (Some(s), _) => {
                 c.arg("--mode=client")
                     .arg(format!("--connect={}", self.endpoint(0)))
                     .arg("--credentials")
                     .arg(s.credentials(user));
                 self.tls(&mut c, user);
             }
-            None => {
+            (None, true) => {
+                c.arg("--mode=client")
+                    .arg(format!("--connect={}", self.endpoint(0)));
+            }
+            (None, false) => {
                 c.arg(format!("--listen={}", self.endpoint(own)));
             }
         }
@@ -424,6 +434,9 @@ impl Plan {
             .arg(format!("--connect={}", self.endpoint(0)))
             .kill_on_drop(true)
             .stdin(Stdio::null());
+        if self.routed && self.secrets.is_none() {
+            c.arg("--mode=client");
+        }
         if let Some(s) = &self.secrets {
             c.arg("--mode=client")
                 .arg("--credentials")
@@ -455,6 +468,15 @@ impl Plan {
                     .stdin(Stdio::null())
                     .stdout(Stdio::null());
                 self.tls(&mut r, nashtrack_net::security::ROUTER_USER);
+                Some(r.spawn().context("cannot start the router")?)
+            }
+            None if self.routed => {
+                let mut r = Command::new(&self.exe);
+                r.arg("router")
+                    .arg(format!("--listen={}", self.endpoint(0)))
+                    .kill_on_drop(true)
+                    .stdin(Stdio::null())
+                    .stdout(Stdio::null());
                 Some(r.spawn().context("cannot start the router")?)
             }
             None => None,
@@ -495,7 +517,7 @@ impl Plan {
                     c
                 }
             };
-            if self.secrets.is_none() {
+            if !self.routed {
                 // Peers: the coordinator, and the processes of the
                 // lower-numbered neighbours in other processes.
                 c.arg(format!("--connect={}", self.endpoint(0)));

@@ -1,0 +1,214 @@
+//! How a networked run's cost grows with N: `nashtrack launch` for N in
+//! {5, 20, 100, 200, 1000} robots players (the paper's game, generalised to
+//! any N; the paper's step sizes, tau = 1; ring graph), lockstep, as
+//!
+//! - one process per player, peers (the default),
+//! - 4 host processes (`--hosts 4`), peers,
+//! - one process per player, each a client of one router (`--router`),
+//! - 4 hosts through a router (`--hosts 4 --router`),
+//!
+//! and for each: ticks per second, start-up (from the first process to
+//! tick 0, as the coordinator measures it), peak memory of all the run's
+//! processes per player, network publications per tick (ticks, iterates
+//! of players with a neighbour in another process, reports), and CPU time
+//! (all processes) per publication. One process per player stops at
+//! N = 200 here: 1,000 processes do not fit this 2-core machine's
+//! scheduler in any useful way (see docs/benchmarks.md).
+//!
+//! `cargo bench -p nashtrack --bench scale` prints a markdown table;
+//! `NASHTRACK_SCALE=5,20` limits N.
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
+
+/// Children's CPU time so far (user + system of every waited-for
+/// descendant), from /proc/self/stat, in seconds.
+fn children_cpu() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the command name (which is in parentheses).
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .map(|v| v.parse().unwrap_or(0.0))
+        .collect();
+    // cutime and cstime are fields 16 and 17 of stat; here 14 and 15.
+    (f.get(13).unwrap_or(&0.0) + f.get(14).unwrap_or(&0.0)) / 100.0
+}
+
+/// Resident memory of every process whose command line holds `needle`, in
+/// bytes.
+fn rss_of(needle: &str) -> u64 {
+    let mut total = 0;
+    for e in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let p = e.path();
+        let Ok(cmd) = std::fs::read(p.join("cmdline")) else {
+            continue;
+        };
+        if !String::from_utf8_lossy(&cmd).contains(needle) {
+            continue;
+        }
+        let status = std::fs::read_to_string(p.join("status")).unwrap_or_default();
+        if let Some(kb) = status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmRSS:"))
+            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<u64>().ok())
+        {
+            total += kb * 1024;
+        }
+    }
+    total
+}
+
+#[derive(Clone, Copy)]
+struct Mode {
+    name: &'static str,
+    hosts: Option<usize>,
+    router: bool,
+}
+
+struct Measured {
+    ticks_per_second: f64,
+    startup: f64,
+    peak_rss: u64,
+    cpu: f64,
+    rows: u64,
+}
+
+fn run(mode: Mode, n: usize, ticks: u64, run_id: u64) -> Result<Measured, String> {
+    let json = std::env::temp_dir().join(format!("nashtrack-scale-{run_id}.json"));
+    let mut c = Command::new(BIN);
+    c.args(["launch", "--scenario=robots", "--out=/dev/null"])
+        .arg(format!("--players={n}"))
+        .arg(format!("--ticks={ticks}"))
+        .arg(format!("--run-id={run_id}"))
+        .arg(format!("--summary-json={}", json.display()))
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    if let Some(h) = mode.hosts {
+        c.arg(format!("--hosts={h}"));
+    }
+    if mode.router {
+        c.arg("--router");
+    }
+    let cpu0 = children_cpu();
+    let mut child = c.spawn().map_err(|e| e.to_string())?;
+    let needle = format!("--run-id={run_id}");
+    let mut peak = 0;
+    let started = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().map_err(|e| e.to_string())? {
+            break s;
+        }
+        if started.elapsed() > Duration::from_secs(600) {
+            let _ = child.kill();
+            return Err("over 600 s".into());
+        }
+        peak = peak.max(rss_of(&needle));
+        std::thread::sleep(Duration::from_millis(200));
+    };
+    let out = child.wait_with_output().map_err(|e| e.to_string())?;
+    if !status.success() {
+        let err = String::from_utf8_lossy(&out.stderr);
+        let last: Vec<&str> = err.lines().rev().take(3).collect();
+        return Err(format!("failed: {}", last.join(" / ")));
+    }
+    let cpu = children_cpu() - cpu0;
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).map_err(|e| e.to_string())?)
+            .map_err(|e| e.to_string())?;
+    let _ = std::fs::remove_file(&json);
+    let rows = v["rows"].as_u64().unwrap_or(0);
+    let wall = v["wall_seconds"].as_f64().unwrap_or(f64::NAN);
+    Ok(Measured {
+        ticks_per_second: rows.saturating_sub(1) as f64 / wall,
+        startup: v["startup_seconds"].as_f64().unwrap_or(f64::NAN),
+        peak_rss: peak,
+        cpu,
+        rows,
+    })
+}
+
+/// Publications per tick on the bus: the tick, each player's report, and
+/// the iterate of every player with a ring neighbour in another process.
+fn publications(n: usize, hosts: Option<usize>) -> usize {
+    let group = |i: usize| match hosts {
+        None => i,
+        Some(h) => (0..h).find(|g| i < (g + 1) * n / h).unwrap_or(h - 1),
+    };
+    let boundary = (0..n)
+        .filter(|&i| {
+            let (a, b) = ((i + n - 1) % n, (i + 1) % n);
+            group(a) != group(i) || group(b) != group(i)
+        })
+        .count();
+    1 + n + boundary
+}
+
+fn main() {
+    let only: Option<Vec<usize>> = std::env::var("NASHTRACK_SCALE")
+        .ok()
+        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect());
+    let ns = only.unwrap_or_else(|| vec![5, 20, 100, 200, 1000]);
+    let modes = [
+        Mode {
+            name: "process per player",
+            hosts: None,
+            router: false,
+        },
+        Mode {
+            name: "4 hosts",
+            hosts: Some(4),
+            router: false,
+        },
+        Mode {
+            name: "process per player, router",
+            hosts: None,
+            router: true,
+        },
+        Mode {
+            name: "4 hosts, router",
+            hosts: Some(4),
+            router: true,
+        },
+    ];
+    println!("| mode | N | ticks | ticks/s | start-up (s) | memory per player (MB) | publications per tick | CPU per publication (us) |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    let mut id = 0x5ca1e_0000u64 + std::process::id() as u64 * 64;
+    for &n in &ns {
+        let ticks = match n {
+            0..=5 => 2000,
+            6..=20 => 1000,
+            21..=100 => 300,
+            101..=200 => 150,
+            _ => 60,
+        };
+        for mode in modes {
+            if mode.hosts.is_none() && n > 200 {
+                println!(
+                    "| {} | {n} | – | not run: {n} processes on 2 cores | | | | |",
+                    mode.name
+                );
+                continue;
+            }
+            id += 1;
+            match run(mode, n, ticks, id) {
+                Ok(m) => {
+                    let pubs = publications(n, mode.hosts);
+                    let total = pubs as f64 * m.rows as f64;
+                    println!(
+                        "| {} | {n} | {} | {:.1} | {:.2} | {:.1} | {pubs} | {:.0} |",
+                        mode.name,
+                        m.rows - 1,
+                        m.ticks_per_second,
+                        m.startup,
+                        m.peak_rss as f64 / n as f64 / 1e6,
+                        m.cpu / total * 1e6,
+                    );
+                }
+                Err(e) => println!("| {} | {n} | – | {e} | | | | |", mode.name),
+            }
+        }
+    }
+}
