@@ -75,6 +75,14 @@ pub fn publisher(
 /// sends.
 pub const ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app), app: (worker_threads: 1))";
 
+/// The `ZENOH_RUNTIME` of `nashtrack host`: transmission keeps a runtime
+/// of its own, as for the router. A host answers one tick with a report per
+/// player (250 players of N = 1,000: 4 MB) from inside one callback, far
+/// more than a link's queue holds; with transmission on the callback's own
+/// thread the queue could never drain while the callback waits on it, and
+/// Zenoh closed the link ("Unable to push non droppable network message").
+pub const ZENOH_RUNTIME_HOST: &str = ZENOH_RUNTIME_ROUTER;
+
 /// The `ZENOH_RUNTIME` of `nashtrack router`: like [`ZENOH_RUNTIME`] but
 /// transmission keeps a runtime of its own. A router forwards every client's
 /// messages from inside its receive tasks, and N reports converge on the

@@ -1,22 +1,30 @@
 //! How a networked run's cost grows with N: `nashtrack launch` for N in
 //! {5, 20, 100, 200, 1000} robots players (the paper's game, generalised to
-//! any N; the paper's step sizes, tau = 1; ring graph), lockstep, as
+//! any N; the paper's step sizes and tau = 1 with q = 20, so that a
+//! player's history stays small; ring graph), lockstep, as
 //!
 //! - one process per player, peers (the default),
 //! - 4 host processes (`--hosts 4`), peers,
 //! - one process per player, each a client of one router (`--router`),
 //! - 4 hosts through a router (`--hosts 4 --router`),
 //!
-//! and for each: ticks per second, start-up (from the first process to
-//! tick 0, as the coordinator measures it), peak memory of all the run's
+//! and for each: ticks per second, start-up (the coordinator's, from its
+//! session to tick 0; and the whole launch's wall time minus the ticking,
+//! i.e. spawning every process to tick 0 plus the teardown: an upper
+//! bound), peak memory of all the run's
 //! processes per player, network publications per tick (ticks, iterates
 //! of players with a neighbour in another process, reports), and CPU time
 //! (all processes) per publication. One process per player stops at
 //! N = 200 here: 1,000 processes do not fit this 2-core machine's
 //! scheduler in any useful way (see docs/benchmarks.md).
 //!
-//! `cargo bench -p nashtrack --bench scale` prints a markdown table;
-//! `NASHTRACK_SCALE=5,20` limits N.
+//! Then what a watcher costs a run (docs/watch.md): N = 5, tau = 10, q = 20,
+//! lockstep, with and without `--watch` and a page reading its stream,
+//! alternated, ticks per second as the median of 3 each.
+//!
+//! `cargo bench -p nashtrack --bench scale` prints markdown tables;
+//! `NASHTRACK_SCALE=5,20` limits N (`NASHTRACK_SCALE=watch`: only the
+//! watcher's cost).
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -71,6 +79,8 @@ struct Mode {
 struct Measured {
     ticks_per_second: f64,
     startup: f64,
+    /// Launch's wall time minus the ticking.
+    overhead: f64,
     peak_rss: u64,
     cpu: f64,
     rows: u64,
@@ -79,7 +89,7 @@ struct Measured {
 fn run(mode: Mode, n: usize, ticks: u64, run_id: u64) -> Result<Measured, String> {
     let json = std::env::temp_dir().join(format!("nashtrack-scale-{run_id}.json"));
     let mut c = Command::new(BIN);
-    c.args(["launch", "--scenario=robots", "--out=/dev/null"])
+    c.args(["launch", "--scenario=robots", "--q=20", "--out=/dev/null"])
         .arg(format!("--players={n}"))
         .arg(format!("--ticks={ticks}"))
         .arg(format!("--run-id={run_id}"))
@@ -115,6 +125,7 @@ fn run(mode: Mode, n: usize, ticks: u64, run_id: u64) -> Result<Measured, String
         return Err(format!("failed: {}", last.join(" / ")));
     }
     let cpu = children_cpu() - cpu0;
+    let total = started.elapsed().as_secs_f64();
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).map_err(|e| e.to_string())?)
             .map_err(|e| e.to_string())?;
@@ -124,6 +135,7 @@ fn run(mode: Mode, n: usize, ticks: u64, run_id: u64) -> Result<Measured, String
     Ok(Measured {
         ticks_per_second: rows.saturating_sub(1) as f64 / wall,
         startup: v["startup_seconds"].as_f64().unwrap_or(f64::NAN),
+        overhead: total - wall,
         peak_rss: peak,
         cpu,
         rows,
@@ -146,10 +158,100 @@ fn publications(n: usize, hosts: Option<usize>) -> usize {
     1 + n + boundary
 }
 
+/// One lockstep run of N = 5, tau = 10 with or without a watcher and a
+/// page reading its stream; its ticks per second.
+fn watched_run(watch: bool, run_id: u64) -> f64 {
+    use std::io::{Read, Write};
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let json = std::env::temp_dir().join(format!("nashtrack-watch-{run_id}.json"));
+    let mut c = Command::new(BIN);
+    c.args([
+        "launch",
+        "--eps=0.05",
+        "--tau=10",
+        "--q=20",
+        "--ticks=3000",
+        "--out=/dev/null",
+    ])
+    .arg(format!("--run-id={run_id}"))
+    .arg(format!("--summary-json={}", json.display()))
+    .stdout(Stdio::null())
+    .stderr(Stdio::null());
+    if watch {
+        c.arg(format!("--watch=127.0.0.1:{port}"))
+            .arg("--watch-linger=0");
+    }
+    let mut child = c.spawn().unwrap();
+    let reader = watch.then(|| {
+        std::thread::spawn(move || {
+            let limit = Instant::now() + Duration::from_secs(30);
+            let mut s = loop {
+                match std::net::TcpStream::connect(("127.0.0.1", port)) {
+                    Ok(s) => break s,
+                    Err(_) if Instant::now() < limit => {
+                        std::thread::sleep(Duration::from_millis(20))
+                    }
+                    Err(e) => panic!("no watcher: {e}"),
+                }
+            };
+            write!(s, "GET /events HTTP/1.1\r\nHost: x\r\n\r\n").unwrap();
+            let mut buf = vec![0u8; 1 << 16];
+            let mut got = 0usize;
+            while let Ok(n) = s.read(&mut buf) {
+                if n == 0 {
+                    break;
+                }
+                got += n;
+            }
+            got
+        })
+    });
+    assert!(child.wait().unwrap().success());
+    if let Some(r) = reader {
+        assert!(r.join().unwrap() > 0, "the page got nothing");
+    }
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let _ = std::fs::remove_file(&json);
+    v["rows"].as_u64().unwrap() as f64 / v["wall_seconds"].as_f64().unwrap()
+}
+
+fn watcher_cost() {
+    let mut without = Vec::new();
+    let mut with = Vec::new();
+    let base = 0x3a7e_0000u64 + std::process::id() as u64 * 16;
+    for i in 0..3 {
+        without.push(watched_run(false, base + 2 * i));
+        with.push(watched_run(true, base + 2 * i + 1));
+    }
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (a, b) = (median(&mut without), median(&mut with));
+    println!();
+    println!("| N = 5, tau = 10, lockstep | ticks/s (median of 3) |");
+    println!("| --- | --- |");
+    println!("| no watcher | {a:.0} |");
+    println!("| `--watch` and a page reading the stream | {b:.0} |");
+    println!("| ratio | {:.3} |", b / a);
+}
+
 fn main() {
-    let only: Option<Vec<usize>> = std::env::var("NASHTRACK_SCALE")
-        .ok()
-        .map(|s| s.split(',').filter_map(|v| v.trim().parse().ok()).collect());
+    let which = std::env::var("NASHTRACK_SCALE").unwrap_or_default();
+    if which == "watch" {
+        return watcher_cost();
+    }
+    let only: Option<Vec<usize>> = (!which.is_empty()).then(|| {
+        which
+            .split(',')
+            .filter_map(|v| v.trim().parse().ok())
+            .collect()
+    });
     let ns = only.unwrap_or_else(|| vec![5, 20, 100, 200, 1000]);
     let modes = [
         Mode {
@@ -173,8 +275,8 @@ fn main() {
             router: true,
         },
     ];
-    println!("| mode | N | ticks | ticks/s | start-up (s) | memory per player (MB) | publications per tick | CPU per publication (us) |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
+    println!("| mode | N | ticks | ticks/s | start-up (s) | launch to tick 0 + teardown (s) | memory per player (MB) | publications per tick | CPU per publication (us) |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     let mut id = 0x5ca1e_0000u64 + std::process::id() as u64 * 64;
     for &n in &ns {
         let ticks = match n {
@@ -198,17 +300,21 @@ fn main() {
                     let pubs = publications(n, mode.hosts);
                     let total = pubs as f64 * m.rows as f64;
                     println!(
-                        "| {} | {n} | {} | {:.1} | {:.2} | {:.1} | {pubs} | {:.0} |",
+                        "| {} | {n} | {} | {:.1} | {:.2} | {:.1} | {:.1} | {pubs} | {:.0} |",
                         mode.name,
                         m.rows - 1,
                         m.ticks_per_second,
                         m.startup,
+                        m.overhead,
                         m.peak_rss as f64 / n as f64 / 1e6,
                         m.cpu / total * 1e6,
                     );
                 }
-                Err(e) => println!("| {} | {n} | – | {e} | | | | |", mode.name),
+                Err(e) => println!("| {} | {n} | – | {e} | | | | | |", mode.name),
             }
         }
+    }
+    if which.is_empty() {
+        watcher_cost();
     }
 }

@@ -63,7 +63,12 @@ pub fn host(ids: &str, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyh
         idle_timeout: Duration::from_secs(120),
         step_deadline: faults.step_deadline()?,
     };
-    runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
+    // A host of one is a player process, on its threading.
+    let layout = match ids.len() {
+        1 => nashtrack_net::ZENOH_RUNTIME,
+        _ => nashtrack_net::ZENOH_RUNTIME_HOST,
+    };
+    runtime(Some(layout))?.block_on(async {
         let session = nashtrack_net::open(&net.zenoh(spec.settings.players)).await?;
         let result = run_host(&session, &spec, &ids, &opts, shutdown_signal()).await;
         let _ = session.close().await;
@@ -241,9 +246,12 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     let spec = a.run.spec()?;
     seconds("tick-timeout", a.ticks.tick_timeout)?;
     a.faults.policy()?;
-    let linger = match a.watch {
-        Some(_) => seconds("watch-linger", a.watch_linger)?,
-        None => Duration::ZERO,
+    let linger = match (a.watch, a.watch_linger) {
+        (None, _) => Duration::ZERO,
+        (Some(_), s) if s.is_finite() && (0.0..1e9).contains(&s) => Duration::from_secs_f64(s),
+        (Some(_), s) => {
+            bail!("invalid `watch-linger`: must be a number of seconds in [0, 1e9), got {s}")
+        }
     };
     let n = spec.settings.players;
     let groups = match a.hosts {
