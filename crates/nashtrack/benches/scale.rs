@@ -277,7 +277,7 @@ fn main() {
     ];
     println!("| mode | N | ticks | ticks/s | start-up (s) | launch to tick 0 + teardown (s) | memory per player (MB) | publications per tick | CPU per publication (us) |");
     println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
-    let mut id = 0x5ca1e_0000u64 + std::process::id() as u64 * 64;
+    let mut id = 0x0005_ca1e_0000_u64 + std::process::id() as u64 * 64;
     for &n in &ns {
         let ticks = match n {
             0..=5 => 2000,
