@@ -2507,11 +2507,14 @@ mod browser {
             r["result"]["value"].clone()
         }
 
-        /// Waits until `expression` is true in the page.
+        /// Waits until `expression` is true in the page (an expression
+        /// that throws, e.g. while the page is still loading, is not yet
+        /// true).
         pub fn wait(&mut self, limit: Duration, expression: &str) {
             let start = Instant::now();
+            let guarded = format!("(() => {{ try {{ return ({expression}) === true; }} catch (e) {{ return false; }} }})()");
             while start.elapsed() < limit {
-                if self.eval(expression) == json!(true) {
+                if self.eval(&guarded) == json!(true) {
                     return;
                 }
                 std::thread::sleep(Duration::from_millis(100));
@@ -2605,6 +2608,10 @@ fn the_watch_page_shows_a_live_launch_in_a_real_browser() {
     // The page, in a real browser: the curve grows, the tick counter
     // advances, the plane shows the five players and their targets.
     let mut b = browser::Browser::open(&chromium, &format!("http://{addr}/"));
+    b.wait(
+        Duration::from_secs(60),
+        "document.readyState === 'complete' && document.getElementById('tracking') !== null",
+    );
     b.wait(
         Duration::from_secs(60),
         "document.getElementById('tracking').points.numberOfItems > 5",
