@@ -81,17 +81,19 @@ pub const ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), net
 /// link's queue holds; with transmission on the callback's own thread the
 /// queue could never drain while the callback waits on it, and Zenoh
 /// closed the link ("Unable to push non droppable network message").
-pub const ZENOH_RUNTIME_HOST: &str =
-    "(rx: (handover: app), acc: (handover: app), net: (handover: app), app: (worker_threads: 1))";
+pub const ZENOH_RUNTIME_HOST: &str = ZENOH_RUNTIME_ROUTER;
 
-/// The `ZENOH_RUNTIME` of `nashtrack router`: Zenoh's own layout (receive
-/// and transmit on runtimes of their own), two application workers. A
-/// router forwards every client's messages from inside its receive tasks
-/// and blocks when a destination's queue is full. With every link's
-/// receiving handed over to one thread (the layout before session 6), one
-/// such block stopped the router reading from every link: at N = 1,000 on
-/// 4 hosts, a host blocked sending its reports to the router, the router
-/// blocked forwarding to that host, and Zenoh closed the link after its
-/// wait limit. With receiving on its own runtime the run goes on (18 ticks/s,
-/// docs/benchmarks.md).
-pub const ZENOH_RUNTIME_ROUTER: &str = "(app: (worker_threads: 2))";
+/// The `ZENOH_RUNTIME` of `nashtrack router`: like [`ZENOH_RUNTIME`] but
+/// transmission keeps a runtime of its own. A router forwards every client's
+/// messages from inside its receive tasks, and N reports converge on the
+/// coordinator's one link; at N = 16 or more they could fill that link's
+/// queue before a shared thread got round to transmitting.
+///
+/// Known limit (docs/benchmarks.md): with every link's receiving on one
+/// thread, a forward blocked on a full queue stops the router reading every
+/// link, which deadlocks N = 1,000 on 4 hosts through a router. Zenoh's own
+/// layout (`ZENOH_RUNTIME='(app: (worker_threads: 2))' nashtrack router`)
+/// runs that at 16.9 ticks/s, but stalled the three-site compose test once,
+/// so it is not the default.
+pub const ZENOH_RUNTIME_ROUTER: &str =
+    "(rx: (handover: app), acc: (handover: app), net: (handover: app), app: (worker_threads: 1))";
