@@ -496,8 +496,13 @@ impl View {
 
     /// Bytes that were not a message of the run arrived: counted as a
     /// refusal (a sign of a hostile or mismatched publisher).
-    pub fn count_refused(&mut self, _now: Duration) {
+    pub fn count_refused(&mut self) {
         self.rejected += 1;
+    }
+
+    /// Players the view knows of.
+    pub fn players(&self) -> usize {
+        self.players.len()
     }
 
     /// Nothing of the run seen `REACH_TIMEOUT` after the view opened.

@@ -279,11 +279,14 @@ impl Driver {
         // would cost a thread hand-off on the critical path. So do their
         // snapshots, which the supervisor publishes for watchers.
         self.rows.push(row);
-        if self.watched {
-            self.snapshots.push(self.referee.snapshot(&row));
-        }
-        if row.k == 0 {
-            self.first = Some(self.referee.snapshot(&row));
+        if self.watched || row.k == 0 {
+            let snapshot = self.referee.snapshot(&row);
+            if row.k == 0 {
+                self.first = Some(snapshot.clone());
+            }
+            if self.watched {
+                self.snapshots.push(snapshot);
+            }
         }
         // The report deadline counts from when the tick goes out.
         let (at, sent) = self.due(row.k + 1);

@@ -279,18 +279,21 @@ impl Driver {
                 }
             }
             let (publisher, env) = match t {
-                Transmit::Iterate { .. } if self.iterate_pub.is_none() => continue,
-                Transmit::Iterate { k, s, x } => (
-                    self.iterate_pub.as_ref().unwrap_or(&self.report_pub),
-                    Envelope {
-                        version: VERSION,
-                        run: self.run,
-                        sender: self.id.0,
-                        k,
-                        s,
-                        payload: Payload::Iterate { x: x.to_vec() },
-                    },
-                ),
+                // Only neighbours in other processes read the bus.
+                Transmit::Iterate { k, s, x } => match &self.iterate_pub {
+                    None => continue,
+                    Some(p) => (
+                        p,
+                        Envelope {
+                            version: VERSION,
+                            run: self.run,
+                            sender: self.id.0,
+                            k,
+                            s,
+                            payload: Payload::Iterate { x: x.to_vec() },
+                        },
+                    ),
+                },
                 Transmit::Report { k, x } => {
                     let payload = Payload::Report {
                         x: x.to_vec(),

@@ -72,9 +72,8 @@ impl Watched {
 
     /// Counts bytes that were not a message of the run.
     pub fn malformed(&self) {
-        let now = self.now();
         if let Ok(mut v) = self.view.lock() {
-            v.count_refused(now);
+            v.count_refused();
         }
     }
 
@@ -109,29 +108,28 @@ async fn state(Extract(w): Extract<Arc<Watched>>) -> Response {
     }
 }
 
-/// One page's stream: an update every period with what it has not seen.
+/// One page's stream: an update every period (every fifth above [`MANY`]
+/// players) with what it has not seen.
 fn updates(w: Arc<Watched>) -> impl Stream<Item = Result<Event, Infallible>> {
     let mut tick = tokio::time::interval(PERIOD);
     // A page that reads slowly skips beats rather than queueing them.
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     stream::unfold(
         (w, Cursor::default(), tick, 0u64),
-        |(w, mut cursor, mut tick, beat)| async move {
+        |(w, mut cursor, mut tick, mut beat)| async move {
             loop {
                 tick.tick().await;
-                let many = w
-                    .with(|v, _| v.state(Duration::ZERO).players.len() > MANY)
-                    .unwrap_or(false);
-                if many && beat % 5 != 0 {
-                    continue;
+                beat += 1;
+                let many = w.with(|v, _| v.players() > MANY).unwrap_or(false);
+                if !many || beat % 5 == 1 {
+                    break;
                 }
-                break;
             }
             let json = w
                 .with(|v, now| serde_json::to_string(&v.update(&mut cursor, now)))
                 .and_then(Result::ok)
                 .unwrap_or_else(|| "{}".into());
-            Some((Ok(Event::default().data(json)), (w, cursor, tick, beat + 1)))
+            Some((Ok(Event::default().data(json)), (w, cursor, tick, beat)))
         },
     )
 }
@@ -162,4 +160,55 @@ pub async fn serve(
         .with_graceful_shutdown(shutdown)
         .await?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use futures_util::StreamExt;
+    use nashtrack_core::observe::RunStatus;
+
+    fn status(players: u32) -> RunStatus {
+        RunStatus {
+            players,
+            dim: 2,
+            ticks: 100,
+            h: 0.1,
+            steps: 1,
+            realtime: false,
+            game: "robots".into(),
+            settings: String::new(),
+            ready: 0,
+            started: false,
+            rows: 0,
+            missed_deadlines: 0,
+            degraded_ticks: 0,
+            coordinator_drops: 0,
+            player_drops: vec![0; players as usize],
+            lost: vec![],
+        }
+    }
+
+    /// A page keeps getting updates, every period for a small run and
+    /// every fifth period above `MANY` players (it once got one and then
+    /// none: the beat was counted only when an update went out).
+    #[tokio::test]
+    async fn a_page_keeps_getting_updates_for_small_and_large_runs() {
+        for (players, period) in [(5, PERIOD), (MANY as u32 + 1, PERIOD * 5)] {
+            let w = Watched::new("run 1");
+            w.handle(Observation::Status(status(players))).unwrap();
+            let mut s = Box::pin(updates(w));
+            let _first: Event = s.next().await.unwrap().unwrap();
+            let start = tokio::time::Instant::now();
+            for _ in 0..3 {
+                let _update: Event = tokio::time::timeout(period * 3, s.next())
+                    .await
+                    .expect("no update came")
+                    .unwrap()
+                    .unwrap();
+            }
+            let took = start.elapsed();
+            assert!(took >= period * 3 - PERIOD / 2, "{players}: {took:?}");
+        }
+    }
 }

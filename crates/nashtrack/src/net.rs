@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use nashtrack_core::{PlayerId, Row, RunFile, RunSpec};
 use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
-use nashtrack_net::player::{run_host, run_player, PlayerOptions};
+use nashtrack_net::player::{run_host, PlayerOptions};
 use tokio::process::{Child, Command};
 
 use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
@@ -29,25 +29,7 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyh
     }
     // A player process keeps only its own cost (a game file's others are
     // dropped once the whole file has been validated).
-    let spec = spec.for_player(PlayerId(id));
-    let opts = PlayerOptions {
-        run: net.run_id,
-        startup_timeout: seconds("startup-timeout", net.startup_timeout)?,
-        idle_timeout: Duration::from_secs(120),
-        step_deadline: faults.step_deadline()?,
-    };
-    runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
-        let session = nashtrack_net::open(&net.zenoh(spec.settings.players)).await?;
-        let result = run_player(&session, &spec, PlayerId(id), &opts, shutdown_signal()).await;
-        let _ = session.close().await;
-        let outcome = result?;
-        tracing::info!(
-            "player {id} done after tick {:?}; dropped {}",
-            outcome.last_tick,
-            outcome.drops
-        );
-        Ok(())
-    })
+    players(&spec.for_player(PlayerId(id)), &[PlayerId(id)], net, faults)
 }
 
 /// `nashtrack host --ids ...`: several players over one session.
@@ -57,6 +39,16 @@ pub fn host(ids: &str, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyh
         .into_iter()
         .map(PlayerId)
         .collect();
+    players(&spec, &ids, net, faults)
+}
+
+/// Runs players `ids` of `spec` in this process over one session.
+fn players(
+    spec: &RunSpec,
+    ids: &[PlayerId],
+    net: &NetArgs,
+    faults: &FaultArgs,
+) -> anyhow::Result<()> {
     let opts = PlayerOptions {
         run: net.run_id,
         startup_timeout: seconds("startup-timeout", net.startup_timeout)?,
@@ -70,10 +62,9 @@ pub fn host(ids: &str, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyh
     };
     runtime(Some(layout))?.block_on(async {
         let session = nashtrack_net::open(&net.zenoh(spec.settings.players)).await?;
-        let result = run_host(&session, &spec, &ids, &opts, shutdown_signal()).await;
+        let result = run_host(&session, spec, ids, &opts, shutdown_signal()).await;
         let _ = session.close().await;
-        let outcomes = result?;
-        for (id, o) in ids.iter().zip(&outcomes) {
+        for (id, o) in ids.iter().zip(&result?) {
             tracing::info!(
                 "{id} done after tick {:?}; dropped {}",
                 o.last_tick,
