@@ -39,7 +39,7 @@ pub struct Tick {
 }
 
 /// One line of the trace.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Row {
     /// The tick number.
     pub k: u64,
@@ -49,6 +49,14 @@ pub struct Row {
     pub tracking_error: f64,
     /// `|x_k - 1_N (x) mean_i x^i_k|`.
     pub consensus_error: f64,
+    /// A constrained game's largest violation at this tick: of each
+    /// player's own strategy (its own block of its own report) against its
+    /// own sets (the distance), and of each shared constraint by the
+    /// players' own strategies (`max(0, sum_i a_i . x_i - b)`).
+    pub violation: Option<f64>,
+    /// With [`Coordinator::with_strategies`]: `x*(t_k)` (`N d` entries),
+    /// then each player's own block of its own report (`N d`).
+    pub strategies: Option<Arc<[f64]>>,
 }
 
 /// Why a run cannot go on.
@@ -155,6 +163,12 @@ pub struct Coordinator {
     rejoining: Vec<(PlayerId, u64)>,
     absences: Vec<Absence>,
     degraded: Vec<u64>,
+    /// The game's constraints, for the violation column.
+    constraints: Option<Arc<crate::constraints::Constraints>>,
+    /// Rows carry `x*(t_k)` and the players' own strategies.
+    strategies: bool,
+    own: Vec<f64>,
+    stack: Vec<f64>,
 }
 
 impl Coordinator {
@@ -174,7 +188,11 @@ impl Coordinator {
             ticks,
             h,
             steps,
+            constraints: game.constraints(),
             solver: NashSolver::new(game)?,
+            strategies: false,
+            own: vec![0.0; n],
+            stack: Vec::new(),
             current: None,
             reports: vec![0.0; shape.players * n],
             received: vec![false; shape.players],
@@ -199,6 +217,18 @@ impl Coordinator {
     pub fn with_loss_policy(mut self, policy: LossPolicy) -> Self {
         self.policy = policy;
         self
+    }
+
+    /// Makes every row carry `x*(t_k)` and each player's own strategy
+    /// ([`Row::strategies`], the trace's `--trace-strategies` columns).
+    pub fn with_strategies(mut self, on: bool) -> Self {
+        self.strategies = on;
+        self
+    }
+
+    /// As [`Coordinator::with_strategies`], on a built coordinator.
+    pub fn set_strategies(&mut self, on: bool) {
+        self.strategies = on;
     }
 
     /// Number of ticks after tick 0.
@@ -500,11 +530,29 @@ impl Coordinator {
                 consensus += e * e;
             }
         }
+        if self.constraints.is_some() || self.strategies {
+            for i in 0..players {
+                let b = self.shape.block(PlayerId(i as u32));
+                self.own[b.clone()].copy_from_slice(&self.reports[i * n + b.start..i * n + b.end]);
+            }
+        }
+        let violation = self
+            .constraints
+            .as_ref()
+            .map(|c| c.violation(tick.t, &self.own, &mut self.stack));
+        let strategies = self.strategies.then(|| {
+            let mut v = Vec::with_capacity(2 * n);
+            v.extend_from_slice(&self.reference);
+            v.extend_from_slice(&self.own);
+            Arc::from(v)
+        });
         Row {
             k: tick.k,
             t: tick.t,
             tracking_error: tracking.sqrt(),
             consensus_error: consensus.sqrt(),
+            violation,
+            strategies,
         }
     }
 

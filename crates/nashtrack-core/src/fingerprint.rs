@@ -52,7 +52,7 @@ impl Fingerprint {
         f.predictor = Some(predictor.to_string());
         let text = |v: Option<String>| v.unwrap_or_default();
         let num = |v: Option<String>| v.unwrap_or_default();
-        let values: [String; 13] = [
+        let values: [String; 15] = [
             text(f.scenario),
             s.game
                 .as_ref()
@@ -67,6 +67,8 @@ impl Fingerprint {
             num(f.eps.map(|v| v.to_string())),
             num(f.h.map(|v| v.to_string())),
             num(f.tau.map(|v| v.to_string())),
+            num(f.sigma.map(|v| v.to_string())),
+            num(f.zeta.map(|v| v.to_string())),
             num(f.ticks.map(|v| v.to_string())),
             num(f.seed.map(|v| v.to_string())),
         ];

@@ -7,6 +7,8 @@
 
 use std::fmt::Debug;
 
+use std::sync::Arc;
+
 use nalgebra::DMatrix;
 
 use crate::ids::{PlayerId, Shape};
@@ -169,7 +171,14 @@ pub trait Game: Send + Sync + Debug {
     /// The game as a process of player `i` keeps it, when it can hold
     /// less than the whole game (a game file keeps only player `i`'s
     /// cost); `None` when there is nothing to drop.
-    fn restricted_to(&self, _i: PlayerId) -> Option<std::sync::Arc<dyn Game>> {
+    fn restricted_to(&self, _i: PlayerId) -> Option<Arc<dyn Game>> {
+        None
+    }
+
+    /// The game's local sets and shared constraints, if it has any
+    /// (docs/constraints.md): the referee then tracks the variational
+    /// equilibrium, and each player projects onto its own set.
+    fn constraints(&self) -> Option<Arc<crate::constraints::Constraints>> {
         None
     }
 
@@ -184,13 +193,13 @@ pub trait Game: Send + Sync + Debug {
 /// The static special case: a game whose costs are frozen at instant `t0`.
 #[derive(Debug)]
 pub struct Frozen {
-    inner: std::sync::Arc<dyn Game>,
+    inner: Arc<dyn Game>,
     t0: f64,
 }
 
 impl Frozen {
     /// `inner` with its costs frozen at `t0`.
-    pub fn new(inner: std::sync::Arc<dyn Game>, t0: f64) -> Self {
+    pub fn new(inner: Arc<dyn Game>, t0: f64) -> Self {
         Frozen { inner, t0 }
     }
 }

@@ -10,6 +10,9 @@
 //! - [`predictor`]: the prediction step (eq. `yuce`) behind one interface.
 //! - [`player`]: the player state machine (prediction + `tau` correction
 //!   steps, eq. `correctstep`).
+//! - [`constraints`]: local sets and shared constraints of constrained
+//!   games (projection, the players' multipliers); [`kkt`] the referee's
+//!   variational equilibrium.
 //! - [`coordinator`]: the referee that issues ticks and computes errors;
 //!   [`solver`] computes its reference equilibrium `x*(t)`.
 //! - [`settings`]: run settings, validated once, and the objects built
@@ -25,6 +28,7 @@
 
 #![warn(missing_docs)]
 
+pub mod constraints;
 pub mod coordinator;
 pub mod fingerprint;
 pub mod formula;
@@ -32,6 +36,7 @@ pub mod game;
 pub mod games;
 pub mod graph;
 pub mod ids;
+pub mod kkt;
 pub mod observe;
 pub mod player;
 pub mod predictor;

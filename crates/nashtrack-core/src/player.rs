@@ -38,6 +38,7 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
+use crate::constraints::{Dual, OwnAt, OwnConstraints};
 use crate::game::PlayerCost;
 use crate::ids::{PlayerId, Shape};
 use crate::predictor::{History, Predictor, RoundInput};
@@ -333,6 +334,33 @@ pub struct Player {
     events: VecDeque<PlayerEvent>,
     /// The player has left the run (told the driver to).
     left: bool,
+    /// A constrained game: the player's own sets and its share of the
+    /// shared constraints ([`Player::constrained`]).
+    constrained: Option<Box<Constrained>>,
+}
+
+/// What a player of a constrained game keeps besides its estimate: its own
+/// sets and rows of the shared constraints, their values at the instant
+/// last corrected, its multipliers, and the buffer its iterates go out in
+/// (`[x (N d), lambda (m), z (m)]`).
+#[derive(Debug)]
+struct Constrained {
+    own: OwnConstraints,
+    /// The constraints at `at` (bits of `t`).
+    now: Option<(u64, OwnAt)>,
+    dual: Dual,
+    wire: Vec<f64>,
+    stack: Vec<f64>,
+}
+
+impl Constrained {
+    /// Evaluates the constraints at `t` unless they are already.
+    fn refresh(&mut self, t: f64) {
+        if self.now.as_ref().map(|(b, _)| *b) != Some(t.to_bits()) {
+            let at = self.own.at(t, &mut self.stack);
+            self.now = Some((t.to_bits(), at));
+        }
+    }
 }
 
 /// What happened to a player, for its driver to act on or to log.
@@ -453,6 +481,58 @@ impl Player {
             wait: None,
             events: VecDeque::new(),
             left: false,
+            constrained: None,
+        }
+    }
+
+    /// Makes this a player of a constrained game (docs/constraints.md):
+    /// each correction step projects its own block onto its own set at the
+    /// tick's instant, and, when there are shared constraints, prices them
+    /// with its multipliers (`sigma` the dual step, `zeta` the auxiliary's
+    /// consensus step, validated by the settings). Its iterates then carry
+    /// `[x, lambda, z]` (`N d + 2 m` entries), and so must its neighbours'.
+    pub fn constrained(mut self, own: OwnConstraints, sigma: f64, zeta: f64) -> Self {
+        let m = own.multipliers();
+        let len = self.shape.len() + 2 * m;
+        for b in &mut self.inbox {
+            for slot in &mut b.slots {
+                slot.resize(len, 0.0);
+            }
+        }
+        self.constrained = Some(Box::new(Constrained {
+            own,
+            now: None,
+            dual: Dual::new(m, sigma, zeta),
+            wire: vec![0.0; len],
+            stack: Vec::new(),
+        }));
+        self
+    }
+
+    /// Entries of an iterate this player sends and takes: `N d`, plus two
+    /// per shared constraint in a constrained game.
+    pub fn iterate_len(&self) -> usize {
+        self.shape.len() + self.constrained.as_ref().map_or(0, |c| 2 * c.dual.len())
+    }
+
+    /// The multipliers of the shared constraints (empty without them).
+    pub fn multipliers(&self) -> &[f64] {
+        self.constrained.as_ref().map_or(&[], |c| c.dual.lambda())
+    }
+
+    /// The correction iterate as it goes out: the estimate, followed in a
+    /// game with shared constraints by the multipliers and auxiliaries.
+    fn correction_iterate(&mut self) -> &[f64] {
+        match &mut self.constrained {
+            Some(c) if !c.dual.is_empty() => {
+                let n = self.x.len();
+                let m = c.dual.len();
+                c.wire[..n].copy_from_slice(&self.x);
+                c.wire[n..n + m].copy_from_slice(c.dual.lambda());
+                c.wire[n + m..].copy_from_slice(c.dual.z());
+                &c.wire
+            }
+            _ => &self.x,
         }
     }
 
@@ -689,9 +769,9 @@ impl Player {
         let Some(slot) = self.inbox.iter().position(|b| b.id == from) else {
             return Err(Rejected::NotNeighbour(from));
         };
-        if x.len() != self.shape.len() {
+        if x.len() != self.iterate_len() {
             return Err(Rejected::WrongDimension {
-                expected: self.shape.len(),
+                expected: self.iterate_len(),
                 got: x.len(),
             });
         }
@@ -1027,7 +1107,7 @@ impl Player {
                 Some(Transmit::Iterate {
                     k: next,
                     s: 0,
-                    x: &self.x,
+                    x: self.correction_iterate(),
                 })
             }
             Phase::Idle { .. } | Phase::Diverged { .. } => None,
@@ -1067,7 +1147,11 @@ impl Player {
                     t,
                     sent: true,
                 };
-                Some(Transmit::Iterate { k, s, x: &self.x })
+                Some(Transmit::Iterate {
+                    k,
+                    s,
+                    x: self.correction_iterate(),
+                })
             }
             Phase::Correcting {
                 k,
@@ -1197,7 +1281,7 @@ impl Player {
             Some(Transmit::Iterate {
                 k,
                 s: s + 1,
-                x: &self.x,
+                x: self.correction_iterate(),
             })
         }
     }
@@ -1221,9 +1305,39 @@ impl Player {
             &mut self.next,
         );
         let block = self.shape.block(self.id);
-        for (v, g) in self.next[block].iter_mut().zip(&self.grad) {
+        if let Some(c) = &mut self.constrained {
+            // The price of the shared constraints: + A_i^T lambda_i.
+            c.refresh(t);
+            if let Some((_, at)) = &c.now {
+                c.dual.add_price(&at.a, &mut self.grad);
+            }
+        }
+        for (v, g) in self.next[block.clone()].iter_mut().zip(&self.grad) {
             *v -= eps * g;
             finite &= v.is_finite();
+        }
+        if let Some(c) = &mut self.constrained {
+            let n = self.x.len();
+            let Some((_, at)) = &c.now else {
+                unreachable!("refreshed above")
+            };
+            if finite {
+                // Projected DPCA: the own block onto K_i at t_k.
+                at.sets.project(&mut self.next[block.clone()]);
+            }
+            if !c.dual.is_empty() {
+                let neighbours = self.inbox.iter().filter_map(|b| {
+                    b.this_or_latest(parity, CORRECTION)
+                        .map(|y| (b.weight, &y[n..]))
+                });
+                finite &= c.dual.step(
+                    &at.a,
+                    &at.b_share,
+                    &self.x[block.clone()],
+                    &self.next[block],
+                    neighbours,
+                );
+            }
         }
         std::mem::swap(&mut self.x, &mut self.next);
         finite

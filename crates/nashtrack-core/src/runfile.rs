@@ -62,6 +62,14 @@ pub struct RunFile {
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tau: Option<u32>,
+    /// Dual step sigma of the shared constraints' multipliers (constrained games).
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sigma: Option<f64>,
+    /// Consensus step zeta of the multipliers' auxiliary variables (constrained games).
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub zeta: Option<f64>,
     /// Number of ticks after tick 0.
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -74,7 +82,7 @@ pub struct RunFile {
 
 /// Every field of a run file, in order: the columns of `nashtrack
 /// trials` and the fields of a settings fingerprint.
-pub const FIELDS: [&str; 13] = [
+pub const FIELDS: [&str; 15] = [
     "scenario",
     "game",
     "graph",
@@ -86,6 +94,8 @@ pub const FIELDS: [&str; 13] = [
     "eps",
     "h",
     "tau",
+    "sigma",
+    "zeta",
     "ticks",
     "seed",
 ];
@@ -100,6 +110,8 @@ macro_rules! plain_fields {
         $m!(eps);
         $m!(h);
         $m!(tau);
+        $m!(sigma);
+        $m!(zeta);
         $m!(ticks);
         $m!(seed);
     };
@@ -120,6 +132,8 @@ impl RunFile {
             eps: Some(s.eps),
             h: Some(s.h),
             tau: Some(s.tau),
+            sigma: Some(s.sigma),
+            zeta: Some(s.zeta),
             ticks: Some(s.ticks),
             seed: Some(s.seed),
         }
@@ -281,6 +295,8 @@ impl RunFile {
         flag!(eps);
         flag!(h);
         flag!(tau);
+        flag!(sigma);
+        flag!(zeta);
         flag!(ticks);
         flag!(seed);
         f

@@ -37,6 +37,11 @@ pub struct Settings {
     pub h: f64,
     /// Correction steps per tick `tau`.
     pub tau: u32,
+    /// The dual step `sigma` of the shared constraints' multipliers
+    /// (constrained games; docs/constraints.md).
+    pub sigma: f64,
+    /// The consensus step `zeta` of the multipliers' auxiliary variables.
+    pub zeta: f64,
     /// Ticks after tick 0.
     pub ticks: u64,
     /// Seed of the initial estimates (and of random games).
@@ -61,6 +66,8 @@ impl Settings {
             eps: 0.01,
             h: 0.1,
             tau: 1,
+            sigma: DEFAULT_SIGMA,
+            zeta: DEFAULT_ZETA,
             ticks: 3000,
             seed: 0,
         }
@@ -83,6 +90,8 @@ impl Settings {
         positive("alpha", self.alpha)?;
         positive("eps", self.eps)?;
         positive("h", self.h)?;
+        positive("sigma", self.sigma)?;
+        positive("zeta", self.zeta)?;
         let int = |field: &'static str, v: u64, lo: u64, hi: u64, allowed: &'static str| {
             if (lo..=hi).contains(&v) {
                 Ok(())
@@ -192,6 +201,7 @@ impl Settings {
             Some(g) => g,
             None => games::build(self.scenario, self.players, self.dim, self.seed),
         };
+        self.check_constrained(game.as_ref(), &graph)?;
         Ok(RunSpec {
             settings: self.clone(),
             game,
@@ -218,6 +228,42 @@ impl Settings {
         Ok(spec)
     }
 
+    /// What a constrained game needs of the other settings: a predictor
+    /// without prediction rounds, and dual steps inside the range where the
+    /// multipliers' consensus is stable (`zeta lambda_N < 1`,
+    /// `sigma lambda_N < 2`, `lambda_N` the Laplacian's largest
+    /// eigenvalue; docs/constraints.md).
+    fn check_constrained(&self, game: &dyn Game, graph: &Graph) -> Result<(), ConfigError> {
+        let Some(c) = game.constraints() else {
+            return Ok(());
+        };
+        if self.predictor.rounds() > 0 {
+            return Err(ConfigError::Range {
+                field: "predictor",
+                allowed: "dpca, none or damped for a constrained game (the model-based newton and taylor track an unconstrained equilibrium's velocity; docs/constraints.md)",
+                got: self.predictor.name(),
+            });
+        }
+        if c.multipliers() > 0 {
+            let (_, lambda_n) = graph.spectrum();
+            if self.zeta * lambda_n >= 1.0 {
+                return Err(ConfigError::Range {
+                    field: "zeta",
+                    allowed: "below 1 / lambda_N of the graph's Laplacian for a game with shared constraints",
+                    got: format!("{} (lambda_N = {lambda_n:.4})", self.zeta),
+                });
+            }
+            if self.sigma * lambda_n >= 2.0 {
+                return Err(ConfigError::Range {
+                    field: "sigma",
+                    allowed: "below 2 / lambda_N of the graph's Laplacian for a game with shared constraints",
+                    got: format!("{} (lambda_N = {lambda_n:.4})", self.sigma),
+                });
+            }
+        }
+        Ok(())
+    }
+
     /// Neighbour exchanges per tick: the predictor's rounds plus the
     /// correction steps.
     pub fn steps_per_tick(&self) -> u32 {
@@ -242,6 +288,11 @@ pub struct GameText {
     /// Its text.
     pub text: String,
 }
+
+/// The default dual step `sigma` (docs/constraints.md).
+pub const DEFAULT_SIGMA: f64 = 0.1;
+/// The default auxiliary consensus step `zeta`.
+pub const DEFAULT_ZETA: f64 = 0.1;
 
 /// Upper bound on `N`.
 pub const MAX_PLAYERS: usize = 10_000;
@@ -341,7 +392,7 @@ impl RunSpec {
             Some(c) => (c.build)(&setup),
             None => s.predictor.build(&setup),
         };
-        Player::new(
+        let player = Player::new(
             i,
             self.game.shape(),
             self.game.cost(i),
@@ -351,7 +402,11 @@ impl RunSpec {
             &self.game.initial_estimate(i, s.seed),
         )
         .ending_at(s.ticks)
-        .sampled_every(s.h)
+        .sampled_every(s.h);
+        match self.game.constraints() {
+            Some(c) => player.constrained(c.own(i), s.sigma, s.zeta),
+            None => player,
+        }
     }
 
     /// What the process of player `i` keeps: the same spec, with the game
@@ -368,6 +423,13 @@ impl RunSpec {
     pub fn with_predictor(mut self, predictor: CustomPredictor) -> RunSpec {
         self.custom_predictor = Some(predictor);
         self
+    }
+
+    /// Entries of one correction iterate on the wire: `N d`, plus a
+    /// multiplier and an auxiliary per shared constraint
+    /// ([`Player::iterate_len`]).
+    pub fn iterate_len(&self) -> usize {
+        self.game.shape().len() + 2 * self.game.constraints().map_or(0, |c| c.multipliers())
     }
 
     /// Exchanges per tick: the predictor's rounds plus the correction steps.

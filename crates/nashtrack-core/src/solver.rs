@@ -5,7 +5,9 @@
 //! Other games use Newton's method on `F^t(x) = 0` with a finite-difference
 //! Jacobian and a backtracking line search on `|F|`, warm-started from the
 //! previous instant's solution; it reports its iterations and residual and
-//! fails with a clear error when it does not converge.
+//! fails with a clear error when it does not converge. Constrained games
+//! (`Game::constraints`) are solved for their variational equilibrium by
+//! [`crate::kkt`].
 
 use std::sync::Arc;
 
@@ -48,6 +50,8 @@ enum Method {
         lu: LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
         rhs: DVector<f64>,
     },
+    /// A constrained game: the variational equilibrium (`crate::kkt`).
+    Kkt(Box<crate::kkt::KktSolver>),
     Newton {
         warm: Vec<f64>,
         f: Vec<f64>,
@@ -77,6 +81,10 @@ impl NashSolver {
     pub fn new(game: Arc<dyn Game>) -> Result<Self, SolverError> {
         let n = game.shape().len();
         let method = match game.affine_jacobian() {
+            _ if game.constraints().is_some() => {
+                let cons = game.constraints().expect("checked");
+                Method::Kkt(Box::new(crate::kkt::KktSolver::new(game.clone(), cons)))
+            }
             Some(q) => {
                 let lu = q.lu();
                 if !lu.is_invertible() {
@@ -106,6 +114,10 @@ impl NashSolver {
     /// Writes `x*(t)` into `out`.
     pub fn solve(&mut self, t: f64, out: &mut [f64]) -> Result<SolveStatus, SolverError> {
         match &mut self.method {
+            Method::Kkt(k) => {
+                k.max_iterations = self.max_iterations.max(200);
+                k.solve(t, out)
+            }
             Method::Exact { lu, rhs } => {
                 self.game.affine_offset(t, rhs.as_mut_slice());
                 rhs.neg_mut();

@@ -41,6 +41,9 @@ pub struct CoordinatorOptions {
     pub tick_timeout: Duration,
     /// What a lost player does to the run.
     pub on_loss: LossPolicy,
+    /// Rows carry `x*(t_k)` and the players' own strategies
+    /// (`--trace-strategies`).
+    pub trace_strategies: bool,
 }
 
 /// What happened in a networked run, complete or not.
@@ -278,18 +281,19 @@ impl Driver {
         // Rows wait for the supervisor's next poll: waking it once per tick
         // would cost a thread hand-off on the critical path. So do their
         // snapshots, which the supervisor publishes for watchers.
-        self.rows.push(row);
-        if self.watched || row.k == 0 {
+        let k = row.k;
+        if self.watched || k == 0 {
             let snapshot = self.referee.snapshot(&row);
-            if row.k == 0 {
+            if k == 0 {
                 self.first = Some(snapshot.clone());
             }
             if self.watched {
                 self.snapshots.push(snapshot);
             }
         }
+        self.rows.push(row);
         // The report deadline counts from when the tick goes out.
-        let (at, sent) = self.due(row.k + 1);
+        let (at, sent) = self.due(k + 1);
         match self.referee.next_tick(sent - self.epoch) {
             Err(e) => self.fail(e.into()),
             Ok(None) => {
@@ -552,7 +556,10 @@ pub async fn run_coordinator(
         run: opts.run,
         len: spec.game.shape().len(),
         players,
-        referee: spec.coordinator()?.with_loss_policy(opts.on_loss),
+        referee: spec
+            .coordinator()?
+            .with_loss_policy(opts.on_loss)
+            .with_strategies(opts.trace_strategies),
         ready: BTreeSet::new(),
         started: None,
         stopped: false,

@@ -125,6 +125,7 @@ impl CoordinatorOptions {
             startup_timeout: Duration::from_secs(60),
             tick_timeout: Duration::from_secs(60),
             on_loss: nashtrack_core::LossPolicy::Abort,
+            trace_strategies: false,
         }
     }
 }

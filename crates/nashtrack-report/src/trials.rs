@@ -228,6 +228,8 @@ pub fn setting_cells(s: &Settings) -> Vec<String> {
         s.eps.to_string(),
         s.h.to_string(),
         s.tau.to_string(),
+        s.sigma.to_string(),
+        s.zeta.to_string(),
         s.ticks.to_string(),
         s.seed.to_string(),
     ]
@@ -249,8 +251,10 @@ pub fn run_trial(s: &Settings) -> TrialRow {
                 sum += r.tracking_error;
                 max = max.max(r.tracking_error);
             }
-            first = first.or(Some(*r));
-            last = Some(*r);
+            if first.is_none() {
+                first = Some(r.clone());
+            }
+            last = Some(r.clone());
         })
         .map_err(|e| e.to_string())
     }) {
@@ -262,12 +266,12 @@ pub fn run_trial(s: &Settings) -> TrialRow {
     TrialRow {
         settings: setting_cells(s),
         exchanges_per_tick: s.steps_per_tick(),
-        initial_tracking: first.map_or(f64::NAN, |r| r.tracking_error),
-        initial_consensus: first.map_or(f64::NAN, |r| r.consensus_error),
+        initial_tracking: first.as_ref().map_or(f64::NAN, |r| r.tracking_error),
+        initial_consensus: first.as_ref().map_or(f64::NAN, |r| r.consensus_error),
         tail_mean: pick(if n > 0 { sum / n as f64 } else { f64::NAN }),
         tail_max: pick(if n > 0 { max } else { f64::NAN }),
-        final_tracking: pick(last.map_or(f64::NAN, |r| r.tracking_error)),
-        final_consensus: pick(last.map_or(f64::NAN, |r| r.consensus_error)),
+        final_tracking: pick(last.as_ref().map_or(f64::NAN, |r| r.tracking_error)),
+        final_consensus: pick(last.as_ref().map_or(f64::NAN, |r| r.consensus_error)),
         wall_s: started.elapsed().as_secs_f64(),
         status,
     }

@@ -578,7 +578,7 @@ mod tests {
 
     fn rows_of(sim: &mut Simulation) -> Result<Vec<Row>, SimError> {
         let mut rows = Vec::new();
-        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(*r))?;
+        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))?;
         Ok(rows)
     }
 

@@ -197,7 +197,7 @@ impl Simulation {
             players,
             neighbours,
             coordinator: spec.coordinator()?,
-            scratch: vec![0.0; spec.game.shape().len()],
+            scratch: vec![0.0; spec.iterate_len()],
             started: false,
             faults: None,
             inflight: Vec::new(),
@@ -670,6 +670,13 @@ impl Simulation {
         })
     }
 
+    /// Makes every row carry `x*(t_k)` and the players' own strategies
+    /// (`--trace-strategies`).
+    pub fn with_strategies(mut self, on: bool) -> Self {
+        self.coordinator.set_strategies(on);
+        self
+    }
+
     /// The referee.
     pub fn coordinator(&self) -> &Coordinator {
         &self.coordinator
@@ -691,7 +698,7 @@ impl Simulation {
 pub fn run_rows(spec: &RunSpec) -> Result<Vec<Row>, SimError> {
     let mut sim = Simulation::new(spec)?;
     let mut rows = Vec::with_capacity(spec.settings.ticks as usize + 1);
-    sim.run(&mut |r: &Row, _: &Coordinator| rows.push(*r))?;
+    sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))?;
     Ok(rows)
 }
 
@@ -849,7 +856,7 @@ mod tests {
     fn lossy_rows(spec: &RunSpec, faults: LinkFaults) -> (Vec<Row>, LinkStats, u64) {
         let mut sim = Simulation::with_faults(spec, faults).unwrap();
         let mut rows = Vec::new();
-        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(*r))
+        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
             .unwrap();
         let degraded = sim.players().iter().map(|p| p.degraded_steps()).sum();
         (rows, sim.link_stats(), degraded)
@@ -959,7 +966,7 @@ mod tests {
             .with_player_faults(schedule, policy)
             .unwrap();
         let mut rows = Vec::new();
-        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(*r))
+        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
             .unwrap();
         (rows, sim)
     }

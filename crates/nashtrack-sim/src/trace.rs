@@ -1,4 +1,8 @@
-//! The trace CSV: `k,t,tracking_error,consensus_error`, one row per tick.
+//! The trace CSV: `k,t,tracking_error,consensus_error`, one row per tick,
+//! then `violation` for a constrained game, then with `--trace-strategies`
+//! `xstar_<i>_<c>` (the referee's `x*(t_k)`, player `i`, coordinate `c`)
+//! and `x_<i>_<c>` (player `i`'s own block of its own report) for every
+//! player and coordinate.
 //!
 //! Floats are written with Rust's shortest round-trip formatting, so a
 //! trace read back gives the same bits and two traces can be compared
@@ -6,31 +10,84 @@
 
 use std::io::{self, BufRead, Write};
 
-use nashtrack_core::Row;
+use nashtrack_core::{Row, Shape};
 
 /// The header every trace starts with.
 pub const HEADER: &str = "k,t,tracking_error,consensus_error";
+
+/// The trace's optional columns.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Columns {
+    /// A `violation` column (constrained games).
+    pub violation: bool,
+    /// `xstar_<i>_<c>` and `x_<i>_<c>` columns for a game of this shape.
+    pub strategies: Option<Shape>,
+}
+
+impl Columns {
+    /// The header line.
+    pub fn header(&self) -> String {
+        let mut h = HEADER.to_string();
+        if self.violation {
+            h.push_str(",violation");
+        }
+        if let Some(shape) = self.strategies {
+            for prefix in ["xstar", "x"] {
+                for i in 0..shape.players {
+                    for c in 0..shape.dim {
+                        h.push_str(&format!(",{prefix}_{i}_{c}"));
+                    }
+                }
+            }
+        }
+        h
+    }
+}
 
 /// Writes rows to any sink.
 #[derive(Debug)]
 pub struct TraceWriter<W: Write> {
     out: W,
+    columns: Columns,
 }
 
 impl<W: Write> TraceWriter<W> {
-    /// A writer of the trace format to `out`; writes the header.
-    pub fn new(mut out: W) -> io::Result<Self> {
-        writeln!(out, "{HEADER}")?;
-        Ok(TraceWriter { out })
+    /// A writer of the plain trace format to `out`; writes the header.
+    pub fn new(out: W) -> io::Result<Self> {
+        Self::with_columns(out, Columns::default())
     }
 
-    /// Writes one row.
+    /// A writer with the optional `columns`; writes the header.
+    pub fn with_columns(mut out: W, columns: Columns) -> io::Result<Self> {
+        writeln!(out, "{}", columns.header())?;
+        Ok(TraceWriter { out, columns })
+    }
+
+    /// Writes one row (a column the row has no value for is left empty).
     pub fn write(&mut self, r: &Row) -> io::Result<()> {
-        writeln!(
+        write!(
             self.out,
             "{},{},{},{}",
             r.k, r.t, r.tracking_error, r.consensus_error
-        )
+        )?;
+        if self.columns.violation {
+            match r.violation {
+                Some(v) => write!(self.out, ",{v}")?,
+                None => write!(self.out, ",")?,
+            }
+        }
+        if let Some(shape) = self.columns.strategies {
+            let want = 2 * shape.len();
+            match r.strategies.as_deref().filter(|s| s.len() == want) {
+                Some(s) => {
+                    for v in s {
+                        write!(self.out, ",{v}")?;
+                    }
+                }
+                None => write!(self.out, "{}", ",".repeat(want))?,
+            }
+        }
+        writeln!(self.out)
     }
 
     /// Flushes and hands back the writer.
@@ -71,6 +128,7 @@ pub fn read(input: impl BufRead) -> Result<Vec<Row>, TraceError> {
     if header.len() < want.len() || header.iter().zip(&want).any(|(a, b)| a != *b) {
         return Err(TraceError::Header);
     }
+    let violation_col = header.iter().position(|h| h == "violation");
     let mut rows = Vec::new();
     for (n, record) in r.records().enumerate() {
         let line = n + 2;
@@ -93,6 +151,13 @@ pub fn read(input: impl BufRead) -> Result<Vec<Row>, TraceError> {
                 why: format!("{} is not a number", want[i]),
             })
         };
+        let violation = match violation_col.and_then(|c| record.get(c)) {
+            Some(v) if !v.is_empty() => Some(v.parse::<f64>().map_err(|_| TraceError::Line {
+                line,
+                why: "violation is not a number".into(),
+            })?),
+            _ => None,
+        };
         rows.push(Row {
             k: field(0)?.parse::<u64>().map_err(|_| TraceError::Line {
                 line,
@@ -101,6 +166,8 @@ pub fn read(input: impl BufRead) -> Result<Vec<Row>, TraceError> {
             t: num(1)?,
             tracking_error: num(2)?,
             consensus_error: num(3)?,
+            violation,
+            strategies: None,
         });
     }
     Ok(rows)
@@ -128,12 +195,16 @@ mod tests {
                 t: 0.0,
                 tracking_error: 1.0 / 3.0,
                 consensus_error: 2f64.sqrt(),
+                violation: None,
+                strategies: None,
             },
             Row {
                 k: 1,
                 t: 0.1,
                 tracking_error: 1e-300,
                 consensus_error: 12345.678,
+                violation: None,
+                strategies: None,
             },
         ];
         let mut w = TraceWriter::new(Vec::new()).unwrap();

@@ -26,6 +26,10 @@ pub enum Command {
         /// Trace CSV to write (`/dev/null` to discard).
         #[arg(long, default_value = "trace.csv")]
         out: PathBuf,
+        /// Add the columns xstar_<i>_<c> (the referee's x*(t_k)) and
+        /// x_<i>_<c> (player i's own strategy as it reports it) to the trace.
+        #[arg(long)]
+        trace_strategies: bool,
         #[command(flatten)]
         links: LinkArgs,
         #[command(flatten)]
@@ -333,6 +337,10 @@ pub struct TickArgs {
     /// Trace CSV to write (`/dev/null` to discard).
     #[arg(long, default_value = "trace.csv")]
     pub out: PathBuf,
+    /// Add the columns xstar_<i>_<c> (the referee's x*(t_k)) and x_<i>_<c>
+    /// (player i's own strategy as it reports it) to the trace.
+    #[arg(long)]
+    pub trace_strategies: bool,
     /// Issue a tick every h of wall-clock time instead of lockstep.
     #[arg(long)]
     pub realtime: bool,

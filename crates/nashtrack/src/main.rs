@@ -73,10 +73,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Sim {
             run,
             out,
+            trace_strategies,
             links,
             faults,
             summary_json,
-        } => sim(&run, &out, &links, &faults, summary_json.as_deref()),
+        } => sim(
+            &run,
+            &out,
+            trace_strategies,
+            &links,
+            &faults,
+            summary_json.as_deref(),
+        ),
         Command::Theory { run } => {
             let spec = run.spec()?;
             println!("{}", spec.game.describe());
@@ -201,6 +209,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 fn sim(
     run: &args::RunArgs,
     out: &std::path::Path,
+    trace_strategies: bool,
     links: &args::LinkArgs,
     player_faults: &args::SimFaultArgs,
     summary_json: Option<&std::path::Path>,
@@ -208,11 +217,12 @@ fn sim(
     let spec = run.spec()?;
     let faults = links.faults()?;
     let schedule = player_faults.faults(spec.settings.players, spec.settings.ticks)?;
-    let mut sink = TraceSink::create(out, spec.settings.ticks, "sim")?;
+    let mut sink = TraceSink::create(out, &spec, trace_strategies, "sim")?;
     let mut sim = match faults {
         Some(f) => Simulation::with_faults(&spec, f)?,
         None => Simulation::new(&spec)?,
-    };
+    }
+    .with_strategies(trace_strategies);
     if let Some((schedule, policy)) = schedule {
         sim = sim.with_player_faults(schedule, policy)?;
     }

@@ -90,8 +90,9 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         startup_timeout: seconds("startup-timeout", a.net.startup_timeout)?,
         tick_timeout: seconds("tick-timeout", a.ticks.tick_timeout)?,
         on_loss: a.faults.policy()?,
+        trace_strategies: a.ticks.trace_strategies,
     };
-    let mut sink = TraceSink::create(&a.ticks.out, spec.settings.ticks, "launch")?;
+    let mut sink = TraceSink::create(&a.ticks.out, &spec, a.ticks.trace_strategies, "launch")?;
     let outcome = runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
         let session = nashtrack_net::open(&a.net.zenoh(spec.settings.players)).await?;
         let mut observer = |r: &Row| sink.row(r);
@@ -494,6 +495,9 @@ impl Plan {
         }
         if ticks.realtime {
             coord.arg("--realtime");
+        }
+        if ticks.trace_strategies {
+            coord.arg("--trace-strategies");
         }
         let coordinator = coord.spawn().context("cannot start the coordinator")?;
         let mut players = Vec::with_capacity(self.groups.len());

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use indicatif::ProgressBar;
 use nashtrack_core::Row;
-use nashtrack_sim::trace::TraceWriter;
+use nashtrack_sim::trace::{Columns, TraceWriter};
 
 use crate::progress;
 
@@ -22,12 +22,24 @@ pub struct TraceSink {
 }
 
 impl TraceSink {
-    pub fn create(path: &Path, ticks: u64, what: &str) -> anyhow::Result<Self> {
+    /// A trace for the run of `spec`: a `violation` column for a
+    /// constrained game, the strategies' columns when asked.
+    pub fn create(
+        path: &Path,
+        spec: &nashtrack_core::RunSpec,
+        strategies: bool,
+        what: &str,
+    ) -> anyhow::Result<Self> {
+        let ticks = spec.settings.ticks;
+        let columns = Columns {
+            violation: spec.game.constraints().is_some(),
+            strategies: strategies.then(|| spec.game.shape()),
+        };
         let file = File::create(path)
             .with_context(|| format!("cannot create trace {}", path.display()))?;
         Ok(TraceSink {
             path: path.to_path_buf(),
-            trace: TraceWriter::new(BufWriter::new(file))?,
+            trace: TraceWriter::with_columns(BufWriter::new(file), columns)?,
             bar: progress::ticks(ticks, what),
             summary: Summary::new(ticks),
             io_error: None,
@@ -85,8 +97,10 @@ impl Summary {
 
     pub fn add(&mut self, r: &Row) {
         self.rows += 1;
-        self.first = self.first.or(Some(*r));
-        self.last = Some(*r);
+        if self.first.is_none() {
+            self.first = Some(r.clone());
+        }
+        self.last = Some(r.clone());
         if r.k >= self.half {
             self.tail_max = self.tail_max.max(r.tracking_error);
             self.tail_n += 1;
@@ -95,9 +109,9 @@ impl Summary {
     }
 
     pub fn print(&self) {
-        if let Some(l) = self.last {
+        if let Some(l) = &self.last {
             println!("ticks run            {}", self.rows.saturating_sub(1));
-            if let Some(f) = self.first {
+            if let Some(f) = &self.first {
                 println!(
                     "initial tracking err {:.6e}, consensus err {:.6e}",
                     f.tracking_error, f.consensus_error
@@ -216,9 +230,9 @@ impl RunReport {
         RunReport {
             driver,
             rows: s.rows,
-            initial_tracking_error: s.first.map(|r| r.tracking_error),
-            final_tracking_error: s.last.map(|r| r.tracking_error),
-            final_consensus_error: s.last.map(|r| r.consensus_error),
+            initial_tracking_error: s.first.as_ref().map(|r| r.tracking_error),
+            final_tracking_error: s.last.as_ref().map(|r| r.tracking_error),
+            final_consensus_error: s.last.as_ref().map(|r| r.consensus_error),
             tail_mean_tracking_error: (s.tail_n > 0).then_some(s.tail_mean),
             tail_max_tracking_error: (s.tail_n > 0).then_some(s.tail_max),
             ..Default::default()

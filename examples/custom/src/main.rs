@@ -201,7 +201,7 @@ fn main() -> anyhow::Result<()> {
         Some("coordinator") => {
             let base: u16 = arg(&args, "--base-port")?;
             let mut rows = Vec::new();
-            let outcome = nashtrack_net::process::coordinator(&spec, &zenoh(&spec, None, base), &CoordinatorOptions::new(RUN), &mut |r: &Row| rows.push(*r))?;
+            let outcome = nashtrack_net::process::coordinator(&spec, &zenoh(&spec, None, base), &CoordinatorOptions::new(RUN), &mut |r: &Row| rows.push(r.clone()))?;
             if let Some(f) = outcome.failure {
                 bail!("the run failed: {f}");
             }

@@ -25,6 +25,7 @@ use std::sync::Arc;
 use nalgebra::DMatrix;
 use serde::Deserialize;
 
+use crate::constraints::Constraints;
 use crate::formula::{self, Expr, Program, TIME};
 use crate::game::{Game, MonotonicityConstants, PlayerCost};
 use crate::ids::{PlayerId, Shape};
@@ -48,6 +49,12 @@ struct Raw {
     check: Option<RawCheck>,
     #[serde(default)]
     cost: Vec<RawCost>,
+    /// Local sets (docs/constraints.md).
+    #[serde(default)]
+    local: Vec<crate::constraints::file::RawLocal>,
+    /// Shared constraints.
+    #[serde(default)]
+    shared: Vec<crate::constraints::file::RawShared>,
 }
 
 fn one() -> usize {
@@ -140,6 +147,9 @@ pub struct FileGame {
     zeros: Vec<f64>,
     /// The referee's evaluators (with their time slots), one per cost held.
     referee: Arc<std::sync::Mutex<Vec<Option<FileCost>>>>,
+    /// Local sets and shared constraints, if any (restricted to one
+    /// player's own in a player process).
+    constraints: Option<Arc<Constraints>>,
 }
 
 /// A player's own cost from a file: its compiled derivatives only, and
@@ -310,6 +320,7 @@ impl FileGame {
             params: raw.params.len(),
             zeros: vec![0.0; shape.len()],
             referee: Arc::default(),
+            constraints: None,
         };
         game.reset_referee();
         if compiled.iter().all(|(_, constant)| *constant) {
@@ -330,6 +341,16 @@ impl FileGame {
         let check = raw.check.as_ref();
         let horizon = check.and_then(|c| c.horizon).unwrap_or(100.0);
         let samples = check.and_then(|c| c.samples).unwrap_or(64).clamp(1, 10_000);
+        game.constraints = crate::constraints::file::build(
+            shape,
+            &raw.params,
+            &raw.local,
+            &raw.shared,
+            horizon,
+            samples,
+        )
+        .map_err(&bad)?
+        .map(Arc::new);
         game.check_finite().map_err(&bad)?;
         game.constants = game.check_monotone(horizon, samples).map_err(&bad)?;
         Ok(game)
@@ -344,6 +365,7 @@ impl FileGame {
                 *c = None;
             }
         }
+        g.constraints = self.constraints.as_ref().map(|c| Arc::new(c.only(i)));
         g.reset_referee();
         g
     }
@@ -625,10 +647,16 @@ impl Game for FileGame {
             self.shape.players,
             self.shape.dim,
             self.params,
-            if self.is_affine() {
-                "affine: the equilibrium is solved exactly"
-            } else {
-                "nonlinear: the equilibrium by Newton's method"
+            match (&self.constraints, self.is_affine()) {
+                (Some(c), _) => format!(
+                    "constrained ({} local sets, {} shared constraints): the variational equilibrium by semismooth Newton on its KKT system",
+                    (0..self.shape.players)
+                        .map(|i| c.local(PlayerId(i as u32)).len())
+                        .sum::<usize>(),
+                    c.multipliers()
+                ),
+                (None, true) => "affine: the equilibrium is solved exactly".into(),
+                (None, false) => "nonlinear: the equilibrium by Newton's method".into(),
             },
             self.file
         )
@@ -636,6 +664,10 @@ impl Game for FileGame {
 
     fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
         Some(Arc::new(self.only(i)))
+    }
+
+    fn constraints(&self) -> Option<Arc<Constraints>> {
+        self.constraints.clone()
     }
 }
 

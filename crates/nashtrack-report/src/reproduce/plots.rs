@@ -41,7 +41,7 @@ fn record(spec: &RunSpec, stride: u64) -> Result<Recording, ReportError> {
         estimates: Vec::new(),
     };
     sim.run(&mut |r: &Row, c: &Coordinator| {
-        rec.rows.push(*r);
+        rec.rows.push(r.clone());
         if r.k % stride == 0 {
             rec.t.push(r.t);
             rec.reference.push(c.reference().to_vec());

@@ -1,0 +1,344 @@
+//! The `[[local]]` and `[[shared]]` tables of a game file, read and
+//! validated (docs/constraints.md).
+//!
+//! ```toml
+//! [[local]]                      # a box; omit low or high for a one-sided box
+//! player = 0
+//! low  = ["-1", "-1"]
+//! high = ["1.5 + 0.5*sin(0.1*t)", "1.5"]
+//! [[local]]                      # a ball |x_2 - centre| <= radius
+//! player = 2
+//! centre = ["0.5*cos(0.05*t)", "0"]
+//! radius = "1"
+//! [[local]]                      # a halfspace a . x_3 <= b
+//! player = 3
+//! a = ["1", "1"]
+//! b = "1 + 0.5*sin(0.2*t)"
+//! [[shared]]                     # sum_i a_i . x_i <= b
+//! b = "6 + 1.5*sin(0.05*t)"
+//! [[shared.term]]
+//! player = 0
+//! a = ["1"]
+//! ```
+//!
+//! Every entry is a formula of `t` and the params (a plain number too).
+//! Errors name the player, the entry and the key; the caller adds the
+//! file.
+
+use std::collections::BTreeMap;
+
+use serde::Deserialize;
+
+use super::{Constraints, LocalSet, SetsAt, Shared, TimeFn};
+use crate::formula::{self, TIME};
+use crate::ids::{PlayerId, Shape};
+
+/// A bound: a formula, or a plain number.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+pub enum RawFormula {
+    /// A formula of `t` and the params.
+    Text(String),
+    /// A number.
+    Number(f64),
+}
+
+/// One `[[local]]` table.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawLocal {
+    player: usize,
+    #[serde(default)]
+    low: Option<Vec<RawFormula>>,
+    #[serde(default)]
+    high: Option<Vec<RawFormula>>,
+    #[serde(default)]
+    centre: Option<Vec<RawFormula>>,
+    #[serde(default)]
+    radius: Option<RawFormula>,
+    #[serde(default)]
+    a: Option<Vec<RawFormula>>,
+    #[serde(default)]
+    b: Option<RawFormula>,
+}
+
+/// One `[[shared]]` table.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawShared {
+    b: RawFormula,
+    #[serde(default)]
+    term: Vec<RawTerm>,
+}
+
+/// One `[[shared.term]]` table.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawTerm {
+    player: usize,
+    a: Vec<RawFormula>,
+}
+
+/// The instants at which the sets are checked: `samples` points of
+/// `[0, horizon]`.
+fn instants(horizon: f64, samples: usize) -> impl Iterator<Item = f64> {
+    (0..samples).map(move |k| match samples {
+        1 => 0.0,
+        _ => horizon * k as f64 / (samples - 1) as f64,
+    })
+}
+
+/// Compiles one bound: `t` and the params only.
+fn bound(f: &RawFormula, params: &BTreeMap<String, f64>) -> Result<TimeFn, String> {
+    let text = match f {
+        RawFormula::Number(v) if v.is_finite() => return Ok(TimeFn::constant(*v)),
+        RawFormula::Number(v) => return Err(format!("{v} is not a finite number")),
+        RawFormula::Text(t) => t,
+    };
+    let var = |name: &str| (name == "t").then_some(TIME);
+    let constant = |name: &str| params.get(name).copied();
+    let e = formula::parse(text, &var, &constant).map_err(|e| {
+        let mut s = e.to_string();
+        if s.contains("unknown variable") {
+            s.push_str(" (a bound may read t and the params, not the strategies)");
+        }
+        s
+    })?;
+    let constant = e.constant();
+    Ok(TimeFn::new(e.compile(), constant))
+}
+
+fn vector(
+    fs: &[RawFormula],
+    d: usize,
+    key: &str,
+    params: &BTreeMap<String, f64>,
+) -> Result<Vec<TimeFn>, String> {
+    if fs.len() != d {
+        return Err(format!(
+            "{key}: dimension mismatch: {} entries, but dim = {d}",
+            fs.len()
+        ));
+    }
+    fs.iter()
+        .enumerate()
+        .map(|(c, f)| bound(f, params).map_err(|e| format!("{key}[{c}]: {e}")))
+        .collect()
+}
+
+/// Reads and checks the constraint tables of a game of `shape`:
+/// `None` when there are none. The sets are checked at `samples` instants
+/// of `[0, horizon]` (the file's `[check]`): a box with `low > high`, a
+/// radius that is not positive, a normal `a` that is zero, an empty
+/// intersection.
+pub fn build(
+    shape: Shape,
+    params: &BTreeMap<String, f64>,
+    local: &[RawLocal],
+    shared: &[RawShared],
+    horizon: f64,
+    samples: usize,
+) -> Result<Option<Constraints>, String> {
+    if local.is_empty() && shared.is_empty() {
+        return Ok(None);
+    }
+    let d = shape.dim;
+    let mut sets: Vec<Vec<LocalSet>> = vec![Vec::new(); shape.players];
+    let mut stack = Vec::new();
+    for (n, l) in local.iter().enumerate() {
+        let i = l.player;
+        if i >= shape.players {
+            return Err(format!(
+                "[[local]] {n}: player {i}: players are 0..{}",
+                shape.players
+            ));
+        }
+        let at = |what: String| format!("player {i}: [[local]] {n}: {what}");
+        let kinds = [
+            l.low.is_some() || l.high.is_some(),
+            l.centre.is_some() || l.radius.is_some(),
+            l.a.is_some() || l.b.is_some(),
+        ];
+        let set = match kinds {
+            [true, false, false] => {
+                let side = |v: &Option<Vec<RawFormula>>, key: &str| match v {
+                    None => Ok(vec![None; d]),
+                    Some(fs) => vector(fs, d, key, params).map(|v| v.into_iter().map(Some).collect()),
+                };
+                LocalSet::Box {
+                    low: side(&l.low, "low").map_err(at)?,
+                    high: side(&l.high, "high").map_err(at)?,
+                }
+            }
+            [false, true, false] => {
+                let centre = l
+                    .centre
+                    .as_deref()
+                    .ok_or_else(|| at("a ball needs `centre`".into()))?;
+                let radius = l
+                    .radius
+                    .as_ref()
+                    .ok_or_else(|| at("a ball needs `radius`".into()))?;
+                LocalSet::Ball {
+                    centre: vector(centre, d, "centre", params).map_err(at)?,
+                    radius: bound(radius, params).map_err(|e| at(format!("radius: {e}")))?,
+                }
+            }
+            [false, false, true] => {
+                let a = l
+                    .a
+                    .as_deref()
+                    .ok_or_else(|| at("a halfspace needs `a`".into()))?;
+                let b = l
+                    .b
+                    .as_ref()
+                    .ok_or_else(|| at("a halfspace needs `b`".into()))?;
+                LocalSet::Halfspace {
+                    a: vector(a, d, "a", params).map_err(at)?,
+                    b: bound(b, params).map_err(|e| at(format!("b: {e}")))?,
+                }
+            }
+            [false, false, false] => {
+                return Err(at(
+                    "no set: give low and/or high (a box), centre and radius (a ball), or a and b (a halfspace)".into(),
+                ))
+            }
+            _ => {
+                return Err(at(
+                    "keys of different kinds: a [[local]] entry is one box (low, high), one ball (centre, radius) or one halfspace (a, b)".into(),
+                ))
+            }
+        };
+        for t in instants(horizon, samples) {
+            check_one(&set, t, &mut stack).map_err(at)?;
+        }
+        sets[i].push(set);
+    }
+    // Each player's intersection must be nonempty where it is checked.
+    for (i, own) in sets.iter().enumerate() {
+        if own.len() < 2 {
+            continue;
+        }
+        for t in instants(horizon, samples) {
+            let at_t = SetsAt::new(d, own.iter().map(|s| s.at(t, &mut stack)).collect());
+            if at_t.sets().iter().any(|s| s.is_empty()) {
+                return Err(format!(
+                    "player {i}: [[local]]: the boxes' intersection is empty at t = {t}"
+                ));
+            }
+            let mut x = vec![0.0; d];
+            let r = at_t.project(&mut x);
+            if !r.converged && at_t.distance(&x) > 1e-6 {
+                return Err(format!(
+                    "player {i}: [[local]]: the sets' intersection is empty at t = {t} (Dykstra's projection leaves a gap of {:.3e})",
+                    at_t.distance(&x)
+                ));
+            }
+        }
+    }
+    let mut shared_out = Vec::with_capacity(shared.len());
+    for (n, s) in shared.iter().enumerate() {
+        let at = |what: String| format!("[[shared]] {n}: {what}");
+        if s.term.is_empty() {
+            return Err(at(
+                "no [[shared.term]]: a shared constraint needs at least one player's term".into(),
+            ));
+        }
+        let b = bound(&s.b, params).map_err(|e| at(format!("b: {e}")))?;
+        let mut terms: Vec<(PlayerId, Vec<TimeFn>)> = Vec::with_capacity(s.term.len());
+        for term in &s.term {
+            let i = term.player;
+            if i >= shape.players {
+                return Err(at(format!(
+                    "[[shared.term]] for player {i}: players are 0..{}",
+                    shape.players
+                )));
+            }
+            let p = PlayerId(i as u32);
+            if terms.iter().any(|(q, _)| *q == p) {
+                return Err(at(format!("player {i} has two [[shared.term]] entries")));
+            }
+            let a = vector(&term.a, d, "a", params).map_err(|e| at(format!("player {i}: {e}")))?;
+            terms.push((p, a));
+        }
+        terms.sort_by_key(|(p, _)| *p);
+        for t in instants(horizon, samples) {
+            let zero = terms
+                .iter()
+                .all(|(_, a)| a.iter().all(|f| f.eval(t, &mut stack) == 0.0));
+            if zero {
+                return Err(at(format!(
+                    "a: every term's `a` is zero at t = {t}: the constraint constrains nothing"
+                )));
+            }
+            let v = b.eval(t, &mut stack);
+            if !v.is_finite() {
+                return Err(at(format!("b: {v} is not finite at t = {t}")));
+            }
+            for (p, a) in &terms {
+                if let Some(c) = a.iter().position(|f| !f.eval(t, &mut stack).is_finite()) {
+                    return Err(at(format!(
+                        "player {}: a[{c}] is not finite at t = {t}",
+                        p.0
+                    )));
+                }
+            }
+        }
+        shared_out.push(Shared { b, terms });
+    }
+    Ok(Some(Constraints::new(shape, sets, shared_out)))
+}
+
+/// One set at one instant: finite bounds, `low <= high`, a positive
+/// radius, a nonzero normal.
+fn check_one(set: &LocalSet, t: f64, stack: &mut Vec<f64>) -> Result<(), String> {
+    let mut v = |f: &TimeFn| f.eval(t, stack);
+    let finite = |key: &str, c: Option<usize>, v: f64| match v.is_nan() {
+        true => Err(format!(
+            "{key}{}: {v} at t = {t}",
+            c.map(|c| format!("[{c}]")).unwrap_or_default()
+        )),
+        false => Ok(()),
+    };
+    match set {
+        LocalSet::Box { low, high } => {
+            for (c, (lo, hi)) in low.iter().zip(high).enumerate() {
+                let l = lo.as_ref().map_or(f64::NEG_INFINITY, &mut v);
+                let h = hi.as_ref().map_or(f64::INFINITY, &mut v);
+                finite("low", Some(c), l)?;
+                finite("high", Some(c), h)?;
+                if l > h {
+                    return Err(format!(
+                        "low[{c}] = {l} > high[{c}] = {h} at t = {t}: the box is empty"
+                    ));
+                }
+            }
+        }
+        LocalSet::Ball { centre, radius } => {
+            let r = v(radius);
+            if !(r.is_finite() && r > 0.0) {
+                return Err(format!("radius: must be positive, got {r} at t = {t}"));
+            }
+            for (c, f) in centre.iter().enumerate() {
+                let x = v(f);
+                if !x.is_finite() {
+                    return Err(format!("centre[{c}]: {x} is not finite at t = {t}"));
+                }
+            }
+        }
+        LocalSet::Halfspace { a, b } => {
+            let vals: Vec<f64> = a.iter().map(&mut v).collect();
+            if let Some(c) = vals.iter().position(|x| !x.is_finite()) {
+                return Err(format!("a[{c}]: {} is not finite at t = {t}", vals[c]));
+            }
+            if vals.iter().all(|x| *x == 0.0) {
+                return Err(format!("a: must not be zero, got zero at t = {t}"));
+            }
+            let b = v(b);
+            if !b.is_finite() {
+                return Err(format!("b: {b} is not finite at t = {t}"));
+            }
+        }
+    }
+    Ok(())
+}

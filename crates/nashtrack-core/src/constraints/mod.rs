@@ -1,0 +1,310 @@
+//! Constrained games: each player's own (local) sets and the shared
+//! (coupling) constraints, with what the algorithm does with them
+//! (docs/constraints.md).
+//!
+//! ```text
+//!   K_i^t  = the intersection of player i's [[local]] sets at t   (boxes, balls, halfspaces)
+//!   C^t    = { x : sum_i a_i(t) . x_i <= b(t) }, one per [[shared]] table
+//!   K^t    = (K_1^t x ... x K_N^t) intersected with every C^t
+//! ```
+//!
+//! The referee tracks the **variational equilibrium** of VI(F^t, K^t)
+//! (one multiplier per shared constraint for all players;
+//! [`crate::kkt`]). A player holds only its own sets and its own rows of
+//! the shared constraints ([`Constraints::own`], [`OwnConstraints`]):
+//! the correction step projects its own block onto its own set at the
+//! tick's instant, and a multiplier and an auxiliary variable per shared
+//! constraint, exchanged with its neighbours in the same messages as its
+//! estimate, price the shared constraints ([`dual`]).
+//!
+//! Every bound is a formula of `t` and the game's parameters ([`TimeFn`]),
+//! evaluated once per instant ([`OwnConstraints::at`]).
+
+pub mod dual;
+pub mod file;
+pub mod project;
+
+use crate::formula::Program;
+use crate::ids::{PlayerId, Shape};
+
+pub use dual::Dual;
+pub use project::{SetAt, SetsAt};
+
+/// A formula of `t` and the parameters, compiled; constants are folded.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TimeFn {
+    program: Program,
+    constant: Option<f64>,
+}
+
+impl TimeFn {
+    /// A compiled formula (`constant` when it does not read `t`).
+    pub fn new(program: Program, constant: Option<f64>) -> TimeFn {
+        TimeFn { program, constant }
+    }
+
+    /// A constant.
+    pub fn constant(v: f64) -> TimeFn {
+        TimeFn {
+            program: crate::formula::Expr::Const(v).compile(),
+            constant: Some(v),
+        }
+    }
+
+    /// The value at `t`, using `stack` as scratch (grown when needed).
+    pub fn eval(&self, t: f64, stack: &mut Vec<f64>) -> f64 {
+        if let Some(c) = self.constant {
+            return c;
+        }
+        if stack.len() < self.program.depth() {
+            stack.resize(self.program.depth(), 0.0);
+        }
+        self.program.eval(t, &[], stack)
+    }
+
+    /// Whether the value does not change with `t`.
+    pub fn is_constant(&self) -> bool {
+        self.constant.is_some()
+    }
+}
+
+/// One local set of one player, in formulas of `t`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum LocalSet {
+    /// `low <= x_i <= high`, coordinate by coordinate; a missing bound is
+    /// no bound.
+    Box {
+        /// Lower bounds (`d` entries, `None` for `-inf`).
+        low: Vec<Option<TimeFn>>,
+        /// Upper bounds (`d` entries, `None` for `+inf`).
+        high: Vec<Option<TimeFn>>,
+    },
+    /// `|x_i - centre| <= radius`.
+    Ball {
+        /// The centre (`d` entries).
+        centre: Vec<TimeFn>,
+        /// The radius (positive).
+        radius: TimeFn,
+    },
+    /// `a . x_i <= b`.
+    Halfspace {
+        /// The normal (`d` entries, not zero).
+        a: Vec<TimeFn>,
+        /// The offset.
+        b: TimeFn,
+    },
+}
+
+impl LocalSet {
+    /// The set at instant `t`, as numbers.
+    pub fn at(&self, t: f64, stack: &mut Vec<f64>) -> SetAt {
+        let mut ev = |f: &TimeFn| f.eval(t, stack);
+        match self {
+            LocalSet::Box { low, high } => SetAt::Box {
+                lo: low
+                    .iter()
+                    .map(|f| f.as_ref().map_or(f64::NEG_INFINITY, &mut ev))
+                    .collect(),
+                hi: high
+                    .iter()
+                    .map(|f| f.as_ref().map_or(f64::INFINITY, &mut ev))
+                    .collect(),
+            },
+            LocalSet::Ball { centre, radius } => SetAt::Ball {
+                c: centre.iter().map(&mut ev).collect(),
+                r: ev(radius),
+            },
+            LocalSet::Halfspace { a, b } => SetAt::Half {
+                a: a.iter().map(&mut ev).collect(),
+                b: ev(b),
+            },
+        }
+    }
+}
+
+/// One shared constraint `sum_i a_i(t) . x_i <= b(t)`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Shared {
+    /// The right-hand side.
+    pub b: TimeFn,
+    /// The players with a term, in id order, and their `a_i` (`d` each).
+    pub terms: Vec<(PlayerId, Vec<TimeFn>)>,
+}
+
+/// Every constraint of a game: what the referee holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Constraints {
+    shape: Shape,
+    /// Per player, its local sets (possibly none).
+    local: Vec<Vec<LocalSet>>,
+    shared: Vec<Shared>,
+}
+
+impl Constraints {
+    /// Constraints of a game of `shape` (checked by the caller: one entry
+    /// of `local` per player, terms of players of the game with `d`
+    /// entries each).
+    pub fn new(shape: Shape, local: Vec<Vec<LocalSet>>, shared: Vec<Shared>) -> Constraints {
+        debug_assert_eq!(local.len(), shape.players);
+        Constraints {
+            shape,
+            local,
+            shared,
+        }
+    }
+
+    /// The game's shape.
+    pub fn shape(&self) -> Shape {
+        self.shape
+    }
+
+    /// Player `i`'s local sets.
+    pub fn local(&self, i: PlayerId) -> &[LocalSet] {
+        &self.local[i.index()]
+    }
+
+    /// The shared constraints.
+    pub fn shared(&self) -> &[Shared] {
+        &self.shared
+    }
+
+    /// How many shared constraints (multipliers) there are.
+    pub fn multipliers(&self) -> usize {
+        self.shared.len()
+    }
+
+    /// Whether there is anything to constrain.
+    pub fn is_empty(&self) -> bool {
+        self.shared.is_empty() && self.local.iter().all(|l| l.is_empty())
+    }
+
+    /// What player `i` knows: its own sets, its own `a_i` of every shared
+    /// constraint (zeros where it has no term) and its share `b / N`.
+    pub fn own(&self, i: PlayerId) -> OwnConstraints {
+        let d = self.shape.dim;
+        let rows = self
+            .shared
+            .iter()
+            .map(|s| {
+                s.terms
+                    .iter()
+                    .find(|(p, _)| *p == i)
+                    .map(|(_, a)| a.clone())
+                    .unwrap_or_else(|| vec![TimeFn::constant(0.0); d])
+            })
+            .collect();
+        OwnConstraints {
+            id: i,
+            dim: d,
+            players: self.shape.players,
+            sets: self.local[i.index()].clone(),
+            rows,
+            b: self.shared.iter().map(|s| s.b.clone()).collect(),
+        }
+    }
+
+    /// Every constraint restricted to what player `i` knows (its own sets
+    /// and terms), as the game a player process keeps.
+    pub fn only(&self, i: PlayerId) -> Constraints {
+        let mut c = self.clone();
+        for (j, l) in c.local.iter_mut().enumerate() {
+            if j != i.index() {
+                l.clear();
+            }
+        }
+        for s in &mut c.shared {
+            s.terms.retain(|(p, _)| *p == i);
+        }
+        c
+    }
+
+    /// The largest violation by the profile `x` (`N d` entries) at `t`:
+    /// of each player's block against its own sets (the distance to each
+    /// set) and of each shared constraint (`max(0, sum_i a_i . x_i - b)`).
+    pub fn violation(&self, t: f64, x: &[f64], stack: &mut Vec<f64>) -> f64 {
+        let d = self.shape.dim;
+        let mut worst: f64 = 0.0;
+        for (i, sets) in self.local.iter().enumerate() {
+            let own = &x[i * d..(i + 1) * d];
+            for s in sets {
+                worst = worst.max(s.at(t, stack).distance(own));
+            }
+        }
+        for s in &self.shared {
+            worst = worst.max(s.excess(t, x, d, stack));
+        }
+        worst
+    }
+}
+
+impl Shared {
+    /// `sum_i a_i(t) . x_i - b(t)` at the profile `x`.
+    pub fn lhs_minus_b(&self, t: f64, x: &[f64], d: usize, stack: &mut Vec<f64>) -> f64 {
+        let mut v = 0.0;
+        for (p, a) in &self.terms {
+            let own = &x[p.index() * d..(p.index() + 1) * d];
+            for (f, xi) in a.iter().zip(own) {
+                v += f.eval(t, stack) * xi;
+            }
+        }
+        v - self.b.eval(t, stack)
+    }
+
+    /// `max(0, sum_i a_i . x_i - b)`.
+    pub fn excess(&self, t: f64, x: &[f64], d: usize, stack: &mut Vec<f64>) -> f64 {
+        self.lhs_minus_b(t, x, d, stack).max(0.0)
+    }
+}
+
+/// What one player knows of the constraints.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OwnConstraints {
+    id: PlayerId,
+    dim: usize,
+    players: usize,
+    sets: Vec<LocalSet>,
+    /// Per shared constraint, this player's `a_i` (`d` formulas).
+    rows: Vec<Vec<TimeFn>>,
+    /// Per shared constraint, `b` (the player's share is `b / N`).
+    b: Vec<TimeFn>,
+}
+
+/// One player's constraints at one instant, as numbers.
+#[derive(Clone, Debug, PartialEq)]
+pub struct OwnAt {
+    /// Its own set `K_i^t`.
+    pub sets: SetsAt,
+    /// `A_i(t)`: one row of `d` per shared constraint, row-major.
+    pub a: Vec<f64>,
+    /// `b(t) / N` per shared constraint: this player's share.
+    pub b_share: Vec<f64>,
+}
+
+impl OwnConstraints {
+    /// The player.
+    pub fn id(&self) -> PlayerId {
+        self.id
+    }
+
+    /// How many shared constraints (multipliers) there are.
+    pub fn multipliers(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Whether the player has a set of its own.
+    pub fn has_sets(&self) -> bool {
+        !self.sets.is_empty()
+    }
+
+    /// Everything at instant `t`.
+    pub fn at(&self, t: f64, stack: &mut Vec<f64>) -> OwnAt {
+        let sets = SetsAt::new(self.dim, self.sets.iter().map(|s| s.at(t, stack)).collect());
+        let mut a = Vec::with_capacity(self.rows.len() * self.dim);
+        for row in &self.rows {
+            a.extend(row.iter().map(|f| f.eval(t, stack)));
+        }
+        let n = self.players as f64;
+        let b_share = self.b.iter().map(|f| f.eval(t, stack) / n).collect();
+        OwnAt { sets, a, b_share }
+    }
+}

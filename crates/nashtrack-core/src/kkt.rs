@@ -1,0 +1,376 @@
+//! The constrained referee: `x*(t)`, the variational equilibrium of
+//! VI(F^t, K^t), from its KKT system.
+//!
+//! Every constraint of the game is written as scalar inequalities
+//! `g_c(t, x) <= 0`: a lower and an upper bound per coordinate of a player
+//! with a box (several boxes merged: the largest lower and smallest upper
+//! bound at `t`), `(|x_i - c|^2 - r^2) / 2` per ball, `a . x_i - b` per
+//! halfspace, `sum_i a_i . x_i - b` per shared constraint. The
+//! variational equilibrium is the `x` with multipliers `mu >= 0` such that
+//!
+//! ```text
+//!   F^t(x) + sum_c mu_c grad g_c(x) = 0,   mu_c >= 0,  g_c(x) <= 0,  mu_c g_c(x) = 0,
+//! ```
+//!
+//! one multiplier per shared constraint for every player (the
+//! variational equilibrium among the generalized ones). The
+//! complementarity is written with the Fischer-Burmeister function
+//! `phi(mu, g) = sqrt(mu^2 + g^2) - mu + g`, which is zero exactly when
+//! `mu >= 0, g <= 0, mu g = 0`, and the square system is solved by a
+//! semismooth Newton method with an Armijo line search on `|Phi|^2 / 2`
+//! (a gradient step where the Newton system is singular), warm-started
+//! from the previous instant's `(x, mu)`. It stops when
+//! `max |Phi| <= `[`TOLERANCE`]: with `F` strongly monotone with modulus
+//! `mu_F`, the distance to `x*(t)` is then of order `TOLERANCE / mu_F`.
+//! Affine games use their constant Jacobian; others a finite-difference
+//! Jacobian of `F` (which only changes how fast Newton converges, not
+//! what it converges to).
+
+use std::sync::Arc;
+
+use nalgebra::{DMatrix, DVector};
+
+use crate::constraints::{Constraints, LocalSet};
+use crate::game::Game;
+use crate::solver::{SolveStatus, SolverError};
+
+/// The stopping tolerance on `max |Phi|`.
+pub const TOLERANCE: f64 = 1e-12;
+/// Where the line search stalls at rounding error, a residual this small
+/// is accepted.
+pub const ROUNDING_FLOOR: f64 = 1e-10;
+
+/// One scalar constraint `g_c(t, x) <= 0`.
+#[derive(Clone, Debug)]
+enum Scalar {
+    /// `low - x_v <= 0`: the largest lower bound of player `p`'s boxes,
+    /// coordinate `c`.
+    Lower { p: usize, c: usize },
+    /// `x_v - high <= 0`.
+    Upper { p: usize, c: usize },
+    /// Player `p`'s set number `set`, a ball or a halfspace.
+    Set { p: usize, set: usize },
+    /// Shared constraint number `n`.
+    Shared { n: usize },
+}
+
+/// The KKT solver of one constrained game.
+#[derive(Debug)]
+pub struct KktSolver {
+    game: Arc<dyn Game>,
+    cons: Arc<Constraints>,
+    scalars: Vec<Scalar>,
+    affine: Option<DMatrix<f64>>,
+    /// The warm start: `x` then `mu`.
+    z: Vec<f64>,
+    /// Whether `z` holds a previous solution.
+    warm: bool,
+    stack: Vec<f64>,
+    /// Iteration cap.
+    pub max_iterations: usize,
+}
+
+/// The constraints' values, gradients and curvature at `(t, x)`.
+struct Linearised {
+    /// `g_c`.
+    g: Vec<f64>,
+    /// `grad g_c`, one column per constraint (`n x m`).
+    grad: DMatrix<f64>,
+    /// Per constraint, the player whose block has curvature `I` (a ball).
+    ball: Vec<Option<usize>>,
+}
+
+impl KktSolver {
+    /// A solver for `game` under `cons`.
+    pub fn new(game: Arc<dyn Game>, cons: Arc<Constraints>) -> KktSolver {
+        let shape = game.shape();
+        let mut scalars = Vec::new();
+        for p in 0..shape.players {
+            let sets = cons.local(crate::ids::PlayerId(p as u32));
+            if sets.iter().any(|s| matches!(s, LocalSet::Box { .. })) {
+                for c in 0..shape.dim {
+                    let has = |low: bool| {
+                        sets.iter().any(|s| match s {
+                            LocalSet::Box { low: l, high: h } => {
+                                if low {
+                                    l[c].is_some()
+                                } else {
+                                    h[c].is_some()
+                                }
+                            }
+                            _ => false,
+                        })
+                    };
+                    if has(true) {
+                        scalars.push(Scalar::Lower { p, c });
+                    }
+                    if has(false) {
+                        scalars.push(Scalar::Upper { p, c });
+                    }
+                }
+            }
+            for (set, s) in sets.iter().enumerate() {
+                if !matches!(s, LocalSet::Box { .. }) {
+                    scalars.push(Scalar::Set { p, set });
+                }
+            }
+        }
+        for n in 0..cons.shared().len() {
+            scalars.push(Scalar::Shared { n });
+        }
+        let len = shape.len() + scalars.len();
+        KktSolver {
+            affine: game.affine_jacobian(),
+            game,
+            cons,
+            scalars,
+            z: vec![0.0; len],
+            warm: false,
+            stack: Vec::new(),
+            max_iterations: 200,
+        }
+    }
+
+    /// How many scalar constraints the KKT system has.
+    pub fn scalar_constraints(&self) -> usize {
+        self.scalars.len()
+    }
+
+    /// The multipliers of the last solve, one per scalar constraint; the
+    /// shared constraints' come last, in file order.
+    pub fn multipliers(&self) -> &[f64] {
+        &self.z[self.game.shape().len()..]
+    }
+
+    fn linearise(&mut self, t: f64, x: &[f64]) -> Linearised {
+        let shape = self.game.shape();
+        let (n, d, m) = (shape.len(), shape.dim, self.scalars.len());
+        let mut g = vec![0.0; m];
+        let mut grad = DMatrix::zeros(n, m);
+        let mut ball = vec![None; m];
+        let stack = &mut self.stack;
+        for (col, s) in self.scalars.iter().enumerate() {
+            match *s {
+                Scalar::Lower { p, c } | Scalar::Upper { p, c } => {
+                    let lower = matches!(s, Scalar::Lower { .. });
+                    let sets = self.cons.local(crate::ids::PlayerId(p as u32));
+                    let mut bound = if lower {
+                        f64::NEG_INFINITY
+                    } else {
+                        f64::INFINITY
+                    };
+                    for set in sets {
+                        if let LocalSet::Box { low, high } = set {
+                            let f = if lower { &low[c] } else { &high[c] };
+                            if let Some(f) = f {
+                                let v = f.eval(t, stack);
+                                bound = if lower { bound.max(v) } else { bound.min(v) };
+                            }
+                        }
+                    }
+                    let v = p * d + c;
+                    if bound.is_finite() {
+                        if lower {
+                            g[col] = bound - x[v];
+                            grad[(v, col)] = -1.0;
+                        } else {
+                            g[col] = x[v] - bound;
+                            grad[(v, col)] = 1.0;
+                        }
+                    } else {
+                        // No bound at this instant: never active.
+                        g[col] = -1.0;
+                    }
+                }
+                Scalar::Set { p, set } => {
+                    let own = &x[p * d..(p + 1) * d];
+                    match &self.cons.local(crate::ids::PlayerId(p as u32))[set] {
+                        LocalSet::Ball { centre, radius } => {
+                            let r = radius.eval(t, stack);
+                            let mut sq = 0.0;
+                            for (k, f) in centre.iter().enumerate() {
+                                let e = own[k] - f.eval(t, stack);
+                                sq += e * e;
+                                grad[(p * d + k, col)] = e;
+                            }
+                            g[col] = 0.5 * (sq - r * r);
+                            ball[col] = Some(p);
+                        }
+                        LocalSet::Halfspace { a, b } => {
+                            let mut v = -b.eval(t, stack);
+                            for (k, f) in a.iter().enumerate() {
+                                let ak = f.eval(t, stack);
+                                v += ak * own[k];
+                                grad[(p * d + k, col)] = ak;
+                            }
+                            g[col] = v;
+                        }
+                        LocalSet::Box { .. } => unreachable!("boxes are bounds"),
+                    }
+                }
+                Scalar::Shared { n: k } => {
+                    let sh = &self.cons.shared()[k];
+                    let mut v = -sh.b.eval(t, stack);
+                    for (p, a) in &sh.terms {
+                        let base = p.index() * d;
+                        for (c, f) in a.iter().enumerate() {
+                            let ac = f.eval(t, stack);
+                            v += ac * x[base + c];
+                            grad[(base + c, col)] = ac;
+                        }
+                    }
+                    g[col] = v;
+                }
+            }
+        }
+        Linearised { g, grad, ball }
+    }
+
+    /// `Phi(z)` at `t` into `out`, with the linearisation it used.
+    fn residual(&mut self, t: f64, z: &[f64], out: &mut [f64]) -> Linearised {
+        let n = self.game.shape().len();
+        let (x, mu) = z.split_at(n);
+        self.game.pseudo_gradient(t, x, &mut out[..n]);
+        let lin = self.linearise(t, x);
+        for (c, &mc) in mu.iter().enumerate() {
+            if mc != 0.0 {
+                for r in 0..n {
+                    out[r] += mc * lin.grad[(r, c)];
+                }
+            }
+            let g = lin.g[c];
+            out[n + c] = (mc * mc + g * g).sqrt() - mc + g;
+        }
+        lin
+    }
+
+    fn jacobian(&mut self, t: f64, z: &[f64], lin: &Linearised) -> DMatrix<f64> {
+        let shape = self.game.shape();
+        let (n, d) = (shape.len(), shape.dim);
+        let m = self.scalars.len();
+        let (x, mu) = z.split_at(n);
+        let mut j = DMatrix::zeros(n + m, n + m);
+        match &self.affine {
+            Some(q) => j.view_mut((0, 0), (n, n)).copy_from(q),
+            None => {
+                // Finite differences of F alone (the constraint terms are
+                // added exactly below).
+                let mut base = vec![0.0; n];
+                self.game.pseudo_gradient(t, x, &mut base);
+                let mut y = x.to_vec();
+                let mut fy = vec![0.0; n];
+                for c in 0..n {
+                    let step = 1e-7 * (1.0 + x[c].abs());
+                    y[c] = x[c] + step;
+                    self.game.pseudo_gradient(t, &y, &mut fy);
+                    y[c] = x[c];
+                    for r in 0..n {
+                        j[(r, c)] = (fy[r] - base[r]) / step;
+                    }
+                }
+            }
+        }
+        for c in 0..m {
+            if let Some(p) = lin.ball[c] {
+                for k in 0..d {
+                    j[(p * d + k, p * d + k)] += mu[c];
+                }
+            }
+            for r in 0..n {
+                j[(r, n + c)] = lin.grad[(r, c)];
+            }
+            let (mc, g) = (mu[c], lin.g[c]);
+            let rho = (mc * mc + g * g).sqrt();
+            let (dmu, dg) = if rho > 1e-300 {
+                (mc / rho - 1.0, g / rho + 1.0)
+            } else {
+                let s = std::f64::consts::FRAC_1_SQRT_2;
+                (s - 1.0, 1.0 - s)
+            };
+            j[(n + c, n + c)] = dmu;
+            for r in 0..n {
+                let gr = lin.grad[(r, c)];
+                if gr != 0.0 {
+                    j[(n + c, r)] = dg * gr;
+                }
+            }
+        }
+        j
+    }
+
+    /// Writes `x*(t)` into `out`.
+    pub fn solve(&mut self, t: f64, out: &mut [f64]) -> Result<SolveStatus, SolverError> {
+        let n = self.game.shape().len();
+        let len = self.z.len();
+        if !self.warm {
+            self.z.fill(0.0);
+        }
+        let mut z = self.z.clone();
+        let mut phi = vec![0.0; len];
+        let mut lin = self.residual(t, &z, &mut phi);
+        let norm_inf = |v: &[f64]| v.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let half_sq = |v: &[f64]| 0.5 * v.iter().map(|a| a * a).sum::<f64>();
+        let mut iterations = 0;
+        let mut trial = vec![0.0; len];
+        let mut phi_trial = vec![0.0; len];
+        while norm_inf(&phi) > TOLERANCE {
+            if iterations == self.max_iterations || !norm_inf(&phi).is_finite() {
+                return Err(self.failed(t, norm_inf(&phi), iterations));
+            }
+            iterations += 1;
+            let jac = self.jacobian(t, &z, &lin);
+            let rhs = DVector::from_column_slice(&phi);
+            let newton = jac
+                .clone()
+                .lu()
+                .solve(&rhs)
+                .filter(|v| v.iter().all(|a| a.is_finite()));
+            let psi = half_sq(&phi);
+            let mut accepted = false;
+            for direction in [newton, Some(jac.transpose() * &rhs)].into_iter().flatten() {
+                let mut step = 1.0;
+                while step > 1e-12 {
+                    for k in 0..len {
+                        trial[k] = z[k] - step * direction[k];
+                    }
+                    let l = self.residual(t, &trial, &mut phi_trial);
+                    let psi_trial = half_sq(&phi_trial);
+                    if psi_trial <= (1.0 - 1e-4 * step) * psi {
+                        z.copy_from_slice(&trial);
+                        phi.copy_from_slice(&phi_trial);
+                        lin = l;
+                        accepted = true;
+                        break;
+                    }
+                    step *= 0.5;
+                }
+                if accepted {
+                    break;
+                }
+            }
+            if !accepted {
+                // No direction decreases |Phi| any more: rounding error.
+                if norm_inf(&phi) <= ROUNDING_FLOOR {
+                    break;
+                }
+                return Err(self.failed(t, norm_inf(&phi), iterations));
+            }
+        }
+        self.z.copy_from_slice(&z);
+        self.warm = true;
+        out.copy_from_slice(&z[..n]);
+        Ok(SolveStatus {
+            iterations,
+            residual: norm_inf(&phi),
+        })
+    }
+
+    fn failed(&self, t: f64, residual: f64, iterations: usize) -> SolverError {
+        SolverError::NotConverged {
+            t,
+            residual,
+            iterations,
+            tolerance: TOLERANCE,
+        }
+    }
+}
