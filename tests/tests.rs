@@ -571,7 +571,7 @@ mod flood {
     use super::forge::{envelope, Payload, COORDINATOR};
 
     pub const PER_KIND: u64 = 10_000;
-    const VERSION: u16 = 2;
+    const VERSION: u16 = 3;
     const TICKS: u64 = 5000;
     const H: f64 = 0.004;
     const EXTREME: [u64; 4] = [1 << 63, (1 << 63) + 1, u64::MAX, u64::MAX - 1];

@@ -374,3 +374,185 @@ impl KktSolver {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::constraints::SetAt;
+    use crate::games::file::FileGame;
+    use crate::ids::PlayerId;
+
+    const EXAMPLES: [(&str, &str); 3] = [
+        (
+            "constrained.toml",
+            include_str!("../../../examples/games/constrained.toml"),
+        ),
+        (
+            "robots-arena.toml",
+            include_str!("../../../examples/games/robots-arena.toml"),
+        ),
+        (
+            "cournot-markets.toml",
+            include_str!("../../../examples/games/cournot-markets.toml"),
+        ),
+    ];
+
+    /// Projection onto one set, written out again here (not
+    /// `SetAt::project`): every example has at most one set per player.
+    fn project(set: &SetAt, x: &mut [f64]) {
+        match set {
+            SetAt::Box { lo, hi } => {
+                for k in 0..x.len() {
+                    x[k] = x[k].clamp(lo[k], hi[k]);
+                }
+            }
+            SetAt::Ball { c, r } => {
+                let d: f64 = (0..x.len())
+                    .map(|k| (x[k] - c[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if d > *r {
+                    for k in 0..x.len() {
+                        x[k] = c[k] + (x[k] - c[k]) * r / d;
+                    }
+                }
+            }
+            SetAt::Half { a, b } => {
+                let ax: f64 = (0..x.len()).map(|k| a[k] * x[k]).sum();
+                let aa: f64 = a.iter().map(|v| v * v).sum();
+                if ax > *b {
+                    for k in 0..x.len() {
+                        x[k] -= (ax - b) / aa * a[k];
+                    }
+                }
+            }
+        }
+    }
+
+    /// An independent solver of the same variational inequality:
+    /// Korpelevich's extragradient method on the primal-dual operator
+    /// `T(x, lambda) = (F(x) + A^T lambda, b - A x)` over
+    /// `K_1 x ... x K_N x R_+^m`, until the natural residual is below 1e-11.
+    fn extragradient(game: &FileGame, t: f64) -> Vec<f64> {
+        let shape = game.shape();
+        let (n, d) = (shape.len(), shape.dim);
+        let cons = game.constraints().unwrap();
+        let mut stack = Vec::new();
+        let sets: Vec<Option<SetAt>> = (0..shape.players)
+            .map(|i| {
+                let own = cons.local(PlayerId(i as u32));
+                assert!(own.len() <= 1, "one set per player in the examples");
+                own.first().map(|s| s.at(t, &mut stack))
+            })
+            .collect();
+        let m = cons.multipliers();
+        let mut a = vec![0.0; m * n];
+        let mut b = vec![0.0; m];
+        for (c, s) in cons.shared().iter().enumerate() {
+            b[c] = s.b.eval(t, &mut stack);
+            for (p, row) in &s.terms {
+                for (k, f) in row.iter().enumerate() {
+                    a[c * n + p.index() * d + k] = f.eval(t, &mut stack);
+                }
+            }
+        }
+        let op = |w: &[f64], out: &mut [f64]| {
+            let (x, l) = w.split_at(n);
+            game.pseudo_gradient(t, x, &mut out[..n]);
+            for c in 0..m {
+                let mut ax = 0.0;
+                for v in 0..n {
+                    out[v] += a[c * n + v] * l[c];
+                    ax += a[c * n + v] * x[v];
+                }
+                out[n + c] = b[c] - ax;
+            }
+        };
+        let proj = |w: &mut [f64]| {
+            for (i, s) in sets.iter().enumerate() {
+                if let Some(s) = s {
+                    project(s, &mut w[i * d..(i + 1) * d]);
+                }
+            }
+            for l in &mut w[n..] {
+                *l = l.max(0.0);
+            }
+        };
+        let gamma = 0.02;
+        let mut w = vec![0.0; n + m];
+        let (mut tw, mut half, mut th) = (vec![0.0; n + m], vec![0.0; n + m], vec![0.0; n + m]);
+        for _ in 0..2_000_000 {
+            op(&w, &mut tw);
+            for k in 0..n + m {
+                half[k] = w[k] - gamma * tw[k];
+            }
+            proj(&mut half);
+            let residual = w
+                .iter()
+                .zip(&half)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            if residual < 1e-11 {
+                return w[..n].to_vec();
+            }
+            op(&half, &mut th);
+            for k in 0..n + m {
+                w[k] -= gamma * th[k];
+            }
+            proj(&mut w);
+        }
+        panic!("the extragradient method did not converge at t = {t}");
+    }
+
+    #[test]
+    fn the_referee_matches_an_independent_solver_on_every_example() {
+        for (name, text) in EXAMPLES {
+            let game = Arc::new(FileGame::parse(name, text).unwrap());
+            let cons = game.constraints().unwrap();
+            let mut kkt = KktSolver::new(game.clone(), cons.clone());
+            let mut x = vec![0.0; game.shape().len()];
+            let mut active = 0;
+            for k in 0..12 {
+                let t = k as f64 * 9.3;
+                let status = kkt.solve(t, &mut x).unwrap();
+                assert!(
+                    status.residual <= TOLERANCE.max(ROUNDING_FLOOR),
+                    "{name}: {status:?}"
+                );
+                let other = extragradient(&game, t);
+                let gap = x
+                    .iter()
+                    .zip(&other)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(gap < 1e-6, "{name} at t = {t}: |x* - x_eg| = {gap:e}");
+                // The solution is feasible, and some constraint binds.
+                let mut stack = Vec::new();
+                assert!(
+                    cons.violation(t, &x, &mut stack) < 1e-9,
+                    "{name} at t = {t}"
+                );
+                active += kkt.multipliers().iter().filter(|m| **m > 1e-8).count();
+            }
+            assert!(active > 0, "{name}: no constraint ever binds");
+        }
+    }
+
+    #[test]
+    fn without_binding_constraints_the_referee_is_the_unconstrained_equilibrium() {
+        // A box far from the unconstrained equilibrium changes nothing.
+        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - sin(t))^2 + 0.2*x0*x1\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n";
+        let free = Arc::new(FileGame::parse("g.toml", text).unwrap());
+        let boxed = format!("{text}[[local]]\nplayer = 0\nlow = [\"-50\"]\nhigh = [\"50\"]\n");
+        let boxed = Arc::new(FileGame::parse("g.toml", &boxed).unwrap());
+        let mut a = crate::solver::NashSolver::new(free).unwrap();
+        let mut b = crate::solver::NashSolver::new(boxed).unwrap();
+        let (mut xa, mut xb) = (vec![0.0; 2], vec![0.0; 2]);
+        for k in 0..10 {
+            let t = k as f64;
+            a.solve(t, &mut xa).unwrap();
+            b.solve(t, &mut xb).unwrap();
+            assert!((xa[0] - xb[0]).abs() < 1e-12 && (xa[1] - xb[1]).abs() < 1e-12);
+        }
+    }
+}

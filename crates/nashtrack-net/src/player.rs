@@ -437,7 +437,7 @@ async fn seat(
         fingerprint: Fingerprint::of_spec(spec),
         keys: keys.clone(),
         run: opts.run,
-        len: spec.game.shape().len(),
+        len: spec.iterate_len(),
         player,
         seen: local.clone(),
         local,

@@ -8,8 +8,9 @@
 
 use serde::{Deserialize, Serialize};
 
-/// Bumped on any incompatible change to [`Envelope`] or [`Payload`].
-pub const VERSION: u16 = 2;
+/// Bumped on any incompatible change to [`Envelope`] or [`Payload`]
+/// (3: iterates of constrained games carry the multipliers).
+pub const VERSION: u16 = 3;
 
 /// `sender` of messages from the coordinator.
 pub const COORDINATOR: u32 = u32::MAX;
@@ -42,7 +43,9 @@ pub enum Payload {
         /// The sampling instant.
         t: f64,
     },
-    /// `hat x^{i,s}_k` (player to neighbours).
+    /// `hat x^{i,s}_k` (player to neighbours). In a game with `m` shared
+    /// constraints (version 3 on) the vector is followed by the sender's
+    /// multipliers `lambda_i` and auxiliaries `z_i`: `N d + 2 m` entries.
     Iterate {
         /// The vector.
         x: Vec<f64>,

@@ -703,6 +703,9 @@ pub fn run_rows(spec: &RunSpec) -> Result<Vec<Row>, SimError> {
 }
 
 #[cfg(test)]
+mod constrained_tests;
+
+#[cfg(test)]
 mod tests {
     use std::sync::Arc;
 

@@ -342,3 +342,127 @@ fn check_one(set: &LocalSet, t: f64, stack: &mut Vec<f64>) -> Result<(), String>
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::games::file::FileGame;
+
+    const HEAD: &str = "players = 2\ndim = 2\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0_0^2 + x0_1^2)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1_0^2 + x1_1^2)\"\n";
+
+    fn refusal(tail: &str) -> String {
+        FileGame::parse("g.toml", &format!("{HEAD}{tail}"))
+            .unwrap_err()
+            .to_string()
+    }
+
+    #[test]
+    fn bad_constraints_are_refused_with_the_file_the_player_and_the_key() {
+        let cases: &[(&str, &str)] = &[
+            (
+                "[[local]]\nplayer = 0\nlow = [\"1\", \"0\"]\nhigh = [\"0\", \"1\"]\n",
+                "g.toml: player 0: [[local]] 0: low[0] = 1 > high[0] = 0 at t = 0: the box is empty",
+            ),
+            (
+                "[[local]]\nplayer = 1\nlow = [\"0\", \"0\"]\nhigh = [\"1\", \"sin(t)\"]\n",
+                "g.toml: player 1: [[local]] 0: low[1] = 0 > high[1] = ",
+            ),
+            (
+                "[[local]]\nplayer = 1\ncentre = [\"0\", \"0\"]\nradius = \"0\"\n",
+                "g.toml: player 1: [[local]] 0: radius: must be positive, got 0 at t = 0",
+            ),
+            (
+                "[[local]]\nplayer = 1\ncentre = [\"0\", \"0\"]\nradius = \"1 - t\"\n",
+                "g.toml: player 1: [[local]] 0: radius: must be positive, got ",
+            ),
+            (
+                "[[local]]\nplayer = 0\na = [\"0\", \"0\"]\nb = \"1\"\n",
+                "g.toml: player 0: [[local]] 0: a: must not be zero",
+            ),
+            (
+                "[[local]]\nplayer = 0\nlow = [\"0\"]\n",
+                "g.toml: player 0: [[local]] 0: low: dimension mismatch: 1 entries, but dim = 2",
+            ),
+            (
+                "[[local]]\nplayer = 0\ncentre = [\"0\", \"0\", \"0\"]\nradius = \"1\"\n",
+                "g.toml: player 0: [[local]] 0: centre: dimension mismatch: 3 entries, but dim = 2",
+            ),
+            (
+                "[[local]]\nplayer = 0\nlow = [\"x1_0\", \"0\"]\n",
+                "g.toml: player 0: [[local]] 0: low[0]: column 1: unknown variable `x1_0` (a bound may read t and the params, not the strategies)",
+            ),
+            (
+                "[[local]]\nplayer = 0\nlow = [\"0\", \"0\"]\nradius = \"1\"\n",
+                "g.toml: player 0: [[local]] 0: keys of different kinds",
+            ),
+            (
+                "[[local]]\nplayer = 0\n",
+                "g.toml: player 0: [[local]] 0: no set",
+            ),
+            (
+                "[[local]]\nplayer = 0\ncentre = [\"0\", \"0\"]\n",
+                "g.toml: player 0: [[local]] 0: a ball needs `radius`",
+            ),
+            (
+                "[[local]]\nplayer = 5\nlow = [\"0\", \"0\"]\n",
+                "g.toml: [[local]] 0: player 5: players are 0..2",
+            ),
+            (
+                "[[local]]\nplayer = 0\na = [\"1\", \"0\"]\nb = \"-1\"\n[[local]]\nplayer = 0\nlow = [\"0\", \"0\"]\n",
+                "g.toml: player 0: [[local]]: the sets' intersection is empty at t = 0",
+            ),
+            (
+                "[[shared]]\nb = \"1\"\n",
+                "g.toml: [[shared]] 0: no [[shared.term]]",
+            ),
+            (
+                "[[shared]]\nb = \"1\"\n[[shared.term]]\nplayer = 0\na = [\"0\", \"0\"]\n",
+                "g.toml: [[shared]] 0: a: every term's `a` is zero at t = 0",
+            ),
+            (
+                "[[shared]]\nb = \"1\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n",
+                "g.toml: [[shared]] 0: player 0: a: dimension mismatch: 1 entries, but dim = 2",
+            ),
+            (
+                "[[shared]]\nb = \"1\"\n[[shared.term]]\nplayer = 3\na = [\"1\", \"1\"]\n",
+                "g.toml: [[shared]] 0: [[shared.term]] for player 3: players are 0..2",
+            ),
+            (
+                "[[shared]]\nb = \"1\"\n[[shared.term]]\nplayer = 0\na = [\"1\", \"1\"]\n[[shared.term]]\nplayer = 0\na = [\"1\", \"1\"]\n",
+                "g.toml: [[shared]] 0: player 0 has two [[shared.term]] entries",
+            ),
+            (
+                "[[local]]\nplayer = 0\nlow = [\"0\", \"0\"]\nside = 1\n",
+                "g.toml: TOML parse error",
+            ),
+        ];
+        for (tail, want) in cases {
+            let got = refusal(tail);
+            assert!(got.starts_with(want), "got  {got}\nwant {want}");
+        }
+    }
+
+    #[test]
+    fn numbers_and_one_sided_boxes_are_accepted() {
+        let g = FileGame::parse(
+            "g.toml",
+            &format!("{HEAD}[[local]]\nplayer = 0\nlow = [-1, 0.5]\n[[shared]]\nb = 3\n[[shared.term]]\nplayer = 1\na = [1, \"2*cos(t)\"]\n"),
+        )
+        .unwrap();
+        let c = crate::game::Game::constraints(&g).unwrap();
+        assert_eq!(c.multipliers(), 1);
+        let mut stack = Vec::new();
+        // x_0 = (-2, 0) is 1 below the box; x_1 = (2, 1) at t = 0 has
+        // 2 + 2 - 3 = 1 of excess over the shared constraint.
+        let v = c.violation(0.0, &[-2.0, 0.5, 2.0, 1.0], &mut stack);
+        assert!((v - 1.0).abs() < 1e-15, "{v}");
+        // A player process keeps its own sets and terms only.
+        let only = g.only(crate::ids::PlayerId(1));
+        let c1 = crate::game::Game::constraints(&only).unwrap();
+        assert!(c1.local(crate::ids::PlayerId(0)).is_empty());
+        assert_eq!(c1.shared()[0].terms.len(), 1);
+        let only0 = g.only(crate::ids::PlayerId(0));
+        let c0 = crate::game::Game::constraints(&only0).unwrap();
+        assert!(c0.shared()[0].terms.is_empty());
+        assert_eq!(c0.local(crate::ids::PlayerId(0)).len(), 1);
+    }
+}

@@ -1,0 +1,123 @@
+//! Constrained games in the simulator: every player's own strategy stays
+//! in its own set, the shared constraints' violation settles to the
+//! tracking error's level, and the tracking error settles well below its
+//! start (docs/constraints.md).
+
+use nashtrack_core::{Coordinator, PlayerId, Row, RunFile};
+
+use crate::Simulation;
+
+const EXAMPLES: [(&str, &str, &str); 3] = [
+    (
+        "constrained.toml",
+        include_str!("../../../examples/games/constrained.toml"),
+        "eps = 0.1\nalpha = 0.3\ntau = 5\nq = 1\nticks = 1500\n",
+    ),
+    (
+        "robots-arena.toml",
+        include_str!("../../../examples/games/robots-arena.toml"),
+        "eps = 0.05\ntau = 10\nq = 20\nticks = 1500\n",
+    ),
+    (
+        "cournot-markets.toml",
+        include_str!("../../../examples/games/cournot-markets.toml"),
+        "eps = 0.02\nalpha = 0.3\ntau = 10\nq = 1\nsigma = 0.3\nzeta = 0.2\nticks = 400\n",
+    ),
+];
+
+fn rows_of(name: &str, text: &str, run: &str) -> (nashtrack_core::RunSpec, Vec<Row>) {
+    let file = RunFile::from_toml(&format!("game = \"{name}\"\n{run}")).unwrap();
+    let settings = file.settings_with(&|_| Ok(text.to_string())).unwrap();
+    let spec = settings.validate().unwrap();
+    let mut sim = Simulation::new(&spec).unwrap().with_strategies(true);
+    let mut rows = Vec::new();
+    sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
+        .unwrap();
+    (spec, rows)
+}
+
+#[test]
+fn constrained_examples_stay_feasible_and_settle() {
+    for (name, text, run) in EXAMPLES {
+        let (spec, rows) = rows_of(name, text, run);
+        let shape = spec.game.shape();
+        let (n, d) = (shape.len(), shape.dim);
+        let cons = spec.game.constraints().unwrap();
+        let mut stack = Vec::new();
+        for r in &rows[1..] {
+            let s = r.strategies.as_deref().unwrap();
+            let own = &s[n..];
+            for i in 0..shape.players {
+                let x = &own[i * d..(i + 1) * d];
+                for set in cons.local(PlayerId(i as u32)) {
+                    let gap = set.at(r.t, &mut stack).distance(x);
+                    assert!(
+                        gap <= 1e-9,
+                        "{name}: player {i} outside its set by {gap:e} at tick {}",
+                        r.k
+                    );
+                }
+            }
+            // The referee's x* is feasible.
+            assert!(
+                cons.violation(r.t, &s[..n], &mut stack) <= 1e-9,
+                "{name} tick {}",
+                r.k
+            );
+            assert!(r.violation.is_some());
+        }
+        let initial = rows[0].tracking_error;
+        let tail = &rows[rows.len() / 2..];
+        let tail_mean = tail.iter().map(|r| r.tracking_error).sum::<f64>() / tail.len() as f64;
+        let tail_violation = tail
+            .iter()
+            .map(|r| r.violation.unwrap())
+            .fold(0.0, f64::max);
+        let tail_max = tail.iter().map(|r| r.tracking_error).fold(0.0, f64::max);
+        assert!(
+            tail_mean < 0.1 * initial,
+            "{name}: tracking error {tail_mean:e} over the second half, from {initial:e}"
+        );
+        // The shared constraints are violated by the players' own
+        // strategies at most at the tracking error's level.
+        assert!(
+            tail_violation <= tail_max,
+            "{name}: violation {tail_violation:e} against tracking error {tail_max:e}"
+        );
+    }
+}
+
+#[test]
+fn model_based_predictors_and_unstable_dual_steps_are_refused_for_constrained_games() {
+    let (name, text, _) = EXAMPLES[0];
+    let settings = |extra: &str| {
+        RunFile::from_toml(&format!("game = \"{name}\"\n{extra}"))
+            .unwrap()
+            .settings_with(&|_| Ok(text.to_string()))
+            .unwrap()
+            .validate()
+            .unwrap_err()
+            .to_string()
+    };
+    let e = settings("predictor = \"newton:1\"\n");
+    assert!(
+        e.starts_with("invalid `predictor`: must be dpca, none or damped for a constrained game"),
+        "{e}"
+    );
+    // Four players on a ring: lambda_N = 4.
+    let e = settings("zeta = 0.3\n");
+    assert!(
+        e.starts_with("invalid `zeta`: must be below 1 / lambda_N"),
+        "{e}"
+    );
+    let e = settings("sigma = 0.6\n");
+    assert!(
+        e.starts_with("invalid `sigma`: must be below 2 / lambda_N"),
+        "{e}"
+    );
+    let e = settings("sigma = -1\n");
+    assert!(
+        e.starts_with("invalid `sigma`: must be a finite number > 0"),
+        "{e}"
+    );
+}
