@@ -3057,3 +3057,62 @@ fn hosted_players_equal_sim_alone_and_mixed_with_player_processes() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("player 5 is not in 0..5"), "{err}");
 }
+
+/// A game with local sets and a shared constraint runs over Zenoh equal
+/// to the simulator bit for bit, with `--trace-strategies` columns, in
+/// peer mode and on hosts through a router; every player stays in its set.
+#[test]
+fn a_constrained_game_over_zenoh_equals_sim_with_strategy_columns() {
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/games/constrained.toml"
+    );
+    let game = format!("--game={file}");
+    let args = [
+        game.as_str(),
+        "--eps=0.1",
+        "--alpha=0.3",
+        "--tau=5",
+        "--q=1",
+        "--ticks=300",
+        "--trace-strategies",
+    ];
+    let local = tmp("constrained-sim.csv");
+    sim(&args, &local);
+    let want = std::fs::read(&local).unwrap();
+    let text = String::from_utf8_lossy(&want).into_owned();
+    let header = text.lines().next().unwrap();
+    let mut cols = vec!["k", "t", "tracking_error", "consensus_error", "violation"]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>();
+    for prefix in ["xstar", "x"] {
+        for i in 0..4 {
+            for c in 0..2 {
+                cols.push(format!("{prefix}_{i}_{c}"));
+            }
+        }
+    }
+    assert_eq!(header, cols.join(","));
+    // Player 3's own strategy is under its halfspace x_0 + x_1 <= 1 +
+    // 0.5 sin(0.2 t) at every tick after tick 0.
+    for line in text.lines().skip(2) {
+        let f: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+        let (t, x0, x1) = (f[1], f[5 + 8 + 6], f[5 + 8 + 7]);
+        assert!(x0 + x1 <= 1.0 + 0.5 * (0.2 * t).sin() + 1e-9, "{line}");
+    }
+    for (name, extra) in [
+        ("constrained-peer", vec![]),
+        (
+            "constrained-router-hosts",
+            vec!["--router".to_string(), "--hosts=2".to_string()],
+        ),
+    ] {
+        let net = tmp(&format!("{name}.csv"));
+        launch(&args, &net, &extra);
+        assert!(
+            std::fs::read(&net).unwrap() == want,
+            "{name}: the networked trace differs from the simulator's"
+        );
+    }
+}

@@ -60,6 +60,10 @@ pub struct Theory {
     pub initial_error: f64,
     /// Theorem 1's constants when its assumptions hold.
     pub bound: Option<Bound>,
+    /// For a constrained game: which of the paper's results no longer
+    /// apply, and why (docs/constraints.md). Theorem 1's bound is then
+    /// not given.
+    pub constrained: Option<String>,
 }
 
 /// `|x_k - x*(t_k)| <= C1 gamma^k + C2 h^2`.
@@ -223,12 +227,25 @@ impl Theory {
                     b.c2_const * self.h * self.h
                 ));
             }
+            None if self.constrained.is_some() => {
+                line("asymptotic bound C2 h^2   not available: a constrained game (below)".into())
+            }
             None => line(
                 "asymptotic bound C2 h^2   not available: the assumptions below do not hold".into(),
             ),
         }
         let v = self.violations();
-        if v.is_empty() {
+        if let Some(note) = &self.constrained {
+            for l in note.lines() {
+                line(l.to_string());
+            }
+            if !v.is_empty() {
+                line("and of the unconstrained assumptions, these do NOT hold:".into());
+                for r in v {
+                    line(format!("  - {r}"));
+                }
+            }
+        } else if v.is_empty() {
             line("assumptions: all hold; Theorem 1 applies".into());
         } else {
             line("assumptions that do NOT hold:".into());
@@ -258,6 +275,31 @@ fn solve_gamma(rt: f64, q: usize) -> Option<f64> {
         }
     }
     Some(hi)
+}
+
+/// What the paper proves that a constrained game loses.
+fn constrained_note(shared: usize) -> String {
+    let mut lines = vec![
+        "constrained game: the paper's analysis is for unconstrained games, so",
+        "  - Lemma 2 (x*(t) Lipschitz and twice differentiable in t) fails where a",
+        "    constraint becomes active or inactive: x*(t) has kinks there, and the",
+        "    c2 above (a finite difference of x*(t)) is large near them;",
+        "  - Lemma 3's contraction is proved for the unprojected step; the projection",
+        "    onto each player's own set is nonexpansive, but the proof's split into",
+        "    consensus and disagreement does not carry over: not proven here;",
+        "  - Theorem 1's O(h^2) bound is not proven (no published result gives one",
+        "    with constraints); it is not printed: docs/constraints.md reports the",
+        "    h-law measured instead.",
+    ];
+    if shared > 0 {
+        lines.extend([
+            "  - the shared constraints' multipliers follow a one-exchange variant of",
+            "    Yi & Pavel's primal-dual splitting, whose fixed points are the",
+            "    variational equilibrium's KKT points; its convergence with DPCA's",
+            "    estimates is measured, not proven (sigma, zeta: docs/constraints.md).",
+        ]);
+    }
+    lines.join("\n")
 }
 
 fn sym2_min_eig(a: [[f64; 2]; 2]) -> f64 {
@@ -351,8 +393,9 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
         h: s.h,
         initial_error,
         bound: None,
+        constrained: spec.game.constraints().map(|c| constrained_note(c.multipliers())),
     };
-    if theory.violations().is_empty() {
+    if theory.violations().is_empty() && theory.constrained.is_none() {
         if let Some(rt) = theory.rho_tau() {
             let qf = s.q as f64;
             let denom = 2.0 * qf - 2.0 * rt * (qf + 2.0);
@@ -399,5 +442,27 @@ mod tests {
         let val = 0.5 * 11.0 / (10.0 * g) + 0.5 / (10.0 * g.powi(11));
         assert!((val - 1.0).abs() < 1e-9 && g > 0.5 && g < 1.0);
         assert_eq!(solve_gamma(0.9, 2), None);
+    }
+}
+
+#[cfg(test)]
+mod constrained_tests {
+    use crate::runfile::RunFile;
+
+    #[test]
+    fn a_constrained_game_is_told_which_results_no_longer_apply() {
+        let text = include_str!("../../../examples/games/constrained.toml");
+        let spec = RunFile::from_toml("game = \"c.toml\"\neps = 0.1\n")
+            .unwrap()
+            .settings_with(&|_| Ok(text.to_string()))
+            .unwrap()
+            .validate()
+            .unwrap();
+        let t = super::analyse(&spec).unwrap();
+        assert!(t.bound.is_none());
+        let r = t.render();
+        assert!(r.contains("not available: a constrained game"), "{r}");
+        assert!(r.contains("Theorem 1's O(h^2) bound is not proven"), "{r}");
+        assert!(r.contains("shared constraints' multipliers"), "{r}");
     }
 }
