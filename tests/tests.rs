@@ -2828,6 +2828,7 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
                 lost: vec![],
                 own: vec![],
                 target: vec![],
+                sets: vec![],
             };
             forged_rows
                 .put(env(COORDINATOR, Payload::Rows { rows: vec![row] }))

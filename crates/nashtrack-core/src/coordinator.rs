@@ -592,7 +592,24 @@ impl Coordinator {
             lost: self.lost.iter().map(|p| p.0).collect(),
             own,
             target,
+            sets: self.plane_sets(row.t),
         }
+    }
+
+    /// A 2-D constrained game's local sets at `t`, for watchers.
+    fn plane_sets(&self, t: f64) -> Vec<crate::observe::PlaneSet> {
+        let Some(c) = self.constraints.as_ref().filter(|_| self.shape.dim == 2) else {
+            return Vec::new();
+        };
+        let mut stack = Vec::new();
+        let mut out = Vec::new();
+        for i in 0..self.shape.players {
+            let sets = c.local(PlayerId(i as u32));
+            for s in sets.iter().take(crate::observe::MAX_SETS_PER_PLAYER) {
+                out.extend(crate::observe::PlaneSet::of(i as u32, &s.at(t, &mut stack)));
+            }
+        }
+        out
     }
 
     /// Players lost now (not reporting), in id order.

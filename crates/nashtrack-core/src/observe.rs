@@ -57,7 +57,92 @@ pub struct Snapshot {
     pub own: Vec<f64>,
     /// 2-D games: `x*(t_k)`, player `i`'s block at `2i`, `2i + 1`.
     pub target: Vec<f64>,
+    /// 2-D constrained games: every player's local sets at `t_k`.
+    pub sets: Vec<PlaneSet>,
 }
+
+/// One player's local set in the plane, at one instant (what the watch
+/// page draws).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum PlaneSet {
+    /// `lo <= x <= hi`; `None` for an open side.
+    Box {
+        /// The player.
+        player: u32,
+        /// Lower bounds.
+        lo: [Option<f64>; 2],
+        /// Upper bounds.
+        hi: [Option<f64>; 2],
+    },
+    /// `|x - c| <= r`.
+    Ball {
+        /// The player.
+        player: u32,
+        /// Centre.
+        c: [f64; 2],
+        /// Radius.
+        r: f64,
+    },
+    /// `a . x <= b`.
+    Half {
+        /// The player.
+        player: u32,
+        /// Normal.
+        a: [f64; 2],
+        /// Offset.
+        b: f64,
+    },
+}
+
+impl PlaneSet {
+    /// Player `player`'s set `set` in the plane.
+    pub fn of(player: u32, set: &crate::constraints::SetAt) -> Option<PlaneSet> {
+        use crate::constraints::SetAt;
+        let two = |v: &[f64]| (v.len() == 2).then(|| [v[0], v[1]]);
+        let bound = |v: f64| v.is_finite().then_some(v);
+        Some(match set {
+            SetAt::Box { lo, hi } => PlaneSet::Box {
+                player,
+                lo: two(lo)?.map(bound),
+                hi: two(hi)?.map(bound),
+            },
+            SetAt::Ball { c, r } => PlaneSet::Ball {
+                player,
+                c: two(c)?,
+                r: *r,
+            },
+            SetAt::Half { a, b } => PlaneSet::Half {
+                player,
+                a: two(a)?,
+                b: *b,
+            },
+        })
+    }
+
+    fn player(&self) -> u32 {
+        match self {
+            PlaneSet::Box { player, .. }
+            | PlaneSet::Ball { player, .. }
+            | PlaneSet::Half { player, .. } => *player,
+        }
+    }
+
+    /// Every number finite, a positive radius, a nonzero normal.
+    fn is_sane(&self) -> bool {
+        let fin = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        match self {
+            PlaneSet::Box { lo, hi, .. } => lo
+                .iter()
+                .chain(hi)
+                .all(|v| v.is_none_or(|x| x.is_finite())),
+            PlaneSet::Ball { c, r, .. } => fin(c) && r.is_finite() && *r > 0.0,
+            PlaneSet::Half { a, b, .. } => fin(a) && b.is_finite() && (a[0] != 0.0 || a[1] != 0.0),
+        }
+    }
+}
+
+/// At most this many sets per player in a snapshot.
+pub const MAX_SETS_PER_PLAYER: usize = 16;
 
 /// How a run is going, as the coordinator publishes it a few times a second.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -201,6 +286,8 @@ pub struct Plane {
     pub own: Vec<f64>,
     /// `x*(t)`, laid out the same way.
     pub target: Vec<f64>,
+    /// The players' local sets at the latest tick (constrained games).
+    pub sets: Vec<PlaneSet>,
     /// Each player's recent strategies `[x0, y0, x1, y1, ...]`, oldest
     /// first (empty above [`MAX_TRAILS`] players).
     pub trails: Vec<Vec<f64>>,
@@ -374,6 +461,13 @@ impl View {
         {
             return Err(Refused::Invalid(
                 "a row's strategies are not one per player",
+            ));
+        }
+        if s.sets.len() > MAX_SETS_PER_PLAYER * n.max(1)
+            || s.sets.iter().any(|p| p.player() as usize >= n || !p.is_sane())
+        {
+            return Err(Refused::Invalid(
+                "a row's sets are not sets of this run's players",
             ));
         }
         if s.lost.iter().any(|&i| i as usize >= n) || !s.lost.windows(2).all(|w| w[0] < w[1]) {
@@ -576,6 +670,7 @@ impl View {
             .map(|s| Plane {
                 own: s.own.clone(),
                 target: s.target.clone(),
+                sets: s.sets.clone(),
                 trails: self
                     .trails
                     .iter()
@@ -612,6 +707,7 @@ mod tests {
             lost: vec![],
             own: vec![k as f64, 0.0, 0.0, k as f64],
             target: vec![1.0, 1.0, 2.0, 2.0],
+            sets: Vec::new(),
         }
     }
 

@@ -148,6 +148,7 @@ async fn replay(w: &Watched, rows: Vec<nashtrack_core::Row>, speed: f64) {
                 lost: Vec::new(),
                 own: Vec::new(),
                 target: Vec::new(),
+                sets: Vec::new(),
             });
         }
         if !batch.is_empty() {
