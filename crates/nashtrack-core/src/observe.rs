@@ -131,10 +131,9 @@ impl PlaneSet {
     fn is_sane(&self) -> bool {
         let fin = |v: &[f64]| v.iter().all(|x| x.is_finite());
         match self {
-            PlaneSet::Box { lo, hi, .. } => lo
-                .iter()
-                .chain(hi)
-                .all(|v| v.is_none_or(|x| x.is_finite())),
+            PlaneSet::Box { lo, hi, .. } => {
+                lo.iter().chain(hi).all(|v| v.is_none_or(|x| x.is_finite()))
+            }
             PlaneSet::Ball { c, r, .. } => fin(c) && r.is_finite() && *r > 0.0,
             PlaneSet::Half { a, b, .. } => fin(a) && b.is_finite() && (a[0] != 0.0 || a[1] != 0.0),
         }
@@ -464,7 +463,9 @@ impl View {
             ));
         }
         if s.sets.len() > MAX_SETS_PER_PLAYER * n.max(1)
-            || s.sets.iter().any(|p| p.player() as usize >= n || !p.is_sane())
+            || s.sets
+                .iter()
+                .any(|p| p.player() as usize >= n || !p.is_sane())
         {
             return Err(Refused::Invalid(
                 "a row's sets are not sets of this run's players",
@@ -826,6 +827,27 @@ mod tests {
                 r.target.extend([1.0, 1.0])
             }),
             bad(|r| r.own[0] = f64::NAN),
+            bad(|r| {
+                r.sets.push(PlaneSet::Ball {
+                    player: 7,
+                    c: [0.0, 0.0],
+                    r: 1.0,
+                })
+            }),
+            bad(|r| {
+                r.sets.push(PlaneSet::Ball {
+                    player: 0,
+                    c: [0.0, 0.0],
+                    r: f64::NAN,
+                })
+            }),
+            bad(|r| {
+                r.sets.push(PlaneSet::Half {
+                    player: 1,
+                    a: [0.0, 0.0],
+                    b: 1.0,
+                })
+            }),
             bad(|r| r.lost = vec![2]),
             bad(|r| r.lost = vec![1, 0]),
             bad(|r| r.k = u64::MAX),

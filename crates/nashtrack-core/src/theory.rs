@@ -393,7 +393,10 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
         h: s.h,
         initial_error,
         bound: None,
-        constrained: spec.game.constraints().map(|c| constrained_note(c.multipliers())),
+        constrained: spec
+            .game
+            .constraints()
+            .map(|c| constrained_note(c.multipliers())),
     };
     if theory.violations().is_empty() && theory.constrained.is_none() {
         if let Some(rt) = theory.rho_tau() {

@@ -88,6 +88,37 @@ fn constrained_examples_stay_feasible_and_settle() {
 }
 
 #[test]
+fn watchers_are_shown_each_players_sets_in_the_plane() {
+    let (name, text, _) = EXAMPLES[0];
+    let file = RunFile::from_toml(&format!("game = \"{name}\"\nticks = 3\n")).unwrap();
+    let spec = file
+        .settings_with(&|_| Ok(text.to_string()))
+        .unwrap()
+        .validate()
+        .unwrap();
+    let mut sets = Vec::new();
+    Simulation::new(&spec)
+        .unwrap()
+        .run(&mut |r: &Row, c: &Coordinator| sets = c.snapshot(r).sets)
+        .unwrap();
+    use nashtrack_core::observe::PlaneSet;
+    // A box for player 0, a disc for player 2, a halfspace for player 3,
+    // at t = 0.3 (tick 3).
+    assert_eq!(sets.len(), 3, "{sets:?}");
+    let t = 3.0 * 0.1;
+    assert_eq!(
+        sets[0],
+        PlaneSet::Box {
+            player: 0,
+            lo: [Some(-1.0), Some(-1.0)],
+            hi: [Some(1.5 + 0.5 * (0.1 * t).sin()), Some(1.5)]
+        }
+    );
+    assert!(matches!(sets[1], PlaneSet::Ball { player: 2, r, .. } if r == 1.0));
+    assert!(matches!(sets[2], PlaneSet::Half { player: 3, a, .. } if a == [1.0, 1.0]));
+}
+
+#[test]
 fn model_based_predictors_and_unstable_dual_steps_are_refused_for_constrained_games() {
     let (name, text, _) = EXAMPLES[0];
     let settings = |extra: &str| {
