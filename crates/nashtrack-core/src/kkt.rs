@@ -26,6 +26,9 @@
 //! Jacobian of `F` (which only changes how fast Newton converges, not
 //! what it converges to).
 
+// Dense linear algebra: index loops over rows and columns read as the maths.
+#![allow(clippy::needless_range_loop)]
+
 use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};

@@ -105,7 +105,7 @@ fn watchers_are_shown_each_players_sets_in_the_plane() {
     // A box for player 0, a disc for player 2, a halfspace for player 3,
     // at t = 0.3 (tick 3).
     assert_eq!(sets.len(), 3, "{sets:?}");
-    let t = 3.0 * 0.1;
+    let t: f64 = 3.0 * 0.1;
     assert_eq!(
         sets[0],
         PlaneSet::Box {
