@@ -1067,7 +1067,7 @@ mod flood {
         let u32_at = |i: usize| u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap());
         let u64_at = |i: usize| u64::from_le_bytes(bytes[i..i + 8].try_into().unwrap());
         if bytes.len() < 38 + 80
-            || u16::from_le_bytes([bytes[0], bytes[1]]) != 2
+            || u16::from_le_bytes([bytes[0], bytes[1]]) != VERSION
             || u64_at(2) != run
         {
             return false;
@@ -2188,7 +2188,7 @@ fn trials_write_a_row_per_run_resume_and_summarise() {
     let text = std::fs::read_to_string(&csv).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 10, "{text}");
-    assert!(lines[0].starts_with("scenario,game,graph,players,dim,predictor,q,alpha,eps,h,tau,ticks,seed,exchanges_per_tick,initial_tracking,initial_consensus,tail_mean_tracking"));
+    assert!(lines[0].starts_with("scenario,game,graph,players,dim,predictor,q,alpha,eps,h,tau,sigma,zeta,ticks,seed,exchanges_per_tick,initial_tracking,initial_consensus,tail_mean_tracking"));
     // A second run skips every row and rewrites nothing.
     let again = trials(true);
     assert!(again.contains("9 trials: 0 run now, 9 already"), "{again}");
@@ -2198,7 +2198,11 @@ fn trials_write_a_row_per_run_resume_and_summarise() {
         .iter()
         .find(|l| l.contains(",newton:1,") && l.contains(",200,1,"))
         .unwrap();
-    let tail: f64 = row.split(',').nth(16).unwrap().parse().unwrap();
+    let column = lines[0]
+        .split(',')
+        .position(|c| c == "tail_mean_tracking")
+        .unwrap();
+    let tail: f64 = row.split(',').nth(column).unwrap().parse().unwrap();
     let s = ok(&run_with_timeout(
         Command::new(BIN).args([
             "sim",

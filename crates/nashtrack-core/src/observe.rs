@@ -140,7 +140,8 @@ impl PlaneSet {
     }
 }
 
-/// At most this many sets per player in a snapshot.
+/// A snapshot carries at most this many sets per player of the run (in
+/// all: this times `N`).
 pub const MAX_SETS_PER_PLAYER: usize = 16;
 
 /// How a run is going, as the coordinator publishes it a few times a second.

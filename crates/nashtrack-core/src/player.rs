@@ -1324,9 +1324,15 @@ impl Player {
             if finite {
                 // Projected DPCA: the own block onto K_i at t_k.
                 at.sets.project(&mut self.next[block.clone()]);
+                finite &= self.next[block.clone()].iter().all(|v| v.is_finite());
             }
             if !c.dual.is_empty() {
-                let neighbours = self.inbox.iter().filter_map(|b| {
+                // A neighbour that is gone is left out of the multipliers'
+                // consensus: its frozen multiplier would otherwise pin
+                // everyone's (z integrates the difference for ever). One
+                // that merely missed this step's deadline stands in with
+                // its latest values.
+                let neighbours = self.inbox.iter().filter(|b| !b.absent).filter_map(|b| {
                     b.this_or_latest(parity, CORRECTION)
                         .map(|y| (b.weight, &y[n..]))
                 });

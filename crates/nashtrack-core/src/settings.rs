@@ -223,6 +223,7 @@ impl Settings {
         s.game = None;
         s.scenario = ScenarioKind::Quadratic;
         let mut spec = s.validate()?;
+        self.check_constrained(game.as_ref(), &spec.graph)?;
         spec.custom_game = Some(game.describe());
         spec.game = game;
         Ok(spec)
@@ -237,6 +238,16 @@ impl Settings {
         let Some(c) = game.constraints() else {
             return Ok(());
         };
+        // The file checked its sets over its [check] window; the run may
+        // be longer.
+        let horizon = self.ticks as f64 * self.h;
+        let samples = (self.ticks as usize + 1).min(1000);
+        c.check_over(horizon, samples).map_err(|e| {
+            let file = self.game.as_ref().map_or("the game", |g| g.path.as_str());
+            ConfigError::GameFile(format!(
+                "{file}: {e} (within the run's horizon of {horizon:e} s)"
+            ))
+        })?;
         if self.predictor.rounds() > 0 {
             return Err(ConfigError::Range {
                 field: "predictor",

@@ -152,3 +152,94 @@ fn model_based_predictors_and_unstable_dual_steps_are_refused_for_constrained_ga
         "{e}"
     );
 }
+
+/// A player of a game with a shared constraint crashes and restarts: the
+/// others' multipliers are not pinned by its frozen one while it is gone
+/// (it is left out of their consensus), the run completes, and the error
+/// comes back to the fault-free run's level.
+#[test]
+fn a_crashed_player_of_a_constrained_game_rejoins_and_the_error_recovers() {
+    use crate::faults::{Fault, FaultSchedule};
+    use nashtrack_core::LossPolicy;
+    let (name, text, run) = EXAMPLES[0];
+    let file = RunFile::from_toml(&format!("game = \"{name}\"\n{run}")).unwrap();
+    let spec = file
+        .settings_with(&|_| Ok(text.to_string()))
+        .unwrap()
+        .validate()
+        .unwrap();
+    let (_, clean) = rows_of(name, text, run);
+    let faults = [
+        Fault::Crash {
+            player: PlayerId(1),
+            at: 300,
+        },
+        Fault::Restart {
+            player: PlayerId(1),
+            at: 400,
+        },
+    ];
+    let schedule = FaultSchedule::new(&faults, 4, spec.settings.ticks).unwrap();
+    let policy = LossPolicy::Continue {
+        report_deadline: crate::REPORT_DEADLINE,
+    };
+    let mut sim = Simulation::new(&spec)
+        .unwrap()
+        .with_player_faults(schedule, policy)
+        .unwrap();
+    let mut rows = Vec::new();
+    sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
+        .unwrap();
+    assert_eq!(rows.len(), clean.len());
+    // While player 1 is gone, the others still price the shared constraint
+    // from their own multipliers: they do not collapse onto its frozen one.
+    let tail = |rows: &[Row]| {
+        let t = &rows[rows.len() - 300..];
+        t.iter().map(|r| r.tracking_error).sum::<f64>() / t.len() as f64
+    };
+    let (faulty, fault_free) = (tail(&rows), tail(&clean));
+    assert!(
+        faulty <= 1.5 * fault_free + 1e-3,
+        "after the rejoin: {faulty:e} against {fault_free:e} without the crash"
+    );
+    assert!(rows[399].tracking_error > clean[399].tracking_error);
+}
+
+/// A player lost for good leaves the others' multipliers free: with its
+/// frozen multiplier in their consensus, they would all be pulled onto it
+/// and stop pricing the shared constraint.
+#[test]
+fn a_lost_player_does_not_pin_the_others_multipliers() {
+    use crate::faults::{Fault, FaultSchedule};
+    use nashtrack_core::LossPolicy;
+    let (name, text, run) = EXAMPLES[0];
+    let spec = RunFile::from_toml(&format!("game = \"{name}\"\n{run}"))
+        .unwrap()
+        .settings_with(&|_| Ok(text.to_string()))
+        .unwrap()
+        .validate()
+        .unwrap();
+    let faults = [Fault::Crash {
+        player: PlayerId(1),
+        at: 200,
+    }];
+    let schedule = FaultSchedule::new(&faults, 4, spec.settings.ticks).unwrap();
+    let policy = LossPolicy::Continue {
+        report_deadline: crate::REPORT_DEADLINE,
+    };
+    let mut sim = Simulation::new(&spec)
+        .unwrap()
+        .with_player_faults(schedule, policy)
+        .unwrap();
+    sim.run(&mut |_: &Row, _: &Coordinator| {}).unwrap();
+    let mut spread: f64 = 0.0;
+    let lambda = |i: usize| sim.players()[i].multipliers()[0];
+    let lost = lambda(1);
+    for i in [0, 2, 3] {
+        spread = spread.max((lambda(i) - lost).abs());
+    }
+    assert!(
+        spread > 1e-3,
+        "the live players' multipliers sit on the lost one's ({lost})"
+    );
+}

@@ -14,9 +14,9 @@
 //!                           - sum_j a_ij (z_i^s - z_j^s) - sum_j a_ij (lambda_i^s - lambda_j^s)))
 //! ```
 //!
-//! Yi & Pavel's dual step reads the reflected `2 z^{s+1} - z^s` of the
-//! neighbours, which are known only after another exchange; here it reads
-//! `z^s`. Its fixed points are the same: `z` at rest makes the
+//! Yi & Pavel's dual step reads the reflected `2 z^{s+1} - z^s` (its own
+//! and its neighbours'), and the neighbours' are known only after another
+//! exchange; here it reads `z^s` everywhere. Its fixed points are the same: `z` at rest makes the
 //! multipliers equal (`L lambda = 0`), and `lambda` at rest gives, summed
 //! over players (`1^T L = 0`), `sum_i A_i x_i - b` in the normal cone of
 //! `R_+` at the common multiplier: the KKT conditions of the variational
@@ -68,12 +68,6 @@ impl Dual {
     /// The auxiliaries.
     pub fn z(&self) -> &[f64] {
         &self.z
-    }
-
-    /// Back to zero multipliers (a rejoin starts the dual state afresh).
-    pub fn reset(&mut self) {
-        self.lambda.fill(0.0);
-        self.z.fill(0.0);
     }
 
     /// Adds `A_i^T lambda_i` to the own gradient `g` (`d` entries;

@@ -144,7 +144,7 @@ pub fn build(
     }
     let d = shape.dim;
     let mut sets: Vec<Vec<LocalSet>> = vec![Vec::new(); shape.players];
-    let mut stack = Vec::new();
+    let mut entries: Vec<Vec<usize>> = vec![Vec::new(); shape.players];
     for (n, l) in local.iter().enumerate() {
         let i = l.player;
         if i >= shape.players {
@@ -209,32 +209,8 @@ pub fn build(
                 ))
             }
         };
-        for t in instants(horizon, samples) {
-            check_one(&set, t, &mut stack).map_err(at)?;
-        }
         sets[i].push(set);
-    }
-    // Each player's intersection must be nonempty where it is checked.
-    for (i, own) in sets.iter().enumerate() {
-        if own.len() < 2 {
-            continue;
-        }
-        for t in instants(horizon, samples) {
-            let at_t = SetsAt::new(d, own.iter().map(|s| s.at(t, &mut stack)).collect());
-            if at_t.sets().iter().any(|s| s.is_empty()) {
-                return Err(format!(
-                    "player {i}: [[local]]: the boxes' intersection is empty at t = {t}"
-                ));
-            }
-            let mut x = vec![0.0; d];
-            let r = at_t.project(&mut x);
-            if !r.converged && at_t.distance(&x) > 1e-6 {
-                return Err(format!(
-                    "player {i}: [[local]]: the sets' intersection is empty at t = {t} (Dykstra's projection leaves a gap of {:.3e})",
-                    at_t.distance(&x)
-                ));
-            }
-        }
+        entries[i].push(n);
     }
     let mut shared_out = Vec::with_capacity(shared.len());
     for (n, s) in shared.iter().enumerate() {
@@ -262,51 +238,94 @@ pub fn build(
             terms.push((p, a));
         }
         terms.sort_by_key(|(p, _)| *p);
-        for t in instants(horizon, samples) {
-            let zero = terms
-                .iter()
-                .all(|(_, a)| a.iter().all(|f| f.eval(t, &mut stack) == 0.0));
-            if zero {
-                return Err(at(format!(
-                    "a: every term's `a` is zero at t = {t}: the constraint constrains nothing"
-                )));
-            }
-            let v = b.eval(t, &mut stack);
-            if !v.is_finite() {
-                return Err(at(format!("b: {v} is not finite at t = {t}")));
-            }
-            for (p, a) in &terms {
-                if let Some(c) = a.iter().position(|f| !f.eval(t, &mut stack).is_finite()) {
-                    return Err(at(format!(
-                        "player {}: a[{c}] is not finite at t = {t}",
-                        p.0
-                    )));
-                }
-            }
-        }
         shared_out.push(Shared { b, terms });
     }
-    Ok(Some(Constraints::new(shape, sets, shared_out)))
+    let c = Constraints::new(shape, sets, shared_out).with_entries(entries);
+    let mut stack = Vec::new();
+    for t in instants(horizon, samples) {
+        check_at(&c, t, &mut stack)?;
+    }
+    Ok(Some(c))
+}
+
+/// Checks every set and shared constraint at instant `t`: finite bounds,
+/// `low <= high`, a positive radius, a nonzero normal, a nonempty
+/// intersection per player, a shared constraint that constrains
+/// something. The error names the player, the `[[local]]` or
+/// `[[shared]]` entry and the key.
+pub fn check_at(c: &Constraints, t: f64, stack: &mut Vec<f64>) -> Result<(), String> {
+    let shape = c.shape();
+    let d = shape.dim;
+    for i in 0..shape.players {
+        let p = PlayerId(i as u32);
+        let own = c.local(p);
+        for (k, set) in own.iter().enumerate() {
+            let n = c.entry(p, k);
+            check_one(set, t, stack)
+                .map_err(|what| format!("player {i}: [[local]] {n}: {what}"))?;
+        }
+        if own.len() < 2 {
+            continue;
+        }
+        let at_t = SetsAt::new(d, own.iter().map(|s| s.at(t, stack)).collect());
+        if at_t.sets().iter().any(|s| s.is_empty()) {
+            return Err(format!(
+                "player {i}: [[local]]: the boxes' intersection is empty at t = {t}"
+            ));
+        }
+        let mut x = vec![0.0; d];
+        let r = at_t.project(&mut x);
+        if !r.converged {
+            return Err(format!(
+                "player {i}: [[local]]: the sets' intersection is empty or too thin to project onto at t = {t} (Dykstra's projection did not converge; gap {:.3e})",
+                at_t.distance(&x)
+            ));
+        }
+    }
+    for (n, s) in c.shared().iter().enumerate() {
+        let at = |what: String| format!("[[shared]] {n}: {what}");
+        let zero = s
+            .terms
+            .iter()
+            .all(|(_, a)| a.iter().all(|f| f.eval(t, stack) == 0.0));
+        if zero {
+            return Err(at(format!(
+                "a: every term's `a` is zero at t = {t}: the constraint constrains nothing"
+            )));
+        }
+        let v = s.b.eval(t, stack);
+        if !v.is_finite() {
+            return Err(at(format!("b: {v} is not finite at t = {t}")));
+        }
+        for (p, a) in &s.terms {
+            if let Some(k) = a.iter().position(|f| !f.eval(t, stack).is_finite()) {
+                return Err(at(format!(
+                    "player {}: a[{k}] is not finite at t = {t}",
+                    p.0
+                )));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// One set at one instant: finite bounds, `low <= high`, a positive
 /// radius, a nonzero normal.
 fn check_one(set: &LocalSet, t: f64, stack: &mut Vec<f64>) -> Result<(), String> {
     let mut v = |f: &TimeFn| f.eval(t, stack);
-    let finite = |key: &str, c: Option<usize>, v: f64| match v.is_nan() {
-        true => Err(format!(
-            "{key}{}: {v} at t = {t}",
-            c.map(|c| format!("[{c}]")).unwrap_or_default()
+    let finite = |key: &str, c: usize, v: Option<f64>| match v {
+        Some(v) if !v.is_finite() => Err(format!(
+            "{key}[{c}]: {v} is not finite at t = {t} (leave the key out for no bound)"
         )),
-        false => Ok(()),
+        _ => Ok(()),
     };
     match set {
         LocalSet::Box { low, high } => {
             for (c, (lo, hi)) in low.iter().zip(high).enumerate() {
-                let l = lo.as_ref().map_or(f64::NEG_INFINITY, &mut v);
-                let h = hi.as_ref().map_or(f64::INFINITY, &mut v);
-                finite("low", Some(c), l)?;
-                finite("high", Some(c), h)?;
+                let (l, h) = (lo.as_ref().map(&mut v), hi.as_ref().map(&mut v));
+                finite("low", c, l)?;
+                finite("high", c, h)?;
+                let (l, h) = (l.unwrap_or(f64::NEG_INFINITY), h.unwrap_or(f64::INFINITY));
                 if l > h {
                     return Err(format!(
                         "low[{c}] = {l} > high[{c}] = {h} at t = {t}: the box is empty"

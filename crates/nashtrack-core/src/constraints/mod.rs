@@ -137,6 +137,8 @@ pub struct Constraints {
     shape: Shape,
     /// Per player, its local sets (possibly none).
     local: Vec<Vec<LocalSet>>,
+    /// Per player, each set's `[[local]]` entry number in the file.
+    entries: Vec<Vec<usize>>,
     shared: Vec<Shared>,
 }
 
@@ -146,11 +148,46 @@ impl Constraints {
     /// entries each).
     pub fn new(shape: Shape, local: Vec<Vec<LocalSet>>, shared: Vec<Shared>) -> Constraints {
         debug_assert_eq!(local.len(), shape.players);
+        let entries = local.iter().map(|l| (0..l.len()).collect()).collect();
         Constraints {
             shape,
             local,
+            entries,
             shared,
         }
+    }
+
+    /// The file's entry numbers of each player's sets (for messages).
+    pub fn with_entries(mut self, entries: Vec<Vec<usize>>) -> Constraints {
+        if entries.len() == self.local.len()
+            && entries
+                .iter()
+                .zip(&self.local)
+                .all(|(e, l)| e.len() == l.len())
+        {
+            self.entries = entries;
+        }
+        self
+    }
+
+    /// The `[[local]]` entry number of player `i`'s set `k`.
+    pub fn entry(&self, i: PlayerId, k: usize) -> usize {
+        self.entries[i.index()].get(k).copied().unwrap_or(k)
+    }
+
+    /// Checks the sets at `samples` instants of `[0, horizon]`
+    /// ([`file::check_at`]): a run longer than the file's `[check]`
+    /// window is checked over its own horizon before it starts.
+    pub fn check_over(&self, horizon: f64, samples: usize) -> Result<(), String> {
+        let mut stack = Vec::new();
+        for k in 0..samples {
+            let t = match samples {
+                1 => 0.0,
+                _ => horizon * k as f64 / (samples - 1) as f64,
+            };
+            file::check_at(self, t, &mut stack)?;
+        }
+        Ok(())
     }
 
     /// The game's shape.
@@ -207,9 +244,10 @@ impl Constraints {
     /// and terms), as the game a player process keeps.
     pub fn only(&self, i: PlayerId) -> Constraints {
         let mut c = self.clone();
-        for (j, l) in c.local.iter_mut().enumerate() {
+        for (j, (l, e)) in c.local.iter_mut().zip(&mut c.entries).enumerate() {
             if j != i.index() {
                 l.clear();
+                e.clear();
             }
         }
         for s in &mut c.shared {
