@@ -1,0 +1,609 @@
+//! `nashtrack._native`: the Rust side of the Python package, a thin driver
+//! of the same core as the `nashtrack` binary.
+//!
+//! # Layout
+//!
+//! - Settings: a Python dict of run-file keys becomes a TOML table, then a
+//!   [`RunFile`] (unknown keys and wrong types refused by serde, as in a run
+//!   file), laid over an optional run file, read through
+//!   [`RunFile::settings_with`] and validated by [`Settings::validate`]: the
+//!   command line's path, so its messages. They raise `ValueError`.
+//! - [`sim`]: the simulator, its rows as packed `f64`/`i64` bytes (numpy
+//!   reads them without a Python object per row) and the `--summary-json`
+//!   fields.
+//! - [`theory`], [`predictors`], [`trials`], [`validate_game`], [`game_toml`].
+//! - [`run_player`]: one networked player whose own gradient is a Python
+//!   callable ([`PyCost`]); everything else is `nashtrack-net`'s player.
+//!
+//! Long calls release the GIL and take it back every ~50 ms to run Python's
+//! signal handlers, so Ctrl-C stops them (`KeyboardInterrupt`).
+
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use nashtrack_core::game::{Game, MonotonicityConstants, PlayerCost};
+use nashtrack_core::ids::Shape;
+use nashtrack_core::{PlayerId, Row, RunFile, RunSpec};
+use nashtrack_sim::Simulation;
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+
+create_exception!(
+    _native,
+    RunError,
+    PyRuntimeError,
+    "A run that started and failed: a divergence, a solver failure, a network error, a player's gradient that raised."
+);
+
+/// How often a long call takes the GIL back to run signal handlers.
+const CHECK_EVERY: Duration = Duration::from_millis(50);
+
+fn value_error(e: impl std::fmt::Display) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+fn run_error(e: impl std::fmt::Display) -> PyErr {
+    RunError::new_err(e.to_string())
+}
+
+/// A Python value as a TOML value: bool, int, float, str, list/tuple, dict.
+fn to_toml(v: &Bound<'_, PyAny>) -> PyResult<toml::Value> {
+    if v.is_instance_of::<PyBool>() {
+        return Ok(toml::Value::Boolean(v.extract()?));
+    }
+    if v.is_instance_of::<PyInt>() {
+        let i: i64 = v
+            .extract()
+            .map_err(|_| value_error(format!("{v} does not fit a 64-bit integer")))?;
+        return Ok(toml::Value::Integer(i));
+    }
+    if v.is_instance_of::<PyFloat>() {
+        return Ok(toml::Value::Float(v.extract()?));
+    }
+    if v.is_instance_of::<PyString>() {
+        return Ok(toml::Value::String(v.extract()?));
+    }
+    if let Ok(d) = v.cast::<PyDict>() {
+        return Ok(toml::Value::Table(table(d)?));
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        let mut a = Vec::new();
+        for item in v.try_iter()? {
+            a.push(to_toml(&item?)?);
+        }
+        return Ok(toml::Value::Array(a));
+    }
+    // numpy scalars and other numbers: as a float or an int if they say so.
+    if let Ok(i) = v.call_method0("__index__").and_then(|i| i.extract::<i64>()) {
+        return Ok(toml::Value::Integer(i));
+    }
+    if let Ok(f) = v.call_method0("__float__").and_then(|f| f.extract::<f64>()) {
+        return Ok(toml::Value::Float(f));
+    }
+    Err(value_error(format!(
+        "{} cannot be a setting's value (give a bool, int, float, str, list or dict)",
+        v.get_type().name()?
+    )))
+}
+
+/// A dict of str keys as a TOML table; `None` values are left out.
+fn table(d: &Bound<'_, PyDict>) -> PyResult<toml::Table> {
+    let mut t = toml::Table::new();
+    for (k, v) in d.iter() {
+        if v.is_none() {
+            continue;
+        }
+        let key: String = k
+            .extract()
+            .map_err(|_| value_error(format!("setting names are strings, got {k}")))?;
+        t.insert(key, to_toml(&v)?);
+    }
+    Ok(t)
+}
+
+/// The settings of `fields` over those of the run file `config`, as
+/// `nashtrack sim --config FILE --key value` builds them. `game` is a game
+/// given as text (`nashtrack.Game`): its label, as `fields["game"]` names
+/// it, and its TOML.
+fn spec_of(
+    config: Option<&str>,
+    fields: &Bound<'_, PyDict>,
+    game: Option<(String, String)>,
+) -> PyResult<RunSpec> {
+    let file = match config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .map_err(|e| value_error(format!("cannot read run file {p}: {e}")))?;
+            RunFile::from_toml(&text)
+                .map_err(|e| value_error(format!("invalid run file {p}: {e}")))?
+        }
+        None => RunFile::default(),
+    };
+    let given: RunFile = toml::Value::Table(table(fields)?)
+        .try_into()
+        .map_err(|e: toml::de::Error| value_error(e.message()))?;
+    let read = |p: &str| match &game {
+        Some((label, text)) if label == p => Ok(text.clone()),
+        _ => std::fs::read_to_string(p).map_err(|e| format!("cannot read it: {e}")),
+    };
+    let settings = given
+        .over(&file)
+        .settings_with(&read)
+        .map_err(value_error)?;
+    settings.validate().map_err(value_error)
+}
+
+/// What `nashtrack sim` prints and writes as JSON about its rows.
+#[derive(Default)]
+struct Summary {
+    rows: u64,
+    first: Option<Row>,
+    last: Option<Row>,
+    tail_max: f64,
+    tail_mean: f64,
+    tail_n: u64,
+    half: u64,
+}
+
+impl Summary {
+    /// As the binary's `output::Summary::add`, operation for operation, so
+    /// the mean has the same bits.
+    fn add(&mut self, r: &Row) {
+        self.rows += 1;
+        self.first = self.first.or(Some(*r));
+        self.last = Some(*r);
+        if r.k >= self.half {
+            self.tail_max = self.tail_max.max(r.tracking_error);
+            self.tail_n += 1;
+            self.tail_mean += (r.tracking_error - self.tail_mean) / self.tail_n as f64;
+        }
+    }
+
+    /// The `--summary-json` of a lossless `nashtrack sim`, field for field.
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let tail = self.tail_n > 0;
+        d.set_item("driver", "sim")?;
+        d.set_item("rows", self.rows)?;
+        d.set_item(
+            "initial_tracking_error",
+            self.first.map(|r| r.tracking_error),
+        )?;
+        d.set_item("final_tracking_error", self.last.map(|r| r.tracking_error))?;
+        d.set_item(
+            "final_consensus_error",
+            self.last.map(|r| r.consensus_error),
+        )?;
+        d.set_item("tail_mean_tracking_error", tail.then_some(self.tail_mean))?;
+        d.set_item("tail_max_tracking_error", tail.then_some(self.tail_max))?;
+        d.set_item("wall_seconds", 0.0)?;
+        d.set_item("startup_seconds", 0.0)?;
+        d.set_item("dropped_coordinator", PyDict::new(py))?;
+        d.set_item("dropped_players", PyList::empty(py))?;
+        d.set_item("degraded_ticks", PyList::empty(py))?;
+        d.set_item("absences", PyList::empty(py))?;
+        d.set_item("missed_deadlines", PyList::empty(py))?;
+        d.set_item("adversary_refused", PyDict::new(py))?;
+        d.set_item("failure", py.None())?;
+        Ok(d)
+    }
+}
+
+fn f64_bytes(v: impl Iterator<Item = f64>) -> Vec<u8> {
+    v.flat_map(f64::to_ne_bytes).collect()
+}
+
+/// Runs the simulator; returns `(k, t, tracking_error, consensus_error,
+/// summary, description)`, the arrays as native-endian `i64`/`f64` bytes.
+#[pyfunction]
+#[pyo3(signature = (config, fields, game=None))]
+#[allow(clippy::type_complexity)]
+fn sim<'py>(
+    py: Python<'py>,
+    config: Option<String>,
+    fields: &Bound<'py, PyDict>,
+    game: Option<(String, String)>,
+) -> PyResult<(
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyBytes>,
+    Bound<'py, PyDict>,
+    String,
+)> {
+    let spec = spec_of(config.as_deref(), fields, game)?;
+    let ticks = spec.settings.ticks;
+    let (rows, summary) = py.detach(|| -> PyResult<(Vec<Row>, Summary)> {
+        let mut sim = Simulation::new(&spec).map_err(run_error)?;
+        let mut rows = Vec::with_capacity(ticks.saturating_add(1).min(1 << 24) as usize);
+        let mut summary = Summary {
+            half: ticks / 2,
+            ..Summary::default()
+        };
+        let mut checked = Instant::now();
+        loop {
+            match sim.step() {
+                Ok(Some(r)) => {
+                    summary.add(&r);
+                    rows.push(r);
+                }
+                Ok(None) => break,
+                Err(e) => return Err(run_error(e)),
+            }
+            if checked.elapsed() >= CHECK_EVERY {
+                Python::attach(|py| py.check_signals())?;
+                checked = Instant::now();
+            }
+        }
+        Ok((rows, summary))
+    })?;
+    let k: Vec<u8> = rows.iter().flat_map(|r| (r.k as i64).to_ne_bytes()).collect();
+    Ok((
+        PyBytes::new(py, &k),
+        PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.t))),
+        PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.tracking_error))),
+        PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.consensus_error))),
+        summary.to_dict(py)?,
+        spec.game.describe(),
+    ))
+}
+
+/// Lemma 3 and Theorem 1 for these settings, as a dict (`nashtrack theory`).
+#[pyfunction]
+#[pyo3(signature = (config, fields, game=None))]
+fn theory<'py>(
+    py: Python<'py>,
+    config: Option<String>,
+    fields: &Bound<'py, PyDict>,
+    game: Option<(String, String)>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let spec = spec_of(config.as_deref(), fields, game)?;
+    let t = py
+        .detach(|| nashtrack_core::theory::analyse(&spec))
+        .map_err(run_error)?;
+    let d = PyDict::new(py);
+    d.set_item("game", spec.game.describe())?;
+    d.set_item("players", t.players)?;
+    d.set_item("constants_exact", t.constants_exact)?;
+    d.set_item("mu", t.mu)?;
+    d.set_item("theta", t.theta)?;
+    d.set_item("lambda_2", t.lambda_2)?;
+    d.set_item("lambda_n", t.lambda_n)?;
+    d.set_item("alpha_max", t.alpha_max)?;
+    d.set_item("alpha", t.alpha)?;
+    d.set_item("eps_terms", t.eps_terms.to_vec())?;
+    d.set_item("eps", t.eps)?;
+    d.set_item(
+        "a_matrix",
+        t.a_matrix.iter().map(|r| r.to_vec()).collect::<Vec<_>>(),
+    )?;
+    d.set_item("nu", t.nu)?;
+    d.set_item("rho", t.rho)?;
+    d.set_item("tau", t.tau)?;
+    d.set_item("q", t.q)?;
+    d.set_item("q_threshold", t.q_threshold)?;
+    d.set_item("c1", t.c1)?;
+    d.set_item("c2", t.c2)?;
+    d.set_item("h", t.h)?;
+    d.set_item("initial_error", t.initial_error)?;
+    match t.bound {
+        Some(b) => {
+            let bd = PyDict::new(py);
+            bd.set_item("gamma", b.gamma)?;
+            bd.set_item("c1_const", b.c1_const)?;
+            bd.set_item("c2_const", b.c2_const)?;
+            d.set_item("bound", bd)?;
+        }
+        None => d.set_item("bound", py.None())?,
+    }
+    d.set_item("text", t.render())?;
+    Ok(d)
+}
+
+/// `(name, what it does)` for every predictor `predictor=` accepts.
+#[pyfunction]
+fn predictors() -> Vec<(String, String)> {
+    nashtrack_core::predictor::CATALOGUE
+        .iter()
+        .map(|(n, w)| (n.to_string(), w.to_string()))
+        .collect()
+}
+
+/// A dict (a game file's tables) as TOML text.
+#[pyfunction]
+fn game_toml(d: &Bound<'_, PyDict>) -> PyResult<String> {
+    toml::to_string(&table(d)?).map_err(value_error)
+}
+
+/// Validates a game file's text as `--game` does; returns `(players, dim,
+/// description)`.
+#[pyfunction]
+fn validate_game(label: &str, text: &str) -> PyResult<(usize, usize, String)> {
+    let g = nashtrack_core::games::file::FileGame::parse(label, text).map_err(value_error)?;
+    let shape = g.shape();
+    Ok((shape.players, shape.dim, g.describe()))
+}
+
+/// Runs the grid file `config` as `nashtrack trials` does, appending to
+/// `out`; calls `progress(done, total)` about every 50 ms. Returns `(ran,
+/// skipped)`.
+#[pyfunction]
+#[pyo3(signature = (config, out, threads=None, progress=None))]
+fn trials(
+    py: Python<'_>,
+    config: String,
+    out: String,
+    threads: Option<usize>,
+    progress: Option<Py<PyAny>>,
+) -> PyResult<(usize, usize)> {
+    use nashtrack_report::trials::{run_grid, Grid};
+    let text = std::fs::read_to_string(&config)
+        .map_err(|e| value_error(format!("cannot read grid file {config}: {e}")))?;
+    let grid = Grid::parse(&text).map_err(|e| value_error(format!("{config}: {e}")))?;
+    let threads = threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let stop = AtomicBool::new(false);
+    let (done, total) = (AtomicUsize::new(0), AtomicUsize::new(grid.trials.len()));
+    let (outcome, interrupted) = py.detach(|| {
+        std::thread::scope(|s| {
+            let worker = s.spawn(|| {
+                run_grid(
+                    &grid,
+                    std::path::Path::new(&out),
+                    threads,
+                    &|d, t| {
+                        done.store(d, Ordering::Relaxed);
+                        total.store(t, Ordering::Relaxed);
+                    },
+                    &stop,
+                )
+            });
+            let mut interrupted: Option<PyErr> = None;
+            let report = |py: Python<'_>| -> PyResult<()> {
+                if let Some(p) = &progress {
+                    let (d, t) = (done.load(Ordering::Relaxed), total.load(Ordering::Relaxed));
+                    p.call1(py, (d, t))?;
+                }
+                Ok(())
+            };
+            while !worker.is_finished() {
+                std::thread::sleep(CHECK_EVERY);
+                Python::attach(|py| {
+                    if let Err(e) = py.check_signals().and_then(|()| report(py)) {
+                        stop.store(true, Ordering::Relaxed);
+                        interrupted.get_or_insert(e);
+                    }
+                });
+            }
+            if interrupted.is_none() {
+                let _ = Python::attach(|py| report(py));
+            }
+            let outcome = worker
+                .join()
+                .unwrap_or_else(|p| std::panic::resume_unwind(p));
+            (outcome, interrupted)
+        })
+    });
+    let outcome = outcome.map_err(|e| run_error(format!("{config}: {e}")))?;
+    if let Some(e) = interrupted {
+        return Err(e);
+    }
+    Ok((outcome.ran, outcome.skipped))
+}
+
+/// Player `i`'s own gradient, computed by a Python callable `f(t, x_bytes)
+/// -> bytes` (the package's wrapper of the user's `f(t, x)`). A call that
+/// raises is recorded in `failed` and the gradient is NaN from then on, so
+/// the core reports a divergence at once and the supervisor stops.
+#[derive(Debug)]
+struct PyCost {
+    f: Arc<Py<PyAny>>,
+    failed: Arc<Mutex<Option<String>>>,
+    d: usize,
+}
+
+impl PlayerCost for PyCost {
+    fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        let lock = || self.failed.lock().unwrap_or_else(|e| e.into_inner());
+        if lock().is_some() {
+            out.fill(f64::NAN);
+            return;
+        }
+        let result = Python::attach(|py| -> Result<(), String> {
+            let xb = PyBytes::new(py, &f64_bytes(x.iter().copied()));
+            let r = self.f.call1(py, (t, xb)).map_err(|e| traceback(py, &e))?;
+            let b: Vec<u8> = r
+                .extract(py)
+                .map_err(|e| format!("the gradient's wrapper returned no bytes: {e}"))?;
+            if b.len() != 8 * self.d {
+                return Err(format!(
+                    "the gradient returned {} values, expected dim = {}",
+                    b.len() / 8,
+                    self.d
+                ));
+            }
+            for (o, c) in out.iter_mut().zip(b.chunks_exact(8)) {
+                let mut a = [0u8; 8];
+                a.copy_from_slice(c);
+                *o = f64::from_ne_bytes(a);
+            }
+            Ok(())
+        });
+        if let Err(why) = result {
+            *lock() = Some(why);
+            out.fill(f64::NAN);
+        }
+    }
+}
+
+/// A Python exception as Python prints it, traceback included.
+fn traceback(py: Python<'_>, e: &PyErr) -> String {
+    let formatted = py.import("traceback").and_then(|tb| {
+        tb.call_method1(
+            "format_exception",
+            (e.get_type(py), e.value(py), e.traceback(py)),
+        )
+    });
+    match formatted.and_then(|lines| lines.extract::<Vec<String>>()) {
+        Ok(lines) => lines.concat().trim_end().to_string(),
+        Err(_) => e.to_string(),
+    }
+}
+
+/// The game a Python-gradient player plays: the declared game (its
+/// description, shape and everything the fingerprint and the referee see)
+/// with player `id`'s cost replaced by the Python gradient.
+#[derive(Debug)]
+struct PyGame {
+    inner: Arc<dyn Game>,
+    cost: Mutex<Option<PyCost>>,
+    id: PlayerId,
+}
+
+impl Game for PyGame {
+    fn shape(&self) -> Shape {
+        self.inner.shape()
+    }
+    fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost> {
+        let taken = (i == self.id)
+            .then(|| self.cost.lock().unwrap_or_else(|e| e.into_inner()).take())
+            .flatten();
+        match taken {
+            Some(c) => Box::new(c),
+            None => self.inner.cost(i),
+        }
+    }
+    fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        self.inner.pseudo_gradient(t, x, out)
+    }
+    fn constants(&self) -> MonotonicityConstants {
+        self.inner.constants()
+    }
+    fn constants_exact(&self) -> bool {
+        self.inner.constants_exact()
+    }
+    fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64> {
+        self.inner.initial_estimate(i, seed)
+    }
+    fn describe(&self) -> String {
+        self.inner.describe()
+    }
+}
+
+/// Runs player `id` over Zenoh with its gradient computed by `gradient`
+/// until the run ends; returns `(last_tick, drops)`.
+#[pyfunction]
+#[pyo3(signature = (config, fields, game, id, gradient, mode=None, connect=Vec::new(), listen=Vec::new(), run_id=0, startup_timeout=60.0, step_deadline=None, zenoh_config=None))]
+#[allow(clippy::too_many_arguments)]
+fn run_player(
+    py: Python<'_>,
+    config: Option<String>,
+    fields: &Bound<'_, PyDict>,
+    game: Option<(String, String)>,
+    id: u32,
+    gradient: Py<PyAny>,
+    mode: Option<String>,
+    connect: Vec<String>,
+    listen: Vec<String>,
+    run_id: u64,
+    startup_timeout: f64,
+    step_deadline: Option<f64>,
+    zenoh_config: Option<String>,
+) -> PyResult<(Option<u64>, String)> {
+    let spec = spec_of(config.as_deref(), fields, game)?;
+    let players = spec.settings.players;
+    if id as usize >= players {
+        return Err(value_error(format!(
+            "invalid `id`: must be in 0..{players}, got {id}"
+        )));
+    }
+    let seconds = |field: &str, v: f64| {
+        if v.is_finite() && v > 0.0 && v < 1e9 {
+            Ok(Duration::from_secs_f64(v))
+        } else {
+            Err(value_error(format!(
+                "invalid `{field}`: must be a number of seconds in (0, 1e9), got {v}"
+            )))
+        }
+    };
+    let opts = nashtrack_net::player::PlayerOptions {
+        run: run_id,
+        startup_timeout: seconds("startup_timeout", startup_timeout)?,
+        idle_timeout: Duration::from_secs(120),
+        step_deadline: step_deadline
+            .map(|v| seconds("step_deadline", v))
+            .transpose()?,
+    };
+    let zenoh = nashtrack_net::ZenohOptions {
+        mode,
+        connect,
+        listen,
+        config_file: zenoh_config.map(Into::into),
+        connect_timeout_ms: Some((startup_timeout * 1000.0) as u64),
+        ..nashtrack_net::ZenohOptions::default()
+    };
+    let me = PlayerId(id);
+    let mut spec = spec.for_player(me);
+    let failed = Arc::new(Mutex::new(None));
+    spec.game = Arc::new(PyGame {
+        inner: spec.game.clone(),
+        cost: Mutex::new(Some(PyCost {
+            f: Arc::new(gradient),
+            failed: failed.clone(),
+            d: spec.settings.dim,
+        })),
+        id: me,
+    });
+    let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
+    let result = py.detach(|| {
+        let rt = nashtrack_net::process::runtime(Some(nashtrack_net::ZENOH_RUNTIME))?;
+        rt.block_on(async {
+            let session = nashtrack_net::open(&zenoh).await?;
+            // Polled by `block_on` on this (Python's main) thread, where
+            // Python runs its signal handlers.
+            let shutdown = async {
+                loop {
+                    tokio::time::sleep(CHECK_EVERY).await;
+                    if failed.lock().map_or(true, |f| f.is_some()) {
+                        return;
+                    }
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        *interrupt.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
+                        return;
+                    }
+                }
+            };
+            let r = nashtrack_net::player::run_player(&session, &spec, me, &opts, shutdown).await;
+            let _ = session.close().await;
+            r
+        })
+    });
+    if let Some(why) = failed.lock().unwrap_or_else(|e| e.into_inner()).take() {
+        return Err(run_error(format!(
+            "{me}: its Python gradient failed, so it left the run:\n{why}"
+        )));
+    }
+    if let Some(e) = interrupt.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        return Err(e);
+    }
+    let outcome = result.map_err(|e| run_error(format!("{me}: {e:#}")))?;
+    Ok((outcome.last_tick, outcome.drops.to_string()))
+}
+
+/// The Rust side of the `nashtrack` package.
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("RunError", m.py().get_type::<RunError>())?;
+    m.add_function(wrap_pyfunction!(sim, m)?)?;
+    m.add_function(wrap_pyfunction!(theory, m)?)?;
+    m.add_function(wrap_pyfunction!(predictors, m)?)?;
+    m.add_function(wrap_pyfunction!(game_toml, m)?)?;
+    m.add_function(wrap_pyfunction!(validate_game, m)?)?;
+    m.add_function(wrap_pyfunction!(trials, m)?)?;
+    m.add_function(wrap_pyfunction!(run_player, m)?)?;
+    Ok(())
+}
