@@ -218,7 +218,7 @@ fn sim<'py>(
     let ticks = spec.settings.ticks;
     let (rows, summary) = py.detach(|| -> PyResult<(Vec<Row>, Summary)> {
         let mut sim = Simulation::new(&spec).map_err(run_error)?;
-        let mut rows = Vec::with_capacity(ticks.saturating_add(1).min(1 << 24) as usize);
+        let mut rows = Vec::with_capacity(ticks.saturating_add(1).min(1 << 20) as usize);
         let mut summary = Summary {
             half: ticks / 2,
             ..Summary::default()
@@ -240,7 +240,10 @@ fn sim<'py>(
         }
         Ok((rows, summary))
     })?;
-    let k: Vec<u8> = rows.iter().flat_map(|r| (r.k as i64).to_ne_bytes()).collect();
+    let k: Vec<u8> = rows
+        .iter()
+        .flat_map(|r| (r.k as i64).to_ne_bytes())
+        .collect();
     Ok((
         PyBytes::new(py, &k),
         PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.t))),

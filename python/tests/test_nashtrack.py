@@ -1,0 +1,397 @@
+"""The Python package against the `nashtrack` binary: same settings, same
+bits, same messages."""
+
+import csv
+import inspect
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import nashtrack
+from conftest import ROOT, free_base_port
+
+NONLINEAR = "examples/games/nonlinear.toml"
+SETTINGS = {"game": NONLINEAR, "eps": 0.1, "tau": 5, "q": 2, "ticks": 300}
+
+
+def flags(settings):
+    return ["--{}={}".format(k, v) for k, v in settings.items()]
+
+
+def read_trace(path):
+    """The trace CSV's columns; `float()` reads Rust's shortest round-trip
+    output back to the same bits."""
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    return (
+        np.array([int(r["k"]) for r in rows], dtype=np.int64),
+        np.array([float(r["t"]) for r in rows]),
+        np.array([float(r["tracking_error"]) for r in rows]),
+        np.array([float(r["consensus_error"]) for r in rows]),
+    )
+
+
+def same_bits(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and bool(np.all(a.view(np.uint64) == b.view(np.uint64)))
+
+
+def cli(binary, *args, check=True):
+    r = subprocess.run([str(binary), *args], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    if check and r.returncode != 0:
+        raise AssertionError("nashtrack {} failed: {}".format(" ".join(args), r.stderr))
+    return r
+
+
+def cli_error(binary, *args):
+    """The binary's error message for these arguments (without `error: `)."""
+    r = cli(binary, *args, check=False)
+    assert r.returncode != 0, r.stdout
+    line = [l for l in r.stderr.splitlines() if l.startswith("error: ")]
+    assert line, r.stderr
+    return r.stderr[r.stderr.index("error: ") + len("error: "):].rstrip("\n")
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        SETTINGS,
+        {"ticks": 200},
+        {"scenario": "quadratic", "players": 6, "dim": 3, "graph": "path", "predictor": "newton:2", "tau": 2, "ticks": 150, "seed": 7},
+        {"scenario": "cournot", "predictor": "damped:0.5", "alpha": 0.04, "eps": 0.02, "ticks": 150},
+    ],
+)
+def test_sim_equals_the_binary_bit_for_bit(binary, in_root, tmp_path, settings):
+    trace, summary = tmp_path / "trace.csv", tmp_path / "summary.json"
+    cli(binary, "sim", *flags(settings), "--out={}".format(trace), "--summary-json={}".format(summary))
+    run = nashtrack.sim(**settings)
+    k, t, te, ce = read_trace(trace)
+    assert same_bits(run.k, k)
+    assert same_bits(run.t, t)
+    assert same_bits(run.tracking_error, te)
+    assert same_bits(run.consensus_error, ce)
+    assert run.summary == json.loads(summary.read_text())
+    assert len(run) == settings["ticks"] + 1
+    assert run.tracking_error[-1] < run.tracking_error[0]
+
+
+def test_a_run_file_and_keywords_over_it_as_on_the_command_line(binary, in_root, tmp_path):
+    config = tmp_path / "run.toml"
+    config.write_text('game = "{}"\neps = 0.05\ntau = 3\nticks = 120\n'.format(NONLINEAR))
+    trace = tmp_path / "trace.csv"
+    cli(binary, "sim", "--config={}".format(config), "--tau=4", "--out={}".format(trace))
+    run = nashtrack.sim(config=config, tau=4)
+    assert same_bits(run.tracking_error, read_trace(trace)[2])
+    assert not same_bits(run.tracking_error, nashtrack.sim(config=str(config)).tracking_error)
+
+
+@pytest.mark.parametrize(
+    "settings",
+    [
+        {"alpha": 0},
+        {"eps": -1.0},
+        {"scenario": "quadratic", "players": 1},
+        {"scenario": "robots", "dim": 3},
+        {"predictor": "dpca:1"},
+        {"scenario": "chess"},
+        {"players": 3, "graph": "edges:0-1"},
+        {"game": "no-such-game.toml"},
+        {"game": NONLINEAR, "players": 4},
+    ],
+)
+def test_bad_settings_raise_value_error_with_the_command_lines_message(binary, in_root, settings):
+    message = cli_error(binary, "sim", *flags(settings), "--out=/dev/null")
+    with pytest.raises(ValueError) as e:
+        nashtrack.sim(**settings)
+    assert str(e.value) == message
+    with pytest.raises(ValueError) as e:
+        nashtrack.theory(**settings)
+    assert str(e.value) == message
+
+
+def test_unknown_keys_and_wrong_types_are_refused(binary, in_root, tmp_path):
+    with pytest.raises(ValueError, match="unknown field `epsilon`, expected one of `scenario`"):
+        nashtrack.sim(epsilon=0.1)
+    with pytest.raises(ValueError, match="invalid type"):
+        nashtrack.sim(eps="large")
+    with pytest.raises(ValueError, match="cannot read run file"):
+        nashtrack.sim(config=tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("epsilon = 1\n")
+    message = cli_error(binary, "sim", "--config={}".format(bad), "--out=/dev/null")
+    assert "unknown field `epsilon`" in message
+    with pytest.raises(ValueError) as e:
+        nashtrack.sim(config=bad)
+    assert str(e.value).rstrip("\n") == message
+
+
+def test_a_failing_run_raises_run_error_with_the_command_lines_message(binary, in_root):
+    settings = {"scenario": "quadratic", "eps": 1000.0, "ticks": 400}
+    message = cli_error(binary, "sim", *flags(settings), "--out=/dev/null")
+    assert "diverged" in message
+    with pytest.raises(nashtrack.RunError) as e:
+        nashtrack.sim(**settings)
+    assert str(e.value) == message
+    assert isinstance(e.value, RuntimeError)
+
+
+def test_to_pandas_and_a_clear_import_error_without_pandas(in_root, monkeypatch):
+    run = nashtrack.sim(ticks=20)
+    df = run.to_pandas()
+    assert list(df.columns) == ["k", "t", "tracking_error", "consensus_error"]
+    assert same_bits(df["tracking_error"].to_numpy(), run.tracking_error)
+    monkeypatch.setitem(sys.modules, "pandas", None)
+    with pytest.raises(ImportError, match=r"Run.to_pandas\(\) needs pandas.*pip install pandas"):
+        run.to_pandas()
+
+
+def test_theory_is_the_commands_report(binary, in_root):
+    t = nashtrack.theory(**SETTINGS)
+    out = cli(binary, "theory", *flags(SETTINGS)).stdout
+    assert out == t["game"] + "\n" + t["text"]
+    assert t["eps"] == 0.1 and t["tau"] == 5 and t["players"] == 3
+    assert t["mu"] > 0 and not t["constants_exact"]
+    assert set(t["bound"] or {}) <= {"gamma", "c1_const", "c2_const"}
+
+
+def test_predictors_are_the_commands_list(binary):
+    out = cli(binary, "predictors").stdout.splitlines()
+    listed = nashtrack.predictors()
+    assert [n for n, _ in listed] == [l.split()[0] for l in out]
+    assert ["{:<12} {}".format(n, w) for n, w in listed] == out
+    for name, _ in listed:
+        nashtrack.sim(predictor=name, ticks=3)
+
+
+def nonlinear_game(**kw):
+    return nashtrack.Game(
+        name="nonlinear ring",
+        players=3,
+        dim=1,
+        params={"w": 0.3},
+        init={"low": -1.0, "high": 1.0},
+        costs=[
+            "0.5*(x0 - 2*sin(w*t))^2 + 0.2*x0*x1 + 0.3*log(1 + exp(x0))",
+            "0.5*(x1 - 2*sin(w*t + 2))^2 + 0.2*x1*x2 + 0.3*log(1 + exp(x1))",
+            "0.5*(x2 - 2*sin(w*t + 4))^2 + 0.2*x2*x0 + 0.3*log(1 + exp(x2))",
+        ],
+        **kw
+    )
+
+
+def test_a_python_game_runs_as_its_game_file(in_root):
+    g = nonlinear_game()
+    assert (g.players, g.dim) == (3, 1)
+    settings = dict(SETTINGS)
+    from_file = nashtrack.sim(**settings)
+    settings["game"] = g
+    from_python = nashtrack.sim(**settings)
+    assert same_bits(from_python.tracking_error, from_file.tracking_error)
+    assert same_bits(from_python.consensus_error, from_file.consensus_error)
+    assert nashtrack.theory(**settings)["mu"] == nashtrack.theory(**SETTINGS)["mu"]
+    assert same_bits(nashtrack.sim(game=nashtrack.Game.from_file(NONLINEAR), ticks=30).tracking_error,
+                     nashtrack.sim(game=NONLINEAR, ticks=30).tracking_error)
+    with pytest.raises(ValueError, match="defines players = 3, but players = 4 was given"):
+        nashtrack.sim(game=g, players=4)
+
+
+@pytest.mark.parametrize(
+    "costs, why",
+    [
+        (["x3", "x1^2"], "player 0: J: column 1: `x3` is not a strategy: players are 0..2"),
+        (["x0^2 + z", "x1^2"], "player 0: J: column 8: unknown variable `z`"),
+        (["x0^2"], "player 1 has no [[cost]] entry"),
+        (["foo(x0)", "x1^2"], "unknown function `foo`"),
+    ],
+)
+def test_a_python_game_is_validated_as_a_game_file(binary, in_root, tmp_path, costs, why):
+    with pytest.raises(ValueError) as e:
+        nashtrack.Game(players=2, dim=1, costs=costs)
+    assert why in str(e.value)
+    # The same table written as a file: the binary's message, word for word.
+    path = tmp_path / "g.toml"
+    toml = "players = 2\ndim = 1\n" + "".join(
+        '[[cost]]\nplayer = {}\nJ = "{}"\n'.format(i, j) for i, j in enumerate(costs)
+    )
+    path.write_text(toml)
+    message = cli_error(binary, "sim", "--game={}".format(path), "--out=/dev/null")
+    with pytest.raises(ValueError) as e:
+        nashtrack.Game.from_file(path)
+    assert "invalid `game`: " + str(e.value) == message
+    with pytest.raises(ValueError) as e:
+        nashtrack.Game(players=2, dim=1, costs=["x0^2", "x1^2"], check={"horizon": 1.0, "oops": 1})
+    assert "unknown field `oops`" in str(e.value)
+
+
+def test_trials_equal_the_commands_rows_and_resume(binary, in_root, tmp_path):
+    grid = tmp_path / "grid.toml"
+    grid.write_text('scenario = "quadratic"\nticks = 60\neps = [0.01, 0.05]\npredictor = ["dpca", "none"]\nseeds = [1, 2]\n')
+    ours, theirs = tmp_path / "ours.csv", tmp_path / "theirs.csv"
+    df = nashtrack.trials(config=grid, out=ours, threads=2)
+    cli(binary, "trials", "--config={}".format(grid), "--out={}".format(theirs))
+    import pandas as pd
+
+    expected = pd.read_csv(theirs, keep_default_na=False, na_values=[""])
+    assert len(df) == 8 and list(df.columns) == list(expected.columns)
+    key = [c for c in expected.columns if c != "wall_s"]
+    a = df[key].sort_values(key[:13]).reset_index(drop=True)
+    b = expected[key].sort_values(key[:13]).reset_index(drop=True)
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    assert (df["status"] == "ok").all()
+    # Resumed: nothing is run again, nothing is lost.
+    before = ours.read_text()
+    again = nashtrack.trials(config=grid, out=ours)
+    assert ours.read_text() == before and len(again) == 8
+    afresh = nashtrack.trials(config=grid, out=ours, resume=False)
+    assert len(afresh) == 8
+    bad = tmp_path / "bad.toml"
+    bad.write_text("eps = [0.01, -1.0]\n")
+    with pytest.raises(ValueError, match=r"invalid grid file: point 1 .*invalid `eps`"):
+        nashtrack.trials(config=bad, out=tmp_path / "x.csv")
+
+
+def test_every_public_function_has_a_docstring():
+    for name in nashtrack.__all__:
+        obj = getattr(nashtrack, name)
+        assert inspect.getdoc(obj), name
+        if inspect.isclass(obj):
+            for m, f in inspect.getmembers(obj, inspect.isfunction):
+                if not m.startswith("_"):
+                    assert inspect.getdoc(f), "{}.{}".format(name, m)
+    assert inspect.getdoc(nashtrack)
+
+
+def test_a_long_sim_stops_on_ctrl_c(in_root):
+    """SIGINT reaches Python's handler while the simulator runs without the GIL."""
+    code = (
+        "import sys, nashtrack\n"
+        "print('started', flush=True)\n"
+        "nashtrack.sim(scenario='quadratic', players=20, dim=4, ticks=10**8)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "started"
+    time.sleep(1.0)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=30)
+    assert time.monotonic() - sent < 5.0
+    assert p.returncode != 0 and "KeyboardInterrupt" in err, err
+
+
+# --- a mixed run over Zenoh: Rust coordinator and players, one Python player ---
+
+
+def gradient_1(t, x):
+    """grad_1 J_1 of examples/games/nonlinear.toml, in numpy."""
+    w = 0.3
+    x1, x2 = x[1], x[2]
+    return [(x1 - 2 * math.sin(w * t + 2)) + 0.2 * x2 + 0.3 * math.exp(x1) / (1 + math.exp(x1))]
+
+
+def start_mixed_run(binary, tmp_path, settings, python_id=1, players=3):
+    """The coordinator and every player but `python_id` as `nashtrack`
+    processes, as tests/tests.rs starts them in peer mode: the coordinator
+    listens on base + 1, player i on base + 2 + i and connects to the
+    coordinator and to the players below it. Returns the processes and
+    the Python player's network keywords."""
+    base = free_base_port(players + 2)
+    run_id = base
+    ep = lambda i: "tcp/127.0.0.1:{}".format(base + i)
+    run = flags(settings) + ["--run-id={}".format(run_id), "--startup-timeout=30"]
+    procs = []
+    for i in range(players):
+        if i == python_id:
+            continue
+        args = [str(binary), "player", "--id={}".format(i), *run, "--listen={}".format(ep(2 + i)), "--connect={}".format(ep(1))]
+        args += ["--connect={}".format(ep(2 + j)) for j in range(i)]
+        procs.append(subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
+    trace = tmp_path / "net.csv"
+    coord = subprocess.Popen(
+        [str(binary), "coordinator", *run, "--out={}".format(trace), "--listen={}".format(ep(1))],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    net = {
+        "listen": ep(2 + python_id),
+        "connect": [ep(1)] + [ep(2 + j) for j in range(python_id)],
+        "run_id": run_id,
+        "startup_timeout": 30.0,
+    }
+    return coord, procs, trace, net
+
+
+def finish(coord, procs):
+    out, err = coord.communicate(timeout=120)
+    errs = []
+    for p in procs:
+        try:
+            errs.append(p.communicate(timeout=60)[1])
+        except subprocess.TimeoutExpired:
+            p.kill()
+            errs.append(p.communicate()[1])
+    return coord.returncode, out, err, [p.returncode for p in procs], errs
+
+
+def test_a_python_gradient_player_joins_a_rust_run_and_tracks_as_the_simulator(binary, in_root, tmp_path):
+    settings = dict(SETTINGS, ticks=120)
+    coord, procs, trace, net = start_mixed_run(binary, tmp_path, settings)
+    try:
+        outcome = nashtrack.run_player(id=1, gradient=gradient_1, **settings, **net)
+    finally:
+        code, out, err, codes, errs = finish(coord, procs)
+    assert code == 0, err
+    assert codes == [0, 0], errs
+    assert outcome["last_tick"] == 120
+    k, t, te, ce = read_trace(trace)
+    run = nashtrack.sim(**settings)
+    assert same_bits(k, run.k) and same_bits(t, run.t)
+    assert np.max(np.abs(te - run.tracking_error)) <= 1e-9
+    assert np.max(np.abs(ce - run.consensus_error)) <= 1e-9
+    # Not trivially equal: the errors move over the run.
+    assert te[0] > 10 * te[-1]
+
+
+def test_an_exception_in_the_gradient_ends_the_run_naming_the_player(binary, in_root, tmp_path):
+    settings = dict(SETTINGS, ticks=200)
+
+    def broken(t, x):
+        if t > 2.0:
+            raise ZeroDivisionError("the model broke")
+        return gradient_1(t, x)
+
+    coord, procs, trace, net = start_mixed_run(binary, tmp_path, settings)
+    try:
+        with pytest.raises(nashtrack.RunError) as e:
+            nashtrack.run_player(id=1, gradient=broken, **settings, **net)
+    finally:
+        code, out, err, codes, errs = finish(coord, procs)
+    message = str(e.value)
+    assert message.startswith("player 1: its Python gradient failed")
+    assert "Traceback" in message and "in broken" in message and "ZeroDivisionError: the model broke" in message
+    assert code != 0 and "player 1" in err, err
+
+
+def test_a_player_of_another_game_is_refused(binary, in_root, tmp_path):
+    settings = dict(SETTINGS, ticks=50)
+    coord, procs, trace, net = start_mixed_run(binary, tmp_path, settings)
+    try:
+        with pytest.raises(nashtrack.RunError) as e:
+            nashtrack.run_player(id=1, gradient=gradient_1, **dict(settings, eps=0.2), **net)
+    finally:
+        for p in [coord, *procs]:
+            p.terminate()
+        finish(coord, procs)
+    assert "eps" in str(e.value)
+
+
+def test_run_player_checks_its_id_and_its_timeouts(in_root):
+    with pytest.raises(ValueError, match=r"invalid `id`: must be in 0..3, got 3"):
+        nashtrack.run_player(id=3, gradient=gradient_1, game=NONLINEAR)
+    with pytest.raises(ValueError, match="invalid `startup_timeout`"):
+        nashtrack.run_player(id=0, gradient=gradient_1, game=NONLINEAR, startup_timeout=-1)
