@@ -395,3 +395,14 @@ def test_run_player_checks_its_id_and_its_timeouts(in_root):
         nashtrack.run_player(id=3, gradient=gradient_1, game=NONLINEAR)
     with pytest.raises(ValueError, match="invalid `startup_timeout`"):
         nashtrack.run_player(id=0, gradient=gradient_1, game=NONLINEAR, startup_timeout=-1)
+
+
+def test_the_tour_example_runs_as_written(in_root, tmp_path):
+    """python/examples/tour.py, as docs/python.md says to run it."""
+    pytest.importorskip("matplotlib")
+    env = dict(os.environ, TOUR_OUT=str(tmp_path), MPLBACKEND="Agg")
+    r = subprocess.run([sys.executable, "python/examples/tour.py"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "errors.png").stat().st_size > 1000
+    assert "refused: <Game unnamed>: player 0: J: column 8: unknown variable `z`" in r.stdout
+    assert "tail_mean_tracking" not in r.stderr
