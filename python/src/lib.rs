@@ -383,7 +383,7 @@ fn trials(
                 });
             }
             if interrupted.is_none() {
-                let _ = Python::attach(|py| report(py));
+                let _ = Python::attach(report);
             }
             let outcome = worker
                 .join()
@@ -564,22 +564,39 @@ fn run_player(
     let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
     let result = py.detach(|| {
         let rt = nashtrack_net::process::runtime(Some(nashtrack_net::ZENOH_RUNTIME))?;
-        rt.block_on(async {
-            let session = nashtrack_net::open(&zenoh).await?;
-            // Polled by `block_on` on this (Python's main) thread, where
-            // Python runs its signal handlers.
-            let shutdown = async {
-                loop {
-                    tokio::time::sleep(CHECK_EVERY).await;
-                    if failed.lock().map_or(true, |f| f.is_some()) {
-                        return;
-                    }
-                    if let Err(e) = Python::attach(|py| py.check_signals()) {
-                        *interrupt.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
-                        return;
-                    }
+        // Polled by `block_on` on this (Python's main) thread, where
+        // Python runs its signal handlers.
+        let stop = || async {
+            loop {
+                tokio::time::sleep(CHECK_EVERY).await;
+                if failed.lock().map_or(true, |f| f.is_some()) {
+                    return;
                 }
-            };
+                if let Err(e) = Python::attach(|py| py.check_signals()) {
+                    *interrupt.lock().unwrap_or_else(|e| e.into_inner()) = Some(e);
+                    return;
+                }
+            }
+        };
+        // Zenoh's `open` may block its thread while it tries to connect,
+        // so it runs on the runtime's worker and this thread keeps
+        // watching for Ctrl-C.
+        let opening = rt.spawn(async move { nashtrack_net::open(&zenoh).await });
+        let session = rt.block_on(async {
+            tokio::select! {
+                s = opening => Some(s),
+                () = stop() => None,
+            }
+        });
+        let session = match session {
+            Some(s) => s.map_err(|e| anyhow::anyhow!("cannot open the session: {e}"))??,
+            None => {
+                rt.shutdown_background();
+                anyhow::bail!("interrupted while opening the session");
+            }
+        };
+        rt.block_on(async {
+            let shutdown = stop();
             let r = nashtrack_net::player::run_player(&session, &spec, me, &opts, shutdown).await;
             let _ = session.close().await;
             r

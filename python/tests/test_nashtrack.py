@@ -271,7 +271,8 @@ def test_every_public_function_has_a_docstring():
 def test_a_long_sim_stops_on_ctrl_c(in_root):
     """SIGINT reaches Python's handler while the simulator runs without the GIL."""
     code = (
-        "import sys, nashtrack\n"
+        "import signal, sys, nashtrack\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)  # even if the shell ignores it\n"
         "print('started', flush=True)\n"
         "nashtrack.sim(scenario='quadratic', players=20, dim=4, ticks=10**8)\n"
     )
@@ -406,3 +407,23 @@ def test_the_tour_example_runs_as_written(in_root, tmp_path):
     assert (tmp_path / "errors.png").stat().st_size > 1000
     assert "refused: <Game unnamed>: player 0: J: column 8: unknown variable `z`" in r.stdout
     assert "tail_mean_tracking" not in r.stderr
+
+
+def test_a_waiting_python_player_stops_on_ctrl_c(in_root):
+    """SIGINT while the player waits for a run that never starts."""
+    base = free_base_port(2)
+    code = (
+        "import signal, nashtrack\n"
+        "signal.signal(signal.SIGINT, signal.default_int_handler)  # even if the shell ignores it\n"
+        "print('started', flush=True)\n"
+        "nashtrack.run_player(id=0, gradient=lambda t, x: [0.0], game={!r}, listen='tcp/127.0.0.1:{}',\n"
+        "                     connect=['tcp/127.0.0.1:{}'], startup_timeout=60)\n"
+    ).format(NONLINEAR, base + 1, base + 2)
+    p = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert p.stdout.readline().strip() == "started"
+    time.sleep(2.0)
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=30)
+    assert time.monotonic() - sent < 5.0
+    assert p.returncode != 0 and "KeyboardInterrupt" in err, err
