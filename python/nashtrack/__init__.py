@@ -116,7 +116,10 @@ class Run:
       bit for bit;
     - ``summary``: the ``--summary-json`` content, as a dict;
     - ``description``: the game, as the summary's first line names it;
-    - ``settings``: the keyword arguments the run was made with.
+    - ``settings``: the keyword arguments the run was made with;
+    - ``strategies``, ``equilibrium``: with ``sim(strategies=True)``, each
+      player's own strategy and ``x*(t_k)`` per tick, shape ``(rows, N,
+      d)``; ``None`` otherwise.
     """
 
     def __init__(self, k, t, tracking_error, consensus_error, summary, description, settings):
@@ -127,6 +130,8 @@ class Run:
         self.summary: Dict[str, Any] = summary
         self.description: str = description
         self.settings: Dict[str, Any] = settings
+        self.strategies: Optional[np.ndarray] = None
+        self.equilibrium: Optional[np.ndarray] = None
 
     def __len__(self) -> int:
         return len(self.k)
@@ -176,29 +181,42 @@ def _split(config, settings: Dict[str, Any]):
     return config, fields, text
 
 
-def sim(config: Optional[Union[str, "os.PathLike[str]"]] = None, **settings: Any) -> Run:
+def sim(
+    config: Optional[Union[str, "os.PathLike[str]"]] = None,
+    strategies: bool = False,
+    **settings: Any,
+) -> Run:
     """Runs the deterministic simulator, as ``nashtrack sim``; returns a :class:`Run`.
 
     ``config`` is a TOML run file; ``settings`` are run-file keys
     (``game="examples/games/nonlinear.toml"`` or ``game=Game(...)``,
     ``eps=0.1``, ``tau=5``, ...), which override it. The arrays equal the
-    binary's trace with the same settings, bit for bit.
+    binary's trace with the same settings, bit for bit. With
+    ``strategies=True`` the run also keeps, per tick, each player's own
+    strategy as it reported it (``Run.strategies``) and the reference
+    equilibrium ``x*(t_k)`` (``Run.equilibrium``), both of shape
+    ``(ticks + 1, N, d)``.
 
     Raises ``ValueError`` for bad settings (the command line's message) and
     :class:`RunError` when the run fails (e.g. diverges). Releases the GIL;
     Ctrl-C stops it with ``KeyboardInterrupt``.
     """
     c, fields, text = _split(config, settings)
-    kb, tb, teb, ceb, summary, description = _native.sim(c, fields, text)
-    return Run(
-        np.frombuffer(kb, dtype=np.int64),
-        np.frombuffer(tb, dtype=np.float64),
-        np.frombuffer(teb, dtype=np.float64),
-        np.frombuffer(ceb, dtype=np.float64),
-        summary,
-        description,
+    r = _native.sim(c, fields, text, strategies)
+    run = Run(
+        np.frombuffer(r["k"], dtype=np.int64),
+        np.frombuffer(r["t"], dtype=np.float64),
+        np.frombuffer(r["tracking_error"], dtype=np.float64),
+        np.frombuffer(r["consensus_error"], dtype=np.float64),
+        r["summary"],
+        r["description"],
         dict(settings, **({"config": config} if config is not None else {})),
     )
+    if strategies:
+        shape = (len(run.k), r["players"], r["dim"])
+        run.strategies = np.frombuffer(r["strategies"], dtype=np.float64).reshape(shape)
+        run.equilibrium = np.frombuffer(r["equilibrium"], dtype=np.float64).reshape(shape)
+    return run
 
 
 def theory(config: Optional[Union[str, "os.PathLike[str]"]] = None, **settings: Any) -> Dict[str, Any]:

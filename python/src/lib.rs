@@ -196,29 +196,27 @@ fn f64_bytes(v: impl Iterator<Item = f64>) -> Vec<u8> {
     v.flat_map(f64::to_ne_bytes).collect()
 }
 
-/// Runs the simulator; returns `(k, t, tracking_error, consensus_error,
-/// summary, description)`, the arrays as native-endian `i64`/`f64` bytes.
+/// Runs the simulator; returns a dict of `k`, `t`, `tracking_error`,
+/// `consensus_error` (native-endian `i64`/`f64` bytes, one per row),
+/// `summary` and `description`; with `strategies`, also `strategies` (each
+/// player's own block of its report, `N d` per row) and `equilibrium`
+/// (`x*(t_k)`, `N d` per row).
 #[pyfunction]
-#[pyo3(signature = (config, fields, game=None))]
-#[allow(clippy::type_complexity)]
+#[pyo3(signature = (config, fields, game=None, strategies=false))]
 fn sim<'py>(
     py: Python<'py>,
     config: Option<String>,
     fields: &Bound<'py, PyDict>,
     game: Option<(String, String)>,
-) -> PyResult<(
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyBytes>,
-    Bound<'py, PyDict>,
-    String,
-)> {
+    strategies: bool,
+) -> PyResult<Bound<'py, PyDict>> {
     let spec = spec_of(config.as_deref(), fields, game)?;
     let ticks = spec.settings.ticks;
-    let (rows, summary) = py.detach(|| -> PyResult<(Vec<Row>, Summary)> {
+    let shape = spec.game.shape();
+    let (rows, summary, own, reference) = py.detach(|| {
         let mut sim = Simulation::new(&spec).map_err(run_error)?;
         let mut rows = Vec::with_capacity(ticks.saturating_add(1).min(1 << 20) as usize);
+        let (mut own, mut reference) = (Vec::new(), Vec::new());
         let mut summary = Summary {
             half: ticks / 2,
             ..Summary::default()
@@ -229,6 +227,14 @@ fn sim<'py>(
                 Ok(Some(r)) => {
                     summary.add(&r);
                     rows.push(r);
+                    if strategies {
+                        let c = sim.coordinator();
+                        let (len, d) = (shape.len(), shape.dim);
+                        for (i, report) in c.reports().chunks_exact(len).enumerate() {
+                            own.extend_from_slice(&report[i * d..(i + 1) * d]);
+                        }
+                        reference.extend_from_slice(c.reference());
+                    }
                 }
                 Ok(None) => break,
                 Err(e) => return Err(run_error(e)),
@@ -238,20 +244,35 @@ fn sim<'py>(
                 checked = Instant::now();
             }
         }
-        Ok((rows, summary))
+        Ok((rows, summary, own, reference))
     })?;
     let k: Vec<u8> = rows
         .iter()
         .flat_map(|r| (r.k as i64).to_ne_bytes())
         .collect();
-    Ok((
-        PyBytes::new(py, &k),
-        PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.t))),
+    let d = PyDict::new(py);
+    d.set_item("k", PyBytes::new(py, &k))?;
+    d.set_item("t", PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.t))))?;
+    d.set_item(
+        "tracking_error",
         PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.tracking_error))),
+    )?;
+    d.set_item(
+        "consensus_error",
         PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.consensus_error))),
-        summary.to_dict(py)?,
-        spec.game.describe(),
-    ))
+    )?;
+    d.set_item("summary", summary.to_dict(py)?)?;
+    d.set_item("description", spec.game.describe())?;
+    if strategies {
+        d.set_item("strategies", PyBytes::new(py, &f64_bytes(own.into_iter())))?;
+        d.set_item(
+            "equilibrium",
+            PyBytes::new(py, &f64_bytes(reference.into_iter())),
+        )?;
+    }
+    d.set_item("players", shape.players)?;
+    d.set_item("dim", shape.dim)?;
+    Ok(d)
 }
 
 /// Lemma 3 and Theorem 1 for these settings, as a dict (`nashtrack theory`).

@@ -427,3 +427,22 @@ def test_a_waiting_python_player_stops_on_ctrl_c(in_root):
     _, err = p.communicate(timeout=30)
     assert time.monotonic() - sent < 5.0
     assert p.returncode != 0 and "KeyboardInterrupt" in err, err
+
+
+def test_strategies_and_the_equilibrium_per_tick(in_root):
+    plain = nashtrack.sim(**SETTINGS)
+    run = nashtrack.sim(strategies=True, **SETTINGS)
+    assert plain.strategies is None and plain.equilibrium is None
+    assert same_bits(run.tracking_error, plain.tracking_error)
+    assert run.strategies.shape == run.equilibrium.shape == (301, 3, 1)
+    # x*(t_k) is the game's equilibrium: every player's gradient vanishes there.
+    w = 0.3
+    for t, x in zip(run.t, run.equilibrium[:, :, 0]):
+        for i in range(3):
+            j = (i + 1) % 3
+            g = (x[i] - 2 * math.sin(w * t + 2 * i)) + 0.2 * x[j] + 0.3 / (1 + math.exp(-x[i]))
+            assert abs(g) < 1e-9, (t, i, g)
+    # The own blocks are some of the entries the tracking error sums over.
+    gap = np.sqrt(((run.strategies - run.equilibrium) ** 2).sum(axis=(1, 2)))
+    assert np.all(gap <= run.tracking_error * (1 + 1e-12))
+    assert gap[-1] < 0.1 * gap[0]
