@@ -117,9 +117,12 @@ class Run:
     - ``summary``: the ``--summary-json`` content, as a dict;
     - ``description``: the game, as the summary's first line names it;
     - ``settings``: the keyword arguments the run was made with;
-    - ``strategies``, ``equilibrium``: with ``sim(strategies=True)``, each
-      player's own strategy and ``x*(t_k)`` per tick, shape ``(rows, N,
-      d)``; ``None`` otherwise.
+    - ``violation``: a constrained game's largest constraint violation
+      per tick (the trace's ``violation`` column); ``None`` otherwise;
+    - ``strategies``, ``equilibrium``: with ``sim(trace_strategies=True)``,
+      each player's own strategy and ``x*(t_k)`` per tick, shape ``(rows,
+      N, d)`` (the trace's ``x_<i>_<c>`` and ``xstar_<i>_<c>`` columns);
+      ``None`` otherwise.
     """
 
     def __init__(self, k, t, tracking_error, consensus_error, summary, description, settings):
@@ -130,6 +133,7 @@ class Run:
         self.summary: Dict[str, Any] = summary
         self.description: str = description
         self.settings: Dict[str, Any] = settings
+        self.violation: Optional[np.ndarray] = None
         self.strategies: Optional[np.ndarray] = None
         self.equilibrium: Optional[np.ndarray] = None
 
@@ -143,17 +147,25 @@ class Run:
         )
 
     def to_pandas(self):
-        """The trace as a ``pandas.DataFrame`` with columns ``k, t,
-        tracking_error, consensus_error`` (the trace CSV's). Needs pandas."""
+        """The trace as a ``pandas.DataFrame`` with the trace CSV's columns:
+        ``k, t, tracking_error, consensus_error``, then ``violation`` for a
+        constrained game and the ``xstar_<i>_<c>``, ``x_<i>_<c>`` columns
+        of a run with ``trace_strategies``. Needs pandas."""
         pd = _pandas("Run.to_pandas()")
-        return pd.DataFrame(
-            {
-                "k": self.k,
-                "t": self.t,
-                "tracking_error": self.tracking_error,
-                "consensus_error": self.consensus_error,
-            }
-        )
+        columns = {
+            "k": self.k,
+            "t": self.t,
+            "tracking_error": self.tracking_error,
+            "consensus_error": self.consensus_error,
+        }
+        if self.violation is not None:
+            columns["violation"] = self.violation
+        for prefix, a in (("xstar", self.equilibrium), ("x", self.strategies)):
+            if a is not None:
+                for i in range(a.shape[1]):
+                    for c in range(a.shape[2]):
+                        columns["{}_{}_{}".format(prefix, i, c)] = a[:, i, c]
+        return pd.DataFrame(columns)
 
 
 def _pandas(what: str):
@@ -183,7 +195,7 @@ def _split(config, settings: Dict[str, Any]):
 
 def sim(
     config: Optional[Union[str, "os.PathLike[str]"]] = None,
-    strategies: bool = False,
+    trace_strategies: bool = False,
     **settings: Any,
 ) -> Run:
     """Runs the deterministic simulator, as ``nashtrack sim``; returns a :class:`Run`.
@@ -192,17 +204,17 @@ def sim(
     (``game="examples/games/nonlinear.toml"`` or ``game=Game(...)``,
     ``eps=0.1``, ``tau=5``, ...), which override it. The arrays equal the
     binary's trace with the same settings, bit for bit. With
-    ``strategies=True`` the run also keeps, per tick, each player's own
-    strategy as it reported it (``Run.strategies``) and the reference
-    equilibrium ``x*(t_k)`` (``Run.equilibrium``), both of shape
-    ``(ticks + 1, N, d)``.
+    ``trace_strategies=True`` (as ``--trace-strategies``) the run also
+    keeps, per tick, the reference equilibrium ``x*(t_k)``
+    (``Run.equilibrium``) and each player's own strategy as it reported it
+    (``Run.strategies``), both of shape ``(ticks + 1, N, d)``.
 
     Raises ``ValueError`` for bad settings (the command line's message) and
     :class:`RunError` when the run fails (e.g. diverges). Releases the GIL;
     Ctrl-C stops it with ``KeyboardInterrupt``.
     """
     c, fields, text = _split(config, settings)
-    r = _native.sim(c, fields, text, strategies)
+    r = _native.sim(c, fields, text, trace_strategies)
     run = Run(
         np.frombuffer(r["k"], dtype=np.int64),
         np.frombuffer(r["t"], dtype=np.float64),
@@ -212,10 +224,12 @@ def sim(
         r["description"],
         dict(settings, **({"config": config} if config is not None else {})),
     )
-    if strategies:
+    if r["violation"] is not None:
+        run.violation = np.frombuffer(r["violation"], dtype=np.float64)
+    if trace_strategies:
         shape = (len(run.k), r["players"], r["dim"])
-        run.strategies = np.frombuffer(r["strategies"], dtype=np.float64).reshape(shape)
         run.equilibrium = np.frombuffer(r["equilibrium"], dtype=np.float64).reshape(shape)
+        run.strategies = np.frombuffer(r["strategies"], dtype=np.float64).reshape(shape)
     return run
 
 

@@ -153,8 +153,10 @@ impl Summary {
     /// the mean has the same bits.
     fn add(&mut self, r: &Row) {
         self.rows += 1;
-        self.first = self.first.or(Some(*r));
-        self.last = Some(*r);
+        if self.first.is_none() {
+            self.first = Some(r.clone());
+        }
+        self.last = Some(r.clone());
         if r.k >= self.half {
             self.tail_max = self.tail_max.max(r.tracking_error);
             self.tail_n += 1;
@@ -170,12 +172,15 @@ impl Summary {
         d.set_item("rows", self.rows)?;
         d.set_item(
             "initial_tracking_error",
-            self.first.map(|r| r.tracking_error),
+            self.first.as_ref().map(|r| r.tracking_error),
         )?;
-        d.set_item("final_tracking_error", self.last.map(|r| r.tracking_error))?;
+        d.set_item(
+            "final_tracking_error",
+            self.last.as_ref().map(|r| r.tracking_error),
+        )?;
         d.set_item(
             "final_consensus_error",
-            self.last.map(|r| r.consensus_error),
+            self.last.as_ref().map(|r| r.consensus_error),
         )?;
         d.set_item("tail_mean_tracking_error", tail.then_some(self.tail_mean))?;
         d.set_item("tail_max_tracking_error", tail.then_some(self.tail_max))?;
@@ -198,25 +203,27 @@ fn f64_bytes(v: impl Iterator<Item = f64>) -> Vec<u8> {
 
 /// Runs the simulator; returns a dict of `k`, `t`, `tracking_error`,
 /// `consensus_error` (native-endian `i64`/`f64` bytes, one per row),
-/// `summary` and `description`; with `strategies`, also `strategies` (each
-/// player's own block of its report, `N d` per row) and `equilibrium`
-/// (`x*(t_k)`, `N d` per row).
+/// `violation` (a constrained game's, else `None`), `summary`,
+/// `description`, `players` and `dim`; with `trace_strategies` (as
+/// `nashtrack sim --trace-strategies`), also `equilibrium` (`x*(t_k)`) and
+/// `strategies` (each player's own block of its report), `N d` per row.
 #[pyfunction]
-#[pyo3(signature = (config, fields, game=None, strategies=false))]
+#[pyo3(signature = (config, fields, game=None, trace_strategies=false))]
 fn sim<'py>(
     py: Python<'py>,
     config: Option<String>,
     fields: &Bound<'py, PyDict>,
     game: Option<(String, String)>,
-    strategies: bool,
+    trace_strategies: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = spec_of(config.as_deref(), fields, game)?;
     let ticks = spec.settings.ticks;
     let shape = spec.game.shape();
-    let (rows, summary, own, reference) = py.detach(|| {
-        let mut sim = Simulation::new(&spec).map_err(run_error)?;
+    let (rows, summary) = py.detach(|| {
+        let mut sim = Simulation::new(&spec)
+            .map_err(run_error)?
+            .with_strategies(trace_strategies);
         let mut rows = Vec::with_capacity(ticks.saturating_add(1).min(1 << 20) as usize);
-        let (mut own, mut reference) = (Vec::new(), Vec::new());
         let mut summary = Summary {
             half: ticks / 2,
             ..Summary::default()
@@ -227,14 +234,6 @@ fn sim<'py>(
                 Ok(Some(r)) => {
                     summary.add(&r);
                     rows.push(r);
-                    if strategies {
-                        let c = sim.coordinator();
-                        let (len, d) = (shape.len(), shape.dim);
-                        for (i, report) in c.reports().chunks_exact(len).enumerate() {
-                            own.extend_from_slice(&report[i * d..(i + 1) * d]);
-                        }
-                        reference.extend_from_slice(c.reference());
-                    }
                 }
                 Ok(None) => break,
                 Err(e) => return Err(run_error(e)),
@@ -244,31 +243,37 @@ fn sim<'py>(
                 checked = Instant::now();
             }
         }
-        Ok((rows, summary, own, reference))
+        Ok((rows, summary))
     })?;
     let k: Vec<u8> = rows
         .iter()
         .flat_map(|r| (r.k as i64).to_ne_bytes())
         .collect();
+    let column = |f: fn(&Row) -> f64| PyBytes::new(py, &f64_bytes(rows.iter().map(f)));
     let d = PyDict::new(py);
     d.set_item("k", PyBytes::new(py, &k))?;
-    d.set_item("t", PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.t))))?;
-    d.set_item(
-        "tracking_error",
-        PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.tracking_error))),
-    )?;
-    d.set_item(
-        "consensus_error",
-        PyBytes::new(py, &f64_bytes(rows.iter().map(|r| r.consensus_error))),
-    )?;
+    d.set_item("t", column(|r| r.t))?;
+    d.set_item("tracking_error", column(|r| r.tracking_error))?;
+    d.set_item("consensus_error", column(|r| r.consensus_error))?;
+    match spec.game.constraints().is_some() {
+        true => d.set_item("violation", column(|r| r.violation.unwrap_or(f64::NAN)))?,
+        false => d.set_item("violation", py.None())?,
+    }
     d.set_item("summary", summary.to_dict(py)?)?;
     d.set_item("description", spec.game.describe())?;
-    if strategies {
-        d.set_item("strategies", PyBytes::new(py, &f64_bytes(own.into_iter())))?;
-        d.set_item(
-            "equilibrium",
-            PyBytes::new(py, &f64_bytes(reference.into_iter())),
-        )?;
+    if trace_strategies {
+        // Each row's `strategies`: x*(t_k) (N d entries), then the own blocks.
+        let half = shape.len();
+        let part = |second: bool| {
+            let values = rows.iter().flat_map(|r| {
+                let s = r.strategies.as_deref().unwrap_or(&[]);
+                let s = if second { s.get(half..) } else { s.get(..half) };
+                s.unwrap_or(&[]).to_vec()
+            });
+            PyBytes::new(py, &f64_bytes(values))
+        };
+        d.set_item("equilibrium", part(false))?;
+        d.set_item("strategies", part(true))?;
     }
     d.set_item("players", shape.players)?;
     d.set_item("dim", shape.dim)?;
@@ -504,6 +509,12 @@ impl Game for PyGame {
     fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
         self.inner.pseudo_gradient(t, x, out)
     }
+    fn affine_jacobian(&self) -> Option<nashtrack_core::DMatrix<f64>> {
+        self.inner.affine_jacobian()
+    }
+    fn affine_offset(&self, t: f64, out: &mut [f64]) {
+        self.inner.affine_offset(t, out)
+    }
     fn constants(&self) -> MonotonicityConstants {
         self.inner.constants()
     }
@@ -515,6 +526,9 @@ impl Game for PyGame {
     }
     fn describe(&self) -> String {
         self.inner.describe()
+    }
+    fn constraints(&self) -> Option<Arc<nashtrack_core::constraints::Constraints>> {
+        self.inner.constraints()
     }
 }
 

@@ -19,6 +19,7 @@ from conftest import ROOT, free_base_port
 
 NONLINEAR = "examples/games/nonlinear.toml"
 SETTINGS = {"game": NONLINEAR, "eps": 0.1, "tau": 5, "q": 2, "ticks": 300}
+CONSTRAINED = {"game": "examples/games/constrained.toml", "eps": 0.1, "alpha": 0.3, "tau": 5, "q": 1, "ticks": 200}
 
 
 def flags(settings):
@@ -36,6 +37,13 @@ def read_trace(path):
         np.array([float(r["tracking_error"]) for r in rows]),
         np.array([float(r["consensus_error"]) for r in rows]),
     )
+
+
+def read_columns(path):
+    """Every column of a trace CSV, by name, as float arrays."""
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    return {c: np.array([float(r[c]) for r in rows]) for c in rows[0]}
 
 
 def same_bits(a, b):
@@ -241,8 +249,9 @@ def test_trials_equal_the_commands_rows_and_resume(binary, in_root, tmp_path):
     expected = pd.read_csv(theirs, keep_default_na=False, na_values=[""])
     assert len(df) == 8 and list(df.columns) == list(expected.columns)
     key = [c for c in expected.columns if c != "wall_s"]
-    a = df[key].sort_values(key[:13]).reset_index(drop=True)
-    b = expected[key].sort_values(key[:13]).reset_index(drop=True)
+    setting = key[: key.index("exchanges_per_tick")]
+    a = df[key].sort_values(setting).reset_index(drop=True)
+    b = expected[key].sort_values(setting).reset_index(drop=True)
     pd.testing.assert_frame_equal(a, b, check_exact=True)
     assert (df["status"] == "ok").all()
     # Resumed: nothing is run again, nothing is lost.
@@ -339,15 +348,28 @@ def finish(coord, procs):
     return coord.returncode, out, err, [p.returncode for p in procs], errs
 
 
-def test_a_python_gradient_player_joins_a_rust_run_and_tracks_as_the_simulator(binary, in_root, tmp_path):
-    settings = dict(SETTINGS, ticks=120)
-    coord, procs, trace, net = start_mixed_run(binary, tmp_path, settings)
+def constrained_gradient_1(t, x):
+    """grad_1 J_1 of examples/games/constrained.toml (player 1 shares the
+    budget: the multipliers are the Rust player's business)."""
+    w = 0.1
+    p = np.array([3 + 2 * math.cos(0.1 * t + 1), 3 + 2 * math.sin(0.1 * t + 1)])
+    return (x[2:4] - p) + w * (x[0:2] + x[4:6] + x[6:8])
+
+
+@pytest.mark.parametrize(
+    "settings, gradient",
+    [(dict(SETTINGS, ticks=120), gradient_1), (dict(CONSTRAINED, ticks=120), constrained_gradient_1)],
+    ids=["nonlinear", "constrained"],
+)
+def test_a_python_gradient_player_joins_a_rust_run_and_tracks_as_the_simulator(binary, in_root, tmp_path, settings, gradient):
+    players = 4 if "constrained" in settings["game"] else 3
+    coord, procs, trace, net = start_mixed_run(binary, tmp_path, settings, players=players)
     try:
-        outcome = nashtrack.run_player(id=1, gradient=gradient_1, **settings, **net)
+        outcome = nashtrack.run_player(id=1, gradient=gradient, **settings, **net)
     finally:
         code, out, err, codes, errs = finish(coord, procs)
     assert code == 0, err
-    assert codes == [0, 0], errs
+    assert codes == [0] * (players - 1), errs
     assert outcome["last_tick"] == 120
     k, t, te, ce = read_trace(trace)
     run = nashtrack.sim(**settings)
@@ -429,12 +451,19 @@ def test_a_waiting_python_player_stops_on_ctrl_c(in_root):
     assert p.returncode != 0 and "KeyboardInterrupt" in err, err
 
 
-def test_strategies_and_the_equilibrium_per_tick(in_root):
+def test_strategies_and_the_equilibrium_per_tick_as_trace_strategies(binary, in_root, tmp_path):
     plain = nashtrack.sim(**SETTINGS)
-    run = nashtrack.sim(strategies=True, **SETTINGS)
-    assert plain.strategies is None and plain.equilibrium is None
+    run = nashtrack.sim(trace_strategies=True, **SETTINGS)
+    assert plain.strategies is None and plain.equilibrium is None and plain.violation is None
     assert same_bits(run.tracking_error, plain.tracking_error)
     assert run.strategies.shape == run.equilibrium.shape == (301, 3, 1)
+    trace = tmp_path / "trace.csv"
+    cli(binary, "sim", *flags(SETTINGS), "--trace-strategies", "--out={}".format(trace))
+    columns = read_columns(trace)
+    df = run.to_pandas()
+    assert list(df.columns) == list(columns)
+    for name, values in columns.items():
+        assert same_bits(df[name].to_numpy(dtype=np.float64), values), name
     # x*(t_k) is the game's equilibrium: every player's gradient vanishes there.
     w = 0.3
     for t, x in zip(run.t, run.equilibrium[:, :, 0]):
@@ -446,3 +475,17 @@ def test_strategies_and_the_equilibrium_per_tick(in_root):
     gap = np.sqrt(((run.strategies - run.equilibrium) ** 2).sum(axis=(1, 2)))
     assert np.all(gap <= run.tracking_error * (1 + 1e-12))
     assert gap[-1] < 0.1 * gap[0]
+
+
+def test_a_constrained_game_and_its_violation_column(binary, in_root, tmp_path):
+    trace, summary = tmp_path / "trace.csv", tmp_path / "summary.json"
+    cli(binary, "sim", *flags(CONSTRAINED), "--trace-strategies", "--out={}".format(trace), "--summary-json={}".format(summary))
+    run = nashtrack.sim(trace_strategies=True, **CONSTRAINED)
+    columns = read_columns(trace)
+    assert "violation" in columns
+    df = run.to_pandas()
+    assert list(df.columns) == list(columns)
+    for name, values in columns.items():
+        assert same_bits(df[name].to_numpy(dtype=np.float64), values), name
+    assert same_bits(run.violation, columns["violation"])
+    assert run.summary == json.loads(summary.read_text())
