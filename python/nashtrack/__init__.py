@@ -291,9 +291,13 @@ def trials(
     bar = None
     if show:
 
+        shown = [None]
+
         def bar(done: int, total: int) -> None:
-            sys.stderr.write("\rtrials {}/{}".format(done, total))
-            sys.stderr.flush()
+            if shown[0] != (done, total):
+                shown[0] = (done, total)
+                sys.stderr.write("\rtrials {}/{}".format(done, total))
+                sys.stderr.flush()
 
     try:
         _native.trials(config, out, threads, bar)
