@@ -12,6 +12,8 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 
+mod nasty;
+
 /// A path for a test's file, under cargo's scratch folder for integration
 /// tests (inside `target/`, not the machine's /tmp), one folder per run.
 fn tmp(name: &str) -> PathBuf {

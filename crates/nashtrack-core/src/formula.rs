@@ -81,6 +81,21 @@ pub const TIME: usize = usize::MAX;
 /// time alone ([`Expr::hoist_time`]): `SLOT + k` is slot `k`.
 pub const SLOT: usize = usize::MAX / 2;
 
+/// The longest formula accepted, in bytes.
+pub const MAX_FORMULA_BYTES: usize = 16 * 1024;
+
+/// The deepest a formula may nest: parentheses inside each other, signs
+/// in a row, and the depth of its operator tree (a sum or product of `n`
+/// terms nests `n` deep). Every pass over a formula is recursive, so this
+/// bounds the stack they take (well inside a 2 MiB thread stack).
+pub const MAX_DEPTH: usize = 1000;
+
+/// The most nodes the derivatives of one formula may build (clones
+/// counted): past it the formula is refused, in bounded time and memory,
+/// instead of growing without bound (a derivative is larger than its
+/// formula, a second derivative larger again).
+pub const MAX_DERIVATIVE_NODES: usize = 2_000_000;
+
 /// The functions a formula may call, for error messages.
 pub const FUNCTIONS: &str = "sin cos tan exp log ln sqrt abs tanh min max";
 
@@ -161,6 +176,11 @@ fn syntax_column(text: &str) -> Option<usize> {
     if let Some(&open) = depth.last() {
         return Some(open + 1);
     }
+    // The search below parses every prefix: quadratic, so only for
+    // formulas of a few lines.
+    if text.len() > 4096 {
+        return None;
+    }
     // Token starts: where the character class changes.
     let class = |c: char| match c {
         c if c.is_alphanumeric() || c == '_' || c == '.' => 0,
@@ -198,6 +218,9 @@ fn well_formed(text: &str) -> bool {
     let Ok(tree) = evalexpr::build_operator_tree::<evalexpr::DefaultNumericTypes>(text) else {
         return false;
     };
+    if tree_depth(&tree) > MAX_DEPTH {
+        return false;
+    }
     let cx = Convert {
         text,
         var: &|_| Some(0),
@@ -214,6 +237,16 @@ pub fn parse(
     var: &dyn Fn(&str) -> Option<usize>,
     constant: &dyn Fn(&str) -> Option<f64>,
 ) -> Result<Expr, FormulaError> {
+    if text.len() > MAX_FORMULA_BYTES {
+        return Err(FormulaError {
+            column: None,
+            message: format!(
+                "the formula is {} bytes long, over the limit of {MAX_FORMULA_BYTES}",
+                text.len()
+            ),
+        });
+    }
+    nesting(text)?;
     let tree =
         evalexpr::build_operator_tree::<evalexpr::DefaultNumericTypes>(text).map_err(|e| {
             FormulaError {
@@ -221,6 +254,15 @@ pub fn parse(
                 message: format!("syntax error: {e}"),
             }
         })?;
+    let depth = tree_depth(&tree);
+    if depth > MAX_DEPTH {
+        return Err(FormulaError {
+            column: None,
+            message: format!(
+                "the formula nests {depth} levels deep, over the limit of {MAX_DEPTH} (a sum or product of n terms nests n deep)"
+            ),
+        });
+    }
     let cx = Convert {
         text,
         var,
@@ -233,6 +275,48 @@ pub fn parse(
         }
         e
     })
+}
+
+/// Refuses, before the parser sees it, a text nesting deeper than
+/// [`MAX_DEPTH`]: parentheses, or signs and operators in a row (each a
+/// level of the tree; a parser given 10^5 of them takes quadratic time).
+fn nesting(text: &str) -> Result<(), FormulaError> {
+    let (mut parens, mut run) = (0usize, 0usize);
+    for (n, ch) in text.chars().enumerate() {
+        match ch {
+            '(' => parens += 1,
+            ')' => parens = parens.saturating_sub(1),
+            _ => {}
+        }
+        match ch {
+            '+' | '-' | '*' | '/' | '^' | '!' => run += 1,
+            c if c.is_whitespace() => {}
+            _ => run = 0,
+        }
+        if parens > MAX_DEPTH || run > MAX_DEPTH {
+            return Err(FormulaError {
+                column: Some(n + 1),
+                message: format!(
+                    "the formula nests deeper than {MAX_DEPTH} levels here (parentheses, or signs in a row), the limit"
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The depth of an operator tree, without recursion.
+fn tree_depth(root: &Node) -> usize {
+    let mut deepest = 0;
+    let mut stack = vec![(root, 1usize)];
+    while let Some((n, d)) = stack.pop() {
+        deepest = deepest.max(d);
+        // A call's argument list is a level of evalexpr's tree, not of
+        // the formula's.
+        let step = usize::from(!matches!(n.operator(), Operator::RootNode));
+        stack.extend(n.children().iter().map(|c| (c, d + step)));
+    }
+    deepest
 }
 
 struct Convert<'a> {
@@ -478,32 +562,101 @@ impl Expr {
         }
     }
 
+    /// The number of nodes.
+    pub fn size(&self) -> usize {
+        match self {
+            Expr::Const(_) | Expr::Var(_) => 1,
+            Expr::Neg(a) | Expr::Call(_, a) => 1 + a.size(),
+            Expr::Add(a, b2)
+            | Expr::Sub(a, b2)
+            | Expr::Mul(a, b2)
+            | Expr::Div(a, b2)
+            | Expr::Pow(a, b2)
+            | Expr::Min(a, b2)
+            | Expr::Max(a, b2) => 1 + a.size() + b2.size(),
+        }
+    }
+
     /// The symbolic derivative with respect to variable `v`.
     pub fn diff(&self, v: usize) -> Expr {
-        let d = |e: &Expr| e.diff(v);
-        match self {
+        let mut budget = usize::MAX;
+        self.diff_within(v, &mut budget)
+            .unwrap_or_else(|_| Expr::Const(f64::NAN))
+    }
+
+    /// As [`Expr::diff`], building at most `budget` nodes (the copies of
+    /// sub-expressions the product, quotient and chain rules make
+    /// included), which it counts down: `Err` once it would build more,
+    /// having used no more memory than that.
+    pub fn diff_within(&self, v: usize, budget: &mut usize) -> Result<Expr, TooLarge> {
+        // Each node built and each copy is paid for before it is made.
+        fn pay(budget: &mut usize, n: usize) -> Result<(), TooLarge> {
+            *budget = budget.checked_sub(n).ok_or(TooLarge)?;
+            Ok(())
+        }
+        pay(budget, 1)?;
+        let copy = |e: &Expr, budget: &mut usize| -> Result<Expr, TooLarge> {
+            pay(budget, e.size())?;
+            Ok(e.clone())
+        };
+        let d = |e: &Expr, budget: &mut usize| e.diff_within(v, budget);
+        Ok(match self {
             Expr::Const(_) => c(0.0),
             Expr::Var(i) => c(if *i == v { 1.0 } else { 0.0 }),
-            Expr::Neg(a) => neg(d(a)),
-            Expr::Add(a, b2) => add(d(a), d(b2)),
-            Expr::Sub(a, b2) => sub(d(a), d(b2)),
-            Expr::Mul(a, b2) => add(mul(d(a), (**b2).clone()), mul((**a).clone(), d(b2))),
+            Expr::Neg(a) => neg(d(a, budget)?),
+            Expr::Add(a, b2) => add(d(a, budget)?, d(b2, budget)?),
+            Expr::Sub(a, b2) => sub(d(a, budget)?, d(b2, budget)?),
+            Expr::Mul(a, b2) => {
+                let (da, db) = (d(a, budget)?, d(b2, budget)?);
+                // Only the copies a non-zero term needs.
+                let left = match da {
+                    Expr::Const(0.0) => c(0.0),
+                    da => mul(da, copy(b2, budget)?),
+                };
+                let right = match db {
+                    Expr::Const(0.0) => c(0.0),
+                    db => mul(copy(a, budget)?, db),
+                };
+                add(left, right)
+            }
+            _ => {
+                // The other rules copy their operands a few times each.
+                pay(budget, 6 * self.size())?;
+                self.diff_rule(v, budget)?
+            }
+        })
+    }
+
+    /// The rules of [`Expr::diff_within`] for the nodes other than the
+    /// sums and products.
+    fn diff_rule(&self, v: usize, budget: &mut usize) -> Result<Expr, TooLarge> {
+        let d = |e: &Expr, budget: &mut usize| e.diff_within(v, budget);
+        Ok(match self {
+            Expr::Const(_)
+            | Expr::Var(_)
+            | Expr::Neg(_)
+            | Expr::Add(..)
+            | Expr::Sub(..)
+            | Expr::Mul(..) => self.diff_within(v, budget)?,
             Expr::Div(a, b2) => div(
-                sub(mul(d(a), (**b2).clone()), mul((**a).clone(), d(b2))),
+                sub(
+                    mul(d(a, budget)?, (**b2).clone()),
+                    mul((**a).clone(), d(b2, budget)?),
+                ),
                 mul((**b2).clone(), (**b2).clone()),
             ),
             Expr::Pow(a, e) => match e.constant() {
                 // d(a^n) = n a^(n-1) da
                 Some(n) => mul(
                     mul(c(n), Expr::Pow(a.clone(), b(c(n - 1.0))).simplified()),
-                    d(a),
+                    d(a, budget)?,
                 ),
                 // a^e = exp(e ln a)
                 None => mul(
                     self.clone(),
                     add(
-                        mul(d(e), call(Func::Ln, (**a).clone())),
-                        div(mul((**e).clone(), d(a)), (**a).clone()),
+                        mul(d(e, budget)?, call(Func::Ln, (**a).clone())),
+                        div(mul((**e).clone(), d(a, budget)?), (**a).clone()),
                     ),
                 ),
             },
@@ -526,12 +679,16 @@ impl Expr {
                     }
                     Func::Signum => c(0.0),
                 };
-                mul(outer, d(a))
+                mul(outer, d(a, budget)?)
             }
             // The derivative of the branch selected.
-            Expr::Min(a, b2) => Expr::Min(a.clone(), b2.clone()).select(d(a), d(b2), true),
-            Expr::Max(a, b2) => Expr::Max(a.clone(), b2.clone()).select(d(a), d(b2), false),
-        }
+            Expr::Min(a, b2) => {
+                Expr::Min(a.clone(), b2.clone()).select(d(a, budget)?, d(b2, budget)?, true)
+            }
+            Expr::Max(a, b2) => {
+                Expr::Max(a.clone(), b2.clone()).select(d(a, budget)?, d(b2, budget)?, false)
+            }
+        })
     }
 
     /// `da` where `a` is selected by min (or max) and `db` elsewhere,
@@ -653,6 +810,11 @@ impl Expr {
         }
     }
 }
+
+/// A derivative that would build more nodes than its budget allows
+/// ([`Expr::diff_within`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct TooLarge;
 
 /// One instruction of a [`Program`].
 #[derive(Clone, Copy, Debug, PartialEq)]

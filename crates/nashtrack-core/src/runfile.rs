@@ -109,7 +109,8 @@ impl RunFile {
     /// Every field of `s`: the complete text of a run's settings.
     pub fn of(s: &Settings) -> RunFile {
         RunFile {
-            scenario: Some(s.scenario.name().into()),
+            // A game file is the game: no scenario beside it.
+            scenario: s.game.is_none().then(|| s.scenario.name().into()),
             game: s.game.as_ref().map(|g| g.path.clone()),
             graph: Some(s.graph.name()),
             players: Some(s.players),
@@ -188,6 +189,11 @@ impl RunFile {
     ) -> Result<Settings, ConfigError> {
         let mut s = self.settings_without_game()?;
         if let Some(path) = &self.game {
+            if let Some(scenario) = &self.scenario {
+                return Err(ConfigError::GameFile(format!(
+                    "{path} is given together with `scenario` = {scenario}: a game file is the game, give one or the other"
+                )));
+            }
             let text = read(path).map_err(|e| ConfigError::GameFile(format!("{path}: {e}")))?;
             let game = crate::games::file::FileGame::parse(path, &text)
                 .map_err(|e| ConfigError::GameFile(e.to_string()))?;

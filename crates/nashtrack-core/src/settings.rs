@@ -76,13 +76,23 @@ impl Settings {
                 Err(ConfigError::Range {
                     field,
                     allowed: "a finite number > 0",
-                    got: v.to_string(),
+                    got: shown(v),
                 })
             }
         };
         positive("alpha", self.alpha)?;
         positive("eps", self.eps)?;
         positive("h", self.h)?;
+        // Drivers turn h into a `Duration` (nanoseconds, at most ~5.8e11
+        // s) and print `t = k h` in every row: a period outside [1 ns,
+        // 1e6 s] is no sampling period, whatever the number of ticks.
+        if !(MIN_H..=MAX_H).contains(&self.h) {
+            return Err(ConfigError::Range {
+                field: "h",
+                allowed: "a number of seconds in [1e-9, 1e6]",
+                got: shown(self.h),
+            });
+        }
         let int = |field: &'static str, v: u64, lo: u64, hi: u64, allowed: &'static str| {
             if (lo..=hi).contains(&v) {
                 Ok(())
@@ -163,7 +173,7 @@ impl Settings {
             return Err(ConfigError::Range {
                 field: "h",
                 allowed: "ticks * h <= 1e12",
-                got: self.h.to_string(),
+                got: shown(self.h),
             });
         }
         let memory = self.predictor.memory(self.q);
@@ -181,7 +191,10 @@ impl Settings {
             .sum();
         let own = memory + 3 + if rounds { 1 + self.dim } else { 0 };
         let per_player = own as f64 * self.players as f64 + inbox_slots as f64;
-        let bytes = per_player * n * 8.0;
+        // The game and the referee hold dense (N d)^2 matrices besides:
+        // the Jacobian (its rows spread over the players' costs) and the
+        // solver's LU factors and their copy.
+        let bytes = per_player * n * 8.0 + 3.0 * n * n * 8.0;
         if bytes > MAX_STATE_BYTES {
             return Err(ConfigError::TooLarge {
                 bytes,
@@ -243,10 +256,27 @@ pub struct GameText {
     pub text: String,
 }
 
+/// The shortest sampling period `h`, in seconds (a `Duration`'s resolution).
+pub const MIN_H: f64 = 1e-9;
+/// The longest sampling period `h`, in seconds.
+pub const MAX_H: f64 = 1e6;
+
+/// A number as people read it in an error: as Rust prints it when that is
+/// short, in scientific notation otherwise (`1e300`, not 301 digits).
+pub fn shown(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= 12 {
+        plain
+    } else {
+        format!("{v:e}")
+    }
+}
+
 /// Upper bound on `N`.
 pub const MAX_PLAYERS: usize = 10_000;
-/// Upper bound on the whole run's estimate state, in bytes.
-pub const MAX_STATE_BYTES: f64 = 16.0 * (1u64 << 30) as f64;
+/// Upper bound on the whole run's estimate state and dense matrices, in
+/// bytes (4 GiB: a run must leave room on a shared machine).
+pub const MAX_STATE_BYTES: f64 = 4.0 * (1u64 << 30) as f64;
 
 /// A setting outside its allowed range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -443,6 +473,19 @@ mod tests {
             err(|s| s.dim = 3),
             "invalid `dim`: must be 2 for the robots scenario, got 3"
         );
+        assert_eq!(
+            err(|s| s.alpha = -1e300),
+            "invalid `alpha`: must be a finite number > 0, got -1e300"
+        );
+        for (h, got) in [(1e300, "1e300"), (1e-300, "1e-300"), (1e7, "10000000")] {
+            assert_eq!(
+                err(|s| {
+                    s.h = h;
+                    s.ticks = 0;
+                }),
+                format!("invalid `h`: must be a number of seconds in [1e-9, 1e6], got {got}")
+            );
+        }
         assert!(err(|s| s.graph = GraphKind::Custom(vec![(0, 1, 1.0)])).contains("disconnected"));
         assert!(err(|s| {
             s.scenario = ScenarioKind::Quadratic;
@@ -450,5 +493,17 @@ mod tests {
             s.dim = 64;
         })
         .contains("limit"));
+        // Issue #27: 9 GB resident before; now refused by the estimate.
+        let e = err(|s| {
+            s.scenario = ScenarioKind::Cournot;
+            s.players = 10_000;
+            s.dim = 1;
+            s.q = 1;
+            s.ticks = 1;
+        });
+        assert!(
+            e.starts_with("the run would hold ") && e.contains("over the limit of 4.295e9"),
+            "{e}"
+        );
     }
 }

@@ -1,7 +1,5 @@
 //! Zenoh session configuration in the zenoh examples' style.
 
-use anyhow::Context;
-
 /// `--mode`, `--connect`, `--listen`, `--zenoh-config`, resolved.
 #[derive(Clone, Debug, Default)]
 pub struct ZenohOptions {
@@ -52,6 +50,43 @@ pub const TX_QUEUE_BATCHES: usize = 16;
 
 const TX_QUEUE_KEY: &str = "transport/link/tx/queue/size/data";
 
+/// The largest zenoh config file read, in bytes (1 MiB).
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// Reads a zenoh config file of at most [`MAX_CONFIG_BYTES`].
+fn read_config(p: &std::path::Path) -> Result<String, String> {
+    use std::io::Read;
+    let f = std::fs::File::open(p).map_err(|e| e.to_string())?;
+    let mut bytes = Vec::new();
+    f.take(MAX_CONFIG_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(format!(
+            "it is larger than {MAX_CONFIG_BYTES} bytes, the limit for this file"
+        ));
+    }
+    String::from_utf8(bytes).map_err(|_| "it is not UTF-8 text".to_string())
+}
+
+/// A zenoh error as people read it: zenoh's errors end in ` at
+/// <source path of the build machine>:<line>`, and some wrap a Debug dump.
+fn for_people(e: &dyn std::fmt::Display) -> String {
+    let text = e.to_string();
+    let text = match text.rfind(" at /") {
+        Some(i) => &text[..i],
+        None => &text,
+    };
+    match text.find("msg: \"") {
+        // `Json5Err(Message { msg: "...", location: .. })`: the message.
+        Some(i) => {
+            let rest = &text[i + 6..];
+            rest.split('"').next().unwrap_or(rest).to_string()
+        }
+        None => text.to_string(),
+    }
+}
+
 fn json_list(v: &[String]) -> String {
     let items: Vec<String> = v.iter().map(|e| format!("{e:?}")).collect();
     format!("[{}]", items.join(","))
@@ -62,15 +97,30 @@ impl ZenohOptions {
     /// compose networks have no multicast to rely on), explicit endpoints.
     pub fn build(&self) -> anyhow::Result<zenoh::Config> {
         let mut c = match &self.config_file {
-            Some(p) => zenoh::Config::from_file(p)
-                .map_err(|e| anyhow::anyhow!("{e}"))
-                .with_context(|| format!("invalid zenoh config {}", p.display()))?,
+            Some(p) => {
+                let text = read_config(p).map_err(|e| {
+                    anyhow::anyhow!("cannot read zenoh config {}: {e}", p.display())
+                })?;
+                zenoh::Config::from_json5(&text).map_err(|e| {
+                    anyhow::anyhow!("invalid zenoh config {}: {}", p.display(), for_people(&e))
+                })?
+            }
             None => zenoh::Config::default(),
         };
         let set = |c: &mut zenoh::Config, key: &str, value: String| {
-            c.insert_json5(key, &value)
-                .map_err(|e| anyhow::anyhow!("invalid zenoh setting {key} = {value}: {e}"))
+            c.insert_json5(key, &value).map_err(|e| {
+                anyhow::anyhow!("invalid zenoh setting {key} = {value}: {}", for_people(&*e))
+            })
         };
+        for (field, list) in [("connect", &self.connect), ("listen", &self.listen)] {
+            for e in list {
+                if zenoh::config::EndPoint::try_from(e.clone()).is_err() {
+                    anyhow::bail!(
+                        "invalid `{field}` endpoint {e:?}: must be PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447"
+                    );
+                }
+            }
+        }
         // Flags override the file; without a file, nashtrack's defaults:
         // peer mode, multicast scouting off, retry `connect` endpoints.
         let from_file = self.config_file.is_some();

@@ -81,6 +81,13 @@ impl Secrets {
         players: usize,
         router_hosts: &[String],
     ) -> anyhow::Result<Secrets> {
+        // Checked before anything is written: a name that cannot be in a
+        // certificate would only fail later, at the router's handshake.
+        if let Some(bad) = router_hosts.iter().find(|h| !host_name(h)) {
+            anyhow::bail!(
+                "invalid `host` {bad:?}: must be an IP address or a DNS name (letters, digits, `-` and `.`)"
+            );
+        }
         private_dir(dir)?;
         let secrets = Secrets {
             dir: dir.to_path_buf(),
@@ -104,6 +111,20 @@ impl Secrets {
         ca.issue(&secrets.tls(ROUTER_USER), ROUTER_USER, &hosts)?;
         Ok(secrets)
     }
+}
+
+/// Whether `h` is an IP address or a DNS host name (RFC 1123 labels).
+pub fn host_name(h: &str) -> bool {
+    if h.parse::<std::net::IpAddr>().is_ok() {
+        return true;
+    }
+    let label = |l: &str| {
+        (1..=63).contains(&l.len())
+            && l.bytes().all(|b| b.is_ascii_alphanumeric() || b == b'-')
+            && !l.starts_with('-')
+            && !l.ends_with('-')
+    };
+    (1..=253).contains(&h.len()) && h.trim_end_matches('.').split('.').all(label)
 }
 
 /// The router's certificate name.
@@ -304,6 +325,22 @@ pub fn acl_json5(run: u64, players: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn router_host_names_are_checked_before_anything_is_written() {
+        for ok in ["router", "a.example.org", "10.0.0.1", "::1", "site-c"] {
+            assert!(host_name(ok), "{ok}");
+        }
+        for bad in ["bad host!", "", "-a", "a..b", "x/y", &"a".repeat(64)] {
+            assert!(!host_name(bad), "{bad}");
+        }
+        let dir = std::env::temp_dir().join(format!("nashtrack-badhost-{}", std::process::id()));
+        let e = Secrets::generate(&dir, 2, &["bad host!".into()])
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("invalid `host` \"bad host!\""), "{e}");
+        assert!(!dir.exists());
+    }
 
     /// A folder removed when dropped, even when the test fails.
     struct Scratch(PathBuf);

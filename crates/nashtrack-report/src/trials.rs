@@ -70,6 +70,9 @@ pub struct Grid {
     pub varying: Vec<String>,
 }
 
+/// The most trials one grid file may hold.
+pub const MAX_TRIALS: usize = 1_000_000;
+
 /// The settings columns of the CSV, in order: every run-file field (the
 /// game file by its path, empty for a scenario).
 pub const SETTING_COLUMNS: &[&str] = &nashtrack_core::runfile::FIELDS;
@@ -104,6 +107,11 @@ impl Grid {
                 "`grid` must be an array of tables ([[grid]])".into(),
             ));
         };
+        if subs.is_empty() {
+            return Err(TrialsError::Toml(
+                "`grid = []` has no grids: give at least one [[grid]] table, or none at all".into(),
+            ));
+        }
         let mut all = Grid {
             trials: Vec::new(),
             varying: Vec::new(),
@@ -158,7 +166,18 @@ impl Grid {
             .filter(|(k, v)| v.len() > 1 && k != "seed")
             .map(|(k, _)| k.clone())
             .collect();
-        let total: usize = axes.iter().map(|(_, v)| v.len()).product();
+        // Counted before anything is made: a grid of 10^9 points is refused
+        // here, not by the allocator.
+        let total = axes
+            .iter()
+            .try_fold(1usize, |n, (_, v)| n.checked_mul(v.len()))
+            .filter(|&n| n.saturating_add(first) <= MAX_TRIALS)
+            .ok_or_else(|| {
+                let points: f64 = axes.iter().map(|(_, v)| v.len() as f64).product();
+                TrialsError::Toml(format!(
+                    "the grid has {points:.3e} points (with the grids before it, over the limit of {MAX_TRIALS} trials): give fewer values"
+                ))
+            })?;
         let mut trials = Vec::with_capacity(total);
         for index in 0..total {
             let mut point = toml::Table::new();
@@ -179,8 +198,12 @@ impl Grid {
             let file: RunFile = toml::Value::Table(point.clone())
                 .try_into()
                 .map_err(|e: toml::de::Error| bad(e.message().to_string()))?;
-            let read =
-                |p: &str| std::fs::read_to_string(p).map_err(|e| format!("cannot read it: {e}"));
+            let read = |p: &str| {
+                nashtrack_sim::files::read_text(
+                    std::path::Path::new(p),
+                    nashtrack_sim::files::MAX_TEXT_BYTES,
+                )
+            };
             let settings = file.settings_with(&read).map_err(|e| bad(e.to_string()))?;
             settings.validate().map_err(|e| bad(e.to_string()))?;
             trials.push(Trial { settings });
@@ -371,8 +394,16 @@ fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
         .open(path)
         .map_err(|e| bad(format!("cannot open: {e}")))?;
     let mut text = String::new();
-    file.read_to_string(&mut text)
+    let limit = nashtrack_sim::files::MAX_TRACE_BYTES;
+    (&mut file)
+        .take(limit + 1)
+        .read_to_string(&mut text)
         .map_err(|e| bad(format!("cannot read: {e}")))?;
+    if text.len() as u64 > limit {
+        return Err(bad(format!(
+            "it is larger than {limit} bytes, the limit for a trials file"
+        )));
+    }
     if text.is_empty() {
         let header: Vec<&str> = SETTING_COLUMNS
             .iter()
@@ -382,12 +413,32 @@ fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
         writeln!(file, "{}", header.join(",")).map_err(|e| bad(e.to_string()))?;
         return Ok((file, Vec::new()));
     }
+    // Recognised before anything is changed: a file that is not a trials
+    // file is refused as it is, never cut.
+    let expected: Vec<&str> = SETTING_COLUMNS
+        .iter()
+        .chain(RESULT_COLUMNS)
+        .copied()
+        .collect();
+    let first = text.lines().next().unwrap_or("");
+    if first.trim_end_matches('\r') != expected.join(",") {
+        let shown: String = first.chars().take(80).collect();
+        return Err(bad(format!(
+            "not a trials file (left as it is): its first line is `{shown}`, expected the header `{}`",
+            expected.join(",")
+        )));
+    }
     if !text.ends_with('\n') {
         let keep = text.rfind('\n').map_or(0, |i| i + 1);
         file.set_len(keep as u64)
             .map_err(|e| bad(format!("cannot drop a cut-off last row: {e}")))?;
         file.seek(SeekFrom::End(0))
             .map_err(|e| bad(e.to_string()))?;
+        if keep == 0 {
+            // Only our header, itself cut short: write it again.
+            writeln!(file, "{}", expected.join(",")).map_err(|e| bad(e.to_string()))?;
+            return Ok((file, Vec::new()));
+        }
     }
     let rows = read_rows(path)?;
     Ok((file, rows))
@@ -865,6 +916,38 @@ mod tests {
         let e = Grid::parse("taus = [1]\n").unwrap_err().to_string();
         assert!(e.contains("unknown field `taus`"), "{e}");
         assert!(matches!(Grid::parse("q = []\n"), Err(TrialsError::Empty)));
+        let e = Grid::parse("grid = []\n").unwrap_err().to_string();
+        assert!(e.contains("`grid = []` has no grids"), "{e}");
+    }
+
+    #[test]
+    fn a_huge_grid_is_refused_before_anything_is_made() {
+        // 1000^3 = 10^9 points: refused at once by its count.
+        let axis: Vec<String> = (1..=1000).map(|i| i.to_string()).collect();
+        let axis = axis.join(", ");
+        let text = format!("q = [{axis}]\ntau = [{axis}]\nseeds = [{axis}]\n");
+        let e = Grid::parse(&text).unwrap_err().to_string();
+        assert!(
+            e.contains("1.000e9 points") && e.contains("over the limit of 1000000 trials"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn an_output_that_is_not_a_trials_file_is_left_as_it_is() {
+        let dir = std::env::temp_dir().join(format!("nashtrack-notes-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("notes.txt");
+        for text in ["my notes, no newline", "line one\nline two"] {
+            std::fs::write(&out, text).unwrap();
+            let g = Grid::parse("ticks = 5\n").unwrap();
+            let e = run_grid(&g, &out, 1, &|_, _| {}, &AtomicBool::new(false))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("not a trials file (left as it is)"), "{e}");
+            assert_eq!(std::fs::read_to_string(&out).unwrap(), text);
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

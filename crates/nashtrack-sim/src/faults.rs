@@ -165,6 +165,11 @@ impl FaultSchedule {
                 Fault::Crash { player, at } => actions.push((at, Action::Crash(player))),
                 Fault::Restart { player, at } => actions.push((at, Action::Restart(player))),
                 Fault::Cut { player, from, to } => {
+                    // A cut ending past the last tick is a mistake, not a
+                    // cut to the end (which ends at `ticks`).
+                    if to > ticks {
+                        return Err(FaultError::Tick { at: to, ticks });
+                    }
                     actions.push((from, Action::Cut(player)));
                     // The supervisor restarts it when its links are back,
                     // unless the run is over by then.
@@ -237,6 +242,18 @@ mod tests {
             })
         );
         assert!(Fault::parse_cut("1@9..5").is_err());
+        let cut = |to| Fault::Cut {
+            player: PlayerId(1),
+            from: 5,
+            to,
+        };
+        assert!(FaultSchedule::new(&[cut(100)], 3, 100).is_ok());
+        assert_eq!(
+            FaultSchedule::new(&[cut(101)], 3, 100)
+                .unwrap_err()
+                .to_string(),
+            "invalid fault at tick 101: must be in 1..=100 (tick 0 starts every player)"
+        );
         let crash = |p, at| Fault::Crash {
             player: PlayerId(p),
             at,

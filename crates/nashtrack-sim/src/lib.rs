@@ -8,6 +8,7 @@
 //!   message at once, in id order. Same settings and seed, same bits.
 //! - [`trace`]: the trace CSV shared by every driver (`sim`, the networked
 //!   coordinator, the compose demo).
+//! - [`files`]: bounded reads of the text files a user names.
 //!
 //! A tick allocates nothing: messages are copied from the sender's buffer
 //! into one scratch vector and from there into the receivers' inboxes.
@@ -16,6 +17,7 @@
 
 pub mod adversary;
 pub mod faults;
+pub mod files;
 pub mod trace;
 
 use std::time::Duration;

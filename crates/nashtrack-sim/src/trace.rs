@@ -107,12 +107,16 @@ pub fn read(input: impl BufRead) -> Result<Vec<Row>, TraceError> {
 }
 
 fn csv_error(e: csv::Error, line: usize) -> TraceError {
+    // For people: csv's Debug form (`Utf8 { pos: Some(Position { ..`)
+    // is not.
+    let why = match e.kind() {
+        csv::ErrorKind::Utf8 { .. } => "not UTF-8 text".to_string(),
+        csv::ErrorKind::UnequalLengths { .. } => "a row with too few fields".to_string(),
+        _ => e.to_string(),
+    };
     match e.into_kind() {
         csv::ErrorKind::Io(e) => TraceError::Io(e),
-        other => TraceError::Line {
-            line,
-            why: format!("{other:?}"),
-        },
+        _ => TraceError::Line { line, why },
     }
 }
 

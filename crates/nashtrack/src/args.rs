@@ -79,8 +79,8 @@ pub enum Command {
         /// N). Free ports are picked when not given.
         #[arg(long)]
         base_port: Option<u16>,
-        /// Run id (random when not given).
-        #[arg(long)]
+        /// Run id (random when not given): decimal, or hex as `0x...`.
+        #[arg(long, value_parser = parse_run_id)]
         run_id: Option<u64>,
         /// Authenticate every process with per-run credentials and enforce
         /// the run's access control (docs/reliability.md).
@@ -212,7 +212,8 @@ pub enum Command {
         /// coordinator ticks).
         #[arg(long, requires = "dictionary")]
         acl: bool,
-        #[arg(long, default_value_t = 0)]
+        /// The run id: decimal, or hex as `0x...` (as `launch` prints it).
+        #[arg(long, default_value = "0", value_parser = parse_run_id)]
         run_id: u64,
         #[arg(long, default_value_t = 5)]
         players: usize,
@@ -272,8 +273,9 @@ pub struct NetArgs {
     /// A zenoh json5 config file; the flags above override it.
     #[arg(long)]
     pub zenoh_config: Option<PathBuf>,
-    /// Run id shared by every process of one run (a 64-bit integer).
-    #[arg(long, default_value_t = 0)]
+    /// Run id shared by every process of one run (a 64-bit integer):
+    /// decimal, or hex as `0x...` (as `launch` and `watch` print it).
+    #[arg(long, default_value = "0", value_parser = parse_run_id)]
     pub run_id: u64,
     /// Seconds to wait for the other processes at start-up.
     #[arg(long, default_value_t = 60.0)]
@@ -294,7 +296,30 @@ pub struct NetArgs {
     pub tls: TlsArgs,
 }
 
+/// A run id as given: decimal (`99`), or hex with `0x` (`0x63`, the form
+/// `launch` and `watch` print).
+pub fn parse_run_id(text: &str) -> Result<u64, String> {
+    let t = text.trim();
+    let parsed = match t.strip_prefix("0x").or_else(|| t.strip_prefix("0X")) {
+        Some(hex) => u64::from_str_radix(hex, 16),
+        None => t.parse::<u64>(),
+    };
+    parsed.map_err(|_| {
+        format!("{text:?} is not a run id: give a 64-bit integer in decimal, or in hex as 0x... (as launch prints it)")
+    })
+}
+
+/// A run id as every command prints it: the hex form `--run-id` takes.
+pub fn show_run_id(id: u64) -> String {
+    format!("0x{id:016x}")
+}
+
 impl NetArgs {
+    /// The validated start-up timeout.
+    pub fn startup(&self) -> anyhow::Result<std::time::Duration> {
+        seconds("startup-timeout", self.startup_timeout)
+    }
+
     pub fn zenoh(&self, players: usize) -> nashtrack_net::ZenohOptions {
         // A client does not enforce: its router does.
         let enforce = self.acl && self.mode.as_deref() != Some("client");
@@ -401,13 +426,16 @@ impl LinkArgs {
     pub fn faults(&self) -> anyhow::Result<Option<nashtrack_sim::LinkFaults>> {
         for (field, v) in [("drop", self.drop), ("late", self.late)] {
             if !(0.0..=1.0).contains(&v) {
-                bail!("invalid `{field}`: must be a probability in [0, 1], got {v}");
+                bail!(
+                    "invalid `{field}`: must be a probability in [0, 1], got {}",
+                    nashtrack_core::settings::shown(v)
+                );
             }
         }
         if !(self.adversary.is_finite() && (0.0..=1000.0).contains(&self.adversary)) {
             bail!(
                 "invalid `adversary`: must be a rate in [0, 1000] hostile inputs per message, got {}",
-                self.adversary
+                nashtrack_core::settings::shown(self.adversary)
             );
         }
         if !(1..=1000).contains(&self.delay) {
@@ -564,7 +592,10 @@ pub fn seconds(field: &str, v: f64) -> anyhow::Result<std::time::Duration> {
     if v.is_finite() && v > 0.0 && v < 1e9 {
         Ok(std::time::Duration::from_secs_f64(v))
     } else {
-        bail!("invalid `{field}`: must be a number of seconds in (0, 1e9), got {v}")
+        bail!(
+            "invalid `{field}`: must be a number of seconds in (0, 1e9), got {}",
+            nashtrack_core::settings::shown(v)
+        )
     }
 }
 
@@ -580,8 +611,8 @@ pub struct RunArgs {
 }
 
 fn read_run_file(path: &Path) -> anyhow::Result<RunFile> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("cannot read run file {}", path.display()))?;
+    let text = read_text(path)
+        .map_err(|e| anyhow::anyhow!("cannot read run file {}: {e}", path.display()))?;
     RunFile::from_toml(&text).with_context(|| format!("invalid run file {}", path.display()))
 }
 
@@ -592,7 +623,7 @@ impl RunArgs {
             Some(p) => read_run_file(p)?,
             None => RunFile::default(),
         };
-        let read = |p: &str| std::fs::read_to_string(p).map_err(|e| format!("cannot read it: {e}"));
+        let read = |p: &str| read_text(Path::new(p));
         Ok(self.fields.over(&file).settings_with(&read)?)
     }
 
@@ -602,19 +633,29 @@ impl RunArgs {
     }
 }
 
+/// Reads a run file, game file or grid a user names, up to
+/// [`nashtrack_sim::files::MAX_TEXT_BYTES`].
+pub fn read_text(path: &Path) -> Result<String, String> {
+    nashtrack_sim::files::read_text(path, nashtrack_sim::files::MAX_TEXT_BYTES)
+}
+
 /// Parses `--ids`: `A..B` (B excluded), `A..=B`, or a comma-separated list
 /// of ids and ranges; every id below `players`, none twice.
 pub fn parse_ids(text: &str, players: usize) -> anyhow::Result<Vec<u32>> {
     let bad = |why: String| anyhow::anyhow!("invalid `ids` {text:?}: {why}");
-    let mut ids = Vec::new();
+    // Every range is checked against `players` before any id is made, so
+    // `0..=4294967295` costs nothing (the ids of a valid list number at
+    // most `players`).
+    let mut ranges: Vec<std::ops::Range<u64>> = Vec::new();
     for part in text.split(',').map(str::trim) {
         let num = |s: &str| {
             s.trim()
                 .parse::<u32>()
+                .map(u64::from)
                 .map_err(|_| bad(format!("{s:?} is not a player id")))
         };
         let range = if let Some((a, b)) = part.split_once("..=") {
-            num(a)?..num(b)?.saturating_add(1)
+            num(a)?..num(b)? + 1
         } else if let Some((a, b)) = part.split_once("..") {
             num(a)?..num(b)?
         } else {
@@ -624,22 +665,36 @@ pub fn parse_ids(text: &str, players: usize) -> anyhow::Result<Vec<u32>> {
         if range.is_empty() {
             return Err(bad(format!("{part:?} is empty")));
         }
-        ids.extend(range);
+        if range.end > players as u64 {
+            let first_out = range.start.max(players as u64);
+            return Err(bad(format!("player {first_out} is not in 0..{players}")));
+        }
+        ranges.push(range);
     }
-    if let Some(i) = ids.iter().find(|&&i| i as usize >= players) {
-        return Err(bad(format!("player {i} is not in 0..{players}")));
+    let mut sorted = ranges.clone();
+    sorted.sort_unstable_by_key(|r| r.start);
+    if let Some(w) = sorted.windows(2).find(|w| w[1].start < w[0].end) {
+        return Err(bad(format!("player {} is given twice", w[1].start)));
     }
-    let mut sorted = ids.clone();
-    sorted.sort_unstable();
-    if let Some(w) = sorted.windows(2).find(|w| w[0] == w[1]) {
-        return Err(bad(format!("player {} is given twice", w[0])));
-    }
-    Ok(ids)
+    Ok(ranges.into_iter().flatten().map(|i| i as u32).collect())
 }
 
 #[cfg(test)]
 mod tests {
-    use super::parse_ids;
+    use super::{parse_ids, parse_run_id, show_run_id};
+
+    #[test]
+    fn run_ids_read_in_decimal_and_in_the_hex_form_printed() {
+        assert_eq!(parse_run_id("99"), Ok(99));
+        assert_eq!(parse_run_id(&show_run_id(99)), Ok(99));
+        assert_eq!(show_run_id(99), "0x0000000000000063");
+        let id = 0xe01c_cee5_2d15_4d51;
+        assert_eq!(parse_run_id(&show_run_id(id)), Ok(id));
+        for bad in ["e01ccee52d154d51", "-1", "0x", "18446744073709551616", ""] {
+            let e = parse_run_id(bad).unwrap_err();
+            assert!(e.contains("is not a run id"), "{bad}: {e}");
+        }
+    }
 
     #[test]
     fn ids_parse_as_ranges_and_lists_and_bad_ones_are_refused() {
@@ -653,7 +708,10 @@ mod tests {
             ("0..2,1", "player 1 is given twice"),
             ("a..2", "\"a\" is not a player id"),
             ("", "is not a player id"),
-            ("0..=4294967295", "is not in 0..5"),
+            ("0..=4294967295", "player 5 is not in 0..5"),
+            ("4294967295", "player 4294967295 is not in 0..5"),
+            ("1..=2,0..=4294967295", "player 5 is not in 0..5"),
+            ("0..2,1..=1", "player 1 is given twice"),
         ] {
             let e = parse_ids(bad, 5).unwrap_err().to_string();
             assert!(e.contains(why), "{bad}: {e}");

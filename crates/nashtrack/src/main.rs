@@ -9,7 +9,6 @@ mod progress;
 mod sched;
 mod watch;
 
-use std::fs::File;
 use std::process::ExitCode;
 
 use anyhow::Context;
@@ -322,8 +321,8 @@ fn trials(
     use nashtrack_report::trials;
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
-    let text = std::fs::read_to_string(config)
-        .with_context(|| format!("cannot read grid file {}", config.display()))?;
+    let text = args::read_text(config)
+        .map_err(|e| anyhow::anyhow!("cannot read grid file {}: {e}", config.display()))?;
     let grid = trials::Grid::parse(&text).with_context(|| format!("{}", config.display()))?;
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -336,10 +335,10 @@ fn trials(
                 .enable_all()
                 .build();
             if let Ok(rt) = rt {
-                if rt.block_on(tokio::signal::ctrl_c()).is_ok() {
-                    eprintln!("interrupted: finishing the trials under way; run the same command again to resume");
-                    stop.store(true, Ordering::Relaxed);
-                }
+                // Ctrl-C or SIGTERM, as every long-running command.
+                rt.block_on(nashtrack_net::process::shutdown_signal());
+                eprintln!("interrupted: finishing the trials under way; run the same command again to resume");
+                stop.store(true, Ordering::Relaxed);
             }
         });
     }
@@ -380,9 +379,7 @@ fn trials(
 fn plot(traces: &[std::path::PathBuf], out: &std::path::Path) -> anyhow::Result<()> {
     let mut loaded = Vec::new();
     for p in traces {
-        let f = File::open(p).with_context(|| format!("cannot open trace {}", p.display()))?;
-        let rows = nashtrack_sim::trace::read(std::io::BufReader::new(f))
-            .with_context(|| format!("invalid trace {}", p.display()))?;
+        let rows = read_trace(p)?;
         if rows.is_empty() {
             anyhow::bail!("trace {} has no rows", p.display());
         }
@@ -396,4 +393,13 @@ fn plot(traces: &[std::path::PathBuf], out: &std::path::Path) -> anyhow::Result<
         println!("wrote {}", f.display());
     }
     Ok(())
+}
+
+/// Reads a trace a user names (`plot`, `watch --trace`), up to
+/// [`nashtrack_sim::files::MAX_TRACE_BYTES`].
+fn read_trace(p: &std::path::Path) -> anyhow::Result<Vec<Row>> {
+    let text = nashtrack_sim::files::read_text(p, nashtrack_sim::files::MAX_TRACE_BYTES)
+        .map_err(|e| anyhow::anyhow!("cannot read trace {}: {e}", p.display()))?;
+    nashtrack_sim::trace::read(text.as_bytes())
+        .with_context(|| format!("invalid trace {}", p.display()))
 }

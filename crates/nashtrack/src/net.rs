@@ -235,8 +235,17 @@ pub struct LaunchArgs<'a> {
 /// run to end. Children are killed on failure, on Ctrl-C and on drop.
 pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     let spec = a.run.spec()?;
+    // Everything the children would refuse is refused here, before any
+    // of them is spawned (a refusing child would leave launch waiting out
+    // its start-up timeout).
     seconds("tick-timeout", a.ticks.tick_timeout)?;
     a.faults.policy()?;
+    a.faults.step_deadline()?;
+    if let Some(w) = a.watch {
+        w.parse::<std::net::SocketAddr>().map_err(|_| {
+            anyhow::anyhow!("invalid `watch`: must be an address like 127.0.0.1:8080, got {w:?}")
+        })?;
+    }
     let linger = match (a.watch, a.watch_linger) {
         (None, _) => Duration::ZERO,
         (Some(_), s) if s.is_finite() && (0.0..1e9).contains(&s) => Duration::from_secs_f64(s),
@@ -318,7 +327,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         routed: a.secure || a.router,
     };
     println!(
-        "launching {n} players{} and a coordinator on 127.0.0.1 ports {} (run {run_id:016x})",
+        "launching {n} players{} and a coordinator on 127.0.0.1 ports {} (run {})",
         match a.hosts {
             Some(h) => format!(" in {h} host processes"),
             None => String::new(),
@@ -326,7 +335,8 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         match a.base_port {
             Some(p) => format!("{p}..={}", plan.ports[procs]),
             None => format!("{:?}", plan.ports),
-        }
+        },
+        crate::args::show_run_id(run_id)
     );
     runtime(None)?.block_on(async {
         let mut children = plan.spawn(&spec, a.ticks)?;

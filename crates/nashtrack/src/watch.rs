@@ -17,12 +17,12 @@ pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> any
     if trace.is_some() && !(speed.is_finite() && speed > 0.0) {
         bail!("invalid `speed`: must be a positive number of run seconds per second, got {speed}");
     }
+    if trace.is_none() {
+        net.startup()?;
+    }
     let rows = match trace {
         Some(p) => {
-            let file = std::fs::File::open(p)
-                .with_context(|| format!("cannot open the trace {}", p.display()))?;
-            let rows = nashtrack_sim::trace::read(std::io::BufReader::new(file))
-                .with_context(|| format!("invalid trace {}", p.display()))?;
+            let rows = crate::read_trace(p)?;
             if rows.is_empty() {
                 bail!("invalid trace {}: it has no rows", p.display());
             }
@@ -32,7 +32,7 @@ pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> any
     };
     let source = match trace {
         Some(p) => format!("trace {}", p.display()),
-        None => format!("run {:016x}", net.run_id),
+        None => format!("run {}", crate::args::show_run_id(net.run_id)),
     };
     runtime(None)?.block_on(async {
         let listener = tokio::net::TcpListener::bind(http)
@@ -48,7 +48,19 @@ pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> any
         ));
         let narrate = tokio::spawn(narrate(w.clone(), source));
         match rows {
-            Some(rows) => replay(&w, rows, speed).await,
+            // A replay stops on Ctrl-C or SIGTERM like everything else
+            // (the page server below has its own handler, which would
+            // otherwise swallow the signal until the replay's end).
+            Some(rows) => {
+                tokio::select! {
+                    () = replay(&w, rows, speed) => {}
+                    () = shutdown_signal() => {
+                        narrate.abort();
+                        server.abort();
+                        return Ok(());
+                    }
+                }
+            }
             None => observe(net, &w).await?,
         }
         server.await??;
@@ -104,8 +116,9 @@ async fn observe(net: &NetArgs, w: &Arc<Watched>) -> anyhow::Result<()> {
     };
     let session = nashtrack_net::open(&opts).await.with_context(|| {
         format!(
-            "the watcher cannot reach run {:016x} through {:?}",
-            net.run_id, net.connect
+            "the watcher cannot reach run {} through {:?}",
+            crate::args::show_run_id(net.run_id),
+            net.connect
         )
     })?;
     let sink = {

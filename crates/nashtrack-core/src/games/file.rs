@@ -105,6 +105,10 @@ pub struct GameFileError {
 /// are derived symbolically).
 pub const MAX_FILE_PLAYERS: usize = 1000;
 
+/// Upper bound on `(players * dim)^2` in a game file: the entries of the
+/// pseudo-gradient's Jacobian, every one a compiled program.
+pub const MAX_FILE_JACOBIAN: usize = 1 << 20;
+
 /// Player `i`'s compiled derivatives.
 #[derive(Clone, Debug)]
 struct Compiled {
@@ -287,11 +291,27 @@ impl FileGame {
                 .map_err(|w| bad(format!("player {i}: J: {w}")))?;
             exprs.push(e);
         }
+        // Each player's Jacobian rows are `d` rows of `N d` programs: the
+        // whole game holds `(N d)^2`, whatever the formulas.
+        let entries = (shape.len() as u128).pow(2);
+        if entries > MAX_FILE_JACOBIAN as u128 {
+            return Err(bad(format!(
+                "{} players of dimension {} make a Jacobian of {entries} entries, over the limit of {MAX_FILE_JACOBIAN}: players * dim must be at most 1024",
+                shape.players, shape.dim
+            )));
+        }
         let compiled = exprs
             .iter()
             .enumerate()
-            .map(|(i, e)| compile(e, PlayerId(i as u32), shape))
-            .collect::<Vec<_>>();
+            .map(|(i, e)| {
+                compile(e, PlayerId(i as u32), shape).map_err(|_| {
+                    bad(format!(
+                        "player {i}: J: its derivatives grow past {} nodes, the limit: write the cost with fewer nested or multiplied terms",
+                        formula::MAX_DERIVATIVE_NODES
+                    ))
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         let mut game = FileGame {
             file: file.to_string(),
             name: raw.name.clone().unwrap_or_else(|| file.to_string()),
@@ -329,7 +349,18 @@ impl FileGame {
         }
         let check = raw.check.as_ref();
         let horizon = check.and_then(|c| c.horizon).unwrap_or(100.0);
-        let samples = check.and_then(|c| c.samples).unwrap_or(64).clamp(1, 10_000);
+        let samples = check.and_then(|c| c.samples).unwrap_or(64);
+        if !(horizon.is_finite() && (0.0..=1e12).contains(&horizon)) {
+            return Err(bad(format!(
+                "[check] `horizon` must be a number of seconds in [0, 1e12], got {}",
+                crate::settings::shown(horizon)
+            )));
+        }
+        if !(1..=10_000).contains(&samples) {
+            return Err(bad(format!(
+                "[check] `samples` must be an integer in 1..=10000, got {samples}"
+            )));
+        }
         game.check_finite().map_err(&bad)?;
         game.constants = game.check_monotone(horizon, samples).map_err(&bad)?;
         Ok(game)
@@ -531,20 +562,29 @@ fn parse_cost(text: &str, shape: Shape, params: &BTreeMap<String, f64>) -> Resul
 }
 
 /// Player `i`'s derivatives, and whether its Jacobian rows are constant.
-fn compile(e: &Expr, i: PlayerId, shape: Shape) -> (Compiled, bool) {
+fn compile(e: &Expr, i: PlayerId, shape: Shape) -> Result<(Compiled, bool), formula::TooLarge> {
     let (n, d) = (shape.len(), shape.dim);
     let block = shape.block(i);
-    let grads: Vec<Expr> = block.clone().map(|v| e.diff(v).folded()).collect();
+    // One budget for all of this player's derivatives: their memory is
+    // bounded, whatever the formula.
+    let mut budget = formula::MAX_DERIVATIVE_NODES;
+    let grads: Vec<Expr> = block
+        .clone()
+        .map(|v| e.diff_within(v, &mut budget).map(Expr::folded))
+        .collect::<Result<_, _>>()?;
     let mut constant = true;
     let mut jac = Vec::with_capacity(d * n);
     for g in &grads {
         for col in 0..n {
-            let dj = g.diff(col).folded();
+            let dj = g.diff_within(col, &mut budget)?.folded();
             constant &= dj.constant().is_some();
             jac.push(dj);
         }
     }
-    let rates: Vec<Expr> = grads.iter().map(|g| g.diff(TIME).folded()).collect();
+    let rates: Vec<Expr> = grads
+        .iter()
+        .map(|g| g.diff_within(TIME, &mut budget).map(Expr::folded))
+        .collect::<Result<_, _>>()?;
     let mut slots = Vec::new();
     let mut hoisted = |e: &Expr| e.hoist_time(&mut slots).compile();
     let jac: Vec<Program> = jac.iter().map(&mut hoisted).collect();
@@ -561,7 +601,7 @@ fn compile(e: &Expr, i: PlayerId, shape: Shape) -> (Compiled, bool) {
         .map(|p| p.depth())
         .max()
         .unwrap_or(1);
-    (
+    Ok((
         Compiled {
             slots,
             value,
@@ -571,7 +611,7 @@ fn compile(e: &Expr, i: PlayerId, shape: Shape) -> (Compiled, bool) {
             depth,
         },
         constant,
-    )
+    ))
 }
 
 impl Game for FileGame {
