@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 
+mod hostile;
 mod nasty;
 
 /// A path for a test's file, under cargo's scratch folder for integration

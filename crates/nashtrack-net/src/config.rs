@@ -71,7 +71,7 @@ fn read_config(p: &std::path::Path) -> Result<String, String> {
 
 /// A zenoh error as people read it: zenoh's errors end in ` at
 /// <source path of the build machine>:<line>`, and some wrap a Debug dump.
-fn for_people(e: &dyn std::fmt::Display) -> String {
+pub(crate) fn for_people(e: &dyn std::fmt::Display) -> String {
     let text = e.to_string();
     let text = match text.rfind(" at /") {
         Some(i) => &text[..i],
@@ -220,6 +220,18 @@ impl ZenohOptions {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn zenoh_errors_lose_the_build_machine_s_paths_and_debug_dumps() {
+        assert_eq!(
+            for_people(&"Unable to connect to any of [tcp/r:7447]. Timeout! at /root/.cargo/registry/src/x/zenoh-1.10.2/src/net/runtime/orchestrator.rs:388."),
+            "Unable to connect to any of [tcp/r:7447]. Timeout!"
+        );
+        assert_eq!(
+            for_people(&"Json5Err(Message { msg: \"unexpected character\", location: None }) at /root/x.rs:1."),
+            "unexpected character"
+        );
+    }
 
     fn queue(o: &ZenohOptions) -> String {
         o.build().unwrap().get_json(TX_QUEUE_KEY).unwrap()

@@ -38,7 +38,7 @@ pub use error::NetError;
 
 /// `anyhow` for zenoh's boxed errors.
 pub fn zerr<T>(r: zenoh::Result<T>) -> anyhow::Result<T> {
-    r.map_err(|e| anyhow::anyhow!("zenoh: {e}"))
+    r.map_err(|e| anyhow::anyhow!("zenoh: {}", config::for_people(&e)))
 }
 
 /// Opens a zenoh session (requires a multi-threaded tokio runtime).

@@ -683,6 +683,32 @@ pub fn parse_ids(text: &str, players: usize) -> anyhow::Result<Vec<u32>> {
 mod tests {
     use super::{parse_ids, parse_run_id, show_run_id};
 
+    proptest::proptest! {
+        // Any text, and the range forms at the edges of u32: each list is
+        // taken (every id below `players`, none twice, as given) or refused
+        // naming `ids`, at once whatever the ranges span.
+        #[test]
+        fn any_ids_text_is_taken_or_refused_at_once(
+            text in proptest::prop_oneof![
+                "\\PC{0,30}",
+                "[0-9]{1,10}(\\.\\.=?[0-9]{1,10})?(, ?[0-9]{1,10}(\\.\\.=?[0-9]{1,10})?){0,4}",
+            ],
+            players in 1usize..=10_000,
+        ) {
+            match parse_ids(&text, players) {
+                Ok(ids) => {
+                    proptest::prop_assert!(ids.len() <= players);
+                    proptest::prop_assert!(ids.iter().all(|&i| (i as usize) < players));
+                    let mut sorted = ids.clone();
+                    sorted.sort_unstable();
+                    sorted.dedup();
+                    proptest::prop_assert_eq!(sorted.len(), ids.len());
+                }
+                Err(e) => proptest::prop_assert!(e.to_string().starts_with("invalid `ids`"), "{}", e),
+            }
+        }
+    }
+
     #[test]
     fn run_ids_read_in_decimal_and_in_the_hex_form_printed() {
         assert_eq!(parse_run_id("99"), Ok(99));
