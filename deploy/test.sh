@@ -5,13 +5,47 @@
 # one under --on-player-loss=continue and checks it rejoins; cuts one off
 # the network and puts it back and checks the run recovers.
 #
-# `deploy/test.sh sites` runs only steps 5 and 6 (three sites).
+# `deploy/test.sh sites` runs only steps 5 and 6 (three sites);
+# `deploy/test.sh partition` only step 4.
+#
+# Every step starts from nothing (whatever a crashed earlier run left of
+# its compose project is removed first) and removes its containers and
+# network when it ends, passed or failed; the script checks at its end
+# that none is left. A failing step prints the logs of its coordinator,
+# players, routers and watcher.
 set -uo pipefail
 cd "$(dirname "$0")"
-fail() { echo "deploy/test.sh: FAIL: $*"; exit 1; }
 only="${1:-all}"
+case "$only" in all | sites | partition) ;; *) echo "usage: deploy/test.sh [all|sites|partition]"; exit 2 ;; esac
 file=out-compose.yaml
-cleanup() { docker-compose -p "$project" -f "$file" down -v --remove-orphans >/dev/null 2>&1; }
+project=""
+used=""
+# Removes a project's containers and networks by their compose label, so
+# it works whatever compose file last described the project.
+remove_project() {
+  docker ps -aq --filter "label=com.docker.compose.project=$1" | xargs -r docker rm -f >/dev/null 2>&1
+  docker network ls -q --filter "label=com.docker.compose.project=$1" | xargs -r docker network rm >/dev/null 2>&1
+}
+cleanup() { [ -z "$project" ] || remove_project "$project"; }
+cleanup_all() { for p in $used; do remove_project "$p"; done; }
+trap cleanup_all EXIT
+# A step's project: recorded for the final cleanup, and emptied of
+# anything an earlier run left (a stale router keeps the credentials of
+# the run that started it).
+begin() {
+  project="$1"
+  used="$used $project"
+  remove_project "$project"
+}
+logs() {
+  [ -n "$project" ] || return 0
+  echo "--- last lines of every container of $project ---"
+  for c in $(docker ps -aq --filter "label=com.docker.compose.project=$project"); do
+    echo "--- $(docker inspect -f '{{.Name}} (exit {{.State.ExitCode}}, restarts {{.RestartCount}})' "$c")"
+    docker logs --tail 40 "$c" 2>&1 | sed 's/^/  | /'
+  done
+}
+fail() { echo "deploy/test.sh: FAIL: $*"; logs; exit 1; }
 bin="${NASHTRACK_BIN:-$(ls -t ../target/release/nashtrack ../target/debug/nashtrack 2>/dev/null | head -n 1)}"
 [ -n "$bin" ] || { (cd .. && cargo build -p nashtrack) || exit 1; bin=../target/debug/nashtrack; }
 export NASHTRACK_BIN="$(cd "$(dirname "$bin")" && pwd)/$(basename "$bin")"
@@ -59,11 +93,10 @@ awk -F, -v ticks=1000 '
 echo "ok: demo run tracks and reaches consensus"
 
 # 2. A player container killed mid-run.
-project=nashtrack-fault
+begin nashtrack-fault
 NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=100000000" ./gen-compose.sh 5 > out-compose.yaml
 rm -f out/trace.csv
 docker-compose -p "$project" -f out-compose.yaml up -d >/dev/null 2>&1 || fail "compose up"
-trap cleanup EXIT
 for _ in $(seq 1 600); do
   [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
   sleep 0.1
@@ -91,9 +124,10 @@ start_tolerant() {
   rm -f out/trace.csv
   docker-compose -p "$project" -f out-compose.yaml up -d >/dev/null 2>&1 || fail "compose up"
   for _ in $(seq 1 600); do
-    [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && break
+    [ "$(stat -c %s out/trace.csv 2>/dev/null || echo 0)" -gt 8192 ] && return 0
     sleep 0.1
   done
+  fail "the run never started"
 }
 # ...waiting up to $1 s for the coordinator to log "player $victim lost"...
 victim=2
@@ -110,17 +144,23 @@ await_loss() {
 await_recovery() {
   code=$(timeout 300 docker wait "${project}_coordinator_1") || fail "the run with a $1 did not finish"
   logs=$(docker logs "${project}_coordinator_1" 2>&1)
-  [ "$code" = 0 ] || { echo "$logs" | tail -20; fail "the run with a $1 exited $code"; }
-  line=$(echo "$logs" | grep -E "player $victim lost at tick [0-9]+, rejoined at tick [0-9]+") || { echo "$logs" | tail -20; fail "player $victim did not rejoin after the $1"; }
+  [ "$code" = 0 ] || fail "the run with a $1 exited $code"
+  line=$(echo "$logs" | grep -E "player $victim lost at tick [0-9]+, rejoined at tick [0-9]+") || fail "player $victim did not rejoin after the $1"
   degraded=$(echo "$logs" | grep -E "^degraded ticks")
   awk -F, -v from="$2" -v what="$1" 'NR == 2 { t0 = $3 } NR > 1 && $1 >= from { n++; sum += $3; if ($3 > m) m = $3 }
     END { printf "after the %s, k >= %d: mean tracking error %.4g, max %.4g (initial %.4g)\n", what, from, sum / n, m, t0; exit !(sum / n < 0.05 * t0 && m < 0.1 * t0) }' out/trace.csv || { echo "$degraded"; fail "the error did not come back under its bound after the $1"; }
 }
 
+if [ "$only" = partition ]; then
+  # Step 4 alone: the image and the credentials that step 1 makes.
+  ./build-image.sh >/dev/null || fail "cannot build the image"
+  "$bin" secrets --dir out/secrets --players 5 --host router >/dev/null || fail "cannot write the credentials"
+fi
+
 if [ "$only" = all ]; then
 # 3. Crash and rejoin: with --on-player-loss=continue, player 2's container
 # is killed mid-run and started again; it rejoins and the error comes back.
-project=nashtrack-rejoin
+begin nashtrack-rejoin
 start_tolerant 3000
 docker kill "${project}_player2_1" >/dev/null || fail "cannot kill player 2"
 await_loss 10 || true
@@ -128,13 +168,15 @@ docker start "${project}_player2_1" >/dev/null || fail "cannot restart player 2"
 await_recovery restart 2400
 echo "ok: $line; $degraded"
 cleanup
+fi
 
+if [ "$only" = all ] || [ "$only" = partition ]; then
 # 4. A partition: with --on-player-loss=continue, player 2's container is
 # cut off the compose network for 8 s (docker network disconnect), then
 # put back. The router and player 2 declare each other gone after the 3 s
 # lease (zenoh/*.json5); player 2 leaves, compose restarts it (restart:
 # on-failure), it reconnects once the network is back and rejoins.
-project=nashtrack-partition
+begin nashtrack-partition
 start_tolerant 4000
 net="${project}_default"
 cut=$(date +%s.%N)
@@ -151,15 +193,20 @@ await_recovery partition 3400
 others=$(echo "$logs" | grep -E "player [0134] lost at tick" | tr '\n' ';')
 [ -z "$others" ] || fail "players that were not cut off lost their sessions too: $others"
 printf 'ok: partition noticed after %.1f s, healed after %.1f s; %s; %s\n' "$noticed" "$healed" "$line" "$degraded"
+# Its router and watcher run until removed: before this line they were
+# not, and the next run's step 4 met a stale router holding the previous
+# run's credentials.
+cleanup
 fi
+
+if [ "$only" != partition ]; then
 
 # 5. Three sites (deploy/gen-sites.sh): a router per site, linked over a
 # backbone network; players spread over the sites, two of them in one host
 # process. The run completes and its trace equals the simulator's.
 [ "$only" = all ] || ./build-image.sh >/dev/null || fail "cannot build the image"
-project=nashtrack-sites
+begin nashtrack-sites
 file=out-sites.yaml
-trap cleanup EXIT
 ./gen-sites.sh > "$file"
 rm -f out/trace.csv
 start=$(date +%s.%N)
@@ -176,7 +223,7 @@ cleanup
 # --on-player-loss=continue: the coordinator goes on without player 4 (it
 # is the only player there), player 4 leaves when it loses the run and is
 # restarted, and rejoins once the routers are linked again.
-project=nashtrack-sites-cut
+begin nashtrack-sites-cut
 NASHTRACK_FAULTS="--on-player-loss=continue" NASHTRACK_SETTINGS="--eps=0.05 --tau=10 --q=20 --ticks=4000" ./gen-sites.sh > "$file"
 rm -f out/trace.csv
 docker-compose -p "$project" -f "$file" up -d >/dev/null 2>&1 || fail "compose up"
@@ -197,7 +244,15 @@ others=$(echo "$logs" | grep -E "player [0-3] lost at tick" | tr '\n' ';')
 [ -z "$others" ] || fail "players of the other sites lost their sessions too: $others"
 printf 'ok: site c cut off, noticed after %.1f s, linked again after %.1f s; %s; %s\n' "$noticed" "$healed" "$line" "$degraded"
 cleanup
+fi
+# Nothing may be left running: no container, no network of any step.
+project=""
+for p in $used; do
+  left="$(docker ps -aq --filter "label=com.docker.compose.project=$p")$(docker network ls -q --filter "label=com.docker.compose.project=$p")"
+  [ -z "$left" ] || fail "project $p left containers or networks behind"
+done
 case "$only" in
   all) echo "deploy/test.sh: 6 passed, 0 failed" ;;
+  partition) echo "deploy/test.sh partition: 1 passed, 0 failed" ;;
   *) echo "deploy/test.sh $only: 2 passed, 0 failed" ;;
 esac
