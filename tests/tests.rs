@@ -3060,3 +3060,95 @@ fn hosted_players_equal_sim_alone_and_mixed_with_player_processes() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("player 5 is not in 0..5"), "{err}");
 }
+
+/// Issue #27: a replay (`watch --trace`) and `trials` stop on SIGINT and
+/// on SIGTERM, long before their work would end.
+#[test]
+fn long_running_commands_stop_on_sigint_and_sigterm() {
+    use std::io::BufRead;
+    let trace = tmp("signals-trace.csv");
+    sim(&["--ticks=2000"], &trace);
+    let grid = tmp("signals-grid.toml");
+    // 40 trials of about a second each: far longer than the wait below.
+    let seeds: Vec<String> = (0..40).map(|s| s.to_string()).collect();
+    std::fs::write(
+        &grid,
+        format!("ticks = 100000\nseeds = [{}]\n", seeds.join(", ")),
+    )
+    .unwrap();
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        let trials_out = tmp(&format!("signals-{signal}.csv"));
+        let _ = std::fs::remove_file(&trials_out);
+        let commands: [(&str, Vec<std::ffi::OsString>); 2] = [
+            // A replay of 200 run seconds at a thousandth of real time.
+            (
+                "watch --trace",
+                vec![
+                    "watch".into(),
+                    "--trace".into(),
+                    trace.clone().into(),
+                    "--speed=0.001".into(),
+                    "--http=127.0.0.1:0".into(),
+                ],
+            ),
+            (
+                "trials",
+                vec![
+                    "trials".into(),
+                    "--config".into(),
+                    grid.clone().into(),
+                    "--out".into(),
+                    trials_out.clone().into(),
+                    "--threads=1".into(),
+                ],
+            ),
+        ];
+        for (what, args) in commands {
+            let mut child = Command::new(BIN)
+                .args(&args)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            if what == "watch --trace" {
+                // The handler is in place once the page is served.
+                let mut first = String::new();
+                std::io::BufReader::new(child.stdout.as_mut().unwrap())
+                    .read_line(&mut first)
+                    .unwrap();
+                assert!(first.starts_with("watching trace"), "{first}");
+            } else {
+                wait_for(Duration::from_secs(30), "the trials file", || {
+                    trials_out.exists()
+                });
+                std::thread::sleep(Duration::from_millis(300));
+            }
+            let sent = Instant::now();
+            // SAFETY: kill(2) on our own child's pid.
+            #[allow(unsafe_code)]
+            let r = unsafe { libc::kill(child.id() as i32, signal) };
+            assert_eq!(r, 0);
+            let mut status = None;
+            while sent.elapsed() < Duration::from_secs(20) {
+                if let Some(s) = child.try_wait().unwrap() {
+                    status = Some(s);
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let Some(status) = status else {
+                let _ = child.kill();
+                panic!("{what} did not stop within 20 s of signal {signal}");
+            };
+            let out = child.wait_with_output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            if what == "trials" {
+                // Interrupted: the trial under way finishes, the rest is left.
+                assert!(stderr.contains("interrupted"), "{stderr}");
+                assert!(!status.success());
+            } else {
+                assert!(status.success(), "{status}: {stderr}");
+            }
+        }
+    }
+}

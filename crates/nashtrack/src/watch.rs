@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use nashtrack_core::observe::{Observation, Phase, Snapshot};
 use nashtrack_net::observer::{run_observer, Observed};
-use nashtrack_net::process::{runtime, shutdown_signal};
+use nashtrack_net::process::runtime;
 use nashtrack_watch::Watched;
 
 use crate::args::NetArgs;
@@ -40,12 +40,11 @@ pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> any
             .with_context(|| format!("cannot serve the page on {http}"))?;
         let addr = listener.local_addr()?;
         let w = Watched::new(source.clone());
+        // The handlers are in place before the page is announced, and one
+        // signal stops everything: the server, a replay, the observer.
+        let stopped = stop_on_signals()?;
         println!("watching {source} at http://{addr}/ (Ctrl-C to stop)");
-        let server = tokio::spawn(nashtrack_watch::serve(
-            listener,
-            w.clone(),
-            shutdown_signal(),
-        ));
+        let server = tokio::spawn(nashtrack_watch::serve(listener, w.clone(), stopped()));
         let narrate = tokio::spawn(narrate(w.clone(), source));
         match rows {
             // A replay stops on Ctrl-C or SIGTERM like everything else
@@ -54,14 +53,14 @@ pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> any
             Some(rows) => {
                 tokio::select! {
                     () = replay(&w, rows, speed) => {}
-                    () = shutdown_signal() => {
+                    () = stopped() => {
                         narrate.abort();
                         server.abort();
                         return Ok(());
                     }
                 }
             }
-            None => observe(net, &w).await?,
+            None => observe(net, &w, stopped()).await?,
         }
         server.await??;
         narrate.abort();
@@ -108,7 +107,34 @@ async fn narrate(w: Arc<Watched>, source: String) {
     }
 }
 
-async fn observe(net: &NetArgs, w: &Arc<Watched>) -> anyhow::Result<()> {
+/// Installs the SIGINT and SIGTERM handlers now, and gives futures that
+/// end once either has arrived.
+fn stop_on_signals(
+) -> anyhow::Result<impl Fn() -> std::pin::Pin<Box<dyn std::future::Future<Output = ()> + Send>>> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut int = signal(SignalKind::interrupt()).context("cannot handle SIGINT")?;
+    let mut term = signal(SignalKind::terminate()).context("cannot handle SIGTERM")?;
+    let (tx, rx) = tokio::sync::watch::channel(false);
+    tokio::spawn(async move {
+        tokio::select! {
+            _ = int.recv() => {}
+            _ = term.recv() => {}
+        }
+        let _ = tx.send(true);
+    });
+    Ok(move || {
+        let mut rx = rx.clone();
+        Box::pin(async move {
+            let _ = rx.wait_for(|stop| *stop).await;
+        }) as std::pin::Pin<Box<dyn std::future::Future<Output = ()> + Send>>
+    })
+}
+
+async fn observe(
+    net: &NetArgs,
+    w: &Arc<Watched>,
+    stopped: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<()> {
     // The watcher opens no port of its own unless told to: it connects.
     let opts = nashtrack_net::ZenohOptions {
         listen: net.listen.clone(),
@@ -135,7 +161,7 @@ async fn observe(net: &NetArgs, w: &Arc<Watched>) -> anyhow::Result<()> {
             }
         })
     };
-    let result = run_observer(&session, net.run_id, sink, shutdown_signal()).await;
+    let result = run_observer(&session, net.run_id, sink, stopped).await;
     let _ = session.close().await;
     result
 }
