@@ -581,7 +581,7 @@ impl Expr {
     pub fn diff(&self, v: usize) -> Expr {
         let mut budget = usize::MAX;
         self.diff_within(v, &mut budget)
-            .unwrap_or_else(|_| Expr::Const(f64::NAN))
+            .unwrap_or(Expr::Const(f64::NAN))
     }
 
     /// As [`Expr::diff`], building at most `budget` nodes (the copies of

@@ -54,7 +54,7 @@ const TX_QUEUE_KEY: &str = "transport/link/tx/queue/size/data";
 pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 
 /// Reads a zenoh config file of at most [`MAX_CONFIG_BYTES`].
-fn read_config(p: &std::path::Path) -> Result<String, String> {
+fn read_config(p: &std::path::Path) -> Result<(), String> {
     use std::io::Read;
     let f = std::fs::File::open(p).map_err(|e| e.to_string())?;
     let mut bytes = Vec::new();
@@ -66,7 +66,9 @@ fn read_config(p: &std::path::Path) -> Result<String, String> {
             "it is larger than {MAX_CONFIG_BYTES} bytes, the limit for this file"
         ));
     }
-    String::from_utf8(bytes).map_err(|_| "it is not UTF-8 text".to_string())
+    String::from_utf8(bytes)
+        .map(|_| ())
+        .map_err(|_| "it is not UTF-8 text".to_string())
 }
 
 /// A zenoh error as people read it: zenoh's errors end in ` at
@@ -98,10 +100,12 @@ impl ZenohOptions {
     pub fn build(&self) -> anyhow::Result<zenoh::Config> {
         let mut c = match &self.config_file {
             Some(p) => {
-                let text = read_config(p).map_err(|e| {
+                // Its size is checked first (`/dev/zero` is refused at
+                // once); zenoh then reads it by its extension (json5, yaml).
+                read_config(p).map_err(|e| {
                     anyhow::anyhow!("cannot read zenoh config {}: {e}", p.display())
                 })?;
-                zenoh::Config::from_json5(&text).map_err(|e| {
+                zenoh::Config::from_file(p).map_err(|e| {
                     anyhow::anyhow!("invalid zenoh config {}: {}", p.display(), for_people(&e))
                 })?
             }
