@@ -205,7 +205,7 @@ proptest! {
         fields in prop::collection::vec((
             prop::sample::select(nashtrack_core::runfile::FIELDS.to_vec()),
             prop_oneof![
-                float().prop_map(|v| toml_float(v)),
+                float().prop_map(toml_float),
                 any::<i64>().prop_map(|v| v.to_string()),
                 (0i64..400).prop_map(|v| v.to_string()),
                 prop::sample::select(vec!["robots", "cournot", "quadratic", "chess", "ring", "edges:0-1,1-2", "edges:0-9999999999", "damped:2", "newton:100000", "/dev/null"]).prop_map(quoted),
