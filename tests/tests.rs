@@ -2933,7 +2933,7 @@ fn watch_replays_a_trace_and_refuses_bad_input() {
     let bad_flag = format!("--trace={}", bad_trace.display());
     refuse(&[&trace_flag, "--speed=0"], "invalid `speed`");
     refuse(&[&trace_flag, "--speed=nan"], "invalid `speed`");
-    refuse(&[&missing, "--http=127.0.0.1:0"], "cannot open the trace");
+    refuse(&[&missing, "--http=127.0.0.1:0"], "cannot read it");
     refuse(&[&bad_flag, "--http=127.0.0.1:0"], "line 2");
     refuse(
         &[&trace_flag, "--http=999.0.0.1:80"],

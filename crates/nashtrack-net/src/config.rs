@@ -56,11 +56,11 @@ pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
 /// Reads a zenoh config file of at most [`MAX_CONFIG_BYTES`].
 fn read_config(p: &std::path::Path) -> Result<(), String> {
     use std::io::Read;
-    let f = std::fs::File::open(p).map_err(|e| e.to_string())?;
+    let f = std::fs::File::open(p).map_err(|e| format!("cannot read it: {e}"))?;
     let mut bytes = Vec::new();
     f.take(MAX_CONFIG_BYTES + 1)
         .read_to_end(&mut bytes)
-        .map_err(|e| e.to_string())?;
+        .map_err(|e| format!("cannot read it: {e}"))?;
     if bytes.len() as u64 > MAX_CONFIG_BYTES {
         return Err(format!(
             "it is larger than {MAX_CONFIG_BYTES} bytes, the limit for this file"
@@ -102,9 +102,7 @@ impl ZenohOptions {
             Some(p) => {
                 // Its size is checked first (`/dev/zero` is refused at
                 // once); zenoh then reads it by its extension (json5, yaml).
-                read_config(p).map_err(|e| {
-                    anyhow::anyhow!("cannot read zenoh config {}: {e}", p.display())
-                })?;
+                read_config(p).map_err(|e| anyhow::anyhow!("zenoh config {}: {e}", p.display()))?;
                 zenoh::Config::from_file(p).map_err(|e| {
                     anyhow::anyhow!("invalid zenoh config {}: {}", p.display(), for_people(&e))
                 })?

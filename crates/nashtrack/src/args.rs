@@ -611,8 +611,7 @@ pub struct RunArgs {
 }
 
 fn read_run_file(path: &Path) -> anyhow::Result<RunFile> {
-    let text = read_text(path)
-        .map_err(|e| anyhow::anyhow!("cannot read run file {}: {e}", path.display()))?;
+    let text = read_text(path).map_err(|e| anyhow::anyhow!("run file {}: {e}", path.display()))?;
     RunFile::from_toml(&text).with_context(|| format!("invalid run file {}", path.display()))
 }
 

@@ -322,7 +322,7 @@ fn trials(
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
     let text = args::read_text(config)
-        .map_err(|e| anyhow::anyhow!("cannot read grid file {}: {e}", config.display()))?;
+        .map_err(|e| anyhow::anyhow!("grid file {}: {e}", config.display()))?;
     let grid = trials::Grid::parse(&text).with_context(|| format!("{}", config.display()))?;
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
@@ -399,7 +399,7 @@ fn plot(traces: &[std::path::PathBuf], out: &std::path::Path) -> anyhow::Result<
 /// [`nashtrack_sim::files::MAX_TRACE_BYTES`].
 fn read_trace(p: &std::path::Path) -> anyhow::Result<Vec<Row>> {
     let text = nashtrack_sim::files::read_text(p, nashtrack_sim::files::MAX_TRACE_BYTES)
-        .map_err(|e| anyhow::anyhow!("cannot read trace {}: {e}", p.display()))?;
+        .map_err(|e| anyhow::anyhow!("trace {}: {e}", p.display()))?;
     nashtrack_sim::trace::read(text.as_bytes())
         .with_context(|| format!("invalid trace {}", p.display()))
 }
