@@ -2950,7 +2950,7 @@ fn watch_replays_a_trace_and_refuses_bad_input() {
             "--startup-timeout=2",
             "--http=127.0.0.1:0",
         ],
-        "the watcher cannot reach run 0000000000000007",
+        "the watcher cannot reach run 0x0000000000000007",
     );
 }
 
