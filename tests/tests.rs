@@ -12,6 +12,9 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 
+mod hostile;
+mod nasty;
+
 /// A path for a test's file, under cargo's scratch folder for integration
 /// tests (inside `target/`, not the machine's /tmp), one folder per run.
 fn tmp(name: &str) -> PathBuf {
@@ -2935,7 +2938,7 @@ fn watch_replays_a_trace_and_refuses_bad_input() {
     let bad_flag = format!("--trace={}", bad_trace.display());
     refuse(&[&trace_flag, "--speed=0"], "invalid `speed`");
     refuse(&[&trace_flag, "--speed=nan"], "invalid `speed`");
-    refuse(&[&missing, "--http=127.0.0.1:0"], "cannot open the trace");
+    refuse(&[&missing, "--http=127.0.0.1:0"], "cannot read it");
     refuse(&[&bad_flag, "--http=127.0.0.1:0"], "line 2");
     refuse(
         &[&trace_flag, "--http=999.0.0.1:80"],
@@ -2952,7 +2955,7 @@ fn watch_replays_a_trace_and_refuses_bad_input() {
             "--startup-timeout=2",
             "--http=127.0.0.1:0",
         ],
-        "the watcher cannot reach run 0000000000000007",
+        "the watcher cannot reach run 0x0000000000000007",
     );
 }
 
@@ -3119,5 +3122,97 @@ fn a_constrained_game_over_zenoh_equals_sim_with_strategy_columns() {
             std::fs::read(&net).unwrap() == want,
             "{name}: the networked trace differs from the simulator's"
         );
+    }
+}
+
+/// Issue #27: a replay (`watch --trace`) and `trials` stop on SIGINT and
+/// on SIGTERM, long before their work would end.
+#[test]
+fn long_running_commands_stop_on_sigint_and_sigterm() {
+    use std::io::BufRead;
+    let trace = tmp("signals-trace.csv");
+    sim(&["--ticks=2000"], &trace);
+    let grid = tmp("signals-grid.toml");
+    // 40 trials of about a second each: far longer than the wait below.
+    let seeds: Vec<String> = (0..40).map(|s| s.to_string()).collect();
+    std::fs::write(
+        &grid,
+        format!("ticks = 100000\nseeds = [{}]\n", seeds.join(", ")),
+    )
+    .unwrap();
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        let trials_out = tmp(&format!("signals-{signal}.csv"));
+        let _ = std::fs::remove_file(&trials_out);
+        let commands: [(&str, Vec<std::ffi::OsString>); 2] = [
+            // A replay of 200 run seconds at a thousandth of real time.
+            (
+                "watch --trace",
+                vec![
+                    "watch".into(),
+                    "--trace".into(),
+                    trace.clone().into(),
+                    "--speed=0.001".into(),
+                    "--http=127.0.0.1:0".into(),
+                ],
+            ),
+            (
+                "trials",
+                vec![
+                    "trials".into(),
+                    "--config".into(),
+                    grid.clone().into(),
+                    "--out".into(),
+                    trials_out.clone().into(),
+                    "--threads=1".into(),
+                ],
+            ),
+        ];
+        for (what, args) in commands {
+            let mut child = Command::new(BIN)
+                .args(&args)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            if what == "watch --trace" {
+                // The handler is in place once the page is served.
+                let mut first = String::new();
+                std::io::BufReader::new(child.stdout.as_mut().unwrap())
+                    .read_line(&mut first)
+                    .unwrap();
+                assert!(first.starts_with("watching trace"), "{first}");
+            } else {
+                wait_for(Duration::from_secs(30), "the trials file", || {
+                    trials_out.exists()
+                });
+                std::thread::sleep(Duration::from_millis(300));
+            }
+            let sent = Instant::now();
+            // SAFETY: kill(2) on our own child's pid.
+            #[allow(unsafe_code)]
+            let r = unsafe { libc::kill(child.id() as i32, signal) };
+            assert_eq!(r, 0);
+            let mut status = None;
+            while sent.elapsed() < Duration::from_secs(20) {
+                if let Some(s) = child.try_wait().unwrap() {
+                    status = Some(s);
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let Some(status) = status else {
+                let _ = child.kill();
+                panic!("{what} did not stop within 20 s of signal {signal}");
+            };
+            let out = child.wait_with_output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            if what == "trials" {
+                // Interrupted: the trial under way finishes, the rest is left.
+                assert!(stderr.contains("interrupted"), "{stderr}");
+                assert!(!status.success());
+            } else {
+                assert!(status.success(), "{status}: {stderr}");
+            }
+        }
     }
 }

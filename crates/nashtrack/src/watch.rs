@@ -8,7 +8,7 @@ use std::time::{Duration, Instant};
 use anyhow::{bail, Context};
 use nashtrack_core::observe::{Observation, Phase, Snapshot};
 use nashtrack_net::observer::{run_observer, Observed};
-use nashtrack_net::process::{runtime, shutdown_signal};
+use nashtrack_net::process::runtime;
 use nashtrack_watch::Watched;
 
 use crate::args::NetArgs;
@@ -17,12 +17,12 @@ pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> any
     if trace.is_some() && !(speed.is_finite() && speed > 0.0) {
         bail!("invalid `speed`: must be a positive number of run seconds per second, got {speed}");
     }
+    if trace.is_none() {
+        net.startup()?;
+    }
     let rows = match trace {
         Some(p) => {
-            let file = std::fs::File::open(p)
-                .with_context(|| format!("cannot open the trace {}", p.display()))?;
-            let rows = nashtrack_sim::trace::read(std::io::BufReader::new(file))
-                .with_context(|| format!("invalid trace {}", p.display()))?;
+            let rows = crate::read_trace(p)?;
             if rows.is_empty() {
                 bail!("invalid trace {}: it has no rows", p.display());
             }
@@ -32,7 +32,7 @@ pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> any
     };
     let source = match trace {
         Some(p) => format!("trace {}", p.display()),
-        None => format!("run {:016x}", net.run_id),
+        None => format!("run {}", crate::args::show_run_id(net.run_id)),
     };
     runtime(None)?.block_on(async {
         let listener = tokio::net::TcpListener::bind(http)
@@ -40,16 +40,27 @@ pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> any
             .with_context(|| format!("cannot serve the page on {http}"))?;
         let addr = listener.local_addr()?;
         let w = Watched::new(source.clone());
+        // The handlers are in place before the page is announced, and one
+        // signal stops everything: the server, a replay, the observer.
+        let stopped = stop_on_signals()?;
         println!("watching {source} at http://{addr}/ (Ctrl-C to stop)");
-        let server = tokio::spawn(nashtrack_watch::serve(
-            listener,
-            w.clone(),
-            shutdown_signal(),
-        ));
+        let server = tokio::spawn(nashtrack_watch::serve(listener, w.clone(), stopped()));
         let narrate = tokio::spawn(narrate(w.clone(), source));
         match rows {
-            Some(rows) => replay(&w, rows, speed).await,
-            None => observe(net, &w).await?,
+            // A replay stops on Ctrl-C or SIGTERM like everything else
+            // (the page server below has its own handler, which would
+            // otherwise swallow the signal until the replay's end).
+            Some(rows) => {
+                tokio::select! {
+                    () = replay(&w, rows, speed) => {}
+                    () = stopped() => {
+                        narrate.abort();
+                        server.abort();
+                        return Ok(());
+                    }
+                }
+            }
+            None => observe(net, &w, stopped()).await?,
         }
         server.await??;
         narrate.abort();
@@ -96,7 +107,34 @@ async fn narrate(w: Arc<Watched>, source: String) {
     }
 }
 
-async fn observe(net: &NetArgs, w: &Arc<Watched>) -> anyhow::Result<()> {
+/// Installs the SIGINT and SIGTERM handlers now, and gives futures that
+/// end once either has arrived.
+fn stop_on_signals(
+) -> anyhow::Result<impl Fn() -> std::pin::Pin<Box<dyn std::future::Future<Output = ()> + Send>>> {
+    use tokio::signal::unix::{signal, SignalKind};
+    let mut int = signal(SignalKind::interrupt()).context("cannot handle SIGINT")?;
+    let mut term = signal(SignalKind::terminate()).context("cannot handle SIGTERM")?;
+    let (tx, rx) = tokio::sync::watch::channel(false);
+    tokio::spawn(async move {
+        tokio::select! {
+            _ = int.recv() => {}
+            _ = term.recv() => {}
+        }
+        let _ = tx.send(true);
+    });
+    Ok(move || {
+        let mut rx = rx.clone();
+        Box::pin(async move {
+            let _ = rx.wait_for(|stop| *stop).await;
+        }) as std::pin::Pin<Box<dyn std::future::Future<Output = ()> + Send>>
+    })
+}
+
+async fn observe(
+    net: &NetArgs,
+    w: &Arc<Watched>,
+    stopped: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<()> {
     // The watcher opens no port of its own unless told to: it connects.
     let opts = nashtrack_net::ZenohOptions {
         listen: net.listen.clone(),
@@ -104,8 +142,9 @@ async fn observe(net: &NetArgs, w: &Arc<Watched>) -> anyhow::Result<()> {
     };
     let session = nashtrack_net::open(&opts).await.with_context(|| {
         format!(
-            "the watcher cannot reach run {:016x} through {:?}",
-            net.run_id, net.connect
+            "the watcher cannot reach run {} through {:?}",
+            crate::args::show_run_id(net.run_id),
+            net.connect
         )
     })?;
     let sink = {
@@ -122,7 +161,7 @@ async fn observe(net: &NetArgs, w: &Arc<Watched>) -> anyhow::Result<()> {
             }
         })
     };
-    let result = run_observer(&session, net.run_id, sink, shutdown_signal()).await;
+    let result = run_observer(&session, net.run_id, sink, stopped).await;
     let _ = session.close().await;
     result
 }
