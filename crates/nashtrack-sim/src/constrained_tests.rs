@@ -25,10 +25,19 @@ const EXAMPLES: [(&str, &str, &str); 3] = [
     ),
 ];
 
+/// The validated spec of game file `name` (text `text`) with run-file
+/// lines `run`.
+fn spec_of(name: &str, text: &str, run: &str) -> nashtrack_core::RunSpec {
+    RunFile::from_toml(&format!("game = \"{name}\"\n{run}"))
+        .unwrap()
+        .settings_with(&|_| Ok(text.to_string()))
+        .unwrap()
+        .validate()
+        .unwrap()
+}
+
 fn rows_of(name: &str, text: &str, run: &str) -> (nashtrack_core::RunSpec, Vec<Row>) {
-    let file = RunFile::from_toml(&format!("game = \"{name}\"\n{run}")).unwrap();
-    let settings = file.settings_with(&|_| Ok(text.to_string())).unwrap();
-    let spec = settings.validate().unwrap();
+    let spec = spec_of(name, text, run);
     let mut sim = Simulation::new(&spec).unwrap().with_strategies(true);
     let mut rows = Vec::new();
     sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
@@ -90,12 +99,7 @@ fn constrained_examples_stay_feasible_and_settle() {
 #[test]
 fn watchers_are_shown_each_players_sets_in_the_plane() {
     let (name, text, _) = EXAMPLES[0];
-    let file = RunFile::from_toml(&format!("game = \"{name}\"\nticks = 3\n")).unwrap();
-    let spec = file
-        .settings_with(&|_| Ok(text.to_string()))
-        .unwrap()
-        .validate()
-        .unwrap();
+    let spec = spec_of(name, text, "ticks = 3\n");
     let mut sets = Vec::new();
     Simulation::new(&spec)
         .unwrap()
@@ -162,12 +166,7 @@ fn a_crashed_player_of_a_constrained_game_rejoins_and_the_error_recovers() {
     use crate::faults::{Fault, FaultSchedule};
     use nashtrack_core::LossPolicy;
     let (name, text, run) = EXAMPLES[0];
-    let file = RunFile::from_toml(&format!("game = \"{name}\"\n{run}")).unwrap();
-    let spec = file
-        .settings_with(&|_| Ok(text.to_string()))
-        .unwrap()
-        .validate()
-        .unwrap();
+    let spec = spec_of(name, text, run);
     let (_, clean) = rows_of(name, text, run);
     let faults = [
         Fault::Crash {
@@ -213,12 +212,7 @@ fn a_lost_player_does_not_pin_the_others_multipliers() {
     use crate::faults::{Fault, FaultSchedule};
     use nashtrack_core::LossPolicy;
     let (name, text, run) = EXAMPLES[0];
-    let spec = RunFile::from_toml(&format!("game = \"{name}\"\n{run}"))
-        .unwrap()
-        .settings_with(&|_| Ok(text.to_string()))
-        .unwrap()
-        .validate()
-        .unwrap();
+    let spec = spec_of(name, text, run);
     let faults = [Fault::Crash {
         player: PlayerId(1),
         at: 200,

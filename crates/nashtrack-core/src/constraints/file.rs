@@ -277,7 +277,7 @@ pub fn check_at(c: &Constraints, t: f64, stack: &mut Vec<f64>) -> Result<(), Str
         let r = at_t.project(&mut x);
         if !r.converged {
             return Err(format!(
-                "player {i}: [[local]]: the sets' intersection is empty or too thin to project onto at t = {t} (Dykstra's projection did not converge; gap {:.3e})",
+                "player {i}: [[local]]: the sets' intersection is empty at t = {t}, or too thin to project onto (Dykstra's projection did not converge; gap {:.3e})",
                 at_t.distance(&x)
             ));
         }
