@@ -432,6 +432,30 @@ mod tests {
         }
     }
 
+    /// Projection onto an intersection: Dykstra's algorithm again, run to
+    /// a fixed point (one set: its projection).
+    fn project_all(sets: &[SetAt], x: &mut [f64]) {
+        if sets.len() == 1 {
+            return project(&sets[0], x);
+        }
+        let d = x.len();
+        let mut p = vec![vec![0.0; d]; sets.len()];
+        for _ in 0..100_000 {
+            let before = x.to_vec();
+            for (j, s) in sets.iter().enumerate() {
+                let y: Vec<f64> = (0..d).map(|k| x[k] + p[j][k]).collect();
+                x.copy_from_slice(&y);
+                project(s, x);
+                for k in 0..d {
+                    p[j][k] = y[k] - x[k];
+                }
+            }
+            if (0..d).all(|k| (x[k] - before[k]).abs() < 1e-15) {
+                return;
+            }
+        }
+    }
+
     /// An independent solver of the same variational inequality:
     /// Korpelevich's extragradient method on the primal-dual operator
     /// `T(x, lambda) = (F(x) + A^T lambda, b - A x)` over
@@ -441,11 +465,10 @@ mod tests {
         let (n, d) = (shape.len(), shape.dim);
         let cons = game.constraints().unwrap();
         let mut stack = Vec::new();
-        let sets: Vec<Option<SetAt>> = (0..shape.players)
+        let sets: Vec<Vec<SetAt>> = (0..shape.players)
             .map(|i| {
                 let own = cons.local(PlayerId(i as u32));
-                assert!(own.len() <= 1, "one set per player in the examples");
-                own.first().map(|s| s.at(t, &mut stack))
+                own.iter().map(|s| s.at(t, &mut stack)).collect()
             })
             .collect();
         let m = cons.multipliers();
@@ -473,9 +496,7 @@ mod tests {
         };
         let proj = |w: &mut [f64]| {
             for (i, s) in sets.iter().enumerate() {
-                if let Some(s) = s {
-                    project(s, &mut w[i * d..(i + 1) * d]);
-                }
+                project_all(s, &mut w[i * d..(i + 1) * d]);
             }
             for l in &mut w[n..] {
                 *l = l.max(0.0);
@@ -509,12 +530,21 @@ mod tests {
 
     #[test]
     fn the_referee_matches_an_independent_solver_on_every_example() {
-        for (name, text) in EXAMPLES {
+        // The schema's game with player 0 also in a disc and under a
+        // halfspace: three sets of three kinds, binding together.
+        let more = format!(
+            "{}\n[[local]]\nplayer = 0\ncentre = [\"1\", \"1\"]\nradius = \"0.8\"\n[[local]]\nplayer = 0\na = [\"1\", \"-1\"]\nb = \"0.3*sin(0.1*t)\"\n",
+            EXAMPLES[0].1
+        );
+        let mut all: Vec<(&str, &str)> = EXAMPLES.to_vec();
+        all.push(("intersection.toml", &more));
+        for (name, text) in all {
             let game = Arc::new(FileGame::parse(name, text).unwrap());
             let cons = game.constraints().unwrap();
             let mut kkt = KktSolver::new(game.clone(), cons.clone());
             let mut x = vec![0.0; game.shape().len()];
             let mut active = 0;
+            let mut both = 0;
             for k in 0..12 {
                 let t = k as f64 * 9.3;
                 let status = kkt.solve(t, &mut x).unwrap();
@@ -536,8 +566,17 @@ mod tests {
                     "{name} at t = {t}"
                 );
                 active += kkt.multipliers().iter().filter(|m| **m > 1e-8).count();
+                if name == "intersection.toml" {
+                    // Player 0's scalars: its box's four bounds, then the
+                    // disc and the halfspace, in file order.
+                    let mu = kkt.multipliers();
+                    both += (mu[4] > 1e-8 && mu[5] > 1e-8) as usize;
+                }
             }
             assert!(active > 0, "{name}: no constraint ever binds");
+            if name == "intersection.toml" {
+                assert!(both > 0, "the disc and the halfspace never bind together");
+            }
         }
     }
 
