@@ -134,11 +134,6 @@ impl KktSolver {
         }
     }
 
-    /// How many scalar constraints the KKT system has.
-    pub fn scalar_constraints(&self) -> usize {
-        self.scalars.len()
-    }
-
     /// The multipliers of the last solve, one per scalar constraint; the
     /// shared constraints' come last, in file order.
     pub fn multipliers(&self) -> &[f64] {

@@ -3,7 +3,9 @@
 //! tracking error's level, and the tracking error settles well below its
 //! start (docs/constraints.md).
 
-use nashtrack_core::{Coordinator, PlayerId, Row, RunFile};
+use nashtrack_core::{Coordinator, LossPolicy, PlayerId, Row, RunFile, RunSpec};
+
+use crate::faults::{Fault, FaultSchedule};
 
 use crate::Simulation;
 
@@ -157,17 +159,30 @@ fn model_based_predictors_and_unstable_dual_steps_are_refused_for_constrained_ga
     );
 }
 
+/// Runs `spec` with `faults` under `--on-player-loss continue`: the rows
+/// and the simulation, for its players' state at the end.
+fn faulty_run(spec: &RunSpec, faults: &[Fault]) -> (Vec<Row>, Simulation) {
+    let schedule = FaultSchedule::new(faults, spec.settings.players, spec.settings.ticks).unwrap();
+    let policy = LossPolicy::Continue {
+        report_deadline: crate::REPORT_DEADLINE,
+    };
+    let mut sim = Simulation::new(spec)
+        .unwrap()
+        .with_player_faults(schedule, policy)
+        .unwrap();
+    let mut rows = Vec::new();
+    sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
+        .unwrap();
+    (rows, sim)
+}
+
 /// A player of a game with a shared constraint crashes and restarts: the
-/// others' multipliers are not pinned by its frozen one while it is gone
-/// (it is left out of their consensus), the run completes, and the error
-/// comes back to the fault-free run's level.
+/// run completes, and after the rejoin the error comes back to the
+/// fault-free run's level.
 #[test]
 fn a_crashed_player_of_a_constrained_game_rejoins_and_the_error_recovers() {
-    use crate::faults::{Fault, FaultSchedule};
-    use nashtrack_core::LossPolicy;
     let (name, text, run) = EXAMPLES[0];
-    let spec = spec_of(name, text, run);
-    let (_, clean) = rows_of(name, text, run);
+    let (spec, clean) = rows_of(name, text, run);
     let faults = [
         Fault::Crash {
             player: PlayerId(1),
@@ -178,20 +193,8 @@ fn a_crashed_player_of_a_constrained_game_rejoins_and_the_error_recovers() {
             at: 400,
         },
     ];
-    let schedule = FaultSchedule::new(&faults, 4, spec.settings.ticks).unwrap();
-    let policy = LossPolicy::Continue {
-        report_deadline: crate::REPORT_DEADLINE,
-    };
-    let mut sim = Simulation::new(&spec)
-        .unwrap()
-        .with_player_faults(schedule, policy)
-        .unwrap();
-    let mut rows = Vec::new();
-    sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
-        .unwrap();
+    let (rows, _) = faulty_run(&spec, &faults);
     assert_eq!(rows.len(), clean.len());
-    // While player 1 is gone, the others still price the shared constraint
-    // from their own multipliers: they do not collapse onto its frozen one.
     let tail = |rows: &[Row]| {
         let t = &rows[rows.len() - 300..];
         t.iter().map(|r| r.tracking_error).sum::<f64>() / t.len() as f64
@@ -209,29 +212,19 @@ fn a_crashed_player_of_a_constrained_game_rejoins_and_the_error_recovers() {
 /// and stop pricing the shared constraint.
 #[test]
 fn a_lost_player_does_not_pin_the_others_multipliers() {
-    use crate::faults::{Fault, FaultSchedule};
-    use nashtrack_core::LossPolicy;
     let (name, text, run) = EXAMPLES[0];
     let spec = spec_of(name, text, run);
     let faults = [Fault::Crash {
         player: PlayerId(1),
         at: 200,
     }];
-    let schedule = FaultSchedule::new(&faults, 4, spec.settings.ticks).unwrap();
-    let policy = LossPolicy::Continue {
-        report_deadline: crate::REPORT_DEADLINE,
-    };
-    let mut sim = Simulation::new(&spec)
-        .unwrap()
-        .with_player_faults(schedule, policy)
-        .unwrap();
-    sim.run(&mut |_: &Row, _: &Coordinator| {}).unwrap();
-    let mut spread: f64 = 0.0;
+    let (_, sim) = faulty_run(&spec, &faults);
     let lambda = |i: usize| sim.players()[i].multipliers()[0];
     let lost = lambda(1);
-    for i in [0, 2, 3] {
-        spread = spread.max((lambda(i) - lost).abs());
-    }
+    let spread = [0, 2, 3]
+        .iter()
+        .map(|&i| (lambda(i) - lost).abs())
+        .fold(0.0, f64::max);
     assert!(
         spread > 1e-3,
         "the live players' multipliers sit on the lost one's ({lost})"

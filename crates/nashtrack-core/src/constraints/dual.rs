@@ -31,6 +31,10 @@ pub struct Dual {
     z: Vec<f64>,
     next_lambda: Vec<f64>,
     next_z: Vec<f64>,
+    /// Scratch for the Laplacian sums `sum_j a_ij (lambda_i - lambda_j)`
+    /// and `sum_j a_ij (z_i - z_j)` (no allocation per step).
+    lap_l: Vec<f64>,
+    lap_z: Vec<f64>,
     /// The dual step `sigma`.
     sigma: f64,
     /// The auxiliary's consensus step `zeta`.
@@ -45,6 +49,8 @@ impl Dual {
             z: vec![0.0; m],
             next_lambda: vec![0.0; m],
             next_z: vec![0.0; m],
+            lap_l: vec![0.0; m],
+            lap_z: vec![0.0; m],
             sigma,
             zeta,
         }
@@ -96,8 +102,9 @@ impl Dual {
         let m = self.lambda.len();
         let d = old.len();
         // Laplacian terms, summed in id order.
-        let mut lap_l = vec![0.0; m];
-        let mut lap_z = vec![0.0; m];
+        let (lap_l, lap_z) = (&mut self.lap_l, &mut self.lap_z);
+        lap_l.fill(0.0);
+        lap_z.fill(0.0);
         for (w, tail) in neighbours {
             let (lj, zj) = tail.split_at(m);
             for c in 0..m {
@@ -113,8 +120,9 @@ impl Dual {
                 .zip(old.iter().zip(new))
                 .map(|(ak, (o, n))| ak * (2.0 * n - o))
                 .sum();
-            self.next_z[c] = self.z[c] + self.zeta * lap_l[c];
-            let raw = self.lambda[c] + self.sigma * (reflected - b_share[c] - lap_z[c] - lap_l[c]);
+            self.next_z[c] = self.z[c] + self.zeta * self.lap_l[c];
+            let raw = self.lambda[c]
+                + self.sigma * (reflected - b_share[c] - self.lap_z[c] - self.lap_l[c]);
             self.next_lambda[c] = raw.max(0.0);
             finite &= self.next_lambda[c].is_finite() && self.next_z[c].is_finite();
         }

@@ -240,7 +240,7 @@ pub fn build(
         terms.sort_by_key(|(p, _)| *p);
         shared_out.push(Shared { b, terms });
     }
-    let c = Constraints::new(shape, sets, shared_out).with_entries(entries);
+    let c = Constraints::new(shape, sets, entries, shared_out);
     let mut stack = Vec::new();
     for t in instants(horizon, samples) {
         check_at(&c, t, &mut stack)?;

@@ -61,11 +61,6 @@ impl TimeFn {
         }
         self.program.eval(t, &[], stack)
     }
-
-    /// Whether the value does not change with `t`.
-    pub fn is_constant(&self) -> bool {
-        self.constant.is_some()
-    }
 }
 
 /// One local set of one player, in formulas of `t`.
@@ -145,29 +140,22 @@ pub struct Constraints {
 impl Constraints {
     /// Constraints of a game of `shape` (checked by the caller: one entry
     /// of `local` per player, terms of players of the game with `d`
-    /// entries each).
-    pub fn new(shape: Shape, local: Vec<Vec<LocalSet>>, shared: Vec<Shared>) -> Constraints {
+    /// entries each); `entries` numbers each set as its `[[local]]` entry
+    /// in the file, for messages.
+    pub fn new(
+        shape: Shape,
+        local: Vec<Vec<LocalSet>>,
+        entries: Vec<Vec<usize>>,
+        shared: Vec<Shared>,
+    ) -> Constraints {
         debug_assert_eq!(local.len(), shape.players);
-        let entries = local.iter().map(|l| (0..l.len()).collect()).collect();
+        debug_assert!(entries.iter().zip(&local).all(|(e, l)| e.len() == l.len()));
         Constraints {
             shape,
             local,
             entries,
             shared,
         }
-    }
-
-    /// The file's entry numbers of each player's sets (for messages).
-    pub fn with_entries(mut self, entries: Vec<Vec<usize>>) -> Constraints {
-        if entries.len() == self.local.len()
-            && entries
-                .iter()
-                .zip(&self.local)
-                .all(|(e, l)| e.len() == l.len())
-        {
-            self.entries = entries;
-        }
-        self
     }
 
     /// The `[[local]]` entry number of player `i`'s set `k`.
@@ -231,7 +219,6 @@ impl Constraints {
             })
             .collect();
         OwnConstraints {
-            id: i,
             dim: d,
             players: self.shape.players,
             sets: self.local[i.index()].clone(),
@@ -297,7 +284,6 @@ impl Shared {
 /// What one player knows of the constraints.
 #[derive(Clone, Debug, PartialEq)]
 pub struct OwnConstraints {
-    id: PlayerId,
     dim: usize,
     players: usize,
     sets: Vec<LocalSet>,
@@ -319,19 +305,9 @@ pub struct OwnAt {
 }
 
 impl OwnConstraints {
-    /// The player.
-    pub fn id(&self) -> PlayerId {
-        self.id
-    }
-
     /// How many shared constraints (multipliers) there are.
     pub fn multipliers(&self) -> usize {
         self.rows.len()
-    }
-
-    /// Whether the player has a set of its own.
-    pub fn has_sets(&self) -> bool {
-        !self.sets.is_empty()
     }
 
     /// Everything at instant `t`.

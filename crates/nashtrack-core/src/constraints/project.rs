@@ -153,11 +153,6 @@ impl SetsAt {
         SetsAt { sets: all }
     }
 
-    /// No set at all (the whole space).
-    pub fn is_whole_space(&self) -> bool {
-        self.sets.is_empty()
-    }
-
     /// The sets, every box merged into the first.
     pub fn sets(&self) -> &[SetAt] {
         &self.sets
