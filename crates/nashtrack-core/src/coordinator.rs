@@ -169,6 +169,26 @@ pub struct Coordinator {
     strategies: bool,
     own: Vec<f64>,
     stack: Vec<f64>,
+    /// Repeat a tick whose reports are overdue this long after it was
+    /// issued or last repeated ([`Coordinator::with_repeats`]).
+    repeat_after: Option<Duration>,
+    /// When the current tick was last repeated.
+    repeated_at: Option<Duration>,
+    /// The latest tick repeated.
+    repeated: Option<u64>,
+    /// Ticks repeated, and reports that came twice.
+    repeats: Repeats,
+}
+
+/// How often messages were sent again ([`Coordinator::with_repeats`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Repeats {
+    /// Times a tick went out again because reports were overdue.
+    pub ticks: u64,
+    /// Reports that arrived again after a repeated tick (equal to the
+    /// first, or late for a tick already complete): taken once, not
+    /// counted as dropped.
+    pub reports: u64,
 }
 
 impl Coordinator {
@@ -209,7 +229,43 @@ impl Coordinator {
             rejoining: Vec::new(),
             absences: Vec::new(),
             degraded: Vec::new(),
+            repeat_after: None,
+            repeated_at: None,
+            repeated: None,
+            repeats: Repeats::default(),
         })
+    }
+
+    /// Repeats a tick whose reports are not all in `after` it was issued,
+    /// and again every `after` (docs/protocol.md, "Repeats"): the players,
+    /// made with [`crate::Player::resending`], answer with their latest
+    /// messages. A message lost in the network (routers that had not yet
+    /// computed their routes lost the first reports of a three-site run)
+    /// then delays the tick instead of stalling the run. `None` (the
+    /// default, and the simulator's) repeats nothing.
+    pub fn with_repeats(mut self, after: Option<Duration>) -> Self {
+        self.repeat_after = after;
+        self
+    }
+
+    /// The tick to send again now, if its reports are overdue
+    /// ([`Coordinator::with_repeats`]). Call on the driver's clock.
+    pub fn poll_repeat(&mut self, now: Duration) -> Option<Tick> {
+        let after = self.repeat_after?;
+        let tick = self.current?;
+        let since = self.repeated_at.unwrap_or(self.issued_at);
+        if self.missing == 0 || now.saturating_sub(since) < after {
+            return None;
+        }
+        self.repeated_at = Some(now);
+        self.repeated = Some(tick.k);
+        self.repeats.ticks += 1;
+        Some(tick)
+    }
+
+    /// Ticks repeated and reports received again.
+    pub fn repeats(&self) -> Repeats {
+        self.repeats
     }
 
     /// Sets what a lost player does to the run ([`LossPolicy::Abort`]
@@ -253,6 +309,7 @@ impl Coordinator {
         self.received.fill(false);
         self.missing = self.shape.players;
         self.issued_at = now;
+        self.repeated_at = None;
         let lost = &mut self.lost;
         self.rejoining.retain(|&(p, at)| {
             let back = at <= k;
@@ -309,9 +366,22 @@ impl Coordinator {
         if !x.iter().all(|v| v.is_finite()) {
             return Err(Rejected::NonFinite);
         }
-        let tick = self.check_tick(k, 0)?;
+        let tick = match self.check_tick(k, 0) {
+            // A repeated tick's late answer: its report came after all.
+            Err(Rejected::Stale { .. }) if self.repeated == Some(k) => {
+                self.repeats.reports += 1;
+                return Ok(None);
+            }
+            r => r?,
+        };
         let i = from.index();
         if self.received[i] {
+            // The same report again answers a repeated tick; another one
+            // for the same tick is refused.
+            if crate::player::bits_equal(&self.reports[i * n..(i + 1) * n], x) {
+                self.repeats.reports += 1;
+                return Ok(None);
+            }
             return Err(Rejected::Duplicate { k, s: 0 });
         }
         self.reports[i * n..(i + 1) * n].copy_from_slice(x);
@@ -848,7 +918,7 @@ mod tests {
         );
         assert_eq!(c.handle_report(PlayerId(0), 0, &[1.0, 1.0]), Ok(None));
         assert_eq!(
-            c.handle_report(PlayerId(0), 0, &[1.0, 1.0]),
+            c.handle_report(PlayerId(0), 0, &[1.0, 2.0]),
             Err(Rejected::Duplicate { k: 0, s: 0 })
         );
         assert_eq!(

@@ -46,7 +46,12 @@ pub mod settings;
 pub mod solver;
 pub mod theory;
 
-pub use coordinator::{Absence, Coordinator, CoordinatorError, LossPolicy, Rejoin, Row, Tick};
+#[cfg(test)]
+mod repeat_tests;
+
+pub use coordinator::{
+    Absence, Coordinator, CoordinatorError, LossPolicy, Rejoin, Repeats, Row, Tick,
+};
 pub use game::{Game, PlayerCost};
 pub use ids::{PlayerId, Shape};
 /// The matrix type of [`Game::affine_jacobian`], for games of your own.

@@ -337,6 +337,45 @@ pub struct Player {
     /// A constrained game: the player's own sets and its share of the
     /// shared constraints ([`Player::constrained`]).
     constrained: Option<Box<Constrained>>,
+    /// What the player keeps to send again when the coordinator repeats a
+    /// tick ([`Player::resending`]).
+    resend: Option<Box<Resend>>,
+    /// Iterates received a second time, equal to the first: a neighbour
+    /// sent them again ([`Player::repeats`]).
+    repeats: u64,
+}
+
+/// The last two iterates a player sent, and what of them is queued to go
+/// out again ([`Player::resending`]).
+#[derive(Debug, Default)]
+struct Resend {
+    kept: [Kept; 2],
+    /// The slot the next iterate sent goes in (the other holds the newest).
+    next: usize,
+    /// The report of this tick goes out again first.
+    report: Option<u64>,
+    /// How many kept iterates are still to go out again, oldest first.
+    queued: usize,
+    /// Times the coordinator repeated a tick to this player.
+    asked: u64,
+    /// The latest tick repeated.
+    tick: Option<u64>,
+}
+
+/// One iterate as it went out.
+#[derive(Debug, Default)]
+struct Kept {
+    valid: bool,
+    k: u64,
+    s: u32,
+    x: Vec<f64>,
+}
+
+/// What [`Player::poll_transmit`] hands out, without the borrow.
+enum Sending {
+    Iterate(usize),
+    Report(u64),
+    Diverged(u64, u32),
 }
 
 /// What a player of a constrained game keeps besides its estimate: its own
@@ -482,6 +521,8 @@ impl Player {
             events: VecDeque::new(),
             left: false,
             constrained: None,
+            resend: None,
+            repeats: 0,
         }
     }
 
@@ -570,6 +611,42 @@ impl Player {
 
     fn tolerant(&self) -> bool {
         self.step_deadline.is_some()
+    }
+
+    /// Makes the player answer a repeated tick (docs/protocol.md,
+    /// "Repeats"): it keeps a copy of the last two iterates it sent, and
+    /// when the coordinator sends the tick it is on (or has just reported)
+    /// again, because a report is overdue, it sends its report of that tick
+    /// (if made) and those two iterates again. Over a lossless link nothing
+    /// is repeated; a message lost while routers were still computing their
+    /// routes is then repeated instead of stalling the run. The simulator,
+    /// which loses nothing it does not mean to, leaves this off.
+    pub fn resending(mut self) -> Self {
+        self.resend = Some(Box::default());
+        self
+    }
+
+    /// Times the coordinator repeated a tick to this player (each answered
+    /// by sending its latest messages again).
+    pub fn repeats_asked(&self) -> u64 {
+        self.resend.as_ref().map_or(0, |r| r.asked)
+    }
+
+    /// Iterates received twice with the same values (a neighbour sent them
+    /// again): taken once, not counted as dropped.
+    pub fn repeats(&self) -> u64 {
+        self.repeats
+    }
+
+    /// The coordinator repeated tick `k`: queue the report of `k` (when
+    /// `reported`) and the kept iterates.
+    fn repeat(&mut self, k: u64, reported: bool) {
+        if let Some(r) = self.resend.as_deref_mut() {
+            r.asked += 1;
+            r.tick = Some(k);
+            r.report = reported.then_some(k);
+            r.queued = 2;
+        }
     }
 
     /// The next thing that happened, if any; drain after every call.
@@ -751,6 +828,18 @@ impl Player {
             Phase::Idle { next, .. } if k > next => Err(Rejected::Future { k, s: 0 }),
             Phase::Predicting { k: now, .. } if k > now => Err(Rejected::Future { k, s: 0 }),
             Phase::Correcting { k: now, .. } if k > now => Err(Rejected::Future { k, s: 0 }),
+            // The coordinator repeats the tick this player has reported, or
+            // is on: a message of it was lost ([`Player::resending`]).
+            Phase::Idle { next, report, .. } if k + 1 == next && self.resend.is_some() => {
+                self.repeat(k, !report);
+                Ok(())
+            }
+            Phase::Predicting { k: now, .. } | Phase::Correcting { k: now, .. }
+                if k == now && self.resend.is_some() =>
+            {
+                self.repeat(k, false);
+                Ok(())
+            }
             _ => Err(Rejected::Stale { k, s: 0 }),
         }
     }
@@ -816,6 +905,13 @@ impl Player {
                 inbox.absent = false;
                 return Ok(());
             }
+            // After a repeated tick, the neighbours' repeats of what this
+            // player has already used are no news.
+            let repeated = self.resend.as_ref().and_then(|r| r.tick);
+            if repeated.is_some_and(|t| k == t || k == t + 1) {
+                self.repeats += 1;
+                return Ok(());
+            }
             return Err(Rejected::Stale { k, s });
         }
         if g - want >= WINDOW as u64 {
@@ -824,6 +920,12 @@ impl Player {
         let parity = (g % WINDOW as u64) as usize;
         let inbox = &mut self.inbox[slot];
         if inbox.filled[parity] {
+            // The same vector again is a neighbour's repeat; another one
+            // for the same step is refused.
+            if bits_equal(&inbox.slots[parity], x) {
+                self.repeats += 1;
+                return Ok(());
+            }
             return Err(Rejected::Duplicate { k, s });
         }
         inbox.store(parity, kind, x);
@@ -1057,8 +1159,76 @@ impl Player {
     }
 
     /// The next message to send, advancing the correction whenever every
-    /// neighbour's iterate for the current step is in.
+    /// neighbour's iterate for the current step is in. A repeated tick's
+    /// messages ([`Player::resending`]) go first.
     pub fn poll_transmit(&mut self) -> Option<Transmit<'_>> {
+        let Some(mut r) = self.resend.take() else {
+            return self.next_transmit();
+        };
+        let sending = if let Some(k) = r.report.take() {
+            Some(Sending::Report(k))
+        } else if r.queued > 0 {
+            // Oldest first: the slot the next iterate would overwrite.
+            let slot = if r.queued == 2 { r.next } else { 1 - r.next };
+            r.queued -= 1;
+            match r.kept[slot].valid {
+                true => Some(Sending::Iterate(slot)),
+                false => None,
+            }
+        } else {
+            None
+        };
+        let sending = match sending {
+            Some(s) => Some(s),
+            // Nothing (more) to repeat: the state machine's next message,
+            // an iterate kept as it goes out.
+            None if r.queued > 0 => None,
+            None => match self.next_transmit() {
+                None => None,
+                Some(Transmit::Iterate { k, s, x }) => {
+                    let slot = r.next;
+                    let kept = &mut r.kept[slot];
+                    kept.valid = true;
+                    kept.k = k;
+                    kept.s = s;
+                    kept.x.clear();
+                    kept.x.extend_from_slice(x);
+                    r.next = 1 - slot;
+                    Some(Sending::Iterate(slot))
+                }
+                Some(Transmit::Report { k, .. }) => Some(Sending::Report(k)),
+                Some(Transmit::Diverged { k, s }) => Some(Sending::Diverged(k, s)),
+            },
+        };
+        let more = r.queued > 0;
+        if sending.is_none() && more {
+            // A kept slot still empty was skipped: look again.
+            self.resend = Some(r);
+            return self.poll_transmit();
+        }
+        let r = &*self.resend.insert(r);
+        match sending {
+            Some(Sending::Iterate(slot)) => {
+                let kept = &r.kept[slot];
+                Some(Transmit::Iterate {
+                    k: kept.k,
+                    s: kept.s,
+                    x: &kept.x,
+                })
+            }
+            // Every report is the latest corrected estimate (the report of
+            // tick 0 is the initial one).
+            Some(Sending::Report(k)) => Some(Transmit::Report {
+                k,
+                x: self.history.get(0).unwrap_or(&self.x),
+            }),
+            Some(Sending::Diverged(k, s)) => Some(Transmit::Diverged { k, s }),
+            None => None,
+        }
+    }
+
+    /// [`Player::poll_transmit`] without the repeats.
+    fn next_transmit(&mut self) -> Option<Transmit<'_>> {
         match self.phase {
             Phase::Idle {
                 report: true,
@@ -1399,6 +1569,11 @@ impl Received<'static> {
             alpha: 0.5,
         }
     }
+}
+
+/// The two vectors are the same, bit for bit.
+pub(crate) fn bits_equal(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 /// The consensus step on `own` into `out`: `own + alpha sum_j a_ij (y_j -
@@ -1893,10 +2068,13 @@ mod tests {
             "a forged rejoin cannot move a player of a lockstep run"
         );
         assert_eq!(p0.handle_tick(1, 0.1), Err(Rejected::Stale { k: 1, s: 0 }));
-        // The real iterate still goes through, exactly once.
+        // The real iterate still goes through, exactly once: the same one
+        // again is a repeat (taken once, counted), another one refused.
         p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
+        assert_eq!(p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]), Ok(()));
+        assert_eq!(p0.repeats(), 1);
         assert_eq!(
-            p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]),
+            p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.5]),
             Err(Rejected::Duplicate { k: 1, s: 0 })
         );
         assert_eq!(drain(&mut p0), vec![('R', 1, 0, vec![6.5, 3.5])]);

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use nashtrack_core::observe::{RunStatus, Snapshot};
 pub use nashtrack_core::{Absence, LossPolicy};
-use nashtrack_core::{Coordinator, PlayerId, Row, RunFile, RunSpec, Tick};
+use nashtrack_core::{Coordinator, PlayerId, Repeats, Row, RunFile, RunSpec, Tick};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
@@ -39,6 +39,9 @@ pub struct CoordinatorOptions {
     pub startup_timeout: Duration,
     /// Longest wait for the reports of one tick.
     pub tick_timeout: Duration,
+    /// Send a tick again when its reports are this overdue, and again as
+    /// long as they are (`nashtrack_core::Coordinator::with_repeats`).
+    pub repeat_after: Duration,
     /// What a lost player does to the run.
     pub on_loss: LossPolicy,
     /// Rows carry `x*(t_k)` and the players' own strategies
@@ -71,6 +74,9 @@ pub struct CoordinatorOutcome {
     pub degraded_ticks: Vec<u64>,
     /// Players lost and (perhaps) rejoined.
     pub absences: Vec<Absence>,
+    /// Ticks sent again because their reports were overdue, and reports
+    /// that came twice.
+    pub repeats: Repeats,
 }
 
 /// What the data path tells the supervisor.
@@ -267,6 +273,17 @@ impl Driver {
             self.last_activity = Instant::now();
             self.complete(row);
         }
+        if self.stopped {
+            return;
+        }
+        if let Some(t) = self.referee.poll_repeat(self.epoch.elapsed()) {
+            let waiting: Vec<u32> = self.referee.waiting_for().map(|p| p.0).collect();
+            info!(
+                "tick {}: no report yet from players {waiting:?}; sending the tick again",
+                t.k
+            );
+            self.publish_tick(t);
+        }
     }
 
     /// Every report of a tick is in (or forced): record it, send the next.
@@ -325,6 +342,10 @@ impl Driver {
             let _ = ticker.send((t, at));
             return;
         }
+        self.publish_tick(t);
+    }
+
+    fn publish_tick(&mut self, t: Tick) {
         if let Err(e) = zerr(
             self.tick_pub
                 .put(wire::encode(&tick_envelope(self.run, t)))
@@ -559,7 +580,8 @@ pub async fn run_coordinator(
         referee: spec
             .coordinator()?
             .with_loss_policy(opts.on_loss)
-            .with_strategies(opts.trace_strategies),
+            .with_strategies(opts.trace_strategies)
+            .with_repeats(Some(opts.repeat_after)),
         ready: BTreeSet::new(),
         started: None,
         stopped: false,
@@ -643,6 +665,7 @@ pub async fn run_coordinator(
         out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
         out.degraded_ticks = d.referee.degraded_ticks().to_vec();
         out.absences = d.referee.absences().to_vec();
+        out.repeats = d.referee.repeats();
         out.failure = failure;
         (k, out, ok, why)
     };

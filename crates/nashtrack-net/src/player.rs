@@ -424,7 +424,10 @@ async fn seat(
     control: &mpsc::UnboundedSender<(usize, Control)>,
 ) -> anyhow::Result<Driver> {
     let keys = Keys::new(opts.run);
-    let player = spec.player(id).fault_tolerant(opts.step_deadline);
+    let player = spec
+        .player(id)
+        .fault_tolerant(opts.step_deadline)
+        .resending();
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
     let local: BTreeSet<u32> = neighbours.intersection(ids).copied().collect();
     let iterate_pub = match neighbours.len() > local.len() {

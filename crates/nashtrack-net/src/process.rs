@@ -124,6 +124,7 @@ impl CoordinatorOptions {
             realtime: false,
             startup_timeout: Duration::from_secs(60),
             tick_timeout: Duration::from_secs(60),
+            repeat_after: Duration::from_secs(1),
             on_loss: nashtrack_core::LossPolicy::Abort,
             trace_strategies: false,
         }

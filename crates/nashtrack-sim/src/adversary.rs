@@ -17,7 +17,8 @@
 //! - a tick whose `t` is not `k h`, or for a tick other than the expected
 //!   one; a stop from a coordinator two or more ticks away; a rejoin in a
 //!   run that is not fault tolerant;
-//! - a replay of the message just delivered (a duplicate);
+//! - the message just delivered again with another vector (a duplicate;
+//!   the same one again is a repeat, which changes nothing);
 //! - a report or a divergence for a tick other than the current one, or
 //!   from a player that already reported it.
 //!
@@ -371,14 +372,22 @@ impl AdversaryLink {
                 }
             }
             _ => match last {
-                // A replay of the iterate just delivered: a duplicate.
-                Some((d, x)) => Hostile::Iterate {
-                    to: d.to,
-                    from: d.from,
-                    k: d.k,
-                    s: d.s,
-                    x: x.to_vec(),
-                },
+                // The iterate just delivered, with another vector: a
+                // duplicate. (The same vector again is a repeat, taken once
+                // and changing nothing: docs/protocol.md, "Repeats".)
+                Some((d, x)) => {
+                    let mut x = x.to_vec();
+                    if let Some(v) = x.first_mut() {
+                        *v = if *v == 0.0 { 1.0 } else { -*v };
+                    }
+                    Hostile::Iterate {
+                        to: d.to,
+                        from: d.from,
+                        k: d.k,
+                        s: d.s,
+                        x,
+                    }
+                }
                 None => Hostile::Rejoin {
                     to,
                     k: now + 1,

@@ -372,6 +372,12 @@ pub struct TickArgs {
     /// Longest wait for the reports of one tick, in seconds.
     #[arg(long, default_value_t = 30.0)]
     pub tick_timeout: f64,
+    /// Send a tick again when its reports are this many seconds overdue,
+    /// and again as long as they are; each player answers with its latest
+    /// messages, so one lost in the network delays the tick instead of
+    /// stalling the run (docs/protocol.md, "Repeats").
+    #[arg(long, default_value_t = 1.0)]
+    pub repeat_after: f64,
     /// Also write the run's outcome as JSON here: ticks, errors, drops by
     /// reason (coordinator and each player), lost players, missed
     /// deadlines, the failure if any (docs/protocol.md).

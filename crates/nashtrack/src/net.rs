@@ -89,6 +89,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         realtime: a.ticks.realtime,
         startup_timeout: seconds("startup-timeout", a.net.startup_timeout)?,
         tick_timeout: seconds("tick-timeout", a.ticks.tick_timeout)?,
+        repeat_after: seconds("repeat-after", a.ticks.repeat_after)?,
         on_loss: a.faults.policy()?,
         trace_strategies: a.ticks.trace_strategies,
     };
@@ -144,6 +145,13 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     outcome.player_drops.iter().for_each(|d| all.merge(d));
     let totals: Vec<u64> = outcome.player_drops.iter().map(|d| d.total()).collect();
     println!("dropped (players)    {all} per player {totals:?}");
+    let repeats = outcome.repeats;
+    if repeats.ticks > 0 {
+        println!(
+            "repeated             {} tick(s) whose reports were overdue; {} report(s) came again",
+            repeats.ticks, repeats.reports
+        );
+    }
     print_faults(&outcome.degraded_ticks, &outcome.absences);
     println!("trace                {}", a.ticks.out.display());
     let by_reason =
@@ -240,6 +248,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     // of them is spawned (a refusing child would leave launch waiting out
     // its start-up timeout).
     seconds("tick-timeout", a.ticks.tick_timeout)?;
+    seconds("repeat-after", a.ticks.repeat_after)?;
     a.faults.policy()?;
     a.faults.step_deadline()?;
     if let Some(w) = a.watch {
@@ -499,7 +508,8 @@ impl Plan {
         coord
             .arg("--out")
             .arg(&ticks.out)
-            .arg(format!("--tick-timeout={}", ticks.tick_timeout));
+            .arg(format!("--tick-timeout={}", ticks.tick_timeout))
+            .arg(format!("--repeat-after={}", ticks.repeat_after));
         if let Some(p) = &ticks.summary_json {
             coord.arg("--summary-json").arg(p);
         }

@@ -1,0 +1,169 @@
+//! Repeats (docs/protocol.md, "Repeats"): a lockstep run that loses a
+//! tick, an iterate, a primed iterate or a report recovers when the
+//! coordinator repeats the overdue tick, and its rows are the lossless
+//! run's, bit for bit.
+
+use std::collections::VecDeque;
+use std::time::Duration;
+
+use crate::{Coordinator, Player, PlayerId, Row, Settings, Transmit};
+
+#[derive(Clone, Debug, PartialEq)]
+enum Msg {
+    Tick { to: usize, k: u64, t: f64 },
+    Iterate { from: usize, to: usize, k: u64, s: u32, x: Vec<f64> },
+    Report { from: usize, k: u64, x: Vec<f64> },
+}
+
+/// A lockstep run of `ticks` ticks whose network loses every message
+/// `lose` picks (each at most once: a repeat of it gets through), with
+/// a clock that moves 100 ms whenever nothing is in flight. Returns the
+/// rows and the coordinator.
+fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator) {
+    let mut s = Settings::paper();
+    s.ticks = ticks;
+    s.tau = 3;
+    s.q = 2;
+    let spec = s.validate().unwrap();
+    let n = spec.settings.players;
+    let mut players: Vec<Player> = (0..n)
+        .map(|i| spec.player(PlayerId(i as u32)).resending())
+        .collect();
+    let neighbours: Vec<Vec<usize>> = players
+        .iter()
+        .map(|p| p.neighbours().map(|j| j.index()).collect())
+        .collect();
+    let mut c = spec
+        .coordinator()
+        .unwrap()
+        .with_repeats(Some(Duration::from_secs(1)));
+    let mut clock = Duration::ZERO;
+    let mut queue = VecDeque::new();
+    let mut lost = Vec::new();
+    let t = c.start(clock).unwrap();
+    queue.extend((0..n).map(|to| Msg::Tick { to, k: t.k, t: t.t }));
+    let mut rows = Vec::new();
+    loop {
+        let Some(m) = queue.pop_front() else {
+            clock += Duration::from_millis(100);
+            assert!(clock < Duration::from_secs(60), "stalled at {:?}", c.current());
+            if let Some(t) = c.poll_repeat(clock) {
+                queue.extend((0..n).map(|to| Msg::Tick { to, k: t.k, t: t.t }));
+            }
+            continue;
+        };
+        if !lost.contains(&m) && lose(&m) {
+            lost.push(m);
+            continue;
+        }
+        let mut row = None;
+        let p = match &m {
+            Msg::Tick { to, k, t } => {
+                // A repeat can arrive after its tick is complete: stale.
+                match players[*to].handle_tick(*k, *t) {
+                    Ok(()) | Err(crate::Rejected::Stale { .. }) => {}
+                    Err(e) => panic!("{e}"),
+                }
+                *to
+            }
+            Msg::Iterate { from, to, k, s, x } => {
+                // So can a repeated iterate after its step.
+                match players[*to].handle_iterate(PlayerId(*from as u32), *k, *s, x) {
+                    Ok(()) | Err(crate::Rejected::Stale { .. }) => {}
+                    Err(e) => panic!("{e}"),
+                }
+                *to
+            }
+            Msg::Report { from, k, x } => {
+                row = c.handle_report(PlayerId(*from as u32), *k, x).unwrap();
+                *from
+            }
+        };
+        while let Some(out) = players[p].poll_transmit() {
+            match out {
+                Transmit::Iterate { k, s, x } => {
+                    for &to in &neighbours[p] {
+                        queue.push_back(Msg::Iterate { from: p, to, k, s, x: x.to_vec() });
+                    }
+                }
+                Transmit::Report { k, x } => {
+                    queue.push_back(Msg::Report { from: p, k, x: x.to_vec() })
+                }
+                Transmit::Diverged { .. } => panic!("diverged"),
+            }
+        }
+        if let Some(r) = row {
+            rows.push(r);
+            match c.next_tick(clock).unwrap() {
+                Some(t) => queue.extend((0..n).map(|to| Msg::Tick { to, k: t.k, t: t.t })),
+                None => return (rows, c),
+            }
+        }
+    }
+}
+
+fn bits(rows: &[Row]) -> Vec<(u64, u64, u64)> {
+    rows.iter()
+        .map(|r| (r.k, r.tracking_error.to_bits(), r.consensus_error.to_bits()))
+        .collect()
+}
+
+#[test]
+fn a_lossless_run_repeats_nothing() {
+    let (rows, c) = run(12, |_| false);
+    assert_eq!(rows.len(), 13);
+    assert_eq!(c.repeats(), Default::default());
+}
+
+#[test]
+fn every_kind_of_lost_message_is_repeated_and_the_rows_are_the_lossless_ones() {
+    let (want, _) = run(12, |_| false);
+    let cases: [(&str, fn(&Msg) -> bool); 6] = [
+        ("tick 0 to player 4", |m| matches!(m, Msg::Tick { to: 4, k: 0, .. })),
+        ("report of tick 0", |m| matches!(m, Msg::Report { from: 2, k: 0, .. })),
+        ("tick 5 to player 1", |m| matches!(m, Msg::Tick { to: 1, k: 5, .. })),
+        ("a primed iterate", |m| {
+            matches!(m, Msg::Iterate { from: 3, to: 2, k: 4, s: 0, .. })
+        }),
+        ("an iterate mid-tick", |m| {
+            matches!(m, Msg::Iterate { from: 0, to: 1, k: 7, s: 1, .. })
+        }),
+        ("a report mid-run", |m| matches!(m, Msg::Report { from: 0, k: 9, .. })),
+    ];
+    for (what, lose) in cases {
+        let (rows, c) = run(12, lose);
+        assert_eq!(bits(&rows), bits(&want), "{what}");
+        let r = c.repeats();
+        assert!(r.ticks >= 1, "{what}: {r:?}");
+    }
+}
+
+#[test]
+fn a_repeat_is_answered_with_the_report_and_the_two_latest_iterates() {
+    let mut s = Settings::paper();
+    s.tau = 2;
+    let spec = s.validate().unwrap();
+    let mut p = spec.player(PlayerId(0)).resending();
+    p.handle_tick(0, 0.0).unwrap();
+    let mut first = Vec::new();
+    while let Some(t) = p.poll_transmit() {
+        first.push(format!("{t:?}"));
+    }
+    // The report of tick 0, then tick 1's primed iterate.
+    assert_eq!(first.len(), 2, "{first:?}");
+    p.handle_tick(0, 0.0).unwrap();
+    let mut again = Vec::new();
+    while let Some(t) = p.poll_transmit() {
+        again.push(format!("{t:?}"));
+    }
+    assert_eq!(again, first, "only one iterate was ever sent");
+    assert_eq!(p.repeats_asked(), 1);
+    // Without resending, a tick already handled is stale, as before.
+    let mut q = spec.player(PlayerId(0));
+    q.handle_tick(0, 0.0).unwrap();
+    while q.poll_transmit().is_some() {}
+    assert_eq!(
+        q.handle_tick(0, 0.0),
+        Err(crate::Rejected::Stale { k: 0, s: 0 })
+    );
+}
