@@ -1017,9 +1017,9 @@ mod flood {
     }
 
     /// The drop counts by reason in the run's summary equal what was sent.
-    /// A replay lands as stale or as a duplicate depending on timing (or,
-    /// landing first, makes the genuine one the duplicate): one drop each,
-    /// so those two are checked together.
+    /// A replay lands as stale, duplicate or repeat depending on timing
+    /// (or, landing first, makes the genuine one the repeat): one drop each,
+    /// so those three are checked together.
     pub fn check_counts(summary_path: &Path, sent: &Sent, summary: &str) {
         let report: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(summary_path).unwrap()).unwrap();
@@ -1046,8 +1046,10 @@ mod flood {
             let replays = want.remove("replay").unwrap_or(0);
             let want_stale = want.remove("stale").unwrap_or(0);
             let mut got = got.clone();
-            let stale_or_dup =
-                got.remove("duplicate").unwrap_or(0) + got.remove("stale").unwrap_or(0);
+            // Or, landing while the genuine one is still held, as a repeat.
+            let stale_or_dup = got.remove("duplicate").unwrap_or(0)
+                + got.remove("stale").unwrap_or(0)
+                + got.remove("repeat").unwrap_or(0);
             assert_eq!(got, want, "{who}: drops by reason\n{summary}");
             assert_eq!(
                 stale_or_dup,

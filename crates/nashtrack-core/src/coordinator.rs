@@ -185,9 +185,8 @@ pub struct Coordinator {
 pub struct Repeats {
     /// Times a tick went out again because reports were overdue.
     pub ticks: u64,
-    /// Reports that arrived again after a repeated tick (equal to the
-    /// first, or late for a tick already complete): taken once, not
-    /// counted as dropped.
+    /// Reports that arrived again (equal to the first, or late for a
+    /// repeated tick already complete): dropped as `repeat`.
     pub reports: u64,
 }
 
@@ -370,7 +369,7 @@ impl Coordinator {
             // A repeated tick's late answer: its report came after all.
             Err(Rejected::Stale { .. }) if self.repeated == Some(k) => {
                 self.repeats.reports += 1;
-                return Ok(None);
+                return Err(Rejected::Repeat { k, s: 0 });
             }
             r => r?,
         };
@@ -380,7 +379,7 @@ impl Coordinator {
             // for the same tick is refused.
             if crate::player::bits_equal(&self.reports[i * n..(i + 1) * n], x) {
                 self.repeats.reports += 1;
-                return Ok(None);
+                return Err(Rejected::Repeat { k, s: 0 });
             }
             return Err(Rejected::Duplicate { k, s: 0 });
         }

@@ -144,6 +144,16 @@ pub enum Rejected {
         /// The step.
         s: u32,
     },
+    /// The same message again, equal to the one already received, or
+    /// for a step already used after the coordinator repeated its tick: a
+    /// repeat (docs/protocol.md, "Repeats"), harmless, dropped.
+    #[error("repeat of tick {k}, step {s}")]
+    Repeat {
+        /// The tick.
+        k: u64,
+        /// The step.
+        s: u32,
+    },
     /// The player diverged and takes nothing more.
     #[error("the player has stopped")]
     Stopped,
@@ -180,6 +190,7 @@ impl Rejected {
             Rejected::Future { .. } => "future",
             Rejected::BadStep { .. } => "bad step",
             Rejected::Duplicate { .. } => "duplicate",
+            Rejected::Repeat { .. } => "repeat",
             Rejected::Stopped => "player stopped",
             Rejected::BeyondRun { .. } => "beyond the run",
             Rejected::BadTime { .. } => "bad tick time",
@@ -340,9 +351,6 @@ pub struct Player {
     /// What the player keeps to send again when the coordinator repeats a
     /// tick ([`Player::resending`]).
     resend: Option<Box<Resend>>,
-    /// Iterates received a second time, equal to the first: a neighbour
-    /// sent them again ([`Player::repeats`]).
-    repeats: u64,
 }
 
 /// The last two iterates a player sent, and what of them is queued to go
@@ -522,7 +530,6 @@ impl Player {
             left: false,
             constrained: None,
             resend: None,
-            repeats: 0,
         }
     }
 
@@ -630,12 +637,6 @@ impl Player {
     /// by sending its latest messages again).
     pub fn repeats_asked(&self) -> u64 {
         self.resend.as_ref().map_or(0, |r| r.asked)
-    }
-
-    /// Iterates received twice with the same values (a neighbour sent them
-    /// again): taken once, not counted as dropped.
-    pub fn repeats(&self) -> u64 {
-        self.repeats
     }
 
     /// The coordinator repeated tick `k`: queue the report of `k` (when
@@ -909,8 +910,7 @@ impl Player {
             // player has already used are no news.
             let repeated = self.resend.as_ref().and_then(|r| r.tick);
             if repeated.is_some_and(|t| k == t || k == t + 1) {
-                self.repeats += 1;
-                return Ok(());
+                return Err(Rejected::Repeat { k, s });
             }
             return Err(Rejected::Stale { k, s });
         }
@@ -923,8 +923,7 @@ impl Player {
             // The same vector again is a neighbour's repeat; another one
             // for the same step is refused.
             if bits_equal(&inbox.slots[parity], x) {
-                self.repeats += 1;
-                return Ok(());
+                return Err(Rejected::Repeat { k, s });
             }
             return Err(Rejected::Duplicate { k, s });
         }
@@ -2069,10 +2068,12 @@ mod tests {
         );
         assert_eq!(p0.handle_tick(1, 0.1), Err(Rejected::Stale { k: 1, s: 0 }));
         // The real iterate still goes through, exactly once: the same one
-        // again is a repeat (taken once, counted), another one refused.
+        // again is a repeat, another one a duplicate.
         p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]).unwrap();
-        assert_eq!(p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]), Ok(()));
-        assert_eq!(p0.repeats(), 1);
+        assert_eq!(
+            p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.0]),
+            Err(Rejected::Repeat { k: 1, s: 0 })
+        );
         assert_eq!(
             p0.handle_iterate(PlayerId(1), 1, 0, &[3.0, 5.5]),
             Err(Rejected::Duplicate { k: 1, s: 0 })

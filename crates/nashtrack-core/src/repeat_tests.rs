@@ -6,13 +6,27 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use crate::{Coordinator, Player, PlayerId, Row, Settings, Transmit};
+use crate::{Coordinator, Player, PlayerId, Rejected, Row, Settings, Transmit};
 
 #[derive(Clone, Debug, PartialEq)]
 enum Msg {
-    Tick { to: usize, k: u64, t: f64 },
-    Iterate { from: usize, to: usize, k: u64, s: u32, x: Vec<f64> },
-    Report { from: usize, k: u64, x: Vec<f64> },
+    Tick {
+        to: usize,
+        k: u64,
+        t: f64,
+    },
+    Iterate {
+        from: usize,
+        to: usize,
+        k: u64,
+        s: u32,
+        x: Vec<f64>,
+    },
+    Report {
+        from: usize,
+        k: u64,
+        x: Vec<f64>,
+    },
 }
 
 /// A lockstep run of `ticks` ticks whose network loses every message
@@ -46,7 +60,11 @@ fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator
     loop {
         let Some(m) = queue.pop_front() else {
             clock += Duration::from_millis(100);
-            assert!(clock < Duration::from_secs(60), "stalled at {:?}", c.current());
+            assert!(
+                clock < Duration::from_secs(60),
+                "stalled at {:?}",
+                c.current()
+            );
             if let Some(t) = c.poll_repeat(clock) {
                 queue.extend((0..n).map(|to| Msg::Tick { to, k: t.k, t: t.t }));
             }
@@ -61,7 +79,7 @@ fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator
             Msg::Tick { to, k, t } => {
                 // A repeat can arrive after its tick is complete: stale.
                 match players[*to].handle_tick(*k, *t) {
-                    Ok(()) | Err(crate::Rejected::Stale { .. }) => {}
+                    Ok(()) | Err(Rejected::Stale { .. }) => {}
                     Err(e) => panic!("{e}"),
                 }
                 *to
@@ -69,13 +87,17 @@ fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator
             Msg::Iterate { from, to, k, s, x } => {
                 // So can a repeated iterate after its step.
                 match players[*to].handle_iterate(PlayerId(*from as u32), *k, *s, x) {
-                    Ok(()) | Err(crate::Rejected::Stale { .. }) => {}
+                    Ok(()) | Err(Rejected::Stale { .. } | Rejected::Repeat { .. }) => {}
                     Err(e) => panic!("{e}"),
                 }
                 *to
             }
             Msg::Report { from, k, x } => {
-                row = c.handle_report(PlayerId(*from as u32), *k, x).unwrap();
+                match c.handle_report(PlayerId(*from as u32), *k, x) {
+                    Ok(r) => row = r,
+                    Err(Rejected::Repeat { .. }) => {}
+                    Err(e) => panic!("{e}"),
+                }
                 *from
             }
         };
@@ -83,12 +105,20 @@ fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator
             match out {
                 Transmit::Iterate { k, s, x } => {
                     for &to in &neighbours[p] {
-                        queue.push_back(Msg::Iterate { from: p, to, k, s, x: x.to_vec() });
+                        queue.push_back(Msg::Iterate {
+                            from: p,
+                            to,
+                            k,
+                            s,
+                            x: x.to_vec(),
+                        });
                     }
                 }
-                Transmit::Report { k, x } => {
-                    queue.push_back(Msg::Report { from: p, k, x: x.to_vec() })
-                }
+                Transmit::Report { k, x } => queue.push_back(Msg::Report {
+                    from: p,
+                    k,
+                    x: x.to_vec(),
+                }),
                 Transmit::Diverged { .. } => panic!("diverged"),
             }
         }
@@ -119,16 +149,42 @@ fn a_lossless_run_repeats_nothing() {
 fn every_kind_of_lost_message_is_repeated_and_the_rows_are_the_lossless_ones() {
     let (want, _) = run(12, |_| false);
     let cases: [(&str, fn(&Msg) -> bool); 6] = [
-        ("tick 0 to player 4", |m| matches!(m, Msg::Tick { to: 4, k: 0, .. })),
-        ("report of tick 0", |m| matches!(m, Msg::Report { from: 2, k: 0, .. })),
-        ("tick 5 to player 1", |m| matches!(m, Msg::Tick { to: 1, k: 5, .. })),
+        ("tick 0 to player 4", |m| {
+            matches!(m, Msg::Tick { to: 4, k: 0, .. })
+        }),
+        ("report of tick 0", |m| {
+            matches!(m, Msg::Report { from: 2, k: 0, .. })
+        }),
+        ("tick 5 to player 1", |m| {
+            matches!(m, Msg::Tick { to: 1, k: 5, .. })
+        }),
         ("a primed iterate", |m| {
-            matches!(m, Msg::Iterate { from: 3, to: 2, k: 4, s: 0, .. })
+            matches!(
+                m,
+                Msg::Iterate {
+                    from: 3,
+                    to: 2,
+                    k: 4,
+                    s: 0,
+                    ..
+                }
+            )
         }),
         ("an iterate mid-tick", |m| {
-            matches!(m, Msg::Iterate { from: 0, to: 1, k: 7, s: 1, .. })
+            matches!(
+                m,
+                Msg::Iterate {
+                    from: 0,
+                    to: 1,
+                    k: 7,
+                    s: 1,
+                    ..
+                }
+            )
         }),
-        ("a report mid-run", |m| matches!(m, Msg::Report { from: 0, k: 9, .. })),
+        ("a report mid-run", |m| {
+            matches!(m, Msg::Report { from: 0, k: 9, .. })
+        }),
     ];
     for (what, lose) in cases {
         let (rows, c) = run(12, lose);
@@ -162,8 +218,5 @@ fn a_repeat_is_answered_with_the_report_and_the_two_latest_iterates() {
     let mut q = spec.player(PlayerId(0));
     q.handle_tick(0, 0.0).unwrap();
     while q.poll_transmit().is_some() {}
-    assert_eq!(
-        q.handle_tick(0, 0.0),
-        Err(crate::Rejected::Stale { k: 0, s: 0 })
-    );
+    assert_eq!(q.handle_tick(0, 0.0), Err(Rejected::Stale { k: 0, s: 0 }));
 }

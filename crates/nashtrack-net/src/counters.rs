@@ -27,6 +27,7 @@ pub const REASONS: &[&str] = &[
     "bad tick time",
     "not fault tolerant",
     "bad drop counts",
+    "repeat",
 ];
 
 /// Dropped messages by reason, in a stable order for printing.
