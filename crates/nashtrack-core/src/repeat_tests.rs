@@ -132,6 +132,9 @@ fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator
     }
 }
 
+/// Which messages a case loses.
+type Lose = fn(&Msg) -> bool;
+
 fn bits(rows: &[Row]) -> Vec<(u64, u64, u64)> {
     rows.iter()
         .map(|r| (r.k, r.tracking_error.to_bits(), r.consensus_error.to_bits()))
@@ -148,7 +151,7 @@ fn a_lossless_run_repeats_nothing() {
 #[test]
 fn every_kind_of_lost_message_is_repeated_and_the_rows_are_the_lossless_ones() {
     let (want, _) = run(12, |_| false);
-    let cases: [(&str, fn(&Msg) -> bool); 6] = [
+    let cases: [(&str, Lose); 6] = [
         ("tick 0 to player 4", |m| {
             matches!(m, Msg::Tick { to: 4, k: 0, .. })
         }),
