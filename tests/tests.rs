@@ -136,11 +136,15 @@ fn outcome(p: &Path) -> serde_json::Value {
 }
 
 /// The number of drops in a by-reason map of an outcome.
+/// Messages dropped, but for repeats: on a loaded machine a tick can be
+/// overdue and sent again, and the copies that answer it are dropped as
+/// `repeat` by design (docs/protocol.md, "Repeats").
 fn drops(v: &serde_json::Value) -> u64 {
     v.as_object()
         .unwrap()
-        .values()
-        .map(|n| n.as_u64().unwrap())
+        .iter()
+        .filter(|(reason, _)| *reason != "repeat")
+        .map(|(_, n)| n.as_u64().unwrap())
         .sum()
 }
 

@@ -191,6 +191,7 @@ impl Summary {
         d.set_item("degraded_ticks", PyList::empty(py))?;
         d.set_item("absences", PyList::empty(py))?;
         d.set_item("missed_deadlines", PyList::empty(py))?;
+        d.set_item("repeated_ticks", 0)?;
         d.set_item("adversary_refused", PyDict::new(py))?;
         d.set_item("failure", py.None())?;
         Ok(d)

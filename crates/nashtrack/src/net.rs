@@ -164,6 +164,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         degraded_ticks: outcome.degraded_ticks.clone(),
         absences: outcome.absences.iter().map(AbsenceReport::from).collect(),
         missed_deadlines: outcome.missed_deadlines.clone(),
+        repeated_ticks: outcome.repeats.ticks,
         failure: outcome.failure.as_ref().map(|e| e.to_string()),
         ..RunReport::new("launch", &summary)
     }

@@ -158,6 +158,9 @@ pub struct RunReport {
     pub degraded_ticks: Vec<u64>,
     pub absences: Vec<AbsenceReport>,
     pub missed_deadlines: Vec<u64>,
+    /// Times a tick was sent again because its reports were overdue
+    /// (docs/protocol.md, "Repeats"; `launch` only).
+    pub repeated_ticks: u64,
     /// Hostile inputs refused by reason (`sim --adversary`).
     pub adversary_refused: std::collections::BTreeMap<String, u64>,
     /// Why the run ended early, if it did.
