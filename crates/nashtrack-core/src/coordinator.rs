@@ -57,6 +57,9 @@ pub struct Row {
     /// With [`Coordinator::with_strategies`]: `x*(t_k)` (`N d` entries),
     /// then each player's own block of its own report (`N d`).
     pub strategies: Option<Arc<[f64]>>,
+    /// A game with inputs: their values at this tick, as the referee and
+    /// the players used them (docs/inputs.md).
+    pub inputs: Option<Arc<[f64]>>,
 }
 
 /// Why a run cannot go on.
@@ -169,6 +172,8 @@ pub struct Coordinator {
     strategies: bool,
     own: Vec<f64>,
     stack: Vec<f64>,
+    /// A game with inputs, and how many.
+    inputs: Option<(Arc<dyn Game>, usize)>,
     /// Repeat a tick whose reports are overdue this long after it was
     /// issued or last repeated ([`Coordinator::with_repeats`]).
     repeat_after: Option<Duration>,
@@ -208,6 +213,10 @@ impl Coordinator {
             h,
             steps,
             constraints: game.constraints(),
+            inputs: match game.input_names().len() {
+                0 => None,
+                n => Some((game.clone(), n)),
+            },
             solver: NashSolver::new(game)?,
             strategies: false,
             own: vec![0.0; n],
@@ -622,6 +631,11 @@ impl Coordinator {
             consensus_error: consensus.sqrt(),
             violation,
             strategies,
+            inputs: self.inputs.as_ref().map(|(game, n)| {
+                let mut v = vec![0.0; *n];
+                game.input_values(tick.t, &mut v);
+                Arc::from(v)
+            }),
         }
     }
 

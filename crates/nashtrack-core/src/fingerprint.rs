@@ -37,6 +37,7 @@ impl Fingerprint {
             s.game = Some(crate::settings::GameText {
                 path: "(custom)".into(),
                 text: desc.clone(),
+                inputs: None,
             });
         }
         Fingerprint::with_predictor(&s, &spec.predictor_name())
@@ -56,7 +57,13 @@ impl Fingerprint {
             text(f.scenario),
             s.game
                 .as_ref()
-                .map(|g| format!("{:016x}", fnv(g.text.as_bytes())))
+                .map(|g| match &g.inputs {
+                    None => format!("{:016x}", fnv(g.text.as_bytes())),
+                    // The recording is part of the game.
+                    Some((_, rec)) => {
+                        format!("{:016x}", fnv(format!("{}\0{rec}", g.text).as_bytes()))
+                    }
+                })
                 .unwrap_or_default(),
             text(f.graph),
             num(f.players.map(|v| v.to_string())),
@@ -162,6 +169,7 @@ mod tests {
             s.game = Some(crate::settings::GameText {
                 path: path.into(),
                 text: text.into(),
+                inputs: None,
             });
             Fingerprint::of(&s)
         };

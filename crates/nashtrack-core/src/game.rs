@@ -182,6 +182,15 @@ pub trait Game: Send + Sync + Debug {
         None
     }
 
+    /// The names of the inputs the costs read (docs/inputs.md), in order;
+    /// none for most games.
+    fn input_names(&self) -> Vec<String> {
+        Vec::new()
+    }
+
+    /// The inputs' values at `t` into `out` (one per name).
+    fn input_values(&self, _t: f64, _out: &mut [f64]) {}
+
     /// Player `i`'s initial estimate vector `x^i_0` (`N * d` entries), a
     /// pure function of the seed.
     fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64>;

@@ -36,6 +36,7 @@ pub mod game;
 pub mod games;
 pub mod graph;
 pub mod ids;
+pub mod inputs;
 pub mod kkt;
 pub mod observe;
 pub mod player;

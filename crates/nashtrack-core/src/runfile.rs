@@ -26,6 +26,11 @@ pub struct RunFile {
     #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub game: Option<String>,
+    /// A recording of the game file's inputs (CSV: t,<input>,...;
+    /// docs/inputs.md).
+    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE.csv"))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inputs: Option<String>,
     /// Graph: ring, path, star, complete or edges:I-J,... (an edge may end in :W, its weight).
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -124,6 +129,10 @@ impl RunFile {
             // A game file is the game: no scenario beside it.
             scenario: s.game.is_none().then(|| s.scenario.name().into()),
             game: s.game.as_ref().map(|g| g.path.clone()),
+            inputs: s
+                .game
+                .as_ref()
+                .and_then(|g| g.inputs.as_ref().map(|(p, _)| p.clone())),
             graph: Some(s.graph.name()),
             players: Some(s.players),
             dim: Some(s.dim),
@@ -148,6 +157,7 @@ impl RunFile {
         let mut d = RunFile {
             scenario: keep(&a.scenario, &b.scenario),
             game: keep(&a.game, &b.game),
+            inputs: keep(&a.inputs, &b.inputs),
             graph: keep(&a.graph, &b.graph),
             predictor: keep(&a.predictor, &b.predictor),
             ..RunFile::default()
@@ -169,6 +179,7 @@ impl RunFile {
         let mut r = RunFile {
             scenario: or(&self.scenario, &under.scenario),
             game: or(&self.game, &under.game),
+            inputs: or(&self.inputs, &under.inputs),
             graph: or(&self.graph, &under.graph),
             predictor: or(&self.predictor, &under.predictor),
             ..RunFile::default()
@@ -224,10 +235,22 @@ impl RunFile {
             }
             s.players = shape.players;
             s.dim = shape.dim;
+            let inputs = match &self.inputs {
+                None => None,
+                Some(p) => Some((
+                    p.clone(),
+                    read(p).map_err(|e| ConfigError::GameFile(format!("{p}: {e}")))?,
+                )),
+            };
             s.game = Some(crate::settings::GameText {
                 path: path.clone(),
                 text,
+                inputs,
             });
+        } else if let Some(p) = &self.inputs {
+            return Err(ConfigError::GameFile(format!(
+                "`inputs` = {p}: a recording feeds the inputs of a game file (`game`), and none is given"
+            )));
         }
         Ok(s)
     }
@@ -287,6 +310,7 @@ impl RunFile {
         };
         push("scenario", self.scenario.clone());
         push("game", self.game.clone());
+        push("inputs", self.inputs.clone());
         push("graph", self.graph.clone());
         macro_rules! flag {
             ($f:ident) => {

@@ -152,8 +152,15 @@ impl Settings {
         )?;
         let file_game = match &self.game {
             Some(g) => {
-                let game = crate::games::file::FileGame::parse(&g.path, &g.text)
+                let mut game = crate::games::file::FileGame::parse(&g.path, &g.text)
                     .map_err(|e| ConfigError::GameFile(e.to_string()))?;
+                if let Some((path, text)) = &g.inputs {
+                    let rec = crate::inputs::Recording::parse(path, text)
+                        .map_err(ConfigError::GameFile)?;
+                    game = game
+                        .with_recording(Arc::new(rec))
+                        .map_err(|e| ConfigError::GameFile(e.to_string()))?;
+                }
                 let shape = crate::game::Game::shape(&game);
                 if (shape.players, shape.dim) != (self.players, self.dim) {
                     return Err(ConfigError::GameFile(format!(
@@ -248,6 +255,13 @@ impl Settings {
     /// `sigma lambda_N < 2`, `lambda_N` the Laplacian's largest
     /// eigenvalue; docs/constraints.md).
     fn check_constrained(&self, game: &dyn Game, graph: &Graph) -> Result<(), ConfigError> {
+        if !game.input_names().is_empty() && self.predictor.rounds() > 0 {
+            return Err(ConfigError::Range {
+                field: "predictor",
+                allowed: "dpca, none or damped for a game with inputs (the model-based newton and taylor need d/dt of the costs, which inputs do not have; docs/inputs.md)",
+                got: self.predictor.name(),
+            });
+        }
         let Some(c) = game.constraints() else {
             return Ok(());
         };
@@ -311,6 +325,10 @@ pub struct GameText {
     pub path: String,
     /// Its text.
     pub text: String,
+    /// A recording of its inputs (`--inputs FILE.csv`, docs/inputs.md):
+    /// its path and text. It belongs to the game: the fingerprint counts
+    /// it with the game's text.
+    pub inputs: Option<(String, String)>,
 }
 
 /// The default dual step `sigma` (docs/constraints.md).

@@ -16,12 +16,15 @@ use nashtrack_core::{Row, Shape};
 pub const HEADER: &str = "k,t,tracking_error,consensus_error";
 
 /// The trace's optional columns.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct Columns {
     /// A `violation` column (constrained games).
     pub violation: bool,
     /// `xstar_<i>_<c>` and `x_<i>_<c>` columns for a game of this shape.
     pub strategies: Option<Shape>,
+    /// `input_<name>` columns, the values of a game's inputs at each tick
+    /// (docs/inputs.md).
+    pub inputs: Vec<String>,
 }
 
 impl Columns {
@@ -39,6 +42,9 @@ impl Columns {
                     }
                 }
             }
+        }
+        for name in &self.inputs {
+            h.push_str(&format!(",input_{name}"));
         }
         h
     }
@@ -81,6 +87,17 @@ impl<W: Write> TraceWriter<W> {
             match r.strategies.as_deref().filter(|s| s.len() == want) {
                 Some(s) => {
                     for v in s {
+                        write!(self.out, ",{v}")?;
+                    }
+                }
+                None => write!(self.out, "{}", ",".repeat(want))?,
+            }
+        }
+        if !self.columns.inputs.is_empty() {
+            let want = self.columns.inputs.len();
+            match r.inputs.as_deref().filter(|v| v.len() == want) {
+                Some(v) => {
+                    for v in v {
                         write!(self.out, ",{v}")?;
                     }
                 }
@@ -168,6 +185,7 @@ pub fn read(input: impl BufRead) -> Result<Vec<Row>, TraceError> {
             consensus_error: num(3)?,
             violation,
             strategies: None,
+            inputs: None,
         });
     }
     Ok(rows)
@@ -201,6 +219,8 @@ mod tests {
                 consensus_error: 2f64.sqrt(),
                 violation: None,
                 strategies: None,
+                inputs: None,
+                inputs: None,
             },
             Row {
                 k: 1,
@@ -209,6 +229,8 @@ mod tests {
                 consensus_error: 12345.678,
                 violation: None,
                 strategies: None,
+                inputs: None,
+                inputs: None,
             },
         ];
         let mut w = TraceWriter::new(Vec::new()).unwrap();

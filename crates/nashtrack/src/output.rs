@@ -34,6 +34,7 @@ impl TraceSink {
         let columns = Columns {
             violation: spec.game.constraints().is_some(),
             strategies: strategies.then(|| spec.game.shape()),
+            inputs: spec.game.input_names(),
         };
         let file = File::create(path)
             .with_context(|| format!("cannot create trace {}", path.display()))?;

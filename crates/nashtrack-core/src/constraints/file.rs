@@ -88,6 +88,29 @@ fn instants(horizon: f64, samples: usize) -> impl Iterator<Item = f64> {
     })
 }
 
+/// Compiles a formula of `t` and the params only (an input's default).
+pub fn time_formula(
+    f: &RawFormula,
+    params: &BTreeMap<String, f64>,
+) -> Result<crate::formula::Program, String> {
+    let text = match f {
+        RawFormula::Number(v) if v.is_finite() => return Ok(formula::Expr::Const(*v).compile()),
+        RawFormula::Number(v) => return Err(format!("{v} is not a finite number")),
+        RawFormula::Text(t) => t,
+    };
+    let var = |name: &str| (name == "t").then_some(TIME);
+    let constant = |name: &str| params.get(name).copied();
+    formula::parse(text, &var, &constant)
+        .map(|e| e.compile())
+        .map_err(|e| {
+            let mut s = e.to_string();
+            if s.contains("unknown variable") {
+                s.push_str(" (a default may read t and the params only)");
+            }
+            s
+        })
+}
+
 /// Compiles one bound: `t` and the params only.
 fn bound(f: &RawFormula, params: &BTreeMap<String, f64>) -> Result<TimeFn, String> {
     let text = match f {

@@ -29,6 +29,7 @@ use crate::constraints::Constraints;
 use crate::formula::{self, Expr, Program, TIME};
 use crate::game::{Game, MonotonicityConstants, PlayerCost};
 use crate::ids::{PlayerId, Shape};
+use crate::inputs::{Input, Inputs, Recording};
 use crate::seed::SeedStream;
 
 #[derive(Debug, Deserialize)]
@@ -55,6 +56,18 @@ struct Raw {
     /// Shared constraints.
     #[serde(default)]
     shared: Vec<crate::constraints::file::RawShared>,
+    /// Inputs the costs read (docs/inputs.md).
+    #[serde(default)]
+    input: Vec<RawInput>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInput {
+    name: String,
+    players: Vec<usize>,
+    #[serde(default)]
+    default: Option<crate::constraints::file::RawFormula>,
 }
 
 fn one() -> usize {
@@ -120,8 +133,11 @@ pub const MAX_FILE_JACOBIAN: usize = 1 << 20;
 #[derive(Clone, Debug)]
 struct Compiled {
     /// The sub-expressions of time alone the other programs read, once
-    /// per instant.
+    /// per instant. The first [`Compiled::inputs`] slots are the game's
+    /// inputs, whose values come from [`Inputs::values_at`].
     slots: Vec<Program>,
+    /// How many inputs lead the slots.
+    inputs: usize,
     /// `J_i` itself (for validation).
     value: Program,
     /// `grad_i J_i`: `d` programs.
@@ -154,6 +170,10 @@ pub struct FileGame {
     /// Local sets and shared constraints, if any (restricted to one
     /// player's own in a player process).
     constraints: Option<Arc<Constraints>>,
+    /// The file's `[check]` window and samples.
+    check: (f64, usize),
+    /// The inputs the costs read, and where their values come from.
+    inputs: Arc<Inputs>,
 }
 
 /// A player's own cost from a file: its compiled derivatives only, and
@@ -161,25 +181,32 @@ pub struct FileGame {
 #[derive(Clone, Debug)]
 struct FileCost {
     c: Arc<Compiled>,
+    inputs: Arc<Inputs>,
     at: std::cell::Cell<f64>,
     /// The slots' values at `at`, and the programs' stack.
     scratch: std::cell::RefCell<(Vec<f64>, Vec<f64>)>,
 }
 
 impl Compiled {
-    /// The slots' values at `t` into `out`.
-    fn slots_at(&self, t: f64, out: &mut [f64], stack: &mut [f64]) {
-        for (o, p) in out.iter_mut().zip(&self.slots) {
+    /// The slots' values at `t` into `out`: the inputs', then the
+    /// hoisted sub-expressions'.
+    fn slots_at(&self, t: f64, inputs: &Inputs, out: &mut [f64], stack: &mut Vec<f64>) {
+        let (ins, hoisted) = out.split_at_mut(self.inputs);
+        if !ins.is_empty() {
+            inputs.values_at(t, ins, stack);
+        }
+        for (o, p) in hoisted.iter_mut().zip(&self.slots[self.inputs..]) {
             *o = p.eval(t, &[], stack);
         }
     }
 }
 
 impl FileCost {
-    fn new(c: Arc<Compiled>) -> FileCost {
+    fn new(c: Arc<Compiled>, inputs: Arc<Inputs>) -> FileCost {
         let (n, depth) = (c.slots.len(), c.depth.max(1));
         FileCost {
             c,
+            inputs,
             at: std::cell::Cell::new(f64::NAN),
             scratch: std::cell::RefCell::new((vec![0.0; n], vec![0.0; depth])),
         }
@@ -191,7 +218,7 @@ impl FileCost {
         let mut scratch = self.scratch.borrow_mut();
         let (slots, stack) = &mut *scratch;
         if self.at.get().to_bits() != t.to_bits() {
-            self.c.slots_at(t, slots, stack);
+            self.c.slots_at(t, &self.inputs, slots, stack);
             self.at.set(t);
         }
         for (o, p) in out.iter_mut().zip(programs) {
@@ -279,6 +306,8 @@ impl FileGame {
             }
         }
         let boxes = init_boxes(&raw, shape).map_err(&bad)?;
+        let inputs = declare_inputs(&raw, shape).map_err(&bad)?;
+        let names: Vec<&str> = inputs.iter().map(|i| i.name.as_str()).collect();
         let mut slots: Vec<Option<&RawCost>> = vec![None; shape.players];
         for c in &raw.cost {
             let Some(slot) = slots.get_mut(c.player) else {
@@ -297,8 +326,16 @@ impl FileGame {
             let Some(c) = slot else {
                 return Err(bad(format!("player {i} has no [[cost]] entry")));
             };
-            let e = parse_cost(&c.j, shape, &raw.params)
+            let e = parse_cost(&c.j, shape, &raw.params, &names)
                 .map_err(|w| bad(format!("player {i}: J: {w}")))?;
+            for (k, input) in inputs.iter().enumerate() {
+                if e.reads(formula::SLOT + k) && !input.players.contains(&i) {
+                    return Err(bad(format!(
+                        "player {i}: J reads input `{}`, whose [[input]] lists players {:?} only: add {i} to its `players`",
+                        input.name, input.players
+                    )));
+                }
+            }
             exprs.push(e);
         }
         // Each player's Jacobian rows are `d` rows of `N d` programs: the
@@ -314,7 +351,7 @@ impl FileGame {
             .iter()
             .enumerate()
             .map(|(i, e)| {
-                compile(e, PlayerId(i as u32), shape).map_err(|_| {
+                compile(e, PlayerId(i as u32), shape, inputs.len()).map_err(|_| {
                     bad(format!(
                         "player {i}: J: its derivatives grow past {} nodes, the limit: write the cost with fewer nested or multiplied terms",
                         formula::MAX_DERIVATIVE_NODES
@@ -341,6 +378,8 @@ impl FileGame {
             zeros: vec![0.0; shape.len()],
             referee: Arc::default(),
             constraints: None,
+            check: (0.0, 1),
+            inputs: Arc::new(Inputs::new(inputs)),
         };
         game.reset_referee();
         if compiled.iter().all(|(_, constant)| *constant) {
@@ -384,7 +423,45 @@ impl FileGame {
         .map(Arc::new);
         game.check_finite().map_err(&bad)?;
         game.constants = game.check_monotone(horizon, samples).map_err(&bad)?;
+        game.check = (horizon, samples);
         Ok(game)
+    }
+
+    /// The same game with its inputs read from `rec` (docs/inputs.md):
+    /// every column must be one of its inputs. The costs are checked again
+    /// (finite, strongly monotone) with the recorded values over the
+    /// recording's span.
+    pub fn with_recording(&self, rec: Arc<Recording>) -> Result<FileGame, GameFileError> {
+        let bad = |what: String| GameFileError {
+            file: self.file.clone(),
+            what,
+        };
+        if self.inputs.is_empty() {
+            return Err(bad(format!(
+                "`--inputs {}`: the game has no [[input]], so there is nothing to read",
+                rec.file
+            )));
+        }
+        let mut g = self.clone();
+        g.inputs = Arc::new(self.inputs.recorded(rec).map_err(|e| bad(e))?);
+        g.reset_referee();
+        if g.costs_held() == g.shape.players {
+            let rec = g.inputs.recording().map(|r| r.span()).unwrap_or((0.0, 0.0));
+            let horizon = self.check.0.max(rec.1);
+            g.check_finite().map_err(&bad)?;
+            g.constants = g.check_monotone(horizon, self.check.1).map_err(|e| {
+                bad(format!(
+                    "with the inputs of {}: {e}",
+                    g.inputs.recording().map_or("", |r| r.file.as_str())
+                ))
+            })?;
+        }
+        Ok(g)
+    }
+
+    /// The inputs the costs read.
+    pub fn inputs(&self) -> &Inputs {
+        &self.inputs
     }
 
     /// The same game holding only player `i`'s cost: what a player process
@@ -406,7 +483,10 @@ impl FileGame {
         let evals = self
             .costs
             .iter()
-            .map(|c| c.as_ref().map(|c| FileCost::new(c.clone())))
+            .map(|c| {
+                c.as_ref()
+                    .map(|c| FileCost::new(c.clone(), self.inputs.clone()))
+            })
             .collect();
         self.referee = Arc::new(std::sync::Mutex::new(evals));
     }
@@ -443,7 +523,7 @@ impl FileGame {
             let c = self.compiled(i);
             let mut slots = vec![0.0; c.slots.len()];
             let mut stack = vec![0.0; c.depth];
-            c.slots_at(0.0, &mut slots, &mut stack);
+            c.slots_at(0.0, &self.inputs, &mut slots, &mut stack);
             let j = c.value.eval_with(0.0, &x, &slots, &mut stack);
             if !j.is_finite() {
                 return Err(format!(
@@ -531,6 +611,69 @@ impl FileGame {
 }
 
 /// Every player's initial box.
+/// The `[[input]]` tables: names that shadow nothing, players in range,
+/// defaults of `t` and the params.
+fn declare_inputs(raw: &Raw, shape: Shape) -> Result<Vec<Input>, String> {
+    let mut inputs: Vec<Input> = Vec::with_capacity(raw.input.len());
+    for (n, r) in raw.input.iter().enumerate() {
+        let at = format!("[[input]] {} (`{}`)", n + 1, r.name);
+        let name = r.name.as_str();
+        let identifier = name
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+            && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+        if !identifier {
+            return Err(format!(
+                "{at}: `name` must be a name (letters, digits, _; not starting with a digit)"
+            ));
+        }
+        if name == "t" || raw.params.contains_key(name) || strategy(name, shape) != Ok(None) {
+            return Err(format!(
+                "{at}: the name shadows {}",
+                if name == "t" {
+                    "the time t".to_string()
+                } else if raw.params.contains_key(name) {
+                    format!("the param `{name}`")
+                } else {
+                    "a strategy".to_string()
+                }
+            ));
+        }
+        if formula::FUNCTIONS.split(' ').any(|f| f == name) {
+            return Err(format!("{at}: the name shadows the function `{name}`"));
+        }
+        if inputs.iter().any(|i| i.name == name) {
+            return Err(format!("{at}: a second [[input]] named `{name}`"));
+        }
+        let mut players = r.players.clone();
+        players.sort_unstable();
+        players.dedup();
+        if let Some(&p) = players.iter().find(|&&p| p >= shape.players) {
+            return Err(format!(
+                "{at}: `players`: player {p} is not in 0..{}",
+                shape.players
+            ));
+        }
+        if players.is_empty() {
+            return Err(format!(
+                "{at}: `players` is empty: list the players whose costs read it"
+            ));
+        }
+        let default = match &r.default {
+            None => formula::Expr::Const(0.0).compile(),
+            Some(f) => crate::constraints::file::time_formula(f, &raw.params)
+                .map_err(|e| format!("{at}: `default`: {e}"))?,
+        };
+        inputs.push(Input {
+            name: name.to_string(),
+            players,
+            default,
+        });
+    }
+    Ok(inputs)
+}
+
 fn init_boxes(raw: &Raw, shape: Shape) -> Result<Vec<(f64, f64)>, String> {
     let (lo, hi) = raw.init.as_ref().map_or((-1.0, 1.0), |i| (i.low, i.high));
     let mut boxes = vec![(lo, hi); shape.players];
@@ -556,13 +699,21 @@ fn init_boxes(raw: &Raw, shape: Shape) -> Result<Vec<(f64, f64)>, String> {
 }
 
 /// Parses one cost formula over `t`, the strategies and the params.
-fn parse_cost(text: &str, shape: Shape, params: &BTreeMap<String, f64>) -> Result<Expr, String> {
+fn parse_cost(
+    text: &str,
+    shape: Shape,
+    params: &BTreeMap<String, f64>,
+    inputs: &[&str],
+) -> Result<Expr, String> {
     // A name that looks like a strategy but is not one is a dimension or
     // range error, reported with its column.
     let found: std::cell::RefCell<Option<String>> = std::cell::RefCell::new(None);
     let var = |name: &str| -> Option<usize> {
         if name == "t" {
             return Some(TIME);
+        }
+        if let Some(k) = inputs.iter().position(|i| *i == name) {
+            return Some(formula::SLOT + k);
         }
         match strategy(name, shape) {
             Ok(v) => v,
@@ -584,7 +735,12 @@ fn parse_cost(text: &str, shape: Shape, params: &BTreeMap<String, f64>) -> Resul
 }
 
 /// Player `i`'s derivatives, and whether its Jacobian rows are constant.
-fn compile(e: &Expr, i: PlayerId, shape: Shape) -> Result<(Compiled, bool), formula::TooLarge> {
+fn compile(
+    e: &Expr,
+    i: PlayerId,
+    shape: Shape,
+    inputs: usize,
+) -> Result<(Compiled, bool), formula::TooLarge> {
     let (n, d) = (shape.len(), shape.dim);
     let block = shape.block(i);
     // One budget for all of this player's derivatives: their memory is
@@ -607,7 +763,9 @@ fn compile(e: &Expr, i: PlayerId, shape: Shape) -> Result<(Compiled, bool), form
         .iter()
         .map(|g| g.diff_within(TIME, &mut budget).map(Expr::folded))
         .collect::<Result<_, _>>()?;
-    let mut slots = Vec::new();
+    // The inputs are the first slots (their programs are never run: the
+    // values come from the inputs); hoisted sub-expressions follow.
+    let mut slots: Vec<Expr> = (0..inputs).map(|k| Expr::Var(formula::SLOT + k)).collect();
     let mut hoisted = |e: &Expr| e.hoist_time(&mut slots).compile();
     let jac: Vec<Program> = jac.iter().map(&mut hoisted).collect();
     let rate: Vec<Program> = rates.iter().map(&mut hoisted).collect();
@@ -626,6 +784,7 @@ fn compile(e: &Expr, i: PlayerId, shape: Shape) -> Result<(Compiled, bool), form
     Ok((
         Compiled {
             slots,
+            inputs,
             value,
             grad,
             rate,
@@ -642,7 +801,10 @@ impl Game for FileGame {
     }
 
     fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost> {
-        Box::new(FileCost::new(self.compiled(i.index()).clone()))
+        Box::new(FileCost::new(
+            self.compiled(i.index()).clone(),
+            self.inputs.clone(),
+        ))
     }
 
     fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
@@ -708,6 +870,18 @@ impl Game for FileGame {
 
     fn constraints(&self) -> Option<Arc<Constraints>> {
         self.constraints.clone()
+    }
+
+    fn input_names(&self) -> Vec<String> {
+        self.inputs
+            .declared
+            .iter()
+            .map(|i| i.name.clone())
+            .collect()
+    }
+
+    fn input_values(&self, t: f64, out: &mut [f64]) {
+        self.inputs.values_at(t, out, &mut Vec::new());
     }
 }
 
