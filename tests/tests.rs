@@ -2260,6 +2260,25 @@ fn the_robots_game_file_equals_the_compiled_scenario_and_runs_over_zenoh() {
     assert!(worst < 1e-12, "the file's trace differs by {worst}");
     // Over Zenoh, the file game equals its own simulation bit for bit.
     networked_equals_sim_and_tracks("robots-file", &with_file, 600);
+    // So does the game whose target comes from a recording
+    // (docs/inputs.md), with the values used in its trace.
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples");
+    let targets = format!("--game={examples}/games/robots-targets.toml");
+    let recording = format!("--inputs={examples}/inputs/robots-targets.csv");
+    let mut with_inputs = args.to_vec();
+    with_inputs.extend([targets.as_str(), recording.as_str()]);
+    networked_equals_sim("robots-inputs", &with_inputs, 600);
+    let trace = std::fs::read_to_string(tmp("robots-inputs-net.csv")).unwrap();
+    let mut lines = trace.lines();
+    assert_eq!(
+        lines.next(),
+        Some("k,t,tracking_error,consensus_error,input_bx,input_by")
+    );
+    // Tick 5 is at t = 0.5, the recording's second row.
+    assert!(
+        lines.nth(5).unwrap().ends_with(",12.103715,10.095514"),
+        "{trace:.400}"
+    );
 }
 
 #[test]

@@ -245,7 +245,34 @@ impl Inputs {
 
 #[cfg(test)]
 mod tests {
+    use proptest::prelude::*;
+
     use super::*;
+
+    proptest! {
+        /// Any text is a recording or refused with its file and line;
+        /// every value read from an accepted one is finite and within the
+        /// recorded range of its column.
+        #[test]
+        fn any_text_is_read_or_refused_and_never_panics(
+            text in "(t,[a-c]{1,2}(,[a-c])?\n)?([-0-9.e,NaIfinx ]{0,12}\n){0,8}",
+            t in -10.0..10.0f64,
+        ) {
+            match Recording::parse("r.csv", &text) {
+                Err(e) => prop_assert!(e.starts_with("r.csv: "), "{e}"),
+                Ok(r) => {
+                    for c in 0..r.names.len() {
+                        let v = r.at(c, t);
+                        let col: Vec<f64> = (0..r.rows()).map(|k| r.values[k * r.names.len() + c]).collect();
+                        let lo = col.iter().copied().fold(f64::INFINITY, f64::min);
+                        let hi = col.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                        prop_assert!(v.is_finite() || hi - lo == f64::INFINITY);
+                        prop_assert!(!(v < lo - 1e-9 * lo.abs().max(1.0)) && !(v > hi + 1e-9 * hi.abs().max(1.0)), "{v} outside [{lo}, {hi}]");
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn values_interpolate_and_hold_at_the_ends() {

@@ -706,6 +706,8 @@ pub fn run_rows(spec: &RunSpec) -> Result<Vec<Row>, SimError> {
 
 #[cfg(test)]
 mod constrained_tests;
+#[cfg(test)]
+mod inputs_tests;
 
 #[cfg(test)]
 mod tests {

@@ -220,7 +220,6 @@ mod tests {
                 violation: None,
                 strategies: None,
                 inputs: None,
-                inputs: None,
             },
             Row {
                 k: 1,
@@ -229,7 +228,6 @@ mod tests {
                 consensus_error: 12345.678,
                 violation: None,
                 strategies: None,
-                inputs: None,
                 inputs: None,
             },
         ];

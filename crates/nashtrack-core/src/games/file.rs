@@ -935,6 +935,103 @@ mod tests {
         assert!(refusal(&format!("players = 0\n{}", "")).contains("`players` must be in"));
     }
 
+    const TARGETS: &str = include_str!("../../../../examples/games/robots-targets.toml");
+
+    fn with_input(input: &str, j0: &str) -> String {
+        format!(
+            "{HEAD}[params]\nw = 2\n{input}\n[[cost]]\nplayer = 0\nJ = \"{j0}\"\n[[cost]]\nplayer = 1\nJ = \"0.5*x1^2\"\n"
+        )
+    }
+
+    #[test]
+    fn inputs_are_refused_by_name_when_they_shadow_or_reach_an_unlisted_player() {
+        let cases = [
+            ("[[input]]\nname = \"w\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`w`): the name shadows the param `w`"),
+            ("[[input]]\nname = \"t\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`t`): the name shadows the time t"),
+            ("[[input]]\nname = \"x1\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`x1`): the name shadows a strategy"),
+            ("[[input]]\nname = \"x7\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`x7`): the name shadows a strategy"),
+            ("[[input]]\nname = \"sin\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`sin`): the name shadows the function `sin`"),
+            ("[[input]]\nname = \"2s\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`2s`): `name` must be a name"),
+            ("[[input]]\nname = \"s\"\nplayers = [0]\n[[input]]\nname = \"s\"\nplayers = [1]", "0.5*x0^2", "g.toml: [[input]] 2 (`s`): a second [[input]] named `s`"),
+            ("[[input]]\nname = \"s\"\nplayers = [2]", "0.5*x0^2", "g.toml: [[input]] 1 (`s`): `players`: player 2 is not in 0..2"),
+            ("[[input]]\nname = \"s\"\nplayers = []", "0.5*x0^2", "g.toml: [[input]] 1 (`s`): `players` is empty"),
+            ("[[input]]\nname = \"s\"\nplayers = [0]\ndefault = \"x0\"", "0.5*x0^2", "g.toml: [[input]] 1 (`s`): `default`: column 1: unknown variable `x0` (a default may read t and the params only)"),
+            ("[[input]]\nname = \"s\"\nplayers = [1]", "0.5*(x0 - s)^2", "g.toml: player 0: J reads input `s`, whose [[input]] lists players [1] only: add 0 to its `players`"),
+            ("[[input]]\nname = \"s\"\nplayers = [0]\nunits = \"m\"", "0.5*x0^2", "g.toml: TOML parse error"),
+        ];
+        for (input, j0, want) in cases {
+            let got = refusal(&with_input(input, j0));
+            assert!(got.starts_with(want), "got  {got}\nwant {want}");
+        }
+    }
+
+    #[test]
+    fn an_input_reads_its_default_then_its_recording() {
+        let text = with_input(
+            "[[input]]\nname = \"s\"\nplayers = [0]\ndefault = \"w*t\"",
+            "0.5*(x0 - s)^2 + 0.1*x0*x1",
+        );
+        let g = FileGame::parse("g.toml", &text).unwrap();
+        assert!(
+            g.is_affine(),
+            "an input in the offset keeps the game affine"
+        );
+        assert_eq!(g.input_names(), vec!["s".to_string()]);
+        let grad = |g: &FileGame, t: f64| {
+            let mut out = [0.0];
+            g.cost(PlayerId(0))
+                .partial_gradient(t, &[1.0, 0.0], &mut out);
+            out[0]
+        };
+        // d/dx0 = x0 - s + 0.1 x1, with s = w t = 2 t by default.
+        assert_eq!(grad(&g, 3.0), 1.0 - 6.0);
+        let rec = Recording::parse("r.csv", "t,s\n0,10\n2,20\n").unwrap();
+        let r = g.with_recording(Arc::new(rec)).unwrap();
+        assert_eq!(grad(&r, 1.0), 1.0 - 15.0);
+        assert_eq!(grad(&r, 9.0), 1.0 - 20.0, "held after the last row");
+        let mut v = [0.0];
+        r.input_values(0.5, &mut v);
+        assert_eq!(v, [12.5]);
+        // A player process keeps the recording with its own cost.
+        assert_eq!(grad(&r.only(PlayerId(0)), 1.0), 1.0 - 15.0);
+        // A column that is no input is refused by name.
+        let other = Recording::parse("r.csv", "t,s,u\n0,1,2\n").unwrap();
+        let e = g.with_recording(Arc::new(other)).unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "g.toml: r.csv: `u` in the header is not an input of the game (its inputs: s)"
+        );
+        // A recording that breaks strong monotonicity is refused: an input
+        // that scales a player's own curvature.
+        let text = with_input(
+            "[[input]]\nname = \"c\"\nplayers = [0]\ndefault = 1",
+            "0.5*c*x0^2",
+        );
+        let g = FileGame::parse("g.toml", &text).unwrap();
+        assert!(!g.is_affine());
+        let bad = Recording::parse("r.csv", "t,c\n0,1\n50,-1\n").unwrap();
+        let e = g.with_recording(Arc::new(bad)).unwrap_err().to_string();
+        assert!(
+            e.starts_with("g.toml: with the inputs of r.csv: not strongly monotone"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn the_robots_with_a_target_from_inputs_default_to_the_paper_s_target() {
+        let a = FileGame::parse("robots-targets.toml", TARGETS).unwrap();
+        let b = FileGame::parse("robots.toml", ROBOTS).unwrap();
+        let x: Vec<f64> = (0..10).map(|k| 3.0 + k as f64).collect();
+        for t in [0.0, 17.3, 250.0] {
+            let (mut ga, mut gb) = ([0.0; 10], [0.0; 10]);
+            a.pseudo_gradient(t, &x, &mut ga);
+            b.pseudo_gradient(t, &x, &mut gb);
+            for (u, v) in ga.iter().zip(&gb) {
+                assert!((u - v).abs() < 1e-12, "t = {t}: {u} vs {v}");
+            }
+        }
+    }
+
     #[test]
     fn a_player_process_keeps_only_its_own_cost() {
         let g = FileGame::parse("nonlinear.toml", NONLINEAR).unwrap();
