@@ -3241,3 +3241,132 @@ fn long_running_commands_stop_on_sigint_and_sigterm() {
         }
     }
 }
+
+/// Live inputs (docs/inputs.md): a plain Zenoh client, not nashtrack's
+/// code, publishes the target's `bx` as text while a real-time run goes;
+/// the referee's x*(t) and the players' costs move with it, and a value
+/// that is not a number is dropped and counted.
+#[test]
+fn live_inputs_from_an_outside_client_move_the_equilibrium_within_a_tick() {
+    let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples");
+    let game = format!("--game={examples}/games/robots-targets.toml");
+    let out = tmp("live-inputs.csv");
+    let json = tmp("live-inputs.json");
+    let base = free_base_port(8);
+    let run_id = 0x1d5u64;
+    let mut child = Command::new(BIN)
+        .args([
+            "launch",
+            &game,
+            "--inputs=live",
+            "--realtime",
+            "--h=0.05",
+            "--ticks=100",
+            "--eps=0.05",
+            "--tau=10",
+            "--q=20",
+            "--trace-strategies",
+            &format!("--run-id={run_id}"),
+            &format!("--base-port={base}"),
+        ])
+        .arg("--out")
+        .arg(&out)
+        .arg(format!("--summary-json={}", json.display()))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    rt.block_on(async {
+        let mut config = zenoh::Config::default();
+        for (k, v) in [
+            ("mode", "\"client\"".to_string()),
+            ("scouting/multicast/enabled", "false".into()),
+            ("connect/endpoints", format!("[\"tcp/127.0.0.1:{base}\"]")),
+            ("connect/timeout_ms", "30000".into()),
+        ] {
+            config.insert_json5(k, &v).unwrap();
+        }
+        let session = zenoh::open(config).await.unwrap();
+        let key = |name: &str| format!("nashtrack/{run_id:016x}/input/{name}");
+        // Once the run goes (its trace has rows), bx jumps to 30 and stays.
+        let started = Instant::now();
+        while std::fs::metadata(&out).map(|m| m.len()).unwrap_or(0) < 2048
+            && started.elapsed() < Duration::from_secs(60)
+        {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+        session.put(key("by"), "not a number").await.unwrap();
+        for _ in 0..40 {
+            session.put(key("bx"), "30").await.unwrap();
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let _ = session.close().await;
+    });
+    let output = child.wait_with_output().unwrap();
+    let summary = String::from_utf8_lossy(&output.stdout).to_string()
+        + &String::from_utf8_lossy(&output.stderr);
+    assert!(output.status.success(), "{summary}");
+    let trace = std::fs::read_to_string(&out).unwrap();
+    let header: Vec<&str> = trace.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (bx, by, xstar) = (col("input_bx"), col("input_by"), col("xstar_0_0"));
+    let rows: Vec<Vec<f64>> = trace
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 101, "{summary}");
+    // Before any value, the default: b_0 = 10 + 2.5 cos(0).
+    assert_eq!(rows[0][bx], 12.5);
+    // At the end, the published value, and by's default (its value was
+    // not a number).
+    let last = rows.last().unwrap();
+    assert_eq!(last[bx], 30.0, "{summary}");
+    let t = last[1];
+    assert_eq!(last[by], 10.0 + 2.5 * (t / 10.0).sin());
+    // The referee's x*(t) with bx = 30 is not the default game's: the
+    // run where nothing is published.
+    let plain = tmp("live-inputs-plain.csv");
+    sim(
+        &[
+            &format!("--game={examples}/games/robots-targets.toml"),
+            "--h=0.05",
+            "--ticks=100",
+            "--eps=0.05",
+            "--tau=10",
+            "--q=20",
+            "--trace-strategies",
+        ],
+        &plain,
+    );
+    let plain = std::fs::read_to_string(&plain).unwrap();
+    let plain_last: f64 = plain
+        .lines()
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(xstar)
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(
+        (last[xstar] - plain_last).abs() > 1.0,
+        "x* did not move: {} vs {plain_last}",
+        last[xstar]
+    );
+    // The first tick that used bx = 30 already has its x*: the referee
+    // and the players read the same value at the same tick.
+    let first = rows.iter().position(|r| r[bx] == 30.0).unwrap();
+    assert!(first > 0 && (rows[first][xstar] - rows[first - 1][xstar]).abs() > 1.0);
+    let o = outcome(&json);
+    assert_eq!(
+        o["dropped_coordinator"]["input not a number"].as_u64(),
+        Some(1),
+        "{summary}"
+    );
+}

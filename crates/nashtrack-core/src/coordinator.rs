@@ -256,6 +256,34 @@ impl Coordinator {
         self
     }
 
+    /// Live inputs (docs/inputs.md): the values the next tick uses (one
+    /// per input, NaN for none: the default stands in), as the driver
+    /// sampled them when it issues it. Call before [`Coordinator::start`]
+    /// or [`Coordinator::next_tick`], which solve for `x*` with them; the
+    /// players that read them are sent them with the tick.
+    pub fn set_next_inputs(&mut self, values: &[f64]) {
+        let Some((game, _)) = &self.inputs else {
+            return;
+        };
+        let k = match self.current {
+            Some(t) => t.k + 1,
+            None => 0,
+        };
+        game.set_input_values(k as f64 * self.h, values);
+    }
+
+    /// The inputs' values at tick instant `t` (empty without inputs).
+    pub fn inputs_at(&self, t: f64) -> Vec<f64> {
+        match &self.inputs {
+            Some((game, n)) => {
+                let mut v = vec![0.0; *n];
+                game.input_values(t, &mut v);
+                v
+            }
+            None => Vec::new(),
+        }
+    }
+
     /// The tick to send again now, if its reports are overdue
     /// ([`Coordinator::with_repeats`]). Call on the driver's clock.
     pub fn poll_repeat(&mut self, now: Duration) -> Option<Tick> {

@@ -191,6 +191,23 @@ pub trait Game: Send + Sync + Debug {
     /// The inputs' values at `t` into `out` (one per name).
     fn input_values(&self, _t: f64, _out: &mut [f64]) {}
 
+    /// Whether the inputs' values are live (`--inputs live`): the driver
+    /// sets them per tick ([`Game::set_input_values`]).
+    fn inputs_live(&self) -> bool {
+        false
+    }
+
+    /// Live values at `t` (one per name, NaN for none: the default stands
+    /// in), before anything is evaluated at `t`. Shared with every cost
+    /// this game made.
+    fn set_input_values(&self, _t: f64, _values: &[f64]) {}
+
+    /// The inputs player `i`'s cost reads (and receives, when live), as
+    /// indices into [`Game::input_names`].
+    fn inputs_of(&self, _i: PlayerId) -> Vec<usize> {
+        Vec::new()
+    }
+
     /// Player `i`'s initial estimate vector `x^i_0` (`N * d` entries), a
     /// pure function of the seed.
     fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64>;

@@ -169,6 +169,18 @@ pub struct Inputs {
     pub declared: Vec<Input>,
     /// The recording, and for each declared input its column there.
     recorded: Option<(std::sync::Arc<Recording>, Vec<Option<usize>>)>,
+    /// Live values (`--inputs live`): set per instant by the driver.
+    live: Option<std::sync::Arc<std::sync::Mutex<Live>>>,
+}
+
+/// How many instants of live values are kept.
+const LIVE_KEPT: usize = 64;
+
+/// Live values by instant, newest last: `(t, values)`, a NaN value for an
+/// input that has none (its default stands in).
+#[derive(Debug, Default)]
+struct Live {
+    by_t: std::collections::VecDeque<(f64, Vec<f64>)>,
 }
 
 impl Inputs {
@@ -177,7 +189,45 @@ impl Inputs {
         Inputs {
             declared,
             recorded: None,
+            live: None,
         }
+    }
+
+    /// The same inputs with live values (`--inputs live`): until the
+    /// driver sets values for an instant ([`Inputs::set_live`]), every
+    /// input has its default.
+    pub fn live(&self) -> Inputs {
+        Inputs {
+            declared: self.declared.clone(),
+            recorded: None,
+            live: Some(Default::default()),
+        }
+    }
+
+    /// Whether values are live.
+    pub fn is_live(&self) -> bool {
+        self.live.is_some()
+    }
+
+    /// Live values at instant `t` (one per declared input, NaN for one
+    /// without a value: its default stands in). An instant set twice
+    /// keeps its first values: every reader of an instant reads the same.
+    pub fn set_live(&self, t: f64, values: &[f64]) {
+        let Some(live) = &self.live else {
+            return;
+        };
+        let mut live = live.lock().unwrap_or_else(|e| e.into_inner());
+        if live.by_t.iter().any(|(s, _)| s.to_bits() == t.to_bits()) {
+            return;
+        }
+        let mut v = vec![f64::NAN; self.declared.len()];
+        for (o, x) in v.iter_mut().zip(values) {
+            *o = *x;
+        }
+        if live.by_t.len() == LIVE_KEPT {
+            live.by_t.pop_front();
+        }
+        live.by_t.push_back((t, v));
     }
 
     /// The same inputs read from `rec`. Every column of the recording must
@@ -206,6 +256,7 @@ impl Inputs {
         Ok(Inputs {
             declared: self.declared.clone(),
             recorded: Some((rec, columns)),
+            live: None,
         })
     }
 
@@ -227,11 +278,26 @@ impl Inputs {
     /// Every input's value at `t` into `out` (`len()` entries); `stack`
     /// is scratch for the default formulas.
     pub fn values_at(&self, t: f64, out: &mut [f64], stack: &mut Vec<f64>) {
+        // Live: the values set for `t`, else the latest set before it.
+        let live = self
+            .live
+            .as_ref()
+            .map(|l| l.lock().unwrap_or_else(|e| e.into_inner()));
+        let set = live.as_ref().and_then(|l| {
+            l.by_t
+                .iter()
+                .rev()
+                .find(|(s, _)| s.to_bits() == t.to_bits())
+                .or_else(|| l.by_t.iter().rev().find(|(s, _)| *s <= t))
+                .map(|(_, v)| v.as_slice())
+        });
         for (k, (input, o)) in self.declared.iter().zip(out.iter_mut()).enumerate() {
             let column = self.recorded.as_ref().and_then(|(r, c)| Some((r, c[k]?)));
-            *o = match column {
-                Some((rec, c)) => rec.at(c, t),
-                None => {
+            let live = set.map(|v| v[k]).filter(|v| !v.is_nan());
+            *o = match (column, live) {
+                (_, Some(v)) => v,
+                (Some((rec, c)), None) => rec.at(c, t),
+                (None, None) => {
                     let depth = input.default.depth().max(1);
                     if stack.len() < depth {
                         stack.resize(depth, 0.0);

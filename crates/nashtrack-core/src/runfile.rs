@@ -26,8 +26,8 @@ pub struct RunFile {
     #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub game: Option<String>,
-    /// A recording of the game file's inputs (CSV: t,<input>,...;
-    /// docs/inputs.md).
+    /// The game file's inputs: a recording (CSV: t,<input>,...) or `live`,
+    /// published on the run's input/<name> keys (docs/inputs.md).
     #[cfg_attr(feature = "cli", arg(long, value_name = "FILE.csv"))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub inputs: Option<String>,
@@ -237,6 +237,7 @@ impl RunFile {
             s.dim = shape.dim;
             let inputs = match &self.inputs {
                 None => None,
+                Some(p) if p == crate::settings::LIVE => Some((p.clone(), String::new())),
                 Some(p) => Some((
                     p.clone(),
                     read(p).map_err(|e| ConfigError::GameFile(format!("{p}: {e}")))?,

@@ -154,7 +154,11 @@ impl Settings {
             Some(g) => {
                 let mut game = crate::games::file::FileGame::parse(&g.path, &g.text)
                     .map_err(|e| ConfigError::GameFile(e.to_string()))?;
-                if let Some((path, text)) = &g.inputs {
+                if g.inputs.as_ref().is_some_and(|(p, _)| p == LIVE) {
+                    game = game
+                        .with_live_inputs()
+                        .map_err(|e| ConfigError::GameFile(e.to_string()))?;
+                } else if let Some((path, text)) = &g.inputs {
                     let rec = crate::inputs::Recording::parse(path, text)
                         .map_err(ConfigError::GameFile)?;
                     game = game
@@ -330,6 +334,10 @@ pub struct GameText {
     /// it with the game's text.
     pub inputs: Option<(String, String)>,
 }
+
+/// `inputs = "live"`: the game's inputs are published while the run goes
+/// (docs/inputs.md), not read from a recording.
+pub const LIVE: &str = "live";
 
 /// The default dual step `sigma` (docs/constraints.md).
 pub const DEFAULT_SIGMA: f64 = 0.1;

@@ -115,11 +115,41 @@ struct Driver {
     tick_sent: Instant,
     tick_pub: Publisher<'static>,
     /// Real time: ticks and their instants, for the ticker thread.
-    ticker: Option<std::sync::mpsc::Sender<(Tick, Instant)>>,
+    ticker: Option<std::sync::mpsc::Sender<Due>>,
     control: mpsc::UnboundedSender<Control>,
     /// The epoch of the clock the core is given.
     epoch: Instant,
     session: zenoh::Session,
+    /// A game with live inputs (docs/inputs.md).
+    live: Option<LiveInputs>,
+}
+
+/// What the coordinator keeps of live inputs: the latest value published
+/// for each, and who reads which.
+struct LiveInputs {
+    names: Vec<String>,
+    /// NaN until a first value arrives (the default stands in).
+    latest: Vec<f64>,
+    /// Each player that reads inputs, and which (indices into `names`).
+    readers: Vec<(u32, Vec<usize>)>,
+}
+
+impl LiveInputs {
+    fn of(game: &dyn nashtrack_core::Game) -> Option<LiveInputs> {
+        if !game.inputs_live() {
+            return None;
+        }
+        let names = game.input_names();
+        let players = game.shape().players as u32;
+        Some(LiveInputs {
+            latest: vec![f64::NAN; names.len()],
+            names,
+            readers: (0..players)
+                .map(|i| (i, game.inputs_of(PlayerId(i))))
+                .filter(|(_, k)| !k.is_empty())
+                .collect(),
+        })
+    }
 }
 
 fn tick_envelope(run: u64, t: Tick) -> Envelope {
@@ -189,8 +219,64 @@ impl Driver {
                 }
             }
             (Some(Key::Report(i)), SampleKind::Put) => self.on_report(i, sample),
+            (Some(Key::Input), SampleKind::Put) => self.on_input(sample),
             _ => self.out.drops.add("unexpected key"),
         }
+    }
+
+    /// A live input's value (UTF-8 decimal text): the latest one is what
+    /// the next tick uses.
+    fn on_input(&mut self, sample: &Sample) {
+        let key = sample.key_expr().as_str();
+        let Some(live) = &mut self.live else {
+            return self.out.drops.add("unexpected key");
+        };
+        let Some(k) = self
+            .keys
+            .input_name(key)
+            .and_then(|n| live.names.iter().position(|m| m == n))
+        else {
+            return self.out.drops.add("unexpected key");
+        };
+        let bytes = sample.payload().to_bytes();
+        let value = std::str::from_utf8(&bytes)
+            .ok()
+            .filter(|s| s.len() <= 64)
+            .and_then(|s| s.trim().parse::<f64>().ok())
+            .filter(|v| v.is_finite());
+        match value {
+            Some(v) => live.latest[k] = v,
+            None => self.out.drops.add("input not a number"),
+        }
+    }
+
+    /// Live inputs: the next tick uses the latest values.
+    fn sample_inputs(&mut self) {
+        if let Some(live) = &self.live {
+            self.referee.set_next_inputs(&live.latest);
+        }
+    }
+
+    /// Live inputs: tick `t` for each player that reads inputs, with the
+    /// values the tick uses (key and bytes).
+    fn ticks_with_inputs(&self, t: Tick) -> Vec<(String, Vec<u8>)> {
+        let Some(live) = &self.live else {
+            return Vec::new();
+        };
+        let values = self.referee.inputs_at(t.t);
+        live.readers
+            .iter()
+            .map(|(i, which)| {
+                let env = Envelope {
+                    payload: Payload::TickInputs {
+                        t: t.t,
+                        inputs: which.iter().map(|&k| values[k]).collect(),
+                    },
+                    ..tick_envelope(self.run, t)
+                };
+                (self.keys.tick_for(*i), wire::encode(&env))
+            })
+            .collect()
     }
 
     fn on_report(&mut self, i: u32, sample: &Sample) {
@@ -311,6 +397,9 @@ impl Driver {
         self.rows.push(row);
         // The report deadline counts from when the tick goes out.
         let (at, sent) = self.due(k + 1);
+        if k < self.referee.ticks() {
+            self.sample_inputs();
+        }
         match self.referee.next_tick(sent - self.epoch) {
             Err(e) => self.fail(e.into()),
             Ok(None) => {
@@ -339,18 +428,24 @@ impl Driver {
     fn send_tick(&mut self, t: Tick, at: Option<Instant>, sent: Instant) {
         self.tick_sent = sent;
         if let (Some(ticker), Some(at)) = (&self.ticker, at) {
-            let _ = ticker.send((t, at));
+            let _ = ticker.send((t, at, self.ticks_with_inputs(t)));
             return;
         }
         self.publish_tick(t);
     }
 
     fn publish_tick(&mut self, t: Tick) {
-        if let Err(e) = zerr(
+        let mut put = zerr(
             self.tick_pub
                 .put(wire::encode(&tick_envelope(self.run, t)))
                 .wait(),
-        ) {
+        );
+        for (key, bytes) in self.ticks_with_inputs(t) {
+            if put.is_ok() {
+                put = zerr(publish_to(&self.session, key, bytes));
+            }
+        }
+        if let Err(e) = put {
             self.fail(NetError::Publish {
                 who: format!("tick {}", t.k),
                 why: e.to_string(),
@@ -524,13 +619,26 @@ fn wait_until(at: Instant) {
     }
 }
 
+/// A put the way every tick goes: blocking, express.
+fn publish_to(session: &zenoh::Session, key: String, bytes: Vec<u8>) -> zenoh::Result<()> {
+    session
+        .put(key, bytes)
+        .congestion_control(CongestionControl::Block)
+        .express(true)
+        .wait()
+}
+
+/// A tick, its instant, and its copies for players that read live inputs.
+type Due = (Tick, Instant, Vec<(String, Vec<u8>)>);
+
 /// The real-time ticker: publishes each tick at its instant.
 fn ticker(
     publisher: Publisher<'static>,
+    session: zenoh::Session,
     run: u64,
-    ticks: std::sync::mpsc::Receiver<(Tick, Instant)>,
+    ticks: std::sync::mpsc::Receiver<Due>,
 ) {
-    while let Ok((tick, at)) = ticks.recv() {
+    while let Ok((tick, at, with_inputs)) = ticks.recv() {
         wait_until(at);
         if publisher
             .put(wire::encode(&tick_envelope(run, tick)))
@@ -538,6 +646,11 @@ fn ticker(
             .is_err()
         {
             return;
+        }
+        for (key, bytes) in with_inputs {
+            if publish_to(&session, key, bytes).is_err() {
+                return;
+            }
         }
     }
 }
@@ -561,9 +674,12 @@ pub async fn run_coordinator(
         let publisher = zerr(declare(keys.tick()).await)?;
         let (tx, rx) = std::sync::mpsc::channel();
         let run = opts.run;
+        let session = session.clone();
         (
             Some(tx),
-            Some(std::thread::spawn(move || ticker(publisher, run, rx))),
+            Some(std::thread::spawn(move || {
+                ticker(publisher, session, run, rx)
+            })),
         )
     } else {
         (None, None)
@@ -594,6 +710,7 @@ pub async fn run_coordinator(
         last_activity: Instant::now(),
         epoch: Instant::now(),
         session: session.clone(),
+        live: LiveInputs::of(spec.game.as_ref()),
         rows: Vec::with_capacity(1024),
         snapshots: Vec::new(),
         watched: false,
@@ -617,6 +734,16 @@ pub async fn run_coordinator(
             .callback(callback())
             .await,
     )?;
+    // Live inputs: anyone may publish them (docs/inputs.md).
+    let inputs_sub = match spec.game.inputs_live() {
+        true => Some(zerr(
+            session
+                .declare_subscriber(keys.all_inputs())
+                .callback(callback())
+                .await,
+        )?),
+        false => None,
+    };
     let live = session.liveliness();
     let alive_sub = zerr(
         live.declare_subscriber(keys.all_alive_players())
@@ -643,6 +770,7 @@ pub async fn run_coordinator(
     let poisoned = || NetError::Poisoned("the coordinator".into());
     // Stop the callbacks, then drain the rows they queued.
     drop(reports);
+    drop(inputs_sub);
     drop(alive_sub);
     drop(ready_sub);
     let (k, out, ok, why) = {
@@ -710,6 +838,7 @@ async fn supervise(
                     d.out.startup = began.elapsed();
                     info!("all {players} players ready after {:?}", d.out.startup);
                     let now = d.epoch.elapsed();
+                    d.sample_inputs();
                     match d.referee.start(now) {
                         Ok(t) => {
                             d.started = Some(Instant::now());

@@ -28,6 +28,8 @@ pub const REASONS: &[&str] = &[
     "not fault tolerant",
     "bad drop counts",
     "repeat",
+    "input not a number",
+    "bad inputs",
 ];
 
 /// Dropped messages by reason, in a stable order for printing.

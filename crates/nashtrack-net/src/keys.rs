@@ -21,6 +21,23 @@ impl Keys {
     pub fn tick(&self) -> String {
         format!("{}/tick", self.prefix)
     }
+    /// Player `i`'s ticks, carrying the live inputs it reads, in a game
+    /// with live inputs (docs/inputs.md); the others read [`Keys::tick`].
+    pub fn tick_for(&self, i: u32) -> String {
+        format!("{}/tick/{i}", self.prefix)
+    }
+    /// A live input's values, published by anyone (UTF-8 decimal text).
+    pub fn input(&self, name: &str) -> String {
+        format!("{}/input/{name}", self.prefix)
+    }
+    /// Every live input.
+    pub fn all_inputs(&self) -> String {
+        format!("{}/input/*", self.prefix)
+    }
+    /// The input a key of [`Keys::all_inputs`] names.
+    pub fn input_name<'k>(&self, key: &'k str) -> Option<&'k str> {
+        key.strip_prefix(&self.prefix)?.strip_prefix("/input/")
+    }
     /// Stop/abort, published by the coordinator.
     pub fn control(&self) -> String {
         format!("{}/control", self.prefix)
@@ -115,6 +132,8 @@ impl Keys {
         let id = |s: &str| s.parse::<u32>().ok();
         Some(match rest.split('/').collect::<Vec<_>>().as_slice() {
             ["tick"] => Key::Tick,
+            ["tick", i] => Key::TickFor(id(i)?),
+            ["input", _] => Key::Input,
             ["control"] => Key::Control,
             ["row"] => Key::Rows,
             ["status"] => Key::Status,
@@ -134,6 +153,10 @@ impl Keys {
 pub enum Key {
     /// The ticks.
     Tick,
+    /// Player `i`'s ticks, with its live inputs.
+    TickFor(u32),
+    /// A live input's value.
+    Input,
     /// Stop and abort.
     Control,
     /// Completed ticks, for observers.
@@ -166,6 +189,9 @@ mod tests {
         assert_eq!(k.classify(&k.report(4)), Some(Key::Report(4)));
         assert_eq!(k.classify(&k.rows()), Some(Key::Rows));
         assert_eq!(k.classify(&k.status()), Some(Key::Status));
+        assert_eq!(k.classify(&k.tick_for(2)), Some(Key::TickFor(2)));
+        assert_eq!(k.classify(&k.input("bx")), Some(Key::Input));
+        assert_eq!(k.input_name(&k.input("bx")), Some("bx"));
         let fp = nashtrack_core::fingerprint::Fingerprint::of(&nashtrack_core::Settings::paper());
         let key = fp.key();
         assert_eq!(

@@ -67,6 +67,7 @@ fn observe(keys: &Keys, run: u64, sample: &Sample) -> Option<Observed> {
                     Payload::Rejoin { .. } => "rejoin",
                     Payload::Rows { .. } => "rows",
                     Payload::Status(_) => "status",
+                    Payload::TickInputs { .. } => "tick with inputs",
                 }
             )))
         }

@@ -104,6 +104,10 @@ struct Driver {
     /// Iterates for local neighbours, not yet delivered.
     outbox: Vec<(u64, u32, Vec<f64>)>,
     control: mpsc::UnboundedSender<(usize, Control)>,
+    /// A game with live inputs that this player reads: the game (whose
+    /// inputs its cost shares), which inputs, and how many in all. Its
+    /// ticks come on its own key, with their values (docs/inputs.md).
+    live: Option<(Arc<dyn nashtrack_core::Game>, Vec<usize>, usize)>,
 }
 
 impl Driver {
@@ -143,7 +147,13 @@ impl Driver {
                 let _ = self.player.handle_peer_lost(PlayerId(j));
             }
             (
-                Some(k @ (Key::Tick | Key::Control | Key::Iterate(_) | Key::Rejoin(_))),
+                Some(
+                    k @ (Key::Tick
+                    | Key::TickFor(_)
+                    | Key::Control
+                    | Key::Iterate(_)
+                    | Key::Rejoin(_)),
+                ),
                 SampleKind::Put,
             ) => self.on_message(k, sample),
             _ => self.drops.add("unexpected key"),
@@ -222,6 +232,29 @@ impl Driver {
                 // catches up with a tick ahead of it.
                 self.player.handle_tick(k, t).map_err(|r| r.reason())
             }
+            (
+                Key::TickFor(i),
+                Envelope {
+                    sender: COORDINATOR,
+                    k,
+                    payload: Payload::TickInputs { t, inputs },
+                    ..
+                },
+            ) if i == self.id.0 => match &self.live {
+                // The values first: the tick's correction reads them.
+                Some((game, which, all))
+                    if inputs.len() == which.len() && inputs.iter().all(|v| v.is_finite()) =>
+                {
+                    let mut values = vec![f64::NAN; *all];
+                    for (&w, v) in which.iter().zip(&inputs) {
+                        values[w] = *v;
+                    }
+                    game.set_input_values(t, &values);
+                    self.player.handle_tick(k, t).map_err(|r| r.reason())
+                }
+                Some(_) => Err("bad inputs"),
+                None => Err("unexpected payload"),
+            },
             (
                 Key::Control,
                 Envelope {
@@ -347,11 +380,18 @@ impl Host {
     /// send each other.
     fn on_sample(&mut self, sample: &Sample) {
         match self.keys.classify(sample.key_expr().as_str()) {
-            Some(Key::Rejoin(i)) => {
+            Some(Key::Rejoin(i) | Key::TickFor(i)) => {
                 if let Some(&seat) = self.by_id.get(&i) {
                     self.seats[seat].on_sample(sample);
                 }
             }
+            // Players that read live inputs take their ticks from their
+            // own key.
+            Some(Key::Tick) => self
+                .seats
+                .iter_mut()
+                .filter(|d| d.live.is_none())
+                .for_each(|d| d.on_sample(sample)),
             Some(Key::Iterate(j) | Key::AlivePlayer(j)) => {
                 for d in &mut self.seats {
                     if d.neighbours.contains(&j) && !d.local.contains(&j) {
@@ -430,6 +470,12 @@ async fn seat(
         .resending();
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
     let local: BTreeSet<u32> = neighbours.intersection(ids).copied().collect();
+    let live = match spec.game.inputs_live() {
+        true => Some(spec.game.inputs_of(id))
+            .filter(|w| !w.is_empty())
+            .map(|w| (spec.game.clone(), w, spec.game.input_names().len())),
+        false => None,
+    };
     let iterate_pub = match neighbours.len() > local.len() {
         true => Some(zerr(crate::publisher(session, keys.iterate(id.0)).await)?),
         false => None,
@@ -455,6 +501,7 @@ async fn seat(
         report_pub: zerr(crate::publisher(session, keys.report(id.0)).await)?,
         outbox: Vec::new(),
         control: control.clone(),
+        live,
     })
 }
 
@@ -510,8 +557,19 @@ pub async fn run_host(
     // Subscribe first, then announce: a peer that sees our liveliness
     // tokens has also seen these subscriptions (same link, in order).
     let mut subs = Vec::new();
+    let own_ticks: Vec<String> = {
+        let h = host
+            .lock()
+            .map_err(|_| NetError::Poisoned("the host".into()))?;
+        h.seats
+            .iter()
+            .filter(|d| d.live.is_some())
+            .map(|d| keys.tick_for(d.id.0))
+            .collect()
+    };
     for key in [keys.tick(), keys.control()]
         .into_iter()
+        .chain(own_ticks)
         .chain(ids.iter().map(|i| keys.rejoin(i.0)))
         .chain(remote.iter().map(|&j| keys.iterate(j)))
     {

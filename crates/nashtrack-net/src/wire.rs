@@ -81,6 +81,15 @@ pub enum Payload {
     },
     /// How the run is going, for observers (coordinator to watchers).
     Status(nashtrack_core::observe::RunStatus),
+    /// Sampling instant `t_k` with the values of the live inputs this
+    /// player reads, in the order of its inputs (coordinator to one player,
+    /// on its own tick key; docs/inputs.md).
+    TickInputs {
+        /// The sampling instant.
+        t: f64,
+        /// The inputs' values.
+        inputs: Vec<f64>,
+    },
 }
 
 /// Why bytes were not accepted as a message.

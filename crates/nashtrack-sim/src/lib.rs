@@ -67,6 +67,9 @@ pub enum SimError {
     /// A state machine took an input that no honest process sends.
     #[error("a state machine accepted a hostile input: {0}")]
     AdversaryAccepted(String),
+    /// Live inputs are published while a networked run goes.
+    #[error("`inputs = live` reads values published during a networked run (launch, coordinator); the simulator reads a recording: --inputs FILE.csv (docs/inputs.md)")]
+    LiveInputs,
 }
 
 /// What a driver calls back with after each trace row.
@@ -186,6 +189,9 @@ enum Outgoing {
 impl Simulation {
     /// A lossless lockstep simulation of `spec`.
     pub fn new(spec: &RunSpec) -> Result<Self, SimError> {
+        if spec.game.inputs_live() {
+            return Err(SimError::LiveInputs);
+        }
         let players: Vec<Player> = spec.ids().map(|i| spec.player(i)).collect();
         let neighbours = spec
             .ids()

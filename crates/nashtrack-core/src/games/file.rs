@@ -464,6 +464,23 @@ impl FileGame {
         &self.inputs
     }
 
+    /// The same game with live inputs (`--inputs live`, docs/inputs.md):
+    /// their values are set per tick by the driver, from what is published
+    /// on the run's `input/<name>` keys.
+    pub fn with_live_inputs(&self) -> Result<FileGame, GameFileError> {
+        if self.inputs.is_empty() {
+            return Err(GameFileError {
+                file: self.file.clone(),
+                what: "`--inputs live`: the game has no [[input]], so there is nothing to read"
+                    .into(),
+            });
+        }
+        let mut g = self.clone();
+        g.inputs = Arc::new(self.inputs.live());
+        g.reset_referee();
+        Ok(g)
+    }
+
     /// The same game holding only player `i`'s cost: what a player process
     /// keeps after loading the file.
     pub fn only(&self, i: PlayerId) -> FileGame {
@@ -882,6 +899,20 @@ impl Game for FileGame {
 
     fn input_values(&self, t: f64, out: &mut [f64]) {
         self.inputs.values_at(t, out, &mut Vec::new());
+    }
+
+    fn inputs_live(&self) -> bool {
+        self.inputs.is_live()
+    }
+
+    fn set_input_values(&self, t: f64, values: &[f64]) {
+        self.inputs.set_live(t, values);
+    }
+
+    fn inputs_of(&self, i: PlayerId) -> Vec<usize> {
+        (0..self.inputs.len())
+            .filter(|&k| self.inputs.declared[k].players.contains(&i.index()))
+            .collect()
     }
 }
 
