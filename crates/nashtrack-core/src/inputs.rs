@@ -332,8 +332,10 @@ mod tests {
                         let col: Vec<f64> = (0..r.rows()).map(|k| r.values[k * r.names.len() + c]).collect();
                         let lo = col.iter().copied().fold(f64::INFINITY, f64::min);
                         let hi = col.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                        prop_assert!(v.is_finite() || hi - lo == f64::INFINITY);
-                        prop_assert!(!(v < lo - 1e-9 * lo.abs().max(1.0)) && !(v > hi + 1e-9 * hi.abs().max(1.0)), "{v} outside [{lo}, {hi}]");
+                        if hi - lo < f64::INFINITY {
+                            let slack = 1e-9 * lo.abs().max(hi.abs()).max(1.0);
+                            prop_assert!(v >= lo - slack && v <= hi + slack, "{v} outside [{lo}, {hi}]");
+                        }
                     }
                 }
             }

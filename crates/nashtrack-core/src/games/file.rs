@@ -443,7 +443,7 @@ impl FileGame {
             )));
         }
         let mut g = self.clone();
-        g.inputs = Arc::new(self.inputs.recorded(rec).map_err(|e| bad(e))?);
+        g.inputs = Arc::new(self.inputs.recorded(rec).map_err(&bad)?);
         g.reset_referee();
         if g.costs_held() == g.shape.players {
             let rec = g.inputs.recording().map(|r| r.span()).unwrap_or((0.0, 0.0));
