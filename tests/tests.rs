@@ -3254,7 +3254,7 @@ fn live_inputs_from_an_outside_client_move_the_equilibrium_within_a_tick() {
     let json = tmp("live-inputs.json");
     let base = free_base_port(8);
     let run_id = 0x1d5u64;
-    let mut child = Command::new(BIN)
+    let child = Command::new(BIN)
         .args([
             "launch",
             &game,

@@ -57,7 +57,7 @@ impl Fingerprint {
             text(f.scenario),
             s.game
                 .as_ref()
-                .map(|g| match &g.inputs {
+                .map(|g| match g.inputs.as_deref() {
                     None => format!("{:016x}", fnv(g.text.as_bytes())),
                     // The recording is part of the game.
                     Some((_, rec)) => {

@@ -132,7 +132,7 @@ impl RunFile {
             inputs: s
                 .game
                 .as_ref()
-                .and_then(|g| g.inputs.as_ref().map(|(p, _)| p.clone())),
+                .and_then(|g| g.inputs.as_ref().map(|b| b.0.clone())),
             graph: Some(s.graph.name()),
             players: Some(s.players),
             dim: Some(s.dim),
@@ -237,11 +237,11 @@ impl RunFile {
             s.dim = shape.dim;
             let inputs = match &self.inputs {
                 None => None,
-                Some(p) if p == crate::settings::LIVE => Some((p.clone(), String::new())),
-                Some(p) => Some((
+                Some(p) if p == crate::settings::LIVE => Some(Box::new((p.clone(), String::new()))),
+                Some(p) => Some(Box::new((
                     p.clone(),
                     read(p).map_err(|e| ConfigError::GameFile(format!("{p}: {e}")))?,
-                )),
+                ))),
             };
             s.game = Some(crate::settings::GameText {
                 path: path.clone(),

@@ -154,11 +154,11 @@ impl Settings {
             Some(g) => {
                 let mut game = crate::games::file::FileGame::parse(&g.path, &g.text)
                     .map_err(|e| ConfigError::GameFile(e.to_string()))?;
-                if g.inputs.as_ref().is_some_and(|(p, _)| p == LIVE) {
+                if g.inputs.as_ref().is_some_and(|b| b.0 == LIVE) {
                     game = game
                         .with_live_inputs()
                         .map_err(|e| ConfigError::GameFile(e.to_string()))?;
-                } else if let Some((path, text)) = &g.inputs {
+                } else if let Some((path, text)) = g.inputs.as_deref() {
                     let rec = crate::inputs::Recording::parse(path, text)
                         .map_err(ConfigError::GameFile)?;
                     game = game
@@ -332,7 +332,7 @@ pub struct GameText {
     /// A recording of its inputs (`--inputs FILE.csv`, docs/inputs.md):
     /// its path and text. It belongs to the game: the fingerprint counts
     /// it with the game's text.
-    pub inputs: Option<(String, String)>,
+    pub inputs: Option<Box<(String, String)>>,
 }
 
 /// `inputs = "live"`: the game's inputs are published while the run goes
