@@ -37,6 +37,10 @@ pub const COORDINATOR_USER: &str = "coordinator";
 /// to the run and nothing else.
 pub const WATCHER_USER: &str = "watcher";
 
+/// The user name that may publish a run's live inputs (docs/inputs.md):
+/// `input/<name>` and nothing else.
+pub const INPUTS_USER: &str = "inputs";
+
 /// Where a run's secrets live: `dictionary` (every `user:password`) and
 /// one `<user>.cred` file per process (its own `user:password`).
 #[derive(Clone, Debug)]
@@ -95,7 +99,7 @@ impl Secrets {
         let ca = RunCa::new()?;
         write_private(&secrets.ca(), &ca.cert.pem())?;
         let mut dictionary = String::new();
-        let users = [COORDINATOR_USER, WATCHER_USER]
+        let users = [COORDINATOR_USER, WATCHER_USER, INPUTS_USER]
             .into_iter()
             .map(String::from)
             .chain((0..players as u32).map(player_user));
@@ -262,8 +266,9 @@ pub fn acl_json5(run: u64, players: usize) -> String {
             q(format!("{}/**", keys.prefix()))
         ),
         format!(
-            r#"{{ id: "from-coordinator", messages: ["put"], flows: ["ingress"], permission: "allow", key_exprs: [{}, {}, {}, {}, {}] }}"#,
+            r#"{{ id: "from-coordinator", messages: ["put"], flows: ["ingress"], permission: "allow", key_exprs: [{}, {}, {}, {}, {}, {}] }}"#,
             q(keys.tick()),
+            q(format!("{}/tick/*", keys.prefix())),
             q(keys.control()),
             q(format!("{}/rejoin/*", keys.prefix())),
             q(keys.rows()),
@@ -272,6 +277,10 @@ pub fn acl_json5(run: u64, players: usize) -> String {
         format!(
             r#"{{ id: "token-coordinator", messages: ["liveliness_token"], flows: ["ingress"], permission: "allow", key_exprs: [{}] }}"#,
             q(keys.alive_coordinator_any())
+        ),
+        format!(
+            r#"{{ id: "from-inputs", messages: ["put"], flows: ["ingress"], permission: "allow", key_exprs: [{}] }}"#,
+            q(keys.all_inputs())
         ),
     ];
     let mut subjects = vec![
@@ -289,11 +298,16 @@ pub fn acl_json5(run: u64, players: usize) -> String {
             r#"{{ id: "observers", usernames: [{}] }}"#,
             q(WATCHER_USER.into())
         ),
+        format!(
+            r#"{{ id: "inputs", usernames: [{}] }}"#,
+            q(INPUTS_USER.into())
+        ),
     ];
     let mut policies = vec![
         r#"{ rules: ["declare", "send"], subjects: ["members", "observers"] }"#.to_string(),
         r#"{ rules: ["from-coordinator", "token-coordinator"], subjects: ["coordinator"] }"#
             .to_string(),
+        r#"{ rules: ["from-inputs"], subjects: ["inputs"] }"#.to_string(),
     ];
     for i in 0..players as u32 {
         rules.push(format!(
@@ -375,10 +389,18 @@ mod tests {
         assert_eq!(u, "player-2");
         assert_eq!(p.len(), 32);
         let dict = std::fs::read_to_string(s.dictionary()).unwrap();
-        assert_eq!(dict.lines().count(), 5);
+        // The coordinator, the watcher, the inputs' publisher, 3 players.
+        assert_eq!(dict.lines().count(), 6);
         assert!(dict.contains(&format!("player-2:{p}")));
         assert_eq!(mode(&dir), 0o700);
-        for user in ["coordinator", "watcher", "player-0", "player-2", "router"] {
+        for user in [
+            "coordinator",
+            "watcher",
+            "inputs",
+            "player-0",
+            "player-2",
+            "router",
+        ] {
             let t = s.tls(user);
             assert!(std::fs::read_to_string(&t.cert)
                 .unwrap()
