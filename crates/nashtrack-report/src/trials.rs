@@ -96,9 +96,18 @@ impl Grid {
     /// concatenated in file order (so predictors with different rounds can
     /// be compared at the same exchanges per tick in one file).
     pub fn parse(text: &str) -> Result<Grid, TrialsError> {
+        Grid::parse_with_inputs(text, None)
+    }
+
+    /// As [`Grid::parse`], every point reading the game's inputs from
+    /// `inputs` (`trials --inputs FILE.csv`, over the file's own key).
+    pub fn parse_with_inputs(text: &str, inputs: Option<&str>) -> Result<Grid, TrialsError> {
         let mut table: toml::Table = text
             .parse()
             .map_err(|e| TrialsError::Toml(format!("{e}")))?;
+        if let Some(p) = inputs {
+            table.insert("inputs".into(), toml::Value::String(p.to_string()));
+        }
         let Some(subs) = table.remove("grid") else {
             return Grid::expand(table, 0);
         };

@@ -144,6 +144,10 @@ pub enum Command {
         /// Grid file: run-file keys, any value a list; `seeds = [..]`.
         #[arg(long)]
         config: PathBuf,
+        /// Every point reads the game file's inputs from this recording
+        /// (docs/inputs.md), over the grid file's `inputs`.
+        #[arg(long, value_name = "FILE.csv")]
+        inputs: Option<String>,
         /// CSV to write (appended to when it holds rows already).
         #[arg(long, default_value = "trials.csv")]
         out: PathBuf,

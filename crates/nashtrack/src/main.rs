@@ -191,11 +191,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Plot { traces, out } => plot(&traces, &out),
         Command::Trials {
             config,
+            inputs,
             out,
             summary,
             threads,
             best_over,
-        } => trials(&config, &out, summary.as_deref(), threads, &best_over),
+        } => trials(
+            &config,
+            inputs.as_deref(),
+            &out,
+            summary.as_deref(),
+            threads,
+            &best_over,
+        ),
         Command::Predictors => {
             for (name, what) in nashtrack_core::predictor::CATALOGUE {
                 println!("{name:<12} {what}");
@@ -323,6 +331,7 @@ fn reproduce(dir: &std::path::Path, quick: bool) -> anyhow::Result<()> {
 
 fn trials(
     config: &std::path::Path,
+    inputs: Option<&str>,
     out: &std::path::Path,
     summary: Option<&std::path::Path>,
     threads: Option<usize>,
@@ -333,7 +342,8 @@ fn trials(
     use std::sync::Arc;
     let text = args::read_text(config)
         .map_err(|e| anyhow::anyhow!("grid file {}: {e}", config.display()))?;
-    let grid = trials::Grid::parse(&text).with_context(|| format!("{}", config.display()))?;
+    let grid = trials::Grid::parse_with_inputs(&text, inputs)
+        .with_context(|| format!("{}", config.display()))?;
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
