@@ -1034,6 +1034,11 @@ mod flood {
                 .map(|(k, n)| (k.clone(), n.as_u64().unwrap()))
                 .collect()
         };
+        // A tick the flood held up past --repeat-after was sent again, and
+        // each of the 5 players answered with its report and its last two
+        // iterates (to 2 neighbours each): copies that land as repeat or
+        // stale on top of what the flood sent (docs/protocol.md, "Repeats").
+        let repeated = report["repeated_ticks"].as_u64().unwrap();
         let coordinator = counted(&report["dropped_coordinator"]);
         let mut players: BTreeMap<String, u64> = BTreeMap::new();
         for p in report["dropped_players"].as_array().unwrap() {
@@ -1047,6 +1052,10 @@ mod flood {
         ] {
             let mut want: BTreeMap<String, u64> =
                 want.iter().map(|(k, n)| (k.to_string(), *n)).collect();
+            let answers = match who {
+                "coordinator" => 5 * repeated,
+                _ => 5 * 2 * 2 * repeated,
+            };
             let replays = want.remove("replay").unwrap_or(0);
             let want_stale = want.remove("stale").unwrap_or(0);
             let mut got = got.clone();
@@ -1055,10 +1064,10 @@ mod flood {
                 + got.remove("stale").unwrap_or(0)
                 + got.remove("repeat").unwrap_or(0);
             assert_eq!(got, want, "{who}: drops by reason\n{summary}");
-            assert_eq!(
-                stale_or_dup,
-                want_stale + replays,
-                "{who}: stale and duplicate\n{summary}"
+            let sent = want_stale + replays;
+            assert!(
+                (sent..=sent + answers).contains(&stale_or_dup),
+                "{who}: stale, duplicate and repeat: {stale_or_dup}, sent {sent} (+ up to {answers} answers to repeated ticks)\n{summary}"
             );
         }
         // Every kind went out PER_KIND times (replays: PER_KIND in all).

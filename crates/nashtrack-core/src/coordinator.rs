@@ -177,13 +177,17 @@ pub struct Coordinator {
     /// Repeat a tick whose reports are overdue this long after it was
     /// issued or last repeated ([`Coordinator::with_repeats`]).
     repeat_after: Option<Duration>,
-    /// When the current tick was last repeated.
-    repeated_at: Option<Duration>,
+    /// When the current tick was last repeated, and the wait before its
+    /// next repeat (doubling from `repeat_after`).
+    repeated_at: Option<(Duration, Duration)>,
     /// The latest tick repeated.
     repeated: Option<u64>,
     /// Ticks repeated, and reports that came twice.
     repeats: Repeats,
 }
+
+/// The longest wait between two repeats of one tick.
+pub const REPEAT_WAIT_MAX: Duration = Duration::from_secs(60);
 
 /// How often messages were sent again ([`Coordinator::with_repeats`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -245,7 +249,8 @@ impl Coordinator {
     }
 
     /// Repeats a tick whose reports are not all in `after` it was issued,
-    /// and again every `after` (docs/protocol.md, "Repeats"): the players,
+    /// then after twice as long again, and so on, up to
+    /// [`REPEAT_WAIT_MAX`] between repeats (docs/protocol.md, "Repeats"): the players,
     /// made with [`crate::Player::resending`], answer with their latest
     /// messages. A message lost in the network (routers that had not yet
     /// computed their routes lost the first reports of a three-site run)
@@ -289,11 +294,14 @@ impl Coordinator {
     pub fn poll_repeat(&mut self, now: Duration) -> Option<Tick> {
         let after = self.repeat_after?;
         let tick = self.current?;
-        let since = self.repeated_at.unwrap_or(self.issued_at);
-        if self.missing == 0 || now.saturating_sub(since) < after {
+        let (since, wait) = self.repeated_at.unwrap_or((self.issued_at, after));
+        if self.missing == 0 || now.saturating_sub(since) < wait {
             return None;
         }
-        self.repeated_at = Some(now);
+        // Each repeat of a tick waits twice as long as the one before: a
+        // tick that is merely slow (a loaded machine, a thousand players)
+        // is repeated a few times, not every `after`.
+        self.repeated_at = Some((now, wait.saturating_mul(2).min(REPEAT_WAIT_MAX)));
         self.repeated = Some(tick.k);
         self.repeats.ticks += 1;
         Some(tick)

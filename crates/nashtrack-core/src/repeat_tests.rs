@@ -223,3 +223,29 @@ fn a_repeat_is_answered_with_the_report_and_the_two_latest_iterates() {
     while q.poll_transmit().is_some() {}
     assert_eq!(q.handle_tick(0, 0.0), Err(Rejected::Stale { k: 0, s: 0 }));
 }
+
+#[test]
+fn a_tick_is_repeated_after_ever_longer_waits_and_not_once_its_reports_are_in() {
+    let spec = Settings::paper().validate().unwrap();
+    let mut c = spec
+        .coordinator()
+        .unwrap()
+        .with_repeats(Some(Duration::from_secs(1)));
+    let s = Duration::from_secs;
+    c.start(s(10)).unwrap();
+    let repeats: Vec<u64> = (10..40)
+        .filter(|&t| c.poll_repeat(s(t)).is_some())
+        .collect();
+    // 1 s after the tick, then 2, 4, 8 and 16 s after the repeat before.
+    assert_eq!(repeats, vec![11, 13, 17, 25]);
+    assert_eq!(c.repeats().ticks, 4);
+    for i in spec.ids() {
+        let x = spec.player(i).estimate().to_vec();
+        c.handle_report(i, 0, &x).unwrap();
+    }
+    assert_eq!(c.poll_repeat(s(1000)), None, "every report is in");
+    // The next tick starts from the first wait again.
+    c.next_tick(s(1000)).unwrap();
+    assert_eq!(c.poll_repeat(s(1000) + Duration::from_millis(999)), None);
+    assert!(c.poll_repeat(s(1001)).is_some());
+}

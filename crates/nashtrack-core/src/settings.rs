@@ -151,29 +151,7 @@ impl Settings {
             "an integer in 0..=9223372036854775807",
         )?;
         let file_game = match &self.game {
-            Some(g) => {
-                let mut game = crate::games::file::FileGame::parse(&g.path, &g.text)
-                    .map_err(|e| ConfigError::GameFile(e.to_string()))?;
-                if g.inputs.as_ref().is_some_and(|b| b.0 == LIVE) {
-                    game = game
-                        .with_live_inputs()
-                        .map_err(|e| ConfigError::GameFile(e.to_string()))?;
-                } else if let Some((path, text)) = g.inputs.as_deref() {
-                    let rec = crate::inputs::Recording::parse(path, text)
-                        .map_err(ConfigError::GameFile)?;
-                    game = game
-                        .with_recording(Arc::new(rec))
-                        .map_err(|e| ConfigError::GameFile(e.to_string()))?;
-                }
-                let shape = crate::game::Game::shape(&game);
-                if (shape.players, shape.dim) != (self.players, self.dim) {
-                    return Err(ConfigError::GameFile(format!(
-                        "{} defines {} players of dimension {}, the settings say {} of {}",
-                        g.path, shape.players, shape.dim, self.players, self.dim
-                    )));
-                }
-                Some(Arc::new(game) as Arc<dyn Game>)
-            }
+            Some(g) => Some(self.file_game(g)?),
             None => None,
         };
         if let Some(fixed) = self.scenario.fixed_dim().filter(|_| file_game.is_none()) {
@@ -233,6 +211,27 @@ impl Settings {
             custom_game: None,
             custom_predictor: None,
         })
+    }
+
+    /// The game of file `g`, with its inputs' recording or live values,
+    /// checked against the settings' players and dimension.
+    fn file_game(&self, g: &GameText) -> Result<Arc<dyn Game>, ConfigError> {
+        let file = |e: crate::games::file::GameFileError| ConfigError::GameFile(e.to_string());
+        let mut game = crate::games::file::FileGame::parse(&g.path, &g.text).map_err(file)?;
+        if g.inputs.as_ref().is_some_and(|b| b.0 == LIVE) {
+            game = game.with_live_inputs().map_err(file)?;
+        } else if let Some((path, text)) = g.inputs.as_deref() {
+            let rec = crate::inputs::Recording::parse(path, text).map_err(ConfigError::GameFile)?;
+            game = game.with_recording(Arc::new(rec)).map_err(file)?;
+        }
+        let shape = crate::game::Game::shape(&game);
+        if (shape.players, shape.dim) != (self.players, self.dim) {
+            return Err(ConfigError::GameFile(format!(
+                "{} defines {} players of dimension {}, the settings say {} of {}",
+                g.path, shape.players, shape.dim, self.players, self.dim
+            )));
+        }
+        Ok(Arc::new(game))
     }
 
     /// Validates the settings for a game of your own (a type of yours

@@ -619,6 +619,19 @@ fn wait_until(at: Instant) {
     }
 }
 
+/// Starts the real-time ticker thread with a publisher of its own.
+async fn spawn_ticker(
+    session: &zenoh::Session,
+    keys: &Keys,
+    run: u64,
+) -> anyhow::Result<(std::sync::mpsc::Sender<Due>, std::thread::JoinHandle<()>)> {
+    let publisher = zerr(crate::publisher(session, keys.tick()).await)?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let session = session.clone();
+    let thread = std::thread::spawn(move || ticker(publisher, session, run, rx));
+    Ok((tx, thread))
+}
+
 /// A put the way every tick goes: blocking, express.
 fn publish_to(session: &zenoh::Session, key: String, bytes: Vec<u8>) -> zenoh::Result<()> {
     session
@@ -670,19 +683,12 @@ pub async fn run_coordinator(
     let declare = |key: String| crate::publisher(session, key);
     let tick_pub = zerr(declare(keys.tick()).await)?;
     let control_pub = zerr(declare(keys.control()).await)?;
-    let (ticker_tx, ticker_thread) = if opts.realtime {
-        let publisher = zerr(declare(keys.tick()).await)?;
-        let (tx, rx) = std::sync::mpsc::channel();
-        let run = opts.run;
-        let session = session.clone();
-        (
-            Some(tx),
-            Some(std::thread::spawn(move || {
-                ticker(publisher, session, run, rx)
-            })),
-        )
-    } else {
-        (None, None)
+    let (ticker_tx, ticker_thread) = match opts.realtime {
+        true => {
+            let (tx, thread) = spawn_ticker(session, &keys, opts.run).await?;
+            (Some(tx), Some(thread))
+        }
+        false => (None, None),
     };
     let (control_tx, control) = mpsc::unbounded_channel();
     let fingerprint = Fingerprint::of_spec(spec);

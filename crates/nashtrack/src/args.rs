@@ -377,7 +377,8 @@ pub struct TickArgs {
     #[arg(long, default_value_t = 30.0)]
     pub tick_timeout: f64,
     /// Send a tick again when its reports are this many seconds overdue,
-    /// and again as long as they are; each player answers with its latest
+    /// then after twice as long, and so on (up to 60 s between repeats)
+    /// while they are; each player answers with its latest
     /// messages, so one lost in the network delays the tick instead of
     /// stalling the run (docs/protocol.md, "Repeats").
     #[arg(long, default_value_t = 1.0)]
