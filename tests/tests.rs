@@ -578,7 +578,7 @@ mod flood {
     use super::forge::{envelope, Payload, COORDINATOR};
 
     pub const PER_KIND: u64 = 10_000;
-    const VERSION: u16 = 3;
+    const VERSION: u16 = 4;
     const TICKS: u64 = 5000;
     const H: f64 = 0.004;
     const EXTREME: [u64; 4] = [1 << 63, (1 << 63) + 1, u64::MAX, u64::MAX - 1];
@@ -2870,6 +2870,7 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
                 own: vec![],
                 target: vec![],
                 sets: vec![],
+                inputs: vec![],
             };
             forged_rows
                 .put(env(COORDINATOR, Payload::Rows { rows: vec![row] }))

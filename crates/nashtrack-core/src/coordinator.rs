@@ -712,6 +712,11 @@ impl Coordinator {
             own,
             target,
             sets: self.plane_sets(row.t),
+            inputs: row
+                .inputs
+                .as_deref()
+                .map(<[f64]>::to_vec)
+                .unwrap_or_default(),
         }
     }
 

@@ -59,6 +59,9 @@ pub struct Snapshot {
     pub target: Vec<f64>,
     /// 2-D constrained games: every player's local sets at `t_k`.
     pub sets: Vec<PlaneSet>,
+    /// A game with inputs: their values at this tick, in the order of
+    /// [`RunStatus::inputs`] (docs/inputs.md).
+    pub inputs: Vec<f64>,
 }
 
 /// One player's local set in the plane, at one instant (what the watch
@@ -179,7 +182,12 @@ pub struct RunStatus {
     pub player_drops: Vec<u64>,
     /// Players lost now.
     pub lost: Vec<u32>,
+    /// The names of the game's inputs (docs/inputs.md).
+    pub inputs: Vec<String>,
 }
+
+/// The most inputs a watcher shows.
+pub const MAX_INPUTS: usize = 64;
 
 /// What a watcher observes.
 #[derive(Clone, Debug, PartialEq)]
@@ -336,6 +344,9 @@ pub struct State {
     pub players: Vec<PlayerLine>,
     /// Observations refused as malformed.
     pub rejected: u64,
+    /// A game with inputs: each one's name and its value at the latest
+    /// tick (docs/inputs.md).
+    pub inputs: Vec<(String, f64)>,
     /// Something the person watching should know (e.g. the run cannot be
     /// reached).
     pub notice: Option<String>,
@@ -454,6 +465,13 @@ impl View {
         }
         if !s.own.iter().chain(&s.target).all(|v| v.is_finite()) {
             return Err(Refused::Invalid("a row's strategies are not finite"));
+        }
+        let inputs = self
+            .status
+            .as_ref()
+            .map_or(MAX_INPUTS, |st| st.inputs.len());
+        if s.inputs.len() > inputs || !s.inputs.iter().all(|v| v.is_finite()) {
+            return Err(Refused::Invalid("a row's inputs are not the run's"));
         }
         let n = self.players_known().unwrap_or(MAX_PLAYERS);
         if s.own.len() / 2 > n
@@ -582,9 +600,13 @@ impl View {
             p.drops = d;
             p.alive = !s.lost.contains(&p.id);
         }
+        if s.inputs.len() > MAX_INPUTS {
+            return Err(Refused::Invalid("a status with too many inputs"));
+        }
         self.status = Some(RunStatus {
             game: cap(s.game),
             settings: cap(s.settings),
+            inputs: s.inputs.into_iter().map(cap).collect(),
             ..s
         });
         Ok(())
@@ -649,6 +671,15 @@ impl View {
             coordinator_drops: st.map_or(0, |s| s.coordinator_drops),
             players: self.players.clone(),
             rejected: self.rejected,
+            inputs: match (st, row) {
+                (Some(st), Some(r)) => st
+                    .inputs
+                    .iter()
+                    .cloned()
+                    .zip(r.inputs.iter().copied())
+                    .collect(),
+                _ => Vec::new(),
+            },
             notice,
         }
     }
@@ -710,6 +741,7 @@ mod tests {
             own: vec![k as f64, 0.0, 0.0, k as f64],
             target: vec![1.0, 1.0, 2.0, 2.0],
             sets: Vec::new(),
+            inputs: Vec::new(),
         }
     }
 
@@ -731,10 +763,32 @@ mod tests {
             coordinator_drops: 0,
             player_drops: vec![0; players as usize],
             lost: vec![],
+            inputs: vec![],
         }
     }
 
     const NOW: Duration = Duration::from_secs(1);
+
+    #[test]
+    fn a_game_s_inputs_are_shown_by_name_and_rows_with_others_refused() {
+        let mut v = View::new("run 1", Duration::ZERO);
+        let mut st = status(2);
+        st.inputs = vec!["bx".into(), "by".into()];
+        v.handle(Observation::Status(st), NOW).unwrap();
+        let mut r = row(0);
+        r.inputs = vec![12.5, 10.0];
+        v.handle(Observation::Rows(vec![r]), NOW).unwrap();
+        assert_eq!(
+            v.state(NOW).inputs,
+            vec![("bx".to_string(), 12.5), ("by".to_string(), 10.0)]
+        );
+        for bad in [vec![1.0, 2.0, 3.0], vec![f64::NAN, 1.0]] {
+            let mut r = row(1);
+            r.inputs = bad;
+            assert!(v.handle(Observation::Rows(vec![r]), NOW).is_err());
+        }
+        assert_eq!(v.state(NOW).k, Some(0), "the refused rows changed nothing");
+    }
 
     #[test]
     fn the_curve_is_thinned_and_pages_get_only_what_is_new() {

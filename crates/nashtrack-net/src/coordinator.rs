@@ -514,6 +514,7 @@ impl Watch {
                 coordinator_drops: 0,
                 player_drops: Vec::new(),
                 lost: Vec::new(),
+                inputs: spec.game.input_names(),
             },
             run: opts.run,
             last_status: Mutex::new(None),

@@ -186,6 +186,7 @@ mod tests {
             coordinator_drops: 0,
             player_drops: vec![0; players as usize],
             lost: vec![],
+            inputs: vec![],
         }
     }
 

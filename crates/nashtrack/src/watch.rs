@@ -188,6 +188,7 @@ async fn replay(w: &Watched, rows: Vec<nashtrack_core::Row>, speed: f64) {
                 own: Vec::new(),
                 target: Vec::new(),
                 sets: Vec::new(),
+                inputs: Vec::new(),
             });
         }
         if !batch.is_empty() {
