@@ -3355,24 +3355,36 @@ fn live_inputs_from_an_outside_client_move_the_equilibrium_within_a_tick() {
         &plain,
     );
     let plain = std::fs::read_to_string(&plain).unwrap();
-    let plain_last: f64 = plain
+    let plain_rows: Vec<Vec<f64>> = plain
         .lines()
-        .last()
-        .unwrap()
-        .split(',')
-        .nth(xstar)
-        .unwrap()
-        .parse()
-        .unwrap();
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    let plain_last = plain_rows.last().unwrap();
     assert!(
-        (last[xstar] - plain_last).abs() > 1.0,
-        "x* did not move: {} vs {plain_last}",
-        last[xstar]
+        (last[xstar] - plain_last[xstar]).abs() > 1.0,
+        "x* did not move: {} vs {}",
+        last[xstar],
+        plain_last[xstar]
     );
     // The first tick that used bx = 30 already has its x*: the referee
     // and the players read the same value at the same tick.
     let first = rows.iter().position(|r| r[bx] == 30.0).unwrap();
     assert!(first > 0 && (rows[first][xstar] - rows[first - 1][xstar]).abs() > 1.0);
+    // Until then the run is the default game's, to the bit; from then on
+    // the players' own costs read bx = 30 and their strategies leave the
+    // default game's (player 0's own x-coordinate, x_0_0).
+    assert_eq!(
+        trace.lines().skip(1).take(first).collect::<Vec<_>>(),
+        plain.lines().skip(1).take(first).collect::<Vec<_>>()
+    );
+    let own = col("x_0_0");
+    assert!(
+        last[own] - plain_last[own] > 0.5,
+        "player 0 did not follow the target: {} vs {}",
+        last[own],
+        plain_last[own]
+    );
     let o = outcome(&json);
     assert_eq!(
         o["dropped_coordinator"]["input not a number"].as_u64(),
