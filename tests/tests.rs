@@ -3264,21 +3264,18 @@ fn live_inputs_from_an_outside_client_move_the_equilibrium_within_a_tick() {
     let json = tmp("live-inputs.json");
     let base = free_base_port(8);
     let run_id = 0x1d5u64;
+    let settings = [
+        "--h=0.05",
+        "--ticks=100",
+        "--eps=0.05",
+        "--tau=10",
+        "--q=20",
+        "--trace-strategies",
+    ];
     let child = Command::new(BIN)
-        .args([
-            "launch",
-            &game,
-            "--inputs=live",
-            "--realtime",
-            "--h=0.05",
-            "--ticks=100",
-            "--eps=0.05",
-            "--tau=10",
-            "--q=20",
-            "--trace-strategies",
-            &format!("--run-id={run_id}"),
-            &format!("--base-port={base}"),
-        ])
+        .args(["launch", &game, "--inputs=live", "--realtime"])
+        .args(settings)
+        .args([format!("--run-id={run_id}"), format!("--base-port={base}")])
         .arg("--out")
         .arg(&out)
         .arg(format!("--summary-json={}", json.display()))
@@ -3342,18 +3339,9 @@ fn live_inputs_from_an_outside_client_move_the_equilibrium_within_a_tick() {
     // The referee's x*(t) with bx = 30 is not the default game's: the
     // run where nothing is published.
     let plain = tmp("live-inputs-plain.csv");
-    sim(
-        &[
-            &format!("--game={examples}/games/robots-targets.toml"),
-            "--h=0.05",
-            "--ticks=100",
-            "--eps=0.05",
-            "--tau=10",
-            "--q=20",
-            "--trace-strategies",
-        ],
-        &plain,
-    );
+    let mut args = vec![game.as_str()];
+    args.extend(settings);
+    sim(&args, &plain);
     let plain = std::fs::read_to_string(&plain).unwrap();
     let plain_rows: Vec<Vec<f64>> = plain
         .lines()

@@ -591,19 +591,7 @@ mod tests {
         Ok(rows)
     }
 
-    /// Rows compared to the bit.
-    fn bits(rows: &[Row]) -> Vec<[u64; 4]> {
-        rows.iter()
-            .map(|r| {
-                [
-                    r.k,
-                    r.t.to_bits(),
-                    r.tracking_error.to_bits(),
-                    r.consensus_error.to_bits(),
-                ]
-            })
-            .collect()
-    }
+    use crate::row_bits as bits;
 
     #[test]
     fn a_seeded_adversary_is_refused_for_every_reason_and_changes_no_row() {

@@ -26,18 +26,7 @@ fn spec(recording: Option<&str>, run: &str) -> RunSpec {
         .unwrap()
 }
 
-fn bits(rows: &[Row]) -> Vec<[u64; 4]> {
-    rows.iter()
-        .map(|r| {
-            [
-                r.k,
-                r.t.to_bits(),
-                r.tracking_error.to_bits(),
-                r.consensus_error.to_bits(),
-            ]
-        })
-        .collect()
-}
+use crate::row_bits as bits;
 
 #[test]
 fn a_recording_of_the_default_at_every_tick_gives_the_default_s_rows_to_the_bit() {

@@ -710,6 +710,21 @@ pub fn run_rows(spec: &RunSpec) -> Result<Vec<Row>, SimError> {
     Ok(rows)
 }
 
+/// Rows compared to the bit: tick, instant and both errors.
+#[cfg(test)]
+pub(crate) fn row_bits(rows: &[Row]) -> Vec<[u64; 4]> {
+    rows.iter()
+        .map(|r| {
+            [
+                r.k,
+                r.t.to_bits(),
+                r.tracking_error.to_bits(),
+                r.consensus_error.to_bits(),
+            ]
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod constrained_tests;
 #[cfg(test)]
