@@ -890,3 +890,40 @@ async fn supervise(
     };
     Ok(failure)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nashtrack_core::games::file::FileGame;
+    use nashtrack_core::Game;
+
+    /// Only the players an input lists receive it: the coordinator sends
+    /// its values on their own tick keys and to no one else, and a player
+    /// that reads none takes the plain tick.
+    #[test]
+    fn only_the_players_an_input_lists_are_sent_its_values() {
+        let text = "players = 3\n\
+            [[input]]\nname = \"s\"\nplayers = [0, 2]\n\
+            [[input]]\nname = \"u\"\nplayers = [2]\ndefault = \"t\"\n\
+            [[cost]]\nplayer = 0\nJ = \"0.5*(x0 - s)^2\"\n\
+            [[cost]]\nplayer = 1\nJ = \"0.5*x1^2\"\n\
+            [[cost]]\nplayer = 2\nJ = \"0.5*(x2 - s - u)^2\"\n";
+        let game = FileGame::parse("g.toml", text)
+            .unwrap()
+            .with_live_inputs()
+            .unwrap();
+        let live = LiveInputs::of(&game).unwrap();
+        assert_eq!(live.names, ["s", "u"]);
+        assert_eq!(live.readers, vec![(0, vec![0]), (2, vec![0, 1])]);
+        assert!(game.inputs_of(PlayerId(1)).is_empty());
+        // A recording is no live input: nothing is sent with the ticks.
+        let recorded = FileGame::parse("g.toml", text).unwrap();
+        assert!(LiveInputs::of(&recorded).is_none());
+        // Values set for an instant are what every reader of it gets; an
+        // input without one has its default there.
+        game.set_input_values(0.5, &[3.0, f64::NAN]);
+        let mut v = [0.0; 2];
+        game.input_values(0.5, &mut v);
+        assert_eq!(v, [3.0, 0.5]);
+    }
+}
