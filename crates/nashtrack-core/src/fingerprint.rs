@@ -182,5 +182,25 @@ mod tests {
             vec!["game"]
         );
         assert_eq!(game("a/g.toml", "x").key(), game("b/g.toml", "x").key());
+        // So does its recording (docs/inputs.md), and live inputs are
+        // not a recording.
+        let inputs = |rec: Option<(&str, &str)>| {
+            let mut s = Settings::paper();
+            s.game = Some(crate::settings::GameText {
+                path: "g.toml".into(),
+                text: "x".into(),
+                inputs: rec.map(|(p, t)| Box::new((p.to_string(), t.to_string()))),
+            });
+            Fingerprint::of(&s)
+        };
+        let a = inputs(Some(("a/r.csv", "t,s\n0,1\n")));
+        assert_eq!(a, inputs(Some(("b/r.csv", "t,s\n0,1\n"))));
+        for other in [
+            inputs(Some(("a/r.csv", "t,s\n0,2\n"))),
+            inputs(Some(("live", ""))),
+            inputs(None),
+        ] {
+            assert_eq!(a.differing(&other), vec!["game"]);
+        }
     }
 }
