@@ -182,22 +182,12 @@ pub struct Coordinator {
     repeated_at: Option<(Duration, Duration)>,
     /// The latest tick repeated.
     repeated: Option<u64>,
-    /// Ticks repeated, and reports that came twice.
-    repeats: Repeats,
+    /// Times a tick went out again.
+    repeated_ticks: u64,
 }
 
 /// The longest wait between two repeats of one tick.
 pub const REPEAT_WAIT_MAX: Duration = Duration::from_secs(60);
-
-/// How often messages were sent again ([`Coordinator::with_repeats`]).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct Repeats {
-    /// Times a tick went out again because reports were overdue.
-    pub ticks: u64,
-    /// Reports that arrived again (equal to the first, or late for a
-    /// repeated tick already complete): dropped as `repeat`.
-    pub reports: u64,
-}
 
 impl Coordinator {
     /// A referee for `ticks` ticks of period `h` with `steps` exchange
@@ -244,7 +234,7 @@ impl Coordinator {
             repeat_after: None,
             repeated_at: None,
             repeated: None,
-            repeats: Repeats::default(),
+            repeated_ticks: 0,
         })
     }
 
@@ -303,13 +293,14 @@ impl Coordinator {
         // is repeated a few times, not every `after`.
         self.repeated_at = Some((now, wait.saturating_mul(2).min(REPEAT_WAIT_MAX)));
         self.repeated = Some(tick.k);
-        self.repeats.ticks += 1;
+        self.repeated_ticks += 1;
         Some(tick)
     }
 
-    /// Ticks repeated and reports received again.
-    pub fn repeats(&self) -> Repeats {
-        self.repeats
+    /// Times a tick went out again because its reports were overdue (the
+    /// copies that answered are refused as [`Rejected::Repeat`]).
+    pub fn repeated_ticks(&self) -> u64 {
+        self.repeated_ticks
     }
 
     /// Sets what a lost player does to the run ([`LossPolicy::Abort`]
@@ -413,7 +404,6 @@ impl Coordinator {
         let tick = match self.check_tick(k, 0) {
             // A repeated tick's late answer: its report came after all.
             Err(Rejected::Stale { .. }) if self.repeated == Some(k) => {
-                self.repeats.reports += 1;
                 return Err(Rejected::Repeat { k, s: 0 });
             }
             r => r?,
@@ -423,7 +413,6 @@ impl Coordinator {
             // The same report again answers a repeated tick; another one
             // for the same tick is refused.
             if crate::player::bits_equal(&self.reports[i * n..(i + 1) * n], x) {
-                self.repeats.reports += 1;
                 return Err(Rejected::Repeat { k, s: 0 });
             }
             return Err(Rejected::Duplicate { k, s: 0 });

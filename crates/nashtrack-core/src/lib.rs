@@ -50,9 +50,7 @@ pub mod theory;
 #[cfg(test)]
 mod repeat_tests;
 
-pub use coordinator::{
-    Absence, Coordinator, CoordinatorError, LossPolicy, Rejoin, Repeats, Row, Tick,
-};
+pub use coordinator::{Absence, Coordinator, CoordinatorError, LossPolicy, Rejoin, Row, Tick};
 pub use game::{Game, PlayerCost};
 pub use ids::{PlayerId, Shape};
 /// The matrix type of [`Game::affine_jacobian`], for games of your own.

@@ -145,7 +145,7 @@ fn bits(rows: &[Row]) -> Vec<(u64, u64, u64)> {
 fn a_lossless_run_repeats_nothing() {
     let (rows, c) = run(12, |_| false);
     assert_eq!(rows.len(), 13);
-    assert_eq!(c.repeats(), Default::default());
+    assert_eq!(c.repeated_ticks(), 0);
 }
 
 #[test]
@@ -192,8 +192,7 @@ fn every_kind_of_lost_message_is_repeated_and_the_rows_are_the_lossless_ones() {
     for (what, lose) in cases {
         let (rows, c) = run(12, lose);
         assert_eq!(bits(&rows), bits(&want), "{what}");
-        let r = c.repeats();
-        assert!(r.ticks >= 1, "{what}: {r:?}");
+        assert!(c.repeated_ticks() >= 1, "{what}");
     }
 }
 
@@ -238,7 +237,7 @@ fn a_tick_is_repeated_after_ever_longer_waits_and_not_once_its_reports_are_in() 
         .collect();
     // 1 s after the tick, then 2, 4, 8 and 16 s after the repeat before.
     assert_eq!(repeats, vec![11, 13, 17, 25]);
-    assert_eq!(c.repeats().ticks, 4);
+    assert_eq!(c.repeated_ticks(), 4);
     for i in spec.ids() {
         let x = spec.player(i).estimate().to_vec();
         c.handle_report(i, 0, &x).unwrap();

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use nashtrack_core::observe::{RunStatus, Snapshot};
 pub use nashtrack_core::{Absence, LossPolicy};
-use nashtrack_core::{Coordinator, PlayerId, Repeats, Row, RunFile, RunSpec, Tick};
+use nashtrack_core::{Coordinator, PlayerId, Row, RunFile, RunSpec, Tick};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
@@ -74,9 +74,9 @@ pub struct CoordinatorOutcome {
     pub degraded_ticks: Vec<u64>,
     /// Players lost and (perhaps) rejoined.
     pub absences: Vec<Absence>,
-    /// Ticks sent again because their reports were overdue, and reports
-    /// that came twice.
-    pub repeats: Repeats,
+    /// Ticks sent again because their reports were overdue (the copies
+    /// that answered them are counted in `drops` as `repeat`).
+    pub repeated_ticks: u64,
 }
 
 /// What the data path tells the supervisor.
@@ -800,7 +800,7 @@ pub async fn run_coordinator(
         out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
         out.degraded_ticks = d.referee.degraded_ticks().to_vec();
         out.absences = d.referee.absences().to_vec();
-        out.repeats = d.referee.repeats();
+        out.repeated_ticks = d.referee.repeated_ticks();
         out.failure = failure;
         (k, out, ok, why)
     };

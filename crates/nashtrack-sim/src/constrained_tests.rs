@@ -5,7 +5,7 @@
 
 use nashtrack_core::{Coordinator, LossPolicy, PlayerId, Row, RunFile, RunSpec};
 
-use crate::faults::{Fault, FaultSchedule};
+use crate::faults::Fault;
 
 use crate::Simulation;
 
@@ -162,18 +162,10 @@ fn model_based_predictors_and_unstable_dual_steps_are_refused_for_constrained_ga
 /// Runs `spec` with `faults` under `--on-player-loss continue`: the rows
 /// and the simulation, for its players' state at the end.
 fn faulty_run(spec: &RunSpec, faults: &[Fault]) -> (Vec<Row>, Simulation) {
-    let schedule = FaultSchedule::new(faults, spec.settings.players, spec.settings.ticks).unwrap();
     let policy = LossPolicy::Continue {
         report_deadline: crate::REPORT_DEADLINE,
     };
-    let mut sim = Simulation::new(spec)
-        .unwrap()
-        .with_player_faults(schedule, policy)
-        .unwrap();
-    let mut rows = Vec::new();
-    sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
-        .unwrap();
-    (rows, sim)
+    crate::faulty_rows(spec, faults, policy)
 }
 
 /// A player of a game with a shared constraint crashes and restarts: the

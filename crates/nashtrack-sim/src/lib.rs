@@ -725,6 +725,26 @@ pub(crate) fn row_bits(rows: &[Row]) -> Vec<[u64; 4]> {
         .collect()
 }
 
+/// Runs `spec` with the player faults `faults` under `policy`: the rows,
+/// and the simulation for its players' state at the end.
+#[cfg(test)]
+pub(crate) fn faulty_rows(
+    spec: &RunSpec,
+    faults: &[faults::Fault],
+    policy: LossPolicy,
+) -> (Vec<Row>, Simulation) {
+    let schedule =
+        faults::FaultSchedule::new(faults, spec.settings.players, spec.settings.ticks).unwrap();
+    let mut sim = Simulation::new(spec)
+        .unwrap()
+        .with_player_faults(schedule, policy)
+        .unwrap();
+    let mut rows = Vec::new();
+    sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
+        .unwrap();
+    (rows, sim)
+}
+
 #[cfg(test)]
 mod constrained_tests;
 #[cfg(test)]
@@ -981,22 +1001,6 @@ mod tests {
         s.q = 20;
         s.ticks = 3000;
         s.validate().unwrap()
-    }
-
-    fn faulty_rows(
-        spec: &RunSpec,
-        faults: &[faults::Fault],
-        policy: LossPolicy,
-    ) -> (Vec<Row>, Simulation) {
-        let schedule = faults::FaultSchedule::new(faults, 5, spec.settings.ticks).unwrap();
-        let mut sim = Simulation::new(spec)
-            .unwrap()
-            .with_player_faults(schedule, policy)
-            .unwrap();
-        let mut rows = Vec::new();
-        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
-            .unwrap();
-        (rows, sim)
     }
 
     const CONTINUE: LossPolicy = LossPolicy::Continue {

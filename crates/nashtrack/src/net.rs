@@ -145,11 +145,11 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     outcome.player_drops.iter().for_each(|d| all.merge(d));
     let totals: Vec<u64> = outcome.player_drops.iter().map(|d| d.total()).collect();
     println!("dropped (players)    {all} per player {totals:?}");
-    let repeats = outcome.repeats;
-    if repeats.ticks > 0 {
+    if outcome.repeated_ticks > 0 {
         println!(
             "repeated             {} tick(s) whose reports were overdue; {} report(s) came again",
-            repeats.ticks, repeats.reports
+            outcome.repeated_ticks,
+            outcome.drops.get("repeat")
         );
     }
     print_faults(&outcome.degraded_ticks, &outcome.absences);
@@ -164,7 +164,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         degraded_ticks: outcome.degraded_ticks.clone(),
         absences: outcome.absences.iter().map(AbsenceReport::from).collect(),
         missed_deadlines: outcome.missed_deadlines.clone(),
-        repeated_ticks: outcome.repeats.ticks,
+        repeated_ticks: outcome.repeated_ticks,
         failure: outcome.failure.as_ref().map(|e| e.to_string()),
         ..RunReport::new("launch", &summary)
     }
