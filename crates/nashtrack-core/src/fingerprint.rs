@@ -3,7 +3,7 @@
 //! setting so that a mismatch can be named field by field.
 
 use crate::runfile::RunFile;
-use crate::settings::Settings;
+use crate::settings::{InputsText, Settings};
 
 /// The settings every process of a run must share, hashed.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -57,12 +57,14 @@ impl Fingerprint {
             text(f.scenario),
             s.game
                 .as_ref()
-                .map(|g| match g.inputs.as_deref() {
-                    None => format!("{:016x}", fnv(g.text.as_bytes())),
-                    // The recording is part of the game.
-                    Some((_, rec)) => {
-                        format!("{:016x}", fnv(format!("{}\0{rec}", g.text).as_bytes()))
-                    }
+                .map(|g| {
+                    // The recording is part of the game; live inputs too.
+                    let text = match g.inputs.as_deref() {
+                        None => g.text.clone(),
+                        Some(InputsText::Live) => format!("{}\0{}", g.text, crate::settings::LIVE),
+                        Some(InputsText::Recording { text, .. }) => format!("{}\0{text}", g.text),
+                    };
+                    format!("{:016x}", fnv(text.as_bytes()))
                 })
                 .unwrap_or_default(),
             text(f.graph),
@@ -189,7 +191,15 @@ mod tests {
             s.game = Some(crate::settings::GameText {
                 path: "g.toml".into(),
                 text: "x".into(),
-                inputs: rec.map(|(p, t)| Box::new((p.to_string(), t.to_string()))),
+                inputs: rec.map(|(p, t)| {
+                    Box::new(match p {
+                        "live" => crate::settings::InputsText::Live,
+                        _ => crate::settings::InputsText::Recording {
+                            path: p.to_string(),
+                            text: t.to_string(),
+                        },
+                    })
+                }),
             });
             Fingerprint::of(&s)
         };

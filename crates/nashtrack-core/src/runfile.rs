@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::games::ScenarioKind;
 use crate::graph::GraphKind;
 use crate::predictor::PredictorKind;
-use crate::settings::{ConfigError, Settings};
+use crate::settings::{ConfigError, InputsText, Settings};
 
 /// Run settings, every one optional: what is not given comes from below
 /// (the run file under the flags, the paper's printed settings under both).
@@ -132,7 +132,11 @@ impl RunFile {
             inputs: s
                 .game
                 .as_ref()
-                .and_then(|g| g.inputs.as_ref().map(|b| b.0.clone())),
+                .and_then(|g| g.inputs.as_deref())
+                .map(|i| match i {
+                    InputsText::Live => crate::settings::LIVE.to_string(),
+                    InputsText::Recording { path, .. } => path.clone(),
+                }),
             graph: Some(s.graph.name()),
             players: Some(s.players),
             dim: Some(s.dim),
@@ -237,11 +241,11 @@ impl RunFile {
             s.dim = shape.dim;
             let inputs = match &self.inputs {
                 None => None,
-                Some(p) if p == crate::settings::LIVE => Some(Box::new((p.clone(), String::new()))),
-                Some(p) => Some(Box::new((
-                    p.clone(),
-                    read(p).map_err(|e| ConfigError::GameFile(format!("{p}: {e}")))?,
-                ))),
+                Some(p) if p == crate::settings::LIVE => Some(Box::new(InputsText::Live)),
+                Some(p) => Some(Box::new(InputsText::Recording {
+                    path: p.clone(),
+                    text: read(p).map_err(|e| ConfigError::GameFile(format!("{p}: {e}")))?,
+                })),
             };
             s.game = Some(crate::settings::GameText {
                 path: path.clone(),

@@ -218,11 +218,14 @@ impl Settings {
     fn file_game(&self, g: &GameText) -> Result<Arc<dyn Game>, ConfigError> {
         let file = |e: crate::games::file::GameFileError| ConfigError::GameFile(e.to_string());
         let mut game = crate::games::file::FileGame::parse(&g.path, &g.text).map_err(file)?;
-        if g.inputs.as_ref().is_some_and(|b| b.0 == LIVE) {
-            game = game.with_live_inputs().map_err(file)?;
-        } else if let Some((path, text)) = g.inputs.as_deref() {
-            let rec = crate::inputs::Recording::parse(path, text).map_err(ConfigError::GameFile)?;
-            game = game.with_recording(Arc::new(rec)).map_err(file)?;
+        match g.inputs.as_deref() {
+            None => {}
+            Some(InputsText::Live) => game = game.with_live_inputs().map_err(file)?,
+            Some(InputsText::Recording { path, text }) => {
+                let rec =
+                    crate::inputs::Recording::parse(path, text).map_err(ConfigError::GameFile)?;
+                game = game.with_recording(Arc::new(rec)).map_err(file)?;
+            }
         }
         let shape = crate::game::Game::shape(&game);
         if (shape.players, shape.dim) != (self.players, self.dim) {
@@ -328,14 +331,29 @@ pub struct GameText {
     pub path: String,
     /// Its text.
     pub text: String,
-    /// A recording of its inputs (`--inputs FILE.csv`, docs/inputs.md):
-    /// its path and text. It belongs to the game: the fingerprint counts
-    /// it with the game's text.
-    pub inputs: Option<Box<(String, String)>>,
+    /// Where its inputs' values come from (`--inputs`, docs/inputs.md).
+    /// It belongs to the game: the fingerprint counts it with the game's
+    /// text. Boxed: most settings have none.
+    pub inputs: Option<Box<InputsText>>,
 }
 
-/// `inputs = "live"`: the game's inputs are published while the run goes
-/// (docs/inputs.md), not read from a recording.
+/// Where a game file's inputs' values come from.
+#[derive(Clone, Debug, PartialEq)]
+pub enum InputsText {
+    /// `--inputs live`: published while the run goes.
+    Live,
+    /// `--inputs FILE.csv`: a recording, its path and its text.
+    Recording {
+        /// The path it was read from.
+        path: String,
+        /// Its text.
+        text: String,
+    },
+}
+
+/// `inputs = "live"` in a run file (`--inputs live`): the game's inputs
+/// are published while the run goes (docs/inputs.md), not read from a
+/// recording.
 pub const LIVE: &str = "live";
 
 /// The default dual step `sigma` (docs/constraints.md).
