@@ -182,9 +182,9 @@ proptest! {
         let constant = |n: &str| (n == "w").then_some(0.5);
         let (_, peak) = peak_of(|| {
             if let Ok(e) = formula::parse(&text, &var, &constant) {
-                let mut budget = formula::MAX_DERIVATIVE_NODES;
-                if let Ok(d) = e.diff_within(0, &mut budget) {
-                    let _ = d.diff_within(1, &mut budget);
+                let mut g = formula::Dag::new(formula::MAX_DERIVATIVE_NODES);
+                if let Ok(d) = g.insert(&e).and_then(|e| g.diff(e, 0)) {
+                    let _ = g.diff(d, 1).and_then(|dd| g.compile(dd));
                 }
             }
         });
@@ -315,35 +315,62 @@ proptest! {
     }
 }
 
+/// The formulas that grew without bound when derivatives copied trees:
+/// those that parse now differentiate twice and compile, in a few
+/// megabytes; those past the depth limit are refused by it.
 #[test]
-fn the_nastiest_formulas_are_refused_quickly_in_bounded_memory() {
+fn the_nastiest_formulas_differentiate_or_are_refused_quickly_in_bounded_memory() {
     let var = |n: &str| (n == "x0").then_some(0);
     let constant = |_: &str| None;
     let mut worst = 0;
-    for (what, text) in [
+    for (what, text, parses) in [
         (
             "500 nested sin",
             format!("{}x0{}", "sin(".repeat(500), ")".repeat(500)),
+            true,
         ),
-        ("200 factors", format!("x0{}", " * sin(x0 + 1)".repeat(200))),
-        ("a 5000-term sum", "+x0".repeat(5000)),
+        (
+            "200 factors",
+            format!("x0{}", " * sin(x0 + 1)".repeat(200)),
+            true,
+        ),
+        ("a 5000-term sum", "+x0".repeat(5000), false),
         (
             "1000 nested products",
             format!("{}1{}", "x0*(".repeat(1000), ")".repeat(1000)),
+            false,
         ),
-        ("10^5 minus signs", format!("{}x0", "-".repeat(100_000))),
-        ("998 minus signs", format!("{}x0", "-".repeat(998))),
+        (
+            "900 nested products",
+            format!("{}1{}", "x0*(".repeat(900), ")".repeat(900)),
+            true,
+        ),
+        (
+            "10^5 minus signs",
+            format!("{}x0", "-".repeat(100_000)),
+            false,
+        ),
+        ("998 minus signs", format!("{}x0", "-".repeat(998)), true),
     ] {
         let began = std::time::Instant::now();
-        let (_, peak) = peak_of(|| {
-            if let Ok(e) = formula::parse(&text, &var, &constant) {
-                let mut budget = formula::MAX_DERIVATIVE_NODES;
-                if let Ok(d) = e.diff_within(0, &mut budget) {
-                    let _ = d.diff_within(0, &mut budget);
-                }
-            }
+        let (outcome, peak) = peak_of(|| {
+            let e = formula::parse(&text, &var, &constant).map_err(|e| e.to_string())?;
+            let mut g = formula::Dag::new(formula::MAX_DERIVATIVE_NODES);
+            g.insert(&e)
+                .and_then(|e| g.diff(e, 0))
+                .and_then(|d| g.diff(d, 0))
+                .and_then(|dd| g.compile(dd))
+                .map(|p| p.depth())
+                .map_err(|_| "too large".to_string())
         });
         worst = worst.max(peak);
+        match outcome {
+            Ok(_) => assert!(parses, "{what} was taken"),
+            Err(e) => assert!(
+                !parses && e.contains("over the limit") || e.contains("deeper than"),
+                "{what}: {e}"
+            ),
+        }
         assert!(peak < CAP, "{what}: {peak} bytes");
         assert!(
             began.elapsed().as_secs() < 10,

@@ -26,7 +26,12 @@ struct Case {
     args: Vec<String>,
     #[serde(default)]
     files: Vec<FileSpec>,
+    /// The first line of stderr, for an input that must be refused.
+    #[serde(default)]
     error: String,
+    /// Instead, the input is valid: the command must succeed (exit 0).
+    #[serde(default)]
+    runs: bool,
     #[serde(default)]
     unchanged: Option<String>,
 }
@@ -136,12 +141,16 @@ fn every_nasty_input_is_refused_cleanly() {
         let want = case.error.replace("{dir}", &d);
         let first = stderr.lines().next().unwrap_or("");
         let mut why = Vec::new();
-        if !matches!(code, Some(1 | 2)) {
+        if case.runs {
+            if code != Some(0) {
+                why.push(format!("exit {code:?} (want 0: it is valid): {first}"));
+            }
+        } else if !matches!(code, Some(1 | 2)) {
             why.push(format!(
                 "exit {code:?} (want 1 or 2; None: killed, or over {LIMIT:?})"
             ));
         }
-        if first != want {
+        if !case.runs && first != want {
             why.push(format!("first line\n    {first}\n  want\n    {want}"));
         }
         if stderr.contains("panicked") || stderr.contains("RUST_BACKTRACE") {

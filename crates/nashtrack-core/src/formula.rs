@@ -1,6 +1,7 @@
 //! Cost formulas: parsed by `evalexpr` (its operator tree only; we
-//! evaluate it ourselves), differentiated symbolically, and compiled to a
-//! small stack program for the correction step's inner loop.
+//! evaluate it ourselves), differentiated symbolically on a graph of
+//! shared sub-expressions ([`dag`]), and compiled to a small program for
+//! the correction step's inner loop.
 //!
 //! A formula may use `+ - * / ^`, parentheses, numbers, named constants,
 //! the variables the caller names (`t` and the strategy variables), and the
@@ -12,8 +13,11 @@ use std::fmt;
 
 use evalexpr::{Node, Operator, Value};
 
+pub mod dag;
+pub use dag::{Dag, Id};
+
 /// A unary function a formula may call.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Func {
     /// `sin`.
     Sin,
@@ -90,10 +94,13 @@ pub const MAX_FORMULA_BYTES: usize = 16 * 1024;
 /// bounds the stack they take (well inside a 2 MiB thread stack).
 pub const MAX_DEPTH: usize = 1000;
 
-/// The most nodes the derivatives of one formula may build (clones
-/// counted): past it the formula is refused, in bounded time and memory,
-/// instead of growing without bound (a derivative is larger than its
-/// formula, a second derivative larger again).
+/// The most nodes and instructions the derivatives of one player's cost
+/// may take ([`Dag`]'s budget: the graph's nodes, each sub-expression
+/// once, and the instructions of the compiled programs): past it the
+/// cost is refused, in bounded time and memory. Sharing keeps a
+/// derivative's graph within a small multiple of its formula's, so only
+/// a game with many large programs (a Jacobian of many entries, each a
+/// long formula) comes near it.
 pub const MAX_DERIVATIVE_NODES: usize = 2_000_000;
 
 /// The functions a formula may call, for error messages.
@@ -503,209 +510,12 @@ impl Expr {
         }
     }
 
-    /// Whether the expression reads only `t` (and constants), and reads it.
-    fn time_only(&self) -> bool {
-        match self {
-            Expr::Const(_) => false,
-            Expr::Var(v) => *v == TIME,
-            Expr::Neg(a) | Expr::Call(_, a) => a.time_only(),
-            Expr::Add(a, b2)
-            | Expr::Sub(a, b2)
-            | Expr::Mul(a, b2)
-            | Expr::Div(a, b2)
-            | Expr::Pow(a, b2)
-            | Expr::Min(a, b2)
-            | Expr::Max(a, b2) => {
-                // Each side reads only t or is a number, and one reads t.
-                let (x, y) = (a.time_only(), b2.time_only());
-                let left = x || a.constant().is_some();
-                let right = y || b2.constant().is_some();
-                left && right && (x || y)
-            }
-        }
-    }
-
-    /// Replaces every function call on time alone (`cos(t/20)`) by a slot
-    /// variable, adding it to `slots` unless an equal one is there: it is
-    /// then computed once per instant, however many derivatives use it.
-    pub fn hoist_time(&self, slots: &mut Vec<Expr>) -> Expr {
-        if matches!(self, Expr::Call(..)) && self.time_only() {
-            let k = match slots.iter().position(|e| e == self) {
-                Some(k) => k,
-                None => {
-                    slots.push(self.clone());
-                    slots.len() - 1
-                }
-            };
-            return Expr::Var(SLOT + k);
-        }
-        let h = |e: &Expr, slots: &mut Vec<Expr>| Box::new(e.hoist_time(slots));
-        match self {
-            Expr::Const(_) | Expr::Var(_) => self.clone(),
-            Expr::Neg(a) => Expr::Neg(h(a, slots)),
-            Expr::Call(f, a) => Expr::Call(*f, h(a, slots)),
-            Expr::Add(a, b2) => Expr::Add(h(a, slots), h(b2, slots)),
-            Expr::Sub(a, b2) => Expr::Sub(h(a, slots), h(b2, slots)),
-            Expr::Mul(a, b2) => Expr::Mul(h(a, slots), h(b2, slots)),
-            Expr::Div(a, b2) => Expr::Div(h(a, slots), h(b2, slots)),
-            Expr::Pow(a, b2) => Expr::Pow(h(a, slots), h(b2, slots)),
-            Expr::Min(a, b2) => Expr::Min(h(a, slots), h(b2, slots)),
-            Expr::Max(a, b2) => Expr::Max(h(a, slots), h(b2, slots)),
-        }
-    }
-
     /// The constant value, if the expression is one.
     pub fn constant(&self) -> Option<f64> {
         match self {
             Expr::Const(v) => Some(*v),
             _ => None,
         }
-    }
-
-    /// The number of nodes.
-    pub fn size(&self) -> usize {
-        match self {
-            Expr::Const(_) | Expr::Var(_) => 1,
-            Expr::Neg(a) | Expr::Call(_, a) => 1 + a.size(),
-            Expr::Add(a, b2)
-            | Expr::Sub(a, b2)
-            | Expr::Mul(a, b2)
-            | Expr::Div(a, b2)
-            | Expr::Pow(a, b2)
-            | Expr::Min(a, b2)
-            | Expr::Max(a, b2) => 1 + a.size() + b2.size(),
-        }
-    }
-
-    /// The symbolic derivative with respect to variable `v`.
-    pub fn diff(&self, v: usize) -> Expr {
-        let mut budget = usize::MAX;
-        self.diff_within(v, &mut budget)
-            .unwrap_or(Expr::Const(f64::NAN))
-    }
-
-    /// As [`Expr::diff`], building at most `budget` nodes (the copies of
-    /// sub-expressions the product, quotient and chain rules make
-    /// included), which it counts down: `Err` once it would build more,
-    /// having used no more memory than that.
-    pub fn diff_within(&self, v: usize, budget: &mut usize) -> Result<Expr, TooLarge> {
-        // Each node built and each copy is paid for before it is made.
-        fn pay(budget: &mut usize, n: usize) -> Result<(), TooLarge> {
-            *budget = budget.checked_sub(n).ok_or(TooLarge)?;
-            Ok(())
-        }
-        pay(budget, 1)?;
-        let copy = |e: &Expr, budget: &mut usize| -> Result<Expr, TooLarge> {
-            pay(budget, e.size())?;
-            Ok(e.clone())
-        };
-        let d = |e: &Expr, budget: &mut usize| e.diff_within(v, budget);
-        Ok(match self {
-            Expr::Const(_) => c(0.0),
-            Expr::Var(i) => c(if *i == v { 1.0 } else { 0.0 }),
-            Expr::Neg(a) => neg(d(a, budget)?),
-            Expr::Add(a, b2) => add(d(a, budget)?, d(b2, budget)?),
-            Expr::Sub(a, b2) => sub(d(a, budget)?, d(b2, budget)?),
-            Expr::Mul(a, b2) => {
-                let (da, db) = (d(a, budget)?, d(b2, budget)?);
-                // Only the copies a non-zero term needs.
-                let left = match da {
-                    Expr::Const(0.0) => c(0.0),
-                    da => mul(da, copy(b2, budget)?),
-                };
-                let right = match db {
-                    Expr::Const(0.0) => c(0.0),
-                    db => mul(copy(a, budget)?, db),
-                };
-                add(left, right)
-            }
-            _ => {
-                // The other rules copy their operands a few times each.
-                pay(budget, 6 * self.size())?;
-                self.diff_rule(v, budget)?
-            }
-        })
-    }
-
-    /// The rules of [`Expr::diff_within`] for the nodes other than the
-    /// sums and products.
-    fn diff_rule(&self, v: usize, budget: &mut usize) -> Result<Expr, TooLarge> {
-        let d = |e: &Expr, budget: &mut usize| e.diff_within(v, budget);
-        Ok(match self {
-            Expr::Const(_)
-            | Expr::Var(_)
-            | Expr::Neg(_)
-            | Expr::Add(..)
-            | Expr::Sub(..)
-            | Expr::Mul(..) => self.diff_within(v, budget)?,
-            Expr::Div(a, b2) => div(
-                sub(
-                    mul(d(a, budget)?, (**b2).clone()),
-                    mul((**a).clone(), d(b2, budget)?),
-                ),
-                mul((**b2).clone(), (**b2).clone()),
-            ),
-            Expr::Pow(a, e) => match e.constant() {
-                // d(a^n) = n a^(n-1) da
-                Some(n) => mul(
-                    mul(c(n), Expr::Pow(a.clone(), b(c(n - 1.0))).simplified()),
-                    d(a, budget)?,
-                ),
-                // a^e = exp(e ln a)
-                None => mul(
-                    self.clone(),
-                    add(
-                        mul(d(e, budget)?, call(Func::Ln, (**a).clone())),
-                        div(mul((**e).clone(), d(a, budget)?), (**a).clone()),
-                    ),
-                ),
-            },
-            Expr::Call(f, a) => {
-                let a0 = (**a).clone();
-                let outer = match f {
-                    Func::Sin => call(Func::Cos, a0),
-                    Func::Cos => neg(call(Func::Sin, a0)),
-                    Func::Tan => {
-                        let cs = call(Func::Cos, a0);
-                        div(c(1.0), mul(cs.clone(), cs))
-                    }
-                    Func::Exp => call(Func::Exp, a0),
-                    Func::Ln => div(c(1.0), a0),
-                    Func::Sqrt => div(c(0.5), call(Func::Sqrt, a0)),
-                    Func::Abs => call(Func::Signum, a0),
-                    Func::Tanh => {
-                        let th = call(Func::Tanh, a0);
-                        sub(c(1.0), mul(th.clone(), th))
-                    }
-                    Func::Signum => c(0.0),
-                };
-                mul(outer, d(a, budget)?)
-            }
-            // The derivative of the branch selected.
-            Expr::Min(a, b2) => {
-                Expr::Min(a.clone(), b2.clone()).select(d(a, budget)?, d(b2, budget)?, true)
-            }
-            Expr::Max(a, b2) => {
-                Expr::Max(a.clone(), b2.clone()).select(d(a, budget)?, d(b2, budget)?, false)
-            }
-        })
-    }
-
-    /// `da` where `a` is selected by min (or max) and `db` elsewhere,
-    /// written with `signum` so the program needs no branch:
-    /// `w = (1 + signum(b - a)) / 2` selects `a` for min when `a < b`.
-    fn select(&self, da: Expr, db: Expr, min: bool) -> Expr {
-        let (a, b2) = match self {
-            Expr::Min(a, b2) | Expr::Max(a, b2) => ((**a).clone(), (**b2).clone()),
-            _ => return c(0.0),
-        };
-        if da == db {
-            return da;
-        }
-        let gap = if min { sub(b2, a) } else { sub(a, b2) };
-        // At a tie the weight is 1/2: the mean of the two subgradients.
-        let w = mul(c(0.5), add(c(1.0), call(Func::Signum, gap)));
-        add(mul(w.clone(), da), mul(sub(c(1.0), w), db))
     }
 
     /// The same expression with every constant sub-expression folded
@@ -745,174 +555,113 @@ impl Expr {
         }
     }
 
-    /// The expression as a stack program.
+    /// The expression as a program (each distinct sub-expression
+    /// computed once).
     pub fn compile(&self) -> Program {
-        let mut p = Program {
-            ops: Vec::new(),
-            depth: 0,
-        };
-        let mut depth = 0usize;
-        self.emit(&mut p.ops, &mut depth, &mut p.depth);
-        p
-    }
-
-    fn emit(&self, ops: &mut Vec<Op>, depth: &mut usize, max: &mut usize) {
-        let push = |ops: &mut Vec<Op>, op: Op, depth: &mut usize, max: &mut usize| {
-            match op {
-                Op::Const(_) | Op::Var(_) | Op::Time | Op::Slot(_) => *depth += 1,
-                Op::Neg | Op::Call(_) | Op::PowI(_) => {}
-                _ => *depth -= 1,
-            }
-            *max = (*max).max(*depth);
-            ops.push(op);
-        };
-        match self {
-            Expr::Const(v) => push(ops, Op::Const(*v), depth, max),
-            Expr::Var(TIME) => push(ops, Op::Time, depth, max),
-            Expr::Var(i) if *i >= SLOT => push(ops, Op::Slot(*i - SLOT), depth, max),
-            Expr::Var(i) => push(ops, Op::Var(*i), depth, max),
-            Expr::Neg(a) => {
-                a.emit(ops, depth, max);
-                push(ops, Op::Neg, depth, max);
-            }
-            Expr::Call(f, a) => {
-                a.emit(ops, depth, max);
-                push(ops, Op::Call(*f), depth, max);
-            }
-            Expr::Pow(a, e)
-                if e.constant()
-                    .is_some_and(|n| n.fract() == 0.0 && n.abs() < 64.0) =>
-            {
-                a.emit(ops, depth, max);
-                let n = e.constant().unwrap_or(1.0) as i32;
-                push(ops, Op::PowI(n), depth, max);
-            }
-            Expr::Add(a, b2)
-            | Expr::Sub(a, b2)
-            | Expr::Mul(a, b2)
-            | Expr::Div(a, b2)
-            | Expr::Pow(a, b2)
-            | Expr::Min(a, b2)
-            | Expr::Max(a, b2) => {
-                a.emit(ops, depth, max);
-                b2.emit(ops, depth, max);
-                let op = match self {
-                    Expr::Add(..) => Op::Add,
-                    Expr::Sub(..) => Op::Sub,
-                    Expr::Mul(..) => Op::Mul,
-                    Expr::Div(..) => Op::Div,
-                    Expr::Pow(..) => Op::Pow,
-                    Expr::Min(..) => Op::Min,
-                    _ => Op::Max,
-                };
-                push(ops, op, depth, max);
-            }
-        }
+        let mut g = Dag::new(usize::MAX);
+        // Without a budget nothing is too large.
+        g.insert(self)
+            .and_then(|id| g.compile(id))
+            .unwrap_or(Program {
+                code: vec![Instr {
+                    op: Op::Const(f64::NAN),
+                    a: 0,
+                    b: 0,
+                }],
+            })
     }
 }
 
 /// A derivative that would build more nodes than its budget allows
-/// ([`Expr::diff_within`]).
+/// ([`Dag`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct TooLarge;
 
-/// One instruction of a [`Program`].
+/// The operation of an [`Instr`], on its operands `a` and `b`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Op {
-    /// Push a number.
+    /// A number.
     Const(f64),
-    /// Push `x[i]`.
+    /// `x[i]`.
     Var(usize),
-    /// Push `t`.
+    /// `t`.
     Time,
     /// A hoisted sub-expression of time alone.
     Slot(usize),
-    /// Negate the top.
+    /// `-a`.
     Neg,
-    /// Add the top two.
+    /// `a + b`.
     Add,
-    /// Subtract the top from the one below.
+    /// `a - b`.
     Sub,
-    /// Multiply the top two.
+    /// `a * b`.
     Mul,
-    /// Divide the one below by the top.
+    /// `a / b`.
     Div,
-    /// Raise the one below to the top.
+    /// `a ^ b`.
     Pow,
-    /// Raise the top to an integer power.
+    /// `a` to an integer power.
     PowI(i32),
-    /// The smaller of the top two.
+    /// The smaller of `a` and `b`.
     Min,
-    /// The larger of the top two.
+    /// The larger of `a` and `b`.
     Max,
-    /// Apply a unary function to the top.
+    /// A unary function of `a`.
     Call(Func),
 }
 
-/// A compiled formula: postfix instructions over a value stack.
+/// One instruction of a [`Program`]: `op` on the registers `a` and `b`
+/// (those it reads), its result in the register of its own place.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Instr {
+    op: Op,
+    a: u32,
+    b: u32,
+}
+
+/// A compiled formula: one instruction per distinct sub-expression,
+/// operands before the instructions that read them; the last is the
+/// value.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Program {
-    ops: Vec<Op>,
-    /// The deepest the stack gets.
-    depth: usize,
+    code: Vec<Instr>,
 }
 
 impl Program {
-    /// How deep a stack [`Program::eval`] needs.
+    /// How many registers [`Program::eval`] needs (one per instruction).
     pub fn depth(&self) -> usize {
-        self.depth
+        self.code.len()
     }
 
-    /// The value at time `t` and profile `vars`, using `stack` (at least
+    /// The value at time `t` and profile `vars`, using `regs` (at least
     /// [`Program::depth`] long) as scratch.
-    pub fn eval(&self, t: f64, vars: &[f64], stack: &mut [f64]) -> f64 {
-        self.eval_with(t, vars, &[], stack)
+    pub fn eval(&self, t: f64, vars: &[f64], regs: &mut [f64]) -> f64 {
+        self.eval_with(t, vars, &[], regs)
     }
 
     /// As [`Program::eval`], with the values of the hoisted slots.
-    pub fn eval_with(&self, t: f64, vars: &[f64], slots: &[f64], stack: &mut [f64]) -> f64 {
-        let mut n = 0usize;
-        for op in &self.ops {
-            match *op {
-                Op::Const(v) => {
-                    stack[n] = v;
-                    n += 1;
-                }
-                Op::Var(i) => {
-                    stack[n] = vars[i];
-                    n += 1;
-                }
-                Op::Time => {
-                    stack[n] = t;
-                    n += 1;
-                }
-                Op::Slot(k) => {
-                    stack[n] = slots[k];
-                    n += 1;
-                }
-                Op::Neg => stack[n - 1] = -stack[n - 1],
-                Op::Call(f) => stack[n - 1] = f.apply(stack[n - 1]),
-                Op::PowI(k) => stack[n - 1] = stack[n - 1].powi(k),
-                bin => {
-                    let (a, b2) = (stack[n - 2], stack[n - 1]);
-                    stack[n - 2] = match bin {
-                        Op::Add => a + b2,
-                        Op::Sub => a - b2,
-                        Op::Mul => a * b2,
-                        Op::Div => a / b2,
-                        Op::Pow => a.powf(b2),
-                        Op::Min => a.min(b2),
-                        _ => a.max(b2),
-                    };
-                    n -= 1;
-                }
-            }
+    pub fn eval_with(&self, t: f64, vars: &[f64], slots: &[f64], regs: &mut [f64]) -> f64 {
+        let regs = &mut regs[..self.code.len()];
+        for (r, ins) in self.code.iter().enumerate() {
+            let (a, b2) = (ins.a as usize, ins.b as usize);
+            regs[r] = match ins.op {
+                Op::Const(v) => v,
+                Op::Var(i) => vars[i],
+                Op::Time => t,
+                Op::Slot(k) => slots[k],
+                Op::Neg => -regs[a],
+                Op::Call(f) => f.apply(regs[a]),
+                Op::PowI(k) => regs[a].powi(k),
+                Op::Add => regs[a] + regs[b2],
+                Op::Sub => regs[a] - regs[b2],
+                Op::Mul => regs[a] * regs[b2],
+                Op::Div => regs[a] / regs[b2],
+                Op::Pow => regs[a].powf(regs[b2]),
+                Op::Min => regs[a].min(regs[b2]),
+                Op::Max => regs[a].max(regs[b2]),
+            };
         }
-        if n == 0 {
-            0.0
-        } else {
-            stack[n - 1]
-        }
+        regs.last().copied().unwrap_or(0.0)
     }
 }
 
@@ -939,8 +688,24 @@ mod tests {
 
     fn at(e: &Expr, v: &[f64]) -> f64 {
         let prog = e.compile();
-        let mut stack = vec![0.0; prog.depth().max(1)];
-        prog.eval(v[0], v, &mut stack)
+        let mut regs = vec![0.0; prog.depth()];
+        prog.eval(v[0], v, &mut regs)
+    }
+
+    /// The derivative of `e` along `vars` in turn, as a tree.
+    fn diff(e: &Expr, vars: &[usize]) -> (Dag, Id) {
+        let mut g = Dag::new(usize::MAX);
+        let mut id = g.insert(e).unwrap();
+        for &v in vars {
+            id = g.diff(id, v).unwrap();
+        }
+        (g, id)
+    }
+
+    fn at_id(g: &mut Dag, id: Id, v: &[f64]) -> f64 {
+        let prog = g.compile(id).unwrap();
+        let mut regs = vec![0.0; prog.depth()];
+        prog.eval(v[0], v, &mut regs)
     }
 
     #[test]
@@ -1002,13 +767,13 @@ mod tests {
         for text in texts {
             let e = p(text).unwrap();
             for var in 0..3 {
-                let d = e.diff(if var == 0 { TIME } else { var });
+                let (mut g, d) = diff(&e, &[if var == 0 { TIME } else { var }]);
                 let h = 1e-6;
                 let (mut hi, mut lo) = (v, v);
                 hi[var] += h;
                 lo[var] -= h;
                 let fd = (at(&e, &hi) - at(&e, &lo)) / (2.0 * h);
-                let exact = at(&d, &v);
+                let exact = at_id(&mut g, d, &v);
                 assert!(
                     (exact - fd).abs() < 1e-6 * (1.0 + fd.abs()),
                     "{text} d/d{var}: {exact} vs {fd}"
@@ -1020,11 +785,13 @@ mod tests {
     #[test]
     fn a_quadratic_has_constant_second_derivatives() {
         let e = p("0.5*x^2 + 0.3*x*y - w*x*sin(t)").unwrap();
-        let dxx = e.diff(1).diff(1);
-        let dxy = e.diff(1).diff(2);
-        assert_eq!(dxx.constant(), Some(1.0));
-        assert_eq!(dxy.constant(), Some(0.3));
-        assert!(!e.diff(1).diff(1).reads(TIME));
-        assert!(e.diff(1).reads(TIME));
+        let (g, dxx) = diff(&e, &[1, 1]);
+        assert_eq!(g.constant(dxx), Some(1.0));
+        assert!(!g.reads(dxx, TIME));
+        let (mut g, dxy) = diff(&e, &[1, 2]);
+        let dxy = g.folded(dxy).unwrap();
+        assert_eq!(g.constant(dxy), Some(0.3));
+        let (g, dx) = diff(&e, &[1]);
+        assert!(g.reads(dx, TIME));
     }
 }

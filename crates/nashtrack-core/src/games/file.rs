@@ -760,35 +760,46 @@ fn compile(
 ) -> Result<(Compiled, bool), formula::TooLarge> {
     let (n, d) = (shape.len(), shape.dim);
     let block = shape.block(i);
-    // One budget for all of this player's derivatives: their memory is
-    // bounded, whatever the formula.
-    let mut budget = formula::MAX_DERIVATIVE_NODES;
-    let grads: Vec<Expr> = block
+    // One graph for all of this player's derivatives, with one budget:
+    // their memory is bounded, whatever the formula, and a sub-expression
+    // the rules use many times is one node.
+    let mut g = formula::Dag::new(formula::MAX_DERIVATIVE_NODES);
+    let cost = g.insert(e)?;
+    let grads: Vec<formula::Id> = block
         .clone()
-        .map(|v| e.diff_within(v, &mut budget).map(Expr::folded))
+        .map(|v| g.diff(cost, v).and_then(|d| g.folded(d)))
         .collect::<Result<_, _>>()?;
     let mut constant = true;
     let mut jac = Vec::with_capacity(d * n);
-    for g in &grads {
+    for &gi in &grads {
         for col in 0..n {
-            let dj = g.diff_within(col, &mut budget)?.folded();
-            constant &= dj.constant().is_some();
+            let dj = g.diff(gi, col).and_then(|d| g.folded(d))?;
+            constant &= g.constant(dj).is_some();
             jac.push(dj);
         }
     }
-    let rates: Vec<Expr> = grads
+    let rates: Vec<formula::Id> = grads
         .iter()
-        .map(|g| g.diff_within(TIME, &mut budget).map(Expr::folded))
+        .map(|&gi| g.diff(gi, TIME).and_then(|d| g.folded(d)))
         .collect::<Result<_, _>>()?;
     // The inputs are the first slots (their programs are never run: the
     // values come from the inputs); hoisted sub-expressions follow.
-    let mut slots: Vec<Expr> = (0..inputs).map(|k| Expr::Var(formula::SLOT + k)).collect();
-    let mut hoisted = |e: &Expr| e.hoist_time(&mut slots).compile();
-    let jac: Vec<Program> = jac.iter().map(&mut hoisted).collect();
-    let rate: Vec<Program> = rates.iter().map(&mut hoisted).collect();
-    let grad: Vec<Program> = grads.iter().map(&mut hoisted).collect();
-    let value = hoisted(e);
-    let slots: Vec<Program> = slots.iter().map(|s| s.compile()).collect();
+    let mut slots: Vec<formula::Id> = (0..inputs)
+        .map(|k| g.var(formula::SLOT + k))
+        .collect::<Result<_, _>>()?;
+    let mut hoisted = |g: &mut formula::Dag, ids: &[formula::Id]| -> Result<Vec<Program>, _> {
+        ids.iter()
+            .map(|&id| g.hoist_time(id, &mut slots).and_then(|h| g.compile(h)))
+            .collect()
+    };
+    let jac: Vec<Program> = hoisted(&mut g, &jac)?;
+    let rate: Vec<Program> = hoisted(&mut g, &rates)?;
+    let grad: Vec<Program> = hoisted(&mut g, &grads)?;
+    let value = hoisted(&mut g, &[cost])?.remove(0);
+    let slots: Vec<Program> = slots
+        .iter()
+        .map(|&s| g.compile(s))
+        .collect::<Result<_, _>>()?;
     let depth = grad
         .iter()
         .chain(&rate)
