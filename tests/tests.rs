@@ -1276,7 +1276,7 @@ fn plot_draws_several_traces_on_one_figure() {
 /// the fault-free run's.
 #[test]
 fn a_restarted_player_rejoins_and_the_error_recovers() {
-    let settings = ["--eps=0.05", "--tau=10", "--q=20", "--ticks=3000"];
+    let settings = ["--eps=0.05", "--tau=2", "--q=20", "--ticks=3000"];
     let out = tmp("rejoin-net.csv");
     let clean = tmp("rejoin-sim.csv");
     sim(&settings, &clean);
@@ -1401,7 +1401,9 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
     use nashtrack_net::keys::Keys;
     use nashtrack_net::wire::{encode, Envelope, Payload, COORDINATOR, VERSION};
 
-    let args = ["--ticks=6000", "--eps=0.05", "--q=20"];
+    // Real time: the run lasts at least 1500 x 8 ms = 12 s, so every
+    // forgery lands while it runs (checked below), at little CPU.
+    let args = ["--ticks=1500", "--h=0.008", "--eps=0.05", "--q=20"];
     let net = tmp("secure-net.csv");
     let local = tmp("secure-sim.csv");
     let secrets = tmp("secrets");
@@ -1413,7 +1415,7 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
     let secure_args: Vec<&str> = args
         .iter()
         .copied()
-        .chain(["--secure", secrets_flag.as_str()])
+        .chain(["--secure", secrets_flag.as_str(), "--realtime"])
         .collect();
     let json = tmp("secure-summary.json");
     let json_flag = format!("--summary-json={}", json.display());
@@ -1486,6 +1488,10 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
                     .unwrap();
             }
         }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before the forgeries: make it longer"
+        );
         // Nor can it declare a liveliness token that is not its own.
         forged_tokens_are_not_seen(
             &session,
@@ -2274,9 +2280,9 @@ fn the_robots_game_file_equals_the_compiled_scenario_and_runs_over_zenoh() {
     let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples");
     let targets = format!("--game={examples}/games/robots-targets.toml");
     let recording = format!("--inputs={examples}/inputs/robots-targets.csv");
-    let mut with_inputs = args.to_vec();
+    let mut with_inputs = vec!["--eps=0.05", "--tau=2", "--q=20", "--ticks=300"];
     with_inputs.extend([targets.as_str(), recording.as_str()]);
-    networked_equals_sim("robots-inputs", &with_inputs, 600);
+    networked_equals_sim("robots-inputs", &with_inputs, 300);
     let trace = std::fs::read_to_string(tmp("robots-inputs-net.csv")).unwrap();
     let mut lines = trace.lines();
     assert_eq!(
@@ -2607,7 +2613,9 @@ fn the_watch_page_shows_a_live_launch_in_a_real_browser() {
     let out = tmp("watch-live.csv");
     let run_id = 0x3a7c_0000_0000_0000u64 + std::process::id() as u64;
     let child = Command::new(BIN)
-        .args(["launch", "--eps=0.05", "--tau=10", "--q=20", "--ticks=4000"])
+        // Real time: at least 2000 x 10 ms = 20 s for the browser to watch.
+        .args(["launch", "--eps=0.05", "--tau=2", "--q=20", "--ticks=2000"])
+        .args(["--h=0.01", "--realtime"])
         .arg(format!("--base-port={base}"))
         .arg(format!("--run-id={run_id}"))
         .arg(format!("--watch={addr}"))
@@ -2706,10 +2714,10 @@ fn the_watch_page_shows_a_live_launch_in_a_real_browser() {
         "document.getElementById('phase').textContent === 'ended: run complete'",
     );
     let k_end = b.eval("Number(document.body.dataset.k)").as_u64().unwrap();
-    assert_eq!(k_end, 4000);
+    assert_eq!(k_end, 2000);
     let summary = ok(&child.wait_with_output().unwrap());
     assert!(summary.contains("watching run"), "{summary}");
-    assert_eq!(read_trace(&out).k.len(), 4001);
+    assert_eq!(read_trace(&out).k.len(), 2001);
 }
 
 /// The screenshot shows each player's colour (the page's `hsl(i 360 / n,
@@ -2775,7 +2783,9 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
     use nashtrack_net::keys::Keys;
     use nashtrack_net::wire::{encode, Envelope, Payload, COORDINATOR, VERSION};
 
-    let args = ["--ticks=6000", "--eps=0.05", "--q=20"];
+    // Real time: at least 1500 x 8 ms = 12 s, so the forgeries land while
+    // it runs (checked below), at little CPU.
+    let args = ["--ticks=1500", "--h=0.008", "--eps=0.05", "--q=20"];
     let net = tmp("watch-secure-net.csv");
     let local = tmp("watch-secure-sim.csv");
     let secrets = tmp("watch-secrets");
@@ -2789,7 +2799,13 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
     let all: Vec<&str> = args
         .iter()
         .copied()
-        .chain(["--secure", &secrets_flag, &watch_flag, "--watch-linger=1"])
+        .chain([
+            "--secure",
+            &secrets_flag,
+            &watch_flag,
+            "--watch-linger=1",
+            "--realtime",
+        ])
         .collect();
     let mut child = KillOnDrop(Some(spawn_launch(&all, run_id, base, &net)));
     wait_for(
