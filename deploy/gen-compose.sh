@@ -3,6 +3,7 @@
 #   deploy/gen-compose.sh 8 > deploy/compose.yaml
 # $NASHTRACK_SETTINGS: run settings (default below); $NASHTRACK_FAULTS:
 # extra flags for the coordinator and players (e.g. --on-player-loss=continue).
+# $NASHTRACK_LOG: their log filter (default info,zenoh=warn).
 # $NASHTRACK_WATCH_PORT: the host port (on 127.0.0.1) of the watch
 # service's page (default 8080; `nashtrack watch`, docs/watch.md).
 # Secure by default: every link is QUIC with mutual TLS (the run's own CA),
@@ -13,6 +14,8 @@ set -euo pipefail
 n="${1:-5}"
 settings="${NASHTRACK_SETTINGS:---eps=0.05 --tau=10 --q=20 --ticks=1000}"
 faults="${NASHTRACK_FAULTS:-}"
+# Info by default, so a failing test's logs show rejoins and repeated ticks.
+log="${NASHTRACK_LOG:-info,zenoh=warn}"
 # Fault-tolerant runs restart a player that exits (killed, or cut off and
 # leaving on purpose): it rejoins the run (docs/reliability.md).
 restart=""
@@ -45,6 +48,7 @@ services:
   coordinator:
     image: nashtrack:local
     command: ["coordinator", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "$n", "--out", "/out/trace.csv"$(args)$(secure coordinator)]
+    environment: ["RUST_LOG=$log"]
     volumes: ["./zenoh:/zenoh:ro", "./out:/out"$mount]
 YAML
 watch_port="${NASHTRACK_WATCH_PORT:-8080}"
@@ -60,6 +64,7 @@ cat <<YAML
   player$i:
     image: nashtrack:local
     command: ["player", "--id", "$i", "--zenoh-config", "/zenoh/client.json5", "--run-id", "1", "--players", "$n"$(args)$(secure "player-$i")]
+    environment: ["RUST_LOG=$log"]
     volumes: ["./zenoh:/zenoh:ro"$mount]$restart
 YAML
 done

@@ -45,7 +45,25 @@ logs() {
     docker logs --tail 40 "$c" 2>&1 | sed 's/^/  | /'
   done
 }
-fail() { echo "deploy/test.sh: FAIL: $*"; logs; exit 1; }
+# Every thread's stack in each of the project's processes that still run
+# (gdb from the host attaches to a container's process by its host pid):
+# a run that stalls shows where each process waits. Frames are cut to the
+# function and its place; the full dumps stay in out-stacks/.
+stacks() {
+  [ -n "$project" ] && command -v gdb >/dev/null 2>&1 || return 0
+  mkdir -p out-stacks
+  for c in $(docker ps -q --filter "label=com.docker.compose.project=$project"); do
+    name=$(docker inspect -f '{{.Name}}' "$c" | tr -d /)
+    pid=$(docker inspect -f '{{.State.Pid}}' "$c")
+    [ "${pid:-0}" -gt 0 ] || continue
+    timeout 60 gdb -p "$pid" -batch -ex "thread apply all bt 14" > "out-stacks/$name.txt" 2>&1 || true
+    echo "--- threads of $name (pid $pid; full dump: deploy/out-stacks/$name.txt)"
+    grep -E '^Thread |^#' "out-stacks/$name.txt" \
+      | sed -E 's/^(#[0-9]+) +0x[0-9a-f]+ in /\1 /; s/ \(.*\) at / at /; s/ \([^)]*\)$//' \
+      | cut -c1-180 | sed 's/^/  | /'
+  done
+}
+fail() { echo "deploy/test.sh: FAIL: $*"; logs; stacks; exit 1; }
 bin="${NASHTRACK_BIN:-$(ls -t ../target/release/nashtrack ../target/debug/nashtrack 2>/dev/null | head -n 1)}"
 [ -n "$bin" ] || { (cd .. && cargo build -p nashtrack) || exit 1; bin=../target/debug/nashtrack; }
 export NASHTRACK_BIN="$(cd "$(dirname "$bin")" && pwd)/$(basename "$bin")"
