@@ -102,6 +102,10 @@ struct Driver {
     h: Duration,
     out: CoordinatorOutcome,
     last_activity: Instant,
+    /// When a tick last completed, and when the supervisor last ran: what
+    /// the stall watchdog reports ([`watchdog`]).
+    last_row: Instant,
+    supervised_at: Instant,
     /// Rows not yet given to the observer.
     rows: Vec<Row>,
     /// Snapshots of those rows not yet published for watchers.
@@ -375,6 +379,7 @@ impl Driver {
     /// Every report of a tick is in (or forced): record it, send the next.
     fn complete(&mut self, row: Row) {
         self.out.rows += 1;
+        self.last_row = Instant::now();
         self.out.latency.add(self.tick_sent.elapsed());
         if let Some(t0) = self.started {
             if self.realtime && Instant::now() > t0 + self.h.mul_f64((row.k + 1) as f64) {
@@ -715,6 +720,8 @@ pub async fn run_coordinator(
             ..Default::default()
         },
         last_activity: Instant::now(),
+        last_row: Instant::now(),
+        supervised_at: Instant::now(),
         epoch: Instant::now(),
         session: session.clone(),
         live: LiveInputs::of(spec.game.as_ref()),
@@ -770,10 +777,14 @@ pub async fn run_coordinator(
     )?;
 
     let began = Instant::now();
+    let (dog, dog_stop) = watchdog(driver.clone());
     let failure = supervise(
         &driver, control, observer, opts, players, began, &watch, shutdown,
     )
-    .await?;
+    .await;
+    drop(dog_stop);
+    let _ = dog.join();
+    let failure = failure?;
     let poisoned = || NetError::Poisoned("the coordinator".into());
     // Stop the callbacks, then drain the rows they queued.
     drop(reports);
@@ -817,6 +828,63 @@ pub async fn run_coordinator(
         let _ = t.join();
     }
     Ok(out)
+}
+
+/// How long without a completed tick before the watchdog reports.
+const QUIET: Duration = Duration::from_secs(10);
+
+/// A thread of its own, apart from Zenoh's and tokio's, that says what
+/// the coordinator is waiting for whenever no tick has completed for
+/// [`QUIET`] (and every [`QUIET`] after): the current tick, the players
+/// it waits for, the lost ones, and when the supervisor last ran. So a
+/// stalled run's log tells a stuck supervisor, a held lock and a lost
+/// message apart. It decides nothing. It ends when the sender it returns
+/// is dropped.
+fn watchdog(
+    driver: Arc<Mutex<Driver>>,
+) -> (std::thread::JoinHandle<()>, std::sync::mpsc::Sender<()>) {
+    let (stop, stopped) = std::sync::mpsc::channel::<()>();
+    let dog = std::thread::spawn(move || {
+        let (mut said, mut locked) = (Instant::now(), 0u32);
+        while let Err(std::sync::mpsc::RecvTimeoutError::Timeout) =
+            stopped.recv_timeout(Duration::from_secs(1))
+        {
+            if said.elapsed() < QUIET {
+                continue;
+            }
+            let state = driver.try_lock();
+            locked = match &state {
+                Err(std::sync::TryLockError::WouldBlock) => locked + 1,
+                _ => 0,
+            };
+            let report = match state {
+                Ok(d) if d.started.is_none() || d.last_row.elapsed() < QUIET => continue,
+                Ok(d) => {
+                    let waiting: Vec<u32> = d.referee.waiting_for().map(|p| p.0).collect();
+                    let lost: Vec<u32> = d.referee.lost().map(|p| p.0).collect();
+                    format!(
+                        "no tick completed for {:.0?}: tick {:?}, waiting for players {waiting:?}, lost {lost:?}, stopped {}, {} tick(s) repeated so far; the supervisor last ran {:.0?} ago, the last report came {:.0?} ago",
+                        d.last_row.elapsed(),
+                        d.referee.current().map(|t| t.k),
+                        d.stopped,
+                        d.referee.repeated_ticks(),
+                        d.supervised_at.elapsed(),
+                        d.last_activity.elapsed(),
+                    )
+                }
+                // Held a moment by a callback: only a lock held for
+                // seconds is news.
+                Err(std::sync::TryLockError::WouldBlock) if locked < 5 => continue,
+                Err(std::sync::TryLockError::WouldBlock) => {
+                    format!("the coordinator's state has been locked for {locked} s (a callback or the supervisor holds it)")
+                }
+                Err(std::sync::TryLockError::Poisoned(_)) => return,
+            };
+            warn!("watchdog: {report}");
+            said = Instant::now();
+        }
+    });
+    (dog, stop)
 }
 
 /// The coordinator's supervisor: starts tick 0 once every player is
@@ -869,6 +937,7 @@ async fn supervise(
                     observer(row);
                 }
                 let mut d = driver.lock().map_err(|_| poisoned())?;
+                d.supervised_at = Instant::now();
                 watch.publish(&mut d);
                 if d.started.is_none() && began.elapsed() > opts.startup_timeout {
                     let missing: Vec<u32> = (0..players as u32).filter(|i| !d.ready.contains(i)).collect();
