@@ -159,8 +159,22 @@ await_loss() {
 # ...and, after fault $1, the end of the run: exit 0, player 2 rejoined,
 # the tracking error from tick $2 on under 5 % (mean) and 10 % (max) of
 # the initial error. Sets $line (the rejoin) and $degraded.
+# A run is waited for while it makes progress: it fails as stalled once
+# its trace gains no row for 60 s, and as too slow only past 20 minutes.
+# (A flat 300 s used to fail runs that were merely slow on a loaded
+# machine: one was at tick 3780 of 4000, advancing 10 ticks/s, when the
+# 300 s ran out.)
 await_recovery() {
-  code=$(timeout 300 docker wait "${project}_coordinator_1") || fail "the run with a $1 did not finish"
+  local rows last_rows=-1 still=0 began=$SECONDS
+  while [ "$(docker inspect -f '{{.State.Running}}' "${project}_coordinator_1" 2>/dev/null)" = true ]; do
+    rows=$(wc -l < out/trace.csv 2>/dev/null || echo 0)
+    if [ "$rows" = "$last_rows" ]; then still=$((still + 1)); else still=0; last_rows=$rows; fi
+    [ "$still" -lt 60 ] || fail "the run with a $1 stalled: its trace gained no row for 60 s (at $rows lines)"
+    [ $((SECONDS - began)) -lt 1200 ] || fail "the run with a $1 did not finish within 20 minutes (at $rows lines, still advancing)"
+    sleep 1
+  done
+  echo "the run with a $1 ended after $((SECONDS - began)) s of waiting"
+  code=$(timeout 30 docker wait "${project}_coordinator_1") || fail "the run with a $1 did not finish"
   logs=$(docker logs "${project}_coordinator_1" 2>&1)
   [ "$code" = 0 ] || fail "the run with a $1 exited $code"
   line=$(echo "$logs" | grep -E "player $victim lost at tick [0-9]+, rejoined at tick [0-9]+") || fail "player $victim did not rejoin after the $1"
