@@ -414,23 +414,19 @@ impl Dag {
     fn time_only(&self, root: Id) -> HashMap<Id, bool> {
         let mut only: HashMap<Id, bool> = HashMap::new();
         for id in self.postorder(root, |id| self.get(id).children()) {
-            let o = match self.get(id) {
-                Node::Const(_) => false,
-                Node::Var(v) => v == TIME,
-                Node::Neg(a) | Node::Call(_, a) => only[&a],
-                Node::Add(a, b)
-                | Node::Sub(a, b)
-                | Node::Mul(a, b)
-                | Node::Div(a, b)
-                | Node::Pow(a, b)
-                | Node::Min(a, b)
-                | Node::Max(a, b) => {
+            let n = self.get(id);
+            let o = match (n, n.children()) {
+                (Node::Const(_), _) => false,
+                (Node::Var(v), _) => v == TIME,
+                (_, [Some(a), None]) => only[&a],
+                (_, [Some(a), Some(b)]) => {
                     // Each side reads only t or is a number, and one reads t.
                     let (x, y) = (only[&a], only[&b]);
                     let left = x || self.constant(a).is_some();
                     let right = y || self.constant(b).is_some();
                     left && right && (x || y)
                 }
+                _ => false,
             };
             only.insert(id, o);
         }
