@@ -777,14 +777,11 @@ pub async fn run_coordinator(
     )?;
 
     let began = Instant::now();
-    let (dog, dog_stop) = watchdog(driver.clone());
+    let _watchdog = Watchdog(Some(watchdog(driver.clone())));
     let failure = supervise(
         &driver, control, observer, opts, players, began, &watch, shutdown,
     )
-    .await;
-    drop(dog_stop);
-    let _ = dog.join();
-    let failure = failure?;
+    .await?;
     let poisoned = || NetError::Poisoned("the coordinator".into());
     // Stop the callbacks, then drain the rows they queued.
     drop(reports);
@@ -830,6 +827,18 @@ pub async fn run_coordinator(
     Ok(out)
 }
 
+/// The [`watchdog`] thread, stopped and joined when dropped.
+struct Watchdog(Option<(std::thread::JoinHandle<()>, std::sync::mpsc::Sender<()>)>);
+
+impl Drop for Watchdog {
+    fn drop(&mut self) {
+        if let Some((thread, stop)) = self.0.take() {
+            drop(stop);
+            let _ = thread.join();
+        }
+    }
+}
+
 /// How long without a completed tick before the watchdog reports.
 const QUIET: Duration = Duration::from_secs(10);
 
@@ -839,7 +848,7 @@ const QUIET: Duration = Duration::from_secs(10);
 /// it waits for, the lost ones, and when the supervisor last ran. So a
 /// stalled run's log tells a stuck supervisor, a held lock and a lost
 /// message apart. It decides nothing. It ends when the sender it returns
-/// is dropped.
+/// is dropped ([`Watchdog`] does that, and waits for it).
 fn watchdog(
     driver: Arc<Mutex<Driver>>,
 ) -> (std::thread::JoinHandle<()>, std::sync::mpsc::Sender<()>) {
