@@ -37,7 +37,14 @@ begin() {
   used="$used $project"
   remove_project "$project"
 }
+# Step 1's demo removes its own containers when it ends: its failures
+# print what it printed instead (the coordinator's summary among it).
+demo_log=""
 logs() {
+  if [ -n "$demo_log" ] && [ -f "$demo_log" ]; then
+    echo "--- last lines of $demo_log ---"
+    tail -n 60 "$demo_log" | sed 's/^/  | /'
+  fi
   [ -n "$project" ] || return 0
   echo "--- last lines of every container of $project ---"
   for c in $(docker ps -aq --filter "label=com.docker.compose.project=$project"); do
@@ -86,7 +93,8 @@ rm -f out-watch.json out-watch-first.json out-page.html
   done
 ) &
 poller=$!
-./demo.sh > out-demo.log 2>&1 || { kill "$poller" 2>/dev/null; cat out-demo.log; fail "demo exited non-zero"; }
+demo_log=out-demo.log
+./demo.sh > out-demo.log 2>&1 || { kill "$poller" 2>/dev/null; fail "demo exited non-zero"; }
 kill "$poller" 2>/dev/null
 [ -s out-watch.json ] || fail "the watch service never showed the run running"
 python3 - out-watch-first.json out-watch.json <<'PY' || fail "the watch service's state"
@@ -98,7 +106,18 @@ assert last["tracking_error"] > 0 and last["rejected"] == 0, last
 print(f"watch service: ticks {first['k']} -> {last['k']} seen in /state, 5 players alive")
 PY
 grep -q '<svg id="plane"' out-page.html || fail "the watch service did not serve the page"
-grep -q 'dropped (coordinator) 0' out-demo.log || fail "coordinator dropped messages"
+# The coordinator may drop nothing but the second answers to a tick it
+# repeated (a loaded machine can hold reports past --repeat-after); any
+# other reason is a failure.
+drops=$(sed -n 's/^coordinator_1 *| dropped (coordinator) //p' out-demo.log)
+case "$drops" in
+  0) ;;
+  "") fail "the demo printed no coordinator summary (no \"dropped (coordinator)\" line)" ;;
+  *) n=${drops%% *}
+     [ "$drops" = "$n (repeat: $n)" ] || fail "coordinator dropped messages: $drops"
+     grep -q "repeated .* tick(s) whose reports were overdue; $n report(s) came again" out-demo.log \
+       || fail "coordinator dropped $n repeats without saying which ticks it repeated" ;;
+esac
 awk -F, -v ticks=1000 '
   NR == 2 { t0 = $3; c0 = $4 }
   NR > 1 { n++; k = $1; if (k >= ticks * 0.8) { if ($3 > mt) mt = $3; if ($4 > mc) mc = $4 } }
@@ -108,7 +127,8 @@ awk -F, -v ticks=1000 '
     if (mt >= 0.05 * t0) { print "tracking error not bounded"; exit 1 }
     if (mc >= 0.01 * c0) { print "no consensus"; exit 1 }
   }' out/trace.csv || fail "trace check"
-echo "ok: demo run tracks and reaches consensus"
+echo "ok: demo run tracks and reaches consensus (coordinator drops: ${drops:-none printed})"
+demo_log=""
 
 # 2. A player container killed mid-run.
 begin nashtrack-fault
