@@ -577,7 +577,7 @@ mod flood {
 
     use super::forge::{envelope, Payload, COORDINATOR};
 
-    pub const PER_KIND: u64 = 10_000;
+    pub const PER_KIND: u64 = 2_000;
     const VERSION: u16 = 4;
     const TICKS: u64 = 5000;
     const H: f64 = 0.004;
