@@ -572,7 +572,7 @@ fn run_player(
     let opts = nashtrack_net::player::PlayerOptions {
         run: run_id,
         startup_timeout: seconds("startup_timeout", startup_timeout)?,
-        idle_timeout: Duration::from_secs(120),
+        idle_timeout: nashtrack_core::policy::IDLE_TIMEOUT,
         step_deadline: step_deadline
             .map(|v| seconds("step_deadline", v))
             .transpose()?,

@@ -17,7 +17,8 @@
 //!   [`solver`] computes its reference equilibrium `x*(t)`.
 //! - [`settings`]: run settings, validated once, and the objects built
 //!   from them; [`runfile`]: their one text form (run file and flags);
-//!   [`theory`]: the constants of Lemma 3 and Theorem 1.
+//!   [`theory`]: the constants of Lemma 3 and Theorem 1; [`policy`]: the
+//!   run policy's defaults (timeouts, deadlines, what a loss does).
 //!
 //! # Rules
 //!
@@ -40,6 +41,7 @@ pub mod inputs;
 pub mod kkt;
 pub mod observe;
 pub mod player;
+pub mod policy;
 pub mod predictor;
 pub mod runfile;
 pub mod seed;

@@ -29,13 +29,11 @@ use nashtrack_core::{
     RunSpec, Transmit,
 };
 
-/// A correction step's deadline in a fault-tolerant simulated run, by the
-/// simulator's virtual clock: it passes when no message can move any more.
-pub const STEP_DEADLINE: Duration = Duration::from_secs(1);
-
-/// The coordinator's report deadline in a simulated run that goes on past
-/// lost players: longer than a step's, as in the networked defaults.
-pub const REPORT_DEADLINE: Duration = Duration::from_secs(2);
+/// A correction step's deadline and the coordinator's report deadline in
+/// a fault-tolerant simulated run: the networked defaults, timed by the
+/// simulator's virtual clock (a deadline passes when no message can move
+/// any more).
+pub use nashtrack_core::policy::{REPORT_DEADLINE, STEP_DEADLINE};
 
 /// How far the virtual clock moves per pass of message delivery in a
 /// fault-tolerant run, so that a wait that began later is timed later and
@@ -344,23 +342,16 @@ impl Simulation {
     /// Replays player faults (crashes, restarts, cuts) under `policy`: the
     /// coordinator ends the run on a loss ([`LossPolicy::Abort`]) or goes
     /// on, players waiting at most [`STEP_DEADLINE`] for a step and the
-    /// coordinator [`REPORT_DEADLINE`] for a tick ([`faults`]). The
-    /// `report_deadline` of a `Continue` policy is replaced by the
-    /// simulator's.
+    /// coordinator the `report_deadline` of a `Continue` policy for a tick
+    /// ([`faults`]; [`nashtrack_core::policy::CONTINUE`] has the default).
     pub fn with_player_faults(
         mut self,
         schedule: FaultSchedule,
         policy: LossPolicy,
     ) -> Result<Self, SimError> {
-        let policy = match policy {
-            LossPolicy::Abort => LossPolicy::Abort,
-            LossPolicy::Continue { .. } => {
-                self.make_tolerant();
-                LossPolicy::Continue {
-                    report_deadline: REPORT_DEADLINE,
-                }
-            }
-        };
+        if let LossPolicy::Continue { .. } = policy {
+            self.make_tolerant();
+        }
         self.coordinator = self.spec.coordinator()?.with_loss_policy(policy);
         self.schedule = schedule;
         Ok(self)
@@ -1003,9 +994,7 @@ mod tests {
         s.validate().unwrap()
     }
 
-    const CONTINUE: LossPolicy = LossPolicy::Continue {
-        report_deadline: REPORT_DEADLINE,
-    };
+    const CONTINUE: LossPolicy = nashtrack_core::policy::CONTINUE;
 
     /// The first tick from which the error stays within 1.5x (plus 0.05) of
     /// the fault-free run's until the end (the networked test's bound).

@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use clap::{Args, Parser, Subcommand};
-use nashtrack_core::{RunFile, RunSpec, Settings};
+use nashtrack_core::{policy, RunFile, RunSpec, Settings};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -286,7 +286,7 @@ pub struct NetArgs {
     #[arg(long, default_value = "0", value_parser = parse_run_id)]
     pub run_id: u64,
     /// Seconds to wait for the other processes at start-up.
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = policy::STARTUP_TIMEOUT.as_secs_f64())]
     pub startup_timeout: f64,
     /// This process's credentials file (one line `user:password`).
     #[arg(long)]
@@ -374,14 +374,14 @@ pub struct TickArgs {
     #[arg(long)]
     pub realtime: bool,
     /// Longest wait for the reports of one tick, in seconds.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = policy::TICK_TIMEOUT.as_secs_f64())]
     pub tick_timeout: f64,
     /// Send a tick again when its reports are this many seconds overdue,
     /// then after twice as long, and so on (up to 60 s between repeats)
     /// while they are; each player answers with its latest
     /// messages, so one lost in the network delays the tick instead of
     /// stalling the run (docs/protocol.md, "Repeats").
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = policy::REPEAT_AFTER.as_secs_f64())]
     pub repeat_after: f64,
     /// Also write the run's outcome as JSON here: ticks, errors, drops by
     /// reason (coordinator and each player), lost players, missed
@@ -544,9 +544,7 @@ impl SimFaultArgs {
         }
         let policy = match self.on_player_loss {
             OnLoss::Abort => nashtrack_core::LossPolicy::Abort,
-            OnLoss::Continue => nashtrack_core::LossPolicy::Continue {
-                report_deadline: nashtrack_sim::REPORT_DEADLINE,
-            },
+            OnLoss::Continue => nashtrack_core::policy::CONTINUE,
         };
         Ok(Some((FaultSchedule::new(&faults, players, ticks)?, policy)))
     }
@@ -580,7 +578,10 @@ impl FaultArgs {
         Ok(match self.continues() {
             false => LossPolicy::Abort,
             true => LossPolicy::Continue {
-                report_deadline: seconds("report-deadline", self.report_deadline.unwrap_or(4.0))?,
+                report_deadline: match self.report_deadline {
+                    Some(v) => seconds("report-deadline", v)?,
+                    None => policy::REPORT_DEADLINE,
+                },
             },
         })
     }
@@ -588,7 +589,7 @@ impl FaultArgs {
     pub fn step_deadline(&self) -> anyhow::Result<Option<std::time::Duration>> {
         match (self.step_deadline, self.continues()) {
             (Some(v), _) => seconds("step-deadline", v).map(Some),
-            (None, true) => Ok(Some(std::time::Duration::from_secs(2))),
+            (None, true) => Ok(Some(policy::STEP_DEADLINE)),
             (None, false) => Ok(None),
         }
     }
@@ -725,6 +726,37 @@ mod tests {
                 Err(e) => proptest::prop_assert!(e.to_string().starts_with("invalid `ids`"), "{}", e),
             }
         }
+    }
+
+    /// The flags' help restates the defaults of `nashtrack_core::policy`
+    /// (a doc comment cannot name a constant): it must say what they are.
+    #[test]
+    fn the_deadlines_help_states_the_policy_defaults() {
+        use clap::CommandFactory;
+        use nashtrack_core::policy;
+        #[derive(clap::Parser)]
+        struct Wrap {
+            #[command(flatten)]
+            faults: super::FaultArgs,
+        }
+        let cmd = Wrap::command();
+        let help = |id: &str| {
+            let arg = cmd.get_arguments().find(|a| a.get_id() == id).unwrap();
+            arg.get_help().unwrap().to_string()
+        };
+        let step = help("step_deadline");
+        let report = help("report_deadline");
+        assert!(
+            step.contains(&format!(
+                "{} with continue",
+                policy::STEP_DEADLINE.as_secs()
+            )),
+            "{step}"
+        );
+        assert!(
+            report.contains(&format!("default {}", policy::REPORT_DEADLINE.as_secs())),
+            "{report}"
+        );
     }
 
     #[test]

@@ -52,7 +52,7 @@ fn players(
     let opts = PlayerOptions {
         run: net.run_id,
         startup_timeout: seconds("startup-timeout", net.startup_timeout)?,
-        idle_timeout: Duration::from_secs(120),
+        idle_timeout: nashtrack_core::policy::IDLE_TIMEOUT,
         step_deadline: faults.step_deadline()?,
     };
     // A host of one is a player process, on its threading.
