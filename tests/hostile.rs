@@ -203,8 +203,9 @@ proptest! {
     #[test]
     fn run_files_are_taken_or_refused_naming_the_field(
         fields in prop::collection::vec((
-            prop::sample::select(nashtrack_core::runfile::FIELDS.to_vec()),
+            prop::sample::select([nashtrack_core::runfile::FIELDS.as_slice(), nashtrack_core::runfile::POLICY_FIELDS.as_slice()].concat()),
             prop_oneof![
+                prop::sample::select(vec!["true", "false", "\"abort\"", "\"continue\"", "0.5", "-1.0", "1e300", "nan"]).prop_map(String::from),
                 float().prop_map(toml_float),
                 any::<i64>().prop_map(|v| v.to_string()),
                 (0i64..400).prop_map(|v| v.to_string()),
@@ -226,7 +227,7 @@ proptest! {
             s.validate().map(|_| ()).map_err(|e| e.to_string())
         });
         if let Err(e) = r {
-            let named = nashtrack_core::runfile::FIELDS.iter().any(|f| e.contains(&format!("`{f}`")) || e.contains(&format!("{f} = ")) || e.contains(&format!("`{f}")))
+            let named = nashtrack_core::fingerprint::fields().any(|f| e.contains(&format!("`{f}`")) || e.contains(&format!("{f} = ")) || e.contains(&format!("`{f}")))
                 || e.starts_with("TOML parse error") || e.contains("the run would hold") || e.contains("invalid `");
             prop_assert!(named, "{e}\n{text}");
         }

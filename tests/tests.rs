@@ -2321,9 +2321,10 @@ fn a_bad_game_file_is_refused_with_its_place() {
 }
 
 /// Starts a coordinator and three players on a ring, player 1 with
-/// another `--eps`, in router mode (through `router`) or as peers; every
-/// process must refuse to run, at once, naming the other side and `eps`.
-fn mismatched_processes_refuse(router: bool) {
+/// `odd` (another `--eps`, another run policy, ...), in router mode
+/// (through `router`) or as peers; every process must refuse to run, at
+/// once, naming the other side and the fields that differ (`differ`).
+fn mismatched_processes_refuse(router: bool, odd: &str, differ: &str) {
     let base = free_base_port(5);
     let ep = |i: u16| format!("tcp/127.0.0.1:{}", base + i);
     let mut rtr = router.then(|| {
@@ -2357,7 +2358,7 @@ fn mismatched_processes_refuse(router: bool) {
             let mut c = Command::new(BIN);
             c.arg("player").arg(format!("--id={i}")).args(run);
             if i == 1 {
-                c.arg("--eps=0.02");
+                c.arg(odd);
             }
             // Peers: the coordinator listens on base + 1, player i on base + 2 + i.
             let lower: Vec<u16> = (0..i).map(|j| 2 + j).collect();
@@ -2393,23 +2394,36 @@ fn mismatched_processes_refuse(router: bool) {
         let _ = r.wait();
     }
     assert!(refused_after < Duration::from_secs(8), "{errors:?}");
+    let named = format!("their {differ} differ");
     assert!(
-        errors[0].contains("the coordinator refuses to run with player 1: their eps differ"),
-        "{}",
+        errors[0].contains(&format!(
+            "the coordinator refuses to run with player 1: {named}"
+        )),
+        "{odd}: {}",
         errors[0]
     );
     assert!(
-        errors[2].contains("player 1 refuses to run with")
-            && errors[2].contains("their eps differ"),
-        "{}",
+        errors[2].contains("player 1 refuses to run with") && errors[2].contains(&named),
+        "{odd}: {}",
         errors[2]
     );
 }
 
 #[test]
 fn processes_with_other_settings_refuse_to_run_in_router_and_peer_mode() {
-    mismatched_processes_refuse(true);
-    mismatched_processes_refuse(false);
+    mismatched_processes_refuse(true, "--eps=0.02", "eps");
+    mismatched_processes_refuse(false, "--eps=0.02", "eps");
+}
+
+/// The run policy is part of the settings (issue #23): a player started
+/// with `--on-player-loss continue` among lockstep ones, or with another
+/// wait, is refused by name like another eps.
+#[test]
+fn processes_with_another_run_policy_refuse_to_run_in_router_and_peer_mode() {
+    let continues = "on_player_loss, step_deadline";
+    mismatched_processes_refuse(true, "--on-player-loss=continue", continues);
+    mismatched_processes_refuse(false, "--on-player-loss=continue", continues);
+    mismatched_processes_refuse(false, "--idle-timeout=5", "idle_timeout");
 }
 
 /// A headless Chromium driven over the DevTools protocol (CDP): just the

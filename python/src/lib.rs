@@ -553,36 +553,29 @@ fn run_player(
     step_deadline: Option<f64>,
     zenoh_config: Option<String>,
 ) -> PyResult<(Option<u64>, String)> {
-    let spec = spec_of(config.as_deref(), fields, game)?;
+    let mut spec = spec_of(config.as_deref(), fields, game)?;
+    // The keywords are the run policy's `startup_timeout` and
+    // `step_deadline`: part of the settings, so the other processes must
+    // have the same (their fingerprint refuses this player by name if not).
+    let policy = &mut spec.settings.policy;
+    policy.startup_timeout = startup_timeout;
+    if step_deadline.is_some() {
+        policy.step_deadline = step_deadline;
+    }
+    policy.validate().map_err(value_error)?;
     let players = spec.settings.players;
     if id as usize >= players {
         return Err(value_error(format!(
             "invalid `id`: must be in 0..{players}, got {id}"
         )));
     }
-    let seconds = |field: &str, v: f64| {
-        if v.is_finite() && v > 0.0 && v < 1e9 {
-            Ok(Duration::from_secs_f64(v))
-        } else {
-            Err(value_error(format!(
-                "invalid `{field}`: must be a number of seconds in (0, 1e9), got {v}"
-            )))
-        }
-    };
-    let opts = nashtrack_net::player::PlayerOptions {
-        run: run_id,
-        startup_timeout: seconds("startup_timeout", startup_timeout)?,
-        idle_timeout: nashtrack_core::policy::IDLE_TIMEOUT,
-        step_deadline: step_deadline
-            .map(|v| seconds("step_deadline", v))
-            .transpose()?,
-    };
+    let opts = nashtrack_net::player::PlayerOptions { run: run_id };
     let zenoh = nashtrack_net::ZenohOptions {
         mode,
         connect,
         listen,
         config_file: zenoh_config.map(Into::into),
-        connect_timeout_ms: Some((startup_timeout * 1000.0) as u64),
+        connect_timeout_ms: Some(spec.settings.policy.startup().as_millis() as u64),
         ..nashtrack_net::ZenohOptions::default()
     };
     let me = PlayerId(id);

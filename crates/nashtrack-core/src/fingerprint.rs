@@ -28,6 +28,18 @@ fn fnv(bytes: &[u8]) -> u64 {
 /// machines).
 pub use crate::runfile::FIELDS;
 
+/// Every fingerprinted field: the settings' [`FIELDS`], then the run
+/// policy's ([`crate::runfile::POLICY_FIELDS`]).
+pub fn fields() -> impl Iterator<Item = &'static str> {
+    FIELDS
+        .iter()
+        .chain(crate::runfile::POLICY_FIELDS.iter())
+        .copied()
+}
+
+/// How many fields a fingerprint names.
+const COUNT: usize = FIELDS.len() + crate::runfile::POLICY_FIELDS.len();
+
 impl Fingerprint {
     /// The fingerprint of a run: its settings, with a game or predictor of
     /// your own counted by its description and name.
@@ -53,7 +65,13 @@ impl Fingerprint {
         f.predictor = Some(predictor.to_string());
         let text = |v: Option<String>| v.unwrap_or_default();
         let num = |v: Option<String>| v.unwrap_or_default();
-        let values: [String; 15] = [
+        let p = &s.policy;
+        // A step deadline counts by what it is: unset under continue is
+        // the default deadline, unset under abort is none.
+        let step = p
+            .step_deadline()
+            .map_or_else(String::new, |d| d.as_secs_f64().to_string());
+        let values: [String; COUNT] = [
             text(f.scenario),
             s.game
                 .as_ref()
@@ -80,17 +98,24 @@ impl Fingerprint {
             num(f.zeta.map(|v| v.to_string())),
             num(f.ticks.map(|v| v.to_string())),
             num(f.seed.map(|v| v.to_string())),
+            p.on_player_loss.name().to_string(),
+            step,
+            p.report_deadline.to_string(),
+            p.startup_timeout.to_string(),
+            p.tick_timeout.to_string(),
+            p.idle_timeout.to_string(),
+            p.repeat_after.to_string(),
+            p.realtime.to_string(),
         ];
         let mut all = Vec::new();
-        let fields = FIELDS
-            .iter()
+        let fields = fields()
             .zip(&values)
             .map(|(name, v)| {
                 all.extend_from_slice(name.as_bytes());
                 all.push(b'=');
                 all.extend_from_slice(v.as_bytes());
                 all.push(b'\n');
-                (*name, fnv(v.as_bytes()) as u16)
+                (name, fnv(v.as_bytes()) as u16)
             })
             .collect();
         Fingerprint {
@@ -111,19 +136,13 @@ impl Fingerprint {
     /// Reads [`Fingerprint::key`] back; `None` for anything else.
     pub fn parse(key: &str) -> Option<Fingerprint> {
         let (digest, rest) = key.split_once('-')?;
-        if digest.len() != 16 || rest.len() != 4 * FIELDS.len() || !rest.is_ascii() {
+        if digest.len() != 16 || rest.len() != 4 * COUNT || !rest.is_ascii() {
             return None;
         }
         let digest = u64::from_str_radix(digest, 16).ok()?;
-        let fields = FIELDS
-            .iter()
+        let fields = fields()
             .enumerate()
-            .map(|(i, name)| {
-                Some((
-                    *name,
-                    u16::from_str_radix(&rest[4 * i..4 * i + 4], 16).ok()?,
-                ))
-            })
+            .map(|(i, name)| Some((name, u16::from_str_radix(&rest[4 * i..4 * i + 4], 16).ok()?)))
             .collect::<Option<Vec<_>>>()?;
         Some(Fingerprint { fields, digest })
     }
@@ -165,6 +184,22 @@ mod tests {
         assert_eq!(Fingerprint::parse(&fa.key()), Some(fa.clone()));
         assert_eq!(Fingerprint::of(&a.clone()), fa);
         assert_eq!(Fingerprint::parse("nonsense"), None);
+        // The run policy is part of it (issue #23): a process with
+        // another loss policy or wait is refused by name.
+        let mut c = a.clone();
+        c.policy.on_player_loss = crate::policy::OnLoss::Continue;
+        c.policy.tick_timeout = 5.0;
+        assert_eq!(
+            fa.differing(&Fingerprint::of(&c)),
+            vec!["on_player_loss", "step_deadline", "tick_timeout"],
+            "continue also brings the default step deadline"
+        );
+        // An unset step deadline under continue is the default one.
+        let mut d = c.clone();
+        d.policy.step_deadline = Some(crate::policy::STEP_DEADLINE.as_secs_f64());
+        assert_eq!(Fingerprint::of(&c), Fingerprint::of(&d));
+        let fc = Fingerprint::of(&c);
+        assert_eq!(Fingerprint::parse(&fc.key()), Some(fc));
         // The game file counts by its text, not its path.
         let game = |path: &str, text: &str| {
             let mut s = Settings::paper();

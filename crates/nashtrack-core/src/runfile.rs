@@ -8,6 +8,9 @@ use serde::{Deserialize, Serialize};
 
 use crate::games::ScenarioKind;
 use crate::graph::GraphKind;
+#[cfg(feature = "cli")]
+use crate::policy;
+use crate::policy::OnLoss;
 use crate::predictor::PredictorKind;
 use crate::settings::{ConfigError, InputsText, Settings};
 
@@ -83,6 +86,66 @@ pub struct RunFile {
     #[cfg_attr(feature = "cli", arg(long))]
     #[serde(skip_serializing_if = "Option::is_none")]
     pub seed: Option<u64>,
+    // The run policy (`crate::policy`): help texts are made from its
+    // constants, so that they state the defaults.
+    #[doc = "What a lost player does to the run: abort or continue."]
+    #[cfg_attr(
+        feature = "cli",
+        arg(
+            long,
+            value_name = "abort|continue",
+            help = "What a lost player does to the run: abort (end it, naming the player; the default) or continue (degraded ticks; a restarted player rejoins)"
+        )
+    )]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub on_player_loss: Option<String>,
+    #[doc = "Seconds a correction step waits for missing neighbours."]
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::step_deadline()))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step_deadline: Option<f64>,
+    #[doc = "Seconds before a tick is completed without the missing reports."]
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Seconds the coordinator waits for a tick's reports before it completes the tick with the missing players' last reports (continue only)", policy::REPORT_DEADLINE)))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub report_deadline: Option<f64>,
+    #[doc = "Seconds a process waits for the others at start-up."]
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Seconds a process waits for the others at start-up", policy::STARTUP_TIMEOUT)))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub startup_timeout: Option<f64>,
+    #[doc = "The coordinator's longest wait for the reports of one tick."]
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Longest wait of the coordinator for the reports of one tick, in seconds", policy::TICK_TIMEOUT)))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tick_timeout: Option<f64>,
+    #[doc = "Seconds a player waits for any message while a run goes on."]
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Seconds a player waits for any message while a run goes on before it gives the run up", policy::IDLE_TIMEOUT)))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub idle_timeout: Option<f64>,
+    #[doc = "Seconds overdue after which a tick is sent again."]
+    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Send a tick again when its reports are this many seconds overdue, then after twice as long, and so on (up to 60 s between repeats) while they are; each player answers with its latest messages, so one lost in the network delays the tick instead of stalling the run (docs/protocol.md, \"Repeats\")", policy::REPEAT_AFTER)))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub repeat_after: Option<f64>,
+    #[doc = "Issue a tick every h of wall-clock time instead of lockstep."]
+    #[cfg_attr(feature = "cli", arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true", help = "Issue a tick every h of wall-clock time instead of lockstep (`--realtime` alone means true)"))]
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<bool>,
+}
+
+/// Help texts that state the policy's defaults.
+#[cfg(feature = "cli")]
+mod help {
+    use std::time::Duration;
+
+    use crate::policy;
+
+    pub fn wait(what: &str, default: Duration) -> String {
+        format!("{what} (default {})", default.as_secs_f64())
+    }
+
+    pub fn step_deadline() -> String {
+        format!(
+            "Seconds a correction step waits for missing neighbours before it goes on with their latest iterates (default: for ever with abort, {} with continue)",
+            policy::STEP_DEADLINE.as_secs_f64()
+        )
+    }
 }
 
 /// Every field of a run file, in order: the columns of `nashtrack
@@ -104,6 +167,33 @@ pub const FIELDS: [&str; 15] = [
     "ticks",
     "seed",
 ];
+
+/// The run policy's fields ([`crate::policy::RunPolicy`]), in order: part
+/// of a settings fingerprint after [`FIELDS`], not columns of `nashtrack
+/// trials` (a trial runs in the simulator, without faults).
+pub const POLICY_FIELDS: [&str; 8] = [
+    "on_player_loss",
+    "step_deadline",
+    "report_deadline",
+    "startup_timeout",
+    "tick_timeout",
+    "idle_timeout",
+    "repeat_after",
+    "realtime",
+];
+
+/// Applies `$m!(field)` to every plain field of the run policy (all but
+/// `on_player_loss` and `step_deadline`).
+macro_rules! policy_fields {
+    ($m:ident) => {
+        $m!(report_deadline);
+        $m!(startup_timeout);
+        $m!(tick_timeout);
+        $m!(idle_timeout);
+        $m!(repeat_after);
+        $m!(realtime);
+    };
+}
 
 /// Applies `$m!(field)` to every plain (not parsed) field.
 macro_rules! plain_fields {
@@ -150,6 +240,14 @@ impl RunFile {
             zeta: Some(s.zeta),
             ticks: Some(s.ticks),
             seed: Some(s.seed),
+            on_player_loss: Some(s.policy.on_player_loss.name().into()),
+            step_deadline: s.policy.step_deadline,
+            report_deadline: Some(s.policy.report_deadline),
+            startup_timeout: Some(s.policy.startup_timeout),
+            tick_timeout: Some(s.policy.tick_timeout),
+            idle_timeout: Some(s.policy.idle_timeout),
+            repeat_after: Some(s.policy.repeat_after),
+            realtime: Some(s.policy.realtime),
         }
     }
 
@@ -164,6 +262,7 @@ impl RunFile {
             inputs: keep(&a.inputs, &b.inputs),
             graph: keep(&a.graph, &b.graph),
             predictor: keep(&a.predictor, &b.predictor),
+            on_player_loss: keep(&a.on_player_loss, &b.on_player_loss),
             ..RunFile::default()
         };
         macro_rules! diff {
@@ -174,6 +273,8 @@ impl RunFile {
             };
         }
         plain_fields!(diff);
+        diff!(step_deadline);
+        policy_fields!(diff);
         d
     }
 
@@ -186,6 +287,7 @@ impl RunFile {
             inputs: or(&self.inputs, &under.inputs),
             graph: or(&self.graph, &under.graph),
             predictor: or(&self.predictor, &under.predictor),
+            on_player_loss: or(&self.on_player_loss, &under.on_player_loss),
             ..RunFile::default()
         };
         macro_rules! or_under {
@@ -194,6 +296,8 @@ impl RunFile {
             };
         }
         plain_fields!(or_under);
+        or_under!(step_deadline);
+        policy_fields!(or_under);
         r
     }
 
@@ -290,6 +394,24 @@ impl RunFile {
             };
         }
         plain_fields!(take);
+        if let Some(v) = &self.on_player_loss {
+            s.policy.on_player_loss = OnLoss::parse(v).ok_or_else(|| ConfigError::Range {
+                field: "on_player_loss",
+                allowed: OnLoss::ALLOWED,
+                got: v.clone(),
+            })?;
+        }
+        if let Some(v) = self.step_deadline {
+            s.policy.step_deadline = Some(v);
+        }
+        macro_rules! take_policy {
+            ($f:ident) => {
+                if let Some(v) = self.$f {
+                    s.policy.$f = v;
+                }
+            };
+        }
+        policy_fields!(take_policy);
         Ok(s)
     }
 
@@ -334,6 +456,15 @@ impl RunFile {
         flag!(zeta);
         flag!(ticks);
         flag!(seed);
+        push("on-player-loss", self.on_player_loss.clone());
+        let mut flag = |name: &str, v: Option<String>| push(&name.replace('_', "-"), v);
+        macro_rules! policy_flag {
+            ($f:ident) => {
+                flag(stringify!($f), self.$f.map(|v| v.to_string()));
+            };
+        }
+        policy_flag!(step_deadline);
+        policy_fields!(policy_flag);
         f
     }
 }
@@ -405,5 +536,58 @@ mod tests {
             "invalid `scenario`: must be one of robots, cournot, quadratic, got chess"
         );
         assert!(RunFile::from_toml("epsilon = 1").is_err());
+    }
+
+    /// The run policy is settings like the others (issue #23): read from a
+    /// run file, over it by flags, back to text exactly, a bad value named.
+    #[test]
+    fn the_run_policy_is_read_merged_and_written_like_any_setting() {
+        let file = RunFile::from_toml(
+            "on_player_loss = \"continue\"\nstep_deadline = 0.5\ntick_timeout = 7\nrealtime = true\n",
+        )
+        .unwrap();
+        let flags = RunFile {
+            tick_timeout: Some(9.0),
+            ..RunFile::default()
+        };
+        let s = flags.over(&file).settings().unwrap();
+        let p = s.policy;
+        assert!(p.continues() && p.realtime);
+        assert_eq!((p.step_deadline, p.tick_timeout), (Some(0.5), 9.0));
+        assert_eq!(p.idle_timeout, crate::policy::IDLE_TIMEOUT.as_secs_f64());
+        let text = RunFile::of(&s);
+        assert_eq!(
+            RunFile::from_toml(&text.to_toml().unwrap())
+                .unwrap()
+                .settings()
+                .unwrap(),
+            s
+        );
+        let d = RunFile::changes(&s, &Settings::paper());
+        assert_eq!(
+            d.flags(),
+            [
+                "--on-player-loss=continue",
+                "--step-deadline=0.5",
+                "--tick-timeout=9",
+                "--realtime=true"
+            ]
+        );
+        let bad = RunFile {
+            on_player_loss: Some("retry".into()),
+            ..RunFile::default()
+        };
+        assert_eq!(
+            bad.settings().unwrap_err().to_string(),
+            "invalid `on_player_loss`: must be abort or continue, got retry"
+        );
+        let bad = RunFile {
+            report_deadline: Some(-1.0),
+            ..RunFile::default()
+        };
+        assert_eq!(
+            bad.settings().unwrap().validate().unwrap_err().to_string(),
+            "invalid `report_deadline`: must be a number of seconds in (0, 1e9), got -1"
+        );
     }
 }

@@ -8,6 +8,7 @@ use crate::games::{self, ScenarioKind};
 use crate::graph::{Graph, GraphError, GraphKind};
 use crate::ids::PlayerId;
 use crate::player::{Correction, Player, WINDOW};
+use crate::policy::RunPolicy;
 use crate::predictor::{Predictor, PredictorKind, PredictorSetup};
 
 /// Everything that defines a run. Every driver (simulator, player process,
@@ -46,6 +47,9 @@ pub struct Settings {
     pub ticks: u64,
     /// Seed of the initial estimates (and of random games).
     pub seed: u64,
+    /// How the processes of the run wait for each other, what a lost
+    /// player does to the run, and the pacing ([`RunPolicy`]).
+    pub policy: RunPolicy,
 }
 
 impl Settings {
@@ -70,6 +74,7 @@ impl Settings {
             zeta: DEFAULT_ZETA,
             ticks: 3000,
             seed: 0,
+            policy: RunPolicy::default(),
         }
     }
 
@@ -102,6 +107,7 @@ impl Settings {
         }
         positive("sigma", self.sigma)?;
         positive("zeta", self.zeta)?;
+        self.policy.validate()?;
         let int = |field: &'static str, v: u64, lo: u64, hi: u64, allowed: &'static str| {
             if (lo..=hi).contains(&v) {
                 Ok(())

@@ -14,6 +14,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use nashtrack_core::observe::{RunStatus, Snapshot};
+use nashtrack_core::policy::RunPolicy;
 pub use nashtrack_core::{Absence, LossPolicy};
 use nashtrack_core::{Coordinator, PlayerId, Row, RunFile, RunSpec, Tick};
 use tokio::sync::mpsc;
@@ -28,22 +29,14 @@ use crate::keys::{Key, Keys};
 use crate::wire::{self, Envelope, Payload, COORDINATOR, VERSION};
 use crate::{zerr, NetError};
 
-/// How the coordinator process runs.
+/// What the coordinator process needs besides the settings: the run's
+/// identity and what its rows carry. Its waits, pacing and loss policy are
+/// the settings' run policy (`nashtrack_core::policy::RunPolicy`), which
+/// every process of the run shares.
 #[derive(Clone, Debug)]
 pub struct CoordinatorOptions {
     /// The run id (every key is under it).
     pub run: u64,
-    /// Issue tick `k` no earlier than `k h` of wall-clock after tick 0.
-    pub realtime: bool,
-    /// How long to wait for every player to be ready.
-    pub startup_timeout: Duration,
-    /// Longest wait for the reports of one tick.
-    pub tick_timeout: Duration,
-    /// Send a tick again when its reports are this overdue, and again as
-    /// long as they are (`nashtrack_core::Coordinator::with_repeats`).
-    pub repeat_after: Duration,
-    /// What a lost player does to the run.
-    pub on_loss: LossPolicy,
     /// Rows carry `x*(t_k)` and the players' own strategies
     /// (`--trace-strategies`).
     pub trace_strategies: bool,
@@ -508,7 +501,7 @@ impl Watch {
                 ticks: s.ticks,
                 h: s.h,
                 steps: spec.steps_per_tick(),
-                realtime: opts.realtime,
+                realtime: s.policy.realtime,
                 game: spec.game.describe(),
                 settings: RunFile::of(s).to_toml().unwrap_or_default(),
                 ready: 0,
@@ -689,7 +682,8 @@ pub async fn run_coordinator(
     let declare = |key: String| crate::publisher(session, key);
     let tick_pub = zerr(declare(keys.tick()).await)?;
     let control_pub = zerr(declare(keys.control()).await)?;
-    let (ticker_tx, ticker_thread) = match opts.realtime {
+    let policy = spec.settings.policy;
+    let (ticker_tx, ticker_thread) = match policy.realtime {
         true => {
             let (tx, thread) = spawn_ticker(session, &keys, opts.run).await?;
             (Some(tx), Some(thread))
@@ -707,13 +701,13 @@ pub async fn run_coordinator(
         players,
         referee: spec
             .coordinator()?
-            .with_loss_policy(opts.on_loss)
+            .with_loss_policy(policy.loss())
             .with_strategies(opts.trace_strategies)
-            .with_repeats(Some(opts.repeat_after)),
+            .with_repeats(Some(policy.repeat())),
         ready: BTreeSet::new(),
         started: None,
         stopped: false,
-        realtime: opts.realtime,
+        realtime: policy.realtime,
         h: Duration::from_secs_f64(spec.settings.h),
         out: CoordinatorOutcome {
             player_drops: vec![Drops::default(); players],
@@ -779,7 +773,7 @@ pub async fn run_coordinator(
     let began = Instant::now();
     let _watchdog = Watchdog(Some(watchdog(driver.clone())));
     let failure = supervise(
-        &driver, control, observer, opts, players, began, &watch, shutdown,
+        &driver, control, observer, &policy, players, began, &watch, shutdown,
     )
     .await?;
     let poisoned = || NetError::Poisoned("the coordinator".into());
@@ -905,7 +899,7 @@ async fn supervise(
     driver: &Arc<Mutex<Driver>>,
     mut control: mpsc::UnboundedReceiver<Control>,
     observer: &mut dyn FnMut(&Row),
-    opts: &CoordinatorOptions,
+    policy: &RunPolicy,
     players: usize,
     began: Instant,
     watch: &Watch,
@@ -948,19 +942,19 @@ async fn supervise(
                 let mut d = driver.lock().map_err(|_| poisoned())?;
                 d.supervised_at = Instant::now();
                 watch.publish(&mut d);
-                if d.started.is_none() && began.elapsed() > opts.startup_timeout {
+                if d.started.is_none() && began.elapsed() > policy.startup() {
                     let missing: Vec<u32> = (0..players as u32).filter(|i| !d.ready.contains(i)).collect();
                     break Some(NetError::StartupTimeout {
                         who: "the coordinator".into(),
-                        after: opts.startup_timeout,
+                        after: policy.startup(),
                         missing: format!("players not ready: {missing:?}"),
                     });
                 }
                 d.on_timer();
-                if d.started.is_some() && !d.stopped && d.last_activity.elapsed() > opts.tick_timeout {
+                if d.started.is_some() && !d.stopped && d.last_activity.elapsed() > policy.tick() {
                     let k = d.referee.current().map(|t| t.k).unwrap_or(0);
                     let waiting: Vec<u32> = d.referee.waiting_for().map(|p| p.0).collect();
-                    break Some(NetError::TickTimeout { k, after: opts.tick_timeout, waiting });
+                    break Some(NetError::TickTimeout { k, after: policy.tick(), waiting });
                 }
             }
             _ = &mut shutdown => break Some(NetError::Interrupted("the coordinator".into())),

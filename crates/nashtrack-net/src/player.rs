@@ -21,6 +21,7 @@ use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use nashtrack_core::policy::RunPolicy;
 use nashtrack_core::{Leave, Player, PlayerEvent, PlayerId, RunSpec, Transmit};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
@@ -33,19 +34,14 @@ use crate::keys::{Key, Keys};
 use crate::wire::{self, Envelope, Payload, COORDINATOR, VERSION};
 use crate::{zerr, NetError};
 
-/// Timeouts and identity of a player process.
+/// What a player process needs besides the settings: its run's identity.
+/// Its waits are the settings' run policy
+/// (`nashtrack_core::policy::RunPolicy`), which every process of the run
+/// shares.
 #[derive(Clone, Debug)]
 pub struct PlayerOptions {
     /// The run id (every key is under it).
     pub run: u64,
-    /// How long to wait for the neighbours and the coordinator at start-up.
-    pub startup_timeout: Duration,
-    /// How long to wait for any message while a run is going on.
-    pub idle_timeout: Duration,
-    /// How long a correction step waits for missing neighbours before it
-    /// goes on with their latest iterates (`None`: wait for ever, which
-    /// keeps lockstep runs exact).
-    pub step_deadline: Option<Duration>,
 }
 
 /// How a player process ended.
@@ -466,7 +462,7 @@ async fn seat(
     let keys = Keys::new(opts.run);
     let player = spec
         .player(id)
-        .fault_tolerant(opts.step_deadline)
+        .fault_tolerant(spec.settings.policy.step_deadline())
         .resending();
     let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
     let local: BTreeSet<u32> = neighbours.intersection(ids).copied().collect();
@@ -607,7 +603,15 @@ pub async fn run_host(
         ),
     };
     info!("{who}: subscribed; waiting for neighbours {remote:?} and the coordinator");
-    let result = supervise(session, &host, &mut control, &who, opts, shutdown).await;
+    let result = supervise(
+        session,
+        &host,
+        &mut control,
+        &who,
+        (opts, &spec.settings.policy),
+        shutdown,
+    )
+    .await;
     // Stop the callbacks before reading the final state.
     drop(subs);
     drop(live_subs);
@@ -638,9 +642,10 @@ async fn supervise(
     host: &Arc<Mutex<Host>>,
     control: &mut mpsc::UnboundedReceiver<(usize, Control)>,
     who: &str,
-    opts: &PlayerOptions,
+    (opts, policy): (&PlayerOptions, &RunPolicy),
     shutdown: impl Future<Output = ()>,
 ) -> Result<(), NetError> {
+    let (startup_timeout, idle_timeout) = (policy.startup(), policy.idle());
     let keys = Keys::new(opts.run);
     let poisoned = || NetError::Poisoned(who.to_string());
     // Each seat's id and fingerprint key, for its ready token.
@@ -696,11 +701,11 @@ async fn supervise(
             _ = check.tick() => {
                 let mut h = host.lock().map_err(|_| poisoned())?;
                 for (seat, d) in h.seats.iter().enumerate() {
-                    if ready_tokens[seat].is_none() && started.elapsed() > opts.startup_timeout {
+                    if ready_tokens[seat].is_none() && started.elapsed() > startup_timeout {
                         let missing: Vec<u32> = d.neighbours.difference(&d.seen).copied().collect();
                         return Err(NetError::StartupTimeout {
                             who: d.id.to_string(),
-                            after: opts.startup_timeout,
+                            after: startup_timeout,
                             missing: format!(
                                 "coordinator {}, neighbours not seen: {missing:?}",
                                 if d.coordinator_seen { "seen" } else { "not seen" }
@@ -714,8 +719,8 @@ async fn supervise(
                 }
                 h.on_timer();
                 for (seat, d) in h.seats.iter().enumerate() {
-                    if ready_tokens[seat].is_some() && finished_at[seat].is_none() && d.last_activity.elapsed() > opts.idle_timeout {
-                        return Err(NetError::Idle { player: d.id, after: opts.idle_timeout, tick: d.player.next_tick() });
+                    if ready_tokens[seat].is_some() && finished_at[seat].is_none() && d.last_activity.elapsed() > idle_timeout {
+                        return Err(NetError::Idle { player: d.id, after: idle_timeout, tick: d.player.next_tick() });
                     }
                 }
             }

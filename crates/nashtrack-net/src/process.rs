@@ -6,7 +6,7 @@
 
 use std::time::Duration;
 
-use nashtrack_core::{policy, PlayerId, Row, RunSpec};
+use nashtrack_core::{PlayerId, Row, RunSpec};
 
 use crate::coordinator::{run_coordinator, CoordinatorOptions, CoordinatorOutcome};
 use crate::player::{run_player, PlayerOptions, PlayerOutcome};
@@ -103,30 +103,17 @@ impl ZenohOptions {
 }
 
 impl PlayerOptions {
-    /// `nashtrack player`'s defaults for run `run` (`nashtrack_core::policy`):
-    /// a 60 s start-up, a 120 s idle timeout, lockstep.
+    /// Player options for run `run`.
     pub fn new(run: u64) -> PlayerOptions {
-        PlayerOptions {
-            run,
-            startup_timeout: policy::STARTUP_TIMEOUT,
-            idle_timeout: policy::IDLE_TIMEOUT,
-            step_deadline: None,
-        }
+        PlayerOptions { run }
     }
 }
 
 impl CoordinatorOptions {
-    /// `nashtrack coordinator`'s defaults for run `run`
-    /// (`nashtrack_core::policy`): lockstep, a 60 s start-up, a 30 s tick
-    /// timeout, a tick repeated after 1 s, a lost player aborts the run.
+    /// Coordinator options for run `run`: rows without strategies.
     pub fn new(run: u64) -> CoordinatorOptions {
         CoordinatorOptions {
             run,
-            realtime: false,
-            startup_timeout: policy::STARTUP_TIMEOUT,
-            tick_timeout: policy::TICK_TIMEOUT,
-            repeat_after: policy::REPEAT_AFTER,
-            on_loss: nashtrack_core::LossPolicy::Abort,
             trace_strategies: false,
         }
     }

@@ -215,6 +215,9 @@ pub struct Evidence {
 }
 
 /// What is computed for one seed.
+// A claims table holds a few dozen of these, made once: a ratio's two
+// settings side by side cost nothing worth a box.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug)]
 pub enum EvidenceKind {
     /// A function of one simulator run.

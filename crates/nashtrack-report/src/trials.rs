@@ -161,6 +161,11 @@ impl Grid {
                     return Err(TrialsError::Toml("give `seeds` or `seed`, not both".into()))
                 }
                 "seeds" | "seed" => seeds = Some(values),
+                k if nashtrack_core::runfile::POLICY_FIELDS.contains(&k) => {
+                    return Err(TrialsError::Toml(format!(
+                        "`{k}` is run policy, for networked runs: a trial runs in the simulator, without faults or waits (give it to launch)"
+                    )))
+                }
                 _ => axes.push((key, values)),
             }
         }
@@ -931,6 +936,12 @@ mod tests {
         assert!(matches!(Grid::parse("q = []\n"), Err(TrialsError::Empty)));
         let e = Grid::parse("grid = []\n").unwrap_err().to_string();
         assert!(e.contains("`grid = []` has no grids"), "{e}");
+        // The run policy is no column: a grid over it would give rows
+        // that cannot be told apart.
+        let e = Grid::parse("on_player_loss = [\"abort\", \"continue\"]\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("`on_player_loss` is run policy"), "{e}");
     }
 
     #[test]

@@ -329,19 +329,30 @@ impl Simulation {
         Ok(sim)
     }
 
-    /// Players that wait for a step at most [`STEP_DEADLINE`].
+    /// Players that wait for a step at most the settings' step deadline
+    /// ([`STEP_DEADLINE`] unless they name one).
     fn make_tolerant(&mut self) {
         self.facts.tolerant = true;
+        let deadline = self.step_deadline();
         let players = std::mem::take(&mut self.players);
         self.players = players
             .into_iter()
-            .map(|p| p.fault_tolerant(Some(STEP_DEADLINE)))
+            .map(|p| p.fault_tolerant(Some(deadline)))
             .collect();
+    }
+
+    /// How long a tolerant player's step waits: the settings' step
+    /// deadline, [`STEP_DEADLINE`] when they give none.
+    fn step_deadline(&self) -> Duration {
+        match self.spec.settings.policy.step_deadline {
+            Some(v) => Duration::from_secs_f64(v.clamp(0.0, nashtrack_core::policy::MAX_WAIT)),
+            None => STEP_DEADLINE,
+        }
     }
 
     /// Replays player faults (crashes, restarts, cuts) under `policy`: the
     /// coordinator ends the run on a loss ([`LossPolicy::Abort`]) or goes
-    /// on, players waiting at most [`STEP_DEADLINE`] for a step and the
+    /// on, players waiting at most the settings' step deadline and the
     /// coordinator the `report_deadline` of a `Continue` policy for a tick
     /// ([`faults`]; [`nashtrack_core::policy::CONTINUE`] has the default).
     pub fn with_player_faults(
@@ -380,7 +391,7 @@ impl Simulation {
                 Action::Restart(i) => {
                     let fresh = self.spec.player(i);
                     self.players[i.index()] = match self.tolerant() {
-                        true => fresh.fault_tolerant(Some(STEP_DEADLINE)),
+                        true => fresh.fault_tolerant(Some(self.step_deadline())),
                         false => fresh,
                     };
                     self.up[i.index()] = true;

@@ -74,8 +74,6 @@ pub enum Command {
         #[command(flatten)]
         run: RunArgs,
         #[command(flatten)]
-        faults: FaultArgs,
-        #[command(flatten)]
         sched: SchedArgs,
         #[command(flatten)]
         ticks: TickArgs,
@@ -194,6 +192,9 @@ pub enum Command {
     Watch {
         #[command(flatten)]
         net: NetArgs,
+        /// Seconds to wait for the run's coordinator before giving up.
+        #[arg(long, allow_negative_numbers = true, default_value_t = policy::STARTUP_TIMEOUT.as_secs_f64())]
+        startup_timeout: f64,
         /// Serve the page here (http://ADDR/; `/state` answers JSON).
         #[arg(long, default_value = "127.0.0.1:8080")]
         http: String,
@@ -285,9 +286,6 @@ pub struct NetArgs {
     /// decimal, or hex as `0x...` (as `launch` and `watch` print it).
     #[arg(long, default_value = "0", value_parser = parse_run_id)]
     pub run_id: u64,
-    /// Seconds to wait for the other processes at start-up.
-    #[arg(long, default_value_t = policy::STARTUP_TIMEOUT.as_secs_f64())]
-    pub startup_timeout: f64,
     /// This process's credentials file (one line `user:password`).
     #[arg(long)]
     pub credentials: Option<PathBuf>,
@@ -323,12 +321,13 @@ pub fn show_run_id(id: u64) -> String {
 }
 
 impl NetArgs {
-    /// The validated start-up timeout.
-    pub fn startup(&self) -> anyhow::Result<std::time::Duration> {
-        seconds("startup-timeout", self.startup_timeout)
-    }
-
-    pub fn zenoh(&self, players: usize) -> nashtrack_net::ZenohOptions {
+    /// Zenoh's options; links are tried for `startup` (the settings'
+    /// start-up timeout) before the session gives up.
+    pub fn zenoh(
+        &self,
+        players: usize,
+        startup: std::time::Duration,
+    ) -> nashtrack_net::ZenohOptions {
         // A client does not enforce: its router does.
         let enforce = self.acl && self.mode.as_deref() != Some("client");
         nashtrack_net::ZenohOptions {
@@ -339,22 +338,20 @@ impl NetArgs {
             connect: self.connect.clone(),
             listen: self.listen.clone(),
             config_file: self.zenoh_config.clone(),
-            connect_timeout_ms: Some((self.startup_timeout * 1000.0) as u64),
+            connect_timeout_ms: Some(startup.as_millis() as u64),
             tls: self.tls.files(),
         }
     }
 }
 
-/// What every networked process of a run takes: the run, the bus, the
-/// fault policy, the scheduling (`player` and `coordinator`).
+/// What every networked process of a run takes: the run (its policy
+/// included), the bus, the scheduling (`player` and `coordinator`).
 #[derive(Debug, Args, Clone)]
 pub struct ProcessArgs {
     #[command(flatten)]
     pub run: RunArgs,
     #[command(flatten)]
     pub net: NetArgs,
-    #[command(flatten)]
-    pub faults: FaultArgs,
     #[command(flatten)]
     pub sched: SchedArgs,
 }
@@ -370,19 +367,6 @@ pub struct TickArgs {
     /// (player i's own strategy as it reports it) to the trace.
     #[arg(long)]
     pub trace_strategies: bool,
-    /// Issue a tick every h of wall-clock time instead of lockstep.
-    #[arg(long)]
-    pub realtime: bool,
-    /// Longest wait for the reports of one tick, in seconds.
-    #[arg(long, default_value_t = policy::TICK_TIMEOUT.as_secs_f64())]
-    pub tick_timeout: f64,
-    /// Send a tick again when its reports are this many seconds overdue,
-    /// then after twice as long, and so on (up to 60 s between repeats)
-    /// while they are; each player answers with its latest
-    /// messages, so one lost in the network delays the tick instead of
-    /// stalling the run (docs/protocol.md, "Repeats").
-    #[arg(long, default_value_t = policy::REPEAT_AFTER.as_secs_f64())]
-    pub repeat_after: f64,
     /// Also write the run's outcome as JSON here: ticks, errors, drops by
     /// reason (coordinator and each player), lost players, missed
     /// deadlines, the failure if any (docs/protocol.md).
@@ -474,32 +458,10 @@ impl LinkArgs {
     }
 }
 
-/// What a lost player does to a run.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, clap::ValueEnum)]
-pub enum OnLoss {
-    /// End the run with an error naming the player.
-    #[default]
-    Abort,
-    /// Go on: degraded ticks; a restarted player rejoins.
-    Continue,
-}
-
-impl OnLoss {
-    fn name(self) -> &'static str {
-        match self {
-            OnLoss::Abort => "abort",
-            OnLoss::Continue => "continue",
-        }
-    }
-}
-
 /// Player faults replayed in the simulator (docs/reliability.md): the
 /// same decisions as a networked run's, on a virtual clock.
 #[derive(Debug, Args, Clone, Default)]
 pub struct SimFaultArgs {
-    /// What a lost player does to the run.
-    #[arg(long, value_enum, default_value_t)]
-    pub on_player_loss: OnLoss,
     /// Player I's process dies before tick K: `I@K` (repeatable).
     #[arg(long, value_name = "I@K")]
     pub crash: Vec<String>,
@@ -514,12 +476,11 @@ pub struct SimFaultArgs {
 }
 
 impl SimFaultArgs {
-    /// The validated schedule and the policy, or `None` when there are
-    /// neither faults nor `--on-player-loss continue`.
+    /// The validated schedule and the settings' loss policy, or `None`
+    /// when there are neither faults nor `--on-player-loss continue`.
     pub fn faults(
         &self,
-        players: usize,
-        ticks: u64,
+        settings: &Settings,
     ) -> anyhow::Result<
         Option<(
             nashtrack_sim::faults::FaultSchedule,
@@ -539,71 +500,13 @@ impl SimFaultArgs {
         for c in &self.cut {
             faults.push(Fault::parse_cut(c)?);
         }
-        if faults.is_empty() && self.on_player_loss == OnLoss::Abort {
+        if faults.is_empty() && !settings.policy.continues() {
             return Ok(None);
         }
-        let policy = match self.on_player_loss {
-            OnLoss::Abort => nashtrack_core::LossPolicy::Abort,
-            OnLoss::Continue => nashtrack_core::policy::CONTINUE,
-        };
-        Ok(Some((FaultSchedule::new(&faults, players, ticks)?, policy)))
-    }
-}
-
-/// How a networked run treats lost players (docs/reliability.md).
-#[derive(Debug, Args, Clone, Default)]
-pub struct FaultArgs {
-    /// What a lost player does to the run.
-    #[arg(long, value_enum, default_value_t)]
-    pub on_player_loss: OnLoss,
-    /// Seconds a correction step waits for missing neighbours before it
-    /// goes on with their latest iterates (default: for ever with abort,
-    /// 2 with continue).
-    #[arg(long)]
-    pub step_deadline: Option<f64>,
-    /// Seconds the coordinator waits for a tick's reports before it
-    /// completes the tick with the missing players' last reports
-    /// (continue only; default 4).
-    #[arg(long)]
-    pub report_deadline: Option<f64>,
-}
-
-impl FaultArgs {
-    fn continues(&self) -> bool {
-        self.on_player_loss == OnLoss::Continue
-    }
-
-    pub fn policy(&self) -> anyhow::Result<nashtrack_core::LossPolicy> {
-        use nashtrack_core::LossPolicy;
-        Ok(match self.continues() {
-            false => LossPolicy::Abort,
-            true => LossPolicy::Continue {
-                report_deadline: match self.report_deadline {
-                    Some(v) => seconds("report-deadline", v)?,
-                    None => policy::REPORT_DEADLINE,
-                },
-            },
-        })
-    }
-
-    pub fn step_deadline(&self) -> anyhow::Result<Option<std::time::Duration>> {
-        match (self.step_deadline, self.continues()) {
-            (Some(v), _) => seconds("step-deadline", v).map(Some),
-            (None, true) => Ok(Some(policy::STEP_DEADLINE)),
-            (None, false) => Ok(None),
-        }
-    }
-
-    /// The same options as flags, for child processes.
-    pub fn flags(&self) -> Vec<String> {
-        let mut f = vec![format!("--on-player-loss={}", self.on_player_loss.name())];
-        if let Some(v) = self.step_deadline {
-            f.push(format!("--step-deadline={v}"));
-        }
-        if let Some(v) = self.report_deadline {
-            f.push(format!("--report-deadline={v}"));
-        }
-        f
+        Ok(Some((
+            FaultSchedule::new(&faults, settings.players, settings.ticks)?,
+            settings.policy.loss(),
+        )))
     }
 }
 
@@ -728,16 +631,17 @@ mod tests {
         }
     }
 
-    /// The flags' help restates the defaults of `nashtrack_core::policy`
-    /// (a doc comment cannot name a constant): it must say what they are.
+    /// The policy flags' help restates the defaults of
+    /// `nashtrack_core::policy` (made from the constants): it must say
+    /// what they are.
     #[test]
-    fn the_deadlines_help_states_the_policy_defaults() {
+    fn the_policy_help_states_the_policy_defaults() {
         use clap::CommandFactory;
         use nashtrack_core::policy;
         #[derive(clap::Parser)]
         struct Wrap {
             #[command(flatten)]
-            faults: super::FaultArgs,
+            run: super::RunArgs,
         }
         let cmd = Wrap::command();
         let help = |id: &str| {
@@ -745,7 +649,6 @@ mod tests {
             arg.get_help().unwrap().to_string()
         };
         let step = help("step_deadline");
-        let report = help("report_deadline");
         assert!(
             step.contains(&format!(
                 "{} with continue",
@@ -753,10 +656,19 @@ mod tests {
             )),
             "{step}"
         );
-        assert!(
-            report.contains(&format!("default {}", policy::REPORT_DEADLINE.as_secs())),
-            "{report}"
-        );
+        for (id, default) in [
+            ("report_deadline", policy::REPORT_DEADLINE),
+            ("startup_timeout", policy::STARTUP_TIMEOUT),
+            ("tick_timeout", policy::TICK_TIMEOUT),
+            ("idle_timeout", policy::IDLE_TIMEOUT),
+            ("repeat_after", policy::REPEAT_AFTER),
+        ] {
+            let h = help(id);
+            assert!(
+                h.ends_with(&format!("(default {})", default.as_secs())),
+                "{id}: {h}"
+            );
+        }
     }
 
     #[test]

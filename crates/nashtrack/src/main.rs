@@ -93,24 +93,22 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Player { id, process: p } => {
             p.sched.apply()?;
-            net::player(id, &p.run, &p.net, &p.faults)
+            net::player(id, &p.run, &p.net)
         }
         Command::Host { ids, process: p } => {
             p.sched.apply()?;
-            net::host(&ids, &p.run, &p.net, &p.faults)
+            net::host(&ids, &p.run, &p.net)
         }
         Command::Coordinator { process: p, ticks } => {
             p.sched.apply()?;
             net::coordinator(net::CoordinatorArgs {
                 run: &p.run,
                 net: &p.net,
-                faults: &p.faults,
                 ticks: &ticks,
             })
         }
         Command::Launch {
             run,
-            faults,
             sched,
             ticks,
             base_port,
@@ -127,7 +125,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             sched.apply()?;
             net::launch(net::LaunchArgs {
                 run: &run,
-                faults: &faults,
                 sched: &sched,
                 ticks: &ticks,
                 base_port,
@@ -143,10 +140,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Watch {
             net,
+            startup_timeout,
             http,
             trace,
             speed,
-        } => watch::watch(&net, &http, trace.as_deref(), speed),
+        } => watch::watch(&net, startup_timeout, &http, trace.as_deref(), speed),
         Command::Router {
             listen,
             zenoh_config,
@@ -223,7 +221,7 @@ fn sim(
 ) -> anyhow::Result<()> {
     let spec = run.spec()?;
     let faults = links.faults()?;
-    let schedule = player_faults.faults(spec.settings.players, spec.settings.ticks)?;
+    let schedule = player_faults.faults(&spec.settings)?;
     let mut sink = TraceSink::create(out, &spec, trace_strategies, "sim")?;
     let mut sim = match faults {
         Some(f) => Simulation::with_faults(&spec, f)?,

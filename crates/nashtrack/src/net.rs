@@ -14,12 +14,12 @@ use tokio::process::{Child, Command};
 
 use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
 
-use crate::args::{seconds, FaultArgs, NetArgs, RunArgs, SchedArgs, TickArgs};
+use crate::args::{NetArgs, RunArgs, SchedArgs, TickArgs};
 use crate::output::{print_faults, tick_ranges, AbsenceReport, RunReport, TraceSink};
 
 use nashtrack_net::process::{runtime, shutdown_signal};
 
-pub fn player(id: u32, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyhow::Result<()> {
+pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
     let spec = run.spec()?;
     if id as usize >= spec.settings.players {
         bail!(
@@ -29,39 +29,31 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyh
     }
     // A player process keeps only its own cost (a game file's others are
     // dropped once the whole file has been validated).
-    players(&spec.for_player(PlayerId(id)), &[PlayerId(id)], net, faults)
+    players(&spec.for_player(PlayerId(id)), &[PlayerId(id)], net)
 }
 
 /// `nashtrack host --ids ...`: several players over one session.
-pub fn host(ids: &str, run: &RunArgs, net: &NetArgs, faults: &FaultArgs) -> anyhow::Result<()> {
+pub fn host(ids: &str, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
     let spec = run.spec()?;
     let ids: Vec<PlayerId> = crate::args::parse_ids(ids, spec.settings.players)?
         .into_iter()
         .map(PlayerId)
         .collect();
-    players(&spec, &ids, net, faults)
+    players(&spec, &ids, net)
 }
 
 /// Runs players `ids` of `spec` in this process over one session.
-fn players(
-    spec: &RunSpec,
-    ids: &[PlayerId],
-    net: &NetArgs,
-    faults: &FaultArgs,
-) -> anyhow::Result<()> {
-    let opts = PlayerOptions {
-        run: net.run_id,
-        startup_timeout: seconds("startup-timeout", net.startup_timeout)?,
-        idle_timeout: nashtrack_core::policy::IDLE_TIMEOUT,
-        step_deadline: faults.step_deadline()?,
-    };
+fn players(spec: &RunSpec, ids: &[PlayerId], net: &NetArgs) -> anyhow::Result<()> {
+    let opts = PlayerOptions { run: net.run_id };
     // A host of one is a player process, on its threading.
     let layout = match ids.len() {
         1 => nashtrack_net::ZENOH_RUNTIME,
         _ => nashtrack_net::ZENOH_RUNTIME_HOST,
     };
     runtime(Some(layout))?.block_on(async {
-        let session = nashtrack_net::open(&net.zenoh(spec.settings.players)).await?;
+        let session =
+            nashtrack_net::open(&net.zenoh(spec.settings.players, spec.settings.policy.startup()))
+                .await?;
         let result = run_host(&session, spec, ids, &opts, shutdown_signal()).await;
         let _ = session.close().await;
         for (id, o) in ids.iter().zip(&result?) {
@@ -78,7 +70,6 @@ fn players(
 pub struct CoordinatorArgs<'a> {
     pub run: &'a RunArgs,
     pub net: &'a NetArgs,
-    pub faults: &'a FaultArgs,
     pub ticks: &'a TickArgs,
 }
 
@@ -86,16 +77,15 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     let spec = a.run.spec()?;
     let opts = CoordinatorOptions {
         run: a.net.run_id,
-        realtime: a.ticks.realtime,
-        startup_timeout: seconds("startup-timeout", a.net.startup_timeout)?,
-        tick_timeout: seconds("tick-timeout", a.ticks.tick_timeout)?,
-        repeat_after: seconds("repeat-after", a.ticks.repeat_after)?,
-        on_loss: a.faults.policy()?,
         trace_strategies: a.ticks.trace_strategies,
     };
     let mut sink = TraceSink::create(&a.ticks.out, &spec, a.ticks.trace_strategies, "launch")?;
     let outcome = runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
-        let session = nashtrack_net::open(&a.net.zenoh(spec.settings.players)).await?;
+        let session = nashtrack_net::open(
+            &a.net
+                .zenoh(spec.settings.players, spec.settings.policy.startup()),
+        )
+        .await?;
         let mut observer = |r: &Row| sink.row(r);
         let result =
             run_coordinator(&session, &spec, &opts, &mut observer, shutdown_signal()).await;
@@ -127,7 +117,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
             us(lat.max())
         );
     }
-    if a.ticks.realtime {
+    if spec.settings.policy.realtime {
         let missed = &outcome.missed_deadlines;
         println!(
             "missed deadlines     {} of {}{}",
@@ -223,7 +213,6 @@ fn free_ports(n: usize) -> anyhow::Result<Vec<u16>> {
 
 pub struct LaunchArgs<'a> {
     pub run: &'a RunArgs,
-    pub faults: &'a FaultArgs,
     pub sched: &'a SchedArgs,
     pub ticks: &'a TickArgs,
     pub base_port: Option<u16>,
@@ -248,10 +237,6 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     // Everything the children would refuse is refused here, before any
     // of them is spawned (a refusing child would leave launch waiting out
     // its start-up timeout).
-    seconds("tick-timeout", a.ticks.tick_timeout)?;
-    seconds("repeat-after", a.ticks.repeat_after)?;
-    a.faults.policy()?;
-    a.faults.step_deadline()?;
     if let Some(w) = a.watch {
         w.parse::<std::net::SocketAddr>().map_err(|_| {
             anyhow::anyhow!("invalid `watch`: must be an address like 127.0.0.1:8080, got {w:?}")
@@ -325,12 +310,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         ports,
         run_id,
         run_file,
-        flags: a
-            .faults
-            .flags()
-            .into_iter()
-            .chain(a.sched.flags())
-            .collect(),
+        flags: a.sched.flags(),
         secrets,
         watch: a.watch.map(String::from),
         linger,
@@ -506,16 +486,9 @@ impl Plan {
             None => None,
         };
         let mut coord = self.child("coordinator", COORDINATOR_USER, 0);
-        coord
-            .arg("--out")
-            .arg(&ticks.out)
-            .arg(format!("--tick-timeout={}", ticks.tick_timeout))
-            .arg(format!("--repeat-after={}", ticks.repeat_after));
+        coord.arg("--out").arg(&ticks.out);
         if let Some(p) = &ticks.summary_json {
             coord.arg("--summary-json").arg(p);
-        }
-        if ticks.realtime {
-            coord.arg("--realtime");
         }
         if ticks.trace_strategies {
             coord.arg("--trace-strategies");

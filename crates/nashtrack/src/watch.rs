@@ -13,13 +13,17 @@ use nashtrack_watch::Watched;
 
 use crate::args::NetArgs;
 
-pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> anyhow::Result<()> {
+pub fn watch(
+    net: &NetArgs,
+    startup_timeout: f64,
+    http: &str,
+    trace: Option<&Path>,
+    speed: f64,
+) -> anyhow::Result<()> {
     if trace.is_some() && !(speed.is_finite() && speed > 0.0) {
         bail!("invalid `speed`: must be a positive number of run seconds per second, got {speed}");
     }
-    if trace.is_none() {
-        net.startup()?;
-    }
+    let startup = crate::args::seconds("startup-timeout", startup_timeout)?;
     let rows = match trace {
         Some(p) => {
             let rows = crate::read_trace(p)?;
@@ -60,7 +64,7 @@ pub fn watch(net: &NetArgs, http: &str, trace: Option<&Path>, speed: f64) -> any
                     }
                 }
             }
-            None => observe(net, &w, stopped()).await?,
+            None => observe(net, startup, &w, stopped()).await?,
         }
         server.await??;
         narrate.abort();
@@ -132,13 +136,14 @@ fn stop_on_signals(
 
 async fn observe(
     net: &NetArgs,
+    startup: Duration,
     w: &Arc<Watched>,
     stopped: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<()> {
     // The watcher opens no port of its own unless told to: it connects.
     let opts = nashtrack_net::ZenohOptions {
         listen: net.listen.clone(),
-        ..net.zenoh(0)
+        ..net.zenoh(0, startup)
     };
     let session = nashtrack_net::open(&opts).await.with_context(|| {
         format!(
