@@ -354,9 +354,10 @@ def run_player(
     ``tcp/127.0.0.1:7448``; a string or a list), ``run_id`` (as
     ``--run-id``), ``zenoh_config`` (a json5 file). ``startup_timeout``
     and ``step_deadline`` (seconds; fault tolerance, as
-    ``--step-deadline``) are the run policy's, part of the settings like
-    ``on_player_loss`` (a run-file key): give the other processes the same,
-    or they refuse this player naming the field.
+    ``--step-deadline``) are the run policy's where ``config`` does not
+    give them, part of the settings like ``on_player_loss`` (a run-file
+    key): give the other processes the same, or they refuse this player
+    naming the field.
 
     Returns ``{"last_tick": K, "drops": "..."}`` when the run ends. If
     ``gradient`` raises, the player leaves the run (its NaN estimate ends

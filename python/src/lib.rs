@@ -105,13 +105,15 @@ fn table(d: &Bound<'_, PyDict>) -> PyResult<toml::Table> {
 }
 
 /// The settings of `fields` over those of the run file `config`, as
-/// `nashtrack sim --config FILE --key value` builds them. `game` is a game
-/// given as text (`nashtrack.Game`): its label, as `fields["game"]` names
-/// it, and its TOML.
+/// `nashtrack sim --config FILE --key value` builds them, over `under`
+/// (what a function's own keywords give where neither names it). `game` is
+/// a game given as text (`nashtrack.Game`): its label, as
+/// `fields["game"]` names it, and its TOML.
 fn spec_of(
     config: Option<&str>,
     fields: &Bound<'_, PyDict>,
     game: Option<(String, String)>,
+    under: &RunFile,
 ) -> PyResult<RunSpec> {
     let file = match config {
         Some(p) => {
@@ -130,7 +132,7 @@ fn spec_of(
         _ => std::fs::read_to_string(p).map_err(|e| format!("cannot read it: {e}")),
     };
     let settings = given
-        .over(&file)
+        .over(&file.over(under))
         .settings_with(&read)
         .map_err(value_error)?;
     settings.validate().map_err(value_error)
@@ -217,7 +219,7 @@ fn sim<'py>(
     game: Option<(String, String)>,
     trace_strategies: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let spec = spec_of(config.as_deref(), fields, game)?;
+    let spec = spec_of(config.as_deref(), fields, game, &RunFile::default())?;
     let ticks = spec.settings.ticks;
     let shape = spec.game.shape();
     let (rows, summary) = py.detach(|| {
@@ -290,7 +292,7 @@ fn theory<'py>(
     fields: &Bound<'py, PyDict>,
     game: Option<(String, String)>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let spec = spec_of(config.as_deref(), fields, game)?;
+    let spec = spec_of(config.as_deref(), fields, game, &RunFile::default())?;
     let t = py
         .detach(|| nashtrack_core::theory::analyse(&spec))
         .map_err(run_error)?;
@@ -553,16 +555,16 @@ fn run_player(
     step_deadline: Option<f64>,
     zenoh_config: Option<String>,
 ) -> PyResult<(Option<u64>, String)> {
-    let mut spec = spec_of(config.as_deref(), fields, game)?;
     // The keywords are the run policy's `startup_timeout` and
-    // `step_deadline`: part of the settings, so the other processes must
-    // have the same (their fingerprint refuses this player by name if not).
-    let policy = &mut spec.settings.policy;
-    policy.startup_timeout = startup_timeout;
-    if step_deadline.is_some() {
-        policy.step_deadline = step_deadline;
-    }
-    policy.validate().map_err(value_error)?;
+    // `step_deadline`, where the run file and the settings' keywords do not
+    // give them: part of the settings, so the other processes must have
+    // the same (their fingerprint refuses this player by name if not).
+    let keywords = RunFile {
+        startup_timeout: Some(startup_timeout),
+        step_deadline,
+        ..RunFile::default()
+    };
+    let spec = spec_of(config.as_deref(), fields, game, &keywords)?;
     let players = spec.settings.players;
     if id as usize >= players {
         return Err(value_error(format!(

@@ -23,7 +23,8 @@ fn fnv(bytes: &[u8]) -> u64 {
     h
 }
 
-/// The fields, in the order of [`RunFile`]; the game file counts by its
+/// The settings' fields, in the order of [`RunFile`] (the run policy's
+/// follow them: [`fields`]); the game file counts by its
 /// text, not its path (the same file may sit at different paths on two
 /// machines).
 pub use crate::runfile::FIELDS;

@@ -148,8 +148,9 @@ mod help {
     }
 }
 
-/// Every field of a run file, in order: the columns of `nashtrack
-/// trials` and the fields of a settings fingerprint.
+/// The settings' fields of a run file, in order (the run policy's are
+/// [`POLICY_FIELDS`]): the columns of `nashtrack trials` and the first
+/// fields of a settings fingerprint.
 pub const FIELDS: [&str; 15] = [
     "scenario",
     "game",

@@ -313,6 +313,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         flags: a.sched.flags(),
         secrets,
         watch: a.watch.map(String::from),
+        watch_startup: spec.settings.policy.startup_timeout,
         linger,
         groups,
         routed: a.secure || a.router,
@@ -344,11 +345,14 @@ struct Plan {
     ports: Vec<u16>,
     run_id: u64,
     run_file: std::path::PathBuf,
-    /// Fault and scheduling flags for every child.
+    /// Scheduling flags for every child (the settings, the run policy
+    /// included, are in `run_file`).
     flags: Vec<String>,
     secrets: Option<Secrets>,
     /// Where a watcher serves the run's page, if one is wanted.
     watch: Option<String>,
+    /// How long the watcher waits for the run: the run's start-up timeout.
+    watch_startup: f64,
     /// How long it stays up after the run.
     linger: Duration,
     /// The players of each player process, in order (one each, or hosts).
@@ -431,6 +435,7 @@ impl Plan {
         c.arg("watch")
             .arg(format!("--run-id={}", self.run_id))
             .arg(format!("--http={addr}"))
+            .arg(format!("--startup-timeout={}", self.watch_startup))
             .arg(format!("--connect={}", self.endpoint(0)))
             .kill_on_drop(true)
             .stdin(Stdio::null());
