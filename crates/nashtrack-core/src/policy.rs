@@ -178,6 +178,13 @@ impl RunPolicy {
         }
     }
 
+    /// How long a fault-tolerant player's step waits, whatever
+    /// `on_player_loss` says: the given deadline, else [`STEP_DEADLINE`]
+    /// (the simulator replaying faults under a policy of its caller's).
+    pub fn tolerant_step_deadline(&self) -> Duration {
+        self.step_deadline.map_or(STEP_DEADLINE, secs)
+    }
+
     /// The start-up timeout.
     pub fn startup(&self) -> Duration {
         secs(self.startup_timeout)
@@ -209,6 +216,7 @@ mod tests {
         p.validate().unwrap();
         assert_eq!(p.loss(), LossPolicy::Abort);
         assert_eq!(p.step_deadline(), None);
+        assert_eq!(p.tolerant_step_deadline(), STEP_DEADLINE);
         assert_eq!(
             (p.startup(), p.tick(), p.idle(), p.repeat()),
             (STARTUP_TIMEOUT, TICK_TIMEOUT, IDLE_TIMEOUT, REPEAT_AFTER)

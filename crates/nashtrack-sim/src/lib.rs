@@ -333,21 +333,12 @@ impl Simulation {
     /// ([`STEP_DEADLINE`] unless they name one).
     fn make_tolerant(&mut self) {
         self.facts.tolerant = true;
-        let deadline = self.step_deadline();
+        let deadline = self.spec.settings.policy.tolerant_step_deadline();
         let players = std::mem::take(&mut self.players);
         self.players = players
             .into_iter()
             .map(|p| p.fault_tolerant(Some(deadline)))
             .collect();
-    }
-
-    /// How long a tolerant player's step waits: the settings' step
-    /// deadline, [`STEP_DEADLINE`] when they give none.
-    fn step_deadline(&self) -> Duration {
-        match self.spec.settings.policy.step_deadline {
-            Some(v) => Duration::from_secs_f64(v.clamp(0.0, nashtrack_core::policy::MAX_WAIT)),
-            None => STEP_DEADLINE,
-        }
     }
 
     /// Replays player faults (crashes, restarts, cuts) under `policy`: the
@@ -391,7 +382,9 @@ impl Simulation {
                 Action::Restart(i) => {
                     let fresh = self.spec.player(i);
                     self.players[i.index()] = match self.tolerant() {
-                        true => fresh.fault_tolerant(Some(self.step_deadline())),
+                        true => fresh.fault_tolerant(Some(
+                            self.spec.settings.policy.tolerant_step_deadline(),
+                        )),
                         false => fresh,
                     };
                     self.up[i.index()] = true;
