@@ -338,9 +338,8 @@ fn theory<'py>(
 /// `(name, what it does)` for every predictor `predictor=` accepts.
 #[pyfunction]
 fn predictors() -> Vec<(String, String)> {
-    nashtrack_core::predictor::CATALOGUE
-        .iter()
-        .map(|(n, w)| (n.to_string(), w.to_string()))
+    nashtrack_core::predictor::catalogue()
+        .map(|(n, w)| (n, w.to_string()))
         .collect()
 }
 

@@ -29,6 +29,23 @@ fn fnv(bytes: &[u8]) -> u64 {
 /// machines).
 pub use crate::runfile::FIELDS;
 
+/// The game file's fingerprint text: a hash of its text and its inputs
+/// (the recording is part of the game; live inputs too), empty for a
+/// scenario.
+pub(crate) fn game_text(s: &Settings) -> String {
+    s.game
+        .as_ref()
+        .map(|g| {
+            let text = match g.inputs.as_deref() {
+                None => g.text.clone(),
+                Some(InputsText::Live) => format!("{}\0{}", g.text, crate::settings::LIVE),
+                Some(InputsText::Recording { text, .. }) => format!("{}\0{text}", g.text),
+            };
+            format!("{:016x}", fnv(text.as_bytes()))
+        })
+        .unwrap_or_default()
+}
+
 /// Every fingerprinted field: the settings' [`FIELDS`], then the run
 /// policy's ([`crate::runfile::POLICY_FIELDS`]).
 pub fn fields() -> impl Iterator<Item = &'static str> {
@@ -64,59 +81,17 @@ impl Fingerprint {
     fn with_predictor(s: &Settings, predictor: &str) -> Fingerprint {
         let mut f = RunFile::of(s);
         f.predictor = Some(predictor.to_string());
-        let text = |v: Option<String>| v.unwrap_or_default();
-        let num = |v: Option<String>| v.unwrap_or_default();
-        let p = &s.policy;
-        // A step deadline counts by what it is: unset under continue is
-        // the default deadline, unset under abort is none.
-        let step = p
-            .step_deadline()
-            .map_or_else(String::new, |d| d.as_secs_f64().to_string());
-        let values: [String; COUNT] = [
-            text(f.scenario),
-            s.game
-                .as_ref()
-                .map(|g| {
-                    // The recording is part of the game; live inputs too.
-                    let text = match g.inputs.as_deref() {
-                        None => g.text.clone(),
-                        Some(InputsText::Live) => format!("{}\0{}", g.text, crate::settings::LIVE),
-                        Some(InputsText::Recording { text, .. }) => format!("{}\0{text}", g.text),
-                    };
-                    format!("{:016x}", fnv(text.as_bytes()))
-                })
-                .unwrap_or_default(),
-            text(f.graph),
-            num(f.players.map(|v| v.to_string())),
-            num(f.dim.map(|v| v.to_string())),
-            text(f.predictor),
-            num(f.q.map(|v| v.to_string())),
-            num(f.alpha.map(|v| v.to_string())),
-            num(f.eps.map(|v| v.to_string())),
-            num(f.h.map(|v| v.to_string())),
-            num(f.tau.map(|v| v.to_string())),
-            num(f.sigma.map(|v| v.to_string())),
-            num(f.zeta.map(|v| v.to_string())),
-            num(f.ticks.map(|v| v.to_string())),
-            num(f.seed.map(|v| v.to_string())),
-            p.on_player_loss.name().to_string(),
-            step,
-            p.report_deadline.to_string(),
-            p.startup_timeout.to_string(),
-            p.tick_timeout.to_string(),
-            p.idle_timeout.to_string(),
-            p.repeat_after.to_string(),
-            p.realtime.to_string(),
-        ];
+        let values = crate::runfile::fingerprint_values(s, &f);
+        debug_assert_eq!(values.len(), COUNT);
         let mut all = Vec::new();
-        let fields = fields()
-            .zip(&values)
+        let fields = values
+            .iter()
             .map(|(name, v)| {
                 all.extend_from_slice(name.as_bytes());
                 all.push(b'=');
                 all.extend_from_slice(v.as_bytes());
                 all.push(b'\n');
-                (name, fnv(v.as_bytes()) as u16)
+                (*name, fnv(v.as_bytes()) as u16)
             })
             .collect();
         Fingerprint {
@@ -171,6 +146,20 @@ impl Fingerprint {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The key is part of the protocol (processes of one run compare it):
+    /// a refactor of the settings' declaration must not change it.
+    #[test]
+    fn the_paper_settings_keep_their_key() {
+        assert_eq!(
+            Fingerprint::of(&Settings::paper()).key(),
+            "e7b103db7fc63c52-424423255b0b9430a01526dd695b10c409f820669afc206620666a869cafda39232595e3c89b0556c68e9afcb978"
+        );
+        assert_eq!(
+            fields().collect::<Vec<_>>(),
+            [FIELDS.as_slice(), crate::runfile::POLICY_FIELDS.as_slice()].concat()
+        );
+    }
 
     #[test]
     fn a_fingerprint_names_what_differs_and_survives_its_key() {

@@ -29,8 +29,8 @@ pub const TRAIL_SECONDS: f64 = 20.0;
 pub const TRAIL_STEP: f64 = 0.25;
 /// Most players whose trails a view keeps.
 pub const MAX_TRAILS: usize = 200;
-/// Most players a view accepts.
-pub const MAX_PLAYERS: usize = 100_000;
+/// Most players a view accepts: the most a run may have.
+pub use crate::settings::MAX_PLAYERS;
 /// How long a watcher waits for any sign of the run before it says it
 /// cannot reach it.
 pub const REACH_TIMEOUT: Duration = Duration::from_secs(10);

@@ -3,6 +3,15 @@
 //! feature it is also the `clap` definition of those flags), and for what
 //! `launch` hands its children and `reproduce` prints as a claim's command.
 //! Settings become text only through it.
+//!
+//! Every field is declared once, in the table given to `run_file!`: its
+//! key (and flag), its doc and flag attributes, its [`Group`], and how it
+//! reads and writes [`Settings`] (an `Access`). The struct, [`FIELDS`]
+//! and [`POLICY_FIELDS`], the merge ([`RunFile::over`]), the difference
+//! ([`RunFile::changes`]), the flags ([`RunFile::flags`]), the fingerprint's
+//! values ([`fingerprint_values`]) and the trials' cells ([`cells`]) are
+//! all made from it. The defaults are [`Settings::paper`]'s and the run
+//! policy's constants ([`crate::policy`]), one line each.
 
 use serde::{Deserialize, Serialize};
 
@@ -14,119 +23,283 @@ use crate::policy::OnLoss;
 use crate::predictor::PredictorKind;
 use crate::settings::{ConfigError, InputsText, Settings};
 
-/// Run settings, every one optional: what is not given comes from below
-/// (the run file under the flags, the paper's printed settings under both).
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[cfg_attr(feature = "cli", derive(clap::Args))]
-#[serde(deny_unknown_fields)]
-pub struct RunFile {
+/// Which list a run-file field is in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Group {
+    /// A setting ([`FIELDS`]): fingerprinted, and a column of `nashtrack
+    /// trials`.
+    Setting,
+    /// Part of another setting: `inputs`, which counts in the game's
+    /// fingerprint (the recording is part of the game), not on its own.
+    Part,
+    /// The run policy ([`POLICY_FIELDS`], [`crate::policy::RunPolicy`]):
+    /// fingerprinted after the settings; not a trials column (a trial runs
+    /// in the simulator, without faults or waits).
+    Policy,
+}
+
+/// How one run-file field reads and writes [`Settings`].
+#[derive(Debug)]
+struct Access<T> {
+    get: fn(&Settings) -> Option<T>,
+    set: fn(&mut Settings, &T) -> Result<(), ConfigError>,
+    /// Its fingerprint's text, where that is not its run-file text.
+    fingerprint: Option<fn(&Settings) -> String>,
+    /// Its trials cell, where that is not its run-file text.
+    cell: Option<fn(&Settings) -> String>,
+}
+
+impl<T> Access<T> {
+    fn new(
+        get: fn(&Settings) -> Option<T>,
+        set: fn(&mut Settings, &T) -> Result<(), ConfigError>,
+    ) -> Self {
+        Access {
+            get,
+            set,
+            fingerprint: None,
+            cell: None,
+        }
+    }
+
+    fn fingerprint(self, f: fn(&Settings) -> String) -> Self {
+        Access {
+            fingerprint: Some(f),
+            ..self
+        }
+    }
+
+    fn cell(self, f: fn(&Settings) -> String) -> Self {
+        Access {
+            cell: Some(f),
+            ..self
+        }
+    }
+}
+
+/// A field of [`Settings`] (a path such as `policy.tick_timeout`) that is
+/// its own text.
+macro_rules! field {
+    ($($p:ident).+) => {
+        Access::new(|s| Some(s.$($p).+), |s, v| {
+            s.$($p).+ = *v;
+            Ok(())
+        })
+    };
+}
+
+/// `game` and `inputs` are files: [`RunFile::settings_with`] reads them.
+fn read_by_settings_with<T>(_: &mut Settings, _: &T) -> Result<(), ConfigError> {
+    Ok(())
+}
+
+/// Makes [`RunFile`] and everything derived from its fields from one table:
+/// per field its doc, its flag's attributes, its group, name, type and
+/// `Access`.
+macro_rules! run_file {
+    ($(
+        $(#[$m:meta])*
+        $group:ident $name:ident: $ty:ty [$($arg:tt)*] = $access:expr
+            $(, fingerprint = $print:expr)? $(, cell = $cell:expr)?;
+    )*) => {
+        /// Run settings, every one optional: what is not given comes from
+        /// below (the run file under the flags, the paper's printed
+        /// settings under both).
+        #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+        #[cfg_attr(feature = "cli", derive(clap::Args))]
+        #[serde(deny_unknown_fields)]
+        pub struct RunFile {
+            $(
+                $(#[$m])*
+                #[cfg_attr(feature = "cli", arg(long, $($arg)*))]
+                #[serde(skip_serializing_if = "Option::is_none")]
+                pub $name: Option<$ty>,
+            )*
+        }
+
+        /// Every field of a run file, in order, and its group.
+        pub const TABLE: &[(&str, Group)] = &[$((stringify!($name), Group::$group)),*];
+
+        impl RunFile {
+            /// Every field of `s`: the complete text of a run's settings.
+            pub fn of(s: &Settings) -> RunFile {
+                RunFile {
+                    $($name: {
+                        let a: Access<$ty> = $access;
+                        (a.get)(s)
+                    },)*
+                }
+            }
+
+            /// The fields of `s` that differ from `base`: the shortest
+            /// text that gives `s` on top of `base`.
+            pub fn changes(s: &Settings, base: &Settings) -> RunFile {
+                let (a, b) = (RunFile::of(s), RunFile::of(base));
+                RunFile {
+                    $($name: if a.$name != b.$name { a.$name } else { None },)*
+                }
+            }
+
+            /// These fields, and `under`'s where these have none.
+            pub fn over(&self, under: &RunFile) -> RunFile {
+                RunFile {
+                    $($name: self.$name.clone().or_else(|| under.$name.clone()),)*
+                }
+            }
+
+            /// Writes the given fields into `s`, in field order (a
+            /// scenario's fixed dimension before `dim`); the first bad
+            /// value is named.
+            fn apply(&self, s: &mut Settings) -> Result<(), ConfigError> {
+                $(if let Some(v) = &self.$name {
+                    let a: Access<$ty> = $access;
+                    (a.set)(s, v)?;
+                })*
+                Ok(())
+            }
+
+            /// Every field's name, group and text, in order.
+            fn texts(&self) -> Vec<(&'static str, Group, Option<String>)> {
+                vec![$((
+                    stringify!($name),
+                    Group::$group,
+                    self.$name.as_ref().map(|v| v.to_string()),
+                )),*]
+            }
+        }
+
+        /// Per field of `s`: its name, group, fingerprint text and trials
+        /// cell; `f` is the text of `s` (with a custom predictor's name).
+        fn derived(s: &Settings, f: &RunFile) -> Vec<(&'static str, Group, String, String)> {
+            vec![$({
+                let a: Access<$ty> = $access;
+                $(let a = a.fingerprint($print);)?
+                $(let a = a.cell($cell);)?
+                let text = f.$name.as_ref().map(|v| v.to_string()).unwrap_or_default();
+                let print = a.fingerprint.map_or_else(|| text.clone(), |p| p(s));
+                let cell = a.cell.map_or(text, |c| c(s));
+                (stringify!($name), Group::$group, print, cell)
+            }),*]
+        }
+    };
+}
+
+run_file! {
     /// Scenario: robots, cournot or quadratic.
-    #[cfg_attr(feature = "cli", arg(long))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub scenario: Option<String>,
+    Setting scenario: String [] = Access::new(
+        // A game file is the game: no scenario beside it.
+        |s| s.game.is_none().then(|| s.scenario.name().into()),
+        |s, v| {
+            s.scenario = ScenarioKind::parse(v).ok_or_else(|| ConfigError::Range {
+                field: "scenario",
+                allowed: ScenarioKind::allowed(),
+                got: v.clone(),
+            })?;
+            if let Some(d) = s.scenario.fixed_dim() {
+                s.dim = d;
+            }
+            Ok(())
+        },
+    ),
+    cell = |s| s.scenario.name().into();
     /// A game file (TOML cost formulas, docs/games.md) instead of a
     /// scenario; it fixes the players and the dimension.
-    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE"))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub game: Option<String>,
+    Setting game: String [value_name = "FILE"] = Access::new(
+        |s| s.game.as_ref().map(|g| g.path.clone()),
+        read_by_settings_with,
+    ),
+    fingerprint = crate::fingerprint::game_text;
     /// The game file's inputs: a recording (CSV: t,<input>,...) or `live`,
     /// published on the run's input/<name> keys (docs/inputs.md).
-    #[cfg_attr(feature = "cli", arg(long, value_name = "FILE.csv"))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub inputs: Option<String>,
+    Part inputs: String [value_name = "FILE.csv"] = Access::new(
+        |s| {
+            s.game
+                .as_ref()
+                .and_then(|g| g.inputs.as_deref())
+                .map(|i| match i {
+                    InputsText::Live => crate::settings::LIVE.to_string(),
+                    InputsText::Recording { path, .. } => path.clone(),
+                })
+        },
+        read_by_settings_with,
+    );
     /// Graph: ring, path, star, complete or edges:I-J,... (an edge may end in :W, its weight).
-    #[cfg_attr(feature = "cli", arg(long))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub graph: Option<String>,
+    Setting graph: String [] = Access::new(|s| Some(s.graph.name()), |s, v| {
+        s.graph = GraphKind::parse(v)?;
+        Ok(())
+    });
     /// Number of players N.
-    #[cfg_attr(feature = "cli", arg(long))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub players: Option<usize>,
+    Setting players: usize [] = field!(players);
     /// Strategy dimension d (quadratic only; robots use 2, cournot 1).
-    #[cfg_attr(feature = "cli", arg(long))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub dim: Option<usize>,
+    Setting dim: usize [] = field!(dim);
     /// Predictor: dpca, none, damped:BETA, taylor:R or newton:R, the parameter optional (`nashtrack predictors` lists them).
-    #[cfg_attr(feature = "cli", arg(long))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub predictor: Option<String>,
+    Setting predictor: String [] = Access::new(|s| Some(s.predictor.name()), |s, v| {
+        s.predictor = PredictorKind::parse(v).ok_or_else(|| ConfigError::Range {
+            field: "predictor",
+            allowed: crate::predictor::allowed(),
+            got: v.clone(),
+        })?;
+        Ok(())
+    });
     /// Interpolation depth q of the DPCA predictor.
-    #[cfg_attr(feature = "cli", arg(long))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub q: Option<usize>,
+    Setting q: usize [] = field!(q);
     /// Consensus step alpha.
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub alpha: Option<f64>,
+    Setting alpha: f64 [allow_negative_numbers = true] = field!(alpha);
     /// Gradient step eps.
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub eps: Option<f64>,
+    Setting eps: f64 [allow_negative_numbers = true] = field!(eps);
     /// Sampling period h in seconds.
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub h: Option<f64>,
+    Setting h: f64 [allow_negative_numbers = true] = field!(h);
     /// Correction steps per tick.
-    #[cfg_attr(feature = "cli", arg(long))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub tau: Option<u32>,
+    Setting tau: u32 [] = field!(tau);
     /// Dual step sigma of the shared constraints' multipliers (constrained games).
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub sigma: Option<f64>,
+    Setting sigma: f64 [allow_negative_numbers = true] = field!(sigma);
     /// Consensus step zeta of the multipliers' auxiliary variables (constrained games).
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub zeta: Option<f64>,
+    Setting zeta: f64 [allow_negative_numbers = true] = field!(zeta);
     /// Number of ticks after tick 0.
-    #[cfg_attr(feature = "cli", arg(long))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub ticks: Option<u64>,
+    Setting ticks: u64 [] = field!(ticks);
     /// Seed of the initial estimates and of random games.
-    #[cfg_attr(feature = "cli", arg(long))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub seed: Option<u64>,
+    Setting seed: u64 [] = field!(seed);
     // The run policy (`crate::policy`): help texts are made from its
     // constants, so that they state the defaults.
     #[doc = "What a lost player does to the run: abort or continue."]
-    #[cfg_attr(
-        feature = "cli",
-        arg(
-            long,
-            value_name = "abort|continue",
-            help = "What a lost player does to the run: abort (end it, naming the player; the default) or continue (degraded ticks; a restarted player rejoins)"
-        )
-    )]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub on_player_loss: Option<String>,
+    Policy on_player_loss: String [
+        value_name = "abort|continue",
+        help = "What a lost player does to the run: abort (end it, naming the player; the default) or continue (degraded ticks; a restarted player rejoins)"
+    ] = Access::new(|s| Some(s.policy.on_player_loss.name().into()), |s, v| {
+        s.policy.on_player_loss = OnLoss::parse(v).ok_or_else(|| ConfigError::Range {
+            field: "on_player_loss",
+            allowed: OnLoss::ALLOWED,
+            got: v.clone(),
+        })?;
+        Ok(())
+    });
     #[doc = "Seconds a correction step waits for missing neighbours."]
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::step_deadline()))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub step_deadline: Option<f64>,
+    Policy step_deadline: f64 [allow_negative_numbers = true, help = help::step_deadline()] = Access::new(
+        |s| s.policy.step_deadline,
+        |s, v| {
+            s.policy.step_deadline = Some(*v);
+            Ok(())
+        },
+    ),
+    // A step deadline counts by what it is: unset under continue is the
+    // default deadline, unset under abort is none.
+    fingerprint = |s| {
+        s.policy
+            .step_deadline()
+            .map_or_else(String::new, |d| d.as_secs_f64().to_string())
+    };
     #[doc = "Seconds before a tick is completed without the missing reports."]
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Seconds the coordinator waits for a tick's reports before it completes the tick with the missing players' last reports (continue only)", policy::REPORT_DEADLINE)))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub report_deadline: Option<f64>,
+    Policy report_deadline: f64 [allow_negative_numbers = true, help = help::wait("Seconds the coordinator waits for a tick's reports before it completes the tick with the missing players' last reports (continue only)", policy::REPORT_DEADLINE)] = field!(policy.report_deadline);
     #[doc = "Seconds a process waits for the others at start-up."]
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Seconds a process waits for the others at start-up", policy::STARTUP_TIMEOUT)))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub startup_timeout: Option<f64>,
+    Policy startup_timeout: f64 [allow_negative_numbers = true, help = help::wait("Seconds a process waits for the others at start-up", policy::STARTUP_TIMEOUT)] = field!(policy.startup_timeout);
     #[doc = "The coordinator's longest wait for the reports of one tick."]
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Longest wait of the coordinator for the reports of one tick, in seconds", policy::TICK_TIMEOUT)))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub tick_timeout: Option<f64>,
+    Policy tick_timeout: f64 [allow_negative_numbers = true, help = help::wait("Longest wait of the coordinator for the reports of one tick, in seconds", policy::TICK_TIMEOUT)] = field!(policy.tick_timeout);
     #[doc = "Seconds a player waits for any message while a run goes on."]
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Seconds a player waits for any message while a run goes on before it gives the run up", policy::IDLE_TIMEOUT)))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub idle_timeout: Option<f64>,
+    Policy idle_timeout: f64 [allow_negative_numbers = true, help = help::wait("Seconds a player waits for any message while a run goes on before it gives the run up", policy::IDLE_TIMEOUT)] = field!(policy.idle_timeout);
     #[doc = "Seconds overdue after which a tick is sent again."]
-    #[cfg_attr(feature = "cli", arg(long, allow_negative_numbers = true, help = help::wait("Send a tick again when its reports are this many seconds overdue, then after twice as long, and so on (up to 60 s between repeats) while they are; each player answers with its latest messages, so one lost in the network delays the tick instead of stalling the run (docs/protocol.md, \"Repeats\")", policy::REPEAT_AFTER)))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub repeat_after: Option<f64>,
+    Policy repeat_after: f64 [allow_negative_numbers = true, help = help::wait("Send a tick again when its reports are this many seconds overdue, then after twice as long, and so on (up to 60 s between repeats) while they are; each player answers with its latest messages, so one lost in the network delays the tick instead of stalling the run (docs/protocol.md, \"Repeats\")", policy::REPEAT_AFTER)] = field!(policy.repeat_after);
     #[doc = "Issue a tick every h of wall-clock time instead of lockstep."]
-    #[cfg_attr(feature = "cli", arg(long, value_name = "BOOL", num_args = 0..=1, default_missing_value = "true", help = "Issue a tick every h of wall-clock time instead of lockstep (`--realtime` alone means true)"))]
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub realtime: Option<bool>,
+    Policy realtime: bool [value_name = "BOOL", num_args = 0..=1, default_missing_value = "true", help = "Issue a tick every h of wall-clock time instead of lockstep (`--realtime` alone means true)"] = field!(policy.realtime);
 }
 
 /// Help texts that state the policy's defaults.
@@ -148,160 +321,62 @@ mod help {
     }
 }
 
+const fn count(group: Group) -> usize {
+    let (mut i, mut n) = (0, 0);
+    while i < TABLE.len() {
+        if TABLE[i].1 as u8 == group as u8 {
+            n += 1;
+        }
+        i += 1;
+    }
+    n
+}
+
+const fn names<const N: usize>(group: Group) -> [&'static str; N] {
+    let mut out = [""; N];
+    let (mut i, mut n) = (0, 0);
+    while i < TABLE.len() {
+        if TABLE[i].1 as u8 == group as u8 {
+            out[n] = TABLE[i].0;
+            n += 1;
+        }
+        i += 1;
+    }
+    out
+}
+
 /// The settings' fields of a run file, in order (the run policy's are
 /// [`POLICY_FIELDS`]): the columns of `nashtrack trials` and the first
 /// fields of a settings fingerprint.
-pub const FIELDS: [&str; 15] = [
-    "scenario",
-    "game",
-    "graph",
-    "players",
-    "dim",
-    "predictor",
-    "q",
-    "alpha",
-    "eps",
-    "h",
-    "tau",
-    "sigma",
-    "zeta",
-    "ticks",
-    "seed",
-];
+pub const FIELDS: [&str; count(Group::Setting)] = names(Group::Setting);
 
 /// The run policy's fields ([`crate::policy::RunPolicy`]), in order: part
 /// of a settings fingerprint after [`FIELDS`], not columns of `nashtrack
 /// trials` (a trial runs in the simulator, without faults).
-pub const POLICY_FIELDS: [&str; 8] = [
-    "on_player_loss",
-    "step_deadline",
-    "report_deadline",
-    "startup_timeout",
-    "tick_timeout",
-    "idle_timeout",
-    "repeat_after",
-    "realtime",
-];
+pub const POLICY_FIELDS: [&str; count(Group::Policy)] = names(Group::Policy);
 
-/// Applies `$m!(field)` to every plain field of the run policy (all but
-/// `on_player_loss` and `step_deadline`).
-macro_rules! policy_fields {
-    ($m:ident) => {
-        $m!(report_deadline);
-        $m!(startup_timeout);
-        $m!(tick_timeout);
-        $m!(idle_timeout);
-        $m!(repeat_after);
-        $m!(realtime);
-    };
+/// The fingerprinted fields of `s` and their texts, in order (the
+/// settings', then the run policy's); `f` is the text of `s`, with the
+/// predictor's name of a custom predictor.
+pub fn fingerprint_values(s: &Settings, f: &RunFile) -> Vec<(&'static str, String)> {
+    derived(s, f)
+        .into_iter()
+        .filter(|d| d.1 != Group::Part)
+        .map(|(name, _, print, _)| (name, print))
+        .collect()
 }
 
-/// Applies `$m!(field)` to every plain (not parsed) field.
-macro_rules! plain_fields {
-    ($m:ident) => {
-        $m!(players);
-        $m!(dim);
-        $m!(q);
-        $m!(alpha);
-        $m!(eps);
-        $m!(h);
-        $m!(tau);
-        $m!(sigma);
-        $m!(zeta);
-        $m!(ticks);
-        $m!(seed);
-    };
+/// The settings columns of `nashtrack trials` for `s` ([`FIELDS`], the game
+/// file by its path, empty for a scenario), as text.
+pub fn cells(s: &Settings) -> Vec<String> {
+    derived(s, &RunFile::of(s))
+        .into_iter()
+        .filter(|d| d.1 == Group::Setting)
+        .map(|(_, _, _, cell)| cell)
+        .collect()
 }
 
 impl RunFile {
-    /// Every field of `s`: the complete text of a run's settings.
-    pub fn of(s: &Settings) -> RunFile {
-        RunFile {
-            // A game file is the game: no scenario beside it.
-            scenario: s.game.is_none().then(|| s.scenario.name().into()),
-            game: s.game.as_ref().map(|g| g.path.clone()),
-            inputs: s
-                .game
-                .as_ref()
-                .and_then(|g| g.inputs.as_deref())
-                .map(|i| match i {
-                    InputsText::Live => crate::settings::LIVE.to_string(),
-                    InputsText::Recording { path, .. } => path.clone(),
-                }),
-            graph: Some(s.graph.name()),
-            players: Some(s.players),
-            dim: Some(s.dim),
-            predictor: Some(s.predictor.name()),
-            q: Some(s.q),
-            alpha: Some(s.alpha),
-            eps: Some(s.eps),
-            h: Some(s.h),
-            tau: Some(s.tau),
-            sigma: Some(s.sigma),
-            zeta: Some(s.zeta),
-            ticks: Some(s.ticks),
-            seed: Some(s.seed),
-            on_player_loss: Some(s.policy.on_player_loss.name().into()),
-            step_deadline: s.policy.step_deadline,
-            report_deadline: Some(s.policy.report_deadline),
-            startup_timeout: Some(s.policy.startup_timeout),
-            tick_timeout: Some(s.policy.tick_timeout),
-            idle_timeout: Some(s.policy.idle_timeout),
-            repeat_after: Some(s.policy.repeat_after),
-            realtime: Some(s.policy.realtime),
-        }
-    }
-
-    /// The fields of `s` that differ from `base`: the shortest text that
-    /// gives `s` on top of `base`.
-    pub fn changes(s: &Settings, base: &Settings) -> RunFile {
-        let (a, b) = (RunFile::of(s), RunFile::of(base));
-        let keep = |x: &Option<String>, y: &Option<String>| (x != y).then(|| x.clone()).flatten();
-        let mut d = RunFile {
-            scenario: keep(&a.scenario, &b.scenario),
-            game: keep(&a.game, &b.game),
-            inputs: keep(&a.inputs, &b.inputs),
-            graph: keep(&a.graph, &b.graph),
-            predictor: keep(&a.predictor, &b.predictor),
-            on_player_loss: keep(&a.on_player_loss, &b.on_player_loss),
-            ..RunFile::default()
-        };
-        macro_rules! diff {
-            ($f:ident) => {
-                if a.$f != b.$f {
-                    d.$f = a.$f;
-                }
-            };
-        }
-        plain_fields!(diff);
-        diff!(step_deadline);
-        policy_fields!(diff);
-        d
-    }
-
-    /// These fields, and `under`'s where these have none.
-    pub fn over(&self, under: &RunFile) -> RunFile {
-        let or = |a: &Option<String>, b: &Option<String>| a.clone().or_else(|| b.clone());
-        let mut r = RunFile {
-            scenario: or(&self.scenario, &under.scenario),
-            game: or(&self.game, &under.game),
-            inputs: or(&self.inputs, &under.inputs),
-            graph: or(&self.graph, &under.graph),
-            predictor: or(&self.predictor, &under.predictor),
-            on_player_loss: or(&self.on_player_loss, &under.on_player_loss),
-            ..RunFile::default()
-        };
-        macro_rules! or_under {
-            ($f:ident) => {
-                r.$f = self.$f.or(under.$f);
-            };
-        }
-        plain_fields!(or_under);
-        or_under!(step_deadline);
-        policy_fields!(or_under);
-        r
-    }
-
     /// The settings these fields give on top of the paper's printed ones
     /// (not yet validated: see [`Settings::validate`]). A scenario with a
     /// fixed dimension sets it unless `dim` is given too.
@@ -367,52 +442,7 @@ impl RunFile {
 
     fn settings_without_game(&self) -> Result<Settings, ConfigError> {
         let mut s = Settings::paper();
-        if let Some(v) = &self.scenario {
-            s.scenario = ScenarioKind::parse(v).ok_or_else(|| ConfigError::Range {
-                field: "scenario",
-                allowed: "one of robots, cournot, quadratic",
-                got: v.clone(),
-            })?;
-            if let Some(d) = s.scenario.fixed_dim() {
-                s.dim = d;
-            }
-        }
-        if let Some(v) = &self.graph {
-            s.graph = GraphKind::parse(v)?;
-        }
-        if let Some(v) = &self.predictor {
-            s.predictor = PredictorKind::parse(v).ok_or_else(|| ConfigError::Range {
-                field: "predictor",
-                allowed: "none, dpca, damped[:BETA] with 0 < BETA <= 1, taylor[:R] or newton[:R] with 1 <= R <= 1000 (see `nashtrack predictors`)",
-                got: v.clone(),
-            })?;
-        }
-        macro_rules! take {
-            ($f:ident) => {
-                if let Some(v) = self.$f {
-                    s.$f = v;
-                }
-            };
-        }
-        plain_fields!(take);
-        if let Some(v) = &self.on_player_loss {
-            s.policy.on_player_loss = OnLoss::parse(v).ok_or_else(|| ConfigError::Range {
-                field: "on_player_loss",
-                allowed: OnLoss::ALLOWED,
-                got: v.clone(),
-            })?;
-        }
-        if let Some(v) = self.step_deadline {
-            s.policy.step_deadline = Some(v);
-        }
-        macro_rules! take_policy {
-            ($f:ident) => {
-                if let Some(v) = self.$f {
-                    s.policy.$f = v;
-                }
-            };
-        }
-        policy_fields!(take_policy);
+        self.apply(&mut s)?;
         Ok(s)
     }
 
@@ -428,45 +458,13 @@ impl RunFile {
     }
 
     /// As command-line flags (`--eps=0.05`), in field order, the given
+    /// As command-line flags (`--eps=0.05`), in field order, the given
     /// fields only. Floats print in their shortest exact form.
     pub fn flags(&self) -> Vec<String> {
-        let mut f = Vec::new();
-        let mut push = |name: &str, v: Option<String>| {
-            if let Some(v) = v {
-                f.push(format!("--{name}={v}"));
-            }
-        };
-        push("scenario", self.scenario.clone());
-        push("game", self.game.clone());
-        push("inputs", self.inputs.clone());
-        push("graph", self.graph.clone());
-        macro_rules! flag {
-            ($f:ident) => {
-                push(stringify!($f), self.$f.map(|v| v.to_string()));
-            };
-        }
-        flag!(players);
-        flag!(dim);
-        push("predictor", self.predictor.clone());
-        flag!(q);
-        flag!(alpha);
-        flag!(eps);
-        flag!(h);
-        flag!(tau);
-        flag!(sigma);
-        flag!(zeta);
-        flag!(ticks);
-        flag!(seed);
-        push("on-player-loss", self.on_player_loss.clone());
-        let mut flag = |name: &str, v: Option<String>| push(&name.replace('_', "-"), v);
-        macro_rules! policy_flag {
-            ($f:ident) => {
-                flag(stringify!($f), self.$f.map(|v| v.to_string()));
-            };
-        }
-        policy_flag!(step_deadline);
-        policy_fields!(policy_flag);
-        f
+        self.texts()
+            .into_iter()
+            .filter_map(|(name, _, v)| Some(format!("--{}={}", name.replace('_', "-"), v?)))
+            .collect()
     }
 }
 
@@ -502,6 +500,59 @@ mod tests {
             "{flags:?}"
         );
         assert!(flags.contains(&"--dim=3".to_string()), "{flags:?}");
+    }
+
+    /// Every field of the table is a key of the run file, a flag and, by
+    /// its group, a fingerprinted field or a trials column.
+    #[test]
+    fn every_declared_field_is_a_key_a_flag_and_in_its_lists() {
+        let mut s = odd();
+        s.game = Some(crate::settings::GameText {
+            path: "g.toml".into(),
+            text: "x".into(),
+            inputs: Some(Box::new(InputsText::Live)),
+        });
+        s.policy.step_deadline = Some(0.5);
+        let file = RunFile::of(&s);
+        let toml = file.to_toml().unwrap();
+        let flags = file.flags();
+        for (name, group) in TABLE {
+            // A game file is the game: no scenario beside it.
+            if *name == "scenario" {
+                continue;
+            }
+            assert!(
+                toml.contains(&format!("\n{name} = ")) || toml.starts_with(&format!("{name} = ")),
+                "{name}: {toml}"
+            );
+            let flag = format!("--{}=", name.replace('_', "-"));
+            assert!(
+                flags.iter().any(|f| f.starts_with(&flag)),
+                "{flag}: {flags:?}"
+            );
+            assert_eq!(FIELDS.contains(name), *group == Group::Setting, "{name}");
+            assert_eq!(
+                POLICY_FIELDS.contains(name),
+                *group == Group::Policy,
+                "{name}"
+            );
+        }
+        assert_eq!(FIELDS.len() + POLICY_FIELDS.len() + 1, TABLE.len());
+        assert_eq!(cells(&s).len(), FIELDS.len());
+        assert_eq!(
+            cells(&s)[0],
+            "quadratic",
+            "the trials column keeps the scenario"
+        );
+        assert_eq!(cells(&s)[1], "g.toml");
+        let print: Vec<_> = fingerprint_values(&s, &file)
+            .into_iter()
+            .map(|(n, _)| n)
+            .collect();
+        assert_eq!(
+            print,
+            [FIELDS.as_slice(), POLICY_FIELDS.as_slice()].concat()
+        );
     }
 
     #[test]

@@ -108,54 +108,24 @@ impl Settings {
         positive("sigma", self.sigma)?;
         positive("zeta", self.zeta)?;
         self.policy.validate()?;
-        let int = |field: &'static str, v: u64, lo: u64, hi: u64, allowed: &'static str| {
+        let int = |field: &'static str, v: u64, (lo, hi): (u64, u64)| {
             if (lo..=hi).contains(&v) {
                 Ok(())
             } else {
-                Err(ConfigError::Range {
+                Err(ConfigError::Int {
                     field,
-                    allowed,
-                    got: v.to_string(),
+                    lo,
+                    hi,
+                    got: v,
                 })
             }
         };
-        int(
-            "players",
-            self.players as u64,
-            2,
-            MAX_PLAYERS as u64,
-            "an integer in 2..=10000",
-        )?;
-        int(
-            "q",
-            self.q as u64,
-            1,
-            1_000_000,
-            "an integer in 1..=1000000",
-        )?;
-        int(
-            "tau",
-            self.tau as u64,
-            1,
-            1_000_000,
-            "an integer in 1..=1000000",
-        )?;
-        int(
-            "ticks",
-            self.ticks,
-            0,
-            1_000_000_000,
-            "an integer in 0..=1000000000",
-        )?;
-        int("dim", self.dim as u64, 1, 64, "an integer in 1..=64")?;
-        // The run file is TOML, whose integers are 64-bit signed.
-        int(
-            "seed",
-            self.seed,
-            0,
-            i64::MAX as u64,
-            "an integer in 0..=9223372036854775807",
-        )?;
+        int("players", self.players as u64, PLAYERS)?;
+        int("q", self.q as u64, Q)?;
+        int("tau", self.tau as u64, TAU)?;
+        int("ticks", self.ticks, TICKS)?;
+        int("dim", self.dim as u64, DIM)?;
+        int("seed", self.seed, SEED)?;
         let file_game = match &self.game {
             Some(g) => Some(self.file_game(g)?),
             None => None,
@@ -164,11 +134,7 @@ impl Settings {
             if self.dim != fixed {
                 return Err(ConfigError::Range {
                     field: "dim",
-                    allowed: if fixed == 2 {
-                        "2 for the robots scenario"
-                    } else {
-                        "1 for the cournot scenario"
-                    },
+                    allowed: self.scenario.dim_allowed().unwrap_or_default(),
                     got: self.dim.to_string(),
                 });
             }
@@ -383,8 +349,21 @@ pub fn shown(v: f64) -> String {
     }
 }
 
-/// Upper bound on `N`.
+/// Upper bound on `N`, everywhere (settings, game files' own limit is
+/// lower, views of a run).
 pub const MAX_PLAYERS: usize = 10_000;
+/// Least `N`, in settings and game files alike: a game has two players.
+pub const MIN_PLAYERS: usize = 2;
+/// Upper bound on the strategy dimension `d`, in settings and game files.
+pub const MAX_DIM: usize = 64;
+/// The allowed ranges of the integer settings.
+const PLAYERS: (u64, u64) = (MIN_PLAYERS as u64, MAX_PLAYERS as u64);
+const DIM: (u64, u64) = (1, MAX_DIM as u64);
+const Q: (u64, u64) = (1, 1_000_000);
+const TAU: (u64, u64) = (1, 1_000_000);
+const TICKS: (u64, u64) = (0, 1_000_000_000);
+/// The run file is TOML, whose integers are 64-bit signed.
+const SEED: (u64, u64) = (0, i64::MAX as u64);
 /// Upper bound on the whole run's estimate state and dense matrices, in
 /// bytes (4 GiB: a run must leave room on a shared machine).
 pub const MAX_STATE_BYTES: f64 = 4.0 * (1u64 << 30) as f64;
@@ -401,6 +380,18 @@ pub enum ConfigError {
         allowed: &'static str,
         /// What it was.
         got: String,
+    },
+    /// An integer setting outside its range.
+    #[error("invalid `{field}`: must be an integer in {lo}..={hi}, got {got}")]
+    Int {
+        /// The setting.
+        field: &'static str,
+        /// Its least value.
+        lo: u64,
+        /// Its largest value.
+        hi: u64,
+        /// What it was.
+        got: u64,
     },
     /// Not a `#[source]`: the message already says it, and `anyhow`'s
     /// `{:#}` would print it twice.

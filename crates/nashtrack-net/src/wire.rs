@@ -15,8 +15,14 @@ pub const VERSION: u16 = 4;
 /// `sender` of messages from the coordinator.
 pub const COORDINATOR: u32 = u32::MAX;
 
-/// Hard cap on one message, whatever the run: `N d <= 10000 * 64` floats.
+/// Hard cap on one message, whatever the run: room for the `N d` floats of
+/// the largest run (`MAX_PLAYERS * MAX_DIM`), with its multipliers.
 pub const MAX_MESSAGE_BYTES: usize = 8 << 20;
+const _: () = assert!(
+    MAX_MESSAGE_BYTES
+        >= 8 * nashtrack_core::settings::MAX_PLAYERS * nashtrack_core::settings::MAX_DIM
+            + (1 << 20)
+);
 
 /// One message: who sent it for which run, tick and step, and what.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -253,23 +253,7 @@ pub struct TrialRow {
 
 /// The settings columns of `s`, as text.
 pub fn setting_cells(s: &Settings) -> Vec<String> {
-    vec![
-        s.scenario.name().to_string(),
-        s.game.as_ref().map(|g| g.path.clone()).unwrap_or_default(),
-        s.graph.name(),
-        s.players.to_string(),
-        s.dim.to_string(),
-        s.predictor.name(),
-        s.q.to_string(),
-        s.alpha.to_string(),
-        s.eps.to_string(),
-        s.h.to_string(),
-        s.tau.to_string(),
-        s.sigma.to_string(),
-        s.zeta.to_string(),
-        s.ticks.to_string(),
-        s.seed.to_string(),
-    ]
+    nashtrack_core::runfile::cells(s)
 }
 
 /// Runs one trial in the simulator. A run that fails (diverges) gives a

@@ -165,10 +165,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             players,
             hosts,
         } => {
-            if !(1..=nashtrack_core::settings::MAX_PLAYERS).contains(&players) {
+            use nashtrack_core::settings::{MAX_PLAYERS, MIN_PLAYERS};
+            if !(MIN_PLAYERS..=MAX_PLAYERS).contains(&players) {
                 anyhow::bail!(
-                    "invalid `players`: must be an integer in 1..={}, got {players}",
-                    nashtrack_core::settings::MAX_PLAYERS
+                    "invalid `players`: must be an integer in {MIN_PLAYERS}..={MAX_PLAYERS}, got {players}"
                 );
             }
             let s = nashtrack_net::security::Secrets::generate(&dir, players, &hosts)?;
@@ -203,7 +203,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             &best_over,
         ),
         Command::Predictors => {
-            for (name, what) in nashtrack_core::predictor::CATALOGUE {
+            for (name, what) in nashtrack_core::predictor::catalogue() {
                 println!("{name:<12} {what}");
             }
             Ok(())

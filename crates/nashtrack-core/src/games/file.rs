@@ -277,6 +277,24 @@ fn strategy(name: &str, shape: Shape) -> Result<Option<usize>, String> {
     }
 }
 
+/// The file's players and dimension, within the limits settings have.
+fn shape_of(raw: &Raw) -> Result<Shape, String> {
+    use crate::settings::{MAX_DIM, MIN_PLAYERS};
+    if !(MIN_PLAYERS..=MAX_FILE_PLAYERS).contains(&raw.players) {
+        return Err(format!(
+            "`players` must be in {MIN_PLAYERS}..={MAX_FILE_PLAYERS}, got {}",
+            raw.players
+        ));
+    }
+    if !(1..=MAX_DIM).contains(&raw.dim) {
+        return Err(format!("`dim` must be in 1..={MAX_DIM}, got {}", raw.dim));
+    }
+    Ok(Shape {
+        players: raw.players,
+        dim: raw.dim,
+    })
+}
+
 impl FileGame {
     /// Parses and validates a game file. `file` names it in errors.
     pub fn parse(file: &str, text: &str) -> Result<FileGame, GameFileError> {
@@ -285,19 +303,7 @@ impl FileGame {
             what,
         };
         let raw: Raw = toml::from_str(text).map_err(|e| bad(e.to_string().trim().to_string()))?;
-        if !(1..=MAX_FILE_PLAYERS).contains(&raw.players) {
-            return Err(bad(format!(
-                "`players` must be in 1..={MAX_FILE_PLAYERS}, got {}",
-                raw.players
-            )));
-        }
-        if !(1..=64).contains(&raw.dim) {
-            return Err(bad(format!("`dim` must be in 1..=64, got {}", raw.dim)));
-        }
-        let shape = Shape {
-            players: raw.players,
-            dim: raw.dim,
-        };
+        let shape = shape_of(&raw).map_err(bad)?;
         for (k, v) in &raw.params {
             if k == "t" || strategy(k, shape).ok().flatten().is_some() || !v.is_finite() {
                 return Err(bad(format!(
@@ -975,6 +981,15 @@ mod tests {
         );
         assert!(refusal("players = 2\ncosts = []\n").contains("unknown field `costs`"));
         assert!(refusal(&format!("players = 0\n{}", "")).contains("`players` must be in"));
+        // Game files and settings agree on the least N and the largest d.
+        assert_eq!(
+            refusal("players = 1\ndim = 1\n"),
+            "g.toml: `players` must be in 2..=1000, got 1"
+        );
+        assert_eq!(
+            refusal("players = 2\ndim = 65\n"),
+            "g.toml: `dim` must be in 1..=64, got 65"
+        );
     }
 
     const TARGETS: &str = include_str!("../../../../examples/games/robots-targets.toml");

@@ -22,35 +22,86 @@ pub enum ScenarioKind {
     Quadratic,
 }
 
+/// One scenario of the registry: its kind, name and the dimension it
+/// fixes (if it fixes one).
+#[derive(Clone, Copy, Debug)]
+pub struct ScenarioEntry {
+    /// The scenario.
+    pub kind: ScenarioKind,
+    /// Its name, as `--scenario` takes it.
+    pub name: &'static str,
+    /// The strategy dimension it fixes, if it fixes one.
+    pub fixed_dim: Option<usize>,
+}
+
+/// Every built-in scenario: parsing, names, fixed dimensions and the
+/// allowed-value texts of errors are made from it.
+pub const SCENARIOS: [ScenarioEntry; 3] = [
+    ScenarioEntry {
+        kind: ScenarioKind::Robots,
+        name: "robots",
+        fixed_dim: Some(robots::DIM),
+    },
+    ScenarioEntry {
+        kind: ScenarioKind::Cournot,
+        name: "cournot",
+        fixed_dim: Some(1),
+    },
+    ScenarioEntry {
+        kind: ScenarioKind::Quadratic,
+        name: "quadratic",
+        fixed_dim: None,
+    },
+];
+
 impl ScenarioKind {
     /// Every scenario.
-    pub const ALL: [ScenarioKind; 3] = [
-        ScenarioKind::Robots,
-        ScenarioKind::Cournot,
-        ScenarioKind::Quadratic,
-    ];
+    pub const ALL: [ScenarioKind; 3] = [SCENARIOS[0].kind, SCENARIOS[1].kind, SCENARIOS[2].kind];
+
+    /// Its registry entry.
+    pub fn entry(self) -> &'static ScenarioEntry {
+        SCENARIOS
+            .iter()
+            .find(|e| e.kind == self)
+            .expect("every scenario is in SCENARIOS")
+    }
 
     /// The scenario named `s` (`robots`, `cournot`, `quadratic`).
     pub fn parse(s: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|k| k.name() == s)
+        SCENARIOS.iter().find(|e| e.name == s).map(|e| e.kind)
     }
 
     /// The scenario's name, as `parse` reads it.
     pub fn name(self) -> &'static str {
-        match self {
-            ScenarioKind::Robots => "robots",
-            ScenarioKind::Cournot => "cournot",
-            ScenarioKind::Quadratic => "quadratic",
-        }
+        self.entry().name
     }
 
     /// The strategy dimension the scenario fixes, if it fixes one.
     pub fn fixed_dim(self) -> Option<usize> {
-        match self {
-            ScenarioKind::Robots => Some(robots::DIM),
-            ScenarioKind::Cournot => Some(1),
-            ScenarioKind::Quadratic => None,
-        }
+        self.entry().fixed_dim
+    }
+
+    /// What a scenario setting may be, for error messages.
+    pub fn allowed() -> &'static str {
+        static TEXT: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+        TEXT.get_or_init(|| {
+            let names: Vec<&str> = SCENARIOS.iter().map(|e| e.name).collect();
+            format!("one of {}", names.join(", "))
+        })
+    }
+
+    /// What `dim` may be beside this scenario, for error messages (`None`:
+    /// any dimension).
+    pub fn dim_allowed(self) -> Option<&'static str> {
+        static TEXTS: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
+        let texts = TEXTS.get_or_init(|| {
+            SCENARIOS
+                .iter()
+                .map(|e| format!("{} for the {} scenario", e.fixed_dim.unwrap_or(0), e.name))
+                .collect()
+        });
+        let i = SCENARIOS.iter().position(|e| e.kind == self)?;
+        self.fixed_dim().map(|_| texts[i].as_str())
     }
 }
 
