@@ -1,0 +1,458 @@
+//! The command line: bad settings refused before anything runs, run files and flags, figures, plots, the predictor list, trials, replays and signals.
+
+use super::*;
+
+#[test]
+fn bad_settings_are_refused_before_anything_runs() {
+    for (args, needle) in [
+        (
+            vec!["--alpha=-1"],
+            "invalid `alpha`: must be a finite number > 0, got -1",
+        ),
+        (vec!["--eps=0"], "invalid `eps`"),
+        (vec!["--q=0"], "invalid `q`"),
+        (vec!["--tau=0"], "invalid `tau`"),
+        (vec!["--h=NaN"], "invalid `h`"),
+        (vec!["--players=1"], "invalid `players`"),
+        (vec!["--scenario=chess"], "invalid `scenario`"),
+        (vec!["--graph=torus"], "invalid `graph`"),
+        (vec!["--graph=edges:0-1,2-3", "--players=4"], "disconnected"),
+    ] {
+        for sub in ["sim", "launch"] {
+            let out = run_with_timeout(
+                Command::new(BIN)
+                    .arg(sub)
+                    .args(&args)
+                    .arg("--out=/dev/null")
+                    .arg("--ticks=5"),
+                Duration::from_secs(30),
+            );
+            let err = String::from_utf8_lossy(&out.stderr);
+            assert!(!out.status.success(), "{sub} {args:?} succeeded");
+            assert!(err.contains(needle), "{sub} {args:?}: {err}");
+            assert!(!err.contains("panicked"), "{sub} {args:?} panicked: {err}");
+        }
+    }
+}
+
+#[test]
+fn jitter_probe_reports_its_periods_and_refuses_bad_input() {
+    let out = run_with_timeout(
+        Command::new(BIN).args(["jitter", "--h=0.002", "--seconds=0.2"]),
+        Duration::from_secs(30),
+    );
+    let text = ok(&out);
+    assert!(
+        text.contains("periods of 2.00 ms touched by a stall: "),
+        "{text}"
+    );
+    assert!(text.contains(" of 100 ("), "{text}");
+    for (args, needle) in [
+        (vec!["--h=0"], "invalid `h`"),
+        (vec!["--seconds=-1"], "invalid `seconds`"),
+        (vec!["--rt-priority=0"], "invalid `rt-priority`"),
+    ] {
+        let out = run_with_timeout(
+            Command::new(BIN).arg("jitter").args(&args),
+            Duration::from_secs(30),
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn run_file_gives_settings_and_flags_override_it() {
+    let cfg = tmp("run.toml");
+    std::fs::write(
+        &cfg,
+        "scenario = \"cournot\"\nplayers = 6\nticks = 50\neps = 0.05\n",
+    )
+    .unwrap();
+    let a = tmp("cfg-a.csv");
+    let b = tmp("cfg-b.csv");
+    sim(&["--config", cfg.to_str().unwrap(), "--ticks=20"], &a);
+    sim(
+        &[
+            "--scenario=cournot",
+            "--players=6",
+            "--eps=0.05",
+            "--ticks=20",
+        ],
+        &b,
+    );
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert_eq!(read_trace(&a).k.len(), 21);
+    std::fs::write(&cfg, "scenario = \"cournot\"\nplayrs = 6\n").unwrap();
+    let out = run_with_timeout(
+        Command::new(BIN).args(["sim", "--out=/dev/null", "--config", cfg.to_str().unwrap()]),
+        Duration::from_secs(30),
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("playrs"));
+}
+
+#[test]
+fn reproduce_writes_every_figure_and_report() {
+    let dir = tmp("reproduce");
+    let out = ok(&run_with_timeout(
+        Command::new(BIN)
+            .args(["reproduce", "--quick", "--out-dir"])
+            .arg(&dir),
+        Duration::from_secs(300),
+    ));
+    let figures = nashtrack_report::reproduce::FIGURES;
+    assert!(
+        out.contains(&format!("wrote {} files", 2 * figures.len() + 2)),
+        "{out}"
+    );
+    // Plain verdicts: at the printed settings, then a line for ours.
+    assert!(
+        out.contains("does not hold at the printed settings (") && out.contains("  at --q=20"),
+        "{out}"
+    );
+    for (stem, _) in figures {
+        assert!(dir.join(format!("{stem}.svg")).exists());
+        assert_png_is_a_picture(&dir.join(format!("{stem}.png")));
+    }
+    // The stability map's runs, resumable.
+    assert!(dir.join("map.csv").exists());
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains(
+        "| claim | stated | verdict at the printed settings | at our settings | note | command |"
+    ));
+    assert_eq!(
+        md.matches(".png)").count(),
+        figures.len(),
+        "report.md shows every figure"
+    );
+    assert!(std::fs::metadata(dir.join("report.html")).unwrap().len() > 10_000);
+}
+
+#[test]
+fn plot_draws_several_traces_on_one_figure() {
+    let a = tmp("plot-dpca.csv");
+    let b = tmp("plot-none.csv");
+    sim(&["--ticks=300"], &a);
+    sim(&["--ticks=300", "--predictor=none"], &b);
+    let stem = tmp("plot-both");
+    ok(&run_with_timeout(
+        Command::new(BIN)
+            .arg("plot")
+            .arg(&a)
+            .arg(&b)
+            .arg("--out")
+            .arg(&stem),
+        Duration::from_secs(60),
+    ));
+    assert_png_is_a_picture(&stem.with_extension("png"));
+    let svg = std::fs::read_to_string(stem.with_extension("svg")).unwrap();
+    assert!(
+        svg.contains("plot-dpca") && svg.contains("plot-none"),
+        "legend names the traces"
+    );
+    let bad = tmp("bad.csv");
+    std::fs::write(&bad, "hello\n").unwrap();
+    let out = run_with_timeout(
+        Command::new(BIN).arg("plot").arg(&bad),
+        Duration::from_secs(30),
+    );
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("invalid trace"));
+}
+
+#[test]
+fn predictors_are_listed_one_per_line_and_every_one_runs() {
+    let out = ok(&run_with_timeout(
+        Command::new(BIN).arg("predictors"),
+        Duration::from_secs(30),
+    ));
+    let names: Vec<&str> = out
+        .lines()
+        .map(|l| l.split_whitespace().next().unwrap())
+        .collect();
+    assert_eq!(
+        names,
+        ["dpca", "none", "damped:0.5", "newton:1", "taylor:1"],
+        "{out}"
+    );
+    assert!(
+        out.lines().all(|l| l.split_whitespace().count() > 3),
+        "{out}"
+    );
+    for name in names {
+        let trace = tmp(&format!("listed-{}.csv", name.replace(':', "-")));
+        let s = ok(&run_with_timeout(
+            Command::new(BIN)
+                .args([
+                    "sim",
+                    "--ticks=50",
+                    "--eps=0.5",
+                    "--predictor",
+                    name,
+                    "--out",
+                ])
+                .arg(&trace),
+            Duration::from_secs(60),
+        ));
+        let rounds = name
+            .strip_prefix("newton:")
+            .or(name.strip_prefix("taylor:"));
+        let want = 1 + rounds.map_or(0, |r| r.parse::<u32>().unwrap());
+        assert!(
+            s.contains(&format!("exchanges per tick  {want} ")),
+            "{name}: {s}"
+        );
+    }
+    let bad = run_with_timeout(
+        Command::new(BIN).args(["sim", "--predictor=newton:x", "--out=/dev/null"]),
+        Duration::from_secs(30),
+    );
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("invalid `predictor`"));
+}
+
+#[test]
+fn trials_write_a_row_per_run_resume_and_summarise() {
+    let grid = tmp("grid.toml");
+    std::fs::write(
+        &grid,
+        "scenario = \"quadratic\"\neps = 0.5\nq = 1\nticks = 200\nseeds = [0, 1, 2]\n\
+         [[grid]]\npredictor = \"dpca\"\ntau = [1, 2]\n\
+         [[grid]]\npredictor = \"newton:1\"\ntau = 1\n",
+    )
+    .unwrap();
+    let csv = tmp("trials.csv");
+    let md = tmp("trials.md");
+    let _ = std::fs::remove_file(&csv);
+    let trials = |summary: bool| {
+        let mut c = Command::new(BIN);
+        c.arg("trials")
+            .arg("--config")
+            .arg(&grid)
+            .arg("--out")
+            .arg(&csv);
+        if summary {
+            c.arg("--summary").arg(&md).args(["--best-over", "q"]);
+        }
+        ok(&run_with_timeout(&mut c, Duration::from_secs(120)))
+    };
+    let first = trials(false);
+    assert!(first.contains("9 trials: 9 run now, 0 already"), "{first}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 10, "{text}");
+    assert!(lines[0].starts_with("scenario,game,graph,players,dim,predictor,q,alpha,eps,h,tau,sigma,zeta,ticks,seed,exchanges_per_tick,initial_tracking,initial_consensus,tail_mean_tracking"));
+    // A second run skips every row and rewrites nothing.
+    let again = trials(true);
+    assert!(again.contains("9 trials: 0 run now, 9 already"), "{again}");
+    assert_eq!(std::fs::read_to_string(&csv).unwrap(), text);
+    // The rows equal sim's own summary of the same run.
+    let row = lines[1..]
+        .iter()
+        .find(|l| l.contains(",newton:1,") && l.contains(",200,1,"))
+        .unwrap();
+    let column = lines[0]
+        .split(',')
+        .position(|c| c == "tail_mean_tracking")
+        .unwrap();
+    let tail: f64 = row.split(',').nth(column).unwrap().parse().unwrap();
+    let s = ok(&run_with_timeout(
+        Command::new(BIN).args([
+            "sim",
+            "--scenario=quadratic",
+            "--eps=0.5",
+            "--ticks=200",
+            "--seed=1",
+            "--predictor=newton:1",
+            "--out=/dev/null",
+        ]),
+        Duration::from_secs(60),
+    ));
+    assert!(s.contains(&format!("mean {tail:.6e}")), "{tail} vs\n{s}");
+    let summary = std::fs::read_to_string(&md).unwrap();
+    assert!(summary.contains("## Best over q"), "{summary}");
+    assert!(
+        summary.contains("| predictor=newton:1 tau=1 | 2 | 3 | 0 |"),
+        "{summary}"
+    );
+    assert_png_is_a_picture(&md.with_extension("png"));
+}
+
+/// `watch --trace` replays a finished trace and shows its end; bad input
+/// is refused with the reason, and a watcher that cannot reach its run
+/// says so.
+#[test]
+fn watch_replays_a_trace_and_refuses_bad_input() {
+    let trace = tmp("watch-replay.csv");
+    sim(&["--ticks=300", "--eps=0.05", "--q=20"], &trace);
+    let base = free_base_port(2);
+    let addr = format!("127.0.0.1:{base}");
+    let child = Command::new(BIN)
+        .args(["watch", "--speed=200", "--http", &addr, "--trace"])
+        .arg(&trace)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let _child = KillOnDrop(Some(child));
+    let mut seen_partway = false;
+    wait_for(Duration::from_secs(60), "the replay to end", || {
+        let Some(s) = watch_state(&addr) else {
+            return false;
+        };
+        let k = s["k"].as_u64();
+        seen_partway |= k.is_some_and(|k| k > 0 && k < 300);
+        std::thread::sleep(Duration::from_millis(20));
+        s["phase"] == "ended"
+    });
+    let s = watch_state(&addr).unwrap();
+    assert_eq!(s["k"], 300, "{s}");
+    assert_eq!(s["ok"], true, "{s}");
+    assert!(s["reason"].as_str().unwrap().contains("301 rows"), "{s}");
+    assert!(seen_partway, "the replay jumped to the end: {s}");
+    let rows = read_trace(&trace);
+    assert_eq!(s["tracking_error"].as_f64(), rows.tracking.last().copied());
+    // The page is served, self-contained (nothing fetched from elsewhere).
+    let (status, page) = http_get(&addr, "/").unwrap();
+    assert!(status.contains("200"), "{status}");
+    assert!(page.contains("<svg id=\"plane\""), "{page}");
+    for fetch in ["src=", "<link", "@import", "url(", "https://"] {
+        assert!(!page.contains(fetch), "the page loads something ({fetch})");
+    }
+    let (status, _) = http_get(&addr, "/nothing").unwrap();
+    assert!(status.contains("404"), "{status}");
+
+    let refuse = |args: &[&str], why: &str| {
+        let out = run_with_timeout(
+            Command::new(BIN).arg("watch").args(args),
+            Duration::from_secs(60),
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} ran");
+        assert!(err.contains(why), "{args:?}: {err}");
+    };
+    let trace_flag = format!("--trace={}", trace.display());
+    let missing = format!("--trace={}", tmp("no-such-trace.csv").display());
+    let bad_trace = tmp("bad-trace.csv");
+    std::fs::write(
+        &bad_trace,
+        "k,t,tracking_error,consensus_error\n0,zero,1,1\n",
+    )
+    .unwrap();
+    let bad_flag = format!("--trace={}", bad_trace.display());
+    refuse(&[&trace_flag, "--speed=0"], "invalid `speed`");
+    refuse(&[&trace_flag, "--speed=nan"], "invalid `speed`");
+    refuse(&[&missing, "--http=127.0.0.1:0"], "cannot read it");
+    refuse(&[&bad_flag, "--http=127.0.0.1:0"], "line 2");
+    refuse(
+        &[&trace_flag, "--http=999.0.0.1:80"],
+        "cannot serve the page on 999.0.0.1:80",
+    );
+    // The address in use: the replay above holds it.
+    refuse(&[&trace_flag, "--http", &addr], "cannot serve the page");
+    // Nothing listens where it is told to connect.
+    let closed = format!("--connect=tcp/127.0.0.1:{}", base + 1);
+    refuse(
+        &[
+            "--run-id=7",
+            &closed,
+            "--startup-timeout=2",
+            "--http=127.0.0.1:0",
+        ],
+        "the watcher cannot reach run 0x0000000000000007",
+    );
+}
+
+/// Issue #27: a replay (`watch --trace`) and `trials` stop on SIGINT and
+/// on SIGTERM, long before their work would end.
+#[test]
+fn long_running_commands_stop_on_sigint_and_sigterm() {
+    use std::io::BufRead;
+    let trace = tmp("signals-trace.csv");
+    sim(&["--ticks=2000"], &trace);
+    let grid = tmp("signals-grid.toml");
+    // 40 trials of about a second each: far longer than the wait below.
+    let seeds: Vec<String> = (0..40).map(|s| s.to_string()).collect();
+    std::fs::write(
+        &grid,
+        format!("ticks = 100000\nseeds = [{}]\n", seeds.join(", ")),
+    )
+    .unwrap();
+    for signal in [libc::SIGINT, libc::SIGTERM] {
+        let trials_out = tmp(&format!("signals-{signal}.csv"));
+        let _ = std::fs::remove_file(&trials_out);
+        let commands: [(&str, Vec<std::ffi::OsString>); 2] = [
+            // A replay of 200 run seconds at a thousandth of real time.
+            (
+                "watch --trace",
+                vec![
+                    "watch".into(),
+                    "--trace".into(),
+                    trace.clone().into(),
+                    "--speed=0.001".into(),
+                    "--http=127.0.0.1:0".into(),
+                ],
+            ),
+            (
+                "trials",
+                vec![
+                    "trials".into(),
+                    "--config".into(),
+                    grid.clone().into(),
+                    "--out".into(),
+                    trials_out.clone().into(),
+                    "--threads=1".into(),
+                ],
+            ),
+        ];
+        for (what, args) in commands {
+            let mut child = Command::new(BIN)
+                .args(&args)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            if what == "watch --trace" {
+                // The handler is in place once the page is served.
+                let mut first = String::new();
+                std::io::BufReader::new(child.stdout.as_mut().unwrap())
+                    .read_line(&mut first)
+                    .unwrap();
+                assert!(first.starts_with("watching trace"), "{first}");
+            } else {
+                wait_for(Duration::from_secs(30), "the trials file", || {
+                    trials_out.exists()
+                });
+                std::thread::sleep(Duration::from_millis(300));
+            }
+            let sent = Instant::now();
+            // SAFETY: kill(2) on our own child's pid.
+            #[allow(unsafe_code)]
+            let r = unsafe { libc::kill(child.id() as i32, signal) };
+            assert_eq!(r, 0);
+            let mut status = None;
+            while sent.elapsed() < Duration::from_secs(20) {
+                if let Some(s) = child.try_wait().unwrap() {
+                    status = Some(s);
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let Some(status) = status else {
+                let _ = child.kill();
+                panic!("{what} did not stop within 20 s of signal {signal}");
+            };
+            let out = child.wait_with_output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            if what == "trials" {
+                // Interrupted: the trial under way finishes, the rest is left.
+                assert!(stderr.contains("interrupted"), "{stderr}");
+                assert!(!status.success());
+            } else {
+                assert!(status.success(), "{status}: {stderr}");
+            }
+        }
+    }
+}

@@ -1,0 +1,241 @@
+//! Checks on the source itself, in the manner of rust-analyzer's tidy
+//! tests: rules of ARCHITECTURE.md that a compiler does not enforce.
+
+use std::path::{Path, PathBuf};
+
+fn workspace() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() && p.file_name().is_some_and(|n| n != "target") {
+            rust_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs") {
+            out.push(p);
+        }
+    }
+}
+
+/// The source with comments, strings and char literals blanked out
+/// (newlines kept), so that braces and words in them do not count.
+fn at(c: &[char], i: usize) -> char {
+    c.get(i).copied().unwrap_or('\0')
+}
+
+fn code_only(src: &str) -> String {
+    let c: Vec<char> = src.chars().collect();
+    let mut out = String::with_capacity(src.len());
+    let mut i = 0;
+    let blank = |out: &mut String, ch: char| out.push(if ch == '\n' { '\n' } else { ' ' });
+    while i < c.len() {
+        if c[i] == '/' && at(&c, i + 1) == '/' {
+            while i < c.len() && c[i] != '\n' {
+                blank(&mut out, c[i]);
+                i += 1;
+            }
+        } else if c[i] == '/' && at(&c, i + 1) == '*' {
+            let mut depth = 0;
+            loop {
+                if i >= c.len() {
+                    break;
+                }
+                if c[i] == '/' && at(&c, i + 1) == '*' {
+                    depth += 1;
+                } else if c[i] == '*' && at(&c, i + 1) == '/' {
+                    depth -= 1;
+                    blank(&mut out, c[i]);
+                    blank(&mut out, c[i + 1]);
+                    i += 2;
+                    if depth == 0 {
+                        break;
+                    }
+                    continue;
+                }
+                blank(&mut out, c[i]);
+                i += 1;
+            }
+        } else if c[i] == 'r'
+            && (at(&c, i + 1) == '"'
+                || (at(&c, i + 1) == '#' && (at(&c, i + 2) == '"' || at(&c, i + 2) == '#')))
+            && (i == 0 || !c[i - 1].is_alphanumeric())
+        {
+            let mut hashes = 0;
+            let mut j = i + 1;
+            while c[j] == '#' {
+                hashes += 1;
+                j += 1;
+            }
+            let close: String = std::iter::once('"')
+                .chain(std::iter::repeat_n('#', hashes))
+                .collect();
+            let body: String = c[j + 1..].iter().collect();
+            let end = j
+                + 1
+                + body
+                    .find(&close)
+                    .map(|e| body[..e].chars().count())
+                    .unwrap_or(0)
+                + close.len();
+            while i < end.min(c.len()) {
+                blank(&mut out, c[i]);
+                i += 1;
+            }
+        } else if c[i] == '"' {
+            blank(&mut out, c[i]);
+            i += 1;
+            while i < c.len() && c[i] != '"' {
+                if c[i] == '\\' {
+                    blank(&mut out, c[i]);
+                    i += 1;
+                }
+                blank(&mut out, c[i]);
+                i += 1;
+            }
+            if i < c.len() {
+                blank(&mut out, c[i]);
+                i += 1;
+            }
+        } else if c[i] == '\''
+            && (at(&c, i + 2) == '\''
+                || (at(&c, i + 1) == '\\' && (at(&c, i + 3) == '\'' || at(&c, i + 1) == '\\')))
+        {
+            // A char literal ('x', '\n', '\'', '\u{..}' is rare here).
+            let len = if at(&c, i + 1) == '\\' { 4 } else { 3 };
+            for _ in 0..len.min(c.len() - i) {
+                blank(&mut out, c[i]);
+                i += 1;
+            }
+        } else {
+            out.push(c[i]);
+            i += 1;
+        }
+    }
+    out
+}
+
+/// `(name, first line, lines)` of every function with a body.
+fn functions(code: &str) -> Vec<(String, usize, usize)> {
+    let bytes: Vec<char> = code.chars().collect();
+    let mut found = Vec::new();
+    let mut open: Vec<(String, usize, i32)> = Vec::new();
+    let (mut depth, mut line) = (0i32, 1usize);
+    let mut pending: Option<(String, usize)> = None;
+    let mut i = 0;
+    while i < bytes.len() {
+        let ch = bytes[i];
+        let word_start = i == 0 || !(bytes[i - 1].is_alphanumeric() || bytes[i - 1] == '_');
+        if word_start && bytes[i..].starts_with(&['f', 'n', ' ']) {
+            let name: String = bytes[i + 3..]
+                .iter()
+                .skip_while(|c| c.is_whitespace())
+                .take_while(|c| c.is_alphanumeric() || **c == '_')
+                .collect();
+            if !name.is_empty() {
+                pending = Some((name, line));
+            }
+        }
+        match ch {
+            '\n' => line += 1,
+            ';' if pending.is_some() => pending = None,
+            '{' => {
+                if let Some((name, start)) = pending.take() {
+                    open.push((name, start, depth));
+                }
+                depth += 1;
+            }
+            '}' => {
+                depth -= 1;
+                if open.last().is_some_and(|o| o.2 == depth) {
+                    let (name, start, _) = open.pop().unwrap();
+                    found.push((name, start, line - start + 1));
+                }
+            }
+            _ => {}
+        }
+        i += 1;
+    }
+    found
+}
+
+#[test]
+fn the_scanner_measures_functions_and_ignores_braces_in_strings_and_comments() {
+    let src = "fn a() {\n    let s = \"{{{\"; // }\n    let r = r#\"}\"#;\n    let c = '{';\n}\ntrait T { fn b(&self); }\nfn c() { /* { */ }\n";
+    let f = functions(&code_only(src));
+    assert_eq!(f, vec![("a".to_string(), 1, 5), ("c".to_string(), 7, 1)]);
+}
+
+/// ARCHITECTURE.md: no function in the workspace is over 150 lines.
+#[test]
+fn no_function_is_over_150_lines() {
+    let mut files = Vec::new();
+    for d in ["crates", "tests"] {
+        rust_files(&workspace().join(d), &mut files);
+    }
+    assert!(files.len() > 30, "found only {} files", files.len());
+    let mut long = Vec::new();
+    for f in &files {
+        let code = code_only(&std::fs::read_to_string(f).unwrap());
+        for (name, start, lines) in functions(&code) {
+            if lines > 150 {
+                long.push(format!("{}:{start} {name}: {lines} lines", f.display()));
+            }
+        }
+    }
+    assert!(
+        long.is_empty(),
+        "functions over 150 lines:\n{}",
+        long.join("\n")
+    );
+}
+
+/// ARCHITECTURE.md: `nashtrack-net` contains no algorithm. Its drivers
+/// hand the core what they see (samples, liveliness, the clock) and
+/// publish what it says; the fault policy (step and report deadlines,
+/// the loss policy, who is lost, forced ticks, catch-ups) is the
+/// core's, reached only through these calls.
+#[test]
+fn the_net_crate_makes_no_fault_policy_decision_of_its_own() {
+    let dir = workspace().join("crates/nashtrack-net/src");
+    let code: String = ["player.rs", "coordinator.rs"]
+        .iter()
+        .map(|f| code_only(&std::fs::read_to_string(dir.join(f)).unwrap()))
+        .collect();
+    // What a driver that decided for itself would need.
+    for decision in [
+        "LossPolicy::",
+        "waiting_on(",
+        "poll_timeout(",
+        "set_absent",
+        "force_row",
+        "handle_deadline",
+        "pass_deadline",
+        "report_deadline",
+        "step_deadline.is_some",
+        ".elapsed() > deadline",
+        "gone",
+        "catch_up",
+        "next_tick() == Some",
+    ] {
+        assert!(
+            !code.contains(decision),
+            "nashtrack-net decides for itself: `{decision}`"
+        );
+    }
+    // And the core's entry points it must use instead.
+    for call in [
+        "handle_timeout(",
+        "handle_peer_lost(",
+        "handle_coordinator_lost(",
+        "handle_player_lost(",
+        "handle_player_back(",
+        "poll_event(",
+        "handle_stop(",
+    ] {
+        assert!(
+            code.contains(call),
+            "nashtrack-net no longer calls `{call}`"
+        );
+    }
+}
