@@ -629,7 +629,7 @@ fn run_player(
             let shutdown = stop();
             let r = nashtrack_net::player::run_player(&session, &spec, me, &opts, shutdown).await;
             let _ = session.close().await;
-            r
+            Ok(r?)
         })
     });
     if let Some(why) = failed.lock().unwrap_or_else(|e| e.into_inner()).take() {

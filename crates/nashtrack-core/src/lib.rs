@@ -31,6 +31,7 @@
 
 pub mod constraints;
 pub mod coordinator;
+pub mod drops;
 pub mod fingerprint;
 pub mod formula;
 pub mod game;

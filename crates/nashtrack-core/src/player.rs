@@ -39,6 +39,7 @@ use std::collections::VecDeque;
 use std::time::Duration;
 
 use crate::constraints::{Dual, OwnAt, OwnConstraints};
+use crate::drops::DropReason;
 use crate::game::PlayerCost;
 use crate::ids::{PlayerId, Shape};
 use crate::predictor::{History, Predictor, RoundInput};
@@ -180,21 +181,21 @@ pub enum Rejected {
 
 impl Rejected {
     /// A short, stable name for counting drops by reason.
-    pub fn reason(&self) -> &'static str {
+    pub fn reason(&self) -> DropReason {
         match self {
-            Rejected::NotNeighbour(_) => "not a neighbour",
-            Rejected::UnknownSender(_) => "unknown sender",
-            Rejected::WrongDimension { .. } => "wrong dimension",
-            Rejected::NonFinite => "non-finite",
-            Rejected::Stale { .. } => "stale",
-            Rejected::Future { .. } => "future",
-            Rejected::BadStep { .. } => "bad step",
-            Rejected::Duplicate { .. } => "duplicate",
-            Rejected::Repeat { .. } => "repeat",
-            Rejected::Stopped => "player stopped",
-            Rejected::BeyondRun { .. } => "beyond the run",
-            Rejected::BadTime { .. } => "bad tick time",
-            Rejected::NotTolerant => "not fault tolerant",
+            Rejected::NotNeighbour(_) => DropReason::NotNeighbour,
+            Rejected::UnknownSender(_) => DropReason::UnknownSender,
+            Rejected::WrongDimension { .. } => DropReason::WrongDimension,
+            Rejected::NonFinite => DropReason::NonFinite,
+            Rejected::Stale { .. } => DropReason::Stale,
+            Rejected::Future { .. } => DropReason::Future,
+            Rejected::BadStep { .. } => DropReason::BadStep,
+            Rejected::Duplicate { .. } => DropReason::Duplicate,
+            Rejected::Repeat { .. } => DropReason::Repeat,
+            Rejected::Stopped => DropReason::PlayerStopped,
+            Rejected::BeyondRun { .. } => DropReason::BeyondRun,
+            Rejected::BadTime { .. } => DropReason::BadTickTime,
+            Rejected::NotTolerant => DropReason::NotFaultTolerant,
         }
     }
 }
@@ -2144,7 +2145,7 @@ mod tests {
         );
         assert_eq!(
             p2.handle_tick(1, f64::NAN).unwrap_err().reason(),
-            "bad tick time"
+            DropReason::BadTickTime
         );
     }
 

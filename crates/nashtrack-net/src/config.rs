@@ -97,27 +97,32 @@ fn json_list(v: &[String]) -> String {
 impl ZenohOptions {
     /// Builds the zenoh config: multicast scouting off (loopback and
     /// compose networks have no multicast to rely on), explicit endpoints.
-    pub fn build(&self) -> anyhow::Result<zenoh::Config> {
+    pub fn build(&self) -> crate::NetResult<zenoh::Config> {
         let mut c = match &self.config_file {
             Some(p) => {
                 // Its size is checked first (`/dev/zero` is refused at
                 // once); zenoh then reads it by its extension (json5, yaml).
-                read_config(p).map_err(|e| anyhow::anyhow!("zenoh config {}: {e}", p.display()))?;
+                read_config(p)
+                    .map_err(|e| crate::error::invalid!("zenoh config {}: {e}", p.display()))?;
                 zenoh::Config::from_file(p).map_err(|e| {
-                    anyhow::anyhow!("invalid zenoh config {}: {}", p.display(), for_people(&e))
+                    crate::error::invalid!(
+                        "invalid zenoh config {}: {}",
+                        p.display(),
+                        for_people(&e)
+                    )
                 })?
             }
             None => zenoh::Config::default(),
         };
         let set = |c: &mut zenoh::Config, key: &str, value: String| {
             c.insert_json5(key, &value).map_err(|e| {
-                anyhow::anyhow!("invalid zenoh setting {key} = {value}: {}", for_people(&*e))
+                crate::error::invalid!("invalid zenoh setting {key} = {value}: {}", for_people(&*e))
             })
         };
         for (field, list) in [("connect", &self.connect), ("listen", &self.listen)] {
             for e in list {
                 if zenoh::config::EndPoint::try_from(e.clone()).is_err() {
-                    anyhow::bail!(
+                    crate::error::bail!(
                         "invalid `{field}` endpoint {e:?}: must be PROTOCOL/ADDRESS, e.g. tcp/127.0.0.1:7447"
                     );
                 }
@@ -133,7 +138,7 @@ impl ZenohOptions {
         };
         if let Some(mode) = mode {
             if !["peer", "router", "client"].contains(&mode.as_str()) {
-                anyhow::bail!("invalid `mode`: must be peer, router or client, got {mode}");
+                crate::error::bail!("invalid `mode`: must be peer, router or client, got {mode}");
             }
             set(&mut c, "mode", format!("{mode:?}"))?;
         }
@@ -170,7 +175,7 @@ impl ZenohOptions {
         }
         if let Some(path) = &self.dictionary {
             if !path.exists() {
-                anyhow::bail!("invalid `dictionary`: {} does not exist", path.display());
+                crate::error::bail!("invalid `dictionary`: {} does not exist", path.display());
             }
             set(
                 &mut c,
@@ -186,7 +191,7 @@ impl ZenohOptions {
                 if p.is_file() {
                     Ok(format!("{:?}", p.display().to_string()))
                 } else {
-                    Err(anyhow::anyhow!(
+                    Err(crate::error::invalid!(
                         "invalid `tls-{what}`: {} is not a file",
                         p.display()
                     ))

@@ -7,6 +7,7 @@
 //! has a 1 ms granularity, too coarse for h = 1 ms) and publishes it. Rows
 //! go to the supervisor task, which owns the observer (trace, progress).
 
+use nashtrack_core::drops::DropReason;
 use nashtrack_core::fingerprint::Fingerprint;
 use std::collections::BTreeSet;
 use std::future::Future;
@@ -217,7 +218,7 @@ impl Driver {
             }
             (Some(Key::Report(i)), SampleKind::Put) => self.on_report(i, sample),
             (Some(Key::Input), SampleKind::Put) => self.on_input(sample),
-            _ => self.out.drops.add("unexpected key"),
+            _ => self.out.drops.add(DropReason::UnexpectedKey),
         }
     }
 
@@ -226,14 +227,14 @@ impl Driver {
     fn on_input(&mut self, sample: &Sample) {
         let key = sample.key_expr().as_str();
         let Some(live) = &mut self.live else {
-            return self.out.drops.add("unexpected key");
+            return self.out.drops.add(DropReason::UnexpectedKey);
         };
         let Some(k) = self
             .keys
             .input_name(key)
             .and_then(|n| live.names.iter().position(|m| m == n))
         else {
-            return self.out.drops.add("unexpected key");
+            return self.out.drops.add(DropReason::UnexpectedKey);
         };
         let bytes = sample.payload().to_bytes();
         let value = std::str::from_utf8(&bytes)
@@ -243,7 +244,7 @@ impl Driver {
             .filter(|v| v.is_finite());
         match value {
             Some(v) => live.latest[k] = v,
-            None => self.out.drops.add("input not a number"),
+            None => self.out.drops.add(DropReason::InputNotANumber),
         }
     }
 
@@ -286,7 +287,7 @@ impl Driver {
             }
         };
         if env.sender != i {
-            return self.out.drops.add("spoofed sender");
+            return self.out.drops.add(DropReason::SpoofedSender);
         }
         let (k, x, dropped) = match env.payload {
             Payload::Diverged => {
@@ -296,10 +297,10 @@ impl Driver {
                 };
             }
             Payload::Report { x, dropped } => (env.k, x, dropped),
-            _ => return self.out.drops.add("unexpected payload"),
+            _ => return self.out.drops.add(DropReason::UnexpectedPayload),
         };
         let Some(dropped) = Drops::from_wire(&dropped) else {
-            return self.out.drops.add("bad drop counts");
+            return self.out.drops.add(DropReason::BadDropCounts);
         };
         let row = match self.referee.handle_report(PlayerId(i), k, &x) {
             Err(r) => return self.out.drops.add(r.reason()),
@@ -483,7 +484,7 @@ impl Watch {
         keys: &Keys,
         spec: &RunSpec,
         opts: &CoordinatorOptions,
-    ) -> anyhow::Result<Watch> {
+    ) -> crate::NetResult<Watch> {
         let declare = |key: String| {
             session
                 .declare_publisher(key)
@@ -623,7 +624,7 @@ async fn spawn_ticker(
     session: &zenoh::Session,
     keys: &Keys,
     run: u64,
-) -> anyhow::Result<(std::sync::mpsc::Sender<Due>, std::thread::JoinHandle<()>)> {
+) -> crate::NetResult<(std::sync::mpsc::Sender<Due>, std::thread::JoinHandle<()>)> {
     let publisher = zerr(crate::publisher(session, keys.tick()).await)?;
     let (tx, rx) = std::sync::mpsc::channel();
     let session = session.clone();
@@ -676,7 +677,7 @@ pub async fn run_coordinator(
     opts: &CoordinatorOptions,
     observer: &mut dyn FnMut(&Row),
     shutdown: impl Future<Output = ()>,
-) -> anyhow::Result<CoordinatorOutcome> {
+) -> crate::NetResult<CoordinatorOutcome> {
     let keys = Keys::new(opts.run);
     let players = spec.settings.players;
     let declare = |key: String| crate::publisher(session, key);

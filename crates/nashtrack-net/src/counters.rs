@@ -3,34 +3,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 
-/// Every reason a message can be dropped for, by its code on the wire
-/// (a report carries its sender's counts as `(code, count)` pairs). New
-/// reasons go at the end; codes never change meaning.
-pub const REASONS: &[&str] = &[
-    "undecodable",
-    "too large",
-    "wrong version",
-    "wrong run",
-    "spoofed sender",
-    "unexpected payload",
-    "unexpected key",
-    "not a neighbour",
-    "unknown sender",
-    "wrong dimension",
-    "non-finite",
-    "stale",
-    "future",
-    "bad step",
-    "duplicate",
-    "player stopped",
-    "beyond the run",
-    "bad tick time",
-    "not fault tolerant",
-    "bad drop counts",
-    "repeat",
-    "input not a number",
-    "bad inputs",
-];
+pub use nashtrack_core::drops::DropReason;
 
 /// Dropped messages by reason, in a stable order for printing.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
@@ -39,10 +12,9 @@ pub struct Drops {
 }
 
 impl Drops {
-    /// Counts one drop. `reason` is one of [`REASONS`] (a name from
-    /// elsewhere is counted too, but travels in no report).
-    pub fn add(&mut self, reason: &'static str) {
-        let n = self.by_reason.entry(reason).or_default();
+    /// Counts one drop.
+    pub fn add(&mut self, reason: DropReason) {
+        let n = self.by_reason.entry(reason.name()).or_default();
         *n = n.saturating_add(1);
     }
 
@@ -54,8 +26,8 @@ impl Drops {
     }
 
     /// The drops for `reason`.
-    pub fn get(&self, reason: &str) -> u64 {
-        self.by_reason.get(reason).copied().unwrap_or(0)
+    pub fn get(&self, reason: DropReason) -> u64 {
+        self.by_reason.get(reason.name()).copied().unwrap_or(0)
     }
 
     /// Every reason with its count, in name order.
@@ -73,12 +45,11 @@ impl Drops {
 
     /// The `(code, count)` pairs a report carries.
     pub fn to_wire(&self) -> Vec<(u16, u64)> {
-        REASONS
+        DropReason::ALL
             .iter()
-            .enumerate()
-            .filter_map(|(code, name)| {
-                let n = self.get(name);
-                (n > 0).then_some((code as u16, n))
+            .filter_map(|r| {
+                let n = self.get(*r);
+                (n > 0).then_some((r.code(), n))
             })
             .collect()
     }
@@ -88,7 +59,7 @@ impl Drops {
     pub fn from_wire(pairs: &[(u16, u64)]) -> Option<Drops> {
         let mut d = Drops::default();
         for &(code, n) in pairs {
-            let name = *REASONS.get(code as usize)?;
+            let name = DropReason::from_code(code)?.name();
             if d.by_reason.insert(name, n).is_some() {
                 return None;
             }
@@ -113,14 +84,14 @@ impl fmt::Display for Drops {
     }
 }
 
-/// The counter name of a wire error.
-pub fn wire_reason(e: &crate::wire::WireError) -> &'static str {
+/// The drop reason of a wire error.
+pub fn wire_reason(e: &crate::wire::WireError) -> DropReason {
     use crate::wire::WireError::*;
     match e {
-        TooLarge(..) => "too large",
-        Decode(_) | Trailing => "undecodable",
-        Version(_) => "wrong version",
-        Run { .. } => "wrong run",
+        TooLarge(..) => DropReason::TooLarge,
+        Decode(_) | Trailing => DropReason::Undecodable,
+        Version(_) => DropReason::WrongVersion,
+        Run { .. } => DropReason::WrongRun,
     }
 }
 
@@ -193,38 +164,13 @@ mod tests {
         assert_eq!(l.count(), 1000);
         assert_eq!(l.max(), Duration::from_micros(1000));
         let mut d = Drops::default();
-        d.add("stale");
-        d.add("stale");
-        d.add("future");
+        d.add(DropReason::Stale);
+        d.add(DropReason::Stale);
+        d.add(DropReason::Future);
         assert_eq!(d.to_string(), "3 (future: 1, stale: 2)");
         let back = Drops::from_wire(&d.to_wire()).unwrap();
         assert_eq!(back, d);
         assert_eq!(Drops::from_wire(&[(999, 1)]), None);
         assert_eq!(Drops::from_wire(&[(1, 1), (1, 2)]), None);
-    }
-
-    #[test]
-    fn every_rejection_of_the_core_has_a_wire_code() {
-        use nashtrack_core::{PlayerId, Rejected::*};
-        let all = [
-            NotNeighbour(PlayerId(0)),
-            UnknownSender(PlayerId(0)),
-            WrongDimension {
-                expected: 1,
-                got: 2,
-            },
-            NonFinite,
-            Stale { k: 0, s: 0 },
-            Future { k: 0, s: 0 },
-            BadStep { s: 0, steps: 1 },
-            Duplicate { k: 0, s: 0 },
-            Stopped,
-            BeyondRun { k: 0, last: 0 },
-            BadTime { k: 0, t: 0.0 },
-            NotTolerant,
-        ];
-        for r in all {
-            assert!(REASONS.contains(&r.reason()), "{r:?}");
-        }
     }
 }

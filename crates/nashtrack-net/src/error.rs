@@ -121,4 +121,52 @@ pub enum NetError {
     /// The referee ended the run.
     #[error(transparent)]
     Run(#[from] CoordinatorError),
+    /// Zenoh refused an operation (opening a session, declaring, sending).
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+    /// An option that cannot be used (a zenoh config or setting, ids, a
+    /// secrets request, credentials), said for people.
+    #[error("{0}")]
+    Invalid(String),
+    /// The system failed a request (a file, a key, the async runtime):
+    /// what was asked, then why.
+    #[error("{0}")]
+    System(String),
 }
+
+/// A result of this crate.
+pub type NetResult<T> = Result<T, NetError>;
+
+/// `what: why` context on any error, as [`NetError::System`].
+pub(crate) trait Context<T> {
+    /// With the text `what`.
+    fn context(self, what: &str) -> NetResult<T>;
+    /// With the text `what()` makes.
+    fn with_context(self, what: impl FnOnce() -> String) -> NetResult<T>;
+}
+
+impl<T, E: std::fmt::Display> Context<T> for Result<T, E> {
+    fn context(self, what: &str) -> NetResult<T> {
+        self.map_err(|e| NetError::System(format!("{what}: {e}")))
+    }
+
+    fn with_context(self, what: impl FnOnce() -> String) -> NetResult<T> {
+        self.map_err(|e| NetError::System(format!("{}: {e}", what())))
+    }
+}
+
+/// Returns [`NetError::Invalid`] with a formatted text.
+macro_rules! bail {
+    ($($t:tt)*) => {
+        return Err($crate::NetError::Invalid(format!($($t)*)))
+    };
+}
+
+/// A [`NetError::Invalid`] with a formatted text.
+macro_rules! invalid {
+    ($($t:tt)*) => {
+        $crate::NetError::Invalid(format!($($t)*))
+    };
+}
+
+pub(crate) use {bail, invalid};

@@ -34,15 +34,15 @@ pub mod security;
 pub mod wire;
 
 pub use config::{TlsFiles, ZenohOptions};
-pub use error::NetError;
+pub use error::{NetError, NetResult};
 
-/// `anyhow` for zenoh's boxed errors.
-pub fn zerr<T>(r: zenoh::Result<T>) -> anyhow::Result<T> {
-    r.map_err(|e| anyhow::anyhow!("zenoh: {}", config::for_people(&e)))
+/// Zenoh's boxed errors as [`NetError::Zenoh`], said for people.
+pub fn zerr<T>(r: zenoh::Result<T>) -> NetResult<T> {
+    r.map_err(|e| NetError::Zenoh(config::for_people(&e)))
 }
 
 /// Opens a zenoh session (requires a multi-threaded tokio runtime).
-pub async fn open(opts: &ZenohOptions) -> anyhow::Result<zenoh::Session> {
+pub async fn open(opts: &ZenohOptions) -> crate::NetResult<zenoh::Session> {
     zerr(zenoh::open(opts.build()?).await)
 }
 

@@ -84,7 +84,7 @@ pub async fn run_observer(
     run: u64,
     sink: Arc<dyn Fn(Observed) + Send + Sync>,
     shutdown: impl Future<Output = ()>,
-) -> anyhow::Result<()> {
+) -> crate::NetResult<()> {
     let keys = Keys::new(run);
     let callback = || {
         let keys = keys.clone();

@@ -15,6 +15,7 @@
 //! token, timeouts, shutdown, the end of the run) goes to a small
 //! supervisor task as a `Control` event, handled by one `match`.
 
+use nashtrack_core::drops::DropReason;
 use nashtrack_core::fingerprint::Fingerprint;
 use std::collections::{BTreeMap, BTreeSet};
 use std::future::Future;
@@ -152,7 +153,7 @@ impl Driver {
                 ),
                 SampleKind::Put,
             ) => self.on_message(k, sample),
-            _ => self.drops.add("unexpected key"),
+            _ => self.drops.add(DropReason::UnexpectedKey),
         }
         self.check_ready();
         self.advance();
@@ -248,8 +249,8 @@ impl Driver {
                     game.set_input_values(t, &values);
                     self.player.handle_tick(k, t).map_err(|r| r.reason())
                 }
-                Some(_) => Err("bad inputs"),
-                None => Err("unexpected payload"),
+                Some(_) => Err(DropReason::BadInputs),
+                None => Err(DropReason::UnexpectedPayload),
             },
             (
                 Key::Control,
@@ -274,7 +275,7 @@ impl Driver {
                 },
             ) => {
                 if sender != j {
-                    Err("spoofed sender")
+                    Err(DropReason::SpoofedSender)
                 } else {
                     self.player
                         .handle_iterate(PlayerId(j), k, s, &x)
@@ -290,7 +291,7 @@ impl Driver {
                     ..
                 },
             ) if i == self.id.0 => self.player.rejoin(k, &x).map_err(|r| r.reason()),
-            _ => Err("unexpected payload"),
+            _ => Err(DropReason::UnexpectedPayload),
         };
         match accepted {
             Ok(()) => self.last_activity = Instant::now(),
@@ -300,7 +301,7 @@ impl Driver {
 
     /// Publishes everything the state machine wants sent, and queues the
     /// iterates its local neighbours need.
-    fn flush(&mut self) -> anyhow::Result<()> {
+    fn flush(&mut self) -> crate::NetResult<()> {
         while let Some(t) = self.player.poll_transmit() {
             if let Transmit::Iterate { k, s, x } = &t {
                 if !self.local.is_empty() {
@@ -444,10 +445,10 @@ pub async fn run_player(
     id: PlayerId,
     opts: &PlayerOptions,
     shutdown: impl Future<Output = ()>,
-) -> anyhow::Result<PlayerOutcome> {
+) -> crate::NetResult<PlayerOutcome> {
     let mut all = run_host(session, spec, &[id], opts, shutdown).await?;
     all.pop()
-        .ok_or_else(|| anyhow::anyhow!("{id}: the host returned no outcome"))
+        .ok_or_else(|| crate::error::invalid!("{id}: the host returned no outcome"))
 }
 
 /// Builds the seat of player `id` in a host of `ids`.
@@ -458,7 +459,7 @@ async fn seat(
     ids: &BTreeSet<u32>,
     opts: &PlayerOptions,
     control: &mpsc::UnboundedSender<(usize, Control)>,
-) -> anyhow::Result<Driver> {
+) -> crate::NetResult<Driver> {
     let keys = Keys::new(opts.run);
     let player = spec
         .player(id)
@@ -513,11 +514,11 @@ pub async fn run_host(
     ids: &[PlayerId],
     opts: &PlayerOptions,
     shutdown: impl Future<Output = ()>,
-) -> anyhow::Result<Vec<PlayerOutcome>> {
+) -> crate::NetResult<Vec<PlayerOutcome>> {
     let keys = Keys::new(opts.run);
     let set: BTreeSet<u32> = ids.iter().map(|i| i.0).collect();
     if set.len() != ids.len() || ids.is_empty() {
-        anyhow::bail!("invalid `ids`: {ids:?} must be distinct, and at least one");
+        crate::error::bail!("invalid `ids`: {ids:?} must be distinct, and at least one");
     }
     let (control_tx, mut control) = mpsc::unbounded_channel();
     let mut seats = Vec::with_capacity(ids.len());
@@ -626,7 +627,7 @@ pub async fn run_host(
         .map(|d| {
             let next = d.player.next_tick();
             match next {
-                None => Err(NetError::MidTick { player: d.id }.into()),
+                None => Err(NetError::MidTick { player: d.id }),
                 Some(k) => Ok(PlayerOutcome {
                     last_tick: k.checked_sub(1),
                     drops: d.drops.clone(),

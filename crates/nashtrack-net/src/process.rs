@@ -18,7 +18,7 @@ use crate::ZenohOptions;
 /// ([`crate::ZENOH_RUNTIME`] or its router variant), used unless
 /// the user sets `ZENOH_RUNTIME`; `launch` opens none and passes `None`, so
 /// that its children each pick their own.
-pub fn runtime(zenoh_runtime: Option<&str>) -> anyhow::Result<tokio::runtime::Runtime> {
+pub fn runtime(zenoh_runtime: Option<&str>) -> crate::NetResult<tokio::runtime::Runtime> {
     if let (None, Some(layout)) = (std::env::var_os("ZENOH_RUNTIME"), zenoh_runtime) {
         // Zenoh reads this lazily, when its first runtime starts, which is
         // after this point; the process has no other thread yet.
@@ -28,7 +28,7 @@ pub fn runtime(zenoh_runtime: Option<&str>) -> anyhow::Result<tokio::runtime::Ru
         .worker_threads(1)
         .enable_all()
         .build()
-        .map_err(|e| anyhow::anyhow!("cannot start the async runtime: {e}"))
+        .map_err(|e| crate::error::invalid!("cannot start the async runtime: {e}"))
 }
 
 /// Resolves on Ctrl-C or SIGTERM.
@@ -63,7 +63,7 @@ pub fn player(
     id: PlayerId,
     zenoh: &ZenohOptions,
     opts: &PlayerOptions,
-) -> anyhow::Result<PlayerOutcome> {
+) -> crate::NetResult<PlayerOutcome> {
     let spec = spec.for_player(id);
     runtime(Some(crate::ZENOH_RUNTIME))?.block_on(async {
         let session = crate::open(zenoh).await?;
@@ -80,7 +80,7 @@ pub fn coordinator(
     zenoh: &ZenohOptions,
     opts: &CoordinatorOptions,
     observer: &mut dyn FnMut(&Row),
-) -> anyhow::Result<CoordinatorOutcome> {
+) -> crate::NetResult<CoordinatorOutcome> {
     runtime(Some(crate::ZENOH_RUNTIME))?.block_on(async {
         let session = crate::open(zenoh).await?;
         let result = run_coordinator(&session, spec, opts, observer, shutdown_signal()).await;

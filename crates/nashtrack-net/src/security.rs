@@ -21,7 +21,7 @@
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
+use crate::error::Context;
 
 use crate::keys::Keys;
 
@@ -84,11 +84,11 @@ impl Secrets {
         dir: &Path,
         players: usize,
         router_hosts: &[String],
-    ) -> anyhow::Result<Secrets> {
+    ) -> crate::NetResult<Secrets> {
         // Checked before anything is written: a name that cannot be in a
         // certificate would only fail later, at the router's handshake.
         if let Some(bad) = router_hosts.iter().find(|h| !host_name(h)) {
-            anyhow::bail!(
+            crate::error::bail!(
                 "invalid `host` {bad:?}: must be an IP address or a DNS name (letters, digits, `-` and `.`)"
             );
         }
@@ -141,10 +141,11 @@ struct RunCa {
 }
 
 impl RunCa {
-    fn new() -> anyhow::Result<RunCa> {
+    fn new() -> crate::NetResult<RunCa> {
         use rcgen::{BasicConstraints, CertificateParams, DnType, IsCa, KeyUsagePurpose};
         let key = rcgen::KeyPair::generate().context("cannot make the run's CA key")?;
-        let mut p = CertificateParams::new(Vec::<String>::new())?;
+        let mut p =
+            CertificateParams::new(Vec::<String>::new()).context("cannot make the run's CA")?;
         p.is_ca = IsCa::Ca(BasicConstraints::Constrained(0));
         p.distinguished_name
             .push(DnType::CommonName, "nashtrack run CA");
@@ -159,7 +160,7 @@ impl RunCa {
 
     /// Writes a certificate for `name`, valid for `hosts` (DNS names or IP
     /// addresses), good for both ends of a link.
-    fn issue(&self, files: &crate::TlsFiles, name: &str, hosts: &[String]) -> anyhow::Result<()> {
+    fn issue(&self, files: &crate::TlsFiles, name: &str, hosts: &[String]) -> crate::NetResult<()> {
         use rcgen::{CertificateParams, DnType, ExtendedKeyUsagePurpose};
         let key = rcgen::KeyPair::generate().context("cannot make a key")?;
         let mut p = CertificateParams::new(hosts.to_vec())
@@ -178,7 +179,7 @@ impl RunCa {
 }
 
 /// Creates `dir` (and its parents) if needed and makes it 0700.
-fn private_dir(dir: &Path) -> anyhow::Result<()> {
+fn private_dir(dir: &Path) -> crate::NetResult<()> {
     let mut b = std::fs::DirBuilder::new();
     b.recursive(true);
     #[cfg(unix)]
@@ -201,7 +202,7 @@ fn private_dir(dir: &Path) -> anyhow::Result<()> {
 /// Writes `text` to `path`, readable by the owner only from the moment
 /// the file exists: it goes to a fresh 0600 file beside `path`, which is
 /// then renamed over it (an existing file's mode is never reused).
-fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
+fn write_private(path: &Path, text: &str) -> crate::NetResult<()> {
     let context = || format!("cannot write {}", path.display());
     let tmp = path.with_extension(format!("tmp-{}", std::process::id()));
     let _ = std::fs::remove_file(&tmp);
@@ -223,7 +224,7 @@ fn write_private(path: &Path, text: &str) -> anyhow::Result<()> {
 }
 
 /// 128 random bits from the operating system, as hex.
-fn random_password() -> anyhow::Result<String> {
+fn random_password() -> crate::NetResult<String> {
     let mut bytes = [0u8; 16];
     std::fs::File::open("/dev/urandom")
         .and_then(|mut f| f.read_exact(&mut bytes))
@@ -232,13 +233,13 @@ fn random_password() -> anyhow::Result<String> {
 }
 
 /// Reads a `user:password` credentials file.
-pub fn read_credentials(path: &Path) -> anyhow::Result<(String, String)> {
+pub fn read_credentials(path: &Path) -> crate::NetResult<(String, String)> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read credentials {}", path.display()))?;
     let line = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
     match line.trim().split_once(':') {
         Some((u, p)) if !u.is_empty() && !p.is_empty() => Ok((u.to_string(), p.to_string())),
-        _ => anyhow::bail!(
+        _ => crate::error::bail!(
             "invalid credentials {}: expected one line `user:password`",
             path.display()
         ),

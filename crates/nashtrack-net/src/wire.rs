@@ -58,7 +58,7 @@ pub enum Payload {
     },
     /// `x^i_k` (player to coordinator), with the messages the player has
     /// dropped so far as `(reason code, count)` pairs
-    /// ([`crate::counters::REASONS`]), non-zero counts only.
+    /// ([`nashtrack_core::drops::DropReason`]), non-zero counts only.
     Report {
         /// The corrected estimate.
         x: Vec<f64>,
@@ -142,7 +142,7 @@ pub fn decode(bytes: &[u8], run: u64, len: usize) -> Result<Envelope, WireError>
     // drop counts (at most 10 bytes per reason).
     let bound = len
         .saturating_mul(8)
-        .saturating_add(512 + 10 * crate::counters::REASONS.len());
+        .saturating_add(512 + 10 * nashtrack_core::drops::DropReason::ALL.len());
     decode_within(bytes, run, bound)
 }
 

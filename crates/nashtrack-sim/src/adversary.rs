@@ -225,7 +225,7 @@ impl AdversaryLink {
 
     pub(crate) fn record(&mut self, r: &Rejected) {
         self.stats.sent += 1;
-        *self.stats.refused.entry(r.reason()).or_default() += 1;
+        *self.stats.refused.entry(r.reason().name()).or_default() += 1;
     }
 
     fn below(&mut self, n: u64) -> u64 {

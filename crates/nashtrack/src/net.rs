@@ -139,7 +139,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         println!(
             "repeated             {} tick(s) whose reports were overdue; {} report(s) came again",
             outcome.repeated_ticks,
-            outcome.drops.get("repeat")
+            outcome.drops.get(nashtrack_core::drops::DropReason::Repeat)
         );
     }
     print_faults(&outcome.degraded_ticks, &outcome.absences);

@@ -168,7 +168,7 @@ async fn observe(
     };
     let result = run_observer(&session, net.run_id, sink, stopped).await;
     let _ = session.close().await;
-    result
+    Ok(result?)
 }
 
 /// Feeds a trace's rows to the view at `speed` run seconds per second.
