@@ -1,0 +1,391 @@
+//! Running trials: one simulator run per point, on every core, into a
+//! resumable CSV.
+
+use super::*;
+
+/// One finished trial, as a CSV row.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrialRow {
+    /// The settings columns, as text (the key for resuming).
+    pub settings: Vec<String>,
+    /// Prediction rounds plus correction steps.
+    pub exchanges_per_tick: u32,
+    /// The errors at tick 0.
+    pub initial_tracking: f64,
+    /// The consensus error at tick 0.
+    pub initial_consensus: f64,
+    /// Mean tracking error over `k >= ticks/2`.
+    pub tail_mean: f64,
+    /// Largest tracking error over `k >= ticks/2`.
+    pub tail_max: f64,
+    /// Tracking error at the last tick.
+    pub final_tracking: f64,
+    /// Consensus error at the last tick.
+    pub final_consensus: f64,
+    /// Seconds the run took.
+    pub wall_s: f64,
+    /// `ok`, or why the run ended early (e.g. a divergence).
+    pub status: String,
+}
+
+/// The settings columns of `s`, as text.
+pub fn setting_cells(s: &Settings) -> Vec<String> {
+    nashtrack_core::runfile::cells(s)
+}
+
+/// Runs one trial in the simulator. A run that fails (diverges) gives a
+/// row with its status and non-finite errors, not an error.
+pub fn run_trial(s: &Settings) -> TrialRow {
+    let started = Instant::now();
+    let half = s.ticks / 2;
+    let (mut n, mut sum, mut max) = (0u64, 0.0, 0.0f64);
+    let mut first: Option<Row> = None;
+    let mut last: Option<Row> = None;
+    let status = match s.validate().map_err(|e| e.to_string()).and_then(|spec| {
+        let mut sim = Simulation::new(&spec).map_err(|e| e.to_string())?;
+        sim.run(&mut |r: &Row, _: &Coordinator| {
+            if r.k >= half {
+                n += 1;
+                sum += r.tracking_error;
+                max = max.max(r.tracking_error);
+            }
+            if first.is_none() {
+                first = Some(r.clone());
+            }
+            last = Some(r.clone());
+        })
+        .map_err(|e| e.to_string())
+    }) {
+        Ok(()) => "ok".to_string(),
+        Err(e) => e,
+    };
+    let ok = status == "ok";
+    let pick = |v: f64| if ok { v } else { f64::NAN };
+    TrialRow {
+        settings: setting_cells(s),
+        exchanges_per_tick: s.steps_per_tick(),
+        initial_tracking: first.as_ref().map_or(f64::NAN, |r| r.tracking_error),
+        initial_consensus: first.as_ref().map_or(f64::NAN, |r| r.consensus_error),
+        tail_mean: pick(if n > 0 { sum / n as f64 } else { f64::NAN }),
+        tail_max: pick(if n > 0 { max } else { f64::NAN }),
+        final_tracking: pick(last.as_ref().map_or(f64::NAN, |r| r.tracking_error)),
+        final_consensus: pick(last.as_ref().map_or(f64::NAN, |r| r.consensus_error)),
+        wall_s: started.elapsed().as_secs_f64(),
+        status,
+    }
+}
+
+impl TrialRow {
+    fn to_record(&self) -> Vec<String> {
+        let mut r = self.settings.clone();
+        r.push(self.exchanges_per_tick.to_string());
+        for v in [
+            self.initial_tracking,
+            self.initial_consensus,
+            self.tail_mean,
+            self.tail_max,
+            self.final_tracking,
+            self.final_consensus,
+        ] {
+            r.push(format!("{v:e}"));
+        }
+        r.push(format!("{:.3}", self.wall_s));
+        r.push(self.status.clone());
+        r
+    }
+
+    fn from_record(rec: &csv::StringRecord) -> Result<TrialRow, String> {
+        let n = SETTING_COLUMNS.len();
+        if rec.len() != n + RESULT_COLUMNS.len() {
+            return Err(format!(
+                "a row has {} fields, not {}",
+                rec.len(),
+                n + RESULT_COLUMNS.len()
+            ));
+        }
+        let f = |i: usize| -> Result<f64, String> {
+            rec[i]
+                .parse()
+                .map_err(|_| format!("`{}` is not a number", &rec[i]))
+        };
+        Ok(TrialRow {
+            settings: rec.iter().take(n).map(str::to_string).collect(),
+            exchanges_per_tick: rec[n]
+                .parse()
+                .map_err(|_| format!("`{}` is not a count", &rec[n]))?,
+            initial_tracking: f(n + 1)?,
+            initial_consensus: f(n + 2)?,
+            tail_mean: f(n + 3)?,
+            tail_max: f(n + 4)?,
+            final_tracking: f(n + 5)?,
+            final_consensus: f(n + 6)?,
+            wall_s: f(n + 7)?,
+            status: rec[n + 8].to_string(),
+        })
+    }
+}
+
+/// Reads a trials CSV.
+pub fn read_rows(path: &Path) -> Result<Vec<TrialRow>, TrialsError> {
+    let bad = |why: String| TrialsError::Output {
+        path: path.display().to_string(),
+        why,
+    };
+    let mut r = csv::Reader::from_path(path).map_err(|e| bad(e.to_string()))?;
+    let header: Vec<String> = r
+        .headers()
+        .map_err(|e| bad(e.to_string()))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let expected: Vec<&str> = SETTING_COLUMNS
+        .iter()
+        .chain(RESULT_COLUMNS)
+        .copied()
+        .collect();
+    if header != expected {
+        return Err(bad(format!(
+            "not a trials file: its header is `{}`, expected `{}`",
+            header.join(","),
+            expected.join(",")
+        )));
+    }
+    r.records()
+        .map(|rec| {
+            let rec = rec.map_err(|e| bad(e.to_string()))?;
+            TrialRow::from_record(&rec).map_err(bad)
+        })
+        .collect()
+}
+
+/// Opens `path` for appending rows: creates it with its header, or, if it
+/// holds rows already, drops a last line cut short by an interruption and
+/// returns the rows it holds.
+fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
+    let bad = |why: String| TrialsError::Output {
+        path: path.display().to_string(),
+        why,
+    };
+    let mut file = OpenOptions::new()
+        .read(true)
+        .append(true)
+        .create(true)
+        .open(path)
+        .map_err(|e| bad(format!("cannot open: {e}")))?;
+    let mut text = String::new();
+    let limit = nashtrack_sim::files::MAX_TRACE_BYTES;
+    (&mut file)
+        .take(limit + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| bad(format!("cannot read: {e}")))?;
+    if text.len() as u64 > limit {
+        return Err(bad(format!(
+            "it is larger than {limit} bytes, the limit for a trials file"
+        )));
+    }
+    if text.is_empty() {
+        let header: Vec<&str> = SETTING_COLUMNS
+            .iter()
+            .chain(RESULT_COLUMNS)
+            .copied()
+            .collect();
+        writeln!(file, "{}", header.join(",")).map_err(|e| bad(e.to_string()))?;
+        return Ok((file, Vec::new()));
+    }
+    // Recognised before anything is changed: a file that is not a trials
+    // file is refused as it is, never cut.
+    let expected: Vec<&str> = SETTING_COLUMNS
+        .iter()
+        .chain(RESULT_COLUMNS)
+        .copied()
+        .collect();
+    let first = text.lines().next().unwrap_or("");
+    if first.trim_end_matches('\r') != expected.join(",") {
+        let shown: String = first.chars().take(80).collect();
+        return Err(bad(format!(
+            "not a trials file (left as it is): its first line is `{shown}`, expected the header `{}`",
+            expected.join(",")
+        )));
+    }
+    if !text.ends_with('\n') {
+        let keep = text.rfind('\n').map_or(0, |i| i + 1);
+        file.set_len(keep as u64)
+            .map_err(|e| bad(format!("cannot drop a cut-off last row: {e}")))?;
+        file.seek(SeekFrom::End(0))
+            .map_err(|e| bad(e.to_string()))?;
+        if keep == 0 {
+            // Only our header, itself cut short: write it again.
+            writeln!(file, "{}", expected.join(",")).map_err(|e| bad(e.to_string()))?;
+            return Ok((file, Vec::new()));
+        }
+    }
+    let rows = read_rows(path)?;
+    Ok((file, rows))
+}
+
+/// Calls `work` on every item on `threads` threads, handing the items
+/// out in order, and `progress(done, total)` after each (and once at 0);
+/// once `stop` is raised no more are started. Results in input order;
+/// `None` for an item not run (stopped, or its worker panicked).
+pub fn parallel<T: Sync, R: Send>(
+    items: &[T],
+    threads: usize,
+    stop: Option<&AtomicBool>,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    work: &(dyn Fn(&T) -> R + Sync),
+) -> Vec<Option<R>> {
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
+    progress(0, items.len());
+    std::thread::scope(|scope| {
+        for _ in 0..threads.max(1) {
+            scope.spawn(|| loop {
+                if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                    break;
+                }
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(item) = items.get(i) else { break };
+                let r = work(item);
+                out.lock().unwrap_or_else(|e| e.into_inner())[i] = Some(r);
+                progress(done.fetch_add(1, Ordering::Relaxed) + 1, items.len());
+            });
+        }
+    });
+    out.into_inner().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Runs every settings on `threads` threads, rows in input order.
+/// `progress(done, total)` is called after each run.
+pub fn run_many(
+    settings: &[Settings],
+    threads: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Vec<TrialRow> {
+    parallel(settings, threads, None, progress, &run_trial)
+        .into_iter()
+        .zip(settings)
+        .map(|(r, s)| r.unwrap_or_else(|| run_trial(s)))
+        .collect()
+}
+
+/// What a grid run did.
+#[derive(Debug)]
+pub struct Outcome {
+    /// Trials run now.
+    pub ran: usize,
+    /// Trials found in the output already, and skipped.
+    pub skipped: usize,
+    /// Trials not run because `stop` was raised.
+    pub left: usize,
+    /// Every row in the output, in file order.
+    pub rows: Vec<TrialRow>,
+}
+
+/// Runs every trial of `grid` not yet in `out` on `threads` threads,
+/// appending each row to `out` as it finishes (so an interrupted run keeps
+/// what it did). `progress(done, total)` is called after each trial; a
+/// raised `stop` lets running trials finish and starts no more.
+pub fn run_grid(
+    grid: &Grid,
+    out: &Path,
+    threads: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+    stop: &AtomicBool,
+) -> Result<Outcome, TrialsError> {
+    let (file, existing) = open_output(out)?;
+    let done: HashSet<Vec<String>> = existing.iter().map(|r| r.settings.clone()).collect();
+    let todo: Vec<&Trial> = grid
+        .trials
+        .iter()
+        .filter(|t| !done.contains(&setting_cells(&t.settings)))
+        .collect();
+    let skipped = grid.trials.len() - todo.len();
+    let sink = Mutex::new((file, Vec::<TrialRow>::new(), None::<std::io::Error>));
+    parallel(&todo, threads, Some(stop), progress, &|t: &&Trial| {
+        let row = run_trial(&t.settings);
+        let line = {
+            let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
+            let _ = w.write_record(row.to_record());
+            w.into_inner().unwrap_or_default()
+        };
+        // Appended as it finishes, so an interrupted grid keeps it.
+        let mut guard = sink.lock().unwrap_or_else(|e| e.into_inner());
+        if let Err(e) = guard.0.write_all(&line) {
+            guard.2.get_or_insert(e);
+        }
+        guard.1.push(row);
+    });
+    let (_, new_rows, error) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
+    if let Some(e) = error {
+        return Err(TrialsError::Output {
+            path: out.display().to_string(),
+            why: format!("cannot write: {e}"),
+        });
+    }
+    let ran = new_rows.len();
+    let mut rows = existing;
+    rows.extend(new_rows);
+    Ok(Outcome {
+        ran,
+        skipped,
+        left: todo.len() - ran,
+        rows,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_output_that_is_not_a_trials_file_is_left_as_it_is() {
+        let dir = std::env::temp_dir().join(format!("nashtrack-notes-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("notes.txt");
+        for text in ["my notes, no newline", "line one\nline two"] {
+            std::fs::write(&out, text).unwrap();
+            let g = Grid::parse("ticks = 5\n").unwrap();
+            let e = run_grid(&g, &out, 1, &|_, _| {}, &AtomicBool::new(false))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("not a trials file (left as it is)"), "{e}");
+            assert_eq!(std::fs::read_to_string(&out).unwrap(), text);
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn rows_round_trip_through_the_csv_and_a_rerun_skips_them() {
+        let dir = std::env::temp_dir().join(format!("nashtrack-trials-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("t.csv");
+        let _ = std::fs::remove_file(&out);
+        let g =
+            Grid::parse("tau = [1, 2]\nseeds = [0, 1]\nticks = 20\neps = 0.1\nq = 2\n").unwrap();
+        let stop = AtomicBool::new(false);
+        let first = run_grid(&g, &out, 2, &|_, _| {}, &stop).unwrap();
+        assert_eq!((first.ran, first.skipped), (4, 0));
+        // An interrupted write leaves half a line: it is dropped and redone.
+        let mut text = std::fs::read_to_string(&out).unwrap();
+        let cut = text.trim_end().rfind('\n').unwrap() + 1;
+        text.truncate(cut + 10);
+        std::fs::write(&out, &text).unwrap();
+        let again = run_grid(&g, &out, 2, &|_, _| {}, &stop).unwrap();
+        assert_eq!((again.ran, again.skipped), (1, 3));
+        let rows = read_rows(&out).unwrap();
+        assert_eq!(rows.len(), 4);
+        let mut sorted = rows.clone();
+        sorted.sort_by(|a, b| a.settings.cmp(&b.settings));
+        let mut want = first.rows.clone();
+        want.sort_by(|a, b| a.settings.cmp(&b.settings));
+        for (a, b) in sorted.iter().zip(&want) {
+            assert_eq!(a.settings, b.settings);
+            assert_eq!(a.tail_mean.to_bits(), b.tail_mean.to_bits());
+        }
+        let groups = summarise(&rows);
+        assert_eq!(groups.len(), 2);
+        assert_eq!(groups.iter().map(|g| g.seeds).sum::<usize>(), 4);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
