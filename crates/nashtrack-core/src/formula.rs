@@ -82,7 +82,7 @@ impl Func {
 pub const TIME: usize = usize::MAX;
 
 /// Variable numbers from here on stand for hoisted sub-expressions of
-/// time alone ([`Expr::hoist_time`]): `SLOT + k` is slot `k`.
+/// time alone ([`dag::Dag::hoist_time`]): `SLOT + k` is slot `k`.
 pub const SLOT: usize = usize::MAX / 2;
 
 /// The longest formula accepted, in bytes.

@@ -210,7 +210,7 @@ run_file! {
     ),
     fingerprint = crate::fingerprint::game_text;
     /// The game file's inputs: a recording (CSV: t,<input>,...) or `live`,
-    /// published on the run's input/<name> keys (docs/inputs.md).
+    /// published on the run's input/NAME keys (docs/inputs.md).
     Part inputs: String [value_name = "FILE.csv"] = Access::new(
         |s| {
             s.game

@@ -1,5 +1,9 @@
 //! Command-line definitions and the TOML run file.
 
+// The doc comments here are the flags' help, read in a terminal:
+// `xstar_<i>_<c>` is a column name there, not HTML.
+#![allow(rustdoc::invalid_html_tags)]
+
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
