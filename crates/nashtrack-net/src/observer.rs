@@ -5,7 +5,7 @@
 //!
 //! What arrives is decoded, bounded, and handed on as
 //! [`nashtrack_core::observe::Observation`]s; checking them is the core's
-//! [`nashtrack_core::observe::View`]'s job (undecodable bytes arrive as
+//! the watcher's view's job (`nashtrack_watch::view::View`) (undecodable bytes arrive as
 //! [`Observed::Malformed`], so they are counted too).
 
 use std::future::Future;

@@ -2,9 +2,10 @@
 //! and JS compiled into the binary; no CDN), a live stream of updates
 //! (server-sent events) and `GET /state`.
 //!
-//! The view itself is the core's [`nashtrack_core::observe::View`], fed by
-//! whoever drives it (a Zenoh observer, or a trace replayed); this crate
-//! only serves it. Each page's stream is built from the view every
+//! The view itself is [`view::View`], a pure state machine fed by whoever
+//! drives it (a Zenoh observer, or a trace replayed) with what the
+//! coordinator publishes (`nashtrack_core::observe`); the rest of this
+//! crate only serves it. Each page's stream is built from the view every
 //! [`PERIOD`] with what that page has not yet been sent, so a page that
 //! reads slowly gets fewer, larger updates and one that is closed costs
 //! nothing: neither can slow the view's driver, let alone the run.
@@ -17,11 +18,14 @@
 
 #![warn(missing_docs)]
 
+pub mod view;
+
 use std::convert::Infallible;
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+use crate::view::{Cursor, Observation, Refused, View};
 use axum::extract::State as Extract;
 use axum::http::{header, StatusCode};
 use axum::response::sse::{Event, KeepAlive, Sse};
@@ -29,7 +33,6 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::get;
 use axum::Router;
 use futures_util::stream::{self, Stream};
-use nashtrack_core::observe::{Cursor, Observation, Refused, View};
 
 /// The page, served at `/`.
 pub const PAGE: &str = include_str!("page.html");

@@ -6,9 +6,9 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
-use nashtrack_core::observe::{Observation, Phase, Snapshot};
 use nashtrack_net::observer::{run_observer, Observed};
 use nashtrack_net::process::runtime;
+use nashtrack_watch::view::{Observation, Phase, Snapshot};
 use nashtrack_watch::Watched;
 
 use crate::args::NetArgs;
@@ -87,7 +87,7 @@ async fn narrate(w: Arc<Watched>, source: String) {
             said_unreached = true;
             tracing::warn!(
                 "nothing of {source} seen after {} s: is the run id right, and does --connect reach its router or its coordinator?",
-                nashtrack_core::observe::REACH_TIMEOUT.as_secs()
+                nashtrack_watch::view::REACH_TIMEOUT.as_secs()
             );
         }
         match phase {
