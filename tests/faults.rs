@@ -87,9 +87,12 @@ fn a_restarted_player_rejoins_and_the_error_recovers() {
         "the restarted player to leave",
         || again.try_wait().unwrap().is_some(),
     );
+    let again = again.wait_with_output().unwrap();
     assert!(
-        again.wait().unwrap().success(),
-        "the restarted player failed"
+        again.status.success(),
+        "the restarted player failed ({}):\n{}\n--- the run's summary ---\n{summary}",
+        again.status,
+        String::from_utf8_lossy(&again.stderr)
     );
     let o = outcome(&json);
     let absence = o["absences"]
