@@ -43,10 +43,6 @@ pub enum Group {
 struct Access<T> {
     get: fn(&Settings) -> Option<T>,
     set: fn(&mut Settings, &T) -> Result<(), ConfigError>,
-    /// Its fingerprint's text, where that is not its run-file text.
-    fingerprint: Option<fn(&Settings) -> String>,
-    /// Its trials cell, where that is not its run-file text.
-    cell: Option<fn(&Settings) -> String>,
 }
 
 impl<T> Access<T> {
@@ -54,27 +50,20 @@ impl<T> Access<T> {
         get: fn(&Settings) -> Option<T>,
         set: fn(&mut Settings, &T) -> Result<(), ConfigError>,
     ) -> Self {
-        Access {
-            get,
-            set,
-            fingerprint: None,
-            cell: None,
-        }
+        Access { get, set }
     }
+}
 
-    fn fingerprint(self, f: fn(&Settings) -> String) -> Self {
-        Access {
-            fingerprint: Some(f),
-            ..self
-        }
-    }
-
-    fn cell(self, f: fn(&Settings) -> String) -> Self {
-        Access {
-            cell: Some(f),
-            ..self
-        }
-    }
+/// A field's text of `s` made by `$f` where the table gives one, else its
+/// run-file text `$text` (made only then).
+macro_rules! text_or {
+    ($f:expr, $s:expr, $text:expr) => {{
+        let f: fn(&Settings) -> String = $f;
+        f($s)
+    }};
+    (, $s:expr, $text:expr) => {
+        $text
+    };
 }
 
 /// A field of [`Settings`] (a path such as `policy.tick_timeout`) that is
@@ -158,28 +147,38 @@ macro_rules! run_file {
                 Ok(())
             }
 
-            /// Every field's name, group and text, in order.
-            fn texts(&self) -> Vec<(&'static str, Group, Option<String>)> {
-                vec![$((
-                    stringify!($name),
-                    Group::$group,
-                    self.$name.as_ref().map(|v| v.to_string()),
-                )),*]
+            /// As command-line flags (`--eps=0.05`), in field order, the
+            /// given fields only. Floats print in their shortest exact form.
+            pub fn flags(&self) -> Vec<String> {
+                let mut f = Vec::new();
+                $(if let Some(v) = &self.$name {
+                    f.push(format!("--{}={v}", stringify!($name).replace('_', "-")));
+                })*
+                f
             }
         }
 
-        /// Per field of `s`: its name, group, fingerprint text and trials
-        /// cell; `f` is the text of `s` (with a custom predictor's name).
-        fn derived(s: &Settings, f: &RunFile) -> Vec<(&'static str, Group, String, String)> {
-            vec![$({
-                let a: Access<$ty> = $access;
-                $(let a = a.fingerprint($print);)?
-                $(let a = a.cell($cell);)?
-                let text = f.$name.as_ref().map(|v| v.to_string()).unwrap_or_default();
-                let print = a.fingerprint.map_or_else(|| text.clone(), |p| p(s));
-                let cell = a.cell.map_or(text, |c| c(s));
-                (stringify!($name), Group::$group, print, cell)
-            }),*]
+        /// The fingerprinted fields of `s` and their texts, in order (the
+        /// settings', then the run policy's); `f` is the text of `s`, with
+        /// the predictor's name of a custom predictor.
+        pub fn fingerprint_values(s: &Settings, f: &RunFile) -> Vec<(&'static str, String)> {
+            let mut v = Vec::with_capacity(TABLE.len());
+            $(if Group::$group != Group::Part {
+                let print = text_or!($($print)?, s, f.$name.as_ref().map(|v| v.to_string()).unwrap_or_default());
+                v.push((stringify!($name), print));
+            })*
+            v
+        }
+
+        /// The settings columns of `nashtrack trials` for `s` ([`FIELDS`],
+        /// the game file by its path, empty for a scenario), as text.
+        pub fn cells(s: &Settings) -> Vec<String> {
+            let f = RunFile::of(s);
+            let mut v = Vec::with_capacity(FIELDS.len());
+            $(if Group::$group == Group::Setting {
+                v.push(text_or!($($cell)?, s, f.$name.as_ref().map(|v| v.to_string()).unwrap_or_default()));
+            })*
+            v
         }
     };
 }
@@ -355,27 +354,6 @@ pub const FIELDS: [&str; count(Group::Setting)] = names(Group::Setting);
 /// trials` (a trial runs in the simulator, without faults).
 pub const POLICY_FIELDS: [&str; count(Group::Policy)] = names(Group::Policy);
 
-/// The fingerprinted fields of `s` and their texts, in order (the
-/// settings', then the run policy's); `f` is the text of `s`, with the
-/// predictor's name of a custom predictor.
-pub fn fingerprint_values(s: &Settings, f: &RunFile) -> Vec<(&'static str, String)> {
-    derived(s, f)
-        .into_iter()
-        .filter(|d| d.1 != Group::Part)
-        .map(|(name, _, print, _)| (name, print))
-        .collect()
-}
-
-/// The settings columns of `nashtrack trials` for `s` ([`FIELDS`], the game
-/// file by its path, empty for a scenario), as text.
-pub fn cells(s: &Settings) -> Vec<String> {
-    derived(s, &RunFile::of(s))
-        .into_iter()
-        .filter(|d| d.1 == Group::Setting)
-        .map(|(_, _, _, cell)| cell)
-        .collect()
-}
-
 impl RunFile {
     /// The settings these fields give on top of the paper's printed ones
     /// (not yet validated: see [`Settings::validate`]). A scenario with a
@@ -455,16 +433,6 @@ impl RunFile {
     /// Reads a TOML run file; unknown keys are refused.
     pub fn from_toml(text: &str) -> Result<RunFile, toml::de::Error> {
         toml::from_str(text)
-    }
-
-    /// As command-line flags (`--eps=0.05`), in field order, the given
-    /// As command-line flags (`--eps=0.05`), in field order, the given
-    /// fields only. Floats print in their shortest exact form.
-    pub fn flags(&self) -> Vec<String> {
-        self.texts()
-            .into_iter()
-            .filter_map(|(name, _, v)| Some(format!("--{}={}", name.replace('_', "-"), v?)))
-            .collect()
     }
 }
 

@@ -132,10 +132,10 @@ impl Settings {
         };
         if let Some(fixed) = self.scenario.fixed_dim().filter(|_| file_game.is_none()) {
             if self.dim != fixed {
-                return Err(ConfigError::Range {
-                    field: "dim",
-                    allowed: self.scenario.dim_allowed().unwrap_or_default(),
-                    got: self.dim.to_string(),
+                return Err(ConfigError::FixedDim {
+                    scenario: self.scenario.name(),
+                    dim: fixed,
+                    got: self.dim,
                 });
             }
         }
@@ -392,6 +392,16 @@ pub enum ConfigError {
         hi: u64,
         /// What it was.
         got: u64,
+    },
+    /// A `dim` other than the one the scenario fixes.
+    #[error("invalid `dim`: must be {dim} for the {scenario} scenario, got {got}")]
+    FixedDim {
+        /// The scenario.
+        scenario: &'static str,
+        /// The dimension it fixes.
+        dim: usize,
+        /// What was given.
+        got: usize,
     },
     /// Not a `#[source]`: the message already says it, and `anyhow`'s
     /// `{:#}` would print it twice.

@@ -89,20 +89,6 @@ impl ScenarioKind {
             format!("one of {}", names.join(", "))
         })
     }
-
-    /// What `dim` may be beside this scenario, for error messages (`None`:
-    /// any dimension).
-    pub fn dim_allowed(self) -> Option<&'static str> {
-        static TEXTS: std::sync::OnceLock<Vec<String>> = std::sync::OnceLock::new();
-        let texts = TEXTS.get_or_init(|| {
-            SCENARIOS
-                .iter()
-                .map(|e| format!("{} for the {} scenario", e.fixed_dim.unwrap_or(0), e.name))
-                .collect()
-        });
-        let i = SCENARIOS.iter().position(|e| e.kind == self)?;
-        self.fixed_dim().map(|_| texts[i].as_str())
-    }
 }
 
 /// Builds the scenario's game. `dim` matters only for `quadratic`; the

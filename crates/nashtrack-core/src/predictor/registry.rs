@@ -169,21 +169,31 @@ impl PredictorKind {
         Some((e.make)(e.param.parse(arg)?))
     }
 
-    /// Its registry name and parameter.
-    fn parts(self) -> (&'static str, Param) {
+    /// Its parameter.
+    fn param(self) -> Param {
         match self {
-            PredictorKind::None => ("none", Param::None),
-            PredictorKind::Dpca => ("dpca", Param::None),
-            PredictorKind::Damped { beta } => ("damped", Param::Beta(beta)),
-            PredictorKind::Taylor { rounds } => ("taylor", Param::Rounds(rounds)),
-            PredictorKind::Newton { rounds } => ("newton", Param::Rounds(rounds)),
+            PredictorKind::None | PredictorKind::Dpca => Param::None,
+            PredictorKind::Damped { beta } => Param::Beta(beta),
+            PredictorKind::Taylor { rounds } | PredictorKind::Newton { rounds } => {
+                Param::Rounds(rounds)
+            }
         }
+    }
+
+    /// Its registry entry: the one whose parameter is of its kind and
+    /// which makes it from its parameter.
+    pub fn entry(self) -> &'static PredictorEntry {
+        let p = self.param();
+        let same = std::mem::discriminant(&p);
+        REGISTRY
+            .iter()
+            .find(|e| std::mem::discriminant(&e.param) == same && (e.make)(p) == self)
+            .expect("every predictor is in REGISTRY")
     }
 
     /// The name `parse` reads back, parameters included.
     pub fn name(self) -> String {
-        let (name, param) = self.parts();
-        format!("{name}{param}")
+        format!("{}{}", self.entry().name, self.param())
     }
 
     /// Neighbour exchanges the predictor adds to every tick.
@@ -225,7 +235,7 @@ mod tests {
             let k = PredictorKind::parse(&name).unwrap();
             assert_eq!(k.name(), name);
             assert_eq!(PredictorKind::parse(&k.name()), Some(k));
-            assert_eq!(k.parts().0, name.split(':').next().unwrap());
+            assert_eq!(k.entry().name, name.split(':').next().unwrap());
         }
         assert_eq!(
             allowed(),
