@@ -449,7 +449,7 @@ impl AdversaryLink {
 
     /// A rejoin in a lockstep run (in a tolerant one, a malformed one or
     /// one that is not ahead), or a stop from a coordinator two or more
-    /// ticks away.
+    /// ticks away (in a tolerant run, for another tick than the last).
     fn draw_rejoin_or_stop(&mut self, variant: u64, facts: &RunFacts, at: &Target) -> Hostile {
         let Target { to, now, .. } = *at;
         match variant {
@@ -473,10 +473,16 @@ impl AdversaryLink {
                 },
             },
             _ => {
+                // A tolerant player takes the last tick's stop from any
+                // tick (a restarted one may lag that far): not from afar.
+                let top = match facts.tolerant {
+                    true => facts.ticks.saturating_sub(1),
+                    false => facts.ticks,
+                };
                 let k = match (now >= 2, self.below(2)) {
                     (true, 0) => self.below(now - 1),
-                    _ if now + 2 <= facts.ticks && self.below(2) == 0 => {
-                        now + 2 + self.below(facts.ticks - now - 1)
+                    _ if now + 2 <= top && self.below(2) == 0 => {
+                        now + 2 + self.below(top - now - 1)
                     }
                     _ => self.extreme_k(facts),
                 };

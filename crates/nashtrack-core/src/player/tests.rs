@@ -541,6 +541,47 @@ fn ticks_and_steps_at_the_edges_of_their_types_are_refused() {
     );
 }
 
+/// A restarted player is lost to the coordinator until its rejoin tick,
+/// so a fault-tolerant run can end while it starts up or is partway
+/// through a tick: the stop of the last tick is taken from anywhere, and
+/// the tick in hand is abandoned, unreported (issue #27: the restarted
+/// player exited in the middle of a tick, or cut off by a refused stop).
+#[test]
+fn a_tolerant_player_takes_the_last_ticks_stop_from_any_tick() {
+    let tolerant = |p: Player| {
+        p.ending_at(100)
+            .fault_tolerant(Some(Duration::from_secs(1)))
+    };
+    // Still starting up: tick 0 never came.
+    let (p0, _) = two_players(1);
+    let mut p0 = tolerant(p0);
+    assert_eq!(
+        p0.handle_stop(99, true, ""),
+        Err(Rejected::Future { k: 99, s: 0 }),
+        "only the last tick's stop"
+    );
+    assert_eq!(p0.handle_stop(100, true, ""), Ok(()));
+    assert_eq!(p0.poll_event(), Some(PlayerEvent::Leave(Leave::Done)));
+    // Partway through its last tick: the tick is abandoned.
+    let (p0, _) = two_players(1);
+    let mut p0 = tolerant(p0);
+    p0.handle_tick(0, 0.0).unwrap();
+    drain(&mut p0);
+    p0.handle_tick(100, 1.0).unwrap();
+    drain(&mut p0);
+    assert_eq!(p0.next_tick(), None, "waiting for its neighbour's iterate");
+    assert_eq!(p0.handle_stop(100, true, ""), Ok(()));
+    assert_eq!(p0.next_tick(), Some(100), "tick 100 is not reported");
+    assert!(p0.poll_transmit().is_none());
+    // A lockstep player still refuses it.
+    let (p0, _) = two_players(1);
+    let mut p0 = p0.ending_at(100);
+    assert_eq!(
+        p0.handle_stop(100, true, ""),
+        Err(Rejected::Future { k: 100, s: 0 })
+    );
+}
+
 #[test]
 fn a_stop_is_taken_only_from_a_coordinator_within_a_tick() {
     let (p0, _) = two_players(1);
