@@ -223,19 +223,54 @@ fn the_net_crate_makes_no_fault_policy_decision_of_its_own() {
             "nashtrack-net decides for itself: `{decision}`"
         );
     }
-    // And the core's entry points it must use instead.
+    // And the core's entry points it must use instead: the coordinator
+    // drives the referee, a player process its session (which drives the
+    // players).
     for call in [
         "handle_timeout(",
-        "handle_peer_lost(",
-        "handle_coordinator_lost(",
         "handle_player_lost(",
         "handle_player_back(",
-        "poll_event(",
-        "handle_stop(",
+        "handle_token(",
+        "handle_message(",
+        "handle_dropped(",
+        "poll_command(",
     ] {
         assert!(
             code.contains(call),
             "nashtrack-net no longer calls `{call}`"
+        );
+    }
+}
+
+/// A player process's session (readiness, the settings' comparison,
+/// start-up and idle timeouts, the linger, the end of the run, delivery
+/// among its seats) is `nashtrack_core::session::HostSession`'s; the
+/// Zenoh driver only turns keys into its events and its commands into
+/// publications (issue #23).
+#[test]
+fn the_player_driver_makes_no_session_decision_of_its_own() {
+    let path = workspace().join("crates/nashtrack-net/src/player.rs");
+    let code = code_only(&std::fs::read_to_string(path).unwrap());
+    for decision in [
+        "startup(",
+        "idle(",
+        ".elapsed() >",
+        "from_secs(",
+        "sleep(",
+        "is_subset(",
+        "foreign_fingerprint(",
+        "MISMATCH_GRACE",
+        "LINGER",
+        "handle_tick(",
+        "handle_iterate(",
+        "handle_stop(",
+        "poll_transmit(",
+        "poll_event(",
+        "policy",
+    ] {
+        assert!(
+            !code.contains(decision),
+            "nashtrack-net's player driver decides for itself: `{decision}`"
         );
     }
 }

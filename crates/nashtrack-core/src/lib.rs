@@ -19,6 +19,9 @@
 //!   from them; [`runfile`]: their one text form (run file and flags);
 //!   [`theory`]: the constants of Lemma 3 and Theorem 1; [`policy`]: the
 //!   run policy's defaults (timeouts, deadlines, what a loss does).
+//! - [`session`]: the session around the algorithm (a player process's
+//!   readiness, refusal, timeouts, linger and end: [`session::HostSession`]),
+//!   events and time in, commands out.
 //!
 //! # Rules
 //!
@@ -46,6 +49,7 @@ pub mod policy;
 pub mod predictor;
 pub mod runfile;
 pub mod seed;
+pub mod session;
 pub mod settings;
 pub mod solver;
 pub mod theory;

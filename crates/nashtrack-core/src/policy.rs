@@ -23,6 +23,16 @@ pub const TICK_TIMEOUT: Duration = Duration::from_secs(30);
 /// it gives the run up.
 pub const IDLE_TIMEOUT: Duration = Duration::from_secs(120);
 
+/// How long a player process whose players have all reported the run's
+/// last tick waits for the coordinator's stop before it leaves anyway.
+/// Not a setting: it only bounds how long a finished process lingers.
+pub const LINGER: Duration = Duration::from_secs(10);
+
+/// How long a process that refuses another's settings keeps its tokens up
+/// before it exits, so that the other side sees the mismatch too and says
+/// so. Not a setting, like [`LINGER`].
+pub const MISMATCH_GRACE: Duration = Duration::from_secs(2);
+
 /// How overdue a tick's reports are when the coordinator sends the tick
 /// again (`--repeat-after`; the wait then doubles, up to
 /// [`crate::coordinator::REPEAT_WAIT_MAX`]).

@@ -1,88 +1,6 @@
 //! Counts of dropped inputs, by reason.
 
-use std::collections::BTreeMap;
-use std::fmt;
-
-pub use nashtrack_core::drops::DropReason;
-
-/// Dropped messages by reason, in a stable order for printing.
-#[derive(Clone, Debug, Default, PartialEq, Eq)]
-pub struct Drops {
-    by_reason: BTreeMap<&'static str, u64>,
-}
-
-impl Drops {
-    /// Counts one drop.
-    pub fn add(&mut self, reason: DropReason) {
-        let n = self.by_reason.entry(reason.name()).or_default();
-        *n = n.saturating_add(1);
-    }
-
-    /// Every drop, whatever the reason.
-    pub fn total(&self) -> u64 {
-        self.by_reason
-            .values()
-            .fold(0u64, |a, b| a.saturating_add(*b))
-    }
-
-    /// The drops for `reason`.
-    pub fn get(&self, reason: DropReason) -> u64 {
-        self.by_reason.get(reason.name()).copied().unwrap_or(0)
-    }
-
-    /// Every reason with its count, in name order.
-    pub fn iter(&self) -> impl Iterator<Item = (&'static str, u64)> + '_ {
-        self.by_reason.iter().map(|(k, v)| (*k, *v))
-    }
-
-    /// Adds another process's counts to these.
-    pub fn merge(&mut self, other: &Drops) {
-        for (k, v) in other.iter() {
-            let n = self.by_reason.entry(k).or_default();
-            *n = n.saturating_add(v);
-        }
-    }
-
-    /// The `(code, count)` pairs a report carries.
-    pub fn to_wire(&self) -> Vec<(u16, u64)> {
-        DropReason::ALL
-            .iter()
-            .filter_map(|r| {
-                let n = self.get(*r);
-                (n > 0).then_some((r.code(), n))
-            })
-            .collect()
-    }
-
-    /// Reads a report's counts back. Refused (`None`) when a code is
-    /// unknown or repeated: the report is then malformed.
-    pub fn from_wire(pairs: &[(u16, u64)]) -> Option<Drops> {
-        let mut d = Drops::default();
-        for &(code, n) in pairs {
-            let name = DropReason::from_code(code)?.name();
-            if d.by_reason.insert(name, n).is_some() {
-                return None;
-            }
-        }
-        Some(d)
-    }
-}
-
-impl fmt::Display for Drops {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.by_reason.is_empty() {
-            return write!(f, "0");
-        }
-        write!(f, "{} (", self.total())?;
-        for (n, (k, v)) in self.by_reason.iter().enumerate() {
-            if n > 0 {
-                write!(f, ", ")?;
-            }
-            write!(f, "{k}: {v}")?;
-        }
-        write!(f, ")")
-    }
-}
+pub use nashtrack_core::drops::{DropReason, Drops};
 
 /// The drop reason of a wire error.
 pub fn wire_reason(e: &crate::wire::WireError) -> DropReason {
@@ -163,14 +81,5 @@ mod tests {
         assert!((989.0..=991.0).contains(&p99), "{p99}");
         assert_eq!(l.count(), 1000);
         assert_eq!(l.max(), Duration::from_micros(1000));
-        let mut d = Drops::default();
-        d.add(DropReason::Stale);
-        d.add(DropReason::Stale);
-        d.add(DropReason::Future);
-        assert_eq!(d.to_string(), "3 (future: 1, stale: 2)");
-        let back = Drops::from_wire(&d.to_wire()).unwrap();
-        assert_eq!(back, d);
-        assert_eq!(Drops::from_wire(&[(999, 1)]), None);
-        assert_eq!(Drops::from_wire(&[(1, 1), (1, 2)]), None);
     }
 }

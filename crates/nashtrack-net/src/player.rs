@@ -1,29 +1,28 @@
-//! Players as a process: drives one or more `nashtrack_core::Player`s over
-//! one Zenoh session (`nashtrack player`: one; `nashtrack host`: several).
+//! Players as a process: drives one `nashtrack_core::session::HostSession`
+//! (one or more players, its *seats*) over one Zenoh session
+//! (`nashtrack player`: one seat; `nashtrack host`: several).
 //!
-//! Each hosted player (a *seat*) is its own state machine with its own
-//! keys and liveliness tokens, so to the rest of the run a host looks
-//! exactly like that many player processes. Iterates between two players
-//! of the same host never touch Zenoh: they go through the host's own
-//! queue, drained in a loop (no recursion, no encoding); only players with
-//! a neighbour elsewhere publish their iterates.
+//! Every decision is the session's (readiness, the settings' comparison,
+//! timeouts, lingering, the end, delivery among the seats); this driver
+//! turns key expressions and tokens into the session's events, decodes
+//! and encodes the wire, and publishes what the session says.
 //!
 //! The data path runs inside Zenoh's subscriber callbacks: a sample is
-//! decoded, handed to the state machines it concerns and whatever they
-//! return is delivered or published before the callback returns, with no
-//! hop through another thread. Everything slow or rare (declaring a ready
-//! token, timeouts, shutdown, the end of the run) goes to a small
-//! supervisor task as a `Control` event, handled by one `match`.
+//! decoded once, handed to the session and whatever it returns is
+//! published before the callback returns, with no hop through another
+//! thread. Everything slow or rare (declaring a ready token, the clock,
+//! shutdown, the end of the run) goes to a small supervisor task as a
+//! `Control` event, handled by one `match`.
 
-use nashtrack_core::drops::DropReason;
-use nashtrack_core::fingerprint::Fingerprint;
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use nashtrack_core::policy::RunPolicy;
-use nashtrack_core::{Leave, Player, PlayerEvent, PlayerId, RunSpec, Transmit};
+use nashtrack_core::drops::DropReason;
+use nashtrack_core::fingerprint::Fingerprint;
+use nashtrack_core::session::{HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route};
+use nashtrack_core::{Leave, PlayerEvent, PlayerId, RunSpec};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
@@ -54,57 +53,87 @@ pub struct PlayerOutcome {
     pub drops: Drops,
 }
 
-/// What the data path tells the supervisor. The decisions behind them
-/// are the core's ([`nashtrack_core::PlayerEvent`]).
+/// What the data path tells the supervisor.
 #[derive(Debug)]
 enum Control {
-    /// Neighbours and coordinator seen: declare the ready token.
-    Ready,
-    /// The last tick is reported.
-    Finished,
-    /// The core says leave, for this reason.
-    Leave(Leave),
+    /// The session says: declare this player's ready token.
+    Ready(PlayerId),
+    /// The session is over.
+    Exit(HostExit),
     /// A publication failed.
     Failed(NetError),
 }
 
-/// The player's state, shared by the subscriber callbacks.
-/// How long a player that refuses other settings stays visible before it
-/// exits.
-const MISMATCH_GRACE: Duration = Duration::from_secs(2);
+/// The session's clock: its epoch is the host's start.
+struct Clock(Instant);
 
+impl Clock {
+    fn now(&self) -> Duration {
+        self.0.elapsed()
+    }
+}
+
+/// The host's session and what it publishes with, shared by the
+/// subscriber callbacks and the supervisor.
 struct Driver {
-    id: PlayerId,
-    /// This player's place in its host.
-    seat: usize,
+    session: HostSession,
     keys: Keys,
-    /// What the coordinator's token must carry.
-    fingerprint: Fingerprint,
     run: u64,
     len: usize,
-    player: Player,
-    neighbours: BTreeSet<u32>,
-    /// Neighbours in the same host: their iterates come through the
-    /// host's queue, and they count as seen from the start.
-    local: BTreeSet<u32>,
-    seen: BTreeSet<u32>,
-    coordinator_seen: bool,
-    ready: bool,
+    clock: Clock,
+    /// Per seat: its iterate publisher (`None` when every neighbour is in
+    /// the host) and its report publisher.
+    pubs: Vec<(Option<Publisher<'static>>, Publisher<'static>)>,
+    /// The session is over, or a publication failed: nothing more.
     stopped: bool,
-    drops: Drops,
-    last_activity: Instant,
-    /// The epoch of the clock the core is given.
-    epoch: Instant,
-    /// `None` when every neighbour is in the same host.
-    iterate_pub: Option<Publisher<'static>>,
-    report_pub: Publisher<'static>,
-    /// Iterates for local neighbours, not yet delivered.
-    outbox: Vec<(u64, u32, Vec<f64>)>,
-    control: mpsc::UnboundedSender<(usize, Control)>,
-    /// A game with live inputs that this player reads: the game (whose
-    /// inputs its cost shares), which inputs, and how many in all. Its
-    /// ticks come on its own key, with their values (docs/inputs.md).
-    live: Option<(Arc<dyn nashtrack_core::Game>, Vec<usize>, usize)>,
+    control: mpsc::UnboundedSender<Control>,
+}
+
+/// The route of a message key.
+fn route(key: Option<Key>) -> Route {
+    match key {
+        Some(Key::Tick) => Route::Tick,
+        Some(Key::TickFor(i)) => Route::TickFor(PlayerId(i)),
+        Some(Key::Control) => Route::Control,
+        Some(Key::Iterate(j) | Key::AlivePlayer(j)) => Route::Iterate(PlayerId(j)),
+        Some(Key::Rejoin(i)) => Route::Rejoin(PlayerId(i)),
+        _ => Route::Other,
+    }
+}
+
+/// The session's message in `env`, which came on `key`; `None` when the
+/// envelope does not fit the key (an unexpected payload).
+fn inbound(key: Key, env: Envelope) -> Option<Inbound> {
+    let from_coordinator = env.sender == COORDINATOR;
+    Some(match (key, env.payload) {
+        (Key::Tick, Payload::Tick { t }) if from_coordinator => Inbound::Tick { k: env.k, t },
+        (Key::TickFor(i), Payload::TickInputs { t, inputs }) if from_coordinator => {
+            Inbound::TickInputs {
+                player: PlayerId(i),
+                k: env.k,
+                t,
+                inputs,
+            }
+        }
+        (Key::Control, Payload::Stop { ok, reason }) if from_coordinator => Inbound::Stop {
+            k: env.k,
+            ok,
+            reason,
+        },
+        (Key::Iterate(j), Payload::Iterate { x }) => Inbound::Iterate {
+            from: PlayerId(j),
+            sender: env.sender,
+            k: env.k,
+            s: env.s,
+            x,
+        },
+        (Key::Rejoin(i), Payload::Rejoin { x }) if from_coordinator => Inbound::Rejoin {
+            player: PlayerId(i),
+            k: env.k,
+            x,
+        },
+        _ => return None,
+    })
 }
 
 impl Driver {
@@ -112,329 +141,163 @@ impl Driver {
         if self.stopped {
             return;
         }
-        match (
-            self.keys.classify(sample.key_expr().as_str()),
-            sample.kind(),
-        ) {
-            (Some(k @ (Key::AliveCoordinator | Key::AlivePlayer(_))), SampleKind::Put)
-                if self
-                    .keys
-                    .foreign_fingerprint(sample.key_expr().as_str(), &self.fingerprint)
-                    .is_some() =>
-            {
-                let theirs = self.keys.fingerprint_of(sample.key_expr().as_str());
-                self.stopped = true;
-                let other = match k {
-                    Key::AlivePlayer(j) => format!("player {j}"),
-                    _ => "the coordinator".into(),
-                };
-                let e = NetError::mismatch(self.id.to_string(), other, &self.fingerprint, theirs);
-                let _ = self.control.send((self.seat, Control::Failed(e)));
-                return;
+        let key = sample.key_expr().as_str();
+        let now = self.clock.now();
+        let present = sample.kind() == SampleKind::Put;
+        match self.keys.classify(key) {
+            Some(Key::AliveCoordinator) => {
+                let theirs = self.keys.fingerprint_of(key);
+                self.session
+                    .handle_token(now, Peer::Coordinator, theirs, present)
             }
-            (Some(Key::AliveCoordinator), SampleKind::Put) => self.coordinator_seen = true,
-            (Some(Key::AliveCoordinator), SampleKind::Delete) => {
-                self.player.handle_coordinator_lost()
+            Some(Key::AlivePlayer(j)) => {
+                let theirs = self.keys.fingerprint_of(key);
+                self.session
+                    .handle_token(now, Peer::Player(PlayerId(j)), theirs, present)
             }
-            (Some(Key::AlivePlayer(j)), SampleKind::Put) => {
-                self.seen.insert(j);
-            }
-            (Some(Key::AlivePlayer(j)), SampleKind::Delete) => {
-                self.seen.remove(&j);
-                let _ = self.player.handle_peer_lost(PlayerId(j));
-            }
-            (
-                Some(
-                    k @ (Key::Tick
-                    | Key::TickFor(_)
-                    | Key::Control
-                    | Key::Iterate(_)
-                    | Key::Rejoin(_)),
-                ),
-                SampleKind::Put,
-            ) => self.on_message(k, sample),
-            _ => self.drops.add(DropReason::UnexpectedKey),
-        }
-        self.check_ready();
-        self.advance();
-    }
-
-    fn check_ready(&mut self) {
-        if !self.ready && self.coordinator_seen && self.neighbours.is_subset(&self.seen) {
-            self.ready = true;
-            let _ = self.control.send((self.seat, Control::Ready));
-        }
-    }
-
-    /// Publishes what the state machine produced and passes on what
-    /// happened to it.
-    fn advance(&mut self) {
-        if let Err(e) = self.flush() {
-            self.stop(Control::Failed(NetError::Publish {
-                who: format!("{}", self.id),
-                why: e.to_string(),
-            }));
-        }
-        let id = self.id;
-        while let Some(e) = self.player.poll_event() {
-            match e {
-                PlayerEvent::DeadlinePassed { k, s, missing } => warn!(
-                    "{id}: tick {k} step {s}: {missing} neighbour iterate(s) missing at the deadline; using the latest received"
-                ),
-                PlayerEvent::CaughtUp { k } => warn!("{id}: the run is at tick {k}; caught up"),
-                PlayerEvent::Rejoined { k } => info!("{id}: rejoined the run at tick {k}"),
-                // Neighbours leave at the end of a run: that is no news.
-                PlayerEvent::NeighbourLost { j } if self.player.finished() => {
-                    debug!("{id}: neighbour {j} left")
-                }
-                PlayerEvent::NeighbourLost { j } => warn!("{id}: neighbour {j} disappeared"),
-                PlayerEvent::Finished => {
-                    let _ = self.control.send((self.seat, Control::Finished));
-                }
-                PlayerEvent::Leave(why) => self.stop(Control::Leave(why)),
-            }
-        }
-    }
-
-    /// The supervisor's clock tick: the core decides whether a step's
-    /// deadline has passed.
-    fn on_timer(&mut self) {
-        if self.stopped {
-            return;
-        }
-        self.player.handle_timeout(self.epoch.elapsed());
-        self.advance();
-    }
-
-    fn on_message(&mut self, key: Key, sample: &Sample) {
-        let bytes = sample.payload().to_bytes();
-        let env = match wire::decode(&bytes, self.run, self.len) {
-            Ok(e) => e,
-            Err(e) => {
-                debug!("{}: dropped: {e}", self.id);
-                return self.drops.add(wire_reason(&e));
-            }
-        };
-        let accepted = match (key, env) {
-            (
-                Key::Tick,
-                Envelope {
-                    sender: COORDINATOR,
-                    k,
-                    payload: Payload::Tick { t },
-                    ..
-                },
-            ) => {
-                // The core checks t_k = k h and, in a fault-tolerant run,
-                // catches up with a tick ahead of it.
-                self.player.handle_tick(k, t).map_err(|r| r.reason())
-            }
-            (
-                Key::TickFor(i),
-                Envelope {
-                    sender: COORDINATOR,
-                    k,
-                    payload: Payload::TickInputs { t, inputs },
-                    ..
-                },
-            ) if i == self.id.0 => match &self.live {
-                // The values first: the tick's correction reads them.
-                Some((game, which, all))
-                    if inputs.len() == which.len() && inputs.iter().all(|v| v.is_finite()) =>
-                {
-                    let mut values = vec![f64::NAN; *all];
-                    for (&w, v) in which.iter().zip(&inputs) {
-                        values[w] = *v;
+            Some(
+                k @ (Key::Tick | Key::TickFor(_) | Key::Control | Key::Iterate(_) | Key::Rejoin(_)),
+            ) if present => {
+                let bytes = sample.payload().to_bytes();
+                match wire::decode(&bytes, self.run, self.len) {
+                    Err(e) => {
+                        debug!("dropped: {e}");
+                        self.session.handle_dropped(route(Some(k)), wire_reason(&e))
                     }
-                    game.set_input_values(t, &values);
-                    self.player.handle_tick(k, t).map_err(|r| r.reason())
-                }
-                Some(_) => Err(DropReason::BadInputs),
-                None => Err(DropReason::UnexpectedPayload),
-            },
-            (
-                Key::Control,
-                Envelope {
-                    sender: COORDINATOR,
-                    k,
-                    payload: Payload::Stop { ok, reason },
-                    ..
-                },
-            ) => self
-                .player
-                .handle_stop(k, ok, &reason)
-                .map_err(|r| r.reason()),
-            (
-                Key::Iterate(j),
-                Envelope {
-                    sender,
-                    k,
-                    s,
-                    payload: Payload::Iterate { x },
-                    ..
-                },
-            ) => {
-                if sender != j {
-                    Err(DropReason::SpoofedSender)
-                } else {
-                    self.player
-                        .handle_iterate(PlayerId(j), k, s, &x)
-                        .map_err(|r| r.reason())
-                }
-            }
-            (
-                Key::Rejoin(i),
-                Envelope {
-                    sender: COORDINATOR,
-                    k,
-                    payload: Payload::Rejoin { x },
-                    ..
-                },
-            ) if i == self.id.0 => self.player.rejoin(k, &x).map_err(|r| r.reason()),
-            _ => Err(DropReason::UnexpectedPayload),
-        };
-        match accepted {
-            Ok(()) => self.last_activity = Instant::now(),
-            Err(r) => self.drops.add(r),
-        }
-    }
-
-    /// Publishes everything the state machine wants sent, and queues the
-    /// iterates its local neighbours need.
-    fn flush(&mut self) -> crate::NetResult<()> {
-        while let Some(t) = self.player.poll_transmit() {
-            if let Transmit::Iterate { k, s, x } = &t {
-                if !self.local.is_empty() {
-                    self.outbox.push((*k, *s, x.to_vec()));
-                }
-            }
-            let (publisher, env) = match t {
-                // Only neighbours in other processes read the bus.
-                Transmit::Iterate { k, s, x } => match &self.iterate_pub {
-                    None => continue,
-                    Some(p) => (
-                        p,
-                        Envelope {
-                            version: VERSION,
-                            run: self.run,
-                            sender: self.id.0,
-                            k,
-                            s,
-                            payload: Payload::Iterate { x: x.to_vec() },
-                        },
-                    ),
-                },
-                Transmit::Report { k, x } => {
-                    let payload = Payload::Report {
-                        x: x.to_vec(),
-                        dropped: self.drops.to_wire(),
-                    };
-                    (
-                        &self.report_pub,
-                        Envelope {
-                            version: VERSION,
-                            run: self.run,
-                            sender: self.id.0,
-                            k,
-                            s: 0,
-                            payload,
-                        },
-                    )
-                }
-                Transmit::Diverged { k, s } => (
-                    &self.report_pub,
-                    Envelope {
-                        version: VERSION,
-                        run: self.run,
-                        sender: self.id.0,
-                        k,
-                        s,
-                        payload: Payload::Diverged,
+                    Ok(env) => match inbound(k, env) {
+                        Some(msg) => self.session.handle_message(now, msg),
+                        None => self
+                            .session
+                            .handle_dropped(route(Some(k)), DropReason::UnexpectedPayload),
                     },
-                ),
-            };
-            zerr(publisher.put(wire::encode(&env)).wait())?;
-        }
-        Ok(())
-    }
-
-    fn stop(&mut self, c: Control) {
-        self.stopped = true;
-        let _ = self.control.send((self.seat, c));
-    }
-}
-
-/// The players of one process and who among them is whose neighbour.
-struct Host {
-    keys: Keys,
-    seats: Vec<Driver>,
-    /// Player id to seat.
-    by_id: BTreeMap<u32, usize>,
-}
-
-impl Host {
-    /// Hands a sample to every seat it concerns, then delivers what they
-    /// send each other.
-    fn on_sample(&mut self, sample: &Sample) {
-        match self.keys.classify(sample.key_expr().as_str()) {
-            Some(Key::Rejoin(i) | Key::TickFor(i)) => {
-                if let Some(&seat) = self.by_id.get(&i) {
-                    self.seats[seat].on_sample(sample);
                 }
             }
-            // Players that read live inputs take their ticks from their
-            // own key.
-            Some(Key::Tick) => self
-                .seats
-                .iter_mut()
-                .filter(|d| d.live.is_none())
-                .for_each(|d| d.on_sample(sample)),
-            Some(Key::Iterate(j) | Key::AlivePlayer(j)) => {
-                for d in &mut self.seats {
-                    if d.neighbours.contains(&j) && !d.local.contains(&j) {
-                        d.on_sample(sample);
-                    }
-                }
-            }
-            _ => self.seats.iter_mut().for_each(|d| d.on_sample(sample)),
+            k => self
+                .session
+                .handle_dropped(route(k), DropReason::UnexpectedKey),
         }
-        self.deliver();
+        self.drain();
     }
 
-    /// Delivers queued iterates between the host's own players, until
-    /// none is left: in a loop, so a chain of steps never recurses.
-    fn deliver(&mut self) {
-        loop {
-            let Some(from) = self.seats.iter().position(|d| !d.outbox.is_empty()) else {
-                return;
-            };
-            let i = self.seats[from].id;
-            let sent = std::mem::take(&mut self.seats[from].outbox);
-            let to: Vec<usize> = self.seats[from]
-                .local
-                .iter()
-                .filter_map(|j| self.by_id.get(j).copied())
-                .collect();
-            for (k, s, x) in sent {
-                for &seat in &to {
-                    let d = &mut self.seats[seat];
-                    if d.stopped {
-                        continue;
-                    }
-                    match d.player.handle_iterate(i, k, s, &x) {
-                        Ok(()) => d.last_activity = Instant::now(),
-                        Err(r) => d.drops.add(r.reason()),
-                    }
-                    d.advance();
-                }
-            }
-        }
-    }
-
+    /// The supervisor's clock tick: the session decides what has timed
+    /// out (a step's deadline, start-up, idleness, lingering).
     fn on_timer(&mut self) {
-        self.seats.iter_mut().for_each(Driver::on_timer);
-        self.deliver();
+        if !self.stopped {
+            self.session.handle_timeout(self.clock.now());
+            self.drain();
+        }
     }
+
+    /// Does what the session says.
+    fn drain(&mut self) {
+        while let Some(c) = self.session.poll_command() {
+            if self.stopped {
+                return;
+            }
+            match c {
+                HostCommand::Publish { seat, from, msg } => {
+                    if let Err(e) = self.publish(seat, from, msg) {
+                        self.stopped = true;
+                        let why = NetError::Publish {
+                            who: from.to_string(),
+                            why: e.to_string(),
+                        };
+                        let _ = self.control.send(Control::Failed(why));
+                    }
+                }
+                HostCommand::DeclareReady { player } => {
+                    let _ = self.control.send(Control::Ready(player));
+                }
+                HostCommand::Notice { player, event } => notice(player, &event),
+                HostCommand::Exit(exit) => {
+                    self.stopped = true;
+                    let _ = self.control.send(Control::Exit(exit));
+                }
+            }
+        }
+    }
+
+    fn publish(&self, seat: usize, from: PlayerId, msg: Outbound) -> crate::NetResult<()> {
+        let Some((iterates, reports)) = self.pubs.get(seat) else {
+            crate::error::bail!("{from}: no seat {seat}");
+        };
+        let envelope = |k, s, payload| Envelope {
+            version: VERSION,
+            run: self.run,
+            sender: from.0,
+            k,
+            s,
+            payload,
+        };
+        let (publisher, env) = match msg {
+            Outbound::Iterate { k, s, x } => match iterates {
+                Some(p) => (p, envelope(k, s, Payload::Iterate { x })),
+                None => return Ok(()),
+            },
+            Outbound::Report { k, x, dropped } => {
+                let dropped = dropped.to_wire();
+                (reports, envelope(k, 0, Payload::Report { x, dropped }))
+            }
+            Outbound::Diverged { k, s } => (reports, envelope(k, s, Payload::Diverged)),
+        };
+        zerr(publisher.put(wire::encode(&env)).wait())
+    }
+}
+
+/// Logs what happened to a player.
+fn notice(id: PlayerId, event: &PlayerEvent) {
+    match event {
+        PlayerEvent::DeadlinePassed { k, s, missing } => warn!(
+            "{id}: tick {k} step {s}: {missing} neighbour iterate(s) missing at the deadline; using the latest received"
+        ),
+        PlayerEvent::CaughtUp { k } => warn!("{id}: the run is at tick {k}; caught up"),
+        PlayerEvent::Rejoined { k } => info!("{id}: rejoined the run at tick {k}"),
+        PlayerEvent::NeighbourLost { j } => warn!("{id}: neighbour {j} disappeared"),
+        PlayerEvent::Finished | PlayerEvent::Leave(_) => debug!("{id}: {event:?}"),
+    }
+}
+
+/// The error a host's end is, if it is one.
+fn exit_error(exit: HostExit, mine: &Fingerprint) -> Result<(), NetError> {
+    Err(match exit {
+        HostExit::Done
+        | HostExit::Left {
+            why: Leave::Done, ..
+        } => return Ok(()),
+        HostExit::Left { player, why } => match why {
+            Leave::Aborted { reason } => NetError::Aborted { player, reason },
+            Leave::CoordinatorGone { tick } => NetError::CoordinatorGone { player, tick },
+            Leave::CutOff { tick } => NetError::CutOff { player, tick },
+            Leave::Done => return Ok(()),
+        },
+        HostExit::Mismatch {
+            player,
+            peer,
+            theirs,
+        } => NetError::mismatch(player.to_string(), peer.to_string(), mine, theirs),
+        HostExit::StartupTimeout {
+            player,
+            after,
+            coordinator_seen,
+            missing,
+        } => NetError::StartupTimeout {
+            who: player.to_string(),
+            after,
+            missing: format!(
+                "coordinator {}, neighbours not seen: {missing:?}",
+                if coordinator_seen { "seen" } else { "not seen" }
+            ),
+        },
+        HostExit::Idle {
+            player,
+            after,
+            tick,
+        } => NetError::Idle {
+            player,
+            after,
+            tick,
+        },
+    })
 }
 
 /// Runs player `id` of `spec` on `session` until the coordinator stops the
@@ -451,63 +314,12 @@ pub async fn run_player(
         .ok_or_else(|| crate::error::invalid!("{id}: the host returned no outcome"))
 }
 
-/// Builds the seat of player `id` in a host of `ids`.
-async fn seat(
-    session: &zenoh::Session,
-    spec: &RunSpec,
-    (seat, id): (usize, PlayerId),
-    ids: &BTreeSet<u32>,
-    opts: &PlayerOptions,
-    control: &mpsc::UnboundedSender<(usize, Control)>,
-) -> crate::NetResult<Driver> {
-    let keys = Keys::new(opts.run);
-    let player = spec
-        .player(id)
-        .fault_tolerant(spec.settings.policy.step_deadline())
-        .resending();
-    let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
-    let local: BTreeSet<u32> = neighbours.intersection(ids).copied().collect();
-    let live = match spec.game.inputs_live() {
-        true => Some(spec.game.inputs_of(id))
-            .filter(|w| !w.is_empty())
-            .map(|w| (spec.game.clone(), w, spec.game.input_names().len())),
-        false => None,
-    };
-    let iterate_pub = match neighbours.len() > local.len() {
-        true => Some(zerr(crate::publisher(session, keys.iterate(id.0)).await)?),
-        false => None,
-    };
-    Ok(Driver {
-        id,
-        seat,
-        fingerprint: Fingerprint::of_spec(spec),
-        keys: keys.clone(),
-        run: opts.run,
-        len: spec.iterate_len(),
-        player,
-        seen: local.clone(),
-        local,
-        neighbours,
-        coordinator_seen: false,
-        ready: false,
-        stopped: false,
-        drops: Drops::default(),
-        last_activity: Instant::now(),
-        epoch: Instant::now(),
-        iterate_pub,
-        report_pub: zerr(crate::publisher(session, keys.report(id.0)).await)?,
-        outbox: Vec::new(),
-        control: control.clone(),
-        live,
-    })
-}
-
 /// Runs the players `ids` of `spec` on one `session` (a host; `run_player`
 /// is a host of one), each its own state machine with its own keys and
-/// liveliness tokens, until every one has left, one fails, or `shutdown`
-/// fires. A failure of one ends the host: its players go together, and in
-/// a fault-tolerant run come back together when it is restarted. Returns
-/// each player's outcome, in the order of `ids`.
+/// liveliness tokens, until the host's session is over, a publication
+/// fails, or `shutdown` fires. A failure of one ends the host: its players
+/// go together, and in a fault-tolerant run come back together when it is
+/// restarted. Returns each player's outcome, in the order of `ids`.
 pub async fn run_host(
     session: &zenoh::Session,
     spec: &RunSpec,
@@ -515,34 +327,36 @@ pub async fn run_host(
     opts: &PlayerOptions,
     shutdown: impl Future<Output = ()>,
 ) -> crate::NetResult<Vec<PlayerOutcome>> {
+    let clock = Clock(Instant::now());
+    let host =
+        HostSession::new(spec, ids, clock.now()).map_err(|e| crate::error::invalid!("{e}"))?;
     let keys = Keys::new(opts.run);
-    let set: BTreeSet<u32> = ids.iter().map(|i| i.0).collect();
-    if set.len() != ids.len() || ids.is_empty() {
-        crate::error::bail!("invalid `ids`: {ids:?} must be distinct, and at least one");
+    let fingerprint = host.fingerprint().clone();
+    let remote = host.remote_neighbours();
+    let own_ticks: Vec<String> = host.live_seats().map(|i| keys.tick_for(i.0)).collect();
+    let mut pubs = Vec::with_capacity(ids.len());
+    for (seat, id) in ids.iter().enumerate() {
+        let iterates = match host.publishes_iterates(seat) {
+            true => Some(zerr(crate::publisher(session, keys.iterate(id.0)).await)?),
+            false => None,
+        };
+        pubs.push((
+            iterates,
+            zerr(crate::publisher(session, keys.report(id.0)).await)?,
+        ));
     }
     let (control_tx, mut control) = mpsc::unbounded_channel();
-    let mut seats = Vec::with_capacity(ids.len());
-    for (n, &id) in ids.iter().enumerate() {
-        seats.push(seat(session, spec, (n, id), &set, opts, &control_tx).await?);
-    }
-    let fingerprint = Fingerprint::of_spec(spec);
-    // Who the host must hear from: every neighbour of a seat that is not
-    // in the host.
-    let remote: BTreeSet<u32> = seats
-        .iter()
-        .flat_map(|d| {
-            d.neighbours
-                .difference(&d.local)
-                .copied()
-                .collect::<Vec<_>>()
-        })
-        .collect();
-    let host = Arc::new(Mutex::new(Host {
+    let driver = Arc::new(Mutex::new(Driver {
+        session: host,
         keys: keys.clone(),
-        by_id: ids.iter().enumerate().map(|(n, i)| (i.0, n)).collect(),
-        seats,
+        run: opts.run,
+        len: spec.iterate_len(),
+        clock,
+        pubs,
+        stopped: false,
+        control: control_tx,
     }));
-    let callback = |h: &Arc<Mutex<Host>>| {
+    let callback = |h: &Arc<Mutex<Driver>>| {
         let h = h.clone();
         move |s: Sample| {
             if let Ok(mut h) = h.lock() {
@@ -554,16 +368,6 @@ pub async fn run_host(
     // Subscribe first, then announce: a peer that sees our liveliness
     // tokens has also seen these subscriptions (same link, in order).
     let mut subs = Vec::new();
-    let own_ticks: Vec<String> = {
-        let h = host
-            .lock()
-            .map_err(|_| NetError::Poisoned("the host".into()))?;
-        h.seats
-            .iter()
-            .filter(|d| d.live.is_some())
-            .map(|d| keys.tick_for(d.id.0))
-            .collect()
-    };
     for key in [keys.tick(), keys.control()]
         .into_iter()
         .chain(own_ticks)
@@ -573,7 +377,7 @@ pub async fn run_host(
         subs.push(zerr(
             session
                 .declare_subscriber(key)
-                .callback(callback(&host))
+                .callback(callback(&driver))
                 .await,
         )?);
     }
@@ -585,7 +389,7 @@ pub async fn run_host(
         live_subs.push(zerr(
             live.declare_subscriber(key)
                 .history(true)
-                .callback(callback(&host))
+                .callback(callback(&driver))
                 .await,
         )?);
     }
@@ -596,6 +400,7 @@ pub async fn run_host(
                 .await,
         )?);
     }
+    let set: BTreeSet<u32> = ids.iter().map(|i| i.0).collect();
     let who = match ids {
         [one] => one.to_string(),
         _ => format!(
@@ -604,127 +409,64 @@ pub async fn run_host(
         ),
     };
     info!("{who}: subscribed; waiting for neighbours {remote:?} and the coordinator");
-    let result = supervise(
-        session,
-        &host,
-        &mut control,
-        &who,
-        (opts, &spec.settings.policy),
-        shutdown,
-    )
-    .await;
+    let result = supervise(session, &driver, &mut control, (&who, &keys), shutdown).await;
     // Stop the callbacks before reading the final state.
     drop(subs);
     drop(live_subs);
     drop(alive);
-    let h = host.lock().map_err(|_| NetError::Poisoned(who.clone()))?;
-    for d in h.seats.iter().filter(|d| d.drops.total() > 0) {
-        warn!("{}: dropped {}", d.id, d.drops);
+    let d = driver.lock().map_err(|_| NetError::Poisoned(who.clone()))?;
+    let outcomes = d.session.outcomes();
+    for o in outcomes.iter().filter(|o| o.drops.total() > 0) {
+        warn!("{}: dropped {}", o.player, o.drops);
     }
-    result?;
-    h.seats
-        .iter()
-        .map(|d| {
-            let next = d.player.next_tick();
-            match next {
-                None => Err(NetError::MidTick { player: d.id }),
-                Some(k) => Ok(PlayerOutcome {
-                    last_tick: k.checked_sub(1),
-                    drops: d.drops.clone(),
-                }),
-            }
+    result.and_then(|exit| exit_error(exit, &fingerprint))?;
+    outcomes
+        .into_iter()
+        .map(|o| match o.mid_tick {
+            true => Err(NetError::MidTick { player: o.player }),
+            false => Ok(PlayerOutcome {
+                last_tick: o.last_tick,
+                drops: o.drops,
+            }),
         })
         .collect()
 }
 
-/// A host's supervisor: ready tokens, the clock, timeouts, the end.
+/// How often the supervisor hands the session the clock.
+const TIMER: Duration = Duration::from_millis(50);
+
+/// A host's supervisor: ready tokens, the clock, the end. Returns the
+/// session's exit.
 async fn supervise(
     session: &zenoh::Session,
-    host: &Arc<Mutex<Host>>,
-    control: &mut mpsc::UnboundedReceiver<(usize, Control)>,
-    who: &str,
-    (opts, policy): (&PlayerOptions, &RunPolicy),
+    driver: &Arc<Mutex<Driver>>,
+    control: &mut mpsc::UnboundedReceiver<Control>,
+    (who, keys): (&str, &Keys),
     shutdown: impl Future<Output = ()>,
-) -> Result<(), NetError> {
-    let (startup_timeout, idle_timeout) = (policy.startup(), policy.idle());
-    let keys = Keys::new(opts.run);
+) -> Result<HostExit, NetError> {
     let poisoned = || NetError::Poisoned(who.to_string());
-    // Each seat's id and fingerprint key, for its ready token.
-    let tokens_for: Vec<(PlayerId, String)> = {
-        let h = host.lock().map_err(|_| poisoned())?;
-        h.seats
-            .iter()
-            .map(|d| (d.id, d.fingerprint.key()))
-            .collect()
-    };
-    let n = tokens_for.len();
-    let started = Instant::now();
-    let mut ready_tokens: Vec<Option<zenoh::liveliness::LivelinessToken>> =
-        (0..n).map(|_| None).collect();
-    let mut finished_at: Vec<Option<Instant>> = vec![None; n];
-    let mut done = vec![false; n];
-    let mut check = tokio::time::interval(Duration::from_millis(50));
+    let fingerprint = driver
+        .lock()
+        .map_err(|_| poisoned())?
+        .session
+        .fingerprint()
+        .key();
+    let mut ready_tokens = Vec::new();
+    let mut check = tokio::time::interval(TIMER);
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
             c = control.recv() => match c {
-                Some((seat, Control::Ready)) => {
-                    let (id, fp) = &tokens_for[seat];
-                    let token = session.liveliness().declare_token(keys.ready_player(id.0, fp)).await;
-                    ready_tokens[seat] = Some(zerr(token).map_err(|e| NetError::Publish { who: id.to_string(), why: e.to_string() })?);
+                Some(Control::Ready(id)) => {
+                    let token = session.liveliness().declare_token(keys.ready_player(id.0, &fingerprint)).await;
+                    ready_tokens.push(zerr(token).map_err(|e| NetError::Publish { who: id.to_string(), why: e.to_string() })?);
                     info!("{id}: ready");
                 }
-                Some((seat, Control::Finished)) => finished_at[seat] = Some(Instant::now()),
-                Some((seat, Control::Leave(Leave::Done))) => {
-                    done[seat] = true;
-                    if done.iter().all(|&d| d) {
-                        return Ok(());
-                    }
-                }
-                None => return Ok(()),
-                Some((seat, Control::Leave(Leave::Aborted { reason }))) => {
-                    return Err(NetError::Aborted { player: tokens_for[seat].0, reason })
-                }
-                Some((seat, Control::Leave(Leave::CoordinatorGone { tick }))) => {
-                    return Err(NetError::CoordinatorGone { player: tokens_for[seat].0, tick })
-                }
-                Some((seat, Control::Leave(Leave::CutOff { tick }))) => {
-                    return Err(NetError::CutOff { player: tokens_for[seat].0, tick })
-                }
-                Some((_, Control::Failed(e @ NetError::SettingsMismatch { .. }))) => {
-                    // Keep this process's tokens up a moment, so that the
-                    // coordinator sees the mismatch too and says so.
-                    tokio::time::sleep(MISMATCH_GRACE).await;
-                    return Err(e);
-                }
-                Some((_, Control::Failed(e))) => return Err(e),
+                Some(Control::Exit(exit)) => return Ok(exit),
+                Some(Control::Failed(e)) => return Err(e),
+                None => return Ok(HostExit::Done),
             },
-            _ = check.tick() => {
-                let mut h = host.lock().map_err(|_| poisoned())?;
-                for (seat, d) in h.seats.iter().enumerate() {
-                    if ready_tokens[seat].is_none() && started.elapsed() > startup_timeout {
-                        let missing: Vec<u32> = d.neighbours.difference(&d.seen).copied().collect();
-                        return Err(NetError::StartupTimeout {
-                            who: d.id.to_string(),
-                            after: startup_timeout,
-                            missing: format!(
-                                "coordinator {}, neighbours not seen: {missing:?}",
-                                if d.coordinator_seen { "seen" } else { "not seen" }
-                            ),
-                        });
-                    }
-                }
-                if finished_at.iter().all(|f| f.is_some_and(|t| t.elapsed() > Duration::from_secs(10))) {
-                    // Done, and nobody said stop: leave anyway.
-                    return Ok(());
-                }
-                h.on_timer();
-                for (seat, d) in h.seats.iter().enumerate() {
-                    if ready_tokens[seat].is_some() && finished_at[seat].is_none() && d.last_activity.elapsed() > idle_timeout {
-                        return Err(NetError::Idle { player: d.id, after: idle_timeout, tick: d.player.next_tick() });
-                    }
-                }
-            }
+            _ = check.tick() => driver.lock().map_err(|_| poisoned())?.on_timer(),
             _ = &mut shutdown => return Err(NetError::Interrupted(who.to_string())),
         }
     }

@@ -11,6 +11,9 @@
 //!   its deadlines run on; `crashes`: player faults on a schedule
 //!   ([`faults`]) and the loss policy's answers; `injection`: hostile
 //!   inputs replayed at a target and a seeded adversary ([`adversary`]).
+//! - [`session`]: the player processes' session machines over an
+//!   in-memory transport, on a virtual clock (start-up, refusal, crash and
+//!   rejoin, deterministically).
 //! - [`trace`]: the trace CSV shared by every driver (`sim`, the networked
 //!   coordinator, the compose demo).
 //! - [`files`]: bounded reads of the text files a user names.
@@ -28,6 +31,7 @@ pub mod trace;
 mod crashes;
 mod injection;
 mod network;
+pub mod session;
 
 pub use injection::Outcome;
 use injection::Script;

@@ -1,0 +1,281 @@
+use super::*;
+use crate::settings::Settings;
+
+const S: Duration = Duration::from_secs(1);
+
+fn spec() -> RunSpec {
+    let mut s = Settings::paper();
+    s.ticks = 3;
+    s.validate().unwrap()
+}
+
+fn ids(v: &[u32]) -> Vec<PlayerId> {
+    v.iter().map(|&i| PlayerId(i)).collect()
+}
+
+fn drain(h: &mut HostSession) -> Vec<HostCommand> {
+    std::iter::from_fn(|| h.poll_command()).collect()
+}
+
+/// A host of `seats` with the coordinator and every outside neighbour
+/// seen, at time 0.
+fn ready_host(spec: &RunSpec, seats: &[u32]) -> HostSession {
+    let mut h = HostSession::new(spec, &ids(seats), Duration::ZERO).unwrap();
+    let fp = Some(h.fingerprint().clone());
+    h.handle_token(Duration::ZERO, Peer::Coordinator, fp.clone(), true);
+    for j in h.remote_neighbours() {
+        h.handle_token(Duration::ZERO, Peer::Player(PlayerId(j)), fp.clone(), true);
+    }
+    h
+}
+
+fn exits(c: &[HostCommand]) -> Vec<&HostExit> {
+    c.iter()
+        .filter_map(|c| match c {
+            HostCommand::Exit(e) => Some(e),
+            _ => None,
+        })
+        .collect()
+}
+
+#[test]
+fn a_seat_is_ready_once_the_coordinator_and_its_outside_neighbours_are_seen() {
+    let spec = spec();
+    let mut h = HostSession::new(&spec, &ids(&[0]), Duration::ZERO).unwrap();
+    assert_eq!(h.remote_neighbours(), [1, 4].into());
+    let fp = Some(h.fingerprint().clone());
+    h.handle_token(S, Peer::Player(PlayerId(1)), fp.clone(), true);
+    h.handle_token(S, Peer::Coordinator, fp.clone(), true);
+    assert!(drain(&mut h).is_empty(), "not ready without player 4");
+    // A late neighbour: ready the moment it shows up.
+    h.handle_token(30 * S, Peer::Player(PlayerId(4)), fp, true);
+    assert_eq!(
+        drain(&mut h),
+        [HostCommand::DeclareReady {
+            player: PlayerId(0)
+        }]
+    );
+}
+
+#[test]
+fn a_host_of_every_player_needs_only_the_coordinator_and_publishes_no_iterate() {
+    let spec = spec();
+    let mut h = ready_host(&spec, &[0, 1, 2, 3, 4]);
+    assert!(h.remote_neighbours().is_empty());
+    let ready = drain(&mut h);
+    assert_eq!(ready.len(), 5, "{ready:?}");
+    h.handle_message(S, Inbound::Tick { k: 0, t: 0.0 });
+    let sent = drain(&mut h);
+    let reports: Vec<u32> = sent
+        .iter()
+        .filter_map(|c| match c {
+            HostCommand::Publish {
+                from,
+                msg: Outbound::Report { k: 0, .. },
+                ..
+            } => Some(from.0),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(reports, [0, 1, 2, 3, 4], "{sent:?}");
+    assert!(!sent.iter().any(|c| matches!(
+        c,
+        HostCommand::Publish {
+            msg: Outbound::Iterate { .. },
+            ..
+        }
+    )));
+}
+
+#[test]
+fn another_fingerprint_refuses_the_run_after_the_grace_naming_both() {
+    let spec = spec();
+    let mut other = Settings::paper();
+    other.ticks = 3;
+    other.policy.on_player_loss = crate::policy::OnLoss::Continue;
+    let theirs = Fingerprint::of(&other);
+    let mut h = HostSession::new(&spec, &ids(&[2]), Duration::ZERO).unwrap();
+    h.handle_token(S, Peer::Player(PlayerId(3)), Some(theirs.clone()), true);
+    // Nothing is taken in while the refusal waits out its grace.
+    h.handle_token(S, Peer::Coordinator, Some(h.fingerprint().clone()), true);
+    h.handle_timeout(S + MISMATCH_GRACE - Duration::from_millis(1));
+    assert!(drain(&mut h).is_empty());
+    assert_eq!(h.poll_timeout(), Some(S + MISMATCH_GRACE));
+    h.handle_timeout(S + MISMATCH_GRACE);
+    let c = drain(&mut h);
+    assert_eq!(
+        exits(&c),
+        [&HostExit::Mismatch {
+            player: PlayerId(2),
+            peer: Peer::Player(PlayerId(3)),
+            theirs: Some(theirs.clone()),
+        }]
+    );
+    // Refused by name (the step deadline follows from the policy).
+    assert_eq!(
+        h.fingerprint().differing(&theirs),
+        ["on_player_loss", "step_deadline"]
+    );
+    assert!(h.is_over());
+}
+
+#[test]
+fn an_unreadable_fingerprint_is_refused_too() {
+    let spec = spec();
+    let mut h = HostSession::new(&spec, &ids(&[2]), Duration::ZERO).unwrap();
+    h.handle_token(S, Peer::Coordinator, None, true);
+    h.handle_timeout(S + MISMATCH_GRACE);
+    assert!(matches!(
+        exits(&drain(&mut h))[..],
+        [HostExit::Mismatch {
+            peer: Peer::Coordinator,
+            theirs: None,
+            ..
+        }]
+    ));
+}
+
+#[test]
+fn start_up_times_out_naming_what_was_missing() {
+    let spec = spec();
+    let startup = spec.settings.policy.startup();
+    let mut h = HostSession::new(&spec, &ids(&[0]), Duration::ZERO).unwrap();
+    h.handle_token(
+        S,
+        Peer::Player(PlayerId(4)),
+        Some(h.fingerprint().clone()),
+        true,
+    );
+    assert_eq!(h.poll_timeout(), Some(startup));
+    h.handle_timeout(startup);
+    assert!(drain(&mut h).is_empty(), "at the timeout, not yet past it");
+    h.handle_timeout(startup + S);
+    assert_eq!(
+        exits(&drain(&mut h)),
+        [&HostExit::StartupTimeout {
+            player: PlayerId(0),
+            after: startup,
+            coordinator_seen: false,
+            missing: vec![1],
+        }]
+    );
+}
+
+#[test]
+fn a_ready_player_that_hears_nothing_gives_up_after_the_idle_timeout() {
+    let spec = spec();
+    let idle = spec.settings.policy.idle();
+    let mut h = ready_host(&spec, &[0, 1, 2, 3, 4]);
+    h.handle_message(S, Inbound::Tick { k: 0, t: 0.0 });
+    drain(&mut h);
+    assert_eq!(h.poll_timeout(), Some(S + idle));
+    h.handle_timeout(S + idle + S);
+    assert_eq!(
+        exits(&drain(&mut h)),
+        [&HostExit::Idle {
+            player: PlayerId(0),
+            after: idle,
+            tick: Some(1),
+        }]
+    );
+}
+
+/// Runs the host of every player through the run's ticks; returns when
+/// it was at the last report.
+fn finish(h: &mut HostSession, spec: &RunSpec) -> Duration {
+    let mut now = Duration::ZERO;
+    for k in 0..=spec.settings.ticks {
+        now += S;
+        let t = k as f64 * spec.settings.h;
+        h.handle_message(now, Inbound::Tick { k, t });
+        drain(h);
+    }
+    now
+}
+
+#[test]
+fn the_coordinators_stop_ends_the_host_well_and_so_does_lingering_without_one() {
+    let spec = spec();
+    let mut h = ready_host(&spec, &[0, 1, 2, 3, 4]);
+    let end = finish(&mut h, &spec);
+    let k = spec.settings.ticks;
+    let stop = |ok| Inbound::Stop {
+        k,
+        ok,
+        reason: String::new(),
+    };
+    h.handle_message(end, stop(true));
+    assert_eq!(exits(&drain(&mut h)), [&HostExit::Done]);
+    let out = h.outcomes();
+    assert!(out.iter().all(|o| o.last_tick == Some(k) && !o.mid_tick));
+
+    let mut h = ready_host(&spec, &[0, 1, 2, 3, 4]);
+    let end = finish(&mut h, &spec);
+    assert_eq!(h.poll_timeout(), Some(end + LINGER));
+    h.handle_timeout(end + LINGER);
+    assert!(exits(&drain(&mut h)).is_empty());
+    h.handle_timeout(end + LINGER + S);
+    assert_eq!(exits(&drain(&mut h)), [&HostExit::Done]);
+
+    let mut h = ready_host(&spec, &[0, 1, 2, 3, 4]);
+    let end = finish(&mut h, &spec);
+    h.handle_message(
+        end,
+        Inbound::Stop {
+            k,
+            ok: false,
+            reason: "because".into(),
+        },
+    );
+    assert_eq!(
+        exits(&drain(&mut h)),
+        [&HostExit::Left {
+            player: PlayerId(0),
+            why: Leave::Aborted {
+                reason: "because".into()
+            },
+        }]
+    );
+}
+
+#[test]
+fn a_message_the_driver_dropped_counts_at_the_seats_its_route_concerns() {
+    let spec = spec();
+    let mut h = ready_host(&spec, &[0, 2]);
+    h.handle_dropped(Route::Iterate(PlayerId(1)), DropReason::Undecodable);
+    h.handle_dropped(Route::Iterate(PlayerId(4)), DropReason::Undecodable);
+    h.handle_dropped(Route::Tick, DropReason::WrongRun);
+    h.handle_message(
+        S,
+        Inbound::Iterate {
+            from: PlayerId(1),
+            sender: 3,
+            k: 0,
+            s: 0,
+            x: vec![0.0; spec.iterate_len()],
+        },
+    );
+    let out = h.outcomes();
+    // Player 1 neighbours both seats; player 4 only seat 0.
+    assert_eq!(out[0].drops.get(DropReason::Undecodable), 2);
+    assert_eq!(out[1].drops.get(DropReason::Undecodable), 1);
+    assert_eq!(out[0].drops.get(DropReason::WrongRun), 1);
+    assert_eq!(out[1].drops.get(DropReason::SpoofedSender), 1);
+}
+
+#[test]
+fn bad_seats_are_refused() {
+    let spec = spec();
+    assert!(matches!(
+        HostSession::new(&spec, &ids(&[1, 1]), Duration::ZERO),
+        Err(SeatsError::NotDistinct(_))
+    ));
+    assert!(matches!(
+        HostSession::new(&spec, &[], Duration::ZERO),
+        Err(SeatsError::NotDistinct(_))
+    ));
+    assert_eq!(
+        HostSession::new(&spec, &ids(&[7]), Duration::ZERO).unwrap_err(),
+        SeatsError::NoSuchPlayer { id: 7, players: 5 }
+    );
+}

@@ -1,0 +1,198 @@
+use super::*;
+use nashtrack_core::policy::OnLoss;
+use nashtrack_core::session::Peer;
+use nashtrack_core::{Leave, Settings};
+
+const S: Duration = Duration::from_secs(1);
+const LIMIT: Duration = Duration::from_secs(3600);
+
+fn settings(ticks: u64) -> Settings {
+    let mut s = Settings::paper();
+    s.ticks = ticks;
+    s
+}
+
+fn one(i: u32) -> Vec<PlayerId> {
+    vec![PlayerId(i)]
+}
+
+/// The rows' bits: what a trace compares.
+fn bits(rows: &[Row]) -> Vec<(u64, u64, u64)> {
+    rows.iter()
+        .map(|r| (r.k, r.tracking_error.to_bits(), r.consensus_error.to_bits()))
+        .collect()
+}
+
+#[test]
+fn a_late_player_holds_the_start_and_the_run_equals_the_simulator() {
+    let spec = settings(40).validate().unwrap();
+    let mut run = MemoryRun::new(&spec).unwrap();
+    // Players 0 and 1 in one process, 2 and 4 alone; 3 comes 30 s late.
+    run.start_host(&spec, &[PlayerId(0), PlayerId(1)]);
+    run.start_host(&spec, &one(2));
+    run.start_host(&spec, &one(4));
+    assert!(!run.run_until(|r| !r.rows().is_empty(), 30 * S));
+    assert!(run.rows().is_empty(), "nobody starts without player 3");
+    let late = run.start_host(&spec, &one(3));
+    assert!(run.run_until(MemoryRun::is_over, LIMIT));
+    assert!(run.now() >= 30 * S);
+    for n in 0..4 {
+        assert_eq!(run.exit(n), Some(&HostExit::Done), "host {n}");
+    }
+    let out = run.host(late).outcomes();
+    assert_eq!(out[0].last_tick, Some(40));
+    let sim = crate::run_rows(&spec).unwrap();
+    assert_eq!(bits(run.rows()), bits(&sim), "bit for bit");
+}
+
+#[test]
+fn a_player_with_another_loss_policy_is_refused_by_name() {
+    let spec = settings(10).validate().unwrap();
+    let mut other = settings(10);
+    other.policy.on_player_loss = OnLoss::Continue;
+    let other = other.validate().unwrap();
+    let mut run = MemoryRun::new(&spec).unwrap();
+    for i in [0, 1, 3, 4] {
+        run.start_host(&spec, &one(i));
+    }
+    let odd = run.start_host(&other, &one(2));
+    assert!(run.run_until(|r| (0..5).all(|n| r.exit(n).is_some()), LIMIT));
+    assert!(run.rows().is_empty(), "the run never starts");
+    assert_eq!(run.refused(), Some(PlayerId(2)));
+    let Some(HostExit::Mismatch {
+        player,
+        peer,
+        theirs: Some(theirs),
+    }) = run.exit(odd)
+    else {
+        panic!("{:?}", run.exit(odd));
+    };
+    assert_eq!(*player, PlayerId(2));
+    // It sees the coordinator's token first (the history a late
+    // subscriber is given).
+    assert_eq!(*peer, Peer::Coordinator);
+    let mine = run.host(odd).fingerprint();
+    assert!(mine.differing(theirs).contains(&"on_player_loss"));
+    // Its neighbours refuse it too, naming it.
+    for n in [1, 2] {
+        assert!(
+            matches!(
+                run.exit(n),
+                Some(HostExit::Mismatch {
+                    peer: Peer::Player(PlayerId(2)),
+                    ..
+                })
+            ),
+            "host {n}: {:?}",
+            run.exit(n)
+        );
+    }
+}
+
+#[test]
+fn a_crashed_player_restarted_rejoins_and_the_run_completes() {
+    let mut s = settings(60);
+    s.policy.on_player_loss = OnLoss::Continue;
+    let spec = s.validate().unwrap();
+    let mut run = MemoryRun::new(&spec).unwrap();
+    let hosts: Vec<usize> = (0..5).map(|i| run.start_host(&spec, &one(i))).collect();
+    assert!(run.run_until(|r| r.rows().len() > 10, LIMIT));
+    run.crash(hosts[2]);
+    assert!(run.run_until(|r| r.rows().len() > 30, LIMIT));
+    let back = run.start_host(&spec, &one(2));
+    assert!(run.run_until(MemoryRun::is_over, LIMIT));
+    assert_eq!(run.rows().len(), 61);
+    for n in [0, 1, 3, 4, back] {
+        assert_eq!(run.exit(n), Some(&HostExit::Done), "host {n}");
+    }
+    let absence = &run.referee().absences()[0];
+    assert_eq!(absence.player, PlayerId(2));
+    let rejoined = absence.rejoined_at.expect("player 2 rejoined");
+    assert!((31..=61).contains(&rejoined), "{rejoined}");
+    assert_eq!(run.host(back).outcomes()[0].last_tick, Some(60));
+    // After the rejoin the error comes back to where a run without the
+    // crash has it.
+    let clean = crate::run_rows(&spec).unwrap();
+    let (a, b) = (run.rows()[60].tracking_error, clean[60].tracking_error);
+    assert!((a - b).abs() <= 0.1 * b.max(1e-9) + 1e-9, "{a} against {b}");
+}
+
+#[test]
+fn the_same_script_gives_the_same_run() {
+    let go = || {
+        let mut s = settings(30);
+        s.policy.on_player_loss = OnLoss::Continue;
+        let spec = s.validate().unwrap();
+        let mut run = MemoryRun::new(&spec).unwrap();
+        for i in 0..5 {
+            run.start_host(&spec, &one(i));
+        }
+        run.run_until(|r| r.rows().len() > 5, LIMIT);
+        run.crash(3);
+        run.run_until(|r| r.rows().len() > 12, LIMIT);
+        run.start_host(&spec, &one(3));
+        run.run_until(MemoryRun::is_over, LIMIT);
+        (bits(run.rows()), run.now())
+    };
+    assert_eq!(go(), go());
+}
+
+#[test]
+fn a_lost_player_aborts_a_lockstep_run_and_every_host_leaves() {
+    let spec = settings(20).validate().unwrap();
+    let mut run = MemoryRun::new(&spec).unwrap();
+    for i in 0..5 {
+        run.start_host(&spec, &one(i));
+    }
+    assert!(run.run_until(|r| r.rows().len() > 3, LIMIT));
+    run.crash(1);
+    assert!(run.run_until(|r| (0..5).all(|n| r.exit(n).is_some() || n == 1), LIMIT));
+    assert!(run.rows().len() < 21);
+    for n in [0, 2, 3, 4] {
+        assert!(
+            matches!(
+                run.exit(n),
+                Some(HostExit::Left {
+                    why: Leave::Aborted { .. } | Leave::CoordinatorGone { .. },
+                    ..
+                })
+            ),
+            "host {n}: {:?}",
+            run.exit(n)
+        );
+    }
+}
+
+/// Issue #27: a player restarted as the run ends is lost to the
+/// coordinator until its rejoin tick, so the run can end while it is still
+/// starting up or partway through a tick. It must leave as done, not cut
+/// off or in the middle of a tick (the process then exited 1).
+#[test]
+fn a_player_restarted_as_the_run_ends_leaves_as_done() {
+    let mut s = settings(30);
+    s.policy.on_player_loss = OnLoss::Continue;
+    let spec = s.validate().unwrap();
+    for restart_after in [27, 28, 29, 30] {
+        let mut run = MemoryRun::new(&spec).unwrap();
+        for i in 0..5 {
+            run.start_host(&spec, &one(i));
+        }
+        assert!(run.run_until(|r| r.rows().len() > 10, LIMIT));
+        run.crash(2);
+        assert!(run.run_until(|r| r.rows().len() > restart_after, LIMIT));
+        let back = run.start_host(&spec, &one(2));
+        assert!(run.run_until(MemoryRun::is_over, LIMIT));
+        assert_eq!(run.rows().len(), 31);
+        let exit = run.exit(back);
+        assert_eq!(
+            exit,
+            Some(&HostExit::Done),
+            "restarted after row {restart_after}"
+        );
+        let out = &run.host(back).outcomes()[0];
+        assert!(
+            !out.mid_tick,
+            "restarted after row {restart_after}: {out:?}"
+        );
+    }
+}
