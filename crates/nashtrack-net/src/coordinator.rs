@@ -9,13 +9,12 @@
 
 use nashtrack_core::drops::DropReason;
 use nashtrack_core::fingerprint::Fingerprint;
-use std::collections::BTreeSet;
+use nashtrack_core::session::{PlayerToken, Seated, Seating, Waited};
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use nashtrack_core::observe::{RunStatus, Snapshot};
-use nashtrack_core::policy::RunPolicy;
 pub use nashtrack_core::{Absence, LossPolicy};
 use nashtrack_core::{Coordinator, PlayerId, Row, RunFile, RunSpec, Tick};
 use tokio::sync::mpsc;
@@ -87,15 +86,15 @@ struct Driver {
     fingerprint: Fingerprint,
     run: u64,
     len: usize,
-    players: usize,
     referee: Coordinator,
-    ready: BTreeSet<u32>,
+    /// Who is ready, the start, losses and returns, the waits.
+    seating: Seating,
+    /// When tick 0 went out (real-time pacing counts from it).
     started: Option<Instant>,
     stopped: bool,
     realtime: bool,
     h: Duration,
     out: CoordinatorOutcome,
-    last_activity: Instant,
     /// When a tick last completed, and when the supervisor last ran: what
     /// the stall watchdog reports ([`watchdog`]).
     last_row: Instant,
@@ -166,59 +165,54 @@ impl Driver {
         if self.stopped {
             return;
         }
-        let players = self.players;
         match (
             self.keys.classify(sample.key_expr().as_str()),
             sample.kind(),
         ) {
-            (Some(Key::ReadyPlayer(i) | Key::AlivePlayer(i)), SampleKind::Put)
-                if self
-                    .keys
-                    .foreign_fingerprint(sample.key_expr().as_str(), &self.fingerprint)
-                    .is_some() =>
-            {
+            (Some(k @ (Key::ReadyPlayer(i) | Key::AlivePlayer(i))), kind) => {
+                let token = match k {
+                    Key::ReadyPlayer(_) => PlayerToken::Ready,
+                    _ => PlayerToken::Alive,
+                };
                 let theirs = self.keys.fingerprint_of(sample.key_expr().as_str());
-                self.fail(NetError::mismatch(
-                    "the coordinator".into(),
-                    format!("player {i}"),
-                    &self.fingerprint,
-                    theirs,
-                ));
-            }
-            (Some(Key::ReadyPlayer(i)), SampleKind::Put)
-                if (i as usize) < players && self.started.is_some() =>
-            {
-                self.on_return(i);
-            }
-            (Some(Key::ReadyPlayer(i)), SampleKind::Put) if (i as usize) < players => {
-                self.ready.insert(i);
-                if self.started.is_none() && self.ready.len() == players {
-                    let _ = self.control.send(Control::AllReady);
-                }
-            }
-            (Some(Key::AlivePlayer(_)), SampleKind::Put) => {}
-            (Some(Key::AlivePlayer(i) | Key::ReadyPlayer(i)), SampleKind::Delete)
-                if (i as usize) < players =>
-            {
-                if self.started.is_none() {
-                    self.ready.remove(&i);
-                    return;
-                }
-                // The core decides: abort, or go on without it.
-                let k = self.referee.current().map(|t| t.k).unwrap_or(0);
-                match self.referee.handle_player_lost(PlayerId(i)) {
-                    Err(e) => self.fail(e.into()),
-                    Ok(row) => {
-                        warn!("player {i} lost during tick {k}; going on without it");
-                        if let Some(row) = row {
-                            self.complete(row);
-                        }
+                let now = self.epoch.elapsed();
+                let present = kind == SampleKind::Put;
+                match self
+                    .seating
+                    .handle_token(now, token, PlayerId(i), theirs, present)
+                {
+                    None => {}
+                    Some(Seated::Start) => {
+                        let _ = self.control.send(Control::AllReady);
                     }
+                    Some(Seated::Back(i)) => self.on_return(i.0),
+                    Some(Seated::Lost(i)) => self.on_lost(i),
+                    Some(Seated::Refused { player, theirs }) => self.fail(NetError::mismatch(
+                        "the coordinator".into(),
+                        player.to_string(),
+                        &self.fingerprint,
+                        theirs,
+                    )),
+                    Some(Seated::NotAPlayer) => self.out.drops.add(DropReason::UnexpectedKey),
                 }
             }
             (Some(Key::Report(i)), SampleKind::Put) => self.on_report(i, sample),
             (Some(Key::Input), SampleKind::Put) => self.on_input(sample),
             _ => self.out.drops.add(DropReason::UnexpectedKey),
+        }
+    }
+
+    /// Player `i` is lost: the core decides, abort or go on without it.
+    fn on_lost(&mut self, i: PlayerId) {
+        let k = self.referee.current().map(|t| t.k).unwrap_or(0);
+        match self.referee.handle_player_lost(i) {
+            Err(e) => self.fail(e.into()),
+            Ok(row) => {
+                warn!("{i} lost during tick {k}; going on without it");
+                if let Some(row) = row {
+                    self.complete(row);
+                }
+            }
         }
     }
 
@@ -310,7 +304,7 @@ impl Driver {
         if let Some(d) = self.out.player_drops.get_mut(i as usize) {
             *d = dropped;
         }
-        self.last_activity = Instant::now();
+        self.seating.handle_activity(self.epoch.elapsed());
         if let Some(row) = row {
             self.complete(row);
         }
@@ -354,7 +348,7 @@ impl Driver {
         }
         if let Some(row) = self.referee.handle_timeout(self.epoch.elapsed()) {
             debug!("tick {} degraded: completed without every report", row.k);
-            self.last_activity = Instant::now();
+            self.seating.handle_activity(self.epoch.elapsed());
             self.complete(row);
         }
         if self.stopped {
@@ -583,7 +577,7 @@ impl Watch {
             return;
         }
         let status = RunStatus {
-            ready: d.ready.len() as u32,
+            ready: d.seating.ready().len() as u32,
             started: d.started.is_some(),
             rows: d.out.rows,
             missed_deadlines: d.out.missed_deadlines.len() as u64,
@@ -699,13 +693,17 @@ pub async fn run_coordinator(
         keys: keys.clone(),
         run: opts.run,
         len: spec.game.shape().len(),
-        players,
         referee: spec
             .coordinator()?
             .with_loss_policy(policy.loss())
             .with_strategies(opts.trace_strategies)
             .with_repeats(Some(policy.repeat())),
-        ready: BTreeSet::new(),
+        seating: Seating::new(
+            players,
+            fingerprint.clone(),
+            (policy.startup(), policy.tick()),
+            Duration::ZERO,
+        ),
         started: None,
         stopped: false,
         realtime: policy.realtime,
@@ -714,7 +712,6 @@ pub async fn run_coordinator(
             player_drops: vec![Drops::default(); players],
             ..Default::default()
         },
-        last_activity: Instant::now(),
         last_row: Instant::now(),
         supervised_at: Instant::now(),
         epoch: Instant::now(),
@@ -773,10 +770,7 @@ pub async fn run_coordinator(
 
     let began = Instant::now();
     let _watchdog = Watchdog(Some(watchdog(driver.clone())));
-    let failure = supervise(
-        &driver, control, observer, &policy, players, began, &watch, shutdown,
-    )
-    .await?;
+    let failure = supervise(&driver, control, observer, players, began, &watch, shutdown).await?;
     let poisoned = || NetError::Poisoned("the coordinator".into());
     // Stop the callbacks, then drain the rows they queued.
     drop(reports);
@@ -873,7 +867,7 @@ fn watchdog(
                         d.stopped,
                         d.referee.repeated_ticks(),
                         d.supervised_at.elapsed(),
-                        d.last_activity.elapsed(),
+                        d.epoch.elapsed().saturating_sub(d.seating.last_activity()),
                     )
                 }
                 // Held a moment by a callback: only a lock held for
@@ -900,7 +894,6 @@ async fn supervise(
     driver: &Arc<Mutex<Driver>>,
     mut control: mpsc::UnboundedReceiver<Control>,
     observer: &mut dyn FnMut(&Row),
-    policy: &RunPolicy,
     players: usize,
     began: Instant,
     watch: &Watch,
@@ -921,7 +914,8 @@ async fn supervise(
                     match d.referee.start(now) {
                         Ok(t) => {
                             d.started = Some(Instant::now());
-                            d.last_activity = Instant::now();
+                            let now = d.epoch.elapsed();
+                            d.seating.handle_activity(now);
                             let (at, sent) = d.due(0);
                             d.send_tick(t, at, sent);
                         }
@@ -943,19 +937,23 @@ async fn supervise(
                 let mut d = driver.lock().map_err(|_| poisoned())?;
                 d.supervised_at = Instant::now();
                 watch.publish(&mut d);
-                if d.started.is_none() && began.elapsed() > policy.startup() {
-                    let missing: Vec<u32> = (0..players as u32).filter(|i| !d.ready.contains(i)).collect();
-                    break Some(NetError::StartupTimeout {
-                        who: "the coordinator".into(),
-                        after: policy.startup(),
-                        missing: format!("players not ready: {missing:?}"),
-                    });
-                }
                 d.on_timer();
-                if d.started.is_some() && !d.stopped && d.last_activity.elapsed() > policy.tick() {
-                    let k = d.referee.current().map(|t| t.k).unwrap_or(0);
-                    let waiting: Vec<u32> = d.referee.waiting_for().map(|p| p.0).collect();
-                    break Some(NetError::TickTimeout { k, after: policy.tick(), waiting });
+                let waited = match d.stopped {
+                    true => None,
+                    false => d.seating.handle_timeout(d.epoch.elapsed()),
+                };
+                match waited {
+                    None => {}
+                    Some(Waited::Startup { after, missing }) => break Some(NetError::StartupTimeout {
+                        who: "the coordinator".into(),
+                        after,
+                        missing: format!("players not ready: {missing:?}"),
+                    }),
+                    Some(Waited::Tick { after }) => {
+                        let k = d.referee.current().map(|t| t.k).unwrap_or(0);
+                        let waiting: Vec<u32> = d.referee.waiting_for().map(|p| p.0).collect();
+                        break Some(NetError::TickTimeout { k, after, waiting });
+                    }
                 }
             }
             _ = &mut shutdown => break Some(NetError::Interrupted("the coordinator".into())),

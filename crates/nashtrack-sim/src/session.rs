@@ -7,18 +7,21 @@
 //! A [`MemoryRun`] plays the transport: liveliness tokens (with the
 //! history a late subscriber is given), messages delivered in the order
 //! they were sent, and the clock, which jumps to the next instant any
-//! machine asked for once nothing is in flight. The coordinator's side is
-//! a small driver of the core's [`Coordinator`] that follows the
-//! coordinator process's rules (start when every player is ready, a ready
-//! token after the start is a return, a token gone is a loss, stop after
-//! the last tick); the coordinator process's own session is still in
-//! nashtrack-net (issue #23).
+//! machine asked for once nothing is in flight. The coordinator's side
+//! drives the core's [`Coordinator`] and its [`Seating`] (the start, a
+//! refusal, a loss, a return, its timeouts: the same machine the
+//! coordinator process drives) and stops the run as the process does;
+//! the rest of the coordinator process's session (real-time pacing, what
+//! watchers are sent) is still in nashtrack-net (issue #23).
 
-use std::collections::{BTreeSet, VecDeque};
+use std::collections::VecDeque;
 use std::time::Duration;
 
 use nashtrack_core::fingerprint::Fingerprint;
-use nashtrack_core::session::{HostCommand, HostExit, HostSession, Inbound, Outbound, Peer};
+use nashtrack_core::session::{
+    HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, PlayerToken, Seated, Seating,
+    Waited,
+};
 use nashtrack_core::{Coordinator, PlayerId, Row, RunSpec};
 
 use crate::PASS;
@@ -45,16 +48,20 @@ struct Host {
     session: HostSession,
     up: bool,
     exit: Option<HostExit>,
+    /// The first message it can get: nothing sent before it subscribed
+    /// reaches it (tokens excepted: it is given those up, as history).
+    since: u64,
 }
 
 /// What the coordinator's driver has seen.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct Seen {
-    ready: BTreeSet<u32>,
-    started: bool,
+    seating: Seating,
     over: bool,
     /// The player whose token carried other settings, if one did.
     refused: Option<PlayerId>,
+    /// Why the coordinator gave up waiting, if it did.
+    waited: Option<Waited>,
 }
 
 /// Player processes (hosts) and a coordinator over an in-memory
@@ -62,31 +69,47 @@ struct Seen {
 #[derive(Debug)]
 pub struct MemoryRun {
     fingerprint: Fingerprint,
-    players: usize,
     now: Duration,
     referee: Coordinator,
     seen: Seen,
     hosts: Vec<Host>,
     tokens: Vec<Token>,
-    queue: VecDeque<Message>,
+    /// Messages in flight, numbered in the order they were sent.
+    queue: VecDeque<(u64, Message)>,
+    sent: u64,
     rows: Vec<Row>,
+    /// Hosts whose token history is still on its way: when it arrives.
+    handshakes: Vec<(Duration, usize)>,
 }
 
 impl MemoryRun {
     /// The coordinator of `spec`, its token up, and no player yet.
     pub fn new(spec: &RunSpec) -> Result<MemoryRun, nashtrack_core::CoordinatorError> {
         let fingerprint = Fingerprint::of_spec(spec);
+        let policy = &spec.settings.policy;
+        let seating = Seating::new(
+            spec.game.shape().players,
+            fingerprint.clone(),
+            (policy.startup(), policy.tick()),
+            Duration::ZERO,
+        );
         let mut run = MemoryRun {
-            players: spec.game.shape().players,
             referee: spec
                 .coordinator()?
                 .with_loss_policy(spec.settings.policy.loss()),
             fingerprint: fingerprint.clone(),
             now: Duration::ZERO,
-            seen: Seen::default(),
+            seen: Seen {
+                seating,
+                over: false,
+                refused: None,
+                waited: None,
+            },
             hosts: Vec::new(),
             tokens: Vec::new(),
             queue: VecDeque::new(),
+            sent: 0,
+            handshakes: Vec::new(),
             rows: Vec::new(),
         };
         run.declare(Token::Coordinator(fingerprint), true);
@@ -97,6 +120,19 @@ impl MemoryRun {
     /// may differ from the coordinator's) now; returns its index. It is
     /// given the tokens already up, as a late subscriber is.
     pub fn start_host(&mut self, spec: &RunSpec, ids: &[PlayerId]) -> usize {
+        self.start_host_slowly(spec, ids, Duration::ZERO)
+    }
+
+    /// [`MemoryRun::start_host`], but the tokens already up reach it only
+    /// `handshake` later (as a liveliness query's answer can), while it
+    /// gets every message sent from now on, and the others see its tokens
+    /// at once.
+    pub fn start_host_slowly(
+        &mut self,
+        spec: &RunSpec,
+        ids: &[PlayerId],
+        handshake: Duration,
+    ) -> usize {
         let session = HostSession::new(spec, ids, self.now).expect("valid seats");
         let fp = session.fingerprint().clone();
         self.hosts.push(Host {
@@ -104,16 +140,27 @@ impl MemoryRun {
             session,
             up: true,
             exit: None,
+            since: self.sent,
         });
         let n = self.hosts.len() - 1;
-        for t in self.tokens.clone() {
-            self.token_to_host(n, &t, true);
+        match handshake.is_zero() {
+            true => self.history(n),
+            false => self.handshakes.push((self.now + handshake, n)),
         }
         for &i in ids {
             self.declare(Token::Alive(i, fp.clone()), true);
         }
         self.pump(n);
         n
+    }
+
+    /// Host `n` is given the tokens up now.
+    fn history(&mut self, n: usize) {
+        for t in self.tokens.clone() {
+            if self.hosts[n].up {
+                self.token_to_host(n, &t, true);
+            }
+        }
     }
 
     /// Host `n` crashes: its tokens go, nothing of it is heard again.
@@ -141,8 +188,8 @@ impl MemoryRun {
         limit: Duration,
     ) -> bool {
         while !until(self) {
-            if let Some(m) = self.queue.pop_front() {
-                self.deliver(m);
+            if let Some((seq, m)) = self.queue.pop_front() {
+                self.deliver(seq, m);
                 continue;
             }
             let Some(next) = self.next_timeout() else {
@@ -154,16 +201,25 @@ impl MemoryRun {
                 return false;
             }
             self.now = next.max(self.now + PASS);
+            let (due, later) = self.handshakes.iter().partition(|(at, _)| *at <= self.now);
+            self.handshakes = later;
+            for (_, n) in due {
+                self.history(n);
+            }
             for n in 0..self.hosts.len() {
                 if self.hosts[n].up {
                     self.hosts[n].session.handle_timeout(self.now);
                     self.pump(n);
                 }
             }
-            if self.seen.started && !self.seen.over {
+            if self.seen.seating.started() && !self.seen.over {
                 if let Some(row) = self.referee.handle_timeout(self.now) {
                     self.complete(row);
                 }
+            }
+            if let Some(w) = self.seen.seating.handle_timeout(self.now) {
+                self.seen.waited = Some(w);
+                self.stop(false);
             }
         }
         true
@@ -195,6 +251,12 @@ impl MemoryRun {
         self.seen.refused
     }
 
+    /// Why the coordinator gave up waiting (start-up or a tick), if it
+    /// did.
+    pub fn waited(&self) -> Option<&Waited> {
+        self.seen.waited.as_ref()
+    }
+
     /// The coordinator.
     pub fn referee(&self) -> &Coordinator {
         &self.referee
@@ -211,11 +273,13 @@ impl MemoryRun {
             .iter()
             .filter(|h| h.up)
             .filter_map(|h| h.session.poll_timeout());
-        let referee = match self.seen.started && !self.seen.over {
+        let referee = match self.seen.seating.started() && !self.seen.over {
             true => self.referee.poll_timeout(),
             false => None,
         };
-        hosts.chain(referee).min()
+        let seating = self.seen.seating.poll_timeout();
+        let handshakes = self.handshakes.iter().map(|(at, _)| *at);
+        hosts.chain(referee).chain(seating).chain(handshakes).min()
     }
 
     fn declare(&mut self, t: Token, present: bool) {
@@ -223,14 +287,25 @@ impl MemoryRun {
             true => self.tokens.push(t.clone()),
             false => self.tokens.retain(|u| *u != t),
         }
-        self.queue.push_back(Message::Token(t, present));
+        self.push(Message::Token(t, present));
     }
 
-    fn deliver(&mut self, m: Message) {
+    fn push(&mut self, m: Message) {
+        self.queue.push_back((self.sent, m));
+        self.sent += 1;
+    }
+
+    /// Whether host `n` gets message `seq`: it is up and had subscribed
+    /// when it was sent.
+    fn gets(&self, n: usize, seq: u64) -> bool {
+        self.hosts[n].up && self.hosts[n].since <= seq
+    }
+
+    fn deliver(&mut self, seq: u64, m: Message) {
         match m {
             Message::ToPlayers(msg) => {
                 for n in 0..self.hosts.len() {
-                    if self.hosts[n].up {
+                    if self.gets(n, seq) {
                         self.hosts[n].session.handle_message(self.now, msg.clone());
                         self.pump(n);
                     }
@@ -239,7 +314,7 @@ impl MemoryRun {
             Message::ToCoordinator(from, msg) => self.on_report(from, msg),
             Message::Token(t, present) => {
                 for n in 0..self.hosts.len() {
-                    if self.hosts[n].up {
+                    if self.gets(n, seq) {
                         self.token_to_host(n, &t, present);
                     }
                 }
@@ -259,46 +334,44 @@ impl MemoryRun {
         self.pump(n);
     }
 
-    /// The coordinator process's rules for tokens.
+    /// The coordinator's seating says what a token means.
     fn token_to_coordinator(&mut self, t: &Token, present: bool) {
-        let (i, fp) = match t {
-            Token::Alive(i, fp) | Token::Ready(i, fp) => (*i, fp),
+        let (token, i, fp) = match t {
+            Token::Alive(i, fp) => (PlayerToken::Alive, *i, fp),
+            Token::Ready(i, fp) => (PlayerToken::Ready, *i, fp),
             Token::Coordinator(_) => return,
         };
-        if self.seen.over || i.0 as usize >= self.players {
+        if self.seen.over {
             return;
         }
-        if present && *fp != self.fingerprint {
-            self.seen.refused = Some(i);
-            return self.stop(false);
-        }
-        match (t, present, self.seen.started) {
-            (Token::Ready(..), true, false) => {
-                self.seen.ready.insert(i.0);
-                if self.seen.ready.len() == self.players {
-                    self.seen.started = true;
-                    let tick = self.referee.start(self.now).expect("the run starts");
-                    self.send(Inbound::Tick {
-                        k: tick.k,
-                        t: tick.t,
-                    });
-                }
+        let seated = self
+            .seen
+            .seating
+            .handle_token(self.now, token, i, Some(fp.clone()), present);
+        match seated {
+            None | Some(Seated::NotAPlayer) => {}
+            Some(Seated::Refused { player, .. }) => {
+                self.seen.refused = Some(player);
+                self.stop(false);
             }
-            (Token::Ready(..), true, true) => {
+            Some(Seated::Start) => {
+                let tick = self.referee.start(self.now).expect("the run starts");
+                self.send(Inbound::Tick {
+                    k: tick.k,
+                    t: tick.t,
+                });
+            }
+            Some(Seated::Back(i)) => {
                 if let Some(r) = self.referee.handle_player_back(i) {
                     let (k, x) = (r.k, r.x.to_vec());
                     self.send(Inbound::Rejoin { player: i, k, x });
                 }
             }
-            (_, false, false) => {
-                self.seen.ready.remove(&i.0);
-            }
-            (_, false, true) => match self.referee.handle_player_lost(i) {
+            Some(Seated::Lost(i)) => match self.referee.handle_player_lost(i) {
                 Err(_) => self.stop(false),
                 Ok(Some(row)) => self.complete(row),
                 Ok(None) => {}
             },
-            _ => {}
         }
     }
 
@@ -308,14 +381,24 @@ impl MemoryRun {
         }
         let row = match msg {
             Outbound::Report { k, x, .. } => self.referee.handle_report(from, k, &x),
-            Outbound::Diverged { .. } | Outbound::Iterate { .. } => return,
+            Outbound::Diverged { k, s } => {
+                if self.referee.handle_diverged(from, k, s).is_ok() {
+                    self.stop(false);
+                }
+                return;
+            }
+            Outbound::Iterate { .. } => return,
         };
-        if let Ok(Some(row)) = row {
-            self.complete(row);
+        if let Ok(row) = row {
+            self.seen.seating.handle_activity(self.now);
+            if let Some(row) = row {
+                self.complete(row);
+            }
         }
     }
 
     fn complete(&mut self, row: Row) {
+        self.seen.seating.handle_activity(self.now);
         self.rows.push(row);
         match self.referee.next_tick(self.now) {
             Ok(Some(t)) => self.send(Inbound::Tick { k: t.k, t: t.t }),
@@ -328,6 +411,7 @@ impl MemoryRun {
     /// is on (complete when `ok`), then its token goes.
     fn stop(&mut self, ok: bool) {
         self.seen.over = true;
+        self.seen.seating.finish();
         let k = self.referee.current().map(|t| t.k).unwrap_or(0);
         let reason = match ok {
             true => "run complete".to_string(),
@@ -338,7 +422,7 @@ impl MemoryRun {
     }
 
     fn send(&mut self, msg: Inbound) {
-        self.queue.push_back(Message::ToPlayers(msg));
+        self.push(Message::ToPlayers(msg));
     }
 
     /// Does what host `n`'s session says.
@@ -353,7 +437,7 @@ impl MemoryRun {
                         s,
                         x,
                     }),
-                    msg => self.queue.push_back(Message::ToCoordinator(from, msg)),
+                    msg => self.push(Message::ToCoordinator(from, msg)),
                 },
                 HostCommand::DeclareReady { player } => {
                     let fp = self.hosts[n].session.fingerprint().clone();

@@ -964,23 +964,25 @@ impl Player {
     /// One exception: in a fault-tolerant run the coordinator completes
     /// ticks without a player that is lost, and a restarted player is lost
     /// until its rejoin tick, so the run can end while it is still starting
-    /// up or partway through a tick; such a player takes the stop of the
-    /// run's last tick from any tick. A tick it was correcting is then
+    /// up (no tick taken yet) or partway through the last tick. Such a
+    /// player takes the stop of the run's last tick before its first tick,
+    /// and a tick it was correcting when the last tick's stop came is
     /// abandoned, unreported: nothing more goes out. An accepted stop makes
     /// the player leave ([`Leave::Done`] when `ok`, else
     /// [`Leave::Aborted`] with the coordinator's `reason`).
     pub fn handle_stop(&mut self, k: u64, ok: bool, reason: &str) -> Result<(), Rejected> {
         self.within_run(k)?;
-        let the_end = self.tolerant() && k == self.last_tick && self.last_tick < MAX_TICK;
+        let last = self.tolerant() && k == self.last_tick && self.last_tick < MAX_TICK;
+        let starting = matches!(self.phase, Phase::Idle { next: 0, .. });
         if let Some(now) = self.current_tick() {
             if k.saturating_add(1) < now {
                 return Err(Rejected::Stale { k, s: 0 });
             }
-            if k > now.saturating_add(1) && !the_end {
+            if k > now.saturating_add(1) && !(last && starting) {
                 return Err(Rejected::Future { k, s: 0 });
             }
         }
-        if self.tolerant() {
+        if last && !self.left {
             if let Phase::Predicting { k: now, .. } | Phase::Correcting { k: now, .. } = self.phase
             {
                 self.phase = Phase::Idle {

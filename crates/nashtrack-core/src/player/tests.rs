@@ -543,8 +543,8 @@ fn ticks_and_steps_at_the_edges_of_their_types_are_refused() {
 
 /// A restarted player is lost to the coordinator until its rejoin tick,
 /// so a fault-tolerant run can end while it starts up or is partway
-/// through a tick: the stop of the last tick is taken from anywhere, and
-/// the tick in hand is abandoned, unreported (issue #27: the restarted
+/// through the last tick: the stop of the last tick is taken before the
+/// first tick, and the tick in hand is abandoned, unreported (issue #27: the restarted
 /// player exited in the middle of a tick, or cut off by a refused stop).
 #[test]
 fn a_tolerant_player_takes_the_last_ticks_stop_from_any_tick() {
@@ -573,6 +573,19 @@ fn a_tolerant_player_takes_the_last_ticks_stop_from_any_tick() {
     assert_eq!(p0.handle_stop(100, true, ""), Ok(()));
     assert_eq!(p0.next_tick(), Some(100), "tick 100 is not reported");
     assert!(p0.poll_transmit().is_none());
+    // Once it has taken a tick, a far stop is refused, the last tick's
+    // too: only a player still starting up can be that far behind.
+    let (p0, _) = two_players(1);
+    let mut p0 = tolerant(p0);
+    p0.handle_tick(0, 0.0).unwrap();
+    drain(&mut p0);
+    for k in [50, 100] {
+        assert_eq!(
+            p0.handle_stop(k, true, ""),
+            Err(Rejected::Future { k, s: 0 })
+        );
+    }
+    assert_eq!(p0.poll_event(), None);
     // A lockstep player still refuses it.
     let (p0, _) = two_players(1);
     let mut p0 = p0.ending_at(100);

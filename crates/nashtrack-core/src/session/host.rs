@@ -530,6 +530,9 @@ impl HostSession {
             return;
         }
         for seat in seats {
+            if self.over {
+                break;
+            }
             let s = &mut self.seats[seat];
             match (peer, present) {
                 (Peer::Coordinator, true) => s.coordinator_seen = true,
@@ -572,7 +575,10 @@ impl HostSession {
         if self.halted() {
             return;
         }
-        let seats: Vec<usize> = self.seats_on(route).collect();
+        let seats: Vec<usize> = self
+            .seats_on(route)
+            .filter(|&n| !self.seats[n].stopped)
+            .collect();
         for seat in seats {
             self.seats[seat].drops.add(reason);
         }
@@ -592,7 +598,7 @@ impl HostSession {
             }
             return;
         }
-        let late = now.saturating_sub(self.began) > self.startup;
+        let late = now.saturating_sub(self.began) >= self.startup;
         if let Some(s) = self.seats.iter().find(|s| late && !s.ready && !s.stopped) {
             let exit = HostExit::StartupTimeout {
                 player: s.player.id(),
@@ -604,7 +610,7 @@ impl HostSession {
         }
         let lingered = |s: &Seat| {
             s.finished_at
-                .is_some_and(|f| now.saturating_sub(f) > LINGER)
+                .is_some_and(|f| now.saturating_sub(f) >= LINGER)
         };
         if self.seats.iter().all(lingered) {
             // Done, and nobody said stop: leave anyway.
@@ -622,7 +628,10 @@ impl HostSession {
         }
         let idle = self.idle;
         if let Some(s) = self.seats.iter().find(|s| {
-            s.ready && s.finished_at.is_none() && now.saturating_sub(s.last_activity) > idle
+            s.ready
+                && !s.stopped
+                && s.finished_at.is_none()
+                && now.saturating_sub(s.last_activity) >= idle
         }) {
             let exit = HostExit::Idle {
                 player: s.player.id(),

@@ -16,7 +16,11 @@
 //!
 //! - [`host`]: a player process, one or more players (seats) on one
 //!   transport session ([`HostSession`]).
+//! - [`seating`]: the coordinator process's seating ([`Seating`]): the
+//!   start, refusals, losses and returns, its start-up and tick timeouts.
 
 pub mod host;
+pub mod seating;
 
 pub use host::{HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route, SeatOutcome};
+pub use seating::{PlayerToken, Seated, Seating, Waited};

@@ -127,11 +127,12 @@ fn the_same_script_gives_the_same_run() {
         for i in 0..5 {
             run.start_host(&spec, &one(i));
         }
-        run.run_until(|r| r.rows().len() > 5, LIMIT);
+        assert!(run.run_until(|r| r.rows().len() > 5, LIMIT));
         run.crash(3);
-        run.run_until(|r| r.rows().len() > 12, LIMIT);
+        assert!(run.run_until(|r| r.rows().len() > 12, LIMIT));
         run.start_host(&spec, &one(3));
-        run.run_until(MemoryRun::is_over, LIMIT);
+        assert!(run.run_until(MemoryRun::is_over, LIMIT));
+        assert_eq!(run.rows().len(), 31);
         (bits(run.rows()), run.now())
     };
     assert_eq!(go(), go());
@@ -165,14 +166,17 @@ fn a_lost_player_aborts_a_lockstep_run_and_every_host_leaves() {
 
 /// Issue #27: a player restarted as the run ends is lost to the
 /// coordinator until its rejoin tick, so the run can end while it is still
-/// starting up or partway through a tick. It must leave as done, not cut
-/// off or in the middle of a tick (the process then exited 1).
+/// starting up (it has taken no tick: the last ticks went out before it
+/// subscribed) or partway through the last tick. It must leave as done,
+/// not cut off or in the middle of a tick (the process exited 1). One
+/// restarted after the coordinator has gone sees no coordinator and times
+/// its start-up out, as a process does.
 #[test]
 fn a_player_restarted_as_the_run_ends_leaves_as_done() {
     let mut s = settings(30);
     s.policy.on_player_loss = OnLoss::Continue;
     let spec = s.validate().unwrap();
-    for restart_after in [27, 28, 29, 30] {
+    for restart_after in 24..=30 {
         let mut run = MemoryRun::new(&spec).unwrap();
         for i in 0..5 {
             run.start_host(&spec, &one(i));
@@ -180,19 +184,80 @@ fn a_player_restarted_as_the_run_ends_leaves_as_done() {
         assert!(run.run_until(|r| r.rows().len() > 10, LIMIT));
         run.crash(2);
         assert!(run.run_until(|r| r.rows().len() > restart_after, LIMIT));
-        let back = run.start_host(&spec, &one(2));
-        assert!(run.run_until(MemoryRun::is_over, LIMIT));
+        // Its handshake outlasts the rest of the run (ticks take no
+        // virtual time here): it gets the last ticks' messages, not yet
+        // the tokens.
+        let back = run.start_host_slowly(&spec, &one(2), Duration::from_millis(5));
+        assert!(run.run_until(|r| r.exit(back).is_some(), LIMIT));
         assert_eq!(run.rows().len(), 31);
-        let exit = run.exit(back);
-        assert_eq!(
-            exit,
-            Some(&HostExit::Done),
-            "restarted after row {restart_after}"
-        );
+        let exit = run.exit(back).unwrap();
         let out = &run.host(back).outcomes()[0];
+        if restart_after == 30 {
+            assert!(
+                matches!(
+                    exit,
+                    HostExit::StartupTimeout {
+                        coordinator_seen: false,
+                        ..
+                    }
+                ),
+                "{exit:?}"
+            );
+            continue;
+        }
+        assert_eq!(exit, &HostExit::Done, "restarted after row {restart_after}");
         assert!(
             !out.mid_tick,
             "restarted after row {restart_after}: {out:?}"
+        );
+    }
+}
+
+#[test]
+fn a_player_that_never_comes_times_the_start_up_out_on_both_sides() {
+    let spec = settings(10).validate().unwrap();
+    let startup = spec.settings.policy.startup();
+    let mut run = MemoryRun::new(&spec).unwrap();
+    for i in [0, 1, 2, 4] {
+        run.start_host(&spec, &one(i));
+    }
+    assert!(run.run_until(
+        |r| r.waited().is_some() && [0, 1, 2, 3].iter().all(|&n| r.exit(n).is_some()),
+        LIMIT
+    ));
+    assert_eq!(
+        run.waited(),
+        Some(&Waited::Startup {
+            after: startup,
+            missing: vec![2, 3, 4],
+        })
+    );
+    assert!(run.rows().is_empty());
+    // Players 2 and 4, its neighbours, time out naming it; 0 and 1 were
+    // ready and hear the coordinator's abort.
+    for (n, i) in [(2, 2), (3, 4)] {
+        assert_eq!(
+            run.exit(n),
+            Some(&HostExit::StartupTimeout {
+                player: PlayerId(i),
+                after: startup,
+                coordinator_seen: true,
+                missing: vec![3],
+            }),
+            "host {n}"
+        );
+    }
+    for n in [0, 1] {
+        assert!(
+            matches!(
+                run.exit(n),
+                Some(HostExit::Left {
+                    why: Leave::Aborted { .. },
+                    ..
+                })
+            ),
+            "host {n}: {:?}",
+            run.exit(n)
         );
     }
 }

@@ -147,9 +147,9 @@ fn start_up_times_out_naming_what_was_missing() {
         true,
     );
     assert_eq!(h.poll_timeout(), Some(startup));
+    h.handle_timeout(startup - Duration::from_millis(1));
+    assert!(drain(&mut h).is_empty(), "not yet at the timeout");
     h.handle_timeout(startup);
-    assert!(drain(&mut h).is_empty(), "at the timeout, not yet past it");
-    h.handle_timeout(startup + S);
     assert_eq!(
         exits(&drain(&mut h)),
         [&HostExit::StartupTimeout {
@@ -212,9 +212,9 @@ fn the_coordinators_stop_ends_the_host_well_and_so_does_lingering_without_one() 
     let mut h = ready_host(&spec, &[0, 1, 2, 3, 4]);
     let end = finish(&mut h, &spec);
     assert_eq!(h.poll_timeout(), Some(end + LINGER));
-    h.handle_timeout(end + LINGER);
+    h.handle_timeout(end + LINGER - Duration::from_millis(1));
     assert!(exits(&drain(&mut h)).is_empty());
-    h.handle_timeout(end + LINGER + S);
+    h.handle_timeout(end + LINGER);
     assert_eq!(exits(&drain(&mut h)), [&HostExit::Done]);
 
     let mut h = ready_host(&spec, &[0, 1, 2, 3, 4]);
