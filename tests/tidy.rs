@@ -194,7 +194,8 @@ fn no_function_is_over_150_lines() {
 /// hand the core what they see (samples, liveliness, the clock) and
 /// publish what it says; the fault policy (step and report deadlines,
 /// the loss policy, who is lost, forced ticks, catch-ups) is the
-/// core's, reached only through these calls.
+/// core's, reached only through these calls; so are the coordinator's
+/// seating (who is ready, the start, its timeouts) and pacing.
 #[test]
 fn the_net_crate_makes_no_fault_policy_decision_of_its_own() {
     let dir = workspace().join("crates/nashtrack-net/src");
@@ -217,6 +218,11 @@ fn the_net_crate_makes_no_fault_policy_decision_of_its_own() {
         "gone",
         "catch_up",
         "next_tick() == Some",
+        // The session's: readiness, the start, timeouts, pacing.
+        "ready.insert(",
+        "last_activity.elapsed",
+        ".elapsed() > policy",
+        "mul_f64(",
     ] {
         assert!(
             !code.contains(decision),

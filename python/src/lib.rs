@@ -627,7 +627,10 @@ fn run_player(
         };
         rt.block_on(async {
             let shutdown = stop();
-            let r = nashtrack_net::player::run_player(&session, &spec, me, &opts, shutdown).await;
+            let player = spec
+                .player_spec(me)
+                .ok_or_else(|| anyhow::anyhow!("invalid `id`: {me} is no player of the run"))?;
+            let r = nashtrack_net::player::run_player(&session, player, &opts, shutdown).await;
             let _ = session.close().await;
             Ok(r?)
         })

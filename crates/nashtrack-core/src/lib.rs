@@ -64,4 +64,4 @@ pub use ids::{PlayerId, Shape};
 pub use nalgebra::DMatrix;
 pub use player::{Correction, Leave, Player, PlayerEvent, Rejected, Transmit};
 pub use runfile::RunFile;
-pub use settings::{ConfigError, RunSpec, Settings};
+pub use settings::{ConfigError, PlayerSpec, RunSpec, Settings};

@@ -510,6 +510,30 @@ impl RunSpec {
         spec
     }
 
+    /// What the process of player `i` holds ([`PlayerSpec`]): the public
+    /// settings, the fingerprint every process compares, and the player
+    /// built from only its own cost (a game file's other costs are dropped
+    /// first). `None` when `i` is no player of the run.
+    pub fn player_spec(&self, i: PlayerId) -> Option<PlayerSpec> {
+        if i.0 as usize >= self.settings.players {
+            return None;
+        }
+        let own = self.for_player(i);
+        let live = match own.game.inputs_live() {
+            true => Some(own.game.inputs_of(i))
+                .filter(|w| !w.is_empty())
+                .map(|w| (own.game.clone(), w, own.game.input_names().len())),
+            false => None,
+        };
+        Some(PlayerSpec {
+            settings: self.settings.clone(),
+            fingerprint: crate::fingerprint::Fingerprint::of_spec(self),
+            iterate_len: self.iterate_len(),
+            player: own.player(i),
+            live,
+        })
+    }
+
     /// Runs `predictor` instead of the settings' one.
     pub fn with_predictor(mut self, predictor: CustomPredictor) -> RunSpec {
         self.custom_predictor = Some(predictor);
@@ -548,6 +572,54 @@ impl RunSpec {
     /// All players' ids.
     pub fn ids(&self) -> impl Iterator<Item = PlayerId> {
         (0..self.settings.players as u32).map(PlayerId)
+    }
+}
+
+/// A game with live inputs that a player reads: the game (whose inputs
+/// the player's cost shares), which inputs, and how many there are in
+/// all.
+pub type LiveInputs = (Arc<dyn Game>, Vec<usize>, usize);
+
+/// What a player process holds of a run for one of its players
+/// ([`RunSpec::player_spec`]): the public settings, the fingerprint
+/// every process compares, and the player itself, built from its own cost
+/// only. There is no game here to ask for another player's cost.
+#[derive(Debug)]
+pub struct PlayerSpec {
+    settings: Settings,
+    fingerprint: crate::fingerprint::Fingerprint,
+    iterate_len: usize,
+    player: Player,
+    /// The player's live inputs, if its cost reads any: the handle that
+    /// sets their values (the game is the player's restriction).
+    live: Option<LiveInputs>,
+}
+
+impl PlayerSpec {
+    /// The player's id.
+    pub fn id(&self) -> PlayerId {
+        self.player.id()
+    }
+
+    /// The run's settings (public: every process holds the same).
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// What every process's tokens carry.
+    pub fn fingerprint(&self) -> &crate::fingerprint::Fingerprint {
+        &self.fingerprint
+    }
+
+    /// Entries of one correction iterate on the wire
+    /// ([`RunSpec::iterate_len`]).
+    pub fn iterate_len(&self) -> usize {
+        self.iterate_len
+    }
+
+    /// The player, and its live inputs' handle, to drive.
+    pub fn into_player(self) -> (Player, Option<LiveInputs>) {
+        (self.player, self.live)
     }
 }
 

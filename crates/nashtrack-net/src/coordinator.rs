@@ -9,7 +9,7 @@
 
 use nashtrack_core::drops::DropReason;
 use nashtrack_core::fingerprint::Fingerprint;
-use nashtrack_core::session::{PlayerToken, Seated, Seating, Waited};
+use nashtrack_core::session::{Pacing, PlayerToken, Seated, Seating, Waited};
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -89,11 +89,10 @@ struct Driver {
     referee: Coordinator,
     /// Who is ready, the start, losses and returns, the waits.
     seating: Seating,
-    /// When tick 0 went out (real-time pacing counts from it).
-    started: Option<Instant>,
+    /// When ticks go out (from tick 0 on: `started_at`), and which
+    /// deadlines are missed.
+    pacing: Pacing,
     stopped: bool,
-    realtime: bool,
-    h: Duration,
     out: CoordinatorOutcome,
     /// When a tick last completed, and when the supervisor last ran: what
     /// the stall watchdog reports ([`watchdog`]).
@@ -343,7 +342,7 @@ impl Driver {
     /// The supervisor's clock tick: the core decides whether a tick's
     /// report deadline has passed.
     fn on_timer(&mut self) {
-        if self.stopped || self.started.is_none() {
+        if self.stopped || self.pacing.started_at().is_none() {
             return;
         }
         if let Some(row) = self.referee.handle_timeout(self.epoch.elapsed()) {
@@ -369,10 +368,8 @@ impl Driver {
         self.out.rows += 1;
         self.last_row = Instant::now();
         self.out.latency.add(self.tick_sent.elapsed());
-        if let Some(t0) = self.started {
-            if self.realtime && Instant::now() > t0 + self.h.mul_f64((row.k + 1) as f64) {
-                self.out.missed_deadlines.push(row.k);
-            }
+        if self.pacing.missed(row.k, self.epoch.elapsed()) {
+            self.out.missed_deadlines.push(row.k);
         }
         // Rows wait for the supervisor's next poll: waking it once per tick
         // would cost a thread hand-off on the critical path. So do their
@@ -406,14 +403,8 @@ impl Driver {
     /// When tick `k` goes out: in real time its instant (for the ticker)
     /// and the later of that and now; in lockstep, now.
     fn due(&self, k: u64) -> (Option<Instant>, Instant) {
-        let now = Instant::now();
-        match (&self.ticker, self.started) {
-            (Some(_), Some(t0)) => {
-                let at = t0 + self.h.mul_f64(k as f64);
-                (Some(at), at.max(now))
-            }
-            _ => (None, now),
-        }
+        let (at, sent) = self.pacing.due(k, self.epoch.elapsed());
+        (at.map(|at| self.epoch + at), self.epoch + sent)
     }
 
     /// Publishes tick `t` now (lockstep) or hands it to the ticker for its
@@ -578,7 +569,7 @@ impl Watch {
         }
         let status = RunStatus {
             ready: d.seating.ready().len() as u32,
-            started: d.started.is_some(),
+            started: d.pacing.started_at().is_some(),
             rows: d.out.rows,
             missed_deadlines: d.out.missed_deadlines.len() as u64,
             degraded_ticks: d.referee.degraded_ticks().len() as u64,
@@ -698,16 +689,9 @@ pub async fn run_coordinator(
             .with_loss_policy(policy.loss())
             .with_strategies(opts.trace_strategies)
             .with_repeats(Some(policy.repeat())),
-        seating: Seating::new(
-            players,
-            fingerprint.clone(),
-            (policy.startup(), policy.tick()),
-            Duration::ZERO,
-        ),
-        started: None,
+        seating: Seating::of(spec, Duration::ZERO),
+        pacing: Pacing::new(spec.settings.h, policy.realtime),
         stopped: false,
-        realtime: policy.realtime,
-        h: Duration::from_secs_f64(spec.settings.h),
         out: CoordinatorOutcome {
             player_drops: vec![Drops::default(); players],
             ..Default::default()
@@ -794,7 +778,10 @@ pub async fn run_coordinator(
         watch.publish(&mut d);
         let k = d.referee.current().map(|t| t.k).unwrap_or(0);
         let mut out = std::mem::take(&mut d.out);
-        out.elapsed = d.started.map(|t| t.elapsed()).unwrap_or_default();
+        out.elapsed = match d.pacing.started_at() {
+            Some(t0) => d.epoch.elapsed().saturating_sub(t0),
+            None => Duration::ZERO,
+        };
         out.degraded_ticks = d.referee.degraded_ticks().to_vec();
         out.absences = d.referee.absences().to_vec();
         out.repeated_ticks = d.referee.repeated_ticks();
@@ -856,7 +843,9 @@ fn watchdog(
                 _ => 0,
             };
             let report = match state {
-                Ok(d) if d.started.is_none() || d.last_row.elapsed() < QUIET => continue,
+                Ok(d) if d.pacing.started_at().is_none() || d.last_row.elapsed() < QUIET => {
+                    continue
+                }
                 Ok(d) => {
                     let waiting: Vec<u32> = d.referee.waiting_for().map(|p| p.0).collect();
                     let lost: Vec<u32> = d.referee.lost().map(|p| p.0).collect();
@@ -913,8 +902,8 @@ async fn supervise(
                     d.sample_inputs();
                     match d.referee.start(now) {
                         Ok(t) => {
-                            d.started = Some(Instant::now());
                             let now = d.epoch.elapsed();
+                            d.pacing.start(now);
                             d.seating.handle_activity(now);
                             let (at, sent) = d.due(0);
                             d.send_tick(t, at, sent);

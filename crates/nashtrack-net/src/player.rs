@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 use nashtrack_core::drops::DropReason;
 use nashtrack_core::fingerprint::Fingerprint;
 use nashtrack_core::session::{HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route};
-use nashtrack_core::{Leave, PlayerEvent, PlayerId, RunSpec};
+use nashtrack_core::{Leave, PlayerEvent, PlayerId, PlayerSpec};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
@@ -300,37 +300,40 @@ fn exit_error(exit: HostExit, mine: &Fingerprint) -> Result<(), NetError> {
     })
 }
 
-/// Runs player `id` of `spec` on `session` until the coordinator stops the
-/// run, the coordinator disappears, a timeout passes or `shutdown` fires.
+/// Runs `player` (made by `RunSpec::player_spec`: it holds only its
+/// own cost) on `session` until the coordinator stops the run, the
+/// coordinator disappears, a timeout passes or `shutdown` fires.
 pub async fn run_player(
     session: &zenoh::Session,
-    spec: &RunSpec,
-    id: PlayerId,
+    player: PlayerSpec,
     opts: &PlayerOptions,
     shutdown: impl Future<Output = ()>,
 ) -> crate::NetResult<PlayerOutcome> {
-    let mut all = run_host(session, spec, &[id], opts, shutdown).await?;
+    let id = player.id();
+    let mut all = run_host(session, vec![player], opts, shutdown).await?;
     all.pop()
         .ok_or_else(|| crate::error::invalid!("{id}: the host returned no outcome"))
 }
 
-/// Runs the players `ids` of `spec` on one `session` (a host; `run_player`
-/// is a host of one), each its own state machine with its own keys and
+/// Runs `players` (each made by `RunSpec::player_spec`) on one `session`
+/// (a host; `run_player` is a host of one), each its own state machine
+/// with its own keys and
 /// liveliness tokens, until the host's session is over, a publication
 /// fails, or `shutdown` fires. A failure of one ends the host: its players
 /// go together, and in a fault-tolerant run come back together when it is
-/// restarted. Returns each player's outcome, in the order of `ids`.
+/// restarted. Returns each player's outcome, in the order given.
 pub async fn run_host(
     session: &zenoh::Session,
-    spec: &RunSpec,
-    ids: &[PlayerId],
+    players: Vec<PlayerSpec>,
     opts: &PlayerOptions,
     shutdown: impl Future<Output = ()>,
 ) -> crate::NetResult<Vec<PlayerOutcome>> {
+    let ids: Vec<PlayerId> = players.iter().map(PlayerSpec::id).collect();
+    let ids = &ids[..];
     let clock = Clock(Instant::now());
-    let host =
-        HostSession::new(spec, ids, clock.now()).map_err(|e| crate::error::invalid!("{e}"))?;
+    let host = HostSession::new(players, clock.now()).map_err(|e| crate::error::invalid!("{e}"))?;
     let keys = Keys::new(opts.run);
+    let len = host.iterate_len();
     let fingerprint = host.fingerprint().clone();
     let remote = host.remote_neighbours();
     let own_ticks: Vec<String> = host.live_seats().map(|i| keys.tick_for(i.0)).collect();
@@ -350,7 +353,7 @@ pub async fn run_host(
         session: host,
         keys: keys.clone(),
         run: opts.run,
-        len: spec.iterate_len(),
+        len,
         clock,
         pubs,
         stopped: false,

@@ -64,10 +64,16 @@ pub fn player(
     zenoh: &ZenohOptions,
     opts: &PlayerOptions,
 ) -> crate::NetResult<PlayerOutcome> {
-    let spec = spec.for_player(id);
+    let Some(player) = spec.player_spec(id) else {
+        crate::error::bail!(
+            "invalid `id`: must be in 0..{}, got {}",
+            spec.settings.players,
+            id.0
+        );
+    };
     runtime(Some(crate::ZENOH_RUNTIME))?.block_on(async {
         let session = crate::open(zenoh).await?;
-        let result = run_player(&session, &spec, id, opts, shutdown_signal()).await;
+        let result = run_player(&session, player, opts, shutdown_signal()).await;
         let _ = session.close().await;
         result
     })

@@ -86,13 +86,7 @@ impl MemoryRun {
     /// The coordinator of `spec`, its token up, and no player yet.
     pub fn new(spec: &RunSpec) -> Result<MemoryRun, nashtrack_core::CoordinatorError> {
         let fingerprint = Fingerprint::of_spec(spec);
-        let policy = &spec.settings.policy;
-        let seating = Seating::new(
-            spec.game.shape().players,
-            fingerprint.clone(),
-            (policy.startup(), policy.tick()),
-            Duration::ZERO,
-        );
+        let seating = Seating::of(spec, Duration::ZERO);
         let mut run = MemoryRun {
             referee: spec
                 .coordinator()?
@@ -133,7 +127,8 @@ impl MemoryRun {
         ids: &[PlayerId],
         handshake: Duration,
     ) -> usize {
-        let session = HostSession::new(spec, ids, self.now).expect("valid seats");
+        let players = ids.iter().map(|&i| spec.player_spec(i).expect("a player"));
+        let session = HostSession::new(players.collect(), self.now).expect("valid seats");
         let fp = session.fingerprint().clone();
         self.hosts.push(Host {
             ids: ids.to_vec(),

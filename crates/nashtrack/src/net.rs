@@ -29,7 +29,7 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
     }
     // A player process keeps only its own cost (a game file's others are
     // dropped once the whole file has been validated).
-    players(&spec.for_player(PlayerId(id)), &[PlayerId(id)], net)
+    players(&spec, &[PlayerId(id)], net)
 }
 
 /// `nashtrack host --ids ...`: several players over one session.
@@ -54,7 +54,9 @@ fn players(spec: &RunSpec, ids: &[PlayerId], net: &NetArgs) -> anyhow::Result<()
         let session =
             nashtrack_net::open(&net.zenoh(spec.settings.players, spec.settings.policy.startup()))
                 .await?;
-        let result = run_host(&session, spec, ids, &opts, shutdown_signal()).await;
+        // Each keeps only its own cost (`RunSpec::player_spec`).
+        let seats = ids.iter().filter_map(|&i| spec.player_spec(i)).collect();
+        let result = run_host(&session, seats, &opts, shutdown_signal()).await;
         let _ = session.close().await;
         for (id, o) in ids.iter().zip(&result?) {
             tracing::info!(

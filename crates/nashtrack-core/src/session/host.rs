@@ -29,15 +29,14 @@
 //!   theirs.
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
-use std::sync::Arc;
 use std::time::Duration;
 
 use crate::drops::{DropReason, Drops};
 use crate::fingerprint::Fingerprint;
-use crate::game::Game;
 use crate::player::{Leave, Player, PlayerEvent, Transmit};
 use crate::policy::{LINGER, MISMATCH_GRACE};
-use crate::{PlayerId, RunSpec};
+use crate::settings::{LiveInputs, PlayerSpec};
+use crate::PlayerId;
 
 /// Another process of the run, as its token names it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -262,10 +261,6 @@ pub struct SeatOutcome {
     pub drops: Drops,
 }
 
-/// A game with live inputs that a seat reads: the game (whose inputs the
-/// seat's cost shares), which inputs, and how many there are in all.
-type LiveInputs = (Arc<dyn Game>, Vec<usize>, usize);
-
 #[derive(Debug)]
 struct Seat {
     player: Player,
@@ -347,6 +342,7 @@ pub struct HostSession {
     /// Player id to seat.
     by_id: BTreeMap<u32, usize>,
     fingerprint: Fingerprint,
+    iterate_len: usize,
     startup: Duration,
     idle: Duration,
     /// When the session began, on the driver's clock.
@@ -360,46 +356,39 @@ pub struct HostSession {
 /// Why a host cannot be made.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 pub enum SeatsError {
-    /// No ids, or one twice.
+    /// No players, or one twice.
     #[error("invalid `ids`: {0:?} must be distinct, and at least one")]
     NotDistinct(Vec<u32>),
-    /// An id that is no player of the run.
-    #[error("invalid `ids`: {id} is no player of a run of {players}")]
-    NoSuchPlayer {
-        /// The id.
-        id: u32,
-        /// How many players the run has.
-        players: usize,
-    },
+    /// Players of runs with other settings.
+    #[error("the players of one host must share their run's settings: {0} and {1} do not")]
+    OtherSettings(PlayerId, PlayerId),
 }
 
 impl HostSession {
-    /// The host of players `ids` of `spec`, begun at `now` on the
-    /// driver's clock. Its players are fault tolerant and resend as the
-    /// run policy says (docs/reliability.md).
-    pub fn new(spec: &RunSpec, ids: &[PlayerId], now: Duration) -> Result<HostSession, SeatsError> {
-        let set: BTreeSet<u32> = ids.iter().map(|i| i.0).collect();
-        if set.len() != ids.len() || ids.is_empty() {
-            return Err(SeatsError::NotDistinct(ids.iter().map(|i| i.0).collect()));
+    /// The host of `players` (each made by
+    /// [`crate::RunSpec::player_spec`]), begun at `now` on the driver's
+    /// clock. Its players are fault tolerant and resend as the run policy
+    /// says (docs/reliability.md).
+    pub fn new(players: Vec<PlayerSpec>, now: Duration) -> Result<HostSession, SeatsError> {
+        let ids: Vec<u32> = players.iter().map(|p| p.id().0).collect();
+        let set: BTreeSet<u32> = ids.iter().copied().collect();
+        let Some(first) = players.first().filter(|_| set.len() == ids.len()) else {
+            return Err(SeatsError::NotDistinct(ids));
+        };
+        if let Some(odd) = players
+            .iter()
+            .find(|p| p.fingerprint() != first.fingerprint())
+        {
+            return Err(SeatsError::OtherSettings(first.id(), odd.id()));
         }
-        let players = spec.game.shape().players;
-        if let Some(&id) = set.iter().find(|&&i| i as usize >= players) {
-            return Err(SeatsError::NoSuchPlayer { id, players });
-        }
-        let policy = &spec.settings.policy;
-        let seats = ids.iter().map(|&id| {
-            let player = spec
-                .player(id)
-                .fault_tolerant(policy.step_deadline())
-                .resending();
+        let policy = first.settings().policy;
+        let fingerprint = first.fingerprint().clone();
+        let iterate_len = first.iterate_len();
+        let seats = players.into_iter().map(|p| {
+            let (player, live) = p.into_player();
+            let player = player.fault_tolerant(policy.step_deadline()).resending();
             let neighbours: BTreeSet<u32> = player.neighbours().map(|j| j.0).collect();
             let local: BTreeSet<u32> = neighbours.intersection(&set).copied().collect();
-            let live = match spec.game.inputs_live() {
-                true => Some(spec.game.inputs_of(id))
-                    .filter(|w| !w.is_empty())
-                    .map(|w| (spec.game.clone(), w, spec.game.input_names().len())),
-                false => None,
-            };
             Seat {
                 player,
                 seen: local.clone(),
@@ -418,8 +407,9 @@ impl HostSession {
         });
         Ok(HostSession {
             seats: seats.collect(),
-            by_id: ids.iter().enumerate().map(|(n, i)| (i.0, n)).collect(),
-            fingerprint: Fingerprint::of_spec(spec),
+            by_id: ids.iter().enumerate().map(|(n, &i)| (i, n)).collect(),
+            fingerprint,
+            iterate_len,
             startup: policy.startup(),
             idle: policy.idle(),
             began: now,
@@ -427,6 +417,11 @@ impl HostSession {
             refusing: None,
             over: false,
         })
+    }
+
+    /// Entries of one correction iterate on the wire.
+    pub fn iterate_len(&self) -> usize {
+        self.iterate_len
     }
 
     /// What every token of this run must carry.

@@ -17,10 +17,14 @@
 //! - [`host`]: a player process, one or more players (seats) on one
 //!   transport session ([`HostSession`]).
 //! - [`seating`]: the coordinator process's seating ([`Seating`]): the
-//!   start, refusals, losses and returns, its start-up and tick timeouts.
+//!   start, refusals, losses and returns, its start-up and tick timeouts;
+//!   [`pacing`]: when its ticks go out, and which deadlines are missed
+//!   ([`Pacing`]).
 
 pub mod host;
+pub mod pacing;
 pub mod seating;
 
 pub use host::{HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route, SeatOutcome};
+pub use pacing::Pacing;
 pub use seating::{PlayerToken, Seated, Seating, Waited};

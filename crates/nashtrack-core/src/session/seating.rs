@@ -95,6 +95,18 @@ impl Seating {
         }
     }
 
+    /// The seating of `spec`'s run (its players, fingerprint and
+    /// policy), begun at `now`.
+    pub fn of(spec: &crate::RunSpec, now: Duration) -> Seating {
+        let policy = &spec.settings.policy;
+        Seating::new(
+            spec.settings.players,
+            Fingerprint::of_spec(spec),
+            (policy.startup(), policy.tick()),
+            now,
+        )
+    }
+
     /// What every token of this run must carry.
     pub fn fingerprint(&self) -> &Fingerprint {
         &self.fingerprint

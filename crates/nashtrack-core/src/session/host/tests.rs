@@ -1,5 +1,5 @@
 use super::*;
-use crate::settings::Settings;
+use crate::settings::{RunSpec, Settings};
 
 const S: Duration = Duration::from_secs(1);
 
@@ -9,8 +9,10 @@ fn spec() -> RunSpec {
     s.validate().unwrap()
 }
 
-fn ids(v: &[u32]) -> Vec<PlayerId> {
-    v.iter().map(|&i| PlayerId(i)).collect()
+/// A host of players `v` of `spec`.
+fn new_host(spec: &RunSpec, v: &[u32], now: Duration) -> Result<HostSession, SeatsError> {
+    let players = v.iter().map(|&i| spec.player_spec(PlayerId(i)).unwrap());
+    HostSession::new(players.collect(), now)
 }
 
 fn drain(h: &mut HostSession) -> Vec<HostCommand> {
@@ -20,7 +22,7 @@ fn drain(h: &mut HostSession) -> Vec<HostCommand> {
 /// A host of `seats` with the coordinator and every outside neighbour
 /// seen, at time 0.
 fn ready_host(spec: &RunSpec, seats: &[u32]) -> HostSession {
-    let mut h = HostSession::new(spec, &ids(seats), Duration::ZERO).unwrap();
+    let mut h = new_host(spec, seats, Duration::ZERO).unwrap();
     let fp = Some(h.fingerprint().clone());
     h.handle_token(Duration::ZERO, Peer::Coordinator, fp.clone(), true);
     for j in h.remote_neighbours() {
@@ -41,7 +43,7 @@ fn exits(c: &[HostCommand]) -> Vec<&HostExit> {
 #[test]
 fn a_seat_is_ready_once_the_coordinator_and_its_outside_neighbours_are_seen() {
     let spec = spec();
-    let mut h = HostSession::new(&spec, &ids(&[0]), Duration::ZERO).unwrap();
+    let mut h = new_host(&spec, &[0], Duration::ZERO).unwrap();
     assert_eq!(h.remote_neighbours(), [1, 4].into());
     let fp = Some(h.fingerprint().clone());
     h.handle_token(S, Peer::Player(PlayerId(1)), fp.clone(), true);
@@ -94,7 +96,7 @@ fn another_fingerprint_refuses_the_run_after_the_grace_naming_both() {
     other.ticks = 3;
     other.policy.on_player_loss = crate::policy::OnLoss::Continue;
     let theirs = Fingerprint::of(&other);
-    let mut h = HostSession::new(&spec, &ids(&[2]), Duration::ZERO).unwrap();
+    let mut h = new_host(&spec, &[2], Duration::ZERO).unwrap();
     h.handle_token(S, Peer::Player(PlayerId(3)), Some(theirs.clone()), true);
     // Nothing is taken in while the refusal waits out its grace.
     h.handle_token(S, Peer::Coordinator, Some(h.fingerprint().clone()), true);
@@ -122,7 +124,7 @@ fn another_fingerprint_refuses_the_run_after_the_grace_naming_both() {
 #[test]
 fn an_unreadable_fingerprint_is_refused_too() {
     let spec = spec();
-    let mut h = HostSession::new(&spec, &ids(&[2]), Duration::ZERO).unwrap();
+    let mut h = new_host(&spec, &[2], Duration::ZERO).unwrap();
     h.handle_token(S, Peer::Coordinator, None, true);
     h.handle_timeout(S + MISMATCH_GRACE);
     assert!(matches!(
@@ -139,7 +141,7 @@ fn an_unreadable_fingerprint_is_refused_too() {
 fn start_up_times_out_naming_what_was_missing() {
     let spec = spec();
     let startup = spec.settings.policy.startup();
-    let mut h = HostSession::new(&spec, &ids(&[0]), Duration::ZERO).unwrap();
+    let mut h = new_host(&spec, &[0], Duration::ZERO).unwrap();
     h.handle_token(
         S,
         Peer::Player(PlayerId(4)),
@@ -267,15 +269,23 @@ fn a_message_the_driver_dropped_counts_at_the_seats_its_route_concerns() {
 fn bad_seats_are_refused() {
     let spec = spec();
     assert!(matches!(
-        HostSession::new(&spec, &ids(&[1, 1]), Duration::ZERO),
+        new_host(&spec, &[1, 1], Duration::ZERO),
         Err(SeatsError::NotDistinct(_))
     ));
     assert!(matches!(
-        HostSession::new(&spec, &[], Duration::ZERO),
+        HostSession::new(Vec::new(), Duration::ZERO),
         Err(SeatsError::NotDistinct(_))
     ));
+    assert!(spec.player_spec(PlayerId(5)).is_none());
+    let mut other = Settings::paper();
+    other.ticks = 4;
+    let other = other.validate().unwrap();
+    let mixed = vec![
+        spec.player_spec(PlayerId(0)).unwrap(),
+        other.player_spec(PlayerId(1)).unwrap(),
+    ];
     assert_eq!(
-        HostSession::new(&spec, &ids(&[7]), Duration::ZERO).unwrap_err(),
-        SeatsError::NoSuchPlayer { id: 7, players: 5 }
+        HostSession::new(mixed, Duration::ZERO).unwrap_err(),
+        SeatsError::OtherSettings(PlayerId(0), PlayerId(1))
     );
 }
