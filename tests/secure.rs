@@ -387,7 +387,7 @@ fn secure_runs_over_quic_are_encrypted_and_refuse_other_cas() {
     }
     .validate()
     .unwrap();
-    let x0 = spec.game.initial_estimate(nashtrack_core::PlayerId(0), 0);
+    let x0 = spec.game().initial_estimate(nashtrack_core::PlayerId(0), 0);
     let needle: Vec<u8> = x0.iter().flat_map(|v| v.to_le_bytes()).collect();
 
     let mut seen = Vec::new();

@@ -220,8 +220,8 @@ fn sim<'py>(
     trace_strategies: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
     let spec = spec_of(config.as_deref(), fields, game, &RunFile::default())?;
-    let ticks = spec.settings.ticks;
-    let shape = spec.game.shape();
+    let ticks = spec.settings().ticks;
+    let shape = spec.game().shape();
     let (rows, summary) = py.detach(|| {
         let mut sim = Simulation::new(&spec)
             .map_err(run_error)?
@@ -258,12 +258,12 @@ fn sim<'py>(
     d.set_item("t", column(|r| r.t))?;
     d.set_item("tracking_error", column(|r| r.tracking_error))?;
     d.set_item("consensus_error", column(|r| r.consensus_error))?;
-    match spec.game.constraints().is_some() {
+    match spec.game().constraints().is_some() {
         true => d.set_item("violation", column(|r| r.violation.unwrap_or(f64::NAN)))?,
         false => d.set_item("violation", py.None())?,
     }
     d.set_item("summary", summary.to_dict(py)?)?;
-    d.set_item("description", spec.game.describe())?;
+    d.set_item("description", spec.game().describe())?;
     if trace_strategies {
         // Each row's `strategies`: x*(t_k) (N d entries), then the own blocks.
         let half = shape.len();
@@ -297,7 +297,7 @@ fn theory<'py>(
         .detach(|| nashtrack_core::theory::analyse(&spec))
         .map_err(run_error)?;
     let d = PyDict::new(py);
-    d.set_item("game", spec.game.describe())?;
+    d.set_item("game", spec.game().describe())?;
     d.set_item("players", t.players)?;
     d.set_item("constants_exact", t.constants_exact)?;
     d.set_item("mu", t.mu)?;
@@ -564,7 +564,7 @@ fn run_player(
         ..RunFile::default()
     };
     let spec = spec_of(config.as_deref(), fields, game, &keywords)?;
-    let players = spec.settings.players;
+    let players = spec.settings().players;
     if id as usize >= players {
         return Err(value_error(format!(
             "invalid `id`: must be in 0..{players}, got {id}"
@@ -576,21 +576,26 @@ fn run_player(
         connect,
         listen,
         config_file: zenoh_config.map(Into::into),
-        connect_timeout_ms: Some(spec.settings.policy.startup().as_millis() as u64),
+        connect_timeout_ms: Some(spec.settings().policy.startup().as_millis() as u64),
         ..nashtrack_net::ZenohOptions::default()
     };
     let me = PlayerId(id);
-    let mut spec = spec.for_player(me);
+    let spec = spec.for_player(me);
     let failed = Arc::new(Mutex::new(None));
-    spec.game = Arc::new(PyGame {
-        inner: spec.game.clone(),
-        cost: Mutex::new(Some(PyCost {
-            f: Arc::new(gradient),
-            failed: failed.clone(),
-            d: spec.settings.dim,
-        })),
-        id: me,
-    });
+    let d = spec.settings().dim;
+    let spec = spec
+        .wrap_game(|inner| {
+            Arc::new(PyGame {
+                inner,
+                cost: Mutex::new(Some(PyCost {
+                    f: Arc::new(gradient),
+                    failed: failed.clone(),
+                    d,
+                })),
+                id: me,
+            })
+        })
+        .ok_or_else(|| run_error("the Python game changed the game's shape".to_string()))?;
     let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
     let result = py.detach(|| {
         let rt = nashtrack_net::process::runtime(Some(nashtrack_net::ZENOH_RUNTIME))?;

@@ -430,16 +430,16 @@ impl From<GraphError> for ConfigError {
 #[derive(Clone, Debug)]
 pub struct RunSpec {
     /// The validated settings.
-    pub settings: Settings,
+    pub(crate) settings: Settings,
     /// The game (the referee's whole game; a player process holds its restriction).
-    pub game: Arc<dyn Game>,
+    pub(crate) game: Arc<dyn Game>,
     /// The communication graph.
-    pub graph: Graph,
+    pub(crate) graph: Graph,
     /// The description of a game of your own ([`Settings::validate_with`]),
     /// which every process of a run must agree on.
-    pub custom_game: Option<String>,
+    pub(crate) custom_game: Option<String>,
     /// A predictor of your own ([`RunSpec::with_predictor`]).
-    pub custom_predictor: Option<CustomPredictor>,
+    pub(crate) custom_predictor: Option<CustomPredictor>,
 }
 
 /// How a player's builds its predictor.
@@ -468,6 +468,45 @@ impl std::fmt::Debug for CustomPredictor {
 }
 
 impl RunSpec {
+    /// The validated settings (read only: a spec is made by
+    /// [`Settings::validate`], and what was checked stays true).
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// The game (the referee's whole game).
+    pub fn game(&self) -> &Arc<dyn Game> {
+        &self.game
+    }
+
+    /// The communication graph.
+    pub fn graph(&self) -> &Graph {
+        &self.graph
+    }
+
+    /// The description of a game of your own, if it is one.
+    pub fn custom_game(&self) -> Option<&str> {
+        self.custom_game.as_deref()
+    }
+
+    /// A predictor of your own, if one runs.
+    pub fn custom_predictor(&self) -> Option<&CustomPredictor> {
+        self.custom_predictor.as_ref()
+    }
+
+    /// The same run with the game wrapped by `wrap` (a game of the same
+    /// shape that changes what some costs compute: a frozen game, a
+    /// gradient from Python). Refused (`None`) when the wrapper's shape
+    /// differs, which validation could not have allowed.
+    pub fn wrap_game(
+        mut self,
+        wrap: impl FnOnce(Arc<dyn Game>) -> Arc<dyn Game>,
+    ) -> Option<RunSpec> {
+        let shape = self.game.shape();
+        self.game = wrap(self.game.clone());
+        (self.game.shape() == shape).then_some(self)
+    }
+
     /// Player `i`, holding only its own cost and initial estimate.
     pub fn player(&self, i: PlayerId) -> Player {
         let s = &self.settings;

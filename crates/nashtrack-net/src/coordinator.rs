@@ -476,8 +476,8 @@ impl Watch {
                 .congestion_control(CongestionControl::Drop)
                 .priority(zenoh::qos::Priority::DataLow)
         };
-        let s = &spec.settings;
-        let shape = spec.game.shape();
+        let s = &spec.settings();
+        let shape = spec.game().shape();
         Ok(Watch {
             rows: zerr(declare(keys.rows()).await)?,
             status: zerr(declare(keys.status()).await)?,
@@ -488,7 +488,7 @@ impl Watch {
                 h: s.h,
                 steps: spec.steps_per_tick(),
                 realtime: s.policy.realtime,
-                game: spec.game.describe(),
+                game: spec.game().describe(),
                 settings: RunFile::of(s).to_toml().unwrap_or_default(),
                 ready: 0,
                 started: false,
@@ -498,7 +498,7 @@ impl Watch {
                 coordinator_drops: 0,
                 player_drops: Vec::new(),
                 lost: Vec::new(),
-                inputs: spec.game.input_names(),
+                inputs: spec.game().input_names(),
             },
             run: opts.run,
             last_status: Mutex::new(None),
@@ -664,11 +664,11 @@ pub async fn run_coordinator(
     shutdown: impl Future<Output = ()>,
 ) -> crate::NetResult<CoordinatorOutcome> {
     let keys = Keys::new(opts.run);
-    let players = spec.settings.players;
+    let players = spec.settings().players;
     let declare = |key: String| crate::publisher(session, key);
     let tick_pub = zerr(declare(keys.tick()).await)?;
     let control_pub = zerr(declare(keys.control()).await)?;
-    let policy = spec.settings.policy;
+    let policy = spec.settings().policy;
     let (ticker_tx, ticker_thread) = match policy.realtime {
         true => {
             let (tx, thread) = spawn_ticker(session, &keys, opts.run).await?;
@@ -683,14 +683,14 @@ pub async fn run_coordinator(
         fingerprint: fingerprint.clone(),
         keys: keys.clone(),
         run: opts.run,
-        len: spec.game.shape().len(),
+        len: spec.game().shape().len(),
         referee: spec
             .coordinator()?
             .with_loss_policy(policy.loss())
             .with_strategies(opts.trace_strategies)
             .with_repeats(Some(policy.repeat())),
         seating: Seating::of(spec, Duration::ZERO),
-        pacing: Pacing::new(spec.settings.h, policy.realtime),
+        pacing: Pacing::new(spec.settings().h, policy.realtime),
         stopped: false,
         out: CoordinatorOutcome {
             player_drops: vec![Drops::default(); players],
@@ -700,7 +700,7 @@ pub async fn run_coordinator(
         supervised_at: Instant::now(),
         epoch: Instant::now(),
         session: session.clone(),
-        live: LiveInputs::of(spec.game.as_ref()),
+        live: LiveInputs::of(spec.game().as_ref()),
         rows: Vec::with_capacity(1024),
         snapshots: Vec::new(),
         watched: false,
@@ -725,7 +725,7 @@ pub async fn run_coordinator(
             .await,
     )?;
     // Live inputs: anyone may publish them (docs/inputs.md).
-    let inputs_sub = match spec.game.inputs_live() {
+    let inputs_sub = match spec.game().inputs_live() {
         true => Some(zerr(
             session
                 .declare_subscriber(keys.all_inputs())

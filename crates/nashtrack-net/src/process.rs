@@ -67,7 +67,7 @@ pub fn player(
     let Some(player) = spec.player_spec(id) else {
         crate::error::bail!(
             "invalid `id`: must be in 0..{}, got {}",
-            spec.settings.players,
+            spec.settings().players,
             id.0
         );
     };

@@ -412,8 +412,10 @@ impl Evidence {
 
 /// A run with every cost frozen at `t = frozen_at`.
 fn static_rows(s: &Settings, frozen_at: f64) -> Result<Vec<Row>, ReportError> {
-    let mut spec = s.validate()?;
-    spec.game = Arc::new(Frozen::new(spec.game.clone(), frozen_at));
+    let spec = s
+        .validate()?
+        .wrap_game(|g| Arc::new(Frozen::new(g, frozen_at)))
+        .expect("a frozen game keeps its shape");
     Ok(run_rows(&spec)?)
 }
 

@@ -714,8 +714,8 @@ mod tests {
     /// Whether an honest process could have sent `input` at some point of
     /// the run: the only inputs a state machine may take from outside.
     fn plausible(input: &Hostile, spec: &RunSpec) -> bool {
-        let s = &spec.settings;
-        let len = spec.game.shape().len();
+        let s = &spec.settings();
+        let len = spec.game().shape().len();
         let vector = |x: &[f64]| x.len() == len && x.iter().all(|v| v.is_finite());
         let player = |p: PlayerId| p.index() < s.players;
         match input {
@@ -729,7 +729,7 @@ mod tests {
                 s: step,
                 x,
             } => {
-                spec.graph.neighbours(*to).iter().any(|(j, _)| j == from)
+                spec.graph().neighbours(*to).iter().any(|(j, _)| j == from)
                     && (1..=s.ticks).contains(k)
                     && *step < s.tau
                     && vector(x)

@@ -51,9 +51,9 @@ fn rows_of(name: &str, text: &str, run: &str) -> (nashtrack_core::RunSpec, Vec<R
 fn constrained_examples_stay_feasible_and_settle() {
     for (name, text, run) in EXAMPLES {
         let (spec, rows) = rows_of(name, text, run);
-        let shape = spec.game.shape();
+        let shape = spec.game().shape();
         let (n, d) = (shape.len(), shape.dim);
-        let cons = spec.game.constraints().unwrap();
+        let cons = spec.game().constraints().unwrap();
         let mut stack = Vec::new();
         for r in &rows[1..] {
             let s = r.strategies.as_deref().unwrap();

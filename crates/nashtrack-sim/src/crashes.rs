@@ -8,7 +8,7 @@ impl Simulation {
     /// ([`STEP_DEADLINE`] unless they name one).
     pub(crate) fn make_tolerant(&mut self) {
         self.facts.tolerant = true;
-        let deadline = self.spec.settings.policy.tolerant_step_deadline();
+        let deadline = self.spec.settings().policy.tolerant_step_deadline();
         let players = std::mem::take(&mut self.players);
         self.players = players
             .into_iter()
@@ -58,7 +58,7 @@ impl Simulation {
                     let fresh = self.spec.player(i);
                     self.players[i.index()] = match self.tolerant() {
                         true => fresh.fault_tolerant(Some(
-                            self.spec.settings.policy.tolerant_step_deadline(),
+                            self.spec.settings().policy.tolerant_step_deadline(),
                         )),
                         false => fresh,
                     };

@@ -133,13 +133,13 @@ enum Outgoing {
 impl Simulation {
     /// A lossless lockstep simulation of `spec`.
     pub fn new(spec: &RunSpec) -> Result<Self, SimError> {
-        if spec.game.inputs_live() {
+        if spec.game().inputs_live() {
             return Err(SimError::LiveInputs);
         }
         let players: Vec<Player> = spec.ids().map(|i| spec.player(i)).collect();
         let neighbours = spec
             .ids()
-            .map(|i| spec.graph.neighbours(i).iter().map(|&(j, _)| j).collect())
+            .map(|i| spec.graph().neighbours(i).iter().map(|&(j, _)| j).collect())
             .collect();
         Ok(Simulation {
             spec: spec.clone(),
@@ -156,11 +156,11 @@ impl Simulation {
             round: 0,
             stats: LinkStats::default(),
             facts: RunFacts {
-                players: spec.settings.players,
-                len: spec.game.shape().len(),
+                players: spec.settings().players,
+                len: spec.game().shape().len(),
                 tau: spec.steps_per_tick(),
-                ticks: spec.settings.ticks,
-                h: spec.settings.h,
+                ticks: spec.settings().ticks,
+                h: spec.settings().h,
                 tolerant: false,
             },
             adversary: None,
@@ -314,7 +314,7 @@ impl Simulation {
 /// and the report generator).
 pub fn run_rows(spec: &RunSpec) -> Result<Vec<Row>, SimError> {
     let mut sim = Simulation::new(spec)?;
-    let mut rows = Vec::with_capacity(spec.settings.ticks as usize + 1);
+    let mut rows = Vec::with_capacity(spec.settings().ticks as usize + 1);
     sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))?;
     Ok(rows)
 }
@@ -343,7 +343,7 @@ pub(crate) fn faulty_rows(
     policy: LossPolicy,
 ) -> (Vec<Row>, Simulation) {
     let schedule =
-        faults::FaultSchedule::new(faults, spec.settings.players, spec.settings.ticks).unwrap();
+        faults::FaultSchedule::new(faults, spec.settings().players, spec.settings().ticks).unwrap();
     let mut sim = Simulation::new(spec)
         .unwrap()
         .with_player_faults(schedule, policy)

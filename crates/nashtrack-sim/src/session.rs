@@ -90,7 +90,7 @@ impl MemoryRun {
         let mut run = MemoryRun {
             referee: spec
                 .coordinator()?
-                .with_loss_policy(spec.settings.policy.loss()),
+                .with_loss_policy(spec.settings().policy.loss()),
             fingerprint: fingerprint.clone(),
             now: Duration::ZERO,
             seen: Seen {

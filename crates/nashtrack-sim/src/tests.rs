@@ -49,9 +49,9 @@ fn static_case_converges_linearly_within_lemma_3() {
         s.tau = tau;
         s.eps = 0.05;
         s.ticks = 4000;
-        let mut spec = s.validate().unwrap();
+        let spec = s.validate().unwrap();
         let rho_tau = theory::analyse(&spec).unwrap().rho_tau().unwrap();
-        spec.game = Arc::new(Frozen::new(spec.game.clone(), 3.0));
+        let spec = spec.wrap_game(|g| Arc::new(Frozen::new(g, 3.0))).unwrap();
         let rows = run_rows(&spec).unwrap();
         let mut worst: f64 = 0.0;
         for w in rows.windows(2) {
@@ -271,7 +271,7 @@ fn a_crashed_player_restarts_rejoins_and_the_error_recovers_the_same_way_twice()
 /// vectors mark it back, so its neighbours wait for it again.
 #[test]
 fn a_crashed_player_recovers_with_prediction_rounds_too() {
-    let mut s = rejoin_spec().settings;
+    let mut s = rejoin_spec().settings().clone();
     s.predictor = PredictorKind::Newton { rounds: 1 };
     crashed_player_recovers(&s.validate().unwrap());
 }

@@ -86,7 +86,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         ),
         Command::Theory { run } => {
             let spec = run.spec()?;
-            println!("{}", spec.game.describe());
+            println!("{}", spec.game().describe());
             let t = nashtrack_core::theory::analyse(&spec)?;
             print!("{}", t.render());
             Ok(())
@@ -221,7 +221,7 @@ fn sim(
 ) -> anyhow::Result<()> {
     let spec = run.spec()?;
     let faults = links.faults()?;
-    let schedule = player_faults.faults(&spec.settings)?;
+    let schedule = player_faults.faults(spec.settings())?;
     let mut sink = TraceSink::create(out, &spec, trace_strategies, "sim")?;
     let mut sim = match faults {
         Some(f) => Simulation::with_faults(&spec, f)?,
@@ -237,13 +237,13 @@ fn sim(
     let result = sim.run(&mut |r: &Row, _: &Coordinator| sink.row(r));
     let summary = sink.finish()?;
     result?;
-    println!("{}", spec.game.describe());
+    println!("{}", spec.game().describe());
     summary.print();
     println!(
         "exchanges per tick  {} ({} prediction rounds + {} correction steps)",
         spec.steps_per_tick(),
-        spec.settings.predictor.rounds(),
-        spec.settings.tau
+        spec.settings().predictor.rounds(),
+        spec.settings().tau
     );
     if faults.is_some() {
         let s = sim.link_stats();

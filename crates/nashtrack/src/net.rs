@@ -21,10 +21,10 @@ use nashtrack_net::process::{runtime, shutdown_signal};
 
 pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
     let spec = run.spec()?;
-    if id as usize >= spec.settings.players {
+    if id as usize >= spec.settings().players {
         bail!(
             "invalid `id`: must be in 0..{}, got {id}",
-            spec.settings.players
+            spec.settings().players
         );
     }
     // A player process keeps only its own cost (a game file's others are
@@ -35,7 +35,7 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
 /// `nashtrack host --ids ...`: several players over one session.
 pub fn host(ids: &str, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
     let spec = run.spec()?;
-    let ids: Vec<PlayerId> = crate::args::parse_ids(ids, spec.settings.players)?
+    let ids: Vec<PlayerId> = crate::args::parse_ids(ids, spec.settings().players)?
         .into_iter()
         .map(PlayerId)
         .collect();
@@ -51,9 +51,10 @@ fn players(spec: &RunSpec, ids: &[PlayerId], net: &NetArgs) -> anyhow::Result<()
         _ => nashtrack_net::ZENOH_RUNTIME_HOST,
     };
     runtime(Some(layout))?.block_on(async {
-        let session =
-            nashtrack_net::open(&net.zenoh(spec.settings.players, spec.settings.policy.startup()))
-                .await?;
+        let session = nashtrack_net::open(
+            &net.zenoh(spec.settings().players, spec.settings().policy.startup()),
+        )
+        .await?;
         // Each keeps only its own cost (`RunSpec::player_spec`).
         let seats = ids.iter().filter_map(|&i| spec.player_spec(i)).collect();
         let result = run_host(&session, seats, &opts, shutdown_signal()).await;
@@ -85,7 +86,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     let outcome = runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
         let session = nashtrack_net::open(
             &a.net
-                .zenoh(spec.settings.players, spec.settings.policy.startup()),
+                .zenoh(spec.settings().players, spec.settings().policy.startup()),
         )
         .await?;
         let mut observer = |r: &Row| sink.row(r);
@@ -95,7 +96,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         result
     })?;
     let summary = sink.finish()?;
-    println!("{}", spec.game.describe());
+    println!("{}", spec.game().describe());
     summary.print();
     let secs = outcome.elapsed.as_secs_f64();
     println!(
@@ -119,7 +120,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
             us(lat.max())
         );
     }
-    if spec.settings.policy.realtime {
+    if spec.settings().policy.realtime {
         let missed = &outcome.missed_deadlines;
         println!(
             "missed deadlines     {} of {}{}",
@@ -251,7 +252,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             bail!("invalid `watch-linger`: must be a number of seconds in [0, 1e9), got {s}")
         }
     };
-    let n = spec.settings.players;
+    let n = spec.settings().players;
     let groups = match a.hosts {
         None => (0..n as u32).map(|i| vec![i]).collect(),
         Some(h) if (1..=n).contains(&h) && a.secure => {
@@ -296,7 +297,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         .with_context(|| format!("cannot create {}", run_dir.display()))?;
     let _run_cleanup = RemoveOnDrop(Some(run_dir.clone()));
     let run_file = run_dir.join("run.toml");
-    let text = RunFile::of(&spec.settings)
+    let text = RunFile::of(spec.settings())
         .to_toml()
         .context("cannot write the run's settings as TOML")?;
     std::fs::write(&run_file, text)
@@ -315,7 +316,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         flags: a.sched.flags(),
         secrets,
         watch: a.watch.map(String::from),
-        watch_startup: spec.settings.policy.startup_timeout,
+        watch_startup: spec.settings().policy.startup_timeout,
         linger,
         groups,
         routed: a.secure || a.router,
@@ -458,7 +459,7 @@ impl Plan {
     /// password authentication is one-way, checked by the accepting side).
     /// Otherwise players and coordinator are peers.
     fn spawn(&self, spec: &RunSpec, ticks: &TickArgs) -> anyhow::Result<Children> {
-        let n = spec.settings.players;
+        let n = spec.settings().players;
         let router = match &self.secrets {
             Some(s) => {
                 let mut r = Command::new(&self.exe);
@@ -527,7 +528,7 @@ impl Plan {
                 c.arg(format!("--connect={}", self.endpoint(0)));
                 let mut to: BTreeSet<usize> = BTreeSet::new();
                 for &i in ids {
-                    for &(j, _) in spec.graph.neighbours(PlayerId(i)) {
+                    for &(j, _) in spec.graph().neighbours(PlayerId(i)) {
                         let other = process_of[j.index()];
                         if other < g {
                             to.insert(other);

@@ -30,11 +30,11 @@ impl TraceSink {
         strategies: bool,
         what: &str,
     ) -> anyhow::Result<Self> {
-        let ticks = spec.settings.ticks;
+        let ticks = spec.settings().ticks;
         let columns = Columns {
-            violation: spec.game.constraints().is_some(),
-            strategies: strategies.then(|| spec.game.shape()),
-            inputs: spec.game.input_names(),
+            violation: spec.game().constraints().is_some(),
+            strategies: strategies.then(|| spec.game().shape()),
+            inputs: spec.game().input_names(),
         };
         let file = File::create(path)
             .with_context(|| format!("cannot create trace {}", path.display()))?;

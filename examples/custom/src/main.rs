@@ -157,7 +157,7 @@ fn zenoh(spec: &RunSpec, role: Option<u32>, base: u16) -> ZenohOptions {
         None => ZenohOptions::peer(&endpoint(base, 0), &[], timeout),
         Some(i) => {
             let mut connect = vec![endpoint(base, 0)];
-            for &(j, _) in spec.graph.neighbours(PlayerId(i)) {
+            for &(j, _) in spec.graph().neighbours(PlayerId(i)) {
                 if j.0 < i {
                     connect.push(endpoint(base, 1 + j.0 as u16));
                 }
@@ -190,7 +190,7 @@ fn main() -> anyhow::Result<()> {
             let rows = sim_rows(&spec)?;
             let tail = &rows[rows.len() / 2..];
             let mean = tail.iter().map(|r| r.tracking_error).sum::<f64>() / tail.len() as f64;
-            println!("{}", spec.game.describe());
+            println!("{}", spec.game().describe());
             println!("predictor {}, {} ticks, tail tracking error {mean:.6e}", spec.predictor_name(), rows.len() - 1);
         }
         Some("player") => {

@@ -74,7 +74,7 @@ fn fig1(c: &Context) -> Result<Vec<PathBuf>, ReportError> {
     let stride = (o.printed.ticks / 600).max(1);
     let spec = c.o.printed.validate()?;
     let rec = record(&spec, stride)?;
-    let n = spec.game.shape().len();
+    let n = spec.game().shape().len();
     let players = o.printed.players;
     let mut files = Vec::new();
     for dim in 0..2 {
@@ -139,7 +139,7 @@ fn fig2(c: &Context) -> Result<Vec<PathBuf>, ReportError> {
     let o = c.o;
     let players = o.printed.players;
     let spec = o.printed.validate()?;
-    let n = spec.game.shape().len();
+    let n = spec.game().shape().len();
     let robots = Robots::new(players, RobotWeights::PAPER);
     let mut sim = Simulation::new(&spec)?;
     let at: Vec<u64> = [0.0, 3.0, 7.0, 10.0]

@@ -216,7 +216,7 @@ fn a_player_restarted_as_the_run_ends_leaves_as_done() {
 #[test]
 fn a_player_that_never_comes_times_the_start_up_out_on_both_sides() {
     let spec = settings(10).validate().unwrap();
-    let startup = spec.settings.policy.startup();
+    let startup = spec.settings().policy.startup();
     let mut run = MemoryRun::new(&spec).unwrap();
     for i in [0, 1, 2, 4] {
         run.start_host(&spec, &one(i));
