@@ -509,9 +509,15 @@ impl RunSpec {
 
     /// Player `i`, holding only its own cost and initial estimate.
     pub fn player(&self, i: PlayerId) -> Player {
+        self.player_of(&self.game, i)
+    }
+
+    /// Player `i` with its cost from `game` (this spec's game or its
+    /// restriction to `i`).
+    fn player_of(&self, game: &Arc<dyn Game>, i: PlayerId) -> Player {
         let s = &self.settings;
         let setup = PredictorSetup {
-            shape: self.game.shape(),
+            shape: game.shape(),
             id: i,
             graph: &self.graph,
             q: s.q,
@@ -524,16 +530,16 @@ impl RunSpec {
         };
         let player = Player::new(
             i,
-            self.game.shape(),
-            self.game.cost(i),
+            game.shape(),
+            game.cost(i),
             self.graph.neighbours(i),
             s.correction(),
             predictor,
-            &self.game.initial_estimate(i, s.seed),
+            &game.initial_estimate(i, s.seed),
         )
         .ending_at(s.ticks)
         .sampled_every(s.h);
-        match self.game.constraints() {
+        match game.constraints() {
             Some(c) => player.constrained(c.own(i), s.sigma, s.zeta),
             None => player,
         }
@@ -554,23 +560,48 @@ impl RunSpec {
     /// built from only its own cost (a game file's other costs are dropped
     /// first). `None` when `i` is no player of the run.
     pub fn player_spec(&self, i: PlayerId) -> Option<PlayerSpec> {
-        if i.0 as usize >= self.settings.players {
+        self.specs(&[i], true)?.pop()
+    }
+
+    /// What a host of players `ids` holds ([`PlayerSpec`] each): as
+    /// [`RunSpec::player_spec`], but the seats share the settings and the
+    /// game instead of a restriction each (at N = 1,000 a restricted game
+    /// file still holds the referee's `(N d)^2` Jacobian). `None` when an
+    /// id is no player of the run.
+    pub fn host_specs(&self, ids: &[PlayerId]) -> Option<Vec<PlayerSpec>> {
+        self.specs(ids, false)
+    }
+
+    fn specs(&self, ids: &[PlayerId], restrict: bool) -> Option<Vec<PlayerSpec>> {
+        if ids.iter().any(|i| i.0 as usize >= self.settings.players) {
             return None;
         }
-        let own = self.for_player(i);
-        let live = match own.game.inputs_live() {
-            true => Some(own.game.inputs_of(i))
-                .filter(|w| !w.is_empty())
-                .map(|w| (own.game.clone(), w, own.game.input_names().len())),
-            false => None,
+        let settings = Arc::new(self.settings.clone());
+        let fingerprint = crate::fingerprint::Fingerprint::of_spec(self);
+        let iterate_len = self.iterate_len();
+        let seat = |i: PlayerId| {
+            let game = match restrict {
+                true => self
+                    .game
+                    .restricted_to(i)
+                    .unwrap_or_else(|| self.game.clone()),
+                false => self.game.clone(),
+            };
+            let live = match game.inputs_live() {
+                true => Some(game.inputs_of(i))
+                    .filter(|w| !w.is_empty())
+                    .map(|w| (game.clone(), w, game.input_names().len())),
+                false => None,
+            };
+            PlayerSpec {
+                settings: settings.clone(),
+                fingerprint: fingerprint.clone(),
+                iterate_len,
+                player: self.player_of(&game, i),
+                live,
+            }
         };
-        Some(PlayerSpec {
-            settings: self.settings.clone(),
-            fingerprint: crate::fingerprint::Fingerprint::of_spec(self),
-            iterate_len: self.iterate_len(),
-            player: own.player(i),
-            live,
-        })
+        Some(ids.iter().map(|&i| seat(i)).collect())
     }
 
     /// Runs `predictor` instead of the settings' one.
@@ -625,7 +656,7 @@ pub type LiveInputs = (Arc<dyn Game>, Vec<usize>, usize);
 /// only. There is no game here to ask for another player's cost.
 #[derive(Debug)]
 pub struct PlayerSpec {
-    settings: Settings,
+    settings: Arc<Settings>,
     fingerprint: crate::fingerprint::Fingerprint,
     iterate_len: usize,
     player: Player,

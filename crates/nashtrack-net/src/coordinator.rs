@@ -365,6 +365,7 @@ impl Driver {
 
     /// Every report of a tick is in (or forced): record it, send the next.
     fn complete(&mut self, row: Row) {
+        self.seating.handle_activity(self.epoch.elapsed());
         self.out.rows += 1;
         self.last_row = Instant::now();
         self.out.latency.add(self.tick_sent.elapsed());

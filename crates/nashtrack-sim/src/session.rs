@@ -127,8 +127,13 @@ impl MemoryRun {
         ids: &[PlayerId],
         handshake: Duration,
     ) -> usize {
-        let players = ids.iter().map(|&i| spec.player_spec(i).expect("a player"));
-        let session = HostSession::new(players.collect(), self.now).expect("valid seats");
+        // As the binary does: a player process keeps its restriction of
+        // the game, a host shares the game.
+        let players = match ids {
+            [one] => spec.player_spec(*one).into_iter().collect(),
+            _ => spec.host_specs(ids).expect("players of the run"),
+        };
+        let session = HostSession::new(players, self.now).expect("valid seats");
         let fp = session.fingerprint().clone();
         self.hosts.push(Host {
             ids: ids.to_vec(),

@@ -7,7 +7,7 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use anyhow::{bail, Context};
-use nashtrack_core::{PlayerId, Row, RunFile, RunSpec};
+use nashtrack_core::{PlayerId, PlayerSpec, Row, RunFile, RunSpec};
 use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
 use nashtrack_net::player::{run_host, PlayerOptions};
 use tokio::process::{Child, Command};
@@ -29,7 +29,8 @@ pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
     }
     // A player process keeps only its own cost (a game file's others are
     // dropped once the whole file has been validated).
-    players(&spec, &[PlayerId(id)], net)
+    let seat = spec.player_spec(PlayerId(id)).into_iter().collect();
+    players(&spec, seat, net)
 }
 
 /// `nashtrack host --ids ...`: several players over one session.
@@ -39,11 +40,18 @@ pub fn host(ids: &str, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
         .into_iter()
         .map(PlayerId)
         .collect();
-    players(&spec, &ids, net)
+    let Some(seats) = spec.host_specs(&ids) else {
+        bail!(
+            "invalid `ids`: every id must be in 0..{}",
+            spec.settings().players
+        );
+    };
+    players(&spec, seats, net)
 }
 
-/// Runs players `ids` of `spec` in this process over one session.
-fn players(spec: &RunSpec, ids: &[PlayerId], net: &NetArgs) -> anyhow::Result<()> {
+/// Runs `seats` (players of `spec`) in this process over one session.
+fn players(spec: &RunSpec, seats: Vec<PlayerSpec>, net: &NetArgs) -> anyhow::Result<()> {
+    let ids: Vec<PlayerId> = seats.iter().map(PlayerSpec::id).collect();
     let opts = PlayerOptions { run: net.run_id };
     // A host of one is a player process, on its threading.
     let layout = match ids.len() {
@@ -55,8 +63,6 @@ fn players(spec: &RunSpec, ids: &[PlayerId], net: &NetArgs) -> anyhow::Result<()
             &net.zenoh(spec.settings().players, spec.settings().policy.startup()),
         )
         .await?;
-        // Each keeps only its own cost (`RunSpec::player_spec`).
-        let seats = ids.iter().filter_map(|&i| spec.player_spec(i)).collect();
         let result = run_host(&session, seats, &opts, shutdown_signal()).await;
         let _ = session.close().await;
         for (id, o) in ids.iter().zip(&result?) {

@@ -15,9 +15,9 @@ pub struct Pacing {
 }
 
 impl Pacing {
-    /// Ticks `h` seconds apart (validated settings: `ticks h` is finite
-    /// and at most [`crate::policy::MAX_WAIT`]-sized); `realtime` paces
-    /// them on the clock.
+    /// Ticks `h` seconds apart (validated settings keep `ticks h` finite
+    /// and bounded; an instant past `Duration::MAX` saturates); `realtime`
+    /// paces them on the clock.
     pub fn new(h: f64, realtime: bool) -> Pacing {
         Pacing {
             h: Duration::try_from_secs_f64(h).unwrap_or(Duration::MAX),
