@@ -261,3 +261,37 @@ fn a_player_that_never_comes_times_the_start_up_out_on_both_sides() {
         );
     }
 }
+
+/// One seat's failure ends its host, and the host's players come back
+/// together when it is restarted: here a host of players 3 and 4.
+#[test]
+fn a_crashed_host_restarted_brings_its_players_back_together() {
+    let mut s = settings(40);
+    s.policy.on_player_loss = OnLoss::Continue;
+    let spec = s.validate().unwrap();
+    let mut run = MemoryRun::new(&spec).unwrap();
+    run.start_host(&spec, &[PlayerId(0), PlayerId(1)]);
+    run.start_host(&spec, &one(2));
+    let pair = run.start_host(&spec, &[PlayerId(3), PlayerId(4)]);
+    assert!(run.run_until(|r| r.rows().len() > 10, LIMIT));
+    run.crash(pair);
+    assert!(run.run_until(|r| r.rows().len() > 20, LIMIT));
+    let back = run.start_host(&spec, &[PlayerId(3), PlayerId(4)]);
+    assert!(run.run_until(MemoryRun::is_over, LIMIT));
+    assert_eq!(run.rows().len(), 41);
+    for n in [0, 1, back] {
+        assert_eq!(run.exit(n), Some(&HostExit::Done), "host {n}");
+    }
+    let mut absences = run.referee().absences().to_vec();
+    absences.sort_by_key(|a| a.player);
+    let lost: Vec<u32> = absences.iter().map(|a| a.player.0).collect();
+    assert_eq!(lost, [3, 4]);
+    let rejoined: Vec<Option<u64>> = absences.iter().map(|a| a.rejoined_at).collect();
+    assert!(rejoined.iter().all(|r| r.is_some()), "{absences:?}");
+    assert_eq!(rejoined[0], rejoined[1], "together: {absences:?}");
+    let out = run.host(back).outcomes();
+    assert!(
+        out.iter().all(|o| o.last_tick == Some(40) && !o.mid_tick),
+        "{out:?}"
+    );
+}
