@@ -211,13 +211,26 @@ impl Inputs {
 
     /// Live values at instant `t` (one per declared input, NaN for one
     /// without a value: its default stands in). An instant set twice
-    /// keeps its first values: every reader of an instant reads the same.
+    /// keeps the values it was first given, so every reader of an input at
+    /// an instant reads the same; a later call only fills in inputs it had
+    /// no value for (the players of one host share a game, and each is
+    /// sent only the inputs it reads: the first one's tick must not leave
+    /// the second's inputs at their defaults).
     pub fn set_live(&self, t: f64, values: &[f64]) {
         let Some(live) = &self.live else {
             return;
         };
         let mut live = live.lock().unwrap_or_else(|e| e.into_inner());
-        if live.by_t.iter().any(|(s, _)| s.to_bits() == t.to_bits()) {
+        if let Some((_, v)) = live
+            .by_t
+            .iter_mut()
+            .find(|(s, _)| s.to_bits() == t.to_bits())
+        {
+            for (o, x) in v.iter_mut().zip(values) {
+                if o.is_nan() {
+                    *o = *x;
+                }
+            }
             return;
         }
         let mut v = vec![f64::NAN; self.declared.len()];

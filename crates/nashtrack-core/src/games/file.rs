@@ -949,6 +949,39 @@ mod tests {
 
     const HEAD: &str = "players = 2\ndim = 1\n";
 
+    /// The players of one host share a game and are each sent only the
+    /// live inputs they read: the second one's values for an instant fill
+    /// in what the first one's left unset, and never change a value set.
+    #[test]
+    fn live_values_of_an_instant_from_two_readers_are_merged_not_dropped() {
+        let text = "players = 3\n\
+            [[input]]\nname = \"s\"\nplayers = [0, 2]\n\
+            [[input]]\nname = \"u\"\nplayers = [2]\ndefault = \"t\"\n\
+            [[cost]]\nplayer = 0\nJ = \"0.5*(x0 - s)^2\"\n\
+            [[cost]]\nplayer = 1\nJ = \"0.5*x1^2\"\n\
+            [[cost]]\nplayer = 2\nJ = \"0.5*(x2 - s - u)^2\"\n";
+        let game = FileGame::parse("g.toml", text)
+            .unwrap()
+            .with_live_inputs()
+            .unwrap();
+        let (p0, p2) = (game.cost(PlayerId(0)), game.cost(PlayerId(2)));
+        // Player 0's tick carries s only; player 2's, s and u.
+        game.set_input_values(0.5, &[3.0, f64::NAN]);
+        game.set_input_values(0.5, &[3.0, 7.0]);
+        let mut v = [0.0; 2];
+        game.input_values(0.5, &mut v);
+        assert_eq!(v, [3.0, 7.0]);
+        let mut g = [0.0; 3];
+        p2.partial_gradient(0.5, &[0.0, 0.0, 20.0], &mut g[..1]);
+        assert_eq!(g[0], 20.0 - 3.0 - 7.0, "player 2 reads its own u");
+        p0.partial_gradient(0.5, &[5.0, 0.0, 0.0], &mut g[..1]);
+        assert_eq!(g[0], 5.0 - 3.0);
+        // A value once set stays what every reader of the instant reads.
+        game.set_input_values(0.5, &[4.0, 8.0]);
+        game.input_values(0.5, &mut v);
+        assert_eq!(v, [3.0, 7.0]);
+    }
+
     fn two(j0: &str, j1: &str) -> String {
         format!("{HEAD}[[cost]]\nplayer = 0\nJ = \"{j0}\"\n[[cost]]\nplayer = 1\nJ = \"{j1}\"\n")
     }
