@@ -365,11 +365,12 @@ impl Driver {
 
     /// Every report of a tick is in (or forced): record it, send the next.
     fn complete(&mut self, row: Row) {
-        self.seating.handle_activity(self.epoch.elapsed());
+        let now = self.epoch.elapsed();
+        self.seating.handle_activity(now);
         self.out.rows += 1;
         self.last_row = Instant::now();
         self.out.latency.add(self.tick_sent.elapsed());
-        if self.pacing.missed(row.k, self.epoch.elapsed()) {
+        if self.pacing.missed(row.k, now) {
             self.out.missed_deadlines.push(row.k);
         }
         // Rows wait for the supervisor's next poll: waking it once per tick

@@ -260,10 +260,7 @@ fn notice(id: PlayerId, event: &PlayerEvent) {
 /// The error a host's end is, if it is one.
 fn exit_error(exit: HostExit, mine: &Fingerprint) -> Result<(), NetError> {
     Err(match exit {
-        HostExit::Done
-        | HostExit::Left {
-            why: Leave::Done, ..
-        } => return Ok(()),
+        HostExit::Done => return Ok(()),
         HostExit::Left { player, why } => match why {
             Leave::Aborted { reason } => NetError::Aborted { player, reason },
             Leave::CoordinatorGone { tick } => NetError::CoordinatorGone { player, tick },

@@ -68,7 +68,6 @@ struct Seen {
 /// transport.
 #[derive(Debug)]
 pub struct MemoryRun {
-    fingerprint: Fingerprint,
     now: Duration,
     referee: Coordinator,
     seen: Seen,
@@ -85,13 +84,11 @@ pub struct MemoryRun {
 impl MemoryRun {
     /// The coordinator of `spec`, its token up, and no player yet.
     pub fn new(spec: &RunSpec) -> Result<MemoryRun, nashtrack_core::CoordinatorError> {
-        let fingerprint = Fingerprint::of_spec(spec);
         let seating = Seating::of(spec, Duration::ZERO);
         let mut run = MemoryRun {
             referee: spec
                 .coordinator()?
                 .with_loss_policy(spec.settings().policy.loss()),
-            fingerprint: fingerprint.clone(),
             now: Duration::ZERO,
             seen: Seen {
                 seating,
@@ -106,6 +103,7 @@ impl MemoryRun {
             handshakes: Vec::new(),
             rows: Vec::new(),
         };
+        let fingerprint = run.seen.seating.fingerprint().clone();
         run.declare(Token::Coordinator(fingerprint), true);
         Ok(run)
     }
@@ -418,7 +416,8 @@ impl MemoryRun {
             false => "the run failed".to_string(),
         };
         self.send(Inbound::Stop { k, ok, reason });
-        self.declare(Token::Coordinator(self.fingerprint.clone()), false);
+        let fingerprint = self.seen.seating.fingerprint().clone();
+        self.declare(Token::Coordinator(fingerprint), false);
     }
 
     fn send(&mut self, msg: Inbound) {

@@ -171,25 +171,16 @@ mod tests {
     use futures_util::StreamExt;
     use nashtrack_core::observe::RunStatus;
 
+    /// The view tests' status, for a short run not yet started.
     fn status(players: u32) -> RunStatus {
         RunStatus {
-            players,
-            dim: 2,
             ticks: 100,
             h: 0.1,
             steps: 1,
-            realtime: false,
-            game: "robots".into(),
             settings: String::new(),
             ready: 0,
             started: false,
-            rows: 0,
-            missed_deadlines: 0,
-            degraded_ticks: 0,
-            coordinator_drops: 0,
-            player_drops: vec![0; players as usize],
-            lost: vec![],
-            inputs: vec![],
+            ..crate::view::tests::status(players)
         }
     }
 

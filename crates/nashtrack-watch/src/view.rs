@@ -555,7 +555,7 @@ impl View {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn row(k: u64) -> Snapshot {
@@ -573,7 +573,8 @@ mod tests {
         }
     }
 
-    fn status(players: u32) -> RunStatus {
+    /// A started run's status.
+    pub(crate) fn status(players: u32) -> RunStatus {
         RunStatus {
             players,
             dim: 2,

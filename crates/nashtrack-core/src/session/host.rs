@@ -551,15 +551,21 @@ impl HostSession {
         if self.halted() {
             return;
         }
-        let seats: Vec<usize> = self.seats_on(msg.route()).collect();
-        let (last, rest) = match seats.split_last() {
-            Some(x) => x,
-            None => return,
+        // No list of seats on the data path: the last seat it concerns
+        // takes the message itself, the others a copy.
+        let route = msg.route();
+        let Some(last) = (0..self.seats.len())
+            .rev()
+            .find(|&n| self.seats[n].takes(route))
+        else {
+            return;
         };
-        for &seat in rest {
-            self.take(seat, now, msg.clone());
+        for seat in 0..last {
+            if self.seats[seat].takes(route) {
+                self.take(seat, now, msg.clone());
+            }
         }
-        self.take(*last, now, msg);
+        self.take(last, now, msg);
         self.deliver(now);
     }
 
@@ -655,25 +661,13 @@ impl HostSession {
             .collect()
     }
 
-    /// Seat `seat`'s player, to read (its estimate, its tick).
-    pub fn player(&self, seat: usize) -> Option<&Player> {
-        self.seats.get(seat).map(|s| &s.player)
-    }
-
     /// Over, or refusing: nothing more is taken in.
     fn halted(&self) -> bool {
         self.over || self.refusing.is_some()
     }
 
     fn seats_on(&self, route: Route) -> impl Iterator<Item = usize> + '_ {
-        let only = match route {
-            Route::TickFor(i) | Route::Rejoin(i) => Some(self.by_id.get(&i.0).copied()),
-            _ => None,
-        };
-        (0..self.seats.len()).filter(move |&n| match only {
-            Some(one) => one == Some(n),
-            None => self.seats[n].takes(route),
-        })
+        (0..self.seats.len()).filter(move |&n| self.seats[n].takes(route))
     }
 
     /// Seat `seat` takes `msg`, then says what it sends.

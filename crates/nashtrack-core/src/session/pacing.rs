@@ -36,11 +36,6 @@ impl Pacing {
         self.t0
     }
 
-    /// Whether ticks wait for their instant.
-    pub fn realtime(&self) -> bool {
-        self.realtime
-    }
-
     /// Tick `k`'s instant in real time (`None` in lockstep, or before the
     /// start).
     fn instant(&self, k: u64) -> Option<Duration> {
