@@ -27,6 +27,34 @@ fn robots_ring_over_zenoh_matches_sim_bit_for_bit() {
     );
 }
 
+/// `--report-every 9` over hosts: the players report their estimates
+/// every 9th tick (a few bytes in between), the trace has a row at ticks
+/// 0, 9, ..., 198 and 200, and it equals `sim --report-every 9`, whose
+/// rows are the every-tick run's at those ticks (the simulator's tests).
+#[test]
+fn a_report_cadence_over_hosts_equals_sim_at_every_row() {
+    let args = ["--eps=0.05", "--q=20", "--ticks=200", "--report-every=9"];
+    let net = tmp("cadence-net.csv");
+    let local = tmp("cadence-sim.csv");
+    let summary = launch(&args, &net, &["--hosts=2".to_string()]);
+    sim(&args, &local);
+    let trace = std::fs::read_to_string(&net).unwrap();
+    assert_eq!(
+        trace,
+        std::fs::read_to_string(&local).unwrap(),
+        "the trace differs from sim:\n{summary}"
+    );
+    let ks: Vec<u64> = trace
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').next().unwrap().parse().unwrap())
+        .collect();
+    let want: Vec<u64> = (0..=200).filter(|k| k % 9 == 0 || *k == 200).collect();
+    assert_eq!(ks, want);
+    assert!(summary.contains("ticks run            200"), "{summary}");
+    assert!(summary.contains("rows written         24"), "{summary}");
+}
+
 #[test]
 fn cournot_complete_graph_of_eight_over_zenoh_matches_sim() {
     networked_equals_sim_and_tracks(

@@ -234,6 +234,8 @@ fn sim<'py>(
         let mut checked = Instant::now();
         loop {
             match sim.step() {
+                // A tick `report_every` leaves out has no row.
+                Ok(Some(r)) if !r.written => {}
                 Ok(Some(r)) => {
                     summary.add(&r);
                     rows.push(r);

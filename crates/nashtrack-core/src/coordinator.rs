@@ -27,6 +27,7 @@ use std::time::Duration;
 use crate::game::Game;
 use crate::ids::{PlayerId, Shape};
 use crate::player::Rejected;
+use crate::policy::Reporting;
 use crate::solver::{NashSolver, SolveStatus, SolverError};
 
 /// A sampling instant, broadcast to every player.
@@ -60,6 +61,27 @@ pub struct Row {
     /// A game with inputs: their values at this tick, as the referee and
     /// the players used them (docs/inputs.md).
     pub inputs: Option<Arc<[f64]>>,
+    /// Whether the tick's reports carried the estimates
+    /// ([`crate::policy::Reporting`], `--report-every`). A row not written
+    /// only says that tick `k` is complete: its errors are NaN, it has no
+    /// other column, and it belongs in no trace.
+    pub written: bool,
+}
+
+impl Row {
+    /// The row of a tick completed without estimates.
+    fn unwritten(tick: Tick) -> Row {
+        Row {
+            k: tick.k,
+            t: tick.t,
+            tracking_error: f64::NAN,
+            consensus_error: f64::NAN,
+            violation: None,
+            strategies: None,
+            inputs: None,
+            written: false,
+        }
+    }
 }
 
 /// Why a run cannot go on.
@@ -184,6 +206,8 @@ pub struct Coordinator {
     repeated: Option<u64>,
     /// Times a tick went out again.
     repeated_ticks: u64,
+    /// Which ticks' reports carry estimates.
+    reporting: Reporting,
 }
 
 /// The longest wait between two repeats of one tick.
@@ -235,7 +259,18 @@ impl Coordinator {
             repeated_at: None,
             repeated: None,
             repeated_ticks: 0,
+            reporting: Reporting::every_tick(ticks),
         })
+    }
+
+    /// Takes full reports (and makes written rows) only on the ticks
+    /// `every` gives ([`Reporting`]); the others' reports are empty.
+    pub fn with_report_every(mut self, every: u64) -> Self {
+        self.reporting = Reporting {
+            every: every.max(1),
+            last: self.ticks,
+        };
+        self
     }
 
     /// Repeats a tick whose reports are not all in `after` it was issued,
@@ -380,8 +415,9 @@ impl Coordinator {
             .map(|(i, _)| PlayerId(i as u32))
     }
 
-    /// A player's report `x^i_k`. Returns the trace row once every report
-    /// of the tick is in.
+    /// A player's report `x^i_k` (empty on a tick that
+    /// [`Coordinator::with_report_every`] leaves out). Returns the tick's
+    /// row once every report of the tick is in.
     pub fn handle_report(
         &mut self,
         from: PlayerId,
@@ -392,9 +428,12 @@ impl Coordinator {
         if from.index() >= self.shape.players {
             return Err(Rejected::UnknownSender(from));
         }
-        if x.len() != n {
+        // A tick beyond the run is refused as such below, whatever its size.
+        let full = self.reporting.full(k) || k > self.ticks;
+        let expected = if full { n } else { 0 };
+        if x.len() != expected {
             return Err(Rejected::WrongDimension {
-                expected: n,
+                expected,
                 got: x.len(),
             });
         }
@@ -409,15 +448,17 @@ impl Coordinator {
             r => r?,
         };
         let i = from.index();
+        // An empty report leaves the last full one in the player's slot.
+        let slot = &mut self.reports[i * n..i * n + x.len()];
         if self.received[i] {
             // The same report again answers a repeated tick; another one
             // for the same tick is refused.
-            if crate::player::bits_equal(&self.reports[i * n..(i + 1) * n], x) {
+            if crate::player::bits_equal(slot, x) {
                 return Err(Rejected::Repeat { k, s: 0 });
             }
             return Err(Rejected::Duplicate { k, s: 0 });
         }
-        self.reports[i * n..(i + 1) * n].copy_from_slice(x);
+        slot.copy_from_slice(x);
         self.received[i] = true;
         self.missing -= 1;
         if self.missing == 0 {
@@ -559,7 +600,8 @@ impl Coordinator {
         &self.degraded
     }
 
-    /// Player `i`'s latest report (its initial estimate before tick 0 ends).
+    /// Player `i`'s latest full report (its initial estimate before tick 0
+    /// ends; with [`Coordinator::with_report_every`], up to `every` ticks old).
     pub fn last_report(&self, i: PlayerId) -> Option<&[f64]> {
         let n = self.shape.len();
         (i.index() < self.shape.players).then(|| &self.reports[i.index() * n..(i.index() + 1) * n])
@@ -613,6 +655,9 @@ impl Coordinator {
     }
 
     fn row(&mut self, tick: Tick) -> Row {
+        if !self.reporting.full(tick.k) {
+            return Row::unwritten(tick);
+        }
         let n = self.shape.len();
         let players = self.shape.players;
         let mut tracking = 0.0;
@@ -661,6 +706,7 @@ impl Coordinator {
                 game.input_values(tick.t, &mut v);
                 Arc::from(v)
             }),
+            written: true,
         }
     }
 
@@ -933,6 +979,61 @@ mod tests {
                 k: 0
             })
         );
+    }
+
+    /// `--report-every 3` over 7 ticks: full reports (and written rows) at
+    /// ticks 0, 3, 6 and the last, 7; empty reports between; a report of
+    /// the wrong kind for its tick is refused; a quiet tick keeps the last
+    /// full report as the player's last report.
+    #[test]
+    fn a_report_cadence_takes_empty_reports_between_full_ones() {
+        let game = build(ScenarioKind::Cournot, 2, 1, 0);
+        let mut c = Coordinator::new(game, 7, 0.1, 1)
+            .unwrap()
+            .with_report_every(3);
+        c.start(Duration::ZERO).unwrap();
+        let mut written = Vec::new();
+        for k in 0..=7u64 {
+            if k > 0 {
+                assert_eq!(c.next_tick(Duration::ZERO).unwrap().map(|t| t.k), Some(k));
+            }
+            let full = [k as f64, 1.0];
+            let (right, wrong): (&[f64], &[f64]) = match k % 3 == 0 || k == 7 {
+                true => (&full, &[]),
+                false => (&[], &full),
+            };
+            assert_eq!(
+                c.handle_report(PlayerId(0), k, wrong),
+                Err(Rejected::WrongDimension {
+                    expected: right.len(),
+                    got: wrong.len()
+                }),
+                "tick {k}"
+            );
+            assert_eq!(c.handle_report(PlayerId(0), k, right), Ok(None));
+            // The same again answers a repeat; anything else is refused.
+            assert_eq!(
+                c.handle_report(PlayerId(0), k, right),
+                Err(Rejected::Repeat { k, s: 0 })
+            );
+            let other = [k as f64, 2.0];
+            let other: &[f64] = if right.is_empty() { &[] } else { &other };
+            let row = c.handle_report(PlayerId(1), k, other).unwrap().unwrap();
+            assert_eq!((row.k, row.t), (k, k as f64 * 0.1));
+            if row.written {
+                assert!(row.tracking_error.is_finite() && row.consensus_error > 0.0);
+                written.push(k);
+            } else {
+                assert!(row.tracking_error.is_nan() && row.inputs.is_none());
+            }
+            let last_full = k - k % 3;
+            assert_eq!(
+                c.last_report(PlayerId(0)),
+                Some(&[last_full.max(if k == 7 { 7 } else { 0 }) as f64, 1.0][..])
+            );
+        }
+        assert_eq!(written, [0, 3, 6, 7]);
+        assert_eq!(c.next_tick(Duration::ZERO), Ok(None));
     }
 
     #[test]

@@ -148,12 +148,14 @@ mod tests {
     use super::*;
 
     /// The key is part of the protocol (processes of one run compare it):
-    /// a refactor of the settings' declaration must not change it.
+    /// a refactor of the settings' declaration must not change it. A new
+    /// setting does (`report_every` added the last two bytes, `9afc`, and
+    /// changed the digest).
     #[test]
     fn the_paper_settings_keep_their_key() {
         assert_eq!(
             Fingerprint::of(&Settings::paper()).key(),
-            "e7b103db7fc63c52-424423255b0b9430a01526dd695b10c409f820669afc206620666a869cafda39232595e3c89b0556c68e9afcb978"
+            "a4d4c69853916eec-424423255b0b9430a01526dd695b10c409f820669afc206620666a869cafda39232595e3c89b0556c68e9afcb9789afc"
         );
         assert_eq!(
             fields().collect::<Vec<_>>(),

@@ -55,6 +55,33 @@ pub const CONTINUE: LossPolicy = LossPolicy::Continue {
     report_deadline: REPORT_DEADLINE,
 };
 
+/// Which ticks' reports carry the players' estimates (`--report-every`):
+/// every [`Reporting::every`]-th tick, tick 0 and the last tick. On the
+/// others a player reports only that its tick is done (an empty estimate,
+/// a few bytes: the lockstep barrier), the coordinator computes no error
+/// and the trace has no row. The algorithm does not read reports, so a
+/// lockstep run's rows are the same bits whatever the cadence.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Reporting {
+    /// A full report every this many ticks (1: every tick, the default).
+    pub every: u64,
+    /// The run's last tick, always reported in full.
+    pub last: u64,
+}
+
+impl Reporting {
+    /// Every tick in full.
+    pub fn every_tick(last: u64) -> Self {
+        Reporting { every: 1, last }
+    }
+
+    /// Whether tick `k`'s reports carry the estimates (and its row is
+    /// written).
+    pub fn full(&self, k: u64) -> bool {
+        k % self.every.max(1) == 0 || k == self.last
+    }
+}
+
 /// What a lost player does to the run (`on_player_loss`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum OnLoss {
@@ -118,6 +145,9 @@ pub struct RunPolicy {
     /// Tick `k` is issued no earlier than `k h` of wall-clock time after
     /// tick 0 (instead of lockstep: as soon as tick `k - 1` is complete).
     pub realtime: bool,
+    /// A full report (and a trace row) every this many ticks
+    /// ([`Reporting`]); 1, the default, is every tick.
+    pub report_every: u64,
 }
 
 impl Default for RunPolicy {
@@ -131,6 +161,7 @@ impl Default for RunPolicy {
             idle_timeout: IDLE_TIMEOUT.as_secs_f64(),
             repeat_after: REPEAT_AFTER.as_secs_f64(),
             realtime: false,
+            report_every: 1,
         }
     }
 }
@@ -160,7 +191,22 @@ impl RunPolicy {
                 });
             }
         }
+        if self.report_every == 0 {
+            return Err(ConfigError::Range {
+                field: "report_every",
+                allowed: "a whole number of ticks, 1 or more",
+                got: "0".into(),
+            });
+        }
         Ok(())
+    }
+
+    /// Which ticks report in full in a run whose last tick is `last`.
+    pub fn reporting(&self, last: u64) -> Reporting {
+        Reporting {
+            every: self.report_every,
+            last,
+        }
     }
 
     /// Whether a lost player lets the run go on.

@@ -299,6 +299,8 @@ run_file! {
     Policy repeat_after: f64 [allow_negative_numbers = true, help = help::wait("Send a tick again when its reports are this many seconds overdue, then after twice as long, and so on (up to 60 s between repeats) while they are; each player answers with its latest messages, so one lost in the network delays the tick instead of stalling the run (docs/protocol.md, \"Repeats\")", policy::REPEAT_AFTER)] = field!(policy.repeat_after);
     #[doc = "Issue a tick every h of wall-clock time instead of lockstep."]
     Policy realtime: bool [value_name = "BOOL", num_args = 0..=1, default_missing_value = "true", help = "Issue a tick every h of wall-clock time instead of lockstep (`--realtime` alone means true)"] = field!(policy.realtime);
+    #[doc = "A full report and a trace row every M ticks (1: every tick)."]
+    Policy report_every: u64 [value_name = "M", help = "Players send their estimates, and the trace gets a row, every M ticks (and at tick 0 and the last tick); in between a report is a few bytes that only says the tick is done (default 1: every tick; docs/protocol.md, \"Reports\")"] = field!(policy.report_every);
 }
 
 /// Help texts that state the policy's defaults.

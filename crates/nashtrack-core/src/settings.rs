@@ -538,6 +538,7 @@ impl RunSpec {
             &game.initial_estimate(i, s.seed),
         )
         .ending_at(s.ticks)
+        .reporting_every(s.policy.report_every)
         .sampled_every(s.h);
         match game.constraints() {
             Some(c) => player.constrained(c.own(i), s.sigma, s.zeta),
@@ -636,7 +637,10 @@ impl RunSpec {
     /// The referee.
     pub fn coordinator(&self) -> Result<Coordinator, CoordinatorError> {
         let s = &self.settings;
-        Coordinator::new(self.game.clone(), s.ticks, s.h, self.steps_per_tick())
+        Ok(
+            Coordinator::new(self.game.clone(), s.ticks, s.h, self.steps_per_tick())?
+                .with_report_every(s.policy.report_every),
+        )
     }
 
     /// All players' ids.

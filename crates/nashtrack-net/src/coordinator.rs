@@ -377,7 +377,7 @@ impl Driver {
         // would cost a thread hand-off on the critical path. So do their
         // snapshots, which the supervisor publishes for watchers.
         let k = row.k;
-        if self.watched || k == 0 {
+        if row.written && (self.watched || k == 0) {
             let snapshot = self.referee.snapshot(&row);
             if k == 0 {
                 self.first = Some(snapshot.clone());

@@ -168,15 +168,19 @@ impl Simulation {
         })
     }
 
-    /// Runs every tick, calling `observer` after each row.
+    /// Runs every tick, calling `observer` after each written row (every
+    /// tick's, or every `--report-every`-th, [`Row::written`]).
     pub fn run(&mut self, observer: &mut dyn Observer) -> Result<(), SimError> {
         while let Some(row) = self.step()? {
-            observer.row(&row, &self.coordinator);
+            if row.written {
+                observer.row(&row, &self.coordinator);
+            }
         }
         Ok(())
     }
 
-    /// Runs the next tick (tick 0 first) and returns its row, or `None`
+    /// Runs the next tick (tick 0 first) and returns its row (not
+    /// [`Row::written`] on a tick `--report-every` leaves out), or `None`
     /// when every tick has run.
     pub fn step(&mut self) -> Result<Option<Row>, SimError> {
         let tick = if self.started {

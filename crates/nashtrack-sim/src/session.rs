@@ -229,7 +229,7 @@ impl MemoryRun {
         self.seen.over && self.hosts.iter().all(|h| !h.up || h.exit.is_some())
     }
 
-    /// The rows completed so far.
+    /// The rows written so far (every tick's, or every `report_every`-th).
     pub fn rows(&self) -> &[Row] {
         &self.rows
     }
@@ -397,7 +397,9 @@ impl MemoryRun {
 
     fn complete(&mut self, row: Row) {
         self.seen.seating.handle_activity(self.now);
-        self.rows.push(row);
+        if row.written {
+            self.rows.push(row);
+        }
         match self.referee.next_tick(self.now) {
             Ok(Some(t)) => self.send(Inbound::Tick { k: t.k, t: t.t }),
             Ok(None) => self.stop(true),

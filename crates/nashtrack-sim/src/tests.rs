@@ -37,6 +37,61 @@ fn same_settings_same_bits() {
     }
 }
 
+/// `--report-every M`: the rows written are the every-tick run's at ticks
+/// `0, M, 2M, ...` and the last, to the bit (reports are not read by the
+/// algorithm), for a plain and a constrained game with every column;
+/// a run ending on a multiple of M writes its last row once.
+#[test]
+fn a_report_cadence_writes_the_every_tick_rows_at_its_ticks_bit_for_bit() {
+    let arena = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/games/robots-arena.toml"
+    ))
+    .unwrap();
+    for (game, ticks) in [(None, 103), (None, 98), (Some(arena), 60)] {
+        let mut s = Settings::paper();
+        s.ticks = ticks;
+        s.q = 20;
+        s.game = game.map(|text| nashtrack_core::settings::GameText {
+            path: "robots-arena.toml".into(),
+            text,
+            inputs: None,
+        });
+        let every: Vec<Row> = {
+            let mut sim = Simulation::new(&s.validate().unwrap())
+                .unwrap()
+                .with_strategies(true);
+            let mut rows = Vec::new();
+            sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
+                .unwrap();
+            rows
+        };
+        s.policy.report_every = 7;
+        let mut sim = Simulation::new(&s.validate().unwrap())
+            .unwrap()
+            .with_strategies(true);
+        let mut rows = Vec::new();
+        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
+            .unwrap();
+        let want: Vec<&Row> = every
+            .iter()
+            .filter(|r| r.k % 7 == 0 || r.k == ticks)
+            .collect();
+        assert_eq!(rows.len(), want.len(), "ticks {ticks}");
+        assert_eq!(rows.last().unwrap().k, ticks);
+        for (a, b) in rows.iter().zip(want) {
+            assert!(a.written);
+            assert_eq!(a.k, b.k);
+            assert_eq!(
+                row_bits(std::slice::from_ref(a)),
+                row_bits(std::slice::from_ref(b))
+            );
+            assert_eq!(a.strategies, b.strategies);
+            assert_eq!(a.violation.map(f64::to_bits), b.violation.map(f64::to_bits));
+        }
+    }
+}
+
 /// Costs frozen in time, no predictor: Lemma 3 says every tick shrinks
 /// the error by at least rho^tau. Check the measured rate is below 1 and
 /// below the bound, on the paper's robots and on another graph.

@@ -70,7 +70,11 @@ impl<W: Write> TraceWriter<W> {
     }
 
     /// Writes one row (a column the row has no value for is left empty).
+    /// A row not written ([`Row::written`], `--report-every`) is skipped.
     pub fn write(&mut self, r: &Row) -> io::Result<()> {
+        if !r.written {
+            return Ok(());
+        }
         write!(
             self.out,
             "{},{},{},{}",
@@ -186,6 +190,7 @@ pub fn read(input: impl BufRead) -> Result<Vec<Row>, TraceError> {
             violation,
             strategies: None,
             inputs: None,
+            written: true,
         });
     }
     Ok(rows)
@@ -220,6 +225,7 @@ mod tests {
                 violation: None,
                 strategies: None,
                 inputs: None,
+                written: true,
             },
             Row {
                 k: 1,
@@ -229,6 +235,7 @@ mod tests {
                 violation: None,
                 strategies: None,
                 inputs: None,
+                written: true,
             },
         ];
         let mut w = TraceWriter::new(Vec::new()).unwrap();

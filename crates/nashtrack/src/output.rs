@@ -48,10 +48,14 @@ impl TraceSink {
     }
 
     pub fn row(&mut self, r: &Row) {
-        self.summary.add(r);
         if r.k % 64 == 0 {
             self.bar.set_position(r.k);
         }
+        // A tick `--report-every` leaves out has no row.
+        if !r.written {
+            return;
+        }
+        self.summary.add(r);
         if self.io_error.is_none() {
             if let Err(e) = self.trace.write(r) {
                 self.io_error = Some(e);
@@ -111,7 +115,11 @@ impl Summary {
 
     pub fn print(&self) {
         if let Some(l) = &self.last {
-            println!("ticks run            {}", self.rows.saturating_sub(1));
+            // The last row is the last tick's, whatever `--report-every`.
+            println!("ticks run            {}", l.k);
+            if self.rows != l.k + 1 {
+                println!("rows written         {} (--report-every)", self.rows);
+            }
             if let Some(f) = &self.first {
                 println!(
                     "initial tracking err {:.6e}, consensus err {:.6e}",

@@ -156,6 +156,8 @@ pub struct Player {
     /// The last tick of the run: no iterate is primed beyond it, and no
     /// input beyond it is accepted.
     last_tick: u64,
+    /// A full report every this many ticks (`--report-every`).
+    report_every: u64,
     /// The sampling period `h`, if known: a tick must carry `t = k h` to
     /// the bit, as the coordinator computes it.
     h: Option<f64>,
@@ -348,6 +350,7 @@ impl Player {
             deadline_passed: false,
             degraded_steps: 0,
             last_tick: MAX_TICK,
+            report_every: 1,
             h: None,
             step_deadline: None,
             wait: None,
@@ -416,6 +419,28 @@ impl Player {
     pub fn ending_at(mut self, last: u64) -> Self {
         self.last_tick = last.min(MAX_TICK);
         self
+    }
+
+    /// Reports its estimate only every `every` ticks, at tick 0 and at the
+    /// last tick ([`crate::policy::Reporting`]); its other reports are
+    /// empty. The default is every tick.
+    pub fn reporting_every(mut self, every: u64) -> Self {
+        self.report_every = every.max(1);
+        self
+    }
+
+    /// What a report of tick `k` carries: the latest corrected estimate
+    /// (the report of tick 0 is the initial one), or nothing on a tick
+    /// whose report is not full.
+    fn report_of(&self, k: u64) -> &[f64] {
+        let reporting = crate::policy::Reporting {
+            every: self.report_every,
+            last: self.last_tick,
+        };
+        match reporting.full(k) {
+            true => self.history.get(0).unwrap_or(&self.x),
+            false => &[],
+        }
     }
 
     /// Declares the sampling period: a tick `k` is accepted only with
@@ -1049,21 +1074,19 @@ impl Player {
             self.resend = Some(r);
             return self.poll_transmit();
         }
-        let r = &*self.resend.insert(r);
+        self.resend = Some(r);
         match sending {
             Some(Sending::Iterate(slot)) => {
-                let kept = &r.kept[slot];
+                let kept = &self.resend.as_ref()?.kept[slot];
                 Some(Transmit::Iterate {
                     k: kept.k,
                     s: kept.s,
                     x: &kept.x,
                 })
             }
-            // Every report is the latest corrected estimate (the report of
-            // tick 0 is the initial one).
             Some(Sending::Report(k)) => Some(Transmit::Report {
                 k,
-                x: self.history.get(0).unwrap_or(&self.x),
+                x: self.report_of(k),
             }),
             Some(Sending::Diverged(k, s)) => Some(Transmit::Diverged { k, s }),
             None => None,
@@ -1086,8 +1109,10 @@ impl Player {
                 if next - 1 == self.last_tick {
                     self.events.push_back(PlayerEvent::Finished);
                 }
-                let x = self.history.get(0).unwrap_or(&self.x);
-                Some(Transmit::Report { k: next - 1, x })
+                Some(Transmit::Report {
+                    k: next - 1,
+                    x: self.report_of(next - 1),
+                })
             }
             Phase::Idle {
                 next,
@@ -1283,7 +1308,10 @@ impl Player {
             if k == self.last_tick {
                 self.events.push_back(PlayerEvent::Finished);
             }
-            Some(Transmit::Report { k, x: &self.x })
+            Some(Transmit::Report {
+                k,
+                x: self.report_of(k),
+            })
         } else {
             self.phase = Phase::Correcting {
                 k,
