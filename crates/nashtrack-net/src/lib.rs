@@ -75,25 +75,25 @@ pub fn publisher(
 /// sends.
 pub const ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), net: (handover: app), tx: (handover: app), app: (worker_threads: 1))";
 
-/// The `ZENOH_RUNTIME` of `nashtrack host`: transmission keeps a runtime
-/// of its own. A host answers one tick with a report per player (250
-/// players of N = 1,000: 4 MB) from inside one callback, far more than a
-/// link's queue holds; with transmission on the callback's own thread the
-/// queue could never drain while the callback waits on it, and Zenoh
-/// closed the link ("Unable to push non droppable network message").
-pub const ZENOH_RUNTIME_HOST: &str = ZENOH_RUNTIME_ROUTER;
+/// The `ZENOH_RUNTIME` of `nashtrack host`: receiving and transmission
+/// each keep a runtime of their own. A host answers one tick with a report
+/// per player (250 players of N = 1,000: 4 MB) from inside one callback,
+/// far more than a link's queue holds, so the callback waits on a full
+/// queue. With transmission on the callback's thread the queue could never
+/// drain; with receiving handed over to the application's one worker (as
+/// up to session 13) a host still stalled under that wait, 5 s later Zenoh
+/// closed the link ("Unable to push non droppable network message") and
+/// `launch --players 2000 --hosts 8` failed before tick 1. With receiving
+/// on its own runtime it runs (docs/benchmarks.md, "Flow control").
+pub const ZENOH_RUNTIME_HOST: &str =
+    "(acc: (handover: app), net: (handover: app), app: (worker_threads: 1))";
 
-/// The `ZENOH_RUNTIME` of `nashtrack router`: like [`ZENOH_RUNTIME`] but
-/// transmission keeps a runtime of its own. A router forwards every client's
-/// messages from inside its receive tasks, and N reports converge on the
-/// coordinator's one link; at N = 16 or more they could fill that link's
-/// queue before a shared thread got round to transmitting.
-///
-/// Known limit (docs/benchmarks.md): with every link's receiving on one
-/// thread, a forward blocked on a full queue stops the router reading every
-/// link, which deadlocks N = 1,000 on 4 hosts through a router. Zenoh's own
-/// layout (`ZENOH_RUNTIME='(app: (worker_threads: 2))' nashtrack router`)
-/// runs that at 16.9 ticks/s, but stalled the three-site compose test once,
-/// so it is not the default.
-pub const ZENOH_RUNTIME_ROUTER: &str =
-    "(rx: (handover: app), acc: (handover: app), net: (handover: app), app: (worker_threads: 1))";
+/// The `ZENOH_RUNTIME` of `nashtrack router`: the host's. A router forwards
+/// every client's messages from inside its receive tasks and blocks while
+/// a destination's queue is full (N reports converge on the coordinator's
+/// one link). With every link's receiving on the application's one worker
+/// a blocked forward stalled the router until Zenoh closed a link, which
+/// failed N = 1,000 on 4 hosts through a router before tick 1; with
+/// receiving and transmission on runtimes of their own it runs
+/// (docs/benchmarks.md, "Flow control").
+pub const ZENOH_RUNTIME_ROUTER: &str = ZENOH_RUNTIME_HOST;

@@ -376,6 +376,57 @@ fn crashed_player_recovers(spec: &RunSpec) {
         ));
 }
 
+/// A crash and rejoin under `--report-every 7`: the rejoining player
+/// restarts from its last full report (tick 294's, as the coordinator's
+/// tests show what a quiet tick keeps), the rows are those of every 7th
+/// tick, the error still recovers, and the same faults give the same bits.
+#[test]
+fn a_crashed_player_rejoins_from_its_last_full_report_under_a_report_cadence() {
+    let mut s = rejoin_spec().settings().clone();
+    s.policy.report_every = 7;
+    let spec = s.validate().unwrap();
+    let clean = run_rows(&rejoin_spec()).unwrap();
+    let faults = [
+        faults::Fault::Crash {
+            player: PlayerId(2),
+            at: 300,
+        },
+        faults::Fault::Restart {
+            player: PlayerId(2),
+            at: 400,
+        },
+    ];
+    let (rows, sim) = faulty_rows(&spec, &faults, CONTINUE);
+    let ks: Vec<u64> = rows.iter().map(|r| r.k).collect();
+    let want: Vec<u64> = (0..=3000).filter(|k| k % 7 == 0 || *k == 3000).collect();
+    assert_eq!(ks, want);
+    assert_eq!(
+        sim.coordinator().absences(),
+        &[nashtrack_core::Absence {
+            player: PlayerId(2),
+            lost_at: 300,
+            rejoined_at: Some(400)
+        }]
+    );
+    // The same rows before the crash; after it, within the networked
+    // test's bound of the clean run from some row on.
+    let clean_at = |k: u64| &clean[k as usize];
+    for r in rows.iter().filter(|r| r.k < 300) {
+        assert_eq!(
+            r.tracking_error.to_bits(),
+            clean_at(r.k).tracking_error.to_bits()
+        );
+    }
+    let within = |r: &Row| r.tracking_error <= 1.5 * clean_at(r.k).tracking_error + 0.05;
+    let back = (0..rows.len())
+        .find(|&i| rows[i].k >= 400 && rows[i..].iter().all(within))
+        .map(|i| rows[i].k)
+        .expect("the error never recovered");
+    assert!(back - 400 < 1500, "recovery took {} ticks", back - 400);
+    let (again, _) = faulty_rows(&spec, &faults, CONTINUE);
+    assert_eq!(row_bits(&rows), row_bits(&again));
+}
+
 #[test]
 fn a_cut_off_player_leaves_is_restarted_after_the_cut_and_recovers() {
     let spec = rejoin_spec();
