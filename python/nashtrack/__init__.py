@@ -207,7 +207,9 @@ def sim(
     ``trace_strategies=True`` (as ``--trace-strategies``) the run also
     keeps, per tick, the reference equilibrium ``x*(t_k)``
     (``Run.equilibrium``) and each player's own strategy as it reported it
-    (``Run.strategies``), both of shape ``(ticks + 1, N, d)``.
+    (``Run.strategies``), both of shape ``(rows, N, d)``. There is a row
+    per tick, ``ticks + 1`` in all, or with ``report_every=M`` one every
+    ``M`` ticks and at the last (``Run.k`` says which).
 
     Raises ``ValueError`` for bad settings (the command line's message) and
     :class:`RunError` when the run fails (e.g. diverges). Releases the GIL;

@@ -90,6 +90,21 @@ def test_sim_equals_the_binary_bit_for_bit(binary, in_root, tmp_path, settings):
     assert run.tracking_error[-1] < run.tracking_error[0]
 
 
+def test_a_report_cadence_keeps_the_every_tick_rows_at_its_ticks(binary, in_root, tmp_path):
+    trace, summary = tmp_path / "trace.csv", tmp_path / "summary.json"
+    cli(binary, "sim", "--ticks=200", "--report-every=7", "--out={}".format(trace), "--summary-json={}".format(summary))
+    run = nashtrack.sim(ticks=200, report_every=7)
+    k, t, te, ce = read_trace(trace)
+    assert same_bits(run.k, k)
+    assert same_bits(run.tracking_error, te)
+    assert same_bits(run.consensus_error, ce)
+    assert run.summary == json.loads(summary.read_text())
+    want = [i for i in range(201) if i % 7 == 0 or i == 200]
+    assert list(run.k) == want
+    every = nashtrack.sim(ticks=200)
+    assert same_bits(run.tracking_error, every.tracking_error[want])
+
+
 def test_a_run_file_and_keywords_over_it_as_on_the_command_line(binary, in_root, tmp_path):
     config = tmp_path / "run.toml"
     config.write_text('game = "{}"\neps = 0.05\ntau = 3\nticks = 120\n'.format(NONLINEAR))

@@ -428,7 +428,8 @@ impl Coordinator {
         if from.index() >= self.shape.players {
             return Err(Rejected::UnknownSender(from));
         }
-        // A tick beyond the run is refused as such below, whatever its size.
+        // A report beyond the run counts as full: one of any other size is
+        // refused as of the wrong dimension, as before there were cadences.
         let full = self.reporting.full(k) || k > self.ticks;
         let expected = if full { n } else { 0 };
         if x.len() != expected {

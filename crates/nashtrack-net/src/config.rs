@@ -38,8 +38,11 @@ pub struct TlsFiles {
 }
 
 /// The transmit queue of every link holds this many batches: Zenoh's
-/// maximum. nashtrack's processes publish from inside the receive callback
-/// on the one thread that also transmits ([`crate::ZENOH_RUNTIME`]), and
+/// maximum. Player processes and the coordinator publish from inside the
+/// receive callback on the one thread that also transmits
+/// ([`crate::ZENOH_RUNTIME`]; hosts and routers, which do wait on full
+/// queues, receive and transmit on threads of their own:
+/// [`crate::ZENOH_RUNTIME_HOST`]), and
 /// every `express` message takes a batch of its own until that thread
 /// writes it out. A callback that queued more messages on one link than
 /// the queue holds would wait for itself (Zenoh's default of 2 did, in

@@ -45,7 +45,8 @@ pub struct CoordinatorOptions {
 /// What happened in a networked run, complete or not.
 #[derive(Debug, Default)]
 pub struct CoordinatorOutcome {
-    /// Rows written (tick 0 included).
+    /// Ticks completed (tick 0 included): with `--report-every M` more
+    /// than the rows written.
     pub rows: u64,
     /// Messages the coordinator dropped, by reason.
     pub drops: Drops,
@@ -386,7 +387,10 @@ impl Driver {
                 self.snapshots.push(snapshot);
             }
         }
-        self.rows.push(row);
+        // A tick `--report-every` leaves out has no row for the observer.
+        if row.written {
+            self.rows.push(row);
+        }
         // The report deadline counts from when the tick goes out.
         let (at, sent) = self.due(k + 1);
         if k < self.referee.ticks() {

@@ -165,6 +165,8 @@ pub(crate) struct RunFacts {
     /// The players are fault tolerant: they take a tick ahead (catching
     /// up) and a well-formed rejoin ahead, so those are not drawn.
     pub tolerant: bool,
+    /// Which ticks' reports carry the estimates (`--report-every`).
+    pub reporting: nashtrack_core::policy::Reporting,
 }
 
 /// The message the simulator delivered just before the attack, which the
@@ -264,9 +266,16 @@ impl AdversaryLink {
 
     /// A vector that is wrong in length or holds a non-finite entry.
     fn bad_vector(&mut self, facts: &RunFacts) -> Vec<f64> {
-        if self.below(2) == 0 {
+        self.bad_vector_for(facts, facts.len)
+    }
+
+    /// A vector whose length is not `want` or, when `want` is the full
+    /// length, one with a non-finite entry. A report on a tick that
+    /// `--report-every` leaves out is empty: only a longer one is bad.
+    fn bad_vector_for(&mut self, facts: &RunFacts, want: usize) -> Vec<f64> {
+        if want == 0 || self.below(2) == 0 {
             let mut len = self.below(2 * facts.len as u64 + 3) as usize;
-            if len == facts.len {
+            if len == want {
                 len += 1;
             }
             vec![1.0; len]
@@ -516,7 +525,10 @@ impl AdversaryLink {
                     1 => Hostile::Report {
                         from: to,
                         k: current,
-                        x: self.bad_vector(facts),
+                        x: {
+                            let full = facts.reporting.full(current);
+                            self.bad_vector_for(facts, if full { facts.len } else { 0 })
+                        },
                     },
                     2 if current > 0 => Hostile::Report {
                         from: to,
@@ -607,6 +619,22 @@ mod tests {
             (
                 spec(ScenarioKind::Cournot, GraphKind::Complete, 4, 1),
                 false,
+            ),
+            // Empty reports between full ones: an empty one is honest
+            // there, so only a longer one may be drawn as bad.
+            (
+                {
+                    let mut s = spec(ScenarioKind::Robots, GraphKind::Ring, 5, 2)
+                        .settings()
+                        .clone();
+                    s.policy.report_every = 3;
+                    // Long enough that an empty report from a player yet
+                    // to report is drawn (it was, at this seed, before the
+                    // adversary knew the cadence).
+                    s.ticks = 600;
+                    s.validate().unwrap()
+                },
+                true,
             ),
         ] {
             let honest = run_rows(&spec).unwrap();

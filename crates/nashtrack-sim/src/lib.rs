@@ -162,6 +162,7 @@ impl Simulation {
                 ticks: spec.settings().ticks,
                 h: spec.settings().h,
                 tolerant: false,
+                reporting: spec.settings().policy.reporting(spec.settings().ticks),
             },
             adversary: None,
             script: None,

@@ -169,7 +169,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     }
     .write(a.ticks.summary_json.as_deref())?;
     match outcome.failure {
-        Some(f) => bail!("run failed after {} rows: {f}", outcome.rows),
+        Some(f) => bail!("run failed after {} ticks: {f}", outcome.rows),
         None => Ok(()),
     }
 }

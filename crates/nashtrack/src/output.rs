@@ -48,7 +48,8 @@ impl TraceSink {
     }
 
     pub fn row(&mut self, r: &Row) {
-        if r.k % 64 == 0 {
+        // Every 64 ticks, whichever rows `--report-every` writes.
+        if r.k >= self.bar.position() + 64 || r.k == 0 {
             self.bar.set_position(r.k);
         }
         // A tick `--report-every` leaves out has no row.
