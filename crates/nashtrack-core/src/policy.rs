@@ -58,7 +58,7 @@ pub const CONTINUE: LossPolicy = LossPolicy::Continue {
 /// Which ticks' reports carry the players' estimates (`--report-every`):
 /// every [`Reporting::every`]-th tick, tick 0 and the last tick. On the
 /// others a player reports only that its tick is done (an empty estimate,
-/// a few bytes: the lockstep barrier), the coordinator computes no error
+/// a few dozen bytes: the lockstep barrier), the coordinator computes no error
 /// and the trace has no row. The algorithm does not read reports, so a
 /// lockstep run's rows are the same bits whatever the cadence.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

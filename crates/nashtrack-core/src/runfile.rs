@@ -300,7 +300,7 @@ run_file! {
     #[doc = "Issue a tick every h of wall-clock time instead of lockstep."]
     Policy realtime: bool [value_name = "BOOL", num_args = 0..=1, default_missing_value = "true", help = "Issue a tick every h of wall-clock time instead of lockstep (`--realtime` alone means true)"] = field!(policy.realtime);
     #[doc = "A full report and a trace row every M ticks (1: every tick)."]
-    Policy report_every: u64 [value_name = "M", help = "Players send their estimates, and the trace gets a row, every M ticks (and at tick 0 and the last tick); in between a report is a few bytes that only says the tick is done (default 1: every tick; docs/protocol.md, \"Reports\")"] = field!(policy.report_every);
+    Policy report_every: u64 [value_name = "M", help = "Players send their estimates, and the trace gets a row, every M ticks (and at tick 0 and the last tick); in between a report is a few dozen bytes that only says the tick is done (default 1: every tick; docs/protocol.md, \"Reports\")"] = field!(policy.report_every);
 }
 
 /// Help texts that state the policy's defaults.

@@ -91,8 +91,9 @@ pub const ZENOH_RUNTIME_HOST: &str =
 /// The `ZENOH_RUNTIME` of `nashtrack router`: the host's. A router forwards
 /// every client's messages from inside its receive tasks and blocks while
 /// a destination's queue is full (N reports converge on the coordinator's
-/// one link). With every link's receiving on the application's one worker
-/// a blocked forward stalled the router until Zenoh closed a link, which
+/// one link). With every link's receiving and accepting on the
+/// application's one worker a blocked forward stalled the router until
+/// Zenoh closed a link (moving accepting off it was enough), which
 /// failed N = 1,000 on 4 hosts through a router before tick 1; with
 /// receiving and transmission on runtimes of their own it runs
 /// (docs/benchmarks.md, "Flow control").
