@@ -57,7 +57,7 @@ fn a_report_cadence_writes_the_every_tick_rows_at_its_ticks_bit_for_bit() {
             text,
             inputs: None,
         });
-        let every: Vec<Row> = {
+        let rows_of = |s: &Settings| {
             let mut sim = Simulation::new(&s.validate().unwrap())
                 .unwrap()
                 .with_strategies(true);
@@ -66,13 +66,9 @@ fn a_report_cadence_writes_the_every_tick_rows_at_its_ticks_bit_for_bit() {
                 .unwrap();
             rows
         };
+        let every = rows_of(&s);
         s.policy.report_every = 7;
-        let mut sim = Simulation::new(&s.validate().unwrap())
-            .unwrap()
-            .with_strategies(true);
-        let mut rows = Vec::new();
-        sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
-            .unwrap();
+        let rows = rows_of(&s);
         let want: Vec<&Row> = every
             .iter()
             .filter(|r| r.k % 7 == 0 || r.k == ticks)
@@ -331,10 +327,9 @@ fn a_crashed_player_recovers_with_prediction_rounds_too() {
     crashed_player_recovers(&s.validate().unwrap());
 }
 
-fn crashed_player_recovers(spec: &RunSpec) {
-    let spec = spec.clone();
-    let clean = run_rows(&spec).unwrap();
-    let faults = [
+/// Player 2 crashes at tick 300 and is restarted at 400.
+fn crash_at_300_restart_at_400() -> [faults::Fault; 2] {
+    [
         faults::Fault::Crash {
             player: PlayerId(2),
             at: 300,
@@ -343,7 +338,13 @@ fn crashed_player_recovers(spec: &RunSpec) {
             player: PlayerId(2),
             at: 400,
         },
-    ];
+    ]
+}
+
+fn crashed_player_recovers(spec: &RunSpec) {
+    let spec = spec.clone();
+    let clean = run_rows(&spec).unwrap();
+    let faults = crash_at_300_restart_at_400();
     let (rows, sim) = faulty_rows(&spec, &faults, CONTINUE);
     assert_eq!(rows.len(), 3001);
     let referee = sim.coordinator();
@@ -386,16 +387,7 @@ fn a_crashed_player_rejoins_from_its_last_full_report_under_a_report_cadence() {
     s.policy.report_every = 7;
     let spec = s.validate().unwrap();
     let clean = run_rows(&rejoin_spec()).unwrap();
-    let faults = [
-        faults::Fault::Crash {
-            player: PlayerId(2),
-            at: 300,
-        },
-        faults::Fault::Restart {
-            player: PlayerId(2),
-            at: 400,
-        },
-    ];
+    let faults = crash_at_300_restart_at_400();
     let (rows, sim) = faulty_rows(&spec, &faults, CONTINUE);
     let ks: Vec<u64> = rows.iter().map(|r| r.k).collect();
     let want: Vec<u64> = (0..=3000).filter(|k| k % 7 == 0 || *k == 3000).collect();
