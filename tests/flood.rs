@@ -10,7 +10,11 @@ use super::{free_base_port, ok, sim, spawn_launch, tmp, wait_for};
 
 pub const PER_KIND: u64 = 2_000;
 const VERSION: u16 = 4;
-const TICKS: u64 = 5000;
+/// The run's length: TICKS h = 12 s of real time. The flood and its
+/// replays take about 4 s here (debug build); the test checks that the
+/// run is still going when they end, so a slower machine fails with that
+/// message instead of a miscount.
+const TICKS: u64 = 3000;
 const H: f64 = 0.004;
 const EXTREME: [u64; 4] = [1 << 63, (1 << 63) + 1, u64::MAX, u64::MAX - 1];
 
@@ -536,20 +540,15 @@ fn genuine(run: u64, key: &str, bytes: &[u8]) -> bool {
 }
 
 /// An outside Zenoh session that knows only the run's id floods every key
-/// of a running `tau = 2` run (debug build) with at least 10,000 messages
+/// of a running `tau = 2` run (debug build) with PER_KIND (2,000) messages
 /// of every kind docs/protocol.md lists as dropped, plus ticks and steps
 /// at the edges of their types and replays of real messages. The trace
 /// equals the simulator's to the bit, and every message is counted, by
 /// reason, by every process it reached.
 #[test]
 fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
-    let args = [
-        "--tau=2",
-        "--eps=0.05",
-        "--q=20",
-        "--h=0.004",
-        "--ticks=5000",
-    ];
+    let (h, ticks) = (format!("--h={H}"), format!("--ticks={TICKS}"));
+    let args = ["--tau=2", "--eps=0.05", "--q=20", &h, &ticks];
     let net = tmp("flood-net.csv");
     let local = tmp("flood-sim.csv");
     let summary_path = tmp("flood-summary.json");
@@ -557,8 +556,8 @@ fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
     let run_id = 0x0bad_0000_0000_0000u64 + std::process::id() as u64;
     let base = free_base_port(8);
     let summary_flag = format!("--summary-json={}", summary_path.display());
-    // Real time: the run lasts at least TICKS h = 20 s, so the whole flood
-    // lands while it runs, and stays exact (a tick waits for every report).
+    // Real time: the run lasts at least TICKS h, so the whole flood lands
+    // while it runs, and stays exact (a tick waits for every report).
     let launch_args: Vec<&str> = args
         .iter()
         .copied()
@@ -566,6 +565,10 @@ fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
         .collect();
     let mut child = spawn_launch(&launch_args, run_id, base, &net);
     let sent = run(run_id, base);
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before the flood and its replays did: lengthen TICKS"
+    );
     assert!(
         sent.replays >= PER_KIND,
         "only {} real messages to replay",

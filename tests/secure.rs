@@ -74,6 +74,7 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         .chain([json_flag.as_str()])
         .collect();
     let mut child = spawn_launch(&secure_args, run_id, base, &net);
+    let launched = Instant::now();
     let router = format!("quic/127.0.0.1:{base}");
     wait_for_rows(&net);
 
@@ -138,6 +139,7 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
                     .unwrap();
             }
         }
+        eprintln!("forgeries sent {:?} after the launch", launched.elapsed());
         assert!(
             child.try_wait().unwrap().is_none(),
             "the run ended before the forgeries: make it longer"
@@ -151,14 +153,21 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         .await;
         let _ = session.close().await;
         // No credentials, then a wrong password: the router refuses both.
+        // A refused client retries until its connect timeout: 1 s, not the
+        // members' 3 s, so these end well inside the run (the member
+        // below checks the router is still up).
+        let stranger = |credentials: Option<PathBuf>| nashtrack_net::ZenohOptions {
+            connect_timeout_ms: Some(1000),
+            ..client(credentials)
+        };
         assert!(
-            nashtrack_net::open(&client(None)).await.is_err(),
+            nashtrack_net::open(&stranger(None)).await.is_err(),
             "a session without credentials connected"
         );
         let wrong = secrets.join("wrong.cred");
         std::fs::write(&wrong, "player-1:not-the-password\n").unwrap();
         assert!(
-            nashtrack_net::open(&client(Some(wrong))).await.is_err(),
+            nashtrack_net::open(&stranger(Some(wrong))).await.is_err(),
             "a wrong password connected"
         );
         // Control: the router is still there for a member.
@@ -166,6 +175,7 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
             .await
             .expect("the router is gone");
         let _ = member.close().await;
+        eprintln!("refusals checked {:?} after the launch", launched.elapsed());
     });
     wait_for(Duration::from_secs(240), "the secure run to finish", || {
         child.try_wait().unwrap().is_some()
@@ -537,6 +547,7 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
         ])
         .collect();
     let mut child = KillOnDrop(Some(spawn_launch(&all, run_id, base, &net)));
+    let launched = Instant::now();
     wait_for(
         Duration::from_secs(120),
         "the watcher to show ticks",
@@ -629,6 +640,7 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
     // Had the forged rows reached the watcher, its view would have refused
     // them (a tick beyond the run, undecodable bytes) and counted them.
     std::thread::sleep(Duration::from_secs(1));
+    eprintln!("forgeries sent {:?} after the launch", launched.elapsed());
     let s = watch_state(&addr).unwrap();
     assert_eq!(
         s["phase"], "running",
