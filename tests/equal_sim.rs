@@ -55,6 +55,9 @@ fn a_report_cadence_over_hosts_equals_sim_at_every_row() {
     assert!(summary.contains("rows written         24"), "{summary}");
 }
 
+/// 500 ticks: past the transient with room to spare (in the last fifth,
+/// tracking at most 0.016 of the initial error against the bound 0.05,
+/// consensus 0.0014 against 0.01; `sim` at these settings).
 #[test]
 fn cournot_complete_graph_of_eight_over_zenoh_matches_sim() {
     networked_equals_sim_and_tracks(
@@ -67,9 +70,9 @@ fn cournot_complete_graph_of_eight_over_zenoh_matches_sim() {
             "--eps=0.05",
             "--tau=2",
             "--q=5",
-            "--ticks=1000",
+            "--ticks=500",
         ],
-        1000,
+        500,
     );
 }
 

@@ -26,8 +26,12 @@ fn the_robots_game_file_equals_the_compiled_scenario_and_runs_over_zenoh() {
         .map(|(x, y)| (x - y).abs())
         .fold(0.0, f64::max);
     assert!(worst < 1e-12, "the file's trace differs by {worst}");
-    // Over Zenoh, the file game equals its own simulation bit for bit.
-    networked_equals_sim_and_tracks("robots-file", &with_file, 600);
+    // Over Zenoh, the file game equals its own simulation bit for bit
+    // (200 ticks of tau = 10, prediction from tick 20 on; that it tracks
+    // follows from the equality with the compiled game above, whose
+    // networked run the ring test checks for tracking).
+    let over_zenoh = ["--eps=0.05", "--tau=10", "--q=20", "--ticks=200", &game];
+    networked_equals_sim("robots-file", &over_zenoh, 200);
     // So does the game whose target comes from a recording
     // (docs/inputs.md), with the values used in its trace.
     let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples");

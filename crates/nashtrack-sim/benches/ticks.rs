@@ -123,7 +123,26 @@ fn numpy(c: &Case) -> Option<f64> {
     String::from_utf8_lossy(&out.stdout).trim().parse().ok()
 }
 
+/// `NASHTRACK_BENCH_PROFILE=N`: only N ticks of the paper's case after
+/// its warm-up, untimed, for an instruction count
+/// (`valgrind --tool=callgrind`; the difference of two N gives a tick).
+fn profile(ticks: u64) {
+    let mut s = Settings::paper();
+    s.ticks = 1 << 22;
+    let spec = s.validate().expect("valid bench settings");
+    let mut sim = Simulation::new(&spec).expect("sim");
+    for _ in 0..(410 + ticks) {
+        black_box(sim.step().expect("tick"));
+    }
+}
+
 fn main() {
+    if let Some(n) = std::env::var("NASHTRACK_BENCH_PROFILE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        return profile(n);
+    }
     let cases = [
         Case {
             name: "robots N=5 d=2 (paper)",

@@ -47,55 +47,63 @@ fn rows_of(name: &str, text: &str, run: &str) -> (nashtrack_core::RunSpec, Vec<R
     (spec, rows)
 }
 
+/// Each example on a thread of its own (they are independent; the test
+/// is the binary's longest).
 #[test]
 fn constrained_examples_stay_feasible_and_settle() {
-    for (name, text, run) in EXAMPLES {
-        let (spec, rows) = rows_of(name, text, run);
-        let shape = spec.game().shape();
-        let (n, d) = (shape.len(), shape.dim);
-        let cons = spec.game().constraints().unwrap();
-        let mut stack = Vec::new();
-        for r in &rows[1..] {
-            let s = r.strategies.as_deref().unwrap();
-            let own = &s[n..];
-            for i in 0..shape.players {
-                let x = &own[i * d..(i + 1) * d];
-                for set in cons.local(PlayerId(i as u32)) {
-                    let gap = set.at(r.t, &mut stack).distance(x);
-                    assert!(
-                        gap <= 1e-9,
-                        "{name}: player {i} outside its set by {gap:e} at tick {}",
-                        r.k
-                    );
-                }
-            }
-            // The referee's x* is feasible.
-            assert!(
-                cons.violation(r.t, &s[..n], &mut stack) <= 1e-9,
-                "{name} tick {}",
-                r.k
-            );
-            assert!(r.violation.is_some());
+    std::thread::scope(|scope| {
+        for (name, text, run) in EXAMPLES {
+            scope.spawn(move || example_stays_feasible_and_settles(name, text, run));
         }
-        let initial = rows[0].tracking_error;
-        let tail = &rows[rows.len() / 2..];
-        let tail_mean = tail.iter().map(|r| r.tracking_error).sum::<f64>() / tail.len() as f64;
-        let tail_violation = tail
-            .iter()
-            .map(|r| r.violation.unwrap())
-            .fold(0.0, f64::max);
-        let tail_max = tail.iter().map(|r| r.tracking_error).fold(0.0, f64::max);
+    });
+}
+
+fn example_stays_feasible_and_settles(name: &str, text: &str, run: &str) {
+    let (spec, rows) = rows_of(name, text, run);
+    let shape = spec.game().shape();
+    let (n, d) = (shape.len(), shape.dim);
+    let cons = spec.game().constraints().unwrap();
+    let mut stack = Vec::new();
+    for r in &rows[1..] {
+        let s = r.strategies.as_deref().unwrap();
+        let own = &s[n..];
+        for i in 0..shape.players {
+            let x = &own[i * d..(i + 1) * d];
+            for set in cons.local(PlayerId(i as u32)) {
+                let gap = set.at(r.t, &mut stack).distance(x);
+                assert!(
+                    gap <= 1e-9,
+                    "{name}: player {i} outside its set by {gap:e} at tick {}",
+                    r.k
+                );
+            }
+        }
+        // The referee's x* is feasible.
         assert!(
-            tail_mean < 0.1 * initial,
-            "{name}: tracking error {tail_mean:e} over the second half, from {initial:e}"
+            cons.violation(r.t, &s[..n], &mut stack) <= 1e-9,
+            "{name} tick {}",
+            r.k
         );
-        // The shared constraints are violated by the players' own
-        // strategies at most at the tracking error's level.
-        assert!(
-            tail_violation <= tail_max,
-            "{name}: violation {tail_violation:e} against tracking error {tail_max:e}"
-        );
+        assert!(r.violation.is_some());
     }
+    let initial = rows[0].tracking_error;
+    let tail = &rows[rows.len() / 2..];
+    let tail_mean = tail.iter().map(|r| r.tracking_error).sum::<f64>() / tail.len() as f64;
+    let tail_violation = tail
+        .iter()
+        .map(|r| r.violation.unwrap())
+        .fold(0.0, f64::max);
+    let tail_max = tail.iter().map(|r| r.tracking_error).fold(0.0, f64::max);
+    assert!(
+        tail_mean < 0.1 * initial,
+        "{name}: tracking error {tail_mean:e} over the second half, from {initial:e}"
+    );
+    // The shared constraints are violated by the players' own
+    // strategies at most at the tracking error's level.
+    assert!(
+        tail_violation <= tail_max,
+        "{name}: violation {tail_violation:e} against tracking error {tail_max:e}"
+    );
 }
 
 #[test]
