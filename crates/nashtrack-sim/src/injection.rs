@@ -93,7 +93,16 @@ impl Simulation {
 
     /// After a real message: the adversary's inputs, each of which must be
     /// refused. `last` is the iterate just delivered, for replays.
+    #[inline]
     pub(crate) fn attack(&mut self, last: Option<Delivered>) -> Result<(), SimError> {
+        // The common case, after every message of every run: nothing to mix in.
+        if self.adversary.is_none() && self.script.is_none() {
+            return Ok(());
+        }
+        self.attack_now(last)
+    }
+
+    fn attack_now(&mut self, last: Option<Delivered>) -> Result<(), SimError> {
         self.replay_script();
         let Some(adv) = &mut self.adversary else {
             return Ok(());

@@ -15,7 +15,8 @@ use crate::progress;
 /// Takes each row of a run; `finish` reports the first write error.
 pub struct TraceSink {
     path: PathBuf,
-    trace: TraceWriter<BufWriter<File>>,
+    /// `None` for the null device: nothing is formatted for it.
+    trace: Option<TraceWriter<BufWriter<File>>>,
     bar: ProgressBar,
     summary: Summary,
     io_error: Option<std::io::Error>,
@@ -36,11 +37,16 @@ impl TraceSink {
             strategies: strategies.then(|| spec.game().shape()),
             inputs: spec.game().input_names(),
         };
-        let file = File::create(path)
-            .with_context(|| format!("cannot create trace {}", path.display()))?;
+        let trace = if is_null_device(path) {
+            None
+        } else {
+            let file = File::create(path)
+                .with_context(|| format!("cannot create trace {}", path.display()))?;
+            Some(TraceWriter::with_columns(BufWriter::new(file), columns)?)
+        };
         Ok(TraceSink {
             path: path.to_path_buf(),
-            trace: TraceWriter::with_columns(BufWriter::new(file), columns)?,
+            trace,
             bar: progress::ticks(ticks, what),
             summary: Summary::new(ticks),
             io_error: None,
@@ -57,8 +63,8 @@ impl TraceSink {
             return;
         }
         self.summary.add(r);
-        if self.io_error.is_none() {
-            if let Err(e) = self.trace.write(r) {
+        if let (None, Some(trace)) = (&self.io_error, &mut self.trace) {
+            if let Err(e) = trace.write(r) {
                 self.io_error = Some(e);
             }
         }
@@ -72,12 +78,28 @@ impl TraceSink {
         if let Some(e) = self.io_error {
             return Err(e).with_context(context);
         }
-        self.trace
-            .finish()
-            .and_then(|mut w| w.flush())
-            .with_context(context)?;
+        if let Some(trace) = self.trace {
+            trace
+                .finish()
+                .and_then(|mut w| w.flush())
+                .with_context(context)?;
+        }
         Ok(self.summary)
     }
+}
+
+/// Whether `path` is the null device (`/dev/null`, or a link to it): a
+/// trace sent there is not formatted at all, so `--out /dev/null` costs a
+/// run nothing (docs/benchmarks.md).
+fn is_null_device(path: &Path) -> bool {
+    use std::os::unix::fs::{FileTypeExt, MetadataExt};
+    let rdev = |p: &Path| {
+        std::fs::metadata(p)
+            .ok()
+            .filter(|m| m.file_type().is_char_device())
+            .map(|m| m.rdev())
+    };
+    rdev(path).is_some_and(|d| Some(d) == rdev(Path::new("/dev/null")))
 }
 
 /// Summary statistics of a trace, printed at the end of every run.
@@ -258,5 +280,30 @@ impl RunReport {
         let text = serde_json::to_string_pretty(self).context("cannot encode the summary")?;
         std::fs::write(path, text + "\n")
             .with_context(|| format!("cannot write summary {}", path.display()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_null_device;
+    use std::path::Path;
+
+    #[test]
+    fn only_the_null_device_is_taken_for_it() {
+        assert!(is_null_device(Path::new("/dev/null")));
+        // Another character device, a file, a folder, nothing at all.
+        assert!(!is_null_device(Path::new("/dev/zero")));
+        let dir = std::env::temp_dir().join(format!("nashtrack-null-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("trace.csv");
+        std::fs::write(&file, "k\n").unwrap();
+        assert!(!is_null_device(&file));
+        assert!(!is_null_device(&dir));
+        assert!(!is_null_device(&dir.join("missing.csv")));
+        // A link to it is the device.
+        let link = dir.join("null");
+        std::os::unix::fs::symlink("/dev/null", &link).unwrap();
+        assert!(is_null_device(&link));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

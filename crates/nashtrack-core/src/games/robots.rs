@@ -116,7 +116,11 @@ impl Robots {
 /// `b_t = (sum_i p_i^c + N o(t)) / (2N)`, written once so the referee and
 /// every robot compute the same bits.
 fn target_at(centre: [f64; 2], t: f64) -> [f64; 2] {
-    let o = offset(t);
+    target_from(centre, offset(t))
+}
+
+/// [`target_at`] from an offset already computed: the same bits.
+fn target_from(centre: [f64; 2], o: [f64; 2]) -> [f64; 2] {
     [centre[0] + o[0] * 0.5, centre[1] + o[1] * 0.5]
 }
 
@@ -134,7 +138,7 @@ struct RobotCost {
 impl PlayerCost for RobotCost {
     fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
         let o = offset(t);
-        let b = target_at(self.target_centre, t);
+        let b = target_from(self.target_centre, o);
         let inv_n = 1.0 / self.n as f64;
         let coupling = self.w.g3 * inv_n * inv_n;
         for r in 0..DIM {
