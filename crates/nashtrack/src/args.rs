@@ -364,7 +364,7 @@ pub struct ProcessArgs {
 /// `launch`).
 #[derive(Debug, Args, Clone)]
 pub struct TickArgs {
-    /// Trace CSV to write (`/dev/null` to discard).
+    /// Trace CSV to write (`/dev/null` to discard: then no row is formatted).
     #[arg(long, default_value = "trace.csv")]
     pub out: PathBuf,
     /// Add the columns xstar_<i>_<c> (the referee's x*(t_k)) and x_<i>_<c>
