@@ -11,9 +11,9 @@ use super::{free_base_port, ok, sim, spawn_launch, tmp, wait_for};
 pub const PER_KIND: u64 = 2_000;
 const VERSION: u16 = 4;
 /// The run's length: TICKS h = 12 s of real time. The flood and its
-/// replays take about 4 s here (debug build); the test checks that the
-/// run is still going when they end, so a slower machine fails with that
-/// message instead of a miscount.
+/// replays take 2.5-4 s here (debug build); the test checks that at least
+/// 2 s of the run were left when they ended, so a slower machine fails
+/// with that message instead of a miscount.
 const TICKS: u64 = 3000;
 const H: f64 = 0.004;
 const EXTREME: [u64; 4] = [1 << 63, (1 << 63) + 1, u64::MAX, u64::MAX - 1];
@@ -564,10 +564,14 @@ fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
         .chain(["--realtime", summary_flag.as_str()])
         .collect();
     let mut child = spawn_launch(&launch_args, run_id, base, &net);
+    let spawned = Instant::now();
     let sent = run(run_id, base);
+    // The run's ticks take TICKS h from its tick 0, which comes after the
+    // spawn: what is left of that after the flood is a lower bound.
+    let left = Duration::from_secs_f64(TICKS as f64 * H).saturating_sub(spawned.elapsed());
     assert!(
-        child.try_wait().unwrap().is_none(),
-        "the run ended before the flood and its replays did: lengthen TICKS"
+        child.try_wait().unwrap().is_none() && left > Duration::from_secs(2),
+        "the flood and its replays ended with {left:?} of the run left: lengthen TICKS"
     );
     assert!(
         sent.replays >= PER_KIND,

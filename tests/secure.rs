@@ -170,10 +170,20 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
             nashtrack_net::open(&stranger(Some(wrong))).await.is_err(),
             "a wrong password connected"
         );
-        // Control: the router is still there for a member.
-        let member = nashtrack_net::open(&client(Some(secrets.join("player-2.cred"))))
-            .await
-            .expect("the router is gone");
+        // Control: the router is still there, and a member gets in within
+        // the strangers' 1 s (else their failures would prove nothing; a
+        // slow moment is allowed two more tries).
+        let mut member = None;
+        for _ in 0..3 {
+            member = nashtrack_net::open(&stranger(Some(secrets.join("player-2.cred"))))
+                .await
+                .ok();
+            if member.is_some() {
+                break;
+            }
+        }
+        let member =
+            member.expect("a member could not connect within 1 s: the router is gone or slow");
         let _ = member.close().await;
         eprintln!("refusals checked {:?} after the launch", launched.elapsed());
     });

@@ -27,7 +27,7 @@ pub enum Command {
     Sim {
         #[command(flatten)]
         run: RunArgs,
-        /// Trace CSV to write (`/dev/null` to discard).
+        /// Trace CSV to write (`/dev/null` to discard: then no row is formatted).
         #[arg(long, default_value = "trace.csv")]
         out: PathBuf,
         /// Add the columns xstar_<i>_<c> (the referee's x*(t_k)) and

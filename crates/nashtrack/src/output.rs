@@ -91,6 +91,7 @@ impl TraceSink {
 /// Whether `path` is the null device (`/dev/null`, or a link to it): a
 /// trace sent there is not formatted at all, so `--out /dev/null` costs a
 /// run nothing (docs/benchmarks.md).
+#[cfg(unix)]
 fn is_null_device(path: &Path) -> bool {
     use std::os::unix::fs::{FileTypeExt, MetadataExt};
     let rdev = |p: &Path| {
@@ -100,6 +101,11 @@ fn is_null_device(path: &Path) -> bool {
             .map(|m| m.rdev())
     };
     rdev(path).is_some_and(|d| Some(d) == rdev(Path::new("/dev/null")))
+}
+
+#[cfg(not(unix))]
+fn is_null_device(_: &Path) -> bool {
+    false
 }
 
 /// Summary statistics of a trace, printed at the end of every run.
@@ -283,7 +289,7 @@ impl RunReport {
     }
 }
 
-#[cfg(test)]
+#[cfg(all(test, unix))]
 mod tests {
     use super::is_null_device;
     use std::path::Path;
@@ -294,6 +300,8 @@ mod tests {
         // Another character device, a file, a folder, nothing at all.
         assert!(!is_null_device(Path::new("/dev/zero")));
         let dir = std::env::temp_dir().join(format!("nashtrack-null-{}", std::process::id()));
+        // A folder a failed earlier run of the same pid left.
+        let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join("trace.csv");
         std::fs::write(&file, "k\n").unwrap();
