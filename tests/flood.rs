@@ -10,11 +10,12 @@ use super::{free_base_port, ok, sim, spawn_launch, tmp, wait_for};
 
 pub const PER_KIND: u64 = 2_000;
 const VERSION: u16 = 4;
-/// The run's length: TICKS h = 12 s of real time. The flood and its
-/// replays take 2.5-4 s here (debug build); the test checks that at least
-/// 2 s of the run were left when they ended, so a slower machine fails
-/// with that message instead of a miscount.
-const TICKS: u64 = 3000;
+/// The run's length: TICKS h = 20 s of real time. The flood and its
+/// replays take 2.5-4 s on an idle machine (debug build) but took 13.6 s
+/// beside a compose test (12 s was too short there); the test checks
+/// that at least 2 s of the run were left when they ended, so a machine
+/// slower still fails with that message instead of a miscount.
+const TICKS: u64 = 5000;
 const H: f64 = 0.004;
 const EXTREME: [u64; 4] = [1 << 63, (1 << 63) + 1, u64::MAX, u64::MAX - 1];
 

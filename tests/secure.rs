@@ -152,39 +152,7 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         )
         .await;
         let _ = session.close().await;
-        // No credentials, then a wrong password: the router refuses both.
-        // A refused client retries until its connect timeout: 1 s, not the
-        // members' 3 s, so these end well inside the run (the member
-        // below checks the router is still up).
-        let stranger = |credentials: Option<PathBuf>| nashtrack_net::ZenohOptions {
-            connect_timeout_ms: Some(1000),
-            ..client(credentials)
-        };
-        assert!(
-            nashtrack_net::open(&stranger(None)).await.is_err(),
-            "a session without credentials connected"
-        );
-        let wrong = secrets.join("wrong.cred");
-        std::fs::write(&wrong, "player-1:not-the-password\n").unwrap();
-        assert!(
-            nashtrack_net::open(&stranger(Some(wrong))).await.is_err(),
-            "a wrong password connected"
-        );
-        // Control: the router is still there, and a member gets in within
-        // the strangers' 1 s (else their failures would prove nothing; a
-        // slow moment is allowed two more tries).
-        let mut member = None;
-        for _ in 0..3 {
-            member = nashtrack_net::open(&stranger(Some(secrets.join("player-2.cred"))))
-                .await
-                .ok();
-            if member.is_some() {
-                break;
-            }
-        }
-        let member =
-            member.expect("a member could not connect within 1 s: the router is gone or slow");
-        let _ = member.close().await;
+        strangers_are_refused(&client, &secrets).await;
         eprintln!("refusals checked {:?} after the launch", launched.elapsed());
     });
     wait_for(Duration::from_secs(240), "the secure run to finish", || {
@@ -205,6 +173,46 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
     for p in o["dropped_players"].as_array().unwrap() {
         assert_eq!(drops(p), 0, "forged iterates reached a player:\n{summary}");
     }
+}
+
+/// A client without credentials and one with a wrong password are
+/// refused; a member still gets in, as fast as they were given.
+async fn strangers_are_refused(
+    client: &dyn Fn(Option<PathBuf>) -> nashtrack_net::ZenohOptions,
+    secrets: &Path,
+) {
+    // No credentials, then a wrong password: the router refuses both.
+    // A refused client retries until its connect timeout: 1 s, not the
+    // members' 3 s, so these end well inside the run (the member
+    // below checks the router is still up).
+    let stranger = |credentials: Option<PathBuf>| nashtrack_net::ZenohOptions {
+        connect_timeout_ms: Some(1000),
+        ..client(credentials)
+    };
+    assert!(
+        nashtrack_net::open(&stranger(None)).await.is_err(),
+        "a session without credentials connected"
+    );
+    let wrong = secrets.join("wrong.cred");
+    std::fs::write(&wrong, "player-1:not-the-password\n").unwrap();
+    assert!(
+        nashtrack_net::open(&stranger(Some(wrong))).await.is_err(),
+        "a wrong password connected"
+    );
+    // Control: the router is still there, and a member gets in within
+    // the strangers' 1 s (else their failures would prove nothing; a
+    // slow moment is allowed two more tries).
+    let mut member = None;
+    for _ in 0..3 {
+        member = nashtrack_net::open(&stranger(Some(secrets.join("player-2.cred"))))
+            .await
+            .ok();
+        if member.is_some() {
+            break;
+        }
+    }
+    let member = member.expect("a member could not connect within 1 s: the router is gone or slow");
+    let _ = member.close().await;
 }
 
 /// A relay between one process and the router that keeps every byte it
