@@ -31,12 +31,19 @@ fn robots_ring_over_zenoh_matches_sim_bit_for_bit() {
 /// every 9th tick (a few bytes in between), the trace has a row at ticks
 /// 0, 9, ..., 198 and 200, and it equals `sim --report-every 9`, whose
 /// rows are the every-tick run's at those ticks (the simulator's tests).
+/// Linked by TCP only (`--link tcp`; the other networked tests run on the
+/// default Unix sockets).
 #[test]
 fn a_report_cadence_over_hosts_equals_sim_at_every_row() {
     let args = ["--eps=0.05", "--q=20", "--ticks=200", "--report-every=9"];
     let net = tmp("cadence-net.csv");
     let local = tmp("cadence-sim.csv");
-    let summary = launch(&args, &net, &["--hosts=2".to_string()]);
+    let summary = launch(
+        &args,
+        &net,
+        &["--hosts=2".to_string(), "--link=tcp".to_string()],
+    );
+    assert!(!summary.contains("Unix sockets"), "{summary}");
     sim(&args, &local);
     let trace = std::fs::read_to_string(&net).unwrap();
     assert_eq!(
@@ -164,6 +171,8 @@ fn a_hundred_players_start_in_peer_mode_and_equal_sim() {
         std::fs::read(&local).unwrap(),
         "N = 100 over Zenoh differs from the simulator:\n{summary}"
     );
+    // launch's default: its processes link by Unix sockets.
+    assert!(summary.contains("linked by Unix sockets"), "{summary}");
     let o = outcome(&json);
     assert_eq!(o["rows"].as_u64(), Some(21));
     assert_eq!(drops(&o["dropped_coordinator"]), 0, "{summary}");

@@ -63,13 +63,20 @@ fn a_restarted_player_rejoins_and_the_error_recovers() {
     let needle = format!("--run-id={run_id}");
     wait_for_rows(&out);
     kill_player(run_id, 2);
-    // The same player again: same id, same endpoints as launch gave it.
+    // The same player again: same id, same endpoints as launch gave it
+    // (its TCP port, and the Unix socket its higher neighbour reconnects
+    // to; the killed one's stale socket is taken over). It connects by
+    // Unix socket to the coordinator and by TCP to player 1: both listen
+    // on both.
+    let sockets = std::env::temp_dir().join(format!("nashtrack-run-{run_id:016x}"));
+    let unix = |port: u16| format!("unixsock-stream/{}/{port}.sock", sockets.display());
     let mut again = Command::new(BIN)
         .args([
             "player",
             "--id=2",
             &format!("--listen=tcp/127.0.0.1:{}", base + 3),
-            &format!("--connect=tcp/127.0.0.1:{base}"),
+            &format!("--listen={}", unix(base + 3)),
+            &format!("--connect={}", unix(base)),
             &format!("--connect=tcp/127.0.0.1:{}", base + 2),
         ])
         .args(settings)

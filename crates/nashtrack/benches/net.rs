@@ -1,11 +1,14 @@
 //! Networked throughput against the network's own floor, measured in the
 //! same run: raw Zenoh round trips (a ping-pong between two processes, and
 //! a star: one process asking N and waiting for all N answers) with the same
-//! configuration (peer mode, TCP on 127.0.0.1, Block, express) and the
-//! same payload size as one iterate, then `nashtrack launch` in lockstep
-//! for N = 5 and N = 20, then `--realtime` with h = 1 ms.
+//! configuration (peer mode, Unix sockets as `launch` links by default,
+//! Block, express) and the same payload size as one iterate, with the CPU
+//! time of every process of them per publication; then `nashtrack launch`
+//! in lockstep for N = 5 and N = 20, then `--realtime` with h = 1 ms.
 //!
-//! `cargo bench -p nashtrack --bench net` prints a markdown table.
+//! `cargo bench -p nashtrack --bench net` prints a markdown table;
+//! `NASHTRACK_NET=floors` only the raw Zenoh floors, and
+//! `NASHTRACK_NET_LINK=tcp` measures them over TCP on loopback instead.
 
 use std::net::TcpListener;
 use std::process::{Command, Stdio};
@@ -24,14 +27,21 @@ fn free_port() -> u16 {
         .port()
 }
 
+/// The raw floors' endpoint of "port" `p`: a Unix socket (Zenoh's
+/// `unixsock-stream`), as `launch` links its processes by default, or with
+/// `NASHTRACK_NET_LINK=tcp` TCP on loopback (`launch --link tcp`).
+fn endpoint(p: u16) -> String {
+    if std::env::var("NASHTRACK_NET_LINK").as_deref() == Ok("tcp") {
+        format!("tcp/127.0.0.1:{p}")
+    } else {
+        format!("unixsock-stream//tmp/nashtrack-bench-{p}.sock")
+    }
+}
+
 fn session(listen: Option<u16>, connect: Option<u16>) -> nashtrack_net::ZenohOptions {
     nashtrack_net::ZenohOptions {
-        listen: listen
-            .map(|p| vec![format!("tcp/127.0.0.1:{p}")])
-            .unwrap_or_default(),
-        connect: connect
-            .map(|p| vec![format!("tcp/127.0.0.1:{p}")])
-            .unwrap_or_default(),
+        listen: listen.map(|p| vec![endpoint(p)]).unwrap_or_default(),
+        connect: connect.map(|p| vec![endpoint(p)]).unwrap_or_default(),
         connect_timeout_ms: Some(30_000),
         ..Default::default()
     }
@@ -84,12 +94,36 @@ fn pong(port: u16, reply: usize) {
     });
 }
 
+/// CPU time (user + system, all threads) of process `pid` so far, in
+/// seconds, from /proc/<pid>/stat.
+fn cpu_of(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // Fields after the command name (in parentheses): utime and stime are
+    // fields 14 and 15 of stat, here 12 and 13.
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .map(|v| v.parse().unwrap_or(0.0))
+        .collect();
+    (f.get(11).unwrap_or(&0.0) + f.get(12).unwrap_or(&0.0)) / 100.0
+}
+
+/// What one star measured.
+struct Star {
+    /// Median round time.
+    round: Duration,
+    /// CPU time of every process of the star (the asker and its `n` pongs)
+    /// over the timed rounds, per publication (each round publishes one
+    /// ask and `n` answers).
+    cpu_per_publication: Duration,
+}
+
 /// Median time over ROUND_TRIPS rounds of: publish `ask` bytes to `n`
 /// pong processes, wait for all `n` answers of `reply` bytes; the next
 /// round starts from inside the callback that takes the last answer. With
 /// `n = 1` it is the plain ping-pong round trip; with `n = N` it is what
 /// the network alone costs a primed lockstep tick (tick out, N reports in).
-fn star(n: usize, ask: usize, reply: usize) -> Duration {
+fn star(n: usize, ask: usize, reply: usize) -> Star {
     let ports: Vec<u16> = (0..n).map(|_| free_port()).collect();
     let mut children: Vec<_> = ports
         .iter()
@@ -103,7 +137,7 @@ fn star(n: usize, ask: usize, reply: usize) -> Duration {
         .collect();
     let rtt = runtime().block_on(async {
         let mut opts = session(None, None);
-        opts.connect = ports.iter().map(|p| format!("tcp/127.0.0.1:{p}")).collect();
+        opts.connect = ports.iter().map(|&p| endpoint(p)).collect();
         let s = nashtrack_net::open(&opts).await.unwrap();
         let ready = s
             .liveliness()
@@ -130,6 +164,12 @@ fn star(n: usize, ask: usize, reply: usize) -> Duration {
         // (round started, answers of this round, durations)
         let state = std::sync::Mutex::new((Instant::now(), 0usize, Vec::with_capacity(total)));
         let (p, pl) = (publ.clone(), payload.clone());
+        let pids: Vec<u32> = children
+            .iter()
+            .map(|c| c.id())
+            .chain([std::process::id()])
+            .collect();
+        let cpu = move || pids.iter().map(|&p| cpu_of(p)).sum::<f64>();
         let _sub = s
             .declare_subscriber("bench/pong")
             .callback(move |_| {
@@ -150,6 +190,7 @@ fn star(n: usize, ask: usize, reply: usize) -> Duration {
             })
             .await
             .unwrap();
+        let cpu0 = cpu();
         publ.put(payload.clone()).await.unwrap();
         let times = tokio::task::spawn_blocking(move || {
             done_rx
@@ -158,11 +199,15 @@ fn star(n: usize, ask: usize, reply: usize) -> Duration {
         })
         .await
         .unwrap();
+        let spent = cpu() - cpu0;
         publ.put(Vec::<u8>::new()).await.unwrap();
         let _ = s.close().await;
         let mut t = times[200..].to_vec();
         t.sort();
-        t[t.len() / 2]
+        Star {
+            round: t[t.len() / 2],
+            cpu_per_publication: Duration::from_secs_f64(spent / (total * (n + 1)) as f64),
+        }
     });
     for c in &mut children {
         let _ = c.wait();
@@ -312,6 +357,9 @@ fn main() {
         return;
     }
     let f = floors();
+    if std::env::var("NASHTRACK_NET").as_deref() == Ok("floors") {
+        return;
+    }
     println!(
         "| run | ticks/s | us per tick | p50 tick latency (us) | floor: star (us) | tick / star | tick / round trip | latency / star | player RSS (MB) | player threads |"
     );
@@ -335,25 +383,33 @@ fn floors() -> Floors {
     let iterate = envelope_len(nashtrack_net::wire::Payload::Iterate { x: vec![0.0; 10] });
     let tick = envelope_len(nashtrack_net::wire::Payload::Tick { t: 0.0 });
     let us = |d: Duration| d.as_secs_f64() * 1e6;
+    let (pp, s5, s20) = (
+        star(1, iterate, iterate),
+        star(5, tick, report_len(10)),
+        star(20, tick, report_len(20)),
+    );
     let f = Floors {
-        rtt_us: us(star(1, iterate, iterate)),
-        star5: us(star(5, tick, report_len(10))),
-        star20: us(star(20, tick, report_len(20))),
+        rtt_us: us(pp.round),
+        star5: us(s5.round),
+        star20: us(s20.round),
     };
-    println!("raw zenoh, same run ({ROUND_TRIPS} rounds each, median):");
+    println!("raw zenoh, same run ({ROUND_TRIPS} rounds each, median; CPU of every process of it per publication):");
     println!(
-        "- ping-pong, {iterate}-byte payload: round trip {:.1} us",
-        f.rtt_us
+        "- ping-pong, {iterate}-byte payload: round trip {:.1} us; CPU {:.1} us per publication",
+        f.rtt_us,
+        us(pp.cpu_per_publication)
     );
     println!(
-        "- star N=5 ({tick}-byte ask to 5 processes, 5 {}-byte answers): {:.1} us",
+        "- star N=5 ({tick}-byte ask to 5 processes, 5 {}-byte answers): {:.1} us; CPU {:.1} us per publication",
         report_len(10),
-        f.star5
+        f.star5,
+        us(s5.cpu_per_publication)
     );
     println!(
-        "- star N=20 ({tick}-byte ask to 20 processes, 20 {}-byte answers): {:.1} us\n",
+        "- star N=20 ({tick}-byte ask to 20 processes, 20 {}-byte answers): {:.1} us; CPU {:.1} us per publication\n",
         report_len(20),
-        f.star20
+        f.star20,
+        us(s20.cpu_per_publication)
     );
     f
 }

@@ -24,7 +24,10 @@
 //!
 //! `cargo bench -p nashtrack --bench scale` prints markdown tables;
 //! `NASHTRACK_SCALE=5,20` limits N (`NASHTRACK_SCALE=watch`: only the
-//! watcher's cost).
+//! watcher's cost; `NASHTRACK_SCALE=cpu`: only the marginal CPU per
+//! publication at N = 5, tau = 1 and 10, start-up and teardown taken out;
+//! `NASHTRACK_SCALE=disropt`: only the lockstep against DISROPT, one MPI
+//! rank per player, in the same run).
 
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -87,6 +90,17 @@ struct Measured {
 }
 
 fn run(mode: Mode, n: usize, ticks: u64, run_id: u64) -> Result<Measured, String> {
+    run_with(mode, n, ticks, run_id, &[])
+}
+
+/// [`run`] with further `launch` arguments.
+fn run_with(
+    mode: Mode,
+    n: usize,
+    ticks: u64,
+    run_id: u64,
+    extra: &[&str],
+) -> Result<Measured, String> {
     let json = std::env::temp_dir().join(format!("nashtrack-scale-{run_id}.json"));
     let mut c = Command::new(BIN);
     c.args(["launch", "--scenario=robots", "--q=20", "--out=/dev/null"])
@@ -94,6 +108,7 @@ fn run(mode: Mode, n: usize, ticks: u64, run_id: u64) -> Result<Measured, String
         .arg(format!("--ticks={ticks}"))
         .arg(format!("--run-id={run_id}"))
         .arg(format!("--summary-json={}", json.display()))
+        .args(extra)
         .stdout(Stdio::null())
         .stderr(Stdio::piped());
     if let Some(h) = mode.hosts {
@@ -241,10 +256,139 @@ fn watcher_cost() {
     println!("| ratio | {:.3} |", b / a);
 }
 
+/// CPU per publication at N = 5, one process per player, lockstep, with
+/// the fixed cost of a run (Zenoh sessions opened and closed, start-up,
+/// teardown) taken out: pairs of runs of `SHORT` and `LONG` ticks,
+/// alternated, and the difference of their CPU over the difference of
+/// their publications. The whole-run figure of the table above divides
+/// the fixed cost in too.
+fn cpu_per_publication() {
+    const SHORT: u64 = 2000;
+    const LONG: u64 = 10_000;
+    let mode = Mode {
+        name: "process per player",
+        hosts: None,
+        router: false,
+    };
+    let n = 5;
+    let mut id = 0x0c0f_0000_0000_u64 + std::process::id() as u64 * 64;
+    println!("| N = 5, process per player, lockstep | ticks/s ({LONG} ticks) | publications per tick | whole-run CPU per publication, {SHORT} / {LONG} ticks (us) | marginal CPU per publication (us) |");
+    println!("| --- | --- | --- | --- | --- |");
+    for tau in [1usize, 10] {
+        // The tick, N reports and every player's tau iterates a tick.
+        let pubs = (1 + n + n * tau) as f64;
+        let tau_arg = format!("--tau={tau}");
+        for _ in 0..3 {
+            let mut one = |ticks| {
+                id += 1;
+                run_with(mode, n, ticks, id, &[&tau_arg]).expect("run")
+            };
+            let (a, b) = (one(SHORT), one(LONG));
+            let whole = |m: &Measured| m.cpu / (pubs * m.rows as f64) * 1e6;
+            let marginal = (b.cpu - a.cpu) / (pubs * (b.rows - a.rows) as f64) * 1e6;
+            println!(
+                "| tau = {tau} | {:.0} | {pubs} | {:.1} / {:.1} | {marginal:.1} |",
+                b.ticks_per_second,
+                whole(&a),
+                whole(&b)
+            );
+        }
+    }
+}
+
+/// DISROPT's ticks per second for the same lockstep run (one MPI rank
+/// per player, `bench/disropt_dpca.py`), or why it could not run.
+fn disropt(python: &str, tau: usize, ticks: u64) -> Result<f64, String> {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../bench/disropt_dpca.py");
+    let out = Command::new("mpirun")
+        .args(["--oversubscribe", "-np", "5", python, script])
+        .args([
+            "--q=20",
+            &format!("--tau={tau}"),
+            &format!("--ticks={ticks}"),
+        ])
+        // mpirun refuses root unless told; containers and CI run as root.
+        .env("OMPI_ALLOW_RUN_AS_ROOT", "1")
+        .env("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
+        .stderr(Stdio::piped())
+        .output()
+        .map_err(|e| format!("mpirun: {e}"))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    text.lines()
+        .find_map(|l| l.strip_prefix("ticks per second "))
+        .and_then(|v| v.trim().parse().ok())
+        .ok_or_else(|| {
+            let err = String::from_utf8_lossy(&out.stderr);
+            format!("no figure: {}", err.lines().last().unwrap_or(""))
+        })
+}
+
+/// nashtrack's lockstep against DISROPT's in the same run: N = 5 robots,
+/// ring, q = 20, tau = 1 and 10, one process (one MPI rank) per player,
+/// three runs of each alternated, medians. DISROPT runs from
+/// `NASHTRACK_DISROPT_PYTHON` (default `python3`), which must import
+/// disropt and mpi4py; `mpirun` must be on the path (docs/benchmarks.md).
+fn against_disropt() {
+    let python = std::env::var("NASHTRACK_DISROPT_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = Command::new(&python)
+        .args(["-c", "import disropt, mpi4py"])
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        println!(
+            "DISROPT: n/a ({python} cannot import disropt and mpi4py; see docs/benchmarks.md)"
+        );
+        return;
+    }
+    let mode = Mode {
+        name: "process per player",
+        hosts: None,
+        router: false,
+    };
+    let mut id = 0x0d15_0000_0000_u64 + std::process::id() as u64 * 64;
+    println!("| N = 5, lockstep, one process per player | nashtrack ticks/s (3 runs) | DISROPT ticks/s (3 runs) | nashtrack / DISROPT (medians) |");
+    println!("| --- | --- | --- | --- |");
+    for (tau, ours_ticks, their_ticks) in [(1usize, 5000u64, 1000u64), (10, 2000, 300)] {
+        let tau_arg = format!("--tau={tau}");
+        let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+        for _ in 0..3 {
+            id += 1;
+            match run_with(mode, 5, ours_ticks, id, &[&tau_arg]) {
+                Ok(m) => ours.push(m.ticks_per_second),
+                Err(e) => println!("nashtrack tau = {tau}: {e}"),
+            }
+            match disropt(&python, tau, their_ticks) {
+                Ok(v) => theirs.push(v),
+                Err(e) => println!("DISROPT tau = {tau}: {e}"),
+            }
+        }
+        let list = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.0}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let median = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+        };
+        let (a, b) = (list(&ours), list(&theirs));
+        let ratio = median(&mut ours) / median(&mut theirs);
+        println!("| tau = {tau} | {a} | {b} | {ratio:.2} |");
+    }
+}
+
 fn main() {
     let which = std::env::var("NASHTRACK_SCALE").unwrap_or_default();
     if which == "watch" {
         return watcher_cost();
+    }
+    if which == "cpu" {
+        return cpu_per_publication();
+    }
+    if which == "disropt" {
+        return against_disropt();
     }
     let only: Option<Vec<usize>> = (!which.is_empty()).then(|| {
         which

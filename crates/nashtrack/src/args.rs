@@ -100,6 +100,14 @@ pub enum Command {
         /// TLS; the default) or `tcp` (authenticated, not encrypted).
         #[arg(long, value_enum, default_value_t = Transport::Quic, requires = "secure")]
         transport: Transport,
+        /// How launch's processes link to one another: `unix` (Unix-domain
+        /// sockets in the run's temporary folder, the default: less CPU
+        /// per message than TCP over loopback, docs/benchmarks.md) or
+        /// `tcp`. Either way every process also listens on its 127.0.0.1
+        /// port, so outside tools attach by TCP as before. A secure run's
+        /// links are --transport's.
+        #[arg(long, value_enum, default_value_t = Link::Unix, conflicts_with = "secure")]
+        link: Link,
         /// Spread the players over this many host processes (`nashtrack
         /// host`; default: one process per player).
         #[arg(long)]
@@ -241,6 +249,15 @@ pub enum Transport {
     /// QUIC: TLS 1.3, both ends show a certificate of the run's CA.
     Quic,
     /// TCP: user/password and ACL only; the bytes travel in the clear.
+    Tcp,
+}
+
+/// How `launch`'s own processes link to one another on this machine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Link {
+    /// Unix-domain sockets (Zenoh's `unixsock-stream`), beside TCP.
+    Unix,
+    /// TCP over loopback only.
     Tcp,
 }
 

@@ -229,6 +229,8 @@ pub struct LaunchArgs<'a> {
     pub secure: bool,
     pub secrets_dir: Option<&'a Path>,
     pub transport: crate::args::Transport,
+    /// How the run's processes link to one another.
+    pub link: crate::args::Link,
     /// Host processes to spread the players over (`None`: one per player).
     pub hosts: Option<usize>,
     /// Every process a client of one `nashtrack router` (without --secure).
@@ -316,6 +318,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             (true, crate::args::Transport::Quic) => "quic",
             _ => "tcp",
         },
+        unix: unix_dir(a.link, a.secure, &run_dir),
         ports,
         run_id,
         run_file,
@@ -328,7 +331,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         routed: a.secure || a.router,
     };
     println!(
-        "launching {n} players{} and a coordinator on 127.0.0.1 ports {} (run {})",
+        "launching {n} players{} and a coordinator on 127.0.0.1 ports {}{} (run {})",
         match a.hosts {
             Some(h) => format!(" in {h} host processes"),
             None => String::new(),
@@ -336,6 +339,10 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         match a.base_port {
             Some(p) => format!("{p}..={}", plan.ports[procs]),
             None => format!("{:?}", plan.ports),
+        },
+        match &plan.unix {
+            Some(d) => format!(", linked by Unix sockets in {}", d.display()),
+            None => String::new(),
         },
         crate::args::show_run_id(run_id)
     );
@@ -345,10 +352,33 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     })
 }
 
+/// The folder of the run's Unix sockets, if its processes link by them:
+/// `--link unix` (the default) on a run that is not secure (a secure run's
+/// links are its router's, QUIC or TCP), and a folder whose socket paths
+/// fit a socket address (108 bytes on Linux; a longer `TMPDIR` falls back
+/// to TCP, with a note).
+fn unix_dir(link: crate::args::Link, secure: bool, run_dir: &Path) -> Option<std::path::PathBuf> {
+    if link != crate::args::Link::Unix || secure || !cfg!(unix) {
+        return None;
+    }
+    // The longest socket name is `65535.sock`, and the address ends in a NUL.
+    if run_dir.as_os_str().len() + "/65535.sock".len() >= 108 {
+        eprintln!(
+            "note: {} is too long a path for Unix sockets; the run links by TCP",
+            run_dir.display()
+        );
+        return None;
+    }
+    Some(run_dir.to_path_buf())
+}
+
 /// How `launch` starts its children.
 struct Plan {
     exe: std::path::PathBuf,
     scheme: &'static str,
+    /// Where the processes' Unix sockets are, when they link by them
+    /// (named by the process's port; each process listens on TCP too).
+    unix: Option<std::path::PathBuf>,
     /// The coordinator's (or, secure, the router's) port, then player i's
     /// at `i + 1`.
     ports: Vec<u16>,
@@ -387,8 +417,29 @@ struct Children {
 }
 
 impl Plan {
+    /// What the others connect to, to reach process `i` (0: the
+    /// coordinator or the router).
     fn endpoint(&self, i: usize) -> String {
+        match &self.unix {
+            Some(dir) => format!(
+                "unixsock-stream/{}",
+                dir.join(format!("{}.sock", self.ports[i])).display()
+            ),
+            None => self.tcp_endpoint(i),
+        }
+    }
+
+    fn tcp_endpoint(&self, i: usize) -> String {
         format!("{}/127.0.0.1:{}", self.scheme, self.ports[i])
+    }
+
+    /// `--listen` flags of process `i`: its TCP port, where outside tools
+    /// attach, and its Unix socket when the run links by them.
+    fn listen(&self, c: &mut Command, i: usize) {
+        c.arg(format!("--listen={}", self.tcp_endpoint(i)));
+        if self.unix.is_some() {
+            c.arg(format!("--listen={}", self.endpoint(i)));
+        }
     }
 
     /// `--tls-*` for `user` on a QUIC secure run.
@@ -428,9 +479,7 @@ impl Plan {
                 c.arg("--mode=client")
                     .arg(format!("--connect={}", self.endpoint(0)));
             }
-            (None, false) => {
-                c.arg(format!("--listen={}", self.endpoint(own)));
-            }
+            (None, false) => self.listen(&mut c, own),
         }
         c
     }
@@ -487,10 +536,10 @@ impl Plan {
             None if self.routed => {
                 let mut r = Command::new(&self.exe);
                 r.arg("router")
-                    .arg(format!("--listen={}", self.endpoint(0)))
                     .kill_on_drop(true)
                     .stdin(Stdio::null())
                     .stdout(Stdio::null());
+                self.listen(&mut r, 0);
                 Some(r.spawn().context("cannot start the router")?)
             }
             None => None,
