@@ -113,7 +113,7 @@ pub enum WireError {
     /// Another wire version.
     #[error("wire version {0}, expected {VERSION}")]
     Version(u16),
-    #[error("message for run {got:016x}, this is run {want:016x}")]
+    #[error("message for run 0x{got:016x}, this is run 0x{want:016x}")]
     /// For another run.
     Run {
         /// The message's run.
