@@ -1,19 +1,20 @@
 //! How a networked run's cost grows with N: `nashtrack launch` for N in
-//! {5, 20, 100, 200, 1000} robots players (the paper's game, generalised to
-//! any N; the paper's step sizes and tau = 1 with q = 20, so that a
-//! player's history stays small; ring graph), lockstep, as
+//! {5, 20, 100, 200, 1000, 2000} robots players (the paper's game,
+//! generalised to any N; the paper's step sizes and tau = 1 with q = 20,
+//! so that a player's history stays small; ring graph), lockstep, as
 //!
 //! - one process per player, peers (the default),
-//! - 4 host processes (`--hosts 4`), peers,
+//! - 4 host processes (`--hosts 4`; 8 at N = 2,000), peers,
 //! - one process per player, each a client of one router (`--router`),
-//! - 4 hosts through a router (`--hosts 4 --router`),
+//! - the hosts through a router (`--hosts 4 --router`),
 //!
 //! and for each: ticks per second, start-up (the coordinator's, from its
 //! session to tick 0; and the whole launch's wall time minus the ticking,
 //! i.e. spawning every process to tick 0 plus the teardown: an upper
 //! bound), peak memory of all the run's
 //! processes per player, network publications per tick (ticks, iterates
-//! of players with a neighbour in another process, reports), and CPU time
+//! of players with a neighbour in another process, reports) and the
+//! bytes they carry as nashtrack encodes them, and CPU time
 //! (all processes) per publication. One process per player stops at
 //! N = 200 here: 1,000 processes do not fit this 2-core machine's
 //! scheduler in any useful way (see docs/benchmarks.md).
@@ -171,6 +172,38 @@ fn publications(n: usize, hosts: Option<usize>) -> usize {
         })
         .count();
     1 + n + boundary
+}
+
+/// Bytes published per tick as nashtrack encodes them (Zenoh's own
+/// framing not counted), at tick 1,000 of run `run_id`: the tick, N full
+/// reports and the iterates counted by [`publications`], each vector N d
+/// = 2 N floats (robots).
+fn bytes_per_tick(n: usize, hosts: Option<usize>, run_id: u64) -> usize {
+    use nashtrack_net::wire::{encode, Envelope, Payload, COORDINATOR, VERSION};
+    let len = |sender: u32, payload: Payload| {
+        encode(&Envelope {
+            version: VERSION,
+            run: run_id,
+            sender,
+            k: 1000,
+            s: 0,
+            payload,
+        })
+        .len()
+    };
+    let x = vec![1.0; 2 * n];
+    let player = n as u32 - 1;
+    let tick = len(COORDINATOR, Payload::Tick { t: 100.0 });
+    let report = len(
+        player,
+        Payload::Report {
+            x: x.clone(),
+            dropped: Vec::new(),
+        },
+    );
+    let iterate = len(player, Payload::Iterate { x });
+    let iterates = publications(n, hosts) - 1 - n;
+    tick + n * report + iterates * iterate
 }
 
 /// One lockstep run of N = 5, tau = 10 with or without a watcher and a
@@ -396,31 +429,9 @@ fn main() {
             .filter_map(|v| v.trim().parse().ok())
             .collect()
     });
-    let ns = only.unwrap_or_else(|| vec![5, 20, 100, 200, 1000]);
-    let modes = [
-        Mode {
-            name: "process per player",
-            hosts: None,
-            router: false,
-        },
-        Mode {
-            name: "4 hosts",
-            hosts: Some(4),
-            router: false,
-        },
-        Mode {
-            name: "process per player, router",
-            hosts: None,
-            router: true,
-        },
-        Mode {
-            name: "4 hosts, router",
-            hosts: Some(4),
-            router: true,
-        },
-    ];
-    println!("| mode | N | ticks | ticks/s | start-up (s) | launch to tick 0 + teardown (s) | memory per player (MB) | publications per tick | CPU per publication (us) |");
-    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- |");
+    let ns = only.unwrap_or_else(|| vec![5, 20, 100, 200, 1000, 2000]);
+    println!("| mode | N | ticks | ticks/s | start-up (s) | launch to tick 0 + teardown (s) | memory per player (MB) | publications per tick | bytes published per tick | CPU per publication (us) |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |");
     let mut id = 0x0005_ca1e_0000_u64 + std::process::id() as u64 * 64;
     for &n in &ns {
         let ticks = match n {
@@ -428,12 +439,40 @@ fn main() {
             6..=20 => 1000,
             21..=100 => 300,
             101..=200 => 150,
-            _ => 60,
+            201..=1000 => 60,
+            _ => 20,
         };
+        // Past 1,000 players, 8 hosts (at most 250 seats each).
+        let (hosts, peers, routed) = match n > 1000 {
+            true => (8, "8 hosts", "8 hosts, router"),
+            false => (4, "4 hosts", "4 hosts, router"),
+        };
+        let modes = [
+            Mode {
+                name: "process per player",
+                hosts: None,
+                router: false,
+            },
+            Mode {
+                name: peers,
+                hosts: Some(hosts),
+                router: false,
+            },
+            Mode {
+                name: "process per player, router",
+                hosts: None,
+                router: true,
+            },
+            Mode {
+                name: routed,
+                hosts: Some(hosts),
+                router: true,
+            },
+        ];
         for mode in modes {
             if mode.hosts.is_none() && n > 200 {
                 println!(
-                    "| {} | {n} | – | not run: {n} processes on 2 cores | | | | |",
+                    "| {} | {n} | – | not run: {n} processes on 2 cores | | | | | | |",
                     mode.name
                 );
                 continue;
@@ -444,17 +483,18 @@ fn main() {
                     let pubs = publications(n, mode.hosts);
                     let total = pubs as f64 * m.rows as f64;
                     println!(
-                        "| {} | {n} | {} | {:.1} | {:.2} | {:.1} | {:.1} | {pubs} | {:.0} |",
+                        "| {} | {n} | {} | {:.1} | {:.2} | {:.1} | {:.1} | {pubs} | {} | {:.0} |",
                         mode.name,
                         m.rows - 1,
                         m.ticks_per_second,
                         m.startup,
                         m.overhead,
                         m.peak_rss as f64 / n as f64 / 1e6,
+                        bytes_per_tick(n, mode.hosts, id),
                         m.cpu / total * 1e6,
                     );
                 }
-                Err(e) => println!("| {} | {n} | – | {e} | | | | | |", mode.name),
+                Err(e) => println!("| {} | {n} | – | {e} | | | | | | |", mode.name),
             }
         }
     }
