@@ -365,8 +365,9 @@ fn watch_replays_a_trace_and_refuses_bad_input() {
     );
 }
 
-/// Issue #27: a replay (`watch --trace`) and `trials` stop on SIGINT and
-/// on SIGTERM, long before their work would end.
+/// Issue #27: a replay (`watch --trace`), `trials` and `sim` stop on
+/// SIGINT and on SIGTERM, long before their work would end; `sim` leaves
+/// a trace of whole rows, every tick from 0 to where it stopped.
 #[test]
 fn long_running_commands_stop_on_sigint_and_sigterm() {
     use std::io::BufRead;
@@ -383,7 +384,9 @@ fn long_running_commands_stop_on_sigint_and_sigterm() {
     for signal in [libc::SIGINT, libc::SIGTERM] {
         let trials_out = tmp(&format!("signals-{signal}.csv"));
         let _ = std::fs::remove_file(&trials_out);
-        let commands: [(&str, Vec<std::ffi::OsString>); 2] = [
+        let sim_out = tmp(&format!("signals-sim-{signal}.csv"));
+        let _ = std::fs::remove_file(&sim_out);
+        let commands: [(&str, Vec<std::ffi::OsString>); 3] = [
             // A replay of 200 run seconds at a thousandth of real time.
             (
                 "watch --trace",
@@ -406,6 +409,16 @@ fn long_running_commands_stop_on_sigint_and_sigterm() {
                     "--threads=1".into(),
                 ],
             ),
+            // Ten million ticks: minutes, even in a release build.
+            (
+                "sim",
+                vec![
+                    "sim".into(),
+                    "--ticks=10000000".into(),
+                    "--out".into(),
+                    sim_out.clone().into(),
+                ],
+            ),
         ];
         for (what, args) in commands {
             let mut child = Command::new(BIN)
@@ -422,9 +435,9 @@ fn long_running_commands_stop_on_sigint_and_sigterm() {
                     .unwrap();
                 assert!(first.starts_with("watching trace"), "{first}");
             } else {
-                wait_for(Duration::from_secs(30), "the trials file", || {
-                    trials_out.exists()
-                });
+                // The handlers are in place before either file is made.
+                let file = if what == "sim" { &sim_out } else { &trials_out };
+                wait_for(Duration::from_secs(30), "the output file", || file.exists());
                 std::thread::sleep(Duration::from_millis(300));
             }
             let sent = Instant::now();
@@ -450,6 +463,20 @@ fn long_running_commands_stop_on_sigint_and_sigterm() {
                 // Interrupted: the trial under way finishes, the rest is left.
                 assert!(stderr.contains("interrupted"), "{stderr}");
                 assert!(!status.success());
+            } else if what == "sim" {
+                assert!(!status.success(), "{stderr}");
+                assert!(
+                    stderr.contains("interrupted: the trace") && !stderr.contains("panicked"),
+                    "{stderr}"
+                );
+                let text = std::fs::read_to_string(&sim_out).unwrap();
+                assert!(text.ends_with('\n'), "a cut last row");
+                let rows = read_trace(&sim_out);
+                let n = rows.k.len() as u64;
+                assert!(n > 1 && n < 10_000_000, "{n} rows");
+                assert_eq!(rows.k, (0..n).collect::<Vec<_>>());
+                let last = format!("its rows up to tick {}", n - 1);
+                assert!(stderr.contains(&last), "{last:?} not in {stderr}");
             } else {
                 assert!(status.success(), "{status}: {stderr}");
             }

@@ -2,6 +2,7 @@
 //! the simulator and the networked runtime.
 
 mod args;
+mod interrupt;
 mod jitter;
 mod net;
 mod output;
@@ -13,7 +14,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use nashtrack_core::{Coordinator, Row};
+use nashtrack_core::Row;
 use nashtrack_sim::Simulation;
 
 use args::{Cli, Command};
@@ -224,6 +225,9 @@ fn sim(
     let spec = run.spec()?;
     let faults = links.faults()?;
     let schedule = player_faults.faults(spec.settings())?;
+    // Before the trace exists: a signal from then on ends the run between
+    // ticks, with every row so far written out whole.
+    let stop = interrupt::flag("interrupted: stopping after this tick")?;
     let mut sink = TraceSink::create(out, &spec, trace_strategies, "sim")?;
     let mut sim = match faults {
         Some(f) => Simulation::with_faults(&spec, f)?,
@@ -236,9 +240,15 @@ fn sim(
     if links.adversary > 0.0 {
         sim = sim.with_adversary(links.adversary, links.fault_seed);
     }
-    let result = sim.run(&mut |r: &Row, _: &Coordinator| sink.row(r));
+    let result = run_until(&mut sim, &mut sink, &stop);
     let summary = sink.finish()?;
-    result?;
+    if !result? {
+        let rows = match &summary.last {
+            Some(r) => format!("its rows up to tick {}", r.k),
+            None => "no row".into(),
+        };
+        anyhow::bail!("interrupted: the trace {} holds {rows}", out.display());
+    }
     println!("{}", spec.game().describe());
     summary.print();
     println!(
@@ -278,6 +288,25 @@ fn sim(
         report.adversary_refused = a.refused.iter().map(|(k, v)| (k.to_string(), *v)).collect();
     }
     report.write(summary_json)
+}
+
+/// Runs `sim` to its end, `true`, or until `stop` is set (read between
+/// ticks), `false`; every row `--report-every` writes goes to `sink`.
+fn run_until(
+    sim: &mut Simulation,
+    sink: &mut TraceSink,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<bool, nashtrack_sim::SimError> {
+    loop {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return Ok(false);
+        }
+        match sim.step()? {
+            Some(row) if row.written => sink.row(&row),
+            Some(_) => {}
+            None => return Ok(true),
+        }
+    }
 }
 
 fn jitter(h: f64, seconds: f64) -> anyhow::Result<()> {
@@ -338,8 +367,6 @@ fn trials(
     best_over: &[String],
 ) -> anyhow::Result<()> {
     use nashtrack_report::trials;
-    use std::sync::atomic::{AtomicBool, Ordering};
-    use std::sync::Arc;
     let text = args::read_text(config)
         .map_err(|e| anyhow::anyhow!("grid file {}: {e}", config.display()))?;
     let grid = trials::Grid::parse_with_inputs(&text, inputs)
@@ -347,21 +374,10 @@ fn trials(
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        std::thread::spawn(move || {
-            let rt = tokio::runtime::Builder::new_current_thread()
-                .enable_all()
-                .build();
-            if let Ok(rt) = rt {
-                // Ctrl-C or SIGTERM, as every long-running command.
-                rt.block_on(nashtrack_net::process::shutdown_signal());
-                eprintln!("interrupted: finishing the trials under way; run the same command again to resume");
-                stop.store(true, Ordering::Relaxed);
-            }
-        });
-    }
+    // Ctrl-C or SIGTERM, as every long-running command.
+    let stop = interrupt::flag(
+        "interrupted: finishing the trials under way; run the same command again to resume",
+    )?;
     let bar = progress::count(grid.trials.len() as u64, "trials");
     let outcome = trials::run_grid(
         &grid,
