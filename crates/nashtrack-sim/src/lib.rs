@@ -172,12 +172,26 @@ impl Simulation {
     /// Runs every tick, calling `observer` after each written row (every
     /// tick's, or every `--report-every`-th, [`Row::written`]).
     pub fn run(&mut self, observer: &mut dyn Observer) -> Result<(), SimError> {
-        while let Some(row) = self.step()? {
+        self.run_while(observer, || true).map(|_| ())
+    }
+
+    /// [`Simulation::run`], asking `go_on` before each tick: `true` when
+    /// every tick ran, `false` when `go_on` stopped it first (a signal,
+    /// say; the rows so far have all reached `observer`).
+    pub fn run_while(
+        &mut self,
+        observer: &mut dyn Observer,
+        mut go_on: impl FnMut() -> bool,
+    ) -> Result<bool, SimError> {
+        while go_on() {
+            let Some(row) = self.step()? else {
+                return Ok(true);
+            };
             if row.written {
                 observer.row(&row, &self.coordinator);
             }
         }
-        Ok(())
+        Ok(false)
     }
 
     /// Runs the next tick (tick 0 first) and returns its row (not

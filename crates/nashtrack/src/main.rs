@@ -14,7 +14,7 @@ use std::process::ExitCode;
 
 use anyhow::Context;
 use clap::Parser;
-use nashtrack_core::Row;
+use nashtrack_core::{Coordinator, Row};
 use nashtrack_sim::Simulation;
 
 use args::{Cli, Command};
@@ -240,7 +240,9 @@ fn sim(
     if links.adversary > 0.0 {
         sim = sim.with_adversary(links.adversary, links.fault_seed);
     }
-    let result = run_until(&mut sim, &mut sink, &stop);
+    let result = sim.run_while(&mut |r: &Row, _: &Coordinator| sink.row(r), || {
+        !stop.load(std::sync::atomic::Ordering::Relaxed)
+    });
     let summary = sink.finish()?;
     if !result? {
         let rows = match &summary.last {
@@ -288,25 +290,6 @@ fn sim(
         report.adversary_refused = a.refused.iter().map(|(k, v)| (k.to_string(), *v)).collect();
     }
     report.write(summary_json)
-}
-
-/// Runs `sim` to its end, `true`, or until `stop` is set (read between
-/// ticks), `false`; every row `--report-every` writes goes to `sink`.
-fn run_until(
-    sim: &mut Simulation,
-    sink: &mut TraceSink,
-    stop: &std::sync::atomic::AtomicBool,
-) -> Result<bool, nashtrack_sim::SimError> {
-    loop {
-        if stop.load(std::sync::atomic::Ordering::Relaxed) {
-            return Ok(false);
-        }
-        match sim.step()? {
-            Some(row) if row.written => sink.row(&row),
-            Some(_) => {}
-            None => return Ok(true),
-        }
-    }
 }
 
 fn jitter(h: f64, seconds: f64) -> anyhow::Result<()> {
