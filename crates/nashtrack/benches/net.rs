@@ -16,6 +16,8 @@ use std::time::{Duration, Instant};
 
 use zenoh::Wait;
 
+mod common;
+
 const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 const ROUND_TRIPS: usize = 5000;
 
@@ -97,15 +99,7 @@ fn pong(port: u16, reply: usize) {
 /// CPU time (user + system, all threads) of process `pid` so far, in
 /// seconds, from /proc/<pid>/stat.
 fn cpu_of(pid: u32) -> f64 {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    // Fields after the command name (in parentheses): utime and stime are
-    // fields 14 and 15 of stat, here 12 and 13.
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let f: Vec<f64> = rest
-        .split_whitespace()
-        .map(|v| v.parse().unwrap_or(0.0))
-        .collect();
-    (f.get(11).unwrap_or(&0.0) + f.get(12).unwrap_or(&0.0)) / 100.0
+    common::stat_seconds(&pid.to_string(), 14, 15)
 }
 
 /// What one star measured.

@@ -33,20 +33,14 @@
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+
 const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 
 /// Children's CPU time so far (user + system of every waited-for
 /// descendant), from /proc/self/stat, in seconds.
 fn children_cpu() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // Fields after the command name (which is in parentheses).
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let f: Vec<f64> = rest
-        .split_whitespace()
-        .map(|v| v.parse().unwrap_or(0.0))
-        .collect();
-    // cutime and cstime are fields 16 and 17 of stat; here 14 and 15.
-    (f.get(13).unwrap_or(&0.0) + f.get(14).unwrap_or(&0.0)) / 100.0
+    common::stat_seconds("self", 16, 17)
 }
 
 /// Resident memory of every process whose command line holds `needle`, in
@@ -79,6 +73,13 @@ struct Mode {
     hosts: Option<usize>,
     router: bool,
 }
+
+/// One process per player, peers: `launch`'s default.
+const PER_PLAYER: Mode = Mode {
+    name: "process per player",
+    hosts: None,
+    router: false,
+};
 
 struct Measured {
     ticks_per_second: f64,
@@ -298,11 +299,7 @@ fn watcher_cost() {
 fn cpu_per_publication() {
     const SHORT: u64 = 2000;
     const LONG: u64 = 10_000;
-    let mode = Mode {
-        name: "process per player",
-        hosts: None,
-        router: false,
-    };
+    let mode = PER_PLAYER;
     let n = 5;
     let mut id = 0x0c0f_0000_0000_u64 + std::process::id() as u64 * 64;
     println!("| N = 5, process per player, lockstep | ticks/s ({LONG} ticks) | publications per tick | whole-run CPU per publication, {SHORT} / {LONG} ticks (us) | marginal CPU per publication (us) |");
@@ -374,11 +371,7 @@ fn against_disropt() {
         );
         return;
     }
-    let mode = Mode {
-        name: "process per player",
-        hosts: None,
-        router: false,
-    };
+    let mode = PER_PLAYER;
     let mut id = 0x0d15_0000_0000_u64 + std::process::id() as u64 * 64;
     println!("| N = 5, lockstep, one process per player | nashtrack ticks/s (3 runs) | DISROPT ticks/s (3 runs) | nashtrack / DISROPT (medians) |");
     println!("| --- | --- | --- | --- |");
@@ -448,11 +441,7 @@ fn main() {
             false => (4, "4 hosts", "4 hosts, router"),
         };
         let modes = [
-            Mode {
-                name: "process per player",
-                hosts: None,
-                router: false,
-            },
+            PER_PLAYER,
             Mode {
                 name: peers,
                 hosts: Some(hosts),
