@@ -438,7 +438,7 @@ impl Coordinator {
                 got: x.len(),
             });
         }
-        if !x.iter().all(|v| v.is_finite()) {
+        if !crate::player::all_finite(x) {
             return Err(Rejected::NonFinite);
         }
         let tick = match self.check_tick(k, 0) {
@@ -661,21 +661,25 @@ impl Coordinator {
         }
         let n = self.shape.len();
         let players = self.shape.players;
+        // Sums in id order, then entry order: the same bits whatever the
+        // driver. Indexed over slices of one length, so that the bounds
+        // checks go.
         let mut tracking = 0.0;
-        self.mean.fill(0.0);
+        let (mean, reference) = (&mut self.mean[..n], &self.reference[..n]);
+        mean.fill(0.0);
         for x in self.reports.chunks_exact(n) {
-            for ((m, v), r) in self.mean.iter_mut().zip(x).zip(&self.reference) {
-                *m += v;
-                let e = v - r;
+            for c in 0..n {
+                mean[c] += x[c];
+                let e = x[c] - reference[c];
                 tracking += e * e;
             }
         }
         let inv = 1.0 / players as f64;
-        self.mean.iter_mut().for_each(|m| *m *= inv);
+        mean.iter_mut().for_each(|m| *m *= inv);
         let mut consensus = 0.0;
         for x in self.reports.chunks_exact(n) {
-            for (v, m) in x.iter().zip(&self.mean) {
-                let e = v - m;
+            for c in 0..n {
+                let e = x[c] - mean[c];
                 consensus += e * e;
             }
         }

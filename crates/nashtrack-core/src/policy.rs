@@ -78,7 +78,9 @@ impl Reporting {
     /// Whether tick `k`'s reports carry the estimates (and its row is
     /// written).
     pub fn full(&self, k: u64) -> bool {
-        k % self.every.max(1) == 0 || k == self.last
+        // Every tick unless asked otherwise: no division then (a tick
+        // asks this several times).
+        self.every <= 1 || k % self.every == 0 || k == self.last
     }
 }
 

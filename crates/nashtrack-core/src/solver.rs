@@ -47,8 +47,8 @@ pub struct SolveStatus {
 #[derive(Debug)]
 enum Method {
     Exact {
-        lu: LU<f64, nalgebra::Dyn, nalgebra::Dyn>,
-        rhs: DVector<f64>,
+        lu: Factors,
+        rhs: Vec<f64>,
     },
     /// A constrained game: the variational equilibrium (`crate::kkt`).
     Kkt(Box<crate::kkt::KktSolver>),
@@ -72,6 +72,68 @@ pub struct NashSolver {
     pub max_iterations: usize,
 }
 
+/// `Q`'s LU factors, packed column by column, and its row permutation:
+/// the two triangular solves of [`LU::solve_mut`] done in the same
+/// operations in the same order (the same bits), without its per-column
+/// views.
+#[derive(Debug)]
+struct Factors {
+    n: usize,
+    /// Row `i` of the permuted right-hand side is row `perm[i]` of the
+    /// original.
+    perm: Vec<usize>,
+    /// Column-major: `L` strictly below the diagonal (its unit diagonal is
+    /// implied), `U` on and above it.
+    lu: Vec<f64>,
+}
+
+impl Factors {
+    fn of(lu: &LU<f64, nalgebra::Dyn, nalgebra::Dyn>) -> Factors {
+        let (l, u) = (lu.l(), lu.u());
+        let n = l.nrows();
+        // The permutation's swaps applied to the row numbers themselves.
+        let mut rows = DVector::from_fn(n, |i, _| i as f64);
+        lu.p().permute_rows(&mut rows);
+        let packed = DMatrix::from_fn(n, n, |r, c| if r > c { l[(r, c)] } else { u[(r, c)] });
+        Factors {
+            n,
+            perm: rows.iter().map(|&r| r as usize).collect(),
+            lu: packed.as_slice().to_vec(),
+        }
+    }
+
+    /// Solves `Q x = -b` into `x`; `false` when `U` has a zero pivot.
+    fn solve_negated(&self, b: &[f64], x: &mut [f64]) -> bool {
+        let n = self.n;
+        let x = &mut x[..n];
+        for (xi, &p) in x.iter_mut().zip(&self.perm) {
+            *xi = -b[p];
+        }
+        // L y = P b, column by column: x[r] = -x[i] * L[r, i] + x[r].
+        for i in 0..n.saturating_sub(1) {
+            let coeff = x[i];
+            let col = &self.lu[i * n..(i + 1) * n];
+            for r in i + 1..n {
+                x[r] += -coeff * col[r];
+            }
+        }
+        // U x = y, last row first.
+        for i in (0..n).rev() {
+            let diag = self.lu[i * n + i];
+            if diag == 0.0 {
+                return false;
+            }
+            let coeff = x[i] / diag;
+            x[i] = coeff;
+            let col = &self.lu[i * n..(i + 1) * n];
+            for r in 0..i {
+                x[r] += -coeff * col[r];
+            }
+        }
+        true
+    }
+}
+
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|a| a * a).sum::<f64>().sqrt()
 }
@@ -91,8 +153,8 @@ impl NashSolver {
                     return Err(SolverError::Singular);
                 }
                 Method::Exact {
-                    lu,
-                    rhs: DVector::zeros(n),
+                    lu: Factors::of(&lu),
+                    rhs: vec![0.0; n],
                 }
             }
             None => Method::Newton {
@@ -119,12 +181,10 @@ impl NashSolver {
                 k.solve(t, out)
             }
             Method::Exact { lu, rhs } => {
-                self.game.affine_offset(t, rhs.as_mut_slice());
-                rhs.neg_mut();
-                if !lu.solve_mut(rhs) {
+                self.game.affine_offset(t, rhs);
+                if !lu.solve_negated(rhs, out) {
                     return Err(SolverError::Singular);
                 }
-                out.copy_from_slice(rhs.as_slice());
                 Ok(SolveStatus {
                     iterations: 1,
                     residual: 0.0,

@@ -123,11 +123,20 @@ pub struct Simulation {
     facts: RunFacts,
     adversary: Option<AdversaryLink>,
     script: Option<Script>,
+    /// The row of the tick being run, once complete. It stays here until
+    /// the tick ends rather than being passed up the calls: a row is large,
+    /// and a tick has many reports and one row.
+    completed: Option<Row>,
 }
 
 enum Outgoing {
-    Iterate { k: u64, s: u32 },
-    Row(Option<Row>),
+    Iterate {
+        k: u64,
+        s: u32,
+    },
+    /// A report went to the coordinator (the row it completed, if any, is
+    /// in [`Simulation::completed`]).
+    Report,
 }
 
 impl Simulation {
@@ -166,6 +175,7 @@ impl Simulation {
             },
             adversary: None,
             script: None,
+            completed: None,
         })
     }
 
@@ -223,7 +233,7 @@ impl Simulation {
                 })?;
             self.attack(None)?;
         }
-        let mut row = None;
+        self.completed = None;
         loop {
             let mut progressed = false;
             for i in 0..self.players.len() {
@@ -240,27 +250,43 @@ impl Simulation {
                                 self.send(from, j, k, s)?;
                             }
                         }
-                        Outgoing::Row(r) => row = row.or(r),
+                        Outgoing::Report => {}
                     }
                 }
                 self.drain_events(i);
             }
             if progressed {
+                // Lossless lockstep: once the row is complete every player
+                // has finished the tick, and what may be left (a
+                // predictor's rounds for the next tick) runs after that
+                // tick is issued, on the same messages.
+                if self.completed.is_some()
+                    && !self.tolerant()
+                    && self.adversary.is_none()
+                    && self.script.is_none()
+                {
+                    break;
+                }
                 if self.tolerant() {
                     self.tick_clock();
                 }
                 continue;
             }
-            if row.is_some() || !self.tolerant() {
+            if self.completed.is_some() || !self.tolerant() {
                 break;
             }
             let (moved, forced) = self.deadline();
-            row = row.or(forced);
+            if self.completed.is_none() {
+                self.completed = forced;
+            }
             if !moved {
                 break;
             }
         }
-        row.map(Some).ok_or(SimError::Stalled(tick.k))
+        match self.completed.take() {
+            Some(row) => Ok(Some(row)),
+            None => Err(SimError::Stalled(tick.k)),
+        }
     }
 
     /// Takes player `i`'s next message: an iterate is copied to the scratch
@@ -274,12 +300,14 @@ impl Simulation {
                 Some(Outgoing::Iterate { k, s })
             }
             Some(Transmit::Report { k, x }) => {
-                let r = match self.coordinator.handle_report(from, k, x) {
-                    Ok(r) => r,
-                    Err(_) if self.tolerant() => {
-                        self.stats.late_reports += 1;
-                        None
+                match self.coordinator.handle_report(from, k, x) {
+                    Ok(Some(row)) => {
+                        if self.completed.is_none() {
+                            self.completed = Some(row);
+                        }
                     }
+                    Ok(None) => {}
+                    Err(_) if self.tolerant() => self.stats.late_reports += 1,
                     Err(why) => {
                         return Err(SimError::Rejected {
                             what: "the coordinator".into(),
@@ -287,11 +315,11 @@ impl Simulation {
                             why,
                         })
                     }
-                };
+                }
                 // Once a tick's row is out the coordinator moves on only
                 // when the driver asks, so attacks go before that.
                 self.attack(None)?;
-                Some(Outgoing::Row(r))
+                Some(Outgoing::Report)
             }
             Some(Transmit::Diverged { k, s }) => {
                 return Err(match self.coordinator.handle_diverged(from, k, s) {

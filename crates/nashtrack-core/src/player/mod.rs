@@ -725,7 +725,7 @@ impl Player {
             return Err(Rejected::Stale { k, s });
         }
         self.within_run(k)?;
-        if !x.iter().all(|v| v.is_finite()) {
+        if !all_finite(x) {
             return Err(Rejected::NonFinite);
         }
         let Some(want) = self.wanted_step() else {
@@ -935,7 +935,7 @@ impl Player {
                 got: x.len(),
             });
         }
-        if !x.iter().all(|v| v.is_finite()) {
+        if !all_finite(x) {
             return Err(Rejected::NonFinite);
         }
         if next == 0 {
@@ -1247,7 +1247,7 @@ impl Player {
         for b in &mut self.inbox {
             b.filled[parity] = false;
         }
-        if !self.predictor.shared().iter().all(|v| v.is_finite()) {
+        if !all_finite(self.predictor.shared()) {
             self.phase = Phase::Diverged { k, s };
             return Some(Transmit::Diverged { k, s });
         }
@@ -1365,7 +1365,7 @@ impl Player {
             if finite {
                 // Projected DPCA: the own block onto K_i at t_k.
                 at.sets.project(&mut self.next[block.clone()]);
-                finite &= self.next[block.clone()].iter().all(|v| v.is_finite());
+                finite &= all_finite(&self.next[block.clone()]);
             }
             if !c.dual.is_empty() {
                 // A neighbour that is gone is left out of the multipliers'
@@ -1460,22 +1460,31 @@ fn consensus(
     own: &[f64],
     out: &mut [f64],
 ) -> bool {
+    // Indexed over slices cut to one length, so that the loops vectorise
+    // (each entry is still its own sum, in the same order).
     out.fill(0.0);
+    let len = out.len().min(own.len());
+    let (out, own) = (&mut out[..len], &own[..len]);
     for b in inbox {
         let Some(y) = b.this_or_latest(parity, kind) else {
             continue;
         };
+        let m = len.min(y.len());
+        let (acc, y, xi) = (&mut out[..m], &y[..m], &own[..m]);
         let w = b.weight;
-        for ((acc, y), xi) in out.iter_mut().zip(y).zip(own) {
-            *acc += w * (y - xi);
+        for c in 0..m {
+            acc[c] += w * (y[c] - xi[c]);
         }
     }
-    let mut finite = true;
-    for (acc, xi) in out.iter_mut().zip(own) {
-        *acc = xi + alpha * *acc;
-        finite &= acc.is_finite();
+    for c in 0..len {
+        out[c] = own[c] + alpha * out[c];
     }
-    finite
+    all_finite(out)
+}
+
+/// Whether every entry is finite; branch-free, so that it vectorises.
+pub(crate) fn all_finite(x: &[f64]) -> bool {
+    x.iter().fold(true, |f, v| f & v.is_finite())
 }
 
 #[cfg(test)]

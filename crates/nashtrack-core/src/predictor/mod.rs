@@ -38,7 +38,10 @@ impl History {
 
     /// Records the newest corrected iterate.
     pub fn push(&mut self, x: &[f64]) {
-        self.head = (self.head + 1) % self.capacity;
+        self.head = match self.head + 1 == self.capacity {
+            true => 0,
+            false => self.head + 1,
+        };
         self.data[self.head * self.len..(self.head + 1) * self.len].copy_from_slice(x);
         self.filled = (self.filled + 1).min(self.capacity);
     }
@@ -48,7 +51,11 @@ impl History {
         if age >= self.filled {
             return None;
         }
-        let slot = (self.head + self.capacity - age) % self.capacity;
+        // `age < filled <= capacity`: one wrap at most, and no division.
+        let slot = match self.head >= age {
+            true => self.head - age,
+            false => self.head + self.capacity - age,
+        };
         Some(&self.data[slot * self.len..(slot + 1) * self.len])
     }
 
