@@ -258,6 +258,32 @@ mod tests {
     use super::*;
     use crate::games::{build, ScenarioKind};
 
+    proptest::proptest! {
+        /// The packed solves give nalgebra's `LU::solve` of `-b` to the
+        /// bit, pivoting included.
+        #[test]
+        fn packed_factors_solve_as_nalgebra_does_to_the_bit(
+            n in 1usize..13,
+            entries in proptest::collection::vec(-10.0f64..10.0, 13 * 13 + 13),
+        ) {
+            let q = DMatrix::from_fn(n, n, |r, c| entries[r * n + c]);
+            let b: Vec<f64> = entries[169..169 + n].to_vec();
+            let lu = q.clone().lu();
+            proptest::prop_assume!(lu.is_invertible());
+            let expected = lu.solve(&-DVector::from_column_slice(&b));
+            let mut x = vec![f64::NAN; n];
+            let solved = Factors::of(&lu).solve_negated(&b, &mut x);
+            match expected {
+                Some(e) => {
+                    proptest::prop_assert!(solved);
+                    let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+                    proptest::prop_assert_eq!(bits(&x), bits(e.as_slice()));
+                }
+                None => proptest::prop_assert!(!solved),
+            }
+        }
+    }
+
     #[test]
     fn every_scenario_solution_zeroes_the_pseudo_gradient() {
         for kind in ScenarioKind::ALL {
