@@ -80,12 +80,15 @@ impl Robots {
 
     /// What robot `i` knows, and nothing more.
     fn robot_cost(&self, i: usize) -> RobotCost {
+        let inv_n = 1.0 / self.n as f64;
         RobotCost {
             i,
             n: self.n,
             w: self.w,
             centre: intruder_centre(i),
             target_centre: self.target_centre(),
+            inv_n,
+            coupling: self.w.g3 * inv_n * inv_n,
         }
     }
 
@@ -133,21 +136,26 @@ struct RobotCost {
     w: RobotWeights,
     centre: [f64; 2],
     target_centre: [f64; 2],
+    /// `1/N` and `g3/N^2`, computed once (as they were per call: the same
+    /// bits).
+    inv_n: f64,
+    coupling: f64,
 }
 
 impl PlayerCost for RobotCost {
     fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
         let o = offset(t);
         let b = target_from(self.target_centre, o);
-        let inv_n = 1.0 / self.n as f64;
-        let coupling = self.w.g3 * inv_n * inv_n;
+        let (inv_n, coupling) = (self.inv_n, self.coupling);
+        let x = &x[..self.n * DIM];
+        let own = &x[self.i * DIM..(self.i + 1) * DIM];
         for r in 0..DIM {
             let mut sigma = 0.0;
-            for j in 0..self.n {
-                sigma += x[j * DIM + r];
+            for xj in x.chunks_exact(DIM) {
+                sigma += xj[r];
             }
             sigma *= inv_n;
-            let xi = x[self.i * DIM + r];
+            let xi = own[r];
             let p = self.centre[r] + o[r];
             out[r] = self.w.g1 * (xi - p) + self.w.g2 * (xi - b[r]) + coupling * (sigma - b[r]);
         }

@@ -528,6 +528,7 @@ impl Player {
     }
 
     /// Exchanges per tick: prediction rounds plus correction steps.
+    #[inline]
     pub fn steps_per_tick(&self) -> u32 {
         self.rounds + self.correction.tau
     }
@@ -553,6 +554,7 @@ impl Player {
     /// Linear index of correction step `(k, s)`, `k >= 1`; `None` when it
     /// does not fit in a `u64` (only a hostile `k` can make it overflow:
     /// an accepted `k` is at most [`MAX_TICK`]).
+    #[inline]
     fn step_index(&self, k: u64, s: u32) -> Option<u64> {
         k.checked_sub(1)?
             .checked_mul(self.steps_per_tick() as u64)?
@@ -580,6 +582,7 @@ impl Player {
 
     /// The step whose neighbour iterates the player is collecting now (or,
     /// between ticks, will collect first).
+    #[inline]
     fn wanted_step(&self) -> Option<u64> {
         match self.phase {
             // Before tick 0, a neighbour that has seen it may already have
