@@ -403,10 +403,7 @@ pub async fn run_host(
     let set: BTreeSet<u32> = ids.iter().map(|i| i.0).collect();
     let who = match ids {
         [one] => one.to_string(),
-        _ => format!(
-            "host of players {}",
-            set.iter().map(u32::to_string).collect::<Vec<_>>().join(",")
-        ),
+        _ => format!("host of players {}", id_ranges(set.iter().copied())),
     };
     info!("{who}: subscribed; waiting for neighbours {remote:?} and the coordinator");
     let result = supervise(session, &driver, &mut control, (&who, &keys), shutdown).await;
@@ -416,8 +413,20 @@ pub async fn run_host(
     drop(alive);
     let d = driver.lock().map_err(|_| NetError::Poisoned(who.clone()))?;
     let outcomes = d.session.outcomes();
-    for o in outcomes.iter().filter(|o| o.drops.total() > 0) {
-        warn!("{}: dropped {}", o.player, o.drops);
+    let dropping: Vec<_> = outcomes.iter().filter(|o| o.drops.total() > 0).collect();
+    match dropping.len() {
+        // A line per seat for a few; a host of hundreds sums them up.
+        0..=8 => dropping
+            .iter()
+            .for_each(|o| warn!("{}: dropped {}", o.player, o.drops)),
+        n => {
+            let mut all = nashtrack_core::drops::Drops::default();
+            dropping.iter().for_each(|o| all.merge(&o.drops));
+            warn!(
+                "{who}: {n} of its {} players dropped {all} in all",
+                outcomes.len()
+            );
+        }
     }
     result.and_then(|exit| exit_error(exit, &fingerprint))?;
     outcomes
@@ -469,5 +478,43 @@ async fn supervise(
             _ = check.tick() => driver.lock().map_err(|_| poisoned())?.on_timer(),
             _ = &mut shutdown => return Err(NetError::Interrupted(who.to_string())),
         }
+    }
+}
+
+/// `0..=249,300`: ids in increasing order, runs of consecutive ones as
+/// ranges (a host's name in its logs stays short at hundreds of seats).
+fn id_ranges(ids: impl IntoIterator<Item = u32>) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut run: Option<(u32, u32)> = None;
+    let close = |r: (u32, u32), parts: &mut Vec<String>| match r.0 == r.1 {
+        true => parts.push(r.0.to_string()),
+        false => parts.push(format!("{}..={}", r.0, r.1)),
+    };
+    for i in ids {
+        run = match run {
+            Some((a, b)) if b.checked_add(1) == Some(i) => Some((a, i)),
+            Some(r) => {
+                close(r, &mut parts);
+                Some((i, i))
+            }
+            None => Some((i, i)),
+        };
+    }
+    if let Some(r) = run {
+        close(r, &mut parts);
+    }
+    parts.join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_hosts_name_gives_its_seats_as_ranges() {
+        assert_eq!(super::id_ranges([0, 1, 2, 3, 7, 9, 10]), "0..=3,7,9..=10");
+        assert_eq!(super::id_ranges([5]), "5");
+        assert_eq!(
+            super::id_ranges((0..625).chain([u32::MAX])),
+            "0..=624,4294967295"
+        );
     }
 }

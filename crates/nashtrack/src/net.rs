@@ -143,7 +143,10 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     let mut all = nashtrack_net::counters::Drops::default();
     outcome.player_drops.iter().for_each(|d| all.merge(d));
     let totals: Vec<u64> = outcome.player_drops.iter().map(|d| d.total()).collect();
-    println!("dropped (players)    {all} per player {totals:?}");
+    println!(
+        "dropped (players)    {all}{}",
+        crate::output::per_player(&totals)
+    );
     if outcome.repeated_ticks > 0 {
         println!(
             "repeated             {} tick(s) whose reports were overdue; {} report(s) came again",

@@ -247,6 +247,30 @@ pub fn print_faults(degraded: &[u64], absences: &[nashtrack_core::Absence]) {
     }
 }
 
+/// The players' drop totals as the summary prints them: each player's in
+/// a run of up to 20, and past that how many players dropped anything and
+/// the most any one did (`--summary-json` has every player's).
+pub fn per_player(totals: &[u64]) -> String {
+    if totals.len() <= 20 {
+        return format!(" per player {totals:?}");
+    }
+    let dropping = totals.iter().filter(|&&d| d > 0).count();
+    // The most, and the first player with it.
+    let mut most: Option<(usize, u64)> = None;
+    for (i, &d) in totals.iter().enumerate() {
+        if d > most.map_or(0, |(_, m)| m) {
+            most = Some((i, d));
+        }
+    }
+    match most {
+        None => format!(" (none of {} players)", totals.len()),
+        Some((i, d)) => format!(
+            " on {dropping} of {} players, at most {d} (player {i}; --summary-json has each)",
+            totals.len()
+        ),
+    }
+}
+
 /// `[3..=7, 12]`: sorted ticks as ranges.
 pub fn tick_ranges(ticks: &[u64]) -> String {
     let mut parts = Vec::new();
@@ -313,5 +337,24 @@ mod tests {
         std::os::unix::fs::symlink("/dev/null", &link).unwrap();
         assert!(is_null_device(&link));
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[cfg(test)]
+mod summary_tests {
+    use super::per_player;
+
+    #[test]
+    fn the_drop_summary_lists_a_few_players_and_sums_up_many() {
+        assert_eq!(per_player(&[0, 2, 1]), " per player [0, 2, 1]");
+        let mut many = vec![0; 5000];
+        many[7] = 6;
+        many[4000] = 6;
+        many[12] = 5;
+        assert_eq!(
+            per_player(&many),
+            " on 3 of 5000 players, at most 6 (player 7; --summary-json has each)"
+        );
+        assert_eq!(per_player(&[0; 21]), " (none of 21 players)");
     }
 }
