@@ -88,17 +88,24 @@ struct Factors {
 }
 
 impl Factors {
-    fn of(lu: &LU<f64, nalgebra::Dyn, nalgebra::Dyn>) -> Factors {
-        let (l, u) = (lu.l(), lu.u());
-        let n = l.nrows();
+    /// Takes the factors over, holding at most two `n x n` matrices at a
+    /// time (the referee's set-up is budgeted in
+    /// [`crate::settings::MAX_STATE_BYTES`]).
+    fn of(lu: LU<f64, nalgebra::Dyn, nalgebra::Dyn>, n: usize) -> Factors {
         // The permutation's swaps applied to the row numbers themselves.
         let mut rows = DVector::from_fn(n, |i, _| i as f64);
         lu.p().permute_rows(&mut rows);
-        let packed = DMatrix::from_fn(n, n, |r, c| if r > c { l[(r, c)] } else { u[(r, c)] });
+        // `unpack` copies U out and turns the factors' own storage into L.
+        let (_, l, mut packed) = lu.unpack();
+        for c in 0..n {
+            for r in c + 1..n {
+                packed[(r, c)] = l[(r, c)];
+            }
+        }
         Factors {
             n,
             perm: rows.iter().map(|&r| r as usize).collect(),
-            lu: packed.as_slice().to_vec(),
+            lu: packed.data.into(),
         }
     }
 
@@ -153,7 +160,7 @@ impl NashSolver {
                     return Err(SolverError::Singular);
                 }
                 Method::Exact {
-                    lu: Factors::of(&lu),
+                    lu: Factors::of(lu, n),
                     rhs: vec![0.0; n],
                 }
             }
@@ -272,7 +279,7 @@ mod tests {
             proptest::prop_assume!(lu.is_invertible());
             let expected = lu.solve(&-DVector::from_column_slice(&b));
             let mut x = vec![f64::NAN; n];
-            let solved = Factors::of(&lu).solve_negated(&b, &mut x);
+            let solved = Factors::of(lu, n).solve_negated(&b, &mut x);
             match expected {
                 Some(e) => {
                     proptest::prop_assert!(solved);

@@ -127,6 +127,9 @@ pub struct Simulation {
     /// the tick ends rather than being passed up the calls: a row is large,
     /// and a tick has many reports and one row.
     completed: Option<Row>,
+    /// The predictor exchanges rounds of its own, which players run ahead
+    /// of the next tick (so a pass after the row can still have work).
+    rounds: bool,
 }
 
 enum Outgoing {
@@ -176,6 +179,7 @@ impl Simulation {
             adversary: None,
             script: None,
             completed: None,
+            rounds: spec.steps_per_tick() > spec.settings().tau,
         })
     }
 
@@ -256,11 +260,14 @@ impl Simulation {
                 self.drain_events(i);
             }
             if progressed {
-                // Lossless lockstep: once the row is complete every player
-                // has finished the tick, and what may be left (a
-                // predictor's rounds for the next tick) runs after that
-                // tick is issued, on the same messages.
+                // Lossless lockstep without prediction rounds: once the
+                // row is complete every player has finished the tick and
+                // primed the next one in its own poll, so a further pass
+                // would find nothing. (With rounds it can: a player's look-
+                // ahead rounds wait for neighbours later in id order, and
+                // where a failure there surfaces depends on it.)
                 if self.completed.is_some()
+                    && !self.rounds
                     && !self.tolerant()
                     && self.adversary.is_none()
                     && self.script.is_none()
