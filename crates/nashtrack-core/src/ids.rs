@@ -50,3 +50,42 @@ impl Shape {
         start..start + self.dim
     }
 }
+
+/// `0..=3, 7, 9..=10` (with `sep` = `", "`): increasing numbers, each run
+/// of consecutive ones written as a range.
+pub fn ranges(values: impl IntoIterator<Item = u64>, sep: &str) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut close = |(a, b): (u64, u64)| match a == b {
+        true => parts.push(a.to_string()),
+        false => parts.push(format!("{a}..={b}")),
+    };
+    let mut run: Option<(u64, u64)> = None;
+    for v in values {
+        run = match run {
+            Some((a, b)) if b.checked_add(1) == Some(v) => Some((a, v)),
+            Some(r) => {
+                close(r);
+                Some((v, v))
+            }
+            None => Some((v, v)),
+        };
+    }
+    if let Some(r) = run {
+        close(r);
+    }
+    parts.join(sep)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn runs_of_consecutive_numbers_are_written_as_ranges() {
+        assert_eq!(super::ranges([0, 1, 2, 3, 7, 9, 10], ","), "0..=3,7,9..=10");
+        assert_eq!(super::ranges([5], ", "), "5");
+        assert_eq!(super::ranges([], ", "), "");
+        assert_eq!(
+            super::ranges((0..625).chain([u64::MAX - 1, u64::MAX]), ","),
+            "0..=624,18446744073709551614..=18446744073709551615"
+        );
+    }
+}

@@ -403,7 +403,12 @@ pub async fn run_host(
     let set: BTreeSet<u32> = ids.iter().map(|i| i.0).collect();
     let who = match ids {
         [one] => one.to_string(),
-        _ => format!("host of players {}", id_ranges(set.iter().copied())),
+        // `0..=624`: a host's name in its logs stays short at hundreds of
+        // seats.
+        _ => format!(
+            "host of players {}",
+            nashtrack_core::ids::ranges(set.iter().map(|&i| u64::from(i)), ",")
+        ),
     };
     info!("{who}: subscribed; waiting for neighbours {remote:?} and the coordinator");
     let result = supervise(session, &driver, &mut control, (&who, &keys), shutdown).await;
@@ -478,43 +483,5 @@ async fn supervise(
             _ = check.tick() => driver.lock().map_err(|_| poisoned())?.on_timer(),
             _ = &mut shutdown => return Err(NetError::Interrupted(who.to_string())),
         }
-    }
-}
-
-/// `0..=249,300`: ids in increasing order, runs of consecutive ones as
-/// ranges (a host's name in its logs stays short at hundreds of seats).
-fn id_ranges(ids: impl IntoIterator<Item = u32>) -> String {
-    let mut parts: Vec<String> = Vec::new();
-    let mut run: Option<(u32, u32)> = None;
-    let close = |r: (u32, u32), parts: &mut Vec<String>| match r.0 == r.1 {
-        true => parts.push(r.0.to_string()),
-        false => parts.push(format!("{}..={}", r.0, r.1)),
-    };
-    for i in ids {
-        run = match run {
-            Some((a, b)) if b.checked_add(1) == Some(i) => Some((a, i)),
-            Some(r) => {
-                close(r, &mut parts);
-                Some((i, i))
-            }
-            None => Some((i, i)),
-        };
-    }
-    if let Some(r) = run {
-        close(r, &mut parts);
-    }
-    parts.join(",")
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn a_hosts_name_gives_its_seats_as_ranges() {
-        assert_eq!(super::id_ranges([0, 1, 2, 3, 7, 9, 10]), "0..=3,7,9..=10");
-        assert_eq!(super::id_ranges([5]), "5");
-        assert_eq!(
-            super::id_ranges((0..625).chain([u32::MAX])),
-            "0..=624,4294967295"
-        );
     }
 }

@@ -96,10 +96,15 @@ impl Simulation {
     #[inline]
     pub(crate) fn attack(&mut self, last: Option<Delivered>) -> Result<(), SimError> {
         // The common case, after every message of every run: nothing to mix in.
-        if self.adversary.is_none() && self.script.is_none() {
+        if self.nothing_mixed_in() {
             return Ok(());
         }
         self.attack_now(last)
+    }
+
+    /// No adversary and no script of hostile inputs.
+    pub(crate) fn nothing_mixed_in(&self) -> bool {
+        self.adversary.is_none() && self.script.is_none()
     }
 
     fn attack_now(&mut self, last: Option<Delivered>) -> Result<(), SimError> {

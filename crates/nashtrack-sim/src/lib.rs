@@ -127,9 +127,6 @@ pub struct Simulation {
     /// the tick ends rather than being passed up the calls: a row is large,
     /// and a tick has many reports and one row.
     completed: Option<Row>,
-    /// The predictor exchanges rounds of its own, which players run ahead
-    /// of the next tick (so a pass after the row can still have work).
-    rounds: bool,
 }
 
 enum Outgoing {
@@ -179,7 +176,6 @@ impl Simulation {
             adversary: None,
             script: None,
             completed: None,
-            rounds: spec.steps_per_tick() > spec.settings().tau,
         })
     }
 
@@ -266,12 +262,7 @@ impl Simulation {
                 // would find nothing. (With rounds it can: a player's look-
                 // ahead rounds wait for neighbours later in id order, and
                 // where a failure there surfaces depends on it.)
-                if self.completed.is_some()
-                    && !self.rounds
-                    && !self.tolerant()
-                    && self.adversary.is_none()
-                    && self.script.is_none()
-                {
+                if self.completed.is_some() && self.ends_with_its_row() {
                     break;
                 }
                 if self.tolerant() {
@@ -294,6 +285,14 @@ impl Simulation {
             Some(row) => Ok(Some(row)),
             None => Err(SimError::Stalled(tick.k)),
         }
+    }
+
+    /// Whether a tick is over once its row is: a lossless lockstep run
+    /// with nothing mixed in, whose predictor has no rounds of its own
+    /// (exchanges per tick beyond the correction steps).
+    fn ends_with_its_row(&self) -> bool {
+        let rounds = self.facts.tau > self.spec.settings().tau;
+        !rounds && !self.tolerant() && self.nothing_mixed_in()
     }
 
     /// Takes player `i`'s next message: an iterate is copied to the scratch

@@ -273,21 +273,10 @@ pub fn per_player(totals: &[u64]) -> String {
 
 /// `[3..=7, 12]`: sorted ticks as ranges.
 pub fn tick_ranges(ticks: &[u64]) -> String {
-    let mut parts = Vec::new();
-    let mut i = 0;
-    while i < ticks.len() {
-        let mut j = i;
-        while j + 1 < ticks.len() && ticks[j + 1] == ticks[j] + 1 {
-            j += 1;
-        }
-        parts.push(if i == j {
-            ticks[i].to_string()
-        } else {
-            format!("{}..={}", ticks[i], ticks[j])
-        });
-        i = j + 1;
-    }
-    format!("[{}]", parts.join(", "))
+    format!(
+        "[{}]",
+        nashtrack_core::ids::ranges(ticks.iter().copied(), ", ")
+    )
 }
 
 impl RunReport {
