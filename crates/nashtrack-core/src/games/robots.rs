@@ -56,8 +56,26 @@ pub fn intruder_centre(i: usize) -> [f64; 2] {
 }
 
 /// The common offset `5 [cos(t/20); sin(t/10)]` of every intruder.
+///
+/// Every robot and the referee evaluate it at the same instant, and in the
+/// simulator they all run on one thread: the last instant's value is kept
+/// per thread, so a tick computes one cosine and one sine instead of one
+/// of each per robot. It is a pure function of `t`, so the value kept is
+/// the value computed, to the bit.
 fn offset(t: f64) -> [f64; 2] {
-    [5.0 * (t / 20.0).cos(), 5.0 * (t / 10.0).sin()]
+    use std::cell::Cell;
+    thread_local! {
+        static LAST: Cell<Option<(u64, [f64; 2])>> = const { Cell::new(None) };
+    }
+    let key = t.to_bits();
+    LAST.with(|last| match last.get() {
+        Some((k, o)) if k == key => o,
+        _ => {
+            let o = [5.0 * (t / 20.0).cos(), 5.0 * (t / 10.0).sin()];
+            last.set(Some((key, o)));
+            o
+        }
+    })
 }
 
 impl Robots {
@@ -215,11 +233,15 @@ impl Game for Robots {
     }
 
     fn affine_offset(&self, t: f64, out: &mut [f64]) {
-        let b = self.target(t);
+        // The orbit's offset once for the target and every intruder: the
+        // same bits as `target` and `intruder` each computing it.
+        let o = offset(t);
+        let b = target_from(self.target_centre(), o);
         let inv_n = 1.0 / self.n as f64;
         let coupling = self.w.g3 * inv_n * inv_n;
         for i in 0..self.n {
-            let p = self.intruder(i, t);
+            let c = intruder_centre(i);
+            let p = [c[0] + o[0], c[1] + o[1]];
             for r in 0..DIM {
                 out[i * DIM + r] = -self.w.g1 * p[r] - self.w.g2 * b[r] - coupling * b[r];
             }
@@ -247,5 +269,37 @@ impl Game for Robots {
             self.w.g3,
             2 * self.n
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The kept offset is the computed one, whatever the order of instants
+    /// (repeated, alternating, negative zero, NaN), and the referee's
+    /// offset, which now computes the orbit once, is what it was when the
+    /// target and each intruder computed it.
+    #[test]
+    fn the_kept_offset_is_the_computed_one_to_the_bit() {
+        let fresh = |t: f64| [5.0 * (t / 20.0).cos(), 5.0 * (t / 10.0).sin()];
+        for t in [0.1, 0.1, 0.2, 0.1, -0.0, 0.0, 1e300, f64::NAN, 0.3, 0.3] {
+            let (a, b) = (offset(t), fresh(t));
+            assert_eq!(a[0].to_bits(), b[0].to_bits(), "cos at {t}");
+            assert_eq!(a[1].to_bits(), b[1].to_bits(), "sin at {t}");
+        }
+        let game = Robots::new(5, RobotWeights::PAPER);
+        let mut via_game = vec![0.0; 10];
+        game.affine_offset(0.4, &mut via_game);
+        for i in 0..5 {
+            let p = game.intruder(i, 0.4);
+            let b = game.target(0.4);
+            let g = game.w;
+            let c = g.g3 * (1.0 / 5.0) * (1.0 / 5.0);
+            for r in 0..DIM {
+                let want = -g.g1 * p[r] - g.g2 * b[r] - c * b[r];
+                assert_eq!(via_game[i * DIM + r].to_bits(), want.to_bits());
+            }
+        }
     }
 }
