@@ -40,6 +40,48 @@ fn a_killed_player_fails_the_run_cleanly() {
     );
 }
 
+/// Step sizes far too large, with look-ahead rounds: the estimate first
+/// stops being finite in the prediction rounds of a tick, ahead of it.
+/// The run ends at once with the player's divergence named at the tick
+/// the simulator names, not by a tick timeout (here two minutes, longer
+/// than the test waits).
+#[test]
+fn a_diverging_networked_run_names_the_divergence_at_the_tick_sim_does() {
+    let args = ["--predictor=taylor:3", "--eps=30", "--ticks=3000"];
+    let local = run_with_timeout(
+        Command::new(BIN)
+            .arg("sim")
+            .args(args)
+            .args(["--out", "/dev/null"]),
+        Duration::from_secs(60),
+    );
+    let said = String::from_utf8_lossy(&local.stderr).to_string();
+    assert!(!local.status.success(), "sim did not fail: {said}");
+    let at = said
+        .split("diverged at tick ")
+        .nth(1)
+        .and_then(|r| r.split(',').next())
+        .unwrap_or_else(|| panic!("sim named no divergence: {said}"))
+        .to_string();
+    let base = free_base_port(8);
+    let net = run_with_timeout(
+        Command::new(BIN)
+            .arg("launch")
+            .args(args)
+            .args(["--tick-timeout=120", "--out"])
+            .arg(tmp("diverged.csv"))
+            .arg(format!("--base-port={base}")),
+        Duration::from_secs(60),
+    );
+    let stderr = String::from_utf8_lossy(&net.stderr);
+    assert!(!net.status.success(), "launch succeeded: {stderr}");
+    assert!(
+        stderr.contains(&format!("estimate diverged at tick {at},")),
+        "sim said tick {at}:\n{stderr}"
+    );
+    assert!(!stderr.contains("timed out"), "{stderr}");
+}
+
 /// Crash and rejoin: with `--on-player-loss continue`, a player killed
 /// mid-run is worked around (degraded ticks), and a restarted process with
 /// the same id rejoins from its last report; the error then returns to

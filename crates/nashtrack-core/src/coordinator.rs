@@ -90,7 +90,7 @@ pub enum CoordinatorError {
     /// The reference equilibrium could not be computed.
     #[error(transparent)]
     Solver(#[from] SolverError),
-    #[error("{player}'s estimate diverged at tick {k}, correction step {s}; the step sizes are probably too large (see `nashtrack theory`)")]
+    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick; the step sizes are probably too large (see `nashtrack theory`)")]
     /// A player's estimate stopped being finite.
     Diverged {
         /// The player that diverged.

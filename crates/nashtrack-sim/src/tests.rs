@@ -462,3 +462,38 @@ fn under_abort_a_crash_ends_the_run_naming_the_player() {
         "{err}"
     );
 }
+
+/// A run whose step sizes are far too large ends with the player's
+/// divergence named, whatever the predictor: also when the estimate first
+/// stops being finite in a prediction made ahead of its tick (a primed
+/// iterate, or look-ahead rounds), which used to send an infinite iterate
+/// or a divergence of the next tick, and so ended in an "internal error"
+/// here and a tick timeout over the network.
+#[test]
+fn a_diverging_run_names_the_player_with_every_predictor() {
+    let predictors = [
+        PredictorKind::None,
+        PredictorKind::Dpca,
+        PredictorKind::Damped { beta: 0.5 },
+        PredictorKind::Taylor { rounds: 1 },
+        PredictorKind::Taylor { rounds: 3 },
+        PredictorKind::Newton { rounds: 1 },
+        PredictorKind::Newton { rounds: 3 },
+    ];
+    for predictor in predictors {
+        for eps in [30.0, 100.0] {
+            let mut s = Settings::paper();
+            s.predictor = predictor;
+            s.eps = eps;
+            s.ticks = 3000;
+            let spec = s.validate().unwrap();
+            match run_rows(&spec) {
+                Err(SimError::Coordinator(CoordinatorError::Diverged { k, .. })) => {
+                    assert!((1..3000).contains(&k), "{predictor:?} eps {eps}: tick {k}")
+                }
+                Err(e) => panic!("{predictor:?} eps {eps}: {e}"),
+                Ok(_) => panic!("{predictor:?} eps {eps}: no divergence"),
+            }
+        }
+    }
+}

@@ -110,8 +110,25 @@ enum Phase {
     /// Correcting tick `k` at step `s` (`x` holds `hat x^{s - rounds}`);
     /// `sent` says whether `Iterate(k, s)` has been handed to the driver.
     Correcting { k: u64, s: u32, t: f64, sent: bool },
-    /// The estimate diverged at tick `k`, step `s`; the driver was told.
-    Diverged { k: u64, s: u32 },
+    /// The estimate diverged at tick `k`, step `s`; `tell` says whether
+    /// the driver was told.
+    Diverged { k: u64, s: u32, tell: Tell },
+}
+
+/// Whether a divergence was handed to the driver ([`Transmit::Diverged`]).
+/// The coordinator takes a divergence only for the tick it is on, so one
+/// found while preparing tick `k` ahead of it (the prediction of a primed
+/// iterate, or look-ahead rounds) waits for tick `k`: told earlier, the
+/// coordinator would refuse it as a message from the future, and the run
+/// would wait for a report that never comes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Tell {
+    /// Handed over.
+    Told,
+    /// To hand over at the next poll.
+    Now,
+    /// To hand over once tick `k` has come.
+    AtTick,
 }
 
 /// The largest tick number a run may have: every accepted `k` is at most
@@ -606,7 +623,11 @@ impl Player {
     /// one is dropped, except that a fault-tolerant player catches up with
     /// a tick ahead of it ([`Player::fault_tolerant`]).
     pub fn handle_tick(&mut self, k: u64, t: f64) -> Result<(), Rejected> {
-        if let Phase::Diverged { .. } = self.phase {
+        if let Phase::Diverged {
+            tell: Tell::Told | Tell::Now,
+            ..
+        } = self.phase
+        {
             return Err(Rejected::Stopped);
         }
         self.within_run(k)?;
@@ -631,6 +652,34 @@ impl Player {
             self.events.push_back(PlayerEvent::CaughtUp { k });
         }
         match self.phase {
+            // The tick whose preparation diverged has come: the coordinator
+            // is on it now, and takes the divergence.
+            Phase::Diverged {
+                k: at,
+                s,
+                tell: Tell::AtTick,
+            } if k == at || (k > at && self.tolerant()) => {
+                self.phase = Phase::Diverged {
+                    k,
+                    s,
+                    tell: Tell::Now,
+                };
+                Ok(())
+            }
+            // Our report of the tick before is overdue: it goes again.
+            Phase::Diverged {
+                k: at,
+                tell: Tell::AtTick,
+                ..
+            } if k + 1 == at && self.resend.is_some() => {
+                self.repeat(k, true);
+                Ok(())
+            }
+            Phase::Diverged {
+                k: at,
+                tell: Tell::AtTick,
+                ..
+            } if k > at => Err(Rejected::Future { k, s: 0 }),
             Phase::Diverged { .. } => Err(Rejected::Stopped),
             Phase::Idle { next, primed, .. } if k == next => {
                 if k == 0 {
@@ -643,11 +692,18 @@ impl Player {
                 } else if !primed && self.rounds > 0 {
                     // The prediction rounds were not run ahead of the tick.
                     self.begin_prediction();
-                    self.phase = Phase::Predicting {
-                        k,
-                        s: 0,
-                        sent: false,
-                        t: Some(t),
+                    self.phase = match all_finite(self.predictor.shared()) {
+                        true => Phase::Predicting {
+                            k,
+                            s: 0,
+                            sent: false,
+                            t: Some(t),
+                        },
+                        false => Phase::Diverged {
+                            k,
+                            s: 0,
+                            tell: Tell::Now,
+                        },
                     };
                 } else {
                     if !primed {
@@ -656,11 +712,19 @@ impl Player {
                         self.predictor.predict(&self.history, &mut self.x);
                         self.predictor.finish();
                     }
-                    self.phase = Phase::Correcting {
-                        k,
-                        s: self.rounds,
-                        t,
-                        sent: primed,
+                    // A prediction can overflow from finite iterates.
+                    self.phase = match all_finite(&self.x) {
+                        true => Phase::Correcting {
+                            k,
+                            s: self.rounds,
+                            t,
+                            sent: primed,
+                        },
+                        false => Phase::Diverged {
+                            k,
+                            s: self.rounds,
+                            tell: Tell::Now,
+                        },
                     };
                 }
                 Ok(())
@@ -1124,6 +1188,9 @@ impl Player {
             } if next >= 1 && next <= self.last_tick => {
                 self.begin_prediction();
                 if self.rounds > 0 {
+                    if !all_finite(self.predictor.shared()) {
+                        return self.diverged(next, 0, false);
+                    }
                     // The prediction rounds read x_{k-1} and t_{k-1} only.
                     self.phase = Phase::Predicting {
                         k: next,
@@ -1140,6 +1207,10 @@ impl Player {
                 // eq. yuce ahead of the tick: it does not depend on t_k.
                 self.predictor.predict(&self.history, &mut self.x);
                 self.predictor.finish();
+                if !all_finite(&self.x) {
+                    // It can overflow from finite iterates.
+                    return self.diverged(next, self.rounds, false);
+                }
                 self.phase = Phase::Idle {
                     next,
                     report: false,
@@ -1151,6 +1222,11 @@ impl Player {
                     x: self.correction_iterate(),
                 })
             }
+            Phase::Diverged {
+                k,
+                s,
+                tell: Tell::Now,
+            } => self.diverged(k, s, true),
             Phase::Idle { .. } | Phase::Diverged { .. } => None,
             Phase::Predicting {
                 k,
@@ -1203,6 +1279,18 @@ impl Player {
         }
     }
 
+    /// The estimate diverged at tick `k`, step `s`: the player stops. The
+    /// coordinator is told now when it is on tick `k` (`on_tick`), else
+    /// once tick `k` comes ([`Tell`]).
+    fn diverged(&mut self, k: u64, s: u32, on_tick: bool) -> Option<Transmit<'_>> {
+        let tell = match on_tick {
+            true => Tell::Told,
+            false => Tell::AtTick,
+        };
+        self.phase = Phase::Diverged { k, s, tell };
+        on_tick.then_some(Transmit::Diverged { k, s })
+    }
+
     /// Tells the predictor a tick's prediction begins.
     fn begin_prediction(&mut self) {
         let input = RoundInput {
@@ -1251,8 +1339,7 @@ impl Player {
             b.filled[parity] = false;
         }
         if !all_finite(self.predictor.shared()) {
-            self.phase = Phase::Diverged { k, s };
-            return Some(Transmit::Diverged { k, s });
+            return self.diverged(k, s, t.is_some());
         }
         if s + 1 < self.rounds {
             self.phase = Phase::Predicting {
@@ -1269,6 +1356,9 @@ impl Player {
         }
         self.predictor.predict(&self.history, &mut self.x);
         self.predictor.finish();
+        if !all_finite(&self.x) {
+            return self.diverged(k, self.rounds, t.is_some());
+        }
         self.phase = match t {
             Some(t) => Phase::Correcting {
                 k,
@@ -1297,8 +1387,7 @@ impl Player {
             b.filled[parity] = false;
         }
         if !finite {
-            self.phase = Phase::Diverged { k, s };
-            return Some(Transmit::Diverged { k, s });
+            return self.diverged(k, s, true);
         }
         if s + 1 == self.steps_per_tick() {
             self.history.push(&self.x);

@@ -838,3 +838,116 @@ fn divergence_is_reported_once_and_stops_the_player() {
     assert_eq!(drain(&mut p), vec![('D', 1, 0, vec![])]);
     assert_eq!(p.handle_tick(2, 0.2), Err(Rejected::Stopped));
 }
+
+/// A predictor whose prediction, or (with rounds) whose first round,
+/// overflows from finite iterates: `x * 1e300 * 1e300`.
+#[derive(Debug)]
+struct Overflow {
+    rounds: u32,
+    v: Vec<f64>,
+}
+
+impl Predictor for Overflow {
+    fn memory(&self) -> usize {
+        1
+    }
+    fn rounds(&self) -> u32 {
+        self.rounds
+    }
+    fn shared(&self) -> &[f64] {
+        &self.v
+    }
+    fn begin(&mut self, input: &RoundInput<'_>, _history: &History) {
+        self.v.copy_from_slice(input.x);
+    }
+    fn round(&mut self, _input: &RoundInput<'_>, received: &Received<'_>) {
+        let (j, _) = received.neighbours().next().unwrap();
+        for (v, y) in self.v.iter_mut().zip(received.get(j).unwrap()) {
+            *v = y * 1e300 * 1e300;
+        }
+    }
+    fn predict(&self, history: &History, out: &mut [f64]) {
+        for (o, x) in out.iter_mut().zip(history.get(0).unwrap()) {
+            *o = x * 1e300 * 1e300;
+        }
+    }
+}
+
+fn overflowing(i: u32, rounds: u32) -> Player {
+    let c = Correction {
+        alpha: 0.25,
+        eps: 0.5,
+        tau: 1,
+    };
+    Player::new(
+        PlayerId(i),
+        Shape { players: 2, dim: 1 },
+        Box::new(Pull(i as usize, 0.0)),
+        &[(PlayerId(1 - i), 1.0)],
+        c,
+        Box::new(Overflow {
+            rounds,
+            v: vec![0.0; 2],
+        }),
+        &[1.0, 2.0],
+    )
+    .ending_at(5)
+}
+
+/// A prediction made ahead of its tick (a primed iterate) that overflows
+/// sends nothing: the coordinator is still on the tick before and would
+/// refuse a divergence of the next one as from the future, and the run
+/// would wait for ever. The divergence goes out once its tick comes.
+#[test]
+fn a_prediction_that_overflows_ahead_of_its_tick_is_told_when_the_tick_comes() {
+    let mut p = overflowing(0, 0).resending();
+    p.handle_tick(0, 0.0).unwrap();
+    // The report of tick 0, and no infinite iterate for tick 1.
+    assert_eq!(drain(&mut p), vec![('R', 0, 0, vec![1.0, 2.0])]);
+    assert_eq!(
+        p.handle_iterate(PlayerId(1), 1, 0, &[0.0, 0.0]),
+        Err(Rejected::Stopped)
+    );
+    // The coordinator repeats tick 0 (our report was lost): it goes again.
+    p.handle_tick(0, 0.0).unwrap();
+    assert_eq!(drain(&mut p), vec![('R', 0, 0, vec![1.0, 2.0])]);
+    // A tick beyond the next is refused and changes nothing.
+    assert_eq!(p.handle_tick(2, 0.2), Err(Rejected::Future { k: 2, s: 0 }));
+    assert_eq!(drain(&mut p), vec![]);
+    p.handle_tick(1, 0.1).unwrap();
+    assert_eq!(drain(&mut p), vec![('D', 1, 0, vec![])]);
+    assert_eq!(drain(&mut p), vec![]);
+    assert_eq!(p.handle_tick(1, 0.1), Err(Rejected::Stopped));
+    assert_eq!(p.handle_tick(2, 0.2), Err(Rejected::Stopped));
+}
+
+/// The same for look-ahead rounds that overflow before the tick, and for
+/// a prediction made at the tick (not primed): told at once.
+#[test]
+fn look_ahead_rounds_that_overflow_are_told_when_the_tick_comes() {
+    let mut p = [overflowing(0, 1), overflowing(1, 1)];
+    for q in &mut p {
+        q.handle_tick(0, 0.0).unwrap();
+    }
+    // Reports of tick 0 and round 0's shared vectors; round 0 then
+    // overflows, before tick 1: nothing more goes out.
+    let before = exchange(&mut p);
+    for sent in &before {
+        let kinds: Vec<(char, u64, u32)> = sent.iter().map(|m| (m.0, m.1, m.2)).collect();
+        assert_eq!(kinds, vec![('R', 0, 0), ('I', 1, 0)]);
+    }
+    for q in &mut p {
+        q.handle_tick(1, 0.1).unwrap();
+        assert_eq!(drain(q), vec![('D', 1, 0, vec![])]);
+    }
+    // Not primed: the prediction is made at the tick, and told at once.
+    let mut q = overflowing(0, 0);
+    q.handle_tick(0, 0.0).unwrap();
+    while let Some(t) = q.poll_transmit() {
+        if matches!(t, Transmit::Report { .. }) {
+            break;
+        }
+    }
+    q.handle_tick(1, 0.1).unwrap();
+    assert_eq!(drain(&mut q), vec![('D', 1, 0, vec![])]);
+}
