@@ -24,6 +24,7 @@ use std::time::{Duration, Instant};
 
 use nashtrack_core::game::{Game, MonotonicityConstants, PlayerCost};
 use nashtrack_core::ids::Shape;
+use nashtrack_core::observe::TailError;
 use nashtrack_core::{PlayerId, Row, RunFile, RunSpec};
 use nashtrack_sim::Simulation;
 use pyo3::create_exception;
@@ -144,14 +145,11 @@ struct Summary {
     rows: u64,
     first: Option<Row>,
     last: Option<Row>,
-    tail_max: f64,
-    tail_mean: f64,
-    tail_n: u64,
-    half: u64,
+    tail: TailError,
 }
 
 impl Summary {
-    /// As the binary's `output::Summary::add`, operation for operation, so
+    /// As the binary's `output::Summary::add`: the same [`TailError`], so
     /// the mean has the same bits.
     fn add(&mut self, r: &Row) {
         self.rows += 1;
@@ -159,17 +157,13 @@ impl Summary {
             self.first = Some(r.clone());
         }
         self.last = Some(r.clone());
-        if r.k >= self.half {
-            self.tail_max = self.tail_max.max(r.tracking_error);
-            self.tail_n += 1;
-            self.tail_mean += (r.tracking_error - self.tail_mean) / self.tail_n as f64;
-        }
+        self.tail.add(r.k, r.tracking_error);
     }
 
     /// The `--summary-json` of a lossless `nashtrack sim`, field for field.
     fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let d = PyDict::new(py);
-        let tail = self.tail_n > 0;
+        let tail = self.tail.mean_max();
         d.set_item("driver", "sim")?;
         d.set_item("rows", self.rows)?;
         d.set_item(
@@ -184,8 +178,8 @@ impl Summary {
             "final_consensus_error",
             self.last.as_ref().map(|r| r.consensus_error),
         )?;
-        d.set_item("tail_mean_tracking_error", tail.then_some(self.tail_mean))?;
-        d.set_item("tail_max_tracking_error", tail.then_some(self.tail_max))?;
+        d.set_item("tail_mean_tracking_error", tail.map(|(mean, _)| mean))?;
+        d.set_item("tail_max_tracking_error", tail.map(|(_, max)| max))?;
         d.set_item("wall_seconds", 0.0)?;
         d.set_item("startup_seconds", 0.0)?;
         d.set_item("dropped_coordinator", PyDict::new(py))?;
@@ -228,7 +222,7 @@ fn sim<'py>(
             .with_strategies(trace_strategies);
         let mut rows = Vec::with_capacity(ticks.saturating_add(1).min(1 << 20) as usize);
         let mut summary = Summary {
-            half: ticks / 2,
+            tail: TailError::new(ticks),
             ..Summary::default()
         };
         let mut checked = Instant::now();

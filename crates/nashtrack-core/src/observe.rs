@@ -9,6 +9,53 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The tracking error over the last half of a run (ticks `k >= ticks / 2`):
+/// its running mean and its maximum, as a run's summary gives them. One
+/// definition for the binary's summary and the Python package's, so both
+/// have the same bits.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TailError {
+    from: u64,
+    n: u64,
+    mean: f64,
+    max: f64,
+}
+
+impl TailError {
+    /// For a run of `ticks` ticks.
+    pub fn new(ticks: u64) -> Self {
+        TailError {
+            from: ticks / 2,
+            ..Default::default()
+        }
+    }
+
+    /// The first tick of the tail.
+    pub fn from(&self) -> u64 {
+        self.from
+    }
+
+    /// Takes the tracking error `e` of tick `k` (written rows only).
+    pub fn add(&mut self, k: u64, e: f64) {
+        if k < self.from {
+            return;
+        }
+        self.max = self.max.max(e);
+        self.n += 1;
+        // Once an error has overflowed to infinity (finite estimates, far
+        // too large steps) the mean is infinite: the update would take
+        // inf - inf.
+        if self.mean.is_finite() || e.is_nan() {
+            self.mean += (e - self.mean) / self.n as f64;
+        }
+    }
+
+    /// The mean and the maximum, once a row of the tail is in.
+    pub fn mean_max(&self) -> Option<(f64, f64)> {
+        (self.n > 0).then_some((self.mean, self.max))
+    }
+}
+
 /// One completed tick, as the coordinator publishes it.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Snapshot {
@@ -179,4 +226,29 @@ pub enum Observation {
     },
     /// The coordinator's liveliness token came (`true`) or went.
     Coordinator(bool),
+}
+
+#[cfg(test)]
+mod tail_tests {
+    use super::TailError;
+
+    /// The mean is exact before, and infinite (not NaN) once an error has
+    /// overflowed; ticks before the tail count for nothing.
+    #[test]
+    fn the_tail_mean_of_an_overflowed_error_is_infinite() {
+        let mut t = TailError::new(4);
+        assert_eq!(t.mean_max(), None);
+        for (k, e) in [(0, 9.0), (1, 9.0), (2, 1.0), (3, 3.0)] {
+            t.add(k, e);
+        }
+        assert_eq!(t.mean_max(), Some((2.0, 3.0)));
+        for (k, e) in [(4, f64::INFINITY), (5, f64::INFINITY), (6, 5.0)] {
+            t.add(k, e);
+            assert_eq!(
+                t.mean_max(),
+                Some((f64::INFINITY, f64::INFINITY)),
+                "tick {k}"
+            );
+        }
+    }
 }

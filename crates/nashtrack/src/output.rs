@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use indicatif::ProgressBar;
+use nashtrack_core::observe::TailError;
 use nashtrack_core::Row;
 use nashtrack_sim::trace::{Columns, TraceWriter};
 
@@ -114,17 +115,14 @@ pub struct Summary {
     pub rows: u64,
     pub first: Option<Row>,
     pub last: Option<Row>,
-    /// Maximum tracking error over the last half of the run.
-    pub tail_max: f64,
-    pub tail_mean: f64,
-    tail_n: u64,
-    half: u64,
+    /// The tracking error over the last half of the run.
+    pub tail: TailError,
 }
 
 impl Summary {
     pub fn new(ticks: u64) -> Self {
         Summary {
-            half: ticks / 2,
+            tail: TailError::new(ticks),
             ..Default::default()
         }
     }
@@ -135,11 +133,7 @@ impl Summary {
             self.first = Some(r.clone());
         }
         self.last = Some(r.clone());
-        if r.k >= self.half {
-            self.tail_max = self.tail_max.max(r.tracking_error);
-            self.tail_n += 1;
-            self.tail_mean += (r.tracking_error - self.tail_mean) / self.tail_n as f64;
-        }
+        self.tail.add(r.k, r.tracking_error);
     }
 
     pub fn print(&self) {
@@ -160,14 +154,15 @@ impl Summary {
                 l.tracking_error, l.t
             );
             println!("final consensus err. {:.6e}", l.consensus_error);
-            match self.tail_n {
-                0 => println!(
+            match self.tail.mean_max() {
+                None => println!(
                     "tracking error over k >= {}: n/a (the run ended at k = {})",
-                    self.half, l.k
+                    self.tail.from(),
+                    l.k
                 ),
-                _ => println!(
-                    "tracking error over k >= {}: mean {:.6e}, max {:.6e}",
-                    self.half, self.tail_mean, self.tail_max
+                Some((mean, max)) => println!(
+                    "tracking error over k >= {}: mean {mean:.6e}, max {max:.6e}",
+                    self.tail.from()
                 ),
             }
         }
@@ -287,8 +282,8 @@ impl RunReport {
             initial_tracking_error: s.first.as_ref().map(|r| r.tracking_error),
             final_tracking_error: s.last.as_ref().map(|r| r.tracking_error),
             final_consensus_error: s.last.as_ref().map(|r| r.consensus_error),
-            tail_mean_tracking_error: (s.tail_n > 0).then_some(s.tail_mean),
-            tail_max_tracking_error: (s.tail_n > 0).then_some(s.tail_max),
+            tail_mean_tracking_error: s.tail.mean_max().map(|(mean, _)| mean),
+            tail_max_tracking_error: s.tail.mean_max().map(|(_, max)| max),
             ..Default::default()
         }
     }
