@@ -136,6 +136,21 @@ impl Summary {
         self.tail.add(r.k, r.tracking_error);
     }
 
+    /// Whether the run's error blew up: the estimates stayed finite (a
+    /// non-finite one ends the run as a divergence) but the final tracking
+    /// error is a thousand times the initial one or more (with an initial
+    /// error of less than 1 counted as 1), or overflowed. Runs that track
+    /// end far below their initial error.
+    pub fn blew_up(&self) -> Option<String> {
+        let (first, last) = (self.first.as_ref()?, self.last.as_ref()?);
+        let (a, b) = (first.tracking_error, last.tracking_error);
+        (a.is_finite() && (b.is_nan() || b > 1e3 * a.max(1.0))).then(|| {
+            format!(
+                "the tracking error grew from {a:.3e} to {b:.3e}: the estimates diverge; the step sizes are probably too large (`nashtrack theory` gives Lemma 3's ranges)"
+            )
+        })
+    }
+
     pub fn print(&self) {
         if let Some(l) = &self.last {
             // The last row is the last tick's, whatever `--report-every`.
@@ -165,6 +180,9 @@ impl Summary {
                     self.tail.from()
                 ),
             }
+        }
+        if let Some(why) = self.blew_up() {
+            println!("warning              {why}");
         }
     }
 }
@@ -299,8 +317,46 @@ impl RunReport {
 
 #[cfg(all(test, unix))]
 mod tests {
-    use super::is_null_device;
+    use super::{is_null_device, Summary};
+    use nashtrack_core::Row;
     use std::path::Path;
+
+    fn row(k: u64, e: f64) -> Row {
+        Row {
+            k,
+            t: k as f64,
+            tracking_error: e,
+            consensus_error: 0.0,
+            violation: None,
+            strategies: None,
+            inputs: None,
+            written: true,
+        }
+    }
+
+    /// A run whose error grows a thousand-fold, or overflows, is called
+    /// out; one that tracks, or starts at the equilibrium and stays near
+    /// it, is not.
+    #[test]
+    fn a_run_whose_error_blows_up_is_warned_about() {
+        let summary = |errors: &[f64]| {
+            let mut s = Summary::new(errors.len() as u64);
+            for (k, e) in errors.iter().enumerate() {
+                s.add(&row(k as u64, *e));
+            }
+            s.blew_up()
+        };
+        assert_eq!(summary(&[63.7, 1.0, 0.01]), None);
+        assert_eq!(summary(&[0.0, 0.5, 900.0]), None);
+        assert_eq!(summary(&[63.7, 1e3, 63.7e3]), None);
+        let said = summary(&[63.7, 1e30, 1.3e72]).unwrap();
+        assert!(
+            said.starts_with("the tracking error grew from 6.370e1 to 1.300e72"),
+            "{said}"
+        );
+        assert!(summary(&[63.7, f64::INFINITY]).is_some());
+        assert!(summary(&[0.0, 1001.0]).is_some());
+    }
 
     #[test]
     fn only_the_null_device_is_taken_for_it() {
