@@ -465,10 +465,13 @@ fn under_abort_a_crash_ends_the_run_naming_the_player() {
 
 /// A run whose step sizes are far too large ends with the player's
 /// divergence named, whatever the predictor: also when the estimate first
-/// stops being finite in a prediction made ahead of its tick (a primed
-/// iterate, or look-ahead rounds), which used to send an infinite iterate
-/// or a divergence of the next tick, and so ended in an "internal error"
-/// here and a tick timeout over the network.
+/// stops being finite in a prediction made ahead of its tick (taylor's
+/// look-ahead rounds here; the primed prediction of the others diverges
+/// in the correction first, and the player's own tests cover it), which
+/// used to send an infinite iterate or a divergence of the next tick, and
+/// so ended in an "internal error" here and a tick timeout over the
+/// network. With hostile inputs mixed in (each refused) the run ends in
+/// the same divergence, of the same player at the same tick and step.
 #[test]
 fn a_diverging_run_names_the_player_with_every_predictor() {
     let predictors = [
@@ -480,6 +483,10 @@ fn a_diverging_run_names_the_player_with_every_predictor() {
         PredictorKind::Newton { rounds: 1 },
         PredictorKind::Newton { rounds: 3 },
     ];
+    let diverged = |e: SimError| match e {
+        SimError::Coordinator(CoordinatorError::Diverged { player, k, s }) => (player, k, s),
+        e => panic!("{e}"),
+    };
     for predictor in predictors {
         for eps in [30.0, 100.0] {
             let mut s = Settings::paper();
@@ -487,12 +494,17 @@ fn a_diverging_run_names_the_player_with_every_predictor() {
             s.eps = eps;
             s.ticks = 3000;
             let spec = s.validate().unwrap();
-            match run_rows(&spec) {
-                Err(SimError::Coordinator(CoordinatorError::Diverged { k, .. })) => {
-                    assert!((1..3000).contains(&k), "{predictor:?} eps {eps}: tick {k}")
-                }
-                Err(e) => panic!("{predictor:?} eps {eps}: {e}"),
-                Ok(_) => panic!("{predictor:?} eps {eps}: no divergence"),
+            let why = format!("{predictor:?} eps {eps}");
+            let honest = diverged(run_rows(&spec).expect_err(&why));
+            assert!((1..3000).contains(&honest.1), "{why}: {honest:?}");
+            for seed in 0..20 {
+                let mut sim = Simulation::new(&spec).unwrap().with_adversary(1.0, seed);
+                let hostile = sim.run(&mut |_: &Row, _: &Coordinator| {});
+                assert_eq!(
+                    diverged(hostile.expect_err(&why)),
+                    honest,
+                    "{why}, seed {seed}"
+                );
             }
         }
     }

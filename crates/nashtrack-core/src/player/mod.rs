@@ -127,7 +127,9 @@ enum Tell {
     Told,
     /// To hand over at the next poll.
     Now,
-    /// To hand over once tick `k` has come.
+    /// To hand over once tick `k` has come. A fault-tolerant run can
+    /// move past tick `k` without this player: it then says so at the
+    /// first later tick it hears, with the step it diverged at.
     AtTick,
 }
 
@@ -554,17 +556,28 @@ impl Player {
     pub fn next_tick(&self) -> Option<u64> {
         match self.phase {
             Phase::Idle { next, .. } => Some(next),
+            // Running tick `k`'s look-ahead rounds, or diverged preparing
+            // it, ahead of it: tick `k` is what comes next.
+            Phase::Predicting { k, t: None, .. }
+            | Phase::Diverged {
+                k,
+                tell: Tell::AtTick,
+                ..
+            } => Some(k),
             _ => None,
         }
     }
 
-    /// The tick being corrected, or the one expected next between ticks;
-    /// `None` once stopped.
+    /// The tick being corrected, the one expected next between ticks, or
+    /// the one the estimate diverged at.
     pub fn current_tick(&self) -> Option<u64> {
         match self.phase {
             Phase::Idle { next, .. } => Some(next),
-            Phase::Predicting { k, .. } | Phase::Correcting { k, .. } => Some(k),
-            Phase::Diverged { .. } => None,
+            // Stopped at tick `k`, whether the coordinator has been told
+            // yet or not: it ends the run from that tick.
+            Phase::Predicting { k, .. }
+            | Phase::Correcting { k, .. }
+            | Phase::Diverged { k, .. } => Some(k),
         }
     }
 
@@ -623,21 +636,11 @@ impl Player {
     /// one is dropped, except that a fault-tolerant player catches up with
     /// a tick ahead of it ([`Player::fault_tolerant`]).
     pub fn handle_tick(&mut self, k: u64, t: f64) -> Result<(), Rejected> {
-        if let Phase::Diverged {
-            tell: Tell::Told | Tell::Now,
-            ..
-        } = self.phase
-        {
-            return Err(Rejected::Stopped);
+        if let Phase::Diverged { k: at, s, tell } = self.phase {
+            return self.tick_after_divergence(k, t, (at, s), tell);
         }
         self.within_run(k)?;
-        let expected_t = match self.h {
-            Some(h) => (k as f64 * h).to_bits() == t.to_bits(),
-            None => t.is_finite(),
-        };
-        if !expected_t {
-            return Err(Rejected::BadTime { k, t });
-        }
+        self.check_time(k, t)?;
         let ahead = match self.phase {
             Phase::Idle { next, .. } => k > next,
             Phase::Predicting { k: now, .. } | Phase::Correcting { k: now, .. } => k > now,
@@ -652,34 +655,6 @@ impl Player {
             self.events.push_back(PlayerEvent::CaughtUp { k });
         }
         match self.phase {
-            // The tick whose preparation diverged has come: the coordinator
-            // is on it now, and takes the divergence.
-            Phase::Diverged {
-                k: at,
-                s,
-                tell: Tell::AtTick,
-            } if k == at || (k > at && self.tolerant()) => {
-                self.phase = Phase::Diverged {
-                    k,
-                    s,
-                    tell: Tell::Now,
-                };
-                Ok(())
-            }
-            // Our report of the tick before is overdue: it goes again.
-            Phase::Diverged {
-                k: at,
-                tell: Tell::AtTick,
-                ..
-            } if k + 1 == at && self.resend.is_some() => {
-                self.repeat(k, true);
-                Ok(())
-            }
-            Phase::Diverged {
-                k: at,
-                tell: Tell::AtTick,
-                ..
-            } if k > at => Err(Rejected::Future { k, s: 0 }),
             Phase::Diverged { .. } => Err(Rejected::Stopped),
             Phase::Idle { next, primed, .. } if k == next => {
                 if k == 0 {
@@ -756,6 +731,65 @@ impl Player {
                 if k == now && self.resend.is_some() =>
             {
                 self.repeat(k, false);
+                Ok(())
+            }
+            _ => Err(Rejected::Stale { k, s: 0 }),
+        }
+    }
+
+    /// `t` is tick `k`'s instant as the coordinator computes it.
+    fn check_time(&self, k: u64, t: f64) -> Result<(), Rejected> {
+        let expected_t = match self.h {
+            Some(h) => (k as f64 * h).to_bits() == t.to_bits(),
+            None => t.is_finite(),
+        };
+        match expected_t {
+            true => Ok(()),
+            false => Err(Rejected::BadTime { k, t }),
+        }
+    }
+
+    /// Tick `k` for a player whose estimate diverged at `(at, s)`.
+    fn tick_after_divergence(
+        &mut self,
+        k: u64,
+        t: f64,
+        (at, s): (u64, u32),
+        tell: Tell,
+    ) -> Result<(), Rejected> {
+        let resending = self.resend.is_some();
+        if tell == Tell::Now || (tell == Tell::Told && !(k == at && resending)) {
+            return Err(Rejected::Stopped);
+        }
+        self.within_run(k)?;
+        self.check_time(k, t)?;
+        let now = |k| Phase::Diverged {
+            k,
+            s,
+            tell: Tell::Now,
+        };
+        match tell {
+            // The coordinator repeats the tick we diverged on: our
+            // divergence was lost on the way, and goes again.
+            Tell::Told => {
+                if let Some(r) = self.resend.as_deref_mut() {
+                    r.asked += 1;
+                    r.tick = Some(k);
+                }
+                self.phase = now(k);
+                Ok(())
+            }
+            // The tick whose preparation diverged has come (or, in a
+            // fault-tolerant run, a later one): the coordinator is on it
+            // now, and takes the divergence.
+            _ if k == at || (k > at && self.tolerant()) => {
+                self.phase = now(k);
+                Ok(())
+            }
+            _ if k > at => Err(Rejected::Future { k, s: 0 }),
+            // Our report of the tick before is overdue: it goes again.
+            _ if k + 1 == at && resending => {
+                self.repeat(k, true);
                 Ok(())
             }
             _ => Err(Rejected::Stale { k, s: 0 }),
@@ -1084,9 +1118,24 @@ impl Player {
                 };
             }
         }
-        self.leave(match ok {
-            true => Leave::Done,
-            false => Leave::Aborted {
+        let untold = match self.phase {
+            Phase::Diverged {
+                k,
+                s,
+                tell: Tell::AtTick | Tell::Now,
+            } => Some((k, s)),
+            _ => None,
+        };
+        self.leave(match (ok, untold) {
+            // A fault-tolerant run can end without the tick this player
+            // diverged preparing: it must not leave as if all went well.
+            (true, Some((k, s))) => Leave::Aborted {
+                reason: format!(
+                    "this player's estimate diverged at tick {k}, step {s} of the tick, and the run ended before it could say so"
+                ),
+            },
+            (true, None) => Leave::Done,
+            (false, _) => Leave::Aborted {
                 reason: reason.to_string(),
             },
         });

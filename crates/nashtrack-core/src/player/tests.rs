@@ -845,6 +845,8 @@ fn divergence_is_reported_once_and_stops_the_player() {
 struct Overflow {
     rounds: u32,
     v: Vec<f64>,
+    /// The shared vector overflows already in `begin`.
+    at_begin: bool,
 }
 
 impl Predictor for Overflow {
@@ -858,7 +860,10 @@ impl Predictor for Overflow {
         &self.v
     }
     fn begin(&mut self, input: &RoundInput<'_>, _history: &History) {
-        self.v.copy_from_slice(input.x);
+        let scale = if self.at_begin { 1e300 * 1e300 } else { 1.0 };
+        for (v, x) in self.v.iter_mut().zip(input.x) {
+            *v = x * scale;
+        }
     }
     fn round(&mut self, _input: &RoundInput<'_>, received: &Received<'_>) {
         let (j, _) = received.neighbours().next().unwrap();
@@ -888,6 +893,7 @@ fn overflowing(i: u32, rounds: u32) -> Player {
         Box::new(Overflow {
             rounds,
             v: vec![0.0; 2],
+            at_begin: false,
         }),
         &[1.0, 2.0],
     )
@@ -917,7 +923,6 @@ fn a_prediction_that_overflows_ahead_of_its_tick_is_told_when_the_tick_comes() {
     p.handle_tick(1, 0.1).unwrap();
     assert_eq!(drain(&mut p), vec![('D', 1, 0, vec![])]);
     assert_eq!(drain(&mut p), vec![]);
-    assert_eq!(p.handle_tick(1, 0.1), Err(Rejected::Stopped));
     assert_eq!(p.handle_tick(2, 0.2), Err(Rejected::Stopped));
 }
 
@@ -942,6 +947,96 @@ fn look_ahead_rounds_that_overflow_are_told_when_the_tick_comes() {
     }
     // Not primed: the prediction is made at the tick, and told at once.
     let mut q = overflowing(0, 0);
+    q.handle_tick(0, 0.0).unwrap();
+    while let Some(t) = q.poll_transmit() {
+        if matches!(t, Transmit::Report { .. }) {
+            break;
+        }
+    }
+    q.handle_tick(1, 0.1).unwrap();
+    assert_eq!(drain(&mut q), vec![('D', 1, 0, vec![])]);
+}
+
+/// Waiting to tell its divergence, a player is at that tick: a stop from
+/// further away is refused, as from an idle player; the run's stop before
+/// it could tell leaves it aborted, not done.
+#[test]
+fn a_player_waiting_to_tell_its_divergence_is_at_that_tick() {
+    let mut p = overflowing(0, 0);
+    p.handle_tick(0, 0.0).unwrap();
+    assert_eq!(drain(&mut p), vec![('R', 0, 0, vec![1.0, 2.0])]);
+    assert_eq!((p.current_tick(), p.next_tick()), (Some(1), Some(1)));
+    assert!(!p.finished());
+    assert_eq!(
+        p.handle_stop(4, false, "forged"),
+        Err(Rejected::Future { k: 4, s: 0 })
+    );
+    assert_eq!(p.poll_event(), None);
+    p.handle_stop(1, true, "").unwrap();
+    match p.poll_event() {
+        Some(PlayerEvent::Leave(Leave::Aborted { reason })) => {
+            assert!(reason.contains("diverged at tick 1, step 0"), "{reason}")
+        }
+        e => panic!("{e:?}"),
+    }
+}
+
+/// A divergence told and lost on the way goes again when the coordinator
+/// repeats the tick (a player that resends); without resending the
+/// repeat is refused.
+#[test]
+fn a_told_divergence_goes_again_when_its_tick_is_repeated() {
+    let mut p = overflowing(0, 0).resending();
+    p.handle_tick(0, 0.0).unwrap();
+    drain(&mut p);
+    p.handle_tick(1, 0.1).unwrap();
+    assert_eq!(drain(&mut p), vec![('D', 1, 0, vec![])]);
+    // A malformed repeat is refused.
+    assert!(matches!(
+        p.handle_tick(1, f64::NAN),
+        Err(Rejected::BadTime { k: 1, .. })
+    ));
+    assert_eq!(drain(&mut p), vec![]);
+    p.handle_tick(1, 0.1).unwrap();
+    assert_eq!(drain(&mut p), vec![('D', 1, 0, vec![])]);
+    assert_eq!(p.repeats_asked(), 1);
+    assert_eq!(p.handle_tick(2, 0.2), Err(Rejected::Stopped));
+    let mut q = overflowing(0, 0);
+    q.handle_tick(0, 0.0).unwrap();
+    drain(&mut q);
+    q.handle_tick(1, 0.1).unwrap();
+    drain(&mut q);
+    assert_eq!(q.handle_tick(1, 0.1), Err(Rejected::Stopped));
+}
+
+/// A fault-tolerant run that went on without this player: it says so at
+/// the later tick it hears, which the coordinator is on. And a shared
+/// vector that overflows as the rounds begin at the tick is told at once.
+#[test]
+fn a_tolerant_player_tells_its_divergence_at_the_tick_it_hears() {
+    let mut p = overflowing(0, 0).fault_tolerant(Some(SECOND));
+    p.handle_tick(0, 0.0).unwrap();
+    drain(&mut p);
+    p.handle_tick(3, 0.3).unwrap();
+    assert_eq!(drain(&mut p), vec![('D', 3, 0, vec![])]);
+    let c = Correction {
+        alpha: 0.25,
+        eps: 0.5,
+        tau: 1,
+    };
+    let mut q = Player::new(
+        PlayerId(0),
+        Shape { players: 2, dim: 1 },
+        Box::new(Pull(0, 0.0)),
+        &[(PlayerId(1), 1.0)],
+        c,
+        Box::new(Overflow {
+            rounds: 1,
+            v: vec![0.0; 2],
+            at_begin: true,
+        }),
+        &[1.0, 2.0],
+    );
     q.handle_tick(0, 0.0).unwrap();
     while let Some(t) = q.poll_transmit() {
         if matches!(t, Transmit::Report { .. }) {
