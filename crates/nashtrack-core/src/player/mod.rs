@@ -1623,9 +1623,14 @@ fn consensus(
     all_finite(out)
 }
 
-/// Whether every entry is finite; branch-free, so that it vectorises.
+/// Whether every entry is finite; branch-free, so that it vectorises:
+/// `v - v` is `+0.0` (all bits zero) for a finite `v` (in the default
+/// rounding, the only one Rust runs in) and NaN for an
+/// infinite or NaN one, and the bits are or-ed, which may be reordered
+/// freely (a float sum may not).
+#[allow(clippy::eq_op)] // `v - v` is the point: zero, or NaN
 pub(crate) fn all_finite(x: &[f64]) -> bool {
-    x.iter().fold(true, |f, v| f & v.is_finite())
+    x.iter().fold(0u64, |bits, v| bits | (v - v).to_bits()) == 0
 }
 
 #[cfg(test)]

@@ -1046,3 +1046,34 @@ fn a_tolerant_player_tells_its_divergence_at_the_tick_it_hears() {
     q.handle_tick(1, 0.1).unwrap();
     assert_eq!(drain(&mut q), vec![('D', 1, 0, vec![])]);
 }
+
+/// `all_finite` agrees with `f64::is_finite` on every kind of value, at
+/// every position of slices of every length a tick uses here.
+#[test]
+fn all_finite_agrees_with_is_finite_everywhere() {
+    let values = [
+        0.0,
+        -0.0,
+        f64::MIN_POSITIVE / 2.0,
+        -f64::MIN_POSITIVE,
+        1.5,
+        f64::MAX,
+        f64::MIN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NAN,
+        -f64::NAN,
+        f64::from_bits(0x7ff0_0000_0000_0001),
+        f64::from_bits(0xfff8_dead_beef_0001),
+    ];
+    assert!(all_finite(&[]));
+    for len in 1..14 {
+        for at in 0..len {
+            for &v in &values {
+                let mut x = vec![2.5; len];
+                x[at] = v;
+                assert_eq!(all_finite(&x), v.is_finite(), "{v:?} at {at} of {len}");
+            }
+        }
+    }
+}
