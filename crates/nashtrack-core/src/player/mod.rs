@@ -758,7 +758,8 @@ impl Player {
         tell: Tell,
     ) -> Result<(), Rejected> {
         let resending = self.resend.is_some();
-        if tell == Tell::Now || (tell == Tell::Told && !(k == at && resending)) {
+        let told_and_repeated = tell == Tell::Told && k == at && resending;
+        if tell != Tell::AtTick && !told_and_repeated {
             return Err(Rejected::Stopped);
         }
         self.within_run(k)?;

@@ -117,6 +117,20 @@ impl Player {
     }
 }
 
+/// What the player sends up to and including its next report, as a
+/// driver that stops polling there (before the next tick's iterate).
+fn until_report(p: &mut Player) -> Vec<(char, u64, u32, Vec<f64>)> {
+    let mut out = Vec::new();
+    while let Some(t) = p.poll_transmit() {
+        let report = matches!(t, Transmit::Report { .. });
+        out.push(record(t));
+        if report {
+            break;
+        }
+    }
+    out
+}
+
 fn drain(p: &mut Player) -> Vec<(char, u64, u32, Vec<f64>)> {
     let mut out = Vec::new();
     while let Some(t) = p.poll_transmit() {
@@ -285,11 +299,7 @@ fn prediction_rounds_come_before_the_correction_whenever_the_tick_arrives() {
     let mut late = echo_pair();
     for p in &mut late {
         p.handle_tick(0, 0.0).unwrap();
-        while let Some(t) = p.poll_transmit() {
-            if matches!(t, Transmit::Report { .. }) {
-                break;
-            }
-        }
+        until_report(p);
         p.handle_tick(1, 0.1).unwrap();
     }
     let mut at_once = exchange(&mut late);
@@ -363,17 +373,6 @@ fn a_primed_prediction_equals_one_made_at_the_tick() {
     // the prediction made at the tick: the same messages, later.
     let mut late = make();
     late.handle_tick(0, 0.0).unwrap();
-    let until_report = |p: &mut Player| {
-        let mut out = Vec::new();
-        while let Some(t) = p.poll_transmit() {
-            let report = matches!(t, Transmit::Report { .. });
-            out.push(record(t));
-            if report {
-                break;
-            }
-        }
-        out
-    };
     until_report(&mut late);
     for k in 1..=5u64 {
         late.handle_iterate(PlayerId(1), k, 0, &[3.0, 5.0]).unwrap();
@@ -878,7 +877,7 @@ impl Predictor for Overflow {
     }
 }
 
-fn overflowing(i: u32, rounds: u32) -> Player {
+fn overflowing(i: u32, rounds: u32, at_begin: bool) -> Player {
     let c = Correction {
         alpha: 0.25,
         eps: 0.5,
@@ -893,7 +892,7 @@ fn overflowing(i: u32, rounds: u32) -> Player {
         Box::new(Overflow {
             rounds,
             v: vec![0.0; 2],
-            at_begin: false,
+            at_begin,
         }),
         &[1.0, 2.0],
     )
@@ -906,7 +905,7 @@ fn overflowing(i: u32, rounds: u32) -> Player {
 /// would wait for ever. The divergence goes out once its tick comes.
 #[test]
 fn a_prediction_that_overflows_ahead_of_its_tick_is_told_when_the_tick_comes() {
-    let mut p = overflowing(0, 0).resending();
+    let mut p = overflowing(0, 0, false).resending();
     p.handle_tick(0, 0.0).unwrap();
     // The report of tick 0, and no infinite iterate for tick 1.
     assert_eq!(drain(&mut p), vec![('R', 0, 0, vec![1.0, 2.0])]);
@@ -930,7 +929,7 @@ fn a_prediction_that_overflows_ahead_of_its_tick_is_told_when_the_tick_comes() {
 /// a prediction made at the tick (not primed): told at once.
 #[test]
 fn look_ahead_rounds_that_overflow_are_told_when_the_tick_comes() {
-    let mut p = [overflowing(0, 1), overflowing(1, 1)];
+    let mut p = [overflowing(0, 1, false), overflowing(1, 1, false)];
     for q in &mut p {
         q.handle_tick(0, 0.0).unwrap();
     }
@@ -946,13 +945,9 @@ fn look_ahead_rounds_that_overflow_are_told_when_the_tick_comes() {
         assert_eq!(drain(q), vec![('D', 1, 0, vec![])]);
     }
     // Not primed: the prediction is made at the tick, and told at once.
-    let mut q = overflowing(0, 0);
+    let mut q = overflowing(0, 0, false);
     q.handle_tick(0, 0.0).unwrap();
-    while let Some(t) = q.poll_transmit() {
-        if matches!(t, Transmit::Report { .. }) {
-            break;
-        }
-    }
+    until_report(&mut q);
     q.handle_tick(1, 0.1).unwrap();
     assert_eq!(drain(&mut q), vec![('D', 1, 0, vec![])]);
 }
@@ -962,7 +957,7 @@ fn look_ahead_rounds_that_overflow_are_told_when_the_tick_comes() {
 /// it could tell leaves it aborted, not done.
 #[test]
 fn a_player_waiting_to_tell_its_divergence_is_at_that_tick() {
-    let mut p = overflowing(0, 0);
+    let mut p = overflowing(0, 0, false);
     p.handle_tick(0, 0.0).unwrap();
     assert_eq!(drain(&mut p), vec![('R', 0, 0, vec![1.0, 2.0])]);
     assert_eq!((p.current_tick(), p.next_tick()), (Some(1), Some(1)));
@@ -986,7 +981,7 @@ fn a_player_waiting_to_tell_its_divergence_is_at_that_tick() {
 /// repeat is refused.
 #[test]
 fn a_told_divergence_goes_again_when_its_tick_is_repeated() {
-    let mut p = overflowing(0, 0).resending();
+    let mut p = overflowing(0, 0, false).resending();
     p.handle_tick(0, 0.0).unwrap();
     drain(&mut p);
     p.handle_tick(1, 0.1).unwrap();
@@ -1001,7 +996,7 @@ fn a_told_divergence_goes_again_when_its_tick_is_repeated() {
     assert_eq!(drain(&mut p), vec![('D', 1, 0, vec![])]);
     assert_eq!(p.repeats_asked(), 1);
     assert_eq!(p.handle_tick(2, 0.2), Err(Rejected::Stopped));
-    let mut q = overflowing(0, 0);
+    let mut q = overflowing(0, 0, false);
     q.handle_tick(0, 0.0).unwrap();
     drain(&mut q);
     q.handle_tick(1, 0.1).unwrap();
@@ -1014,35 +1009,14 @@ fn a_told_divergence_goes_again_when_its_tick_is_repeated() {
 /// vector that overflows as the rounds begin at the tick is told at once.
 #[test]
 fn a_tolerant_player_tells_its_divergence_at_the_tick_it_hears() {
-    let mut p = overflowing(0, 0).fault_tolerant(Some(SECOND));
+    let mut p = overflowing(0, 0, false).fault_tolerant(Some(SECOND));
     p.handle_tick(0, 0.0).unwrap();
     drain(&mut p);
     p.handle_tick(3, 0.3).unwrap();
     assert_eq!(drain(&mut p), vec![('D', 3, 0, vec![])]);
-    let c = Correction {
-        alpha: 0.25,
-        eps: 0.5,
-        tau: 1,
-    };
-    let mut q = Player::new(
-        PlayerId(0),
-        Shape { players: 2, dim: 1 },
-        Box::new(Pull(0, 0.0)),
-        &[(PlayerId(1), 1.0)],
-        c,
-        Box::new(Overflow {
-            rounds: 1,
-            v: vec![0.0; 2],
-            at_begin: true,
-        }),
-        &[1.0, 2.0],
-    );
+    let mut q = overflowing(0, 1, true);
     q.handle_tick(0, 0.0).unwrap();
-    while let Some(t) = q.poll_transmit() {
-        if matches!(t, Transmit::Report { .. }) {
-            break;
-        }
-    }
+    until_report(&mut q);
     q.handle_tick(1, 0.1).unwrap();
     assert_eq!(drain(&mut q), vec![('D', 1, 0, vec![])]);
 }
