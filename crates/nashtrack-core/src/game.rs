@@ -182,6 +182,14 @@ pub trait Game: Send + Sync + Debug {
         None
     }
 
+    /// The game's aggregative model, if every cost reads only its own
+    /// strategy and the mean of all (docs/aggregative.md): players then
+    /// run the aggregative tracker, O(d) numbers each, and the referee
+    /// solves in time linear in `N`.
+    fn aggregative(&self) -> Option<Arc<crate::aggregative::Model>> {
+        None
+    }
+
     /// The names of the inputs the costs read (docs/inputs.md), in order;
     /// none for most games.
     fn input_names(&self) -> Vec<String> {

@@ -32,6 +32,7 @@
 
 #![warn(missing_docs)]
 
+pub mod aggregative;
 pub mod constraints;
 pub mod coordinator;
 pub mod drops;

@@ -33,6 +33,10 @@ pub enum SolverError {
         /// The tolerance asked for.
         tolerance: f64,
     },
+    /// An aggregative game's referee could not go on (the player, the
+    /// entry and the instant named).
+    #[error("the aggregative referee: {0}")]
+    Aggregative(String),
 }
 
 /// How one solve went.
@@ -50,6 +54,9 @@ enum Method {
         lu: Factors,
         rhs: Vec<f64>,
     },
+    /// An aggregative game: a root in the aggregate
+    /// ([`crate::aggregative::referee`]).
+    Aggregative(Box<crate::aggregative::referee::Referee>),
     /// A constrained game: the variational equilibrium (`crate::kkt`).
     Kkt(Box<crate::kkt::KktSolver>),
     Newton {
@@ -150,6 +157,10 @@ impl NashSolver {
     pub fn new(game: Arc<dyn Game>) -> Result<Self, SolverError> {
         let n = game.shape().len();
         let method = match game.affine_jacobian() {
+            _ if game.aggregative().is_some() => {
+                let model = game.aggregative().expect("checked");
+                Method::Aggregative(Box::new(crate::aggregative::referee::Referee::new(model)))
+            }
             _ if game.constraints().is_some() => {
                 let cons = game.constraints().expect("checked");
                 Method::Kkt(Box::new(crate::kkt::KktSolver::new(game.clone(), cons)))
@@ -183,6 +194,7 @@ impl NashSolver {
     /// Writes `x*(t)` into `out`.
     pub fn solve(&mut self, t: f64, out: &mut [f64]) -> Result<SolveStatus, SolverError> {
         match &mut self.method {
+            Method::Aggregative(r) => r.solve(t, out),
             Method::Kkt(k) => {
                 k.max_iterations = self.max_iterations.max(200);
                 k.solve(t, out)

@@ -151,11 +151,11 @@ impl Dag {
     // The constructors that fold constants, the same rules as the tree's
     // (`formula::add` and the rest), so derivatives stay small.
 
-    fn c(&mut self, v: f64) -> Result<Id, TooLarge> {
+    pub(crate) fn c(&mut self, v: f64) -> Result<Id, TooLarge> {
         self.node(Node::Const(v.to_bits()))
     }
 
-    fn add(&mut self, x: Id, y: Id) -> Result<Id, TooLarge> {
+    pub(crate) fn add(&mut self, x: Id, y: Id) -> Result<Id, TooLarge> {
         match (self.constant(x), self.constant(y)) {
             (Some(a), Some(b)) => self.c(a + b),
             (Some(0.0), _) => Ok(y),
@@ -173,7 +173,7 @@ impl Dag {
         }
     }
 
-    fn mul(&mut self, x: Id, y: Id) -> Result<Id, TooLarge> {
+    pub(crate) fn mul(&mut self, x: Id, y: Id) -> Result<Id, TooLarge> {
         match (self.constant(x), self.constant(y)) {
             (Some(a), Some(b)) => return self.c(a * b),
             (Some(0.0), _) | (_, Some(0.0)) => return self.c(0.0),

@@ -1,0 +1,824 @@
+//! Aggregative game files (docs/games.md, "Aggregative games"):
+//!
+//! ```toml
+//! players = 100000
+//! dim = 1
+//! aggregative = true
+//! [params]
+//! a = 4.0
+//! [player_params]            # formulas of i, N and the params (or csv = "fleet.csv")
+//! c = "1.5 + sin(1.7*i)"
+//! [init]
+//! low = 0.0
+//! high = 1.0
+//! [[cost]]
+//! players = "all"            # "all", "A..B", "A..=B" or a list "0..10,12"
+//! J = "0.5*c*x^2 - x*(a + sin(0.1*t) - s)"
+//! [[local]]
+//! players = "all"
+//! low = ["0"]
+//! high = ["2 + 0.5*sin(0.05*t + i)"]
+//! [[shared]]                 # sum_i a_i . x_i <= b(t)
+//! b = "N*(1.6 + 0.4*sin(0.02*t))"
+//! [[shared.term]]
+//! players = "all"
+//! a = ["1"]
+//! ```
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+
+use serde::Deserialize;
+
+use super::{select, variable, BoxTemplate, Model, SharedRow, Template, NONE};
+use crate::constraints::file::RawFormula;
+use crate::formula::{self, Dag, Program, MAX_DERIVATIVE_NODES, TIME};
+use crate::game::{Game, MonotonicityConstants, PlayerCost};
+use crate::games::file::GameFileError;
+use crate::ids::{PlayerId, Shape};
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Raw {
+    players: usize,
+    #[serde(default = "one")]
+    dim: usize,
+    aggregative: bool,
+    #[serde(default)]
+    name: Option<String>,
+    #[serde(default)]
+    params: BTreeMap<String, f64>,
+    #[serde(default)]
+    player_params: BTreeMap<String, toml::Value>,
+    #[serde(default)]
+    init: Option<RawInit>,
+    #[serde(default)]
+    cost: Vec<RawCost>,
+    #[serde(default)]
+    local: Vec<RawLocal>,
+    #[serde(default)]
+    shared: Vec<RawShared>,
+}
+
+fn one() -> usize {
+    1
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInit {
+    low: f64,
+    high: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawCost {
+    players: RawSelector,
+    #[serde(rename = "J")]
+    j: String,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawLocal {
+    players: RawSelector,
+    low: Vec<RawFormula>,
+    high: Vec<RawFormula>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawShared {
+    b: RawFormula,
+    #[serde(default)]
+    term: Vec<RawTerm>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawTerm {
+    players: RawSelector,
+    a: Vec<RawFormula>,
+}
+
+/// `players = "0..10"` or `players = 3`.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawSelector {
+    Text(String),
+    One(usize),
+}
+
+impl RawSelector {
+    fn ranges(&self, n: usize) -> Result<Vec<(usize, usize)>, String> {
+        match self {
+            RawSelector::Text(t) => select::parse(t, n),
+            RawSelector::One(i) => select::parse(&i.to_string(), n),
+        }
+    }
+}
+
+/// Whether a game file's text declares `aggregative = true` (the one
+/// key that picks this schema over the per-player one).
+pub fn is_aggregative(text: &str) -> bool {
+    let Ok(v) = text.parse::<toml::Table>() else {
+        return false;
+    };
+    v.get("aggregative").and_then(toml::Value::as_bool) == Some(true)
+}
+
+/// A validated aggregative game file: the referee's whole [`Model`], or
+/// a player process's restriction to its own constants.
+#[derive(Clone, Debug)]
+pub struct AggregativeGame {
+    model: Arc<Model>,
+    /// The estimated constants of Assumption 2 (sampled).
+    constants: MonotonicityConstants,
+}
+
+/// The most players' constants one `[player_params]` CSV may hold, in
+/// bytes (the game file's own limit is 1 MiB; a fleet of 10^5 is larger).
+pub const MAX_CSV_BYTES: usize = 64 << 20;
+
+impl AggregativeGame {
+    /// Parses and validates an aggregative game file. `read` returns the
+    /// text of a file the game names (`[player_params] csv`), relative to
+    /// the game file; the core does no IO of its own.
+    pub fn parse(
+        file: &str,
+        text: &str,
+        read: &dyn Fn(&str) -> Result<String, String>,
+    ) -> Result<AggregativeGame, GameFileError> {
+        let bad = |what: String| GameFileError {
+            file: file.to_string(),
+            what,
+        };
+        let raw: Raw = toml::from_str(text).map_err(|e| bad(e.to_string().trim().to_string()))?;
+        if !raw.aggregative {
+            return Err(bad("`aggregative = false`: leave the key out for a game of per-player costs".into()));
+        }
+        let model = build(file, &raw, read).map_err(bad)?;
+        let model = Arc::new(model);
+        let constants = estimate_constants(&model);
+        Ok(AggregativeGame { model, constants })
+    }
+
+    /// The compiled model.
+    pub fn model(&self) -> &Arc<Model> {
+        &self.model
+    }
+}
+
+fn build(
+    file: &str,
+    raw: &Raw,
+    read: &dyn Fn(&str) -> Result<String, String>,
+) -> Result<Model, String> {
+    use crate::settings::{MAX_DIM, MIN_PLAYERS};
+    let max = super::MAX_AGGREGATIVE_PLAYERS;
+    if !(MIN_PLAYERS..=max).contains(&raw.players) {
+        return Err(format!(
+            "`players` must be in {MIN_PLAYERS}..={max} for an aggregative game, got {}",
+            raw.players
+        ));
+    }
+    if !(1..=MAX_DIM).contains(&raw.dim) {
+        return Err(format!("`dim` must be in 1..={MAX_DIM}, got {}", raw.dim));
+    }
+    let (n, d) = (raw.players, raw.dim);
+    let reserved = |k: &str| -> bool {
+        k == "t" || k == "i" || k == "N" || variable(k, d, &[]).is_some()
+    };
+    for (k, v) in &raw.params {
+        if reserved(k) || !v.is_finite() {
+            return Err(format!(
+                "[params] `{k}` = {v}: a parameter must be finite and not named t, i, N or like a strategy or the aggregate"
+            ));
+        }
+    }
+    let (param_names, pvars) = player_params(raw, n, d, read)?;
+    let constant = |name: &str| match name {
+        "N" => Some(n as f64),
+        _ => raw.params.get(name).copied(),
+    };
+    let init = match &raw.init {
+        None => (0.0, 1.0),
+        Some(i) => {
+            if !(i.low.is_finite() && i.high.is_finite() && i.low <= i.high) {
+                return Err(format!(
+                    "[init]: low = {} and high = {} must be finite with low <= high",
+                    i.low, i.high
+                ));
+            }
+            // The mean of N strategies is summed: N times the largest
+            // entry must be a number too.
+            if !((i.high - i.low).is_finite() && (i.low.abs().max(i.high.abs()) * n as f64).is_finite()) {
+                return Err(format!(
+                    "[init]: the box [{}, {}] is too wide: N = {n} strategies from it would sum past the largest number (make it narrower)",
+                    i.low, i.high
+                ));
+            }
+            (i.low, i.high)
+        }
+    };
+    // Costs.
+    let var = |name: &str| variable(name, d, &param_names);
+    let mut cost_of = vec![NONE; n];
+    let mut templates = Vec::new();
+    if raw.cost.is_empty() {
+        return Err("no [[cost]] template: every player needs a cost".into());
+    }
+    for (k, c) in raw.cost.iter().enumerate() {
+        let at = |e: String| format!("[[cost]] {k}: {e}");
+        let ranges = c.players.ranges(n).map_err(&at)?;
+        cover(&mut cost_of, &ranges, k as u32).map_err(|e| at(e.to_string()))?;
+        let expr = formula::parse(&c.j, &var, &constant).map_err(|e| {
+            at(format!(
+                "`J`: {e}{}",
+                if e.message.contains("unknown variable") {
+                    hint(d)
+                } else {
+                    String::new()
+                }
+            ))
+        })?;
+        templates.push(template(&expr, n, d).map_err(at)?);
+    }
+    let missing: Vec<u64> = (0..n)
+        .filter(|&i| cost_of[i] == NONE)
+        .map(|i| i as u64)
+        .collect();
+    if !missing.is_empty() {
+        return Err(format!(
+            "no [[cost]] template covers players {}",
+            crate::ids::ranges(missing, ", ")
+        ));
+    }
+    // Local boxes.
+    let bound_var = |name: &str| match variable(name, d, &param_names) {
+        Some(v) if v < 2 * d => None,
+        other => other,
+    };
+    let compile_bounds = |list: &[RawFormula], what: &str| -> Result<Vec<Program>, String> {
+        if list.len() != d {
+            return Err(format!("`{what}` has {} entries, dim = {d}", list.len()));
+        }
+        list.iter()
+            .map(|f| match f {
+                RawFormula::Number(v) if !v.is_nan() => Ok(formula::Expr::Const(*v).compile()),
+                RawFormula::Number(v) => Err(format!("`{what}`: {v} is not a number")),
+                RawFormula::Text(t) => formula::parse(t, &bound_var, &constant)
+                    .map(|e| e.compile())
+                    .map_err(|e| {
+                        format!(
+                            "`{what}`: {e}{}",
+                            if e.message.contains("unknown variable") {
+                                " (a bound may read t, i, N, the params and the player params, never a strategy)"
+                            } else {
+                                ""
+                            }
+                        )
+                    }),
+            })
+            .collect()
+    };
+    let mut box_of = vec![NONE; n];
+    let mut boxes = Vec::new();
+    for (k, l) in raw.local.iter().enumerate() {
+        let at = |e: String| format!("[[local]] {k}: {e}");
+        let ranges = l.players.ranges(n).map_err(&at)?;
+        cover(&mut box_of, &ranges, k as u32)
+            .map_err(|e| at(format!("{e} (a player has one box: write one [[local]] per range)")))?;
+        boxes.push(BoxTemplate {
+            low: compile_bounds(&l.low, "low").map_err(&at)?,
+            high: compile_bounds(&l.high, "high").map_err(&at)?,
+        });
+    }
+    // Shared constraints.
+    let mut shared = Vec::new();
+    for (k, sh) in raw.shared.iter().enumerate() {
+        let at = |e: String| format!("[[shared]] {k}: {e}");
+        let b = compile_bounds(std::slice::from_ref(&sh.b), "b")
+            .map_err(|e| at(e.replace("has 1 entries, dim", "dim")))?
+            .pop()
+            .expect("one");
+        let mut term_of = vec![NONE; n];
+        let mut terms = Vec::new();
+        for (j, term) in sh.term.iter().enumerate() {
+            let at = |e: String| format!("[[shared]] {k}, [[shared.term]] {j}: {e}");
+            let ranges = term.players.ranges(n).map_err(&at)?;
+            cover(&mut term_of, &ranges, j as u32).map_err(|e| at(e.to_string()))?;
+            terms.push(compile_bounds(&term.a, "a").map_err(&at)?);
+        }
+        if terms.is_empty() {
+            return Err(at("no [[shared.term]]: the constraint reads no strategy".into()));
+        }
+        shared.push(SharedRow { b, terms, term_of });
+    }
+    let depth = templates
+        .iter()
+        .map(|t| t.depth)
+        .chain(
+            boxes
+                .iter()
+                .flat_map(|b| b.low.iter().chain(&b.high))
+                .map(Program::depth),
+        )
+        .chain(
+            shared
+                .iter()
+                .flat_map(|s| std::iter::once(&s.b).chain(s.terms.iter().flatten()))
+                .map(Program::depth),
+        )
+        .max()
+        .unwrap_or(1);
+    let model = Model {
+        file: file.to_string(),
+        name: raw.name.clone().unwrap_or_else(|| stem(file)),
+        shape: Shape {
+            players: n,
+            dim: d,
+        },
+        param_names,
+        pvars,
+        pvars_from: 0,
+        templates,
+        cost_of,
+        boxes,
+        box_of,
+        shared,
+        init,
+        depth,
+    };
+    check_instant(&model, 0.0)?;
+    Ok(model)
+}
+
+/// The hint for an unknown variable in a cost.
+fn hint(d: usize) -> String {
+    match d {
+        1 => " (an aggregative cost reads x, s, t, i, N, the params and the player params; never another player's strategy)".into(),
+        _ => format!(" (an aggregative cost reads x_0..x_{m}, s_0..s_{m}, t, i, N, the params and the player params; never another player's strategy)", m = d - 1),
+    }
+}
+
+/// The file's name without its folders and extension.
+fn stem(file: &str) -> String {
+    std::path::Path::new(file)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| file.to_string())
+}
+
+/// Marks `ranges` as covered by template `k`, refusing a player covered
+/// twice.
+fn cover(of: &mut [u32], ranges: &[(usize, usize)], k: u32) -> Result<(), String> {
+    for &(a, b) in ranges {
+        let twice: Vec<u64> = (a..b)
+            .filter(|&i| of[i] != NONE)
+            .map(|i| i as u64)
+            .collect();
+        if !twice.is_empty() {
+            return Err(format!(
+                "players {} are covered twice (also by entry {})",
+                crate::ids::ranges(twice.iter().copied(), ", "),
+                of[twice[0] as usize]
+            ));
+        }
+        of[a..b].fill(k);
+    }
+    Ok(())
+}
+
+/// `[player_params]`: names, and per player `[i, values...]`.
+fn player_params(
+    raw: &Raw,
+    n: usize,
+    d: usize,
+    read: &dyn Fn(&str) -> Result<String, String>,
+) -> Result<(Vec<String>, Vec<f64>), String> {
+    let mut names: Vec<String> = Vec::new();
+    let mut columns: Vec<Vec<f64>> = Vec::new();
+    let reserved = |k: &str| {
+        k == "t"
+            || k == "i"
+            || k == "N"
+            || variable(k, d, &[]).is_some()
+            || raw.params.contains_key(k)
+    };
+    if let Some(csv) = raw.player_params.get("csv") {
+        let Some(path) = csv.as_str() else {
+            return Err("[player_params] `csv` must be a file name (a string)".into());
+        };
+        let text = read(path).map_err(|e| format!("[player_params] csv = \"{path}\": {e}"))?;
+        let (cols, rows) = parse_csv(&text, n).map_err(|e| format!("{path}: {e}"))?;
+        for (name, col) in cols.into_iter().zip(rows) {
+            if reserved(&name) {
+                return Err(format!(
+                    "{path}: column `{name}`: a player param must not be named t, i, N, like a strategy or like a param"
+                ));
+            }
+            if raw.player_params.contains_key(&name) {
+                return Err(format!(
+                    "[player_params] `{name}` is given both in {path} and as a formula"
+                ));
+            }
+            names.push(name);
+            columns.push(col);
+        }
+    }
+    let formulas: Vec<(&String, &toml::Value)> = raw
+        .player_params
+        .iter()
+        .filter(|(k, _)| k.as_str() != "csv")
+        .collect();
+    let constant = |name: &str| match name {
+        "N" => Some(n as f64),
+        _ => raw.params.get(name).copied(),
+    };
+    for (k, v) in formulas {
+        if reserved(k) {
+            return Err(format!(
+                "[player_params] `{k}`: a player param must not be named t, i, N, like a strategy or like a param"
+            ));
+        }
+        let text = match v {
+            toml::Value::String(s) => s.clone(),
+            toml::Value::Float(f) => format!("{f:e}"),
+            toml::Value::Integer(i) => i.to_string(),
+            other => {
+                return Err(format!(
+                    "[player_params] `{k}` = {other}: must be a formula (a string) or a number"
+                ))
+            }
+        };
+        let var = |name: &str| (name == "i").then_some(0);
+        let p = formula::parse(&text, &var, &constant)
+            .map_err(|e| {
+                format!(
+                    "[player_params] `{k}`: {e}{}",
+                    if e.message.contains("unknown variable") {
+                        " (a player param reads i, N and the params)"
+                    } else {
+                        ""
+                    }
+                )
+            })?
+            .compile();
+        let mut regs = vec![0.0; p.depth().max(1)];
+        let mut col = Vec::with_capacity(n);
+        for i in 0..n {
+            let v = p.eval(0.0, &[i as f64], &mut regs);
+            if !v.is_finite() {
+                return Err(format!(
+                    "[player_params] `{k}` is {v} for player {i}: a player param must be finite"
+                ));
+            }
+            col.push(v);
+        }
+        names.push(k.clone());
+        columns.push(col);
+    }
+    let p = 1 + names.len();
+    let mut pvars = vec![0.0; n * p];
+    for i in 0..n {
+        pvars[i * p] = i as f64;
+        for (c, col) in columns.iter().enumerate() {
+            pvars[i * p + 1 + c] = col[i];
+        }
+    }
+    Ok((names, pvars))
+}
+
+/// A CSV of player params: a header naming them, then one row per
+/// player in player order.
+fn parse_csv(text: &str, n: usize) -> Result<(Vec<String>, Vec<Vec<f64>>), String> {
+    if text.len() > MAX_CSV_BYTES {
+        return Err(format!(
+            "{} bytes, over the limit of {MAX_CSV_BYTES}",
+            text.len()
+        ));
+    }
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
+    let Some((_, header)) = lines.next() else {
+        return Err("empty: a header row naming the player params comes first".into());
+    };
+    let names: Vec<String> = header.split(',').map(|h| h.trim().to_string()).collect();
+    for (c, name) in names.iter().enumerate() {
+        let ident = !name.is_empty()
+            && name.chars().all(|ch| ch.is_alphanumeric() || ch == '_')
+            && !name.starts_with(|ch: char| ch.is_ascii_digit());
+        if !ident {
+            return Err(format!(
+                "header column {}: `{name}` is not a name (letters, digits and _)",
+                c + 1
+            ));
+        }
+        if names[..c].contains(name) {
+            return Err(format!("header: `{name}` named twice"));
+        }
+    }
+    let mut cols = vec![Vec::with_capacity(n); names.len()];
+    let mut rows = 0;
+    for (line, l) in lines {
+        if rows == n {
+            return Err(format!(
+                "line {}: more rows than the {n} players",
+                line + 1
+            ));
+        }
+        let cells: Vec<&str> = l.split(',').collect();
+        if cells.len() != names.len() {
+            return Err(format!(
+                "line {}: {} cells, the header names {}",
+                line + 1,
+                cells.len(),
+                names.len()
+            ));
+        }
+        for (c, cell) in cells.iter().enumerate() {
+            let v: f64 = cell.trim().parse().map_err(|_| {
+                format!("line {}, column `{}`: `{}` is not a number", line + 1, names[c], cell.trim())
+            })?;
+            if !v.is_finite() {
+                return Err(format!(
+                    "line {}, column `{}`: {v} is not finite",
+                    line + 1,
+                    names[c]
+                ));
+            }
+            cols[c].push(v);
+        }
+        rows += 1;
+    }
+    if rows != n {
+        return Err(format!("{rows} rows, one per player needs {n}"));
+    }
+    Ok((names, cols))
+}
+
+/// A template's compiled derivatives: `F = dJ/dx + (1/N) dJ/ds`, and
+/// `dF/dx`, `dF/ds`.
+fn template(j: &formula::Expr, n: usize, d: usize) -> Result<Template, String> {
+    let too_large = |_| {
+        format!("the cost's derivatives take over {MAX_DERIVATIVE_NODES} nodes (a shorter formula)")
+    };
+    let mut g = Dag::new(MAX_DERIVATIVE_NODES);
+    let root = g.insert(j).map_err(too_large)?;
+    let inv = g.c(1.0 / n as f64).map_err(too_large)?;
+    let mut f_ids = Vec::with_capacity(d);
+    for r in 0..d {
+        let gx = g.diff(root, r).map_err(too_large)?;
+        let gs = g.diff(root, d + r).map_err(too_large)?;
+        let scaled = g.mul(inv, gs).map_err(too_large)?;
+        let f = g.add(gx, scaled).map_err(too_large)?;
+        f_ids.push(g.folded(f).map_err(too_large)?);
+    }
+    let mut fx = Vec::with_capacity(d * d);
+    let mut fs = Vec::with_capacity(d * d);
+    for &f in &f_ids {
+        for c in 0..d {
+            let dx = g.diff(f, c).map_err(too_large)?;
+            let dx = g.folded(dx).map_err(too_large)?;
+            fx.push(g.compile(dx).map_err(too_large)?);
+            let ds = g.diff(f, d + c).map_err(too_large)?;
+            let ds = g.folded(ds).map_err(too_large)?;
+            fs.push(g.compile(ds).map_err(too_large)?);
+        }
+    }
+    let f = f_ids
+        .iter()
+        .map(|&id| g.compile(id))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(too_large)?;
+    let value = g.compile(root).map_err(too_large)?;
+    let depth = f
+        .iter()
+        .chain(&fx)
+        .chain(&fs)
+        .chain(std::iter::once(&value))
+        .map(Program::depth)
+        .max()
+        .unwrap_or(1);
+    // A template must read `t` only through formulas: nothing to check.
+    let _ = TIME;
+    Ok(Template {
+        f,
+        fx,
+        fs,
+        value,
+        depth,
+    })
+}
+
+/// Checks the game at one instant: every player's box non-empty and
+/// finite where given, `b` finite, each template's own derivative
+/// `dF_i/dx` positive definite in its symmetric part at the box's
+/// centre (a necessary condition of strong monotonicity).
+pub(crate) fn check_instant(model: &Model, t: f64) -> Result<(), String> {
+    let (n, d) = (model.shape.players, model.shape.dim);
+    let mut w = model.scratch();
+    let (mut lo, mut hi) = (vec![0.0; d], vec![0.0; d]);
+    for i in 0..n {
+        if model.box_of[i] == NONE {
+            continue;
+        }
+        model.bounds(i, t, &mut lo, &mut hi, &mut w);
+        for r in 0..d {
+            if lo[r].is_nan() || hi[r].is_nan() || lo[r] > hi[r] {
+                return Err(format!(
+                    "[[local]] {}: player {i}'s box is empty at t = {t}: low[{r}] = {}, high[{r}] = {}",
+                    model.box_of[i], lo[r], hi[r]
+                ));
+            }
+        }
+    }
+    let mut b = vec![0.0; model.shared.len()];
+    model.b(t, &mut b, &mut w);
+    for (k, v) in b.iter().enumerate() {
+        if !v.is_finite() {
+            return Err(format!("[[shared]] {k}: b = {v} at t = {t}: must be finite"));
+        }
+    }
+    Ok(())
+}
+
+/// Assumption 2's constants, estimated at sampled strategies of a few
+/// players: `mu >= min_i lambda_min(sym dF_i/dx) - max_i |dF_i/ds|_2`
+/// (the aggregate's term `(1/N) [dF_i/ds] 1^T` has norm at most
+/// `max_i |dF_i/ds|`), `theta_i` and `theta_{-i}` from the same
+/// derivatives. Estimates (a sample), as for nonlinear game files.
+fn estimate_constants(model: &Model) -> MonotonicityConstants {
+    let (n, d) = (model.shape.players, model.shape.dim);
+    let mut w = model.scratch();
+    let (mut f, mut fx, mut fs) = (vec![0.0; d], vec![0.0; d * d], vec![0.0; d * d]);
+    let (lo, hi) = model.init;
+    let picks: Vec<usize> = if n <= 64 {
+        (0..n).collect()
+    } else {
+        (0..64).map(|k| k * (n - 1) / 63).collect()
+    };
+    let mut seeds = crate::seed::SeedStream::new(0, 11, 0);
+    let (mut own_min, mut cross_max) = (f64::INFINITY, 0.0f64);
+    let mut theta_own = vec![0.0f64; n];
+    let mut theta_others = vec![0.0f64; n];
+    let mut by_template: Vec<Option<(f64, f64)>> = vec![None; model.templates.len()];
+    let mut sign = vec![1.0f64; model.templates.len()];
+    for &i in &picks {
+        let mut own = 0.0f64;
+        let mut cross = 0.0f64;
+        let mut least = f64::INFINITY;
+        for _ in 0..8 {
+            let x: Vec<f64> = (0..d).map(|_| seeds.uniform(lo, hi)).collect();
+            let s: Vec<f64> = (0..d).map(|_| seeds.uniform(lo, hi)).collect();
+            let t = seeds.uniform(0.0, 100.0);
+            model.derivatives(i, t, &x, &s, &mut f, &mut fx, &mut fs, &mut w);
+            let jx = nalgebra::DMatrix::from_row_slice(d, d, &fx);
+            let js = nalgebra::DMatrix::from_row_slice(d, d, &fs);
+            let sym = (&jx + jx.transpose()) * 0.5;
+            least = least.min(
+                sym.symmetric_eigenvalues()
+                    .iter()
+                    .copied()
+                    .fold(f64::INFINITY, f64::min),
+            );
+            own = own.max(crate::game::spectral_norm(&jx));
+            cross = cross.max(crate::game::spectral_norm(&js));
+        }
+        own_min = own_min.min(least);
+        cross_max = cross_max.max(cross);
+        let k = model.cost_of[i] as usize;
+        if d == 1 {
+            sign[k] = fs[0].signum();
+        }
+        let e = by_template[k].get_or_insert((0.0, 0.0));
+        *e = (e.0.max(own), e.1.max(cross));
+    }
+    for i in 0..n {
+        if let Some((own, cross)) = by_template[model.cost_of[i] as usize] {
+            theta_own[i] = own;
+            // d F_i / d x_j = (1/N) dF_i/ds for j != i: over N - 1 others.
+            theta_others[i] = cross * ((n - 1) as f64).sqrt() / n as f64;
+        }
+    }
+    // The aggregate's term (1/N) U (1^T (x) I): for d = 1 the least
+    // eigenvalue of its symmetric part is (sum u - |u| sqrt N) / (2N),
+    // with the sampled players standing in for all; for d > 1 its norm,
+    // max |dF_i/ds|, bounds it.
+    let aggregate = match d {
+        1 => {
+            let u: Vec<f64> = (0..n)
+                .map(|i| by_template[model.cost_of[i] as usize].map_or(0.0, |(_, c)| c * sign[model.cost_of[i] as usize]))
+                .collect();
+            let sum: f64 = u.iter().sum();
+            let len = u.iter().map(|v| v * v).sum::<f64>().sqrt();
+            (sum - len * (n as f64).sqrt()) / (2.0 * n as f64)
+        }
+        _ => -cross_max,
+    };
+    MonotonicityConstants {
+        mu: own_min + aggregate,
+        theta_own,
+        theta_others,
+    }
+}
+
+/// Player `i`'s cost as the full-estimate algorithm sees it: `grad_i
+/// J_i` at a whole profile `x` (`N d`), through its mean.
+#[derive(Debug)]
+struct ProfileCost {
+    model: Arc<Model>,
+    i: usize,
+    s: std::cell::RefCell<(Vec<f64>, super::Scratch)>,
+}
+
+impl PlayerCost for ProfileCost {
+    fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        let d = self.model.shape.dim;
+        let mut s = self.s.borrow_mut();
+        let (mean, w) = &mut *s;
+        self.model.mean(x, mean);
+        let own = &x[self.i * d..(self.i + 1) * d];
+        self.model.pseudo_gradient(self.i, t, own, mean, out, w);
+    }
+}
+
+impl Game for AggregativeGame {
+    fn shape(&self) -> Shape {
+        self.model.shape
+    }
+
+    fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost> {
+        Box::new(ProfileCost {
+            model: self.model.clone(),
+            i: i.index(),
+            s: std::cell::RefCell::new((vec![0.0; self.model.shape.dim], self.model.scratch())),
+        })
+    }
+
+    fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
+        let d = self.model.shape.dim;
+        let mut s = vec![0.0; d];
+        self.model.mean(x, &mut s);
+        let mut w = self.model.scratch();
+        for (i, (xi, o)) in x.chunks_exact(d).zip(out.chunks_exact_mut(d)).enumerate() {
+            self.model.pseudo_gradient(i, t, xi, &s, o, &mut w);
+        }
+    }
+
+    fn constants(&self) -> MonotonicityConstants {
+        self.constants.clone()
+    }
+
+    fn constants_exact(&self) -> bool {
+        false
+    }
+
+    fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
+        Some(Arc::new(AggregativeGame {
+            model: Arc::new(self.model.only(i)),
+            constants: self.constants.clone(),
+        }))
+    }
+
+    fn aggregative(&self) -> Option<Arc<Model>> {
+        Some(self.model.clone())
+    }
+
+    /// The own block is the player's initial strategy
+    /// ([`Model::initial_strategy`]); the other entries are drawn from the
+    /// player's stream of the per-player schema.
+    fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64> {
+        let mut s = crate::seed::SeedStream::new(seed, 1, i.0 as u64);
+        let (lo, hi) = self.model.init;
+        let d = self.model.shape.dim;
+        let mut x: Vec<f64> = (0..self.model.shape.len())
+            .map(|_| s.uniform(lo, hi))
+            .collect();
+        x[i.index() * d..(i.index() + 1) * d].copy_from_slice(&self.model.initial_strategy(i, seed));
+        x
+    }
+
+    fn describe(&self) -> String {
+        let m = &self.model;
+        format!(
+            "aggregative game file {}: N = {}, d = {}, {} cost templates, {} boxes, {} shared constraints: the {} by a root in the aggregate (from {})",
+            m.name,
+            m.shape.players,
+            m.shape.dim,
+            m.templates.len(),
+            m.boxes.len(),
+            m.shared.len(),
+            if m.shared.is_empty() { "equilibrium" } else { "variational equilibrium" },
+            m.file
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests;

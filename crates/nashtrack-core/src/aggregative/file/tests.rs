@@ -1,0 +1,266 @@
+use super::*;
+use crate::aggregative::referee::Referee;
+
+/// The schema's own example (issue #40), at `n` players, with or without
+/// the shared constraint.
+pub(crate) fn example(n: usize, shared: bool) -> String {
+    let mut text = format!(
+        r#"players = {n}
+dim = 1
+aggregative = true
+[params]
+a = 4.0
+[player_params]
+c = "1.5 + sin(1.7*i)"
+[init]
+low = 0.0
+high = 1.0
+[[cost]]
+players = "all"
+J = "0.5*c*x^2 - x*(a + sin(0.1*t) - s)"
+[[local]]
+players = "all"
+low = ["0"]
+high = ["2 + 0.5*sin(0.05*t + i)"]
+"#
+    );
+    if shared {
+        text.push_str(
+            r#"[[shared]]
+b = "N*(1.6 + 0.4*sin(0.02*t))"
+[[shared.term]]
+players = "all"
+a = ["1"]
+"#,
+        );
+    }
+    text
+}
+
+fn no_files(name: &str) -> Result<String, String> {
+    Err(format!("no file {name} here"))
+}
+
+pub(crate) fn parse(text: &str) -> Result<AggregativeGame, String> {
+    AggregativeGame::parse("g.toml", text, &no_files).map_err(|e| e.to_string())
+}
+
+/// An independent solver: projected extragradient on the monotone
+/// operator `[F(x) + A^T lambda; b - A x]` over the boxes times `R_+^m`,
+/// using only the full pseudo-gradient (no aggregate root, no implicit
+/// derivatives).
+fn extragradient(game: &AggregativeGame, t: f64, iterations: usize) -> (Vec<f64>, Vec<f64>) {
+    let model = game.model();
+    let (n, d, m) = (model.shape.players, model.shape.dim, model.shared.len());
+    let mut w = model.scratch();
+    let (mut lo, mut hi) = (vec![0.0; n * d], vec![0.0; n * d]);
+    let mut rows = vec![0.0; n * m * d];
+    for i in 0..n {
+        model.bounds(
+            i,
+            t,
+            &mut lo[i * d..(i + 1) * d],
+            &mut hi[i * d..(i + 1) * d],
+            &mut w,
+        );
+        model.rows(i, t, &mut rows[i * m * d..(i + 1) * m * d], &mut w);
+    }
+    let mut b = vec![0.0; m];
+    model.b(t, &mut b, &mut w);
+    let op = |x: &[f64], l: &[f64], fx: &mut Vec<f64>, fl: &mut Vec<f64>| {
+        game.pseudo_gradient(t, x, fx);
+        fl.copy_from_slice(&b);
+        for i in 0..n {
+            for k in 0..m {
+                for r in 0..d {
+                    let a = rows[i * m * d + k * d + r];
+                    fx[i * d + r] += a * l[k];
+                    fl[k] -= a * x[i * d + r];
+                }
+            }
+        }
+    };
+    let gamma = 0.15;
+    let (mut x, mut l) = (vec![0.5; n * d], vec![0.0; m]);
+    let (mut fx, mut fl) = (vec![0.0; n * d], vec![0.0; m]);
+    let (mut y, mut yl) = (x.clone(), l.clone());
+    for _ in 0..iterations {
+        op(&x, &l, &mut fx, &mut fl);
+        for e in 0..n * d {
+            y[e] = (x[e] - gamma * fx[e]).max(lo[e]).min(hi[e]);
+        }
+        for k in 0..m {
+            yl[k] = (l[k] - gamma * fl[k] / n as f64).max(0.0);
+        }
+        op(&y, &yl, &mut fx, &mut fl);
+        for e in 0..n * d {
+            x[e] = (x[e] - gamma * fx[e]).max(lo[e]).min(hi[e]);
+        }
+        for k in 0..m {
+            l[k] = (l[k] - gamma * fl[k] / n as f64).max(0.0);
+        }
+    }
+    (x, l)
+}
+
+fn max_diff(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn the_schema_example_parses_at_every_size() {
+    for n in [2, 10, 1000, 100_000] {
+        for shared in [false, true] {
+            let g = parse(&example(n, shared)).unwrap();
+            assert_eq!(g.model().shape().players, n);
+            assert_eq!(g.model().multipliers(), usize::from(shared));
+        }
+    }
+}
+
+#[test]
+fn the_referee_equals_an_independent_solver() {
+    for (n, shared) in [(50, false), (1000, false), (50, true), (300, true)] {
+        let g = parse(&example(n, shared)).unwrap();
+        let mut referee = Referee::new(g.model().clone());
+        let mut x = vec![0.0; n];
+        for t in [0.0, 13.7, 61.0] {
+            let status = referee.solve(t, &mut x).unwrap();
+            assert!(status.residual < 1e-10, "{status:?}");
+            let (want, lambda) = extragradient(&g, t, 3_000);
+            let e = max_diff(&x, &want);
+            assert!(e < 1e-8, "n = {n}, shared = {shared}, t = {t}: {e:e}");
+            if shared {
+                let got = referee.multipliers()[0];
+                assert!((got - lambda[0]).abs() < 1e-7, "{got} vs {lambda:?}");
+            }
+        }
+    }
+}
+
+#[test]
+fn the_shared_constraint_binds_and_holds() {
+    let n = 1000;
+    let g = parse(&example(n, true)).unwrap();
+    let mut referee = Referee::new(g.model().clone());
+    let mut x = vec![0.0; n];
+    let mut w = g.model().scratch();
+    let mut bound = 0;
+    for k in 0..50 {
+        let t = k as f64 * 7.3;
+        referee.solve(t, &mut x).unwrap();
+        let v = g.model().violation(t, &x, &mut w).unwrap();
+        assert!(v <= 1e-9, "t = {t}: violation {v:e}");
+        bound += usize::from(referee.multipliers()[0] > 0.0);
+    }
+    assert!(bound > 10, "the budget never bound: {bound}");
+}
+
+#[test]
+fn a_hundred_thousand_players_solve_in_linear_time() {
+    let n = 100_000;
+    let g = parse(&example(n, true)).unwrap();
+    let mut referee = Referee::new(g.model().clone());
+    let mut x = vec![0.0; n];
+    for k in 0..3 {
+        let status = referee.solve(k as f64 * 0.1, &mut x).unwrap();
+        assert!(status.residual < 1e-9 && status.iterations < 20, "{status:?}");
+    }
+}
+
+#[test]
+fn bad_files_name_the_entry() {
+    let base = example(10, false);
+    let cases: [(&str, &str, &str); 8] = [
+        (
+            r#"players = "all""#,
+            r#"players = "0..5""#,
+            "no [[cost]] template covers players 5..=9",
+        ),
+        (
+            r#"J = "0.5*c*x^2 - x*(a + sin(0.1*t) - s)""#,
+            r#"J = "0.5*c*x^2 - x*x1""#,
+            "[[cost]] 0: `J`: column 15: unknown variable `x1`",
+        ),
+        (
+            r#"c = "1.5 + sin(1.7*i)""#,
+            r#"c = "1.5 + x""#,
+            "[player_params] `c`: column 7: unknown variable `x` (a player param reads i, N and the params)",
+        ),
+        (
+            r#"c = "1.5 + sin(1.7*i)""#,
+            r#"c = "1/(i - 3)""#,
+            "[player_params] `c` is inf for player 3",
+        ),
+        (r#"high = ["2 + 0.5*sin(0.05*t + i)"]"#, r#"high = ["x"]"#, "[[local]] 0: `high`: column 1: unknown variable `x` (a bound may read t, i, N"),
+        (r#"high = ["2 + 0.5*sin(0.05*t + i)"]"#, r#"high = ["-1"]"#, "[[local]] 0: player 0's box is empty at t = 0"),
+        ("low = 0.0\n", "low = -1e308\n", "[init]: the box [-1e308, 1] is too wide: N = 10 strategies"),
+        (r#"low = ["0"]"#, r#"low = ["0", "1"]"#, "[[local]] 0: `low` has 2 entries, dim = 1"),
+    ];
+    for (from, to, want) in cases {
+        assert!(base.contains(from), "{from}");
+        let err = parse(&base.replacen(from, to, 1)).unwrap_err();
+        assert!(err.contains(want), "{to}: {err}");
+        assert!(err.starts_with("g.toml: "), "{err}");
+    }
+    let twice = base.replace(
+        "[[local]]",
+        "[[cost]]\nplayers = \"3..=4\"\nJ = \"x^2\"\n[[local]]",
+    );
+    let err = parse(&twice).unwrap_err();
+    assert!(err.contains("[[cost]] 1: players 3..=4 are covered twice"), "{err}");
+}
+
+#[test]
+fn player_params_come_from_a_csv_too() {
+    let text = example(3, false).replace(
+        r#"c = "1.5 + sin(1.7*i)""#,
+        r#"csv = "fleet.csv""#,
+    );
+    let read = |name: &str| match name {
+        "fleet.csv" => Ok("c\n1.0\n2.0\n3.0\n".to_string()),
+        _ => Err("missing".to_string()),
+    };
+    let g = AggregativeGame::parse("g.toml", &text, &read).unwrap();
+    let mut w = g.model().scratch();
+    let mut f = [0.0];
+    // F_2 = c x - (a + sin 0) + s + x / N at x = 1, s = 0: 3 - 4 + 1/3.
+    g.model()
+        .pseudo_gradient(2, 0.0, &[1.0], &[0.0], &mut f, &mut w);
+    assert!((f[0] - (3.0 - 4.0 + 1.0 / 3.0)).abs() < 1e-15, "{f:?}");
+    let short = |name: &str| match name {
+        "fleet.csv" => Ok("c\n1.0\n2.0\n".to_string()),
+        _ => Err("missing".to_string()),
+    };
+    let err = AggregativeGame::parse("g.toml", &text, &short).unwrap_err().to_string();
+    assert!(err.contains("fleet.csv: 2 rows, one per player needs 3"), "{err}");
+    let both = text.replace(
+        r#"csv = "fleet.csv""#,
+        "csv = \"fleet.csv\"\nc = \"1\"",
+    );
+    let err = AggregativeGame::parse("g.toml", &both, &read).unwrap_err().to_string();
+    assert!(err.contains("`c` is given both in fleet.csv and as a formula"), "{err}");
+}
+
+#[test]
+fn the_pseudo_gradient_is_the_own_partial_through_the_mean() {
+    // Central differences of J_i(x_i, mean(x)) in x_i equal F_i.
+    let n = 7;
+    let g = parse(&example(n, false)).unwrap();
+    let m = g.model();
+    let mut w = m.scratch();
+    let x: Vec<f64> = (0..n).map(|i| 0.1 * i as f64 + 0.3).collect();
+    let mut f = vec![0.0; n];
+    g.pseudo_gradient(2.5, &x, &mut f);
+    for i in 0..n {
+        let mut value = |xi: f64| {
+            let mut y = x.clone();
+            y[i] = xi;
+            let s = y.iter().sum::<f64>() / n as f64;
+            m.value(i, 2.5, &[xi], &[s], &mut w)
+        };
+        let h = 1e-6;
+        let fd = (value(x[i] + h) - value(x[i] - h)) / (2.0 * h);
+        assert!((fd - f[i]).abs() < 1e-7, "player {i}: {fd} vs {}", f[i]);
+    }
+}
