@@ -36,6 +36,7 @@ use crate::formula::{self, Dag, Program, MAX_DERIVATIVE_NODES, TIME};
 use crate::game::{Game, MonotonicityConstants, PlayerCost};
 use crate::games::file::GameFileError;
 use crate::ids::{PlayerId, Shape};
+use crate::settings::shown;
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -208,7 +209,8 @@ fn build(
             if !(i.low.is_finite() && i.high.is_finite() && i.low <= i.high) {
                 return Err(format!(
                     "[init]: low = {} and high = {} must be finite with low <= high",
-                    i.low, i.high
+                    shown(i.low),
+                    shown(i.high)
                 ));
             }
             // The mean of N strategies is summed: N times the largest
@@ -216,7 +218,8 @@ fn build(
             if !((i.high - i.low).is_finite() && (i.low.abs().max(i.high.abs()) * n as f64).is_finite()) {
                 return Err(format!(
                     "[init]: the box [{}, {}] is too wide: N = {n} strategies from it would sum past the largest number (make it narrower)",
-                    i.low, i.high
+                    shown(i.low),
+                    shown(i.high)
                 ));
             }
             (i.low, i.high)
