@@ -7,6 +7,7 @@ use crate::game::Game;
 use crate::games::{self, ScenarioKind};
 use crate::graph::{Graph, GraphError, GraphKind};
 use crate::ids::PlayerId;
+use crate::player::rules::{RuleEntry, RuleSetup};
 use crate::player::{Correction, Player, WINDOW};
 use crate::policy::RunPolicy;
 use crate::predictor::{Predictor, PredictorKind, PredictorSetup};
@@ -528,22 +529,38 @@ impl RunSpec {
             Some(c) => (c.build)(&setup),
             None => s.predictor.build(&setup),
         };
-        let player = Player::new(
+        let (rule, x0) = (self.rule().build)(&RuleSetup {
+            game,
+            id: i,
+            alpha: s.alpha,
+            eps: s.eps,
+            sigma: s.sigma,
+            zeta: s.zeta,
+            seed: s.seed,
+        });
+        Player::new(
             i,
             game.shape(),
-            game.cost(i),
+            rule,
             self.graph.neighbours(i),
             s.correction(),
             predictor,
-            &game.initial_estimate(i, s.seed),
+            &x0,
         )
         .ending_at(s.ticks)
         .reporting_every(s.policy.report_every)
-        .sampled_every(s.h);
-        match game.constraints() {
-            Some(c) => player.constrained(c.own(i), s.sigma, s.zeta),
-            None => player,
-        }
+        .sampled_every(s.h)
+    }
+
+    /// The correction rule the players run ([`crate::player::rules::REGISTRY`]).
+    pub fn rule(&self) -> &'static RuleEntry {
+        crate::player::rules::rule_of(self.game.as_ref())
+    }
+
+    /// Entries of a player's state, and of a full report
+    /// ([`crate::player::CorrectionRule::state_len`]).
+    pub fn state_len(&self) -> usize {
+        (self.rule().lens)(self.game.as_ref()).0
     }
 
     /// What the process of player `i` keeps: the same spec, with the game
@@ -611,11 +628,10 @@ impl RunSpec {
         self
     }
 
-    /// Entries of one correction iterate on the wire: `N d`, plus a
-    /// multiplier and an auxiliary per shared constraint
+    /// Entries of one correction iterate on the wire
     /// ([`Player::iterate_len`]).
     pub fn iterate_len(&self) -> usize {
-        self.game.shape().len() + 2 * self.game.constraints().map_or(0, |c| c.multipliers())
+        (self.rule().lens)(self.game.as_ref()).1
     }
 
     /// Exchanges per tick: the predictor's rounds plus the correction steps.

@@ -157,7 +157,9 @@ impl AggregativeGame {
         };
         let raw: Raw = toml::from_str(text).map_err(|e| bad(e.to_string().trim().to_string()))?;
         if !raw.aggregative {
-            return Err(bad("`aggregative = false`: leave the key out for a game of per-player costs".into()));
+            return Err(bad(
+                "`aggregative = false`: leave the key out for a game of per-player costs".into(),
+            ));
         }
         let model = build(file, &raw, read).map_err(bad)?;
         let model = Arc::new(model);
@@ -188,9 +190,8 @@ fn build(
         return Err(format!("`dim` must be in 1..={MAX_DIM}, got {}", raw.dim));
     }
     let (n, d) = (raw.players, raw.dim);
-    let reserved = |k: &str| -> bool {
-        k == "t" || k == "i" || k == "N" || variable(k, d, &[]).is_some()
-    };
+    let reserved =
+        |k: &str| -> bool { k == "t" || k == "i" || k == "N" || variable(k, d, &[]).is_some() };
     for (k, v) in &raw.params {
         if reserved(k) || !v.is_finite() {
             return Err(format!(
@@ -215,7 +216,9 @@ fn build(
             }
             // The mean of N strategies is summed: N times the largest
             // entry must be a number too.
-            if !((i.high - i.low).is_finite() && (i.low.abs().max(i.high.abs()) * n as f64).is_finite()) {
+            if !((i.high - i.low).is_finite()
+                && (i.low.abs().max(i.high.abs()) * n as f64).is_finite())
+            {
                 return Err(format!(
                     "[init]: the box [{}, {}] is too wide: N = {n} strategies from it would sum past the largest number (make it narrower)",
                     shown(i.low),
@@ -291,8 +294,11 @@ fn build(
     for (k, l) in raw.local.iter().enumerate() {
         let at = |e: String| format!("[[local]] {k}: {e}");
         let ranges = l.players.ranges(n).map_err(&at)?;
-        cover(&mut box_of, &ranges, k as u32)
-            .map_err(|e| at(format!("{e} (a player has one box: write one [[local]] per range)")))?;
+        cover(&mut box_of, &ranges, k as u32).map_err(|e| {
+            at(format!(
+                "{e} (a player has one box: write one [[local]] per range)"
+            ))
+        })?;
         boxes.push(BoxTemplate {
             low: compile_bounds(&l.low, "low").map_err(&at)?,
             high: compile_bounds(&l.high, "high").map_err(&at)?,
@@ -315,7 +321,9 @@ fn build(
             terms.push(compile_bounds(&term.a, "a").map_err(&at)?);
         }
         if terms.is_empty() {
-            return Err(at("no [[shared.term]]: the constraint reads no strategy".into()));
+            return Err(at(
+                "no [[shared.term]]: the constraint reads no strategy".into()
+            ));
         }
         shared.push(SharedRow { b, terms, term_of });
     }
@@ -339,10 +347,7 @@ fn build(
     let model = Model {
         file: file.to_string(),
         name: raw.name.clone().unwrap_or_else(|| stem(file)),
-        shape: Shape {
-            players: n,
-            dim: d,
-        },
+        shape: Shape { players: n, dim: d },
         param_names,
         pvars,
         pvars_from: 0,
@@ -530,10 +535,7 @@ fn parse_csv(text: &str, n: usize) -> Result<(Vec<String>, Vec<Vec<f64>>), Strin
     let mut rows = 0;
     for (line, l) in lines {
         if rows == n {
-            return Err(format!(
-                "line {}: more rows than the {n} players",
-                line + 1
-            ));
+            return Err(format!("line {}: more rows than the {n} players", line + 1));
         }
         let cells: Vec<&str> = l.split(',').collect();
         if cells.len() != names.len() {
@@ -546,7 +548,12 @@ fn parse_csv(text: &str, n: usize) -> Result<(Vec<String>, Vec<Vec<f64>>), Strin
         }
         for (c, cell) in cells.iter().enumerate() {
             let v: f64 = cell.trim().parse().map_err(|_| {
-                format!("line {}, column `{}`: `{}` is not a number", line + 1, names[c], cell.trim())
+                format!(
+                    "line {}, column `{}`: `{}` is not a number",
+                    line + 1,
+                    names[c],
+                    cell.trim()
+                )
             })?;
             if !v.is_finite() {
                 return Err(format!(
@@ -645,7 +652,9 @@ pub(crate) fn check_instant(model: &Model, t: f64) -> Result<(), String> {
     model.b(t, &mut b, &mut w);
     for (k, v) in b.iter().enumerate() {
         if !v.is_finite() {
-            return Err(format!("[[shared]] {k}: b = {v} at t = {t}: must be finite"));
+            return Err(format!(
+                "[[shared]] {k}: b = {v} at t = {t}: must be finite"
+            ));
         }
     }
     Ok(())
@@ -716,7 +725,10 @@ fn estimate_constants(model: &Model) -> MonotonicityConstants {
     let aggregate = match d {
         1 => {
             let u: Vec<f64> = (0..n)
-                .map(|i| by_template[model.cost_of[i] as usize].map_or(0.0, |(_, c)| c * sign[model.cost_of[i] as usize]))
+                .map(|i| {
+                    by_template[model.cost_of[i] as usize]
+                        .map_or(0.0, |(_, c)| c * sign[model.cost_of[i] as usize])
+                })
                 .collect();
             let sum: f64 = u.iter().sum();
             let len = u.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -803,7 +815,8 @@ impl Game for AggregativeGame {
         let mut x: Vec<f64> = (0..self.model.shape.len())
             .map(|_| s.uniform(lo, hi))
             .collect();
-        x[i.index() * d..(i.index() + 1) * d].copy_from_slice(&self.model.initial_strategy(i, seed));
+        x[i.index() * d..(i.index() + 1) * d]
+            .copy_from_slice(&self.model.initial_strategy(i, seed));
         x
     }
 

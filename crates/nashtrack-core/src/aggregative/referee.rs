@@ -21,6 +21,9 @@
 //! outer iteration costs O(N d^3); warm-started from the previous instant
 //! it takes a few.
 
+// Index loops mirror the equations (rows, columns, constraints).
+#![allow(clippy::needless_range_loop)]
+
 use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
@@ -79,11 +82,7 @@ pub struct Referee {
 impl Referee {
     /// A referee for `model`, starting from the `[init]` box's centre.
     pub fn new(model: Arc<Model>) -> Referee {
-        let (n, d, m) = (
-            model.shape.players,
-            model.shape.dim,
-            model.shared.len(),
-        );
+        let (n, d, m) = (model.shape.players, model.shape.dim, model.shared.len());
         let centre = 0.5 * (model.init.0 + model.init.1);
         Referee {
             x: vec![centre; n * d],
@@ -136,8 +135,12 @@ impl Referee {
                 }
             }
             if m > 0 {
-                self.model
-                    .rows(i, t, &mut self.rows[i * m * d..(i + 1) * m * d], &mut self.w);
+                self.model.rows(
+                    i,
+                    t,
+                    &mut self.rows[i * m * d..(i + 1) * m * d],
+                    &mut self.w,
+                );
             }
         }
         self.model.b(t, &mut self.b, &mut self.w);
@@ -355,7 +358,8 @@ fn solve_player(
             let moved = (x[r] - inner.g[r]).max(lo[r]).min(hi[r]);
             phi = phi.max((x[r] - moved).abs());
             scale = scale.max(x[r].abs());
-            inner.free[r] = !((x[r] <= lo[r] && inner.g[r] > 0.0) || (x[r] >= hi[r] && inner.g[r] < 0.0));
+            inner.free[r] =
+                !((x[r] <= lo[r] && inner.g[r] > 0.0) || (x[r] >= hi[r] && inner.g[r] < 0.0));
         }
         if !phi.is_finite() {
             return Err(SolverError::Aggregative(format!(

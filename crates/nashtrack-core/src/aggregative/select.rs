@@ -10,7 +10,9 @@ pub fn parse(text: &str, n: usize) -> Result<Vec<(usize, usize)>, String> {
         return Ok(vec![(0, n)]);
     }
     if text.is_empty() {
-        return Err("an empty selector (write \"all\", \"A..B\", \"A..=B\" or a list \"0..10,12\")".into());
+        return Err(
+            "an empty selector (write \"all\", \"A..B\", \"A..=B\" or a list \"0..10,12\")".into(),
+        );
     }
     let mut ranges = Vec::new();
     for part in text.split(',') {
@@ -22,7 +24,11 @@ pub fn parse(text: &str, n: usize) -> Result<Vec<(usize, usize)>, String> {
         };
         let (a, b) = if let Some((a, b)) = part.split_once("..=") {
             let (a, b) = (id(a)?, id(b)?);
-            (a, b.checked_add(1).ok_or_else(|| format!("`{part}`: too large"))?)
+            (
+                a,
+                b.checked_add(1)
+                    .ok_or_else(|| format!("`{part}`: too large"))?,
+            )
         } else if let Some((a, b)) = part.split_once("..") {
             (id(a)?, id(b)?)
         } else {
@@ -68,7 +74,9 @@ mod tests {
     fn bad_selectors_say_what_is_wrong() {
         assert!(parse("", 5).unwrap_err().contains("empty"));
         assert!(parse("3..3", 5).unwrap_err().contains("selects no player"));
-        assert!(parse("0..6", 5).unwrap_err().contains("past the last player (4)"));
+        assert!(parse("0..6", 5)
+            .unwrap_err()
+            .contains("past the last player (4)"));
         assert!(parse("0..3,2", 5).unwrap_err().contains("named twice"));
         assert!(parse("x", 5).unwrap_err().contains("not a player id"));
         assert!(parse("-1", 5).unwrap_err().contains("not a player id"));

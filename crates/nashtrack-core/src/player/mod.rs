@@ -38,8 +38,6 @@
 use std::collections::VecDeque;
 use std::time::Duration;
 
-use crate::constraints::{Dual, OwnAt, OwnConstraints};
-use crate::game::PlayerCost;
 use crate::ids::{PlayerId, Shape};
 use crate::predictor::{History, Predictor, RoundInput};
 
@@ -151,7 +149,9 @@ use inbox::{Inbox, Latest, CORRECTION, PREDICTION};
 pub struct Player {
     id: PlayerId,
     shape: Shape,
-    cost: Box<dyn PlayerCost>,
+    /// The correction step's rule: the player's cost and whatever else
+    /// its step reads ([`rules`]).
+    rule: Box<dyn CorrectionRule>,
     correction: Correction,
     predictor: Box<dyn Predictor>,
     /// The predictor's rounds per tick; steps `0..rounds` of a tick are
@@ -165,8 +165,6 @@ pub struct Player {
     x: Vec<f64>,
     /// Scratch for the next correction iterate.
     next: Vec<f64>,
-    /// Scratch for `grad_i J_i`.
-    grad: Vec<f64>,
     phase: Phase,
     /// The driver declared the current step's deadline passed.
     deadline_passed: bool,
@@ -191,9 +189,6 @@ pub struct Player {
     events: VecDeque<PlayerEvent>,
     /// The player has left the run (told the driver to).
     left: bool,
-    /// A constrained game: the player's own sets and its share of the
-    /// shared constraints ([`Player::constrained`]).
-    constrained: Option<Box<Constrained>>,
     /// What the player keeps to send again when the coordinator repeats a
     /// tick ([`Player::resending`]).
     resend: Option<Box<Resend>>,
@@ -230,30 +225,6 @@ enum Sending {
     Iterate(usize),
     Report(u64),
     Diverged(u64, u32),
-}
-
-/// What a player of a constrained game keeps besides its estimate: its own
-/// sets and rows of the shared constraints, their values at the instant
-/// last corrected, its multipliers, and the buffer its iterates go out in
-/// (`[x (N d), lambda (m), z (m)]`).
-#[derive(Debug)]
-struct Constrained {
-    own: OwnConstraints,
-    /// The constraints at `at` (bits of `t`).
-    now: Option<(u64, OwnAt)>,
-    dual: Dual,
-    wire: Vec<f64>,
-    stack: Vec<f64>,
-}
-
-impl Constrained {
-    /// Evaluates the constraints at `t` unless they are already.
-    fn refresh(&mut self, t: f64) {
-        if self.now.as_ref().map(|(b, _)| *b) != Some(t.to_bits()) {
-            let at = self.own.at(t, &mut self.stack);
-            self.now = Some((t.to_bits(), at));
-        }
-    }
 }
 
 /// What happened to a player, for its driver to act on or to log.
@@ -319,19 +290,22 @@ pub enum Leave {
 }
 
 impl Player {
-    /// Builds player `id` with its initial estimate `x0` (`N * d` entries)
-    /// and its neighbours `(j, a_ij)`, sorted by id as
+    /// Builds player `id` of a game of `shape` running `rule`, with its
+    /// initial state `x0` ([`CorrectionRule::state_len`] entries: the
+    /// estimate `x^i_0` for the rules on full estimates) and its
+    /// neighbours `(j, a_ij)`, sorted by id as
     /// [`crate::graph::Graph::neighbours`] returns them.
     pub fn new(
         id: PlayerId,
         shape: Shape,
-        cost: Box<dyn PlayerCost>,
+        rule: Box<dyn CorrectionRule>,
         neighbours: &[(PlayerId, f64)],
         correction: Correction,
         predictor: Box<dyn Predictor>,
         x0: &[f64],
     ) -> Self {
-        let n = shape.len();
+        let n = rule.state_len();
+        let wire = rule.iterate_len();
         debug_assert_eq!(x0.len(), n);
         let mut history = History::new(n, predictor.memory());
         history.push(x0);
@@ -340,7 +314,7 @@ impl Player {
             .map(|&(j, w)| Inbox {
                 id: j,
                 weight: w,
-                slots: std::array::from_fn(|_| vec![0.0; n]),
+                slots: std::array::from_fn(|_| vec![0.0; wire]),
                 filled: [false; WINDOW],
                 latest: [None, None],
                 saved: [Vec::new(), Vec::new()],
@@ -351,7 +325,7 @@ impl Player {
         Player {
             id,
             shape,
-            cost,
+            rule,
             correction,
             predictor,
             rounds,
@@ -360,7 +334,6 @@ impl Player {
             inbox,
             x: x0.to_vec(),
             next: vec![0.0; n],
-            grad: vec![0.0; shape.dim],
             phase: Phase::Idle {
                 next: 0,
                 report: false,
@@ -375,59 +348,31 @@ impl Player {
             wait: None,
             events: VecDeque::new(),
             left: false,
-            constrained: None,
             resend: None,
         }
     }
 
-    /// Makes this a player of a constrained game (docs/constraints.md):
-    /// each correction step projects its own block onto its own set at the
-    /// tick's instant, and, when there are shared constraints, prices them
-    /// with its multipliers (`sigma` the dual step, `zeta` the auxiliary's
-    /// consensus step, validated by the settings). Its iterates then carry
-    /// `[x, lambda, z]` (`N d + 2 m` entries), and so must its neighbours'.
-    pub fn constrained(mut self, own: OwnConstraints, sigma: f64, zeta: f64) -> Self {
-        let m = own.multipliers();
-        let len = self.shape.len() + 2 * m;
-        for b in &mut self.inbox {
-            for slot in &mut b.slots {
-                slot.resize(len, 0.0);
-            }
-        }
-        self.constrained = Some(Box::new(Constrained {
-            own,
-            now: None,
-            dual: Dual::new(m, sigma, zeta),
-            wire: vec![0.0; len],
-            stack: Vec::new(),
-        }));
-        self
-    }
-
-    /// Entries of an iterate this player sends and takes: `N d`, plus two
-    /// per shared constraint in a constrained game.
+    /// Entries of an iterate this player sends and takes
+    /// ([`CorrectionRule::iterate_len`]).
     pub fn iterate_len(&self) -> usize {
-        self.shape.len() + self.constrained.as_ref().map_or(0, |c| 2 * c.dual.len())
+        self.rule.iterate_len()
     }
 
     /// The multipliers of the shared constraints (empty without them).
     pub fn multipliers(&self) -> &[f64] {
-        self.constrained.as_ref().map_or(&[], |c| c.dual.lambda())
+        self.rule.multipliers()
     }
 
-    /// The correction iterate as it goes out: the estimate, followed in a
-    /// game with shared constraints by the multipliers and auxiliaries.
+    /// The correction iterate as it goes out ([`CorrectionRule::iterate`]).
     fn correction_iterate(&mut self) -> &[f64] {
-        match &mut self.constrained {
-            Some(c) if !c.dual.is_empty() => {
-                let n = self.x.len();
-                let m = c.dual.len();
-                c.wire[..n].copy_from_slice(&self.x);
-                c.wire[n..n + m].copy_from_slice(c.dual.lambda());
-                c.wire[n + m..].copy_from_slice(c.dual.z());
-                &c.wire
-            }
-            _ => &self.x,
+        self.rule.iterate(&self.x)
+    }
+
+    /// A prediction just wrote `self.x`: the rule may amend it from the
+    /// state it was predicted from.
+    fn predicted(&mut self) {
+        if let Some(before) = self.history.get(0) {
+            self.rule.predicted(before, &mut self.x);
         }
     }
 
@@ -685,6 +630,7 @@ impl Player {
                         // eq. yuce: x_{k|k-1} from the corrected history.
                         self.begin_prediction();
                         self.predictor.predict(&self.history, &mut self.x);
+                        self.predicted();
                         self.predictor.finish();
                     }
                     // A prediction can overflow from finite iterates.
@@ -1031,9 +977,9 @@ impl Player {
                 last: self.last_tick,
             });
         }
-        if x.len() != self.shape.len() {
+        if x.len() != self.rule.state_len() {
             return Err(Rejected::WrongDimension {
-                expected: self.shape.len(),
+                expected: self.rule.state_len(),
                 got: x.len(),
             });
         }
@@ -1256,6 +1202,7 @@ impl Player {
                 }
                 // eq. yuce ahead of the tick: it does not depend on t_k.
                 self.predictor.predict(&self.history, &mut self.x);
+                self.predicted();
                 self.predictor.finish();
                 if !all_finite(&self.x) {
                     // It can overflow from finite iterates.
@@ -1343,9 +1290,12 @@ impl Player {
 
     /// Tells the predictor a tick's prediction begins.
     fn begin_prediction(&mut self) {
+        let Some((cost, block)) = self.rule.model() else {
+            return;
+        };
         let input = RoundInput {
-            cost: self.cost.as_ref(),
-            block: self.shape.block(self.id),
+            cost,
+            block,
             t: self.last_t,
             x: self.history.get(0).unwrap_or(&self.x),
         };
@@ -1373,18 +1323,20 @@ impl Player {
     fn advance_prediction(&mut self, k: u64, s: u32, t: Option<f64>) -> Option<Transmit<'_>> {
         let parity = self.gathered(k, s)?;
         let x = self.history.get(0).unwrap_or(&self.x);
-        let input = RoundInput {
-            cost: self.cost.as_ref(),
-            block: self.shape.block(self.id),
-            t: self.last_t,
-            x,
-        };
         let received = Received {
             inbox: &self.inbox,
             parity,
             alpha: self.correction.alpha,
         };
-        self.predictor.round(&input, &received);
+        if let Some((cost, block)) = self.rule.model() {
+            let input = RoundInput {
+                cost,
+                block,
+                t: self.last_t,
+                x,
+            };
+            self.predictor.round(&input, &received);
+        }
         for b in &mut self.inbox {
             b.filled[parity] = false;
         }
@@ -1405,6 +1357,7 @@ impl Player {
             });
         }
         self.predictor.predict(&self.history, &mut self.x);
+        self.predicted();
         self.predictor.finish();
         if !all_finite(&self.x) {
             return self.diverged(k, self.rounds, t.is_some());
@@ -1469,65 +1422,14 @@ impl Player {
         }
     }
 
-    /// One correction step (eq. `correctstep`):
-    ///
-    /// `hat x^{i,s+1} = hat x^{i,s} + alpha sum_j a_ij (hat x^{j,s} - hat x^{i,s})
-    ///                 - r_i grad_i J_i^{t_k}(hat x^{i,s})`
-    ///
-    /// where `r_i` applies `eps` to player `i`'s own block only. Sums run
-    /// over neighbours in id order. Returns whether the result is finite.
+    /// One correction step by the rule, from the neighbours' iterates in
+    /// slot `parity`. Returns whether the result is finite.
     fn correct(&mut self, t: f64, parity: usize) -> bool {
-        let eps = self.correction.eps;
-        self.cost.partial_gradient(t, &self.x, &mut self.grad);
-        let mut finite = consensus(
-            &self.inbox,
-            self.correction.alpha,
+        let neighbours = Neighbours {
+            inbox: &self.inbox,
             parity,
-            CORRECTION,
-            &self.x,
-            &mut self.next,
-        );
-        let block = self.shape.block(self.id);
-        if let Some(c) = &mut self.constrained {
-            // The price of the shared constraints: + A_i^T lambda_i.
-            c.refresh(t);
-            if let Some((_, at)) = &c.now {
-                c.dual.add_price(&at.a, &mut self.grad);
-            }
-        }
-        for (v, g) in self.next[block.clone()].iter_mut().zip(&self.grad) {
-            *v -= eps * g;
-            finite &= v.is_finite();
-        }
-        if let Some(c) = &mut self.constrained {
-            let n = self.x.len();
-            let Some((_, at)) = &c.now else {
-                unreachable!("refreshed above")
-            };
-            if finite {
-                // Projected DPCA: the own block onto K_i at t_k.
-                at.sets.project(&mut self.next[block.clone()]);
-                finite &= all_finite(&self.next[block.clone()]);
-            }
-            if !c.dual.is_empty() {
-                // A neighbour that is gone is left out of the multipliers'
-                // consensus: its frozen multiplier would otherwise pin
-                // everyone's (z integrates the difference for ever). One
-                // that merely missed this step's deadline stands in with
-                // its latest values.
-                let neighbours = self.inbox.iter().filter(|b| !b.absent).filter_map(|b| {
-                    b.this_or_latest(parity, CORRECTION)
-                        .map(|y| (b.weight, &y[n..]))
-                });
-                finite &= c.dual.step(
-                    &at.a,
-                    &at.b_share,
-                    &self.x[block.clone()],
-                    &self.next[block],
-                    neighbours,
-                );
-            }
-        }
+        };
+        let finite = self.rule.step(t, &self.x, &neighbours, &mut self.next);
         std::mem::swap(&mut self.x, &mut self.next);
         finite
     }
@@ -1639,3 +1541,5 @@ mod tests;
 
 mod inbox;
 mod rejected;
+pub mod rules;
+pub use rules::{CorrectionRule, Neighbours};

@@ -2,7 +2,20 @@
 
 use super::*;
 use crate::drops::DropReason;
+use crate::game::PlayerCost;
 use crate::predictor::{Hold, QStep};
+
+/// The paper's rule over `cost`, with `c`'s steps.
+fn consensus(
+    id: PlayerId,
+    shape: Shape,
+    cost: Box<dyn PlayerCost>,
+    c: Correction,
+) -> Box<dyn CorrectionRule> {
+    Box::new(rules::consensus::Consensus::new(
+        id, shape, cost, c.alpha, c.eps,
+    ))
+}
 
 /// `grad_i J_i = x_i - c` for a scalar strategy: a cost whose
 /// hand-computed correction is easy to check.
@@ -24,7 +37,7 @@ fn two_players(tau: u32) -> (Player, Player) {
     let p0 = Player::new(
         PlayerId(0),
         shape,
-        Box::new(Pull(0, 10.0)),
+        consensus(PlayerId(0), shape, Box::new(Pull(0, 10.0)), c),
         &[(PlayerId(1), 2.0)],
         c,
         Box::new(Hold),
@@ -33,7 +46,7 @@ fn two_players(tau: u32) -> (Player, Player) {
     let p1 = Player::new(
         PlayerId(1),
         shape,
-        Box::new(Pull(1, -4.0)),
+        consensus(PlayerId(1), shape, Box::new(Pull(1, -4.0)), c),
         &[(PlayerId(0), 2.0)],
         c,
         Box::new(Hold),
@@ -232,7 +245,7 @@ fn echo_pair() -> [Player; 2] {
         Player::new(
             PlayerId(i),
             shape,
-            Box::new(Pull(i as usize, pull)),
+            consensus(PlayerId(i), shape, Box::new(Pull(i as usize, pull)), c),
             &[(PlayerId(1 - i), 2.0)],
             c,
             Box::new(Echo { v: vec![0.0; 2] }),
@@ -331,7 +344,7 @@ fn a_primed_prediction_equals_one_made_at_the_tick() {
         Player::new(
             PlayerId(0),
             shape,
-            Box::new(Pull(0, 10.0)),
+            consensus(PlayerId(0), shape, Box::new(Pull(0, 10.0)), c),
             &[(PlayerId(1), 2.0)],
             c,
             Box::new(QStep::new(2)),
@@ -823,7 +836,7 @@ fn divergence_is_reported_once_and_stops_the_player() {
     let mut p = Player::new(
         PlayerId(0),
         shape,
-        Box::new(Pull(0, -1e308)),
+        consensus(PlayerId(0), shape, Box::new(Pull(0, -1e308)), c),
         &[(PlayerId(1), 1.0)],
         c,
         Box::new(QStep::new(2)),
@@ -886,7 +899,12 @@ fn overflowing(i: u32, rounds: u32, at_begin: bool) -> Player {
     Player::new(
         PlayerId(i),
         Shape { players: 2, dim: 1 },
-        Box::new(Pull(i as usize, 0.0)),
+        consensus(
+            PlayerId(i),
+            Shape { players: 2, dim: 1 },
+            Box::new(Pull(i as usize, 0.0)),
+            c,
+        ),
         &[(PlayerId(1 - i), 1.0)],
         c,
         Box::new(Overflow {

@@ -104,7 +104,10 @@ fn extragradient(game: &AggregativeGame, t: f64, iterations: usize) -> (Vec<f64>
 }
 
 fn max_diff(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max)
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).abs())
+        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -164,7 +167,10 @@ fn a_hundred_thousand_players_solve_in_linear_time() {
     let mut x = vec![0.0; n];
     for k in 0..3 {
         let status = referee.solve(k as f64 * 0.1, &mut x).unwrap();
-        assert!(status.residual < 1e-9 && status.iterations < 20, "{status:?}");
+        assert!(
+            status.residual < 1e-9 && status.iterations < 20,
+            "{status:?}"
+        );
     }
 }
 
@@ -208,15 +214,15 @@ fn bad_files_name_the_entry() {
         "[[cost]]\nplayers = \"3..=4\"\nJ = \"x^2\"\n[[local]]",
     );
     let err = parse(&twice).unwrap_err();
-    assert!(err.contains("[[cost]] 1: players 3..=4 are covered twice"), "{err}");
+    assert!(
+        err.contains("[[cost]] 1: players 3..=4 are covered twice"),
+        "{err}"
+    );
 }
 
 #[test]
 fn player_params_come_from_a_csv_too() {
-    let text = example(3, false).replace(
-        r#"c = "1.5 + sin(1.7*i)""#,
-        r#"csv = "fleet.csv""#,
-    );
+    let text = example(3, false).replace(r#"c = "1.5 + sin(1.7*i)""#, r#"csv = "fleet.csv""#);
     let read = |name: &str| match name {
         "fleet.csv" => Ok("c\n1.0\n2.0\n3.0\n".to_string()),
         _ => Err("missing".to_string()),
@@ -232,14 +238,21 @@ fn player_params_come_from_a_csv_too() {
         "fleet.csv" => Ok("c\n1.0\n2.0\n".to_string()),
         _ => Err("missing".to_string()),
     };
-    let err = AggregativeGame::parse("g.toml", &text, &short).unwrap_err().to_string();
-    assert!(err.contains("fleet.csv: 2 rows, one per player needs 3"), "{err}");
-    let both = text.replace(
-        r#"csv = "fleet.csv""#,
-        "csv = \"fleet.csv\"\nc = \"1\"",
+    let err = AggregativeGame::parse("g.toml", &text, &short)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("fleet.csv: 2 rows, one per player needs 3"),
+        "{err}"
     );
-    let err = AggregativeGame::parse("g.toml", &both, &read).unwrap_err().to_string();
-    assert!(err.contains("`c` is given both in fleet.csv and as a formula"), "{err}");
+    let both = text.replace(r#"csv = "fleet.csv""#, "csv = \"fleet.csv\"\nc = \"1\"");
+    let err = AggregativeGame::parse("g.toml", &both, &read)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("`c` is given both in fleet.csv and as a formula"),
+        "{err}"
+    );
 }
 
 #[test]
