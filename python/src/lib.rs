@@ -254,7 +254,7 @@ fn sim<'py>(
     d.set_item("t", column(|r| r.t))?;
     d.set_item("tracking_error", column(|r| r.tracking_error))?;
     d.set_item("consensus_error", column(|r| r.consensus_error))?;
-    match spec.game().constraints().is_some() {
+    match spec.has_violation() {
         true => d.set_item("violation", column(|r| r.violation.unwrap_or(f64::NAN)))?,
         false => d.set_item("violation", py.None())?,
     }

@@ -26,6 +26,7 @@ use std::time::Duration;
 
 use crate::game::Game;
 use crate::ids::{PlayerId, Shape};
+use crate::player::rules::Reports;
 use crate::player::Rejected;
 use crate::policy::Reporting;
 use crate::solver::{NashSolver, SolveStatus, SolverError};
@@ -170,8 +171,15 @@ pub struct Coordinator {
     solver: NashSolver,
     /// The tick whose reports are being collected.
     current: Option<Tick>,
-    /// `N` reports of `N * d` entries, in id order.
+    /// `N` reports of `report_len` entries, in id order.
     reports: Vec<f64>,
+    /// Entries of one full report: the players' state
+    /// ([`crate::player::CorrectionRule::state_len`]).
+    report_len: usize,
+    /// How the reports are read ([`Reports`]).
+    layout: Reports,
+    /// An aggregative game's model, for the violation column.
+    aggregative: Option<Arc<crate::aggregative::Model>>,
     received: Vec<bool>,
     missing: usize,
     /// `x*(t_k)` for the current tick.
@@ -225,7 +233,12 @@ impl Coordinator {
     ) -> Result<Self, CoordinatorError> {
         let shape = game.shape();
         let n = shape.len();
+        let rule = crate::player::rules::rule_of(game.as_ref());
+        let report_len = (rule.lens)(game.as_ref()).0;
         Ok(Coordinator {
+            report_len,
+            layout: rule.reports,
+            aggregative: game.aggregative(),
             shape,
             ticks,
             h,
@@ -240,11 +253,11 @@ impl Coordinator {
             own: vec![0.0; n],
             stack: Vec::new(),
             current: None,
-            reports: vec![0.0; shape.players * n],
+            reports: vec![0.0; shape.players * report_len],
             received: vec![false; shape.players],
             missing: 0,
             reference: vec![0.0; n],
-            mean: vec![0.0; n],
+            mean: vec![0.0; report_len],
             last_solve: SolveStatus {
                 iterations: 0,
                 residual: 0.0,
@@ -424,7 +437,7 @@ impl Coordinator {
         k: u64,
         x: &[f64],
     ) -> Result<Option<Row>, Rejected> {
-        let n = self.shape.len();
+        let n = self.report_len;
         if from.index() >= self.shape.players {
             return Err(Rejected::UnknownSender(from));
         }
@@ -604,7 +617,7 @@ impl Coordinator {
     /// Player `i`'s latest full report (its initial estimate before tick 0
     /// ends; with [`Coordinator::with_report_every`], up to `every` ticks old).
     pub fn last_report(&self, i: PlayerId) -> Option<&[f64]> {
-        let n = self.shape.len();
+        let n = self.report_len;
         (i.index() < self.shape.players).then(|| &self.reports[i.index() * n..(i.index() + 1) * n])
     }
 
@@ -659,42 +672,26 @@ impl Coordinator {
         if !self.reporting.full(tick.k) {
             return Row::unwritten(tick);
         }
-        let n = self.shape.len();
-        let players = self.shape.players;
-        // Sums in id order, then entry order: the same bits whatever the
-        // driver. Indexed over slices of one length, so that the bounds
-        // checks go.
-        let mut tracking = 0.0;
-        let (mean, reference) = (&mut self.mean[..n], &self.reference[..n]);
-        mean.fill(0.0);
-        for x in self.reports.chunks_exact(n) {
-            for c in 0..n {
-                mean[c] += x[c];
-                let e = x[c] - reference[c];
-                tracking += e * e;
-            }
-        }
-        let inv = 1.0 / players as f64;
-        mean.iter_mut().for_each(|m| *m *= inv);
-        let mut consensus = 0.0;
-        for x in self.reports.chunks_exact(n) {
-            for c in 0..n {
-                let e = x[c] - mean[c];
-                consensus += e * e;
-            }
-        }
-        if self.constraints.is_some() || self.strategies {
-            for i in 0..players {
+        let (tracking, consensus) = match self.layout {
+            Reports::FullEstimate => self.full_errors(),
+            Reports::OwnAndAggregate => self.aggregate_errors(),
+        };
+        if self.constraints.is_some() || self.aggregative.is_some() || self.strategies {
+            for i in 0..self.shape.players {
                 let b = self.shape.block(PlayerId(i as u32));
-                self.own[b.clone()].copy_from_slice(&self.reports[i * n + b.start..i * n + b.end]);
+                let start = self.own_start(i);
+                self.own[b].copy_from_slice(&self.reports[start..start + self.shape.dim]);
             }
         }
-        let violation = self
-            .constraints
-            .as_ref()
-            .map(|c| c.violation(tick.t, &self.own, &mut self.stack));
+        let violation = match &self.aggregative {
+            Some(m) => m.violation(tick.t, &self.own, &mut m.scratch()),
+            None => self
+                .constraints
+                .as_ref()
+                .map(|c| c.violation(tick.t, &self.own, &mut self.stack)),
+        };
         let strategies = self.strategies.then(|| {
-            let mut v = Vec::with_capacity(2 * n);
+            let mut v = Vec::with_capacity(2 * self.shape.len());
             v.extend_from_slice(&self.reference);
             v.extend_from_slice(&self.own);
             Arc::from(v)
@@ -715,12 +712,86 @@ impl Coordinator {
         }
     }
 
+    /// The squared errors of full estimates: `|x^i - x*|^2` and `|x^i -
+    /// mean_j x^j|^2` summed over players and entries.
+    fn full_errors(&mut self) -> (f64, f64) {
+        let n = self.shape.len();
+        // Sums in id order, then entry order: the same bits whatever the
+        // driver. Indexed over slices of one length, so that the bounds
+        // checks go.
+        let mut tracking = 0.0;
+        let (mean, reference) = (&mut self.mean[..n], &self.reference[..n]);
+        mean.fill(0.0);
+        for x in self.reports.chunks_exact(n) {
+            for c in 0..n {
+                mean[c] += x[c];
+                let e = x[c] - reference[c];
+                tracking += e * e;
+            }
+        }
+        let inv = 1.0 / self.shape.players as f64;
+        mean.iter_mut().for_each(|m| *m *= inv);
+        let mut consensus = 0.0;
+        for x in self.reports.chunks_exact(n) {
+            for c in 0..n {
+                let e = x[c] - mean[c];
+                consensus += e * e;
+            }
+        }
+        (tracking, consensus)
+    }
+
+    /// The squared errors of `[x_i, s_i]` reports (docs/aggregative.md):
+    /// `sum_i |x_i - x*_i|^2` over the own strategies, and `sum_i |s_i -
+    /// s(x)|^2`, the trackers' distance from the mean of the reported
+    /// strategies.
+    fn aggregate_errors(&mut self) -> (f64, f64) {
+        let d = self.shape.dim;
+        let inv = 1.0 / self.shape.players as f64;
+        let mut tracking = 0.0;
+        let mean = &mut self.mean[..d];
+        mean.fill(0.0);
+        for (i, r) in self.reports.chunks_exact(2 * d).enumerate() {
+            let star = &self.reference[i * d..(i + 1) * d];
+            for c in 0..d {
+                mean[c] += r[c];
+                let e = r[c] - star[c];
+                tracking += e * e;
+            }
+        }
+        mean.iter_mut().for_each(|m| *m *= inv);
+        let mut consensus = 0.0;
+        for r in self.reports.chunks_exact(2 * d) {
+            for c in 0..d {
+                let e = r[d + c] - mean[c];
+                consensus += e * e;
+            }
+        }
+        (tracking, consensus)
+    }
+
+    /// Where player `i`'s own strategy starts in the reports.
+    fn own_start(&self, i: usize) -> usize {
+        match self.layout {
+            Reports::FullEstimate => i * self.report_len + i * self.shape.dim,
+            Reports::OwnAndAggregate => i * self.report_len,
+        }
+    }
+
+    /// Player `i`'s own strategy as it last reported it.
+    fn own_of(&self, i: usize) -> &[f64] {
+        let start = self.own_start(i);
+        &self.reports[start..start + self.shape.dim]
+    }
+
     /// `x*(t_k)` of the current tick.
     pub fn reference(&self) -> &[f64] {
         &self.reference
     }
 
-    /// All reports of the current tick, `N` blocks of `N * d`, in id order.
+    /// All reports of the current tick, `N` blocks of the players' state
+    /// (`N d` each for full estimates, `[x_i, s_i]` for aggregative
+    /// games), in id order.
     pub fn reports(&self) -> &[f64] {
         &self.reports
     }
@@ -732,11 +803,7 @@ impl Coordinator {
     pub fn snapshot(&self, row: &Row) -> crate::observe::Snapshot {
         let (own, target) = if self.shape.dim == 2 {
             let own = (0..self.shape.players)
-                .flat_map(|i| {
-                    let b = self.shape.block(PlayerId(i as u32));
-                    let n = self.shape.len();
-                    self.reports[i * n + b.start..i * n + b.end].iter().copied()
-                })
+                .flat_map(|i| self.own_of(i).iter().copied())
                 .collect();
             (own, self.reference.clone())
         } else {

@@ -41,6 +41,12 @@ pub(crate) fn game_text(s: &Settings) -> String {
                 Some(InputsText::Live) => format!("{}\0{}", g.text, crate::settings::LIVE),
                 Some(InputsText::Recording { text, .. }) => format!("{}\0{text}", g.text),
             };
+            // The files it names (none for most games: their hash is as
+            // before there were files).
+            let mut text = text;
+            for (name, body) in &g.files {
+                text.push_str(&format!("\0file\0{name}\0{body}"));
+            }
             format!("{:016x}", fnv(text.as_bytes()))
         })
         .unwrap_or_default()
@@ -68,6 +74,7 @@ impl Fingerprint {
                 path: "(custom)".into(),
                 text: desc.clone(),
                 inputs: None,
+                files: Vec::new(),
             });
         }
         Fingerprint::with_predictor(&s, &spec.predictor_name())
@@ -199,6 +206,7 @@ mod tests {
                 path: path.into(),
                 text: text.into(),
                 inputs: None,
+                files: Vec::new(),
             });
             Fingerprint::of(&s)
         };
@@ -227,6 +235,7 @@ mod tests {
                         },
                     })
                 }),
+                files: Vec::new(),
             });
             Fingerprint::of(&s)
         };

@@ -105,6 +105,34 @@ pub struct Graph {
     /// `neighbours[i]` lists `(j, a_ij)` sorted by `j`, so every sum over
     /// neighbours runs in id order and gives the same bits everywhere.
     neighbours: Vec<Vec<(PlayerId, f64)>>,
+    /// `(lambda_2, lambda_N)` in closed form, for the named graphs (unit
+    /// weights): what [`Graph::spectrum`] gives past [`MAX_DENSE_SPECTRUM`].
+    closed: Option<(f64, f64)>,
+}
+
+/// Up to this many players the spectrum is computed from the dense
+/// Laplacian (the figures every document quotes); above it from closed
+/// forms, or bounds for a custom graph ([`Graph::spectrum`]).
+pub const MAX_DENSE_SPECTRUM: usize = 2000;
+
+/// The closed-form `(lambda_2, lambda_N)` of a named graph on `n`.
+fn closed_form(kind: &GraphKind, n: usize) -> Option<(f64, f64)> {
+    let pi = std::f64::consts::PI;
+    let n_f = n as f64;
+    Some(match kind {
+        _ if n == 2 => (2.0, 2.0),
+        GraphKind::Ring => {
+            let l = |k: usize| 2.0 - 2.0 * (2.0 * pi * k as f64 / n_f).cos();
+            (l(1), l(n / 2))
+        }
+        GraphKind::Path => (
+            2.0 - 2.0 * (pi / n_f).cos(),
+            2.0 - 2.0 * (pi * (n_f - 1.0) / n_f).cos(),
+        ),
+        GraphKind::Star => (1.0, n_f),
+        GraphKind::Complete => (n_f, n_f),
+        GraphKind::Custom(_) => return None,
+    })
 }
 
 impl Graph {
@@ -126,7 +154,7 @@ impl Graph {
                 .collect(),
             GraphKind::Custom(e) => e.clone(),
         };
-        let mut neighbours = vec![Vec::new(); n];
+        let mut neighbours: Vec<Vec<(PlayerId, f64)>> = vec![Vec::new(); n];
         for &(a, b, w) in &edges {
             if a >= n || b >= n {
                 return Err(GraphError::OutOfRange(a, b, n));
@@ -137,19 +165,31 @@ impl Graph {
             if !(w.is_finite() && w > 0.0) {
                 return Err(GraphError::BadWeight(a, b, w));
             }
-            if neighbours[a]
-                .iter()
-                .any(|&(j, _): &(PlayerId, f64)| j.index() == b)
-            {
-                return Err(GraphError::Duplicate(a, b));
-            }
             neighbours[a].push((PlayerId(b as u32), w));
             neighbours[b].push((PlayerId(a as u32), w));
         }
+        // Sorted, a duplicate edge is two equal neighbours in a row (in
+        // time linear in the edges, a hub of 10^5 leaves included); the
+        // first edge of the list that repeats an earlier one is named.
         for list in &mut neighbours {
             list.sort_by_key(|&(j, _)| j);
         }
-        let graph = Graph { neighbours };
+        let repeats = neighbours
+            .iter()
+            .any(|l| l.windows(2).any(|w| w[0].0 == w[1].0));
+        if repeats {
+            let mut seen = std::collections::HashSet::new();
+            for &(a, b, _) in &edges {
+                if !seen.insert((a.min(b), a.max(b))) {
+                    return Err(GraphError::Duplicate(a, b));
+                }
+            }
+        }
+        let closed = match kind {
+            GraphKind::Custom(_) => None,
+            named => closed_form(named, n),
+        };
+        let graph = Graph { neighbours, closed };
         if let Some(unreached) = graph.first_unreachable() {
             return Err(GraphError::Disconnected(unreached));
         }
@@ -206,7 +246,31 @@ impl Graph {
 
     /// `(lambda_2, lambda_N)`: the algebraic connectivity and the largest
     /// Laplacian eigenvalue, as used by Lemma 3.
+    ///
+    /// Up to [`MAX_DENSE_SPECTRUM`] players from the dense Laplacian;
+    /// above, the closed form of a named graph, and for a custom graph
+    /// Gershgorin's bound `lambda_N <= max_i (deg_i + max_j deg_j)` over
+    /// edges `ij` (an upper bound, so the ranges derived from it are
+    /// safe) with `lambda_2` NaN (not computed).
     pub fn spectrum(&self) -> (f64, f64) {
+        if self.len() > MAX_DENSE_SPECTRUM {
+            if let Some(c) = self.closed {
+                return c;
+            }
+            let degree: Vec<f64> = self
+                .neighbours
+                .iter()
+                .map(|l| l.iter().map(|&(_, w)| w).sum())
+                .collect();
+            let bound = self
+                .neighbours
+                .iter()
+                .enumerate()
+                .flat_map(|(i, l)| l.iter().map(move |&(j, _)| (i, j.index())))
+                .map(|(i, j)| degree[i] + degree[j])
+                .fold(0.0, f64::max);
+            return (f64::NAN, bound);
+        }
         let eig = self.laplacian().symmetric_eigenvalues();
         let mut v: Vec<f64> = eig.iter().copied().collect();
         v.sort_by(f64::total_cmp);
@@ -291,5 +355,38 @@ mod tests {
         assert_eq!(l[(1, 1)], 2.5);
         assert_eq!(l[(0, 1)], -0.5);
         assert_eq!(GraphKind::parse(&k.name()).unwrap(), k);
+    }
+
+    #[test]
+    fn the_closed_forms_equal_the_dense_spectrum() {
+        for kind in [
+            GraphKind::Ring,
+            GraphKind::Path,
+            GraphKind::Star,
+            GraphKind::Complete,
+        ] {
+            for n in [2usize, 3, 4, 7, 10, 31] {
+                let (l2, ln) = Graph::new(&kind, n).unwrap().spectrum();
+                let (c2, cn) = closed_form(&kind, n).unwrap();
+                assert!(
+                    (l2 - c2).abs() < 1e-9 && (ln - cn).abs() < 1e-9,
+                    "{kind:?} {n}: {l2} {ln} vs {c2} {cn}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_hundred_thousand_players_build_a_graph_in_linear_time() {
+        for kind in [GraphKind::Ring, GraphKind::Path, GraphKind::Star] {
+            let g = Graph::new(&kind, 100_000).unwrap();
+            let (l2, ln) = g.spectrum();
+            assert!(l2 > 0.0 && ln > l2, "{kind:?}: {l2} {ln}");
+        }
+        let edges: Vec<String> = (0..2999).map(|i| format!("{i}-{}", i + 1)).collect();
+        let k = GraphKind::parse(&format!("edges:{}", edges.join(","))).unwrap();
+        let (l2, ln) = Graph::new(&k, 3000).unwrap().spectrum();
+        // A path's lambda_N is below 4; Gershgorin's bound is 4.
+        assert!(l2.is_nan() && ln == 4.0, "{l2} {ln}");
     }
 }

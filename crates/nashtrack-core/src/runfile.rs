@@ -384,9 +384,26 @@ impl RunFile {
                 )));
             }
             let text = read(path).map_err(|e| ConfigError::GameFile(format!("{path}: {e}")))?;
-            let game = crate::games::file::FileGame::parse(path, &text)
-                .map_err(|e| ConfigError::GameFile(e.to_string()))?;
-            let shape = crate::game::Game::shape(&game);
+            let mut files = Vec::new();
+            let shape = if crate::aggregative::file::is_aggregative(&text) {
+                // The files it names are read here, relative to it, and
+                // travel with its text.
+                let named = std::cell::RefCell::new(Vec::new());
+                let reader = |name: &str| -> Result<String, String> {
+                    let at = relative_to(path, name);
+                    let body = read(&at)?;
+                    named.borrow_mut().push((name.to_string(), body.clone()));
+                    Ok(body)
+                };
+                let game = crate::aggregative::AggregativeGame::parse(path, &text, &reader)
+                    .map_err(|e| ConfigError::GameFile(e.to_string()))?;
+                files = named.into_inner();
+                crate::game::Game::shape(&game)
+            } else {
+                let game = crate::games::file::FileGame::parse(path, &text)
+                    .map_err(|e| ConfigError::GameFile(e.to_string()))?;
+                crate::game::Game::shape(&game)
+            };
             for (field, given, file) in [
                 ("players", self.players, shape.players),
                 ("dim", self.dim, shape.dim),
@@ -411,6 +428,7 @@ impl RunFile {
                 path: path.clone(),
                 text,
                 inputs,
+                files,
             });
         } else if let Some(p) = &self.inputs {
             return Err(ConfigError::GameFile(format!(
@@ -435,6 +453,21 @@ impl RunFile {
     /// Reads a TOML run file; unknown keys are refused.
     pub fn from_toml(text: &str) -> Result<RunFile, toml::de::Error> {
         toml::from_str(text)
+    }
+}
+
+/// `name` as a path relative to the folder of the file `of` (a path as
+/// given, not looked up: the caller reads it).
+fn relative_to(of: &str, name: &str) -> String {
+    let name_path = std::path::Path::new(name);
+    if name_path.is_absolute() {
+        return name.to_string();
+    }
+    match std::path::Path::new(of).parent() {
+        Some(dir) if !dir.as_os_str().is_empty() => {
+            dir.join(name_path).to_string_lossy().into_owned()
+        }
+        _ => name.to_string(),
     }
 }
 
@@ -481,6 +514,7 @@ mod tests {
             path: "g.toml".into(),
             text: "x".into(),
             inputs: Some(Box::new(InputsText::Live)),
+            files: Vec::new(),
         });
         s.policy.step_deadline = Some(0.5);
         let file = RunFile::of(&s);

@@ -121,7 +121,18 @@ impl Settings {
                 })
             }
         };
-        int("players", self.players as u64, PLAYERS)?;
+        let aggregative = self
+            .game
+            .as_ref()
+            .is_some_and(|g| crate::aggregative::file::is_aggregative(&g.text));
+        let players = match aggregative {
+            true => (
+                MIN_PLAYERS as u64,
+                crate::aggregative::MAX_AGGREGATIVE_PLAYERS as u64,
+            ),
+            false => PLAYERS,
+        };
+        int("players", self.players as u64, players)?;
         int("q", self.q as u64, Q)?;
         int("tau", self.tau as u64, TAU)?;
         int("ticks", self.ticks, TICKS)?;
@@ -148,6 +159,9 @@ impl Settings {
             });
         }
         let memory = self.predictor.memory(self.q);
+        if let Some(g) = file_game.as_ref().filter(|g| g.aggregative().is_some()) {
+            self.check_aggregative(g.as_ref())?;
+        }
         let graph = Graph::new(&self.graph, self.players)?;
         // Every player holds N*d entries per history slot, per inbox slot
         // (`WINDOW` per neighbour, two more with prediction rounds), for its
@@ -161,11 +175,27 @@ impl Settings {
             .map(|i| graph.neighbours(PlayerId(i)).len() * per_neighbour)
             .sum();
         let own = memory + 3 + if rounds { 1 + self.dim } else { 0 };
-        let per_player = own as f64 * self.players as f64 + inbox_slots as f64;
-        // The game and the referee hold dense (N d)^2 matrices besides:
-        // the Jacobian (its rows spread over the players' costs) and the
-        // solver's LU factors and their copy.
-        let bytes = per_player * n * 8.0 + 3.0 * n * n * 8.0;
+        let bytes = match file_game.as_ref().and_then(|g| g.aggregative()) {
+            // An aggregative game's players hold their state ([x_i, s_i],
+            // 2d) and iterates (d + 2m) of O(d); the referee and the
+            // coordinator O(N d) each.
+            Some(m) => {
+                let d = self.dim as f64;
+                let wire = d + 2.0 * m.multipliers() as f64;
+                let state = (own + 1) as f64 * 2.0 * d * self.players as f64;
+                let referee = 10.0 * n + (m.multipliers() as f64 + 1.0) * n;
+                // A player machine's own overhead: buffers, their headers.
+                let machines = self.players as f64 * 1024.0 / 8.0;
+                (state + inbox_slots as f64 * wire + referee + machines) * 8.0
+            }
+            None => {
+                let per_player = own as f64 * self.players as f64 + inbox_slots as f64;
+                // The game and the referee hold dense (N d)^2 matrices
+                // besides: the Jacobian (its rows spread over the players'
+                // costs) and the solver's LU factors and their copy.
+                per_player * n * 8.0 + 3.0 * n * n * 8.0
+            }
+        };
         if bytes > MAX_STATE_BYTES {
             return Err(ConfigError::TooLarge {
                 bytes,
@@ -186,10 +216,50 @@ impl Settings {
         })
     }
 
+    /// What an aggregative game needs of the other settings: a predictor
+    /// without prediction rounds (the model-based ones read a player's
+    /// Jacobian rows of the whole profile, which an aggregative player
+    /// does not hold).
+    fn check_aggregative(&self, _game: &dyn Game) -> Result<(), ConfigError> {
+        if self.predictor.rounds() > 0 {
+            return Err(ConfigError::Range {
+                field: "predictor",
+                allowed: "dpca, none or damped for an aggregative game (the model-based newton and taylor read each player's Jacobian rows of the whole profile, which an aggregative player does not hold; docs/aggregative.md)",
+                got: self.predictor.name(),
+            });
+        }
+        Ok(())
+    }
+
     /// The game of file `g`, with its inputs' recording or live values,
     /// checked against the settings' players and dimension.
     fn file_game(&self, g: &GameText) -> Result<Arc<dyn Game>, ConfigError> {
         let file = |e: crate::games::file::GameFileError| ConfigError::GameFile(e.to_string());
+        if crate::aggregative::file::is_aggregative(&g.text) {
+            if g.inputs.is_some() {
+                return Err(ConfigError::GameFile(format!(
+                    "{}: `inputs` feed the [[input]] of a per-player game file; an aggregative game has none yet (docs/aggregative.md)",
+                    g.path
+                )));
+            }
+            let files = |name: &str| -> Result<String, String> {
+                g.files
+                    .iter()
+                    .find(|(n, _)| n == name)
+                    .map(|(_, t)| t.clone())
+                    .ok_or_else(|| format!("{name} was not read with the game file"))
+            };
+            let game = crate::aggregative::AggregativeGame::parse(&g.path, &g.text, &files)
+                .map_err(file)?;
+            let shape = crate::game::Game::shape(&game);
+            if (shape.players, shape.dim) != (self.players, self.dim) {
+                return Err(ConfigError::GameFile(format!(
+                    "{} defines {} players of dimension {}, the settings say {} of {}",
+                    g.path, shape.players, shape.dim, self.players, self.dim
+                )));
+            }
+            return Ok(Arc::new(game));
+        }
         let mut game = crate::games::file::FileGame::parse(&g.path, &g.text).map_err(file)?;
         match g.inputs.as_deref() {
             None => {}
@@ -241,6 +311,9 @@ impl Settings {
                 got: self.predictor.name(),
             });
         }
+        if game.aggregative().is_some_and(|m| m.multipliers() > 0) {
+            self.check_dual_steps(graph)?;
+        }
         let Some(c) = game.constraints() else {
             return Ok(());
         };
@@ -262,21 +335,30 @@ impl Settings {
             });
         }
         if c.multipliers() > 0 {
-            let (_, lambda_n) = graph.spectrum();
-            if self.zeta * lambda_n >= 1.0 {
-                return Err(ConfigError::Range {
-                    field: "zeta",
-                    allowed: "below 1 / lambda_N of the graph's Laplacian for a game with shared constraints",
-                    got: format!("{} (lambda_N = {lambda_n:.4})", self.zeta),
-                });
-            }
-            if self.sigma * lambda_n >= 2.0 {
-                return Err(ConfigError::Range {
-                    field: "sigma",
-                    allowed: "below 2 / lambda_N of the graph's Laplacian for a game with shared constraints",
-                    got: format!("{} (lambda_N = {lambda_n:.4})", self.sigma),
-                });
-            }
+            self.check_dual_steps(graph)?;
+        }
+        Ok(())
+    }
+
+    /// The dual steps inside the range where the multipliers' consensus
+    /// is stable (`zeta lambda_N < 1`, `sigma lambda_N < 2`).
+    fn check_dual_steps(&self, graph: &Graph) -> Result<(), ConfigError> {
+        let (_, lambda_n) = graph.spectrum();
+        if self.zeta * lambda_n >= 1.0 {
+            return Err(ConfigError::Range {
+                field: "zeta",
+                allowed:
+                    "below 1 / lambda_N of the graph's Laplacian for a game with shared constraints",
+                got: format!("{} (lambda_N = {lambda_n:.4})", self.zeta),
+            });
+        }
+        if self.sigma * lambda_n >= 2.0 {
+            return Err(ConfigError::Range {
+                field: "sigma",
+                allowed:
+                    "below 2 / lambda_N of the graph's Laplacian for a game with shared constraints",
+                got: format!("{} (lambda_N = {lambda_n:.4})", self.sigma),
+            });
         }
         Ok(())
     }
@@ -308,6 +390,10 @@ pub struct GameText {
     /// It belongs to the game: the fingerprint counts it with the game's
     /// text. Boxed: most settings have none.
     pub inputs: Option<Box<InputsText>>,
+    /// The files the game names (an aggregative game's `[player_params]
+    /// csv`), as `(name in the game file, text)`: part of the game, and
+    /// of its fingerprint.
+    pub files: Vec<(String, String)>,
 }
 
 /// Where a game file's inputs' values come from.
@@ -349,6 +435,10 @@ pub fn shown(v: f64) -> String {
         format!("{v:e}")
     }
 }
+
+/// The most strategies (`N d`) a trace may carry as columns
+/// ([`RunSpec::check_trace_strategies`]).
+pub const MAX_TRACE_STRATEGIES: usize = 10_000;
 
 /// Upper bound on `N`, everywhere (settings, game files' own limit is
 /// lower, views of a run).
@@ -550,6 +640,31 @@ impl RunSpec {
         .ending_at(s.ticks)
         .reporting_every(s.policy.report_every)
         .sampled_every(s.h)
+    }
+
+    /// Whether rows carry a `violation` column: a game with local sets or
+    /// shared constraints (per-player or aggregative).
+    pub fn has_violation(&self) -> bool {
+        self.game.constraints().is_some()
+            || self
+                .game
+                .aggregative()
+                .is_some_and(|m| m.has_boxes() || m.multipliers() > 0)
+    }
+
+    /// Refuses trace columns of every strategy (`--trace-strategies`) past
+    /// [`MAX_TRACE_STRATEGIES`] of them: a row would be longer than a
+    /// person reads or a plot draws.
+    pub fn check_trace_strategies(&self) -> Result<(), ConfigError> {
+        let n = self.game.shape().len();
+        if n > MAX_TRACE_STRATEGIES {
+            return Err(ConfigError::Range {
+                field: "trace_strategies",
+                allowed: "off past N d = 10,000 strategies (each row would carry 2 N d numbers): use the Python package's arrays (`nashtrack.sim(..., trace_strategies=True)`, docs/python.md) for the strategies of a large game, or the watch page's sample of players",
+                got: format!("on with N d = {n}"),
+            });
+        }
+        Ok(())
     }
 
     /// The correction rule the players run ([`crate::player::rules::REGISTRY`]).

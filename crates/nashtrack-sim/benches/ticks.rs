@@ -199,6 +199,7 @@ fn main() {
         path: "examples/games/robots.toml".into(),
         text: ROBOTS_FILE.into(),
         inputs: None,
+        files: Vec::new(),
     });
     let from_file = rate_of(file, 410, Duration::from_millis(400), 5);
     println!("\n| robots N=5 d=2 (paper) | ticks/s |\n| --- | --- |");

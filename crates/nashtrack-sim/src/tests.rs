@@ -56,6 +56,7 @@ fn a_report_cadence_writes_the_every_tick_rows_at_its_ticks_bit_for_bit() {
             path: "robots-arena.toml".into(),
             text,
             inputs: None,
+            files: Vec::new(),
         });
         let rows_of = |s: &Settings| {
             let mut sim = Simulation::new(&s.validate().unwrap())

@@ -33,8 +33,11 @@ impl TraceSink {
         what: &str,
     ) -> anyhow::Result<Self> {
         let ticks = spec.settings().ticks;
+        if strategies {
+            spec.check_trace_strategies()?;
+        }
         let columns = Columns {
-            violation: spec.game().constraints().is_some(),
+            violation: spec.has_violation(),
             strategies: strategies.then(|| spec.game().shape()),
             inputs: spec.game().input_names(),
         };
