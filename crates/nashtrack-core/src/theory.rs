@@ -228,7 +228,7 @@ impl Theory {
                 ));
             }
             None if self.constrained.is_some() => {
-                line("asymptotic bound C2 h^2   not available: a constrained game (below)".into())
+                line("asymptotic bound C2 h^2   not available: a constrained or aggregative game (below)".into())
             }
             None => line(
                 "asymptotic bound C2 h^2   not available: the assumptions below do not hold".into(),
@@ -302,6 +302,30 @@ fn constrained_note(shared: usize) -> String {
     lines.join("\n")
 }
 
+/// Which results apply to an aggregative game's tracker.
+fn aggregative_note(shared: usize) -> String {
+    let mut lines = vec![
+        "aggregative game: the players run the aggregative tracker (docs/aggregative.md),",
+        "  not the paper's full-estimate step, so the constants above are the paper's",
+        "  for the full-estimate algorithm on this game and",
+        "  - Lemma 3 and Theorem 1 do not cover the tracker: its error is measured,",
+        "    not bounded here (docs/aggregative.md reports the tail error against N);",
+        "  - for a static game, Koshal, Nedic & Shanbhag (Oper. Res. 2016) prove",
+        "    the tracker's convergence with diminishing steps, and Carnevale et",
+        "    al. (IEEE TAC 2024) linear convergence of a projected pseudo-gradient",
+        "    with a tracker of the aggregate for small enough constant steps;",
+        "    neither covers time-varying costs or the prediction step;",
+        "  - the boxes make x*(t) kinked where they bind (c2 is large near there).",
+    ];
+    if shared > 0 {
+        lines.extend([
+            "  - the shared constraints' multipliers take the one-exchange primal-dual",
+            "    step of docs/constraints.md; with the tracker it is measured, not proven.",
+        ]);
+    }
+    lines.join("\n")
+}
+
 fn sym2_min_eig(a: [[f64; 2]; 2]) -> f64 {
     let (p, q, r) = (a[0][0], a[0][1], a[1][1]);
     let mean = 0.5 * (p + r);
@@ -339,7 +363,9 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
     let n = spec.game.shape().len();
     let mut solver = NashSolver::new(spec.game.clone())?;
     let horizon = (s.ticks as f64 * s.h).max(s.h);
-    let samples = 2000usize;
+    // 2,000 instants, fewer for a large game (each a solve of N d):
+    // at least 200.
+    let samples = (2000usize).min((4e7 / n as f64) as usize).max(200);
     let delta = 1e-2_f64.min(s.h);
     let (mut xm, mut x0, mut xp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let (mut c1, mut c2) = (0.0f64, 0.0f64);
@@ -361,13 +387,30 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
     }
     solver.solve(0.0, &mut x0)?;
     let mut e0 = 0.0;
-    for i in spec.ids() {
-        let xi = spec.game.initial_estimate(i, s.seed);
-        e0 += xi
-            .iter()
-            .zip(&x0)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>();
+    match spec.game.aggregative() {
+        // As the trace measures it: the own strategies only.
+        Some(m) => {
+            let d = s.dim;
+            for i in spec.ids() {
+                let xi = m.initial_strategy(i, s.seed);
+                let star = &x0[i.index() * d..(i.index() + 1) * d];
+                e0 += xi
+                    .iter()
+                    .zip(star)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>();
+            }
+        }
+        None => {
+            for i in spec.ids() {
+                let xi = spec.game.initial_estimate(i, s.seed);
+                e0 += xi
+                    .iter()
+                    .zip(&x0)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>();
+            }
+        }
     }
     let initial_error = e0.sqrt();
 
@@ -393,10 +436,13 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
         h: s.h,
         initial_error,
         bound: None,
-        constrained: spec
-            .game
-            .constraints()
-            .map(|c| constrained_note(c.multipliers())),
+        constrained: match spec.game.aggregative() {
+            Some(m) => Some(aggregative_note(m.multipliers())),
+            None => spec
+                .game
+                .constraints()
+                .map(|c| constrained_note(c.multipliers())),
+        },
     };
     if theory.violations().is_empty() && theory.constrained.is_none() {
         if let Some(rt) = theory.rho_tau() {

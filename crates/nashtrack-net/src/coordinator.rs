@@ -689,7 +689,7 @@ pub async fn run_coordinator(
         fingerprint: fingerprint.clone(),
         keys: keys.clone(),
         run: opts.run,
-        len: spec.game().shape().len(),
+        len: spec.state_len().max(spec.iterate_len()),
         referee: spec
             .coordinator()?
             .with_loss_policy(policy.loss())
