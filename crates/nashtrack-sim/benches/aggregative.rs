@@ -1,0 +1,99 @@
+//! An aggregative game at scale (docs/aggregative.md): the simulator's
+//! ticks per second at N players (d = 1, ring, tau = 1, boxes), its
+//! exact referee included, against the vectorised numpy loop of the
+//! players' iteration alone (`bench/numpy_aggregative.py`, no reference
+//! solve), measured in the same run.
+//!
+//! `cargo bench -p nashtrack-sim --bench aggregative` prints a markdown
+//! table; `NASHTRACK_BENCH_PLAYERS=1000,100000` picks the sizes.
+
+use std::hint::black_box;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use nashtrack_core::settings::GameText;
+use nashtrack_core::Settings;
+use nashtrack_sim::Simulation;
+
+const GAME: &str = include_str!("../../../examples/games/aggregative.toml");
+
+/// The settings of `bench/numpy_aggregative.py`'s loop.
+fn settings(players: usize, shared: bool) -> Settings {
+    let mut text = GAME.replace("players = 1000", &format!("players = {players}"));
+    if shared {
+        text.push_str("[[shared]]\nb = \"N*(1.6 + 0.4*sin(0.02*t))\"\n[[shared.term]]\nplayers = \"all\"\na = [\"1\"]\n");
+    }
+    let mut s = Settings::paper();
+    s.players = players;
+    s.dim = 1;
+    s.q = 5;
+    s.eps = 0.1;
+    s.alpha = 0.3;
+    s.ticks = 1 << 20;
+    s.game = Some(GameText {
+        path: "aggregative.toml".into(),
+        text,
+        inputs: None,
+        files: Vec::new(),
+    });
+    s
+}
+
+/// Median ticks per second of 5 timed runs of about `budget` each.
+fn rate(players: usize, shared: bool, budget: Duration) -> (f64, f64) {
+    let start = Instant::now();
+    let spec = settings(players, shared).validate().expect("valid bench settings");
+    let mut sim = Simulation::new(&spec).expect("sim");
+    let setup = start.elapsed().as_secs_f64();
+    for _ in 0..10 {
+        black_box(sim.step().expect("tick"));
+    }
+    let mut rates = Vec::new();
+    for _ in 0..5 {
+        let start = Instant::now();
+        let mut n = 0u64;
+        while start.elapsed() < budget || n < 3 {
+            black_box(sim.step().expect("tick"));
+            n += 1;
+        }
+        rates.push(n as f64 / start.elapsed().as_secs_f64());
+    }
+    rates.sort_by(f64::total_cmp);
+    (rates[2], setup)
+}
+
+fn numpy(players: usize) -> Option<f64> {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../bench/numpy_aggregative.py");
+    let out = Command::new("python3")
+        .args([script, "--players", &players.to_string()])
+        .env_remove("OPENBLAS_CORETYPE")
+        .env_remove("OPENBLAS_L2_SIZE")
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        eprintln!(
+            "numpy baseline skipped: {}",
+            String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
+        );
+        return None;
+    }
+    String::from_utf8_lossy(&out.stdout).trim().parse().ok()
+}
+
+fn main() {
+    let sizes: Vec<usize> = std::env::var("NASHTRACK_BENCH_PLAYERS")
+        .ok()
+        .map(|v| v.split(',').filter_map(|n| n.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![1_000, 10_000, 100_000]);
+    println!("| N | shared budget | set-up s | nashtrack ticks/s (referee included) | numpy ticks/s (players only) | nashtrack / numpy |");
+    println!("| --- | --- | --- | --- | --- | --- |");
+    for &n in &sizes {
+        let np = numpy(n);
+        for shared in [false, true] {
+            let (r, setup) = rate(n, shared, Duration::from_millis(1000));
+            let ratio = np.map_or("-".into(), |p| format!("{:.2}x", r / p));
+            let npf = np.map_or("-".into(), |p| format!("{p:.1}"));
+            println!("| {n} | {} | {setup:.2} | {r:.1} | {npf} | {ratio} |", if shared { "yes" } else { "no" });
+        }
+    }
+}
