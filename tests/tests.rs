@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 
+mod aggregative;
 mod hostile;
 mod nasty;
 

@@ -42,7 +42,9 @@ fn settings(players: usize, shared: bool) -> Settings {
 /// Median ticks per second of 5 timed runs of about `budget` each.
 fn rate(players: usize, shared: bool, budget: Duration) -> (f64, f64) {
     let start = Instant::now();
-    let spec = settings(players, shared).validate().expect("valid bench settings");
+    let spec = settings(players, shared)
+        .validate()
+        .expect("valid bench settings");
     let mut sim = Simulation::new(&spec).expect("sim");
     let setup = start.elapsed().as_secs_f64();
     for _ in 0..10 {
@@ -63,7 +65,10 @@ fn rate(players: usize, shared: bool, budget: Duration) -> (f64, f64) {
 }
 
 fn numpy(players: usize) -> Option<f64> {
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../bench/numpy_aggregative.py");
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../bench/numpy_aggregative.py"
+    );
     let out = Command::new("python3")
         .args([script, "--players", &players.to_string()])
         .env_remove("OPENBLAS_CORETYPE")
@@ -73,7 +78,10 @@ fn numpy(players: usize) -> Option<f64> {
     if !out.status.success() {
         eprintln!(
             "numpy baseline skipped: {}",
-            String::from_utf8_lossy(&out.stderr).lines().last().unwrap_or("")
+            String::from_utf8_lossy(&out.stderr)
+                .lines()
+                .last()
+                .unwrap_or("")
         );
         return None;
     }
@@ -93,7 +101,10 @@ fn main() {
             let (r, setup) = rate(n, shared, Duration::from_millis(1000));
             let ratio = np.map_or("-".into(), |p| format!("{:.2}x", r / p));
             let npf = np.map_or("-".into(), |p| format!("{p:.1}"));
-            println!("| {n} | {} | {setup:.2} | {r:.1} | {npf} | {ratio} |", if shared { "yes" } else { "no" });
+            println!(
+                "| {n} | {} | {setup:.2} | {r:.1} | {npf} | {ratio} |",
+                if shared { "yes" } else { "no" }
+            );
         }
     }
 }

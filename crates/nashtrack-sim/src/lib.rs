@@ -408,6 +408,8 @@ pub(crate) fn faulty_rows(
 }
 
 #[cfg(test)]
+mod aggregative_tests;
+#[cfg(test)]
 mod constrained_tests;
 #[cfg(test)]
 mod inputs_tests;

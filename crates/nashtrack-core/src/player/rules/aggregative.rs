@@ -74,7 +74,14 @@ impl Tracking {
     /// The tracker over `cost` from the strategy `x0`, with the steps
     /// `alpha` (the trackers' mixing), `eps` (strategy), `sigma` (dual
     /// ascent) and `zeta` (the multipliers' consensus).
-    pub fn new(cost: AggregativeCost, x0: &[f64], alpha: f64, eps: f64, sigma: f64, zeta: f64) -> Self {
+    pub fn new(
+        cost: AggregativeCost,
+        x0: &[f64],
+        alpha: f64,
+        eps: f64,
+        sigma: f64,
+        zeta: f64,
+    ) -> Self {
         let (d, m) = (cost.dim(), cost.multipliers());
         let mut rule = Tracking {
             cost,
@@ -169,7 +176,9 @@ impl CorrectionRule for Tracking {
             for k in 0..m {
                 let row = &self.a[k * d..(k + 1) * d];
                 let g = self.g[k] + self.alpha * mix_g[k] + dot(row, own_next) - dot(row, own);
-                self.next[k] = (self.lambda[k] + self.zeta * mix_l[k] + self.sigma * (g - self.b_share[k])).max(0.0);
+                self.next[k] =
+                    (self.lambda[k] + self.zeta * mix_l[k] + self.sigma * (g - self.b_share[k]))
+                        .max(0.0);
                 self.g[k] = g;
                 finite &= g.is_finite() && self.next[k].is_finite();
             }

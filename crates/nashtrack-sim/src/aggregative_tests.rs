@@ -1,0 +1,118 @@
+//! Aggregative games in the simulator (docs/aggregative.md): the trackers
+//! keep the mean of the strategies exactly (up to rounding), the tail
+//! error settles below 1 % of the initial with and without a budget, and
+//! the budget's tail violation stays below 1 % of it.
+
+use nashtrack_core::{Coordinator, Row, RunFile, RunSpec};
+
+use crate::Simulation;
+
+const GAME: &str = include_str!("../../../examples/games/aggregative.toml");
+const EV: &str = include_str!("../../../examples/games/ev-charging.toml");
+const FLEET: &str = include_str!("../../../examples/games/ev-fleet.csv");
+
+const BUDGET: &str = "[[shared]]\nb = \"N*(1.6 + 0.4*sin(0.02*t))\"\n[[shared.term]]\nplayers = \"all\"\na = [\"1\"]\n";
+
+fn spec_of(text: &str, run: &str) -> RunSpec {
+    RunFile::from_toml(&format!("game = \"g.toml\"\n{run}"))
+        .unwrap()
+        .settings_with(&|name| match name {
+            "g.toml" => Ok(text.to_string()),
+            "ev-fleet.csv" => Ok(FLEET.to_string()),
+            other => Err(format!("no {other}")),
+        })
+        .unwrap()
+        .validate()
+        .unwrap()
+}
+
+fn game(players: usize, budget: bool) -> String {
+    let mut text = GAME.replace("players = 1000", &format!("players = {players}"));
+    if budget {
+        text.push_str(BUDGET);
+    }
+    text
+}
+
+/// Rows, and the largest `|mean_i s_i - mean_i x_i|` over every tick.
+fn run(spec: &RunSpec) -> (Vec<Row>, f64) {
+    let mut sim = Simulation::new(spec).unwrap();
+    let mut rows = Vec::new();
+    let mut drift: f64 = 0.0;
+    let n = spec.settings().players;
+    sim.run(&mut |r: &Row, c: &Coordinator| {
+        let reports = c.reports();
+        let (mut x, mut s) = (0.0, 0.0);
+        for p in reports.chunks_exact(2) {
+            x += p[0];
+            s += p[1];
+        }
+        drift = drift.max((x - s).abs() / n as f64);
+        rows.push(r.clone());
+    })
+    .unwrap();
+    (rows, drift)
+}
+
+fn tail_mean(rows: &[Row]) -> f64 {
+    let tail = &rows[rows.len() / 2..];
+    tail.iter().map(|r| r.tracking_error).sum::<f64>() / tail.len() as f64
+}
+
+#[test]
+fn the_trackers_keep_the_mean_of_the_strategies() {
+    for budget in [false, true] {
+        for predictor in ["dpca", "none", "damped:0.5"] {
+            let spec = spec_of(
+                &game(40, budget),
+                &format!(
+                    "eps = 0.1\nalpha = 0.3\nq = 3\nticks = 100\npredictor = \"{predictor}\"\n"
+                ),
+            );
+            let (_, drift) = run(&spec);
+            assert!(
+                drift < 1e-12,
+                "{predictor}, budget {budget}: drift {drift:e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_tail_error_settles_below_one_percent_with_and_without_a_budget() {
+    for budget in [false, true] {
+        let spec = spec_of(
+            &game(100, budget),
+            "eps = 0.1\nalpha = 0.3\nq = 5\nticks = 600\n",
+        );
+        let (rows, _) = run(&spec);
+        let ratio = tail_mean(&rows) / rows[0].tracking_error;
+        assert!(ratio < 0.01, "budget {budget}: tail / initial = {ratio}");
+        if budget {
+            // b = N (1.6 + 0.4 sin(0.02 t)) >= 1.2 N.
+            let worst = rows[rows.len() / 2..]
+                .iter()
+                .map(|r| r.violation.unwrap())
+                .fold(0.0, f64::max);
+            assert!(worst < 0.01 * 1.2 * 100.0, "violation {worst}");
+        }
+    }
+}
+
+#[test]
+fn the_ev_example_runs_from_its_csv_fleet_within_its_budget() {
+    let spec = spec_of(
+        EV,
+        "eps = 1.0\nalpha = 0.3\nq = 5\ntau = 3\nsigma = 0.45\nzeta = 0.2\nticks = 480\n",
+    );
+    let (rows, drift) = run(&spec);
+    assert!(drift < 1e-12, "{drift:e}");
+    let tail = &rows[240..];
+    let worst = tail
+        .iter()
+        .map(|r| r.violation.unwrap())
+        .fold(0.0, f64::max);
+    // The feeder's budget is at least 2 kW per vehicle: 200 kW.
+    assert!(worst < 0.01 * 200.0, "violation {worst}");
+    assert!(tail_mean(&rows) < 0.1 * rows[0].tracking_error);
+}

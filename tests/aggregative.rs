@@ -1,0 +1,85 @@
+//! Aggregative games over Zenoh equal the simulator bit for bit
+//! (docs/aggregative.md): the EV-charging example of 100 vehicles on
+//! four hosts and as 100 player processes.
+
+use super::*;
+
+const EV: &str = concat!(
+    "--game=",
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../examples/games/ev-charging.toml"
+);
+const STEPS: [&str; 6] = [
+    "--eps=1",
+    "--alpha=0.3",
+    "--q=5",
+    "--tau=3",
+    "--sigma=0.45",
+    "--zeta=0.2",
+];
+
+fn ev_args(ticks: &str) -> Vec<&str> {
+    let mut a = vec![EV, ticks];
+    a.extend(STEPS);
+    a
+}
+
+#[test]
+fn the_ev_example_on_four_hosts_equals_sim_bit_for_bit() {
+    let args = ev_args("--ticks=60");
+    let net = tmp("ev-hosts-net.csv");
+    let local = tmp("ev-hosts-sim.csv");
+    let summary = launch(&args, &net, &["--hosts=4".to_string()]);
+    sim(&args, &local);
+    assert_eq!(
+        std::fs::read_to_string(&net).unwrap(),
+        std::fs::read_to_string(&local).unwrap(),
+        "the trace differs from sim:\n{summary}"
+    );
+    let r = read_trace(&net);
+    assert_eq!(r.k, (0..=60).collect::<Vec<u64>>());
+    assert!(
+        r.tracking[60] < r.tracking[0],
+        "{} {}",
+        r.tracking[60],
+        r.tracking[0]
+    );
+}
+
+/// Peer mode, one process per player, with a budget: the schema's
+/// example at N = 12 (the EV example's 100 processes are measured in
+/// docs/aggregative.md; two tests of 100 processes would crowd CI).
+#[test]
+fn an_aggregative_game_with_a_budget_in_peer_mode_equals_sim() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/games/aggregative.toml"
+    ))
+    .unwrap()
+    .replace("players = 1000", "players = 12")
+        + "[[shared]]\nb = \"N*(1.6 + 0.4*sin(0.02*t))\"\n[[shared.term]]\nplayers = \"all\"\na = [\"1\"]\n";
+    let file = tmp("aggregative-12.toml");
+    std::fs::write(&file, text).unwrap();
+    let game = format!("--game={}", file.display());
+    let args = [
+        game.as_str(),
+        "--eps=0.1",
+        "--alpha=0.3",
+        "--q=5",
+        "--ticks=40",
+    ];
+    let net = tmp("aggregative-peers-net.csv");
+    let local = tmp("aggregative-peers-sim.csv");
+    let summary = launch(&args, &net, &[]);
+    sim(&args, &local);
+    let trace = std::fs::read_to_string(&net).unwrap();
+    assert_eq!(
+        trace,
+        std::fs::read_to_string(&local).unwrap(),
+        "the trace differs from sim:\n{summary}"
+    );
+    assert!(
+        trace.starts_with("k,t,tracking_error,consensus_error,violation\n"),
+        "{trace}"
+    );
+}
