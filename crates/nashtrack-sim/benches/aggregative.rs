@@ -6,6 +6,9 @@
 //!
 //! `cargo bench -p nashtrack-sim --bench aggregative` prints a markdown
 //! table; `NASHTRACK_BENCH_PLAYERS=1000,100000` picks the sizes.
+//! `NASHTRACK_BENCH_SWEEP=600` instead runs that many ticks at N = 10 ..
+//! 100,000 and prints the tail error against N (docs/aggregative.md's
+//! figure: `bench/aggregative_figure.py` draws it from this output).
 
 use std::hint::black_box;
 use std::process::Command;
@@ -88,7 +91,50 @@ fn numpy(players: usize) -> Option<f64> {
     String::from_utf8_lossy(&out.stdout).trim().parse().ok()
 }
 
+/// The tail (second half) tracking error's mean over the initial error,
+/// and the tail's largest violation over the least budget (`1.2 N`).
+fn sweep(ticks: u64) {
+    println!("| N | budget | initial error | tail mean error | tail / initial | tail violation / least b | seconds |");
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    for n in [10usize, 100, 1_000, 10_000, 100_000] {
+        for shared in [false, true] {
+            let start = Instant::now();
+            let mut s = settings(n, shared);
+            s.ticks = ticks;
+            let spec = s.validate().expect("valid");
+            let mut sim = Simulation::new(&spec).expect("sim");
+            let mut rows = Vec::new();
+            sim.run(
+                &mut |r: &nashtrack_core::Row, _: &nashtrack_core::Coordinator| {
+                    rows.push(r.clone())
+                },
+            )
+            .expect("run");
+            let tail = &rows[rows.len() / 2..];
+            let mean = tail.iter().map(|r| r.tracking_error).sum::<f64>() / tail.len() as f64;
+            let viol = tail.iter().filter_map(|r| r.violation).fold(0.0, f64::max);
+            let v = match shared {
+                true => format!("{:.2e}", viol / (1.2 * n as f64)),
+                false => "-".into(),
+            };
+            println!(
+                "| {n} | {} | {:.4e} | {mean:.4e} | {:.4e} | {v} | {:.1} |",
+                if shared { "yes" } else { "no" },
+                rows[0].tracking_error,
+                mean / rows[0].tracking_error,
+                start.elapsed().as_secs_f64()
+            );
+        }
+    }
+}
+
 fn main() {
+    if let Some(ticks) = std::env::var("NASHTRACK_BENCH_SWEEP")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        return sweep(ticks);
+    }
     let sizes: Vec<usize> = std::env::var("NASHTRACK_BENCH_PLAYERS")
         .ok()
         .map(|v| v.split(',').filter_map(|n| n.trim().parse().ok()).collect())
