@@ -504,3 +504,19 @@ def test_a_constrained_game_and_its_violation_column(binary, in_root, tmp_path):
         assert same_bits(df[name].to_numpy(dtype=np.float64), values), name
     assert same_bits(run.violation, columns["violation"])
     assert run.summary == json.loads(summary.read_text())
+
+EV = {"game": "examples/games/ev-charging.toml", "eps": 1, "alpha": 0.3, "q": 5, "tau": 3, "sigma": 0.45, "zeta": 0.2, "ticks": 120}
+
+
+def test_an_aggregative_game_runs_from_python_as_the_binary(binary, in_root, tmp_path):
+    # The EV example reads its fleet from a CSV beside the game file.
+    trace, summary = tmp_path / "trace.csv", tmp_path / "summary.json"
+    cli(binary, "sim", *flags(EV), "--out={}".format(trace), "--summary-json={}".format(summary))
+    run = nashtrack.sim(**EV)
+    columns = read_columns(trace)
+    assert list(columns) == ["k", "t", "tracking_error", "consensus_error", "violation"]
+    df = run.to_pandas()
+    for name, values in columns.items():
+        assert same_bits(df[name].to_numpy(dtype=np.float64), values), name
+    assert run.summary == json.loads(summary.read_text())
+    assert run.tracking_error[-1] < 0.2 * run.tracking_error[0]

@@ -266,28 +266,29 @@ fn build(
         Some(v) if v < 2 * d => None,
         other => other,
     };
+    let compile_one = |f: &RawFormula, what: &str| -> Result<Program, String> {
+        match f {
+            RawFormula::Number(v) if !v.is_nan() => Ok(formula::Expr::Const(*v).compile()),
+            RawFormula::Number(v) => Err(format!("`{what}`: {v} is not a number")),
+            RawFormula::Text(t) => formula::parse(t, &bound_var, &constant)
+                .map(|e| e.compile())
+                .map_err(|e| {
+                    format!(
+                        "`{what}`: {e}{}",
+                        if e.message.contains("unknown variable") {
+                            " (a bound may read t, i, N, the params and the player params, never a strategy)"
+                        } else {
+                            ""
+                        }
+                    )
+                }),
+        }
+    };
     let compile_bounds = |list: &[RawFormula], what: &str| -> Result<Vec<Program>, String> {
         if list.len() != d {
             return Err(format!("`{what}` has {} entries, dim = {d}", list.len()));
         }
-        list.iter()
-            .map(|f| match f {
-                RawFormula::Number(v) if !v.is_nan() => Ok(formula::Expr::Const(*v).compile()),
-                RawFormula::Number(v) => Err(format!("`{what}`: {v} is not a number")),
-                RawFormula::Text(t) => formula::parse(t, &bound_var, &constant)
-                    .map(|e| e.compile())
-                    .map_err(|e| {
-                        format!(
-                            "`{what}`: {e}{}",
-                            if e.message.contains("unknown variable") {
-                                " (a bound may read t, i, N, the params and the player params, never a strategy)"
-                            } else {
-                                ""
-                            }
-                        )
-                    }),
-            })
-            .collect()
+        list.iter().map(|f| compile_one(f, what)).collect()
     };
     let mut box_of = vec![NONE; n];
     let mut boxes = Vec::new();
@@ -308,10 +309,7 @@ fn build(
     let mut shared = Vec::new();
     for (k, sh) in raw.shared.iter().enumerate() {
         let at = |e: String| format!("[[shared]] {k}: {e}");
-        let b = compile_bounds(std::slice::from_ref(&sh.b), "b")
-            .map_err(|e| at(e.replace("has 1 entries, dim", "dim")))?
-            .pop()
-            .expect("one");
+        let b = compile_one(&sh.b, "b").map_err(at)?;
         let mut term_of = vec![NONE; n];
         let mut terms = Vec::new();
         for (j, term) in sh.term.iter().enumerate() {

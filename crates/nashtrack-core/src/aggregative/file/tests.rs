@@ -277,3 +277,61 @@ fn the_pseudo_gradient_is_the_own_partial_through_the_mean() {
         assert!((fd - f[i]).abs() < 1e-7, "player {i}: {fd} vs {}", f[i]);
     }
 }
+
+/// Two-dimensional strategies, coupled coordinates, two cost templates,
+/// player params from formulas, boxes on some players only and two
+/// budgets with per-player rows: the referee still equals the
+/// independent solver.
+#[test]
+fn a_two_dimensional_game_with_two_budgets_equals_the_independent_solver() {
+    let text = r#"players = 40
+dim = 2
+aggregative = true
+[params]
+p = 3.0
+[player_params]
+c = "1 + 0.5*cos(i)"
+w = "0.2 + 0.1*sin(2*i)"
+[init]
+low = 0.0
+high = 1.0
+[[cost]]
+players = "0..20"
+J = "0.5*c*(x_0^2 + x_1^2) + w*x_0*x_1 - x_0*(p - s_0 - 0.3*s_1 + sin(0.2*t)) - x_1*(p - s_1 - 0.2*s_0)"
+[[cost]]
+players = "20..40"
+J = "0.5*(c + 0.5)*(x_0^2 + x_1^2) + 0.1*x_0^4 - x_0*(p - s_0) - x_1*(p + cos(0.1*t) - s_1 - 0.1*s_0)"
+[[local]]
+players = "0..30"
+low = ["0", "-1"]
+high = ["1.5 + 0.2*sin(0.1*t + i)", "2"]
+[[shared]]
+b = "N*(0.9 + 0.2*sin(0.05*t))"
+[[shared.term]]
+players = "all"
+a = ["1", "0"]
+[[shared]]
+b = "N*1.0"
+[[shared.term]]
+players = "0..=9, 30..40"
+a = ["0.5", "1"]
+[[shared.term]]
+players = "10..30"
+a = ["0.2 + 0.01*i", "0.8"]
+"#;
+    let g = parse(text).unwrap();
+    let n = 40;
+    let mut referee = Referee::new(g.model().clone());
+    let mut x = vec![0.0; 2 * n];
+    for t in [0.0, 5.3, 17.0] {
+        let status = referee.solve(t, &mut x).unwrap();
+        assert!(status.residual < 1e-10, "{status:?}");
+        let (want, lambda) = extragradient(&g, t, 8_000);
+        let e = max_diff(&x, &want);
+        assert!(
+            e < 1e-8,
+            "t = {t}: {e:e} (lambda {lambda:?} vs {:?})",
+            referee.multipliers()
+        );
+    }
+}
