@@ -98,6 +98,39 @@ pub enum Hostile {
     },
 }
 
+/// One line for a message: what it is, to whom, and the values that make
+/// it hostile (a vector by its length and its first non-finite entry, not
+/// dumped whole).
+impl std::fmt::Display for Hostile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let vector = |x: &[f64]| match x.iter().position(|v| !v.is_finite()) {
+            Some(i) => format!("{} entries, entry {i} = {}", x.len(), x[i]),
+            None => format!("{} entries, all finite", x.len()),
+        };
+        match self {
+            Hostile::Tick { to, k, t } => write!(f, "a tick to {to}: k = {k}, t = {t:e}"),
+            Hostile::Iterate { to, from, k, s, x } => write!(
+                f,
+                "an iterate to {to} from {from}: k = {k}, s = {s}, {}",
+                vector(x)
+            ),
+            Hostile::Rejoin { to, k, x } => {
+                write!(f, "a rejoin to {to}: k = {k}, {}", vector(x))
+            }
+            Hostile::Stop { to, k } => write!(f, "a stop to {to}: k = {k}"),
+            Hostile::Report { from, k, x } => write!(
+                f,
+                "a report to the coordinator from {from}: k = {k}, {}",
+                vector(x)
+            ),
+            Hostile::Diverged { from, k, s } => write!(
+                f,
+                "a divergence notice to the coordinator from {from}: k = {k}, s = {s}"
+            ),
+        }
+    }
+}
+
 impl Hostile {
     /// The player it is aimed at (`None`: the coordinator).
     pub fn target(&self) -> Option<PlayerId> {
@@ -157,7 +190,12 @@ impl AdversaryStats {
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct RunFacts {
     pub players: usize,
+    /// Entries of an estimate (`N d`): reports and rejoins.
     pub len: usize,
+    /// Entries of an iterate: the estimate, and in a game with shared
+    /// constraints two more per constraint (`[x, lambda, z]`;
+    /// [`Player::iterate_len`]).
+    pub iterate_len: usize,
     /// Steps per tick (prediction rounds plus correction steps).
     pub tau: u32,
     pub ticks: u64,
@@ -253,10 +291,19 @@ impl AdversaryLink {
         }
     }
 
+    /// A well-formed estimate (reports, rejoins).
     fn honest_vector(&mut self, facts: &RunFacts) -> Vec<f64> {
-        (0..facts.len)
-            .map(|_| self.rng.uniform(-10.0, 10.0))
-            .collect()
+        self.honest_of(facts.len)
+    }
+
+    /// A well-formed iterate: as long as an honest one, which in a game
+    /// with shared constraints is longer than an estimate.
+    fn honest_iterate(&mut self, facts: &RunFacts) -> Vec<f64> {
+        self.honest_of(facts.iterate_len)
+    }
+
+    fn honest_of(&mut self, len: usize) -> Vec<f64> {
+        (0..len).map(|_| self.rng.uniform(-10.0, 10.0)).collect()
     }
 
     fn unknown_sender(&mut self, facts: &RunFacts) -> PlayerId {
@@ -264,24 +311,34 @@ impl AdversaryLink {
         PlayerId((n + self.below(u32::MAX as u64 - n)) as u32)
     }
 
-    /// A vector that is wrong in length or holds a non-finite entry.
+    /// An estimate (a rejoin's) that is wrong in length or holds a
+    /// non-finite entry.
     fn bad_vector(&mut self, facts: &RunFacts) -> Vec<f64> {
         self.bad_vector_for(facts, facts.len)
     }
 
-    /// A vector whose length is not `want` or, when `want` is the full
-    /// length, one with a non-finite entry. A report on a tick that
-    /// `--report-every` leaves out is empty: only a longer one is bad.
+    /// An iterate that is wrong in length or holds a non-finite entry: the
+    /// length refused is the iterate's, `[x, lambda, z]` in a game with
+    /// shared constraints, not the estimate's (a vector of the estimate's
+    /// length is then wrong too, and may be drawn).
+    fn bad_iterate(&mut self, facts: &RunFacts) -> Vec<f64> {
+        self.bad_vector_for(facts, facts.iterate_len)
+    }
+
+    /// A vector whose length is not `want` or, when `want` is not zero,
+    /// one of length `want` with a non-finite entry. A report on a tick
+    /// that `--report-every` leaves out is empty: only a longer one is bad.
     fn bad_vector_for(&mut self, facts: &RunFacts, want: usize) -> Vec<f64> {
+        let longest = facts.len.max(facts.iterate_len);
         if want == 0 || self.below(2) == 0 {
-            let mut len = self.below(2 * facts.len as u64 + 3) as usize;
+            let mut len = self.below(2 * longest as u64 + 3) as usize;
             if len == want {
                 len += 1;
             }
             vec![1.0; len]
         } else {
-            let mut x = self.honest_vector(facts);
-            let at = self.below(facts.len as u64) as usize;
+            let mut x = self.honest_of(want);
+            let at = self.below(want as u64) as usize;
             x[at] = [f64::NAN, f64::INFINITY, f64::NEG_INFINITY][self.below(3) as usize];
             x
         }
@@ -344,7 +401,7 @@ impl AdversaryLink {
                     from,
                     k: now.max(1),
                     s: 0,
-                    x: self.honest_vector(facts),
+                    x: self.honest_iterate(facts),
                 }
             }
             1 => Hostile::Iterate {
@@ -352,7 +409,7 @@ impl AdversaryLink {
                 from: neighbour,
                 k: now.max(1),
                 s: 0,
-                x: self.bad_vector(facts),
+                x: self.bad_iterate(facts),
             },
             2 => {
                 // Stale: any tick before the one the receiver is at.
@@ -371,7 +428,7 @@ impl AdversaryLink {
             }
             4 => {
                 let s = self.bad_step(facts);
-                let x = self.honest_vector(facts);
+                let x = self.honest_iterate(facts);
                 Hostile::Iterate {
                     to,
                     from: neighbour,
@@ -410,7 +467,7 @@ impl AdversaryLink {
     /// for the variants whose `k` alone is wrong.
     fn neighbour_iterate(&mut self, facts: &RunFacts, at: &Target, k: u64) -> Hostile {
         let s = self.below(facts.tau as u64) as u32;
-        let x = self.honest_vector(facts);
+        let x = self.honest_iterate(facts);
         Hostile::Iterate {
             to: at.to,
             from: at.neighbour,

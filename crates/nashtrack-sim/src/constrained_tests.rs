@@ -230,3 +230,51 @@ fn a_lost_player_does_not_pin_the_others_multipliers() {
         "the live players' multipliers sit on the lost one's ({lost})"
     );
 }
+
+/// A constrained game's iterates are longer than its estimates (`[x,
+/// lambda, z]`): the adversary's wrong-length iterates are wrong for that
+/// length, its well-formed ones have it, and every hostile input is refused
+/// with the rows unchanged. Before, a "wrong-length" iterate could be
+/// drawn with exactly the iterate's length, and the player rightly took it
+/// (issue 38: `sim --game constrained.toml --ticks 100 --q 1 --tau 3
+/// --adversary 3` ended "a state machine accepted a hostile input").
+#[test]
+fn an_adversary_against_a_constrained_game_is_refused_and_changes_no_row() {
+    for (name, text, run, seeds) in [
+        (
+            EXAMPLES[0].0,
+            EXAMPLES[0].1,
+            "ticks = 100\nq = 1\ntau = 3\n",
+            0..6,
+        ),
+        // Local sets only: iterates are as long as estimates.
+        (
+            EXAMPLES[1].0,
+            EXAMPLES[1].1,
+            "ticks = 40\nq = 1\ntau = 2\n",
+            0..2,
+        ),
+    ] {
+        let spec = spec_of(name, text, run);
+        let honest = crate::run_rows(&spec).unwrap();
+        for seed in seeds {
+            let mut sim = Simulation::new(&spec).unwrap().with_adversary(3.0, seed);
+            let mut rows = Vec::new();
+            sim.run(&mut |r: &Row, _: &Coordinator| rows.push(r.clone()))
+                .unwrap_or_else(|e| panic!("{name}, seed {seed}: {e}"));
+            assert_eq!(
+                crate::row_bits(&rows),
+                crate::row_bits(&honest),
+                "{name}, seed {seed}"
+            );
+            let stats = sim.adversary_stats().unwrap();
+            assert_eq!(stats.refused_total(), stats.sent, "{name}, seed {seed}");
+            for reason in ["wrong dimension", "non-finite"] {
+                assert!(
+                    stats.refused.get(reason).copied().unwrap_or(0) > 0,
+                    "{name}, seed {seed}: no {reason}: {stats:?}"
+                );
+            }
+        }
+    }
+}

@@ -125,7 +125,7 @@ impl Simulation {
             }
             match input.apply(&mut self.players, &mut self.coordinator) {
                 Err(r) => adv.record(&r),
-                Ok(()) => return Err(SimError::AdversaryAccepted(format!("{input:?}"))),
+                Ok(()) => return Err(SimError::AdversaryAccepted(input.to_string())),
             }
         }
         Ok(())

@@ -167,6 +167,7 @@ impl Simulation {
             facts: RunFacts {
                 players: spec.settings().players,
                 len: spec.game().shape().len(),
+                iterate_len: spec.iterate_len(),
                 tau: spec.steps_per_tick(),
                 ticks: spec.settings().ticks,
                 h: spec.settings().h,
