@@ -150,12 +150,14 @@ mod tests {
     /// The key is part of the protocol (processes of one run compare it):
     /// a refactor of the settings' declaration must not change it. A new
     /// setting does (`report_every` added the last two bytes, `9afc`, and
-    /// changed the digest).
+    /// changed the digest), and so does a changed default: `sigma` and
+    /// `zeta` unset (derived, issue 38) turned their `2066` and `2066` into
+    /// `2325` and `2325`.
     #[test]
     fn the_paper_settings_keep_their_key() {
         assert_eq!(
             Fingerprint::of(&Settings::paper()).key(),
-            "a4d4c69853916eec-424423255b0b9430a01526dd695b10c409f820669afc206620666a869cafda39232595e3c89b0556c68e9afcb9789afc"
+            "ae82f0b80eac4b30-424423255b0b9430a01526dd695b10c409f820669afc232523256a869cafda39232595e3c89b0556c68e9afcb9789afc"
         );
         assert_eq!(
             fields().collect::<Vec<_>>(),

@@ -77,6 +77,17 @@ macro_rules! field {
     };
 }
 
+/// An optional field: unset in a run file or on the command line, it is
+/// `None` (derived where it is used).
+macro_rules! optional {
+    ($($p:ident).+) => {
+        Access::new(|s| s.$($p).+, |s, v| {
+            s.$($p).+ = Some(*v);
+            Ok(())
+        })
+    };
+}
+
 /// `game` and `inputs` are files: [`RunFile::settings_with`] reads them.
 fn read_by_settings_with<T>(_: &mut Settings, _: &T) -> Result<(), ConfigError> {
     Ok(())
@@ -250,10 +261,10 @@ run_file! {
     Setting h: f64 [allow_negative_numbers = true] = field!(h);
     /// Correction steps per tick.
     Setting tau: u32 [] = field!(tau);
-    /// Dual step sigma of the shared constraints' multipliers (constrained games).
-    Setting sigma: f64 [allow_negative_numbers = true] = field!(sigma);
-    /// Consensus step zeta of the multipliers' auxiliary variables (constrained games).
-    Setting zeta: f64 [allow_negative_numbers = true] = field!(zeta);
+    /// Dual step sigma of the shared constraints' multipliers (constrained games; default: each player's own, derived from eps, the graph and its cost, docs/constraints.md).
+    Setting sigma: f64 [allow_negative_numbers = true] = optional!(sigma);
+    /// Consensus step zeta of the multipliers' auxiliary variables (constrained games; default: 0.5 / lambda_N of the graph).
+    Setting zeta: f64 [allow_negative_numbers = true] = optional!(zeta);
     /// Number of ticks after tick 0.
     Setting ticks: u64 [] = field!(ticks);
     /// Seed of the initial estimates and of random games.
@@ -451,6 +462,8 @@ mod tests {
         s.eps = 0.1 + 0.2;
         s.h = 1.0 / 3.0;
         s.tau = 7;
+        s.sigma = Some(0.1 + 0.2);
+        s.zeta = Some(1.0 / 7.0);
         s.seed = i64::MAX as u64;
         s
     }

@@ -2,6 +2,8 @@
 
 use std::sync::Arc;
 
+use crate::constraints::dual::{own_curvature, DualSteps};
+use crate::constraints::OwnConstraints;
 use crate::coordinator::{Coordinator, CoordinatorError};
 use crate::game::Game;
 use crate::games::{self, ScenarioKind};
@@ -39,10 +41,13 @@ pub struct Settings {
     /// Correction steps per tick `tau`.
     pub tau: u32,
     /// The dual step `sigma` of the shared constraints' multipliers
-    /// (constrained games; docs/constraints.md).
-    pub sigma: f64,
+    /// (constrained games; docs/constraints.md). `None`: each player
+    /// derives its own from `eps`, the graph and its own cost and rows
+    /// ([`DualSteps::derived`]).
+    pub sigma: Option<f64>,
     /// The consensus step `zeta` of the multipliers' auxiliary variables.
-    pub zeta: f64,
+    /// `None`: derived from the graph ([`DualSteps::derived`]).
+    pub zeta: Option<f64>,
     /// Ticks after tick 0.
     pub ticks: u64,
     /// Seed of the initial estimates (and of random games).
@@ -70,8 +75,8 @@ impl Settings {
             eps: 0.01,
             h: 0.1,
             tau: 1,
-            sigma: DEFAULT_SIGMA,
-            zeta: DEFAULT_ZETA,
+            sigma: None,
+            zeta: None,
             ticks: 3000,
             seed: 0,
             policy: RunPolicy::default(),
@@ -105,8 +110,12 @@ impl Settings {
                 got: shown(self.h),
             });
         }
-        positive("sigma", self.sigma)?;
-        positive("zeta", self.zeta)?;
+        if let Some(sigma) = self.sigma {
+            positive("sigma", sigma)?;
+        }
+        if let Some(zeta) = self.zeta {
+            positive("zeta", zeta)?;
+        }
         self.policy.validate()?;
         let int = |field: &'static str, v: u64, (lo, hi): (u64, u64)| {
             if (lo..=hi).contains(&v) {
@@ -253,7 +262,13 @@ impl Settings {
                 "{file}: {e} (within the run's horizon of {horizon:e} s)"
             ))
         })?;
-        if self.predictor.rounds() > 0 {
+        // By kind, not by rounds: newton:0 and taylor:0 exchange nothing
+        // but model an unconstrained equilibrium's velocity all the same.
+        if matches!(
+            self.predictor,
+            PredictorKind::Newton { .. } | PredictorKind::Taylor { .. }
+        ) || self.predictor.rounds() > 0
+        {
             return Err(ConfigError::Range {
                 field: "predictor",
                 allowed: "dpca, none or damped for a constrained game (the model-based newton and taylor track an unconstrained equilibrium's velocity; docs/constraints.md)",
@@ -262,18 +277,19 @@ impl Settings {
         }
         if c.multipliers() > 0 {
             let (_, lambda_n) = graph.spectrum();
-            if self.zeta * lambda_n >= 1.0 {
+            // Derived steps are inside these bounds by construction.
+            if let Some(zeta) = self.zeta.filter(|z| z * lambda_n >= 1.0) {
                 return Err(ConfigError::Range {
                     field: "zeta",
                     allowed: "below 1 / lambda_N of the graph's Laplacian for a game with shared constraints",
-                    got: format!("{} (lambda_N = {lambda_n:.4})", self.zeta),
+                    got: format!("{zeta} (lambda_N = {lambda_n:.4})"),
                 });
             }
-            if self.sigma * lambda_n >= 2.0 {
+            if let Some(sigma) = self.sigma.filter(|s| s * lambda_n >= 2.0) {
                 return Err(ConfigError::Range {
                     field: "sigma",
                     allowed: "below 2 / lambda_N of the graph's Laplacian for a game with shared constraints",
-                    got: format!("{} (lambda_N = {lambda_n:.4})", self.sigma),
+                    got: format!("{sigma} (lambda_N = {lambda_n:.4})"),
                 });
             }
         }
@@ -327,11 +343,6 @@ pub enum InputsText {
 /// are published while the run goes (docs/inputs.md), not read from a
 /// recording.
 pub const LIVE: &str = "live";
-
-/// The default dual step `sigma` (docs/constraints.md).
-pub const DEFAULT_SIGMA: f64 = 0.1;
-/// The default auxiliary consensus step `zeta`.
-pub const DEFAULT_ZETA: f64 = 0.1;
 
 /// The shortest sampling period `h`, in seconds (a `Duration`'s resolution).
 pub const MIN_H: f64 = 1e-9;
@@ -541,8 +552,38 @@ impl RunSpec {
         .reporting_every(s.policy.report_every)
         .sampled_every(s.h);
         match game.constraints() {
-            Some(c) => player.constrained(c.own(i), s.sigma, s.zeta),
+            Some(c) => {
+                let own = c.own(i);
+                let steps = self.dual_steps(game, i, &own);
+                player.constrained(own, steps.sigma, steps.zeta)
+            }
             None => player,
+        }
+    }
+
+    /// Player `i`'s dual steps: the settings' where given, else derived
+    /// from `eps`, the graph's `lambda_N`, and its own cost's curvature and
+    /// rows at `t = 0` and its initial estimate ([`DualSteps::derived`];
+    /// its own data only, so a player process finds the same).
+    pub fn dual_steps(&self, game: &Arc<dyn Game>, i: PlayerId, own: &OwnConstraints) -> DualSteps {
+        let s = &self.settings;
+        let (_, lambda_n) = self.graph.spectrum();
+        let derived = || {
+            let shape = game.shape();
+            let mu = own_curvature(
+                game.cost(i).as_ref(),
+                shape.block(i),
+                0.0,
+                &game.initial_estimate(i, s.seed),
+            );
+            let at = own.at(0.0, &mut Vec::new());
+            DualSteps::derived(s.eps, lambda_n, mu, &at.a, shape.dim)
+        };
+        match (s.sigma, s.zeta) {
+            (Some(sigma), Some(zeta)) => DualSteps { sigma, zeta },
+            (Some(sigma), None) => DualSteps { sigma, ..derived() },
+            (None, Some(zeta)) => DualSteps { zeta, ..derived() },
+            (None, None) => derived(),
         }
     }
 

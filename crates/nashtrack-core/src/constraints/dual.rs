@@ -22,6 +22,99 @@
 //! `R_+` at the common multiplier: the KKT conditions of the variational
 //! equilibrium. Convergence of this variant is measured, not proven.
 
+use crate::game::PlayerCost;
+
+/// The dual steps a player uses when the settings give none: its own
+/// `sigma_i` and the common `zeta` (docs/constraints.md, "Dual steps").
+///
+/// The primal step and the dual step of one player, with its own block's
+/// curvature `mu` (the smallest eigenvalue of the symmetric part of its
+/// rows of the Jacobian, `d grad_i J_i / dx_i`) and the spectral norm
+/// `|a|` of its rows `A_i` (`m x d`), form per correction step the linear map
+/// `[[1 - eps mu, -eps |a|], [sigma |a| (1 - 2 eps mu), 1 - 2 sigma eps |a|^2]]`
+/// along the worst direction. Its eigenvalues are real exactly when its
+/// discriminant `eps^2 (mu^2 - 4 s / eps + 4 s mu + 4 s^2)`, `s = sigma
+/// |a|^2`, is not negative, which `sigma <= eps mu^2 / (4 |a|^2)` ensures
+/// (then `4 s / eps <= mu^2`). Complex eigenvalues make the multipliers and the strategies
+/// rotate about the equilibrium tick after tick, and a predictor that
+/// extrapolates the strategies' motion (DPCA's `x_k + (x_k - x_{k-q})/q`)
+/// then pushes that rotation outwards: on the static two-player budget
+/// game `sigma = 0.1` with `eps = 0.1` cycled for ever, which is why the
+/// step is derived from the game's own scale rather than fixed. The
+/// result is capped at `0.9` of the bound the settings refuse (`sigma
+/// lambda_N < 2`), and `zeta` is half of its bound (`zeta lambda_N < 1`):
+/// inside both, the multipliers' consensus is stable for every Laplacian
+/// eigenvalue. A player without a term in any shared constraint (`|a| =
+/// 0`), or whose own block has no positive curvature there, takes the cap.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DualSteps {
+    /// The dual step `sigma_i`.
+    pub sigma: f64,
+    /// The auxiliaries' consensus step `zeta`.
+    pub zeta: f64,
+}
+
+impl DualSteps {
+    /// Derived from the primal step `eps`, the Laplacian's largest
+    /// eigenvalue `lambda_n`, the player's own curvature `mu` and its rows
+    /// `a` (`m` rows of `d`, row-major).
+    pub fn derived(eps: f64, lambda_n: f64, mu: f64, a: &[f64], d: usize) -> DualSteps {
+        let cap = 0.9 * 2.0 / lambda_n;
+        // |A_i|^2, the largest eigenvalue of A_i^T A_i (d x d): with
+        // several rows it is more than any one row's (with d = 1, their sum).
+        let m = a.len() / d.max(1);
+        let ata = nalgebra::DMatrix::from_fn(d, d, |r, c| {
+            (0..m).map(|k| a[k * d + r] * a[k * d + c]).sum::<f64>()
+        });
+        let norm2 = match ata.iter().all(|v| v.is_finite()) {
+            true => ata
+                .symmetric_eigenvalues()
+                .iter()
+                .copied()
+                .fold(0.0, f64::max),
+            false => f64::INFINITY,
+        };
+        let real = eps * mu * mu / (4.0 * norm2);
+        // No rows or no curvature: nothing to scale by. A bound that
+        // underflows (rows of 1e200) is kept positive, not zero.
+        let sigma = match mu.is_finite() && mu > 0.0 && norm2 > 0.0 && !real.is_nan() {
+            true => real.clamp(f64::MIN_POSITIVE, cap),
+            false => cap,
+        };
+        DualSteps {
+            sigma,
+            zeta: 0.5 / lambda_n,
+        }
+    }
+}
+
+/// The curvature of player `i`'s own cost at `(t, x)`: the smallest
+/// eigenvalue of the symmetric part of its own block of the Jacobian,
+/// `d grad_i J_i / dx_i` (`d x d`), from its own rows of the Jacobian
+/// ([`PlayerCost::jacobian_row`]; `x` has `N d` entries). Not finite or not
+/// positive where the cost is not strongly convex in the own block there.
+pub fn own_curvature(
+    cost: &dyn PlayerCost,
+    block: std::ops::Range<usize>,
+    t: f64,
+    x: &[f64],
+) -> f64 {
+    let n = x.len();
+    let d = block.len();
+    let mut rows = vec![0.0; d * n];
+    cost.jacobian_row(t, x, &mut rows);
+    let own = nalgebra::DMatrix::from_fn(d, d, |r, c| {
+        0.5 * (rows[r * n + block.start + c] + rows[c * n + block.start + r])
+    });
+    if !own.iter().all(|v| v.is_finite()) {
+        return f64::NAN;
+    }
+    own.symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// The per-step dual update's state of one player.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Dual {
@@ -135,6 +228,88 @@ impl Dual {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    /// The per-step map of one scalar player's strategy and multiplier
+    /// (curvature `mu`, row `a`) has real eigenvalues: its discriminant,
+    /// divided by `eps^2` so that it is of order one at every scale.
+    /// With `s = sigma a^2`, `tr^2 - 4 det = eps^2 (mu^2 - 4 s / eps + 4 s
+    /// mu + 4 s^2)` for `[[1 - eps mu, -eps a], [sigma a (1 - 2 eps mu), 1 -
+    /// 2 sigma eps a^2]]`.
+    fn discriminant_over_eps2(eps: f64, mu: f64, a: f64, sigma: f64) -> f64 {
+        let s = sigma * a * a;
+        mu * mu - 4.0 * s / eps + 4.0 * s * mu + 4.0 * s * s
+    }
+
+    proptest! {
+        /// Over the whole range of scales: the derived steps are finite,
+        /// positive and inside the consensus bounds the settings refuse
+        /// beyond; below the cap the per-step map's eigenvalues are real
+        /// (the strategies and multipliers do not rotate); and the step
+        /// scales as `1 / |a|^2` (a row ten times larger, a step a hundred
+        /// times smaller), so the game's units do not matter.
+        #[test]
+        fn derived_dual_steps_are_bounded_real_and_scale_with_the_rows(
+            eps_exp in -6.0f64..0.0,
+            mu_exp in -3.0f64..3.0,
+            a_exp in -300.0f64..300.0,
+            lambda_n in 0.1f64..1e4,
+            d in 1usize..4,
+            m in 1usize..4,
+            mix in proptest::collection::vec(-1.0f64..1.0, 9),
+        ) {
+            let eps = 10f64.powf(eps_exp);
+            let mu = 10f64.powf(mu_exp);
+            let scale = 10f64.powf(a_exp);
+            let a: Vec<f64> = (0..m * d).map(|k| scale * mix[k % mix.len()]).collect();
+            let steps = DualSteps::derived(eps, lambda_n, mu, &a, d);
+            let cap = 0.9 * 2.0 / lambda_n;
+            prop_assert!(steps.sigma.is_finite() && steps.sigma > 0.0 && steps.sigma <= cap, "{steps:?}");
+            prop_assert_eq!(steps.zeta, 0.5 / lambda_n);
+            prop_assert!(steps.zeta * lambda_n < 1.0 && steps.sigma * lambda_n < 2.0);
+            if a.iter().all(|v| *v == 0.0) {
+                prop_assert_eq!(steps.sigma, cap);
+            }
+            // Real eigenvalues along the worst direction (a scalar row of
+            // the spectral norm), for a primal step inside its range.
+            let norm = {
+                let ata = nalgebra::DMatrix::from_fn(d, d, |r, c| (0..m).map(|k| a[k * d + r] * a[k * d + c]).sum::<f64>());
+                ata.symmetric_eigenvalues().iter().copied().fold(0.0, f64::max).sqrt()
+            };
+            if eps * mu < 1.0 && steps.sigma < cap && steps.sigma > f64::MIN_POSITIVE && norm.is_finite() && norm > 0.0 {
+                prop_assert!(discriminant_over_eps2(eps, mu, norm, steps.sigma) >= -1e-9 * mu * mu);
+                // Ten times the rows, a hundredth of the step (while below
+                // the cap and above underflow).
+                let big: Vec<f64> = a.iter().map(|v| 10.0 * v).collect();
+                let after = DualSteps::derived(eps, lambda_n, mu, &big, d).sigma;
+                if after > 1e-290 {
+                    prop_assert!((after * 100.0 / steps.sigma - 1.0).abs() < 1e-9, "{after:e} {steps:?}");
+                }
+            }
+        }
+    }
+
+    /// The budget game: `J_i = (x_i - 1)^2 / 2`, `x_0 + x_1 <= 0.8`
+    /// on one edge (`lambda_N = 2`), `eps = 0.1`: `sigma = 0.1 * 1 / 4`, a
+    /// quarter of the old fixed default, and `zeta = 0.25`.
+    #[test]
+    fn the_budget_game_gets_a_quarter_of_eps() {
+        let steps = DualSteps::derived(0.1, 2.0, 1.0, &[1.0], 1);
+        assert_eq!(
+            steps,
+            DualSteps {
+                sigma: 0.025,
+                zeta: 0.25
+            }
+        );
+        // Two rows on one coordinate: |A_i|^2 is their sum of squares.
+        let steps = DualSteps::derived(0.1, 2.0, 1.0, &[1.0, 1.0], 1);
+        assert_eq!(steps.sigma, 0.0125);
+        // Not convex in the own block, or no row: the cap.
+        assert_eq!(DualSteps::derived(0.1, 2.0, -1.0, &[1.0], 1).sigma, 0.9);
+        assert_eq!(DualSteps::derived(0.1, 2.0, f64::NAN, &[1.0], 1).sigma, 0.9);
+        assert_eq!(DualSteps::derived(0.1, 2.0, 1.0, &[0.0, 0.0], 2).sigma, 0.9);
+    }
 
     /// Two scalar players, `J_i = 0.5 (x_i - 2)^2`, sharing `x_0 + x_1 <= 2`,
     /// on one edge, with full information of each other's strategy (the
