@@ -194,12 +194,15 @@ impl KktSolver {
                             g[col] = 0.5 * (sq - r * r);
                             ball[col] = Some(p);
                         }
-                        LocalSet::Halfspace { a, b } => {
-                            let mut v = -b.eval(t, stack);
-                            for (k, f) in a.iter().enumerate() {
-                                let ak = f.eval(t, stack);
+                        half @ LocalSet::Halfspace { .. } => {
+                            // With its unit normal (`LocalSet::at`).
+                            let crate::constraints::SetAt::Half { a, b } = half.at(t, stack) else {
+                                unreachable!("a halfspace is a halfspace")
+                            };
+                            let mut v = -b;
+                            for (k, ak) in a.iter().enumerate() {
                                 v += ak * own[k];
-                                grad[(p * d + k, col)] = ak;
+                                grad[(p * d + k, col)] = *ak;
                             }
                             g[col] = v;
                         }
@@ -590,6 +593,45 @@ mod tests {
             a.solve(t, &mut xa).unwrap();
             b.solve(t, &mut xb).unwrap();
             assert!((xa[0] - xb[0]).abs() < 1e-12 && (xa[1] - xb[1]).abs() < 1e-12);
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Issue 38: a halfspace is the same set at every scale of its
+        /// normal. With `a = s (cos th, sin th)` and `b = s beta`, the
+        /// referee's `x*` is the same for `s` from 1e-300 to 1e300 (the
+        /// unit normal's), inside the set to 1e-9, and on its face (the
+        /// unconstrained optimum lies outside). Before, a normal of about
+        /// 3e-13 gave the unconstrained equilibrium 3.12 outside the set,
+        /// and 1e-200 an infinite violation.
+        #[test]
+        fn a_halfspace_is_the_same_set_at_every_scale_of_its_normal(
+            exp in -300.0f64..300.0,
+            th in 0.0f64..std::f64::consts::FRAC_PI_2,
+            beta in -1.0f64..1.0,
+        ) {
+            let s = 10f64.powf(exp);
+            let (c, n) = (th.cos(), th.sin());
+            let game = |s: f64| {
+                let text = format!(
+                    "players = 2\ndim = 2\n[[cost]]\nplayer = 0\nJ = \"0.5*((x0_0 - 3)^2 + (x0_1 - 3)^2) + 0.1*(x0_0*x1_0 + x0_1*x1_1)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*((x1_0 - 1)^2 + (x1_1 + 1)^2)\"\n[[local]]\nplayer = 0\na = [\"{:e}\", \"{:e}\"]\nb = \"{:e}\"\n",
+                    s * c, s * n, s * beta
+                );
+                Arc::new(FileGame::parse("g.toml", &text).unwrap())
+            };
+            let mut unit = crate::solver::NashSolver::new(game(1.0)).unwrap();
+            let mut scaled = crate::solver::NashSolver::new(game(s)).unwrap();
+            let (mut xu, mut xs) = (vec![0.0; 4], vec![0.0; 4]);
+            unit.solve(0.0, &mut xu).unwrap();
+            scaled.solve(0.0, &mut xs).unwrap();
+            for (u, v) in xu.iter().zip(&xs) {
+                proptest::prop_assert!((u - v).abs() <= 1e-9, "{xu:?} {xs:?}");
+            }
+            // On the face: c x_0 + n x_1 = beta.
+            let face = c * xs[0] + n * xs[1] - beta;
+            proptest::prop_assert!(face.abs() <= 1e-9, "{face:e} {xs:?}");
         }
     }
 }

@@ -145,7 +145,15 @@ fn watchers_are_shown_each_players_sets_in_the_plane() {
         }
     );
     assert!(matches!(sets[1], PlaneSet::Ball { player: 2, r, .. } if r == 1.0));
-    assert!(matches!(sets[2], PlaneSet::Half { player: 3, a, .. } if a == [1.0, 1.0]));
+    // `a = [1, 1]`, `b = 1 + 0.5 sin(0.2 t)`, shown with its unit normal.
+    let half = std::f64::consts::FRAC_1_SQRT_2;
+    assert!(
+        matches!(sets[2], PlaneSet::Half { player: 3, a, b } if (a[0] - half).abs() < 1e-15
+            && (a[1] - half).abs() < 1e-15
+            && (b - (1.0 + 0.5 * (0.2 * t).sin()) * half).abs() < 1e-15),
+        "{:?}",
+        sets[2]
+    );
 }
 
 #[test]

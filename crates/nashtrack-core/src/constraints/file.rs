@@ -380,6 +380,12 @@ fn check_one(set: &LocalSet, t: f64, stack: &mut Vec<f64>) -> Result<(), String>
             if !b.is_finite() {
                 return Err(format!("b: {b} is not finite at t = {t}"));
             }
+            if super::project::unit_halfspace(&vals, b).is_none() {
+                let big = vals.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                return Err(format!(
+                    "a: a normal this small (largest entry {big:e}) puts b / |a| beyond the f64 range (b = {b:e}) at t = {t}: scale a and b together"
+                ));
+            }
         }
     }
     Ok(())
@@ -419,6 +425,10 @@ mod tests {
             (
                 "[[local]]\nplayer = 0\na = [\"0\", \"0\"]\nb = \"1\"\n",
                 "g.toml: player 0: [[local]] 0: a: must not be zero",
+            ),
+            (
+                "[[local]]\nplayer = 0\na = [\"1e-300\", \"0\"]\nb = \"1e10\"\n",
+                "g.toml: player 0: [[local]] 0: a: a normal this small (largest entry 1e-300) puts b / |a| beyond the f64 range (b = 1e10) at t = 0",
             ),
             (
                 "[[local]]\nplayer = 0\nlow = [\"0\"]\n",

@@ -109,10 +109,19 @@ impl LocalSet {
                 c: centre.iter().map(&mut ev).collect(),
                 r: ev(radius),
             },
-            LocalSet::Halfspace { a, b } => SetAt::Half {
-                a: a.iter().map(&mut ev).collect(),
-                b: ev(b),
-            },
+            // A unit normal: the projection, the distance and the
+            // referee's `a . x - b` are then of the strategies' scale,
+            // whatever the normal's (a normal of 3e-13 made the referee's
+            // `a . x - b` vanish below its tolerance). A halfspace refused
+            // when the game was read (zero or non-finite) stays as
+            // written.
+            LocalSet::Halfspace { a, b } => {
+                let (a, b): (Vec<f64>, f64) = (a.iter().map(&mut ev).collect(), ev(b));
+                match project::unit_halfspace(&a, b) {
+                    Some((a, b)) => SetAt::Half { a, b },
+                    None => SetAt::Half { a, b },
+                }
+            }
         }
     }
 }

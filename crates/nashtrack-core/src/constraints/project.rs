@@ -39,6 +39,23 @@ pub enum SetAt {
     },
 }
 
+/// The halfspace `a . x <= b` with a unit normal: `(a / |a|, b / |a|)`,
+/// the same set at every scale of `a`. `|a|` is taken after dividing by
+/// the largest `|a_k|`, so that a normal of 1e-200 or 1e200 neither
+/// underflows nor overflows. `None` for a zero or non-finite normal, or an
+/// offset `b / |a|` beyond the f64 range (a normal of 1e-300 with `b = 1`):
+/// such a halfspace is refused when the game is read.
+pub fn unit_halfspace(a: &[f64], b: f64) -> Option<(Vec<f64>, f64)> {
+    let big = a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if !(big.is_finite() && big > 0.0 && b.is_finite()) {
+        return None;
+    }
+    let norm = a.iter().map(|v| (v / big) * (v / big)).sum::<f64>().sqrt();
+    let unit: Vec<f64> = a.iter().map(|v| (v / big) / norm).collect();
+    let offset = (b / big) / norm;
+    offset.is_finite().then_some((unit, offset))
+}
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
