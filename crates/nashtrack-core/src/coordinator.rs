@@ -90,6 +90,14 @@ pub enum CoordinatorError {
     /// The reference equilibrium could not be computed.
     #[error(transparent)]
     Solver(#[from] SolverError),
+    /// The reference equilibrium could not be computed at a tick.
+    #[error("tick {k}: {why}")]
+    Reference {
+        /// The tick.
+        k: u64,
+        /// Why (not a `source`: the message already holds it).
+        why: SolverError,
+    },
     #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick; the step sizes are probably too large (see `nashtrack theory`)")]
     /// A player's estimate stopped being finite.
     Diverged {
@@ -374,7 +382,10 @@ impl Coordinator {
             k,
             t: k as f64 * self.h,
         };
-        self.last_solve = self.solver.solve(tick.t, &mut self.reference)?;
+        self.last_solve = self
+            .solver
+            .solve(tick.t, &mut self.reference)
+            .map_err(|why| CoordinatorError::Reference { k, why })?;
         self.current = Some(tick);
         self.received.fill(false);
         self.missing = self.shape.players;
@@ -864,6 +875,26 @@ mod tests {
             .unwrap()
             .unwrap();
         assert!(c.snapshot(&row).own.is_empty());
+    }
+
+    /// A reference that cannot be computed names the tick (and, from the
+    /// solver, the constraint and its values).
+    #[test]
+    fn a_failed_reference_names_its_tick() {
+        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"-5\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n";
+        let game = Arc::new(crate::games::file::FileGame::parse("g.toml", text).unwrap());
+        let e = Coordinator::new(game, 5, 0.1, 1)
+            .unwrap()
+            .start(Duration::ZERO)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with(
+                "tick 0: the reference Nash equilibrium solver did not converge at t = 0"
+            ),
+            "{e}"
+        );
+        assert!(e.contains("; the largest residual is "), "{e}");
     }
 
     const SECOND: Duration = Duration::from_secs(1);

@@ -316,7 +316,7 @@ impl KktSolver {
         let mut phi_trial = vec![0.0; len];
         while norm_inf(&phi) > TOLERANCE {
             if iterations == self.max_iterations || !norm_inf(&phi).is_finite() {
-                return Err(self.failed(t, norm_inf(&phi), iterations));
+                return Err(self.failed(t, &z, &phi, iterations));
             }
             iterations += 1;
             let jac = self.jacobian(t, &z, &lin);
@@ -354,7 +354,7 @@ impl KktSolver {
                 if norm_inf(&phi) <= ROUNDING_FLOOR {
                     break;
                 }
-                return Err(self.failed(t, norm_inf(&phi), iterations));
+                return Err(self.failed(t, &z, &phi, iterations));
             }
         }
         self.z.copy_from_slice(&z);
@@ -366,9 +366,61 @@ impl KktSolver {
         })
     }
 
-    fn failed(&self, t: f64, residual: f64, iterations: usize) -> SolverError {
+    /// The failure, naming where `Phi` is largest: a player's
+    /// stationarity (its coordinate, `x` there) or a constraint by its file
+    /// entry (`g` and its multiplier there).
+    fn failed(&mut self, t: f64, z: &[f64], phi: &[f64], iterations: usize) -> SolverError {
+        let n = self.game.shape().len();
+        let d = self.game.shape().dim;
+        let residual = phi.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let Some((at, v)) = phi
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+        else {
+            return SolverError::NotConverged {
+                t,
+                worst: String::new(),
+                residual,
+                iterations,
+                tolerance: TOLERANCE,
+            };
+        };
+        let worst = if at < n {
+            format!(
+                "; the largest residual is player {}'s stationarity, coordinate {}: {v:e} at x = {:e}",
+                at / d,
+                at % d,
+                z[at]
+            )
+        } else {
+            let c = at - n;
+            let lin = self.linearise(t, &z[..n]);
+            let what = match &self.scalars[c] {
+                Scalar::Lower { p, c } => format!("player {p}'s box: low[{c}]"),
+                Scalar::Upper { p, c } => format!("player {p}'s box: high[{c}]"),
+                Scalar::Set { p, set } => {
+                    let id = crate::ids::PlayerId(*p as u32);
+                    let kind = match &self.cons.local(id)[*set] {
+                        LocalSet::Ball { .. } => "a ball",
+                        LocalSet::Halfspace { .. } => "a halfspace",
+                        LocalSet::Box { .. } => "a box",
+                    };
+                    format!(
+                        "player {p}'s [[local]] {} ({kind})",
+                        self.cons.entry(id, *set)
+                    )
+                }
+                Scalar::Shared { n } => format!("[[shared]] {n}"),
+            };
+            format!(
+                "; the largest residual is {what}: g = {:e} (<= 0 wanted), multiplier {:e}",
+                lin.g[c], z[at]
+            )
+        };
         SolverError::NotConverged {
             t,
+            worst,
             residual,
             iterations,
             tolerance: TOLERANCE,
@@ -594,6 +646,33 @@ mod tests {
             b.solve(t, &mut xb).unwrap();
             assert!((xa[0] - xb[0]).abs() < 1e-12 && (xa[1] - xb[1]).abs() < 1e-12);
         }
+    }
+
+    /// A failure names where: a budget that the boxes cannot meet (`x_0 +
+    /// x_1 <= -5` with both in `[0, 1]`) ends with the constraint or the
+    /// bound whose residual is largest, its `g` and multiplier.
+    #[test]
+    fn a_failure_names_the_constraint_and_its_values() {
+        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"-5\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n[[shared.term]]\nplayer = 1\na = [\"1\"]\n";
+        let game = Arc::new(FileGame::parse("g.toml", text).unwrap());
+        let mut solver = crate::solver::NashSolver::new(game).unwrap();
+        let e = solver.solve(0.0, &mut [0.0; 2]).unwrap_err().to_string();
+        assert!(
+            e.starts_with("the reference Nash equilibrium solver did not converge at t = 0"),
+            "{e}"
+        );
+        let named = [
+            "player 0's box: low[0]",
+            "player 1's box: low[0]",
+            "[[shared]] 0",
+        ];
+        assert!(
+            named
+                .iter()
+                .any(|w| e.contains(&format!("the largest residual is {w}: g = "))),
+            "{e}"
+        );
+        assert!(e.contains("multiplier"), "{e}");
     }
 
     proptest::proptest! {

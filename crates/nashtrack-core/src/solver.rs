@@ -22,10 +22,14 @@ pub enum SolverError {
     #[error("the game's Jacobian is singular, so its Nash equilibrium is not unique")]
     Singular,
     /// Newton's method did not reach the tolerance.
-    #[error("the reference Nash equilibrium solver did not converge at t = {t}: |F(x)| = {residual:e} after {iterations} iterations (tolerance {tolerance:e})")]
+    #[error("the reference Nash equilibrium solver did not converge at t = {t}: |F(x)| = {residual:e} after {iterations} iterations (tolerance {tolerance:e}){worst}")]
     NotConverged {
         /// The instant.
         t: f64,
+        /// Where the residual is largest, as `; the largest residual is
+        /// ...` naming the player's coordinate or the constraint (its file
+        /// entry) and its values; empty when nothing is known.
+        worst: String,
         /// The residual `|F^t(x)|` reached.
         residual: f64,
         /// Iterations run.
@@ -211,8 +215,23 @@ impl NashSolver {
                 let mut iterations = 0;
                 while residual > self.tolerance {
                     if iterations == self.max_iterations || !residual.is_finite() {
+                        let d = game.shape().dim;
+                        let worst = f
+                            .iter()
+                            .enumerate()
+                            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+                            .map(|(c, v)| {
+                                format!(
+                                    "; the largest residual is player {}'s gradient, coordinate {}: {v:e} at x = {:e}",
+                                    c / d,
+                                    c % d,
+                                    warm[c]
+                                )
+                            })
+                            .unwrap_or_default();
                         return Err(SolverError::NotConverged {
                             t,
+                            worst,
                             residual,
                             iterations,
                             tolerance: self.tolerance,
