@@ -194,12 +194,15 @@ impl KktSolver {
                             g[col] = 0.5 * (sq - r * r);
                             ball[col] = Some(p);
                         }
-                        LocalSet::Halfspace { a, b } => {
-                            let mut v = -b.eval(t, stack);
-                            for (k, f) in a.iter().enumerate() {
-                                let ak = f.eval(t, stack);
+                        half @ LocalSet::Halfspace { .. } => {
+                            // With its unit normal (`LocalSet::at`).
+                            let crate::constraints::SetAt::Half { a, b } = half.at(t, stack) else {
+                                unreachable!("a halfspace is a halfspace")
+                            };
+                            let mut v = -b;
+                            for (k, ak) in a.iter().enumerate() {
                                 v += ak * own[k];
-                                grad[(p * d + k, col)] = ak;
+                                grad[(p * d + k, col)] = *ak;
                             }
                             g[col] = v;
                         }
@@ -313,7 +316,7 @@ impl KktSolver {
         let mut phi_trial = vec![0.0; len];
         while norm_inf(&phi) > TOLERANCE {
             if iterations == self.max_iterations || !norm_inf(&phi).is_finite() {
-                return Err(self.failed(t, norm_inf(&phi), iterations));
+                return Err(self.failed(t, &z, &phi, iterations));
             }
             iterations += 1;
             let jac = self.jacobian(t, &z, &lin);
@@ -351,7 +354,7 @@ impl KktSolver {
                 if norm_inf(&phi) <= ROUNDING_FLOOR {
                     break;
                 }
-                return Err(self.failed(t, norm_inf(&phi), iterations));
+                return Err(self.failed(t, &z, &phi, iterations));
             }
         }
         self.z.copy_from_slice(&z);
@@ -363,9 +366,61 @@ impl KktSolver {
         })
     }
 
-    fn failed(&self, t: f64, residual: f64, iterations: usize) -> SolverError {
+    /// The failure, naming where `Phi` is largest: a player's
+    /// stationarity (its coordinate, `x` there) or a constraint by its file
+    /// entry (`g` and its multiplier there).
+    fn failed(&mut self, t: f64, z: &[f64], phi: &[f64], iterations: usize) -> SolverError {
+        let n = self.game.shape().len();
+        let d = self.game.shape().dim;
+        let residual = phi.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let Some((at, v)) = phi
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+        else {
+            return SolverError::NotConverged {
+                t,
+                worst: String::new(),
+                residual,
+                iterations,
+                tolerance: TOLERANCE,
+            };
+        };
+        let worst = if at < n {
+            format!(
+                "; the largest residual is player {}'s stationarity, coordinate {}: {v:e} at x = {:e}",
+                at / d,
+                at % d,
+                z[at]
+            )
+        } else {
+            let c = at - n;
+            let lin = self.linearise(t, &z[..n]);
+            let what = match &self.scalars[c] {
+                Scalar::Lower { p, c } => format!("player {p}'s box: low[{c}]"),
+                Scalar::Upper { p, c } => format!("player {p}'s box: high[{c}]"),
+                Scalar::Set { p, set } => {
+                    let id = crate::ids::PlayerId(*p as u32);
+                    let kind = match &self.cons.local(id)[*set] {
+                        LocalSet::Ball { .. } => "a ball",
+                        LocalSet::Halfspace { .. } => "a halfspace",
+                        LocalSet::Box { .. } => "a box",
+                    };
+                    format!(
+                        "player {p}'s [[local]] {} ({kind})",
+                        self.cons.entry(id, *set)
+                    )
+                }
+                Scalar::Shared { n } => format!("[[shared]] {n}"),
+            };
+            format!(
+                "; the largest residual is {what}: g = {:e} (<= 0 wanted), multiplier {:e}",
+                lin.g[c], z[at]
+            )
+        };
         SolverError::NotConverged {
             t,
+            worst,
             residual,
             iterations,
             tolerance: TOLERANCE,
@@ -590,6 +645,72 @@ mod tests {
             a.solve(t, &mut xa).unwrap();
             b.solve(t, &mut xb).unwrap();
             assert!((xa[0] - xb[0]).abs() < 1e-12 && (xa[1] - xb[1]).abs() < 1e-12);
+        }
+    }
+
+    /// A failure names where: a budget that the boxes cannot meet (`x_0 +
+    /// x_1 <= -5` with both in `[0, 1]`) ends with the constraint or the
+    /// bound whose residual is largest, its `g` and multiplier.
+    #[test]
+    fn a_failure_names_the_constraint_and_its_values() {
+        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"-5\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n[[shared.term]]\nplayer = 1\na = [\"1\"]\n";
+        let game = Arc::new(FileGame::parse("g.toml", text).unwrap());
+        let mut solver = crate::solver::NashSolver::new(game).unwrap();
+        let e = solver.solve(0.0, &mut [0.0; 2]).unwrap_err().to_string();
+        assert!(
+            e.starts_with("the reference Nash equilibrium solver did not converge at t = 0"),
+            "{e}"
+        );
+        let named = [
+            "player 0's box: low[0]",
+            "player 1's box: low[0]",
+            "[[shared]] 0",
+        ];
+        assert!(
+            named
+                .iter()
+                .any(|w| e.contains(&format!("the largest residual is {w}: g = "))),
+            "{e}"
+        );
+        assert!(e.contains("multiplier"), "{e}");
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Issue 38: a halfspace is the same set at every scale of its
+        /// normal. With `a = s (cos th, sin th)` and `b = s beta`, the
+        /// referee's `x*` is the same for `s` from 1e-300 to 1e300 (the
+        /// unit normal's), inside the set to 1e-9, and on its face (the
+        /// unconstrained optimum lies outside). Before, a normal of about
+        /// 3e-13 gave the unconstrained equilibrium 3.12 outside the set,
+        /// and 1e-200 an infinite violation.
+        #[test]
+        fn a_halfspace_is_the_same_set_at_every_scale_of_its_normal(
+            exp in -300.0f64..300.0,
+            th in 0.0f64..std::f64::consts::FRAC_PI_2,
+            beta in -1.0f64..1.0,
+        ) {
+            let s = 10f64.powf(exp);
+            let (c, n) = (th.cos(), th.sin());
+            let game = |s: f64| {
+                let text = format!(
+                    "players = 2\ndim = 2\n[[cost]]\nplayer = 0\nJ = \"0.5*((x0_0 - 3)^2 + (x0_1 - 3)^2) + 0.1*(x0_0*x1_0 + x0_1*x1_1)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*((x1_0 - 1)^2 + (x1_1 + 1)^2)\"\n[[local]]\nplayer = 0\na = [\"{:e}\", \"{:e}\"]\nb = \"{:e}\"\n",
+                    s * c, s * n, s * beta
+                );
+                Arc::new(FileGame::parse("g.toml", &text).unwrap())
+            };
+            let mut unit = crate::solver::NashSolver::new(game(1.0)).unwrap();
+            let mut scaled = crate::solver::NashSolver::new(game(s)).unwrap();
+            let (mut xu, mut xs) = (vec![0.0; 4], vec![0.0; 4]);
+            unit.solve(0.0, &mut xu).unwrap();
+            scaled.solve(0.0, &mut xs).unwrap();
+            for (u, v) in xu.iter().zip(&xs) {
+                proptest::prop_assert!((u - v).abs() <= 1e-9, "{xu:?} {xs:?}");
+            }
+            // On the face: c x_0 + n x_1 = beta.
+            let face = c * xs[0] + n * xs[1] - beta;
+            proptest::prop_assert!(face.abs() <= 1e-9, "{face:e} {xs:?}");
         }
     }
 }

@@ -227,9 +227,17 @@ impl Theory {
                     b.c2_const * self.h * self.h
                 ));
             }
-            None if self.constrained.is_some() => {
-                line("asymptotic bound C2 h^2   not available: a constrained or aggregative game (below)".into())
-            }
+            None if self.constrained.is_some() => line(format!(
+                "asymptotic bound C2 h^2   not available: {} (below)",
+                match self
+                    .constrained
+                    .as_deref()
+                    .is_some_and(|n| n.starts_with("aggregative"))
+                {
+                    true => "an aggregative game",
+                    false => "a constrained game",
+                }
+            )),
             None => line(
                 "asymptotic bound C2 h^2   not available: the assumptions below do not hold".into(),
             ),

@@ -166,8 +166,23 @@ impl Referee {
         let mut iterations = 0;
         while norm > tol {
             if iterations == self.max_iterations || !norm.is_finite() {
+                let names: Vec<String> = (0..d)
+                    .map(|c| format!("s_{c}"))
+                    .chain((0..m).map(|k| format!("[[shared]] {k}")))
+                    .collect();
+                let (at, _) = r.iter().enumerate().fold((0, -1.0), |b, (e, v)| {
+                    if v.abs() > b.1 {
+                        (e, v.abs())
+                    } else {
+                        b
+                    }
+                });
                 return Err(SolverError::NotConverged {
                     t,
+                    worst: format!(
+                        "; the largest residual is the aggregate's root in {} ({:e})",
+                        names[at], r[at]
+                    ),
                     residual: norm,
                     iterations,
                     tolerance: tol,

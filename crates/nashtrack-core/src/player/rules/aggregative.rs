@@ -27,6 +27,10 @@
 use super::{CorrectionRule, Neighbours, Reports, RuleEntry};
 use crate::aggregative::AggregativeCost;
 
+/// The multipliers' ascent step when `sigma` is not given
+/// (docs/aggregative.md).
+pub const DEFAULT_SIGMA: f64 = 0.1;
+
 /// The registry's entry.
 pub const ENTRY: RuleEntry = RuleEntry {
     name: "aggregative",
@@ -42,7 +46,14 @@ pub const ENTRY: RuleEntry = RuleEntry {
     build: |s| {
         let model = s.game.aggregative().expect("runs");
         let x0 = model.initial_strategy(s.id, s.seed);
-        let rule = Tracking::new(model.cost(s.id), &x0, s.alpha, s.eps, s.sigma, s.zeta);
+        let settings = s.spec.settings();
+        let (_, lambda_n) = s.spec.graph().spectrum();
+        // The multipliers' consensus as the per-player scheme's default
+        // (docs/constraints.md); the ascent step a constant: the derived
+        // one of the per-player scheme is for its split, not this one.
+        let sigma = settings.sigma.unwrap_or(DEFAULT_SIGMA);
+        let zeta = settings.zeta.unwrap_or(0.5 / lambda_n);
+        let rule = Tracking::new(model.cost(s.id), &x0, s.alpha, s.eps, sigma, zeta);
         (Box::new(rule), [x0.as_slice(), x0.as_slice()].concat())
     },
 };

@@ -100,6 +100,9 @@ impl<'a> Neighbours<'a> {
 /// What a rule is built from.
 #[derive(Debug)]
 pub struct RuleSetup<'a> {
+    /// The run (its settings, graph and dual steps,
+    /// [`crate::settings::RunSpec::dual_steps`]).
+    pub spec: &'a crate::settings::RunSpec,
     /// The game, as the player's process holds it.
     pub game: &'a Arc<dyn Game>,
     /// The player.
@@ -108,10 +111,6 @@ pub struct RuleSetup<'a> {
     pub alpha: f64,
     /// The gradient step `eps`.
     pub eps: f64,
-    /// The dual step `sigma` and the auxiliaries' consensus step `zeta`.
-    pub sigma: f64,
-    /// See `sigma`.
-    pub zeta: f64,
     /// The seed of the initial estimates.
     pub seed: u64,
 }

@@ -25,13 +25,14 @@ pub const ENTRY: RuleEntry = RuleEntry {
     },
     build: |s| {
         let own = s.game.constraints().expect("runs").own(s.id);
+        let steps = s.spec.dual_steps(s.game, s.id, &own);
         let rule = PrimalDual::new(
             s.id,
             s.game.shape(),
             s.game.cost(s.id),
             own,
             (s.alpha, s.eps),
-            (s.sigma, s.zeta),
+            (steps.sigma, steps.zeta),
         );
         (Box::new(rule), s.game.initial_estimate(s.id, s.seed))
     },
