@@ -363,6 +363,9 @@ fn solve_player(
     for r in 0..d {
         x[r] = x[r].max(lo[r]).min(hi[r]);
     }
+    if d == 1 {
+        return solve_scalar(model, i, t, x, s, lambda, (lo[0], hi[0]), inner, w);
+    }
     for _ in 0..60 {
         model.derivatives(i, t, x, s, &mut inner.f, &mut inner.fx, &mut inner.fs, w);
         let mut phi: f64 = 0.0;
@@ -403,6 +406,51 @@ fn solve_player(
     }
     Err(SolverError::Aggregative(format!(
         "player {i}'s own problem did not converge at t = {t} (x = {x:?}, s = {s:?}): is J_i convex in its own strategy?"
+    )))
+}
+
+/// [`solve_player`] for `d = 1`, the same steps without the matrices.
+#[allow(clippy::too_many_arguments)]
+fn solve_scalar(
+    model: &Model,
+    i: usize,
+    t: f64,
+    x: &mut [f64],
+    s: &[f64],
+    lambda: &[f64],
+    (lo, hi): (f64, f64),
+    inner: &mut Inner,
+    w: &mut Scratch,
+) -> Result<(), SolverError> {
+    let m = lambda.len();
+    for _ in 0..60 {
+        model.derivatives(i, t, x, s, &mut inner.f, &mut inner.fx, &mut inner.fs, w);
+        let price: f64 = (0..m).map(|k| inner.a[k] * lambda[k]).sum();
+        let g = inner.f[0] + price;
+        inner.g[0] = g;
+        let v = x[0];
+        let phi = (v - (v - g).max(lo).min(hi)).abs();
+        if !phi.is_finite() {
+            return Err(SolverError::Aggregative(format!(
+                "player {i}'s pseudo-gradient is not finite at t = {t}, x = {v}, s = {}",
+                s[0]
+            )));
+        }
+        inner.free[0] = !((v <= lo && g > 0.0) || (v >= hi && g < 0.0));
+        if phi <= 1e-13 * v.abs().max(1.0) || !inner.free[0] {
+            return Ok(());
+        }
+        let slope = inner.fx[0];
+        if !(slope != 0.0 && slope.is_finite()) {
+            return Err(SolverError::Aggregative(format!(
+                "player {i}'s own derivative dF/dx is {slope} at t = {t}, x = {v}: the game is not strongly monotone there"
+            )));
+        }
+        x[0] = (v - g / slope).max(lo).min(hi);
+    }
+    Err(SolverError::Aggregative(format!(
+        "player {i}'s own problem did not converge at t = {t} (x = {}, s = {}): is J_i convex in its own strategy?",
+        x[0], s[0]
     )))
 }
 
