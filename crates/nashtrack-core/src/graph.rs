@@ -108,6 +108,8 @@ pub struct Graph {
     /// `(lambda_2, lambda_N)` in closed form, for the named graphs (unit
     /// weights): what [`Graph::spectrum`] gives past [`MAX_DENSE_SPECTRUM`].
     closed: Option<(f64, f64)>,
+    /// [`Graph::spectrum`], computed once (every player's rule reads it).
+    spectrum: std::sync::OnceLock<(f64, f64)>,
 }
 
 /// Up to this many players the spectrum is computed from the dense
@@ -189,7 +191,11 @@ impl Graph {
             GraphKind::Custom(_) => None,
             named => closed_form(named, n),
         };
-        let graph = Graph { neighbours, closed };
+        let graph = Graph {
+            neighbours,
+            closed,
+            spectrum: std::sync::OnceLock::new(),
+        };
         if let Some(unreached) = graph.first_unreachable() {
             return Err(GraphError::Disconnected(unreached));
         }
@@ -253,6 +259,10 @@ impl Graph {
     /// edges `ij` (an upper bound, so the ranges derived from it are
     /// safe) with `lambda_2` NaN (not computed).
     pub fn spectrum(&self) -> (f64, f64) {
+        *self.spectrum.get_or_init(|| self.compute_spectrum())
+    }
+
+    fn compute_spectrum(&self) -> (f64, f64) {
         if self.len() > MAX_DENSE_SPECTRUM {
             if let Some(c) = self.closed {
                 return c;
