@@ -43,6 +43,21 @@ pub const TOLERANCE: f64 = 1e-12;
 /// is accepted.
 pub const ROUNDING_FLOOR: f64 = 1e-10;
 
+/// `phi(mu, g) = sqrt(mu^2 + g^2) - mu + g`, computed without overflow
+/// or cancellation: `mu^2 + g^2` overflowed for a bound of 1.4e154 (a box
+/// `high = 1e154` far from binding gave `|F(x)| = inf`), and where `mu - g
+/// > 0` (the feasible side) the difference `r - (mu - g)` of two large
+/// numbers is written `2 mu g / (r + mu - g)`, exact to rounding.
+fn fischer_burmeister(mu: f64, g: f64) -> f64 {
+    let r = mu.hypot(g);
+    let s = mu - g;
+    if s > 0.0 {
+        2.0 * mu * (g / (r + s))
+    } else {
+        r - s
+    }
+}
+
 /// One scalar constraint `g_c(t, x) <= 0`.
 #[derive(Clone, Debug)]
 enum Scalar {
@@ -239,8 +254,7 @@ impl KktSolver {
                     out[r] += mc * lin.grad[(r, c)];
                 }
             }
-            let g = lin.g[c];
-            out[n + c] = (mc * mc + g * g).sqrt() - mc + g;
+            out[n + c] = fischer_burmeister(mc, lin.g[c]);
         }
         lin
     }
@@ -281,7 +295,8 @@ impl KktSolver {
                 j[(r, n + c)] = lin.grad[(r, c)];
             }
             let (mc, g) = (mu[c], lin.g[c]);
-            let rho = (mc * mc + g * g).sqrt();
+            // hypot: no overflow for bounds up to the f64 range.
+            let rho = mc.hypot(g);
             let (dmu, dg) = if rho > 1e-300 {
                 (mc / rho - 1.0, g / rho + 1.0)
             } else {
@@ -645,6 +660,39 @@ mod tests {
             a.solve(t, &mut xa).unwrap();
             b.solve(t, &mut xb).unwrap();
             assert!((xa[0] - xb[0]).abs() < 1e-12 && (xa[1] - xb[1]).abs() < 1e-12);
+        }
+    }
+
+    /// Bounds over the whole f64 range: a box `[-B, B]` and a budget `b =
+    /// B` that never bind leave the unconstrained equilibrium, for `B` from
+    /// 1 to 1e308 (from 1.4e154 on, `mu^2 + g^2` overflowed before and the
+    /// first tick failed with `|F(x)| = inf`). And the Fischer-Burmeister
+    /// function is zero exactly on complementary pairs, at every scale.
+    #[test]
+    fn bounds_up_to_the_f64_range_are_accepted_where_they_do_not_bind() {
+        for e in [0, 10, 100, 153, 154, 155, 200, 300, 307, 308] {
+            let big = format!("{:e}", 10f64.powi(e).min(1.7e308));
+            let text = format!("players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 0.3)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 + 0.2)^2\"\n[[local]]\nplayer = 0\nlow = [\"-{big}\"]\nhigh = [\"{big}\"]\n[[shared]]\nb = \"{big}\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n[[shared.term]]\nplayer = 1\na = [\"1\"]\n");
+            let game = Arc::new(FileGame::parse("g.toml", &text).unwrap());
+            let mut solver = crate::solver::NashSolver::new(game).unwrap();
+            let mut x = [0.0; 2];
+            solver
+                .solve(0.0, &mut x)
+                .unwrap_or_else(|err| panic!("B = {big}: {err}"));
+            assert!(
+                (x[0] - 0.3).abs() < 1e-12 && (x[1] + 0.2).abs() < 1e-12,
+                "B = {big}: {x:?}"
+            );
+        }
+        for e in (-300..=300).step_by(25) {
+            let s = 10f64.powi(e);
+            assert_eq!(fischer_burmeister(0.0, -s), 0.0);
+            assert_eq!(fischer_burmeister(s, 0.0), 0.0);
+            assert!(
+                fischer_burmeister(s, s) > 0.0 && fischer_burmeister(s, -s) < 0.0,
+                "{s:e}"
+            );
+            assert!(fischer_burmeister(0.0, s) > 0.0 && fischer_burmeister(-s, -s) > 0.0);
         }
     }
 
