@@ -27,6 +27,8 @@ export NASHTRACK_BIN="$(cd "$(dirname "$bin")" && pwd)/$(basename "$bin")"
 ./build-image.sh || exit 1
 if [ "${NASHTRACK_INSECURE:-0}" != 1 ]; then
   # Fresh credentials for this run, mounted read-only into the containers.
+  # The last run's are this script's own: `secrets` takes only a new folder.
+  rm -rf out/secrets
   "$bin" secrets --dir out/secrets --players "$n" --host router >/dev/null || exit 1
 fi
 start=$(date +%s.%N)

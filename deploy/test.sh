@@ -224,6 +224,8 @@ await_recovery() {
 if [ "$only" = partition ]; then
   # Step 4 alone: the image and the credentials that step 1 makes.
   ./build-image.sh >/dev/null || fail "cannot build the image"
+  # The last run's are this script's own: `secrets` takes only a new folder.
+  rm -rf out/secrets
   "$bin" secrets --dir out/secrets --players 5 --host router >/dev/null || fail "cannot write the credentials"
 fi
 

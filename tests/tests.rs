@@ -18,6 +18,7 @@ mod nasty;
 
 mod browser;
 mod cli;
+mod clobber;
 mod equal_sim;
 mod faults;
 mod flood;

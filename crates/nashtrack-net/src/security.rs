@@ -74,9 +74,31 @@ impl Secrets {
         }
     }
 
+    /// Every file [`Secrets::generate`] writes for `players` players.
+    pub fn files(&self, players: usize) -> Vec<PathBuf> {
+        let mut files = vec![self.ca(), self.dictionary()];
+        for user in Self::users(players) {
+            let tls = self.tls(&user);
+            files.extend([self.credentials(&user), tls.cert, tls.key]);
+        }
+        let router = self.tls(ROUTER_USER);
+        files.extend([router.cert, router.key]);
+        files
+    }
+
+    /// The users with credentials: the coordinator, the watcher, the
+    /// inputs' publisher and each player.
+    fn users(players: usize) -> impl Iterator<Item = String> {
+        [COORDINATOR_USER, WATCHER_USER, INPUTS_USER]
+            .into_iter()
+            .map(String::from)
+            .chain((0..players as u32).map(player_user))
+    }
+
     /// Creates fresh credentials for the coordinator and `players` players
-    /// in `dir` (created if needed, and made private to the owner: mode
-    /// 0700, every file 0600 from the moment it exists): passwords, and a
+    /// in `dir` (a new folder, created private to the owner, mode 0700, or
+    /// an existing empty one; one that holds files is refused; every file
+    /// 0600 from the moment it exists): passwords, and a
     /// new CA with a certificate for every process and one for the router,
     /// valid for `localhost`, `127.0.0.1` and `router_hosts` (the names or
     /// addresses the processes connect to it by).
@@ -99,11 +121,7 @@ impl Secrets {
         let ca = RunCa::new()?;
         write_private(&secrets.ca(), &ca.cert.pem())?;
         let mut dictionary = String::new();
-        let users = [COORDINATOR_USER, WATCHER_USER, INPUTS_USER]
-            .into_iter()
-            .map(String::from)
-            .chain((0..players as u32).map(player_user));
-        for user in users {
+        for user in Self::users(players) {
             let line = format!("{user}:{}\n", random_password()?);
             write_private(&secrets.credentials(&user), &line)?;
             dictionary.push_str(&line);
@@ -178,8 +196,33 @@ impl RunCa {
     }
 }
 
-/// Creates `dir` (and its parents) if needed and makes it 0700.
+/// Makes `dir` ready for a run's secrets without touching anything of the
+/// user's: a folder that does not exist is created private to the owner
+/// (mode 0700, with any missing parents); an existing empty folder is used
+/// as it is, its mode left alone (every file written into it is 0600); a
+/// folder that holds anything, or a path that is not a folder, is refused
+/// before anything is written, as the secrets would replace its files.
 fn private_dir(dir: &Path) -> crate::NetResult<()> {
+    match std::fs::read_dir(dir) {
+        Ok(mut entries) => match entries.next() {
+            None => return Ok(()),
+            Some(first) => {
+                let name = first.map_or_else(
+                    |_| "?".into(),
+                    |e| e.file_name().to_string_lossy().into_owned(),
+                );
+                crate::error::bail!(
+                    "secrets folder {} already holds files ({name}, ...): give a folder that does not exist or is empty; nothing was written",
+                    dir.display()
+                );
+            }
+        },
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => crate::error::bail!(
+            "secrets folder {}: {e}: give a folder that does not exist or is empty",
+            dir.display()
+        ),
+    }
     let mut b = std::fs::DirBuilder::new();
     b.recursive(true);
     #[cfg(unix)]
@@ -189,13 +232,6 @@ fn private_dir(dir: &Path) -> crate::NetResult<()> {
     }
     b.create(dir)
         .with_context(|| format!("cannot create {}", dir.display()))?;
-    #[cfg(unix)]
-    {
-        // An existing folder keeps its mode through `create`.
-        use std::os::unix::fs::PermissionsExt;
-        std::fs::set_permissions(dir, std::fs::Permissions::from_mode(0o700))
-            .with_context(|| format!("cannot make {} private", dir.display()))?;
-    }
     Ok(())
 }
 
@@ -375,17 +411,19 @@ mod tests {
         let scratch = Scratch(
             std::env::temp_dir().join(format!("nashtrack-test-secrets-{}", std::process::id())),
         );
+        // A new folder (and its missing parent) is made private.
+        let fresh = scratch.0.join("new").join("run");
+        Secrets::generate(&fresh, 1, &[]).unwrap();
+        assert_eq!(mode(&fresh), 0o700);
+        // An existing empty folder is used, its mode left as the user set it.
         let dir = scratch.0.join("run");
-        // An existing, world-readable folder and file are made private.
         std::fs::create_dir_all(&dir).unwrap();
-        std::fs::write(dir.join("dictionary"), "old\n").unwrap();
         {
             use std::os::unix::fs::PermissionsExt;
-            let open = std::fs::Permissions::from_mode(0o755);
-            std::fs::set_permissions(&dir, open.clone()).unwrap();
-            std::fs::set_permissions(dir.join("dictionary"), open).unwrap();
+            std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o755)).unwrap();
         }
         let s = Secrets::generate(&dir, 3, &["router".into()]).unwrap();
+        assert_eq!(mode(&dir), 0o755);
         let (u, p) = read_credentials(&s.credentials("player-2")).unwrap();
         assert_eq!(u, "player-2");
         assert_eq!(p.len(), 32);
@@ -393,7 +431,6 @@ mod tests {
         // The coordinator, the watcher, the inputs' publisher, 3 players.
         assert_eq!(dict.lines().count(), 6);
         assert!(dict.contains(&format!("player-2:{p}")));
-        assert_eq!(mode(&dir), 0o700);
         for user in [
             "coordinator",
             "watcher",
@@ -420,6 +457,44 @@ mod tests {
         write_private(&dir.join("bad"), "nopassword\n").unwrap();
         assert_eq!(mode(&dir.join("bad")), 0o600);
         assert!(read_credentials(&dir.join("bad")).is_err());
+    }
+
+    /// A folder that holds any file, hidden or not, even one secrets
+    /// would not be written over, is refused before anything is written:
+    /// its files, their contents and the folder's mode are as they were.
+    /// So is a path that is a file.
+    #[test]
+    fn a_folder_holding_files_is_refused_untouched() {
+        use std::os::unix::fs::PermissionsExt;
+        let scratch = Scratch(
+            std::env::temp_dir().join(format!("nashtrack-full-secrets-{}", std::process::id())),
+        );
+        for name in [
+            "dictionary",
+            "ca.pem",
+            "player-0.cred",
+            "notes.txt",
+            ".hidden",
+        ] {
+            let dir = scratch.0.join(name.trim_start_matches('.'));
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o751)).unwrap();
+            std::fs::write(dir.join(name), "mine\n").unwrap();
+            let e = Secrets::generate(&dir, 2, &[]).unwrap_err().to_string();
+            assert!(
+                e.contains("already holds files") && e.contains(&dir.display().to_string()),
+                "{e}"
+            );
+            let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+            assert_eq!(left.len(), 1, "{name}");
+            assert_eq!(std::fs::read_to_string(dir.join(name)).unwrap(), "mine\n");
+            assert_eq!(mode(&dir), 0o751);
+        }
+        let file = scratch.0.join("a-file");
+        std::fs::write(&file, "mine").unwrap();
+        let e = Secrets::generate(&file, 2, &[]).unwrap_err().to_string();
+        assert!(e.contains("secrets folder"), "{e}");
+        assert_eq!(std::fs::read_to_string(&file).unwrap(), "mine");
     }
 
     #[test]

@@ -27,9 +27,9 @@ pub enum Command {
     Sim {
         #[command(flatten)]
         run: RunArgs,
-        /// Trace CSV to write (`/dev/null` to discard: then no row is formatted).
-        #[arg(long, default_value = "trace.csv")]
-        out: PathBuf,
+        /// Trace CSV to write, one row per tick (none when not given).
+        #[arg(long)]
+        out: Option<PathBuf>,
         /// Add the columns xstar_<i>_<c> (the referee's x*(t_k)) and
         /// x_<i>_<c> (player i's own strategy as it reports it) to the trace.
         #[arg(long)]
@@ -93,7 +93,8 @@ pub enum Command {
         #[arg(long)]
         secure: bool,
         /// With --secure: write the credentials here (kept) instead of a
-        /// temporary folder (removed after the run).
+        /// temporary folder (removed after the run); a new or empty folder,
+        /// as for `nashtrack secrets --dir`.
         #[arg(long, requires = "secure")]
         secrets_dir: Option<PathBuf>,
         /// With --secure: the links to the router, `quic` (encrypted, mutual
@@ -158,8 +159,9 @@ pub enum Command {
         /// (docs/inputs.md), over the grid file's `inputs`.
         #[arg(long, value_name = "FILE.csv")]
         inputs: Option<String>,
-        /// CSV to write (appended to when it holds rows already).
-        #[arg(long, default_value = "trials.csv")]
+        /// CSV to write (required; appended to when it holds rows already,
+        /// so that an interrupted grid resumes).
+        #[arg(long)]
         out: PathBuf,
         /// Also write a Markdown summary (mean and 95 % interval per
         /// setting) here, with a figure next to it.
@@ -188,7 +190,9 @@ pub enum Command {
     /// Write fresh credentials for a secure run: a `dictionary` and one
     /// `<user>.cred` per process (users `coordinator`, `player-<i>`).
     Secrets {
-        /// Folder to write into (created; files readable by the owner only).
+        /// Folder to write into: a new one (created, mode 0700) or an empty
+        /// one; a folder holding any file is refused. Files are readable by
+        /// the owner only.
         #[arg(long)]
         dir: PathBuf,
         /// Number of players.
@@ -381,9 +385,9 @@ pub struct ProcessArgs {
 /// `launch`).
 #[derive(Debug, Args, Clone)]
 pub struct TickArgs {
-    /// Trace CSV to write (`/dev/null` to discard: then no row is formatted).
-    #[arg(long, default_value = "trace.csv")]
-    pub out: PathBuf,
+    /// Trace CSV to write, one row per tick (none when not given).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
     /// Add the columns xstar_<i>_<c> (the referee's x*(t_k)) and x_<i>_<c>
     /// (player i's own strategy as it reports it) to the trace.
     #[arg(long)]

@@ -2,6 +2,7 @@
 //! the simulator and the networked runtime.
 
 mod args;
+mod clobber;
 mod interrupt;
 mod jitter;
 mod net;
@@ -79,7 +80,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             summary_json,
         } => sim(
             &run,
-            &out,
+            out.as_deref(),
             trace_strategies,
             &links,
             &faults,
@@ -216,7 +217,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
 
 fn sim(
     run: &args::RunArgs,
-    out: &std::path::Path,
+    out: Option<&std::path::Path>,
     trace_strategies: bool,
     links: &args::LinkArgs,
     player_faults: &args::SimFaultArgs,
@@ -225,6 +226,11 @@ fn sim(
     let spec = run.spec()?;
     let faults = links.faults()?;
     let schedule = player_faults.faults(spec.settings())?;
+    clobber::RunFiles::new()
+        .settings(run.config.as_deref(), &run.fields, spec.settings())
+        .maybe_output("--out", out)
+        .maybe_output("--summary-json", summary_json)
+        .check()?;
     // Before the trace exists: a signal from then on ends the run between
     // ticks, with every row so far written out whole.
     let stop = interrupt::flag("interrupted: stopping after this tick")?;
@@ -249,7 +255,10 @@ fn sim(
             Some(r) => format!("its rows up to tick {}", r.k),
             None => "no row".into(),
         };
-        anyhow::bail!("interrupted: the trace {} holds {rows}", out.display());
+        match out {
+            Some(out) => anyhow::bail!("interrupted: the trace {} holds {rows}", out.display()),
+            None => anyhow::bail!("interrupted: the run has {rows}"),
+        }
     }
     println!("{}", spec.game().describe());
     summary.print();
@@ -278,7 +287,7 @@ fn sim(
             reasons.join(", ")
         );
     }
-    println!("trace                {}", out.display());
+    output::print_trace(out);
     let mut report = output::RunReport::new("sim", &summary);
     report.degraded_ticks = referee.degraded_ticks().to_vec();
     report.absences = referee
@@ -354,6 +363,7 @@ fn trials(
         .map_err(|e| anyhow::anyhow!("grid file {}: {e}", config.display()))?;
     let grid = trials::Grid::parse_with_inputs(&text, inputs)
         .with_context(|| format!("{}", config.display()))?;
+    trial_files(config, inputs.is_some(), &grid, out, summary).check()?;
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
@@ -395,7 +405,50 @@ fn trials(
     Ok(())
 }
 
+/// What a trials grid reads (the grid, every game file and recording of
+/// its points) and writes (the CSV, the summary and its figure).
+fn trial_files(
+    config: &std::path::Path,
+    inputs_flag: bool,
+    grid: &nashtrack_report::trials::Grid,
+    out: &std::path::Path,
+    summary: Option<&std::path::Path>,
+) -> clobber::RunFiles {
+    let mut files = clobber::RunFiles::new();
+    files.input("--config", config);
+    let in_grid = |key: &str| format!("`{key}` in {}", config.display());
+    let mut seen = std::collections::BTreeSet::new();
+    for t in &grid.trials {
+        let Some(g) = &t.settings.game else { continue };
+        if seen.insert(g.path.clone()) {
+            files.input(in_grid("game"), &g.path);
+        }
+        if let Some(nashtrack_core::settings::InputsText::Recording { path, .. }) =
+            g.inputs.as_deref()
+        {
+            if seen.insert(path.clone()) {
+                match inputs_flag {
+                    true => files.input("--inputs", path),
+                    false => files.input(in_grid("inputs"), path),
+                };
+            }
+        }
+    }
+    files.output("--out", out);
+    if let Some(md) = summary {
+        files
+            .output("--summary", md)
+            .figure("--summary", &md.with_extension(""));
+    }
+    files
+}
+
 fn plot(traces: &[std::path::PathBuf], out: &std::path::Path) -> anyhow::Result<()> {
+    let mut files = clobber::RunFiles::new();
+    for p in traces {
+        files.input("trace", p);
+    }
+    files.figure("--out", out).check()?;
     let mut loaded = Vec::new();
     for p in traces {
         let rows = read_trace(p)?;

@@ -88,7 +88,18 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         run: a.net.run_id,
         trace_strategies: a.ticks.trace_strategies,
     };
-    let mut sink = TraceSink::create(&a.ticks.out, &spec, a.ticks.trace_strategies, "launch")?;
+    crate::clobber::RunFiles::new()
+        .settings(a.run.config.as_deref(), &a.run.fields, spec.settings())
+        .net(a.net)
+        .maybe_output("--out", a.ticks.out.as_ref())
+        .maybe_output("--summary-json", a.ticks.summary_json.as_ref())
+        .check()?;
+    let mut sink = TraceSink::create(
+        a.ticks.out.as_deref(),
+        &spec,
+        a.ticks.trace_strategies,
+        "launch",
+    )?;
     let outcome = runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
         let session = nashtrack_net::open(
             &a.net
@@ -155,7 +166,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         );
     }
     print_faults(&outcome.degraded_ticks, &outcome.absences);
-    println!("trace                {}", a.ticks.out.display());
+    crate::output::print_trace(a.ticks.out.as_deref());
     let by_reason =
         |d: &nashtrack_net::counters::Drops| d.iter().map(|(k, v)| (k.to_string(), v)).collect();
     RunReport {
@@ -248,6 +259,20 @@ pub struct LaunchArgs<'a> {
 /// run to end. Children are killed on failure, on Ctrl-C and on drop.
 pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
     let spec = a.run.spec()?;
+    let mut files = crate::clobber::RunFiles::new();
+    files
+        .settings(a.run.config.as_deref(), &a.run.fields, spec.settings())
+        .maybe_output("--out", a.ticks.out.as_ref())
+        .maybe_output("--summary-json", a.ticks.summary_json.as_ref());
+    if let Some(dir) = a.secrets_dir {
+        let secrets = Secrets {
+            dir: dir.to_path_buf(),
+        };
+        for f in secrets.files(spec.settings().players) {
+            files.output("--secrets-dir", f);
+        }
+    }
+    files.check()?;
     // Everything the children would refuse is refused here, before any
     // of them is spawned (a refusing child would leave launch waiting out
     // its start-up timeout).
@@ -292,7 +317,11 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         (false, _) => (None, false),
         (true, Some(dir)) => (Some(Secrets::generate(dir, n, &[])?), false),
         (true, None) => {
-            let dir = std::env::temp_dir().join(format!("nashtrack-secrets-{run_id:016x}"));
+            // Fresh for this process: a folder another run left is not used.
+            let dir = std::env::temp_dir().join(format!(
+                "nashtrack-secrets-{run_id:016x}-{}",
+                std::process::id()
+            ));
             (Some(Secrets::generate(&dir, n, &[])?), true)
         }
     };
@@ -552,7 +581,9 @@ impl Plan {
             None => None,
         };
         let mut coord = self.child("coordinator", COORDINATOR_USER, 0);
-        coord.arg("--out").arg(&ticks.out);
+        if let Some(p) = &ticks.out {
+            coord.arg("--out").arg(p);
+        }
         if let Some(p) = &ticks.summary_json {
             coord.arg("--summary-json").arg(p);
         }

@@ -15,8 +15,9 @@ use crate::progress;
 
 /// Takes each row of a run; `finish` reports the first write error.
 pub struct TraceSink {
-    path: PathBuf,
-    /// `None` for the null device: nothing is formatted for it.
+    /// `None` when no trace was asked for.
+    path: Option<PathBuf>,
+    /// `None` for the null device, or no trace: nothing is formatted.
     trace: Option<TraceWriter<BufWriter<File>>>,
     bar: ProgressBar,
     summary: Summary,
@@ -24,10 +25,11 @@ pub struct TraceSink {
 }
 
 impl TraceSink {
-    /// A trace for the run of `spec`: a `violation` column for a
-    /// constrained game, the strategies' columns when asked.
+    /// A trace for the run of `spec` at `path` (none without one): a
+    /// `violation` column for a constrained game, the strategies' columns
+    /// when asked.
     pub fn create(
-        path: &Path,
+        path: Option<&Path>,
         spec: &nashtrack_core::RunSpec,
         strategies: bool,
         what: &str,
@@ -38,15 +40,16 @@ impl TraceSink {
             strategies: strategies.then(|| spec.game().shape()),
             inputs: spec.game().input_names(),
         };
-        let trace = if is_null_device(path) {
-            None
-        } else {
-            let file = File::create(path)
-                .with_context(|| format!("cannot create trace {}", path.display()))?;
-            Some(TraceWriter::with_columns(BufWriter::new(file), columns)?)
+        let trace = match path {
+            Some(path) if !is_null_device(path) => {
+                let file = File::create(path)
+                    .with_context(|| format!("cannot create trace {}", path.display()))?;
+                Some(TraceWriter::with_columns(BufWriter::new(file), columns)?)
+            }
+            _ => None,
         };
         Ok(TraceSink {
-            path: path.to_path_buf(),
+            path: path.map(Path::to_path_buf),
             trace,
             bar: progress::ticks(ticks, what),
             summary: Summary::new(ticks),
@@ -74,7 +77,7 @@ impl TraceSink {
     /// Flushes the trace and returns the summary.
     pub fn finish(self) -> anyhow::Result<Summary> {
         self.bar.finish_and_clear();
-        let path = self.path;
+        let path = self.path.unwrap_or_default();
         let context = || format!("cannot write trace {}", path.display());
         if let Some(e) = self.io_error {
             return Err(e).with_context(context);
@@ -86,6 +89,14 @@ impl TraceSink {
                 .with_context(context)?;
         }
         Ok(self.summary)
+    }
+}
+
+/// The summary's line saying where the trace went.
+pub fn print_trace(out: Option<&Path>) {
+    match out {
+        Some(p) => println!("trace                {}", p.display()),
+        None => println!("trace                none written (--out FILE writes one)"),
     }
 }
 
