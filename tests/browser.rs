@@ -267,8 +267,19 @@ fn the_watch_page_shows_a_live_launch_in_a_real_browser() {
         settings.as_str().unwrap().contains("eps = 0.05"),
         "{settings}"
     );
-    // Let the trails grow, then take the picture.
-    std::thread::sleep(Duration::from_secs(2));
+    // Let the trails grow (200 ticks more on the page), then take the
+    // picture.
+    let k_now = b
+        .eval("Number(document.body.dataset.k)")
+        .as_u64()
+        .unwrap_or(0);
+    b.wait(
+        Duration::from_secs(120),
+        &format!(
+            "Number(document.body.dataset.k) >= {}",
+            (k_now + 200).min(2000)
+        ),
+    );
     let png = b.screenshot();
     let shot = std::env::var_os("NASHTRACK_SCREENSHOT")
         .map(PathBuf::from)

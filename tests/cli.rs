@@ -435,10 +435,17 @@ fn long_running_commands_stop_on_sigint_and_sigterm() {
                     .unwrap();
                 assert!(first.starts_with("watching trace"), "{first}");
             } else {
-                // The handlers are in place before either file is made.
+                // The handlers are in place before either file is made; a
+                // sim is signalled once its trace holds rows (the file
+                // grows in whole buffers), so that it has some to keep.
                 let file = if what == "sim" { &sim_out } else { &trials_out };
-                wait_for(Duration::from_secs(30), "the output file", || file.exists());
-                std::thread::sleep(Duration::from_millis(300));
+                let lines = match what {
+                    "sim" => 3,
+                    _ => 0,
+                };
+                wait_for(Duration::from_secs(60), "the output file", || {
+                    std::fs::read_to_string(file).is_ok_and(|t| t.lines().count() >= lines)
+                });
             }
             let sent = Instant::now();
             // SAFETY: kill(2) on our own child's pid.
@@ -480,6 +487,44 @@ fn long_running_commands_stop_on_sigint_and_sigterm() {
             } else {
                 assert!(status.success(), "{status}: {stderr}");
             }
+        }
+    }
+}
+
+/// Any thread count: a 4-point grid on up to 1,024 threads starts only 4
+/// and finishes; more than 1,024, or 0, is refused at once, naming it.
+#[test]
+fn trials_take_any_thread_count_or_refuse_it_at_once() {
+    let grid = tmp("threads-grid.toml");
+    std::fs::write(&grid, "ticks = 3\nq = [1, 2]\nseeds = [0, 1]\n").unwrap();
+    for (threads, ok_) in [
+        ("1024", true),
+        ("1000000", false),
+        ("0", false),
+        ("18446744073709551615", false),
+    ] {
+        let out = tmp(&format!("threads-{threads}.csv"));
+        let _ = std::fs::remove_file(&out);
+        let o = run_with_timeout(
+            Command::new(BIN)
+                .args(["trials", "--config"])
+                .arg(&grid)
+                .arg("--out")
+                .arg(&out)
+                .arg(format!("--threads={threads}")),
+            Duration::from_secs(60),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        if ok_ {
+            let text = ok(&o);
+            assert!(text.starts_with("4 trials: 4 run now"), "{text}");
+        } else {
+            assert!(!o.status.success());
+            assert_eq!(
+                err.trim(),
+                format!("error: invalid `threads`: must be an integer in 1..=1024, got {threads}")
+            );
+            assert!(!out.exists());
         }
     }
 }

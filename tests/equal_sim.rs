@@ -175,7 +175,9 @@ fn a_hundred_players_start_in_peer_mode_and_equal_sim() {
     assert!(summary.contains("linked by Unix sockets"), "{summary}");
     let o = outcome(&json);
     assert_eq!(o["rows"].as_u64(), Some(21));
-    assert_eq!(drops(&o["dropped_coordinator"]), 0, "{summary}");
+    // What the user sees is the trace, equal to the simulator's (above);
+    // the copies a repeat on a loaded machine causes are not counted.
+    assert_eq!(drops(&o, &o["dropped_coordinator"]), 0, "{summary}");
     eprintln!(
         "N = 100 peer mode: start-up {:.2} s",
         o["startup_seconds"].as_f64().unwrap()

@@ -166,12 +166,16 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
     );
     let o = outcome(&json);
     assert_eq!(
-        drops(&o["dropped_coordinator"]),
+        drops(&o, &o["dropped_coordinator"]),
         0,
         "forged reports reached the coordinator:\n{summary}"
     );
     for p in o["dropped_players"].as_array().unwrap() {
-        assert_eq!(drops(p), 0, "forged iterates reached a player:\n{summary}");
+        assert_eq!(
+            drops(&o, p),
+            0,
+            "forged iterates reached a player:\n{summary}"
+        );
     }
 }
 
@@ -657,12 +661,25 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
     let c = child.0.take().unwrap();
     // Had the forged rows reached the watcher, its view would have refused
     // them (a tick beyond the run, undecodable bytes) and counted them.
-    std::thread::sleep(Duration::from_secs(1));
+    // They left this session (closed above) before the watcher's view
+    // was at tick `sent`; once it has taken 50 more of the router's rows,
+    // the router has long handled every forgery, however slow the machine.
     eprintln!("forgeries sent {:?} after the launch", launched.elapsed());
-    let s = watch_state(&addr).unwrap();
+    let at_end = watch_state(&addr).unwrap();
     assert_eq!(
-        s["phase"], "running",
+        at_end["phase"], "running",
         "the run ended before the forgeries: make it longer"
+    );
+    let sent = at_end["k"].as_u64().unwrap();
+    let mut s = at_end;
+    wait_for(
+        Duration::from_secs(120),
+        "the watcher to show 50 more ticks after the forgeries",
+        || {
+            s = watch_state(&addr).unwrap_or_else(|| s.clone());
+            // (Or the run is over: every row of it has come.)
+            s["k"].as_u64().is_some_and(|k| k >= sent + 50) || s["phase"] != "running"
+        },
     );
     assert_eq!(s["rejected"], 0, "forged rows reached the watcher: {s}");
     let out = {

@@ -147,15 +147,17 @@ fn outcome(p: &Path) -> serde_json::Value {
     serde_json::from_str(&text).unwrap()
 }
 
-/// The number of drops in a by-reason map of an outcome.
-/// Messages dropped, but for repeats: on a loaded machine a tick can be
-/// overdue and sent again, and the copies that answer it are dropped as
-/// `repeat` by design (docs/protocol.md, "Repeats").
-fn drops(v: &serde_json::Value) -> u64 {
+/// The number of drops in a by-reason map `v` of the outcome `o`, but
+/// for repeats: on a loaded machine a tick can be overdue and sent again,
+/// and the copies that answer it are dropped as `repeat`, or as `stale`
+/// when they come after the tick is done, by design (docs/protocol.md,
+/// "Repeats"); how many depends on the load, not on the run.
+fn drops(o: &serde_json::Value, v: &serde_json::Value) -> u64 {
+    let repeated = o["repeated_ticks"].as_u64().unwrap_or(0) > 0;
     v.as_object()
         .unwrap()
         .iter()
-        .filter(|(reason, _)| *reason != "repeat")
+        .filter(|(reason, _)| *reason != "repeat" && !(repeated && *reason == "stale"))
         .map(|(_, n)| n.as_u64().unwrap())
         .sum()
 }
@@ -224,7 +226,7 @@ fn networked_equals_sim(name: &str, args: &[&str], ticks: usize) -> Rows {
     assert_eq!(r.k.len(), ticks + 1);
     assert_eq!(r.k, (0..=ticks as u64).collect::<Vec<_>>());
     let o = outcome(&json);
-    assert_eq!(drops(&o["dropped_coordinator"]), 0, "{summary}");
+    assert_eq!(drops(&o, &o["dropped_coordinator"]), 0, "{summary}");
     assert_eq!(o["rows"].as_u64(), Some(ticks as u64 + 1), "{summary}");
     assert!(o["failure"].is_null(), "{summary}");
     r

@@ -292,17 +292,33 @@ def test_every_public_function_has_a_docstring():
     assert inspect.getdoc(nashtrack)
 
 
+# The start of a child's code whose line 13 is one call that releases the
+# GIL: it prints "inside the call" once the main thread's outermost frame
+# has been seen on that line three times 50 ms apart, i.e. inside the call (evaluating the
+# arguments takes microseconds), so that a signal sent then is received
+# while the call runs, however slow the machine is to get there.
+INSIDE_THE_CALL = (
+    "import signal, sys, threading, time, nashtrack\n"
+    "signal.signal(signal.SIGINT, signal.default_int_handler)  # even if the shell ignores it\n"
+    "main = threading.main_thread().ident\n"
+    "def inside():\n"
+    "    seen = 0\n"
+    "    while seen < 3:\n"
+    "        f = sys._current_frames().get(main)\n"
+    "        while f is not None and f.f_back is not None: f = f.f_back\n"
+    "        seen = seen + 1 if f is not None and f.f_lineno == 13 else 0\n"
+    "        time.sleep(0.05)\n"
+    "    print('inside the call', flush=True)\n"
+    "threading.Thread(target=inside, daemon=True).start()\n"
+)
+assert INSIDE_THE_CALL.count("\n") == 12
+
+
 def test_a_long_sim_stops_on_ctrl_c(in_root):
     """SIGINT reaches Python's handler while the simulator runs without the GIL."""
-    code = (
-        "import signal, sys, nashtrack\n"
-        "signal.signal(signal.SIGINT, signal.default_int_handler)  # even if the shell ignores it\n"
-        "print('started', flush=True)\n"
-        "nashtrack.sim(scenario='quadratic', players=20, dim=4, ticks=10**8)\n"
-    )
+    code = INSIDE_THE_CALL + "nashtrack.sim(scenario='quadratic', players=20, dim=4, ticks=10**8)\n"
     p = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert p.stdout.readline().strip() == "started"
-    time.sleep(1.0)
+    assert p.stdout.readline().strip() == "inside the call"
     sent = time.monotonic()
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=30)
@@ -449,16 +465,12 @@ def test_the_tour_example_runs_as_written(in_root, tmp_path):
 def test_a_waiting_python_player_stops_on_ctrl_c(in_root):
     """SIGINT while the player waits for a run that never starts."""
     base = free_base_port(2)
-    code = (
-        "import signal, nashtrack\n"
-        "signal.signal(signal.SIGINT, signal.default_int_handler)  # even if the shell ignores it\n"
-        "print('started', flush=True)\n"
-        "nashtrack.run_player(id=0, gradient=lambda t, x: [0.0], game={!r}, listen='tcp/127.0.0.1:{}',\n"
-        "                     connect=['tcp/127.0.0.1:{}'], startup_timeout=60)\n"
+    code = INSIDE_THE_CALL + (
+        "nashtrack.run_player(id=0, gradient=lambda t, x: [0.0], game={!r}, listen='tcp/127.0.0.1:{}', "
+        "connect=['tcp/127.0.0.1:{}'], startup_timeout=60)\n"
     ).format(NONLINEAR, base + 1, base + 2)
     p = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert p.stdout.readline().strip() == "started"
-    time.sleep(2.0)
+    assert p.stdout.readline().strip() == "inside the call"
     sent = time.monotonic()
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=30)

@@ -39,6 +39,21 @@ pub struct Tick {
     pub t: f64,
 }
 
+/// A tick sent again because its reports are overdue
+/// ([`Coordinator::poll_repeat`]), and the players it goes to.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Repeat {
+    /// The tick.
+    pub tick: Tick,
+    /// The players asked, in id order: each whose report is missing and
+    /// each of their neighbours. A player holds up its report only for
+    /// the tick, or for a neighbour's iterate, so these can send whatever
+    /// was lost; the others, whose reports are in and whose neighbours'
+    /// are too, are left alone (every player, when the coordinator was
+    /// not told the graph: [`Coordinator::with_neighbours`]).
+    pub to: Vec<PlayerId>,
+}
+
 /// One line of the trace.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Row {
@@ -206,12 +221,23 @@ pub struct Coordinator {
     repeated: Option<u64>,
     /// Times a tick went out again.
     repeated_ticks: u64,
+    /// Each player's graph neighbours, for whom a repeat goes to.
+    neighbours: Option<Vec<Vec<PlayerId>>>,
+    /// How long a tick has been taking, issue to issue, smoothed over the
+    /// last few: a repeat waits for a few of these at least, so that on a
+    /// machine too slow for `repeat_after` merely slow ticks are not sent
+    /// again (and made slower by the answers).
+    typical_tick: Option<Duration>,
     /// Which ticks' reports carry estimates.
     reporting: Reporting,
 }
 
 /// The longest wait between two repeats of one tick.
 pub const REPEAT_WAIT_MAX: Duration = Duration::from_secs(60);
+
+/// A tick is first repeated no sooner than this many typical ticks after
+/// it went out ([`Coordinator::with_repeats`]).
+pub const REPEAT_TICKS: u32 = 4;
 
 impl Coordinator {
     /// A referee for `ticks` ticks of period `h` with `steps` exchange
@@ -259,6 +285,8 @@ impl Coordinator {
             repeated_at: None,
             repeated: None,
             repeated_ticks: 0,
+            neighbours: None,
+            typical_tick: None,
             reporting: Reporting::every_tick(ticks),
         })
     }
@@ -273,7 +301,9 @@ impl Coordinator {
         self
     }
 
-    /// Repeats a tick whose reports are not all in `after` it was issued,
+    /// Repeats a tick whose reports are not all in `after` it was issued
+    /// (or [`REPEAT_TICKS`] times as long as ticks have been taking, if
+    /// that is longer: a slow machine's ticks are slow, not lost),
     /// then after twice as long again, and so on, up to
     /// [`REPEAT_WAIT_MAX`] between repeats (docs/protocol.md, "Repeats"): the players,
     /// made with [`crate::Player::resending`], answer with their latest
@@ -283,6 +313,17 @@ impl Coordinator {
     /// default, and the simulator's) repeats nothing.
     pub fn with_repeats(mut self, after: Option<Duration>) -> Self {
         self.repeat_after = after;
+        self
+    }
+
+    /// Each player's graph neighbours (in id order, one list per player),
+    /// so that a repeat goes only to the players that can answer it
+    /// ([`Repeat::to`]). Lists of the wrong length, or naming a player
+    /// outside the run, are ignored: every player is then asked.
+    pub fn with_neighbours(mut self, neighbours: Vec<Vec<PlayerId>>) -> Self {
+        let n = self.shape.players;
+        let fits = neighbours.len() == n && neighbours.iter().flatten().all(|j| j.index() < n);
+        self.neighbours = fits.then_some(neighbours);
         self
     }
 
@@ -314,12 +355,13 @@ impl Coordinator {
         }
     }
 
-    /// The tick to send again now, if its reports are overdue
-    /// ([`Coordinator::with_repeats`]). Call on the driver's clock.
-    pub fn poll_repeat(&mut self, now: Duration) -> Option<Tick> {
+    /// The tick to send again now, and to whom, if its reports are
+    /// overdue ([`Coordinator::with_repeats`]). Call on the driver's clock.
+    pub fn poll_repeat(&mut self, now: Duration) -> Option<Repeat> {
         let after = self.repeat_after?;
         let tick = self.current?;
-        let (since, wait) = self.repeated_at.unwrap_or((self.issued_at, after));
+        let first = after.max(self.typical_tick.unwrap_or(Duration::ZERO) * REPEAT_TICKS);
+        let (since, wait) = self.repeated_at.unwrap_or((self.issued_at, first));
         if self.missing == 0 || now.saturating_sub(since) < wait {
             return None;
         }
@@ -329,7 +371,29 @@ impl Coordinator {
         self.repeated_at = Some((now, wait.saturating_mul(2).min(REPEAT_WAIT_MAX)));
         self.repeated = Some(tick.k);
         self.repeated_ticks += 1;
-        Some(tick)
+        Some(Repeat {
+            tick,
+            to: self.repeat_to(),
+        })
+    }
+
+    /// Who a repeat of the current tick asks ([`Repeat::to`]).
+    fn repeat_to(&self) -> Vec<PlayerId> {
+        let n = self.shape.players;
+        let Some(neighbours) = &self.neighbours else {
+            return (0..n as u32).map(PlayerId).collect();
+        };
+        let mut asked = vec![false; n];
+        for i in self.waiting_for() {
+            asked[i.index()] = true;
+            for j in &neighbours[i.index()] {
+                asked[j.index()] = true;
+            }
+        }
+        (0..n as u32)
+            .map(PlayerId)
+            .filter(|i| asked[i.index()])
+            .collect()
     }
 
     /// Times a tick went out again because its reports were overdue (the
@@ -375,6 +439,15 @@ impl Coordinator {
             t: k as f64 * self.h,
         };
         self.last_solve = self.solver.solve(tick.t, &mut self.reference)?;
+        // A tick that was repeated lost something: its time is not typical.
+        if self.current.is_some() && self.repeated_at.is_none() {
+            // Smoothed over about eight ticks.
+            let took = now.saturating_sub(self.issued_at);
+            self.typical_tick = Some(match self.typical_tick {
+                None => took,
+                Some(d) => (d * 7 + took) / 8,
+            });
+        }
         self.current = Some(tick);
         self.received.fill(false);
         self.missing = self.shape.players;

@@ -57,7 +57,9 @@ pub mod theory;
 #[cfg(test)]
 mod repeat_tests;
 
-pub use coordinator::{Absence, Coordinator, CoordinatorError, LossPolicy, Rejoin, Row, Tick};
+pub use coordinator::{
+    Absence, Coordinator, CoordinatorError, LossPolicy, Rejoin, Repeat, Row, Tick,
+};
 pub use game::{Game, PlayerCost};
 pub use ids::{PlayerId, Shape};
 /// The matrix type of [`Game::affine_jacobian`], for games of your own.

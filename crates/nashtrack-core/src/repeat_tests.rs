@@ -33,7 +33,16 @@ enum Msg {
 /// `lose` picks (each at most once: a repeat of it gets through), with
 /// a clock that moves 100 ms whenever nothing is in flight. Returns the
 /// rows and the coordinator.
-fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator) {
+fn run(ticks: u64, lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator) {
+    let (rows, c, _) = run_asking(ticks, lose);
+    (rows, c)
+}
+
+/// As [`run`], also returning who each repeat went to.
+fn run_asking(
+    ticks: u64,
+    mut lose: impl FnMut(&Msg) -> bool,
+) -> (Vec<Row>, Coordinator, Vec<Vec<usize>>) {
     let mut s = Settings::paper();
     s.ticks = ticks;
     s.tau = 3;
@@ -54,6 +63,7 @@ fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator
     let mut clock = Duration::ZERO;
     let mut queue = VecDeque::new();
     let mut lost = Vec::new();
+    let mut repeats: Vec<Vec<usize>> = Vec::new();
     let t = c.start(clock).unwrap();
     queue.extend((0..n).map(|to| Msg::Tick { to, k: t.k, t: t.t }));
     let mut rows = Vec::new();
@@ -65,8 +75,15 @@ fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator
                 "stalled at {:?}",
                 c.current()
             );
-            if let Some(t) = c.poll_repeat(clock) {
-                queue.extend((0..n).map(|to| Msg::Tick { to, k: t.k, t: t.t }));
+            if let Some(r) = c.poll_repeat(clock) {
+                // Only to the players the coordinator asks.
+                let t = r.tick;
+                repeats.push(r.to.iter().map(|i| i.index()).collect());
+                queue.extend(r.to.iter().map(|i| Msg::Tick {
+                    to: i.index(),
+                    k: t.k,
+                    t: t.t,
+                }));
             }
             continue;
         };
@@ -126,7 +143,7 @@ fn run(ticks: u64, mut lose: impl FnMut(&Msg) -> bool) -> (Vec<Row>, Coordinator
             rows.push(r);
             match c.next_tick(clock).unwrap() {
                 Some(t) => queue.extend((0..n).map(|to| Msg::Tick { to, k: t.k, t: t.t })),
-                None => return (rows, c),
+                None => return (rows, c, repeats),
             }
         }
     }
@@ -247,4 +264,94 @@ fn a_tick_is_repeated_after_ever_longer_waits_and_not_once_its_reports_are_in() 
     c.next_tick(s(1000)).unwrap();
     assert_eq!(c.poll_repeat(s(1000) + Duration::from_millis(999)), None);
     assert!(c.poll_repeat(s(1001)).is_some());
+}
+
+/// A repeat asks only the players whose report is missing and their
+/// neighbours: on a ring of 5 that lost one report (player 0's, at tick
+/// 9), players 4, 0 and 1, not 2 and 3. (A lost iterate stalls its
+/// receiver, then its neighbours in turn, so that every report is soon
+/// missing and all are asked; the rows are the lossless run's either
+/// way, above.)
+#[test]
+fn a_repeat_goes_only_to_the_players_missing_and_their_neighbours() {
+    let (_, _, asked) = run_asking(12, |m| matches!(m, Msg::Report { from: 0, k: 9, .. }));
+    assert!(!asked.is_empty());
+    for to in &asked {
+        assert_eq!(to, &vec![0, 1, 4], "{asked:?}");
+    }
+}
+
+proptest::proptest! {
+    /// On any connected graph and any set of missing reports, the players
+    /// asked are exactly the missing ones and their neighbours, in id
+    /// order; with every report in, there is no repeat.
+    #[test]
+    fn the_players_asked_are_the_missing_and_their_neighbours(
+        players in 2usize..12,
+        extra in proptest::collection::vec((0usize..12, 0usize..12), 0..20),
+        reported in proptest::collection::vec(proptest::bool::ANY, 12),
+    ) {
+        let mut edges: Vec<String> = (1..players).map(|i| format!("{}-{i}", i - 1)).collect();
+        for (a, b) in extra {
+            let (a, b) = (a % players, b % players);
+            if a != b {
+                edges.push(format!("{}-{}", a.min(b), a.max(b)));
+            }
+        }
+        edges.sort();
+        edges.dedup();
+        let mut s = Settings::paper();
+        s.scenario = crate::games::ScenarioKind::Quadratic;
+        s.dim = 1;
+        s.players = players;
+        s.graph = crate::graph::GraphKind::parse(&format!("edges:{}", edges.join(","))).unwrap();
+        let spec = s.validate().unwrap();
+        let mut c = spec.coordinator().unwrap().with_repeats(Some(Duration::from_secs(1)));
+        c.start(Duration::ZERO).unwrap();
+        let mut want = std::collections::BTreeSet::new();
+        for i in spec.ids() {
+            if reported[i.index()] {
+                let x = spec.player(i).estimate().to_vec();
+                let _ = c.handle_report(i, 0, &x).unwrap();
+            } else {
+                want.insert(i);
+                want.extend(spec.graph().neighbours(i).iter().map(|&(j, _)| j));
+            }
+        }
+        match c.poll_repeat(Duration::from_secs(2)) {
+            None => proptest::prop_assert!(want.is_empty()),
+            Some(r) => proptest::prop_assert_eq!(r.to, want.into_iter().collect::<Vec<_>>()),
+        }
+    }
+}
+
+/// On a machine where every tick takes 2 s, a tick is first repeated
+/// after four of them (8 s), not after `repeat_after` (1 s): merely slow
+/// ticks are left alone; ticks of a few milliseconds are repeated after
+/// 1 s as before.
+#[test]
+fn the_first_repeat_waits_for_a_few_typical_ticks() {
+    let spec = Settings::paper().validate().unwrap();
+    let report_all = |c: &mut Coordinator, k: u64| {
+        for i in spec.ids() {
+            let x = spec.player(i).estimate().to_vec();
+            c.handle_report(i, k, &x).unwrap();
+        }
+    };
+    for (tick, first) in [(2000, 8000), (3, 1000)] {
+        let ms = Duration::from_millis;
+        let mut c = spec.coordinator().unwrap().with_repeats(Some(ms(1000)));
+        let mut now = Duration::ZERO;
+        c.start(now).unwrap();
+        for k in 0..20 {
+            report_all(&mut c, k);
+            now += ms(tick);
+            c.next_tick(now).unwrap().unwrap();
+        }
+        let at = (1..20_000u64)
+            .map(|d| now + ms(d))
+            .find(|&t| c.poll_repeat(t).is_some())
+            .unwrap();
+        assert_eq!(at - now, ms(first), "ticks of {tick} ms");
+    }
 }

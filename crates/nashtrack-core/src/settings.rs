@@ -639,7 +639,12 @@ impl RunSpec {
         let s = &self.settings;
         Ok(
             Coordinator::new(self.game.clone(), s.ticks, s.h, self.steps_per_tick())?
-                .with_report_every(s.policy.report_every),
+                .with_report_every(s.policy.report_every)
+                .with_neighbours(
+                    self.ids()
+                        .map(|i| self.graph.neighbours(i).iter().map(|&(j, _)| j).collect())
+                        .collect(),
+                ),
         )
     }
 

@@ -354,13 +354,40 @@ impl Driver {
         if self.stopped {
             return;
         }
-        if let Some(t) = self.referee.poll_repeat(self.epoch.elapsed()) {
+        if let Some(r) = self.referee.poll_repeat(self.epoch.elapsed()) {
             let waiting: Vec<u32> = self.referee.waiting_for().map(|p| p.0).collect();
             info!(
-                "tick {}: no report yet from players {waiting:?}; sending the tick again",
-                t.k
+                "tick {}: no report yet from players {waiting:?}; sending the tick again to {} player(s)",
+                r.tick.k,
+                r.to.len()
             );
-            self.publish_tick(t);
+            self.publish_repeat(&r);
+        }
+    }
+
+    /// A repeat goes to each player it asks on the player's own tick key
+    /// (`tick/<i>`, with the live inputs it reads, if any): the players
+    /// whose reports are in and whose neighbours' are too are not asked,
+    /// so a repeat on a slow machine adds only the messages it needs.
+    fn publish_repeat(&mut self, r: &nashtrack_core::Repeat) {
+        let mut copies = self.ticks_with_inputs(r.tick);
+        let plain = wire::encode(&tick_envelope(self.run, r.tick));
+        let mut put = Ok(());
+        for i in &r.to {
+            let key = self.keys.tick_for(i.0);
+            let bytes = match copies.iter().position(|(k, _)| *k == key) {
+                Some(at) => copies.swap_remove(at).1,
+                None => plain.clone(),
+            };
+            if put.is_ok() {
+                put = zerr(publish_to(&self.session, key, bytes));
+            }
+        }
+        if let Err(e) = put {
+            self.fail(NetError::Publish {
+                who: format!("the repeat of tick {}", r.tick.k),
+                why: e.to_string(),
+            });
         }
     }
 

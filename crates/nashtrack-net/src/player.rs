@@ -107,6 +107,11 @@ fn inbound(key: Key, env: Envelope) -> Option<Inbound> {
     let from_coordinator = env.sender == COORDINATOR;
     Some(match (key, env.payload) {
         (Key::Tick, Payload::Tick { t }) if from_coordinator => Inbound::Tick { k: env.k, t },
+        (Key::TickFor(i), Payload::Tick { t }) if from_coordinator => Inbound::TickTo {
+            player: PlayerId(i),
+            k: env.k,
+            t,
+        },
         (Key::TickFor(i), Payload::TickInputs { t, inputs }) if from_coordinator => {
             Inbound::TickInputs {
                 player: PlayerId(i),
@@ -333,7 +338,9 @@ pub async fn run_host(
     let len = host.iterate_len();
     let fingerprint = host.fingerprint().clone();
     let remote = host.remote_neighbours();
-    let own_ticks: Vec<String> = host.live_seats().map(|i| keys.tick_for(i.0)).collect();
+    // Each seat's own tick key: a live-inputs reader's ticks, and the
+    // repeats of an overdue tick, which go only to the players asked.
+    let own_ticks: Vec<String> = ids.iter().map(|i| keys.tick_for(i.0)).collect();
     let mut pubs = Vec::with_capacity(ids.len());
     for (seat, id) in ids.iter().enumerate() {
         let iterates = match host.publishes_iterates(seat) {

@@ -142,6 +142,20 @@ pub struct Lines {
     pub size: (u32, u32),
 }
 
+/// The widest linear axis drawn: plotters computes `hi - lo`, which must
+/// stay finite; values beyond it are drawn on its edge.
+const LINEAR_MAX: f64 = f64::MAX / 4.0;
+
+/// The lowest a log axis goes (below, plotters' powers of ten underflow
+/// to zero and its key points never end), and the most decades it spans
+/// (`hi / lo` must stay finite): positive values below the axis are drawn
+/// on its floor.
+const LOG_FLOOR: f64 = 1e-300;
+const LOG_DECADES: f64 = 1e290;
+
+/// The axis range over `values` (the finite ones, the positive ones on a
+/// log axis), padded: finite, `lo < hi`, and within what plotters can
+/// divide up, for any values at all (see [`LINEAR_MAX`], [`LOG_FLOOR`]).
 fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for v in values.filter(|v| v.is_finite() && (!log || *v > 0.0)) {
@@ -152,11 +166,25 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
         return (if log { 1e-3 } else { 0.0 }, 1.0);
     }
     if log {
-        (lo / 1.5, hi * 1.5)
+        let hi = (hi * 1.5).clamp(LOG_FLOOR * 10.0, f64::MAX);
+        let lo = (lo / 1.5)
+            .max(LOG_FLOOR)
+            .max(hi / LOG_DECADES)
+            .min(hi / 10.0);
+        (lo, hi)
     } else {
-        let pad = ((hi - lo) * 0.05).max(1e-9);
-        (lo - pad, hi + pad)
+        let edge = |v: f64| v.clamp(-LINEAR_MAX, LINEAR_MAX);
+        let (lo, hi) = (edge(lo), edge(hi));
+        // Halves first: `hi - lo` itself may overflow.
+        let span = (hi / 2.0 - lo / 2.0) * 2.0;
+        let pad = (span * 0.05).max(lo.abs().max(hi.abs()) * 1e-9).max(1e-9);
+        ((lo - pad).max(-LINEAR_MAX), (hi + pad).min(LINEAR_MAX))
     }
+}
+
+/// `v` on an axis over `lo..hi`: inside it, or on its nearer edge.
+fn on_axis(v: f64, (lo, hi): (f64, f64)) -> f64 {
+    v.clamp(lo, hi)
 }
 
 /// Tick labels without trailing zeros: 0.025, 1, 1e-4.
@@ -238,6 +266,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
                             && (!p.log_y || *y > 0.0)
                             && (!p.log_x || *x > 0.0)
                     })
+                    .map(|(x, y)| (on_axis(x, (x0, x1)), on_axis(y, (y0, y1))))
                     .collect();
                 let anno = if s.markers {
                     chart
@@ -675,4 +704,96 @@ fn draw_scale<DB: DrawingBackend>(
         ))
         .map_err(e)?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Any f64 at all: every bit pattern, and the edges drawn often.
+    fn any_f64() -> impl proptest::strategy::Strategy<Value = f64> {
+        use proptest::prelude::*;
+        prop_oneof![
+            proptest::num::u64::ANY.prop_map(f64::from_bits),
+            proptest::sample::select(vec![
+                0.0,
+                -0.0,
+                f64::MIN_POSITIVE,
+                5e-324,
+                1e-310,
+                f64::MAX,
+                -f64::MAX,
+                f64::INFINITY,
+                f64::NEG_INFINITY,
+                f64::NAN,
+                1e-160,
+                1e160,
+                1.0,
+            ]),
+        ]
+    }
+
+    /// Draws one panel of these points, as `nashtrack plot` does, to SVG.
+    fn draw(points: Vec<(f64, f64)>, log_x: bool, log_y: bool) -> Result<(), String> {
+        init_fonts();
+        let fig = Lines {
+            panels: vec![Panel {
+                title: "t".into(),
+                x_label: "x".into(),
+                y_label: "y".into(),
+                log_x,
+                log_y,
+                series: vec![Series::line("a", points, colour(0))],
+                note: None,
+                legend_low: false,
+            }],
+            grid: (1, 1),
+            size: (300, 200),
+        };
+        let mut svg = String::new();
+        let root = SVGBackend::with_string(&mut svg, fig.size()).into_drawing_area();
+        fig.draw(&root)?;
+        root.present().map_err(|e| e.to_string())
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+        /// Every axis range is one plotters can divide up, over any values
+        /// (every finite range, subnormals, NaN, infinities): finite,
+        /// increasing, `hi - lo` finite and, on a log axis, positive with
+        /// `hi / lo` finite; and a panel of such points is drawn (a range
+        /// plotters could not divide up made it loop for ever).
+        #[test]
+        fn any_values_give_a_drawable_axis_and_are_drawn(
+            points in proptest::collection::vec((any_f64(), any_f64()), 0..6),
+            log_x in proptest::bool::ANY,
+            log_y in proptest::bool::ANY,
+        ) {
+            for log in [false, true] {
+                for (lo, hi) in [
+                    range(points.iter().map(|p| p.0), log),
+                    range(points.iter().map(|p| p.1), log),
+                ] {
+                    proptest::prop_assert!(lo.is_finite() && hi.is_finite() && lo < hi, "{lo} {hi}");
+                    proptest::prop_assert!((hi - lo).is_finite(), "{lo} {hi}");
+                    if log {
+                        proptest::prop_assert!(lo >= LOG_FLOOR && (hi / lo).is_finite(), "{lo} {hi}");
+                    }
+                }
+            }
+            proptest::prop_assert_eq!(draw(points, log_x, log_y), Ok(()));
+        }
+    }
+
+    /// The curves of the report: 1e-160..1e160, and one holding a
+    /// subnormal, on a log axis.
+    #[test]
+    fn curves_over_the_whole_range_are_drawn() {
+        let wide: Vec<(f64, f64)> = (0..50)
+            .map(|k| (k as f64, 10f64.powf(-160.0 + k as f64 * 320.0 / 49.0)))
+            .collect();
+        assert_eq!(draw(wide, false, true), Ok(()));
+        let sub = vec![(0.0, 1.0), (1.0, 5e-324), (2.0, 0.5), (3.0, 1e-310)];
+        assert_eq!(draw(sub, false, true), Ok(()));
+    }
 }

@@ -364,9 +364,7 @@ fn trials(
     let grid = trials::Grid::parse_with_inputs(&text, inputs)
         .with_context(|| format!("{}", config.display()))?;
     trial_files(config, inputs.is_some(), &grid, out, summary).check()?;
-    let threads = threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
+    let threads = trial_threads(threads)?;
     // Ctrl-C or SIGTERM, as every long-running command.
     let stop = interrupt::flag(
         "interrupted: finishing the trials under way; run the same command again to resume",
@@ -403,6 +401,22 @@ fn trials(
         anyhow::bail!("interrupted with {} trials left", outcome.left);
     }
     Ok(())
+}
+
+/// The most worker threads `trials --threads` takes: far more than any
+/// machine's cores (a trial is pure computation), few enough to start in
+/// moments. A grid never gets more threads than it has trials.
+const MAX_TRIAL_THREADS: usize = 1024;
+
+/// `--threads` as given, or every core.
+fn trial_threads(given: Option<usize>) -> anyhow::Result<usize> {
+    match given {
+        None => Ok(std::thread::available_parallelism().map_or(1, |n| n.get())),
+        Some(t) if (1..=MAX_TRIAL_THREADS).contains(&t) => Ok(t),
+        Some(t) => anyhow::bail!(
+            "invalid `threads`: must be an integer in 1..={MAX_TRIAL_THREADS}, got {t}"
+        ),
+    }
 }
 
 /// What a trials grid reads (the grid, every game file and recording of
@@ -474,4 +488,25 @@ fn read_trace(p: &std::path::Path) -> anyhow::Result<Vec<Row>> {
         .map_err(|e| anyhow::anyhow!("trace {}: {e}", p.display()))?;
     nashtrack_sim::trace::read(text.as_bytes())
         .with_context(|| format!("invalid trace {}", p.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    proptest::proptest! {
+        /// Every thread count is taken as it is or refused naming
+        /// `threads` and the range, at once.
+        #[test]
+        fn any_thread_count_is_taken_or_refused(t in proptest::num::usize::ANY) {
+            match super::trial_threads(Some(t)) {
+                Ok(n) => proptest::prop_assert!(n == t && (1..=super::MAX_TRIAL_THREADS).contains(&t)),
+                Err(e) => {
+                    proptest::prop_assert!(t == 0 || t > super::MAX_TRIAL_THREADS);
+                    proptest::prop_assert_eq!(
+                        e.to_string(),
+                        format!("invalid `threads`: must be an integer in 1..=1024, got {t}")
+                    );
+                }
+            }
+        }
+    }
 }

@@ -68,6 +68,18 @@ pub enum Inbound {
         /// `t_k`.
         t: f64,
     },
+    /// Tick `k` for `player` alone, on its own key: a repeat of an overdue
+    /// tick, which goes only to the players asked ([`crate::Repeat`]). A
+    /// player that reads live inputs is sent [`Inbound::TickInputs`]
+    /// instead, and refuses this.
+    TickTo {
+        /// The player it is for (its key).
+        player: PlayerId,
+        /// The tick.
+        k: u64,
+        /// `t_k`.
+        t: f64,
+    },
     /// Tick `k` for `player`, which reads live inputs, with their values
     /// (in the order of the game's `inputs_of(player)`).
     TickInputs {
@@ -118,7 +130,9 @@ impl Inbound {
     pub fn route(&self) -> Route {
         match self {
             Inbound::Tick { .. } => Route::Tick,
-            Inbound::TickInputs { player, .. } => Route::TickFor(*player),
+            Inbound::TickTo { player, .. } | Inbound::TickInputs { player, .. } => {
+                Route::TickFor(*player)
+            }
             Inbound::Stop { .. } => Route::Control,
             Inbound::Iterate { from, .. } => Route::Iterate(*from),
             Inbound::Rejoin { player, .. } => Route::Rejoin(*player),
@@ -301,6 +315,12 @@ impl Seat {
         let p = &mut self.player;
         match msg {
             Inbound::Tick { k, t } => p.handle_tick(k, t).map_err(|r| r.reason()),
+            // Without the inputs' values, a reader would take the tick
+            // with the last tick's.
+            Inbound::TickTo { k, t, .. } => match &self.live {
+                None => p.handle_tick(k, t).map_err(|r| r.reason()),
+                Some(_) => Err(DropReason::UnexpectedPayload),
+            },
             Inbound::TickInputs { k, t, inputs, .. } => match &self.live {
                 // The values first: the tick's correction reads them.
                 Some((game, which, all))

@@ -223,10 +223,11 @@ fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
     Ok((file, rows))
 }
 
-/// Calls `work` on every item on `threads` threads, handing the items
-/// out in order, and `progress(done, total)` after each (and once at 0);
-/// once `stop` is raised no more are started. Results in input order;
-/// `None` for an item not run (stopped, or its worker panicked).
+/// Calls `work` on every item on `threads` threads (no more than there
+/// are items: any count is fine), handing the items out in order, and
+/// `progress(done, total)` after each (and once at 0); once `stop` is
+/// raised no more are started, nor any more threads. Results in input
+/// order; `None` for an item not run (stopped, or its worker panicked).
 pub fn parallel<T: Sync, R: Send>(
     items: &[T],
     threads: usize,
@@ -238,10 +239,14 @@ pub fn parallel<T: Sync, R: Send>(
     let done = AtomicUsize::new(0);
     let out: Mutex<Vec<Option<R>>> = Mutex::new((0..items.len()).map(|_| None).collect());
     progress(0, items.len());
+    let stopped = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
     std::thread::scope(|scope| {
-        for _ in 0..threads.max(1) {
+        for _ in 0..threads.clamp(1, items.len().max(1)) {
+            if stopped() {
+                break;
+            }
             scope.spawn(|| loop {
-                if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                if stopped() {
                     break;
                 }
                 let i = next.fetch_add(1, Ordering::Relaxed);
@@ -337,6 +342,39 @@ pub fn run_grid(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// Any thread count, up to `usize::MAX`, runs every item once, in
+        /// order, on no more threads than there are items; with `stop`
+        /// raised from the start, nothing is run and no thread started.
+        #[test]
+        fn any_thread_count_runs_every_item_on_at_most_one_thread_each(
+            threads in proptest::prop_oneof![
+                0usize..64,
+                proptest::num::usize::ANY,
+                proptest::strategy::Just(usize::MAX),
+            ],
+            n in 0usize..40,
+        ) {
+            let items: Vec<usize> = (0..n).collect();
+            let used = Mutex::new(HashSet::new());
+            let got = parallel(&items, threads, None, &|_, _| {}, &|&i| {
+                used.lock().unwrap().insert(std::thread::current().id());
+                i * 2
+            });
+            let want: Vec<Option<usize>> = (0..n).map(|i| Some(i * 2)).collect();
+            proptest::prop_assert_eq!(got, want);
+            proptest::prop_assert!(used.lock().unwrap().len() <= threads.clamp(1, n.max(1)));
+            let stop = AtomicBool::new(true);
+            let ran = AtomicUsize::new(0);
+            let got = parallel(&items, threads, Some(&stop), &|_, _| {}, &|_| {
+                ran.fetch_add(1, Ordering::Relaxed);
+            });
+            proptest::prop_assert!(got.iter().all(Option::is_none));
+            proptest::prop_assert_eq!(ran.load(Ordering::Relaxed), 0);
+        }
+    }
 
     #[test]
     fn an_output_that_is_not_a_trials_file_is_left_as_it_is() {

@@ -89,6 +89,43 @@ fn a_host_of_every_player_needs_only_the_coordinator_and_publishes_no_iterate() 
     )));
 }
 
+/// A repeat on one player's own key reaches that seat alone: of a host
+/// of every player that has reported tick 0, only player 2 sends its
+/// report again.
+#[test]
+fn a_tick_to_one_player_is_answered_by_that_seat_alone() {
+    let spec = spec();
+    let mut h = ready_host(&spec, &[0, 1, 2, 3, 4]);
+    drain(&mut h);
+    h.handle_message(S, Inbound::Tick { k: 0, t: 0.0 });
+    drain(&mut h);
+    h.handle_message(
+        S,
+        Inbound::TickTo {
+            player: PlayerId(2),
+            k: 0,
+            t: 0.0,
+        },
+    );
+    let sent = drain(&mut h);
+    let from: Vec<u32> = sent
+        .iter()
+        .filter_map(|c| match c {
+            HostCommand::Publish { from, .. } => Some(from.0),
+            _ => None,
+        })
+        .collect();
+    assert!(!from.is_empty(), "{sent:?}");
+    assert!(from.iter().all(|&f| f == 2), "{sent:?}");
+    assert!(sent.iter().any(|c| matches!(
+        c,
+        HostCommand::Publish {
+            msg: Outbound::Report { k: 0, .. },
+            ..
+        }
+    )));
+}
+
 #[test]
 fn another_fingerprint_refuses_the_run_after_the_grace_naming_both() {
     let spec = spec();
