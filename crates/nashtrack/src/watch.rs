@@ -30,6 +30,9 @@ pub fn watch(
             if rows.is_empty() {
                 bail!("invalid trace {}: it has no rows", p.display());
             }
+            if let Some(why) = unreplayable(&rows) {
+                bail!("invalid trace {}: {why}", p.display());
+            }
             Some(rows)
         }
         None => None,
@@ -171,6 +174,34 @@ async fn observe(
     Ok(result?)
 }
 
+/// Why a replay, which plays each row at its `t`, could not play these
+/// rows: a `t` that is not a finite number (NaN would never come due), or
+/// one before the row above's. `None` when every row can be played.
+fn unreplayable(rows: &[nashtrack_core::Row]) -> Option<String> {
+    let mut before = f64::NEG_INFINITY;
+    for (i, r) in rows.iter().enumerate() {
+        // Row i is on line i + 2, under the header.
+        if !r.t.is_finite() {
+            return Some(format!(
+                "line {} (k = {}): t = {} is not a finite time: a replay plays each row at its t",
+                i + 2,
+                r.k,
+                r.t
+            ));
+        }
+        if r.t < before {
+            return Some(format!(
+                "line {} (k = {}): t = {} comes before the row above's ({before}): a replay plays the rows in time order",
+                i + 2,
+                r.k,
+                r.t
+            ));
+        }
+        before = r.t;
+    }
+    None
+}
+
 /// Feeds a trace's rows to the view at `speed` run seconds per second.
 async fn replay(w: &Watched, rows: Vec<nashtrack_core::Row>, speed: f64) {
     let began = Instant::now();
@@ -206,4 +237,50 @@ async fn replay(w: &Watched, rows: Vec<nashtrack_core::Row>, speed: f64) {
         ok: true,
         reason: format!("end of the trace ({total} rows)"),
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::unreplayable;
+    use nashtrack_core::Row;
+
+    fn row(k: u64, t: f64) -> Row {
+        Row {
+            k,
+            t,
+            tracking_error: 1.0,
+            consensus_error: 1.0,
+            violation: None,
+            strategies: None,
+            inputs: None,
+            written: true,
+        }
+    }
+
+    proptest::proptest! {
+        /// Rows of any times, from every bit pattern: refused, naming the
+        /// line, exactly when some `t` is not finite or goes back; a
+        /// replay of the others reaches every row in turn.
+        #[test]
+        fn any_times_are_replayable_or_refused_by_line(
+            bits in proptest::collection::vec(proptest::num::u64::ANY, 1..8),
+            sorted in proptest::bool::ANY,
+        ) {
+            let mut ts: Vec<f64> = bits.into_iter().map(f64::from_bits).collect();
+            if sorted {
+                ts.retain(|t| t.is_finite());
+                ts.sort_by(f64::total_cmp);
+            }
+            let rows: Vec<Row> = ts.iter().enumerate().map(|(k, &t)| row(k as u64, t)).collect();
+            let bad = ts.iter().position(|t| !t.is_finite())
+                .into_iter()
+                .chain((1..ts.len()).find(|&i| ts[i] < ts[i - 1]))
+                .min();
+            match (unreplayable(&rows), bad) {
+                (None, None) => {}
+                (Some(why), Some(i)) => proptest::prop_assert!(why.starts_with(&format!("line {} ", i + 2)), "{}", why),
+                (got, want) => proptest::prop_assert!(false, "{:?} for a bad row at {:?}: {:?}", got, want, ts),
+            }
+        }
+    }
 }

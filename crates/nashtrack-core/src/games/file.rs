@@ -711,14 +711,39 @@ fn init_boxes(raw: &Raw, shape: Shape) -> Result<Vec<(f64, f64)>, String> {
             *b = (p.low, p.high);
         }
     }
-    for (i, (lo, hi)) in boxes.iter().enumerate() {
+    let most = init_bound(shape);
+    for (i, &(lo, hi)) in boxes.iter().enumerate() {
         if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
             return Err(format!(
                 "[init] for player {i}: need finite low <= high, got [{lo}, {hi}]"
             ));
         }
+        let table = match raw
+            .init
+            .as_ref()
+            .is_some_and(|init| init.player.iter().any(|p| p.player == i))
+        {
+            true => "[[init.player]]",
+            false => "[init]",
+        };
+        for (key, v) in [("low", lo), ("high", hi)] {
+            if v.abs() > most {
+                return Err(format!(
+                    "{table} for player {i}: {key} = {v:e} is too large: with N = {} and d = {}, initial estimates must stay within +-{most:.3e}, so that their differences and the errors (sums of N*N*d squares) stay finite",
+                    shape.players, shape.dim
+                ));
+            }
+        }
     }
     Ok(boxes)
+}
+
+/// The largest magnitude an initial estimate entry may have: two entries
+/// of this size differ by at most twice it, and N*N*d squares of that
+/// difference (the tracking and consensus errors' sums) stay finite.
+pub(crate) fn init_bound(shape: Shape) -> f64 {
+    let count = (shape.players * shape.len()) as f64;
+    (f64::MAX / (4.0 * count)).sqrt()
 }
 
 /// Parses one cost formula over `t`, the strategies and the params.
@@ -1191,6 +1216,77 @@ mod tests {
             let mut rate = [0.0];
             c.gradient_rate(t, &x, &mut rate);
             prop_assert!((rate[0] + 0.6 * (0.3 * t).cos()).abs() < 1e-12);
+        }
+    }
+}
+
+#[cfg(test)]
+mod init_tests {
+    use crate::runfile::RunFile;
+
+    /// Any finite number, from every bit pattern, and the edges of the
+    /// initial boxes' bound often.
+    fn any_finite() -> impl proptest::strategy::Strategy<Value = f64> {
+        use proptest::prelude::*;
+        prop_oneof![
+            proptest::num::u64::ANY
+                .prop_map(f64::from_bits)
+                .prop_filter("finite", |v| v.is_finite()),
+            (-1e160..1e160f64),
+            (-10.0..10.0f64),
+            proptest::sample::select(vec![-f64::MAX, f64::MAX, -1e308, 1e154, 3.35e153, 0.0]),
+        ]
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+        /// Every initial box, at every size of game: refused naming the
+        /// `[init]` entry, or every initial estimate is finite, and so are
+        /// tick 0's tracking and consensus errors (what the coordinator
+        /// reports first).
+        #[test]
+        fn every_init_box_is_refused_by_name_or_gives_finite_errors(
+            a in any_finite(),
+            b in any_finite(),
+            players in 2usize..7,
+            dim in 1usize..4,
+            own in proptest::bool::ANY,
+        ) {
+            let (lo, hi) = (a.min(b), a.max(b));
+            let mut text = format!("players = {players}\ndim = {dim}\n");
+            match own {
+                false => text += &format!("[init]\nlow = {lo:e}\nhigh = {hi:e}\n"),
+                true => text += &format!("[init]\nlow = -1.0\nhigh = 1.0\n[[init.player]]\nplayer = 1\nlow = {lo:e}\nhigh = {hi:e}\n"),
+            }
+            for i in 0..players {
+                let x = |c: usize| match dim {
+                    1 => format!("x{i}"),
+                    _ => format!("x{i}_{c}"),
+                };
+                let j: Vec<String> = (0..dim).map(|c| format!("0.5*{}^2", x(c))).collect();
+                text += &format!("[[cost]]\nplayer = {i}\nJ = \"{}\"\n", j.join(" + "));
+            }
+            let settings = RunFile::from_toml("game = \"g.toml\"\n")
+                .unwrap()
+                .settings_with(&|_| Ok(text.clone()));
+            let spec = match settings.map_err(|e| e.to_string()).and_then(|s| s.validate().map_err(|e| e.to_string())) {
+                Err(e) => {
+                    proptest::prop_assert!(e.contains("[init]") || e.contains("[[init.player]]"), "{}", e);
+                    proptest::prop_assert!(e.contains("is too large"), "{}", e);
+                    return Ok(());
+                }
+                Ok(spec) => spec,
+            };
+            let mut c = spec.coordinator().unwrap();
+            c.start(std::time::Duration::ZERO).unwrap();
+            let mut row = None;
+            for i in spec.ids() {
+                let x = spec.player(i).estimate().to_vec();
+                proptest::prop_assert!(x.iter().all(|v| v.is_finite()), "{:?}", x);
+                row = c.handle_report(i, 0, &x).unwrap();
+            }
+            let row = row.unwrap();
+            proptest::prop_assert!(row.tracking_error.is_finite() && row.consensus_error.is_finite(), "{:?}", row);
         }
     }
 }
