@@ -528,3 +528,62 @@ fn trials_take_any_thread_count_or_refuse_it_at_once() {
         }
     }
 }
+
+/// A grid over two recordings keeps them apart: each point's `game` cell
+/// names its recording, so a resume runs the second one too and the
+/// summary has a setting for each.
+#[test]
+fn a_grid_over_recordings_tells_them_apart() {
+    let dir = tmp("grid-inputs");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    std::fs::copy(
+        root.join("examples/games/robots-targets.toml"),
+        dir.join("g.toml"),
+    )
+    .unwrap();
+    let recording =
+        std::fs::read_to_string(root.join("examples/inputs/robots-targets.csv")).unwrap();
+    std::fs::write(dir.join("a.csv"), &recording).unwrap();
+    std::fs::write(dir.join("b.csv"), recording.replace(",12.", ",13.")).unwrap();
+    std::fs::write(
+        dir.join("grid.toml"),
+        "game = \"g.toml\"\ninputs = [\"a.csv\", \"b.csv\"]\nticks = 3\n",
+    )
+    .unwrap();
+    let run = || {
+        ok(&run_with_timeout(
+            Command::new(BIN).current_dir(&dir).args([
+                "trials",
+                "--config=grid.toml",
+                "--out=t.csv",
+                "--summary=s.md",
+            ]),
+            Duration::from_secs(60),
+        ))
+    };
+    let first = run();
+    assert!(
+        first.starts_with("2 trials: 2 run now, 0 already in"),
+        "{first}"
+    );
+    let text = std::fs::read_to_string(dir.join("t.csv")).unwrap();
+    assert!(
+        text.contains("g.toml (inputs a.csv)") && text.contains("g.toml (inputs b.csv)"),
+        "{text}"
+    );
+    // Resuming with one row lost runs that one again, not "already in".
+    let kept: Vec<&str> = text.lines().take(2).collect();
+    std::fs::write(dir.join("t.csv"), kept.join("\n") + "\n").unwrap();
+    let again = run();
+    assert!(
+        again.starts_with("2 trials: 1 run now, 1 already in"),
+        "{again}"
+    );
+    let summary = std::fs::read_to_string(dir.join("s.md")).unwrap();
+    assert!(
+        summary.contains("inputs a.csv") && summary.contains("inputs b.csv"),
+        "{summary}"
+    );
+}

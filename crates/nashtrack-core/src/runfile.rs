@@ -207,7 +207,8 @@ run_file! {
         |s| s.game.as_ref().map(|g| g.path.clone()),
         read_by_settings_with,
     ),
-    fingerprint = crate::fingerprint::game_text;
+    fingerprint = crate::fingerprint::game_text,
+    cell = game_cell;
     /// The game file's inputs: a recording (CSV: t,<input>,...) or `live`,
     /// published on the run's input/NAME keys (docs/inputs.md).
     Part inputs: String [value_name = "FILE.csv"] = Access::new(
@@ -355,6 +356,21 @@ pub const FIELDS: [&str; count(Group::Setting)] = names(Group::Setting);
 /// of a settings fingerprint after [`FIELDS`], not columns of `nashtrack
 /// trials` (a trial runs in the simulator, without faults).
 pub const POLICY_FIELDS: [&str; count(Group::Policy)] = names(Group::Policy);
+
+/// The `game` column of `nashtrack trials`: the game file's path, and
+/// where its inputs come from when they are given (`g.toml (inputs
+/// a.csv)`), so that the points of a grid over recordings are told apart
+/// in the CSV, on resuming and in the summary.
+fn game_cell(s: &Settings) -> String {
+    let Some(g) = &s.game else {
+        return String::new();
+    };
+    match g.inputs.as_deref() {
+        None => g.path.clone(),
+        Some(InputsText::Live) => format!("{} (inputs {})", g.path, crate::settings::LIVE),
+        Some(InputsText::Recording { path, .. }) => format!("{} (inputs {path})", g.path),
+    }
+}
 
 impl RunFile {
     /// The settings these fields give on top of the paper's printed ones
@@ -514,7 +530,11 @@ mod tests {
             "quadratic",
             "the trials column keeps the scenario"
         );
-        assert_eq!(cells(&s)[1], "g.toml");
+        assert_eq!(
+            cells(&s)[1],
+            "g.toml (inputs live)",
+            "the game column names the inputs"
+        );
         let print: Vec<_> = fingerprint_values(&s, &file)
             .into_iter()
             .map(|(n, _)| n)
