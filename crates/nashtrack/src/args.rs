@@ -152,7 +152,8 @@ pub enum Command {
     /// one CSV row per (setting, seed); rows already in the output are
     /// skipped, so an interrupted run resumes.
     Trials {
-        /// Grid file: run-file keys, any value a list; `seeds = [..]`.
+        /// Grid file: run-file keys, any value a list; `seeds = [0, 1, 2]`
+        /// or `seed = 3` (`seeds = 3` is refused as ambiguous).
         #[arg(long)]
         config: PathBuf,
         /// Every point reads the game file's inputs from this recording

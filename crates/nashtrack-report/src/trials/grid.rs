@@ -71,6 +71,13 @@ impl Grid {
         let mut axes: Vec<(String, Vec<toml::Value>)> = Vec::new();
         let mut seeds: Option<Vec<toml::Value>> = None;
         for (key, value) in table {
+            // `seeds = 3` reads as three seeds to a person and as the one
+            // seed 3 to a grid of lists: it is refused, with both spellings.
+            if let (true, toml::Value::Integer(n)) = (key == "seeds", &value) {
+                return Err(TrialsError::Toml(format!(
+                    "`seeds = {n}` is ambiguous: give the list of seeds (`seeds = [0, 1, 2]` for three) or the one seed as `seed = {n}`"
+                )));
+            }
             let values = match value {
                 toml::Value::Array(a) => a,
                 v => vec![v],
@@ -151,6 +158,37 @@ impl Grid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn seeds_as_one_integer_is_refused_as_ambiguous_and_seed_is_one_seed() {
+        for n in [0i64, 3, 10, -1] {
+            let e = Grid::parse(&format!("ticks = 5\nseeds = {n}\n"))
+                .unwrap_err()
+                .to_string();
+            assert!(
+                e.contains(&format!("`seeds = {n}` is ambiguous"))
+                    && e.contains(&format!("seed = {n}")),
+                "{e}"
+            );
+        }
+        let g = Grid::parse("ticks = 5\nseed = 3\n").unwrap();
+        assert_eq!(g.trials.len(), 1);
+        assert_eq!(g.trials[0].settings.seed, 3);
+        assert_eq!(
+            Grid::parse("ticks = 5\nseeds = [3]\n")
+                .unwrap()
+                .trials
+                .len(),
+            1
+        );
+        assert_eq!(
+            Grid::parse("ticks = 5\nseeds = [0, 1, 2]\n")
+                .unwrap()
+                .trials
+                .len(),
+            3
+        );
+    }
 
     #[test]
     fn a_grid_expands_lists_into_their_product_with_seeds_innermost() {
