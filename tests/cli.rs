@@ -587,3 +587,65 @@ fn a_grid_over_recordings_tells_them_apart() {
         "{summary}"
     );
 }
+
+/// Messages that say what and where: a huge `sigma` shown short, the
+/// recording's errors as `inputs`' (not the game's), `report_every` past
+/// what a run file holds refused alike by sim and launch, and a game file
+/// that starts with a UTF-8 byte-order mark read as if it had none.
+#[test]
+fn messages_name_the_entry_and_stay_short() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let game = |g: &str| root.join("examples/games").join(g).display().to_string();
+    let refused = |args: &[String], want: &str| {
+        let o = run_with_timeout(
+            Command::new(BIN).args(args).arg("--ticks=3"),
+            Duration::from_secs(60),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(err.trim().starts_with(want), "{args:?}: {err}");
+        assert!(err.trim().len() < 300, "{args:?}: {err}");
+    };
+    let s = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    refused(
+        &s(&["sim", "--game", &game("constrained.toml"), "--sigma=1e300"]),
+        "error: invalid `sigma`: must be below 2 / lambda_N of the graph's Laplacian for a game with shared constraints, got 1e300 (",
+    );
+    let bad = tmp("msg-bad.csv");
+    std::fs::write(&bad, "t,bx,by\n0,1,1\n0,2,2\n").unwrap();
+    refused(
+        &s(&[
+            "sim",
+            "--game",
+            &game("robots-targets.toml"),
+            "--inputs",
+            bad.to_str().unwrap(),
+        ]),
+        "error: invalid `inputs`: ",
+    );
+    refused(
+        &s(&[
+            "sim",
+            "--game",
+            &game("robots-targets.toml"),
+            "--inputs=/nonexistent.csv",
+        ]),
+        "error: invalid `inputs`: /nonexistent.csv: cannot read it",
+    );
+    for command in ["sim", "launch"] {
+        refused(
+            &s(&[command, "--report-every=9223372036854775808"]),
+            "error: invalid `report_every`: must be an integer in 1..=9223372036854775807, got 9223372036854775808",
+        );
+    }
+    let bom = tmp("msg-bom.toml");
+    let mut text = b"\xef\xbb\xbf".to_vec();
+    text.extend(std::fs::read(game("nonlinear.toml")).unwrap());
+    std::fs::write(&bom, text).unwrap();
+    ok(&run_with_timeout(
+        Command::new(BIN)
+            .args(["sim", "--ticks=3", "--game"])
+            .arg(&bom),
+        Duration::from_secs(60),
+    ));
+}

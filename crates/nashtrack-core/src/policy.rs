@@ -193,11 +193,14 @@ impl RunPolicy {
                 });
             }
         }
-        if self.report_every == 0 {
-            return Err(ConfigError::Range {
+        // At most what a run file (TOML, signed 64-bit integers) can hold,
+        // as `launch` hands the settings to its processes in one.
+        if !(1..=i64::MAX as u64).contains(&self.report_every) {
+            return Err(ConfigError::Int {
                 field: "report_every",
-                allowed: "a whole number of ticks, 1 or more",
-                got: "0".into(),
+                lo: 1,
+                hi: i64::MAX as u64,
+                got: self.report_every,
             });
         }
         Ok(())

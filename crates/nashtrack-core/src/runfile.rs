@@ -420,7 +420,7 @@ impl RunFile {
                 Some(p) if p == crate::settings::LIVE => Some(Box::new(InputsText::Live)),
                 Some(p) => Some(Box::new(InputsText::Recording {
                     path: p.clone(),
-                    text: read(p).map_err(|e| ConfigError::GameFile(format!("{p}: {e}")))?,
+                    text: read(p).map_err(|e| ConfigError::Inputs(format!("{p}: {e}")))?,
                 })),
             };
             s.game = Some(crate::settings::GameText {
@@ -429,8 +429,8 @@ impl RunFile {
                 inputs,
             });
         } else if let Some(p) = &self.inputs {
-            return Err(ConfigError::GameFile(format!(
-                "`inputs` = {p}: a recording feeds the inputs of a game file (`game`), and none is given"
+            return Err(ConfigError::Inputs(format!(
+                "{p}: a recording feeds the inputs of a game file (`game`), and none is given"
             )));
         }
         Ok(s)

@@ -189,14 +189,15 @@ impl Settings {
     /// checked against the settings' players and dimension.
     fn file_game(&self, g: &GameText) -> Result<Arc<dyn Game>, ConfigError> {
         let file = |e: crate::games::file::GameFileError| ConfigError::GameFile(e.to_string());
+        let inputs = |e: crate::games::file::GameFileError| ConfigError::Inputs(e.to_string());
         let mut game = crate::games::file::FileGame::parse(&g.path, &g.text).map_err(file)?;
         match g.inputs.as_deref() {
             None => {}
-            Some(InputsText::Live) => game = game.with_live_inputs().map_err(file)?,
+            Some(InputsText::Live) => game = game.with_live_inputs().map_err(inputs)?,
             Some(InputsText::Recording { path, text }) => {
                 let rec =
-                    crate::inputs::Recording::parse(path, text).map_err(ConfigError::GameFile)?;
-                game = game.with_recording(Arc::new(rec)).map_err(file)?;
+                    crate::inputs::Recording::parse(path, text).map_err(ConfigError::Inputs)?;
+                game = game.with_recording(Arc::new(rec)).map_err(inputs)?;
             }
         }
         let shape = crate::game::Game::shape(&game);
@@ -266,14 +267,14 @@ impl Settings {
                 return Err(ConfigError::Range {
                     field: "zeta",
                     allowed: "below 1 / lambda_N of the graph's Laplacian for a game with shared constraints",
-                    got: format!("{} (lambda_N = {lambda_n:.4})", self.zeta),
+                    got: format!("{} (lambda_N = {lambda_n:.4})", shown(self.zeta)),
                 });
             }
             if self.sigma * lambda_n >= 2.0 {
                 return Err(ConfigError::Range {
                     field: "sigma",
                     allowed: "below 2 / lambda_N of the graph's Laplacian for a game with shared constraints",
-                    got: format!("{} (lambda_N = {lambda_n:.4})", self.sigma),
+                    got: format!("{} (lambda_N = {lambda_n:.4})", shown(self.sigma)),
                 });
             }
         }
@@ -410,6 +411,10 @@ pub enum ConfigError {
     /// A game file that cannot be read or is refused.
     #[error("invalid `game`: {0}")]
     GameFile(String),
+    /// The inputs' recording (or `live`) that cannot be read, is refused,
+    /// or does not fit the game file's inputs.
+    #[error("invalid `inputs`: {0}")]
+    Inputs(String),
     #[error("the run would hold {bytes:.3e} bytes of estimates (history, inboxes and reports of every player), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
     /// The run's estimates would not fit in memory.
     TooLarge {

@@ -27,10 +27,14 @@ pub fn read_text(path: &Path, limit: u64) -> Result<String, String> {
             "it is larger than {limit} bytes, the limit for this file"
         ));
     }
-    String::from_utf8(bytes).map_err(|e| {
+    // A byte-order mark, which some editors write at the start of UTF-8
+    // text, is not part of the text: it would be an invisible first
+    // character no parser takes.
+    let text = bytes.strip_prefix(b"\xef\xbb\xbf").unwrap_or(&bytes);
+    std::str::from_utf8(text).map(str::to_string).map_err(|e| {
         format!(
             "it is not UTF-8 text (byte {} is not)",
-            e.utf8_error().valid_up_to()
+            e.valid_up_to() + (bytes.len() - text.len())
         )
     })
 }
@@ -38,6 +42,31 @@ pub fn read_text(path: &Path, limit: u64) -> Result<String, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A UTF-8 byte-order mark is dropped; the rest is the text, and a
+    /// BOM alone is an empty file.
+    #[test]
+    fn a_byte_order_mark_is_not_part_of_the_text() {
+        let dir = std::env::temp_dir().join(format!("nashtrack-bom-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("g.toml");
+        for (bytes, want) in [
+            (&b"\xef\xbb\xbfplayers = 2\n"[..], Ok("players = 2\n")),
+            (b"\xef\xbb\xbf", Ok("")),
+            (b"players = 2\n", Ok("players = 2\n")),
+            (
+                b"\xef\xbb\xbf\xff",
+                Err("it is not UTF-8 text (byte 3 is not)"),
+            ),
+        ] {
+            std::fs::write(&p, bytes).unwrap();
+            assert_eq!(
+                read_text(&p, MAX_TEXT_BYTES).as_deref(),
+                want.map_err(String::from).as_deref()
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn an_endless_or_binary_file_is_refused_quickly() {

@@ -57,6 +57,28 @@ pub struct TraceWriter<W: Write> {
     columns: Columns,
 }
 
+/// A number as a trace cell: the shortest text that reads back as the
+/// same bits, in plain decimal (`{}`, as every trace has always been
+/// written) when that takes at most [`PLAIN_MAX`] characters, else in
+/// exponent form (`1e-320`, not 322 characters of zeros), also shortest.
+struct Cell(f64);
+
+/// The longest plain decimal a cell is written in: 17 significant digits,
+/// a sign, a point and a few zeros.
+const PLAIN_MAX: usize = 24;
+
+impl std::fmt::Display for Cell {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        use std::fmt::Write as _;
+        let mut plain = String::new();
+        let _ = write!(plain, "{}", self.0);
+        match plain.len() <= PLAIN_MAX {
+            true => f.write_str(&plain),
+            false => write!(f, "{:e}", self.0),
+        }
+    }
+}
+
 impl<W: Write> TraceWriter<W> {
     /// A writer of the plain trace format to `out`; writes the header.
     pub fn new(out: W) -> io::Result<Self> {
@@ -78,11 +100,14 @@ impl<W: Write> TraceWriter<W> {
         write!(
             self.out,
             "{},{},{},{}",
-            r.k, r.t, r.tracking_error, r.consensus_error
+            r.k,
+            Cell(r.t),
+            Cell(r.tracking_error),
+            Cell(r.consensus_error)
         )?;
         if self.columns.violation {
             match r.violation {
-                Some(v) => write!(self.out, ",{v}")?,
+                Some(v) => write!(self.out, ",{}", Cell(v))?,
                 None => write!(self.out, ",")?,
             }
         }
@@ -90,8 +115,8 @@ impl<W: Write> TraceWriter<W> {
             let want = 2 * shape.len();
             match r.strategies.as_deref().filter(|s| s.len() == want) {
                 Some(s) => {
-                    for v in s {
-                        write!(self.out, ",{v}")?;
+                    for &v in s {
+                        write!(self.out, ",{}", Cell(v))?;
                     }
                 }
                 None => write!(self.out, "{}", ",".repeat(want))?,
@@ -101,8 +126,8 @@ impl<W: Write> TraceWriter<W> {
             let want = self.columns.inputs.len();
             match r.inputs.as_deref().filter(|v| v.len() == want) {
                 Some(v) => {
-                    for v in v {
-                        write!(self.out, ",{v}")?;
+                    for &v in v {
+                        write!(self.out, ",{}", Cell(v))?;
                     }
                 }
                 None => write!(self.out, "{}", ",".repeat(want))?,
@@ -212,6 +237,36 @@ fn csv_error(e: csv::Error, line: usize) -> TraceError {
 
 #[cfg(test)]
 mod tests {
+    proptest::proptest! {
+        /// Every f64, from every bit pattern: its cell reads back as the
+        /// same bits (NaN as a NaN), is at most 24 characters, and is the
+        /// plain `{}` text whenever that is that short (so traces written
+        /// before are written byte for byte the same).
+        #[test]
+        fn every_number_is_a_short_cell_that_reads_back_exactly(bits in proptest::num::u64::ANY) {
+            let v = f64::from_bits(bits);
+            let cell = super::Cell(v).to_string();
+            proptest::prop_assert!(cell.len() <= 24, "{} is {} characters", cell, cell.len());
+            let back: f64 = cell.parse().unwrap();
+            proptest::prop_assert!(back.to_bits() == v.to_bits() || (v.is_nan() && back.is_nan()), "{}", cell);
+            let plain = v.to_string();
+            if plain.len() <= 24 {
+                proptest::prop_assert_eq!(cell, plain);
+            }
+        }
+    }
+
+    #[test]
+    fn extreme_cells_are_short() {
+        assert_eq!(super::Cell(1e-320).to_string(), "1e-320");
+        assert_eq!(super::Cell(1e300).to_string(), "1e300");
+        assert_eq!(
+            super::Cell(63.69137425656255).to_string(),
+            "63.69137425656255"
+        );
+        assert_eq!(super::Cell(0.1).to_string(), "0.1");
+    }
+
     use super::*;
 
     #[test]

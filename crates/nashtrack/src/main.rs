@@ -302,11 +302,18 @@ fn sim(
 }
 
 fn jitter(h: f64, seconds: f64) -> anyhow::Result<()> {
+    use nashtrack_core::settings::shown;
     if !(1e-4..=1.0).contains(&h) {
-        anyhow::bail!("invalid `h`: must be in 0.0001..=1 seconds, got {h}");
+        anyhow::bail!(
+            "invalid `h`: must be in 0.0001..=1 seconds, got {}",
+            shown(h)
+        );
     }
     if !(seconds > 0.0 && seconds <= 3600.0) {
-        anyhow::bail!("invalid `seconds`: must be in (0, 3600], got {seconds}");
+        anyhow::bail!(
+            "invalid `seconds`: must be in (0, 3600], got {}",
+            shown(seconds)
+        );
     }
     let periods = (seconds / h).round().max(1.0) as u64;
     let h = std::time::Duration::from_secs_f64(h);

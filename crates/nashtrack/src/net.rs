@@ -285,7 +285,10 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         (None, _) => Duration::ZERO,
         (Some(_), s) if s.is_finite() && (0.0..1e9).contains(&s) => Duration::from_secs_f64(s),
         (Some(_), s) => {
-            bail!("invalid `watch-linger`: must be a number of seconds in [0, 1e9), got {s}")
+            bail!(
+                "invalid `watch-linger`: must be a number of seconds in [0, 1e9), got {}",
+                nashtrack_core::settings::shown(s)
+            )
         }
     };
     let n = spec.settings().players;

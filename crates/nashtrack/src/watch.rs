@@ -21,7 +21,10 @@ pub fn watch(
     speed: f64,
 ) -> anyhow::Result<()> {
     if trace.is_some() && !(speed.is_finite() && speed > 0.0) {
-        bail!("invalid `speed`: must be a positive number of run seconds per second, got {speed}");
+        bail!(
+            "invalid `speed`: must be a positive number of run seconds per second, got {}",
+            nashtrack_core::settings::shown(speed)
+        );
     }
     let startup = crate::args::seconds("startup-timeout", startup_timeout)?;
     let rows = match trace {
