@@ -661,26 +661,8 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
     let c = child.0.take().unwrap();
     // Had the forged rows reached the watcher, its view would have refused
     // them (a tick beyond the run, undecodable bytes) and counted them.
-    // They left this session (closed above) before the watcher's view
-    // was at tick `sent`; once it has taken 50 more of the router's rows,
-    // the router has long handled every forgery, however slow the machine.
     eprintln!("forgeries sent {:?} after the launch", launched.elapsed());
-    let at_end = watch_state(&addr).unwrap();
-    assert_eq!(
-        at_end["phase"], "running",
-        "the run ended before the forgeries: make it longer"
-    );
-    let sent = at_end["k"].as_u64().unwrap();
-    let mut s = at_end;
-    wait_for(
-        Duration::from_secs(120),
-        "the watcher to show 50 more ticks after the forgeries",
-        || {
-            s = watch_state(&addr).unwrap_or_else(|| s.clone());
-            // (Or the run is over: every row of it has come.)
-            s["k"].as_u64().is_some_and(|k| k >= sent + 50) || s["phase"] != "running"
-        },
-    );
+    let s = watcher_after_50_more_ticks(&addr);
     assert_eq!(s["rejected"], 0, "forged rows reached the watcher: {s}");
     let out = {
         let mut c = c;
@@ -699,4 +681,29 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
         "the watcher's credentials let something in, or a page touched the run:\n{summary}"
     );
     assert!(summary.contains("dropped (coordinator) 0"), "{summary}");
+}
+
+/// The watcher's state once its view has taken 50 more of the router's
+/// rows than now (or the run is over): the forgeries sent before now left
+/// their session (closed) before the view was at the first of them, so by
+/// then the router has long handled every one, however slow the machine.
+/// Fails if the run was over already.
+fn watcher_after_50_more_ticks(addr: &str) -> serde_json::Value {
+    let at_end = watch_state(addr).unwrap();
+    assert_eq!(
+        at_end["phase"], "running",
+        "the run ended before the forgeries: make it longer"
+    );
+    let sent = at_end["k"].as_u64().unwrap();
+    let mut s = at_end;
+    wait_for(
+        Duration::from_secs(120),
+        "the watcher to show 50 more ticks after the forgeries",
+        || {
+            s = watch_state(addr).unwrap_or_else(|| s.clone());
+            // (Or the run is over: every row of it has come.)
+            s["k"].as_u64().is_some_and(|k| k >= sent + 50) || s["phase"] != "running"
+        },
+    );
+    s
 }
