@@ -567,12 +567,14 @@ fn a_flood_of_hostile_messages_changes_nothing_and_is_counted_by_reason() {
     let mut child = spawn_launch(&launch_args, run_id, base, &net);
     let spawned = Instant::now();
     let sent = run(run_id, base);
-    // The run's ticks take TICKS h from its tick 0, which comes after the
-    // spawn: what is left of that after the flood is a lower bound.
-    let left = Duration::from_secs_f64(TICKS as f64 * H).saturating_sub(spawned.elapsed());
+    // The flood went out while the run went on; that every message of it
+    // landed while it did is checked by the counts below, each process's
+    // drops by reason equal to what it was sent (on a loaded machine the
+    // flood may take most of the run, which is fine if it all lands).
     assert!(
-        child.try_wait().unwrap().is_none() && left > Duration::from_secs(2),
-        "the flood and its replays ended with {left:?} of the run left: lengthen TICKS"
+        child.try_wait().unwrap().is_none(),
+        "the run ended {:?} after its spawn, before the flood and its replays did: lengthen TICKS",
+        spawned.elapsed()
     );
     assert!(
         sent.replays >= PER_KIND,
