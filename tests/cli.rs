@@ -435,10 +435,17 @@ fn long_running_commands_stop_on_sigint_and_sigterm() {
                     .unwrap();
                 assert!(first.starts_with("watching trace"), "{first}");
             } else {
-                // The handlers are in place before either file is made.
+                // The handlers are in place before either file is made; a
+                // sim is signalled once its trace holds rows (the file
+                // grows in whole buffers), so that it has some to keep.
                 let file = if what == "sim" { &sim_out } else { &trials_out };
-                wait_for(Duration::from_secs(30), "the output file", || file.exists());
-                std::thread::sleep(Duration::from_millis(300));
+                let lines = match what {
+                    "sim" => 3,
+                    _ => 0,
+                };
+                wait_for(Duration::from_secs(60), "the output file", || {
+                    std::fs::read_to_string(file).is_ok_and(|t| t.lines().count() >= lines)
+                });
             }
             let sent = Instant::now();
             // SAFETY: kill(2) on our own child's pid.
@@ -482,4 +489,163 @@ fn long_running_commands_stop_on_sigint_and_sigterm() {
             }
         }
     }
+}
+
+/// Any thread count: a 4-point grid on up to 1,024 threads starts only 4
+/// and finishes; more than 1,024, or 0, is refused at once, naming it.
+#[test]
+fn trials_take_any_thread_count_or_refuse_it_at_once() {
+    let grid = tmp("threads-grid.toml");
+    std::fs::write(&grid, "ticks = 3\nq = [1, 2]\nseeds = [0, 1]\n").unwrap();
+    for (threads, ok_) in [
+        ("1024", true),
+        ("1000000", false),
+        ("0", false),
+        ("18446744073709551615", false),
+    ] {
+        let out = tmp(&format!("threads-{threads}.csv"));
+        let _ = std::fs::remove_file(&out);
+        let o = run_with_timeout(
+            Command::new(BIN)
+                .args(["trials", "--config"])
+                .arg(&grid)
+                .arg("--out")
+                .arg(&out)
+                .arg(format!("--threads={threads}")),
+            Duration::from_secs(60),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        if ok_ {
+            let text = ok(&o);
+            assert!(text.starts_with("4 trials: 4 run now"), "{text}");
+        } else {
+            assert!(!o.status.success());
+            assert_eq!(
+                err.trim(),
+                format!("error: invalid `threads`: must be an integer in 1..=1024, got {threads}")
+            );
+            assert!(!out.exists());
+        }
+    }
+}
+
+/// A grid over two recordings keeps them apart: each point's `game` cell
+/// names its recording, so a resume runs the second one too and the
+/// summary has a setting for each.
+#[test]
+fn a_grid_over_recordings_tells_them_apart() {
+    let dir = tmp("grid-inputs");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    std::fs::copy(
+        root.join("examples/games/robots-targets.toml"),
+        dir.join("g.toml"),
+    )
+    .unwrap();
+    let recording =
+        std::fs::read_to_string(root.join("examples/inputs/robots-targets.csv")).unwrap();
+    std::fs::write(dir.join("a.csv"), &recording).unwrap();
+    std::fs::write(dir.join("b.csv"), recording.replace(",12.", ",13.")).unwrap();
+    std::fs::write(
+        dir.join("grid.toml"),
+        "game = \"g.toml\"\ninputs = [\"a.csv\", \"b.csv\"]\nticks = 3\n",
+    )
+    .unwrap();
+    let run = || {
+        ok(&run_with_timeout(
+            Command::new(BIN).current_dir(&dir).args([
+                "trials",
+                "--config=grid.toml",
+                "--out=t.csv",
+                "--summary=s.md",
+            ]),
+            Duration::from_secs(60),
+        ))
+    };
+    let first = run();
+    assert!(
+        first.starts_with("2 trials: 2 run now, 0 already in"),
+        "{first}"
+    );
+    let text = std::fs::read_to_string(dir.join("t.csv")).unwrap();
+    assert!(
+        text.contains("g.toml (inputs a.csv)") && text.contains("g.toml (inputs b.csv)"),
+        "{text}"
+    );
+    // Resuming with one row lost runs that one again, not "already in".
+    let kept: Vec<&str> = text.lines().take(2).collect();
+    std::fs::write(dir.join("t.csv"), kept.join("\n") + "\n").unwrap();
+    let again = run();
+    assert!(
+        again.starts_with("2 trials: 1 run now, 1 already in"),
+        "{again}"
+    );
+    let summary = std::fs::read_to_string(dir.join("s.md")).unwrap();
+    assert!(
+        summary.contains("inputs a.csv") && summary.contains("inputs b.csv"),
+        "{summary}"
+    );
+}
+
+/// Messages that say what and where: a huge `sigma` shown short, the
+/// recording's errors as `inputs`' (not the game's), `report_every` past
+/// what a run file holds refused alike by sim and launch, and a game file
+/// that starts with a UTF-8 byte-order mark read as if it had none.
+#[test]
+fn messages_name_the_entry_and_stay_short() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let game = |g: &str| root.join("examples/games").join(g).display().to_string();
+    let refused = |args: &[String], want: &str| {
+        let o = run_with_timeout(
+            Command::new(BIN).args(args).arg("--ticks=3"),
+            Duration::from_secs(60),
+        );
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(err.trim().starts_with(want), "{args:?}: {err}");
+        assert!(err.trim().len() < 300, "{args:?}: {err}");
+    };
+    let s = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    refused(
+        &s(&["sim", "--game", &game("constrained.toml"), "--sigma=1e300"]),
+        "error: invalid `sigma`: must be below 2 / lambda_N of the graph's Laplacian for a game with shared constraints, got 1e300 (",
+    );
+    let bad = tmp("msg-bad.csv");
+    std::fs::write(&bad, "t,bx,by\n0,1,1\n0,2,2\n").unwrap();
+    refused(
+        &s(&[
+            "sim",
+            "--game",
+            &game("robots-targets.toml"),
+            "--inputs",
+            bad.to_str().unwrap(),
+        ]),
+        "error: invalid `inputs`: ",
+    );
+    refused(
+        &s(&[
+            "sim",
+            "--game",
+            &game("robots-targets.toml"),
+            "--inputs=/nonexistent.csv",
+        ]),
+        "error: invalid `inputs`: /nonexistent.csv: cannot read it",
+    );
+    for command in ["sim", "launch"] {
+        refused(
+            &s(&[command, "--report-every=9223372036854775808"]),
+            "error: invalid `report_every`: must be an integer in 1..=9223372036854775807, got 9223372036854775808",
+        );
+    }
+    let bom = tmp("msg-bom.toml");
+    let mut text = b"\xef\xbb\xbf".to_vec();
+    text.extend(std::fs::read(game("nonlinear.toml")).unwrap());
+    std::fs::write(&bom, text).unwrap();
+    ok(&run_with_timeout(
+        Command::new(BIN)
+            .args(["sim", "--ticks=3", "--game"])
+            .arg(&bom),
+        Duration::from_secs(60),
+    ));
 }

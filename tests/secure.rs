@@ -166,12 +166,16 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
     );
     let o = outcome(&json);
     assert_eq!(
-        drops(&o["dropped_coordinator"]),
+        drops(&o, &o["dropped_coordinator"]),
         0,
         "forged reports reached the coordinator:\n{summary}"
     );
     for p in o["dropped_players"].as_array().unwrap() {
-        assert_eq!(drops(p), 0, "forged iterates reached a player:\n{summary}");
+        assert_eq!(
+            drops(&o, p),
+            0,
+            "forged iterates reached a player:\n{summary}"
+        );
     }
 }
 
@@ -657,13 +661,8 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
     let c = child.0.take().unwrap();
     // Had the forged rows reached the watcher, its view would have refused
     // them (a tick beyond the run, undecodable bytes) and counted them.
-    std::thread::sleep(Duration::from_secs(1));
     eprintln!("forgeries sent {:?} after the launch", launched.elapsed());
-    let s = watch_state(&addr).unwrap();
-    assert_eq!(
-        s["phase"], "running",
-        "the run ended before the forgeries: make it longer"
-    );
+    let s = watcher_after_50_more_ticks(&addr);
     assert_eq!(s["rejected"], 0, "forged rows reached the watcher: {s}");
     let out = {
         let mut c = c;
@@ -682,4 +681,29 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
         "the watcher's credentials let something in, or a page touched the run:\n{summary}"
     );
     assert!(summary.contains("dropped (coordinator) 0"), "{summary}");
+}
+
+/// The watcher's state once its view has taken 50 more of the router's
+/// rows than now (or the run is over): the forgeries sent before now left
+/// their session (closed) before the view was at the first of them, so by
+/// then the router has long handled every one, however slow the machine.
+/// Fails if the run was over already.
+fn watcher_after_50_more_ticks(addr: &str) -> serde_json::Value {
+    let at_end = watch_state(addr).unwrap();
+    assert_eq!(
+        at_end["phase"], "running",
+        "the run ended before the forgeries: make it longer"
+    );
+    let sent = at_end["k"].as_u64().unwrap();
+    let mut s = at_end;
+    wait_for(
+        Duration::from_secs(120),
+        "the watcher to show 50 more ticks after the forgeries",
+        || {
+            s = watch_state(addr).unwrap_or_else(|| s.clone());
+            // (Or the run is over: every row of it has come.)
+            s["k"].as_u64().is_some_and(|k| k >= sent + 50) || s["phase"] != "running"
+        },
+    );
+    s
 }

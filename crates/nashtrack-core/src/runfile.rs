@@ -218,7 +218,8 @@ run_file! {
         |s| s.game.as_ref().map(|g| g.path.clone()),
         read_by_settings_with,
     ),
-    fingerprint = crate::fingerprint::game_text;
+    fingerprint = crate::fingerprint::game_text,
+    cell = game_cell;
     /// The game file's inputs: a recording (CSV: t,<input>,...) or `live`,
     /// published on the run's input/NAME keys (docs/inputs.md).
     Part inputs: String [value_name = "FILE.csv"] = Access::new(
@@ -367,6 +368,21 @@ pub const FIELDS: [&str; count(Group::Setting)] = names(Group::Setting);
 /// trials` (a trial runs in the simulator, without faults).
 pub const POLICY_FIELDS: [&str; count(Group::Policy)] = names(Group::Policy);
 
+/// The `game` column of `nashtrack trials`: the game file's path, and
+/// where its inputs come from when they are given (`g.toml (inputs
+/// a.csv)`), so that the points of a grid over recordings are told apart
+/// in the CSV, on resuming and in the summary.
+fn game_cell(s: &Settings) -> String {
+    let Some(g) = &s.game else {
+        return String::new();
+    };
+    match g.inputs.as_deref() {
+        None => g.path.clone(),
+        Some(InputsText::Live) => format!("{} (inputs {})", g.path, crate::settings::LIVE),
+        Some(InputsText::Recording { path, .. }) => format!("{} (inputs {path})", g.path),
+    }
+}
+
 impl RunFile {
     /// The settings these fields give on top of the paper's printed ones
     /// (not yet validated: see [`Settings::validate`]). A scenario with a
@@ -432,7 +448,7 @@ impl RunFile {
                 Some(p) if p == crate::settings::LIVE => Some(Box::new(InputsText::Live)),
                 Some(p) => Some(Box::new(InputsText::Recording {
                     path: p.clone(),
-                    text: read(p).map_err(|e| ConfigError::GameFile(format!("{p}: {e}")))?,
+                    text: read(p).map_err(|e| ConfigError::Inputs(format!("{p}: {e}")))?,
                 })),
             };
             s.game = Some(crate::settings::GameText {
@@ -442,8 +458,8 @@ impl RunFile {
                 files,
             });
         } else if let Some(p) = &self.inputs {
-            return Err(ConfigError::GameFile(format!(
-                "`inputs` = {p}: a recording feeds the inputs of a game file (`game`), and none is given"
+            return Err(ConfigError::Inputs(format!(
+                "{p}: a recording feeds the inputs of a game file (`game`), and none is given"
             )));
         }
         Ok(s)
@@ -561,7 +577,11 @@ mod tests {
             "quadratic",
             "the trials column keeps the scenario"
         );
-        assert_eq!(cells(&s)[1], "g.toml");
+        assert_eq!(
+            cells(&s)[1],
+            "g.toml (inputs live)",
+            "the game column names the inputs"
+        );
         let print: Vec<_> = fingerprint_values(&s, &file)
             .into_iter()
             .map(|(n, _)| n)

@@ -244,6 +244,7 @@ impl Settings {
     /// checked against the settings' players and dimension.
     fn file_game(&self, g: &GameText) -> Result<Arc<dyn Game>, ConfigError> {
         let file = |e: crate::games::file::GameFileError| ConfigError::GameFile(e.to_string());
+        let inputs = |e: crate::games::file::GameFileError| ConfigError::Inputs(e.to_string());
         if crate::aggregative::file::is_aggregative(&g.text) {
             if g.inputs.is_some() {
                 return Err(ConfigError::GameFile(format!(
@@ -272,11 +273,11 @@ impl Settings {
         let mut game = crate::games::file::FileGame::parse(&g.path, &g.text).map_err(file)?;
         match g.inputs.as_deref() {
             None => {}
-            Some(InputsText::Live) => game = game.with_live_inputs().map_err(file)?,
+            Some(InputsText::Live) => game = game.with_live_inputs().map_err(inputs)?,
             Some(InputsText::Recording { path, text }) => {
                 let rec =
-                    crate::inputs::Recording::parse(path, text).map_err(ConfigError::GameFile)?;
-                game = game.with_recording(Arc::new(rec)).map_err(file)?;
+                    crate::inputs::Recording::parse(path, text).map_err(ConfigError::Inputs)?;
+                game = game.with_recording(Arc::new(rec)).map_err(inputs)?;
             }
         }
         let shape = crate::game::Game::shape(&game);
@@ -365,14 +366,14 @@ impl Settings {
                 return Err(ConfigError::Range {
                     field: "zeta",
                     allowed: "below 1 / lambda_N of the graph's Laplacian for a game with shared constraints",
-                    got: format!("{zeta} (lambda_N = {lambda_n:.4})"),
+                    got: format!("{} (lambda_N = {lambda_n:.4})", shown(zeta)),
                 });
             }
             if let Some(sigma) = self.sigma.filter(|s| s * lambda_n >= 2.0) {
                 return Err(ConfigError::Range {
                     field: "sigma",
                     allowed: "below 2 / lambda_N of the graph's Laplacian for a game with shared constraints",
-                    got: format!("{sigma} (lambda_N = {lambda_n:.4})"),
+                    got: format!("{} (lambda_N = {lambda_n:.4})", shown(sigma)),
                 });
             }
         }
@@ -512,6 +513,10 @@ pub enum ConfigError {
     /// A game file that cannot be read or is refused.
     #[error("invalid `game`: {0}")]
     GameFile(String),
+    /// The inputs' recording (or `live`) that cannot be read, is refused,
+    /// or does not fit the game file's inputs.
+    #[error("invalid `inputs`: {0}")]
+    Inputs(String),
     #[error("the run would hold {bytes:.3e} bytes of estimates (history, inboxes and reports of every player), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
     /// The run's estimates would not fit in memory.
     TooLarge {
@@ -806,7 +811,12 @@ impl RunSpec {
         let s = &self.settings;
         Ok(
             Coordinator::new(self.game.clone(), s.ticks, s.h, self.steps_per_tick())?
-                .with_report_every(s.policy.report_every),
+                .with_report_every(s.policy.report_every)
+                .with_neighbours(
+                    self.ids()
+                        .map(|i| self.graph.neighbours(i).iter().map(|&(j, _)| j).collect())
+                        .collect(),
+                ),
         )
     }
 
