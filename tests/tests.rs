@@ -24,6 +24,7 @@ mod flood;
 mod forge;
 mod games;
 mod secure;
+mod sweeps;
 mod tidy;
 
 /// A path for a test's file, under cargo's scratch folder for integration

@@ -21,6 +21,34 @@ pub struct Cli {
     pub command: Command,
 }
 
+/// `nashtrack trials merge`.
+#[derive(Debug, Subcommand)]
+pub enum TrialsCommand {
+    /// Join the shard files of one grid (`trials --shard K/N`) into the
+    /// trials file and summary an unsharded run writes: refused unless the
+    /// pieces come from one grid, hold each run once and every run.
+    Merge {
+        /// The shard files (`part-*.csv`).
+        #[arg(required = true)]
+        pieces: Vec<PathBuf>,
+        /// The trials CSV to write (a new file).
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write the Markdown summary here, with a figure next to it.
+        #[arg(long)]
+        summary: Option<PathBuf>,
+        /// As for `trials`: in the summary, the best value of this setting
+        /// per setting of the others (repeatable).
+        #[arg(long)]
+        best_over: Vec<String>,
+    },
+}
+
+/// `--shard K/N`.
+fn parse_shard(text: &str) -> Result<nashtrack_report::trials::Shard, String> {
+    nashtrack_report::trials::Shard::parse(text)
+}
+
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Run the players and the coordinator in one process (deterministic).
@@ -149,11 +177,20 @@ pub enum Command {
     },
     /// Run a grid of settings times seeds in the simulator, on every core:
     /// one CSV row per (setting, seed); rows already in the output are
-    /// skipped, so an interrupted run resumes.
+    /// skipped, so an interrupted run resumes. `trials merge` joins the
+    /// shards of a grid (docs/trials.md).
+    #[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
     Trials {
+        #[command(subcommand)]
+        merge: Option<TrialsCommand>,
         /// Grid file: run-file keys, any value a list; `seeds = [..]`.
-        #[arg(long)]
-        config: PathBuf,
+        #[arg(long, required = true)]
+        config: Option<PathBuf>,
+        /// Run only shard K of N (K from 1 to N, as a job array's index):
+        /// the grid's runs i with i mod N = K - 1. The rows carry the
+        /// shard and the grid's fingerprint, for `trials merge`.
+        #[arg(long, value_name = "K/N", value_parser = parse_shard)]
+        shard: Option<nashtrack_report::trials::Shard>,
         /// Every point reads the game file's inputs from this recording
         /// (docs/inputs.md), over the grid file's `inputs`.
         #[arg(long, value_name = "FILE.csv")]

@@ -191,14 +191,28 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Reproduce { out_dir, quick } => reproduce(&out_dir, quick),
         Command::Plot { traces, out } => plot(&traces, &out),
         Command::Trials {
+            merge:
+                Some(args::TrialsCommand::Merge {
+                    pieces,
+                    out,
+                    summary,
+                    best_over,
+                }),
+            ..
+        } => trials_merge(&pieces, &out, summary.as_deref(), &best_over),
+        Command::Trials {
+            merge: None,
             config,
+            shard,
             inputs,
             out,
             summary,
             threads,
             best_over,
         } => trials(
-            &config,
+            // Required by clap when there is no subcommand.
+            &config.context("--config is required")?,
+            shard,
             inputs.as_deref(),
             &out,
             summary.as_deref(),
@@ -343,6 +357,7 @@ fn reproduce(dir: &std::path::Path, quick: bool) -> anyhow::Result<()> {
 
 fn trials(
     config: &std::path::Path,
+    shard: Option<nashtrack_report::trials::Shard>,
     inputs: Option<&str>,
     out: &std::path::Path,
     summary: Option<&std::path::Path>,
@@ -362,21 +377,35 @@ fn trials(
         "interrupted: finishing the trials under way; run the same command again to resume",
     )?;
     let bar = progress::count(grid.trials.len() as u64, "trials");
-    let outcome = trials::run_grid(
-        &grid,
-        out,
-        threads,
-        &|done, total| {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-        },
-        &stop,
-    )?;
+    let show = |done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    };
+    let (outcome, what) = match shard {
+        None => (
+            trials::run_grid(&grid, out, threads, &show, &stop)?,
+            format!("{} trials", grid.trials.len()),
+        ),
+        Some(s) => (
+            trials::run_shard(&grid, s, out, threads, &show, &stop)?,
+            format!(
+                "shard {s} of {} trials ({} of them, grid {})",
+                grid.trials.len(),
+                s.trials(grid.trials.len()).count(),
+                trials::grid_fingerprint(&grid)
+            ),
+        ),
+    };
     bar.finish_and_clear();
+    // In the grid's order, whatever order the runs finished in: the
+    // summary does not depend on the threads (nor on the shards).
+    let outcome = trials::Outcome {
+        rows: trials::in_grid_order(&grid, outcome.rows),
+        ..outcome
+    };
     let failed = outcome.rows.iter().filter(|r| r.status != "ok").count();
     println!(
-        "{} trials: {} run now, {} already in {}, {} left (interrupted); {} of {} rows did not finish",
-        grid.trials.len(),
+        "{what}: {} run now, {} already in {}, {} left (interrupted); {} of {} rows did not finish",
         outcome.ran,
         outcome.skipped,
         out.display(),
@@ -391,6 +420,42 @@ fn trials(
     }
     if outcome.left > 0 {
         anyhow::bail!("interrupted with {} trials left", outcome.left);
+    }
+    Ok(())
+}
+
+fn trials_merge(
+    pieces: &[std::path::PathBuf],
+    out: &std::path::Path,
+    summary: Option<&std::path::Path>,
+    best_over: &[String],
+) -> anyhow::Result<()> {
+    use nashtrack_report::trials;
+    let mut outputs = vec![("--out", out.to_path_buf())];
+    if let Some(md) = summary {
+        outputs.push(("--summary", md.to_path_buf()));
+        for ext in ["svg", "png"] {
+            outputs.push(("--summary's figure", md.with_extension(ext)));
+        }
+    }
+    let named: Vec<(&str, &std::path::Path)> =
+        outputs.iter().map(|(f, p)| (*f, p.as_path())).collect();
+    trials::check_outputs(&named, pieces)?;
+    let merged = trials::merge(pieces)?;
+    trials::write_merged(out, &merged.rows)?;
+    let failed = merged.rows.iter().filter(|r| r.status != "ok").count();
+    println!(
+        "merged {} pieces ({} shards of grid {}): {} trials into {}; {failed} did not finish",
+        pieces.len(),
+        merged.shards,
+        merged.grid_fingerprint,
+        merged.rows.len(),
+        out.display()
+    );
+    if let Some(md) = summary {
+        for f in trials::write_summary(&merged.rows, md, best_over)? {
+            println!("wrote {}", f.display());
+        }
     }
     Ok(())
 }

@@ -8,7 +8,7 @@
 //! (innermost) lists the seeds. `seed` may be given instead, as a number or
 //! a list.
 
-use std::collections::{BTreeMap, HashSet};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
@@ -48,6 +48,9 @@ pub enum TrialsError {
         /// What went wrong.
         why: String,
     },
+    /// Shard files that do not make one whole grid.
+    #[error("{0}")]
+    Merge(String),
     /// The summary's figure could not be drawn.
     #[error(transparent)]
     Draw(#[from] figures::DrawError),
@@ -81,11 +84,18 @@ pub const RESULT_COLUMNS: &[&str] = &[
 ];
 
 mod grid;
+mod merge;
 mod runner;
+mod shard;
 mod summary;
 
 pub use grid::Grid;
+pub use merge::{check_outputs, merge, rows_text, write_merged, Merged};
 pub use runner::{
     parallel, read_rows, run_grid, run_many, run_trial, setting_cells, Outcome, TrialRow,
+};
+pub use shard::{
+    grid_fingerprint, in_grid_order, read_shard_rows, run_shard, Shard, ShardRow, PROGRAM,
+    SHARD_COLUMNS,
 };
 pub use summary::{best_over, summarise, t_975, write_summary, Estimate, Group};

@@ -76,7 +76,7 @@ pub fn run_trial(s: &Settings) -> TrialRow {
 }
 
 impl TrialRow {
-    fn to_record(&self) -> Vec<String> {
+    pub(super) fn to_record(&self) -> Vec<String> {
         let mut r = self.settings.clone();
         r.push(self.exchanges_per_tick.to_string());
         for v in [
@@ -94,7 +94,7 @@ impl TrialRow {
         r
     }
 
-    fn from_record(rec: &csv::StringRecord) -> Result<TrialRow, String> {
+    pub(super) fn from_record(rec: &csv::StringRecord) -> Result<TrialRow, String> {
         let n = SETTING_COLUMNS.len();
         if rec.len() != n + RESULT_COLUMNS.len() {
             return Err(format!(
@@ -162,6 +162,24 @@ pub fn read_rows(path: &Path) -> Result<Vec<TrialRow>, TrialsError> {
 /// holds rows already, drops a last line cut short by an interruption and
 /// returns the rows it holds.
 fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
+    let header: Vec<&str> = SETTING_COLUMNS
+        .iter()
+        .chain(RESULT_COLUMNS)
+        .copied()
+        .collect();
+    let (file, has_rows) = open_csv(path, &header)?;
+    let rows = match has_rows {
+        true => read_rows(path)?,
+        false => Vec::new(),
+    };
+    Ok((file, rows))
+}
+
+/// Opens the CSV `path` for appending rows under `header`: creates it with
+/// the header, or checks that its first line is that header and drops a
+/// last line cut short by an interruption. Says whether it holds any line
+/// after the header. A file that is not such a CSV is refused as it is.
+pub(super) fn open_csv(path: &Path, header: &[&str]) -> Result<(File, bool), TrialsError> {
     let bad = |why: String| TrialsError::Output {
         path: path.display().to_string(),
         why,
@@ -183,28 +201,19 @@ fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
             "it is larger than {limit} bytes, the limit for a trials file"
         )));
     }
+    let expected = header.join(",");
     if text.is_empty() {
-        let header: Vec<&str> = SETTING_COLUMNS
-            .iter()
-            .chain(RESULT_COLUMNS)
-            .copied()
-            .collect();
-        writeln!(file, "{}", header.join(",")).map_err(|e| bad(e.to_string()))?;
-        return Ok((file, Vec::new()));
+        writeln!(file, "{expected}").map_err(|e| bad(e.to_string()))?;
+        return Ok((file, false));
     }
     // Recognised before anything is changed: a file that is not a trials
     // file is refused as it is, never cut.
-    let expected: Vec<&str> = SETTING_COLUMNS
-        .iter()
-        .chain(RESULT_COLUMNS)
-        .copied()
-        .collect();
     let first = text.lines().next().unwrap_or("");
-    if first.trim_end_matches('\r') != expected.join(",") {
+    let first_len = first.len();
+    if first.trim_end_matches('\r') != expected {
         let shown: String = first.chars().take(80).collect();
         return Err(bad(format!(
-            "not a trials file (left as it is): its first line is `{shown}`, expected the header `{}`",
-            expected.join(",")
+            "not a trials file (left as it is): its first line is `{shown}`, expected the header `{expected}`"
         )));
     }
     if !text.ends_with('\n') {
@@ -215,12 +224,12 @@ fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
             .map_err(|e| bad(e.to_string()))?;
         if keep == 0 {
             // Only our header, itself cut short: write it again.
-            writeln!(file, "{}", expected.join(",")).map_err(|e| bad(e.to_string()))?;
-            return Ok((file, Vec::new()));
+            writeln!(file, "{expected}").map_err(|e| bad(e.to_string()))?;
+            return Ok((file, false));
         }
+        text.truncate(keep);
     }
-    let rows = read_rows(path)?;
-    Ok((file, rows))
+    Ok((file, text.len() > first_len + 1))
 }
 
 /// Calls `work` on every item on `threads` threads, handing the items
