@@ -271,6 +271,7 @@ def trials(
     resume: bool = True,
     threads: Optional[int] = None,
     progress: Optional[bool] = None,
+    executor: Optional["concurrent.futures.Executor"] = None,
 ):
     """Runs a grid file in the simulator, as ``nashtrack trials``; returns a ``pandas.DataFrame``.
 
@@ -281,12 +282,25 @@ def trials(
     ``threads`` defaults to every core. A progress line is shown on stderr
     when interactive (a terminal or Jupyter), or as ``progress`` says.
 
+    ``executor`` runs the trials on any ``concurrent.futures.Executor``
+    instead of this process's threads: a ``ProcessPoolExecutor``, or a
+    Dask cluster's ``client.get_executor()`` (docs/trials.md). One task is
+    submitted per run not yet in ``out``; it carries only the run's
+    settings and the text of its game file and recording (workers need
+    the ``nashtrack`` package, no shared filesystem), and each row is
+    appended to ``out`` here as it comes back. The rows equal a local
+    run's (``wall_s`` aside). Interrupted (Ctrl-C, a task that failed),
+    the rows that came back are kept in ``out``, the tasks not yet run are
+    cancelled and the exception is raised; the same call resumes.
+
     The frame holds every row of ``out`` (the trials CSV's columns). Needs
     pandas. Ctrl-C lets the trials under way finish, keeps them in ``out``
     and raises ``KeyboardInterrupt``; run again to resume.
     """
     pd = _pandas("nashtrack.trials()")
     config, out = os.fspath(config), os.fspath(out)
+    if executor is not None and threads is not None:
+        raise ValueError("give threads (this process's threads) or executor, not both")
     if not resume and os.path.exists(out):
         os.remove(out)
     show = _interactive() if progress is None else progress
@@ -302,11 +316,48 @@ def trials(
                 sys.stderr.flush()
 
     try:
-        _native.trials(config, out, threads, bar)
+        if executor is None:
+            _native.trials(config, out, threads, bar)
+        else:
+            _trials_on(executor, config, out, bar)
     finally:
         if show:
             sys.stderr.write("\n")
     return pd.read_csv(out, keep_default_na=False, na_values=[""])
+
+
+def _run_task(task: str) -> str:
+    """Runs one trial task on a worker: its row as a CSV line."""
+    return _native.trial_task(task)
+
+
+def _trials_on(executor, config: str, out: str, bar) -> None:
+    """:func:`trials` on ``executor``: a task per run ``out`` lacks, each
+    row appended as it comes back; on any exception the rows that came
+    back are kept and the rest cancelled."""
+    import concurrent.futures
+
+    tasks, skipped = _native.trials_plan(config, out)
+    total, done = len(tasks) + skipped, skipped
+    if bar is not None:
+        bar(done, total)
+    cells = {}
+    try:
+        for task, row_cells in tasks:
+            cells[executor.submit(_run_task, task)] = row_cells
+        for f in concurrent.futures.as_completed(list(cells)):
+            _native.trials_append(out, cells.pop(f), f.result())
+            done += 1
+            if bar is not None:
+                bar(done, total)
+    except BaseException:
+        for f in cells:
+            f.cancel()
+        # What finished meanwhile is kept, for the run that resumes.
+        for f, row_cells in cells.items():
+            if f.done() and not f.cancelled() and f.exception() is None:
+                _native.trials_append(out, row_cells, f.result())
+        raise
 
 
 def _gradient_wrapper(f: Callable) -> Callable:

@@ -12,6 +12,8 @@
 //!   reads them without a Python object per row) and the `--summary-json`
 //!   fields.
 //! - [`theory`], [`predictors`], [`trials`], [`validate_game`], [`game_toml`].
+//! - [`trials_plan`], [`trial_task`], [`trials_append`]: trials on a Python
+//!   executor, one task per run carrying its settings and files' text.
 //! - [`run_player`]: one networked player whose own gradient is a Python
 //!   callable ([`PyCost`]); everything else is `nashtrack-net`'s player.
 //!
@@ -422,6 +424,42 @@ fn trials(
     Ok((outcome.ran, outcome.skipped))
 }
 
+/// The grid file `config`'s runs that `out` does not hold yet, for an
+/// executor (`nashtrack.trials(executor=...)`): `out` is opened as
+/// `trials` opens it (created with its header, a cut-off last row
+/// dropped, anything that is not a trials file refused as it is). Returns
+/// `([(task, cells)], skipped)`: each task is the text [`trial_task`]
+/// runs, `cells` its row's settings columns.
+#[pyfunction]
+fn trials_plan(config: String, out: String) -> PyResult<(Vec<(String, Vec<String>)>, usize)> {
+    use nashtrack_report::trials::{plan, Grid};
+    let text = std::fs::read_to_string(&config)
+        .map_err(|e| value_error(format!("cannot read grid file {config}: {e}")))?;
+    let grid = Grid::parse(&text).map_err(|e| value_error(format!("{config}: {e}")))?;
+    let (tasks, skipped) =
+        plan(&grid, std::path::Path::new(&out)).map_err(|e| run_error(e.to_string()))?;
+    Ok((
+        tasks.into_iter().map(|t| (t.text, t.cells)).collect(),
+        skipped,
+    ))
+}
+
+/// Runs one task of [`trials_plan`] (on a worker: it reads no file) and
+/// returns its row as a CSV line. Releases the GIL.
+#[pyfunction]
+fn trial_task(py: Python<'_>, task: String) -> PyResult<String> {
+    py.detach(|| nashtrack_report::trials::run_task(&task))
+        .map_err(|e| value_error(e.to_string()))
+}
+
+/// Appends a row a worker returned for the run whose settings columns are
+/// `cells` to `out`, after checking it.
+#[pyfunction]
+fn trials_append(out: String, cells: Vec<String>, line: String) -> PyResult<()> {
+    nashtrack_report::trials::append_row(std::path::Path::new(&out), &cells, &line)
+        .map_err(|e| run_error(e.to_string()))
+}
+
 /// Player `i`'s own gradient, computed by a Python callable `f(t, x_bytes)
 /// -> bytes` (the package's wrapper of the user's `f(t, x)`). A call that
 /// raises is recorded in `failed` and the gradient is NaN from then on, so
@@ -658,6 +696,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(game_toml, m)?)?;
     m.add_function(wrap_pyfunction!(validate_game, m)?)?;
     m.add_function(wrap_pyfunction!(trials, m)?)?;
+    m.add_function(wrap_pyfunction!(trials_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(trial_task, m)?)?;
+    m.add_function(wrap_pyfunction!(trials_append, m)?)?;
     m.add_function(wrap_pyfunction!(run_player, m)?)?;
     Ok(())
 }

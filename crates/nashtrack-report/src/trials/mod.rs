@@ -88,6 +88,7 @@ mod merge;
 mod runner;
 mod shard;
 mod summary;
+mod task;
 
 pub use grid::Grid;
 pub use merge::{check_outputs, merge, rows_text, write_merged, Merged};
@@ -99,3 +100,4 @@ pub use shard::{
     SHARD_COLUMNS,
 };
 pub use summary::{best_over, summarise, t_975, write_summary, Estimate, Group};
+pub use task::{append_row, plan, run_task, task_of, task_settings, Task};

@@ -161,7 +161,7 @@ pub fn read_rows(path: &Path) -> Result<Vec<TrialRow>, TrialsError> {
 /// Opens `path` for appending rows: creates it with its header, or, if it
 /// holds rows already, drops a last line cut short by an interruption and
 /// returns the rows it holds.
-fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
+pub(super) fn open_output(path: &Path) -> Result<(File, Vec<TrialRow>), TrialsError> {
     let header: Vec<&str> = SETTING_COLUMNS
         .iter()
         .chain(RESULT_COLUMNS)
