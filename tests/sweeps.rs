@@ -236,6 +236,24 @@ fn sharded_trials_merge_into_the_unsharded_rows_and_summary() {
             "shard 1/3 in short-1.csv is unfinished, without trials 60, 63",
         ],
     );
+    // Given the grid file, by point and seed; given another, refused.
+    let pieces = [
+        "merge",
+        "short-1.csv",
+        "part-2.csv",
+        "part-3.csv",
+        "--out=x.csv",
+    ];
+    let out = trials(&dir, &[&pieces[..], &["--config=grid.toml"]].concat());
+    refused(
+        &out,
+        &["without trials 60 (point 7, seed 4: predictor=newton:1 eps=0.1 tau=2), 63 (point 7, seed 7: "],
+    );
+    let out = trials(&dir, &[&pieces[..], &["--config=other.toml"]].concat());
+    refused(
+        &out,
+        &["other.toml: the pieces are of another grid: short-1.csv line 2 has fingerprint"],
+    );
     assert!(!dir.join("x.csv").exists());
 
     // Nothing of the user's is overwritten: a shard resumed into another

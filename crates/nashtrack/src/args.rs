@@ -41,6 +41,14 @@ pub enum TrialsCommand {
         /// per setting of the others (repeatable).
         #[arg(long)]
         best_over: Vec<String>,
+        /// The grid file the pieces were run from (optional): the pieces
+        /// must be of it, and missing runs are named by point and seed.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// As for `trials`, with `--config`: the recording every point
+        /// reads.
+        #[arg(long, value_name = "FILE.csv", requires = "config")]
+        inputs: Option<String>,
     },
 }
 

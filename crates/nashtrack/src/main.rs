@@ -197,9 +197,17 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     out,
                     summary,
                     best_over,
+                    config,
+                    inputs,
                 }),
             ..
-        } => trials_merge(&pieces, &out, summary.as_deref(), &best_over),
+        } => trials_merge(
+            &pieces,
+            &out,
+            summary.as_deref(),
+            &best_over,
+            config.as_deref().map(|c| (c, inputs.as_deref())),
+        ),
         Command::Trials {
             merge: None,
             config,
@@ -365,10 +373,7 @@ fn trials(
     best_over: &[String],
 ) -> anyhow::Result<()> {
     use nashtrack_report::trials;
-    let text = args::read_text(config)
-        .map_err(|e| anyhow::anyhow!("grid file {}: {e}", config.display()))?;
-    let grid = trials::Grid::parse_with_inputs(&text, inputs)
-        .with_context(|| format!("{}", config.display()))?;
+    let grid = read_grid(config, inputs)?;
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
@@ -424,13 +429,29 @@ fn trials(
     Ok(())
 }
 
+/// A grid file as `trials --config FILE [--inputs FILE.csv]` reads it.
+fn read_grid(
+    config: &std::path::Path,
+    inputs: Option<&str>,
+) -> anyhow::Result<nashtrack_report::trials::Grid> {
+    let text = args::read_text(config)
+        .map_err(|e| anyhow::anyhow!("grid file {}: {e}", config.display()))?;
+    nashtrack_report::trials::Grid::parse_with_inputs(&text, inputs)
+        .with_context(|| format!("{}", config.display()))
+}
+
 fn trials_merge(
     pieces: &[std::path::PathBuf],
     out: &std::path::Path,
     summary: Option<&std::path::Path>,
     best_over: &[String],
+    grid: Option<(&std::path::Path, Option<&str>)>,
 ) -> anyhow::Result<()> {
     use nashtrack_report::trials;
+    let grid = match grid {
+        Some((config, inputs)) => Some((config.display().to_string(), read_grid(config, inputs)?)),
+        None => None,
+    };
     let mut outputs = vec![("--out", out.to_path_buf())];
     if let Some(md) = summary {
         outputs.push(("--summary", md.to_path_buf()));
@@ -441,7 +462,7 @@ fn trials_merge(
     let named: Vec<(&str, &std::path::Path)> =
         outputs.iter().map(|(f, p)| (*f, p.as_path())).collect();
     trials::check_outputs(&named, pieces)?;
-    let merged = trials::merge(pieces)?;
+    let merged = trials::merge(pieces, grid.as_ref().map(|(f, g)| (f.as_str(), g)))?;
     trials::write_merged(out, &merged.rows)?;
     let failed = merged.rows.iter().filter(|r| r.status != "ok").count();
     println!(

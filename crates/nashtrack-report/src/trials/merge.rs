@@ -24,21 +24,63 @@ struct Seen {
     line: u64,
 }
 
-/// The first few of `trials`, for a message.
-fn some(trials: &[usize]) -> String {
+/// The first few of `trials`, each as `name` says, for a message.
+fn some(trials: &[usize], name: &dyn Fn(usize) -> String) -> String {
     const SHOWN: usize = 10;
-    let mut t: Vec<String> = trials.iter().take(SHOWN).map(|i| i.to_string()).collect();
+    let mut t: Vec<String> = trials.iter().take(SHOWN).map(|&i| name(i)).collect();
     if trials.len() > SHOWN {
         t.push(format!("… {} in all", trials.len()));
     }
     t.join(", ")
 }
 
+/// Names runs of `grid` by their point and seed: `5 (point 2, seed 3:
+/// eps=0.1 tau=2)`, the point numbered from 0 in the grid's order and
+/// labelled by the columns that vary between points.
+fn point_names(grid: &Grid) -> impl Fn(usize) -> String + '_ {
+    let seed = SETTING_COLUMNS.len() - 1;
+    let cells: Vec<Vec<String>> = grid
+        .trials
+        .iter()
+        .map(|t| setting_cells(&t.settings))
+        .collect();
+    let varying: Vec<usize> = (0..seed)
+        .filter(|&c| cells.iter().any(|r| r[c] != cells[0][c]))
+        .collect();
+    let mut numbers: HashMap<&[String], usize> = HashMap::new();
+    let point: Vec<usize> = cells
+        .iter()
+        .map(|r| {
+            let n = numbers.len();
+            *numbers.entry(&r[..seed]).or_insert(n)
+        })
+        .collect();
+    let labels: Vec<String> = cells
+        .iter()
+        .map(|r| {
+            let l: Vec<String> = varying
+                .iter()
+                .map(|&c| format!("{}={}", SETTING_COLUMNS[c], r[c]))
+                .collect();
+            l.join(" ")
+        })
+        .collect();
+    move |t: usize| {
+        let label = match labels[t].is_empty() {
+            true => String::new(),
+            false => format!(": {}", labels[t]),
+        };
+        format!("{t} (point {}, seed {}{label})", point[t], cells[t][seed])
+    }
+}
+
 /// Merges the shard files `paths` (see the module's documentation). A
 /// refusal names the file and the line; an incomplete set names the
 /// missing runs by their position in the grid, with their shard and the
-/// files that hold it.
-pub fn merge(paths: &[PathBuf]) -> Result<Merged, TrialsError> {
+/// files that hold it. With the grid file (its name and the grid), the
+/// pieces must be of that grid, and the missing runs are named by their
+/// point and seed too.
+pub fn merge(paths: &[PathBuf], grid: Option<(&str, &Grid)>) -> Result<Merged, TrialsError> {
     let name = |i: usize| paths[i].display().to_string();
     let refuse = |i: usize, why: String| TrialsError::Output { path: name(i), why };
     let mut canonical: Vec<PathBuf> = Vec::with_capacity(paths.len());
@@ -100,10 +142,30 @@ pub fn merge(paths: &[PathBuf]) -> Result<Merged, TrialsError> {
             runs[r.trial] = Some((here, r.row));
         }
     }
-    let Some((_, f)) = reference else {
+    let Some((seen, f)) = reference else {
         return Err(TrialsError::Merge(
             "no piece holds a row: nothing to merge".into(),
         ));
+    };
+    let name: Box<dyn Fn(usize) -> String> = match grid {
+        None => Box::new(|t: usize| t.to_string()),
+        Some((file, g)) => {
+            let fp = shard::grid_fingerprint(g);
+            if fp != f.grid_fingerprint || g.trials.len() != f.grid_trials {
+                let first = format!("{} line {}", paths[seen.file].display(), seen.line);
+                return Err(TrialsError::Output {
+                    path: file.to_string(),
+                    why: format!(
+                        "the pieces are of another grid: {first} has fingerprint {} ({} runs), this grid's is {fp} ({} runs, with {})",
+                        f.grid_fingerprint,
+                        f.grid_trials,
+                        g.trials.len(),
+                        shard::PROGRAM
+                    ),
+                });
+            }
+            Box::new(point_names(g))
+        }
     };
     let missing: Vec<usize> = (0..runs.len()).filter(|&t| runs[t].is_none()).collect();
     if !missing.is_empty() {
@@ -111,8 +173,8 @@ pub fn merge(paths: &[PathBuf]) -> Result<Merged, TrialsError> {
             paths,
             &held,
             &missing,
-            f.shard.n(),
-            runs.len(),
+            (f.shard.n(), runs.len()),
+            &*name,
         )));
     }
     Ok(Merged {
@@ -128,8 +190,8 @@ fn incomplete(
     paths: &[PathBuf],
     held: &[Vec<Shard>],
     missing: &[usize],
-    n: usize,
-    total: usize,
+    (n, total): (usize, usize),
+    name: &dyn Fn(usize) -> String,
 ) -> String {
     let mut by_shard: BTreeMap<usize, Vec<usize>> = BTreeMap::new();
     for &t in missing {
@@ -146,12 +208,12 @@ fn incomplete(
             match files.is_empty() {
                 true => format!(
                     "shard {shard} is missing: no piece holds it (trials {})",
-                    some(trials)
+                    some(trials, name)
                 ),
                 false => format!(
                     "shard {shard} in {} is unfinished, without trials {} (run its command again to resume it)",
                     files.join(", "),
-                    some(trials)
+                    some(trials, name)
                 ),
             }
         })
@@ -360,7 +422,7 @@ mod tests {
                 }
             }
             let missing: Vec<usize> = (0..total).filter(|&t| count[t] == 0).collect();
-            match merge(&paths) {
+            match merge(&paths, None) {
                 Ok(m) => {
                     prop_assert!(count.iter().all(|&c| c == 1));
                     let want: Vec<Vec<String>> = grid.trials.iter().map(|t| setting_cells(&t.settings)).collect();
@@ -381,6 +443,12 @@ mod tests {
                         prop_assert!(e.contains(&head), "{}", e);
                         for t in missing.iter().take(10) {
                             prop_assert!(e.contains(&format!(" {t}")), "{}", e);
+                        }
+                        // Given the grid, the runs are named by point and seed.
+                        let named = merge(&paths, Some(("grid.toml", &grid))).unwrap_err().to_string();
+                        for t in missing.iter().take(10) {
+                            let pair = format!("{t} (point {}, seed {}", t / seeds, t % seeds);
+                            prop_assert!(named.contains(&pair), "{}", named);
                         }
                         if let Some(k) = drop_shard.filter(|&k| k <= total) {
                             let no_piece = format!("shard {k}/{n} is missing: no piece holds it");
@@ -404,7 +472,9 @@ mod tests {
         write_shard(&b, &other, &shard::grid_fingerprint(&other), 2, 2, &|_| {
             true
         });
-        let e = merge(&[a.clone(), b.clone()]).unwrap_err().to_string();
+        let e = merge(&[a.clone(), b.clone()], None)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.starts_with(&format!("{}: line 2: a piece of another grid", b.display())),
             "{e}"
@@ -414,25 +484,50 @@ mod tests {
             "{e}"
         );
         write_shard(&c, &grid, &fp, 2, 3, &|_| true);
-        let e = merge(&[a.clone(), c.clone()]).unwrap_err().to_string();
+        let e = merge(&[a.clone(), c.clone()], None)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("split into 3 shards") && e.contains(&c.display().to_string()),
             "{e}"
         );
-        let e = merge(&[a.clone(), a.clone()]).unwrap_err().to_string();
+        let e = merge(&[a.clone(), a.clone()], None)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("given twice"), "{e}");
         // A row moved to a shard it does not belong to is named.
         let text = std::fs::read_to_string(&a)
             .unwrap()
             .replace(",1/2,", ",2/2,");
         std::fs::write(&b, text).unwrap();
-        let e = merge(std::slice::from_ref(&b)).unwrap_err().to_string();
+        let e = merge(std::slice::from_ref(&b), None)
+            .unwrap_err()
+            .to_string();
         assert!(
             e.contains("line 2: trial 0 belongs to shard 1/2, not to 2/2"),
             "{e}"
         );
+        // Given the grid, a missing run is named by its point and seed,
+        // and pieces of another grid are refused naming the grid file.
+        write_shard(&b, &grid, &fp, 2, 2, &|t| t != 3);
+        let e = merge(&[a.clone(), b.clone()], Some(("grid.toml", &grid)))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("without trials 3 (point 1, seed 1: q=2)"), "{e}");
+        let e = merge(&[a.clone(), b.clone()], Some(("other.toml", &other)))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with(&format!(
+                "other.toml: the pieces are of another grid: {} line 2 has fingerprint {fp}",
+                a.display()
+            )),
+            "{e}"
+        );
         std::fs::write(&b, "q,tau\n1,2\n").unwrap();
-        let e = merge(std::slice::from_ref(&b)).unwrap_err().to_string();
+        let e = merge(std::slice::from_ref(&b), None)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("not a shard file"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
