@@ -62,10 +62,33 @@ const GRID: &str = "scenario = \"quadratic\"\nticks = 30\neps = [0.05, 0.1]\ntau
                     seeds = [0, 1, 2, 3, 4, 5, 6, 7]\n\
                     [[grid]]\npredictor = \"dpca\"\n[[grid]]\npredictor = \"newton:1\"\n";
 
+/// A folder with `grid.toml` ([`GRID`], 64 runs) and its three shards
+/// `part-K.csv`, run on two threads.
+fn sharded(name: &str) -> PathBuf {
+    let dir = folder(name);
+    std::fs::write(dir.join("grid.toml"), GRID).unwrap();
+    for k in 1..=3 {
+        let s = ok(&trials(
+            &dir,
+            &[
+                "--config=grid.toml",
+                &format!("--shard={k}/3"),
+                &format!("--out=part-{k}.csv"),
+                "--threads=2",
+            ],
+        ));
+        let size = if k == 1 { 22 } else { 21 };
+        assert!(
+            s.contains(&format!("shard {k}/3 of 64 trials ({size} of them")),
+            "{s}"
+        );
+    }
+    dir
+}
+
 #[test]
 fn sharded_trials_merge_into_the_unsharded_rows_and_summary() {
-    let dir = folder("sweeps-shards");
-    std::fs::write(dir.join("grid.toml"), GRID).unwrap();
+    let dir = sharded("sweeps-shards");
     for sub in ["one", "two", "merged", "again"] {
         std::fs::create_dir_all(dir.join(sub)).unwrap();
     }
@@ -90,22 +113,6 @@ fn sharded_trials_merge_into_the_unsharded_rows_and_summary() {
     ));
     assert!(two.contains("64 trials: 64 run now"), "{two}");
     same_summary(&dir.join("one/all.md"), &dir.join("two/all.md"));
-    for k in 1..=3 {
-        let s = ok(&trials(
-            &dir,
-            &[
-                "--config=grid.toml",
-                &format!("--shard={k}/3"),
-                &format!("--out=part-{k}.csv"),
-                "--threads=2",
-            ],
-        ));
-        let size = if k == 1 { 22 } else { 21 };
-        assert!(
-            s.contains(&format!("shard {k}/3 of 64 trials ({size} of them")),
-            "{s}"
-        );
-    }
     let m = ok(&trials(
         &dir,
         &[
@@ -154,7 +161,13 @@ fn sharded_trials_merge_into_the_unsharded_rows_and_summary() {
         ],
     ));
     assert_eq!(without_wall(&dir.join("again/all.csv")), reference);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
 
+#[test]
+fn merge_refuses_missing_overlapping_and_other_grids_pieces_by_file() {
+    let dir = sharded("sweeps-refusals");
+    let part2 = dir.join("part-2.csv");
     // A missing shard, an overlapping one, one of another grid.
     let out = trials(&dir, &["merge", "part-1.csv", "part-3.csv", "--out=x.csv"]);
     refused(
@@ -255,7 +268,23 @@ fn sharded_trials_merge_into_the_unsharded_rows_and_summary() {
         &["other.toml: the pieces are of another grid: short-1.csv line 2 has fingerprint"],
     );
     assert!(!dir.join("x.csv").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
 
+#[test]
+fn shards_and_merges_overwrite_nothing_of_the_users() {
+    let dir = sharded("sweeps-overwrite");
+    let part2 = dir.join("part-2.csv");
+    std::fs::write(
+        dir.join("other.toml"),
+        GRID.replace("ticks = 30", "ticks = 31"),
+    )
+    .unwrap();
+    std::fs::create_dir_all(dir.join("one")).unwrap();
+    ok(&trials(
+        &dir,
+        &["--config=grid.toml", "--out=one/all.csv", "--threads=2"],
+    ));
     // Nothing of the user's is overwritten: a shard resumed into another
     // shard's file, a shard into an unsharded file, a merge onto a file
     // that exists or onto a piece.

@@ -190,43 +190,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reproduce { out_dir, quick } => reproduce(&out_dir, quick),
         Command::Plot { traces, out } => plot(&traces, &out),
-        Command::Trials {
-            merge:
-                Some(args::TrialsCommand::Merge {
-                    pieces,
-                    out,
-                    summary,
-                    best_over,
-                    config,
-                    inputs,
-                }),
-            ..
-        } => trials_merge(
-            &pieces,
-            &out,
-            summary.as_deref(),
-            &best_over,
-            config.as_deref().map(|c| (c, inputs.as_deref())),
-        ),
-        Command::Trials {
-            merge: None,
-            config,
-            shard,
-            inputs,
-            out,
-            summary,
-            threads,
-            best_over,
-        } => trials(
-            // Required by clap when there is no subcommand.
-            &config.context("--config is required")?,
-            shard,
-            inputs.as_deref(),
-            &out,
-            summary.as_deref(),
-            threads,
-            &best_over,
-        ),
+        c @ Command::Trials { .. } => trials_command(c),
         Command::Predictors => {
             for (name, what) in nashtrack_core::predictor::catalogue() {
                 println!("{name:<12} {what}");
@@ -361,6 +325,50 @@ fn reproduce(dir: &std::path::Path, quick: bool) -> anyhow::Result<()> {
     }
     println!("wrote {} files into {}", report.files.len(), dir.display());
     Ok(())
+}
+
+/// `trials` and `trials merge`.
+fn trials_command(c: Command) -> anyhow::Result<()> {
+    match c {
+        Command::Trials {
+            merge:
+                Some(args::TrialsCommand::Merge {
+                    pieces,
+                    out,
+                    summary,
+                    best_over,
+                    config,
+                    inputs,
+                }),
+            ..
+        } => trials_merge(
+            &pieces,
+            &out,
+            summary.as_deref(),
+            &best_over,
+            config.as_deref().map(|c| (c, inputs.as_deref())),
+        ),
+        Command::Trials {
+            merge: None,
+            config,
+            shard,
+            inputs,
+            out,
+            summary,
+            threads,
+            best_over,
+        } => trials(
+            // Required by clap when there is no subcommand.
+            &config.context("--config is required")?,
+            shard,
+            inputs.as_deref(),
+            &out,
+            summary.as_deref(),
+            threads,
+            &best_over,
+        ),
+        _ => anyhow::bail!("not the trials command"),
+    }
 }
 
 fn trials(
