@@ -334,7 +334,7 @@ fn shards_and_merges_overwrite_nothing_of_the_users() {
             "--out=part-2.csv",
         ],
     );
-    refused(&out, &["--out would overwrite the piece part-2.csv"]);
+    refused(&out, &["--out would overwrite part-2.csv, an input"]);
     let out = trials(
         &dir,
         &[
@@ -346,7 +346,21 @@ fn shards_and_merges_overwrite_nothing_of_the_users() {
             "--summary=part-3.csv",
         ],
     );
-    refused(&out, &["--summary would overwrite the piece part-3.csv"]);
+    refused(&out, &["--summary would overwrite part-3.csv, an input"]);
+    // Nor does a summary land on the rows or the grid of `trials`.
+    let grid = std::fs::read(dir.join("grid.toml")).unwrap();
+    for (summary, name) in [("one/all.csv", "one/all.csv"), ("grid.toml", "grid.toml")] {
+        let out = trials(
+            &dir,
+            &[
+                "--config=grid.toml",
+                "--out=one/all.csv",
+                &format!("--summary={summary}"),
+            ],
+        );
+        refused(&out, &[&format!("would overwrite {name}, an input")]);
+    }
+    assert_eq!(std::fs::read(dir.join("grid.toml")).unwrap(), grid);
     assert_eq!(std::fs::read(&part2).unwrap(), before);
     let out = trials(&dir, &["--config=grid.toml", "--shard=0/3"]);
     refused(

@@ -381,6 +381,21 @@ fn trials(
     best_over: &[String],
 ) -> anyhow::Result<()> {
     use nashtrack_report::trials;
+    // The summary and its figure must not land on the grid, the rows or
+    // the recording.
+    if let Some(md) = summary {
+        let mut inputs_read = vec![config.to_path_buf(), out.to_path_buf()];
+        inputs_read.extend(inputs.map(std::path::PathBuf::from));
+        let figures = [md.with_extension("svg"), md.with_extension("png")];
+        trials::check_outputs(
+            &[
+                ("--summary", md),
+                ("--summary's figure", &figures[0]),
+                ("--summary's figure", &figures[1]),
+            ],
+            &inputs_read,
+        )?;
+    }
     let grid = read_grid(config, inputs)?;
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))

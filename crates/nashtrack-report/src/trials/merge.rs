@@ -269,7 +269,7 @@ pub fn check_outputs(outputs: &[(&str, &Path)], inputs: &[PathBuf]) -> Result<()
         };
         if let Some((name, _)) = ins.iter().find(|(_, i)| *i == o) {
             return Err(clash(format!(
-                "{flag} would overwrite the piece {name}: give another path"
+                "{flag} would overwrite {name}, an input: give another path"
             )));
         }
         if let Some((other, _)) = seen.iter().find(|(_, p)| *p == o) {
@@ -551,7 +551,7 @@ mod tests {
         let e = check_outputs(&[("--out", &also)], std::slice::from_ref(&a))
             .unwrap_err()
             .to_string();
-        assert!(e.contains("--out would overwrite the piece"), "{e}");
+        assert!(e.contains("--out would overwrite"), "{e}");
         let e = check_outputs(
             &[("--out", &out), ("--summary", &out)],
             std::slice::from_ref(&a),
