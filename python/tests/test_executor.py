@@ -6,6 +6,7 @@ when interrupted and resume; and docs/trials.md's Dask example runs."""
 import concurrent.futures
 import multiprocessing
 import os
+import signal
 import subprocess
 import sys
 
@@ -140,3 +141,50 @@ def test_the_docs_dask_example_runs_as_written(tmp_path):
     assert len(df) == 64
     here = nashtrack.trials(config=tmp_path / "grid.toml", out=tmp_path / "here.csv", threads=1, progress=False)
     same_rows(df, here)
+
+
+INTERRUPTED = """
+import concurrent.futures, multiprocessing, signal, sys
+import nashtrack
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, signal.default_int_handler)  # even if the shell ignores it
+    spawn = multiprocessing.get_context("spawn")
+    with concurrent.futures.ProcessPoolExecutor(2, mp_context=spawn) as pool:
+        try:
+            nashtrack.trials(config=sys.argv[1], out=sys.argv[2], executor=pool, progress=False)
+        except KeyboardInterrupt:
+            print("interrupted", flush=True)
+            pool.shutdown(cancel_futures=True)
+            sys.exit(3)
+"""
+
+
+def test_ctrl_c_keeps_the_rows_that_came_back_and_the_call_resumes(in_root, tmp_path):
+    """SIGINT while the executor's tasks run: the rows that came back stay
+    in `out`, whole, and the same call submits only the others."""
+    import time
+
+    grid, out = tmp_path / "long.toml", tmp_path / "long.csv"
+    # About 2 s a run: far from done when the first rows are in.
+    grid.write_text('scenario = "quadratic"\nticks = 100000\nseeds = [{}]\n'.format(", ".join(str(s) for s in range(40))))
+    script = tmp_path / "interrupted.py"
+    script.write_text(INTERRUPTED)
+    p = subprocess.Popen([sys.executable, str(script), str(grid), str(out)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out.exists() and len(out.read_text().splitlines()) >= 3):
+        assert p.poll() is None, p.communicate()
+        assert time.monotonic() < deadline, "no row came back in 120 s"
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 3 and "interrupted" in stdout, stderr
+    import pandas as pd
+
+    kept = pd.read_csv(out, keep_default_na=False, na_values=[""])
+    assert 2 <= len(kept) < 40 and (kept["status"] == "ok").all()
+    # The same call resumes: only the runs not kept are submitted.
+    count = Flaky(good=0)
+    with pytest.raises(ConnectionError):
+        nashtrack.trials(config=grid, out=out, executor=count, progress=False)
+    assert count.submitted == 40 - len(kept)
