@@ -414,15 +414,17 @@ fn trials(
             trials::run_grid(&grid, out, threads, &show, &stop)?,
             format!("{} trials", grid.trials.len()),
         ),
-        Some(s) => (
-            trials::run_shard(&grid, s, out, threads, &show, &stop)?,
-            format!(
-                "shard {s} of {} trials ({} of them, grid {})",
-                grid.trials.len(),
-                s.trials(grid.trials.len()).count(),
-                trials::grid_fingerprint(&grid)
-            ),
-        ),
+        Some(s) => {
+            let fingerprint = trials::grid_fingerprint(&grid);
+            (
+                trials::run_shard(&grid, &fingerprint, s, out, threads, &show, &stop)?,
+                format!(
+                    "shard {s} of {} trials ({} of them, grid {fingerprint})",
+                    grid.trials.len(),
+                    s.trials(grid.trials.len()).count(),
+                ),
+            )
+        }
     };
     bar.finish_and_clear();
     // In the grid's order, whatever order the runs finished in: the

@@ -110,11 +110,13 @@ impl Fnv {
 
 /// The grid's fingerprint, 16 hex digits: a hash of the program
 /// ([`PROGRAM`]) and of every run of the expanded grid in order, by its
-/// settings columns and its settings fingerprint (which counts a game
-/// file and its recording by their text). Two grid files that expand to
-/// the same runs share it; a changed value, game file, recording or
-/// program version changes it.
+/// settings columns and the text of its game file and recording (the
+/// columns name them by path; a grid holds no run policy, whose defaults
+/// come with the program). Two grid files that expand to the same runs
+/// share it; a changed value, game file, recording or program version
+/// changes it.
 pub fn grid_fingerprint(grid: &Grid) -> String {
+    use nashtrack_core::settings::InputsText;
     let mut h = Fnv(0xcbf2_9ce4_8422_2325);
     h.write(b"nashtrack trials grid\n");
     h.write(PROGRAM.as_bytes());
@@ -124,11 +126,19 @@ pub fn grid_fingerprint(grid: &Grid) -> String {
             h.write(c.as_bytes());
             h.write(b"\x1f");
         }
-        h.write(
-            nashtrack_core::fingerprint::Fingerprint::of(&t.settings)
-                .key()
-                .as_bytes(),
-        );
+        if let Some(g) = &t.settings.game {
+            // Lengths first, so that no text can pass for another's end.
+            h.write(&(g.text.len() as u64).to_le_bytes());
+            h.write(g.text.as_bytes());
+            match g.inputs.as_deref() {
+                None => h.write(b"-"),
+                Some(InputsText::Live) => h.write(b"live"),
+                Some(InputsText::Recording { text, .. }) => {
+                    h.write(&(text.len() as u64).to_le_bytes());
+                    h.write(text.as_bytes());
+                }
+            }
+        }
         h.write(b"\n");
     }
     format!("{:016x}", h.0)
@@ -264,7 +274,8 @@ pub fn read_shard_rows(path: &Path) -> Result<Vec<ShardRow>, TrialsError> {
     Ok(rows)
 }
 
-/// Runs the runs of `grid` in `shard` not yet in `out` on `threads`
+/// Runs the runs of `grid` (whose fingerprint is `fingerprint`, from
+/// [`grid_fingerprint`]) in `shard` not yet in `out` on `threads`
 /// threads, appending each row to `out` as it finishes, as [`run_grid`]
 /// does (so an interrupted shard resumes). A row already in `out` from
 /// another shard or another grid is refused, naming its line, and the
@@ -272,6 +283,7 @@ pub fn read_shard_rows(path: &Path) -> Result<Vec<ShardRow>, TrialsError> {
 /// grid's order.
 pub fn run_shard(
     grid: &Grid,
+    fingerprint: &str,
     shard: Shard,
     out: &Path,
     threads: usize,
@@ -282,7 +294,6 @@ pub fn run_shard(
         path: out.display().to_string(),
         why,
     };
-    let fingerprint = grid_fingerprint(grid);
     let total = grid.trials.len();
     // Named as what it is when it is a trials file of an unsharded run.
     let plain: Vec<&str> = SETTING_COLUMNS
@@ -335,7 +346,7 @@ pub fn run_shard(
             trial: i,
             grid_trials: total,
             shard,
-            grid_fingerprint: fingerprint.clone(),
+            grid_fingerprint: fingerprint.to_string(),
             line: 0,
         };
         let line = {
@@ -461,5 +472,24 @@ mod tests {
             assert_ne!(grid_fingerprint(&a), grid_fingerprint(&c), "{other}");
         }
         assert_eq!(grid_fingerprint(&a).len(), 16);
+        // A game file counts by its text: the same path, another text,
+        // another fingerprint.
+        let dir = std::env::temp_dir().join(format!("nashtrack-fp-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let game = dir.join("game.toml");
+        let grid = format!(
+            "game = {:?}\nticks = 5\nseeds = [0, 1]\n",
+            game.display().to_string()
+        );
+        let fingerprints: Vec<String> = ["0.5", "0.25"]
+            .iter()
+            .map(|w| {
+                let text = format!("players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"x0^2 + {w}*x0*x1\"\n[[cost]]\nplayer = 1\nJ = \"x1^2 - x0*x1\"\n");
+                std::fs::write(&game, text).unwrap();
+                grid_fingerprint(&Grid::parse(&grid).unwrap())
+            })
+            .collect();
+        assert_ne!(fingerprints[0], fingerprints[1]);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
