@@ -424,6 +424,9 @@ fn trials(
     Ok((outcome.ran, outcome.skipped))
 }
 
+/// A task of [`trials_plan`] and its row's settings columns.
+type PlannedTask = (String, Vec<String>);
+
 /// The grid file `config`'s runs that `out` does not hold yet, for an
 /// executor (`nashtrack.trials(executor=...)`): `out` is opened as
 /// `trials` opens it (created with its header, a cut-off last row
@@ -431,7 +434,7 @@ fn trials(
 /// `([(task, cells)], skipped)`: each task is the text [`trial_task`]
 /// runs, `cells` its row's settings columns.
 #[pyfunction]
-fn trials_plan(config: String, out: String) -> PyResult<(Vec<(String, Vec<String>)>, usize)> {
+fn trials_plan(config: String, out: String) -> PyResult<(Vec<PlannedTask>, usize)> {
     use nashtrack_report::trials::{plan, Grid};
     let text = std::fs::read_to_string(&config)
         .map_err(|e| value_error(format!("cannot read grid file {config}: {e}")))?;
