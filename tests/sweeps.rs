@@ -174,7 +174,7 @@ fn merge_refuses_missing_overlapping_and_other_grids_pieces_by_file() {
         &out,
         &[
             "21 of 64 runs missing",
-            "shard 2/3 is missing: no piece holds it (trials 1, 4, 7",
+            "shard 2/3 is missing: no piece holds it (part-2.csv by the names of the others; trials 1, 4, 7",
         ],
     );
     std::fs::copy(&part2, dir.join("part-2b.csv")).unwrap();

@@ -207,7 +207,10 @@ fn incomplete(
                 .collect();
             match files.is_empty() {
                 true => format!(
-                    "shard {shard} is missing: no piece holds it (trials {})",
+                    "shard {shard} is missing: no piece holds it ({}trials {})",
+                    expected_name(paths, held, shard)
+                        .map(|f| format!("{f} by the names of the others; "))
+                        .unwrap_or_default(),
                     some(trials, name)
                 ),
                 false => format!(
@@ -223,6 +226,39 @@ fn incomplete(
         missing.len(),
         parts.join("; ")
     )
+}
+
+/// The name the pieces' names give shard `missing`: where each piece of
+/// one shard is named with its shard number once (`part-3.csv` holding
+/// shard 3), that name with the missing shard's number. `None` when the
+/// names follow no such pattern.
+fn expected_name(paths: &[PathBuf], held: &[Vec<Shard>], missing: Shard) -> Option<String> {
+    // The name with the number `k` (a whole run of digits, once) replaced
+    // by `{}`.
+    let template = |name: &str, k: usize| -> Option<(String, String)> {
+        let k = k.to_string();
+        let b = name.as_bytes();
+        let at: Vec<usize> = name
+            .match_indices(&k)
+            .map(|(i, _)| i)
+            .filter(|&i| {
+                (i == 0 || !b[i - 1].is_ascii_digit())
+                    && b.get(i + k.len()).is_none_or(|c| !c.is_ascii_digit())
+            })
+            .collect();
+        let [i] = at[..] else { return None };
+        Some((name[..i].to_string(), name[i + k.len()..].to_string()))
+    };
+    let mut pattern: Option<(String, String)> = None;
+    for (p, shards) in paths.iter().zip(held) {
+        let [s] = shards[..] else { continue };
+        let t = template(&p.display().to_string(), s.k())?;
+        if pattern.get_or_insert_with(|| t.clone()) != &t {
+            return None;
+        }
+    }
+    let (head, tail) = pattern?;
+    Some(format!("{head}{}{tail}", missing.k()))
 }
 
 /// The trials file of `rows` (header, then a row each), as text.
@@ -530,6 +566,36 @@ mod tests {
             .to_string();
         assert!(e.contains("not a shard file"), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_missing_shard_is_named_by_the_others_names() {
+        let s = |k: usize| vec![Shard::new(k, 16).unwrap()];
+        let guess = |names: &[&str], held: Vec<Vec<Shard>>| {
+            let paths: Vec<PathBuf> = names.iter().map(PathBuf::from).collect();
+            expected_name(&paths, &held, Shard::new(2, 16).unwrap())
+        };
+        assert_eq!(
+            guess(
+                &["out/run16/part-1.csv", "out/run16/part-3.csv"],
+                vec![s(1), s(3)]
+            )
+            .as_deref(),
+            Some("out/run16/part-2.csv")
+        );
+        // Numbers that are not the shard's, or names of two patterns.
+        assert_eq!(guess(&["a.csv", "b.csv"], vec![s(1), s(3)]), None);
+        assert_eq!(guess(&["part-1.csv", "shard3.csv"], vec![s(1), s(3)]), None);
+        assert_eq!(guess(&["1/part-1.csv"], vec![s(1)]), None);
+        // A piece of several shards (files joined) says nothing.
+        assert_eq!(
+            guess(
+                &["all.csv", "part-3.csv"],
+                vec![vec![s(1)[0], s(4)[0]], s(3)]
+            )
+            .as_deref(),
+            Some("part-2.csv")
+        );
     }
 
     #[test]
