@@ -560,6 +560,20 @@ mod tests {
             )),
             "{e}"
         );
+        // A size no grid has is refused before anything is made of it.
+        let text = std::fs::read_to_string(&a)
+            .unwrap()
+            .replace(",6,1/2,", ",1000000000000,1/2,");
+        std::fs::write(&b, text).unwrap();
+        let e = merge(std::slice::from_ref(&b), None)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(
+                "line 2: a grid of 1000000000000 runs: more than the 1000000 a grid may hold"
+            ),
+            "{e}"
+        );
         std::fs::write(&b, "q,tau\n1,2\n").unwrap();
         let e = merge(std::slice::from_ref(&b), None)
             .unwrap_err()

@@ -202,6 +202,12 @@ impl ShardRow {
         if fp.len() != 16 || !fp.bytes().all(|b| b.is_ascii_hexdigit()) {
             return Err(format!("`{fp}` is not a grid fingerprint (16 hex digits)"));
         }
+        // Checked before anything is sized by it.
+        if grid_trials > MAX_TRIALS {
+            return Err(format!(
+                "a grid of {grid_trials} runs: more than the {MAX_TRIALS} a grid may hold"
+            ));
+        }
         if trial >= grid_trials {
             return Err(format!(
                 "trial {trial} is beyond the grid's {grid_trials} runs"
