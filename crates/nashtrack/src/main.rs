@@ -191,21 +191,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         }
         Command::Reproduce { out_dir, quick } => reproduce(&out_dir, quick),
         Command::Plot { traces, out } => plot(&traces, &out),
-        Command::Trials {
-            config,
-            inputs,
-            out,
-            summary,
-            threads,
-            best_over,
-        } => trials(
-            &config,
-            inputs.as_deref(),
-            &out,
-            summary.as_deref(),
-            threads,
-            &best_over,
-        ),
+        c @ Command::Trials { .. } => trials_command(c),
         Command::Predictors => {
             for (name, what) in nashtrack_core::predictor::catalogue() {
                 println!("{name:<12} {what}");
@@ -357,8 +343,53 @@ fn reproduce(dir: &std::path::Path, quick: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `trials` and `trials merge`.
+fn trials_command(c: Command) -> anyhow::Result<()> {
+    match c {
+        Command::Trials {
+            merge:
+                Some(args::TrialsCommand::Merge {
+                    pieces,
+                    out,
+                    summary,
+                    best_over,
+                    config,
+                    inputs,
+                }),
+            ..
+        } => trials_merge(
+            &pieces,
+            &out,
+            summary.as_deref(),
+            &best_over,
+            config.as_deref().map(|c| (c, inputs.as_deref())),
+        ),
+        Command::Trials {
+            merge: None,
+            config,
+            shard,
+            inputs,
+            out,
+            summary,
+            threads,
+            best_over,
+        } => trials(
+            // Required by clap when there is no subcommand.
+            &config.context("--config is required")?,
+            shard,
+            inputs.as_deref(),
+            &out,
+            summary.as_deref(),
+            threads,
+            &best_over,
+        ),
+        _ => anyhow::bail!("not the trials command"),
+    }
+}
+
 fn trials(
     config: &std::path::Path,
+    shard: Option<nashtrack_report::trials::Shard>,
     inputs: Option<&str>,
     out: &std::path::Path,
     summary: Option<&std::path::Path>,
@@ -366,10 +397,7 @@ fn trials(
     best_over: &[String],
 ) -> anyhow::Result<()> {
     use nashtrack_report::trials;
-    let text = args::read_text(config)
-        .map_err(|e| anyhow::anyhow!("grid file {}: {e}", config.display()))?;
-    let grid = trials::Grid::parse_with_inputs(&text, inputs)
-        .with_context(|| format!("{}", config.display()))?;
+    let grid = read_grid(config, inputs)?;
     trial_files(config, inputs.is_some(), &grid, out, summary).check()?;
     let threads = trial_threads(threads)?;
     // Ctrl-C or SIGTERM, as every long-running command.
@@ -377,21 +405,37 @@ fn trials(
         "interrupted: finishing the trials under way; run the same command again to resume",
     )?;
     let bar = progress::count(grid.trials.len() as u64, "trials");
-    let outcome = trials::run_grid(
-        &grid,
-        out,
-        threads,
-        &|done, total| {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
-        },
-        &stop,
-    )?;
+    let show = |done: usize, total: usize| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    };
+    let (outcome, what) = match shard {
+        None => (
+            trials::run_grid(&grid, out, threads, &show, &stop)?,
+            format!("{} trials", grid.trials.len()),
+        ),
+        Some(s) => {
+            let fingerprint = trials::grid_fingerprint(&grid);
+            (
+                trials::run_shard(&grid, &fingerprint, s, out, threads, &show, &stop)?,
+                format!(
+                    "shard {s} of {} trials ({} of them, grid {fingerprint})",
+                    grid.trials.len(),
+                    s.trials(grid.trials.len()).count(),
+                ),
+            )
+        }
+    };
     bar.finish_and_clear();
+    // In the grid's order, whatever order the runs finished in: the
+    // summary does not depend on the threads (nor on the shards).
+    let outcome = trials::Outcome {
+        rows: trials::in_grid_order(&grid, outcome.rows),
+        ..outcome
+    };
     let failed = outcome.rows.iter().filter(|r| r.status != "ok").count();
     println!(
-        "{} trials: {} run now, {} already in {}, {} left (interrupted); {} of {} rows did not finish",
-        grid.trials.len(),
+        "{what}: {} run now, {} already in {}, {} left (interrupted); {} of {} rows did not finish",
         outcome.ran,
         outcome.skipped,
         out.display(),
@@ -462,6 +506,58 @@ fn trial_files(
             .figure("--summary", &md.with_extension(""));
     }
     files
+}
+
+/// A grid file as `trials --config FILE [--inputs FILE.csv]` reads it.
+fn read_grid(
+    config: &std::path::Path,
+    inputs: Option<&str>,
+) -> anyhow::Result<nashtrack_report::trials::Grid> {
+    let text = args::read_text(config)
+        .map_err(|e| anyhow::anyhow!("grid file {}: {e}", config.display()))?;
+    nashtrack_report::trials::Grid::parse_with_inputs(&text, inputs)
+        .with_context(|| format!("{}", config.display()))
+}
+
+fn trials_merge(
+    pieces: &[std::path::PathBuf],
+    out: &std::path::Path,
+    summary: Option<&std::path::Path>,
+    best_over: &[String],
+    grid: Option<(&std::path::Path, Option<&str>)>,
+) -> anyhow::Result<()> {
+    use nashtrack_report::trials;
+    let grid = match grid {
+        Some((config, inputs)) => Some((config.display().to_string(), read_grid(config, inputs)?)),
+        None => None,
+    };
+    let mut outputs = vec![("--out", out.to_path_buf())];
+    if let Some(md) = summary {
+        outputs.push(("--summary", md.to_path_buf()));
+        for ext in ["svg", "png"] {
+            outputs.push(("--summary's figure", md.with_extension(ext)));
+        }
+    }
+    let named: Vec<(&str, &std::path::Path)> =
+        outputs.iter().map(|(f, p)| (*f, p.as_path())).collect();
+    trials::check_outputs(&named, pieces)?;
+    let merged = trials::merge(pieces, grid.as_ref().map(|(f, g)| (f.as_str(), g)))?;
+    trials::write_merged(out, &merged.rows)?;
+    let failed = merged.rows.iter().filter(|r| r.status != "ok").count();
+    println!(
+        "merged {} pieces ({} shards of grid {}): {} trials into {}; {failed} did not finish",
+        pieces.len(),
+        merged.shards,
+        merged.grid_fingerprint,
+        merged.rows.len(),
+        out.display()
+    );
+    if let Some(md) = summary {
+        for f in trials::write_summary(&merged.rows, md, best_over)? {
+            println!("wrote {}", f.display());
+        }
+    }
+    Ok(())
 }
 
 fn plot(traces: &[std::path::PathBuf], out: &std::path::Path) -> anyhow::Result<()> {
