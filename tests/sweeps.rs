@@ -358,11 +358,15 @@ fn shards_and_merges_overwrite_nothing_of_the_users() {
                 &format!("--summary={summary}"),
             ],
         );
-        refused(&out, &[&format!("would overwrite {name}, an input")]);
+        // The one clobber check of every command names both files.
+        refused(
+            &out,
+            &[&format!("`--summary` {name} is the same file as"), name],
+        );
     }
     assert_eq!(std::fs::read(dir.join("grid.toml")).unwrap(), grid);
     assert_eq!(std::fs::read(&part2).unwrap(), before);
-    let out = trials(&dir, &["--config=grid.toml", "--shard=0/3"]);
+    let out = trials(&dir, &["--config=grid.toml", "--shard=0/3", "--out=z.csv"]);
     refused(
         &out,
         &["shards are numbered from 1 to N, as Slurm's --array=1-3 is"],

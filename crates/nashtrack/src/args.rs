@@ -207,8 +207,8 @@ pub enum Command {
         inputs: Option<String>,
         /// CSV to write (required; appended to when it holds rows already,
         /// so that an interrupted grid resumes).
-        #[arg(long)]
-        out: PathBuf,
+        #[arg(long, required = true)]
+        out: Option<PathBuf>,
         /// Also write a Markdown summary (mean and 95 % interval per
         /// setting) here, with a figure next to it.
         #[arg(long)]

@@ -378,7 +378,7 @@ fn trials_command(c: Command) -> anyhow::Result<()> {
             &config.context("--config is required")?,
             shard,
             inputs.as_deref(),
-            &out,
+            &out.context("--out is required")?,
             summary.as_deref(),
             threads,
             &best_over,

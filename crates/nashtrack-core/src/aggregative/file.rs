@@ -204,30 +204,7 @@ fn build(
         "N" => Some(n as f64),
         _ => raw.params.get(name).copied(),
     };
-    let init = match &raw.init {
-        None => (0.0, 1.0),
-        Some(i) => {
-            if !(i.low.is_finite() && i.high.is_finite() && i.low <= i.high) {
-                return Err(format!(
-                    "[init]: low = {} and high = {} must be finite with low <= high",
-                    shown(i.low),
-                    shown(i.high)
-                ));
-            }
-            // The mean of N strategies is summed: N times the largest
-            // entry must be a number too.
-            if !((i.high - i.low).is_finite()
-                && (i.low.abs().max(i.high.abs()) * n as f64).is_finite())
-            {
-                return Err(format!(
-                    "[init]: the box [{}, {}] is too wide: N = {n} strategies from it would sum past the largest number (make it narrower)",
-                    shown(i.low),
-                    shown(i.high)
-                ));
-            }
-            (i.low, i.high)
-        }
-    };
+    let init = init_box(raw, n)?;
     // Costs.
     let var = |name: &str| variable(name, d, &param_names);
     let mut cost_of = vec![NONE; n];
@@ -261,8 +238,89 @@ fn build(
             crate::ids::ranges(missing, ", ")
         ));
     }
+    let (boxes, box_of, shared) = constraints_of(raw, n, d, &param_names)?;
+    let depth = templates
+        .iter()
+        .map(|t| t.depth)
+        .chain(
+            boxes
+                .iter()
+                .flat_map(|b| b.low.iter().chain(&b.high))
+                .map(Program::depth),
+        )
+        .chain(
+            shared
+                .iter()
+                .flat_map(|s| std::iter::once(&s.b).chain(s.terms.iter().flatten()))
+                .map(Program::depth),
+        )
+        .max()
+        .unwrap_or(1);
+    let model = Model {
+        file: file.to_string(),
+        name: raw.name.clone().unwrap_or_else(|| stem(file)),
+        shape: Shape { players: n, dim: d },
+        param_names,
+        pvars,
+        pvars_from: 0,
+        templates,
+        cost_of,
+        boxes,
+        box_of,
+        shared,
+        init,
+        depth,
+    };
+    check_instant(&model, 0.0)?;
+    Ok(model)
+}
+
+/// The `[init]` box, refused when `N` strategies from it could not be
+/// summed.
+fn init_box(raw: &Raw, n: usize) -> Result<(f64, f64), String> {
+    Ok(match &raw.init {
+        None => (0.0, 1.0),
+        Some(i) => {
+            if !(i.low.is_finite() && i.high.is_finite() && i.low <= i.high) {
+                return Err(format!(
+                    "[init]: low = {} and high = {} must be finite with low <= high",
+                    shown(i.low),
+                    shown(i.high)
+                ));
+            }
+            // The mean of N strategies is summed: N times the largest
+            // entry must be a number too.
+            if !((i.high - i.low).is_finite()
+                && (i.low.abs().max(i.high.abs()) * n as f64).is_finite())
+            {
+                return Err(format!(
+                    "[init]: the box [{}, {}] is too wide: N = {n} strategies from it would sum past the largest number (make it narrower)",
+                    shown(i.low),
+                    shown(i.high)
+                ));
+            }
+            (i.low, i.high)
+        }
+    })
+}
+
+/// The box templates, each player's box (or `NONE`), the shared rows.
+type Constraints = (Vec<BoxTemplate>, Vec<u32>, Vec<SharedRow>);
+
+/// The `[[local]]` boxes (and which box each player has) and the
+/// `[[shared]]` constraints.
+fn constraints_of(
+    raw: &Raw,
+    n: usize,
+    d: usize,
+    param_names: &[String],
+) -> Result<Constraints, String> {
+    let constant = |name: &str| match name {
+        "N" => Some(n as f64),
+        _ => raw.params.get(name).copied(),
+    };
     // Local boxes.
-    let bound_var = |name: &str| match variable(name, d, &param_names) {
+    let bound_var = |name: &str| match variable(name, d, param_names) {
         Some(v) if v < 2 * d => None,
         other => other,
     };
@@ -325,40 +383,7 @@ fn build(
         }
         shared.push(SharedRow { b, terms, term_of });
     }
-    let depth = templates
-        .iter()
-        .map(|t| t.depth)
-        .chain(
-            boxes
-                .iter()
-                .flat_map(|b| b.low.iter().chain(&b.high))
-                .map(Program::depth),
-        )
-        .chain(
-            shared
-                .iter()
-                .flat_map(|s| std::iter::once(&s.b).chain(s.terms.iter().flatten()))
-                .map(Program::depth),
-        )
-        .max()
-        .unwrap_or(1);
-    let model = Model {
-        file: file.to_string(),
-        name: raw.name.clone().unwrap_or_else(|| stem(file)),
-        shape: Shape { players: n, dim: d },
-        param_names,
-        pvars,
-        pvars_from: 0,
-        templates,
-        cost_of,
-        boxes,
-        box_of,
-        shared,
-        init,
-        depth,
-    };
-    check_instant(&model, 0.0)?;
-    Ok(model)
+    Ok((boxes, box_of, shared))
 }
 
 /// The hint for an unknown variable in a cost.
