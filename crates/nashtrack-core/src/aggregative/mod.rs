@@ -3,7 +3,7 @@
 //! strategies, never another player's strategy directly.
 //!
 //! A game file with `aggregative = true` declares its costs as templates
-//! over player ranges ([`file`]); each template is differentiated once
+//! over player ranges ([`mod@file`]); each template is differentiated once
 //! (`d/dx` and `d/ds`), so the file's size and its compile time do not
 //! grow with `N`. What a game of this kind gives the rest of the core:
 //!
