@@ -78,6 +78,11 @@ pub struct Tracking {
     lambda: Vec<f64>,
     g: Vec<f64>,
     next: Vec<f64>,
+    /// Scratch: the neighbours' sums for `lambda` and `g`, and the rows
+    /// of the instant before (no allocation per step).
+    mix_l: Vec<f64>,
+    mix_g: Vec<f64>,
+    old_a: Vec<f64>,
     wire: Vec<f64>,
 }
 
@@ -109,6 +114,9 @@ impl Tracking {
             lambda: vec![0.0; m],
             g: vec![0.0; m],
             next: vec![0.0; m],
+            mix_l: vec![0.0; m],
+            mix_g: vec![0.0; m],
+            old_a: vec![0.0; m * d],
             wire: vec![0.0; d + 2 * m],
         };
         if m > 0 {
@@ -127,11 +135,13 @@ impl Tracking {
             return;
         }
         let d = self.d;
-        let old = self.rows_at.map(|_| self.a.clone());
+        let moved = self.rows_at.is_some();
+        self.old_a.copy_from_slice(&self.a);
         self.cost.shared_at(t, &mut self.a, &mut self.b_share);
-        if let Some(old) = old {
+        if moved {
             for k in 0..self.m {
-                self.g[k] += dot(&self.a[k * d..(k + 1) * d], x) - dot(&old[k * d..(k + 1) * d], x);
+                let (new, old) = (&self.a[k * d..(k + 1) * d], &self.old_a[k * d..(k + 1) * d]);
+                self.g[k] += dot(new, x) - dot(old, x);
             }
         }
         self.rows_at = Some(t.to_bits());
@@ -176,8 +186,9 @@ impl CorrectionRule for Tracking {
         if m > 0 {
             let own_next = &next[..d];
             // The neighbours' [s_j, lambda_j, g_j], in id order.
-            let mut mix_l = vec![0.0; m];
-            let mut mix_g = vec![0.0; m];
+            let (mix_l, mix_g) = (&mut self.mix_l, &mut self.mix_g);
+            mix_l.fill(0.0);
+            mix_g.fill(0.0);
             for (w, y) in neighbours.present() {
                 for k in 0..m {
                     mix_l[k] += w * (y[d + k] - self.lambda[k]);
