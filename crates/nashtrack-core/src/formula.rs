@@ -663,6 +663,118 @@ impl Program {
         }
         regs.last().copied().unwrap_or(0.0)
     }
+
+    /// The program at `n <= LANES` points at once ([`LANES`]): variable
+    /// `v` of point `l` is `cols[v][l]`, every point at the same `t`. Each
+    /// point's value is [`Program::eval`]'s bit for bit: the same
+    /// operations on the same operands, one instruction over all points
+    /// before the next (so that the loops vectorise); an instruction
+    /// reading no variable is computed once and copied to every point.
+    pub fn eval_lanes<'w>(
+        &self,
+        t: f64,
+        cols: &[&[f64]],
+        n: usize,
+        w: &'w mut LaneScratch,
+    ) -> &'w [f64] {
+        let len = self.code.len();
+        assert!(n <= LANES, "at most LANES points at once");
+        if w.regs.len() < len * LANES {
+            w.regs.resize(len * LANES, 0.0);
+        }
+        w.uniform.clear();
+        for (r, ins) in self.code.iter().enumerate() {
+            let (a, b) = (ins.a as usize, ins.b as usize);
+            let uniform = match ins.op {
+                Op::Const(_) | Op::Time | Op::Slot(_) => true,
+                Op::Var(_) => false,
+                Op::Neg | Op::Call(_) | Op::PowI(_) => w.uniform[a],
+                _ => w.uniform[a] && w.uniform[b],
+            };
+            w.uniform.push(uniform);
+            let (before, rest) = w.regs.split_at_mut(r * LANES);
+            let out = &mut rest[..n];
+            let lane = |k: usize| &before[k * LANES..k * LANES + n];
+            if uniform {
+                let v = match ins.op {
+                    Op::Const(v) => v,
+                    Op::Time => t,
+                    Op::Slot(_) => f64::NAN,
+                    Op::Var(_) => unreachable!("a variable is not uniform"),
+                    op => {
+                        let (x, y) = (before[a * LANES], before.get(b * LANES).copied());
+                        scalar(op, x, y.unwrap_or(0.0))
+                    }
+                };
+                out.fill(v);
+                continue;
+            }
+            match ins.op {
+                Op::Var(v) => out.copy_from_slice(&cols[v][..n]),
+                Op::Neg => out.iter_mut().zip(lane(a)).for_each(|(o, x)| *o = -x),
+                Op::Call(f) => out
+                    .iter_mut()
+                    .zip(lane(a))
+                    .for_each(|(o, x)| *o = f.apply(*x)),
+                Op::PowI(k) => out
+                    .iter_mut()
+                    .zip(lane(a))
+                    .for_each(|(o, x)| *o = x.powi(k)),
+                op => {
+                    let (x, y) = (lane(a), lane(b));
+                    match op {
+                        Op::Add => binary(out, x, y, |p, q| p + q),
+                        Op::Sub => binary(out, x, y, |p, q| p - q),
+                        Op::Mul => binary(out, x, y, |p, q| p * q),
+                        Op::Div => binary(out, x, y, |p, q| p / q),
+                        Op::Pow => binary(out, x, y, f64::powf),
+                        Op::Min => binary(out, x, y, f64::min),
+                        Op::Max => binary(out, x, y, f64::max),
+                        _ => unreachable!("handled above"),
+                    }
+                }
+            }
+        }
+        &w.regs[(len.max(1) - 1) * LANES..(len.max(1) - 1) * LANES + n]
+    }
+}
+
+/// The most points [`Program::eval_lanes`] takes at once.
+pub const LANES: usize = 128;
+
+/// Scratch of [`Program::eval_lanes`]: a register of [`LANES`] points
+/// per instruction.
+#[derive(Clone, Debug, Default)]
+pub struct LaneScratch {
+    regs: Vec<f64>,
+    uniform: Vec<bool>,
+}
+
+/// `op` on `a` (and `b`), as [`Program::eval_with`] computes it.
+fn scalar(op: Op, a: f64, b: f64) -> f64 {
+    match op {
+        Op::Neg => -a,
+        Op::Call(f) => f.apply(a),
+        Op::PowI(k) => a.powi(k),
+        Op::Add => a + b,
+        Op::Sub => a - b,
+        Op::Mul => a * b,
+        Op::Div => a / b,
+        Op::Pow => a.powf(b),
+        Op::Min => a.min(b),
+        Op::Max => a.max(b),
+        Op::Const(v) => v,
+        Op::Var(_) | Op::Time | Op::Slot(_) => f64::NAN,
+    }
+}
+
+#[inline(always)]
+fn binary(out: &mut [f64], a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) {
+    let n = out.len();
+    let (a, b) = (&a[..n], &b[..n]);
+    for l in 0..n {
+        out[l] = f(a[l], b[l]);
+    }
 }
 
 #[cfg(test)]

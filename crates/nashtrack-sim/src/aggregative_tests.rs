@@ -116,3 +116,90 @@ fn the_ev_example_runs_from_its_csv_fleet_within_its_budget() {
     assert!(worst < 0.01 * 200.0, "violation {worst}");
     assert!(tail_mean(&rows) < 0.1 * rows[0].tracking_error);
 }
+
+/// Two dimensions, two cost templates, boxes for some players only, two
+/// budgets, one of them with rows that change with time (the load
+/// trackers' shift) and a third player range with no term at all.
+const TWO_D: &str = r#"
+players = 40
+dim = 2
+aggregative = true
+[params]
+p = 3.0
+[player_params]
+c = "1 + 0.5*cos(i)"
+w = "0.2 + 0.1*sin(2*i)"
+[init]
+low = 0.0
+high = 1.0
+[[cost]]
+players = "0..20"
+J = "0.5*c*(x_0^2 + x_1^2) + w*x_0*x_1 - x_0*(p - s_0 - 0.3*s_1 + sin(0.2*t)) - x_1*(p - s_1 - 0.2*s_0)"
+[[cost]]
+players = "20..40"
+J = "0.5*(c + 0.5)*(x_0^2 + x_1^2) + 0.1*x_0^4 - x_0*(p - s_0) - x_1*(p + cos(0.1*t) - s_1 - 0.1*s_0)"
+[[local]]
+players = "0..30"
+low = ["0", "-1"]
+high = ["1.5 + 0.2*sin(0.1*t + i)", "2"]
+[[shared]]
+b = "N*(0.9 + 0.2*sin(0.05*t))"
+[[shared.term]]
+players = "all"
+a = ["1", "0"]
+[[shared]]
+b = "N*1.0"
+[[shared.term]]
+players = "0..=9, 30..35"
+a = ["0.5", "1"]
+[[shared.term]]
+players = "10..30"
+a = ["0.2 + 0.01*i + 0.1*sin(0.3*t)", "0.8"]
+"#;
+
+/// Every row's bits and the last reports' bits.
+fn bits(mut sim: Simulation) -> (Vec<[u64; 5]>, Vec<u64>) {
+    let mut rows = Vec::new();
+    let mut last = Vec::new();
+    sim.run(&mut |r: &Row, c: &Coordinator| {
+        rows.push([
+            r.k,
+            r.t.to_bits(),
+            r.tracking_error.to_bits(),
+            r.consensus_error.to_bits(),
+            r.violation.map_or(0, f64::to_bits),
+        ]);
+        last = c.reports().iter().map(|v| v.to_bits()).collect();
+    })
+    .unwrap();
+    (rows, last)
+}
+
+#[test]
+fn the_block_of_players_computes_what_their_machines_compute_bit_for_bit() {
+    let mut cases = Vec::new();
+    for predictor in ["dpca", "none", "damped:0.5"] {
+        for (tau, every) in [(1, 1), (3, 4)] {
+            for text in [game(30, false), game(30, true), TWO_D.to_string()] {
+                let run = format!(
+                    "eps = 0.1\nalpha = 0.3\nq = 3\ntau = {tau}\nreport_every = {every}\nticks = 60\npredictor = \"{predictor}\"\n"
+                );
+                cases.push((text, run));
+            }
+        }
+    }
+    cases.push((
+        EV.to_string(),
+        "eps = 1.0\nalpha = 0.3\nq = 5\ntau = 3\nsigma = 0.45\nzeta = 0.2\nticks = 120\n".into(),
+    ));
+    for (text, run) in cases {
+        let spec = spec_of(&text, &run);
+        let block = Simulation::new(&spec).unwrap();
+        assert!(block.is_block(), "{run}");
+        let machines = Simulation::new(&spec).unwrap().machines();
+        assert!(!machines.is_block());
+        let (a, b) = (bits(block), bits(machines));
+        assert!(a.0.len() > 10, "{run}");
+        assert_eq!(a, b, "{run}\n{text}");
+    }
+}

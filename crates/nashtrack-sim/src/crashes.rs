@@ -7,6 +7,7 @@ impl Simulation {
     /// Players that wait for a step at most the settings' step deadline
     /// ([`STEP_DEADLINE`] unless they name one).
     pub(crate) fn make_tolerant(&mut self) {
+        self.ensure_machines();
         self.facts.tolerant = true;
         let deadline = self.spec.settings().policy.tolerant_step_deadline();
         let players = std::mem::take(&mut self.players);
@@ -26,6 +27,7 @@ impl Simulation {
         schedule: FaultSchedule,
         policy: LossPolicy,
     ) -> Result<Self, SimError> {
+        self.ensure_machines();
         if let LossPolicy::Continue { .. } = policy {
             self.make_tolerant();
         }

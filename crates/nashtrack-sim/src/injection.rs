@@ -31,6 +31,7 @@ impl Simulation {
     /// arbitrary inputs, or replaying an attack seen in the field. Inputs
     /// aimed at a player that does not exist go to player `to mod N`.
     pub fn with_inputs(mut self, inputs: Vec<Hostile>, per_message: usize) -> Self {
+        self.ensure_machines();
         self.script = Some(Script {
             inputs: inputs.into(),
             per_message,
@@ -82,6 +83,7 @@ impl Simulation {
     /// of them on average, drawn from `seed` ([`adversary`]). Every one
     /// must be refused, so the rows are those of the run without them.
     pub fn with_adversary(mut self, rate: f64, seed: u64) -> Self {
+        self.ensure_machines();
         self.adversary = Some(AdversaryLink::new(rate, seed));
         self
     }

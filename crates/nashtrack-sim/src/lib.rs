@@ -42,6 +42,7 @@ use std::time::Duration;
 
 use adversary::{AdversaryLink, AdversaryStats, Delivered, Hostile, RunFacts};
 use faults::{Action, FaultSchedule};
+use nashtrack_core::aggregative::block::Block;
 use nashtrack_core::{
     Coordinator, CoordinatorError, Leave, LossPolicy, Player, PlayerEvent, PlayerId, Rejected, Row,
     RunSpec, Transmit,
@@ -105,7 +106,15 @@ impl<F: FnMut(&Row, &Coordinator)> Observer for F {
 #[derive(Debug)]
 pub struct Simulation {
     spec: RunSpec,
+    /// Every player's own state machine, or none while the run goes as
+    /// one block.
     players: Vec<Player>,
+    /// An aggregative game's players as one block of arrays
+    /// ([`nashtrack_core::aggregative::block`]): the same bits as their
+    /// machines in a lossless lockstep run, at a fraction of the cost.
+    block: Option<Block>,
+    /// A report's scratch in block runs.
+    report: Vec<f64>,
     /// Whether each player's process is running (not crashed, not cut off).
     up: Vec<bool>,
     /// The virtual clock: moves only when nothing else can.
@@ -145,14 +154,20 @@ impl Simulation {
         if spec.game().inputs_live() {
             return Err(SimError::LiveInputs);
         }
-        let players: Vec<Player> = spec.ids().map(|i| spec.player(i)).collect();
+        let block = Block::new(spec);
+        let players: Vec<Player> = match block {
+            Some(_) => Vec::new(),
+            None => spec.ids().map(|i| spec.player(i)).collect(),
+        };
         let neighbours = spec
             .ids()
             .map(|i| spec.graph().neighbours(i).iter().map(|&(j, _)| j).collect())
             .collect();
         Ok(Simulation {
             spec: spec.clone(),
-            up: vec![true; players.len()],
+            up: vec![true; spec.settings().players],
+            report: vec![0.0; spec.state_len()],
+            block,
             clock: Duration::ZERO,
             schedule: FaultSchedule::default(),
             players,
@@ -221,6 +236,9 @@ impl Simulation {
             self.started = true;
             self.coordinator.start(self.clock)?
         };
+        if self.block.is_some() {
+            return self.block_tick(tick.k, tick.t);
+        }
         for i in 0..self.players.len() {
             if !self.up[i] {
                 continue;
@@ -288,6 +306,71 @@ impl Simulation {
         }
     }
 
+    /// Tick `k` of a block run: the block's tick, then every player's
+    /// report in id order, as the machines' lockstep run sends them.
+    fn block_tick(&mut self, k: u64, t: f64) -> Result<Option<Row>, SimError> {
+        let block = self.block.as_mut().expect("a block run");
+        if let Err(e) = block.tick(k, t) {
+            return Err(match self.coordinator.handle_diverged(e.player, e.k, e.s) {
+                Ok(e) => e.into(),
+                Err(why) => SimError::Rejected {
+                    what: "the coordinator".into(),
+                    from: e.player,
+                    why,
+                },
+            });
+        }
+        let full = self
+            .spec
+            .settings()
+            .policy
+            .reporting(self.spec.settings().ticks)
+            .full(k);
+        let mut row = None;
+        for i in self.spec.ids() {
+            let x: &[f64] = match full {
+                true => {
+                    block.report(i.index(), &mut self.report);
+                    &self.report
+                }
+                false => &[],
+            };
+            match self.coordinator.handle_report(i, k, x) {
+                Ok(Some(r)) => row = row.or(Some(r)),
+                Ok(None) => {}
+                Err(why) => {
+                    return Err(SimError::Rejected {
+                        what: "the coordinator".into(),
+                        from: i,
+                        why,
+                    })
+                }
+            }
+        }
+        row.map(Some).ok_or(SimError::Stalled(k))
+    }
+
+    /// Runs every player's own state machine, as the networked processes
+    /// do, rather than an aggregative game's block (the same bits; for
+    /// comparing the two, and what faults and hostile inputs need).
+    pub fn machines(mut self) -> Self {
+        self.ensure_machines();
+        self
+    }
+
+    /// Builds the players' machines if the run was to go as a block.
+    pub(crate) fn ensure_machines(&mut self) {
+        if self.block.take().is_some() {
+            self.players = self.spec.ids().map(|i| self.spec.player(i)).collect();
+        }
+    }
+
+    /// Whether the players run as one block of arrays (an aggregative
+    /// game in a lossless lockstep run, [`Simulation::machines`]).
+    pub fn is_block(&self) -> bool {
+        self.block.is_some()
+    }
+
     /// Whether a tick is over once its row is: a lossless lockstep run
     /// with nothing mixed in, whose predictor has no rounds of its own
     /// (exchanges per tick beyond the correction steps).
@@ -353,7 +436,8 @@ impl Simulation {
         &self.coordinator
     }
 
-    /// The players, in id order.
+    /// The players, in id order (none while they run as a block,
+    /// [`Simulation::is_block`]).
     pub fn players(&self) -> &[Player] {
         &self.players
     }

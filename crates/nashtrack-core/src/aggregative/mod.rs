@@ -21,7 +21,9 @@ use std::sync::Arc;
 use crate::formula::{Program, TIME};
 use crate::ids::{PlayerId, Shape};
 
+pub mod block;
 pub mod file;
+mod lanes;
 pub mod referee;
 mod select;
 

@@ -46,17 +46,23 @@ pub const ENTRY: RuleEntry = RuleEntry {
     build: |s| {
         let model = s.game.aggregative().expect("runs");
         let x0 = model.initial_strategy(s.id, s.seed);
-        let settings = s.spec.settings();
-        let (_, lambda_n) = s.spec.graph().spectrum();
-        // The multipliers' consensus as the per-player scheme's default
-        // (docs/constraints.md); the ascent step a constant: the derived
-        // one of the per-player scheme is for its split, not this one.
-        let sigma = settings.sigma.unwrap_or(DEFAULT_SIGMA);
-        let zeta = settings.zeta.unwrap_or(0.5 / lambda_n);
+        let (sigma, zeta) = dual_steps(s.spec);
         let rule = Tracking::new(model.cost(s.id), &x0, s.alpha, s.eps, sigma, zeta);
         (Box::new(rule), [x0.as_slice(), x0.as_slice()].concat())
     },
 };
+
+/// The dual steps `(sigma, zeta)` of `spec`'s trackers: the
+/// multipliers' consensus as the per-player scheme's default
+/// (docs/constraints.md); the ascent step a constant: the derived one of
+/// the per-player scheme is for its split, not this one.
+pub(crate) fn dual_steps(spec: &crate::settings::RunSpec) -> (f64, f64) {
+    let settings = spec.settings();
+    let (_, lambda_n) = spec.graph().spectrum();
+    let sigma = settings.sigma.unwrap_or(DEFAULT_SIGMA);
+    let zeta = settings.zeta.unwrap_or(0.5 / lambda_n);
+    (sigma, zeta)
+}
 
 /// The aggregative tracker of one player. Its state is `[x_i, s_i]`, its
 /// iterates `[s_i, lambda_i, g_i]`.
@@ -148,7 +154,7 @@ impl Tracking {
     }
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(p, q)| p * q).sum()
 }
 

@@ -1,0 +1,351 @@
+//! Every player of an aggregative game in one state machine: the
+//! simulator's lossless lockstep run of N trackers
+//! ([`crate::player::rules::aggregative`]) in arrays, one instruction
+//! over many players at a time ([`super::lanes`]).
+//!
+//! Each player's numbers are those of its own [`crate::Player`] running
+//! the tracker bit for bit: the same operations on the same operands, in
+//! the same order (the neighbours in id order, the rows' dots as the
+//! rule's, the predictor's formula over the whole block at once, which
+//! is entrywise). What it leaves out is what a lossless lockstep run
+//! never uses: inboxes, resends, deadlines, rejoins. The simulator falls
+//! back to the per-player machines for everything else (faults, hostile
+//! inputs, predictors with rounds or of the user's).
+
+use std::sync::Arc;
+
+use super::lanes::{chunks, Lanes};
+use super::{Model, NONE};
+use crate::ids::PlayerId;
+use crate::player::all_finite;
+use crate::player::rules::aggregative::{dot, dual_steps};
+use crate::predictor::{History, Predictor, PredictorKind, PredictorSetup};
+use crate::settings::RunSpec;
+
+/// A player's state stopped being finite: the tick and the step (as
+/// [`crate::Transmit::Diverged`] says it).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Diverged {
+    /// The first player (in id order) whose state did.
+    pub player: PlayerId,
+    /// The tick.
+    pub k: u64,
+    /// The exchange of the tick.
+    pub s: u32,
+}
+
+/// N aggregative trackers in lockstep.
+#[derive(Debug)]
+pub struct Block {
+    model: Arc<Model>,
+    lanes: Lanes,
+    n: usize,
+    d: usize,
+    m: usize,
+    alpha: f64,
+    eps: f64,
+    sigma: f64,
+    zeta: f64,
+    tau: u32,
+    /// The neighbours of each player in id order, with their weights
+    /// (`offsets[i]..offsets[i + 1]`).
+    offsets: Vec<usize>,
+    nbr: Vec<u32>,
+    weight: Vec<f64>,
+    /// Strategies and aggregate estimates (`N d` each), multipliers and
+    /// load trackers (`N m` each).
+    x: Vec<f64>,
+    s: Vec<f64>,
+    lambda: Vec<f64>,
+    g: Vec<f64>,
+    /// The corrected strategies of the last ticks (the estimates' part
+    /// of a prediction is the strategy's change, so theirs is not kept).
+    hx: History,
+    predictor: Box<dyn Predictor>,
+    /// The instant's boxes (`N d` each) and rows (`N m d`), `b / N` (`m`).
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    bounds_at: Option<u64>,
+    a: Vec<f64>,
+    old_a: Vec<f64>,
+    b_share: Vec<f64>,
+    rows_at: Option<u64>,
+    /// Scratch: the next state, the iterates sent at this step.
+    nx: Vec<f64>,
+    ns: Vec<f64>,
+    wire_l: Vec<f64>,
+    wire_g: Vec<f64>,
+    grad: Vec<f64>,
+    mixed: Vec<f64>,
+    bad: Vec<bool>,
+    k: u64,
+}
+
+impl Block {
+    /// The block of `spec`'s players, or `None` when its players do not
+    /// run the aggregative tracker or their predictor is not one the
+    /// block runs (rounds of exchanges, or the user's own).
+    pub fn new(spec: &RunSpec) -> Option<Block> {
+        let model = spec.game().aggregative()?;
+        let settings = spec.settings();
+        if spec.custom_predictor().is_some()
+            || !matches!(
+                settings.predictor,
+                PredictorKind::None | PredictorKind::Dpca | PredictorKind::Damped { .. }
+            )
+            || spec.rule().name != crate::player::rules::aggregative::ENTRY.name
+        {
+            return None;
+        }
+        let (n, d, m) = (model.shape.players, model.shape.dim, model.shared.len());
+        let predictor = settings.predictor.build(&PredictorSetup {
+            shape: model.shape,
+            id: PlayerId(0),
+            graph: spec.graph(),
+            q: settings.q,
+            h: settings.h,
+            eps: settings.eps,
+        });
+        let mut offsets = Vec::with_capacity(n + 1);
+        let (mut nbr, mut weight) = (Vec::new(), Vec::new());
+        offsets.push(0);
+        for i in spec.ids() {
+            for &(j, w) in spec.graph().neighbours(i) {
+                nbr.push(j.0);
+                weight.push(w);
+            }
+            offsets.push(nbr.len());
+        }
+        let mut x = Vec::with_capacity(n * d);
+        for i in spec.ids() {
+            x.extend(model.initial_strategy(i, settings.seed));
+        }
+        let (sigma, zeta) = dual_steps(spec);
+        let mut hx = History::new(n * d, predictor.memory());
+        hx.push(&x);
+        let mut block = Block {
+            lanes: Lanes::new(&model),
+            n,
+            d,
+            m,
+            alpha: settings.alpha,
+            eps: settings.eps,
+            sigma,
+            zeta,
+            tau: settings.tau,
+            offsets,
+            nbr,
+            weight,
+            s: x.clone(),
+            lambda: vec![0.0; n * m],
+            g: vec![0.0; n * m],
+            hx,
+            predictor,
+            lo: vec![0.0; n * d],
+            hi: vec![0.0; n * d],
+            bounds_at: None,
+            a: vec![0.0; n * m * d],
+            old_a: vec![0.0; n * m * d],
+            b_share: vec![0.0; m],
+            rows_at: None,
+            nx: vec![0.0; n * d],
+            ns: vec![0.0; n * d],
+            wire_l: vec![0.0; n * m],
+            wire_g: vec![0.0; n * m],
+            grad: vec![0.0; n * d],
+            mixed: vec![0.0; d],
+            bad: vec![false; n],
+            k: 0,
+            x,
+            model,
+        };
+        if m > 0 {
+            // As each tracker starts: the rows at t = 0 and g = A_i x_i.
+            block.rows(0.0);
+            for i in 0..n {
+                for c in 0..m {
+                    let row = &block.a[(i * m + c) * d..(i * m + c + 1) * d];
+                    block.g[i * m + c] = dot(row, &block.x[i * d..(i + 1) * d]);
+                }
+            }
+        }
+        Some(block)
+    }
+
+    /// Player `i`'s report of the last tick, `[x_i, s_i]`, into `out`.
+    pub fn report(&self, i: usize, out: &mut [f64]) {
+        let d = self.d;
+        out[..d].copy_from_slice(&self.x[i * d..(i + 1) * d]);
+        out[d..].copy_from_slice(&self.s[i * d..(i + 1) * d]);
+    }
+
+    /// Player `i`'s multipliers.
+    pub fn multipliers(&self, i: usize) -> &[f64] {
+        &self.lambda[i * self.m..(i + 1) * self.m]
+    }
+
+    /// Tick `k` at instant `t` (ticks in order from 0): tick 0 reports the
+    /// initial state, every later one predicts and runs `tau` correction
+    /// steps.
+    pub fn tick(&mut self, k: u64, t: f64) -> Result<(), Diverged> {
+        assert_eq!(k, self.k, "the block runs its ticks in order");
+        self.k = k + 1;
+        if k == 0 {
+            return Ok(());
+        }
+        self.predict(k)?;
+        for step in 0..self.tau {
+            self.step(t);
+            if let Some(i) = self.bad.iter().position(|&b| b) {
+                return Err(Diverged {
+                    player: PlayerId(i as u32),
+                    k,
+                    s: step,
+                });
+            }
+        }
+        self.hx.push(&self.x);
+        Ok(())
+    }
+
+    /// Eq. `yuce` on every player's `[x_i, s_i]`, then the tracker's shift
+    /// ([`crate::player::rules::CorrectionRule::predicted`]).
+    fn predict(&mut self, k: u64) -> Result<(), Diverged> {
+        let (n, d, m) = (self.n, self.d, self.m);
+        self.predictor.predict(&self.hx, &mut self.x);
+        // The newest corrected state is the current one: `s` is still it.
+        let bx = self.hx.get(0).expect("pushed");
+        for e in 0..n * d {
+            self.s[e] += self.x[e] - bx[e];
+        }
+        for i in 0..n {
+            let (xi, bi) = (&self.x[i * d..(i + 1) * d], &bx[i * d..(i + 1) * d]);
+            for c in 0..m {
+                let row = &self.a[(i * m + c) * d..(i * m + c + 1) * d];
+                self.g[i * m + c] += dot(row, xi) - dot(row, bi);
+            }
+            if !(all_finite(xi) && all_finite(&self.s[i * d..(i + 1) * d])) {
+                return Err(Diverged {
+                    player: PlayerId(i as u32),
+                    k,
+                    s: 0,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// The rows at `t` (once per instant); the load trackers move by `(A(t)
+    /// - A(before)) x` when they change, as each rule's do.
+    fn rows(&mut self, t: f64) {
+        if self.rows_at == Some(t.to_bits()) {
+            return;
+        }
+        let (n, d, m) = (self.n, self.d, self.m);
+        let moved = self.rows_at.is_some();
+        std::mem::swap(&mut self.a, &mut self.old_a);
+        self.model.all_rows(t, &mut self.lanes, &mut self.a);
+        self.model
+            .b(t, &mut self.b_share, &mut self.model.scratch());
+        let inv = 1.0 / n as f64;
+        self.b_share.iter_mut().for_each(|b| *b *= inv);
+        if moved {
+            for i in 0..n {
+                let xi = &self.x[i * d..(i + 1) * d];
+                for c in 0..m {
+                    let r = (i * m + c) * d..(i * m + c + 1) * d;
+                    self.g[i * m + c] += dot(&self.a[r.clone()], xi) - dot(&self.old_a[r], xi);
+                }
+            }
+        }
+        self.rows_at = Some(t.to_bits());
+    }
+
+    /// One correction step of every player at `t`, from the iterates each
+    /// sent before it (a Jacobi step, as in lockstep).
+    fn step(&mut self, t: f64) {
+        let (n, d, m) = (self.n, self.d, self.m);
+        if m > 0 {
+            // What the neighbours read: the iterates sent before the step,
+            // which is before each moves its load tracker to the instant.
+            self.wire_l.copy_from_slice(&self.lambda);
+            self.wire_g.copy_from_slice(&self.g);
+            self.rows(t);
+        }
+        if self.model.has_boxes() && self.bounds_at != Some(t.to_bits()) {
+            self.model
+                .all_bounds(t, &mut self.lanes, &mut self.lo, &mut self.hi);
+            self.bounds_at = Some(t.to_bits());
+        }
+        // The pseudo-gradients, a chunk of one template at a time.
+        for (first, cn, e) in chunks(&self.model.cost_of, 0..n) {
+            self.lanes.load(first, cn, Some((&self.x, &self.s)));
+            let tp = &self.model.templates[e as usize];
+            for r in 0..d {
+                let v = self.lanes.eval(&tp.f[r], t, first, cn);
+                for l in 0..cn {
+                    self.grad[(first + l) * d + r] = v[l];
+                }
+            }
+        }
+        for i in 0..n {
+            let (lo, hi) = (i * d, (i + 1) * d);
+            let grad = &mut self.grad[lo..hi];
+            for c in 0..m {
+                for r in 0..d {
+                    grad[r] += self.a[(i * m + c) * d + r] * self.lambda[i * m + c];
+                }
+            }
+            let (own, next) = (&self.x[lo..hi], &mut self.nx[lo..hi]);
+            for ((v, o), g) in next.iter_mut().zip(own).zip(grad.iter()) {
+                *v = o - self.eps * g;
+            }
+            if self.model.box_of[i] != NONE {
+                for ((v, l), h) in next.iter_mut().zip(&self.lo[lo..hi]).zip(&self.hi[lo..hi]) {
+                    *v = v.max(*l).min(*h);
+                }
+            }
+            // The consensus step on the estimates (Neighbours::mix).
+            let own_s = &self.s[lo..hi];
+            let acc = &mut self.mixed;
+            acc.fill(0.0);
+            for e in self.offsets[i]..self.offsets[i + 1] {
+                let j = self.nbr[e] as usize;
+                let (w, y) = (self.weight[e], &self.s[j * d..(j + 1) * d]);
+                for c in 0..d {
+                    acc[c] += w * (y[c] - own_s[c]);
+                }
+            }
+            let out = &mut self.ns[lo..hi];
+            for c in 0..d {
+                out[c] = own_s[c] + self.alpha * acc[c];
+            }
+            let mut finite = all_finite(out);
+            for ((v, new), old) in out.iter_mut().zip(next.iter()).zip(own) {
+                *v += new - old;
+            }
+            finite &= all_finite(next) && all_finite(out);
+            for c in 0..m {
+                let (mut ml, mut mg) = (0.0, 0.0);
+                let at = i * m + c;
+                for e in self.offsets[i]..self.offsets[i + 1] {
+                    let (j, w) = (self.nbr[e] as usize, self.weight[e]);
+                    ml += w * (self.wire_l[j * m + c] - self.lambda[at]);
+                    mg += w * (self.wire_g[j * m + c] - self.g[at]);
+                }
+                let row = &self.a[at * d..(at + 1) * d];
+                let g = self.g[at] + self.alpha * mg + dot(row, next) - dot(row, own);
+                let l = (self.lambda[at] + self.zeta * ml + self.sigma * (g - self.b_share[c]))
+                    .max(0.0);
+                self.g[at] = g;
+                // The new multiplier goes in after every player has read
+                // the old ones: `wire_l` holds them.
+                self.lambda[at] = l;
+                finite &= g.is_finite() && l.is_finite();
+            }
+            self.bad[i] = !finite;
+        }
+        std::mem::swap(&mut self.x, &mut self.nx);
+        std::mem::swap(&mut self.s, &mut self.ns);
+    }
+}
