@@ -203,6 +203,8 @@ pub struct Coordinator {
     layout: Reports,
     /// An aggregative game's model, for the violation column.
     aggregative: Option<Arc<crate::aggregative::Model>>,
+    /// Its scratch (every player's boxes and rows at the instant).
+    aggregative_scratch: crate::aggregative::Scratch,
     received: Vec<bool>,
     missing: usize,
     /// `x*(t_k)` for the current tick.
@@ -272,6 +274,10 @@ impl Coordinator {
         Ok(Coordinator {
             report_len,
             layout: rule.reports,
+            aggregative_scratch: game
+                .aggregative()
+                .map(|m| m.scratch())
+                .unwrap_or_default(),
             aggregative: game.aggregative(),
             shape,
             ticks,
@@ -768,7 +774,10 @@ impl Coordinator {
             }
         }
         let violation = match &self.aggregative {
-            Some(m) => m.violation(tick.t, &self.own, &mut m.scratch()),
+            Some(m) => match self.solver.aggregative_violation(tick.t, &self.own) {
+                Some(v) => v,
+                None => m.violation(tick.t, &self.own, &mut self.aggregative_scratch),
+            },
             None => self
                 .constraints
                 .as_ref()

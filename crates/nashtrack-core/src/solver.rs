@@ -195,6 +195,15 @@ impl NashSolver {
         })
     }
 
+    /// An aggregative game's violation of `x` at `t` from the boxes and
+    /// rows of the last solve, when it was at `t` ([`crate::aggregative::referee::Referee::violation`]).
+    pub fn aggregative_violation(&self, t: f64, x: &[f64]) -> Option<Option<f64>> {
+        match &self.method {
+            Method::Aggregative(r) => r.violation(t, x),
+            _ => None,
+        }
+    }
+
     /// Writes `x*(t)` into `out`.
     pub fn solve(&mut self, t: f64, out: &mut [f64]) -> Result<SolveStatus, SolverError> {
         match &mut self.method {

@@ -288,6 +288,41 @@ impl Block {
                 }
             }
         }
+        if d == 1 && m == 0 {
+            self.scalar_step();
+        } else {
+            self.general_step();
+        }
+        std::mem::swap(&mut self.x, &mut self.nx);
+        std::mem::swap(&mut self.s, &mut self.ns);
+    }
+
+    /// [`Block::general_step`] for `d = 1` without shared constraints:
+    /// the same operations without the slices.
+    fn scalar_step(&mut self) {
+        let (alpha, eps) = (self.alpha, self.eps);
+        for i in 0..self.n {
+            let o = self.x[i];
+            let mut v = o - eps * self.grad[i];
+            if self.model.box_of[i] != NONE {
+                v = v.max(self.lo[i]).min(self.hi[i]);
+            }
+            let own = self.s[i];
+            let mut acc = 0.0;
+            for e in self.offsets[i]..self.offsets[i + 1] {
+                acc += self.weight[e] * (self.s[self.nbr[e] as usize] - own);
+            }
+            let mixed = own + alpha * acc;
+            let out = mixed + (v - o);
+            self.nx[i] = v;
+            self.ns[i] = out;
+            self.bad[i] = !(mixed.is_finite() && v.is_finite() && out.is_finite());
+        }
+    }
+
+    /// The correction of every player from its pseudo-gradient in `grad`.
+    fn general_step(&mut self) {
+        let (n, d, m) = (self.n, self.d, self.m);
         for i in 0..n {
             let (lo, hi) = (i * d, (i + 1) * d);
             let grad = &mut self.grad[lo..hi];
@@ -345,7 +380,5 @@ impl Block {
             }
             self.bad[i] = !finite;
         }
-        std::mem::swap(&mut self.x, &mut self.nx);
-        std::mem::swap(&mut self.s, &mut self.ns);
     }
 }

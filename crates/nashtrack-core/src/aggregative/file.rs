@@ -614,6 +614,7 @@ fn template(j: &formula::Expr, n: usize, d: usize) -> Result<Template, String> {
     }
     let mut fx = Vec::with_capacity(d * d);
     let mut fs = Vec::with_capacity(d * d);
+    let mut affine = true;
     for &f in &f_ids {
         for c in 0..d {
             let dx = g.diff(f, c).map_err(too_large)?;
@@ -622,6 +623,7 @@ fn template(j: &formula::Expr, n: usize, d: usize) -> Result<Template, String> {
             let ds = g.diff(f, d + c).map_err(too_large)?;
             let ds = g.folded(ds).map_err(too_large)?;
             fs.push(g.compile(ds).map_err(too_large)?);
+            affine &= (0..d).all(|r| !g.reads(dx, r) && !g.reads(ds, r));
         }
     }
     let f = f_ids
@@ -641,6 +643,7 @@ fn template(j: &formula::Expr, n: usize, d: usize) -> Result<Template, String> {
     // A template must read `t` only through formulas: nothing to check.
     let _ = TIME;
     Ok(Template {
+        affine,
         f,
         fx,
         fs,

@@ -53,6 +53,18 @@ impl Lanes {
         }
     }
 
+    /// Loads players `first..first + n`'s strategies from `x` (`N d`) and
+    /// the one aggregate `s` (`d`) for all of them.
+    pub(crate) fn load_common(&mut self, first: usize, n: usize, x: &[f64], s: &[f64]) {
+        let d = self.d;
+        for c in 0..d {
+            for l in 0..n {
+                self.xs[c * LANES + l] = x[(first + l) * d + c];
+            }
+            self.xs[(d + c) * LANES..(d + c) * LANES + n].fill(s[c]);
+        }
+    }
+
     /// `program` at the loaded chunk of players from `first` (`n` of them).
     pub(crate) fn eval(&mut self, program: &Program, t: f64, first: usize, n: usize) -> &[f64] {
         let d = self.d;

@@ -47,6 +47,9 @@ pub(crate) struct Template {
     pub value: Program,
     /// The most registers any of its programs takes.
     pub depth: usize,
+    /// Whether `dF/dx` and `dF/ds` read no strategy (`F` affine in the
+    /// own strategy): one Newton step then solves a player's box problem.
+    pub affine: bool,
 }
 
 /// A box template: `low` and `high`, `d` programs each (of `t`, `i`, the
@@ -94,11 +97,22 @@ pub struct Model {
     pub(crate) depth: usize,
 }
 
-/// Scratch for evaluating one player's programs.
+/// Scratch for evaluating one player's programs (and, once asked for
+/// every player's violation, their boxes and rows).
 #[derive(Clone, Debug, Default)]
 pub struct Scratch {
     vars: Vec<f64>,
     regs: Vec<f64>,
+    bulk: Option<Box<Bulk>>,
+}
+
+/// Every player's boxes and rows at one instant.
+#[derive(Clone, Debug)]
+struct Bulk {
+    lanes: lanes::Lanes,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    a: Vec<f64>,
 }
 
 impl Model {
@@ -127,6 +141,7 @@ impl Model {
         Scratch {
             vars: vec![0.0; 2 * self.shape.dim + 1 + self.param_names.len()],
             regs: vec![0.0; self.depth.max(1)],
+            bulk: None,
         }
     }
 
@@ -274,34 +289,58 @@ impl Model {
             return None;
         }
         let (n, d, m) = (self.shape.players, self.shape.dim, self.shared.len());
-        let (mut lo, mut hi) = (vec![0.0; d], vec![0.0; d]);
-        let mut a = vec![0.0; m * d];
+        let bulk = w.bulk.get_or_insert_with(|| {
+            Box::new(Bulk {
+                lanes: lanes::Lanes::new(self),
+                lo: vec![0.0; n * d],
+                hi: vec![0.0; n * d],
+                a: vec![0.0; n * m * d],
+            })
+        });
+        if self.has_boxes() {
+            self.all_bounds(t, &mut bulk.lanes, &mut bulk.lo, &mut bulk.hi);
+        }
+        if m > 0 {
+            self.all_rows(t, &mut bulk.lanes, &mut bulk.a);
+        }
+        let mut b = vec![0.0; m];
+        self.b(t, &mut b, w);
+        let bulk = w.bulk.as_ref().expect("filled above");
+        self.violation_with(x, &bulk.lo, &bulk.hi, &bulk.a, &b)
+    }
+
+    /// [`Model::violation`] from every player's boxes `lo`, `hi` (`N d`),
+    /// rows `a` (`N m d`) and the right-hand sides `b` (`m`) at the instant.
+    pub(crate) fn violation_with(
+        &self,
+        x: &[f64],
+        lo: &[f64],
+        hi: &[f64],
+        a: &[f64],
+        b: &[f64],
+    ) -> Option<f64> {
+        if !self.has_boxes() && self.shared.is_empty() {
+            return None;
+        }
+        let (n, d, m) = (self.shape.players, self.shape.dim, self.shared.len());
         let mut lhs = vec![0.0; m];
         let mut worst: f64 = 0.0;
         for i in 0..n {
             let xi = &x[i * d..(i + 1) * d];
             if self.box_of[i] != NONE {
-                self.bounds(i, t, &mut lo, &mut hi, w);
+                let (lo, hi) = (&lo[i * d..(i + 1) * d], &hi[i * d..(i + 1) * d]);
                 let out: f64 = xi
                     .iter()
-                    .zip(lo.iter().zip(&hi))
+                    .zip(lo.iter().zip(hi))
                     .map(|(v, (l, h))| (l - v).max(v - h).max(0.0).powi(2))
                     .sum();
                 worst = worst.max(out.sqrt());
             }
-            if m > 0 {
-                self.rows(i, t, &mut a, w);
-                for c in 0..m {
-                    lhs[c] += a[c * d..(c + 1) * d]
-                        .iter()
-                        .zip(xi)
-                        .map(|(p, q)| p * q)
-                        .sum::<f64>();
-                }
+            for c in 0..m {
+                let row = &a[(i * m + c) * d..(i * m + c + 1) * d];
+                lhs[c] += row.iter().zip(xi).map(|(p, q)| p * q).sum::<f64>();
             }
         }
-        let mut b = vec![0.0; m];
-        self.b(t, &mut b, w);
         for c in 0..m {
             worst = worst.max(lhs[c] - b[c]);
         }

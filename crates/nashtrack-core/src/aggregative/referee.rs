@@ -28,7 +28,9 @@ use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 
+use super::lanes::{chunks, Lanes};
 use super::{Model, Scratch};
+use crate::formula::LANES;
 use crate::solver::{SolveStatus, SolverError};
 
 /// Per-player work space of the inner solves.
@@ -72,6 +74,12 @@ pub struct Referee {
     rows: Vec<f64>,
     b: Vec<f64>,
     w: Scratch,
+    lanes: Lanes,
+    chunk: Chunk,
+    /// The instant of the last solve (its boxes and rows are at hand).
+    solved_at: Option<u64>,
+    /// The last two solutions `(t, s, lambda)`, the newest first.
+    past: [Option<(f64, Vec<f64>, Vec<f64>)>; 2],
     inner: Inner,
     /// Absolute tolerance on the outer residual, relative to the scale.
     pub tolerance: f64,
@@ -93,6 +101,10 @@ impl Referee {
             rows: vec![0.0; n * m * d],
             b: vec![0.0; m],
             w: model.scratch(),
+            lanes: Lanes::new(&model),
+            chunk: Chunk::new(d),
+            solved_at: None,
+            past: [None, None],
             inner: Inner {
                 f: vec![0.0; d],
                 fx: vec![0.0; d * d],
@@ -105,6 +117,16 @@ impl Referee {
             tolerance: 1e-11,
             max_iterations: 100,
         }
+    }
+
+    /// The largest violation of the strategies `x` (`N d`) at `t`, as
+    /// [`Model::violation`] measures it, from the boxes and rows of the
+    /// last solve when it was at `t` (`None` otherwise).
+    pub fn violation(&self, t: f64, x: &[f64]) -> Option<Option<f64>> {
+        if self.solved_at != Some(t.to_bits()) {
+            return None;
+        }
+        Some(self.model.violation_with(x, &self.lo, &self.hi, &self.rows, &self.b))
     }
 
     /// The multipliers of the shared constraints at the last solve.
@@ -120,12 +142,10 @@ impl Referee {
             self.model.shared.len(),
         );
         // The instant's boxes, rows and right-hand sides, once.
+        self.model
+            .all_bounds(t, &mut self.lanes, &mut self.lo, &mut self.hi);
         for i in 0..n {
-            let (lo, hi) = (
-                &mut self.lo[i * d..(i + 1) * d],
-                &mut self.hi[i * d..(i + 1) * d],
-            );
-            self.model.bounds(i, t, lo, hi, &mut self.w);
+            let (lo, hi) = (&self.lo[i * d..(i + 1) * d], &self.hi[i * d..(i + 1) * d]);
             for r in 0..d {
                 if lo[r].is_nan() || hi[r].is_nan() || lo[r] > hi[r] {
                     return Err(SolverError::Aggregative(format!(
@@ -134,14 +154,9 @@ impl Referee {
                     )));
                 }
             }
-            if m > 0 {
-                self.model.rows(
-                    i,
-                    t,
-                    &mut self.rows[i * m * d..(i + 1) * m * d],
-                    &mut self.w,
-                );
-            }
+        }
+        if m > 0 {
+            self.model.all_rows(t, &mut self.lanes, &mut self.rows);
         }
         self.model.b(t, &mut self.b, &mut self.w);
         if let Some(k) = self.b.iter().position(|v| !v.is_finite()) {
@@ -160,6 +175,19 @@ impl Referee {
                 .fold(0.0f64, |a, v| a.max(v.abs()));
         let tol = self.tolerance * scale;
         let unknowns = d + m;
+        // The first guess: the last two solutions' line at `t` (a warm
+        // start only: the root does not depend on it).
+        if let [Some((t1, s1, l1)), Some((t2, s2, l2))] = &self.past {
+            if t1 != t2 && t.is_finite() {
+                let r = (t - t1) / (t1 - t2);
+                for c in 0..d {
+                    self.s[c] = s1[c] + r * (s1[c] - s2[c]);
+                }
+                for k in 0..m {
+                    self.lambda[k] = (l1[k] + r * (l1[k] - l2[k])).max(0.0);
+                }
+            }
+        }
         let mut sweep = self.sweep(t, true)?;
         let mut r = self.residual(&sweep);
         let mut norm = norm(&r);
@@ -225,9 +253,10 @@ impl Referee {
                     "the aggregate's Newton system is singular at t = {t} (is every player's own derivative dF_i/dx invertible?)"
                 )));
             };
-            // Backtracking on the residual.
+            // Backtracking on the residual. Each trial's inner solves start
+            // from the last trial's strategies: a warm start only, each
+            // player's solution being unique.
             let (s0, l0) = (self.s.clone(), self.lambda.clone());
-            let x0 = self.x.clone();
             let mut theta = 1.0;
             loop {
                 for c in 0..d {
@@ -236,7 +265,6 @@ impl Referee {
                 for k in 0..m {
                     self.lambda[k] = (l0[k] - theta * step[d + k]).max(0.0);
                 }
-                self.x.copy_from_slice(&x0);
                 let trial = self.sweep(t, true)?;
                 let tr = self.residual(&trial);
                 let tn = self::norm(&tr);
@@ -250,6 +278,9 @@ impl Referee {
             }
         }
         out.copy_from_slice(&self.x);
+        self.solved_at = Some(t.to_bits());
+        self.past.rotate_right(1);
+        self.past[0] = Some((t, self.s.clone(), self.lambda.clone()));
         Ok(SolveStatus {
             iterations,
             residual: norm,
@@ -289,45 +320,71 @@ impl Referee {
         };
         let mut dxs = vec![0.0; d * d];
         let mut dxl = vec![0.0; d * m];
-        for i in 0..n {
-            let a = &self.rows[i * m * d..(i + 1) * m * d];
-            self.inner.a.copy_from_slice(a);
-            let xi = &mut self.x[i * d..(i + 1) * d];
-            solve_player(
-                &self.model,
-                i,
-                t,
-                xi,
-                &self.s,
-                &self.lambda,
-                (&self.lo[i * d..(i + 1) * d], &self.hi[i * d..(i + 1) * d]),
-                &mut self.inner,
-                &mut self.w,
-            )?;
-            if derivatives {
-                implicit(&self.inner, d, m, &mut dxs, &mut dxl);
-                for e in 0..d * d {
-                    out.ds[e] += dxs[e];
+        let model = self.model.clone();
+        for (first, cn, e) in chunks(&model.cost_of, 0..n) {
+            self.solve_chunk(t, first, cn, e)?;
+            if d == 1 {
+                // The same sums without the matrices.
+                let c = &self.chunk;
+                for l in 0..cn {
+                    let i = first + l;
+                    let xi = self.x[i];
+                    let a = &self.rows[i * m..(i + 1) * m];
+                    if derivatives && c.free[l] {
+                        let inv = 1.0 / c.fx[l];
+                        let dxs = -c.fs[l] * inv;
+                        out.ds[0] += dxs;
+                        for k in 0..m {
+                            let dxl = -a[k] * inv;
+                            out.dl[k] += dxl;
+                            out.cs[k] += a[k] * dxs;
+                            for q in 0..m {
+                                out.cl[k * m + q] += a[k] * (-a[q] * inv);
+                            }
+                        }
+                    }
+                    out.mean[0] += xi;
+                    for k in 0..m {
+                        out.load[k] += a[k] * xi;
+                    }
                 }
-                for e in 0..d * m {
-                    out.dl[e] += dxl[e];
+                continue;
+            }
+            for l in 0..cn {
+                let i = first + l;
+                self.inner.a.copy_from_slice(&self.rows[i * m * d..(i + 1) * m * d]);
+                if derivatives {
+                    let c = &self.chunk;
+                    self.inner.fx.copy_from_slice(&c.fx[l * d * d..(l + 1) * d * d]);
+                    self.inner.fs.copy_from_slice(&c.fs[l * d * d..(l + 1) * d * d]);
+                    self.inner.free.copy_from_slice(&c.free[l * d..(l + 1) * d]);
+                    implicit(&self.inner, d, m, &mut dxs, &mut dxl);
+                    for e in 0..d * d {
+                        out.ds[e] += dxs[e];
+                    }
+                    for e in 0..d * m {
+                        out.dl[e] += dxl[e];
+                    }
+                    for k in 0..m {
+                        let row = &self.inner.a[k * d..(k + 1) * d];
+                        for c in 0..d {
+                            out.cs[k * d + c] +=
+                                (0..d).map(|r| row[r] * dxs[r * d + c]).sum::<f64>();
+                        }
+                        for c in 0..m {
+                            out.cl[k * m + c] +=
+                                (0..d).map(|r| row[r] * dxl[r * m + c]).sum::<f64>();
+                        }
+                    }
+                }
+                let xi = &self.x[i * d..(i + 1) * d];
+                for c in 0..d {
+                    out.mean[c] += xi[c];
                 }
                 for k in 0..m {
                     let row = &self.inner.a[k * d..(k + 1) * d];
-                    for c in 0..d {
-                        out.cs[k * d + c] += (0..d).map(|r| row[r] * dxs[r * d + c]).sum::<f64>();
-                    }
-                    for c in 0..m {
-                        out.cl[k * m + c] += (0..d).map(|r| row[r] * dxl[r * m + c]).sum::<f64>();
-                    }
+                    out.load[k] += row.iter().zip(xi.iter()).map(|(p, q)| p * q).sum::<f64>();
                 }
-            }
-            for c in 0..d {
-                out.mean[c] += xi[c];
-            }
-            for k in 0..m {
-                let row = &self.inner.a[k * d..(k + 1) * d];
-                out.load[k] += row.iter().zip(xi.iter()).map(|(p, q)| p * q).sum::<f64>();
             }
         }
         let inv = 1.0 / n as f64;
@@ -338,17 +395,184 @@ impl Referee {
     }
 }
 
+impl Referee {
+    /// Players `first..first + n` (of template `e`) at the current `(s,
+    /// lambda)`: projected Newton on each from its current strategy, every
+    /// iteration's programs evaluated over the chunk at once; leaves each
+    /// player's derivatives and free set at its solution in the chunk's
+    /// buffers.
+    fn solve_chunk(&mut self, t: f64, first: usize, n: usize, e: u32) -> Result<(), SolverError> {
+        let (d, m) = (self.model.shape.dim, self.model.shared.len());
+        let tp = &self.model.templates[e as usize];
+        let c = &mut self.chunk;
+        for e in first * d..(first + n) * d {
+            self.x[e] = self.x[e].max(self.lo[e]).min(self.hi[e]);
+        }
+        c.done[..n].fill(false);
+        let mut left = n;
+        for _ in 0..60 {
+            self.lanes.load_common(first, n, &self.x, &self.s);
+            for r in 0..d {
+                let v = self.lanes.eval(&tp.f[r], t, first, n);
+                (0..n).for_each(|l| c.f[l * d + r] = v[l]);
+            }
+            for (q, p) in tp.fx.iter().enumerate() {
+                let v = self.lanes.eval(p, t, first, n);
+                (0..n).for_each(|l| c.nfx[l * d * d + q] = v[l]);
+            }
+            for (q, p) in tp.fs.iter().enumerate() {
+                let v = self.lanes.eval(p, t, first, n);
+                (0..n).for_each(|l| c.nfs[l * d * d + q] = v[l]);
+            }
+            if d == 1 {
+                for l in 0..n {
+                    if c.done[l] {
+                        continue;
+                    }
+                    let i = first + l;
+                    let a = &self.rows[i * m..(i + 1) * m];
+                    let (f, fx) = (c.f[l], c.nfx[l]);
+                    let price: f64 = (0..m).map(|k| a[k] * self.lambda[k]).sum();
+                    let (g, v, lo, hi) = (f + price, self.x[i], self.lo[i], self.hi[i]);
+                    let mut solved = scalar_newton(&mut self.x[i], g, fx, lo, hi);
+                    if solved == Scalar::Moved && tp.affine {
+                        // F is affine in x: its value at the step's end
+                        // needs no evaluation.
+                        let g = g + fx * (self.x[i] - v);
+                        solved = scalar_newton(&mut self.x[i], g, fx, lo, hi);
+                    }
+                    match solved {
+                        Scalar::Solved(free) => {
+                            c.done[l] = true;
+                            left -= 1;
+                            c.free[l] = free;
+                            c.fx[l] = fx;
+                            c.fs[l] = c.nfs[l];
+                        }
+                        Scalar::Moved => {}
+                        what => return Err(scalar_error(what, i, t, v, self.s[0], fx)),
+                    }
+                }
+                if left == 0 {
+                    return Ok(());
+                }
+                continue;
+            }
+            for l in 0..n {
+                if c.done[l] {
+                    continue;
+                }
+                let i = first + l;
+                let inner = &mut self.inner;
+                inner.a.copy_from_slice(&self.rows[i * m * d..(i + 1) * m * d]);
+                inner.f.copy_from_slice(&c.f[l * d..(l + 1) * d]);
+                inner.fx.copy_from_slice(&c.nfx[l * d * d..(l + 1) * d * d]);
+                inner.fs.copy_from_slice(&c.nfs[l * d * d..(l + 1) * d * d]);
+                let bounds = (&self.lo[i * d..(i + 1) * d], &self.hi[i * d..(i + 1) * d]);
+                let x = &mut self.x[i * d..(i + 1) * d];
+                if newton(i, t, x, &self.s, &self.lambda, bounds, inner)? {
+                    c.done[l] = true;
+                    left -= 1;
+                    c.fx[l * d * d..(l + 1) * d * d].copy_from_slice(&inner.fx);
+                    c.fs[l * d * d..(l + 1) * d * d].copy_from_slice(&inner.fs);
+                    c.free[l * d..(l + 1) * d].copy_from_slice(&inner.free);
+                }
+            }
+            if left == 0 {
+                return Ok(());
+            }
+        }
+        let l = c.done.iter().position(|&done| !done).unwrap_or(0);
+        let i = first + l;
+        let x = &self.x[i * d..(i + 1) * d];
+        Err(SolverError::Aggregative(format!(
+            "player {i}'s own problem did not converge at t = {t} (x = {x:?}, s = {:?}): is J_i convex in its own strategy?",
+            self.s
+        )))
+    }
+}
+
+/// A chunk's buffers: each player's `F`, `dF/dx`, `dF/ds` of the
+/// iteration, and at its solution `dF/dx`, `dF/ds` and the free set.
+#[derive(Debug)]
+struct Chunk {
+    f: Vec<f64>,
+    nfx: Vec<f64>,
+    nfs: Vec<f64>,
+    fx: Vec<f64>,
+    fs: Vec<f64>,
+    free: Vec<bool>,
+    done: Vec<bool>,
+}
+
+impl Chunk {
+    fn new(d: usize) -> Chunk {
+        Chunk {
+            f: vec![0.0; LANES * d],
+            nfx: vec![0.0; LANES * d * d],
+            nfs: vec![0.0; LANES * d * d],
+            fx: vec![0.0; LANES * d * d],
+            fs: vec![0.0; LANES * d * d],
+            free: vec![true; LANES * d],
+            done: vec![false; LANES],
+        }
+    }
+}
+
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|a| a * a).sum::<f64>().sqrt()
 }
 
-/// Player `i`'s strategy at the aggregate `s` and multipliers `lambda`:
-/// `0 in F_i(x, s) + A_i^T lambda + N_box(x)`, by projected Newton on the
-/// free coordinates from `x`. Leaves `inner` holding the derivatives and
-/// the free set at the solution.
-#[allow(clippy::too_many_arguments)]
-fn solve_player(
-    model: &Model,
+/// What one scalar Newton iteration found.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Scalar {
+    /// `x` solves the player's problem; whether it is free (off its bounds).
+    Solved(bool),
+    /// `x` moved.
+    Moved,
+    /// The pseudo-gradient is not finite.
+    NotFinite,
+    /// The own derivative is zero or not finite.
+    Flat,
+}
+
+/// [`newton`] for `d = 1` from `g = F + a . lambda` and `slope = dF/dx`
+/// at `x`.
+#[inline(always)]
+fn scalar_newton(x: &mut f64, g: f64, slope: f64, lo: f64, hi: f64) -> Scalar {
+    let v = *x;
+    let phi = (v - (v - g).max(lo).min(hi)).abs();
+    if !phi.is_finite() {
+        return Scalar::NotFinite;
+    }
+    let free = !((v <= lo && g > 0.0) || (v >= hi && g < 0.0));
+    if phi <= 1e-13 * v.abs().max(1.0) || !free {
+        return Scalar::Solved(free);
+    }
+    if !(slope != 0.0 && slope.is_finite()) {
+        return Scalar::Flat;
+    }
+    *x = (v - g / slope).max(lo).min(hi);
+    Scalar::Moved
+}
+
+/// The error of a [`Scalar`] failure of player `i` at `x`.
+fn scalar_error(what: Scalar, i: usize, t: f64, x: f64, s: f64, slope: f64) -> SolverError {
+    SolverError::Aggregative(match what {
+        Scalar::NotFinite => format!(
+            "player {i}'s pseudo-gradient is not finite at t = {t}, x = {x}, s = {s}"
+        ),
+        _ => format!(
+            "player {i}'s own derivative dF/dx is {slope} at t = {t}, x = {x}: the game is not strongly monotone there"
+        ),
+    })
+}
+
+/// One projected Newton iteration (`d > 1`) of player `i`'s own problem `0 in
+/// F_i(x, s) + A_i^T lambda + N_box(x)` on its free coordinates, from `x`
+/// with `inner` holding `F`, `dF/dx` and `dF/ds` at `x` and the player's
+/// rows: `true` when `x` solves it (the free set then in `inner`).
+fn newton(
     i: usize,
     t: f64,
     x: &mut [f64],
@@ -356,102 +580,45 @@ fn solve_player(
     lambda: &[f64],
     (lo, hi): (&[f64], &[f64]),
     inner: &mut Inner,
-    w: &mut Scratch,
-) -> Result<(), SolverError> {
+) -> Result<bool, SolverError> {
     let d = x.len();
     let m = lambda.len();
+    let mut phi: f64 = 0.0;
+    let mut scale: f64 = 1.0;
     for r in 0..d {
-        x[r] = x[r].max(lo[r]).min(hi[r]);
+        let price: f64 = (0..m).map(|k| inner.a[k * d + r] * lambda[k]).sum();
+        inner.g[r] = inner.f[r] + price;
+        let moved = (x[r] - inner.g[r]).max(lo[r]).min(hi[r]);
+        phi = phi.max((x[r] - moved).abs());
+        scale = scale.max(x[r].abs());
+        inner.free[r] =
+            !((x[r] <= lo[r] && inner.g[r] > 0.0) || (x[r] >= hi[r] && inner.g[r] < 0.0));
     }
-    if d == 1 {
-        return solve_scalar(model, i, t, x, s, lambda, (lo[0], hi[0]), inner, w);
+    if !phi.is_finite() {
+        return Err(SolverError::Aggregative(format!(
+            "player {i}'s pseudo-gradient is not finite at t = {t}, x = {x:?}, s = {s:?}"
+        )));
     }
-    for _ in 0..60 {
-        model.derivatives(i, t, x, s, &mut inner.f, &mut inner.fx, &mut inner.fs, w);
-        let mut phi: f64 = 0.0;
-        let mut scale: f64 = 1.0;
-        for r in 0..d {
-            let price: f64 = (0..m).map(|k| inner.a[k * d + r] * lambda[k]).sum();
-            inner.g[r] = inner.f[r] + price;
-            let moved = (x[r] - inner.g[r]).max(lo[r]).min(hi[r]);
-            phi = phi.max((x[r] - moved).abs());
-            scale = scale.max(x[r].abs());
-            inner.free[r] =
-                !((x[r] <= lo[r] && inner.g[r] > 0.0) || (x[r] >= hi[r] && inner.g[r] < 0.0));
-        }
-        if !phi.is_finite() {
-            return Err(SolverError::Aggregative(format!(
-                "player {i}'s pseudo-gradient is not finite at t = {t}, x = {x:?}, s = {s:?}"
-            )));
-        }
-        if phi <= 1e-13 * scale {
-            return Ok(());
-        }
-        // Newton on the free coordinates.
-        let free: Vec<usize> = (0..d).filter(|&r| inner.free[r]).collect();
-        if free.is_empty() {
-            return Ok(());
-        }
-        let k = free.len();
-        let jac = DMatrix::from_fn(k, k, |a, b| inner.fx[free[a] * d + free[b]]);
-        let rhs = DVector::from_fn(k, |a, _| inner.g[free[a]]);
-        let Some(step) = jac.lu().solve(&rhs) else {
-            return Err(SolverError::Aggregative(format!(
-                "player {i}'s own derivative dF/dx is singular at t = {t}, x = {x:?}: the game is not strongly monotone there"
-            )));
-        };
-        for (a, &r) in free.iter().enumerate() {
-            x[r] = (x[r] - step[a]).max(lo[r]).min(hi[r]);
-        }
+    if phi <= 1e-13 * scale {
+        return Ok(true);
     }
-    Err(SolverError::Aggregative(format!(
-        "player {i}'s own problem did not converge at t = {t} (x = {x:?}, s = {s:?}): is J_i convex in its own strategy?"
-    )))
-}
-
-/// [`solve_player`] for `d = 1`, the same steps without the matrices.
-#[allow(clippy::too_many_arguments)]
-fn solve_scalar(
-    model: &Model,
-    i: usize,
-    t: f64,
-    x: &mut [f64],
-    s: &[f64],
-    lambda: &[f64],
-    (lo, hi): (f64, f64),
-    inner: &mut Inner,
-    w: &mut Scratch,
-) -> Result<(), SolverError> {
-    let m = lambda.len();
-    for _ in 0..60 {
-        model.derivatives(i, t, x, s, &mut inner.f, &mut inner.fx, &mut inner.fs, w);
-        let price: f64 = (0..m).map(|k| inner.a[k] * lambda[k]).sum();
-        let g = inner.f[0] + price;
-        inner.g[0] = g;
-        let v = x[0];
-        let phi = (v - (v - g).max(lo).min(hi)).abs();
-        if !phi.is_finite() {
-            return Err(SolverError::Aggregative(format!(
-                "player {i}'s pseudo-gradient is not finite at t = {t}, x = {v}, s = {}",
-                s[0]
-            )));
-        }
-        inner.free[0] = !((v <= lo && g > 0.0) || (v >= hi && g < 0.0));
-        if phi <= 1e-13 * v.abs().max(1.0) || !inner.free[0] {
-            return Ok(());
-        }
-        let slope = inner.fx[0];
-        if !(slope != 0.0 && slope.is_finite()) {
-            return Err(SolverError::Aggregative(format!(
-                "player {i}'s own derivative dF/dx is {slope} at t = {t}, x = {v}: the game is not strongly monotone there"
-            )));
-        }
-        x[0] = (v - g / slope).max(lo).min(hi);
+    // Newton on the free coordinates.
+    let free: Vec<usize> = (0..d).filter(|&r| inner.free[r]).collect();
+    if free.is_empty() {
+        return Ok(true);
     }
-    Err(SolverError::Aggregative(format!(
-        "player {i}'s own problem did not converge at t = {t} (x = {}, s = {}): is J_i convex in its own strategy?",
-        x[0], s[0]
-    )))
+    let k = free.len();
+    let jac = DMatrix::from_fn(k, k, |a, b| inner.fx[free[a] * d + free[b]]);
+    let rhs = DVector::from_fn(k, |a, _| inner.g[free[a]]);
+    let Some(step) = jac.lu().solve(&rhs) else {
+        return Err(SolverError::Aggregative(format!(
+            "player {i}'s own derivative dF/dx is singular at t = {t}, x = {x:?}: the game is not strongly monotone there"
+        )));
+    };
+    for (a, &r) in free.iter().enumerate() {
+        x[r] = (x[r] - step[a]).max(lo[r]).min(hi[r]);
+    }
+    Ok(false)
 }
 
 /// `dx_i/ds` (`d x d`) and `dx_i/dlambda` (`d x m`) at the solution in
