@@ -274,10 +274,7 @@ impl Coordinator {
         Ok(Coordinator {
             report_len,
             layout: rule.reports,
-            aggregative_scratch: game
-                .aggregative()
-                .map(|m| m.scratch())
-                .unwrap_or_default(),
+            aggregative_scratch: game.aggregative().map(|m| m.scratch()).unwrap_or_default(),
             aggregative: game.aggregative(),
             shape,
             ticks,

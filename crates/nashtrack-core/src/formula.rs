@@ -665,15 +665,15 @@ impl Program {
     }
 
     /// The program at `n <= LANES` points at once ([`LANES`]): variable
-    /// `v` of point `l` is `cols[v][l]`, every point at the same `t`. Each
+    /// `v` of point `l` is `col(v)[l]`, every point at the same `t`. Each
     /// point's value is [`Program::eval`]'s bit for bit: the same
     /// operations on the same operands, one instruction over all points
     /// before the next (so that the loops vectorise); an instruction
     /// reading no variable is computed once and copied to every point.
-    pub fn eval_lanes<'w>(
+    pub fn eval_lanes<'a, 'w>(
         &self,
         t: f64,
-        cols: &[&[f64]],
+        col: impl Fn(usize) -> &'a [f64],
         n: usize,
         w: &'w mut LaneScratch,
     ) -> &'w [f64] {
@@ -710,7 +710,7 @@ impl Program {
                 continue;
             }
             match ins.op {
-                Op::Var(v) => out.copy_from_slice(&cols[v][..n]),
+                Op::Var(v) => out.copy_from_slice(&col(v)[..n]),
                 Op::Neg => out.iter_mut().zip(lane(a)).for_each(|(o, x)| *o = -x),
                 Op::Call(f) => out
                     .iter_mut()

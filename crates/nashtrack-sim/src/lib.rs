@@ -6,7 +6,10 @@
 //!
 //! - [`Simulation`]: owns every player and the coordinator, delivers each
 //!   message at once, in id order (lockstep delivery, here). Same settings
-//!   and seed, same bits.
+//!   and seed, same bits. An aggregative game's players run as one block
+//!   of arrays ([`nashtrack_core::aggregative::block`]) when nothing but
+//!   lossless lockstep is asked for, with the bits of their machines
+//!   ([`Simulation::machines`] runs those instead).
 //! - `network`: the lossy network ([`LinkFaults`]) and the virtual clock
 //!   its deadlines run on; `crashes`: player faults on a schedule
 //!   ([`faults`]) and the loss policy's answers; `injection`: hostile

@@ -12,6 +12,9 @@
 //! back to the per-player machines for everything else (faults, hostile
 //! inputs, predictors with rounds or of the user's).
 
+// Index loops mirror the per-player rule's (players, coordinates, rows).
+#![allow(clippy::needless_range_loop)]
+
 use std::sync::Arc;
 
 use super::lanes::{chunks, Lanes};

@@ -69,10 +69,12 @@ impl Lanes {
     pub(crate) fn eval(&mut self, program: &Program, t: f64, first: usize, n: usize) -> &[f64] {
         let d = self.d;
         let at = first - self.from;
-        let mut cols: Vec<&[f64]> = Vec::with_capacity(2 * d + self.pcols.len());
-        cols.extend(self.xs.chunks_exact(LANES));
-        cols.extend(self.pcols.iter().map(|c| &c[at..at + n]));
-        program.eval_lanes(t, &cols, n, &mut self.w)
+        let (xs, pcols) = (&self.xs, &self.pcols);
+        let col = |v: usize| match v < 2 * d {
+            true => &xs[v * LANES..(v + 1) * LANES],
+            false => &pcols[v - 2 * d][at..at + n],
+        };
+        program.eval_lanes(t, col, n, &mut self.w)
     }
 }
 

@@ -59,6 +59,9 @@ struct Sweep {
     cl: Vec<f64>,
 }
 
+/// One instant's `(t, s, lambda)`.
+type Solution = (f64, Vec<f64>, Vec<f64>);
+
 /// The referee of an aggregative game, warm-started across instants.
 #[derive(Debug)]
 pub struct Referee {
@@ -79,7 +82,7 @@ pub struct Referee {
     /// The instant of the last solve (its boxes and rows are at hand).
     solved_at: Option<u64>,
     /// The last two solutions `(t, s, lambda)`, the newest first.
-    past: [Option<(f64, Vec<f64>, Vec<f64>)>; 2],
+    past: [Option<Solution>; 2],
     inner: Inner,
     /// Absolute tolerance on the outer residual, relative to the scale.
     pub tolerance: f64,
@@ -126,7 +129,10 @@ impl Referee {
         if self.solved_at != Some(t.to_bits()) {
             return None;
         }
-        Some(self.model.violation_with(x, &self.lo, &self.hi, &self.rows, &self.b))
+        Some(
+            self.model
+                .violation_with(x, &self.lo, &self.hi, &self.rows, &self.b),
+        )
     }
 
     /// The multipliers of the shared constraints at the last solve.
@@ -352,11 +358,17 @@ impl Referee {
             }
             for l in 0..cn {
                 let i = first + l;
-                self.inner.a.copy_from_slice(&self.rows[i * m * d..(i + 1) * m * d]);
+                self.inner
+                    .a
+                    .copy_from_slice(&self.rows[i * m * d..(i + 1) * m * d]);
                 if derivatives {
                     let c = &self.chunk;
-                    self.inner.fx.copy_from_slice(&c.fx[l * d * d..(l + 1) * d * d]);
-                    self.inner.fs.copy_from_slice(&c.fs[l * d * d..(l + 1) * d * d]);
+                    self.inner
+                        .fx
+                        .copy_from_slice(&c.fx[l * d * d..(l + 1) * d * d]);
+                    self.inner
+                        .fs
+                        .copy_from_slice(&c.fs[l * d * d..(l + 1) * d * d]);
                     self.inner.free.copy_from_slice(&c.free[l * d..(l + 1) * d]);
                     implicit(&self.inner, d, m, &mut dxs, &mut dxl);
                     for e in 0..d * d {
@@ -464,7 +476,9 @@ impl Referee {
                 }
                 let i = first + l;
                 let inner = &mut self.inner;
-                inner.a.copy_from_slice(&self.rows[i * m * d..(i + 1) * m * d]);
+                inner
+                    .a
+                    .copy_from_slice(&self.rows[i * m * d..(i + 1) * m * d]);
                 inner.f.copy_from_slice(&c.f[l * d..(l + 1) * d]);
                 inner.fx.copy_from_slice(&c.nfx[l * d * d..(l + 1) * d * d]);
                 inner.fs.copy_from_slice(&c.nfs[l * d * d..(l + 1) * d * d]);

@@ -600,6 +600,40 @@ mod tests {
     }
 
     #[test]
+    fn many_points_at_once_are_each_what_one_point_gives_bit_for_bit() {
+        use crate::formula::{LaneScratch, LANES};
+        let texts = [
+            "0.5*(x - 2*sin(0.5*t))^2 + 0.2*x*y + 0.3*log(1 + exp(x))",
+            "sqrt(1 + x^2) * tanh(y) / (2 + cos(x*t)) - x^y",
+            "abs(x - y) + max(x, 2*y) - min(x^2, y) + (x*y)^-3 + sin(t)^2",
+            "3 + cos(t/2)",
+            "x",
+        ];
+        let mut w = LaneScratch::default();
+        for text in texts {
+            let mut g = Dag::new(usize::MAX);
+            let id = g.insert(&parsed(text)).unwrap();
+            let p = g.compile(id).unwrap();
+            for n in [1, 7, LANES] {
+                let xs: Vec<f64> = (0..n).map(|l| -1.5 + 0.37 * l as f64).collect();
+                let ys: Vec<f64> = (0..n).map(|l| 0.2 + (l as f64 * 1.3).sin()).collect();
+                let t = 0.7 * n as f64;
+                let lanes = p
+                    .eval_lanes(t, |v| if v == 0 { &xs } else { &ys }, n, &mut w)
+                    .to_vec();
+                for l in 0..n {
+                    let one = run(&p, t, &[xs[l], ys[l]]);
+                    assert_eq!(
+                        lanes[l].to_bits(),
+                        one.to_bits(),
+                        "{text} at point {l} of {n}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn nested_calls_and_long_products_differentiate_twice_in_linear_size() {
         for (n, text) in [
             (500, format!("{}x{}", "sin(".repeat(500), ")".repeat(500))),
