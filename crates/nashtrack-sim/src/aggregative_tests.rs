@@ -157,11 +157,13 @@ players = "10..30"
 a = ["0.2 + 0.01*i + 0.1*sin(0.3*t)", "0.8"]
 "#;
 
-/// Every row's bits and the last reports' bits.
-fn bits(mut sim: Simulation) -> (Vec<[u64; 5]>, Vec<u64>) {
+/// Every row's bits, the last reports' bits and how the run ended.
+type Bits = (Vec<[u64; 5]>, Vec<u64>, Option<String>);
+
+fn bits(mut sim: Simulation) -> Bits {
     let mut rows = Vec::new();
     let mut last = Vec::new();
-    sim.run(&mut |r: &Row, c: &Coordinator| {
+    let end = sim.run(&mut |r: &Row, c: &Coordinator| {
         rows.push([
             r.k,
             r.t.to_bits(),
@@ -170,9 +172,8 @@ fn bits(mut sim: Simulation) -> (Vec<[u64; 5]>, Vec<u64>) {
             r.violation.map_or(0, f64::to_bits),
         ]);
         last = c.reports().iter().map(|v| v.to_bits()).collect();
-    })
-    .unwrap();
-    (rows, last)
+    });
+    (rows, last, end.err().map(|e| e.to_string()))
 }
 
 #[test]
@@ -199,7 +200,67 @@ fn the_block_of_players_computes_what_their_machines_compute_bit_for_bit() {
         let machines = Simulation::new(&spec).unwrap().machines();
         assert!(!machines.is_block());
         let (a, b) = (bits(block), bits(machines));
-        assert!(a.0.len() > 10, "{run}");
+        assert!(a.0.len() > 10 && a.2.is_none(), "{run}: {:?}", a.2);
         assert_eq!(a, b, "{run}\n{text}");
+    }
+}
+
+mod block_property {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+        /// Over graphs (weights included), sizes, steps, predictors,
+        /// seeds and budgets drawn from their whole ranges, the block
+        /// and the machines agree to the bit.
+        #[test]
+        fn the_block_equals_the_machines_on_any_run(
+            players in 2usize..24,
+            graph in 0usize..5,
+            tau in 1u32..4,
+            q in 1usize..6,
+            predictor in 0usize..3,
+            eps in 0.01f64..0.3,
+            alpha in 0.05f64..0.3,
+            seed in 0u64..1_000_000,
+            budget in any::<bool>(),
+            two_d in any::<bool>(),
+        ) {
+            let graph = match graph {
+                0 => "ring".to_string(),
+                1 => "path".to_string(),
+                2 => "star".to_string(),
+                3 => "complete".to_string(),
+                // A custom graph: a path with a chord, uneven weights.
+                _ => {
+                    let mut e: Vec<String> = (1..players).map(|i| format!("{}-{i}:{}", i - 1, 0.5 + 0.1 * i as f64)).collect();
+                    if players > 2 {
+                        e.push(format!("0-{}:0.3", players - 1));
+                    }
+                    format!("edges:{}", e.join(","))
+                }
+            };
+            let predictor = ["dpca", "none", "damped:0.7"][predictor];
+            let text = match two_d {
+                true => TWO_D.to_string(),
+                false => game(players, budget),
+            };
+            let run = format!(
+                "eps = {eps}\nalpha = {alpha}\nq = {q}\ntau = {tau}\nticks = 25\nseed = {seed}\npredictor = \"{predictor}\"\ngraph = \"{graph}\"\n"
+            );
+            // The 2-D game has 40 players: a custom graph of another size
+            // does not fit it.
+            let run = match two_d && graph.starts_with("edges:") {
+                true => run.replace(&format!("graph = \"{graph}\"\n"), ""),
+                false => run,
+            };
+            let spec = spec_of(&text, &run);
+            let block = Simulation::new(&spec).unwrap();
+            prop_assert!(block.is_block());
+            let machines = Simulation::new(&spec).unwrap().machines();
+            prop_assert_eq!(bits(block), bits(machines), "{}", run);
+        }
     }
 }
