@@ -260,7 +260,19 @@ mod block_property {
             let block = Simulation::new(&spec).unwrap();
             prop_assert!(block.is_block());
             let machines = Simulation::new(&spec).unwrap().machines();
-            prop_assert_eq!(bits(block), bits(machines), "{}", run);
+            let (mut a, mut b) = (bits(block), bits(machines));
+            // Which of several players diverging at one step is named
+            // first is the driver's order (the block names the lowest id;
+            // over a network, whichever message comes first): the tick and
+            // the step must agree.
+            for end in [&mut a.2, &mut b.2] {
+                if let Some(e) = end {
+                    if let Some(at) = e.find("'s estimate diverged") {
+                        *e = e[at..].to_string();
+                    }
+                }
+            }
+            prop_assert_eq!(a, b, "{}", run);
         }
     }
 }
