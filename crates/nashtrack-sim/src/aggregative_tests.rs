@@ -265,11 +265,9 @@ mod block_property {
             // first is the driver's order (the block names the lowest id;
             // over a network, whichever message comes first): the tick and
             // the step must agree.
-            for end in [&mut a.2, &mut b.2] {
-                if let Some(e) = end {
-                    if let Some(at) = e.find("'s estimate diverged") {
-                        *e = e[at..].to_string();
-                    }
+            for e in [&mut a.2, &mut b.2].into_iter().flatten() {
+                if let Some(at) = e.find("'s estimate diverged") {
+                    *e = e[at..].to_string();
                 }
             }
             prop_assert_eq!(a, b, "{}", run);
