@@ -615,6 +615,7 @@ fn template(j: &formula::Expr, n: usize, d: usize) -> Result<Template, String> {
     let mut fx = Vec::with_capacity(d * d);
     let mut fs = Vec::with_capacity(d * d);
     let mut affine = true;
+    let mut linear = true;
     for &f in &f_ids {
         for c in 0..d {
             let dx = g.diff(f, c).map_err(too_large)?;
@@ -624,6 +625,7 @@ fn template(j: &formula::Expr, n: usize, d: usize) -> Result<Template, String> {
             let ds = g.folded(ds).map_err(too_large)?;
             fs.push(g.compile(ds).map_err(too_large)?);
             affine &= (0..d).all(|r| !g.reads(dx, r) && !g.reads(ds, r));
+            linear &= (0..2 * d).all(|r| !g.reads(dx, r) && !g.reads(ds, r));
         }
     }
     let f = f_ids
@@ -644,6 +646,7 @@ fn template(j: &formula::Expr, n: usize, d: usize) -> Result<Template, String> {
     let _ = TIME;
     Ok(Template {
         affine,
+        linear,
         f,
         fx,
         fs,

@@ -50,6 +50,9 @@ pub(crate) struct Template {
     /// Whether `dF/dx` and `dF/ds` read no strategy (`F` affine in the
     /// own strategy): one Newton step then solves a player's box problem.
     pub affine: bool,
+    /// Whether they read no aggregate either (`F` affine in `(x, s)`): an
+    /// instant's `F` is then its value at one point and a line.
+    pub linear: bool,
 }
 
 /// A box template: `low` and `high`, `d` programs each (of `t`, `i`, the

@@ -83,6 +83,10 @@ pub struct Referee {
     solved_at: Option<u64>,
     /// The last two solutions `(t, s, lambda)`, the newest first.
     past: [Option<Solution>; 2],
+    /// The instant's line of `F` (linear templates) and the buffers of
+    /// the last one.
+    line: Option<Line>,
+    spare: Option<Line>,
     inner: Inner,
     /// Absolute tolerance on the outer residual, relative to the scale.
     pub tolerance: f64,
@@ -108,6 +112,8 @@ impl Referee {
             chunk: Chunk::new(d),
             solved_at: None,
             past: [None, None],
+            line: None,
+            spare: None,
             inner: Inner {
                 f: vec![0.0; d],
                 fx: vec![0.0; d * d],
@@ -193,6 +199,10 @@ impl Referee {
                     self.lambda[k] = (l1[k] + r * (l1[k] - l2[k])).max(0.0);
                 }
             }
+        }
+        self.line = None;
+        if d == 1 && self.model.templates.iter().all(|tp| tp.linear) {
+            self.line = Some(self.line_at(t));
         }
         let mut sweep = self.sweep(t, true)?;
         let mut r = self.residual(&sweep);
@@ -285,6 +295,7 @@ impl Referee {
         }
         out.copy_from_slice(&self.x);
         self.solved_at = Some(t.to_bits());
+        self.spare = self.line.take();
         self.past.rotate_right(1);
         self.past[0] = Some((t, self.s.clone(), self.lambda.clone()));
         Ok(SolveStatus {
@@ -408,6 +419,38 @@ impl Referee {
 }
 
 impl Referee {
+    /// Every player's `F`, `dF/dx` and `dF/ds` at its current strategy and
+    /// the current aggregate (`d = 1`, every template linear).
+    fn line_at(&mut self, t: f64) -> Line {
+        let n = self.model.shape.players;
+        let mut line = self.spare.take().unwrap_or_else(|| Line {
+            s0: 0.0,
+            x0: vec![0.0; n],
+            f0: vec![0.0; n],
+            fx: vec![0.0; n],
+            fs: vec![0.0; n],
+        });
+        for e in 0..n {
+            self.x[e] = self.x[e].max(self.lo[e]).min(self.hi[e]);
+        }
+        line.s0 = self.s[0];
+        line.x0.copy_from_slice(&self.x);
+        let model = self.model.clone();
+        for (first, cn, e) in chunks(&model.cost_of, 0..n) {
+            let tp = &model.templates[e as usize];
+            self.lanes.load_common(first, cn, &self.x, &self.s);
+            for (out, p) in [
+                (&mut line.f0, &tp.f[0]),
+                (&mut line.fx, &tp.fx[0]),
+                (&mut line.fs, &tp.fs[0]),
+            ] {
+                let v = self.lanes.eval(p, t, first, cn);
+                out[first..first + cn].copy_from_slice(v);
+            }
+        }
+        line
+    }
+
     /// Players `first..first + n` (of template `e`) at the current `(s,
     /// lambda)`: projected Newton on each from its current strategy, every
     /// iteration's programs evaluated over the chunk at once; leaves each
@@ -423,18 +466,34 @@ impl Referee {
         c.done[..n].fill(false);
         let mut left = n;
         for _ in 0..60 {
-            self.lanes.load_common(first, n, &self.x, &self.s);
-            for r in 0..d {
-                let v = self.lanes.eval(&tp.f[r], t, first, n);
-                (0..n).for_each(|l| c.f[l * d + r] = v[l]);
-            }
-            for (q, p) in tp.fx.iter().enumerate() {
-                let v = self.lanes.eval(p, t, first, n);
-                (0..n).for_each(|l| c.nfx[l * d * d + q] = v[l]);
-            }
-            for (q, p) in tp.fs.iter().enumerate() {
-                let v = self.lanes.eval(p, t, first, n);
-                (0..n).for_each(|l| c.nfs[l * d * d + q] = v[l]);
+            match &self.line {
+                // F affine in (x, s): its value from the instant's point and
+                // slopes, no program run.
+                Some(line) if d == 1 => {
+                    let ds = self.s[0] - line.s0;
+                    for l in 0..n {
+                        let i = first + l;
+                        c.f[l] =
+                            line.f0[i] + line.fx[i] * (self.x[i] - line.x0[i]) + line.fs[i] * ds;
+                        c.nfx[l] = line.fx[i];
+                        c.nfs[l] = line.fs[i];
+                    }
+                }
+                _ => {
+                    self.lanes.load_common(first, n, &self.x, &self.s);
+                    for r in 0..d {
+                        let v = self.lanes.eval(&tp.f[r], t, first, n);
+                        (0..n).for_each(|l| c.f[l * d + r] = v[l]);
+                    }
+                    for (q, p) in tp.fx.iter().enumerate() {
+                        let v = self.lanes.eval(p, t, first, n);
+                        (0..n).for_each(|l| c.nfx[l * d * d + q] = v[l]);
+                    }
+                    for (q, p) in tp.fs.iter().enumerate() {
+                        let v = self.lanes.eval(p, t, first, n);
+                        (0..n).for_each(|l| c.nfs[l * d * d + q] = v[l]);
+                    }
+                }
             }
             if d == 1 {
                 for l in 0..n {
@@ -504,6 +563,17 @@ impl Referee {
             self.s
         )))
     }
+}
+
+/// An instant's `F` of every player as a point and slopes, when `F` is
+/// affine in `(x, s)` (`d = 1`): `F = f0 + fx (x - x0) + fs (s - s0)`.
+#[derive(Debug)]
+struct Line {
+    s0: f64,
+    x0: Vec<f64>,
+    f0: Vec<f64>,
+    fx: Vec<f64>,
+    fs: Vec<f64>,
 }
 
 /// A chunk's buffers: each player's `F`, `dF/dx`, `dF/ds` of the
