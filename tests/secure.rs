@@ -649,6 +649,7 @@ fn a_secure_runs_watcher_may_subscribe_and_nothing_else_and_a_stalled_page_costs
                 target: vec![],
                 sets: vec![],
                 inputs: vec![],
+                aggregate: None,
             };
             forged_rows
                 .put(env(COORDINATOR, Payload::Rows { rows: vec![row] }))

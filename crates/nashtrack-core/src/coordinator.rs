@@ -914,7 +914,65 @@ impl Coordinator {
                 .as_deref()
                 .map(<[f64]>::to_vec)
                 .unwrap_or_default(),
+            aggregate: self.aggregate_view(),
         }
+    }
+
+    /// An aggregative game's aggregate, its trackers' spread and a sample
+    /// of players, for watchers.
+    fn aggregate_view(&self) -> Option<crate::observe::AggregateView> {
+        if self.layout != Reports::OwnAndAggregate {
+            return None;
+        }
+        let (n, d) = (self.shape.players, self.shape.dim);
+        let inv = 1.0 / n as f64;
+        let (mut mean, mut target) = (vec![0.0; d], vec![0.0; d]);
+        for i in 0..n {
+            let own = &self.reports[i * 2 * d..i * 2 * d + d];
+            for c in 0..d {
+                mean[c] += own[c];
+                target[c] += self.reference[i * d + c];
+            }
+        }
+        mean.iter_mut()
+            .chain(target.iter_mut())
+            .for_each(|v| *v *= inv);
+        let spread = (0..n)
+            .map(|i| {
+                let s = &self.reports[i * 2 * d + d..(i + 1) * 2 * d];
+                s.iter()
+                    .zip(&mean)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(0.0, f64::max);
+        let k = n.min(crate::observe::AGGREGATE_SAMPLE);
+        let sample: Vec<u32> = (0..k).map(|j| (j * n / k) as u32).collect();
+        let own = sample
+            .iter()
+            .flat_map(|&i| {
+                self.reports[i as usize * 2 * d..i as usize * 2 * d + d]
+                    .iter()
+                    .copied()
+            })
+            .collect();
+        let star = sample
+            .iter()
+            .flat_map(|&i| {
+                self.reference[i as usize * d..(i as usize + 1) * d]
+                    .iter()
+                    .copied()
+            })
+            .collect();
+        Some(crate::observe::AggregateView {
+            mean,
+            target,
+            spread,
+            sample,
+            own,
+            star,
+        })
     }
 
     /// A 2-D constrained game's local sets at `t`, for watchers.

@@ -81,6 +81,54 @@ pub struct Snapshot {
     /// A game with inputs: their values at this tick, in the order of
     /// [`RunStatus::inputs`] (docs/inputs.md).
     pub inputs: Vec<f64>,
+    /// Aggregative games: the aggregate and a sample of players, not
+    /// every player's curve (docs/aggregative.md).
+    pub aggregate: Option<AggregateView>,
+}
+
+/// Players an [`AggregateView`] samples at most.
+pub const AGGREGATE_SAMPLE: usize = 8;
+
+/// What a watcher sees of an aggregative game at one tick.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AggregateView {
+    /// The aggregate of the reported strategies, `s(x) = (1/N) sum_i
+    /// x_i` (`d`).
+    pub mean: Vec<f64>,
+    /// The equilibrium's aggregate `s(x*(t_k))` (`d`).
+    pub target: Vec<f64>,
+    /// The trackers' largest distance from `s(x)`: `max_i |s_i - s(x)|`.
+    pub spread: f64,
+    /// Up to [`AGGREGATE_SAMPLE`] players, evenly spaced over the ids.
+    pub sample: Vec<u32>,
+    /// Their own strategies (`d` each) and `x*` blocks (`d` each).
+    pub own: Vec<f64>,
+    /// Their blocks of `x*(t_k)`.
+    pub star: Vec<f64>,
+}
+
+impl AggregateView {
+    /// Whether its numbers fit a run of `players` players of dimension
+    /// `d` (`None` when not known yet) and are finite.
+    pub fn is_sane(&self, players: Option<usize>) -> bool {
+        let d = self.mean.len();
+        let n = players.unwrap_or(usize::MAX);
+        d > 0
+            && self.target.len() == d
+            && self.sample.len() <= AGGREGATE_SAMPLE
+            && self.sample.iter().all(|&i| (i as usize) < n)
+            && self.own.len() == d * self.sample.len()
+            && self.star.len() == d * self.sample.len()
+            && self.spread >= 0.0
+            && self
+                .mean
+                .iter()
+                .chain(&self.target)
+                .chain(&self.own)
+                .chain(&self.star)
+                .chain(std::iter::once(&self.spread))
+                .all(|v| v.is_finite())
+    }
 }
 
 /// One player's local set in the plane, at one instant (what the watch

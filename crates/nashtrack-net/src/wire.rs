@@ -10,7 +10,7 @@ use serde::{Deserialize, Serialize};
 
 /// Bumped on any incompatible change to [`Envelope`] or [`Payload`]
 /// (3: iterates of constrained games carry the multipliers).
-pub const VERSION: u16 = 4;
+pub const VERSION: u16 = 5;
 
 /// `sender` of messages from the coordinator.
 pub const COORDINATOR: u32 = u32::MAX;

@@ -274,3 +274,34 @@ mod block_property {
         }
     }
 }
+
+#[test]
+fn watchers_see_the_aggregate_and_eight_sampled_players() {
+    let spec = spec_of(
+        &game(40, true),
+        "eps = 0.1\nalpha = 0.3\nq = 3\nticks = 30\n",
+    );
+    let mut sim = Simulation::new(&spec).unwrap();
+    let mut seen = 0;
+    sim.run(&mut |r: &Row, c: &Coordinator| {
+        let a = c.snapshot(r).aggregate.expect("an aggregative run");
+        let reports = c.reports();
+        let mean = reports.chunks_exact(2).map(|p| p[0]).sum::<f64>() / 40.0;
+        let target = c.reference().iter().sum::<f64>() / 40.0;
+        assert!((a.mean[0] - mean).abs() < 1e-12 && (a.target[0] - target).abs() < 1e-12);
+        let spread = reports
+            .chunks_exact(2)
+            .map(|p| (p[1] - a.mean[0]).abs())
+            .fold(0.0, f64::max);
+        assert!((a.spread - spread).abs() < 1e-12);
+        assert_eq!(a.sample, [0, 5, 10, 15, 20, 25, 30, 35]);
+        for (j, &i) in a.sample.iter().enumerate() {
+            assert_eq!(a.own[j], reports[2 * i as usize]);
+            assert_eq!(a.star[j], c.reference()[i as usize]);
+        }
+        assert!(a.is_sane(Some(40)));
+        seen += 1;
+    })
+    .unwrap();
+    assert_eq!(seen, 31);
+}

@@ -16,7 +16,7 @@ use std::time::Duration;
 use serde::Serialize;
 
 pub use nashtrack_core::observe::{
-    Observation, PlaneSet, RunStatus, Snapshot, MAX_INPUTS, MAX_SETS_PER_PLAYER,
+    AggregateView, Observation, PlaneSet, RunStatus, Snapshot, MAX_INPUTS, MAX_SETS_PER_PLAYER,
 };
 
 /// Most points of the error curve a view keeps.
@@ -175,6 +175,9 @@ pub struct State {
     /// A game with inputs: each one's name and its value at the latest
     /// tick (docs/inputs.md).
     pub inputs: Vec<(String, f64)>,
+    /// Aggregative games: the aggregate, its equilibrium value, the
+    /// trackers' spread and a sample of players (docs/aggregative.md).
+    pub aggregate: Option<AggregateView>,
     /// Something the person watching should know (e.g. the run cannot be
     /// reached).
     pub notice: Option<String>,
@@ -317,6 +320,13 @@ impl View {
             return Err(Refused::Invalid(
                 "a row's sets are not sets of this run's players",
             ));
+        }
+        if let Some(a) = &s.aggregate {
+            if !a.is_sane(self.players_known()) {
+                return Err(Refused::Invalid(
+                    "a row's aggregate is not finite or not of this run's players",
+                ));
+            }
         }
         if s.lost.iter().any(|&i| i as usize >= n) || !s.lost.windows(2).all(|w| w[0] < w[1]) {
             return Err(Refused::Invalid(
@@ -508,6 +518,7 @@ impl View {
                     .collect(),
                 _ => Vec::new(),
             },
+            aggregate: row.and_then(|r| r.aggregate.clone()),
             notice,
         }
     }
@@ -570,6 +581,7 @@ pub(crate) mod tests {
             target: vec![1.0, 1.0, 2.0, 2.0],
             sets: Vec::new(),
             inputs: Vec::new(),
+            aggregate: None,
         }
     }
 
@@ -647,6 +659,50 @@ pub(crate) mod tests {
         assert_eq!(u.curve.points.len(), v.curve.points.len());
         assert_eq!(u.curve.points[0], [0.0, 1.0, 0.5], "tick 0 is always kept");
         assert_eq!(u.state.k, Some(19_999));
+    }
+
+    #[test]
+    fn an_aggregative_run_shows_its_aggregate_and_a_sample_and_a_bad_one_is_refused() {
+        let view = AggregateView {
+            mean: vec![0.8],
+            target: vec![0.75],
+            spread: 0.01,
+            sample: vec![0, 1],
+            own: vec![0.7, 0.9],
+            star: vec![0.72, 0.88],
+        };
+        let mut v = View::new("run 1", Duration::ZERO);
+        let good = Snapshot {
+            own: vec![],
+            target: vec![],
+            aggregate: Some(view.clone()),
+            ..row(0)
+        };
+        v.handle(Observation::Rows(vec![good]), NOW).unwrap();
+        assert_eq!(v.state(NOW).aggregate, Some(view.clone()));
+        for bad in [
+            AggregateView {
+                spread: f64::NAN,
+                ..view.clone()
+            },
+            AggregateView {
+                own: vec![0.7],
+                ..view.clone()
+            },
+            AggregateView {
+                target: vec![],
+                ..view.clone()
+            },
+        ] {
+            let row = Snapshot {
+                own: vec![],
+                target: vec![],
+                aggregate: Some(bad),
+                ..row(1)
+            };
+            assert!(v.handle(Observation::Rows(vec![row]), NOW).is_err());
+        }
+        assert_eq!(v.state(NOW).k, Some(0));
     }
 
     #[test]

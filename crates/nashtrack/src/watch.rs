@@ -228,6 +228,7 @@ async fn replay(w: &Watched, rows: Vec<nashtrack_core::Row>, speed: f64) {
                 target: Vec::new(),
                 sets: Vec::new(),
                 inputs: Vec::new(),
+                aggregate: None,
             });
         }
         if !batch.is_empty() {
