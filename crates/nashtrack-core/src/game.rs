@@ -231,10 +231,40 @@ pub struct Frozen {
     t0: f64,
 }
 
+/// A game [`Frozen`] cannot freeze, and what of it.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "cannot freeze {game}: its {what} would stay time-varying (a frozen game freezes costs only)"
+)]
+pub struct FreezeError {
+    /// The game's description.
+    pub game: String,
+    /// What it has that freezing would drop or leave moving.
+    pub what: &'static str,
+}
+
 impl Frozen {
-    /// `inner` with its costs frozen at `t0`.
-    pub fn new(inner: Arc<dyn Game>, t0: f64) -> Self {
-        Frozen { inner, t0 }
+    /// `inner` with its costs frozen at `t0`. Refused for a game with
+    /// constraints, an aggregative model or inputs: the wrapper freezes
+    /// costs only, and would otherwise drop those (or leave them moving)
+    /// without a word.
+    pub fn new(inner: Arc<dyn Game>, t0: f64) -> Result<Self, FreezeError> {
+        let what = if inner.constraints().is_some() {
+            Some("constraints")
+        } else if inner.aggregative().is_some() {
+            Some("aggregative model")
+        } else if !inner.input_names().is_empty() {
+            Some("inputs")
+        } else {
+            None
+        };
+        match what {
+            Some(what) => Err(FreezeError {
+                game: inner.describe(),
+                what,
+            }),
+            None => Ok(Frozen { inner, t0 }),
+        }
     }
 }
 
@@ -278,10 +308,47 @@ impl Game for Frozen {
     fn constants(&self) -> MonotonicityConstants {
         self.inner.constants()
     }
+    fn constants_exact(&self) -> bool {
+        self.inner.constants_exact()
+    }
+    fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
+        let inner = self.inner.restricted_to(i)?;
+        Some(Arc::new(Frozen { inner, t0: self.t0 }))
+    }
     fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64> {
         self.inner.initial_estimate(i, seed)
     }
     fn describe(&self) -> String {
         format!("{} (frozen at t = {})", self.inner.describe(), self.t0)
+    }
+}
+
+#[cfg(test)]
+mod frozen_tests {
+    use super::*;
+
+    /// A game with constraints is refused by name rather than frozen
+    /// without them; a plain game is frozen and keeps its constants'
+    /// exactness.
+    #[test]
+    fn a_frozen_game_refuses_what_it_cannot_freeze() {
+        let plain = crate::Settings::paper().validate().unwrap();
+        let f = Frozen::new(plain.game().clone(), 3.0).unwrap();
+        assert_eq!(f.constants_exact(), plain.game().constants_exact());
+        let mut s = crate::Settings::paper();
+        s.game = Some(crate::settings::GameText {
+            path: "c.toml".into(),
+            text: "players = 2\ndim = 1\n[init]\nlow = -1.0\nhigh = 1.0\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 + 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"0.5\"]\n".into(),
+            inputs: None,
+            files: Vec::new(),
+        });
+        s.players = 2;
+        s.dim = 1;
+        let spec = s.validate().unwrap();
+        let e = Frozen::new(spec.game().clone(), 3.0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("cannot freeze game file"), "{e}");
+        assert!(e.contains("its constraints would stay time-varying"), "{e}");
     }
 }

@@ -19,6 +19,11 @@
 //!   from them; [`runfile`]: their one text form (run file and flags);
 //!   [`theory`]: the constants of Lemma 3 and Theorem 1; [`policy`]: the
 //!   run policy's defaults (timeouts, deadlines, what a loss does).
+//! - [`outcome`]: a run's outcome, judged once for every driver: its
+//!   summary, the blow-up rule, the `--summary-json` report and a trial's
+//!   status.
+//! - [`seat`]: what one player's process holds of a run ([`seat::PlayerRun`]:
+//!   no game to ask for another player's cost).
 //! - [`session`]: the session around the algorithm (a player process's
 //!   readiness, refusal, timeouts, linger and end: [`session::HostSession`]),
 //!   events and time in, commands out.
@@ -45,10 +50,12 @@ pub mod ids;
 pub mod inputs;
 pub mod kkt;
 pub mod observe;
+pub mod outcome;
 pub mod player;
 pub mod policy;
 pub mod predictor;
 pub mod runfile;
+pub mod seat;
 pub mod seed;
 pub mod session;
 pub mod settings;

@@ -120,8 +120,38 @@ impl OnLoss {
 /// holds far more; a wait of 30 years is no policy).
 pub const MAX_WAIT: f64 = 1e9;
 
-/// What [`RunPolicy::validate`] allows of a wait, for error messages.
+/// What [`wait`] allows, for error messages.
 const WAIT_ALLOWED: &str = "a number of seconds in (0, 1e9)";
+
+/// What [`linger`] allows, for error messages.
+const LINGER_ALLOWED: &str = "a number of seconds in [0, 1e9)";
+
+/// A wait of `v` seconds, the setting or flag `field`: finite, in (0,
+/// [`MAX_WAIT`]). Every wait of the policy, and every driver's flag that
+/// names one, is checked here.
+pub fn wait(field: &'static str, v: f64) -> Result<Duration, ConfigError> {
+    match v.is_finite() && v > 0.0 && v < MAX_WAIT {
+        true => Ok(Duration::from_secs_f64(v)),
+        false => Err(ConfigError::Range {
+            field,
+            allowed: WAIT_ALLOWED,
+            got: shown(v),
+        }),
+    }
+}
+
+/// A linger of `v` seconds (how long something stays after the run, as
+/// `--watch-linger`): as [`wait`], but 0 is allowed.
+pub fn linger(field: &'static str, v: f64) -> Result<Duration, ConfigError> {
+    match v == 0.0 {
+        true => Ok(Duration::ZERO),
+        false => wait(field, v).map_err(|_| ConfigError::Range {
+            field,
+            allowed: LINGER_ALLOWED,
+            got: shown(v),
+        }),
+    }
+}
 
 /// The run policy, in seconds as a run file gives it: every process of a
 /// run must hold the same (it is part of the settings' fingerprint).
@@ -185,12 +215,8 @@ impl RunPolicy {
             ("repeat_after", Some(self.repeat_after)),
         ];
         for (field, v) in waits {
-            if let Some(v) = v.filter(|v| !(v.is_finite() && *v > 0.0 && *v < MAX_WAIT)) {
-                return Err(ConfigError::Range {
-                    field,
-                    allowed: WAIT_ALLOWED,
-                    got: shown(v),
-                });
+            if let Some(v) = v {
+                wait(field, v)?;
             }
         }
         // At most what a run file (TOML, signed 64-bit integers) can hold,

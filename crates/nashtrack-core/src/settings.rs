@@ -517,6 +517,20 @@ pub enum ConfigError {
     /// or does not fit the game file's inputs.
     #[error("invalid `inputs`: {0}")]
     Inputs(String),
+    /// A player id that is no player of the run.
+    #[error("invalid `id`: must be in 0..{players}, got {got}")]
+    Id {
+        /// `N`.
+        players: usize,
+        /// The id given.
+        got: u32,
+    },
+    /// Ids of which one is no player of the run.
+    #[error("invalid `ids`: every id must be in 0..{players}")]
+    Ids {
+        /// `N`.
+        players: usize,
+    },
     #[error("the run would hold {bytes:.3e} bytes of estimates (history, inboxes and reports of every player), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
     /// The run's estimates would not fit in memory.
     TooLarge {
@@ -719,31 +733,42 @@ impl RunSpec {
         }
     }
 
-    /// What the process of player `i` keeps: the same spec, with the game
-    /// restricted to player `i`'s cost where the game can drop the others.
-    pub fn for_player(&self, i: PlayerId) -> RunSpec {
-        let mut spec = self.clone();
-        if let Some(g) = self.game.restricted_to(i) {
-            spec.game = g;
+    /// Player `id` of the run, refused ([`ConfigError::Id`]) when the run
+    /// has no such player: every driver's check of `--id`.
+    pub fn player_id(&self, id: u32) -> Result<PlayerId, ConfigError> {
+        match (id as usize) < self.settings.players {
+            true => Ok(PlayerId(id)),
+            false => Err(ConfigError::Id {
+                players: self.settings.players,
+                got: id,
+            }),
         }
-        spec
     }
 
     /// What the process of player `i` holds ([`PlayerSpec`]): the public
     /// settings, the fingerprint every process compares, and the player
     /// built from only its own cost (a game file's other costs are dropped
-    /// first). `None` when `i` is no player of the run.
-    pub fn player_spec(&self, i: PlayerId) -> Option<PlayerSpec> {
-        self.specs(&[i], true)?.pop()
+    /// first). Refused ([`ConfigError::Id`]) when `i` is no player of the
+    /// run.
+    pub fn player_spec(&self, i: PlayerId) -> Result<PlayerSpec, ConfigError> {
+        let refused = ConfigError::Id {
+            players: self.settings.players,
+            got: i.0,
+        };
+        self.specs(&[i], true)
+            .and_then(|mut s| s.pop())
+            .ok_or(refused)
     }
 
     /// What a host of players `ids` holds ([`PlayerSpec`] each): as
     /// [`RunSpec::player_spec`], but the seats share the settings and the
     /// game instead of a restriction each (at N = 1,000 a restricted game
-    /// file still holds the referee's `(N d)^2` Jacobian). `None` when an
-    /// id is no player of the run.
-    pub fn host_specs(&self, ids: &[PlayerId]) -> Option<Vec<PlayerSpec>> {
-        self.specs(ids, false)
+    /// file still holds the referee's `(N d)^2` Jacobian). Refused
+    /// ([`ConfigError::Ids`]) when an id is no player of the run.
+    pub fn host_specs(&self, ids: &[PlayerId]) -> Result<Vec<PlayerSpec>, ConfigError> {
+        self.specs(ids, false).ok_or(ConfigError::Ids {
+            players: self.settings.players,
+        })
     }
 
     fn specs(&self, ids: &[PlayerId], restrict: bool) -> Option<Vec<PlayerSpec>> {

@@ -305,9 +305,9 @@ impl Source for Fresh {
 
 /// A trial whose run did not finish is an error for a claim.
 fn finished(r: TrialRow) -> Result<TrialRow, ReportError> {
-    match r.status.as_str() {
-        "ok" => Ok(r),
-        why => Err(ReportError::Run(why.to_string())),
+    match r.status.is_ok() {
+        true => Ok(r),
+        false => Err(ReportError::Run(r.status.to_string())),
     }
 }
 
@@ -412,9 +412,11 @@ impl Evidence {
 
 /// A run with every cost frozen at `t = frozen_at`.
 fn static_rows(s: &Settings, frozen_at: f64) -> Result<Vec<Row>, ReportError> {
-    let spec = s
-        .validate()?
-        .wrap_game(|g| Arc::new(Frozen::new(g, frozen_at)))
+    let spec = s.validate()?;
+    let frozen =
+        Frozen::new(spec.game().clone(), frozen_at).map_err(|e| ReportError::Run(e.to_string()))?;
+    let spec = spec
+        .wrap_game(|_| Arc::new(frozen))
         .expect("a frozen game keeps its shape");
     Ok(run_rows(&spec)?)
 }

@@ -229,6 +229,21 @@ struct Target {
     neighbour: PlayerId,
 }
 
+/// The highest adversary rate, hostile inputs per real message.
+pub const MAX_RATE: f64 = 1000.0;
+
+/// Checks an adversary rate (`--adversary`): finite, in [0, [`MAX_RATE`]].
+pub fn check_rate(rate: f64) -> Result<f64, nashtrack_core::ConfigError> {
+    match rate.is_finite() && (0.0..=MAX_RATE).contains(&rate) {
+        true => Ok(rate),
+        false => Err(nashtrack_core::ConfigError::Range {
+            field: "adversary",
+            allowed: "a rate in [0, 1000] hostile inputs per message",
+            got: nashtrack_core::settings::shown(rate),
+        }),
+    }
+}
+
 /// A seeded source of hostile inputs, `rate` per real message on average.
 #[derive(Debug)]
 pub struct AdversaryLink {

@@ -24,6 +24,47 @@ pub struct LinkFaults {
     pub seed: u64,
 }
 
+/// The longest delay, in deadlines, a delayed iterate may take.
+const MAX_DELAY: u32 = 1000;
+
+impl LinkFaults {
+    /// Faults that lose an iterate with probability `drop` and delay one
+    /// by `delay` deadlines with probability `late`, drawn from `seed`;
+    /// `None` for lossless links (both probabilities 0). Refused, naming
+    /// the field, when a probability is outside [0, 1] or the delay
+    /// outside 1..=1000.
+    pub fn new(
+        drop: f64,
+        late: f64,
+        delay: u32,
+        seed: u64,
+    ) -> Result<Option<LinkFaults>, nashtrack_core::ConfigError> {
+        for (field, v) in [("drop", drop), ("late", late)] {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(nashtrack_core::ConfigError::Range {
+                    field,
+                    allowed: "a probability in [0, 1]",
+                    got: nashtrack_core::settings::shown(v),
+                });
+            }
+        }
+        if !(1..=MAX_DELAY).contains(&delay) {
+            return Err(nashtrack_core::ConfigError::Int {
+                field: "delay",
+                lo: 1,
+                hi: MAX_DELAY as u64,
+                got: delay as u64,
+            });
+        }
+        Ok((drop > 0.0 || late > 0.0).then_some(LinkFaults {
+            drop,
+            late,
+            delay,
+            seed,
+        }))
+    }
+}
+
 /// What the faults did.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct LinkStats {

@@ -103,7 +103,8 @@ fn static_case_converges_linearly_within_lemma_3() {
         s.ticks = 4000;
         let spec = s.validate().unwrap();
         let rho_tau = theory::analyse(&spec).unwrap().rho_tau().unwrap();
-        let spec = spec.wrap_game(|g| Arc::new(Frozen::new(g, 3.0))).unwrap();
+        let frozen = Frozen::new(spec.game().clone(), 3.0).unwrap();
+        let spec = spec.wrap_game(|_| Arc::new(frozen)).unwrap();
         let rows = run_rows(&spec).unwrap();
         let mut worst: f64 = 0.0;
         for w in rows.windows(2) {

@@ -30,21 +30,27 @@ pub struct Columns {
 impl Columns {
     /// The header line.
     pub fn header(&self) -> String {
-        let mut h = HEADER.to_string();
+        self.names().join(",")
+    }
+
+    /// The columns' names, in order (the Python package's frames have the
+    /// same).
+    pub fn names(&self) -> Vec<String> {
+        let mut h: Vec<String> = HEADER.split(',').map(str::to_string).collect();
         if self.violation {
-            h.push_str(",violation");
+            h.push("violation".into());
         }
         if let Some(shape) = self.strategies {
             for prefix in ["xstar", "x"] {
                 for i in 0..shape.players {
                     for c in 0..shape.dim {
-                        h.push_str(&format!(",{prefix}_{i}_{c}"));
+                        h.push(format!("{prefix}_{i}_{c}"));
                     }
                 }
             }
         }
         for name in &self.inputs {
-            h.push_str(&format!(",input_{name}"));
+            h.push(format!("input_{name}"));
         }
         h
     }

@@ -6,7 +6,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
 use nashtrack_core::{policy, RunFile, RunSpec, Settings};
 
@@ -497,35 +497,13 @@ pub struct LinkArgs {
 
 impl LinkArgs {
     /// `None` for a lossless run.
+    /// The simulator checks the ranges ([`nashtrack_sim::LinkFaults::new`],
+    /// [`nashtrack_sim::adversary::check_rate`]).
     pub fn faults(&self) -> anyhow::Result<Option<nashtrack_sim::LinkFaults>> {
-        for (field, v) in [("drop", self.drop), ("late", self.late)] {
-            if !(0.0..=1.0).contains(&v) {
-                bail!(
-                    "invalid `{field}`: must be a probability in [0, 1], got {}",
-                    nashtrack_core::settings::shown(v)
-                );
-            }
-        }
-        if !(self.adversary.is_finite() && (0.0..=1000.0).contains(&self.adversary)) {
-            bail!(
-                "invalid `adversary`: must be a rate in [0, 1000] hostile inputs per message, got {}",
-                nashtrack_core::settings::shown(self.adversary)
-            );
-        }
-        if !(1..=1000).contains(&self.delay) {
-            bail!(
-                "invalid `delay`: must be an integer in 1..=1000, got {}",
-                self.delay
-            );
-        }
-        Ok(
-            (self.drop > 0.0 || self.late > 0.0).then_some(nashtrack_sim::LinkFaults {
-                drop: self.drop,
-                late: self.late,
-                delay: self.delay,
-                seed: self.fault_seed,
-            }),
-        )
+        let faults =
+            nashtrack_sim::LinkFaults::new(self.drop, self.late, self.delay, self.fault_seed)?;
+        nashtrack_sim::adversary::check_rate(self.adversary)?;
+        Ok(faults)
     }
 }
 
@@ -581,16 +559,9 @@ impl SimFaultArgs {
     }
 }
 
-/// Positive, finite seconds.
-pub fn seconds(field: &str, v: f64) -> anyhow::Result<std::time::Duration> {
-    if v.is_finite() && v > 0.0 && v < 1e9 {
-        Ok(std::time::Duration::from_secs_f64(v))
-    } else {
-        bail!(
-            "invalid `{field}`: must be a number of seconds in (0, 1e9), got {}",
-            nashtrack_core::settings::shown(v)
-        )
-    }
+/// Positive, finite seconds (the policy's waits' range).
+pub fn seconds(field: &'static str, v: f64) -> anyhow::Result<std::time::Duration> {
+    Ok(nashtrack_core::policy::wait(field, v)?)
 }
 
 /// The settings of a run. Each flag overrides the run file, which

@@ -247,7 +247,7 @@ fn sim(
         }
     }
     println!("{}", spec.game().describe());
-    summary.print();
+    output::print_summary(&summary);
     println!(
         "exchanges per tick  {} ({} prediction rounds + {} correction steps)",
         spec.steps_per_tick(),
@@ -284,7 +284,7 @@ fn sim(
     if let Some(a) = sim.adversary_stats() {
         report.adversary_refused = a.refused.iter().map(|(k, v)| (k.to_string(), *v)).collect();
     }
-    report.write(summary_json)
+    output::write_report(&report, summary_json)
 }
 
 fn jitter(h: f64, seconds: f64) -> anyhow::Result<()> {
@@ -433,15 +433,20 @@ fn trials(
         rows: trials::in_grid_order(&grid, outcome.rows),
         ..outcome
     };
-    let failed = outcome.rows.iter().filter(|r| r.status != "ok").count();
+    let failed = outcome
+        .rows
+        .iter()
+        .filter(|r| !r.status.completed())
+        .count();
     println!(
-        "{what}: {} run now, {} already in {}, {} left (interrupted); {} of {} rows did not finish",
+        "{what}: {} run now, {} already in {}, {} left (interrupted); {} of {} rows did not finish{}",
         outcome.ran,
         outcome.skipped,
         out.display(),
         outcome.left,
         failed,
-        outcome.rows.len()
+        outcome.rows.len(),
+        blown_up(&outcome.rows)
     );
     if let Some(md) = summary {
         for f in trials::write_summary(&outcome.rows, md, best_over)? {
@@ -543,14 +548,15 @@ fn trials_merge(
     trials::check_outputs(&named, pieces)?;
     let merged = trials::merge(pieces, grid.as_ref().map(|(f, g)| (f.as_str(), g)))?;
     trials::write_merged(out, &merged.rows)?;
-    let failed = merged.rows.iter().filter(|r| r.status != "ok").count();
+    let failed = merged.rows.iter().filter(|r| !r.status.completed()).count();
     println!(
-        "merged {} pieces ({} shards of grid {}): {} trials into {}; {failed} did not finish",
+        "merged {} pieces ({} shards of grid {}): {} trials into {}; {failed} did not finish{}",
         pieces.len(),
         merged.shards,
         merged.grid_fingerprint,
         merged.rows.len(),
-        out.display()
+        out.display(),
+        blown_up(&merged.rows)
     );
     if let Some(md) = summary {
         for f in trials::write_summary(&merged.rows, md, best_over)? {
@@ -591,6 +597,19 @@ fn read_trace(p: &std::path::Path) -> anyhow::Result<Vec<Row>> {
         .map_err(|e| anyhow::anyhow!("trace {}: {e}", p.display()))?;
     nashtrack_sim::trace::read(text.as_bytes())
         .with_context(|| format!("invalid trace {}", p.display()))
+}
+
+/// `, N blew up` for rows that ran to the end but blew up (nothing when
+/// none did): they are no `ok` trial either.
+fn blown_up(rows: &[nashtrack_report::trials::TrialRow]) -> String {
+    match rows
+        .iter()
+        .filter(|r| r.status.completed() && !r.status.is_ok())
+        .count()
+    {
+        0 => String::new(),
+        n => format!(", {n} blew up"),
+    }
 }
 
 #[cfg(test)]

@@ -9,7 +9,7 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use nashtrack_core::{PlayerId, PlayerSpec, Row, RunFile, RunSpec};
 use nashtrack_net::coordinator::{run_coordinator, CoordinatorOptions};
-use nashtrack_net::player::{run_host, PlayerOptions};
+use nashtrack_net::player::PlayerOptions;
 use tokio::process::{Child, Command};
 
 use nashtrack_net::security::{player_user, Secrets, COORDINATOR_USER};
@@ -21,16 +21,10 @@ use nashtrack_net::process::{runtime, shutdown_signal};
 
 pub fn player(id: u32, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
     let spec = run.spec()?;
-    if id as usize >= spec.settings().players {
-        bail!(
-            "invalid `id`: must be in 0..{}, got {id}",
-            spec.settings().players
-        );
-    }
     // A player process keeps only its own cost (a game file's others are
     // dropped once the whole file has been validated).
-    let seat = spec.player_spec(PlayerId(id)).into_iter().collect();
-    players(&spec, seat, net)
+    let seat = spec.player_spec(spec.player_id(id)?)?;
+    players(&spec, vec![seat], net)
 }
 
 /// `nashtrack host --ids ...`: several players over one session.
@@ -40,40 +34,37 @@ pub fn host(ids: &str, run: &RunArgs, net: &NetArgs) -> anyhow::Result<()> {
         .into_iter()
         .map(PlayerId)
         .collect();
-    let Some(seats) = spec.host_specs(&ids) else {
-        bail!(
-            "invalid `ids`: every id must be in 0..{}",
-            spec.settings().players
-        );
-    };
+    let seats = spec.host_specs(&ids)?;
     players(&spec, seats, net)
 }
 
-/// Runs `seats` (players of `spec`) in this process over one session.
+/// Puts Zenoh's thread layout `layout` in the environment unless the user
+/// set one: Zenoh reads `ZENOH_RUNTIME` when its first runtime starts.
+/// Only this binary does so, before it starts any thread (the libraries
+/// never change the environment: [`nashtrack_net::process::runtime`]).
+fn use_zenoh_layout(layout: &str) {
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        std::env::set_var("ZENOH_RUNTIME", layout);
+    }
+}
+
+/// Runs `seats` (players of `spec`) in this process over one session, as
+/// every player process does ([`nashtrack_net::process::host`]).
 fn players(spec: &RunSpec, seats: Vec<PlayerSpec>, net: &NetArgs) -> anyhow::Result<()> {
     let ids: Vec<PlayerId> = seats.iter().map(PlayerSpec::id).collect();
     let opts = PlayerOptions { run: net.run_id };
     // A host of one is a player process, on its threading.
-    let layout = match ids.len() {
-        1 => nashtrack_net::ZENOH_RUNTIME,
-        _ => nashtrack_net::ZENOH_RUNTIME_HOST,
-    };
-    runtime(Some(layout))?.block_on(async {
-        let session = nashtrack_net::open(
-            &net.zenoh(spec.settings().players, spec.settings().policy.startup()),
-        )
-        .await?;
-        let result = run_host(&session, seats, &opts, shutdown_signal()).await;
-        let _ = session.close().await;
-        for (id, o) in ids.iter().zip(&result?) {
-            tracing::info!(
-                "{id} done after tick {:?}; dropped {}",
-                o.last_tick,
-                o.drops
-            );
-        }
-        Ok(())
-    })
+    use_zenoh_layout(nashtrack_net::process::zenoh_layout(ids.len()));
+    let zenoh = net.zenoh(spec.settings().players, spec.settings().policy.startup());
+    let outcomes = nashtrack_net::process::host(seats, &zenoh, &opts, shutdown_signal)?;
+    for (id, o) in ids.iter().zip(&outcomes) {
+        tracing::info!(
+            "{id} done after tick {:?}; dropped {}",
+            o.last_tick,
+            o.drops
+        );
+    }
+    Ok(())
 }
 
 pub struct CoordinatorArgs<'a> {
@@ -83,6 +74,7 @@ pub struct CoordinatorArgs<'a> {
 }
 
 pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
+    use_zenoh_layout(nashtrack_net::ZENOH_RUNTIME);
     let spec = a.run.spec()?;
     let opts = CoordinatorOptions {
         run: a.net.run_id,
@@ -100,7 +92,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         a.ticks.trace_strategies,
         "launch",
     )?;
-    let outcome = runtime(Some(nashtrack_net::ZENOH_RUNTIME))?.block_on(async {
+    let outcome = runtime()?.block_on(async {
         let session = nashtrack_net::open(
             &a.net
                 .zenoh(spec.settings().players, spec.settings().policy.startup()),
@@ -114,7 +106,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     })?;
     let summary = sink.finish()?;
     println!("{}", spec.game().describe());
-    summary.print();
+    crate::output::print_summary(&summary);
     let secs = outcome.elapsed.as_secs_f64();
     println!(
         "wall time            {secs:.3} s after a start-up of {:.3} s",
@@ -169,7 +161,7 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     crate::output::print_trace(a.ticks.out.as_deref());
     let by_reason =
         |d: &nashtrack_net::counters::Drops| d.iter().map(|(k, v)| (k.to_string(), v)).collect();
-    RunReport {
+    let report = RunReport {
         wall_seconds: secs,
         startup_seconds: outcome.startup.as_secs_f64(),
         dropped_coordinator: by_reason(&outcome.drops),
@@ -180,8 +172,8 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
         repeated_ticks: outcome.repeated_ticks,
         failure: outcome.failure.as_ref().map(|e| e.to_string()),
         ..RunReport::new("launch", &summary)
-    }
-    .write(a.ticks.summary_json.as_deref())?;
+    };
+    crate::output::write_report(&report, a.ticks.summary_json.as_deref())?;
     match outcome.failure {
         Some(f) => bail!("run failed after {} ticks: {f}", outcome.rows),
         None => Ok(()),
@@ -213,7 +205,8 @@ pub fn router(a: RouterArgs<'_>) -> anyhow::Result<()> {
         tls: a.tls,
         ..Default::default()
     };
-    runtime(Some(nashtrack_net::ZENOH_RUNTIME_ROUTER))?.block_on(async {
+    use_zenoh_layout(nashtrack_net::ZENOH_RUNTIME_ROUTER);
+    runtime()?.block_on(async {
         let session = nashtrack_net::open(&opts).await?;
         println!("router {} listening on {:?}", session.zid(), opts.listen);
         shutdown_signal().await;
@@ -281,15 +274,9 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             anyhow::anyhow!("invalid `watch`: must be an address like 127.0.0.1:8080, got {w:?}")
         })?;
     }
-    let linger = match (a.watch, a.watch_linger) {
-        (None, _) => Duration::ZERO,
-        (Some(_), s) if s.is_finite() && (0.0..1e9).contains(&s) => Duration::from_secs_f64(s),
-        (Some(_), s) => {
-            bail!(
-                "invalid `watch-linger`: must be a number of seconds in [0, 1e9), got {}",
-                nashtrack_core::settings::shown(s)
-            )
-        }
+    let linger = match a.watch {
+        None => Duration::ZERO,
+        Some(_) => nashtrack_core::policy::linger("watch-linger", a.watch_linger)?,
     };
     let n = spec.settings().players;
     let groups = match a.hosts {
@@ -381,7 +368,7 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         },
         crate::args::show_run_id(run_id)
     );
-    runtime(None)?.block_on(async {
+    runtime()?.block_on(async {
         let mut children = plan.spawn(&spec, a.ticks)?;
         children.wait().await
     })

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use indicatif::ProgressBar;
-use nashtrack_core::observe::TailError;
+pub use nashtrack_core::outcome::{AbsenceReport, RunReport, Summary};
 use nashtrack_core::Row;
 use nashtrack_sim::trace::{Columns, TraceWriter};
 
@@ -123,130 +123,20 @@ fn is_null_device(_: &Path) -> bool {
     false
 }
 
-/// Summary statistics of a trace, printed at the end of every run.
-#[derive(Debug, Default)]
-pub struct Summary {
-    pub rows: u64,
-    pub first: Option<Row>,
-    pub last: Option<Row>,
-    /// The tracking error over the last half of the run.
-    pub tail: TailError,
-}
-
-impl Summary {
-    pub fn new(ticks: u64) -> Self {
-        Summary {
-            tail: TailError::new(ticks),
-            ..Default::default()
-        }
-    }
-
-    pub fn add(&mut self, r: &Row) {
-        self.rows += 1;
-        if self.first.is_none() {
-            self.first = Some(r.clone());
-        }
-        self.last = Some(r.clone());
-        self.tail.add(r.k, r.tracking_error);
-    }
-
-    /// Whether the run's error blew up: the estimates stayed finite (a
-    /// non-finite one ends the run as a divergence) but the final tracking
-    /// error is a thousand times the initial one or more (with an initial
-    /// error of less than 1 counted as 1), or overflowed. Runs that track
-    /// end far below their initial error.
-    pub fn blew_up(&self) -> Option<String> {
-        let (first, last) = (self.first.as_ref()?, self.last.as_ref()?);
-        let (a, b) = (first.tracking_error, last.tracking_error);
-        (a.is_finite() && (b.is_nan() || b > 1e3 * a.max(1.0))).then(|| {
-            format!(
-                "the tracking error grew from {a:.3e} to {b:.3e}: the estimates diverge; the step sizes are probably too large (`nashtrack theory` gives Lemma 3's ranges)"
-            )
-        })
-    }
-
-    pub fn print(&self) {
-        if let Some(l) = &self.last {
-            // The last row is the last tick's, whatever `--report-every`.
-            println!("ticks run            {}", l.k);
-            if self.rows != l.k + 1 {
-                println!("rows written         {} (--report-every)", self.rows);
-            }
-            if let Some(f) = &self.first {
-                println!(
-                    "initial tracking err {:.6e}, consensus err {:.6e}",
-                    f.tracking_error, f.consensus_error
-                );
-            }
-            println!(
-                "final tracking error {:.6e} (t = {})",
-                l.tracking_error, l.t
-            );
-            println!("final consensus err. {:.6e}", l.consensus_error);
-            match self.tail.mean_max() {
-                None => println!(
-                    "tracking error over k >= {}: n/a (the run ended at k = {})",
-                    self.tail.from(),
-                    l.k
-                ),
-                Some((mean, max)) => println!(
-                    "tracking error over k >= {}: mean {mean:.6e}, max {max:.6e}",
-                    self.tail.from()
-                ),
-            }
-        }
-        if let Some(why) = self.blew_up() {
-            println!("warning              {why}");
-        }
+/// Prints the summary's lines ([`Summary::lines`]: the same for every
+/// driver, the blow-up warning included).
+pub fn print_summary(s: &Summary) {
+    for line in s.lines() {
+        println!("{line}");
     }
 }
 
-/// The machine-readable outcome of a run (`--summary-json`).
-#[derive(Debug, Default, serde::Serialize)]
-pub struct RunReport {
-    /// `sim` or `launch`.
-    pub driver: &'static str,
-    /// Rows written, tick 0 included.
-    pub rows: u64,
-    pub initial_tracking_error: Option<f64>,
-    pub final_tracking_error: Option<f64>,
-    pub final_consensus_error: Option<f64>,
-    /// Mean and maximum tracking error over `k >= ticks / 2`.
-    pub tail_mean_tracking_error: Option<f64>,
-    pub tail_max_tracking_error: Option<f64>,
-    pub wall_seconds: f64,
-    pub startup_seconds: f64,
-    /// Messages the coordinator dropped, by reason.
-    pub dropped_coordinator: std::collections::BTreeMap<String, u64>,
-    /// Messages each player dropped, by reason, in id order.
-    pub dropped_players: Vec<std::collections::BTreeMap<String, u64>>,
-    pub degraded_ticks: Vec<u64>,
-    pub absences: Vec<AbsenceReport>,
-    pub missed_deadlines: Vec<u64>,
-    /// Times a tick was sent again because its reports were overdue
-    /// (docs/protocol.md, "Repeats"; `launch` only).
-    pub repeated_ticks: u64,
-    /// Hostile inputs refused by reason (`sim --adversary`).
-    pub adversary_refused: std::collections::BTreeMap<String, u64>,
-    /// Why the run ended early, if it did.
-    pub failure: Option<String>,
-}
-
-#[derive(Debug, serde::Serialize)]
-pub struct AbsenceReport {
-    pub player: u32,
-    pub lost_at: u64,
-    pub rejoined_at: Option<u64>,
-}
-
-impl From<&nashtrack_core::Absence> for AbsenceReport {
-    fn from(a: &nashtrack_core::Absence) -> Self {
-        AbsenceReport {
-            player: a.player.0,
-            lost_at: a.lost_at,
-            rejoined_at: a.rejoined_at,
-        }
-    }
+/// Writes `report` to `path`, if one was asked for.
+pub fn write_report(report: &RunReport, path: Option<&Path>) -> anyhow::Result<()> {
+    let Some(path) = path else { return Ok(()) };
+    let text = serde_json::to_string_pretty(report).context("cannot encode the summary")?;
+    std::fs::write(path, text + "\n")
+        .with_context(|| format!("cannot write summary {}", path.display()))
 }
 
 /// The degraded ticks and who was lost when, as every driver prints them
@@ -306,71 +196,10 @@ pub fn tick_ranges(ticks: &[u64]) -> String {
     )
 }
 
-impl RunReport {
-    pub fn new(driver: &'static str, s: &Summary) -> Self {
-        RunReport {
-            driver,
-            rows: s.rows,
-            initial_tracking_error: s.first.as_ref().map(|r| r.tracking_error),
-            final_tracking_error: s.last.as_ref().map(|r| r.tracking_error),
-            final_consensus_error: s.last.as_ref().map(|r| r.consensus_error),
-            tail_mean_tracking_error: s.tail.mean_max().map(|(mean, _)| mean),
-            tail_max_tracking_error: s.tail.mean_max().map(|(_, max)| max),
-            ..Default::default()
-        }
-    }
-
-    /// Writes the report to `path`, if one was asked for.
-    pub fn write(&self, path: Option<&Path>) -> anyhow::Result<()> {
-        let Some(path) = path else { return Ok(()) };
-        let text = serde_json::to_string_pretty(self).context("cannot encode the summary")?;
-        std::fs::write(path, text + "\n")
-            .with_context(|| format!("cannot write summary {}", path.display()))
-    }
-}
-
 #[cfg(all(test, unix))]
 mod tests {
-    use super::{is_null_device, Summary};
-    use nashtrack_core::Row;
+    use super::is_null_device;
     use std::path::Path;
-
-    fn row(k: u64, e: f64) -> Row {
-        Row {
-            k,
-            t: k as f64,
-            tracking_error: e,
-            consensus_error: 0.0,
-            violation: None,
-            strategies: None,
-            inputs: None,
-            written: true,
-        }
-    }
-
-    /// A run whose error grows a thousand-fold, or overflows, is called
-    /// out; one that tracks, or starts at the equilibrium and stays near
-    /// it, is not.
-    #[test]
-    fn a_run_whose_error_blows_up_is_warned_about() {
-        let summary = |errors: &[f64]| {
-            let mut s = Summary::new(errors.len() as u64);
-            for (k, e) in errors.iter().enumerate() {
-                s.add(&row(k as u64, *e));
-            }
-            s.blew_up()
-        };
-        assert_eq!(summary(&[63.7, 1.0, 0.01]), None);
-        assert_eq!(summary(&[0.0, 0.5, 900.0]), None);
-        assert_eq!(summary(&[63.7, 1e3, 63.7e3]), None);
-        let said = summary(&[63.7, 1e30, 1.3e72]).unwrap();
-        assert!(
-            said.starts_with("the tracking error grew from 6.370e1 to 1.300e72"),
-            "{said}"
-        );
-        assert!(summary(&[63.7, f64::INFINITY]).is_some());
-        assert!(summary(&[0.0, 1001.0]).is_some());
-    }
 
     #[test]
     fn only_the_null_device_is_taken_for_it() {

@@ -44,7 +44,7 @@ pub fn watch(
         Some(p) => format!("trace {}", p.display()),
         None => format!("run {}", crate::args::show_run_id(net.run_id)),
     };
-    runtime(None)?.block_on(async {
+    runtime()?.block_on(async {
         let listener = tokio::net::TcpListener::bind(http)
             .await
             .with_context(|| format!("cannot serve the page on {http}"))?;

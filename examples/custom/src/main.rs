@@ -183,6 +183,11 @@ fn arg<T: std::str::FromStr>(args: &[String], name: &str) -> anyhow::Result<T> {
 const RUN: u64 = 0xc057;
 
 fn main() -> anyhow::Result<()> {
+    // Zenoh's thread layout of a nashtrack process, set before any thread
+    // starts (the library never changes the environment).
+    if std::env::var_os("ZENOH_RUNTIME").is_none() {
+        std::env::set_var("ZENOH_RUNTIME", nashtrack_net::ZENOH_RUNTIME);
+    }
     let args: Vec<String> = std::env::args().skip(1).collect();
     let spec = spec()?;
     match args.first().map(String::as_str) {

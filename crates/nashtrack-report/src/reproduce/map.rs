@@ -75,9 +75,9 @@ pub(super) fn compute(
         let Some(row) = outcome.rows.iter().find(|r| r.settings == key) else {
             continue;
         };
-        let tail = match row.status.as_str() {
-            "ok" => row.tail_mean,
-            _ => f64::NAN,
+        let tail = match row.status.is_ok() {
+            true => row.tail_mean,
+            false => f64::NAN,
         };
         match cells
             .iter()

@@ -369,7 +369,7 @@ mod tests {
             final_tracking: 3.0,
             final_consensus: f64::NAN,
             wall_s: 0.25,
-            status: "ok".into(),
+            status: TrialStatus::Ok,
         }
     }
 

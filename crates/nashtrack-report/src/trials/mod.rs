@@ -16,6 +16,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::Instant;
 
+use nashtrack_core::outcome::{Summary, TrialStatus};
 use nashtrack_core::{Coordinator, Row, RunFile, Settings};
 use nashtrack_sim::Simulation;
 

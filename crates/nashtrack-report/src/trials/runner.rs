@@ -24,8 +24,9 @@ pub struct TrialRow {
     pub final_consensus: f64,
     /// Seconds the run took.
     pub wall_s: f64,
-    /// `ok`, or why the run ended early (e.g. a divergence).
-    pub status: String,
+    /// `ok`, `blew up: ...`, or why the run ended early (e.g. a
+    /// divergence).
+    pub status: TrialStatus,
 }
 
 /// The settings columns of `s`, as text.
@@ -34,42 +35,34 @@ pub fn setting_cells(s: &Settings) -> Vec<String> {
 }
 
 /// Runs one trial in the simulator. A run that fails (diverges) gives a
-/// row with its status and non-finite errors, not an error.
+/// row with its status and non-finite errors, not an error; one that ran
+/// to the end but blew up keeps its errors and says so in its status
+/// ([`TrialStatus::BlewUp`]). The errors are the run summary's, as
+/// `nashtrack sim` prints them ([`Summary`]).
 pub fn run_trial(s: &Settings) -> TrialRow {
     let started = Instant::now();
-    let half = s.ticks / 2;
-    let (mut n, mut sum, mut max) = (0u64, 0.0, 0.0f64);
-    let mut first: Option<Row> = None;
-    let mut last: Option<Row> = None;
-    let status = match s.validate().map_err(|e| e.to_string()).and_then(|spec| {
+    let mut summary = Summary::new(s.ticks);
+    let outcome = s.validate().map_err(|e| e.to_string()).and_then(|spec| {
         let mut sim = Simulation::new(&spec).map_err(|e| e.to_string())?;
-        sim.run(&mut |r: &Row, _: &Coordinator| {
-            if r.k >= half {
-                n += 1;
-                sum += r.tracking_error;
-                max = max.max(r.tracking_error);
-            }
-            if first.is_none() {
-                first = Some(r.clone());
-            }
-            last = Some(r.clone());
-        })
-        .map_err(|e| e.to_string())
-    }) {
-        Ok(()) => "ok".to_string(),
-        Err(e) => e,
+        sim.run(&mut |r: &Row, _: &Coordinator| summary.add(r))
+            .map_err(|e| e.to_string())
+    });
+    let status = TrialStatus::of(outcome, &summary);
+    let pick = |v: Option<f64>| match status.completed() {
+        true => v.unwrap_or(f64::NAN),
+        false => f64::NAN,
     };
-    let ok = status == "ok";
-    let pick = |v: f64| if ok { v } else { f64::NAN };
+    let (first, last) = (summary.first.as_ref(), summary.last.as_ref());
+    let tail = summary.tail.mean_max();
     TrialRow {
         settings: setting_cells(s),
         exchanges_per_tick: s.steps_per_tick(),
-        initial_tracking: first.as_ref().map_or(f64::NAN, |r| r.tracking_error),
-        initial_consensus: first.as_ref().map_or(f64::NAN, |r| r.consensus_error),
-        tail_mean: pick(if n > 0 { sum / n as f64 } else { f64::NAN }),
-        tail_max: pick(if n > 0 { max } else { f64::NAN }),
-        final_tracking: pick(last.as_ref().map_or(f64::NAN, |r| r.tracking_error)),
-        final_consensus: pick(last.as_ref().map_or(f64::NAN, |r| r.consensus_error)),
+        initial_tracking: first.map_or(f64::NAN, |r| r.tracking_error),
+        initial_consensus: first.map_or(f64::NAN, |r| r.consensus_error),
+        tail_mean: pick(tail.map(|(mean, _)| mean)),
+        tail_max: pick(tail.map(|(_, max)| max)),
+        final_tracking: pick(last.map(|r| r.tracking_error)),
+        final_consensus: pick(last.map(|r| r.consensus_error)),
         wall_s: started.elapsed().as_secs_f64(),
         status,
     }
@@ -90,7 +83,7 @@ impl TrialRow {
             r.push(format!("{v:e}"));
         }
         r.push(format!("{:.3}", self.wall_s));
-        r.push(self.status.clone());
+        r.push(self.status.text().to_string());
         r
     }
 
@@ -120,7 +113,7 @@ impl TrialRow {
             final_tracking: f(n + 5)?,
             final_consensus: f(n + 6)?,
             wall_s: f(n + 7)?,
-            status: rec[n + 8].to_string(),
+            status: TrialStatus::parse(&rec[n + 8]),
         })
     }
 }
@@ -383,6 +376,32 @@ mod tests {
             proptest::prop_assert!(got.iter().all(Option::is_none));
             proptest::prop_assert_eq!(ran.load(Ordering::Relaxed), 0);
         }
+    }
+
+    /// A trial whose error grows a thousand-fold ran to the end but is
+    /// no `ok` trial: its status says it blew up and keeps its errors,
+    /// and it reads back from its CSV cell as such.
+    #[test]
+    fn a_blown_up_trial_is_not_ok() {
+        let mut s = Settings::paper();
+        s.alpha = 1.0;
+        s.ticks = 40;
+        let row = run_trial(&s);
+        assert!(
+            !row.status.is_ok() && row.status.completed(),
+            "{:?}",
+            row.status
+        );
+        assert!(row
+            .status
+            .text()
+            .starts_with("blew up: the tracking error grew from"));
+        assert!(row.final_tracking > 1e3 * row.initial_tracking, "{row:?}");
+        let cells = row.to_record();
+        let back = TrialStatus::parse(&cells[cells.len() - 1]);
+        assert_eq!(back, row.status);
+        s.alpha = 0.1;
+        assert_eq!(run_trial(&s).status, TrialStatus::Ok);
     }
 
     #[test]

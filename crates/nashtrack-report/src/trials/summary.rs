@@ -96,7 +96,7 @@ pub fn summarise(rows: &[TrialRow]) -> Vec<Group> {
         .into_iter()
         .map(|key| {
             let rs = &by[&key];
-            let ok: Vec<&&TrialRow> = rs.iter().filter(|r| r.status == "ok").collect();
+            let ok: Vec<&&TrialRow> = rs.iter().filter(|r| r.status.is_ok()).collect();
             let tails: Vec<f64> = ok.iter().map(|r| r.tail_mean).collect();
             let cons: Vec<f64> = ok.iter().map(|r| r.final_consensus).collect();
             Group {

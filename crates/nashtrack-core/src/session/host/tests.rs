@@ -313,7 +313,13 @@ fn bad_seats_are_refused() {
         HostSession::new(Vec::new(), Duration::ZERO),
         Err(SeatsError::NotDistinct(_))
     ));
-    assert!(spec.player_spec(PlayerId(5)).is_none());
+    assert_eq!(
+        spec.player_spec(PlayerId(5)).unwrap_err().to_string(),
+        format!(
+            "invalid `id`: must be in 0..{}, got 5",
+            spec.settings().players
+        )
+    );
     let mut other = Settings::paper();
     other.ticks = 4;
     let other = other.validate().unwrap();
