@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import os
 import sys
+import warnings
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
@@ -122,7 +123,14 @@ class Run:
     - ``strategies``, ``equilibrium``: with ``sim(trace_strategies=True)``,
       each player's own strategy and ``x*(t_k)`` per tick, shape ``(rows,
       N, d)`` (the trace's ``x_<i>_<c>`` and ``xstar_<i>_<c>`` columns);
-      ``None`` otherwise.
+      ``None`` otherwise;
+    - ``inputs``: a game with inputs' values per tick, shape ``(rows,
+      len(input_names))`` (the trace's ``input_<name>`` columns); ``None``
+      otherwise;
+    - ``columns``: the trace CSV's column names, in order, as the binary
+      writes them (``to_pandas()`` has the same);
+    - ``blew_up``: the binary's blow-up warning when the tracking error grew
+      a thousand-fold (also raised as a ``RuntimeWarning``), else ``None``.
     """
 
     def __init__(self, k, t, tracking_error, consensus_error, summary, description, settings):
@@ -136,6 +144,10 @@ class Run:
         self.violation: Optional[np.ndarray] = None
         self.strategies: Optional[np.ndarray] = None
         self.equilibrium: Optional[np.ndarray] = None
+        self.inputs: Optional[np.ndarray] = None
+        self.input_names: List[str] = []
+        self.columns: List[str] = ["k", "t", "tracking_error", "consensus_error"]
+        self.blew_up: Optional[str] = None
 
     def __len__(self) -> int:
         return len(self.k)
@@ -147,25 +159,28 @@ class Run:
         )
 
     def to_pandas(self):
-        """The trace as a ``pandas.DataFrame`` with the trace CSV's columns:
-        ``k, t, tracking_error, consensus_error``, then ``violation`` for a
-        constrained game and the ``xstar_<i>_<c>``, ``x_<i>_<c>`` columns
-        of a run with ``trace_strategies``. Needs pandas."""
+        """The trace as a ``pandas.DataFrame`` with the trace CSV's columns
+        (``Run.columns``, named as the binary names them): ``k, t,
+        tracking_error, consensus_error``, then ``violation`` for a
+        constrained game, the ``xstar_<i>_<c>``, ``x_<i>_<c>`` columns of a
+        run with ``trace_strategies`` and the ``input_<name>`` columns of a
+        game with inputs. Needs pandas."""
         pd = _pandas("Run.to_pandas()")
-        columns = {
-            "k": self.k,
-            "t": self.t,
-            "tracking_error": self.tracking_error,
-            "consensus_error": self.consensus_error,
-        }
+        values = [self.k, self.t, self.tracking_error, self.consensus_error]
         if self.violation is not None:
-            columns["violation"] = self.violation
-        for prefix, a in (("xstar", self.equilibrium), ("x", self.strategies)):
+            values.append(self.violation)
+        for a in (self.equilibrium, self.strategies):
             if a is not None:
-                for i in range(a.shape[1]):
-                    for c in range(a.shape[2]):
-                        columns["{}_{}_{}".format(prefix, i, c)] = a[:, i, c]
-        return pd.DataFrame(columns)
+                values.extend(a[:, i, c] for i in range(a.shape[1]) for c in range(a.shape[2]))
+        if self.inputs is not None:
+            values.extend(self.inputs[:, j] for j in range(self.inputs.shape[1]))
+        if len(values) != len(self.columns):
+            raise RuntimeError(
+                "the run has {} columns of values for the trace's {} columns".format(
+                    len(values), len(self.columns)
+                )
+            )
+        return pd.DataFrame(dict(zip(self.columns, values)), columns=self.columns)
 
 
 def _pandas(what: str):
@@ -232,6 +247,15 @@ def sim(
         shape = (len(run.k), r["players"], r["dim"])
         run.equilibrium = np.frombuffer(r["equilibrium"], dtype=np.float64).reshape(shape)
         run.strategies = np.frombuffer(r["strategies"], dtype=np.float64).reshape(shape)
+    run.columns = list(r["columns"])
+    run.input_names = list(r["input_names"])
+    if run.input_names:
+        shape = (len(run.k), len(run.input_names))
+        run.inputs = np.frombuffer(r["inputs"], dtype=np.float64).reshape(shape)
+    run.blew_up = r["blew_up"]
+    if run.blew_up is not None:
+        # As the binary's summary warns: the run completed, but did not track.
+        warnings.warn(run.blew_up, RuntimeWarning, stacklevel=2)
     return run
 
 
@@ -379,7 +403,7 @@ def run_player(
     connect: Union[str, Sequence[str], None] = None,
     listen: Union[str, Sequence[str], None] = None,
     run_id: int = 0,
-    startup_timeout: float = 60.0,
+    startup_timeout: Optional[float] = None,
     step_deadline: Optional[float] = None,
     zenoh_config: Optional[str] = None,
     **settings: Any,
@@ -410,7 +434,8 @@ def run_player(
     ``--step-deadline``) are the run policy's where ``config`` does not
     give them, part of the settings like ``on_player_loss`` (a run-file
     key): give the other processes the same, or they refuse this player
-    naming the field.
+    naming the field. Not given (``None``), they are the core's defaults,
+    as in every Rust process (a start-up timeout of 60 s).
 
     Returns ``{"last_tick": K, "drops": "..."}`` when the run ends. If
     ``gradient`` raises, the player leaves the run (its NaN estimate ends
@@ -419,6 +444,10 @@ def run_player(
     traceback. Ctrl-C stops it with ``KeyboardInterrupt``.
     """
     c, fields, text = _split(config, settings)
+    # Zenoh's thread layout of a player process, as the binary's, unless the
+    # user set one: Zenoh reads it from the environment when its first
+    # runtime starts (the Rust libraries never change the environment).
+    os.environ.setdefault("ZENOH_RUNTIME", _native.ZENOH_RUNTIME)
     if isinstance(connect, str):
         connect = [connect]
     if isinstance(listen, str):

@@ -24,12 +24,13 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use nashtrack_core::game::{Game, MonotonicityConstants, PlayerCost};
-use nashtrack_core::ids::Shape;
-use nashtrack_core::observe::TailError;
-use nashtrack_core::{PlayerId, Row, RunFile, RunSpec};
+use nashtrack_core::game::{Game, PlayerCost};
+use nashtrack_core::outcome::{RunReport, Summary};
+use nashtrack_core::{Row, RunFile, RunSpec};
 use nashtrack_sim::Simulation;
 use pyo3::create_exception;
+
+mod topy;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
@@ -141,61 +142,6 @@ fn spec_of(
     settings.validate().map_err(value_error)
 }
 
-/// What `nashtrack sim` prints and writes as JSON about its rows.
-#[derive(Default)]
-struct Summary {
-    rows: u64,
-    first: Option<Row>,
-    last: Option<Row>,
-    tail: TailError,
-}
-
-impl Summary {
-    /// As the binary's `output::Summary::add`: the same [`TailError`], so
-    /// the mean has the same bits.
-    fn add(&mut self, r: &Row) {
-        self.rows += 1;
-        if self.first.is_none() {
-            self.first = Some(r.clone());
-        }
-        self.last = Some(r.clone());
-        self.tail.add(r.k, r.tracking_error);
-    }
-
-    /// The `--summary-json` of a lossless `nashtrack sim`, field for field.
-    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let d = PyDict::new(py);
-        let tail = self.tail.mean_max();
-        d.set_item("driver", "sim")?;
-        d.set_item("rows", self.rows)?;
-        d.set_item(
-            "initial_tracking_error",
-            self.first.as_ref().map(|r| r.tracking_error),
-        )?;
-        d.set_item(
-            "final_tracking_error",
-            self.last.as_ref().map(|r| r.tracking_error),
-        )?;
-        d.set_item(
-            "final_consensus_error",
-            self.last.as_ref().map(|r| r.consensus_error),
-        )?;
-        d.set_item("tail_mean_tracking_error", tail.map(|(mean, _)| mean))?;
-        d.set_item("tail_max_tracking_error", tail.map(|(_, max)| max))?;
-        d.set_item("wall_seconds", 0.0)?;
-        d.set_item("startup_seconds", 0.0)?;
-        d.set_item("dropped_coordinator", PyDict::new(py))?;
-        d.set_item("dropped_players", PyList::empty(py))?;
-        d.set_item("degraded_ticks", PyList::empty(py))?;
-        d.set_item("absences", PyList::empty(py))?;
-        d.set_item("missed_deadlines", PyList::empty(py))?;
-        d.set_item("repeated_ticks", 0)?;
-        d.set_item("adversary_refused", PyDict::new(py))?;
-        d.set_item("failure", py.None())?;
-        Ok(d)
-    }
-}
-
 fn f64_bytes(v: impl Iterator<Item = f64>) -> Vec<u8> {
     v.flat_map(f64::to_ne_bytes).collect()
 }
@@ -223,10 +169,7 @@ fn sim<'py>(
             .map_err(run_error)?
             .with_strategies(trace_strategies);
         let mut rows = Vec::with_capacity(ticks.saturating_add(1).min(1 << 20) as usize);
-        let mut summary = Summary {
-            tail: TailError::new(ticks),
-            ..Summary::default()
-        };
+        let mut summary = Summary::new(ticks);
         let mut checked = Instant::now();
         loop {
             match sim.step() {
@@ -260,7 +203,28 @@ fn sim<'py>(
         true => d.set_item("violation", column(|r| r.violation.unwrap_or(f64::NAN)))?,
         false => d.set_item("violation", py.None())?,
     }
-    d.set_item("summary", summary.to_dict(py)?)?;
+    // The `--summary-json` of a lossless `nashtrack sim`, from the one type.
+    d.set_item(
+        "summary",
+        topy::to_py(py, &RunReport::new("sim", &summary))?,
+    )?;
+    // The binary's warning, for the package to raise as a `RuntimeWarning`.
+    d.set_item("blew_up", summary.blew_up().map(|b| b.to_string()))?;
+    let columns = nashtrack_sim::trace::Columns {
+        violation: spec.has_violation(),
+        strategies: trace_strategies.then_some(shape),
+        inputs: spec.game().input_names(),
+    };
+    d.set_item("columns", columns.names())?;
+    d.set_item("input_names", &columns.inputs)?;
+    // Each row's input values, `len(inputs)` per row (the trace's
+    // `input_<name>` columns).
+    let n_inputs = columns.inputs.len();
+    let inputs = rows.iter().flat_map(|r| match r.inputs.as_deref() {
+        Some(v) if v.len() == n_inputs => v.to_vec(),
+        _ => vec![f64::NAN; n_inputs],
+    });
+    d.set_item("inputs", PyBytes::new(py, &f64_bytes(inputs)))?;
     d.set_item("description", spec.game().describe())?;
     if trace_strategies {
         // Each row's `strategies`: x*(t_k) (N d entries), then the own blocks.
@@ -522,59 +486,10 @@ fn traceback(py: Python<'_>, e: &PyErr) -> String {
     }
 }
 
-/// The game a Python-gradient player plays: the declared game (its
-/// description, shape and everything the fingerprint and the referee see)
-/// with player `id`'s cost replaced by the Python gradient.
-#[derive(Debug)]
-struct PyGame {
-    inner: Arc<dyn Game>,
-    cost: Mutex<Option<PyCost>>,
-    id: PlayerId,
-}
-
-impl Game for PyGame {
-    fn shape(&self) -> Shape {
-        self.inner.shape()
-    }
-    fn cost(&self, i: PlayerId) -> Box<dyn PlayerCost> {
-        let taken = (i == self.id)
-            .then(|| self.cost.lock().unwrap_or_else(|e| e.into_inner()).take())
-            .flatten();
-        match taken {
-            Some(c) => Box::new(c),
-            None => self.inner.cost(i),
-        }
-    }
-    fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
-        self.inner.pseudo_gradient(t, x, out)
-    }
-    fn affine_jacobian(&self) -> Option<nashtrack_core::DMatrix<f64>> {
-        self.inner.affine_jacobian()
-    }
-    fn affine_offset(&self, t: f64, out: &mut [f64]) {
-        self.inner.affine_offset(t, out)
-    }
-    fn constants(&self) -> MonotonicityConstants {
-        self.inner.constants()
-    }
-    fn constants_exact(&self) -> bool {
-        self.inner.constants_exact()
-    }
-    fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64> {
-        self.inner.initial_estimate(i, seed)
-    }
-    fn describe(&self) -> String {
-        self.inner.describe()
-    }
-    fn constraints(&self) -> Option<Arc<nashtrack_core::constraints::Constraints>> {
-        self.inner.constraints()
-    }
-}
-
 /// Runs player `id` over Zenoh with its gradient computed by `gradient`
 /// until the run ends; returns `(last_tick, drops)`.
 #[pyfunction]
-#[pyo3(signature = (config, fields, game, id, gradient, mode=None, connect=Vec::new(), listen=Vec::new(), run_id=0, startup_timeout=60.0, step_deadline=None, zenoh_config=None))]
+#[pyo3(signature = (config, fields, game, id, gradient, mode=None, connect=Vec::new(), listen=Vec::new(), run_id=0, startup_timeout=None, step_deadline=None, zenoh_config=None))]
 #[allow(clippy::too_many_arguments)]
 fn run_player(
     py: Python<'_>,
@@ -587,7 +502,7 @@ fn run_player(
     connect: Vec<String>,
     listen: Vec<String>,
     run_id: u64,
-    startup_timeout: f64,
+    startup_timeout: Option<f64>,
     step_deadline: Option<f64>,
     zenoh_config: Option<String>,
 ) -> PyResult<(Option<u64>, String)> {
@@ -595,18 +510,13 @@ fn run_player(
     // `step_deadline`, where the run file and the settings' keywords do not
     // give them: part of the settings, so the other processes must have
     // the same (their fingerprint refuses this player by name if not).
+    // Not given, they are the core's defaults, as every Rust process's.
     let keywords = RunFile {
-        startup_timeout: Some(startup_timeout),
+        startup_timeout,
         step_deadline,
         ..RunFile::default()
     };
     let spec = spec_of(config.as_deref(), fields, game, &keywords)?;
-    let players = spec.settings().players;
-    if id as usize >= players {
-        return Err(value_error(format!(
-            "invalid `id`: must be in 0..{players}, got {id}"
-        )));
-    }
     let opts = nashtrack_net::player::PlayerOptions { run: run_id };
     let zenoh = nashtrack_net::ZenohOptions {
         mode,
@@ -616,28 +526,25 @@ fn run_player(
         connect_timeout_ms: Some(spec.settings().policy.startup().as_millis() as u64),
         ..nashtrack_net::ZenohOptions::default()
     };
-    let me = PlayerId(id);
-    let spec = spec.for_player(me);
+    let me = spec.player_id(id).map_err(value_error)?;
+    // Player `me`'s share of the run (no game to ask for another's cost),
+    // its own cost the Python gradient.
+    let share = spec.for_player(me).map_err(value_error)?;
     let failed = Arc::new(Mutex::new(None));
-    let d = spec.settings().dim;
-    let spec = spec
-        .wrap_game(|inner| {
-            Arc::new(PyGame {
-                inner,
-                cost: Mutex::new(Some(PyCost {
-                    f: Arc::new(gradient),
-                    failed: failed.clone(),
-                    d,
-                })),
-                id: me,
-            })
-        })
-        .ok_or_else(|| run_error("the Python game changed the game's shape".to_string()))?;
+    let cost = PyCost {
+        f: Arc::new(gradient),
+        failed: failed.clone(),
+        d: share.settings().dim,
+    };
+    let player = share
+        .with_own_cost(Box::new(cost))
+        .and_then(|s| s.player_spec())
+        .map_err(value_error)?;
     let interrupt: Mutex<Option<PyErr>> = Mutex::new(None);
     let result = py.detach(|| {
-        let rt = nashtrack_net::process::runtime(Some(nashtrack_net::ZENOH_RUNTIME))?;
-        // Polled by `block_on` on this (Python's main) thread, where
-        // Python runs its signal handlers.
+        // Ends the run when the gradient has failed or Python has a
+        // signal to handle: polled by `block_on` on this (Python's main)
+        // thread, where Python runs its signal handlers.
         let stop = || async {
             loop {
                 tokio::time::sleep(CHECK_EVERY).await;
@@ -650,32 +557,10 @@ fn run_player(
                 }
             }
         };
-        // Zenoh's `open` may block its thread while it tries to connect,
-        // so it runs on the runtime's worker and this thread keeps
-        // watching for Ctrl-C.
-        let opening = rt.spawn(async move { nashtrack_net::open(&zenoh).await });
-        let session = rt.block_on(async {
-            tokio::select! {
-                s = opening => Some(s),
-                () = stop() => None,
-            }
-        });
-        let session = match session {
-            Some(s) => s.map_err(|e| anyhow::anyhow!("cannot open the session: {e}"))??,
-            None => {
-                rt.shutdown_background();
-                anyhow::bail!("interrupted while opening the session");
-            }
-        };
-        rt.block_on(async {
-            let shutdown = stop();
-            let player = spec
-                .player_spec(me)
-                .ok_or_else(|| anyhow::anyhow!("invalid `id`: {me} is no player of the run"))?;
-            let r = nashtrack_net::player::run_player(&session, player, &opts, shutdown).await;
-            let _ = session.close().await;
-            Ok(r?)
-        })
+        // The binary's player process, with Python's stop.
+        nashtrack_net::process::host(vec![player], &zenoh, &opts, stop)?
+            .pop()
+            .ok_or_else(|| anyhow::anyhow!("the host returned no outcome"))
     });
     if let Some(why) = failed.lock().unwrap_or_else(|e| e.into_inner()).take() {
         return Err(run_error(format!(
@@ -693,6 +578,9 @@ fn run_player(
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("RunError", m.py().get_type::<RunError>())?;
+    // The Zenoh thread layout of a player process, which the package puts
+    // in the environment (the Rust libraries never change it).
+    m.add("ZENOH_RUNTIME", nashtrack_net::ZENOH_RUNTIME)?;
     m.add_function(wrap_pyfunction!(sim, m)?)?;
     m.add_function(wrap_pyfunction!(theory, m)?)?;
     m.add_function(wrap_pyfunction!(predictors, m)?)?;

@@ -532,3 +532,49 @@ def test_an_aggregative_game_runs_from_python_as_the_binary(binary, in_root, tmp
         assert same_bits(df[name].to_numpy(dtype=np.float64), values), name
     assert run.summary == json.loads(summary.read_text())
     assert run.tracking_error[-1] < 0.2 * run.tracking_error[0]
+
+
+def test_a_blown_up_run_warns_as_the_binary_and_its_summary_is_the_binarys(binary, in_root, tmp_path):
+    """The binary's summary warns of a thousand-fold growth of the error;
+    `sim` raises the same text as a `RuntimeWarning`, and its summary is
+    the binary's `--summary-json` (the same keys, from the same type)."""
+    summary = tmp_path / "summary.json"
+    out = cli(binary, "sim", "--alpha=1", "--ticks=40", "--summary-json={}".format(summary)).stdout
+    warned = [l for l in out.splitlines() if l.startswith("warning ")]
+    assert len(warned) == 1, out
+    with pytest.warns(RuntimeWarning) as caught:
+        run = nashtrack.sim(alpha=1, ticks=40)
+    assert [str(w.message) for w in caught] == [warned[0][len("warning"):].strip()]
+    assert run.blew_up == str(caught[0].message)
+    assert run.summary == json.loads(summary.read_text())
+    # One that tracks says nothing.
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert nashtrack.sim(ticks=40).blew_up is None
+
+
+def test_to_pandas_has_the_traces_input_columns(binary, in_root, tmp_path):
+    """A game with inputs: the frame's columns are the trace CSV's header,
+    `input_<name>` included, with the trace's values bit for bit."""
+    settings = {"game": "examples/games/robots-targets.toml", "ticks": 30}
+    trace = tmp_path / "trace.csv"
+    cli(binary, "sim", *flags(settings), "--trace-strategies", "--out={}".format(trace))
+    run = nashtrack.sim(trace_strategies=True, **settings)
+    df = run.to_pandas()
+    with open(trace) as f:
+        header = f.readline().strip().split(",")
+        rows = [[float(v) for v in line.strip().split(",")] for line in f]
+    assert list(df.columns) == header == run.columns
+    assert run.input_names == ["bx", "by"] and run.inputs.shape == (31, 2)
+    for j, name in enumerate(header):
+        assert same_bits(df[name].to_numpy(dtype=np.float64), np.array([r[j] for r in rows])), name
+
+
+def test_a_python_gradient_cannot_play_an_aggregative_game(in_root):
+    """An aggregative game's players read its model, never a cost: a
+    Python gradient would be ignored, so `run_player` refuses it by name
+    before it opens anything."""
+    with pytest.raises(ValueError, match=r"an aggregative game's players read its model, not a cost"):
+        nashtrack.run_player(id=0, gradient=lambda t, x: [0.0], **EV)
