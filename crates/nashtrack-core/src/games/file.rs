@@ -488,8 +488,11 @@ impl FileGame {
     }
 
     /// The same game holding only player `i`'s cost: what a player process
-    /// keeps after loading the file.
-    pub fn only(&self, i: PlayerId) -> FileGame {
+    /// keeps after loading the file. It cannot answer for another player's
+    /// cost nor for the pseudo-gradient, so it leaves the crate only as
+    /// [`Game::restricted_to`] and, through it, inside a
+    /// [`crate::seat::PlayerRun`], which hands out no game.
+    pub(crate) fn only(&self, i: PlayerId) -> FileGame {
         let mut g = self.clone();
         for (j, c) in g.costs.iter_mut().enumerate() {
             if j != i.index() {
