@@ -303,9 +303,11 @@ impl Source for Fresh {
     }
 }
 
-/// A trial whose run did not finish is an error for a claim.
+/// A trial whose run did not finish is an error for a claim; one that
+/// finished and blew up is a measurement like any other (a claim about
+/// steps past Lemma 3's range measures exactly that).
 fn finished(r: TrialRow) -> Result<TrialRow, ReportError> {
-    match r.status.is_ok() {
+    match r.status.completed() {
         true => Ok(r),
         false => Err(ReportError::Run(r.status.to_string())),
     }

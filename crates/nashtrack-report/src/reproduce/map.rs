@@ -75,7 +75,8 @@ pub(super) fn compute(
         let Some(row) = outcome.rows.iter().find(|r| r.settings == key) else {
             continue;
         };
-        let tail = match row.status.is_ok() {
+        // A blown-up run's tail is measured (and large); a failed one has none.
+        let tail = match row.status.completed() {
             true => row.tail_mean,
             false => f64::NAN,
         };
