@@ -75,9 +75,10 @@ pub(super) fn compute(
         let Some(row) = outcome.rows.iter().find(|r| r.settings == key) else {
             continue;
         };
-        let tail = match row.status.as_str() {
-            "ok" => row.tail_mean,
-            _ => f64::NAN,
+        // A blown-up run's tail is measured (and large); a failed one has none.
+        let tail = match row.status.completed() {
+            true => row.tail_mean,
+            false => f64::NAN,
         };
         match cells
             .iter()
