@@ -4,7 +4,7 @@
 //! Every constraint of the game is written as scalar inequalities
 //! `g_c(t, x) <= 0`: a lower and an upper bound per coordinate of a player
 //! with a box (several boxes merged: the largest lower and smallest upper
-//! bound at `t`), `(|x_i - c|^2 - r^2) / 2` per ball, `a . x_i - b` per
+//! bound at `t`), `(|x_i - c|^2 - r^2) / (2 r)` per ball, `a . x_i - b` per
 //! halfspace, `sum_i a_i . x_i - b` per shared constraint. The
 //! variational equilibrium is the `x` with multipliers `mu >= 0` such that
 //!
@@ -94,8 +94,21 @@ struct Linearised {
     g: Vec<f64>,
     /// `grad g_c`, one column per constraint (`n x m`).
     grad: DMatrix<f64>,
-    /// Per constraint, the player whose block has curvature `I` (a ball).
+    /// Per constraint, the player whose block has curvature
+    /// `curvature I` (a ball).
     ball: Vec<Option<usize>>,
+    /// A ball's `1 / r`.
+    curvature: Vec<f64>,
+}
+
+/// The generalized Jacobian of `Phi`, in parts (`KktSolver::parts`).
+struct Parts {
+    /// `d (F + sum_c mu_c grad g_c) / dx`.
+    hx: DMatrix<f64>,
+    /// `d phi_c / d mu_c`.
+    dm: Vec<f64>,
+    /// `d phi_c / d g_c`.
+    dg: Vec<f64>,
 }
 
 impl KktSolver {
@@ -161,6 +174,7 @@ impl KktSolver {
         let mut g = vec![0.0; m];
         let mut grad = DMatrix::zeros(n, m);
         let mut ball = vec![None; m];
+        let mut curvature = vec![0.0; m];
         let stack = &mut self.stack;
         for (col, s) in self.scalars.iter().enumerate() {
             match *s {
@@ -199,14 +213,19 @@ impl KktSolver {
                     let own = &x[p * d..(p + 1) * d];
                     match &self.cons.local(crate::ids::PlayerId(p as u32))[set] {
                         LocalSet::Ball { centre, radius } => {
+                            // (|x_i - c|^2 - r^2) / (2 r) = (|x_i - c| - r)
+                            // (|x_i - c| + r) / (2 r): a unit gradient on
+                            // the sphere, no squares to overflow or cancel.
                             let r = radius.eval(t, stack);
                             let mut sq = 0.0;
                             for (k, f) in centre.iter().enumerate() {
                                 let e = own[k] - f.eval(t, stack);
                                 sq += e * e;
-                                grad[(p * d + k, col)] = e;
+                                grad[(p * d + k, col)] = e / r;
                             }
-                            g[col] = 0.5 * (sq - r * r);
+                            let dist = sq.sqrt();
+                            g[col] = (dist - r) * ((dist + r) / (2.0 * r));
+                            curvature[col] = 1.0 / r;
                             ball[col] = Some(p);
                         }
                         half @ LocalSet::Halfspace { .. } => {
@@ -239,7 +258,12 @@ impl KktSolver {
                 }
             }
         }
-        Linearised { g, grad, ball }
+        Linearised {
+            g,
+            grad,
+            ball,
+            curvature,
+        }
     }
 
     /// `Phi(z)` at `t` into `out`, with the linearisation it used.
@@ -259,17 +283,20 @@ impl KktSolver {
         lin
     }
 
-    fn jacobian(&mut self, t: f64, z: &[f64], lin: &Linearised) -> DMatrix<f64> {
+    /// The generalized Jacobian's parts at `z`: the `n x n` block
+    /// `d (F + sum_c mu_c grad g_c) / dx` and, per constraint, `phi`'s
+    /// derivatives in `mu_c` and in `g_c`.
+    fn parts(&mut self, t: f64, z: &[f64], lin: &Linearised) -> Parts {
         let shape = self.game.shape();
         let (n, d) = (shape.len(), shape.dim);
         let m = self.scalars.len();
         let (x, mu) = z.split_at(n);
-        let mut j = DMatrix::zeros(n + m, n + m);
-        match &self.affine {
-            Some(q) => j.view_mut((0, 0), (n, n)).copy_from(q),
+        let mut hx = match &self.affine {
+            Some(q) => q.clone(),
             None => {
                 // Finite differences of F alone (the constraint terms are
                 // added exactly below).
+                let mut j = DMatrix::zeros(n, n);
                 let mut base = vec![0.0; n];
                 self.game.pseudo_gradient(t, x, &mut base);
                 let mut y = x.to_vec();
@@ -283,45 +310,144 @@ impl KktSolver {
                         j[(r, c)] = (fy[r] - base[r]) / step;
                     }
                 }
+                j
             }
-        }
+        };
+        let (mut dm, mut dg) = (vec![0.0; m], vec![0.0; m]);
         for c in 0..m {
             if let Some(p) = lin.ball[c] {
                 for k in 0..d {
-                    j[(p * d + k, p * d + k)] += mu[c];
+                    hx[(p * d + k, p * d + k)] += mu[c] * lin.curvature[c];
                 }
-            }
-            for r in 0..n {
-                j[(r, n + c)] = lin.grad[(r, c)];
             }
             let (mc, g) = (mu[c], lin.g[c]);
             // hypot: no overflow for bounds up to the f64 range.
             let rho = mc.hypot(g);
-            let (dmu, dg) = if rho > 1e-300 {
+            (dm[c], dg[c]) = if rho > 1e-300 {
                 (mc / rho - 1.0, g / rho + 1.0)
             } else {
                 let s = std::f64::consts::FRAC_1_SQRT_2;
                 (s - 1.0, 1.0 - s)
             };
-            j[(n + c, n + c)] = dmu;
-            for r in 0..n {
-                let gr = lin.grad[(r, c)];
-                if gr != 0.0 {
-                    j[(n + c, r)] = dg * gr;
+        }
+        Parts { hx, dm, dg }
+    }
+
+    /// The Newton direction `J^{-1} Phi`, from a system condensed to the
+    /// `n` coordinates and the nearly active constraints: a constraint
+    /// with `dphi / dmu <= -1/2` (inactive, or violated with a small
+    /// multiplier) has its multiplier's step eliminated exactly, `dmu_c =
+    /// (Phi_c - dg_c grad g_c . dx) / dm_c`, which adds the rank-one
+    /// `-dg_c / dm_c grad g_c grad g_c^T >= 0` to the coordinates' block.
+    /// So thousands of halfspaces cost `O(m d^2)` each, not a dense LU of
+    /// `n + m` unknowns. `None` where the system is singular.
+    fn newton_direction(parts: &Parts, lin: &Linearised, phi: &[f64]) -> Option<Vec<f64>> {
+        let n = parts.hx.nrows();
+        let m = parts.dm.len();
+        let eliminated = |c: usize| parts.dm[c] <= -0.5;
+        let kept: Vec<usize> = (0..m).filter(|&c| !eliminated(c)).collect();
+        let size = n + kept.len();
+        let mut mat = DMatrix::<f64>::zeros(size, size);
+        mat.view_mut((0, 0), (n, n)).copy_from(&parts.hx);
+        let mut rhs = DVector::<f64>::zeros(size);
+        rhs.rows_mut(0, n).copy_from_slice(&phi[..n]);
+        let mut nz: Vec<(usize, f64)> = Vec::new();
+        for c in (0..m).filter(|&c| eliminated(c)) {
+            nz.clear();
+            nz.extend(
+                lin.grad
+                    .column(c)
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, v)| **v != 0.0)
+                    .map(|(r, v)| (r, *v)),
+            );
+            let w = -parts.dg[c] / parts.dm[c];
+            let f = phi[n + c] / parts.dm[c];
+            for &(a, ga) in &nz {
+                rhs[a] -= ga * f;
+                if w != 0.0 {
+                    for &(b, gb) in &nz {
+                        mat[(a, b)] += w * ga * gb;
+                    }
                 }
             }
         }
-        j
+        for (i, &c) in kept.iter().enumerate() {
+            for (r, &gr) in lin.grad.column(c).iter().enumerate() {
+                if gr != 0.0 {
+                    mat[(r, n + i)] = gr;
+                    mat[(n + i, r)] = parts.dg[c] * gr;
+                }
+            }
+            mat[(n + i, n + i)] = parts.dm[c];
+            rhs[n + i] = phi[n + c];
+        }
+        let sol = mat.lu().solve(&rhs)?;
+        let dx = &sol.as_slice()[..n];
+        let mut dz = vec![0.0; n + m];
+        dz[..n].copy_from_slice(dx);
+        for c in 0..m {
+            if eliminated(c) {
+                let gdx = lin.grad.column(c).dot(&DVector::from_column_slice(dx));
+                dz[n + c] = (phi[n + c] - parts.dg[c] * gdx) / parts.dm[c];
+            }
+        }
+        for (i, &c) in kept.iter().enumerate() {
+            dz[n + c] = sol[n + i];
+        }
+        dz.iter().all(|v| v.is_finite()).then_some(dz)
     }
 
-    /// Writes `x*(t)` into `out`.
+    /// `J^T Phi`, the gradient of `|Phi|^2 / 2`, without forming `J`.
+    fn gradient(parts: &Parts, lin: &Linearised, phi: &[f64]) -> Vec<f64> {
+        let n = parts.hx.nrows();
+        let m = parts.dm.len();
+        let px = DVector::from_column_slice(&phi[..n]);
+        let mut out = vec![0.0; n + m];
+        out[..n].copy_from_slice((parts.hx.transpose() * &px).as_slice());
+        for c in 0..m {
+            let col = lin.grad.column(c);
+            let pc = phi[n + c];
+            for (r, &gr) in col.iter().enumerate() {
+                if gr != 0.0 {
+                    out[r] += parts.dg[c] * gr * pc;
+                }
+            }
+            out[n + c] = col.dot(&px) + parts.dm[c] * pc;
+        }
+        out
+    }
+
+    /// Writes `x*(t)` into `out`: from the previous instant's solution,
+    /// and, where that fails, once more from a cold start (a warm start
+    /// from a degenerate instant, multipliers grown without bound, must
+    /// not sink the next instant).
     pub fn solve(&mut self, t: f64, out: &mut [f64]) -> Result<SolveStatus, SolverError> {
         let n = self.game.shape().len();
+        let start = match self.warm {
+            true => self.z.clone(),
+            false => vec![0.0; self.z.len()],
+        };
+        let z = match self.solve_from(t, start) {
+            Ok(z) => z,
+            Err(_) if self.warm => self.solve_from(t, vec![0.0; self.z.len()])?,
+            Err(e) => return Err(e),
+        };
+        let status = z.1;
+        self.z.copy_from_slice(&z.0);
+        self.warm = true;
+        out.copy_from_slice(&self.z[..n]);
+        Ok(status)
+    }
+
+    /// Semismooth Newton from `z`: the solution and how it went.
+    fn solve_from(
+        &mut self,
+        t: f64,
+        mut z: Vec<f64>,
+    ) -> Result<(Vec<f64>, SolveStatus), SolverError> {
         let len = self.z.len();
-        if !self.warm {
-            self.z.fill(0.0);
-        }
-        let mut z = self.z.clone();
         let mut phi = vec![0.0; len];
         let mut lin = self.residual(t, &z, &mut phi);
         let norm_inf = |v: &[f64]| v.iter().fold(0.0f64, |a, b| a.max(b.abs()));
@@ -334,16 +460,12 @@ impl KktSolver {
                 return Err(self.failed(t, &z, &phi, iterations));
             }
             iterations += 1;
-            let jac = self.jacobian(t, &z, &lin);
-            let rhs = DVector::from_column_slice(&phi);
-            let newton = jac
-                .clone()
-                .lu()
-                .solve(&rhs)
-                .filter(|v| v.iter().all(|a| a.is_finite()));
+            let parts = self.parts(t, &z, &lin);
+            let newton = Self::newton_direction(&parts, &lin, &phi);
             let psi = half_sq(&phi);
             let mut accepted = false;
-            for direction in [newton, Some(jac.transpose() * &rhs)].into_iter().flatten() {
+            let steepest = Self::gradient(&parts, &lin, &phi);
+            for direction in [newton, Some(steepest)].into_iter().flatten() {
                 let mut step = 1.0;
                 while step > 1e-12 {
                     for k in 0..len {
@@ -372,13 +494,14 @@ impl KktSolver {
                 return Err(self.failed(t, &z, &phi, iterations));
             }
         }
-        self.z.copy_from_slice(&z);
-        self.warm = true;
-        out.copy_from_slice(&z[..n]);
-        Ok(SolveStatus {
-            iterations,
-            residual: norm_inf(&phi),
-        })
+        let residual = norm_inf(&phi);
+        Ok((
+            z,
+            SolveStatus {
+                iterations,
+                residual,
+            },
+        ))
     }
 
     /// The failure, naming where `Phi` is largest: a player's

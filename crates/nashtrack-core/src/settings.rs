@@ -327,15 +327,14 @@ impl Settings {
         let Some(c) = game.constraints() else {
             return Ok(());
         };
-        // The file checked its sets over its [check] window; the run may
-        // be longer.
-        let horizon = self.ticks as f64 * self.h;
-        let samples = (self.ticks as usize + 1).min(1000);
-        c.check_over(horizon, samples).map_err(|e| {
+        // The file checked its sets over its [check] window; the run's
+        // own instants `k h` are checked here, the same for every command
+        // (`sim`, `theory`, `launch`, every process): a set that is
+        // degenerate at one tick only (a zero normal at t = 50, an
+        // intersection that is a single point) is refused before the run.
+        c.check_ticks(self.ticks, self.h).map_err(|(k, e)| {
             let file = self.game.as_ref().map_or("the game", |g| g.path.as_str());
-            ConfigError::GameFile(format!(
-                "{file}: {e} (within the run's horizon of {horizon:e} s)"
-            ))
+            ConfigError::GameFile(format!("{file}: {e} (tick {k} of the run, h = {})", self.h))
         })?;
         // By kind, not by rounds: newton:0 and taylor:0 exchange nothing
         // but model an unconstrained equilibrium's velocity all the same.

@@ -69,6 +69,9 @@ enum Method {
         trial: Vec<f64>,
         f_trial: Vec<f64>,
         jac: DMatrix<f64>,
+        /// The LU factors of the last Jacobian computed, kept across
+        /// iterations and instants while they still contract.
+        lu: Option<LU<f64, nalgebra::Dyn, nalgebra::Dyn>>,
     },
 }
 
@@ -185,6 +188,7 @@ impl NashSolver {
                 trial: vec![0.0; n],
                 f_trial: vec![0.0; n],
                 jac: DMatrix::zeros(n, n),
+                lu: None,
             },
         };
         Ok(NashSolver {
@@ -219,14 +223,25 @@ impl NashSolver {
                 trial,
                 f_trial,
                 jac,
+                lu,
             } => {
                 let game = &self.game;
                 let n = warm.len();
                 game.pseudo_gradient(t, warm, f);
                 let mut residual = norm(f);
                 let mut iterations = 0;
-                while residual > self.tolerance {
-                    if iterations == self.max_iterations || !residual.is_finite() {
+                // Below the tolerance, cheap steps with the kept factors
+                // go on while they still halve |F|, down to a ten-thousandth
+                // of it: the answer is then as close as Newton's last
+                // quadratic step put it.
+                let polish = self.tolerance * 1e-4;
+                loop {
+                    if residual <= self.tolerance && (residual <= polish || lu.is_none()) {
+                        break;
+                    }
+                    if residual > self.tolerance
+                        && (iterations == self.max_iterations || !residual.is_finite())
+                    {
                         let d = game.shape().dim;
                         let worst = f
                             .iter()
@@ -249,6 +264,31 @@ impl NashSolver {
                             tolerance: self.tolerance,
                         });
                     }
+                    // A chord step with the kept factors (one triangular
+                    // solve, O(n^2)): taken when it halves |F|.
+                    if let Some(factors) = lu.as_ref() {
+                        let dx = factors.solve(&DVector::from_column_slice(f));
+                        if let Some(dx) = dx.filter(|v| v.iter().all(|a| a.is_finite())) {
+                            for ((tr, w), d) in trial.iter_mut().zip(warm.iter()).zip(dx.iter()) {
+                                *tr = w - d;
+                            }
+                            game.pseudo_gradient(t, trial, f_trial);
+                            let r = norm(f_trial);
+                            if r <= 0.5 * residual {
+                                warm.copy_from_slice(trial);
+                                f.copy_from_slice(f_trial);
+                                residual = r;
+                                continue;
+                            }
+                        }
+                        // Below the tolerance: polished as far as they go
+                        // (kept for the next instant). Above it, they no
+                        // longer contract: a fresh Jacobian.
+                        if residual <= self.tolerance {
+                            break;
+                        }
+                        *lu = None;
+                    }
                     iterations += 1;
                     // Finite-difference Jacobian, one column per coordinate.
                     for c in 0..n {
@@ -260,9 +300,11 @@ impl NashSolver {
                             jac[(r, c)] = (f_trial[r] - f[r]) / step;
                         }
                     }
-                    let Some(dx) = jac.clone().lu().solve(&DVector::from_column_slice(f)) else {
+                    let factors = jac.clone().lu();
+                    let Some(dx) = factors.solve(&DVector::from_column_slice(f)) else {
                         return Err(SolverError::Singular);
                     };
+                    *lu = Some(factors);
                     // Backtracking on |F|: strong monotonicity makes the full
                     // Newton step a descent direction for |F|^2.
                     let mut lambda = 1.0;

@@ -29,7 +29,7 @@ use std::collections::BTreeMap;
 
 use serde::Deserialize;
 
-use super::{Constraints, LocalSet, SetsAt, Shared, TimeFn};
+use super::{Constraints, LocalSet, SetAt, SetsAt, Shared, TimeFn};
 use crate::formula::{self, TIME};
 use crate::ids::{PlayerId, Shape};
 
@@ -296,12 +296,25 @@ pub fn check_at(c: &Constraints, t: f64, stack: &mut Vec<f64>) -> Result<(), Str
                 "player {i}: [[local]]: the boxes' intersection is empty at t = {t}"
             ));
         }
+        // Two projections: of the origin, and of a point off every axis
+        // at the sets' scale. A single-point intersection (a disc tangent
+        // to a halfspace) projects the first when it lies on the common
+        // normal, but no point off that line: no multipliers exist.
+        let scale = set_scale(&at_t);
         let mut x = vec![0.0; d];
-        let r = at_t.project(&mut x);
+        let mut r = at_t.project(&mut x);
+        if r.converged {
+            x = (0..d)
+                .map(|k| scale * (0.7 + 0.3 * (1.3 * k as f64 + 0.4).sin()))
+                .collect();
+            r = at_t.project(&mut x);
+        }
         if !r.converged {
+            let named: Vec<String> = (0..own.len()).map(|k| c.entry(p, k).to_string()).collect();
             return Err(format!(
-                "player {i}: [[local]]: the sets' intersection is empty at t = {t}, or too thin to project onto (Dykstra's projection did not converge; gap {:.3e})",
-                at_t.distance(&x)
+                "player {i}: [[local]] {}: the sets' intersection is empty at t = {t}, or a single point, or too thin to project onto (the projection did not converge; its last point is {:.3e} from the farthest set)",
+                named.join(", "),
+                at_t.largest_distance(&x)
             ));
         }
     }
@@ -330,6 +343,28 @@ pub fn check_at(c: &Constraints, t: f64, stack: &mut Vec<f64>) -> Result<(), Str
         }
     }
     Ok(())
+}
+
+/// A length of the sets' size: `2 (1 + ` the largest finite bound,
+/// centre entry, radius or offset`)`.
+fn set_scale(sets: &SetsAt) -> f64 {
+    let mut big: f64 = 0.0;
+    let mut see = |v: f64| {
+        if v.is_finite() {
+            big = big.max(v.abs());
+        }
+    };
+    for s in sets.sets() {
+        match s {
+            SetAt::Box { lo, hi } => lo.iter().chain(hi).for_each(|v| see(*v)),
+            SetAt::Ball { c, r } => {
+                c.iter().for_each(|v| see(*v));
+                see(*r);
+            }
+            SetAt::Half { b, .. } => see(*b),
+        }
+    }
+    2.0 * (1.0 + big)
 }
 
 /// One set at one instant: finite bounds, `low <= high`, a positive
@@ -460,7 +495,7 @@ mod tests {
             ),
             (
                 "[[local]]\nplayer = 0\na = [\"1\", \"0\"]\nb = \"-1\"\n[[local]]\nplayer = 0\nlow = [\"0\", \"0\"]\n",
-                "g.toml: player 0: [[local]]: the sets' intersection is empty at t = 0",
+                "g.toml: player 0: [[local]] 0, 1: the sets' intersection is empty at t = 0, or a single point",
             ),
             (
                 "[[shared]]\nb = \"1\"\n",

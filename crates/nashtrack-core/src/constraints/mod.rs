@@ -30,6 +30,11 @@ use crate::ids::{PlayerId, Shape};
 pub use dual::Dual;
 pub use project::{SetAt, SetsAt};
 
+/// How many set-instants [`Constraints::check_ticks`] checks at most
+/// (sets times ticks): every tick of a run of a few sets and up to
+/// hundreds of thousands of ticks.
+pub const CHECKED_SET_TICKS: u64 = 1_000_000;
+
 /// A formula of `t` and the parameters, compiled; constants are folded.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TimeFn {
@@ -172,17 +177,23 @@ impl Constraints {
         self.entries[i.index()].get(k).copied().unwrap_or(k)
     }
 
-    /// Checks the sets at `samples` instants of `[0, horizon]`
-    /// ([`file::check_at`]): a run longer than the file's `[check]`
-    /// window is checked over its own horizon before it starts.
-    pub fn check_over(&self, horizon: f64, samples: usize) -> Result<(), String> {
+    /// Checks the sets at the instants `k h` of a run of `ticks` ticks
+    /// ([`file::check_at`]), each computed as the run computes it: every
+    /// tick while there are at most [`CHECKED_SET_TICKS`] set-instants to
+    /// check (sets times ticks, at least 1,000 ticks), else that many
+    /// ticks spread evenly over the run (first and last included). The
+    /// error carries the tick.
+    pub fn check_ticks(&self, ticks: u64, h: f64) -> Result<(), (u64, String)> {
+        let sets = self.local.iter().map(Vec::len).sum::<usize>() + self.shared.len();
+        let most = (CHECKED_SET_TICKS / sets.max(1) as u64).max(1000);
+        let count = (ticks + 1).min(most);
         let mut stack = Vec::new();
-        for k in 0..samples {
-            let t = match samples {
-                1 => 0.0,
-                _ => horizon * k as f64 / (samples - 1) as f64,
+        for j in 0..count {
+            let k = match count {
+                1 => 0,
+                _ => (j as u128 * ticks as u128 / (count - 1) as u128) as u64,
             };
-            file::check_at(self, t, &mut stack)?;
+            file::check_at(self, k as f64 * h, &mut stack).map_err(|e| (k, e))?;
         }
         Ok(())
     }
@@ -253,16 +264,19 @@ impl Constraints {
     }
 
     /// The largest violation by the profile `x` (`N d` entries) at `t`:
-    /// of each player's block against its own sets (the distance to each
-    /// set) and of each shared constraint (`max(0, sum_i a_i . x_i - b)`).
+    /// of each player's block against its own set (the distance to the
+    /// intersection of its sets, [`SetsAt::distance`]) and of each shared
+    /// constraint (`max(0, sum_i a_i . x_i - b)`).
     pub fn violation(&self, t: f64, x: &[f64], stack: &mut Vec<f64>) -> f64 {
         let d = self.shape.dim;
         let mut worst: f64 = 0.0;
         for (i, sets) in self.local.iter().enumerate() {
-            let own = &x[i * d..(i + 1) * d];
-            for s in sets {
-                worst = worst.max(s.at(t, stack).distance(own));
+            if sets.is_empty() {
+                continue;
             }
+            let own = &x[i * d..(i + 1) * d];
+            let at = SetsAt::new(d, sets.iter().map(|s| s.at(t, stack)).collect());
+            worst = worst.max(at.distance(own));
         }
         for s in &self.shared {
             worst = worst.max(s.excess(t, x, d, stack));

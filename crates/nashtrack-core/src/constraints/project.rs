@@ -1,17 +1,36 @@
 //! Euclidean projection onto one player's own set at one instant.
 //!
 //! One box (several boxes merge into one), one ball or one halfspace has
-//! a closed form. An intersection of several kinds is projected with
-//! Dykstra's alternating projections, which converge to the exact
-//! projection (not merely to a point of the intersection): it stops when
-//! a cycle moves the point by at most [`DYKSTRA_TOL`] (relative) and the
-//! point is inside every set to [`DYKSTRA_TOL`], or after
-//! [`DYKSTRA_CYCLES`] cycles (then [`Projected::converged`] is false).
+//! a closed form. An intersection of several sets is projected exactly by
+//! solving the projection's KKT system
+//!
+//! ```text
+//!   y - x + sum_j mu_j grad g_j(y) = 0,   phi(mu_j, g_j(y)) = 0
+//! ```
+//!
+//! (one scalar `g_j <= 0` per finite box bound, ball and halfspace, every
+//! one scaled to a unit gradient on its boundary; `phi` the
+//! Fischer-Burmeister function) by semismooth Newton with an Armijo line
+//! search, cold-started at `(x, 0)`. Each Newton system is condensed to
+//! the `d` coordinates and the nearly active constraints (the others'
+//! multipliers are eliminated exactly), so one iteration costs `O(m d^2)`
+//! for `m` constraints: thousands of halfspaces project in milliseconds,
+//! and a thin intersection (a disc cut by a halfspace to a lens 1e-4
+//! wide) converges as fast as a wide one, where alternating projections
+//! (Dykstra's, used before) crawl. It stops when the residual is at most
+//! [`PROJECTION_TOL`] `(1 + |x|)`, or, where rounding stalls the line
+//! search, at most [`PROJECTION_FLOOR`] `(1 + |x|)`; otherwise (an empty
+//! intersection, or one that is a single point, where no multipliers
+//! exist) [`Projected::converged`] is false.
 
-/// Dykstra's stopping tolerance, relative to `1 + |x|`.
-pub const DYKSTRA_TOL: f64 = 1e-13;
-/// Dykstra's cycle cap.
-pub const DYKSTRA_CYCLES: usize = 20_000;
+/// The projection's stopping tolerance on the KKT residual, relative to
+/// `1 + |x|`.
+pub const PROJECTION_TOL: f64 = 1e-13;
+/// A residual accepted where the line search stalls at rounding error,
+/// relative to `1 + |x|`.
+pub const PROJECTION_FLOOR: f64 = 1e-10;
+/// The projection's Newton iteration cap.
+pub const PROJECTION_ITERATIONS: usize = 200;
 
 /// One set at one instant.
 #[derive(Clone, Debug, PartialEq)]
@@ -55,6 +74,8 @@ pub fn unit_halfspace(a: &[f64], b: f64) -> Option<(Vec<f64>, f64)> {
     let offset = (b / big) / norm;
     offset.is_finite().then_some((unit, offset))
 }
+
+use nalgebra::{DMatrix, DVector};
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
@@ -137,8 +158,8 @@ pub struct SetsAt {
 /// How a projection went.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Projected {
-    /// Dykstra cycles (0 for a closed form).
-    pub cycles: usize,
+    /// Newton iterations (0 for a closed form).
+    pub iterations: usize,
     /// Whether the tolerance was met.
     pub converged: bool,
 }
@@ -175,74 +196,407 @@ impl SetsAt {
         &self.sets
     }
 
-    /// The largest distance from `x` to any of the sets.
-    pub fn distance(&self, x: &[f64]) -> f64 {
+    /// The largest distance from `x` to any one of the sets (a lower
+    /// bound of [`SetsAt::distance`]).
+    pub fn largest_distance(&self, x: &[f64]) -> f64 {
         self.sets.iter().map(|s| s.distance(x)).fold(0.0, f64::max)
+    }
+
+    /// The distance from `x` to the intersection: the closed form for one
+    /// set, `|x - P(x)|` by the exact projection for several (which can be
+    /// much larger than the distance to any one set where the sets meet at
+    /// a small angle: a thin lens). Where the projection does not converge
+    /// (an empty intersection, or a single point) it is `|x - y|` at its
+    /// last point `y`, or the largest distance to one set if that is
+    /// larger.
+    pub fn distance(&self, x: &[f64]) -> f64 {
+        match self.sets.as_slice() {
+            [] => 0.0,
+            [one] => one.distance(x),
+            many => {
+                let worst = self.largest_distance(x);
+                if worst == 0.0 {
+                    // Inside every set: inside the intersection.
+                    return 0.0;
+                }
+                let mut y = x.to_vec();
+                newton(many, &mut y);
+                let moved = x
+                    .iter()
+                    .zip(&y)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    .sqrt();
+                moved.max(worst)
+            }
+        }
     }
 
     /// Projects `x` onto the intersection, in place.
     pub fn project(&self, x: &mut [f64]) -> Projected {
         match self.sets.as_slice() {
             [] => Projected {
-                cycles: 0,
+                iterations: 0,
                 converged: true,
             },
             [one] => {
                 one.project(x);
                 Projected {
-                    cycles: 0,
+                    iterations: 0,
                     converged: true,
                 }
             }
-            many => dykstra(many, x),
+            many => newton(many, x),
         }
     }
 }
 
-/// Dykstra's algorithm: `y <- P_j(y + p_j)`, `p_j <- y_before + p_j - y`
-/// for each set `j` in turn, until a whole cycle moves nothing.
-fn dykstra(sets: &[SetAt], x: &mut [f64]) -> Projected {
-    let d = x.len();
-    let mut p = vec![0.0; sets.len() * d];
-    let mut y = x.to_vec();
-    let mut prev = vec![0.0; d];
-    let mut before = vec![0.0; d];
-    for cycle in 1..=DYKSTRA_CYCLES {
-        prev.copy_from_slice(&y);
-        for (j, s) in sets.iter().enumerate() {
-            let pj = &mut p[j * d..(j + 1) * d];
-            for k in 0..d {
-                before[k] = y[k] + pj[k];
-            }
-            y.copy_from_slice(&before);
-            s.project(&mut y);
-            for k in 0..d {
-                pj[k] = before[k] - y[k];
+/// The scalar constraints of an intersection, each `g_j(y) <= 0` with a
+/// unit gradient on its boundary: `lo_k - y_k` and `y_k - hi_k` per
+/// finite box bound, `(|y - c|^2 - r^2) / (2 r)` per ball, `(a . y - b) /
+/// |a|` per halfspace.
+struct Rows {
+    d: usize,
+    kind: Vec<Row>,
+    /// Per ball its centre, per halfspace its unit normal (`d` each).
+    data: Vec<f64>,
+}
+
+#[derive(Clone, Copy)]
+enum Row {
+    Lower { k: usize, bound: f64 },
+    Upper { k: usize, bound: f64 },
+    Ball { at: usize, r: f64 },
+    Half { at: usize, b: f64 },
+}
+
+impl Rows {
+    fn of(sets: &[SetAt], d: usize) -> Rows {
+        let mut rows = Rows {
+            d,
+            kind: Vec::new(),
+            data: Vec::new(),
+        };
+        for s in sets {
+            match s {
+                SetAt::Box { lo, hi } => {
+                    for k in 0..d {
+                        if lo[k].is_finite() {
+                            rows.kind.push(Row::Lower { k, bound: lo[k] });
+                        }
+                        if hi[k].is_finite() {
+                            rows.kind.push(Row::Upper { k, bound: hi[k] });
+                        }
+                    }
+                }
+                SetAt::Ball { c, r } => {
+                    rows.kind.push(Row::Ball {
+                        at: rows.data.len(),
+                        r: *r,
+                    });
+                    rows.data.extend_from_slice(c);
+                }
+                SetAt::Half { a, b } => {
+                    let (unit, b) = unit_halfspace(a, *b).unwrap_or_else(|| (a.clone(), *b));
+                    rows.kind.push(Row::Half {
+                        at: rows.data.len(),
+                        b,
+                    });
+                    rows.data.extend_from_slice(&unit);
+                }
             }
         }
-        let scale = 1.0 + y.iter().map(|v| v * v).sum::<f64>().sqrt();
-        let moved = y
-            .iter()
-            .zip(&prev)
-            .map(|(a, b)| (a - b) * (a - b))
-            .sum::<f64>()
-            .sqrt();
-        if moved <= DYKSTRA_TOL * scale {
-            let inside = sets.iter().all(|s| s.distance(&y) <= DYKSTRA_TOL * scale);
-            if inside {
-                x.copy_from_slice(&y);
-                return Projected {
-                    cycles: cycle,
-                    converged: true,
+        rows
+    }
+
+    /// Every `g_j(y)` into `g` and `grad g_j(y)` into `grad` (row-major,
+    /// `d` per constraint).
+    fn eval(&self, y: &[f64], g: &mut [f64], grad: &mut [f64]) {
+        let d = self.d;
+        for (j, row) in self.kind.iter().enumerate() {
+            let gr = &mut grad[j * d..(j + 1) * d];
+            match *row {
+                Row::Lower { k, bound } => {
+                    gr.fill(0.0);
+                    gr[k] = -1.0;
+                    g[j] = bound - y[k];
+                }
+                Row::Upper { k, bound } => {
+                    gr.fill(0.0);
+                    gr[k] = 1.0;
+                    g[j] = y[k] - bound;
+                }
+                Row::Ball { at, r } => {
+                    let c = &self.data[at..at + d];
+                    let mut sq = 0.0;
+                    for k in 0..d {
+                        let e = y[k] - c[k];
+                        gr[k] = e / r;
+                        sq += e * e;
+                    }
+                    // (|y - c| - r) (|y - c| + r) / (2 r): no cancellation
+                    // of two squares near the boundary.
+                    let n = sq.sqrt();
+                    g[j] = (n - r) * ((n + r) / (2.0 * r));
+                }
+                Row::Half { at, b } => {
+                    let a = &self.data[at..at + d];
+                    gr.copy_from_slice(a);
+                    g[j] = dot(a, y) - b;
+                }
+            }
+        }
+    }
+
+    /// The curvature of `g_j`: `I / r` for a ball, none otherwise.
+    fn curvature(&self, j: usize) -> f64 {
+        match self.kind[j] {
+            Row::Ball { r, .. } => 1.0 / r,
+            _ => 0.0,
+        }
+    }
+}
+
+/// `phi(mu, g) = sqrt(mu^2 + g^2) - mu + g` without overflow or
+/// cancellation (as the referee's, `crate::kkt`).
+fn fischer_burmeister(mu: f64, g: f64) -> f64 {
+    let r = mu.hypot(g);
+    let s = mu - g;
+    if s > 0.0 {
+        2.0 * mu * (g / (r + s))
+    } else {
+        r - s
+    }
+}
+
+/// The projection's scratch: the point, the multipliers, the constraints'
+/// values and gradients, and the KKT residual `[y - x + G mu, phi]`.
+struct Kkt<'a> {
+    rows: &'a Rows,
+    x: &'a [f64],
+    g: Vec<f64>,
+    grad: Vec<f64>,
+}
+
+impl Kkt<'_> {
+    /// The residual at `(y, mu)` into `r`; `|r|^2 / 2`.
+    fn residual(&mut self, y: &[f64], mu: &[f64], r: &mut [f64]) -> f64 {
+        let d = self.rows.d;
+        self.rows.eval(y, &mut self.g, &mut self.grad);
+        for k in 0..d {
+            r[k] = y[k] - self.x[k];
+        }
+        for (j, &m) in mu.iter().enumerate() {
+            if m != 0.0 {
+                for k in 0..d {
+                    r[k] += m * self.grad[j * d + k];
+                }
+            }
+            r[d + j] = fischer_burmeister(m, self.g[j]);
+        }
+        0.5 * r.iter().map(|v| v * v).sum::<f64>()
+    }
+}
+
+fn norm_inf(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, b| a.max(b.abs()))
+}
+
+/// Semismooth Newton on the projection's KKT system (module doc).
+fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
+    let d = x.len();
+    let rows = Rows::of(sets, d);
+    let m = rows.kind.len();
+    let x0 = x.to_vec();
+    let scale = 1.0 + x0.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let mut kkt = Kkt {
+        rows: &rows,
+        x: &x0,
+        g: vec![0.0; m],
+        grad: vec![0.0; m * d],
+    };
+    let (mut y, mut mu) = (x0.clone(), vec![0.0; m]);
+    let mut r = vec![0.0; d + m];
+    let mut psi = kkt.residual(&y, &mu, &mut r);
+    let (mut dm, mut dg) = (vec![0.0; m], vec![0.0; m]);
+    let (mut ty, mut tmu, mut tr) = (vec![0.0; d], vec![0.0; m], vec![0.0; d + m]);
+    let mut kept: Vec<usize> = Vec::new();
+    let mut dz = vec![0.0; d + m];
+    let mut iterations = 0;
+    let mut converged = false;
+    while iterations < PROJECTION_ITERATIONS {
+        let res = norm_inf(&r);
+        if res <= PROJECTION_TOL * scale {
+            converged = true;
+            break;
+        }
+        if !res.is_finite() {
+            break;
+        }
+        iterations += 1;
+        // The generalized Jacobian: the rows of phi are dm_j dmu_j + dg_j
+        // grad g_j . dy; the stationarity rows H dy + G dmu, H = (1 +
+        // sum_balls mu_j / r_j) I.
+        let mut h_diag = 1.0;
+        for j in 0..m {
+            let (mj, gj) = (mu[j], kkt.g[j]);
+            let rho = mj.hypot(gj);
+            (dm[j], dg[j]) = if rho > 1e-300 {
+                (mj / rho - 1.0, gj / rho + 1.0)
+            } else {
+                let s = std::f64::consts::FRAC_1_SQRT_2;
+                (s - 1.0, 1.0 - s)
+            };
+            h_diag += mj * rows.curvature(j);
+        }
+        // Condensed: a constraint with dm_j <= -1/2 (inactive or violated
+        // with a small multiplier) has its dmu_j eliminated exactly,
+        // dmu_j = (-phi_j - dg_j grad_j . dy) / dm_j; the others stay.
+        kept.clear();
+        kept.extend((0..m).filter(|&j| dm[j] > -0.5));
+        let size = d + kept.len();
+        let mut mat = DMatrix::<f64>::zeros(size, size);
+        let mut rhs = DVector::<f64>::zeros(size);
+        for k in 0..d {
+            mat[(k, k)] = h_diag;
+            rhs[k] = -r[k];
+        }
+        for j in 0..m {
+            if dm[j] > -0.5 {
+                continue;
+            }
+            let gr = &kkt.grad[j * d..(j + 1) * d];
+            let w = -dg[j] / dm[j];
+            let f = r[d + j] / dm[j];
+            for a in 0..d {
+                if gr[a] == 0.0 {
+                    continue;
+                }
+                rhs[a] += gr[a] * f;
+                if w != 0.0 {
+                    for b in 0..d {
+                        mat[(a, b)] += w * gr[a] * gr[b];
+                    }
+                }
+            }
+        }
+        for (i, &j) in kept.iter().enumerate() {
+            let gr = &kkt.grad[j * d..(j + 1) * d];
+            for a in 0..d {
+                mat[(a, d + i)] = gr[a];
+                mat[(d + i, a)] = dg[j] * gr[a];
+            }
+            mat[(d + i, d + i)] = dm[j];
+            rhs[d + i] = -r[d + j];
+        }
+        let newton = mat
+            .lu()
+            .solve(&rhs)
+            .filter(|v| v.iter().all(|a| a.is_finite()));
+        let mut accepted = false;
+        if let Some(sol) = newton {
+            dz[..d].copy_from_slice(&sol.as_slice()[..d]);
+            for j in 0..m {
+                dz[d + j] = match dm[j] > -0.5 {
+                    true => 0.0,
+                    false => {
+                        let gr = &kkt.grad[j * d..(j + 1) * d];
+                        (-r[d + j] - dg[j] * dot(gr, &sol.as_slice()[..d])) / dm[j]
+                    }
                 };
             }
+            for (i, &j) in kept.iter().enumerate() {
+                dz[d + j] = sol[d + i];
+            }
+            // Along the Newton direction d psi = -2 psi.
+            accepted = search(
+                &mut kkt,
+                &y,
+                &mu,
+                &dz,
+                psi,
+                2.0 * psi,
+                &mut ty,
+                &mut tmu,
+                &mut tr,
+            )
+            .map(|p| {
+                psi = p;
+            })
+            .is_some();
         }
+        if !accepted {
+            // The steepest descent of psi: -J^T r.
+            let mut slope = 0.0;
+            for k in 0..d {
+                dz[k] = -h_diag * r[k];
+            }
+            for j in 0..m {
+                let gr = &kkt.grad[j * d..(j + 1) * d];
+                for k in 0..d {
+                    dz[k] -= dg[j] * gr[k] * r[d + j];
+                }
+                dz[d + j] = -(dot(gr, &r[..d]) + dm[j] * r[d + j]);
+            }
+            for v in &dz {
+                slope += v * v;
+            }
+            accepted = slope > 0.0
+                && search(
+                    &mut kkt, &y, &mu, &dz, psi, slope, &mut ty, &mut tmu, &mut tr,
+                )
+                .map(|p| {
+                    psi = p;
+                })
+                .is_some();
+        }
+        if !accepted {
+            // No direction decreases the residual any more: rounding.
+            converged = norm_inf(&r) <= PROJECTION_FLOOR * scale;
+            break;
+        }
+        y.copy_from_slice(&ty);
+        mu.copy_from_slice(&tmu);
+        r.copy_from_slice(&tr);
     }
     x.copy_from_slice(&y);
     Projected {
-        cycles: DYKSTRA_CYCLES,
-        converged: false,
+        iterations,
+        converged,
     }
+}
+
+/// Armijo's backtracking along `dz` from `(y, mu)`, where `psi` decreases
+/// at rate `slope`: the new `psi`, the point in `(ty, tmu)` and its
+/// residual in `tr`, or `None` below a step of 1e-12.
+#[allow(clippy::too_many_arguments)]
+fn search(
+    kkt: &mut Kkt<'_>,
+    y: &[f64],
+    mu: &[f64],
+    dz: &[f64],
+    psi: f64,
+    slope: f64,
+    ty: &mut [f64],
+    tmu: &mut [f64],
+    tr: &mut [f64],
+) -> Option<f64> {
+    let d = y.len();
+    let mut step = 1.0;
+    while step > 1e-12 {
+        for k in 0..d {
+            ty[k] = y[k] + step * dz[k];
+        }
+        for j in 0..mu.len() {
+            tmu[j] = mu[j] + step * dz[d + j];
+        }
+        let p = kkt.residual(ty, tmu, tr);
+        if p <= psi - 1e-4 * step * slope {
+            return Some(p);
+        }
+        step *= 0.5;
+    }
+    None
 }
 
 #[cfg(test)]

@@ -124,14 +124,18 @@ impl Game for Cournot {
         })
     }
 
+    /// Every firm's partial gradient, the total `S` summed once (each
+    /// firm summing it again made this `O(N^2)`, and the referee's
+    /// finite-difference Jacobian, `N + 1` of these, `O(N^3)`); the same
+    /// operations in the same order as [`FirmCost::partial_gradient`], so
+    /// the same bits.
     fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
-        for i in 0..self.n {
-            FirmCost {
-                i,
-                c: marginal_cost(i),
-                p: self.p,
-            }
-            .partial_gradient(t, x, &mut out[i..i + 1]);
+        let total: f64 = x.iter().sum();
+        let a = self.p.a0 + self.p.a1 * (self.p.omega * t).sin();
+        for (i, (o, &xi)) in out.iter_mut().zip(x).enumerate() {
+            *o = marginal_cost(i) + self.p.s * xi + self.p.kappa * xi.tanh() - a
+                + self.p.b * total
+                + self.p.b * xi;
         }
     }
 
@@ -160,5 +164,25 @@ impl Game for Cournot {
             "cournot: N = {}, d = 1, P = {} + {} sin({} t) - {} S, C_i = c_i x + {}/2 x^2 + {} ln cosh x, c_i = 1 + 0.5 (i mod 4)",
             self.n, p.a0, p.a1, p.omega, p.b, p.s, p.kappa
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_pseudo_gradient_is_every_firms_partial_gradient_to_the_bit() {
+        let g = Cournot::new(37, CournotParams::DEFAULT);
+        let x: Vec<f64> = (0..37).map(|i| (i as f64 * 0.37).sin() * 3.0).collect();
+        for t in [0.0, 1.3, 77.7] {
+            let mut all = vec![0.0; 37];
+            g.pseudo_gradient(t, &x, &mut all);
+            for i in 0..37 {
+                let mut one = [0.0];
+                g.cost(PlayerId(i as u32)).partial_gradient(t, &x, &mut one);
+                assert_eq!(one[0].to_bits(), all[i].to_bits(), "firm {i} at t = {t}");
+            }
+        }
     }
 }
