@@ -37,6 +37,10 @@ use crate::constraints::{Constraints, LocalSet};
 use crate::game::Game;
 use crate::solver::{SolveStatus, SolverError};
 
+/// How often (in damped Newton iterations) the active-set method is
+/// tried (`KktSolver::active_set`).
+const ACTIVE_SET_EVERY: usize = 20;
+
 /// The stopping tolerance on `max |Phi|`.
 pub const TOLERANCE: f64 = 1e-12;
 /// Where the line search stalls at rounding error, a residual this small
@@ -344,8 +348,22 @@ impl KktSolver {
     fn newton_direction(parts: &Parts, lin: &Linearised, phi: &[f64]) -> Option<Vec<f64>> {
         let n = parts.hx.nrows();
         let m = parts.dm.len();
-        let eliminated = |c: usize| parts.dm[c] <= -0.5;
-        let kept: Vec<usize> = (0..m).filter(|&c| !eliminated(c)).collect();
+        let mut kept: Vec<usize> = (0..m).filter(|&c| parts.dm[c] > -0.5).collect();
+        let most = 2 * n + 64;
+        if kept.len() > most {
+            // The most nearly active stay, the others are eliminated too (a
+            // multiplier with dm_c = 0 exactly as if dm_c were -1e-12: an
+            // inexact direction, which the line search checks).
+            kept.sort_by(|&a, &b| parts.dm[b].total_cmp(&parts.dm[a]).then(a.cmp(&b)));
+            kept.truncate(most);
+            kept.sort_unstable();
+        }
+        let mut keep = vec![false; m];
+        for &c in &kept {
+            keep[c] = true;
+        }
+        let eliminated = |c: usize| !keep[c];
+        let dm = |c: usize| parts.dm[c].min(-1e-12);
         let size = n + kept.len();
         let mut mat = DMatrix::<f64>::zeros(size, size);
         mat.view_mut((0, 0), (n, n)).copy_from(&parts.hx);
@@ -362,8 +380,8 @@ impl KktSolver {
                     .filter(|(_, v)| **v != 0.0)
                     .map(|(r, v)| (r, *v)),
             );
-            let w = -parts.dg[c] / parts.dm[c];
-            let f = phi[n + c] / parts.dm[c];
+            let w = -parts.dg[c] / dm(c);
+            let f = phi[n + c] / dm(c);
             for &(a, ga) in &nz {
                 rhs[a] -= ga * f;
                 if w != 0.0 {
@@ -390,7 +408,7 @@ impl KktSolver {
         for c in 0..m {
             if eliminated(c) {
                 let gdx = lin.grad.column(c).dot(&DVector::from_column_slice(dx));
-                dz[n + c] = (phi[n + c] - parts.dg[c] * gdx) / parts.dm[c];
+                dz[n + c] = (phi[n + c] - parts.dg[c] * gdx) / dm(c);
             }
         }
         for (i, &c) in kept.iter().enumerate() {
@@ -417,6 +435,61 @@ impl KktSolver {
             out[n + c] = col.dot(&px) + parts.dm[c] * pc;
         }
         out
+    }
+
+    /// The primal-dual active-set method (Newton on `min(mu, -g) = 0`)
+    /// from `z`: the constraints with `mu_c + g_c > 0` are equalities, the
+    /// others' multipliers zero, and `[H G_A; G_A^T 0] [dx; mu_A] = [-F(x);
+    /// -g_A]` is solved whole, the set updated after each step (at most
+    /// 30). The point, its residual and linearisation where `max |Phi| <=
+    /// TOLERANCE`; `None` otherwise.
+    fn active_set(&mut self, t: f64, z: &[f64]) -> Option<(Vec<f64>, Vec<f64>, Linearised)> {
+        let n = self.game.shape().len();
+        let m = self.scalars.len();
+        let mut z = z.to_vec();
+        let mut phi = vec![0.0; n + m];
+        let mut lin = self.residual(t, &z, &mut phi);
+        let mut f = vec![0.0; n];
+        for _ in 0..30 {
+            let active: Vec<usize> = (0..m).filter(|&c| z[n + c] + lin.g[c] > 0.0).collect();
+            if active.len() > 2 * n + 64 {
+                return None;
+            }
+            let parts = self.parts(t, &z, &lin);
+            self.game.pseudo_gradient(t, &z[..n], &mut f);
+            let size = n + active.len();
+            let mut mat = DMatrix::<f64>::zeros(size, size);
+            mat.view_mut((0, 0), (n, n)).copy_from(&parts.hx);
+            let mut rhs = DVector::<f64>::zeros(size);
+            for r in 0..n {
+                rhs[r] = -f[r];
+            }
+            for (i, &c) in active.iter().enumerate() {
+                for (r, &gr) in lin.grad.column(c).iter().enumerate() {
+                    if gr != 0.0 {
+                        mat[(r, n + i)] = gr;
+                        mat[(n + i, r)] = gr;
+                    }
+                }
+                rhs[n + i] = -lin.g[c];
+            }
+            let sol = mat.lu().solve(&rhs)?;
+            if !sol.iter().all(|v| v.is_finite()) {
+                return None;
+            }
+            for r in 0..n {
+                z[r] += sol[r];
+            }
+            z[n..].fill(0.0);
+            for (i, &c) in active.iter().enumerate() {
+                z[n + c] = sol[n + i];
+            }
+            lin = self.residual(t, &z, &mut phi);
+            if phi.iter().fold(0.0f64, |a, b| a.max(b.abs())) <= TOLERANCE {
+                return Some((z, phi, lin));
+            }
+        }
+        None
     }
 
     /// Writes `x*(t)` into `out`: from the previous instant's solution,
@@ -459,6 +532,15 @@ impl KktSolver {
             if iterations == self.max_iterations || !norm_inf(&phi).is_finite() {
                 return Err(self.failed(t, &z, &phi, iterations));
             }
+            // Where the damped steps crawl (a lens far thinner than the
+            // distance to it: multipliers that must grow as 1 / sqrt(width)),
+            // the active set they point to is solved for directly.
+            if iterations > 0 && iterations % ACTIVE_SET_EVERY == 0 {
+                if let Some((zs, ps, ls)) = self.active_set(t, &z) {
+                    (z, phi, lin) = (zs, ps, ls);
+                    break;
+                }
+            }
             iterations += 1;
             let parts = self.parts(t, &z, &lin);
             let newton = Self::newton_direction(&parts, &lin, &phi);
@@ -487,8 +569,13 @@ impl KktSolver {
                 }
             }
             if !accepted {
-                // No direction decreases |Phi| any more: rounding error.
+                // No direction decreases |Phi| any more: rounding error,
+                // or an active set to solve for directly.
                 if norm_inf(&phi) <= ROUNDING_FLOOR {
+                    break;
+                }
+                if let Some((zs, ps, ls)) = self.active_set(t, &z) {
+                    (z, phi, lin) = (zs, ps, ls);
                     break;
                 }
                 return Err(self.failed(t, &z, &phi, iterations));
@@ -883,5 +970,110 @@ mod tests {
             let face = c * xs[0] + n * xs[1] - beta;
             proptest::prop_assert!(face.abs() <= 1e-9, "{face:e} {xs:?}");
         }
+    }
+
+    /// Player 0 pulled to `p` and alone in its cost: its part of the VE
+    /// is the projection of `p` onto its set.
+    fn pulled(p: [f64; 2], sets: &str) -> Arc<FileGame> {
+        let text = format!(
+            "players = 2\ndim = 2\n[[cost]]\nplayer = 0\nJ = \"0.5*((x0_0 - {:e})^2 + (x0_1 - {:e})^2)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*((x1_0 - x0_0)^2 + (x1_1 + 1)^2)\"\n{sets}",
+            p[0], p[1]
+        );
+        Arc::new(FileGame::parse("g.toml", &text).unwrap())
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Issue 38: a disc cut by a halfspace to a lens of any width from
+        /// 1e-7 to 1: the referee's `x*_0` is the exact projection of the
+        /// player's target (independently, `project::tests::lens_projection`),
+        /// inside the lens to 1e-9, and the `violation` of the target is
+        /// its distance to the lens.
+        #[test]
+        fn the_referee_is_exact_on_a_thin_lens(
+            exp in -7.0f64..0.0,
+            th in 0.0f64..std::f64::consts::TAU,
+            phi in 0.0f64..std::f64::consts::TAU,
+            rho in 0.0f64..5.0,
+        ) {
+            let w = 10f64.powf(exp);
+            let p = [rho * phi.cos(), rho * phi.sin()];
+            let sets = format!(
+                "[[local]]\nplayer = 0\ncentre = [0, 0]\nradius = 1\n[[local]]\nplayer = 0\na = [{:e}, {:e}]\nb = {:e}\n",
+                -th.cos(), -th.sin(), -(1.0 - w)
+            );
+            let game = pulled(p, &sets);
+            let mut solver = crate::solver::NashSolver::new(game.clone()).unwrap();
+            let mut x = vec![0.0; 4];
+            solver.solve(0.0, &mut x).unwrap();
+            let want = crate::constraints::project::tests::lens_projection(p, th, w);
+            let gap = (x[0] - want[0]).hypot(x[1] - want[1]);
+            proptest::prop_assert!(gap <= 1e-8, "w = {w:e}: {x:?} against {want:?} ({gap:e})");
+            let cons = game.constraints().unwrap();
+            let mut stack = Vec::new();
+            proptest::prop_assert!(cons.violation(0.0, &x, &mut stack) <= 1e-9);
+            let target = [p[0], p[1], x[2], x[3]];
+            let dist = (p[0] - want[0]).hypot(p[1] - want[1]);
+            let v = cons.violation(0.0, &target, &mut stack);
+            proptest::prop_assert!((v - dist).abs() <= 1e-8, "violation {v:e}, distance {dist:e}");
+        }
+    }
+
+    /// Issue 38: 3,000 halfspaces for one player (a regular polygon): the
+    /// referee solves an instant with a system condensed to the nearly
+    /// active constraints (a dense LU of 3,000 unknowns per Newton
+    /// iteration did not finish a tick), and its `x*_0` is on the polygon.
+    #[test]
+    fn the_referee_takes_thousands_of_halfspaces() {
+        let m = 3000;
+        let mut sets = String::new();
+        for j in 0..m {
+            let a = std::f64::consts::TAU * j as f64 / m as f64;
+            sets.push_str(&format!(
+                "[[local]]\nplayer = 0\na = [{:e}, {:e}]\nb = 1\n",
+                a.cos(),
+                a.sin()
+            ));
+        }
+        let game = pulled([3.0, 2.0], &sets);
+        let mut solver = crate::solver::NashSolver::new(game.clone()).unwrap();
+        let mut x = vec![0.0; 4];
+        for k in 0..5 {
+            solver.solve(k as f64, &mut x).unwrap();
+        }
+        // Within the polygon's gap to its inscribed circle's (1 - cos(pi / m)).
+        let r = x[0].hypot(x[1]);
+        assert!((r - 1.0).abs() < 1e-6, "{x:?}");
+        let cons = game.constraints().unwrap();
+        assert!(cons.violation(4.0, &x, &mut Vec::new()) <= 1e-9);
+    }
+
+    /// Issue 38: a disc and a halfspace that meet in a single point at t =
+    /// 50 only (the file's 64 check instants miss it; a run's own instants
+    /// are refused by `Constraints::check_ticks`). Solved directly, the
+    /// referee either finds the point or fails naming the constraint, and
+    /// the next, feasible instant is solved (inside to 1e-9) whatever the
+    /// degenerate one left.
+    #[test]
+    fn a_single_point_instant_does_not_sink_the_next() {
+        let sets = "[[local]]\nplayer = 0\ncentre = [0, 0]\nradius = 1\n[[local]]\nplayer = 0\na = [-1, 0]\nb = \"-(1 - 0.01*abs(t - 50))\"\n";
+        let game = pulled([3.0, 2.0], sets);
+        let cons = game.constraints().unwrap();
+        let mut solver = crate::solver::NashSolver::new(game.clone()).unwrap();
+        let mut x = vec![0.0; 4];
+        let mut stack = Vec::new();
+        for t in [49.8, 49.9, 50.0, 50.1, 50.2] {
+            match solver.solve(t, &mut x) {
+                Ok(_) => assert!(cons.violation(t, &x, &mut stack) <= 1e-9, "t = {t}: {x:?}"),
+                Err(e) => {
+                    assert_eq!(t, 50.0, "{e}");
+                    assert!(e.to_string().contains("player 0's"), "{e}");
+                }
+            }
+        }
+        let e = cons.check_ticks(1000, 0.1).unwrap_err();
+        assert_eq!(e.0, 500, "{e:?}");
+        assert!(e.1.starts_with("player 0: [[local]] 0, 1: the sets' intersection is empty at t = 50, or a single point"), "{e:?}");
     }
 }

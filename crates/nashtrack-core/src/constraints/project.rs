@@ -421,6 +421,7 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
     let (mut dm, mut dg) = (vec![0.0; m], vec![0.0; m]);
     let (mut ty, mut tmu, mut tr) = (vec![0.0; d], vec![0.0; m], vec![0.0; d + m]);
     let mut kept: Vec<usize> = Vec::new();
+    let mut keep = vec![false; m];
     let mut dz = vec![0.0; d + m];
     let mut iterations = 0;
     let mut converged = false;
@@ -432,6 +433,16 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
         }
         if !res.is_finite() {
             break;
+        }
+        // Where the damped steps crawl (a lens far thinner than the
+        // distance to it: the multipliers must grow as 1 / sqrt(width)),
+        // the active set they point to is solved for directly.
+        if iterations > 0 && iterations % ACTIVE_SET_EVERY == 0 {
+            if let Some(p) = active_set(&mut kkt, &mut y, &mut mu, &mut r, scale) {
+                iterations += p;
+                converged = true;
+                break;
+            }
         }
         iterations += 1;
         // The generalized Jacobian: the rows of phi are dm_j dmu_j + dg_j
@@ -454,6 +465,20 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
         // dmu_j = (-phi_j - dg_j grad_j . dy) / dm_j; the others stay.
         kept.clear();
         kept.extend((0..m).filter(|&j| dm[j] > -0.5));
+        if kept.len() > KEPT_MOST {
+            // The most nearly active stay; the others are eliminated too
+            // (a multiplier with dm_j = 0 exactly, as if dm_j were
+            // -1e-12: an inexact direction, which the line search checks).
+            kept.sort_by(|&a, &b| dm[b].total_cmp(&dm[a]).then(a.cmp(&b)));
+            kept.truncate(KEPT_MOST);
+            kept.sort_unstable();
+        }
+        for j in 0..m {
+            keep[j] = false;
+        }
+        for &j in &kept {
+            keep[j] = true;
+        }
         let size = d + kept.len();
         let mut mat = DMatrix::<f64>::zeros(size, size);
         let mut rhs = DVector::<f64>::zeros(size);
@@ -462,12 +487,13 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
             rhs[k] = -r[k];
         }
         for j in 0..m {
-            if dm[j] > -0.5 {
+            if keep[j] {
                 continue;
             }
             let gr = &kkt.grad[j * d..(j + 1) * d];
-            let w = -dg[j] / dm[j];
-            let f = r[d + j] / dm[j];
+            let dmj = dm[j].min(-1e-12);
+            let w = -dg[j] / dmj;
+            let f = r[d + j] / dmj;
             for a in 0..d {
                 if gr[a] == 0.0 {
                     continue;
@@ -497,11 +523,11 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
         if let Some(sol) = newton {
             dz[..d].copy_from_slice(&sol.as_slice()[..d]);
             for j in 0..m {
-                dz[d + j] = match dm[j] > -0.5 {
+                dz[d + j] = match keep[j] {
                     true => 0.0,
                     false => {
                         let gr = &kkt.grad[j * d..(j + 1) * d];
-                        (-r[d + j] - dg[j] * dot(gr, &sol.as_slice()[..d])) / dm[j]
+                        (-r[d + j] - dg[j] * dot(gr, &sol.as_slice()[..d])) / dm[j].min(-1e-12)
                     }
                 };
             }
@@ -551,8 +577,10 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
                 .is_some();
         }
         if !accepted {
-            // No direction decreases the residual any more: rounding.
-            converged = norm_inf(&r) <= PROJECTION_FLOOR * scale;
+            // No direction decreases the residual any more: rounding, or
+            // an active set to solve for directly.
+            converged = norm_inf(&r) <= PROJECTION_FLOOR * scale
+                || active_set(&mut kkt, &mut y, &mut mu, &mut r, scale).is_some();
             break;
         }
         y.copy_from_slice(&ty);
@@ -564,6 +592,84 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
         iterations,
         converged,
     }
+}
+
+/// The most constraints a condensed Newton system keeps (beyond the `d`
+/// coordinates): its LU costs `O((d + kept)^3)`.
+const KEPT_MOST: usize = 32;
+/// How often (in damped Newton iterations) [`active_set`] is tried.
+const ACTIVE_SET_EVERY: usize = 20;
+/// The most constraints [`active_set`] takes as active.
+const ACTIVE_SET_MOST: usize = 64;
+
+/// The primal-dual active-set method (Newton on `min(mu, -g) = 0`) from
+/// `(y, mu)`: the constraints with `mu_j + g_j > 0` are taken as
+/// equalities, the others' multipliers as zero, and the smooth system
+/// `y - x + sum_A mu_j grad g_j(y) = 0, g_A(y) = 0` is solved by full
+/// Newton steps, the set updated after each, at most 30. On success
+/// (the KKT residual within [`PROJECTION_TOL`]) `(y, mu)` and `r` hold
+/// the solution and the steps taken are returned; otherwise they are
+/// left as they were.
+fn active_set(
+    kkt: &mut Kkt<'_>,
+    y: &mut [f64],
+    mu: &mut [f64],
+    r: &mut [f64],
+    scale: f64,
+) -> Option<usize> {
+    let d = y.len();
+    let m = mu.len();
+    let (mut py, mut pmu) = (y.to_vec(), mu.to_vec());
+    let mut pr = vec![0.0; d + m];
+    kkt.residual(&py, &pmu, &mut pr);
+    for step in 1..=30 {
+        let active: Vec<usize> = (0..m).filter(|&j| pmu[j] + kkt.g[j] > 0.0).collect();
+        if active.len() > ACTIVE_SET_MOST {
+            return None;
+        }
+        let size = d + active.len();
+        let mut mat = DMatrix::<f64>::zeros(size, size);
+        let mut rhs = DVector::<f64>::zeros(size);
+        let mut h = 1.0;
+        for &j in &active {
+            h += pmu[j] * kkt.rows.curvature(j);
+        }
+        for k in 0..d {
+            mat[(k, k)] = h;
+            rhs[k] = -(py[k] - kkt.x[k]);
+        }
+        for (i, &j) in active.iter().enumerate() {
+            let gr = &kkt.grad[j * d..(j + 1) * d];
+            for k in 0..d {
+                mat[(k, d + i)] = gr[k];
+                mat[(d + i, k)] = gr[k];
+            }
+            rhs[d + i] = -kkt.g[j];
+        }
+        // The multipliers are solved for whole: the new mu_A is the
+        // solution's, not a step from the old.
+        let sol = mat.lu().solve(&rhs)?;
+        if !sol.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        for k in 0..d {
+            py[k] += sol[k];
+        }
+        pmu.fill(0.0);
+        for (i, &j) in active.iter().enumerate() {
+            pmu[j] = sol[d + i];
+        }
+        kkt.residual(&py, &pmu, &mut pr);
+        if norm_inf(&pr) <= PROJECTION_TOL * scale {
+            y.copy_from_slice(&py);
+            mu.copy_from_slice(&pmu);
+            r.copy_from_slice(&pr);
+            return Some(step);
+        }
+    }
+    // Leave the scratch as the caller's point had it.
+    kkt.residual(y, mu, r);
+    None
 }
 
 /// Armijo's backtracking along `dz` from `(y, mu)`, where `psi` decreases
@@ -600,7 +706,7 @@ fn search(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     #[test]
@@ -709,5 +815,146 @@ mod tests {
         );
         let mut x = [0.0];
         assert!(!sets.project(&mut x).converged);
+    }
+
+    /// The exact projection onto the lens `|y| <= 1, n . y >= 1 - w`,
+    /// independently: the point itself, its projection onto one set if
+    /// that lies in the other, else the nearer of the lens' two corners.
+    pub(crate) fn lens_projection(x: [f64; 2], th: f64, w: f64) -> [f64; 2] {
+        let n = [th.cos(), th.sin()];
+        let tang = [-n[1], n[0]];
+        let in_half = |y: [f64; 2]| n[0] * y[0] + n[1] * y[1] >= 1.0 - w - 1e-15;
+        let in_ball = |y: [f64; 2]| y[0].hypot(y[1]) <= 1.0 + 1e-15;
+        if in_half(x) && in_ball(x) {
+            return x;
+        }
+        let r = x[0].hypot(x[1]);
+        let pb = if r > 1.0 { [x[0] / r, x[1] / r] } else { x };
+        if in_half(pb) {
+            return pb;
+        }
+        let over = (1.0 - w) - (n[0] * x[0] + n[1] * x[1]);
+        let ph = [x[0] + over.max(0.0) * n[0], x[1] + over.max(0.0) * n[1]];
+        if in_ball(ph) {
+            return ph;
+        }
+        let half = (1.0 - (1.0 - w) * (1.0 - w)).sqrt();
+        let corner = |s: f64| {
+            [
+                (1.0 - w) * n[0] + s * half * tang[0],
+                (1.0 - w) * n[1] + s * half * tang[1],
+            ]
+        };
+        let (a, b) = (corner(1.0), corner(-1.0));
+        let dist = |y: [f64; 2]| (y[0] - x[0]).hypot(y[1] - x[1]);
+        if dist(a) <= dist(b) {
+            a
+        } else {
+            b
+        }
+    }
+
+    /// The exact projection onto the regular polygon `n_j . y <= 1`,
+    /// `n_j` at angles `off + 2 pi j / m`, independently: the point
+    /// itself if inside, else the nearest point of its edges.
+    fn polygon_projection(x: [f64; 2], m: usize, off: f64) -> [f64; 2] {
+        let step = 2.0 * std::f64::consts::PI / m as f64;
+        let normal = |j: usize| {
+            let a = off + step * j as f64;
+            [a.cos(), a.sin()]
+        };
+        if (0..m).all(|j| {
+            let n = normal(j);
+            n[0] * x[0] + n[1] * x[1] <= 1.0
+        }) {
+            return x;
+        }
+        let vertex = |j: usize| {
+            let a = off + step * (j as f64 + 0.5);
+            let r = 1.0 / (step / 2.0).cos();
+            [r * a.cos(), r * a.sin()]
+        };
+        let mut best = [f64::NAN; 2];
+        let mut best_d = f64::INFINITY;
+        for j in 0..m {
+            // Edge j runs from vertex j - 1 to vertex j.
+            let (p, q) = (vertex((j + m - 1) % m), vertex(j));
+            let e = [q[0] - p[0], q[1] - p[1]];
+            let s = (((x[0] - p[0]) * e[0] + (x[1] - p[1]) * e[1]) / (e[0] * e[0] + e[1] * e[1]))
+                .clamp(0.0, 1.0);
+            let y = [p[0] + s * e[0], p[1] + s * e[1]];
+            let d = (y[0] - x[0]).hypot(y[1] - x[1]);
+            if d < best_d {
+                best_d = d;
+                best = y;
+            }
+        }
+        best
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(200))]
+
+        /// Issue 38: a disc cut by a halfspace to a lens of any width from
+        /// 1e-7 to 1 (and any orientation, any point within 5 of it) is
+        /// projected onto the exact nearest point (to 1e-9), inside both
+        /// sets to 1e-12, and the distance to the intersection is the
+        /// distance to that point (at width 1e-4 Dykstra's projection
+        /// ended 4.5e-3 outside, and the distance taken was the largest
+        /// to one set, 5.7e-5).
+        #[test]
+        fn a_thin_lens_is_projected_exactly_at_every_width(
+            exp in -7.0f64..0.0,
+            th in 0.0f64..std::f64::consts::TAU,
+            phi in 0.0f64..std::f64::consts::TAU,
+            rho in 0.0f64..5.0,
+        ) {
+            let w = 10f64.powf(exp);
+            let sets = SetsAt::new(2, vec![
+                SetAt::Ball { c: vec![0.0, 0.0], r: 1.0 },
+                SetAt::Half { a: vec![-th.cos(), -th.sin()], b: -(1.0 - w) },
+            ]);
+            let x = [rho * phi.cos(), rho * phi.sin()];
+            let want = lens_projection(x, th, w);
+            let mut y = x;
+            let r = sets.project(&mut y);
+            proptest::prop_assert!(r.converged, "{r:?}");
+            let gap = (y[0] - want[0]).hypot(y[1] - want[1]);
+            proptest::prop_assert!(gap <= 1e-9, "w = {w:e}: {y:?} against {want:?} ({gap:e})");
+            proptest::prop_assert!(sets.largest_distance(&y) <= 1e-12, "{:e}", sets.largest_distance(&y));
+            let dist = (x[0] - want[0]).hypot(x[1] - want[1]);
+            proptest::prop_assert!((sets.distance(&x) - dist).abs() <= 1e-9, "{} against {dist}", sets.distance(&x));
+        }
+
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(48))]
+
+        /// Regular polygons of 3 to 3,000 halfspaces: the exact nearest
+        /// point, found in a bounded number of Newton iterations (before,
+        /// Dykstra's cycles over 3,000 sets did not finish a tick).
+        #[test]
+        fn a_polygon_of_thousands_of_halfspaces_is_projected_exactly(
+            m in 3usize..3000,
+            off in 0.0f64..1.0,
+            phi in 0.0f64..std::f64::consts::TAU,
+            rho in 0.0f64..5.0,
+        ) {
+            let step = 2.0 * std::f64::consts::PI / m as f64;
+            let sets = SetsAt::new(2, (0..m).map(|j| {
+                let a = off + step * j as f64;
+                SetAt::Half { a: vec![a.cos(), a.sin()], b: 1.0 }
+            }).collect());
+            let x = [rho * phi.cos(), rho * phi.sin()];
+            let want = polygon_projection(x, m, off);
+            let mut y = x;
+            let r = sets.project(&mut y);
+            proptest::prop_assert!(r.converged, "{r:?}");
+            proptest::prop_assert!(r.iterations <= 60, "{r:?}");
+            let gap = (y[0] - want[0]).hypot(y[1] - want[1]);
+            proptest::prop_assert!(gap <= 1e-9, "m = {m}: {y:?} against {want:?} ({gap:e})");
+            proptest::prop_assert!(sets.largest_distance(&y) <= 1e-12);
+        }
     }
 }
