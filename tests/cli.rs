@@ -649,3 +649,63 @@ fn messages_name_the_entry_and_stay_short() {
         Duration::from_secs(60),
     ));
 }
+
+/// Issue 38: `theory` refuses exactly what `sim` refuses (one validation
+/// path, `Settings::validate`), here sets that are degenerate at the
+/// run's tick 500 only (t = 50 at the default h = 0.1), which the game
+/// file's 64 check instants miss; and the documented commands of
+/// docs/constraints.md finish (each had run past 60 s in this profile).
+#[test]
+fn theory_and_sim_refuse_the_same_games_and_theory_finishes() {
+    let head = "players = 2\ndim = 2\n[[cost]]\nplayer = 0\nJ = \"0.5*((x0_0 - 3)^2 + (x0_1 - 2)^2) + 0.1*(x0_0*x1_0 + x0_1*x1_1)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*((x1_0 + 1)^2 + (x1_1 - 1)^2)\"\n";
+    for (name, sets, needle) in [
+        (
+            "degenerate-normal.toml",
+            "[[local]]\nplayer = 0\na = [\"t - 50\", \"0\"]\nb = \"1\"\n",
+            "player 0: [[local]] 0: a: must not be zero, got zero at t = 50 (tick 500 of the run, h = 0.1)",
+        ),
+        (
+            "degenerate-point.toml",
+            "[[local]]\nplayer = 0\ncentre = [\"0\", \"0\"]\nradius = \"1\"\n[[local]]\nplayer = 0\na = [\"-1\", \"0\"]\nb = \"-(1 - 0.01*abs(t - 50))\"\n",
+            "player 0: [[local]] 0, 1: the sets' intersection is empty at t = 50, or a single point",
+        ),
+    ] {
+        let game = tmp(name);
+        std::fs::write(&game, format!("{head}{sets}")).unwrap();
+        let mut errors = Vec::new();
+        for sub in ["sim", "theory"] {
+            let out = run_with_timeout(
+                Command::new(BIN).arg(sub).arg("--game").arg(&game),
+                Duration::from_secs(60),
+            );
+            assert!(!out.status.success(), "{sub} {name} succeeded");
+            let err = String::from_utf8_lossy(&out.stderr).to_string();
+            assert!(err.contains(needle), "{sub} {name}: {err}");
+            errors.push(err);
+        }
+        assert_eq!(errors[0], errors[1], "{name}");
+    }
+    for args in [
+        vec![
+            "--game",
+            "examples/games/cournot-markets.toml",
+            "--eps",
+            "0.02",
+            "--tau",
+            "10",
+            "--q",
+            "1",
+        ],
+        vec!["--scenario", "cournot", "--players", "100"],
+    ] {
+        let out = run_with_timeout(
+            Command::new(BIN)
+                .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+                .arg("theory")
+                .args(&args),
+            Duration::from_secs(60),
+        );
+        let text = ok(&out);
+        assert!(text.contains("Lemma 3"), "theory {args:?}: {text}");
+    }
+}

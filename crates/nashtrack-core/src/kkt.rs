@@ -441,9 +441,9 @@ impl KktSolver {
     /// from `z`: the constraints with `mu_c + g_c > 0` are equalities, the
     /// others' multipliers zero, and `[H G_A; G_A^T 0] [dx; mu_A] = [-F(x);
     /// -g_A]` is solved whole, the set updated after each step (at most
-    /// 30). The point, its residual and linearisation where `max |Phi| <=
+    /// 30). The point and its residual where `max |Phi| <=
     /// TOLERANCE`; `None` otherwise.
-    fn active_set(&mut self, t: f64, z: &[f64]) -> Option<(Vec<f64>, Vec<f64>, Linearised)> {
+    fn active_set(&mut self, t: f64, z: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
         let n = self.game.shape().len();
         let m = self.scalars.len();
         let mut z = z.to_vec();
@@ -486,7 +486,7 @@ impl KktSolver {
             }
             lin = self.residual(t, &z, &mut phi);
             if phi.iter().fold(0.0f64, |a, b| a.max(b.abs())) <= TOLERANCE {
-                return Some((z, phi, lin));
+                return Some((z, phi));
             }
         }
         None
@@ -536,8 +536,8 @@ impl KktSolver {
             // distance to it: multipliers that must grow as 1 / sqrt(width)),
             // the active set they point to is solved for directly.
             if iterations > 0 && iterations % ACTIVE_SET_EVERY == 0 {
-                if let Some((zs, ps, ls)) = self.active_set(t, &z) {
-                    (z, phi, lin) = (zs, ps, ls);
+                if let Some((zs, ps)) = self.active_set(t, &z) {
+                    (z, phi) = (zs, ps);
                     break;
                 }
             }
@@ -574,8 +574,8 @@ impl KktSolver {
                 if norm_inf(&phi) <= ROUNDING_FLOOR {
                     break;
                 }
-                if let Some((zs, ps, ls)) = self.active_set(t, &z) {
-                    (z, phi, lin) = (zs, ps, ls);
+                if let Some((zs, ps)) = self.active_set(t, &z) {
+                    (z, phi) = (zs, ps);
                     break;
                 }
                 return Err(self.failed(t, &z, &phi, iterations));

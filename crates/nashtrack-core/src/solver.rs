@@ -4,8 +4,12 @@
 //! `Q` is LU-factored once and each instant costs one triangular solve.
 //! Other games use Newton's method on `F^t(x) = 0` with a finite-difference
 //! Jacobian and a backtracking line search on `|F|`, warm-started from the
-//! previous instant's solution; it reports its iterations and residual and
-//! fails with a clear error when it does not converge. Constrained games
+//! previous instant's solution. The Jacobian's LU factors are kept across
+//! iterations and instants while chord steps with them (one triangular
+//! solve each) halve `|F|`, and refreshed when they stop doing so; below
+//! the tolerance, chord steps go on while they halve `|F|`, down to
+//! `1e-4` of it. It reports its iterations (Jacobians factored) and
+//! residual and fails with a clear error when it does not converge. Constrained games
 //! (`Game::constraints`) are solved for their variational equilibrium by
 //! [`crate::kkt`].
 
@@ -391,6 +395,35 @@ mod tests {
         assert!(
             matches!(err, SolverError::NotConverged { iterations: 0, .. }),
             "{err}"
+        );
+    }
+
+    /// Issue 38: Newton's LU factors are kept across iterations and
+    /// instants while chord steps (one triangular solve each) halve `|F|`:
+    /// 300 consecutive instants of the 100-firm Cournot game, each solved
+    /// to the tolerance, need a fraction of one factorization (`O(n^3)`)
+    /// per instant (before, at least one each: `theory --scenario cournot
+    /// --players 100`, 6,000 instants, ran past 60 s in the debug build).
+    #[test]
+    fn consecutive_instants_reuse_the_factors() {
+        let game = build(ScenarioKind::Cournot, 100, 1, 0);
+        let mut solver = NashSolver::new(game.clone()).unwrap();
+        let (mut x, mut f) = (vec![0.0; 100], vec![0.0; 100]);
+        let mut factorizations = 0;
+        for k in 0..300 {
+            let t = k as f64 * 0.05;
+            let status = solver.solve(t, &mut x).unwrap();
+            factorizations += status.iterations;
+            game.pseudo_gradient(t, &x, &mut f);
+            assert!(
+                norm(&f) <= solver.tolerance,
+                "t = {t}: |F| = {:e}",
+                norm(&f)
+            );
+        }
+        assert!(
+            factorizations < 300 / 4,
+            "{factorizations} factorizations for 300 instants"
         );
     }
 }

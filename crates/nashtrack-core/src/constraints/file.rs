@@ -552,4 +552,24 @@ mod tests {
         assert!(c0.shared()[0].terms.is_empty());
         assert_eq!(c0.local(crate::ids::PlayerId(0)).len(), 1);
     }
+
+    /// The `violation` of a player with several sets is the distance to
+    /// their intersection: a point 0.1 above a lens 1e-4 wide is 4.9e-3
+    /// from the disc, inside the halfspace, and 0.086 from the lens (its
+    /// corner `(0.9999, sqrt(1 - 0.9999^2))`).
+    #[test]
+    fn the_violation_is_the_distance_to_the_intersection() {
+        let g = FileGame::parse(
+            "g.toml",
+            &format!("{HEAD}[[local]]\nplayer = 0\ncentre = [0, 0]\nradius = 1\n[[local]]\nplayer = 0\na = [-1, 0]\nb = -0.9999\n"),
+        )
+        .unwrap();
+        let c = crate::game::Game::constraints(&g).unwrap();
+        let x = [0.99995, 0.1, 0.0, 0.0];
+        let v = c.violation(0.0, &x, &mut Vec::new());
+        let corner = [0.9999f64, (1.0f64 - 0.9999 * 0.9999).sqrt()];
+        let want = (x[0] - corner[0]).hypot(x[1] - corner[1]);
+        assert!((v - want).abs() < 1e-12, "{v} against {want}");
+        assert!((want - 0.0859).abs() < 1e-4 && v > 17.0 * 4.9e-3, "{v}");
+    }
 }
