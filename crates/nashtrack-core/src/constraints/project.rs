@@ -23,6 +23,10 @@
 //! intersection, or one that is a single point, where no multipliers
 //! exist) [`Projected::converged`] is false.
 
+// Small dense linear algebra: index loops over coordinates and
+// constraints read as the maths.
+#![allow(clippy::needless_range_loop)]
+
 /// The projection's stopping tolerance on the KKT residual, relative to
 /// `1 + |x|`.
 pub const PROJECTION_TOL: f64 = 1e-13;

@@ -178,10 +178,10 @@ mod tests {
         for t in [0.0, 1.3, 77.7] {
             let mut all = vec![0.0; 37];
             g.pseudo_gradient(t, &x, &mut all);
-            for i in 0..37 {
+            for (i, v) in all.iter().enumerate() {
                 let mut one = [0.0];
                 g.cost(PlayerId(i as u32)).partial_gradient(t, &x, &mut one);
-                assert_eq!(one[0].to_bits(), all[i].to_bits(), "firm {i} at t = {t}");
+                assert_eq!(one[0].to_bits(), v.to_bits(), "firm {i} at t = {t}");
             }
         }
     }
