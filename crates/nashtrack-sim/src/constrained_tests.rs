@@ -518,3 +518,37 @@ proptest::proptest! {
         );
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+    /// Issue 38: a player whose set is a disc cut by a moving halfspace to
+    /// a lens from 1e-7 to 1e-1 wide (its target far outside, where the
+    /// lens' corner is nearest): at every tick after tick 0 its own
+    /// strategy is inside the lens to 1e-9 (the distance to the
+    /// intersection, not to each set), the trace's `violation` says so,
+    /// and the referee's x* is inside too. At width 1e-4 Dykstra's
+    /// projection left it 4.5e-3 outside while `violation` showed 5.7e-5.
+    #[test]
+    fn a_player_in_a_thin_lens_stays_inside_it(exp in -7.0f64..-1.0, th in 0.0f64..1.0) {
+        let w = 10f64.powf(exp);
+        let text = format!(
+            "players = 2\ndim = 2\n[[cost]]\nplayer = 0\nJ = \"0.5*((x0_0 - 3)^2 + (x0_1 - 2)^2) + 0.1*(x0_0*x1_0 + x0_1*x1_1)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*((x1_0 + 1)^2 + (x1_1 - 1)^2)\"\n[[local]]\nplayer = 0\ncentre = [0, 0]\nradius = 1\n[[local]]\nplayer = 0\na = [\"-cos({th} + 0.01*t)\", \"-sin({th} + 0.01*t)\"]\nb = {:e}\n",
+            -(1.0 - w)
+        );
+        let (spec, rows) = rows_of("lens.toml", &text, "ticks = 200\n");
+        let shape = spec.game().shape();
+        let (n, d) = (shape.len(), shape.dim);
+        let cons = spec.game().constraints().unwrap();
+        let mut stack = Vec::new();
+        for r in &rows[1..] {
+            let s = r.strategies.as_deref().unwrap();
+            let mut own = s[..n].to_vec();
+            own[..d].copy_from_slice(&s[n..n + d]);
+            let gap = cons.violation(r.t, &own, &mut stack);
+            proptest::prop_assert!(gap <= 1e-9, "w = {w:e}: player 0 {gap:e} outside the lens at tick {}", r.k);
+            proptest::prop_assert!(r.violation.unwrap() <= 1e-9, "tick {}: {:?}", r.k, r.violation);
+            proptest::prop_assert!(cons.violation(r.t, &s[..n], &mut stack) <= 1e-9, "x* at tick {}", r.k);
+        }
+    }
+}
