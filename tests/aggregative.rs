@@ -1,6 +1,7 @@
 //! Aggregative games over Zenoh equal the simulator bit for bit
 //! (docs/aggregative.md): the EV-charging example of 100 vehicles on
-//! four hosts and as 100 player processes.
+//! four hosts (with its recorded base load) and a budgeted game as one
+//! process per player.
 
 use super::*;
 
@@ -24,9 +25,17 @@ fn ev_args(ticks: &str) -> Vec<&str> {
     a
 }
 
+const BASE: &str = concat!(
+    "--inputs=",
+    env!("CARGO_MANIFEST_DIR"),
+    "/../../examples/inputs/ev-base-load.csv"
+);
+
+/// With the recorded base load: an input every cost and the budget read.
 #[test]
 fn the_ev_example_on_four_hosts_equals_sim_bit_for_bit() {
-    let args = ev_args("--ticks=60");
+    let mut args = ev_args("--ticks=60");
+    args.push(BASE);
     let net = tmp("ev-hosts-net.csv");
     let local = tmp("ev-hosts-sim.csv");
     let summary = launch(&args, &net, &["--hosts=4".to_string()]);

@@ -665,7 +665,8 @@ impl Program {
     }
 
     /// The program at `n <= LANES` points at once ([`LANES`]): variable
-    /// `v` of point `l` is `col(v)[l]`, every point at the same `t`. Each
+    /// `v` of point `l` is `col(v)[l]`, every point at the same `t` and
+    /// hoisted `slots` ([`Program::eval_with`]). Each
     /// point's value is [`Program::eval`]'s bit for bit: the same
     /// operations on the same operands, one instruction over all points
     /// before the next (so that the loops vectorise); an instruction
@@ -674,6 +675,7 @@ impl Program {
         &self,
         t: f64,
         col: impl Fn(usize) -> &'a [f64],
+        slots: &[f64],
         n: usize,
         w: &'w mut LaneScratch,
     ) -> &'w [f64] {
@@ -699,7 +701,7 @@ impl Program {
                 let v = match ins.op {
                     Op::Const(v) => v,
                     Op::Time => t,
-                    Op::Slot(_) => f64::NAN,
+                    Op::Slot(k) => slots[k],
                     Op::Var(_) => unreachable!("a variable is not uniform"),
                     op => {
                         let (x, y) = (before[a * LANES], before.get(b * LANES).copied());

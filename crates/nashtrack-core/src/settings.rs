@@ -246,12 +246,6 @@ impl Settings {
         let file = |e: crate::games::file::GameFileError| ConfigError::GameFile(e.to_string());
         let inputs = |e: crate::games::file::GameFileError| ConfigError::Inputs(e.to_string());
         if crate::aggregative::file::is_aggregative(&g.text) {
-            if g.inputs.is_some() {
-                return Err(ConfigError::GameFile(format!(
-                    "{}: `inputs` feed the [[input]] of a per-player game file; an aggregative game has none yet (docs/aggregative.md)",
-                    g.path
-                )));
-            }
             let files = |name: &str| -> Result<String, String> {
                 g.files
                     .iter()
@@ -259,8 +253,17 @@ impl Settings {
                     .map(|(_, t)| t.clone())
                     .ok_or_else(|| format!("{name} was not read with the game file"))
             };
-            let game = crate::aggregative::AggregativeGame::parse(&g.path, &g.text, &files)
+            let mut game = crate::aggregative::AggregativeGame::parse(&g.path, &g.text, &files)
                 .map_err(file)?;
+            match g.inputs.as_deref() {
+                None => {}
+                Some(InputsText::Live) => game = game.with_live_inputs().map_err(inputs)?,
+                Some(InputsText::Recording { path, text }) => {
+                    let rec =
+                        crate::inputs::Recording::parse(path, text).map_err(ConfigError::Inputs)?;
+                    game = game.with_recording(Arc::new(rec)).map_err(inputs)?;
+                }
+            }
             let shape = crate::game::Game::shape(&game);
             if (shape.players, shape.dim) != (self.players, self.dim) {
                 return Err(ConfigError::GameFile(format!(

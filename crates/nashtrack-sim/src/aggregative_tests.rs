@@ -10,6 +10,7 @@ use crate::Simulation;
 const GAME: &str = include_str!("../../../examples/games/aggregative.toml");
 const EV: &str = include_str!("../../../examples/games/ev-charging.toml");
 const FLEET: &str = include_str!("../../../examples/games/ev-fleet.csv");
+const BASE: &str = include_str!("../../../examples/inputs/ev-base-load.csv");
 
 const BUDGET: &str = "[[shared]]\nb = \"N*(1.6 + 0.4*sin(0.02*t))\"\n[[shared.term]]\nplayers = \"all\"\na = [\"1\"]\n";
 
@@ -19,6 +20,7 @@ fn spec_of(text: &str, run: &str) -> RunSpec {
         .settings_with(&|name| match name {
             "g.toml" => Ok(text.to_string()),
             "ev-fleet.csv" => Ok(FLEET.to_string()),
+            "ev-base-load.csv" => Ok(BASE.to_string()),
             other => Err(format!("no {other}")),
         })
         .unwrap()
@@ -193,6 +195,11 @@ fn the_block_of_players_computes_what_their_machines_compute_bit_for_bit() {
         EV.to_string(),
         "eps = 1.0\nalpha = 0.3\nq = 5\ntau = 3\nsigma = 0.45\nzeta = 0.2\nticks = 120\n".into(),
     ));
+    // The recorded base load: an input every cost and the budget read.
+    cases.push((
+        EV.to_string(),
+        "inputs = \"ev-base-load.csv\"\neps = 1.0\nalpha = 0.3\nq = 5\ntau = 3\nsigma = 0.45\nzeta = 0.2\nticks = 120\n".into(),
+    ));
     for (text, run) in cases {
         let spec = spec_of(&text, &run);
         let block = Simulation::new(&spec).unwrap();
@@ -273,6 +280,57 @@ mod block_property {
             prop_assert_eq!(a, b, "{}", run);
         }
     }
+}
+
+#[test]
+fn the_ev_base_load_is_an_input_read_from_a_recording_or_its_default() {
+    let run = "eps = 1.0\nalpha = 0.3\nq = 5\ntau = 3\nsigma = 0.45\nzeta = 0.2\nticks = 480\n";
+    let recorded = spec_of(EV, &format!("inputs = \"ev-base-load.csv\"\n{run}"));
+    let default = spec_of(EV, run);
+    let rows = |spec: &RunSpec| run_rows_of(spec);
+    let (a, b) = (rows(&recorded), rows(&default));
+    // Each row carries the input's value: the recording's at t, or the
+    // default profile's.
+    let rec = nashtrack_core::inputs::Recording::parse("ev-base-load.csv", BASE).unwrap();
+    for r in a.iter().step_by(37) {
+        let v = r.inputs.as_deref().unwrap()[0];
+        assert_eq!(v.to_bits(), rec.at(0, r.t).to_bits(), "t = {}", r.t);
+    }
+    for r in b.iter().step_by(37) {
+        let v = r.inputs.as_deref().unwrap()[0];
+        let want = 8.0 + 4.0 * (2.0 * std::f64::consts::PI * (r.t - 12.0) / 24.0).sin();
+        assert!((v - want).abs() < 1e-12, "t = {}: {v} vs {want}", r.t);
+    }
+    // The recorded day differs from the profile, and the players follow
+    // it (measured: a tail error of 3.2 % of the initial, a tail
+    // violation of 3.8 % of the least budget, N (14 - 12.97) = 103 kW;
+    // 1.8 % and 0.35 % on the smooth default profile).
+    assert!(a
+        .iter()
+        .zip(&b)
+        .any(|(p, q)| p.tracking_error != q.tracking_error));
+    assert!(
+        tail_mean(&a) < 0.05 * a[0].tracking_error,
+        "{}",
+        tail_mean(&a)
+    );
+    let peak = a
+        .iter()
+        .map(|r| r.inputs.as_deref().unwrap()[0])
+        .fold(0.0, f64::max);
+    let least = 100.0 * (14.0 - peak);
+    let worst = a[240..]
+        .iter()
+        .map(|r| r.violation.unwrap())
+        .fold(0.0, f64::max);
+    assert!(
+        worst < 0.05 * least,
+        "violation {worst} of a budget of {least}"
+    );
+}
+
+fn run_rows_of(spec: &RunSpec) -> Vec<Row> {
+    crate::run_rows(spec).unwrap()
 }
 
 #[test]

@@ -36,6 +36,7 @@ use crate::formula::{self, Dag, Program, MAX_DERIVATIVE_NODES, TIME};
 use crate::game::{Game, MonotonicityConstants, PlayerCost};
 use crate::games::file::GameFileError;
 use crate::ids::{PlayerId, Shape};
+use crate::inputs::{Input, Inputs};
 use crate::settings::shown;
 
 #[derive(Debug, Deserialize)]
@@ -59,6 +60,21 @@ struct Raw {
     local: Vec<RawLocal>,
     #[serde(default)]
     shared: Vec<RawShared>,
+    #[serde(default)]
+    input: Vec<RawInput>,
+}
+
+/// An `[[input]]` (docs/inputs.md): a value of time the costs read, from
+/// a recording, published live or its `default`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawInput {
+    name: String,
+    /// Whose costs read it (`"all"` when left out).
+    #[serde(default)]
+    players: Option<RawSelector>,
+    #[serde(default)]
+    default: Option<RawFormula>,
 }
 
 fn one() -> usize {
@@ -171,6 +187,50 @@ impl AggregativeGame {
     pub fn model(&self) -> &Arc<Model> {
         &self.model
     }
+
+    /// The same game with its inputs read from `rec` (docs/inputs.md):
+    /// every column must be one of its inputs.
+    pub fn with_recording(
+        &self,
+        rec: Arc<crate::inputs::Recording>,
+    ) -> Result<AggregativeGame, GameFileError> {
+        let bad = |what: String| GameFileError {
+            file: self.model.file.clone(),
+            what,
+        };
+        if self.model.inputs.is_empty() {
+            return Err(bad(format!(
+                "`--inputs {}`: the game has no [[input]], so there is nothing to read",
+                rec.file
+            )));
+        }
+        let inputs = self.model.inputs.recorded(rec).map_err(bad)?;
+        Ok(self.with_inputs(inputs))
+    }
+
+    /// The same game with its inputs' values published while the run goes
+    /// (`--inputs live`).
+    pub fn with_live_inputs(&self) -> Result<AggregativeGame, GameFileError> {
+        if self.model.inputs.is_empty() {
+            return Err(GameFileError {
+                file: self.model.file.clone(),
+                what: "`--inputs live`: the game has no [[input]], so there is nothing to read"
+                    .into(),
+            });
+        }
+        Ok(self.with_inputs(self.model.inputs.live()))
+    }
+
+    fn with_inputs(&self, inputs: Inputs) -> AggregativeGame {
+        let model = Model {
+            inputs: Arc::new(inputs),
+            ..(*self.model).clone()
+        };
+        AggregativeGame {
+            model: Arc::new(model),
+            constants: self.constants.clone(),
+        }
+    }
 }
 
 fn build(
@@ -205,8 +265,16 @@ fn build(
         _ => raw.params.get(name).copied(),
     };
     let init = init_box(raw, n)?;
-    // Costs.
-    let var = |name: &str| variable(name, d, &param_names);
+    let inputs = declare_inputs(raw, n, d, &param_names)?;
+    // Costs: they may read the inputs (slots, computed once per instant).
+    let var = |name: &str| {
+        variable(name, d, &param_names).or_else(|| {
+            inputs
+                .iter()
+                .position(|i| i.name == name)
+                .map(|k| formula::SLOT + k)
+        })
+    };
     let mut cost_of = vec![NONE; n];
     let mut templates = Vec::new();
     if raw.cost.is_empty() {
@@ -238,7 +306,7 @@ fn build(
             crate::ids::ranges(missing, ", ")
         ));
     }
-    let (boxes, box_of, shared) = constraints_of(raw, n, d, &param_names)?;
+    let (boxes, box_of, shared) = constraints_of(raw, n, d, &param_names, &inputs)?;
     let depth = templates
         .iter()
         .map(|t| t.depth)
@@ -270,9 +338,72 @@ fn build(
         shared,
         init,
         depth,
+        inputs: Arc::new(Inputs::new(inputs)),
     };
     check_instant(&model, 0.0)?;
     Ok(model)
+}
+
+/// The `[[input]]` tables: names that shadow nothing, the players whose
+/// costs read each, and its default (a formula of `t` and the params).
+fn declare_inputs(
+    raw: &Raw,
+    n: usize,
+    d: usize,
+    param_names: &[String],
+) -> Result<Vec<Input>, String> {
+    let mut inputs: Vec<Input> = Vec::with_capacity(raw.input.len());
+    for (k, r) in raw.input.iter().enumerate() {
+        let name = r.name.as_str();
+        let at = |e: String| format!("[[input]] {k} (`{name}`): {e}");
+        let identifier = name
+            .chars()
+            .next()
+            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
+            && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+        if !identifier {
+            return Err(at(
+                "`name` must be a name (letters, digits, _; not starting with a digit)".into(),
+            ));
+        }
+        if ["t", "i", "N"].contains(&name)
+            || raw.params.contains_key(name)
+            || variable(name, d, param_names).is_some()
+            || formula::FUNCTIONS.split(' ').any(|f| f == name)
+        {
+            return Err(at(
+                "the name shadows t, i, N, a param, a player param, a strategy, the aggregate or a function".into(),
+            ));
+        }
+        if inputs.iter().any(|i| i.name == name) {
+            return Err(at("a second [[input]] of this name".into()));
+        }
+        let players = match &r.players {
+            None => (0..n).collect(),
+            Some(sel) => {
+                let mut p: Vec<usize> = sel
+                    .ranges(n)
+                    .map_err(&at)?
+                    .into_iter()
+                    .flat_map(|(a, b)| a..b)
+                    .collect();
+                p.sort_unstable();
+                p.dedup();
+                p
+            }
+        };
+        let default = match &r.default {
+            None => formula::Expr::Const(0.0).compile(),
+            Some(f) => crate::constraints::file::time_formula(f, &raw.params)
+                .map_err(|e| at(format!("`default`: {e}")))?,
+        };
+        inputs.push(Input {
+            name: name.to_string(),
+            players,
+            default,
+        });
+    }
+    Ok(inputs)
 }
 
 /// The `[init]` box, refused when `N` strategies from it could not be
@@ -314,6 +445,7 @@ fn constraints_of(
     n: usize,
     d: usize,
     param_names: &[String],
+    inputs: &[Input],
 ) -> Result<Constraints, String> {
     let constant = |name: &str| match name {
         "N" => Some(n as f64),
@@ -322,6 +454,10 @@ fn constraints_of(
     // Local boxes.
     let bound_var = |name: &str| match variable(name, d, param_names) {
         Some(v) if v < 2 * d => None,
+        None => inputs
+            .iter()
+            .position(|i| i.name == name)
+            .map(|k| formula::SLOT + k),
         other => other,
     };
     let compile_one = |f: &RawFormula, what: &str| -> Result<Program, String> {
@@ -832,6 +968,34 @@ impl Game for AggregativeGame {
 
     fn aggregative(&self) -> Option<Arc<Model>> {
         Some(self.model.clone())
+    }
+
+    fn input_names(&self) -> Vec<String> {
+        self.model
+            .inputs
+            .declared
+            .iter()
+            .map(|i| i.name.clone())
+            .collect()
+    }
+
+    fn input_values(&self, t: f64, out: &mut [f64]) {
+        self.model.inputs.values_at(t, out, &mut Vec::new());
+    }
+
+    fn inputs_live(&self) -> bool {
+        self.model.inputs.is_live()
+    }
+
+    fn set_input_values(&self, t: f64, values: &[f64]) {
+        self.model.inputs.set_live(t, values);
+    }
+
+    fn inputs_of(&self, i: PlayerId) -> Vec<usize> {
+        let inputs = &self.model.inputs;
+        (0..inputs.len())
+            .filter(|&k| inputs.declared[k].players.binary_search(&i.index()).is_ok())
+            .collect()
     }
 
     /// The own block is the player's initial strategy

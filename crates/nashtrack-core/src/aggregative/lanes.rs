@@ -17,6 +17,11 @@ pub(crate) struct Lanes {
     /// The chunk's strategies then aggregates: `2 d` columns of `LANES`.
     xs: Vec<f64>,
     w: LaneScratch,
+    /// The inputs, their values at `slots_at`, their defaults' stack.
+    inputs: std::sync::Arc<crate::inputs::Inputs>,
+    slots: Vec<f64>,
+    slots_at: Option<u64>,
+    stack: Vec<f64>,
 }
 
 impl Lanes {
@@ -32,6 +37,10 @@ impl Lanes {
             d: model.shape.dim,
             xs: vec![0.0; 2 * model.shape.dim * LANES],
             w: LaneScratch::default(),
+            inputs: model.inputs.clone(),
+            slots: vec![0.0; model.inputs.len()],
+            slots_at: None,
+            stack: Vec::new(),
         }
     }
 
@@ -69,12 +78,18 @@ impl Lanes {
     pub(crate) fn eval(&mut self, program: &Program, t: f64, first: usize, n: usize) -> &[f64] {
         let d = self.d;
         let at = first - self.from;
+        // Live values are set for an instant before anything is evaluated
+        // at it, so they are read once per instant.
+        if !self.inputs.is_empty() && self.slots_at != Some(t.to_bits()) {
+            self.inputs.values_at(t, &mut self.slots, &mut self.stack);
+            self.slots_at = Some(t.to_bits());
+        }
         let (xs, pcols) = (&self.xs, &self.pcols);
         let col = |v: usize| match v < 2 * d {
             true => &xs[v * LANES..(v + 1) * LANES],
             false => &pcols[v - 2 * d][at..at + n],
         };
-        program.eval_lanes(t, col, n, &mut self.w)
+        program.eval_lanes(t, col, &self.slots, n, &mut self.w)
     }
 }
 

@@ -98,6 +98,9 @@ pub struct Model {
     pub(crate) init: (f64, f64),
     /// The most registers any program takes.
     pub(crate) depth: usize,
+    /// The `[[input]]` the costs read (slots of their programs), and where
+    /// their values come from (docs/inputs.md).
+    pub(crate) inputs: Arc<crate::inputs::Inputs>,
 }
 
 /// Scratch for evaluating one player's programs (and, once asked for
@@ -106,6 +109,9 @@ pub struct Model {
 pub struct Scratch {
     vars: Vec<f64>,
     regs: Vec<f64>,
+    /// The inputs' values at the instant, and their defaults' stack.
+    slots: Vec<f64>,
+    stack: Vec<f64>,
     bulk: Option<Box<Bulk>>,
 }
 
@@ -144,6 +150,8 @@ impl Model {
         Scratch {
             vars: vec![0.0; 2 * self.shape.dim + 1 + self.param_names.len()],
             regs: vec![0.0; self.depth.max(1)],
+            slots: vec![0.0; self.inputs.len()],
+            stack: Vec::new(),
             bulk: None,
         }
     }
@@ -158,6 +166,13 @@ impl Model {
         w.vars[2 * d..].copy_from_slice(&self.pvars[row..row + p]);
     }
 
+    /// The inputs' values at `t` into the scratch's slots.
+    fn slots(&self, t: f64, w: &mut Scratch) {
+        if !self.inputs.is_empty() {
+            self.inputs.values_at(t, &mut w.slots, &mut w.stack);
+        }
+    }
+
     /// `F_i(x_i, s)` into `out` (`d` entries).
     pub fn pseudo_gradient(
         &self,
@@ -169,9 +184,10 @@ impl Model {
         w: &mut Scratch,
     ) {
         self.load(i, x, s, w);
+        self.slots(t, w);
         let tp = &self.templates[self.cost_of[i] as usize];
         for (o, p) in out.iter_mut().zip(&tp.f) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
     }
 
@@ -189,23 +205,25 @@ impl Model {
         w: &mut Scratch,
     ) {
         self.load(i, x, s, w);
+        self.slots(t, w);
         let tp = &self.templates[self.cost_of[i] as usize];
         for (o, p) in f.iter_mut().zip(&tp.f) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
         for (o, p) in fx.iter_mut().zip(&tp.fx) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
         for (o, p) in fs.iter_mut().zip(&tp.fs) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
     }
 
     /// `J_i(x_i, s)`.
     pub fn value(&self, i: usize, t: f64, x: &[f64], s: &[f64], w: &mut Scratch) -> f64 {
         self.load(i, x, s, w);
+        self.slots(t, w);
         let tp = &self.templates[self.cost_of[i] as usize];
-        tp.value.eval(t, &w.vars, &mut w.regs)
+        tp.value.eval_with(t, &w.vars, &w.slots, &mut w.regs)
     }
 
     /// Player `i`'s box at `t` into `low` and `high` (`d` each); unbounded
@@ -223,12 +241,13 @@ impl Model {
         let p = 1 + self.param_names.len();
         let row = (i - self.pvars_from) * p;
         w.vars[2 * d..].copy_from_slice(&self.pvars[row..row + p]);
+        self.slots(t, w);
         let bt = &self.boxes[b as usize];
         for (o, p) in low.iter_mut().zip(&bt.low) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
         for (o, p) in high.iter_mut().zip(&bt.high) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
     }
 
@@ -240,13 +259,14 @@ impl Model {
         let row = (i - self.pvars_from) * p;
         w.vars[..2 * d].fill(0.0);
         w.vars[2 * d..].copy_from_slice(&self.pvars[row..row + p]);
+        self.slots(t, w);
         for (c, sh) in self.shared.iter().enumerate() {
             let out = &mut a[c * d..(c + 1) * d];
             match sh.term_of[i] {
                 NONE => out.fill(0.0),
                 k => {
                     for (o, p) in out.iter_mut().zip(&sh.terms[k as usize]) {
-                        *o = p.eval(t, &w.vars, &mut w.regs);
+                        *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
                     }
                 }
             }
@@ -256,8 +276,9 @@ impl Model {
     /// The shared constraints' right-hand sides `b(t)` into `out` (`m`).
     pub fn b(&self, t: f64, out: &mut [f64], w: &mut Scratch) {
         w.vars.fill(0.0);
+        self.slots(t, w);
         for (o, sh) in out.iter_mut().zip(&self.shared) {
-            *o = sh.b.eval(t, &w.vars, &mut w.regs);
+            *o = sh.b.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
     }
 

@@ -619,7 +619,7 @@ mod tests {
                 let ys: Vec<f64> = (0..n).map(|l| 0.2 + (l as f64 * 1.3).sin()).collect();
                 let t = 0.7 * n as f64;
                 let lanes = p
-                    .eval_lanes(t, |v| if v == 0 { &xs } else { &ys }, n, &mut w)
+                    .eval_lanes(t, |v| if v == 0 { &xs } else { &ys }, &[], n, &mut w)
                     .to_vec();
                 for l in 0..n {
                     let one = run(&p, t, &[xs[l], ys[l]]);

@@ -335,3 +335,81 @@ a = ["0.2 + 0.01*i", "0.8"]
         );
     }
 }
+
+#[test]
+fn inputs_are_read_by_costs_and_budgets_and_bad_ones_are_refused_by_entry() {
+    let with = |input: &str, j: &str| {
+        example(10, true)
+            .replace(
+                "J = \"0.5*c*x^2 - x*(a + sin(0.1*t) - s)\"",
+                &format!("J = \"{j}\""),
+            )
+            .replace("[[cost]]", &format!("{input}\n[[cost]]"))
+    };
+    let ok = with(
+        "[[input]]\nname = \"p\"\ndefault = \"a + sin(0.1*t)\"\n[[input]]\nname = \"late\"\nplayers = \"0..5\"",
+        "0.5*c*x^2 - x*(p - s) + 0*late*x",
+    );
+    let g = parse(&ok).unwrap();
+    assert_eq!(g.input_names(), ["p", "late"]);
+    assert_eq!(g.inputs_of(PlayerId(7)), [0]);
+    assert_eq!(g.inputs_of(PlayerId(3)), [0, 1]);
+    // The default stands in for the inline formula: the same gradient.
+    let inline = parse(&example(10, true)).unwrap();
+    let mut w = g.model().scratch();
+    let (mut a, mut b) = ([0.0], [0.0]);
+    g.model()
+        .pseudo_gradient(4, 2.5, &[0.3], &[0.4], &mut a, &mut w);
+    inline.model().pseudo_gradient(
+        4,
+        2.5,
+        &[0.3],
+        &[0.4],
+        &mut b,
+        &mut inline.model().scratch(),
+    );
+    assert_eq!(a[0].to_bits(), b[0].to_bits());
+    // A recording of an input the game has not is refused by name.
+    let rec = crate::inputs::Recording::parse("r.csv", "t,q\n0,1\n1,2\n").unwrap();
+    let e = g.with_recording(Arc::new(rec)).unwrap_err().to_string();
+    assert!(e.contains("q"), "{e}");
+    let none = crate::inputs::Recording::parse("r.csv", "t,p\n0,1\n").unwrap();
+    let e = inline
+        .with_recording(Arc::new(none))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("no [[input]]"), "{e}");
+    for (input, want) in [
+        (
+            "[[input]]\nname = \"s\"",
+            "[[input]] 0 (`s`): the name shadows",
+        ),
+        (
+            "[[input]]\nname = \"c\"",
+            "[[input]] 0 (`c`): the name shadows",
+        ),
+        (
+            "[[input]]\nname = \"sin\"",
+            "[[input]] 0 (`sin`): the name shadows",
+        ),
+        (
+            "[[input]]\nname = \"2x\"",
+            "[[input]] 0 (`2x`): `name` must be a name",
+        ),
+        (
+            "[[input]]\nname = \"p\"\n[[input]]\nname = \"p\"",
+            "[[input]] 1 (`p`): a second [[input]]",
+        ),
+        (
+            "[[input]]\nname = \"p\"\nplayers = \"0..99\"",
+            "[[input]] 0 (`p`): ",
+        ),
+        (
+            "[[input]]\nname = \"p\"\ndefault = \"x + 1\"",
+            "[[input]] 0 (`p`): `default`",
+        ),
+    ] {
+        let e = parse(&with(input, "0.5*c*x^2 - x*(a - s)")).unwrap_err();
+        assert!(e.contains(want), "{input}: {e}");
+    }
+}
