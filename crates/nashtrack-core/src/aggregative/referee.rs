@@ -186,20 +186,7 @@ impl Referee {
                 .chain(self.b.iter().map(|b| b * per_player))
                 .fold(0.0f64, |a, v| a.max(v.abs()));
         let tol = self.tolerance * scale;
-        let unknowns = d + m;
-        // The first guess: the last two solutions' line at `t` (a warm
-        // start only: the root does not depend on it).
-        if let [Some((t1, s1, l1)), Some((t2, s2, l2))] = &self.past {
-            if t1 != t2 && t.is_finite() {
-                let r = (t - t1) / (t1 - t2);
-                for c in 0..d {
-                    self.s[c] = s1[c] + r * (s1[c] - s2[c]);
-                }
-                for k in 0..m {
-                    self.lambda[k] = (l1[k] + r * (l1[k] - l2[k])).max(0.0);
-                }
-            }
-        }
+        self.warm_start(t);
         self.line = None;
         if d == 1 && self.model.templates.iter().all(|tp| tp.linear) {
             self.line = Some(self.line_at(t));
@@ -233,32 +220,7 @@ impl Referee {
                 });
             }
             iterations += 1;
-            // The outer Jacobian.
-            let mut jac = DMatrix::zeros(unknowns, unknowns);
-            for a in 0..d {
-                for c in 0..d {
-                    jac[(a, c)] = sweep.ds[a * d + c] - if a == c { 1.0 } else { 0.0 };
-                }
-                for c in 0..m {
-                    jac[(a, d + c)] = sweep.dl[a * m + c];
-                }
-            }
-            // The constraints' rows are per player (divided by N), as
-            // the residual's.
-            let inv = 1.0 / n as f64;
-            for k in 0..m {
-                let slack = (self.b[k] - sweep.load[k]) * inv;
-                if self.lambda[k] < slack {
-                    jac[(d + k, d + k)] = 1.0;
-                } else {
-                    for c in 0..d {
-                        jac[(d + k, c)] = -sweep.cs[k * d + c] * inv;
-                    }
-                    for c in 0..m {
-                        jac[(d + k, d + c)] = -sweep.cl[k * m + c] * inv;
-                    }
-                }
-            }
+            let jac = self.jacobian(&sweep);
             let rhs = DVector::from_column_slice(&r);
             let step = jac
                 .lu()
@@ -419,6 +381,59 @@ impl Referee {
 }
 
 impl Referee {
+    /// The first guess at `t`: the line through the last two solutions (a
+    /// warm start only: the root does not depend on it).
+    fn warm_start(&mut self, t: f64) {
+        let (d, m) = (self.model.shape.dim, self.model.shared.len());
+        if let [Some((t1, s1, l1)), Some((t2, s2, l2))] = &self.past {
+            if t1 != t2 && t.is_finite() {
+                let r = (t - t1) / (t1 - t2);
+                for c in 0..d {
+                    self.s[c] = s1[c] + r * (s1[c] - s2[c]);
+                }
+                for k in 0..m {
+                    self.lambda[k] = (l1[k] + r * (l1[k] - l2[k])).max(0.0);
+                }
+            }
+        }
+    }
+
+    /// The outer Jacobian of the residual at `sweep`.
+    fn jacobian(&self, sweep: &Sweep) -> DMatrix<f64> {
+        let (n, d, m) = (
+            self.model.shape.players,
+            self.model.shape.dim,
+            self.model.shared.len(),
+        );
+        let unknowns = d + m;
+        let mut jac = DMatrix::zeros(unknowns, unknowns);
+        for a in 0..d {
+            for c in 0..d {
+                jac[(a, c)] = sweep.ds[a * d + c] - if a == c { 1.0 } else { 0.0 };
+            }
+            for c in 0..m {
+                jac[(a, d + c)] = sweep.dl[a * m + c];
+            }
+        }
+        // The constraints' rows are per player (divided by N), as
+        // the residual's.
+        let inv = 1.0 / n as f64;
+        for k in 0..m {
+            let slack = (self.b[k] - sweep.load[k]) * inv;
+            if self.lambda[k] < slack {
+                jac[(d + k, d + k)] = 1.0;
+            } else {
+                for c in 0..d {
+                    jac[(d + k, c)] = -sweep.cs[k * d + c] * inv;
+                }
+                for c in 0..m {
+                    jac[(d + k, d + c)] = -sweep.cl[k * m + c] * inv;
+                }
+            }
+        }
+        jac
+    }
+
     /// Every player's `F`, `dF/dx` and `dF/ds` at its current strategy and
     /// the current aggregate (`d = 1`, every template linear).
     fn line_at(&mut self, t: f64) -> Line {

@@ -406,6 +406,83 @@ fn norm_inf(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |a, b| a.max(b.abs()))
 }
 
+/// The condensed Newton system of [`newton`]: the coordinates and the
+/// kept constraints' multipliers, the others eliminated exactly.
+fn condensed(
+    kkt: &Kkt<'_>,
+    r: &[f64],
+    h_diag: f64,
+    (dm, dg): (&[f64], &[f64]),
+    (keep, kept): (&[bool], &[usize]),
+) -> (DMatrix<f64>, DVector<f64>) {
+    let d = r.len() - dm.len();
+    let m = dm.len();
+    let size = d + kept.len();
+    let mut mat = DMatrix::<f64>::zeros(size, size);
+    let mut rhs = DVector::<f64>::zeros(size);
+    for k in 0..d {
+        mat[(k, k)] = h_diag;
+        rhs[k] = -r[k];
+    }
+    for j in 0..m {
+        if keep[j] {
+            continue;
+        }
+        let gr = &kkt.grad[j * d..(j + 1) * d];
+        let dmj = dm[j].min(-1e-12);
+        let w = -dg[j] / dmj;
+        let f = r[d + j] / dmj;
+        for a in 0..d {
+            if gr[a] == 0.0 {
+                continue;
+            }
+            rhs[a] += gr[a] * f;
+            if w != 0.0 {
+                for b in 0..d {
+                    mat[(a, b)] += w * gr[a] * gr[b];
+                }
+            }
+        }
+    }
+    for (i, &j) in kept.iter().enumerate() {
+        let gr = &kkt.grad[j * d..(j + 1) * d];
+        for a in 0..d {
+            mat[(a, d + i)] = gr[a];
+            mat[(d + i, a)] = dg[j] * gr[a];
+        }
+        mat[(d + i, d + i)] = dm[j];
+        rhs[d + i] = -r[d + j];
+    }
+    (mat, rhs)
+}
+
+/// The steepest descent of psi, `-J^T r`, into `dz`; its squared norm.
+fn steepest(
+    kkt: &Kkt<'_>,
+    r: &[f64],
+    h_diag: f64,
+    (dm, dg): (&[f64], &[f64]),
+    dz: &mut [f64],
+) -> f64 {
+    let d = r.len() - dm.len();
+    let m = dm.len();
+    for k in 0..d {
+        dz[k] = -h_diag * r[k];
+    }
+    for j in 0..m {
+        let gr = &kkt.grad[j * d..(j + 1) * d];
+        for k in 0..d {
+            dz[k] -= dg[j] * gr[k] * r[d + j];
+        }
+        dz[d + j] = -(dot(gr, &r[..d]) + dm[j] * r[d + j]);
+    }
+    let mut slope = 0.0;
+    for v in dz.iter() {
+        slope += v * v;
+    }
+    slope
+}
+
 /// Semismooth Newton on the projection's KKT system (module doc).
 fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
     let d = x.len();
@@ -483,42 +560,7 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
         for &j in &kept {
             keep[j] = true;
         }
-        let size = d + kept.len();
-        let mut mat = DMatrix::<f64>::zeros(size, size);
-        let mut rhs = DVector::<f64>::zeros(size);
-        for k in 0..d {
-            mat[(k, k)] = h_diag;
-            rhs[k] = -r[k];
-        }
-        for j in 0..m {
-            if keep[j] {
-                continue;
-            }
-            let gr = &kkt.grad[j * d..(j + 1) * d];
-            let dmj = dm[j].min(-1e-12);
-            let w = -dg[j] / dmj;
-            let f = r[d + j] / dmj;
-            for a in 0..d {
-                if gr[a] == 0.0 {
-                    continue;
-                }
-                rhs[a] += gr[a] * f;
-                if w != 0.0 {
-                    for b in 0..d {
-                        mat[(a, b)] += w * gr[a] * gr[b];
-                    }
-                }
-            }
-        }
-        for (i, &j) in kept.iter().enumerate() {
-            let gr = &kkt.grad[j * d..(j + 1) * d];
-            for a in 0..d {
-                mat[(a, d + i)] = gr[a];
-                mat[(d + i, a)] = dg[j] * gr[a];
-            }
-            mat[(d + i, d + i)] = dm[j];
-            rhs[d + i] = -r[d + j];
-        }
+        let (mat, rhs) = condensed(&kkt, &r, h_diag, (&dm, &dg), (&keep, &kept));
         let newton = mat
             .lu()
             .solve(&rhs)
@@ -557,20 +599,7 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
         }
         if !accepted {
             // The steepest descent of psi: -J^T r.
-            let mut slope = 0.0;
-            for k in 0..d {
-                dz[k] = -h_diag * r[k];
-            }
-            for j in 0..m {
-                let gr = &kkt.grad[j * d..(j + 1) * d];
-                for k in 0..d {
-                    dz[k] -= dg[j] * gr[k] * r[d + j];
-                }
-                dz[d + j] = -(dot(gr, &r[..d]) + dm[j] * r[d + j]);
-            }
-            for v in &dz {
-                slope += v * v;
-            }
+            let slope = steepest(&kkt, &r, h_diag, (&dm, &dg), &mut dz);
             accepted = slope > 0.0
                 && search(
                     &mut kkt, &y, &mu, &dz, psi, slope, &mut ty, &mut tmu, &mut tr,
