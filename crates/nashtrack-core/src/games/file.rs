@@ -639,7 +639,7 @@ impl FileGame {
 fn declare_inputs(raw: &Raw, shape: Shape) -> Result<Vec<Input>, String> {
     let mut inputs: Vec<Input> = Vec::with_capacity(raw.input.len());
     for (n, r) in raw.input.iter().enumerate() {
-        let at = format!("[[input]] {} (`{}`)", n + 1, r.name);
+        let at = format!("[[input]] {n} (`{}`)", r.name);
         let name = r.name.as_str();
         let identifier = name
             .chars()
@@ -1061,16 +1061,16 @@ mod tests {
     #[test]
     fn inputs_are_refused_by_name_when_they_shadow_or_reach_an_unlisted_player() {
         let cases = [
-            ("[[input]]\nname = \"w\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`w`): the name shadows the param `w`"),
-            ("[[input]]\nname = \"t\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`t`): the name shadows the time t"),
-            ("[[input]]\nname = \"x1\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`x1`): the name shadows a strategy"),
-            ("[[input]]\nname = \"x7\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`x7`): the name shadows a strategy"),
-            ("[[input]]\nname = \"sin\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`sin`): the name shadows the function `sin`"),
-            ("[[input]]\nname = \"2s\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 1 (`2s`): `name` must be a name"),
-            ("[[input]]\nname = \"s\"\nplayers = [0]\n[[input]]\nname = \"s\"\nplayers = [1]", "0.5*x0^2", "g.toml: [[input]] 2 (`s`): a second [[input]] named `s`"),
-            ("[[input]]\nname = \"s\"\nplayers = [2]", "0.5*x0^2", "g.toml: [[input]] 1 (`s`): `players`: player 2 is not in 0..2"),
-            ("[[input]]\nname = \"s\"\nplayers = []", "0.5*x0^2", "g.toml: [[input]] 1 (`s`): `players` is empty"),
-            ("[[input]]\nname = \"s\"\nplayers = [0]\ndefault = \"x0\"", "0.5*x0^2", "g.toml: [[input]] 1 (`s`): `default`: column 1: unknown variable `x0` (a default may read t and the params only)"),
+            ("[[input]]\nname = \"w\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 0 (`w`): the name shadows the param `w`"),
+            ("[[input]]\nname = \"t\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 0 (`t`): the name shadows the time t"),
+            ("[[input]]\nname = \"x1\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 0 (`x1`): the name shadows a strategy"),
+            ("[[input]]\nname = \"x7\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 0 (`x7`): the name shadows a strategy"),
+            ("[[input]]\nname = \"sin\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 0 (`sin`): the name shadows the function `sin`"),
+            ("[[input]]\nname = \"2s\"\nplayers = [0]", "0.5*x0^2", "g.toml: [[input]] 0 (`2s`): `name` must be a name"),
+            ("[[input]]\nname = \"s\"\nplayers = [0]\n[[input]]\nname = \"s\"\nplayers = [1]", "0.5*x0^2", "g.toml: [[input]] 1 (`s`): a second [[input]] named `s`"),
+            ("[[input]]\nname = \"s\"\nplayers = [2]", "0.5*x0^2", "g.toml: [[input]] 0 (`s`): `players`: player 2 is not in 0..2"),
+            ("[[input]]\nname = \"s\"\nplayers = []", "0.5*x0^2", "g.toml: [[input]] 0 (`s`): `players` is empty"),
+            ("[[input]]\nname = \"s\"\nplayers = [0]\ndefault = \"x0\"", "0.5*x0^2", "g.toml: [[input]] 0 (`s`): `default`: column 1: unknown variable `x0` (a default may read t and the params only)"),
             ("[[input]]\nname = \"s\"\nplayers = [1]", "0.5*(x0 - s)^2", "g.toml: player 0: J reads input `s`, whose [[input]] lists players [1] only: add 0 to its `players`"),
             ("[[input]]\nname = \"s\"\nplayers = [0]\nunits = \"m\"", "0.5*x0^2", "g.toml: TOML parse error"),
         ];
@@ -1144,6 +1144,26 @@ mod tests {
             for (u, v) in ga.iter().zip(&gb) {
                 assert!((u - v).abs() < 1e-12, "t = {t}: {u} vs {v}");
             }
+        }
+    }
+
+    /// docs/games.md: `^` groups from the left (`2^3^2` is `(2^3)^2`) and
+    /// binds tighter than a leading minus (`-2^2` is `-(2^2)`).
+    #[test]
+    fn powers_group_from_the_left_as_docs_games_md_says() {
+        for (k, want) in [
+            ("2^3^2", 64.0),
+            ("(2^3)^2", 64.0),
+            ("2^(3^2)", 512.0),
+            ("-2^2", -4.0),
+        ] {
+            // grad_0 of x0^2/2 - k x0 at x0 = 0 is -k.
+            let g = FileGame::parse("g.toml", &two(&format!("0.5*x0^2 - x0*({k})"), "0.5*x1^2"))
+                .unwrap();
+            let mut out = [0.0];
+            g.cost(PlayerId(0))
+                .partial_gradient(0.0, &[0.0, 0.0], &mut out);
+            assert_eq!(-out[0], want, "{k}");
         }
     }
 
