@@ -80,6 +80,17 @@ fn a_diverging_networked_run_names_the_divergence_at_the_tick_sim_does() {
         "sim said tick {at}:\n{stderr}"
     );
     assert!(!stderr.contains("timed out"), "{stderr}");
+    // The summary and the failure count the ticks alike: the last one run.
+    let stdout = String::from_utf8_lossy(&net.stdout);
+    let last = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("ticks run"))
+        .map(str::trim)
+        .unwrap_or_else(|| panic!("no `ticks run` in:\n{stdout}"));
+    assert!(
+        stderr.contains(&format!("run failed after tick {last}: ")),
+        "the summary says ticks run {last}:\n{stderr}"
+    );
 }
 
 /// Crash and rejoin: with `--on-player-loss continue`, a player killed

@@ -159,6 +159,13 @@ fn secure_runs_refuse_strangers_and_enforce_the_acl() {
         child.try_wait().unwrap().is_some()
     });
     let summary = ok(&child.wait_with_output().unwrap());
+    // Where an outside client attaches, and with which credentials.
+    for line in [
+        format!("router               {router} (every process is a client of it)"),
+        format!("secrets              {}\n", secrets.display()),
+    ] {
+        assert!(summary.contains(&line), "no {line:?} in:\n{summary}");
+    }
     assert_eq!(
         std::fs::read(&net).unwrap(),
         std::fs::read(&local).unwrap(),

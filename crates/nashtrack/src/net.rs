@@ -183,7 +183,12 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     }
     .write(a.ticks.summary_json.as_deref())?;
     match outcome.failure {
-        Some(f) => bail!("run failed after {} ticks: {f}", outcome.rows),
+        // `rows` counts tick 0, the summary's "ticks run" is the last
+        // tick's number: the failure names the last tick, as the summary.
+        Some(f) => match outcome.rows.checked_sub(1) {
+            Some(last) => bail!("run failed after tick {last}: {f}"),
+            None => bail!("run failed before tick 0 completed: {f}"),
+        },
         None => Ok(()),
     }
 }
@@ -381,6 +386,25 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
         },
         crate::args::show_run_id(run_id)
     );
+    // Where an outside tool (`nashtrack watch`, a live-input client)
+    // attaches, and whose credentials it needs.
+    if plan.routed {
+        println!(
+            "router               {} (every process is a client of it)",
+            plan.tcp_endpoint(0)
+        );
+    }
+    if let Some(s) = &plan.secrets {
+        println!(
+            "secrets              {}{}",
+            s.dir.display(),
+            if temporary {
+                " (this run's only: removed when it ends; --secrets-dir DIR keeps them)"
+            } else {
+                ""
+            }
+        );
+    }
     runtime(None)?.block_on(async {
         let mut children = plan.spawn(&spec, a.ticks)?;
         children.wait().await
