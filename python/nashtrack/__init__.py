@@ -412,7 +412,10 @@ def run_player(
     key): give the other processes the same, or they refuse this player
     naming the field.
 
-    Returns ``{"last_tick": K, "drops": "..."}`` when the run ends. If
+    Returns ``{"last_tick": K, "drops": {reason: count}}`` when the run
+    ends: ``K`` the last tick it handled (``None`` if none), ``drops`` the
+    messages it dropped by reason (``{}`` when none; the reasons of
+    ``--summary-json``'s ``dropped_players``). If
     ``gradient`` raises, the player leaves the run (its NaN estimate ends
     the run at the coordinator as a divergence of this player) and
     :class:`RunError` is raised naming the player, with the Python

@@ -34,8 +34,10 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyBytes, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
+// Named `nashtrack.RunError`, where Python code imports it from (a
+// traceback prints this name, not the extension module's).
 create_exception!(
-    _native,
+    nashtrack,
     RunError,
     PyRuntimeError,
     "A run that started and failed: a divergence, a solver failure, a network error, a player's gradient that raised."
@@ -572,7 +574,8 @@ impl Game for PyGame {
 }
 
 /// Runs player `id` over Zenoh with its gradient computed by `gradient`
-/// until the run ends; returns `(last_tick, drops)`.
+/// until the run ends; returns `(last_tick, drops)`, the drops the
+/// player counted by reason (as the trace's `--summary-json`).
 #[pyfunction]
 #[pyo3(signature = (config, fields, game, id, gradient, mode=None, connect=Vec::new(), listen=Vec::new(), run_id=0, startup_timeout=60.0, step_deadline=None, zenoh_config=None))]
 #[allow(clippy::too_many_arguments)]
@@ -590,7 +593,7 @@ fn run_player(
     startup_timeout: f64,
     step_deadline: Option<f64>,
     zenoh_config: Option<String>,
-) -> PyResult<(Option<u64>, String)> {
+) -> PyResult<(Option<u64>, std::collections::BTreeMap<String, u64>)> {
     // The keywords are the run policy's `startup_timeout` and
     // `step_deadline`, where the run file and the settings' keywords do not
     // give them: part of the settings, so the other processes must have
@@ -686,7 +689,12 @@ fn run_player(
         return Err(e);
     }
     let outcome = result.map_err(|e| run_error(format!("{me}: {e:#}")))?;
-    Ok((outcome.last_tick, outcome.drops.to_string()))
+    let drops = outcome
+        .drops
+        .iter()
+        .map(|(reason, n)| (reason.to_string(), n))
+        .collect();
+    Ok((outcome.last_tick, drops))
 }
 
 /// The Rust side of the `nashtrack` package.

@@ -163,6 +163,8 @@ def test_a_failing_run_raises_run_error_with_the_command_lines_message(binary, i
         nashtrack.sim(**settings)
     assert str(e.value) == message
     assert isinstance(e.value, RuntimeError)
+    # A traceback names it as docs/python.md shows it: nashtrack.RunError.
+    assert (type(e.value).__module__, type(e.value).__name__) == ("nashtrack", "RunError")
 
 
 def test_to_pandas_and_a_clear_import_error_without_pandas(in_root, monkeypatch):
@@ -402,6 +404,10 @@ def test_a_python_gradient_player_joins_a_rust_run_and_tracks_as_the_simulator(b
     assert code == 0, err
     assert codes == [0] * (players - 1), errs
     assert outcome["last_tick"] == 120
+    # The drops by reason, as --summary-json's dropped_players: a dict.
+    drops = outcome["drops"]
+    assert isinstance(drops, dict), drops
+    assert all(isinstance(r, str) and isinstance(n, int) and n >= 0 for r, n in drops.items()), drops
     k, t, te, ce = read_trace(trace)
     run = nashtrack.sim(**settings)
     assert same_bits(k, run.k) and same_bits(t, run.t)
