@@ -20,6 +20,7 @@ mod nasty;
 mod browser;
 mod cli;
 mod clobber;
+mod docs;
 mod equal_sim;
 mod faults;
 mod flood;
