@@ -182,42 +182,42 @@ const EXCLUDED: &[(&str, &str, &str)] = &[
     (
         "docs/trials.md",
         "sbatch",
-        "Slurm",
+        "Slurm; the_docs_slurm_job_array_runs_with_sbatch_replaced_by_a_loop runs these scripts as written",
     ),
     (
         "docs/trials.md",
         "array=$(sbatch",
-        "Slurm",
+        "Slurm; the_docs_slurm_job_array_runs_with_sbatch_replaced_by_a_loop runs it",
     ),
     (
         "docs/trials.md",
         "nashtrack trials --config grid.toml --shard",
-        "a Slurm array task's command (grid.toml and the task id are the user's); trials_shards_merge_into_the_unsharded_run runs shards and merge",
+        "a Slurm array task's command (grid.toml and the task id are the user's); the_docs_slurm_job_array_runs_with_sbatch_replaced_by_a_loop runs it",
     ),
     (
         "docs/trials.md",
         "nashtrack trials merge part-*.csv",
-        "the Slurm merge task's command, on the shards above",
+        "the Slurm merge task's command; the_docs_slurm_job_array_runs_with_sbatch_replaced_by_a_loop runs it",
     ),
     (
         "docs/trials.md",
         "set -euo pipefail",
-        "a line of the Slurm scripts",
+        "a line of the Slurm scripts (run by the_docs_slurm_job_array_runs_with_sbatch_replaced_by_a_loop)",
     ),
     (
         "docs/watch.md",
         "nashtrack watch --run-id 1 --connect tcp/ROUTER:7447",
-        "ROUTER is the reader's host; tests/browser.rs watches live runs",
+        "ROUTER is the reader's host; the_watch_page_shows_a_live_launch_in_a_real_browser watches a live run",
     ),
     (
         "docs/watch.md",
         "nashtrack watch --run-id 1 --connect tcp/COORDINATOR:PORT",
-        "COORDINATOR:PORT is the reader's; tests/browser.rs watches live runs",
+        "COORDINATOR:PORT is the reader's; the_watch_page_shows_a_live_launch_in_a_real_browser watches a live run",
     ),
     (
         "docs/watch.md",
         "nashtrack watch --trace trace.csv",
-        "serves the replay until stopped; tests/browser.rs replays traces",
+        "serves the replay until stopped; watch_replays_a_trace_and_refuses_bad_input runs it",
     ),
 ];
 
@@ -689,6 +689,39 @@ fn every_page_of_the_docs_is_run_and_every_exclusion_matches_a_command() {
     }
     for (u, (p, start, _)) in used.iter().zip(EXCLUDED) {
         assert!(u, "the exclusion {start:?} of {p} matches no command there");
+    }
+    // A test a reason names exists (a Rust `fn` or a Python `def`).
+    let mut sources = String::new();
+    for dir in ["tests", "crates", "examples", "python/tests"] {
+        let mut files = Vec::new();
+        source_files(&root().join(dir), &mut files);
+        for f in files {
+            sources.push_str(&std::fs::read_to_string(f).unwrap_or_default());
+        }
+    }
+    for (_, _, why) in EXCLUDED {
+        for word in why.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_')) {
+            if word.matches('_').count() >= 3
+                && word.chars().all(|c| c.is_ascii_lowercase() || c == '_')
+            {
+                assert!(
+                    sources.contains(&format!("fn {word}("))
+                        || sources.contains(&format!("def {word}(")),
+                    "an exclusion's reason names {word}, which is no test"
+                );
+            }
+        }
+    }
+}
+
+fn source_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let p = e.path();
+        if p.is_dir() && p.file_name().is_some_and(|n| n != "target") {
+            source_files(&p, out);
+        } else if p.extension().is_some_and(|x| x == "rs" || x == "py") {
+            out.push(p);
+        }
     }
 }
 
