@@ -175,11 +175,6 @@ const EXCLUDED: &[(&str, &str, &str)] = &[
         "the paper's whole Section 5 (minutes); reproduce_writes_every_figure_and_report runs `reproduce --quick`",
     ),
     (
-        "docs/constraints.md",
-        "nashtrack theory --game examples/games/cournot-markets.toml",
-        "runs past 60 s in the test profile: issue 38 (\"Hangs and slowness\") lists it; run it here once that is fixed",
-    ),
-    (
         "docs/trials.md",
         "sbatch",
         "Slurm; the_docs_slurm_job_array_runs_with_sbatch_replaced_by_a_loop runs these scripts as written",

@@ -203,6 +203,8 @@ pub struct Coordinator {
     layout: Reports,
     /// An aggregative game's model, for the violation column.
     aggregative: Option<Arc<crate::aggregative::Model>>,
+    /// Its scratch (every player's boxes and rows at the instant).
+    aggregative_scratch: crate::aggregative::Scratch,
     received: Vec<bool>,
     missing: usize,
     /// `x*(t_k)` for the current tick.
@@ -272,6 +274,7 @@ impl Coordinator {
         Ok(Coordinator {
             report_len,
             layout: rule.reports,
+            aggregative_scratch: game.aggregative().map(|m| m.scratch()).unwrap_or_default(),
             aggregative: game.aggregative(),
             shape,
             ticks,
@@ -768,7 +771,10 @@ impl Coordinator {
             }
         }
         let violation = match &self.aggregative {
-            Some(m) => m.violation(tick.t, &self.own, &mut m.scratch()),
+            Some(m) => match self.solver.aggregative_violation(tick.t, &self.own) {
+                Some(v) => v,
+                None => m.violation(tick.t, &self.own, &mut self.aggregative_scratch),
+            },
             None => self
                 .constraints
                 .as_ref()
@@ -908,7 +914,65 @@ impl Coordinator {
                 .as_deref()
                 .map(<[f64]>::to_vec)
                 .unwrap_or_default(),
+            aggregate: self.aggregate_view(),
         }
+    }
+
+    /// An aggregative game's aggregate, its trackers' spread and a sample
+    /// of players, for watchers.
+    fn aggregate_view(&self) -> Option<crate::observe::AggregateView> {
+        if self.layout != Reports::OwnAndAggregate {
+            return None;
+        }
+        let (n, d) = (self.shape.players, self.shape.dim);
+        let inv = 1.0 / n as f64;
+        let (mut mean, mut target) = (vec![0.0; d], vec![0.0; d]);
+        for i in 0..n {
+            let own = &self.reports[i * 2 * d..i * 2 * d + d];
+            for c in 0..d {
+                mean[c] += own[c];
+                target[c] += self.reference[i * d + c];
+            }
+        }
+        mean.iter_mut()
+            .chain(target.iter_mut())
+            .for_each(|v| *v *= inv);
+        let spread = (0..n)
+            .map(|i| {
+                let s = &self.reports[i * 2 * d + d..(i + 1) * 2 * d];
+                s.iter()
+                    .zip(&mean)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(0.0, f64::max);
+        let k = n.min(crate::observe::AGGREGATE_SAMPLE);
+        let sample: Vec<u32> = (0..k).map(|j| (j * n / k) as u32).collect();
+        let own = sample
+            .iter()
+            .flat_map(|&i| {
+                self.reports[i as usize * 2 * d..i as usize * 2 * d + d]
+                    .iter()
+                    .copied()
+            })
+            .collect();
+        let star = sample
+            .iter()
+            .flat_map(|&i| {
+                self.reference[i as usize * d..(i as usize + 1) * d]
+                    .iter()
+                    .copied()
+            })
+            .collect();
+        Some(crate::observe::AggregateView {
+            mean,
+            target,
+            spread,
+            sample,
+            own,
+            star,
+        })
     }
 
     /// A 2-D constrained game's local sets at `t`, for watchers.

@@ -246,12 +246,6 @@ impl Settings {
         let file = |e: crate::games::file::GameFileError| ConfigError::GameFile(e.to_string());
         let inputs = |e: crate::games::file::GameFileError| ConfigError::Inputs(e.to_string());
         if crate::aggregative::file::is_aggregative(&g.text) {
-            if g.inputs.is_some() {
-                return Err(ConfigError::GameFile(format!(
-                    "{}: `inputs` feed the [[input]] of a per-player game file; an aggregative game has none yet (docs/aggregative.md)",
-                    g.path
-                )));
-            }
             let files = |name: &str| -> Result<String, String> {
                 g.files
                     .iter()
@@ -259,8 +253,17 @@ impl Settings {
                     .map(|(_, t)| t.clone())
                     .ok_or_else(|| format!("{name} was not read with the game file"))
             };
-            let game = crate::aggregative::AggregativeGame::parse(&g.path, &g.text, &files)
+            let mut game = crate::aggregative::AggregativeGame::parse(&g.path, &g.text, &files)
                 .map_err(file)?;
+            match g.inputs.as_deref() {
+                None => {}
+                Some(InputsText::Live) => game = game.with_live_inputs().map_err(inputs)?,
+                Some(InputsText::Recording { path, text }) => {
+                    let rec =
+                        crate::inputs::Recording::parse(path, text).map_err(ConfigError::Inputs)?;
+                    game = game.with_recording(Arc::new(rec)).map_err(inputs)?;
+                }
+            }
             let shape = crate::game::Game::shape(&game);
             if (shape.players, shape.dim) != (self.players, self.dim) {
                 return Err(ConfigError::GameFile(format!(
@@ -327,15 +330,14 @@ impl Settings {
         let Some(c) = game.constraints() else {
             return Ok(());
         };
-        // The file checked its sets over its [check] window; the run may
-        // be longer.
-        let horizon = self.ticks as f64 * self.h;
-        let samples = (self.ticks as usize + 1).min(1000);
-        c.check_over(horizon, samples).map_err(|e| {
+        // The file checked its sets over its [check] window; the run's
+        // own instants `k h` are checked here, the same for every command
+        // (`sim`, `theory`, `launch`, every process): a set that is
+        // degenerate at one tick only (a zero normal at t = 50, an
+        // intersection that is a single point) is refused before the run.
+        c.check_ticks(self.ticks, self.h).map_err(|(k, e)| {
             let file = self.game.as_ref().map_or("the game", |g| g.path.as_str());
-            ConfigError::GameFile(format!(
-                "{file}: {e} (within the run's horizon of {horizon:e} s)"
-            ))
+            ConfigError::GameFile(format!("{file}: {e} (tick {k} of the run, h = {})", self.h))
         })?;
         // By kind, not by rounds: newton:0 and taylor:0 exchange nothing
         // but model an unconstrained equilibrium's velocity all the same.
@@ -517,6 +519,20 @@ pub enum ConfigError {
     /// or does not fit the game file's inputs.
     #[error("invalid `inputs`: {0}")]
     Inputs(String),
+    /// A player id that is no player of the run.
+    #[error("invalid `id`: must be in 0..{players}, got {got}")]
+    Id {
+        /// `N`.
+        players: usize,
+        /// The id given.
+        got: u32,
+    },
+    /// Ids of which one is no player of the run.
+    #[error("invalid `ids`: every id must be in 0..{players}")]
+    Ids {
+        /// `N`.
+        players: usize,
+    },
     #[error("the run would hold {bytes:.3e} bytes of estimates (history, inboxes and reports of every player), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
     /// The run's estimates would not fit in memory.
     TooLarge {
@@ -719,31 +735,42 @@ impl RunSpec {
         }
     }
 
-    /// What the process of player `i` keeps: the same spec, with the game
-    /// restricted to player `i`'s cost where the game can drop the others.
-    pub fn for_player(&self, i: PlayerId) -> RunSpec {
-        let mut spec = self.clone();
-        if let Some(g) = self.game.restricted_to(i) {
-            spec.game = g;
+    /// Player `id` of the run, refused ([`ConfigError::Id`]) when the run
+    /// has no such player: every driver's check of `--id`.
+    pub fn player_id(&self, id: u32) -> Result<PlayerId, ConfigError> {
+        match (id as usize) < self.settings.players {
+            true => Ok(PlayerId(id)),
+            false => Err(ConfigError::Id {
+                players: self.settings.players,
+                got: id,
+            }),
         }
-        spec
     }
 
     /// What the process of player `i` holds ([`PlayerSpec`]): the public
     /// settings, the fingerprint every process compares, and the player
     /// built from only its own cost (a game file's other costs are dropped
-    /// first). `None` when `i` is no player of the run.
-    pub fn player_spec(&self, i: PlayerId) -> Option<PlayerSpec> {
-        self.specs(&[i], true)?.pop()
+    /// first). Refused ([`ConfigError::Id`]) when `i` is no player of the
+    /// run.
+    pub fn player_spec(&self, i: PlayerId) -> Result<PlayerSpec, ConfigError> {
+        let refused = ConfigError::Id {
+            players: self.settings.players,
+            got: i.0,
+        };
+        self.specs(&[i], true)
+            .and_then(|mut s| s.pop())
+            .ok_or(refused)
     }
 
     /// What a host of players `ids` holds ([`PlayerSpec`] each): as
     /// [`RunSpec::player_spec`], but the seats share the settings and the
     /// game instead of a restriction each (at N = 1,000 a restricted game
-    /// file still holds the referee's `(N d)^2` Jacobian). `None` when an
-    /// id is no player of the run.
-    pub fn host_specs(&self, ids: &[PlayerId]) -> Option<Vec<PlayerSpec>> {
-        self.specs(ids, false)
+    /// file still holds the referee's `(N d)^2` Jacobian). Refused
+    /// ([`ConfigError::Ids`]) when an id is no player of the run.
+    pub fn host_specs(&self, ids: &[PlayerId]) -> Result<Vec<PlayerSpec>, ConfigError> {
+        self.specs(ids, false).ok_or(ConfigError::Ids {
+            players: self.settings.players,
+        })
     }
 
     fn specs(&self, ids: &[PlayerId], restrict: bool) -> Option<Vec<PlayerSpec>> {

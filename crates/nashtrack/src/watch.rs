@@ -44,7 +44,7 @@ pub fn watch(
         Some(p) => format!("trace {}", p.display()),
         None => format!("run {}", crate::args::show_run_id(net.run_id)),
     };
-    runtime(None)?.block_on(async {
+    runtime()?.block_on(async {
         let listener = tokio::net::TcpListener::bind(http)
             .await
             .with_context(|| format!("cannot serve the page on {http}"))?;
@@ -228,6 +228,7 @@ async fn replay(w: &Watched, rows: Vec<nashtrack_core::Row>, speed: f64) {
                 target: Vec::new(),
                 sets: Vec::new(),
                 inputs: Vec::new(),
+                aggregate: None,
             });
         }
         if !batch.is_empty() {

@@ -21,7 +21,9 @@ use std::sync::Arc;
 use crate::formula::{Program, TIME};
 use crate::ids::{PlayerId, Shape};
 
+pub mod block;
 pub mod file;
+mod lanes;
 pub mod referee;
 mod select;
 
@@ -45,6 +47,12 @@ pub(crate) struct Template {
     pub value: Program,
     /// The most registers any of its programs takes.
     pub depth: usize,
+    /// Whether `dF/dx` and `dF/ds` read no strategy (`F` affine in the
+    /// own strategy): one Newton step then solves a player's box problem.
+    pub affine: bool,
+    /// Whether they read no aggregate either (`F` affine in `(x, s)`): an
+    /// instant's `F` is then its value at one point and a line.
+    pub linear: bool,
 }
 
 /// A box template: `low` and `high`, `d` programs each (of `t`, `i`, the
@@ -90,13 +98,30 @@ pub struct Model {
     pub(crate) init: (f64, f64),
     /// The most registers any program takes.
     pub(crate) depth: usize,
+    /// The `[[input]]` the costs read (slots of their programs), and where
+    /// their values come from (docs/inputs.md).
+    pub(crate) inputs: Arc<crate::inputs::Inputs>,
 }
 
-/// Scratch for evaluating one player's programs.
+/// Scratch for evaluating one player's programs (and, once asked for
+/// every player's violation, their boxes and rows).
 #[derive(Clone, Debug, Default)]
 pub struct Scratch {
     vars: Vec<f64>,
     regs: Vec<f64>,
+    /// The inputs' values at the instant, and their defaults' stack.
+    slots: Vec<f64>,
+    stack: Vec<f64>,
+    bulk: Option<Box<Bulk>>,
+}
+
+/// Every player's boxes and rows at one instant.
+#[derive(Clone, Debug)]
+struct Bulk {
+    lanes: lanes::Lanes,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    a: Vec<f64>,
 }
 
 impl Model {
@@ -125,6 +150,9 @@ impl Model {
         Scratch {
             vars: vec![0.0; 2 * self.shape.dim + 1 + self.param_names.len()],
             regs: vec![0.0; self.depth.max(1)],
+            slots: vec![0.0; self.inputs.len()],
+            stack: Vec::new(),
+            bulk: None,
         }
     }
 
@@ -138,6 +166,13 @@ impl Model {
         w.vars[2 * d..].copy_from_slice(&self.pvars[row..row + p]);
     }
 
+    /// The inputs' values at `t` into the scratch's slots.
+    fn slots(&self, t: f64, w: &mut Scratch) {
+        if !self.inputs.is_empty() {
+            self.inputs.values_at(t, &mut w.slots, &mut w.stack);
+        }
+    }
+
     /// `F_i(x_i, s)` into `out` (`d` entries).
     pub fn pseudo_gradient(
         &self,
@@ -149,9 +184,10 @@ impl Model {
         w: &mut Scratch,
     ) {
         self.load(i, x, s, w);
+        self.slots(t, w);
         let tp = &self.templates[self.cost_of[i] as usize];
         for (o, p) in out.iter_mut().zip(&tp.f) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
     }
 
@@ -169,23 +205,25 @@ impl Model {
         w: &mut Scratch,
     ) {
         self.load(i, x, s, w);
+        self.slots(t, w);
         let tp = &self.templates[self.cost_of[i] as usize];
         for (o, p) in f.iter_mut().zip(&tp.f) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
         for (o, p) in fx.iter_mut().zip(&tp.fx) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
         for (o, p) in fs.iter_mut().zip(&tp.fs) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
     }
 
     /// `J_i(x_i, s)`.
     pub fn value(&self, i: usize, t: f64, x: &[f64], s: &[f64], w: &mut Scratch) -> f64 {
         self.load(i, x, s, w);
+        self.slots(t, w);
         let tp = &self.templates[self.cost_of[i] as usize];
-        tp.value.eval(t, &w.vars, &mut w.regs)
+        tp.value.eval_with(t, &w.vars, &w.slots, &mut w.regs)
     }
 
     /// Player `i`'s box at `t` into `low` and `high` (`d` each); unbounded
@@ -203,12 +241,13 @@ impl Model {
         let p = 1 + self.param_names.len();
         let row = (i - self.pvars_from) * p;
         w.vars[2 * d..].copy_from_slice(&self.pvars[row..row + p]);
+        self.slots(t, w);
         let bt = &self.boxes[b as usize];
         for (o, p) in low.iter_mut().zip(&bt.low) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
         for (o, p) in high.iter_mut().zip(&bt.high) {
-            *o = p.eval(t, &w.vars, &mut w.regs);
+            *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
     }
 
@@ -220,13 +259,14 @@ impl Model {
         let row = (i - self.pvars_from) * p;
         w.vars[..2 * d].fill(0.0);
         w.vars[2 * d..].copy_from_slice(&self.pvars[row..row + p]);
+        self.slots(t, w);
         for (c, sh) in self.shared.iter().enumerate() {
             let out = &mut a[c * d..(c + 1) * d];
             match sh.term_of[i] {
                 NONE => out.fill(0.0),
                 k => {
                     for (o, p) in out.iter_mut().zip(&sh.terms[k as usize]) {
-                        *o = p.eval(t, &w.vars, &mut w.regs);
+                        *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
                     }
                 }
             }
@@ -236,8 +276,9 @@ impl Model {
     /// The shared constraints' right-hand sides `b(t)` into `out` (`m`).
     pub fn b(&self, t: f64, out: &mut [f64], w: &mut Scratch) {
         w.vars.fill(0.0);
+        self.slots(t, w);
         for (o, sh) in out.iter_mut().zip(&self.shared) {
-            *o = sh.b.eval(t, &w.vars, &mut w.regs);
+            *o = sh.b.eval_with(t, &w.vars, &w.slots, &mut w.regs);
         }
     }
 
@@ -272,34 +313,58 @@ impl Model {
             return None;
         }
         let (n, d, m) = (self.shape.players, self.shape.dim, self.shared.len());
-        let (mut lo, mut hi) = (vec![0.0; d], vec![0.0; d]);
-        let mut a = vec![0.0; m * d];
+        let bulk = w.bulk.get_or_insert_with(|| {
+            Box::new(Bulk {
+                lanes: lanes::Lanes::new(self),
+                lo: vec![0.0; n * d],
+                hi: vec![0.0; n * d],
+                a: vec![0.0; n * m * d],
+            })
+        });
+        if self.has_boxes() {
+            self.all_bounds(t, &mut bulk.lanes, &mut bulk.lo, &mut bulk.hi);
+        }
+        if m > 0 {
+            self.all_rows(t, &mut bulk.lanes, &mut bulk.a);
+        }
+        let mut b = vec![0.0; m];
+        self.b(t, &mut b, w);
+        let bulk = w.bulk.as_ref().expect("filled above");
+        self.violation_with(x, &bulk.lo, &bulk.hi, &bulk.a, &b)
+    }
+
+    /// [`Model::violation`] from every player's boxes `lo`, `hi` (`N d`),
+    /// rows `a` (`N m d`) and the right-hand sides `b` (`m`) at the instant.
+    pub(crate) fn violation_with(
+        &self,
+        x: &[f64],
+        lo: &[f64],
+        hi: &[f64],
+        a: &[f64],
+        b: &[f64],
+    ) -> Option<f64> {
+        if !self.has_boxes() && self.shared.is_empty() {
+            return None;
+        }
+        let (n, d, m) = (self.shape.players, self.shape.dim, self.shared.len());
         let mut lhs = vec![0.0; m];
         let mut worst: f64 = 0.0;
         for i in 0..n {
             let xi = &x[i * d..(i + 1) * d];
             if self.box_of[i] != NONE {
-                self.bounds(i, t, &mut lo, &mut hi, w);
+                let (lo, hi) = (&lo[i * d..(i + 1) * d], &hi[i * d..(i + 1) * d]);
                 let out: f64 = xi
                     .iter()
-                    .zip(lo.iter().zip(&hi))
+                    .zip(lo.iter().zip(hi))
                     .map(|(v, (l, h))| (l - v).max(v - h).max(0.0).powi(2))
                     .sum();
                 worst = worst.max(out.sqrt());
             }
-            if m > 0 {
-                self.rows(i, t, &mut a, w);
-                for c in 0..m {
-                    lhs[c] += a[c * d..(c + 1) * d]
-                        .iter()
-                        .zip(xi)
-                        .map(|(p, q)| p * q)
-                        .sum::<f64>();
-                }
+            for c in 0..m {
+                let row = &a[(i * m + c) * d..(i * m + c + 1) * d];
+                lhs[c] += row.iter().zip(xi).map(|(p, q)| p * q).sum::<f64>();
             }
         }
-        let mut b = vec![0.0; m];
-        self.b(t, &mut b, w);
         for c in 0..m {
             worst = worst.max(lhs[c] - b[c]);
         }
