@@ -527,12 +527,13 @@ EV = {"game": "examples/games/ev-charging.toml", "eps": 1, "alpha": 0.3, "q": 5,
 
 
 def test_an_aggregative_game_runs_from_python_as_the_binary(binary, in_root, tmp_path):
-    # The EV example reads its fleet from a CSV beside the game file.
+    # The EV example reads its fleet from a CSV beside the game file and
+    # its base load as an input (here its default profile).
     trace, summary = tmp_path / "trace.csv", tmp_path / "summary.json"
     cli(binary, "sim", *flags(EV), "--out={}".format(trace), "--summary-json={}".format(summary))
     run = nashtrack.sim(**EV)
     columns = read_columns(trace)
-    assert list(columns) == ["k", "t", "tracking_error", "consensus_error", "violation"]
+    assert list(columns) == ["k", "t", "tracking_error", "consensus_error", "violation", "input_base"]
     df = run.to_pandas()
     for name, values in columns.items():
         assert same_bits(df[name].to_numpy(dtype=np.float64), values), name
