@@ -1,7 +1,7 @@
 //! Every player of an aggregative game in one state machine: the
 //! simulator's lossless lockstep run of N trackers
 //! ([`crate::player::rules::aggregative`]) in arrays, one instruction
-//! over many players at a time ([`super::lanes`]).
+//! over many players at a time (`Program::eval_lanes`).
 //!
 //! Each player's numbers are those of its own [`crate::Player`] running
 //! the tracker bit for bit: the same operations on the same operands, in

@@ -127,7 +127,7 @@ impl Game for Cournot {
     /// Every firm's partial gradient, the total `S` summed once (each
     /// firm summing it again made this `O(N^2)`, and the referee's
     /// finite-difference Jacobian, `N + 1` of these, `O(N^3)`); the same
-    /// operations in the same order as [`FirmCost::partial_gradient`], so
+    /// operations in the same order as `FirmCost::partial_gradient`, so
     /// the same bits.
     fn pseudo_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
         let total: f64 = x.iter().sum();
