@@ -374,7 +374,11 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
     // 2,000 instants, fewer for a large game (each a solve of N d):
     // at least 200.
     let samples = (2000usize).min((4e7 / n as f64) as usize).max(200);
-    let delta = 1e-2_f64.min(s.h);
+    // A fixed step of the game's own time, whatever the sampling period:
+    // the referee is exact to about 1e-10, so a second difference over a
+    // step of h = 1e-9 would be that error over 1e-18 (issue 38:
+    // `--h 1e-9` printed c2 = 3e4 against 0.08).
+    let delta = 1e-2_f64;
     let (mut xm, mut x0, mut xp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let (mut c1, mut c2) = (0.0f64, 0.0f64);
     for m in 0..=samples {
@@ -491,6 +495,31 @@ mod tests {
         assert!(!t.q_ok());
         assert!(t.bound.is_none());
         assert!(t.render().contains("Theorem 1 needs q >"));
+    }
+
+    #[test]
+    fn the_derivative_estimates_do_not_depend_on_the_sampling_period() {
+        // A second difference over a step of h cancels for a tiny h: the
+        // step is the game's own time, so c1 and c2 agree across h.
+        let at = |h: f64| {
+            let mut s = Settings::paper();
+            s.h = h;
+            s.ticks = 100;
+            analyse(&s.validate().unwrap()).unwrap()
+        };
+        let (coarse, fine) = (at(0.1), at(1e-9));
+        assert!(
+            fine.c2 < 10.0 * coarse.c2.max(1e-3),
+            "{} vs {}",
+            fine.c2,
+            coarse.c2
+        );
+        assert!(
+            (fine.c1 - coarse.c1).abs() <= 0.5 * coarse.c1 + 1e-6,
+            "{} vs {}",
+            fine.c1,
+            coarse.c1
+        );
     }
 
     #[test]
