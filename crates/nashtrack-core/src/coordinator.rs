@@ -763,6 +763,19 @@ impl Coordinator {
             Reports::FullEstimate => self.full_errors(),
             Reports::OwnAndAggregate => self.aggregate_errors(),
         };
+        // A sum of squares past the largest number, of finite errors, is
+        // taken again scaled by the largest (an x*(t) of 1e154 is a finite
+        // error, not an infinite one); every other sum keeps its bits.
+        let (tracking, consensus) = (
+            match tracking.is_infinite() {
+                true => self.rescaled(true),
+                false => tracking.sqrt(),
+            },
+            match consensus.is_infinite() {
+                true => self.rescaled(false),
+                false => consensus.sqrt(),
+            },
+        );
         if self.constraints.is_some() || self.aggregative.is_some() || self.strategies {
             for i in 0..self.shape.players {
                 let b = self.shape.block(PlayerId(i as u32));
@@ -789,8 +802,8 @@ impl Coordinator {
         Row {
             k: tick.k,
             t: tick.t,
-            tracking_error: tracking.sqrt(),
-            consensus_error: consensus.sqrt(),
+            tracking_error: tracking,
+            consensus_error: consensus,
             violation,
             strategies,
             inputs: self.inputs.as_ref().map(|(game, n)| {
@@ -858,6 +871,43 @@ impl Coordinator {
             }
         }
         (tracking, consensus)
+    }
+
+    /// The tracking (`true`) or consensus error's norm, scaled by its
+    /// largest entry so that the squares cannot overflow: `m sqrt(sum_j
+    /// (e_j / m)^2)` (after [`Coordinator::full_errors`] or
+    /// [`Coordinator::aggregate_errors`], whose mean it reads).
+    fn rescaled(&self, tracking: bool) -> f64 {
+        let mut errors: Vec<f64> = Vec::new();
+        match self.layout {
+            Reports::FullEstimate => {
+                let n = self.shape.len();
+                for x in self.reports.chunks_exact(n) {
+                    for c in 0..n {
+                        errors.push(match tracking {
+                            true => x[c] - self.reference[c],
+                            false => x[c] - self.mean[c],
+                        });
+                    }
+                }
+            }
+            Reports::OwnAndAggregate => {
+                let d = self.shape.dim;
+                for (i, r) in self.reports.chunks_exact(2 * d).enumerate() {
+                    for c in 0..d {
+                        errors.push(match tracking {
+                            true => r[c] - self.reference[i * d + c],
+                            false => r[d + c] - self.mean[c],
+                        });
+                    }
+                }
+            }
+        }
+        let m = errors.iter().fold(0.0f64, |a, e| a.max(e.abs()));
+        if !(m.is_finite() && m > 0.0) {
+            return m;
+        }
+        m * errors.iter().map(|e| (e / m) * (e / m)).sum::<f64>().sqrt()
     }
 
     /// Where player `i`'s own strategy starts in the reports.

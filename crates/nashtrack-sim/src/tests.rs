@@ -511,3 +511,29 @@ fn a_diverging_run_names_the_player_with_every_predictor() {
         }
     }
 }
+
+/// An equilibrium that grows to 1e156 (`x*_0 = exp(10 t)`) has a finite
+/// tracking error, not `inf`: a sum of squares past the largest number
+/// is taken again scaled by its largest entry.
+#[test]
+fn errors_past_the_square_root_of_the_largest_number_stay_finite() {
+    let game = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*x0^2 - x0*exp(10*t)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*x1^2 - x1\"\n";
+    let spec = nashtrack_core::RunFile::from_toml("game = \"g.toml\"\nticks = 360\nh = 0.1\n")
+        .unwrap()
+        .settings_with(&|_| Ok(game.to_string()))
+        .unwrap()
+        .validate()
+        .unwrap();
+    let rows = run_rows(&spec).unwrap();
+    let last = rows.last().unwrap();
+    let star = (10.0 * last.t).exp();
+    assert!(star > 1e155);
+    // Both players' estimates of x*_0 lag it by a fraction of it.
+    assert!(last.tracking_error.is_finite(), "{}", last.tracking_error);
+    assert!(
+        last.tracking_error > 1e-3 * star && last.tracking_error < 2.0 * star,
+        "{} against x* = {star}",
+        last.tracking_error
+    );
+    assert!(rows[1].tracking_error.is_finite() && rows[1].tracking_error < 1e3);
+}
