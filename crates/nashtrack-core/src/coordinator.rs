@@ -882,13 +882,12 @@ impl Coordinator {
         match self.layout {
             Reports::FullEstimate => {
                 let n = self.shape.len();
+                let centre = match tracking {
+                    true => &self.reference[..n],
+                    false => &self.mean[..n],
+                };
                 for x in self.reports.chunks_exact(n) {
-                    for c in 0..n {
-                        errors.push(match tracking {
-                            true => x[c] - self.reference[c],
-                            false => x[c] - self.mean[c],
-                        });
-                    }
+                    errors.extend(x.iter().zip(centre).map(|(a, b)| a - b));
                 }
             }
             Reports::OwnAndAggregate => {
