@@ -243,9 +243,29 @@ impl Settings {
     /// The game of file `g`, with its inputs' recording or live values,
     /// checked against the settings' players and dimension.
     fn file_game(&self, g: &GameText) -> Result<Arc<dyn Game>, ConfigError> {
-        let file = |e: crate::games::file::GameFileError| ConfigError::GameFile(e.to_string());
-        let inputs = |e: crate::games::file::GameFileError| ConfigError::Inputs(e.to_string());
-        if crate::aggregative::file::is_aggregative(&g.text) {
+        use crate::games::file::GameFileError;
+        use crate::inputs::Recording;
+        let file = |e: GameFileError| ConfigError::GameFile(e.to_string());
+        // Either kind of file takes its inputs the same way, once it has
+        // parsed.
+        fn fed<G>(
+            game: G,
+            source: Option<&InputsText>,
+            as_live: impl Fn(&G) -> Result<G, GameFileError>,
+            recorded: impl Fn(&G, Arc<Recording>) -> Result<G, GameFileError>,
+        ) -> Result<G, ConfigError> {
+            let inputs = |e: GameFileError| ConfigError::Inputs(e.to_string());
+            match source {
+                None => Ok(game),
+                Some(InputsText::Live) => as_live(&game).map_err(inputs),
+                Some(InputsText::Recording { path, text }) => {
+                    let rec = Recording::parse(path, text).map_err(ConfigError::Inputs)?;
+                    recorded(&game, Arc::new(rec)).map_err(inputs)
+                }
+            }
+        }
+        let source = g.inputs.as_deref();
+        let game: Arc<dyn Game> = if crate::aggregative::file::is_aggregative(&g.text) {
             let files = |name: &str| -> Result<String, String> {
                 g.files
                     .iter()
@@ -253,44 +273,22 @@ impl Settings {
                     .map(|(_, t)| t.clone())
                     .ok_or_else(|| format!("{name} was not read with the game file"))
             };
-            let mut game = crate::aggregative::AggregativeGame::parse(&g.path, &g.text, &files)
-                .map_err(file)?;
-            match g.inputs.as_deref() {
-                None => {}
-                Some(InputsText::Live) => game = game.with_live_inputs().map_err(inputs)?,
-                Some(InputsText::Recording { path, text }) => {
-                    let rec =
-                        crate::inputs::Recording::parse(path, text).map_err(ConfigError::Inputs)?;
-                    game = game.with_recording(Arc::new(rec)).map_err(inputs)?;
-                }
-            }
-            let shape = crate::game::Game::shape(&game);
-            if (shape.players, shape.dim) != (self.players, self.dim) {
-                return Err(ConfigError::GameFile(format!(
-                    "{} defines {} players of dimension {}, the settings say {} of {}",
-                    g.path, shape.players, shape.dim, self.players, self.dim
-                )));
-            }
-            return Ok(Arc::new(game));
-        }
-        let mut game = crate::games::file::FileGame::parse(&g.path, &g.text).map_err(file)?;
-        match g.inputs.as_deref() {
-            None => {}
-            Some(InputsText::Live) => game = game.with_live_inputs().map_err(inputs)?,
-            Some(InputsText::Recording { path, text }) => {
-                let rec =
-                    crate::inputs::Recording::parse(path, text).map_err(ConfigError::Inputs)?;
-                game = game.with_recording(Arc::new(rec)).map_err(inputs)?;
-            }
-        }
-        let shape = crate::game::Game::shape(&game);
+            use crate::aggregative::AggregativeGame as A;
+            let game = A::parse(&g.path, &g.text, &files).map_err(file)?;
+            Arc::new(fed(game, source, A::with_live_inputs, A::with_recording)?)
+        } else {
+            use crate::games::file::FileGame as F;
+            let game = F::parse(&g.path, &g.text).map_err(file)?;
+            Arc::new(fed(game, source, F::with_live_inputs, F::with_recording)?)
+        };
+        let shape = game.shape();
         if (shape.players, shape.dim) != (self.players, self.dim) {
             return Err(ConfigError::GameFile(format!(
                 "{} defines {} players of dimension {}, the settings say {} of {}",
                 g.path, shape.players, shape.dim, self.players, self.dim
             )));
         }
-        Ok(Arc::new(game))
+        Ok(game)
     }
 
     /// Validates the settings for a game of your own (a type of yours

@@ -318,7 +318,7 @@ fn the_ev_base_load_is_an_input_read_from_a_recording_or_its_default() {
         .iter()
         .map(|r| r.inputs.as_deref().unwrap()[0])
         .fold(0.0, f64::max);
-    let least = 100.0 * (14.0 - peak);
+    let least = recorded.settings().players as f64 * (14.0 - peak);
     let worst = a[240..]
         .iter()
         .map(|r| r.violation.unwrap())

@@ -18,7 +18,7 @@
 use std::sync::Arc;
 
 use super::lanes::{chunks, Lanes};
-use super::{Model, NONE};
+use super::{Model, Scratch, NONE};
 use crate::ids::PlayerId;
 use crate::player::all_finite;
 use crate::player::rules::aggregative::{dot, dual_steps};
@@ -42,6 +42,8 @@ pub struct Diverged {
 pub struct Block {
     model: Arc<Model>,
     lanes: Lanes,
+    /// Scratch of the one-player programs (the budgets' `b`).
+    w: Scratch,
     n: usize,
     d: usize,
     m: usize,
@@ -128,6 +130,7 @@ impl Block {
         hx.push(&x);
         let mut block = Block {
             lanes: Lanes::new(&model),
+            w: model.scratch(),
             n,
             d,
             m,
@@ -180,11 +183,6 @@ impl Block {
         let d = self.d;
         out[..d].copy_from_slice(&self.x[i * d..(i + 1) * d]);
         out[d..].copy_from_slice(&self.s[i * d..(i + 1) * d]);
-    }
-
-    /// Player `i`'s multipliers.
-    pub fn multipliers(&self, i: usize) -> &[f64] {
-        &self.lambda[i * self.m..(i + 1) * self.m]
     }
 
     /// Tick `k` at instant `t` (ticks in order from 0): tick 0 reports the
@@ -248,8 +246,7 @@ impl Block {
         let moved = self.rows_at.is_some();
         std::mem::swap(&mut self.a, &mut self.old_a);
         self.model.all_rows(t, &mut self.lanes, &mut self.a);
-        self.model
-            .b(t, &mut self.b_share, &mut self.model.scratch());
+        self.model.b(t, &mut self.b_share, &mut self.w);
         let inv = 1.0 / n as f64;
         self.b_share.iter_mut().for_each(|b| *b *= inv);
         if moved {
