@@ -568,6 +568,45 @@ impl Coordinator {
         Ok(self.force_if_only_lost_missing())
     }
 
+    /// Every player's report of tick `k` at once (`reports`: players in id
+    /// order, back to back), as [`Coordinator::handle_report`] from each
+    /// player in id order gives: the row, or the first refusal and whose.
+    /// When the tick is the current one, none has reported it, none is
+    /// lost and every report is whole and finite, they are taken in one
+    /// copy (what a block of players in one process sends); otherwise one
+    /// by one.
+    pub fn handle_all_reports(
+        &mut self,
+        k: u64,
+        reports: &[f64],
+    ) -> Result<Option<Row>, (PlayerId, Rejected)> {
+        let (players, n) = (self.shape.players, self.report_len);
+        let whole = (self.reporting.full(k) || k > self.ticks) && reports.len() == players * n;
+        let fresh = self.missing == players && self.lost.is_empty();
+        if whole && fresh && crate::player::all_finite(reports) {
+            if let Ok(tick) = self.check_tick(k, 0) {
+                self.reports.copy_from_slice(reports);
+                self.received.fill(true);
+                self.missing = 0;
+                return Ok(Some(self.row(tick)));
+            }
+        }
+        let len = match whole {
+            true => n,
+            false => reports.len() / players.max(1),
+        };
+        let mut row = None;
+        for i in 0..players {
+            let from = PlayerId(i as u32);
+            let r = self.handle_report(from, k, &reports[i * len..(i + 1) * len]);
+            match r {
+                Ok(r) => row = row.or(r),
+                Err(why) => return Err((from, why)),
+            }
+        }
+        Ok(row)
+    }
+
     /// The tick is completed with each missing player's last report (its
     /// slot still holds it). `None` when nothing is missing, or during tick
     /// 0 (there is no last report yet).
@@ -776,7 +815,13 @@ impl Coordinator {
                 false => consensus.sqrt(),
             },
         );
-        if self.constraints.is_some() || self.aggregative.is_some() || self.strategies {
+        if self.layout == Reports::OwnAndAggregate {
+            let d = self.shape.dim;
+            let own = self.own.chunks_exact_mut(d);
+            for (o, r) in own.zip(self.reports.chunks_exact(2 * d)) {
+                o.copy_from_slice(&r[..d]);
+            }
+        } else if self.constraints.is_some() || self.aggregative.is_some() || self.strategies {
             for i in 0..self.shape.players {
                 let b = self.shape.block(PlayerId(i as u32));
                 let start = self.own_start(i);

@@ -628,6 +628,20 @@ pub struct Program {
 }
 
 impl Program {
+    /// Whether the value reads `t` or a slot (an input, a hoisted term of
+    /// time): when it reads neither it is a function of the variables
+    /// alone, the same at every instant.
+    pub fn reads_time_or_slots(&self) -> bool {
+        self.code
+            .iter()
+            .any(|i| matches!(i.op, Op::Time | Op::Slot(_)))
+    }
+
+    /// Whether the value reads a slot.
+    pub fn reads_slots(&self) -> bool {
+        self.code.iter().any(|i| matches!(i.op, Op::Slot(_)))
+    }
+
     /// How many registers [`Program::eval`] needs (one per instruction).
     pub fn depth(&self) -> usize {
         self.code.len()
@@ -666,79 +680,110 @@ impl Program {
 
     /// The program at `n <= LANES` points at once ([`LANES`]): variable
     /// `v` of point `l` is `col(v)[l]`, every point at the same `t` and
-    /// hoisted `slots` ([`Program::eval_with`]). Each
+    /// hoisted `slots` ([`Program::eval_with`]); a uniform column is one
+    /// value for all. Each
     /// point's value is [`Program::eval`]'s bit for bit: the same
     /// operations on the same operands, one instruction over all points
-    /// before the next (so that the loops vectorise); an instruction
-    /// reading no variable is computed once and copied to every point.
+    /// before the next (so that the loops vectorise). An instruction
+    /// reading no variable is computed once, a variable is read from its
+    /// column where it is: neither is copied to every point.
     pub fn eval_lanes<'a, 'w>(
         &self,
         t: f64,
-        col: impl Fn(usize) -> &'a [f64],
+        col: impl Fn(usize) -> Column<'a>,
         slots: &[f64],
         n: usize,
         w: &'w mut LaneScratch,
     ) -> &'w [f64] {
         let len = self.code.len();
         assert!(n <= LANES, "at most LANES points at once");
-        if w.regs.len() < len * LANES {
-            w.regs.resize(len * LANES, 0.0);
+        if w.regs.len() < len.max(1) * LANES {
+            w.regs.resize(len.max(1) * LANES, 0.0);
         }
-        w.uniform.clear();
+        w.src.clear();
         for (r, ins) in self.code.iter().enumerate() {
             let (a, b) = (ins.a as usize, ins.b as usize);
-            let uniform = match ins.op {
-                Op::Const(_) | Op::Time | Op::Slot(_) => true,
-                Op::Var(_) => false,
-                Op::Neg | Op::Call(_) | Op::PowI(_) => w.uniform[a],
-                _ => w.uniform[a] && w.uniform[b],
-            };
-            w.uniform.push(uniform);
             let (before, rest) = w.regs.split_at_mut(r * LANES);
             let out = &mut rest[..n];
-            let lane = |k: usize| &before[k * LANES..k * LANES + n];
-            if uniform {
-                let v = match ins.op {
-                    Op::Const(v) => v,
-                    Op::Time => t,
-                    Op::Slot(k) => slots[k],
-                    Op::Var(_) => unreachable!("a variable is not uniform"),
-                    op => {
-                        let (x, y) = (before[a * LANES], before.get(b * LANES).copied());
-                        scalar(op, x, y.unwrap_or(0.0))
+            let src = &w.src;
+            let operand = |k: usize| match src[k] {
+                Src::Reg => Column::Points(&before[k * LANES..k * LANES + n]),
+                Src::Col(v) => col(v),
+                Src::Uniform(v) => Column::Uniform(v),
+            };
+            let made = match ins.op {
+                Op::Const(v) => Src::Uniform(v),
+                Op::Time => Src::Uniform(t),
+                Op::Slot(k) => Src::Uniform(slots[k]),
+                Op::Var(v) => match col(v) {
+                    Column::Points(_) => Src::Col(v),
+                    Column::Uniform(x) => Src::Uniform(x),
+                },
+                op @ (Op::Neg | Op::Call(_) | Op::PowI(_)) => match operand(a) {
+                    Column::Uniform(x) => Src::Uniform(scalar(op, x, 0.0)),
+                    Column::Points(x) => {
+                        match op {
+                            Op::Neg => unary(out, x, |p| -p),
+                            Op::Call(f) => unary(out, x, |p| f.apply(p)),
+                            Op::PowI(k) => unary(out, x, |p| p.powi(k)),
+                            _ => unreachable!("unary"),
+                        }
+                        Src::Reg
                     }
-                };
-                out.fill(v);
-                continue;
-            }
-            match ins.op {
-                Op::Var(v) => out.copy_from_slice(&col(v)[..n]),
-                Op::Neg => out.iter_mut().zip(lane(a)).for_each(|(o, x)| *o = -x),
-                Op::Call(f) => out
-                    .iter_mut()
-                    .zip(lane(a))
-                    .for_each(|(o, x)| *o = f.apply(*x)),
-                Op::PowI(k) => out
-                    .iter_mut()
-                    .zip(lane(a))
-                    .for_each(|(o, x)| *o = x.powi(k)),
-                op => {
-                    let (x, y) = (lane(a), lane(b));
-                    match op {
-                        Op::Add => binary(out, x, y, |p, q| p + q),
-                        Op::Sub => binary(out, x, y, |p, q| p - q),
-                        Op::Mul => binary(out, x, y, |p, q| p * q),
-                        Op::Div => binary(out, x, y, |p, q| p / q),
-                        Op::Pow => binary(out, x, y, f64::powf),
-                        Op::Min => binary(out, x, y, f64::min),
-                        Op::Max => binary(out, x, y, f64::max),
-                        _ => unreachable!("handled above"),
+                },
+                op => match (operand(a), operand(b)) {
+                    (Column::Uniform(x), Column::Uniform(y)) => Src::Uniform(scalar(op, x, y)),
+                    (x, y) => {
+                        match op {
+                            Op::Add => binary(out, x, y, |p, q| p + q),
+                            Op::Sub => binary(out, x, y, |p, q| p - q),
+                            Op::Mul => binary(out, x, y, |p, q| p * q),
+                            Op::Div => binary(out, x, y, |p, q| p / q),
+                            Op::Pow => binary(out, x, y, f64::powf),
+                            Op::Min => binary(out, x, y, f64::min),
+                            Op::Max => binary(out, x, y, f64::max),
+                            _ => unreachable!("handled above"),
+                        }
+                        Src::Reg
                     }
-                }
-            }
+                },
+            };
+            w.src.push(made);
         }
-        &w.regs[(len.max(1) - 1) * LANES..(len.max(1) - 1) * LANES + n]
+        // The value: the last register, filled when it is not one.
+        let last = len.max(1) - 1;
+        let out = &mut w.regs[last * LANES..last * LANES + n];
+        match w.src.last().copied().unwrap_or(Src::Uniform(0.0)) {
+            Src::Reg => {}
+            Src::Uniform(v) => out.fill(v),
+            Src::Col(v) => match col(v) {
+                Column::Points(x) => out.copy_from_slice(&x[..n]),
+                Column::Uniform(x) => out.fill(x),
+            },
+        }
+        out
     }
+}
+
+/// Where an instruction's points are in [`Program::eval_lanes`].
+#[derive(Clone, Copy, Debug)]
+enum Src {
+    /// Its own register.
+    Reg,
+    /// A variable's column.
+    Col(usize),
+    /// One value for every point.
+    Uniform(f64),
+}
+
+/// A variable's values in [`Program::eval_lanes`] (and an operand's):
+/// one per point, or one for all.
+#[derive(Clone, Copy, Debug)]
+pub enum Column<'a> {
+    /// Point `l`'s value is the `l`-th (at least as many as points).
+    Points(&'a [f64]),
+    /// The same value at every point.
+    Uniform(f64),
 }
 
 /// The most points [`Program::eval_lanes`] takes at once.
@@ -749,7 +794,7 @@ pub const LANES: usize = 128;
 #[derive(Clone, Debug, Default)]
 pub struct LaneScratch {
     regs: Vec<f64>,
-    uniform: Vec<bool>,
+    src: Vec<Src>,
 }
 
 /// `op` on `a` (and `b`), as [`Program::eval_with`] computes it.
@@ -771,11 +816,38 @@ fn scalar(op: Op, a: f64, b: f64) -> f64 {
 }
 
 #[inline(always)]
-fn binary(out: &mut [f64], a: &[f64], b: &[f64], f: impl Fn(f64, f64) -> f64) {
+fn unary(out: &mut [f64], a: &[f64], f: impl Fn(f64) -> f64) {
     let n = out.len();
-    let (a, b) = (&a[..n], &b[..n]);
+    let a = &a[..n];
     for l in 0..n {
-        out[l] = f(a[l], b[l]);
+        out[l] = f(a[l]);
+    }
+}
+
+/// `f` over the points of `a` and `b`, one of them possibly uniform.
+#[inline(always)]
+fn binary(out: &mut [f64], a: Column<'_>, b: Column<'_>, f: impl Fn(f64, f64) -> f64) {
+    let n = out.len();
+    match (a, b) {
+        (Column::Points(a), Column::Points(b)) => {
+            let (a, b) = (&a[..n], &b[..n]);
+            for l in 0..n {
+                out[l] = f(a[l], b[l]);
+            }
+        }
+        (Column::Points(a), Column::Uniform(q)) => {
+            let a = &a[..n];
+            for l in 0..n {
+                out[l] = f(a[l], q);
+            }
+        }
+        (Column::Uniform(p), Column::Points(b)) => {
+            let b = &b[..n];
+            for l in 0..n {
+                out[l] = f(p, b[l]);
+            }
+        }
+        (Column::Uniform(p), Column::Uniform(q)) => out.fill(f(p, q)),
     }
 }
 

@@ -329,27 +329,20 @@ impl Simulation {
             .policy
             .reporting(self.spec.settings().ticks)
             .full(k);
-        let mut row = None;
-        for i in self.spec.ids() {
-            let x: &[f64] = match full {
-                true => {
-                    block.report(i.index(), &mut self.report);
-                    &self.report
-                }
-                false => &[],
-            };
-            match self.coordinator.handle_report(i, k, x) {
-                Ok(Some(r)) => row = row.or(Some(r)),
-                Ok(None) => {}
-                Err(why) => {
-                    return Err(SimError::Rejected {
-                        what: "the coordinator".into(),
-                        from: i,
-                        why,
-                    })
-                }
-            }
+        self.report.clear();
+        if full {
+            block.reports(&mut self.report);
         }
+        let row = match self.coordinator.handle_all_reports(k, &self.report) {
+            Ok(row) => row,
+            Err((from, why)) => {
+                return Err(SimError::Rejected {
+                    what: "the coordinator".into(),
+                    from,
+                    why,
+                })
+            }
+        };
         row.map(Some).ok_or(SimError::Stalled(k))
     }
 

@@ -17,7 +17,7 @@
 
 use std::sync::Arc;
 
-use super::lanes::{chunks, Lanes};
+use super::lanes::{chunks, Boxes, Lanes};
 use super::{Model, Scratch, NONE};
 use crate::ids::PlayerId;
 use crate::player::all_finite;
@@ -67,10 +67,9 @@ pub struct Block {
     /// of a prediction is the strategy's change, so theirs is not kept).
     hx: History,
     predictor: Box<dyn Predictor>,
-    /// The instant's boxes (`N d` each) and rows (`N m d`), `b / N` (`m`).
-    lo: Vec<f64>,
-    hi: Vec<f64>,
-    bounds_at: Option<u64>,
+    /// The instant's boxes (`N d` each, shared with the process's
+    /// referee) and rows (`N m d`), `b / N` (`m`).
+    boxes: Arc<Boxes>,
     a: Vec<f64>,
     old_a: Vec<f64>,
     b_share: Vec<f64>,
@@ -147,9 +146,7 @@ impl Block {
             g: vec![0.0; n * m],
             hx,
             predictor,
-            lo: vec![0.0; n * d],
-            hi: vec![0.0; n * d],
-            bounds_at: None,
+            boxes: Arc::default(),
             a: vec![0.0; n * m * d],
             old_a: vec![0.0; n * m * d],
             b_share: vec![0.0; m],
@@ -178,11 +175,19 @@ impl Block {
         Some(block)
     }
 
-    /// Player `i`'s report of the last tick, `[x_i, s_i]`, into `out`.
-    pub fn report(&self, i: usize, out: &mut [f64]) {
+    /// Every player's report of the last tick, `[x_i, s_i]` in id order,
+    /// appended to `out`.
+    pub fn reports(&self, out: &mut Vec<f64>) {
         let d = self.d;
-        out[..d].copy_from_slice(&self.x[i * d..(i + 1) * d]);
-        out[d..].copy_from_slice(&self.s[i * d..(i + 1) * d]);
+        match d {
+            1 => out.extend(self.x.iter().zip(&self.s).flat_map(|(x, s)| [*x, *s])),
+            _ => {
+                for (x, s) in self.x.chunks_exact(d).zip(self.s.chunks_exact(d)) {
+                    out.extend_from_slice(x);
+                    out.extend_from_slice(s);
+                }
+            }
+        }
     }
 
     /// Tick `k` at instant `t` (ticks in order from 0): tick 0 reports the
@@ -218,6 +223,11 @@ impl Block {
         let bx = self.hx.get(0).expect("pushed");
         for e in 0..n * d {
             self.s[e] += self.x[e] - bx[e];
+        }
+        // Without shared constraints only the finiteness is left to check:
+        // one pass, then the player only if there is one.
+        if m == 0 && all_finite(&self.x) && all_finite(&self.s) {
+            return Ok(());
         }
         for i in 0..n {
             let (xi, bi) = (&self.x[i * d..(i + 1) * d], &bx[i * d..(i + 1) * d]);
@@ -272,17 +282,22 @@ impl Block {
             self.wire_g.copy_from_slice(&self.g);
             self.rows(t);
         }
-        if self.model.has_boxes() && self.bounds_at != Some(t.to_bits()) {
-            self.model
-                .all_bounds(t, &mut self.lanes, &mut self.lo, &mut self.hi);
-            self.bounds_at = Some(t.to_bits());
+        if self.model.has_boxes() {
+            self.model.boxes_at(t, &mut self.lanes, &mut self.boxes);
         }
         // The pseudo-gradients, a chunk of one template at a time.
         for (first, cn, e) in chunks(&self.model.cost_of, 0..n) {
-            self.lanes.load(first, cn, Some((&self.x, &self.s)));
             let tp = &self.model.templates[e as usize];
+            if d > 1 {
+                self.lanes.load(first, cn, &self.x, &self.s);
+            }
             for r in 0..d {
-                let v = self.lanes.eval(&tp.f[r], t, first, cn);
+                let v = match d {
+                    1 => self
+                        .lanes
+                        .eval_at(&tp.f[r], t, (first, cn), &self.x, &self.s),
+                    _ => self.lanes.eval(&tp.f[r], t, first, cn),
+                };
                 for l in 0..cn {
                     self.grad[(first + l) * d + r] = v[l];
                 }
@@ -300,23 +315,32 @@ impl Block {
     /// [`Block::general_step`] for `d = 1` without shared constraints:
     /// the same operations without the slices.
     fn scalar_step(&mut self) {
-        let (alpha, eps) = (self.alpha, self.eps);
-        for i in 0..self.n {
-            let o = self.x[i];
-            let mut v = o - eps * self.grad[i];
-            if self.model.box_of[i] != NONE {
-                v = v.max(self.lo[i]).min(self.hi[i]);
+        let (alpha, eps, n) = (self.alpha, self.eps, self.n);
+        // Slices of one length, so that the bounds checks go.
+        let (x, s, grad) = (&self.x[..n], &self.s[..n], &self.grad[..n]);
+        let (nx, ns, bad) = (&mut self.nx[..n], &mut self.ns[..n], &mut self.bad[..n]);
+        let box_of = &self.model.box_of[..n];
+        let (lo, hi) = match self.model.has_boxes() {
+            true => (&self.boxes.lo[..n], &self.boxes.hi[..n]),
+            false => (&[][..], &[][..]),
+        };
+        let offsets = &self.offsets[..n + 1];
+        for i in 0..n {
+            let o = x[i];
+            let mut v = o - eps * grad[i];
+            if box_of[i] != NONE {
+                v = v.max(lo[i]).min(hi[i]);
             }
-            let own = self.s[i];
+            let own = s[i];
             let mut acc = 0.0;
-            for e in self.offsets[i]..self.offsets[i + 1] {
-                acc += self.weight[e] * (self.s[self.nbr[e] as usize] - own);
+            for e in offsets[i]..offsets[i + 1] {
+                acc += self.weight[e] * (s[self.nbr[e] as usize] - own);
             }
             let mixed = own + alpha * acc;
             let out = mixed + (v - o);
-            self.nx[i] = v;
-            self.ns[i] = out;
-            self.bad[i] = !(mixed.is_finite() && v.is_finite() && out.is_finite());
+            nx[i] = v;
+            ns[i] = out;
+            bad[i] = !(mixed.is_finite() && v.is_finite() && out.is_finite());
         }
     }
 
@@ -336,7 +360,8 @@ impl Block {
                 *v = o - self.eps * g;
             }
             if self.model.box_of[i] != NONE {
-                for ((v, l), h) in next.iter_mut().zip(&self.lo[lo..hi]).zip(&self.hi[lo..hi]) {
+                let (bl, bh) = (&self.boxes.lo[lo..hi], &self.boxes.hi[lo..hi]);
+                for ((v, l), h) in next.iter_mut().zip(bl).zip(bh) {
                     *v = v.max(*l).min(*h);
                 }
             }

@@ -339,6 +339,7 @@ fn build(
         init,
         depth,
         inputs: Arc::new(Inputs::new(inputs)),
+        box_memo: Default::default(),
     };
     check_instant(&model, 0.0)?;
     Ok(model)

@@ -2,8 +2,10 @@
 //! block of players ([`super::block`]) and the referee evaluate per
 //! instant, bit for bit what one player's [`super::Model`] methods give.
 
+use std::sync::{Arc, Mutex};
+
 use super::{Model, NONE};
-use crate::formula::{LaneScratch, Program, LANES};
+use crate::formula::{Column, LaneScratch, Program, LANES};
 
 /// Every player's constants as columns, and the scratch of one chunk of
 /// at most [`LANES`] players.
@@ -45,19 +47,13 @@ impl Lanes {
     }
 
     /// Loads players `first..first + n`'s strategies and aggregates from
-    /// `x` and `s` (`N d` each, player-major), or zeros (what bounds and
-    /// rows read).
-    pub(crate) fn load(&mut self, first: usize, n: usize, xs: Option<(&[f64], &[f64])>) {
+    /// `x` and `s` (`N d` each, player-major).
+    pub(crate) fn load(&mut self, first: usize, n: usize, x: &[f64], s: &[f64]) {
         let d = self.d;
-        match xs {
-            None => self.xs.fill(0.0),
-            Some((x, s)) => {
-                for c in 0..d {
-                    for l in 0..n {
-                        self.xs[c * LANES + l] = x[(first + l) * d + c];
-                        self.xs[(d + c) * LANES + l] = s[(first + l) * d + c];
-                    }
-                }
+        for c in 0..d {
+            for l in 0..n {
+                self.xs[c * LANES + l] = x[(first + l) * d + c];
+                self.xs[(d + c) * LANES + l] = s[(first + l) * d + c];
             }
         }
     }
@@ -74,8 +70,47 @@ impl Lanes {
         }
     }
 
+    /// `program` at players `first..first + n` whose strategies and
+    /// aggregates are `x` and `s` (`N` each, `d = 1`), read where they
+    /// are rather than loaded.
+    pub(crate) fn eval_at(
+        &mut self,
+        program: &Program,
+        t: f64,
+        (first, n): (usize, usize),
+        x: &[f64],
+        s: &[f64],
+    ) -> &[f64] {
+        assert_eq!(self.d, 1, "columns in place are of d = 1");
+        self.eval_with(program, t, first, n, Own::At(&x[first..], &s[first..]))
+    }
+
+    /// `program` at players `first..first + n` with every strategy and
+    /// aggregate zero (what bounds and rows read, and an affine `F`'s
+    /// value at the origin).
+    pub(crate) fn eval_at_zero(
+        &mut self,
+        program: &Program,
+        t: f64,
+        (first, n): (usize, usize),
+    ) -> &[f64] {
+        self.eval_with(program, t, first, n, Own::Zero)
+    }
+
     /// `program` at the loaded chunk of players from `first` (`n` of them).
     pub(crate) fn eval(&mut self, program: &Program, t: f64, first: usize, n: usize) -> &[f64] {
+        self.eval_with(program, t, first, n, Own::Loaded)
+    }
+
+    /// [`Lanes::eval`], the strategy and aggregate columns from `own`.
+    fn eval_with(
+        &mut self,
+        program: &Program,
+        t: f64,
+        first: usize,
+        n: usize,
+        own: Own<'_>,
+    ) -> &[f64] {
         let d = self.d;
         let at = first - self.from;
         // Live values are set for an instant before anything is evaluated
@@ -85,12 +120,25 @@ impl Lanes {
             self.slots_at = Some(t.to_bits());
         }
         let (xs, pcols) = (&self.xs, &self.pcols);
-        let col = |v: usize| match v < 2 * d {
-            true => &xs[v * LANES..(v + 1) * LANES],
-            false => &pcols[v - 2 * d][at..at + n],
+        let col = |v: usize| match (v < 2 * d, own) {
+            (true, Own::At(x, s)) => Column::Points([x, s][v]),
+            (true, Own::Loaded) => Column::Points(&xs[v * LANES..(v + 1) * LANES]),
+            (true, Own::Zero) => Column::Uniform(0.0),
+            (false, _) => Column::Points(&pcols[v - 2 * d][at..at + n]),
         };
         program.eval_lanes(t, col, &self.slots, n, &mut self.w)
     }
+}
+
+/// Where [`Lanes::eval_with`] reads the strategies and aggregates.
+#[derive(Clone, Copy)]
+enum Own<'a> {
+    /// In the chunk's columns ([`Lanes::load`]).
+    Loaded,
+    /// In place (`d = 1`): `x` and `s` from the chunk's first player.
+    At(&'a [f64], &'a [f64]),
+    /// Zero.
+    Zero,
 }
 
 /// Chunks of at most [`LANES`] consecutive players of `range` sharing
@@ -114,12 +162,80 @@ pub(crate) fn chunks(
     })
 }
 
+/// Every player's box at one instant (`N d` each), as [`Model::boxes_at`]
+/// shares them.
+#[derive(Debug, Default)]
+pub(crate) struct Boxes {
+    /// The instant (`t`'s bits), `None` before the first.
+    pub at: Option<u64>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    /// The first entry (`i d + r`) whose box is empty or NaN.
+    pub empty: Option<usize>,
+}
+
+/// The last instant's [`Boxes`] of a model, so that the players' block
+/// and the referee of one process evaluate them once per instant (the
+/// bounds are a pure function of `t`: the same bits whoever asks). A
+/// clone of the model starts empty.
+#[derive(Debug, Default)]
+pub(crate) struct BoxMemo(Mutex<Option<Arc<Boxes>>>);
+
+impl Clone for BoxMemo {
+    fn clone(&self) -> BoxMemo {
+        BoxMemo::default()
+    }
+}
+
 impl Model {
+    /// Every player's box at `t` in `mine` (kept when it is already at
+    /// `t`, taken from the model's memo when another holder computed it,
+    /// computed otherwise, in `mine`'s buffers when no one else holds
+    /// them). Boxes that read inputs are not shared (live values arrive
+    /// per process).
+    pub(crate) fn boxes_at(&self, t: f64, lanes: &mut Lanes, mine: &mut Arc<Boxes>) {
+        let at = Some(t.to_bits());
+        if mine.at == at {
+            return;
+        }
+        let shared = !self
+            .boxes
+            .iter()
+            .flat_map(|b| b.low.iter().chain(&b.high))
+            .any(Program::reads_slots);
+        let mut memo = self.box_memo.0.lock().unwrap_or_else(|e| e.into_inner());
+        if shared {
+            if let Some(b) = memo.as_ref().filter(|b| b.at == at) {
+                *mine = b.clone();
+                return;
+            }
+        }
+        let len = self.shape.len();
+        if Arc::get_mut(mine).is_none() {
+            *mine = Arc::new(Boxes::default());
+        }
+        let b = Arc::get_mut(mine).expect("just made unique");
+        b.lo.resize(len, 0.0);
+        b.hi.resize(len, 0.0);
+        self.all_bounds(t, lanes, &mut b.lo, &mut b.hi);
+        // One pass without branches, then the entry only if there is one.
+        // Empty or NaN: anything but `l <= h`.
+        let bad = |(l, h): (&f64, &f64)| l.partial_cmp(h).is_none_or(|o| o.is_gt());
+        let any = b.lo.iter().zip(&b.hi).fold(false, |a, e| a | bad(e));
+        b.empty = match any {
+            true => b.lo.iter().zip(&b.hi).position(bad),
+            false => None,
+        };
+        b.at = at;
+        if shared {
+            *memo = Some(mine.clone());
+        }
+    }
+
     /// Every player's box at `t` into `lo` and `hi` (`N d` each; unbounded
     /// without one), as [`Model::bounds`] gives each.
     pub(crate) fn all_bounds(&self, t: f64, lanes: &mut Lanes, lo: &mut [f64], hi: &mut [f64]) {
         let d = self.shape.dim;
-        lanes.load(0, 0, None);
         for (first, n, b) in chunks(&self.box_of, 0..self.shape.players) {
             if b == NONE {
                 lo[first * d..(first + n) * d].fill(f64::NEG_INFINITY);
@@ -128,13 +244,12 @@ impl Model {
             }
             let bt = &self.boxes[b as usize];
             for c in 0..d {
-                let v = lanes.eval(&bt.low[c], t, first, n);
-                for l in 0..n {
-                    lo[(first + l) * d + c] = v[l];
-                }
-                let v = lanes.eval(&bt.high[c], t, first, n);
-                for l in 0..n {
-                    hi[(first + l) * d + c] = v[l];
+                for (out, p) in [(&mut *lo, &bt.low[c]), (&mut *hi, &bt.high[c])] {
+                    let v = lanes.eval_at_zero(p, t, (first, n));
+                    match d {
+                        1 => out[first..first + n].copy_from_slice(v),
+                        _ => (0..n).for_each(|l| out[(first + l) * d + c] = v[l]),
+                    }
                 }
             }
         }
@@ -144,7 +259,6 @@ impl Model {
     /// (`N m d`, player-major), as [`Model::rows`] gives each.
     pub(crate) fn all_rows(&self, t: f64, lanes: &mut Lanes, a: &mut [f64]) {
         let (d, m) = (self.shape.dim, self.shared.len());
-        lanes.load(0, 0, None);
         for (c, sh) in self.shared.iter().enumerate() {
             for (first, n, k) in chunks(&sh.term_of, 0..self.shape.players) {
                 for r in 0..d {
@@ -153,7 +267,7 @@ impl Model {
                         (0..n).for_each(|l| a[at(l)] = 0.0);
                         continue;
                     }
-                    let v = lanes.eval(&sh.terms[k as usize][r], t, first, n);
+                    let v = lanes.eval_at_zero(&sh.terms[k as usize][r], t, (first, n));
                     (0..n).for_each(|l| a[at(l)] = v[l]);
                 }
             }

@@ -101,6 +101,8 @@ pub struct Model {
     /// The `[[input]]` the costs read (slots of their programs), and where
     /// their values come from (docs/inputs.md).
     pub(crate) inputs: Arc<crate::inputs::Inputs>,
+    /// The last instant's boxes, shared by the block and the referee.
+    pub(crate) box_memo: lanes::BoxMemo,
 }
 
 /// Scratch for evaluating one player's programs (and, once asked for
@@ -349,6 +351,19 @@ impl Model {
         let (n, d, m) = (self.shape.players, self.shape.dim, self.shared.len());
         let mut lhs = vec![0.0; m];
         let mut worst: f64 = 0.0;
+        if d == 1 && m == 0 {
+            // The distance to a box of one coordinate without the square
+            // and its root: the same number (sqrt(v^2) is v wherever v^2
+            // neither overflows nor underflows, and right where it does).
+            let (x, lo, hi, of) = (&x[..n], &lo[..n], &hi[..n], &self.box_of[..n]);
+            for i in 0..n {
+                let out = (lo[i] - x[i]).max(x[i] - hi[i]).max(0.0);
+                if of[i] != NONE {
+                    worst = worst.max(out);
+                }
+            }
+            return Some(worst);
+        }
         for i in 0..n {
             let xi = &x[i * d..(i + 1) * d];
             if self.box_of[i] != NONE {

@@ -14,7 +14,9 @@
 //! unknowns, whatever `N`: for given `(s, lambda)` each player's `x_i(s,
 //! lambda)` is a `d`-dimensional box problem (projected Newton on its free
 //! coordinates), and the outer residual
-//! `[mean_i x_i - s; min(lambda, b - sum_i A_i x_i)]` is driven to zero by
+//! `[mean_i x_i - s; min(lambda, b - sum_i A_i x_i)]` (or, where that
+//! system is singular or stalls, its Fischer-Burmeister form) is driven
+//! to zero by
 //! semismooth Newton, its Jacobian assembled from the players' implicit
 //! derivatives `dx_i/ds = -(dF_i/dx)_FF^{-1} (dF_i/ds)_F`, and likewise
 //! for `lambda`, with a backtracking line search on the residual. Each
@@ -28,7 +30,7 @@ use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 
-use super::lanes::{chunks, Lanes};
+use super::lanes::{chunks, Boxes, Lanes};
 use super::{Model, Scratch};
 use crate::formula::LANES;
 use crate::solver::{SolveStatus, SolverError};
@@ -70,9 +72,9 @@ pub struct Referee {
     x: Vec<f64>,
     s: Vec<f64>,
     lambda: Vec<f64>,
-    /// Every player's box at the current instant (`N d` each).
-    lo: Vec<f64>,
-    hi: Vec<f64>,
+    /// Every player's box at the current instant (`N d` each), shared
+    /// with the process's block of players.
+    boxes: Arc<Boxes>,
     /// Every player's rows of the shared constraints (`N m d`).
     rows: Vec<f64>,
     b: Vec<f64>,
@@ -88,6 +90,11 @@ pub struct Referee {
     line: Option<Line>,
     spare: Option<Line>,
     inner: Inner,
+    /// The instant's closed-form strategies (`d = 1`, `F` affine).
+    flat: Flat,
+    /// Whether the instant's solve has gone on to the Fischer-Burmeister
+    /// form of the complementarity.
+    smooth: bool,
     /// Absolute tolerance on the outer residual, relative to the scale.
     pub tolerance: f64,
     /// Outer iteration cap.
@@ -103,8 +110,9 @@ impl Referee {
             x: vec![centre; n * d],
             s: vec![centre; d],
             lambda: vec![0.0; m],
-            lo: vec![0.0; n * d],
-            hi: vec![0.0; n * d],
+            boxes: Arc::default(),
+            flat: Flat::default(),
+            smooth: false,
             rows: vec![0.0; n * m * d],
             b: vec![0.0; m],
             w: model.scratch(),
@@ -137,7 +145,7 @@ impl Referee {
         }
         Some(
             self.model
-                .violation_with(x, &self.lo, &self.hi, &self.rows, &self.b),
+                .violation_with(x, &self.boxes.lo, &self.boxes.hi, &self.rows, &self.b),
         )
     }
 
@@ -154,18 +162,14 @@ impl Referee {
             self.model.shared.len(),
         );
         // The instant's boxes, rows and right-hand sides, once.
-        self.model
-            .all_bounds(t, &mut self.lanes, &mut self.lo, &mut self.hi);
-        for i in 0..n {
-            let (lo, hi) = (&self.lo[i * d..(i + 1) * d], &self.hi[i * d..(i + 1) * d]);
-            for r in 0..d {
-                if lo[r].is_nan() || hi[r].is_nan() || lo[r] > hi[r] {
-                    return Err(SolverError::Aggregative(format!(
-                        "player {i}'s box is empty at t = {t}: [[local]] {}: low[{r}] = {}, high[{r}] = {}",
-                        self.model.box_of[i], lo[r], hi[r]
-                    )));
-                }
-            }
+        self.model.boxes_at(t, &mut self.lanes, &mut self.boxes);
+        if let Some(e) = self.boxes.empty {
+            let (i, r) = (e / d, e % d);
+            let (lo, hi) = (self.boxes.lo[e], self.boxes.hi[e]);
+            return Err(SolverError::Aggregative(format!(
+                "player {i}'s box is empty at t = {t}: [[local]] {}: low[{r}] = {lo}, high[{r}] = {hi}",
+                self.model.box_of[i]
+            )));
         }
         if m > 0 {
             self.model.all_rows(t, &mut self.lanes, &mut self.rows);
@@ -188,14 +192,30 @@ impl Referee {
         let tol = self.tolerance * scale;
         self.warm_start(t);
         self.line = None;
+        self.flat.active = false;
         if d == 1 && self.model.templates.iter().all(|tp| tp.linear) {
-            self.line = Some(self.line_at(t));
+            self.flat.active = self.flat_at(t);
+            if !self.flat.active {
+                self.line = Some(self.line_at(t));
+            }
         }
-        let mut sweep = self.sweep(t, true)?;
+        let mut sweep = self.outer_sweep(t)?;
+        self.smooth = false;
         let mut r = self.residual(&sweep);
         let mut norm = norm(&r);
         let mut iterations = 0;
         while norm > tol {
+            // Semismooth Newton on `min(lambda, slack)`, exact in one step
+            // once the active set is right; where it cannot go on (a
+            // singular system, a step that does not descend, many
+            // iterations) it goes on from there on the Fischer-Burmeister
+            // form, whose system stays regular.
+            if m > 0 && !self.smooth && iterations == SMOOTH_AFTER {
+                self.smooth = true;
+                r = self.residual(&sweep);
+                norm = self::norm(&r);
+                continue;
+            }
             if iterations == self.max_iterations || !norm.is_finite() {
                 let names: Vec<String> = (0..d)
                     .map(|c| format!("s_{c}"))
@@ -227,6 +247,12 @@ impl Referee {
                 .solve(&rhs)
                 .filter(|v| v.iter().all(|x| x.is_finite()));
             let Some(step) = step else {
+                if m > 0 && !self.smooth {
+                    self.smooth = true;
+                    r = self.residual(&sweep);
+                    norm = self::norm(&r);
+                    continue;
+                }
                 return Err(SolverError::Aggregative(format!(
                     "the aggregate's Newton system is singular at t = {t} (is every player's own derivative dF_i/dx invertible?)"
                 )));
@@ -243,17 +269,26 @@ impl Referee {
                 for k in 0..m {
                     self.lambda[k] = (l0[k] - theta * step[d + k]).max(0.0);
                 }
-                let trial = self.sweep(t, true)?;
+                let trial = self.outer_sweep(t)?;
                 let tr = self.residual(&trial);
                 let tn = self::norm(&tr);
                 if tn < norm || theta < 1e-8 {
+                    let stalled = tn >= norm;
                     sweep = trial;
                     r = tr;
                     norm = tn;
+                    if stalled && m > 0 && !self.smooth {
+                        self.smooth = true;
+                        r = self.residual(&sweep);
+                        norm = self::norm(&r);
+                    }
                     break;
                 }
                 theta *= 0.5;
             }
+        }
+        if self.flat.active {
+            self.flat_strategies();
         }
         out.copy_from_slice(&self.x);
         self.solved_at = Some(t.to_bits());
@@ -266,7 +301,8 @@ impl Referee {
         })
     }
 
-    /// `[mean_i x_i - s; min(lambda, (b - load) / N)]`: the constraints
+    /// `[mean_i x_i - s; min(lambda, (b - load) / N)]` (or `phi` for `min`
+    /// once [`Referee::smooth`]): the constraints
     /// per player, so that the residual's scale does not grow with `N`.
     fn residual(&self, sweep: &Sweep) -> Vec<f64> {
         let (d, m) = (self.model.shape.dim, self.model.shared.len());
@@ -276,7 +312,11 @@ impl Referee {
             r.push(sweep.mean[c] - self.s[c]);
         }
         for k in 0..m {
-            r.push(self.lambda[k].min((self.b[k] - sweep.load[k]) * inv));
+            let slack = (self.b[k] - sweep.load[k]) * inv;
+            r.push(match self.smooth {
+                true => fischer_burmeister(self.lambda[k], slack),
+                false => self.lambda[k].min(slack),
+            });
         }
         r
     }
@@ -420,16 +460,36 @@ impl Referee {
         let inv = 1.0 / n as f64;
         for k in 0..m {
             let slack = (self.b[k] - sweep.load[k]) * inv;
-            if self.lambda[k] < slack {
-                jac[(d + k, d + k)] = 1.0;
-            } else {
-                for c in 0..d {
-                    jac[(d + k, c)] = -sweep.cs[k * d + c] * inv;
+            if !self.smooth {
+                if self.lambda[k] < slack {
+                    jac[(d + k, d + k)] = 1.0;
+                } else {
+                    for c in 0..d {
+                        jac[(d + k, c)] = -sweep.cs[k * d + c] * inv;
+                    }
+                    for c in 0..m {
+                        jac[(d + k, d + c)] = -sweep.cl[k * m + c] * inv;
+                    }
                 }
-                for c in 0..m {
-                    jac[(d + k, d + c)] = -sweep.cl[k * m + c] * inv;
-                }
+                continue;
             }
+            // An element of the generalised Jacobian of phi(lambda, slack)
+            // (at the kink, the one of the direction (1, 1)).
+            let rho = self.lambda[k].hypot(slack);
+            let (pl, ps) = match rho > 0.0 {
+                true => (1.0 - self.lambda[k] / rho, 1.0 - slack / rho),
+                false => (
+                    1.0 - std::f64::consts::FRAC_1_SQRT_2,
+                    1.0 - std::f64::consts::FRAC_1_SQRT_2,
+                ),
+            };
+            for c in 0..d {
+                jac[(d + k, c)] = -ps * sweep.cs[k * d + c] * inv;
+            }
+            for c in 0..m {
+                jac[(d + k, d + c)] = -ps * sweep.cl[k * m + c] * inv;
+            }
+            jac[(d + k, d + k)] += pl;
         }
         jac
     }
@@ -446,7 +506,7 @@ impl Referee {
             fs: vec![0.0; n],
         });
         for e in 0..n {
-            self.x[e] = self.x[e].max(self.lo[e]).min(self.hi[e]);
+            self.x[e] = self.x[e].max(self.boxes.lo[e]).min(self.boxes.hi[e]);
         }
         line.s0 = self.s[0];
         line.x0.copy_from_slice(&self.x);
@@ -476,7 +536,7 @@ impl Referee {
         let tp = &self.model.templates[e as usize];
         let c = &mut self.chunk;
         for e in first * d..(first + n) * d {
-            self.x[e] = self.x[e].max(self.lo[e]).min(self.hi[e]);
+            self.x[e] = self.x[e].max(self.boxes.lo[e]).min(self.boxes.hi[e]);
         }
         c.done[..n].fill(false);
         let mut left = n;
@@ -519,7 +579,8 @@ impl Referee {
                     let a = &self.rows[i * m..(i + 1) * m];
                     let (f, fx) = (c.f[l], c.nfx[l]);
                     let price: f64 = (0..m).map(|k| a[k] * self.lambda[k]).sum();
-                    let (g, v, lo, hi) = (f + price, self.x[i], self.lo[i], self.hi[i]);
+                    let (g, v) = (f + price, self.x[i]);
+                    let (lo, hi) = (self.boxes.lo[i], self.boxes.hi[i]);
                     let mut solved = scalar_newton(&mut self.x[i], g, fx, lo, hi);
                     if solved == Scalar::Moved && tp.affine {
                         // F is affine in x: its value at the step's end
@@ -556,7 +617,10 @@ impl Referee {
                 inner.f.copy_from_slice(&c.f[l * d..(l + 1) * d]);
                 inner.fx.copy_from_slice(&c.nfx[l * d * d..(l + 1) * d * d]);
                 inner.fs.copy_from_slice(&c.nfs[l * d * d..(l + 1) * d * d]);
-                let bounds = (&self.lo[i * d..(i + 1) * d], &self.hi[i * d..(i + 1) * d]);
+                let bounds = (
+                    &self.boxes.lo[i * d..(i + 1) * d],
+                    &self.boxes.hi[i * d..(i + 1) * d],
+                );
                 let x = &mut self.x[i * d..(i + 1) * d];
                 if newton(i, t, x, &self.s, &self.lambda, bounds, inner)? {
                     c.done[l] = true;
@@ -577,6 +641,165 @@ impl Referee {
             "player {i}'s own problem did not converge at t = {t} (x = {x:?}, s = {:?}): is J_i convex in its own strategy?",
             self.s
         )))
+    }
+}
+
+/// An instant's strategies in closed form, when `d = 1` and `F` is affine
+/// in `(x, s)`: player `i`'s own problem `0 in F_i(x, s) + a_i . lambda +
+/// N_[lo_i, hi_i](x)` with `F_i = f_i + fx_i x + fs_i s` (`fx_i > 0`) is
+/// solved by `x_i = clip(c_i - v_i s - r_i a_i . lambda, lo_i, hi_i)`,
+/// `r_i = 1 / fx_i`, `v_i = fs_i r_i`, `c_i = -f_i r_i`: a sweep is one
+/// pass over four numbers a player, no Newton iteration, no program run.
+#[derive(Debug, Default)]
+struct Flat {
+    /// Whether the instant's solve uses it.
+    active: bool,
+    c: Vec<f64>,
+    v: Vec<f64>,
+    r: Vec<f64>,
+    /// Whether `r` and `v` hold (computed once when `dF/dx` and `dF/ds`
+    /// read neither `t` nor an input: the same at every instant).
+    kept: bool,
+}
+
+impl Referee {
+    /// The instant's [`Flat`] form at `t`: `false` (the general path then
+    /// solves the instant, and names what is wrong) when some `fx_i` is
+    /// not positive and finite or some `f_i`, `fs_i` not finite.
+    fn flat_at(&mut self, t: f64) -> bool {
+        let n = self.model.shape.players;
+        let model = self.model.clone();
+        let fixed = model
+            .templates
+            .iter()
+            .all(|tp| !tp.fx[0].reads_time_or_slots() && !tp.fs[0].reads_time_or_slots());
+        let flat = &mut self.flat;
+        let keep = flat.kept && fixed;
+        flat.c.resize(n, 0.0);
+        flat.v.resize(n, 0.0);
+        flat.r.resize(n, 0.0);
+        for (first, cn, e) in chunks(&model.cost_of, 0..n) {
+            let tp = &model.templates[e as usize];
+            // `F` at `x = s = 0`, then the slopes.
+            let f = self.lanes.eval_at_zero(&tp.f[0], t, (first, cn));
+            flat.c[first..first + cn].copy_from_slice(f);
+            if keep {
+                continue;
+            }
+            let fx = self.lanes.eval_at_zero(&tp.fx[0], t, (first, cn));
+            flat.r[first..first + cn].copy_from_slice(fx);
+            let fs = self.lanes.eval_at_zero(&tp.fs[0], t, (first, cn));
+            flat.v[first..first + cn].copy_from_slice(fs);
+        }
+        let mut good = true;
+        if !keep {
+            for i in 0..n {
+                let (fx, fs) = (flat.r[i], flat.v[i]);
+                good &= fx > 0.0 && fx.is_finite() && fs.is_finite();
+                flat.r[i] = 1.0 / fx;
+                flat.v[i] = fs / fx;
+            }
+            flat.kept = good && fixed;
+        }
+        for i in 0..n {
+            let f = flat.c[i];
+            good &= f.is_finite();
+            flat.c[i] = -f * flat.r[i];
+        }
+        good
+    }
+
+    /// [`Referee::sweep`] in the instant's [`Flat`] form, or the general
+    /// sweep.
+    fn outer_sweep(&mut self, t: f64) -> Result<Sweep, SolverError> {
+        if !self.flat.active {
+            return self.sweep(t, true);
+        }
+        let (n, m) = (self.model.shape.players, self.model.shared.len());
+        let mut out = Sweep {
+            mean: vec![0.0; 1],
+            load: vec![0.0; m],
+            ds: vec![0.0; 1],
+            dl: vec![0.0; m],
+            cs: vec![0.0; m],
+            cl: vec![0.0; m * m],
+        };
+        let (f, s) = (&self.flat, self.s[0]);
+        let (lo, hi) = (&self.boxes.lo[..n], &self.boxes.hi[..n]);
+        let (c, v, r) = (&f.c[..n], &f.v[..n], &f.r[..n]);
+        if m == 0 {
+            // Four partial sums without branches, so that the loop
+            // vectorises.
+            let (mut sum, mut slope) = ([0.0; 4], [0.0; 4]);
+            let lanes = n / 4 * 4;
+            for b in (0..lanes).step_by(4) {
+                for l in 0..4 {
+                    let i = b + l;
+                    let raw = c[i] - v[i] * s;
+                    sum[l] += raw.max(lo[i]).min(hi[i]);
+                    let free = raw > lo[i] && raw < hi[i];
+                    slope[l] -= if free { v[i] } else { 0.0 };
+                }
+            }
+            for i in lanes..n {
+                let raw = c[i] - v[i] * s;
+                sum[0] += raw.max(lo[i]).min(hi[i]);
+                slope[0] -= if raw > lo[i] && raw < hi[i] {
+                    v[i]
+                } else {
+                    0.0
+                };
+            }
+            out.mean[0] = (sum[0] + sum[1]) + (sum[2] + sum[3]);
+            out.ds[0] = (slope[0] + slope[1]) + (slope[2] + slope[3]);
+        } else {
+            let lambda = &self.lambda;
+            for i in 0..n {
+                let a = &self.rows[i * m..(i + 1) * m];
+                let price: f64 = (0..m).map(|k| a[k] * lambda[k]).sum();
+                let raw = c[i] - v[i] * s - r[i] * price;
+                let x = raw.max(lo[i]).min(hi[i]);
+                if raw > lo[i] && raw < hi[i] {
+                    out.ds[0] -= v[i];
+                    for k in 0..m {
+                        out.dl[k] -= a[k] * r[i];
+                        out.cs[k] -= a[k] * v[i];
+                        for q in 0..m {
+                            out.cl[k * m + q] -= a[k] * a[q] * r[i];
+                        }
+                    }
+                }
+                out.mean[0] += x;
+                for k in 0..m {
+                    out.load[k] += a[k] * x;
+                }
+            }
+        }
+        let inv = 1.0 / n as f64;
+        out.mean[0] *= inv;
+        out.ds[0] *= inv;
+        out.dl.iter_mut().for_each(|v| *v *= inv);
+        Ok(out)
+    }
+
+    /// The strategies at the solved `(s, lambda)` in [`Flat`] form.
+    fn flat_strategies(&mut self) {
+        let (n, m) = (self.model.shape.players, self.model.shared.len());
+        let (f, s) = (&self.flat, self.s[0]);
+        let (lo, hi) = (&self.boxes.lo[..n], &self.boxes.hi[..n]);
+        if m == 0 {
+            let (x, c, v) = (&mut self.x[..n], &f.c[..n], &f.v[..n]);
+            for i in 0..n {
+                x[i] = (c[i] - v[i] * s).max(lo[i]).min(hi[i]);
+            }
+            return;
+        }
+        for i in 0..n {
+            let a = &self.rows[i * m..(i + 1) * m];
+            let price: f64 = (0..m).map(|k| a[k] * self.lambda[k]).sum();
+            let raw = f.c[i] - f.v[i] * s - f.r[i] * price;
+            self.x[i] = raw.max(lo[i]).min(hi[i]);
+        }
     }
 }
 
@@ -616,6 +839,19 @@ impl Chunk {
             done: vec![false; LANES],
         }
     }
+}
+
+/// Outer iterations on `min(lambda, slack)` before the solve goes on with
+/// [`fischer_burmeister`].
+const SMOOTH_AFTER: usize = 30;
+
+/// The Fischer-Burmeister function `lambda + slack - |(lambda, slack)|`:
+/// zero exactly where `0 <= lambda perp slack >= 0`. Unlike `min(lambda,
+/// slack)` its Jacobian keeps a multiplier's own entry where no player
+/// can move the constraint's load (every one on a bound), so that the
+/// Newton system stays regular there.
+fn fischer_burmeister(lambda: f64, slack: f64) -> f64 {
+    lambda + slack - lambda.hypot(slack)
 }
 
 fn norm(v: &[f64]) -> f64 {

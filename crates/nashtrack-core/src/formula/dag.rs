@@ -601,7 +601,7 @@ mod tests {
 
     #[test]
     fn many_points_at_once_are_each_what_one_point_gives_bit_for_bit() {
-        use crate::formula::{LaneScratch, LANES};
+        use crate::formula::{Column, LaneScratch, LANES};
         let texts = [
             "0.5*(x - 2*sin(0.5*t))^2 + 0.2*x*y + 0.3*log(1 + exp(x))",
             "sqrt(1 + x^2) * tanh(y) / (2 + cos(x*t)) - x^y",
@@ -619,7 +619,7 @@ mod tests {
                 let ys: Vec<f64> = (0..n).map(|l| 0.2 + (l as f64 * 1.3).sin()).collect();
                 let t = 0.7 * n as f64;
                 let lanes = p
-                    .eval_lanes(t, |v| if v == 0 { &xs } else { &ys }, &[], n, &mut w)
+                    .eval_lanes(t, |v| Column::Points([&xs, &ys][v]), &[], n, &mut w)
                     .to_vec();
                 for l in 0..n {
                     let one = run(&p, t, &[xs[l], ys[l]]);
@@ -628,6 +628,15 @@ mod tests {
                         one.to_bits(),
                         "{text} at point {l} of {n}"
                     );
+                }
+                // A uniform column is the same value at every point.
+                let y = Column::Uniform(0.37);
+                let lanes = p
+                    .eval_lanes(t, |v| [Column::Points(&xs), y][v], &[], n, &mut w)
+                    .to_vec();
+                for l in 0..n {
+                    let one = run(&p, t, &[xs[l], 0.37]);
+                    assert_eq!(lanes[l].to_bits(), one.to_bits(), "{text}, uniform y, {l}");
                 }
             }
         }

@@ -413,3 +413,63 @@ fn inputs_are_read_by_costs_and_budgets_and_bad_ones_are_refused_by_entry() {
         assert!(e.contains(want), "{input}: {e}");
     }
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+
+    /// The closed form of `d = 1` games whose `F` is affine in `(x, s)`
+    /// (the referee's `Flat` path: one pass a sweep) against the
+    /// independent solver, over sizes, slopes, couplings through `s`,
+    /// boxes that bind or not, players without a box, and zero, one or
+    /// two budgets that bind or not.
+    #[test]
+    fn affine_games_in_closed_form_equal_an_independent_solver(
+        n in 2usize..40,
+        c0 in 0.6f64..3.0,
+        w in -0.4f64..0.9,
+        wide in proptest::bool::ANY,
+        unboxed in 0usize..3,
+        budgets in 0usize..3,
+        tight in 0.5f64..1.5,
+        t in 0.0f64..50.0,
+    ) {
+        let high = if wide { "3 + sin(0.05*t + i)" } else { "0.6 + 0.3*sin(0.05*t + i)" };
+        let boxed = n - unboxed.min(n - 1);
+        let mut text = format!(
+            r#"players = {n}
+dim = 1
+aggregative = true
+[params]
+w = {w}
+[player_params]
+c = "{c0} + 0.5*sin(1.7*i)"
+[init]
+low = 0.0
+high = 1.0
+[[cost]]
+players = "all"
+J = "0.5*c*x^2 + w*x*s - x*(2 + sin(0.1*t))"
+[[local]]
+players = "0..{boxed}"
+low = ["0"]
+high = ["{high}"]
+"#
+        );
+        for k in 0..budgets {
+            text.push_str(&format!(
+                "[[shared]]\nb = \"N*{tight}*(0.8 + 0.1*{k})\"\n[[shared.term]]\nplayers = \"all\"\na = [\"0.5 + 0.{k}*cos(i)\"]\n"
+            ));
+        }
+        let g = parse(&text).unwrap();
+        let mut referee = Referee::new(g.model().clone());
+        let mut x = vec![0.0; n];
+        let status = referee.solve(t, &mut x).unwrap();
+        proptest::prop_assert!(status.residual < 1e-10, "{:?}", status);
+        let (want, lambda) = extragradient(&g, t, 20_000);
+        let e = max_diff(&x, &want);
+        proptest::prop_assert!(e < 1e-8, "x: {:e}", e);
+        for (got, want) in referee.multipliers().iter().zip(&lambda) {
+            proptest::prop_assert!((got - want).abs() < 1e-7, "lambda {} vs {}", got, want);
+        }
+    }
+}
