@@ -581,14 +581,10 @@ impl Coordinator {
         reports: &[f64],
     ) -> Result<Option<Row>, (PlayerId, Rejected)> {
         let (players, n) = (self.shape.players, self.report_len);
-        let whole = (self.reporting.full(k) || k > self.ticks) && reports.len() == players * n;
-        let fresh = self.missing == players && self.lost.is_empty();
-        if whole && fresh && crate::player::all_finite(reports) {
-            if let Ok(tick) = self.check_tick(k, 0) {
-                self.reports.copy_from_slice(reports);
-                self.received.fill(true);
-                self.missing = 0;
-                return Ok(Some(self.row(tick)));
+        let whole = reports.len() == players * n;
+        if whole {
+            if let Some(r) = self.take_all_reports(k, |slots| slots.copy_from_slice(reports)) {
+                return r.map(Some);
             }
         }
         let len = match whole {
@@ -605,6 +601,41 @@ impl Coordinator {
             }
         }
         Ok(row)
+    }
+
+    /// Every player's whole report of tick `k` written by `write` straight
+    /// into the coordinator's slots (players in id order, back to back),
+    /// when the tick is the current one, fully reported, none has reported
+    /// it and none is lost: `Some` of what [`Coordinator::handle_report`]
+    /// from each in id order gives (the row, or the first non-finite
+    /// report refused, the players before it taken). `None` otherwise,
+    /// nothing written: then [`Coordinator::handle_all_reports`] takes
+    /// them one by one.
+    pub fn take_all_reports(
+        &mut self,
+        k: u64,
+        write: impl FnOnce(&mut [f64]),
+    ) -> Option<Result<Row, (PlayerId, Rejected)>> {
+        let (players, n) = (self.shape.players, self.report_len);
+        let full = self.reporting.full(k) || k > self.ticks;
+        if !full || self.missing != players || !self.lost.is_empty() {
+            return None;
+        }
+        let tick = self.check_tick(k, 0).ok()?;
+        write(&mut self.reports);
+        if !crate::player::all_finite(&self.reports) {
+            let bad = self
+                .reports
+                .chunks_exact(n.max(1))
+                .position(|r| !crate::player::all_finite(r));
+            let i = bad.unwrap_or(0);
+            self.received[..i].fill(true);
+            self.missing -= i;
+            return Some(Err((PlayerId(i as u32), Rejected::NonFinite)));
+        }
+        self.received.fill(true);
+        self.missing = 0;
+        Some(Ok(self.row(tick)))
     }
 
     /// The tick is completed with each missing player's last report (its

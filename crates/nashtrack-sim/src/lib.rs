@@ -329,11 +329,26 @@ impl Simulation {
             .policy
             .reporting(self.spec.settings().ticks)
             .full(k);
-        self.report.clear();
-        if full {
-            block.reports(&mut self.report);
-        }
-        let row = match self.coordinator.handle_all_reports(k, &self.report) {
+        // A whole tick's reports go straight into the coordinator's slots.
+        let taken = match full {
+            true => self
+                .coordinator
+                .take_all_reports(k, |slots| block.reports(slots)),
+            false => None,
+        };
+        let row = match taken {
+            Some(r) => r.map(Some),
+            None => {
+                self.report.clear();
+                if full {
+                    let s = self.spec.settings();
+                    self.report.resize(s.players * 2 * s.dim, 0.0);
+                    block.reports(&mut self.report);
+                }
+                self.coordinator.handle_all_reports(k, &self.report)
+            }
+        };
+        let row = match row {
             Ok(row) => row,
             Err((from, why)) => {
                 return Err(SimError::Rejected {

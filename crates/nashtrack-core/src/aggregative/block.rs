@@ -176,15 +176,22 @@ impl Block {
     }
 
     /// Every player's report of the last tick, `[x_i, s_i]` in id order,
-    /// appended to `out`.
-    pub fn reports(&self, out: &mut Vec<f64>) {
+    /// into `out` (`2 N d`).
+    pub fn reports(&self, out: &mut [f64]) {
         let d = self.d;
         match d {
-            1 => out.extend(self.x.iter().zip(&self.s).flat_map(|(x, s)| [*x, *s])),
+            1 => {
+                let out = &mut out[..2 * self.n];
+                for (o, (x, s)) in out.chunks_exact_mut(2).zip(self.x.iter().zip(&self.s)) {
+                    o[0] = *x;
+                    o[1] = *s;
+                }
+            }
             _ => {
-                for (x, s) in self.x.chunks_exact(d).zip(self.s.chunks_exact(d)) {
-                    out.extend_from_slice(x);
-                    out.extend_from_slice(s);
+                let rows = out.chunks_exact_mut(2 * d);
+                for (o, (x, s)) in rows.zip(self.x.chunks_exact(d).zip(self.s.chunks_exact(d))) {
+                    o[..d].copy_from_slice(x);
+                    o[d..].copy_from_slice(s);
                 }
             }
         }
@@ -303,10 +310,10 @@ impl Block {
                 }
             }
         }
-        if d == 1 && m == 0 {
-            self.scalar_step();
-        } else {
-            self.general_step();
+        match (d, m) {
+            (1, 0) => self.scalar_step(),
+            (1, _) => self.scalar_budget_step(),
+            _ => self.general_step(),
         }
         std::mem::swap(&mut self.x, &mut self.nx);
         std::mem::swap(&mut self.s, &mut self.ns);
@@ -341,6 +348,64 @@ impl Block {
             nx[i] = v;
             ns[i] = out;
             bad[i] = !(mixed.is_finite() && v.is_finite() && out.is_finite());
+        }
+    }
+
+    /// [`Block::general_step`] for `d = 1` with shared constraints: the
+    /// same operations on slices of one length (the rows' dots over one
+    /// coordinate still by [`dot`], for their zeros' signs).
+    fn scalar_budget_step(&mut self) {
+        let (n, m, alpha, eps) = (self.n, self.m, self.alpha, self.eps);
+        let (x, s, grad) = (&self.x[..n], &self.s[..n], &self.grad[..n]);
+        let (nx, ns, bad) = (&mut self.nx[..n], &mut self.ns[..n], &mut self.bad[..n]);
+        let (a, lambda, g) = (
+            &self.a[..n * m],
+            &mut self.lambda[..n * m],
+            &mut self.g[..n * m],
+        );
+        let (wire_l, wire_g) = (&self.wire_l[..n * m], &self.wire_g[..n * m]);
+        let box_of = &self.model.box_of[..n];
+        let (lo, hi) = match self.model.has_boxes() {
+            true => (&self.boxes.lo[..n], &self.boxes.hi[..n]),
+            false => (&[][..], &[][..]),
+        };
+        let (offsets, b_share) = (&self.offsets[..n + 1], &self.b_share[..m]);
+        for i in 0..n {
+            let mut gr = grad[i];
+            for c in 0..m {
+                gr += a[i * m + c] * lambda[i * m + c];
+            }
+            let o = x[i];
+            let mut v = o - eps * gr;
+            if box_of[i] != NONE {
+                v = v.max(lo[i]).min(hi[i]);
+            }
+            let own = s[i];
+            let mut acc = 0.0;
+            for e in offsets[i]..offsets[i + 1] {
+                acc += self.weight[e] * (s[self.nbr[e] as usize] - own);
+            }
+            let mixed = own + alpha * acc;
+            let out = mixed + (v - o);
+            let mut finite = mixed.is_finite() && v.is_finite() && out.is_finite();
+            nx[i] = v;
+            ns[i] = out;
+            for c in 0..m {
+                let (mut ml, mut mg) = (0.0, 0.0);
+                let at = i * m + c;
+                for e in offsets[i]..offsets[i + 1] {
+                    let (j, w) = (self.nbr[e] as usize, self.weight[e]);
+                    ml += w * (wire_l[j * m + c] - lambda[at]);
+                    mg += w * (wire_g[j * m + c] - g[at]);
+                }
+                let row = &a[at..at + 1];
+                let gn = g[at] + alpha * mg + dot(row, &[v]) - dot(row, &[o]);
+                let l = (lambda[at] + self.zeta * ml + self.sigma * (gn - b_share[c])).max(0.0);
+                g[at] = gn;
+                lambda[at] = l;
+                finite &= gn.is_finite() && l.is_finite();
+            }
+            bad[i] = !finite;
         }
     }
 
