@@ -220,8 +220,8 @@ mod block_property {
         #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
 
         /// Over graphs (weights included), sizes, steps, predictors,
-        /// seeds and budgets drawn from their whole ranges, the block
-        /// and the machines agree to the bit.
+        /// seeds, budgets and report cadences drawn from their whole
+        /// ranges, the block and the machines agree to the bit.
         #[test]
         fn the_block_equals_the_machines_on_any_run(
             players in 2usize..24,
@@ -234,6 +234,7 @@ mod block_property {
             seed in 0u64..1_000_000,
             budget in any::<bool>(),
             two_d in any::<bool>(),
+            every in 1u64..4,
         ) {
             let graph = match graph {
                 0 => "ring".to_string(),
@@ -255,7 +256,7 @@ mod block_property {
                 false => game(players, budget),
             };
             let run = format!(
-                "eps = {eps}\nalpha = {alpha}\nq = {q}\ntau = {tau}\nticks = 25\nseed = {seed}\npredictor = \"{predictor}\"\ngraph = \"{graph}\"\n"
+                "eps = {eps}\nalpha = {alpha}\nq = {q}\ntau = {tau}\nticks = 25\nseed = {seed}\npredictor = \"{predictor}\"\ngraph = \"{graph}\"\nreport_every = {every}\n"
             );
             // The 2-D game has 40 players: a custom graph of another size
             // does not fit it.
