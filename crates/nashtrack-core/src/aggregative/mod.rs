@@ -351,16 +351,28 @@ impl Model {
         let (n, d, m) = (self.shape.players, self.shape.dim, self.shared.len());
         let mut lhs = vec![0.0; m];
         let mut worst: f64 = 0.0;
-        if d == 1 && m == 0 {
+        if d == 1 {
             // The distance to a box of one coordinate without the square
             // and its root: the same number (sqrt(v^2) is v wherever v^2
             // neither overflows nor underflows, and right where it does).
             let (x, lo, hi, of) = (&x[..n], &lo[..n], &hi[..n], &self.box_of[..n]);
+            let a = &a[..n * m];
             for i in 0..n {
                 let out = (lo[i] - x[i]).max(x[i] - hi[i]).max(0.0);
                 if of[i] != NONE {
                     worst = worst.max(out);
                 }
+                for c in 0..m {
+                    let row = &a[i * m + c..i * m + c + 1];
+                    lhs[c] += row
+                        .iter()
+                        .zip(&x[i..i + 1])
+                        .map(|(p, q)| p * q)
+                        .sum::<f64>();
+                }
+            }
+            for c in 0..m {
+                worst = worst.max(lhs[c] - b[c]);
             }
             return Some(worst);
         }

@@ -752,6 +752,38 @@ impl Referee {
             }
             out.mean[0] = (sum[0] + sum[1]) + (sum[2] + sum[3]);
             out.ds[0] = (slope[0] + slope[1]) + (slope[2] + slope[3]);
+        } else if m == 1 {
+            // One budget: the same sums without the loops over rows, in
+            // four partial sums so that the loop vectorises.
+            let (a, l) = (&self.rows[..n], self.lambda[0]);
+            let mut acc = [[0.0; 4]; 6];
+            let one = |i: usize, p: usize, acc: &mut [[f64; 4]; 6]| {
+                let raw = c[i] - v[i] * s - r[i] * (a[i] * l);
+                let x = raw.max(lo[i]).min(hi[i]);
+                let free = if raw > lo[i] && raw < hi[i] { 1.0 } else { 0.0 };
+                acc[0][p] += x;
+                acc[1][p] += a[i] * x;
+                acc[2][p] -= free * v[i];
+                acc[3][p] -= free * (a[i] * r[i]);
+                acc[4][p] -= free * (a[i] * v[i]);
+                acc[5][p] -= free * (a[i] * a[i] * r[i]);
+            };
+            let lanes = n / 4 * 4;
+            for b in (0..lanes).step_by(4) {
+                for p in 0..4 {
+                    one(b + p, p, &mut acc);
+                }
+            }
+            for i in lanes..n {
+                one(i, 0, &mut acc);
+            }
+            let total = |e: &[f64; 4]| (e[0] + e[1]) + (e[2] + e[3]);
+            out.mean[0] = total(&acc[0]);
+            out.load[0] = total(&acc[1]);
+            out.ds[0] = total(&acc[2]);
+            out.dl[0] = total(&acc[3]);
+            out.cs[0] = total(&acc[4]);
+            out.cl[0] = total(&acc[5]);
         } else {
             let lambda = &self.lambda;
             for i in 0..n {
