@@ -2,7 +2,8 @@
 //! ticks per second at N players (d = 1, ring, tau = 1, boxes), its
 //! exact referee included, against the vectorised numpy loop of the
 //! players' iteration alone (`bench/numpy_aggregative.py`, no reference
-//! solve), measured in the same run.
+//! solve), measured in the same run: three rounds of numpy then ours
+//! under the same load, the table giving the medians.
 //!
 //! `cargo bench -p nashtrack-sim --bench aggregative` prints a markdown
 //! table; `NASHTRACK_BENCH_PLAYERS=1000,100000` picks the sizes.
@@ -42,8 +43,9 @@ fn settings(players: usize, shared: bool) -> Settings {
     s
 }
 
-/// Median ticks per second of 5 timed runs of about `budget` each.
-fn rate(players: usize, shared: bool, budget: Duration) -> (f64, f64) {
+/// A simulation ready to time (warmed up by 10 ticks) and its set-up's
+/// seconds.
+fn ready(players: usize, shared: bool) -> (Simulation, f64) {
     let start = Instant::now();
     let spec = settings(players, shared)
         .validate()
@@ -53,8 +55,13 @@ fn rate(players: usize, shared: bool, budget: Duration) -> (f64, f64) {
     for _ in 0..10 {
         black_box(sim.step().expect("tick"));
     }
+    (sim, setup)
+}
+
+/// Median ticks per second of 3 timed runs of about `budget` each.
+fn rate(sim: &mut Simulation, budget: Duration) -> f64 {
     let mut rates = Vec::new();
-    for _ in 0..5 {
+    for _ in 0..3 {
         let start = Instant::now();
         let mut n = 0u64;
         while start.elapsed() < budget || n < 3 {
@@ -63,8 +70,12 @@ fn rate(players: usize, shared: bool, budget: Duration) -> (f64, f64) {
         }
         rates.push(n as f64 / start.elapsed().as_secs_f64());
     }
-    rates.sort_by(f64::total_cmp);
-    (rates[2], setup)
+    median(rates)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
 }
 
 fn numpy(players: usize) -> Option<f64> {
@@ -73,7 +84,13 @@ fn numpy(players: usize) -> Option<f64> {
         "/../../bench/numpy_aggregative.py"
     );
     let out = Command::new("python3")
-        .args([script, "--players", &players.to_string()])
+        .args([
+            script,
+            "--players",
+            &players.to_string(),
+            "--seconds",
+            "0.5",
+        ])
         .env_remove("OPENBLAS_CORETYPE")
         .env_remove("OPENBLAS_L2_SIZE")
         .output()
@@ -142,14 +159,36 @@ fn main() {
     println!("| N | shared budget | set-up s | nashtrack ticks/s (referee included) | numpy ticks/s (players only) | nashtrack / numpy |");
     println!("| --- | --- | --- | --- | --- | --- |");
     for &n in &sizes {
-        let np = numpy(n);
-        for shared in [false, true] {
-            let (r, setup) = rate(n, shared, Duration::from_millis(1000));
-            let ratio = np.map_or("-".into(), |p| format!("{:.2}x", r / p));
-            let npf = np.map_or("-".into(), |p| format!("{p:.1}"));
+        // Three rounds, each timing numpy, then both runs of ours right
+        // after it: each ratio is of numbers taken under the same load,
+        // and the table gives the medians (the ratio's of the rounds').
+        let mut cases = [ready(n, false), ready(n, true)];
+        let (mut np, mut ours, mut ratios) = (Vec::new(), [vec![], vec![]], [vec![], vec![]]);
+        for _ in 0..3 {
+            let p = numpy(n);
+            for (c, (sim, _)) in cases.iter_mut().enumerate() {
+                let r = rate(sim, Duration::from_millis(500));
+                ours[c].push(r);
+                if let Some(p) = p {
+                    ratios[c].push(r / p);
+                }
+            }
+            np.extend(p);
+        }
+        for (c, shared) in [false, true].into_iter().enumerate() {
+            let ratio = match ratios[c].is_empty() {
+                true => "-".into(),
+                false => format!("{:.2}x", median(ratios[c].clone())),
+            };
+            let npf = match np.is_empty() {
+                true => "-".into(),
+                false => format!("{:.1}", median(np.clone())),
+            };
             println!(
-                "| {n} | {} | {setup:.2} | {r:.1} | {npf} | {ratio} |",
-                if shared { "yes" } else { "no" }
+                "| {n} | {} | {:.2} | {:.1} | {npf} | {ratio} |",
+                if shared { "yes" } else { "no" },
+                cases[c].1,
+                median(ours[c].clone())
             );
         }
     }

@@ -364,3 +364,14 @@ fn watchers_see_the_aggregate_and_eight_sampled_players() {
     .unwrap();
     assert_eq!(seen, 31);
 }
+
+#[test]
+fn a_damped_two_d_run_on_a_star_diverges_at_the_same_step_in_the_block_and_the_machines() {
+    let run = "eps = 0.07535387762796367\nalpha = 0.10574838524048122\nq = 4\ntau = 2\nticks = 25\nseed = 367654\npredictor = \"damped:0.7\"\ngraph = \"star\"\n";
+    let spec = spec_of(TWO_D, run);
+    let block = Simulation::new(&spec).unwrap();
+    assert!(block.is_block());
+    let machines = Simulation::new(&spec).unwrap().machines();
+    let (a, b) = (bits(block), bits(machines));
+    assert_eq!(a.2, b.2);
+}

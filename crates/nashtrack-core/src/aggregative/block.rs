@@ -292,6 +292,12 @@ impl Block {
         if self.model.has_boxes() {
             self.model.boxes_at(t, &mut self.lanes, &mut self.boxes);
         }
+        if d == 1 && m == 0 {
+            self.scalar_step(t);
+            std::mem::swap(&mut self.x, &mut self.nx);
+            std::mem::swap(&mut self.s, &mut self.ns);
+            return;
+        }
         // The pseudo-gradients, a chunk of one template at a time.
         for (first, cn, e) in chunks(&self.model.cost_of, 0..n) {
             let tp = &self.model.templates[e as usize];
@@ -310,44 +316,50 @@ impl Block {
                 }
             }
         }
-        match (d, m) {
-            (1, 0) => self.scalar_step(),
-            (1, _) => self.scalar_budget_step(),
+        match d {
+            1 => self.scalar_budget_step(),
             _ => self.general_step(),
         }
         std::mem::swap(&mut self.x, &mut self.nx);
         std::mem::swap(&mut self.s, &mut self.ns);
     }
 
-    /// [`Block::general_step`] for `d = 1` without shared constraints:
-    /// the same operations without the slices.
-    fn scalar_step(&mut self) {
+    /// [`Block::general_step`] for `d = 1` without shared constraints,
+    /// each chunk's step right after its pseudo-gradients (while the
+    /// chunk is in the cache): the same operations without the slices.
+    fn scalar_step(&mut self, t: f64) {
         let (alpha, eps, n) = (self.alpha, self.eps, self.n);
         // Slices of one length, so that the bounds checks go.
-        let (x, s, grad) = (&self.x[..n], &self.s[..n], &self.grad[..n]);
+        let (x, s) = (&self.x[..n], &self.s[..n]);
         let (nx, ns, bad) = (&mut self.nx[..n], &mut self.ns[..n], &mut self.bad[..n]);
-        let box_of = &self.model.box_of[..n];
-        let (lo, hi) = match self.model.has_boxes() {
+        let model = &self.model;
+        let box_of = &model.box_of[..n];
+        let (lo, hi) = match model.has_boxes() {
             true => (&self.boxes.lo[..n], &self.boxes.hi[..n]),
             false => (&[][..], &[][..]),
         };
-        let offsets = &self.offsets[..n + 1];
-        for i in 0..n {
-            let o = x[i];
-            let mut v = o - eps * grad[i];
-            if box_of[i] != NONE {
-                v = v.max(lo[i]).min(hi[i]);
+        let (offsets, nbr, weight) = (&self.offsets[..n + 1], &self.nbr, &self.weight);
+        for (first, cn, e) in chunks(&model.cost_of, 0..n) {
+            let tp = &model.templates[e as usize];
+            let grad = self.lanes.eval_at(&tp.f[0], t, (first, cn), x, s);
+            for (l, g) in grad.iter().enumerate() {
+                let i = first + l;
+                let o = x[i];
+                let mut v = o - eps * g;
+                if box_of[i] != NONE {
+                    v = v.max(lo[i]).min(hi[i]);
+                }
+                let own = s[i];
+                let mut acc = 0.0;
+                for e in offsets[i]..offsets[i + 1] {
+                    acc += weight[e] * (s[nbr[e] as usize] - own);
+                }
+                let mixed = own + alpha * acc;
+                let out = mixed + (v - o);
+                nx[i] = v;
+                ns[i] = out;
+                bad[i] = !(mixed.is_finite() && v.is_finite() && out.is_finite());
             }
-            let own = s[i];
-            let mut acc = 0.0;
-            for e in offsets[i]..offsets[i + 1] {
-                acc += self.weight[e] * (s[self.nbr[e] as usize] - own);
-            }
-            let mixed = own + alpha * acc;
-            let out = mixed + (v - o);
-            nx[i] = v;
-            ns[i] = out;
-            bad[i] = !(mixed.is_finite() && v.is_finite() && out.is_finite());
         }
     }
 

@@ -287,10 +287,13 @@ impl Referee {
                 theta *= 0.5;
             }
         }
-        if self.flat.active {
-            self.flat_strategies();
+        match self.flat.active {
+            // Straight into `out`: the strategies are a warm start only for
+            // an instant that goes the general way, and they stay as they
+            // were.
+            true => self.flat_strategies(out),
+            false => out.copy_from_slice(&self.x),
         }
-        out.copy_from_slice(&self.x);
         self.solved_at = Some(t.to_bits());
         self.spare = self.line.take();
         self.past.rotate_right(1);
@@ -678,33 +681,33 @@ impl Referee {
         flat.c.resize(n, 0.0);
         flat.v.resize(n, 0.0);
         flat.r.resize(n, 0.0);
+        let mut good = true;
         for (first, cn, e) in chunks(&model.cost_of, 0..n) {
             let tp = &model.templates[e as usize];
-            // `F` at `x = s = 0`, then the slopes.
+            let at = first..first + cn;
+            // The slopes (unless kept), then `F` at `x = s = 0`, a chunk at
+            // a time.
+            if !keep {
+                let fx = self.lanes.eval_at_zero(&tp.fx[0], t, (first, cn));
+                flat.r[at.clone()].copy_from_slice(fx);
+                let fs = self.lanes.eval_at_zero(&tp.fs[0], t, (first, cn));
+                flat.v[at.clone()].copy_from_slice(fs);
+                for i in at.clone() {
+                    let (fx, fs) = (flat.r[i], flat.v[i]);
+                    good &= fx > 0.0 && fx.is_finite() && fs.is_finite();
+                    flat.r[i] = 1.0 / fx;
+                    flat.v[i] = fs / fx;
+                }
+            }
             let f = self.lanes.eval_at_zero(&tp.f[0], t, (first, cn));
-            flat.c[first..first + cn].copy_from_slice(f);
-            if keep {
-                continue;
+            let (c, r) = (&mut flat.c[at.clone()], &flat.r[at]);
+            for l in 0..cn {
+                good &= f[l].is_finite();
+                c[l] = -f[l] * r[l];
             }
-            let fx = self.lanes.eval_at_zero(&tp.fx[0], t, (first, cn));
-            flat.r[first..first + cn].copy_from_slice(fx);
-            let fs = self.lanes.eval_at_zero(&tp.fs[0], t, (first, cn));
-            flat.v[first..first + cn].copy_from_slice(fs);
         }
-        let mut good = true;
         if !keep {
-            for i in 0..n {
-                let (fx, fs) = (flat.r[i], flat.v[i]);
-                good &= fx > 0.0 && fx.is_finite() && fs.is_finite();
-                flat.r[i] = 1.0 / fx;
-                flat.v[i] = fs / fx;
-            }
             flat.kept = good && fixed;
-        }
-        for i in 0..n {
-            let f = flat.c[i];
-            good &= f.is_finite();
-            flat.c[i] = -f * flat.r[i];
         }
         good
     }
@@ -815,12 +818,12 @@ impl Referee {
     }
 
     /// The strategies at the solved `(s, lambda)` in [`Flat`] form.
-    fn flat_strategies(&mut self) {
+    fn flat_strategies(&self, out: &mut [f64]) {
         let (n, m) = (self.model.shape.players, self.model.shared.len());
         let (f, s) = (&self.flat, self.s[0]);
-        let (lo, hi) = (&self.boxes.lo[..n], &self.boxes.hi[..n]);
+        let (lo, hi, x) = (&self.boxes.lo[..n], &self.boxes.hi[..n], &mut out[..n]);
         if m == 0 {
-            let (x, c, v) = (&mut self.x[..n], &f.c[..n], &f.v[..n]);
+            let (c, v) = (&f.c[..n], &f.v[..n]);
             for i in 0..n {
                 x[i] = (c[i] - v[i] * s).max(lo[i]).min(hi[i]);
             }
@@ -830,7 +833,7 @@ impl Referee {
             let a = &self.rows[i * m..(i + 1) * m];
             let price: f64 = (0..m).map(|k| a[k] * self.lambda[k]).sum();
             let raw = f.c[i] - f.v[i] * s - f.r[i] * price;
-            self.x[i] = raw.max(lo[i]).min(hi[i]);
+            x[i] = raw.max(lo[i]).min(hi[i]);
         }
     }
 }
