@@ -151,7 +151,17 @@ impl Recording {
         if t == t1 {
             return v1;
         }
-        v0 + (v1 - v0) * ((t - t0) / (t1 - t0))
+        let w = (t - t0) / (t1 - t0);
+        let v = v0 + (v1 - v0) * w;
+        if v.is_finite() {
+            return v;
+        }
+        // Two finite values of opposite signs past half the f64 range
+        // (-1.7e308 and 1.7e308): their difference overflows, while the
+        // weighted mean, between them, does not (issue 38). Times are
+        // halved for the same reason. Every other row keeps its bits.
+        let w = (t / 2.0 - t0 / 2.0) / (t1 / 2.0 - t0 / 2.0);
+        v0 * (1.0 - w) + v1 * w
     }
 }
 
@@ -322,6 +332,28 @@ impl Inputs {
     }
 }
 
+impl Inputs {
+    /// Every input's value at `t` and where it comes from, for messages:
+    /// `c = -1 (r.csv)`, `s = 0 (its default)`, `u = 2 (live)`.
+    pub fn describe_at(&self, t: f64, stack: &mut Vec<f64>) -> String {
+        let mut v = vec![0.0; self.declared.len()];
+        self.values_at(t, &mut v, stack);
+        let from = |k: usize| match (&self.recorded, &self.live) {
+            (_, Some(_)) => "live".to_string(),
+            (Some((r, c)), None) if c[k].is_some() => r.file.clone(),
+            _ => "its default".to_string(),
+        };
+        let all: Vec<String> = self
+            .declared
+            .iter()
+            .zip(&v)
+            .enumerate()
+            .map(|(k, (i, v))| format!("{} = {} ({})", i.name, crate::settings::shown(*v), from(k)))
+            .collect();
+        all.join(", ")
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use proptest::prelude::*;
@@ -351,6 +383,29 @@ mod tests {
                         }
                     }
                 }
+            }
+        }
+
+        /// Issue 38: two finite recorded values from anywhere in the f64
+        /// range (opposite signs past half of it included), at any two
+        /// finite instants, interpolate to a finite value between them at
+        /// every instant (was inf for -1.7e308 and 1.7e308).
+        #[test]
+        fn interpolation_stays_finite_and_between_the_rows(
+            v0 in any::<f64>().prop_filter("finite", |v| v.is_finite()),
+            v1 in any::<f64>().prop_filter("finite", |v| v.is_finite()),
+            ta in any::<f64>().prop_filter("finite", |v| v.is_finite()),
+            tb in any::<f64>().prop_filter("finite", |v| v.is_finite()),
+            w in 0.0..=1.0f64,
+        ) {
+            let (t0, t1) = (ta.min(tb), ta.max(tb));
+            prop_assume!(t0 < t1);
+            let r = Recording::parse("r.csv", &format!("t,s\n{t0:e},{v0:e}\n{t1:e},{v1:e}\n")).unwrap();
+            for t in [t0, t1, t0 + (t1 - t0) * w, t0 * (1.0 - w) + t1 * w] {
+                let v = r.at(0, t);
+                let (lo, hi) = (v0.min(v1), v0.max(v1));
+                let slack = 1e-12 * lo.abs().max(hi.abs());
+                prop_assert!(v.is_finite() && v >= lo - slack && v <= hi + slack, "at {t:e}: {v:e} outside [{lo:e}, {hi:e}]");
             }
         }
     }

@@ -279,7 +279,17 @@ impl Settings {
         } else {
             use crate::games::file::FileGame as F;
             let game = F::parse(&g.path, &g.text).map_err(file)?;
-            Arc::new(fed(game, source, F::with_live_inputs, F::with_recording)?)
+            let game = fed(game, source, F::with_live_inputs, F::with_recording)?;
+            // The costs at the run's own instants, as the sets are in
+            // `check_constrained`: one check for every command.
+            game.check_run(self.ticks, self.h).map_err(|(k, e)| {
+                let e = format!("{}: {e} (tick {k} of the run, h = {})", g.path, self.h);
+                match source {
+                    Some(_) => ConfigError::Inputs(e),
+                    None => ConfigError::GameFile(e),
+                }
+            })?;
+            Arc::new(game)
         };
         let shape = game.shape();
         if (shape.players, shape.dim) != (self.players, self.dim) {

@@ -32,6 +32,11 @@ use crate::ids::{PlayerId, Shape};
 use crate::inputs::{Input, Inputs, Recording};
 use crate::seed::SeedStream;
 
+/// How much work [`FileGame::check_run`] does at most: checked ticks
+/// times `(N d)^3` (a Cholesky factorisation per tick), about a second
+/// of the debug build.
+pub const CHECKED_RUN_WORK: u64 = 20_000_000;
+
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct Raw {
@@ -634,6 +639,98 @@ impl FileGame {
             theta_others: others,
         })
     }
+
+    /// Checks the costs at the run's own instants `k h` (issue 38), as
+    /// `Constraints::check_ticks` checks the sets: the file sampled its
+    /// `[check]` window only, which misses a recording that dips between
+    /// its samples or a default formula that does. At every tick while
+    /// the work (ticks times `(N d)^3`) is at most [`CHECKED_RUN_WORK`],
+    /// else that many ticks spread evenly (first and last included, at
+    /// least 64): every input finite, every gradient finite at the centre
+    /// of the initial boxes and, unless the Jacobian is constant, its
+    /// symmetric part positive definite at a point drawn in them. Live
+    /// inputs are not known ahead and are not checked. The error carries
+    /// the tick and names the inputs' values there.
+    pub fn check_run(&self, ticks: u64, h: f64) -> Result<(), (u64, String)> {
+        if self.costs_held() < self.shape.players || self.inputs.is_live() {
+            return Ok(());
+        }
+        let (n, d) = (self.shape.len(), self.shape.dim);
+        let varies = self.affine.is_none();
+        let work = if varies { (n as u64).pow(3) } else { 0 } + 16 * n as u64;
+        let count = (ticks + 1).min((CHECKED_RUN_WORK / work).max(64));
+        let centre: Vec<f64> = (0..n)
+            .map(|e| 0.5 * (self.boxes[e / d].0 + self.boxes[e / d].1))
+            .collect();
+        let (mut g, mut rows) = (vec![0.0; d], vec![0.0; d * n]);
+        let (mut ins, mut stack) = (vec![0.0; self.inputs.declared.len()], Vec::new());
+        let mut rng = SeedStream::new(0, 7, 1);
+        let costs: Vec<_> = (0..self.shape.players)
+            .map(|i| self.cost(PlayerId(i as u32)))
+            .collect();
+        for j in 0..count {
+            let k = match count {
+                1 => 0,
+                _ => (j as u128 * ticks as u128 / (count - 1) as u128) as u64,
+            };
+            let t = k as f64 * h;
+            let with = |what: String, stack: &mut Vec<f64>| match self.inputs.is_empty() {
+                true => (k, format!("{what} at t = {t}")),
+                false => (
+                    k,
+                    format!(
+                        "{what} at t = {t}, with the inputs {}",
+                        self.inputs.describe_at(t, stack)
+                    ),
+                ),
+            };
+            self.inputs.values_at(t, &mut ins, &mut stack);
+            if let Some(e) = ins.iter().position(|v| !v.is_finite()) {
+                let input = &self.inputs.declared[e];
+                return Err(with(
+                    format!("[[input]] {e} (`{}`): its value is not finite", input.name),
+                    &mut stack,
+                ));
+            }
+            for (i, cost) in costs.iter().enumerate() {
+                cost.partial_gradient(t, &centre, &mut g);
+                if let Some(r) = g.iter().position(|v| !v.is_finite()) {
+                    let c = if d > 1 {
+                        format!("_{r}")
+                    } else {
+                        String::new()
+                    };
+                    return Err(with(format!("player {i}: d J / d x{i}{c} is not finite at the centre of the initial box"), &mut stack));
+                }
+            }
+            if !varies {
+                continue;
+            }
+            let x: Vec<f64> = (0..n)
+                .map(|e| rng.uniform(self.boxes[e / d].0, self.boxes[e / d].1))
+                .collect();
+            let mut jac = DMatrix::zeros(n, n);
+            for (i, cost) in costs.iter().enumerate() {
+                cost.jacobian_row(t, &x, &mut rows);
+                for r in 0..d {
+                    for col in 0..n {
+                        jac[(i * d + r, col)] = rows[r * n + col];
+                    }
+                }
+            }
+            let sym = (&jac + jac.transpose()) * 0.5;
+            if sym.iter().all(|v| v.is_finite()) && sym.cholesky().is_some() {
+                continue;
+            }
+            let mu = MonotonicityConstants::of_affine(&jac, self.shape).mu;
+            let at: Vec<String> = x.iter().map(|v| format!("{v:.3}")).collect();
+            return Err(with(
+                format!("not strongly monotone: the symmetric part of the pseudo-gradient's Jacobian has smallest eigenvalue {mu:.4e} at x = [{}]", at.join(", ")),
+                &mut stack,
+            ));
+        }
+        Ok(())
+    }
 }
 
 /// Every player's initial box.
@@ -1133,6 +1230,43 @@ mod tests {
             e.starts_with("g.toml: with the inputs of r.csv: not strongly monotone"),
             "{e}"
         );
+    }
+
+    proptest::proptest! {
+        /// Issue 38: a game that stops being strongly monotone, or whose
+        /// gradient stops being finite, at one tick of the run only
+        /// (between the file's 64 check instants: an input recording that
+        /// dips, a default formula that does, a cost that turns NaN) is
+        /// refused by `check_run` at that tick, the inputs' values named;
+        /// a run that ends before the tick is taken.
+        #[test]
+        fn a_game_broken_at_one_tick_of_the_run_is_refused_at_that_tick(
+            k in 1u64..5000,
+            h in proptest::sample::select(vec![0.001, 0.01, 0.1, 0.5]),
+            how in 0usize..3,
+        ) {
+            let at = k as f64 * h;
+            let half = 0.3 * h;
+            let input = |d: &str| format!("[[input]]\nname = \"c\"\nplayers = [0]\ndefault = \"{d}\"");
+            let bump = format!("max(0, 1 - abs(t - {at:e}) / {half:e})");
+            let g = match how {
+                0 => FileGame::parse("g.toml", &with_input(&input("1"), "0.5*c*x0^2")).unwrap().with_recording(Arc::new(
+                    Recording::parse("r.csv", &format!("t,c\n0,1\n{:e},1\n{at:e},-1\n{:e},1\n", at - half, at + half)).unwrap(),
+                )).unwrap(),
+                1 => FileGame::parse("g.toml", &with_input(&input(&format!("1 - 2*{bump}")), "0.5*c*x0^2")).unwrap(),
+                _ => FileGame::parse("g.toml", &with_input(&input("1"), &format!("0.5*x0^2 + x0*sqrt(-{bump})"))).unwrap(),
+            };
+            let (tick, e) = g.check_run(k + 10, h).unwrap_err();
+            proptest::prop_assert_eq!(tick, k, "{}", e);
+            let want = match how {
+                2 => "player 0: d J / d x0 is not finite at the centre of the initial box at t = ",
+                _ => "not strongly monotone: the symmetric part of the pseudo-gradient's Jacobian has smallest eigenvalue ",
+            };
+            proptest::prop_assert!(e.starts_with(want), "{}", e);
+            let from = ["c = -1 (r.csv)", "c = -1 (its default)", "c = 1 (its default)"][how];
+            proptest::prop_assert!(e.ends_with(&format!(", with the inputs {from}")), "{}", e);
+            proptest::prop_assert!(g.check_run(k - 1, h).is_ok());
+        }
     }
 
     #[test]
