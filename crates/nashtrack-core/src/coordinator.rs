@@ -1131,23 +1131,29 @@ mod tests {
     }
 
     /// A reference that cannot be computed names the tick (and, from the
-    /// solver, the constraint and its values).
+    /// solver, the constraint and its values). The budget cannot be met
+    /// at t = 0.1 only, an instant the file's checks do not sample (a
+    /// run's are all checked by the settings, not by the coordinator).
     #[test]
     fn a_failed_reference_names_its_tick() {
-        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"-5\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n";
+        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"1 - 6*max(0, 1 - 2000*abs(t - 0.1))\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n";
         let game = Arc::new(crate::games::file::FileGame::parse("g.toml", text).unwrap());
-        let e = Coordinator::new(game, 5, 0.1, 1)
-            .unwrap()
-            .start(Duration::ZERO)
-            .unwrap_err()
-            .to_string();
+        let mut c = Coordinator::new(game, 5, 0.1, 1).unwrap();
+        c.start(Duration::ZERO).unwrap();
+        c.handle_report(PlayerId(0), 0, &[0.5, 0.5]).unwrap();
+        c.handle_report(PlayerId(1), 0, &[0.5, 0.5]).unwrap();
+        let e = c.next_tick(SECOND).unwrap_err().to_string();
         assert!(
             e.starts_with(
-                "tick 0: the reference Nash equilibrium solver did not converge at t = 0"
+                "tick 1: the reference Nash equilibrium solver did not converge at t = 0.1"
             ),
             "{e}"
         );
         assert!(e.contains("; the largest residual is "), "{e}");
+        assert!(
+            e.contains("; the sets are degenerate at this instant: [[shared]] 0: cannot be met"),
+            "{e}"
+        );
     }
 
     const SECOND: Duration = Duration::from_secs(1);

@@ -643,6 +643,13 @@ impl KktSolver {
                 lin.g[c], z[at]
             )
         };
+        // Sets that are degenerate at this instant (a tick the run's
+        // checks did not sample, or an instant given to the solver
+        // directly) are named as the validation names them (issue 38).
+        let worst = match crate::constraints::file::check_at(&self.cons, t, &mut Vec::new()) {
+            Err(why) => format!("{worst}; the sets are degenerate at this instant: {why}"),
+            Ok(()) => worst,
+        };
         SolverError::NotConverged {
             t,
             worst,
@@ -908,17 +915,21 @@ mod tests {
 
     /// A failure names where: a budget that the boxes cannot meet (`x_0 +
     /// x_1 <= -5` with both in `[0, 1]`) ends with the constraint or the
-    /// bound whose residual is largest, its `g` and multiplier.
+    /// bound whose residual is largest, its `g` and multiplier, and the
+    /// budget's entry. The budget is infeasible at t = 50.5 only, which
+    /// the file's checks do not sample (one that is infeasible there is
+    /// refused when the file is read, and a run's ticks are all checked).
     #[test]
     fn a_failure_names_the_constraint_and_its_values() {
-        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"-5\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n[[shared.term]]\nplayer = 1\na = [\"1\"]\n";
+        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"3 - 8*max(0, 1 - 2000*abs(t - 50.5))\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n[[shared.term]]\nplayer = 1\na = [\"1\"]\n";
         let game = Arc::new(FileGame::parse("g.toml", text).unwrap());
         let mut solver = crate::solver::NashSolver::new(game).unwrap();
-        let e = solver.solve(0.0, &mut [0.0; 2]).unwrap_err().to_string();
+        let e = solver.solve(50.5, &mut [0.0; 2]).unwrap_err().to_string();
         assert!(
-            e.starts_with("the reference Nash equilibrium solver did not converge at t = 0"),
+            e.starts_with("the reference Nash equilibrium solver did not converge at t = 50.5"),
             "{e}"
         );
+        assert!(e.ends_with("; the sets are degenerate at this instant: [[shared]] 0: cannot be met at t = 50.5 within the players' own sets: sum_i a_i . x_i is at least 0 there, above b = -5"), "{e}");
         let named = [
             "player 0's box: low[0]",
             "player 1's box: low[0]",

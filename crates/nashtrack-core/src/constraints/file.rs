@@ -341,8 +341,58 @@ pub fn check_at(c: &Constraints, t: f64, stack: &mut Vec<f64>) -> Result<(), Str
                 )));
             }
         }
+        let least = least_sum(c, s, t, stack);
+        let slack = 1e-9 * (1.0 + v.abs() + least.abs());
+        if least.is_finite() && least > v + slack {
+            return Err(at(format!(
+                "cannot be met at t = {t} within the players' own sets: sum_i a_i . x_i is at least {} there, above b = {}",
+                crate::settings::shown(least),
+                crate::settings::shown(v)
+            )));
+        }
     }
     Ok(())
+}
+
+/// A lower bound of `sum_i a_i . x_i` over the players' own sets at `t`
+/// (issue 38: a shared constraint that no strategy in them meets is
+/// refused by name, not left to the referee's "did not converge"): the
+/// constraint is separable, so each player's least `a_i . x_i` over its
+/// intersection is at least its least over any one of its sets (a box's
+/// and a ball's in closed form; a halfspace, or no set, bounds nothing).
+/// `-inf` when some term is unbounded below.
+fn least_sum(c: &Constraints, s: &Shared, t: f64, stack: &mut Vec<f64>) -> f64 {
+    let mut sum = 0.0;
+    for (p, a) in &s.terms {
+        let a: Vec<f64> = a.iter().map(|f| f.eval(t, stack)).collect();
+        if a.iter().all(|v| *v == 0.0) {
+            continue;
+        }
+        let mut best = f64::NEG_INFINITY;
+        for set in c.local(*p) {
+            let least = match set.at(t, stack) {
+                SetAt::Box { lo, hi } => a
+                    .iter()
+                    .zip(lo.iter().zip(&hi))
+                    .map(|(a, (lo, hi))| match *a {
+                        0.0 => 0.0,
+                        a if a > 0.0 => a * lo,
+                        a => a * hi,
+                    })
+                    .sum(),
+                SetAt::Ball { c, r } => {
+                    let norm = a.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    a.iter().zip(&c).map(|(a, c)| a * c).sum::<f64>() - r * norm
+                }
+                SetAt::Half { .. } => f64::NEG_INFINITY,
+            };
+            if !least.is_nan() {
+                best = best.max(least);
+            }
+        }
+        sum += best;
+    }
+    sum
 }
 
 /// A length of the sets' size: `2 (1 + ` the largest finite bound,
@@ -551,6 +601,65 @@ mod tests {
         let c0 = crate::game::Game::constraints(&only0).unwrap();
         assert!(c0.shared()[0].terms.is_empty());
         assert_eq!(c0.local(crate::ids::PlayerId(0)).len(), 1);
+    }
+
+    proptest::proptest! {
+        /// Issue 38: a shared budget that the players' own sets (a box or
+        /// a ball each, drawn over six orders of magnitude) cannot meet is
+        /// refused naming the `[[shared]]` entry, and one they can meet is
+        /// accepted: with one set per player the bound is the exact least
+        /// `sum_i a_i . x_i`.
+        #[test]
+        fn a_budget_the_sets_cannot_meet_is_refused_by_name(
+            lo in proptest::array::uniform4(-1e6..1e6f64),
+            w in proptest::array::uniform4(0.0..1e6f64),
+            a in proptest::array::uniform4(-10.0..10.0f64),
+            ball in proptest::bool::ANY,
+            off in -1e6..1e6f64,
+        ) {
+            // Player 0 in a box, player 1 in a box or a ball.
+            let boxes = format!("[[local]]\nplayer = 0\nlow = [{:e}, {:e}]\nhigh = [{:e}, {:e}]\n", lo[0], lo[1], lo[0] + w[0], lo[1] + w[1]);
+            let one = match ball {
+                false => format!("[[local]]\nplayer = 1\nlow = [{:e}, {:e}]\nhigh = [{:e}, {:e}]\n", lo[2], lo[3], lo[2] + w[2], lo[3] + w[3]),
+                true => format!("[[local]]\nplayer = 1\ncentre = [{:e}, {:e}]\nradius = {:e}\n", lo[2], lo[3], w[2] + 1.0),
+            };
+            let least0: f64 = (0..2).map(|k| if a[k] > 0.0 { a[k] * lo[k] } else { a[k] * (lo[k] + w[k]) }).sum();
+            let least1 = match ball {
+                false => (2..4).map(|k| if a[k] > 0.0 { a[k] * lo[k] } else { a[k] * (lo[k] + w[k]) }).sum::<f64>(),
+                true => a[2] * lo[2] + a[3] * lo[3] - (w[2] + 1.0) * a[2].hypot(a[3]),
+            };
+            let least = least0 + least1;
+            let b = least + off;
+            let shared = format!("[[shared]]\nb = {b:e}\n[[shared.term]]\nplayer = 0\na = [{:e}, {:e}]\n[[shared.term]]\nplayer = 1\na = [{:e}, {:e}]\n", a[0], a[1], a[2], a[3]);
+            let got = FileGame::parse("g.toml", &format!("{HEAD}{boxes}{one}{shared}"));
+            let margin = 1e-6 * (1.0 + b.abs() + least.abs());
+            if off < -margin {
+                let e = got.unwrap_err().to_string();
+                proptest::prop_assert!(e.starts_with("g.toml: [[shared]] 0: cannot be met at t = 0 within the players' own sets"), "{}", e);
+            } else if off > margin {
+                proptest::prop_assert!(got.is_ok(), "{:?}", got.err());
+            }
+        }
+    }
+
+    /// Issue 38: the referee asked for an instant whose box is empty (a
+    /// tick the run's checks did not sample) names the box's entry, not
+    /// only its residual.
+    #[test]
+    fn the_referee_names_a_set_that_is_degenerate_at_its_instant() {
+        let g = FileGame::parse(
+            "g.toml",
+            &format!("{HEAD}[[local]]\nplayer = 0\nlow = [\"max(0, 1 - 2000*abs(t - 50.5))\", \"-1\"]\nhigh = [\"0.5\", \"1\"]\n"),
+        )
+        .unwrap();
+        let mut solver = crate::solver::NashSolver::new(std::sync::Arc::new(g)).unwrap();
+        let mut x = vec![0.0; 4];
+        solver.solve(50.4, &mut x).unwrap();
+        let e = solver.solve(50.5, &mut x).unwrap_err().to_string();
+        assert!(
+            e.ends_with("the sets are degenerate at this instant: player 0: [[local]] 0: low[0] = 1 > high[0] = 0.5 at t = 50.5: the box is empty"),
+            "{e}"
+        );
     }
 
     /// The `violation` of a player with several sets is the distance to
