@@ -114,7 +114,10 @@ pub enum CoordinatorError {
         /// Why (not a `source`: the message already holds it).
         why: SolverError,
     },
-    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick; the step sizes are probably too large (see `nashtrack theory`)")]
+    // Both causes are named: the coordinator cannot tell a gradient that
+    // stopped being finite (a cost NaN at the estimate, a Python gradient
+    // that raised: the player's process says why) from steps too large.
+    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick: its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)")]
     /// A player's estimate stopped being finite.
     Diverged {
         /// The player that diverged.
@@ -1153,6 +1156,21 @@ mod tests {
         assert!(
             e.contains("; the sets are degenerate at this instant: [[shared]] 0: cannot be met"),
             "{e}"
+        );
+    }
+
+    /// Issue 38: a divergence names both causes the coordinator cannot
+    /// tell apart, a gradient that stopped being finite (a Python gradient
+    /// that raised, a cost NaN at the estimate) and steps too large, not
+    /// the steps alone.
+    #[test]
+    fn a_divergence_is_not_blamed_on_the_step_sizes_alone() {
+        let mut c = Coordinator::new(build(ScenarioKind::Quadratic, 3, 1, 0), 5, 0.1, 1).unwrap();
+        c.start(Duration::ZERO).unwrap();
+        let e = c.handle_diverged(PlayerId(1), 0, 0).unwrap().to_string();
+        assert_eq!(
+            e,
+            "player 1's estimate diverged at tick 0, step 0 of the tick: its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)"
         );
     }
 
