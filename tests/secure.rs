@@ -4,6 +4,11 @@ use super::*;
 
 /// A token that `forger` declares for a player 9 is refused by the router:
 /// a watcher (another member) sees the real players' tokens, not that one.
+/// Event-driven, not a window of time: the forger's own liveliness query
+/// is answered by the router after it handled the declaration before it
+/// (one link, in order), and only then does the watcher ask the router
+/// which tokens it holds; had the forged one been let in, it would be
+/// among them however slow the machine.
 async fn forged_tokens_are_not_seen(
     forger: &zenoh::Session,
     watcher: &nashtrack_net::ZenohOptions,
@@ -14,20 +19,31 @@ async fn forged_tokens_are_not_seen(
         .declare_token(keys.alive_player(9, "forged"))
         .await
         .unwrap();
+    let tokens_known_to = |session: &zenoh::Session| {
+        let session = session.clone();
+        let all = keys.all_alive_players();
+        async move {
+            let replies = session
+                .liveliness()
+                .get(all)
+                .timeout(Duration::from_secs(120))
+                .await
+                .unwrap();
+            let mut seen = std::collections::BTreeSet::new();
+            while let Ok(r) = replies.recv_async().await {
+                if let Ok(s) = r.result() {
+                    seen.insert(s.key_expr().to_string());
+                }
+            }
+            seen
+        }
+    };
+    // The router has handled the declaration once it answers this.
+    let _ = tokens_known_to(forger).await;
     let watcher = nashtrack_net::open(watcher)
         .await
         .expect("the watcher's credentials are accepted");
-    let tokens = watcher
-        .liveliness()
-        .declare_subscriber(keys.all_alive_players())
-        .history(true)
-        .await
-        .unwrap();
-    let mut seen = std::collections::BTreeSet::new();
-    let until = tokio::time::Instant::now() + Duration::from_secs(3);
-    while let Ok(Ok(s)) = tokio::time::timeout_at(until, tokens.recv_async()).await {
-        seen.insert(s.key_expr().to_string());
-    }
+    let seen = tokens_known_to(&watcher).await;
     let of = |i: u32| format!("{}/alive/player/{i}/", keys.prefix());
     assert!(
         seen.iter().any(|k| k.starts_with(&of(0))),
@@ -37,7 +53,6 @@ async fn forged_tokens_are_not_seen(
         !seen.iter().any(|k| k.starts_with(&of(9))),
         "a member declared another player's token: {seen:?}"
     );
-    drop(tokens);
     drop(forged);
     let _ = watcher.close().await;
 }
