@@ -435,6 +435,9 @@ def test_an_exception_in_the_gradient_ends_the_run_naming_the_player(binary, in_
     assert message.startswith("player 1: its Python gradient failed")
     assert "Traceback" in message and "in broken" in message and "ZeroDivisionError: the model broke" in message
     assert code != 0 and "player 1" in err, err
+    # The coordinator cannot tell a gradient that failed from steps too
+    # large: it names both, not the step sizes alone (issue 38).
+    assert "its gradient was not finite there" in err, err
 
 
 def test_a_player_of_another_game_is_refused(binary, in_root, tmp_path):
