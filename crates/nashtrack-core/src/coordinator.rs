@@ -114,7 +114,10 @@ pub enum CoordinatorError {
         /// Why (not a `source`: the message already holds it).
         why: SolverError,
     },
-    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick; the step sizes are probably too large (see `nashtrack theory`)")]
+    // Both causes are named: the coordinator cannot tell a gradient that
+    // stopped being finite (a cost NaN at the estimate, a Python gradient
+    // that raised: the player's process says why) from steps too large.
+    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick: its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)")]
     /// A player's estimate stopped being finite.
     Diverged {
         /// The player that diverged.
@@ -1207,23 +1210,44 @@ mod tests {
     }
 
     /// A reference that cannot be computed names the tick (and, from the
-    /// solver, the constraint and its values).
+    /// solver, the constraint and its values). The budget cannot be met
+    /// at t = 0.1 only, an instant the file's checks do not sample (a
+    /// run's are all checked by the settings, not by the coordinator).
     #[test]
     fn a_failed_reference_names_its_tick() {
-        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"-5\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n";
+        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"1 - 6*max(0, 1 - 2000*abs(t - 0.1))\"\n[[shared.term]]\nplayer = 0\na = [\"1\"]\n";
         let game = Arc::new(crate::games::file::FileGame::parse("g.toml", text).unwrap());
-        let e = Coordinator::new(game, 5, 0.1, 1)
-            .unwrap()
-            .start(Duration::ZERO)
-            .unwrap_err()
-            .to_string();
+        let mut c = Coordinator::new(game, 5, 0.1, 1).unwrap();
+        c.start(Duration::ZERO).unwrap();
+        c.handle_report(PlayerId(0), 0, &[0.5, 0.5]).unwrap();
+        c.handle_report(PlayerId(1), 0, &[0.5, 0.5]).unwrap();
+        let e = c.next_tick(SECOND).unwrap_err().to_string();
         assert!(
             e.starts_with(
-                "tick 0: the reference Nash equilibrium solver did not converge at t = 0"
+                "tick 1: the reference Nash equilibrium solver did not converge at t = 0.1"
             ),
             "{e}"
         );
         assert!(e.contains("; the largest residual is "), "{e}");
+        assert!(
+            e.contains("; the sets are degenerate at this instant: [[shared]] 0: cannot be met"),
+            "{e}"
+        );
+    }
+
+    /// Issue 38: a divergence names both causes the coordinator cannot
+    /// tell apart, a gradient that stopped being finite (a Python gradient
+    /// that raised, a cost NaN at the estimate) and steps too large, not
+    /// the steps alone.
+    #[test]
+    fn a_divergence_is_not_blamed_on_the_step_sizes_alone() {
+        let mut c = Coordinator::new(build(ScenarioKind::Quadratic, 3, 1, 0), 5, 0.1, 1).unwrap();
+        c.start(Duration::ZERO).unwrap();
+        let e = c.handle_diverged(PlayerId(1), 0, 0).unwrap().to_string();
+        assert_eq!(
+            e,
+            "player 1's estimate diverged at tick 0, step 0 of the tick: its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)"
+        );
     }
 
     const SECOND: Duration = Duration::from_secs(1);
