@@ -1,0 +1,367 @@
+//! A validated run ([`RunSpec`]) and what each process builds from it:
+//! the players, a player process's [`PlayerSpec`], the referee.
+
+use std::sync::Arc;
+
+use super::{ConfigError, Settings, MAX_TRACE_STRATEGIES};
+use crate::constraints::dual::{own_curvature, DualSteps};
+use crate::constraints::OwnConstraints;
+use crate::coordinator::{Coordinator, CoordinatorError};
+use crate::game::Game;
+use crate::graph::Graph;
+use crate::ids::PlayerId;
+use crate::player::rules::{RuleEntry, RuleSetup};
+use crate::player::Player;
+use crate::predictor::{Predictor, PredictorSetup};
+
+/// Validated settings with the game and graph they define.
+#[derive(Clone, Debug)]
+pub struct RunSpec {
+    /// The validated settings.
+    pub(crate) settings: Settings,
+    /// The game (the referee's whole game; a player process holds its restriction).
+    pub(crate) game: Arc<dyn Game>,
+    /// The communication graph.
+    pub(crate) graph: Graph,
+    /// The description of a game of your own ([`Settings::validate_with`]),
+    /// which every process of a run must agree on.
+    pub(crate) custom_game: Option<String>,
+    /// A predictor of your own ([`RunSpec::with_predictor`]).
+    pub(crate) custom_predictor: Option<CustomPredictor>,
+}
+
+/// How a player's builds its predictor.
+pub type BuildPredictor = dyn Fn(&PredictorSetup<'_>) -> Box<dyn Predictor> + Send + Sync;
+
+/// A predictor of your own: a name (for summaries and the settings
+/// fingerprint), the exchanges it adds per tick, and how each player
+/// builds its own instance.
+#[derive(Clone)]
+pub struct CustomPredictor {
+    /// Its name.
+    pub name: String,
+    /// Must equal what the built predictors' [`Predictor::rounds`] say.
+    pub rounds: u32,
+    /// Builds player `setup.id`'s instance.
+    pub build: Arc<BuildPredictor>,
+}
+
+impl std::fmt::Debug for CustomPredictor {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("CustomPredictor")
+            .field("name", &self.name)
+            .field("rounds", &self.rounds)
+            .finish_non_exhaustive()
+    }
+}
+
+impl RunSpec {
+    /// The validated settings (read only: a spec is made by
+    /// [`Settings::validate`], and what was checked stays true).
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// The game (the referee's whole game).
+    pub fn game(&self) -> &Arc<dyn Game> {
+        &self.game
+    }
+
+    /// The communication graph.
+    pub fn graph(&self) -> &Graph {
+        &self.graph
+    }
+
+    /// The description of a game of your own, if it is one.
+    pub fn custom_game(&self) -> Option<&str> {
+        self.custom_game.as_deref()
+    }
+
+    /// A predictor of your own, if one runs.
+    pub fn custom_predictor(&self) -> Option<&CustomPredictor> {
+        self.custom_predictor.as_ref()
+    }
+
+    /// The same run with the game wrapped by `wrap` (a game of the same
+    /// shape that changes what some costs compute: a frozen game, a
+    /// gradient from Python). Refused (`None`) when the wrapper's shape
+    /// differs, which validation could not have allowed.
+    pub fn wrap_game(
+        mut self,
+        wrap: impl FnOnce(Arc<dyn Game>) -> Arc<dyn Game>,
+    ) -> Option<RunSpec> {
+        let shape = self.game.shape();
+        self.game = wrap(self.game.clone());
+        (self.game.shape() == shape).then_some(self)
+    }
+
+    /// Player `i`, holding only its own cost and initial estimate.
+    pub fn player(&self, i: PlayerId) -> Player {
+        self.player_of(&self.game, i)
+    }
+
+    /// Player `i` with its cost from `game` (this spec's game or its
+    /// restriction to `i`).
+    fn player_of(&self, game: &Arc<dyn Game>, i: PlayerId) -> Player {
+        let s = &self.settings;
+        let setup = PredictorSetup {
+            shape: game.shape(),
+            id: i,
+            graph: &self.graph,
+            q: s.q,
+            h: s.h,
+            eps: s.eps,
+        };
+        let predictor = match &self.custom_predictor {
+            Some(c) => (c.build)(&setup),
+            None => s.predictor.build(&setup),
+        };
+        let (rule, x0) = (self.rule().build)(&RuleSetup {
+            spec: self,
+            game,
+            id: i,
+            alpha: s.alpha,
+            eps: s.eps,
+            seed: s.seed,
+        });
+        Player::new(
+            i,
+            game.shape(),
+            rule,
+            self.graph.neighbours(i),
+            s.correction(),
+            predictor,
+            &x0,
+        )
+        .ending_at(s.ticks)
+        .reporting_every(s.policy.report_every)
+        .sampled_every(s.h)
+    }
+
+    /// Whether rows carry a `violation` column: a game with local sets or
+    /// shared constraints (per-player or aggregative).
+    pub fn has_violation(&self) -> bool {
+        self.game.constraints().is_some()
+            || self
+                .game
+                .aggregative()
+                .is_some_and(|m| m.has_boxes() || m.multipliers() > 0)
+    }
+
+    /// Refuses trace columns of every strategy (`--trace-strategies`) past
+    /// [`MAX_TRACE_STRATEGIES`] of them: a row would be longer than a
+    /// person reads or a plot draws.
+    pub fn check_trace_strategies(&self) -> Result<(), ConfigError> {
+        let n = self.game.shape().len();
+        if n > MAX_TRACE_STRATEGIES {
+            return Err(ConfigError::Range {
+                field: "trace_strategies",
+                allowed: "off past N d = 10,000 strategies (each row would carry 2 N d numbers): use the Python package's arrays (`nashtrack.sim(..., trace_strategies=True)`, docs/python.md) for the strategies of a large game, or the watch page's sample of players",
+                got: format!("on with N d = {n}"),
+            });
+        }
+        Ok(())
+    }
+
+    /// The correction rule the players run ([`crate::player::rules::REGISTRY`]).
+    pub fn rule(&self) -> &'static RuleEntry {
+        crate::player::rules::rule_of(self.game.as_ref())
+    }
+
+    /// Entries of a player's state, and of a full report
+    /// ([`crate::player::CorrectionRule::state_len`]).
+    pub fn state_len(&self) -> usize {
+        (self.rule().lens)(self.game.as_ref()).0
+    }
+
+    /// Player `i`'s dual steps: the settings' where given, else derived
+    /// from `eps`, the graph's `lambda_N`, and its own cost's curvature and
+    /// rows at `t = 0` and its initial estimate ([`DualSteps::derived`];
+    /// its own data only, so a player process finds the same).
+    pub fn dual_steps(&self, game: &Arc<dyn Game>, i: PlayerId, own: &OwnConstraints) -> DualSteps {
+        let s = &self.settings;
+        let (_, lambda_n) = self.graph.spectrum();
+        let derived = || {
+            let shape = game.shape();
+            let mu = own_curvature(
+                game.cost(i).as_ref(),
+                shape.block(i),
+                0.0,
+                &game.initial_estimate(i, s.seed),
+            );
+            let at = own.at(0.0, &mut Vec::new());
+            DualSteps::derived(s.eps, lambda_n, mu, &at.a, shape.dim)
+        };
+        match (s.sigma, s.zeta) {
+            (Some(sigma), Some(zeta)) => DualSteps { sigma, zeta },
+            (Some(sigma), None) => DualSteps { sigma, ..derived() },
+            (None, Some(zeta)) => DualSteps { zeta, ..derived() },
+            (None, None) => derived(),
+        }
+    }
+
+    /// Player `id` of the run, refused ([`ConfigError::Id`]) when the run
+    /// has no such player: every driver's check of `--id`.
+    pub fn player_id(&self, id: u32) -> Result<PlayerId, ConfigError> {
+        match (id as usize) < self.settings.players {
+            true => Ok(PlayerId(id)),
+            false => Err(ConfigError::Id {
+                players: self.settings.players,
+                got: id,
+            }),
+        }
+    }
+
+    /// What the process of player `i` holds ([`PlayerSpec`]): the public
+    /// settings, the fingerprint every process compares, and the player
+    /// built from only its own cost (a game file's other costs are dropped
+    /// first). Refused ([`ConfigError::Id`]) when `i` is no player of the
+    /// run.
+    pub fn player_spec(&self, i: PlayerId) -> Result<PlayerSpec, ConfigError> {
+        let refused = ConfigError::Id {
+            players: self.settings.players,
+            got: i.0,
+        };
+        self.specs(&[i], true)
+            .and_then(|mut s| s.pop())
+            .ok_or(refused)
+    }
+
+    /// What a host of players `ids` holds ([`PlayerSpec`] each): as
+    /// [`RunSpec::player_spec`], but the seats share the settings and the
+    /// game instead of a restriction each (at N = 1,000 a restricted game
+    /// file still holds the referee's `(N d)^2` Jacobian). Refused
+    /// ([`ConfigError::Ids`]) when an id is no player of the run.
+    pub fn host_specs(&self, ids: &[PlayerId]) -> Result<Vec<PlayerSpec>, ConfigError> {
+        self.specs(ids, false).ok_or(ConfigError::Ids {
+            players: self.settings.players,
+        })
+    }
+
+    fn specs(&self, ids: &[PlayerId], restrict: bool) -> Option<Vec<PlayerSpec>> {
+        if ids.iter().any(|i| i.0 as usize >= self.settings.players) {
+            return None;
+        }
+        let settings = Arc::new(self.settings.clone());
+        let fingerprint = crate::fingerprint::Fingerprint::of_spec(self);
+        let iterate_len = self.iterate_len();
+        let seat = |i: PlayerId| {
+            let game = match restrict {
+                true => self
+                    .game
+                    .restricted_to(i)
+                    .unwrap_or_else(|| self.game.clone()),
+                false => self.game.clone(),
+            };
+            let live = match game.inputs_live() {
+                true => Some(game.inputs_of(i))
+                    .filter(|w| !w.is_empty())
+                    .map(|w| (game.clone(), w, game.input_names().len())),
+                false => None,
+            };
+            PlayerSpec {
+                settings: settings.clone(),
+                fingerprint: fingerprint.clone(),
+                iterate_len,
+                player: self.player_of(&game, i),
+                live,
+            }
+        };
+        Some(ids.iter().map(|&i| seat(i)).collect())
+    }
+
+    /// Runs `predictor` instead of the settings' one.
+    pub fn with_predictor(mut self, predictor: CustomPredictor) -> RunSpec {
+        self.custom_predictor = Some(predictor);
+        self
+    }
+
+    /// Entries of one correction iterate on the wire
+    /// ([`Player::iterate_len`]).
+    pub fn iterate_len(&self) -> usize {
+        (self.rule().lens)(self.game.as_ref()).1
+    }
+
+    /// Exchanges per tick: the predictor's rounds plus the correction steps.
+    pub fn steps_per_tick(&self) -> u32 {
+        match &self.custom_predictor {
+            Some(c) => c.rounds + self.settings.tau,
+            None => self.settings.steps_per_tick(),
+        }
+    }
+
+    /// The predictor's name, as summaries and fingerprints show it.
+    pub fn predictor_name(&self) -> String {
+        match &self.custom_predictor {
+            Some(c) => c.name.clone(),
+            None => self.settings.predictor.name(),
+        }
+    }
+
+    /// The referee.
+    pub fn coordinator(&self) -> Result<Coordinator, CoordinatorError> {
+        let s = &self.settings;
+        Ok(
+            Coordinator::new(self.game.clone(), s.ticks, s.h, self.steps_per_tick())?
+                .with_report_every(s.policy.report_every)
+                .with_neighbours(
+                    self.ids()
+                        .map(|i| self.graph.neighbours(i).iter().map(|&(j, _)| j).collect())
+                        .collect(),
+                ),
+        )
+    }
+
+    /// All players' ids.
+    pub fn ids(&self) -> impl Iterator<Item = PlayerId> {
+        (0..self.settings.players as u32).map(PlayerId)
+    }
+}
+
+/// A game with live inputs that a player reads: the game (whose inputs
+/// the player's cost shares), which inputs, and how many there are in
+/// all.
+pub type LiveInputs = (Arc<dyn Game>, Vec<usize>, usize);
+
+/// What a player process holds of a run for one of its players
+/// ([`RunSpec::player_spec`]): the public settings, the fingerprint
+/// every process compares, and the player itself, built from its own cost
+/// only. There is no game here to ask for another player's cost.
+#[derive(Debug)]
+pub struct PlayerSpec {
+    settings: Arc<Settings>,
+    fingerprint: crate::fingerprint::Fingerprint,
+    iterate_len: usize,
+    player: Player,
+    /// The player's live inputs, if its cost reads any: the handle that
+    /// sets their values (the game is the player's restriction).
+    live: Option<LiveInputs>,
+}
+
+impl PlayerSpec {
+    /// The player's id.
+    pub fn id(&self) -> PlayerId {
+        self.player.id()
+    }
+
+    /// The run's settings (public: every process holds the same).
+    pub fn settings(&self) -> &Settings {
+        &self.settings
+    }
+
+    /// What every process's tokens carry.
+    pub fn fingerprint(&self) -> &crate::fingerprint::Fingerprint {
+        &self.fingerprint
+    }
+
+    /// Entries of one correction iterate on the wire
+    /// ([`RunSpec::iterate_len`]).
+    pub fn iterate_len(&self) -> usize {
+        self.iterate_len
+    }
+
+    /// The player, and its live inputs' handle, to drive.
+    pub fn into_player(self) -> (Player, Option<LiveInputs>) {
+        (self.player, self.live)
+    }
+}
