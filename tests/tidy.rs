@@ -280,3 +280,145 @@ fn the_player_driver_makes_no_session_decision_of_its_own() {
         );
     }
 }
+
+/// The lines of `code` (as [`code_only`] leaves it) inside items marked
+/// `#[cfg(test)]`: a test module's body, or its `mod x;` line.
+fn test_lines(code: &str) -> usize {
+    let c: Vec<char> = code.chars().collect();
+    let mark: Vec<char> = "#[cfg(test)]".chars().collect();
+    let (mut lines, mut i) = (0, 0);
+    while i + mark.len() <= c.len() {
+        if c[i..i + mark.len()] != mark[..] {
+            i += 1;
+            continue;
+        }
+        // The item runs to its `;` or to the brace that closes its body.
+        let (start, mut depth) = (i, 0i32);
+        i += mark.len();
+        while i < c.len() {
+            match c[i] {
+                ';' if depth == 0 => break,
+                '{' => depth += 1,
+                '}' => {
+                    depth -= 1;
+                    if depth == 0 {
+                        break;
+                    }
+                }
+                _ => {}
+            }
+            i += 1;
+        }
+        lines += c[start..i.min(c.len())]
+            .iter()
+            .filter(|&&ch| ch == '\n')
+            .count()
+            + 1;
+        i += 1;
+    }
+    lines
+}
+
+/// The files `#[cfg(test)] mod x;` lines of `file` declare: its test
+/// files, whose lines are all test lines.
+fn test_files(file: &Path, code: &str) -> Vec<PathBuf> {
+    let dir = file.parent().unwrap();
+    let stem = file.file_stem().unwrap().to_str().unwrap();
+    let base = match stem {
+        "mod" | "lib" | "main" => dir.to_path_buf(),
+        _ => dir.join(stem),
+    };
+    let words: Vec<&str> = code.split_whitespace().collect();
+    let mut found = Vec::new();
+    for (k, w) in words.iter().enumerate() {
+        if *w != "#[cfg(test)]" {
+            continue;
+        }
+        let rest = &words[k + 1..];
+        let rest = match rest.first() {
+            Some(&"pub(crate)") | Some(&"pub") => &rest[1..],
+            _ => rest,
+        };
+        if let [m, name, ..] = rest {
+            if *m == "mod" && name.ends_with(';') {
+                let name = name.trim_end_matches(';');
+                found.push(base.join(format!("{name}.rs")));
+                found.push(base.join(name).join("mod.rs"));
+            }
+        }
+    }
+    found
+}
+
+/// Lines outside `#[cfg(test)]` items of every source file under
+/// `crates/`, test files (declared by `#[cfg(test)] mod x;`, or under a
+/// `tests` folder) left out.
+fn non_test_lines() -> Vec<(String, usize)> {
+    let root = workspace();
+    let mut files = Vec::new();
+    rust_files(&root.join("crates"), &mut files);
+    let codes: Vec<(PathBuf, String)> = files
+        .iter()
+        .map(|f| (f.clone(), code_only(&std::fs::read_to_string(f).unwrap())))
+        .collect();
+    let tests: Vec<PathBuf> = codes
+        .iter()
+        .flat_map(|(f, code)| test_files(f, code))
+        .collect();
+    let mut out = Vec::new();
+    for (f, code) in &codes {
+        let rel = f.strip_prefix(&root).unwrap();
+        if tests.contains(f) || rel.components().any(|c| c.as_os_str() == "tests") {
+            continue;
+        }
+        let lines = code.lines().count();
+        let name = rel.to_str().unwrap().replace('\\', "/");
+        out.push((name, lines - test_lines(code)));
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn the_scanner_counts_lines_outside_test_items() {
+    let src = "fn a() {}\n#[cfg(test)]\nmod tests {\n    fn b() { let s = \"}\"; }\n}\n#[cfg(test)]\nmod more;\nfn c() {}\n";
+    assert_eq!(test_lines(&code_only(src)), 6);
+    let files = test_files(Path::new("src/x.rs"), &code_only(src));
+    assert_eq!(files[0], Path::new("src/x/more.rs"));
+}
+
+/// Files that still have more than [`MAX_FILE_LINES`] non-test lines
+/// (issue #39). This list must only shrink: split a file rather than add
+/// it here, and take a file off once it is short enough.
+const LONG_FILES: &[&str] = &[
+    "crates/nashtrack-core/src/coordinator.rs",
+    "crates/nashtrack-core/src/player/mod.rs",
+    "crates/nashtrack-core/src/session/host.rs",
+    "crates/nashtrack-net/src/coordinator.rs",
+];
+
+/// ARCHITECTURE.md: no source file is over 800 lines, tests left out.
+const MAX_FILE_LINES: usize = 800;
+
+#[test]
+fn no_source_file_is_over_800_non_test_lines() {
+    let all = non_test_lines();
+    assert!(all.len() > 30, "found only {} files", all.len());
+    let long: Vec<String> = all
+        .iter()
+        .filter(|(f, n)| *n > MAX_FILE_LINES && !LONG_FILES.contains(&f.as_str()))
+        .map(|(f, n)| format!("{f}: {n} lines"))
+        .collect();
+    assert!(
+        long.is_empty(),
+        "files over {MAX_FILE_LINES} non-test lines (split them by responsibility):\n{}",
+        long.join("\n")
+    );
+    for listed in LONG_FILES {
+        let n = all.iter().find(|(f, _)| f == listed).map(|(_, n)| *n);
+        assert!(
+            n.is_some_and(|n| n > MAX_FILE_LINES),
+            "{listed} is no longer over {MAX_FILE_LINES} non-test lines ({n:?}): take it off LONG_FILES"
+        );
+    }
+}
