@@ -168,10 +168,11 @@ pub trait Game: Send + Sync + Debug {
         true
     }
 
-    /// The game as a process of player `i` keeps it, when it can hold
-    /// less than the whole game (a game file keeps only player `i`'s
-    /// cost); `None` when there is nothing to drop.
-    fn restricted_to(&self, _i: PlayerId) -> Option<Arc<dyn Game>> {
+    /// The game as a process of player `i` keeps it ([`OwnGame`]), when
+    /// it can hold less than the whole game (a game file keeps only player
+    /// `i`'s cost); `None` when there is nothing to drop
+    /// ([`OwnGame::restricted`] then shares the whole game).
+    fn restricted_to(&self, _i: PlayerId) -> Option<OwnGame> {
         None
     }
 
@@ -222,6 +223,104 @@ pub trait Game: Send + Sync + Debug {
 
     /// A one-line human description with the parameters in force.
     fn describe(&self) -> String;
+}
+
+/// What the process of player `i` holds of a game: player `i`'s cost and
+/// data, and nothing to ask for another player's. A game file's share
+/// has dropped the other players' costs ([`Game::restricted_to`]); this
+/// type only ever asks the game it holds for player `i`'s, so no caller
+/// can reach a cost that is not there.
+#[derive(Clone, Debug)]
+pub struct OwnGame {
+    /// The whole game, or its restriction to `id`: asked for `id`'s cost
+    /// and data only.
+    game: Arc<dyn Game>,
+    id: PlayerId,
+}
+
+impl OwnGame {
+    /// Player `id`'s share of `game` as it is (nothing dropped: the seats
+    /// of one host share one game).
+    pub fn new(game: Arc<dyn Game>, id: PlayerId) -> OwnGame {
+        OwnGame { game, id }
+    }
+
+    /// Player `id`'s share of `game`, restricted to `id` where the game
+    /// can drop the others ([`Game::restricted_to`]).
+    pub fn restricted(game: &Arc<dyn Game>, id: PlayerId) -> OwnGame {
+        game.restricted_to(id)
+            .unwrap_or_else(|| OwnGame::new(game.clone(), id))
+    }
+
+    /// The same share with the game it holds wrapped by `wrap` (a wrapper
+    /// asked, in its turn, for player `id`'s cost and data only).
+    pub(crate) fn wrapped(self, wrap: impl FnOnce(Arc<dyn Game>) -> Arc<dyn Game>) -> OwnGame {
+        OwnGame::new(wrap(self.game), self.id)
+    }
+
+    /// The game this share holds, for the crate's own holders of one
+    /// player's run ([`crate::seat::PlayerRun`]), which ask it for that
+    /// player's cost and data only.
+    pub(crate) fn game(&self) -> &Arc<dyn Game> {
+        &self.game
+    }
+
+    /// The player.
+    pub fn id(&self) -> PlayerId {
+        self.id
+    }
+
+    /// `N` and `d`.
+    pub fn shape(&self) -> Shape {
+        self.game.shape()
+    }
+
+    /// The player's own cost ([`Game::cost`]).
+    pub fn cost(&self) -> Box<dyn PlayerCost> {
+        self.game.cost(self.id)
+    }
+
+    /// The player's initial estimate ([`Game::initial_estimate`]).
+    pub fn initial_estimate(&self, seed: u64) -> Vec<f64> {
+        self.game.initial_estimate(self.id, seed)
+    }
+
+    /// The game's constraints as the player knows them
+    /// ([`Game::constraints`]).
+    pub fn constraints(&self) -> Option<Arc<crate::constraints::Constraints>> {
+        self.game.constraints()
+    }
+
+    /// The game's aggregative model as the player holds it
+    /// ([`Game::aggregative`]).
+    pub fn aggregative(&self) -> Option<Arc<crate::aggregative::Model>> {
+        self.game.aggregative()
+    }
+
+    /// The names of the game's inputs ([`Game::input_names`]).
+    pub fn input_names(&self) -> Vec<String> {
+        self.game.input_names()
+    }
+
+    /// Whether the inputs' values are live ([`Game::inputs_live`]).
+    pub fn inputs_live(&self) -> bool {
+        self.game.inputs_live()
+    }
+
+    /// The inputs the player's cost reads ([`Game::inputs_of`]).
+    pub fn inputs(&self) -> Vec<usize> {
+        self.game.inputs_of(self.id)
+    }
+
+    /// Live values at `t` ([`Game::set_input_values`]).
+    pub fn set_input_values(&self, t: f64, values: &[f64]) {
+        self.game.set_input_values(t, values)
+    }
+
+    /// The game's description ([`Game::describe`]).
+    pub fn describe(&self) -> String {
+        self.game.describe()
+    }
 }
 
 /// The static special case: a game whose costs are frozen at instant `t0`.
@@ -311,9 +410,10 @@ impl Game for Frozen {
     fn constants_exact(&self) -> bool {
         self.inner.constants_exact()
     }
-    fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
-        let inner = self.inner.restricted_to(i)?;
-        Some(Arc::new(Frozen { inner, t0: self.t0 }))
+    fn restricted_to(&self, i: PlayerId) -> Option<OwnGame> {
+        let t0 = self.t0;
+        let own = self.inner.restricted_to(i)?;
+        Some(own.wrapped(|inner| Arc::new(Frozen { inner, t0 })))
     }
     fn initial_estimate(&self, i: PlayerId, seed: u64) -> Vec<f64> {
         self.inner.initial_estimate(i, seed)

@@ -32,8 +32,8 @@ impl RunSpec {
     pub fn for_player(&self, i: PlayerId) -> Result<PlayerRun, ConfigError> {
         let i = self.player_id(i.0)?;
         let mut spec = self.clone();
-        if let Some(g) = self.game.restricted_to(i) {
-            spec.game = g;
+        if let Some(own) = self.game.restricted_to(i) {
+            spec.game = own.game().clone();
         }
         Ok(PlayerRun { spec, id: i })
     }
@@ -216,6 +216,35 @@ mod tests {
         assert_eq!(theirs.id(), PlayerId(1));
         let e = spec.for_player(PlayerId(3)).unwrap_err().to_string();
         assert_eq!(e, "invalid `id`: must be in 0..3, got 3");
+    }
+
+    /// A player's share of a game file, restricted (its process's) or not
+    /// (a host's seats'), answers for that player's cost and initial
+    /// estimate as the whole game does, and so does a frozen game's.
+    #[test]
+    fn a_share_answers_for_its_own_player_as_the_whole_game_does() {
+        use crate::game::{Frozen, OwnGame};
+        let spec = spec();
+        let whole = spec.game();
+        let frozen: Arc<dyn Game> = Arc::new(Frozen::new(whole.clone(), 1.0).unwrap());
+        let x = [0.3, -0.2, 0.7];
+        let grad = |c: Box<dyn PlayerCost>| {
+            let mut out = [f64::NAN];
+            c.partial_gradient(1.0, &x, &mut out);
+            out[0]
+        };
+        for id in spec.ids() {
+            let restricted = OwnGame::restricted(whole, id);
+            for share in [restricted.clone(), OwnGame::new(whole.clone(), id)] {
+                assert_eq!(share.id(), id);
+                assert_eq!(grad(share.cost()), grad(whole.cost(id)));
+                assert_eq!(share.initial_estimate(7), whole.initial_estimate(id, 7));
+            }
+            assert_eq!(restricted.describe(), whole.describe());
+            // Frozen at t = 1, where the gradients above are taken.
+            let cold = OwnGame::restricted(&frozen, id);
+            assert_eq!(grad(cold.cost()), grad(whole.cost(id)));
+        }
     }
 
     /// Every cost of the player the wrapper hands out is the given one

@@ -30,7 +30,7 @@ use std::sync::Arc;
 use super::{variable, BoxTemplate, Model, SharedRow, Template, NONE};
 use crate::constraints::file::RawFormula;
 use crate::formula::{self, Dag, Program, MAX_DERIVATIVE_NODES, TIME};
-use crate::game::{Game, MonotonicityConstants, PlayerCost};
+use crate::game::{Game, MonotonicityConstants, OwnGame, PlayerCost};
 use crate::games::file::GameFileError;
 use crate::ids::{PlayerId, Shape};
 use crate::inputs::{Input, Inputs};
@@ -578,11 +578,12 @@ impl Game for AggregativeGame {
         false
     }
 
-    fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
-        Some(Arc::new(AggregativeGame {
+    fn restricted_to(&self, i: PlayerId) -> Option<OwnGame> {
+        let own = AggregativeGame {
             model: Arc::new(self.model.only(i)),
             constants: self.constants.clone(),
-        }))
+        };
+        Some(OwnGame::new(Arc::new(own), i))
     }
 
     fn aggregative(&self) -> Option<Arc<Model>> {

@@ -25,7 +25,7 @@ use nalgebra::DMatrix;
 
 use crate::constraints::Constraints;
 use crate::formula;
-use crate::game::{Game, MonotonicityConstants, PlayerCost};
+use crate::game::{Game, MonotonicityConstants, OwnGame, PlayerCost};
 use crate::ids::{PlayerId, Shape};
 use crate::inputs::{Inputs, Recording};
 use crate::seed::SeedStream;
@@ -275,9 +275,9 @@ impl FileGame {
 
     /// The same game holding only player `i`'s cost: what a player process
     /// keeps after loading the file. It cannot answer for another player's
-    /// cost nor for the pseudo-gradient, so it leaves the crate only as
-    /// [`Game::restricted_to`] and, through it, inside a
-    /// [`crate::seat::PlayerRun`], which hands out no game.
+    /// cost nor for the pseudo-gradient, so it leaves the crate only inside
+    /// an [`OwnGame`] ([`Game::restricted_to`]), which asks it for player
+    /// `i`'s cost and data alone.
     pub(crate) fn only(&self, i: PlayerId) -> FileGame {
         let mut g = self.clone();
         for (j, c) in g.costs.iter_mut().enumerate() {
@@ -491,8 +491,8 @@ impl Game for FileGame {
         )
     }
 
-    fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
-        Some(Arc::new(self.only(i)))
+    fn restricted_to(&self, i: PlayerId) -> Option<OwnGame> {
+        Some(OwnGame::new(Arc::new(self.only(i)), i))
     }
 
     fn constraints(&self) -> Option<Arc<Constraints>> {

@@ -7,7 +7,7 @@ use super::{ConfigError, Settings, MAX_TRACE_STRATEGIES};
 use crate::constraints::dual::{own_curvature, DualSteps};
 use crate::constraints::OwnConstraints;
 use crate::coordinator::{Coordinator, CoordinatorError};
-use crate::game::Game;
+use crate::game::{Game, OwnGame};
 use crate::graph::Graph;
 use crate::ids::PlayerId;
 use crate::player::rules::{RuleEntry, RuleSetup};
@@ -97,12 +97,13 @@ impl RunSpec {
 
     /// Player `i`, holding only its own cost and initial estimate.
     pub fn player(&self, i: PlayerId) -> Player {
-        self.player_of(&self.game, i)
+        self.player_of(&OwnGame::new(self.game.clone(), i))
     }
 
-    /// Player `i` with its cost from `game` (this spec's game or its
-    /// restriction to `i`).
-    fn player_of(&self, game: &Arc<dyn Game>, i: PlayerId) -> Player {
+    /// The player of `game`'s share (of this spec's game or of its
+    /// restriction to the player).
+    fn player_of(&self, game: &OwnGame) -> Player {
+        let i = game.id();
         let s = &self.settings;
         let setup = PredictorSetup {
             shape: game.shape(),
@@ -178,16 +179,16 @@ impl RunSpec {
     /// from `eps`, the graph's `lambda_N`, and its own cost's curvature and
     /// rows at `t = 0` and its initial estimate ([`DualSteps::derived`];
     /// its own data only, so a player process finds the same).
-    pub fn dual_steps(&self, game: &Arc<dyn Game>, i: PlayerId, own: &OwnConstraints) -> DualSteps {
+    pub fn dual_steps(&self, game: &OwnGame, own: &OwnConstraints) -> DualSteps {
         let s = &self.settings;
         let (_, lambda_n) = self.graph.spectrum();
         let derived = || {
             let shape = game.shape();
             let mu = own_curvature(
-                game.cost(i).as_ref(),
-                shape.block(i),
+                game.cost().as_ref(),
+                shape.block(game.id()),
                 0.0,
-                &game.initial_estimate(i, s.seed),
+                &game.initial_estimate(s.seed),
             );
             let at = own.at(0.0, &mut Vec::new());
             DualSteps::derived(s.eps, lambda_n, mu, &at.a, shape.dim)
@@ -247,14 +248,11 @@ impl RunSpec {
         let iterate_len = self.iterate_len();
         let seat = |i: PlayerId| {
             let game = match restrict {
-                true => self
-                    .game
-                    .restricted_to(i)
-                    .unwrap_or_else(|| self.game.clone()),
-                false => self.game.clone(),
+                true => OwnGame::restricted(&self.game, i),
+                false => OwnGame::new(self.game.clone(), i),
             };
             let live = match game.inputs_live() {
-                true => Some(game.inputs_of(i))
+                true => Some(game.inputs())
                     .filter(|w| !w.is_empty())
                     .map(|w| (game.clone(), w, game.input_names().len())),
                 false => None,
@@ -263,7 +261,7 @@ impl RunSpec {
                 settings: settings.clone(),
                 fingerprint: fingerprint.clone(),
                 iterate_len,
-                player: self.player_of(&game, i),
+                player: self.player_of(&game),
                 live,
             }
         };
@@ -318,10 +316,10 @@ impl RunSpec {
     }
 }
 
-/// A game with live inputs that a player reads: the game (whose inputs
-/// the player's cost shares), which inputs, and how many there are in
-/// all.
-pub type LiveInputs = (Arc<dyn Game>, Vec<usize>, usize);
+/// A game with live inputs that a player reads: the player's share of the
+/// game (whose inputs the player's cost shares), which inputs, and how
+/// many there are in all.
+pub type LiveInputs = (OwnGame, Vec<usize>, usize);
 
 /// What a player process holds of a run for one of its players
 /// ([`RunSpec::player_spec`]): the public settings, the fingerprint

@@ -15,8 +15,8 @@ pub const ENTRY: RuleEntry = RuleEntry {
     reports: Reports::FullEstimate,
     lens: |g| (super::full(g.shape()), super::full(g.shape())),
     build: |s| {
-        let rule = Consensus::new(s.id, s.game.shape(), s.game.cost(s.id), s.alpha, s.eps);
-        (Box::new(rule), s.game.initial_estimate(s.id, s.seed))
+        let rule = Consensus::new(s.id, s.game.shape(), s.game.cost(), s.alpha, s.eps);
+        (Box::new(rule), s.game.initial_estimate(s.seed))
     },
 };
 

@@ -22,10 +22,9 @@
 
 use std::fmt::Debug;
 use std::ops::Range;
-use std::sync::Arc;
 
 use super::inbox::{Inbox, CORRECTION};
-use crate::game::{Game, PlayerCost};
+use crate::game::{Game, OwnGame, PlayerCost};
 use crate::ids::{PlayerId, Shape};
 
 pub mod aggregative;
@@ -103,8 +102,8 @@ pub struct RuleSetup<'a> {
     /// The run (its settings, graph and dual steps,
     /// [`crate::settings::RunSpec::dual_steps`]).
     pub spec: &'a crate::settings::RunSpec,
-    /// The game, as the player's process holds it.
-    pub game: &'a Arc<dyn Game>,
+    /// The player's share of the game, as its process holds it.
+    pub game: &'a OwnGame,
     /// The player.
     pub id: PlayerId,
     /// The consensus step `alpha`.

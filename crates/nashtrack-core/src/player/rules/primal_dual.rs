@@ -25,16 +25,16 @@ pub const ENTRY: RuleEntry = RuleEntry {
     },
     build: |s| {
         let own = s.game.constraints().expect("runs").own(s.id);
-        let steps = s.spec.dual_steps(s.game, s.id, &own);
+        let steps = s.spec.dual_steps(s.game, &own);
         let rule = PrimalDual::new(
             s.id,
             s.game.shape(),
-            s.game.cost(s.id),
+            s.game.cost(),
             own,
             (s.alpha, s.eps),
             (steps.sigma, steps.zeta),
         );
-        (Box::new(rule), s.game.initial_estimate(s.id, s.seed))
+        (Box::new(rule), s.game.initial_estimate(s.seed))
     },
 };
 

@@ -19,8 +19,8 @@ pub const ENTRY: RuleEntry = RuleEntry {
     lens: |g| (super::full(g.shape()), super::full(g.shape())),
     build: |s| {
         let own = s.game.constraints().expect("runs").own(s.id);
-        let rule = Projected::new(s.id, s.game.shape(), s.game.cost(s.id), own, s.alpha, s.eps);
-        (Box::new(rule), s.game.initial_estimate(s.id, s.seed))
+        let rule = Projected::new(s.id, s.game.shape(), s.game.cost(), own, s.alpha, s.eps);
+        (Box::new(rule), s.game.initial_estimate(s.seed))
     },
 };
 
