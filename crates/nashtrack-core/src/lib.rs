@@ -4,19 +4,30 @@
 //!
 //! # Layout
 //!
-//! - [`game`]: what a time-varying game provides; [`games`] holds the
-//!   scenarios (`robots` of the paper's Section 5, `cournot`, `quadratic`).
+//! - [`game`]: what a time-varying game provides, and what one player's
+//!   process holds of it ([`game::OwnGame`]); [`games`] holds the
+//!   scenarios (`robots` of the paper's Section 5, `cournot`, `quadratic`)
+//!   and game files; [`formula`] parses, differentiates and compiles their
+//!   cost formulas; [`inputs`] the named signals their costs read.
+//! - [`aggregative`]: games whose costs read only the own strategy and the
+//!   mean of all: their files, their model, their players as one block of
+//!   arrays and the referee's solver, in time linear in `N`.
+//! - [`ids`]: small value types that carry preconditions (`PlayerId`,
+//!   `Shape`).
 //! - [`graph`]: communication graphs and their Laplacian spectrum.
 //! - [`predictor`]: the prediction step (eq. `yuce`) behind one interface.
 //! - [`player`]: the player state machine (prediction + `tau` correction
-//!   steps, eq. `correctstep`).
+//!   steps, eq. `correctstep`), its correction rules in [`player::rules`].
 //! - [`constraints`]: local sets and shared constraints of constrained
 //!   games (projection, the players' multipliers); [`kkt`] the referee's
 //!   variational equilibrium.
 //! - [`coordinator`]: the referee that issues ticks and computes errors;
-//!   [`solver`] computes its reference equilibrium `x*(t)`.
+//!   [`solver`] computes its reference equilibrium `x*(t)`; [`observe`]:
+//!   what an observer of a run sees of it.
+//! - [`drops`]: why a message is dropped, one enum for every driver.
 //! - [`settings`]: run settings, validated once, and the objects built
 //!   from them; [`runfile`]: their one text form (run file and flags);
+//!   [`fingerprint`]: the digest of them every process of a run compares;
 //!   [`theory`]: the constants of Lemma 3 and Theorem 1; [`policy`]: the
 //!   run policy's defaults (timeouts, deadlines, what a loss does).
 //! - [`outcome`]: a run's outcome, judged once for every driver: its
