@@ -292,12 +292,15 @@ fn test_lines(code: &str) -> usize {
             i += 1;
             continue;
         }
-        // The item runs to its `;` or to the brace that closes its body.
-        let (start, mut depth) = (i, 0i32);
+        // The item runs to its `;` or to the brace that closes its body
+        // (a `;` in brackets, as in `[u64; 4]`, ends nothing).
+        let (start, mut depth, mut brackets) = (i, 0i32, 0i32);
         i += mark.len();
         while i < c.len() {
             match c[i] {
-                ';' if depth == 0 => break,
+                '(' | '[' => brackets += 1,
+                ')' | ']' => brackets -= 1,
+                ';' if depth == 0 && brackets == 0 => break,
                 '{' => depth += 1,
                 '}' => {
                     depth -= 1;
@@ -381,8 +384,8 @@ fn non_test_lines() -> Vec<(String, usize)> {
 
 #[test]
 fn the_scanner_counts_lines_outside_test_items() {
-    let src = "fn a() {}\n#[cfg(test)]\nmod tests {\n    fn b() { let s = \"}\"; }\n}\n#[cfg(test)]\nmod more;\nfn c() {}\n";
-    assert_eq!(test_lines(&code_only(src)), 6);
+    let src = "fn a() {}\n#[cfg(test)]\nmod tests {\n    fn b() { let s = \"}\"; }\n}\n#[cfg(test)]\nmod more;\nfn c() {}\n#[cfg(test)]\nfn d() -> [u8; 2] {\n    [0; 2]\n}\n";
+    assert_eq!(test_lines(&code_only(src)), 10);
     let files = test_files(Path::new("src/x.rs"), &code_only(src));
     assert_eq!(files[0], Path::new("src/x/more.rs"));
 }
