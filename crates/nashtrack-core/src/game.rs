@@ -292,8 +292,10 @@ impl OwnGame {
     }
 
     /// The game's aggregative model as the player holds it
-    /// ([`Game::aggregative`]).
-    pub fn aggregative(&self) -> Option<Arc<crate::aggregative::Model>> {
+    /// ([`Game::aggregative`]), for the crate's rules only: a restricted
+    /// model holds player `id`'s constants alone, and its
+    /// [`crate::aggregative::Model::cost`] is for `id`.
+    pub(crate) fn aggregative(&self) -> Option<Arc<crate::aggregative::Model>> {
         self.game.aggregative()
     }
 
