@@ -25,116 +25,24 @@
 //! a = ["1"]
 //! ```
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
-use serde::Deserialize;
-
-use super::{select, variable, BoxTemplate, Model, SharedRow, Template, NONE};
+use super::{variable, BoxTemplate, Model, SharedRow, Template, NONE};
 use crate::constraints::file::RawFormula;
 use crate::formula::{self, Dag, Program, MAX_DERIVATIVE_NODES, TIME};
-use crate::game::{Game, MonotonicityConstants, PlayerCost};
+use crate::game::{Game, MonotonicityConstants, OwnGame, PlayerCost};
 use crate::games::file::GameFileError;
 use crate::ids::{PlayerId, Shape};
 use crate::inputs::{Input, Inputs};
 use crate::settings::shown;
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Raw {
-    players: usize,
-    #[serde(default = "one")]
-    dim: usize,
-    aggregative: bool,
-    #[serde(default)]
-    name: Option<String>,
-    #[serde(default)]
-    params: BTreeMap<String, f64>,
-    #[serde(default)]
-    player_params: BTreeMap<String, toml::Value>,
-    #[serde(default)]
-    init: Option<RawInit>,
-    #[serde(default)]
-    cost: Vec<RawCost>,
-    #[serde(default)]
-    local: Vec<RawLocal>,
-    #[serde(default)]
-    shared: Vec<RawShared>,
-    #[serde(default)]
-    input: Vec<RawInput>,
-}
+mod check;
+mod params;
+mod tables;
 
-/// An `[[input]]` (docs/inputs.md): a value of time the costs read, from
-/// a recording, published live or its `default`.
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawInput {
-    name: String,
-    /// Whose costs read it (`"all"` when left out).
-    #[serde(default)]
-    players: Option<RawSelector>,
-    #[serde(default)]
-    default: Option<RawFormula>,
-}
-
-fn one() -> usize {
-    1
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawInit {
-    low: f64,
-    high: f64,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawCost {
-    players: RawSelector,
-    #[serde(rename = "J")]
-    j: String,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawLocal {
-    players: RawSelector,
-    low: Vec<RawFormula>,
-    high: Vec<RawFormula>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawShared {
-    b: RawFormula,
-    #[serde(default)]
-    term: Vec<RawTerm>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawTerm {
-    players: RawSelector,
-    a: Vec<RawFormula>,
-}
-
-/// `players = "0..10"` or `players = 3`.
-#[derive(Debug, Deserialize)]
-#[serde(untagged)]
-enum RawSelector {
-    Text(String),
-    One(usize),
-}
-
-impl RawSelector {
-    fn ranges(&self, n: usize) -> Result<Vec<(usize, usize)>, String> {
-        match self {
-            RawSelector::Text(t) => select::parse(t, n),
-            RawSelector::One(i) => select::parse(&i.to_string(), n),
-        }
-    }
-}
+use check::{check_instant, estimate_constants};
+use params::player_params;
+use tables::Raw;
 
 /// Whether a game file's text declares `aggregative = true` (the one
 /// key that picks this schema over the per-player one).
@@ -559,179 +467,6 @@ fn cover(of: &mut [u32], ranges: &[(usize, usize)], k: u32) -> Result<(), String
     Ok(())
 }
 
-/// `[player_params]`: names, and per player `[i, values...]`.
-fn player_params(
-    raw: &Raw,
-    n: usize,
-    d: usize,
-    read: &dyn Fn(&str) -> Result<String, String>,
-) -> Result<(Vec<String>, Vec<f64>), String> {
-    let mut names: Vec<String> = Vec::new();
-    let mut columns: Vec<Vec<f64>> = Vec::new();
-    let reserved = |k: &str| {
-        k == "t"
-            || k == "i"
-            || k == "N"
-            || variable(k, d, &[]).is_some()
-            || raw.params.contains_key(k)
-    };
-    if let Some(csv) = raw.player_params.get("csv") {
-        let Some(path) = csv.as_str() else {
-            return Err("[player_params] `csv` must be a file name (a string)".into());
-        };
-        let text = read(path).map_err(|e| format!("[player_params] csv = \"{path}\": {e}"))?;
-        let (cols, rows) = parse_csv(&text, n).map_err(|e| format!("{path}: {e}"))?;
-        for (name, col) in cols.into_iter().zip(rows) {
-            if reserved(&name) {
-                return Err(format!(
-                    "{path}: column `{name}`: a player param must not be named t, i, N, like a strategy or like a param"
-                ));
-            }
-            if raw.player_params.contains_key(&name) {
-                return Err(format!(
-                    "[player_params] `{name}` is given both in {path} and as a formula"
-                ));
-            }
-            names.push(name);
-            columns.push(col);
-        }
-    }
-    let formulas: Vec<(&String, &toml::Value)> = raw
-        .player_params
-        .iter()
-        .filter(|(k, _)| k.as_str() != "csv")
-        .collect();
-    let constant = |name: &str| match name {
-        "N" => Some(n as f64),
-        _ => raw.params.get(name).copied(),
-    };
-    for (k, v) in formulas {
-        if reserved(k) {
-            return Err(format!(
-                "[player_params] `{k}`: a player param must not be named t, i, N, like a strategy or like a param"
-            ));
-        }
-        let text = match v {
-            toml::Value::String(s) => s.clone(),
-            toml::Value::Float(f) => format!("{f:e}"),
-            toml::Value::Integer(i) => i.to_string(),
-            other => {
-                return Err(format!(
-                    "[player_params] `{k}` = {other}: must be a formula (a string) or a number"
-                ))
-            }
-        };
-        let var = |name: &str| (name == "i").then_some(0);
-        let p = formula::parse(&text, &var, &constant)
-            .map_err(|e| {
-                format!(
-                    "[player_params] `{k}`: {e}{}",
-                    if e.message.contains("unknown variable") {
-                        " (a player param reads i, N and the params)"
-                    } else {
-                        ""
-                    }
-                )
-            })?
-            .compile();
-        let mut regs = vec![0.0; p.depth().max(1)];
-        let mut col = Vec::with_capacity(n);
-        for i in 0..n {
-            let v = p.eval(0.0, &[i as f64], &mut regs);
-            if !v.is_finite() {
-                return Err(format!(
-                    "[player_params] `{k}` is {v} for player {i}: a player param must be finite"
-                ));
-            }
-            col.push(v);
-        }
-        names.push(k.clone());
-        columns.push(col);
-    }
-    let p = 1 + names.len();
-    let mut pvars = vec![0.0; n * p];
-    for i in 0..n {
-        pvars[i * p] = i as f64;
-        for (c, col) in columns.iter().enumerate() {
-            pvars[i * p + 1 + c] = col[i];
-        }
-    }
-    Ok((names, pvars))
-}
-
-/// A CSV of player params: a header naming them, then one row per
-/// player in player order.
-fn parse_csv(text: &str, n: usize) -> Result<(Vec<String>, Vec<Vec<f64>>), String> {
-    if text.len() > MAX_CSV_BYTES {
-        return Err(format!(
-            "{} bytes, over the limit of {MAX_CSV_BYTES}",
-            text.len()
-        ));
-    }
-    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty());
-    let Some((_, header)) = lines.next() else {
-        return Err("empty: a header row naming the player params comes first".into());
-    };
-    let names: Vec<String> = header.split(',').map(|h| h.trim().to_string()).collect();
-    for (c, name) in names.iter().enumerate() {
-        let ident = !name.is_empty()
-            && name.chars().all(|ch| ch.is_alphanumeric() || ch == '_')
-            && !name.starts_with(|ch: char| ch.is_ascii_digit());
-        if !ident {
-            return Err(format!(
-                "header column {}: `{name}` is not a name (letters, digits and _)",
-                c + 1
-            ));
-        }
-        if names[..c].contains(name) {
-            return Err(format!("header: `{name}` named twice"));
-        }
-    }
-    let mut cols = vec![Vec::with_capacity(n); names.len()];
-    let mut rows = 0;
-    for (line, l) in lines {
-        if rows == n {
-            return Err(format!("line {}: more rows than the {n} players", line + 1));
-        }
-        let cells: Vec<&str> = l.split(',').collect();
-        if cells.len() != names.len() {
-            return Err(format!(
-                "line {}: {} cells, the header names {}",
-                line + 1,
-                cells.len(),
-                names.len()
-            ));
-        }
-        for (c, cell) in cells.iter().enumerate() {
-            let v: f64 = cell.trim().parse().map_err(|_| {
-                format!(
-                    "line {}, column `{}`: `{}` is not a number",
-                    line + 1,
-                    names[c],
-                    cell.trim()
-                )
-            })?;
-            if !v.is_finite() {
-                return Err(format!(
-                    "line {}, column `{}`: {v} is not finite",
-                    line + 1,
-                    names[c]
-                ));
-            }
-            cols[c].push(v);
-        }
-        rows += 1;
-    }
-    if rows != n {
-        return Err(format!("{rows} rows, one per player needs {n}"));
-    }
-    Ok((names, cols))
-}
-
 /// A template's compiled derivatives: `F = dJ/dx + (1/N) dJ/ds`, and
 /// `dF/dx`, `dF/ds`.
 fn template(j: &formula::Expr, n: usize, d: usize) -> Result<Template, String> {
@@ -792,123 +527,6 @@ fn template(j: &formula::Expr, n: usize, d: usize) -> Result<Template, String> {
     })
 }
 
-/// Checks the game at one instant: every player's box non-empty and
-/// finite where given, `b` finite, each template's own derivative
-/// `dF_i/dx` positive definite in its symmetric part at the box's
-/// centre (a necessary condition of strong monotonicity).
-pub(crate) fn check_instant(model: &Model, t: f64) -> Result<(), String> {
-    let (n, d) = (model.shape.players, model.shape.dim);
-    let mut w = model.scratch();
-    let (mut lo, mut hi) = (vec![0.0; d], vec![0.0; d]);
-    for i in 0..n {
-        if model.box_of[i] == NONE {
-            continue;
-        }
-        model.bounds(i, t, &mut lo, &mut hi, &mut w);
-        for r in 0..d {
-            if lo[r].is_nan() || hi[r].is_nan() || lo[r] > hi[r] {
-                return Err(format!(
-                    "[[local]] {}: player {i}'s box is empty at t = {t}: low[{r}] = {}, high[{r}] = {}",
-                    model.box_of[i], lo[r], hi[r]
-                ));
-            }
-        }
-    }
-    let mut b = vec![0.0; model.shared.len()];
-    model.b(t, &mut b, &mut w);
-    for (k, v) in b.iter().enumerate() {
-        if !v.is_finite() {
-            return Err(format!(
-                "[[shared]] {k}: b = {v} at t = {t}: must be finite"
-            ));
-        }
-    }
-    Ok(())
-}
-
-/// Assumption 2's constants, estimated at sampled strategies of a few
-/// players: `mu >= min_i lambda_min(sym dF_i/dx) - max_i |dF_i/ds|_2`
-/// (the aggregate's term `(1/N) [dF_i/ds] 1^T` has norm at most
-/// `max_i |dF_i/ds|`), `theta_i` and `theta_{-i}` from the same
-/// derivatives. Estimates (a sample), as for nonlinear game files.
-fn estimate_constants(model: &Model) -> MonotonicityConstants {
-    let (n, d) = (model.shape.players, model.shape.dim);
-    let mut w = model.scratch();
-    let (mut f, mut fx, mut fs) = (vec![0.0; d], vec![0.0; d * d], vec![0.0; d * d]);
-    let (lo, hi) = model.init;
-    let picks: Vec<usize> = if n <= 64 {
-        (0..n).collect()
-    } else {
-        (0..64).map(|k| k * (n - 1) / 63).collect()
-    };
-    let mut seeds = crate::seed::SeedStream::new(0, 11, 0);
-    let (mut own_min, mut cross_max) = (f64::INFINITY, 0.0f64);
-    let mut theta_own = vec![0.0f64; n];
-    let mut theta_others = vec![0.0f64; n];
-    let mut by_template: Vec<Option<(f64, f64)>> = vec![None; model.templates.len()];
-    let mut sign = vec![1.0f64; model.templates.len()];
-    for &i in &picks {
-        let mut own = 0.0f64;
-        let mut cross = 0.0f64;
-        let mut least = f64::INFINITY;
-        for _ in 0..8 {
-            let x: Vec<f64> = (0..d).map(|_| seeds.uniform(lo, hi)).collect();
-            let s: Vec<f64> = (0..d).map(|_| seeds.uniform(lo, hi)).collect();
-            let t = seeds.uniform(0.0, 100.0);
-            model.derivatives(i, t, &x, &s, &mut f, &mut fx, &mut fs, &mut w);
-            let jx = nalgebra::DMatrix::from_row_slice(d, d, &fx);
-            let js = nalgebra::DMatrix::from_row_slice(d, d, &fs);
-            let sym = (&jx + jx.transpose()) * 0.5;
-            least = least.min(
-                sym.symmetric_eigenvalues()
-                    .iter()
-                    .copied()
-                    .fold(f64::INFINITY, f64::min),
-            );
-            own = own.max(crate::game::spectral_norm(&jx));
-            cross = cross.max(crate::game::spectral_norm(&js));
-        }
-        own_min = own_min.min(least);
-        cross_max = cross_max.max(cross);
-        let k = model.cost_of[i] as usize;
-        if d == 1 {
-            sign[k] = fs[0].signum();
-        }
-        let e = by_template[k].get_or_insert((0.0, 0.0));
-        *e = (e.0.max(own), e.1.max(cross));
-    }
-    for i in 0..n {
-        if let Some((own, cross)) = by_template[model.cost_of[i] as usize] {
-            theta_own[i] = own;
-            // d F_i / d x_j = (1/N) dF_i/ds for j != i: over N - 1 others.
-            theta_others[i] = cross * ((n - 1) as f64).sqrt() / n as f64;
-        }
-    }
-    // The aggregate's term (1/N) U (1^T (x) I): for d = 1 the least
-    // eigenvalue of its symmetric part is (sum u - |u| sqrt N) / (2N),
-    // with the sampled players standing in for all; for d > 1 its norm,
-    // max |dF_i/ds|, bounds it.
-    let aggregate = match d {
-        1 => {
-            let u: Vec<f64> = (0..n)
-                .map(|i| {
-                    by_template[model.cost_of[i] as usize]
-                        .map_or(0.0, |(_, c)| c * sign[model.cost_of[i] as usize])
-                })
-                .collect();
-            let sum: f64 = u.iter().sum();
-            let len = u.iter().map(|v| v * v).sum::<f64>().sqrt();
-            (sum - len * (n as f64).sqrt()) / (2.0 * n as f64)
-        }
-        _ => -cross_max,
-    };
-    MonotonicityConstants {
-        mu: own_min + aggregate,
-        theta_own,
-        theta_others,
-    }
-}
-
 /// Player `i`'s cost as the full-estimate algorithm sees it: `grad_i
 /// J_i` at a whole profile `x` (`N d`), through its mean.
 #[derive(Debug)]
@@ -960,11 +578,12 @@ impl Game for AggregativeGame {
         false
     }
 
-    fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
-        Some(Arc::new(AggregativeGame {
+    fn restricted_to(&self, i: PlayerId) -> Option<OwnGame> {
+        let own = AggregativeGame {
             model: Arc::new(self.model.only(i)),
             constants: self.constants.clone(),
-        }))
+        };
+        Some(OwnGame::new(Arc::new(own), i))
     }
 
     fn aggregative(&self) -> Option<Arc<Model>> {

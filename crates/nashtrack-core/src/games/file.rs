@@ -19,102 +19,27 @@
 //! derivative a constant) is detected as affine, and the referee then
 //! solves for `x*(t)` exactly. The file is validated before anything runs.
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use nalgebra::DMatrix;
-use serde::Deserialize;
 
 use crate::constraints::Constraints;
-use crate::formula::{self, Expr, Program, TIME};
-use crate::game::{Game, MonotonicityConstants, PlayerCost};
+use crate::formula;
+use crate::game::{Game, MonotonicityConstants, OwnGame, PlayerCost};
 use crate::ids::{PlayerId, Shape};
-use crate::inputs::{Input, Inputs, Recording};
+use crate::inputs::{Inputs, Recording};
 use crate::seed::SeedStream;
+
+mod compiled;
+mod tables;
 
 /// How much work [`FileGame::check_run`] does at most: checked ticks
 /// times `(N d)^3` (a Cholesky factorisation per tick), about a second
 /// of the debug build.
 pub const CHECKED_RUN_WORK: u64 = 20_000_000;
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Raw {
-    players: usize,
-    #[serde(default = "one")]
-    dim: usize,
-    /// A short name for summaries.
-    #[serde(default)]
-    name: Option<String>,
-    #[serde(default)]
-    params: BTreeMap<String, f64>,
-    #[serde(default)]
-    init: Option<RawInit>,
-    /// Where strong monotonicity is checked.
-    #[serde(default)]
-    check: Option<RawCheck>,
-    #[serde(default)]
-    cost: Vec<RawCost>,
-    /// Local sets (docs/constraints.md).
-    #[serde(default)]
-    local: Vec<crate::constraints::file::RawLocal>,
-    /// Shared constraints.
-    #[serde(default)]
-    shared: Vec<crate::constraints::file::RawShared>,
-    /// Inputs the costs read (docs/inputs.md).
-    #[serde(default)]
-    input: Vec<RawInput>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawInput {
-    name: String,
-    players: Vec<usize>,
-    #[serde(default)]
-    default: Option<crate::constraints::file::RawFormula>,
-}
-
-fn one() -> usize {
-    1
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawInit {
-    low: f64,
-    high: f64,
-    /// Per-player boxes, overriding `low` and `high` for that player.
-    #[serde(default)]
-    player: Vec<RawPlayerInit>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawPlayerInit {
-    player: usize,
-    low: f64,
-    high: f64,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawCheck {
-    /// The time window `[0, horizon]` sampled (default 100).
-    #[serde(default)]
-    horizon: Option<f64>,
-    /// How many (t, x) points are sampled (default 64).
-    #[serde(default)]
-    samples: Option<usize>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawCost {
-    player: usize,
-    #[serde(rename = "J")]
-    j: String,
-}
+use compiled::{compile, Compiled, FileCost};
+use tables::{declare_inputs, init_boxes, parse_cost, shape_of, strategy, Raw, RawCost};
 
 /// Why a game file was refused: the file, and the player and place.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -133,26 +58,6 @@ pub const MAX_FILE_PLAYERS: usize = 1000;
 /// Upper bound on `(players * dim)^2` in a game file: the entries of the
 /// pseudo-gradient's Jacobian, every one a compiled program.
 pub const MAX_FILE_JACOBIAN: usize = 1 << 20;
-
-/// Player `i`'s compiled derivatives.
-#[derive(Clone, Debug)]
-struct Compiled {
-    /// The sub-expressions of time alone the other programs read, once
-    /// per instant. The first [`Compiled::inputs`] slots are the game's
-    /// inputs, whose values come from [`Inputs::values_at`].
-    slots: Vec<Program>,
-    /// How many inputs lead the slots.
-    inputs: usize,
-    /// `J_i` itself (for validation).
-    value: Program,
-    /// `grad_i J_i`: `d` programs.
-    grad: Vec<Program>,
-    /// `d/dt grad_i J_i`: `d` programs.
-    rate: Vec<Program>,
-    /// `d grad_i J_i / dx`: `d` rows of `N d` programs.
-    jac: Vec<Program>,
-    depth: usize,
-}
 
 /// A validated game file.
 #[derive(Clone, Debug)]
@@ -179,125 +84,6 @@ pub struct FileGame {
     check: (f64, usize),
     /// The inputs the costs read, and where their values come from.
     inputs: Arc<Inputs>,
-}
-
-/// A player's own cost from a file: its compiled derivatives only, and
-/// its time slots for the last instant asked.
-#[derive(Clone, Debug)]
-struct FileCost {
-    c: Arc<Compiled>,
-    inputs: Arc<Inputs>,
-    at: std::cell::Cell<f64>,
-    /// The slots' values at `at`, and the programs' stack.
-    scratch: std::cell::RefCell<(Vec<f64>, Vec<f64>)>,
-}
-
-impl Compiled {
-    /// The slots' values at `t` into `out`: the inputs', then the
-    /// hoisted sub-expressions'.
-    fn slots_at(&self, t: f64, inputs: &Inputs, out: &mut [f64], stack: &mut Vec<f64>) {
-        let (ins, hoisted) = out.split_at_mut(self.inputs);
-        if !ins.is_empty() {
-            inputs.values_at(t, ins, stack);
-        }
-        for (o, p) in hoisted.iter_mut().zip(&self.slots[self.inputs..]) {
-            *o = p.eval(t, &[], stack);
-        }
-    }
-}
-
-impl FileCost {
-    fn new(c: Arc<Compiled>, inputs: Arc<Inputs>) -> FileCost {
-        let (n, depth) = (c.slots.len(), c.depth.max(1));
-        FileCost {
-            c,
-            inputs,
-            at: std::cell::Cell::new(f64::NAN),
-            scratch: std::cell::RefCell::new((vec![0.0; n], vec![0.0; depth])),
-        }
-    }
-
-    /// Runs `programs` at `(t, x)` into `out`, refreshing the slots when
-    /// `t` changed (the correction steps of a tick share one instant).
-    fn run(&self, programs: &[Program], t: f64, x: &[f64], out: &mut [f64]) {
-        let mut scratch = self.scratch.borrow_mut();
-        let (slots, stack) = &mut *scratch;
-        if self.at.get().to_bits() != t.to_bits() {
-            self.c.slots_at(t, &self.inputs, slots, stack);
-            self.at.set(t);
-        }
-        for (o, p) in out.iter_mut().zip(programs) {
-            *o = p.eval_with(t, x, slots, stack);
-        }
-    }
-}
-
-impl PlayerCost for FileCost {
-    fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]) {
-        self.run(&self.c.grad, t, x, out)
-    }
-
-    fn gradient_rate(&self, t: f64, x: &[f64], out: &mut [f64]) {
-        self.run(&self.c.rate, t, x, out)
-    }
-
-    fn jacobian_row(&self, t: f64, x: &[f64], out: &mut [f64]) {
-        self.run(&self.c.jac, t, x, out)
-    }
-}
-
-/// The variable a strategy name stands for, or why it is not one.
-fn strategy(name: &str, shape: Shape) -> Result<Option<usize>, String> {
-    let Some(rest) = name.strip_prefix('x') else {
-        return Ok(None);
-    };
-    let (i, r) = match rest.split_once('_') {
-        Some((i, r)) => (i, Some(r)),
-        None => (rest, None),
-    };
-    let Ok(i) = i.parse::<usize>() else {
-        return Ok(None);
-    };
-    if i >= shape.players {
-        return Err(format!(
-            "`{name}` is not a strategy: players are 0..{}",
-            shape.players
-        ));
-    }
-    match (r, shape.dim) {
-        (None, 1) => Ok(Some(i)),
-        (None, d) => Err(format!(
-            "dimension mismatch: `{name}` names a scalar strategy, but dim = {d} (write x{i}_0 .. x{i}_{})",
-            d - 1
-        )),
-        (Some(_), 1) => Err(format!(
-            "dimension mismatch: `{name}` names a coordinate, but dim = 1 (write x{i})"
-        )),
-        (Some(r), d) => match r.parse::<usize>() {
-            Ok(r) if r < d => Ok(Some(i * d + r)),
-            _ => Err(format!(
-                "dimension mismatch: `{name}`: coordinates are 0..{d}"
-            )),
-        },
-    }
-}
-
-/// The file's players and dimension, within the limits settings have.
-fn shape_of(raw: &Raw) -> Result<Shape, String> {
-    use crate::settings::{MAX_DIM, MIN_PLAYERS};
-    if !(MIN_PLAYERS..=MAX_FILE_PLAYERS).contains(&raw.players) {
-        return Err(format!(
-            "`players` must be in {MIN_PLAYERS}..={MAX_FILE_PLAYERS}, got {}",
-            raw.players
-        ));
-    }
-    if !(1..=MAX_DIM).contains(&raw.dim) {
-        return Err(format!("`dim` must be in 1..={MAX_DIM}, got {}", raw.dim));
-    }
-    Ok(Shape {
-        players: raw.players,
-        dim: raw.dim,
-    })
 }
 
 impl FileGame {
@@ -494,9 +280,9 @@ impl FileGame {
 
     /// The same game holding only player `i`'s cost: what a player process
     /// keeps after loading the file. It cannot answer for another player's
-    /// cost nor for the pseudo-gradient, so it leaves the crate only as
-    /// [`Game::restricted_to`] and, through it, inside a
-    /// [`crate::seat::PlayerRun`], which hands out no game.
+    /// cost nor for the pseudo-gradient, so it leaves the crate only inside
+    /// an [`OwnGame`] ([`Game::restricted_to`]), which asks it for player
+    /// `i`'s cost and data alone.
     pub(crate) fn only(&self, i: PlayerId) -> FileGame {
         let mut g = self.clone();
         for (j, c) in g.costs.iter_mut().enumerate() {
@@ -733,227 +519,6 @@ impl FileGame {
     }
 }
 
-/// Every player's initial box.
-/// The `[[input]]` tables: names that shadow nothing, players in range,
-/// defaults of `t` and the params.
-fn declare_inputs(raw: &Raw, shape: Shape) -> Result<Vec<Input>, String> {
-    let mut inputs: Vec<Input> = Vec::with_capacity(raw.input.len());
-    for (n, r) in raw.input.iter().enumerate() {
-        let at = format!("[[input]] {n} (`{}`)", r.name);
-        let name = r.name.as_str();
-        let identifier = name
-            .chars()
-            .next()
-            .is_some_and(|c| c.is_ascii_alphabetic() || c == '_')
-            && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
-        if !identifier {
-            return Err(format!(
-                "{at}: `name` must be a name (letters, digits, _; not starting with a digit)"
-            ));
-        }
-        if name == "t" || raw.params.contains_key(name) || strategy(name, shape) != Ok(None) {
-            return Err(format!(
-                "{at}: the name shadows {}",
-                if name == "t" {
-                    "the time t".to_string()
-                } else if raw.params.contains_key(name) {
-                    format!("the param `{name}`")
-                } else {
-                    "a strategy".to_string()
-                }
-            ));
-        }
-        if formula::FUNCTIONS.split(' ').any(|f| f == name) {
-            return Err(format!("{at}: the name shadows the function `{name}`"));
-        }
-        if inputs.iter().any(|i| i.name == name) {
-            return Err(format!("{at}: a second [[input]] named `{name}`"));
-        }
-        let mut players = r.players.clone();
-        players.sort_unstable();
-        players.dedup();
-        if let Some(&p) = players.iter().find(|&&p| p >= shape.players) {
-            return Err(format!(
-                "{at}: `players`: player {p} is not in 0..{}",
-                shape.players
-            ));
-        }
-        if players.is_empty() {
-            return Err(format!(
-                "{at}: `players` is empty: list the players whose costs read it"
-            ));
-        }
-        let default = match &r.default {
-            None => formula::Expr::Const(0.0).compile(),
-            Some(f) => crate::constraints::file::time_formula(f, &raw.params)
-                .map_err(|e| format!("{at}: `default`: {e}"))?,
-        };
-        inputs.push(Input {
-            name: name.to_string(),
-            players,
-            default,
-        });
-    }
-    Ok(inputs)
-}
-
-fn init_boxes(raw: &Raw, shape: Shape) -> Result<Vec<(f64, f64)>, String> {
-    let (lo, hi) = raw.init.as_ref().map_or((-1.0, 1.0), |i| (i.low, i.high));
-    let mut boxes = vec![(lo, hi); shape.players];
-    if let Some(init) = &raw.init {
-        for p in &init.player {
-            let Some(b) = boxes.get_mut(p.player) else {
-                return Err(format!(
-                    "[[init.player]] for player {}: players are 0..{}",
-                    p.player, shape.players
-                ));
-            };
-            *b = (p.low, p.high);
-        }
-    }
-    let most = init_bound(shape);
-    for (i, &(lo, hi)) in boxes.iter().enumerate() {
-        if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-            return Err(format!(
-                "[init] for player {i}: need finite low <= high, got [{lo}, {hi}]"
-            ));
-        }
-        let table = match raw
-            .init
-            .as_ref()
-            .is_some_and(|init| init.player.iter().any(|p| p.player == i))
-        {
-            true => "[[init.player]]",
-            false => "[init]",
-        };
-        for (key, v) in [("low", lo), ("high", hi)] {
-            if v.abs() > most {
-                return Err(format!(
-                    "{table} for player {i}: {key} = {v:e} is too large: with N = {} and d = {}, initial estimates must stay within +-{most:.3e}, so that their differences and the errors (sums of N*N*d squares) stay finite",
-                    shape.players, shape.dim
-                ));
-            }
-        }
-    }
-    Ok(boxes)
-}
-
-/// The largest magnitude an initial estimate entry may have: two entries
-/// of this size differ by at most twice it, and N*N*d squares of that
-/// difference (the tracking and consensus errors' sums) stay finite.
-pub(crate) fn init_bound(shape: Shape) -> f64 {
-    let count = (shape.players * shape.len()) as f64;
-    (f64::MAX / (4.0 * count)).sqrt()
-}
-
-/// Parses one cost formula over `t`, the strategies and the params.
-fn parse_cost(
-    text: &str,
-    shape: Shape,
-    params: &BTreeMap<String, f64>,
-    inputs: &[&str],
-) -> Result<Expr, String> {
-    // A name that looks like a strategy but is not one is a dimension or
-    // range error, reported with its column.
-    let found: std::cell::RefCell<Option<String>> = std::cell::RefCell::new(None);
-    let var = |name: &str| -> Option<usize> {
-        if name == "t" {
-            return Some(TIME);
-        }
-        if let Some(k) = inputs.iter().position(|i| *i == name) {
-            return Some(formula::SLOT + k);
-        }
-        match strategy(name, shape) {
-            Ok(v) => v,
-            Err(why) => {
-                found.borrow_mut().get_or_insert(why);
-                None
-            }
-        }
-    };
-    let constant = |name: &str| params.get(name).copied();
-    let parsed = formula::parse(text, &var, &constant);
-    parsed.map_err(|e| match found.into_inner() {
-        Some(why) => match e.column {
-            Some(c) => format!("column {c}: {why}"),
-            None => why,
-        },
-        None => e.to_string(),
-    })
-}
-
-/// Player `i`'s derivatives, and whether its Jacobian rows are constant.
-fn compile(
-    e: &Expr,
-    i: PlayerId,
-    shape: Shape,
-    inputs: usize,
-) -> Result<(Compiled, bool), formula::TooLarge> {
-    let (n, d) = (shape.len(), shape.dim);
-    let block = shape.block(i);
-    // One graph for all of this player's derivatives, with one budget:
-    // their memory is bounded, whatever the formula, and a sub-expression
-    // the rules use many times is one node.
-    let mut g = formula::Dag::new(formula::MAX_DERIVATIVE_NODES);
-    let cost = g.insert(e)?;
-    let grads: Vec<formula::Id> = block
-        .clone()
-        .map(|v| g.diff(cost, v).and_then(|d| g.folded(d)))
-        .collect::<Result<_, _>>()?;
-    let mut constant = true;
-    let mut jac = Vec::with_capacity(d * n);
-    for &gi in &grads {
-        for col in 0..n {
-            let dj = g.diff(gi, col).and_then(|d| g.folded(d))?;
-            constant &= g.constant(dj).is_some();
-            jac.push(dj);
-        }
-    }
-    let rates: Vec<formula::Id> = grads
-        .iter()
-        .map(|&gi| g.diff(gi, TIME).and_then(|d| g.folded(d)))
-        .collect::<Result<_, _>>()?;
-    // The inputs are the first slots (their programs are never run: the
-    // values come from the inputs); hoisted sub-expressions follow.
-    let mut slots: Vec<formula::Id> = (0..inputs)
-        .map(|k| g.var(formula::SLOT + k))
-        .collect::<Result<_, _>>()?;
-    let mut hoisted = |g: &mut formula::Dag, ids: &[formula::Id]| -> Result<Vec<Program>, _> {
-        ids.iter()
-            .map(|&id| g.hoist_time(id, &mut slots).and_then(|h| g.compile(h)))
-            .collect()
-    };
-    let jac: Vec<Program> = hoisted(&mut g, &jac)?;
-    let rate: Vec<Program> = hoisted(&mut g, &rates)?;
-    let grad: Vec<Program> = hoisted(&mut g, &grads)?;
-    let value = hoisted(&mut g, &[cost])?.remove(0);
-    let slots: Vec<Program> = slots
-        .iter()
-        .map(|&s| g.compile(s))
-        .collect::<Result<_, _>>()?;
-    let depth = grad
-        .iter()
-        .chain(&rate)
-        .chain(&jac)
-        .chain(&slots)
-        .chain(std::iter::once(&value))
-        .map(|p| p.depth())
-        .max()
-        .unwrap_or(1);
-    Ok((
-        Compiled {
-            slots,
-            inputs,
-            value,
-            grad,
-            rate,
-            jac,
-            depth,
-        },
-        constant,
-    ))
-}
-
 impl Game for FileGame {
     fn shape(&self) -> Shape {
         self.shape
@@ -1023,8 +588,8 @@ impl Game for FileGame {
         )
     }
 
-    fn restricted_to(&self, i: PlayerId) -> Option<Arc<dyn Game>> {
-        Some(Arc::new(self.only(i)))
+    fn restricted_to(&self, i: PlayerId) -> Option<OwnGame> {
+        Some(OwnGame::new(Arc::new(self.only(i)), i))
     }
 
     fn constraints(&self) -> Option<Arc<Constraints>> {
