@@ -269,13 +269,21 @@ mod block_property {
             prop_assert!(block.is_block());
             let machines = Simulation::new(&spec).unwrap().machines();
             let (mut a, mut b) = (bits(block), bits(machines));
-            // Which of several players diverging at one step is named
-            // first is the driver's order (the block names the lowest id;
-            // over a network, whichever message comes first): the tick and
-            // the step must agree.
+            // Which of several players diverging in one tick is named
+            // first is the driver's order, and so is the step when they
+            // diverge at different steps (the block runs every player's
+            // step 0 before any step 1: it names the lowest id of the
+            // earliest step; the machines in lockstep run each player's
+            // steps as its iterates come, in id order; over a network,
+            // whichever message comes first): the rows and the tick must
+            // agree.
             for e in [&mut a.2, &mut b.2].into_iter().flatten() {
                 if let Some(at) = e.find("'s estimate diverged") {
-                    *e = e[at..].to_string();
+                    let tail = &e[at..];
+                    *e = match tail.find(", step") {
+                        Some(step) => tail[..step].to_string(),
+                        None => tail.to_string(),
+                    };
                 }
             }
             prop_assert_eq!(a, b, "{}", run);
@@ -363,15 +371,4 @@ fn watchers_see_the_aggregate_and_eight_sampled_players() {
     })
     .unwrap();
     assert_eq!(seen, 31);
-}
-
-#[test]
-fn a_damped_two_d_run_on_a_star_diverges_at_the_same_step_in_the_block_and_the_machines() {
-    let run = "eps = 0.07535387762796367\nalpha = 0.10574838524048122\nq = 4\ntau = 2\nticks = 25\nseed = 367654\npredictor = \"damped:0.7\"\ngraph = \"star\"\n";
-    let spec = spec_of(TWO_D, run);
-    let block = Simulation::new(&spec).unwrap();
-    assert!(block.is_block());
-    let machines = Simulation::new(&spec).unwrap().machines();
-    let (a, b) = (bits(block), bits(machines));
-    assert_eq!(a.2, b.2);
 }
