@@ -290,3 +290,60 @@ fn processes_with_another_run_policy_refuse_to_run_in_router_and_peer_mode() {
     mismatched_processes_refuse(false, "--on-player-loss=continue", continues);
     mismatched_processes_refuse(false, "--idle-timeout=5", "idle_timeout");
 }
+
+/// A player process of wire version 5 or before announces itself with an
+/// `alive/player/<i>/<fp>` token (version 6 has host tokens): the
+/// coordinator refuses it by name at once instead of waiting out its
+/// start-up timeout (docs/protocol.md, "Version 6").
+#[test]
+fn a_player_of_the_old_wire_version_is_refused_by_name() {
+    let base = free_base_port(2);
+    let ep = format!("tcp/127.0.0.1:{base}");
+    let run_id = 0x01d0_u64;
+    let mut coord = Command::new(BIN);
+    coord
+        .args([
+            "coordinator",
+            "--players=2",
+            "--ticks=5",
+            "--startup-timeout=30",
+        ])
+        .arg(format!("--run-id={run_id}"))
+        .arg(format!("--listen={ep}"))
+        .arg("--out=/dev/null");
+    let child = coord.stderr(Stdio::piped()).spawn().unwrap();
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let token = format!("nashtrack/{run_id:016x}/alive/player/1/0123456789abcdef");
+    let started = Instant::now();
+    let out = rt.block_on(async {
+        let mut config = zenoh::Config::default();
+        for (k, v) in [
+            ("mode", "\"peer\"".to_string()),
+            ("scouting/multicast/enabled", "false".into()),
+            ("connect/endpoints", format!("[\"{ep}\"]")),
+            ("connect/timeout_ms", "30000".into()),
+        ] {
+            config.insert_json5(k, &v).unwrap();
+        }
+        let session = zenoh::open(config).await.unwrap();
+        let _old = session.liveliness().declare_token(token).await.unwrap();
+        let out = tokio::task::spawn_blocking(move || child.wait_with_output().unwrap())
+            .await
+            .unwrap();
+        let _ = session.close().await;
+        out
+    });
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains(
+            "the coordinator refuses to run with player 1: it speaks wire version 5 or older"
+        ),
+        "{err}"
+    );
+    assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+}

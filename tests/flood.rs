@@ -9,7 +9,7 @@ use super::forge::{envelope, Payload, COORDINATOR};
 use super::{free_base_port, ok, sim, spawn_launch, tmp, wait_for};
 
 pub const PER_KIND: u64 = 2_000;
-const VERSION: u16 = 5;
+const VERSION: u16 = 6;
 /// The run's length: TICKS h = 20 s of real time. The flood and its
 /// replays take 2.5-4 s on an idle machine (debug build) but took 13.6 s
 /// beside a compose test (12 s was too short there); the test checks

@@ -11,7 +11,7 @@ async fn forged_tokens_are_not_seen(
 ) {
     let forged = forger
         .liveliness()
-        .declare_token(keys.alive_player(9, "forged"))
+        .declare_token(keys.alive_host(9, "9", "forged"))
         .await
         .unwrap();
     let watcher = nashtrack_net::open(watcher)
@@ -19,7 +19,7 @@ async fn forged_tokens_are_not_seen(
         .expect("the watcher's credentials are accepted");
     let tokens = watcher
         .liveliness()
-        .declare_subscriber(keys.all_alive_players())
+        .declare_subscriber(keys.all_alive_hosts())
         .history(true)
         .await
         .unwrap();
@@ -28,7 +28,7 @@ async fn forged_tokens_are_not_seen(
     while let Ok(Ok(s)) = tokio::time::timeout_at(until, tokens.recv_async()).await {
         seen.insert(s.key_expr().to_string());
     }
-    let of = |i: u32| format!("{}/alive/player/{i}/", keys.prefix());
+    let of = |i: u32| format!("{}/alive/host/{i}/", keys.prefix());
     assert!(
         seen.iter().any(|k| k.starts_with(&of(0))),
         "the watcher saw no token: {seen:?}"

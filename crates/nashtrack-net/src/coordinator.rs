@@ -169,36 +169,57 @@ impl Driver {
             self.keys.classify(sample.key_expr().as_str()),
             sample.kind(),
         ) {
-            (Some(k @ (Key::ReadyPlayer(i) | Key::AlivePlayer(i))), kind) => {
-                let token = match k {
-                    Key::ReadyPlayer(_) => PlayerToken::Ready,
-                    _ => PlayerToken::Alive,
-                };
-                let theirs = self.keys.fingerprint_of(sample.key_expr().as_str());
-                let now = self.epoch.elapsed();
-                let present = kind == SampleKind::Put;
-                match self
-                    .seating
-                    .handle_token(now, token, PlayerId(i), theirs, present)
-                {
-                    None => {}
-                    Some(Seated::Start) => {
-                        let _ = self.control.send(Control::AllReady);
-                    }
-                    Some(Seated::Back(i)) => self.on_return(i.0),
-                    Some(Seated::Lost(i)) => self.on_lost(i),
-                    Some(Seated::Refused { player, theirs }) => self.fail(NetError::mismatch(
-                        "the coordinator".into(),
-                        player.to_string(),
-                        &self.fingerprint,
-                        theirs,
-                    )),
-                    Some(Seated::NotAPlayer) => self.out.drops.add(DropReason::UnexpectedKey),
-                }
+            (Some(k @ (Key::ReadyHost(h) | Key::AliveHost(h))), kind) => {
+                self.on_token(k, h, sample, kind == SampleKind::Put)
             }
+            (Some(Key::OldPlayer(i)), SampleKind::Put) => self.fail(NetError::OldProtocol {
+                who: "the coordinator".into(),
+                other: PlayerId(i).to_string(),
+                token: sample.key_expr().to_string(),
+                version: VERSION,
+            }),
             (Some(Key::Report(i)), SampleKind::Put) => self.on_report(i, sample),
             (Some(Key::Input), SampleKind::Put) => self.on_input(sample),
             _ => self.out.drops.add(DropReason::UnexpectedKey),
+        }
+    }
+
+    /// Host `h`'s token `k` appeared (`present`) or went: the core's
+    /// seating says what it means for the players it names.
+    fn on_token(&mut self, k: Key, h: u32, sample: &Sample, present: bool) {
+        let key = sample.key_expr().as_str();
+        let players = self.out.player_drops.len();
+        let Some(seats) = self.keys.seats_of(key, players) else {
+            return self.out.drops.add(DropReason::UnexpectedKey);
+        };
+        let seats: Vec<PlayerId> = seats.into_iter().map(PlayerId).collect();
+        let token = match k {
+            Key::ReadyHost(_) => PlayerToken::Ready,
+            _ => PlayerToken::Alive,
+        };
+        let theirs = self.keys.fingerprint_of(key);
+        let now = self.epoch.elapsed();
+        let host = (PlayerId(h), &seats[..]);
+        match self.seating.handle_token(now, token, host, theirs, present) {
+            None => {}
+            Some(Seated::Start) => {
+                let _ = self.control.send(Control::AllReady);
+            }
+            Some(Seated::Back(back)) => back.iter().for_each(|i| self.on_return(i.0)),
+            Some(Seated::Lost(lost)) => {
+                for i in lost {
+                    if !self.stopped {
+                        self.on_lost(i);
+                    }
+                }
+            }
+            Some(Seated::Refused { player, theirs }) => self.fail(NetError::mismatch(
+                "the coordinator".into(),
+                player.to_string(),
+                &self.fingerprint,
+                theirs,
+            )),
+            Some(Seated::NotAPlayer) => self.out.drops.add(DropReason::UnexpectedKey),
         }
     }
 
@@ -271,32 +292,78 @@ impl Driver {
             .collect()
     }
 
-    fn on_report(&mut self, i: u32, sample: &Sample) {
+    /// A report on `report/<h>`: host `h`'s, of one seat (the single
+    /// form, from a host of one) or of several (`Reports`). Each seat's
+    /// report goes to the referee as it would alone.
+    fn on_report(&mut self, h: u32, sample: &Sample) {
         let bytes = sample.payload().to_bytes();
-        let env = match wire::decode(&bytes, self.run, self.len) {
+        let env = match wire::decode_report(&bytes, self.run, self.len) {
             Ok(e) => e,
             Err(e) => {
                 debug!("dropped report: {e}");
                 return self.out.drops.add(wire_reason(&e));
             }
         };
-        if env.sender != i {
+        if env.sender != h {
             return self.out.drops.add(DropReason::SpoofedSender);
         }
-        let (k, x, dropped) = match env.payload {
-            Payload::Diverged => {
-                return match self.referee.handle_diverged(PlayerId(i), env.k, env.s) {
-                    Ok(e) => self.fail(e.into()),
-                    Err(r) => self.out.drops.add(r.reason()),
-                };
+        // The single form speaks for the host's own player: one of the run
+        // held by another host's token is not its to report.
+        let single = matches!(env.payload, Payload::Diverged | Payload::Report { .. });
+        if single
+            && (h as usize) < self.out.player_drops.len()
+            && !self.seating.holds(PlayerId(h), PlayerId(h))
+        {
+            return self.out.drops.add(DropReason::SpoofedSender);
+        }
+        match env.payload {
+            Payload::Diverged => self.on_diverged(h, env.k, env.s),
+            Payload::Report { x, dropped } => self.on_estimate(h, env.k, &x, &dropped),
+            Payload::Reports { items } => {
+                for item in items {
+                    if self.stopped {
+                        return;
+                    }
+                    let player = match &item {
+                        wire::SeatReport::Estimate { player, .. }
+                        | wire::SeatReport::Diverged { player, .. } => PlayerId(*player),
+                    };
+                    // A host speaks for the seats its tokens name, and for
+                    // no other player.
+                    if !self.seating.holds(PlayerId(h), player) {
+                        self.out.drops.add(DropReason::SpoofedSender);
+                        continue;
+                    }
+                    match item {
+                        wire::SeatReport::Estimate {
+                            player,
+                            k,
+                            x,
+                            dropped,
+                        } => self.on_estimate(player, k, &x, &dropped),
+                        wire::SeatReport::Diverged { player, k, s } => {
+                            self.on_diverged(player, k, s)
+                        }
+                    }
+                }
             }
-            Payload::Report { x, dropped } => (env.k, x, dropped),
-            _ => return self.out.drops.add(DropReason::UnexpectedPayload),
-        };
-        let Some(dropped) = Drops::from_wire(&dropped) else {
+            _ => self.out.drops.add(DropReason::UnexpectedPayload),
+        }
+    }
+
+    fn on_diverged(&mut self, i: u32, k: u64, s: u32) {
+        match self.referee.handle_diverged(PlayerId(i), k, s) {
+            Ok(e) => self.fail(e.into()),
+            Err(r) => self.out.drops.add(r.reason()),
+        }
+    }
+
+    /// Player `i`'s report of tick `k`.
+    fn on_estimate(&mut self, i: u32, k: u64, x: &[f64], dropped: &[(u16, u64)]) {
+        let Some(dropped) = Drops::from_wire(dropped) else {
             return self.out.drops.add(DropReason::BadDropCounts);
         };
-        let row = match self.referee.handle_report(PlayerId(i), k, &x) {
+        let row = match self.referee.handle_report(PlayerId(i), k, x) {
             Err(r) => return self.out.drops.add(r.reason()),
             Ok(row) => row,
         };
@@ -365,23 +432,39 @@ impl Driver {
         }
     }
 
-    /// A repeat goes to each player it asks on the player's own tick key
-    /// (`tick/<i>`, with the live inputs it reads, if any): the players
-    /// whose reports are in and whose neighbours' are too are not asked,
-    /// so a repeat on a slow machine adds only the messages it needs.
+    /// A repeat goes to the players it asks: one message on the common
+    /// tick key naming them (`TickTo`), and to each reader of live inputs
+    /// among them its own copy with their values on `tick/<i>`. The
+    /// players whose reports are in and whose neighbours' are too are not
+    /// asked, so a repeat on a slow machine adds only the messages it
+    /// needs.
     fn publish_repeat(&mut self, r: &nashtrack_core::Repeat) {
         let mut copies = self.ticks_with_inputs(r.tick);
-        let plain = wire::encode(&tick_envelope(self.run, r.tick));
         let mut put = Ok(());
+        let mut plain = Vec::new();
         for i in &r.to {
             let key = self.keys.tick_for(i.0);
-            let bytes = match copies.iter().position(|(k, _)| *k == key) {
-                Some(at) => copies.swap_remove(at).1,
-                None => plain.clone(),
-            };
-            if put.is_ok() {
-                put = zerr(publish_to(&self.session, key, bytes));
+            match copies.iter().position(|(k, _)| *k == key) {
+                Some(at) if put.is_ok() => {
+                    put = zerr(publish_to(&self.session, key, copies.swap_remove(at).1))
+                }
+                Some(_) => {}
+                None => plain.push(i.0),
             }
+        }
+        if put.is_ok() && !plain.is_empty() {
+            let env = Envelope {
+                payload: Payload::TickTo {
+                    t: r.tick.t,
+                    players: plain,
+                },
+                ..tick_envelope(self.run, r.tick)
+            };
+            put = zerr(publish_to(
+                &self.session,
+                self.keys.tick(),
+                wire::encode(&env),
+            ));
         }
         if let Err(e) = put {
             self.fail(NetError::Publish {
@@ -768,18 +851,22 @@ pub async fn run_coordinator(
         false => None,
     };
     let live = session.liveliness();
-    let alive_sub = zerr(
-        live.declare_subscriber(keys.all_alive_players())
-            .history(true)
-            .callback(callback())
-            .await,
-    )?;
-    let ready_sub = zerr(
-        live.declare_subscriber(keys.all_ready_players())
-            .history(true)
-            .callback(callback())
-            .await,
-    )?;
+    // Hosts' tokens, and those of a player process of an older version,
+    // which announces itself there: it is refused by name rather than
+    // left to time out.
+    let mut token_subs = Vec::new();
+    for key in [
+        keys.all_alive_hosts(),
+        keys.all_ready_hosts(),
+        keys.old_alive_players(),
+    ] {
+        token_subs.push(zerr(
+            live.declare_subscriber(key)
+                .history(true)
+                .callback(callback())
+                .await,
+        )?);
+    }
     let _token = zerr(
         live.declare_token(keys.alive_coordinator(&fingerprint.key()))
             .await,
@@ -792,8 +879,7 @@ pub async fn run_coordinator(
     // Stop the callbacks, then drain the rows they queued.
     drop(reports);
     drop(inputs_sub);
-    drop(alive_sub);
-    drop(ready_sub);
+    drop(token_subs);
     let (k, out, ok, why) = {
         let mut d = driver.lock().map_err(|_| poisoned())?;
         for row in d.rows.drain(..) {

@@ -44,6 +44,19 @@ pub enum NetError {
         /// The other's fingerprint.
         theirs: String,
     },
+    /// A process of an older wire version (its tokens are of that
+    /// version) joined the run: it is refused by name.
+    #[error("{who} refuses to run with {other}: it speaks wire version 5 or older (its token is {token}), this is version {version}; run every process from the same build")]
+    OldProtocol {
+        /// The process that refuses.
+        who: String,
+        /// The process it saw.
+        other: String,
+        /// Its token's key.
+        token: String,
+        /// This process's wire version.
+        version: u16,
+    },
     #[error("{who}: cannot publish: {why}")]
     /// A publication failed.
     Publish {

@@ -62,36 +62,82 @@ impl Keys {
     pub fn all_reports(&self) -> String {
         format!("{}/report/*", self.prefix)
     }
-    /// Liveliness: player `i`'s session is up and subscribed; the last
-    /// chunk is its settings' fingerprint.
-    pub fn alive_player(&self, i: u32, fingerprint: &str) -> String {
-        format!("{}/alive/player/{i}/{fingerprint}", self.prefix)
+    /// Liveliness: host `h` (its lowest player; a player process is a
+    /// host of one) is up and subscribed, holding the players `seats`
+    /// names ([`Keys::seats`]); the last chunk is its settings'
+    /// fingerprint.
+    pub fn alive_host(&self, h: u32, seats: &str, fingerprint: &str) -> String {
+        format!("{}/alive/host/{h}/{seats}/{fingerprint}", self.prefix)
     }
-    /// Player `i`'s alive token, whatever its fingerprint.
-    pub fn alive_player_any(&self, i: u32) -> String {
-        format!("{}/alive/player/{i}/*", self.prefix)
+    /// Every host's alive token.
+    pub fn all_alive_hosts(&self) -> String {
+        format!("{}/alive/host/*/*/*", self.prefix)
     }
-    /// Every player's alive token.
-    pub fn all_alive_players(&self) -> String {
+    /// Liveliness: every seat of host `h` has seen its neighbours and the
+    /// coordinator; the last chunk is its settings' fingerprint
+    /// ([`nashtrack_core::fingerprint::Fingerprint::key`]).
+    pub fn ready_host(&self, h: u32, seats: &str, fingerprint: &str) -> String {
+        format!("{}/ready/host/{h}/{seats}/{fingerprint}", self.prefix)
+    }
+    /// Every host's ready token.
+    pub fn all_ready_hosts(&self) -> String {
+        format!("{}/ready/host/*/*/*", self.prefix)
+    }
+    /// The alive and ready tokens of player `i` as a host of one,
+    /// whatever their fingerprint (for the ACL).
+    pub fn tokens_of_player(&self, i: u32) -> [String; 2] {
+        [
+            format!("{}/alive/host/{i}/{i}/*", self.prefix),
+            format!("{}/ready/host/{i}/{i}/*", self.prefix),
+        ]
+    }
+
+    /// The tokens of a player process of wire version 5 or before
+    /// (`alive/player/<i>/<fp>`): the coordinator listens for them only
+    /// to refuse such a process by name.
+    pub fn old_alive_players(&self) -> String {
         format!("{}/alive/player/*/*", self.prefix)
     }
-    /// Liveliness: player `i` has seen its neighbours and the coordinator;
-    /// the last chunk is its settings' fingerprint
-    /// ([`nashtrack_core::fingerprint::Fingerprint::key`]).
-    pub fn ready_player(&self, i: u32, fingerprint: &str) -> String {
-        format!("{}/ready/player/{i}/{fingerprint}", self.prefix)
+
+    /// The chunk of a host's tokens that names its seats: runs of
+    /// consecutive ids as `a..=b`, comma-separated (`0..=624,700`).
+    pub fn seats(ids: impl IntoIterator<Item = u32>) -> String {
+        nashtrack_core::ids::ranges(ids.into_iter().map(u64::from), ",")
     }
-    /// Player `i`'s ready token, whatever its fingerprint (for the ACL).
-    pub fn ready_player_any(&self, i: u32) -> String {
-        format!("{}/ready/player/{i}/*", self.prefix)
-    }
-    /// Every player's ready token.
-    pub fn all_ready_players(&self) -> String {
-        format!("{}/ready/player/*/*", self.prefix)
+
+    /// The seats a host token names, in increasing order: `None` when the
+    /// chunk does not read, is not increasing, or names more than `limit`
+    /// players (no token makes a process count further than the run).
+    pub fn seats_of(&self, key: &str, limit: usize) -> Option<Vec<u32>> {
+        let rest = key.strip_prefix(&self.prefix)?.strip_prefix('/')?;
+        let chunk = match rest.split('/').collect::<Vec<_>>().as_slice() {
+            ["alive" | "ready", "host", _, seats, _] => *seats,
+            _ => return None,
+        };
+        let mut out: Vec<u32> = Vec::new();
+        for part in chunk.split(',') {
+            let (a, b) = match part.split_once("..=") {
+                Some((a, b)) => (a.parse::<u32>().ok()?, b.parse::<u32>().ok()?),
+                None => {
+                    let a = part.parse::<u32>().ok()?;
+                    (a, a)
+                }
+            };
+            let span = (b as usize).checked_sub(a as usize)?.checked_add(1)?;
+            if out.last().is_some_and(|&l| l >= a) || out.len().saturating_add(span) > limit {
+                return None;
+            }
+            out.extend(a..=b);
+        }
+        Some(out)
     }
     /// Rejoin instructions for player `i`, published by the coordinator.
     pub fn rejoin(&self, i: u32) -> String {
         format!("{}/rejoin/{i}", self.prefix)
+    }
+    /// Every player's rejoin instructions (a host takes its seats').
+    pub fn all_rejoins(&self) -> String {
+        format!("{}/rejoin/*", self.prefix)
     }
     /// Liveliness: the coordinator's session is up and subscribed; the last
     /// chunk is its settings' fingerprint.
@@ -119,9 +165,9 @@ impl Keys {
     pub fn fingerprint_of(&self, key: &str) -> Option<nashtrack_core::fingerprint::Fingerprint> {
         let rest = key.strip_prefix(&self.prefix)?.strip_prefix('/')?;
         match rest.split('/').collect::<Vec<_>>().as_slice() {
-            ["ready", "player", _, fp]
-            | ["alive", "player", _, fp]
-            | ["alive", "coordinator", fp] => nashtrack_core::fingerprint::Fingerprint::parse(fp),
+            ["ready" | "alive", "host", _, _, fp] | ["alive", "coordinator", fp] => {
+                nashtrack_core::fingerprint::Fingerprint::parse(fp)
+            }
             _ => None,
         }
     }
@@ -139,8 +185,9 @@ impl Keys {
             ["status"] => Key::Status,
             ["iterate", i] => Key::Iterate(id(i)?),
             ["report", i] => Key::Report(id(i)?),
-            ["alive", "player", i, _] => Key::AlivePlayer(id(i)?),
-            ["ready", "player", i, _] => Key::ReadyPlayer(id(i)?),
+            ["alive", "host", h, _, _] => Key::AliveHost(id(h)?),
+            ["ready", "host", h, _, _] => Key::ReadyHost(id(h)?),
+            ["alive", "player", i, _] => Key::OldPlayer(id(i)?),
             ["alive", "coordinator", _] => Key::AliveCoordinator,
             ["rejoin", i] => Key::Rejoin(id(i)?),
             _ => return None,
@@ -167,10 +214,12 @@ pub enum Key {
     Iterate(u32),
     /// Player `i`'s reports.
     Report(u32),
-    /// Player `i`'s alive token.
-    AlivePlayer(u32),
-    /// Player `i`'s ready token.
-    ReadyPlayer(u32),
+    /// Host `h`'s alive token.
+    AliveHost(u32),
+    /// Host `h`'s ready token.
+    ReadyHost(u32),
+    /// The token of player `i`'s process of wire version 5 or before.
+    OldPlayer(u32),
     /// The coordinator's token.
     AliveCoordinator,
     /// Rejoin instructions for player `i`.
@@ -194,28 +243,43 @@ mod tests {
         assert_eq!(k.input_name(&k.input("bx")), Some("bx"));
         let fp = nashtrack_core::fingerprint::Fingerprint::of(&nashtrack_core::Settings::paper());
         let key = fp.key();
+        let seats = Keys::seats([0, 1, 2, 7]);
+        assert_eq!(seats, "0..=2,7");
         assert_eq!(
-            k.classify(&k.ready_player(1, &key)),
-            Some(Key::ReadyPlayer(1))
+            k.classify(&k.ready_host(1, &seats, &key)),
+            Some(Key::ReadyHost(1))
         );
         assert_eq!(
-            k.classify(&k.alive_player(2, &key)),
-            Some(Key::AlivePlayer(2))
+            k.classify(&k.alive_host(2, &seats, &key)),
+            Some(Key::AliveHost(2))
         );
         assert_eq!(
             k.classify(&k.alive_coordinator(&key)),
             Some(Key::AliveCoordinator)
         );
-        // The fingerprint comes back from every token.
+        // The fingerprint comes back from every token, and the seats from
+        // a host's.
         for token in [
-            k.ready_player(1, &key),
-            k.alive_player(2, &key),
+            k.ready_host(1, &seats, &key),
+            k.alive_host(2, &seats, &key),
             k.alive_coordinator(&key),
         ] {
             assert_eq!(k.fingerprint_of(&token), Some(fp.clone()));
         }
-        assert_eq!(k.fingerprint_of(&k.alive_player(2, "forged")), None);
-        assert_eq!(k.classify(&format!("{}/alive/player/2", k.prefix())), None);
+        assert_eq!(
+            k.seats_of(&k.alive_host(0, &seats, &key), 10),
+            Some(vec![0, 1, 2, 7])
+        );
+        // Hostile seats: too many, not increasing, not numbers.
+        for bad in ["0..=4294967295", "3,2", "1..=0", "x", "", "1,,2", "0..=9"] {
+            assert_eq!(k.seats_of(&k.alive_host(0, bad, &key), 5), None, "{bad}");
+        }
+        assert_eq!(k.fingerprint_of(&k.alive_host(2, "2", "forged")), None);
+        assert_eq!(k.classify(&format!("{}/alive/host/2", k.prefix())), None);
+        assert_eq!(
+            k.classify(&format!("{}/alive/player/3/{key}", k.prefix())),
+            Some(Key::OldPlayer(3))
+        );
         assert_eq!(k.classify("nashtrack/0000000000000abd/tick"), None);
         assert_eq!(k.classify(&format!("{}x", k.tick())), None);
         assert_eq!(k.classify("nashtrack/0000000000000abc/iterate/x"), None);

@@ -68,6 +68,8 @@ fn observe(keys: &Keys, run: u64, sample: &Sample) -> Option<Observed> {
                     Payload::Rows { .. } => "rows",
                     Payload::Status(_) => "status",
                     Payload::TickInputs { .. } => "tick with inputs",
+                    Payload::Reports { .. } => "reports",
+                    Payload::TickTo { .. } => "tick to players",
                 }
             )))
         }

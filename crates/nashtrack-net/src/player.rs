@@ -21,7 +21,9 @@ use std::time::{Duration, Instant};
 
 use nashtrack_core::drops::DropReason;
 use nashtrack_core::fingerprint::Fingerprint;
-use nashtrack_core::session::{HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route};
+use nashtrack_core::session::{
+    HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route, SeatReport,
+};
 use nashtrack_core::{Leave, PlayerEvent, PlayerId, PlayerSpec};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
@@ -56,8 +58,8 @@ pub struct PlayerOutcome {
 /// What the data path tells the supervisor.
 #[derive(Debug)]
 enum Control {
-    /// The session says: declare this player's ready token.
-    Ready(PlayerId),
+    /// The session says: declare the host's ready token.
+    Ready,
     /// The session is over.
     Exit(HostExit),
     /// A publication failed.
@@ -80,10 +82,18 @@ struct Driver {
     keys: Keys,
     run: u64,
     len: usize,
+    /// The run's players (a repeat on the tick key lists some).
+    players: usize,
     clock: Clock,
     /// Per seat: its iterate publisher (`None` when every neighbour is in
-    /// the host) and its report publisher.
-    pubs: Vec<(Option<Publisher<'static>>, Publisher<'static>)>,
+    /// the host).
+    iterates: Vec<Option<Publisher<'static>>>,
+    /// The host's report publisher, on `report/<host>`.
+    reports: Publisher<'static>,
+    /// The host's id on the wire: its lowest seat.
+    host: u32,
+    /// A host of one seat sends its reports in the single-seat form.
+    single: bool,
     /// The session is over, or a publication failed: nothing more.
     stopped: bool,
     control: mpsc::UnboundedSender<Control>,
@@ -95,7 +105,7 @@ fn route(key: Option<Key>) -> Route {
         Some(Key::Tick) => Route::Tick,
         Some(Key::TickFor(i)) => Route::TickFor(PlayerId(i)),
         Some(Key::Control) => Route::Control,
-        Some(Key::Iterate(j) | Key::AlivePlayer(j)) => Route::Iterate(PlayerId(j)),
+        Some(Key::Iterate(j)) => Route::Iterate(PlayerId(j)),
         Some(Key::Rejoin(i)) => Route::Rejoin(PlayerId(i)),
         _ => Route::Other,
     }
@@ -107,8 +117,15 @@ fn inbound(key: Key, env: Envelope) -> Option<Inbound> {
     let from_coordinator = env.sender == COORDINATOR;
     Some(match (key, env.payload) {
         (Key::Tick, Payload::Tick { t }) if from_coordinator => Inbound::Tick { k: env.k, t },
+        (Key::Tick, Payload::TickTo { t, players }) if from_coordinator => Inbound::TickTo {
+            players: players.into_iter().map(PlayerId).collect(),
+            k: env.k,
+            t,
+        },
+        // Only a reader of live inputs listens on its own tick key, and it
+        // refuses a tick without their values.
         (Key::TickFor(i), Payload::Tick { t }) if from_coordinator => Inbound::TickTo {
-            player: PlayerId(i),
+            players: vec![PlayerId(i)],
             k: env.k,
             t,
         },
@@ -155,16 +172,29 @@ impl Driver {
                 self.session
                     .handle_token(now, Peer::Coordinator, theirs, present)
             }
-            Some(Key::AlivePlayer(j)) => {
-                let theirs = self.keys.fingerprint_of(key);
-                self.session
-                    .handle_token(now, Peer::Player(PlayerId(j)), theirs, present)
-            }
+            Some(Key::AliveHost(h)) => match self.keys.seats_of(key, self.players) {
+                Some(seats) => {
+                    let theirs = self.keys.fingerprint_of(key);
+                    let seats = seats.into_iter().map(PlayerId).collect();
+                    let peer = Peer::Host {
+                        id: PlayerId(h),
+                        seats,
+                    };
+                    self.session.handle_token(now, peer, theirs, present)
+                }
+                None => self
+                    .session
+                    .handle_dropped(Route::Other, DropReason::UnexpectedKey),
+            },
             Some(
                 k @ (Key::Tick | Key::TickFor(_) | Key::Control | Key::Iterate(_) | Key::Rejoin(_)),
             ) if present => {
                 let bytes = sample.payload().to_bytes();
-                match wire::decode(&bytes, self.run, self.len) {
+                let decoded = match k {
+                    Key::Tick => wire::decode_tick(&bytes, self.run, self.len, self.players),
+                    _ => wire::decode(&bytes, self.run, self.len),
+                };
+                match decoded {
                     Err(e) => {
                         debug!("dropped: {e}");
                         self.session.handle_dropped(route(Some(k)), wire_reason(&e))
@@ -201,17 +231,15 @@ impl Driver {
             }
             match c {
                 HostCommand::Publish { seat, from, msg } => {
-                    if let Err(e) = self.publish(seat, from, msg) {
-                        self.stopped = true;
-                        let why = NetError::Publish {
-                            who: from.to_string(),
-                            why: e.to_string(),
-                        };
-                        let _ = self.control.send(Control::Failed(why));
-                    }
+                    let put = self.publish(seat, from, msg);
+                    self.check(put, from);
                 }
-                HostCommand::DeclareReady { player } => {
-                    let _ = self.control.send(Control::Ready(player));
+                HostCommand::Report(items) => {
+                    let put = self.report(items);
+                    self.check(put, PlayerId(self.host));
+                }
+                HostCommand::DeclareReady => {
+                    let _ = self.control.send(Control::Ready);
                 }
                 HostCommand::Notice { player, event } => notice(player, &event),
                 HostCommand::Exit(exit) => {
@@ -222,30 +250,95 @@ impl Driver {
         }
     }
 
-    fn publish(&self, seat: usize, from: PlayerId, msg: Outbound) -> crate::NetResult<()> {
-        let Some((iterates, reports)) = self.pubs.get(seat) else {
-            crate::error::bail!("{from}: no seat {seat}");
-        };
-        let envelope = |k, s, payload| Envelope {
+    /// A failed publication stops the host.
+    fn check(&mut self, put: crate::NetResult<()>, who: PlayerId) {
+        if let Err(e) = put {
+            self.stopped = true;
+            let why = NetError::Publish {
+                who: who.to_string(),
+                why: e.to_string(),
+            };
+            let _ = self.control.send(Control::Failed(why));
+        }
+    }
+
+    fn envelope(&self, sender: u32, k: u64, s: u32, payload: Payload) -> Envelope {
+        Envelope {
             version: VERSION,
             run: self.run,
-            sender: from.0,
+            sender,
             k,
             s,
             payload,
+        }
+    }
+
+    fn publish(&self, seat: usize, from: PlayerId, msg: Outbound) -> crate::NetResult<()> {
+        let Some(iterates) = self.iterates.get(seat) else {
+            crate::error::bail!("{from}: no seat {seat}");
         };
-        let (publisher, env) = match msg {
-            Outbound::Iterate { k, s, x } => match iterates {
-                Some(p) => (p, envelope(k, s, Payload::Iterate { x })),
-                None => return Ok(()),
-            },
-            Outbound::Report { k, x, dropped } => {
-                let dropped = dropped.to_wire();
-                (reports, envelope(k, 0, Payload::Report { x, dropped }))
+        let Outbound::Iterate { k, s, x } = msg;
+        match iterates {
+            Some(p) => zerr(
+                p.put(wire::encode(&self.envelope(
+                    from.0,
+                    k,
+                    s,
+                    Payload::Iterate { x },
+                )))
+                .wait(),
+            ),
+            None => Ok(()),
+        }
+    }
+
+    /// The host's report: one seat's in the single-seat form, several in
+    /// one `Reports`.
+    fn report(&self, items: Vec<SeatReport>) -> crate::NetResult<()> {
+        let env = match (self.single, &items[..]) {
+            (true, [SeatReport::Estimate { k, x, dropped, .. }]) => self.envelope(
+                self.host,
+                *k,
+                0,
+                Payload::Report {
+                    x: x.clone(),
+                    dropped: dropped.to_wire(),
+                },
+            ),
+            (true, [SeatReport::Diverged { k, s, .. }]) => {
+                self.envelope(self.host, *k, *s, Payload::Diverged)
             }
-            Outbound::Diverged { k, s } => (reports, envelope(k, s, Payload::Diverged)),
+            _ => {
+                let k = items.first().map_or(0, |r| match r {
+                    SeatReport::Estimate { k, .. } | SeatReport::Diverged { k, .. } => *k,
+                });
+                let items = items.into_iter().map(wire_report).collect();
+                self.envelope(self.host, k, 0, Payload::Reports { items })
+            }
         };
-        zerr(publisher.put(wire::encode(&env)).wait())
+        zerr(self.reports.put(wire::encode(&env)).wait())
+    }
+}
+
+/// One seat's report as the wire has it.
+fn wire_report(r: SeatReport) -> wire::SeatReport {
+    match r {
+        SeatReport::Estimate {
+            player,
+            k,
+            x,
+            dropped,
+        } => wire::SeatReport::Estimate {
+            player: player.0,
+            k,
+            x,
+            dropped: dropped.to_wire(),
+        },
+        SeatReport::Diverged { player, k, s } => wire::SeatReport::Diverged {
+            player: player.0,
+            k,
+            s,
+        },
     }
 }
 
@@ -319,8 +412,9 @@ pub async fn run_player(
 
 /// Runs `players` (each made by `RunSpec::player_spec`) on one `session`
 /// (a host; `run_player` is a host of one), each its own state machine
-/// with its own keys and
-/// liveliness tokens, until the host's session is over, a publication
+/// with its own liveliness tokens and iterate key, the host's reports in
+/// one message and its ticks on one key, until the host's session is
+/// over, a publication
 /// fails, or `shutdown` fires. A failure of one ends the host: its players
 /// go together, and in a fault-tolerant run come back together when it is
 /// restarted. Returns each player's outcome, in the order given.
@@ -338,28 +432,32 @@ pub async fn run_host(
     let len = host.iterate_len();
     let fingerprint = host.fingerprint().clone();
     let remote = host.remote_neighbours();
-    // Each seat's own tick key: a live-inputs reader's ticks, and the
-    // repeats of an overdue tick, which go only to the players asked.
-    let own_ticks: Vec<String> = ids.iter().map(|i| keys.tick_for(i.0)).collect();
-    let mut pubs = Vec::with_capacity(ids.len());
+    // One tick key for the host (the repeats of an overdue tick name the
+    // players asked); a reader of live inputs has its own, with their
+    // values.
+    let own_ticks: Vec<String> = host.live_seats().map(|i| keys.tick_for(i.0)).collect();
+    let mut iterates = Vec::with_capacity(ids.len());
     for (seat, id) in ids.iter().enumerate() {
-        let iterates = match host.publishes_iterates(seat) {
+        iterates.push(match host.publishes_iterates(seat) {
             true => Some(zerr(crate::publisher(session, keys.iterate(id.0)).await)?),
             false => None,
-        };
-        pubs.push((
-            iterates,
-            zerr(crate::publisher(session, keys.report(id.0)).await)?,
-        ));
+        });
     }
+    let host_id = host.host_id().0;
+    let run_players = host.players();
+    let reports = zerr(crate::publisher(session, keys.report(host_id)).await)?;
     let (control_tx, mut control) = mpsc::unbounded_channel();
     let driver = Arc::new(Mutex::new(Driver {
         session: host,
         keys: keys.clone(),
         run: opts.run,
         len,
+        players: run_players,
         clock,
-        pubs,
+        iterates,
+        reports,
+        host: host_id,
+        single: ids.len() == 1,
         stopped: false,
         control: control_tx,
     }));
@@ -375,10 +473,11 @@ pub async fn run_host(
     // Subscribe first, then announce: a peer that sees our liveliness
     // tokens has also seen these subscriptions (same link, in order).
     let mut subs = Vec::new();
-    for key in [keys.tick(), keys.control()]
+    // Rejoins are rare: one subscription for all of them, and the
+    // session takes those for its seats.
+    for key in [keys.tick(), keys.control(), keys.all_rejoins()]
         .into_iter()
         .chain(own_ticks)
-        .chain(ids.iter().map(|i| keys.rejoin(i.0)))
         .chain(remote.iter().map(|&j| keys.iterate(j)))
     {
         subs.push(zerr(
@@ -390,9 +489,8 @@ pub async fn run_host(
     }
     let live = session.liveliness();
     let mut live_subs = Vec::new();
-    for key in std::iter::once(keys.alive_coordinator_any())
-        .chain(remote.iter().map(|&j| keys.alive_player_any(j)))
-    {
+    // Every host's token: which host holds a neighbour is in its token.
+    for key in [keys.alive_coordinator_any(), keys.all_alive_hosts()] {
         live_subs.push(zerr(
             live.declare_subscriber(key)
                 .history(true)
@@ -400,14 +498,13 @@ pub async fn run_host(
                 .await,
         )?);
     }
-    let mut alive = Vec::new();
-    for id in ids {
-        alive.push(zerr(
-            live.declare_token(keys.alive_player(id.0, &fingerprint.key()))
-                .await,
-        )?);
-    }
     let set: BTreeSet<u32> = ids.iter().map(|i| i.0).collect();
+    let seats = Keys::seats(set.iter().copied());
+    let alive = zerr(
+        live.declare_token(keys.alive_host(host_id, &seats, &fingerprint.key()))
+            .await,
+    )?;
+    let ready = keys.ready_host(host_id, &seats, &fingerprint.key());
     let who = match ids {
         [one] => one.to_string(),
         // `0..=624`: a host's name in its logs stays short at hundreds of
@@ -418,7 +515,7 @@ pub async fn run_host(
         ),
     };
     info!("{who}: subscribed; waiting for neighbours {remote:?} and the coordinator");
-    let result = supervise(session, &driver, &mut control, (&who, &keys), shutdown).await;
+    let result = supervise(session, &driver, &mut control, (&who, ready), shutdown).await;
     // Stop the callbacks before reading the final state.
     drop(subs);
     drop(live_subs);
@@ -462,26 +559,21 @@ async fn supervise(
     session: &zenoh::Session,
     driver: &Arc<Mutex<Driver>>,
     control: &mut mpsc::UnboundedReceiver<Control>,
-    (who, keys): (&str, &Keys),
+    (who, ready): (&str, String),
     shutdown: impl Future<Output = ()>,
 ) -> Result<HostExit, NetError> {
     let poisoned = || NetError::Poisoned(who.to_string());
-    let fingerprint = driver
-        .lock()
-        .map_err(|_| poisoned())?
-        .session
-        .fingerprint()
-        .key();
-    let mut ready_tokens = Vec::new();
+    // Held until the host ends.
+    let mut ready_token = Vec::new();
     let mut check = tokio::time::interval(TIMER);
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
             c = control.recv() => match c {
-                Some(Control::Ready(id)) => {
-                    let token = session.liveliness().declare_token(keys.ready_player(id.0, &fingerprint)).await;
-                    ready_tokens.push(zerr(token).map_err(|e| NetError::Publish { who: id.to_string(), why: e.to_string() })?);
-                    info!("{id}: ready");
+                Some(Control::Ready) => {
+                    let token = session.liveliness().declare_token(ready.clone()).await;
+                    ready_token.push(zerr(token).map_err(|e| NetError::Publish { who: who.to_string(), why: e.to_string() })?);
+                    info!("{who}: ready");
                 }
                 Some(Control::Exit(exit)) => return Ok(exit),
                 Some(Control::Failed(e)) => return Err(e),

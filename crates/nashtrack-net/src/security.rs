@@ -5,7 +5,8 @@
 //! that holds the run's dictionary refuses any link whose other end cannot
 //! authenticate. On top of that, Zenoh's access control (ACL) lets only
 //! `player-<i>` put on player i's iterate and report keys and declare its
-//! liveliness tokens, and only the `coordinator` put on the tick, control
+//! liveliness tokens (as a host of player i alone: a host of several is
+//! not run with `--secure`), and only the `coordinator` put on the tick, control
 //! and rejoin keys and declare its token; subscriptions are allowed to
 //! every authenticated member.
 //! The ACL is enforced by each receiving node on its ingress, so in peer
@@ -354,8 +355,8 @@ pub fn acl_json5(run: u64, players: usize) -> String {
         ));
         rules.push(format!(
             r#"{{ id: "token-player-{i}", messages: ["liveliness_token"], flows: ["ingress"], permission: "allow", key_exprs: [{}, {}] }}"#,
-            q(keys.alive_player_any(i)),
-            q(keys.ready_player_any(i))
+            q(keys.tokens_of_player(i)[0].clone()),
+            q(keys.tokens_of_player(i)[1].clone())
         ));
         subjects.push(format!(
             r#"{{ id: "player-{i}", usernames: [{}] }}"#,

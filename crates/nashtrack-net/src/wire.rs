@@ -9,8 +9,9 @@
 use serde::{Deserialize, Serialize};
 
 /// Bumped on any incompatible change to [`Envelope`] or [`Payload`]
-/// (3: iterates of constrained games carry the multipliers).
-pub const VERSION: u16 = 5;
+/// (3: iterates of constrained games carry the multipliers; 6: traffic
+/// per host, docs/protocol.md).
+pub const VERSION: u16 = 6;
 
 /// `sender` of messages from the coordinator.
 pub const COORDINATOR: u32 = u32::MAX;
@@ -23,6 +24,9 @@ const _: () = assert!(
         >= 8 * nashtrack_core::settings::MAX_PLAYERS * nashtrack_core::settings::MAX_DIM
             + (1 << 20)
 );
+// A host's report of many seats fits as well.
+const _: () =
+    assert!(MAX_MESSAGE_BYTES >= 8 * nashtrack_core::session::host::MAX_REPORT_WORDS + (1 << 20));
 
 /// One message: who sent it for which run, tick and step, and what.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -96,6 +100,47 @@ pub enum Payload {
         /// The inputs' values.
         inputs: Vec<f64>,
     },
+    /// A host's report (version 6 on): its seats' reports of a tick in
+    /// one message, on the host's report key (host to coordinator).
+    Reports {
+        /// One per seat.
+        items: Vec<SeatReport>,
+    },
+    /// Sampling instant `t_k` again, for the players listed only: a
+    /// repeat of an overdue tick on the common tick key (version 6 on;
+    /// coordinator to every host, each seat listed taking it).
+    TickTo {
+        /// The sampling instant.
+        t: f64,
+        /// The players it is for.
+        players: Vec<u32>,
+    },
+}
+
+/// One seat's report in a host's [`Payload::Reports`].
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum SeatReport {
+    /// `x^i_k` of player `player`, with its drop counts so far (as in
+    /// [`Payload::Report`]).
+    Estimate {
+        /// The seat's player.
+        player: u32,
+        /// The tick.
+        k: u64,
+        /// The corrected estimate.
+        x: Vec<f64>,
+        /// Drops so far by reason code.
+        dropped: Vec<(u16, u64)>,
+    },
+    /// Player `player`'s estimate diverged at `(k, s)`.
+    Diverged {
+        /// The seat's player.
+        player: u32,
+        /// The tick.
+        k: u64,
+        /// The step.
+        s: u32,
+    },
 }
 
 /// Why bytes were not accepted as a message.
@@ -144,6 +189,28 @@ pub fn decode(bytes: &[u8], run: u64, len: usize) -> Result<Envelope, WireError>
         .saturating_mul(8)
         .saturating_add(512 + 10 * nashtrack_core::drops::DropReason::ALL.len());
     decode_within(bytes, run, bound)
+}
+
+/// Decodes one message on the tick key of a run of `players` players
+/// whose vectors have `len` entries: a repeat there lists up to every
+/// player.
+pub fn decode_tick(
+    bytes: &[u8],
+    run: u64,
+    len: usize,
+    players: usize,
+) -> Result<Envelope, WireError> {
+    decode(bytes, run, len.max(players.saturating_mul(4).div_ceil(8)))
+}
+
+/// Decodes one message on a report key of a run whose vectors have `len`
+/// entries: a host's report holds up to
+/// [`nashtrack_core::session::host::MAX_REPORT_WORDS`] words, or one
+/// seat's report however long.
+pub fn decode_report(bytes: &[u8], run: u64, len: usize) -> Result<Envelope, WireError> {
+    use nashtrack_core::session::host::{MAX_REPORT_WORDS, REPORT_ITEM_WORDS};
+    let words = MAX_REPORT_WORDS.max(len.saturating_add(REPORT_ITEM_WORDS));
+    decode_within(bytes, run, words.saturating_mul(8).saturating_add(512))
 }
 
 /// Decodes one message of at most `bound` bytes (and at most
@@ -239,6 +306,21 @@ mod tests {
             Payload::Stop {
                 ok: false,
                 reason: "player 3 died".into(),
+            },
+            Payload::Reports {
+                items: vec![
+                    SeatReport::Estimate {
+                        player: 4,
+                        k: 11,
+                        x: x.clone(),
+                        dropped: vec![],
+                    },
+                    SeatReport::Diverged {
+                        player: 5,
+                        k: 11,
+                        s: 0,
+                    },
+                ],
             },
         ] {
             let e = env(p);

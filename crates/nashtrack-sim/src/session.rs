@@ -19,8 +19,8 @@ use std::time::Duration;
 
 use nashtrack_core::fingerprint::Fingerprint;
 use nashtrack_core::session::{
-    HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, PlayerToken, Seated, Seating,
-    Waited,
+    HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, PlayerToken, SeatReport, Seated,
+    Seating, Waited,
 };
 use nashtrack_core::{Coordinator, PlayerId, Row, RunSpec};
 
@@ -30,16 +30,25 @@ use crate::PASS;
 #[derive(Clone, Debug, PartialEq)]
 enum Token {
     Coordinator(Fingerprint),
-    Alive(PlayerId, Fingerprint),
-    Ready(PlayerId, Fingerprint),
+    /// A host's, naming its seats (increasing; the first is its id).
+    Alive(Vec<PlayerId>, Fingerprint),
+    Ready(Vec<PlayerId>, Fingerprint),
 }
 
 /// Something in flight.
 #[derive(Clone, Debug)]
 enum Message {
     ToPlayers(Inbound),
-    ToCoordinator(PlayerId, Outbound),
+    /// A host's report: its seats' reports, in one message.
+    ToCoordinator(Vec<SeatReport>),
     Token(Token, bool),
+}
+
+/// A host's seats as its tokens name them: increasing.
+fn seats(ids: &[PlayerId]) -> Vec<PlayerId> {
+    let mut s = ids.to_vec();
+    s.sort_unstable();
+    s
 }
 
 #[derive(Debug)]
@@ -51,6 +60,12 @@ struct Host {
     /// The first message it can get: nothing sent before it subscribed
     /// reaches it (tokens excepted: it is given those up, as history).
     since: u64,
+}
+
+impl Host {
+    fn seats(&self) -> Vec<PlayerId> {
+        seats(&self.ids)
+    }
 }
 
 /// What the coordinator's driver has seen.
@@ -145,9 +160,7 @@ impl MemoryRun {
             true => self.history(n),
             false => self.handshakes.push((self.now + handshake, n)),
         }
-        for &i in ids {
-            self.declare(Token::Alive(i, fp.clone()), true);
-        }
+        self.declare(Token::Alive(seats(ids), fp), true);
         self.pump(n);
         n
     }
@@ -168,7 +181,7 @@ impl MemoryRun {
             .tokens
             .iter()
             .filter(|t| match t {
-                Token::Alive(i, _) | Token::Ready(i, _) => self.hosts[n].ids.contains(i),
+                Token::Alive(seats, _) | Token::Ready(seats, _) => *seats == self.hosts[n].seats(),
                 Token::Coordinator(_) => false,
             })
             .cloned()
@@ -309,7 +322,11 @@ impl MemoryRun {
                     }
                 }
             }
-            Message::ToCoordinator(from, msg) => self.on_report(from, msg),
+            Message::ToCoordinator(items) => {
+                for r in items {
+                    self.on_report(r);
+                }
+            }
             Message::Token(t, present) => {
                 for n in 0..self.hosts.len() {
                     if self.gets(n, seq) {
@@ -324,7 +341,13 @@ impl MemoryRun {
     fn token_to_host(&mut self, n: usize, t: &Token, present: bool) {
         let (peer, fp) = match t {
             Token::Coordinator(fp) => (Peer::Coordinator, fp),
-            Token::Alive(j, fp) if !self.hosts[n].ids.contains(j) => (Peer::Player(*j), fp),
+            Token::Alive(seats, fp) => (
+                Peer::Host {
+                    id: seats[0],
+                    seats: seats.clone(),
+                },
+                fp,
+            ),
             _ => return,
         };
         let s = &mut self.hosts[n].session;
@@ -334,18 +357,19 @@ impl MemoryRun {
 
     /// The coordinator's seating says what a token means.
     fn token_to_coordinator(&mut self, t: &Token, present: bool) {
-        let (token, i, fp) = match t {
-            Token::Alive(i, fp) => (PlayerToken::Alive, *i, fp),
-            Token::Ready(i, fp) => (PlayerToken::Ready, *i, fp),
+        let (token, seats, fp) = match t {
+            Token::Alive(seats, fp) => (PlayerToken::Alive, seats, fp),
+            Token::Ready(seats, fp) => (PlayerToken::Ready, seats, fp),
             Token::Coordinator(_) => return,
         };
         if self.seen.over {
             return;
         }
-        let seated = self
-            .seen
-            .seating
-            .handle_token(self.now, token, i, Some(fp.clone()), present);
+        let host = (seats[0], &seats[..]);
+        let seated =
+            self.seen
+                .seating
+                .handle_token(self.now, token, host, Some(fp.clone()), present);
         match seated {
             None | Some(Seated::NotAPlayer) => {}
             Some(Seated::Refused { player, .. }) => {
@@ -359,33 +383,43 @@ impl MemoryRun {
                     t: tick.t,
                 });
             }
-            Some(Seated::Back(i)) => {
-                if let Some(r) = self.referee.handle_player_back(i) {
-                    let (k, x) = (r.k, r.x.to_vec());
-                    self.send(Inbound::Rejoin { player: i, k, x });
+            Some(Seated::Back(back)) => {
+                for i in back {
+                    if let Some(r) = self.referee.handle_player_back(i) {
+                        let (k, x) = (r.k, r.x.to_vec());
+                        self.send(Inbound::Rejoin { player: i, k, x });
+                    }
                 }
             }
-            Some(Seated::Lost(i)) => match self.referee.handle_player_lost(i) {
-                Err(_) => self.stop(false),
-                Ok(Some(row)) => self.complete(row),
-                Ok(None) => {}
-            },
+            Some(Seated::Lost(lost)) => {
+                for i in lost {
+                    if self.seen.over {
+                        return;
+                    }
+                    match self.referee.handle_player_lost(i) {
+                        Err(_) => self.stop(false),
+                        Ok(Some(row)) => self.complete(row),
+                        Ok(None) => {}
+                    }
+                }
+            }
         }
     }
 
-    fn on_report(&mut self, from: PlayerId, msg: Outbound) {
+    /// One seat's report, as the coordinator process takes each item of
+    /// a host's report.
+    fn on_report(&mut self, r: SeatReport) {
         if self.seen.over {
             return;
         }
-        let row = match msg {
-            Outbound::Report { k, x, .. } => self.referee.handle_report(from, k, &x),
-            Outbound::Diverged { k, s } => {
-                if self.referee.handle_diverged(from, k, s).is_ok() {
+        let row = match r {
+            SeatReport::Estimate { player, k, x, .. } => self.referee.handle_report(player, k, &x),
+            SeatReport::Diverged { player, k, s } => {
+                if self.referee.handle_diverged(player, k, s).is_ok() {
                     self.stop(false);
                 }
                 return;
             }
-            Outbound::Iterate { .. } => return,
         };
         if let Ok(row) = row {
             self.seen.seating.handle_activity(self.now);
@@ -430,19 +464,22 @@ impl MemoryRun {
     fn pump(&mut self, n: usize) {
         while let Some(c) = self.hosts[n].session.poll_command() {
             match c {
-                HostCommand::Publish { from, msg, .. } => match msg {
-                    Outbound::Iterate { k, s, x } => self.send(Inbound::Iterate {
-                        from,
-                        sender: from.0,
-                        k,
-                        s,
-                        x,
-                    }),
-                    msg => self.push(Message::ToCoordinator(from, msg)),
-                },
-                HostCommand::DeclareReady { player } => {
+                HostCommand::Publish {
+                    from,
+                    msg: Outbound::Iterate { k, s, x },
+                    ..
+                } => self.send(Inbound::Iterate {
+                    from,
+                    sender: from.0,
+                    k,
+                    s,
+                    x,
+                }),
+                HostCommand::Report(items) => self.push(Message::ToCoordinator(items)),
+                HostCommand::DeclareReady => {
                     let fp = self.hosts[n].session.fingerprint().clone();
-                    self.declare(Token::Ready(player, fp), true);
+                    let seats = self.hosts[n].seats();
+                    self.declare(Token::Ready(seats, fp), true);
                 }
                 HostCommand::Notice { .. } => {}
                 HostCommand::Exit(exit) => {

@@ -2,14 +2,15 @@
 //! *seats*) behind one transport session (`nashtrack player` is a host of
 //! one, `nashtrack host` of several).
 //!
-//! Each seat is its own [`Player`] with its own tokens, so to the rest of
-//! the run a host looks exactly like that many player processes. What the
+//! Each seat is its own [`Player`] with its own tokens; its traffic with
+//! the coordinator is the host's (docs/protocol.md, "Hosts"). What the
 //! session decides, and the driver no longer does:
 //!
 //! - **Readiness.** A seat is ready once it has seen the coordinator's
-//!   token and every neighbour's outside the host (neighbours inside count
-//!   as seen from the start): the session says
-//!   [`HostCommand::DeclareReady`].
+//!   token and those of the hosts of its neighbours outside the host
+//!   (neighbours inside count as seen from the start); once every seat is,
+//!   the session says [`HostCommand::DeclareReady`] (one token per host,
+//!   naming its seats: a host lost is the loss of exactly its players).
 //! - **Refusal.** A token that carries another fingerprint than this
 //!   host's stops the host: after [`MISMATCH_GRACE`] (its own tokens stay
 //!   up, so the other side sees the mismatch too) it exits with
@@ -27,6 +28,10 @@
 //!   transport: they are queued and delivered in a loop (no recursion), in
 //!   seat order; only seats with a neighbour outside the host publish
 //!   theirs.
+//! - **One report.** The seats' reports of a tick go in one
+//!   [`HostCommand::Report`]: a seat's waits while another seat is in the
+//!   middle of that tick, at most [`REPORT_HOLD`]; a repeat names its
+//!   players ([`Inbound::TickTo`]), so the host needs one tick key.
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
 use std::time::Duration;
@@ -39,19 +44,30 @@ use crate::settings::{LiveInputs, PlayerSpec};
 use crate::PlayerId;
 
 /// Another process of the run, as its token names it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Peer {
     /// The coordinator.
     Coordinator,
-    /// A player (its host is no business of ours).
-    Player(PlayerId),
+    /// A host (a player process is a host of one): its id (its lowest
+    /// seat) and its seats, in increasing order.
+    Host {
+        /// Its lowest seat.
+        id: PlayerId,
+        /// Its seats.
+        seats: Vec<PlayerId>,
+    },
 }
 
 impl std::fmt::Display for Peer {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Peer::Coordinator => f.write_str("the coordinator"),
-            Peer::Player(j) => write!(f, "{j}"),
+            Peer::Host { id, seats } if seats.len() <= 1 => write!(f, "{id}"),
+            Peer::Host { seats, .. } => write!(
+                f,
+                "the host of players {}",
+                crate::ids::ranges(seats.iter().map(|i| u64::from(i.0)), ",")
+            ),
         }
     }
 }
@@ -68,13 +84,14 @@ pub enum Inbound {
         /// `t_k`.
         t: f64,
     },
-    /// Tick `k` for `player` alone, on its own key: a repeat of an overdue
-    /// tick, which goes only to the players asked ([`crate::Repeat`]). A
-    /// player that reads live inputs is sent [`Inbound::TickInputs`]
-    /// instead, and refuses this.
+    /// Tick `k` for `players` alone, on the common tick key: a repeat of
+    /// an overdue tick, which goes only to the players asked
+    /// ([`crate::Repeat`]); seats not among them ignore it. A player that
+    /// reads live inputs is sent [`Inbound::TickInputs`] instead, and
+    /// refuses this.
     TickTo {
-        /// The player it is for (its key).
-        player: PlayerId,
+        /// The players it is for.
+        players: Vec<PlayerId>,
         /// The tick.
         k: u64,
         /// `t_k`.
@@ -129,10 +146,8 @@ impl Inbound {
     /// The route it came by.
     pub fn route(&self) -> Route {
         match self {
-            Inbound::Tick { .. } => Route::Tick,
-            Inbound::TickTo { player, .. } | Inbound::TickInputs { player, .. } => {
-                Route::TickFor(*player)
-            }
+            Inbound::Tick { .. } | Inbound::TickTo { .. } => Route::Tick,
+            Inbound::TickInputs { player, .. } => Route::TickFor(*player),
             Inbound::Stop { .. } => Route::Control,
             Inbound::Iterate { from, .. } => Route::Iterate(*from),
             Inbound::Rejoin { player, .. } => Route::Rejoin(*player),
@@ -145,7 +160,8 @@ impl Inbound {
 /// ([`HostSession::handle_dropped`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Route {
-    /// The common ticks: every seat that does not read live inputs.
+    /// The common ticks: every seat that does not read live inputs (a
+    /// repeat there, [`Inbound::TickTo`], only the seats it names).
     Tick,
     /// One player's ticks with its inputs.
     TickFor(PlayerId),
@@ -160,7 +176,8 @@ pub enum Route {
     Other,
 }
 
-/// What a seat sends, for the driver to encode and publish.
+/// What a seat sends to its neighbours, for the driver to encode and
+/// publish.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Outbound {
     /// An iterate for the seat's neighbours outside the host.
@@ -172,8 +189,16 @@ pub enum Outbound {
         /// The vector.
         x: Vec<f64>,
     },
+}
+
+/// What one seat tells the coordinator: one item of a host's report
+/// ([`HostCommand::Report`]).
+#[derive(Clone, Debug, PartialEq)]
+pub enum SeatReport {
     /// The seat's report of tick `k`, with its drop counts so far.
-    Report {
+    Estimate {
+        /// The seat's player.
+        player: PlayerId,
         /// The tick.
         k: u64,
         /// The corrected estimate.
@@ -183,6 +208,8 @@ pub enum Outbound {
     },
     /// The seat's estimate diverged at tick `k`, step `s`.
     Diverged {
+        /// The seat's player.
+        player: PlayerId,
         /// The tick.
         k: u64,
         /// The step.
@@ -190,10 +217,45 @@ pub enum Outbound {
     },
 }
 
+impl SeatReport {
+    /// The seat's player.
+    pub fn player(&self) -> PlayerId {
+        match self {
+            SeatReport::Estimate { player, .. } | SeatReport::Diverged { player, .. } => *player,
+        }
+    }
+
+    /// The words it takes in a batch: its vector's entries and
+    /// [`REPORT_ITEM_WORDS`] for the rest.
+    fn words(&self) -> usize {
+        match self {
+            SeatReport::Estimate { x, .. } => x.len() + REPORT_ITEM_WORDS,
+            SeatReport::Diverged { .. } => REPORT_ITEM_WORDS,
+        }
+    }
+}
+
+/// At most this many words (8-byte units) in one report message: a host
+/// of thousands of seats of a full-estimate game splits its reports of a
+/// tick into messages of this size (the wire caps one message at 8 MiB).
+/// A single seat's report always goes, whatever its size.
+pub const MAX_REPORT_WORDS: usize = 1 << 19;
+
+/// What one report item costs besides its vector, in words: its player,
+/// tick, step, tags and drop counts (at most 10 bytes per reason), with
+/// room to spare.
+pub const REPORT_ITEM_WORDS: usize = 64;
+
+/// How long seats' reports of a tick wait for the host's other seats on
+/// that tick before they go anyway: in a lockstep run the last seat to
+/// report sends them all at once, well before this; only a seat held up
+/// (a lost message, a lost neighbour) makes the others' go on their own.
+pub const REPORT_HOLD: Duration = Duration::from_millis(50);
+
 /// What the driver must do.
 #[derive(Clone, Debug, PartialEq)]
 pub enum HostCommand {
-    /// Publish `msg` as seat `seat` (player `from`).
+    /// Publish `msg` (an iterate) as seat `seat` (player `from`).
     Publish {
         /// The seat's index (in the order of the host's ids).
         seat: usize,
@@ -202,11 +264,13 @@ pub enum HostCommand {
         /// What to send.
         msg: Outbound,
     },
-    /// Declare `player`'s ready token.
-    DeclareReady {
-        /// The player.
-        player: PlayerId,
-    },
+    /// Publish the host's report: its seats' reports, in seat order, as
+    /// one message to the coordinator. Those of one tick go together
+    /// ([`REPORT_HOLD`]), in as many messages as [`MAX_REPORT_WORDS`]
+    /// needs.
+    Report(Vec<SeatReport>),
+    /// Declare the host's ready token: every seat is ready.
+    DeclareReady,
     /// Something worth a line in the log; nothing to do.
     Notice {
         /// The player it happened to.
@@ -300,6 +364,11 @@ impl Seat {
         self.neighbours.len() > self.local.len()
     }
 
+    /// Its neighbours outside the host.
+    fn remote(&self) -> impl Iterator<Item = u32> + '_ {
+        self.neighbours.difference(&self.local).copied()
+    }
+
     /// Whether a message on `route` concerns this seat.
     fn takes(&self, route: Route) -> bool {
         let id = self.player.id();
@@ -363,11 +432,18 @@ pub struct HostSession {
     by_id: BTreeMap<u32, usize>,
     fingerprint: Fingerprint,
     iterate_len: usize,
+    players: usize,
     startup: Duration,
     idle: Duration,
     /// When the session began, on the driver's clock.
     began: Duration,
     commands: VecDeque<HostCommand>,
+    /// Seats not yet ready: the host declares its ready token at 0.
+    unready: usize,
+    /// Seats' reports not yet sent, in the order made, and since when the
+    /// oldest has waited.
+    reports: Vec<SeatReport>,
+    held_since: Option<Duration>,
     /// A refusal waiting out its grace: when, and the exit.
     refusing: Option<(Duration, HostExit)>,
     over: bool,
@@ -404,6 +480,7 @@ impl HostSession {
         let policy = first.settings().policy;
         let fingerprint = first.fingerprint().clone();
         let iterate_len = first.iterate_len();
+        let run_players = first.settings().players;
         let seats = players.into_iter().map(|p| {
             let (player, live) = p.into_player();
             let player = player.fault_tolerant(policy.step_deadline()).resending();
@@ -430,10 +507,14 @@ impl HostSession {
             by_id: ids.iter().enumerate().map(|(n, &i)| (i, n)).collect(),
             fingerprint,
             iterate_len,
+            players: run_players,
             startup: policy.startup(),
             idle: policy.idle(),
             began: now,
             commands: VecDeque::new(),
+            unready: ids.len(),
+            reports: Vec::new(),
+            held_since: None,
             refusing: None,
             over: false,
         })
@@ -447,6 +528,17 @@ impl HostSession {
     /// What every token of this run must carry.
     pub fn fingerprint(&self) -> &Fingerprint {
         &self.fingerprint
+    }
+
+    /// The run's players.
+    pub fn players(&self) -> usize {
+        self.players
+    }
+
+    /// The host's id on the wire, which names its keys: its lowest seat.
+    pub fn host_id(&self) -> PlayerId {
+        // A host has a seat (`new` refuses none).
+        PlayerId(self.by_id.keys().next().copied().unwrap_or(0))
     }
 
     /// The seats' players, in seat order.
@@ -496,6 +588,9 @@ impl HostSession {
         }
         let mut next: Option<Duration> = None;
         let mut at = |t: Duration| next = Some(next.map_or(t, |n| n.min(t)));
+        if let Some(held) = self.held_since {
+            at(held.saturating_add(REPORT_HOLD));
+        }
         for s in self.seats.iter().filter(|s| !s.stopped) {
             match (s.ready, s.finished_at) {
                 (false, _) => at(self.began.saturating_add(self.startup)),
@@ -522,13 +617,17 @@ impl HostSession {
         if self.halted() {
             return;
         }
-        let route = match peer {
-            Peer::Coordinator => Route::Control,
-            Peer::Player(j) => Route::Iterate(j),
-        };
-        let seats: Vec<usize> = self
-            .seats_on(route)
+        // The seats it concerns: every seat for the coordinator, the seats
+        // with a neighbour among a host's seats outside this one (its own
+        // token concerns none).
+        let seats: Vec<usize> = (0..self.seats.len())
             .filter(|&n| !self.seats[n].stopped)
+            .filter(|&n| match &peer {
+                Peer::Coordinator => true,
+                Peer::Host { seats, .. } => self.seats[n]
+                    .remote()
+                    .any(|j| seats.binary_search(&PlayerId(j)).is_ok()),
+            })
             .collect();
         if present && theirs.as_ref() != Some(&self.fingerprint) {
             let Some(&seat) = seats.first() else {
@@ -549,21 +648,32 @@ impl HostSession {
                 break;
             }
             let s = &mut self.seats[seat];
-            match (peer, present) {
+            match (&peer, present) {
                 (Peer::Coordinator, true) => s.coordinator_seen = true,
                 (Peer::Coordinator, false) => s.player.handle_coordinator_lost(),
-                (Peer::Player(j), true) => {
-                    s.seen.insert(j.0);
-                }
-                (Peer::Player(j), false) => {
-                    s.seen.remove(&j.0);
-                    let _ = s.player.handle_peer_lost(j);
+                (Peer::Host { seats, .. }, present) => {
+                    let theirs: Vec<u32> = s
+                        .remote()
+                        .filter(|&j| seats.binary_search(&PlayerId(j)).is_ok())
+                        .collect();
+                    for j in theirs {
+                        match present {
+                            true => {
+                                s.seen.insert(j);
+                            }
+                            false => {
+                                s.seen.remove(&j);
+                                let _ = s.player.handle_peer_lost(PlayerId(j));
+                            }
+                        }
+                    }
                 }
             }
             self.check_ready(seat);
             self.advance(seat, now);
         }
         self.deliver(now);
+        self.end_event();
     }
 
     /// A decoded message arrived.
@@ -571,22 +681,31 @@ impl HostSession {
         if self.halted() {
             return;
         }
+        // A repeat names its players: the seats among them take it (the
+        // list sorted once, each seat looked up in it), live readers too,
+        // which refuse it.
+        let mut msg = msg;
+        if let Inbound::TickTo { players, .. } = &mut msg {
+            players.sort_unstable();
+            players.dedup();
+        }
+        let named = |s: &Seat| match &msg {
+            Inbound::TickTo { players, .. } => players.binary_search(&s.player.id()).is_ok(),
+            m => s.takes(m.route()),
+        };
         // No list of seats on the data path: the last seat it concerns
         // takes the message itself, the others a copy.
-        let route = msg.route();
-        let Some(last) = (0..self.seats.len())
-            .rev()
-            .find(|&n| self.seats[n].takes(route))
-        else {
+        let Some(last) = (0..self.seats.len()).rev().find(|&n| named(&self.seats[n])) else {
             return;
         };
         for seat in 0..last {
-            if self.seats[seat].takes(route) {
+            if named(&self.seats[seat]) {
                 self.take(seat, now, msg.clone());
             }
         }
         self.take(last, now, msg);
         self.deliver(now);
+        self.end_event();
     }
 
     /// A message on `route` that the driver dropped (it did not decode,
@@ -647,6 +766,11 @@ impl HostSession {
         if self.over {
             return;
         }
+        // Reports held up past their wait go anyway.
+        let overdue = self
+            .held_since
+            .is_some_and(|t| now.saturating_sub(t) >= REPORT_HOLD);
+        self.flush_reports(overdue);
         let idle = self.idle;
         if let Some(s) = self.seats.iter().find(|s| {
             s.ready
@@ -702,13 +826,16 @@ impl HostSession {
         self.advance(seat, now);
     }
 
+    /// Seat `seat` is ready once it has seen the coordinator and every
+    /// neighbour; the host, once every seat is.
     fn check_ready(&mut self, seat: usize) {
         let s = &mut self.seats[seat];
         if !s.ready && !s.stopped && s.coordinator_seen && s.neighbours.is_subset(&s.seen) {
             s.ready = true;
-            let player = s.player.id();
-            self.commands
-                .push_back(HostCommand::DeclareReady { player });
+            self.unready -= 1;
+            if self.unready == 0 {
+                self.commands.push_back(HostCommand::DeclareReady);
+            }
         }
     }
 
@@ -736,12 +863,22 @@ impl HostSession {
                         x: x.to_vec(),
                     }
                 }
-                Transmit::Report { k, x } => Outbound::Report {
-                    k,
-                    x: x.to_vec(),
-                    dropped: s.drops.clone(),
-                },
-                Transmit::Diverged { k, s } => Outbound::Diverged { k, s },
+                Transmit::Report { k, x } => {
+                    self.reports.push(SeatReport::Estimate {
+                        player: from,
+                        k,
+                        x: x.to_vec(),
+                        dropped: s.drops.clone(),
+                    });
+                    self.held_since.get_or_insert(now);
+                    continue;
+                }
+                Transmit::Diverged { k, s } => {
+                    self.reports
+                        .push(SeatReport::Diverged { player: from, k, s });
+                    self.held_since.get_or_insert(now);
+                    continue;
+                }
             };
             self.commands
                 .push_back(HostCommand::Publish { seat, from, msg });
@@ -803,8 +940,57 @@ impl HostSession {
         }
     }
 
+    /// Sends the seats' reports waiting, unless (`force` aside) some seat
+    /// is still on the tick of one of them: the host's reports of a tick
+    /// go in one message.
+    fn flush_reports(&mut self, force: bool) {
+        if self.reports.is_empty() || (!force && self.holding()) {
+            return;
+        }
+        self.held_since = None;
+        let mut batch = Vec::new();
+        let mut words = 0;
+        for r in std::mem::take(&mut self.reports) {
+            if !batch.is_empty() && words + r.words() > MAX_REPORT_WORDS {
+                self.commands
+                    .push_back(HostCommand::Report(std::mem::take(&mut batch)));
+                words = 0;
+            }
+            words += r.words();
+            batch.push(r);
+        }
+        self.commands.push_back(HostCommand::Report(batch));
+    }
+
+    /// Whether a seat not yet reported is in the middle of a tick whose
+    /// reports wait. A divergence waits for nothing.
+    fn holding(&self) -> bool {
+        let mut ticks: Vec<u64> = Vec::new();
+        for r in &self.reports {
+            match r {
+                SeatReport::Diverged { .. } => return false,
+                SeatReport::Estimate { k, .. } if !ticks.contains(k) => ticks.push(*k),
+                SeatReport::Estimate { .. } => {}
+            }
+        }
+        self.seats.iter().any(|s| {
+            !s.stopped
+                && s.player.next_tick().is_none()
+                && s.player.current_tick().is_some_and(|k| ticks.contains(&k))
+        })
+    }
+
+    /// The end of an event: the reports go unless they wait for a seat.
+    fn end_event(&mut self) {
+        if !self.over {
+            self.flush_reports(false);
+        }
+    }
+
     fn exit(&mut self, exit: HostExit) {
         if !self.over {
+            // What the seats reported goes before the host does.
+            self.flush_reports(true);
             self.over = true;
             self.commands.push_back(HostCommand::Exit(exit));
         }

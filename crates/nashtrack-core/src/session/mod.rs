@@ -25,6 +25,8 @@ pub mod host;
 pub mod pacing;
 pub mod seating;
 
-pub use host::{HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route, SeatOutcome};
+pub use host::{
+    HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route, SeatOutcome, SeatReport,
+};
 pub use pacing::Pacing;
 pub use seating::{PlayerToken, Seated, Seating, Waited};

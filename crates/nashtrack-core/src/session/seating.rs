@@ -1,6 +1,9 @@
 //! The coordinator process's seating: who is ready, when the run starts,
 //! whose settings are refused, who is lost and who is back, and its
-//! start-up and tick timeouts. The referee itself (ticks, reports, the
+//! start-up and tick timeouts. Tokens are per host (a player process is a
+//! host of one): a host's tokens name the seats it holds, so its ready
+//! token seats them all and its token gone loses exactly them; who holds
+//! whom is what its reports are checked against ([`Seating::holds`]). The referee itself (ticks, reports, the
 //! loss policy) is [`crate::Coordinator`]; pacing in real time and what
 //! watchers are sent are still the coordinator process's (issue #23).
 
@@ -10,12 +13,12 @@ use std::time::Duration;
 use crate::fingerprint::Fingerprint;
 use crate::PlayerId;
 
-/// A player's liveliness token, as the coordinator sees it.
+/// A host's liveliness token, as the coordinator sees it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PlayerToken {
-    /// The player's process is up.
+    /// The host's process is up.
     Alive,
-    /// The player has seen the coordinator and its neighbours.
+    /// Every seat of the host has seen the coordinator and its neighbours.
     Ready,
 }
 
@@ -24,21 +27,22 @@ pub enum PlayerToken {
 pub enum Seated {
     /// Every player is ready: start the run (tick 0).
     Start,
-    /// Player `0` is ready again after the start: it has come back (the
-    /// referee says where it rejoins, if it does).
-    Back(PlayerId),
-    /// Player `0`'s token went after the start: it is lost (the referee's
-    /// loss policy says what that does).
-    Lost(PlayerId),
+    /// A host is ready again after the start: its players have come back
+    /// (the referee says where each rejoins, if it does).
+    Back(Vec<PlayerId>),
+    /// A host's token went after the start: its players are lost (the
+    /// referee's loss policy says what that does).
+    Lost(Vec<PlayerId>),
     /// A token carried other settings than the coordinator's (`theirs`:
     /// `None` when it does not read): the run is refused.
     Refused {
-        /// The player whose token it was.
+        /// The host whose token it was (its lowest player).
         player: PlayerId,
         /// Its fingerprint.
         theirs: Option<Fingerprint>,
     },
-    /// A token of an id that is no player of the run.
+    /// A token of no host of the run: no seats, a seat that is no player,
+    /// or a host id that is not its lowest seat.
     NotAPlayer,
 }
 
@@ -65,6 +69,8 @@ pub struct Seating {
     players: usize,
     fingerprint: Fingerprint,
     ready: BTreeSet<u32>,
+    /// Each player's host, as the latest token naming it said.
+    host_of: Vec<Option<u32>>,
     started: bool,
     over: bool,
     startup: Duration,
@@ -86,6 +92,7 @@ impl Seating {
             players,
             fingerprint,
             ready: BTreeSet::new(),
+            host_of: vec![None; players],
             started: false,
             over: false,
             startup,
@@ -122,13 +129,20 @@ impl Seating {
         &self.ready
     }
 
-    /// Player `i`'s `token` appeared (`present`, carrying `theirs`) or
-    /// went, at `now`. `None`: nothing to do.
+    /// Whether host `host` holds player `player` (its reports may speak
+    /// for it).
+    pub fn holds(&self, host: PlayerId, player: PlayerId) -> bool {
+        self.host_of.get(player.index()).copied().flatten() == Some(host.0)
+    }
+
+    /// Host `host`'s `token`, naming its `seats` (increasing), appeared
+    /// (`present`, carrying `theirs`) or went, at `now`. `None`: nothing
+    /// to do.
     pub fn handle_token(
         &mut self,
         now: Duration,
         token: PlayerToken,
-        i: PlayerId,
+        (host, seats): (PlayerId, &[PlayerId]),
         theirs: Option<Fingerprint>,
         present: bool,
     ) -> Option<Seated> {
@@ -136,15 +150,35 @@ impl Seating {
             return None;
         }
         if present && theirs.as_ref() != Some(&self.fingerprint) {
-            return Some(Seated::Refused { player: i, theirs });
+            return Some(Seated::Refused {
+                player: host,
+                theirs,
+            });
         }
-        if i.0 as usize >= self.players {
+        if seats.first() != Some(&host)
+            || seats.iter().any(|i| i.index() >= self.players)
+            || seats.windows(2).any(|w| w[0] >= w[1])
+        {
             return Some(Seated::NotAPlayer);
         }
+        if present {
+            seats
+                .iter()
+                .for_each(|i| self.host_of[i.index()] = Some(host.0));
+        }
+        // A token gone concerns the seats it still holds: another
+        // host's claim since is not undone.
+        let held = || -> Vec<PlayerId> {
+            seats
+                .iter()
+                .copied()
+                .filter(|&i| self.holds(host, i))
+                .collect()
+        };
         match (token, present, self.started) {
-            (PlayerToken::Ready, true, true) => Some(Seated::Back(i)),
+            (PlayerToken::Ready, true, true) => Some(Seated::Back(seats.to_vec())),
             (PlayerToken::Ready, true, false) => {
-                self.ready.insert(i.0);
+                self.ready.extend(seats.iter().map(|i| i.0));
                 if self.ready.len() == self.players {
                     self.started = true;
                     self.last_activity = now;
@@ -154,10 +188,15 @@ impl Seating {
             }
             (PlayerToken::Alive, true, _) => None,
             (_, false, false) => {
-                self.ready.remove(&i.0);
+                for i in held() {
+                    self.ready.remove(&i.0);
+                }
                 None
             }
-            (_, false, true) => Some(Seated::Lost(i)),
+            (_, false, true) => {
+                let lost = held();
+                (!lost.is_empty()).then_some(Seated::Lost(lost))
+            }
         }
     }
 
@@ -218,12 +257,22 @@ mod tests {
         Seating::new(3, fp, (60 * S, 30 * S), Duration::ZERO)
     }
 
+    fn one(i: u32) -> [PlayerId; 1] {
+        [PlayerId(i)]
+    }
+
     #[test]
     fn the_run_starts_when_every_player_is_ready_and_a_token_gone_is_a_loss_after() {
         let mut s = seating();
         let fp = Some(s.fingerprint().clone());
         let ready = |s: &mut Seating, i, present| {
-            s.handle_token(S, PlayerToken::Ready, PlayerId(i), fp.clone(), present)
+            s.handle_token(
+                S,
+                PlayerToken::Ready,
+                (PlayerId(i), &one(i)),
+                fp.clone(),
+                present,
+            )
         };
         assert_eq!(ready(&mut s, 0, true), None);
         assert_eq!(ready(&mut s, 1, true), None);
@@ -233,11 +282,62 @@ mod tests {
         assert_eq!(s.ready(), &[0, 2].into());
         assert_eq!(ready(&mut s, 1, true), Some(Seated::Start));
         assert!(s.started());
-        assert_eq!(ready(&mut s, 1, false), Some(Seated::Lost(PlayerId(1))));
-        assert_eq!(ready(&mut s, 1, true), Some(Seated::Back(PlayerId(1))));
+        assert_eq!(
+            ready(&mut s, 1, false),
+            Some(Seated::Lost(vec![PlayerId(1)]))
+        );
+        assert_eq!(
+            ready(&mut s, 1, true),
+            Some(Seated::Back(vec![PlayerId(1)]))
+        );
         assert_eq!(ready(&mut s, 7, true), Some(Seated::NotAPlayer));
         s.finish();
         assert_eq!(ready(&mut s, 0, false), None);
+    }
+
+    /// A host's ready token seats all its players at once, its token gone
+    /// loses exactly them, and its reports may speak for them alone.
+    #[test]
+    fn a_host_is_seated_and_lost_with_exactly_its_players() {
+        let mut s = seating();
+        let fp = Some(s.fingerprint().clone());
+        let host = [PlayerId(1), PlayerId(2)];
+        let token = |s: &mut Seating, t, seats: &[PlayerId], present| {
+            s.handle_token(S, t, (seats[0], seats), fp.clone(), present)
+        };
+        assert_eq!(token(&mut s, PlayerToken::Alive, &host, true), None);
+        assert!(s.holds(PlayerId(1), PlayerId(2)));
+        assert!(!s.holds(PlayerId(1), PlayerId(0)));
+        assert_eq!(token(&mut s, PlayerToken::Ready, &host, true), None);
+        assert_eq!(s.ready(), &[1, 2].into());
+        assert_eq!(
+            token(&mut s, PlayerToken::Ready, &one(0), true),
+            Some(Seated::Start)
+        );
+        assert_eq!(
+            token(&mut s, PlayerToken::Alive, &host, false),
+            Some(Seated::Lost(host.to_vec()))
+        );
+        // Not a host of the run: named by another than its lowest seat,
+        // out of order, or beyond the players.
+        for (h, seats) in [
+            (2, vec![PlayerId(1), PlayerId(2)]),
+            (1, vec![PlayerId(1), PlayerId(1)]),
+            (2, vec![PlayerId(2), PlayerId(3)]),
+            (0, vec![]),
+        ] {
+            assert_eq!(
+                s.handle_token(
+                    S,
+                    PlayerToken::Ready,
+                    (PlayerId(h), &seats),
+                    fp.clone(),
+                    true
+                ),
+                Some(Seated::NotAPlayer),
+                "{h} {seats:?}"
+            );
+        }
     }
 
     #[test]
@@ -248,7 +348,7 @@ mod tests {
         let theirs = Some(Fingerprint::of(&other));
         for token in [PlayerToken::Alive, PlayerToken::Ready] {
             assert_eq!(
-                s.handle_token(S, token, PlayerId(2), theirs.clone(), true),
+                s.handle_token(S, token, (PlayerId(2), &one(2)), theirs.clone(), true),
                 Some(Seated::Refused {
                     player: PlayerId(2),
                     theirs: theirs.clone(),
@@ -256,7 +356,7 @@ mod tests {
             );
         }
         assert!(matches!(
-            s.handle_token(S, PlayerToken::Alive, PlayerId(9), None, true),
+            s.handle_token(S, PlayerToken::Alive, (PlayerId(9), &one(9)), None, true),
             Some(Seated::Refused { theirs: None, .. })
         ));
     }
@@ -265,7 +365,9 @@ mod tests {
     fn start_up_and_ticks_time_out() {
         let mut s = seating();
         let fp = Some(s.fingerprint().clone());
-        s.handle_token(S, PlayerToken::Ready, PlayerId(1), fp.clone(), true);
+        let ready = |i: u32| (PlayerId(i), [PlayerId(i)]);
+        let (h, seats) = ready(1);
+        s.handle_token(S, PlayerToken::Ready, (h, &seats), fp.clone(), true);
         assert_eq!(s.poll_timeout(), Some(60 * S));
         assert_eq!(s.handle_timeout(59 * S), None);
         assert_eq!(
@@ -275,9 +377,11 @@ mod tests {
                 missing: vec![0, 2],
             })
         );
-        s.handle_token(61 * S, PlayerToken::Ready, PlayerId(0), fp.clone(), true);
+        let (h, seats) = ready(0);
+        s.handle_token(61 * S, PlayerToken::Ready, (h, &seats), fp.clone(), true);
         // The start is activity: the tick timeout counts from it.
-        s.handle_token(61 * S, PlayerToken::Ready, PlayerId(2), fp.clone(), true);
+        let (h, seats) = ready(2);
+        s.handle_token(61 * S, PlayerToken::Ready, (h, &seats), fp.clone(), true);
         assert_eq!(s.poll_timeout(), Some(91 * S));
         assert_eq!(s.handle_timeout(90 * S), None);
         assert_eq!(

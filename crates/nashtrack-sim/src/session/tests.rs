@@ -79,9 +79,12 @@ fn a_player_with_another_loss_policy_is_refused_by_name() {
             matches!(
                 run.exit(n),
                 Some(HostExit::Mismatch {
-                    peer: Peer::Player(PlayerId(2)),
+                    peer: Peer::Host {
+                        id: PlayerId(2),
+                        seats,
+                    },
                     ..
-                })
+                }) if seats[..] == [PlayerId(2)]
             ),
             "host {n}: {:?}",
             run.exit(n)

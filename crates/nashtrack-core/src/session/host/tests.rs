@@ -15,6 +15,14 @@ fn new_host(spec: &RunSpec, v: &[u32], now: Duration) -> Result<HostSession, Sea
     HostSession::new(players.collect(), now)
 }
 
+/// Player `j`'s process, a host of one.
+fn host(j: u32) -> Peer {
+    Peer::Host {
+        id: PlayerId(j),
+        seats: vec![PlayerId(j)],
+    }
+}
+
 fn drain(h: &mut HostSession) -> Vec<HostCommand> {
     std::iter::from_fn(|| h.poll_command()).collect()
 }
@@ -26,7 +34,7 @@ fn ready_host(spec: &RunSpec, seats: &[u32]) -> HostSession {
     let fp = Some(h.fingerprint().clone());
     h.handle_token(Duration::ZERO, Peer::Coordinator, fp.clone(), true);
     for j in h.remote_neighbours() {
-        h.handle_token(Duration::ZERO, Peer::Player(PlayerId(j)), fp.clone(), true);
+        h.handle_token(Duration::ZERO, host(j), fp.clone(), true);
     }
     h
 }
@@ -46,17 +54,34 @@ fn a_seat_is_ready_once_the_coordinator_and_its_outside_neighbours_are_seen() {
     let mut h = new_host(&spec, &[0], Duration::ZERO).unwrap();
     assert_eq!(h.remote_neighbours(), [1, 4].into());
     let fp = Some(h.fingerprint().clone());
-    h.handle_token(S, Peer::Player(PlayerId(1)), fp.clone(), true);
+    h.handle_token(S, host(1), fp.clone(), true);
     h.handle_token(S, Peer::Coordinator, fp.clone(), true);
     assert!(drain(&mut h).is_empty(), "not ready without player 4");
     // A late neighbour: ready the moment it shows up.
-    h.handle_token(30 * S, Peer::Player(PlayerId(4)), fp, true);
-    assert_eq!(
-        drain(&mut h),
-        [HostCommand::DeclareReady {
-            player: PlayerId(0)
-        }]
-    );
+    h.handle_token(30 * S, host(4), fp, true);
+    assert_eq!(drain(&mut h), [HostCommand::DeclareReady]);
+}
+
+/// One token names a host's seats: it makes ready every seat with a
+/// neighbour there, and the host declares its ready token once, when its
+/// last seat is; the token gone is the loss of exactly those neighbours.
+#[test]
+fn a_hosts_token_counts_for_every_seat_it_holds() {
+    let spec = spec();
+    let mut h = new_host(&spec, &[0, 2], Duration::ZERO).unwrap();
+    assert_eq!(h.remote_neighbours(), [1, 3, 4].into());
+    let fp = Some(h.fingerprint().clone());
+    h.handle_token(S, Peer::Coordinator, fp.clone(), true);
+    let other = Peer::Host {
+        id: PlayerId(1),
+        seats: vec![PlayerId(1), PlayerId(3)],
+    };
+    h.handle_token(S, other.clone(), fp.clone(), true);
+    assert!(drain(&mut h).is_empty(), "seat 0 has not seen player 4");
+    h.handle_token(S, host(4), fp.clone(), true);
+    assert_eq!(drain(&mut h), [HostCommand::DeclareReady]);
+    assert_eq!(other.to_string(), "the host of players 1,3");
+    assert_eq!(host(4).to_string(), "player 4");
 }
 
 #[test]
@@ -64,22 +89,18 @@ fn a_host_of_every_player_needs_only_the_coordinator_and_publishes_no_iterate() 
     let spec = spec();
     let mut h = ready_host(&spec, &[0, 1, 2, 3, 4]);
     assert!(h.remote_neighbours().is_empty());
-    let ready = drain(&mut h);
-    assert_eq!(ready.len(), 5, "{ready:?}");
+    assert_eq!(drain(&mut h), [HostCommand::DeclareReady]);
     h.handle_message(S, Inbound::Tick { k: 0, t: 0.0 });
     let sent = drain(&mut h);
-    let reports: Vec<u32> = sent
+    // One message for the five seats' reports.
+    let reports: Vec<Vec<u32>> = sent
         .iter()
         .filter_map(|c| match c {
-            HostCommand::Publish {
-                from,
-                msg: Outbound::Report { k: 0, .. },
-                ..
-            } => Some(from.0),
+            HostCommand::Report(items) => Some(items.iter().map(|r| r.player().0).collect()),
             _ => None,
         })
         .collect();
-    assert_eq!(reports, [0, 1, 2, 3, 4], "{sent:?}");
+    assert_eq!(reports, [[0, 1, 2, 3, 4]], "{sent:?}");
     assert!(!sent.iter().any(|c| matches!(
         c,
         HostCommand::Publish {
@@ -89,7 +110,7 @@ fn a_host_of_every_player_needs_only_the_coordinator_and_publishes_no_iterate() 
     )));
 }
 
-/// A repeat on one player's own key reaches that seat alone: of a host
+/// A repeat that names one player reaches that seat alone: of a host
 /// of every player that has reported tick 0, only player 2 sends its
 /// report again.
 #[test]
@@ -102,7 +123,7 @@ fn a_tick_to_one_player_is_answered_by_that_seat_alone() {
     h.handle_message(
         S,
         Inbound::TickTo {
-            player: PlayerId(2),
+            players: vec![PlayerId(2)],
             k: 0,
             t: 0.0,
         },
@@ -110,19 +131,17 @@ fn a_tick_to_one_player_is_answered_by_that_seat_alone() {
     let sent = drain(&mut h);
     let from: Vec<u32> = sent
         .iter()
-        .filter_map(|c| match c {
-            HostCommand::Publish { from, .. } => Some(from.0),
-            _ => None,
+        .flat_map(|c| match c {
+            HostCommand::Publish { from, .. } => vec![from.0],
+            HostCommand::Report(items) => items.iter().map(|r| r.player().0).collect(),
+            _ => Vec::new(),
         })
         .collect();
     assert!(!from.is_empty(), "{sent:?}");
     assert!(from.iter().all(|&f| f == 2), "{sent:?}");
     assert!(sent.iter().any(|c| matches!(
         c,
-        HostCommand::Publish {
-            msg: Outbound::Report { k: 0, .. },
-            ..
-        }
+        HostCommand::Report(items) if matches!(items[..], [SeatReport::Estimate { k: 0, .. }])
     )));
 }
 
@@ -134,7 +153,7 @@ fn another_fingerprint_refuses_the_run_after_the_grace_naming_both() {
     other.policy.on_player_loss = crate::policy::OnLoss::Continue;
     let theirs = Fingerprint::of(&other);
     let mut h = new_host(&spec, &[2], Duration::ZERO).unwrap();
-    h.handle_token(S, Peer::Player(PlayerId(3)), Some(theirs.clone()), true);
+    h.handle_token(S, host(3), Some(theirs.clone()), true);
     // Nothing is taken in while the refusal waits out its grace.
     h.handle_token(S, Peer::Coordinator, Some(h.fingerprint().clone()), true);
     h.handle_timeout(S + MISMATCH_GRACE - Duration::from_millis(1));
@@ -146,7 +165,7 @@ fn another_fingerprint_refuses_the_run_after_the_grace_naming_both() {
         exits(&c),
         [&HostExit::Mismatch {
             player: PlayerId(2),
-            peer: Peer::Player(PlayerId(3)),
+            peer: host(3),
             theirs: Some(theirs.clone()),
         }]
     );
@@ -179,12 +198,7 @@ fn start_up_times_out_naming_what_was_missing() {
     let spec = spec();
     let startup = spec.settings.policy.startup();
     let mut h = new_host(&spec, &[0], Duration::ZERO).unwrap();
-    h.handle_token(
-        S,
-        Peer::Player(PlayerId(4)),
-        Some(h.fingerprint().clone()),
-        true,
-    );
+    h.handle_token(S, host(4), Some(h.fingerprint().clone()), true);
     assert_eq!(h.poll_timeout(), Some(startup));
     h.handle_timeout(startup - Duration::from_millis(1));
     assert!(drain(&mut h).is_empty(), "not yet at the timeout");
