@@ -16,12 +16,12 @@ async fn forged_tokens_are_not_seen(
 ) {
     let forged = forger
         .liveliness()
-        .declare_token(keys.alive_player(9, "forged"))
+        .declare_token(keys.alive_host(9, "9", "forged"))
         .await
         .unwrap();
     let tokens_known_to = |session: &zenoh::Session| {
         let session = session.clone();
-        let all = keys.all_alive_players();
+        let all = keys.all_alive_hosts();
         async move {
             let replies = session
                 .liveliness()
@@ -44,7 +44,7 @@ async fn forged_tokens_are_not_seen(
         .await
         .expect("the watcher's credentials are accepted");
     let seen = tokens_known_to(&watcher).await;
-    let of = |i: u32| format!("{}/alive/player/{i}/", keys.prefix());
+    let of = |i: u32| format!("{}/alive/host/{i}/", keys.prefix());
     assert!(
         seen.iter().any(|k| k.starts_with(&of(0))),
         "the watcher saw no token: {seen:?}"
