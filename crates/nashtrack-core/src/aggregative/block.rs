@@ -85,6 +85,65 @@ pub struct Block {
     k: u64,
 }
 
+/// What one player's scalar (`d = 1`) step reads: slices of one length,
+/// so that the bounds checks go.
+struct Scalars<'a> {
+    x: &'a [f64],
+    s: &'a [f64],
+    box_of: &'a [u32],
+    lo: &'a [f64],
+    hi: &'a [f64],
+    offsets: &'a [usize],
+    nbr: &'a [u32],
+    weight: &'a [f64],
+    alpha: f64,
+    eps: f64,
+}
+
+/// A block's [`Scalars`], borrowing its fields one by one (so that the
+/// rest of the block stays free to borrow mutably).
+macro_rules! scalars {
+    ($b:expr) => {{
+        let n = $b.n;
+        let (lo, hi) = match $b.model.has_boxes() {
+            true => (&$b.boxes.lo[..n], &$b.boxes.hi[..n]),
+            false => (&[][..], &[][..]),
+        };
+        Scalars {
+            x: &$b.x[..n],
+            s: &$b.s[..n],
+            box_of: &$b.model.box_of[..n],
+            lo,
+            hi,
+            offsets: &$b.offsets[..n + 1],
+            nbr: &$b.nbr,
+            weight: &$b.weight,
+            alpha: $b.alpha,
+            eps: $b.eps,
+        }
+    }};
+}
+
+impl Scalars<'_> {
+    /// Player `i`'s strategy after its projected step along `g`, and its
+    /// estimate of the aggregate after the consensus step (before the
+    /// strategy's change is added).
+    #[inline(always)]
+    fn step(&self, i: usize, g: f64) -> (f64, f64) {
+        let o = self.x[i];
+        let mut v = o - self.eps * g;
+        if self.box_of[i] != NONE {
+            v = v.max(self.lo[i]).min(self.hi[i]);
+        }
+        let own = self.s[i];
+        let mut acc = 0.0;
+        for e in self.offsets[i]..self.offsets[i + 1] {
+            acc += self.weight[e] * (self.s[self.nbr[e] as usize] - own);
+        }
+        (v, own + self.alpha * acc)
+    }
+}
+
 impl Block {
     /// The block of `spec`'s players, or `None` when its players do not
     /// run the aggregative tracker or their predictor is not one the
@@ -328,34 +387,17 @@ impl Block {
     /// each chunk's step right after its pseudo-gradients (while the
     /// chunk is in the cache): the same operations without the slices.
     fn scalar_step(&mut self, t: f64) {
-        let (alpha, eps, n) = (self.alpha, self.eps, self.n);
-        // Slices of one length, so that the bounds checks go.
-        let (x, s) = (&self.x[..n], &self.s[..n]);
+        let n = self.n;
+        let one = scalars!(self);
         let (nx, ns, bad) = (&mut self.nx[..n], &mut self.ns[..n], &mut self.bad[..n]);
         let model = &self.model;
-        let box_of = &model.box_of[..n];
-        let (lo, hi) = match model.has_boxes() {
-            true => (&self.boxes.lo[..n], &self.boxes.hi[..n]),
-            false => (&[][..], &[][..]),
-        };
-        let (offsets, nbr, weight) = (&self.offsets[..n + 1], &self.nbr, &self.weight);
         for (first, cn, e) in chunks(&model.cost_of, 0..n) {
             let tp = &model.templates[e as usize];
-            let grad = self.lanes.eval_at(&tp.f[0], t, (first, cn), x, s);
+            let grad = self.lanes.eval_at(&tp.f[0], t, (first, cn), one.x, one.s);
             for (l, g) in grad.iter().enumerate() {
                 let i = first + l;
-                let o = x[i];
-                let mut v = o - eps * g;
-                if box_of[i] != NONE {
-                    v = v.max(lo[i]).min(hi[i]);
-                }
-                let own = s[i];
-                let mut acc = 0.0;
-                for e in offsets[i]..offsets[i + 1] {
-                    acc += weight[e] * (s[nbr[e] as usize] - own);
-                }
-                let mixed = own + alpha * acc;
-                let out = mixed + (v - o);
+                let (v, mixed) = one.step(i, *g);
+                let out = mixed + (v - one.x[i]);
                 nx[i] = v;
                 ns[i] = out;
                 bad[i] = !(mixed.is_finite() && v.is_finite() && out.is_finite());
@@ -367,8 +409,9 @@ impl Block {
     /// same operations on slices of one length (the rows' dots over one
     /// coordinate still by [`dot`], for their zeros' signs).
     fn scalar_budget_step(&mut self) {
-        let (n, m, alpha, eps) = (self.n, self.m, self.alpha, self.eps);
-        let (x, s, grad) = (&self.x[..n], &self.s[..n], &self.grad[..n]);
+        let (n, m, alpha) = (self.n, self.m, self.alpha);
+        let one = scalars!(self);
+        let (x, grad) = (one.x, &self.grad[..n]);
         let (nx, ns, bad) = (&mut self.nx[..n], &mut self.ns[..n], &mut self.bad[..n]);
         let (a, lambda, g) = (
             &self.a[..n * m],
@@ -376,28 +419,14 @@ impl Block {
             &mut self.g[..n * m],
         );
         let (wire_l, wire_g) = (&self.wire_l[..n * m], &self.wire_g[..n * m]);
-        let box_of = &self.model.box_of[..n];
-        let (lo, hi) = match self.model.has_boxes() {
-            true => (&self.boxes.lo[..n], &self.boxes.hi[..n]),
-            false => (&[][..], &[][..]),
-        };
-        let (offsets, b_share) = (&self.offsets[..n + 1], &self.b_share[..m]);
+        let (offsets, b_share) = (one.offsets, &self.b_share[..m]);
         for i in 0..n {
             let mut gr = grad[i];
             for c in 0..m {
                 gr += a[i * m + c] * lambda[i * m + c];
             }
             let o = x[i];
-            let mut v = o - eps * gr;
-            if box_of[i] != NONE {
-                v = v.max(lo[i]).min(hi[i]);
-            }
-            let own = s[i];
-            let mut acc = 0.0;
-            for e in offsets[i]..offsets[i + 1] {
-                acc += self.weight[e] * (s[self.nbr[e] as usize] - own);
-            }
-            let mixed = own + alpha * acc;
+            let (v, mixed) = one.step(i, gr);
             let out = mixed + (v - o);
             let mut finite = mixed.is_finite() && v.is_finite() && out.is_finite();
             nx[i] = v;
