@@ -814,12 +814,25 @@ mod tests {
             let half = 0.3 * h;
             let input = |d: &str| format!("[[input]]\nname = \"c\"\nplayers = [0]\ndefault = \"{d}\"");
             let bump = format!("max(0, 1 - abs(t - {at:e}) / {half:e})");
-            let g = match how {
-                0 => FileGame::parse("g.toml", &with_input(&input("1"), "0.5*c*x0^2")).unwrap().with_recording(Arc::new(
-                    Recording::parse("r.csv", &format!("t,c\n0,1\n{:e},1\n{at:e},-1\n{:e},1\n", at - half, at + half)).unwrap(),
-                )).unwrap(),
-                1 => FileGame::parse("g.toml", &with_input(&input(&format!("1 - 2*{bump}")), "0.5*c*x0^2")).unwrap(),
-                _ => FileGame::parse("g.toml", &with_input(&input("1"), &format!("0.5*x0^2 + x0*sqrt(-{bump})"))).unwrap(),
+            let loaded = match how {
+                0 => {
+                    let rec = Recording::parse("r.csv", &format!("t,c\n0,1\n{:e},1\n{at:e},-1\n{:e},1\n", at - half, at + half)).unwrap();
+                    FileGame::parse("g.toml", &with_input(&input("1"), "0.5*c*x0^2")).unwrap().with_recording(Arc::new(rec))
+                }
+                1 => FileGame::parse("g.toml", &with_input(&input(&format!("1 - 2*{bump}")), "0.5*c*x0^2")),
+                _ => FileGame::parse("g.toml", &with_input(&input("1"), &format!("0.5*x0^2 + x0*sqrt(-{bump})"))),
+            };
+            let g = match loaded {
+                Ok(g) => g,
+                // The dip covers one of the file's own check instants (64
+                // over [0, max(100, the recording's end)]): loading refuses
+                // it first, and must name an instant inside the dip.
+                Err(e) => {
+                    let e = e.to_string();
+                    let t: Option<f64> = e.split(" at t = ").nth(1).and_then(|r| r.split([',', ' ']).next()).and_then(|t| t.parse().ok());
+                    proptest::prop_assert!(t.is_some_and(|t| (t - at).abs() <= half + 1e-3), "the refusal names no instant in the dip at {} +- {}: {}", at, half, e);
+                    return Ok(());
+                }
             };
             let (tick, e) = g.check_run(k + 10, h).unwrap_err();
             proptest::prop_assert_eq!(tick, k, "{}", e);
