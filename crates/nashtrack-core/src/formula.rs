@@ -13,6 +13,7 @@ use std::fmt;
 
 pub mod dag;
 mod parser;
+pub mod trig;
 
 pub use dag::{Dag, Id};
 pub use parser::parse;
@@ -57,8 +58,8 @@ impl Func {
 
     fn apply(self, x: f64) -> f64 {
         match self {
-            Func::Sin => x.sin(),
-            Func::Cos => x.cos(),
+            Func::Sin => trig::sin(x),
+            Func::Cos => trig::cos(x),
             Func::Tan => x.tan(),
             Func::Exp => x.exp(),
             Func::Ln => x.ln(),
@@ -442,6 +443,8 @@ impl Program {
                     Column::Points(x) => {
                         match op {
                             Op::Neg => unary(out, x, |p| -p),
+                            Op::Call(Func::Sin) => trig::sin_each(out, x),
+                            Op::Call(Func::Cos) => trig::cos_each(out, x),
                             Op::Call(f) => unary(out, x, |p| f.apply(p)),
                             Op::PowI(k) => unary(out, x, |p| p.powi(k)),
                             _ => unreachable!("unary"),
