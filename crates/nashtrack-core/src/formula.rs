@@ -414,6 +414,26 @@ impl Program {
         n: usize,
         w: &'w mut LaneScratch,
     ) -> &'w [f64] {
+        crate::simd::wide(EvalLanes {
+            program: self,
+            t,
+            col,
+            slots,
+            n,
+            w,
+        })
+    }
+
+    /// [`Program::eval_lanes`], inlined into its AVX2 copy.
+    #[inline(always)]
+    fn lanes<'a, 'w>(
+        &self,
+        t: f64,
+        col: impl Fn(usize) -> Column<'a>,
+        slots: &[f64],
+        n: usize,
+        w: &'w mut LaneScratch,
+    ) -> &'w [f64] {
         let len = self.code.len();
         assert!(n <= LANES, "at most LANES points at once");
         if w.regs.len() < len.max(1) * LANES {
@@ -483,6 +503,32 @@ impl Program {
             },
         }
         out
+    }
+}
+
+/// [`Program::eval_lanes`]'s arguments, run by [`crate::simd::wide`].
+struct EvalLanes<'p, 's, 'w, C> {
+    program: &'p Program,
+    t: f64,
+    col: C,
+    slots: &'s [f64],
+    n: usize,
+    w: &'w mut LaneScratch,
+}
+
+impl<'a, 'w, C: Fn(usize) -> Column<'a>> crate::simd::Kernel for EvalLanes<'_, '_, 'w, C> {
+    type Out = &'w [f64];
+    #[inline(always)]
+    fn run(self) -> &'w [f64] {
+        let EvalLanes {
+            program,
+            t,
+            col,
+            slots,
+            n,
+            w,
+        } = self;
+        program.lanes(t, col, slots, n, w)
     }
 }
 

@@ -12,6 +12,8 @@
 //! - [`aggregative`]: games whose costs read only the own strategy and the
 //!   mean of all: their files, their model, their players as one block of
 //!   arrays and the referee's solver, in time linear in `N`.
+//! - [`simd`]: hot loops compiled for AVX2 where the CPU has it (the
+//!   same bits).
 //! - [`ids`]: small value types that carry preconditions (`PlayerId`,
 //!   `Shape`).
 //! - [`graph`]: communication graphs and their Laplacian spectrum.
@@ -70,6 +72,7 @@ pub mod seat;
 pub mod seed;
 pub mod session;
 pub mod settings;
+pub mod simd;
 pub mod solver;
 pub mod theory;
 

@@ -494,14 +494,28 @@ proptest::proptest! {
         let text = game.toml();
         // Corrections in all: a multiplier clipped at zero for one player
         // while the others price its constraint winds the auxiliaries up
-        // slowly (docs/constraints.md, "Dual steps"), so the slowest draws
-        // need some thousands of ticks at tau = 1.
-        let ticks = 24_000 / tau as u64;
-        let run = format!("eps = {eps:e}\nalpha = {alpha:e}\ntau = {tau}\nq = {q}\npredictor = \"{predictor}\"\nticks = {ticks}\nh = 0.5\n");
+        // slowly (docs/constraints.md, "Dual steps"), and a player of small
+        // curvature beside a stiff one takes small steps, so the slowest
+        // draws need some hundred thousand ticks at tau = 1 (found at 1,024
+        // cases: k = [0.5, 3.7] at eps = 0.1 / kmax, 75,000 ticks). The run
+        // goes until the error has stayed below the tolerance for 2,000
+        // ticks (a cycle does not), and at most 600,000 / tau ticks.
+        let cap = 600_000 / tau as u64;
+        let run = format!("eps = {eps:e}\nalpha = {alpha:e}\ntau = {tau}\nq = {q}\npredictor = \"{predictor}\"\nticks = {cap}\nh = 0.5\n");
         let spec = spec_of("static.toml", &text, &run);
         let mut sim = Simulation::new(&spec).unwrap().with_strategies(true);
+        let (mut below, mut ticks) = (0u32, 0u64);
         let mut last = None;
-        sim.run(&mut |r: &Row, _: &Coordinator| last = Some(r.clone())).unwrap();
+        while let Some(row) = sim.step().unwrap() {
+            ticks = row.k;
+            let s = row.strategies.as_deref().unwrap();
+            let size = s[..n * game.dim].iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            below = if row.tracking_error <= 1e-7 * size { below + 1 } else { 0 };
+            last = Some(row);
+            if below == 2_000 {
+                break;
+            }
+        }
         let last = last.unwrap();
         let s = last.strategies.as_deref().unwrap();
         let xstar = &s[..n * game.dim];

@@ -53,10 +53,16 @@ pub struct Block {
     zeta: f64,
     tau: u32,
     /// The neighbours of each player in id order, with their weights
-    /// (`offsets[i]..offsets[i + 1]`).
-    offsets: Vec<usize>,
+    /// (`offsets[i]..offsets[i + 1]`); `uniform` the one weight of every
+    /// edge when they are all the same (a ring's, a complete graph's), so
+    /// that the scalar step does not read them.
+    offsets: Vec<u32>,
     nbr: Vec<u32>,
     weight: Vec<f64>,
+    uniform: Option<f64>,
+    /// Whether every player has a box (the scalar step then does not read
+    /// `box_of`).
+    all_boxed: bool,
     /// Strategies and aggregate estimates (`N d` each), multipliers and
     /// load trackers (`N m` each).
     x: Vec<f64>,
@@ -81,7 +87,9 @@ pub struct Block {
     wire_g: Vec<f64>,
     grad: Vec<f64>,
     mixed: Vec<f64>,
-    bad: Vec<bool>,
+    /// The first player (in id order) whose state stopped being finite at
+    /// the last step.
+    bad: Option<usize>,
     k: u64,
 }
 
@@ -91,11 +99,13 @@ struct Scalars<'a> {
     x: &'a [f64],
     s: &'a [f64],
     box_of: &'a [u32],
+    all_boxed: bool,
     lo: &'a [f64],
     hi: &'a [f64],
-    offsets: &'a [usize],
+    offsets: &'a [u32],
     nbr: &'a [u32],
     weight: &'a [f64],
+    uniform: Option<f64>,
     alpha: f64,
     eps: f64,
 }
@@ -113,11 +123,13 @@ macro_rules! scalars {
             x: &$b.x[..n],
             s: &$b.s[..n],
             box_of: &$b.model.box_of[..n],
+            all_boxed: $b.all_boxed,
             lo,
             hi,
             offsets: &$b.offsets[..n + 1],
             nbr: &$b.nbr,
             weight: &$b.weight,
+            uniform: $b.uniform,
             alpha: $b.alpha,
             eps: $b.eps,
         }
@@ -132,13 +144,23 @@ impl Scalars<'_> {
     fn step(&self, i: usize, g: f64) -> (f64, f64) {
         let o = self.x[i];
         let mut v = o - self.eps * g;
-        if self.box_of[i] != NONE {
+        if self.all_boxed || self.box_of[i] != NONE {
             v = v.max(self.lo[i]).min(self.hi[i]);
         }
         let own = self.s[i];
         let mut acc = 0.0;
-        for e in self.offsets[i]..self.offsets[i + 1] {
-            acc += self.weight[e] * (self.s[self.nbr[e] as usize] - own);
+        let edges = self.offsets[i] as usize..self.offsets[i + 1] as usize;
+        match self.uniform {
+            Some(w) => {
+                for &j in &self.nbr[edges] {
+                    acc += w * (self.s[j as usize] - own);
+                }
+            }
+            None => {
+                for e in edges {
+                    acc += self.weight[e] * (self.s[self.nbr[e] as usize] - own);
+                }
+            }
         }
         (v, own + self.alpha * acc)
     }
@@ -177,8 +199,13 @@ impl Block {
                 nbr.push(j.0);
                 weight.push(w);
             }
-            offsets.push(nbr.len());
+            offsets.push(u32::try_from(nbr.len()).expect("fewer than 2^32 edges"));
         }
+        let uniform = weight
+            .first()
+            .copied()
+            .filter(|w: &f64| weight.iter().all(|v| v.to_bits() == w.to_bits()));
+        let all_boxed = model.box_of.iter().all(|&b| b != NONE);
         let mut x = Vec::with_capacity(n * d);
         for i in spec.ids() {
             x.extend(model.initial_strategy(i, settings.seed));
@@ -200,6 +227,8 @@ impl Block {
             offsets,
             nbr,
             weight,
+            uniform,
+            all_boxed,
             s: x.clone(),
             lambda: vec![0.0; n * m],
             g: vec![0.0; n * m],
@@ -216,7 +245,7 @@ impl Block {
             wire_g: vec![0.0; n * m],
             grad: vec![0.0; n * d],
             mixed: vec![0.0; d],
-            bad: vec![false; n],
+            bad: None,
             k: 0,
             x,
             model,
@@ -268,7 +297,7 @@ impl Block {
         self.predict(k)?;
         for step in 0..self.tau {
             self.step(t);
-            if let Some(i) = self.bad.iter().position(|&b| b) {
+            if let Some(i) = self.bad {
                 return Err(Diverged {
                     player: PlayerId(i as u32),
                     k,
@@ -389,7 +418,8 @@ impl Block {
     fn scalar_step(&mut self, t: f64) {
         let n = self.n;
         let one = scalars!(self);
-        let (nx, ns, bad) = (&mut self.nx[..n], &mut self.ns[..n], &mut self.bad[..n]);
+        let (nx, ns) = (&mut self.nx[..n], &mut self.ns[..n]);
+        let mut bad = None;
         let model = &self.model;
         for (first, cn, e) in chunks(&model.cost_of, 0..n) {
             let tp = &model.templates[e as usize];
@@ -400,9 +430,12 @@ impl Block {
                 let out = mixed + (v - one.x[i]);
                 nx[i] = v;
                 ns[i] = out;
-                bad[i] = !(mixed.is_finite() && v.is_finite() && out.is_finite());
+                if !(mixed.is_finite() && v.is_finite() && out.is_finite()) && bad.is_none() {
+                    bad = Some(i);
+                }
             }
         }
+        self.bad = bad;
     }
 
     /// [`Block::general_step`] for `d = 1` with shared constraints: the
@@ -412,7 +445,8 @@ impl Block {
         let (n, m, alpha) = (self.n, self.m, self.alpha);
         let one = scalars!(self);
         let (x, grad) = (one.x, &self.grad[..n]);
-        let (nx, ns, bad) = (&mut self.nx[..n], &mut self.ns[..n], &mut self.bad[..n]);
+        let (nx, ns) = (&mut self.nx[..n], &mut self.ns[..n]);
+        let mut bad = None;
         let (a, lambda, g) = (
             &self.a[..n * m],
             &mut self.lambda[..n * m],
@@ -434,7 +468,7 @@ impl Block {
             for c in 0..m {
                 let (mut ml, mut mg) = (0.0, 0.0);
                 let at = i * m + c;
-                for e in offsets[i]..offsets[i + 1] {
+                for e in offsets[i] as usize..offsets[i + 1] as usize {
                     let (j, w) = (self.nbr[e] as usize, self.weight[e]);
                     ml += w * (wire_l[j * m + c] - lambda[at]);
                     mg += w * (wire_g[j * m + c] - g[at]);
@@ -446,13 +480,17 @@ impl Block {
                 lambda[at] = l;
                 finite &= gn.is_finite() && l.is_finite();
             }
-            bad[i] = !finite;
+            if !finite && bad.is_none() {
+                bad = Some(i);
+            }
         }
+        self.bad = bad;
     }
 
     /// The correction of every player from its pseudo-gradient in `grad`.
     fn general_step(&mut self) {
         let (n, d, m) = (self.n, self.d, self.m);
+        self.bad = None;
         for i in 0..n {
             let (lo, hi) = (i * d, (i + 1) * d);
             let grad = &mut self.grad[lo..hi];
@@ -475,7 +513,7 @@ impl Block {
             let own_s = &self.s[lo..hi];
             let acc = &mut self.mixed;
             acc.fill(0.0);
-            for e in self.offsets[i]..self.offsets[i + 1] {
+            for e in self.offsets[i] as usize..self.offsets[i + 1] as usize {
                 let j = self.nbr[e] as usize;
                 let (w, y) = (self.weight[e], &self.s[j * d..(j + 1) * d]);
                 for c in 0..d {
@@ -494,7 +532,7 @@ impl Block {
             for c in 0..m {
                 let (mut ml, mut mg) = (0.0, 0.0);
                 let at = i * m + c;
-                for e in self.offsets[i]..self.offsets[i + 1] {
+                for e in self.offsets[i] as usize..self.offsets[i + 1] as usize {
                     let (j, w) = (self.nbr[e] as usize, self.weight[e]);
                     ml += w * (self.wire_l[j * m + c] - self.lambda[at]);
                     mg += w * (self.wire_g[j * m + c] - self.g[at]);
@@ -509,7 +547,9 @@ impl Block {
                 self.lambda[at] = l;
                 finite &= g.is_finite() && l.is_finite();
             }
-            self.bad[i] = !finite;
+            if !finite && self.bad.is_none() {
+                self.bad = Some(i);
+            }
         }
     }
 }

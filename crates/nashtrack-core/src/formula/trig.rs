@@ -15,7 +15,7 @@
 /// The largest `|x|` reduced here: `2^20 pi / 2` (msun's medium case,
 /// where three pieces of pi/2 of 33 bits each leave an error below one
 /// ulp).
-pub const LIMIT: f64 = 1_647_099.333_333_333_3;
+pub const LIMIT: f64 = 1_647_099.0;
 
 // pi/2 in pieces: each `n * PIO2_k` is exact for `|n| < 2^20`.
 const INVPIO2: f64 = f64::from_bits(0x3FE4_5F30_6DC9_C883);
@@ -28,19 +28,20 @@ const PIO2_3T: f64 = f64::from_bits(0x397B_839A_2520_49C1);
 /// integer's.
 const ROUND: f64 = 6_755_399_441_055_744.0;
 
-const S1: f64 = -1.666_666_666_666_663_243_48e-01;
-const S2: f64 = 8.333_333_333_322_489_461_24e-03;
-const S3: f64 = -1.984_126_982_985_794_931_34e-04;
-const S4: f64 = 2.755_731_370_707_006_767_89e-06;
-const S5: f64 = -2.505_076_025_340_686_341_95e-08;
-const S6: f64 = 1.589_690_995_211_550_102_21e-10;
+// msun's polynomials (k_sin.c, k_cos.c), their bits.
+const S1: f64 = f64::from_bits(0xBFC5_5555_5555_5549);
+const S2: f64 = f64::from_bits(0x3F81_1111_1110_F8A6);
+const S3: f64 = f64::from_bits(0xBF2A_01A0_19C1_61D5);
+const S4: f64 = f64::from_bits(0x3EC7_1DE3_57B1_FE7D);
+const S5: f64 = f64::from_bits(0xBE5A_E5E6_8A2B_9CEB);
+const S6: f64 = f64::from_bits(0x3DE5_D93A_5ACF_D57C);
 
-const C1: f64 = 4.166_666_666_666_660_190_37e-02;
-const C2: f64 = -1.388_888_888_887_410_957_49e-03;
-const C3: f64 = 2.480_158_728_947_672_941_78e-05;
-const C4: f64 = -2.755_731_435_139_066_330_35e-07;
-const C5: f64 = 2.087_572_321_298_174_827_90e-09;
-const C6: f64 = -1.135_964_755_778_819_482_65e-11;
+const C1: f64 = f64::from_bits(0x3FA5_5555_5555_554C);
+const C2: f64 = f64::from_bits(0xBF56_C16C_16C1_5177);
+const C3: f64 = f64::from_bits(0x3EFA_01A0_19CB_1590);
+const C4: f64 = f64::from_bits(0xBE92_7E4F_809C_52AD);
+const C5: f64 = f64::from_bits(0x3E21_EE9E_BDB4_B1C4);
+const C6: f64 = f64::from_bits(0xBDA8_FAE9_BE88_38D4);
 
 /// `x = n pi/2 + (y0 + y1)` with `|y0 + y1| <= pi/4`: `(y0, y1, n mod 4)`.
 #[inline(always)]
@@ -115,25 +116,25 @@ pub fn cos(x: f64) -> f64 {
 }
 
 /// `out[l] = sin(x[l])` (`shift = 0`) or `cos(x[l])` (`shift = 1`), each
-/// [`sin`]'s or [`cos`]'s bits: four lanes at a time where the CPU has
-/// AVX2, two otherwise (the same operations either way: AVX2 brings no
-/// fused multiply-add). The workspace's one `unsafe` outside the binary
-/// is the call of the AVX2 copy, after the CPU is checked for it.
-#[allow(unsafe_code)]
+/// [`sin`]'s or [`cos`]'s bits, four lanes at a time where the CPU has
+/// AVX2 ([`crate::simd::wide`]).
 fn each(out: &mut [f64], x: &[f64], shift: u64) {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: `each_avx2` needs AVX2, which the CPU has (just checked).
-        return unsafe { each_avx2(out, x, shift) };
-    }
-    each_plain(out, x, shift)
+    crate::simd::wide(Each { out, x, shift })
 }
 
-/// [`each_plain`] compiled for AVX2.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn each_avx2(out: &mut [f64], x: &[f64], shift: u64) {
-    each_plain(out, x, shift)
+struct Each<'a> {
+    out: &'a mut [f64],
+    x: &'a [f64],
+    shift: u64,
+}
+
+impl crate::simd::Kernel for Each<'_> {
+    type Out = ();
+    #[inline(always)]
+    fn run(self) {
+        let Each { out, x, shift } = self;
+        each_plain(out, x, shift)
+    }
 }
 
 #[inline(always)]
@@ -143,7 +144,7 @@ fn each_plain(out: &mut [f64], x: &[f64], shift: u64) {
         *o = kernel(*v, shift);
     }
     for (o, v) in out.iter_mut().zip(x) {
-        if !(v.abs() < LIMIT) {
+        if v.abs() >= LIMIT || v.is_nan() {
             *o = match shift {
                 0 => v.sin(),
                 _ => v.cos(),

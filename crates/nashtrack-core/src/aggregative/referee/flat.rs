@@ -26,6 +26,17 @@ pub(super) struct Flat {
     kept: bool,
 }
 
+/// [`Referee::flat_sweep`], run by [`crate::simd::wide`].
+struct FlatSweep<'r>(&'r Referee);
+
+impl crate::simd::Kernel for FlatSweep<'_> {
+    type Out = Sweep;
+    #[inline(always)]
+    fn run(self) -> Sweep {
+        self.0.flat_sweep()
+    }
+}
+
 impl Referee {
     /// The instant's [`Flat`] form at `t`: `false` (the general path then
     /// solves the instant, and names what is wrong) when some `fx_i` is
@@ -79,6 +90,13 @@ impl Referee {
         if !self.flat.active {
             return self.sweep(t, true);
         }
+        Ok(crate::simd::wide(FlatSweep(self)))
+    }
+
+    /// [`Referee::outer_sweep`] in [`Flat`] form, inlined into its AVX2
+    /// copy.
+    #[inline(always)]
+    fn flat_sweep(&self) -> Sweep {
         let (n, m) = (self.model.shape.players, self.model.shared.len());
         let mut out = Sweep {
             mean: vec![0.0; 1],
@@ -175,7 +193,7 @@ impl Referee {
         out.mean[0] *= inv;
         out.ds[0] *= inv;
         out.dl.iter_mut().for_each(|v| *v *= inv);
-        Ok(out)
+        out
     }
 
     /// The strategies at the solved `(s, lambda)` in [`Flat`] form.
