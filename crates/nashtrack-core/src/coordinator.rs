@@ -849,13 +849,10 @@ impl Coordinator {
                 false => consensus.sqrt(),
             },
         );
-        if self.layout == Reports::OwnAndAggregate {
-            let d = self.shape.dim;
-            let own = self.own.chunks_exact_mut(d);
-            for (o, r) in own.zip(self.reports.chunks_exact(2 * d)) {
-                o.copy_from_slice(&r[..d]);
-            }
-        } else if self.constraints.is_some() || self.aggregative.is_some() || self.strategies {
+        // (Reports of own strategies and aggregates are copied to `own` by
+        // `aggregate_errors`, in its pass.)
+        let full = self.layout == Reports::FullEstimate;
+        if full && (self.constraints.is_some() || self.aggregative.is_some() || self.strategies) {
             for i in 0..self.shape.players {
                 let b = self.shape.block(PlayerId(i as u32));
                 let start = self.own_start(i);
@@ -933,12 +930,32 @@ impl Coordinator {
         let mut tracking = 0.0;
         let mean = &mut self.mean[..d];
         mean.fill(0.0);
-        for (i, r) in self.reports.chunks_exact(2 * d).enumerate() {
-            let star = &self.reference[i * d..(i + 1) * d];
-            for c in 0..d {
-                mean[c] += r[c];
-                let e = r[c] - star[c];
+        if d == 1 {
+            // The same sums on slices of one length (and the own strategies
+            // copied out in the same pass).
+            let n = self.shape.players;
+            let (reports, star, own) = (
+                &self.reports[..2 * n],
+                &self.reference[..n],
+                &mut self.own[..n],
+            );
+            for i in 0..n {
+                let x = reports[2 * i];
+                mean[0] += x;
+                let e = x - star[i];
                 tracking += e * e;
+                own[i] = x;
+            }
+        } else {
+            let own = self.own.chunks_exact_mut(d);
+            for (i, (r, o)) in self.reports.chunks_exact(2 * d).zip(own).enumerate() {
+                let star = &self.reference[i * d..(i + 1) * d];
+                for c in 0..d {
+                    mean[c] += r[c];
+                    let e = r[c] - star[c];
+                    tracking += e * e;
+                }
+                o.copy_from_slice(&r[..d]);
             }
         }
         mean.iter_mut().for_each(|m| *m *= inv);

@@ -356,6 +356,9 @@ impl Model {
             // and its root: the same number (sqrt(v^2) is v wherever v^2
             // neither overflows nor underflows, and right where it does).
             let (x, lo, hi, of) = (&x[..n], &lo[..n], &hi[..n], &self.box_of[..n]);
+            if m == 0 {
+                return Some(crate::simd::wide(BoxViolation { x, lo, hi, of }));
+            }
             let a = &a[..n * m];
             for i in 0..n {
                 let out = (lo[i] - x[i]).max(x[i] - hi[i]).max(0.0);
@@ -500,4 +503,44 @@ pub(crate) fn variable(name: &str, d: usize, params: &[String]) -> Option<usize>
         (r < d).then_some(base + r)
     };
     coordinate("x", 0).or_else(|| coordinate("s", d))
+}
+
+/// The largest distance of a `d = 1` strategy outside its box
+/// ([`Model::violation_with`] without shared constraints), in four
+/// partial maxima (the same number in any order: a maximum of numbers
+/// that are `+0` or positive), run by [`crate::simd::wide`].
+struct BoxViolation<'a> {
+    x: &'a [f64],
+    lo: &'a [f64],
+    hi: &'a [f64],
+    of: &'a [u32],
+}
+
+impl crate::simd::Kernel for BoxViolation<'_> {
+    type Out = f64;
+    #[inline(always)]
+    fn run(self) -> f64 {
+        let BoxViolation { x, lo, hi, of } = self;
+        let n = x.len();
+        let (lo, hi, of) = (&lo[..n], &hi[..n], &of[..n]);
+        let mut worst = [0.0f64; 4];
+        let one = |i: usize| {
+            let out = (lo[i] - x[i]).max(x[i] - hi[i]).max(0.0);
+            if of[i] != NONE {
+                out
+            } else {
+                0.0
+            }
+        };
+        let lanes = n / 4 * 4;
+        for b in (0..lanes).step_by(4) {
+            for (l, w) in worst.iter_mut().enumerate() {
+                *w = w.max(one(b + l));
+            }
+        }
+        for i in lanes..n {
+            worst[0] = worst[0].max(one(i));
+        }
+        worst[0].max(worst[1]).max(worst[2].max(worst[3]))
+    }
 }
