@@ -1,6 +1,15 @@
-//! Small value types that carry preconditions.
+//! Small value types that carry preconditions, and the bounds of a run's
+//! shape.
 
 use std::fmt;
+
+/// Upper bound on `N`, everywhere (settings, game files' own limit is
+/// lower, views of a run).
+pub const MAX_PLAYERS: usize = 10_000;
+/// Least `N`, in settings and game files alike: a game has two players.
+pub const MIN_PLAYERS: usize = 2;
+/// Upper bound on the strategy dimension `d`, in settings and game files.
+pub const MAX_DIM: usize = 64;
 
 /// Index of a player, `0..N`.
 ///

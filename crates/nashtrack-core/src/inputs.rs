@@ -348,7 +348,7 @@ impl Inputs {
             .iter()
             .zip(&v)
             .enumerate()
-            .map(|(k, (i, v))| format!("{} = {} ({})", i.name, crate::settings::shown(*v), from(k)))
+            .map(|(k, (i, v))| format!("{} = {} ({})", i.name, crate::numbers::shown(*v), from(k)))
             .collect();
         all.join(", ")
     }

@@ -9,7 +9,8 @@
 use std::time::Duration;
 
 use crate::coordinator::LossPolicy;
-use crate::settings::{shown, ConfigError};
+use crate::error::ConfigError;
+use crate::numbers::shown;
 
 /// How long a process waits for the others at start-up
 /// (`--startup-timeout`).

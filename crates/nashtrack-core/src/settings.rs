@@ -4,7 +4,7 @@ use std::sync::Arc;
 
 use crate::game::Game;
 use crate::games::{self, ScenarioKind};
-use crate::graph::{Graph, GraphError, GraphKind};
+use crate::graph::{Graph, GraphKind};
 use crate::ids::PlayerId;
 use crate::player::{Correction, WINDOW};
 use crate::policy::RunPolicy;
@@ -447,28 +447,13 @@ pub const MIN_H: f64 = 1e-9;
 /// The longest sampling period `h`, in seconds.
 pub const MAX_H: f64 = 1e6;
 
-/// A number as people read it in an error: as Rust prints it when that is
-/// short, in scientific notation otherwise (`1e300`, not 301 digits).
-pub fn shown(v: f64) -> String {
-    let plain = v.to_string();
-    if plain.len() <= 12 {
-        plain
-    } else {
-        format!("{v:e}")
-    }
-}
+pub use crate::numbers::shown;
 
 /// The most strategies (`N d`) a trace may carry as columns
 /// ([`RunSpec::check_trace_strategies`]).
 pub const MAX_TRACE_STRATEGIES: usize = 10_000;
 
-/// Upper bound on `N`, everywhere (settings, game files' own limit is
-/// lower, views of a run).
-pub const MAX_PLAYERS: usize = 10_000;
-/// Least `N`, in settings and game files alike: a game has two players.
-pub const MIN_PLAYERS: usize = 2;
-/// Upper bound on the strategy dimension `d`, in settings and game files.
-pub const MAX_DIM: usize = 64;
+pub use crate::ids::{MAX_DIM, MAX_PLAYERS, MIN_PLAYERS};
 /// The allowed ranges of the integer settings.
 const PLAYERS: (u64, u64) = (MIN_PLAYERS as u64, MAX_PLAYERS as u64);
 const DIM: (u64, u64) = (1, MAX_DIM as u64);
@@ -481,81 +466,7 @@ const SEED: (u64, u64) = (0, i64::MAX as u64);
 /// bytes (4 GiB: a run must leave room on a shared machine).
 pub const MAX_STATE_BYTES: f64 = 4.0 * (1u64 << 30) as f64;
 
-/// A setting outside its allowed range.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ConfigError {
-    /// A setting outside its range.
-    #[error("invalid `{field}`: must be {allowed}, got {got}")]
-    Range {
-        /// The setting.
-        field: &'static str,
-        /// What it may be.
-        allowed: &'static str,
-        /// What it was.
-        got: String,
-    },
-    /// An integer setting outside its range.
-    #[error("invalid `{field}`: must be an integer in {lo}..={hi}, got {got}")]
-    Int {
-        /// The setting.
-        field: &'static str,
-        /// Its least value.
-        lo: u64,
-        /// Its largest value.
-        hi: u64,
-        /// What it was.
-        got: u64,
-    },
-    /// A `dim` other than the one the scenario fixes.
-    #[error("invalid `dim`: must be {dim} for the {scenario} scenario, got {got}")]
-    FixedDim {
-        /// The scenario.
-        scenario: &'static str,
-        /// The dimension it fixes.
-        dim: usize,
-        /// What was given.
-        got: usize,
-    },
-    /// Not a `#[source]`: the message already says it, and `anyhow`'s
-    /// `{:#}` would print it twice.
-    #[error("invalid `graph`: {0}")]
-    Graph(GraphError),
-    /// A game file that cannot be read or is refused.
-    #[error("invalid `game`: {0}")]
-    GameFile(String),
-    /// The inputs' recording (or `live`) that cannot be read, is refused,
-    /// or does not fit the game file's inputs.
-    #[error("invalid `inputs`: {0}")]
-    Inputs(String),
-    /// A player id that is no player of the run.
-    #[error("invalid `id`: must be in 0..{players}, got {got}")]
-    Id {
-        /// `N`.
-        players: usize,
-        /// The id given.
-        got: u32,
-    },
-    /// Ids of which one is no player of the run.
-    #[error("invalid `ids`: every id must be in 0..{players}")]
-    Ids {
-        /// `N`.
-        players: usize,
-    },
-    #[error("the run would hold {bytes:.3e} bytes of estimates (history, inboxes and reports of every player), over the limit of {limit:.3e}: lower `players`, `dim` or `q`")]
-    /// The run's estimates would not fit in memory.
-    TooLarge {
-        /// Bytes the run would hold.
-        bytes: f64,
-        /// The limit.
-        limit: f64,
-    },
-}
-
-impl From<GraphError> for ConfigError {
-    fn from(e: GraphError) -> Self {
-        ConfigError::Graph(e)
-    }
-}
+pub use crate::error::ConfigError;
 
 #[cfg(test)]
 mod tests {

@@ -34,7 +34,7 @@ use crate::game::{Game, MonotonicityConstants, OwnGame, PlayerCost};
 use crate::games::file::GameFileError;
 use crate::ids::{PlayerId, Shape};
 use crate::inputs::{Input, Inputs};
-use crate::settings::shown;
+use crate::numbers::shown;
 
 mod check;
 mod params;
@@ -146,7 +146,7 @@ fn build(
     raw: &Raw,
     read: &dyn Fn(&str) -> Result<String, String>,
 ) -> Result<Model, String> {
-    use crate::settings::{MAX_DIM, MIN_PLAYERS};
+    use crate::ids::{MAX_DIM, MIN_PLAYERS};
     let max = super::MAX_AGGREGATIVE_PLAYERS;
     if !(MIN_PLAYERS..=max).contains(&raw.players) {
         return Err(format!(

@@ -346,8 +346,8 @@ pub fn check_at(c: &Constraints, t: f64, stack: &mut Vec<f64>) -> Result<(), Str
         if least.is_finite() && least > v + slack {
             return Err(at(format!(
                 "cannot be met at t = {t} within the players' own sets: sum_i a_i . x_i is at least {} there, above b = {}",
-                crate::settings::shown(least),
-                crate::settings::shown(v)
+                crate::numbers::shown(least),
+                crate::numbers::shown(v)
             )));
         }
     }

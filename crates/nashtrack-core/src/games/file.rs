@@ -200,7 +200,7 @@ impl FileGame {
         if !(horizon.is_finite() && (0.0..=1e12).contains(&horizon)) {
             return Err(bad(format!(
                 "[check] `horizon` must be a number of seconds in [0, 1e12], got {}",
-                crate::settings::shown(horizon)
+                crate::numbers::shown(horizon)
             )));
         }
         if !(1..=10_000).contains(&samples) {

@@ -128,7 +128,7 @@ pub(super) fn strategy(name: &str, shape: Shape) -> Result<Option<usize>, String
 
 /// The file's players and dimension, within the limits settings have.
 pub(super) fn shape_of(raw: &Raw) -> Result<Shape, String> {
-    use crate::settings::{MAX_DIM, MIN_PLAYERS};
+    use crate::ids::{MAX_DIM, MIN_PLAYERS};
     if !(MIN_PLAYERS..=MAX_FILE_PLAYERS).contains(&raw.players) {
         return Err(format!(
             "`players` must be in {MIN_PLAYERS}..={MAX_FILE_PLAYERS}, got {}",
