@@ -4,13 +4,13 @@
 use std::sync::Arc;
 
 use super::{ConfigError, Settings, MAX_TRACE_STRATEGIES};
-use crate::constraints::dual::{own_curvature, DualSteps};
+use crate::constraints::dual::DualSteps;
 use crate::constraints::OwnConstraints;
 use crate::coordinator::{Coordinator, CoordinatorError};
 use crate::game::{Game, OwnGame};
 use crate::graph::Graph;
 use crate::ids::PlayerId;
-use crate::player::rules::{RuleEntry, RuleSetup};
+use crate::player::rules::{DualSettings, RuleEntry, RuleSetup};
 use crate::player::Player;
 use crate::predictor::{Predictor, PredictorSetup};
 
@@ -118,7 +118,7 @@ impl RunSpec {
             None => s.predictor.build(&setup),
         };
         let (rule, x0) = (self.rule().build)(&RuleSetup {
-            spec: self,
+            duals: self.into(),
             game,
             id: i,
             alpha: s.alpha,
@@ -175,30 +175,9 @@ impl RunSpec {
         (self.rule().lens)(self.game.as_ref()).0
     }
 
-    /// Player `i`'s dual steps: the settings' where given, else derived
-    /// from `eps`, the graph's `lambda_N`, and its own cost's curvature and
-    /// rows at `t = 0` and its initial estimate ([`DualSteps::derived`];
-    /// its own data only, so a player process finds the same).
+    /// Player `game.id()`'s dual steps ([`DualSettings::steps`]).
     pub fn dual_steps(&self, game: &OwnGame, own: &OwnConstraints) -> DualSteps {
-        let s = &self.settings;
-        let (_, lambda_n) = self.graph.spectrum();
-        let derived = || {
-            let shape = game.shape();
-            let mu = own_curvature(
-                game.cost().as_ref(),
-                shape.block(game.id()),
-                0.0,
-                &game.initial_estimate(s.seed),
-            );
-            let at = own.at(0.0, &mut Vec::new());
-            DualSteps::derived(s.eps, lambda_n, mu, &at.a, shape.dim)
-        };
-        match (s.sigma, s.zeta) {
-            (Some(sigma), Some(zeta)) => DualSteps { sigma, zeta },
-            (Some(sigma), None) => DualSteps { sigma, ..derived() },
-            (None, Some(zeta)) => DualSteps { zeta, ..derived() },
-            (None, None) => derived(),
-        }
+        DualSettings::from(self).steps(game, own)
     }
 
     /// Player `id` of the run, refused ([`ConfigError::Id`]) when the run
@@ -320,6 +299,20 @@ impl RunSpec {
 /// game (whose inputs the player's cost shares), which inputs, and how
 /// many there are in all.
 pub type LiveInputs = (OwnGame, Vec<usize>, usize);
+
+/// What a rule with multipliers resolves its dual steps from.
+impl<'a> From<&'a RunSpec> for DualSettings<'a> {
+    fn from(spec: &'a RunSpec) -> Self {
+        let s = &spec.settings;
+        DualSettings {
+            sigma: s.sigma,
+            zeta: s.zeta,
+            eps: s.eps,
+            seed: s.seed,
+            graph: &spec.graph,
+        }
+    }
+}
 
 /// What a player process holds of a run for one of its players
 /// ([`RunSpec::player_spec`]): the public settings, the fingerprint

@@ -24,7 +24,7 @@
 //! variational equilibrium's KKT conditions. One exchange per step,
 //! `d + 2 m` numbers (`[s_i, lambda_i, g_i]`).
 
-use super::{CorrectionRule, Neighbours, Reports, RuleEntry};
+use super::{CorrectionRule, DualSettings, Neighbours, Reports, RuleEntry};
 use crate::aggregative::AggregativeCost;
 
 /// The multipliers' ascent step when `sigma` is not given
@@ -46,21 +46,22 @@ pub const ENTRY: RuleEntry = RuleEntry {
     build: |s| {
         let model = s.game.aggregative().expect("runs");
         let x0 = model.initial_strategy(s.id, s.seed);
-        let (sigma, zeta) = dual_steps(s.spec);
+        let (sigma, zeta) = dual_steps(s.duals);
         let rule = Tracking::new(model.cost(s.id), &x0, s.alpha, s.eps, sigma, zeta);
         (Box::new(rule), [x0.as_slice(), x0.as_slice()].concat())
     },
 };
 
-/// The dual steps `(sigma, zeta)` of `spec`'s trackers: the
-/// multipliers' consensus as the per-player scheme's default
-/// (docs/constraints.md); the ascent step a constant: the derived one of
-/// the per-player scheme is for its split, not this one.
-pub(crate) fn dual_steps(spec: &crate::settings::RunSpec) -> (f64, f64) {
-    let settings = spec.settings();
-    let (_, lambda_n) = spec.graph().spectrum();
-    let sigma = settings.sigma.unwrap_or(DEFAULT_SIGMA);
-    let zeta = settings.zeta.unwrap_or(0.5 / lambda_n);
+/// The dual steps `(sigma, zeta)` of a run's trackers (of its
+/// [`DualSettings`], or of its spec): the multipliers' consensus as the
+/// per-player scheme's default (docs/constraints.md); the ascent step a
+/// constant: the derived one of the per-player scheme is for its split,
+/// not this one.
+pub(crate) fn dual_steps<'a>(run: impl Into<DualSettings<'a>>) -> (f64, f64) {
+    let run = run.into();
+    let (_, lambda_n) = run.graph.spectrum();
+    let sigma = run.sigma.unwrap_or(DEFAULT_SIGMA);
+    let zeta = run.zeta.unwrap_or(0.5 / lambda_n);
     (sigma, zeta)
 }
 

@@ -24,7 +24,10 @@ use std::fmt::Debug;
 use std::ops::Range;
 
 use super::inbox::{Inbox, CORRECTION};
+use crate::constraints::dual::{own_curvature, DualSteps};
+use crate::constraints::OwnConstraints;
 use crate::game::{Game, OwnGame, PlayerCost};
+use crate::graph::Graph;
 use crate::ids::{PlayerId, Shape};
 
 pub mod aggregative;
@@ -96,12 +99,56 @@ impl<'a> Neighbours<'a> {
     }
 }
 
+/// What the dual steps of a rule with multipliers are resolved from: the
+/// run's `sigma` and `zeta` where its settings give them, else derived
+/// ([`DualSettings::steps`]).
+#[derive(Clone, Copy, Debug)]
+pub struct DualSettings<'a> {
+    /// The multipliers' ascent step, when set.
+    pub sigma: Option<f64>,
+    /// The multipliers' consensus step, when set.
+    pub zeta: Option<f64>,
+    /// The gradient step `eps`.
+    pub eps: f64,
+    /// The seed of the initial estimates.
+    pub seed: u64,
+    /// The communication graph (its `lambda_N`).
+    pub graph: &'a Graph,
+}
+
+impl DualSettings<'_> {
+    /// Player `game.id()`'s dual steps: the settings' where given, else
+    /// derived from `eps`, the graph's `lambda_N`, and its own cost's
+    /// curvature and rows at `t = 0` and its initial estimate
+    /// ([`DualSteps::derived`]; its own data only, so a player process
+    /// finds the same).
+    pub fn steps(&self, game: &OwnGame, own: &OwnConstraints) -> DualSteps {
+        let (_, lambda_n) = self.graph.spectrum();
+        let derived = || {
+            let shape = game.shape();
+            let mu = own_curvature(
+                game.cost().as_ref(),
+                shape.block(game.id()),
+                0.0,
+                &game.initial_estimate(self.seed),
+            );
+            let at = own.at(0.0, &mut Vec::new());
+            DualSteps::derived(self.eps, lambda_n, mu, &at.a, shape.dim)
+        };
+        match (self.sigma, self.zeta) {
+            (Some(sigma), Some(zeta)) => DualSteps { sigma, zeta },
+            (Some(sigma), None) => DualSteps { sigma, ..derived() },
+            (None, Some(zeta)) => DualSteps { zeta, ..derived() },
+            (None, None) => derived(),
+        }
+    }
+}
+
 /// What a rule is built from.
 #[derive(Debug)]
 pub struct RuleSetup<'a> {
-    /// The run (its settings, graph and dual steps,
-    /// [`crate::settings::RunSpec::dual_steps`]).
-    pub spec: &'a crate::settings::RunSpec,
+    /// The run's dual-step settings.
+    pub duals: DualSettings<'a>,
     /// The player's share of the game, as its process holds it.
     pub game: &'a OwnGame,
     /// The player.

@@ -25,7 +25,7 @@ pub const ENTRY: RuleEntry = RuleEntry {
     },
     build: |s| {
         let own = s.game.constraints().expect("runs").own(s.id);
-        let steps = s.spec.dual_steps(s.game, &own);
+        let steps = s.duals.steps(s.game, &own);
         let rule = PrimalDual::new(
             s.id,
             s.game.shape(),
