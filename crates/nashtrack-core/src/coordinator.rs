@@ -28,6 +28,7 @@ use crate::game::Game;
 use crate::ids::{PlayerId, Shape};
 use crate::player::rules::Reports;
 use crate::player::Rejected;
+pub use crate::policy::LossPolicy;
 use crate::policy::Reporting;
 use crate::solver::{NashSolver, SolveStatus, SolverError};
 
@@ -144,21 +145,6 @@ pub enum CoordinatorError {
         last: PlayerId,
         /// The tick under way then.
         k: u64,
-    },
-}
-
-/// What the coordinator does when a player is lost mid-run.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum LossPolicy {
-    /// End the run with an error naming the player (the default).
-    Abort,
-    /// Go on: a tick whose reports are not all in `report_deadline` after
-    /// it was issued, or whose missing reports are all from lost players,
-    /// is completed with the missing players' last reports (a degraded
-    /// tick); a player that comes back rejoins with its last report.
-    Continue {
-        /// How long after a tick is issued it is completed without missing reports.
-        report_deadline: Duration,
     },
 }
 

@@ -2,8 +2,9 @@
 //! a key expression: a digest of every setting, and a short hash per
 //! setting so that a mismatch can be named field by field.
 
+use crate::hash::fnv;
 use crate::runfile::RunFile;
-use crate::settings::{InputsText, Settings};
+use crate::settings::Settings;
 
 /// The settings every process of a run must share, hashed.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -13,44 +14,11 @@ pub struct Fingerprint {
     digest: u64,
 }
 
-/// FNV-1a, 64 bits: deterministic on every platform, no dependency.
-fn fnv(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
-
 /// The settings' fields, in the order of [`RunFile`] (the run policy's
 /// follow them: [`fields`]); the game file counts by its
 /// text, not its path (the same file may sit at different paths on two
 /// machines).
 pub use crate::runfile::FIELDS;
-
-/// The game file's fingerprint text: a hash of its text and its inputs
-/// (the recording is part of the game; live inputs too), empty for a
-/// scenario.
-pub(crate) fn game_text(s: &Settings) -> String {
-    s.game
-        .as_ref()
-        .map(|g| {
-            let text = match g.inputs.as_deref() {
-                None => g.text.clone(),
-                Some(InputsText::Live) => format!("{}\0{}", g.text, crate::settings::LIVE),
-                Some(InputsText::Recording { text, .. }) => format!("{}\0{text}", g.text),
-            };
-            // The files it names (none for most games: their hash is as
-            // before there were files).
-            let mut text = text;
-            for (name, body) in &g.files {
-                text.push_str(&format!("\0file\0{name}\0{body}"));
-            }
-            format!("{:016x}", fnv(text.as_bytes()))
-        })
-        .unwrap_or_default()
-}
 
 /// Every fingerprinted field: the settings' [`FIELDS`], then the run
 /// policy's ([`crate::runfile::POLICY_FIELDS`]).

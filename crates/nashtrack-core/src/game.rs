@@ -425,6 +425,33 @@ impl Game for Frozen {
     }
 }
 
+/// The curvature of player `i`'s own cost at `(t, x)`: the smallest
+/// eigenvalue of the symmetric part of its own block of the Jacobian,
+/// `d grad_i J_i / dx_i` (`d x d`), from its own rows of the Jacobian
+/// ([`PlayerCost::jacobian_row`]; `x` has `N d` entries). Not finite or not
+/// positive where the cost is not strongly convex in the own block there.
+pub fn own_curvature(
+    cost: &dyn PlayerCost,
+    block: std::ops::Range<usize>,
+    t: f64,
+    x: &[f64],
+) -> f64 {
+    let n = x.len();
+    let d = block.len();
+    let mut rows = vec![0.0; d * n];
+    cost.jacobian_row(t, x, &mut rows);
+    let own = nalgebra::DMatrix::from_fn(d, d, |r, c| {
+        0.5 * (rows[r * n + block.start + c] + rows[c * n + block.start + r])
+    });
+    if !own.iter().all(|v| v.is_finite()) {
+        return f64::NAN;
+    }
+    own.symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min)
+}
+
 #[cfg(test)]
 mod frozen_tests {
     use super::*;

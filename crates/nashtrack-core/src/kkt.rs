@@ -35,7 +35,7 @@ use nalgebra::{DMatrix, DVector};
 
 use crate::constraints::{Constraints, LocalSet};
 use crate::game::Game;
-use crate::solver::{SolveStatus, SolverError};
+use crate::solve::{SolveStatus, SolverError};
 
 /// How often (in damped Newton iterations) the active-set method is
 /// tried (`KktSolver::active_set`).

@@ -58,6 +58,7 @@ pub mod formula;
 pub mod game;
 pub mod games;
 pub mod graph;
+pub mod hash;
 pub mod ids;
 pub mod inputs;
 pub mod kkt;
@@ -72,6 +73,7 @@ pub mod seat;
 pub mod seed;
 pub mod session;
 pub mod settings;
+pub mod solve;
 pub mod solver;
 pub mod theory;
 

@@ -8,7 +8,6 @@
 
 use std::time::Duration;
 
-use crate::coordinator::LossPolicy;
 use crate::error::ConfigError;
 use crate::numbers::shown;
 
@@ -50,6 +49,21 @@ pub const STEP_DEADLINE: Duration = Duration::from_secs(2);
 /// (`--report-deadline`). Longer than a step's deadline, so that a tick
 /// whose players waited out a step is not degraded for it.
 pub const REPORT_DEADLINE: Duration = Duration::from_secs(4);
+
+/// What the coordinator does when a player is lost mid-run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LossPolicy {
+    /// End the run with an error naming the player (the default).
+    Abort,
+    /// Go on: a tick whose reports are not all in `report_deadline` after
+    /// it was issued, or whose missing reports are all from lost players,
+    /// is completed with the missing players' last reports (a degraded
+    /// tick); a player that comes back rejoins with its last report.
+    Continue {
+        /// How long after a tick is issued it is completed without missing reports.
+        report_deadline: Duration,
+    },
+}
 
 /// [`LossPolicy::Continue`] with the default [`REPORT_DEADLINE`].
 pub const CONTINUE: LossPolicy = LossPolicy::Continue {

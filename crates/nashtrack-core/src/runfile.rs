@@ -218,7 +218,7 @@ run_file! {
         |s| s.game.as_ref().map(|g| g.path.clone()),
         read_by_settings_with,
     ),
-    fingerprint = crate::fingerprint::game_text,
+    fingerprint = game_text,
     cell = game_cell;
     /// The game file's inputs: a recording (CSV: t,<input>,...) or `live`,
     /// published on the run's input/NAME keys (docs/inputs.md).
@@ -496,6 +496,29 @@ fn relative_to(of: &str, name: &str) -> String {
         }
         _ => name.to_string(),
     }
+}
+
+/// The game file's fingerprint text: a hash of its text and its inputs
+/// (the recording is part of the game; live inputs too), empty for a
+/// scenario.
+fn game_text(s: &Settings) -> String {
+    s.game
+        .as_ref()
+        .map(|g| {
+            let text = match g.inputs.as_deref() {
+                None => g.text.clone(),
+                Some(InputsText::Live) => format!("{}\0{}", g.text, crate::settings::LIVE),
+                Some(InputsText::Recording { text, .. }) => format!("{}\0{text}", g.text),
+            };
+            // The files it names (none for most games: their hash is as
+            // before there were files).
+            let mut text = text;
+            for (name, body) in &g.files {
+                text.push_str(&format!("\0file\0{name}\0{body}"));
+            }
+            format!("{:016x}", crate::hash::fnv(text.as_bytes()))
+        })
+        .unwrap_or_default()
 }
 
 #[cfg(test)]

@@ -38,7 +38,7 @@ mod flat;
 mod own;
 use super::{Model, Scratch};
 use crate::formula::LANES;
-use crate::solver::{SolveStatus, SolverError};
+use crate::solve::{SolveStatus, SolverError};
 
 /// The aggregated outcome of every player's inner solve at one `(s, lambda)`.
 #[derive(Debug, Clone)]

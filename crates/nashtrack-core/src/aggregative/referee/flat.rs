@@ -6,7 +6,7 @@
 
 use super::{Referee, Sweep};
 use crate::aggregative::lanes::chunks;
-use crate::solver::SolverError;
+use crate::solve::SolverError;
 
 /// An instant's strategies in closed form, when `d = 1` and `F` is affine
 /// in `(x, s)`: player `i`'s own problem `0 in F_i(x, s) + a_i . lambda +

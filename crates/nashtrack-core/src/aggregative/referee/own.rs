@@ -7,7 +7,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use crate::solver::SolverError;
+use crate::solve::SolverError;
 
 /// Per-player work space of the inner solves.
 #[derive(Debug)]

@@ -24,9 +24,9 @@ use std::fmt::Debug;
 use std::ops::Range;
 
 use super::inbox::{Inbox, CORRECTION};
-use crate::constraints::dual::{own_curvature, DualSteps};
+use crate::constraints::dual::DualSteps;
 use crate::constraints::OwnConstraints;
-use crate::game::{Game, OwnGame, PlayerCost};
+use crate::game::{own_curvature, Game, OwnGame, PlayerCost};
 use crate::graph::Graph;
 use crate::ids::{PlayerId, Shape};
 
