@@ -281,12 +281,12 @@ fn the_player_driver_makes_no_session_decision_of_its_own() {
     }
 }
 
-/// The lines of `code` (as [`code_only`] leaves it) inside items marked
-/// `#[cfg(test)]`: a test module's body, or its `mod x;` line.
-fn test_lines(code: &str) -> usize {
+/// The char ranges of `code` (as [`code_only`] leaves it) of items
+/// marked `#[cfg(test)]`: a test module's body, or its `mod x;` line.
+fn test_items(code: &str) -> Vec<std::ops::Range<usize>> {
     let c: Vec<char> = code.chars().collect();
     let mark: Vec<char> = "#[cfg(test)]".chars().collect();
-    let (mut lines, mut i) = (0, 0);
+    let (mut items, mut i) = (Vec::new(), 0);
     while i + mark.len() <= c.len() {
         if c[i..i + mark.len()] != mark[..] {
             i += 1;
@@ -312,14 +312,39 @@ fn test_lines(code: &str) -> usize {
             }
             i += 1;
         }
-        lines += c[start..i.min(c.len())]
-            .iter()
-            .filter(|&&ch| ch == '\n')
-            .count()
-            + 1;
+        items.push(start..(i + 1).min(c.len()));
         i += 1;
     }
-    lines
+    items
+}
+
+/// The lines of `code` (as [`code_only`] leaves it) inside items marked
+/// `#[cfg(test)]`.
+fn test_lines(code: &str) -> usize {
+    let c: Vec<char> = code.chars().collect();
+    test_items(code)
+        .into_iter()
+        .map(|r| {
+            c[r.start..r.end.min(c.len())]
+                .iter()
+                .filter(|&&ch| ch == '\n')
+                .count()
+                + 1
+        })
+        .sum()
+}
+
+/// `code` with its `#[cfg(test)]` items blanked (newlines kept).
+fn without_tests(code: &str) -> String {
+    let mut c: Vec<char> = code.chars().collect();
+    for r in test_items(code) {
+        for ch in &mut c[r] {
+            if *ch != '\n' {
+                *ch = ' ';
+            }
+        }
+    }
+    c.into_iter().collect()
 }
 
 /// The files `#[cfg(test)] mod x;` lines of `file` declare: its test
@@ -424,4 +449,320 @@ fn no_source_file_is_over_800_non_test_lines() {
             "{listed} is no longer over {MAX_FILE_LINES} non-test lines ({n:?}): take it off LONG_FILES"
         );
     }
+}
+
+/// The paths a `use` tree names, from `c[i]` on (just after `crate::`,
+/// `super::` or `use `): `a::{b, c::{d as e}, f::*}` gives `a::b`,
+/// `a::c::d` and `a::f`; `self` names its prefix.
+fn use_tree(c: &[char], mut i: usize) -> (Vec<Vec<String>>, usize) {
+    let skip = |i: &mut usize| {
+        while at(c, *i).is_whitespace() {
+            *i += 1;
+        }
+    };
+    let mut prefix: Vec<String> = Vec::new();
+    loop {
+        skip(&mut i);
+        if at(c, i) == '{' {
+            i += 1;
+            let mut out = Vec::new();
+            loop {
+                skip(&mut i);
+                if matches!(at(c, i), '}' | '\0') {
+                    return (out, i + 1);
+                }
+                let (sub, j) = use_tree(c, i);
+                out.extend(sub.into_iter().map(|s| [prefix.clone(), s].concat()));
+                i = j;
+                // Past an `as name` to the next item.
+                while !matches!(at(c, i), ',' | '}' | '\0') {
+                    i += 1;
+                }
+                if at(c, i) == ',' {
+                    i += 1;
+                }
+            }
+        }
+        let ident: String = c[i.min(c.len())..]
+            .iter()
+            .take_while(|ch| ch.is_alphanumeric() || **ch == '_')
+            .collect();
+        i += ident.chars().count();
+        if ident.is_empty() || ident == "self" {
+            return (vec![prefix], i + usize::from(at(c, i) == '*'));
+        }
+        prefix.push(ident);
+        if at(c, i) == ':' && at(c, i + 1) == ':' {
+            i += 2;
+        } else {
+            return (vec![prefix], i);
+        }
+    }
+}
+
+/// Every path of `code` into the crate, as absolute module paths: each
+/// `crate::`, `super::` and `self::` path, and each `use` of a child
+/// module, for a file of module `module` declaring `children`.
+fn crate_paths(code: &str, module: &[String], children: &[String]) -> Vec<Vec<String>> {
+    let c: Vec<char> = code.chars().collect();
+    let mut out = Vec::new();
+    for i in 0..c.len() {
+        if i > 0 && (c[i - 1].is_alphanumeric() || matches!(c[i - 1], '_' | '$' | ':')) {
+            continue;
+        }
+        let rest = || c[i..].iter().take(8).collect::<String>();
+        let (base, from) = if rest().starts_with("crate::") {
+            (Vec::new(), i + 7)
+        } else if rest().starts_with("super::") {
+            (module[..module.len().saturating_sub(1)].to_vec(), i + 7)
+        } else if rest().starts_with("self::") {
+            (module.to_vec(), i + 6)
+        } else if rest().starts_with("use ") {
+            (module.to_vec(), i + 4)
+        } else {
+            continue;
+        };
+        let is_use = rest().starts_with("use ");
+        for path in use_tree(&c, from).0 {
+            if is_use && !path.first().is_some_and(|p| children.contains(p)) {
+                continue;
+            }
+            let mut full = base.clone();
+            for seg in path {
+                if seg == "super" {
+                    full.pop();
+                } else {
+                    full.push(seg);
+                }
+            }
+            out.push(full);
+        }
+    }
+    out
+}
+
+/// nashtrack-core's layers as its lib.rs lists them (`# Layers`): each
+/// layer's name and its modules, in order.
+fn core_layers(lib: &str) -> Vec<(String, Vec<String>)> {
+    let mut layers: Vec<(String, Vec<String>)> = Vec::new();
+    let mut lines = lib
+        .lines()
+        .skip_while(|l| l.trim() != "//! # Layers")
+        .skip(1);
+    while let Some(line) = lines.next() {
+        let Some(text) = line.strip_prefix("//!") else {
+            break;
+        };
+        let text = text.trim();
+        if text.starts_with('#') {
+            break;
+        }
+        let item = text
+            .split_once(". **")
+            .filter(|(n, _)| n.parse::<u32>().is_ok());
+        if let Some((_, rest)) = item {
+            let name = rest.split("**").next().unwrap().to_string();
+            layers.push((name, Vec::new()));
+        } else if !line.starts_with("//!    ") || layers.is_empty() {
+            continue;
+        }
+        let modules = &mut layers.last_mut().unwrap().1;
+        modules.extend(text.split('`').skip(1).step_by(2).map(str::to_string));
+    }
+    layers
+}
+
+/// Every module of nashtrack-core's root (its non-test `root` code) is
+/// in exactly one of the `listed` layers' modules, and every listed
+/// module exists.
+fn assert_every_module_is_in_one_layer(src: &Path, root: &str, listed: &[Vec<String>]) {
+    let words: Vec<&str> = root.split_whitespace().collect();
+    let declared: Vec<String> = words
+        .windows(2)
+        .filter(|w| w[0] == "mod")
+        .map(|w| w[1].trim_end_matches(';').to_string())
+        .collect();
+    assert!(declared.len() > 20, "found only {} modules", declared.len());
+    for m in &declared {
+        let n = listed.iter().filter(|l| l.len() == 1 && &l[0] == m).count();
+        assert_eq!(
+            n, 1,
+            "module `{m}` of nashtrack-core is in {n} layers of lib.rs's `# Layers`, not one"
+        );
+    }
+    for m in listed {
+        let file = src.join(m.join("/"));
+        assert!(
+            declared.contains(&m[0])
+                && (m.len() == 1
+                    || file.with_extension("rs").exists()
+                    || file.join("mod.rs").exists()),
+            "lib.rs's `# Layers` lists `{}`, which is no module of nashtrack-core",
+            m.join("::")
+        );
+    }
+}
+
+/// The crate root's `pub use` re-exports: each name and the path it
+/// comes from, to read `crate::Name` as its module's.
+fn root_reexports(root: &str) -> Vec<(String, Vec<String>)> {
+    let c: Vec<char> = root.chars().collect();
+    let mut out = Vec::new();
+    for (i, _) in root.match_indices("pub use ") {
+        for path in use_tree(&c, root[..i + 8].chars().count()).0 {
+            if let Some((name, from)) = path.split_last() {
+                out.push((name.clone(), from.to_vec()));
+            }
+        }
+    }
+    out
+}
+
+/// Imports against the order within a layer that remain (issue #39):
+/// `(module, the module after it that it imports)`. This list must only
+/// shrink: move the item down rather than add a pair here.
+const IMPORTS_UP_IN_A_LAYER: &[(&str, &str)] = &[
+    // The game trait hands out an aggregative game's model, which is a
+    // game (its file implements `Game`).
+    ("game", "aggregative"),
+    // A predictor reads the neighbours' vectors through the player's inbox.
+    ("predictor", "player"),
+    // A player process's spec carries the fingerprint of the settings.
+    ("settings", "fingerprint"),
+];
+
+/// ARCHITECTURE.md: nashtrack-core's modules form layers (lib.rs, `#
+/// Layers`) and each imports only from the layers below its own and from
+/// the modules before it in its own layer; every module is in a layer.
+#[test]
+fn no_core_module_imports_one_above_it() {
+    let src = workspace().join("crates/nashtrack-core/src");
+    let lib = std::fs::read_to_string(src.join("lib.rs")).unwrap();
+    let layers = core_layers(&lib);
+    assert!(layers.len() >= 4, "lib.rs lists {} layers", layers.len());
+    let place = |unit: &str| {
+        layers
+            .iter()
+            .enumerate()
+            .find_map(|(l, (_, ms))| ms.iter().position(|m| m == unit).map(|p| (l, p)))
+    };
+    let segs = |p: &str| p.split("::").map(str::to_string).collect::<Vec<_>>();
+    let listed: Vec<Vec<String>> = layers
+        .iter()
+        .flat_map(|(_, ms)| ms.iter().map(|m| segs(m)))
+        .collect();
+    // The unit a module path belongs to: the longest listed prefix.
+    let unit = |path: &[String]| {
+        listed
+            .iter()
+            .filter(|m| path.starts_with(m))
+            .max_by_key(|m| m.len())
+            .map(|m| m.join("::"))
+    };
+
+    let root = without_tests(&code_only(&lib));
+    assert_every_module_is_in_one_layer(&src, &root, &listed);
+    let reexports = root_reexports(&root);
+
+    let mut files = Vec::new();
+    rust_files(&src, &mut files);
+    let codes: Vec<(PathBuf, String)> = files
+        .iter()
+        .map(|f| (f.clone(), code_only(&std::fs::read_to_string(f).unwrap())))
+        .collect();
+    let tests: Vec<PathBuf> = codes
+        .iter()
+        .flat_map(|(f, code)| test_files(f, code))
+        .collect();
+    let (mut wrong, mut used) = (Vec::new(), Vec::new());
+    for (f, code) in &codes {
+        let rel = f.strip_prefix(&src).unwrap().with_extension("");
+        let mut module: Vec<String> = rel
+            .iter()
+            .map(|s| s.to_str().unwrap().to_string())
+            .collect();
+        if module.last().is_some_and(|m| m == "mod" || m == "lib") {
+            module.pop();
+        }
+        if tests.contains(f) || module.is_empty() {
+            continue;
+        }
+        let name = format!(
+            "crates/nashtrack-core/src/{}",
+            rel.with_extension("rs").display()
+        );
+        let Some(from) = unit(&module) else {
+            wrong.push(format!(
+                "{name}: module `{}` is in no layer of lib.rs's `# Layers`",
+                module.join("::")
+            ));
+            continue;
+        };
+        let code = without_tests(code);
+        let words: Vec<&str> = code.split_whitespace().collect();
+        let children: Vec<String> = words
+            .windows(2)
+            .filter(|w| w[0] == "mod" && w[1].ends_with(';'))
+            .map(|w| w[1].trim_end_matches(';').to_string())
+            .collect();
+        for path in crate_paths(&code, &module, &children) {
+            let to = unit(&path).or_else(|| {
+                let (_, source) = reexports
+                    .iter()
+                    .find(|(n, _)| path.len() == 1 && n == &path[0])?;
+                unit(source)
+            });
+            let Some(to) = to.filter(|to| *to != from) else {
+                continue;
+            };
+            let ((lf, pf), (lt, pt)) = (place(&from).unwrap(), place(&to).unwrap());
+            let shown = path.join("::");
+            if lt > lf {
+                wrong.push(format!(
+                    "{name}: `{from}` (layer {} {}) imports `crate::{shown}` from `{to}`, in layer {} {} above it",
+                    lf + 1,
+                    layers[lf].0,
+                    lt + 1,
+                    layers[lt].0
+                ));
+            } else if lt == lf && pt > pf {
+                if IMPORTS_UP_IN_A_LAYER.contains(&(from.as_str(), to.as_str())) {
+                    used.push((from.clone(), to.clone()));
+                } else {
+                    wrong.push(format!(
+                        "{name}: `{from}` imports `crate::{shown}` from `{to}`, listed after it in layer {} {}",
+                        lf + 1,
+                        layers[lf].0
+                    ));
+                }
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "imports against nashtrack-core's layers (move the item down, or the module, in lib.rs's `# Layers`):\n{}",
+        wrong.join("\n")
+    );
+    for (from, to) in IMPORTS_UP_IN_A_LAYER {
+        assert!(
+            used.iter().any(|(f, t)| f == from && t == to),
+            "`{from}` no longer imports `{to}`: take the pair off IMPORTS_UP_IN_A_LAYER"
+        );
+    }
+}
+
+#[test]
+fn the_scanner_reads_use_trees_and_relative_paths() {
+    let c: Vec<char> = "a::{b, c::{d as e, self}, f::*};".chars().collect();
+    let paths = use_tree(&c, 0).0;
+    let s: Vec<String> = paths.iter().map(|p| p.join("::")).collect();
+    assert_eq!(s, ["a::b", "a::c::d", "a::c", "a::f"]);
+    let module = ["x".to_string(), "y".to_string()];
+    let code =
+        "use super::z::W;\nuse child::V;\nuse other::U;\nfn f() { crate::q::r(); $crate::no(); }\n";
+    let found: Vec<String> = crate_paths(code, &module, &["child".to_string()])
+        .iter()
+        .map(|p| p.join("::"))
+        .collect();
+    assert_eq!(found, ["x::z::W", "x::y::child::V", "q::r"]);
 }

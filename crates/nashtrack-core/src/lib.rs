@@ -2,42 +2,83 @@
 //! "Distributed Prediction-Correction Algorithms for Time-Varying Nash
 //! Equilibrium Tracking" as state machines that do no IO.
 //!
+//! # Layers
+//!
+//! A module imports only from the layers below its own and from the
+//! modules listed before it in its own layer; a module that needs
+//! something from above is a sign that the thing belongs lower. The
+//! tidy test (tests/tidy.rs) reads this list, checks every `crate::`
+//! path of the non-test source against it, and refuses a module that is
+//! in no layer. The few imports still against the order within a layer
+//! are listed there, and that list may only shrink.
+//!
+//! 1. **base**: [`ids`], [`seed`], [`numbers`], [`hash`], [`drops`]
+//! 2. **maths**: [`formula`], [`inputs`], [`graph`], [`solve`],
+//!    [`constraints`], [`game`], [`games`], [`aggregative`], [`kkt`],
+//!    [`solver`]
+//! 3. **machines**: [`error`], [`observe`], [`policy`], [`predictor`],
+//!    [`player`], [`coordinator`], [`outcome`]
+//! 4. **configuration**: [`settings`], [`runfile`], [`fingerprint`],
+//!    [`theory`]
+//! 5. **sessions**: [`seat`], [`session`], [`aggregative::block`]
+//!
 //! # Layout
 //!
+//! The base:
+//!
+//! - [`ids`]: small value types that carry preconditions (`PlayerId`,
+//!   `Shape`) and the bounds of a run's shape; [`seed`]: randomness as a
+//!   pure function of a seed; [`numbers`]: numbers as error messages show
+//!   them; [`hash`]: a hash that is the same on every platform.
+//! - [`drops`]: why a message is dropped, one enum for every driver.
+//!
+//! The maths:
+//!
+//! - [`formula`] parses, differentiates and compiles cost formulas;
+//!   [`inputs`]: the named signals they read; [`graph`]: communication
+//!   graphs and their Laplacian spectrum.
+//! - [`constraints`]: local sets and shared constraints of constrained
+//!   games (projection, the players' multipliers).
 //! - [`game`]: what a time-varying game provides, and what one player's
 //!   process holds of it ([`game::OwnGame`]); [`games`] holds the
-//!   scenarios (`robots` of the paper's Section 5, `cournot`, `quadratic`)
-//!   and game files; [`formula`] parses, differentiates and compiles their
-//!   cost formulas; [`inputs`] the named signals their costs read.
-//! - [`aggregative`]: games whose costs read only the own strategy and the
-//!   mean of all: their files, their model, their players as one block of
-//!   arrays and the referee's solver, in time linear in `N`.
-//! - [`ids`]: small value types that carry preconditions (`PlayerId`,
-//!   `Shape`).
-//! - [`graph`]: communication graphs and their Laplacian spectrum.
+//!   scenarios (`robots` of the paper's Section 5, `cournot`,
+//!   `quadratic`) and game files.
+//! - [`aggregative`]: games whose costs read only the own strategy and
+//!   the mean of all: their files, their model and the referee's solver,
+//!   in time linear in `N`.
+//! - [`solver`] computes the referee's reference equilibrium `x*(t)`,
+//!   [`kkt`] the variational one of a constrained game; [`solve`]: what
+//!   both report.
+//!
+//! The machines (events and time in, what to publish out):
+//!
 //! - [`predictor`]: the prediction step (eq. `yuce`) behind one interface.
 //! - [`player`]: the player state machine (prediction + `tau` correction
 //!   steps, eq. `correctstep`), its correction rules in [`player::rules`].
-//! - [`constraints`]: local sets and shared constraints of constrained
-//!   games (projection, the players' multipliers); [`kkt`] the referee's
-//!   variational equilibrium.
 //! - [`coordinator`]: the referee that issues ticks and computes errors;
-//!   [`solver`] computes its reference equilibrium `x*(t)`; [`observe`]:
-//!   what an observer of a run sees of it.
-//! - [`drops`]: why a message is dropped, one enum for every driver.
-//! - [`settings`]: run settings, validated once, and the objects built
-//!   from them; [`runfile`]: their one text form (run file and flags);
-//!   [`fingerprint`]: the digest of them every process of a run compares;
-//!   [`theory`]: the constants of Lemma 3 and Theorem 1; [`policy`]: the
-//!   run policy's defaults (timeouts, deadlines, what a loss does).
+//!   [`observe`]: what an observer of a run sees of it; [`policy`]: the
+//!   run policy's defaults (timeouts, deadlines, what a loss does);
+//!   [`error`]: a setting outside its range.
 //! - [`outcome`]: a run's outcome, judged once for every driver: its
 //!   summary, the blow-up rule, the `--summary-json` report and a trial's
 //!   status.
-//! - [`seat`]: what one player's process holds of a run ([`seat::PlayerRun`]:
-//!   no game to ask for another player's cost).
+//!
+//! The configuration:
+//!
+//! - [`settings`]: run settings, validated once, and the objects built
+//!   from them; [`runfile`]: their one text form (run file and flags);
+//!   [`fingerprint`]: the digest of them every process of a run compares;
+//!   [`theory`]: the constants of Lemma 3 and Theorem 1 for a run.
+//!
+//! The sessions (what a process runs, built from a run's configuration):
+//!
+//! - [`seat`]: what one player's process holds of a run
+//!   ([`seat::PlayerRun`]: no game to ask for another player's cost).
 //! - [`session`]: the session around the algorithm (a player process's
-//!   readiness, refusal, timeouts, linger and end: [`session::HostSession`]),
-//!   events and time in, commands out.
+//!   readiness, refusal, timeouts, linger and end:
+//!   [`session::HostSession`]), events and time in, commands out.
+//! - [`aggregative::block`]: the players of an aggregative game as one
+//!   block of arrays, for the simulator.
 //!
 //! # Rules
 //!
