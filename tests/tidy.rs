@@ -627,8 +627,6 @@ const IMPORTS_UP_IN_A_LAYER: &[(&str, &str)] = &[
     ("game", "aggregative"),
     // A predictor reads the neighbours' vectors through the player's inbox.
     ("predictor", "player"),
-    // A player process's spec carries the fingerprint of the settings.
-    ("settings", "fingerprint"),
 ];
 
 /// ARCHITECTURE.md: nashtrack-core's modules form layers (lib.rs, `#
@@ -765,4 +763,79 @@ fn the_scanner_reads_use_trees_and_relative_paths() {
         .map(|p| p.join("::"))
         .collect();
     assert_eq!(found, ["x::z::W", "x::y::child::V", "q::r"]);
+}
+
+/// The workspace's crates in layers (ARCHITECTURE.md, "Layers"): a crate
+/// depends only on crates of the layers below its own. The drivers of
+/// one layer are independent of each other.
+const CRATE_LAYERS: &[&[&str]] = &[
+    &["nashtrack-core"],
+    &["nashtrack-sim", "nashtrack-net", "nashtrack-watch"],
+    &["nashtrack-report"],
+    &["nashtrack", "python"],
+];
+
+/// The `nashtrack*` crates a manifest's `[dependencies]` and
+/// `[build-dependencies]` name (dev-dependencies are tests').
+fn own_dependencies(manifest: &str) -> Vec<String> {
+    let mut section = "";
+    let mut out = Vec::new();
+    for line in manifest.lines().map(str::trim) {
+        if line.starts_with('[') {
+            section = line;
+        } else if matches!(section, "[dependencies]" | "[build-dependencies]") {
+            let name = line.split(['=', '.', ' ']).next().unwrap_or("");
+            if name.starts_with("nashtrack") {
+                out.push(name.to_string());
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn no_crate_depends_on_one_above_it() {
+    let root = workspace();
+    let layer = |name: &str| CRATE_LAYERS.iter().position(|l| l.contains(&name));
+    let mut manifests: Vec<(String, PathBuf)> = std::fs::read_dir(root.join("crates"))
+        .unwrap()
+        .flatten()
+        .map(|e| {
+            (
+                e.file_name().to_str().unwrap().to_string(),
+                e.path().join("Cargo.toml"),
+            )
+        })
+        .filter(|(_, m)| m.exists())
+        .collect();
+    manifests.push(("python".to_string(), root.join("python/Cargo.toml")));
+    assert!(
+        manifests.len() >= 6,
+        "found only {} crates",
+        manifests.len()
+    );
+    let mut wrong = Vec::new();
+    for (name, manifest) in &manifests {
+        let Some(own) = layer(name) else {
+            wrong.push(format!("crate `{name}` is in no layer of CRATE_LAYERS"));
+            continue;
+        };
+        for dep in own_dependencies(&std::fs::read_to_string(manifest).unwrap()) {
+            match layer(&dep) {
+                Some(l) if l < own => {}
+                l => wrong.push(format!(
+                    "`{name}` (layer {}) depends on `{dep}` (layer {})",
+                    own + 1,
+                    l.map_or("none".to_string(), |l| (l + 1).to_string())
+                )),
+            }
+        }
+    }
+    assert!(
+        wrong.is_empty(),
+        "crates against their layers:\n{}",
+        wrong.join("\n")
+    );
+    let parsed = own_dependencies("[dependencies]\nnashtrack-core.workspace = true\nserde = \"1\"\n[dev-dependencies]\nnashtrack-sim = { path = \"x\" }\n");
+    assert_eq!(parsed, ["nashtrack-core"]);
 }

@@ -73,7 +73,8 @@
 //! The sessions (what a process runs, built from a run's configuration):
 //!
 //! - [`seat`]: what one player's process holds of a run
-//!   ([`seat::PlayerRun`]: no game to ask for another player's cost).
+//!   ([`seat::PlayerRun`], [`PlayerSpec`]: no game to ask for another
+//!   player's cost).
 //! - [`session`]: the session around the algorithm (a player process's
 //!   readiness, refusal, timeouts, linger and end:
 //!   [`session::HostSession`]), events and time in, commands out.
@@ -130,4 +131,5 @@ pub use ids::{PlayerId, Shape};
 pub use nalgebra::DMatrix;
 pub use player::{Correction, Leave, Player, PlayerEvent, Rejected, Transmit};
 pub use runfile::RunFile;
-pub use settings::{ConfigError, PlayerSpec, RunSpec, Settings};
+pub use seat::PlayerSpec;
+pub use settings::{ConfigError, RunSpec, Settings};

@@ -12,7 +12,7 @@ use crate::predictor::PredictorKind;
 
 mod spec;
 
-pub use spec::{BuildPredictor, CustomPredictor, LiveInputs, PlayerSpec, RunSpec};
+pub use spec::{BuildPredictor, CustomPredictor, RunSpec};
 
 /// Everything that defines a run. Every driver (simulator, player process,
 /// coordinator process) builds its state machines from the same value.

@@ -40,7 +40,7 @@ use crate::drops::{DropReason, Drops};
 use crate::fingerprint::Fingerprint;
 use crate::player::{Leave, Player, PlayerEvent, Transmit};
 use crate::policy::{LINGER, MISMATCH_GRACE};
-use crate::settings::{LiveInputs, PlayerSpec};
+use crate::seat::{LiveInputs, PlayerSpec};
 use crate::PlayerId;
 
 /// Another process of the run, as its token names it.

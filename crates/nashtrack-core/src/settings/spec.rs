@@ -1,5 +1,6 @@
 //! A validated run ([`RunSpec`]) and what each process builds from it:
-//! the players, a player process's [`PlayerSpec`], the referee.
+//! the players and the referee (a player process's
+//! [`crate::seat::PlayerSpec`] is built in [`crate::seat`]).
 
 use std::sync::Arc;
 
@@ -102,7 +103,7 @@ impl RunSpec {
 
     /// The player of `game`'s share (of this spec's game or of its
     /// restriction to the player).
-    fn player_of(&self, game: &OwnGame) -> Player {
+    pub(crate) fn player_of(&self, game: &OwnGame) -> Player {
         let i = game.id();
         let s = &self.settings;
         let setup = PredictorSetup {
@@ -192,61 +193,6 @@ impl RunSpec {
         }
     }
 
-    /// What the process of player `i` holds ([`PlayerSpec`]): the public
-    /// settings, the fingerprint every process compares, and the player
-    /// built from only its own cost (a game file's other costs are dropped
-    /// first). Refused ([`ConfigError::Id`]) when `i` is no player of the
-    /// run.
-    pub fn player_spec(&self, i: PlayerId) -> Result<PlayerSpec, ConfigError> {
-        let refused = ConfigError::Id {
-            players: self.settings.players,
-            got: i.0,
-        };
-        self.specs(&[i], true)
-            .and_then(|mut s| s.pop())
-            .ok_or(refused)
-    }
-
-    /// What a host of players `ids` holds ([`PlayerSpec`] each): as
-    /// [`RunSpec::player_spec`], but the seats share the settings and the
-    /// game instead of a restriction each (at N = 1,000 a restricted game
-    /// file still holds the referee's `(N d)^2` Jacobian). Refused
-    /// ([`ConfigError::Ids`]) when an id is no player of the run.
-    pub fn host_specs(&self, ids: &[PlayerId]) -> Result<Vec<PlayerSpec>, ConfigError> {
-        self.specs(ids, false).ok_or(ConfigError::Ids {
-            players: self.settings.players,
-        })
-    }
-
-    fn specs(&self, ids: &[PlayerId], restrict: bool) -> Option<Vec<PlayerSpec>> {
-        if ids.iter().any(|i| i.0 as usize >= self.settings.players) {
-            return None;
-        }
-        let settings = Arc::new(self.settings.clone());
-        let fingerprint = crate::fingerprint::Fingerprint::of_spec(self);
-        let iterate_len = self.iterate_len();
-        let seat = |i: PlayerId| {
-            let game = match restrict {
-                true => OwnGame::restricted(&self.game, i),
-                false => OwnGame::new(self.game.clone(), i),
-            };
-            let live = match game.inputs_live() {
-                true => Some(game.inputs())
-                    .filter(|w| !w.is_empty())
-                    .map(|w| (game.clone(), w, game.input_names().len())),
-                false => None,
-            };
-            PlayerSpec {
-                settings: settings.clone(),
-                fingerprint: fingerprint.clone(),
-                iterate_len,
-                player: self.player_of(&game),
-                live,
-            }
-        };
-        Some(ids.iter().map(|&i| seat(i)).collect())
-    }
-
     /// Runs `predictor` instead of the settings' one.
     pub fn with_predictor(mut self, predictor: CustomPredictor) -> RunSpec {
         self.custom_predictor = Some(predictor);
@@ -295,11 +241,6 @@ impl RunSpec {
     }
 }
 
-/// A game with live inputs that a player reads: the player's share of the
-/// game (whose inputs the player's cost shares), which inputs, and how
-/// many there are in all.
-pub type LiveInputs = (OwnGame, Vec<usize>, usize);
-
 /// What a rule with multipliers resolves its dual steps from.
 impl<'a> From<&'a RunSpec> for DualSettings<'a> {
     fn from(spec: &'a RunSpec) -> Self {
@@ -311,48 +252,5 @@ impl<'a> From<&'a RunSpec> for DualSettings<'a> {
             seed: s.seed,
             graph: &spec.graph,
         }
-    }
-}
-
-/// What a player process holds of a run for one of its players
-/// ([`RunSpec::player_spec`]): the public settings, the fingerprint
-/// every process compares, and the player itself, built from its own cost
-/// only. There is no game here to ask for another player's cost.
-#[derive(Debug)]
-pub struct PlayerSpec {
-    settings: Arc<Settings>,
-    fingerprint: crate::fingerprint::Fingerprint,
-    iterate_len: usize,
-    player: Player,
-    /// The player's live inputs, if its cost reads any: the handle that
-    /// sets their values (the game is the player's restriction).
-    live: Option<LiveInputs>,
-}
-
-impl PlayerSpec {
-    /// The player's id.
-    pub fn id(&self) -> PlayerId {
-        self.player.id()
-    }
-
-    /// The run's settings (public: every process holds the same).
-    pub fn settings(&self) -> &Settings {
-        &self.settings
-    }
-
-    /// What every process's tokens carry.
-    pub fn fingerprint(&self) -> &crate::fingerprint::Fingerprint {
-        &self.fingerprint
-    }
-
-    /// Entries of one correction iterate on the wire
-    /// ([`RunSpec::iterate_len`]).
-    pub fn iterate_len(&self) -> usize {
-        self.iterate_len
-    }
-
-    /// The player, and its live inputs' handle, to drive.
-    pub fn into_player(self) -> (Player, Option<LiveInputs>) {
-        (self.player, self.live)
     }
 }
