@@ -622,9 +622,6 @@ fn root_reexports(root: &str) -> Vec<(String, Vec<String>)> {
 /// `(module, the module after it that it imports)`. This list must only
 /// shrink: move the item down rather than add a pair here.
 const IMPORTS_UP_IN_A_LAYER: &[(&str, &str)] = &[
-    // The game trait hands out an aggregative game's model, which is a
-    // game (its file implements `Game`).
-    ("game", "aggregative"),
     // A predictor reads the neighbours' vectors through the player's inbox.
     ("predictor", "player"),
 ];

@@ -14,8 +14,8 @@
 //!
 //! 1. **base**: [`ids`], [`seed`], [`numbers`], [`hash`], [`drops`]
 //! 2. **maths**: [`formula`], [`inputs`], [`graph`], [`solve`],
-//!    [`constraints`], [`game`], [`games`], [`aggregative`], [`kkt`],
-//!    [`solver`]
+//!    [`constraints`], [`aggregative`], [`game`], [`games`],
+//!    [`aggregative::file`], [`kkt`], [`solver`]
 //! 3. **machines**: [`error`], [`observe`], [`policy`], [`predictor`],
 //!    [`player`], [`coordinator`], [`outcome`]
 //! 4. **configuration**: [`settings`], [`runfile`], [`fingerprint`],

@@ -422,7 +422,7 @@ impl RunFile {
                     named.borrow_mut().push((name.to_string(), body.clone()));
                     Ok(body)
                 };
-                let game = crate::aggregative::AggregativeGame::parse(path, &text, &reader)
+                let game = crate::aggregative::file::AggregativeGame::parse(path, &text, &reader)
                     .map_err(|e| ConfigError::GameFile(e.to_string()))?;
                 files = named.into_inner();
                 crate::game::Game::shape(&game)

@@ -273,7 +273,7 @@ impl Settings {
                     .map(|(_, t)| t.clone())
                     .ok_or_else(|| format!("{name} was not read with the game file"))
             };
-            use crate::aggregative::AggregativeGame as A;
+            use crate::aggregative::file::AggregativeGame as A;
             let game = A::parse(&g.path, &g.text, &files).map_err(file)?;
             Arc::new(fed(game, source, A::with_live_inputs, A::with_recording)?)
         } else {

@@ -27,8 +27,6 @@ mod lanes;
 pub mod referee;
 mod select;
 
-pub use file::AggregativeGame;
-
 /// Largest `N` of an aggregative game (docs/aggregative.md): each player
 /// holds O(d) numbers, so the bound is the run's time, not its memory.
 pub const MAX_AGGREGATIVE_PLAYERS: usize = 1_000_000;
