@@ -545,11 +545,11 @@ fn crate_paths(code: &str, module: &[String], children: &[String]) -> Vec<Vec<St
 /// layer's name and its modules, in order.
 fn core_layers(lib: &str) -> Vec<(String, Vec<String>)> {
     let mut layers: Vec<(String, Vec<String>)> = Vec::new();
-    let mut lines = lib
+    let lines = lib
         .lines()
         .skip_while(|l| l.trim() != "//! # Layers")
         .skip(1);
-    while let Some(line) = lines.next() {
+    for line in lines {
         let Some(text) = line.strip_prefix("//!") else {
             break;
         };
