@@ -44,8 +44,9 @@
 //!   scenarios (`robots` of the paper's Section 5, `cournot`,
 //!   `quadratic`) and game files.
 //! - [`aggregative`]: games whose costs read only the own strategy and
-//!   the mean of all: their files, their model and the referee's solver,
-//!   in time linear in `N`.
+//!   the mean of all: their model and the referee's solver, in time
+//!   linear in `N`, below the game trait that hands the model out; their
+//!   files ([`aggregative::file`], a `Game`) above it.
 //! - [`solver`] computes the referee's reference equilibrium `x*(t)`,
 //!   [`kkt`] the variational one of a constrained game; [`solve`]: what
 //!   both report.
