@@ -618,17 +618,10 @@ fn root_reexports(root: &str) -> Vec<(String, Vec<String>)> {
     out
 }
 
-/// Imports against the order within a layer that remain (issue #39):
-/// `(module, the module after it that it imports)`. This list must only
-/// shrink: move the item down rather than add a pair here.
-const IMPORTS_UP_IN_A_LAYER: &[(&str, &str)] = &[
-    // A predictor reads the neighbours' vectors through the player's inbox.
-    ("predictor", "player"),
-];
-
 /// ARCHITECTURE.md: nashtrack-core's modules form layers (lib.rs, `#
 /// Layers`) and each imports only from the layers below its own and from
-/// the modules before it in its own layer; every module is in a layer.
+/// the modules before it in its own layer, so no two import each other
+/// (issue #39); every module is in a layer.
 #[test]
 fn no_core_module_imports_one_above_it() {
     let src = workspace().join("crates/nashtrack-core/src");
@@ -669,7 +662,7 @@ fn no_core_module_imports_one_above_it() {
         .iter()
         .flat_map(|(f, code)| test_files(f, code))
         .collect();
-    let (mut wrong, mut used) = (Vec::new(), Vec::new());
+    let mut wrong = Vec::new();
     for (f, code) in &codes {
         let rel = f.strip_prefix(&src).unwrap().with_extension("");
         let mut module: Vec<String> = rel
@@ -721,15 +714,11 @@ fn no_core_module_imports_one_above_it() {
                     layers[lt].0
                 ));
             } else if lt == lf && pt > pf {
-                if IMPORTS_UP_IN_A_LAYER.contains(&(from.as_str(), to.as_str())) {
-                    used.push((from.clone(), to.clone()));
-                } else {
-                    wrong.push(format!(
-                        "{name}: `{from}` imports `crate::{shown}` from `{to}`, listed after it in layer {} {}",
-                        lf + 1,
-                        layers[lf].0
-                    ));
-                }
+                wrong.push(format!(
+                    "{name}: `{from}` imports `crate::{shown}` from `{to}`, listed after it in layer {} {}",
+                    lf + 1,
+                    layers[lf].0
+                ));
             }
         }
     }
@@ -738,12 +727,6 @@ fn no_core_module_imports_one_above_it() {
         "imports against nashtrack-core's layers (move the item down, or the module, in lib.rs's `# Layers`):\n{}",
         wrong.join("\n")
     );
-    for (from, to) in IMPORTS_UP_IN_A_LAYER {
-        assert!(
-            used.iter().any(|(f, t)| f == from && t == to),
-            "`{from}` no longer imports `{to}`: take the pair off IMPORTS_UP_IN_A_LAYER"
-        );
-    }
 }
 
 #[test]

@@ -9,15 +9,15 @@
 //! something from above is a sign that the thing belongs lower. The
 //! tidy test (tests/tidy.rs) reads this list, checks every `crate::`
 //! path of the non-test source against it, and refuses a module that is
-//! in no layer. The few imports still against the order within a layer
-//! are listed there, and that list may only shrink.
+//! in no layer.
 //!
 //! 1. **base**: [`ids`], [`seed`], [`numbers`], [`hash`], [`drops`]
 //! 2. **maths**: [`formula`], [`inputs`], [`graph`], [`solve`],
 //!    [`constraints`], [`aggregative`], [`game`], [`games`],
 //!    [`aggregative::file`], [`kkt`], [`solver`]
-//! 3. **machines**: [`error`], [`observe`], [`policy`], [`predictor`],
-//!    [`player`], [`coordinator`], [`outcome`]
+//! 3. **machines**: [`error`], [`observe`], [`policy`],
+//!    `player::inbox`, [`predictor`], [`player`], [`coordinator`],
+//!    [`outcome`]
 //! 4. **configuration**: [`settings`], [`runfile`], [`fingerprint`],
 //!    [`theory`]
 //! 5. **sessions**: [`seat`], [`session`], [`aggregative::block`]

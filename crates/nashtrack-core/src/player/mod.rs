@@ -136,13 +136,9 @@ enum Tell {
 /// 10^6, [`crate::settings::Settings::validate`]).
 pub const MAX_TICK: u64 = 1 << 40;
 
-/// How many correction steps ahead of this player a neighbour's iterate
-/// is buffered. Lossless lockstep needs two (a neighbour is at most one step
-/// ahead); past a deadline a neighbour can run further ahead, and an
-/// iterate refused then costs the receiver a deadline of its own later.
-pub const WINDOW: usize = 4;
-
-use inbox::{Inbox, Latest, CORRECTION, PREDICTION};
+pub(crate) use inbox::all_finite;
+use inbox::{consensus, Inbox, Latest, CORRECTION, PREDICTION};
+pub use inbox::{Received, WINDOW};
 
 /// One player of Algorithm 1.
 #[derive(Debug)]
@@ -1435,111 +1431,15 @@ impl Player {
     }
 }
 
-/// The neighbours' vectors of one prediction round, as a predictor sees
-/// them ([`Predictor::round`]).
-#[derive(Debug)]
-pub struct Received<'a> {
-    inbox: &'a [Inbox],
-    parity: usize,
-    alpha: f64,
-}
-
-impl Received<'_> {
-    /// Neighbour `j`'s vector of this round, or past a deadline the latest
-    /// one received from it; `None` if never heard from (or not a neighbour).
-    pub fn get(&self, j: PlayerId) -> Option<&[f64]> {
-        let b = self.inbox.iter().find(|b| b.id == j)?;
-        b.this_or_latest(self.parity, PREDICTION)
-    }
-
-    /// The neighbours' ids and consensus weights `a_ij`, in id order.
-    pub fn neighbours(&self) -> impl Iterator<Item = (PlayerId, f64)> + '_ {
-        self.inbox.iter().map(|b| (b.id, b.weight))
-    }
-
-    /// The consensus step on `own` into `out`: `own + alpha sum_j a_ij
-    /// (y_j - own)`, as the correction step mixes. Returns whether the
-    /// result is finite.
-    pub fn mix(&self, own: &[f64], out: &mut [f64]) -> bool {
-        consensus(self.inbox, self.alpha, self.parity, PREDICTION, own, out)
-    }
-}
-
-#[cfg(test)]
-impl Received<'static> {
-    /// One neighbour `j` whose vector of this round is `x`, for tests.
-    pub(crate) fn fake(j: PlayerId, x: &[f64]) -> Received<'static> {
-        let inbox = Box::leak(Box::new([Inbox {
-            id: j,
-            weight: 1.0,
-            slots: std::array::from_fn(|_| x.to_vec()),
-            filled: [true; WINDOW],
-            latest: [None, Some(Latest::Slot(0))],
-            saved: [Vec::new(), Vec::new()],
-            absent: false,
-        }]));
-        Received {
-            inbox,
-            parity: 0,
-            alpha: 0.5,
-        }
-    }
-}
-
 /// The two vectors are the same, bit for bit.
 pub(crate) fn bits_equal(a: &[f64], b: &[f64]) -> bool {
     a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
-/// The consensus step on `own` into `out`: `own + alpha sum_j a_ij (y_j -
-/// own)` over the neighbours in id order, with each neighbour's vector of
-/// this step (slot `parity`) or, past a deadline, the latest of its `kind`;
-/// a neighbour never heard from contributes nothing. Returns whether the
-/// result is finite.
-fn consensus(
-    inbox: &[Inbox],
-    alpha: f64,
-    parity: usize,
-    kind: usize,
-    own: &[f64],
-    out: &mut [f64],
-) -> bool {
-    // Indexed over slices cut to one length, so that the loops vectorise
-    // (each entry is still its own sum, in the same order).
-    out.fill(0.0);
-    let len = out.len().min(own.len());
-    let (out, own) = (&mut out[..len], &own[..len]);
-    for b in inbox {
-        let Some(y) = b.this_or_latest(parity, kind) else {
-            continue;
-        };
-        let m = len.min(y.len());
-        let (acc, y, xi) = (&mut out[..m], &y[..m], &own[..m]);
-        let w = b.weight;
-        for c in 0..m {
-            acc[c] += w * (y[c] - xi[c]);
-        }
-    }
-    for c in 0..len {
-        out[c] = own[c] + alpha * out[c];
-    }
-    all_finite(out)
-}
-
-/// Whether every entry is finite; branch-free, so that it vectorises:
-/// `v - v` is `+0.0` (all bits zero) for a finite `v` (in the default
-/// rounding, the only one Rust runs in) and NaN for an
-/// infinite or NaN one, and the bits are or-ed, which may be reordered
-/// freely (a float sum may not).
-#[allow(clippy::eq_op)] // `v - v` is the point: zero, or NaN
-pub(crate) fn all_finite(x: &[f64]) -> bool {
-    x.iter().fold(0u64, |bits, v| bits | (v - v).to_bits()) == 0
-}
-
 #[cfg(test)]
 mod tests;
 
-mod inbox;
+pub(crate) mod inbox;
 mod rejected;
 pub mod rules;
 pub use rules::{CorrectionRule, Neighbours};

@@ -7,7 +7,7 @@ use std::ops::Range;
 use crate::game::PlayerCost;
 use crate::graph::Graph;
 use crate::ids::{PlayerId, Shape};
-pub use crate::player::Received;
+pub use crate::player::inbox::Received;
 
 /// The last few corrected iterates `x_k, x_{k-1}, ...` of one player, in a
 /// fixed-capacity ring so a run of any length keeps `O(memory)` vectors.
