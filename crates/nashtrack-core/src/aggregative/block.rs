@@ -316,14 +316,21 @@ impl Block {
         self.predictor.predict(&self.hx, &mut self.x);
         // The newest corrected state is the current one: `s` is still it.
         let bx = self.hx.get(0).expect("pushed");
+        // The shift and the finiteness in one pass (`v - v` is `+0` for a
+        // finite `v` and NaN otherwise, as in `all_finite`).
+        let (x, s, bx) = (&self.x[..n * d], &mut self.s[..n * d], &bx[..n * d]);
+        let mut bits = 0u64;
         for e in 0..n * d {
-            self.s[e] += self.x[e] - bx[e];
+            let v = s[e] + (x[e] - bx[e]);
+            s[e] = v;
+            bits |= (x[e] - x[e]).to_bits() | (v - v).to_bits();
         }
         // Without shared constraints only the finiteness is left to check:
-        // one pass, then the player only if there is one.
-        if m == 0 && all_finite(&self.x) && all_finite(&self.s) {
+        // then the player only if one is not.
+        if m == 0 && bits == 0 {
             return Ok(());
         }
+        let bx = self.hx.get(0).expect("pushed");
         for i in 0..n {
             let (xi, bi) = (&self.x[i * d..(i + 1) * d], &bx[i * d..(i + 1) * d]);
             for c in 0..m {
