@@ -323,7 +323,9 @@ impl Block {
         for e in 0..n * d {
             let v = s[e] + (x[e] - bx[e]);
             s[e] = v;
-            bits |= (x[e] - x[e]).to_bits() | (v - v).to_bits();
+            #[allow(clippy::eq_op)]
+            let nan = (x[e] - x[e]).to_bits() | (v - v).to_bits();
+            bits |= nan;
         }
         // Without shared constraints only the finiteness is left to check:
         // then the player only if one is not.
