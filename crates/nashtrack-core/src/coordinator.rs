@@ -404,6 +404,19 @@ impl Coordinator {
         })
     }
 
+    /// When [`Coordinator::poll_repeat`] could next repeat the current
+    /// tick (`None`: repeats are off, or nothing is missing).
+    pub fn repeat_at(&self) -> Option<Duration> {
+        let after = self.repeat_after?;
+        self.current?;
+        if self.missing == 0 {
+            return None;
+        }
+        let first = after.max(self.typical_tick.unwrap_or(Duration::ZERO) * REPEAT_TICKS);
+        let (since, wait) = self.repeated_at.unwrap_or((self.issued_at, first));
+        Some(since.saturating_add(wait))
+    }
+
     /// Who a repeat of the current tick asks ([`Repeat::to`]).
     fn repeat_to(&self) -> Vec<PlayerId> {
         let n = self.shape.players;

@@ -20,11 +20,18 @@
 //!   start, refusals, losses and returns, its start-up and tick timeouts;
 //!   [`pacing`]: when its ticks go out, and which deadlines are missed
 //!   ([`Pacing`]).
+//! - [`coordinator`]: the coordinator process, around the referee
+//!   ([`CoordinatorSession`]): it drives the seating and the pacing, and
+//!   owns repeats, live inputs, rows, the stop and the status.
 
+pub mod coordinator;
 pub mod host;
 pub mod pacing;
 pub mod seating;
 
+pub use coordinator::{
+    CoordinatorCommand, CoordinatorNotice, CoordinatorSession, Ending, Reported,
+};
 pub use host::{
     HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route, SeatOutcome, SeatReport,
 };
