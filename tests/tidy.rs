@@ -229,13 +229,12 @@ fn the_net_crate_makes_no_fault_policy_decision_of_its_own() {
             "nashtrack-net decides for itself: `{decision}`"
         );
     }
-    // And the core's entry points it must use instead: the coordinator
-    // drives the referee, a player process its session (which drives the
-    // players).
+    // And the core's entry points it must use instead: each process
+    // drives its session (which drives the referee, or the players).
     for call in [
         "handle_timeout(",
-        "handle_player_lost(",
-        "handle_player_back(",
+        "handle_report(",
+        "handle_input(",
         "handle_token(",
         "handle_message(",
         "handle_dropped(",
@@ -277,6 +276,66 @@ fn the_player_driver_makes_no_session_decision_of_its_own() {
         assert!(
             !code.contains(decision),
             "nashtrack-net's player driver decides for itself: `{decision}`"
+        );
+    }
+}
+
+/// The coordinator process's session (the start, seating, pacing,
+/// repeats, live inputs, losses and returns, timeouts, rows, the stop and
+/// the status) is `nashtrack_core::session::CoordinatorSession`'s; the
+/// Zenoh driver only turns keys into its events and its commands into
+/// publications (issue #39).
+#[test]
+fn the_coordinator_driver_makes_no_session_decision_of_its_own() {
+    let dir = workspace().join("crates/nashtrack-net/src");
+    let code: String = ["coordinator.rs", "coordinator/watch.rs"]
+        .iter()
+        .map(|f| code_only(&std::fs::read_to_string(dir.join(f)).unwrap()))
+        .collect();
+    for decision in [
+        // The seating, the pacing and the referee are the session's.
+        "Seating",
+        "Pacing",
+        "Seated::",
+        "Waited::",
+        "holds(",
+        "missed(",
+        "due(",
+        "Coordinator::",
+        "with_loss_policy(",
+        "with_repeats(",
+        ".start(",
+        "next_tick(",
+        "poll_repeat(",
+        "handle_player_lost(",
+        "handle_player_back(",
+        "handle_diverged(",
+        "handle_all_reports(",
+        "set_next_inputs(",
+        "inputs_at(",
+        "snapshot(",
+        "inputs_live(",
+        "inputs_of(",
+        "RunStatus {",
+        "policy",
+    ] {
+        assert!(
+            !code.contains(decision),
+            "nashtrack-net's coordinator driver decides for itself: `{decision}`"
+        );
+    }
+    for call in [
+        "CoordinatorSession::new(",
+        "poll_command(",
+        "handle_token(",
+        "handle_report(",
+        "handle_input(",
+        "handle_timeout(",
+        "handle_dropped(",
+    ] {
+        assert!(
+            code.contains(call),
+            "nashtrack-net's coordinator driver no longer calls `{call}`"
         );
     }
 }
@@ -397,7 +456,6 @@ const LONG_FILES: &[&str] = &[
     "crates/nashtrack-core/src/coordinator.rs",
     "crates/nashtrack-core/src/player/mod.rs",
     "crates/nashtrack-core/src/session/host.rs",
-    "crates/nashtrack-net/src/coordinator.rs",
 ];
 
 /// ARCHITECTURE.md: no source file is over 800 lines, tests left out.

@@ -64,6 +64,17 @@ impl Reported {
     }
 }
 
+/// A message on a host's report key, as the driver decoded it.
+#[derive(Clone, Debug, PartialEq)]
+pub enum HostReport {
+    /// The single form: one seat's, the host's own player's.
+    Single(Reported),
+    /// Several seats' reports in one message.
+    Several(Vec<Reported>),
+    /// Something else than a report (it is dropped).
+    NotAReport,
+}
+
 /// Why the run ended.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Ending {
@@ -128,6 +139,9 @@ pub enum CoordinatorNotice {
 }
 
 /// What the session tells its driver to do, in order.
+// A row with its snapshot is the common command, not a rare large one:
+// boxing it would allocate once per tick for nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Debug, PartialEq)]
 pub enum CoordinatorCommand {
     /// Send `tick` to every player, at `at` (real time: the driver's
@@ -311,6 +325,18 @@ impl CoordinatorSession {
         self.player_drops.len()
     }
 
+    /// Whether ticks are paced in real time: [`CoordinatorCommand::Tick`]
+    /// then names their instants.
+    pub fn realtime(&self) -> bool {
+        self.base.realtime
+    }
+
+    /// Whether the game has live inputs: their values are to be handed
+    /// in ([`CoordinatorSession::handle_input`]).
+    pub fn live_inputs(&self) -> bool {
+        self.live.is_some()
+    }
+
     /// When tick 0 went out, once it has.
     pub fn started_at(&self) -> Option<Duration> {
         self.pacing.started_at()
@@ -446,15 +472,13 @@ impl CoordinatorSession {
         }
     }
 
-    /// A report on host `host`'s key whose envelope names `sender`: in the
-    /// single form (`single`: one item, the host's own player) or of
-    /// several seats. Each seat's goes to the referee as it would alone.
+    /// A message on host `host`'s report key whose envelope names
+    /// `sender`. Each seat's report goes to the referee as it would alone.
     pub fn handle_report(
         &mut self,
         now: Duration,
         (host, sender): (PlayerId, u32),
-        single: bool,
-        items: Vec<Reported>,
+        report: HostReport,
     ) {
         if self.over {
             return;
@@ -462,6 +486,11 @@ impl CoordinatorSession {
         if sender != host.0 {
             return self.drops.add(DropReason::SpoofedSender);
         }
+        let (single, items) = match report {
+            HostReport::Single(item) => (true, vec![item]),
+            HostReport::Several(items) => (false, items),
+            HostReport::NotAReport => return self.drops.add(DropReason::UnexpectedPayload),
+        };
         // The single form speaks for the host's own player: one of the run
         // held by another host's token is not its to report.
         if single && host.index() < self.players() && !self.seating.holds(host, host) {

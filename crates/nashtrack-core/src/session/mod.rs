@@ -30,7 +30,7 @@ pub mod pacing;
 pub mod seating;
 
 pub use coordinator::{
-    CoordinatorCommand, CoordinatorNotice, CoordinatorSession, Ending, Reported,
+    CoordinatorCommand, CoordinatorNotice, CoordinatorSession, Ending, HostReport, Reported,
 };
 pub use host::{
     HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, Route, SeatOutcome, SeatReport,

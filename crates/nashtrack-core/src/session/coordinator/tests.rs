@@ -45,7 +45,7 @@ fn report(c: &mut CoordinatorSession, now: Duration, i: u32, k: u64, len: usize)
         x: vec![0.0; len],
         dropped: Drops::default(),
     });
-    c.handle_report(now, (PlayerId(i), i), true, vec![item]);
+    c.handle_report(now, (PlayerId(i), i), HostReport::Single(item));
 }
 
 fn ticks(c: &[CoordinatorCommand]) -> Vec<(u64, Option<Duration>)> {
@@ -125,8 +125,8 @@ fn a_token_with_other_settings_refuses_the_run_and_a_foreign_report_is_a_drop() 
         k: 0,
         s: 0,
     });
-    c.handle_report(S, (PlayerId(1), 1), false, vec![item.clone()]);
-    c.handle_report(S, (PlayerId(1), 3), false, vec![item]);
+    c.handle_report(S, (PlayerId(1), 1), HostReport::Several(vec![item.clone()]));
+    c.handle_report(S, (PlayerId(1), 3), HostReport::Several(vec![item]));
     assert_eq!(c.drops().total(), 2);
     c.handle_token(
         S,
