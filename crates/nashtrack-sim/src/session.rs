@@ -7,22 +7,21 @@
 //! A [`MemoryRun`] plays the transport: liveliness tokens (with the
 //! history a late subscriber is given), messages delivered in the order
 //! they were sent, and the clock, which jumps to the next instant any
-//! machine asked for once nothing is in flight. The coordinator's side
-//! drives the core's [`Coordinator`] and its [`Seating`] (the start, a
-//! refusal, a loss, a return, its timeouts: the same machine the
-//! coordinator process drives) and stops the run as the process does;
-//! the rest of the coordinator process's session (real-time pacing, what
-//! watchers are sent) is still in nashtrack-net (issue #23).
+//! machine asked for once nothing is in flight. The coordinator's side is
+//! the core's [`CoordinatorSession`], the machine the coordinator process
+//! drives over Zenoh (the start, a refusal, a loss, a return, repeats,
+//! live inputs, real-time pacing, its timeouts and the stop): this driver
+//! only moves its commands, as the process publishes them.
 
 use std::collections::VecDeque;
 use std::time::Duration;
 
 use nashtrack_core::fingerprint::Fingerprint;
 use nashtrack_core::session::{
-    HostCommand, HostExit, HostSession, Inbound, Outbound, Peer, PlayerToken, SeatReport, Seated,
-    Seating, Waited,
+    CoordinatorCommand, CoordinatorSession, Ending, HostCommand, HostExit, HostReport, HostSession,
+    Inbound, Outbound, Peer, PlayerToken, Reported, SeatReport, Waited,
 };
-use nashtrack_core::{Coordinator, PlayerId, Row, RunSpec};
+use nashtrack_core::{Coordinator, PlayerId, Row, RunSpec, Tick};
 
 use crate::PASS;
 
@@ -39,8 +38,15 @@ enum Token {
 #[derive(Clone, Debug)]
 enum Message {
     ToPlayers(Inbound),
-    /// A host's report: its seats' reports, in one message.
-    ToCoordinator(Vec<SeatReport>),
+    /// Host `host`'s report: its seats' reports, in one message (the
+    /// single form for a host of one).
+    ToCoordinator {
+        host: PlayerId,
+        single: bool,
+        items: Vec<SeatReport>,
+    },
+    /// A live input's value.
+    Input(String, f64),
     Token(Token, bool),
 }
 
@@ -60,6 +66,8 @@ struct Host {
     /// The first message it can get: nothing sent before it subscribed
     /// reaches it (tokens excepted: it is given those up, as history).
     since: u64,
+    /// Its next reports to lose on the way.
+    lose: u32,
 }
 
 impl Host {
@@ -71,7 +79,6 @@ impl Host {
 /// What the coordinator's driver has seen.
 #[derive(Debug)]
 struct Seen {
-    seating: Seating,
     over: bool,
     /// The player whose token carried other settings, if one did.
     refused: Option<PlayerId>,
@@ -84,7 +91,7 @@ struct Seen {
 #[derive(Debug)]
 pub struct MemoryRun {
     now: Duration,
-    referee: Coordinator,
+    coordinator: CoordinatorSession,
     seen: Seen,
     hosts: Vec<Host>,
     tokens: Vec<Token>,
@@ -94,19 +101,17 @@ pub struct MemoryRun {
     rows: Vec<Row>,
     /// Hosts whose token history is still on its way: when it arrives.
     handshakes: Vec<(Duration, usize)>,
+    /// Real time: ticks not sent before their instant.
+    paced: Vec<(Duration, Vec<Message>)>,
 }
 
 impl MemoryRun {
     /// The coordinator of `spec`, its token up, and no player yet.
     pub fn new(spec: &RunSpec) -> Result<MemoryRun, nashtrack_core::CoordinatorError> {
-        let seating = Seating::of(spec, Duration::ZERO);
         let mut run = MemoryRun {
-            referee: spec
-                .coordinator()?
-                .with_loss_policy(spec.settings().policy.loss()),
+            coordinator: CoordinatorSession::new(spec, false, Duration::ZERO)?,
             now: Duration::ZERO,
             seen: Seen {
-                seating,
                 over: false,
                 refused: None,
                 waited: None,
@@ -116,9 +121,10 @@ impl MemoryRun {
             queue: VecDeque::new(),
             sent: 0,
             handshakes: Vec::new(),
+            paced: Vec::new(),
             rows: Vec::new(),
         };
-        let fingerprint = run.seen.seating.fingerprint().clone();
+        let fingerprint = run.coordinator.fingerprint().clone();
         run.declare(Token::Coordinator(fingerprint), true);
         Ok(run)
     }
@@ -154,6 +160,7 @@ impl MemoryRun {
             up: true,
             exit: None,
             since: self.sent,
+            lose: 0,
         });
         let n = self.hosts.len() - 1;
         match handshake.is_zero() {
@@ -191,6 +198,17 @@ impl MemoryRun {
         }
     }
 
+    /// Host `n`'s next `count` reports are lost on the way (the
+    /// coordinator's repeats recover them).
+    pub fn lose_reports(&mut self, n: usize, count: u32) {
+        self.hosts[n].lose += count;
+    }
+
+    /// Someone publishes `value` for live input `name`.
+    pub fn publish_input(&mut self, name: &str, value: f64) {
+        self.push(Message::Input(name.to_string(), value));
+    }
+
     /// Runs until `until` holds or the clock passes `limit` (it then reads
     /// `limit`); `false` when the limit came first.
     pub fn run_until(
@@ -217,21 +235,21 @@ impl MemoryRun {
             for (_, n) in due {
                 self.history(n);
             }
+            let (due, later): (Vec<_>, _) = std::mem::take(&mut self.paced)
+                .into_iter()
+                .partition(|(at, _)| *at <= self.now);
+            self.paced = later;
+            for m in due.into_iter().flat_map(|(_, m)| m) {
+                self.push(m);
+            }
             for n in 0..self.hosts.len() {
                 if self.hosts[n].up {
                     self.hosts[n].session.handle_timeout(self.now);
                     self.pump(n);
                 }
             }
-            if self.seen.seating.started() && !self.seen.over {
-                if let Some(row) = self.referee.handle_timeout(self.now) {
-                    self.complete(row);
-                }
-            }
-            if let Some(w) = self.seen.seating.handle_timeout(self.now) {
-                self.seen.waited = Some(w);
-                self.stop(false);
-            }
+            self.coordinator.handle_timeout(self.now);
+            self.drive();
         }
         true
     }
@@ -268,9 +286,14 @@ impl MemoryRun {
         self.seen.waited.as_ref()
     }
 
-    /// The coordinator.
+    /// The coordinator's referee.
     pub fn referee(&self) -> &Coordinator {
-        &self.referee
+        self.coordinator.referee()
+    }
+
+    /// The coordinator's session.
+    pub fn coordinator(&self) -> &CoordinatorSession {
+        &self.coordinator
     }
 
     /// The virtual clock.
@@ -284,13 +307,14 @@ impl MemoryRun {
             .iter()
             .filter(|h| h.up)
             .filter_map(|h| h.session.poll_timeout());
-        let referee = match self.seen.seating.started() && !self.seen.over {
-            true => self.referee.poll_timeout(),
-            false => None,
-        };
-        let seating = self.seen.seating.poll_timeout();
+        let coordinator = self.coordinator.poll_timeout();
         let handshakes = self.handshakes.iter().map(|(at, _)| *at);
-        hosts.chain(referee).chain(seating).chain(handshakes).min()
+        let paced = self.paced.iter().map(|(at, _)| *at);
+        hosts
+            .chain(coordinator)
+            .chain(handshakes)
+            .chain(paced)
+            .min()
     }
 
     fn declare(&mut self, t: Token, present: bool) {
@@ -322,10 +346,23 @@ impl MemoryRun {
                     }
                 }
             }
-            Message::ToCoordinator(items) => {
-                for r in items {
-                    self.on_report(r);
-                }
+            Message::ToCoordinator {
+                host,
+                single,
+                items,
+            } => {
+                let mut items: Vec<Reported> = items.into_iter().map(Reported::Seat).collect();
+                let report = match (single, items.len()) {
+                    (true, 1) => HostReport::Single(items.remove(0)),
+                    _ => HostReport::Several(items),
+                };
+                self.coordinator
+                    .handle_report(self.now, (host, host.0), report);
+                self.drive();
+            }
+            Message::Input(name, value) => {
+                self.coordinator.handle_input(&name, Some(value));
+                self.drive();
             }
             Message::Token(t, present) => {
                 for n in 0..self.hosts.len() {
@@ -355,104 +392,79 @@ impl MemoryRun {
         self.pump(n);
     }
 
-    /// The coordinator's seating says what a token means.
+    /// The coordinator's session says what a token means.
     fn token_to_coordinator(&mut self, t: &Token, present: bool) {
         let (token, seats, fp) = match t {
             Token::Alive(seats, fp) => (PlayerToken::Alive, seats, fp),
             Token::Ready(seats, fp) => (PlayerToken::Ready, seats, fp),
             Token::Coordinator(_) => return,
         };
-        if self.seen.over {
-            return;
-        }
         let host = (seats[0], &seats[..]);
-        let seated =
-            self.seen
-                .seating
-                .handle_token(self.now, token, host, Some(fp.clone()), present);
-        match seated {
-            None | Some(Seated::NotAPlayer) => {}
-            Some(Seated::Refused { player, .. }) => {
-                self.seen.refused = Some(player);
-                self.stop(false);
-            }
-            Some(Seated::Start) => {
-                let tick = self.referee.start(self.now).expect("the run starts");
-                self.send(Inbound::Tick {
-                    k: tick.k,
-                    t: tick.t,
-                });
-            }
-            Some(Seated::Back(back)) => {
-                for i in back {
-                    if let Some(r) = self.referee.handle_player_back(i) {
-                        let (k, x) = (r.k, r.x.to_vec());
-                        self.send(Inbound::Rejoin { player: i, k, x });
-                    }
-                }
-            }
-            Some(Seated::Lost(lost)) => {
-                for i in lost {
-                    if self.seen.over {
-                        return;
-                    }
-                    match self.referee.handle_player_lost(i) {
-                        Err(_) => self.stop(false),
-                        Ok(Some(row)) => self.complete(row),
-                        Ok(None) => {}
-                    }
-                }
-            }
-        }
+        self.coordinator
+            .handle_token(self.now, token, host, Some(fp.clone()), present);
+        self.drive();
     }
 
-    /// One seat's report, as the coordinator process takes each item of
-    /// a host's report.
-    fn on_report(&mut self, r: SeatReport) {
-        if self.seen.over {
-            return;
-        }
-        let row = match r {
-            SeatReport::Estimate { player, k, x, .. } => self.referee.handle_report(player, k, &x),
-            SeatReport::Diverged { player, k, s } => {
-                if self.referee.handle_diverged(player, k, s).is_ok() {
-                    self.stop(false);
+    /// Does what the coordinator's session says, as its process would.
+    fn drive(&mut self) {
+        while let Some(c) = self.coordinator.poll_command() {
+            match c {
+                CoordinatorCommand::Tick { tick, at, inputs } => {
+                    let mut msgs = vec![Message::ToPlayers(Inbound::Tick {
+                        k: tick.k,
+                        t: tick.t,
+                    })];
+                    msgs.extend(copies(tick, inputs));
+                    match at {
+                        Some(at) if at > self.now => self.paced.push((at, msgs)),
+                        _ => msgs.into_iter().for_each(|m| self.push(m)),
+                    }
                 }
-                return;
+                CoordinatorCommand::Repeat {
+                    tick,
+                    inputs,
+                    plain,
+                } => {
+                    for m in copies(tick, inputs) {
+                        self.push(m);
+                    }
+                    if !plain.is_empty() {
+                        self.send(Inbound::TickTo {
+                            players: plain,
+                            k: tick.k,
+                            t: tick.t,
+                        });
+                    }
+                }
+                CoordinatorCommand::Rejoin { player, k, x } => {
+                    self.send(Inbound::Rejoin { player, k, x })
+                }
+                CoordinatorCommand::Row { row, .. } => self.rows.push(row),
+                CoordinatorCommand::Completed { .. } | CoordinatorCommand::Notice(_) => {}
+                CoordinatorCommand::Finish { k, ending } => self.stop(k, ending),
             }
-        };
-        if let Ok(row) = row {
-            self.seen.seating.handle_activity(self.now);
-            if let Some(row) = row {
-                self.complete(row);
-            }
-        }
-    }
-
-    fn complete(&mut self, row: Row) {
-        self.seen.seating.handle_activity(self.now);
-        if row.written {
-            self.rows.push(row);
-        }
-        match self.referee.next_tick(self.now) {
-            Ok(Some(t)) => self.send(Inbound::Tick { k: t.k, t: t.t }),
-            Ok(None) => self.stop(true),
-            Err(_) => self.stop(false),
         }
     }
 
     /// The coordinator leaves, as the process does: a stop for the tick it
-    /// is on (complete when `ok`), then its token goes.
-    fn stop(&mut self, ok: bool) {
+    /// is on (complete when the run is), then its token goes.
+    fn stop(&mut self, k: u64, ending: Ending) {
         self.seen.over = true;
-        self.seen.seating.finish();
-        let k = self.referee.current().map(|t| t.k).unwrap_or(0);
+        let ok = ending == Ending::Complete;
+        match ending {
+            Ending::Refused { player, .. } => self.seen.refused = Some(player),
+            Ending::Startup { after, missing } => {
+                self.seen.waited = Some(Waited::Startup { after, missing })
+            }
+            Ending::Tick { after, .. } => self.seen.waited = Some(Waited::Tick { after }),
+            Ending::Complete | Ending::Failed(_) => {}
+        }
         let reason = match ok {
             true => "run complete".to_string(),
             false => "the run failed".to_string(),
         };
         self.send(Inbound::Stop { k, ok, reason });
-        let fingerprint = self.seen.seating.fingerprint().clone();
+        let fingerprint = self.coordinator.fingerprint().clone();
         self.declare(Token::Coordinator(fingerprint), false);
     }
 
@@ -475,7 +487,15 @@ impl MemoryRun {
                     s,
                     x,
                 }),
-                HostCommand::Report(items) => self.push(Message::ToCoordinator(items)),
+                HostCommand::Report(_) if self.hosts[n].lose > 0 => self.hosts[n].lose -= 1,
+                HostCommand::Report(items) => {
+                    let host = &self.hosts[n];
+                    self.push(Message::ToCoordinator {
+                        host: host.seats()[0],
+                        single: host.ids.len() == 1,
+                        items,
+                    })
+                }
                 HostCommand::DeclareReady => {
                     let fp = self.hosts[n].session.fingerprint().clone();
                     let seats = self.hosts[n].seats();
@@ -489,6 +509,18 @@ impl MemoryRun {
             }
         }
     }
+}
+
+/// Tick `tick` for each reader of live inputs, with its values.
+fn copies(tick: Tick, inputs: Vec<(PlayerId, Vec<f64>)>) -> impl Iterator<Item = Message> {
+    inputs.into_iter().map(move |(player, inputs)| {
+        Message::ToPlayers(Inbound::TickInputs {
+            player,
+            k: tick.k,
+            t: tick.t,
+            inputs,
+        })
+    })
 }
 
 #[cfg(test)]
