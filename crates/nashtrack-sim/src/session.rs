@@ -84,6 +84,8 @@ struct Seen {
     refused: Option<PlayerId>,
     /// Why the coordinator gave up waiting, if it did.
     waited: Option<Waited>,
+    /// Why the run ended, once it has.
+    ending: Option<Ending>,
 }
 
 /// Player processes (hosts) and a coordinator over an in-memory
@@ -115,6 +117,7 @@ impl MemoryRun {
                 over: false,
                 refused: None,
                 waited: None,
+                ending: None,
             },
             hosts: Vec::new(),
             tokens: Vec::new(),
@@ -286,6 +289,11 @@ impl MemoryRun {
         self.seen.waited.as_ref()
     }
 
+    /// Why the coordinator ended the run, once it has.
+    pub fn ending(&self) -> Option<&Ending> {
+        self.seen.ending.as_ref()
+    }
+
     /// The coordinator's referee.
     pub fn referee(&self) -> &Coordinator {
         self.coordinator.referee()
@@ -451,7 +459,7 @@ impl MemoryRun {
     fn stop(&mut self, k: u64, ending: Ending) {
         self.seen.over = true;
         let ok = ending == Ending::Complete;
-        match ending {
+        match ending.clone() {
             Ending::Refused { player, .. } => self.seen.refused = Some(player),
             Ending::Startup { after, missing } => {
                 self.seen.waited = Some(Waited::Startup { after, missing })
@@ -459,6 +467,7 @@ impl MemoryRun {
             Ending::Tick { after, .. } => self.seen.waited = Some(Waited::Tick { after }),
             Ending::Complete | Ending::Failed(_) => {}
         }
+        self.seen.ending = Some(ending.clone());
         let reason = match ok {
             true => "run complete".to_string(),
             false => "the run failed".to_string(),

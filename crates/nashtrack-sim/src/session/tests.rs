@@ -1,7 +1,8 @@
 use super::*;
 use nashtrack_core::policy::OnLoss;
+use nashtrack_core::session::Ending;
 use nashtrack_core::session::Peer;
-use nashtrack_core::{Leave, Settings};
+use nashtrack_core::{Leave, RunSpec, Settings};
 
 const S: Duration = Duration::from_secs(1);
 const LIMIT: Duration = Duration::from_secs(3600);
@@ -297,4 +298,79 @@ fn a_crashed_host_restarted_brings_its_players_back_together() {
         out.iter().all(|o| o.last_tick == Some(40) && !o.mid_tick),
         "{out:?}"
     );
+}
+
+/// A report lost on the way holds its tick up until the coordinator's
+/// session repeats it: the player answers the repeat, and the run equals
+/// the simulator's, to the bit.
+#[test]
+fn a_lost_report_is_repeated_and_the_run_equals_the_simulator() {
+    let spec = settings(20).validate().unwrap();
+    let mut run = MemoryRun::new(&spec).unwrap();
+    let hosts: Vec<usize> = (0..5).map(|i| run.start_host(&spec, &one(i))).collect();
+    assert!(run.run_until(|r| r.rows().len() > 4, LIMIT));
+    run.lose_reports(hosts[3], 1);
+    assert!(run.run_until(MemoryRun::is_over, LIMIT));
+    assert_eq!(run.ending(), Some(&Ending::Complete));
+    assert_eq!(run.referee().repeated_ticks(), 1);
+    assert!(run.now() >= spec.settings().policy.repeat());
+    let sim = crate::run_rows(&spec).unwrap();
+    assert_eq!(bits(run.rows()), bits(&sim), "bit for bit");
+}
+
+/// In real time the ticks go out at `k h` on the virtual clock; the run
+/// takes `ticks h` and its rows are the simulator's.
+#[test]
+fn real_time_ticks_go_out_at_their_instants_on_the_virtual_clock() {
+    let mut s = settings(20);
+    s.policy.realtime = true;
+    let spec = s.validate().unwrap();
+    let h = Duration::from_secs_f64(spec.settings().h);
+    let mut run = MemoryRun::new(&spec).unwrap();
+    for i in 0..5 {
+        run.start_host(&spec, &one(i));
+    }
+    assert!(run.run_until(MemoryRun::is_over, LIMIT));
+    let t0 = run.coordinator().started_at().unwrap();
+    assert!(run.now() >= t0 + 20 * h, "{:?}", run.now());
+    assert!(run.now() < t0 + 21 * h, "{:?}", run.now());
+    assert!(run.coordinator().missed_deadlines().is_empty());
+    let sim = crate::run_rows(&spec).unwrap();
+    assert_eq!(bits(run.rows()), bits(&sim), "bit for bit");
+}
+
+/// A live input's value published before the start is what every tick
+/// uses: the referee's `x*` and the players' costs read it, so the run is
+/// no longer the default game's.
+#[test]
+fn a_live_input_reaches_the_referee_and_its_readers() {
+    let spec = live_spec(20, true);
+    let mut run = MemoryRun::new(&spec).unwrap();
+    run.publish_input("bx", 30.0);
+    for i in 0..5 {
+        run.start_host(&spec, &one(i));
+    }
+    assert!(run.run_until(MemoryRun::is_over, LIMIT));
+    assert_eq!(run.ending(), Some(&Ending::Complete));
+    let rows = run.rows();
+    assert_eq!(rows.len(), 21);
+    assert!(rows.iter().all(|r| r.inputs.as_ref().unwrap()[0] == 30.0));
+    let plain = crate::run_rows(&live_spec(20, false)).unwrap();
+    assert_eq!(plain[0].inputs.as_ref().unwrap()[0], 12.5, "the default");
+    assert_ne!(bits(rows), bits(&plain), "the input changed nothing");
+}
+
+const TARGETS: &str = include_str!("../../../../examples/games/robots-targets.toml");
+
+/// The robots with their target from live inputs (`live`), or from the
+/// inputs' defaults.
+fn live_spec(ticks: u64, live: bool) -> RunSpec {
+    let inputs = if live { "inputs = \"live\"\n" } else { "" };
+    let run = format!("game = \"g.toml\"\n{inputs}eps = 0.05\ntau = 10\nq = 20\nticks = {ticks}\n");
+    nashtrack_core::RunFile::from_toml(&run)
+        .unwrap()
+        .settings_with(&|_| Ok(TARGETS.to_string()))
+        .unwrap()
+        .validate()
+        .unwrap()
 }
