@@ -26,6 +26,7 @@ mod faults;
 mod flood;
 mod forge;
 mod games;
+mod scenarios;
 mod secure;
 mod sweeps;
 mod tidy;
