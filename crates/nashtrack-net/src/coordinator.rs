@@ -607,6 +607,7 @@ pub async fn run_coordinator(
         for row in d.rows.drain(..) {
             observer(&row);
         }
+        d.session.stop();
         d.ticker = None;
         let (ok, why) = match &failure {
             None => (true, "run complete".to_string()),
@@ -616,7 +617,6 @@ pub async fn run_coordinator(
             }
         };
         watch.publish(&mut d);
-        d.session.stop();
         let mut out = std::mem::take(&mut d.out);
         let c = &d.session;
         let k = c.stop_tick();

@@ -6,9 +6,10 @@
 //! - [`wire`]: the versioned, bounded bincode envelope.
 //! - [`keys`]: the key expressions of a run (docs/protocol.md).
 //! - [`config`]: zenoh session configuration from the command line.
-//! - [`player`]: a player process's loop around `nashtrack_core::Player`.
-//! - [`coordinator`]: the coordinator process's loop around
-//!   `nashtrack_core::Coordinator`.
+//! - [`player`]: a player process's driver of
+//!   `nashtrack_core::session::HostSession`.
+//! - [`coordinator`]: the coordinator process's driver of
+//!   `nashtrack_core::session::CoordinatorSession`.
 //! - [`observer`]: a passive watcher of a run (`nashtrack watch`).
 //! - [`security`]: per-run credentials and the access-control rules.
 //! - [`process`]: a whole player or coordinator process in one call, for

@@ -14,9 +14,10 @@
 //!   its deadlines run on; `crashes`: player faults on a schedule
 //!   ([`faults`]) and the loss policy's answers; `injection`: hostile
 //!   inputs replayed at a target and a seeded adversary ([`adversary`]).
-//! - [`session`]: the player processes' session machines over an
-//!   in-memory transport, on a virtual clock (start-up, refusal, crash and
-//!   rejoin, deterministically).
+//! - [`session`]: the processes' session machines (the coordinator's and
+//!   the hosts') over an in-memory transport, on a virtual clock (start-up,
+//!   refusal, crash and rejoin, repeats, real-time pacing, live inputs,
+//!   deterministically).
 //! - [`trace`]: the trace CSV shared by every driver (`sim`, the networked
 //!   coordinator, the compose demo).
 //! - [`files`]: bounded reads of the text files a user names.

@@ -1,8 +1,10 @@
-//! The player processes' session machines
-//! ([`nashtrack_core::session::HostSession`]) over an in-memory transport,
-//! on a virtual clock: the seam a second transport plugs into, and
-//! deterministic tests of what the networked processes do at start-up, on
-//! a refusal, and on a crash and a rejoin.
+//! The processes' session machines
+//! ([`nashtrack_core::session::HostSession`],
+//! [`nashtrack_core::session::CoordinatorSession`]) over an in-memory
+//! transport, on a virtual clock: the seam a second transport plugs into,
+//! and deterministic tests of what the networked processes do at start-up,
+//! on a refusal, on a crash and a rejoin, on a lost report, in real time
+//! and with live inputs.
 //!
 //! A [`MemoryRun`] plays the transport: liveliness tokens (with the
 //! history a late subscriber is given), messages delivered in the order

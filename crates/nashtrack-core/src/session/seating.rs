@@ -3,9 +3,10 @@
 //! start-up and tick timeouts. Tokens are per host (a player process is a
 //! host of one): a host's tokens name the seats it holds, so its ready
 //! token seats them all and its token gone loses exactly them; who holds
-//! whom is what its reports are checked against ([`Seating::holds`]). The referee itself (ticks, reports, the
-//! loss policy) is [`crate::Coordinator`]; pacing in real time and what
-//! watchers are sent are still the coordinator process's (issue #23).
+//! whom is what its reports are checked against ([`Seating::holds`]). The
+//! referee itself (ticks, reports, the loss policy) is
+//! [`crate::Coordinator`]; the coordinator's session
+//! ([`super::CoordinatorSession`]) drives both.
 
 use std::collections::BTreeSet;
 use std::time::Duration;
