@@ -284,14 +284,21 @@ fn the_player_driver_makes_no_session_decision_of_its_own() {
 /// repeats, live inputs, losses and returns, timeouts, rows, the stop and
 /// the status) is `nashtrack_core::session::CoordinatorSession`'s; the
 /// Zenoh driver only turns keys into its events and its commands into
-/// publications (issue #39).
+/// publications (issue #39). So does the in-memory transport's driver,
+/// `nashtrack_sim::session::MemoryRun`.
 #[test]
 fn the_coordinator_driver_makes_no_session_decision_of_its_own() {
-    let dir = workspace().join("crates/nashtrack-net/src");
-    let code: String = ["coordinator.rs", "coordinator/watch.rs"]
-        .iter()
-        .map(|f| code_only(&std::fs::read_to_string(dir.join(f)).unwrap()))
-        .collect();
+    let code = |files: &[&str]| -> String {
+        files
+            .iter()
+            .map(|f| code_only(&std::fs::read_to_string(workspace().join(f)).unwrap()))
+            .collect()
+    };
+    let zenoh = code(&[
+        "crates/nashtrack-net/src/coordinator.rs",
+        "crates/nashtrack-net/src/coordinator/watch.rs",
+    ]);
+    let memory = code(&["crates/nashtrack-sim/src/session.rs"]);
     for decision in [
         // The seating, the pacing and the referee are the session's.
         "Seating",
@@ -319,10 +326,12 @@ fn the_coordinator_driver_makes_no_session_decision_of_its_own() {
         "RunStatus {",
         "policy",
     ] {
-        assert!(
-            !code.contains(decision),
-            "nashtrack-net's coordinator driver decides for itself: `{decision}`"
-        );
+        for (driver, code) in [("nashtrack-net's", &zenoh), ("the in-memory", &memory)] {
+            assert!(
+                !code.contains(decision),
+                "{driver} coordinator driver decides for itself: `{decision}`"
+            );
+        }
     }
     for call in [
         "CoordinatorSession::new(",
@@ -334,7 +343,7 @@ fn the_coordinator_driver_makes_no_session_decision_of_its_own() {
         "handle_dropped(",
     ] {
         assert!(
-            code.contains(call),
+            zenoh.contains(call),
             "nashtrack-net's coordinator driver no longer calls `{call}`"
         );
     }

@@ -21,7 +21,7 @@ use std::time::Duration;
 use nashtrack_core::fingerprint::Fingerprint;
 use nashtrack_core::session::{
     CoordinatorCommand, CoordinatorSession, Ending, HostCommand, HostExit, HostReport, HostSession,
-    Inbound, Outbound, Peer, PlayerToken, Reported, SeatReport, Waited,
+    Inbound, Outbound, Peer, PlayerToken, Reported, SeatReport,
 };
 use nashtrack_core::{Coordinator, PlayerId, Row, RunSpec, Tick};
 
@@ -84,8 +84,6 @@ struct Seen {
     over: bool,
     /// The player whose token carried other settings, if one did.
     refused: Option<PlayerId>,
-    /// Why the coordinator gave up waiting, if it did.
-    waited: Option<Waited>,
     /// Why the run ended, once it has.
     ending: Option<Ending>,
 }
@@ -118,7 +116,6 @@ impl MemoryRun {
             seen: Seen {
                 over: false,
                 refused: None,
-                waited: None,
                 ending: None,
             },
             hosts: Vec::new(),
@@ -283,12 +280,6 @@ impl MemoryRun {
     /// The player whose settings the coordinator refused, if any.
     pub fn refused(&self) -> Option<PlayerId> {
         self.seen.refused
-    }
-
-    /// Why the coordinator gave up waiting (start-up or a tick), if it
-    /// did.
-    pub fn waited(&self) -> Option<&Waited> {
-        self.seen.waited.as_ref()
     }
 
     /// Why the coordinator ended the run, once it has.
@@ -461,13 +452,8 @@ impl MemoryRun {
     fn stop(&mut self, k: u64, ending: Ending) {
         self.seen.over = true;
         let ok = ending == Ending::Complete;
-        match ending.clone() {
-            Ending::Refused { player, .. } => self.seen.refused = Some(player),
-            Ending::Startup { after, missing } => {
-                self.seen.waited = Some(Waited::Startup { after, missing })
-            }
-            Ending::Tick { after, .. } => self.seen.waited = Some(Waited::Tick { after }),
-            Ending::Complete | Ending::Failed(_) => {}
+        if let Ending::Refused { player, .. } = ending {
+            self.seen.refused = Some(player);
         }
         self.seen.ending = Some(ending.clone());
         let reason = match ok {

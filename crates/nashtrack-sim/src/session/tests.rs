@@ -226,12 +226,12 @@ fn a_player_that_never_comes_times_the_start_up_out_on_both_sides() {
         run.start_host(&spec, &one(i));
     }
     assert!(run.run_until(
-        |r| r.waited().is_some() && [0, 1, 2, 3].iter().all(|&n| r.exit(n).is_some()),
+        |r| r.ending().is_some() && [0, 1, 2, 3].iter().all(|&n| r.exit(n).is_some()),
         LIMIT
     ));
     assert_eq!(
-        run.waited(),
-        Some(&Waited::Startup {
+        run.ending(),
+        Some(&Ending::Startup {
             after: startup,
             missing: vec![2, 3, 4],
         })
