@@ -292,15 +292,16 @@ fn scenarios() -> Vec<Scenario> {
     late.push(Host(&[3]));
     let mut mismatch = vec![Host(&[0]), Host(&[1]), Host(&[3]), Host(&[4])];
     mismatch.push(Odd(&[2]));
-    // Paced in real time with room between ticks, so that the crash and
-    // the return fall between the same two ticks on both transports.
-    let mut crash = settings(30);
-    crash.h = 0.5;
+    // Paced in real time with a second between ticks, so that the crash
+    // and the return (a new Zenoh session, its handshake) fall between the
+    // same two ticks on both transports.
+    let mut crash = settings(16);
+    crash.h = 1.0;
     crash.policy.realtime = true;
     crash.policy.on_player_loss = OnLoss::Continue;
     let mut crashing = Vec::new();
     every(&mut crashing);
-    crashing.extend([Rows(5), Crash(2), Rows(12), Host(&[2])]);
+    crashing.extend([Rows(3), Crash(2), Rows(8), Host(&[2])]);
     let live = RunFile::from_toml(
         "game = \"g.toml\"\ninputs = \"live\"\neps = 0.05\ntau = 10\nq = 20\nticks = 40\n",
     )
