@@ -28,6 +28,7 @@ use crate::game::Game;
 use crate::ids::{PlayerId, Shape};
 use crate::player::rules::Reports;
 use crate::player::Rejected;
+pub use crate::policy::LossPolicy;
 use crate::policy::Reporting;
 use crate::solver::{NashSolver, SolveStatus, SolverError};
 
@@ -144,21 +145,6 @@ pub enum CoordinatorError {
         last: PlayerId,
         /// The tick under way then.
         k: u64,
-    },
-}
-
-/// What the coordinator does when a player is lost mid-run.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum LossPolicy {
-    /// End the run with an error naming the player (the default).
-    Abort,
-    /// Go on: a tick whose reports are not all in `report_deadline` after
-    /// it was issued, or whose missing reports are all from lost players,
-    /// is completed with the missing players' last reports (a degraded
-    /// tick); a player that comes back rejoins with its last report.
-    Continue {
-        /// How long after a tick is issued it is completed without missing reports.
-        report_deadline: Duration,
     },
 }
 
@@ -862,13 +848,10 @@ impl Coordinator {
                 false => consensus.sqrt(),
             },
         );
-        if self.layout == Reports::OwnAndAggregate {
-            let d = self.shape.dim;
-            let own = self.own.chunks_exact_mut(d);
-            for (o, r) in own.zip(self.reports.chunks_exact(2 * d)) {
-                o.copy_from_slice(&r[..d]);
-            }
-        } else if self.constraints.is_some() || self.aggregative.is_some() || self.strategies {
+        // (Reports of own strategies and aggregates are copied to `own` by
+        // `aggregate_errors`, in its pass.)
+        let full = self.layout == Reports::FullEstimate;
+        if full && (self.constraints.is_some() || self.aggregative.is_some() || self.strategies) {
             for i in 0..self.shape.players {
                 let b = self.shape.block(PlayerId(i as u32));
                 let start = self.own_start(i);
@@ -946,12 +929,32 @@ impl Coordinator {
         let mut tracking = 0.0;
         let mean = &mut self.mean[..d];
         mean.fill(0.0);
-        for (i, r) in self.reports.chunks_exact(2 * d).enumerate() {
-            let star = &self.reference[i * d..(i + 1) * d];
-            for c in 0..d {
-                mean[c] += r[c];
-                let e = r[c] - star[c];
+        if d == 1 {
+            // The same sums on slices of one length (and the own strategies
+            // copied out in the same pass).
+            let n = self.shape.players;
+            let (reports, star, own) = (
+                &self.reports[..2 * n],
+                &self.reference[..n],
+                &mut self.own[..n],
+            );
+            for i in 0..n {
+                let x = reports[2 * i];
+                mean[0] += x;
+                let e = x - star[i];
                 tracking += e * e;
+                own[i] = x;
+            }
+        } else {
+            let own = self.own.chunks_exact_mut(d);
+            for (i, (r, o)) in self.reports.chunks_exact(2 * d).zip(own).enumerate() {
+                let star = &self.reference[i * d..(i + 1) * d];
+                for c in 0..d {
+                    mean[c] += r[c];
+                    let e = r[c] - star[c];
+                    tracking += e * e;
+                }
+                o.copy_from_slice(&r[..d]);
             }
         }
         mean.iter_mut().for_each(|m| *m *= inv);

@@ -13,6 +13,7 @@ use std::fmt;
 
 pub mod dag;
 mod parser;
+pub mod trig;
 
 pub use dag::{Dag, Id};
 pub use parser::parse;
@@ -57,8 +58,8 @@ impl Func {
 
     fn apply(self, x: f64) -> f64 {
         match self {
-            Func::Sin => x.sin(),
-            Func::Cos => x.cos(),
+            Func::Sin => trig::sin(x),
+            Func::Cos => trig::cos(x),
             Func::Tan => x.tan(),
             Func::Exp => x.exp(),
             Func::Ln => x.ln(),
@@ -413,6 +414,26 @@ impl Program {
         n: usize,
         w: &'w mut LaneScratch,
     ) -> &'w [f64] {
+        crate::simd::wide(EvalLanes {
+            program: self,
+            t,
+            col,
+            slots,
+            n,
+            w,
+        })
+    }
+
+    /// [`Program::eval_lanes`], inlined into its AVX2 copy.
+    #[inline(always)]
+    fn lanes<'a, 'w>(
+        &self,
+        t: f64,
+        col: impl Fn(usize) -> Column<'a>,
+        slots: &[f64],
+        n: usize,
+        w: &'w mut LaneScratch,
+    ) -> &'w [f64] {
         let len = self.code.len();
         assert!(n <= LANES, "at most LANES points at once");
         if w.regs.len() < len.max(1) * LANES {
@@ -442,6 +463,8 @@ impl Program {
                     Column::Points(x) => {
                         match op {
                             Op::Neg => unary(out, x, |p| -p),
+                            Op::Call(Func::Sin) => trig::sin_each(out, x),
+                            Op::Call(Func::Cos) => trig::cos_each(out, x),
                             Op::Call(f) => unary(out, x, |p| f.apply(p)),
                             Op::PowI(k) => unary(out, x, |p| p.powi(k)),
                             _ => unreachable!("unary"),
@@ -480,6 +503,32 @@ impl Program {
             },
         }
         out
+    }
+}
+
+/// [`Program::eval_lanes`]'s arguments, run by [`crate::simd::wide`].
+struct EvalLanes<'p, 's, 'w, C> {
+    program: &'p Program,
+    t: f64,
+    col: C,
+    slots: &'s [f64],
+    n: usize,
+    w: &'w mut LaneScratch,
+}
+
+impl<'a, 'w, C: Fn(usize) -> Column<'a>> crate::simd::Kernel for EvalLanes<'_, '_, 'w, C> {
+    type Out = &'w [f64];
+    #[inline(always)]
+    fn run(self) -> &'w [f64] {
+        let EvalLanes {
+            program,
+            t,
+            col,
+            slots,
+            n,
+            w,
+        } = self;
+        program.lanes(t, col, slots, n, w)
     }
 }
 

@@ -6,7 +6,7 @@
 
 use super::{Referee, Sweep};
 use crate::aggregative::lanes::chunks;
-use crate::solver::SolverError;
+use crate::solve::SolverError;
 
 /// An instant's strategies in closed form, when `d = 1` and `F` is affine
 /// in `(x, s)`: player `i`'s own problem `0 in F_i(x, s) + a_i . lambda +
@@ -24,6 +24,17 @@ pub(super) struct Flat {
     /// Whether `r` and `v` hold (computed once when `dF/dx` and `dF/ds`
     /// read neither `t` nor an input: the same at every instant).
     kept: bool,
+}
+
+/// [`Referee::flat_sweep`], run by [`crate::simd::wide`].
+struct FlatSweep<'r>(&'r Referee);
+
+impl crate::simd::Kernel for FlatSweep<'_> {
+    type Out = Sweep;
+    #[inline(always)]
+    fn run(self) -> Sweep {
+        self.0.flat_sweep()
+    }
 }
 
 impl Referee {
@@ -79,6 +90,13 @@ impl Referee {
         if !self.flat.active {
             return self.sweep(t, true);
         }
+        Ok(crate::simd::wide(FlatSweep(self)))
+    }
+
+    /// [`Referee::outer_sweep`] in [`Flat`] form, inlined into its AVX2
+    /// copy.
+    #[inline(always)]
+    fn flat_sweep(&self) -> Sweep {
         let (n, m) = (self.model.shape.players, self.model.shared.len());
         let mut out = Sweep {
             mean: vec![0.0; 1],
@@ -175,7 +193,7 @@ impl Referee {
         out.mean[0] *= inv;
         out.ds[0] *= inv;
         out.dl.iter_mut().for_each(|v| *v *= inv);
-        Ok(out)
+        out
     }
 
     /// The strategies at the solved `(s, lambda)` in [`Flat`] form.
