@@ -265,6 +265,16 @@ impl Settings {
             }
         }
         let source = g.inputs.as_deref();
+        // The costs at the run's own instants, as the sets are in
+        // `check_constrained`: one check for every command and either kind
+        // of file.
+        let at_run = |(k, e): (u64, String)| {
+            let e = format!("{}: {e} (tick {k} of the run, h = {})", g.path, self.h);
+            match source {
+                Some(_) => ConfigError::Inputs(e),
+                None => ConfigError::GameFile(e),
+            }
+        };
         let game: Arc<dyn Game> = if crate::aggregative::file::is_aggregative(&g.text) {
             let files = |name: &str| -> Result<String, String> {
                 g.files
@@ -275,20 +285,14 @@ impl Settings {
             };
             use crate::aggregative::file::AggregativeGame as A;
             let game = A::parse(&g.path, &g.text, &files).map_err(file)?;
-            Arc::new(fed(game, source, A::with_live_inputs, A::with_recording)?)
+            let game = fed(game, source, A::with_live_inputs, A::with_recording)?;
+            game.check_run(self.ticks, self.h).map_err(at_run)?;
+            Arc::new(game)
         } else {
             use crate::games::file::FileGame as F;
             let game = F::parse(&g.path, &g.text).map_err(file)?;
             let game = fed(game, source, F::with_live_inputs, F::with_recording)?;
-            // The costs at the run's own instants, as the sets are in
-            // `check_constrained`: one check for every command.
-            game.check_run(self.ticks, self.h).map_err(|(k, e)| {
-                let e = format!("{}: {e} (tick {k} of the run, h = {})", g.path, self.h);
-                match source {
-                    Some(_) => ConfigError::Inputs(e),
-                    None => ConfigError::GameFile(e),
-                }
-            })?;
+            game.check_run(self.ticks, self.h).map_err(at_run)?;
             Arc::new(game)
         };
         let shape = game.shape();

@@ -40,6 +40,7 @@ mod check;
 mod params;
 mod tables;
 
+pub use check::CHECKED_AGGREGATIVE_RUN_WORK;
 use check::{check_instant, estimate_constants};
 use params::player_params;
 use tables::Raw;
@@ -89,6 +90,16 @@ impl AggregativeGame {
         let model = Arc::new(model);
         let constants = estimate_constants(&model);
         Ok(AggregativeGame { model, constants })
+    }
+
+    /// Checks the costs at the run's own instants, `ticks + 1` of them
+    /// `h` apart (at most [`CHECKED_AGGREGATIVE_RUN_WORK`] of work, linear
+    /// in `N` per instant): every input finite, every player's
+    /// pseudo-gradient finite and own derivative `dF_i/dx` positive
+    /// definite at the centre of `[init]` (issue 38). The error carries
+    /// the tick and names the player and the inputs' values.
+    pub fn check_run(&self, ticks: u64, h: f64) -> Result<(), (u64, String)> {
+        check::check_run(&self.model, ticks, h)
     }
 
     /// The compiled model.

@@ -4,11 +4,11 @@
 
 use crate::aggregative::{Model, NONE};
 use crate::game::MonotonicityConstants;
+use crate::numbers::shown;
 
 /// Checks the game at one instant: every player's box non-empty and
-/// finite where given, `b` finite, each template's own derivative
-/// `dF_i/dx` positive definite in its symmetric part at the box's
-/// centre (a necessary condition of strong monotonicity).
+/// finite where given, `b` finite. The costs are checked at the run's
+/// own instants by [`check_run`] (the settings know the run).
 pub(crate) fn check_instant(model: &Model, t: f64) -> Result<(), String> {
     let (n, d) = (model.shape.players, model.shape.dim);
     let mut w = model.scratch();
@@ -120,4 +120,144 @@ pub(super) fn estimate_constants(model: &Model) -> MonotonicityConstants {
         theta_own,
         theta_others,
     }
+}
+
+/// How much work [`check_run`] does at most, in program evaluations
+/// (`F` and `dF/dx`: `d + d^2` per player per checked instant): every
+/// tick while within it, else that many ticks spread evenly (at least
+/// [`MIN_CHECKED_INSTANTS`]).
+pub const CHECKED_AGGREGATIVE_RUN_WORK: u64 = 8_000_000;
+
+/// The fewest instants [`check_run`] checks when a run has more ticks.
+const MIN_CHECKED_INSTANTS: u64 = 16;
+
+/// Checks the costs at the run's own instants `k h` (issue 38), as
+/// `FileGame::check_run` does for per-player files: the file is checked
+/// at `t = 0` only when loaded, which misses a recording that dips later
+/// or a default formula that does. At every tick while the work is
+/// within [`CHECKED_AGGREGATIVE_RUN_WORK`], else that many ticks spread
+/// evenly (first and last included): every input finite, then for every
+/// player at `x = s =` the centre of `[init]` its pseudo-gradient `F_i`
+/// finite and its own derivative `dF_i/dx` positive definite in its
+/// symmetric part (what the referee's per-player Newton needs and the
+/// constants' estimate assumes: a necessary condition of strong
+/// monotonicity). Live inputs are not known ahead and are not checked.
+/// The error carries the tick and names the inputs' values there.
+pub(crate) fn check_run(model: &Model, ticks: u64, h: f64) -> Result<(), (u64, String)> {
+    let (n, d) = (model.shape.players, model.shape.dim);
+    if model.inputs.is_live() || model.pvars.len() < n * (1 + model.param_names.len()) {
+        return Ok(());
+    }
+    let work = (n * (d + d * d)) as u64;
+    let count =
+        (ticks + 1).min((CHECKED_AGGREGATIVE_RUN_WORK / work.max(1)).max(MIN_CHECKED_INSTANTS));
+    let centre = vec![0.5 * (model.init.0 + model.init.1); d];
+    let (mut f, mut fx) = (vec![0.0; d], vec![0.0; d * d]);
+    let mut w = model.scratch();
+    let mut stack = Vec::new();
+    for j in 0..count {
+        let k = match count {
+            1 => 0,
+            _ => (j as u128 * ticks as u128 / (count - 1) as u128) as u64,
+        };
+        let t = k as f64 * h;
+        let with = |what: String, stack: &mut Vec<f64>| match model.inputs.is_empty() {
+            true => (k, format!("{what} at t = {t}")),
+            false => (
+                k,
+                format!(
+                    "{what} at t = {t}, with the inputs {}",
+                    model.inputs.describe_at(t, stack)
+                ),
+            ),
+        };
+        model.slots(t, &mut w);
+        if let Some(e) = w.slots.iter().position(|v| !v.is_finite()) {
+            let input = &model.inputs.declared[e];
+            return Err(with(
+                format!("[[input]] {e} (`{}`): its value is not finite", input.name),
+                &mut stack,
+            ));
+        }
+        for i in 0..n {
+            model.load(i, &centre, &centre, &mut w);
+            let k = model.cost_of[i];
+            let tp = &model.templates[k as usize];
+            for (o, p) in f.iter_mut().zip(&tp.f) {
+                *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
+            }
+            if let Some(r) = f.iter().position(|v| !v.is_finite()) {
+                let at = entry(d, r);
+                return Err(with(
+                    format!(
+                        "player {i} ([[cost]] {k}): its pseudo-gradient F{at} = {} is not finite at x = s = {} (the centre of [init])",
+                        shown(f[r]),
+                        shown(centre[0])
+                    ),
+                    &mut stack,
+                ));
+            }
+            for (o, p) in fx.iter_mut().zip(&tp.fx) {
+                *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
+            }
+            if let Some(what) = not_positive(&fx, d) {
+                return Err(with(
+                    format!(
+                        "player {i} ([[cost]] {k}): not strongly monotone: {what} at x = s = {} (the centre of [init])",
+                        shown(centre[0])
+                    ),
+                    &mut stack,
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// `[r]` of a `d`-vector's entry `r`, nothing for `d = 1`.
+fn entry(d: usize, r: usize) -> String {
+    match d {
+        1 => String::new(),
+        _ => format!("[{r}]"),
+    }
+}
+
+/// `None` when the symmetric part of `fx` (`d x d`, row-major) is
+/// positive definite, else what it is.
+fn not_positive(fx: &[f64], d: usize) -> Option<String> {
+    if d == 1 {
+        let v = fx[0];
+        return match v > 0.0 && v.is_finite() {
+            true => None,
+            false if v > 0.0 => Some(format!(
+                "its own derivative dF/dx = {} is not finite",
+                shown(v)
+            )),
+            false => Some(format!(
+                "its own derivative dF/dx = {} is not positive",
+                shown(v)
+            )),
+        };
+    }
+    if let Some(r) = fx.iter().position(|v| !v.is_finite()) {
+        return Some(format!(
+            "its own derivative's entry dF/dx[{}][{}] = {} is not finite",
+            r / d,
+            r % d,
+            shown(fx[r])
+        ));
+    }
+    let jx = nalgebra::DMatrix::from_row_slice(d, d, fx);
+    let sym = (&jx + jx.transpose()) * 0.5;
+    if sym.clone().cholesky().is_some() {
+        return None;
+    }
+    let least = sym
+        .symmetric_eigenvalues()
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
+    Some(format!(
+        "the symmetric part of its own derivative dF/dx has smallest eigenvalue {least:.4e}"
+    ))
 }

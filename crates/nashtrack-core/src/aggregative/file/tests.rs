@@ -473,3 +473,124 @@ high = ["{high}"]
         }
     }
 }
+
+/// A game of `n` players whose player `p` has cost `broken` (its own
+/// template, [[cost]] 1) and the others a strongly monotone one
+/// ([[cost]] 0); one input `c` of default `default`.
+fn one_broken(n: usize, p: usize, default: &str, broken: &str) -> String {
+    let others: Vec<String> = (0..n).filter(|&i| i != p).map(|i| i.to_string()).collect();
+    format!(
+        r#"players = {n}
+dim = 1
+aggregative = true
+[init]
+low = 0.0
+high = 1.0
+[[input]]
+name = "c"
+default = "{default}"
+[[cost]]
+players = "{}"
+J = "0.5*x^2 - x*(1 - s)"
+[[cost]]
+players = "{p}"
+J = "{broken}"
+"#,
+        others.join(",")
+    )
+}
+
+proptest::proptest! {
+    /// Issue 38: an aggregative game that stops being strongly monotone
+    /// for one player (its own derivative `dF/dx` not positive), or whose
+    /// pseudo-gradient stops being finite, at one tick of the run only (an
+    /// input recording that dips, a default formula that does, a cost
+    /// that turns NaN) is refused by `check_run` at that tick, naming the
+    /// player, its template and the inputs' values; a run that ends before
+    /// the tick is taken.
+    #[test]
+    fn a_game_broken_at_one_tick_of_the_run_is_refused_at_that_tick(
+        k in 1u64..5000,
+        h in proptest::sample::select(vec![0.001, 0.01, 0.1, 0.5]),
+        how in 0usize..3,
+        n in 2usize..6,
+        p in 0usize..6,
+    ) {
+        let p = p % n;
+        let at = k as f64 * h;
+        let half = 0.3 * h;
+        let bump = format!("max(0, 1 - abs(t - {at:e}) / {half:e})");
+        let own = "0.5*c*x^2 - x*(1 - s)";
+        // The load checks `t = 0` only (the boxes, `b`), outside every
+        // dip: loading takes each of these games.
+        let g = match how {
+            0 => {
+                let rec = crate::inputs::Recording::parse("r.csv", &format!("t,c\n0,1\n{:e},1\n{at:e},-1\n{:e},1\n", at - half, at + half)).unwrap();
+                parse(&one_broken(n, p, "1", own)).unwrap().with_recording(Arc::new(rec)).unwrap()
+            }
+            1 => parse(&one_broken(n, p, &format!("1 - 2*{bump}"), own)).unwrap(),
+            _ => parse(&one_broken(n, p, "1", &format!("0.5*c*x^2 + x*sqrt(-{bump})"))).unwrap(),
+        };
+        let (tick, e) = g.check_run(k + 10, h).unwrap_err();
+        proptest::prop_assert_eq!(tick, k, "{}", e);
+        let want = match how {
+            2 => format!("player {p} ([[cost]] 1): its pseudo-gradient F = NaN is not finite at x = s = 0.5 (the centre of [init]) at t = {at}"),
+            _ => format!("player {p} ([[cost]] 1): not strongly monotone: its own derivative dF/dx = -"),
+        };
+        proptest::prop_assert!(e.starts_with(&want), "{}", e);
+        let from = ["c = -1 (r.csv)", "c = -1 (its default)", "c = 1 (its default)"][how];
+        proptest::prop_assert!(e.ends_with(&format!(" at t = {at}, with the inputs {from}")), "{}", e);
+        proptest::prop_assert!(g.check_run(k - 1, h).is_ok());
+    }
+}
+
+#[test]
+fn an_input_that_is_not_finite_at_a_tick_is_refused_by_name() {
+    // `1 / (t - 2)` at tick 20 of h = 0.1: inf, or NaN at 0/0.
+    let g = parse(&one_broken(3, 1, "1 / (t - 2)", "0.5*x^2 + 0*c*x")).unwrap();
+    let (tick, e) = g.check_run(100, 0.1).unwrap_err();
+    assert_eq!(tick, 20, "{e}");
+    assert!(
+        e.starts_with("[[input]] 0 (`c`): its value is not finite at t = 2, with the inputs c = "),
+        "{e}"
+    );
+    assert!(g.check_run(19, 0.1).is_ok());
+}
+
+#[test]
+fn a_two_dimensional_own_derivative_is_checked_in_its_symmetric_part() {
+    // dF/dx = [[1, 3], [-3, 1]] + [[0, 4], [4, 0]] c: positive definite in
+    // its symmetric part while c = 0, not once c = 1 (eigenvalues 1 +- 4).
+    let text = |default: &str| {
+        format!(
+            r#"players = 4
+dim = 2
+aggregative = true
+[[input]]
+name = "c"
+default = "{default}"
+[[cost]]
+players = "all"
+J = "0.5*x_0^2 + 0.5*x_1^2 + 3*x_0*x_1 - 3*x_1*x_0 + 4*c*x_0*x_1 - x_0*s_1"
+"#
+        )
+    };
+    let g = parse(&text("0")).unwrap();
+    assert!(g.check_run(1000, 0.1).is_ok());
+    let g = parse(&text("max(0, t - 50)")).unwrap();
+    let (tick, e) = g.check_run(1000, 0.1).unwrap_err();
+    assert!((500..=510).contains(&tick), "{tick}: {e}");
+    assert!(
+        e.starts_with("player 0 ([[cost]] 0): not strongly monotone: the symmetric part of its own derivative dF/dx has smallest eigenvalue -"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_hundred_thousand_players_are_checked_within_the_work_bound() {
+    // Every player at every checked instant: the example's, a long run.
+    let g = parse(&example(100_000, true)).unwrap();
+    let start = std::time::Instant::now();
+    assert!(g.check_run(1_000_000, 0.1).is_ok());
+    eprintln!("checked in {:?}", start.elapsed());
+}
