@@ -149,8 +149,9 @@ pub(crate) fn check_run(model: &Model, ticks: u64, h: f64) -> Result<(), (u64, S
         return Ok(());
     }
     let work = (n * (d + d * d)) as u64;
-    let count =
-        (ticks + 1).min((CHECKED_AGGREGATIVE_RUN_WORK / work.max(1)).max(MIN_CHECKED_INSTANTS));
+    let count = ticks
+        .saturating_add(1)
+        .min((CHECKED_AGGREGATIVE_RUN_WORK / work.max(1)).max(MIN_CHECKED_INSTANTS));
     let centre = vec![0.5 * (model.init.0 + model.init.1); d];
     let (mut f, mut fx) = (vec![0.0; d], vec![0.0; d * d]);
     let mut w = model.scratch();

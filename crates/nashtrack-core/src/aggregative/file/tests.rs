@@ -594,3 +594,31 @@ fn a_hundred_thousand_players_are_checked_within_the_work_bound() {
     assert!(g.check_run(1_000_000, 0.1).is_ok());
     eprintln!("checked in {:?}", start.elapsed());
 }
+
+#[test]
+fn settings_refuse_a_run_whose_recording_dips_at_one_tick_for_every_command() {
+    use crate::settings::{GameText, InputsText, Settings};
+    let mut s = Settings::paper();
+    (s.players, s.dim, s.ticks, s.h) = (3, 1, 200, 0.1);
+    s.predictor = crate::predictor::PredictorKind::None;
+    let rec = "t,c\n0,1\n10.27,1\n10.3,-1\n10.33,1\n";
+    s.game = Some(GameText {
+        path: "g.toml".into(),
+        text: one_broken(3, 1, "1", "0.5*c*x^2 - x*(1 - s)"),
+        inputs: Some(Box::new(InputsText::Recording {
+            path: "dip.csv".into(),
+            text: rec.into(),
+        })),
+        files: Vec::new(),
+    });
+    let e = s.validate().unwrap_err();
+    assert!(matches!(e, crate::error::ConfigError::Inputs(_)), "{e:?}");
+    let e = e.to_string();
+    assert!(
+        e.contains("g.toml: player 1 ([[cost]] 1): not strongly monotone: its own derivative dF/dx = -6.666666666666667e-1 is not positive at x = s = 0.5 (the centre of [init]) at t = 10.3, with the inputs c = -1 (dip.csv) (tick 103 of the run, h = 0.1)"),
+        "{e}"
+    );
+    // A run that ends before the dip is taken.
+    s.ticks = 102;
+    assert!(s.validate().is_ok());
+}
