@@ -55,12 +55,19 @@ pub const ENTRY: RuleEntry = RuleEntry {
 /// The dual steps `(sigma, zeta)` of `spec`'s trackers: the
 /// multipliers' consensus as the per-player scheme's default
 /// (docs/constraints.md); the ascent step a constant: the derived one of
-/// the per-player scheme is for its split, not this one.
+/// the per-player scheme is for its split, not this one. Without
+/// multipliers `zeta` is never read, so the graph's spectrum is not
+/// computed (a dense eigenvalue problem up to N = 2,000: seconds in every
+/// process of a run).
 pub(crate) fn dual_steps(spec: &crate::settings::RunSpec) -> (f64, f64) {
     let settings = spec.settings();
-    let (_, lambda_n) = spec.graph().spectrum();
     let sigma = settings.sigma.unwrap_or(DEFAULT_SIGMA);
-    let zeta = settings.zeta.unwrap_or(0.5 / lambda_n);
+    let multipliers = spec.game().aggregative().map_or(0, |a| a.multipliers());
+    let zeta = match (settings.zeta, multipliers) {
+        (Some(zeta), _) => zeta,
+        (None, 0) => f64::NAN,
+        (None, _) => 0.5 / spec.graph().spectrum().1,
+    };
     (sigma, zeta)
 }
 
