@@ -438,6 +438,10 @@ pub struct HostSession {
     /// When the session began, on the driver's clock.
     began: Duration,
     commands: VecDeque<HostCommand>,
+    /// The seats whose outbox holds iterates for local neighbours: the
+    /// next to deliver is the lowest ([`HostSession::deliver`]), found
+    /// without a pass over every seat.
+    sending: BTreeSet<usize>,
     /// Seats not yet ready: the host declares its ready token at 0.
     unready: usize,
     /// Seats' reports not yet sent, in the order made, and since when the
@@ -512,6 +516,7 @@ impl HostSession {
             idle: policy.idle(),
             began: now,
             commands: VecDeque::new(),
+            sending: BTreeSet::new(),
             unready: ids.len(),
             reports: Vec::new(),
             held_since: None,
@@ -698,9 +703,20 @@ impl HostSession {
         let Some(last) = (0..self.seats.len()).rev().find(|&n| named(&self.seats[n])) else {
             return;
         };
+        // A repeat's copies leave out its list of players (a seat reads
+        // only the tick): at 10^5 players a copy per seat of that list
+        // would be gigabytes.
+        let copy = |m: &Inbound| match m {
+            Inbound::TickTo { k, t, .. } => Inbound::TickTo {
+                players: Vec::new(),
+                k: *k,
+                t: *t,
+            },
+            m => m.clone(),
+        };
         for seat in 0..last {
             if named(&self.seats[seat]) {
-                self.take(seat, now, msg.clone());
+                self.take(seat, now, copy(&msg));
             }
         }
         self.take(last, now, msg);
@@ -853,6 +869,7 @@ impl HostSession {
                 Transmit::Iterate { k, s: step, x } => {
                     if local {
                         s.outbox.push((k, step, x.to_vec()));
+                        self.sending.insert(seat);
                     }
                     if !remote {
                         continue;
@@ -909,14 +926,11 @@ impl HostSession {
     }
 
     /// Delivers queued iterates between the host's own seats until none
-    /// is left: in a loop, so a chain of steps never recurses.
+    /// is left, the lowest sending seat first: in a loop, so a chain of
+    /// steps never recurses.
     fn deliver(&mut self, now: Duration) {
-        while let Some(from) = self
-            .seats
-            .iter()
-            .position(|s| !s.outbox.is_empty())
-            .filter(|_| !self.over)
-        {
+        while let Some(from) = self.sending.first().copied().filter(|_| !self.over) {
+            self.sending.remove(&from);
             let i = self.seats[from].player.id();
             let sent = std::mem::take(&mut self.seats[from].outbox);
             let to: Vec<usize> = self.seats[from]
