@@ -430,6 +430,9 @@ pub struct HostSession {
     seats: Vec<Seat>,
     /// Player id to seat.
     by_id: BTreeMap<u32, usize>,
+    /// Each neighbour outside the host: the seats that take its iterates
+    /// (found without a pass over every seat per iterate).
+    takers: BTreeMap<u32, Vec<usize>>,
     fingerprint: Fingerprint,
     iterate_len: usize,
     players: usize,
@@ -506,8 +509,15 @@ impl HostSession {
                 live,
             }
         });
+        let seats: Vec<Seat> = seats.collect();
+        let mut takers: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+        for (n, seat) in seats.iter().enumerate() {
+            seat.remote()
+                .for_each(|j| takers.entry(j).or_default().push(n));
+        }
         Ok(HostSession {
-            seats: seats.collect(),
+            seats,
+            takers,
             by_id: ids.iter().enumerate().map(|(n, &i)| (i, n)).collect(),
             fingerprint,
             iterate_len,
@@ -694,6 +704,9 @@ impl HostSession {
             players.sort_unstable();
             players.dedup();
         }
+        if let Inbound::Iterate { from, .. } = &msg {
+            return self.take_iterate(now, from.0, msg);
+        }
         let named = |s: &Seat| match &msg {
             Inbound::TickTo { players, .. } => players.binary_search(&s.player.id()).is_ok(),
             m => s.takes(m.route()),
@@ -718,6 +731,21 @@ impl HostSession {
             if named(&self.seats[seat]) {
                 self.take(seat, now, copy(&msg));
             }
+        }
+        self.take(last, now, msg);
+        self.deliver(now);
+        self.end_event();
+    }
+
+    /// An iterate of `from`, a neighbour outside the host: the seats that
+    /// have it as a neighbour take it, in seat order.
+    fn take_iterate(&mut self, now: Duration, from: u32, msg: Inbound) {
+        let takers = self.takers.get(&from).map_or(&[][..], Vec::as_slice);
+        let Some((&last, rest)) = takers.split_last() else {
+            return;
+        };
+        for seat in rest.to_vec() {
+            self.take(seat, now, msg.clone());
         }
         self.take(last, now, msg);
         self.deliver(now);
@@ -773,8 +801,16 @@ impl HostSession {
             return self.exit(HostExit::Done);
         }
         for seat in 0..self.seats.len() {
-            if !self.seats[seat].stopped {
-                self.seats[seat].player.handle_timeout(now);
+            let s = &mut self.seats[seat];
+            if s.stopped {
+                continue;
+            }
+            // Only a player whose deadline has come has anything new to
+            // say: the others are not polled (at 10^5 seats a poll of
+            // every player on every clock reading was a fifth of a run).
+            let due = s.player.poll_timeout().is_some_and(|t| t <= now);
+            s.player.handle_timeout(now);
+            if due {
                 self.advance(seat, now);
             }
         }
