@@ -92,3 +92,41 @@ fn an_aggregative_game_with_a_budget_in_peer_mode_equals_sim() {
         "{trace}"
     );
 }
+
+/// Hosts of several seats whose neighbours sit in other hosts: a star
+/// of 12 on 3 hosts, so the hub's host delivers among its own seats and
+/// takes 8 remote iterates a step, and each other host hands the hub's
+/// one iterate to its 4 seats; fault tolerant, so the hosts' clocks poll
+/// the seats' step deadlines. Equal to `sim` bit for bit.
+#[test]
+fn a_star_over_three_hosts_of_several_seats_equals_sim() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/games/aggregative.toml"
+    ))
+    .unwrap()
+    .replace("players = 1000", "players = 12");
+    let file = tmp("aggregative-star-12.toml");
+    std::fs::write(&file, text).unwrap();
+    let game = format!("--game={}", file.display());
+    let args = [
+        game.as_str(),
+        "--graph=star",
+        "--eps=0.1",
+        "--alpha=0.05",
+        "--q=5",
+        "--tau=2",
+        "--ticks=30",
+        "--on-player-loss=continue",
+    ];
+    let net = tmp("aggregative-star-net.csv");
+    let local = tmp("aggregative-star-sim.csv");
+    let summary = launch(&args, &net, &["--hosts=3".to_string()]);
+    sim(&args, &local);
+    assert_eq!(
+        std::fs::read_to_string(&net).unwrap(),
+        std::fs::read_to_string(&local).unwrap(),
+        "the trace differs from sim:\n{summary}"
+    );
+    assert_eq!(read_trace(&net).k, (0..=30).collect::<Vec<u64>>());
+}
