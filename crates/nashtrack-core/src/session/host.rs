@@ -740,12 +740,15 @@ impl HostSession {
     /// An iterate of `from`, a neighbour outside the host: the seats that
     /// have it as a neighbour take it, in seat order.
     fn take_iterate(&mut self, now: Duration, from: u32, msg: Inbound) {
-        let takers = self.takers.get(&from).map_or(&[][..], Vec::as_slice);
-        let Some((&last, rest)) = takers.split_last() else {
+        let taker = |h: &HostSession, n: usize| h.takers.get(&from).and_then(|t| t.get(n)).copied();
+        let count = self.takers.get(&from).map_or(0, Vec::len);
+        let Some(last) = count.checked_sub(1).and_then(|n| taker(self, n)) else {
             return;
         };
-        for seat in rest.to_vec() {
-            self.take(seat, now, msg.clone());
+        for n in 0..count - 1 {
+            if let Some(seat) = taker(self, n) {
+                self.take(seat, now, msg.clone());
+            }
         }
         self.take(last, now, msg);
         self.deliver(now);
