@@ -354,8 +354,15 @@ struct Seat {
     finished_at: Option<Duration>,
     drops: Drops,
     last_activity: Duration,
+    /// The seats of the local neighbours, in id order (what
+    /// [`HostSession::deliver`] hands this seat's iterates to).
+    local_seats: Vec<usize>,
     /// Iterates for local neighbours, not yet delivered.
-    outbox: Vec<(u64, u32, Vec<f64>)>,
+    /// Each as its tick, step and the end of its vector in `outbox_x`
+    /// (one buffer per seat, kept from step to step: no allocation per
+    /// iterate).
+    outbox: Vec<(u64, u32, usize)>,
+    outbox_x: Vec<f64>,
     live: Option<LiveInputs>,
 }
 
@@ -505,11 +512,21 @@ impl HostSession {
                 finished_at: None,
                 drops: Drops::default(),
                 last_activity: now,
+                local_seats: Vec::new(),
                 outbox: Vec::new(),
+                outbox_x: Vec::new(),
                 live,
             }
         });
-        let seats: Vec<Seat> = seats.collect();
+        let mut seats: Vec<Seat> = seats.collect();
+        let by_id: BTreeMap<u32, usize> = ids.iter().enumerate().map(|(n, &i)| (i, n)).collect();
+        for seat in &mut seats {
+            seat.local_seats = seat
+                .local
+                .iter()
+                .filter_map(|j| by_id.get(j).copied())
+                .collect();
+        }
         let mut takers: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
         for (n, seat) in seats.iter().enumerate() {
             seat.remote()
@@ -518,7 +535,7 @@ impl HostSession {
         Ok(HostSession {
             seats,
             takers,
-            by_id: ids.iter().enumerate().map(|(n, &i)| (i, n)).collect(),
+            by_id,
             fingerprint,
             iterate_len,
             players: run_players,
@@ -907,7 +924,8 @@ impl HostSession {
             let msg = match t {
                 Transmit::Iterate { k, s: step, x } => {
                     if local {
-                        s.outbox.push((k, step, x.to_vec()));
+                        s.outbox_x.extend_from_slice(x);
+                        s.outbox.push((k, step, s.outbox_x.len()));
                         self.sending.insert(seat);
                     }
                     if !remote {
@@ -971,24 +989,34 @@ impl HostSession {
         while let Some(from) = self.sending.first().copied().filter(|_| !self.over) {
             self.sending.remove(&from);
             let i = self.seats[from].player.id();
-            let sent = std::mem::take(&mut self.seats[from].outbox);
-            let to: Vec<usize> = self.seats[from]
-                .local
-                .iter()
-                .filter_map(|j| self.by_id.get(j).copied())
-                .collect();
-            for (k, s, x) in sent {
+            let mut sent = std::mem::take(&mut self.seats[from].outbox);
+            let mut xs = std::mem::take(&mut self.seats[from].outbox_x);
+            let to = std::mem::take(&mut self.seats[from].local_seats);
+            let mut start = 0;
+            for &(k, s, end) in &sent {
+                let x = &xs[start..end];
+                start = end;
                 for &seat in &to {
                     let d = &mut self.seats[seat];
                     if d.stopped {
                         continue;
                     }
-                    match d.player.handle_iterate(i, k, s, &x) {
+                    match d.player.handle_iterate(i, k, s, x) {
                         Ok(()) => d.last_activity = now,
                         Err(r) => d.drops.add(r.reason()),
                     }
                     self.advance(seat, now);
                 }
+            }
+            // The buffers go back for the next step unless the seat sent
+            // again meanwhile (it is then in `sending` with new ones).
+            let back = &mut self.seats[from];
+            back.local_seats = to;
+            if back.outbox.is_empty() {
+                sent.clear();
+                xs.clear();
+                back.outbox = sent;
+                back.outbox_x = xs;
             }
         }
     }
