@@ -1,0 +1,63 @@
+#!/bin/bash
+# The aggregative scale rows of docs/benchmarks.md ("Aggregative games
+# on hosts"): `launch` of examples/games/aggregative.toml at N players
+# on H hosts against `sim` of the same settings.
+#
+#   bench/launch_scale.sh N HOSTS TICKS [more launch and sim flags]
+#
+# Prints the load average before and after, ticks per second and the
+# coordinator's start-up (launch's own summary), launch's wall time, the
+# peak resident memory (VmHWM, sampled every 0.2 s) of the largest host
+# and of the coordinator, and whether the trace equals sim's byte for
+# byte. BIN picks the binary (default: the release build).
+set -u
+N=$1
+H=$2
+T=$3
+shift 3
+root=$(cd "$(dirname "$0")/.." && pwd)
+BIN=${BIN:-$root/target/release/nashtrack}
+dir=$(mktemp -d)
+trap 'rm -rf "$dir"' EXIT
+game=$dir/aggregative-$N.toml
+sed "s/^players = 1000$/players = $N/" "$root/examples/games/aggregative.toml" >"$game"
+steps=(--eps 0.1 --alpha 0.3 --q 5 --ticks "$T")
+"$BIN" sim --game "$game" "${steps[@]}" "$@" --out "$dir/sim.csv" >/dev/null 2>&1 || {
+  echo "sim failed"
+  exit 1
+}
+echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
+start=$(date +%s.%N)
+"$BIN" launch --game "$game" "${steps[@]}" --hosts "$H" "$@" --out "$dir/launch.csv" >"$dir/launch.log" 2>&1 &
+launch=$!
+declare -A peak role
+descendants() {
+  local c
+  for c in $(pgrep -P "$1"); do
+    echo "$c"
+    descendants "$c"
+  done
+}
+while kill -0 "$launch" 2>/dev/null; do
+  for p in $(descendants "$launch"); do
+    hwm=$(awk '/VmHWM/ {print $2}' "/proc/$p/status" 2>/dev/null)
+    [ -n "$hwm" ] || continue
+    if [ -z "${peak[$p]:-}" ] || [ "$hwm" -gt "${peak[$p]}" ]; then peak[$p]=$hwm; fi
+    [ -n "${role[$p]:-}" ] || role[$p]=$(tr '\0' ' ' <"/proc/$p/cmdline" 2>/dev/null | awk '{print $2}')
+  done
+  sleep 0.2
+done
+wait "$launch"
+status=$?
+end=$(date +%s.%N)
+echo "load average after:  $(cut -d' ' -f1-3 /proc/loadavg)"
+sed 's/\x1b\[[0-9;]*m//g' "$dir/launch.log" | grep -E "wall time|ticks per second|repeated|^dropped"
+echo "launch wall time $(echo "$end - $start" | bc) s (exit $status)"
+max() { for p in "${!peak[@]}"; do [ "${role[$p]}" = "$1" ] && echo "${peak[$p]}"; done | sort -n | tail -1; }
+echo "peak RSS: largest host $(($(max host) / 1024)) MB, coordinator $(($(max coordinator) / 1024)) MB"
+if cmp -s "$dir/launch.csv" "$dir/sim.csv"; then
+  echo "trace equal to sim ($(($(wc -l <"$dir/sim.csv") - 1)) rows)"
+else
+  echo "trace DIFFERS from sim"
+  exit 1
+fi
