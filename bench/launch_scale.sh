@@ -53,8 +53,14 @@ end=$(date +%s.%N)
 echo "load average after:  $(cut -d' ' -f1-3 /proc/loadavg)"
 sed 's/\x1b\[[0-9;]*m//g' "$dir/launch.log" | grep -E "wall time|ticks per second|repeated|^dropped"
 echo "launch wall time $(echo "$end - $start" | bc) s (exit $status)"
-max() { for p in "${!peak[@]}"; do [ "${role[$p]}" = "$1" ] && echo "${peak[$p]}"; done | sort -n | tail -1; }
-echo "peak RSS: largest host $(($(max host) / 1024)) MB, coordinator $(($(max coordinator) / 1024)) MB"
+# The largest peak of a role in MB, or "not sampled" (a run shorter than
+# one sample).
+max() {
+  local kb
+  kb=$(for p in "${!peak[@]}"; do [ "${role[$p]}" = "$1" ] && echo "${peak[$p]}"; done | sort -n | tail -1)
+  if [ -n "$kb" ]; then echo "$((kb / 1024)) MB"; else echo "not sampled"; fi
+}
+echo "peak RSS: largest host $(max host), coordinator $(max coordinator)"
 if cmp -s "$dir/launch.csv" "$dir/sim.csv"; then
   echo "trace equal to sim ($(($(wc -l <"$dir/sim.csv") - 1)) rows)"
 else
