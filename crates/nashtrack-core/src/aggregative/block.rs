@@ -210,7 +210,7 @@ impl Block {
         for i in spec.ids() {
             x.extend(model.initial_strategy(i, settings.seed));
         }
-        let (sigma, zeta) = dual_steps(spec);
+        let (sigma, zeta) = dual_steps(spec, m);
         let mut hx = History::new(n * d, predictor.memory());
         hx.push(&x);
         let mut block = Block {

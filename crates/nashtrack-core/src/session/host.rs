@@ -354,8 +354,15 @@ struct Seat {
     finished_at: Option<Duration>,
     drops: Drops,
     last_activity: Duration,
+    /// The seats of the local neighbours, in id order (what
+    /// [`HostSession::deliver`] hands this seat's iterates to).
+    local_seats: Vec<usize>,
     /// Iterates for local neighbours, not yet delivered.
-    outbox: Vec<(u64, u32, Vec<f64>)>,
+    /// Each as its tick, step and the end of its vector in `outbox_x`
+    /// (one buffer per seat, kept from step to step: no allocation per
+    /// iterate).
+    outbox: Vec<(u64, u32, usize)>,
+    outbox_x: Vec<f64>,
     live: Option<LiveInputs>,
 }
 
@@ -430,6 +437,9 @@ pub struct HostSession {
     seats: Vec<Seat>,
     /// Player id to seat.
     by_id: BTreeMap<u32, usize>,
+    /// Each neighbour outside the host: the seats that take its iterates
+    /// (found without a pass over every seat per iterate).
+    takers: BTreeMap<u32, Vec<usize>>,
     fingerprint: Fingerprint,
     iterate_len: usize,
     players: usize,
@@ -438,6 +448,10 @@ pub struct HostSession {
     /// When the session began, on the driver's clock.
     began: Duration,
     commands: VecDeque<HostCommand>,
+    /// The seats whose outbox holds iterates for local neighbours: the
+    /// next to deliver is the lowest ([`HostSession::deliver`]), found
+    /// without a pass over every seat.
+    sending: BTreeSet<usize>,
     /// Seats not yet ready: the host declares its ready token at 0.
     unready: usize,
     /// Seats' reports not yet sent, in the order made, and since when the
@@ -498,13 +512,30 @@ impl HostSession {
                 finished_at: None,
                 drops: Drops::default(),
                 last_activity: now,
+                local_seats: Vec::new(),
                 outbox: Vec::new(),
+                outbox_x: Vec::new(),
                 live,
             }
         });
+        let mut seats: Vec<Seat> = seats.collect();
+        let by_id: BTreeMap<u32, usize> = ids.iter().enumerate().map(|(n, &i)| (i, n)).collect();
+        for seat in &mut seats {
+            seat.local_seats = seat
+                .local
+                .iter()
+                .filter_map(|j| by_id.get(j).copied())
+                .collect();
+        }
+        let mut takers: BTreeMap<u32, Vec<usize>> = BTreeMap::new();
+        for (n, seat) in seats.iter().enumerate() {
+            seat.remote()
+                .for_each(|j| takers.entry(j).or_default().push(n));
+        }
         Ok(HostSession {
-            seats: seats.collect(),
-            by_id: ids.iter().enumerate().map(|(n, &i)| (i, n)).collect(),
+            seats,
+            takers,
+            by_id,
             fingerprint,
             iterate_len,
             players: run_players,
@@ -512,6 +543,7 @@ impl HostSession {
             idle: policy.idle(),
             began: now,
             commands: VecDeque::new(),
+            sending: BTreeSet::new(),
             unready: ids.len(),
             reports: Vec::new(),
             held_since: None,
@@ -689,6 +721,9 @@ impl HostSession {
             players.sort_unstable();
             players.dedup();
         }
+        if let Inbound::Iterate { from, .. } = &msg {
+            return self.take_iterate(now, from.0, msg);
+        }
         let named = |s: &Seat| match &msg {
             Inbound::TickTo { players, .. } => players.binary_search(&s.player.id()).is_ok(),
             m => s.takes(m.route()),
@@ -698,8 +733,37 @@ impl HostSession {
         let Some(last) = (0..self.seats.len()).rev().find(|&n| named(&self.seats[n])) else {
             return;
         };
+        // A repeat's copies leave out its list of players (a seat reads
+        // only the tick): at 10^5 players a copy per seat of that list
+        // would be gigabytes.
+        let copy = |m: &Inbound| match m {
+            Inbound::TickTo { k, t, .. } => Inbound::TickTo {
+                players: Vec::new(),
+                k: *k,
+                t: *t,
+            },
+            m => m.clone(),
+        };
         for seat in 0..last {
             if named(&self.seats[seat]) {
+                self.take(seat, now, copy(&msg));
+            }
+        }
+        self.take(last, now, msg);
+        self.deliver(now);
+        self.end_event();
+    }
+
+    /// An iterate of `from`, a neighbour outside the host: the seats that
+    /// have it as a neighbour take it, in seat order.
+    fn take_iterate(&mut self, now: Duration, from: u32, msg: Inbound) {
+        let taker = |h: &HostSession, n: usize| h.takers.get(&from).and_then(|t| t.get(n)).copied();
+        let count = self.takers.get(&from).map_or(0, Vec::len);
+        let Some(last) = count.checked_sub(1).and_then(|n| taker(self, n)) else {
+            return;
+        };
+        for n in 0..count - 1 {
+            if let Some(seat) = taker(self, n) {
                 self.take(seat, now, msg.clone());
             }
         }
@@ -757,8 +821,16 @@ impl HostSession {
             return self.exit(HostExit::Done);
         }
         for seat in 0..self.seats.len() {
-            if !self.seats[seat].stopped {
-                self.seats[seat].player.handle_timeout(now);
+            let s = &mut self.seats[seat];
+            if s.stopped {
+                continue;
+            }
+            // Only a player whose deadline has come has anything new to
+            // say: the others are not polled (at 10^5 seats a poll of
+            // every player on every clock reading was a fifth of a run).
+            let due = s.player.poll_timeout().is_some_and(|t| t <= now);
+            s.player.handle_timeout(now);
+            if due {
                 self.advance(seat, now);
             }
         }
@@ -852,7 +924,9 @@ impl HostSession {
             let msg = match t {
                 Transmit::Iterate { k, s: step, x } => {
                     if local {
-                        s.outbox.push((k, step, x.to_vec()));
+                        s.outbox_x.extend_from_slice(x);
+                        s.outbox.push((k, step, s.outbox_x.len()));
+                        self.sending.insert(seat);
                     }
                     if !remote {
                         continue;
@@ -909,33 +983,40 @@ impl HostSession {
     }
 
     /// Delivers queued iterates between the host's own seats until none
-    /// is left: in a loop, so a chain of steps never recurses.
+    /// is left, the lowest sending seat first: in a loop, so a chain of
+    /// steps never recurses.
     fn deliver(&mut self, now: Duration) {
-        while let Some(from) = self
-            .seats
-            .iter()
-            .position(|s| !s.outbox.is_empty())
-            .filter(|_| !self.over)
-        {
+        while let Some(from) = self.sending.first().copied().filter(|_| !self.over) {
+            self.sending.remove(&from);
             let i = self.seats[from].player.id();
-            let sent = std::mem::take(&mut self.seats[from].outbox);
-            let to: Vec<usize> = self.seats[from]
-                .local
-                .iter()
-                .filter_map(|j| self.by_id.get(j).copied())
-                .collect();
-            for (k, s, x) in sent {
+            let mut sent = std::mem::take(&mut self.seats[from].outbox);
+            let mut xs = std::mem::take(&mut self.seats[from].outbox_x);
+            let to = std::mem::take(&mut self.seats[from].local_seats);
+            let mut start = 0;
+            for &(k, s, end) in &sent {
+                let x = &xs[start..end];
+                start = end;
                 for &seat in &to {
                     let d = &mut self.seats[seat];
                     if d.stopped {
                         continue;
                     }
-                    match d.player.handle_iterate(i, k, s, &x) {
+                    match d.player.handle_iterate(i, k, s, x) {
                         Ok(()) => d.last_activity = now,
                         Err(r) => d.drops.add(r.reason()),
                     }
                     self.advance(seat, now);
                 }
+            }
+            // The buffers go back for the next step unless the seat sent
+            // again meanwhile (it is then in `sending` with new ones).
+            let back = &mut self.seats[from];
+            back.local_seats = to;
+            if back.outbox.is_empty() {
+                sent.clear();
+                xs.clear();
+                back.outbox = sent;
+                back.outbox_x = xs;
             }
         }
     }

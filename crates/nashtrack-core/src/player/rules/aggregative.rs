@@ -46,22 +46,28 @@ pub const ENTRY: RuleEntry = RuleEntry {
     build: |s| {
         let model = s.game.aggregative().expect("runs");
         let x0 = model.initial_strategy(s.id, s.seed);
-        let (sigma, zeta) = dual_steps(s.duals);
+        let (sigma, zeta) = dual_steps(s.duals, model.multipliers());
         let rule = Tracking::new(model.cost(s.id), &x0, s.alpha, s.eps, sigma, zeta);
         (Box::new(rule), [x0.as_slice(), x0.as_slice()].concat())
     },
 };
 
 /// The dual steps `(sigma, zeta)` of a run's trackers (of its
-/// [`DualSettings`], or of its spec): the multipliers' consensus as the
-/// per-player scheme's default (docs/constraints.md); the ascent step a
-/// constant: the derived one of the per-player scheme is for its split,
-/// not this one.
-pub(crate) fn dual_steps<'a>(run: impl Into<DualSettings<'a>>) -> (f64, f64) {
+/// [`DualSettings`], or of its spec) for a game of `multipliers` shared
+/// constraints: the multipliers' consensus as the per-player scheme's
+/// default (docs/constraints.md); the ascent step a constant: the derived
+/// one of the per-player scheme is for its split, not this one. Without
+/// multipliers `zeta` is never read, so the graph's spectrum is not
+/// computed (a dense eigenvalue problem up to N = 2,000: seconds in every
+/// process of a run).
+pub(crate) fn dual_steps<'a>(run: impl Into<DualSettings<'a>>, multipliers: usize) -> (f64, f64) {
     let run = run.into();
-    let (_, lambda_n) = run.graph.spectrum();
     let sigma = run.sigma.unwrap_or(DEFAULT_SIGMA);
-    let zeta = run.zeta.unwrap_or(0.5 / lambda_n);
+    let zeta = match (run.zeta, multipliers) {
+        (Some(zeta), _) => zeta,
+        (None, 0) => f64::NAN,
+        (None, _) => 0.5 / run.graph.spectrum().1,
+    };
     (sigma, zeta)
 }
 
