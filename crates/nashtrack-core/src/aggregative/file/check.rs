@@ -122,10 +122,11 @@ pub(super) fn estimate_constants(model: &Model) -> MonotonicityConstants {
     }
 }
 
-/// How much work [`check_run`] does at most, in program evaluations
-/// (`F` and `dF/dx`: `d + d^2` per player per checked instant): every
-/// tick while within it, else that many ticks spread evenly (at least
-/// [`MIN_CHECKED_INSTANTS`]).
+/// How much work the run-instant check
+/// ([`super::AggregativeGame::check_run`]) does at most, in program
+/// evaluations (`F` and `dF/dx`: `d + d^2` per player per checked
+/// instant): every tick while within it, else that many ticks spread
+/// evenly (at least 16).
 pub const CHECKED_AGGREGATIVE_RUN_WORK: u64 = 8_000_000;
 
 /// The fewest instants [`check_run`] checks when a run has more ticks.
