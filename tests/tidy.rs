@@ -487,7 +487,6 @@ fn the_scanner_counts_lines_outside_test_items() {
 /// (issue #39). This list must only shrink: split a file rather than add
 /// it here, and take a file off once it is short enough.
 const LONG_FILES: &[&str] = &[
-    "crates/nashtrack-core/src/coordinator.rs",
     "crates/nashtrack-core/src/player/mod.rs",
     "crates/nashtrack-core/src/session/host.rs",
 ];
