@@ -488,7 +488,6 @@ fn the_scanner_counts_lines_outside_test_items() {
 /// it here, and take a file off once it is short enough.
 const LONG_FILES: &[&str] = &[
     "crates/nashtrack-core/src/coordinator.rs",
-    "crates/nashtrack-core/src/player/mod.rs",
     "crates/nashtrack-core/src/session/host.rs",
 ];
 

@@ -3,7 +3,7 @@
 use super::*;
 use crate::drops::DropReason;
 use crate::game::PlayerCost;
-use crate::predictor::{Hold, QStep};
+use crate::predictor::{Hold, QStep, RoundInput};
 
 /// The paper's rule over `cost`, with `c`'s steps.
 fn consensus(
