@@ -489,7 +489,6 @@ fn the_scanner_counts_lines_outside_test_items() {
 const LONG_FILES: &[&str] = &[
     "crates/nashtrack-core/src/coordinator.rs",
     "crates/nashtrack-core/src/player/mod.rs",
-    "crates/nashtrack-core/src/session/host.rs",
 ];
 
 /// ARCHITECTURE.md: no source file is over 800 lines, tests left out.

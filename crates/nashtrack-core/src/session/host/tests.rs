@@ -1,4 +1,5 @@
 use super::*;
+use crate::policy::{LINGER, MISMATCH_GRACE};
 use crate::settings::{RunSpec, Settings};
 
 const S: Duration = Duration::from_secs(1);
