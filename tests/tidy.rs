@@ -483,13 +483,6 @@ fn the_scanner_counts_lines_outside_test_items() {
     assert_eq!(files[0], Path::new("src/x/more.rs"));
 }
 
-/// Files that still have more than [`MAX_FILE_LINES`] non-test lines
-/// (issue #39). This list must only shrink: split a file rather than add
-/// it here, and take a file off once it is short enough.
-const LONG_FILES: &[&str] = &[
-    "crates/nashtrack-core/src/session/host.rs",
-];
-
 /// ARCHITECTURE.md: no source file is over 800 lines, tests left out.
 const MAX_FILE_LINES: usize = 800;
 
@@ -499,7 +492,7 @@ fn no_source_file_is_over_800_non_test_lines() {
     assert!(all.len() > 30, "found only {} files", all.len());
     let long: Vec<String> = all
         .iter()
-        .filter(|(f, n)| *n > MAX_FILE_LINES && !LONG_FILES.contains(&f.as_str()))
+        .filter(|(_, n)| *n > MAX_FILE_LINES)
         .map(|(f, n)| format!("{f}: {n} lines"))
         .collect();
     assert!(
@@ -507,13 +500,6 @@ fn no_source_file_is_over_800_non_test_lines() {
         "files over {MAX_FILE_LINES} non-test lines (split them by responsibility):\n{}",
         long.join("\n")
     );
-    for listed in LONG_FILES {
-        let n = all.iter().find(|(f, _)| f == listed).map(|(_, n)| *n);
-        assert!(
-            n.is_some_and(|n| n > MAX_FILE_LINES),
-            "{listed} is no longer over {MAX_FILE_LINES} non-test lines ({n:?}): take it off LONG_FILES"
-        );
-    }
 }
 
 /// The paths a `use` tree names, from `c[i]` on (just after `crate::`,
