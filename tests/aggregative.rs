@@ -130,3 +130,107 @@ fn a_star_over_three_hosts_of_several_seats_equals_sim() {
     );
     assert_eq!(read_trace(&net).k, (0..=30).collect::<Vec<u64>>());
 }
+
+/// Issue 41: a host of many seats killed mid-run and started again with
+/// its own command line loses exactly its seats, which all rejoin, and the
+/// run goes on to its end (`--on-player-loss continue`). Found at 500
+/// seats a host: a rejoin each, published express from one callback,
+/// filled the coordinator's link queue, blocked the callback with the
+/// state locked for Zenoh's 5 s, and every link closed ("every player is
+/// lost"); rejoins now share batches.
+#[test]
+fn a_host_of_500_seats_killed_and_started_again_loses_and_gets_back_exactly_its_seats() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/games/aggregative.toml"
+    ))
+    .unwrap()
+    .replace("players = 1000", "players = 2000");
+    let file = tmp("aggregative-restart-2000.toml");
+    std::fs::write(&file, text).unwrap();
+    let game = format!("--game={}", file.display());
+    let json = tmp("aggregative-restart-summary.json");
+    let json_flag = format!("--summary-json={}", json.display());
+    let args = [
+        game.as_str(),
+        "--eps=0.1",
+        "--alpha=0.3",
+        "--q=5",
+        "--ticks=3000",
+        "--hosts=4",
+        "--on-player-loss=continue",
+        json_flag.as_str(),
+    ];
+    let out = tmp("aggregative-restart.csv");
+    let run_id = 0x00e4_0000_0000_0000u64 + std::process::id() as u64;
+    let base = free_base_port(8);
+    // Its messages to a file: a line per lost and returning player would
+    // fill a pipe nobody reads until the end, and block launch.
+    let log = tmp("aggregative-restart.log");
+    let mut launch = Command::new(BIN)
+        .arg("launch")
+        .args(args)
+        .args([format!("--run-id={run_id}"), format!("--base-port={base}")])
+        .arg("--out")
+        .arg(&out)
+        .stdout(std::fs::File::create(&log).unwrap())
+        .stderr(std::fs::File::create(tmp("aggregative-restart.err")).unwrap())
+        .spawn()
+        .expect("spawn nashtrack launch");
+    wait_for_rows(&out);
+    // The host of players 500..1000, by its command line.
+    let needle = format!("--run-id={run_id}");
+    let victim = processes_with(&needle)
+        .into_iter()
+        .find(|p| {
+            let cmd = std::fs::read(format!("/proc/{p}/cmdline")).unwrap_or_default();
+            String::from_utf8_lossy(&cmd).contains("--ids=500,501,")
+        })
+        .expect("the host of players 500.. is running");
+    let cmdline = std::fs::read(format!("/proc/{victim}/cmdline")).unwrap();
+    let argv: Vec<String> = cmdline
+        .split(|b| *b == 0)
+        .filter(|a| !a.is_empty())
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect();
+    Command::new("kill")
+        .args(["-9", &victim.to_string()])
+        .status()
+        .unwrap();
+    wait_for(
+        Duration::from_secs(10),
+        "the killed host to be gone",
+        || !processes_with(&needle).contains(&victim),
+    );
+    let mut again = Command::new(&argv[0])
+        .args(&argv[1..])
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(Duration::from_secs(240), "the run to finish", || {
+        launch.try_wait().unwrap().is_some()
+    });
+    launch.wait().unwrap();
+    let summary = std::fs::read_to_string(&log).unwrap();
+    wait_for(
+        Duration::from_secs(30),
+        "the restarted host to leave",
+        || again.try_wait().unwrap().is_some(),
+    );
+    let o = outcome(&json);
+    let absences = o["absences"].as_array().unwrap();
+    let mut lost: Vec<u64> = absences
+        .iter()
+        .map(|a| a["player"].as_u64().unwrap())
+        .collect();
+    lost.sort_unstable();
+    assert_eq!(lost, (500..1000).collect::<Vec<u64>>(), "{summary}");
+    let back = absences
+        .iter()
+        .filter(|a| a["rejoined_at"].is_u64())
+        .count();
+    assert_eq!(back, 500, "every seat of the host rejoins:\n{summary}");
+    assert_eq!(o["rows"].as_u64(), Some(3001), "{summary}");
+    assert_eq!(read_trace(&out).k.len(), 3001);
+}

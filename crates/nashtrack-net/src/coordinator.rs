@@ -345,7 +345,16 @@ impl Driver {
             s: 0,
             payload: Payload::Rejoin { x },
         };
-        let put = publish_to(&self.session_z, self.keys.rejoin(i.0), wire::encode(&env));
+        // Not express: a host's restart brings back all its seats in one
+        // callback, a rejoin each, and express puts take a batch each, so
+        // a few thousand would fill the link's queue and block this
+        // callback (the state locked, every link of the process stalled,
+        // docs/reliability.md); batched, they share batches.
+        let put = self
+            .session_z
+            .put(self.keys.rejoin(i.0), wire::encode(&env))
+            .congestion_control(CongestionControl::Block)
+            .wait();
         match zerr(put) {
             Err(e) => self.fail(NetError::Publish {
                 who: format!("the rejoin of player {}", i.0),
