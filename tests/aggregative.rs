@@ -193,15 +193,7 @@ fn a_host_of_500_seats_killed_and_started_again_loses_and_gets_back_exactly_its_
         .filter(|a| !a.is_empty())
         .map(|a| String::from_utf8_lossy(a).into_owned())
         .collect();
-    Command::new("kill")
-        .args(["-9", &victim.to_string()])
-        .status()
-        .unwrap();
-    wait_for(
-        Duration::from_secs(10),
-        "the killed host to be gone",
-        || !processes_with(&needle).contains(&victim),
-    );
+    kill_9(victim, &needle);
     let mut again = Command::new(&argv[0])
         .args(&argv[1..])
         .stdout(Stdio::null())

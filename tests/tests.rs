@@ -292,16 +292,22 @@ fn kill_player(run_id: u64, id: u32) -> u32 {
         .into_iter()
         .find(|p| processes_with(&needle).contains(p))
         .unwrap_or_else(|| panic!("player {id} is not running"));
+    kill_9(victim, &format!("--id={id} "));
+    victim
+}
+
+/// `kill -9`s process `pid`, then waits until no process of the test's
+/// binary whose command line holds `needle` is it.
+fn kill_9(pid: u32, needle: &str) {
     Command::new("kill")
-        .args(["-9", &victim.to_string()])
+        .args(["-9", &pid.to_string()])
         .status()
         .unwrap();
     wait_for(
         Duration::from_secs(10),
-        "the killed player to be gone",
-        || !processes_with(&format!("--id={id} ")).contains(&victim),
+        "the killed process to be gone",
+        || !processes_with(needle).contains(&pid),
     );
-    victim
 }
 
 /// Decodes a PNG and checks it shows something: several colours and a

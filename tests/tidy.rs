@@ -446,21 +446,28 @@ fn test_files(file: &Path, code: &str) -> Vec<PathBuf> {
     found
 }
 
+/// Every Rust file under `dir` with its code ([`code_only`]), and the
+/// files among them that are tests (declared by `#[cfg(test)] mod x;`).
+fn sources(dir: &Path) -> (Vec<(PathBuf, String)>, Vec<PathBuf>) {
+    let mut files = Vec::new();
+    rust_files(dir, &mut files);
+    let codes: Vec<(PathBuf, String)> = files
+        .iter()
+        .map(|f| (f.clone(), code_only(&std::fs::read_to_string(f).unwrap())))
+        .collect();
+    let tests = codes
+        .iter()
+        .flat_map(|(f, code)| test_files(f, code))
+        .collect();
+    (codes, tests)
+}
+
 /// Lines outside `#[cfg(test)]` items of every source file under
 /// `crates/`, test files (declared by `#[cfg(test)] mod x;`, or under a
 /// `tests` folder) left out.
 fn non_test_lines() -> Vec<(String, usize)> {
     let root = workspace();
-    let mut files = Vec::new();
-    rust_files(&root.join("crates"), &mut files);
-    let codes: Vec<(PathBuf, String)> = files
-        .iter()
-        .map(|f| (f.clone(), code_only(&std::fs::read_to_string(f).unwrap())))
-        .collect();
-    let tests: Vec<PathBuf> = codes
-        .iter()
-        .flat_map(|(f, code)| test_files(f, code))
-        .collect();
+    let (codes, tests) = sources(&root.join("crates"));
     let mut out = Vec::new();
     for (f, code) in &codes {
         let rel = f.strip_prefix(&root).unwrap();
@@ -703,16 +710,7 @@ fn no_core_module_imports_one_above_it() {
     assert_every_module_is_in_one_layer(&src, &root, &listed);
     let reexports = root_reexports(&root);
 
-    let mut files = Vec::new();
-    rust_files(&src, &mut files);
-    let codes: Vec<(PathBuf, String)> = files
-        .iter()
-        .map(|f| (f.clone(), code_only(&std::fs::read_to_string(f).unwrap())))
-        .collect();
-    let tests: Vec<PathBuf> = codes
-        .iter()
-        .flat_map(|(f, code)| test_files(f, code))
-        .collect();
+    let (codes, tests) = sources(&src);
     let mut wrong = Vec::new();
     for (f, code) in &codes {
         let rel = f.strip_prefix(&src).unwrap().with_extension("");
