@@ -12,10 +12,11 @@
 //!
 //! [`Program::eval_lanes`]: super::Program::eval_lanes
 
-/// The largest `|x|` reduced here: `2^20 pi / 2` (msun's medium case,
+/// The bound of the `|x|` reduced here, about `2^20 pi / 2`: msun's medium
+/// case (`e_rem_pio2.c`'s `ix < 0x413921fb` on the high word, 1,647,099),
 /// where three pieces of pi/2 of 33 bits each leave an error below one
-/// ulp).
-pub const LIMIT: f64 = 1_647_099.0;
+/// ulp.
+pub const LIMIT: f64 = f64::from_bits(0x4139_21FB_0000_0000);
 
 // pi/2 in pieces: each `n * PIO2_k` is exact for `|n| < 2^20`.
 const INVPIO2: f64 = f64::from_bits(0x3FE4_5F30_6DC9_C883);
