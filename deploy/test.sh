@@ -3,9 +3,12 @@
 # and a bounded tracking error; kills a player container mid-run and checks
 # the coordinator reports it clearly and exits non-zero; kills and restarts
 # one under --on-player-loss=continue and checks it rejoins; cuts one off
-# the network and puts it back and checks the run recovers.
+# the network and puts it back and checks the run recovers; runs three
+# sites linked by routers (the trace equal to sim's), cuts one site off,
+# and runs an aggregative game of 3,000 players over the same three sites
+# (its trace equal to sim's).
 #
-# `deploy/test.sh sites` runs only steps 5 and 6 (three sites);
+# `deploy/test.sh sites` runs only steps 5, 6 and 7 (three sites);
 # `deploy/test.sh partition` only step 4.
 #
 # Every step starts from nothing (whatever a crashed earlier run left of
@@ -316,6 +319,32 @@ others=$(echo "$logs" | grep -E "player [0-3] lost at tick" | tr '\n' ';')
 [ -z "$others" ] || fail "players of the other sites lost their sessions too: $others"
 printf 'ok: site c cut off, noticed after %.1f s, linked again after %.1f s; %s; %s\n' "$noticed" "$healed" "$line" "$degraded"
 cleanup
+
+# 7. An aggregative game of 3,000 players over the three sites, 1,000 per
+# site in one host process each (examples/games/aggregative.toml at N =
+# 3000; every process reads the same file from /out): the run completes
+# and its trace equals the simulator's bit for bit. Between sites only
+# the ring's boundary iterates cross the backbone.
+begin nashtrack-sites-aggregative
+agg_players=3000
+agg_game=out/aggregative-$agg_players.toml
+sed "s/^players = 1000$/players = $agg_players/" ../examples/games/aggregative.toml > "$agg_game"
+grep -q "^players = $agg_players$" "$agg_game" || fail "cannot write the game of $agg_players players"
+agg_settings="--eps=0.1 --alpha=0.3 --q=5 --ticks=600"
+NASHTRACK_SETTINGS="$agg_settings" ./gen-sites.sh "/$agg_game" "$agg_players" > "$file"
+rm -f out/trace.csv
+start=$(date +%s.%N)
+docker-compose -p "$project" -f "$file" up --abort-on-container-exit --exit-code-from coordinator > out-sites.log 2>&1
+code=$?
+took=$(echo "$(date +%s.%N) - $start" | bc)
+[ "$code" = 0 ] || { tail -30 out-sites.log; fail "the aggregative three-site run exited $code"; }
+# shellcheck disable=SC2086
+"$bin" sim --game "$agg_game" $agg_settings --out out/sites-aggregative-sim.csv > /dev/null || fail "sim of the aggregative game"
+rows=$(($(wc -l < out/trace.csv) - 1))
+[ "$rows" = 601 ] || fail "the aggregative three-site trace has $rows rows, not 601"
+cmp -s out/trace.csv out/sites-aggregative-sim.csv || fail "the aggregative three-site trace differs from sim's"
+printf 'ok: aggregative game of %d players over three sites (a host of %d each): %.1f s, trace equals sim bit for bit\n' "$agg_players" "$((agg_players / 3))" "$took"
+cleanup
 fi
 # Nothing may be left running: no container, no network of any step.
 project=""
@@ -333,7 +362,7 @@ for p in $used; do
   done
 done
 case "$only" in
-  all) echo "deploy/test.sh: 6 passed, 0 failed" ;;
+  all) echo "deploy/test.sh: 7 passed, 0 failed" ;;
   partition) echo "deploy/test.sh partition: 1 passed, 0 failed" ;;
-  *) echo "deploy/test.sh $only: 2 passed, 0 failed" ;;
+  *) echo "deploy/test.sh $only: 3 passed, 0 failed" ;;
 esac
