@@ -146,40 +146,44 @@ pub struct Lines {
 /// stay finite; values beyond it are drawn on its edge.
 const LINEAR_MAX: f64 = f64::MAX / 4.0;
 
-/// The lowest a log axis goes (below, plotters' powers of ten underflow
-/// to zero and its key points never end), and the most decades it spans
-/// (`hi / lo` must stay finite): positive values below the axis are drawn
-/// on its floor.
-const LOG_FLOOR: f64 = 1e-300;
-const LOG_DECADES: f64 = 1e290;
+/// Where `v` sits on an axis: itself on a linear one; on a logarithmic
+/// one its `log10`, for positive finite values only (others are not
+/// drawn). A log axis is drawn as a linear axis over `log10` values and
+/// labelled with the powers ([`log_label`]), so that it spans anything
+/// from the smallest subnormal (`log10` = -323.3) to `f64::MAX` (308.3)
+/// with every point at its own height: plotters' own log scale raised
+/// powers of ten that underflow, and left the lower decades of a wide
+/// axis unlabelled.
+fn axis_value(v: f64, log: bool) -> Option<f64> {
+    match log {
+        false => v.is_finite().then_some(v),
+        true => (v.is_finite() && v > 0.0).then(|| v.log10()),
+    }
+}
 
-/// The axis range over `values` (the finite ones, the positive ones on a
-/// log axis), padded: finite, `lo < hi`, and within what plotters can
-/// divide up, for any values at all (see [`LINEAR_MAX`], [`LOG_FLOOR`]).
+/// The axis range over `values` (the drawable ones, [`axis_value`], on
+/// the axis's own scale), padded: finite, `lo < hi` and `hi - lo` finite,
+/// for any values at all (see [`LINEAR_MAX`]).
 fn range(values: impl Iterator<Item = f64>, log: bool) -> (f64, f64) {
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for v in values.filter(|v| v.is_finite() && (!log || *v > 0.0)) {
+    for v in values.filter_map(|v| axis_value(v, log)) {
         lo = lo.min(v);
         hi = hi.max(v);
     }
     if !lo.is_finite() {
-        return (if log { 1e-3 } else { 0.0 }, 1.0);
+        return (if log { -3.0 } else { 0.0 }, 1.0);
     }
-    if log {
-        let hi = (hi * 1.5).clamp(LOG_FLOOR * 10.0, f64::MAX);
-        let lo = (lo / 1.5)
-            .max(LOG_FLOOR)
-            .max(hi / LOG_DECADES)
-            .min(hi / 10.0);
-        (lo, hi)
-    } else {
-        let edge = |v: f64| v.clamp(-LINEAR_MAX, LINEAR_MAX);
-        let (lo, hi) = (edge(lo), edge(hi));
-        // Halves first: `hi - lo` itself may overflow.
-        let span = (hi / 2.0 - lo / 2.0) * 2.0;
-        let pad = (span * 0.05).max(lo.abs().max(hi.abs()) * 1e-9).max(1e-9);
-        ((lo - pad).max(-LINEAR_MAX), (hi + pad).min(LINEAR_MAX))
-    }
+    let edge = |v: f64| v.clamp(-LINEAR_MAX, LINEAR_MAX);
+    let (lo, hi) = (edge(lo), edge(hi));
+    // Halves first: `hi - lo` itself may overflow.
+    let span = (hi / 2.0 - lo / 2.0) * 2.0;
+    // A log axis is padded by at least a sixth of a decade (a factor 1.5).
+    let least = if log { 0.176 } else { 0.0 };
+    let pad = (span * 0.05)
+        .max(lo.abs().max(hi.abs()) * 1e-9)
+        .max(1e-9)
+        .max(least);
+    ((lo - pad).max(-LINEAR_MAX), (hi + pad).min(LINEAR_MAX))
 }
 
 /// `v` on an axis over `lo..hi`: inside it, or on its nearer edge.
@@ -200,12 +204,36 @@ fn short(v: f64) -> String {
     s.trim_end_matches('0').trim_end_matches('.').to_string()
 }
 
-/// Whether a log axis over these values would span a decade: plotters
-/// labels a log axis at powers of ten (and a few multiples), so one that
+/// The label of a log axis's key point at `log10` value `e`: a whole
+/// power of ten as `1e-150` (or `0.001` .. `10000` in plain figures),
+/// else the value itself (`3.162`), so labels never overflow to `inf`.
+fn log_label(e: f64) -> String {
+    let n = e.round();
+    if (e - n).abs() < 1e-9 {
+        match n as i32 {
+            n @ -3..=4 => short(10f64.powi(n)),
+            n => format!("1e{n}"),
+        }
+    } else {
+        short(10f64.powf(e))
+    }
+}
+
+/// Whether a log axis over these values would span a decade: one that
 /// spans less is left nearly unlabelled and is drawn linear instead.
 fn spans_a_decade(values: impl Iterator<Item = f64>) -> bool {
     let (lo, hi) = range(values, true);
-    hi / lo >= 20.0
+    hi - lo >= 20f64.log10()
+}
+
+/// Key points for an axis over `lo..hi`: on a log axis spanning two
+/// decades or more, few enough that plotters' steps are whole decades.
+fn labels((lo, hi): (f64, f64), log: bool) -> usize {
+    match log {
+        true if hi - lo >= 2.0 => ((hi - lo) as usize + 1).clamp(2, 16),
+        true => 16,
+        false => 10,
+    }
 }
 
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> Result<(), String> {
@@ -243,15 +271,15 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
                 .configure_mesh()
                 // Enough key points that a log axis spanning less than a
                 // decade still gets labels.
-                .x_labels(if p.log_x { 16 } else { 10 })
-                .y_labels(if p.log_y { 16 } else { 10 })
+                .x_labels(labels((x0, x1), p.log_x))
+                .y_labels(labels((y0, y1), p.log_y))
                 .x_desc(p.x_label.as_str())
                 .y_desc(p.y_label.as_str())
                 .label_style(("sans-serif", 13))
                 .axis_desc_style(("sans-serif", 15))
                 .light_line_style(RGBColor(235, 235, 235))
-                .x_label_formatter(&|v| short(*v))
-                .y_label_formatter(&|v| short(*v))
+                .x_label_formatter(&|v| if p.log_x { log_label(*v) } else { short(*v) })
+                .y_label_formatter(&|v| if p.log_y { log_label(*v) } else { short(*v) })
                 .draw()
                 .map_err(e)?;
             for s in &p.series {
@@ -259,13 +287,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
                 let pts: Vec<(f64, f64)> = s
                     .points
                     .iter()
-                    .copied()
-                    .filter(|(x, y)| {
-                        x.is_finite()
-                            && y.is_finite()
-                            && (!p.log_y || *y > 0.0)
-                            && (!p.log_x || *x > 0.0)
-                    })
+                    .filter_map(|&(x, y)| Some((axis_value(x, p.log_x)?, axis_value(y, p.log_y)?)))
                     .map(|(x, y)| (on_axis(x, (x0, x1)), on_axis(y, (y0, y1))))
                     .collect();
                 let anno = if s.markers {
@@ -305,12 +327,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, p: &Panel) -> R
             }
         }};
     }
-    match (p.log_x, p.log_y) {
-        (false, false) => finish!(b.build_cartesian_2d(x0..x1, y0..y1)),
-        (false, true) => finish!(b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())),
-        (true, false) => finish!(b.build_cartesian_2d((x0..x1).log_scale(), y0..y1)),
-        (true, true) => finish!(b.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())),
-    }
+    finish!(b.build_cartesian_2d(x0..x1, y0..y1));
     Ok(())
 }
 
@@ -776,13 +793,41 @@ mod tests {
                 ] {
                     proptest::prop_assert!(lo.is_finite() && hi.is_finite() && lo < hi, "{lo} {hi}");
                     proptest::prop_assert!((hi - lo).is_finite(), "{lo} {hi}");
-                    if log {
-                        proptest::prop_assert!(lo >= LOG_FLOOR && (hi / lo).is_finite(), "{lo} {hi}");
+                }
+                // Every drawable point at its own place: on a log axis
+                // nothing is clamped (the whole f64 range fits), on a
+                // linear one only what lies beyond LINEAR_MAX.
+                for vs in [points.iter().map(|p| p.0).collect::<Vec<_>>(), points.iter().map(|p| p.1).collect()] {
+                    let (lo, hi) = range(vs.iter().copied(), log);
+                    for v in vs.iter().filter_map(|&v| axis_value(v, log)) {
+                        if log || v.abs() <= LINEAR_MAX {
+                            proptest::prop_assert!(lo <= v && v <= hi, "{v} outside {lo}..{hi}");
+                        }
                     }
                 }
             }
             proptest::prop_assert_eq!(draw(points, log_x, log_y), Ok(()));
         }
+    }
+
+    /// A log axis's labels are its powers of ten, never `inf` or `0`,
+    /// over the whole range of f64 and beyond its padding.
+    #[test]
+    fn log_labels_are_powers_of_ten() {
+        assert_eq!(log_label(-150.0), "1e-150");
+        assert_eq!(log_label(-3.0), "0.001");
+        assert_eq!(log_label(0.0), "1");
+        assert_eq!(log_label(4.0), "10000");
+        assert_eq!(log_label(5.0), "1e5");
+        assert_eq!(log_label(310.0), "1e310");
+        assert_eq!(log_label(-330.0), "1e-330");
+        assert_eq!(log_label(0.5), "3.1623");
+        // A curve over 1e-160..1e160 is labelled in whole decades: few
+        // enough key points that plotters' step is a decade or more.
+        let r = range([1e-160, 1e160].into_iter(), true);
+        assert!(r.0 <= -160.0 && r.1 >= 160.0, "{r:?}");
+        assert!(labels(r, true) <= 16);
+        assert_eq!(labels((-0.2, 1.2), true), 16);
     }
 
     /// The curves of the report: 1e-160..1e160, and one holding a
