@@ -91,6 +91,80 @@ fn a_diverging_networked_run_names_the_divergence_at_the_tick_sim_does() {
         stderr.contains(&format!("run failed after tick {last}: ")),
         "the summary says ticks run {last}:\n{stderr}"
     );
+    // Said once, by the coordinator: the players it stopped say nothing
+    // more under `launch` (they did: five more `error:` lines).
+    let errors: Vec<&str> = stderr.lines().filter(|l| l.starts_with("error:")).collect();
+    assert_eq!(errors.len(), 2, "{stderr}");
+    assert!(errors[1].contains("the coordinator failed"), "{stderr}");
+    assert!(!stderr.contains("error: player"), "{stderr}");
+}
+
+/// Players run by hand (not under `launch`) of a run that fails learn
+/// why from the coordinator's stop: every one says the coordinator
+/// aborted the run, with its reason. The coordinator's liveliness token
+/// used to be dropped right after the stop was queued, and Zenoh sends
+/// declarations ahead of queued data, so players saw "the coordinator
+/// disappeared" instead and never read why.
+#[test]
+fn players_of_a_failed_run_are_told_why_before_the_coordinator_leaves() {
+    let base = free_base_port(4);
+    let ep = |i: u16| format!("tcp/127.0.0.1:{}", base + i);
+    let run = [
+        "--players=3",
+        "--scenario=quadratic",
+        "--eps=1000",
+        "--ticks=400",
+        "--run-id=778",
+    ];
+    let mut players: Vec<Child> = (0..3u16)
+        .map(|i| {
+            let mut c = Command::new(BIN);
+            c.arg("player").arg(format!("--id={i}")).args(run);
+            c.arg(format!("--listen={}", ep(1 + i)));
+            c.arg(format!("--connect={}", ep(0)));
+            for j in 0..i {
+                c.arg(format!("--connect={}", ep(1 + j)));
+            }
+            c.stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut coord = Command::new(BIN);
+    coord
+        .arg("coordinator")
+        .args(run)
+        .arg("--out=/dev/null")
+        .arg(format!("--listen={}", ep(0)));
+    let out = run_with_timeout(&mut coord, Duration::from_secs(60));
+    let said = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(!out.status.success(), "the run did not fail: {said}");
+    let reason = said
+        .lines()
+        .find_map(|l| l.split_once("run failed after tick ").map(|(_, r)| r))
+        .and_then(|r| r.split_once(": ").map(|(_, why)| why.to_string()))
+        .unwrap_or_else(|| panic!("the coordinator said no failure: {said}"));
+    assert!(reason.contains("diverged"), "{said}");
+    for (i, p) in players.iter_mut().enumerate() {
+        wait_for(Duration::from_secs(30), "the players to leave", || {
+            p.try_wait().unwrap().is_some()
+        });
+        let status = p.wait().unwrap();
+        let mut e = String::new();
+        std::io::Read::read_to_string(p.stderr.as_mut().unwrap(), &mut e).unwrap();
+        assert!(!status.success(), "player {i} exited 0: {e}");
+        assert!(
+            e.contains(&format!(
+                "player {i}: the coordinator aborted the run: {reason}"
+            )),
+            "player {i} was not told why:\n{e}"
+        );
+        assert!(
+            !e.contains("the coordinator disappeared"),
+            "player {i}:\n{e}"
+        );
+    }
 }
 
 /// Crash and rejoin: with `--on-player-loss continue`, a player killed

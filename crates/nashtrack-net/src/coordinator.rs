@@ -621,7 +621,8 @@ pub async fn run_coordinator(
         let (ok, why) = match &failure {
             None => (true, "run complete".to_string()),
             Some(r) => {
-                warn!("run failed: {r}");
+                // The driver returns it, and the binary prints it.
+                info!("run failed: {r}");
                 (false, r.to_string())
             }
         };
@@ -653,10 +654,47 @@ pub async fn run_coordinator(
         payload: Payload::Stop { ok, reason: why },
     };
     zerr(control_pub.put(wire::encode(&stop)).await)?;
+    hosts_leave(session, &keys, HOSTS_LEAVE).await;
     if let Some(t) = ticker_thread {
         let _ = t.join();
     }
     Ok(out)
+}
+
+/// How long the coordinator waits, after its stop, for the hosts to leave.
+const HOSTS_LEAVE: Duration = Duration::from_secs(3);
+
+/// Returns once no host's token is left, or after `limit`: the
+/// coordinator's own token must outlive its stop. Zenoh sends
+/// declarations (a token's undeclaration among them) at its Control
+/// priority, ahead of data still queued on a link, so a token dropped
+/// right after the stop could overtake it: the players then saw the
+/// coordinator disappear and never read why the run ended (every player
+/// of a failed `launch` said "the coordinator disappeared"). Hosts leave
+/// on the stop, so this lasts about as long as the stop takes to arrive.
+/// A liveliness query is answered from what the session already knows
+/// (no remote round trip in peer mode).
+async fn hosts_leave(session: &zenoh::Session, keys: &Keys, limit: Duration) {
+    let until = tokio::time::Instant::now() + limit;
+    while tokio::time::Instant::now() < until {
+        let Ok(replies) = session
+            .liveliness()
+            .get(keys.all_alive_hosts())
+            .timeout(Duration::from_millis(500))
+            .await
+        else {
+            return;
+        };
+        let mut alive = 0usize;
+        while let Ok(reply) = replies.recv_async().await {
+            alive += usize::from(reply.result().is_ok());
+        }
+        if alive == 0 {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    debug!("hosts still present {limit:?} after the stop");
 }
 
 /// The [`watchdog`] thread, stopped and joined when dropped.

@@ -350,7 +350,9 @@ fn notice(id: PlayerId, event: &PlayerEvent) {
         ),
         PlayerEvent::CaughtUp { k } => warn!("{id}: the run is at tick {k}; caught up"),
         PlayerEvent::Rejoined { k } => info!("{id}: rejoined the run at tick {k}"),
-        PlayerEvent::NeighbourLost { j } => warn!("{id}: neighbour {j} disappeared"),
+        // Said by the coordinator too (the player lost, or the run's end:
+        // neighbours leave on the stop, and their tokens can overtake it).
+        PlayerEvent::NeighbourLost { j } => info!("{id}: neighbour {j} disappeared"),
         PlayerEvent::Finished | PlayerEvent::Leave(_) => debug!("{id}: {event:?}"),
     }
 }
@@ -522,7 +524,13 @@ pub async fn run_host(
     drop(alive);
     let d = driver.lock().map_err(|_| NetError::Poisoned(who.clone()))?;
     let outcomes = d.session.outcomes();
-    let dropping: Vec<_> = outcomes.iter().filter(|o| o.drops.total() > 0).collect();
+    // Messages that came after the player stopped are the end of any run
+    // (its neighbours' last iterates): counted, not warned about.
+    let stopped = nashtrack_core::drops::DropReason::PlayerStopped;
+    let dropping: Vec<_> = outcomes
+        .iter()
+        .filter(|o| o.drops.total() > o.drops.get(stopped))
+        .collect();
     match dropping.len() {
         // A line per seat for a few; a host of hundreds sums them up.
         0..=8 => dropping

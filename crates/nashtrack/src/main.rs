@@ -36,10 +36,26 @@ fn main() -> ExitCode {
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            if !told_by_the_coordinator(&e) {
+                eprintln!("error: {e:#}");
+            }
             ExitCode::FAILURE
         }
     }
+}
+
+/// Whether `e` is a player process's stop by the coordinator for a failed
+/// run, under `launch`: the coordinator prints why, once for every player,
+/// so the players say nothing more (they still exit non-zero). A player
+/// run by hand or in a container still says it.
+fn told_by_the_coordinator(e: &anyhow::Error) -> bool {
+    std::env::var_os(net::LAUNCHED).is_some()
+        && e.chain().any(|c| {
+            matches!(
+                c.downcast_ref::<nashtrack_net::NetError>(),
+                Some(nashtrack_net::NetError::Aborted { .. })
+            )
+        })
 }
 
 /// Commands that open no socket: their output may go to a pipe that closes

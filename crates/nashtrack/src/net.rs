@@ -185,6 +185,11 @@ pub fn coordinator(a: CoordinatorArgs<'_>) -> anyhow::Result<()> {
     }
 }
 
+/// Set in the environment of the processes `launch` starts: a player
+/// stopped by the coordinator's failure then prints nothing, the
+/// coordinator's own message saying why (`main`'s `told_by_the_coordinator`).
+pub const LAUNCHED: &str = "NASHTRACK_LAUNCHED";
+
 pub struct RouterArgs<'a> {
     pub listen: &'a [String],
     pub config: Option<&'a Path>,
@@ -506,7 +511,8 @@ impl Plan {
     /// Without a router, it listens on its own port `own`.
     fn child(&self, role: &str, user: &str, own: usize) -> Command {
         let mut c = Command::new(&self.exe);
-        c.arg(role)
+        c.env(LAUNCHED, "1")
+            .arg(role)
             .arg("--config")
             .arg(&self.run_file)
             .args(&self.flags)
