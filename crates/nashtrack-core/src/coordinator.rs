@@ -84,6 +84,12 @@ pub struct Row {
     /// A game with inputs: their values at this tick, as the referee and
     /// the players used them (docs/inputs.md).
     pub inputs: Option<Arc<[f64]>>,
+    /// `|x*(t_k)|` over its `N d` entries (scaled, so that it is finite
+    /// whenever they are), for judging the run's errors against the size
+    /// of what it tracks ([`crate::outcome::BlowUp`]): not a trace column
+    /// (a trace's `x*` columns are with `--strategies`). None in a row not
+    /// written and in one read back from a trace.
+    pub equilibrium_norm: Option<f64>,
     /// Whether the tick's reports carried the estimates
     /// ([`crate::policy::Reporting`], `--report-every`). A row not written
     /// only says that tick `k` is complete: its errors are NaN, it has no
@@ -102,6 +108,7 @@ impl Row {
             violation: None,
             strategies: None,
             inputs: None,
+            equilibrium_norm: None,
             written: false,
         }
     }

@@ -31,23 +31,92 @@ pub struct BlowUp {
     pub initial: f64,
     /// The tracking error of the last row.
     pub last: f64,
+    /// The size of the equilibrium over the run, when the rows gave it.
+    pub equilibrium: Option<EquilibriumSize>,
+}
+
+/// The size `|x*(t)|` of what a run tracks ([`crate::Row`]'s
+/// `equilibrium_norm`): at its first written row and at its largest.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EquilibriumSize {
+    /// `|x*|` at the first row.
+    pub first: f64,
+    /// The largest `|x*|` of the written rows.
+    pub largest: f64,
+    /// The `t` of the row that has it (the first such).
+    pub largest_t: f64,
+}
+
+impl EquilibriumSize {
+    /// Takes a row's `|x*|` at time `t` (none: nothing changes).
+    fn add(size: &mut Option<EquilibriumSize>, norm: Option<f64>, t: f64) {
+        let Some(norm) = norm else { return };
+        match size {
+            None => {
+                *size = Some(EquilibriumSize {
+                    first: norm,
+                    largest: norm,
+                    largest_t: t,
+                })
+            }
+            Some(s) if norm > s.largest => (s.largest, s.largest_t) = (norm, t),
+            Some(_) => {}
+        }
+    }
 }
 
 impl BlowUp {
-    /// Whether a run from tracking error `initial` to `last` blew up.
-    pub fn judge(initial: f64, last: f64) -> Option<BlowUp> {
+    /// Whether a run from tracking error `initial` to `last` blew up
+    /// (whatever the size of the equilibrium: see
+    /// [`BlowUp::follows_equilibrium`] for whether that explains it).
+    pub fn judge(initial: f64, last: f64, equilibrium: Option<EquilibriumSize>) -> Option<BlowUp> {
         (initial.is_finite() && (last.is_nan() || last > BLOW_UP_FACTOR * initial.max(1.0)))
-            .then_some(BlowUp { initial, last })
+            .then_some(BlowUp {
+                initial,
+                last,
+                equilibrium,
+            })
+    }
+
+    /// Whether the equilibrium itself grew about as much as the error
+    /// (an `x*(t)` of `exp(10 t)`, a recorded input of 1e308): measured
+    /// against `|x*|` (each size below 1 counted as 1, as the error's),
+    /// the error did not grow by [`BLOW_UP_FACTOR`]. The estimates follow
+    /// `x*(t)`, so the step sizes are not what the growth says.
+    pub fn follows_equilibrium(&self) -> bool {
+        let Some(e) = self.equilibrium else {
+            return false;
+        };
+        let error = self.last / self.initial.max(1.0);
+        let size = e.largest.max(1.0) / e.first.max(1.0);
+        error / size <= BLOW_UP_FACTOR
     }
 }
 
 impl std::fmt::Display for BlowUp {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(
-            f,
-            "the tracking error grew from {:.3e} to {:.3e}: the estimates diverge; the step sizes are probably too large (`nashtrack theory` gives Lemma 3's ranges)",
-            self.initial, self.last
-        )
+        let (initial, last) = (self.initial, self.last);
+        match self.equilibrium {
+            Some(e) if self.follows_equilibrium() => {
+                write!(
+                    f,
+                    "the tracking error grew from {initial:.3e} to {last:.3e}, as the equilibrium itself grows: from |x*| = {:.3e} at the start to {:.3e} at t = {}; the error relative to |x*| is ",
+                    e.first, e.largest, e.largest_t
+                )?;
+                if e.first > 0.0 {
+                    write!(f, "{:.3e} at the start and ", initial / e.first)?;
+                }
+                write!(
+                    f,
+                    "{:.3e} at the end (against the largest |x*|): the estimates follow x*(t), not diverge",
+                    last / e.largest
+                )
+            }
+            _ => write!(
+                f,
+                "the tracking error grew from {initial:.3e} to {last:.3e}: the estimates diverge; the step sizes are probably too large (`nashtrack theory` gives Lemma 3's ranges)"
+            ),
+        }
     }
 }
 
@@ -63,6 +132,8 @@ pub struct Summary {
     pub last: Option<Row>,
     /// The tracking error over the last half of the run.
     pub tail: TailError,
+    /// The size of the equilibrium over the written rows.
+    pub equilibrium: Option<EquilibriumSize>,
 }
 
 impl Summary {
@@ -83,12 +154,13 @@ impl Summary {
         }
         self.last = Some(r.clone());
         self.tail.add(r.k, r.tracking_error);
+        EquilibriumSize::add(&mut self.equilibrium, r.equilibrium_norm, r.t);
     }
 
     /// Whether the run blew up ([`BlowUp`]).
     pub fn blew_up(&self) -> Option<BlowUp> {
         let (first, last) = (self.first.as_ref()?, self.last.as_ref()?);
-        BlowUp::judge(first.tracking_error, last.tracking_error)
+        BlowUp::judge(first.tracking_error, last.tracking_error, self.equilibrium)
     }
 
     /// The summary's lines, as every driver prints them at the end of a
@@ -287,6 +359,7 @@ mod tests {
             violation: None,
             strategies: None,
             inputs: None,
+            equilibrium_norm: None,
             written: true,
         }
     }
@@ -317,6 +390,52 @@ mod tests {
         assert!(blew(&[0.0, 1001.0]).is_some());
         assert!(blew(&[1.0, 1001.0]).is_some());
         assert!(blew(&[1.0, 999.0]).is_none());
+    }
+
+    /// A tracking error that grows because the equilibrium itself does
+    /// (`x*_0 = exp(10 t)`, a recorded input near 1e308) is said to, with
+    /// the sizes and the error relative to them, not blamed on the step
+    /// sizes; one that grows a thousand-fold more than `|x*|` still is, as
+    /// is any growth when the rows do not give `|x*|` (issue 38).
+    #[test]
+    fn an_error_that_grows_with_the_equilibrium_is_not_blamed_on_the_steps() {
+        let said = |errors: &[(f64, f64)]| {
+            let mut s = Summary::new(errors.len() as u64);
+            for (k, (e, norm)) in errors.iter().enumerate() {
+                s.add(&Row {
+                    equilibrium_norm: Some(*norm),
+                    ..row(k as u64, *e)
+                });
+            }
+            s.blew_up().map(|b| b.to_string())
+        };
+        let grows = said(&[(2.2, 1.414), (1e20, 1e20), (3.772e43, 2.688e43)]).unwrap();
+        assert_eq!(
+            grows,
+            "the tracking error grew from 2.200e0 to 3.772e43, as the equilibrium itself grows: from |x*| = 1.414e0 at the start to 2.688e43 at t = 2; the error relative to |x*| is 1.556e0 at the start and 1.403e0 at the end (against the largest |x*|): the estimates follow x*(t), not diverge"
+        );
+        assert!(!grows.contains("step sizes"), "{grows}");
+        // An equilibrium that was large and is small again: judged against
+        // its largest.
+        let back = said(&[(2.2, 1.414), (1e307, 1.7e308), (4.3e306, 1.0)]).unwrap();
+        assert!(back.contains("to 1.700e308 at t = 1;"), "{back}");
+        assert!(back.contains("2.529e-2 at the end"), "{back}");
+        // x* grew a hundred-fold, the error a million-fold: the steps.
+        let steps = said(&[(1.0, 1.0), (1e6, 100.0)]).unwrap();
+        assert!(
+            steps.contains("the step sizes are probably too large"),
+            "{steps}"
+        );
+        // A static equilibrium, however large: the old rule and text.
+        let steps = said(&[(0.0, 1e6), (1e4, 1e6)]).unwrap();
+        assert!(
+            steps.contains("the step sizes are probably too large"),
+            "{steps}"
+        );
+        assert_eq!(said(&[(2.2, 1.414), (5.0, 1e40)]), None);
+        // An error that stopped being a number is never explained.
+        let nan = said(&[(2.2, 1.0), (f64::NAN, 1e300)]).unwrap();
+        assert!(nan.contains("step sizes"), "{nan}");
     }
 
     /// The warning is the summary's last line; a run that tracks has none.

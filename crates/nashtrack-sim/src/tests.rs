@@ -537,3 +537,46 @@ fn errors_past_the_square_root_of_the_largest_number_stay_finite() {
     );
     assert!(rows[1].tracking_error.is_finite() && rows[1].tracking_error < 1e3);
 }
+
+/// An equilibrium that grows as `exp(10 t)` (`exp(5 t)` in the
+/// aggregative game) makes the tracking error grow as much: the end of
+/// the run says that the equilibrium itself grows and gives the error
+/// relative to `|x*|`, not "the step sizes are probably too large"; each
+/// row's `|x*|` is the referee's (issue 38).
+#[test]
+fn an_error_that_grows_with_the_equilibrium_is_said_to() {
+    let games = [
+        "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*x0^2 - x0*exp(10*t)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*x1^2 - x1\"\n",
+        "players = 3\ndim = 1\naggregative = true\n[init]\nlow = 0.0\nhigh = 1.0\n[[cost]]\nplayers = \"all\"\nJ = \"0.5*x^2 - x*(exp(5*t) - 0.5*s)\"\n",
+    ];
+    for game in games {
+        let spec = nashtrack_core::RunFile::from_toml("game = \"g.toml\"\nticks = 100\nh = 0.1\n")
+            .unwrap()
+            .settings_with(&|_| Ok(game.to_string()))
+            .unwrap()
+            .validate()
+            .unwrap();
+        let rows = run_rows(&spec).unwrap();
+        let mut summary = nashtrack_core::outcome::Summary::new(100);
+        rows.iter().for_each(|r| summary.add(r));
+        let said = summary.blew_up().expect(game).to_string();
+        assert!(
+            said.contains("as the equilibrium itself grows: from |x*| = ")
+                && said.contains("the error relative to |x*| is")
+                && !said.contains("step sizes"),
+            "{said}"
+        );
+        let last = rows.last().unwrap();
+        let star = last.equilibrium_norm.unwrap();
+        let rate = if game.contains("aggregative") {
+            5.0
+        } else {
+            10.0
+        };
+        assert!(
+            (star / (rate * last.t).exp()).ln().abs() < 1.0,
+            "|x*| = {star} at t = {}",
+            last.t
+        );
+    }
+}

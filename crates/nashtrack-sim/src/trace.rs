@@ -221,6 +221,7 @@ pub fn read(input: impl BufRead) -> Result<Vec<Row>, TraceError> {
             violation,
             strategies: None,
             inputs: None,
+            equilibrium_norm: None,
             written: true,
         });
     }
@@ -286,6 +287,7 @@ mod tests {
                 violation: None,
                 strategies: None,
                 inputs: None,
+                equilibrium_norm: None,
                 written: true,
             },
             Row {
@@ -296,6 +298,7 @@ mod tests {
                 violation: None,
                 strategies: None,
                 inputs: None,
+                equilibrium_norm: None,
                 written: true,
             },
         ];

@@ -257,6 +257,7 @@ mod tests {
             violation: None,
             strategies: None,
             inputs: None,
+            equilibrium_norm: None,
             written: true,
         }
     }

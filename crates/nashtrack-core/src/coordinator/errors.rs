@@ -66,6 +66,7 @@ impl Coordinator {
                 game.input_values(tick.t, &mut v);
                 Arc::from(v)
             }),
+            equilibrium_norm: Some(norm(&self.reference)),
             written: true,
         }
     }
@@ -197,4 +198,19 @@ impl Coordinator {
         let start = self.own_start(i);
         &self.reports[start..start + self.shape.dim]
     }
+}
+
+/// `|v|`, scaled by its largest entry when the plain sum of squares
+/// overflows (as [`Coordinator::rescaled`] does for the errors): finite
+/// whenever the entries are.
+fn norm(v: &[f64]) -> f64 {
+    let squares: f64 = v.iter().map(|a| a * a).sum();
+    if squares.is_finite() {
+        return squares.sqrt();
+    }
+    let m = v.iter().fold(0.0f64, |a, e| a.max(e.abs()));
+    if !m.is_finite() {
+        return m;
+    }
+    m * v.iter().map(|e| (e / m) * (e / m)).sum::<f64>().sqrt()
 }
