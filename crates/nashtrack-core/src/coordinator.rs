@@ -131,7 +131,7 @@ pub enum CoordinatorError {
     // Both causes are named: the coordinator cannot tell a gradient that
     // stopped being finite (a cost NaN at the estimate, a Python gradient
     // that raised: the player's process says why) from steps too large.
-    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick: its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)")]
+    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick (t = {t}): its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)")]
     /// A player's estimate stopped being finite.
     Diverged {
         /// The player that diverged.
@@ -140,6 +140,8 @@ pub enum CoordinatorError {
         k: u64,
         /// The step within that tick.
         s: u32,
+        /// The tick's instant `t_k = k h`.
+        t: f64,
     },
     #[error(
         "{player} died (its liveliness token disappeared); tick {k} is the first it did not report"
@@ -610,7 +612,7 @@ mod tests {
         let e = c.handle_diverged(PlayerId(1), 0, 0).unwrap().to_string();
         assert_eq!(
             e,
-            "player 1's estimate diverged at tick 0, step 0 of the tick: its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)"
+            "player 1's estimate diverged at tick 0, step 0 of the tick (t = 0): its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)"
         );
     }
 

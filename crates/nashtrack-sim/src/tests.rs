@@ -486,7 +486,7 @@ fn a_diverging_run_names_the_player_with_every_predictor() {
         PredictorKind::Newton { rounds: 3 },
     ];
     let diverged = |e: SimError| match e {
-        SimError::Coordinator(CoordinatorError::Diverged { player, k, s }) => (player, k, s),
+        SimError::Coordinator(CoordinatorError::Diverged { player, k, s, .. }) => (player, k, s),
         e => panic!("{e}"),
     };
     for predictor in predictors {
@@ -579,4 +579,23 @@ fn an_error_that_grows_with_the_equilibrium_is_said_to() {
             last.t
         );
     }
+}
+
+/// A cost that is NaN where the estimate overshoots to (`sqrt(4.5 - x0)`
+/// at `x0 > 4.5`, with `eps = 1.5`): the divergence names the player, the
+/// tick, the step and the tick's `t` (issue 38).
+#[test]
+fn a_divergence_names_the_tick_and_its_t() {
+    let game = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0-3)^2 - 0.001*x0*sqrt(4.5 - x0)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*x1^2 - x1\"\n";
+    let spec = nashtrack_core::RunFile::from_toml("game = \"g.toml\"\nticks = 50\neps = 1.5\n")
+        .unwrap()
+        .settings_with(&|_| Ok(game.to_string()))
+        .unwrap()
+        .validate()
+        .unwrap();
+    let e = run_rows(&spec).unwrap_err().to_string();
+    assert!(
+        e.starts_with("player 0's estimate diverged at tick 2, step 0 of the tick (t = 0.2): "),
+        "{e}"
+    );
 }

@@ -152,6 +152,11 @@ impl Coordinator {
         if self.received[from.index()] {
             return Err(Rejected::Duplicate { k, s });
         }
-        Ok(CoordinatorError::Diverged { player: from, k, s })
+        Ok(CoordinatorError::Diverged {
+            player: from,
+            k,
+            s,
+            t: k as f64 * self.h,
+        })
     }
 }
