@@ -431,13 +431,16 @@ fn trials_append(out: String, cells: Vec<String>, line: String) -> PyResult<()> 
 
 /// Player `i`'s own gradient, computed by a Python callable `f(t, x_bytes)
 /// -> bytes` (the package's wrapper of the user's `f(t, x)`). A call that
-/// raises is recorded in `failed` and the gradient is NaN from then on, so
-/// the core reports a divergence at once and the supervisor stops.
+/// raises is recorded in `failed` (where and why, then the traceback) and
+/// the gradient is NaN from then on, so the core reports a divergence at
+/// once and the supervisor stops.
 #[derive(Debug)]
 struct PyCost {
     f: Arc<Py<PyAny>>,
     failed: Arc<Mutex<Option<String>>>,
     d: usize,
+    /// The run's sampling period, to name the tick of a failed call.
+    h: f64,
 }
 
 impl PlayerCost for PyCost {
@@ -449,13 +452,18 @@ impl PlayerCost for PyCost {
         }
         let result = Python::attach(|py| -> Result<(), String> {
             let xb = PyBytes::new(py, &f64_bytes(x.iter().copied()));
-            let r = self.f.call1(py, (t, xb)).map_err(|e| traceback(py, &e))?;
+            // The exception's type and message first (`ZeroDivisionError:
+            // ...`), then its traceback.
+            let r = self
+                .f
+                .call1(py, (t, xb))
+                .map_err(|e| format!("{e}\n{}", traceback(py, &e)))?;
             let b: Vec<u8> = r
                 .extract(py)
                 .map_err(|e| format!("the gradient's wrapper returned no bytes: {e}"))?;
             if b.len() != 8 * self.d {
                 return Err(format!(
-                    "the gradient returned {} values, expected dim = {}",
+                    "it returned {} values, expected dim = {}",
                     b.len() / 8,
                     self.d
                 ));
@@ -468,7 +476,10 @@ impl PlayerCost for PyCost {
             Ok(())
         });
         if let Err(why) = result {
-            *lock() = Some(why);
+            // The tick whose instant `t` is (or is nearest: a predictor's
+            // differences call it a little off its ticks).
+            let k = (t / self.h).round();
+            *lock() = Some(format!("at tick {k} (t = {t}), so it left the run: {why}"));
             out.fill(f64::NAN);
         }
     }
@@ -538,6 +549,7 @@ fn run_player(
         f: Arc::new(gradient),
         failed: failed.clone(),
         d: share.settings().dim,
+        h: share.settings().h,
     };
     let player = share
         .with_own_cost(Box::new(cost))
@@ -567,7 +579,7 @@ fn run_player(
     });
     if let Some(why) = failed.lock().unwrap_or_else(|e| e.into_inner()).take() {
         return Err(run_error(format!(
-            "{me}: its Python gradient failed, so it left the run:\n{why}"
+            "{me}: its Python gradient failed {why}"
         )));
     }
     if let Some(e) = interrupt.into_inner().unwrap_or_else(|e| e.into_inner()) {

@@ -433,6 +433,11 @@ def test_an_exception_in_the_gradient_ends_the_run_naming_the_player(binary, in_
         code, out, err, codes, errs = finish(coord, procs)
     message = str(e.value)
     assert message.startswith("player 1: its Python gradient failed")
+    # The exception's type and message, the player and the tick and its t
+    # come first, before the traceback (issue 38); the first call past
+    # t = 2 is tick 21's.
+    first = message.splitlines()[0]
+    assert first == "player 1: its Python gradient failed at tick 21 (t = 2.1), so it left the run: ZeroDivisionError: the model broke", first
     assert "Traceback" in message and "in broken" in message and "ZeroDivisionError: the model broke" in message
     assert code != 0 and "player 1" in err, err
     # The coordinator cannot tell a gradient that failed from steps too
