@@ -84,6 +84,12 @@ pub struct Row {
     /// A game with inputs: their values at this tick, as the referee and
     /// the players used them (docs/inputs.md).
     pub inputs: Option<Arc<[f64]>>,
+    /// `|x*(t_k)|` over its `N d` entries (scaled, so that it is finite
+    /// whenever they are), for judging the run's errors against the size
+    /// of what it tracks ([`crate::outcome::BlowUp`]): not a trace column
+    /// (a trace's `x*` columns are with `--strategies`). None in a row not
+    /// written and in one read back from a trace.
+    pub equilibrium_norm: Option<f64>,
     /// Whether the tick's reports carried the estimates
     /// ([`crate::policy::Reporting`], `--report-every`). A row not written
     /// only says that tick `k` is complete: its errors are NaN, it has no
@@ -102,6 +108,7 @@ impl Row {
             violation: None,
             strategies: None,
             inputs: None,
+            equilibrium_norm: None,
             written: false,
         }
     }
@@ -124,7 +131,7 @@ pub enum CoordinatorError {
     // Both causes are named: the coordinator cannot tell a gradient that
     // stopped being finite (a cost NaN at the estimate, a Python gradient
     // that raised: the player's process says why) from steps too large.
-    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick: its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)")]
+    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick (t = {t}): its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)")]
     /// A player's estimate stopped being finite.
     Diverged {
         /// The player that diverged.
@@ -133,6 +140,8 @@ pub enum CoordinatorError {
         k: u64,
         /// The step within that tick.
         s: u32,
+        /// The tick's instant `t_k = k h`.
+        t: f64,
     },
     #[error(
         "{player} died (its liveliness token disappeared); tick {k} is the first it did not report"
@@ -603,7 +612,7 @@ mod tests {
         let e = c.handle_diverged(PlayerId(1), 0, 0).unwrap().to_string();
         assert_eq!(
             e,
-            "player 1's estimate diverged at tick 0, step 0 of the tick: its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)"
+            "player 1's estimate diverged at tick 0, step 0 of the tick (t = 0): its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)"
         );
     }
 
