@@ -108,7 +108,7 @@ impl std::fmt::Display for BlowUp {
                 }
                 write!(
                     f,
-                    "{:.3e} at the end (against the largest |x*|): the estimates follow x*(t), not diverge",
+                    "{:.3e} at the end (against the largest |x*|): the error grows with x*(t) itself",
                     last / e.largest
                 )
             }
@@ -412,7 +412,7 @@ mod tests {
         let grows = said(&[(2.2, 1.414), (1e20, 1e20), (3.772e43, 2.688e43)]).unwrap();
         assert_eq!(
             grows,
-            "the tracking error grew from 2.200e0 to 3.772e43, as the equilibrium itself grows: from |x*| = 1.414e0 at the start to 2.688e43 at t = 2; the error relative to |x*| is 1.556e0 at the start and 1.403e0 at the end (against the largest |x*|): the estimates follow x*(t), not diverge"
+            "the tracking error grew from 2.200e0 to 3.772e43, as the equilibrium itself grows: from |x*| = 1.414e0 at the start to 2.688e43 at t = 2; the error relative to |x*| is 1.556e0 at the start and 1.403e0 at the end (against the largest |x*|): the error grows with x*(t) itself"
         );
         assert!(!grows.contains("step sizes"), "{grows}");
         // An equilibrium that was large and is small again: judged against
