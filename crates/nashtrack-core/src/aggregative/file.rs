@@ -40,8 +40,8 @@ mod check;
 mod params;
 mod tables;
 
-pub use check::CHECKED_AGGREGATIVE_RUN_WORK;
 use check::{check_instant, estimate_constants};
+pub use check::{CHECKED_AGGREGATIVE_BOX_WORK, CHECKED_AGGREGATIVE_RUN_WORK};
 use params::player_params;
 use tables::Raw;
 
@@ -92,9 +92,10 @@ impl AggregativeGame {
         Ok(AggregativeGame { model, constants })
     }
 
-    /// Checks the costs at the run's own instants, `ticks + 1` of them
-    /// `h` apart (at most [`CHECKED_AGGREGATIVE_RUN_WORK`] of work, linear
-    /// in `N` per instant): every input finite, every player's
+    /// Checks the boxes and costs at the run's own instants, `ticks + 1`
+    /// of them `h` apart (at most [`CHECKED_AGGREGATIVE_BOX_WORK`] and
+    /// [`CHECKED_AGGREGATIVE_RUN_WORK`] of work, linear in `N` per
+    /// instant): every box finite and not empty, every input finite, every player's
     /// pseudo-gradient finite and own derivative `dF_i/dx` positive
     /// definite at the centre of `[init]` (issue 38). The error carries
     /// the tick and names the player and the inputs' values.

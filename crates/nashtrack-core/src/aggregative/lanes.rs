@@ -170,8 +170,50 @@ pub(crate) struct Boxes {
     pub at: Option<u64>,
     pub lo: Vec<f64>,
     pub hi: Vec<f64>,
-    /// The first entry (`i d + r`) whose box is empty or NaN.
+    /// The first entry (`i d + r`) whose box is empty or not a box
+    /// ([`box_fault`]).
     pub empty: Option<usize>,
+}
+
+/// What is wrong with one coordinate `[lo, hi]` of a player's box at an
+/// instant, if anything: a bound that is NaN, `low = inf` or `high =
+/// -inf` (no point at all), or `low > high`. A point (`low == high`) is
+/// a box, as a per-player file's box is (one box per player: no
+/// intersection to be thin). The run's check ([`super::file`]) refuses
+/// every bound that is not finite, as per-player files do; the referee
+/// takes an infinite bound on its own side (a player without a box has
+/// `-inf`, `inf`).
+pub(crate) fn box_fault(lo: f64, hi: f64) -> Option<&'static str> {
+    match lo.partial_cmp(&hi) {
+        None => Some("a bound is not a number"),
+        Some(_) if lo == f64::INFINITY || hi == f64::NEG_INFINITY => {
+            Some("a bound is infinite on the wrong side")
+        }
+        Some(std::cmp::Ordering::Greater) => Some("low > high"),
+        Some(_) => None,
+    }
+}
+
+/// Player `i`'s box fault at coordinate `r` in words: `player {i}'s box
+/// is empty at t = ..: [[local]] {entry}: low[r] = .., high[r] = ..`.
+pub(crate) fn describe_box_fault(
+    i: usize,
+    r: usize,
+    entry: u32,
+    t: f64,
+    lo: f64,
+    hi: f64,
+) -> String {
+    use crate::numbers::shown;
+    let what = match box_fault(lo, hi) {
+        Some("low > high") | None => "is empty",
+        Some(_) => "has a bound that is not finite",
+    };
+    format!(
+        "player {i}'s box {what} at t = {t}: [[local]] {entry}: low[{r}] = {}, high[{r}] = {}",
+        shown(lo),
+        shown(hi)
+    )
 }
 
 /// The last instant's [`Boxes`] of a model, so that the players' block
@@ -219,8 +261,13 @@ impl Model {
         b.hi.resize(len, 0.0);
         self.all_bounds(t, lanes, &mut b.lo, &mut b.hi);
         // One pass without branches, then the entry only if there is one.
-        // Empty or NaN: anything but `l <= h`.
-        let bad = |(l, h): (&f64, &f64)| l.partial_cmp(h).is_none_or(|o| o.is_gt());
+        // Empty, NaN or an infinity on the wrong side: anything but
+        // `l <= h` with `l < inf` and `h > -inf` ([`box_fault`]).
+        let bad = |(l, h): (&f64, &f64)| {
+            l.partial_cmp(h).is_none_or(|o| o.is_gt())
+                | (*l == f64::INFINITY)
+                | (*h == f64::NEG_INFINITY)
+        };
         let any = b.lo.iter().zip(&b.hi).fold(false, |a, e| a | bad(e));
         b.empty = match any {
             true => b.lo.iter().zip(&b.hi).position(bad),

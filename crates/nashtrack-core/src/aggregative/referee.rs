@@ -160,9 +160,13 @@ impl Referee {
         if let Some(e) = self.boxes.empty {
             let (i, r) = (e / d, e % d);
             let (lo, hi) = (self.boxes.lo[e], self.boxes.hi[e]);
-            return Err(SolverError::Aggregative(format!(
-                "player {i}'s box is empty at t = {t}: [[local]] {}: low[{r}] = {lo}, high[{r}] = {hi}",
-                self.model.box_of[i]
+            return Err(SolverError::Aggregative(super::lanes::describe_box_fault(
+                i,
+                r,
+                self.model.box_of[i],
+                t,
+                lo,
+                hi,
             )));
         }
         if m > 0 {

@@ -8,7 +8,8 @@ use crate::numbers::shown;
 
 /// Checks the game at one instant: every player's box non-empty and
 /// finite where given, `b` finite. The costs are checked at the run's
-/// own instants by [`check_run`] (the settings know the run).
+/// own instants by [`check_run`] (the settings know the run), and the
+/// boxes again there.
 pub(crate) fn check_instant(model: &Model, t: f64) -> Result<(), String> {
     let (n, d) = (model.shape.players, model.shape.dim);
     let mut w = model.scratch();
@@ -19,11 +20,9 @@ pub(crate) fn check_instant(model: &Model, t: f64) -> Result<(), String> {
         }
         model.bounds(i, t, &mut lo, &mut hi, &mut w);
         for r in 0..d {
-            if lo[r].is_nan() || hi[r].is_nan() || lo[r] > hi[r] {
-                return Err(format!(
-                    "[[local]] {}: player {i}'s box is empty at t = {t}: low[{r}] = {}, high[{r}] = {}",
-                    model.box_of[i], lo[r], hi[r]
-                ));
+            if let Some(e) = box_error(model.box_of[i], i, r, &format!("at t = {t}"), lo[r], hi[r])
+            {
+                return Err(e);
             }
         }
     }
@@ -37,6 +36,30 @@ pub(crate) fn check_instant(model: &Model, t: f64) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// What is wrong with player `i`'s box (of `[[local]] entry`) at
+/// coordinate `r` and the instant `when` (`at t = ..`), if anything: a bound that is not
+/// finite (as in per-player files: a box's bounds are numbers), or
+/// `low > high`. A point, `low == high`, is a box (per-player files take
+/// a single box that is a point too).
+fn box_error(entry: u32, i: usize, r: usize, when: &str, lo: f64, hi: f64) -> Option<String> {
+    let at = format!("[[local]] {entry}: player {i}'s box");
+    for (key, v) in [("low", lo), ("high", hi)] {
+        if !v.is_finite() {
+            return Some(format!(
+                "{at}: {key}[{r}] = {} is not finite {when} (a box's bounds are finite; leave the player out of every [[local]] for no box)",
+                shown(v)
+            ));
+        }
+    }
+    (lo > hi).then(|| {
+        format!(
+            "{at} is empty {when}: low[{r}] = {}, high[{r}] = {}",
+            shown(lo),
+            shown(hi)
+        )
+    })
 }
 
 /// Assumption 2's constants, estimated at sampled strategies of a few
@@ -124,65 +147,151 @@ pub(super) fn estimate_constants(model: &Model) -> MonotonicityConstants {
 
 /// How much work the run-instant check
 /// ([`super::AggregativeGame::check_run`]) does at most, in program
-/// evaluations (`F` and `dF/dx`: `d + d^2` per player per checked
-/// instant): every tick while within it, else that many ticks spread
-/// evenly (at least 16).
+/// evaluations of the costs (`F` and `dF/dx`: `d + d^2` per player per
+/// checked instant): every tick while within it, else that many ticks
+/// spread evenly (at least 16). The boxes have their own bound,
+/// [`CHECKED_AGGREGATIVE_BOX_WORK`].
 pub const CHECKED_AGGREGATIVE_RUN_WORK: u64 = 8_000_000;
+
+/// How much work the run-instant check of the boxes does at most, in
+/// program evaluations (`2 d` per player per checked instant, every
+/// player's at once as the referee evaluates them: cheaper than the
+/// costs'): every tick while within it, else that many ticks spread
+/// evenly (at least 16).
+pub const CHECKED_AGGREGATIVE_BOX_WORK: u64 = 32_000_000;
 
 /// The fewest instants [`check_run`] checks when a run has more ticks.
 const MIN_CHECKED_INSTANTS: u64 = 16;
 
-/// Checks the costs at the run's own instants `k h` (issue 38), as
-/// `FileGame::check_run` does for per-player files: the file is checked
-/// at `t = 0` only when loaded, which misses a recording that dips later
-/// or a default formula that does. At every tick while the work is
+/// Checks the game at the run's own instants `k h` (issue 38), as
+/// `FileGame::check_run` and `Constraints::check_ticks` do for
+/// per-player files: the file is checked at `t = 0` only when loaded,
+/// which misses a box that is empty for a moment, a recording that dips
+/// later or a default formula that does. At every tick while the work is
 /// within [`CHECKED_AGGREGATIVE_RUN_WORK`], else that many ticks spread
-/// evenly (first and last included): every input finite, then for every
-/// player at `x = s =` the centre of `[init]` its pseudo-gradient `F_i`
-/// finite and its own derivative `dF_i/dx` positive definite in its
+/// evenly (first and last included; the boxes within
+/// [`CHECKED_AGGREGATIVE_BOX_WORK`], first): every player's box with
+/// finite bounds and `low <= high` (a point is a box); every input
+/// finite; then for
+/// every player at `x = s =` the centre of `[init]` its pseudo-gradient
+/// `F_i` finite and its own derivative `dF_i/dx` positive definite in its
 /// symmetric part (what the referee's per-player Newton needs and the
 /// constants' estimate assumes: a necessary condition of strong
-/// monotonicity). Live inputs are not known ahead and are not checked.
-/// The error carries the tick and names the inputs' values there.
+/// monotonicity). Live inputs are not known ahead and are not checked,
+/// nor are the costs and boxes that read them. The error carries the
+/// tick and names the entry, the player and the inputs' values.
 pub(crate) fn check_run(model: &Model, ticks: u64, h: f64) -> Result<(), (u64, String)> {
     let (n, d) = (model.shape.players, model.shape.dim);
-    if model.inputs.is_live() || model.pvars.len() < n * (1 + model.param_names.len()) {
+    if model.pvars.len() < n * (1 + model.param_names.len()) {
         return Ok(());
     }
-    let work = (n * (d + d * d)) as u64;
-    let count = ticks
-        .saturating_add(1)
-        .min((CHECKED_AGGREGATIVE_RUN_WORK / work.max(1)).max(MIN_CHECKED_INSTANTS));
-    let centre = vec![0.5 * (model.init.0 + model.init.1); d];
-    let (mut f, mut fx) = (vec![0.0; d], vec![0.0; d * d]);
-    let mut w = model.scratch();
-    let mut stack = Vec::new();
-    for j in 0..count {
+    let live = model.inputs.is_live();
+    let boxes = model.has_boxes()
+        && !(live
+            && model
+                .boxes
+                .iter()
+                .flat_map(|b| b.low.iter().chain(&b.high))
+                .any(crate::formula::Program::reads_slots));
+    let mut c = Checker {
+        model,
+        centre: vec![0.5 * (model.init.0 + model.init.1); d],
+        f: vec![0.0; d],
+        fx: vec![0.0; d * d],
+        w: model.scratch(),
+        lanes: super::super::lanes::Lanes::new(model),
+        lo: vec![0.0; n * d],
+        hi: vec![0.0; n * d],
+        stack: Vec::new(),
+    };
+    if boxes {
+        let work = (n * 2 * d) as u64;
+        for (k, t) in instants(ticks, h, CHECKED_AGGREGATIVE_BOX_WORK / work) {
+            if let Some(e) = c.box_at(t) {
+                let (i, r) = (e / d, e % d);
+                let when = c.when(t);
+                let what = box_error(model.box_of[i], i, r, &when, c.lo[e], c.hi[e]);
+                return Err((k, what.unwrap_or_default()));
+            }
+        }
+    }
+    if !live {
+        let work = (n * (d + d * d)) as u64;
+        for (k, t) in instants(ticks, h, CHECKED_AGGREGATIVE_RUN_WORK / work) {
+            if let Some(what) = c.costs_at(t) {
+                return Err((k, format!("{what} {}", c.when(t))));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The ticks `k` (and their `t = k h`) of a run of `ticks` ticks that a
+/// check of at most `most` instants looks at: every one, else `most`
+/// (at least [`MIN_CHECKED_INSTANTS`]) spread evenly, first and last
+/// included.
+fn instants(ticks: u64, h: f64, most: u64) -> impl Iterator<Item = (u64, f64)> {
+    let count = ticks.saturating_add(1).min(most.max(MIN_CHECKED_INSTANTS));
+    (0..count).map(move |j| {
         let k = match count {
             1 => 0,
             _ => (j as u128 * ticks as u128 / (count - 1) as u128) as u64,
         };
-        let t = k as f64 * h;
-        let with = |what: String, stack: &mut Vec<f64>| match model.inputs.is_empty() {
-            true => (k, format!("{what} at t = {t}")),
-            false => (
-                k,
-                format!(
-                    "{what} at t = {t}, with the inputs {}",
-                    model.inputs.describe_at(t, stack)
-                ),
+        (k, k as f64 * h)
+    })
+}
+
+/// The buffers of [`check_run`].
+struct Checker<'a> {
+    model: &'a Model,
+    centre: Vec<f64>,
+    f: Vec<f64>,
+    fx: Vec<f64>,
+    w: super::super::Scratch,
+    lanes: super::super::lanes::Lanes,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    stack: Vec<f64>,
+}
+
+impl Checker<'_> {
+    /// `at t = ..`, and the inputs' values there when the game has
+    /// recorded or default inputs.
+    fn when(&mut self, t: f64) -> String {
+        let inputs = &self.model.inputs;
+        match inputs.is_empty() || inputs.is_live() {
+            true => format!("at t = {t}"),
+            false => format!(
+                "at t = {t}, with the inputs {}",
+                inputs.describe_at(t, &mut self.stack)
             ),
-        };
-        model.slots(t, &mut w);
+        }
+    }
+
+    /// The first entry (`i d + r`) whose box is not finite or empty at
+    /// `t` (every player's boxes at once, as the referee evaluates them,
+    /// into `lo` and `hi`).
+    fn box_at(&mut self, t: f64) -> Option<usize> {
+        let (m, d) = (self.model, self.model.shape.dim);
+        m.all_bounds(t, &mut self.lanes, &mut self.lo, &mut self.hi);
+        let bad = |l: f64, h: f64| !(l.is_finite() && h.is_finite() && l <= h);
+        (0..m.shape.len()).find(|&e| m.box_of[e / d] != NONE && bad(self.lo[e], self.hi[e]))
+    }
+
+    /// The first input or cost fault at `t`, without the instant.
+    fn costs_at(&mut self, t: f64) -> Option<String> {
+        let (model, d) = (self.model, self.model.shape.dim);
+        let (f, fx, w, centre) = (&mut self.f, &mut self.fx, &mut self.w, &self.centre);
+        model.slots(t, w);
         if let Some(e) = w.slots.iter().position(|v| !v.is_finite()) {
             let input = &model.inputs.declared[e];
-            return Err(with(
-                format!("[[input]] {e} (`{}`): its value is not finite", input.name),
-                &mut stack,
+            return Some(format!(
+                "[[input]] {e} (`{}`): its value is not finite",
+                input.name
             ));
         }
-        for i in 0..n {
-            model.load(i, &centre, &centre, &mut w);
+        for i in 0..model.shape.players {
+            model.load(i, centre, centre, w);
             let k = model.cost_of[i];
             let tp = &model.templates[k as usize];
             for (o, p) in f.iter_mut().zip(&tp.f) {
@@ -190,30 +299,24 @@ pub(crate) fn check_run(model: &Model, ticks: u64, h: f64) -> Result<(), (u64, S
             }
             if let Some(r) = f.iter().position(|v| !v.is_finite()) {
                 let at = entry(d, r);
-                return Err(with(
-                    format!(
-                        "player {i} ([[cost]] {k}): its pseudo-gradient F{at} = {} is not finite at x = s = {} (the centre of [init])",
-                        shown(f[r]),
-                        shown(centre[0])
-                    ),
-                    &mut stack,
+                return Some(format!(
+                    "player {i} ([[cost]] {k}): its pseudo-gradient F{at} = {} is not finite at x = s = {} (the centre of [init])",
+                    shown(f[r]),
+                    shown(centre[0])
                 ));
             }
             for (o, p) in fx.iter_mut().zip(&tp.fx) {
                 *o = p.eval_with(t, &w.vars, &w.slots, &mut w.regs);
             }
-            if let Some(what) = not_positive(&fx, d) {
-                return Err(with(
-                    format!(
-                        "player {i} ([[cost]] {k}): not strongly monotone: {what} at x = s = {} (the centre of [init])",
-                        shown(centre[0])
-                    ),
-                    &mut stack,
+            if let Some(what) = not_positive(fx, d) {
+                return Some(format!(
+                    "player {i} ([[cost]] {k}): not strongly monotone: {what} at x = s = {} (the centre of [init])",
+                    shown(centre[0])
                 ));
             }
         }
+        None
     }
-    Ok(())
 }
 
 /// `[r]` of a `d`-vector's entry `r`, nothing for `d = 1`.

@@ -622,3 +622,134 @@ fn settings_refuse_a_run_whose_recording_dips_at_one_tick_for_every_command() {
     s.ticks = 102;
     assert!(s.validate().is_ok());
 }
+
+/// `n` players under `entries` `[[local]]` boxes `[0, 1]` over
+/// consecutive ranges, entry `e`'s broken for player `p` around `at`
+/// (a hat of half-width `w` and height `1 + depth`), `how`: 0 its high
+/// dips below its low, 1 its high turns `inf`, 2 its low turns NaN, 3
+/// its high touches its low (a point) where the hat is 1.
+fn dipping_box(
+    n: usize,
+    entries: usize,
+    e: usize,
+    p: usize,
+    how: usize,
+    (at, w, depth): (f64, f64, f64),
+) -> String {
+    let hat = format!("max(0, 1 - abs(t - {at:e}) / {w:e})*max(0, 1 - abs(i - {p}))");
+    let mut text = format!(
+        "players = {n}\ndim = 1\naggregative = true\n[[cost]]\nplayers = \"all\"\nJ = \"0.5*x^2 - x*(1 - s)\"\n"
+    );
+    for j in 0..entries {
+        let (low, high) = match (j == e, how) {
+            (false, _) => ("0".to_string(), "1".to_string()),
+            (true, 0) => ("0".into(), format!("1 - {:e}*{hat}", 1.0 + depth)),
+            (true, 1) => (
+                "0".into(),
+                format!("1 / (1 - min(1, {:e}*{hat}))", 1.0 + depth),
+            ),
+            (true, 2) => (format!("sqrt(-{hat})"), "1".into()),
+            (true, _) => ("0".into(), format!("1 - {hat}")),
+        };
+        text.push_str(&format!(
+            "[[local]]\nplayers = \"{}..{}\"\nlow = [\"{low}\"]\nhigh = [\"{high}\"]\n",
+            j * n / entries,
+            (j + 1) * n / entries
+        ));
+    }
+    text
+}
+
+proptest::proptest! {
+    /// Issue 38: a box that is empty, or whose bound is not finite, for
+    /// one player of one `[[local]]` entry in a window of `t` about one
+    /// tick only (narrower than `h`, placed anywhere around the tick) is
+    /// refused by `check_run` at that tick, naming the entry (counted
+    /// from 0), the player and `t`; a run that ends before it is taken,
+    /// and so is a box that only touches (`low == high`, a point: as in
+    /// per-player files, a single box that is a point is a set).
+    #[test]
+    fn a_box_broken_about_one_tick_of_the_run_is_refused_at_that_tick(
+        k in 1u64..5000,
+        h in proptest::sample::select(vec![0.001, 0.01, 0.1, 0.5]),
+        n in 2usize..40,
+        entries in 1usize..4,
+        e in 0usize..3,
+        p in 0usize..40,
+        how in 0usize..4,
+        off in -0.25f64..0.25,
+        margin in 0.01f64..0.25,
+        depth in proptest::sample::select(vec![2.0, 10.0, 1e3]),
+    ) {
+        let (entries, e) = (entries.min(n), e % entries.min(n));
+        let (from, to) = (e * n / entries, (e + 1) * n / entries);
+        let p = from + p % (to - from);
+        let t = k as f64 * h;
+        // The dip is below 0 within `w depth / (1 + depth)` of its centre,
+        // which holds tick k; tick k +- 1 is farther than `w` from it.
+        let off = if how == 3 { 0.0 } else { off };
+        let w = h * (off.abs() * (1.0 + depth) / depth + margin);
+        let g = parse(&dipping_box(n, entries, e, p, how, ((k as f64 + off) * h, w, depth))).unwrap();
+        proptest::prop_assert!(g.check_run(k - 1, h).is_ok());
+        if how == 3 {
+            proptest::prop_assert!(g.check_run(k + 10, h).is_ok());
+            return Ok(());
+        }
+        let (tick, err) = g.check_run(k + 10, h).unwrap_err();
+        proptest::prop_assert_eq!(tick, k, "{}", err);
+        let want = match how {
+            0 => format!("[[local]] {e}: player {p}'s box is empty at t = {t}: low[0] = 0, high[0] = -"),
+            1 => format!("[[local]] {e}: player {p}'s box: high[0] = inf is not finite at t = {t} ("),
+            _ => format!("[[local]] {e}: player {p}'s box: low[0] = NaN is not finite at t = {t} ("),
+        };
+        proptest::prop_assert!(err.starts_with(&want), "{}", err);
+    }
+}
+
+/// Issue 38: a box that is a point at one tick is solved there (the
+/// referee's own box: `x* = low = high` for its player).
+#[test]
+fn a_box_that_is_a_point_at_one_tick_is_solved_there() {
+    let g = parse(&dipping_box(5, 2, 1, 3, 3, (2.0, 0.05, 1.0))).unwrap();
+    assert!(g.check_run(40, 0.1).is_ok());
+    let mut referee = Referee::new(g.model().clone());
+    let mut x = vec![0.0; 5];
+    for k in 0..=40 {
+        referee.solve(k as f64 * 0.1, &mut x).unwrap();
+    }
+    referee.solve(2.0, &mut x).unwrap();
+    assert_eq!(x[3], 0.0, "{x:?}");
+}
+
+/// Issue 38: an empty box at one tick is refused before the run by
+/// every command (`Settings::validate`), naming the file, the entry, the
+/// player, the tick and `t`; past the check's work bound the referee
+/// names the entry, the player and `t` at that tick.
+#[test]
+fn settings_refuse_a_run_whose_box_is_empty_at_one_tick() {
+    use crate::settings::{GameText, Settings};
+    let mut s = Settings::paper();
+    (s.players, s.dim, s.ticks, s.h) = (6, 1, 200, 0.1);
+    s.predictor = crate::predictor::PredictorKind::None;
+    let text = dipping_box(6, 3, 1, 3, 0, (10.3, 0.05, 1.0));
+    s.game = Some(GameText {
+        path: "g.toml".into(),
+        text: text.clone(),
+        inputs: None,
+        files: Vec::new(),
+    });
+    let e = s.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("g.toml: [[local]] 1: player 3's box is empty at t = 10.3: low[0] = 0, high[0] = -1 (tick 103 of the run, h = 0.1)"),
+        "{e}"
+    );
+    s.ticks = 102;
+    assert!(s.validate().is_ok());
+    let g = parse(&text).unwrap();
+    let mut referee = Referee::new(g.model().clone());
+    let e = referee.solve(10.3, &mut [0.0; 6]).unwrap_err().to_string();
+    assert!(
+        e.contains("player 3's box is empty at t = 10.3: [[local]] 1: low[0] = 0, high[0] = -1"),
+        "{e}"
+    );
+}
