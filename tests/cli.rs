@@ -709,3 +709,154 @@ fn theory_and_sim_refuse_the_same_games_and_theory_finishes() {
         assert!(text.contains("Lemma 3"), "theory {args:?}: {text}");
     }
 }
+
+/// Whether process `pid` has a handler for SIGINT in place (Linux's
+/// `/proc/PID/status`, `SigCgt`): the event that the command is past
+/// installing it, and into what comes next.
+fn catches_sigint(pid: u32) -> bool {
+    let Ok(status) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
+        return false;
+    };
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("SigCgt:"))
+        .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+        .is_some_and(|m| m & (1 << (libc::SIGINT - 1)) != 0)
+}
+
+/// `args` signalled with SIGINT once `ready(pid)`: its exit status and
+/// stderr, within 20 s of the signal.
+fn interrupted_when(
+    args: &[&std::ffi::OsStr],
+    ready: impl Fn(u32) -> bool,
+) -> (std::process::ExitStatus, String) {
+    let mut child = Command::new(BIN)
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    wait_for(
+        Duration::from_secs(60),
+        "the command to reach the phase",
+        || ready(pid) || child.try_wait().unwrap().is_some(),
+    );
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "{args:?} ended before the signal"
+    );
+    // SAFETY: kill(2) on our own child's pid.
+    #[allow(unsafe_code)]
+    let r = unsafe { libc::kill(pid as i32, libc::SIGINT) };
+    assert_eq!(r, 0);
+    let sent = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if sent.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            panic!("{args:?} did not stop within 20 s of SIGINT");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status,
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// Issue 38: SIGINT while `sim` or `launch` validates a game for seconds
+/// (one player's 3,000 halfspaces checked at the run's instants; 10^5
+/// aggregative players), or while `sim` builds its referee and runs its
+/// first ticks, ends the command promptly with its interrupted message
+/// and exit code 1 (it was killed by the signal before the run, with no
+/// message), leaving no trace or a trace of whole rows.
+#[test]
+fn sigint_during_validation_or_the_first_ticks_stops_with_the_message() {
+    let mut poly = String::from(
+        "players = 2\ndim = 2\n[init]\nlow = -1.0\nhigh = 1.0\n[[cost]]\nplayer = 0\nJ = \"0.5*((x0_0 - 3 - 2*cos(0.1*t))^2 + (x0_1 - 3)^2) + 0.1*(x0_0*x1_0 + x0_1*x1_1)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*((x1_0 - 1)^2 + (x1_1 - 1)^2) + 0.1*(x1_0*x0_0 + x1_1*x0_1)\"\n",
+    );
+    for k in 0..3000 {
+        let a = 2.0 * std::f64::consts::PI * k as f64 / 3000.0;
+        poly.push_str(&format!(
+            "[[local]]\nplayer = 0\na = [\"{:?}\", \"{:?}\"]\nb = \"1\"\n",
+            a.cos(),
+            a.sin()
+        ));
+    }
+    let poly_game = tmp("sigint-polygon.toml");
+    std::fs::write(&poly_game, poly).unwrap();
+    let example = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples/games/aggregative.toml"),
+    )
+    .unwrap();
+    let big = tmp("sigint-aggregative.toml");
+    std::fs::write(&big, example.replace("players = 1000", "players = 100000")).unwrap();
+    let trace = tmp("sigint-trace.csv");
+    let _ = std::fs::remove_file(&trace);
+    let os = |s: &str| std::ffi::OsString::from(s);
+    let ticks = os("--ticks=100000");
+    for (what, game) in [("sim", &poly_game), ("launch", &poly_game), ("sim", &big)] {
+        let args = [
+            os(what),
+            os("--game"),
+            game.clone().into(),
+            ticks.clone(),
+            os("--out"),
+            trace.clone().into(),
+        ];
+        let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+        let (status, stderr) = interrupted_when(&args, catches_sigint);
+        assert_eq!(
+            status.code(),
+            Some(1),
+            "{what} {}: {status}: {stderr}",
+            game.display()
+        );
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        // 10^5 players validate in seconds: a loaded machine may be past
+        // it when the signal lands.
+        let before =
+            stderr.contains("error: interrupted before the run began: nothing was written");
+        let after = stderr.contains(&format!(
+            "error: interrupted: the trace {} holds ",
+            trace.display()
+        ));
+        assert!(
+            before || (after && game == &big),
+            "{what} {}: {stderr}",
+            game.display()
+        );
+        if before {
+            assert!(!trace.exists(), "{what} wrote a trace");
+        }
+        let _ = std::fs::remove_file(&trace);
+    }
+    // Once the trace exists: the referee is being built or ticks run.
+    let args = [
+        os("sim"),
+        os("--game"),
+        big.clone().into(),
+        ticks.clone(),
+        os("--out"),
+        trace.clone().into(),
+    ];
+    let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
+    let (status, stderr) = interrupted_when(&args, |_| trace.exists());
+    assert_eq!(status.code(), Some(1), "{status}: {stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "error: interrupted: the trace {} holds ",
+            trace.display()
+        )),
+        "{stderr}"
+    );
+    let text = std::fs::read_to_string(&trace).unwrap();
+    assert!(text.starts_with("k,t,") && text.ends_with('\n'), "{text}");
+    let rows = text.lines().count() as u64 - 1;
+    let want = match rows {
+        0 => "holds no row".to_string(),
+        n => format!("holds its rows up to tick {}", n - 1),
+    };
+    assert!(stderr.contains(&want), "{want:?} not in {stderr}");
+}

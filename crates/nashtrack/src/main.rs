@@ -209,6 +209,11 @@ fn sim(
     player_faults: &args::SimFaultArgs,
     summary_json: Option<&std::path::Path>,
 ) -> anyhow::Result<()> {
+    // Before the game is validated (seconds for a large one): a signal
+    // from then on ends the run between ticks, with every row so far
+    // written out whole, or within the grace wherever it is
+    // (`interrupt`).
+    interrupt::flag("interrupted")?;
     let spec = run.spec()?;
     let faults = links.faults()?;
     let schedule = player_faults.faults(spec.settings())?;
@@ -217,10 +222,17 @@ fn sim(
         .maybe_output("--out", out)
         .maybe_output("--summary-json", summary_json)
         .check()?;
-    // Before the trace exists: a signal from then on ends the run between
-    // ticks, with every row so far written out whole.
+    let sink = TraceSink::create(out, &spec, trace_strategies, "sim")?;
     let stop = interrupt::flag("interrupted: stopping after this tick")?;
-    let mut sink = TraceSink::create(out, &spec, trace_strategies, "sim")?;
+    // The trace is the handler's to close while a tick is under way: it
+    // takes the lock every row is written under, so that it sees whole rows.
+    let sink = std::sync::Arc::new(std::sync::Mutex::new(Some(sink)));
+    let held = sink.clone();
+    let trace = out.map(std::path::Path::to_path_buf);
+    interrupt::on_stuck(move || {
+        let mut held = held.lock().unwrap_or_else(|e| e.into_inner());
+        Some(held.as_mut()?.interrupted(trace.as_deref()))
+    });
     let mut sim = match faults {
         Some(f) => Simulation::with_faults(&spec, f)?,
         None => Simulation::new(&spec)?,
@@ -232,19 +244,22 @@ fn sim(
     if links.adversary > 0.0 {
         sim = sim.with_adversary(links.adversary, links.fault_seed);
     }
-    let result = sim.run_while(&mut |r: &Row, _: &Coordinator| sink.row(r), || {
+    let row = |r: &Row, _: &Coordinator| {
+        let mut sink = sink.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(sink) = sink.as_mut() {
+            sink.row(r);
+        }
+    };
+    let result = sim.run_while(&mut { row }, || {
         !stop.load(std::sync::atomic::Ordering::Relaxed)
     });
-    let summary = sink.finish()?;
+    let sink = sink.lock().unwrap_or_else(|e| e.into_inner()).take();
+    let summary = sink.context("the trace was closed")?.finish()?;
     if !result? {
-        let rows = match &summary.last {
-            Some(r) => format!("its rows up to tick {}", r.k),
-            None => "no row".into(),
-        };
-        match out {
-            Some(out) => anyhow::bail!("interrupted: the trace {} holds {rows}", out.display()),
-            None => anyhow::bail!("interrupted: the run has {rows}"),
-        }
+        anyhow::bail!(
+            "{}",
+            output::interrupted(out, summary.last.as_ref().map(|r| r.k))
+        );
     }
     println!("{}", spec.game().describe());
     output::print_summary(&summary);
@@ -397,13 +412,17 @@ fn trials(
     best_over: &[String],
 ) -> anyhow::Result<()> {
     use nashtrack_report::trials;
+    // Ctrl-C or SIGTERM, as every long-running command: before the grid
+    // is read and validated, within the grace (`interrupt`); from the
+    // first trial, the trials under way finish.
+    interrupt::flag("interrupted")?;
     let grid = read_grid(config, inputs)?;
     trial_files(config, inputs.is_some(), &grid, out, summary).check()?;
     let threads = trial_threads(threads)?;
-    // Ctrl-C or SIGTERM, as every long-running command.
     let stop = interrupt::flag(
         "interrupted: finishing the trials under way; run the same command again to resume",
     )?;
+    interrupt::on_stuck(|| None);
     let bar = progress::count(grid.trials.len() as u64, "trials");
     let show = |done: usize, total: usize| {
         bar.set_length(total as u64);

@@ -256,6 +256,10 @@ pub struct LaunchArgs<'a> {
 /// Spawns the coordinator and every player on localhost and waits for the
 /// run to end. Children are killed on failure, on Ctrl-C and on drop.
 pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
+    // Before the game is validated (seconds for a large one): a signal
+    // then ends launch within the grace (`interrupt`), before any process
+    // is started; once they are, `Children::wait` stops them all.
+    let stop = crate::interrupt::flag("interrupted: stopping every process")?;
     let spec = a.run.spec()?;
     let mut files = crate::clobber::RunFiles::new();
     files
@@ -392,9 +396,11 @@ pub fn launch(a: LaunchArgs<'_>) -> anyhow::Result<()> {
             }
         );
     }
+    // From here the children are stopped on a signal, by `wait`.
+    crate::interrupt::on_stuck(|| None);
     runtime()?.block_on(async {
         let mut children = plan.spawn(&spec, a.ticks)?;
-        children.wait().await
+        children.wait(&stop).await
     })
 }
 
@@ -659,10 +665,17 @@ impl Plan {
 impl Children {
     /// Waits for the coordinator; then the players leave on its stop
     /// message (given a moment), and none is left behind.
-    async fn wait(&mut self) -> anyhow::Result<()> {
+    async fn wait(&mut self, stop: &std::sync::atomic::AtomicBool) -> anyhow::Result<()> {
+        // The handler's flag (`interrupt::flag`), set by a signal that came
+        // at any moment since launch began, even before this wait.
+        let signalled = async {
+            while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        };
         let status = tokio::select! {
             s = self.coordinator.wait() => s.context("lost the coordinator")?,
-            _ = shutdown_signal() => {
+            _ = signalled => {
                 for p in &mut self.players { let _ = p.start_kill(); }
                 if let Some((w, _)) = &mut self.watcher { let _ = w.start_kill(); }
                 let _ = self.coordinator.start_kill();

@@ -77,6 +77,18 @@ impl TraceSink {
         }
     }
 
+    /// Closes the trace of a run stopped in the middle of a tick (its
+    /// rows are whole: this runs under the lock they are written under)
+    /// and says what [`interrupted`] says.
+    pub fn interrupted(&mut self, out: Option<&Path>) -> String {
+        self.bar.finish_and_clear();
+        let said = interrupted(out, self.summary.last.as_ref().map(|r| r.k));
+        match self.trace.take().map(TraceWriter::finish) {
+            Some(Err(e)) => format!("{said}; cannot write it: {e}"),
+            _ => said,
+        }
+    }
+
     /// Flushes the trace and returns the summary.
     pub fn finish(self) -> anyhow::Result<Summary> {
         self.bar.finish_and_clear();
@@ -92,6 +104,19 @@ impl TraceSink {
                 .with_context(context)?;
         }
         Ok(self.summary)
+    }
+}
+
+/// What an interrupted run says: where its trace is and the last tick it
+/// holds (`last`).
+pub fn interrupted(out: Option<&Path>, last: Option<u64>) -> String {
+    let rows = match last {
+        Some(k) => format!("its rows up to tick {k}"),
+        None => "no row".into(),
+    };
+    match out {
+        Some(out) => format!("interrupted: the trace {} holds {rows}", out.display()),
+        None => format!("interrupted: the run has {rows}"),
     }
 }
 
