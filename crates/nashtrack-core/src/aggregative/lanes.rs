@@ -194,23 +194,20 @@ pub(crate) fn box_fault(lo: f64, hi: f64) -> Option<&'static str> {
     }
 }
 
-/// Player `i`'s box fault at coordinate `r` in words: `player {i}'s box
-/// is empty at t = ..: [[local]] {entry}: low[r] = .., high[r] = ..`.
-pub(crate) fn describe_box_fault(
-    i: usize,
-    r: usize,
-    entry: u32,
-    t: f64,
-    lo: f64,
-    hi: f64,
-) -> String {
+/// The box fault of entry `e` (`i d + r`) of `boxes` at `t` in words:
+/// `player {i}'s box is empty at t = ..: [[local]] {entry}: low[r] = ..,
+/// high[r] = ..`.
+pub(crate) fn describe_box_fault(model: &Model, boxes: &Boxes, e: usize, t: f64) -> String {
     use crate::numbers::shown;
+    let d = model.shape.dim;
+    let (i, r, lo, hi) = (e / d, e % d, boxes.lo[e], boxes.hi[e]);
     let what = match box_fault(lo, hi) {
         Some("low > high") | None => "is empty",
         Some(_) => "has a bound that is not finite",
     };
     format!(
-        "player {i}'s box {what} at t = {t}: [[local]] {entry}: low[{r}] = {}, high[{r}] = {}",
+        "player {i}'s box {what} at t = {t}: [[local]] {}: low[{r}] = {}, high[{r}] = {}",
+        model.box_of[i],
         shown(lo),
         shown(hi)
     )

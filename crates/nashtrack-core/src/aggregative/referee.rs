@@ -158,16 +158,8 @@ impl Referee {
         // The instant's boxes, rows and right-hand sides, once.
         self.model.boxes_at(t, &mut self.lanes, &mut self.boxes);
         if let Some(e) = self.boxes.empty {
-            let (i, r) = (e / d, e % d);
-            let (lo, hi) = (self.boxes.lo[e], self.boxes.hi[e]);
-            return Err(SolverError::Aggregative(super::lanes::describe_box_fault(
-                i,
-                r,
-                self.model.box_of[i],
-                t,
-                lo,
-                hi,
-            )));
+            let why = super::lanes::describe_box_fault(&self.model, &self.boxes, e, t);
+            return Err(SolverError::Aggregative(why));
         }
         if m > 0 {
             self.model.all_rows(t, &mut self.lanes, &mut self.rows);

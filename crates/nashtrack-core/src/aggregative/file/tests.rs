@@ -752,4 +752,12 @@ fn settings_refuse_a_run_whose_box_is_empty_at_one_tick() {
         e.contains("player 3's box is empty at t = 10.3: [[local]] 1: low[0] = 0, high[0] = -1"),
         "{e}"
     );
+    // A NaN bound: named as such, not taken for an empty box.
+    let g = parse(&dipping_box(6, 3, 1, 3, 2, (10.3, 0.05, 1.0))).unwrap();
+    let mut referee = Referee::new(g.model().clone());
+    let e = referee.solve(10.3, &mut [0.0; 6]).unwrap_err().to_string();
+    assert!(
+        e.contains("player 3's box has a bound that is not finite at t = 10.3: [[local]] 1: low[0] = NaN, high[0] = 1"),
+        "{e}"
+    );
 }
