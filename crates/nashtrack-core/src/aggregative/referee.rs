@@ -158,12 +158,8 @@ impl Referee {
         // The instant's boxes, rows and right-hand sides, once.
         self.model.boxes_at(t, &mut self.lanes, &mut self.boxes);
         if let Some(e) = self.boxes.empty {
-            let (i, r) = (e / d, e % d);
-            let (lo, hi) = (self.boxes.lo[e], self.boxes.hi[e]);
-            return Err(SolverError::Aggregative(format!(
-                "player {i}'s box is empty at t = {t}: [[local]] {}: low[{r}] = {lo}, high[{r}] = {hi}",
-                self.model.box_of[i]
-            )));
+            let why = super::lanes::describe_box_fault(&self.model, &self.boxes, e, t);
+            return Err(SolverError::Aggregative(why));
         }
         if m > 0 {
             self.model.all_rows(t, &mut self.lanes, &mut self.rows);
