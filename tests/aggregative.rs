@@ -226,3 +226,50 @@ fn a_host_of_500_seats_killed_and_started_again_loses_and_gets_back_exactly_its_
     assert_eq!(o["rows"].as_u64(), Some(3001), "{summary}");
     assert_eq!(read_trace(&out).k.len(), 3001);
 }
+
+/// Ticks for hosts of many readers of live inputs: the aggregative
+/// example at N = 300 with an input every cost reads, on 2 hosts of 150
+/// seats, in peer mode and through a router, with `--inputs live` and
+/// nobody publishing (so every tick takes the input's default and the
+/// trace is `sim`'s). The coordinator sends each reader its own copy of
+/// every tick from one callback; sent express, a copy took a batch each,
+/// 150 of them filled the link's queue of 16, the callback blocked with
+/// the state locked for Zenoh's 5 s, every link closed and the run failed
+/// before tick 0 ("player 0 died"). The copies now share batches and the
+/// plain tick after them flushes each link.
+#[test]
+fn hosts_of_150_readers_of_live_inputs_get_every_tick_in_peer_mode_and_through_a_router() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/games/aggregative.toml"
+    ))
+    .unwrap()
+    .replace("players = 1000", "players = 300")
+    .replace("(a + sin(0.1*t) - s)", "(a + d - s)")
+        + "[[input]]\nname = \"d\"\ndefault = \"sin(0.1*t)\"\n";
+    assert!(text.contains("(a + d - s)"), "{text}");
+    let file = tmp("aggregative-live-300.toml");
+    std::fs::write(&file, text).unwrap();
+    let game = format!("--game={}", file.display());
+    let args = [
+        game.as_str(),
+        "--eps=0.1",
+        "--alpha=0.3",
+        "--q=5",
+        "--ticks=20",
+    ];
+    let local = tmp("aggregative-live-sim.csv");
+    sim(&args, &local);
+    let want = std::fs::read_to_string(&local).unwrap();
+    for (name, mode) in [("peers", None), ("router", Some("--router"))] {
+        let net = tmp(&format!("aggregative-live-{name}.csv"));
+        let mut extra = vec!["--hosts=2".to_string(), "--inputs=live".to_string()];
+        extra.extend(mode.map(String::from));
+        let summary = launch(&args, &net, &extra);
+        assert_eq!(
+            std::fs::read_to_string(&net).unwrap(),
+            want,
+            "{name}: the trace differs from sim:\n{summary}"
+        );
+    }
+}

@@ -381,19 +381,16 @@ impl Driver {
 
     /// A repeat goes to the players the session asks: each reader of live
     /// inputs among them its own copy on `tick/<i>`, the others one
-    /// message on the common tick key naming them (`TickTo`).
+    /// message on the common tick key naming them (`TickTo`), last and
+    /// express, so it flushes the copies' batches ([`publish_burst`]).
     fn publish_repeat(
         &mut self,
         tick: Tick,
         inputs: Vec<(PlayerId, Vec<f64>)>,
         plain: Vec<PlayerId>,
     ) {
-        let mut put = Ok(());
-        for (key, bytes) in self.copies(tick, inputs) {
-            if put.is_ok() {
-                put = zerr(publish_to(&self.session_z, key, bytes));
-            }
-        }
+        let copies = self.copies(tick, inputs);
+        let mut put = zerr(publish_burst(&self.session_z, copies, plain.is_empty()));
         if put.is_ok() && !plain.is_empty() {
             let env = Envelope {
                 payload: Payload::TickTo {
@@ -406,6 +403,7 @@ impl Driver {
                 &self.session_z,
                 self.keys.tick(),
                 wire::encode(&env),
+                true,
             ));
         }
         if let Err(e) = put {
@@ -417,23 +415,15 @@ impl Driver {
     }
 
     /// Publishes tick `t` now, or hands it to the ticker for its instant
-    /// `at` (real time), with its `copies` for readers of live inputs.
+    /// `at` (real time), with its `copies` for readers of live inputs
+    /// ([`publish_tick`]).
     fn send_tick(&mut self, t: Tick, at: Option<Duration>, copies: Vec<(String, Vec<u8>)>) {
         if let (Some(ticker), Some(at)) = (&self.ticker, at) {
             let _ = ticker.send((t, self.epoch + at, copies));
             return;
         }
-        let mut put = zerr(
-            self.tick_pub
-                .put(wire::encode(&tick_envelope(self.run, t)))
-                .wait(),
-        );
-        for (key, bytes) in copies {
-            if put.is_ok() {
-                put = zerr(publish_to(&self.session_z, key, bytes));
-            }
-        }
-        if let Err(e) = put {
+        let put = publish_tick(&self.tick_pub, &self.session_z, self.run, t, copies);
+        if let Err(e) = zerr(put) {
             self.fail(NetError::Publish {
                 who: format!("tick {}", t.k),
                 why: e.to_string(),
@@ -478,13 +468,56 @@ async fn spawn_ticker(
     Ok((tx, thread))
 }
 
-/// A put the way every tick goes: blocking, express.
-fn publish_to(session: &zenoh::Session, key: String, bytes: Vec<u8>) -> zenoh::Result<()> {
+/// A put the way every tick goes: blocking; `express` (flushed at once,
+/// a batch of its own) or not (sharing the link's current batch).
+fn publish_to(
+    session: &zenoh::Session,
+    key: String,
+    bytes: Vec<u8>,
+    express: bool,
+) -> zenoh::Result<()> {
     session
         .put(key, bytes)
         .congestion_control(CongestionControl::Block)
-        .express(true)
+        .express(express)
         .wait()
+}
+
+/// Puts a burst of per-seat messages (a tick's copies for readers of live
+/// inputs, a repeat's), none express but the last if `flush`: a host of
+/// thousands of readers takes thousands of copies from one callback, and
+/// an express put takes a batch of its own, so they filled the link's
+/// queue of [`crate::config::TX_QUEUE_BATCHES`] and blocked the callback
+/// with the state locked until Zenoh closed every link (docs/reliability.md).
+/// Not express, they share batches. An express message is encoded into
+/// the link's current batch and moves it out at once, so the express
+/// message that ends the burst (the plain tick or `TickTo` that follows it
+/// on every host's link, or its own last copy) flushes the copies with it.
+fn publish_burst(
+    session: &zenoh::Session,
+    burst: Vec<(String, Vec<u8>)>,
+    flush: bool,
+) -> zenoh::Result<()> {
+    let last = burst.len().saturating_sub(1);
+    for (n, (key, bytes)) in burst.into_iter().enumerate() {
+        publish_to(session, key, bytes, flush && n == last)?;
+    }
+    Ok(())
+}
+
+/// Publishes tick `t` with its `copies` for readers of live inputs: the
+/// copies first, not express, then the plain tick (express, on the tick
+/// key every host takes), which flushes each host's link with its copies
+/// in it.
+fn publish_tick(
+    publisher: &Publisher<'static>,
+    session: &zenoh::Session,
+    run: u64,
+    t: Tick,
+    copies: Vec<(String, Vec<u8>)>,
+) -> zenoh::Result<()> {
+    publish_burst(session, copies, false)?;
+    publisher.put(wire::encode(&tick_envelope(run, t))).wait()
 }
 
 /// A tick, its instant, and its copies for players that read live inputs.
@@ -499,17 +532,8 @@ fn ticker(
 ) {
     while let Ok((tick, at, with_inputs)) = ticks.recv() {
         wait_until(at);
-        if publisher
-            .put(wire::encode(&tick_envelope(run, tick)))
-            .wait()
-            .is_err()
-        {
+        if publish_tick(&publisher, &session, run, tick, with_inputs).is_err() {
             return;
-        }
-        for (key, bytes) in with_inputs {
-            if publish_to(&session, key, bytes).is_err() {
-                return;
-            }
         }
     }
 }
