@@ -9,7 +9,12 @@
 # coordinator's start-up (launch's own summary), launch's wall time, the
 # peak resident memory (VmHWM, sampled every 0.2 s) of the largest host
 # and of the coordinator, and whether the trace equals sim's byte for
-# byte. BIN picks the binary (default: the release build).
+# byte. BIN picks the binary (default: the release build). LIVE=1 makes
+# every cost read an input `d` (default sin(0.1 t), the example's own
+# term) and passes `--inputs live` to launch alone (nobody publishes, so
+# the trace is still sim's): every player a reader of live inputs, each
+# sent its own copy of every tick. LAUNCH_FLAGS are passed to launch
+# alone (e.g. --router).
 set -u
 N=$1
 H=$2
@@ -21,6 +26,12 @@ dir=$(mktemp -d)
 trap 'rm -rf "$dir"' EXIT
 game=$dir/aggregative-$N.toml
 sed "s/^players = 1000$/players = $N/" "$root/examples/games/aggregative.toml" >"$game"
+launch_flags=(${LAUNCH_FLAGS:-})
+if [ "${LIVE:-0}" = 1 ]; then
+  sed -i 's/(a + sin(0.1\*t) - s)/(a + d - s)/' "$game"
+  printf '[[input]]\nname = "d"\ndefault = "sin(0.1*t)"\n' >>"$game"
+  launch_flags+=(--inputs live)
+fi
 steps=(--eps 0.1 --alpha 0.3 --q 5 --ticks "$T")
 "$BIN" sim --game "$game" "${steps[@]}" "$@" --out "$dir/sim.csv" >/dev/null 2>&1 || {
   echo "sim failed"
@@ -28,7 +39,7 @@ steps=(--eps 0.1 --alpha 0.3 --q 5 --ticks "$T")
 }
 echo "load average before: $(cut -d' ' -f1-3 /proc/loadavg)"
 start=$(date +%s.%N)
-"$BIN" launch --game "$game" "${steps[@]}" --hosts "$H" "$@" --out "$dir/launch.csv" >"$dir/launch.log" 2>&1 &
+"$BIN" launch --game "$game" "${steps[@]}" --hosts "$H" "${launch_flags[@]}" "$@" --out "$dir/launch.csv" >"$dir/launch.log" 2>&1 &
 launch=$!
 declare -A peak role
 descendants() {
@@ -51,7 +62,7 @@ wait "$launch"
 status=$?
 end=$(date +%s.%N)
 echo "load average after:  $(cut -d' ' -f1-3 /proc/loadavg)"
-sed 's/\x1b\[[0-9;]*m//g' "$dir/launch.log" | grep -E "wall time|ticks per second|repeated|^dropped"
+sed 's/\x1b\[[0-9;]*m//g' "$dir/launch.log" | grep -E "wall time|ticks per second|tick latency|repeated|^dropped"
 echo "launch wall time $(echo "$end - $start" | bc) s (exit $status)"
 # The largest peak of a role in MB, or "not sampled" (a run shorter than
 # one sample).
