@@ -30,6 +30,7 @@ mod scenarios;
 mod secure;
 mod sweeps;
 mod tidy;
+mod trial_signals;
 
 /// A path for a test's file, under cargo's scratch folder for integration
 /// tests (inside `target/`, not the machine's /tmp), one folder per run.

@@ -37,7 +37,7 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            interrupt::exit_code().map_or(ExitCode::FAILURE, ExitCode::from)
         }
     }
 }
@@ -401,9 +401,7 @@ fn trials(
     trial_files(config, inputs.is_some(), &grid, out, summary).check()?;
     let threads = trial_threads(threads)?;
     // Ctrl-C or SIGTERM, as every long-running command.
-    let stop = interrupt::flag(
-        "interrupted: finishing the trials under way; run the same command again to resume",
-    )?;
+    let stop = interrupt::flag("interrupted: cancelling the trials under way")?;
     let bar = progress::count(grid.trials.len() as u64, "trials");
     let show = |done: usize, total: usize| {
         bar.set_length(total as u64);
@@ -454,9 +452,35 @@ fn trials(
         }
     }
     if outcome.left > 0 {
-        anyhow::bail!("interrupted with {} trials left", outcome.left);
+        anyhow::bail!(
+            "interrupted: {}, {} not started; {} holds the finished trials' rows, whole: run the same command again to resume (it runs the {} left)",
+            cancelled_text(&outcome.cancelled),
+            outcome.left - outcome.cancelled.len(),
+            out.display(),
+            outcome.left
+        );
     }
     Ok(())
+}
+
+/// Which trials a signal cancelled, by their index in the grid.
+fn cancelled_text(cancelled: &[usize]) -> String {
+    const SHOWN: usize = 8;
+    let mut list: Vec<String> = cancelled.iter().take(SHOWN).map(usize::to_string).collect();
+    if cancelled.len() > SHOWN {
+        list.push(format!("and {} more", cancelled.len() - SHOWN));
+    }
+    match cancelled.len() {
+        0 => "no trial under way".into(),
+        1 => format!(
+            "cancelled trial {} of the grid (under way, not written)",
+            list[0]
+        ),
+        _ => format!(
+            "cancelled trials {} of the grid, counted from 0 (under way, not written)",
+            list.join(", ")
+        ),
+    }
 }
 
 /// The most worker threads `trials --threads` takes: far more than any

@@ -94,7 +94,8 @@ mod task;
 pub use grid::Grid;
 pub use merge::{check_outputs, merge, rows_text, write_merged, Merged};
 pub use runner::{
-    parallel, read_rows, run_grid, run_many, run_trial, setting_cells, Outcome, TrialRow,
+    parallel, read_rows, run_grid, run_many, run_trial, run_trial_until, setting_cells, Outcome,
+    TrialRow,
 };
 pub use shard::{
     grid_fingerprint, in_grid_order, read_shard_rows, run_shard, Shard, ShardRow, PROGRAM,

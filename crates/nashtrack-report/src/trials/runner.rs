@@ -40,13 +40,32 @@ pub fn setting_cells(s: &Settings) -> Vec<String> {
 /// ([`TrialStatus::BlewUp`]). The errors are the run summary's, as
 /// `nashtrack sim` prints them ([`Summary`]).
 pub fn run_trial(s: &Settings) -> TrialRow {
+    match run_trial_until(s, &AtomicBool::new(false)) {
+        Some(row) => row,
+        None => unreachable!("a trial nothing stops ran to its end"),
+    }
+}
+
+/// [`run_trial`], cancelled between two ticks once `stop` is raised:
+/// `None` then (nothing of it is kept, so a resumed grid runs it again
+/// from its start), however long the trial.
+pub fn run_trial_until(s: &Settings, stop: &AtomicBool) -> Option<TrialRow> {
     let started = Instant::now();
     let mut summary = Summary::new(s.ticks);
+    let mut cancelled = false;
     let outcome = s.validate().map_err(|e| e.to_string()).and_then(|spec| {
         let mut sim = Simulation::new(&spec).map_err(|e| e.to_string())?;
-        sim.run(&mut |r: &Row, _: &Coordinator| summary.add(r))
-            .map_err(|e| e.to_string())
+        let whole = sim
+            .run_while(&mut |r: &Row, _: &Coordinator| summary.add(r), || {
+                !stop.load(Ordering::Relaxed)
+            })
+            .map_err(|e| e.to_string())?;
+        cancelled = !whole;
+        Ok(())
     });
+    if cancelled {
+        return None;
+    }
     let status = TrialStatus::of(outcome, &summary);
     let pick = |v: Option<f64>| match status.completed() {
         true => v.unwrap_or(f64::NAN),
@@ -54,7 +73,7 @@ pub fn run_trial(s: &Settings) -> TrialRow {
     };
     let (first, last) = (summary.first.as_ref(), summary.last.as_ref());
     let tail = summary.tail.mean_max();
-    TrialRow {
+    Some(TrialRow {
         settings: setting_cells(s),
         exchanges_per_tick: s.steps_per_tick(),
         initial_tracking: first.map_or(f64::NAN, |r| r.tracking_error),
@@ -65,7 +84,7 @@ pub fn run_trial(s: &Settings) -> TrialRow {
         final_consensus: pick(last.map(|r| r.consensus_error)),
         wall_s: started.elapsed().as_secs_f64(),
         status,
-    }
+    })
 }
 
 impl TrialRow {
@@ -283,8 +302,13 @@ pub struct Outcome {
     pub ran: usize,
     /// Trials found in the output already, and skipped.
     pub skipped: usize,
-    /// Trials not run because `stop` was raised.
+    /// Trials not run because `stop` was raised: those cancelled while
+    /// under way and those never started.
     pub left: usize,
+    /// The trials under way when `stop` was raised, cancelled between two
+    /// ticks and not written (their indices in the grid, from 0, in
+    /// order): a resumed run runs them again.
+    pub cancelled: Vec<usize>,
     /// Every row in the output, in file order.
     pub rows: Vec<TrialRow>,
 }
@@ -292,7 +316,9 @@ pub struct Outcome {
 /// Runs every trial of `grid` not yet in `out` on `threads` threads,
 /// appending each row to `out` as it finishes (so an interrupted run keeps
 /// what it did). `progress(done, total)` is called after each trial; a
-/// raised `stop` lets running trials finish and starts no more.
+/// raised `stop` starts no more and cancels the trials under way between
+/// two ticks (none of their rows is written: the file holds whole rows of
+/// finished trials only, and a resumed run runs the cancelled ones again).
 pub fn run_grid(
     grid: &Grid,
     out: &Path,
@@ -302,15 +328,16 @@ pub fn run_grid(
 ) -> Result<Outcome, TrialsError> {
     let (file, existing) = open_output(out)?;
     let done: HashSet<Vec<String>> = existing.iter().map(|r| r.settings.clone()).collect();
-    let todo: Vec<&Trial> = grid
+    let todo: Vec<(usize, &Trial)> = grid
         .trials
         .iter()
-        .filter(|t| !done.contains(&setting_cells(&t.settings)))
+        .enumerate()
+        .filter(|(_, t)| !done.contains(&setting_cells(&t.settings)))
         .collect();
     let skipped = grid.trials.len() - todo.len();
     let sink = Mutex::new((file, Vec::<TrialRow>::new(), None::<std::io::Error>));
-    parallel(&todo, threads, Some(stop), progress, &|t: &&Trial| {
-        let row = run_trial(&t.settings);
+    let results = parallel(&todo, threads, Some(stop), progress, &|(_, t)| {
+        let row = run_trial_until(&t.settings, stop)?;
         let line = {
             let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
             let _ = w.write_record(row.to_record());
@@ -322,6 +349,7 @@ pub fn run_grid(
             guard.2.get_or_insert(e);
         }
         guard.1.push(row);
+        Some(())
     });
     let (_, new_rows, error) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
     if let Some(e) = error {
@@ -337,8 +365,21 @@ pub fn run_grid(
         ran,
         skipped,
         left: todo.len() - ran,
+        cancelled: cancelled(todo.iter().map(|(i, _)| *i), &results),
         rows,
     })
+}
+
+/// The items of `results` (those of `todo`, the indices in the grid) that
+/// started and were cancelled: the worker returned `None`.
+pub(super) fn cancelled<T>(
+    todo: impl Iterator<Item = usize>,
+    results: &[Option<Option<T>>],
+) -> Vec<usize> {
+    todo.zip(results)
+        .filter(|(_, r)| matches!(r, Some(None)))
+        .map(|(i, _)| i)
+        .collect()
 }
 
 #[cfg(test)]

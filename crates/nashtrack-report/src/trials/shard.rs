@@ -348,7 +348,7 @@ pub fn run_shard(
     let sink = Mutex::new((file, 0usize, None::<std::io::Error>));
     let results = parallel(&todo, threads, Some(stop), progress, &|&i: &usize| {
         let r = ShardRow {
-            row: run_trial(&grid.trials[i].settings),
+            row: run_trial_until(&grid.trials[i].settings, stop)?,
             trial: i,
             grid_trials: total,
             shard,
@@ -367,14 +367,15 @@ pub fn run_shard(
                 guard.2.get_or_insert(e);
             }
         }
-        r.row
+        Some(r.row)
     });
     let (_, ran, error) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
     if let Some(e) = error {
         return Err(bad(format!("cannot write: {e}")));
     }
+    let cancelled = runner::cancelled(todo.iter().copied(), &results);
     for (i, r) in todo.iter().zip(results) {
-        if let Some(r) = r {
+        if let Some(Some(r)) = r {
             done[*i] = Some(r);
         }
     }
@@ -382,6 +383,7 @@ pub fn run_shard(
         ran,
         skipped,
         left: todo.len() - ran,
+        cancelled,
         rows: done.into_iter().flatten().collect(),
     })
 }
