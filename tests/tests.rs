@@ -15,6 +15,7 @@ const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 
 mod aggregative;
 mod hostile;
+mod init_boxes;
 mod nasty;
 
 mod browser;

@@ -379,6 +379,9 @@ impl FileGame {
             return Ok(c);
         }
         let mut rng = SeedStream::new(0, 7, 0);
+        let costs: Vec<_> = (0..self.shape.players)
+            .map(|i| self.cost(PlayerId(i as u32)))
+            .collect();
         let mut mu = f64::INFINITY;
         let mut own = vec![0.0f64; self.shape.players];
         let mut others = vec![0.0f64; self.shape.players];
@@ -395,22 +398,15 @@ impl FileGame {
                     rng.uniform(lo, hi)
                 })
                 .collect();
-            let mut jac = DMatrix::zeros(n, n);
-            for i in 0..self.shape.players {
-                self.cost(PlayerId(i as u32)).jacobian_row(t, &x, &mut rows);
-                for r in 0..d {
-                    for col in 0..n {
-                        jac[(i * d + r, col)] = rows[r * n + col];
-                    }
-                }
-            }
+            let jac = jacobian_at(&costs, self.shape, t, &x, &mut rows)
+                .map_err(|e| format!("{e} at t = {}", short(t)))?;
             let c = MonotonicityConstants::of_affine(&jac, self.shape);
             if c.mu.is_nan() || c.mu <= 0.0 {
-                let at: Vec<String> = x.iter().map(|v| format!("{v:.3}")).collect();
                 return Err(format!(
-                    "not strongly monotone: the symmetric part of the pseudo-gradient's Jacobian has smallest eigenvalue {:.4e} at t = {t:.3}, x = [{}]",
+                    "not strongly monotone: the symmetric part of the pseudo-gradient's Jacobian has smallest eigenvalue {:.4e} at t = {}, x = {}",
                     c.mu,
-                    at.join(", ")
+                    short(t),
+                    point(&x)
                 ));
             }
             mu = mu.min(c.mu);
@@ -495,28 +491,88 @@ impl FileGame {
             let x: Vec<f64> = (0..n)
                 .map(|e| rng.uniform(self.boxes[e / d].0, self.boxes[e / d].1))
                 .collect();
-            let mut jac = DMatrix::zeros(n, n);
-            for (i, cost) in costs.iter().enumerate() {
-                cost.jacobian_row(t, &x, &mut rows);
-                for r in 0..d {
-                    for col in 0..n {
-                        jac[(i * d + r, col)] = rows[r * n + col];
-                    }
-                }
-            }
+            let jac = match jacobian_at(&costs, self.shape, t, &x, &mut rows) {
+                Ok(jac) => jac,
+                Err(e) => return Err(with(e, &mut stack)),
+            };
             let sym = (&jac + jac.transpose()) * 0.5;
             if sym.iter().all(|v| v.is_finite()) && sym.cholesky().is_some() {
                 continue;
             }
             let mu = MonotonicityConstants::of_affine(&jac, self.shape).mu;
-            let at: Vec<String> = x.iter().map(|v| format!("{v:.3}")).collect();
+            // Never "not monotone ... smallest eigenvalue 1": a positive
+            // estimate with a failed factorisation is rounding at the edge.
+            let why = match mu > 0.0 {
+                true => format!("is not numerically positive definite (its smallest eigenvalue, {mu:.4e}, is lost in rounding against its largest entries)"),
+                false => format!("has smallest eigenvalue {mu:.4e}"),
+            };
             return Err(with(
-                format!("not strongly monotone: the symmetric part of the pseudo-gradient's Jacobian has smallest eigenvalue {mu:.4e} at x = [{}]", at.join(", ")),
+                format!("not strongly monotone: the symmetric part of the pseudo-gradient's Jacobian {why} at x = {}", point(&x)),
                 &mut stack,
             ));
         }
         Ok(())
     }
+}
+
+/// The pseudo-gradient's Jacobian at `(t, x)` from `costs` (`rows` is
+/// scratch of `d * n`), or, where a player's gradient or Jacobian row is
+/// not finite (a formula overflows, as `exp(x)` does above about 709),
+/// which player's cost and at which point: such a point says nothing of
+/// monotonicity.
+fn jacobian_at(
+    costs: &[Box<dyn PlayerCost>],
+    shape: Shape,
+    t: f64,
+    x: &[f64],
+    rows: &mut [f64],
+) -> Result<DMatrix<f64>, String> {
+    let (n, d) = (shape.len(), shape.dim);
+    let mut jac = DMatrix::zeros(n, n);
+    let mut g = vec![0.0; d];
+    for (i, cost) in costs.iter().enumerate() {
+        cost.partial_gradient(t, x, &mut g);
+        cost.jacobian_row(t, x, rows);
+        let what = match (
+            g.iter().all(|v| v.is_finite()),
+            rows.iter().all(|v| v.is_finite()),
+        ) {
+            (true, true) => None,
+            (false, _) => Some("its gradient is"),
+            (true, false) => Some("its second derivatives are"),
+        };
+        if let Some(what) = what {
+            return Err(format!(
+                "player {i}'s cost (its [[cost]] entry): {what} not finite at x = {} (the formula overflows there: take an [init] box where it is finite)",
+                point(x)
+            ));
+        }
+        for r in 0..d {
+            for col in 0..n {
+                jac[(i * d + r, col)] = rows[r * n + col];
+            }
+        }
+    }
+    Ok(jac)
+}
+
+/// A number in a message: three decimals, or `{:.3e}` when that would be
+/// long or lose it (never more than a dozen characters).
+fn short(v: f64) -> String {
+    match v == 0.0 || (1e-3..1e6).contains(&v.abs()) {
+        true => format!("{v:.3}"),
+        false => format!("{v:.3e}"),
+    }
+}
+
+/// A point in a message, `[a, b, ...]`, each number [`short`]; past eight
+/// entries the rest are counted, not shown.
+fn point(x: &[f64]) -> String {
+    let mut at: Vec<String> = x.iter().take(8).map(|v| short(*v)).collect();
+    if x.len() > 8 {
+        at.push(format!("... {} more", x.len() - 8));
+    }
+    format!("[{}]", at.join(", "))
 }
 
 impl Game for FileGame {

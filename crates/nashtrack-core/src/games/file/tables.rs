@@ -226,7 +226,9 @@ pub(super) fn init_boxes(raw: &Raw, shape: Shape) -> Result<Vec<(f64, f64)>, Str
     for (i, &(lo, hi)) in boxes.iter().enumerate() {
         if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
             return Err(format!(
-                "[init] for player {i}: need finite low <= high, got [{lo}, {hi}]"
+                "[init] for player {i}: need finite low <= high, got [{}, {}]",
+                crate::numbers::shown(lo),
+                crate::numbers::shown(hi)
             ));
         }
         let table = match raw
