@@ -53,6 +53,9 @@ fn number() -> impl Strategy<Value = f64> {
         any::<f64>(),
         (-324i32..=308, any::<bool>(), 1.0f64..10.0)
             .prop_map(|(e, neg, m)| { (if neg { -m } else { m }) * 10f64.powi(e) }),
+        // Where a box is allowed but `exp` and powers overflow.
+        (2i32..=160, any::<bool>(), 1.0f64..10.0)
+            .prop_map(|(e, neg, m)| { (if neg { -m } else { m }) * 10f64.powi(e) }),
         prop::sample::select(vec![
             0.0,
             -0.0,
@@ -97,15 +100,16 @@ fn longest_number(e: &str) -> usize {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig { cases: 96, ..ProptestConfig::default() })]
 
     #[test]
     fn any_init_box_runs_or_is_refused_in_one_short_line(
         name in prop::sample::select(GAMES),
-        a in number(),
-        b in number(),
+        (lo, hi) in prop_oneof![
+            (number(), number()).prop_map(|(a, b)| if a <= b { (a, b) } else { (b, a) }),
+            number().prop_map(|v| (-v.abs(), v.abs())),
+        ],
     ) {
-        let (lo, hi) = if a <= b { (a, b) } else { (b, a) };
         let game = with_box(name, lo, hi);
         if let Err(e) = run(name, &game) {
             let at = format!("{name} [init] low = {}, high = {}", toml_float(lo), toml_float(hi));
@@ -115,7 +119,11 @@ proptest! {
             prop_assert!(!e.contains("internal error") && !e.contains("panicked"), "{at}: {e}");
             let named = ["[init]", "[[cost]]", "low", "high", "player "].iter().any(|w| e.contains(w));
             prop_assert!(named, "{at}: {e}");
-            prop_assert!(!(e.contains("not strongly monotone") && e.contains("smallest eigenvalue inf")), "{at}: {e}");
+            // "Not strongly monotone" never with a positive eigenvalue.
+            if let Some((_, rest)) = e.split_once("smallest eigenvalue ") {
+                let mu: f64 = rest.split([' ', ',']).next().unwrap().parse().unwrap();
+                prop_assert!(mu.is_nan() || mu <= 0.0, "{at}: {e}");
+            }
         }
     }
 }
