@@ -236,7 +236,19 @@ fn sim(
         !stop.load(std::sync::atomic::Ordering::Relaxed)
     });
     let summary = sink.finish()?;
-    if !result? {
+    let whole = match result {
+        Ok(whole) => whole,
+        Err(e) => {
+            // As `launch`: the summary is written with the failure set.
+            let report = output::RunReport {
+                failure: Some(e.to_string()),
+                ..sim_report(&sim, &summary)
+            };
+            output::write_report(&report, summary_json)?;
+            return Err(e.into());
+        }
+    };
+    if !whole {
         let rows = match &summary.last {
             Some(r) => format!("its rows up to tick {}", r.k),
             None => "no row".into(),
@@ -274,7 +286,13 @@ fn sim(
         );
     }
     output::print_trace(out);
-    let mut report = output::RunReport::new("sim", &summary);
+    output::write_report(&sim_report(&sim, &summary), summary_json)
+}
+
+/// `sim --summary-json`'s report of `sim`, whose rows `summary` holds.
+fn sim_report(sim: &Simulation, summary: &output::Summary) -> output::RunReport {
+    let referee = sim.coordinator();
+    let mut report = output::RunReport::new("sim", summary);
     report.degraded_ticks = referee.degraded_ticks().to_vec();
     report.absences = referee
         .absences()
@@ -284,7 +302,7 @@ fn sim(
     if let Some(a) = sim.adversary_stats() {
         report.adversary_refused = a.refused.iter().map(|(k, v)| (k.to_string(), *v)).collect();
     }
-    output::write_report(&report, summary_json)
+    report
 }
 
 fn jitter(h: f64, seconds: f64) -> anyhow::Result<()> {
