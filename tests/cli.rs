@@ -807,9 +807,10 @@ fn sigint_during_validation_or_the_first_ticks_stops_with_the_message() {
         ];
         let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
         let (status, stderr) = interrupted_when(&args, catches_sigint);
+        // 128 + SIGINT, as a shell gives a command the signal killed.
         assert_eq!(
             status.code(),
-            Some(1),
+            Some(130),
             "{what} {}: {status}: {stderr}",
             game.display()
         );
@@ -843,7 +844,7 @@ fn sigint_during_validation_or_the_first_ticks_stops_with_the_message() {
     ];
     let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
     let (status, stderr) = interrupted_when(&args, |_| trace.exists());
-    assert_eq!(status.code(), Some(1), "{status}: {stderr}");
+    assert_eq!(status.code(), Some(130), "{status}: {stderr}");
     assert!(
         stderr.contains(&format!(
             "error: interrupted: the trace {} holds ",

@@ -15,6 +15,7 @@ const BIN: &str = env!("CARGO_BIN_EXE_nashtrack");
 
 mod aggregative;
 mod hostile;
+mod init_boxes;
 mod nasty;
 
 mod browser;
@@ -22,6 +23,7 @@ mod cli;
 mod clobber;
 mod docs;
 mod equal_sim;
+mod failed_summary;
 mod faults;
 mod flood;
 mod forge;
@@ -30,6 +32,7 @@ mod scenarios;
 mod secure;
 mod sweeps;
 mod tidy;
+mod trial_signals;
 
 /// A path for a test's file, under cargo's scratch folder for integration
 /// tests (inside `target/`, not the machine's /tmp), one folder per run.

@@ -8,12 +8,13 @@
 //! thousands of constraints. So the handler does not rely on the command
 //! alone: [`GRACE`] after the signal, if the process is still running, it
 //! asks the command's last words ([`on_stuck`]) and ends the process with
-//! them (exit code 1, as every interrupted command). The last words see
+//! them (exit code 128 + the signal's number, as every interrupted
+//! command: 130 after SIGINT, 143 after SIGTERM). The last words see
 //! the outputs whole (they take the same lock as the writer of a row), or
 //! say that the command is finishing on its own. Until a command says
 //! otherwise, a stuck process ends with [`BEFORE_THE_RUN`].
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
@@ -67,33 +68,38 @@ pub fn flag(say: &'static str) -> anyhow::Result<Arc<AtomicBool>> {
         .get_or_init(|| Arc::new(AtomicBool::new(false)))
         .clone();
     let set = stop.clone();
-    std::thread::spawn(move || loop {
-        rt.block_on(async {
-            tokio::select! {
-                _ = int.recv() => {}
-                _ = term.recv() => {}
-            }
-        });
+    std::thread::spawn(move || {
+        let first = rt.block_on(next(&mut int, &mut term));
+        RECEIVED.store(first, Ordering::Relaxed);
         if !set.swap(true, Ordering::Relaxed) {
             eprintln!("{}", SAY.lock().unwrap_or_else(|e| e.into_inner()));
         }
         // The grace, cut short by a second signal.
-        rt.block_on(async {
+        let second = rt.block_on(async {
             tokio::select! {
-                _ = tokio::time::sleep(GRACE) => {}
-                _ = int.recv() => {}
-                _ = term.recv() => {}
+                _ = tokio::time::sleep(GRACE) => None,
+                s = next(&mut int, &mut term) => Some(s),
             }
         });
-        let mut words = LAST_WORDS.lock().unwrap_or_else(|e| e.into_inner());
-        let said = match words.as_mut() {
-            Some(f) => f(),
-            None => Some(BEFORE_THE_RUN.to_string()),
+        let said = {
+            let mut words = LAST_WORDS.lock().unwrap_or_else(|e| e.into_inner());
+            match words.as_mut() {
+                Some(f) => f(),
+                None => Some(BEFORE_THE_RUN.to_string()),
+            }
         };
         if let Some(said) = said {
             eprintln!("error: {said}");
-            std::process::exit(1);
+            std::process::exit(128 + first);
         }
+        // The command stops on its own; a second signal ends it at once,
+        // as the user insists.
+        let second = match second {
+            Some(s) => s,
+            None => rt.block_on(next(&mut int, &mut term)),
+        };
+        eprintln!("interrupted again: stopping at once");
+        std::process::exit(128 + second);
     });
     Ok(stop)
 }
@@ -105,4 +111,28 @@ pub fn flag(say: &'static str) -> anyhow::Result<Arc<AtomicBool>> {
 /// lock of its own only: `f` takes the locks of the outputs it reports on.
 pub fn on_stuck(f: impl FnMut() -> Option<String> + Send + 'static) {
     *LAST_WORDS.lock().unwrap_or_else(|e| e.into_inner()) = Some(Box::new(f));
+}
+
+/// The signal that raised a [`flag`], if one did.
+static RECEIVED: AtomicI32 = AtomicI32::new(0);
+
+/// The next SIGINT or SIGTERM: its number.
+async fn next(
+    int: &mut tokio::signal::unix::Signal,
+    term: &mut tokio::signal::unix::Signal,
+) -> i32 {
+    tokio::select! {
+        _ = int.recv() => libc::SIGINT,
+        _ = term.recv() => libc::SIGTERM,
+    }
+}
+
+/// The exit code of a command a signal stopped, as a shell gives one that
+/// the signal killed: 128 + its number (130 for SIGINT, 143 for SIGTERM);
+/// `None` if no signal came.
+pub fn exit_code() -> Option<u8> {
+    match RECEIVED.load(Ordering::Relaxed) {
+        0 => None,
+        n => u8::try_from(128 + n).ok(),
+    }
 }

@@ -39,7 +39,7 @@ fn main() -> ExitCode {
             if !told_by_the_coordinator(&e) {
                 eprintln!("error: {e:#}");
             }
-            ExitCode::FAILURE
+            interrupt::exit_code().map_or(ExitCode::FAILURE, ExitCode::from)
         }
     }
 }
@@ -271,7 +271,19 @@ fn sim(
     });
     let sink = sink.lock().unwrap_or_else(|e| e.into_inner()).take();
     let summary = sink.context("the trace was closed")?.finish()?;
-    if !result? {
+    let whole = match result {
+        Ok(whole) => whole,
+        Err(e) => {
+            // As `launch`: the summary is written with the failure set.
+            let report = output::RunReport {
+                failure: Some(e.to_string()),
+                ..sim_report(&sim, &summary)
+            };
+            output::write_report(&report, summary_json)?;
+            return Err(e.into());
+        }
+    };
+    if !whole {
         anyhow::bail!(
             "{}",
             output::interrupted(out, summary.last.as_ref().map(|r| r.k))
@@ -305,7 +317,13 @@ fn sim(
         );
     }
     output::print_trace(out);
-    let mut report = output::RunReport::new("sim", &summary);
+    output::write_report(&sim_report(&sim, &summary), summary_json)
+}
+
+/// `sim --summary-json`'s report of `sim`, whose rows `summary` holds.
+fn sim_report(sim: &Simulation, summary: &output::Summary) -> output::RunReport {
+    let referee = sim.coordinator();
+    let mut report = output::RunReport::new("sim", summary);
     report.degraded_ticks = referee.degraded_ticks().to_vec();
     report.absences = referee
         .absences()
@@ -315,7 +333,7 @@ fn sim(
     if let Some(a) = sim.adversary_stats() {
         report.adversary_refused = a.refused.iter().map(|(k, v)| (k.to_string(), *v)).collect();
     }
-    output::write_report(&report, summary_json)
+    report
 }
 
 fn jitter(h: f64, seconds: f64) -> anyhow::Result<()> {
@@ -435,9 +453,9 @@ fn trials(
     let grid = read_grid(config, inputs)?;
     trial_files(config, inputs.is_some(), &grid, out, summary).check()?;
     let threads = trial_threads(threads)?;
-    let stop = interrupt::flag(
-        "interrupted: finishing the trials under way; run the same command again to resume",
-    )?;
+    // Ctrl-C or SIGTERM, as every long-running command: the trials under
+    // way are cancelled between two ticks, and the command says which.
+    let stop = interrupt::flag("interrupted: cancelling the trials under way")?;
     interrupt::on_stuck(|| None);
     let bar = progress::count(grid.trials.len() as u64, "trials");
     let show = |done: usize, total: usize| {
@@ -489,9 +507,35 @@ fn trials(
         }
     }
     if outcome.left > 0 {
-        anyhow::bail!("interrupted with {} trials left", outcome.left);
+        anyhow::bail!(
+            "interrupted: {}, {} not started; {} holds the finished trials' rows, whole: run the same command again to resume (it runs the {} left)",
+            cancelled_text(&outcome.cancelled),
+            outcome.left - outcome.cancelled.len(),
+            out.display(),
+            outcome.left
+        );
     }
     Ok(())
+}
+
+/// Which trials a signal cancelled, by their index in the grid.
+fn cancelled_text(cancelled: &[usize]) -> String {
+    const SHOWN: usize = 8;
+    let mut list: Vec<String> = cancelled.iter().take(SHOWN).map(usize::to_string).collect();
+    if cancelled.len() > SHOWN {
+        list.push(format!("and {} more", cancelled.len() - SHOWN));
+    }
+    match cancelled.len() {
+        0 => "no trial under way".into(),
+        1 => format!(
+            "cancelled trial {} of the grid (under way, not written)",
+            list[0]
+        ),
+        _ => format!(
+            "cancelled trials {} of the grid, counted from 0 (under way, not written)",
+            list.join(", ")
+        ),
+    }
 }
 
 /// The most worker threads `trials --threads` takes: far more than any
