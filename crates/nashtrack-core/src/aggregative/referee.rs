@@ -172,6 +172,9 @@ impl Referee {
             )));
         }
         let per_player = 1.0 / n as f64;
+        if self.past[0].is_none() {
+            self.first_guess_in_the_boxes(per_player);
+        }
         let scale = 1.0
             + self
                 .s
@@ -414,6 +417,31 @@ impl Referee {
 }
 
 impl Referee {
+    /// Before any solution: the aggregate's first guess is the `[init]`
+    /// box's centre as every player would clamp it into its own box at
+    /// this instant, averaged. The centre itself can lie far outside
+    /// every box (an `[init]` up to 1e286 is valid: it is where the
+    /// players' estimates start), and the root started there overflowed
+    /// (`|F(x)| = inf`) with a tolerance scaled by it. Where the centre
+    /// lies in every box, as in the examples, the guess is the centre.
+    fn first_guess_in_the_boxes(&mut self, per_player: f64) {
+        let (n, d) = (self.model.shape.players, self.model.shape.dim);
+        for c in 0..d {
+            let centre = self.s[c];
+            let mut inside = true;
+            let mut mean = 0.0;
+            for i in 0..n {
+                let (lo, hi) = (self.boxes.lo[i * d + c], self.boxes.hi[i * d + c]);
+                let v = centre.clamp(lo, hi);
+                inside &= v == centre;
+                mean += v * per_player;
+            }
+            if !inside {
+                self.s[c] = mean;
+            }
+        }
+    }
+
     /// The first guess at `t`: the line through the last two solutions (a
     /// warm start only: the root does not depend on it).
     fn warm_start(&mut self, t: f64) {

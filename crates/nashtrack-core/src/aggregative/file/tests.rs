@@ -761,3 +761,47 @@ fn settings_refuse_a_run_whose_box_is_empty_at_one_tick() {
         "{e}"
     );
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// Issue 38 (extreme `[init]` boxes, as a family): wherever the
+    /// `[init]` box lies (up to 1e286 either side, inside the players'
+    /// boxes, across them or far from them), the game is the same and so
+    /// is its equilibrium: the referee solves it, and equals the one of
+    /// `[init] = [0, 1]`, with and without the budget. It had started the
+    /// aggregate at the box's centre, where the residual overflowed
+    /// ("did not converge ... |F(x)| = inf").
+    #[test]
+    fn the_referee_does_not_depend_on_where_the_init_box_lies(
+        e_lo in -3.0f64..286.0,
+        e_w in -3.0f64..286.0,
+        negative in proptest::bool::ANY,
+        shared in proptest::bool::ANY,
+    ) {
+        let low = if negative { -(10f64.powf(e_lo)) } else { 10f64.powf(e_lo) };
+        let high = low + 10f64.powf(e_w);
+        let n = 40;
+        let text = example(n, shared).replace(
+            "low = 0.0\nhigh = 1.0",
+            &format!("low = {low:e}\nhigh = {high:e}"),
+        );
+        let Ok(g) = parse(&text) else {
+            // Refused at load (a box too wide for N strategies to sum):
+            // said by name, not this test's concern.
+            return Ok(());
+        };
+        let plain = parse(&example(n, shared)).unwrap();
+        let (mut a, mut b) = (
+            Referee::new(g.model().clone()),
+            Referee::new(plain.model().clone()),
+        );
+        let (mut x, mut want) = (vec![0.0; n], vec![0.0; n]);
+        for t in [0.0, 13.7] {
+            let status = a.solve(t, &mut x);
+            proptest::prop_assert!(status.is_ok(), "[init] [{low:e}, {high:e}], t = {t}: {status:?}");
+            b.solve(t, &mut want).unwrap();
+            let e = max_diff(&x, &want);
+            proptest::prop_assert!(e < 1e-9, "[init] [{low:e}, {high:e}], t = {t}: {e:e}");
+        }
+    }
+}
