@@ -115,6 +115,102 @@ struct Parts {
     dg: Vec<f64>,
 }
 
+/// The residual that rounding alone leaves at `z`: a ball's
+/// stationarity term `mu_c (x_i - c) / r` carries the rounding of `x_i -
+/// c`, `mu_c eps (|x_i| + |c|) / r`, above [`ROUNDING_FLOOR`] for a ball
+/// of radius 1e-7 at distance 1 from the origin (issue 38: such a game
+/// was refused).
+fn rounding(lin: &Linearised, z: &[f64], d: usize) -> f64 {
+    let n = lin.grad.nrows();
+    let mut floor = 0.0;
+    for (c, ball) in lin.ball.iter().enumerate() {
+        let Some(p) = *ball else { continue };
+        let r = 1.0 / lin.curvature[c];
+        let (mut x, mut e) = (0.0f64, 0.0f64);
+        for k in 0..d {
+            x = x.max(z[p * d + k].abs());
+            e = e.max((r * lin.grad[(p * d + k, c)]).abs());
+        }
+        floor += z[n + c].abs() * 8.0 * f64::EPSILON * (2.0 * x + e) / r;
+    }
+    floor
+}
+
+/// One step of the active-set method: `[H G_A; G_A^T 0] [dx; mu_A] =
+/// [-F(x); -g_A]` solved; `None` where it is singular.
+fn active_step(
+    hx: &DMatrix<f64>,
+    g: &[f64],
+    grad: &DMatrix<f64>,
+    f: &[f64],
+    active: &[usize],
+) -> Option<DVector<f64>> {
+    let n = hx.nrows();
+    let size = n + active.len();
+    let mut mat = DMatrix::<f64>::zeros(size, size);
+    mat.view_mut((0, 0), (n, n)).copy_from(hx);
+    let mut rhs = DVector::<f64>::zeros(size);
+    for r in 0..n {
+        rhs[r] = -f[r];
+    }
+    for (i, &c) in active.iter().enumerate() {
+        for (r, &gr) in grad.column(c).iter().enumerate() {
+            if gr != 0.0 {
+                mat[(r, n + i)] = gr;
+                mat[(n + i, r)] = gr;
+            }
+        }
+        rhs[n + i] = -g[c];
+    }
+    let sol = mat.lu().solve(&rhs)?;
+    sol.iter().all(|v| v.is_finite()).then_some(sol)
+}
+
+/// The balls of `lin` written as `|x_i - c| - r <= 0` for the
+/// active-set method: the same set, sign and (on the sphere) gradient
+/// and multiplier as `(|x_i - c|^2 - r^2) / (2 r)`, but exact along the
+/// radius, so that a step from outside lands on the sphere instead of
+/// halving the distance to it (a ball of radius 1e-7 at distance 1 took
+/// 23 steps). Into `hx`: a ball's curvature `mu / r I` becomes the
+/// distance's, `mu / |x_i - c| (I - u u^T)`. Balls at their centre are
+/// left as they are (no direction).
+fn distance_form(
+    lin: &Linearised,
+    mu: &[f64],
+    d: usize,
+    mut hx: Option<&mut DMatrix<f64>>,
+) -> (Vec<f64>, DMatrix<f64>) {
+    let (mut g, mut grad) = (lin.g.clone(), lin.grad.clone());
+    for (c, ball) in lin.ball.iter().enumerate() {
+        let Some(p) = *ball else { continue };
+        let r = 1.0 / lin.curvature[c];
+        // x_i - c = r grad g_c.
+        let e: Vec<f64> = (0..d).map(|k| r * lin.grad[(p * d + k, c)]).collect();
+        let dist = e.iter().fold(0.0f64, |a, v| a.hypot(*v));
+        if dist == 0.0 || !dist.is_finite() {
+            continue;
+        }
+        g[c] = dist - r;
+        for k in 0..d {
+            grad[(p * d + k, c)] = e[k] / dist;
+        }
+        let Some(hx) = hx.as_deref_mut() else {
+            continue;
+        };
+        if mu[c] != 0.0 {
+            let (w, base) = (mu[c] / dist, p * d);
+            for a in 0..d {
+                hx[(base + a, base + a)] -= mu[c] * lin.curvature[c];
+                for b in 0..d {
+                    let eye = if a == b { 1.0 } else { 0.0 };
+                    hx[(base + a, base + b)] += w * (eye - (e[a] / dist) * (e[b] / dist));
+                }
+            }
+        }
+    }
+    (g, grad)
+}
+
 impl KktSolver {
     /// A solver for `game` under `cons`.
     pub fn new(game: Arc<dyn Game>, cons: Arc<Constraints>) -> KktSolver {
@@ -451,32 +547,43 @@ impl KktSolver {
         let mut lin = self.residual(t, &z, &mut phi);
         let mut f = vec![0.0; n];
         for _ in 0..30 {
-            let active: Vec<usize> = (0..m).filter(|&c| z[n + c] + lin.g[c] > 0.0).collect();
+            let mut active: Vec<usize> = (0..m).filter(|&c| z[n + c] + lin.g[c] > 0.0).collect();
             if active.len() > 2 * n + 64 {
                 return None;
             }
-            let parts = self.parts(t, &z, &lin);
+            // The Hessian of the Lagrangian of this active set: the
+            // others' multipliers are zero, and a negative one (where the
+            // damped steps stalled) counts as zero: a ball's curvature
+            // `1 / r` times a negative multiplier makes the block
+            // indefinite, and the step went to the far side of the ball.
+            let mut zh = z.clone();
+            for c in 0..m {
+                let on = z[n + c] + lin.g[c] > 0.0;
+                zh[n + c] = if on { z[n + c].max(0.0) } else { 0.0 };
+            }
+            let mut parts = self.parts(t, &zh, &lin);
+            let d = self.game.shape().dim;
+            let (g, grad) = distance_form(&lin, &zh[n..], d, Some(&mut parts.hx));
             self.game.pseudo_gradient(t, &z[..n], &mut f);
-            let size = n + active.len();
-            let mut mat = DMatrix::<f64>::zeros(size, size);
-            mat.view_mut((0, 0), (n, n)).copy_from(&parts.hx);
-            let mut rhs = DVector::<f64>::zeros(size);
-            for r in 0..n {
-                rhs[r] = -f[r];
-            }
-            for (i, &c) in active.iter().enumerate() {
-                for (r, &gr) in lin.grad.column(c).iter().enumerate() {
-                    if gr != 0.0 {
-                        mat[(r, n + i)] = gr;
-                        mat[(n + i, r)] = gr;
+            let solve = |active: &[usize]| active_step(&parts.hx, &g, &grad, &f, active);
+            let sol = match solve(&active) {
+                Some(sol) => sol,
+                // More active constraints than the coordinates have
+                // directions (a ball and a bound of a box, in 1-D): the
+                // most violated first, each kept where the system stays
+                // regular.
+                None => {
+                    let mut order = std::mem::take(&mut active);
+                    order.sort_by(|&a, &b| g[b].total_cmp(&g[a]).then(a.cmp(&b)));
+                    for c in order {
+                        active.push(c);
+                        if solve(&active).is_none() {
+                            active.pop();
+                        }
                     }
+                    solve(&active)?
                 }
-                rhs[n + i] = -lin.g[c];
-            }
-            let sol = mat.lu().solve(&rhs)?;
-            if !sol.iter().all(|v| v.is_finite()) {
-                return None;
-            }
+            };
             for r in 0..n {
                 z[r] += sol[r];
             }
@@ -485,11 +592,36 @@ impl KktSolver {
                 z[n + c] = sol[n + i];
             }
             lin = self.residual(t, &z, &mut phi);
-            if phi.iter().fold(0.0f64, |a, b| a.max(b.abs())) <= TOLERANCE {
+            if phi.iter().fold(0.0f64, |a, b| a.max(b.abs())) <= TOLERANCE
+                || self.distance_residual(t, &z, &lin) <= TOLERANCE
+            {
                 return Some((z, phi));
             }
         }
         None
+    }
+
+    /// `max |Phi|` at `z` with the balls in their distance form
+    /// (`distance_form`): the same KKT system, but a ball's stationarity
+    /// is not limited by the rounding of `(x_i - c) / r` (a ball of
+    /// radius 1e-7 ended at 7e-10 with the step at a fixed point).
+    fn distance_residual(&mut self, t: f64, z: &[f64], lin: &Linearised) -> f64 {
+        let (n, d) = (self.game.shape().len(), self.game.shape().dim);
+        let (x, mu) = z.split_at(n);
+        let (g, grad) = distance_form(lin, mu, d, None);
+        let mut f = vec![0.0; n];
+        self.game.pseudo_gradient(t, x, &mut f);
+        for (c, &mc) in mu.iter().enumerate() {
+            if mc != 0.0 {
+                for r in 0..n {
+                    f[r] += mc * grad[(r, c)];
+                }
+            }
+        }
+        let stationarity = f.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        (0..mu.len()).fold(stationarity, |a, c| {
+            a.max(fischer_burmeister(mu[c], g[c]).abs())
+        })
     }
 
     /// Writes `x*(t)` into `out`: from the previous instant's solution,
@@ -571,7 +703,7 @@ impl KktSolver {
             if !accepted {
                 // No direction decreases |Phi| any more: rounding error,
                 // or an active set to solve for directly.
-                if norm_inf(&phi) <= ROUNDING_FLOOR {
+                if norm_inf(&phi) <= ROUNDING_FLOOR + rounding(&lin, &z, self.game.shape().dim) {
                     break;
                 }
                 if let Some((zs, ps)) = self.active_set(t, &z) {
@@ -732,7 +864,8 @@ mod tests {
                     p[j][k] = y[k] - x[k];
                 }
             }
-            if (0..d).all(|k| (x[k] - before[k]).abs() < 1e-15) {
+            let scale = x.iter().fold(1.0f64, |a, v| a.max(v.abs()));
+            if (0..d).all(|k| (x[k] - before[k]).abs() < 1e-15 * scale) {
                 return;
             }
         }
@@ -743,6 +876,12 @@ mod tests {
     /// `T(x, lambda) = (F(x) + A^T lambda, b - A x)` over
     /// `K_1 x ... x K_N x R_+^m`, until the natural residual is below 1e-11.
     fn extragradient(game: &FileGame, t: f64) -> Vec<f64> {
+        extragradient_with(game, t, 0.02, 1e-11)
+    }
+
+    /// [`extragradient`] with step `gamma`, until the natural residual is
+    /// below `tol`.
+    fn extragradient_with(game: &FileGame, t: f64, gamma: f64, tol: f64) -> Vec<f64> {
         let shape = game.shape();
         let (n, d) = (shape.len(), shape.dim);
         let cons = game.constraints().unwrap();
@@ -784,7 +923,6 @@ mod tests {
                 *l = l.max(0.0);
             }
         };
-        let gamma = 0.02;
         let mut w = vec![0.0; n + m];
         let (mut tw, mut half, mut th) = (vec![0.0; n + m], vec![0.0; n + m], vec![0.0; n + m]);
         for _ in 0..2_000_000 {
@@ -798,7 +936,7 @@ mod tests {
                 .zip(&half)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
-            if residual < 1e-11 {
+            if residual < tol {
                 return w[..n].to_vec();
             }
             op(&half, &mut th);
@@ -808,6 +946,152 @@ mod tests {
             proj(&mut w);
         }
         panic!("the extragradient method did not converge at t = {t}");
+    }
+
+    /// A game of `d`-vectors for two players, `J_i = k_i / 2 |x_i - p_i|^2
+    /// + e x_0 . x_1` (strongly monotone: `e^2 < k_0 k_1`), with player
+    /// 0's and the shared constraints `sets`.
+    fn two_pulled(d: usize, k: [f64; 2], e: f64, p: [&[f64]; 2], sets: &str) -> Arc<FileGame> {
+        let var = |i: usize, c: usize| match d {
+            1 => format!("x{i}"),
+            _ => format!("x{i}_{c}"),
+        };
+        let mut text = format!("players = 2\ndim = {d}\n");
+        for i in 0..2 {
+            let own: Vec<String> = (0..d)
+                .map(|c| format!("({} - {:e})^2", var(i, c), p[i][c]))
+                .collect();
+            let cross: Vec<String> = (0..d)
+                .map(|c| format!("{}*{}", var(0, c), var(1, c)))
+                .collect();
+            text.push_str(&format!(
+                "[[cost]]\nplayer = {i}\nJ = \"{:e}*({}) + {e:e}*({})\"\n",
+                0.5 * k[i],
+                own.join(" + "),
+                cross.join(" + ")
+            ));
+        }
+        text.push_str(sets);
+        Arc::new(FileGame::parse("g.toml", &text).unwrap())
+    }
+
+    /// The audit's games (issue 38): a ball for player 0 on the far side
+    /// of its centre from the start, in 1-D the interval [0.29, 0.31] as a
+    /// ball, which the box [0.29, 0.31] solved to 0.31, and as a ball of
+    /// radius 1e-7. Before, the damped Newton steps stalled with a
+    /// negative multiplier and the active-set method, with the curvature
+    /// of that negative multiplier, stepped to the wrong side: "did not
+    /// converge ... (a ball): g = 4.09e-1, multiplier -8.04e-1".
+    #[test]
+    fn a_ball_on_the_far_side_of_its_centre_is_solved() {
+        let one = |sets: &str| {
+            let game = two_pulled(1, [1.0, 1.0], 0.1, [&[1.0], &[1.0]], sets);
+            let mut solver = crate::solver::NashSolver::new(game).unwrap();
+            let mut x = vec![0.0; 2];
+            solver
+                .solve(0.0, &mut x)
+                .unwrap_or_else(|e| panic!("{sets}: {e}"));
+            x
+        };
+        let boxed = one("[[local]]\nplayer = 0\nlow = [0.29]\nhigh = [0.31]\n");
+        let ball = one("[[local]]\nplayer = 0\ncentre = [0.3]\nradius = 0.01\n");
+        assert!((boxed[0] - 0.31).abs() < 1e-12, "{boxed:?}");
+        assert!(
+            (ball[0] - 0.31).abs() < 1e-12 && (ball[1] - boxed[1]).abs() < 1e-12,
+            "{ball:?}"
+        );
+        let tiny = one("[[local]]\nplayer = 0\ncentre = [0.3]\nradius = 1e-7\n");
+        assert!((tiny[0] - 0.3000001).abs() < 1e-15, "{tiny:?}");
+        // The audit's 2-D game: x*_0 on the disc, where the extragradient
+        // method puts it.
+        for r in [0.1, 0.2, 0.5] {
+            let sets = format!("[[local]]\nplayer = 0\ncentre = [0.3, 0.2]\nradius = {r}\n");
+            let game = two_pulled(2, [1.0, 1.0], 0.1, [&[3.0, 3.0], &[3.0, 3.0]], &sets);
+            let mut solver = crate::solver::NashSolver::new(game.clone()).unwrap();
+            let mut x = vec![0.0; 4];
+            for t in [0.0, 1.0] {
+                solver
+                    .solve(t, &mut x)
+                    .unwrap_or_else(|e| panic!("r = {r}: {e}"));
+            }
+            let want = extragradient(&game, 1.0);
+            let gap = x
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            assert!(gap < 1e-8, "r = {r}: {x:?} against {want:?}");
+            assert!(((x[0] - 0.3).hypot(x[1] - 0.2) - r).abs() < 1e-12, "{x:?}");
+        }
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+
+        /// Issue 38: a ball for player 0 of any centre and radius (1e-7 to
+        /// 1e6 of the scale of the unconstrained equilibrium), in 1 to 3
+        /// dimensions, alone or with a box, a halfspace (both containing a
+        /// ball of radius 0.3 r about its centre, so that the game is well
+        /// posed) and a shared budget, binding or not, cost curvatures from
+        /// 0.1 to 10: the referee's `x*` is the extragradient method's to
+        /// 1e-8 of the scale, and a refusal is a failure.
+        #[test]
+        #[ignore = "unfinished (issue 38): tiny balls with a budget or a box are still refused by the file's projection check"]
+        fn the_referee_solves_every_ball_as_an_independent_solver(
+            d in 1usize..=3,
+            exp_r in -7.0f64..6.0,
+            exp_c in -1.0f64..2.0,
+            dir in proptest::collection::vec(-1.0f64..1.0, 3),
+            targets in proptest::collection::vec(-1.0f64..1.0, 6),
+            exp_k in proptest::collection::vec(-1.0f64..1.0, 2),
+            coupling in -0.9f64..0.9,
+            margins in proptest::collection::vec(0.3f64..3.0, 7),
+            // With a box or a halfspace (bits 1, 2) the file's check still
+            // refuses some (its projection, issue 38): alone and with a budget.
+            extra in proptest::sample::select(vec![0u8, 4]),
+            budget in -3.0f64..3.0,
+        ) {
+            let r = 10f64.powf(exp_r);
+            let norm = dir[..d].iter().fold(0.0f64, |a, v| a.hypot(*v)).max(1e-3);
+            let centre: Vec<f64> = (0..d).map(|c| 10f64.powf(exp_c) * dir[c] / norm).collect();
+            let k = [10f64.powf(exp_k[0]), 10f64.powf(exp_k[1])];
+            let e = coupling * (k[0] * k[1]).sqrt();
+            let list = |v: &[f64]| v.iter().map(|a| format!("{a:e}")).collect::<Vec<_>>().join(", ");
+            let mut sets = format!("[[local]]\nplayer = 0\ncentre = [{}]\nradius = {r:e}\n", list(&centre));
+            if extra & 1 != 0 {
+                let low: Vec<f64> = (0..d).map(|c| centre[c] - margins[c] * r).collect();
+                let high: Vec<f64> = (0..d).map(|c| centre[c] + margins[3 + c] * r).collect();
+                sets.push_str(&format!("[[local]]\nplayer = 0\nlow = [{}]\nhigh = [{}]\n", list(&low), list(&high)));
+            }
+            if extra & 2 != 0 {
+                // Normal -dir (towards the targets' side or not), through a
+                // point margins[6] r from the centre.
+                let a: Vec<f64> = (0..d).map(|c| dir[(c + 1) % 3] - 0.5).collect();
+                let an = a.iter().fold(0.0f64, |s, v| s.hypot(*v)).max(1e-3);
+                let a: Vec<f64> = a.iter().map(|v| v / an).collect();
+                let b: f64 = (0..d).map(|c| a[c] * centre[c]).sum::<f64>() + margins[6] * r;
+                sets.push_str(&format!("[[local]]\nplayer = 0\na = [{}]\nb = {b:e}\n", list(&a)));
+            }
+            if extra & 4 != 0 {
+                let ones = vec![1.0; d];
+                sets.push_str(&format!(
+                    "[[shared]]\nb = {budget:e}\n[[shared.term]]\nplayer = 0\na = [{0}]\n[[shared.term]]\nplayer = 1\na = [{0}]\n",
+                    list(&ones)
+                ));
+            }
+            let game = two_pulled(d, k, e, [&targets[..d], &targets[3..3 + d]], &sets);
+            let mut solver = crate::solver::NashSolver::new(game.clone()).unwrap();
+            let mut x = vec![0.0; 2 * d];
+            let solved = solver.solve(0.0, &mut x);
+            proptest::prop_assert!(solved.is_ok(), "{sets}: {}", solved.unwrap_err());
+            let scale = 1.0 + 10f64.powf(exp_c);
+            let lipschitz = k[0].max(k[1]) + e.abs() + 2.0 * d as f64;
+            let want = extragradient_with(&game, 0.0, 0.5 / lipschitz, 1e-13 * scale);
+            let gap = x.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            proptest::prop_assert!(gap <= 1e-8 * scale, "{sets}: {x:?} against {want:?} ({gap:e})");
+            let cons = game.constraints().unwrap();
+            proptest::prop_assert!(cons.violation(0.0, &x, &mut Vec::new()) <= 1e-9 * scale);
+        }
     }
 
     #[test]

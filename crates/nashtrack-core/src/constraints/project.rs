@@ -639,7 +639,8 @@ const ACTIVE_SET_MOST: usize = 64;
 /// `(y, mu)`: the constraints with `mu_j + g_j > 0` are taken as
 /// equalities, the others' multipliers as zero, and the smooth system
 /// `y - x + sum_A mu_j grad g_j(y) = 0, g_A(y) = 0` is solved by full
-/// Newton steps, the set updated after each, at most 30. On success
+/// Newton steps, the set updated after each, at most 60 (a step
+/// from outside a ball halves the distance to its sphere). On success
 /// (the KKT residual within [`PROJECTION_TOL`]) `(y, mu)` and `r` hold
 /// the solution and the steps taken are returned; otherwise they are
 /// left as they were.
@@ -655,36 +656,28 @@ fn active_set(
     let (mut py, mut pmu) = (y.to_vec(), mu.to_vec());
     let mut pr = vec![0.0; d + m];
     kkt.residual(&py, &pmu, &mut pr);
-    for step in 1..=30 {
-        let active: Vec<usize> = (0..m).filter(|&j| pmu[j] + kkt.g[j] > 0.0).collect();
+    for step in 1..=60 {
+        let mut active: Vec<usize> = (0..m).filter(|&j| pmu[j] + kkt.g[j] > 0.0).collect();
         if active.len() > ACTIVE_SET_MOST {
             return None;
         }
-        let size = d + active.len();
-        let mut mat = DMatrix::<f64>::zeros(size, size);
-        let mut rhs = DVector::<f64>::zeros(size);
-        let mut h = 1.0;
-        for &j in &active {
-            h += pmu[j] * kkt.rows.curvature(j);
-        }
-        for k in 0..d {
-            mat[(k, k)] = h;
-            rhs[k] = -(py[k] - kkt.x[k]);
-        }
-        for (i, &j) in active.iter().enumerate() {
-            let gr = &kkt.grad[j * d..(j + 1) * d];
-            for k in 0..d {
-                mat[(k, d + i)] = gr[k];
-                mat[(d + i, k)] = gr[k];
+        let sol = match solve_active(kkt, &py, &pmu, &active) {
+            Some(sol) => sol,
+            // More active constraints than the point has directions (a
+            // ball and a bound of a box, in 1-D): the most violated
+            // first, each kept where the system stays regular.
+            None => {
+                let mut order = std::mem::take(&mut active);
+                order.sort_by(|&a, &b| kkt.g[b].total_cmp(&kkt.g[a]).then(a.cmp(&b)));
+                for j in order {
+                    active.push(j);
+                    if solve_active(kkt, &py, &pmu, &active).is_none() {
+                        active.pop();
+                    }
+                }
+                solve_active(kkt, &py, &pmu, &active)?
             }
-            rhs[d + i] = -kkt.g[j];
-        }
-        // The multipliers are solved for whole: the new mu_A is the
-        // solution's, not a step from the old.
-        let sol = mat.lu().solve(&rhs)?;
-        if !sol.iter().all(|v| v.is_finite()) {
-            return None;
-        }
+        };
         for k in 0..d {
             py[k] += sol[k];
         }
@@ -703,6 +696,39 @@ fn active_set(
     // Leave the scratch as the caller's point had it.
     kkt.residual(y, mu, r);
     None
+}
+
+/// One step of [`active_set`]: the Newton system of `y - x + sum_A mu_j
+/// grad g_j(y) = 0, g_A(y) = 0` at `(py, pmu)`, solved; `None` where it is
+/// singular.
+fn solve_active(kkt: &Kkt<'_>, py: &[f64], pmu: &[f64], active: &[usize]) -> Option<DVector<f64>> {
+    let d = py.len();
+    let size = d + active.len();
+    let mut mat = DMatrix::<f64>::zeros(size, size);
+    let mut rhs = DVector::<f64>::zeros(size);
+    let mut h = 1.0;
+    // A negative multiplier (where the damped steps stalled) counts as
+    // zero: times a ball's curvature `1 / r` it made `h` negative and the
+    // step go to the far side of the ball (issue 38).
+    for &j in active {
+        h += pmu[j].max(0.0) * kkt.rows.curvature(j);
+    }
+    for k in 0..d {
+        mat[(k, k)] = h;
+        rhs[k] = -(py[k] - kkt.x[k]);
+    }
+    for (i, &j) in active.iter().enumerate() {
+        let gr = &kkt.grad[j * d..(j + 1) * d];
+        for k in 0..d {
+            mat[(k, d + i)] = gr[k];
+            mat[(d + i, k)] = gr[k];
+        }
+        rhs[d + i] = -kkt.g[j];
+    }
+    // The multipliers are solved for whole: the new mu_A is the
+    // solution's, not a step from the old.
+    let sol = mat.lu().solve(&rhs)?;
+    sol.iter().all(|v| v.is_finite()).then_some(sol)
 }
 
 /// Armijo's backtracking along `dz` from `(y, mu)`, where `psi` decreases
