@@ -678,6 +678,7 @@ fn active_set(
                 solve_active(kkt, &py, &pmu, &active)?
             }
         };
+        let before = (py.clone(), pmu.clone());
         for k in 0..d {
             py[k] += sol[k];
         }
@@ -686,7 +687,17 @@ fn active_set(
             pmu[j] = sol[d + i];
         }
         kkt.residual(&py, &pmu, &mut pr);
-        if norm_inf(&pr) <= PROJECTION_TOL * scale {
+        // At a fixed point of the steps, what rounding leaves is
+        // accepted, as where [`newton`]'s line search stalls: a ball of
+        // radius 4e-6 at distance 5 from the origin stayed at 5e-10, its
+        // stationarity `mu (y - c) / r` carrying the rounding of `y - c`.
+        // The allowance on the stationarity rows only, whose rounding it
+        // bounds: not on the constraints' (an empty set stays refused).
+        let fixed = py == before.0 && pmu == before.1;
+        let floor = PROJECTION_FLOOR * scale;
+        let within = norm_inf(&pr[..d]) <= floor + rounding(kkt.rows, &py, &pmu)
+            && norm_inf(&pr[d..]) <= floor;
+        if norm_inf(&pr) <= PROJECTION_TOL * scale || (fixed && within) {
             y.copy_from_slice(&py);
             mu.copy_from_slice(&pmu);
             r.copy_from_slice(&pr);
@@ -696,6 +707,23 @@ fn active_set(
     // Leave the scratch as the caller's point had it.
     kkt.residual(y, mu, r);
     None
+}
+
+/// The stationarity residual that rounding alone leaves at `(y, mu)`: a
+/// ball's term `mu_j (y - c) / r` carries the rounding of `y - c`, `mu_j
+/// eps (|y| + |c|) / r` (as the referee's, `crate::kkt`).
+fn rounding(rows: &Rows, y: &[f64], mu: &[f64]) -> f64 {
+    let d = rows.d;
+    let big = y.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let mut floor = 0.0;
+    for (j, row) in rows.kind.iter().enumerate() {
+        if let Row::Ball { at, r } = *row {
+            let c = &rows.data[at..at + d];
+            let e = (0..d).fold(0.0f64, |a, k| a.max((y[k] - c[k]).abs()));
+            floor += mu[j].abs() * 8.0 * f64::EPSILON * (2.0 * big + e) / r;
+        }
+    }
+    floor
 }
 
 /// One step of [`active_set`]: the Newton system of `y - x + sum_A mu_j
@@ -855,6 +883,29 @@ pub(crate) mod tests {
             let v = (y[0] - p[0]) * (z[0] - p[0]) + (y[1] - p[1]) * (z[1] - p[1]);
             assert!(v <= 1e-9, "{v} at {z:?}");
         }
+    }
+
+    /// Issue 38: a 1-D ball of radius 3.6e-6 about -5.32 and a halfspace
+    /// `x >= c - 0.3 r`: the origin's projection `c + r` is reached, but
+    /// its stationarity stays at 5e-10 (the rounding of `y - c`, times `mu
+    /// / r`), and the active-set steps at a fixed point were not accepted:
+    /// the file was refused as "too thin to project onto".
+    #[test]
+    fn a_tiny_ball_far_from_the_origin_is_projected() {
+        let (c, r) = (-5.3236781, 3.58e-6);
+        let sets = SetsAt::new(
+            1,
+            vec![
+                SetAt::Ball { c: vec![c], r },
+                SetAt::Half {
+                    a: vec![-1.0],
+                    b: -c + 0.3 * r,
+                },
+            ],
+        );
+        let mut x = vec![0.0];
+        assert!(sets.project(&mut x).converged, "{x:?}");
+        assert!((x[0] - (c + r)).abs() < 1e-14, "{x:?}");
     }
 
     #[test]
