@@ -92,7 +92,11 @@ impl HostSession {
     }
 
     /// Whether a seat not yet reported is in the middle of a tick whose
-    /// reports wait. A divergence waits for nothing.
+    /// reports wait, or, reading live inputs, still waits for its own copy
+    /// of that tick: the copies come one message each, so the seats of a
+    /// host of readers start a tick one by one, and without this each
+    /// sent its report alone (N reports a tick, the tick as slow as N
+    /// report puts in a row). A divergence waits for nothing.
     fn holding(&self) -> bool {
         let mut ticks: Vec<u64> = Vec::new();
         for r in &self.reports {
@@ -103,9 +107,12 @@ impl HostSession {
             }
         }
         self.seats.iter().any(|s| {
+            let on = |k: Option<u64>| k.is_some_and(|k| ticks.contains(&k));
             !s.stopped
-                && s.player.next_tick().is_none()
-                && s.player.current_tick().is_some_and(|k| ticks.contains(&k))
+                && match s.player.next_tick() {
+                    None => on(s.player.current_tick()),
+                    next => s.live.is_some() && on(next),
+                }
         })
     }
 

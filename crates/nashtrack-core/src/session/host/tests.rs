@@ -347,3 +347,56 @@ fn bad_seats_are_refused() {
         SeatsError::OtherSettings(PlayerId(0), PlayerId(1))
     );
 }
+
+/// The seats' reports of a tick in one `Report`.
+fn reports(sent: &[HostCommand]) -> Vec<Vec<u32>> {
+    sent.iter()
+        .filter_map(|c| match c {
+            HostCommand::Report(items) => Some(items.iter().map(|r| r.player().0).collect()),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Readers of live inputs take their ticks one message each: a seat
+/// whose copy has not come yet holds the others' reports, so a host of
+/// readers still sends one report a tick (each had gone alone, one
+/// message per seat, and a host of 200 readers ticked 50 times slower).
+#[test]
+fn a_host_of_readers_of_live_inputs_sends_its_seats_reports_of_a_tick_in_one_message() {
+    let text = "players = 3\n\
+        [[input]]\nname = \"s\"\nplayers = [0, 1, 2]\n\
+        [[cost]]\nplayer = 0\nJ = \"0.5*(x0 - s)^2\"\n\
+        [[cost]]\nplayer = 1\nJ = \"0.5*(x1 - s)^2 + 0.1*x1*x0\"\n\
+        [[cost]]\nplayer = 2\nJ = \"0.5*(x2 - s)^2\"\n";
+    let game = crate::games::file::FileGame::parse("g.toml", text)
+        .unwrap()
+        .with_live_inputs()
+        .unwrap();
+    let mut s = Settings::paper();
+    s.ticks = 3;
+    s.players = 3;
+    let spec = s.validate_with(std::sync::Arc::new(game)).unwrap();
+    let mut h = ready_host(&spec, &[0, 1, 2]);
+    assert_eq!(drain(&mut h), [HostCommand::DeclareReady]);
+    assert_eq!(h.live_seats().count(), 3);
+    for k in 0..2 {
+        let t = k as f64 * spec.settings().h;
+        let mut sent = Vec::new();
+        for i in 0..3 {
+            let copy = Inbound::TickInputs {
+                player: PlayerId(i),
+                k,
+                t,
+                inputs: vec![1.0],
+            };
+            h.handle_message(S, copy);
+            let now = drain(&mut h);
+            if i < 2 {
+                assert_eq!(reports(&now), Vec::<Vec<u32>>::new(), "tick {k}, copy {i}");
+            }
+            sent.extend(now);
+        }
+        assert_eq!(reports(&sent), [[0, 1, 2]], "tick {k}: {sent:?}");
+    }
+}
