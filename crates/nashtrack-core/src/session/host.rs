@@ -30,7 +30,8 @@
 //!   theirs.
 //! - **One report.** The seats' reports of a tick go in one
 //!   [`HostCommand::Report`]: a seat's waits while another seat is in the
-//!   middle of that tick, at most [`REPORT_HOLD`]; a repeat names its
+//!   middle of that tick (or, reading live inputs, waits for its own copy
+//!   of it), at most [`REPORT_HOLD`]; a repeat names its
 //!   players ([`Inbound::TickTo`]), so the host needs one tick key.
 
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
