@@ -578,9 +578,7 @@ fn run_player(
             .ok_or_else(|| anyhow::anyhow!("the host returned no outcome"))
     });
     if let Some(why) = failed.lock().unwrap_or_else(|e| e.into_inner()).take() {
-        return Err(run_error(format!(
-            "{me}: its Python gradient failed {why}"
-        )));
+        return Err(run_error(format!("{me}: its Python gradient failed {why}")));
     }
     if let Some(e) = interrupt.into_inner().unwrap_or_else(|e| e.into_inner()) {
         return Err(e);
