@@ -19,6 +19,20 @@ const STEPS: [&str; 6] = [
     "--zeta=0.2",
 ];
 
+/// examples/games/aggregative.toml at `players` players, edited by
+/// `edit`, written to the test folder as `name`: its `--game` flag.
+fn example_at(players: usize, name: &str, edit: impl FnOnce(String) -> String) -> String {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../examples/games/aggregative.toml"
+    ))
+    .unwrap()
+    .replace("players = 1000", &format!("players = {players}"));
+    let file = tmp(name);
+    std::fs::write(&file, edit(text)).unwrap();
+    format!("--game={}", file.display())
+}
+
 fn ev_args(ticks: &str) -> Vec<&str> {
     let mut a = vec![EV, ticks];
     a.extend(STEPS);
@@ -60,16 +74,9 @@ fn the_ev_example_on_four_hosts_equals_sim_bit_for_bit() {
 /// docs/aggregative.md; two tests of 100 processes would crowd CI).
 #[test]
 fn an_aggregative_game_with_a_budget_in_peer_mode_equals_sim() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../examples/games/aggregative.toml"
-    ))
-    .unwrap()
-    .replace("players = 1000", "players = 12")
-        + "[[shared]]\nb = \"N*(1.6 + 0.4*sin(0.02*t))\"\n[[shared.term]]\nplayers = \"all\"\na = [\"1\"]\n";
-    let file = tmp("aggregative-12.toml");
-    std::fs::write(&file, text).unwrap();
-    let game = format!("--game={}", file.display());
+    let game = example_at(12, "aggregative-12.toml", |text| {
+        text + "[[shared]]\nb = \"N*(1.6 + 0.4*sin(0.02*t))\"\n[[shared.term]]\nplayers = \"all\"\na = [\"1\"]\n"
+    });
     let args = [
         game.as_str(),
         "--eps=0.1",
@@ -100,15 +107,7 @@ fn an_aggregative_game_with_a_budget_in_peer_mode_equals_sim() {
 /// the seats' step deadlines. Equal to `sim` bit for bit.
 #[test]
 fn a_star_over_three_hosts_of_several_seats_equals_sim() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../examples/games/aggregative.toml"
-    ))
-    .unwrap()
-    .replace("players = 1000", "players = 12");
-    let file = tmp("aggregative-star-12.toml");
-    std::fs::write(&file, text).unwrap();
-    let game = format!("--game={}", file.display());
+    let game = example_at(12, "aggregative-star-12.toml", |text| text);
     let args = [
         game.as_str(),
         "--graph=star",
@@ -140,15 +139,7 @@ fn a_star_over_three_hosts_of_several_seats_equals_sim() {
 /// lost"); rejoins now share batches.
 #[test]
 fn a_host_of_500_seats_killed_and_started_again_loses_and_gets_back_exactly_its_seats() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../examples/games/aggregative.toml"
-    ))
-    .unwrap()
-    .replace("players = 1000", "players = 2000");
-    let file = tmp("aggregative-restart-2000.toml");
-    std::fs::write(&file, text).unwrap();
-    let game = format!("--game={}", file.display());
+    let game = example_at(2000, "aggregative-restart-2000.toml", |text| text);
     let json = tmp("aggregative-restart-summary.json");
     let json_flag = format!("--summary-json={}", json.display());
     let args = [
@@ -239,18 +230,11 @@ fn a_host_of_500_seats_killed_and_started_again_loses_and_gets_back_exactly_its_
 /// plain tick after them flushes each link.
 #[test]
 fn hosts_of_150_readers_of_live_inputs_get_every_tick_in_peer_mode_and_through_a_router() {
-    let text = std::fs::read_to_string(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../examples/games/aggregative.toml"
-    ))
-    .unwrap()
-    .replace("players = 1000", "players = 300")
-    .replace("(a + sin(0.1*t) - s)", "(a + d - s)")
-        + "[[input]]\nname = \"d\"\ndefault = \"sin(0.1*t)\"\n";
-    assert!(text.contains("(a + d - s)"), "{text}");
-    let file = tmp("aggregative-live-300.toml");
-    std::fs::write(&file, text).unwrap();
-    let game = format!("--game={}", file.display());
+    let game = example_at(300, "aggregative-live-300.toml", |text| {
+        let text = text.replace("(a + sin(0.1*t) - s)", "(a + d - s)");
+        assert!(text.contains("(a + d - s)"), "{text}");
+        text + "[[input]]\nname = \"d\"\ndefault = \"sin(0.1*t)\"\n"
+    });
     let args = [
         game.as_str(),
         "--eps=0.1",
