@@ -29,7 +29,7 @@ const EXAMPLES: [(&str, &str, &str); 3] = [
 
 /// The validated spec of game file `name` (text `text`) with run-file
 /// lines `run`.
-fn spec_of(name: &str, text: &str, run: &str) -> nashtrack_core::RunSpec {
+pub(crate) fn spec_of(name: &str, text: &str, run: &str) -> nashtrack_core::RunSpec {
     RunFile::from_toml(&format!("game = \"{name}\"\n{run}"))
         .unwrap()
         .settings_with(&|_| Ok(text.to_string()))

@@ -518,12 +518,7 @@ fn a_diverging_run_names_the_player_with_every_predictor() {
 #[test]
 fn errors_past_the_square_root_of_the_largest_number_stay_finite() {
     let game = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*x0^2 - x0*exp(10*t)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*x1^2 - x1\"\n";
-    let spec = nashtrack_core::RunFile::from_toml("game = \"g.toml\"\nticks = 360\nh = 0.1\n")
-        .unwrap()
-        .settings_with(&|_| Ok(game.to_string()))
-        .unwrap()
-        .validate()
-        .unwrap();
+    let spec = crate::constrained_tests::spec_of("g.toml", game, "ticks = 360\nh = 0.1\n");
     let rows = run_rows(&spec).unwrap();
     let last = rows.last().unwrap();
     let star = (10.0 * last.t).exp();
@@ -550,12 +545,7 @@ fn an_error_that_grows_with_the_equilibrium_is_said_to() {
         "players = 3\ndim = 1\naggregative = true\n[init]\nlow = 0.0\nhigh = 1.0\n[[cost]]\nplayers = \"all\"\nJ = \"0.5*x^2 - x*(exp(5*t) - 0.5*s)\"\n",
     ];
     for game in games {
-        let spec = nashtrack_core::RunFile::from_toml("game = \"g.toml\"\nticks = 100\nh = 0.1\n")
-            .unwrap()
-            .settings_with(&|_| Ok(game.to_string()))
-            .unwrap()
-            .validate()
-            .unwrap();
+        let spec = crate::constrained_tests::spec_of("g.toml", game, "ticks = 100\nh = 0.1\n");
         let rows = run_rows(&spec).unwrap();
         let mut summary = nashtrack_core::outcome::Summary::new(100);
         rows.iter().for_each(|r| summary.add(r));
@@ -587,12 +577,7 @@ fn an_error_that_grows_with_the_equilibrium_is_said_to() {
 #[test]
 fn a_divergence_names_the_tick_and_its_t() {
     let game = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0-3)^2 - 0.001*x0*sqrt(4.5 - x0)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*x1^2 - x1\"\n";
-    let spec = nashtrack_core::RunFile::from_toml("game = \"g.toml\"\nticks = 50\neps = 1.5\n")
-        .unwrap()
-        .settings_with(&|_| Ok(game.to_string()))
-        .unwrap()
-        .validate()
-        .unwrap();
+    let spec = crate::constrained_tests::spec_of("g.toml", game, "ticks = 50\neps = 1.5\n");
     let e = run_rows(&spec).unwrap_err().to_string();
     assert!(
         e.starts_with("player 0's estimate diverged at tick 2, step 0 of the tick (t = 0.2): "),
