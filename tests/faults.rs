@@ -147,12 +147,7 @@ fn players_of_a_failed_run_are_told_why_before_the_coordinator_leaves() {
         .unwrap_or_else(|| panic!("the coordinator said no failure: {said}"));
     assert!(reason.contains("diverged"), "{said}");
     for (i, p) in players.iter_mut().enumerate() {
-        wait_for(Duration::from_secs(30), "the players to leave", || {
-            p.try_wait().unwrap().is_some()
-        });
-        let status = p.wait().unwrap();
-        let mut e = String::new();
-        std::io::Read::read_to_string(p.stderr.as_mut().unwrap(), &mut e).unwrap();
+        let (status, e) = exited(p, "the players to leave");
         assert!(!status.success(), "player {i} exited 0: {e}");
         assert!(
             e.contains(&format!(
@@ -319,12 +314,7 @@ fn mismatched_processes_refuse(router: bool, odd: &str, differ: &str) {
     let err = String::from_utf8_lossy(&out.stderr).to_string();
     let mut errors = vec![err];
     for p in &mut players {
-        wait_for(Duration::from_secs(30), "players to refuse", || {
-            p.try_wait().unwrap().is_some()
-        });
-        let status = p.wait().unwrap();
-        let mut e = String::new();
-        std::io::Read::read_to_string(p.stderr.as_mut().unwrap(), &mut e).unwrap();
+        let (status, e) = exited(p, "players to refuse");
         assert!(!status.success(), "a player ran: {e}");
         errors.push(e);
     }
@@ -420,4 +410,16 @@ fn a_player_of_the_old_wire_version_is_refused_by_name() {
         "{err}"
     );
     assert!(started.elapsed() < Duration::from_secs(20), "{err}");
+}
+
+/// Waits up to 30 s for `p` (its stderr piped) to exit (`what` names the
+/// wait): its status and what it said on stderr.
+fn exited(p: &mut Child, what: &str) -> (std::process::ExitStatus, String) {
+    wait_for(Duration::from_secs(30), what, || {
+        p.try_wait().unwrap().is_some()
+    });
+    let status = p.wait().unwrap();
+    let mut e = String::new();
+    std::io::Read::read_to_string(p.stderr.as_mut().unwrap(), &mut e).unwrap();
+    (status, e)
 }
