@@ -27,9 +27,7 @@ use nashtrack_core::{PlayerId, Row, RunSpec, Tick};
 use tokio::sync::mpsc;
 use tracing::{debug, info, warn};
 use zenoh::pubsub::Publisher;
-use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
-use zenoh::Wait;
 
 use crate::counters::{wire_reason, Drops, Latencies};
 use crate::keys::{Key, Keys};
@@ -352,11 +350,12 @@ impl Driver {
         // a few thousand would fill the link's queue and block this
         // callback (the state locked, every link of the process stalled,
         // docs/reliability.md); batched, they share batches.
-        let put = self
-            .session_z
-            .put(self.keys.rejoin(i.0), wire::encode(&env))
-            .congestion_control(CongestionControl::Block)
-            .wait();
+        let put = publish_to(
+            &self.session_z,
+            self.keys.rejoin(i.0),
+            wire::encode(&env),
+            false,
+        );
         match zerr(put) {
             Err(e) => self.fail(NetError::Publish {
                 who: format!("the rejoin of player {}", i.0),
