@@ -115,9 +115,6 @@ struct Parts {
     dg: Vec<f64>,
 }
 
-mod rescue;
-use rescue::*;
-
 impl KktSolver {
     /// A solver for `game` under `cons`.
     pub fn new(game: Arc<dyn Game>, cons: Arc<Constraints>) -> KktSolver {
@@ -454,44 +451,32 @@ impl KktSolver {
         let mut lin = self.residual(t, &z, &mut phi);
         let mut f = vec![0.0; n];
         for _ in 0..30 {
-            let mut active: Vec<usize> = (0..m).filter(|&c| z[n + c] + lin.g[c] > 0.0).collect();
+            let active: Vec<usize> = (0..m).filter(|&c| z[n + c] + lin.g[c] > 0.0).collect();
             if active.len() > 2 * n + 64 {
                 return None;
             }
-            // The Hessian of the Lagrangian of this active set: the
-            // others' multipliers are zero, and a negative one (where the
-            // damped steps stalled) counts as zero: a ball's curvature
-            // `1 / r` times a negative multiplier makes the block
-            // indefinite, and the step went to the far side of the ball.
-            let mut zh = z.clone();
-            for c in 0..m {
-                let on = z[n + c] + lin.g[c] > 0.0;
-                zh[n + c] = if on { z[n + c].max(0.0) } else { 0.0 };
-            }
-            let mut parts = self.parts(t, &zh, &lin);
-            let d = self.game.shape().dim;
-            let (g, grad) = distance_form(&lin, &zh[n..], d, Some(&mut parts.hx));
+            let parts = self.parts(t, &z, &lin);
             self.game.pseudo_gradient(t, &z[..n], &mut f);
-            let solve = |active: &[usize]| active_step(&parts.hx, &g, &grad, &f, active);
-            let sol = match solve(&active) {
-                Some(sol) => sol,
-                // More active constraints than the coordinates have
-                // directions (a ball and a bound of a box, in 1-D): the
-                // most violated first, each kept where the system stays
-                // regular.
-                None => {
-                    let mut order = std::mem::take(&mut active);
-                    order.sort_by(|&a, &b| g[b].total_cmp(&g[a]).then(a.cmp(&b)));
-                    for c in order {
-                        active.push(c);
-                        if solve(&active).is_none() {
-                            active.pop();
-                        }
+            let size = n + active.len();
+            let mut mat = DMatrix::<f64>::zeros(size, size);
+            mat.view_mut((0, 0), (n, n)).copy_from(&parts.hx);
+            let mut rhs = DVector::<f64>::zeros(size);
+            for r in 0..n {
+                rhs[r] = -f[r];
+            }
+            for (i, &c) in active.iter().enumerate() {
+                for (r, &gr) in lin.grad.column(c).iter().enumerate() {
+                    if gr != 0.0 {
+                        mat[(r, n + i)] = gr;
+                        mat[(n + i, r)] = gr;
                     }
-                    solve(&active)?
                 }
-            };
-            let before = z.clone();
+                rhs[n + i] = -lin.g[c];
+            }
+            let sol = mat.lu().solve(&rhs)?;
+            if !sol.iter().all(|v| v.is_finite()) {
+                return None;
+            }
             for r in 0..n {
                 z[r] += sol[r];
             }
@@ -500,47 +485,11 @@ impl KktSolver {
                 z[n + c] = sol[n + i];
             }
             lin = self.residual(t, &z, &mut phi);
-            // Within what rounding leaves, the point is accepted where the
-            // distance form's residual is within the tolerance or the
-            // steps are at a fixed point to rounding (a ball of radius 4e-6
-            // at distance 1 stayed at 6e-12, its distance form at 2e-12; one
-            // of radius 1e-7 at distance 27 cycled in the last bits). Not the
-            // distance form's residual alone: a point it accepted at 6e-10
-            // (multipliers of 5e3 on a lens of width 1e-7) was 1e-9
-            // outside the lens.
-            let norm = phi.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-            let d = self.game.shape().dim;
-            if norm <= TOLERANCE
-                || (within_rounding(&lin, &z, &phi, d)
-                    && (fixed(&z, &before) || self.distance_residual(t, &z, &lin) <= TOLERANCE))
-            {
+            if phi.iter().fold(0.0f64, |a, b| a.max(b.abs())) <= TOLERANCE {
                 return Some((z, phi));
             }
         }
         None
-    }
-
-    /// `max |Phi|` at `z` with the balls in their distance form
-    /// (`distance_form`): the same KKT system, but a ball's stationarity
-    /// is not limited by the rounding of `(x_i - c) / r` (a ball of
-    /// radius 1e-7 ended at 7e-10 with the step at a fixed point).
-    fn distance_residual(&mut self, t: f64, z: &[f64], lin: &Linearised) -> f64 {
-        let (n, d) = (self.game.shape().len(), self.game.shape().dim);
-        let (x, mu) = z.split_at(n);
-        let (g, grad) = distance_form(lin, mu, d, None);
-        let mut f = vec![0.0; n];
-        self.game.pseudo_gradient(t, x, &mut f);
-        for (c, &mc) in mu.iter().enumerate() {
-            if mc != 0.0 {
-                for r in 0..n {
-                    f[r] += mc * grad[(r, c)];
-                }
-            }
-        }
-        let stationarity = f.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-        (0..mu.len()).fold(stationarity, |a, c| {
-            a.max(fischer_burmeister(mu[c], g[c]).abs())
-        })
     }
 
     /// Writes `x*(t)` into `out`: from the previous instant's solution,
@@ -580,14 +529,6 @@ impl KktSolver {
         let mut trial = vec![0.0; len];
         let mut phi_trial = vec![0.0; len];
         while norm_inf(&phi) > TOLERANCE {
-            // Steps that still decrease |Phi| by rounding alone (a ball of
-            // radius 6e-5 at distance 4.7 from the origin, its
-            // stationarity stuck at 1.2e-11) end within the floor, as a
-            // stalled line search does.
-            let d = self.game.shape().dim;
-            if iterations == self.max_iterations && within_rounding(&lin, &z, &phi, d) {
-                break;
-            }
             if iterations == self.max_iterations || !norm_inf(&phi).is_finite() {
                 return Err(self.failed(t, &z, &phi, iterations));
             }
@@ -630,7 +571,7 @@ impl KktSolver {
             if !accepted {
                 // No direction decreases |Phi| any more: rounding error,
                 // or an active set to solve for directly.
-                if within_rounding(&lin, &z, &phi, self.game.shape().dim) {
+                if norm_inf(&phi) <= ROUNDING_FLOOR {
                     break;
                 }
                 if let Some((zs, ps)) = self.active_set(t, &z) {
@@ -791,8 +732,7 @@ mod tests {
                     p[j][k] = y[k] - x[k];
                 }
             }
-            let scale = x.iter().fold(1.0f64, |a, v| a.max(v.abs()));
-            if (0..d).all(|k| (x[k] - before[k]).abs() < 1e-15 * scale) {
+            if (0..d).all(|k| (x[k] - before[k]).abs() < 1e-15) {
                 return;
             }
         }
@@ -803,12 +743,6 @@ mod tests {
     /// `T(x, lambda) = (F(x) + A^T lambda, b - A x)` over
     /// `K_1 x ... x K_N x R_+^m`, until the natural residual is below 1e-11.
     fn extragradient(game: &FileGame, t: f64) -> Vec<f64> {
-        extragradient_with(game, t, 0.02, 1e-11)
-    }
-
-    /// [`extragradient`] with step `gamma`, until the natural residual is
-    /// below `tol`.
-    fn extragradient_with(game: &FileGame, t: f64, gamma: f64, tol: f64) -> Vec<f64> {
         let shape = game.shape();
         let (n, d) = (shape.len(), shape.dim);
         let cons = game.constraints().unwrap();
@@ -850,6 +784,7 @@ mod tests {
                 *l = l.max(0.0);
             }
         };
+        let gamma = 0.02;
         let mut w = vec![0.0; n + m];
         let (mut tw, mut half, mut th) = (vec![0.0; n + m], vec![0.0; n + m], vec![0.0; n + m]);
         for _ in 0..2_000_000 {
@@ -863,7 +798,7 @@ mod tests {
                 .zip(&half)
                 .map(|(a, b)| (a - b).abs())
                 .fold(0.0, f64::max);
-            if residual < tol {
+            if residual < 1e-11 {
                 return w[..n].to_vec();
             }
             op(&half, &mut th);
@@ -873,193 +808,6 @@ mod tests {
             proj(&mut w);
         }
         panic!("the extragradient method did not converge at t = {t}");
-    }
-
-    /// A game of `d`-vectors for two players, `J_i = k_i / 2 |x_i - p_i|^2
-    /// + e x_0 . x_1` (strongly monotone: `e^2 < k_0 k_1`), with player
-    /// 0's and the shared constraints `sets`.
-    fn two_pulled(d: usize, k: [f64; 2], e: f64, p: [&[f64]; 2], sets: &str) -> Arc<FileGame> {
-        Arc::new(FileGame::parse("g.toml", &two_pulled_text(d, k, e, p, sets)).unwrap())
-    }
-
-    /// The file of [`two_pulled`].
-    fn two_pulled_text(d: usize, k: [f64; 2], e: f64, p: [&[f64]; 2], sets: &str) -> String {
-        let var = |i: usize, c: usize| match d {
-            1 => format!("x{i}"),
-            _ => format!("x{i}_{c}"),
-        };
-        let mut text = format!("players = 2\ndim = {d}\n");
-        for i in 0..2 {
-            let own: Vec<String> = (0..d)
-                .map(|c| format!("({} - {:e})^2", var(i, c), p[i][c]))
-                .collect();
-            let cross: Vec<String> = (0..d)
-                .map(|c| format!("{}*{}", var(0, c), var(1, c)))
-                .collect();
-            text.push_str(&format!(
-                "[[cost]]\nplayer = {i}\nJ = \"{:e}*({}) + {e:e}*({})\"\n",
-                0.5 * k[i],
-                own.join(" + "),
-                cross.join(" + ")
-            ));
-        }
-        text.push_str(sets);
-        text
-    }
-
-    /// The audit's games (issue 38): a ball for player 0 on the far side
-    /// of its centre from the start, in 1-D the interval [0.29, 0.31] as a
-    /// ball, which the box [0.29, 0.31] solved to 0.31, and as a ball of
-    /// radius 1e-7. Before, the damped Newton steps stalled with a
-    /// negative multiplier and the active-set method, with the curvature
-    /// of that negative multiplier, stepped to the wrong side: "did not
-    /// converge ... (a ball): g = 4.09e-1, multiplier -8.04e-1".
-    #[test]
-    fn a_ball_on_the_far_side_of_its_centre_is_solved() {
-        let one = |sets: &str| {
-            let game = two_pulled(1, [1.0, 1.0], 0.1, [&[1.0], &[1.0]], sets);
-            let mut solver = crate::solver::NashSolver::new(game).unwrap();
-            let mut x = vec![0.0; 2];
-            solver
-                .solve(0.0, &mut x)
-                .unwrap_or_else(|e| panic!("{sets}: {e}"));
-            x
-        };
-        let boxed = one("[[local]]\nplayer = 0\nlow = [0.29]\nhigh = [0.31]\n");
-        let ball = one("[[local]]\nplayer = 0\ncentre = [0.3]\nradius = 0.01\n");
-        assert!((boxed[0] - 0.31).abs() < 1e-12, "{boxed:?}");
-        assert!(
-            (ball[0] - 0.31).abs() < 1e-12 && (ball[1] - boxed[1]).abs() < 1e-12,
-            "{ball:?}"
-        );
-        let tiny = one("[[local]]\nplayer = 0\ncentre = [0.3]\nradius = 1e-7\n");
-        assert!((tiny[0] - 0.3000001).abs() < 1e-15, "{tiny:?}");
-        // The audit's 2-D game: x*_0 on the disc, where the extragradient
-        // method puts it.
-        for r in [0.1, 0.2, 0.5] {
-            let sets = format!("[[local]]\nplayer = 0\ncentre = [0.3, 0.2]\nradius = {r}\n");
-            let game = two_pulled(2, [1.0, 1.0], 0.1, [&[3.0, 3.0], &[3.0, 3.0]], &sets);
-            let mut solver = crate::solver::NashSolver::new(game.clone()).unwrap();
-            let mut x = vec![0.0; 4];
-            for t in [0.0, 1.0] {
-                solver
-                    .solve(t, &mut x)
-                    .unwrap_or_else(|e| panic!("r = {r}: {e}"));
-            }
-            let want = extragradient(&game, 1.0);
-            let gap = x
-                .iter()
-                .zip(&want)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            assert!(gap < 1e-8, "r = {r}: {x:?} against {want:?}");
-            assert!(((x[0] - 0.3).hypot(x[1] - 0.2) - r).abs() < 1e-12, "{x:?}");
-        }
-    }
-
-    /// The rounding allowance for balls (issue 38) does not accept an
-    /// empty set: player 0 in a ball of radius 1e-7 about 1, player 1 in
-    /// [1, 2], and a shared budget `x_0 + x_1 <= b` that misses them by 1,
-    /// 1e-6 and 1e-9: refused, by the file's check of the budget or by
-    /// the referee (which accepted 1e-9 with multipliers grown to 1e3,
-    /// the allowance counted on the complementarity rows too).
-    #[test]
-    fn an_empty_intersection_with_a_tiny_ball_is_refused() {
-        for gap in [1.0, 1e-6, 1e-9] {
-            let b = 1.0 - 1e-7 + 1.0 - gap;
-            let sets = format!(
-                "[[local]]\nplayer = 0\ncentre = [1]\nradius = 1e-7\n[[local]]\nplayer = 1\nlow = [1]\nhigh = [2]\n[[shared]]\nb = {b:e}\n[[shared.term]]\nplayer = 0\na = [1]\n[[shared.term]]\nplayer = 1\na = [1]\n"
-            );
-            let text = two_pulled_text(1, [1.0, 1.0], 0.1, [&[3.0], &[3.0]], &sets);
-            // Refused by the file's check of the budget, or by the referee.
-            let Ok(game) = FileGame::parse("g.toml", &text) else {
-                continue;
-            };
-            let mut solver = crate::solver::NashSolver::new(Arc::new(game)).unwrap();
-            let mut x = vec![0.0; 2];
-            let solved = solver.solve(0.0, &mut x);
-            assert!(solved.is_err(), "gap {gap:e}: {x:?}");
-        }
-    }
-
-    proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
-
-        /// Issue 38: a ball for player 0 of any centre and radius (1e-7 to
-        /// 1e6 of the scale of the unconstrained equilibrium), in 1 to 3
-        /// dimensions, alone or with a box, a halfspace (both containing a
-        /// ball of radius 0.3 r about its centre, so that the game is well
-        /// posed) and a shared budget, binding or not, cost curvatures from
-        /// 0.1 to 10: the referee's `x*` is the extragradient method's to
-        /// 1e-8 of the scale, and a refusal is a failure.
-        #[test]
-        fn the_referee_solves_every_ball_as_an_independent_solver(
-            d in 1usize..=3,
-            exp_r in -7.0f64..6.0,
-            exp_c in -1.0f64..2.0,
-            dir in proptest::collection::vec(-1.0f64..1.0, 3),
-            targets in proptest::collection::vec(-1.0f64..1.0, 6),
-            exp_k in proptest::collection::vec(-1.0f64..1.0, 2),
-            coupling in -0.9f64..0.9,
-            margins in proptest::collection::vec(0.3f64..3.0, 7),
-            // Not with a box or a halfspace (bits 1, 2): the file's check
-            // (constraints/project.rs) still refuses some of those games
-            // with radii below about 1e-4 ("too thin to project onto": a
-            // ball of radius 6e-5 in a box, 2-D, at distance 4.7). A 1-D
-            // ball and halfspace at radius 4e-6 are projected (see
-            // project.rs's tests), but the family is not, so it is
-            // excluded here: the ball alone and with a shared budget.
-            extra in proptest::sample::select(vec![0u8, 4]),
-            budget in -3.0f64..3.0,
-        ) {
-            // With the budget, radii from 1e-3 up only (2,048 cases pass):
-            // below, a ball and the budget both active can make the
-            // active-set steps cycle far from the solution (radius 1.7e-7,
-            // 2-D: multipliers between 1.2 and 4.8; also at 1.5e-5), and
-            // the damped steps do not reach it in 200 iterations: refused
-            // (issue 38, unfinished).
-            let exp_r = if extra & 4 != 0 { -3.0 + (exp_r + 7.0) * 9.0 / 13.0 } else { exp_r };
-            let r = 10f64.powf(exp_r);
-            let norm = dir[..d].iter().fold(0.0f64, |a, v| a.hypot(*v)).max(1e-3);
-            let centre: Vec<f64> = (0..d).map(|c| 10f64.powf(exp_c) * dir[c] / norm).collect();
-            let k = [10f64.powf(exp_k[0]), 10f64.powf(exp_k[1])];
-            let e = coupling * (k[0] * k[1]).sqrt();
-            let list = |v: &[f64]| v.iter().map(|a| format!("{a:e}")).collect::<Vec<_>>().join(", ");
-            let mut sets = format!("[[local]]\nplayer = 0\ncentre = [{}]\nradius = {r:e}\n", list(&centre));
-            if extra & 1 != 0 {
-                let low: Vec<f64> = (0..d).map(|c| centre[c] - margins[c] * r).collect();
-                let high: Vec<f64> = (0..d).map(|c| centre[c] + margins[3 + c] * r).collect();
-                sets.push_str(&format!("[[local]]\nplayer = 0\nlow = [{}]\nhigh = [{}]\n", list(&low), list(&high)));
-            }
-            if extra & 2 != 0 {
-                // Normal -dir (towards the targets' side or not), through a
-                // point margins[6] r from the centre.
-                let a: Vec<f64> = (0..d).map(|c| dir[(c + 1) % 3] - 0.5).collect();
-                let an = a.iter().fold(0.0f64, |s, v| s.hypot(*v)).max(1e-3);
-                let a: Vec<f64> = a.iter().map(|v| v / an).collect();
-                let b: f64 = (0..d).map(|c| a[c] * centre[c]).sum::<f64>() + margins[6] * r;
-                sets.push_str(&format!("[[local]]\nplayer = 0\na = [{}]\nb = {b:e}\n", list(&a)));
-            }
-            if extra & 4 != 0 {
-                let ones = vec![1.0; d];
-                sets.push_str(&format!(
-                    "[[shared]]\nb = {budget:e}\n[[shared.term]]\nplayer = 0\na = [{0}]\n[[shared.term]]\nplayer = 1\na = [{0}]\n",
-                    list(&ones)
-                ));
-            }
-            let game = two_pulled(d, k, e, [&targets[..d], &targets[3..3 + d]], &sets);
-            let mut solver = crate::solver::NashSolver::new(game.clone()).unwrap();
-            let mut x = vec![0.0; 2 * d];
-            let solved = solver.solve(0.0, &mut x);
-            proptest::prop_assert!(solved.is_ok(), "{sets}: {}", solved.unwrap_err());
-            let scale = 1.0 + 10f64.powf(exp_c);
-            let lipschitz = k[0].max(k[1]) + e.abs() + 2.0 * d as f64;
-            let want = extragradient_with(&game, 0.0, 0.5 / lipschitz, 1e-13 * scale);
-            let gap = x.iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
-            proptest::prop_assert!(gap <= 1e-8 * scale, "{sets}: {x:?} against {want:?} ({gap:e})");
-            let cons = game.constraints().unwrap();
-            proptest::prop_assert!(cons.violation(0.0, &x, &mut Vec::new()) <= 1e-9 * scale);
-        }
     }
 
     #[test]
