@@ -81,6 +81,10 @@ pub fn unit_halfspace(a: &[f64], b: f64) -> Option<(Vec<f64>, f64)> {
 
 use nalgebra::{DMatrix, DVector};
 
+mod active;
+
+use active::active_set;
+
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
@@ -257,10 +261,12 @@ impl SetsAt {
 
 /// The scalar constraints of an intersection, each `g_j(y) <= 0` with a
 /// unit gradient on its boundary: `lo_k - y_k` and `y_k - hi_k` per
-/// finite box bound, `(|y - c|^2 - r^2) / (2 r)` per ball, `(a . y - b) /
-/// |a|` per halfspace.
+/// finite box bound, `(|y - c|^2 - r^2) / (2 r)` or (`distance`) `|y -
+/// c| - r` per ball, `(a . y - b) / |a|` per halfspace.
 struct Rows {
     d: usize,
+    /// Balls in the distance form.
+    distance: bool,
     kind: Vec<Row>,
     /// Per ball its centre, per halfspace its unit normal (`d` each).
     data: Vec<f64>,
@@ -275,9 +281,10 @@ enum Row {
 }
 
 impl Rows {
-    fn of(sets: &[SetAt], d: usize) -> Rows {
+    fn of(sets: &[SetAt], d: usize, distance: bool) -> Rows {
         let mut rows = Rows {
             d,
+            distance,
             kind: Vec::new(),
             data: Vec::new(),
         };
@@ -313,9 +320,12 @@ impl Rows {
         rows
     }
 
-    /// Every `g_j(y)` into `g` and `grad g_j(y)` into `grad` (row-major,
-    /// `d` per constraint).
-    fn eval(&self, y: &[f64], g: &mut [f64], grad: &mut [f64]) {
+    /// Every `g_j(y)` into `g`, `grad g_j(y)` into `grad` (row-major, `d`
+    /// per constraint) and the curvature of `g_j` into `curv`: its
+    /// Hessian is `curv_j I` in the squared form (`1 / r` for a ball),
+    /// `curv_j (I - grad g_j grad g_j^T)` in the distance form (`1 / |y -
+    /// c|`), 0 for the other sets.
+    fn eval(&self, y: &[f64], g: &mut [f64], grad: &mut [f64], curv: &mut [f64]) {
         let d = self.d;
         for (j, row) in self.kind.iter().enumerate() {
             let gr = &mut grad[j * d..(j + 1) * d];
@@ -330,7 +340,7 @@ impl Rows {
                     gr[k] = 1.0;
                     g[j] = y[k] - bound;
                 }
-                Row::Ball { at, r } => {
+                Row::Ball { at, r } if !self.distance => {
                     let c = &self.data[at..at + d];
                     let mut sq = 0.0;
                     for k in 0..d {
@@ -342,6 +352,28 @@ impl Rows {
                     // of two squares near the boundary.
                     let n = sq.sqrt();
                     g[j] = (n - r) * ((n + r) / (2.0 * r));
+                    curv[j] = 1.0 / r;
+                }
+                Row::Ball { at, r } => {
+                    // |y - c| - r: exact along the radius (the squared
+                    // form halves the distance to the sphere per step, and
+                    // its curvature 1 / r made a tiny ball far away too
+                    // thin to project onto: issue 38). At the centre,
+                    // where it is inactive, the gradient 0.
+                    let c = &self.data[at..at + d];
+                    let mut n = 0.0f64;
+                    for k in 0..d {
+                        gr[k] = y[k] - c[k];
+                        n = n.hypot(gr[k]);
+                    }
+                    g[j] = n - r;
+                    if n > 0.0 && n.is_finite() {
+                        gr.iter_mut().for_each(|v| *v /= n);
+                        curv[j] = 1.0 / n;
+                    } else {
+                        gr.fill(0.0);
+                        curv[j] = 0.0;
+                    }
                 }
                 Row::Half { at, b } => {
                     let a = &self.data[at..at + d];
@@ -349,14 +381,6 @@ impl Rows {
                     g[j] = dot(a, y) - b;
                 }
             }
-        }
-    }
-
-    /// The curvature of `g_j`: `I / r` for a ball, none otherwise.
-    fn curvature(&self, j: usize) -> f64 {
-        match self.kind[j] {
-            Row::Ball { r, .. } => 1.0 / r,
-            _ => 0.0,
         }
     }
 }
@@ -380,13 +404,16 @@ struct Kkt<'a> {
     x: &'a [f64],
     g: Vec<f64>,
     grad: Vec<f64>,
+    /// Per constraint, the curvature of [`Rows::eval`].
+    curv: Vec<f64>,
 }
 
 impl Kkt<'_> {
     /// The residual at `(y, mu)` into `r`; `|r|^2 / 2`.
     fn residual(&mut self, y: &[f64], mu: &[f64], r: &mut [f64]) -> f64 {
         let d = self.rows.d;
-        self.rows.eval(y, &mut self.g, &mut self.grad);
+        self.rows
+            .eval(y, &mut self.g, &mut self.grad, &mut self.curv);
         for k in 0..d {
             r[k] = y[k] - self.x[k];
         }
@@ -402,6 +429,37 @@ impl Kkt<'_> {
     }
 }
 
+impl Kkt<'_> {
+    /// The Lagrangian's Hessian in `y`, `I + sum_j w_j I` with `w_j = mu_j
+    /// curv_j` over the constraints `rows`, less `w_j u_j u_j^T` in the
+    /// distance form (`u_j` the gradient of `g_j`). With `clamp`, a negative multiplier (where the
+    /// damped steps stalled) counts as zero: times a ball's curvature it
+    /// made the Hessian indefinite and the step go to the far side of the
+    /// ball (issue 38).
+    fn hessian(&self, mu: &[f64], rows: impl Iterator<Item = usize>, clamp: bool) -> DMatrix<f64> {
+        let d = self.rows.d;
+        let mut h = DMatrix::<f64>::identity(d, d);
+        for j in rows {
+            let m = if clamp { mu[j].max(0.0) } else { mu[j] };
+            let w = m * self.curv[j];
+            if w == 0.0 {
+                continue;
+            }
+            let u = &self.grad[j * d..(j + 1) * d];
+            for a in 0..d {
+                h[(a, a)] += w;
+                if !self.rows.distance {
+                    continue;
+                }
+                for b in 0..d {
+                    h[(a, b)] -= w * u[a] * u[b];
+                }
+            }
+        }
+        h
+    }
+}
+
 fn norm_inf(v: &[f64]) -> f64 {
     v.iter().fold(0.0f64, |a, b| a.max(b.abs()))
 }
@@ -411,7 +469,7 @@ fn norm_inf(v: &[f64]) -> f64 {
 fn condensed(
     kkt: &Kkt<'_>,
     r: &[f64],
-    h_diag: f64,
+    h: &DMatrix<f64>,
     (dm, dg): (&[f64], &[f64]),
     (keep, kept): (&[bool], &[usize]),
 ) -> (DMatrix<f64>, DVector<f64>) {
@@ -420,8 +478,8 @@ fn condensed(
     let size = d + kept.len();
     let mut mat = DMatrix::<f64>::zeros(size, size);
     let mut rhs = DVector::<f64>::zeros(size);
+    mat.view_mut((0, 0), (d, d)).copy_from(h);
     for k in 0..d {
-        mat[(k, k)] = h_diag;
         rhs[k] = -r[k];
     }
     for j in 0..m {
@@ -460,14 +518,15 @@ fn condensed(
 fn steepest(
     kkt: &Kkt<'_>,
     r: &[f64],
-    h_diag: f64,
+    h: &DMatrix<f64>,
     (dm, dg): (&[f64], &[f64]),
     dz: &mut [f64],
 ) -> f64 {
     let d = r.len() - dm.len();
     let m = dm.len();
+    // H is symmetric: H^T r = H r.
     for k in 0..d {
-        dz[k] = -h_diag * r[k];
+        dz[k] = -(0..d).map(|b| h[(k, b)] * r[b]).sum::<f64>();
     }
     for j in 0..m {
         let gr = &kkt.grad[j * d..(j + 1) * d];
@@ -483,20 +542,76 @@ fn steepest(
     slope
 }
 
-/// Semismooth Newton on the projection's KKT system (module doc).
+/// Semismooth Newton on the projection's KKT system (module doc), from
+/// `(x, 0)` with the balls in the squared form; where that does not
+/// converge and the sets hold a ball, in the distance form, from `(x,
+/// 0)` and then from [`ball_start`]. The squared form is tried first
+/// because its results are the ones every run so far was made with.
 fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
+    let x0 = x.to_vec();
+    let first = newton_from(&Rows::of(sets, x.len(), false), x, None);
+    if first.converged || !sets.iter().any(|s| matches!(s, SetAt::Ball { .. })) {
+        return first;
+    }
+    let rows = Rows::of(sets, x.len(), true);
+    let mut iterations = first.iterations;
+    for start in [None, ball_start(&rows, &x0)] {
+        let mut y = x0.clone();
+        let next = newton_from(&rows, &mut y, start);
+        iterations += next.iterations;
+        if next.converged {
+            x.copy_from_slice(&y);
+            return Projected {
+                iterations,
+                converged: true,
+            };
+        }
+    }
+    Projected {
+        iterations,
+        converged: false,
+    }
+}
+
+/// A start for [`newton_from`] on the sphere of the ball farthest from
+/// `x`: its nearest point to `x`, with that ball's multiplier `|x - y|`
+/// (stationarity `y - x + mu (y - c) / |y - c| = 0` there) and the others
+/// zero. `None` where `x` is inside every ball.
+fn ball_start(rows: &Rows, x: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+    let d = rows.d;
+    let mut best: Option<(f64, usize, usize, f64, f64)> = None;
+    for (j, row) in rows.kind.iter().enumerate() {
+        if let Row::Ball { at, r } = *row {
+            let c = &rows.data[at..at + d];
+            let dist = (0..d).fold(0.0f64, |a, k| a.hypot(x[k] - c[k]));
+            if dist > r && dist.is_finite() && best.is_none_or(|b| dist - r > b.0) {
+                best = Some((dist - r, j, at, dist, r));
+            }
+        }
+    }
+    let (gap, j, at, dist, r) = best?;
+    let c = &rows.data[at..at + d];
+    let y = (0..d).map(|k| c[k] + (x[k] - c[k]) * (r / dist)).collect();
+    let mut mu = vec![0.0; rows.kind.len()];
+    mu[j] = gap;
+    Some((y, mu))
+}
+
+/// [`newton`] in the form of `rows`, from `start` (`(y, mu)`) or `(x,
+/// 0)`.
+fn newton_from(rows: &Rows, x: &mut [f64], start: Option<(Vec<f64>, Vec<f64>)>) -> Projected {
     let d = x.len();
-    let rows = Rows::of(sets, d);
     let m = rows.kind.len();
     let x0 = x.to_vec();
     let scale = 1.0 + x0.iter().map(|v| v * v).sum::<f64>().sqrt();
     let mut kkt = Kkt {
-        rows: &rows,
+        rows,
         x: &x0,
         g: vec![0.0; m],
         grad: vec![0.0; m * d],
+        curv: vec![0.0; m],
     };
-    let (mut y, mut mu) = (x0.clone(), vec![0.0; m]);
+    let (mut y, mut mu) = start.unwrap_or_else(|| (x0.clone(), vec![0.0; m]));
     let mut r = vec![0.0; d + m];
     let mut psi = kkt.residual(&y, &mu, &mut r);
     let (mut dm, mut dg) = (vec![0.0; m], vec![0.0; m]);
@@ -527,9 +642,9 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
         }
         iterations += 1;
         // The generalized Jacobian: the rows of phi are dm_j dmu_j + dg_j
-        // grad g_j . dy; the stationarity rows H dy + G dmu, H = (1 +
-        // sum_balls mu_j / r_j) I.
-        let mut h_diag = 1.0;
+        // grad g_j . dy; the stationarity rows H dy + G dmu, H the
+        // Lagrangian's Hessian (`Kkt::hessian`).
+        let h = kkt.hessian(&mu, 0..m, false);
         for j in 0..m {
             let (mj, gj) = (mu[j], kkt.g[j]);
             let rho = mj.hypot(gj);
@@ -539,7 +654,6 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
                 let s = std::f64::consts::FRAC_1_SQRT_2;
                 (s - 1.0, 1.0 - s)
             };
-            h_diag += mj * rows.curvature(j);
         }
         // Condensed: a constraint with dm_j <= -1/2 (inactive or violated
         // with a small multiplier) has its dmu_j eliminated exactly,
@@ -560,7 +674,7 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
         for &j in &kept {
             keep[j] = true;
         }
-        let (mat, rhs) = condensed(&kkt, &r, h_diag, (&dm, &dg), (&keep, &kept));
+        let (mat, rhs) = condensed(&kkt, &r, &h, (&dm, &dg), (&keep, &kept));
         let newton = mat
             .lu()
             .solve(&rhs)
@@ -599,7 +713,7 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
         }
         if !accepted {
             // The steepest descent of psi: -J^T r.
-            let slope = steepest(&kkt, &r, h_diag, (&dm, &dg), &mut dz);
+            let slope = steepest(&kkt, &r, &h, (&dm, &dg), &mut dz);
             accepted = slope > 0.0
                 && search(
                     &mut kkt, &y, &mu, &dz, psi, slope, &mut ty, &mut tmu, &mut tr,
@@ -632,79 +746,6 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
 const KEPT_MOST: usize = 32;
 /// How often (in damped Newton iterations) [`active_set`] is tried.
 const ACTIVE_SET_EVERY: usize = 20;
-/// The most constraints [`active_set`] takes as active.
-const ACTIVE_SET_MOST: usize = 64;
-
-/// The primal-dual active-set method (Newton on `min(mu, -g) = 0`) from
-/// `(y, mu)`: the constraints with `mu_j + g_j > 0` are taken as
-/// equalities, the others' multipliers as zero, and the smooth system
-/// `y - x + sum_A mu_j grad g_j(y) = 0, g_A(y) = 0` is solved by full
-/// Newton steps, the set updated after each, at most 30. On success
-/// (the KKT residual within [`PROJECTION_TOL`]) `(y, mu)` and `r` hold
-/// the solution and the steps taken are returned; otherwise they are
-/// left as they were.
-fn active_set(
-    kkt: &mut Kkt<'_>,
-    y: &mut [f64],
-    mu: &mut [f64],
-    r: &mut [f64],
-    scale: f64,
-) -> Option<usize> {
-    let d = y.len();
-    let m = mu.len();
-    let (mut py, mut pmu) = (y.to_vec(), mu.to_vec());
-    let mut pr = vec![0.0; d + m];
-    kkt.residual(&py, &pmu, &mut pr);
-    for step in 1..=30 {
-        let active: Vec<usize> = (0..m).filter(|&j| pmu[j] + kkt.g[j] > 0.0).collect();
-        if active.len() > ACTIVE_SET_MOST {
-            return None;
-        }
-        let size = d + active.len();
-        let mut mat = DMatrix::<f64>::zeros(size, size);
-        let mut rhs = DVector::<f64>::zeros(size);
-        let mut h = 1.0;
-        for &j in &active {
-            h += pmu[j] * kkt.rows.curvature(j);
-        }
-        for k in 0..d {
-            mat[(k, k)] = h;
-            rhs[k] = -(py[k] - kkt.x[k]);
-        }
-        for (i, &j) in active.iter().enumerate() {
-            let gr = &kkt.grad[j * d..(j + 1) * d];
-            for k in 0..d {
-                mat[(k, d + i)] = gr[k];
-                mat[(d + i, k)] = gr[k];
-            }
-            rhs[d + i] = -kkt.g[j];
-        }
-        // The multipliers are solved for whole: the new mu_A is the
-        // solution's, not a step from the old.
-        let sol = mat.lu().solve(&rhs)?;
-        if !sol.iter().all(|v| v.is_finite()) {
-            return None;
-        }
-        for k in 0..d {
-            py[k] += sol[k];
-        }
-        pmu.fill(0.0);
-        for (i, &j) in active.iter().enumerate() {
-            pmu[j] = sol[d + i];
-        }
-        kkt.residual(&py, &pmu, &mut pr);
-        if norm_inf(&pr) <= PROJECTION_TOL * scale {
-            y.copy_from_slice(&py);
-            mu.copy_from_slice(&pmu);
-            r.copy_from_slice(&pr);
-            return Some(step);
-        }
-    }
-    // Leave the scratch as the caller's point had it.
-    kkt.residual(y, mu, r);
-    None
-}
-
 /// Armijo's backtracking along `dz` from `(y, mu)`, where `psi` decreases
 /// at rate `slope`: the new `psi`, the point in `(ty, tmu)` and its
 /// residual in `tr`, or `None` below a step of 1e-12.
@@ -829,6 +870,29 @@ pub(crate) mod tests {
             let v = (y[0] - p[0]) * (z[0] - p[0]) + (y[1] - p[1]) * (z[1] - p[1]);
             assert!(v <= 1e-9, "{v} at {z:?}");
         }
+    }
+
+    /// Issue 38: a 1-D ball of radius 3.6e-6 about -5.32 and a halfspace
+    /// `x >= c - 0.3 r`: the origin's projection `c + r` is reached, but
+    /// its stationarity stays at 5e-10 (the rounding of `y - c`, times `mu
+    /// / r`), and the active-set steps at a fixed point were not accepted:
+    /// the file was refused as "too thin to project onto".
+    #[test]
+    fn a_tiny_ball_far_from_the_origin_is_projected() {
+        let (c, r) = (-5.3236781, 3.58e-6);
+        let sets = SetsAt::new(
+            1,
+            vec![
+                SetAt::Ball { c: vec![c], r },
+                SetAt::Half {
+                    a: vec![-1.0],
+                    b: -c + 0.3 * r,
+                },
+            ],
+        );
+        let mut x = vec![0.0];
+        assert!(sets.project(&mut x).converged, "{x:?}");
+        assert!((x[0] - (c + r)).abs() < 1e-14, "{x:?}");
     }
 
     #[test]

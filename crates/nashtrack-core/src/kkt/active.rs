@@ -1,0 +1,196 @@
+//! The referee's active-set method ([`KktSolver::active_set`]): where
+//! the damped semismooth Newton steps crawl or stall, the active set they
+//! point to is solved for directly.
+
+// Dense linear algebra: index loops over rows and columns read as the maths.
+#![allow(clippy::needless_range_loop)]
+
+use nalgebra::{DMatrix, DVector};
+
+use super::{KktSolver, Linearised, Scalar, ROUNDING_FLOOR, TOLERANCE};
+use crate::constraints::LocalSet;
+
+/// The forms of the active-set method (`KktSolver::active_set_as`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum ActiveSet {
+    /// The Lagrangian's Hessian at the current multipliers, the
+    /// constraints as they are, and `max |Phi| <= TOLERANCE` to accept.
+    Plain,
+    /// For balls: negative multipliers count as zero in the Hessian, a
+    /// regular subset of the active set where it is singular, and a
+    /// rounding allowance (`within_rounding`) to accept.
+    Balls,
+}
+
+/// The residual that rounding alone leaves at `z`: a ball's
+/// stationarity term `mu_c (x_i - c) / |x_i - c|` carries the rounding
+/// of `x_i - c`, `mu_c eps (|x_i| + |c|) / |x_i - c|`, above
+/// [`ROUNDING_FLOOR`] for a ball of radius 1e-7 at distance 1 from the
+/// origin (issue 38: such a game was refused).
+fn rounding(lin: &Linearised, z: &[f64], d: usize) -> f64 {
+    let n = lin.grad.nrows();
+    let mut floor = 0.0;
+    for (c, ball) in lin.ball.iter().enumerate() {
+        let Some(p) = *ball else { continue };
+        if lin.curvature[c] == 0.0 {
+            continue;
+        }
+        // |x_i - c|, and |c| <= |x_i| + |x_i - c|.
+        let dist = 1.0 / lin.curvature[c];
+        let x = (0..d).fold(0.0f64, |a, k| a.max(z[p * d + k].abs()));
+        floor += z[n + c].abs() * 8.0 * f64::EPSILON * (2.0 * x + dist) / dist;
+    }
+    floor
+}
+
+/// Whether the step from `before` to `z` moved no coordinate beyond its
+/// rounding (four units in the last place).
+fn fixed(z: &[f64], before: &[f64]) -> bool {
+    z.iter()
+        .zip(before)
+        .all(|(a, b)| (a - b).abs() <= 4.0 * f64::EPSILON * a.abs().max(b.abs()))
+}
+
+/// Whether `phi` is within what rounding leaves at `z`: the allowance of
+/// [`rounding`] on the stationarity rows only (the rounding it bounds is
+/// theirs), [`ROUNDING_FLOOR`] on the complementarity rows. On those too,
+/// it accepted a point 1e-9 outside an empty set, the multipliers grown
+/// to 1e3.
+pub(super) fn within_rounding(lin: &Linearised, z: &[f64], phi: &[f64], d: usize) -> bool {
+    let n = lin.grad.nrows();
+    let norm = |v: &[f64]| v.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+    norm(&phi[..n]) <= ROUNDING_FLOOR + rounding(lin, z, d) && norm(&phi[n..]) <= ROUNDING_FLOOR
+}
+
+/// One step of the active-set method: `[H G_A; G_A^T 0] [dx; mu_A] =
+/// [-F(x); -g_A]` solved; `None` where it is singular.
+fn active_step(
+    hx: &DMatrix<f64>,
+    g: &[f64],
+    grad: &DMatrix<f64>,
+    f: &[f64],
+    active: &[usize],
+) -> Option<DVector<f64>> {
+    let n = hx.nrows();
+    let size = n + active.len();
+    let mut mat = DMatrix::<f64>::zeros(size, size);
+    mat.view_mut((0, 0), (n, n)).copy_from(hx);
+    let mut rhs = DVector::<f64>::zeros(size);
+    for r in 0..n {
+        rhs[r] = -f[r];
+    }
+    for (i, &c) in active.iter().enumerate() {
+        for (r, &gr) in grad.column(c).iter().enumerate() {
+            if gr != 0.0 {
+                mat[(r, n + i)] = gr;
+                mat[(n + i, r)] = gr;
+            }
+        }
+        rhs[n + i] = -g[c];
+    }
+    let sol = mat.lu().solve(&rhs)?;
+    sol.iter().all(|v| v.is_finite()).then_some(sol)
+}
+
+impl KktSolver {
+    /// The primal-dual active-set method (Newton on `min(mu, -g) = 0`)
+    /// from `z`: the constraints with `mu_c + g_c > 0` are equalities, the
+    /// others' multipliers zero, and `[H G_A; G_A^T 0] [dx; mu_A] = [-F(x);
+    /// -g_A]` is solved whole, the set updated after each step (at most
+    /// 30). The point and its residual where `max |Phi| <=
+    /// TOLERANCE`; `None` otherwise. Where the game has a ball and the
+    /// plain method fails, once more in the form for balls
+    /// ([`ActiveSet::Balls`]).
+    pub(super) fn active_set(&mut self, t: f64, z: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.active_set_as(t, z, ActiveSet::Plain).or_else(|| {
+            let balls = self.scalars.iter().any(|s| match *s {
+                Scalar::Set { p, set } => matches!(
+                    self.cons.local(crate::ids::PlayerId(p as u32))[set],
+                    LocalSet::Ball { .. }
+                ),
+                _ => false,
+            });
+            balls.then(|| self.active_set_as(t, z, ActiveSet::Balls))?
+        })
+    }
+
+    /// [`KktSolver::active_set`] in one of its forms.
+    fn active_set_as(
+        &mut self,
+        t: f64,
+        z: &[f64],
+        form: ActiveSet,
+    ) -> Option<(Vec<f64>, Vec<f64>)> {
+        let n = self.game.shape().len();
+        let d = self.game.shape().dim;
+        let m = self.scalars.len();
+        let balls = form == ActiveSet::Balls;
+        let mut z = z.to_vec();
+        let mut phi = vec![0.0; n + m];
+        let mut lin = self.residual(t, &z, &mut phi);
+        let mut f = vec![0.0; n];
+        for _ in 0..30 {
+            let mut active: Vec<usize> = (0..m).filter(|&c| z[n + c] + lin.g[c] > 0.0).collect();
+            if active.len() > 2 * n + 64 {
+                return None;
+            }
+            // For balls, the Hessian of the Lagrangian of this active set:
+            // the others' multipliers are zero, and a negative one (where
+            // the damped steps stalled) counts as zero: a ball's curvature
+            // `1 / r` times a negative multiplier makes the block
+            // indefinite, and the step went to the far side of the ball.
+            let mut zh = z.clone();
+            if balls {
+                for c in 0..m {
+                    let on = z[n + c] + lin.g[c] > 0.0;
+                    zh[n + c] = if on { z[n + c].max(0.0) } else { 0.0 };
+                }
+            }
+            let parts = self.parts(t, &zh, &lin);
+            let (g, grad) = (&lin.g, &lin.grad);
+            self.game.pseudo_gradient(t, &z[..n], &mut f);
+            let solve = |active: &[usize]| active_step(&parts.hx, g, grad, &f, active);
+            let sol = match solve(&active) {
+                Some(sol) => sol,
+                None if !balls => return None,
+                // More active constraints than the coordinates have
+                // directions (a ball and a bound of a box, in 1-D): the
+                // most violated first, each kept where the system stays
+                // regular.
+                None => {
+                    let mut order = std::mem::take(&mut active);
+                    order.sort_by(|&a, &b| g[b].total_cmp(&g[a]).then(a.cmp(&b)));
+                    for c in order {
+                        active.push(c);
+                        if solve(&active).is_none() {
+                            active.pop();
+                        }
+                    }
+                    solve(&active)?
+                }
+            };
+            let before = z.clone();
+            for r in 0..n {
+                z[r] += sol[r];
+            }
+            z[n..].fill(0.0);
+            for (i, &c) in active.iter().enumerate() {
+                z[n + c] = sol[n + i];
+            }
+            lin = self.residual(t, &z, &mut phi);
+            let norm = phi.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            if norm <= TOLERANCE {
+                return Some((z, phi));
+            }
+            // For balls, within what rounding leaves, the point is
+            // accepted where the steps are at a fixed point to rounding (a
+            // ball of radius 1e-7 at distance 27 cycled in the last bits).
+            // `KktSolver::project_own_blocks` then puts each block inside its
+            // own sets, which a residual does not (a thin lens).
+            if balls && within_rounding(&lin, &z, &phi, d) && fixed(&z, &before) {
+                return Some((z, phi));
+            }
+        }
+        None
+    }
+}
