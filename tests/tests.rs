@@ -28,6 +28,7 @@ mod faults;
 mod flood;
 mod forge;
 mod games;
+mod quick_signals;
 mod scenarios;
 mod secure;
 mod sweeps;

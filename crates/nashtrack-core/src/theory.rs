@@ -343,6 +343,18 @@ fn sym2_min_eig(a: [[f64; 2]; 2]) -> f64 {
 
 /// Evaluates Lemma 3 and Theorem 1 for a validated run.
 pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
+    let theory = analyse_while(spec, &mut || true)?;
+    Ok(theory.expect("an analysis that is never stopped ends"))
+}
+
+/// [`analyse`], asking `go` before each instant of the reference
+/// trajectory it samples (three solves of the game, the bulk of the
+/// work): `Ok(None)` as soon as `go` says no, so that a driver can stop a
+/// long analysis between two of them (`nashtrack theory` on a signal).
+pub fn analyse_while(
+    spec: &RunSpec,
+    go: &mut dyn FnMut() -> bool,
+) -> Result<Option<Theory>, SolverError> {
     let s = &spec.settings;
     let consts = spec.game.constants();
     let mu = consts.mu;
@@ -382,6 +394,9 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
     let (mut xm, mut x0, mut xp) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     let (mut c1, mut c2) = (0.0f64, 0.0f64);
     for m in 0..=samples {
+        if !go() {
+            return Ok(None);
+        }
         let t = delta + horizon * m as f64 / samples as f64;
         solver.solve(t - delta, &mut xm)?;
         solver.solve(t, &mut x0)?;
@@ -471,7 +486,7 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
             }
         }
     }
-    Ok(theory)
+    Ok(Some(theory))
 }
 
 #[cfg(test)]
@@ -495,6 +510,25 @@ mod tests {
         assert!(!t.q_ok());
         assert!(t.bound.is_none());
         assert!(t.render().contains("Theorem 1 needs q >"));
+    }
+
+    /// A stopped analysis asks before every sampled instant and ends at
+    /// the first no, with nothing; one never stopped is `analyse`'s.
+    #[test]
+    fn an_analysis_stops_at_the_first_no_between_instants() {
+        let spec = Settings::paper().validate().unwrap();
+        for allowed in [0usize, 1, 7] {
+            let mut asked = 0usize;
+            let got = analyse_while(&spec, &mut || {
+                asked += 1;
+                asked <= allowed
+            })
+            .unwrap();
+            assert!(got.is_none());
+            assert_eq!(asked, allowed + 1);
+        }
+        let whole = analyse_while(&spec, &mut || true).unwrap().unwrap();
+        assert_eq!(whole.render(), analyse(&spec).unwrap().render());
     }
 
     #[test]

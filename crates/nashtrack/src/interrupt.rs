@@ -1,5 +1,5 @@
 //! SIGINT and SIGTERM for the commands that run long (`sim`, `trials`,
-//! `launch`): a flag they read between units of work, so that what is
+//! `launch`, `theory`, `plot`): a flag they read between units of work, so that what is
 //! done when a signal comes is written out whole before they stop.
 //!
 //! A unit of work can be long and cannot look at the flag: validating a

@@ -102,13 +102,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             &faults,
             summary_json.as_deref(),
         ),
-        Command::Theory { run } => {
-            let spec = run.spec()?;
-            println!("{}", spec.game().describe());
-            let t = nashtrack_core::theory::analyse(&spec)?;
-            print!("{}", t.render());
-            Ok(())
-        }
+        Command::Theory { run } => theory(&run),
         Command::Player { id, process: p } => {
             p.sched.apply()?;
             net::player(id, &p.run, &p.net)
@@ -318,6 +312,28 @@ fn sim(
     }
     output::print_trace(out);
     output::write_report(&sim_report(&sim, &summary), summary_json)
+}
+
+/// `theory`: the game and its analysis, printed at once when whole. The
+/// first SIGINT or SIGTERM stops it between two instants of the analysis,
+/// or within the grace (validating a large game), with nothing printed
+/// (`interrupt`).
+fn theory(run: &args::RunArgs) -> anyhow::Result<()> {
+    const NOTHING: &str = "interrupted: nothing was written";
+    let stop = interrupt::flag("interrupted")?;
+    interrupt::on_stuck(|| Some(NOTHING.to_string()));
+    let spec = run.spec()?;
+    let go = || !stop.load(std::sync::atomic::Ordering::Relaxed);
+    let Some(t) = nashtrack_core::theory::analyse_while(&spec, &mut { go })? else {
+        anyhow::bail!("{NOTHING}");
+    };
+    // One write of a few lines: the handler leaves it to end.
+    interrupt::on_stuck(|| None);
+    print!("{}\n{}", spec.game().describe(), t.render());
+    if !go() {
+        anyhow::bail!("interrupted: the analysis above is whole");
+    }
+    Ok(())
 }
 
 /// `sim --summary-json`'s report of `sim`, whose rows `summary` holds.
@@ -645,14 +661,58 @@ fn trials_merge(
     Ok(())
 }
 
+/// `plot`: the figure's two files, drawn under temporary names and
+/// renamed into place together. The first SIGINT or SIGTERM stops it
+/// between two traces read, before the renames, or within the grace
+/// (drawing), with the temporary files removed: `STEM.svg` and
+/// `STEM.png` are both new and whole, or neither was written
+/// (`interrupt`).
 fn plot(traces: &[std::path::PathBuf], out: &std::path::Path) -> anyhow::Result<()> {
+    use std::sync::atomic::Ordering;
+    const NOTHING: &str = "interrupted: nothing was written";
+    let stop = interrupt::flag("interrupted")?;
+    interrupt::on_stuck(|| Some(NOTHING.to_string()));
     let mut files = clobber::RunFiles::new();
     for p in traces {
         files.input("trace", p);
     }
     files.figure("--out", out).check()?;
+    let finals = [out.with_extension("svg"), out.with_extension("png")];
+    let name = out
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let partial = out.with_file_name(format!(".{name}.{}.partial", std::process::id()));
+    let temps = [partial.with_extension("svg"), partial.with_extension("png")];
+    // What is renamed into place so far, under the lock the renames take.
+    let renamed = std::sync::Arc::new(std::sync::Mutex::new(false));
+    let said = {
+        let finals = finals.clone();
+        move |renamed: bool| match renamed {
+            true => format!(
+                "interrupted: wrote {} and {} whole",
+                finals[0].display(),
+                finals[1].display()
+            ),
+            false => NOTHING.to_string(),
+        }
+    };
+    {
+        let (renamed, temps, said) = (renamed.clone(), temps.clone(), said.clone());
+        interrupt::on_stuck(move || {
+            let renamed = renamed.lock().unwrap_or_else(|e| e.into_inner());
+            for t in &temps {
+                let _ = std::fs::remove_file(t);
+            }
+            Some(said(*renamed))
+        });
+    }
+    let stopped = || stop.load(Ordering::Relaxed);
     let mut loaded = Vec::new();
     for p in traces {
+        if stopped() {
+            anyhow::bail!("{NOTHING}");
+        }
         let rows = read_trace(p)?;
         if rows.is_empty() {
             anyhow::bail!("trace {} has no rows", p.display());
@@ -663,8 +723,33 @@ fn plot(traces: &[std::path::PathBuf], out: &std::path::Path) -> anyhow::Result<
             .unwrap_or_default();
         loaded.push((name, rows));
     }
-    for f in nashtrack_report::reproduce::plot_traces(&loaded, out)? {
+    if stopped() {
+        anyhow::bail!("{NOTHING}");
+    }
+    let drawn = nashtrack_report::reproduce::plot_traces(&loaded, &partial);
+    let mut done = renamed.lock().unwrap_or_else(|e| e.into_inner());
+    let moved = drawn.map_err(anyhow::Error::from).and_then(|drawn| {
+        if stopped() {
+            anyhow::bail!("{NOTHING}");
+        }
+        for (from, to) in drawn.iter().zip(&finals) {
+            std::fs::rename(from, to).with_context(|| format!("cannot write {}", to.display()))?;
+        }
+        *done = true;
+        Ok(())
+    });
+    drop(done);
+    if let Err(e) = moved {
+        for t in &temps {
+            let _ = std::fs::remove_file(t);
+        }
+        return Err(e);
+    }
+    for f in &finals {
         println!("wrote {}", f.display());
+    }
+    if stopped() {
+        anyhow::bail!("{}", said(true));
     }
     Ok(())
 }
