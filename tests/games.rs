@@ -264,3 +264,50 @@ fn live_inputs_from_an_outside_client_move_the_equilibrium_within_a_tick() {
         "{summary}"
     );
 }
+
+/// Issue 38: a run that diverges because a cost's gradient overflows at
+/// the players' iterates (`exp(x0)` past 709, far from the initial box
+/// and from x*, where validation looks) names the game file's `[[cost]]`
+/// entry, its formula and what it evaluates to, at the tick and the
+/// iterate; one that diverges with finite gradients (steps too large)
+/// still names both causes, and no entry.
+#[test]
+fn a_gradient_that_overflows_mid_run_names_its_cost_entry() {
+    let j0 = "0.5*(x0 - 1 - sin(t))^2 + 1e-300*exp(x0) + 0.1*x0*x1";
+    // Player 1's entry first: the entry's index is not the player's id.
+    let game = |j0: &str| {
+        format!(
+            "players = 2\ndim = 1\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2 + 0.1*x0*x1\"\n[[cost]]\nplayer = 0\nJ = \"{j0}\"\n"
+        )
+    };
+    let run = |name: &str, text: String| {
+        let file = tmp(name);
+        std::fs::write(&file, text).unwrap();
+        let o = run_with_timeout(
+            Command::new(BIN)
+                .args(["sim", "--ticks=2000", "--eps=3", "--game"])
+                .arg(&file),
+            Duration::from_secs(60),
+        );
+        assert_eq!(o.status.code(), Some(1));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let err = run("overflow.toml", game(j0));
+    assert!(
+        err.contains("error: player 0's gradient is not finite at tick ")
+            && err.contains(&format!(
+                "): [[cost]] 1 (J = \"{j0}\") evaluates to inf at x = ["
+            )),
+        "{err}"
+    );
+    let err = run(
+        "too-large-steps.toml",
+        game("0.5*(x0 - 1 - sin(t))^2 + 0.1*x0*x1"),
+    );
+    assert!(
+        err.contains("error: player 0's estimate diverged at tick ")
+            && err.contains("or the step sizes are too large")
+            && !err.contains("[[cost]]"),
+        "{err}"
+    );
+}

@@ -128,10 +128,11 @@ pub enum CoordinatorError {
         /// Why (not a `source`: the message already holds it).
         why: SolverError,
     },
-    // Both causes are named: the coordinator cannot tell a gradient that
-    // stopped being finite (a cost NaN at the estimate, a Python gradient
-    // that raised: the player's process says why) from steps too large.
-    #[error("{player}'s estimate diverged at tick {k}, step {s} of the tick (t = {t}): its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)")]
+    // Both causes are named unless the driver knows which: the coordinator
+    // cannot tell a gradient that stopped being finite (a cost NaN at the
+    // estimate, a Python gradient that raised: the player's process says
+    // why) from steps too large.
+    #[error("{}", reports::diverged(*player, *k, *s, *t, cause.as_deref()))]
     /// A player's estimate stopped being finite.
     Diverged {
         /// The player that diverged.
@@ -142,6 +143,10 @@ pub enum CoordinatorError {
         s: u32,
         /// The tick's instant `t_k = k h`.
         t: f64,
+        /// Why, when the driver holds the player and its cost names it
+        /// ([`crate::Player::divergence_cause`]); the coordinator never
+        /// knows ([`CoordinatorError::with_cause`]).
+        cause: Option<String>,
     },
     #[error(
         "{player} died (its liveliness token disappeared); tick {k} is the first it did not report"

@@ -20,6 +20,15 @@ pub trait PlayerCost: Send + Debug {
     /// (`N * d` entries) into `out` (`d` entries).
     fn partial_gradient(&self, t: f64, x: &[f64], out: &mut [f64]);
 
+    /// Why the own gradient is not finite at `(t, x)`, naming what in the
+    /// game's definition gives that value (a game file's `[[cost]]`
+    /// entry, its formula and what it evaluates to); `None` when the
+    /// gradient is finite there, or the game has nothing to name (its
+    /// costs are built in). Asked only once a step has diverged.
+    fn not_finite_at(&self, _t: f64, _x: &[f64]) -> Option<String> {
+        None
+    }
+
     /// Writes `d/dt grad_i J_i^t(x)` (`d` entries): how the own gradient
     /// moves with time at a fixed profile. Model-based predictors read it.
     /// The default is a central difference in `t`; the compiled games
@@ -384,6 +393,9 @@ impl PlayerCost for FrozenCost {
     }
     fn jacobian_row(&self, _t: f64, x: &[f64], out: &mut [f64]) {
         self.inner.jacobian_row(self.t0, x, out)
+    }
+    fn not_finite_at(&self, _t: f64, x: &[f64]) -> Option<String> {
+        self.inner.not_finite_at(self.t0, x)
     }
 }
 

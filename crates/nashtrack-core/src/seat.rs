@@ -114,6 +114,9 @@ impl PlayerCost for Shared {
     fn jacobian_row(&self, t: f64, x: &[f64], out: &mut [f64]) {
         self.with(|c| c.jacobian_row(t, x, out))
     }
+    fn not_finite_at(&self, t: f64, x: &[f64]) -> Option<String> {
+        self.with(|c| c.not_finite_at(t, x))
+    }
 }
 
 impl Game for OwnCost {

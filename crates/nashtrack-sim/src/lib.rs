@@ -425,7 +425,7 @@ impl Simulation {
             }
             Some(Transmit::Diverged { k, s }) => {
                 return Err(match self.coordinator.handle_diverged(from, k, s) {
-                    Ok(e) => e.into(),
+                    Ok(e) => e.with_cause(self.players[i].divergence_cause()).into(),
                     Err(why) => SimError::Rejected {
                         what: "the coordinator".into(),
                         from,

@@ -157,6 +157,31 @@ impl Coordinator {
             k,
             s,
             t: k as f64 * self.h,
+            cause: None,
         })
+    }
+}
+
+impl CoordinatorError {
+    /// A divergence with its cause, as the diverged player says it
+    /// ([`crate::Player::divergence_cause`]); anything else as it is.
+    pub fn with_cause(mut self, why: Option<&str>) -> CoordinatorError {
+        if let (CoordinatorError::Diverged { cause, .. }, Some(why)) = (&mut self, why) {
+            *cause = Some(why.to_string());
+        }
+        self
+    }
+}
+
+/// The message of a divergence: its cause when known, else both causes
+/// the coordinator cannot tell apart.
+pub(super) fn diverged(player: PlayerId, k: u64, s: u32, t: f64, cause: Option<&str>) -> String {
+    match cause {
+        Some(cause) => format!(
+            "{player}'s gradient is not finite at tick {k}, step {s} of the tick (t = {t}): {cause}"
+        ),
+        None => format!(
+            "{player}'s estimate diverged at tick {k}, step {s} of the tick (t = {t}): its gradient was not finite there (the player's process says why if it failed), or the step sizes are too large (`nashtrack theory` gives Lemma 3's ranges)"
+        ),
     }
 }

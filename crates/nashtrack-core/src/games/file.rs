@@ -105,8 +105,8 @@ impl FileGame {
         let boxes = init_boxes(&raw, shape).map_err(&bad)?;
         let inputs = declare_inputs(&raw, shape).map_err(&bad)?;
         let names: Vec<&str> = inputs.iter().map(|i| i.name.as_str()).collect();
-        let mut slots: Vec<Option<&RawCost>> = vec![None; shape.players];
-        for c in &raw.cost {
+        let mut slots: Vec<Option<(usize, &RawCost)>> = vec![None; shape.players];
+        for (n, c) in raw.cost.iter().enumerate() {
             let Some(slot) = slots.get_mut(c.player) else {
                 return Err(bad(format!(
                     "[[cost]] for player {}: players are 0..{}",
@@ -116,11 +116,11 @@ impl FileGame {
             if slot.is_some() {
                 return Err(bad(format!("player {} has two [[cost]] entries", c.player)));
             }
-            *slot = Some(c);
+            *slot = Some((n, c));
         }
         let mut exprs = Vec::with_capacity(shape.players);
         for (i, slot) in slots.iter().enumerate() {
-            let Some(c) = slot else {
+            let Some((_, c)) = slot else {
                 return Err(bad(format!("player {i} has no [[cost]] entry")));
             };
             let e = parse_cost(&c.j, shape, &raw.params, &names)
@@ -146,9 +146,11 @@ impl FileGame {
         }
         let compiled = exprs
             .iter()
+            .zip(&slots)
             .enumerate()
-            .map(|(i, e)| {
-                compile(e, PlayerId(i as u32), shape, inputs.len()).map_err(|_| {
+            .map(|(i, (e, slot))| {
+                let entry = slot.map(|(n, c)| (n, c.j.clone())).unwrap_or_default();
+                compile(e, PlayerId(i as u32), shape, inputs.len(), entry).map_err(|_| {
                     bad(format!(
                         "player {i}: J: its derivatives grow past {} nodes, the limit: write the cost with fewer nested or multiplied terms",
                         formula::MAX_DERIVATIVE_NODES
@@ -691,6 +693,31 @@ mod tests {
 
     fn refusal(text: &str) -> String {
         FileGame::parse("g.toml", text).unwrap_err().to_string()
+    }
+
+    /// A cost names its `[[cost]]` entry (its index among the file's
+    /// tables, not the player's id), its formula and its value where its
+    /// gradient is not finite, and nothing where the gradient is finite.
+    #[test]
+    fn a_cost_names_its_entry_where_its_gradient_is_not_finite() {
+        let j0 = "0.5*x0^2 + 1e-300*exp(x0)";
+        let j1 = "0.5*x1^2 + sqrt(x1 + 5)";
+        let text = format!(
+            "{HEAD}[[cost]]\nplayer = 1\nJ = \"{j1}\"\n[[cost]]\nplayer = 0\nJ = \"{j0}\"\n"
+        );
+        let g = FileGame::parse("g.toml", &text).unwrap();
+        let (c0, c1) = (g.cost(PlayerId(0)), g.cost(PlayerId(1)));
+        assert_eq!(c0.not_finite_at(0.0, &[1.0, -5.0]), None);
+        assert_eq!(
+            c0.not_finite_at(0.0, &[800.0, 0.0]).unwrap(),
+            format!("[[cost]] 1 (J = \"{j0}\") evaluates to inf at x = [800.000, 0.000]")
+        );
+        assert_eq!(c1.not_finite_at(0.0, &[800.0, 0.0]), None);
+        // A finite cost whose gradient is not: the gradient is shown.
+        assert_eq!(
+            c1.not_finite_at(0.0, &[1.0, -5.0]).unwrap(),
+            format!("[[cost]] 0 (J = \"{j1}\") has the gradient [inf] at x = [1.000, -5.000]")
+        );
     }
 
     const HEAD: &str = "players = 2\ndim = 1\n";

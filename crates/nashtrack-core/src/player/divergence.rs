@@ -22,6 +22,18 @@ pub(super) enum Tell {
 }
 
 impl Player {
+    /// Why the estimate diverged, when a correction step diverged from
+    /// an estimate at which the player's own gradient is not finite and
+    /// its cost names the cause ([`crate::PlayerCost::not_finite_at`]: a
+    /// game file's `[[cost]]` entry); `None` otherwise (a prediction
+    /// that overflowed, steps too large, a cost with nothing to name).
+    pub fn divergence_cause(&self) -> Option<&str> {
+        match self.phase {
+            Phase::Diverged { .. } => self.cause.as_deref(),
+            _ => None,
+        }
+    }
+
     /// Tick `k` for a player whose estimate diverged at `(at, s)`.
     pub(super) fn tick_after_divergence(
         &mut self,

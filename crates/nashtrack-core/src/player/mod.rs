@@ -146,6 +146,9 @@ pub struct Player {
     /// What the player keeps to send again when the coordinator repeats a
     /// tick ([`Player::resending`]).
     resend: Option<Box<Resend>>,
+    /// Why the estimate diverged, where the cost can say
+    /// ([`Player::divergence_cause`]).
+    cause: Option<String>,
 }
 
 /// What happened to a player, for its driver to act on or to log.
@@ -270,6 +273,7 @@ impl Player {
             events: VecDeque::new(),
             left: false,
             resend: None,
+            cause: None,
         }
     }
 

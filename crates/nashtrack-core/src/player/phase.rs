@@ -255,6 +255,12 @@ impl Player {
             b.filled[parity] = false;
         }
         if !finite {
+            // `next` holds the state the step started from.
+            let cause = self
+                .rule
+                .model()
+                .and_then(|(cost, _)| cost.not_finite_at(t, &self.next));
+            self.cause = cause;
             return self.diverged(k, s, true);
         }
         if s + 1 == self.steps_per_tick() {

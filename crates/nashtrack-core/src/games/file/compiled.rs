@@ -27,6 +27,9 @@ pub(super) struct Compiled {
     /// `d grad_i J_i / dx`: `d` rows of `N d` programs.
     pub(super) jac: Vec<Program>,
     pub(super) depth: usize,
+    /// The `[[cost]]` entry it comes from: its index among the file's
+    /// `[[cost]]` tables and its `J`, for the message of a divergence.
+    pub(super) entry: (usize, String),
 }
 
 /// A player's own cost from a file: its compiled derivatives only, and
@@ -92,6 +95,37 @@ impl PlayerCost for FileCost {
     fn jacobian_row(&self, t: f64, x: &[f64], out: &mut [f64]) {
         self.run(&self.c.jac, t, x, out)
     }
+
+    fn not_finite_at(&self, t: f64, x: &[f64]) -> Option<String> {
+        let mut g = vec![0.0; self.c.grad.len()];
+        self.run(&self.c.grad, t, x, &mut g);
+        if g.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let mut v = [0.0];
+        self.run(std::slice::from_ref(&self.c.value), t, x, &mut v);
+        let what = match v[0].is_finite() {
+            false => format!("evaluates to {}", v[0]),
+            true => format!("has the gradient {}", super::point(&g)),
+        };
+        // The profile, without any entries a rule keeps past it.
+        let n = self.c.jac.len() / self.c.grad.len().max(1);
+        let (entry, j) = &self.c.entry;
+        Some(format!(
+            "[[cost]] {entry} (J = {:?}) {what} at x = {}",
+            shortened(j),
+            super::point(&x[..n.min(x.len())])
+        ))
+    }
+}
+
+/// A formula in a message: whole up to 80 characters, cut with `...`
+/// past that.
+fn shortened(j: &str) -> String {
+    match j.char_indices().nth(80) {
+        Some((at, _)) => format!("{}...", &j[..at]),
+        None => j.to_string(),
+    }
 }
 
 /// Player `i`'s derivatives, and whether its Jacobian rows are constant.
@@ -100,6 +134,7 @@ pub(super) fn compile(
     i: PlayerId,
     shape: Shape,
     inputs: usize,
+    entry: (usize, String),
 ) -> Result<(Compiled, bool), formula::TooLarge> {
     let (n, d) = (shape.len(), shape.dim);
     let block = shape.block(i);
@@ -161,6 +196,7 @@ pub(super) fn compile(
             rate,
             jac,
             depth,
+            entry,
         },
         constant,
     ))
