@@ -573,14 +573,15 @@ fn an_error_that_grows_with_the_equilibrium_is_said_to() {
 
 /// A cost that is NaN where the estimate overshoots to (`sqrt(4.5 - x0)`
 /// at `x0 > 4.5`, with `eps = 1.5`): the divergence names the player, the
-/// tick, the step and the tick's `t` (issue 38).
+/// tick, the step and the tick's `t`, and the `[[cost]]` entry that is
+/// NaN at the player's estimate (issue 38).
 #[test]
 fn a_divergence_names_the_tick_and_its_t() {
     let game = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0-3)^2 - 0.001*x0*sqrt(4.5 - x0)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*x1^2 - x1\"\n";
     let spec = crate::constrained_tests::spec_of("g.toml", game, "ticks = 50\neps = 1.5\n");
     let e = run_rows(&spec).unwrap_err().to_string();
-    assert!(
-        e.starts_with("player 0's estimate diverged at tick 2, step 0 of the tick (t = 0.2): "),
-        "{e}"
+    assert_eq!(
+        e,
+        "player 0's gradient is not finite at tick 2, step 0 of the tick (t = 0.2): [[cost]] 0 (J = \"0.5*(x0-3)^2 - 0.001*x0*sqrt(4.5 - x0)\") evaluates to NaN at x = [4.673, 0.446]"
     );
 }
