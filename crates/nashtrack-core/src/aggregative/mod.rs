@@ -22,6 +22,7 @@ use crate::formula::{Program, TIME};
 use crate::ids::{PlayerId, Shape};
 
 pub mod block;
+mod budget;
 pub mod file;
 mod lanes;
 pub mod referee;

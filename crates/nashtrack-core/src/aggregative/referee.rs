@@ -30,6 +30,7 @@ use std::sync::Arc;
 
 use nalgebra::{DMatrix, DVector};
 
+use super::budget;
 use super::lanes::{chunks, Boxes, Lanes};
 use flat::Flat;
 use own::{implicit, newton, scalar_error, scalar_newton, Inner, Scalar};
@@ -69,9 +70,18 @@ pub struct Referee {
     /// Every player's box at the current instant (`N d` each), shared
     /// with the process's block of players.
     boxes: Arc<Boxes>,
-    /// Every player's rows of the shared constraints (`N m d`).
+    /// Every player's rows of the shared constraints (`N m d`) and their
+    /// right-hand sides as the file gives them (what the violation
+    /// measures), and in the solve's own scale: constraint `k` divided by
+    /// `2^scale[k]` ([`super::budget`]), exactly, and with it the
+    /// multipliers multiplied.
+    given_rows: Vec<f64>,
+    given_b: Vec<f64>,
     rows: Vec<f64>,
     b: Vec<f64>,
+    scale: Vec<i32>,
+    /// The multipliers in the file's scale (`lambda 2^-scale`).
+    given_lambda: Vec<f64>,
     w: Scratch,
     lanes: Lanes,
     chunk: Chunk,
@@ -107,8 +117,12 @@ impl Referee {
             boxes: Arc::default(),
             flat: Flat::default(),
             smooth: false,
+            given_rows: vec![0.0; n * m * d],
+            given_b: vec![0.0; m],
             rows: vec![0.0; n * m * d],
             b: vec![0.0; m],
+            scale: vec![0; m],
+            given_lambda: vec![0.0; m],
             w: model.scratch(),
             lanes: Lanes::new(&model),
             chunk: Chunk::new(d),
@@ -137,15 +151,19 @@ impl Referee {
         if self.solved_at != Some(t.to_bits()) {
             return None;
         }
-        Some(
-            self.model
-                .violation_with(x, &self.boxes.lo, &self.boxes.hi, &self.rows, &self.b),
-        )
+        Some(self.model.violation_with(
+            x,
+            &self.boxes.lo,
+            &self.boxes.hi,
+            &self.given_rows,
+            &self.given_b,
+        ))
     }
 
-    /// The multipliers of the shared constraints at the last solve.
+    /// The multipliers of the shared constraints at the last solve, for
+    /// the constraints as the file writes them.
     pub fn multipliers(&self) -> &[f64] {
-        &self.lambda
+        &self.given_lambda
     }
 
     /// Writes the equilibrium at `t` into `out` (`N d`).
@@ -162,15 +180,11 @@ impl Referee {
             return Err(SolverError::Aggregative(why));
         }
         if m > 0 {
-            self.model.all_rows(t, &mut self.lanes, &mut self.rows);
+            self.model
+                .all_rows(t, &mut self.lanes, &mut self.given_rows);
         }
-        self.model.b(t, &mut self.b, &mut self.w);
-        if let Some(k) = self.b.iter().position(|v| !v.is_finite()) {
-            return Err(SolverError::Aggregative(format!(
-                "[[shared]] {k}: b = {} at t = {t}",
-                self.b[k]
-            )));
-        }
+        self.model.b(t, &mut self.given_b, &mut self.w);
+        self.in_own_scale(t)?;
         let per_player = 1.0 / n as f64;
         if self.past[0].is_none() {
             self.first_guess_in_the_boxes(per_player);
@@ -210,10 +224,6 @@ impl Referee {
                 continue;
             }
             if iterations == self.max_iterations || !norm.is_finite() {
-                let names: Vec<String> = (0..d)
-                    .map(|c| format!("s_{c}"))
-                    .chain((0..m).map(|k| format!("[[shared]] {k}")))
-                    .collect();
                 let (at, _) = r.iter().enumerate().fold((0, -1.0), |b, (e, v)| {
                     if v.abs() > b.1 {
                         (e, v.abs())
@@ -225,7 +235,8 @@ impl Referee {
                     t,
                     worst: format!(
                         "; the largest residual is the aggregate's root in {} ({:e})",
-                        names[at], r[at]
+                        self.unknown(at),
+                        r[at]
                     ),
                     residual: norm,
                     iterations,
@@ -247,7 +258,8 @@ impl Referee {
                     continue;
                 }
                 return Err(SolverError::Aggregative(format!(
-                    "the aggregate's Newton system is singular at t = {t} (is every player's own derivative dF_i/dx invertible?)"
+                    "the aggregate's Newton system is singular at t = {t}, in {} (is every player's own derivative dF_i/dx invertible?)",
+                    self.unknown(singular_direction(self.jacobian(&sweep)))
                 )));
             };
             // Backtracking on the residual. Each trial's inner solves start
@@ -291,6 +303,9 @@ impl Referee {
         self.spare = self.line.take();
         self.past.rotate_right(1);
         self.past[0] = Some((t, self.s.clone(), self.lambda.clone()));
+        for k in 0..m {
+            self.given_lambda[k] = budget::times_pow2(self.lambda[k], -self.scale[k]);
+        }
         Ok(SolveStatus {
             iterations,
             residual: norm,
@@ -417,6 +432,51 @@ impl Referee {
 }
 
 impl Referee {
+    /// The instant's shared constraints (`given_rows`, `given_b`) in the
+    /// solve's own scale (`rows`, `b`; [`super::budget`]), or the first
+    /// that is degenerate, by entry.
+    fn in_own_scale(&mut self, t: f64) -> Result<(), SolverError> {
+        let (d, m) = (self.model.shape.dim, self.model.shared.len());
+        for k in 0..m {
+            let b = self.given_b[k];
+            if !b.is_finite() {
+                return Err(SolverError::Aggregative(format!(
+                    "[[shared]] {k}: b = {b} at t = {t}"
+                )));
+            }
+            let e = budget::exponent(&self.given_rows, m, d, k, b)
+                .map_err(|e| SolverError::Aggregative(format!("{e} at t = {t}")))?;
+            self.scale[k] = e;
+            self.b[k] = budget::times_pow2(b, -e);
+        }
+        if self.scale.iter().all(|&e| e == 0) {
+            self.rows.copy_from_slice(&self.given_rows);
+            return Ok(());
+        }
+        for (i, (row, given)) in self
+            .rows
+            .chunks_exact_mut(d)
+            .zip(self.given_rows.chunks_exact(d))
+            .enumerate()
+        {
+            let e = self.scale[i % m];
+            row.iter_mut()
+                .zip(given)
+                .for_each(|(r, g)| *r = budget::times_pow2(*g, -e));
+        }
+        Ok(())
+    }
+
+    /// The name of the outer root's unknown `e`: the aggregate's `s_c`
+    /// (`e < d`), else the multiplier of `[[shared]] e - d`.
+    fn unknown(&self, e: usize) -> String {
+        let d = self.model.shape.dim;
+        match e < d {
+            true => format!("s_{e}"),
+            false => format!("[[shared]] {}", e - d),
+        }
+    }
+
     /// Before any solution: the aggregate's first guess is the `[init]`
     /// box's centre as every player would clamp it into its own box at
     /// this instant, averaged. The centre itself can lie far outside
@@ -714,6 +774,29 @@ const SMOOTH_AFTER: usize = 30;
 /// Newton system stays regular there.
 fn fischer_burmeister(lambda: f64, slack: f64) -> f64 {
     lambda + slack - lambda.hypot(slack)
+}
+
+/// The unknown (`0..d + m`) that the null direction of the singular
+/// `jac` moves most: the right singular vector of its least singular
+/// value, at its largest entry.
+fn singular_direction(jac: DMatrix<f64>) -> usize {
+    let svd = jac.svd(false, true);
+    let (least, _) =
+        svd.singular_values
+            .iter()
+            .enumerate()
+            .fold(
+                (0, f64::INFINITY),
+                |b, (e, &v)| if v < b.1 { (e, v) } else { b },
+            );
+    let Some(vt) = svd.v_t else { return 0 };
+    let row = vt.row(least);
+    let (at, _) =
+        row.iter().enumerate().fold(
+            (0, -1.0),
+            |b, (e, v)| if v.abs() > b.1 { (e, v.abs()) } else { b },
+        );
+    at
 }
 
 fn norm(v: &[f64]) -> f64 {

@@ -2,7 +2,7 @@
 //! boxes and budgets at an instant, and the estimate of Assumption 2's
 //! constants.
 
-use crate::aggregative::{Model, NONE};
+use crate::aggregative::{budget, Model, NONE};
 use crate::game::MonotonicityConstants;
 use crate::numbers::shown;
 
@@ -33,6 +33,30 @@ pub(crate) fn check_instant(model: &Model, t: f64) -> Result<(), String> {
             return Err(format!(
                 "[[shared]] {k}: b = {v} at t = {t}: must be finite"
             ));
+        }
+    }
+    shared_normals(model, t, &b)
+}
+
+/// Every shared constraint's normal at `t` finite and not zero, and `b /
+/// |a|` within the f64 range: what the referee solves in its own scale
+/// ([`crate::aggregative::budget`]), by entry. A constraint that reads an
+/// input is left to the referee (the input's value at `t` may not be
+/// known yet), which refuses a degenerate one at its tick the same way.
+fn shared_normals(model: &Model, t: f64, b: &[f64]) -> Result<(), String> {
+    let (n, d, m) = (model.shape.players, model.shape.dim, model.shared.len());
+    if m == 0 {
+        return Ok(());
+    }
+    let mut rows = vec![0.0; n * m * d];
+    let mut lanes = super::super::lanes::Lanes::new(model);
+    model.all_rows(t, &mut lanes, &mut rows);
+    for (k, sh) in model.shared.iter().enumerate() {
+        let live = std::iter::once(&sh.b)
+            .chain(sh.terms.iter().flatten())
+            .any(crate::formula::Program::reads_slots);
+        if !live {
+            budget::exponent(&rows, m, d, k, b[k]).map_err(|e| format!("{e} at t = {t}"))?;
         }
     }
     Ok(())

@@ -805,3 +805,94 @@ proptest::proptest! {
         }
     }
 }
+
+/// A small game with one budget that binds (without it the strategies
+/// sum to about 12 at `t = 0`, the budget is `4.8`), written at the
+/// scale `s` of its coefficients: `a_i = s (1 + 0.3 cos i)`, `b = 0.8 N
+/// s`. `nonlinear` adds a quartic term to every cost (`F` then is not
+/// affine, and the referee goes the general way, not its closed form).
+fn scaled_budget(s: f64, nonlinear: bool) -> String {
+    let quartic = if nonlinear { " + 0.05*x^4" } else { "" };
+    let tail = format!(
+        "[[shared]]\nb = \"{s:e}*N*0.8\"\n[[shared.term]]\nplayers = \"all\"\na = [\"{s:e}*(1 + 0.3*cos(i))\"]\n"
+    );
+    example(6, false).replace("s)\"", &format!("s){quartic}\"")) + &tail
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+    /// Issue 38: a shared constraint is the same set at every scale `s` of
+    /// `(a, b)`, so the referee's `x*` is the one of `s = 1` (to 1e-9
+    /// relative) and its multiplier the one of `s = 1` over `s`, for `s`
+    /// log-uniform in [1e-300, 1e300]. Before, at `s = 1e-300` the slack
+    /// lay below the residual's tolerance and the referee returned the
+    /// unconstrained equilibrium, outside the budget, with no error; at
+    /// `s = 1e-13` its Newton system was singular.
+    #[test]
+    fn a_shared_budget_is_the_same_at_every_scale_of_its_coefficients(
+        e in -300.0f64..300.0,
+        nonlinear in proptest::bool::ANY,
+    ) {
+        let s = 10f64.powf(e);
+        let (g, plain) = (
+            parse(&scaled_budget(s, nonlinear)).unwrap(),
+            parse(&scaled_budget(1.0, nonlinear)).unwrap(),
+        );
+        let (mut a, mut b) = (
+            Referee::new(g.model().clone()),
+            Referee::new(plain.model().clone()),
+        );
+        let (mut x, mut want) = (vec![0.0; 6], vec![0.0; 6]);
+        let mut w = plain.model().scratch();
+        for t in [0.0, 0.1, 0.2, 0.3, 13.7] {
+            let status = a.solve(t, &mut x);
+            proptest::prop_assert!(status.is_ok(), "s = {s:e}, t = {t}: {status:?}");
+            b.solve(t, &mut want).unwrap();
+            // The budget binds at `s = 1` and holds.
+            let (mu, v) = (b.multipliers()[0], plain.model().violation(t, &want, &mut w).unwrap());
+            proptest::prop_assert!(mu > 0.1 && v < 1e-12, "t = {t}: lambda {mu}, violation {v:e}");
+            let top = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let d = max_diff(&x, &want);
+            proptest::prop_assert!(d <= 1e-9 * top, "s = {s:e}, t = {t}: x* off by {d:e}");
+            let l = a.multipliers()[0] * s;
+            proptest::prop_assert!((l - mu).abs() <= 1e-9 * mu, "s = {s:e}, t = {t}: lambda s {l} vs {mu}");
+        }
+    }
+}
+
+#[test]
+fn a_zero_normal_is_refused_by_entry() {
+    // At load, naming the file and the entry.
+    let text = scaled_budget(1.0, false).replace("a = [\"1e0*(1 + 0.3*cos(i))\"]", "a = [\"0\"]");
+    let e = parse(&text).unwrap_err();
+    assert!(
+        e.contains("g.toml") && e.contains("[[shared]] 0: its normal is zero"),
+        "{e}"
+    );
+    // At an instant where it becomes zero, by the referee.
+    let text =
+        scaled_budget(1.0, false).replace("a = [\"1e0*(1 + 0.3*cos(i))\"]", "a = [\"1 - t\"]");
+    let g = parse(&text).unwrap();
+    let mut referee = Referee::new(g.model().clone());
+    let mut x = vec![0.0; 6];
+    referee.solve(0.5, &mut x).unwrap();
+    let e = referee.solve(1.0, &mut x).unwrap_err().to_string();
+    assert!(
+        e.contains("[[shared]] 0: its normal is zero") && e.ends_with("at t = 1"),
+        "{e}"
+    );
+}
+
+#[test]
+fn a_singular_newton_system_names_its_unknown() {
+    // `F_i = 0.75 x - 0.75 s - 1` (N = 3): `dx_i/ds = 1` exactly, so the
+    // aggregate's root `mean x - s = 4/3` has a zero derivative in `s_0`.
+    let text = example(3, false).replace(
+        "J = \"0.5*c*x^2 - x*(a + sin(0.1*t) - s)\"",
+        "J = \"0.5*x^2 - 0.75*x*s - x\"",
+    );
+    let g = parse(&text).unwrap();
+    let mut referee = Referee::new(g.model().clone());
+    let e = referee.solve(0.0, &mut [0.0; 3]).unwrap_err().to_string();
+    assert!(e.contains("singular at t = 0, in s_0"), "{e}");
+}
