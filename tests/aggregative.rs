@@ -257,3 +257,54 @@ fn hosts_of_150_readers_of_live_inputs_get_every_tick_in_peer_mode_and_through_a
         );
     }
 }
+
+/// Issue 38, the audit's reproducer: a budget of 50 players written at
+/// the scale `s` of its coefficients (`a = s`, `b = 25 s`) is the same
+/// set at every `s`, and the trace's `x*` columns are those of `s = 1`
+/// (sum 25). At `s = 1e-300` they had summed to 77.2 (the unconstrained
+/// equilibrium) and the run failed at tick 3 ("Newton system is
+/// singular"); at `s = 1e-13` at tick 0.
+#[test]
+fn the_referee_solves_a_budget_at_every_scale_of_its_coefficients() {
+    let xstar = |s: &str| -> Vec<Vec<f64>> {
+        let game = example_at(50, &format!("scaled-{s}.toml"), |t| {
+            t + &format!(
+                "[[shared]]\nb = \"{s}*50*0.5\"\n[[shared.term]]\nplayers = \"all\"\na = [\"{s}\"]\n"
+            )
+        });
+        let out = tmp(&format!("scaled-{s}.csv"));
+        let args = [&game, "--ticks=20", "--eps=0.1", "--alpha=0.3", "--q=5"];
+        sim(&[&args[..], &["--trace-strategies"]].concat(), &out);
+        let text = std::fs::read_to_string(&out).unwrap();
+        let mut lines = text.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let cols: Vec<usize> = (0..head.len())
+            .filter(|&c| head[c].starts_with("xstar_"))
+            .collect();
+        assert_eq!(cols.len(), 50);
+        lines
+            .map(|l| {
+                let f: Vec<&str> = l.split(',').collect();
+                cols.iter().map(|&c| f[c].parse().unwrap()).collect()
+            })
+            .collect()
+    };
+    let want = xstar("1");
+    assert_eq!(want.len(), 21);
+    for row in &want {
+        let sum: f64 = row.iter().sum();
+        assert!((sum - 25.0).abs() < 1e-9, "sum of x* {sum}");
+    }
+    for s in ["1e-300", "1e-13", "1e300"] {
+        let got = xstar(s);
+        assert_eq!(got.len(), want.len(), "s = {s}");
+        for (k, (g, w)) in got.iter().zip(&want).enumerate() {
+            for (a, b) in g.iter().zip(w) {
+                assert!(
+                    (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+                    "s = {s}, tick {k}: {a} vs {b}"
+                );
+            }
+        }
+    }
+}
