@@ -55,6 +55,39 @@ pub(crate) fn exponent(rows: &[f64], m: usize, d: usize, k: usize, b: f64) -> Re
     Ok(e)
 }
 
+/// Every shared constraint of an instant, `given` (its rows, `N m d`,
+/// and right-hand sides, `m`, as the file gives them, every `b`
+/// finite), in its own scale into `own`: constraint `k` divided by
+/// `2^scale[k]`, exactly; or the first that is degenerate, by entry.
+pub(crate) fn own_scale(
+    given: (&[f64], &[f64]),
+    own: (&mut [f64], &mut [f64]),
+    scale: &mut [i32],
+    d: usize,
+) -> Result<(), String> {
+    let ((rows, b), m) = (given, scale.len());
+    for k in 0..m {
+        scale[k] = exponent(rows, m, d, k, b[k])?;
+        own.1[k] = times_pow2(b[k], -scale[k]);
+    }
+    if scale.iter().all(|&e| e == 0) {
+        own.0.copy_from_slice(rows);
+        return Ok(());
+    }
+    for (j, (row, given)) in own
+        .0
+        .chunks_exact_mut(d)
+        .zip(rows.chunks_exact(d))
+        .enumerate()
+    {
+        let e = scale[j % m];
+        row.iter_mut()
+            .zip(given)
+            .for_each(|(r, g)| *r = times_pow2(*g, -e));
+    }
+    Ok(())
+}
+
 /// `v 2^e`, exact unless the result underflows or overflows, for any `e`
 /// an [`exponent`] gives (`2^e` itself may not be an f64: `e = -1080`).
 pub(crate) fn times_pow2(v: f64, e: i32) -> f64 {

@@ -184,7 +184,19 @@ impl Referee {
                 .all_rows(t, &mut self.lanes, &mut self.given_rows);
         }
         self.model.b(t, &mut self.given_b, &mut self.w);
-        self.in_own_scale(t)?;
+        if let Some(k) = self.given_b.iter().position(|v| !v.is_finite()) {
+            return Err(SolverError::Aggregative(format!(
+                "[[shared]] {k}: b = {} at t = {t}",
+                self.given_b[k]
+            )));
+        }
+        budget::own_scale(
+            (&self.given_rows, &self.given_b),
+            (&mut self.rows, &mut self.b),
+            &mut self.scale,
+            d,
+        )
+        .map_err(|e| SolverError::Aggregative(format!("{e} at t = {t}")))?;
         let per_player = 1.0 / n as f64;
         if self.past[0].is_none() {
             self.first_guess_in_the_boxes(per_player);
@@ -432,41 +444,6 @@ impl Referee {
 }
 
 impl Referee {
-    /// The instant's shared constraints (`given_rows`, `given_b`) in the
-    /// solve's own scale (`rows`, `b`; [`super::budget`]), or the first
-    /// that is degenerate, by entry.
-    fn in_own_scale(&mut self, t: f64) -> Result<(), SolverError> {
-        let (d, m) = (self.model.shape.dim, self.model.shared.len());
-        for k in 0..m {
-            let b = self.given_b[k];
-            if !b.is_finite() {
-                return Err(SolverError::Aggregative(format!(
-                    "[[shared]] {k}: b = {b} at t = {t}"
-                )));
-            }
-            let e = budget::exponent(&self.given_rows, m, d, k, b)
-                .map_err(|e| SolverError::Aggregative(format!("{e} at t = {t}")))?;
-            self.scale[k] = e;
-            self.b[k] = budget::times_pow2(b, -e);
-        }
-        if self.scale.iter().all(|&e| e == 0) {
-            self.rows.copy_from_slice(&self.given_rows);
-            return Ok(());
-        }
-        for (i, (row, given)) in self
-            .rows
-            .chunks_exact_mut(d)
-            .zip(self.given_rows.chunks_exact(d))
-            .enumerate()
-        {
-            let e = self.scale[i % m];
-            row.iter_mut()
-                .zip(given)
-                .for_each(|(r, g)| *r = budget::times_pow2(*g, -e));
-        }
-        Ok(())
-    }
-
     /// The name of the outer root's unknown `e`: the aggregate's `s_c`
     /// (`e < d`), else the multiplier of `[[shared]] e - d`.
     fn unknown(&self, e: usize) -> String {
