@@ -179,24 +179,7 @@ impl Referee {
             let why = super::lanes::describe_box_fault(&self.model, &self.boxes, e, t);
             return Err(SolverError::Aggregative(why));
         }
-        if m > 0 {
-            self.model
-                .all_rows(t, &mut self.lanes, &mut self.given_rows);
-        }
-        self.model.b(t, &mut self.given_b, &mut self.w);
-        if let Some(k) = self.given_b.iter().position(|v| !v.is_finite()) {
-            return Err(SolverError::Aggregative(format!(
-                "[[shared]] {k}: b = {} at t = {t}",
-                self.given_b[k]
-            )));
-        }
-        budget::own_scale(
-            (&self.given_rows, &self.given_b),
-            (&mut self.rows, &mut self.b),
-            &mut self.scale,
-            d,
-        )
-        .map_err(|e| SolverError::Aggregative(format!("{e} at t = {t}")))?;
+        self.shared_at(t)?;
         let per_player = 1.0 / n as f64;
         if self.past[0].is_none() {
             self.first_guess_in_the_boxes(per_player);
@@ -444,6 +427,30 @@ impl Referee {
 }
 
 impl Referee {
+    /// The instant's rows and right-hand sides of the shared constraints,
+    /// as the file gives them (`given_rows`, `given_b`) and in the solve's
+    /// own scale (`rows`, `b`), or the first that is degenerate, by entry.
+    fn shared_at(&mut self, t: f64) -> Result<(), SolverError> {
+        if !self.model.shared.is_empty() {
+            self.model
+                .all_rows(t, &mut self.lanes, &mut self.given_rows);
+        }
+        self.model.b(t, &mut self.given_b, &mut self.w);
+        if let Some(k) = self.given_b.iter().position(|v| !v.is_finite()) {
+            return Err(SolverError::Aggregative(format!(
+                "[[shared]] {k}: b = {} at t = {t}",
+                self.given_b[k]
+            )));
+        }
+        budget::own_scale(
+            (&self.given_rows, &self.given_b),
+            (&mut self.rows, &mut self.b),
+            &mut self.scale,
+            self.model.shape.dim,
+        )
+        .map_err(|e| SolverError::Aggregative(format!("{e} at t = {t}")))
+    }
+
     /// The name of the outer root's unknown `e`: the aggregate's `s_c`
     /// (`e < d`), else the multiplier of `[[shared]] e - d`.
     fn unknown(&self, e: usize) -> String {
