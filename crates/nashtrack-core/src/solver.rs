@@ -39,8 +39,14 @@ enum Method {
         f_trial: Vec<f64>,
         jac: DMatrix<f64>,
         /// The LU factors of the last Jacobian computed, kept across
-        /// iterations and instants while they still contract.
-        lu: Option<LU<f64, nalgebra::Dyn, nalgebra::Dyn>>,
+        /// iterations and instants while they still contract, packed: a
+        /// chord step is one pass over them in our own code (nalgebra's
+        /// `LU::solve`, per-column views in a dependency built at
+        /// `opt-level = 0`, made `theory --scenario cournot --players 300`,
+        /// 6,000 instants of chord steps, take 27 s; issue 38).
+        lu: Option<Factors>,
+        /// The step `-J^{-1} F`, negated as [`Factors::solve_negated`] gives it.
+        step: Vec<f64>,
     },
 }
 
@@ -100,12 +106,12 @@ impl Factors {
             *xi = -b[p];
         }
         // L y = P b, column by column: x[r] = -x[i] * L[r, i] + x[r].
+        // The inner loops are `axpy`s over two slices of one length, so
+        // they compile to plain loops even at `opt-level = 1`, where a
+        // range's iterator is a call per element (issue 38).
         for i in 0..n.saturating_sub(1) {
             let coeff = x[i];
-            let col = &self.lu[i * n..(i + 1) * n];
-            for r in i + 1..n {
-                x[r] += -coeff * col[r];
-            }
+            minus_axpy(&mut x[i + 1..], coeff, &self.lu[i * n + i + 1..(i + 1) * n]);
         }
         // U x = y, last row first.
         for i in (0..n).rev() {
@@ -115,12 +121,20 @@ impl Factors {
             }
             let coeff = x[i] / diag;
             x[i] = coeff;
-            let col = &self.lu[i * n..(i + 1) * n];
-            for r in 0..i {
-                x[r] += -coeff * col[r];
-            }
+            minus_axpy(&mut x[..i], coeff, &self.lu[i * n..i * n + i]);
         }
         true
+    }
+}
+
+/// `y[r] += -a * x[r]` for every `r`, in order (`y` and `x` of one length).
+fn minus_axpy(y: &mut [f64], a: f64, x: &[f64]) {
+    let len = y.len().min(x.len());
+    let (y, x) = (&mut y[..len], &x[..len]);
+    let mut r = 0;
+    while r < len {
+        y[r] += -a * x[r];
+        r += 1;
     }
 }
 
@@ -158,6 +172,7 @@ impl NashSolver {
                 f_trial: vec![0.0; n],
                 jac: DMatrix::zeros(n, n),
                 lu: None,
+                step: vec![0.0; n],
             },
         };
         Ok(NashSolver {
@@ -202,6 +217,7 @@ impl NashSolver {
                 f_trial,
                 jac,
                 lu,
+                step,
             } => {
                 let game = &self.game;
                 let n = warm.len();
@@ -244,11 +260,12 @@ impl NashSolver {
                     }
                     // A chord step with the kept factors (one triangular
                     // solve, O(n^2)): taken when it halves |F|.
+                    // `step` is `-dx` to the bit (rounding is symmetric in
+                    // sign), so `w + step` is `w - dx`.
                     if let Some(factors) = lu.as_ref() {
-                        let dx = factors.solve(&DVector::from_column_slice(f));
-                        if let Some(dx) = dx.filter(|v| v.iter().all(|a| a.is_finite())) {
-                            for ((tr, w), d) in trial.iter_mut().zip(warm.iter()).zip(dx.iter()) {
-                                *tr = w - d;
+                        if factors.solve_negated(f, step) && step.iter().all(|a| a.is_finite()) {
+                            for ((tr, w), d) in trial.iter_mut().zip(warm.iter()).zip(step.iter()) {
+                                *tr = w + d;
                             }
                             game.pseudo_gradient(t, trial, f_trial);
                             let r = norm(f_trial);
@@ -278,17 +295,17 @@ impl NashSolver {
                             jac[(r, c)] = (f_trial[r] - f[r]) / step;
                         }
                     }
-                    let factors = jac.clone().lu();
-                    let Some(dx) = factors.solve(&DVector::from_column_slice(f)) else {
+                    let factors = Factors::of(jac.clone().lu(), n);
+                    if !factors.solve_negated(f, step) {
                         return Err(SolverError::Singular);
-                    };
+                    }
                     *lu = Some(factors);
                     // Backtracking on |F|: strong monotonicity makes the full
                     // Newton step a descent direction for |F|^2.
                     let mut lambda = 1.0;
                     loop {
-                        for ((tr, w), d) in trial.iter_mut().zip(warm.iter()).zip(dx.iter()) {
-                            *tr = w - lambda * d;
+                        for ((tr, w), d) in trial.iter_mut().zip(warm.iter()).zip(step.iter()) {
+                            *tr = w + lambda * d;
                         }
                         game.pseudo_gradient(t, trial, f_trial);
                         let r = norm(f_trial);
