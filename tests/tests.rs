@@ -23,6 +23,7 @@ mod cli;
 mod clobber;
 mod docs;
 mod equal_sim;
+mod extremes;
 mod failed_summary;
 mod faults;
 mod flood;

@@ -10,3 +10,39 @@ pub fn shown(v: f64) -> String {
         format!("{v:e}")
     }
 }
+
+/// The longest plain decimal [`exact`] writes: 17 significant digits, a
+/// sign, a point and a few zeros.
+pub const PLAIN_MAX: usize = 24;
+
+/// A number written to be read back: the shortest text that parses as the
+/// same bits, in plain decimal (`{}`) when that takes at most
+/// [`PLAIN_MAX`] characters, else in exponent form (`1e-320`, not 322
+/// characters of zeros), also shortest. What a trace cell, a trials
+/// table's settings and `nashtrack theory`'s settings are written in.
+pub fn exact(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= PLAIN_MAX {
+        plain
+    } else {
+        format!("{v:e}")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn exact_is_plain_when_short_and_exponent_form_otherwise() {
+        assert_eq!(super::exact(0.05), "0.05");
+        assert_eq!(super::exact(63.69137425656255), "63.69137425656255");
+        assert_eq!(super::exact(1e300), "1e300");
+        assert_eq!(super::exact(1e-300), "1e-300");
+        assert_eq!(super::exact(1e-320), "1e-320");
+        for v in [1e300, 1e-300, 1e-320, 0.1, 1.0 / 3.0] {
+            assert_eq!(
+                super::exact(v).parse::<f64>().unwrap().to_bits(),
+                v.to_bits()
+            );
+        }
+    }
+}

@@ -56,6 +56,45 @@ impl<T> Access<T> {
 
 /// A field's text of `s` made by `$f` where the table gives one, else its
 /// run-file text `$text` (made only then).
+/// A setting's value as a trials table's cell: a number as
+/// [`crate::numbers::exact`] writes it (`1e-300`, not 302 characters of
+/// zeros), anything else as it prints.
+trait CellText {
+    fn cell_text(&self) -> String;
+}
+
+impl CellText for f64 {
+    fn cell_text(&self) -> String {
+        crate::numbers::exact(*self)
+    }
+}
+
+macro_rules! plain_cell_text {
+    ($($t:ty),*) => {$(
+        impl CellText for $t {
+            fn cell_text(&self) -> String {
+                self.to_string()
+            }
+        }
+    )*};
+}
+plain_cell_text!(String, bool, usize, u32, u64);
+
+/// The settings columns whose cells are numbers ([`f64`]): read back, a
+/// cell of one is compared by its value, so a row written before in
+/// plain decimal (`0.000...1`) is the same setting as `1e-300`.
+pub const FLOAT_FIELDS: &[&str] = &["alpha", "eps", "h", "sigma", "zeta"];
+
+/// A settings cell of column `name` read back, in the text
+/// [`cells`] writes for its value: a number's cell (in
+/// [`FLOAT_FIELDS`]) is parsed and written again, anything else kept.
+pub fn canonical_cell(name: &str, text: &str) -> String {
+    match text.parse::<f64>() {
+        Ok(v) if FLOAT_FIELDS.contains(&name) => crate::numbers::exact(v),
+        _ => text.to_string(),
+    }
+}
+
 macro_rules! text_or {
     ($f:expr, $s:expr, $text:expr) => {{
         let f: fn(&Settings) -> String = $f;
@@ -187,7 +226,7 @@ macro_rules! run_file {
             let f = RunFile::of(s);
             let mut v = Vec::with_capacity(FIELDS.len());
             $(if Group::$group == Group::Setting {
-                v.push(text_or!($($cell)?, s, f.$name.as_ref().map(|v| v.to_string()).unwrap_or_default()));
+                v.push(text_or!($($cell)?, s, f.$name.as_ref().map(CellText::cell_text).unwrap_or_default()));
             })*
             v
         }

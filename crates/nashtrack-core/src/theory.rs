@@ -11,6 +11,7 @@
 //! number of players and for the strategy vector's length; we use the
 //! number of players `N` throughout.
 
+use crate::numbers::exact;
 use crate::settings::RunSpec;
 use crate::solver::{NashSolver, SolverError};
 
@@ -128,13 +129,14 @@ impl Theory {
         if !self.alpha_ok() {
             v.push(format!(
                 "alpha = {} is outside Lemma 3's range (0, {:.6})",
-                self.alpha, self.alpha_max
+                exact(self.alpha),
+                self.alpha_max
             ));
         }
         if !self.eps_ok() {
             v.push(format!(
                 "eps = {} is outside Lemma 3's range (0, {:.6})",
-                self.eps,
+                exact(self.eps),
                 self.eps_max()
             ));
         }
@@ -176,13 +178,13 @@ impl Theory {
         ));
         line(format!(
             "alpha = {}  range (0, {:.6e})  {}",
-            self.alpha,
+            exact(self.alpha),
             self.alpha_max,
             yes(self.alpha_ok())
         ));
         line(format!(
             "eps = {}  range (0, {:.6e}) = (0, min{{{:.4e}, {:.4e}, {:.4e}}})  {}",
-            self.eps,
+            exact(self.eps),
             self.eps_max(),
             self.eps_terms[0],
             self.eps_terms[1],
@@ -334,6 +336,20 @@ fn aggregative_note(shared: usize) -> String {
     lines.join("\n")
 }
 
+/// How many instants `c1` and `c2` are estimated over: 2,000, fewer for
+/// a large game, at least 200. An aggregative game's referee is linear
+/// in `n = N d`, so its budget is `4e7 / n`; every other referee costs
+/// `O(n^2)` an instant (a triangular solve of a dense `n x n` matrix, a
+/// few chord steps of one for a nonlinear game: 8 MB read a step at
+/// `n = 1000`), so its budget is `2e8 / n^2`, which leaves `n <= 316`
+/// at 2,000 (issue 38: `theory --scenario cournot --players 1000` took
+/// over a minute with 2,000).
+fn sample_count(n: usize, linear: bool) -> usize {
+    let n = n as f64;
+    let budget = if linear { 4e7 / n } else { 2e8 / (n * n) };
+    (2000usize).min(budget as usize).max(200)
+}
+
 fn sym2_min_eig(a: [[f64; 2]; 2]) -> f64 {
     let (p, q, r) = (a[0][0], a[0][1], a[1][1]);
     let mean = 0.5 * (p + r);
@@ -371,9 +387,7 @@ pub fn analyse(spec: &RunSpec) -> Result<Theory, SolverError> {
     let n = spec.game.shape().len();
     let mut solver = NashSolver::new(spec.game.clone())?;
     let horizon = (s.ticks as f64 * s.h).max(s.h);
-    // 2,000 instants, fewer for a large game (each a solve of N d):
-    // at least 200.
-    let samples = (2000usize).min((4e7 / n as f64) as usize).max(200);
+    let samples = sample_count(n, spec.game.aggregative().is_some());
     // A fixed step of the game's own time, whatever the sampling period:
     // the referee is exact to about 1e-10, so a second difference over a
     // step of h = 1e-9 would be that error over 1e-18 (issue 38:
@@ -519,6 +533,43 @@ mod tests {
             "{} vs {}",
             fine.c1,
             coarse.c1
+        );
+    }
+
+    #[test]
+    fn a_large_dense_game_is_sampled_at_fewer_instants() {
+        assert_eq!(sample_count(300, false), 2000);
+        assert_eq!(sample_count(1000, false), 200);
+        assert_eq!(sample_count(1000, true), 2000);
+        assert_eq!(sample_count(100_000, true), 400);
+        assert_eq!(sample_count(1_000_000, true), 200);
+    }
+
+    /// Issue 38: `--eps=1e300` printed 383 characters of digits; the
+    /// settings are written as trace cells are (`1e300`).
+    #[test]
+    fn extreme_settings_print_short() {
+        for (alpha, eps, shown) in [
+            (0.05, 1e300, "eps = 1e300 "),
+            (1e300, 0.01, "alpha = 1e300 "),
+            (0.05, 1e-300, "eps = 1e-300 "),
+            (1e-300, 0.01, "alpha = 1e-300 "),
+        ] {
+            let mut s = Settings::paper();
+            s.alpha = alpha;
+            s.eps = eps;
+            let r = analyse(&s.validate().unwrap()).unwrap().render();
+            assert!(r.contains(shown), "{r}");
+            for l in r.lines() {
+                assert!(l.len() <= 120, "{} characters: {l}", l.len());
+            }
+        }
+        let r = analyse(&Settings::paper().validate().unwrap())
+            .unwrap()
+            .render();
+        assert!(
+            r.contains("alpha = 0.05  range") && r.contains("eps = 0.01  range"),
+            "{r}"
         );
     }
 

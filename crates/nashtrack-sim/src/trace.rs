@@ -63,25 +63,15 @@ pub struct TraceWriter<W: Write> {
     columns: Columns,
 }
 
-/// A number as a trace cell: the shortest text that reads back as the
-/// same bits, in plain decimal (`{}`, as every trace has always been
-/// written) when that takes at most [`PLAIN_MAX`] characters, else in
-/// exponent form (`1e-320`, not 322 characters of zeros), also shortest.
+/// A number as a trace cell: [`nashtrack_core::numbers::exact`], the
+/// shortest text that reads back as the same bits, in plain decimal
+/// (`{}`, as every trace has always been written) when that is short, else
+/// in exponent form (`1e-320`, not 322 characters of zeros).
 struct Cell(f64);
-
-/// The longest plain decimal a cell is written in: 17 significant digits,
-/// a sign, a point and a few zeros.
-const PLAIN_MAX: usize = 24;
 
 impl std::fmt::Display for Cell {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        use std::fmt::Write as _;
-        let mut plain = String::new();
-        let _ = write!(plain, "{}", self.0);
-        match plain.len() <= PLAIN_MAX {
-            true => f.write_str(&plain),
-            false => write!(f, "{:e}", self.0),
-        }
+        f.write_str(&nashtrack_core::numbers::exact(self.0))
     }
 }
 

@@ -121,7 +121,14 @@ impl TrialRow {
                 .map_err(|_| format!("`{}` is not a number", &rec[i]))
         };
         Ok(TrialRow {
-            settings: rec.iter().take(n).map(str::to_string).collect(),
+            // By value for the numbers: a row written before in plain
+            // decimal is the setting its value is (issue 38).
+            settings: rec
+                .iter()
+                .take(n)
+                .zip(SETTING_COLUMNS)
+                .map(|(cell, name)| nashtrack_core::runfile::canonical_cell(name, cell))
+                .collect(),
             exchanges_per_tick: rec[n]
                 .parse()
                 .map_err(|_| format!("`{}` is not a count", &rec[n]))?,
