@@ -564,6 +564,29 @@ fn game_text(s: &Settings) -> String {
 mod tests {
     use super::*;
 
+    /// Issue 38: a trials cell of `eps = 1e-300` was 302 characters; it
+    /// is written short, and a cell written before in plain decimal reads
+    /// back as the one written now (numbers only: a game's name is kept).
+    #[test]
+    fn number_cells_are_short_and_read_back_by_value() {
+        let mut s = Settings::paper();
+        s.eps = 1e-300;
+        s.alpha = 1e300;
+        let c = cells(&s);
+        let at = |name: &str| FIELDS.iter().position(|f| *f == name).unwrap();
+        assert_eq!(c[at("eps")], "1e-300");
+        assert_eq!(c[at("alpha")], "1e300");
+        assert_eq!(c[at("h")], "0.1");
+        for name in FLOAT_FIELDS {
+            assert!(FIELDS.contains(name), "{name}");
+        }
+        let plain = format!("{}", 1e-300f64);
+        assert_eq!(canonical_cell("eps", &plain), "1e-300");
+        assert_eq!(canonical_cell("eps", "0.01"), "0.01");
+        assert_eq!(canonical_cell("game", "1e5"), "1e5");
+        assert_eq!(canonical_cell("seed", "7"), "7");
+    }
+
     fn odd() -> Settings {
         let mut s = Settings::paper();
         s.scenario = ScenarioKind::Quadratic;
