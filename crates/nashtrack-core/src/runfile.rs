@@ -56,6 +56,45 @@ impl<T> Access<T> {
 
 /// A field's text of `s` made by `$f` where the table gives one, else its
 /// run-file text `$text` (made only then).
+/// A setting's value as a trials table's cell: a number as
+/// [`crate::numbers::exact`] writes it (`1e-300`, not 302 characters of
+/// zeros), anything else as it prints.
+trait CellText {
+    fn cell_text(&self) -> String;
+}
+
+impl CellText for f64 {
+    fn cell_text(&self) -> String {
+        crate::numbers::exact(*self)
+    }
+}
+
+macro_rules! plain_cell_text {
+    ($($t:ty),*) => {$(
+        impl CellText for $t {
+            fn cell_text(&self) -> String {
+                self.to_string()
+            }
+        }
+    )*};
+}
+plain_cell_text!(String, bool, usize, u32, u64);
+
+/// The settings columns whose cells are numbers ([`f64`]): read back, a
+/// cell of one is compared by its value, so a row written before in
+/// plain decimal (`0.000...1`) is the same setting as `1e-300`.
+pub const FLOAT_FIELDS: &[&str] = &["alpha", "eps", "h", "sigma", "zeta"];
+
+/// A settings cell of column `name` read back, in the text
+/// [`cells`] writes for its value: a number's cell (in
+/// [`FLOAT_FIELDS`]) is parsed and written again, anything else kept.
+pub fn canonical_cell(name: &str, text: &str) -> String {
+    match text.parse::<f64>() {
+        Ok(v) if FLOAT_FIELDS.contains(&name) => crate::numbers::exact(v),
+        _ => text.to_string(),
+    }
+}
+
 macro_rules! text_or {
     ($f:expr, $s:expr, $text:expr) => {{
         let f: fn(&Settings) -> String = $f;
@@ -187,7 +226,7 @@ macro_rules! run_file {
             let f = RunFile::of(s);
             let mut v = Vec::with_capacity(FIELDS.len());
             $(if Group::$group == Group::Setting {
-                v.push(text_or!($($cell)?, s, f.$name.as_ref().map(|v| v.to_string()).unwrap_or_default()));
+                v.push(text_or!($($cell)?, s, f.$name.as_ref().map(CellText::cell_text).unwrap_or_default()));
             })*
             v
         }
@@ -524,6 +563,29 @@ fn game_text(s: &Settings) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 38: a trials cell of `eps = 1e-300` was 302 characters; it
+    /// is written short, and a cell written before in plain decimal reads
+    /// back as the one written now (numbers only: a game's name is kept).
+    #[test]
+    fn number_cells_are_short_and_read_back_by_value() {
+        let mut s = Settings::paper();
+        s.eps = 1e-300;
+        s.alpha = 1e300;
+        let c = cells(&s);
+        let at = |name: &str| FIELDS.iter().position(|f| *f == name).unwrap();
+        assert_eq!(c[at("eps")], "1e-300");
+        assert_eq!(c[at("alpha")], "1e300");
+        assert_eq!(c[at("h")], "0.1");
+        for name in FLOAT_FIELDS {
+            assert!(FIELDS.contains(name), "{name}");
+        }
+        let plain = format!("{}", 1e-300f64);
+        assert_eq!(canonical_cell("eps", &plain), "1e-300");
+        assert_eq!(canonical_cell("eps", "0.01"), "0.01");
+        assert_eq!(canonical_cell("game", "1e5"), "1e5");
+        assert_eq!(canonical_cell("seed", "7"), "7");
+    }
 
     fn odd() -> Settings {
         let mut s = Settings::paper();
