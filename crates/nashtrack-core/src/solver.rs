@@ -223,6 +223,19 @@ impl NashSolver {
                 let n = warm.len();
                 game.pseudo_gradient(t, warm, f);
                 let mut residual = norm(f);
+                if !residual.is_finite() {
+                    // The warm start (the origin at first) is outside the
+                    // formulas' domain (`sqrt(x0)^3`, whose gradient is NaN
+                    // at 0, with `[init]` in [1, 3]): from a point of the
+                    // `[init]` box instead, player 0's first estimate.
+                    let start = game.initial_estimate(crate::ids::PlayerId(0), 0);
+                    if start.len() == n {
+                        warm.copy_from_slice(&start);
+                        game.pseudo_gradient(t, warm, f);
+                        residual = norm(f);
+                        *lu = None;
+                    }
+                }
                 let mut iterations = 0;
                 // Below the tolerance, cheap steps with the kept factors
                 // go on while they still halve |F|, down to a ten-thousandth
@@ -233,9 +246,11 @@ impl NashSolver {
                     if residual <= self.tolerance && (residual <= polish || lu.is_none()) {
                         break;
                     }
-                    if residual > self.tolerance
-                        && (iterations == self.max_iterations || !residual.is_finite())
-                    {
+                    // A NaN residual too: it is neither above nor below
+                    // the tolerance, and the loop spun forever on a game
+                    // with `sqrt` of a negative.
+                    let above = residual > self.tolerance || residual.is_nan();
+                    if above && (iterations == self.max_iterations || !residual.is_finite()) {
                         let d = game.shape().dim;
                         let worst = f
                             .iter()
@@ -309,10 +324,17 @@ impl NashSolver {
                         }
                         game.pseudo_gradient(t, trial, f_trial);
                         let r = norm(f_trial);
-                        if r < residual || lambda < 1e-6 {
+                        // Never a point where F is not finite (a formula
+                        // outside its domain: `sqrt` of a negative): the
+                        // step is halved further, and past 1e-12 the point
+                        // stays, to fail at the iteration cap by name.
+                        if r < residual || (lambda < 1e-6 && r.is_finite()) {
                             warm.copy_from_slice(trial);
                             f.copy_from_slice(f_trial);
                             residual = r;
+                            break;
+                        }
+                        if lambda < 1e-12 {
                             break;
                         }
                         lambda *= 0.5;
@@ -395,6 +417,30 @@ mod tests {
     /// to the tolerance, need a fraction of one factorization (`O(n^3)`)
     /// per instant (before, at least one each: `theory --scenario cournot
     /// --players 100`, 6,000 instants, ran past 60 s in the debug build).
+    /// A formula outside its domain at the solver's start (`sqrt(x0)^3`:
+    /// its gradient is NaN at the origin) spun the Newton loop forever (a
+    /// NaN residual is neither above nor below the tolerance). It starts
+    /// from the `[init]` box instead and solves the game; where no start
+    /// helps, it fails by name.
+    #[test]
+    fn a_start_outside_the_formulas_domain_is_left_not_spun_on() {
+        let text = "players = 2\ndim = 1\n[init]\nlow = 1.0\nhigh = 3.0\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 2)^2 + 0.1*sqrt(x0)^3 + 0.1*x0*x1\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2 + 0.1*x0*x1\"\n";
+        let game = Arc::new(crate::games::file::FileGame::parse("g.toml", text).unwrap());
+        let mut solver = NashSolver::new(game.clone()).unwrap();
+        let mut x = vec![0.0; 2];
+        solver.solve(0.0, &mut x).unwrap();
+        let mut f = vec![0.0; 2];
+        game.pseudo_gradient(0.0, &x, &mut f);
+        assert!(f.iter().all(|v| v.abs() < 1e-9), "{x:?}: F = {f:?}");
+        // Nowhere finite: a named failure, not a hang.
+        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 2)^2 + 0.1*sqrt(x0 - 1e6)^3\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n";
+        if let Ok(game) = crate::games::file::FileGame::parse("g.toml", text) {
+            let mut solver = NashSolver::new(Arc::new(game)).unwrap();
+            let e = solver.solve(0.0, &mut x).unwrap_err();
+            assert!(e.to_string().contains("NaN"), "{e}");
+        }
+    }
+
     #[test]
     fn consecutive_instants_reuse_the_factors() {
         let game = build(ScenarioKind::Cournot, 100, 1, 0);
