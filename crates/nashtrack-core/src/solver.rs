@@ -251,27 +251,15 @@ impl NashSolver {
                     // with `sqrt` of a negative.
                     let above = residual > self.tolerance || residual.is_nan();
                     if above && (iterations == self.max_iterations || !residual.is_finite()) {
-                        let d = game.shape().dim;
-                        let worst = f
-                            .iter()
-                            .enumerate()
-                            .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
-                            .map(|(c, v)| {
-                                format!(
-                                    "; the largest residual is player {}'s gradient, coordinate {}: {v:e} at x = {:e}",
-                                    c / d,
-                                    c % d,
-                                    warm[c]
-                                )
-                            })
-                            .unwrap_or_default();
-                        return Err(SolverError::NotConverged {
+                        return Err(not_converged(
+                            game.shape().dim,
                             t,
-                            worst,
+                            f,
+                            warm,
                             residual,
                             iterations,
-                            tolerance: self.tolerance,
-                        });
+                            self.tolerance,
+                        ));
                     }
                     // A chord step with the kept factors (one triangular
                     // solve, O(n^2)): taken when it halves |F|.
@@ -347,6 +335,39 @@ impl NashSolver {
                 })
             }
         }
+    }
+}
+
+/// The Newton solver's failure at `t`, naming the coordinate where `F`
+/// is largest (a NaN counts as largest).
+fn not_converged(
+    d: usize,
+    t: f64,
+    f: &[f64],
+    warm: &[f64],
+    residual: f64,
+    iterations: usize,
+    tolerance: f64,
+) -> SolverError {
+    let worst = f
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+        .map(|(c, v)| {
+            format!(
+                "; the largest residual is player {}'s gradient, coordinate {}: {v:e} at x = {:e}",
+                c / d,
+                c % d,
+                warm[c]
+            )
+        })
+        .unwrap_or_default();
+    SolverError::NotConverged {
+        t,
+        worst,
+        residual,
+        iterations,
+        tolerance,
     }
 }
 
