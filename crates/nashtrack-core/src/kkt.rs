@@ -67,6 +67,18 @@ fn fischer_burmeister(mu: f64, g: f64) -> f64 {
     }
 }
 
+/// `max |v_i|`, NaN where any `v_i` is NaN (`f64::max` drops a NaN: a
+/// NaN row counted as 0).
+pub(crate) fn norm_inf(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, b| {
+        if b.is_nan() || a.is_nan() {
+            f64::NAN
+        } else {
+            a.max(b.abs())
+        }
+    })
+}
+
 /// One scalar constraint `g_c(t, x) <= 0`.
 #[derive(Clone, Debug)]
 enum Scalar {
@@ -240,7 +252,9 @@ impl KktSolver {
                                 dist = dist.hypot(e);
                             }
                             g[col] = dist - r;
-                            if dist > 0.0 && dist.is_finite() {
+                            // Not at a subnormal distance either, where 1 /
+                            // dist is infinite.
+                            if dist >= f64::MIN_POSITIVE && dist.is_finite() {
                                 for k in 0..d {
                                     grad[(base + k, col)] /= dist;
                                 }
@@ -292,12 +306,11 @@ impl KktSolver {
                         }
                     }
                     let norm = big * sq.sqrt();
-                    let unit = if norm > 0.0 && norm.is_finite() {
-                        norm
-                    } else {
-                        1.0
-                    };
-                    let mut v = -(sh.b.eval(t, stack) / unit);
+                    let b = sh.b.eval(t, stack);
+                    // As written where the scaled bound would overflow.
+                    let fine = norm > 0.0 && norm.is_finite() && (b / norm).is_finite();
+                    let unit = if fine { norm } else { 1.0 };
+                    let mut v = -(b / unit);
                     for (p, a) in &sh.terms {
                         let base = p.index() * d;
                         for c in 0..a.len() {
@@ -369,7 +382,7 @@ impl KktSolver {
             if let Some(p) = lin.ball[c] {
                 // mu / |x_i - c| (I - u u^T), the distance's Hessian.
                 let w = mu[c] * lin.curvature[c];
-                if w != 0.0 {
+                if w != 0.0 && w.is_finite() {
                     let base = p * d;
                     for a in 0..d {
                         let ua = lin.grad[(base + a, c)];
@@ -501,11 +514,14 @@ impl KktSolver {
         let n = self.game.shape().len();
         let start = match self.warm {
             true => self.z.clone(),
-            false => vec![0.0; self.z.len()],
+            false => self.cold(t),
         };
         let z = match self.solve_from(t, start) {
             Ok(z) => z,
-            Err(_) if self.warm => self.solve_from(t, vec![0.0; self.z.len()])?,
+            Err(_) if self.warm => {
+                let cold = self.cold(t);
+                self.solve_from(t, cold)?
+            }
             Err(e) => return Err(e),
         };
         let status = z.1;
@@ -514,6 +530,24 @@ impl KktSolver {
         out.copy_from_slice(&self.z[..n]);
         self.project_own_blocks(t, out);
         Ok(status)
+    }
+
+    /// The cold start: the origin and no multipliers, or, where `F` is
+    /// not finite at the origin (a formula outside its domain there:
+    /// `sqrt(x0)^3`), a point of the `[init]` box, player 0's first
+    /// estimate (as the unconstrained referee, `crate::solver`).
+    fn cold(&mut self, t: f64) -> Vec<f64> {
+        let n = self.game.shape().len();
+        let mut z = vec![0.0; self.z.len()];
+        let mut f = vec![0.0; n];
+        self.game.pseudo_gradient(t, &z[..n], &mut f);
+        if !f.iter().all(|v| v.is_finite()) {
+            let start = self.game.initial_estimate(crate::ids::PlayerId(0), 0);
+            if start.len() == n {
+                z[..n].copy_from_slice(&start);
+            }
+        }
+        z
     }
 
     /// Projects each player's block of `x` onto the intersection of its
@@ -554,12 +588,14 @@ impl KktSolver {
         let len = self.z.len();
         let mut phi = vec![0.0; len];
         let mut lin = self.residual(t, &z, &mut phi);
-        let norm_inf = |v: &[f64]| v.iter().fold(0.0f64, |a, b| a.max(b.abs()));
         let half_sq = |v: &[f64]| 0.5 * v.iter().map(|a| a * a).sum::<f64>();
         let mut iterations = 0;
         let mut trial = vec![0.0; len];
         let mut phi_trial = vec![0.0; len];
-        while norm_inf(&phi) > TOLERANCE {
+        // A NaN residual is not within the tolerance (it was taken as 0,
+        // and a NaN gradient at the start returned the start as
+        // converged).
+        while norm_inf(&phi) > TOLERANCE || norm_inf(&phi).is_nan() {
             // Steps that still decrease |Phi| by rounding alone (a ball of
             // radius 6e-5 at distance 4.7 from the origin, its
             // stationarity stuck at 1.2e-11) end within the floor, as a
@@ -636,7 +672,7 @@ impl KktSolver {
     fn failed(&mut self, t: f64, z: &[f64], phi: &[f64], iterations: usize) -> SolverError {
         let n = self.game.shape().len();
         let d = self.game.shape().dim;
-        let residual = phi.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+        let residual = norm_inf(phi);
         let Some((at, v)) = phi
             .iter()
             .enumerate()
@@ -959,6 +995,36 @@ mod tests {
             let mut x = vec![0.0; 2];
             let solved = solver.solve(0.0, &mut x);
             assert!(solved.is_err(), "gap {gap:e}: {x:?}");
+        }
+    }
+
+    /// A review of issue 38's fix: a NaN row of the KKT residual counted
+    /// as 0 (`f64::max` drops NaN), so a gradient that is NaN at the cold
+    /// start (`sqrt(x0)^3` at 0) returned the origin as converged (x0* is
+    /// about 1.80); and a ball whose centre is at a subnormal distance
+    /// from the point had an infinite curvature, NaN in the Hessian.
+    #[test]
+    fn a_nan_residual_is_not_converged_and_a_subnormal_distance_is_no_curvature() {
+        let text = "players = 2\ndim = 1\n[init]\nlow = 1.0\nhigh = 3.0\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 2)^2 + 0.1*sqrt(x0)^3\"\n[[cost]]\nplayer = 1\nJ = \"0.5*x1^2\"\n[[local]]\nplayer = 1\nlow = [-5]\nhigh = [5]\n";
+        let game = Arc::new(FileGame::parse("g.toml", text).unwrap());
+        let mut solver = crate::solver::NashSolver::new(game.clone()).unwrap();
+        let mut x = vec![0.0; 2];
+        solver.solve(0.0, &mut x).unwrap();
+        let mut f = vec![0.0; 2];
+        game.pseudo_gradient(0.0, &x, &mut f);
+        assert!(
+            x[0] > 1.0 && f.iter().all(|v| v.abs() < 1e-9),
+            "{x:?}: F = {f:?}"
+        );
+        let sets = "[[local]]\nplayer = 0\ncentre = [1e-310]\nradius = 1\n";
+        let game = two_pulled(1, [1.0, 1.0], 0.1, [&[1.0], &[1.0]], sets);
+        let mut solver = crate::solver::NashSolver::new(game).unwrap();
+        for t in [0.0, 1.0] {
+            solver.solve(t, &mut x).unwrap();
+            assert!(
+                (x[0] - 1.0 / 1.1).abs() < 1e-12 && (x[1] - 1.0 / 1.1).abs() < 1e-12,
+                "{x:?}"
+            );
         }
     }
 

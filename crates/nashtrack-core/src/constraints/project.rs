@@ -367,7 +367,7 @@ impl Rows {
                         n = n.hypot(gr[k]);
                     }
                     g[j] = n - r;
-                    if n > 0.0 && n.is_finite() {
+                    if n >= f64::MIN_POSITIVE && n.is_finite() {
                         gr.iter_mut().for_each(|v| *v /= n);
                         curv[j] = 1.0 / n;
                     } else {
@@ -442,7 +442,7 @@ impl Kkt<'_> {
         for j in rows {
             let m = if clamp { mu[j].max(0.0) } else { mu[j] };
             let w = m * self.curv[j];
-            if w == 0.0 {
+            if w == 0.0 || !w.is_finite() {
                 continue;
             }
             let u = &self.grad[j * d..(j + 1) * d];
@@ -545,8 +545,8 @@ fn steepest(
 /// Semismooth Newton on the projection's KKT system (module doc), from
 /// `(x, 0)` with the balls in the squared form; where that does not
 /// converge and the sets hold a ball, in the distance form, from `(x,
-/// 0)` and then from [`ball_start`]. The squared form is tried first
-/// because its results are the ones every run so far was made with.
+/// 0)` and then from [`ball_start`]. The squared form is tried first:
+/// the thin-lens tests' exact projections were made with it.
 fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
     let x0 = x.to_vec();
     let first = newton_from(&Rows::of(sets, x.len(), false), x, None);
@@ -555,7 +555,7 @@ fn newton(sets: &[SetAt], x: &mut [f64]) -> Projected {
     }
     let rows = Rows::of(sets, x.len(), true);
     let mut iterations = first.iterations;
-    for start in [None, ball_start(&rows, &x0)] {
+    for start in std::iter::once(None).chain(ball_start(&rows, &x0).map(Some)) {
         let mut y = x0.clone();
         let next = newton_from(&rows, &mut y, start);
         iterations += next.iterations;

@@ -22,14 +22,14 @@ enum ActiveSet {
     Balls,
 }
 
-/// The residual that rounding alone leaves at `z`: a ball's
+/// The residual that rounding alone leaves at `z`, per player: a ball's
 /// stationarity term `mu_c (x_i - c) / |x_i - c|` carries the rounding
 /// of `x_i - c`, `mu_c eps (|x_i| + |c|) / |x_i - c|`, above
 /// [`ROUNDING_FLOOR`] for a ball of radius 1e-7 at distance 1 from the
 /// origin (issue 38: such a game was refused).
-fn rounding(lin: &Linearised, z: &[f64], d: usize) -> f64 {
+fn rounding(lin: &Linearised, z: &[f64], d: usize) -> Vec<f64> {
     let n = lin.grad.nrows();
-    let mut floor = 0.0;
+    let mut floor = vec![0.0; n / d.max(1)];
     for (c, ball) in lin.ball.iter().enumerate() {
         let Some(p) = *ball else { continue };
         if lin.curvature[c] == 0.0 {
@@ -38,7 +38,7 @@ fn rounding(lin: &Linearised, z: &[f64], d: usize) -> f64 {
         // |x_i - c|, and |c| <= |x_i| + |x_i - c|.
         let dist = 1.0 / lin.curvature[c];
         let x = (0..d).fold(0.0f64, |a, k| a.max(z[p * d + k].abs()));
-        floor += z[n + c].abs() * 8.0 * f64::EPSILON * (2.0 * x + dist) / dist;
+        floor[p] += z[n + c].abs() * 8.0 * f64::EPSILON * (2.0 * x + dist) / dist;
     }
     floor
 }
@@ -52,14 +52,17 @@ fn fixed(z: &[f64], before: &[f64]) -> bool {
 }
 
 /// Whether `phi` is within what rounding leaves at `z`: the allowance of
-/// [`rounding`] on the stationarity rows only (the rounding it bounds is
+/// [`rounding`] on each ball's player's stationarity rows only (the rounding it bounds is
 /// theirs), [`ROUNDING_FLOOR`] on the complementarity rows. On those too,
 /// it accepted a point 1e-9 outside an empty set, the multipliers grown
 /// to 1e3.
 pub(super) fn within_rounding(lin: &Linearised, z: &[f64], phi: &[f64], d: usize) -> bool {
     let n = lin.grad.nrows();
-    let norm = |v: &[f64]| v.iter().fold(0.0f64, |a, b| a.max(b.abs()));
-    norm(&phi[..n]) <= ROUNDING_FLOOR + rounding(lin, z, d) && norm(&phi[n..]) <= ROUNDING_FLOOR
+    let floor = rounding(lin, z, d);
+    // Each player's rows against its own balls' allowance only: another
+    // player's rows carry no such rounding.
+    let stationary = (0..n).all(|r| phi[r].abs() <= ROUNDING_FLOOR + floor[r / d.max(1)]);
+    stationary && super::norm_inf(&phi[n..]) <= ROUNDING_FLOOR
 }
 
 /// One step of the active-set method: `[H G_A; G_A^T 0] [dx; mu_A] =
@@ -178,7 +181,7 @@ impl KktSolver {
                 z[n + c] = sol[n + i];
             }
             lin = self.residual(t, &z, &mut phi);
-            let norm = phi.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+            let norm = super::norm_inf(&phi);
             if norm <= TOLERANCE {
                 return Some((z, phi));
             }

@@ -97,7 +97,7 @@ fn rounding(rows: &Rows, y: &[f64], mu: &[f64]) -> f64 {
             // Divided by r in the squared form, by |y - c| in the
             // distance form.
             let by = if rows.distance { e } else { r };
-            if by > 0.0 {
+            if by >= f64::MIN_POSITIVE {
                 floor += mu[j].abs() * 8.0 * f64::EPSILON * (2.0 * big + e) / by;
             }
         }
