@@ -1079,15 +1079,14 @@ mod tests {
             extra in 0u8..5,
             budget in -3.0f64..3.0,
         ) {
-            // With a box or a halfspace (bits 1, 2), radii from 1e-2 of
-            // the distance from the origin up only: below, the file's
-            // check (constraints/project.rs) refuses some of those games
-            // by name, as "too thin to project onto", and the referee some
-            // others
-            // (a ball of radius 2.7e-3 at distance 26.7 under a halfspace
-            // with a budget: "did not converge", naming the stationarity of
-            // player 0). The ball alone and with a budget at every radius.
-            let exp_r = if extra & 3 != 0 { exp_r.max(exp_c.max(0.0) - 2.0) } else { exp_r };
+            // With a box or a halfspace (bits 1, 2), radii from 1e-5 of
+            // the distance from the origin up only: below (1.1e-7 at
+            // distance 0.8 in a box and under a halfspace), the file's
+            // check (constraints/project.rs) can refuse the game by name,
+            // as "too thin to project onto". The ball alone and with a
+            // budget at every radius (1,000 cases pass; with a box or a
+            // halfspace too, twice).
+            let exp_r = if extra & 3 != 0 { exp_r.max(exp_c.max(0.0) - 5.0) } else { exp_r };
             let r = 10f64.powf(exp_r);
             let norm = dir[..d].iter().fold(0.0f64, |a, v| a.hypot(*v)).max(1e-3);
             let centre: Vec<f64> = (0..d).map(|c| 10f64.powf(exp_c) * dir[c] / norm).collect();

@@ -460,8 +460,15 @@ impl Kkt<'_> {
     }
 }
 
+/// `max |v_i|`, NaN where any `v_i` is NaN (`f64::max` drops a NaN).
 fn norm_inf(v: &[f64]) -> f64 {
-    v.iter().fold(0.0f64, |a, b| a.max(b.abs()))
+    v.iter().fold(0.0f64, |a, b| {
+        if b.is_nan() || a.is_nan() {
+            f64::NAN
+        } else {
+            a.max(b.abs())
+        }
+    })
 }
 
 /// The condensed Newton system of [`newton`]: the coordinates and the

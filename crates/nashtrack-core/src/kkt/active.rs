@@ -113,7 +113,11 @@ impl KktSolver {
                 ),
                 _ => false,
             });
-            balls.then(|| self.active_set_as(t, z, ActiveSet::Balls))?
+            if !balls {
+                return None;
+            }
+            self.active_set_as(t, z, ActiveSet::Balls)
+                .or_else(|| self.working_set(t, z))
         })
     }
 
@@ -191,6 +195,88 @@ impl KktSolver {
             // `KktSolver::project_own_blocks` then puts each block inside its
             // own sets, which a residual does not (a thin lens).
             if balls && within_rounding(&lin, &z, &phi, d) && fixed(&z, &before) {
+                return Some((z, phi));
+            }
+        }
+        None
+    }
+    /// The primal active-set method from `z`, the last resort for balls:
+    /// a working set of constraints kept as equalities over several
+    /// Newton steps (negative multipliers as zero in the Hessian) until
+    /// the steps settle, then the most violated constraint outside it
+    /// added or the most negative multiplier in it dropped, one at a time.
+    /// The primal-dual method changes the whole set after every step, and
+    /// a ball's linearisation far from its sphere then gave a negative
+    /// multiplier that dropped it: with a box about a ball of radius
+    /// 1.2e-4 it cycled through the same five sets (issue 38).
+    fn working_set(&mut self, t: f64, z: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+        let n = self.game.shape().len();
+        let d = self.game.shape().dim;
+        let m = self.scalars.len();
+        let mut z = z.to_vec();
+        let mut phi = vec![0.0; n + m];
+        let mut lin = self.residual(t, &z, &mut phi);
+        let mut f = vec![0.0; n];
+        let mut set: Vec<usize> = (0..m)
+            .filter(|&c| z[n + c] > 0.0 && lin.g[c] > -TOLERANCE)
+            .collect();
+        let mut steps = 0;
+        for _ in 0..120 {
+            if set.len() > n {
+                return None;
+            }
+            let mut zh = z.clone();
+            for c in 0..m {
+                zh[n + c] = if set.contains(&c) {
+                    z[n + c].max(0.0)
+                } else {
+                    0.0
+                };
+            }
+            let parts = self.parts(t, &zh, &lin);
+            self.game.pseudo_gradient(t, &z[..n], &mut f);
+            let sol = active_step(&parts.hx, &lin.g, &lin.grad, &f, &set)?;
+            let before = z.clone();
+            for r in 0..n {
+                z[r] += sol[r];
+            }
+            z[n..].fill(0.0);
+            for (i, &c) in set.iter().enumerate() {
+                z[n + c] = sol[n + i];
+            }
+            lin = self.residual(t, &z, &mut phi);
+            if super::norm_inf(&phi) <= TOLERANCE {
+                return Some((z, phi));
+            }
+            steps += 1;
+            let size = z[..n].iter().fold(1.0f64, |a, v| a.max(v.abs()));
+            let moved = (0..n).fold(0.0f64, |a, r| a.max((z[r] - before[r]).abs()));
+            if moved > 1e-12 * size && steps < 8 {
+                continue;
+            }
+            steps = 0;
+            let outside = (0..m)
+                .filter(|c| !set.contains(c))
+                .max_by(|&a, &b| lin.g[a].total_cmp(&lin.g[b]));
+            if let Some(c) = outside.filter(|&c| lin.g[c] > TOLERANCE) {
+                set.push(c);
+                continue;
+            }
+            let negative = set
+                .iter()
+                .enumerate()
+                .min_by(|a, b| z[n + a.1].total_cmp(&z[n + b.1]))
+                .filter(|(_, &c)| z[n + c] < 0.0);
+            if let Some((i, &c)) = negative {
+                z[n + c] = 0.0;
+                set.remove(i);
+                lin = self.residual(t, &z, &mut phi);
+                continue;
+            }
+            // A consistent set: what rounding leaves, at a fixed point of
+            // `x` (else more steps on the same set; a small ball's
+            // multipliers jitter in the last bits of `x - c`).
+            if within_rounding(&lin, &z, &phi, d) && fixed(&z[..n], &before[..n]) {
                 return Some((z, phi));
             }
         }

@@ -78,8 +78,112 @@ pub(super) fn active_set(
             return Some(step);
         }
     }
+    kkt.residual(y, mu, r);
+    if let Some(steps) = working_set(kkt, y, mu, r, scale) {
+        return Some(60 + steps);
+    }
     // Leave the scratch as the caller's point had it.
     kkt.residual(y, mu, r);
+    None
+}
+
+/// The primal active-set method from `(y, mu)`, the last resort: a
+/// working set kept as equalities over several Newton steps until they
+/// settle, then the most violated constraint outside it added or the
+/// most negative multiplier in it dropped, one at a time (as the
+/// referee's, `crate::kkt`: the primal-dual method above changes the
+/// whole set after every step and can cycle where a small ball's
+/// linearisation is poor). As [`active_set`] on success; `None`
+/// otherwise, the scratch left at its last point.
+fn working_set(
+    kkt: &mut Kkt<'_>,
+    y: &mut [f64],
+    mu: &mut [f64],
+    r: &mut [f64],
+    scale: f64,
+) -> Option<usize> {
+    let d = y.len();
+    let m = mu.len();
+    let (mut py, mut pmu) = (y.to_vec(), mu.to_vec());
+    // At the scale of the answer too: projecting the origin onto a set 72
+    // away, the rounding of `y - x + mu u` is above 1e-13 (issue 38).
+    let scale = scale + py.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let tol = PROJECTION_TOL * scale;
+    let mut pr = vec![0.0; d + m];
+    kkt.residual(&py, &pmu, &mut pr);
+    let mut set: Vec<usize> = (0..m)
+        .filter(|&j| pmu[j] > 0.0 && kkt.g[j] > -tol)
+        .collect();
+    let mut settling = 0;
+    for step in 1..=120 {
+        if set.len() > d {
+            return None;
+        }
+        let sol = solve_active(kkt, &py, &pmu, &set)?;
+        let before = (py.clone(), pmu.clone());
+        for k in 0..d {
+            py[k] += sol[k];
+        }
+        pmu.fill(0.0);
+        for (i, &j) in set.iter().enumerate() {
+            pmu[j] = sol[d + i];
+        }
+        kkt.residual(&py, &pmu, &mut pr);
+        let accept = |pr: &[f64], py: &[f64], pmu: &[f64], kkt: &Kkt<'_>| {
+            // Four units in the last place.
+            let near = |a: &[f64], b: &[f64]| {
+                a.iter()
+                    .zip(b)
+                    .all(|(a, b)| (a - b).abs() <= 4.0 * f64::EPSILON * a.abs().max(b.abs()))
+            };
+            // The point only: the multipliers of a small ball jitter
+            // beyond that in the last bits of `y - c`.
+            let fixed = near(py, &before.0);
+            let floor = PROJECTION_FLOOR * scale;
+            let within = norm_inf(&pr[..d]) <= floor + rounding(kkt.rows, py, pmu)
+                && norm_inf(&pr[d..]) <= floor;
+            norm_inf(pr) <= tol || (fixed && within)
+        };
+        if norm_inf(&pr) <= tol {
+            y.copy_from_slice(&py);
+            mu.copy_from_slice(&pmu);
+            r.copy_from_slice(&pr);
+            return Some(step);
+        }
+        settling += 1;
+        let moved = (0..d).fold(0.0f64, |a, k| a.max((py[k] - before.0[k]).abs()));
+        if moved > 1e-12 * scale && settling < 8 {
+            continue;
+        }
+        settling = 0;
+        let outside = (0..m)
+            .filter(|j| !set.contains(j))
+            .max_by(|&a, &b| kkt.g[a].total_cmp(&kkt.g[b]));
+        if let Some(j) = outside.filter(|&j| kkt.g[j] > tol) {
+            set.push(j);
+            continue;
+        }
+        let negative = set
+            .iter()
+            .enumerate()
+            .min_by(|a, b| pmu[*a.1].total_cmp(&pmu[*b.1]))
+            .filter(|(_, &j)| pmu[j] < 0.0)
+            .map(|(i, &j)| (i, j));
+        if let Some((i, j)) = negative {
+            pmu[j] = 0.0;
+            set.remove(i);
+            kkt.residual(&py, &pmu, &mut pr);
+            continue;
+        }
+        // A consistent set: what rounding leaves, at a fixed point (else
+        // more steps on the same set).
+        if accept(&pr, &py, &pmu, kkt) {
+            y.copy_from_slice(&py);
+            mu.copy_from_slice(&pmu);
+            r.copy_from_slice(&pr);
+            return Some(step);
+        }
+    }
     None
 }
 
