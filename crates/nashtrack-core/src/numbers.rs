@@ -29,6 +29,19 @@ pub fn exact(v: f64) -> String {
     }
 }
 
+/// `v 2^e`, exact unless the result underflows or overflows, for any `e`
+/// from -2044 to 2046 (`2^e` itself may not be an f64: `e = -1080`).
+pub(crate) fn times_pow2(v: f64, e: i32) -> f64 {
+    let half = e / 2;
+    v * pow2(half) * pow2(e - half)
+}
+
+/// `2^e` for `-1022 <= e <= 1023`, from its bits.
+fn pow2(e: i32) -> f64 {
+    debug_assert!((-1022..=1023).contains(&e), "2^{e}");
+    f64::from_bits(((e + 1023) as u64) << 52)
+}
+
 #[cfg(test)]
 mod tests {
     #[test]

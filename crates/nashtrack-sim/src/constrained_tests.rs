@@ -566,3 +566,37 @@ proptest::proptest! {
         }
     }
 }
+
+/// Issue 38 (an audit's budget): `s x_0 + s x_1 <= 0.8 s` is the same set
+/// at every scale `s`, and so is the run: from 1e-300 to 1e300 the
+/// referee's `x*` is `(0.4, 0.4)` and the players reach it, their
+/// `violation` at rounding. At `s = 1e-13` the players' multipliers had
+/// barely moved (they ended at the unconstrained 0.909 each, tracking
+/// error 1.02) while `violation` read 1e-13.
+#[test]
+fn a_budget_is_tracked_at_every_scale_of_its_coefficients() {
+    for s in [1e-300, 1e-13, 1.0, 1e13, 1e300] {
+        let text = format!(
+            "players = 2\ndim = 1\n[init]\nlow = 0.0\nhigh = 1.0\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2 + 0.1*x0*x1\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2 + 0.1*x0*x1\"\n[[local]]\nplayer = 0\nlow = [\"0\"]\nhigh = [\"1\"]\n[[local]]\nplayer = 1\nlow = [\"0\"]\nhigh = [\"1\"]\n[[shared]]\nb = \"{:e}\"\n[[shared.term]]\nplayer = 0\na = [\"{s:e}\"]\n[[shared.term]]\nplayer = 1\na = [\"{s:e}\"]\n",
+            0.8 * s
+        );
+        let run = "ticks = 3000\neps = 0.1\nalpha = 0.3\ntau = 5\nq = 1\nh = 0.5\n";
+        let (_, rows) = rows_of("budget.toml", &text, run);
+        let last = rows.last().unwrap();
+        let x = last.strategies.as_deref().unwrap();
+        assert!(
+            (x[0] - 0.4).abs() < 1e-12 && (x[1] - 0.4).abs() < 1e-12,
+            "s = {s:e}: x* = {x:?}"
+        );
+        assert!(
+            last.tracking_error < 1e-9,
+            "s = {s:e}: tracking error {:e}",
+            last.tracking_error
+        );
+        assert!(
+            last.violation.unwrap() < 1e-9,
+            "s = {s:e}: violation {:?}",
+            last.violation
+        );
+    }
+}

@@ -88,18 +88,7 @@ pub(crate) fn own_scale(
     Ok(())
 }
 
-/// `v 2^e`, exact unless the result underflows or overflows, for any `e`
-/// an [`exponent`] gives (`2^e` itself may not be an f64: `e = -1080`).
-pub(crate) fn times_pow2(v: f64, e: i32) -> f64 {
-    let half = e / 2;
-    v * pow2(half) * pow2(e - half)
-}
-
-/// `2^e` for `-1022 <= e <= 1023`, from its bits.
-fn pow2(e: i32) -> f64 {
-    debug_assert!((-1022..=1023).contains(&e), "2^{e}");
-    f64::from_bits(((e + 1023) as u64) << 52)
-}
+pub(crate) use crate::numbers::times_pow2;
 
 #[cfg(test)]
 mod tests {

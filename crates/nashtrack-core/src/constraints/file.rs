@@ -261,7 +261,7 @@ pub fn build(
             terms.push((p, a));
         }
         terms.sort_by_key(|(p, _)| *p);
-        shared_out.push(Shared { b, terms });
+        shared_out.push(Shared { b, terms }.in_own_scale(&mut Vec::new()));
     }
     let c = Constraints::new(shape, sets, entries, shared_out);
     let mut stack = Vec::new();
@@ -479,6 +479,38 @@ fn check_one(set: &LocalSet, t: f64, stack: &mut Vec<f64>) -> Result<(), String>
 #[cfg(test)]
 mod tests {
     use crate::games::file::FileGame;
+
+    /// Issue 38: a budget is divided by the power of two nearest its
+    /// coefficients' root mean square (`Shared::in_own_scale`); the
+    /// examples' are of order one, so they are left exactly as written
+    /// (their traces and the docs' figures unchanged), and one written at
+    /// `1e-13` is scaled.
+    #[test]
+    fn the_examples_budgets_are_left_as_written_and_a_tiny_one_is_scaled() {
+        use crate::game::Game;
+        let scales = |game: &FileGame| -> Vec<i32> {
+            let c = game.constraints().unwrap();
+            c.shared()
+                .iter()
+                .flat_map(|s| {
+                    std::iter::once(s.b.scale)
+                        .chain(s.terms.iter().flat_map(|(_, a)| a.iter().map(|f| f.scale)))
+                })
+                .collect()
+        };
+        for name in ["constrained.toml", "cournot-markets.toml"] {
+            let path = format!("{}/../../examples/games/{name}", env!("CARGO_MANIFEST_DIR"));
+            let game = FileGame::parse(name, &std::fs::read_to_string(path).unwrap()).unwrap();
+            let all = scales(&game);
+            assert!(
+                !all.is_empty() && all.iter().all(|&e| e == 0),
+                "{name}: {all:?}"
+            );
+        }
+        let text = "players = 2\ndim = 1\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0 - 1)^2\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1 - 1)^2\"\n[[shared]]\nb = 0.8e-13\n[[shared.term]]\nplayer = 0\na = [1e-13]\n[[shared.term]]\nplayer = 1\na = [1e-13]\n";
+        let game = FileGame::parse("g.toml", text).unwrap();
+        assert_eq!(scales(&game), vec![-43; 3]);
+    }
 
     const HEAD: &str = "players = 2\ndim = 2\n[[cost]]\nplayer = 0\nJ = \"0.5*(x0_0^2 + x0_1^2)\"\n[[cost]]\nplayer = 1\nJ = \"0.5*(x1_0^2 + x1_1^2)\"\n";
 

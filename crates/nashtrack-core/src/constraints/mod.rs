@@ -40,12 +40,26 @@ pub const CHECKED_SET_TICKS: u64 = 1_000_000;
 pub struct TimeFn {
     program: Program,
     constant: Option<f64>,
+    /// The value is divided by `2^scale` (exactly; `Constraints::scaled`).
+    scale: i32,
 }
 
 impl TimeFn {
     /// A compiled formula (`constant` when it does not read `t`).
     pub fn new(program: Program, constant: Option<f64>) -> TimeFn {
-        TimeFn { program, constant }
+        TimeFn {
+            program,
+            constant,
+            scale: 0,
+        }
+    }
+
+    /// The same formula divided by `2^e`, exactly (where the result
+    /// neither underflows nor overflows).
+    pub fn divided_by_pow2(mut self, e: i32) -> TimeFn {
+        self.scale += e;
+        self.constant = self.constant.map(|c| crate::numbers::times_pow2(c, -e));
+        self
     }
 
     /// A constant.
@@ -53,6 +67,7 @@ impl TimeFn {
         TimeFn {
             program: crate::formula::Expr::Const(v).compile(),
             constant: Some(v),
+            scale: 0,
         }
     }
 
@@ -64,7 +79,11 @@ impl TimeFn {
         if stack.len() < self.program.depth() {
             stack.resize(self.program.depth(), 0.0);
         }
-        self.program.eval(t, &[], stack)
+        let v = self.program.eval(t, &[], stack);
+        match self.scale {
+            0 => v,
+            e => crate::numbers::times_pow2(v, -e),
+        }
     }
 }
 
@@ -286,6 +305,47 @@ impl Constraints {
 }
 
 impl Shared {
+    /// The same constraint divided by `2^e`, the power of two nearest
+    /// the root mean square of its nonzero coefficients at `t = 0` (the
+    /// idea of the aggregative referee's, `crate::aggregative::budget`;
+    /// the zeros left out, so that the market example's rows of ones and
+    /// zeros stay as written). `sum_i a_i .
+    /// x_i <= b` is the same set at every positive scale, but the players'
+    /// dual steps and the `violation` column are not: written with every
+    /// `a_i = 1e-13`, the multipliers barely moved and the players ignored
+    /// the budget, while `violation` read 1e-13 (issue 38). A power of two
+    /// divides exactly, so a constraint of order one (every example's) is
+    /// left bit for bit as written; a degenerate one (a zero or non-finite
+    /// normal, a `b` the division would overflow) is left as it is, for
+    /// the checks to name.
+    pub fn in_own_scale(self, stack: &mut Vec<f64>) -> Shared {
+        let values: Vec<f64> = self
+            .terms
+            .iter()
+            .flat_map(|(_, a)| a.iter())
+            .map(|f| f.eval(0.0, stack))
+            .filter(|v| *v != 0.0)
+            .collect();
+        let big = values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if !(big > 0.0 && big.is_finite()) {
+            return self;
+        }
+        let mean = values.iter().map(|v| (v / big) * (v / big)).sum::<f64>() / values.len() as f64;
+        let e = (big.log2() + 0.5 * mean.log2()).round() as i32;
+        let b = self.b.eval(0.0, stack);
+        if e == 0 || !crate::numbers::times_pow2(b, -e).is_finite() {
+            return self;
+        }
+        Shared {
+            b: self.b.divided_by_pow2(e),
+            terms: self
+                .terms
+                .into_iter()
+                .map(|(p, a)| (p, a.into_iter().map(|f| f.divided_by_pow2(e)).collect()))
+                .collect(),
+        }
+    }
+
     /// `sum_i a_i(t) . x_i - b(t)` at the profile `x`.
     pub fn lhs_minus_b(&self, t: f64, x: &[f64], d: usize, stack: &mut Vec<f64>) -> f64 {
         let mut v = 0.0;
