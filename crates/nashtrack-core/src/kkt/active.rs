@@ -43,12 +43,15 @@ fn rounding(lin: &Linearised, z: &[f64], d: usize) -> Vec<f64> {
     floor
 }
 
-/// Whether the step from `before` to `z` moved no coordinate beyond its
-/// rounding (four units in the last place).
+/// Whether the step from `before` to `z` moved no coordinate beyond the
+/// rounding of the largest (four units in its last place): a coordinate
+/// far smaller than the others jitters by more than its own last places
+/// (player 1's 5.3e-3 by 60 of them, beside a ball at distance 6.6).
 fn fixed(z: &[f64], before: &[f64]) -> bool {
+    let size = z.iter().chain(before).fold(0.0f64, |a, v| a.max(v.abs()));
     z.iter()
         .zip(before)
-        .all(|(a, b)| (a - b).abs() <= 4.0 * f64::EPSILON * a.abs().max(b.abs()))
+        .all(|(a, b)| (a - b).abs() <= 4.0 * f64::EPSILON * size)
 }
 
 /// Whether `phi` is within what rounding leaves at `z`: the allowance of

@@ -130,11 +130,13 @@ fn working_set(
         }
         kkt.residual(&py, &pmu, &mut pr);
         let accept = |pr: &[f64], py: &[f64], pmu: &[f64], kkt: &Kkt<'_>| {
-            // Four units in the last place.
+            // Four units in the last place of the largest coordinate (a
+            // small one jitters by more than its own).
             let near = |a: &[f64], b: &[f64]| {
+                let size = a.iter().chain(b).fold(0.0f64, |m, v| m.max(v.abs()));
                 a.iter()
                     .zip(b)
-                    .all(|(a, b)| (a - b).abs() <= 4.0 * f64::EPSILON * a.abs().max(b.abs()))
+                    .all(|(a, b)| (a - b).abs() <= 4.0 * f64::EPSILON * size)
             };
             // The point only: the multipliers of a small ball jitter
             // beyond that in the last bits of `y - c`.
