@@ -36,6 +36,7 @@ use nalgebra::{DMatrix, DVector};
 use crate::constraints::project::SetsAt;
 use crate::constraints::{Constraints, LocalSet};
 use crate::game::Game;
+use crate::numbers::norm_inf;
 use crate::solve::{SolveStatus, SolverError};
 
 mod active;
@@ -65,18 +66,6 @@ fn fischer_burmeister(mu: f64, g: f64) -> f64 {
     } else {
         r - s
     }
-}
-
-/// `max |v_i|`, NaN where any `v_i` is NaN (`f64::max` drops a NaN: a
-/// NaN row counted as 0).
-pub(crate) fn norm_inf(v: &[f64]) -> f64 {
-    v.iter().fold(0.0f64, |a, b| {
-        if b.is_nan() || a.is_nan() {
-            f64::NAN
-        } else {
-            a.max(b.abs())
-        }
-    })
 }
 
 /// One scalar constraint `g_c(t, x) <= 0`.

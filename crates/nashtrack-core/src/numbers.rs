@@ -29,6 +29,30 @@ pub fn exact(v: f64) -> String {
     }
 }
 
+/// `max |v_i|`, NaN where any `v_i` is NaN (`f64::max` drops a NaN: a
+/// NaN row of a residual counted as 0, and a NaN gradient at a solver's
+/// start was taken as converged).
+pub(crate) fn norm_inf(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |a, b| {
+        if b.is_nan() || a.is_nan() {
+            f64::NAN
+        } else {
+            a.max(b.abs())
+        }
+    })
+}
+
+/// Whether the step from `before` to `z` moved no coordinate beyond the
+/// rounding of the largest (four units in its last place): a coordinate
+/// far smaller than the others jitters by more than its own last places
+/// (a solver's 5.3e-3 by 60 of them, beside a ball at distance 6.6).
+pub(crate) fn settled(z: &[f64], before: &[f64]) -> bool {
+    let size = z.iter().chain(before).fold(0.0f64, |a, v| a.max(v.abs()));
+    z.iter()
+        .zip(before)
+        .all(|(a, b)| (a - b).abs() <= 4.0 * f64::EPSILON * size)
+}
+
 /// `v 2^e`, exact unless the result underflows or overflows, for any `e`
 /// from -2044 to 2046 (`2^e` itself may not be an f64: `e = -1080`).
 pub(crate) fn times_pow2(v: f64, e: i32) -> f64 {

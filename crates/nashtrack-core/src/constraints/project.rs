@@ -81,6 +81,8 @@ pub fn unit_halfspace(a: &[f64], b: f64) -> Option<(Vec<f64>, f64)> {
 
 use nalgebra::{DMatrix, DVector};
 
+use crate::numbers::norm_inf;
+
 mod active;
 
 use active::active_set;
@@ -458,17 +460,6 @@ impl Kkt<'_> {
         }
         h
     }
-}
-
-/// `max |v_i|`, NaN where any `v_i` is NaN (`f64::max` drops a NaN).
-fn norm_inf(v: &[f64]) -> f64 {
-    v.iter().fold(0.0f64, |a, b| {
-        if b.is_nan() || a.is_nan() {
-            f64::NAN
-        } else {
-            a.max(b.abs())
-        }
-    })
 }
 
 /// The condensed Newton system of [`newton`]: the coordinates and the

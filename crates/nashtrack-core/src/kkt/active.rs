@@ -9,6 +9,7 @@ use nalgebra::{DMatrix, DVector};
 
 use super::{KktSolver, Linearised, Scalar, ROUNDING_FLOOR, TOLERANCE};
 use crate::constraints::LocalSet;
+use crate::numbers::{norm_inf, settled};
 
 /// The forms of the active-set method (`KktSolver::active_set_as`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -43,17 +44,6 @@ fn rounding(lin: &Linearised, z: &[f64], d: usize) -> Vec<f64> {
     floor
 }
 
-/// Whether the step from `before` to `z` moved no coordinate beyond the
-/// rounding of the largest (four units in its last place): a coordinate
-/// far smaller than the others jitters by more than its own last places
-/// (player 1's 5.3e-3 by 60 of them, beside a ball at distance 6.6).
-fn fixed(z: &[f64], before: &[f64]) -> bool {
-    let size = z.iter().chain(before).fold(0.0f64, |a, v| a.max(v.abs()));
-    z.iter()
-        .zip(before)
-        .all(|(a, b)| (a - b).abs() <= 4.0 * f64::EPSILON * size)
-}
-
 /// Whether `phi` is within what rounding leaves at `z`: the allowance of
 /// [`rounding`] on each ball's player's stationarity rows only (the rounding it bounds is
 /// theirs), [`ROUNDING_FLOOR`] on the complementarity rows. On those too,
@@ -65,7 +55,7 @@ pub(super) fn within_rounding(lin: &Linearised, z: &[f64], phi: &[f64], d: usize
     // Each player's rows against its own balls' allowance only: another
     // player's rows carry no such rounding.
     let stationary = (0..n).all(|r| phi[r].abs() <= ROUNDING_FLOOR + floor[r / d.max(1)]);
-    stationary && super::norm_inf(&phi[n..]) <= ROUNDING_FLOOR
+    stationary && norm_inf(&phi[n..]) <= ROUNDING_FLOOR
 }
 
 /// One step of the active-set method: `[H G_A; G_A^T 0] [dx; mu_A] =
@@ -96,6 +86,18 @@ fn active_step(
     }
     let sol = mat.lu().solve(&rhs)?;
     sol.iter().all(|v| v.is_finite()).then_some(sol)
+}
+
+/// An active-set step into `z`: `x += dx`, the multipliers of `active`
+/// the step's, every other multiplier zero.
+fn take_step(z: &mut [f64], sol: &DVector<f64>, active: &[usize], n: usize) {
+    for r in 0..n {
+        z[r] += sol[r];
+    }
+    z[n..].fill(0.0);
+    for (i, &c) in active.iter().enumerate() {
+        z[n + c] = sol[n + i];
+    }
 }
 
 impl KktSolver {
@@ -180,15 +182,9 @@ impl KktSolver {
                 }
             };
             let before = z.clone();
-            for r in 0..n {
-                z[r] += sol[r];
-            }
-            z[n..].fill(0.0);
-            for (i, &c) in active.iter().enumerate() {
-                z[n + c] = sol[n + i];
-            }
+            take_step(&mut z, &sol, &active, n);
             lin = self.residual(t, &z, &mut phi);
-            let norm = super::norm_inf(&phi);
+            let norm = norm_inf(&phi);
             if norm <= TOLERANCE {
                 return Some((z, phi));
             }
@@ -197,12 +193,13 @@ impl KktSolver {
             // ball of radius 1e-7 at distance 27 cycled in the last bits).
             // `KktSolver::project_own_blocks` then puts each block inside its
             // own sets, which a residual does not (a thin lens).
-            if balls && within_rounding(&lin, &z, &phi, d) && fixed(&z, &before) {
+            if balls && within_rounding(&lin, &z, &phi, d) && settled(&z, &before) {
                 return Some((z, phi));
             }
         }
         None
     }
+
     /// The primal active-set method from `z`, the last resort for balls:
     /// a working set of constraints kept as equalities over several
     /// Newton steps (negative multipliers as zero in the Hessian) until
@@ -240,15 +237,9 @@ impl KktSolver {
             self.game.pseudo_gradient(t, &z[..n], &mut f);
             let sol = active_step(&parts.hx, &lin.g, &lin.grad, &f, &set)?;
             let before = z.clone();
-            for r in 0..n {
-                z[r] += sol[r];
-            }
-            z[n..].fill(0.0);
-            for (i, &c) in set.iter().enumerate() {
-                z[n + c] = sol[n + i];
-            }
+            take_step(&mut z, &sol, &set, n);
             lin = self.residual(t, &z, &mut phi);
-            if super::norm_inf(&phi) <= TOLERANCE {
+            if norm_inf(&phi) <= TOLERANCE {
                 return Some((z, phi));
             }
             steps += 1;
@@ -279,7 +270,7 @@ impl KktSolver {
             // A consistent set: what rounding leaves, at a fixed point of
             // `x` (else more steps on the same set; a small ball's
             // multipliers jitter in the last bits of `x - c`).
-            if within_rounding(&lin, &z, &phi, d) && fixed(&z[..n], &before[..n]) {
+            if within_rounding(&lin, &z, &phi, d) && settled(&z[..n], &before[..n]) {
                 return Some((z, phi));
             }
         }

@@ -4,7 +4,8 @@
 
 use nalgebra::{DMatrix, DVector};
 
-use super::{norm_inf, Kkt, Row, Rows, PROJECTION_FLOOR, PROJECTION_TOL};
+use super::{Kkt, Row, Rows, PROJECTION_FLOOR, PROJECTION_TOL};
+use crate::numbers::{norm_inf, settled};
 
 /// The most constraints [`active_set`] takes as active.
 const ACTIVE_SET_MOST: usize = 64;
@@ -53,13 +54,7 @@ pub(super) fn active_set(
             }
         };
         let before = (py.clone(), pmu.clone());
-        for k in 0..d {
-            py[k] += sol[k];
-        }
-        pmu.fill(0.0);
-        for (i, &j) in active.iter().enumerate() {
-            pmu[j] = sol[d + i];
-        }
+        take_step((&mut py, &mut pmu), &sol, &active);
         kkt.residual(&py, &pmu, &mut pr);
         // At a fixed point of the steps, what rounding leaves is
         // accepted, as where [`newton`]'s line search stalls: a ball of
@@ -121,26 +116,12 @@ fn working_set(
         }
         let sol = solve_active(kkt, &py, &pmu, &set)?;
         let before = (py.clone(), pmu.clone());
-        for k in 0..d {
-            py[k] += sol[k];
-        }
-        pmu.fill(0.0);
-        for (i, &j) in set.iter().enumerate() {
-            pmu[j] = sol[d + i];
-        }
+        take_step((&mut py, &mut pmu), &sol, &set);
         kkt.residual(&py, &pmu, &mut pr);
         let accept = |pr: &[f64], py: &[f64], pmu: &[f64], kkt: &Kkt<'_>| {
-            // Four units in the last place of the largest coordinate (a
-            // small one jitters by more than its own).
-            let near = |a: &[f64], b: &[f64]| {
-                let size = a.iter().chain(b).fold(0.0f64, |m, v| m.max(v.abs()));
-                a.iter()
-                    .zip(b)
-                    .all(|(a, b)| (a - b).abs() <= 4.0 * f64::EPSILON * size)
-            };
             // The point only: the multipliers of a small ball jitter
             // beyond that in the last bits of `y - c`.
-            let fixed = near(py, &before.0);
+            let fixed = settled(py, &before.0);
             let floor = PROJECTION_FLOOR * scale;
             let within = norm_inf(&pr[..d]) <= floor + rounding(kkt.rows, py, pmu)
                 && norm_inf(&pr[d..]) <= floor;
@@ -187,6 +168,19 @@ fn working_set(
         }
     }
     None
+}
+
+/// An active-set step into `(y, mu)`: `y += dy`, the multipliers of
+/// `active` the step's, every other multiplier zero.
+fn take_step((y, mu): (&mut [f64], &mut [f64]), sol: &DVector<f64>, active: &[usize]) {
+    let d = y.len();
+    for k in 0..d {
+        y[k] += sol[k];
+    }
+    mu.fill(0.0);
+    for (i, &j) in active.iter().enumerate() {
+        mu[j] = sol[d + i];
+    }
 }
 
 /// The stationarity residual that rounding alone leaves at `(y, mu)`: a
