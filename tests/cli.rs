@@ -710,59 +710,16 @@ fn theory_and_sim_refuse_the_same_games_and_theory_finishes() {
     }
 }
 
-/// Whether process `pid` has a handler for SIGINT in place (Linux's
-/// `/proc/PID/status`, `SigCgt`): the event that the command is past
-/// installing it, and into what comes next.
-fn catches_sigint(pid: u32) -> bool {
-    let Ok(status) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
-        return false;
-    };
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("SigCgt:"))
-        .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
-        .is_some_and(|m| m & (1 << (libc::SIGINT - 1)) != 0)
-}
-
 /// `args` signalled with SIGINT once `ready(pid)`: its exit status and
 /// stderr, within 20 s of the signal.
 fn interrupted_when(
     args: &[&std::ffi::OsStr],
     ready: impl Fn(u32) -> bool,
 ) -> (std::process::ExitStatus, String) {
-    let mut child = Command::new(BIN)
-        .args(args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let pid = child.id();
-    wait_for(
-        Duration::from_secs(60),
-        "the command to reach the phase",
-        || ready(pid) || child.try_wait().unwrap().is_some(),
-    );
-    assert!(
-        child.try_wait().unwrap().is_none(),
-        "{args:?} ended before the signal"
-    );
-    // SAFETY: kill(2) on our own child's pid.
-    #[allow(unsafe_code)]
-    let r = unsafe { libc::kill(pid as i32, libc::SIGINT) };
-    assert_eq!(r, 0);
-    let sent = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if sent.elapsed() > Duration::from_secs(20) {
-            let _ = child.kill();
-            panic!("{args:?} did not stop within 20 s of SIGINT");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let out = child.wait_with_output().unwrap();
-    (
-        out.status,
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    let mut command = Command::new(BIN);
+    command.args(args).stdout(Stdio::null());
+    let (status, _, stderr) = signalled_when(&mut command, libc::SIGINT, ready);
+    (status, stderr)
 }
 
 /// Issue 38: SIGINT while `sim` or `launch` validates a game for seconds
@@ -806,7 +763,7 @@ fn sigint_during_validation_or_the_first_ticks_stops_with_the_message() {
             trace.clone().into(),
         ];
         let args: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_os_str()).collect();
-        let (status, stderr) = interrupted_when(&args, catches_sigint);
+        let (status, stderr) = interrupted_when(&args, |pid| catches(pid, &[libc::SIGINT]));
         // 128 + SIGINT, as a shell gives a command the signal killed.
         assert_eq!(
             status.code(),

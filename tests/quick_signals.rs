@@ -4,56 +4,16 @@
 
 use super::*;
 
-/// Whether process `pid` has a handler for SIGINT and one for SIGTERM in
-/// place (`/proc/PID/status`, `SigCgt`).
-fn catches_both(pid: u32) -> bool {
-    let Ok(status) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
-        return false;
-    };
-    let bit = |s: i32| 1u64 << (s - 1);
-    status
-        .lines()
-        .find_map(|l| l.strip_prefix("SigCgt:"))
-        .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
-        .is_some_and(|m| m & bit(libc::SIGINT) != 0 && m & bit(libc::SIGTERM) != 0)
-}
-
-/// `nashtrack args` in `dir`, sent `signal` once its handlers are in
-/// place: its exit code, stdout and stderr, within 20 s of the signal.
+/// `nashtrack args` in `dir`, sent `signal` once its handlers for SIGINT
+/// and SIGTERM are in place: its exit code, stdout and stderr, within 20
+/// s of the signal.
 fn signalled(dir: &Path, args: &[String], signal: i32) -> (Option<i32>, String, String) {
-    let mut child = Command::new(BIN)
-        .current_dir(dir)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let pid = child.id();
-    wait_for(Duration::from_secs(60), "the signal handlers", || {
-        catches_both(pid) || child.try_wait().unwrap().is_some()
+    let mut command = Command::new(BIN);
+    command.current_dir(dir).args(args).stdout(Stdio::piped());
+    let (status, stdout, stderr) = signalled_when(&mut command, signal, |pid| {
+        catches(pid, &[libc::SIGINT, libc::SIGTERM])
     });
-    assert!(
-        child.try_wait().unwrap().is_none(),
-        "{args:?} ended before the signal"
-    );
-    // SAFETY: kill(2) on our own child's pid.
-    #[allow(unsafe_code)]
-    let r = unsafe { libc::kill(pid as i32, signal) };
-    assert_eq!(r, 0);
-    let sent = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if sent.elapsed() > Duration::from_secs(20) {
-            let _ = child.kill();
-            panic!("{args:?} did not stop within 20 s of signal {signal}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let out = child.wait_with_output().unwrap();
-    (
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
+    (status.code(), stdout, stderr)
 }
 
 /// The names of the files in `dir`, sorted.

@@ -280,6 +280,57 @@ fn spawn_launch(args: &[&str], run_id: u64, base: u16, out: &Path) -> Child {
         .expect("spawn nashtrack launch")
 }
 
+/// Whether process `pid` has a handler for every one of `signals` in
+/// place (Linux's `/proc/PID/status`, `SigCgt`): the event that a command
+/// is past installing them, and into what comes next.
+fn catches(pid: u32, signals: &[i32]) -> bool {
+    let Ok(status) = std::fs::read_to_string(format!("/proc/{pid}/status")) else {
+        return false;
+    };
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("SigCgt:"))
+        .and_then(|m| u64::from_str_radix(m.trim(), 16).ok())
+        .is_some_and(|m| signals.iter().all(|s| m & (1 << (s - 1)) != 0))
+}
+
+/// `command` (its stdout as the caller set it, stderr piped) sent
+/// `signal` once `ready(pid)`: its exit status, stdout and stderr, within
+/// 20 s of the signal.
+fn signalled_when(
+    command: &mut Command,
+    signal: i32,
+    ready: impl Fn(u32) -> bool,
+) -> (std::process::ExitStatus, String, String) {
+    let mut child = command.stderr(Stdio::piped()).spawn().unwrap();
+    let pid = child.id();
+    wait_for(Duration::from_secs(60), "the command to be ready", || {
+        ready(pid) || child.try_wait().unwrap().is_some()
+    });
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "{command:?} ended before the signal"
+    );
+    // SAFETY: kill(2) on our own child's pid.
+    #[allow(unsafe_code)]
+    let r = unsafe { libc::kill(pid as i32, signal) };
+    assert_eq!(r, 0);
+    let sent = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if sent.elapsed() > Duration::from_secs(20) {
+            let _ = child.kill();
+            panic!("{command:?} did not stop within 20 s of signal {signal}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status,
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// Waits until a run has written its first rows (the trace is buffered,
 /// so a few KB mean the run is well under way).
 fn wait_for_rows(out: &Path) {

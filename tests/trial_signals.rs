@@ -33,37 +33,18 @@ fn interrupt_when(
     signal: i32,
     ready: impl Fn(&str) -> bool,
 ) -> (i32, String) {
-    let mut child = Command::new(BIN)
+    let mut command = Command::new(BIN);
+    command
         .args(["trials", "--config"])
         .arg(grid)
         .arg("--out")
         .arg(out)
         .arg(format!("--threads={threads}"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    wait_for(Duration::from_secs(60), "the output", || {
+        .stdout(Stdio::null());
+    let (status, _, stderr) = signalled_when(&mut command, signal, |_| {
         std::fs::read_to_string(out).is_ok_and(|t| ready(&t))
     });
-    // SAFETY: kill(2) on our own child's pid.
-    #[allow(unsafe_code)]
-    let r = unsafe { libc::kill(child.id() as i32, signal) };
-    assert_eq!(r, 0);
-    let sent = Instant::now();
-    let status = loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            break s;
-        }
-        if sent.elapsed() > Duration::from_secs(20) {
-            let _ = child.kill();
-            panic!("trials did not stop within 20 s of signal {signal}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    };
-    let out = child.wait_with_output().unwrap();
-    let code = status.code().unwrap_or(-1);
-    (code, String::from_utf8_lossy(&out.stderr).into_owned())
+    (status.code().unwrap_or(-1), stderr)
 }
 
 /// [`interrupt_when`] its first row is in `out`.
